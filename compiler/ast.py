@@ -1,0 +1,348 @@
+"""The abstract syntax tree: read-only nodes that carry their source span.
+
+Spans do not take part in equality, so two trees parsed from differently laid-out texts of the
+same specification compare equal (the printer round-trip property relies on this).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Union
+
+from .source import NO_SPAN, Span
+from .symbols import Symbol
+
+
+def _span() -> Span:
+    return field(default=NO_SPAN, compare=False, repr=False)
+
+
+@dataclass(frozen=True)
+class Sym:
+    """A symbol as written. ``symbol`` is None when the token's indices are malformed."""
+
+    text: str
+    symbol: Symbol | None
+    span: Span = _span()
+
+    def key(self) -> str:
+        return self.symbol.text() if self.symbol is not None else self.text
+
+
+# ---- types -------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FrameRef:
+    text: str
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class NamedType:
+    name: Sym
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class SizedType:
+    name: Sym
+    dims: tuple[int | None, ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class TransformType:
+    reference: FrameRef
+    frame: FrameRef
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class PositionType:
+    reference: FrameRef
+    frame: FrameRef
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class OptionalType:
+    inner: "TypeExpr"
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class TrajectoryType:
+    inner: "TypeExpr"
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class FieldType:
+    name: Sym
+    type: "TypeExpr"
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class RecordType:
+    fields: tuple[FieldType, ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class OpaqueType:
+    path: str
+    span: Span = _span()
+
+
+TypeExpr = Union[NamedType, SizedType, TransformType, PositionType, OptionalType, TrajectoryType,
+                 RecordType, OpaqueType]
+
+
+# ---- expressions --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Name:
+    """A reference to a value; ``instant`` is the right superscript of a buffer or memory (``i``, ``i+1``)."""
+
+    sym: Sym
+    instant: str | None = None
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class Call:
+    function: Sym
+    args: tuple["Expr", ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class Number:
+    text: str
+    span: Span = _span()
+
+    @property
+    def is_integer(self) -> bool:
+        return all(c.isdigit() for c in self.text)
+
+
+@dataclass(frozen=True)
+class String:
+    value: str
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class ListExpr:
+    items: tuple["Expr", ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class Constant:
+    """``none``, ``true``, ``false`` or ``period`` (the element's own period in seconds)."""
+
+    name: str
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class Binary:
+    op: str  # one of * / + - ??
+    left: "Expr"
+    right: "Expr"
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class Neg:
+    operand: "Expr"
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class Inverse:
+    operand: "Expr"
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class Member:
+    obj: "Expr"
+    field: Sym
+    span: Span = _span()
+
+
+Expr = Union[Name, Call, Number, String, ListExpr, Constant, Binary, Neg, Inverse, Member]
+
+
+# ---- statements and declarations ------------------------------------------------------------
+@dataclass(frozen=True)
+class Target:
+    """Left-hand side: a value name, a buffer at ``i+1``, or ``memory^{i+1}.field``."""
+
+    sym: Sym
+    instant: str | None
+    field: Sym | None = None
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class Statement:
+    target: Target
+    annotation: TypeExpr | None
+    value: Expr
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class LibraryDecl:
+    name: Sym
+    module: tuple[Sym, ...]
+    span: Span = _span()
+
+    @property
+    def module_path(self) -> str:
+        return ".".join(s.text for s in self.module)
+
+
+@dataclass(frozen=True)
+class TypeDecl:
+    name: Sym
+    type: TypeExpr
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class ConstantDecl:
+    name: Sym
+    type: TypeExpr
+    value: Expr
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class Param:
+    name: Sym
+    type: TypeExpr
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class OperationDecl:
+    name: Sym
+    params: tuple[Param, ...]
+    result: TypeExpr
+    library: Sym
+    function: Sym
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class PeriodDecl:
+    value: str
+    unit: str
+    phase_value: str | None = None
+    phase_unit: str | None = None
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class DeviceDecl:
+    name: str
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class BufferDecl:
+    direction: str  # "input" | "output"
+    name: Sym
+    type: TypeExpr
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class MemoryField:
+    name: Sym
+    type: TypeExpr
+    value: Expr
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class MemoryDecl:
+    name: Sym
+    fields: tuple[MemoryField, ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class InitDecl:
+    field: Sym
+    value: Expr
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class BehaviourDecl:
+    name: Sym
+    functions: tuple[Sym, ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class FunctionDecl:
+    name: Sym
+    body: tuple[Statement, ...]
+    span: Span = _span()
+
+
+Member_ = Union[PeriodDecl, DeviceDecl, BufferDecl, MemoryDecl, InitDecl, BehaviourDecl, FunctionDecl]
+
+
+@dataclass(frozen=True)
+class Renaming:
+    old: Sym
+    new: Sym
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class LikeClause:
+    base: Sym
+    renamings: tuple[Renaming, ...]
+    span: Span = _span()
+
+
+#: Element kinds, as written in the spec.
+ELEMENT_KINDS = {
+    "real_effector": "real effector",
+    "real_receptor": "real receptor",
+    "virtual_effector": "virtual effector",
+    "virtual_receptor": "virtual receptor",
+    "control_subsystem": "control subsystem",
+}
+
+
+@dataclass(frozen=True)
+class ElementDecl:
+    kind: str  # a key of ELEMENT_KINDS
+    name: Sym
+    like: LikeClause | None
+    members: tuple[Member_, ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class AgentDecl:
+    name: Sym
+    elements: tuple[ElementDecl, ...]
+    span: Span = _span()
+
+
+Item = Union[LibraryDecl, TypeDecl, ConstantDecl, OperationDecl, AgentDecl]
+
+
+@dataclass(frozen=True)
+class Spec:
+    file: str
+    items: tuple[Item, ...]
+    span: Span = _span()

@@ -1,0 +1,557 @@
+"""Pass 1: declarations. Resolves libraries, types, operations, constants, agents and their
+elements, expands ``like`` elements, checks the notation of every element and buffer and derives
+the links between producer and consumer buffers from it."""
+from __future__ import annotations
+
+import dataclasses
+import re
+from dataclasses import dataclass, field
+
+from . import ast
+from . import types as ty
+from .diagnostics import DiagnosticSink
+from .source import Span
+from .symbols import Symbol, is_identifier
+
+ELEMENT_LETTER = {
+    "real_effector": "E", "real_receptor": "R", "virtual_effector": "e",
+    "virtual_receptor": "r", "control_subsystem": "c",
+}
+INDEX_COUNT = {"E": 1, "R": 2, "e": 2, "r": 2, "c": 1}
+#: peers each kind of element may exchange buffers with (the paper's Fig. 2)
+PEERS = {"c": ("e", "r"), "e": ("c", "E"), "r": ("c", "R"), "E": ("e",), "R": ("r",)}
+#: destinations a transition function of each kind of element may have
+FUNCTION_DESTINATIONS = {"c": ("c", "e", "r"), "e": ("e", "E", "c"), "r": ("r", "R", "c")}
+SINGLE_PER_AGENT = {"c", "E"}
+_MODULE_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
+_UNITS_US = {"us": 1, "ms": 1000, "s": 1_000_000}
+
+
+@dataclass
+class Element:
+    decl: ast.ElementDecl  # after `like` expansion
+    kind: str
+    letter: str
+    symbol: Symbol
+    indices: tuple[str, ...]
+    agent: "Agent"
+    definition: str
+    period_us: int = 0
+    phase_us: int = 0
+    device: str | None = None
+    buffers: dict[str, ast.BufferDecl] = field(default_factory=dict)
+    memory: ast.MemoryDecl | None = None
+    functions: list[ast.FunctionDecl] = field(default_factory=list)
+    behaviours: list[ast.BehaviourDecl] = field(default_factory=list)
+
+    @property
+    def key(self) -> str:
+        return self.symbol.text()
+
+
+@dataclass
+class Agent:
+    decl: ast.AgentDecl
+    symbol: Symbol
+    number: str
+    elements: dict[str, Element] = field(default_factory=dict)
+    links: list[tuple[Element, ast.BufferDecl, Element, ast.BufferDecl]] = field(default_factory=list)
+
+
+@dataclass
+class Declarations:
+    libraries: dict[str, ast.LibraryDecl] = field(default_factory=dict)
+    types: dict[str, ty.Ty] = field(default_factory=dict)
+    operations: dict[str, ast.OperationDecl] = field(default_factory=dict)
+    operation_types: dict[str, tuple[tuple[tuple[str, ty.Ty], ...], ty.Ty]] = field(default_factory=dict)
+    constants: dict[str, ast.ConstantDecl] = field(default_factory=dict)
+    agents: list[Agent] = field(default_factory=list)
+
+
+class DeclarationChecker:
+    def __init__(self, spec: ast.Spec, sink: DiagnosticSink) -> None:
+        self.spec = spec
+        self.sink = sink
+        self.decls = Declarations()
+        self._type_decls: dict[str, ast.TypeDecl] = {}
+        self._resolving: list[str] = []
+
+    # ---- entry ----
+    def run(self) -> Declarations:
+        names: dict[str, Span] = {}
+        for item in self.spec.items:
+            if isinstance(item, ast.AgentDecl):
+                continue
+            if not self._valid_symbol(item.name):
+                continue
+            key = item.name.key()
+            if key in names:
+                self.sink.report("duplicate", item.name.span, f"{key} is already declared",
+                                 f"first declared at {names[key]}")
+                continue
+            names[key] = item.name.span
+            if isinstance(item, ast.LibraryDecl):
+                self._library(item)
+            elif isinstance(item, ast.TypeDecl):
+                self._type_decls[key] = item
+            elif isinstance(item, ast.OperationDecl):
+                self.decls.operations[key] = item
+            elif isinstance(item, ast.ConstantDecl):
+                self.decls.constants[key] = item
+        for key, decl in self._type_decls.items():
+            self.decls.types[key] = self._named_type(key, decl.name.span)
+        for key, op in self.decls.operations.items():
+            self._operation(key, op)
+        agent_names: dict[str, Span] = {}
+        for item in self.spec.items:
+            if isinstance(item, ast.AgentDecl) and self._valid_symbol(item.name):
+                key = item.name.key()
+                if key in agent_names or key in names:
+                    self.sink.report("duplicate", item.name.span, f"{key} is already declared",
+                                     f"first declared at {agent_names.get(key) or names[key]}")
+                    continue
+                agent_names[key] = item.name.span
+                self._agent(item)
+        return self.decls
+
+    def _valid_symbol(self, sym: ast.Sym) -> bool:
+        if sym.symbol is None:
+            self.sink.report("symbol", sym.span, f"malformed symbol {sym.text!r}",
+                             "index components are letters, digits, i+1 or -1, separated by commas")
+            return False
+        return True
+
+    # ---- libraries, types, operations ----
+    def _library(self, lib: ast.LibraryDecl) -> None:
+        path = lib.module_path
+        if not _MODULE_RE.match(path) or not is_identifier(lib.name.text):
+            self.sink.report("library", lib.span, f"{path!r} is not a Python module path",
+                             "write a dotted module name, e.g. easpec.runtime.ops.geometry")
+            return
+        self.decls.libraries[lib.name.key()] = lib
+
+    def _named_type(self, key: str, span: Span) -> ty.Ty:
+        if key in self.decls.types:
+            return self.decls.types[key]
+        if key in self._resolving:
+            self.sink.report("cycle", span, f"type {key} is defined in terms of itself",
+                             " -> ".join(self._resolving + [key]))
+            return ty.Unknown()
+        self._resolving.append(key)
+        decl = self._type_decls[key]
+        t = self.resolve_type(decl.type)
+        if isinstance(t, ty.RecordT):
+            t = dataclasses.replace(t, name=key)
+        elif isinstance(t, ty.Opaque):
+            t = dataclasses.replace(t, name=key)
+        self._resolving.pop()
+        self.decls.types[key] = t
+        return t
+
+    def resolve_type(self, texpr: ast.TypeExpr) -> ty.Ty:
+        if isinstance(texpr, ast.NamedType):
+            name = texpr.name.key()
+            if name in ty.SCALARS:
+                return ty.SCALARS[name]
+            if name in ty.BUILTINS:
+                return ty.BUILTINS[name]
+            if name in self._type_decls:
+                return self._named_type(name, texpr.span)
+            if name in ty.ARRAY_KINDS:
+                self.sink.report("type", texpr.span, f"{name} needs its dimensions",
+                                 f"write {name}[{', '.join(['?'] * ty.ARRAY_KINDS[name])}] or give sizes")
+                return ty.Unknown()
+            self.sink.report("undefined", texpr.span, f"unknown type {name}",
+                             "built-in types: real, int, bool, string, vector[n], matrix[n, m], "
+                             "image[h, w, c], binary[h, w], segments, features, T[A <- B], P[A <- B], "
+                             "optional[...], trajectory[...], record {...}")
+            return ty.Unknown()
+        if isinstance(texpr, ast.SizedType):
+            name = texpr.name.key()
+            if name not in ty.ARRAY_KINDS:
+                self.sink.report("undefined", texpr.span, f"unknown sized type {name}",
+                                 "sized types: vector[n], matrix[n, m], image[h, w, c], binary[h, w]")
+                return ty.Unknown()
+            if len(texpr.dims) != ty.ARRAY_KINDS[name]:
+                self.sink.report("type", texpr.span,
+                                 f"{name} takes {ty.ARRAY_KINDS[name]} dimension(s), got {len(texpr.dims)}")
+                return ty.Unknown()
+            return ty.Array(name, texpr.dims)
+        if isinstance(texpr, (ast.TransformType, ast.PositionType)):
+            ref, frm = (ty.normalize_frame(texpr.reference.text), ty.normalize_frame(texpr.frame.text))
+            cls = ty.Transform if isinstance(texpr, ast.TransformType) else ty.Position
+            return cls(ref, frm)
+        if isinstance(texpr, ast.OptionalType):
+            inner = self.resolve_type(texpr.inner)
+            return inner if isinstance(inner, ty.OptionalT) else ty.OptionalT(inner)
+        if isinstance(texpr, ast.TrajectoryType):
+            return ty.Trajectory(self.resolve_type(texpr.inner))
+        if isinstance(texpr, ast.RecordType):
+            seen: set[str] = set()
+            fields = []
+            for f in texpr.fields:
+                k = f.name.key()
+                if not is_identifier(k):
+                    self.sink.report("symbol", f.name.span, f"record field {k!r} must be a plain identifier")
+                    continue
+                if k in seen:
+                    self.sink.report("duplicate", f.name.span, f"record field {k} is declared twice")
+                    continue
+                seen.add(k)
+                fields.append((k, self.resolve_type(f.type)))
+            return ty.RecordT(tuple(fields))
+        if isinstance(texpr, ast.OpaqueType):
+            if not re.fullmatch(r"[A-Za-z_][\w.]*:[A-Za-z_]\w*", texpr.path):
+                self.sink.report("type", texpr.span, f"opaque type path {texpr.path!r} is not module:Class")
+                return ty.Unknown()
+            return ty.Opaque(texpr.path)
+        raise AssertionError(texpr)
+
+    def _operation(self, key: str, op: ast.OperationDecl) -> None:
+        params = []
+        seen: set[str] = set()
+        for p in op.params:
+            if not self._valid_symbol(p.name):
+                continue
+            pk = p.name.key()
+            if pk in seen:
+                self.sink.report("duplicate", p.name.span, f"parameter {pk} is declared twice")
+            seen.add(pk)
+            params.append((pk, self.resolve_type(p.type)))
+        result = self.resolve_type(op.result)
+        self.decls.operation_types[key] = (tuple(params), result)
+        lib = op.library.key()
+        if lib not in self.decls.libraries:
+            self.sink.report("library", op.library.span,
+                             f"operation {key} is bound to library {lib}, which is not declared",
+                             f"declare it: library {lib} = <python.module>")
+        if not is_identifier(op.function.text) or not is_identifier(key):
+            self.sink.report("library", op.function.span,
+                             f"operation names and bindings must be Python identifiers, got {op.function.text!r}")
+
+    # ---- agents and elements ----
+    def _agent(self, decl: ast.AgentDecl) -> None:
+        sym = decl.name.symbol
+        assert sym is not None
+        if sym.main != "a" or len(sym.right_sub) != 1 or sym.left_sup or sym.left_sub:
+            self.sink.report("symbol", decl.name.span, f"an agent is written a_j, got {decl.name.text}",
+                             "e.g. agent a_1 { ... }")
+            return
+        agent = Agent(decl, sym, sym.right_sub[0])
+        declared: dict[str, ast.ElementDecl] = {}
+        for el in decl.elements:
+            if not self._valid_symbol(el.name):
+                continue
+            k = el.name.key()
+            if k in declared:
+                self.sink.report("duplicate", el.name.span, f"element {k} is already declared in {sym}",
+                                 f"first declared at {declared[k].name.span}")
+                continue
+            declared[k] = el
+        for k, el in declared.items():
+            expanded = self._expand_like(el, declared) if el.like is not None else el
+            if expanded is None:
+                continue
+            element = self._element(agent, expanded, definition=self._definition_of(el, declared))
+            if element is not None:
+                agent.elements[k] = element
+        self._links(agent)
+        self.decls.agents.append(agent)
+
+    def _definition_of(self, el: ast.ElementDecl, declared: dict[str, ast.ElementDecl]) -> str:
+        seen = set()
+        while el.like is not None and el.like.base.key() in declared and el.name.key() not in seen:
+            seen.add(el.name.key())
+            el = declared[el.like.base.key()]
+        return el.name.symbol.python_name() if el.name.symbol else el.name.text
+
+    def _element(self, agent: Agent, decl: ast.ElementDecl, definition: str) -> Element | None:
+        sym = decl.name.symbol
+        assert sym is not None
+        letter = ELEMENT_LETTER[decl.kind]
+        kind_text = ast.ELEMENT_KINDS[decl.kind]
+        if sym.main != letter or sym.left_sup or sym.left_sub:
+            self.sink.report("element-kind", decl.name.span,
+                             f"a {kind_text} is written {letter}_{{...}}, got {decl.name.text}",
+                             f"e.g. {kind_text} {_example(letter)}")
+            return None
+        if len(sym.right_sub) != INDEX_COUNT[letter]:
+            self.sink.report("index-arity", decl.name.span,
+                             f"{decl.name.text} has {len(sym.right_sub)} index(es); a {kind_text} has "
+                             f"{INDEX_COUNT[letter]} (agent{', element' if INDEX_COUNT[letter] == 2 else ''})",
+                             f"e.g. {_example(letter)}")
+            return None
+        if sym.right_sub[0] != agent.number:
+            self.sink.report("index-mismatch", decl.name.span,
+                             f"{decl.name.text} belongs to agent a_{sym.right_sub[0]} but is declared in "
+                             f"{agent.symbol}", f"the first index is the agent number: {agent.number}")
+            return None
+        element = Element(decl, decl.kind, letter, sym, sym.right_sub, agent, definition)
+        periods = [m for m in decl.members if isinstance(m, ast.PeriodDecl)]
+        devices = [m for m in decl.members if isinstance(m, ast.DeviceDecl)]
+        if not periods:
+            self.sink.report("period", decl.name.span, f"{sym} declares no period",
+                             "add e.g. `period 2 ms` (each element runs with its own clock)")
+        else:
+            element.period_us = self._period(periods[0].value, periods[0].unit, periods[0].span)
+            if periods[0].phase_value is not None:
+                element.phase_us = self._period(periods[0].phase_value, periods[0].phase_unit,
+                                                periods[0].span, phase=True)
+            for extra in periods[1:]:
+                self.sink.report("duplicate", extra.span, f"{sym} declares its period twice")
+        is_real = letter in ("E", "R")
+        if is_real and not devices:
+            self.sink.report("element-kind", decl.name.span, f"real {kind_text.split()[1]} {sym} is bound to no device",
+                             'add `device "<name>"`: the world provides the device by that name')
+        for d in devices:
+            if not is_real:
+                self.sink.report("element-kind", d.span, f"only real effectors and receptors have a device")
+            elif not re.fullmatch(r"[A-Za-z0-9_.\-]{1,64}", d.name):
+                self.sink.report("element-kind", d.span, f"device name {d.name!r} must be a short identifier")
+            else:
+                element.device = d.name
+        for m in decl.members:
+            if isinstance(m, ast.BufferDecl):
+                self._buffer(element, m)
+            elif isinstance(m, ast.MemoryDecl):
+                self._memory(element, m)
+            elif isinstance(m, ast.FunctionDecl):
+                if is_real:
+                    self.sink.report("element-kind", m.span, f"{sym} is real hardware: it has no transition functions",
+                                     "functions belong to virtual effectors, virtual receptors and c_j")
+                elif self._valid_symbol(m.name):
+                    element.functions.append(m)
+            elif isinstance(m, ast.BehaviourDecl):
+                if letter != "c":
+                    self.sink.report("element-kind", m.span, "behaviours group the control subsystem's functions",
+                                     "declare behaviours inside the control subsystem c_j")
+                else:
+                    element.behaviours.append(m)
+            elif isinstance(m, ast.InitDecl):
+                self.sink.report("like", m.span, "`init` overrides memory of an element declared `like` another")
+        if is_real and element.memory is not None:
+            self.sink.report("element-kind", element.memory.span, f"{sym} is real hardware: it has no memory")
+        return element
+
+    def _period(self, value_text: str, unit: str, span: Span, phase: bool = False) -> int:
+        value = float(value_text)
+        if unit == "Hz":
+            us = 1e6 / value if value > 0 and not phase else -1
+        else:
+            us = value * _UNITS_US[unit]
+        low = 0 if phase else 1
+        if not (low <= us <= 3600e6) or abs(us - round(us)) > 1e-6:
+            what = "phase" if phase else "period"
+            self.sink.report("period", span, f"{what} {value_text} {unit} is not a whole number of "
+                             f"microseconds between {low} us and 1 h")
+            return 0
+        return int(round(us))
+
+    def _buffer(self, element: Element, b: ast.BufferDecl) -> None:
+        if not self._valid_symbol(b.name):
+            return
+        s = b.name.symbol
+        letter = element.letter
+        sub = "x" if b.direction == "input" else "y"
+        what = f"{b.direction} buffer {b.name.text}"
+        if s.main != letter:
+            self.sink.report("buffer-name", b.name.span, f"{what} must be named after its element {element.symbol}",
+                             f"e.g. ^{PEERS[letter][0]}_{sub} {letter}_{{{','.join(element.indices)}}}")
+            return
+        if s.left_sub != (sub,):
+            self.sink.report("buffer-name", b.name.span,
+                             f"{what}: the left subscript of an {b.direction} buffer is {sub}",
+                             f"x marks input buffers, y output buffers; none marks memory")
+            return
+        if len(s.left_sup) != 1 or s.left_sup[0] not in PEERS[letter]:
+            self.sink.report("buffer-name", b.name.span,
+                             f"{what}: the left superscript names the peer, one of {', '.join(PEERS[letter])}",
+                             f"a {ast.ELEMENT_KINDS[element.kind]} talks to {', '.join(PEERS[letter])}")
+            return
+        peer = s.left_sup[0]
+        expected = len(element.indices) + (0 if peer in SINGLE_PER_AGENT else 1)
+        if len(s.right_sub) != expected:
+            self.sink.report("index-arity", b.name.span,
+                             f"{what} has {len(s.right_sub)} index(es), expected {expected}",
+                             f"the element's indices {','.join(element.indices)}"
+                             + ("" if peer in SINGLE_PER_AGENT else f" then the number of the {peer} it talks to"))
+            return
+        if s.right_sub[:len(element.indices)] != element.indices:
+            self.sink.report("index-mismatch", b.name.span,
+                             f"{what} does not belong to {element.symbol}",
+                             f"its indices start with {','.join(element.indices)}")
+            return
+        key = s.text()
+        if key in element.buffers:
+            self.sink.report("duplicate", b.name.span, f"buffer {key} is declared twice",
+                             f"first declared at {element.buffers[key].name.span}")
+            return
+        element.buffers[key] = b
+
+    def _memory(self, element: Element, mem: ast.MemoryDecl) -> None:
+        if not self._valid_symbol(mem.name):
+            return
+        s = mem.name.symbol
+        if element.memory is not None:
+            self.sink.report("duplicate", mem.span, f"{element.symbol} declares its memory twice")
+            return
+        if s.main != element.letter or s.left_sup != (element.letter,) or s.left_sub or \
+                s.right_sub != element.indices:
+            self.sink.report("buffer-name", mem.name.span,
+                             f"the memory of {element.symbol} is written ^{element.letter} {element.symbol}",
+                             "memory has the element's letter as left superscript and no left subscript")
+            return
+        element.memory = mem
+
+    def _expand_like(self, el: ast.ElementDecl, declared: dict[str, ast.ElementDecl]) -> ast.ElementDecl | None:
+        """``r_{1,2} like r_{1,1} (R_{1,1} -> R_{1,2})``: the base's members, re-indexed."""
+        base_key = el.like.base.key()
+        base = declared.get(base_key)
+        if base is None:
+            self.sink.report("undefined", el.like.base.span, f"{base_key} is not declared in this agent")
+            return None
+        if base.like is not None:
+            self.sink.report("like", el.like.base.span, f"{base_key} is itself declared `like` another element",
+                             "derive from the element that holds the definition")
+            return None
+        if base.kind != el.kind:
+            self.sink.report("like", el.like.base.span,
+                             f"{el.name.text} is a {ast.ELEMENT_KINDS[el.kind]} but {base_key} is a "
+                             f"{ast.ELEMENT_KINDS[base.kind]}")
+            return None
+        old, new = base.name.symbol, el.name.symbol
+        if old is None or new is None or len(old.right_sub) != len(new.right_sub):
+            self.sink.report("like", el.name.span, f"{el.name.text} and {base_key} have different index arity")
+            return None
+        peer_map: dict[tuple[str, str], str] = {}
+        for r in el.like.renamings:
+            o, n = r.old.symbol, r.new.symbol
+            if o is None or n is None or o.main != n.main or len(o.right_sub) != 2 or len(n.right_sub) != 2:
+                self.sink.report("like", r.span, f"renaming {r.old.text} -> {r.new.text} must map one "
+                                 "element X_{j,k} to another of the same kind")
+                continue
+            peer_map[(o.main, o.right_sub[1])] = n.right_sub[1]
+        renamer = _Reindexer(old.right_sub, new.right_sub, peer_map)
+        members = []
+        overrides = {m.field.key(): m for m in el.members if isinstance(m, ast.InitDecl)}
+        own_period = [m for m in el.members if isinstance(m, ast.PeriodDecl)]
+        for m in el.members:
+            if not isinstance(m, (ast.InitDecl, ast.PeriodDecl)):
+                self.sink.report("like", m.span, f"an element declared `like` {base_key} may only override "
+                                 "its period and memory initial values (`init field = value`)")
+        used: set[str] = set()
+        for m in base.members:
+            if isinstance(m, ast.PeriodDecl) and own_period:
+                continue
+            m = renamer.visit(m)
+            if isinstance(m, ast.MemoryDecl):
+                fields = []
+                for f in m.fields:
+                    if f.name.key() in overrides:
+                        used.add(f.name.key())
+                        f = dataclasses.replace(f, value=overrides[f.name.key()].value)
+                    fields.append(f)
+                m = dataclasses.replace(m, fields=tuple(fields))
+            members.append(m)
+        members.extend(own_period)
+        for k, o in overrides.items():
+            if k not in used:
+                self.sink.report("undefined", o.field.span, f"{base_key}'s memory has no field {k}")
+        return ast.ElementDecl(el.kind, el.name, None, tuple(members), el.span)
+
+    # ---- links ----
+    def _links(self, agent: Agent) -> None:
+        consumed: set[tuple[str, str]] = set()
+        for el in agent.elements.values():
+            for key, b in el.buffers.items():
+                if b.direction != "input":
+                    continue
+                s = b.name.symbol
+                peer = s.left_sup[0]
+                j = agent.number
+                if peer in SINGLE_PER_AGENT:
+                    producer_key = Symbol(peer, right_sub=(j,)).text()
+                else:
+                    producer_key = Symbol(peer, right_sub=(j, s.right_sub[-1])).text()
+                producer = agent.elements.get(producer_key)
+                back = el.letter
+                extra = () if el.letter in SINGLE_PER_AGENT else (el.indices[-1],)
+                out_key = Symbol(peer, left_sup=(back,), left_sub=("y",),
+                                 right_sub=(producer.indices if producer else (j,)) + extra).text()
+                if producer is None:
+                    self.sink.report("link-missing", b.name.span,
+                                     f"input buffer {key} expects a producer {producer_key}, which is not declared",
+                                     f"declare {producer_key} with output buffer {out_key}")
+                    continue
+                out = producer.buffers.get(out_key)
+                if out is None or out.direction != "output":
+                    self.sink.report("link-missing", b.name.span,
+                                     f"input buffer {key} has no producer: {producer_key} declares no "
+                                     f"output buffer {out_key}", f"add `output {out_key} : ...` to {producer_key}")
+                    continue
+                t_in, t_out = self.resolve_type(b.type), self.resolve_type(out.type)
+                if not (_same_type(t_in, t_out) or (isinstance(t_in, ty.OptionalT) and
+                                                     _same_type(t_in.inner, t_out))):
+                    self.sink.report("link-type", b.type.span,
+                                     f"input buffer {key} has type {t_in} but its producer {out_key} has type {t_out}",
+                                     "a consumer buffer has its producer's type, frames included (or optional[...] of it: "
+                                     "none until the first value arrives)")
+                consumed.add((producer.key, out_key))
+                agent.links.append((producer, out, el, b))
+        for el in agent.elements.values():
+            for key, b in el.buffers.items():
+                if b.direction == "output" and (el.key, key) not in consumed:
+                    self.sink.report("unconnected", b.name.span, f"output buffer {key} has no consumer",
+                                     "declare the matching input buffer on the peer, or remove this one")
+
+
+def _same_type(a: ty.Ty, b: ty.Ty) -> bool:
+    if isinstance(a, ty.Unknown) or isinstance(b, ty.Unknown):
+        return True
+    if isinstance(a, ty.RecordT) and isinstance(b, ty.RecordT):
+        return len(a.fields) == len(b.fields) and all(
+            ka == kb and _same_type(ta, tb) for (ka, ta), (kb, tb) in zip(a.fields, b.fields))
+    if isinstance(a, ty.Opaque) and isinstance(b, ty.Opaque):
+        return a.path == b.path
+    if isinstance(a, ty.OptionalT) and isinstance(b, ty.OptionalT):
+        return _same_type(a.inner, b.inner)
+    return a == b
+
+
+def _example(letter: str) -> str:
+    return {"E": "E_1", "R": "R_{1,1}", "e": "e_{1,1}", "r": "r_{1,1}", "c": "c_1"}[letter]
+
+
+class _Reindexer:
+    """Rewrites the symbols of a base element for an element declared ``like`` it."""
+
+    def __init__(self, old: tuple[str, ...], new: tuple[str, ...], peers: dict[tuple[str, str], str]):
+        self.old, self.new, self.peers = old, new, peers
+
+    def symbol(self, s: Symbol) -> Symbol:
+        sub = s.right_sub
+        if sub[:len(self.old)] == self.old and (s.main in "erf" or s.main == "c"):
+            sub = self.new + sub[len(self.old):]
+            if s.left_sup and s.left_sub and len(sub) == len(self.new) + 1:
+                peer = s.left_sup[0]
+                if (peer, sub[-1]) in self.peers:
+                    sub = sub[:-1] + (self.peers[(peer, sub[-1])],)
+        return dataclasses.replace(s, right_sub=sub)
+
+    def visit(self, node):
+        if isinstance(node, ast.Sym):
+            if node.symbol is None:
+                return node
+            new = self.symbol(node.symbol)
+            return node if new == node.symbol else ast.Sym(new.text(), new, node.span)
+        if isinstance(node, tuple):
+            return tuple(self.visit(x) for x in node)
+        if dataclasses.is_dataclass(node) and not isinstance(node, type):
+            changes = {}
+            for f in dataclasses.fields(node):
+                v = getattr(node, f.name)
+                nv = self.visit(v)
+                if nv is not v:
+                    changes[f.name] = nv
+            return dataclasses.replace(node, **changes) if changes else node
+        return node

@@ -1,0 +1,159 @@
+"""Error codes and diagnostics, reported mypy-style.
+
+``file:line:col: error: message  [code]`` then the source line, a ``^~~~`` marker under the
+offending text and a ``hint:`` line. Every rule of the checker has one code in :data:`CODES`;
+the JSON form carries the same fields for editors and other tools.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Iterable
+
+from .source import SourceFile, Span
+
+
+class Severity(str, Enum):
+    ERROR = "error"
+    WARNING = "warning"
+
+
+@dataclass(frozen=True)
+class ErrorCode:
+    code: str
+    severity: Severity
+    summary: str
+
+
+def _registry(*codes: ErrorCode) -> dict[str, ErrorCode]:
+    return {c.code: c for c in codes}
+
+
+E, W = Severity.ERROR, Severity.WARNING
+
+#: Every diagnostic the compiler can emit, by code. docs/language.md lists them too.
+CODES: dict[str, ErrorCode] = _registry(
+    ErrorCode("syntax", E, "the text does not follow the grammar"),
+    ErrorCode("encoding", E, "the file is not valid UTF-8 text"),
+    ErrorCode("io", E, "the file cannot be read"),
+    ErrorCode("symbol", E, "an indexed symbol is malformed"),
+    ErrorCode("undefined", E, "a name is used but never declared"),
+    ErrorCode("duplicate", E, "a name is declared twice"),
+    ErrorCode("index-arity", E, "a symbol has the wrong number of right-subscript indices"),
+    ErrorCode("index-mismatch", E, "a symbol's indices do not match the element it belongs to"),
+    ErrorCode("element-kind", E, "a declaration is not allowed in this kind of element"),
+    ErrorCode("buffer-name", E, "a buffer's notation does not match its direction or peer"),
+    ErrorCode("link-missing", E, "a consumer buffer has no producer"),
+    ErrorCode("link-type", E, "a producer and its consumer buffer have different types"),
+    ErrorCode("function-kind", E, "a transition function writes outside what its kind allows"),
+    ErrorCode("read-output", E, "a function reads an output buffer"),
+    ErrorCode("write-input", E, "a function writes an input buffer"),
+    ErrorCode("foreign-buffer", E, "a function touches a buffer or memory of another element"),
+    ErrorCode("instant", E, "a read of instant i+1, or a write not at instant i+1"),
+    ErrorCode("multiple-writers", E, "an output buffer or memory field is written twice in one behaviour"),
+    ErrorCode("not-written", E, "an output buffer is written by no function of a behaviour"),
+    ErrorCode("type", E, "an expression has the wrong type"),
+    ErrorCode("frame", E, "transformations composed or used with mismatched frames"),
+    ErrorCode("call", E, "an operation is called with the wrong arguments"),
+    ErrorCode("library", E, "an operation is bound to a module the spec does not import"),
+    ErrorCode("behaviour", E, "a behaviour is malformed"),
+    ErrorCode("period", E, "an element's period is missing or invalid"),
+    ErrorCode("like", E, "an element cannot be derived from the one it is like"),
+    ErrorCode("cycle", E, "declarations depend on each other in a cycle"),
+    ErrorCode("limit", E, "the input exceeds a size limit of the compiler"),
+    ErrorCode("unconnected", W, "a producer buffer has no consumer"),
+    ErrorCode("unused-memory", W, "a memory field is never read"),
+    ErrorCode("unused-value", W, "a named intermediate value is never used"),
+)
+
+
+@dataclass(frozen=True)
+class Diagnostic:
+    code: str
+    message: str
+    span: Span
+    hint: str = ""
+
+    @property
+    def severity(self) -> Severity:
+        return CODES[self.code].severity
+
+    def sort_key(self) -> tuple:
+        return (self.span.file, self.span.line, self.span.column, self.code, self.message)
+
+
+@dataclass
+class DiagnosticSink:
+    """Collects diagnostics across passes so that one run reports many errors."""
+
+    items: list[Diagnostic] = field(default_factory=list)
+
+    def report(self, code: str, span: Span, message: str, hint: str = "") -> None:
+        if code not in CODES:  # a compiler bug, not a user error
+            raise KeyError(f"unregistered error code {code!r}")
+        self.items.append(Diagnostic(code, message, span, hint))
+
+    def error_count(self) -> int:
+        return sum(1 for d in self.items if d.severity is Severity.ERROR)
+
+    def has_errors(self) -> bool:
+        return self.error_count() > 0
+
+    def sorted(self) -> list[Diagnostic]:
+        seen: set[Diagnostic] = set()
+        out = []
+        for d in sorted(self.items, key=Diagnostic.sort_key):
+            if d not in seen:
+                seen.add(d)
+                out.append(d)
+        return out
+
+
+def render_text(diagnostics: Iterable[Diagnostic], sources: dict[str, SourceFile]) -> str:
+    out: list[str] = []
+    for d in diagnostics:
+        s = d.span
+        out.append(f"{s.file}:{s.line}:{s.column}: {d.severity.value}: {d.message}  [{d.code}]")
+        src = sources.get(s.file)
+        if src is not None and s.line > 0:
+            line = src.line(s.line).replace("\t", " ")
+            if len(line) > 200:  # keep huge lines readable: show a window around the column
+                start = max(0, s.column - 80)
+                line, col = line[start:start + 160], s.column - start
+            else:
+                col = s.column
+            out.append(f"    {line}")
+            width = (s.end_column - s.column) if s.end_line == s.line else len(line) - col + 1
+            width = max(1, min(width, len(line) - col + 1 if len(line) >= col else 1))
+            out.append("    " + " " * (col - 1) + "^" + "~" * (width - 1))
+        if d.hint:
+            out.append(f"    hint: {d.hint}")
+    return "\n".join(out) + ("\n" if out else "")
+
+
+def render_json(diagnostics: Iterable[Diagnostic]) -> str:
+    items = [
+        {
+            "file": d.span.file,
+            "line": d.span.line,
+            "column": d.span.column,
+            "end_line": d.span.end_line,
+            "end_column": d.span.end_column,
+            "severity": d.severity.value,
+            "code": d.code,
+            "message": d.message,
+            "hint": d.hint,
+        }
+        for d in diagnostics
+    ]
+    return json.dumps(items, indent=2) + "\n"
+
+
+def summary_line(diagnostics: list[Diagnostic], files: int) -> str:
+    errors = sum(1 for d in diagnostics if d.severity is Severity.ERROR)
+    warnings = len(diagnostics) - errors
+    if not diagnostics:
+        return f"Success: no issues found in {files} spec file{'s' if files != 1 else ''}"
+    return (f"Found {errors} error{'s' if errors != 1 else ''} and {warnings} "
+            f"warning{'s' if warnings != 1 else ''} in {files} spec file{'s' if files != 1 else ''}")

@@ -1,0 +1,76 @@
+"""Compile sources in memory: read -> parse -> check -> generate. Returns strings; writes nothing."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import model
+from .check import check_spec
+from .codegen import generate_module
+from .diagnostics import Diagnostic, DiagnosticSink
+from .parser import parse_source
+from .source import SourceFile, Span
+
+
+@dataclass(frozen=True)
+class CompileResult:
+    sources: dict[str, SourceFile]
+    diagnostics: list[Diagnostic]
+    checked: tuple[model.CheckedSpec, ...]
+    modules: dict[str, str]  # module file name -> Python source
+
+    @property
+    def ok(self) -> bool:
+        return not any(d.severity.value == "error" for d in self.diagnostics)
+
+
+def display_name(path: Path) -> str:
+    """Relative to the working directory where possible: no absolute paths in output."""
+    try:
+        return path.resolve().relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return path.as_posix()
+
+
+def read_source(path: Path, sink: DiagnosticSink) -> SourceFile | None:
+    name = display_name(path)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        sink.report("io", Span(name, 0, 0, 0, 0), f"cannot read {name}: {exc.strerror or exc}")
+        return None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        col = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
+        sink.report("encoding", Span(name, line, col, line, col + 1),
+                    f"byte 0x{data[exc.start]:02x} is not valid UTF-8", "save the file as UTF-8")
+        return SourceFile(name, data.decode("utf-8", "replace"))
+    if text.startswith("\ufeff"):
+        text = text[1:]
+    return SourceFile(name, text)
+
+
+def compile_sources(sources: list[SourceFile], generate: bool = True,
+                    sink: DiagnosticSink | None = None) -> CompileResult:
+    sink = sink or DiagnosticSink()
+    checked = []
+    modules: dict[str, str] = {}
+    for src in sources:
+        before = sink.error_count()
+        tree = parse_source(src, sink)
+        if tree is None:
+            continue
+        cs = check_spec(tree, sink)
+        checked.append(cs)
+        if generate and sink.error_count() == before:
+            for agent in cs.agents:
+                modules[f"{agent.slot}.py"] = generate_module(cs, agent)
+    return CompileResult({s.name: s for s in sources}, sink.sorted(), tuple(checked), modules)
+
+
+def compile_paths(paths: list[Path], generate: bool = True) -> CompileResult:
+    sink = DiagnosticSink()
+    sources = [s for s in (read_source(p, sink) for p in paths) if s is not None]
+    return compile_sources(sources, generate, sink)

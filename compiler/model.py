@@ -1,0 +1,173 @@
+"""The checked model: what the code generator consumes. Plain immutable values, each with a span.
+
+Expressions are lowered to a small typed IR in which every name is resolved to a slot (input
+buffer, memory field, local value, constant) and every call to a bound operation.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Union
+
+from .source import Span
+from .symbols import Symbol
+from .types import Ty
+
+
+@dataclass(frozen=True)
+class Ref:
+    """``space``: input | memory | local | constant."""
+
+    space: str
+    slot: str
+
+
+@dataclass(frozen=True)
+class Lit:
+    python: str  # a Python literal, e.g. "0.25", "'irp6'", "None"
+
+
+@dataclass(frozen=True)
+class ListLit:
+    items: tuple["IR", ...]
+    kind: str  # vector | trajectory
+
+
+@dataclass(frozen=True)
+class Op:
+    """A runtime primitive (compose, inverse, add, ...) or a bound operation, possibly lifted over
+    optional arguments: ``lifted`` holds the indices of arguments whose None makes the result None."""
+
+    function: str  # e.g. "op.forward_kinematics" or "rt.compose"
+    args: tuple["IR", ...]
+    lifted: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class Field:
+    obj: "IR"
+    name: str
+    lifted: bool = False
+
+
+@dataclass(frozen=True)
+class Coalesce:
+    value: "IR"
+    default: "IR"
+
+
+@dataclass(frozen=True)
+class PeriodSeconds:
+    pass
+
+
+IR = Union[Ref, Lit, ListLit, Op, Field, Coalesce, PeriodSeconds]
+
+
+@dataclass(frozen=True)
+class Operation:
+    name: str
+    slot: str
+    module: str
+    function: str
+    params: tuple[tuple[str, Ty], ...]
+    result: Ty
+    span: Span
+
+
+@dataclass(frozen=True)
+class ConstantDef:
+    symbol: Symbol
+    slot: str
+    type: Ty
+    value: IR
+    span: Span
+
+
+@dataclass(frozen=True)
+class BufferDef:
+    symbol: Symbol
+    slot: str
+    direction: str
+    peer: str  # peer letter: c, e, r, E, R
+    type: Ty
+    span: Span
+
+
+@dataclass(frozen=True)
+class MemoryFieldDef:
+    name: str
+    slot: str
+    type: Ty
+    initial: IR
+    span: Span
+
+
+@dataclass(frozen=True)
+class StatementDef:
+    kind: str  # local | output | memory
+    slot: str
+    value: IR
+    type: Ty
+    span: Span
+
+
+@dataclass(frozen=True)
+class FunctionDef:
+    symbol: Symbol
+    slot: str
+    source_kind: str
+    destination: str
+    statements: tuple[StatementDef, ...]
+    writes: tuple[tuple[str, str], ...]  # (output|memory, slot)
+    span: Span
+
+
+@dataclass(frozen=True)
+class BehaviourDef:
+    name: str
+    functions: tuple[str, ...]  # function slots of the control subsystem
+    span: Span
+
+
+@dataclass(frozen=True)
+class ElementDef:
+    symbol: Symbol
+    slot: str
+    kind: str  # real_effector | real_receptor | virtual_effector | virtual_receptor | control_subsystem
+    definition: str  # class slot of the element definition (shared by elements declared `like` another)
+    period_us: int
+    phase_us: int
+    device: str | None
+    inputs: tuple[BufferDef, ...]
+    outputs: tuple[BufferDef, ...]
+    memory: tuple[MemoryFieldDef, ...]
+    functions: tuple[FunctionDef, ...]
+    behaviours: tuple[BehaviourDef, ...]
+    span: Span
+
+
+@dataclass(frozen=True)
+class LinkDef:
+    producer: str  # element slot
+    producer_buffer: str
+    consumer: str
+    consumer_buffer: str
+    span: Span
+
+
+@dataclass(frozen=True)
+class AgentDef:
+    symbol: Symbol
+    slot: str
+    elements: tuple[ElementDef, ...]
+    links: tuple[LinkDef, ...]
+    span: Span
+
+
+@dataclass(frozen=True)
+class CheckedSpec:
+    source: str
+    modules: tuple[tuple[str, str], ...]  # (library name, module path)
+    operations: tuple[Operation, ...]
+    constants: tuple[ConstantDef, ...]
+    agents: tuple[AgentDef, ...]

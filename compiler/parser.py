@@ -1,0 +1,117 @@
+"""Text -> parse tree, with Lark. Syntax errors become diagnostics here, at the parser boundary."""
+from __future__ import annotations
+
+import functools
+from importlib import resources
+
+from lark import Lark, Token, UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
+from lark.exceptions import LarkError
+
+from . import ast
+from .build_ast import build_ast
+from .diagnostics import DiagnosticSink
+from .source import SourceFile, Span
+
+#: Inputs beyond these limits are refused with a located diagnostic instead of exhausting the machine.
+MAX_FILE_BYTES = 4 * 1024 * 1024
+MAX_NESTING = 200
+
+_TERMINAL_NAMES = {
+    "SYMBOL": "a name or indexed symbol", "NUMBER": "a number", "STRING": "a string",
+    "LBRACE": "'{'", "RBRACE": "'}'", "LPAR": "'('", "RPAR": "')'", "LSQB": "'['", "RSQB": "']'",
+    "EQUAL": "'='", "COLON": "':'", "COMMA": "','", "DOT": "'.'", "STAR": "'*'", "SLASH": "'/'",
+    "PLUS": "'+'", "MINUS": "'-'", "INVERSE": "'^{-1}'", "FRAME": "a frame", "INT": "an integer",
+    "ANY_DIM": "'?'", "UNIT": "a unit (ms, s, us, Hz)", "DIRECTION": "'input' or 'output'",
+    "$END": "end of file", "__ANON_0": "'<-'", "__ANON_1": "'->'", "__ANON_2": "'??'",
+}
+
+
+@functools.lru_cache(maxsize=1)
+def grammar_text() -> str:
+    return resources.files("easpec.grammar").joinpath("espec.lark").read_text(encoding="utf-8")
+
+
+@functools.lru_cache(maxsize=1)
+def _lark() -> Lark:
+    return Lark(grammar_text(), parser="lalr", lexer="contextual", propagate_positions=True,
+                maybe_placeholders=True)
+
+
+def _describe_expected(expected: set[str]) -> str:
+    names = sorted({_TERMINAL_NAMES.get(e, f"'{e.lower()}'" if e.isupper() else e) for e in expected})
+    if len(names) > 8:
+        names = names[:8] + ["..."]
+    return ", ".join(names)
+
+
+def _nesting_too_deep(text: str) -> tuple[int, int] | None:
+    depth = 0
+    line, col = 1, 0
+    for ch in text:
+        col += 1
+        if ch == "\n":
+            line, col = line + 1, 0
+        elif ch in "([":
+            depth += 1
+            if depth > MAX_NESTING:
+                return line, col
+        elif ch in ")]":
+            depth = max(0, depth - 1)
+    return None
+
+
+def parse_source(source: SourceFile, sink: DiagnosticSink) -> ast.Spec | None:
+    """Parse one file; on a syntax error report it and return None."""
+    if len(source.text.encode("utf-8", "surrogatepass")) > MAX_FILE_BYTES:
+        sink.report("limit", Span(source.name, 1, 1, 1, 2),
+                    f"spec file is larger than {MAX_FILE_BYTES // (1024 * 1024)} MiB",
+                    "split the system into several spec files")
+        return None
+    deep = _nesting_too_deep(source.text)
+    if deep is not None:
+        line, col = deep
+        sink.report("limit", Span(source.name, line, col, line, col + 1),
+                    f"expressions nested more than {MAX_NESTING} levels deep",
+                    "name intermediate values instead of nesting parentheses")
+        return None
+    try:
+        tree = _lark().parse(source.text)
+    except UnexpectedInput as exc:
+        _report_syntax(exc, source, sink)
+        return None
+    except (LarkError, RecursionError) as exc:  # defensive: never let a parser failure escape
+        sink.report("syntax", Span(source.name, 1, 1, 1, 2), f"cannot parse: {type(exc).__name__}")
+        return None
+    return build_ast(tree, source.name)
+
+
+def _report_syntax(exc: UnexpectedInput, source: SourceFile, sink: DiagnosticSink) -> None:
+    line = getattr(exc, "line", 1) or 1
+    col = getattr(exc, "column", 1) or 1
+    if line < 1:
+        line = max(1, source.text.count("\n") + 1)
+        col = len(source.line(line)) + 1
+    width = 1
+    if isinstance(exc, UnexpectedToken):
+        tok: Token = exc.token
+        if tok.type == "$END":
+            what = "unexpected end of file"
+            line = max(1, source.text.rstrip().count("\n") + 1)
+            col = len(source.line(line)) + 1
+        else:
+            what = f"unexpected {str(tok)!r}"
+            width = max(1, len(str(tok)))
+        expected = _describe_expected(set(exc.expected or ()))
+        hint = f"expected {expected}" if expected else ""
+    elif isinstance(exc, UnexpectedCharacters):
+        ch = source.text[exc.pos_in_stream] if exc.pos_in_stream < len(source.text) else ""
+        what = f"unexpected character {ch!r}"
+        expected = _describe_expected(set(exc.allowed or ()))
+        hint = f"expected {expected}" if expected else ""
+    elif isinstance(exc, UnexpectedEOF):
+        what = "unexpected end of file"
+        expected = _describe_expected(set(exc.expected or ()))
+        hint = f"expected {expected}" if expected else ""
+    else:
+        what, hint = "syntax error", ""
+    sink.report("syntax", Span(source.name, line, col, line, col + width), what, hint)

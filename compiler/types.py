@@ -1,0 +1,257 @@
+"""Semantic types of the language, with frames of transformations and frame variables.
+
+``T[A <- B]`` is the pose of frame B in frame A (the paper's ${}^{A}_{B}T$); ``P[A <- B]`` is
+the position of B's origin in A with orientation undetermined (the ball). Composition needs
+equal inner frames: ``T[A <- B] * T[B <- C] = T[A <- C]``; inversion swaps them.
+Frame variables (``?a``) appear in operation signatures and are bound by unification.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import Union
+
+
+@dataclass(frozen=True)
+class FrameVar:
+    name: str
+    uid: int
+
+    def __str__(self) -> str:
+        return self.name
+
+
+Frame = Union[str, FrameVar]
+
+
+def normalize_frame(text: str) -> str:
+    """``E_{d'}`` and ``E_d'`` are the same frame."""
+    m = re.fullmatch(r"([A-Za-z0-9]+)(?:_(?:\{([^{}]*)\}|(.+)))?", text)
+    if not m:
+        return text
+    base, braced, plain = m.groups()
+    qual = braced if braced is not None else plain
+    return base if not qual else f"{base}_{qual.strip()}"
+
+
+class Ty:
+    def __str__(self) -> str:  # pragma: no cover - overridden
+        return type(self).__name__
+
+
+@dataclass(frozen=True)
+class Unknown(Ty):
+    """The type of an erroneous expression: compatible with everything, so errors do not cascade."""
+
+    def __str__(self) -> str:
+        return "<unknown>"
+
+
+@dataclass(frozen=True)
+class Scalar(Ty):
+    name: str  # real | int | bool | string
+
+    def __str__(self) -> str:
+        return self.name
+
+
+@dataclass(frozen=True)
+class Array(Ty):
+    """vector[n], matrix[n, m], image[h, w, c], binary[h, w]; a None dimension is ``?`` (any)."""
+
+    kind: str
+    dims: tuple[int | None, ...]
+
+    def __str__(self) -> str:
+        return f"{self.kind}[{', '.join('?' if d is None else str(d) for d in self.dims)}]"
+
+
+@dataclass(frozen=True)
+class Builtin(Ty):
+    name: str  # segments | features
+
+    def __str__(self) -> str:
+        return self.name
+
+
+@dataclass(frozen=True)
+class Transform(Ty):
+    reference: Frame
+    frame: Frame
+
+    def __str__(self) -> str:
+        return f"T[{self.reference} <- {self.frame}]"
+
+
+@dataclass(frozen=True)
+class Position(Ty):
+    reference: Frame
+    frame: Frame
+
+    def __str__(self) -> str:
+        return f"P[{self.reference} <- {self.frame}]"
+
+
+@dataclass(frozen=True)
+class OptionalT(Ty):
+    inner: Ty
+
+    def __str__(self) -> str:
+        return f"optional[{self.inner}]"
+
+
+@dataclass(frozen=True)
+class Trajectory(Ty):
+    inner: Ty
+
+    def __str__(self) -> str:
+        return f"trajectory[{self.inner}]"
+
+
+@dataclass(frozen=True)
+class RecordT(Ty):
+    fields: tuple[tuple[str, Ty], ...]
+    name: str = ""
+
+    def field(self, name: str) -> Ty | None:
+        for k, t in self.fields:
+            if k == name:
+                return t
+        return None
+
+    def __str__(self) -> str:
+        if self.name:
+            return self.name
+        return "record { " + ", ".join(f"{k} : {t}" for k, t in self.fields) + " }"
+
+
+@dataclass(frozen=True)
+class Opaque(Ty):
+    path: str  # "module:Class"
+    name: str = ""
+
+    def __str__(self) -> str:
+        return self.name or f'opaque "{self.path}"'
+
+
+REAL, INT, BOOL, STRING = Scalar("real"), Scalar("int"), Scalar("bool"), Scalar("string")
+NONE = OptionalT(Unknown())
+ARRAY_KINDS = {"vector": 1, "matrix": 2, "image": 3, "binary": 2}
+SCALARS = {"real": REAL, "int": INT, "bool": BOOL, "string": STRING}
+BUILTINS = {"segments": Builtin("segments"), "features": Builtin("features")}
+
+
+def strip_optional(t: Ty) -> tuple[Ty, bool]:
+    if isinstance(t, OptionalT):
+        return t.inner, True
+    return t, False
+
+
+class Unifier:
+    """Frame-variable bindings for one function body (or one constant expression)."""
+
+    def __init__(self) -> None:
+        self.bindings: dict[FrameVar, Frame] = {}
+        self._next = 0
+
+    def fresh(self, name: str) -> FrameVar:
+        self._next += 1
+        return FrameVar(name, self._next)
+
+    def resolve(self, f: Frame) -> Frame:
+        while isinstance(f, FrameVar) and f in self.bindings:
+            f = self.bindings[f]
+        return f
+
+    def unify_frames(self, a: Frame, b: Frame) -> bool:
+        a, b = self.resolve(a), self.resolve(b)
+        if a == b:
+            return True
+        if isinstance(a, FrameVar):
+            self.bindings[a] = b
+            return True
+        if isinstance(b, FrameVar):
+            self.bindings[b] = a
+            return True
+        return False
+
+    def apply(self, t: Ty) -> Ty:
+        if isinstance(t, Transform):
+            return Transform(self.resolve(t.reference), self.resolve(t.frame))
+        if isinstance(t, Position):
+            return Position(self.resolve(t.reference), self.resolve(t.frame))
+        if isinstance(t, OptionalT):
+            return OptionalT(self.apply(t.inner))
+        if isinstance(t, Trajectory):
+            return Trajectory(self.apply(t.inner))
+        if isinstance(t, RecordT):
+            return RecordT(tuple((k, self.apply(v)) for k, v in t.fields), t.name)
+        return t
+
+    def unify(self, actual: Ty, expected: Ty) -> bool:
+        """Can a value of type ``actual`` be used where ``expected`` is required? Binds variables."""
+        if isinstance(actual, Unknown) or isinstance(expected, Unknown):
+            return True
+        if isinstance(expected, OptionalT):
+            if isinstance(actual, OptionalT):
+                return self.unify(actual.inner, expected.inner)
+            return self.unify(actual, expected.inner)
+        if isinstance(actual, OptionalT):
+            return False
+        if isinstance(actual, (Transform, Position)) and type(actual) is type(expected):
+            snapshot = dict(self.bindings)
+            if self.unify_frames(actual.reference, expected.reference) and \
+                    self.unify_frames(actual.frame, expected.frame):
+                return True
+            self.bindings = snapshot
+            return False
+        if isinstance(actual, Array) and isinstance(expected, Array):
+            return actual.kind == expected.kind and len(actual.dims) == len(expected.dims) and all(
+                a is None or e is None or a == e for a, e in zip(actual.dims, expected.dims))
+        if isinstance(actual, Trajectory) and isinstance(expected, Trajectory):
+            return self.unify(actual.inner, expected.inner)
+        if isinstance(actual, RecordT) and isinstance(expected, RecordT):
+            if [k for k, _ in actual.fields] != [k for k, _ in expected.fields]:
+                return False
+            return all(self.unify(a, e) for (_, a), (_, e) in zip(actual.fields, expected.fields))
+        if actual == INT and expected == REAL:
+            return True
+        return actual == expected
+
+
+def instantiate(t: Ty, unifier: Unifier, scope: dict[str, FrameVar]) -> Ty:
+    """Replace the named frame variables of a signature (``?a``) by fresh ones."""
+    def frame(f: Frame) -> Frame:
+        if isinstance(f, str) and f.startswith("?"):
+            if f not in scope:
+                scope[f] = unifier.fresh(f)
+            return scope[f]
+        return f
+
+    if isinstance(t, Transform):
+        return Transform(frame(t.reference), frame(t.frame))
+    if isinstance(t, Position):
+        return Position(frame(t.reference), frame(t.frame))
+    if isinstance(t, OptionalT):
+        return OptionalT(instantiate(t.inner, unifier, scope))
+    if isinstance(t, Trajectory):
+        return Trajectory(instantiate(t.inner, unifier, scope))
+    if isinstance(t, RecordT):
+        return RecordT(tuple((k, instantiate(v, unifier, scope)) for k, v in t.fields), t.name)
+    return t
+
+
+def shift_current_to_previous(t: Ty) -> Ty:
+    """The i -> i+1 rule for frames: what is current (``X_c``) at i is previous (``X_p``) at i+1."""
+    def frame(f: Frame) -> Frame:
+        if isinstance(f, str) and f.endswith("_c"):
+            return f[:-2] + "_p"
+        return f
+
+    if isinstance(t, Transform):
+        return Transform(frame(t.reference), frame(t.frame))
+    if isinstance(t, Position):
+        return Position(frame(t.reference), frame(t.frame))
+    if isinstance(t, OptionalT):
+        return OptionalT(shift_current_to_previous(t.inner))
+    return t

@@ -1,0 +1,1 @@
+"""The Lark grammar of the specification language, shipped as package data (``espec.lark``)."""

@@ -1,0 +1,54 @@
+"""Geometry operations of the specification: pose constructors, orientation of a position-only
+object frame, trajectories, and the servo's proportional increment."""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+def pose(x: float, y: float, z: float, roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Homogeneous transformation from a translation and roll-pitch-yaw angles (rad, extrinsic xyz)."""
+    t = np.eye(4)
+    t[:3, :3] = Rotation.from_euler("xyz", [roll, pitch, yaw]).as_matrix()
+    t[:3, 3] = (x, y, z)
+    return t
+
+
+def identity() -> np.ndarray:
+    return np.eye(4)
+
+
+def aligned(p: np.ndarray) -> np.ndarray:
+    """A full pose for a position whose orientation is undetermined (the ball is a sphere): the object
+    frame is given the orientation of the reference frame."""
+    t = np.eye(4)
+    t[:3, 3] = p
+    return t
+
+
+def waypoint(trajectory: tuple, k: int) -> np.ndarray:
+    """The k-th pose of a trajectory held in memory (the last one once k runs past the end)."""
+    return trajectory[min(max(int(k), 0), len(trajectory) - 1)]
+
+
+def next_waypoint(trajectory: tuple, k: int, pose_c: np.ndarray, tolerance: float) -> int:
+    """Advance to the next waypoint once the current pose is within ``tolerance`` (m, and rad/m)."""
+    k = min(max(int(k), 0), len(trajectory) - 1)
+    target = trajectory[k]
+    err = np.linalg.norm(target[:3, 3] - pose_c[:3, 3])
+    rot = Rotation.from_matrix(target[:3, :3].T @ pose_c[:3, :3]).magnitude()
+    if err <= tolerance and rot <= 10 * tolerance and k < len(trajectory) - 1:
+        return k + 1
+    return k
+
+
+def scale_increment(delta: np.ndarray | None, fraction: float) -> np.ndarray | None:
+    """The part ``fraction`` (0..1) of an increment along its screw: translation scaled, rotation
+    angle scaled about the same axis. A proportional servo gain k over a period dt is fraction k*dt."""
+    if delta is None:
+        return None
+    f = float(min(max(fraction, 0.0), 1.0))
+    out = np.eye(4)
+    out[:3, :3] = Rotation.from_rotvec(Rotation.from_matrix(delta[:3, :3]).as_rotvec() * f).as_matrix()
+    out[:3, 3] = delta[:3, 3] * f
+    return out

@@ -1,0 +1,250 @@
+"""Kinematic operations of the virtual effector e_{1,1} (paper, section 5.1) and the reduction
+of a desired increment to a realisable one (sections 5.2, 5.4, 5.5).
+
+All functions are pure (they read only their arguments and never modify them); the
+:class:`KinematicModel` carries Pinocchio's scratch data, so one model must not be used from
+two threads at once.  Conventions follow :mod:`easpec.runtime.values`: a pose ``T[A <- B]``
+is a float64 (4, 4) homogeneous array, joint and motor vectors are float64 (6,).
+Frame 0 is the robot base (== the simulation's world frame), E the end-effector (site ``E``
+of the MJCF, z axis = approach direction).
+"""
+from __future__ import annotations
+
+import functools
+import math
+import pathlib
+
+import numpy as np
+import pinocchio as pin
+
+__all__ = [
+    "KinematicModel",
+    "load_kinematic_model",
+    "motors_to_joints",
+    "joints_to_motors",
+    "forward_kinematics",
+    "inverse_kinematics",
+    "realisable_increment",
+]
+
+_WORLD_DIR = pathlib.Path(__file__).resolve().parents[1] / "world"
+#: robot name -> (MJCF file, arm joint names in order, end-effector frame name)
+_ROBOTS = {
+    "irp6": (_WORLD_DIR / "irp6.xml", ("j1", "j2", "j3", "j4", "j5", "j6"), "E"),
+}
+
+# inverse-kinematics tuning
+_IK_MAX_ITER = 40
+_IK_STOP = 1e-12  # stop iterating when position (m) and angle (rad) errors are below this
+_IK_TOL_POS = 1e-6  # accept a solution within these tolerances
+_IK_TOL_ROT = 1e-6
+_IK_MAX_STEP = 0.3  # rad: largest joint change per iteration (keeps the solution on theta_p's branch)
+
+
+class KinematicModel:
+    """Pinocchio model + data of one arm (its joints only) and the id of its E frame."""
+
+    def __init__(self, name: str, path: pathlib.Path, joints: tuple[str, ...], frame: str) -> None:
+        full = pin.buildModelFromMJCF(str(path))
+        names = list(full.names)[1:]
+        missing = [j for j in joints if j not in names]
+        if missing:
+            raise ValueError(f"{path}: joints {missing} not found by Pinocchio (has {names})")
+        extra = [full.getJointId(n) for n in names if n not in joints]
+        model = pin.buildReducedModel(full, extra, pin.neutral(full)) if extra else full
+        if list(model.names)[1:] != list(joints) or model.nq != len(joints) or model.nv != len(joints):
+            raise ValueError(f"{path}: unexpected joint layout {list(model.names)[1:]}")
+        if not model.existFrame(frame):
+            raise ValueError(f"{path}: no frame {frame!r}")
+        self.name = name
+        self.path = path
+        self.joint_names = tuple(joints)
+        self.model = model
+        self.data = model.createData()
+        self.frame_id = int(model.getFrameId(frame))
+        self.lower: np.ndarray = np.array(model.lowerPositionLimit, dtype=np.float64)
+        self.upper: np.ndarray = np.array(model.upperPositionLimit, dtype=np.float64)
+        self.lower.setflags(write=False)
+        self.upper.setflags(write=False)
+        self.nq = int(model.nq)
+
+    def __repr__(self) -> str:
+        return f"KinematicModel({self.name!r}, joints={self.joint_names}, frame_id={self.frame_id})"
+
+
+@functools.lru_cache(maxsize=None)
+def load_kinematic_model(name: str) -> KinematicModel:
+    """Kinematic model of robot ``name`` ("irp6" -> runtime/world/irp6.xml), loaded once."""
+    try:
+        path, joints, frame = _ROBOTS[name]
+    except KeyError:
+        raise ValueError(f"unknown robot {name!r}; known: {sorted(_ROBOTS)}") from None
+    return KinematicModel(name, path, joints, frame)
+
+
+# ---------------------------------------------------------------------- motors <-> joints
+def motors_to_joints(m, gear, offset) -> np.ndarray:
+    """Joint positions Θ = (m - offset) / gear from motor shaft positions m."""
+    return (np.asarray(m, dtype=np.float64) - np.asarray(offset, dtype=np.float64)) / np.asarray(gear, dtype=np.float64)
+
+
+def joints_to_motors(theta, gear, offset) -> np.ndarray:
+    """Motor shaft positions m = gear * Θ + offset from joint positions Θ."""
+    return np.asarray(gear, dtype=np.float64) * np.asarray(theta, dtype=np.float64) + np.asarray(offset, dtype=np.float64)
+
+
+# ---------------------------------------------------------------------- kinematics
+def _as_joints(model: KinematicModel, theta) -> np.ndarray:
+    q = np.asarray(theta, dtype=np.float64).reshape(-1)
+    if q.shape != (model.nq,):
+        raise ValueError(f"expected {model.nq} joint positions, got shape {np.shape(theta)}")
+    return q
+
+
+def _frame_pose(model: KinematicModel, q: np.ndarray) -> pin.SE3:
+    pin.forwardKinematics(model.model, model.data, q)
+    return pin.updateFramePlacement(model.model, model.data, model.frame_id)
+
+
+def forward_kinematics(model: KinematicModel, theta) -> np.ndarray:
+    """Pose of E in frame 0, T[0 <- E] (4, 4), for joint positions Θ (6,)."""
+    q = _as_joints(model, theta)
+    return _frame_pose(model, q).homogeneous.copy()
+
+
+def _valid_pose(T: np.ndarray) -> bool:
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        return False
+    if np.abs(T[3] - (0.0, 0.0, 0.0, 1.0)).max() > 1e-9:
+        return False
+    R = T[:3, :3]
+    return bool(np.abs(R.T @ R - np.eye(3)).max() < 1e-6 and np.linalg.det(R) > 0.0)
+
+
+def inverse_kinematics(model: KinematicModel, target, theta_p) -> np.ndarray | None:
+    """Joint positions Θ (6,) with forward_kinematics(Θ) == target (T[0 <- E], 4x4), found by
+    damped Newton iterations on the SE(3) log error starting from the remembered Θ_p (so the
+    solution on Θ_p's branch, nearest to it, is returned).  Joint limits are respected.
+    Returns None if the pose is not reached within 1e-6 m / 1e-6 rad (unreachable, outside the
+    limits, or a non-finite / non-rigid input)."""
+    T = np.asarray(target, dtype=np.float64)
+    q = np.asarray(theta_p, dtype=np.float64).reshape(-1)
+    if q.shape != (model.nq,):
+        raise ValueError(f"expected {model.nq} joint positions, got shape {np.shape(theta_p)}")
+    if T.shape != (4, 4):
+        raise ValueError(f"expected a (4, 4) pose, got shape {T.shape}")
+    if not np.all(np.isfinite(q)) or not _valid_pose(T):
+        return None
+    pm, pd, fid = model.model, model.data, model.frame_id
+    lower, upper = model.lower, model.upper
+    R = T[:3, :3]
+    # re-orthonormalise (tolerance above is 1e-6) so that log6 is well defined
+    u, _, vt = np.linalg.svd(R)
+    oMdes = pin.SE3(u @ vt, T[:3, 3].copy())
+    q = np.clip(q, lower, upper)
+    lam = 1e-10
+    for _ in range(_IK_MAX_ITER):
+        pin.computeJointJacobians(pm, pd, q)  # forward kinematics + joint Jacobians
+        oMf = pin.updateFramePlacement(pm, pd, fid)
+        J = pin.getFrameJacobian(pm, pd, fid, pin.LOCAL)
+        iMd = oMf.actInv(oMdes)
+        err = pin.log6(iMd).vector  # (v, w) in the local frame
+        ep = float(np.linalg.norm(iMd.translation))
+        er = float(np.linalg.norm(err[3:]))
+        if ep < _IK_STOP and er < _IK_STOP:
+            break
+        # err(q + dq) ~ err - Jlog6(iMd^-1) J dq  ->  Newton step solves Je dq = err
+        Je = pin.Jlog6(iMd.inverse()) @ J
+        e2 = float(err @ err)
+        H = Je @ Je.T
+        H[np.diag_indices(6)] += lam + 1e-3 * e2  # Levenberg-Marquardt damping, vanishes near the goal
+        dq = Je.T @ np.linalg.solve(H, err)
+        n = float(np.max(np.abs(dq)))
+        if n > _IK_MAX_STEP:
+            dq *= _IK_MAX_STEP / n
+        q_new = np.clip(q + dq, lower, upper)
+        if np.array_equal(q_new, q):
+            break  # stuck (at a limit or singular)
+        q = q_new
+    oMf = _frame_pose(model, q)
+    dp = float(np.linalg.norm(oMf.translation - oMdes.translation))
+    dr = float(np.linalg.norm(pin.log3(oMf.rotation.T @ oMdes.rotation)))
+    if dp <= _IK_TOL_POS and dr <= _IK_TOL_ROT:
+        return q.copy()
+    return None
+
+
+# ---------------------------------------------------------------------- realisable increment
+def _limited_speed(dist: float, s_meas: float, dt: float, s_max: float, acc: float) -> float:
+    """Largest speed >= 0 along the remaining distance ``dist`` that respects the speed bound
+    ``s_max``, the change bound ``s_meas + acc*dt`` and braking: after moving ``s*dt`` the
+    remaining distance must still allow stopping with deceleration ``acc``, i.e.
+    s^2 <= 2 acc (dist - s dt)  (which implies s <= sqrt(2 acc dist) and s dt <= dist)."""
+    if dist <= 0.0:
+        return 0.0
+    s_brake = -acc * dt + math.sqrt((acc * dt) ** 2 + 2.0 * acc * dist)
+    s = min(s_max, s_meas + acc * dt, s_brake, dist / dt)
+    return max(s, 0.0)
+
+
+def realisable_increment(delta, pose_c, pose_p, dt, v_max, w_max, a_max, eps_max) -> np.ndarray:
+    """Reduce the desired increment ``delta`` = T[E_c <- E_d] to one realisable in one period.
+
+    ``pose_c``, ``pose_p``: current and previous measured T[0 <- E] (``dt`` seconds apart) give
+    the measured linear and angular velocity, expressed in E_c.  The result T[E_c <- E_d']
+    translates along delta's translation and rotates about delta's rotation axis; its speeds
+    (distance/dt, angle/dt) are at most ``v_max`` / ``w_max``, exceed the measured speed along
+    that direction by at most ``a_max*dt`` / ``eps_max*dt``, never overshoot delta, and obey the
+    braking bound speed <= sqrt(2 a_max * remaining distance) (resp. eps_max, angle) — in its
+    discrete form s^2 <= 2 a (D - s dt), so that braking itself needs at most ``a*dt`` of speed
+    change per period and the target is approached without overshoot.  Deceleration is never
+    limited below what braking, ``v_max`` and the no-overshoot rule require.
+    Any non-finite input or non-positive bound/period -> identity (hold).
+    """
+    hold = np.eye(4)
+    try:
+        D = np.asarray(delta, dtype=np.float64)
+        Tc = np.asarray(pose_c, dtype=np.float64)
+        Tp = np.asarray(pose_p, dtype=np.float64)
+        params = np.array([dt, v_max, w_max, a_max, eps_max], dtype=np.float64)
+    except (TypeError, ValueError):
+        return hold
+    if D.shape != (4, 4) or Tc.shape != (4, 4) or Tp.shape != (4, 4):
+        return hold
+    if not (np.all(np.isfinite(D)) and np.all(np.isfinite(Tc)) and np.all(np.isfinite(Tp)) and np.all(np.isfinite(params))):
+        return hold
+    dt, v_max, w_max, a_max, eps_max = (float(x) for x in params)
+    if dt <= 0.0 or v_max < 0.0 or w_max < 0.0 or a_max <= 0.0 or eps_max <= 0.0:
+        return hold
+
+    Rc = Tc[:3, :3]
+    # measured velocity over the last period, in E_c
+    v_meas = Rc.T @ (Tc[:3, 3] - Tp[:3, 3]) / dt
+    w_meas = np.asarray(pin.log3(_project_rotation(Tp[:3, :3].T @ Rc))) / dt  # same axis in E_p and E_c
+
+    out = np.eye(4)
+    # translation
+    t = D[:3, 3]
+    dist = float(np.linalg.norm(t))
+    if dist > 0.0:
+        u = t / dist
+        s = _limited_speed(dist, float(v_meas @ u), dt, v_max, a_max)
+        out[:3, 3] = u * min(s * dt, dist)
+    # rotation
+    rv = np.asarray(pin.log3(_project_rotation(D[:3, :3])))
+    ang = float(np.linalg.norm(rv))
+    if ang > 0.0:
+        axis = rv / ang
+        s = _limited_speed(ang, float(w_meas @ axis), dt, w_max, eps_max)
+        out[:3, :3] = pin.exp3(axis * min(s * dt, ang))
+    return out
+
+
+def _project_rotation(R: np.ndarray) -> np.ndarray:
+    """Nearest rotation matrix (R may carry rounding error from products of poses)."""
+    u, _, vt = np.linalg.svd(R)
+    Q = u @ vt
+    if np.linalg.det(Q) < 0.0:
+        u[:, -1] = -u[:, -1]
+        Q = u @ vt
+    return Q

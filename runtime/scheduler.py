@@ -1,0 +1,208 @@
+"""The paper's semantics, executed.
+
+* All functions of an element compute from the snapshot at instant i (its input buffers and memory);
+  their outputs and memory updates are committed together at the end of the step (instant i+1).
+* A producer's output buffer reaches its consumers' input buffers only between steps.
+* Every element has its own period (and phase); the clocks need not be synchronised.
+* Real effectors and receptors are devices: at their tick a real effector takes its input buffer
+  as a command and reports its reading; a real receptor reports a reading.
+Time is simulated, in integer microseconds.
+"""
+from __future__ import annotations
+
+import linecache
+import re
+import sys
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Protocol
+
+from .codegen_support import AgentDefinition, ElementInstance, freeze
+from .types import BufferTypeError
+from .values import Record
+
+
+class Device(Protocol):
+    def read(self) -> Any: ...
+    def write(self, value: Any) -> None: ...
+
+
+class SpecRuntimeError(RuntimeError):
+    """An error raised while running a transition function, pointed at the spec line that caused it."""
+
+
+_SPEC_LINE = re.compile(r"#\s*(\S+\.spec):(\d+)\s*$")
+
+
+def _spec_location(exc: BaseException, module_file: str | None) -> str | None:
+    tb = exc.__traceback__
+    found = None
+    while tb is not None:
+        code = tb.tb_frame.f_code
+        if module_file is None or code.co_filename == module_file:
+            m = _SPEC_LINE.search(linecache.getline(code.co_filename, tb.tb_lineno))
+            if m:
+                found = f"{m.group(1)}:{m.group(2)}"
+        tb = tb.tb_next
+    return found
+
+
+@dataclass
+class ElementState:
+    instance: ElementInstance
+    functions: tuple[tuple[str, Callable], ...]
+    inputs: dict[str, Any]
+    outputs: dict[str, Any]
+    memory: dict[str, Any]
+    next_tick_us: int
+    step: int = 0
+    device: Device | None = None
+
+
+@dataclass
+class StepRecord:
+    """What one element committed at one tick (for traces and tests)."""
+
+    element: str
+    time_us: int
+    step: int
+    outputs: dict[str, Any]
+    memory: dict[str, Any]
+
+
+class Scheduler:
+    def __init__(self, agent: AgentDefinition, behaviour: str | None = None,
+                 devices: Mapping[str, Device] | None = None, debug: bool = False,
+                 phases_us: Mapping[str, int] | None = None,
+                 on_commit: Callable[[StepRecord], None] | None = None) -> None:
+        self.agent = agent
+        self.debug = debug
+        self.time_us = 0
+        self.on_commit = on_commit
+        behaviours = agent.behaviours
+        if behaviour is None and behaviours:
+            behaviour = behaviours[0]
+        if behaviours and behaviour not in behaviours:
+            raise ValueError(f"agent {agent.name} has no behaviour {behaviour!r}; "
+                             f"choose one of: {', '.join(behaviours)}")
+        self.behaviour = behaviour
+        module = sys.modules.get(type(agent.initial_memory).__module__)
+        self._module_file = getattr(sys.modules.get(agent.initial_memory.__module__), "__file__", None)
+        del module
+        memory = agent.initial_memory()
+        devices = dict(devices or {})
+        self.elements: dict[str, ElementState] = {}
+        phases = dict(phases_us or {})
+        for inst in agent.elements:
+            d = inst.definition
+            if inst.is_device:
+                if inst.device not in devices:
+                    raise KeyError(f"{inst.symbol} is bound to device {inst.device!r}, which the world "
+                                   f"does not provide (it has: {', '.join(sorted(devices)) or 'none'})")
+                fns: tuple = ()
+            elif d.kind == "control_subsystem" and inst.behaviours:
+                fns = tuple((s, getattr(d, s)) for s in inst.behaviours[behaviour])
+            else:
+                fns = tuple((s, getattr(d, s)) for s in d.functions)
+            mem = memory.get(inst.slot, {})
+            for k, v in mem.items():
+                if debug:
+                    d.memory[k].check(v, f"{inst.symbol} memory {k}")
+                freeze(v)
+            self.elements[inst.slot] = ElementState(
+                inst, fns, {k: None for k in d.inputs}, {k: None for k in d.outputs}, dict(mem),
+                phases.get(inst.slot, phases.get(inst.symbol, inst.phase_us)), device=devices.get(inst.device))
+        self._prime_devices()
+
+    def _prime_devices(self) -> None:
+        """Instant 0: the real receptors' and effectors' first readings are in their output buffers
+        and have reached their consumers before any function runs."""
+        for e in self.elements.values():
+            if e.device is not None and e.instance.definition.outputs:
+                outputs, _ = self._compute(e, write=False)
+                for v in outputs.values():
+                    freeze(v)
+                e.outputs.update(outputs)
+        for ln in self.agent.links:
+            self.elements[ln.consumer].inputs[ln.consumer_buffer] = \
+                self.elements[ln.producer].outputs[ln.producer_buffer]
+
+    # ---- stepping ----
+    def next_event_us(self) -> int:
+        return min(e.next_tick_us for e in self.elements.values())
+
+    def tick(self) -> list[str]:
+        """Run every element due at the next event time; returns the slots of those that ran."""
+        now = self.next_event_us()
+        self.time_us = now
+        due = [e for e in self.elements.values() if e.next_tick_us == now]
+        results = [(e, *self._compute(e)) for e in due]
+        for e, outputs, memory in results:  # commit together: instant i+1
+            self._commit(e, outputs, memory, now)
+        for ln in self.agent.links:  # transport between steps
+            self.elements[ln.consumer].inputs[ln.consumer_buffer] = \
+                self.elements[ln.producer].outputs[ln.producer_buffer]
+        for e in due:
+            e.next_tick_us += e.instance.period_us
+        return [e.instance.slot for e in due]
+
+    def run_until(self, t_us: int, advance_world: Callable[[int], None] | None = None) -> None:
+        """Tick until simulated time t_us; ``advance_world(t)`` moves the world to time t first."""
+        while self.next_event_us() <= t_us:
+            t = self.next_event_us()
+            if advance_world is not None:
+                advance_world(t)
+            self.tick()
+
+    def _compute(self, e: ElementState, write: bool = True) -> tuple[dict, dict]:
+        inst = e.instance
+        if e.device is not None:
+            for slot, value in e.inputs.items():
+                if value is not None and write:
+                    e.device.write(value)
+            outputs = {}
+            if inst.definition.outputs:
+                reading = e.device.read()
+                if isinstance(reading, dict) and not isinstance(reading, Record):
+                    reading = Record(reading)
+                for slot in inst.definition.outputs:
+                    outputs[slot] = reading
+            return outputs, {}
+        x = Record(e.inputs)
+        m = Record(e.memory)
+        period = inst.period_us * 1e-6
+        outputs: dict = {}
+        memory: dict = {}
+        for slot, fn in e.functions:
+            try:
+                out, mem = fn(x, m, period)
+            except Exception as exc:
+                where = _spec_location(exc, self._module_file) or self.agent.source
+                symbol = inst.definition.functions[slot][0]
+                raise SpecRuntimeError(f"{where}: in {symbol} of {inst.symbol} at step {e.step}: "
+                                       f"{type(exc).__name__}: {exc}") from exc
+            outputs.update(out)
+            memory.update(mem)
+        return outputs, memory
+
+    def _commit(self, e: ElementState, outputs: dict, memory: dict, now: int) -> None:
+        d = e.instance.definition
+        if self.debug:
+            for k, v in outputs.items():
+                try:
+                    d.outputs[k].check(v, f"{e.instance.symbol} output {e.instance.buffers.get(k, k)}")
+                except BufferTypeError as exc:
+                    raise SpecRuntimeError(f"{self.agent.source}: step {e.step}: {exc}") from exc
+            for k, v in memory.items():
+                try:
+                    d.memory[k].check(v, f"{e.instance.symbol} memory {k}")
+                except BufferTypeError as exc:
+                    raise SpecRuntimeError(f"{self.agent.source}: step {e.step}: {exc}") from exc
+        for v in outputs.values():
+            freeze(v)
+        for v in memory.values():
+            freeze(v)
+        e.outputs.update(outputs)
+        e.memory.update(memory)
+        e.step += 1
+        if self.on_commit is not None:
+            self.on_commit(StepRecord(e.instance.slot, now, e.step, outputs, memory))

@@ -1,0 +1,289 @@
+"""Tests of the simulated world (runtime/world/irp6.xml + easpec.runtime.world.scene): model
+loading in MuJoCo and Pinocchio, drives (encoders, servo response), conveyor motion and cameras."""
+from __future__ import annotations
+
+import math
+import os
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from easpec.runtime.world import READY_JOINTS, SCENE_PATH
+from easpec.runtime.world.scene import SceneOptions, World
+
+GEAR = np.array([158.0, 120.0, 110.0, 90.0, 80.0, 60.0])
+OFFSET = np.array([1.5, -2.25, 0.75, 3.1, -1.2, 2.4])
+Q_READY = np.array(READY_JOINTS)
+BALL_RADIUS = 0.03
+BALL_Z = 0.35
+TRACK_ORIGIN = np.array([0.8, -0.1, BALL_Z])  # ball centre at conveyor position 0
+TRACK_DIR = np.array([0.0, 1.0, 0.0])
+# SAC pose in 0 (OpenCV axes) and EIH pose in E (OpenCV axes), as stated in irp6.xml
+_A, _B = 0.45 / math.hypot(0.45, 1.25), 1.25 / math.hypot(0.45, 1.25)
+T_0_SAC = np.array([[0.0, _B, -_A, 1.25], [1.0, 0.0, 0.0, 0.0], [0.0, -_A, -_B, 1.60], [0, 0, 0, 1.0]])
+T_E_EIH = np.array([[1.0, 0, 0, -0.045], [0, 1.0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
+
+
+@pytest.fixture(scope="module")
+def world():
+    w = World()
+    yield w
+    w.close()
+
+
+def blue_mask(img: np.ndarray) -> np.ndarray:
+    r, g, b = (img[..., i].astype(int) for i in range(3))
+    return (b > 50) & (b > r + 40) & (b > g + 40)
+
+
+def project(K, T_0_C, p0):
+    pc = np.linalg.inv(T_0_C) @ np.r_[p0, 1.0]
+    uvw = K @ pc[:3]
+    return uvw[:2] / uvw[2], pc[2]
+
+
+# ---------------------------------------------------------------------- model files
+def test_mjcf_loads_in_mujoco():
+    m = mujoco.MjModel.from_xml_path(str(SCENE_PATH))
+    assert m.nq == 7 and m.nv == 7 and m.nu == 7
+    assert m.opt.timestep == 0.001
+    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    for j in ("j1", "j2", "j3", "j4", "j5", "j6", "conveyor_slide"):
+        assert m.jnt_limited[m.joint(j).id]
+    for b in ("column", "upper_arm", "forearm", "wrist", "wrist_roll", "gripper"):
+        assert m.body_gravcomp[m.body(b).id] == 1.0
+    for n in ("R_1_1", "R_1_2"):
+        assert 45.0 <= m.cam_fovy[m.camera(n).id] <= 60.0
+    assert m.camera("R_1_2").bodyid[0] == m.body("gripper").id
+    assert m.site("E").bodyid[0] == m.body("gripper").id
+    np.testing.assert_array_equal(m.actuator_gear[:6, 0], GEAR)
+    np.testing.assert_array_equal(m.numeric("motor_offset").data, OFFSET)
+    # ball: pure blue sphere fixed to the cart; nothing else blue
+    ball = m.geom("ball")
+    assert ball.type[0] == mujoco.mjtGeom.mjGEOM_SPHERE and ball.size[0] == BALL_RADIUS
+    assert ball.bodyid[0] == m.body("cart").id
+    np.testing.assert_array_equal(m.mat_rgba[ball.matid[0]], [0, 0, 1, 1])
+    for g in range(m.ngeom):
+        if g == ball.id:
+            continue
+        rgba = m.mat_rgba[m.geom_matid[g]] if m.geom_matid[g] >= 0 else m.geom_rgba[g]
+        assert not (rgba[2] > rgba[0] + 0.1 and rgba[2] > rgba[1] + 0.1), m.geom(g).name
+
+
+def test_mjcf_loads_in_pinocchio():
+    model = pin.buildModelFromMJCF(str(SCENE_PATH))
+    assert [n for n in model.names][1:7] == ["j1", "j2", "j3", "j4", "j5", "j6"]
+    assert model.existFrame("E")
+    from easpec.runtime.ops.kinematics import load_kinematic_model
+
+    km = load_kinematic_model("irp6")
+    assert km.nq == 6
+
+
+# ---------------------------------------------------------------------- world basics
+def test_world_initial_state(world):
+    np.testing.assert_allclose(world.joint_positions(), Q_READY)
+    assert world.timestep == 0.001 and world.time == 0.0
+    np.testing.assert_array_equal(world.gear, GEAR)
+    np.testing.assert_array_equal(world.motor_offset, OFFSET)
+    assert np.all(world.motor_offset != 0)
+    T = world.gripper_pose()
+    np.testing.assert_allclose(T[:3, 3], world.ball_position() + [0, 0, 0.25], atol=1e-6)
+    np.testing.assert_allclose(T[:3, 2], [0, 0, -1], atol=1e-6)  # approach axis points down
+    np.testing.assert_allclose(world.ball_position(), TRACK_ORIGIN, atol=1e-12)
+    with pytest.raises(KeyError):
+        world.device("nope")
+
+
+def test_encoders_obey_gear_and_offset():
+    w = World(SceneOptions(initial_joints=tuple(Q_READY + 0.05)))
+    arm = w.device("irp6")
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        q_cmd = Q_READY + rng.normal(size=6) * 0.02
+        arm.write(GEAR * q_cmd + OFFSET)
+        for _ in range(20):
+            w.step()
+        m = arm.read()
+        q = w.joint_positions()
+        np.testing.assert_allclose(m, GEAR * q + OFFSET, rtol=0, atol=1e-12)
+        mujoco.mj_forward(w.model, w.data)
+        np.testing.assert_allclose(m, w.data.actuator_length[:6] + OFFSET, rtol=0, atol=1e-9)
+    # non-finite commands are ignored, out-of-range commands clipped
+    before = arm.command().copy()
+    bad = before.copy()
+    bad[3] = np.nan
+    arm.write(bad)
+    np.testing.assert_array_equal(arm.command(), before)
+    arm.write(np.full(6, 1e6))
+    np.testing.assert_allclose(arm.command() - OFFSET, w.model.actuator_ctrlrange[:6, 1])
+    with pytest.raises(ValueError):
+        arm.write(np.zeros(5))
+    w.close()
+
+
+def test_pinocchio_fk_matches_world_gripper_pose():
+    from easpec.runtime.ops.kinematics import forward_kinematics, load_kinematic_model, motors_to_joints
+
+    km = load_kinematic_model("irp6")
+    w = World(SceneOptions(initial_joints=(0.3, 0.5, -0.3, 0.2, 0.4, -1.0)))
+    arm = w.device("irp6")
+    arm.write(GEAR * np.array([0.25, 0.45, -0.2, 0.1, 0.3, -0.8]) + OFFSET)
+    for _ in range(7):
+        w.step()  # mid-motion
+    T = forward_kinematics(km, motors_to_joints(arm.read(), w.gear, w.motor_offset))
+    np.testing.assert_allclose(T, w.gripper_pose(), atol=1e-9)
+    w.close()
+
+
+# ---------------------------------------------------------------------- servo
+def _step_response(q0, dq, n):
+    w = World(SceneOptions(initial_joints=tuple(q0)))
+    arm = w.device("irp6")
+    arm.write(GEAR * (q0 + dq) + OFFSET)
+    traj = []
+    for _ in range(n):
+        w.step()
+        traj.append(w.joint_positions() - q0)
+    w.close()
+    return np.array(traj)
+
+
+@pytest.mark.parametrize("joint", [None, 0, 1, 2, 3, 4, 5])
+def test_servo_step_response(joint):
+    """A small motor step is 90 % done within 5 ms, without oscillation, and without static error
+    (gravity compensated)."""
+    dq = np.full(6, 2e-3) if joint is None else np.eye(6)[joint] * 2e-3
+    traj = _step_response(Q_READY, dq, 300)
+    idx = np.nonzero(dq)[0]
+    frac = traj[:, idx] / dq[idx]
+    assert frac[4].min() >= 0.9, frac[:6]  # after 5 steps of 1 ms
+    assert frac.max() <= 1.02  # overshoot < 2 %
+    # no oscillation: after the first peak the response never swings back by more than 1 %
+    assert np.all(frac[10:] >= 0.99)
+    np.testing.assert_allclose(traj[-1], dq, atol=1e-8)  # static error
+
+
+def test_servo_holds_pose_against_gravity():
+    for q0 in (Q_READY, np.array([0.5, 1.0, 0.5, -1.2, 1.0, 2.0]), np.array([-1.0, -0.5, -1.0, 1.5, -1.3, -2.0])):
+        w = World(SceneOptions(initial_joints=tuple(q0)))
+        for _ in range(500):
+            w.step()
+        np.testing.assert_allclose(w.joint_positions(), q0, atol=1e-9)
+        w.close()
+
+
+# ---------------------------------------------------------------------- conveyor
+@pytest.mark.parametrize("amplitude, freq, seconds", [(0.1, 0.1, 10.0), (0.1, 0.5, 2.0)])
+def test_conveyor_follows_reference(amplitude, freq, seconds):
+    w = World(SceneOptions(amplitude_m=amplitude, frequency_hz=freq))
+    worst = 0.0
+    z0 = w.ball_position()[2]
+    for k in range(int(round(seconds / w.timestep))):
+        w.step()
+        t = w.time
+        x_ref = amplitude * (1 - math.cos(2 * math.pi * freq * t))
+        worst = max(worst, abs(w.conveyor_position() - x_ref))
+        if k % 500 == 0:
+            np.testing.assert_allclose(w.ball_position(), TRACK_ORIGIN + w.conveyor_position() * TRACK_DIR, atol=1e-9)
+            assert w.ball_position()[2] == pytest.approx(z0, abs=1e-12)
+    assert worst < 1e-3, worst
+    assert w.time == pytest.approx(seconds)
+    w.close()
+
+
+# ---------------------------------------------------------------------- cameras
+def test_intrinsics_consistent_with_fovy():
+    for size in ((320, 240), (640, 480)):
+        w = World(SceneOptions(image_width=size[0], image_height=size[1]))
+        for n in ("R_1_1", "R_1_2"):
+            K = w.camera_intrinsics(n)
+            fovy = math.radians(w.model.cam_fovy[w.model.camera(n).id])
+            assert K[1, 1] == pytest.approx(size[1] / 2 / math.tan(fovy / 2))
+            assert K[0, 0] == K[1, 1]
+            assert (K[0, 2], K[1, 2]) == ((size[0] - 1) / 2, (size[1] - 1) / 2)
+            np.testing.assert_array_equal(K[2], [0, 0, 1])
+            assert K[0, 1] == K[1, 0] == 0
+            np.testing.assert_array_equal(w.device(n).K, K)
+        w.close()
+
+
+def test_cameras_see_the_ball_at_ready_pose(world):
+    for n, min_px in (("R_1_1", 60), ("R_1_2", 1500)):
+        out = world.device(n).read()
+        img = out["image"]
+        assert img.shape == (240, 320, 3) and img.dtype == np.uint8
+        assert img.mean() > 40  # not black
+        np.testing.assert_array_equal(out["K"], world.camera_intrinsics(n))
+        mask = blue_mask(img)
+        assert mask.sum() >= min_px, (n, mask.sum())
+
+
+def _check_projection(w, name, tol_px=2.0):
+    img = w.device(name).read()["image"]
+    ys, xs = np.nonzero(blue_mask(img))
+    assert len(xs) > 30, name
+    h, w_ = img.shape[:2]
+    assert xs.min() > 0 and ys.min() > 0 and xs.max() < w_ - 1 and ys.max() < h - 1, "blob touches the border"
+    uv, depth = project(w.camera_intrinsics(name), w.camera_pose_cv(name), w.ball_position())
+    assert depth > 0
+    assert np.hypot(xs.mean() - uv[0], ys.mean() - uv[1]) < tol_px, (name, uv, xs.mean(), ys.mean())
+    # the blob's apparent radius matches the ball radius at that depth
+    r_px = math.sqrt(len(xs) / math.pi)
+    assert r_px == pytest.approx(w.camera_intrinsics(name)[1, 1] * BALL_RADIUS / depth, rel=0.15)
+
+
+def test_camera_pose_cv_projects_ball_onto_blob(world):
+    for n in ("R_1_1", "R_1_2"):
+        _check_projection(world, n)
+
+
+def test_camera_pose_cv_other_poses():
+    # conveyor at its far end (0.5 Hz: x(1 s) = 2A); SAC still sees the ball where predicted
+    w = World(SceneOptions(frequency_hz=0.5))
+    for _ in range(1000):
+        w.step()
+    assert w.conveyor_position() == pytest.approx(0.2, abs=1e-3)
+    _check_projection(w, "R_1_1")
+    w.close()
+    # arm turned and tilted: EIH (moving with E) still consistent
+    q = Q_READY + np.array([0.03, 0.02, 0.03, -0.03, -0.06, 0.7])
+    w = World(SceneOptions(initial_joints=tuple(q)))
+    _check_projection(w, "R_1_2")
+    _check_projection(w, "R_1_1")
+    w.close()
+
+
+def test_camera_mounting_constants(world):
+    """^0_C T of the SAC and ^E_C T of the EIH (OpenCV axes) are the constants the spec uses."""
+    np.testing.assert_allclose(world.camera_pose_cv("R_1_1"), T_0_SAC, atol=1e-6)
+    w = World(SceneOptions(initial_joints=(0.4, 0.2, 0.1, -0.5, 0.6, 1.0)))
+    for T in (world, w):
+        T_E_C = np.linalg.inv(T.gripper_pose()) @ T.camera_pose_cv("R_1_2")
+        np.testing.assert_allclose(T_E_C, T_E_EIH, atol=1e-9)
+        R = T.camera_pose_cv("R_1_1")[:3, :3]
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-9)
+        assert np.linalg.det(R) == pytest.approx(1.0)
+    # the SAC looks down at the track; the whole travel (0..0.2 m) projects inside the image
+    K = world.camera_intrinsics("R_1_1")
+    for s in np.linspace(-0.02, 0.22, 7):
+        uv, depth = project(K, T_0_SAC, TRACK_ORIGIN + s * TRACK_DIR)
+        assert 20 < uv[0] < 300 and 20 < uv[1] < 220 and 1.2 < depth < 1.5
+    w.close()
+
+
+def test_render_time(world):
+    cams = [world.device(n) for n in ("R_1_1", "R_1_2")]
+    for c in cams:
+        c.read()
+    t = time.perf_counter()
+    for _ in range(10):
+        for c in cams:
+            c.read()
+    per_frame = (time.perf_counter() - t) / 20
+    assert per_frame < 0.025, per_frame  # ~2 ms on the development machine (EGL)
