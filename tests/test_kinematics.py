@@ -12,11 +12,10 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
-from hypothesis import strategies as st
-
 from easpec.runtime.ops import kinematics as kin
 from easpec.runtime.world import READY_JOINTS, SCENE_PATH
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
 
 GEAR = np.array([158.0, 120.0, 110.0, 90.0, 80.0, 60.0])
 OFFSET = np.array([1.5, -2.25, 0.75, 3.1, -1.2, 2.4])
@@ -75,8 +74,8 @@ def test_fk_equals_mujoco_site_E(km):
 
 def test_ready_pose_points_down_above_ball_start(km):
     T = kin.forward_kinematics(km, Q_READY)
-    np.testing.assert_allclose(T[:3, 3], [0.8, -0.1, 0.60], atol=1e-6)
-    np.testing.assert_allclose(T[:3, :3], np.diag([1.0, -1.0, -1.0]), atol=1e-6)
+    np.testing.assert_allclose(T[:3, 3], [0.8, -0.1, 0.60], atol=1e-8)
+    np.testing.assert_allclose(T[:3, :3], np.diag([1.0, -1.0, -1.0]), atol=1e-8)
 
 
 def test_full_rank_over_the_working_poses(km):
@@ -277,7 +276,7 @@ def test_realisable_increment_bounds(t_dir, t_len, r_dir, r_len, v_dir, v_mag, w
 def test_realisable_increment_nonfinite_is_hold():
     delta = pose([0.1, 0, 0], [0.01, 0, 0])
     I = np.eye(4)
-    args = dict(dt=DT, v_max=0.2, w_max=1.0, a_max=1.0, eps_max=5.0)
+    args = {"dt": DT, "v_max": 0.2, "w_max": 1.0, "a_max": 1.0, "eps_max": 5.0}
     for bad in (np.nan, np.inf):
         d = delta.copy()
         d[0, 3] = bad
@@ -290,7 +289,7 @@ def test_realisable_increment_nonfinite_is_hold():
             a = dict(args)
             a[k] = bad
             np.testing.assert_array_equal(kin.realisable_increment(delta, I, I, **a), I)
-    np.testing.assert_array_equal(kin.realisable_increment(delta, I, I, **dict(args, dt=0.0)), I)
+    np.testing.assert_array_equal(kin.realisable_increment(delta, I, I, **{**args, "dt": 0.0}), I)
     np.testing.assert_array_equal(kin.realisable_increment(np.eye(4), I, I, **args), I)
 
 

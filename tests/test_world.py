@@ -12,7 +12,6 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
-
 from easpec.runtime.world import READY_JOINTS, SCENE_PATH
 from easpec.runtime.world.scene import SceneOptions, World
 
@@ -24,7 +23,7 @@ BALL_Z = 0.35
 TRACK_ORIGIN = np.array([0.8, -0.1, BALL_Z])  # ball centre at conveyor position 0
 TRACK_DIR = np.array([0.0, 1.0, 0.0])
 # SAC pose in 0 (OpenCV axes) and EIH pose in E (OpenCV axes), as stated in irp6.xml
-_A, _B = 0.45 / math.hypot(0.45, 1.25), 1.25 / math.hypot(0.45, 1.25)
+_A, _B = 0.338719468273, 0.940887411869  # 0.45, 1.25 over hypot(0.45, 1.25)
 T_0_SAC = np.array([[0.0, _B, -_A, 1.25], [1.0, 0.0, 0.0, 0.0], [0.0, -_A, -_B, 1.60], [0, 0, 0, 1.0]])
 T_E_EIH = np.array([[1.0, 0, 0, -0.045], [0, 1.0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
 
@@ -142,12 +141,13 @@ def test_pinocchio_fk_matches_world_gripper_pose():
 
 
 # ---------------------------------------------------------------------- servo
-def _step_response(q0, dq, n):
-    w = World(SceneOptions(initial_joints=tuple(q0)))
+def _step_response(q0, dq, n, repeat=False, command_period=0.002):
+    w = World(SceneOptions(initial_joints=tuple(q0), command_period=command_period))
     arm = w.device("irp6")
-    arm.write(GEAR * (q0 + dq) + OFFSET)
     traj = []
-    for _ in range(n):
+    for k in range(n):
+        if k == 0 or (repeat and k % 2 == 0):  # repeat: the same target re-sent every 2 ms
+            arm.write(GEAR * (q0 + dq) + OFFSET)
         w.step()
         traj.append(w.joint_positions() - q0)
     w.close()
@@ -155,11 +155,12 @@ def _step_response(q0, dq, n):
 
 
 @pytest.mark.parametrize("joint", [None, 0, 1, 2, 3, 4, 5])
-def test_servo_step_response(joint):
+@pytest.mark.parametrize("repeat, command_period", [(False, 0.002), (True, 0.002), (False, 0.0)])
+def test_servo_step_response(joint, repeat, command_period):
     """A small motor step is 90 % done within 5 ms, without oscillation, and without static error
     (gravity compensated)."""
     dq = np.full(6, 2e-3) if joint is None else np.eye(6)[joint] * 2e-3
-    traj = _step_response(Q_READY, dq, 300)
+    traj = _step_response(Q_READY, dq, 300, repeat, command_period)
     idx = np.nonzero(dq)[0]
     frac = traj[:, idx] / dq[idx]
     assert frac[4].min() >= 0.9, frac[:6]  # after 5 steps of 1 ms
@@ -167,6 +168,65 @@ def test_servo_step_response(joint):
     # no oscillation: after the first peak the response never swings back by more than 1 %
     assert np.all(frac[10:] >= 0.99)
     np.testing.assert_allclose(traj[-1], dq, atol=1e-8)  # static error
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_servo_executes_a_stream_of_relative_commands(seed):
+    """Commands sent every 2 ms, each a small step ahead of the measured position (as the
+    virtual effector does), are executed fully within their period: measured speed ==
+    commanded increment / period, so velocity limits computed from measured poses hold."""
+    rng = np.random.default_rng(seed)
+    w = World()
+    arm = w.device("irp6")
+    v = rng.uniform(-0.1, 0.1, size=6)  # joint speeds, rad/s
+    speeds = []
+    for k in range(100):
+        m = arm.read()
+        arm.write(m + GEAR * v * 0.002)
+        w.step()
+        w.step()
+        if k >= 10:
+            speeds.append((arm.read() - m) / GEAR / 0.002)
+    np.testing.assert_allclose(np.mean(speeds, axis=0), v, rtol=0.01, atol=1e-4)
+    w.close()
+
+
+def test_closed_loop_position_motion_through_ik_and_realisable_increment():
+    """Virtual effector + realisable increment + servo: E moves to a fixed target 5 cm away
+    without exceeding the speed bound and without overshoot."""
+    from easpec.runtime.ops import kinematics as kin
+
+    km = kin.load_kinematic_model("irp6")
+    w = World()
+    arm = w.device("irp6")
+    dt, v_max, w_max, a_max, eps_max = 0.002, 0.2, 1.0, 2.0, 5.0
+    goal = w.gripper_pose() @ np.array([[1, 0, 0, 0.03], [0, 1, 0, -0.04], [0, 0, 1, 0.0], [0, 0, 0, 1.0]])
+    goal[:3, :3] = goal[:3, :3] @ pin.exp3(np.array([0.0, 0.0, 0.2]))
+    theta_p = kin.motors_to_joints(arm.read(), w.gear, w.motor_offset)
+    pose_p = kin.forward_kinematics(km, theta_p)
+    start = pose_p[:3, 3].copy()
+    d0 = np.linalg.norm(goal[:3, 3] - start)
+    speeds = []
+    for _ in range(400):  # 0.8 s
+        theta_c = kin.motors_to_joints(arm.read(), w.gear, w.motor_offset)
+        pose_c = kin.forward_kinematics(km, theta_c)
+        delta = np.linalg.inv(pose_c) @ goal  # T[E_c <- E_d]
+        inc = kin.realisable_increment(delta, pose_c, pose_p, dt, v_max, w_max, a_max, eps_max)
+        theta_d = kin.inverse_kinematics(km, pose_c @ inc, theta_p)
+        assert theta_d is not None
+        arm.write(kin.joints_to_motors(theta_d, w.gear, w.motor_offset))
+        theta_p, pose_p = theta_c, pose_c
+        w.step()
+        w.step()
+        speeds.append(np.linalg.norm(w.gripper_pose()[:3, 3] - pose_c[:3, 3]) / dt)
+        # progress along the straight line never passes the goal
+        along = (w.gripper_pose()[:3, 3] - start) @ (goal[:3, 3] - start) / d0
+        assert along <= d0 + 2e-4
+    final = w.gripper_pose()
+    assert np.linalg.norm(final[:3, 3] - goal[:3, 3]) < 1e-4
+    assert np.linalg.norm(pin.log3(final[:3, :3].T @ goal[:3, :3])) < 1e-3
+    assert max(speeds) <= v_max * 1.05
+    w.close()
 
 
 def test_servo_holds_pose_against_gravity():
@@ -184,7 +244,7 @@ def test_conveyor_follows_reference(amplitude, freq, seconds):
     w = World(SceneOptions(amplitude_m=amplitude, frequency_hz=freq))
     worst = 0.0
     z0 = w.ball_position()[2]
-    for k in range(int(round(seconds / w.timestep))):
+    for k in range(round(seconds / w.timestep)):
         w.step()
         t = w.time
         x_ref = amplitude * (1 - math.cos(2 * math.pi * freq * t))
@@ -261,7 +321,7 @@ def test_camera_pose_cv_other_poses():
 
 def test_camera_mounting_constants(world):
     """^0_C T of the SAC and ^E_C T of the EIH (OpenCV axes) are the constants the spec uses."""
-    np.testing.assert_allclose(world.camera_pose_cv("R_1_1"), T_0_SAC, atol=1e-6)
+    np.testing.assert_allclose(world.camera_pose_cv("R_1_1"), T_0_SAC, atol=1e-9)
     w = World(SceneOptions(initial_joints=(0.4, 0.2, 0.1, -0.5, 0.6, 1.0)))
     for T in (world, w):
         T_E_C = np.linalg.inv(T.gripper_pose()) @ T.camera_pose_cv("R_1_2")

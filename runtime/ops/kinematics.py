@@ -19,11 +19,11 @@ import pinocchio as pin
 
 __all__ = [
     "KinematicModel",
-    "load_kinematic_model",
-    "motors_to_joints",
-    "joints_to_motors",
     "forward_kinematics",
     "inverse_kinematics",
+    "joints_to_motors",
+    "load_kinematic_model",
+    "motors_to_joints",
     "realisable_increment",
 ]
 
@@ -72,7 +72,7 @@ class KinematicModel:
         return f"KinematicModel({self.name!r}, joints={self.joint_names}, frame_id={self.frame_id})"
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def load_kinematic_model(name: str) -> KinematicModel:
     """Kinematic model of robot ``name`` ("irp6" -> runtime/world/irp6.xml), loaded once."""
     try:

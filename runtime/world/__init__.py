@@ -15,9 +15,9 @@ SCENE_PATH: pathlib.Path = pathlib.Path(__file__).resolve().with_name("irp6.xml"
 
 #: Default initial joint positions: gripper pointing straight down, site E 0.25 m above the
 #: ball centre at the conveyor's start position (E at (0.8, -0.1, 0.60) in frame 0).
-READY_JOINTS: tuple[float, ...] = (-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355)
+READY_JOINTS: tuple[float, ...] = (-0.124354995, 0.392076372, -0.064057066, -0.328019306, 0.0, -0.124354995)
 
-__all__ = ["SCENE_PATH", "READY_JOINTS", "SceneOptions", "World"]
+__all__ = ["READY_JOINTS", "SCENE_PATH", "SceneOptions", "World"]
 
 
 def __getattr__(name: str) -> Any:  # lazy: keep `import ...world` free of MuJoCo

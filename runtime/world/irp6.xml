@@ -1,42 +1,47 @@
 <!--
   IRp-6-like 6-DOF arm, a conveyor carrying a blue ball, a stand-alone camera (SAC, R_1_1)
-  and an eye-in-hand camera (EIH, R_1_2).  Loaded by MuJoCo (simulation, rendering) and by
-  Pinocchio (pinocchio.buildModelFromMJCF, kinematics of the 6 arm joints + frame "E").
+  and an eye-in-hand camera (EIH, R_1_2).  Loaded by MuJoCo (simulation, rendering; see
+  runtime/world/scene.py) and by Pinocchio (pinocchio.buildModelFromMJCF: kinematics of the six
+  arm joints + frame "E"; Pinocchio 4.1 keeps only the arm tree, the frame of site E is named "E").
 
   Units: metres, radians, seconds.  World frame == robot base frame "0" (base at the origin,
-  z up).  Arm joints j1..j6 are qpos[0..5] (Pinocchio: the same order); the conveyor slide is
-  qpos[6].
+  z up).  Arm joints j1..j6 are qpos[0..5] (same order in Pinocchio); the conveyor slide is qpos[6].
+  Contacts are disabled (contype/conaffinity 0): nothing in the tasks needs them.
 
-  Kinematics (all body frames are parallel to the world frame at q = 0):
-    j1 column     about +z at (0, 0, 0)            range [-2.8, 2.8]
-    j2 shoulder   about +y at (0, 0, 0.60)         range [-0.6, 1.2]   (upper arm 0.45 m, vertical at q2=0)
-    j3 elbow      about +y at (0, 0, 1.05)         range [-1.2, 0.9]   (forearm 0.67 m, horizontal at q3=0)
-    j4 wrist pitch about +y at wrist centre (0.67, 0, 1.05)  range [-1.6, 1.6]
-    j5 wrist roll  about +x at wrist centre        range [-1.4, 1.4]   (|q5| = pi/2 singular: excluded)
-    j6 gripper     about -z (approach axis) at wrist centre  range [-2.8, 2.8]
+  Kinematics (all body frames parallel to the world frame at q = 0):
+    j1 column      about +z at (0, 0, 0)                  range [-2.8, 2.8]
+    j2 shoulder    about +y at (0, 0, 0.60)               range [-0.6, 1.2]  upper arm 0.45 m (vertical at q2 = 0)
+    j3 elbow       about +y at (0, 0, 1.05)               range [-1.2, 0.9]  forearm 0.67 m (horizontal at q3 = 0)
+    j4 wrist pitch about +y at the wrist centre (0.67, 0, 1.05)   range [-1.6, 1.6]
+    j5 wrist roll  about +x at the wrist centre           range [-1.4, 1.4]  (|q5| = pi/2 would be singular)
+    j6 gripper     about -z (approach axis) at the wrist centre   range [-2.8, 2.8]
     site E: 0.20 m from the wrist centre along the approach axis, quat (0 1 0 0) in the gripper
-    body, i.e. at q = 0: E x = +x, E y = -y, E z = -z (pointing down, out of the gripper).
+    body: at q = 0, E x = +x, E y = -y, E z = -z (out of the gripper, pointing down).
     The gripper points straight down whenever q2 + q3 + q4 = 0 and q5 = 0.
 
-  Drives: motor shaft position m = gear * q + motor_offset (encoder reading).
+  Drives: motor shaft position (encoder) m = gear * q + motor_offset.
     gear         = 158 120 110 90 80 60
-    motor_offset = 1.5 -2.25 0.75 3.1 -1.2 2.4        (rad of motor shaft)
-    MuJoCo position actuators act on the motor shaft (actuator length = gear*q, ctrl = m - offset),
-    critically damped, natural frequency ~1000 rad/s in joint space at the ready pose.
+    motor_offset = 1.5 -2.25 0.75 3.1 -1.2 2.4      (rad of motor shaft, custom numeric below)
+    MuJoCo position actuators act on the motor shaft (actuator length = gear*q, ctrl = m - offset,
+    ctrlrange = gear * joint range); joint armature (reflected rotor inertia) dominates the link
+    inertia; kp, kv give ~1200 rad/s natural frequency, damping ratio ~1.6 at the ready pose
+    (a small step is ~93 % done after 5 ms, overshoot < 1 %); gravcomp="1" on all arm bodies.
 
-  Ready pose (default initial joints), gripper pointing down 0.25 m above the ball's start:
-    q_ready = -0.124355 0.392076 -0.064057 -0.328019 0.0 -0.124355
-    (E at (0.8, -0.1, 0.60), orientation of E in 0 = rotation of pi about world x)
+  Ready pose (default initial joints): gripper pointing down, E 0.25 m above the ball's start:
+    q_ready = -0.124354995 0.392076372 -0.064057066 -0.328019306 0.0 -0.124354995
+    E = (0.8, -0.1, 0.6) in 0 (within 1e-9), R[0 <- E] = diag(1, -1, -1) (q1 = q6 = atan2(-0.1, 0.8)).
 
-  Conveyor: track along world +y at x = 0.8; ball centre at (0.8, -0.1 + s, 0.35), s = slide
-    position (travel 0..0.2 m, joint range -0.05..0.25).  Ball radius 0.03, rgba 0 0 1 1.
+  Conveyor: ball centre at (0.8, -0.1 + s, 0.35), s = slide position along world +y (travel
+    0..0.2 m, joint range -0.05..0.25); ball radius 0.03, rgba 0 0 1 1 (the only blue thing).
 
-  Cameras (MuJoCo convention: look along -z, y up; OpenCV pose = MuJoCo pose * diag(1,-1,-1)):
-    R_1_1 (SAC): position (1.25, 0, 1.60); optical axis towards (0.8, 0, 0.35);
-      OpenCV axes in 0: x = (0, 1, 0), y = (0.9363292, 0, -0.3511234)*... see the report /
-      World.camera_pose_cv("R_1_1").  fovy 45 deg.
-    R_1_2 (EIH): in the gripper body at (-0.045, 0, -0.20), i.e. in E at (-0.045, 0, 0) with
-      OpenCV axes == E axes (looking along E z).  fovy 55 deg.
+  Cameras (MuJoCo: looks along -z, y up; OpenCV pose = MuJoCo pose * diag(1, -1, -1)):
+    R_1_1 (SAC), fovy 45: at (1.25, 0, 1.60) in 0, optical axis towards (0.8, 0, 0.35);
+      T[0 <- C] (OpenCV axes) = [[0, 0.940887411869, -0.338719468273, 1.25],
+                                 [1, 0,               0,              0   ],
+                                 [0, -0.338719468273, -0.940887411869, 1.60],
+                                 [0, 0, 0, 1]]
+    R_1_2 (EIH), fovy 55: in the gripper body at (-0.045, 0, -0.20), i.e.
+      T[E <- C] (OpenCV axes) = translation (-0.045, 0, 0), rotation identity (looks along E z).
 -->
 <mujoco model="irp6_conveyor">
   <compiler angle="radian" autolimits="true"/>
@@ -75,7 +80,7 @@
     <geom name="floor" type="plane" size="3 3 0.1" rgba="0.55 0.55 0.55 1"/>
 
     <!-- SAC camera R_1_1: pos (1.25, 0, 1.6), looking at (0.8, 0, 0.35). -->
-    <camera name="R_1_1" pos="1.25 0 1.6" xyaxes="0 1 0 -0.940886 0 0.338719" fovy="45"/>
+    <camera name="R_1_1" pos="1.25 0 1.6" xyaxes="0 1 0 -0.940887411869 0 0.338719468273" fovy="45"/>
 
     <!-- ===================== IRp-6-like arm ===================== -->
     <body name="pedestal" pos="0 0 0">

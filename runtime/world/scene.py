@@ -5,10 +5,18 @@ Conventions (see :mod:`easpec.runtime.values`): poses are float64 (4, 4) homogen
 positions float64 (3,), images uint8 (h, w, 3) RGB.  The world frame is the robot base frame 0.
 
 The arm's encoders report motor shaft positions ``m = gear * q + motor_offset``; the arm is
-commanded with desired motor shaft positions (MuJoCo position servos on the motor shaft:
-``ctrl = m - motor_offset``).  The conveyor is a separate machine with its own controller that
-follows ``x(t) = A (1 - cos 2 pi f t)`` along its track; :meth:`World.step` runs that controller
-and then one physics step.
+commanded with desired motor shaft positions (MuJoCo position servos on the motor shaft, target
+``m - motor_offset``).  The motor controllers treat a command that continues a steady stream of
+commands (each a small step ahead of the measured position, one control period apart, as the
+virtual effector sends them) as a constant-velocity move over ``SceneOptions.command_period``
+with velocity feed-forward, so the displacement commanded for a period is executed within it;
+an isolated step or a repeated fixed target is a plain position step (~93 % after 5 ms, no
+overshoot).  Without that, a lagging servo would make the measured speed a fixed fraction of
+the commanded one, and acceleration limits computed from measured velocity would cap the speed.
+
+The conveyor is a separate machine with its own controller that follows
+``x(t) = A (1 - cos 2 pi f t)`` along its track; :meth:`World.step` runs the controllers and
+then one physics step.
 """
 from __future__ import annotations
 
@@ -16,16 +24,16 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import math  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
-from typing import Any  # noqa: E402
+import math
+from dataclasses import dataclass
+from typing import Any
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
+import mujoco
+import numpy as np
 
-from . import READY_JOINTS, SCENE_PATH  # noqa: E402
+from . import READY_JOINTS, SCENE_PATH
 
-__all__ = ["SceneOptions", "World", "ArmDevice", "CameraDevice", "SCENE_PATH", "READY_JOINTS"]
+__all__ = ["READY_JOINTS", "SCENE_PATH", "ArmDevice", "CameraDevice", "SceneOptions", "World"]
 
 ARM_JOINTS = ("j1", "j2", "j3", "j4", "j5", "j6")
 ARM_ACTUATORS = ("m1", "m2", "m3", "m4", "m5", "m6")
@@ -47,16 +55,16 @@ class SceneOptions:
     image_height: int = 240
     #: initial arm joints (6); None -> READY_JOINTS
     initial_joints: tuple[float, ...] | None = None
-    #: the arm's motor controllers move their reference linearly (with velocity feed-forward) from
-    #: where it is to a newly written motor position over this many seconds (the control period of
-    #: the agent); 0 -> the new position is applied as a step.
+    #: control period of the agent writing the arm: the motor controllers execute the continuing
+    #: part of a command as a ramp of this duration with velocity feed-forward; 0 -> every
+    #: command is a plain position step (then the measured speed lags the commanded one).
     command_period: float = 0.002
 
 
 class ArmDevice:
     """Real effector E_1: encoders (read) and motor position commands (write)."""
 
-    def __init__(self, world: "World") -> None:
+    def __init__(self, world: World) -> None:
         self._world = world
 
     def read(self) -> np.ndarray:
@@ -65,8 +73,9 @@ class ArmDevice:
         return w.gear * w.data.qpos[w._arm_qadr] + w.motor_offset
 
     def write(self, m_desired: Any) -> None:
-        """Command desired motor shaft positions (6,).  A vector with any non-finite entry is
-        ignored (the previous command is kept); values are clipped to the actuator range."""
+        """Command desired motor shaft positions (6,), to be reached within one command period
+        (see the module docstring).  A vector with any non-finite entry is ignored (the previous
+        command is kept); values are clipped to the actuator range (gear * joint range + offset)."""
         w = self._world
         m = np.asarray(m_desired, dtype=np.float64)
         if m.shape != (6,):
@@ -86,7 +95,7 @@ class ArmDevice:
 class CameraDevice:
     """Real receptor: an offscreen-rendered MuJoCo camera."""
 
-    def __init__(self, world: "World", name: str) -> None:
+    def __init__(self, world: World, name: str) -> None:
         self._world = world
         self.name = name
         self._renderer: mujoco.Renderer | None = None
@@ -297,7 +306,7 @@ class World:
             if dev is not None:
                 dev.close()
 
-    def __enter__(self) -> "World":
+    def __enter__(self) -> World:  # noqa: PYI034
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -1,0 +1,125 @@
+"""``spec-run``: compile a spec and run one behaviour of its agent in the simulated world."""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+DESCRIPTION = """\
+Run one behaviour of an agent against the MuJoCo world (IRp-6-like arm, conveyor with a
+blue ball, stand-alone and eye-in-hand cameras) in simulated time, and write to --out:
+  metrics.json   RMS/max/final servo error after the settle window (from MuJoCo's ground
+                 truth), real-time factor, control steps, frames, frames without target
+  trace.npz      time, ball, gripper and desired positions, conveyor, recorded buffers
+  tracking.png   like the paper's Figs. 13/14: (a) object (solid) and end-effector (dashed)
+                 along the track, (b) the measured error
+"""
+
+EPILOG = """\
+examples:
+  spec-run spec/ --behaviour pb_eol_eih --duration 20 --out out/eih
+  spec-run spec/a1.spec --behaviour position --duration 6 --out out/position
+  spec-run spec/ --behaviour pb_eol_sac --record "c_1.^r_x c_{1,1}" --video out/sac.mp4
+
+exit status: 0 run completed, 1 the spec does not compile or the run failed, 2 usage error,
+130 interrupted (outputs of the steps so far are still written).
+"""
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="spec-run", description=DESCRIPTION, epilog=EPILOG,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("path", metavar="PATH", help="a .spec file or a folder of them")
+    p.add_argument("--behaviour", "-b", required=True, help="behaviour of the control subsystem to run")
+    p.add_argument("--agent", help="agent to run when the spec defines several (e.g. a_1)")
+    p.add_argument("--duration", type=float, default=20.0, metavar="S", help="simulated seconds (default 20)")
+    p.add_argument("--settle", type=float, default=2.0, metavar="S",
+                   help="seconds excluded from the error statistics (default 2)")
+    p.add_argument("--out", default="out", metavar="DIR", help="output folder (default out)")
+    p.add_argument("--amplitude", type=float, default=0.1, metavar="M", help="conveyor amplitude A (default 0.1 m)")
+    p.add_argument("--frequency", type=float, default=0.1, metavar="HZ", help="conveyor frequency f (default 0.1 Hz)")
+    p.add_argument("--offset", type=float, default=0.25, metavar="M",
+                   help="gripper-to-ball distance along the approach axis (default 0.25 m)")
+    p.add_argument("--image-size", default="320x240", metavar="WxH", help="camera resolution (default 320x240)")
+    p.add_argument("--record", action="append", default=[], metavar="ELEMENT.BUFFER",
+                   help="also log a buffer or memory field, e.g. 'c_1.^r_x c_{1,1}' (repeatable)")
+    p.add_argument("--video", metavar="FILE", help="write what the behaviour's camera saw (needs imageio)")
+    p.add_argument("--debug", action="store_true", help="check every buffer write against its declared type")
+    p.add_argument("--no-plot", action="store_true", help="skip tracking.png")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress output")
+    args = p.parse_args(argv)
+
+    try:
+        w, h = (int(v) for v in args.image_size.lower().split("x"))
+    except ValueError:
+        p.error(f"--image-size must be WxH, e.g. 320x240, got {args.image_size!r}")
+    if args.duration <= 0 or args.settle < 0:
+        p.error("--duration must be positive and --settle non-negative")
+    path = Path(args.path)
+    if not path.exists():
+        p.error(f"{path}: no such file or folder")
+
+    from .experiment import RunOptions, run_experiment
+    from .loader import SpecError, load_agent_module
+    from .outputs import write_metrics, write_trace
+
+    try:
+        module = load_agent_module(path, args.agent)
+    except SpecError as exc:
+        sys.stdout.write(exc.report)
+        return 1
+    behaviours = module.AGENT.behaviours
+    if args.behaviour not in behaviours:
+        p.error(f"agent {module.AGENT.name} has no behaviour {args.behaviour!r}; choose one of: "
+                f"{', '.join(behaviours)}")
+    options = RunOptions(args.behaviour, args.duration, args.settle, args.amplitude, args.frequency,
+                         args.offset, w, h, args.debug, tuple(args.record), video_frames=bool(args.video))
+
+    interrupted = {"flag": False}
+
+    def on_sigint(signum, frame):
+        interrupted["flag"] = True
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+
+    def progress(t: float, total: float, err: float) -> None:
+        if not args.quiet:
+            print(f"  [{t:6.1f}/{total:.1f} s] error {err * 1000:6.1f} mm", file=sys.stderr, flush=True)
+
+    if not args.quiet:
+        print(f"spec-run: {module.AGENT.name}, behaviour {args.behaviour}, {args.duration:g} s simulated",
+              file=sys.stderr)
+    try:
+        result = run_experiment(module, options, progress, stop=lambda: interrupted["flag"])
+    except Exception as exc:  # a runtime error already points at the spec line
+        print(f"spec-run: error: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    out = Path(args.out)
+    write_trace(out / "trace.npz", result.trace)
+    write_metrics(out / "metrics.json", result.metrics)
+    if not args.no_plot and len(result.trace["time"]):
+        from .plot import plot_tracking
+        plot_tracking(out / "tracking.png", result.trace, result.metrics)
+    if args.video and result.video:
+        from .video import write_video
+        write_video(Path(args.video), result.video)
+    m = result.metrics
+    if not args.quiet:
+        rms = m["rms_error_m"]
+        print(f"spec-run: {'interrupted, ' if result.interrupted else ''}wrote {out}/metrics.json, trace.npz"
+              + ("" if args.no_plot else ", tracking.png"), file=sys.stderr)
+        if rms is not None:
+            print(f"  RMS error {rms * 1000:.1f} mm, max {m['max_error_m'] * 1000:.1f} mm after {args.settle:g} s; "
+                  f"final {m['final_error_m'] * 1000:.1f} mm; real-time factor {m['realtime_factor']}x; "
+                  f"target lost in {m['target_lost_frames']} of {m['frames']} frames", file=sys.stderr)
+    return 130 if result.interrupted else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

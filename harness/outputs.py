@@ -1,0 +1,42 @@
+"""Run outputs, written atomically: a reader sees the previous file or the complete new one."""
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def write_metrics(path: Path, metrics: dict) -> None:
+    atomic_write_bytes(path, (json.dumps(metrics, indent=2, sort_keys=False) + "\n").encode())
+
+
+def write_trace(path: Path, trace: dict[str, np.ndarray]) -> None:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **{k.replace("/", "__"): v for k, v in trace.items()})
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def read_trace(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path) as data:
+        return {k.replace("__", "/"): data[k] for k in data.files}
