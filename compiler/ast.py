@@ -16,9 +16,10 @@ def _span() -> Span:
     return field(default=NO_SPAN, compare=False, repr=False)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Sym:
-    """A symbol as written. ``symbol`` is None when the token's indices are malformed."""
+    """A symbol as written. ``symbol`` is None when the token's indices are malformed.
+    Two symbols are equal when their canonical forms are (``\\Theta`` = ``Θ``, ``^0`` = ``^{0}``)."""
 
     text: str
     symbol: Symbol | None
@@ -26,6 +27,12 @@ class Sym:
 
     def key(self) -> str:
         return self.symbol.text() if self.symbol is not None else self.text
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Sym) and self.key() == other.key()
+
+    def __hash__(self) -> int:
+        return hash(self.key())
 
 
 # ---- types -------------------------------------------------------------------------------
@@ -346,3 +353,27 @@ class Spec:
     file: str
     items: tuple[Item, ...]
     span: Span = _span()
+
+
+def dump(node, indent: int = 0) -> str:
+    """A readable, span-free dump of a tree, for golden tests of the parse -> AST stage."""
+    pad = "  " * indent
+    if isinstance(node, Sym):
+        return f"{pad}Sym {node.key()!r}"
+    if isinstance(node, tuple):
+        if not node:
+            return f"{pad}()"
+        return "\n".join(dump(x, indent) for x in node)
+    if hasattr(node, "__dataclass_fields__"):
+        lines = [f"{pad}{type(node).__name__}"]
+        for name in node.__dataclass_fields__:
+            if name == "span":
+                continue
+            value = getattr(node, name)
+            if isinstance(value, (str, int, float, bool)) or value is None:
+                lines.append(f"{pad}  {name}: {value!r}")
+            else:
+                lines.append(f"{pad}  {name}:")
+                lines.append(dump(value, indent + 2))
+        return "\n".join(lines)
+    return f"{pad}{node!r}"

@@ -25,6 +25,9 @@ FUNCTION_DESTINATIONS = {"c": ("c", "e", "r"), "e": ("e", "E", "c"), "r": ("r", 
 SINGLE_PER_AGENT = {"c", "E"}
 _MODULE_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 _UNITS_US = {"us": 1, "ms": 1000, "s": 1_000_000}
+#: Longest chain of named types or constants defined in terms of one another; resolving them
+#: recurses once per link.
+MAX_DEPENDENCY_CHAIN = 50
 
 
 @dataclass
@@ -136,6 +139,10 @@ class DeclarationChecker:
         if key in self._resolving:
             self.sink.report("cycle", span, f"type {key} is defined in terms of itself",
                              " -> ".join(self._resolving + [key]))
+            return ty.Unknown()
+        if len(self._resolving) >= MAX_DEPENDENCY_CHAIN:
+            self.sink.report("limit", span, f"type {key} ends a chain of more than {MAX_DEPENDENCY_CHAIN} "
+                             "types defined in terms of one another", "define the types directly")
             return ty.Unknown()
         self._resolving.append(key)
         decl = self._type_decls[key]

@@ -11,10 +11,10 @@ from dataclasses import dataclass, field
 
 from . import ast, model
 from . import types as ty
-from .check_declarations import FUNCTION_DESTINATIONS, Declarations, Element
+from .check_declarations import FUNCTION_DESTINATIONS, MAX_DEPENDENCY_CHAIN, Declarations, Element
 from .diagnostics import DiagnosticSink
 from .source import Span
-from .symbols import Symbol
+from .symbols import Symbol, python_part
 
 
 @dataclass
@@ -43,13 +43,14 @@ class _MemoryValue:
 def buffer_slot(b: ast.BufferDecl, element: Element) -> str:
     s = b.name.symbol
     extra = s.right_sub[len(element.indices):]
-    return "_".join([s.left_sup[0], s.left_sub[0]] + list(extra))
+    return "_".join([s.left_sup[0], s.left_sub[0]] + [python_part(x) for x in extra])
 
 
 def function_slot(f: ast.FunctionDecl, element: Element) -> str:
+    """Also called on not yet validated function symbols (those of a `like` base)."""
     s = f.name.symbol
     extra = s.right_sub[len(element.indices):] if element.letter != "c" else s.right_sub[1:]
-    return "_".join(["f", s.left_sup[0], s.left_sup[1]] + list(extra))
+    return "_".join(["f"] + [python_part(x) for x in s.left_sup + extra])
 
 
 class FunctionChecker:
@@ -59,6 +60,7 @@ class FunctionChecker:
         self.source = source
         self._constant_ir: dict[str, model.ConstantDef] = {}
         self._constant_state: dict[str, str] = {}
+        self._constant_stack: list[str] = []  # constants being checked, outermost first
 
     # ---- entry ----
     def run(self) -> model.CheckedSpec:
@@ -83,13 +85,23 @@ class FunctionChecker:
         if state == "done":
             return self._constant_ir[key].type if key in self._constant_ir else ty.Unknown()
         if state == "active":
-            self.sink.report("cycle", decl.name.span, f"constant {key} is defined in terms of itself")
+            chain = self._constant_stack[self._constant_stack.index(key):] + [key]
+            self.sink.report("cycle", decl.name.span, f"constant {key} is defined in terms of itself",
+                             " -> ".join(chain))
+            return ty.Unknown()
+        if len(self._constant_stack) >= MAX_DEPENDENCY_CHAIN:
+            self.sink.report("limit", decl.name.span, f"constant {key} ends a chain of more than "
+                             f"{MAX_DEPENDENCY_CHAIN} constants defined in terms of one another",
+                             "write the value directly")
+            self._constant_state[key] = "done"
             return ty.Unknown()
         self._constant_state[key] = "active"
+        self._constant_stack.append(key)
         declared = self.declarations_type(decl.type)
         scope = _Scope(None, ty.Unifier())
         ir, t = self.expr(decl.value, scope)
         self._expect(t, declared, scope, decl.value.span, f"constant {key}")
+        self._constant_stack.pop()
         self._constant_state[key] = "done"
         self._constant_ir[key] = model.ConstantDef(decl.name.symbol, "k_" + decl.name.symbol.python_name(),
                                                    declared, ir, decl.span)

@@ -7,6 +7,7 @@ compiling twice gives byte-identical modules.
 from __future__ import annotations
 
 import functools
+import keyword
 import re
 
 import jinja2
@@ -22,9 +23,14 @@ class CodegenError(RuntimeError):
 
 
 def _ident(name: str) -> str:
-    if not _SAFE_NAME.match(name):
+    if not _SAFE_NAME.match(name) or keyword.iskeyword(name):
         raise CodegenError(f"unsafe identifier {name!r}")
     return name
+
+
+def _text(s: str) -> str:
+    """Text for a comment or docstring (the spec's file name): ASCII, escaped, one line, no quote."""
+    return ascii(str(s))[1:-1].replace('"', '\\"')
 
 
 @functools.lru_cache(maxsize=1)
@@ -40,6 +46,7 @@ def _env() -> jinja2.Environment:
     env.filters["ident"] = _ident
     env.filters["pystr"] = lambda s: repr(str(s))
     env.filters["pyrepr"] = repr
+    env.filters["text"] = _text
     return env
 
 
@@ -116,6 +123,6 @@ def generate_module(spec: model.CheckedSpec, agent: model.AgentDef) -> str:
         constants=spec.constants,
         emit=emit_expr,
         emit_type=emit_type,
-        line=lambda span: f"# {spec.source}:{span.line}",
+        line=lambda span: f"# {_text(spec.source)}:{span.line}",
     )
     return text

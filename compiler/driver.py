@@ -43,7 +43,8 @@ def read_source(path: Path, sink: DiagnosticSink) -> SourceFile | None:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         line = data[:exc.start].count(b"\n") + 1
-        col = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
+        line_start = data.rfind(b"\n", 0, exc.start) + 1
+        col = len(data[line_start:exc.start].decode("utf-8")) + 1  # in characters, as the parser counts
         sink.report("encoding", Span(name, line, col, line, col + 1),
                     f"byte 0x{data[exc.start]:02x} is not valid UTF-8", "save the file as UTF-8")
         return SourceFile(name, data.decode("utf-8", "replace"))
@@ -57,16 +58,24 @@ def compile_sources(sources: list[SourceFile], generate: bool = True,
     sink = sink or DiagnosticSink()
     checked = []
     modules: dict[str, str] = {}
+    undecodable = {d.span.file for d in sink.items if d.code == "encoding"}
     for src in sources:
+        if src.name in undecodable:  # shown with replacement characters, but not parsed: no cascade
+            continue
         before = sink.error_count()
         tree = parse_source(src, sink)
         if tree is None:
             continue
-        cs = check_spec(tree, sink)
+        try:
+            cs = check_spec(tree, sink)
+            if generate and sink.error_count() == before:
+                for agent in cs.agents:
+                    modules[f"{agent.slot}.py"] = generate_module(cs, agent)
+        except RecursionError:  # defensive: the parser's limits should make this unreachable
+            sink.report("limit", Span(src.name, 1, 1, 1, 2), "the specification is nested too deeply to check",
+                        "name intermediate values; define types and constants directly")
+            continue
         checked.append(cs)
-        if generate and sink.error_count() == before:
-            for agent in cs.agents:
-                modules[f"{agent.slot}.py"] = generate_module(cs, agent)
     return CompileResult({s.name: s for s in sources}, sink.sorted(), tuple(checked), modules)
 
 

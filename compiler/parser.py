@@ -4,7 +4,7 @@ from __future__ import annotations
 import functools
 from importlib import resources
 
-from lark import Lark, Token, UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
+from lark import Lark, Token, Tree, UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
 from lark.exceptions import LarkError
 
 from . import ast
@@ -15,6 +15,12 @@ from .source import SourceFile, Span
 #: Inputs beyond these limits are refused with a located diagnostic instead of exhausting the machine.
 MAX_FILE_BYTES = 4 * 1024 * 1024
 MAX_NESTING = 200
+#: Depth of the parse tree: MAX_NESTING levels of expression or type plus the declarations around
+#: them. Chains without brackets (``- - - x``, ``a + b + ...``, ``x^{-1}^{-1}``, ``r.a.b``, nested
+#: records) nest the tree as parentheses do; the passes after the parser recurse over it.
+MAX_TREE_DEPTH = MAX_NESTING + 10
+#: Longest number literal: Python refuses to convert integers of more than 4300 digits.
+MAX_NUMBER_CHARS = 100
 
 _TERMINAL_NAMES = {
     "SYMBOL": "a name or indexed symbol", "NUMBER": "a number", "STRING": "a string",
@@ -82,7 +88,41 @@ def parse_source(source: SourceFile, sink: DiagnosticSink) -> ast.Spec | None:
     except (LarkError, RecursionError) as exc:  # defensive: never let a parser failure escape
         sink.report("syntax", Span(source.name, 1, 1, 1, 2), f"cannot parse: {type(exc).__name__}")
         return None
+    if not _within_limits(tree, source, sink):
+        return None
     return build_ast(tree, source.name)
+
+
+def _within_limits(tree: Tree, source: SourceFile, sink: DiagnosticSink) -> bool:
+    """Walk the parse tree without recursion: refuse trees the later passes cannot recurse over
+    and number literals Python cannot convert."""
+    stack: list[tuple[Tree, int]] = [(tree, 1)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > MAX_TREE_DEPTH:
+            line, col = _position(node, source)
+            sink.report("limit", Span(source.name, line, col, line, col + 1),
+                        f"expression nested more than {MAX_NESTING} levels deep",
+                        "name intermediate values instead of nesting or chaining operators")
+            return False
+        for child in reversed(node.children):  # in source order: report the leftmost offender
+            if isinstance(child, Tree):
+                stack.append((child, depth + 1))
+            elif isinstance(child, Token) and child.type in ("NUMBER", "INT") and \
+                    len(child) > MAX_NUMBER_CHARS:
+                sink.report("limit", Span(source.name, child.line, child.column, child.line,
+                                          child.column + len(child)),
+                            f"number literal of {len(child)} characters (at most {MAX_NUMBER_CHARS})",
+                            "write the value with an exponent, e.g. 1.5e300")
+                return False
+    return True
+
+
+def _position(node: Tree, source: SourceFile) -> tuple[int, int]:
+    meta = node.meta
+    if not getattr(meta, "empty", True):
+        return meta.line, meta.column
+    return 1, 1
 
 
 def _report_syntax(exc: UnexpectedInput, source: SourceFile, sink: DiagnosticSink) -> None:

@@ -1,6 +1,7 @@
 """Source files and spans: every AST node and diagnostic points back into the user's text."""
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 
@@ -11,8 +12,14 @@ class SourceFile:
     name: str
     text: str
 
+    @functools.cached_property
+    def _lines(self) -> list[str]:
+        # Only "\n" ends a line, as for the parser: str.splitlines() would also split at \f, \v,
+        # \x1c-\x1e, \x85, \u2028, \u2029 and show the wrong source line under a diagnostic.
+        return [ln[:-1] if ln.endswith("\r") else ln for ln in self.text.split("\n")]
+
     def line(self, number: int) -> str:
-        lines = self.text.splitlines()
+        lines = self._lines
         return lines[number - 1] if 1 <= number <= len(lines) else ""
 
 

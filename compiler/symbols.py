@@ -9,6 +9,7 @@ be written ``\\Theta`` or ``Θ``; both give the same canonical symbol.
 """
 from __future__ import annotations
 
+import keyword
 import re
 from dataclasses import dataclass
 
@@ -84,13 +85,15 @@ class Symbol:
     def python_name(self) -> str:
         """A Python identifier derived from the symbol, for generated code."""
         parts: list[str] = []
-        main = GREEK_NAMES.get(self.main, self.main)
+        main = GREEK_NAMES.get(self.main) or "".join(
+            c if c.isascii() else GREEK_NAMES.get(c, f"u{ord(c):04x}") for c in self.main)
         for group in (self.left_sup, self.left_sub):
             parts.extend(_ident(x) for x in group)
         parts.append(main)
         parts.extend(_ident(x) for x in self.right_sub)
         name = "_".join(p for p in parts if p)
-        return name if name[:1].isalpha() else "s_" + name
+        name = name if name[:1].isalpha() else "s_" + name
+        return name + "_" if keyword.iskeyword(name) else name  # `\lambda` is not `lambda`
 
     def __str__(self) -> str:
         return self.text()
@@ -105,6 +108,10 @@ def _group(items: tuple[str, ...]) -> str:
 def _ident(component: str) -> str:
     return (component.replace("'", "prime").replace("+", "plus").replace("-", "minus")
             .replace(" ", ""))
+
+
+#: One index component as part of a Python identifier (``d'`` -> ``dprime``).
+python_part = _ident
 
 
 def _components(braced: str | None, single: str | None) -> tuple[str, ...]:

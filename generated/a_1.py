@@ -307,7 +307,7 @@ def _memory_a_1() -> dict[str, dict]:
             'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:150
             'trajectory': _rt.trajectory((op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0), op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3), op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1),)),  # spec/a1.spec:151
             'k': 0,  # spec/a1.spec:155
-            'tolerance': 0.002,  # spec/a1.spec:156
+            'tolerance': 0.00005,  # spec/a1.spec:156
             's_0_E_T_p': None,  # spec/a1.spec:157
             'lambda_P': 40,  # spec/a1.spec:158
             'lambda_S': 25,  # spec/a1.spec:159

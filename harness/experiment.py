@@ -161,6 +161,7 @@ def run_experiment(module: ModuleType, options: RunOptions,
     wall = time.perf_counter() - wall0
     if c_slot is not None:
         control_steps = scheduler.elements[c_slot].step
+    final_pose = _final_pose_error(scheduler, world.gripper_pose()) if options.behaviour not in SERVO_RECEPTOR else None
     world.close()
     trace = {k: np.asarray(v, dtype=np.float64) for k, v in rows.items()}
     for r, vals in extra.items():
@@ -168,6 +169,8 @@ def run_experiment(module: ModuleType, options: RunOptions,
         trace["record/" + r] = np.array([np.pad(v, (0, width - len(v)), constant_values=np.nan)
                                          for v in vals]) if vals else np.zeros((0, width))
     metrics = _metrics(options, trace, wall, control_steps, frames, timer, interrupted)
+    if final_pose is not None:
+        metrics["final_position_error_m"], metrics["final_rotation_error_rad"] = final_pose
     return RunResult(metrics, trace, video, interrupted)
 
 
@@ -181,6 +184,17 @@ def _set_offset(scheduler: Scheduler, offset_m: float) -> None:
                 t[2, 3] = offset_m
                 t.setflags(write=False)
                 mem[key] = t
+
+
+def _final_pose_error(scheduler: Scheduler, gripper: np.ndarray) -> tuple[float, float] | None:
+    """Ground-truth distance of the gripper from the last pose of the trajectory in memory."""
+    for st in scheduler.elements.values():
+        if "trajectory" in st.memory:
+            goal = np.asarray(st.memory["trajectory"][-1])
+            pos = float(np.linalg.norm(gripper[:3, 3] - goal[:3, 3]))
+            cos = (np.trace(goal[:3, :3].T @ gripper[:3, :3]) - 1.0) / 2.0
+            return pos, float(np.arccos(np.clip(cos, -1.0, 1.0)))
+    return None
 
 
 def _desired(scheduler: Scheduler, behaviour: str, ball: np.ndarray, offset: np.ndarray) -> np.ndarray:

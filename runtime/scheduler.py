@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Protocol
 
 from .codegen_support import AgentDefinition, ElementInstance, freeze
-from .types import BufferTypeError
+from .types import BufferTypeError, OptionalType
 from .values import Record
 
 
@@ -135,7 +135,7 @@ class Scheduler:
         now = self.next_event_us()
         self.time_us = now
         due = [e for e in self.elements.values() if e.next_tick_us == now]
-        results = [(e, *self._compute(e)) for e in due]
+        results = [(e, *self._compute(e)) for e in due if e.device is not None or self._ready(e)]
         for e, outputs, memory in results:  # commit together: instant i+1
             self._commit(e, outputs, memory, now)
         for ln in self.agent.links:  # transport between steps
@@ -143,7 +143,16 @@ class Scheduler:
                 self.elements[ln.producer].outputs[ln.producer_buffer]
         for e in due:
             e.next_tick_us += e.instance.period_us
-        return [e.instance.slot for e in due]
+        return [e.instance.slot for e, _, _ in results]
+
+    @staticmethod
+    def _ready(e: ElementState) -> bool:
+        """An element's instant 0 is its first tick at which every input buffer that is not
+        optional holds a value: before that it has nothing to compute from."""
+        for slot, rtype in e.instance.definition.inputs.items():
+            if e.inputs[slot] is None and not isinstance(rtype, OptionalType):
+                return False
+        return True
 
     def run_until(self, t_us: int, advance_world: Callable[[int], None] | None = None) -> None:
         """Tick until simulated time t_us; ``advance_world(t)`` moves the world to time t first."""

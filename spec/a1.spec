@@ -153,7 +153,7 @@ agent a_1 {
           pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3),
           pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)]
       k          : int = 0                                           % current waypoint
-      tolerance  : real = 0.002
+      tolerance  : real = 0.00005                                     % reach a waypoint (nearly) at rest
       ^0_E T_p   : optional[T[0 <- E_p]] = none                      % measured pose one step ago
       \lambda_P  : real = 40                                         % servo gains, 1/s
       \lambda_S  : real = 25                                         % SAC: the target is absolute

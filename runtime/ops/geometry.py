@@ -52,3 +52,8 @@ def scale_increment(delta: np.ndarray | None, fraction: float) -> np.ndarray | N
     out[:3, :3] = Rotation.from_rotvec(Rotation.from_matrix(delta[:3, :3]).as_rotvec() * f).as_matrix()
     out[:3, 3] = delta[:3, 3] * f
     return out
+
+
+def pass_through(value):
+    """Identity on any value (used by tests and small specs)."""
+    return value

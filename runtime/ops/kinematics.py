@@ -16,6 +16,7 @@ import pathlib
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dgesv as _dgesv
 
 __all__ = [
     "KinematicModel",
@@ -113,12 +114,36 @@ def forward_kinematics(model: KinematicModel, theta) -> np.ndarray:
 
 
 def _valid_pose(T: np.ndarray) -> bool:
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+    if T.shape != (4, 4) or not np.isfinite(T).all():
         return False
-    if np.abs(T[3] - (0.0, 0.0, 0.0, 1.0)).max() > 1e-9:
+    r0, r1, r2, r3 = T.tolist()
+    if max(abs(r3[0]), abs(r3[1]), abs(r3[2]), abs(r3[3] - 1.0)) > 1e-9:
         return False
-    R = T[:3, :3]
-    return bool(np.abs(R.T @ R - np.eye(3)).max() < 1e-6 and np.linalg.det(R) > 0.0)
+    # R^T R == I within 1e-6 and det R > 0, on Python floats (cheaper than NumPy for 3x3)
+    c0, c1, c2 = (r0[0], r1[0], r2[0]), (r0[1], r1[1], r2[1]), (r0[2], r1[2], r2[2])
+    dot = lambda a, b: a[0] * b[0] + a[1] * b[1] + a[2] * b[2]  # noqa: E731
+    if max(abs(dot(c0, c0) - 1.0), abs(dot(c1, c1) - 1.0), abs(dot(c2, c2) - 1.0),
+           abs(dot(c0, c1)), abs(dot(c0, c2)), abs(dot(c1, c2))) >= 1e-6:
+        return False
+    det = (c0[0] * (c1[1] * c2[2] - c1[2] * c2[1]) - c1[0] * (c0[1] * c2[2] - c0[2] * c2[1])
+           + c2[0] * (c0[1] * c1[2] - c0[2] * c1[1]))
+    return det > 0.0
+
+
+#: inverse_kinematics remembers its last call (model, target, theta_p) -> result: the virtual
+#: effector's ^{e,E}f and ^{e,e}f compute the same inverse kinematics from one snapshot (the paper's
+#: functions may repeat a computation, the implementation may share it).  0 disables it.
+_IK_MEMO_SIZE = 1
+_ik_memo: tuple | None = None  # (model, target bytes, theta_p bytes, result or None)
+
+
+def _solve(H: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """H x = b for the 6x6 damped normal matrix: LAPACK gesv (what numpy.linalg.solve calls),
+    without numpy.linalg's per-call overhead."""
+    _, _, x, info = _dgesv(H, b)
+    if info != 0:
+        return np.linalg.solve(H, b)
+    return x
 
 
 def inverse_kinematics(model: KinematicModel, target, theta_p) -> np.ndarray | None:
@@ -127,13 +152,25 @@ def inverse_kinematics(model: KinematicModel, target, theta_p) -> np.ndarray | N
     solution on Θ_p's branch, nearest to it, is returned).  Joint limits are respected.
     Returns None if the pose is not reached within 1e-6 m / 1e-6 rad (unreachable, outside the
     limits, or a non-finite / non-rigid input)."""
+    global _ik_memo
     T = np.asarray(target, dtype=np.float64)
     q = np.asarray(theta_p, dtype=np.float64).reshape(-1)
     if q.shape != (model.nq,):
         raise ValueError(f"expected {model.nq} joint positions, got shape {np.shape(theta_p)}")
     if T.shape != (4, 4):
         raise ValueError(f"expected a (4, 4) pose, got shape {T.shape}")
-    if not np.all(np.isfinite(q)) or not _valid_pose(T):
+    key_t, key_q = T.tobytes(), q.tobytes()
+    memo = _ik_memo
+    if memo is not None and memo[0] is model and memo[1] == key_t and memo[2] == key_q:
+        return None if memo[3] is None else memo[3].copy()
+    result = _inverse_kinematics(model, T, q)
+    if _IK_MEMO_SIZE:
+        _ik_memo = (model, key_t, key_q, None if result is None else result.copy())
+    return result
+
+
+def _inverse_kinematics(model: KinematicModel, T: np.ndarray, q: np.ndarray) -> np.ndarray | None:
+    if not np.isfinite(q).all() or not _valid_pose(T):
         return None
     pm, pd, fid = model.model, model.data, model.frame_id
     lower, upper = model.lower, model.upper
@@ -141,34 +178,41 @@ def inverse_kinematics(model: KinematicModel, target, theta_p) -> np.ndarray | N
     # re-orthonormalise (tolerance above is 1e-6) so that log6 is well defined
     u, _, vt = np.linalg.svd(R)
     oMdes = pin.SE3(u @ vt, T[:3, 3].copy())
-    q = np.clip(q, lower, upper)
+    q = np.minimum(np.maximum(q, lower), upper)  # == np.clip(q, lower, upper), cheaper
     lam = 1e-10
+    oMf = None  # pose of E at q, once computed
     for _ in range(_IK_MAX_ITER):
         pin.computeJointJacobians(pm, pd, q)  # forward kinematics + joint Jacobians
         oMf = pin.updateFramePlacement(pm, pd, fid)
         J = pin.getFrameJacobian(pm, pd, fid, pin.LOCAL)
         iMd = oMf.actInv(oMdes)
         err = pin.log6(iMd).vector  # (v, w) in the local frame
-        ep = float(np.linalg.norm(iMd.translation))
-        er = float(np.linalg.norm(err[3:]))
+        t = iMd.translation
+        ep = math.sqrt(float(t @ t))
+        w = err[3:]
+        er = math.sqrt(float(w @ w))
         if ep < _IK_STOP and er < _IK_STOP:
             break
         # err(q + dq) ~ err - Jlog6(iMd^-1) J dq  ->  Newton step solves Je dq = err
         Je = pin.Jlog6(iMd.inverse()) @ J
         e2 = float(err @ err)
         H = Je @ Je.T
-        H[np.diag_indices(6)] += lam + 1e-3 * e2  # Levenberg-Marquardt damping, vanishes near the goal
-        dq = Je.T @ np.linalg.solve(H, err)
-        n = float(np.max(np.abs(dq)))
+        H.flat[::7] += lam + 1e-3 * e2  # Levenberg-Marquardt damping, vanishes near the goal
+        dq = Je.T @ _solve(H, err)
+        n = max(map(abs, dq.tolist()))
         if n > _IK_MAX_STEP:
             dq *= _IK_MAX_STEP / n
-        q_new = np.clip(q + dq, lower, upper)
-        if np.array_equal(q_new, q):
+        q_new = np.minimum(np.maximum(q + dq, lower), upper)
+        if (q_new == q).all():
             break  # stuck (at a limit or singular)
         q = q_new
-    oMf = _frame_pose(model, q)
-    dp = float(np.linalg.norm(oMf.translation - oMdes.translation))
-    dr = float(np.linalg.norm(pin.log3(oMf.rotation.T @ oMdes.rotation)))
+        oMf = None
+    if oMf is None:
+        oMf = _frame_pose(model, q)
+    d = oMf.translation - oMdes.translation
+    dp = math.sqrt(float(d @ d))
+    r = pin.log3(oMf.rotation.T @ oMdes.rotation)
+    dr = math.sqrt(float(r @ r))
     if dp <= _IK_TOL_POS and dr <= _IK_TOL_ROT:
         return q.copy()
     return None
@@ -211,9 +255,9 @@ def realisable_increment(delta, pose_c, pose_p, dt, v_max, w_max, a_max, eps_max
         return hold
     if D.shape != (4, 4) or Tc.shape != (4, 4) or Tp.shape != (4, 4):
         return hold
-    if not (np.all(np.isfinite(D)) and np.all(np.isfinite(Tc)) and np.all(np.isfinite(Tp)) and np.all(np.isfinite(params))):
+    if not (np.isfinite(D).all() and np.isfinite(Tc).all() and np.isfinite(Tp).all() and np.isfinite(params).all()):
         return hold
-    dt, v_max, w_max, a_max, eps_max = (float(x) for x in params)
+    dt, v_max, w_max, a_max, eps_max = params.tolist()
     if dt <= 0.0 or v_max < 0.0 or w_max < 0.0 or a_max <= 0.0 or eps_max <= 0.0:
         return hold
 
@@ -225,14 +269,14 @@ def realisable_increment(delta, pose_c, pose_p, dt, v_max, w_max, a_max, eps_max
     out = np.eye(4)
     # translation
     t = D[:3, 3]
-    dist = float(np.linalg.norm(t))
+    dist = math.sqrt(float(t @ t))
     if dist > 0.0:
         u = t / dist
         s = _limited_speed(dist, float(v_meas @ u), dt, v_max, a_max)
         out[:3, 3] = u * min(s * dt, dist)
     # rotation
     rv = np.asarray(pin.log3(_project_rotation(D[:3, :3])))
-    ang = float(np.linalg.norm(rv))
+    ang = math.sqrt(float(rv @ rv))
     if ang > 0.0:
         axis = rv / ang
         s = _limited_speed(ang, float(w_meas @ axis), dt, w_max, eps_max)
@@ -242,6 +286,15 @@ def realisable_increment(delta, pose_c, pose_p, dt, v_max, w_max, a_max, eps_max
 
 def _project_rotation(R: np.ndarray) -> np.ndarray:
     """Nearest rotation matrix (R may carry rounding error from products of poses)."""
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    # R^T R - I; a rotation up to rounding (the usual case) takes one Newton step of the polar
+    # decomposition, Q = R (3 I - R^T R) / 2, whose error is O(|R^T R - I|^2): the SVD's result
+    # to rounding, at a fraction of its cost
+    e00, e11, e22 = a * a + d * d + g * g - 1.0, b * b + e * e + h * h - 1.0, c * c + f * f + i * i - 1.0
+    e01, e02, e12 = a * b + d * e + g * h, a * c + d * f + g * i, b * c + e * f + h * i
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    if det > 0.0 and all(abs(x) <= 1e-12 for x in (e00, e11, e22, e01, e02, e12)):
+        return R - 0.5 * (R @ np.array([[e00, e01, e02], [e01, e11, e12], [e02, e12, e22]]))
     u, _, vt = np.linalg.svd(R)
     Q = u @ vt
     if np.linalg.det(Q) < 0.0:

@@ -1,5 +1,6 @@
-"""The realisable-increment reduction as the spec calls it: a proportional servo law bounded by
-the velocity, acceleration and braking limits of kinematics.realisable_increment."""
+"""The realisable-increment reduction (Sections 5.2, 5.4, 5.5 of the paper) as the spec calls it:
+a proportional servo law, bounded by kinematics.realisable_increment's velocity, acceleration and
+braking limits."""
 from __future__ import annotations
 
 import numpy as np
@@ -11,21 +12,26 @@ from . import kinematics
 def realisable_increment(delta: np.ndarray | None, gain: float, pose_c: np.ndarray,
                          pose_p: np.ndarray | None, dt: float, v_max: float, w_max: float,
                          a_max: float, eps_max: float) -> np.ndarray:
-    """``delta``: desired increment T[E_c <- E_d]; none (no target) means stop: brake and hold.
+    """``delta``: desired increment T[E_c <- E_d]; none (no target) means stop and hold.
 
     The servo law asks for speed ``gain * distance`` (and ``gain * angle``) toward the desired
-    pose; kinematics.realisable_increment then bounds speed by ``v_max``/``w_max``, its change by
-    ``a_max*dt``/``eps_max*dt`` and brakes so the target is never overshot. ``pose_p`` none (the
-    first step) means the arm is at rest."""
+    pose, but slows down no faster than ``a_max`` (``eps_max``) allows — braking near the target is
+    the reduction's own, which never overshoots. ``pose_p`` none (the first step): at rest."""
     wanted = np.eye(4) if delta is None else np.asarray(delta, dtype=np.float64)
     previous = pose_c if pose_p is None else pose_p
-    if not np.all(np.isfinite(wanted)):
-        wanted = np.eye(4)
+    if not (np.all(np.isfinite(wanted)) and np.all(np.isfinite(pose_c)) and np.all(np.isfinite(previous))):
+        return np.eye(4)
     dist = float(np.linalg.norm(wanted[:3, 3]))
-    try:
-        angle = float(Rotation.from_matrix(wanted[:3, :3]).magnitude())
-    except ValueError:
-        angle = 0.0
-    v_lim = min(v_max, gain * dist)
-    w_lim = min(w_max, gain * angle)
+    angle = float(Rotation.from_matrix(wanted[:3, :3]).magnitude())
+    v_meas, w_meas = _measured_speeds(pose_c, previous, dt)
+    v_lim = min(v_max, max(gain * dist, v_meas - a_max * dt))
+    w_lim = min(w_max, max(gain * angle, w_meas - eps_max * dt))
     return kinematics.realisable_increment(wanted, pose_c, previous, dt, v_lim, w_lim, a_max, eps_max)
+
+
+def _measured_speeds(pose_c: np.ndarray, pose_p: np.ndarray, dt: float) -> tuple[float, float]:
+    if dt <= 0:
+        return 0.0, 0.0
+    v = float(np.linalg.norm(pose_c[:3, 3] - pose_p[:3, 3])) / dt
+    cos = (np.trace(pose_p[:3, :3].T @ pose_c[:3, :3]) - 1.0) / 2.0
+    return v, float(np.arccos(np.clip(cos, -1.0, 1.0))) / dt

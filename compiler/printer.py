@@ -1,0 +1,133 @@
+"""AST -> canonical spec text. Parsing the printed text gives back an equal AST (spans aside)."""
+from __future__ import annotations
+
+from . import ast
+
+_PRECEDENCE = {"??": 1, "+": 2, "-": 2, "*": 3, "/": 3}
+
+
+def print_spec(spec: ast.Spec) -> str:
+    out: list[str] = []
+    for item in spec.items:
+        out.extend(_item(item))
+    return "\n".join(out) + "\n"
+
+
+def _sym(s: ast.Sym) -> str:
+    return s.symbol.text() if s.symbol is not None else s.text
+
+
+def _item(item) -> list[str]:
+    if isinstance(item, ast.LibraryDecl):
+        return [f"library {_sym(item.name)} = {'.'.join(_sym(m) for m in item.module)}"]
+    if isinstance(item, ast.TypeDecl):
+        return [f"type {_sym(item.name)} = {print_type(item.type)}"]
+    if isinstance(item, ast.ConstantDecl):
+        return [f"constant {_sym(item.name)} : {print_type(item.type)} = {print_expr(item.value)}"]
+    if isinstance(item, ast.OperationDecl):
+        params = ", ".join(f"{_sym(p.name)}: {print_type(p.type)}" for p in item.params)
+        return [f"operation {_sym(item.name)}({params}) -> {print_type(item.result)} = "
+                f"{_sym(item.library)}.{_sym(item.function)}"]
+    if isinstance(item, ast.AgentDecl):
+        lines = [f"agent {_sym(item.name)} {{"]
+        for el in item.elements:
+            lines.extend("  " + line for line in _element(el))
+        lines.append("}")
+        return lines
+    raise AssertionError(item)
+
+
+def _element(el: ast.ElementDecl) -> list[str]:
+    head = f"{ast.ELEMENT_KINDS[el.kind]} {_sym(el.name)}"
+    if el.like is not None:
+        head += f" like {_sym(el.like.base)}"
+        if el.like.renamings:
+            head += " (" + ", ".join(f"{_sym(r.old)} -> {_sym(r.new)}" for r in el.like.renamings) + ")"
+    lines = [head + " {"]
+    for m in el.members:
+        lines.extend("  " + line for line in _member(m))
+    lines.append("}")
+    return lines
+
+
+def _member(m) -> list[str]:
+    if isinstance(m, ast.PeriodDecl):
+        phase = f" phase {m.phase_value} {m.phase_unit}" if m.phase_value is not None else ""
+        return [f"period {m.value} {m.unit}{phase}"]
+    if isinstance(m, ast.DeviceDecl):
+        return [f'device "{m.name}"']
+    if isinstance(m, ast.BufferDecl):
+        return [f"{m.direction} {_sym(m.name)} : {print_type(m.type)}"]
+    if isinstance(m, ast.MemoryDecl):
+        return ([f"memory {_sym(m.name)} {{"]
+                + [f"  {_sym(f.name)} : {print_type(f.type)} = {print_expr(f.value)}" for f in m.fields]
+                + ["}"])
+    if isinstance(m, ast.InitDecl):
+        return [f"init {_sym(m.field)} = {print_expr(m.value)}"]
+    if isinstance(m, ast.BehaviourDecl):
+        return [f"behaviour {_sym(m.name)} {{ {' '.join(_sym(f) for f in m.functions)} }}"]
+    if isinstance(m, ast.FunctionDecl):
+        return [f"function {_sym(m.name)} {{"] + ["  " + _statement(s) for s in m.body] + ["}"]
+    raise AssertionError(m)
+
+
+def _instant(instant: str | None) -> str:
+    if instant is None:
+        return ""
+    return f"^{instant}" if len(instant) == 1 else f"^{{{instant}}}"
+
+
+def _statement(s: ast.Statement) -> str:
+    t = s.target
+    target = _sym(t.sym) + _instant(t.instant)
+    if t.field is not None:
+        target += "." + _sym(t.field)
+    ann = f" : {print_type(s.annotation)}" if s.annotation is not None else ""
+    return f"{target}{ann} = {print_expr(s.value)}"
+
+
+def print_type(t) -> str:
+    if isinstance(t, ast.NamedType):
+        return _sym(t.name)
+    if isinstance(t, ast.SizedType):
+        return f"{_sym(t.name)}[{', '.join('?' if d is None else str(d) for d in t.dims)}]"
+    if isinstance(t, ast.TransformType):
+        return f"T[{t.reference.text} <- {t.frame.text}]"
+    if isinstance(t, ast.PositionType):
+        return f"P[{t.reference.text} <- {t.frame.text}]"
+    if isinstance(t, ast.OptionalType):
+        return f"optional[{print_type(t.inner)}]"
+    if isinstance(t, ast.TrajectoryType):
+        return f"trajectory[{print_type(t.inner)}]"
+    if isinstance(t, ast.RecordType):
+        return "record { " + ", ".join(f"{_sym(f.name)} : {print_type(f.type)}" for f in t.fields) + " }"
+    if isinstance(t, ast.OpaqueType):
+        return f'opaque "{t.path}"'
+    raise AssertionError(t)
+
+
+def print_expr(e, parent: int = 0) -> str:
+    if isinstance(e, ast.Name):
+        return _sym(e.sym) + _instant(e.instant)
+    if isinstance(e, ast.Number):
+        return e.text
+    if isinstance(e, ast.String):
+        return f'"{e.value}"'
+    if isinstance(e, ast.Constant):
+        return e.name
+    if isinstance(e, ast.ListExpr):
+        return "[" + ", ".join(print_expr(i) for i in e.items) + "]"
+    if isinstance(e, ast.Call):
+        return f"{_sym(e.function)}(" + ", ".join(print_expr(a) for a in e.args) + ")"
+    if isinstance(e, ast.Member):
+        return f"{print_expr(e.obj, 10)}.{_sym(e.field)}"
+    if isinstance(e, ast.Inverse):
+        return f"{print_expr(e.operand, 10)} ^{{-1}}"
+    if isinstance(e, ast.Neg):
+        text = "-" + print_expr(e.operand, 5)
+        return f"({text})" if parent > 4 else text
+    if isinstance(e, ast.Binary):
+        p = _PRECEDENCE[e.op]
+        text = f"{print_expr(e.left, p)} {e.op} {print_expr(e.right, p + 1)}"
+        return f"({text})" if p < parent else text
+    raise AssertionError(e)

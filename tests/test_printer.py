@@ -1,0 +1,95 @@
+"""Property: printing an AST and parsing the text again gives the same AST."""
+from __future__ import annotations
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from easpec.compiler import ast
+from easpec.compiler.printer import print_spec
+from easpec.compiler.symbols import Symbol
+
+from conftest import ROOT
+from test_parser import parse_text
+
+KEYWORDS = {"none", "true", "false", "period", "agent", "type", "library", "constant", "operation",
+            "function", "memory", "input", "output", "behaviour", "init", "like", "device", "real",
+            "virtual", "control", "subsystem", "effector", "receptor", "optional", "trajectory",
+            "record", "opaque", "T", "P"}
+
+letters = st.sampled_from(list("abcdefgxyzEeOCRrTPm") + ["Θ", "λ", "gain", "hsv"])
+index = st.sampled_from(["1", "2", "c", "d", "d'", "p", "0", "E", "O"])
+
+
+@st.composite
+def symbols(draw) -> Symbol:
+    main = draw(letters)
+    left_sup = tuple(draw(st.lists(index, max_size=2)))
+    left_sub = tuple(draw(st.lists(st.sampled_from(["x", "y", "E", "O", "C"]), max_size=1)))
+    right_sub = tuple(draw(st.lists(index, max_size=3)))
+    sym = Symbol(main, left_sup, left_sub, right_sub)
+    if sym.text() in KEYWORDS:
+        sym = Symbol("v" + main, left_sup, left_sub, right_sub)
+    return sym
+
+
+def sym_node(s: Symbol) -> ast.Sym:
+    return ast.Sym(s.text(), s)
+
+
+names = symbols().map(lambda s: ast.Name(sym_node(s), None))
+instants = st.builds(lambda s, i: ast.Name(sym_node(s), i), symbols(), st.sampled_from(["i", "i+1"]))
+numbers = st.one_of(st.integers(0, 10**6).map(str),
+                    st.floats(0, 1e6, allow_nan=False).map(lambda f: repr(float(f))).filter(
+                        lambda t: "e" not in t or "e-" in t or "e+" in t))
+atoms = st.one_of(names, instants, numbers.map(ast.Number),
+                  st.text(alphabet="abc xyz_-", max_size=8).map(ast.String),
+                  st.sampled_from(["none", "true", "false", "period"]).map(ast.Constant))
+
+
+def compound(children):
+    return st.one_of(
+        st.builds(ast.Binary, st.sampled_from(["*", "/", "+", "-", "??"]), children, children),
+        st.builds(ast.Neg, children),
+        st.builds(ast.Inverse, children),
+        st.builds(ast.Member, children, symbols().map(sym_node)),
+        st.builds(ast.Call, st.sampled_from(["f", "pose", "motors_to_joints"]).map(
+            lambda n: sym_node(Symbol(n.split("_")[0], (), (), ("_".join(n.split("_")[1:]),) if "_" in n else ()))),
+            st.lists(children, max_size=3).map(tuple)),
+        st.builds(ast.ListExpr, st.lists(children, min_size=1, max_size=3).map(tuple)),
+    )
+
+
+exprs = st.recursive(atoms, compound, max_leaves=12)
+
+
+def wrap(statements: tuple[ast.Statement, ...]) -> ast.Spec:
+    fn = ast.FunctionDecl(sym_node(Symbol("f", ("c", "e"), (), ("1", "1"))), statements)
+    el = ast.ElementDecl("control_subsystem", sym_node(Symbol("c", (), (), ("1",))), None,
+                         (ast.PeriodDecl("2", "ms"), fn))
+    return ast.Spec("t.spec", (ast.AgentDecl(sym_node(Symbol("a", (), (), ("1",))), (el,)),))
+
+
+statements = st.builds(
+    lambda s, instant, field, value: ast.Statement(
+        ast.Target(sym_node(s), instant, sym_node(field) if field else None), None, value),
+    symbols(), st.sampled_from([None, "i+1"]), st.one_of(st.none(), symbols()), exprs)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(statements, min_size=1, max_size=4).map(tuple))
+def test_print_then_parse_is_identity(body):
+    spec = wrap(body)
+    text = print_spec(spec)
+    parsed, sink = parse_text(text)
+    assert not sink.items, (text, sink.items)
+    assert parsed == spec, text
+
+
+def test_the_papers_spec_round_trips():
+    text = (ROOT / "spec" / "a1.spec").read_text(encoding="utf-8")
+    tree, sink = parse_text(text)
+    printed = print_spec(tree)
+    again, sink2 = parse_text(printed)
+    assert not sink.items and not sink2.items
+    assert again == tree
+    assert print_spec(again) == printed
