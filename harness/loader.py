@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import importlib
 import linecache
+import re
 import sys
 import types
 from pathlib import Path
@@ -43,7 +44,9 @@ def load_agent_module(path: Path, agent: str | None = None) -> types.ModuleType:
     if len(names) != 1:
         raise SpecError(f"spec-run: error: {path} defines {len(names)} agents; choose one with --agent\n")
     name = names[0]
-    return module_from_source(f"easpec_spec_{name[:-3]}", result.modules[name], f"<generated {name}>")
+    source = ",".join(s.name for s in result.sources.values())
+    tag = re.sub(r"\W", "_", f"{source}_{name[:-3]}")
+    return module_from_source(f"easpec_spec_{tag}", result.modules[name], f"<{source}: generated {name}>")
 
 
 def module_from_source(module_name: str, source: str, filename: str) -> types.ModuleType:

@@ -113,15 +113,29 @@ def segment(binary: np.ndarray) -> Segments:
         b = b.view(np.uint8)
     elif b.dtype != np.uint8:
         b = (b != 0).view(np.uint8)
+    b = np.ascontiguousarray(b)
+    height, width = b.shape
+    # Label only the bounding box of the foreground (a ball is a small part of the frame): the
+    # labelling's cost is per pixel.  The box starts at even coordinates so that BBDT's 2x2
+    # blocks, hence the order of the labels, are those of the whole image; labels, stats and
+    # centroids are then shifted back (the same values as labelling the whole image).
+    x, y, w, h = cv2.boundingRect(b)
+    if w == 0 or h == 0:
+        return Segments(labels=np.zeros((height, width), np.int32), stats=np.zeros((0, 5), np.int32),
+                        centroids=np.zeros((0, 2), np.float64))
+    x0, y0 = x & ~1, y & ~1
     # BBDT: as fast as the default (Spaghetti) when OpenCV runs multi-threaded, ~3x faster
     # with stats when it runs single-threaded.
-    _, labels, stats, centroids = cv2.connectedComponentsWithStatsWithAlgorithm(
-        b, 8, cv2.CV_32S, cv2.CCL_BBDT)
-    return Segments(
-        labels=labels,
-        stats=np.ascontiguousarray(stats[1:], dtype=np.int32),
-        centroids=np.ascontiguousarray(centroids[1:], dtype=np.float64),
-    )
+    _, box_labels, stats, centroids = cv2.connectedComponentsWithStatsWithAlgorithm(
+        b[y0:y + h, x0:x + w], 8, cv2.CV_32S, cv2.CCL_BBDT)
+    labels = np.zeros((height, width), np.int32)
+    labels[y0:y + h, x0:x + w] = box_labels
+    stats = np.array(stats[1:], dtype=np.int32)
+    stats[:, cv2.CC_STAT_LEFT] += x0
+    stats[:, cv2.CC_STAT_TOP] += y0
+    centroids = np.array(centroids[1:], dtype=np.float64)
+    centroids += (x0, y0)
+    return Segments(labels=labels, stats=stats, centroids=centroids)
 
 
 def describe_segments(image_segments: Segments) -> np.ndarray:
