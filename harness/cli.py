@@ -17,6 +17,7 @@ blue ball, stand-alone and eye-in-hand cameras) in simulated time, and write to 
   trace.npz      time, ball, gripper and desired positions, conveyor, recorded buffers
   tracking.png   like the paper's Figs. 13/14: (a) object (solid) and end-effector (dashed)
                  along the track, (b) the measured error
+  cameras.png    the last image of each camera
 """
 
 EPILOG = """\
@@ -104,8 +105,9 @@ def main(argv: list[str] | None = None) -> int:
     write_trace(out / "trace.npz", result.trace)
     write_metrics(out / "metrics.json", result.metrics)
     if not args.no_plot and len(result.trace["time"]):
-        from .plot import plot_tracking
+        from .plot import plot_cameras, plot_tracking
         plot_tracking(out / "tracking.png", result.trace, result.metrics)
+        plot_cameras(out / "cameras.png", result.camera_frames, result.trace)
     if args.video and result.video:
         from .video import write_video
         write_video(Path(args.video), result.video)
@@ -113,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.quiet:
         rms = m["rms_error_m"]
         print(f"spec-run: {'interrupted, ' if result.interrupted else ''}wrote {out}/metrics.json, trace.npz"
-              + ("" if args.no_plot else ", tracking.png"), file=sys.stderr)
+              + ("" if args.no_plot else ", tracking.png, cameras.png"), file=sys.stderr)
         if rms is not None:
             print(f"  RMS error {rms * 1000:.1f} mm, max {m['max_error_m'] * 1000:.1f} mm after {args.settle:g} s; "
                   f"final {m['final_error_m'] * 1000:.1f} mm; real-time factor {m['realtime_factor']}x; "

@@ -40,6 +40,7 @@ class RunResult:
     trace: dict[str, np.ndarray]
     video: list[np.ndarray] = field(default_factory=list)
     interrupted: bool = False
+    camera_frames: dict[str, np.ndarray] = field(default_factory=dict)  # last image of each camera
 
 
 class _Timer:
@@ -161,6 +162,9 @@ def run_experiment(module: ModuleType, options: RunOptions,
     wall = time.perf_counter() - wall0
     if c_slot is not None:
         control_steps = scheduler.elements[c_slot].step
+    camera_frames = {st.instance.symbol: np.asarray(next(iter(st.outputs.values()))["image"])
+                     for st in scheduler.elements.values()
+                     if st.instance.definition.kind == "real_receptor" and next(iter(st.outputs.values()), None)}
     final_pose = _final_pose_error(scheduler, world.gripper_pose()) if options.behaviour not in SERVO_RECEPTOR else None
     world.close()
     trace = {k: np.asarray(v, dtype=np.float64) for k, v in rows.items()}
@@ -171,7 +175,7 @@ def run_experiment(module: ModuleType, options: RunOptions,
     metrics = _metrics(options, trace, wall, control_steps, frames, timer, interrupted)
     if final_pose is not None:
         metrics["final_position_error_m"], metrics["final_rotation_error_rad"] = final_pose
-    return RunResult(metrics, trace, video, interrupted)
+    return RunResult(metrics, trace, video, interrupted, camera_frames)
 
 
 def _set_offset(scheduler: Scheduler, offset_m: float) -> None:

@@ -52,3 +52,21 @@ def plot_tracking(path: Path, trace: dict, metrics: dict) -> None:
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
     atomic_write_bytes(path, buf.getvalue())
+
+
+def plot_cameras(path: Path, frames: dict, trace: dict) -> None:
+    """cameras.png: the last image of each camera, as the receptors saw it (cf. the paper's Fig. 12)."""
+    if not frames:
+        return
+    fig, axes = plt.subplots(1, len(frames), figsize=(4.2 * len(frames), 3.4))
+    axes = np.atleast_1d(axes)
+    names = {"R_{1,1}": "R_{1,1}: stand-alone camera (SAC)", "R_{1,2}": "R_{1,2}: eye-in-hand camera (EIH)"}
+    for ax, (name, image) in zip(axes, sorted(frames.items())):
+        ax.imshow(image)
+        ax.set_title(names.get(name, name), fontsize=9)
+        ax.axis("off")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
