@@ -39,6 +39,10 @@ class Params:
     hu_1: float
     radius: float
     plane: np.ndarray
+    box_min: np.ndarray | None = None
+    box_max: np.ndarray | None = None
+    approach: np.ndarray | None = None
+    cone: float | None = None
 
     @classmethod
     def from_memory(cls, e: dict, c: dict, r: dict, period_s: float = 0.002) -> "Params":
@@ -46,30 +50,33 @@ class Params:
         return cls(e["model"], e["gear"], e["offset"], c["E_C_T"], c["E_O_T_d"], float(c["lambda_H"]),
                    float(c["v_max"]), float(c["omega_max"]), float(c["a_max"]), float(c["epsilon_max"]),
                    period_s, r["hsv_low"], r["hsv_high"], float(r["min_area"]), float(r["aspect"]),
-                   float(r["hu_1"]), float(r["radius"]), r["plane"])
+                   float(r["hu_1"]), float(r["radius"]), r["plane"], c.get("box_min"), c.get("box_max"),
+                   c.get("approach"), None if c.get("cone") is None else float(c["cone"]))
 
 
-def control_step(p: Params, m_c: np.ndarray, increment: np.ndarray | None, theta_p: np.ndarray,
-                 pose_c: np.ndarray, ball: np.ndarray | None, pose_p: np.ndarray | None) -> dict:
+def control_step(p: Params, m_c: np.ndarray | None, increment: np.ndarray | None, theta_p: np.ndarray,
+                 pose_c: np.ndarray | None, ball: np.ndarray | None, pose_p: np.ndarray | None) -> dict:
     """One tick of e_{1,1} and c_1 (pb_eol_eih) from the same inputs and memory as the generated
-    functions; returns what they write: e_{1,1}'s outputs (E_y motor command, c_y pose) and memory
-    Theta_p, c_1's output e_y (the realisable increment) and memory ^0_E T_p."""
+    functions (spec/a1.spec, faults included: a missing encoder reading, pose or target gives
+    none, an inadmissible joint solution holds); returns what they write: e_{1,1}'s outputs (E_y
+    motor command, c_y pose) and memory Theta_p, c_1's output e_y (the realisable increment) and
+    memory ^0_E T_p."""
     model = p.model
     # e_{1,1}, Fig. 5: proprioception
-    pose_now = kinematics.forward_kinematics(model, (m_c - p.offset) / p.gear)
+    pose_now = None if m_c is None else kinematics.forward_kinematics(model, (m_c - p.offset) / p.gear)
     # Figs. 6 and 7: one inverse kinematics serves the motor command and the memory
-    if increment is None:
-        theta_d = theta_p
-    else:
+    theta_d = None
+    if increment is not None:
         target = kinematics.forward_kinematics(model, theta_p) @ increment
         theta_d = kinematics.inverse_kinematics(model, target, theta_p)
-        if theta_d is None:
-            theta_d = theta_p
+        if theta_d is not None and hasattr(motion, "admissible_joints"):
+            theta_d = motion.admissible_joints(model, theta_d)
+    if theta_d is None:
+        theta_d = theta_p
     command = p.gear * theta_d + p.offset
     # c_1, Fig. 11: PB-EOL-EIH
-    if ball is None:
-        delta = None
-    else:
+    delta = inc = None
+    if ball is not None and pose_c is not None:
         obj = np.eye(4)
         obj[:3, 3] = p.E_C_T[:3, :3] @ ball + p.E_C_T[:3, 3]
         rt = p.E_O_T_d[:3, :3].T
@@ -77,13 +84,18 @@ def control_step(p: Params, m_c: np.ndarray, increment: np.ndarray | None, theta
         inv[:3, :3] = rt
         inv[:3, 3] = -rt @ p.E_O_T_d[:3, 3]
         delta = obj @ inv
-    inc = motion.realisable_increment(delta, p.gain, pose_c, pose_p, p.dt, p.v_max, p.w_max,
-                                      p.a_max, p.eps_max)
+        if p.box_min is not None:
+            delta = motion.limit_to_workspace(delta, pose_c, p.box_min, p.box_max, p.approach, p.cone)
+    if pose_c is not None:
+        inc = motion.realisable_increment(delta, p.gain, pose_c, pose_p, p.dt, p.v_max, p.w_max,
+                                          p.a_max, p.eps_max)
     return {"E_y": command, "c_y": pose_now, "Theta_p": theta_d, "e_y": inc, "T_p": pose_c}
 
 
 def aggregate(p: Params, frame: dict) -> np.ndarray | None:
     """^{r,c}f_{1,2} by hand: the ops chain without generated code."""
+    if frame is None:
+        return None
     binary = vision.classify_colour(frame["image"], p.hsv_low, p.hsv_high)
     features = vision.describe_segments(vision.segment(binary))
     best = vision.select_ball(features, p.min_area, p.aspect, p.hu_1)

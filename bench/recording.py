@@ -44,6 +44,7 @@ class Recording:
     readings: dict[str, list] = field(default_factory=dict)  # device name -> readings in order
     inputs: dict[str, dict[str, Any]] = field(default_factory=dict)  # element slot -> input buffers
     memory: dict[str, dict[str, Any]] = field(default_factory=dict)  # element slot -> memory
+    input_times: dict[str, dict[str, int]] = field(default_factory=dict)  # when each input was produced
     time_us: int = 0
 
     def frame(self, device: str = "R_1_2") -> dict:
@@ -74,6 +75,7 @@ def record(module: ModuleType, behaviour: str = "pb_eol_eih", duration_s: float 
     for slot, st in sched.elements.items():
         rec.inputs[slot] = dict(st.inputs)
         rec.memory[slot] = dict(st.memory)
+        rec.input_times[slot] = dict(getattr(st, "input_times", {}))
     return rec
 
 

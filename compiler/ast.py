@@ -263,6 +263,7 @@ class BufferDecl:
     direction: str  # "input" | "output"
     name: Sym
     type: TypeExpr
+    max_age: tuple[str, str] | None = None  # `within 100 ms`: older data counts as missing
     span: Span = _span()
 
 

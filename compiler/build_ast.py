@@ -169,7 +169,8 @@ class _Builder(Transformer):
 
     @v_args(meta=True)
     def buffer_decl(self, meta, children):
-        return ast.BufferDecl(str(children[0]), self._sym(children[1]), children[2], self._span(meta))
+        age = None if children[3] is None else (str(children[3]), str(children[4]))
+        return ast.BufferDecl(str(children[0]), self._sym(children[1]), children[2], age, self._span(meta))
 
     @v_args(meta=True)
     def memory_decl(self, meta, children):

@@ -30,6 +30,14 @@ _UNITS_US = {"us": 1, "ms": 1000, "s": 1_000_000}
 MAX_DEPENDENCY_CHAIN = 50
 
 
+def duration_us(value_text: str, unit: str, phase: bool = False) -> float:
+    """A period, phase or age limit in microseconds (Hz: the period of that frequency)."""
+    value = float(value_text)
+    if unit == "Hz":
+        return 1e6 / value if value > 0 and not phase else -1.0
+    return value * _UNITS_US[unit]
+
+
 @dataclass
 class Element:
     decl: ast.ElementDecl  # after `like` expansion
@@ -130,7 +138,7 @@ class DeclarationChecker:
         if not _MODULE_RE.match(path) or not is_identifier(lib.name.text):
             self.sink.report("library", lib.span, f"{path!r} is not a Python module path",
                              "write a dotted module name, e.g. easpec.runtime.ops.geometry")
-            return
+        # declared even if invalid: its operations are not also reported as bound to an undeclared library
         self.decls.libraries[lib.name.key()] = lib
 
     def _named_type(self, key: str, span: Span) -> ty.Ty:
@@ -341,11 +349,7 @@ class DeclarationChecker:
         return element
 
     def _period(self, value_text: str, unit: str, span: Span, phase: bool = False) -> int:
-        value = float(value_text)
-        if unit == "Hz":
-            us = 1e6 / value if value > 0 and not phase else -1
-        else:
-            us = value * _UNITS_US[unit]
+        us = duration_us(value_text, unit, phase)
         low = 0 if phase else 1
         if not (low <= us <= 3600e6) or abs(us - round(us)) > 1e-6:
             what = "phase" if phase else "period"
@@ -388,6 +392,16 @@ class DeclarationChecker:
                              f"{what} does not belong to {element.symbol}",
                              f"its indices start with {','.join(element.indices)}")
             return
+        if b.max_age is not None:
+            if b.direction != "input":
+                self.sink.report("freshness", b.span, f"{what}: only input buffers have a data age limit",
+                                 "put `within ...` on the consumer's input buffer")
+            elif not isinstance(self.resolve_type(b.type), (ty.OptionalT, ty.Unknown)):
+                self.sink.report("freshness", b.type.span,
+                                 f"{what} has a data age limit, so it must be optional[...]",
+                                 "data older than the limit is treated as missing (none)")
+            elif self._period(b.max_age[0], b.max_age[1], b.span) <= 0:
+                return
         key = s.text()
         if key in element.buffers:
             self.sink.report("duplicate", b.name.span, f"buffer {key} is declared twice",

@@ -11,7 +11,8 @@ from dataclasses import dataclass, field
 
 from . import ast, model
 from . import types as ty
-from .check_declarations import FUNCTION_DESTINATIONS, MAX_DEPENDENCY_CHAIN, Declarations, Element
+from .check_declarations import (FUNCTION_DESTINATIONS, MAX_DEPENDENCY_CHAIN, Declarations, Element,
+                                 duration_us)
 from .diagnostics import DiagnosticSink
 from .source import Span
 from .symbols import Symbol, python_part
@@ -108,9 +109,12 @@ class FunctionChecker:
         return declared
 
     def declarations_type(self, texpr: ast.TypeExpr) -> ty.Ty:
-        from .check_declarations import DeclarationChecker  # the same resolver, reports once per use
+        from .check_declarations import DeclarationChecker  # the same resolver
         resolver = DeclarationChecker.__new__(DeclarationChecker)
-        resolver.sink, resolver.decls = _NullSink(), self.decls
+        # Pass 1 resolves only the types of declarations and linked buffers: the types of memory
+        # fields, constants, unlinked buffers and annotations are reported here. A type resolved
+        # twice reports the same diagnostic twice, which the sink shows once.
+        resolver.sink, resolver.decls = self.sink, self.decls
         resolver._type_decls, resolver._resolving = {k: None for k in self.decls.types}, []
         return resolver.resolve_type(texpr)
 
@@ -140,8 +144,9 @@ class FunctionChecker:
         for i, b in enumerate(own_buffers):
             slot = buffer_slot(base_buffers[i], base) if i < len(base_buffers) else buffer_slot(b, el)
             self._slots[b.name.key()] = slot
+            age = None if b.max_age is None else int(round(duration_us(*b.max_age)))
             bd = model.BufferDef(b.name.symbol, slot, b.direction, b.name.symbol.left_sup[0],
-                                 self.declarations_type(b.type), b.span)
+                                 self.declarations_type(b.type), age, b.span)
             (inputs if b.direction == "input" else outputs).append(bd)
         memory_fields = []
         self._memory_types: dict[str, tuple[ty.Ty, str, Span]] = {}
@@ -160,6 +165,8 @@ class FunctionChecker:
                     self.sink.report("duplicate", f.name.span,
                                      f"memory fields {k} and {seen_slots[slot]} have the same Python name {slot}",
                                      "rename one of them")
+                    # known, so that its reads do not cascade into "no field" errors
+                    self._memory_types[k] = (self.declarations_type(f.type), slot, f.name.span)
                     continue
                 seen_slots[slot] = k
                 t = self.declarations_type(f.type)
@@ -304,11 +311,12 @@ class FunctionChecker:
     def _statement(self, st: ast.Statement, scope: _Scope) -> model.StatementDef | None:
         tgt = st.target
         el = scope.element
+        ir, t = self.expr(st.value, scope)  # first: what it reads counts as read even if the target is bad
         if tgt.sym.symbol is None:
-            self.sink.report("symbol", tgt.sym.span, f"malformed symbol {tgt.sym.text!r}")
+            self.sink.report("symbol", tgt.sym.span, f"malformed symbol {tgt.sym.text!r}",
+                             "index components are letters, digits, i+1 or -1, separated by commas")
             return None
         key = tgt.sym.key()
-        ir, t = self.expr(st.value, scope)
         annotation = self.declarations_type(st.annotation) if st.annotation is not None else None
         if el.memory is not None and key == el.memory.name.key():
             return self._memory_write(st, scope, ir, t)
@@ -596,9 +604,11 @@ class FunctionChecker:
         frames: dict = {}
         u = scope.unifier
         args, lifted = [], []
+        arg_types = []
         for i, ((pname, ptype), arg) in enumerate(zip(params, e.args)):
             ir, at = self.expr(arg, scope)
             args.append(ir)
+            arg_types.append(at)
             expected = ty.instantiate(ptype, u, frames)
             actual = u.apply(at)
             if isinstance(actual, ty.OptionalT) and not isinstance(expected, ty.OptionalT) and \
@@ -614,6 +624,8 @@ class FunctionChecker:
         rt = u.apply(ty.instantiate(result, u, frames))
         if lifted and not isinstance(rt, ty.OptionalT):
             rt = ty.OptionalT(rt)
+        if any(isinstance(u.apply(t), ty.Unknown) for t in arg_types):
+            rt = ty.Unknown()  # an argument is in error (reported): do not cascade from a made-up result
         op = self.decls.operations[key]
         return model.Op("op_" + op.name.symbol.python_name(), tuple(args), tuple(lifted)), rt
 
@@ -630,7 +642,7 @@ class FunctionChecker:
                 return lir, lt
             if not u.unify(rt, lt.inner):
                 self._mismatch(rt, lt.inner, scope, e.right.span, "the default of ??")
-            return model.Coalesce(lir, rir), u.apply(rt if isinstance(rt, ty.OptionalT) else lt.inner)
+            return model.Coalesce(lir, rir, f"{self.source}:{e.span.line}"), u.apply(rt if isinstance(rt, ty.OptionalT) else lt.inner)
         (li, lo), (ri, ro) = ty.strip_optional(lt), ty.strip_optional(rt)
         lifted = tuple(i for i, o in ((0, lo), (1, ro)) if o)
         if isinstance(li, ty.Unknown) or isinstance(ri, ty.Unknown):
@@ -665,11 +677,6 @@ class FunctionChecker:
             return model.Op(fn, (lir, rir), lifted), wrap(res)
         self.sink.report("type", e.span, f"cannot apply {e.op} to {li} and {ri}")
         return model.Lit("None"), ty.Unknown()
-
-
-class _NullSink:
-    def report(self, *args, **kw) -> None:  # type errors of declared types are reported once, in pass 1
-        pass
 
 
 def _numeric(t: ty.Ty) -> bool:

@@ -68,7 +68,7 @@ def emit_expr(ir: model.IR) -> str:
             return f"_rt.lift(_rt.record_field, (0,), {obj}, {_ident(ir.name)!r})"
         return f"{obj}[{_ident(ir.name)!r}]"
     if isinstance(ir, model.Coalesce):
-        return f"_rt.coalesce({emit_expr(ir.value)}, {emit_expr(ir.default)})"
+        return f"_rt.fallback({emit_expr(ir.value)}, {emit_expr(ir.default)}, {ir.site!r})"
     if isinstance(ir, model.Op):
         fn = ir.function
         fn = "_rt." + _ident(fn[3:]) if fn.startswith("rt.") else _ident(fn)

@@ -51,8 +51,11 @@ class Field:
 
 @dataclass(frozen=True)
 class Coalesce:
+    """``value ?? default``; ``site`` (file:line) lets the runtime count how often it fell back."""
+
     value: "IR"
     default: "IR"
+    site: str
 
 
 @dataclass(frozen=True)
@@ -90,6 +93,7 @@ class BufferDef:
     direction: str
     peer: str  # peer letter: c, e, r, E, R
     type: Ty
+    max_age_us: int | None
     span: Span
 
 

@@ -53,10 +53,16 @@ def _describe_expected(expected: set[str]) -> str:
 def _nesting_too_deep(text: str) -> tuple[int, int] | None:
     depth = 0
     line, col = 1, 0
+    skip = ""  # inside a comment (to the end of the line) or a string: brackets do not count
     for ch in text:
         col += 1
         if ch == "\n":
-            line, col = line + 1, 0
+            line, col, skip = line + 1, 0, ""
+        elif skip:
+            if ch == skip:
+                skip = ""
+        elif ch in '%"':
+            skip = "\n" if ch == "%" else '"'
         elif ch in "([":
             depth += 1
             if depth > MAX_NESTING:
@@ -64,6 +70,23 @@ def _nesting_too_deep(text: str) -> tuple[int, int] | None:
         elif ch in ")]":
             depth = max(0, depth - 1)
     return None
+
+
+#: Keywords that are regular-expression terminals: where an expression may end, LALR merges the
+#: lookaheads of every context, the contextual lexer accepts SYMBOL there too, and SYMBOL wins.
+_KEYWORD_TERMINALS = {"DIRECTION": ("input", "output")}
+
+
+def _keyword_as_symbol(exc: UnexpectedInput) -> bool:
+    """Error handler: re-read a SYMBOL the parser cannot take as the keyword it expects there
+    (``init k = 0`` then ``input ...``); any other error stops the parse."""
+    if not isinstance(exc, UnexpectedToken) or exc.token.type != "SYMBOL":
+        return False
+    for terminal, words in _KEYWORD_TERMINALS.items():
+        if terminal in (exc.expected or ()) and str(exc.token) in words:
+            exc.interactive_parser.feed_token(Token.new_borrow_pos(terminal, str(exc.token), exc.token))
+            return True
+    return False
 
 
 def parse_source(source: SourceFile, sink: DiagnosticSink) -> ast.Spec | None:
@@ -81,7 +104,7 @@ def parse_source(source: SourceFile, sink: DiagnosticSink) -> ast.Spec | None:
                     "name intermediate values instead of nesting parentheses")
         return None
     try:
-        tree = _lark().parse(source.text)
+        tree = _lark().parse(source.text, on_error=_keyword_as_symbol)
     except UnexpectedInput as exc:
         _report_syntax(exc, source, sink)
         return None

@@ -57,7 +57,8 @@ def _member(m) -> list[str]:
     if isinstance(m, ast.DeviceDecl):
         return [f'device "{m.name}"']
     if isinstance(m, ast.BufferDecl):
-        return [f"{m.direction} {_sym(m.name)} : {print_type(m.type)}"]
+        age = f" within {m.max_age[0]} {m.max_age[1]}" if m.max_age is not None else ""
+        return [f"{m.direction} {_sym(m.name)} : {print_type(m.type)}{age}"]
     if isinstance(m, ast.MemoryDecl):
         return ([f"memory {_sym(m.name)} {{"]
                 + [f"  {_sym(f.name)} : {print_type(f.type)} = {print_expr(f.value)}" for f in m.fields]

@@ -22,18 +22,20 @@ op_motors_to_joints = _rt.bind('easpec.runtime.ops.kinematics', 'motors_to_joint
 op_joints_to_motors = _rt.bind('easpec.runtime.ops.kinematics', 'joints_to_motors', 'joints_to_motors')  # spec/a1.spec:25
 op_forward_kinematics = _rt.bind('easpec.runtime.ops.kinematics', 'forward_kinematics', 'forward_kinematics')  # spec/a1.spec:26
 op_inverse_kinematics = _rt.bind('easpec.runtime.ops.kinematics', 'inverse_kinematics', 'inverse_kinematics')  # spec/a1.spec:27
-op_realisable_increment = _rt.bind('easpec.runtime.ops.motion', 'realisable_increment', 'realisable_increment')  # spec/a1.spec:31
-op_classify_colour = _rt.bind('easpec.runtime.ops.vision', 'classify_colour', 'classify_colour')  # spec/a1.spec:35
-op_segment = _rt.bind('easpec.runtime.ops.vision', 'segment', 'segment')  # spec/a1.spec:36
-op_describe_segments = _rt.bind('easpec.runtime.ops.vision', 'describe_segments', 'describe_segments')  # spec/a1.spec:37
-op_select_ball = _rt.bind('easpec.runtime.ops.vision', 'select_ball', 'select_ball')  # spec/a1.spec:38
-op_ball_position = _rt.bind('easpec.runtime.ops.vision', 'ball_position', 'ball_position')  # spec/a1.spec:39
-op_plane_in_camera = _rt.bind('easpec.runtime.ops.vision', 'plane_in_camera', 'plane_in_camera')  # spec/a1.spec:40
-op_no_plane = _rt.bind('easpec.runtime.ops.vision', 'no_plane', 'no_plane')  # spec/a1.spec:41
+op_admissible_joints = _rt.bind('easpec.runtime.ops.motion', 'admissible_joints', 'admissible_joints')  # spec/a1.spec:28
+op_realisable_increment = _rt.bind('easpec.runtime.ops.motion', 'realisable_increment', 'realisable_increment')  # spec/a1.spec:32
+op_limit_to_workspace = _rt.bind('easpec.runtime.ops.motion', 'limit_to_workspace', 'limit_to_workspace')  # spec/a1.spec:37
+op_classify_colour = _rt.bind('easpec.runtime.ops.vision', 'classify_colour', 'classify_colour')  # spec/a1.spec:40
+op_segment = _rt.bind('easpec.runtime.ops.vision', 'segment', 'segment')  # spec/a1.spec:41
+op_describe_segments = _rt.bind('easpec.runtime.ops.vision', 'describe_segments', 'describe_segments')  # spec/a1.spec:42
+op_select_ball = _rt.bind('easpec.runtime.ops.vision', 'select_ball', 'select_ball')  # spec/a1.spec:43
+op_ball_position = _rt.bind('easpec.runtime.ops.vision', 'ball_position', 'ball_position')  # spec/a1.spec:44
+op_plane_in_camera = _rt.bind('easpec.runtime.ops.vision', 'plane_in_camera', 'plane_in_camera')  # spec/a1.spec:45
+op_no_plane = _rt.bind('easpec.runtime.ops.vision', 'no_plane', 'no_plane')  # spec/a1.spec:46
 
 # ---- constants ----------------------------------------------------------------------------
-k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:44
-k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:45
+k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:49
+k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:50
 
 
 class E_1(_rt.ElementDefinition):
@@ -41,10 +43,12 @@ class E_1(_rt.ElementDefinition):
 
     kind = 'real_effector'
     inputs = _rt.frozen({
-        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:52
+        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:57
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:53
+        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:58
+    })
+    max_age_us = _rt.frozen({
     })
     memory = _rt.frozen({
     })
@@ -59,7 +63,9 @@ class R_1_1(_rt.ElementDefinition):
     inputs = _rt.frozen({
     })
     outputs = _rt.frozen({
-        'r_y_1': _types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame'),  # spec/a1.spec:59
+        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:64
+    })
+    max_age_us = _rt.frozen({
     })
     memory = _rt.frozen({
     })
@@ -74,7 +80,9 @@ class R_1_2(_rt.ElementDefinition):
     inputs = _rt.frozen({
     })
     outputs = _rt.frozen({
-        'r_y_2': _types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame'),  # spec/a1.spec:65
+        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:70
+    })
+    max_age_us = _rt.frozen({
     })
     memory = _rt.frozen({
     })
@@ -87,18 +95,21 @@ class e_1_1(_rt.ElementDefinition):
 
     kind = 'virtual_effector'
     inputs = _rt.frozen({
-        'E_x': _types.Array('vector', (6,)),  # spec/a1.spec:71
-        'c_x': _types.OptionalType(_types.TransformType('E_c', "E_d'")),  # spec/a1.spec:72
+        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:76
+        'c_x': _types.OptionalType(_types.TransformType('E_c', "E_d'")),  # spec/a1.spec:77
     })
     outputs = _rt.frozen({
-        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:73
-        'c_y': _types.TransformType('0', 'E_c'),  # spec/a1.spec:74
+        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:78
+        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:79
+    })
+    max_age_us = _rt.frozen({
+        'E_x': 10000,
     })
     memory = _rt.frozen({
-        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:76
-        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:77
-        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:78
-        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:79
+        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:81
+        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:82
+        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:83
+        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:84
     })
     functions = _rt.frozen({
         'f_e_c': ('^{e,c}f_{1,1}', (('output', 'c_y'),)),
@@ -108,32 +119,32 @@ class e_1_1(_rt.ElementDefinition):
 
     @staticmethod
     def f_e_c(x: _rt.Record, m: _rt.Record, period: float) -> tuple[dict, dict]:
-        """^{e,c}f_{1,1}  # spec/a1.spec:82"""
+        """^{e,c}f_{1,1}  # spec/a1.spec:87"""
         out: dict = {}
         mem: dict = {}
-        v_Theta_c = op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:83
-        out['c_y'] = op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:84
+        v_Theta_c = _rt.lift(op_motors_to_joints, (0,), x.E_x, m.gear, m.offset)  # spec/a1.spec:88
+        out['c_y'] = _rt.lift(op_forward_kinematics, (1,), m.model, v_Theta_c)  # spec/a1.spec:89
         return out, mem
 
     @staticmethod
     def f_e_E(x: _rt.Record, m: _rt.Record, period: float) -> tuple[dict, dict]:
-        """^{e,E}f_{1,1}  # spec/a1.spec:92"""
+        """^{e,E}f_{1,1}  # spec/a1.spec:97"""
         out: dict = {}
         mem: dict = {}
-        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:93
-        v_s_0_E_T_dprime = _rt.lift(_rt.compose, (1,), v_s_0_E_T_c, x.c_x)  # spec/a1.spec:94
-        v_Theta_dprime = _rt.coalesce(_rt.lift(op_inverse_kinematics, (1,), m.model, v_s_0_E_T_dprime, m.Theta_p), m.Theta_p)  # spec/a1.spec:96
-        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:97
+        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:98
+        v_s_0_E_T_dprime = _rt.lift(_rt.compose, (1,), v_s_0_E_T_c, x.c_x)  # spec/a1.spec:99
+        v_Theta_dprime = _rt.fallback(op_admissible_joints(m.model, _rt.lift(op_inverse_kinematics, (1,), m.model, v_s_0_E_T_dprime, m.Theta_p)), m.Theta_p, 'spec/a1.spec:102')  # spec/a1.spec:102
+        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:104
         return out, mem
 
     @staticmethod
     def f_e_e(x: _rt.Record, m: _rt.Record, period: float) -> tuple[dict, dict]:
-        """^{e,e}f_{1,1}  # spec/a1.spec:102"""
+        """^{e,e}f_{1,1}  # spec/a1.spec:109"""
         out: dict = {}
         mem: dict = {}
-        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:103
-        v_s_0_E_T_dprime = _rt.lift(_rt.compose, (1,), v_s_0_E_T_c, x.c_x)  # spec/a1.spec:104
-        mem['Theta_p'] = _rt.coalesce(_rt.lift(op_inverse_kinematics, (1,), m.model, v_s_0_E_T_dprime, m.Theta_p), m.Theta_p)  # spec/a1.spec:105
+        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:110
+        v_s_0_E_T_dprime = _rt.lift(_rt.compose, (1,), v_s_0_E_T_c, x.c_x)  # spec/a1.spec:111
+        mem['Theta_p'] = _rt.fallback(op_admissible_joints(m.model, _rt.lift(op_inverse_kinematics, (1,), m.model, v_s_0_E_T_dprime, m.Theta_p)), m.Theta_p, 'spec/a1.spec:112')  # spec/a1.spec:112
         return out, mem
 
 
@@ -142,19 +153,22 @@ class r_1_1(_rt.ElementDefinition):
 
     kind = 'virtual_receptor'
     inputs = _rt.frozen({
-        'R_x_1': _types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame'),  # spec/a1.spec:112
+        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:120
     })
     outputs = _rt.frozen({
-        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:113
+        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:121
+    })
+    max_age_us = _rt.frozen({
+        'R_x_1': 60000,
     })
     memory = _rt.frozen({
-        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:115
-        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:116
-        'min_area': _types.Scalar('real'),  # spec/a1.spec:117
-        'aspect': _types.Scalar('real'),  # spec/a1.spec:118
-        'hu_1': _types.Scalar('real'),  # spec/a1.spec:119
-        'radius': _types.Scalar('real'),  # spec/a1.spec:120
-        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:123
+        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:123
+        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:124
+        'min_area': _types.Scalar('real'),  # spec/a1.spec:125
+        'aspect': _types.Scalar('real'),  # spec/a1.spec:126
+        'hu_1': _types.Scalar('real'),  # spec/a1.spec:127
+        'radius': _types.Scalar('real'),  # spec/a1.spec:128
+        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:131
     })
     functions = _rt.frozen({
         'f_r_c': ('^{r,c}f_{1,1}', (('output', 'c_y'),)),
@@ -162,14 +176,14 @@ class r_1_1(_rt.ElementDefinition):
 
     @staticmethod
     def f_r_c(x: _rt.Record, m: _rt.Record, period: float) -> tuple[dict, dict]:
-        """^{r,c}f_{1,1}  # spec/a1.spec:126"""
+        """^{r,c}f_{1,1}  # spec/a1.spec:134"""
         out: dict = {}
         mem: dict = {}
-        v_C_I_B = op_classify_colour(x.R_x_1['image'], m.hsv_low, m.hsv_high)  # spec/a1.spec:127
-        v_C_S = op_segment(v_C_I_B)  # spec/a1.spec:128
-        v_C_F = op_describe_segments(v_C_S)  # spec/a1.spec:129
-        v_C_F_O = op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:130
-        out['c_y'] = _rt.lift(op_ball_position, (0,), v_C_F_O, x.R_x_1['K'], m.radius, m.plane)  # spec/a1.spec:131
+        v_C_I_B = _rt.lift(op_classify_colour, (0,), _rt.lift(_rt.record_field, (0,), x.R_x_1, 'image'), m.hsv_low, m.hsv_high)  # spec/a1.spec:135
+        v_C_S = _rt.lift(op_segment, (0,), v_C_I_B)  # spec/a1.spec:136
+        v_C_F = _rt.lift(op_describe_segments, (0,), v_C_S)  # spec/a1.spec:137
+        v_C_F_O = _rt.lift(op_select_ball, (0,), v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:138
+        out['c_y'] = _rt.lift(op_ball_position, (0, 1), v_C_F_O, _rt.lift(_rt.record_field, (0,), x.R_x_1, 'K'), m.radius, m.plane)  # spec/a1.spec:139
         return out, mem
 
 
@@ -178,28 +192,37 @@ class c_1(_rt.ElementDefinition):
 
     kind = 'control_subsystem'
     inputs = _rt.frozen({
-        'e_x_1': _types.TransformType('0', 'E_c'),  # spec/a1.spec:143
-        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:144
-        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:145
+        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:151
+        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:152
+        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:153
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.TransformType('E_c', "E_d'"),  # spec/a1.spec:146
+        'e_y_1': _types.OptionalType(_types.TransformType('E_c', "E_d'")),  # spec/a1.spec:154
+    })
+    max_age_us = _rt.frozen({
+        'e_x_1': 10000,
+        'r_x_1': 100000,
+        'r_x_2': 100000,
     })
     memory = _rt.frozen({
-        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:148
-        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:149
-        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:150
-        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:151
-        'k': _types.Scalar('int'),  # spec/a1.spec:155
-        'tolerance': _types.Scalar('real'),  # spec/a1.spec:156
-        's_0_E_T_p': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:157
-        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:158
-        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:159
-        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:160
-        'v_max': _types.Scalar('real'),  # spec/a1.spec:161
-        'omega_max': _types.Scalar('real'),  # spec/a1.spec:162
-        'a_max': _types.Scalar('real'),  # spec/a1.spec:163
-        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:164
+        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:156
+        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:157
+        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:158
+        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:159
+        'k': _types.Scalar('int'),  # spec/a1.spec:163
+        'tolerance': _types.Scalar('real'),  # spec/a1.spec:164
+        's_0_E_T_p': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:165
+        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:166
+        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:167
+        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:168
+        'v_max': _types.Scalar('real'),  # spec/a1.spec:169
+        'omega_max': _types.Scalar('real'),  # spec/a1.spec:170
+        'a_max': _types.Scalar('real'),  # spec/a1.spec:171
+        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:172
+        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:173
+        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:174
+        'approach': _types.Array('vector', (3,)),  # spec/a1.spec:175
+        'cone': _types.Scalar('real'),  # spec/a1.spec:176
     })
     functions = _rt.frozen({
         'f_c_e_1': ('^{c,e}f_{1,1}', (('output', 'e_y_1'),)),
@@ -212,58 +235,58 @@ class c_1(_rt.ElementDefinition):
 
     @staticmethod
     def f_c_e_1(x: _rt.Record, m: _rt.Record, period: float) -> tuple[dict, dict]:
-        """^{c,e}f_{1,1}  # spec/a1.spec:170"""
+        """^{c,e}f_{1,1}  # spec/a1.spec:182"""
         out: dict = {}
         mem: dict = {}
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:171
-        v_E_T_d_c = _rt.compose(_rt.inverse(x.e_x_1), v_s_0_E_T_d)  # spec/a1.spec:172
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:173
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:183
+        v_E_T_d_c = _rt.lift(_rt.compose, (0,), _rt.lift(_rt.inverse, (0,), x.e_x_1), v_s_0_E_T_d)  # spec/a1.spec:184
+        out['e_y_1'] = _rt.lift(op_realisable_increment, (2,), v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:185
         return out, mem
 
     @staticmethod
     def f_c_c_1(x: _rt.Record, m: _rt.Record, period: float) -> tuple[dict, dict]:
-        """^{c,c}f_{1,1}  # spec/a1.spec:176"""
+        """^{c,c}f_{1,1}  # spec/a1.spec:188"""
         out: dict = {}
         mem: dict = {}
-        mem['k'] = op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:177
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:178
+        mem['k'] = _rt.fallback(_rt.lift(op_next_waypoint, (2,), m.trajectory, m.k, x.e_x_1, m.tolerance), m.k, 'spec/a1.spec:189')  # spec/a1.spec:189
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:190
         return out, mem
 
     @staticmethod
     def f_c_e_2(x: _rt.Record, m: _rt.Record, period: float) -> tuple[dict, dict]:
-        """^{c,e}f_{1,2}  # spec/a1.spec:184"""
+        """^{c,e}f_{1,2}  # spec/a1.spec:196"""
         out: dict = {}
         mem: dict = {}
-        v_s_0_O_P_c = _rt.lift(_rt.transform_point, (1,), m.s_0_C_T, x.r_x_1)  # spec/a1.spec:185
-        v_E_O_P_c = _rt.lift(_rt.transform_point, (1,), _rt.inverse(x.e_x_1), v_s_0_O_P_c)  # spec/a1.spec:186
-        v_E_T_d_c = _rt.lift(_rt.compose, (0,), _rt.lift(op_aligned, (0,), v_E_O_P_c), _rt.inverse(m.E_O_T_d))  # spec/a1.spec:187
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:188
+        v_s_0_O_P_c = _rt.lift(_rt.transform_point, (1,), m.s_0_C_T, x.r_x_1)  # spec/a1.spec:197
+        v_E_O_P_c = _rt.lift(_rt.transform_point, (0, 1), _rt.lift(_rt.inverse, (0,), x.e_x_1), v_s_0_O_P_c)  # spec/a1.spec:198
+        v_E_T_d_c = _rt.lift(op_limit_to_workspace, (0, 1), _rt.lift(_rt.compose, (0,), _rt.lift(op_aligned, (0,), v_E_O_P_c), _rt.inverse(m.E_O_T_d)), x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:200
+        out['e_y_1'] = _rt.lift(op_realisable_increment, (2,), v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:202
         return out, mem
 
     @staticmethod
     def f_c_c_2(x: _rt.Record, m: _rt.Record, period: float) -> tuple[dict, dict]:
-        """^{c,c}f_{1,2}  # spec/a1.spec:191"""
+        """^{c,c}f_{1,2}  # spec/a1.spec:205"""
         out: dict = {}
         mem: dict = {}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:192
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:206
         return out, mem
 
     @staticmethod
     def f_c_e_3(x: _rt.Record, m: _rt.Record, period: float) -> tuple[dict, dict]:
-        """^{c,e}f_{1,3}  # spec/a1.spec:196"""
+        """^{c,e}f_{1,3}  # spec/a1.spec:210"""
         out: dict = {}
         mem: dict = {}
-        v_E_O_P_c = _rt.lift(_rt.transform_point, (1,), m.E_C_T, x.r_x_2)  # spec/a1.spec:197
-        v_E_T_d_c = _rt.lift(_rt.compose, (0,), _rt.lift(op_aligned, (0,), v_E_O_P_c), _rt.inverse(m.E_O_T_d))  # spec/a1.spec:198
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:199
+        v_E_O_P_c = _rt.lift(_rt.transform_point, (1,), m.E_C_T, x.r_x_2)  # spec/a1.spec:211
+        v_E_T_d_c = _rt.lift(op_limit_to_workspace, (0, 1), _rt.lift(_rt.compose, (0,), _rt.lift(op_aligned, (0,), v_E_O_P_c), _rt.inverse(m.E_O_T_d)), x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:213
+        out['e_y_1'] = _rt.lift(op_realisable_increment, (2,), v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:215
         return out, mem
 
     @staticmethod
     def f_c_c_3(x: _rt.Record, m: _rt.Record, period: float) -> tuple[dict, dict]:
-        """^{c,c}f_{1,3}  # spec/a1.spec:202"""
+        """^{c,c}f_{1,3}  # spec/a1.spec:218"""
         out: dict = {}
         mem: dict = {}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:203
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:219
         return out, mem
 
 
@@ -278,44 +301,48 @@ def _memory_a_1() -> dict[str, dict]:
         'R_1_2': {
         },
         'e_1_1': {
-            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:76
-            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:77
-            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:78
-            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:79
+            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:81
+            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:82
+            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:83
+            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:84
         },
         'r_1_1': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:115
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:116
-            'min_area': 12,  # spec/a1.spec:117
-            'aspect': 0.5,  # spec/a1.spec:118
-            'hu_1': 0.03,  # spec/a1.spec:119
-            'radius': 0.03,  # spec/a1.spec:120
-            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:123
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:123
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:124
+            'min_area': 12,  # spec/a1.spec:125
+            'aspect': 0.5,  # spec/a1.spec:126
+            'hu_1': 0.03,  # spec/a1.spec:127
+            'radius': 0.03,  # spec/a1.spec:128
+            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:131
         },
         'r_1_2': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:115
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:116
-            'min_area': 12,  # spec/a1.spec:117
-            'aspect': 0.5,  # spec/a1.spec:118
-            'hu_1': 0.03,  # spec/a1.spec:119
-            'radius': 0.03,  # spec/a1.spec:120
-            'plane': op_no_plane(),  # spec/a1.spec:123
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:123
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:124
+            'min_area': 12,  # spec/a1.spec:125
+            'aspect': 0.5,  # spec/a1.spec:126
+            'hu_1': 0.03,  # spec/a1.spec:127
+            'radius': 0.03,  # spec/a1.spec:128
+            'plane': op_no_plane(),  # spec/a1.spec:131
         },
         'c_1': {
-            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:148
-            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:149
-            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:150
-            'trajectory': _rt.trajectory((op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0), op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3), op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1),)),  # spec/a1.spec:151
-            'k': 0,  # spec/a1.spec:155
-            'tolerance': 0.00005,  # spec/a1.spec:156
-            's_0_E_T_p': None,  # spec/a1.spec:157
-            'lambda_P': 40,  # spec/a1.spec:158
-            'lambda_S': 25,  # spec/a1.spec:159
-            'lambda_H': 12,  # spec/a1.spec:160
-            'v_max': 0.3,  # spec/a1.spec:161
-            'omega_max': 0.5,  # spec/a1.spec:162
-            'a_max': 1.0,  # spec/a1.spec:163
-            'epsilon_max': 2.0,  # spec/a1.spec:164
+            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:156
+            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:157
+            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:158
+            'trajectory': _rt.trajectory((op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0), op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3), op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1),)),  # spec/a1.spec:159
+            'k': 0,  # spec/a1.spec:163
+            'tolerance': 0.00005,  # spec/a1.spec:164
+            's_0_E_T_p': None,  # spec/a1.spec:165
+            'lambda_P': 40,  # spec/a1.spec:166
+            'lambda_S': 25,  # spec/a1.spec:167
+            'lambda_H': 12,  # spec/a1.spec:168
+            'v_max': 0.3,  # spec/a1.spec:169
+            'omega_max': 0.5,  # spec/a1.spec:170
+            'a_max': 1.0,  # spec/a1.spec:171
+            'epsilon_max': 2.0,  # spec/a1.spec:172
+            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:173
+            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:174
+            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:175
+            'cone': 0.35,  # spec/a1.spec:176
         },
     }
 
@@ -326,35 +353,35 @@ AGENT = _rt.AgentDefinition(
     elements=(
         _rt.ElementInstance('E_1', 'E_1', E_1, period_us=2000, phase_us=0, device='irp6',
                             buffers={ 'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}', },
-                            behaviours={ }),  # spec/a1.spec:49
+                            behaviours={ }),  # spec/a1.spec:54
         _rt.ElementInstance('R_1_1', 'R_{1,1}', R_1_1, period_us=40000, phase_us=0, device='R_1_1',
                             buffers={ 'r_y_1': '^r_y R_{1,1,1}', },
-                            behaviours={ }),  # spec/a1.spec:56
+                            behaviours={ }),  # spec/a1.spec:61
         _rt.ElementInstance('R_1_2', 'R_{1,2}', R_1_2, period_us=40000, phase_us=0, device='R_1_2',
                             buffers={ 'r_y_2': '^r_y R_{1,2,2}', },
-                            behaviours={ }),  # spec/a1.spec:62
+                            behaviours={ }),  # spec/a1.spec:67
         _rt.ElementInstance('e_1_1', 'e_{1,1}', e_1_1, period_us=2000, phase_us=0, device=None,
                             buffers={ 'E_x': '^E_x e_{1,1}', 'c_x': '^c_x e_{1,1}', 'E_y': '^E_y e_{1,1}', 'c_y': '^c_y e_{1,1}', },
-                            behaviours={ }),  # spec/a1.spec:69
+                            behaviours={ }),  # spec/a1.spec:74
         _rt.ElementInstance('r_1_1', 'r_{1,1}', r_1_1, period_us=40000, phase_us=0, device=None,
                             buffers={ 'R_x_1': '^R_x r_{1,1,1}', 'c_y': '^c_y r_{1,1}', },
-                            behaviours={ }),  # spec/a1.spec:110
+                            behaviours={ }),  # spec/a1.spec:118
         _rt.ElementInstance('r_1_2', 'r_{1,2}', r_1_1, period_us=40000, phase_us=0, device=None,
                             buffers={ 'R_x_1': '^R_x r_{1,2,2}', 'c_y': '^c_y r_{1,2}', },
-                            behaviours={ }),  # spec/a1.spec:136
+                            behaviours={ }),  # spec/a1.spec:144
         _rt.ElementInstance('c_1', 'c_1', c_1, period_us=2000, phase_us=1000, device=None,
                             buffers={ 'e_x_1': '^e_x c_{1,1}', 'r_x_1': '^r_x c_{1,1}', 'r_x_2': '^r_x c_{1,2}', 'e_y_1': '^e_y c_{1,1}', },
-                            behaviours={ 'position': ('f_c_e_1', 'f_c_c_1'), 'pb_eol_sac': ('f_c_e_2', 'f_c_c_2'), 'pb_eol_eih': ('f_c_e_3', 'f_c_c_3'), }),  # spec/a1.spec:141
+                            behaviours={ 'position': ('f_c_e_1', 'f_c_c_1'), 'pb_eol_sac': ('f_c_e_2', 'f_c_c_2'), 'pb_eol_eih': ('f_c_e_3', 'f_c_c_3'), }),  # spec/a1.spec:149
     ),
     links=(
-        _rt.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:52
-        _rt.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:71
-        _rt.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:72
-        _rt.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:112
-        _rt.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:112
-        _rt.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:143
-        _rt.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:144
-        _rt.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:145
+        _rt.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:57
+        _rt.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:76
+        _rt.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:77
+        _rt.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:120
+        _rt.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:120
+        _rt.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:151
+        _rt.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:152
+        _rt.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:153
     ),
     initial_memory=_memory_a_1,
 )

@@ -94,14 +94,15 @@ def main(argv: list[str] | None = None) -> int:
     if not args.quiet:
         print(f"spec-run: {module.AGENT.name}, behaviour {args.behaviour}, {args.duration:g} s simulated",
               file=sys.stderr)
+    out = Path(args.out)
     try:
-        result = run_experiment(module, options, progress, stop=lambda: interrupted["flag"])
+        result = run_experiment(module, options, progress, stop=lambda: interrupted["flag"],
+                                checkpoint=lambda trace: write_trace(out / "trace.npz", trace))
     except Exception as exc:  # a runtime error already points at the spec line
         print(f"spec-run: error: {exc}", file=sys.stderr)
         return 1
     finally:
         signal.signal(signal.SIGINT, previous)
-    out = Path(args.out)
     write_trace(out / "trace.npz", result.trace)
     write_metrics(out / "metrics.json", result.metrics)
     if not args.no_plot and len(result.trace["time"]):
@@ -120,6 +121,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  RMS error {rms * 1000:.1f} mm, max {m['max_error_m'] * 1000:.1f} mm after {args.settle:g} s; "
                   f"final {m['final_error_m'] * 1000:.1f} mm; real-time factor {m['realtime_factor']}x; "
                   f"target lost in {m['target_lost_frames']} of {m['frames']} frames", file=sys.stderr)
+        for site, n in m["fallbacks"].items():
+            print(f"  {site}: fell back {n} times (??)", file=sys.stderr)
     return 130 if result.interrupted else 0
 
 

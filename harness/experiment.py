@@ -90,7 +90,13 @@ def _flatten(value) -> np.ndarray:
 
 def run_experiment(module: ModuleType, options: RunOptions,
                    progress: Callable[[float, float, float], None] | None = None,
-                   stop: Callable[[], bool] | None = None) -> RunResult:
+                   stop: Callable[[], bool] | None = None,
+                   checkpoint: Callable[[dict], None] | None = None,
+                   checkpoint_every_s: float = 2.0,
+                   faults: Callable | None = None) -> RunResult:
+    """Run one behaviour. ``checkpoint(trace)`` is called every ``checkpoint_every_s`` simulated
+    seconds with the trace so far (so a killed run leaves a complete trace of the flushed steps);
+    ``faults(world, devices)`` may wrap the devices to inject faults."""
     agent = module.AGENT
     timer = _Timer()
     world = World(SceneOptions(amplitude_m=options.amplitude_m, frequency_hz=options.frequency_hz,
@@ -98,6 +104,8 @@ def run_experiment(module: ModuleType, options: RunOptions,
     devices = {name: _TimedDevice(world.device(name), timer,
                                   "physics" if name == "irp6" else "rendering")
                for name in ("irp6", "R_1_1", "R_1_2")}
+    if faults is not None:
+        devices = faults(world, devices)
     receptor = SERVO_RECEPTOR.get(options.behaviour)
     frames = {"count": 0, "lost_after_settle": 0}
     video: list[np.ndarray] = []
@@ -128,7 +136,7 @@ def run_experiment(module: ModuleType, options: RunOptions,
         timer.totals["physics"] = timer.totals.get("physics", 0.0) + time.perf_counter() - t0
 
     offset = np.array([0.0, 0.0, options.offset_m])
-    rows: dict[str, list] = {k: [] for k in ("time", "ball", "gripper", "desired", "conveyor")}
+    rows: dict[str, list] = {k: [] for k in ("time", "ball", "gripper", "desired", "conveyor", "fallbacks")}
     extra: dict[str, list] = {r: [] for r in options.record}
     n_samples = int(round(options.duration_s / options.sample_period_s))
     wall0 = time.perf_counter()
@@ -149,11 +157,14 @@ def run_experiment(module: ModuleType, options: RunOptions,
             rows["gripper"].append(grip)
             rows["desired"].append(_desired(scheduler, options.behaviour, ball, offset))
             rows["conveyor"].append(world.conveyor_position())
+            rows["fallbacks"].append(sum(scheduler.fallbacks.values()))
             for r, (el, kind, slot) in zip(options.record, records):
                 st = scheduler.elements[el]
                 src = {"input": st.inputs, "output": st.outputs, "memory": st.memory}[kind]
                 extra[r].append(_flatten(src.get(slot)))
             timer.totals["logging"] = timer.totals.get("logging", 0.0) + time.perf_counter() - t0
+            if checkpoint is not None and k % max(1, int(round(checkpoint_every_s / options.sample_period_s))) == 0:
+                checkpoint(_trace(rows, extra))
             if progress is not None and k % max(1, int(round(1.0 / options.sample_period_s))) == 0:
                 err = np.linalg.norm(np.array(rows["gripper"][-1]) - np.array(rows["desired"][-1]))
                 progress(world.time, options.duration_s, float(err))
@@ -167,15 +178,22 @@ def run_experiment(module: ModuleType, options: RunOptions,
                      if st.instance.definition.kind == "real_receptor" and next(iter(st.outputs.values()), None)}
     final_pose = _final_pose_error(scheduler, world.gripper_pose()) if options.behaviour not in SERVO_RECEPTOR else None
     world.close()
+    trace = _trace(rows, extra)
+    metrics = _metrics(options, trace, wall, control_steps, frames, timer, interrupted)
+    metrics["fallbacks"] = dict(sorted(scheduler.fallbacks.items()))
+    metrics["stale_inputs"] = scheduler.stale_reads
+    if final_pose is not None:
+        metrics["final_position_error_m"], metrics["final_rotation_error_rad"] = final_pose
+    return RunResult(metrics, trace, video, interrupted, camera_frames)
+
+
+def _trace(rows: dict[str, list], extra: dict[str, list]) -> dict[str, np.ndarray]:
     trace = {k: np.asarray(v, dtype=np.float64) for k, v in rows.items()}
     for r, vals in extra.items():
         width = max((len(v) for v in vals), default=1)
         trace["record/" + r] = np.array([np.pad(v, (0, width - len(v)), constant_values=np.nan)
                                          for v in vals]) if vals else np.zeros((0, width))
-    metrics = _metrics(options, trace, wall, control_steps, frames, timer, interrupted)
-    if final_pose is not None:
-        metrics["final_position_error_m"], metrics["final_rotation_error_rad"] = final_pose
-    return RunResult(metrics, trace, video, interrupted, camera_frames)
+    return trace
 
 
 def _set_offset(scheduler: Scheduler, offset_m: float) -> None:

@@ -108,8 +108,23 @@ def lift(fn: Callable, lifted: tuple[int, ...], *args):
     return fn(*args)
 
 
-def coalesce(value, default):
-    return default if value is None else value
+class FallbackCounter(dict):
+    """How often each ``a ?? b`` of the spec fell back to ``b``, by its spec line: the faults the
+    specification handled (no target, unreachable pose, stale data) made visible."""
+
+    def count(self, site: str) -> None:
+        self[site] = self.get(site, 0) + 1
+
+
+#: the counter of the scheduler whose element is computing (set by the scheduler around each step)
+active_fallbacks: FallbackCounter = FallbackCounter()
+
+
+def fallback(value, default, site: str):
+    if value is None:
+        active_fallbacks.count(site)
+        return default
+    return value
 
 
 def vector(items) -> np.ndarray:
@@ -126,6 +141,7 @@ class ElementDefinition:
 
     kind: str = ""
     inputs: Mapping = MappingProxyType({})
+    max_age_us: Mapping = MappingProxyType({})  # input slot -> data age limit
     outputs: Mapping = MappingProxyType({})
     memory: Mapping = MappingProxyType({})
     functions: Mapping = MappingProxyType({})

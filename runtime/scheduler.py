@@ -16,6 +16,7 @@ import sys
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Protocol
 
+from . import codegen_support
 from .codegen_support import AgentDefinition, ElementInstance, freeze
 from .types import BufferTypeError, OptionalType
 from .values import Record
@@ -56,6 +57,8 @@ class ElementState:
     next_tick_us: int
     step: int = 0
     device: Device | None = None
+    output_times: dict[str, int] = field(default_factory=dict)  # when each output was committed
+    input_times: dict[str, int] = field(default_factory=dict)  # when each input's value was produced
 
 
 @dataclass
@@ -91,6 +94,8 @@ class Scheduler:
         memory = agent.initial_memory()
         devices = dict(devices or {})
         self.elements: dict[str, ElementState] = {}
+        self.fallbacks = codegen_support.FallbackCounter()
+        self.stale_reads = 0  # input values hidden because older than their age limit
         phases = dict(phases_us or {})
         for inst in agent.elements:
             d = inst.definition
@@ -122,9 +127,15 @@ class Scheduler:
                 for v in outputs.values():
                     freeze(v)
                 e.outputs.update(outputs)
+                e.output_times.update({k: 0 for k in outputs})
+        self._transport()
+
+    def _transport(self) -> None:
+        """Producers' output buffers reach their consumers' input buffers (between steps)."""
         for ln in self.agent.links:
-            self.elements[ln.consumer].inputs[ln.consumer_buffer] = \
-                self.elements[ln.producer].outputs[ln.producer_buffer]
+            producer, consumer = self.elements[ln.producer], self.elements[ln.consumer]
+            consumer.inputs[ln.consumer_buffer] = producer.outputs[ln.producer_buffer]
+            consumer.input_times[ln.consumer_buffer] = producer.output_times.get(ln.producer_buffer, -1)
 
     # ---- stepping ----
     def next_event_us(self) -> int:
@@ -138,9 +149,7 @@ class Scheduler:
         results = [(e, *self._compute(e)) for e in due if e.device is not None or self._ready(e)]
         for e, outputs, memory in results:  # commit together: instant i+1
             self._commit(e, outputs, memory, now)
-        for ln in self.agent.links:  # transport between steps
-            self.elements[ln.consumer].inputs[ln.consumer_buffer] = \
-                self.elements[ln.producer].outputs[ln.producer_buffer]
+        self._transport()
         for e in due:
             e.next_tick_us += e.instance.period_us
         return [e.instance.slot for e, _, _ in results]
@@ -176,8 +185,18 @@ class Scheduler:
                 for slot in inst.definition.outputs:
                     outputs[slot] = reading
             return outputs, {}
-        x = Record(e.inputs)
+        inputs = e.inputs
+        ages = inst.definition.max_age_us
+        if ages:
+            now = self.time_us
+            inputs = dict(inputs)
+            for slot, limit in ages.items():
+                if inputs[slot] is not None and now - e.input_times.get(slot, now) > limit:
+                    inputs[slot] = None  # older than its limit: treated as missing
+                    self.stale_reads += 1
+        x = Record(inputs)
         m = Record(e.memory)
+        codegen_support.active_fallbacks = self.fallbacks
         period = inst.period_us * 1e-6
         outputs: dict = {}
         memory: dict = {}
@@ -211,6 +230,8 @@ class Scheduler:
         for v in memory.values():
             freeze(v)
         e.outputs.update(outputs)
+        for k in outputs:
+            e.output_times[k] = now
         e.memory.update(memory)
         e.step += 1
         if self.on_commit is not None:

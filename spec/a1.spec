@@ -25,12 +25,17 @@ operation motors_to_joints(m: vector[6], gear: vector[6], offset: vector[6]) -> 
 operation joints_to_motors(\Theta: vector[6], gear: vector[6], offset: vector[6]) -> vector[6] = kinematics.joints_to_motors
 operation forward_kinematics(model: KinematicModel, \Theta: vector[6]) -> T[0 <- ?e] = kinematics.forward_kinematics
 operation inverse_kinematics(model: KinematicModel, pose: T[0 <- ?e], \Theta_p: vector[6]) -> optional[vector[6]] = kinematics.inverse_kinematics
+operation admissible_joints(model: KinematicModel, \Theta: optional[vector[6]]) -> optional[vector[6]] = motion.admissible_joints
 
 % The realisable-increment reduction (Sections 5.2, 5.4, 5.5): a proportional servo law, then the
 % velocity and acceleration bounds of one time quantum. No increment (no target) means: stop.
 operation realisable_increment(increment: optional[T[?c <- ?d]], gain: real, pose_c: T[0 <- ?c],
     pose_p: optional[T[0 <- ?p]], dt: real, v_max: real, \omega_max: real, a_max: real,
     \varepsilon_max: real) -> T[?c <- ?r] = motion.realisable_increment
+% The workspace the servos may not leave (MRROC++'s object follower: a box for the gripper position,
+% a cone of allowed approach directions): a target outside stops the arm at the boundary.
+operation limit_to_workspace(increment: T[?c <- ?d], pose_c: T[0 <- ?c], box_min: vector[3],
+    box_max: vector[3], approach: vector[3], cone: real) -> T[?c <- ?d] = motion.limit_to_workspace
 
 operation classify_colour(image: image[?, ?, 3], low: vector[3], high: vector[3]) -> binary[?, ?] = vision.classify_colour
 operation segment(binary: binary[?, ?]) -> segments = vision.segment
@@ -56,22 +61,22 @@ agent a_1 {
   real receptor R_{1,1} {                % stand-alone camera above the scene (SAC)
     device "R_1_1"
     period 40 ms
-    output ^r_y R_{1,1,1} : CameraFrame
+    output ^r_y R_{1,1,1} : optional[CameraFrame]   % none: the frame was dropped
   }
 
   real receptor R_{1,2} {                % camera integrated with the gripper (EIH)
     device "R_1_2"
     period 40 ms
-    output ^r_y R_{1,2,2} : CameraFrame
+    output ^r_y R_{1,2,2} : optional[CameraFrame]
   }
 
   % ---- the virtual effector, shared by all three behaviours ----
   virtual effector e_{1,1} {
     period 2 ms
-    input  ^E_x e_{1,1} : vector[6]           % m_c from the encoders of E_1
+    input  ^E_x e_{1,1} : optional[vector[6]] within 10 ms   % m_c from the encoders of E_1
     input  ^c_x e_{1,1} : optional[T[E_c <- E_{d'}]]   % realisable increment from c_1 (none before the first)
     output ^E_y e_{1,1} : vector[6]           % m_{d'} to the motor drives of E_1
-    output ^c_y e_{1,1} : T[0 <- E_c]          % current pose of the end-effector, to c_1
+    output ^c_y e_{1,1} : optional[T[0 <- E_c]]    % current pose of the end-effector, to c_1
     memory ^e e_{1,1} {
       model    : KinematicModel = load_kinematic_model("irp6")
       gear     : vector[6] = [158, 120, 110, 90, 80, 60]
@@ -93,7 +98,9 @@ agent a_1 {
       ^0_E T_c : T[0 <- E_c] = forward_kinematics(^e e_{1,1}^i.model, ^e e_{1,1}^i.\Theta_p)
       ^0_E T_{d'} = ^0_E T_c * ^c_x e_{1,1}^i
       % the remembered \Theta_p picks the inverse-kinematics solution; an unreachable pose holds still
-      \Theta_{d'} = inverse_kinematics(^e e_{1,1}^i.model, ^0_E T_{d'}, ^e e_{1,1}^i.\Theta_p) ?? ^e e_{1,1}^i.\Theta_p
+      % the command is finite and within the joint limits, or e_{1,1} holds the last one
+      \Theta_{d'} = admissible_joints(^e e_{1,1}^i.model,
+          inverse_kinematics(^e e_{1,1}^i.model, ^0_E T_{d'}, ^e e_{1,1}^i.\Theta_p)) ?? ^e e_{1,1}^i.\Theta_p
       ^E_y e_{1,1}^{i+1} = joints_to_motors(\Theta_{d'}, ^e e_{1,1}^i.gear, ^e e_{1,1}^i.offset)
     }
 
@@ -102,14 +109,15 @@ agent a_1 {
     function ^{e,e}f_{1,1} {
       ^0_E T_c : T[0 <- E_c] = forward_kinematics(^e e_{1,1}^i.model, ^e e_{1,1}^i.\Theta_p)
       ^0_E T_{d'} = ^0_E T_c * ^c_x e_{1,1}^i
-      ^e e_{1,1}^{i+1}.\Theta_p = inverse_kinematics(^e e_{1,1}^i.model, ^0_E T_{d'}, ^e e_{1,1}^i.\Theta_p) ?? ^e e_{1,1}^i.\Theta_p
+      ^e e_{1,1}^{i+1}.\Theta_p = admissible_joints(^e e_{1,1}^i.model,
+          inverse_kinematics(^e e_{1,1}^i.model, ^0_E T_{d'}, ^e e_{1,1}^i.\Theta_p)) ?? ^e e_{1,1}^i.\Theta_p
     }
   }
 
   % ---- the virtual receptor of the SAC camera; r_{1,2} below is the same definition ----
   virtual receptor r_{1,1} {
     period 40 ms
-    input  ^R_x r_{1,1,1} : CameraFrame
+    input  ^R_x r_{1,1,1} : optional[CameraFrame] within 60 ms   % a dropped or late frame: no target
     output ^c_y r_{1,1}   : optional[P[C <- O_c]]   % none: no ball in view
     memory ^r r_{1,1} {
       hsv_low   : vector[3] = [100, 120, 40]
@@ -140,10 +148,10 @@ agent a_1 {
   % ---- the control subsystem ----
   control subsystem c_1 {
     period 2 ms phase 1 ms                         % half a period after e_{1,1}: c_1 -> e_{1,1} in one period
-    input  ^e_x c_{1,1} : T[0 <- E_c]              % from e_{1,1}
-    input  ^r_x c_{1,1} : optional[P[C <- O_c]]     % from r_{1,1} (SAC)
-    input  ^r_x c_{1,2} : optional[P[C <- O_c]]     % from r_{1,2} (EIH)
-    output ^e_y c_{1,1} : T[E_c <- E_{d'}]          % to e_{1,1}
+    input  ^e_x c_{1,1} : optional[T[0 <- E_c]] within 10 ms    % from e_{1,1}
+    input  ^r_x c_{1,1} : optional[P[C <- O_c]] within 100 ms   % from r_{1,1} (SAC); older: no target
+    input  ^r_x c_{1,2} : optional[P[C <- O_c]] within 100 ms   % from r_{1,2} (EIH)
+    output ^e_y c_{1,1} : optional[T[E_c <- E_{d'}]]             % to e_{1,1}; none: hold
     memory ^c c_1 {
       ^0_C T   : T[0 <- C] = ^0_C T                                  % pose of the SAC camera
       ^E_C T   : T[E_c <- C] = pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0)  % EIH camera in the gripper
@@ -162,6 +170,10 @@ agent a_1 {
       \omega_max : real = 0.5
       a_max      : real = 1.0
       \varepsilon_max : real = 2.0
+      box_min    : vector[3] = [0.55, -0.30, 0.45]                   % workspace of the servos
+      box_max    : vector[3] = [1.00, 0.30, 0.90]
+      approach   : vector[3] = [0, 0, -1]                            % gripper pointing down ...
+      cone       : real = 0.35                                       % ... within 20 degrees
     }
 
     % Fig. 8: position motion through the trajectory held in memory.
@@ -174,7 +186,7 @@ agent a_1 {
           ^c c_1^i.^0_E T_p, period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
     function ^{c,c}f_{1,1} {
-      ^c c_1^{i+1}.k = next_waypoint(^c c_1^i.trajectory, ^c c_1^i.k, ^e_x c_{1,1}^i, ^c c_1^i.tolerance)
+      ^c c_1^{i+1}.k = next_waypoint(^c c_1^i.trajectory, ^c c_1^i.k, ^e_x c_{1,1}^i, ^c c_1^i.tolerance) ?? ^c c_1^i.k
       ^c c_1^{i+1}.^0_E T_p = ^e_x c_{1,1}^i      % E_c at i is E_p at i+1
     }
 
@@ -184,7 +196,9 @@ agent a_1 {
     function ^{c,e}f_{1,2} {
       ^0_O P_c = ^c c_1^i.^0_C T * ^r_x c_{1,1}^i
       ^E_O P_c = ^e_x c_{1,1}^i^{-1} * ^0_O P_c
-      ^E T_{d,c} = aligned(^E_O P_c) * ^c c_1^i.^E_O T_d^{-1}
+      % the desired pose is kept inside the workspace: a target outside stops the arm at its boundary
+      ^E T_{d,c} = limit_to_workspace(aligned(^E_O P_c) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1}^i,
+          ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
       ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,c}, ^c c_1^i.\lambda_S, ^e_x c_{1,1}^i,
           ^c c_1^i.^0_E T_p, period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
@@ -195,7 +209,9 @@ agent a_1 {
     % Fig. 11: PB-EOL-EIH, ^E T_{d,c} = ^E_O T_d (^E_O T_c)^{-1} in the paper; inverted as above.
     function ^{c,e}f_{1,3} {
       ^E_O P_c = ^c c_1^i.^E_C T * ^r_x c_{1,2}^i
-      ^E T_{d,c} = aligned(^E_O P_c) * ^c c_1^i.^E_O T_d^{-1}
+      % the desired pose is kept inside the workspace: a target outside stops the arm at its boundary
+      ^E T_{d,c} = limit_to_workspace(aligned(^E_O P_c) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1}^i,
+          ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
       ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,c}, ^c c_1^i.\lambda_H, ^e_x c_{1,1}^i,
           ^c c_1^i.^0_E T_p, period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }

@@ -176,8 +176,7 @@ def _inverse_kinematics(model: KinematicModel, T: np.ndarray, q: np.ndarray) -> 
     lower, upper = model.lower, model.upper
     R = T[:3, :3]
     # re-orthonormalise (tolerance above is 1e-6) so that log6 is well defined
-    u, _, vt = np.linalg.svd(R)
-    oMdes = pin.SE3(u @ vt, T[:3, 3].copy())
+    oMdes = pin.SE3(_project_rotation(R), T[:3, 3].copy())
     q = np.minimum(np.maximum(q, lower), upper)  # == np.clip(q, lower, upper), cheaper
     lam = 1e-10
     oMf = None  # pose of E at q, once computed
@@ -282,6 +281,19 @@ def realisable_increment(delta, pose_c, pose_p, dt, v_max, w_max, a_max, eps_max
         s = _limited_speed(ang, float(w_meas @ axis), dt, w_max, eps_max)
         out[:3, :3] = pin.exp3(axis * min(s * dt, ang))
     return out
+
+
+def rotation_angle(R) -> float:
+    """Angle in [0, pi] of the rotation matrix R (3x3): what scipy's
+    ``Rotation.from_matrix(R).magnitude()`` gives, at a twentieth of its cost, from
+    atan2(|axis part| / 2, (trace - 1) / 2), which is accurate near 0 and near pi alike.
+    Like scipy, raises ValueError for a matrix whose determinant is not positive."""
+    (a, b, c), (d, e, f), (g, h, i) = np.asarray(R, dtype=np.float64).reshape(3, 3).tolist()
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    if not det > 0.0:
+        raise ValueError("Non-positive determinant (left-handed or null coordinate frame) in rotation matrix")
+    x, y, z = h - f, c - g, d - b
+    return math.atan2(0.5 * math.sqrt(x * x + y * y + z * z), 0.5 * (a + e + i - 1.0))
 
 
 def _project_rotation(R: np.ndarray) -> np.ndarray:

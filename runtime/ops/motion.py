@@ -35,3 +35,46 @@ def _measured_speeds(pose_c: np.ndarray, pose_p: np.ndarray, dt: float) -> tuple
     v = float(np.linalg.norm(pose_c[:3, 3] - pose_p[:3, 3])) / dt
     cos = (np.trace(pose_p[:3, :3].T @ pose_c[:3, :3]) - 1.0) / 2.0
     return v, float(np.arccos(np.clip(cos, -1.0, 1.0))) / dt
+
+
+def limit_to_workspace(increment: np.ndarray, pose_c: np.ndarray, box_min: np.ndarray, box_max: np.ndarray,
+                       approach_axis: np.ndarray, cone_half_angle: float) -> np.ndarray:
+    """Constrain a desired increment T[E_c <- E_d] so that the desired gripper position stays in the
+    box [box_min, box_max] (base frame) and its approach axis (E's z) within ``cone_half_angle`` of
+    ``approach_axis``: a target outside makes the arm stop at the boundary, never cross it. A desired
+    orientation outside the cone is replaced by the current one when that is inside, else by the
+    nearest orientation on the cone's axis side."""
+    desired = pose_c @ increment
+    out = desired.copy()
+    out[:3, 3] = np.clip(desired[:3, 3], box_min, box_max)
+    axis = np.asarray(approach_axis, dtype=np.float64)
+    axis = axis / np.linalg.norm(axis)
+    cos_limit = np.cos(cone_half_angle)
+    if float(desired[:3, 2] @ axis) < cos_limit:
+        current_ok = float(pose_c[:3, 2] @ axis) >= cos_limit
+        if current_ok:
+            out[:3, :3] = pose_c[:3, :3]
+        else:  # rotate the desired approach axis onto the cone's boundary, keeping the rest
+            z = desired[:3, 2]
+            perp = z - (z @ axis) * axis
+            n = np.linalg.norm(perp)
+            perp = perp / n if n > 1e-12 else np.array([1.0, 0.0, 0.0])
+            target = np.cos(cone_half_angle) * axis + np.sin(cone_half_angle) * perp
+            rot, _ = Rotation.align_vectors([target], [z])
+            out[:3, :3] = rot.as_matrix() @ desired[:3, :3]
+    inv = np.eye(4)
+    inv[:3, :3] = pose_c[:3, :3].T
+    inv[:3, 3] = -pose_c[:3, :3].T @ pose_c[:3, 3]
+    return inv @ out
+
+
+def admissible_joints(model, theta: np.ndarray | None) -> np.ndarray | None:
+    """``theta`` if it is finite and within the model's joint limits, else none (the caller holds)."""
+    if theta is None:
+        return None
+    theta = np.asarray(theta, dtype=np.float64)
+    if theta.shape != model.lower.shape or not np.all(np.isfinite(theta)):
+        return None
+    if np.any(theta < model.lower - 1e-9) or np.any(theta > model.upper + 1e-9):
+        return None
+    return theta
