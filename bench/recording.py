@@ -84,14 +84,14 @@ class ReplayDevice:
     keeps the last command. Plain Python: no physics, no rendering."""
 
     def __init__(self, readings: list) -> None:
-        if not readings:
-            raise ValueError("nothing to replay")
-        self._readings = list(readings)
+        self._readings = list(readings)  # none recorded: the device was idle (never read)
         self._i = 0
         self.last_command = None
         self.writes = 0
 
     def read(self):
+        if not self._readings:
+            raise RuntimeError("this device gave no readings in the recording, so it has none to replay")
         value = self._readings[self._i]
         self._i = (self._i + 1) % len(self._readings)
         return value

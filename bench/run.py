@@ -40,6 +40,7 @@ import numpy as np  # noqa: E402
 
 import handwritten  # noqa: E402
 import make_specs  # noqa: E402
+import proposals  # noqa: E402
 import recording  # noqa: E402
 
 BEHAVIOURS = ("pb_eol_eih", "pb_eol_sac")
@@ -286,11 +287,11 @@ class GeneratedStep:
     (compute, commit, transport), driven by replaying test doubles; every repetition starts from
     the recorded snapshot (restored outside the timing)."""
 
-    def __init__(self, module, rec: recording.Recording, slots: tuple[str, ...]) -> None:
+    def __init__(self, module, rec: recording.Recording, slots: tuple[str, ...], scheduler_cls=None) -> None:
         from easpec.runtime.scheduler import Scheduler
 
         self.rec, self.slots = rec, slots
-        self.sched = Scheduler(module.AGENT, rec.behaviour, recording.replay_devices(rec))
+        self.sched = (scheduler_cls or Scheduler)(module.AGENT, rec.behaviour, recording.replay_devices(rec))
         self.now = rec.time_us
         for slot, st in self.sched.elements.items():
             st.next_tick_us = FAR_US if slot not in slots else self.now
@@ -301,6 +302,10 @@ class GeneratedStep:
         kinematics._ik_memo = None  # every tick has new inputs in a real run
         for slot in self.slots:
             _restore(self.sched.elements[slot], self.rec, slot, self.now)
+        heap = getattr(self.sched, "_heap", None)
+        if heap is not None:  # proposals.LeanScheduler: its event heap
+            order = self.sched._order
+            heap[:] = sorted((self.now, order[s], s) for s in self.slots)
 
     def run(self) -> list[str]:
         return self.sched.tick()
@@ -312,6 +317,47 @@ class GeneratedStep:
         if "r_1_2" in self.slots:
             out["ball"] = self.sched.elements["r_1_2"].outputs["c_y"]
         return out
+
+
+class StubbedStep(GeneratedStep):
+    """The runtime alone: the same tick with every element function replaced by one returning
+    the values the real function computes from the snapshot."""
+
+    def __init__(self, module, rec, slots) -> None:
+        super().__init__(module, rec, slots)
+        self.prepare()
+        for slot in slots:
+            st = self.sched.elements[slot]
+            from easpec.runtime.values import Record
+
+            x, m = Record(dict(st.inputs)), Record(dict(st.memory))
+            period = st.instance.period_us * 1e-6
+            st.functions = tuple((name, (lambda r: (lambda x, m, p: r))(fn(x, m, period))) for name, fn in st.functions)
+
+
+class FunctionsOnly:
+    """The generated functions alone, called on Records of the snapshot (no scheduler)."""
+
+    def __init__(self, module, rec, slots) -> None:
+        from easpec.runtime.scheduler import Scheduler
+        from easpec.runtime.values import Record
+
+        sched = Scheduler(module.AGENT, rec.behaviour, recording.replay_devices(rec))
+        self.calls = []
+        for slot in slots:
+            st = sched.elements[slot]
+            x, m = Record(dict(rec.inputs[slot])), Record(dict(rec.memory[slot]))
+            period = st.instance.period_us * 1e-6
+            self.calls.extend((fn, x, m, period) for _, fn in st.functions)
+
+    def prepare(self) -> None:
+        from easpec.runtime.ops import kinematics
+
+        kinematics._ik_memo = None
+
+    def run(self) -> None:
+        for fn, x, m, period in self.calls:
+            fn(x, m, period)
 
 
 class HandStep:
@@ -380,9 +426,16 @@ def bench_step(cfg: Config, module, rec: recording.Recording, table: Table) -> d
                 kinematics._IK_MEMO_SIZE = 1
 
     nomemo = NoMemo(module, rec, STEP_SLOTS)
+    lean = GeneratedStep(module, rec, STEP_SLOTS, proposals.LeanScheduler)
+    lean.prepare(); lean.run()
+    res["lean_scheduler_same_outputs"] = all(recording.same_value(v, gen.written()[k], 0.0)
+                                                for k, v in lean.written().items())
     gc.collect()
     s = interleaved({"generated": gen, "handwritten": hand, "generated_no_ik_memo": nomemo,
-                     "generated+vision": genv, "handwritten+vision": handv}, cfg.step_reps)
+                     "generated+vision": genv, "handwritten+vision": handv,
+                     "functions_only": FunctionsOnly(module, rec, STEP_SLOTS),
+                     "runtime_only": StubbedStep(module, rec, STEP_SLOTS),
+                     "generated_lean_scheduler": lean}, cfg.step_reps)
     st = {k: summary(v) for k, v in s.items()}
     res["samples"] = st
     res["ratio"] = pair_ratios(s["generated"], s["handwritten"])
@@ -397,7 +450,10 @@ def bench_step(cfg: Config, module, rec: recording.Recording, table: Table) -> d
                      ("handwritten", "hand-written c_1+e_{1,1}"),
                      ("generated_no_ik_memo", "generated, no IK memo (IK twice)"),
                      ("generated+vision", "generated c_1+e_{1,1}+r_{1,2}"),
-                     ("handwritten+vision", "hand-written c_1+e_{1,1}+r_{1,2}")):
+                     ("handwritten+vision", "hand-written c_1+e_{1,1}+r_{1,2}"),
+                     ("functions_only", "of generated c_1+e_{1,1}: the functions alone"),
+                     ("runtime_only", "of generated c_1+e_{1,1}: the runtime alone (stub functions)"),
+                     ("generated_lean_scheduler", "proposal: generated, LeanScheduler tick")):
         v, spread = fmt_t(st[k], "us")
         table.add(sec, label, v, spread)
     for key, label in (("ratio", "ratio generated / hand-written"),
@@ -409,6 +465,7 @@ def bench_step(cfg: Config, module, rec: recording.Recording, table: Table) -> d
               res["period_fraction"] < 0.10)
     table.add(sec, "hand-written computes the same values", str(all(c["outputs_match"] for c in checks.values())),
               "", "True", all(c["outputs_match"] for c in checks.values()))
+    table.add(sec, "LeanScheduler computes the same values", str(res["lean_scheduler_same_outputs"]))
     return res
 
 

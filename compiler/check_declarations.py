@@ -11,7 +11,7 @@ from . import ast
 from . import types as ty
 from .diagnostics import DiagnosticSink
 from .source import Span
-from .symbols import Symbol, is_identifier
+from .symbols import Symbol, is_identifier, malformed_reason
 
 ELEMENT_LETTER = {
     "real_effector": "E", "real_receptor": "R", "virtual_effector": "e",
@@ -127,8 +127,7 @@ class DeclarationChecker:
 
     def _valid_symbol(self, sym: ast.Sym) -> bool:
         if sym.symbol is None:
-            self.sink.report("symbol", sym.span, f"malformed symbol {sym.text!r}",
-                             "index components are letters, digits, i+1 or -1, separated by commas")
+            self.sink.report("symbol", sym.span, f"malformed symbol `{sym.text}`", malformed_reason(sym.text))
             return False
         return True
 
@@ -240,9 +239,13 @@ class DeclarationChecker:
             self.sink.report("library", op.library.span,
                              f"operation {key} is bound to library {lib}, which is not declared",
                              f"declare it: library {lib} = <python.module>")
-        if not is_identifier(op.function.text) or not is_identifier(key):
+        if not is_identifier(key):
+            self.sink.report("library", op.name.span, f"operation name `{key}` is not a Python identifier",
+                             "operations are plain names, e.g. forward_kinematics")
+        if not is_identifier(op.function.text):
             self.sink.report("library", op.function.span,
-                             f"operation names and bindings must be Python identifiers, got {op.function.text!r}")
+                             f"operation binding `{op.function.text}` is not a Python identifier",
+                             "bind the operation to a function of the library: library.function")
 
     # ---- agents and elements ----
     def _agent(self, decl: ast.AgentDecl) -> None:
@@ -343,7 +346,8 @@ class DeclarationChecker:
                 else:
                     element.behaviours.append(m)
             elif isinstance(m, ast.InitDecl):
-                self.sink.report("like", m.span, "`init` overrides memory of an element declared `like` another")
+                self.sink.report("like", m.span, "`init` overrides memory of an element declared `like` another",
+                                 "give the initial value in the memory: field : type = value")
         if is_real and element.memory is not None:
             self.sink.report("element-kind", element.memory.span, f"{sym} is real hardware: it has no memory")
         return element
@@ -353,6 +357,10 @@ class DeclarationChecker:
         low = 0 if phase else 1
         if not (low <= us <= 3600e6) or abs(us - round(us)) > 1e-6:
             what = "phase" if phase else "period"
+            if not phase and float(value_text) <= 0:
+                self.sink.report("period", span, f"period {value_text} {unit} is not positive",
+                                 "each element runs with its own clock, e.g. `period 2 ms`")
+                return 0
             self.sink.report("period", span, f"{what} {value_text} {unit} is not a whole number of "
                              f"microseconds between {low} us and 1 h")
             return 0
@@ -497,8 +505,9 @@ class DeclarationChecker:
                 producer = agent.elements.get(producer_key)
                 back = el.letter
                 extra = () if el.letter in SINGLE_PER_AGENT else (el.indices[-1],)
-                out_key = Symbol(peer, left_sup=(back,), left_sub=("y",),
-                                 right_sub=(producer.indices if producer else (j,)) + extra).text()
+                producer_indices = producer.indices if producer else \
+                    ((j,) if peer in SINGLE_PER_AGENT else (j, s.right_sub[-1]))
+                out_key = Symbol(peer, left_sup=(back,), left_sub=("y",), right_sub=producer_indices + extra).text()
                 if producer is None:
                     self.sink.report("link-missing", b.name.span,
                                      f"input buffer {key} expects a producer {producer_key}, which is not declared",

@@ -15,7 +15,7 @@ from .check_declarations import (FUNCTION_DESTINATIONS, MAX_DEPENDENCY_CHAIN, De
                                  duration_us)
 from .diagnostics import DiagnosticSink
 from .source import Span
-from .symbols import Symbol, python_part
+from .symbols import Symbol, malformed_reason, python_part
 
 
 @dataclass
@@ -154,12 +154,14 @@ class FunctionChecker:
             seen_slots: dict[str, str] = {}
             for f in el.memory.fields:
                 if f.name.symbol is None:
-                    self.sink.report("symbol", f.name.span, f"malformed symbol {f.name.text!r}")
+                    self.sink.report("symbol", f.name.span, f"malformed symbol `{f.name.text}`",
+                                     malformed_reason(f.name.text))
                     continue
                 k = f.name.key()
                 slot = f.name.symbol.python_name()
                 if k in self._memory_types:
-                    self.sink.report("duplicate", f.name.span, f"memory field {k} is declared twice")
+                    self.sink.report("duplicate", f.name.span, f"memory field {k} is declared twice",
+                                     f"first declared at {self._memory_types[k][2]}")
                     continue
                 if slot in seen_slots:
                     self.sink.report("duplicate", f.name.span,
@@ -256,8 +258,10 @@ class FunctionChecker:
         writes = tuple(scope.writes)
         self._write_spans = getattr(self, "_write_spans", {})
         self._write_spans[(el.key, function_slot(f, el))] = scope.writes
+        reads = tuple(sorted(set().union(*(model.input_reads(st.value) for st in statements)))) \
+            if statements else ()
         fd = model.FunctionDef(s, function_slot(f, el), s.left_sup[0], s.left_sup[1], tuple(statements),
-                               writes, f.span)
+                               writes, reads, f.span)
         return fd, scope.memory_reads
 
     def _behaviours(self, el: Element, functions: list[model.FunctionDef],
@@ -272,7 +276,8 @@ class FunctionChecker:
             for b in el.behaviours:
                 name = b.name.key()
                 if name in names:
-                    self.sink.report("duplicate", b.name.span, f"behaviour {name} is declared twice")
+                    self.sink.report("duplicate", b.name.span, f"behaviour {name} is declared twice",
+                                     f"first declared at {names[name]}")
                     continue
                 names[name] = b.name.span
                 members = []
@@ -287,6 +292,8 @@ class FunctionChecker:
         elif functions:
             groups.append(("", el.decl.name.span, functions))
         result = []
+        written = {("output", b.slot): f"output buffer {b.symbol}" for b in outputs}  # slots -> as written
+        written.update({("memory", slot): f"memory field {k}" for k, (_, slot, _) in self._memory_types.items()})
         for name, span, members in groups:
             writers: dict[tuple[str, str], model.FunctionDef] = {}
             for fd in members:
@@ -294,13 +301,14 @@ class FunctionChecker:
                 for w in fd.writes:
                     if w in writers and writers[w] is not fd:
                         self.sink.report("multiple-writers", spans.get(w, fd.span),
-                                         f"{_write_name(w)} is written by both {writers[w].symbol} and {fd.symbol}"
+                                         f"{written.get(w) or _write_name(w)} is written by both "
+                                         f"{writers[w].symbol} and {fd.symbol}"
                                          + (f" in behaviour {name}" if name else ""),
                                          "each output buffer and memory field has exactly one writer per behaviour")
                     writers.setdefault(w, fd)
             for b in outputs:
                 if ("output", b.slot) not in writers:
-                    where = f"behaviour {name}" if name else f"the functions of {el.symbol}"
+                    where = f"behaviour {name}" if name else f"{el.symbol}"
                     self.sink.report("not-written", span, f"output buffer {b.symbol} is written by no function "
                                      f"of {where}", "every output buffer must be produced at each step")
             if name:
@@ -313,8 +321,8 @@ class FunctionChecker:
         el = scope.element
         ir, t = self.expr(st.value, scope)  # first: what it reads counts as read even if the target is bad
         if tgt.sym.symbol is None:
-            self.sink.report("symbol", tgt.sym.span, f"malformed symbol {tgt.sym.text!r}",
-                             "index components are letters, digits, i+1 or -1, separated by commas")
+            self.sink.report("symbol", tgt.sym.span, f"malformed symbol `{tgt.sym.text}`",
+                             malformed_reason(tgt.sym.text))
             return None
         key = tgt.sym.key()
         annotation = self.declarations_type(st.annotation) if st.annotation is not None else None
@@ -425,7 +433,8 @@ class FunctionChecker:
     def expr(self, e: ast.Expr, scope: _Scope) -> tuple[model.IR, ty.Ty]:
         ir, t = self._expr(e, scope)
         if isinstance(ir, _MemoryValue):
-            self.sink.report("type", e.span, "memory is read field by field", "write ^x x_{...}^i.<field>")
+            memory = scope.element.memory.name.key() if scope.element and scope.element.memory else "^x x_{...}"
+            self.sink.report("type", e.span, "memory is read field by field", f"write {memory}^i.<field>")
             return model.Lit("None"), ty.Unknown()
         return ir, t
 
@@ -483,8 +492,7 @@ class FunctionChecker:
 
     def _name(self, e: ast.Name, scope: _Scope):
         if e.sym.symbol is None:
-            self.sink.report("symbol", e.span, f"malformed symbol {e.sym.text!r}",
-                             "index components are letters, digits, i+1 or -1, separated by commas")
+            self.sink.report("symbol", e.span, f"malformed symbol `{e.sym.text}`", malformed_reason(e.sym.text))
             return model.Lit("None"), ty.Unknown()
         key = e.sym.key()
         el = scope.element
@@ -539,7 +547,8 @@ class FunctionChecker:
     def _member(self, e: ast.Member, scope: _Scope):
         obj, t = self._expr(e.obj, scope)
         if e.field.symbol is None:
-            self.sink.report("symbol", e.field.span, f"malformed symbol {e.field.text!r}")
+            self.sink.report("symbol", e.field.span, f"malformed symbol `{e.field.text}`",
+                             malformed_reason(e.field.text))
             return model.Lit("None"), ty.Unknown()
         fk = e.field.key()
         if isinstance(obj, _MemoryValue):
@@ -583,7 +592,8 @@ class FunctionChecker:
 
     def _call(self, e: ast.Call, scope: _Scope):
         if e.function.symbol is None:
-            self.sink.report("symbol", e.function.span, f"malformed symbol {e.function.text!r}")
+            self.sink.report("symbol", e.function.span, f"malformed symbol `{e.function.text}`",
+                             malformed_reason(e.function.text))
             return model.Lit("None"), ty.Unknown()
         key = e.function.key()
         if key not in self.decls.operation_types:
@@ -698,8 +708,14 @@ def _arith_type(op: str, a: ty.Ty, b: ty.Ty) -> ty.Ty | None:
 def _frame_hint(actual, expected) -> str:
     if not isinstance(actual, (ty.Transform, ty.Position)):
         return ""
-    if isinstance(actual, ty.Transform) and actual.reference == expected.frame and actual.frame == expected.reference:
-        return f"the transformation is used in the wrong direction: invert it ({actual} ^{{-1}} is {expected})"
+
+    def fits(a, x) -> bool:  # a frame variable of a signature (?c) fits any frame
+        return a == x or isinstance(x, ty.FrameVar) or isinstance(a, ty.FrameVar)
+
+    if isinstance(actual, ty.Transform) and fits(actual.reference, expected.frame) and \
+            fits(actual.frame, expected.reference):
+        return f"the transformation is used in the wrong direction: invert it ({actual} ^{{-1}} is " \
+               f"{ty.Transform(actual.frame, actual.reference)})"
     return (f"{expected} is the pose of {expected.frame} in {expected.reference}; the value is the pose of "
             f"{actual.frame} in {actual.reference}")
 

@@ -13,6 +13,7 @@ import re
 import jinja2
 
 from . import __version__, model
+from .fuse import fused_steps
 from . import types as ty
 
 _SAFE_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -104,24 +105,18 @@ def emit_type(t: ty.Ty) -> str:
 
 
 def generate_module(spec: model.CheckedSpec, agent: model.AgentDef) -> str:
-    definitions: dict[str, model.ElementDef] = {}
-    for el in agent.elements:
-        if el.definition == el.slot or el.definition not in definitions:
-            definitions.setdefault(el.definition, el)
-    # a derived element's class is its base's: generate the base's definition once
-    for el in agent.elements:
-        if el.definition == el.slot:
-            definitions[el.definition] = el
-    used_ops = sorted({op.slot for op in spec.operations})
+    # one class per definition: an element declared `like` another shares its base's class
+    definitions = [el for el in agent.elements if el.definition == el.slot]
     template = _env().get_template("agent.py.jinja")
     text = template.render(
         version=__version__,
         source=spec.source,
         agent=agent,
-        definitions=list(definitions.values()),
-        operations=[op for op in spec.operations if op.slot in used_ops],
+        definitions=definitions,
+        operations=spec.operations,
         constants=spec.constants,
         emit=emit_expr,
+        fused=fused_steps,
         emit_type=emit_type,
         line=lambda span: f"# {_text(spec.source)}:{span.line}",
     )

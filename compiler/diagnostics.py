@@ -7,6 +7,7 @@ the JSON form carries the same fields for editors and other tools.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Iterable
@@ -111,14 +112,24 @@ class DiagnosticSink:
         return out
 
 
+_LONG_WORD = re.compile(r"\S{161,}")
+#: control characters (and line separators) in a source line would move the terminal's cursor
+_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u2028\u2029]")
+
+
+def _clip(text: str) -> str:
+    """Messages quote names: a name of thousands of characters is shown by its ends."""
+    return _LONG_WORD.sub(lambda m: f"{m[0][:80]}...{m[0][-60:]}", text)
+
+
 def render_text(diagnostics: Iterable[Diagnostic], sources: dict[str, SourceFile]) -> str:
     out: list[str] = []
     for d in diagnostics:
         s = d.span
-        out.append(f"{s.file}:{s.line}:{s.column}: {d.severity.value}: {d.message}  [{d.code}]")
+        out.append(f"{s.file}:{s.line}:{s.column}: {d.severity.value}: {_clip(d.message)}  [{d.code}]")
         src = sources.get(s.file)
         if src is not None and s.line > 0:
-            line = src.line(s.line).replace("\t", " ")
+            line = _CONTROL.sub(" ", src.line(s.line))  # one column each, as the parser counts
             if len(line) > 200:  # keep huge lines readable: show a window around the column
                 start = max(0, s.column - 80)
                 line, col = line[start:start + 160], s.column - start
@@ -129,7 +140,7 @@ def render_text(diagnostics: Iterable[Diagnostic], sources: dict[str, SourceFile
             width = max(1, min(width, len(line) - col + 1 if len(line) >= col else 1))
             out.append("    " + " " * (col - 1) + "^" + "~" * (width - 1))
         if d.hint:
-            out.append(f"    hint: {d.hint}")
+            out.append(f"    hint: {_clip(d.hint)}")
     return "\n".join(out) + ("\n" if out else "")
 
 

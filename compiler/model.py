@@ -123,7 +123,22 @@ class FunctionDef:
     destination: str
     statements: tuple[StatementDef, ...]
     writes: tuple[tuple[str, str], ...]  # (output|memory, slot)
+    reads: tuple[str, ...]  # input buffer slots
     span: Span
+
+
+def input_reads(ir: IR) -> set[str]:
+    """The input buffer slots an expression reads."""
+    if isinstance(ir, Ref):
+        return {ir.slot} if ir.space == "input" else set()
+    if isinstance(ir, (ListLit, Op)):
+        children = ir.items if isinstance(ir, ListLit) else ir.args
+        return set().union(*(input_reads(c) for c in children)) if children else set()
+    if isinstance(ir, Field):
+        return input_reads(ir.obj)
+    if isinstance(ir, Coalesce):
+        return input_reads(ir.value) | input_reads(ir.default)
+    return set()
 
 
 @dataclass(frozen=True)

@@ -125,7 +125,7 @@ def _within_limits(tree: Tree, source: SourceFile, sink: DiagnosticSink) -> bool
         if depth > MAX_TREE_DEPTH:
             line, col = _position(node, source)
             sink.report("limit", Span(source.name, line, col, line, col + 1),
-                        f"expression nested more than {MAX_NESTING} levels deep",
+                        f"expressions nested more than {MAX_NESTING} levels deep",
                         "name intermediate values instead of nesting or chaining operators")
             return False
         for child in reversed(node.children):  # in source order: report the leftmost offender
@@ -171,6 +171,8 @@ def _report_syntax(exc: UnexpectedInput, source: SourceFile, sink: DiagnosticSin
         what = f"unexpected character {ch!r}"
         expected = _describe_expected(set(exc.allowed or ()))
         hint = f"expected {expected}" if expected else ""
+        if ch == '"':  # a string is one STRING token: what did not match is its missing end
+            what, hint = "unterminated string", 'a string ends with " on the same line'
     elif isinstance(exc, UnexpectedEOF):
         what = "unexpected end of file"
         expected = _describe_expected(set(exc.expected or ()))

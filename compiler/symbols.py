@@ -119,7 +119,8 @@ def _components(braced: str | None, single: str | None) -> tuple[str, ...]:
         parts = tuple(p.strip() for p in braced.split(","))
         for p in parts:
             if not re.fullmatch(r"[A-Za-z0-9'+\-]+", p):
-                raise SymbolError(f"index component {p!r} is not a letter, number or i+1-like instant")
+                raise SymbolError(f"index component `{p}` is not a letter, a number or an instant like i+1"
+                                  if p else "an index component is empty")
         return parts
     if single is not None:
         return (single,)
@@ -135,7 +136,7 @@ def parse_symbol(text: str) -> Symbol:
     if main.startswith("\\"):
         name = main[1:]
         if name not in GREEK:
-            raise SymbolError(f"unknown Greek letter \\{name}")
+            raise SymbolError(f"\\{name} is not a Greek letter: write e.g. \\Theta, \\lambda, \\omega")
         main = GREEK[name]
     return Symbol(
         main=main,
@@ -144,6 +145,15 @@ def parse_symbol(text: str) -> Symbol:
         right_sub=_components(m.group("rbb"), m.group("rbs")),
         right_sup=_components(m.group("rsb"), m.group("rss")),
     )
+
+
+def malformed_reason(text: str) -> str:
+    """Why :func:`parse_symbol` refuses ``text`` (a hint for the diagnostic), or "" if it does not."""
+    try:
+        parse_symbol(text)
+    except SymbolError as exc:
+        return str(exc)
+    return ""
 
 
 def is_identifier(text: str) -> bool:

@@ -55,6 +55,9 @@ class E_1(_rt.ElementDefinition):
     functions = _rt.frozen({
     })
 
+    fused_steps = _rt.frozen({
+    })
+
 
 class R_1_1(_rt.ElementDefinition):
     """real receptor R_{1,1} (device R_1_1)."""
@@ -72,6 +75,9 @@ class R_1_1(_rt.ElementDefinition):
     functions = _rt.frozen({
     })
 
+    fused_steps = _rt.frozen({
+    })
+
 
 class R_1_2(_rt.ElementDefinition):
     """real receptor R_{1,2} (device R_1_2)."""
@@ -87,6 +93,9 @@ class R_1_2(_rt.ElementDefinition):
     memory = _rt.frozen({
     })
     functions = _rt.frozen({
+    })
+
+    fused_steps = _rt.frozen({
     })
 
 
@@ -112,9 +121,9 @@ class e_1_1(_rt.ElementDefinition):
         'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:84
     })
     functions = _rt.frozen({
-        'f_e_c': ('^{e,c}f_{1,1}', (('output', 'c_y'),)),
-        'f_e_E': ('^{e,E}f_{1,1}', (('output', 'E_y'),)),
-        'f_e_e': ('^{e,e}f_{1,1}', (('memory', 'Theta_p'),)),
+        'f_e_c': ('^{e,c}f_{1,1}', (('output', 'c_y'),), ('E_x',)),
+        'f_e_E': ('^{e,E}f_{1,1}', (('output', 'E_y'),), ('c_x',)),
+        'f_e_e': ('^{e,e}f_{1,1}', (('memory', 'Theta_p'),), ('c_x',)),
     })
 
     @staticmethod
@@ -147,6 +156,27 @@ class e_1_1(_rt.ElementDefinition):
         mem['Theta_p'] = _rt.fallback(op_admissible_joints(m.model, _rt.lift(op_inverse_kinematics, (1,), m.model, v_s_0_E_T_dprime, m.Theta_p)), m.Theta_p, 'spec/a1.spec:112')  # spec/a1.spec:112
         return out, mem
 
+    @staticmethod
+    def step(x: _rt.Record, m: _rt.Record, period: float) -> tuple[dict, dict]:
+        """f_e_c, f_e_E, f_e_e in one step: values they share are computed once."""
+        v_Theta_c = _rt.lift(op_motors_to_joints, (0,), x.E_x, m.gear, m.offset)  # spec/a1.spec:88
+        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:98
+        v_s_0_E_T_dprime = _rt.lift(_rt.compose, (1,), v_s_0_E_T_c, x.c_x)  # spec/a1.spec:99
+        t_1 = op_admissible_joints(m.model, _rt.lift(op_inverse_kinematics, (1,), m.model, v_s_0_E_T_dprime, m.Theta_p))  # spec/a1.spec:104
+        v_Theta_dprime = _rt.fallback(t_1, m.Theta_p, 'spec/a1.spec:102')  # spec/a1.spec:102
+        out: dict = {
+            'c_y': _rt.lift(op_forward_kinematics, (1,), m.model, v_Theta_c),  # spec/a1.spec:89
+            'E_y': op_joints_to_motors(v_Theta_dprime, m.gear, m.offset),  # spec/a1.spec:104
+        }
+        mem: dict = {
+            'Theta_p': _rt.fallback(t_1, m.Theta_p, 'spec/a1.spec:112'),  # spec/a1.spec:112
+        }
+        return out, mem
+
+    fused_steps = _rt.frozen({
+        '': 'step',
+    })
+
 
 class r_1_1(_rt.ElementDefinition):
     """virtual receptor r_{1,1}."""
@@ -171,7 +201,7 @@ class r_1_1(_rt.ElementDefinition):
         'plane': _types.Array('vector', (4,)),  # spec/a1.spec:131
     })
     functions = _rt.frozen({
-        'f_r_c': ('^{r,c}f_{1,1}', (('output', 'c_y'),)),
+        'f_r_c': ('^{r,c}f_{1,1}', (('output', 'c_y'),), ('R_x_1',)),
     })
 
     @staticmethod
@@ -185,6 +215,24 @@ class r_1_1(_rt.ElementDefinition):
         v_C_F_O = _rt.lift(op_select_ball, (0,), v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:138
         out['c_y'] = _rt.lift(op_ball_position, (0, 1), v_C_F_O, _rt.lift(_rt.record_field, (0,), x.R_x_1, 'K'), m.radius, m.plane)  # spec/a1.spec:139
         return out, mem
+
+    @staticmethod
+    def step(x: _rt.Record, m: _rt.Record, period: float) -> tuple[dict, dict]:
+        """f_r_c in one step: values they share are computed once."""
+        v_C_I_B = _rt.lift(op_classify_colour, (0,), _rt.lift(_rt.record_field, (0,), x.R_x_1, 'image'), m.hsv_low, m.hsv_high)  # spec/a1.spec:135
+        v_C_S = _rt.lift(op_segment, (0,), v_C_I_B)  # spec/a1.spec:136
+        v_C_F = _rt.lift(op_describe_segments, (0,), v_C_S)  # spec/a1.spec:137
+        v_C_F_O = _rt.lift(op_select_ball, (0,), v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:138
+        out: dict = {
+            'c_y': _rt.lift(op_ball_position, (0, 1), v_C_F_O, _rt.lift(_rt.record_field, (0,), x.R_x_1, 'K'), m.radius, m.plane),  # spec/a1.spec:139
+        }
+        mem: dict = {
+        }
+        return out, mem
+
+    fused_steps = _rt.frozen({
+        '': 'step',
+    })
 
 
 class c_1(_rt.ElementDefinition):
@@ -225,12 +273,12 @@ class c_1(_rt.ElementDefinition):
         'cone': _types.Scalar('real'),  # spec/a1.spec:176
     })
     functions = _rt.frozen({
-        'f_c_e_1': ('^{c,e}f_{1,1}', (('output', 'e_y_1'),)),
-        'f_c_c_1': ('^{c,c}f_{1,1}', (('memory', 'k'), ('memory', 's_0_E_T_p'))),
-        'f_c_e_2': ('^{c,e}f_{1,2}', (('output', 'e_y_1'),)),
-        'f_c_c_2': ('^{c,c}f_{1,2}', (('memory', 's_0_E_T_p'),)),
-        'f_c_e_3': ('^{c,e}f_{1,3}', (('output', 'e_y_1'),)),
-        'f_c_c_3': ('^{c,c}f_{1,3}', (('memory', 's_0_E_T_p'),)),
+        'f_c_e_1': ('^{c,e}f_{1,1}', (('output', 'e_y_1'),), ('e_x_1',)),
+        'f_c_c_1': ('^{c,c}f_{1,1}', (('memory', 'k'), ('memory', 's_0_E_T_p')), ('e_x_1',)),
+        'f_c_e_2': ('^{c,e}f_{1,2}', (('output', 'e_y_1'),), ('e_x_1', 'r_x_1')),
+        'f_c_c_2': ('^{c,c}f_{1,2}', (('memory', 's_0_E_T_p'),), ('e_x_1',)),
+        'f_c_e_3': ('^{c,e}f_{1,3}', (('output', 'e_y_1'),), ('e_x_1', 'r_x_2')),
+        'f_c_c_3': ('^{c,c}f_{1,3}', (('memory', 's_0_E_T_p'),), ('e_x_1',)),
     })
 
     @staticmethod
@@ -288,6 +336,53 @@ class c_1(_rt.ElementDefinition):
         mem: dict = {}
         mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:219
         return out, mem
+
+    @staticmethod
+    def step_position(x: _rt.Record, m: _rt.Record, period: float) -> tuple[dict, dict]:
+        """f_c_e_1, f_c_c_1 in one step: values they share are computed once."""
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:183
+        v_E_T_d_c = _rt.lift(_rt.compose, (0,), _rt.lift(_rt.inverse, (0,), x.e_x_1), v_s_0_E_T_d)  # spec/a1.spec:184
+        out: dict = {
+            'e_y_1': _rt.lift(op_realisable_increment, (2,), v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, period, m.v_max, m.omega_max, m.a_max, m.epsilon_max),  # spec/a1.spec:185
+        }
+        mem: dict = {
+            'k': _rt.fallback(_rt.lift(op_next_waypoint, (2,), m.trajectory, m.k, x.e_x_1, m.tolerance), m.k, 'spec/a1.spec:189'),  # spec/a1.spec:189
+            's_0_E_T_p': x.e_x_1,  # spec/a1.spec:190
+        }
+        return out, mem
+
+    @staticmethod
+    def step_pb_eol_sac(x: _rt.Record, m: _rt.Record, period: float) -> tuple[dict, dict]:
+        """f_c_e_2, f_c_c_2 in one step: values they share are computed once."""
+        v_s_0_O_P_c = _rt.lift(_rt.transform_point, (1,), m.s_0_C_T, x.r_x_1)  # spec/a1.spec:197
+        v_E_O_P_c = _rt.lift(_rt.transform_point, (0, 1), _rt.lift(_rt.inverse, (0,), x.e_x_1), v_s_0_O_P_c)  # spec/a1.spec:198
+        v_E_T_d_c = _rt.lift(op_limit_to_workspace, (0, 1), _rt.lift(_rt.compose, (0,), _rt.lift(op_aligned, (0,), v_E_O_P_c), _rt.inverse(m.E_O_T_d)), x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:200
+        out: dict = {
+            'e_y_1': _rt.lift(op_realisable_increment, (2,), v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, period, m.v_max, m.omega_max, m.a_max, m.epsilon_max),  # spec/a1.spec:202
+        }
+        mem: dict = {
+            's_0_E_T_p': x.e_x_1,  # spec/a1.spec:206
+        }
+        return out, mem
+
+    @staticmethod
+    def step_pb_eol_eih(x: _rt.Record, m: _rt.Record, period: float) -> tuple[dict, dict]:
+        """f_c_e_3, f_c_c_3 in one step: values they share are computed once."""
+        v_E_O_P_c = _rt.lift(_rt.transform_point, (1,), m.E_C_T, x.r_x_2)  # spec/a1.spec:211
+        v_E_T_d_c = _rt.lift(op_limit_to_workspace, (0, 1), _rt.lift(_rt.compose, (0,), _rt.lift(op_aligned, (0,), v_E_O_P_c), _rt.inverse(m.E_O_T_d)), x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:213
+        out: dict = {
+            'e_y_1': _rt.lift(op_realisable_increment, (2,), v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, period, m.v_max, m.omega_max, m.a_max, m.epsilon_max),  # spec/a1.spec:215
+        }
+        mem: dict = {
+            's_0_E_T_p': x.e_x_1,  # spec/a1.spec:219
+        }
+        return out, mem
+
+    fused_steps = _rt.frozen({
+        'position': 'step_position',
+        'pb_eol_sac': 'step_pb_eol_sac',
+        'pb_eol_eih': 'step_pb_eol_eih',
+    })
 
 
 # ---- the agent: element instances and the links between their buffers ----------------------

@@ -145,6 +145,7 @@ class ElementDefinition:
     outputs: Mapping = MappingProxyType({})
     memory: Mapping = MappingProxyType({})
     functions: Mapping = MappingProxyType({})
+    fused_steps: Mapping = MappingProxyType({})  # behaviour ("" for all) -> fused step method
 
 
 @dataclass(frozen=True)

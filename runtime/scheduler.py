@@ -27,6 +27,9 @@ class Device(Protocol):
     def write(self, value: Any) -> None: ...
 
 
+_NEVER = 2**62
+
+
 class SpecRuntimeError(RuntimeError):
     """An error raised while running a transition function, pointed at the spec line that caused it."""
 
@@ -88,12 +91,12 @@ class Scheduler:
             raise ValueError(f"agent {agent.name} has no behaviour {behaviour!r}; "
                              f"choose one of: {', '.join(behaviours)}")
         self.behaviour = behaviour
-        module = sys.modules.get(type(agent.initial_memory).__module__)
+        # the generated module's file, whose "# spec:LINE" comments re-point runtime errors
         self._module_file = getattr(sys.modules.get(agent.initial_memory.__module__), "__file__", None)
-        del module
         memory = agent.initial_memory()
         devices = dict(devices or {})
         self.elements: dict[str, ElementState] = {}
+        self.functions_of: dict[str, tuple] = {}  # the transition functions each element runs
         self.fallbacks = codegen_support.FallbackCounter()
         self.stale_reads = 0  # input values hidden because older than their age limit
         phases = dict(phases_us or {})
@@ -108,21 +111,47 @@ class Scheduler:
                 fns = tuple((s, getattr(d, s)) for s in inst.behaviours[behaviour])
             else:
                 fns = tuple((s, getattr(d, s)) for s in d.functions)
+            self.functions_of[inst.slot] = fns
+            key = behaviour if d.kind == "control_subsystem" and inst.behaviours else ""
+            fused = None if debug else d.fused_steps.get(key)
             mem = memory.get(inst.slot, {})
             for k, v in mem.items():
                 if debug:
                     d.memory[k].check(v, f"{inst.symbol} memory {k}")
                 freeze(v)
             self.elements[inst.slot] = ElementState(
-                inst, fns, {k: None for k in d.inputs}, {k: None for k in d.outputs}, dict(mem),
+                inst, ((fused, getattr(d, fused)),) if fused else fns, {k: None for k in d.inputs}, {k: None for k in d.outputs}, dict(mem),
                 phases.get(inst.slot, phases.get(inst.symbol, inst.phase_us)), device=devices.get(inst.device))
+        self.idle = self._idle_elements()
+        for slot in self.idle:
+            self.elements[slot].next_tick_us = _NEVER
         self._prime_devices()
+
+    def _idle_elements(self) -> set[str]:
+        """Elements whose outputs no running function reads (e.g. the stand-alone camera and its
+        receptor while the eye-in-hand servo runs) contribute nothing: they do not run. Real
+        effectors (they act on the world) and control subsystems always run."""
+        needed = {slot for slot, e in self.elements.items()
+                  if e.instance.definition.kind in ("real_effector", "control_subsystem")}
+        changed = True
+        while changed:
+            changed = False
+            for ln in self.agent.links:
+                if ln.consumer not in needed or ln.producer in needed:
+                    continue
+                consumer = self.elements[ln.consumer]
+                table = consumer.instance.definition.functions
+                if consumer.device is not None or any(ln.consumer_buffer in table[f][2]
+                                                      for f, _ in self.functions_of[ln.consumer]):
+                    needed.add(ln.producer)
+                    changed = True
+        return set(self.elements) - needed
 
     def _prime_devices(self) -> None:
         """Instant 0: the real receptors' and effectors' first readings are in their output buffers
         and have reached their consumers before any function runs."""
-        for e in self.elements.values():
-            if e.device is not None and e.instance.definition.outputs:
+        for slot, e in self.elements.items():
+            if e.device is not None and e.instance.definition.outputs and slot not in self.idle:
                 outputs, _ = self._compute(e, write=False)
                 for v in outputs.values():
                     freeze(v)
@@ -205,7 +234,8 @@ class Scheduler:
                 out, mem = fn(x, m, period)
             except Exception as exc:
                 where = _spec_location(exc, self._module_file) or self.agent.source
-                symbol = inst.definition.functions[slot][0]
+                symbol = inst.definition.functions[slot][0] if slot in inst.definition.functions else \
+                    "the step of " + ", ".join(inst.definition.functions[f][0] for f, _ in self.functions_of[inst.slot])
                 raise SpecRuntimeError(f"{where}: in {symbol} of {inst.symbol} at step {e.step}: "
                                        f"{type(exc).__name__}: {exc}") from exc
             outputs.update(out)

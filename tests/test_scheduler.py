@@ -106,13 +106,31 @@ def test_debug_mode_checks_buffer_writes_against_declared_types():
         s.run_until(10_000)
 
 
-def test_runtime_errors_point_at_the_spec_line():
-    s, clock = make(debug=False)
-    clock.read = lambda: "not a vector"
+@pytest.mark.parametrize("debug", [True, False], ids=["per-function", "fused step"])
+def test_runtime_errors_point_at_the_spec_line(debug, monkeypatch):
+    def broken_operation(reading):
+        raise ValueError("sensor model diverged")
+
+    monkeypatch.setattr(RELAY, "op_stamp", broken_operation)
+    s, clock = make(debug=debug)
     line = next(i for i, t in enumerate((ROOT / "tests/specs/relay.spec").read_text().splitlines(), 1)
                 if "^{e,c}f_{1,1}" in t)
-    with pytest.raises(SpecRuntimeError, match=re.escape(f"tests/specs/relay.spec:{line}: in ^{{e,c}}f_{{1,1}} of e_{{1,1}}")):
+    where = "^{e,c}f_{1,1}" if debug else "the step of ^{e,c}f_{1,1}, ^{e,E}f_{1,1}, ^{e,e}f_{1,1}"
+    with pytest.raises(SpecRuntimeError, match=re.escape(f"tests/specs/relay.spec:{line}: in {where} of e_{{1,1}} at step 0: ValueError: sensor model diverged")):
         s.run_until(10_000)
+
+
+def test_fused_steps_compute_what_the_functions_compute():
+    """Sharing values between the functions of one step changes no result."""
+    runs = []
+    for debug in (True, False):
+        commits = []
+        s, _ = make(debug=debug)
+        s.on_commit = commits.append
+        s.run_until(30_000)
+        runs.append([(r.element, r.time_us, {k: np.asarray(v).tolist() for k, v in r.outputs.items()},
+                      dict(r.memory)) for r in commits])
+    assert runs[0] == runs[1]
 
 
 def test_unknown_behaviour_is_a_clear_error():

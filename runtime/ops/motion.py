@@ -22,7 +22,7 @@ def realisable_increment(delta: np.ndarray | None, gain: float, pose_c: np.ndarr
     if not (np.all(np.isfinite(wanted)) and np.all(np.isfinite(pose_c)) and np.all(np.isfinite(previous))):
         return np.eye(4)
     dist = float(np.linalg.norm(wanted[:3, 3]))
-    angle = float(Rotation.from_matrix(wanted[:3, :3]).magnitude())
+    angle = kinematics.rotation_angle(wanted[:3, :3])  # == Rotation.from_matrix(...).magnitude(), cheaper
     v_meas, w_meas = _measured_speeds(pose_c, previous, dt)
     v_lim = min(v_max, max(gain * dist, v_meas - a_max * dt))
     w_lim = min(w_max, max(gain * angle, w_meas - eps_max * dt))

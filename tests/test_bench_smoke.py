@@ -1,0 +1,67 @@
+"""The benchmark runs: bench/run.py's smallest configuration ("smoke"), in-process, every section.
+No timing assertions: the numbers of a loaded CI machine mean nothing; the checks are that every
+section produces its figures and that the hand-written step computes what the generated one does."""
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+BENCH = Path(__file__).resolve().parents[1] / "bench"
+
+
+def _load_run():
+    sys.path.insert(0, str(BENCH))
+    try:
+        spec = importlib.util.spec_from_file_location("easpec_bench_run", BENCH / "run.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module  # dataclasses look their module up
+        spec.loader.exec_module(module)
+        return module
+    finally:
+        sys.path.remove(str(BENCH))
+
+
+def test_smallest_benchmark_runs_in_process(tmp_path):
+    run = _load_run()
+    out = tmp_path / "results.json"
+    results = run.run(run.CONFIGS["smoke"], out, echo=False)
+    saved = json.loads(out.read_text())
+    assert set(saved) >= {"compiler", "step", "vision", "closed_loop", "scaling", "table", "targets"}
+    comp = results["compiler"]
+    assert comp["agents_1"]["diagnostics"] == 0 and comp["agents_2"]["diagnostics"] == 0
+    assert comp["a1.spec"]["parse"]["n"] == run.CONFIGS["smoke"].compile_reps
+    assert comp["cli"]["a1.spec"]["n"] == 1
+    step = results["step"]
+    assert all(c["outputs_match"] for c in step["checks"].values()), step["checks"]
+    assert step["checks"]["c_1+e_1_1"]["ran"] == ["e_1_1", "c_1"]
+    assert step["ratio"]["median"] > 0
+    vis = results["vision"]["320x240"]
+    assert vis["ball_found"] and vis["outputs_match"]
+    loop = results["closed_loop"]["behaviours"]["pb_eol_eih"]
+    assert loop["realtime_factor"]["median"] > 0
+    assert set(loop["time_split_s"]) >= {"physics", "rendering", "vision", "controller", "runtime_overhead"}
+    assert loop["trace_npz_bytes"]["0.2"]["median"] > loop["trace_npz_bytes"]["0.1"]["median"] > 0
+    for variant in ("separate", "merged"):
+        assert set(results["scaling"]["variants"][variant]["per_window_s"]) == {"1", "2"}
+    assert "section" in results["table"].splitlines()[0]
+
+
+def test_synthetic_specs_reindex_every_agent_symbol():
+    sys.path.insert(0, str(BENCH))
+    try:
+        import make_specs
+    finally:
+        sys.path.remove(str(BENCH))
+    text = make_specs.make_spec(3)
+    a3 = text[text.index("agent a_3"):]
+    assert "_{1," not in a3 and "c_1" not in a3 and "E_1 " not in a3
+    for symbol in ("E_3 {", "R_{3,2}", "e_{3,1}", "^e_x E_{3,1}", "^r_y R_{3,2,2}", "^c c_3^i", "^{c,e}f_{3,3}",
+                   'device "irp6_3"', 'device "R_3_1"', "r_{3,2} like r_{3,1} (R_{3,1} -> R_{3,2})"):
+        assert symbol in a3, symbol
+    a1 = text[text.index("agent a_1"):text.index("agent a_2")]
+    assert 'device "irp6"' in a1 and 'device "R_1_2"' in a1

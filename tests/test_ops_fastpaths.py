@@ -1,0 +1,81 @@
+"""The cheaper code paths of runtime/ops give what the straightforward computations give:
+cropped connected-component labelling, the rotation projection's Newton step, the rotation angle,
+the inverse-kinematics memo."""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pinocchio as pin
+from easpec.runtime.ops import kinematics as kin
+from easpec.runtime.ops import vision as v
+from scipy.spatial.transform import Rotation
+
+
+def test_segment_equals_labelling_the_whole_image():
+    rng = np.random.default_rng(0)
+    for k in range(300):
+        h, w = int(rng.integers(1, 120)), int(rng.integers(1, 120))
+        b = (rng.random((h, w)) < rng.choice([0.005, 0.05, 0.3, 0.7])).astype(np.uint8) * 255
+        if k % 3 == 0:  # foreground away from the top-left corner, odd offsets
+            b[: int(rng.integers(0, h))] = 0
+            b[:, : int(rng.integers(0, w))] = 0
+        _, labels, stats, centroids = cv2.connectedComponentsWithStatsWithAlgorithm(b, 8, cv2.CV_32S, cv2.CCL_BBDT)
+        s = v.segment(b)
+        assert s.labels.dtype == np.int32 and s.labels.shape == (h, w)
+        np.testing.assert_array_equal(s.labels, labels)
+        np.testing.assert_array_equal(s.stats, stats[1:])
+        np.testing.assert_allclose(s.centroids, centroids[1:], rtol=0, atol=1e-9)
+        assert s.stats.flags.writeable is True and s.stats.dtype == np.int32
+
+
+def test_project_rotation_is_the_nearest_rotation():
+    rng = np.random.default_rng(1)
+    for k in range(500):
+        r = pin.exp3(rng.normal(size=3))
+        r = r + rng.normal(0.0, [1e-15, 1e-13, 1e-8, 1e-2][k % 4], (3, 3))
+        u, _, vt = np.linalg.svd(r)
+        q = u @ vt
+        if np.linalg.det(q) < 0:
+            u[:, -1] = -u[:, -1]
+            q = u @ vt
+        np.testing.assert_allclose(kin._project_rotation(r), q, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(kin._project_rotation(np.diag([1.0, 1.0, -1.0])) @ np.diag([1.0, 1.0, -1.0]).T,
+                               np.diag([1.0, 1.0, -1.0]), atol=1e-12)  # reflection: a rotation comes out
+
+
+def test_rotation_angle_matches_scipy():
+    rng = np.random.default_rng(2)
+    for k in range(2000):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = [rng.uniform(0, np.pi), rng.uniform(0, 1e-7), np.pi - rng.uniform(0, 1e-7), 0.0][k % 4]
+        r = pin.exp3(axis * angle)
+        assert abs(kin.rotation_angle(r) - Rotation.from_matrix(r).magnitude()) < 1e-12
+    for bad in (np.diag([1.0, 1.0, -1.0]), np.zeros((3, 3))):
+        try:
+            kin.rotation_angle(bad)
+        except ValueError:
+            pass
+        else:
+            raise AssertionError("a non-positive determinant must raise, as scipy does")
+
+
+def test_inverse_kinematics_memo_is_invisible():
+    model = kin.load_kinematic_model("irp6")
+    q0 = np.array([-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355])
+    target = kin.forward_kinematics(model, q0 + 0.01)
+    first = kin.inverse_kinematics(model, target, q0)
+    second = kin.inverse_kinematics(model, target, q0)  # from the memo
+    assert first is not second
+    np.testing.assert_array_equal(first, second)
+    second[:] = 0.0  # the caller owns its result: the memo is not affected
+    np.testing.assert_array_equal(kin.inverse_kinematics(model, target, q0), first)
+    kin._IK_MEMO_SIZE = 0
+    try:
+        np.testing.assert_array_equal(kin.inverse_kinematics(model, target, q0), first)
+    finally:
+        kin._IK_MEMO_SIZE = 1
+    far = np.eye(4)
+    far[:3, 3] = (5.0, 0.0, 0.0)
+    assert kin.inverse_kinematics(model, far, q0) is None
+    assert kin.inverse_kinematics(model, far, q0) is None  # unreachable, remembered too
