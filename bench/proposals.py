@@ -68,6 +68,8 @@ def same_state(a: Scheduler, b: Scheduler) -> bool:
             return x is None and y is None
         if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
             return np.array_equal(np.asarray(x), np.asarray(y))
+        if isinstance(x, (tuple, list)) and isinstance(y, (tuple, list)):
+            return len(x) == len(y) and all(same(u, v) for u, v in zip(x, y))
         if hasattr(x, "keys") and hasattr(y, "keys"):
             return set(x.keys()) == set(y.keys()) and all(same(x[k], y[k]) for k in x.keys())
         return x == y or type(x).__name__ == "KinematicModel"

@@ -70,7 +70,7 @@ class Config:
     scaling_counts: tuple = (1, 10, 100)
     scaling_windows: int = 2  # 40 ms windows of simulated time per repetition
     scaling_reps: int = 5
-    scaling_variants: tuple = ("separate", "merged", "merged_staggered")
+    scaling_variants: tuple = ("separate", "merged", "merged_staggered", "merged_staggered_lean")
 
 
 CONFIGS = {
@@ -718,8 +718,14 @@ def _agent_modules(n: int) -> list:
 
 
 def _devices_for(rec: recording.Recording, j: int) -> dict:
+    """Agent a_j's doubles. Its encoders read the recorded values shifted by (j - 1) * 1e-7 rad, so
+    that no two agents compute from identical inputs (which the inverse-kinematics memo would
+    otherwise share between agents, flattering the larger systems)."""
     names = {d: make_specs._device_name(d, j) for d in recording.DEVICES}
-    return recording.replay_devices(rec, names)
+    devices = recording.replay_devices(rec, names)
+    if j > 1:
+        devices[names["irp6"]] = recording.ReplayDevice([np.asarray(m) + (j - 1) * 1e-7 for m in rec.readings["irp6"]])
+    return devices
 
 
 def _merged_agent(mods: list):
@@ -746,6 +752,9 @@ class _Agents:
 
         self.windows = windows
         n = len(mods)
+        if variant.endswith("_lean"):  # the proposal for runtime/scheduler.py
+            Scheduler = proposals.LeanScheduler  # noqa: N806
+            variant = variant[: -len("_lean")]
         if variant == "separate":
             self.scheds = [Scheduler(m.AGENT, behaviour, _devices_for(rec, j + 1)) for j, m in enumerate(mods)]
         else:
@@ -789,8 +798,10 @@ def bench_scaling(cfg: Config, rec: recording.Recording, table: Table) -> dict:
     mods = _agent_modules(nmax)
     res: dict = {"windows_per_rep": cfg.scaling_windows, "window_s": 0.04, "variants": {}}
     sec = "5 runtime scaling"
+    kept: dict = {}
     for variant in cfg.scaling_variants:
         systems = {n: _Agents(mods[:n], rec, variant, rec.behaviour, cfg.scaling_windows) for n in cfg.scaling_counts}
+        kept[variant] = systems
         gc.collect()
         s = interleaved(systems, cfg.scaling_reps, warmup=1)
         st = {n: summary([x / cfg.scaling_windows for x in v]) for n, v in s.items()}
@@ -805,6 +816,14 @@ def bench_scaling(cfg: Config, rec: recording.Recording, table: Table) -> dict:
         big = cfg.scaling_counts[-1]
         table.add(sec, f"{variant}: per-agent cost {big} vs {cfg.scaling_counts[0]} agent(s)", f"{lin[big]:.2f}x", "",
                   "linear: ~1x")
+    if "merged_staggered" in kept and "merged_staggered_lean" in kept:
+        big = cfg.scaling_counts[-1]
+        same = proposals.same_state(kept["merged_staggered"][big].scheds[0], kept["merged_staggered_lean"][big].scheds[0])
+        a = res["variants"]["merged_staggered"]["per_window_s"][str(big)]["median"]
+        b = res["variants"]["merged_staggered_lean"]["per_window_s"][str(big)]["median"]
+        res["lean_scheduler"] = {"same_state": same, "speedup_at_largest": a / b}
+        table.add(sec, f"proposal LeanScheduler: {big} staggered agents, same states", str(same))
+        table.add(sec, f"proposal LeanScheduler: {big} staggered agents, speed-up", f"{a / b:.2f}x")
     return res
 
 
@@ -845,7 +864,7 @@ def run(config: Config, out: Path | None, pin: bool = True, profile_dir: Path | 
     t_start = time.perf_counter()
     table = Table()
     results: dict = {"config": asdict(config), "versions": _versions(),
-                     "date": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+                     "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "load_average_at_start": os.getloadavg()}
 
     def say(msg: str) -> None:
         if echo:
@@ -884,6 +903,7 @@ def run(config: Config, out: Path | None, pin: bool = True, profile_dir: Path | 
     results["targets"] = [{"measure": f"{r[0]}: {r[1]}", "value": r[2], "target": r[4], "met": r[5] == "met"}
                           for r in table.rows if r[5]]
     results["bench_wall_s"] = time.perf_counter() - t_start
+    results["load_average_at_end"] = os.getloadavg()
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(results, indent=1, default=_json_default) + "\n", encoding="utf-8")

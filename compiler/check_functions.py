@@ -15,7 +15,7 @@ from .check_declarations import (FUNCTION_DESTINATIONS, MAX_DEPENDENCY_CHAIN, De
                                  duration_us)
 from .diagnostics import DiagnosticSink
 from .source import Span
-from .symbols import Symbol, malformed_reason, python_part
+from .symbols import Symbol, is_identifier, malformed_reason, python_part
 
 
 @dataclass
@@ -275,6 +275,10 @@ class FunctionChecker:
             names: dict[str, Span] = {}
             for b in el.behaviours:
                 name = b.name.key()
+                if not is_identifier(name):
+                    self.sink.report("symbol", b.name.span, f"a behaviour is named by a plain identifier, got {name}",
+                                     "e.g. behaviour pb_eol_sac { ... }")
+                    continue
                 if name in names:
                     self.sink.report("duplicate", b.name.span, f"behaviour {name} is declared twice",
                                      f"first declared at {names[name]}")

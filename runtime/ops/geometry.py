@@ -1,5 +1,5 @@
-"""Geometry operations of the specification: pose constructors, orientation of a position-only
-object frame, trajectories, and the servo's proportional increment."""
+"""Geometry operations of the specification: pose constructors, the orientation of a position-only
+object frame, and trajectories held in memory."""
 from __future__ import annotations
 
 import numpy as np
@@ -40,18 +40,6 @@ def next_waypoint(trajectory: tuple, k: int, pose_c: np.ndarray, tolerance: floa
     if err <= tolerance and rot <= 10 * tolerance and k < len(trajectory) - 1:
         return k + 1
     return k
-
-
-def scale_increment(delta: np.ndarray | None, fraction: float) -> np.ndarray | None:
-    """The part ``fraction`` (0..1) of an increment along its screw: translation scaled, rotation
-    angle scaled about the same axis. A proportional servo gain k over a period dt is fraction k*dt."""
-    if delta is None:
-        return None
-    f = float(min(max(fraction, 0.0), 1.0))
-    out = np.eye(4)
-    out[:3, :3] = Rotation.from_rotvec(Rotation.from_matrix(delta[:3, :3]).as_rotvec() * f).as_matrix()
-    out[:3, 3] = delta[:3, 3] * f
-    return out
 
 
 def pass_through(value):

@@ -34,6 +34,10 @@
   Conveyor: ball centre at (0.8, -0.1 + s, 0.35), s = slide position along world +y (travel
     0..0.2 m, joint range -0.05..0.25); ball radius 0.03, rgba 0 0 1 1 (the only blue thing).
 
+  Decoy (for fault injection, harness/faults.py): a mocap body "decoy" with a blue sphere geom,
+    hidden (rgba alpha 0, below the floor) unless World.set_decoy shows it; no joint, no contact,
+    so the model's qpos/actuators and the arm's kinematics are unchanged.
+
   Cameras (MuJoCo: looks along -z, y up; OpenCV pose = MuJoCo pose * diag(1, -1, -1)):
     R_1_1 (SAC), fovy 45: at (1.25, 0, 1.60) in 0, optical axis towards (0.8, 0, 0.35);
       T[0 <- C] (OpenCV axes) = [[0, 0.940887411869, -0.338719468273, 1.25],
@@ -140,6 +144,11 @@
         <geom name="cart" type="box" size="0.06 0.06 0.01" rgba="0.95 0.95 0.95 1"/>
         <geom name="ball" type="sphere" size="0.03" pos="0 0 0.04" material="ball_blue"/>
       </body>
+    </body>
+
+    <!-- decoy: a second blue ball, hidden unless a fault shows it (World.set_decoy) -->
+    <body name="decoy" mocap="true" pos="0.8 0 -1">
+      <geom name="decoy" type="sphere" size="0.015" material="ball_blue" rgba="0 0 1 0"/>
     </body>
   </worldbody>
 

@@ -146,6 +146,11 @@ class World:
         kv = -float(model.actuator_biasprm[self._conv_act, 2])
         self._conv_ff = kv / kp  # velocity feed-forward time constant of the conveyor servo
         self._ball_geom = int(model.geom("ball").id)
+        self._ball_rgba = model.geom_rgba[self._ball_geom].copy()
+        self._ball_pos = model.geom_pos[self._ball_geom].copy()  # in the cart, whose axes are frame 0's
+        self._decoy_geom = int(model.geom("decoy").id)
+        self._decoy_mocap = int(model.body_mocapid[model.body("decoy").id])
+        self._decoy_hidden_pos = self.data.mocap_pos[self._decoy_mocap].copy()
         self._site_e = int(model.site("E").id)
         self._cam_ids = {n: int(model.camera(n).id) for n in CAMERAS}
 
@@ -298,6 +303,51 @@ class World:
         w, h = self.options.image_width, self.options.image_height
         fy = 0.5 * h / math.tan(math.radians(float(self.model.cam_fovy[cid])) / 2.0)
         return np.array([[fy, 0.0, (w - 1) / 2.0], [0.0, fy, (h - 1) / 2.0], [0.0, 0.0, 1.0]])
+
+    # ------------------------------------------------------------------ fault injection
+    # Manipulations of the scene for harness/faults.py and tests. Each takes effect from the next
+    # rendering / ground-truth query on; none changes the physics of the arm or the conveyor.
+    def set_ball_visible(self, visible: bool) -> None:
+        """Hide the ball from both cameras (an occlusion: ``ball_position`` still reports where
+        it is), or show it again."""
+        self.model.geom_rgba[self._ball_geom] = self._ball_rgba if visible else (0.0, 0.0, 1.0, 0.0)
+
+    def ball_visible(self) -> bool:
+        return bool(self.model.geom_rgba[self._ball_geom, 3] > 0.0)
+
+    def set_ball_offset(self, offset: Any) -> None:
+        """Displace the ball by ``offset`` (3,) in frame 0 from its place on the cart (a ball that
+        rolls off the conveyor or is carried away); (0, 0, 0) puts it back. The ground truth
+        (``ball_position``) follows."""
+        d = np.asarray(offset, dtype=np.float64).reshape(3)
+        if not np.all(np.isfinite(d)):
+            raise ValueError("ball offset must be finite")
+        self.model.geom_pos[self._ball_geom] = self._ball_pos + d
+        self._fresh = False
+
+    def ball_offset(self) -> np.ndarray:
+        return self.model.geom_pos[self._ball_geom] - self._ball_pos
+
+    def set_decoy(self, position: Any | None, radius: float = 0.015) -> None:
+        """Show a second blue ball (the decoy) of ``radius`` with its centre at ``position`` (3,)
+        in frame 0, or hide it (``position`` None)."""
+        if position is None:
+            self.model.geom_rgba[self._decoy_geom] = (0.0, 0.0, 1.0, 0.0)
+            self.data.mocap_pos[self._decoy_mocap] = self._decoy_hidden_pos
+        else:
+            p = np.asarray(position, dtype=np.float64).reshape(3)
+            if not (np.all(np.isfinite(p)) and math.isfinite(radius) and radius > 0.0):
+                raise ValueError("decoy position must be finite and radius positive")
+            self.model.geom_size[self._decoy_geom, 0] = float(radius)
+            self.model.geom_rgba[self._decoy_geom] = self._ball_rgba
+            self.data.mocap_pos[self._decoy_mocap] = p
+        self._fresh = False
+
+    def decoy_position(self) -> np.ndarray | None:
+        """Centre of the decoy in frame 0, or None while it is hidden."""
+        if self.model.geom_rgba[self._decoy_geom, 3] <= 0.0:
+            return None
+        return self.data.mocap_pos[self._decoy_mocap].copy()
 
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:

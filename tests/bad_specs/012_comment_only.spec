@@ -1,0 +1,2 @@
+% expect: none
+% a file of comments declares nothing: valid, nothing to generate
