@@ -13,7 +13,6 @@ from typing import Any
 
 import cv2
 import numpy as np
-
 from easpec.runtime.ops import kinematics, motion, vision
 
 
@@ -45,7 +44,7 @@ class Params:
     cone: float | None = None
 
     @classmethod
-    def from_memory(cls, e: dict, c: dict, r: dict, period_s: float = 0.002) -> "Params":
+    def from_memory(cls, e: dict, c: dict, r: dict, period_s: float = 0.002) -> Params:
         """From the memories of e_{1,1}, c_1 and r_{1,2} (behaviour pb_eol_eih: gain lambda_H)."""
         return cls(e["model"], e["gear"], e["offset"], c["E_C_T"], c["E_O_T_d"], float(c["lambda_H"]),
                    float(c["v_max"]), float(c["omega_max"]), float(c["a_max"]), float(c["epsilon_max"]),

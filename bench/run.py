@@ -25,9 +25,10 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import asdict, dataclass, replace
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -36,12 +37,11 @@ ROOT = HERE.parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
-import numpy as np  # noqa: E402
-
-import handwritten  # noqa: E402
-import make_specs  # noqa: E402
-import proposals  # noqa: E402
-import recording  # noqa: E402
+import handwritten
+import make_specs
+import numpy as np
+import proposals
+import recording
 
 BEHAVIOURS = ("pb_eol_eih", "pb_eol_sac")
 STEP_SLOTS = ("e_1_1", "c_1")
@@ -57,7 +57,7 @@ class Config:
     agent_counts: tuple = (1, 10, 100, 1000)
     cli_runs: int = 5
     cli_agent_counts: tuple = (1, 10, 100, 1000)
-    cli_runs_large: int = 3
+    cli_runs_large: int = 2
     record_s: float = 0.5
     step_reps: int = 400
     vision_reps: int = 200
@@ -124,7 +124,7 @@ class Table:
     def render(self) -> str:
         head = ("section", "measure", "median", "spread (IQR | min-max)", "target", "")
         widths = [max(len(str(r[i])) for r in self.rows + [head]) for i in range(6)]
-        line = lambda r: "  ".join(str(c).ljust(w) for c, w in zip(r, widths)).rstrip()  # noqa: E731
+        line = lambda r: "  ".join(str(c).ljust(w) for c, w in zip(r, widths)).rstrip()
         out = [line(head), "  ".join("-" * w for w in widths)]
         last = None
         for r in self.rows:
@@ -152,6 +152,38 @@ def timed(fn: Callable, *a, **kw) -> tuple[float, Any]:
 
 
 # ------------------------------------------------------------------------------- 1. compiler
+_PARSER_LIMITS = ("MAX_FILE_BYTES", "MAX_TOKENS")  # those compiler/parser.py has are lifted
+
+
+def over_parser_limits(text: str) -> list[str]:
+    """Which of the parser's input limits ``text`` exceeds (the synthetic specs of many agents do)."""
+    from easpec.compiler import parser
+
+    over = []
+    if len(text.encode("utf-8")) > getattr(parser, "MAX_FILE_BYTES", 1 << 62):
+        over.append("MAX_FILE_BYTES")
+    count = getattr(parser, "_too_many_tokens", None)
+    if hasattr(parser, "MAX_TOKENS") and count is not None and count(text) is not None:
+        over.append("MAX_TOKENS")
+    return over
+
+
+def lift_parser_limits() -> dict:
+    from easpec.compiler import parser
+
+    saved = {k: getattr(parser, k) for k in _PARSER_LIMITS if hasattr(parser, k)}
+    for k in saved:
+        setattr(parser, k, 1 << 40)
+    return saved
+
+
+def restore_parser_limits(saved: dict) -> None:
+    from easpec.compiler import parser
+
+    for k, v in saved.items():
+        setattr(parser, k, v)
+
+
 def bench_compiler(cfg: Config, table: Table, workdir: Path) -> dict:
     from easpec.compiler import parser
     from easpec.compiler.check import check_spec
@@ -164,10 +196,9 @@ def bench_compiler(cfg: Config, table: Table, workdir: Path) -> dict:
     specs: list[tuple[str, SourceFile]] = [("a1.spec", SourceFile("spec/a1.spec", a1_path.read_text(encoding="utf-8")))]
     for n in cfg.agent_counts:
         specs.append((f"agents_{n}", SourceFile(f"agents_{n}.spec", make_specs.make_spec(n))))
-    limit = parser.MAX_FILE_BYTES
-    too_big = {name: len(src.text.encode()) for name, src in specs if len(src.text.encode()) > limit}
-    if too_big:  # the parser refuses them; lift its limit for the measurement and say so
-        parser.MAX_FILE_BYTES = max(too_big.values()) + 1
+    # the parser refuses files over its size / token limits: lift them for the measurement, say so
+    too_big = {name: over for name, src in specs if (over := over_parser_limits(src.text))}
+    saved_limits = lift_parser_limits()
 
     # first parse in the process builds the LALR tables (spec-compile pays it at every start)
     parser._lark.cache_clear()
@@ -177,30 +208,42 @@ def bench_compiler(cfg: Config, table: Table, workdir: Path) -> dict:
     def compile_once(src: SourceFile) -> tuple[float, float, float, int, int]:
         sink = DiagnosticSink()
         tp, tree = timed(parser.parse_source, src, sink)
+        if tree is None:
+            raise RuntimeError(f"{src.name} does not parse: {[str(d) for d in sink.sorted()][:3]}")
         tc, checked = timed(check_spec, tree, sink)
         tg, mods = timed(lambda: [generate_module(checked, a) for a in checked.agents])
         return tp, tc, tg, len(sink.sorted()), len(mods)
 
     samples = {name: {"parse": [], "check": [], "generate": []} for name, _ in specs}
     info: dict = {}
-    for name, src in specs:  # warm-up (template compilation, caches), and the diagnostics check
-        _, _, _, ndiag, nmod = compile_once(src)
-        info[name] = {"bytes": len(src.text.encode()), "diagnostics": ndiag, "modules": nmod,
-                      "over_parser_input_limit": name in too_big}
+    for name, src in specs[:2]:  # warm-up: template compilation, caches
+        compile_once(src)
     reps = {name: (cfg.compile_reps if (name == "a1.spec" or int(name.split("_")[1]) <= 100) else cfg.compile_reps_large)
             for name, _ in specs}
+    nogc = {name: [] for name, _ in specs}  # proposal: the cyclic GC paused while compiling
     for rep in range(max(reps.values())):
         order = specs if rep % 2 == 0 else specs[::-1]  # interleaved, alternating order
         for name, src in order:
             if rep >= reps[name]:
                 continue
             gc.collect()
-            tp, tc, tg, _, _ = compile_once(src)
+            tp, tc, tg, ndiag, nmod = compile_once(src)
+            info.setdefault(name, {"bytes": len(src.text.encode()), "diagnostics": ndiag, "modules": nmod,
+                                   "over_parser_limits": too_big.get(name, [])})
+            info[name]["diagnostics"] = max(info[name]["diagnostics"], ndiag)
             samples[name]["parse"].append(tp)
             samples[name]["check"].append(tc)
             samples[name]["generate"].append(tg)
             samples[name].setdefault("parse+check", []).append(tp + tc)
-    parser.MAX_FILE_BYTES = limit
+            if name != "a1.spec":
+                gc.collect()
+                gc.disable()
+                try:
+                    tp, tc, _, _, _ = compile_once(src)
+                finally:
+                    gc.enable()
+                nogc[name].append(tp + tc)
+    restore_parser_limits(saved_limits)
     for name, _ in specs:
         res[name] = {**info[name], **{k: summary(v) for k, v in samples[name].items()}}
         for k in ("parse", "check", "generate", "parse+check"):
@@ -210,7 +253,9 @@ def bench_compiler(cfg: Config, table: Table, workdir: Path) -> dict:
                 target, ok = "< 50 ms", res[name][k]["median"] < 0.050
             table.add("1 compiler (in-process)", f"{name} {k}", v, spread, target, ok)
         if name != "a1.spec":
-            table.add("1 compiler (in-process)", f"{name} diagnostics", str(info[name]["diagnostics"]), "",
+            over = info[name]["over_parser_limits"]
+            table.add("1 compiler (in-process)", f"{name} diagnostics", str(info[name]["diagnostics"]),
+                      f"{info[name]['bytes'] / 1e6:.2f} MB" + (f"; over parser limits {', '.join(over)} (lifted)" if over else ""),
                       "0", info[name]["diagnostics"] == 0)
     table.add("1 compiler (in-process)", "grammar build (first parse)", f"{t_grammar * 1e3:.1f} ms")
     # growth: each stage's cost for N agents over its cost for N/10 (linear: 10x)
@@ -227,6 +272,23 @@ def bench_compiler(cfg: Config, table: Table, workdir: Path) -> dict:
                 table.add("1 compiler (in-process)", f"growth {big}/{small} agents, {k}", f"{r:.2f}x",
                           "", f"linear: {big // small}x")
     res["growth"] = growth
+    # proposal for compiler/driver.py (or cli.py): pause the cyclic GC while parsing and checking
+    # (the AST and model are acyclic trees, freed by reference counting; the GC's full
+    # collections rescan every live node, which makes big specs superlinear)
+    gc_paused: dict = {}
+    for name, _ in specs[1:]:
+        st = summary(nogc[name])
+        gc_paused[name] = {"parse+check": st,
+                           "speedup": res[name]["parse+check"]["median"] / st["median"]}
+        v, spread = fmt_t(st)
+        table.add("1 compiler (in-process)", f"proposal, GC paused: {name} parse+check", v, spread,
+                  "", None)
+    for small, big in zip(counts, counts[1:]):
+        r = gc_paused[f"agents_{big}"]["parse+check"]["median"] / gc_paused[f"agents_{small}"]["parse+check"]["median"]
+        gc_paused[f"growth {big}/{small}"] = r
+        table.add("1 compiler (in-process)", f"proposal, GC paused: growth {big}/{small}, parse+check", f"{r:.2f}x",
+                  "", "<= 12x" if big == 1000 else f"linear: {big // small}x", (r <= 12) if big == 1000 else None)
+    res["proposal_gc_paused"] = gc_paused
 
     # cold CLI processes
     exe = Path(sys.executable).with_name("spec-compile")
@@ -243,8 +305,9 @@ def bench_compiler(cfg: Config, table: Table, workdir: Path) -> dict:
         for name, path in cli_specs:
             if rep >= runs[name]:
                 continue
-            if path.stat().st_size > limit:
-                cmd = [sys.executable, "-c", "import sys, easpec.compiler.parser as p; p.MAX_FILE_BYTES = 1 << 30; "
+            if over_parser_limits(path.read_text(encoding="utf-8")):
+                lift = "; ".join(f"p.{k} = 1 << 40" for k in _PARSER_LIMITS)
+                cmd = [sys.executable, "-c", f"import sys, easpec.compiler.parser as p; {lift}; "
                        "from easpec.compiler.cli import main; sys.exit(main(sys.argv[1:]))", "--check", str(path)]
             elif exe.exists():
                 cmd = [str(exe), "--check", str(path)]
@@ -332,7 +395,11 @@ class StubbedStep(GeneratedStep):
 
             x, m = Record(dict(st.inputs)), Record(dict(st.memory))
             period = st.instance.period_us * 1e-6
-            st.functions = tuple((name, (lambda r: (lambda x, m, p: r))(fn(x, m, period))) for name, fn in st.functions)
+            st.functions = tuple((name, _constant_step(fn(x, m, period))) for name, fn in st.functions)
+
+
+def _constant_step(result: tuple) -> Callable:
+    return lambda x, m, period: result
 
 
 class FunctionsOnly:
@@ -381,24 +448,34 @@ class HandStep:
             self.out["ball"] = handwritten.aggregate(self.p, self.frame)
 
 
-def interleaved(pairs: dict[str, Any], reps: int, warmup: int = 3) -> dict[str, list[float]]:
-    """Time ``obj.run()`` of each object, repetitions interleaved (order rotating), each after
-    ``obj.prepare()`` outside the timing."""
+def interleaved(pairs: dict[str, Any], reps: int, warmup: int = 3,
+                cpu: dict[str, list[float]] | None = None) -> dict[str, list[float]]:
+    """Wall-clock times of ``obj.run()`` of each object, repetitions interleaved (order rotating),
+    each after ``obj.prepare()`` outside the timing. ``cpu``: filled with the CPU times of this
+    thread for the same runs (less sensitive to other processes on a shared machine; blind to
+    library worker threads)."""
     names = list(pairs)
     for _ in range(warmup):
         for n in names:
             pairs[n].prepare()
             pairs[n].run()
     samples: dict[str, list[float]] = {n: [] for n in names}
-    perf = time.perf_counter
+    cpu_samples: dict[str, list[float]] = {n: [] for n in names}
+    perf, thread = time.perf_counter, time.thread_time
     for rep in range(reps):
         order = names[rep % len(names):] + names[:rep % len(names)]
         for n in order:
             obj = pairs[n]
             obj.prepare()
+            c0 = thread()
             t0 = perf()
             obj.run()
-            samples[n].append(perf() - t0)
+            t1 = perf()
+            c1 = thread()
+            samples[n].append(t1 - t0)
+            cpu_samples[n].append(c1 - c0)
+    if cpu is not None:
+        cpu.update(cpu_samples)
     return samples
 
 
@@ -431,13 +508,17 @@ def bench_step(cfg: Config, module, rec: recording.Recording, table: Table) -> d
     res["lean_scheduler_same_outputs"] = all(recording.same_value(v, gen.written()[k], 0.0)
                                                 for k, v in lean.written().items())
     gc.collect()
+    cpu: dict = {}
     s = interleaved({"generated": gen, "handwritten": hand, "generated_no_ik_memo": nomemo,
                      "generated+vision": genv, "handwritten+vision": handv,
                      "functions_only": FunctionsOnly(module, rec, STEP_SLOTS),
                      "runtime_only": StubbedStep(module, rec, STEP_SLOTS),
-                     "generated_lean_scheduler": lean}, cfg.step_reps)
+                     "generated_lean_scheduler": lean}, cfg.step_reps, cpu=cpu)
     st = {k: summary(v) for k, v in s.items()}
     res["samples"] = st
+    res["cpu_samples"] = {k: summary(v) for k, v in cpu.items()}
+    res["cpu_ratio"] = pair_ratios(cpu["generated"], cpu["handwritten"])
+    res["cpu_period_fraction"] = res["cpu_samples"]["generated"]["median"] / 0.002
     res["ratio"] = pair_ratios(s["generated"], s["handwritten"])
     res["ratio_no_ik_memo"] = pair_ratios(s["generated_no_ik_memo"], s["handwritten"])
     res["ratio_with_vision"] = pair_ratios(s["generated+vision"], s["handwritten+vision"])
@@ -463,6 +544,10 @@ def bench_step(cfg: Config, module, rec: recording.Recording, table: Table) -> d
         table.add(sec, label, v, spread, "<= 1.5", res[key]["median"] <= 1.5)
     table.add(sec, "generated c_1+e_{1,1} / 2 ms period", f"{100 * res['period_fraction']:.1f} %", "", "< 10 %",
               res["period_fraction"] < 0.10)
+    v, spread = fmt_t(res["cpu_samples"]["generated"], "us")
+    table.add(sec, "  the same in CPU time of the thread", v, spread)
+    v, spread = fmt_ratio(res["cpu_ratio"])
+    table.add(sec, "  ratio generated / hand-written in CPU time", v, spread)
     table.add(sec, "hand-written computes the same values", str(all(c["outputs_match"] for c in checks.values())),
               "", "True", all(c["outputs_match"] for c in checks.values()))
     table.add(sec, "LeanScheduler computes the same values", str(res["lean_scheduler_same_outputs"]))
@@ -492,10 +577,10 @@ def bench_vision(cfg: Config, module, recs: dict, table: Table) -> dict:
         frame = rec.inputs["r_1_2"]["R_x_1"]
         p = handwritten.Params.from_memory(rec.memory["e_1_1"], rec.memory["c_1"], rec.memory["r_1_2"])
         f_r_c = module.r_1_1.f_r_c  # r_{1,2} is declared `like` r_{1,1}: one class
-        calls = {"generated": _Call(lambda: f_r_c(x, m, 0.04)[0]["c_y"]),
-                 "ops_by_hand": _Call(lambda: handwritten.aggregate(p, frame)),
-                 "bare_opencv": _Call(lambda: handwritten.bare_opencv(p, frame)),
-                 "bare_opencv_crop": _Call(lambda: handwritten.bare_opencv(p, frame, crop=True))}
+        calls = {"generated": _Call(lambda f=f_r_c, x=x, m=m: f(x, m, 0.04)[0]["c_y"]),
+                 "ops_by_hand": _Call(lambda p=p, frame=frame: handwritten.aggregate(p, frame)),
+                 "bare_opencv": _Call(lambda p=p, frame=frame: handwritten.bare_opencv(p, frame)),
+                 "bare_opencv_crop": _Call(lambda p=p, frame=frame: handwritten.bare_opencv(p, frame, crop=True))}
         for c in calls.values():
             c.run()
         outs = {k: c.out for k, c in calls.items()}
@@ -557,7 +642,7 @@ def _trace_bytes(trace: dict[str, np.ndarray], t_max: float) -> tuple[int, int]:
 def closed_loop(duration_s: float, reps: int, behaviours: tuple, trace_lengths: tuple,
                 profile_dir: str | None = None) -> dict:
     """The closed-loop runs (called in the child process, or in-process for the smoke config)."""
-    import easpec.harness.experiment as experiment
+    from easpec.harness import experiment
     from easpec.harness.experiment import RunOptions, run_experiment
     from easpec.harness.loader import load_agent_module
     from easpec.runtime.scheduler import Scheduler
@@ -593,20 +678,7 @@ def closed_loop(duration_s: float, reps: int, behaviours: tuple, trace_lengths: 
             gc.collect()
             reset = _reset_peak_rss()
             vision_time["s"] = 0.0
-            profiler = None
-            if profile_dir and rep == 0:
-                try:
-                    from pyinstrument import Profiler
-                    profiler = Profiler(interval=0.001)
-                    profiler.start()
-                except ImportError:
-                    profiler = None
             result = run_experiment(module, RunOptions(behaviour=b, duration_s=duration_s))
-            if profiler is not None:
-                profiler.stop()
-                Path(profile_dir).mkdir(parents=True, exist_ok=True)
-                (Path(profile_dir) / f"profile_loop_{b}.txt").write_text(
-                    profiler.output_text(unicode=False, color=False))
             hwm = _vm_hwm_kb()
             m = result.metrics
             # The harness's split: "controller" = all element functions (vision included),
@@ -628,6 +700,18 @@ def closed_loop(duration_s: float, reps: int, behaviours: tuple, trace_lengths: 
                             "peak_rss_kb": hwm, "peak_rss_is_this_run": reset,
                             "rms_error_m": m["rms_error_m"], "trace_bytes": sizes,
                             "control_steps": m["control_steps"], "frames": m["frames"]})
+    if profile_dir:  # one more run of each behaviour under the profiler, outside the statistics
+        try:
+            from pyinstrument import Profiler
+        except ImportError:
+            return runs
+        for b in behaviours:
+            profiler = Profiler(interval=0.001)
+            profiler.start()
+            run_experiment(module, RunOptions(behaviour=b, duration_s=min(duration_s, 10.0)))
+            profiler.stop()
+            Path(profile_dir).mkdir(parents=True, exist_ok=True)
+            (Path(profile_dir) / f"profile_loop_{b}.txt").write_text(profiler.output_text(unicode=False, color=False))
     return runs
 
 
@@ -706,9 +790,13 @@ def _agent_modules(n: int) -> list:
     from easpec.harness.loader import module_from_source
 
     sink = DiagnosticSink()
-    tree = parser.parse_source(SourceFile(f"agents_{n}.spec", make_specs.make_spec(n)), sink)
-    checked = check_spec(tree, sink)
-    if sink.sorted():
+    saved = lift_parser_limits()
+    try:
+        tree = parser.parse_source(SourceFile(f"agents_{n}.spec", make_specs.make_spec(n)), sink)
+    finally:
+        restore_parser_limits(saved)
+    checked = check_spec(tree, sink) if tree is not None else None
+    if tree is None or sink.sorted():
         raise RuntimeError(f"synthetic spec of {n} agents does not compile cleanly")
     mods = []
     for a in checked.agents:
@@ -753,7 +841,7 @@ class _Agents:
         self.windows = windows
         n = len(mods)
         if variant.endswith("_lean"):  # the proposal for runtime/scheduler.py
-            Scheduler = proposals.LeanScheduler  # noqa: N806
+            Scheduler = proposals.LeanScheduler
             variant = variant[: -len("_lean")]
         if variant == "separate":
             self.scheds = [Scheduler(m.AGENT, behaviour, _devices_for(rec, j + 1)) for j, m in enumerate(mods)]

@@ -7,6 +7,7 @@ behaviour — and lowers the bodies to the model's IR.
 """
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass, field
 
 from . import ast, model
@@ -32,9 +33,14 @@ class _Scope:
     unifier: ty.Unifier
     destination: str | None = None  # for function bodies: the b of ^{a,b}f
     locals: dict[str, _Local] = field(default_factory=dict)
+    local_slots: dict[str, str] = field(default_factory=dict)  # Python name -> value, as written
     memory_reads: set[str] = field(default_factory=set)
     writes: dict[tuple[str, str], Span] = field(default_factory=dict)
     in_function: bool = False
+
+
+#: "did you mean" suggestions per file (see FunctionChecker._near)
+MAX_SUGGESTIONS = 20
 
 
 class _MemoryValue:
@@ -62,9 +68,17 @@ class FunctionChecker:
         self._constant_ir: dict[str, model.ConstantDef] = {}
         self._constant_state: dict[str, str] = {}
         self._constant_stack: list[str] = []  # constants being checked, outermost first
+        self._owners: dict[int, dict[str, list[Element]]] = {}
+        self._suggestions = 0
 
     # ---- entry ----
     def run(self) -> model.CheckedSpec:
+        slots: dict[str, str] = {}  # two constants must not become one in the generated module
+        for key, decl in self.decls.constants.items():
+            slot = decl.name.symbol.python_name()
+            if slots.setdefault(slot, key) != key:
+                self.sink.report("duplicate", decl.name.span, f"constants {key} and {slots[slot]} have the same "
+                                 f"Python name {slot}", "rename one of them")
         for key in self.decls.constants:
             self._constant(key)
         operations = tuple(
@@ -370,9 +384,12 @@ class FunctionChecker:
             self._expect(t, annotation, scope, st.value.span, f"value {key}")
             t = scope.unifier.apply(annotation)
         slot = "v_" + tgt.sym.symbol.python_name()
-        if any(loc.slot == slot for loc in scope.locals.values()):
-            self.sink.report("duplicate", tgt.sym.span, f"value {key} has the same Python name as another value")
+        if slot in scope.local_slots:
+            self.sink.report("duplicate", tgt.sym.span, f"values {key} and {scope.local_slots[slot]} have the "
+                             f"same Python name {slot[2:]}", "rename one of them")
+            scope.locals[key] = _Local(t, slot, tgt.sym.span, used=True)  # known: its uses do not cascade
             return None
+        scope.local_slots[slot] = key
         scope.locals[key] = _Local(t, slot, tgt.sym.span)
         return model.StatementDef("local", slot, ir, t, st.span)
 
@@ -409,12 +426,22 @@ class FunctionChecker:
         scope.writes[w] = span
 
     def _foreign(self, key: str, el: Element) -> str | None:
-        for other in el.agent.elements.values():
-            if other is el:
-                continue
-            if key in other.buffers or (other.memory is not None and other.memory.name.key() == key):
-                return str(other.symbol)
-        return None
+        owners = self._owners.get(id(el.agent))
+        if owners is None:  # buffer and memory names of the agent -> their element, built once
+            owners = self._owners[id(el.agent)] = {}
+            for other in el.agent.elements.values():
+                names = list(other.buffers) + ([other.memory.name.key()] if other.memory is not None else [])
+                for name in names:
+                    owners.setdefault(name, []).append(other)
+        return next((str(other.symbol) for other in owners.get(key, ()) if other is not el), None)
+
+    def _near(self, key: str, candidates) -> str | None:
+        """A declared name like ``key``, for "did you mean": for the first MAX_SUGGESTIONS misses of
+        a file only, as each compares with every candidate and a file may hold thousands of misses."""
+        if self._suggestions >= MAX_SUGGESTIONS:
+            return None
+        self._suggestions += 1
+        return next((k for k in candidates if _similar(k, key)), None)
 
     # ---- expressions ----
     def _expect(self, actual: ty.Ty, expected: ty.Ty, scope: _Scope, span: Span, what: str) -> None:
@@ -532,8 +559,8 @@ class FunctionChecker:
                                                          (el.memory and key == el.memory.name.key())):
             hint = "initial values are computed before the first step: use constants and literals"
         elif scope.in_function and el is not None:
-            near = [k for k in list(scope.locals) + list(el.buffers) if _similar(k, key)]
-            hint = f"did you mean {near[0]}?" if near else "values must be defined before they are used"
+            near = self._near(key, list(scope.locals) + list(el.buffers))
+            hint = f"did you mean {near}?" if near else "values must be defined before they are used"
         self.sink.report("undefined", e.span, f"{key} is not defined", hint)
         return model.Lit("None"), ty.Unknown()
 
@@ -601,9 +628,9 @@ class FunctionChecker:
             return model.Lit("None"), ty.Unknown()
         key = e.function.key()
         if key not in self.decls.operation_types:
-            near = [k for k in self.decls.operation_types if _similar(k, key)]
+            near = self._near(key, self.decls.operation_types)
             self.sink.report("undefined", e.function.span, f"operation {key} is not declared",
-                             f"did you mean {near[0]}?" if near else
+                             f"did you mean {near}?" if near else
                              "declare it: operation name(param: type, ...) -> type = library.function")
             for a in e.args:
                 self.expr(a, scope)
@@ -735,8 +762,8 @@ def _write_name(w: tuple[str, str]) -> str:
 def _similar(a: str, b: str) -> bool:
     if a == b:
         return False
-    import difflib
-    return difflib.SequenceMatcher(None, a, b).ratio() > 0.75
+    m = difflib.SequenceMatcher(None, a, b)
+    return m.real_quick_ratio() > 0.75 and m.quick_ratio() > 0.75 and m.ratio() > 0.75  # upper bounds first
 
 
 __all__ = ["FunctionChecker", "buffer_slot", "function_slot", "Symbol"]

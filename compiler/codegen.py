@@ -23,9 +23,21 @@ class CodegenError(RuntimeError):
     """An identifier that should have been rejected by the checker reached the generator."""
 
 
+#: Attributes of easpec.runtime.values.Record, the type of ``x`` and ``m``: a memory field of one of
+#: these names is read by subscript, as ``m.values`` is the Mapping method.
+_RECORD_METHODS = frozenset({"get", "items", "keys", "replace", "values"})
+
+
 def _ident(name: str) -> str:
     if not _SAFE_NAME.match(name) or keyword.iskeyword(name):
         raise CodegenError(f"unsafe identifier {name!r}")
+    return name
+
+
+def _field_key(name: str) -> str:
+    """A record field name: emitted as a string key (``r['lambda']``), so a keyword is fine."""
+    if not _SAFE_NAME.match(name):
+        raise CodegenError(f"unsafe record field name {name!r}")
     return name
 
 
@@ -59,6 +71,8 @@ def emit_expr(ir: model.IR) -> str:
         return "period"
     if isinstance(ir, model.Ref):
         slot = _ident(ir.slot)
+        if ir.space in ("input", "memory") and slot in _RECORD_METHODS:  # m.values would be the method
+            return f"{'x' if ir.space == 'input' else 'm'}[{slot!r}]"
         return {"input": f"x.{slot}", "memory": f"m.{slot}", "local": slot, "constant": slot}[ir.space]
     if isinstance(ir, model.ListLit):
         items = ", ".join(emit_expr(i) for i in ir.items)
@@ -66,8 +80,8 @@ def emit_expr(ir: model.IR) -> str:
     if isinstance(ir, model.Field):
         obj = emit_expr(ir.obj)
         if ir.lifted:
-            return f"_rt.lift(_rt.record_field, (0,), {obj}, {_ident(ir.name)!r})"
-        return f"{obj}[{_ident(ir.name)!r}]"
+            return f"_rt.lift(_rt.record_field, (0,), {obj}, {_field_key(ir.name)!r})"
+        return f"{obj}[{_field_key(ir.name)!r}]"
     if isinstance(ir, model.Coalesce):
         return f"_rt.fallback({emit_expr(ir.value)}, {emit_expr(ir.default)}, {ir.site!r})"
     if isinstance(ir, model.Op):
@@ -97,7 +111,7 @@ def emit_type(t: ty.Ty) -> str:
     if isinstance(t, ty.Trajectory):
         return f"_types.TrajectoryType({emit_type(t.inner)})"
     if isinstance(t, ty.RecordT):
-        fields = ", ".join(f"({_ident(k)!r}, {emit_type(v)})" for k, v in t.fields)
+        fields = ", ".join(f"({_field_key(k)!r}, {emit_type(v)})" for k, v in t.fields)
         return f"_types.RecordType(({fields}{',' if len(t.fields) == 1 else ''}), {t.name!r})"
     if isinstance(t, ty.Opaque):
         return f"_types.OpaqueType({t.path!r})"

@@ -59,6 +59,7 @@ def compile_sources(sources: list[SourceFile], generate: bool = True,
     checked = []
     modules: dict[str, str] = {}
     undecodable = {d.span.file for d in sink.items if d.code == "encoding"}
+    agents: dict[str, model.AgentDef] = {}  # module name -> the agent generated as it, across files
     for src in sources:
         if src.name in undecodable:  # shown with replacement characters, but not parsed: no cascade
             continue
@@ -70,8 +71,14 @@ def compile_sources(sources: list[SourceFile], generate: bool = True,
             cs = check_spec(tree, sink)
             if generate and sink.error_count() == before:
                 for agent in cs.agents:
+                    first = agents.setdefault(f"{agent.slot}.py", agent)
+                    if first is not agent:  # in another file: one module would silently replace the other
+                        sink.report("duplicate", agent.span, f"agent {agent.symbol} and agent {first.symbol} "
+                                    f"would both be generated as {agent.slot}.py",
+                                    f"the other is declared at {first.span}; number the agents apart")
+                        continue
                     modules[f"{agent.slot}.py"] = generate_module(cs, agent)
-        except RecursionError:  # defensive: the parser's limits should make this unreachable
+        except RecursionError:  # defensive: a chain of constants, each nested deep in the next, gets here
             sink.report("limit", Span(src.name, 1, 1, 1, 2), "the specification is nested too deeply to check",
                         "name intermediate values; define types and constants directly")
             continue

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import functools
+import re
 from importlib import resources
 
 from lark import Lark, Token, Tree, UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
@@ -21,6 +22,13 @@ MAX_NESTING = 200
 MAX_TREE_DEPTH = MAX_NESTING + 10
 #: Longest number literal: Python refuses to convert integers of more than 4300 digits.
 MAX_NUMBER_CHARS = 100
+#: Tokens per file, counted by _TOKEN (comments and strings count one each, a symbol counts each of
+#: its parts). Parsing and checking cost up to ~60 us per such token: this keeps any file under
+#: ~1.5 s. spec/a1.spec, the whole system of the paper, has about 3000.
+MAX_TOKENS = 25_000
+
+_TOKEN = re.compile(r'%[^\n]*|"[^"\n]*"?|[A-Za-z0-9_\\\'.]+|\S')
+_BRACKET = re.compile(r'%[^\n]*|"[^"\n]*"?|[(\[)\]]')  # comments and strings hide brackets
 
 _TERMINAL_NAMES = {
     "SYMBOL": "a name or indexed symbol", "NUMBER": "a number", "STRING": "a string",
@@ -50,23 +58,25 @@ def _describe_expected(expected: set[str]) -> str:
     return ", ".join(names)
 
 
+def _line_col(text: str, pos: int) -> tuple[int, int]:
+    return text.count("\n", 0, pos) + 1, pos - (text.rfind("\n", 0, pos) + 1) + 1
+
+
+def _too_many_tokens(text: str) -> tuple[int, int] | None:
+    for n, m in enumerate(_TOKEN.finditer(text), 1):
+        if n > MAX_TOKENS:
+            return _line_col(text, m.start())
+    return None
+
+
 def _nesting_too_deep(text: str) -> tuple[int, int] | None:
     depth = 0
-    line, col = 1, 0
-    skip = ""  # inside a comment (to the end of the line) or a string: brackets do not count
-    for ch in text:
-        col += 1
-        if ch == "\n":
-            line, col, skip = line + 1, 0, ""
-        elif skip:
-            if ch == skip:
-                skip = ""
-        elif ch in '%"':
-            skip = "\n" if ch == "%" else '"'
-        elif ch in "([":
+    for m in _BRACKET.finditer(text):
+        ch = m.group()
+        if ch in "([":
             depth += 1
             if depth > MAX_NESTING:
-                return line, col
+                return _line_col(text, m.start())
         elif ch in ")]":
             depth = max(0, depth - 1)
     return None
@@ -95,6 +105,13 @@ def parse_source(source: SourceFile, sink: DiagnosticSink) -> ast.Spec | None:
         sink.report("limit", Span(source.name, 1, 1, 1, 2),
                     f"spec file is larger than {MAX_FILE_BYTES // (1024 * 1024)} MiB",
                     "split the system into several spec files")
+        return None
+    many = _too_many_tokens(source.text)
+    if many is not None:
+        line, col = many
+        sink.report("limit", Span(source.name, line, col, line, col + 1),
+                    f"spec file has more than {MAX_TOKENS} tokens",
+                    "split the system into several spec files, e.g. one agent per file")
         return None
     deep = _nesting_too_deep(source.text)
     if deep is not None:

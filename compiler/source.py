@@ -16,7 +16,7 @@ class SourceFile:
     def _lines(self) -> list[str]:
         # Only "\n" ends a line, as for the parser: str.splitlines() would also split at \f, \v,
         # \x1c-\x1e, \x85, \u2028, \u2029 and show the wrong source line under a diagnostic.
-        return [ln[:-1] if ln.endswith("\r") else ln for ln in self.text.split("\n")]
+        return [ln.removesuffix("\r") for ln in self.text.split("\n")]
 
     def line(self, number: int) -> str:
         lines = self._lines

@@ -13,8 +13,13 @@ DESCRIPTION = """\
 Run one behaviour of an agent against the MuJoCo world (IRp-6-like arm, conveyor with a
 blue ball, stand-alone and eye-in-hand cameras) in simulated time, and write to --out:
   metrics.json   RMS/max/final servo error after the settle window (from MuJoCo's ground
-                 truth), real-time factor, control steps, frames, frames without target
-  trace.npz      time, ball, gripper and desired positions, conveyor, recorded buffers
+                 truth), real-time factor, control steps, frames, frames without target,
+                 ?? fallbacks per spec line, stale and non-finite inputs per buffer, the
+                 faults injected and the check of every motor command; "status": running
+                 (a checkpoint), completed or interrupted
+  trace.npz      time, ball, gripper and desired positions, approach axis, conveyor, the
+                 running counts of fallbacks, stale and non-finite inputs and frames
+                 without target, recorded buffers
   tracking.png   like the paper's Figs. 13/14: (a) object (solid) and end-effector (dashed)
                  along the track, (b) the measured error
   cameras.png    the last image of each camera
@@ -25,14 +30,21 @@ examples:
   spec-run spec/ --behaviour pb_eol_eih --duration 20 --out out/eih
   spec-run spec/a1.spec --behaviour position --duration 6 --out out/position
   spec-run spec/ --behaviour pb_eol_sac --record "c_1.^r_x c_{1,1}" --video out/sac.mp4
+  spec-run spec/ -b pb_eol_sac --duration 12 --fault burst:5-6 --fault noise:20 --out out/faults
+
+trace.npz and metrics.json are rewritten every 2 simulated seconds and every output is written
+atomically: a killed run leaves the previous file or a complete one, never a partial file.
 
 exit status: 0 run completed, 1 the spec does not compile or the run failed, 2 usage error,
-130 interrupted (outputs of the steps so far are still written).
+130 interrupted by SIGINT (Ctrl-C), 143 by SIGTERM (outputs of the steps so far are still written).
+
 """
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="spec-run", description=DESCRIPTION, epilog=EPILOG,
+    from .faults import FAULT_HELP
+
+    p = argparse.ArgumentParser(prog="spec-run", description=DESCRIPTION, epilog=EPILOG + FAULT_HELP,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("path", metavar="PATH", help="a .spec file or a folder of them")
     p.add_argument("--behaviour", "-b", required=True, help="behaviour of the control subsystem to run")
@@ -50,6 +62,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="also log a buffer or memory field, e.g. 'c_1.^r_x c_{1,1}' (repeatable)")
     p.add_argument("--video", metavar="FILE", help="write what the behaviour's camera saw (needs imageio)")
     p.add_argument("--debug", action="store_true", help="check every buffer write against its declared type")
+    p.add_argument("--fault", action="append", default=[], metavar="FAULT",
+                   help="inject a fault, e.g. drop:0.3, burst:5-6, occlude:8-10, noise:20, "
+                        "nan-encoders:7-7.1 (repeatable; the list is below)")
+    p.add_argument("--fault-seed", type=int, default=0, metavar="N", help="seed of the random faults (default 0)")
     p.add_argument("--no-plot", action="store_true", help="skip tracking.png")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress output")
     args = p.parse_args(argv)
@@ -64,9 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     if not path.exists():
         p.error(f"{path}: no such file or folder")
 
-    from .experiment import RunOptions, run_experiment
+    from .experiment import RunOptions
     from .loader import SpecError, load_agent_module
-    from .outputs import write_metrics, write_trace
 
     try:
         module = load_agent_module(path, args.agent)
@@ -79,13 +94,35 @@ def main(argv: list[str] | None = None) -> int:
                 f"{', '.join(behaviours)}")
     options = RunOptions(args.behaviour, args.duration, args.settle, args.amplitude, args.frequency,
                          args.offset, w, h, args.debug, tuple(args.record), video_frames=bool(args.video))
+    plan = None
+    if args.fault:
+        from .faults import FaultPlan, FaultSyntaxError
 
-    interrupted = {"flag": False}
+        try:
+            plan = FaultPlan(args.fault, seed=args.fault_seed)
+            plan.check(module.AGENT)
+        except FaultSyntaxError as exc:
+            p.error(str(exc))
 
-    def on_sigint(signum, frame):
+    # SIGINT (Ctrl-C) and SIGTERM stop the run at the next sample; the handlers stay installed
+    # until every output is written, so a second signal cannot cut the writing short
+    interrupted = {"flag": False, "signal": None}
+
+    def on_signal(signum, frame):
         interrupted["flag"] = True
+        interrupted["signal"] = interrupted["signal"] or signum
 
-    previous = signal.signal(signal.SIGINT, on_sigint)
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return _run_and_write(args, module, options, plan, interrupted)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
+    from .experiment import run_experiment
+    from .outputs import write_metrics, write_trace
 
     def progress(t: float, total: float, err: float) -> None:
         if not args.quiet:
@@ -97,12 +134,12 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     try:
         result = run_experiment(module, options, progress, stop=lambda: interrupted["flag"],
-                                checkpoint=lambda trace: write_trace(out / "trace.npz", trace))
+                                checkpoint=lambda trace: write_trace(out / "trace.npz", trace),
+                                checkpoint_metrics=lambda m: write_metrics(out / "metrics.json", m),
+                                faults=plan)
     except Exception as exc:  # a runtime error already points at the spec line
         print(f"spec-run: error: {exc}", file=sys.stderr)
         return 1
-    finally:
-        signal.signal(signal.SIGINT, previous)
     write_trace(out / "trace.npz", result.trace)
     write_metrics(out / "metrics.json", result.metrics)
     if not args.no_plot and len(result.trace["time"]):
@@ -123,7 +160,17 @@ def main(argv: list[str] | None = None) -> int:
                   f"target lost in {m['target_lost_frames']} of {m['frames']} frames", file=sys.stderr)
         for site, n in m["fallbacks"].items():
             print(f"  {site}: fell back {n} times (??)", file=sys.stderr)
-    return 130 if result.interrupted else 0
+        if m["stale_inputs"]:
+            print(f"  stale inputs (older than their limit): {m['stale_inputs_by_buffer']}", file=sys.stderr)
+        if m["non_finite_inputs"]:
+            print(f"  non-finite inputs: {m['non_finite_inputs']}", file=sys.stderr)
+        if "faults" in m:
+            mc = m["faults"]["motor_commands"]
+            print(f"  faults injected: {m['faults']['injected']}; motor commands: {mc['count']}, "
+                  f"{mc['non_finite']} non-finite, {mc['out_of_limits']} out of limits", file=sys.stderr)
+    if not result.interrupted:
+        return 0
+    return 143 if interrupted["signal"] == signal.SIGTERM else 130
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from types import ModuleType
-from typing import Callable
+from typing import Callable, Mapping
 
 import numpy as np
 
@@ -93,10 +93,15 @@ def run_experiment(module: ModuleType, options: RunOptions,
                    stop: Callable[[], bool] | None = None,
                    checkpoint: Callable[[dict], None] | None = None,
                    checkpoint_every_s: float = 2.0,
-                   faults: Callable | None = None) -> RunResult:
+                   faults: Callable | None = None,
+                   checkpoint_metrics: Callable[[dict], None] | None = None) -> RunResult:
     """Run one behaviour. ``checkpoint(trace)`` is called every ``checkpoint_every_s`` simulated
-    seconds with the trace so far (so a killed run leaves a complete trace of the flushed steps);
-    ``faults(world, devices)`` may wrap the devices to inject faults."""
+    seconds with the trace so far (so a killed run leaves a complete trace of the flushed steps),
+    then ``checkpoint_metrics(metrics)`` with the metrics of those steps (``"status": "running"``);
+    ``faults(world, devices)`` may wrap the devices to inject faults. If ``faults`` also has
+    ``attach(scheduler, world)``, ``advance(world, t)`` and ``summary()`` (a
+    :class:`easpec.harness.faults.FaultPlan` has), they are called once the scheduler exists,
+    before the world moves to each event time t (seconds), and for metrics["faults"]."""
     agent = module.AGENT
     timer = _Timer()
     world = World(SceneOptions(amplitude_m=options.amplitude_m, frequency_hz=options.frequency_hz,
@@ -107,7 +112,7 @@ def run_experiment(module: ModuleType, options: RunOptions,
     if faults is not None:
         devices = faults(world, devices)
     receptor = SERVO_RECEPTOR.get(options.behaviour)
-    frames = {"count": 0, "lost_after_settle": 0}
+    frames = {"count": 0, "lost": 0, "lost_after_settle": 0}
     video: list[np.ndarray] = []
     settle_us = int(options.settle_s * 1e6)
 
@@ -115,34 +120,62 @@ def run_experiment(module: ModuleType, options: RunOptions,
         if rec.element == receptor:
             frames["count"] += 1
             value = next(iter(rec.outputs.values()), None)
-            if value is None and rec.time_us >= settle_us:
-                frames["lost_after_settle"] += 1
+            if value is None:
+                frames["lost"] += 1
+                if rec.time_us >= settle_us:
+                    frames["lost_after_settle"] += 1
         if options.video_frames and rec.element == CAMERA_OF.get(options.behaviour, "R_1_1"):
-            video.append(np.asarray(next(iter(rec.outputs.values()))["image"]))
+            frame = next(iter(rec.outputs.values()), None)
+            if frame is not None:
+                video.append(np.asarray(frame["image"]))
+            elif video:  # a dropped frame: the video shows the last one again, keeping its timing
+                video.append(video[-1])
 
     scheduler = Scheduler(agent, options.behaviour, devices, debug=options.debug, on_commit=on_commit)
     if options.offset_m != 0.25:
         _set_offset(scheduler, options.offset_m)
-    # wrap element functions to time the generated controller separately from the runtime
+    # wrap element functions to time the generated controller separately from the runtime, and
+    # to count the non-finite values the transition functions are given (NaN/Inf readings)
+    non_finite: dict[str, int] = {}
     for state in scheduler.elements.values():
         state.functions = tuple((s, timer.wrap("controller", f)) for s, f in state.functions)
+        state.functions = _watch_inputs(state, non_finite)
+    if faults is not None and hasattr(faults, "attach"):
+        faults.attach(scheduler, world)
+    move_world = getattr(faults, "advance", None)
     records = [_resolve_record(agent, r) for r in options.record]
 
     def advance(t_us: int) -> None:
         t0 = time.perf_counter()
+        if move_world is not None:
+            move_world(world, t_us * 1e-6)
         target = t_us * 1e-6 - 1e-9
         while world.time < target:
             world.step()
         timer.totals["physics"] = timer.totals.get("physics", 0.0) + time.perf_counter() - t0
 
     offset = np.array([0.0, 0.0, options.offset_m])
-    rows: dict[str, list] = {k: [] for k in ("time", "ball", "gripper", "desired", "conveyor", "fallbacks")}
+    rows: dict[str, list] = {k: [] for k in ("time", "ball", "gripper", "desired", "conveyor", "fallbacks",
+                                             "approach", "stale_inputs", "non_finite", "target_lost_frames")}
     extra: dict[str, list] = {r: [] for r in options.record}
     n_samples = int(round(options.duration_s / options.sample_period_s))
     wall0 = time.perf_counter()
     interrupted = False
-    control_steps = 0
     c_slot = next((e.slot for e in agent.elements if e.definition.kind == "control_subsystem"), None)
+
+    def collect(trace: dict, wall: float, status: str) -> dict:
+        control_steps = scheduler.elements[c_slot].step if c_slot is not None else 0
+        metrics = _metrics(options, trace, wall, control_steps, frames, timer, status == "interrupted")
+        metrics["status"] = status
+        metrics["fallbacks"] = dict(sorted(scheduler.fallbacks.items()))
+        metrics["stale_inputs"] = scheduler.stale_reads
+        metrics["stale_inputs_by_buffer"] = {
+            _buffer_name(scheduler, el, slot): n
+            for (el, slot), n in sorted(getattr(scheduler, "stale_by_input", {}).items())}
+        metrics["non_finite_inputs"] = dict(sorted(non_finite.items()))
+        if faults is not None and hasattr(faults, "summary"):
+            metrics["faults"] = faults.summary()
+        return metrics
     try:
         for k in range(1, n_samples + 1):
             if stop is not None and stop():
@@ -151,44 +184,89 @@ def run_experiment(module: ModuleType, options: RunOptions,
             scheduler.run_until(int(round(k * options.sample_period_s * 1e6)), advance)
             t0 = time.perf_counter()
             ball = world.ball_position()
-            grip = world.gripper_pose()[:3, 3]
+            grip_pose = world.gripper_pose()
+            grip = grip_pose[:3, 3]
             rows["time"].append(world.time)
             rows["ball"].append(ball)
             rows["gripper"].append(grip)
             rows["desired"].append(_desired(scheduler, options.behaviour, ball, offset))
             rows["conveyor"].append(world.conveyor_position())
             rows["fallbacks"].append(sum(scheduler.fallbacks.values()))
+            rows["approach"].append(grip_pose[:3, 2])  # the gripper's approach axis (E z) in frame 0
+            rows["stale_inputs"].append(scheduler.stale_reads)
+            rows["non_finite"].append(sum(non_finite.values()))
+            rows["target_lost_frames"].append(frames["lost"])
             for r, (el, kind, slot) in zip(options.record, records):
                 st = scheduler.elements[el]
                 src = {"input": st.inputs, "output": st.outputs, "memory": st.memory}[kind]
                 extra[r].append(_flatten(src.get(slot)))
             timer.totals["logging"] = timer.totals.get("logging", 0.0) + time.perf_counter() - t0
             if checkpoint is not None and k % max(1, int(round(checkpoint_every_s / options.sample_period_s))) == 0:
-                checkpoint(_trace(rows, extra))
+                flushed = _trace(rows, extra)
+                checkpoint(flushed)
+                if checkpoint_metrics is not None:
+                    checkpoint_metrics(collect(flushed, time.perf_counter() - wall0, "running"))
             if progress is not None and k % max(1, int(round(1.0 / options.sample_period_s))) == 0:
                 err = np.linalg.norm(np.array(rows["gripper"][-1]) - np.array(rows["desired"][-1]))
                 progress(world.time, options.duration_s, float(err))
     except KeyboardInterrupt:
         interrupted = True
     wall = time.perf_counter() - wall0
-    if c_slot is not None:
-        control_steps = scheduler.elements[c_slot].step
     camera_frames = {st.instance.symbol: np.asarray(next(iter(st.outputs.values()))["image"])
                      for st in scheduler.elements.values()
                      if st.instance.definition.kind == "real_receptor" and next(iter(st.outputs.values()), None)}
     final_pose = _final_pose_error(scheduler, world.gripper_pose()) if options.behaviour not in SERVO_RECEPTOR else None
     world.close()
     trace = _trace(rows, extra)
-    metrics = _metrics(options, trace, wall, control_steps, frames, timer, interrupted)
-    metrics["fallbacks"] = dict(sorted(scheduler.fallbacks.items()))
-    metrics["stale_inputs"] = scheduler.stale_reads
+    metrics = collect(trace, wall, "interrupted" if interrupted else "completed")
     if final_pose is not None:
         metrics["final_position_error_m"], metrics["final_rotation_error_rad"] = final_pose
     return RunResult(metrics, trace, video, interrupted, camera_frames)
 
 
+def _buffer_name(scheduler: Scheduler, element: str, slot: str) -> str:
+    inst = scheduler.elements[element].instance
+    return f"{inst.symbol}.{inst.buffers.get(slot, slot)}"
+
+
+def _non_finite(value) -> bool:
+    """Whether a buffer value holds a NaN or an infinity (in a float array, a float, or a field)."""
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind in "fc" and not np.isfinite(value).all()
+    if isinstance(value, float):
+        return not np.isfinite(value)
+    if isinstance(value, Mapping):
+        return any(_non_finite(v) for v in value.values())
+    if isinstance(value, tuple):
+        return any(_non_finite(v) for v in value)
+    return False
+
+
+def _watch_inputs(state, counts: dict[str, int]) -> tuple:
+    """The element's functions, wrapped to count, once per step, each input buffer that holds a
+    non-finite value (``counts`` by "element.buffer" symbol)."""
+    inst = state.instance
+    last: list = [None]
+
+    def wrap(fn: Callable) -> Callable:
+        def watched(x, m, period):
+            if x is not last[0]:  # the scheduler builds one snapshot x per step
+                last[0] = x
+                for slot, value in x.items():
+                    if value is not None and _non_finite(value):
+                        key = f"{inst.symbol}.{inst.buffers.get(slot, slot)}"
+                        counts[key] = counts.get(key, 0) + 1
+            return fn(x, m, period)
+        return watched
+    return tuple((s, wrap(f)) for s, f in state.functions)
+
+
 def _trace(rows: dict[str, list], extra: dict[str, list]) -> dict[str, np.ndarray]:
-    trace = {k: np.asarray(v, dtype=np.float64) for k, v in rows.items()}
+    # every column as long as the shortest: a run interrupted while a row was being appended
+    # (KeyboardInterrupt outside spec-run) still gives a consistent trace
+    n = min([len(v) for v in rows.values()] + [len(v) for v in extra.values()], default=0)
+    trace = {k: np.asarray(v[:n], dtype=np.float64) for k, v in rows.items()}
+    extra = {r: vals[:n] for r, vals in extra.items()}
     for r, vals in extra.items():
         width = max((len(v) for v in vals), default=1)
         trace["record/" + r] = np.array([np.pad(v, (0, width - len(v)), constant_values=np.nan)

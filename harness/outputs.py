@@ -10,13 +10,23 @@ from pathlib import Path
 import numpy as np
 
 
+def _default_mode() -> int:
+    """The mode a plain open() would give a new file (0o666 less the umask)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write to a temporary file in the same folder, flush it to disk, then rename it over
+    ``path``: a reader (or a run killed at any moment) sees the previous file or the new one."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
+            os.fchmod(f.fileno(), _default_mode())  # mkstemp makes 0600: keep the outputs readable
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:

@@ -99,6 +99,7 @@ class Scheduler:
         self.functions_of: dict[str, tuple] = {}  # the transition functions each element runs
         self.fallbacks = codegen_support.FallbackCounter()
         self.stale_reads = 0  # input values hidden because older than their age limit
+        self.stale_by_input: dict[tuple[str, str], int] = {}  # (element slot, input slot) -> stale reads
         phases = dict(phases_us or {})
         for inst in agent.elements:
             d = inst.definition
@@ -223,6 +224,8 @@ class Scheduler:
                 if inputs[slot] is not None and now - e.input_times.get(slot, now) > limit:
                     inputs[slot] = None  # older than its limit: treated as missing
                     self.stale_reads += 1
+                    key = (inst.slot, slot)
+                    self.stale_by_input[key] = self.stale_by_input.get(key, 0) + 1
         x = Record(inputs)
         m = Record(e.memory)
         codegen_support.active_fallbacks = self.fallbacks

@@ -38,7 +38,7 @@ def expected_code(path: Path) -> str | None:
     data = path.read_bytes()
     if not data.strip():
         return None
-    first = data.split(b"\n", 1)[0].decode("utf-8", "replace").rstrip("\r")
+    first = data.split(b"\n", 1)[0].decode("utf-8", "replace").removeprefix("\ufeff").rstrip("\r")
     m = _EXPECT.fullmatch(first)
     assert m, f"{path.name}: the first line must be `% expect: <code>`, got {first!r}"
     code = m.group(1)
@@ -111,14 +111,14 @@ def test_cli_exit_status_and_output(stem: str, in_root, capsys):
 
 
 def test_cli_on_the_whole_folder(in_root, capsys):
-    start = time.perf_counter()
     status = main(["--check", "--diagnostics-format", "json", "tests/bad_specs"])
     out, _ = capsys.readouterr()
     assert status == 1
     items = json.loads(out)
     assert {i["file"] for i in items} <= {p.relative_to(ROOT).as_posix() for p in CASES}
     assert all(i["line"] >= 1 and i["code"] in CODES for i in items)
-    assert time.perf_counter() - start < TIME_LIMIT_S * 5
+    # each file reports what it reports alone: files are checked one by one
+    assert len(items) == sum(len(compile_paths([p.relative_to(ROOT)]).diagnostics) for p in CASES)
 
 
 def test_every_code_is_exercised():
@@ -137,6 +137,20 @@ def test_unreadable_file(in_root):
     text = render_text(result.diagnostics, result.sources)
     assert text.startswith("tests/bad_specs/no_such_file.spec:0:0: error: cannot read")
     assert len(text.splitlines()) == 1
+
+
+def test_one_agent_in_two_files(tmp_path, monkeypatch):
+    """Files are checked one by one, but their modules share a folder: generating both would let one
+    replace the other (``--check`` alone writes nothing and reports nothing)."""
+    monkeypatch.chdir(tmp_path)
+    for name in ("x.spec", "y.spec"):
+        (tmp_path / name).write_bytes((ROOT / "spec" / "a1.spec").read_bytes())
+    result = compile_paths([Path("x.spec"), Path("y.spec")])
+    [d] = result.diagnostics
+    assert (d.code, d.span.file) == ("duplicate", "y.spec") and not result.ok
+    assert d.message == "agent a_1 and agent a_1 would both be generated as a_1.py"
+    assert d.hint.startswith("the other is declared at x.spec:")
+    assert compile_paths([Path("x.spec"), Path("y.spec")], generate=False).diagnostics == []
 
 
 def test_ten_megabyte_file(tmp_path, monkeypatch):

@@ -79,3 +79,27 @@ def test_inverse_kinematics_memo_is_invisible():
     far[:3, 3] = (5.0, 0.0, 0.0)
     assert kin.inverse_kinematics(model, far, q0) is None
     assert kin.inverse_kinematics(model, far, q0) is None  # unreachable, remembered too
+
+
+def test_select_ball_few_segments_equals_the_vectorised_rule():
+    rng = np.random.default_rng(3)
+    for k in range(3000):
+        n = int(rng.integers(1, v._FEW_SEGMENTS + 1))
+        f = np.zeros((n, 12))
+        f[:, 2] = rng.integers(0, 30, n)  # width
+        f[:, 3] = rng.integers(0, 30, n)  # height
+        f[:, 4] = rng.choice([5.0, 12.0, 40.0, 40.0, 100.0], n)  # area: ties happen
+        f[:, 5] = v.DISC_HU1 + rng.choice([0.0, 0.001, 0.001, 0.01, 0.05], n)
+        if k % 5 == 0:
+            f[rng.integers(0, n), rng.integers(0, 12)] = rng.choice([np.nan, np.inf])
+        args = (float(rng.choice([0.0, 12.0, 50.0])), float(rng.choice([0.1, 0.5])), float(rng.choice([0.005, 0.03])))
+        fast = v.select_ball(f, *args)
+        saved = v._FEW_SEGMENTS
+        v._FEW_SEGMENTS = 0  # the vectorised path
+        try:
+            slow = v.select_ball(f, *args)
+        finally:
+            v._FEW_SEGMENTS = saved
+        assert (fast is None) == (slow is None)
+        if fast is not None:
+            np.testing.assert_array_equal(fast, slow)

@@ -121,7 +121,9 @@ def _valid_pose(T: np.ndarray) -> bool:
         return False
     # R^T R == I within 1e-6 and det R > 0, on Python floats (cheaper than NumPy for 3x3)
     c0, c1, c2 = (r0[0], r1[0], r2[0]), (r0[1], r1[1], r2[1]), (r0[2], r1[2], r2[2])
-    dot = lambda a, b: a[0] * b[0] + a[1] * b[1] + a[2] * b[2]  # noqa: E731
+    def dot(a, b):
+        return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
     if max(abs(dot(c0, c0) - 1.0), abs(dot(c1, c1) - 1.0), abs(dot(c2, c2) - 1.0),
            abs(dot(c0, c1)), abs(dot(c0, c2)), abs(dot(c1, c2))) >= 1e-6:
         return False
@@ -183,7 +185,6 @@ def _inverse_kinematics(model: KinematicModel, T: np.ndarray, q: np.ndarray) -> 
     for _ in range(_IK_MAX_ITER):
         pin.computeJointJacobians(pm, pd, q)  # forward kinematics + joint Jacobians
         oMf = pin.updateFramePlacement(pm, pd, fid)
-        J = pin.getFrameJacobian(pm, pd, fid, pin.LOCAL)
         iMd = oMf.actInv(oMdes)
         err = pin.log6(iMd).vector  # (v, w) in the local frame
         t = iMd.translation
@@ -191,8 +192,11 @@ def _inverse_kinematics(model: KinematicModel, T: np.ndarray, q: np.ndarray) -> 
         w = err[3:]
         er = math.sqrt(float(w @ w))
         if ep < _IK_STOP and er < _IK_STOP:
-            break
+            # the acceptance test below would compute the same errors (|R^T dt| = |dt|, and the
+            # angular part of log6 is log3 of the rotation): 1e-12 is far inside 1e-6
+            return q.copy()
         # err(q + dq) ~ err - Jlog6(iMd^-1) J dq  ->  Newton step solves Je dq = err
+        J = pin.getFrameJacobian(pm, pd, fid, pin.LOCAL)
         Je = pin.Jlog6(iMd.inverse()) @ J
         e2 = float(err @ err)
         H = Je @ Je.T

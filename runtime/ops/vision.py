@@ -46,6 +46,9 @@ _OPENING_KERNEL = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 #: Largest value of H, S, V in OpenCV's 8-bit HSV.
 _HSV_TOP = (179, 255, 255)
 
+#: select_ball decides among at most this many segments on Python floats (same rule, cheaper)
+_FEW_SEGMENTS = 16
+
 _COL = {name: i for i, name in enumerate(FEATURE_COLUMNS)}
 _CX, _CY, _W, _H, _AREA, _HU1 = (_COL[k] for k in ("cx", "cy", "width", "height", "area", "hu1"))
 
@@ -186,6 +189,18 @@ def select_ball(features: np.ndarray, min_area: float, max_aspect_deviation: flo
         raise ValueError(f"features must be (n, {FEATURE_LENGTH}), got {f.shape}")
     if f.shape[0] == 0:
         return None
+    if f.shape[0] <= _FEW_SEGMENTS:  # the usual case: the same rule on Python floats, cheaper
+        best, best_key = None, None
+        for i, row in enumerate(f.tolist()):
+            area, w, h, hu1 = row[_AREA], row[_W], row[_H], row[_HU1]
+            if not (all(math.isfinite(v) for v in row) and h > 0 and area >= min_area):
+                continue
+            hu1_dev = abs(hu1 - DISC_HU1)
+            if abs(w / h - 1.0) <= max_aspect_deviation and hu1_dev <= max_hu1_deviation:
+                key = (-area, hu1_dev, i)
+                if best_key is None or key < best_key:
+                    best, best_key = i, key
+        return None if best is None else f[best].copy()
     area, w, h, hu1 = f[:, _AREA], f[:, _W], f[:, _H], f[:, _HU1]
     hu1_dev = np.abs(hu1 - DISC_HU1)
     with np.errstate(divide="ignore", invalid="ignore"):

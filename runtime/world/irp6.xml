@@ -34,9 +34,9 @@
   Conveyor: ball centre at (0.8, -0.1 + s, 0.35), s = slide position along world +y (travel
     0..0.2 m, joint range -0.05..0.25); ball radius 0.03, rgba 0 0 1 1 (the only blue thing).
 
-  Decoy (for fault injection, harness/faults.py): a mocap body "decoy" with a blue sphere geom,
-    hidden (rgba alpha 0, below the floor) unless World.set_decoy shows it; no joint, no contact,
-    so the model's qpos/actuators and the arm's kinematics are unchanged.
+  Decoy (for fault injection, harness/faults.py): a mocap body "decoy" with a sphere geom, grey
+    and hidden (rgba alpha 0, below the floor) unless World.set_decoy shows it in the ball's blue;
+    no joint, no contact, so the model's qpos/actuators and the arm's kinematics are unchanged.
 
   Cameras (MuJoCo: looks along -z, y up; OpenCV pose = MuJoCo pose * diag(1, -1, -1)):
     R_1_1 (SAC), fovy 45: at (1.25, 0, 1.60) in 0, optical axis towards (0.8, 0, 0.35);
@@ -148,7 +148,7 @@
 
     <!-- decoy: a second blue ball, hidden unless a fault shows it (World.set_decoy) -->
     <body name="decoy" mocap="true" pos="0.8 0 -1">
-      <geom name="decoy" type="sphere" size="0.015" material="ball_blue" rgba="0 0 1 0"/>
+      <geom name="decoy" type="sphere" size="0.015" rgba="0.5 0.5 0.5 0"/>
     </body>
   </worldbody>
 

@@ -151,6 +151,8 @@ class World:
         self._decoy_geom = int(model.geom("decoy").id)
         self._decoy_mocap = int(model.body_mocapid[model.body("decoy").id])
         self._decoy_hidden_pos = self.data.mocap_pos[self._decoy_mocap].copy()
+        ball_mat = int(model.geom_matid[self._ball_geom])
+        self._ball_colour = (model.mat_rgba[ball_mat] if ball_mat >= 0 else self._ball_rgba).copy()
         self._site_e = int(model.site("E").id)
         self._cam_ids = {n: int(model.camera(n).id) for n in CAMERAS}
 
@@ -339,7 +341,7 @@ class World:
             if not (np.all(np.isfinite(p)) and math.isfinite(radius) and radius > 0.0):
                 raise ValueError("decoy position must be finite and radius positive")
             self.model.geom_size[self._decoy_geom, 0] = float(radius)
-            self.model.geom_rgba[self._decoy_geom] = self._ball_rgba
+            self.model.geom_rgba[self._decoy_geom] = self._ball_colour  # the ball's blue
             self.data.mocap_pos[self._decoy_mocap] = p
         self._fresh = False
 

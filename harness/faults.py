@@ -1,0 +1,681 @@
+"""Faults in the loop: device wrappers, scheduler hooks and scene manipulations that inject the
+faults a controller must survive (dropped or noisy frames, an occluded ball, a decoy, a ball that
+leaves the conveyor, NaN/Inf or stale readings in any input buffer, a virtual effector driven to
+an unreachable pose or a joint limit), and a log of every motor command the arm receives.
+
+A fault is written as text, the same for ``spec-run --fault`` and for tests::
+
+    NAME[:ARG[:ARG...]]          times in simulated seconds, WINDOW = T0-T1 (T1 may be omitted: to the end)
+
+See :data:`FAULT_HELP` for the list. A :class:`FaultPlan` is the ``faults`` hook of
+:func:`easpec.harness.experiment.run_experiment`: it wraps the devices, then (``attach``) hooks
+into the scheduler and (``advance``) moves the scene before each event; ``summary()`` goes into
+metrics.json ("faults": how many times each fault acted, and the motor-command check).
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
+
+import numpy as np
+from easpec.runtime.values import Record
+
+CAMERAS = ("R_1_1", "R_1_2")
+ARM = "irp6"
+_EPS = 1e-9
+
+FAULT_HELP = """\
+faults (--fault, repeatable; times in simulated seconds, WINDOW = T0-T1, T1 may be left out):
+ cameras (both R_1_1 and R_1_2; a dropped frame is a reading of none)
+  drop:P[:WINDOW]            drop each frame with probability P (seeded by --fault-seed)
+  burst:WINDOW               drop every frame in the window
+  noise:SIGMA[:WINDOW]       add Gaussian noise of SIGMA grey levels to every pixel
+  speckle:P[:WINDOW]         paint a fraction P of the pixels the ball's blue
+  nan-camera:WINDOW          frames whose intrinsic matrix K is NaN
+ scene
+  occlude:WINDOW             hide the ball from both cameras
+  out-of-view:WINDOW[:D]     move the ball by D = DX,DY,DZ m (default 2,0,0: out of every view)
+  runaway:WINDOW[:D]         the ball leaves the conveyor: it moves by D (default 0,0.5,0 m)
+                             at constant speed during the window and stays there
+  decoy:WINDOW[:R[:D]]       a second blue ball of radius R (default 0.015 m; the ball's is
+                             0.03) riding with the ball at offset D (default 0.09,0,0 m)
+  decoy-at:WINDOW:X,Y,Z[:R]  a decoy at a fixed point of frame 0 (default R 0.03 m)
+ readings and internal buffers (BUFFER = ELEMENT.BUFFER as in --record, e.g. 'c_1.^r_x c_{1,1}')
+  nan-encoders:WINDOW        the encoders of E_1 read NaN
+  inf-encoders:WINDOW        the encoders of E_1 read +Inf
+  stale-encoders:WINDOW      e_{1,1}'s encoder input keeps the reading it had at T0
+  nan-target:WINDOW          c_1's inputs from r_{1,1} and r_{1,2} are NaN
+  nan-pose:WINDOW            c_1's input from e_{1,1} (the gripper pose) is NaN
+  nan-increment:WINDOW       e_{1,1}'s input from c_1 (the increment) is NaN
+  nan:BUFFER:WINDOW          any input buffer reads NaN (float arrays; K of a camera frame)
+  inf:BUFFER:WINDOW          ... reads +Inf
+  stale:BUFFER:WINDOW        an input buffer keeps the value (and age) it had at T0
+  freeze:ELEMENT:WINDOW      an element hangs: it does not run, its outputs age
+                             (a device: its consumers keep their last reading)
+ the virtual effector driven by a wrong increment (replaces e_{1,1}'s input from c_1)
+  unreachable:WINDOW         an increment to a pose 2 m above the gripper
+  singular:WINDOW            an increment to a singular pose: the arm stretched (q3 = -pi/2)
+                             with the wrist singular (q5 = pi/2), outside the joint ranges
+  stretch:WINDOW             a drive at 0.25 m/s up and out toward the stretched arm (stopped
+                             by j3's range before the elbow singularity)
+  joint-limit:WINDOW         a rotation about the approach axis at 3 rad/s, past j6's limit
+  bad-increment:WINDOW       a non-rigid increment (a rotation scaled by 1.5)
+  push:WINDOW:V[:W]          a drive at V = VX,VY,VZ m/s, W = WX,WY,WZ rad/s in the gripper frame
+"""
+
+
+# ---------------------------------------------------------------------------------------------
+# parsing
+# ---------------------------------------------------------------------------------------------
+class FaultSyntaxError(ValueError):
+    pass
+
+
+def _window(text: str) -> tuple[float, float]:
+    t0, sep, t1 = text.partition("-")
+    try:
+        a = float(t0)
+        b = float(t1) if t1.strip() else math.inf
+    except ValueError:
+        raise FaultSyntaxError(f"expected a window T0-T1 in seconds, got {text!r}") from None
+    if not sep or not (0.0 <= a < b):
+        raise FaultSyntaxError(f"expected a window T0-T1 with 0 <= T0 < T1, got {text!r}")
+    return a, b
+
+
+def _vec(text: str, n: int = 3) -> np.ndarray:
+    try:
+        v = np.array([float(p) for p in text.split(",")], dtype=np.float64)
+    except ValueError:
+        raise FaultSyntaxError(f"expected {n} numbers separated by commas, got {text!r}") from None
+    if v.shape != (n,) or not np.all(np.isfinite(v)):
+        raise FaultSyntaxError(f"expected {n} finite numbers separated by commas, got {text!r}")
+    return v
+
+
+def _real(text: str, what: str, lo: float = 0.0, hi: float = math.inf) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise FaultSyntaxError(f"expected {what}, got {text!r}") from None
+    if not (lo <= x <= hi):
+        raise FaultSyntaxError(f"{what} must be in [{lo:g}, {hi:g}], got {text!r}")
+    return x
+
+
+# ---------------------------------------------------------------------------------------------
+# base classes
+# ---------------------------------------------------------------------------------------------
+class Fault:
+    """One fault, active in the window [t0, t1) of simulated time. Subclasses override the hooks
+    they need; ``injected`` counts the times the fault acted (frames dropped or altered, values
+    replaced, steps skipped, scene changes)."""
+
+    def __init__(self, text: str, window: tuple[float, float] = (0.0, math.inf)) -> None:
+        self.text = text
+        self.t0, self.t1 = window
+        self.injected = 0
+
+    def active(self, t: float) -> bool:
+        return self.t0 - _EPS <= t < self.t1 - _EPS
+
+    def wrap_device(self, name: str, device: Any, world) -> Any:
+        return device
+
+    def attach(self, scheduler, world) -> None:
+        pass
+
+    def advance(self, world, t: float) -> None:
+        pass
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.text!r})"
+
+
+class _Proxy:
+    """A device with some of its methods replaced; everything else is the wrapped device's."""
+
+    def __init__(self, device: Any, read: Callable | None = None, write: Callable | None = None) -> None:
+        self._device = device
+        self.read = read or device.read
+        if write is not None or hasattr(device, "write"):
+            self.write = write or device.write
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._device, name)
+
+
+# ---------------------------------------------------------------------------------------------
+# cameras
+# ---------------------------------------------------------------------------------------------
+class CameraFault(Fault):
+    """Acts on the frames of the cameras (both unless ``cameras`` says otherwise)."""
+
+    def __init__(self, text: str, window=(0.0, math.inf), cameras: Sequence[str] = CAMERAS) -> None:
+        super().__init__(text, window)
+        self.cameras = tuple(cameras)
+
+    def wrap_device(self, name, device, world):
+        if name not in self.cameras:
+            return device
+        return _Proxy(device, read=lambda: self.read(device, world.time))
+
+    def read(self, device, t: float):
+        frame = device.read()
+        if frame is None or not self.active(t):
+            return frame
+        self.injected += 1
+        return self.alter(frame)
+
+    def alter(self, frame):  # pragma: no cover - overridden
+        return frame
+
+
+class DropFrames(CameraFault):
+    def __init__(self, text, p: float, window=(0.0, math.inf), seed: int = 0, cameras=CAMERAS) -> None:
+        super().__init__(text, window, cameras)
+        self.p = p
+        self.rng = np.random.default_rng(seed)
+
+    def read(self, device, t):
+        if self.active(t) and self.rng.random() < self.p:
+            self.injected += 1
+            return None  # not even rendered: the frame never arrives
+        return device.read()
+
+
+class ImageNoise(CameraFault):
+    def __init__(self, text, sigma: float, window=(0.0, math.inf), seed: int = 0, cameras=CAMERAS) -> None:
+        super().__init__(text, window, cameras)
+        self.sigma = sigma
+        self.rng = np.random.default_rng(seed)
+
+    def alter(self, frame):
+        img = np.asarray(frame["image"])
+        noisy = img + self.rng.normal(0.0, self.sigma, img.shape).astype(np.float32)
+        return {**frame, "image": np.clip(np.rint(noisy), 0, 255).astype(np.uint8)}
+
+
+class Speckle(CameraFault):
+    def __init__(self, text, p: float, window=(0.0, math.inf), seed: int = 0, cameras=CAMERAS) -> None:
+        super().__init__(text, window, cameras)
+        self.p = p
+        self.rng = np.random.default_rng(seed)
+
+    def alter(self, frame):
+        img = np.array(frame["image"])
+        img[self.rng.random(img.shape[:2]) < self.p] = (0, 0, 255)
+        return {**frame, "image": img}
+
+
+class NonFiniteIntrinsics(CameraFault):
+    def alter(self, frame):
+        return {**frame, "K": np.full((3, 3), np.nan)}
+
+
+# ---------------------------------------------------------------------------------------------
+# encoders
+# ---------------------------------------------------------------------------------------------
+class EncoderFault(Fault):
+    def __init__(self, text, window, value: float) -> None:
+        super().__init__(text, window)
+        self.value = value
+
+    def wrap_device(self, name, device, world):
+        if name != ARM:
+            return device
+
+        def read():
+            m = device.read()
+            if not self.active(world.time):
+                return m
+            self.injected += 1
+            return np.full(np.shape(m), self.value)
+        return _Proxy(device, read=read)
+
+
+# ---------------------------------------------------------------------------------------------
+# the scene
+# ---------------------------------------------------------------------------------------------
+class Occlude(Fault):
+    def advance(self, world, t):
+        hide = self.active(t)
+        if hide == world.ball_visible():
+            world.set_ball_visible(not hide)
+            self.injected += hide
+
+
+class MoveBall(Fault):
+    """The ball displaced by ``offset``: during the window only (out of view), or reached at
+    constant speed over the window and kept (a ball that runs off the conveyor)."""
+
+    def __init__(self, text, window, offset: np.ndarray, keep: bool) -> None:
+        super().__init__(text, window)
+        self.offset = offset
+        self.keep = keep
+        self._last = None
+
+    def advance(self, world, t):
+        if self.keep:
+            s = min(max((t - self.t0) / (self.t1 - self.t0), 0.0), 1.0) if math.isfinite(self.t1) else \
+                float(t >= self.t0)
+        else:
+            s = float(self.active(t))
+        if s != self._last:
+            world.set_ball_offset(s * self.offset)
+            if s > 0.0 and not self._last:
+                self.injected += 1
+            self._last = s
+
+
+class Decoy(Fault):
+    def __init__(self, text, window, radius: float, offset: np.ndarray | None = None,
+                 position: np.ndarray | None = None) -> None:
+        super().__init__(text, window)
+        self.radius = radius
+        self.offset = offset
+        self.position = position
+        self._shown = False
+
+    def advance(self, world, t):
+        if self.active(t):
+            if self.position is not None:
+                if not self._shown:
+                    world.set_decoy(self.position, self.radius)
+            else:
+                world.set_decoy(world.ball_position() + self.offset, self.radius)
+            self.injected += not self._shown
+            self._shown = True
+        elif self._shown:
+            world.set_decoy(None)
+            self._shown = False
+
+
+# ---------------------------------------------------------------------------------------------
+# input buffers of the scheduler's elements
+# ---------------------------------------------------------------------------------------------
+def non_finite_like(value, fill: float):
+    """``value`` with every float array (and float scalar) replaced by ``fill``; images (uint8)
+    and none are kept: what a broken sensor or computation would deliver."""
+    if value is None:
+        return None
+    if isinstance(value, np.ndarray):
+        return np.full(value.shape, fill) if value.dtype.kind == "f" else value
+    if isinstance(value, (float, np.floating)):
+        return fill
+    if isinstance(value, Record):
+        return Record({k: non_finite_like(v, fill) for k, v in value.items()})
+    if isinstance(value, dict):
+        return {k: non_finite_like(v, fill) for k, v in value.items()}
+    if isinstance(value, tuple):
+        return tuple(non_finite_like(v, fill) for v in value)
+    return value
+
+
+class LinkFault(Fault):
+    """Alters what an input buffer receives, after the scheduler's transport (between steps).
+    ``buffers``: names as for --record ("element.buffer"), resolved when attached."""
+
+    def __init__(self, text, window, buffers: Sequence[str]) -> None:
+        super().__init__(text, window)
+        self.buffers = tuple(buffers)
+        self.links: list = []  # (consumer state, consumer buffer slot, producer state, producer buffer)
+
+    def resolve(self, agent) -> list:
+        """(consumer slot, buffer slot, link) of each buffer named; FaultSyntaxError if one is not
+        an input buffer of the agent."""
+        from .experiment import _resolve_record
+
+        found = []
+        for name in self.buffers:
+            try:
+                slot, kind, buf = _resolve_record(agent, name)
+            except KeyError as exc:
+                raise FaultSyntaxError(f"fault {self.text!r}: {exc.args[0]}") from None
+            if kind != "input":
+                raise FaultSyntaxError(f"fault {self.text!r}: {name} is not an input buffer")
+            found += [(slot, buf, ln) for ln in agent.links if ln.consumer == slot and ln.consumer_buffer == buf]
+        return found
+
+    def attach(self, scheduler, world):
+        for slot, buf, ln in self.resolve(scheduler.agent):
+            self.links.append((scheduler.elements[slot], buf, scheduler.elements[ln.producer], ln.producer_buffer))
+        self.setup(scheduler)
+
+    def setup(self, scheduler) -> None:
+        pass
+
+    def after_transport(self, scheduler) -> None:  # pragma: no cover - overridden
+        pass
+
+
+class ReplaceInput(LinkFault):
+    """While active, the input buffer holds ``replace(value)`` instead of the value delivered."""
+
+    def __init__(self, text, window, buffers, replace: Callable[[Any], Any]) -> None:
+        super().__init__(text, window, buffers)
+        self.replace = replace
+        self._seen: dict = {}
+
+    def after_transport(self, scheduler):
+        if not self.active(scheduler.time_us * 1e-6):
+            return
+        for consumer, buf, producer, pbuf in self.links:
+            value = consumer.inputs[buf]
+            if value is None:
+                continue
+            consumer.inputs[buf] = self.replace(value)
+            stamp = producer.output_times.get(pbuf)
+            if self._seen.get(id(consumer), {}).get(buf) != stamp:  # count each value replaced once
+                self._seen.setdefault(id(consumer), {})[buf] = stamp
+                self.injected += 1
+
+
+class StaleInput(LinkFault):
+    """While active, the input buffer keeps the value and production time it had at T0: the
+    producer's new values never arrive, so the data ages."""
+
+    def __init__(self, text, window, buffers) -> None:
+        super().__init__(text, window, buffers)
+        self._held: dict = {}
+
+    def after_transport(self, scheduler):
+        active = self.active(scheduler.time_us * 1e-6)
+        for consumer, buf, producer, pbuf in self.links:
+            key = (id(consumer), buf)
+            if not active:
+                self._held.pop(key, None)
+                continue
+            if key not in self._held:
+                self._held[key] = [consumer.inputs[buf], consumer.input_times.get(buf, -1), None]
+            held = self._held[key]
+            stamp = producer.output_times.get(pbuf)
+            if stamp is not None and stamp > held[1] and stamp != held[2]:
+                held[2] = stamp
+                self.injected += 1  # a newer value withheld
+            consumer.inputs[buf] = held[0]
+            consumer.input_times[buf] = held[1]
+
+
+class Freeze(Fault):
+    """An element hangs for the window: a virtual element does not run (its outputs keep their
+    value and age); a device's consumers keep its last reading (their inputs age)."""
+
+    def __init__(self, text, window, element: str) -> None:
+        super().__init__(text, window)
+        self.element = element
+        self.stale: StaleInput | None = None
+
+    def resolve(self, agent):
+        try:
+            return agent.element(self.element)
+        except KeyError:
+            raise FaultSyntaxError(f"fault {self.text!r}: the agent has no element {self.element!r} (it has: "
+                                   f"{', '.join(e.symbol for e in agent.elements)})") from None
+
+    def attach(self, scheduler, world):
+        inst = self.resolve(scheduler.agent)
+        self.slot = inst.slot
+        if inst.is_device:
+            names = [f"{ln.consumer}.{ln.consumer_buffer}" for ln in scheduler.agent.links
+                     if ln.producer == inst.slot]
+            self.stale = StaleInput(self.text, (self.t0, self.t1), names)
+            self.stale.attach(scheduler, world)
+
+    def after_transport(self, scheduler):
+        if self.stale is not None:
+            self.stale.after_transport(scheduler)
+            self.injected = self.stale.injected
+
+    def skip(self, scheduler, state) -> bool:
+        if state.instance.slot == self.slot and self.active(scheduler.time_us * 1e-6):
+            self.injected += 1
+            return True
+        return False
+
+
+def _increment(translation: Iterable[float], rotvec: Iterable[float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    t = np.eye(4)
+    t[:3, :3] = Rotation.from_rotvec(np.asarray(list(rotvec), dtype=np.float64)).as_matrix()
+    t[:3, 3] = list(translation)
+    t.setflags(write=False)
+    return t
+
+
+class DriveEffector(ReplaceInput):
+    """e_{1,1}'s input from c_1 replaced by a fixed increment (per period of e_{1,1})."""
+
+    BUFFER = "e_1_1.^c_x e_{1,1}"
+
+    def __init__(self, text, window, increment: np.ndarray | None = None,
+                 velocity: np.ndarray | None = None, angular: np.ndarray | None = None) -> None:
+        super().__init__(text, window, (self.BUFFER,), replace=lambda v: self.value)
+        self.value = increment
+        self.velocity, self.angular = velocity, angular
+
+    def setup(self, scheduler):
+        if self.value is None:
+            dt = self.links[0][0].instance.period_us * 1e-6
+            self.value = _increment(self.velocity * dt, (self.angular if self.angular is not None else np.zeros(3)) * dt)
+
+
+class SingularPose(DriveEffector):
+    """An increment from the remembered pose FK(Theta_p) to FK of Theta_p with the elbow stretched
+    (q3 = -pi/2: the forearm along the upper arm) and the wrist singular (q5 = pi/2: j6's axis on
+    j4's): a pose whose only nearby solution is singular and outside the joint ranges."""
+
+    def __init__(self, text, window) -> None:
+        super().__init__(text, window, increment=np.eye(4))
+        self.replace = self._singular
+
+    def _singular(self, value):
+        from easpec.runtime.ops.kinematics import forward_kinematics
+
+        effector = self.links[0][0]
+        model, theta = effector.memory["model"], np.array(effector.memory["Theta_p"], dtype=np.float64)
+        singular = theta.copy()
+        singular[2], singular[4] = -math.pi / 2, math.pi / 2
+        out = np.linalg.inv(forward_kinematics(model, theta)) @ forward_kinematics(model, singular)
+        out.setflags(write=False)
+        return out
+
+
+# ---------------------------------------------------------------------------------------------
+# the motor commands
+# ---------------------------------------------------------------------------------------------
+class CommandLog:
+    """Every motor command written to the arm, with the time it was written, checked against the
+    limits implied by irp6.xml (gear * joint range + motor offset)."""
+
+    def __init__(self, world, tolerance: float = 1e-6) -> None:
+        self.lower = world.gear * world.joint_lower + world.motor_offset
+        self.upper = world.gear * world.joint_upper + world.motor_offset
+        self.tolerance = tolerance
+        self.times: list[float] = []
+        self.commands: list[np.ndarray] = []
+
+    def wrap(self, device, world):
+        def write(value):
+            self.times.append(world.time)
+            self.commands.append(np.array(value, dtype=np.float64, copy=True).reshape(-1))
+            device.write(value)
+        return _Proxy(device, write=write)
+
+    def array(self) -> np.ndarray:
+        return np.array(self.commands).reshape(-1, 6) if self.commands else np.zeros((0, 6))
+
+    def summary(self) -> dict:
+        m = self.array()
+        finite = np.all(np.isfinite(m), axis=1)
+        with np.errstate(invalid="ignore"):
+            outside = np.any((m < self.lower - self.tolerance) | (m > self.upper + self.tolerance), axis=1)
+            margin = np.minimum(m - self.lower, self.upper - m)
+        return {"count": len(m), "non_finite": int(np.sum(~finite)),
+                "out_of_limits": int(np.sum(outside & finite)),
+                "min_margin": float(np.min(margin[finite])) if np.any(finite) else None}
+
+
+# ---------------------------------------------------------------------------------------------
+# the plan: the run_experiment hook
+# ---------------------------------------------------------------------------------------------
+class FaultPlan:
+    """Faults injected into one run: ``run_experiment(..., faults=FaultPlan([...]))``.
+
+    Call order (run_experiment): ``plan(world, devices)`` wraps the devices (and the arm's in a
+    :class:`CommandLog`, outermost: it records what the virtual effector sent);
+    ``plan.attach(scheduler, world)`` hooks into the scheduler's transport and readiness;
+    ``plan.advance(world, t)`` before the world moves to each event time t (seconds)."""
+
+    def __init__(self, faults: Iterable[Fault | str] = (), seed: int = 0) -> None:
+        self.faults: list[Fault] = [parse_fault(f, seed + i) if isinstance(f, str) else f
+                                    for i, f in enumerate(faults)]
+        self.log: CommandLog | None = None
+
+    def __call__(self, world, devices: dict) -> dict:
+        out = {}
+        for name, device in devices.items():
+            for f in self.faults:
+                device = f.wrap_device(name, device, world)
+            if name == ARM:
+                self.log = CommandLog(world)
+                device = self.log.wrap(device, world)
+            out[name] = device
+        return out
+
+    def check(self, agent) -> None:
+        """Raise FaultSyntaxError if a fault names a buffer or element the agent does not have."""
+        for f in self.faults:
+            if hasattr(f, "resolve"):
+                f.resolve(agent)
+
+    def attach(self, scheduler, world) -> None:
+        for f in self.faults:
+            f.attach(scheduler, world)
+        link = [f for f in self.faults if isinstance(f, (LinkFault, Freeze))]
+        if link:
+            transport = scheduler._transport
+
+            def faulty_transport():
+                transport()
+                for f in link:
+                    f.after_transport(scheduler)
+            scheduler._transport = faulty_transport
+        frozen = [f for f in self.faults if isinstance(f, Freeze)]
+        if frozen:
+            ready = scheduler._ready
+
+            def faulty_ready(state):
+                # evaluate every freeze (each counts the steps it skipped)
+                skipped = [f.skip(scheduler, state) for f in frozen]
+                return ready(state) and not any(skipped)
+            scheduler._ready = faulty_ready
+
+    def advance(self, world, t: float) -> None:
+        for f in self.faults:
+            f.advance(world, t)
+
+    def summary(self) -> dict:
+        return {"injected": {f.text: f.injected for f in self.faults},
+                "motor_commands": self.log.summary() if self.log is not None else None}
+
+
+# ---------------------------------------------------------------------------------------------
+# the fault names
+# ---------------------------------------------------------------------------------------------
+def parse_fault(text: str, seed: int = 0) -> Fault:
+    """A fault from its text (see :data:`FAULT_HELP`); ``seed`` for the random ones."""
+    name, _, rest = text.strip().partition(":")
+    args = rest.split(":") if rest else []
+    # a buffer name may not contain ':' (symbols never do), so splitting on ':' is safe
+
+    def need(n_min: int, n_max: int, usage: str) -> None:
+        if not n_min <= len(args) <= n_max:
+            raise FaultSyntaxError(f"fault {text!r}: usage {usage}")
+
+    def opt_window(i: int):
+        return _window(args[i]) if len(args) > i else (0.0, math.inf)
+
+    if name == "drop":
+        need(1, 2, "drop:P[:WINDOW]")
+        return DropFrames(text, _real(args[0], "a probability", 0.0, 1.0), opt_window(1), seed)
+    if name == "burst":
+        need(1, 1, "burst:WINDOW")
+        return DropFrames(text, 1.0, _window(args[0]), seed)
+    if name == "noise":
+        need(1, 2, "noise:SIGMA[:WINDOW]")
+        return ImageNoise(text, _real(args[0], "a standard deviation in grey levels", 0.0, 255.0), opt_window(1), seed)
+    if name == "speckle":
+        need(1, 2, "speckle:P[:WINDOW]")
+        return Speckle(text, _real(args[0], "a fraction of pixels", 0.0, 1.0), opt_window(1), seed)
+    if name == "nan-camera":
+        need(1, 1, "nan-camera:WINDOW")
+        return NonFiniteIntrinsics(text, _window(args[0]))
+    if name == "occlude":
+        need(1, 1, "occlude:WINDOW")
+        return Occlude(text, _window(args[0]))
+    if name in ("out-of-view", "runaway"):
+        need(1, 2, f"{name}:WINDOW[:DX,DY,DZ]")
+        default = np.array([2.0, 0.0, 0.0]) if name == "out-of-view" else np.array([0.0, 0.5, 0.0])
+        return MoveBall(text, _window(args[0]), _vec(args[1]) if len(args) > 1 else default, keep=name == "runaway")
+    if name == "decoy":
+        need(1, 3, "decoy:WINDOW[:R[:DX,DY,DZ]]")
+        return Decoy(text, _window(args[0]), _real(args[1], "a radius", 1e-4, 1.0) if len(args) > 1 else 0.015,
+                     offset=_vec(args[2]) if len(args) > 2 else np.array([0.09, 0.0, 0.0]))
+    if name == "decoy-at":
+        need(2, 3, "decoy-at:WINDOW:X,Y,Z[:R]")
+        return Decoy(text, _window(args[0]), _real(args[2], "a radius", 1e-4, 1.0) if len(args) > 2 else 0.03,
+                     position=_vec(args[1]))
+    if name in ("nan-encoders", "inf-encoders"):
+        need(1, 1, f"{name}:WINDOW")
+        return EncoderFault(text, _window(args[0]), math.nan if name == "nan-encoders" else math.inf)
+    if name == "stale-encoders":
+        need(1, 1, "stale-encoders:WINDOW")
+        return StaleInput(text, _window(args[0]), ("e_1_1.^E_x e_{1,1}",))
+    aliases = {"nan-target": ("c_1.^r_x c_{1,1}", "c_1.^r_x c_{1,2}"), "nan-pose": ("c_1.^e_x c_{1,1}",),
+               "nan-increment": ("e_1_1.^c_x e_{1,1}",)}
+    if name in aliases:
+        need(1, 1, f"{name}:WINDOW")
+        return ReplaceInput(text, _window(args[0]), aliases[name], lambda v: non_finite_like(v, math.nan))
+    if name in ("nan", "inf"):
+        need(2, 2, f"{name}:ELEMENT.BUFFER:WINDOW")
+        fill = math.nan if name == "nan" else math.inf
+        return ReplaceInput(text, _window(args[1]), (args[0],), lambda v: non_finite_like(v, fill))
+    if name == "stale":
+        need(2, 2, "stale:ELEMENT.BUFFER:WINDOW")
+        return StaleInput(text, _window(args[1]), (args[0],))
+    if name == "freeze":
+        need(2, 2, "freeze:ELEMENT:WINDOW")
+        return Freeze(text, _window(args[1]), args[0])
+    if name == "unreachable":
+        need(1, 1, "unreachable:WINDOW")
+        return DriveEffector(text, _window(args[0]), increment=_increment((0.0, 0.0, -2.0)))
+    if name == "singular":
+        need(1, 1, "singular:WINDOW")
+        return SingularPose(text, _window(args[0]))
+    if name == "stretch":
+        need(1, 1, "stretch:WINDOW")
+        # at the ready pose E x = 0 x and E z = -0 z: outward and upward, along the upper arm's reach
+        return DriveEffector(text, _window(args[0]), velocity=0.25 * np.array([1.0, 0.0, -1.0]) / math.sqrt(2.0))
+    if name == "joint-limit":
+        need(1, 1, "joint-limit:WINDOW")
+        return DriveEffector(text, _window(args[0]), velocity=np.zeros(3), angular=np.array([0.0, 0.0, 3.0]))
+    if name == "bad-increment":
+        need(1, 1, "bad-increment:WINDOW")
+        bad = np.eye(4)
+        bad[:3, :3] *= 1.5
+        bad.setflags(write=False)
+        return DriveEffector(text, _window(args[0]), increment=bad)
+    if name == "push":
+        need(2, 3, "push:WINDOW:VX,VY,VZ[:WX,WY,WZ]")
+        return DriveEffector(text, _window(args[0]), velocity=_vec(args[1]),
+                             angular=_vec(args[2]) if len(args) > 2 else None)
+    raise FaultSyntaxError(f"unknown fault {name!r} in {text!r}; known: {', '.join(FAULT_NAMES)}")
+
+
+FAULT_NAMES = ("drop", "burst", "noise", "speckle", "nan-camera", "occlude", "out-of-view", "runaway", "decoy",
+               "decoy-at", "nan-encoders", "inf-encoders", "stale-encoders", "nan-target", "nan-pose",
+               "nan-increment", "nan", "inf", "stale", "freeze", "unreachable", "singular", "stretch",
+               "joint-limit", "bad-increment", "push")
