@@ -342,7 +342,6 @@ def _restore(st, rec: recording.Recording, slot: str, now: int) -> None:
     st.memory.update(rec.memory[slot])
     if hasattr(st, "input_times"):  # data ages (inputs declared `within`)
         st.input_times.update(rec.input_times.get(slot, {}))
-    st.next_tick_us = now
 
 
 class GeneratedStep:
@@ -356,8 +355,7 @@ class GeneratedStep:
         self.rec, self.slots = rec, slots
         self.sched = (scheduler_cls or Scheduler)(module.AGENT, rec.behaviour, recording.replay_devices(rec))
         self.now = rec.time_us
-        for slot, st in self.sched.elements.items():
-            st.next_tick_us = FAR_US if slot not in slots else self.now
+        self.sched.set_next_ticks({slot: FAR_US if slot not in slots else self.now for slot in self.sched.elements})
 
     def prepare(self) -> None:
         from easpec.runtime.ops import kinematics
@@ -369,6 +367,8 @@ class GeneratedStep:
         if heap is not None:  # proposals.LeanScheduler: its event heap
             order = self.sched._order
             heap[:] = sorted((self.now, order[s], s) for s in self.slots)
+        else:
+            self.sched.set_next_ticks({s: self.now for s in self.slots})
 
     def run(self) -> list[str]:
         return self.sched.tick()

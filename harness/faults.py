@@ -558,8 +558,8 @@ class FaultPlan:
         if link:
             transport = scheduler._transport
 
-            def faulty_transport():
-                transport()
+            def faulty_transport(*args):
+                transport(*args)
                 for f in link:
                     f.after_transport(scheduler)
             scheduler._transport = faulty_transport

@@ -10,6 +10,7 @@ Time is simulated, in integer microseconds.
 """
 from __future__ import annotations
 
+import heapq
 import linecache
 import re
 import sys
@@ -126,6 +127,14 @@ class Scheduler:
         self.idle = self._idle_elements()
         for slot in self.idle:
             self.elements[slot].next_tick_us = _NEVER
+        # the clocks: a heap of (next tick, declaration order, element), idle elements left out
+        self._order = {slot: i for i, slot in enumerate(self.elements)}
+        self._clock = [(e.next_tick_us, self._order[slot], slot) for slot, e in self.elements.items()
+                       if slot not in self.idle]
+        heapq.heapify(self._clock)
+        self._links_from: dict[str, list] = {}
+        for ln in agent.links:
+            self._links_from.setdefault(ln.producer, []).append(ln)
         self._prime_devices()
 
     def _idle_elements(self) -> set[str]:
@@ -160,28 +169,44 @@ class Scheduler:
                 e.output_times.update({k: 0 for k in outputs})
         self._transport()
 
-    def _transport(self) -> None:
-        """Producers' output buffers reach their consumers' input buffers (between steps)."""
-        for ln in self.agent.links:
+    def _transport(self, producers: list[str] | None = None) -> None:
+        """Producers' output buffers reach their consumers' input buffers (between steps); only the
+        links out of ``producers`` (those that just committed) when given, all links otherwise."""
+        links = self.agent.links if producers is None else \
+            [ln for p in producers for ln in self._links_from.get(p, ())]
+        for ln in links:
             producer, consumer = self.elements[ln.producer], self.elements[ln.consumer]
             consumer.inputs[ln.consumer_buffer] = producer.outputs[ln.producer_buffer]
             consumer.input_times[ln.consumer_buffer] = producer.output_times.get(ln.producer_buffer, -1)
 
     # ---- stepping ----
+    def set_next_ticks(self, ticks: Mapping[str, int]) -> None:
+        """Move elements' clocks (slot -> time of their next tick, in us); for tests and benchmarks."""
+        for slot, t in ticks.items():
+            self.elements[slot].next_tick_us = t
+        self._clock = [(e.next_tick_us, self._order[slot], slot) for slot, e in self.elements.items()
+                       if slot not in self.idle and e.next_tick_us < _NEVER]
+        heapq.heapify(self._clock)
+
     def next_event_us(self) -> int:
-        return min(e.next_tick_us for e in self.elements.values())
+        return self._clock[0][0] if self._clock else _NEVER
 
     def tick(self) -> list[str]:
         """Run every element due at the next event time; returns the slots of those that ran."""
-        now = self.next_event_us()
+        clock = self._clock
+        now = clock[0][0]
         self.time_us = now
-        due = [e for e in self.elements.values() if e.next_tick_us == now]
+        keys = []
+        while clock and clock[0][0] == now:
+            keys.append(heapq.heappop(clock))
+        due = [self.elements[slot] for _, _, slot in sorted(keys, key=lambda k: k[1])]
         results = [(e, *self._compute(e)) for e in due if e.device is not None or self._ready(e)]
         for e, outputs, memory in results:  # commit together: instant i+1
             self._commit(e, outputs, memory, now)
-        self._transport()
+        self._transport([e.instance.slot for e, _, _ in results])
         for e in due:
             e.next_tick_us += e.instance.period_us
+            heapq.heappush(clock, (e.next_tick_us, self._order[e.instance.slot], e.instance.slot))
         return [e.instance.slot for e, _, _ in results]
 
     @staticmethod
