@@ -62,6 +62,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="also log a buffer or memory field, e.g. 'c_1.^r_x c_{1,1}' (repeatable)")
     p.add_argument("--video", metavar="FILE", help="write what the behaviour's camera saw (needs imageio)")
     p.add_argument("--debug", action="store_true", help="check every buffer write against its declared type")
+    p.add_argument("--allow-library", action="append", default=[], metavar="MODULE",
+                   help="let operations bind to MODULE (and its submodules) besides easpec.runtime.ops")
     p.add_argument("--fault", action="append", default=[], metavar="FAULT",
                    help="inject a fault, e.g. drop:0.3, burst:5-6, occlude:8-10, noise:20, "
                         "nan-encoders:7-7.1 (repeatable; the list is below)")
@@ -83,10 +85,16 @@ def main(argv: list[str] | None = None) -> int:
     from .experiment import RunOptions
     from .loader import SpecError, load_agent_module
 
+    if args.allow_library:
+        os.environ["EASPEC_LIBRARIES"] = ",".join(
+            [r for r in os.environ.get("EASPEC_LIBRARIES", "").split(",") if r] + args.allow_library)
     try:
         module = load_agent_module(path, args.agent)
     except SpecError as exc:
         sys.stdout.write(exc.report)
+        return 1
+    except ImportError as exc:  # an operation bound to a module that is not allowed or not there
+        print(f"spec-run: error: {exc}", file=sys.stderr)
         return 1
     behaviours = module.AGENT.behaviours
     if args.behaviour not in behaviours:

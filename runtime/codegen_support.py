@@ -3,6 +3,7 @@ to, and the classes that describe elements and agents. Never imports the compile
 from __future__ import annotations
 
 import importlib
+import os
 import re
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -22,10 +23,26 @@ class OperationBindingError(ImportError):
     pass
 
 
+#: Modules operations may be bound to: the runtime's own and those named (comma separated) in the
+#: environment variable EASPEC_LIBRARIES, e.g. EASPEC_LIBRARIES=mylab.ops (spec-run --allow-library).
+#: A spec naming any other module (os, subprocess, ...) cannot make the runtime import it.
+DEFAULT_LIBRARY_ROOTS = ("easpec.runtime.ops",)
+
+
+def library_roots() -> tuple[str, ...]:
+    extra = tuple(r.strip() for r in os.environ.get("EASPEC_LIBRARIES", "").split(",") if r.strip())
+    return DEFAULT_LIBRARY_ROOTS + extra
+
+
 def bind(module: str, function: str, name: str) -> Callable:
     """Resolve an operation's binding ``library.function`` to a Python callable."""
     if not _MODULE.match(module) or not _NAME.match(function) or function.startswith("_"):
         raise OperationBindingError(f"operation {name}: invalid binding {module}.{function}")
+    roots = library_roots()
+    if not any(module == r or module.startswith(r + ".") for r in roots):
+        raise OperationBindingError(
+            f"operation {name}: {module} is not an allowed operation library (allowed: {', '.join(roots)}); "
+            "allow it with EASPEC_LIBRARIES=<module> or spec-run --allow-library <module>")
     try:
         mod = importlib.import_module(module)
     except ImportError as exc:

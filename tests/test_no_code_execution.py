@@ -265,3 +265,25 @@ def test_a_memory_field_named_like_python_reads_the_field(field, tmp_path, monke
     x = Record({"E_x": np.zeros(6)})
     out, _ = namespace["e_1_1"].f_e_E(x, Record(memory), 0.002)
     assert np.allclose(out["E_y"], gear * 0.5)
+
+
+def test_running_a_spec_cannot_import_modules_outside_the_allowed_libraries(tmp_path, monkeypatch):
+    """Compiling never runs spec code; running binds operations only to allowed libraries."""
+    import subprocess
+    import sys
+
+    marker = tmp_path / "pwned"
+    spec = tmp_path / "evil.spec"
+    spec.write_text(f'''library shell = os
+operation system(command: string) -> int = shell.system
+constant r : int = system("touch {marker}")
+agent a_1 {{
+  control subsystem c_1 {{ period 2 ms }}
+}}
+''')
+    out = subprocess.run([sys.executable, "-m", "easpec.harness.cli", str(spec), "--behaviour", "x"],
+                         capture_output=True, text=True, env={**__import__("os").environ, "EASPEC_LIBRARIES": ""})
+    assert out.returncode != 0
+    assert "not an allowed operation library" in out.stderr
+    assert not marker.exists()
+    assert "Traceback" not in out.stdout + out.stderr
