@@ -4,9 +4,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import gc
+from contextlib import contextmanager
+
 from . import model
 from .check import check_spec
-from .codegen import generate_module
 from .diagnostics import Diagnostic, DiagnosticSink
 from .parser import parse_source
 from .source import SourceFile, Span
@@ -53,9 +55,28 @@ def read_source(path: Path, sink: DiagnosticSink) -> SourceFile | None:
     return SourceFile(name, text)
 
 
+@contextmanager
+def _no_cyclic_gc():
+    """The trees are acyclic and short-lived: collecting cycles while building them only rescans
+    them over and over (superlinear on large specs). Reference counting still frees everything."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def compile_sources(sources: list[SourceFile], generate: bool = True,
                     sink: DiagnosticSink | None = None) -> CompileResult:
-    sink = sink or DiagnosticSink()
+    with _no_cyclic_gc():
+        return _compile_sources(sources, generate, sink or DiagnosticSink())
+
+
+def _compile_sources(sources: list[SourceFile], generate: bool, sink: DiagnosticSink) -> CompileResult:
+    if generate:
+        from .codegen import generate_module  # Jinja2 is not needed to only check
     checked = []
     modules: dict[str, str] = {}
     undecodable = {d.span.file for d in sink.items if d.code == "encoding"}
