@@ -15,6 +15,7 @@ of the control step and of a closed-loop run, if pyinstrument is installed).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import io
 import json
@@ -40,7 +41,6 @@ if str(HERE) not in sys.path:
 import handwritten
 import make_specs
 import numpy as np
-import proposals
 import recording
 
 BEHAVIOURS = ("pb_eol_eih", "pb_eol_sac")
@@ -70,7 +70,7 @@ class Config:
     scaling_counts: tuple = (1, 10, 100)
     scaling_windows: int = 2  # 40 ms windows of simulated time per repetition
     scaling_reps: int = 5
-    scaling_variants: tuple = ("separate", "merged", "merged_staggered", "merged_staggered_lean")
+    scaling_variants: tuple = ("separate", "merged", "merged_staggered")
 
 
 CONFIGS = {
@@ -189,6 +189,7 @@ def bench_compiler(cfg: Config, table: Table, workdir: Path) -> dict:
     from easpec.compiler.check import check_spec
     from easpec.compiler.codegen import generate_module
     from easpec.compiler.diagnostics import DiagnosticSink
+    from easpec.compiler.driver import _no_cyclic_gc
     from easpec.compiler.source import SourceFile
 
     res: dict = {}
@@ -205,13 +206,15 @@ def bench_compiler(cfg: Config, table: Table, workdir: Path) -> dict:
     t_grammar, _ = timed(parser._lark)
     res["grammar_build_s"] = t_grammar
 
-    def compile_once(src: SourceFile) -> tuple[float, float, float, int, int]:
-        sink = DiagnosticSink()
-        tp, tree = timed(parser.parse_source, src, sink)
-        if tree is None:
-            raise RuntimeError(f"{src.name} does not parse: {[str(d) for d in sink.sorted()][:3]}")
-        tc, checked = timed(check_spec, tree, sink)
-        tg, mods = timed(lambda: [generate_module(checked, a) for a in checked.agents])
+    def compile_once(src: SourceFile, cyclic_gc: bool = False) -> tuple[float, float, float, int, int]:
+        """The stages as compiler.driver runs them: with the cyclic GC paused (unless asked)."""
+        with (contextlib.nullcontext() if cyclic_gc else _no_cyclic_gc()):
+            sink = DiagnosticSink()
+            tp, tree = timed(parser.parse_source, src, sink)
+            if tree is None:
+                raise RuntimeError(f"{src.name} does not parse: {[str(d) for d in sink.sorted()][:3]}")
+            tc, checked = timed(check_spec, tree, sink)
+            tg, mods = timed(lambda: [generate_module(checked, a) for a in checked.agents])
         return tp, tc, tg, len(sink.sorted()), len(mods)
 
     samples = {name: {"parse": [], "check": [], "generate": []} for name, _ in specs}
@@ -220,7 +223,7 @@ def bench_compiler(cfg: Config, table: Table, workdir: Path) -> dict:
         compile_once(src)
     reps = {name: (cfg.compile_reps if (name == "a1.spec" or int(name.split("_")[1]) <= 100) else cfg.compile_reps_large)
             for name, _ in specs}
-    nogc = {name: [] for name, _ in specs}  # proposal: the cyclic GC paused while compiling
+    nogc = {name: [] for name, _ in specs}  # for comparison: the cyclic GC left on while compiling
     for rep in range(max(reps.values())):
         order = specs if rep % 2 == 0 else specs[::-1]  # interleaved, alternating order
         for name, src in order:
@@ -237,11 +240,7 @@ def bench_compiler(cfg: Config, table: Table, workdir: Path) -> dict:
             samples[name].setdefault("parse+check", []).append(tp + tc)
             if name != "a1.spec":
                 gc.collect()
-                gc.disable()
-                try:
-                    tp, tc, _, _, _ = compile_once(src)
-                finally:
-                    gc.enable()
+                tp, tc, _, _, _ = compile_once(src, cyclic_gc=True)
                 nogc[name].append(tp + tc)
     restore_parser_limits(saved_limits)
     for name, _ in specs:
@@ -272,23 +271,23 @@ def bench_compiler(cfg: Config, table: Table, workdir: Path) -> dict:
                 table.add("1 compiler (in-process)", f"growth {big}/{small} agents, {k}", f"{r:.2f}x",
                           "", f"linear: {big // small}x")
     res["growth"] = growth
-    # proposal for compiler/driver.py (or cli.py): pause the cyclic GC while parsing and checking
-    # (the AST and model are acyclic trees, freed by reference counting; the GC's full
-    # collections rescan every live node, which makes big specs superlinear)
+    # for comparison: the cyclic GC on while parsing and checking (compiler.driver pauses it: the
+    # AST and model are acyclic trees, freed by reference counting; the GC's full collections
+    # rescan every live node, which made big specs superlinear)
     gc_paused: dict = {}
     for name, _ in specs[1:]:
         st = summary(nogc[name])
         gc_paused[name] = {"parse+check": st,
-                           "speedup": res[name]["parse+check"]["median"] / st["median"]}
+                           "slowdown": st["median"] / res[name]["parse+check"]["median"]}
         v, spread = fmt_t(st)
-        table.add("1 compiler (in-process)", f"proposal, GC paused: {name} parse+check", v, spread,
+        table.add("1 compiler (in-process)", f"for comparison, cyclic GC on: {name} parse+check", v, spread,
                   "", None)
     for small, big in zip(counts, counts[1:]):
         r = gc_paused[f"agents_{big}"]["parse+check"]["median"] / gc_paused[f"agents_{small}"]["parse+check"]["median"]
         gc_paused[f"growth {big}/{small}"] = r
-        table.add("1 compiler (in-process)", f"proposal, GC paused: growth {big}/{small}, parse+check", f"{r:.2f}x",
-                  "", "<= 12x" if big == 1000 else f"linear: {big // small}x", (r <= 12) if big == 1000 else None)
-    res["proposal_gc_paused"] = gc_paused
+        table.add("1 compiler (in-process)", f"for comparison, cyclic GC on: growth {big}/{small}, parse+check", f"{r:.2f}x",
+                  "", "", None)
+    res["cyclic_gc_on"] = gc_paused
 
     # cold CLI processes
     exe = Path(sys.executable).with_name("spec-compile")
@@ -363,12 +362,7 @@ class GeneratedStep:
         kinematics._ik_memo = None  # every tick has new inputs in a real run
         for slot in self.slots:
             _restore(self.sched.elements[slot], self.rec, slot, self.now)
-        heap = getattr(self.sched, "_heap", None)
-        if heap is not None:  # proposals.LeanScheduler: its event heap
-            order = self.sched._order
-            heap[:] = sorted((self.now, order[s], s) for s in self.slots)
-        else:
-            self.sched.set_next_ticks({s: self.now for s in self.slots})
+        self.sched.set_next_ticks({s: self.now for s in self.slots})
 
     def run(self) -> list[str]:
         return self.sched.tick()
@@ -503,17 +497,12 @@ def bench_step(cfg: Config, module, rec: recording.Recording, table: Table) -> d
                 kinematics._IK_MEMO_SIZE = 1
 
     nomemo = NoMemo(module, rec, STEP_SLOTS)
-    lean = GeneratedStep(module, rec, STEP_SLOTS, proposals.LeanScheduler)
-    lean.prepare(); lean.run()
-    res["lean_scheduler_same_outputs"] = all(recording.same_value(v, gen.written()[k], 0.0)
-                                                for k, v in lean.written().items())
     gc.collect()
     cpu: dict = {}
     s = interleaved({"generated": gen, "handwritten": hand, "generated_no_ik_memo": nomemo,
                      "generated+vision": genv, "handwritten+vision": handv,
                      "functions_only": FunctionsOnly(module, rec, STEP_SLOTS),
-                     "runtime_only": StubbedStep(module, rec, STEP_SLOTS),
-                     "generated_lean_scheduler": lean}, cfg.step_reps, cpu=cpu)
+                     "runtime_only": StubbedStep(module, rec, STEP_SLOTS)}, cfg.step_reps, cpu=cpu)
     st = {k: summary(v) for k, v in s.items()}
     res["samples"] = st
     res["cpu_samples"] = {k: summary(v) for k, v in cpu.items()}
@@ -533,8 +522,7 @@ def bench_step(cfg: Config, module, rec: recording.Recording, table: Table) -> d
                      ("generated+vision", "generated c_1+e_{1,1}+r_{1,2}"),
                      ("handwritten+vision", "hand-written c_1+e_{1,1}+r_{1,2}"),
                      ("functions_only", "of generated c_1+e_{1,1}: the functions alone"),
-                     ("runtime_only", "of generated c_1+e_{1,1}: the runtime alone (stub functions)"),
-                     ("generated_lean_scheduler", "proposal: generated, LeanScheduler tick")):
+                     ("runtime_only", "of generated c_1+e_{1,1}: the runtime alone (stub functions)")):
         v, spread = fmt_t(st[k], "us")
         table.add(sec, label, v, spread)
     for key, label in (("ratio", "ratio generated / hand-written"),
@@ -550,7 +538,6 @@ def bench_step(cfg: Config, module, rec: recording.Recording, table: Table) -> d
     table.add(sec, "  ratio generated / hand-written in CPU time", v, spread)
     table.add(sec, "hand-written computes the same values", str(all(c["outputs_match"] for c in checks.values())),
               "", "True", all(c["outputs_match"] for c in checks.values()))
-    table.add(sec, "LeanScheduler computes the same values", str(res["lean_scheduler_same_outputs"]))
     return res
 
 
@@ -840,9 +827,6 @@ class _Agents:
 
         self.windows = windows
         n = len(mods)
-        if variant.endswith("_lean"):  # the proposal for runtime/scheduler.py
-            Scheduler = proposals.LeanScheduler
-            variant = variant[: -len("_lean")]
         if variant == "separate":
             self.scheds = [Scheduler(m.AGENT, behaviour, _devices_for(rec, j + 1)) for j, m in enumerate(mods)]
         else:
@@ -904,14 +888,6 @@ def bench_scaling(cfg: Config, rec: recording.Recording, table: Table) -> dict:
         big = cfg.scaling_counts[-1]
         table.add(sec, f"{variant}: per-agent cost {big} vs {cfg.scaling_counts[0]} agent(s)", f"{lin[big]:.2f}x", "",
                   "linear: ~1x")
-    if "merged_staggered" in kept and "merged_staggered_lean" in kept:
-        big = cfg.scaling_counts[-1]
-        same = proposals.same_state(kept["merged_staggered"][big].scheds[0], kept["merged_staggered_lean"][big].scheds[0])
-        a = res["variants"]["merged_staggered"]["per_window_s"][str(big)]["median"]
-        b = res["variants"]["merged_staggered_lean"]["per_window_s"][str(big)]["median"]
-        res["lean_scheduler"] = {"same_state": same, "speedup_at_largest": a / b}
-        table.add(sec, f"proposal LeanScheduler: {big} staggered agents, same states", str(same))
-        table.add(sec, f"proposal LeanScheduler: {big} staggered agents, speed-up", f"{a / b:.2f}x")
     return res
 
 

@@ -97,15 +97,15 @@ agent a_1 {
     function ^{e,E}f_{1,1} {
       ^0_E T_c : T[0 <- E_c] = forward_kinematics(^e e_{1,1}^i.model, ^e e_{1,1}^i.\Theta_p)
       ^0_E T_{d'} = ^0_E T_c * ^c_x e_{1,1}^i
-      % the remembered \Theta_p picks the inverse-kinematics solution; an unreachable pose holds still
-      % the command is finite and within the joint limits, or e_{1,1} holds the last one
+      % the remembered \Theta_p picks the inverse-kinematics solution; the command is finite and
+      % within the joint limits, or (unreachable pose, bad input) e_{1,1} holds the last one
       \Theta_{d'} = admissible_joints(^e e_{1,1}^i.model,
           inverse_kinematics(^e e_{1,1}^i.model, ^0_E T_{d'}, ^e e_{1,1}^i.\Theta_p)) ?? ^e e_{1,1}^i.\Theta_p
       ^E_y e_{1,1}^{i+1} = joints_to_motors(\Theta_{d'}, ^e e_{1,1}^i.gear, ^e e_{1,1}^i.offset)
     }
 
     % Fig. 7: memory of the joint positions, here the ones just commanded (see Fig. 6). It repeats
-    % the computation of ^{e,E}f_{1,1}: the paper's functions may, the implementation may share it.
+    % the computation of ^{e,E}f_{1,1}, as the paper allows; the generated step computes it once.
     function ^{e,e}f_{1,1} {
       ^0_E T_c : T[0 <- E_c] = forward_kinematics(^e e_{1,1}^i.model, ^e e_{1,1}^i.\Theta_p)
       ^0_E T_{d'} = ^0_E T_c * ^c_x e_{1,1}^i
