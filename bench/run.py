@@ -124,7 +124,8 @@ class Table:
     def render(self) -> str:
         head = ("section", "measure", "median", "spread (IQR | min-max)", "target", "")
         widths = [max(len(str(r[i])) for r in self.rows + [head]) for i in range(6)]
-        line = lambda r: "  ".join(str(c).ljust(w) for c, w in zip(r, widths)).rstrip()
+        def line(r):
+            return "  ".join(str(c).ljust(w) for c, w in zip(r, widths)).rstrip()
         out = [line(head), "  ".join("-" * w for w in widths)]
         last = None
         for r in self.rows:
@@ -219,7 +220,7 @@ def bench_compiler(cfg: Config, table: Table, workdir: Path) -> dict:
 
     samples = {name: {"parse": [], "check": [], "generate": []} for name, _ in specs}
     info: dict = {}
-    for name, src in specs[:2]:  # warm-up: template compilation, caches
+    for _, src in specs[:2]:  # warm-up: template compilation, caches
         compile_once(src)
     reps = {name: (cfg.compile_reps if (name == "a1.spec" or int(name.split("_")[1]) <= 100) else cfg.compile_reps_large)
             for name, _ in specs}
@@ -483,7 +484,10 @@ def bench_step(cfg: Config, module, rec: recording.Recording, table: Table) -> d
     # the hand-written step must compute what the generated one writes
     checks = {}
     for g, h, key in ((gen, hand, "c_1+e_1_1"), (genv, handv, "c_1+e_1_1+r_1_2")):
-        g.prepare(); ran = g.run(); h.prepare(); h.run()
+        g.prepare()
+        ran = g.run()
+        h.prepare()
+        h.run()
         wrote = g.written()
         checks[key] = {"ran": ran, "outputs_match": all(recording.same_value(wrote[k], h.out[k], 1e-12) for k in wrote)}
     res["checks"] = checks

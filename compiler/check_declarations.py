@@ -73,72 +73,25 @@ class Agent:
 class Declarations:
     libraries: dict[str, ast.LibraryDecl] = field(default_factory=dict)
     types: dict[str, ty.Ty] = field(default_factory=dict)
+    type_decls: dict[str, ast.TypeDecl] = field(default_factory=dict)
     operations: dict[str, ast.OperationDecl] = field(default_factory=dict)
     operation_types: dict[str, tuple[tuple[tuple[str, ty.Ty], ...], ty.Ty]] = field(default_factory=dict)
     constants: dict[str, ast.ConstantDecl] = field(default_factory=dict)
     agents: list[Agent] = field(default_factory=list)
 
 
-class DeclarationChecker:
-    def __init__(self, spec: ast.Spec, sink: DiagnosticSink) -> None:
-        self.spec = spec
+class TypeResolver:
+    """Type expressions -> types, with the spec's named types; shared by both checker passes, so a
+    type is resolved (and its errors reported) the same way wherever it is written."""
+
+    def __init__(self, decls: "Declarations", sink: DiagnosticSink) -> None:
+        self.decls = decls
         self.sink = sink
-        self.decls = Declarations()
-        self._type_decls: dict[str, ast.TypeDecl] = {}
         self._resolving: list[str] = []
 
-    # ---- entry ----
-    def run(self) -> Declarations:
-        names: dict[str, Span] = {}
-        for item in self.spec.items:
-            if isinstance(item, ast.AgentDecl):
-                continue
-            if not self._valid_symbol(item.name):
-                continue
-            key = item.name.key()
-            if key in names:
-                self.sink.report("duplicate", item.name.span, f"{key} is already declared",
-                                 f"first declared at {names[key]}")
-                continue
-            names[key] = item.name.span
-            if isinstance(item, ast.LibraryDecl):
-                self._library(item)
-            elif isinstance(item, ast.TypeDecl):
-                self._type_decls[key] = item
-            elif isinstance(item, ast.OperationDecl):
-                self.decls.operations[key] = item
-            elif isinstance(item, ast.ConstantDecl):
-                self.decls.constants[key] = item
-        for key, decl in self._type_decls.items():
-            self.decls.types[key] = self._named_type(key, decl.name.span)
-        for key, op in self.decls.operations.items():
-            self._operation(key, op)
-        agent_names: dict[str, Span] = {}
-        for item in self.spec.items:
-            if isinstance(item, ast.AgentDecl) and self._valid_symbol(item.name):
-                key = item.name.key()
-                if key in agent_names or key in names:
-                    self.sink.report("duplicate", item.name.span, f"{key} is already declared",
-                                     f"first declared at {agent_names.get(key) or names[key]}")
-                    continue
-                agent_names[key] = item.name.span
-                self._agent(item)
-        return self.decls
-
-    def _valid_symbol(self, sym: ast.Sym) -> bool:
-        if sym.symbol is None:
-            self.sink.report("symbol", sym.span, f"malformed symbol `{sym.text}`", malformed_reason(sym.text))
-            return False
-        return True
-
-    # ---- libraries, types, operations ----
-    def _library(self, lib: ast.LibraryDecl) -> None:
-        path = lib.module_path
-        if not _MODULE_RE.match(path) or not is_identifier(lib.name.text):
-            self.sink.report("library", lib.span, f"{path!r} is not a Python module path",
-                             "write a dotted module name, e.g. easpec.runtime.ops.geometry")
-        # declared even if invalid: its operations are not also reported as bound to an undeclared library
-        self.decls.libraries[lib.name.key()] = lib
+    @property
+    def _type_decls(self) -> dict[str, ast.TypeDecl]:
+        return self.decls.type_decls
 
     def _named_type(self, key: str, span: Span) -> ty.Ty:
         if key in self.decls.types:
@@ -153,7 +106,7 @@ class DeclarationChecker:
             return ty.Unknown()
         self._resolving.append(key)
         decl = self._type_decls[key]
-        t = self.resolve_type(decl.type)
+        t = self.resolve(decl.type)
         if isinstance(t, ty.RecordT):
             t = dataclasses.replace(t, name=key)
         elif isinstance(t, ty.Opaque):
@@ -162,7 +115,7 @@ class DeclarationChecker:
         self.decls.types[key] = t
         return t
 
-    def resolve_type(self, texpr: ast.TypeExpr) -> ty.Ty:
+    def resolve(self, texpr: ast.TypeExpr) -> ty.Ty:
         if isinstance(texpr, ast.NamedType):
             name = texpr.name.key()
             if name in ty.SCALARS:
@@ -196,10 +149,10 @@ class DeclarationChecker:
             cls = ty.Transform if isinstance(texpr, ast.TransformType) else ty.Position
             return cls(ref, frm)
         if isinstance(texpr, ast.OptionalType):
-            inner = self.resolve_type(texpr.inner)
+            inner = self.resolve(texpr.inner)
             return inner if isinstance(inner, ty.OptionalT) else ty.OptionalT(inner)
         if isinstance(texpr, ast.TrajectoryType):
-            return ty.Trajectory(self.resolve_type(texpr.inner))
+            return ty.Trajectory(self.resolve(texpr.inner))
         if isinstance(texpr, ast.RecordType):
             seen: set[str] = set()
             fields = []
@@ -212,7 +165,7 @@ class DeclarationChecker:
                     self.sink.report("duplicate", f.name.span, f"record field {k} is declared twice")
                     continue
                 seen.add(k)
-                fields.append((k, self.resolve_type(f.type)))
+                fields.append((k, self.resolve(f.type)))
             return ty.RecordT(tuple(fields))
         if isinstance(texpr, ast.OpaqueType):
             if not re.fullmatch(r"[A-Za-z_][\w.]*:[A-Za-z_]\w*", texpr.path):
@@ -220,6 +173,70 @@ class DeclarationChecker:
                 return ty.Unknown()
             return ty.Opaque(texpr.path)
         raise AssertionError(texpr)
+
+
+class DeclarationChecker:
+    def __init__(self, spec: ast.Spec, sink: DiagnosticSink) -> None:
+        self.spec = spec
+        self.sink = sink
+        self.decls = Declarations()
+        self.types = TypeResolver(self.decls, sink)
+
+    # ---- entry ----
+    def run(self) -> Declarations:
+        names: dict[str, Span] = {}
+        for item in self.spec.items:
+            if isinstance(item, ast.AgentDecl):
+                continue
+            if not self._valid_symbol(item.name):
+                continue
+            key = item.name.key()
+            if key in names:
+                self.sink.report("duplicate", item.name.span, f"{key} is already declared",
+                                 f"first declared at {names[key]}")
+                continue
+            names[key] = item.name.span
+            if isinstance(item, ast.LibraryDecl):
+                self._library(item)
+            elif isinstance(item, ast.TypeDecl):
+                self.decls.type_decls[key] = item
+            elif isinstance(item, ast.OperationDecl):
+                self.decls.operations[key] = item
+            elif isinstance(item, ast.ConstantDecl):
+                self.decls.constants[key] = item
+        for key, decl in self.decls.type_decls.items():
+            self.decls.types[key] = self.types._named_type(key, decl.name.span)
+        for key, op in self.decls.operations.items():
+            self._operation(key, op)
+        agent_names: dict[str, Span] = {}
+        for item in self.spec.items:
+            if isinstance(item, ast.AgentDecl) and self._valid_symbol(item.name):
+                key = item.name.key()
+                if key in agent_names or key in names:
+                    self.sink.report("duplicate", item.name.span, f"{key} is already declared",
+                                     f"first declared at {agent_names.get(key) or names[key]}")
+                    continue
+                agent_names[key] = item.name.span
+                self._agent(item)
+        return self.decls
+
+    def _valid_symbol(self, sym: ast.Sym) -> bool:
+        if sym.symbol is None:
+            self.sink.report("symbol", sym.span, f"malformed symbol `{sym.text}`", malformed_reason(sym.text))
+            return False
+        return True
+
+    # ---- libraries, types, operations ----
+    def resolve_type(self, texpr: ast.TypeExpr) -> ty.Ty:
+        return self.types.resolve(texpr)
+
+    def _library(self, lib: ast.LibraryDecl) -> None:
+        path = lib.module_path
+        if not _MODULE_RE.match(path) or not is_identifier(lib.name.text):
+            self.sink.report("library", lib.span, f"{path!r} is not a Python module path",
+                             "write a dotted module name, e.g. easpec.runtime.ops.geometry")
+        # declared even if invalid: its operations are not also reported as bound to an undeclared library
+        self.decls.libraries[lib.name.key()] = lib
 
     def _operation(self, key: str, op: ast.OperationDecl) -> None:
         params = []
@@ -323,7 +340,7 @@ class DeclarationChecker:
                              'add `device "<name>"`: the world provides the device by that name')
         for d in devices:
             if not is_real:
-                self.sink.report("element-kind", d.span, f"only real effectors and receptors have a device")
+                self.sink.report("element-kind", d.span, "only real effectors and receptors have a device")
             elif not re.fullmatch(r"[A-Za-z0-9_.\-]{1,64}", d.name):
                 self.sink.report("element-kind", d.span, f"device name {d.name!r} must be a short identifier")
             else:
@@ -380,7 +397,7 @@ class DeclarationChecker:
         if s.left_sub != (sub,):
             self.sink.report("buffer-name", b.name.span,
                              f"{what}: the left subscript of an {b.direction} buffer is {sub}",
-                             f"x marks input buffers, y output buffers; none marks memory")
+                             "x marks input buffers, y output buffers; none marks memory")
             return
         if len(s.left_sup) != 1 or s.left_sup[0] not in PEERS[letter]:
             self.sink.report("buffer-name", b.name.span,

@@ -12,8 +12,14 @@ from dataclasses import dataclass, field
 
 from . import ast, model
 from . import types as ty
-from .check_declarations import (FUNCTION_DESTINATIONS, MAX_DEPENDENCY_CHAIN, Declarations, Element,
-                                 duration_us)
+from .check_declarations import (
+    FUNCTION_DESTINATIONS,
+    MAX_DEPENDENCY_CHAIN,
+    Declarations,
+    Element,
+    TypeResolver,
+    duration_us,
+)
 from .diagnostics import DiagnosticSink
 from .source import Span
 from .symbols import Symbol, is_identifier, malformed_reason, python_part
@@ -65,6 +71,7 @@ class FunctionChecker:
         self.decls = decls
         self.sink = sink
         self.source = source
+        self._types = TypeResolver(decls, sink)
         self._constant_ir: dict[str, model.ConstantDef] = {}
         self._constant_state: dict[str, str] = {}
         self._constant_stack: list[str] = []  # constants being checked, outermost first
@@ -123,14 +130,10 @@ class FunctionChecker:
         return declared
 
     def declarations_type(self, texpr: ast.TypeExpr) -> ty.Ty:
-        from .check_declarations import DeclarationChecker  # the same resolver
-        resolver = DeclarationChecker.__new__(DeclarationChecker)
         # Pass 1 resolves only the types of declarations and linked buffers: the types of memory
         # fields, constants, unlinked buffers and annotations are reported here. A type resolved
         # twice reports the same diagnostic twice, which the sink shows once.
-        resolver.sink, resolver.decls = self.sink, self.decls
-        resolver._type_decls, resolver._resolving = {k: None for k in self.decls.types}, []
-        return resolver.resolve_type(texpr)
+        return self._types.resolve(texpr)
 
     # ---- agents and elements ----
     def _agent(self, agent) -> model.AgentDef:
@@ -210,7 +213,7 @@ class FunctionChecker:
             memory_reads |= reads
             functions.append(fd)
         behaviours = self._behaviours(el, functions, outputs)
-        for k, (t, slot, span) in self._memory_types.items():
+        for k, (_, _, span) in self._memory_types.items():
             if k not in memory_reads and el.kind != "real_effector":
                 self.sink.report("unused-memory", span, f"memory field {k} of {el.symbol} is never read",
                                  "remove it, or read it in a transition function")
@@ -697,7 +700,7 @@ class FunctionChecker:
                 self.sink.report("frame", e.span,
                                  f"cannot compose {li} with {ri}: inner frames {u.resolve(li.frame)} and "
                                  f"{u.resolve(ri.reference)} differ",
-                                 f"T[A <- B] * T[B <- C] = T[A <- C]; maybe one side needs ^{{-1}}")
+                                 "T[A <- B] * T[B <- C] = T[A <- C]; maybe one side needs ^{-1}")
                 return model.Lit("None"), ty.Unknown()
             res = type(ri)(u.resolve(li.reference), u.resolve(ri.frame))
             fn = "rt.compose" if isinstance(ri, ty.Transform) else "rt.transform_point"

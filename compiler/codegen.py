@@ -13,8 +13,8 @@ import re
 import jinja2
 
 from . import __version__, model
-from .fuse import fused_steps
 from . import types as ty
+from .fuse import fused_steps
 
 _SAFE_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 

@@ -1,11 +1,10 @@
 """Compile sources in memory: read -> parse -> check -> generate. Returns strings; writes nothing."""
 from __future__ import annotations
 
-from dataclasses import dataclass
-from pathlib import Path
-
 import gc
 from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
 
 from . import model
 from .check import check_spec

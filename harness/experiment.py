@@ -9,7 +9,6 @@ from types import ModuleType
 from typing import Callable, Mapping
 
 import numpy as np
-
 from easpec.runtime.scheduler import Scheduler, StepRecord
 from easpec.runtime.world.scene import SceneOptions, World
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from .values import Record
 
-__all__ = ["Record", "bind", "compose", "inverse", "transform_point", "lift", "coalesce"]
+__all__ = ["Record", "bind", "compose", "inverse", "transform_point", "lift", "fallback"]
 
 _MODULE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")

@@ -229,7 +229,7 @@ class Scheduler:
     def _compute(self, e: ElementState, write: bool = True) -> tuple[dict, dict]:
         inst = e.instance
         if e.device is not None:
-            for slot, value in e.inputs.items():
+            for value in e.inputs.values():
                 if value is not None and write:
                     e.device.write(value)
             outputs = {}

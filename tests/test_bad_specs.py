@@ -12,12 +12,10 @@ import time
 from pathlib import Path
 
 import pytest
-
+from conftest import ROOT, check_golden
 from easpec.compiler.cli import main
 from easpec.compiler.diagnostics import CODES, Severity, render_text
 from easpec.compiler.driver import compile_paths
-
-from conftest import ROOT, check_golden
 
 BAD = ROOT / "tests" / "bad_specs"
 CASES = sorted(BAD.glob("*.spec"))

@@ -7,10 +7,8 @@ import subprocess
 import sys
 
 import pytest
-
-from easpec.compiler.driver import compile_paths
-
 from conftest import ROOT, check_golden
+from easpec.compiler.driver import compile_paths
 
 
 def compile_spec_folder():
@@ -53,9 +51,10 @@ def test_generated_module_imports_only_the_runtime(in_root):
 
 
 @pytest.mark.skipif(importlib.util.find_spec("ruff") is None, reason="ruff is a test dependency: pip install -e '.[test]'")
-def test_generated_module_passes_ruff():
-    out = subprocess.run([sys.executable, "-m", "ruff", "check", "--no-cache", str(ROOT / "generated")],
-                         capture_output=True, text=True)
+@pytest.mark.parametrize("folder", ["generated", "."], ids=["generated modules", "the project"])
+def test_code_passes_ruff(folder):
+    out = subprocess.run([sys.executable, "-m", "ruff", "check", "--no-cache", folder],
+                         capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stdout + out.stderr
 
 
@@ -88,6 +87,7 @@ def test_cli_help_teaches():
 
 def test_cli_json_diagnostics(tmp_path, capsys, in_root):
     import json
+
     from easpec.compiler.cli import main
     bad = tmp_path / "bad.spec"
     bad.write_text("agent a_1 {\n  control subsystem c_1 { }\n}\n")

@@ -275,22 +275,22 @@ def test_realisable_increment_bounds(t_dir, t_len, r_dir, r_len, v_dir, v_mag, w
 
 def test_realisable_increment_nonfinite_is_hold():
     delta = pose([0.1, 0, 0], [0.01, 0, 0])
-    I = np.eye(4)
+    identity = np.eye(4)
     args = {"dt": DT, "v_max": 0.2, "w_max": 1.0, "a_max": 1.0, "eps_max": 5.0}
     for bad in (np.nan, np.inf):
         d = delta.copy()
         d[0, 3] = bad
-        np.testing.assert_array_equal(kin.realisable_increment(d, I, I, **args), I)
-        c = I.copy()
+        np.testing.assert_array_equal(kin.realisable_increment(d, identity, identity, **args), identity)
+        c = identity.copy()
         c[1, 1] = bad
-        np.testing.assert_array_equal(kin.realisable_increment(delta, c, I, **args), I)
-        np.testing.assert_array_equal(kin.realisable_increment(delta, I, c, **args), I)
+        np.testing.assert_array_equal(kin.realisable_increment(delta, c, identity, **args), identity)
+        np.testing.assert_array_equal(kin.realisable_increment(delta, identity, c, **args), identity)
         for k in args:
             a = dict(args)
             a[k] = bad
-            np.testing.assert_array_equal(kin.realisable_increment(delta, I, I, **a), I)
-    np.testing.assert_array_equal(kin.realisable_increment(delta, I, I, **{**args, "dt": 0.0}), I)
-    np.testing.assert_array_equal(kin.realisable_increment(np.eye(4), I, I, **args), I)
+            np.testing.assert_array_equal(kin.realisable_increment(delta, identity, identity, **a), identity)
+    np.testing.assert_array_equal(kin.realisable_increment(delta, identity, identity, **{**args, "dt": 0.0}), identity)
+    np.testing.assert_array_equal(kin.realisable_increment(np.eye(4), identity, identity, **args), identity)
 
 
 @pytest.mark.parametrize(

@@ -134,7 +134,7 @@ def test_killing_a_writer_at_any_moment_never_leaves_a_corrupt_file(tmp_path):
     rng = np.random.default_rng(0)
     path = tmp_path / "trace.npz"
     survived = 0
-    for k in range(12):
+    for _ in range(12):
         proc = subprocess.Popen([sys.executable, "-c", script, str(path)], env=ENV, stdout=subprocess.PIPE)
         assert proc.stdout.readline().strip() == b"ready"
         time.sleep(float(rng.uniform(0.02, 0.4)))

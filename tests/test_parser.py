@@ -4,14 +4,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
+from conftest import ROOT, check_golden
 from easpec.compiler import ast
 from easpec.compiler.diagnostics import DiagnosticSink
 from easpec.compiler.parser import parse_source
 from easpec.compiler.source import SourceFile
 from easpec.compiler.symbols import Symbol, SymbolError, parse_symbol
-
-from conftest import ROOT, check_golden
 
 GOLDEN = ROOT / "tests" / "golden" / "parse"
 

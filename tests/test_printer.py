@@ -1,14 +1,12 @@
 """Property: printing an AST and parsing the text again gives the same AST."""
 from __future__ import annotations
 
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
+from conftest import ROOT
 from easpec.compiler import ast
 from easpec.compiler.printer import print_spec
 from easpec.compiler.symbols import Symbol
-
-from conftest import ROOT
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from test_parser import parse_text
 
 KEYWORDS = {"none", "true", "false", "period", "agent", "type", "library", "constant", "operation",

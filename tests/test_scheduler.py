@@ -6,13 +6,11 @@ import re
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
+from conftest import ROOT
 from easpec.harness.loader import load_agent_module
 from easpec.runtime.scheduler import Scheduler, SpecRuntimeError
-
-from conftest import ROOT
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 RELAY = load_agent_module(ROOT / "tests" / "specs" / "relay.spec")
 

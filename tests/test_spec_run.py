@@ -6,11 +6,9 @@ import subprocess
 import sys
 
 import numpy as np
-
+from conftest import ROOT
 from easpec.harness.cli import main
 from easpec.harness.outputs import read_trace
-
-from conftest import ROOT
 
 
 def test_run_writes_metrics_trace_and_figures(tmp_path, in_root):
