@@ -30,6 +30,15 @@ _UNITS_US = {"us": 1, "ms": 1000, "s": 1_000_000}
 MAX_DEPENDENCY_CHAIN = 50
 
 
+def first_declaration(sink: DiagnosticSink, seen: dict[str, Span], key: str, span: Span, message: str) -> bool:
+    """Record ``key`` as declared at ``span``; if it already was, report ``message`` and say where."""
+    if key in seen:
+        sink.report("duplicate", span, message, f"first declared at {seen[key]}")
+        return False
+    seen[key] = span
+    return True
+
+
 def duration_us(value_text: str, unit: str, phase: bool = False) -> float:
     """A period, phase or age limit in microseconds (Hz: the period of that frequency)."""
     value = float(value_text)
@@ -191,11 +200,8 @@ class DeclarationChecker:
             if not self._valid_symbol(item.name):
                 continue
             key = item.name.key()
-            if key in names:
-                self.sink.report("duplicate", item.name.span, f"{key} is already declared",
-                                 f"first declared at {names[key]}")
+            if not first_declaration(self.sink, names, key, item.name.span, f"{key} is already declared"):
                 continue
-            names[key] = item.name.span
             if isinstance(item, ast.LibraryDecl):
                 self._library(item)
             elif isinstance(item, ast.TypeDecl):
@@ -274,15 +280,13 @@ class DeclarationChecker:
             return
         agent = Agent(decl, sym, sym.right_sub[0])
         declared: dict[str, ast.ElementDecl] = {}
+        spans: dict[str, Span] = {}
         for el in decl.elements:
             if not self._valid_symbol(el.name):
                 continue
             k = el.name.key()
-            if k in declared:
-                self.sink.report("duplicate", el.name.span, f"element {k} is already declared in {sym}",
-                                 f"first declared at {declared[k].name.span}")
-                continue
-            declared[k] = el
+            if first_declaration(self.sink, spans, k, el.name.span, f"element {k} is already declared in {sym}"):
+                declared[k] = el
         for k, el in declared.items():
             expanded = self._expand_like(el, declared) if el.like is not None else el
             if expanded is None:

@@ -19,6 +19,7 @@ from .check_declarations import (
     Element,
     TypeResolver,
     duration_us,
+    first_declaration,
 )
 from .diagnostics import DiagnosticSink
 from .source import Span
@@ -202,11 +203,8 @@ class FunctionChecker:
             if not self._function_symbol(f, el):
                 continue
             key = f.name.key()
-            if key in fn_seen:
-                self.sink.report("duplicate", f.name.span, f"function {key} is declared twice",
-                                 f"first declared at {fn_seen[key]}")
+            if not first_declaration(self.sink, fn_seen, key, f.name.span, f"function {key} is declared twice"):
                 continue
-            fn_seen[key] = f.name.span
             fd, reads = self._function(f, el)
             if fd.slot not in base_functions and base is not el:
                 continue
