@@ -358,9 +358,6 @@ class GeneratedStep:
         self.sched.set_next_ticks({slot: FAR_US if slot not in slots else self.now for slot in self.sched.elements})
 
     def prepare(self) -> None:
-        from easpec.runtime.ops import kinematics
-
-        kinematics._ik_memo = None  # every tick has new inputs in a real run
         for slot in self.slots:
             _restore(self.sched.elements[slot], self.rec, slot, self.now)
         self.sched.set_next_ticks({s: self.now for s in self.slots})
@@ -413,9 +410,7 @@ class FunctionsOnly:
             self.calls.extend((fn, x, m, period) for _, fn in st.functions)
 
     def prepare(self) -> None:
-        from easpec.runtime.ops import kinematics
-
-        kinematics._ik_memo = None
+        pass
 
     def run(self) -> None:
         for fn, x, m, period in self.calls:
@@ -433,9 +428,7 @@ class HandStep:
         self.out: dict = {}
 
     def prepare(self) -> None:
-        from easpec.runtime.ops import kinematics
-
-        kinematics._ik_memo = None
+        pass
 
     def run(self) -> None:
         self.out = handwritten.control_step(self.p, *self.args)
@@ -475,8 +468,6 @@ def interleaved(pairs: dict[str, Any], reps: int, warmup: int = 3,
 
 
 def bench_step(cfg: Config, module, rec: recording.Recording, table: Table) -> dict:
-    from easpec.runtime.ops import kinematics
-
     res: dict = {"recorded_at_s": rec.time_us * 1e-6, "behaviour": rec.behaviour}
     gen = GeneratedStep(module, rec, STEP_SLOTS)
     genv = GeneratedStep(module, rec, STEP_SLOTS_VISION)
@@ -492,18 +483,9 @@ def bench_step(cfg: Config, module, rec: recording.Recording, table: Table) -> d
         checks[key] = {"ran": ran, "outputs_match": all(recording.same_value(wrote[k], h.out[k], 1e-12) for k in wrote)}
     res["checks"] = checks
 
-    class NoMemo(GeneratedStep):  # the ablation: inverse kinematics computed twice, as the spec says
-        def run(self):
-            kinematics._IK_MEMO_SIZE = 0
-            try:
-                return self.sched.tick()
-            finally:
-                kinematics._IK_MEMO_SIZE = 1
-
-    nomemo = NoMemo(module, rec, STEP_SLOTS)
     gc.collect()
     cpu: dict = {}
-    s = interleaved({"generated": gen, "handwritten": hand, "generated_no_ik_memo": nomemo,
+    s = interleaved({"generated": gen, "handwritten": hand,
                      "generated+vision": genv, "handwritten+vision": handv,
                      "functions_only": FunctionsOnly(module, rec, STEP_SLOTS),
                      "runtime_only": StubbedStep(module, rec, STEP_SLOTS)}, cfg.step_reps, cpu=cpu)
@@ -513,16 +495,13 @@ def bench_step(cfg: Config, module, rec: recording.Recording, table: Table) -> d
     res["cpu_ratio"] = pair_ratios(cpu["generated"], cpu["handwritten"])
     res["cpu_period_fraction"] = res["cpu_samples"]["generated"]["median"] / 0.002
     res["ratio"] = pair_ratios(s["generated"], s["handwritten"])
-    res["ratio_no_ik_memo"] = pair_ratios(s["generated_no_ik_memo"], s["handwritten"])
     res["ratio_with_vision"] = pair_ratios(s["generated+vision"], s["handwritten+vision"])
     res["ratio_of_medians"] = {"c_1+e_1_1": ratio(st["generated"], st["handwritten"]),
-                               "no_ik_memo": ratio(st["generated_no_ik_memo"], st["handwritten"]),
                                "with_vision": ratio(st["generated+vision"], st["handwritten+vision"])}
     res["period_fraction"] = st["generated"]["median"] / 0.002
     sec = "2 control step"
     for k, label in (("generated", "generated c_1+e_{1,1} (Scheduler.tick)"),
                      ("handwritten", "hand-written c_1+e_{1,1}"),
-                     ("generated_no_ik_memo", "generated, no IK memo (IK twice)"),
                      ("generated+vision", "generated c_1+e_{1,1}+r_{1,2}"),
                      ("handwritten+vision", "hand-written c_1+e_{1,1}+r_{1,2}"),
                      ("functions_only", "of generated c_1+e_{1,1}: the functions alone"),
@@ -530,7 +509,6 @@ def bench_step(cfg: Config, module, rec: recording.Recording, table: Table) -> d
         v, spread = fmt_t(st[k], "us")
         table.add(sec, label, v, spread)
     for key, label in (("ratio", "ratio generated / hand-written"),
-                       ("ratio_no_ik_memo", "ratio without the IK memo (IK twice)"),
                        ("ratio_with_vision", "ratio with r_{1,2} (vision)")):
         v, spread = fmt_ratio(res[key])
         table.add(sec, label, v, spread, "<= 1.5", res[key]["median"] <= 1.5)
@@ -798,8 +776,7 @@ def _agent_modules(n: int) -> list:
 
 def _devices_for(rec: recording.Recording, j: int) -> dict:
     """Agent a_j's doubles. Its encoders read the recorded values shifted by (j - 1) * 1e-7 rad, so
-    that no two agents compute from identical inputs (which the inverse-kinematics memo would
-    otherwise share between agents, flattering the larger systems)."""
+    that no two agents compute from identical inputs (as real agents would not)."""
     names = {d: make_specs._device_name(d, j) for d in recording.DEVICES}
     devices = recording.replay_devices(rec, names)
     if j > 1:

@@ -60,25 +60,19 @@ def test_rotation_angle_matches_scipy():
             raise AssertionError("a non-positive determinant must raise, as scipy does")
 
 
-def test_inverse_kinematics_memo_is_invisible():
+def test_inverse_kinematics_is_a_pure_function():
+    """The fused step shares one call between ^{e,E}f and ^{e,e}f: IK must be deterministic."""
     model = kin.load_kinematic_model("irp6")
     q0 = np.array([-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355])
     target = kin.forward_kinematics(model, q0 + 0.01)
     first = kin.inverse_kinematics(model, target, q0)
-    second = kin.inverse_kinematics(model, target, q0)  # from the memo
+    second = kin.inverse_kinematics(model, target, q0)
     assert first is not second
     np.testing.assert_array_equal(first, second)
-    second[:] = 0.0  # the caller owns its result: the memo is not affected
-    np.testing.assert_array_equal(kin.inverse_kinematics(model, target, q0), first)
-    kin._IK_MEMO_SIZE = 0
-    try:
-        np.testing.assert_array_equal(kin.inverse_kinematics(model, target, q0), first)
-    finally:
-        kin._IK_MEMO_SIZE = 1
     far = np.eye(4)
     far[:3, 3] = (5.0, 0.0, 0.0)
     assert kin.inverse_kinematics(model, far, q0) is None
-    assert kin.inverse_kinematics(model, far, q0) is None  # unreachable, remembered too
+    assert kin.inverse_kinematics(model, far, q0) is None
 
 
 def test_select_ball_few_segments_equals_the_vectorised_rule():

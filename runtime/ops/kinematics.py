@@ -132,13 +132,6 @@ def _valid_pose(T: np.ndarray) -> bool:
     return det > 0.0
 
 
-#: inverse_kinematics remembers its last call (model, target, theta_p) -> result: the virtual
-#: effector's ^{e,E}f and ^{e,e}f compute the same inverse kinematics from one snapshot (the paper's
-#: functions may repeat a computation, the implementation may share it).  0 disables it.
-_IK_MEMO_SIZE = 1
-_ik_memo: tuple | None = None  # (model, target bytes, theta_p bytes, result or None)
-
-
 def _solve(H: np.ndarray, b: np.ndarray) -> np.ndarray:
     """H x = b for the 6x6 damped normal matrix: LAPACK gesv (what numpy.linalg.solve calls),
     without numpy.linalg's per-call overhead."""
@@ -154,21 +147,13 @@ def inverse_kinematics(model: KinematicModel, target, theta_p) -> np.ndarray | N
     solution on Θ_p's branch, nearest to it, is returned).  Joint limits are respected.
     Returns None if the pose is not reached within 1e-6 m / 1e-6 rad (unreachable, outside the
     limits, or a non-finite / non-rigid input)."""
-    global _ik_memo
     T = np.asarray(target, dtype=np.float64)
     q = np.asarray(theta_p, dtype=np.float64).reshape(-1)
     if q.shape != (model.nq,):
         raise ValueError(f"expected {model.nq} joint positions, got shape {np.shape(theta_p)}")
     if T.shape != (4, 4):
         raise ValueError(f"expected a (4, 4) pose, got shape {T.shape}")
-    key_t, key_q = T.tobytes(), q.tobytes()
-    memo = _ik_memo
-    if memo is not None and memo[0] is model and memo[1] == key_t and memo[2] == key_q:
-        return None if memo[3] is None else memo[3].copy()
-    result = _inverse_kinematics(model, T, q)
-    if _IK_MEMO_SIZE:
-        _ik_memo = (model, key_t, key_q, None if result is None else result.copy())
-    return result
+    return _inverse_kinematics(model, T, q)
 
 
 def _inverse_kinematics(model: KinematicModel, T: np.ndarray, q: np.ndarray) -> np.ndarray | None:
