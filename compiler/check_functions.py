@@ -73,6 +73,7 @@ class FunctionChecker:
         self.sink = sink
         self.source = source
         self._types = TypeResolver(decls, sink)
+        self._write_spans: dict[tuple[str, str], dict] = {}  # (element, function) -> where it writes
         self._constant_ir: dict[str, model.ConstantDef] = {}
         self._constant_state: dict[str, str] = {}
         self._constant_stack: list[str] = []  # constants being checked, outermost first
@@ -271,7 +272,6 @@ class FunctionChecker:
                 self.sink.report("unused-value", loc.span, f"value {name} is computed but never used",
                                  "remove it, or use it")
         writes = tuple(scope.writes)
-        self._write_spans = getattr(self, "_write_spans", {})
         self._write_spans[(el.key, function_slot(f, el))] = scope.writes
         reads = tuple(sorted(set().union(*(model.input_reads(st.value) for st in statements)))) \
             if statements else ()
