@@ -6,7 +6,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
-from easpec.runtime.kinds import SINGLE_PER_AGENT, ElementKind
+from easpec.runtime.kinds import SINGLE_PER_AGENT, TRANSMISSION, ElementKind
 
 from . import spec_types as ty
 from . import syntax
@@ -335,6 +335,12 @@ class DeclarationChecker:
                              f"{what} does not belong to {element.symbol}",
                              f"its indices start with {','.join(element.indices)}")
             return
+        if peer == TRANSMISSION and s.right_sub[-1] == element.agent.number:
+            self.sink.report("index-mismatch", b.name.span,
+                             f"{what}: a transmission buffer links {element.agent.symbol} to another agent, "
+                             f"not to itself", f"its last index is the peer agent's number; inside "
+                             f"{element.agent.symbol}, c_{element.agent.number} talks to its e and r elements")
+            return
         resolved: ty.Ty | None = None
         if b.max_age is not None:
             if b.direction != "input":
@@ -381,6 +387,8 @@ class DeclarationChecker:
                     continue
                 s = b.name.checked
                 peer = s.left_sup[0]
+                if peer == TRANSMISSION:  # a link between agents: check_agents.py, over the whole unit
+                    continue
                 j = agent.number
                 if peer in SINGLE_PER_AGENT:
                     producer_key = Symbol(peer, right_sub=(j,)).text()
@@ -404,8 +412,8 @@ class DeclarationChecker:
                                      f"output buffer {out_key}", f"add `output {out_key} : ...` to {producer_key}")
                     continue
                 t_in, t_out = el.buffer_types[key], producer.buffer_types[out_key]
-                if not (_same_type(t_in, t_out) or (isinstance(t_in, ty.OptionalT) and
-                                                     _same_type(t_in.inner, t_out))):
+                if not (same_type(t_in, t_out) or (isinstance(t_in, ty.OptionalT) and
+                                                     same_type(t_in.inner, t_out))):
                     self.sink.report("link-type", b.type.span,
                                      f"input buffer {key} has type {t_in} but its producer {out_key} has type {t_out}",
                                      "a consumer buffer has its producer's type, frames included (or optional[...] of it: "
@@ -414,21 +422,23 @@ class DeclarationChecker:
                 agent.links.append((producer, out, el, b))
         for el in agent.elements.values():
             for key, b in el.buffers.items():
-                if b.direction == "output" and (el.key, key) not in consumed:
+                if b.direction == "output" and (el.key, key) not in consumed and \
+                        b.name.checked.left_sup[0] != TRANSMISSION:
                     self.sink.report("unconnected", b.name.span, f"output buffer {key} has no consumer",
                                      "declare the matching input buffer on the peer, or remove this one")
 
 
-def _same_type(a: ty.Ty, b: ty.Ty) -> bool:
+def same_type(a: ty.Ty, b: ty.Ty) -> bool:
+    """Equal types, records by structure (their names aside), an error's type equal to any."""
     if isinstance(a, ty.Unknown) or isinstance(b, ty.Unknown):
         return True
     if isinstance(a, ty.RecordT) and isinstance(b, ty.RecordT):
         return len(a.fields) == len(b.fields) and all(
-            ka == kb and _same_type(ta, tb) for (ka, ta), (kb, tb) in zip(a.fields, b.fields))
+            ka == kb and same_type(ta, tb) for (ka, ta), (kb, tb) in zip(a.fields, b.fields))
     if isinstance(a, ty.Opaque) and isinstance(b, ty.Opaque):
         return a.path == b.path
     if isinstance(a, ty.OptionalT) and isinstance(b, ty.OptionalT):
-        return _same_type(a.inner, b.inner)
+        return same_type(a.inner, b.inner)
     return a == b
 
 

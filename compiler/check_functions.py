@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from easpec.runtime.kinds import ElementKind
+from easpec.runtime.kinds import TRANSMISSION, ElementKind
 
 from . import model, syntax
 from . import spec_types as ty
@@ -129,7 +129,7 @@ class FunctionChecker:
             cs = next(b.slot for b in c.inputs if b.symbol == inp.name.symbol)
             links.append(model.LinkDef(p.slot, ps, c.slot, cs, inp.span))
         return model.AgentDef(agent.symbol, agent.symbol.python_name(), tuple(elements), tuple(links),
-                              agent.decl.span)
+                              agent.decl.span, _transmissions(agent, elements))
 
     def _element(self, el: Element, base: Element) -> model.ElementDef:
         base_buffers = list(base.buffers.values())
@@ -417,6 +417,24 @@ class FunctionChecker:
                 for name in names:
                     owners.setdefault(name, []).append(other)
         return next((str(other.symbol) for other in owners.get(key, ()) if other is not el), None)
+
+
+def _transmissions(agent, elements: list[model.ElementDef]) -> tuple[model.TransmissionDef, ...]:
+    """The transmission buffers of the agent's control subsystem, each with its other end as the
+    notation names it: ``^T_x c_{j,j'}`` is fed by ``^T_y c_{j',j}`` of c_{j'} in a_{j'}."""
+    out = []
+    for el in elements:
+        for b in el.inputs + el.outputs:
+            if b.peer != TRANSMISSION:
+                continue
+            other = b.symbol.right_sub[-1]
+            direction = "y" if b.direction == "input" else "x"
+            peer_buffer = Symbol(el.symbol.main, left_sup=(TRANSMISSION,), left_sub=(direction,),
+                                 right_sub=(other, agent.number))
+            out.append(model.TransmissionDef(el.slot, b, Symbol("a", right_sub=(other,)),
+                                             Symbol(el.symbol.main, right_sub=(other,)), peer_buffer,
+                                             "_".join([TRANSMISSION, direction, python_part(agent.number)])))
+    return tuple(out)
 
 
 def _instant_text(instant: str | None) -> str:

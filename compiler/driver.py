@@ -8,6 +8,7 @@ from pathlib import Path
 
 from . import model
 from .check import check_spec
+from .check_agents import check_agents
 from .diagnostics import Diagnostic, DiagnosticSink
 from .parser import parse_source
 from .source import SourceFile, Span
@@ -76,7 +77,8 @@ def compile_sources(sources: list[SourceFile], generate: bool = True,
 def _compile_sources(sources: list[SourceFile], generate: bool, sink: DiagnosticSink) -> CompileResult:
     if generate:
         from .codegen import generate_module  # Jinja2 is not needed to only check
-    checked = []
+    checked: list[model.CheckedSpec] = []
+    clean: list[bool] = []  # whether each checked file had no error of its own
     modules: dict[str, str] = {}
     undecodable = {d.span.file for d in sink.items if d.code == "encoding"}
     agents: dict[str, model.AgentDef] = {}  # module name -> the agent generated as it, across files
@@ -89,20 +91,30 @@ def _compile_sources(sources: list[SourceFile], generate: bool, sink: Diagnostic
             continue
         try:
             cs = check_spec(tree, sink)
-            if generate and sink.error_count() == before:
-                for agent in cs.agents:
-                    first = agents.setdefault(f"{agent.slot}.py", agent)
-                    if first is not agent:  # in another file: one module would silently replace the other
-                        sink.report("duplicate", agent.span, f"agent {agent.symbol} and agent {first.symbol} "
-                                    f"would both be generated as {agent.slot}.py",
-                                    f"the other is declared at {first.span}; number the agents apart")
-                        continue
-                    modules[f"{agent.slot}.py"] = generate_module(cs, agent)
         except RecursionError:  # defensive: a chain of constants, each nested deep in the next, gets here
             sink.report("limit", Span(src.name, 1, 1, 1, 2), "the specification is nested too deeply to check",
                         "name intermediate values; define types and constants directly")
             continue
         checked.append(cs)
+        clean.append(sink.error_count() == before)
+    before = sink.error_count()
+    check_agents([a for cs in checked for a in cs.agents], sink)  # the links between agents, over the unit
+    if generate and sink.error_count() == before:
+        for cs, ok in zip(checked, clean):
+            if not ok:
+                continue
+            for agent in cs.agents:
+                first = agents.setdefault(f"{agent.slot}.py", agent)
+                if first is not agent:  # in another file: one module would silently replace the other
+                    sink.report("duplicate", agent.span, f"agent {agent.symbol} and agent {first.symbol} "
+                                f"would both be generated as {agent.slot}.py",
+                                f"the other is declared at {first.span}; number the agents apart")
+                    continue
+                try:
+                    modules[f"{agent.slot}.py"] = generate_module(cs, agent)
+                except RecursionError:  # defensive, as above
+                    sink.report("limit", Span(cs.source, 1, 1, 1, 2), "the specification is nested too deeply "
+                                "to generate", "name intermediate values; define types and constants directly")
     return CompileResult({s.name: s for s in sources}, sink.sorted(), tuple(checked), modules)
 
 

@@ -236,12 +236,31 @@ class LinkDef:
 
 
 @dataclass(frozen=True)
+class TransmissionDef:
+    """A transmission buffer of c_j (``buffer``) and, by the notation, its other end: the buffer
+    ``peer_buffer`` (symbol and slot) of ``peer_element`` in agent ``peer`` (``^T_x c_{1,2}`` <-
+    ``^T_y c_{2,1}`` of c_2 in a_2). Whether that end exists is checked over the whole unit."""
+
+    element: str  # slot
+    buffer: BufferDef
+    peer: Symbol  # a_{j'}
+    peer_element: Symbol  # c_{j'}
+    peer_buffer: Symbol
+    peer_buffer_slot: str
+
+    @property
+    def peer_element_slot(self) -> str:
+        return self.peer_element.python_name()
+
+
+@dataclass(frozen=True)
 class AgentDef:
     symbol: Symbol
     slot: str
     elements: tuple[ElementDef, ...]
     links: tuple[LinkDef, ...]
     span: Span
+    transmissions: tuple[TransmissionDef, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from typing import Union
+from typing import Callable, Union
 
 
 @dataclass(frozen=True)
@@ -29,8 +29,28 @@ class FrameVar:
 Frame = Union[str, FrameVar]
 
 
+def frame_agent(frame: Frame) -> tuple[str | None, Frame]:
+    """``a_2.O_c`` -> ("2", "O_c"): the agent a frame is qualified by (None: the agent's own
+    frame, as every unqualified frame is), and the frame within that agent."""
+    if isinstance(frame, str):
+        m = re.fullmatch(r"a_([0-9]+)\.(.+)", frame)
+        if m:
+            return m.group(1), m.group(2)
+    return None, frame
+
+
+def frame_of_agent(agent: str | None, frame: Frame) -> Frame:
+    """The inverse of :func:`frame_agent`."""
+    return frame if agent is None or not isinstance(frame, str) else f"a_{agent}.{frame}"
+
+
 def normalize_frame(text: str) -> str:
-    """``E_{d'}`` and ``E_d'`` are the same frame."""
+    """``E_{d'}`` and ``E_d'`` are the same frame; ``a_{2}.0`` and ``a_2.0`` (frame 0 of agent a_2)."""
+    agent, dot, rest = text.partition(".")
+    if dot:
+        m = re.fullmatch(r"a_(?:\{([0-9]+)\}|([0-9]+))", agent)
+        if m:
+            return f"a_{m.group(1) or m.group(2)}.{normalize_frame(rest)}"
     m = re.fullmatch(r"([A-Za-z0-9]+)(?:_(?:\{([^{}]*)\}|(.+)))?", text)
     if not m:
         return text
@@ -243,6 +263,21 @@ def instantiate(t: Ty, unifier: Unifier, scope: dict[str, FrameVar]) -> Ty:
         return Trajectory(instantiate(t.inner, unifier, scope))
     if isinstance(t, RecordT):
         return RecordT(tuple((k, instantiate(v, unifier, scope)) for k, v in t.fields), t.name)
+    return t
+
+
+def map_frames(t: Ty, fn: Callable[[Frame], Frame]) -> Ty:
+    """``t`` with every frame ``f`` of its transforms and positions replaced by ``fn(f)``."""
+    if isinstance(t, Transform):
+        return Transform(fn(t.reference), fn(t.frame))
+    if isinstance(t, Position):
+        return Position(fn(t.reference), fn(t.frame))
+    if isinstance(t, OptionalT):
+        return OptionalT(map_frames(t.inner, fn))
+    if isinstance(t, Trajectory):
+        return Trajectory(map_frames(t.inner, fn))
+    if isinstance(t, RecordT):
+        return RecordT(tuple((k, map_frames(v, fn)) for k, v in t.fields), t.name)
     return t
 
 

@@ -116,12 +116,43 @@ class Link:
 
 
 @dataclass(frozen=True)
+class Transmission:
+    """One end of a link between agents, as the notation gives it: the transmission buffer
+    ``buffer`` (slot) of ``element`` (the control subsystem c_j), ``direction`` "input"
+    (${}^{T}_{x}c_{j,j'}$) or "output" (${}^{T}_{y}c_{j,j'}$), and the other end: the buffer
+    ``peer_buffer`` of ``peer_element`` (c_{j'}) of agent ``peer`` (a_{j'}). ${}^{T}_{y}c_{2,1}$
+    of a_2 feeds ${}^{T}_{x}c_{1,2}$ of a_1. Whoever connects agents (one process:
+    :func:`easpec.runtime.system.compose`; several: a transport between schedulers) reads these."""
+
+    element: str
+    buffer: str
+    direction: str  # input | output
+    peer: str  # the peer agent's name, a_{j'}
+    peer_element: str
+    peer_buffer: str
+
+
+@dataclass(frozen=True)
 class AgentDefinition:
+    """An agent (a generated module's AGENT), or a system of agents composed into one schedule
+    (:func:`easpec.runtime.system.compose`: then ``members`` are its agents and ``links`` include
+    those between them; ``transmissions`` are the ends that stay open)."""
+
     name: str
     source: str
     elements: tuple[ElementInstance, ...]
     links: tuple[Link, ...]
     initial_memory: Callable[[], dict[str, dict[str, Any]]]
+    transmissions: tuple[Transmission, ...] = ()
+    members: tuple["AgentDefinition", ...] = ()
+
+    def agent_of(self, element: str) -> "AgentDefinition":
+        """The agent an element (slot or symbol) belongs to: a member of a system, else this one."""
+        inst = self.element(element)
+        for a in self.members:
+            if any(e.slot == inst.slot for e in a.elements):
+                return a
+        return self
 
     def element(self, slot_or_symbol: str) -> ElementInstance:
         for e in self.elements:

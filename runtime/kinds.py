@@ -70,8 +70,11 @@ _TABLE = {
     "real_receptor": _Row("R", "real receptor", 2, ("r",), ()),
     "virtual_effector": _Row("e", "virtual effector", 2, ("c", "E"), ("e", "E", "c")),
     "virtual_receptor": _Row("r", "virtual receptor", 2, ("c", "R"), ("r", "R", "c")),
-    "control_subsystem": _Row("c", "control subsystem", 1, ("e", "r"), ("c", "e", "r")),
+    "control_subsystem": _Row("c", "control subsystem", 1, ("e", "r", "T"), ("c", "e", "r", "T")),
 }
+
+#: the peer letter of transmission buffers: ^T_x c_{j,j'} receives from agent a_{j'}, ^T_y c_{j,j'} sends to it
+TRANSMISSION = "T"
 
 #: letters of the kinds an agent has one of per agent index (their symbols have one index)
 SINGLE_PER_AGENT = frozenset(k.letter for k in ElementKind if k.single_per_agent)

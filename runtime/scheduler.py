@@ -55,27 +55,33 @@ class Scheduler:
     :meth:`add_after_transport`, :meth:`add_run_condition`, :meth:`replace_input`,
     :meth:`load_snapshot`; ``memory`` overrides initial memory fields, ``phases_us`` and
     ``periods_us`` the clocks (element slot or symbol -> microseconds). ``behaviour`` names a
-    behaviour or a task of the control subsystem; the switches of a task are in :attr:`transitions`."""
+    behaviour or a task of the control subsystem; the switches of a task are in :attr:`transitions`.
+    A system of agents (:func:`easpec.runtime.system.compose`) is run the same way: ``behaviour``
+    is run by the control subsystems that have it, the others run their first behaviour unless
+    ``behaviours`` (control subsystem slot or symbol, or agent name -> behaviour) chooses."""
 
     def __init__(self, agent: AgentDefinition, behaviour: str | None = None,
                  devices: Mapping[str, Device] | None = None, debug: bool = False,
                  phases_us: Mapping[str, int] | None = None,
                  on_commit: Callable[[StepRecord], None] | None = None,
                  memory: Mapping[str, Mapping[str, Any]] | None = None,
-                 periods_us: Mapping[str, int] | None = None) -> None:
+                 periods_us: Mapping[str, int] | None = None,
+                 behaviours: Mapping[str, str] | None = None) -> None:
         self.agent = agent
         self._after_transport: list[TransportHook] = []
         self._run_conditions: list[RunCondition] = []
         self.debug = debug
         self.time_us = 0
         self.on_commit = on_commit
-        behaviours = agent.behaviours + agent.tasks
-        if behaviour is None and behaviours:
-            behaviour = behaviours[0]
-        if behaviours and behaviour not in behaviours:
+        names = agent.behaviours + agent.tasks
+        if behaviour is None and names:
+            behaviour = names[0]
+        if names and behaviour not in names:
             raise ValueError(f"agent {agent.name} has no behaviour or task {behaviour!r}; "
-                             f"choose one of: {', '.join(behaviours)}")
+                             f"choose one of: {', '.join(names)}")
         self.behaviour = behaviour
+        #: the behaviour or task each control subsystem runs, by slot
+        self.behaviours: Mapping[str, str] = MappingProxyType(self._choose_behaviours(behaviour, behaviours or {}))
         #: the switches of behaviour of the task being run, in order
         self.transitions: list[TransitionRecord] = []
         initial = agent.initial_memory()
@@ -103,16 +109,15 @@ class Scheduler:
                                    f"does not provide (it has: {', '.join(sorted(devices)) or 'none'})")
                 fns: tuple = ()
                 steps: tuple = ()
-            elif d.kind == "control_subsystem" and inst.behaviours and behaviour is not None:
-                if behaviour in d.tasks:
-                    task = self._task_state(inst, d.tasks[behaviour])
+            elif inst.slot in self.behaviours:
+                chosen = self.behaviours[inst.slot]
+                if chosen in d.tasks:
+                    task = self._task_state(inst, d.tasks[chosen])
                     fns = tuple(dict.fromkeys((s, getattr(d, s)) for b in task.info.states
                                               for s in inst.behaviours[b]))
                     steps = task.steps[task.current]
-                elif behaviour in inst.behaviours:
-                    fns, steps = self._behaviour_steps(inst, behaviour)
                 else:
-                    raise ValueError(f"{inst.symbol} has no behaviour or task {behaviour!r}")
+                    fns, steps = self._behaviour_steps(inst, chosen)
             else:
                 fns, steps = self._behaviour_steps(inst, "")
             self.functions_of[inst.slot] = fns
@@ -142,6 +147,34 @@ class Scheduler:
         for ln in agent.links:
             self._links_from.setdefault(ln.producer, []).append(ln)
         self._prime_devices()
+
+    def _choose_behaviours(self, behaviour: str | None, chosen: Mapping[str, str]) -> dict[str, str]:
+        """What each control subsystem runs: ``chosen`` names it by the subsystem (slot or
+        symbol) or by its agent; else ``behaviour`` where the subsystem has it; else (another
+        agent's subsystem in a system) its first behaviour."""
+        controls = [e for e in self.agent.elements if e.definition.kind == "control_subsystem" and e.behaviours]
+        keys = {k for e in controls for k in (e.slot, e.symbol, self.agent.agent_of(e.slot).name)}
+        unknown = sorted(set(chosen) - keys)
+        if unknown:
+            raise ValueError(f"{self.agent.name} has no control subsystem or agent {', '.join(map(repr, unknown))} "
+                             f"to choose a behaviour for (it has: {', '.join(sorted(keys)) or 'none'})")
+        out: dict[str, str] = {}
+        for e in controls:
+            own = tuple(e.behaviours) + tuple(e.definition.tasks)
+            name = next((chosen[k] for k in (e.slot, e.symbol, self.agent.agent_of(e.slot).name) if k in chosen), None)
+            if name is not None and name not in own:
+                raise ValueError(f"{e.symbol} has no behaviour or task {name!r}; choose one of: {', '.join(own)}")
+            if name is None:
+                if behaviour is None:
+                    continue
+                if behaviour in own:
+                    name = behaviour
+                elif any(behaviour in tuple(o.behaviours) + tuple(o.definition.tasks) for o in controls):
+                    name = own[0]  # the run's behaviour is another subsystem's
+                else:
+                    raise ValueError(f"{e.symbol} has no behaviour or task {behaviour!r}")
+            out[e.slot] = name
+        return out
 
     def _behaviour_steps(self, inst: ElementInstance, behaviour: str) -> tuple[tuple, tuple]:
         """The functions of ``behaviour`` ("" for all of an element without behaviours), and the

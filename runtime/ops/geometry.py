@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import se3
+from ..values import Record
 
 
 def pose(x: float, y: float, z: float, roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -32,3 +33,24 @@ def next_waypoint(trajectory: tuple, k: int, pose_c: np.ndarray, tolerance: floa
     if err <= tolerance and rot <= 10 * tolerance and k < len(trajectory) - 1:
         return k + 1
     return k
+
+
+def position(t: np.ndarray) -> np.ndarray:
+    """The position part of a pose T[A <- B]: P[A <- B]."""
+    return np.array(t[:3, 3], dtype=np.float64)
+
+
+def along(start: np.ndarray, axis: np.ndarray, s: float) -> np.ndarray:
+    """The position reached from the pose ``start`` by moving ``s`` along ``axis`` (a unit vector
+    in the start frame's axes): the carrier of a linear axis (a conveyor) at travel ``s``."""
+    return start[:3, 3] + start[:3, :3] @ (np.asarray(axis, dtype=np.float64) * float(s))
+
+
+def moving_point(position: np.ndarray, velocity: np.ndarray) -> Record:
+    """A point and its velocity, as one value: the record ``{position, velocity}``."""
+    return Record(position=np.asarray(position, dtype=np.float64), velocity=np.asarray(velocity, dtype=np.float64))
+
+
+def rotate(t: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """A free vector (a velocity) given in B's axes, in A's axes: the rotation of T[A <- B] applied."""
+    return t[:3, :3] @ np.asarray(v, dtype=np.float64)
