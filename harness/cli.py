@@ -60,8 +60,10 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="spec-run", description=DESCRIPTION, epilog=EPILOG + FAULT_HELP,
                                 formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
     p.add_argument("path", metavar="PATH", help="a .spec file, a folder of them, or a generated module")
-    p.add_argument("--behaviour", "-b", required=True, help="behaviour of the control subsystem to run, or a task "
-                   "(its behaviours as a state machine)")
+    p.add_argument("--behaviour", "-b", required=True, action="append", metavar="NAME",
+                   help="behaviour of the control subsystem to run, or a task (its behaviours as a state machine); "
+                        "with several agents, the subsystems that lack it run their first behaviour unless "
+                        "AGENT=NAME (or ELEMENT=NAME, e.g. c_2=convey) chooses (repeatable)")
     p.add_argument("--agent", help="agent to run when the spec defines several (e.g. a_1)")
     p.add_argument("--duration", type=float, default=20.0, metavar="S", help="simulated seconds (default 20)")
     p.add_argument("--settle", type=float, default=2.0, metavar="S",
@@ -96,6 +98,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-plot", action="store_true", help="skip tracking.png")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress output")
     args = p.parse_args(argv)
+    plain = [b for b in args.behaviour if "=" not in b]
+    chosen: dict[str, str] = {}
+    for b in args.behaviour:
+        if "=" in b:
+            key, _, name = b.partition("=")
+            chosen[key.strip()] = name.strip()
+    if len(plain) != 1:
+        p.error(f"--behaviour: give the run's behaviour exactly once (got {', '.join(plain) or 'none'}); "
+                "other agents' are given as AGENT=NAME")
+    args.behaviour = plain[0]
 
     w = h = None
     if args.image_size is not None:
@@ -143,6 +155,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.behaviour not in behaviours:
         p.error(f"agent {module.AGENT.name} has no behaviour or task {args.behaviour!r}; choose one of: "
                 f"{', '.join(behaviours)}")
+    from easpec.runtime.scheduler import Scheduler
+
+    try:  # every choice of behaviour is checked before the world is built
+        Scheduler.choose_behaviours(module.AGENT, args.behaviour, chosen)
+    except ValueError as exc:
+        p.error(f"--behaviour: {exc}")
     from easpec.runtime.world.description import WorldError, load_world
 
     try:
@@ -162,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     options = RunOptions(args.behaviour, args.duration, args.settle, args.amplitude, args.frequency,
                          w, h, args.debug, tuple(args.record), video_frames=bool(args.video), memory=memory,
-                         world=world)
+                         world=world, behaviours=chosen)
     plan = None
     if args.fault:
         from .faults import FaultPlan, FaultSyntaxError

@@ -35,6 +35,8 @@ class RunOptions:
     #: initial memory overrides, element slot -> field slot -> value (see binding.parse_settings)
     memory: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     world: WorldDescription | None = None  # None: the paper's world
+    #: in a system of agents, the behaviours of the other control subsystems (agent or element -> name)
+    behaviours: Mapping[str, str] = field(default_factory=dict)
 
 
 @dataclass
@@ -191,7 +193,8 @@ def run_experiment(module: ModuleType, options: RunOptions,
     timer = _Timer()
     world = World(SceneOptions(amplitude_m=options.amplitude_m, frequency_hz=options.frequency_hz,
                                image_width=options.image_width, image_height=options.image_height,
-                               command_period=dict(binding.command_periods)), description)
+                               command_period=dict(binding.command_periods),
+                               bound_devices=frozenset(e.device for e in agent.elements if e.device)), description)
     try:
         return _run(module, options, binding, world, timer, progress, stop, checkpoint, checkpoint_every_s,
                     faults, checkpoint_metrics, on_scheduler, observers)
@@ -202,6 +205,12 @@ def run_experiment(module: ModuleType, options: RunOptions,
 def _run(module, options, binding: Binding, world: World, timer: _Timer, progress, stop, checkpoint,
          checkpoint_every_s, faults, checkpoint_metrics, on_scheduler, observers) -> RunResult:
     agent = module.AGENT
+    for option, value, parameter in (("--amplitude", options.amplitude_m, "amplitude"),
+                                     ("--frequency", options.frequency_hz, "frequency")):
+        if value is not None and not any(parameter in m.parameters for m in world.machines.values()):
+            raise BindingError(f"{option}: no scripted machine of {binding.world.path} has a {parameter} in this "
+                               f"run (a machine whose joint the spec's real effector drives does not run); "
+                               f"set the spec's memory with --set ELEMENT.FIELD=VALUE")
     devices: dict[str, Any] = {name: _TimedDevice(world.device(name), timer,
                                                   "physics" if name in world.drives else "rendering")
                                for name in world.device_names}
@@ -241,7 +250,7 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
                 video.append(video[-1])
 
     scheduler = Scheduler(agent, options.behaviour, devices, debug=options.debug, on_commit=on_commit,
-                          memory=options.memory)
+                          memory=options.memory, behaviours=options.behaviours)
     receptors = [v.slot for v in scheduler.elements.values() if v.kind == "virtual_receptor" and not v.idle]
     counted.update({r: {"count": 0, "lost": 0, "lost_after_settle": 0} for r in receptors})
     feeding = {ln.consumer: ln.producer for ln in agent.links if ln.consumer in receptors}

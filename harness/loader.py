@@ -39,9 +39,9 @@ def spec_files(path: Path) -> list[Path]:
 
 
 def load_agent_module(path: Path | str, agent: str | None = None, prog: str = "spec-run") -> types.ModuleType:
-    """The module of ``agent`` (or the only one): compiled in memory from the .spec file(s) at
-    ``path``, or a generated module given as a ``.py`` file or a dotted name; ``prog`` names the
-    tool in error messages."""
+    """The module of ``agent`` (or of the only one, or of all the agents as one system, see
+    :func:`system_module`): compiled in memory from the .spec file(s) at ``path``, or a generated
+    module given as a ``.py`` file or a dotted name; ``prog`` names the tool in error messages."""
     text = str(path)
     p = Path(text)
     if p.suffix == ".py":
@@ -69,12 +69,32 @@ def load_agent_module(path: Path | str, agent: str | None = None, prog: str = "s
             raise SpecError(f"{prog}: error: no agent {agent} in {p} (agents: "
                             f"{', '.join(n[:-3] for n in names)})\n")
         names = [wanted]
-    if len(names) != 1:
-        raise SpecError(f"{prog}: error: {p} defines {len(names)} agents; choose one with --agent\n")
-    name = names[0]
+    if not names:
+        raise SpecError(f"{prog}: error: {p} defines no agent\n")
     source = ",".join(s.name for s in result.sources.values())
-    tag = re.sub(r"\W", "_", f"{source}_{name[:-3]}")
-    return module_from_source(f"easpec_spec_{tag}", result.modules[name], f"<{source}: generated {name}>")
+    modules = []
+    for name in names:
+        tag = re.sub(r"\W", "_", f"{source}_{name[:-3]}")
+        modules.append(module_from_source(f"easpec_spec_{tag}", result.modules[name], f"<{source}: generated {name}>"))
+    return modules[0] if len(modules) == 1 else system_module(modules)
+
+
+def system_module(modules: list[types.ModuleType]) -> types.ModuleType:
+    """Several generated agents as one module: its AGENT is their composition (one schedule, the
+    links between agents from their transmission buffers), ``MODULES`` the agents' modules, and
+    the operations of each (``op_...``, first one of a name) for values given on the command line."""
+    from easpec.runtime.system import CompositionError, compose
+
+    try:
+        agent = compose([m.AGENT for m in modules])
+    except CompositionError as exc:
+        raise SpecError(f"spec-run: error: {exc}\n") from None
+    system = types.ModuleType("easpec_system_" + "_".join(m.AGENT.name for m in modules))
+    for m in reversed(modules):
+        system.__dict__.update({k: v for k, v in vars(m).items() if k.startswith("op_")})
+    system.AGENT = agent  # type: ignore[attr-defined]
+    system.MODULES = tuple(modules)  # type: ignore[attr-defined]
+    return system
 
 
 def _import_file(path: Path, prog: str) -> types.ModuleType:

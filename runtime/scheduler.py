@@ -81,7 +81,7 @@ class Scheduler:
                              f"choose one of: {', '.join(names)}")
         self.behaviour = behaviour
         #: the behaviour or task each control subsystem runs, by slot
-        self.behaviours: Mapping[str, str] = MappingProxyType(self._choose_behaviours(behaviour, behaviours or {}))
+        self.behaviours: Mapping[str, str] = MappingProxyType(self.choose_behaviours(agent, behaviour, behaviours or {}))
         #: the switches of behaviour of the task being run, in order
         self.transitions: list[TransitionRecord] = []
         initial = agent.initial_memory()
@@ -148,20 +148,22 @@ class Scheduler:
             self._links_from.setdefault(ln.producer, []).append(ln)
         self._prime_devices()
 
-    def _choose_behaviours(self, behaviour: str | None, chosen: Mapping[str, str]) -> dict[str, str]:
-        """What each control subsystem runs: ``chosen`` names it by the subsystem (slot or
-        symbol) or by its agent; else ``behaviour`` where the subsystem has it; else (another
-        agent's subsystem in a system) its first behaviour."""
-        controls = [e for e in self.agent.elements if e.definition.kind == "control_subsystem" and e.behaviours]
-        keys = {k for e in controls for k in (e.slot, e.symbol, self.agent.agent_of(e.slot).name)}
+    @staticmethod
+    def choose_behaviours(agent: AgentDefinition, behaviour: str | None,
+                          chosen: Mapping[str, str]) -> dict[str, str]:
+        """What each control subsystem (by slot) runs: ``chosen`` names it by the subsystem (slot
+        or symbol) or by its agent; else ``behaviour`` where the subsystem has it; else (another
+        agent's subsystem in a system) its first behaviour. ValueError for a choice that is none."""
+        controls = [e for e in agent.elements if e.definition.kind == "control_subsystem" and e.behaviours]
+        keys = {k for e in controls for k in (e.slot, e.symbol, agent.agent_of(e.slot).name)}
         unknown = sorted(set(chosen) - keys)
         if unknown:
-            raise ValueError(f"{self.agent.name} has no control subsystem or agent {', '.join(map(repr, unknown))} "
+            raise ValueError(f"{agent.name} has no control subsystem or agent {', '.join(map(repr, unknown))} "
                              f"to choose a behaviour for (it has: {', '.join(sorted(keys)) or 'none'})")
         out: dict[str, str] = {}
         for e in controls:
             own = tuple(e.behaviours) + tuple(e.definition.tasks)
-            name = next((chosen[k] for k in (e.slot, e.symbol, self.agent.agent_of(e.slot).name) if k in chosen), None)
+            name = next((chosen[k] for k in (e.slot, e.symbol, agent.agent_of(e.slot).name) if k in chosen), None)
             if name is not None and name not in own:
                 raise ValueError(f"{e.symbol} has no behaviour or task {name!r}; choose one of: {', '.join(own)}")
             if name is None:

@@ -52,6 +52,11 @@ operation translation_norm(t: T[?a <- ?b]) -> real = conditions.translation_norm
 operation rotation_norm(t: T[?a <- ?b]) -> real = conditions.rotation_norm
 operation held_for(condition: bool, held: real, dt: real) -> real = conditions.held_for
 
+% ---- for what the conveyor a_2 sends (spec/a2.spec): its carrier's velocity in a_1's axes, and the
+% servo's target moved ahead by it (a velocity feed-forward) ----
+operation rotate(t: T[?a <- ?b], v: vector[3]) -> vector[3] = geometry.rotate
+operation lead(increment: T[?c <- ?d], pose_c: T[0 <- ?c], velocity: vector[3], time: real) -> T[?c <- ?d] = motion.lead
+
 % ---- calibration of the scene (runtime/world/irp6.xml; tests check these against the model) ----
 constant ^0_C T : T[0 <- C] = pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633)   % SAC camera R_{1,1}
 constant h_O : real = 0.35                                                          % height of the ball's centre on the conveyor
@@ -158,6 +163,9 @@ agent a_1 {
     input  ^e_x c_{1,1} : optional[T[0 <- E_c]] within 10 ms    % from e_{1,1}
     input  ^r_x c_{1,1} : optional[P[C <- O_c]] within 100 ms   % from r_{1,1} (SAC); older: no target
     input  ^r_x c_{1,2} : optional[P[C <- O_c]] within 100 ms   % from r_{1,2} (EIH)
+    % from c_2 of the conveyor agent a_2: the carrier's position and velocity, in a_2's frames
+    % (a_2.0 the conveyor's base); none while a_1 runs alone (spec-run spec/a1.spec)
+    input  ^T_x c_{1,2} : optional[record { position : P[a_2.0 <- a_2.O_c], velocity : vector[3] }] within 20 ms
     output ^e_y c_{1,1} : optional[T[E_c <- E_{d'}]]             % to e_{1,1}; none: hold
     memory ^c c_1 {
       ^0_C T   : T[0 <- C] = ^0_C T                                  % pose of the SAC camera
@@ -183,6 +191,9 @@ agent a_1 {
       cone       : real = 0.35                                       % ... within 20 degrees
       lost_H     : real = 0                                          % for how long r_{1,2} has seen no ball, s
       lost_limit : real = 0.3                                        % then the task falls back to SAC
+      ^0_B T     : T[0 <- a_2.0] = pose(0.8, 0.0, 0.0, 0.0, 0.0, 0.0) % calibration: a_2's base B in 0
+      \tau_ff    : real = 0.0833333                                  % feed-forward lead: 1 / \lambda_H
+      v_0        : vector[3] = [0, 0, 0]                              % no carrier velocity known
     }
 
     % Fig. 8: position motion through the trajectory held in memory.
@@ -229,6 +240,22 @@ agent a_1 {
       ^c c_1^{i+1}.lost_H = held_for(^r_x c_{1,2}^i is none, ^c c_1^i.lost_H, period)   % "held for N s"
     }
 
+    % PB-EOL-EIH with the carrier's velocity from a_2 fed forward: the proportional law asks for
+    % \lambda_H times the error plus the carrier's velocity (the target led by v \tau_ff, \tau_ff = 1/\lambda_H).
+    % The velocity comes in a_2's axes: the calibration ^0_B T turns it into a_1's. Without a_2 (or
+    % with its data older than 20 ms) it is PB-EOL-EIH.
+    function ^{c,e}f_{1,4} {
+      ^E_O P_c = ^c c_1^i.^E_C T * ^r_x c_{1,2}^i
+      ^0 v_O = rotate(^c c_1^i.^0_B T, ^T_x c_{1,2}^i.velocity) ?? ^c c_1^i.v_0
+      ^E T_{d,c} = limit_to_workspace(lead(aligned(^E_O P_c) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1}^i, ^0 v_O,
+          ^c c_1^i.\tau_ff), ^e_x c_{1,1}^i, ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
+      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,c}, ^c c_1^i.\lambda_H, ^e_x c_{1,1}^i,
+          ^c c_1^i.^0_E T_p, period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+    }
+    function ^{c,c}f_{1,4} {
+      ^c c_1^{i+1}.^0_E T_p = ^e_x c_{1,1}^i
+    }
+
     % Conditions, read at instant i like the functions. Position ends at the last pose of its
     % trajectory (above the conveyor, within 1 cm) once the stand-alone camera sees the ball; the
     % error of PB-EOL-EIH: its camera has seen no ball for lost_limit seconds, and still sees none.
@@ -238,6 +265,7 @@ agent a_1 {
     behaviour pb_eol_sac { ^{c,e}f_{1,2} ^{c,c}f_{1,2} }
     behaviour pb_eol_eih { ^{c,e}f_{1,3} ^{c,c}f_{1,3}
       error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit }
+    behaviour pb_eol_eih_ff { ^{c,e}f_{1,4} ^{c,c}f_{1,4} }
 
     % The experiment as one task: from the ready pose above the conveyor, to the stand-alone camera's
     % servo once it sees the ball, to the eye-in-hand servo once its camera does; back to SAC while

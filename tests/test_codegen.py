@@ -19,7 +19,7 @@ def compile_spec_folder():
 def test_the_papers_spec_compiles_with_no_error_and_no_warning(in_root):
     result = compile_spec_folder()
     assert result.diagnostics == []
-    assert set(result.modules) == {"a_1.py"}
+    assert set(result.modules) == {"a_1.py", "a_2.py"}
 
 
 def test_generated_folder_is_up_to_date(in_root, update_golden):

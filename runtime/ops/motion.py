@@ -144,3 +144,14 @@ def admissible_joints(model, theta: np.ndarray | None) -> np.ndarray | None:
     if (theta < model.lower - 1e-9).any() or (theta > model.upper + 1e-9).any():
         return None
     return theta
+
+
+def lead(increment: np.ndarray, pose_c: np.ndarray, velocity: np.ndarray, time: float) -> np.ndarray:
+    """A desired increment T[E_c <- E_d] moved ahead by where a target moving with ``velocity``
+    (frame 0's axes) will be after ``time``: the desired position shifted by ``velocity * time``.
+    Given to the proportional law of :func:`realisable_increment` with ``time`` = 1 / gain, this is a
+    velocity feed-forward: the law's speed ``gain * distance`` becomes ``gain * error + velocity``."""
+    out = np.array(increment, dtype=np.float64)
+    shift = np.asarray(velocity, dtype=np.float64).reshape(3) * float(time)
+    out[:3, 3] = out[:3, 3] + np.asarray(pose_c, dtype=np.float64)[:3, :3].T @ shift
+    return out

@@ -53,6 +53,10 @@ class SceneOptions:
     #: every command a plain position step
     command_period: float | Mapping[str, float] = 0.0
     machine_parameters: Mapping[str, float] = field(default_factory=dict)
+    #: the devices a spec binds (None: every device). A joint drive that moves the joint of a
+    #: scripted machine is the alternative to it: it runs only when bound, and then the machine
+    #: does not (an agent drives the conveyor instead of its script)
+    bound_devices: frozenset[str] | None = None
 
 
 class World:
@@ -73,12 +77,18 @@ class World:
         self.model = model
         self.data = mujoco.MjData(model)
 
-        self.drives: dict[str, JointDrive] = {n: JointDrive(self, s, options) for n, s in d.drives.items()}
+        scripted = {m.joint for m in d.machines.values()}
+        self.drives: dict[str, JointDrive] = {
+            n: JointDrive(self, s, options) for n, s in d.drives.items()
+            if not scripted & set(s.joints) or (options.bound_devices is not None and n in options.bound_devices)}
+        driven = {j for drive in self.drives.values() for j in drive.joint_names}
         self.cameras: dict[str, CameraDevice] = {
             n: CameraDevice(self, s, *size) for (n, s), size in zip(d.cameras.items(), sizes)}
         self.sensors: dict[str, SensorDevice] = {n: SensorDevice(self, s) for n, s in d.sensors.items()}
         self.machines: dict[str, Machine] = {}
         for n, s in d.machines.items():
+            if s.joint in driven:  # a spec's real effector moves it
+                continue
             params = dict(s.parameters)
             overrides = {"amplitude": options.amplitude_m, "frequency": options.frequency_hz,
                          **options.machine_parameters}
