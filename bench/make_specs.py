@@ -14,7 +14,9 @@ subscript of an element, of its buffers and memory, and of its functions is the 
 Device names get the agent number too (a_1 keeps the paper's "irp6", "R_1_1", "R_1_2";
 a_j has "irp6_j", "R_j_1", "R_j_2": a name indexed by the agent gets j in its place, another
 name the suffix _j), so that N agents can share one world or one set of doubles.
-The spec copied is the one bench/paper.toml names.
+The spec copied is the one bench/paper.toml names. Links to other agents (transmission buffers
+^T_x c_{1,p}, frames a_p.F of another agent) of copy j lead to agent a_{N+p-1}, outside the N copies
+(so no copy talks to itself or to another copy): each copy is checked as an agent compiled alone.
 
     python bench/make_specs.py 1 10 100 1000 -o /tmp/specs      # writes agents_1.spec, ...
 """
@@ -53,8 +55,17 @@ def device_name(name: str, j: int) -> str:
     return f"{m.group(1)}_{j}_{m.group(2)}" if m else f"{name}_{j}"
 
 
-def reindex(body: str, j: int) -> str:
-    """The agent body of a_1 for agent a_j."""
+_TRANSMISSION = re.compile(r"(\^T_[xy]\s*c_\{1,)([0-9]+)\}")
+_OTHER_AGENT_FRAME = re.compile(r"(?<![A-Za-z0-9\\])a_([0-9]+)\.")
+
+
+def reindex(body: str, j: int, n: int = 1) -> str:
+    """The agent body of a_1 for agent a_j of a system of ``n`` copies."""
+    def outside(p: str) -> str:
+        return str(n + int(p) - 1) if p != "1" else p
+
+    body = _TRANSMISSION.sub(lambda m: f"{m.group(1)}{outside(m.group(2))}}}", body)
+    body = _OTHER_AGENT_FRAME.sub(lambda m: f"a_{outside(m.group(1))}.", body)
     body = _DEVICE.sub(lambda m: f'device "{device_name(m.group(1), j)}"', body)
     # protect device strings from the symbol rewriting
     strings: list[str] = []
@@ -82,7 +93,7 @@ def make_spec(n: int, a1_text: str | None = None) -> str:
         raise ValueError("n must be >= 1")
     head, body = _parts(a1_text)
     parts = [f"% synthetic: {n} agent(s) shaped like a_1 of the paper's spec (bench/make_specs.py)\n", head]
-    parts.extend(reindex(body, j) for j in range(1, n + 1))
+    parts.extend(reindex(body, j, n) for j in range(1, n + 1))
     return "".join(parts)
 
 
@@ -90,7 +101,7 @@ def agent_files(n: int, a1_text: str | None = None) -> list[str]:
     """The same system as ``make_spec(n)`` as one file per agent (each with the shared
     declarations), the form the parser's limits ask for when one file would be too large."""
     head, body = _parts(a1_text)
-    return [f"% synthetic: agent {j} of {n} (bench/make_specs.py)\n{head}{reindex(body, j)}" for j in range(1, n + 1)]
+    return [f"% synthetic: agent {j} of {n} (bench/make_specs.py)\n{head}{reindex(body, j, n)}" for j in range(1, n + 1)]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -15,7 +15,7 @@ import numpy as np
 from easpec.runtime import se3
 from easpec.runtime import value_types as rtypes
 from easpec.runtime.agent import AgentDefinition, ElementInstance
-from easpec.runtime.world.description import MetricSpec, WorldDescription
+from easpec.runtime.world.description import MetricSpec, WorldDescription, WorldError
 
 
 class BindingError(ValueError):
@@ -212,8 +212,13 @@ def world_quantity(world_sim, key: str, where: str) -> np.ndarray:
             return cam
         if len(parts) == 4 and parts[2] == "pose_in":
             return se3.inverse(world_sim.site_pose(parts[3])) @ cam
+    if len(parts) == 3 and parts[0] == "bodies" and parts[2] == "pose":
+        try:
+            return world_sim.body_pose(parts[1])
+        except WorldError as exc:
+            raise BindingError(f"{where}: {exc}") from None
     raise BindingError(f"{where}: world = {key!r} is not a world quantity (devices.DRIVE.gear|offset|initial, "
-                       f"cameras.CAMERA.pose, cameras.CAMERA.pose_in.SITE; {d.path})")
+                       f"cameras.CAMERA.pose, cameras.CAMERA.pose_in.SITE, bodies.BODY.pose; {d.path})")
 
 
 def check_calibration(world_sim, agent: AgentDefinition, memory: Mapping[str, Mapping[str, Any]]) -> list[str]:

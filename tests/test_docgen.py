@@ -41,15 +41,15 @@ def docs(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def checked() -> model.CheckedSpec:
-    result = compile_paths([SPEC], generate=False)
+def checked() -> tuple[model.CheckedSpec, ...]:
+    result = compile_paths([SPEC, SPEC.parent / "a2.spec"], generate=False)  # both agents of spec/, as spec-doc spec/
     assert result.ok
-    return result.checked[0]
+    return result.checked
 
 
-def _definitions(cs: model.CheckedSpec):
+def _definitions(checked: tuple[model.CheckedSpec, ...]):
     """(element, function) of every function definition: an element declared `like` another shares it."""
-    for agent in cs.agents:
+    for agent in (a for cs in checked for a in cs.agents):
         for el in agent.elements:
             if el.definition == el.slot:
                 for f in el.functions:
@@ -63,8 +63,10 @@ def _stem(symbol) -> str:
 # ---- the files -------------------------------------------------------------------------------------
 def test_spec_doc_writes_every_document(docs, checked):
     functions = list(_definitions(checked))
-    assert len(functions) == 10  # Figs. 5-11: e_{1,1} three, r_{1,1} one, c_1 six
-    expected = {"a_1.tex", "a_1-structure.svg", "a_1-structure.dot", "index.html"}
+    # Figs. 5-11: e_{1,1} three, r_{1,1} one, c_1 eight (with pb_eol_eih_ff); a_2: e_{2,1} three, c_2 three
+    assert len(functions) == 18
+    expected = {"a_1.tex", "a_1-structure.svg", "a_1-structure.dot", "a_2.tex", "a_2-structure.svg",
+                "a_2-structure.dot", "index.html"}
     expected |= {f"{_stem(f.symbol)}.{ext}" for _, f in functions for ext in ("svg", "dot")}
     assert {p.name for p in docs.iterdir()} == expected
 
@@ -107,9 +109,9 @@ _PRIMITIVE_TITLES = {"rt.compose": "*", "rt.mul": "*", "rt.transform_point": "*"
                      "rt.ge": ">=", "rt.eq": "==", "rt.ne": "!="}
 
 
-def _blocks(ir, cs: model.CheckedSpec, out: Counter) -> None:
+def _blocks(ir, cs: tuple[model.CheckedSpec, ...], out: Counter) -> None:
     """The blocks a diagram must have for an IR expression: one per operation, operator, ?? and field."""
-    names = {o.slot: o.name for o in cs.operations}
+    names = {o.slot: o.name for c in cs for o in c.operations}
     if isinstance(ir, model.Op):
         out[names.get(ir.function) or _PRIMITIVE_TITLES[ir.function]] += 1
         children = ir.args
@@ -191,7 +193,7 @@ def test_fig_11_has_the_paper_s_inputs_and_blocks(docs):
 
 def test_structure_figure_shows_every_element_buffer_and_link(docs, checked):
     root = ET.parse(docs / "a_1-structure.svg").getroot()
-    agent = checked.agents[0]
+    agent = checked[0].agents[0]
     elements = _nodes(docs / "a_1-structure.svg", "element")
     assert sorted((k, t) for k, t, _ in elements) == sorted((e.kind, e.symbol.text()) for e in agent.elements)
     buffers = _nodes(docs / "a_1-structure.svg", "buffer")
@@ -226,7 +228,7 @@ def test_index_html_is_offline_and_complete(docs):
     used = set(re.findall(r'<use href="#(m\d+)"', html))
     defined = set(re.findall(r'<g id="(m\d+)"', html))
     assert used and used <= defined
-    assert len(re.findall(r"<img src=", html)) == 11  # the structure figure and ten functions
+    assert len(re.findall(r"<img src=", html)) == 20  # two structure figures and 18 functions
 
 
 # ---- the command ---------------------------------------------------------------------------------------

@@ -14,11 +14,15 @@ from easpec.compiler.fuse import Step, function_steps, fuse, fused_steps, step_t
 from easpec.compiler.source import Span
 
 
-def _agent(path):
+def _agents(path):
     result = compile_paths([path])
     assert result.ok
     [checked] = result.checked
-    [agent] = checked.agents
+    return checked.agents
+
+
+def _agent(path):
+    [agent] = _agents(path)
     return agent
 
 
@@ -54,9 +58,9 @@ def test_the_shared_inverse_kinematics_is_one_value_of_the_fused_step(a1):
 
 def test_a_shared_value_has_the_location_of_its_own_node_not_of_a_write(a1):
     [step] = fused_steps(a1["e_1_1"])
-    assert _temp(step, "op_inverse_kinematics").span.line == 110  # written on the continuation line
-    assert _temp(step, "op_admissible_joints").span.line == 109
-    assert {w.slot: w.span.line for w in step.writes} == {"c_y": 96, "E_y": 111, "Theta_p": 119}
+    assert _temp(step, "op_inverse_kinematics").span.line == 115  # written on the continuation line
+    assert _temp(step, "op_admissible_joints").span.line == 114
+    assert {w.slot: w.span.line for w in step.writes} == {"c_y": 101, "E_y": 116, "Theta_p": 124}
 
 
 def test_each_fallback_of_the_spec_is_kept_in_the_fused_step(a1):
@@ -64,7 +68,7 @@ def test_each_fallback_of_the_spec_is_kept_in_the_fused_step(a1):
     [step] = fused_steps(a1["e_1_1"])
     exprs = [t.value for t in step.temps] + [w.value for w in step.writes]
     lines = sorted(n.span.line for e in exprs for n in _nodes(e) if isinstance(n, model.Coalesce))
-    assert lines == [109, 119]
+    assert lines == [114, 124]
 
 
 def test_a_step_of_one_function_is_that_function(a1):
@@ -72,17 +76,16 @@ def test_a_step_of_one_function_is_that_function(a1):
     assert fused_steps(r) == ()
     assert step_table(r) == (("", "f_r_c"),)
     assert step_table(a1["c_1"]) == (("position", "step_position"), ("pb_eol_sac", "step_pb_eol_sac"),
-                                     ("pb_eol_eih", "step_pb_eol_eih"))
+                                     ("pb_eol_eih", "step_pb_eol_eih"), ("pb_eol_eih_ff", "step_pb_eol_eih_ff"))
     assert step_table(a1["E_1"]) == ()
 
 
-SPECS = [ROOT / "spec" / "a1.spec", *sorted((ROOT / "tests" / "specs").glob("*.spec"))]
+SPECS = [ROOT / "spec" / "a1.spec", ROOT / "spec" / "a2.spec", *sorted((ROOT / "tests" / "specs").glob("*.spec"))]
 
 
 @pytest.mark.parametrize("path", SPECS, ids=[p.name for p in SPECS])
 def test_every_expression_of_a_step_is_on_one_spec_line_and_tests_only_names_for_none(path):
-    agent = _agent(path)
-    for el in agent.elements:
+    for el in [el for agent in _agents(path) for el in agent.elements]:
         for step in function_steps(el) + fused_steps(el):
             for expr in [t.value for t in step.temps] + [w.value for w in step.writes]:
                 for node in _nodes(expr):

@@ -21,7 +21,7 @@ def world():
 def test_the_paper_world_calibration_holds(world):
     done = check_calibration(world, a_1.AGENT, a_1.AGENT.initial_memory())
     assert {d.split(" == ")[0] for d in done} == {
-        "e_1_1.gear", "e_1_1.offset", "e_1_1.\\Theta_p", "c_1.^0_C T", "c_1.^E_C T"}
+        "e_1_1.gear", "e_1_1.offset", "e_1_1.\\Theta_p", "c_1.^0_C T", "c_1.^E_C T", "c_1.^0_B T"}
 
 
 _SHIFT = np.zeros((4, 4))

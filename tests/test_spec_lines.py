@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import sys
 
+import numpy as np
 import pytest
 from a1_doubles import devices
 from conftest import ROOT
@@ -14,6 +15,10 @@ from easpec.compiler import model
 from easpec.compiler.driver import compile_paths
 from easpec.generated import a_1
 from easpec.runtime.scheduler import Scheduler, SpecRuntimeError
+from easpec.runtime.values import Record
+
+#: what the conveyor agent a_2 would send a_1 (the carrier, at rest): a_1 runs alone here
+CARRIER = Record(position=np.array([0.0, -0.1, 0.35]), velocity=np.zeros(3))
 
 
 class InjectedFailure(RuntimeError):
@@ -58,6 +63,9 @@ def test_every_operation_call_of_a_function_is_found():
 
 def _run_until_error(behaviour: str, debug: bool) -> SpecRuntimeError | None:
     scheduler = Scheduler(a_1.AGENT, behaviour, devices(), debug=debug)
+    for t in a_1.AGENT.transmissions:  # fed as a_2 would, so that the functions reading them call their operations
+        if t.direction == "input":
+            scheduler.add_after_transport(lambda s, t=t: s.replace_input(t.element, t.buffer, CARRIER, s.time_us))
     try:
         scheduler.run_until(400_000)
     except SpecRuntimeError as exc:

@@ -154,14 +154,16 @@ def test_the_paper_s_chains(in_root):
     result = compile_paths([Path("spec/a1.spec")], generate=False)
     [report], diagnostics = timing_of(result)
     chains = {c.behaviour: c for c in report.chains}
-    assert report.behaviours == ("position", "pb_eol_sac", "pb_eol_eih")
-    assert set(chains) == {"pb_eol_sac", "pb_eol_eih"} and len(report.chains) == 2  # position has no receptor
+    assert report.behaviours == ("position", "pb_eol_sac", "pb_eol_eih", "pb_eol_eih_ff")
+    # position has no receptor; pb_eol_eih_ff's chain is pb_eol_eih's (what a_2 sends comes from no receptor of a_1)
+    assert set(chains) == {"pb_eol_sac", "pb_eol_eih", "pb_eol_eih_ff"} and len(report.chains) == 3
+    assert chains["pb_eol_eih_ff"].path == chains["pb_eol_eih"].path
     eih = chains["pb_eol_eih"]
     assert eih.path == ("R_{1,2}", "r_{1,2}", "c_1", "e_{1,1}", "E_1")
     assert chains["pb_eol_sac"].path == ("R_{1,1}", "r_{1,1}", "c_1", "e_{1,1}", "E_1")
     b = eih.bounds
     assert (b.min_us, b.max_us, b.min_ticks, b.max_ticks, b.exact) == (44_000, 82_000, 22, 41, True)
-    assert {(d.code, d.span.line) for d in diagnostics} == {("oversampling", 159), ("oversampling", 160)}
+    assert {(d.code, d.span.line) for d in diagnostics} == {("oversampling", 164), ("oversampling", 165)}
 
 
 def test_only_running_functions_count(in_root):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import PAPER_WORLD, ROOT
 
-from easpec.generated import a_1
+from easpec.generated import a_1, a_2
 from easpec.harness.binding import BindingError, bind
 from easpec.harness.cli import main
 from easpec.harness.experiment import RunOptions, run_experiment
@@ -34,7 +34,8 @@ def world_file(tmp_path: Path, old: str = "", new: str = "", text: str | None = 
 
 def test_the_paper_world_loads_and_binds():
     w = load_world()
-    assert set(w.devices) == {e.device for e in a_1.AGENT.elements if e.device}
+    # the devices of both agents of spec/: a_1's arm and cameras, the conveyor agent a_2's drive
+    assert set(w.devices) == {e.device for m in (a_1, a_2) for e in m.AGENT.elements if e.device}
     b = bind(a_1.AGENT, w, "pb_eol_eih")
     assert b.command_periods == {"irp6": 0.002} and b.offset.field == "E_O_T_d"
 
@@ -87,7 +88,7 @@ def test_a_device_the_world_does_not_provide(tmp_path):
     with pytest.raises(BindingError) as err:
         bind(a_1.AGENT, load_world(path), "pb_eol_eih")
     text = str(err.value)
-    assert "E_1 is bound to device 'irp6'" in text and str(path) in text and "it has: arm, R_1_1, R_1_2" in text
+    assert "E_1 is bound to device 'irp6'" in text and str(path) in text and "it has: arm, conveyor, R_1_1, R_1_2" in text
 
 
 def test_a_camera_bound_where_the_spec_has_an_effector(tmp_path):

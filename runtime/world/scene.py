@@ -253,6 +253,14 @@ class World:
         T[:3, :3], T[:3, 3] = self.data.site_xmat[i].reshape(3, 3), self.data.site_xpos[i]
         return T
 
+    def body_pose(self, body: str) -> np.ndarray:
+        """Pose (4, 4) of an MJCF body's frame in frame 0."""
+        i = self._id(mujoco.mjtObj.mjOBJ_BODY, body, "world", "body")
+        self._refresh_kinematics()
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = self.data.xmat[i].reshape(3, 3), self.data.xpos[i]
+        return T
+
     def joint_axis(self, joint: str) -> np.ndarray:
         """Axis (3,) of a hinge or slide joint in frame 0."""
         i = self._id(mujoco.mjtObj.mjOBJ_JOINT, joint, "world", "joint")
