@@ -48,7 +48,7 @@ def closed_loop(duration_s: float, reps: int, behaviours: tuple, trace_lengths: 
         (vision) separately, inside that."""
         scheduler.wrap_steps(wrapper)
     the_paper = paper.load()
-    module = load_agent_module(the_paper.spec_folder)
+    module = load_agent_module(the_paper.spec)  # the paper's agent alone (the world's scripted conveyor)
     world = the_paper.world()
     runs: dict[str, list] = {b: [] for b in behaviours}
     for rep in range(reps):

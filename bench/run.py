@@ -117,7 +117,7 @@ def run(config: Config, out: Path | None, pin: bool = True, profile_dir: Path | 
         module = rec = None
         if {"step", "vision", "scaling"} & set(sections):
             say(f"recording {config.record_s:g} s of closed loop ({the_paper.behaviour})")
-            module = load_agent_module(the_paper.spec_folder)
+            module = load_agent_module(the_paper.spec)  # the paper's agent alone
             rec = recording.record(module, the_paper.behaviour, config.record_s, (320, 240), the_paper.world())
         if "step" in sections:
             say("2 control step")

@@ -85,19 +85,31 @@ def _link_type(a: model.AgentDef, b: model.BufferDef, peer: model.AgentDef, out:
     fits = same_type(ty.map_frames(t_in, lambda f: "*"), blank) or (
         isinstance(t_in, ty.OptionalT) and same_type(ty.map_frames(t_in.inner, lambda f: "*"), blank))
     where = f"{out.symbol} of {peer.symbol}"
+    sent = _unnamed(out.type)  # a type named in the producer's file says nothing in the consumer's
     if not fits:
         sink.report("link-type", b.span, f"input buffer {b.symbol} has type {t_in} but its producer {where} has "
-                    f"type {out.type}" + ("" if expected == out.type else f", in {a.symbol} {expected}"),
+                    f"type {sent}" + ("" if expected == out.type else f", in {a.symbol} {expected}"),
                     "a consumer buffer has its producer's type (or optional[...] of it), frames qualified by the "
                     "producer's agent")
         return
     wanted = ty.OptionalT(expected) if isinstance(t_in, ty.OptionalT) and not isinstance(expected, ty.OptionalT) \
         else expected
     sink.report("frame", b.span,
-                f"input buffer {b.symbol} has type {t_in}, but {where} sends {out.type} in the frames of "
+                f"input buffer {b.symbol} has type {t_in}, but {where} sends {sent} in the frames of "
                 f"{peer.symbol}: in {a.symbol} that is {expected}",
                 f"frames do not cross agents unchanged; declare {b.symbol} : {wanted}"
                 + _calibration_hint(expected, jp))
+
+
+def _unnamed(t: ty.Ty) -> ty.Ty:
+    """``t`` with its record types written out (their frames shown)."""
+    if isinstance(t, ty.RecordT):
+        return ty.RecordT(tuple((k, _unnamed(v)) for k, v in t.fields))
+    if isinstance(t, ty.OptionalT):
+        return ty.OptionalT(_unnamed(t.inner))
+    if isinstance(t, ty.Trajectory):
+        return ty.Trajectory(_unnamed(t.inner))
+    return t
 
 
 def _calibration_hint(t: ty.Ty, peer: str) -> str:

@@ -277,7 +277,8 @@ def map_frames(t: Ty, fn: Callable[[Frame], Frame]) -> Ty:
     if isinstance(t, Trajectory):
         return Trajectory(map_frames(t.inner, fn))
     if isinstance(t, RecordT):
-        return RecordT(tuple((k, map_frames(v, fn)) for k, v in t.fields), t.name)
+        fields = tuple((k, map_frames(v, fn)) for k, v in t.fields)
+        return RecordT(fields, t.name if fields == t.fields else "")  # the name is of the frames it had
     return t
 
 

@@ -13,8 +13,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 DESCRIPTION = """\
 Run one behaviour of an agent against a MuJoCo world in simulated time. PATH is a .spec file,
-a folder of them (compiled in memory), or a generated module (a .py file written by
-spec-compile, or a dotted name such as easpec.generated.a_1). The world is --world FILE, else
+a folder of them (compiled in memory; several agents run together as one system, linked through
+their transmission buffers, unless --agent picks one), or a generated module (a .py file written
+by spec-compile, or a dotted name such as easpec.generated.a_1). The world is --world FILE, else
 world.toml beside the spec, else the paper's world (IRp-6-like arm, conveyor with a blue
 ball, stand-alone and eye-in-hand cameras: runtime/world/paper.toml). Writes to --out:
   metrics.json   RMS/max/final error after the settle window, measured from MuJoCo's ground
@@ -37,6 +38,7 @@ EPILOG = """\
 examples:
   spec-run spec/ --behaviour pb_eol_eih --duration 20 --out out/eih
   spec-run spec/a1.spec --behaviour position --duration 6 --out out/position
+  spec-run spec/ --behaviour pb_eol_eih_ff --behaviour a_2=convey --out out/ff   (both agents)
   spec-run spec/ --behaviour pb_eol_sac --record "c_1.^r_x c_{1,1}" --video out/sac.mp4
   spec-run spec/ -b pb_eol_eih --set "c_1.^E_O T_d=pose(0, 0, 0.3, 0, 0, 0)" --out out/far
   spec-run generated/a_1.py -b pb_eol_eih --out out/generated

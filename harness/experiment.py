@@ -291,7 +291,9 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
     n_samples = int(round(options.duration_s / options.sample_period_s))
     wall0 = time.perf_counter()
     interrupted = False
-    controls = [v for v in scheduler.elements.values() if v.kind == "control_subsystem"]
+    # the control subsystems running the run's behaviour (in a system, not the other agents')
+    controls = [v for v in scheduler.elements.values() if v.kind == "control_subsystem"
+                and scheduler.behaviours.get(v.slot, options.behaviour) == options.behaviour]
 
     def lost_total() -> int:
         return sum(f["lost"] for f in counted.values())

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from easpec.runtime import value_types as rtypes
 from easpec.runtime.values import Record
 
 _EPS = 1e-9
@@ -371,7 +372,7 @@ class LinkFault(Fault):
         if self.route is not None:
             kinds = {e.slot: e.definition.kind for e in agent.elements}
             found = [(ln.consumer, ln.consumer_buffer, ln) for ln in agent.links
-                     if (kinds[ln.producer], kinds[ln.consumer]) == self.route]
+                     if (kinds[ln.producer], kinds[ln.consumer]) == self.route and self._carries(agent, ln)]
             if not found:
                 raise FaultSyntaxError(f"fault {self.text!r}: agent {agent.name} has no input of a "
                                        f"{self.route[1].replace('_', ' ')} from a {self.route[0].replace('_', ' ')}")
@@ -384,6 +385,16 @@ class LinkFault(Fault):
                 raise FaultSyntaxError(f"fault {self.text!r}: {name} is not an input buffer")
             found += [(slot, buf, ln) for ln in agent.links if ln.consumer == slot and ln.consumer_buffer == buf]
         return found
+
+    #: the runtime type (class) a routed link must carry, e.g. a transform for an increment
+    #: (in a system of agents, a route's kinds match links of every agent)
+    carries: type | None = None
+
+    def _carries(self, agent, ln) -> bool:
+        if self.carries is None:
+            return True
+        t = agent.element(ln.consumer).definition.inputs[ln.consumer_buffer]
+        return isinstance(t.inner if isinstance(t, rtypes.OptionalType) else t, self.carries)
 
     def attach(self, scheduler, world):
         self.scheduler = scheduler
@@ -500,6 +511,7 @@ class DriveEffector(ReplaceInput):
     def __init__(self, text, window, increment: np.ndarray | None = None,
                  velocity: np.ndarray | None = None, angular: np.ndarray | None = None) -> None:
         super().__init__(text, window, (), replace=lambda v: self.value, route=ROUTES["drive"])
+        self.carries = rtypes.TransformType
         self.value = increment
         self.velocity, self.angular = velocity, angular
 

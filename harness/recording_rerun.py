@@ -147,7 +147,7 @@ class RerunRecording:
     # ---- paths in the spec's vocabulary ----
     def _path(self, element: str, item: str | None = None) -> list[str]:
         inst = self.agent.element(element)
-        parts = [self.agent.name, inst.symbol]
+        parts = [self.agent.agent_of(element).name, inst.symbol]  # in a system: the agent of the element
         if item is not None:
             parts.append(inst.buffers.get(item) or inst.memory_symbols.get(item, item))
         return parts

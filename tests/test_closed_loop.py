@@ -14,7 +14,7 @@ from easpec.runtime.world.scene import SceneOptions, World
 
 @pytest.fixture(scope="module")
 def a1():
-    return load_agent_module(ROOT / "spec")
+    return load_agent_module(ROOT / "spec" / "a1.spec")  # a_1 alone: the scripted conveyor
 
 
 def test_position_reaches_its_final_pose_within_the_increment_bound(a1):

@@ -110,7 +110,6 @@ def test_ground_truth_desired_machines_and_records_per_sample(recording):
                             (("world", "truth", "gripper"), "Arrows3D:vectors"),
                             (("world", "truth", "conveyor"), "Scalars:scalars"),
                             (("world", "metric", "desired"), "Points3D:positions"),
-                            (("world", "machines", "conveyor"), "Scalars:scalars"),
                             (("a_1", "c_1", "k"), "Scalars:scalars"),
                             (("a_1", "e_{1,1}", "^E_x e_{1,1}"), "Scalars:scalars"),
                             (("a_1", "c_1", "^E_O P_c"), "Scalars:scalars")]:  # a value f_{1,3} names
@@ -119,9 +118,11 @@ def test_ground_truth_desired_machines_and_records_per_sample(recording):
     assert all(len(v) == 6 for _, v in encoders)
     named = with_component(rows[entity("a_1", "c_1", "^E_O P_c")], "Scalars:scalars")
     assert len(named[-1][1]) == 3 and 0.2 < named[-1][1][2] < 0.3  # the ball ~0.25 m ahead of the gripper
-    machine = with_component(rows[entity("world", "machines", "conveyor")], "Scalars:scalars")
-    t, x = np.array([t for t, _ in machine]), np.array([v[0] for _, v in machine])
-    assert np.allclose(x, 0.1 * (1 - np.cos(2 * np.pi * 0.1 * t)), atol=2e-3)  # the world file's conveyor law
+    # spec/ has the conveyor agent a_2: no scripted machine runs, and the conveyor follows a_2's law
+    assert entity("world", "machines", "conveyor") not in rows
+    conveyor = with_component(rows[entity("world", "truth", "conveyor")], "Scalars:scalars")
+    t, x = np.array([t for t, _ in conveyor]), np.array([v[0] for _, v in conveyor])
+    assert np.allclose(x, 0.1 * (1 - np.cos(2 * np.pi * 0.1 * t)), atol=2e-3)  # x(t) in c_2's memory
 
 
 @needs_rerun

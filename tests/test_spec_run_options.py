@@ -67,7 +67,7 @@ def test_record_takes_memory_fields_by_symbol_and_images(tmp_path, in_root):
 
 
 def test_a_generated_module_runs_as_the_spec_does(tmp_path, in_root):
-    m_spec, t_spec = run(tmp_path / "a", "spec/", "-b", "pb_eol_eih")
+    m_spec, t_spec = run(tmp_path / "a", "spec/a1.spec", "-b", "pb_eol_eih")  # the agent generated/a_1.py holds
     m_file, t_file = run(tmp_path / "b", "generated/a_1.py", "-b", "pb_eol_eih")
     m_name, _ = run(tmp_path / "c", "easpec.generated.a_1", "-b", "pb_eol_eih")
     assert m_spec["rms_error_m"] == m_file["rms_error_m"] == m_name["rms_error_m"]

@@ -147,3 +147,29 @@ def test_twenty_seconds_of_both_agents_give_the_papers_figures(tmp_path, in_root
     assert sac["rms_error_m"] == pytest.approx(5.18e-3, abs=2e-4) and sac["max_error_m"] == pytest.approx(8.16e-3, abs=2e-4)
     ff = _run(tmp_path / "ff", "spec/", "-b", "pb_eol_eih_ff")
     assert ff["rms_error_m"] < 0.5 * eih["rms_error_m"] and ff["target_lost_frames"] == 0
+
+
+def test_the_frame_error_at_the_boundary_names_the_calibration(tmp_path):
+    from easpec.compiler.driver import compile_paths
+
+    a1 = (ROOT / "spec" / "a1.spec").read_text(encoding="utf-8").replace(
+        "position : P[a_2.0 <- a_2.O_c]", "position : P[0 <- O_c]")
+    (tmp_path / "a1.spec").write_text(a1, encoding="utf-8")
+    (tmp_path / "a2.spec").write_text((ROOT / "spec" / "a2.spec").read_text(encoding="utf-8"), encoding="utf-8")
+    result = compile_paths([tmp_path / "a1.spec", tmp_path / "a2.spec"], generate=False)
+    [d] = [d for d in result.diagnostics if d.code == "frame"]
+    assert "^T_x c_{1,2}" in d.message and "P[a_2.0 <- a_2.O_c]" in d.message
+    assert "T[0 <- a_2.0]" in d.hint
+    # compiled alone, a_1's transmission buffer leads outside the unit: no diagnostic about it
+    alone = compile_paths([tmp_path / "a1.spec"], generate=False)
+    assert alone.ok and not [d for d in alone.diagnostics if d.code in ("frame", "link-missing", "unconnected")]
+
+
+def test_a_drive_on_a_machine_s_joint_replaces_the_machine_only_when_bound():
+    from easpec.runtime.world.scene import SceneOptions, World
+
+    with World(SceneOptions()) as scripted:
+        assert "conveyor" in scripted.machines and "conveyor" not in scripted.drives
+        assert "conveyor" not in scripted.device_names
+    with World(SceneOptions(bound_devices=frozenset({"conveyor", "irp6"}))) as driven:
+        assert driven.machines == {} and "conveyor" in driven.drives and "conveyor" in driven.device_names
