@@ -72,11 +72,15 @@ class _Builder(Transformer):
     @v_args(meta=True)
     def operation_decl(self, meta, children):
         name, *rest = children
+        unchecked = rest.pop()  # None, or the reason (a str)
         lib, fn = rest[-2], rest[-1]
         result = rest[-3]
         params = tuple(p for p in rest[:-3] if p is not None)
         return syntax.OperationDecl(self._sym(name), params, result, self._sym(lib), self._sym(fn),
-                                 self._span(meta))
+                                    self._span(meta), unchecked)
+
+    def unchecked(self, children):
+        return str(children[0])[1:-1]
 
     @v_args(meta=True)
     def param(self, meta, children):
@@ -106,6 +110,10 @@ class _Builder(Transformer):
     @v_args(meta=True)
     def position_type(self, meta, children):
         return syntax.PositionType(children[0], children[1], self._span(meta))
+
+    @v_args(meta=True)
+    def free_vector_type(self, meta, children):
+        return syntax.FreeVectorType(children[0], self._span(meta))
 
     @v_args(meta=True)
     def optional_type(self, meta, children):
@@ -258,6 +266,12 @@ class _Builder(Transformer):
     def call(self, meta, children):
         fn, *args = children
         return syntax.Call(self._sym(fn), tuple(a for a in args if a is not None), self._span(meta))
+
+    @v_args(meta=True)
+    def frame_literal(self, meta, children):
+        kind, reference, frame, *args = children
+        return syntax.FrameLiteral(self._sym(kind), reference, frame, tuple(a for a in args if a is not None),
+                                   self._span(meta))
 
     @v_args(meta=True)
     def number(self, meta, children):

@@ -92,6 +92,9 @@ class Declarations:
     operation_types: dict[str, tuple[tuple[tuple[str, ty.Ty], ...], ty.Ty]] = field(default_factory=dict)
     constants: dict[str, syntax.ConstantDecl] = field(default_factory=dict)
     agents: list[Agent] = field(default_factory=list)
+    #: operations that make a frame-typed value from plain numbers, with frames no argument gives
+    #: (``pose(x, y, z, roll, pitch, yaw) -> T[?a <- ?b]``): called only with numbers written in the spec
+    literal_constructors: set[str] = field(default_factory=set)
 
 
 class DeclarationChecker:
@@ -167,6 +170,7 @@ class DeclarationChecker:
             params.append((pk, self.resolve_type(p.type)))
         result = self.resolve_type(op.result)
         self.decls.operation_types[key] = (tuple(params), result)
+        self._frame_sources(key, op, params, result)
         lib = op.library.key()
         if lib not in self.decls.libraries:
             self.sink.report("library", op.library.span,
@@ -179,6 +183,42 @@ class DeclarationChecker:
             self.sink.report("library", op.function.span,
                              f"operation binding `{op.function.text}` is not a Python identifier",
                              "bind the operation to a function of the library: library.function")
+
+    def _frame_sources(self, key: str, op: syntax.OperationDecl, params: list[tuple[str, ty.Ty]],
+                       result: ty.Ty) -> None:
+        """[frame-cast]: an operation may not convert between a frame-typed value (T, P, V) and its
+        untyped coordinates (vector[3], matrix[4, 4]) in either direction, or the frame checker
+        could be defeated by a round trip; ``unchecked "reason"`` takes the responsibility."""
+        if op.unchecked is not None:
+            if not op.unchecked.strip():
+                self.sink.report("frame-cast", op.span, f"operation {key} is unchecked without a reason",
+                                 'say why its frames are right: unchecked "a calibration in base coordinates"')
+            return
+        bound = {f for _, t in params for f in ty.frames_of(t) if _variable(f)}
+        free = list(dict.fromkeys(f for f in ty.frames_of(result) if _variable(f) and f not in bound))
+        coordinates = [(n, t) for n, t in params if _coordinate_form(t)]
+        if free and coordinates:
+            name, t = coordinates[0]
+            self.sink.report(
+                "frame-cast", op.result.span,
+                f"operation {key} makes {result} from untyped coordinates ({name}: {t}): its frames "
+                f"{', '.join(map(str, free))} come from no argument, so any value's coordinates could be "
+                "relabelled in any frame",
+                "take the frame-typed value itself (e.g. p: P[?a <- ?b]) or write a literal P[A <- B](x, y, z), "
+                "V[A](x, y, z); if the frames come from outside the spec (a calibration), declare it "
+                "`= library.function unchecked \"why\"`")
+        elif free and all(t in (ty.REAL, ty.INT) for _, t in params):
+            self.decls.literal_constructors.add(key)
+        framed = [(n, t) for n, t in params if ty.frames_of(t)]
+        if framed and _coordinate_form(result):
+            name, t = framed[0]
+            self.sink.report(
+                "frame-cast", op.result.span,
+                f"operation {key} gives the coordinates of {name}: {t} as an untyped {result}: its frames "
+                "are dropped, and nothing checks where those coordinates go next",
+                "keep the frame in the result (V[?a], P[?a <- ?b]), or take a frame-invariant number "
+                "(a norm, a dot product, a component .x); if it must, declare it "
+                "`= library.function unchecked \"why\"`")
 
     # ---- agents and elements ----
     def _agent(self, decl: syntax.AgentDecl) -> None:
@@ -434,3 +474,22 @@ def _same_type(a: ty.Ty, b: ty.Ty) -> bool:
 
 def _example(letter: str) -> str:
     return {"E": "E_1", "R": "R_{1,1}", "e": "e_{1,1}", "r": "r_{1,1}", "c": "c_1"}[letter]
+
+
+def _variable(f: ty.Frame) -> bool:
+    return isinstance(f, str) and f.startswith("?")
+
+
+def _coordinate_form(t: ty.Ty) -> bool:
+    """Could ``t`` hold the coordinates of a frame-typed value, as the runtime represents it
+    (P and V: vector[3]; T: matrix[4, 4]; or arrays of unknown size)?"""
+    if isinstance(t, (ty.OptionalT, ty.Trajectory)):
+        return _coordinate_form(t.inner)
+    if isinstance(t, ty.RecordT):
+        return any(_coordinate_form(v) for _, v in t.fields)
+    if isinstance(t, ty.Array):
+        if t.kind == "vector":
+            return t.dims[0] in (None, 3)
+        if t.kind == "matrix":
+            return all(d in (None, 4) for d in t.dims)
+    return False

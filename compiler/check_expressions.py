@@ -82,7 +82,7 @@ class ExpressionChecker:
                 scope.unifier.unify(ai, e):
             self.sink.report("type", span, f"{what} has type {e} but the value may be none ({a})",
                              "give a default with `?? value`, or declare the target optional[...]")
-        elif isinstance(ai, (ty.Transform, ty.Position)) and type(ai) is type(ei):
+        elif isinstance(ai, ty.FRAMED) and type(ai) is type(ei):
             self.sink.report("frame", span, f"{what} is {e} but the value is {a}",
                              _frame_hint(ai, ei))
         else:
@@ -119,6 +119,8 @@ class ExpressionChecker:
             return self._list(e, scope)
         if isinstance(e, syntax.Call):
             return self._call(e, scope)
+        if isinstance(e, syntax.FrameLiteral):
+            return self._frame_literal(e, scope)
         if isinstance(e, syntax.Inverse):
             ir, t = self.expr(e.operand, scope)
             inner, opt = ty.strip_optional(u.apply(t))
@@ -139,9 +141,14 @@ class ExpressionChecker:
                 lit, t = self._expr(e.operand, scope)
                 return model.Lit("-" + lit.python, span=e.span), t
             ir, t = self.expr(e.operand, scope)
-            inner, opt = ty.strip_optional(t)
-            if not _numeric(inner):
-                self.sink.report("type", e.span, f"cannot negate {inner}")
+            inner, opt = ty.strip_optional(u.apply(t))
+            if isinstance(inner, ty.Unknown):
+                return model.Lit("None", span=e.span), inner
+            if not (_numeric(inner) or isinstance(inner, ty.FreeVector)):
+                self.sink.report("frame" if isinstance(inner, ty.Position) else "type", e.span,
+                                 f"cannot negate {inner}",
+                                 "a position is a point, not a displacement: P - P is the V[A] between two points"
+                                 if isinstance(inner, ty.Position) else "")
                 return model.Lit("None", span=e.span), ty.Unknown()
             return model.Op("rt.neg", (ir,), (0,) if opt else (), span=e.span), t
         if isinstance(e, syntax.Binary):
@@ -276,8 +283,14 @@ class ExpressionChecker:
         inner, opt = ty.strip_optional(scope.unifier.apply(t))
         if isinstance(inner, ty.Unknown):
             return model.Lit("None", span=e.span), inner
+        if isinstance(inner, (ty.Position, ty.FreeVector)) and fk in _COMPONENTS:
+            read = model.Op("rt.component", (obj, model.Lit(str(_COMPONENTS[fk]), span=e.field.span)),
+                            (0,) if opt else (), span=e.span)
+            return read, (ty.OptionalT(ty.REAL) if opt else ty.REAL)
         if not isinstance(inner, ty.RecordT):
-            self.sink.report("type", e.field.span, f"{inner} has no fields (reading .{fk})")
+            hint = "a position or free vector has components .x, .y, .z" \
+                if isinstance(inner, (ty.Position, ty.FreeVector)) else ""
+            self.sink.report("type", e.field.span, f"{inner} has no fields (reading .{fk})", hint)
             return model.Lit("None", span=e.span), ty.Unknown()
         ft = inner.field(fk)
         if ft is None:
@@ -325,6 +338,16 @@ class ExpressionChecker:
             for a in e.args:
                 self.expr(a, scope)
             return model.Lit("None", span=e.span), ty.Unknown()
+        if key in self.decls.literal_constructors:
+            for arg in e.args:
+                if not self._written_number(arg, scope):
+                    self.sink.report(
+                        "frame-cast", arg.span,
+                        f"{key} makes {result} from numbers alone, so its arguments must be numbers written "
+                        "in the spec (literals, constants)",
+                        "its frames are named where it is used; coordinates computed from values (a "
+                        "component .x of another frame's position) would be relabelled: transform the value "
+                        "instead (T * P, T * V)")
         frames: dict = {}
         u = scope.unifier
         args, lifted = [], []
@@ -341,7 +364,7 @@ class ExpressionChecker:
                 actual = actual.inner
             if not u.unify(actual, expected):
                 got, want = u.apply(actual), u.apply(expected)
-                code = "frame" if isinstance(got, (ty.Transform, ty.Position)) and type(got) is type(want) else "call"
+                code = "frame" if isinstance(got, ty.FRAMED) and type(got) is type(want) else "call"
                 self.sink.report(code, arg.span, f"argument {pname} of {key} must be {want}, got {got}",
                                  _frame_hint(got, want) if code == "frame" else
                                  f"{key}({', '.join(f'{n}: {t}' for n, t in params)})")
@@ -379,6 +402,12 @@ class ExpressionChecker:
         def wrap(t: ty.Ty) -> ty.Ty:
             return ty.OptionalT(t) if lifted else t
 
+        if isinstance(li, (ty.Position, ty.FreeVector)) or isinstance(ri, (ty.Position, ty.FreeVector)):
+            algebra = self._point_algebra(e, li, ri, u)
+            if algebra is None:
+                return model.Lit("None", span=e.span), ty.Unknown()
+            fn, res = algebra
+            return model.Op(fn, (lir, rir), lifted, span=e.span), wrap(res)
         if e.op == "*" and isinstance(li, ty.Transform) and isinstance(ri, (ty.Transform, ty.Position)):
             if not u.unify_frames(li.frame, ri.reference):
                 self.sink.report("frame", e.span,
@@ -407,6 +436,135 @@ class ExpressionChecker:
         return model.Lit("None", span=e.span), ty.Unknown()
 
 
+    def _point_algebra(self, e: syntax.Binary, li: ty.Ty, ri: ty.Ty,
+                       u: ty.Unifier) -> tuple[str, ty.Ty] | None:
+        """The operators on positions and free vectors: ``P[A <- B] - P[A <- C] : V[A]``,
+        ``P[A <- B] + V[A] : P[A <- ?]`` (a new point: the use site names its frame),
+        ``V[A] + V[A]``, ``V[A] * real``, ``V[A] / real``, ``T[A <- B] * P[B <- C] : P[A <- C]``,
+        ``T[A <- B] * V[B] : V[A]`` (rotated only). None: reported."""
+        op = e.op
+        P, V = ty.Position, ty.FreeVector
+
+        def same_reference(a, b, what: str, hint: str) -> bool:
+            if u.unify_frames(a.reference, b.reference):
+                return True
+            self.sink.report("frame", e.span, f"cannot {what} {a} and {b}: they are expressed in different "
+                             f"frames, {u.resolve(a.reference)} and {u.resolve(b.reference)}", hint)
+            return False
+
+        rotate = "rotate one into the other's frame first: T[A <- B] * V[B] is V[A]"
+        transform = "transform one into the other's frame first: T[A <- B] * P[B <- C] is P[A <- C]"
+        if op == "*" and isinstance(li, ty.Transform) and isinstance(ri, (P, V)):
+            if not u.unify_frames(li.frame, ri.reference):
+                self.sink.report("frame", e.span,
+                                 f"cannot compose {li} with {ri}: inner frames {u.resolve(li.frame)} and "
+                                 f"{u.resolve(ri.reference)} differ",
+                                 f"T[A <- B] * {'P[B <- C]' if isinstance(ri, P) else 'V[B]'}; maybe the "
+                                 "transformation needs ^{-1}")
+                return None
+            if isinstance(ri, P):
+                return "rt.transform_point", P(u.resolve(li.reference), u.resolve(ri.frame))
+            return "rt.rotate", V(u.resolve(li.reference))
+        if isinstance(li, V) and isinstance(ri, V) and op in "+-":
+            if not same_reference(li, ri, "add" if op == "+" else "subtract", rotate):
+                return None
+            return ("rt.add" if op == "+" else "rt.sub"), V(u.resolve(li.reference))
+        if isinstance(li, P) and isinstance(ri, P) and op == "-":
+            if not same_reference(li, ri, "subtract", transform):
+                return None
+            return "rt.sub", V(u.resolve(li.reference))
+        if isinstance(li, P) and isinstance(ri, V) and op in "+-" or \
+                isinstance(li, V) and isinstance(ri, P) and op == "+":
+            p, v = (li, ri) if isinstance(li, P) else (ri, li)
+            if not same_reference(p, v, "add" if op == "+" else "subtract", rotate):
+                return None
+            # a displaced point is no longer p's frame origin: a fresh frame, named where it is used
+            return ("rt.add" if op == "+" else "rt.sub"), P(u.resolve(p.reference), u.fresh("?moved"))
+        if isinstance(li, V) and ri in (ty.REAL, ty.INT) and op in "*/" or \
+                li in (ty.REAL, ty.INT) and isinstance(ri, V) and op == "*":
+            return ("rt.mul" if op == "*" else "rt.div"), (li if isinstance(li, V) else ri)
+        if isinstance(li, P) and isinstance(ri, P) and op == "+":
+            self.sink.report("frame", e.span, f"cannot add {li} and {ri}: the sum of two points is no point",
+                             "P - P is the V[A] between two points; P + V[A] moves a point")
+        elif isinstance(li, V) and isinstance(ri, P):
+            self.sink.report("frame", e.span, f"cannot subtract a position {ri} from a free vector {li}",
+                             "P - V moves a point back; P - P is the V[A] between two points")
+        elif isinstance(li, P) or isinstance(ri, P):
+            self.sink.report("frame", e.span, f"cannot apply {op} to {li} and {ri}",
+                             "a position P[A <- B] is a point: transform it (T[X <- A] * P[A <- B]), move it "
+                             "(P + V[A]), or subtract another point (P - P : V[A])")
+        else:
+            self.sink.report("type", e.span, f"cannot apply {op} to {li} and {ri}",
+                             "a free vector V[A] adds to a V[A] or a P[A <- B], scales by a real (* and /), and is "
+                             "rotated by a T[X <- A]; dot(a, b), cross(a, b) and norm(v) are operations")
+        return None
+
+    def _frame_literal(self, e: syntax.FrameLiteral, scope: Scope):
+        """``P[A <- B](x, y, z)``, ``V[A](x, y, z)``: coordinates written in the spec, frames named."""
+        kind = e.kind.text
+        if (kind, e.frame is None) not in (("P", False), ("V", True)):
+            self.sink.report("type", e.span, f"`{print_frame_literal_head(e)}(...)` is not a literal",
+                             "literals in named frames are P[A <- B](x, y, z) and V[A](x, y, z)")
+            return model.Lit("None", span=e.span), ty.Unknown()
+        frames = [e.reference] + ([e.frame] if e.frame is not None else [])
+        variable = next((f for f in frames if f.text.startswith("?")), None)
+        if variable is not None:
+            self.sink.report("frame", variable.span, f"a literal names its frames: {variable.text} is a frame variable",
+                             "frame variables belong to operation signatures; write the frame, e.g. V[0](...)")
+            return model.Lit("None", span=e.span), ty.Unknown()
+        if len(e.args) != 3:
+            self.sink.report("call", e.span, f"a literal {kind}[...] has 3 coordinates, got {len(e.args)}",
+                             f"{kind}[...](x, y, z)")
+            return model.Lit("None", span=e.span), ty.Unknown()
+        items = []
+        ok = True
+        for arg in e.args:
+            ir, t = self.expr(arg, scope)
+            t = scope.unifier.apply(t)
+            items.append(ir)
+            if isinstance(t, ty.Unknown):
+                ok = False
+            elif t not in (ty.REAL, ty.INT):
+                self.sink.report("type", arg.span, f"a coordinate is a real, got {t}")
+                ok = False
+            elif not self._written_number(arg, scope):
+                self.sink.report("frame-cast", arg.span,
+                                 "the coordinates of a literal are numbers written in the spec (literals, "
+                                 "constants)",
+                                 "coordinates computed from values (a component .x of another frame's position) "
+                                 "would be relabelled in the literal's frame: transform the value instead "
+                                 "(T * P, T * V), or scale a literal: V[0](0, 0, 1) * speed")
+                ok = False
+        if not ok:
+            return model.Lit("None", span=e.span), ty.Unknown()
+        ref = ty.normalize_frame(e.reference.text)
+        res: ty.Ty = ty.Position(ref, ty.normalize_frame(e.frame.text)) if e.frame is not None else ty.FreeVector(ref)
+        return model.ListLit(tuple(items), "vector", span=e.span), res
+
+    def _written_number(self, e: syntax.Expr, scope: Scope) -> bool:
+        """Is ``e`` a number written in the spec: literals and constants, with arithmetic?"""
+        if isinstance(e, syntax.Number):
+            return True
+        if isinstance(e, syntax.Neg):
+            return self._written_number(e.operand, scope)
+        if isinstance(e, syntax.Binary) and e.op in "+-*/":
+            return self._written_number(e.left, scope) and self._written_number(e.right, scope)
+        if isinstance(e, syntax.Name) and e.sym.symbol is not None:
+            key = e.sym.key()
+            el = scope.element
+            shadowed = key in scope.locals or (el is not None and (key in el.buffers or (
+                el.memory is not None and key == el.memory.name.key())))
+            return not shadowed and key in self.decls.constants
+        return False
+
+
+def print_frame_literal_head(e: syntax.FrameLiteral) -> str:
+    return f"{e.kind.text}[{e.reference.text}{' <- ' + e.frame.text if e.frame is not None else ''}]"
+
+
+#: components of positions and free vectors
+_COMPONENTS = {"x": 0, "y": 1, "z": 2}
+
 #: comparison operators -> their runtime primitives
 _COMPARISONS = {"<": "rt.lt", "<=": "rt.le", ">": "rt.gt", ">=": "rt.ge", "==": "rt.eq", "!=": "rt.ne"}
 
@@ -428,6 +586,9 @@ def _arith_type(op: str, a: ty.Ty, b: ty.Ty) -> ty.Ty | None:
 
 
 def _frame_hint(actual, expected) -> str:
+    if isinstance(actual, ty.FreeVector) and isinstance(expected, ty.FreeVector):
+        return f"the vector is expressed in {actual.reference}: rotate it, T[{expected.reference} <- " \
+               f"{actual.reference}] * V[{actual.reference}] is {expected}"
     if not isinstance(actual, (ty.Transform, ty.Position)):
         return ""
 

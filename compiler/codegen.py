@@ -156,6 +156,8 @@ def emit_type(t: ty.Ty) -> str:
         return f"_types.TransformType({str(t.reference)!r}, {str(t.frame)!r})"
     if isinstance(t, ty.Position):
         return f"_types.PositionType({str(t.reference)!r}, {str(t.frame)!r})"
+    if isinstance(t, ty.FreeVector):
+        return f"_types.FreeVectorType({str(t.reference)!r})"
     if isinstance(t, ty.OptionalT):
         return f"_types.OptionalType({emit_type(t.inner)})"
     if isinstance(t, ty.Trajectory):

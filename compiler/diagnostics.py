@@ -56,6 +56,7 @@ CODES: dict[str, ErrorCode] = _registry(
     ErrorCode("not-written", E, "an output buffer is written by no function of a behaviour"),
     ErrorCode("type", E, "an expression has the wrong type"),
     ErrorCode("frame", E, "transformations composed or used with mismatched frames"),
+    ErrorCode("frame-cast", E, "an operation converts between frame-typed values and untyped coordinates"),
     ErrorCode("call", E, "an operation is called with the wrong arguments"),
     ErrorCode("library", E, "an operation is bound to a module the spec does not import"),
     ErrorCode("behaviour", E, "a behaviour is malformed"),

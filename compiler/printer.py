@@ -31,7 +31,8 @@ def _item(item) -> list[str]:
     if isinstance(item, syntax.OperationDecl):
         params = ", ".join(f"{_sym(p.name)}: {print_type(p.type)}" for p in item.params)
         return [f"operation {_sym(item.name)}({params}) -> {print_type(item.result)} = "
-                f"{_sym(item.library)}.{_sym(item.function)}"]
+                f"{_sym(item.library)}.{_sym(item.function)}"
+                + (f' unchecked "{item.unchecked}"' if item.unchecked is not None else "")]
     if isinstance(item, syntax.AgentDecl):
         lines = [f"agent {_sym(item.name)} {{"]
         for el in item.elements:
@@ -109,6 +110,8 @@ def print_type(t) -> str:
         return f"T[{t.reference.text} <- {t.frame.text}]"
     if isinstance(t, syntax.PositionType):
         return f"P[{t.reference.text} <- {t.frame.text}]"
+    if isinstance(t, syntax.FreeVectorType):
+        return f"V[{t.frame.text}]"
     if isinstance(t, syntax.OptionalType):
         return f"optional[{print_type(t.inner)}]"
     if isinstance(t, syntax.TrajectoryType):
@@ -139,6 +142,9 @@ def print_expr(e, parent: int = 0) -> str:
         return "[" + ", ".join(print_expr(i) for i in e.items) + "]"
     if isinstance(e, syntax.Call):
         return f"{_sym(e.function)}(" + ", ".join(print_expr(a) for a in e.args) + ")"
+    if isinstance(e, syntax.FrameLiteral):
+        frames = e.reference.text + (f" <- {e.frame.text}" if e.frame is not None else "")
+        return f"{_sym(e.kind)}[{frames}](" + ", ".join(print_expr(a) for a in e.args) + ")"
     if isinstance(e, syntax.Member):
         return f"{print_expr(e.obj, 10)}.{_sym(e.field)}"
     if isinstance(e, syntax.Inverse):

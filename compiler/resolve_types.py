@@ -69,7 +69,7 @@ class TypeResolver:
                 return ty.Unknown()
             self.sink.report("undefined", texpr.span, f"unknown type {name}",
                              "built-in types: real, int, bool, string, vector[n], matrix[n, m], "
-                             "image[h, w, c], binary[h, w], segments, features, T[A <- B], P[A <- B], "
+                             "image[h, w, c], binary[h, w], segments, features, T[A <- B], P[A <- B], V[A], "
                              "optional[...], trajectory[...], record {...}")
             return ty.Unknown()
         if isinstance(texpr, syntax.SizedType):
@@ -87,6 +87,8 @@ class TypeResolver:
             ref, frm = (ty.normalize_frame(texpr.reference.text), ty.normalize_frame(texpr.frame.text))
             cls = ty.Transform if isinstance(texpr, syntax.TransformType) else ty.Position
             return cls(ref, frm)
+        if isinstance(texpr, syntax.FreeVectorType):
+            return ty.FreeVector(ty.normalize_frame(texpr.frame.text))
         if isinstance(texpr, syntax.OptionalType):
             inner = self.resolve(texpr.inner)
             return inner if isinstance(inner, ty.OptionalT) else ty.OptionalT(inner)

@@ -1,8 +1,10 @@
 """Semantic types of the language, with frames of transformations and frame variables.
 
 ``T[A <- B]`` is the pose of frame B in frame A (the paper's ${}^{A}_{B}T$); ``P[A <- B]`` is
-the position of B's origin in A with orientation undetermined (the ball). Composition needs
-equal inner frames: ``T[A <- B] * T[B <- C] = T[A <- C]``; inversion swaps them.
+the position of B's origin in A with orientation undetermined (the ball); ``V[A]`` is a free
+vector (a displacement, a velocity) expressed in A, with no point of application. Composition
+needs equal inner frames: ``T[A <- B] * T[B <- C] = T[A <- C]``; inversion swaps them;
+``P[A <- B] - P[A <- C] = V[A]`` and ``T[A <- B] * V[B] = V[A]`` (rotation only).
 Frame variables (``?a``) appear in operation signatures and are bound by unification.
 
 These are the checker's types; runtime/value_types.py has the runtime's, and the two are kept
@@ -98,6 +100,50 @@ class Position(Ty):
 
 
 @dataclass(frozen=True)
+class FreeVector(Ty):
+    """``V[A]``: coordinates in A of a displacement or velocity; rotated, never translated."""
+
+    reference: Frame
+
+    def __str__(self) -> str:
+        return f"V[{self.reference}]"
+
+
+#: the types that carry frames, for messages and checks
+FRAMED = (Transform, Position, FreeVector)
+
+
+def frames_of(t: "Ty") -> list[Frame]:
+    """Every frame (or frame variable) written in a type, outermost first."""
+    if isinstance(t, (Transform, Position)):
+        return [t.reference, t.frame]
+    if isinstance(t, FreeVector):
+        return [t.reference]
+    if isinstance(t, (OptionalT, Trajectory)):
+        return frames_of(t.inner)
+    if isinstance(t, RecordT):
+        return [f for _, v in t.fields for f in frames_of(v)]
+    return []
+
+
+def map_frames(t: "Ty", frame) -> "Ty":
+    """``t`` with every frame replaced by ``frame(f)``."""
+    if isinstance(t, Transform):
+        return Transform(frame(t.reference), frame(t.frame))
+    if isinstance(t, Position):
+        return Position(frame(t.reference), frame(t.frame))
+    if isinstance(t, FreeVector):
+        return FreeVector(frame(t.reference))
+    if isinstance(t, OptionalT):
+        return OptionalT(map_frames(t.inner, frame))
+    if isinstance(t, Trajectory):
+        return Trajectory(map_frames(t.inner, frame))
+    if isinstance(t, RecordT):
+        return RecordT(tuple((k, map_frames(v, frame)) for k, v in t.fields), t.name)
+    return t
+
+
+@dataclass(frozen=True)
 class OptionalT(Ty):
     inner: Ty
 
@@ -181,17 +227,7 @@ class Unifier:
         return False
 
     def apply(self, t: Ty) -> Ty:
-        if isinstance(t, Transform):
-            return Transform(self.resolve(t.reference), self.resolve(t.frame))
-        if isinstance(t, Position):
-            return Position(self.resolve(t.reference), self.resolve(t.frame))
-        if isinstance(t, OptionalT):
-            return OptionalT(self.apply(t.inner))
-        if isinstance(t, Trajectory):
-            return Trajectory(self.apply(t.inner))
-        if isinstance(t, RecordT):
-            return RecordT(tuple((k, self.apply(v)) for k, v in t.fields), t.name)
-        return t
+        return map_frames(t, self.resolve)
 
     def unify(self, actual: Ty, expected: Ty) -> bool:
         """Can a value of type ``actual`` be used where ``expected`` is required? Binds variables."""
@@ -210,6 +246,8 @@ class Unifier:
                 return True
             self.bindings = snapshot
             return False
+        if isinstance(actual, FreeVector) and isinstance(expected, FreeVector):
+            return self.unify_frames(actual.reference, expected.reference)
         if isinstance(actual, Array) and isinstance(expected, Array):
             return actual.kind == expected.kind and len(actual.dims) == len(expected.dims) and all(
                 a is None or e is None or a == e for a, e in zip(actual.dims, expected.dims))
@@ -233,17 +271,7 @@ def instantiate(t: Ty, unifier: Unifier, scope: dict[str, FrameVar]) -> Ty:
             return scope[f]
         return f
 
-    if isinstance(t, Transform):
-        return Transform(frame(t.reference), frame(t.frame))
-    if isinstance(t, Position):
-        return Position(frame(t.reference), frame(t.frame))
-    if isinstance(t, OptionalT):
-        return OptionalT(instantiate(t.inner, unifier, scope))
-    if isinstance(t, Trajectory):
-        return Trajectory(instantiate(t.inner, unifier, scope))
-    if isinstance(t, RecordT):
-        return RecordT(tuple((k, instantiate(v, unifier, scope)) for k, v in t.fields), t.name)
-    return t
+    return map_frames(t, frame)
 
 
 def shift_current_to_previous(t: Ty) -> Ty:
@@ -253,10 +281,8 @@ def shift_current_to_previous(t: Ty) -> Ty:
             return f[:-2] + "_p"
         return f
 
-    if isinstance(t, Transform):
-        return Transform(frame(t.reference), frame(t.frame))
-    if isinstance(t, Position):
-        return Position(frame(t.reference), frame(t.frame))
+    if isinstance(t, (Transform, Position, FreeVector)):
+        return map_frames(t, frame)
     if isinstance(t, OptionalT):
         return OptionalT(shift_current_to_previous(t.inner))
     return t

@@ -78,6 +78,14 @@ class PositionType:
 
 
 @dataclass(frozen=True)
+class FreeVectorType:
+    """``V[A]``: a displacement or velocity expressed in frame A (no point of application)."""
+
+    frame: FrameRef
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
 class OptionalType:
     inner: "TypeExpr"
     span: Span = _span()
@@ -108,8 +116,8 @@ class OpaqueType:
     span: Span = _span()
 
 
-TypeExpr = Union[NamedType, SizedType, TransformType, PositionType, OptionalType, TrajectoryType,
-                 RecordType, OpaqueType]
+TypeExpr = Union[NamedType, SizedType, TransformType, PositionType, FreeVectorType, OptionalType,
+                 TrajectoryType, RecordType, OpaqueType]
 
 
 # ---- expressions --------------------------------------------------------------------------
@@ -125,6 +133,18 @@ class Name:
 @dataclass(frozen=True)
 class Call:
     function: Sym
+    args: tuple["Expr", ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class FrameLiteral:
+    """``P[A <- B](x, y, z)`` or ``V[A](x, y, z)``: coordinates written in the spec, in named frames
+    (``kind`` is the symbol before the bracket; ``frame`` is None for ``V``)."""
+
+    kind: Sym
+    reference: FrameRef
+    frame: FrameRef | None
     args: tuple["Expr", ...]
     span: Span = _span()
 
@@ -201,7 +221,8 @@ class IsNone:
     span: Span = _span()
 
 
-Expr = Union[Name, Call, Number, String, ListExpr, Constant, Binary, Neg, Inverse, Member, Not, IsNone]
+Expr = Union[Name, Call, FrameLiteral, Number, String, ListExpr, Constant, Binary, Neg, Inverse, Member, Not,
+             IsNone]
 
 
 # ---- statements and declarations ------------------------------------------------------------
@@ -264,6 +285,7 @@ class OperationDecl:
     library: Sym
     function: Sym
     span: Span = _span()
+    unchecked: str | None = None  # the reason the frame checker is told not to vouch for it
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ import numpy as np
 
 from .values import Record
 
-__all__ = ["Record", "bind", "compose", "inverse", "transform_point"]
+__all__ = ["Record", "bind", "component", "compose", "inverse", "rotate", "transform_point"]
 
 _MODULE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -91,6 +91,16 @@ def inverse(t: np.ndarray) -> np.ndarray:
 
 def transform_point(t: np.ndarray, p: np.ndarray) -> np.ndarray:
     return t[:3, :3] @ p + t[:3, 3]
+
+
+def rotate(t: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``T[A <- B] * V[B]``: a free vector is rotated, never translated."""
+    return t[:3, :3] @ v
+
+
+def component(v: np.ndarray, index: int) -> float:
+    """``p.x``, ``v.y``, ``v.z`` of a position or free vector."""
+    return float(v[index])
 
 
 def vector(items) -> np.ndarray:

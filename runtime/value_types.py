@@ -101,6 +101,20 @@ class PositionType(RuntimeType):
 
 
 @dataclass(frozen=True)
+class FreeVectorType(RuntimeType):
+    """``V[A]``: a displacement or velocity in frame A, float64 (3,) like a position."""
+
+    reference: str
+
+    def check(self, value, where):
+        if not isinstance(value, np.ndarray) or value.shape != (3,) or value.dtype != np.float64:
+            self._fail(value, where, "a free vector is a float64 array of 3")
+
+    def __str__(self):
+        return f"V[{self.reference}]"
+
+
+@dataclass(frozen=True)
 class OptionalType(RuntimeType):
     inner: RuntimeType
 

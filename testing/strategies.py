@@ -223,7 +223,7 @@ def from_type(rtype: vt.RuntimeType, *, bound: float = REAL_BOUND,
         return binaries(*rtype.dims)
     if isinstance(rtype, vt.TransformType):
         return transforms(translation_bound)
-    if isinstance(rtype, vt.PositionType):
+    if isinstance(rtype, (vt.PositionType, vt.FreeVectorType)):
         return positions(translation_bound)
     if isinstance(rtype, vt.OptionalType):
         inner = of(rtype.inner)
@@ -274,7 +274,7 @@ def around(rtype: vt.RuntimeType, value: Any, *, scale: float = 0.2) -> st.Searc
     if isinstance(rtype, vt.TransformType):
         nudge = transforms(translation_bound=0.05, max_angle=0.1)
         return nudge.map(lambda d: np.asarray(value) @ d)
-    if isinstance(rtype, vt.PositionType):
+    if isinstance(rtype, (vt.PositionType, vt.FreeVectorType)):
         return vectors(3, 0.05).map(lambda d: np.asarray(value, dtype=np.float64) + d)
     if isinstance(rtype, vt.TrajectoryType):
         return st.tuples(*(around(rtype.inner, v, scale=scale) for v in value))

@@ -13,10 +13,11 @@ from easpec.compiler.symbols import Symbol
 KEYWORDS = {"none", "true", "false", "period", "agent", "type", "library", "constant", "operation",
             "function", "memory", "input", "output", "behaviour", "init", "like", "device", "real",
             "virtual", "control", "subsystem", "effector", "receptor", "optional", "trajectory",
-            "record", "opaque", "T", "P"}
+            "record", "opaque", "T", "P", "V", "unchecked"}
 
 letters = st.sampled_from(list("abcdefgxyzEeOCRrTPm") + ["Θ", "λ", "gain", "hsv"])
 index = st.sampled_from(["1", "2", "c", "d", "d'", "p", "0", "E", "O"])
+frames = st.sampled_from(["0", "C", "E_c", "E_{d'}", "O_p", "?a"])
 
 
 @st.composite
@@ -58,10 +59,18 @@ def compound(children):
             lambda n: sym_node(Symbol(n.split("_")[0], (), (), ("_".join(n.split("_")[1:]),) if "_" in n else ()))),
             st.lists(children, max_size=3).map(tuple)),
         st.builds(syntax.ListExpr, st.lists(children, min_size=1, max_size=3).map(tuple)),
+        st.builds(lambda kind, ref, frm, args: syntax.FrameLiteral(
+            sym_node(Symbol(kind, (), (), ())), syntax.FrameRef(ref), syntax.FrameRef(frm) if frm else None, args),
+            st.sampled_from(["P", "V"]), frames, st.one_of(st.none(), frames),
+            st.lists(children, max_size=3).map(tuple)),
     )
 
 
 exprs = st.recursive(atoms, compound, max_leaves=12)
+types = st.one_of(
+    st.builds(lambda a, b: syntax.PositionType(syntax.FrameRef(a), syntax.FrameRef(b)), frames, frames),
+    st.builds(lambda a: syntax.FreeVectorType(syntax.FrameRef(a)), frames),
+    st.builds(lambda a, b: syntax.TransformType(syntax.FrameRef(a), syntax.FrameRef(b)), frames, frames))
 
 
 def wrap(statements: tuple[syntax.Statement, ...]) -> syntax.Spec:
@@ -72,9 +81,9 @@ def wrap(statements: tuple[syntax.Statement, ...]) -> syntax.Spec:
 
 
 statements = st.builds(
-    lambda s, instant, field, value: syntax.Statement(
-        syntax.Target(sym_node(s), instant, sym_node(field) if field else None), None, value),
-    symbols(), st.sampled_from([None, "i+1"]), st.one_of(st.none(), symbols()), exprs)
+    lambda s, instant, field, annotation, value: syntax.Statement(
+        syntax.Target(sym_node(s), instant, sym_node(field) if field else None), annotation, value),
+    symbols(), st.sampled_from([None, "i+1"]), st.one_of(st.none(), symbols()), st.one_of(st.none(), types), exprs)
 
 
 @settings(max_examples=300, deadline=None)

@@ -32,3 +32,19 @@ def next_waypoint(trajectory: tuple, k: int, pose_c: np.ndarray, tolerance: floa
     if err <= tolerance and rot <= 10 * tolerance and k < len(trajectory) - 1:
         return k + 1
     return k
+
+
+# ---- free vectors V[A] (displacements, velocities): frame-invariant numbers and the cross product ----
+def dot(a: np.ndarray, b: np.ndarray) -> float:
+    """a . b of two free vectors expressed in the same frame (the checker sees to it)."""
+    return float(np.dot(a, b))
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two free vectors in the same frame, in that frame (rotations preserve it)."""
+    return np.cross(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
+
+
+def norm(v: np.ndarray) -> float:
+    """|v|: the length of a free vector, the same in every frame."""
+    return float(np.linalg.norm(v))
