@@ -186,7 +186,11 @@ class _Builder(Transformer):
     @v_args(meta=True)
     def buffer_decl(self, meta, children):
         age = None if children[3] is None else (str(children[3]), str(children[4]))
-        return syntax.BufferDecl(str(children[0]), self._sym(children[1]), children[2], age, self._span(meta))
+        return syntax.BufferDecl(str(children[0]), self._sym(children[1]), children[2], age, self._span(meta),
+                                 children[5])
+
+    def history(self, children):
+        return (str(children[0]), str(children[1]))
 
     @v_args(meta=True)
     def memory_decl(self, meta, children):
@@ -300,6 +304,10 @@ class _Builder(Transformer):
     @v_args(meta=True)
     def period_value(self, meta, _):
         return syntax.Constant("period", self._span(meta))
+
+    @v_args(meta=True)
+    def now_value(self, meta, _):
+        return syntax.Constant("now", self._span(meta))
 
     add = _binary_rule("+")
     sub = _binary_rule("-")

@@ -158,6 +158,9 @@ class DeclarationChecker:
         self.decls.libraries[lib.name.key()] = lib
 
     def _operation(self, key: str, op: syntax.OperationDecl) -> None:
+        if key in ("new", "age", "origin", "at"):
+            self.sink.report("duplicate", op.name.span, f"{key} is a built-in of the language (time of inputs)",
+                             "name the operation otherwise")
         params = []
         seen: set[str] = set()
         for p in op.params:
@@ -385,6 +388,12 @@ class DeclarationChecker:
                                  f"{what} has a data age limit, so it must be optional[...]",
                                  "data older than the limit is treated as missing (none)")
             elif self._period(b.max_age[0], b.max_age[1], b.span) <= 0:
+                return
+        if b.history is not None:
+            if b.direction != "input":
+                self.sink.report("time", b.span, f"{what}: only input buffers keep a history",
+                                 "put `history ...` on the consumer's input buffer")
+            elif self._period(b.history[0], b.history[1], b.span) <= 0:
                 return
         key = s.text()
         if key in element.buffers:

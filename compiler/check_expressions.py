@@ -107,6 +107,12 @@ class ExpressionChecker:
                 return model.Lit("None", span=e.span), ty.NONE
             if e.name in ("true", "false"):
                 return model.Lit("True" if e.name == "true" else "False", span=e.span), ty.BOOL
+            if e.name == "now":
+                if not scope.in_function:
+                    self.sink.report("time", e.span, "`now` is the time of a step: initial values and constants "
+                                     "are computed before the first one", "read it in a function or a condition")
+                    return model.Lit("None", span=e.span), ty.Unknown()
+                return model.Op("ctx.now", (), span=e.span), ty.REAL
             if scope.element is None:
                 self.sink.report("undefined", e.span, "`period` is the period of an element; constants have none")
                 return model.Lit("None", span=e.span), ty.Unknown()
@@ -323,6 +329,8 @@ class ExpressionChecker:
                              malformed_reason(e.function.text))
             return model.Lit("None", span=e.span), ty.Unknown()
         key = e.function.key()
+        if key in TIME_BUILTINS:
+            return self._time(e, key, scope)
         if key not in self.decls.operation_types:
             near = self.near(key, self.decls.operation_types)
             self.sink.report("undefined", e.function.span, f"operation {key} is not declared",
@@ -435,6 +443,55 @@ class ExpressionChecker:
         self.sink.report("type", e.span, f"cannot apply {e.op} to {li} and {ri}")
         return model.Lit("None", span=e.span), ty.Unknown()
 
+
+    def _time(self, e: syntax.Call, key: str, scope: Scope):
+        """``new(x)``, ``age(x)``, ``origin(x)``, ``at(x, t)`` of an input buffer ``x`` of the element:
+        what the runtime knows of the value x holds at instant i (see docs/language.md, "Time")."""
+        arity = 2 if key == "at" else 1
+        if len(e.args) != arity:
+            self.sink.report("call", e.span, f"{key} takes {arity} argument(s), got {len(e.args)}",
+                             TIME_BUILTINS[key])
+            for a in e.args:
+                self.expr(a, scope)
+            return model.Lit("None", span=e.span), ty.Unknown()
+        el = scope.element
+        arg = e.args[0]
+        if el is None or not scope.in_function:
+            self.sink.report("time", e.span, f"{key}(...) is about the values of a step: initial values and "
+                             "constants are computed before the first one", "use it in a function or a condition")
+            return model.Lit("None", span=e.span), ty.Unknown()
+        name = arg.sym.key() if isinstance(arg, syntax.Name) else ""
+        if isinstance(arg, syntax.Name):
+            ir, t = self._name(arg, scope)
+        else:
+            ir, t = self.expr(arg, scope)
+        if isinstance(ir, model.Lit) and ir.python == "None" and isinstance(t, ty.Unknown):
+            return ir, t  # reported
+        if not (isinstance(ir, model.Ref) and ir.space == "input"):
+            self.sink.report("time", arg.span, f"{key}(...) takes an input buffer of {el.symbol}",
+                             "the runtime keeps the times of the values its input buffers receive: "
+                             f"{TIME_BUILTINS[key]}")
+            return model.Lit("None", span=e.span), ty.Unknown()
+        buffer = el.buffers[name]
+        optional = isinstance(t, ty.OptionalT)
+        if key == "new":
+            return model.Op("ctx.new", (ir,), span=e.span), ty.BOOL
+        if key in ("age", "origin"):
+            return model.Op("ctx." + key, (ir,), span=e.span), (ty.OptionalT(ty.REAL) if optional else ty.REAL)
+        tir, tt = self.expr(e.args[1], scope)
+        inner, lifted = ty.strip_optional(scope.unifier.apply(tt))
+        if isinstance(inner, ty.Unknown):
+            return model.Lit("None", span=e.span), inner
+        if inner not in (ty.REAL, ty.INT):
+            self.sink.report("type", e.args[1].span, f"the time of at(x, t) is a real (seconds), got {inner}",
+                             "e.g. at(x, origin(y)): x's value when y's reading was taken")
+            return model.Lit("None", span=e.span), ty.Unknown()
+        if buffer.history is None:
+            self.sink.report("time", arg.span, f"at({name}, t) needs the history of {name}",
+                             f"declare how far back it reaches: input {name} : ... history 100 ms")
+            return model.Lit("None", span=e.span), ty.Unknown()
+        result = t if optional else ty.OptionalT(t)
+        return model.Op("ctx.at", (ir, tir), (1,) if lifted else (), span=e.span), result
 
     def _point_algebra(self, e: syntax.Binary, li: ty.Ty, ri: ty.Ty,
                        u: ty.Unifier) -> tuple[str, ty.Ty] | None:
@@ -561,6 +618,14 @@ class ExpressionChecker:
 def print_frame_literal_head(e: syntax.FrameLiteral) -> str:
     return f"{e.kind.text}[{e.reference.text}{' <- ' + e.frame.text if e.frame is not None else ''}]"
 
+
+#: the built-ins about time, with their signatures for hints
+TIME_BUILTINS = {
+    "new": "new(x) : bool, x received a value since the element's previous step",
+    "age": "age(x) : real, seconds since x's value was produced (what `within` compares)",
+    "origin": "origin(x) : real, the time (s) of the oldest reading behind x's value",
+    "at": "at(x, t) : optional, x's value whose origin is the latest at or before t (x declares a history)",
+}
 
 #: components of positions and free vectors
 _COMPONENTS = {"x": 0, "y": 1, "z": 2}

@@ -141,8 +141,9 @@ class FunctionChecker:
             slot = buffer_slot(base_buffers[i], base) if i < len(base_buffers) else buffer_slot(b, el)
             self.buffer_slots[b.name.key()] = slot
             age = None if b.max_age is None else int(round(duration_us(*b.max_age)))
+            history = None if b.history is None else int(round(duration_us(*b.history)))
             bd = model.BufferDef(b.name.checked, slot, b.direction, b.name.checked.left_sup[0],
-                                 el.buffer_types[b.name.key()], age, b.span)
+                                 el.buffer_types[b.name.key()], age, b.span, history)
             (inputs if b.direction == "input" else outputs).append(bd)
         memory_defs = []
         self.memory_fields = {}

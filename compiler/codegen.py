@@ -117,6 +117,18 @@ def emit_expr(ir: model.IR, in_step: bool = True, nested: bool = False) -> str:
             text = f"not {emit_expr(ir.args[0], in_step, nested=True)}"
         elif ir.function == "rt.is_none":
             text = f"{emit_expr(ir.args[0], in_step, nested=True)} is None"
+        elif ir.function.startswith("ctx."):  # now, new(x), age(x), origin(x), at(x, t): the step's times
+            if not in_step:
+                raise CodegenError(f"{ir.function} outside a transition function")
+            what = _ident(ir.function[4:])
+            if not ir.args:
+                text = f"ctx.{what}"
+            else:
+                buffer = ir.args[0]
+                if not (isinstance(buffer, model.Ref) and buffer.space == "input"):
+                    raise CodegenError(f"{ir.function} of {buffer!r}: the checker passes an input buffer")
+                rest = [emit_expr(a, in_step) for a in ir.args[1:]]
+                text = f"ctx.{what}({', '.join([repr(_ident(buffer.slot))] + rest)})"
         else:
             fn = "_rt." + _ident(ir.function[3:]) if ir.function.startswith("rt.") else _ident(ir.function)
             text = f"{fn}({', '.join(emit_expr(a, in_step) for a in ir.args)})"

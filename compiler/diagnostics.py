@@ -65,6 +65,7 @@ CODES: dict[str, ErrorCode] = _registry(
     ErrorCode("period", E, "an element's period is missing or invalid"),
     ErrorCode("like", E, "an element cannot be derived from the one it is like"),
     ErrorCode("freshness", E, "a data age limit on a buffer that cannot take it"),
+    ErrorCode("time", E, "new, age, origin or at applied to what is not an input buffer with what it needs"),
     ErrorCode("cycle", E, "declarations depend on each other in a cycle"),
     ErrorCode("limit", E, "the input exceeds a size limit of the compiler"),
     ErrorCode("unconnected", W, "a producer buffer has no consumer"),

@@ -110,6 +110,7 @@ class BufferDef:
     type: Ty
     max_age_us: int | None
     span: Span
+    history_us: int | None = None  # `history ...`: how long (by origin) the input keeps its values
 
 
 @dataclass(frozen=True)

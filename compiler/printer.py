@@ -63,7 +63,8 @@ def _member(m) -> list[str]:
         return [f'device "{m.name}"']
     if isinstance(m, syntax.BufferDecl):
         age = f" within {m.max_age[0]} {m.max_age[1]}" if m.max_age is not None else ""
-        return [f"{m.direction} {_sym(m.name)} : {print_type(m.type)}{age}"]
+        history = f" history {m.history[0]} {m.history[1]}" if m.history is not None else ""
+        return [f"{m.direction} {_sym(m.name)} : {print_type(m.type)}{age}{history}"]
     if isinstance(m, syntax.MemoryDecl):
         return ([f"memory {_sym(m.name)} {{"]
                 + [f"  {_sym(f.name)} : {print_type(f.type)} = {print_expr(f.value)}" for f in m.fields]

@@ -78,9 +78,10 @@ class GuardProver:
             return z3.And(self.is_none(ir.value), self.is_none(ir.default))
         if isinstance(ir, model.Op):
             lifted = [self.is_none(ir.args[i]) for i in ir.lifted]
-            if ir.function.startswith("rt."):
+            if ir.function.startswith("rt.") or ir.function in ("ctx.now", "ctx.new"):
                 return z3.Or(*lifted) if lifted else z3.BoolVal(False)
-            own = isinstance(self.results.get(ir.function), ty.OptionalT)
+            # an operation's optional result, or age/origin/at of an input (none before its first value)
+            own = isinstance(self.results.get(ir.function), ty.OptionalT) or ir.function.startswith("ctx.")
             if own:
                 lifted.append(self._unknown(ir, z3.BoolSort(), " is none"))
             return z3.Or(*lifted) if lifted else z3.BoolVal(False)

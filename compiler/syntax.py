@@ -173,7 +173,8 @@ class ListExpr:
 
 @dataclass(frozen=True)
 class Constant:
-    """``none``, ``true``, ``false`` or ``period`` (the element's own period in seconds)."""
+    """``none``, ``true``, ``false``, ``period`` (the element's own period in seconds) or ``now``
+    (the time of instant i, in seconds)."""
 
     name: str
     span: Span = _span()
@@ -310,6 +311,7 @@ class BufferDecl:
     type: TypeExpr
     max_age: tuple[str, str] | None = None  # `within 100 ms`: older data counts as missing
     span: Span = _span()
+    history: tuple[str, str] | None = None  # `history 100 ms`: the values kept for at(x, t)
 
 
 @dataclass(frozen=True)

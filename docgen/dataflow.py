@@ -77,6 +77,8 @@ def build(f: doc.Function, element: doc.Element) -> Graph:
             tex, title = "." + nt.symbol_tex(e.field), "." + e.field.spec
         elif isinstance(e, doc.Call):
             tex, title = nt.escape_name(e.operation), e.operation
+        elif isinstance(e, doc.Literal):
+            tex, title = nt.type_tex(e.type), e.type
         elif isinstance(e, doc.Binary):
             tex, title = nt.OPERATOR_TEX[e.op], e.op
         elif isinstance(e, doc.Inverse):

@@ -47,6 +47,14 @@ class Call:
 
 
 @dataclass(frozen=True)
+class Literal:
+    """A position or free vector written in named frames: ``P[0 <- O](x, y, z)``, ``V[0](...)``."""
+
+    type: str  # the type as text, e.g. V[0]
+    args: tuple["Expr", ...]
+
+
+@dataclass(frozen=True)
 class Binary:
     op: str  # * / + - ??
     left: "Expr"
@@ -85,7 +93,7 @@ class Keyword:
     name: str
 
 
-Expr = Union[Ref, Field, Call, Binary, Inverse, Neg, Number, String, ListOf, Keyword]
+Expr = Union[Ref, Field, Call, Literal, Binary, Inverse, Neg, Number, String, ListOf, Keyword]
 
 
 # ---- declarations -----------------------------------------------------------------------------
@@ -234,7 +242,7 @@ class Spec:
 def children(e: Expr) -> tuple[Expr, ...]:
     if isinstance(e, Field):
         return (e.obj,)
-    if isinstance(e, Call):
+    if isinstance(e, (Call, Literal)):
         return e.args
     if isinstance(e, Binary):
         return (e.left, e.right)

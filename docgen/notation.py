@@ -27,7 +27,8 @@ OPERATOR_TEX = {"*": r"\cdot", "/": "/", "+": "+", "-": "-", "??": r"\mathrm{??}
 INVERSE_TEX = r"(\cdot)^{-1}"
 NEG_TEX = r"-(\cdot)"
 #: ``period`` is the element's own period; ``none`` an absent value.
-KEYWORD_TEX = {"none": r"\varnothing", "true": r"\mathrm{true}", "false": r"\mathrm{false}", "period": r"\Delta t"}
+KEYWORD_TEX = {"none": r"\varnothing", "true": r"\mathrm{true}", "false": r"\mathrm{false}", "period": r"\Delta t",
+               "now": r"t^{i}"}
 
 _PRECEDENCE = {"or": -2, "and": -1, "<": 0, "<=": 0, ">": 0, ">=": 0, "==": 0, "!=": 0,
                "??": 1, "+": 2, "-": 2, "*": 3, "/": 3}
@@ -111,6 +112,8 @@ def pieces(e: doc.Expr, parent: int = 0) -> list[Piece]:
         return _bracketed("[", [pieces(i) for i in e.items], "]")
     if isinstance(e, doc.Call):
         return _bracketed(escape_name(e.operation) + "(", [pieces(a) for a in e.args], ")")
+    if isinstance(e, doc.Literal):
+        return _bracketed(type_tex(e.type) + "(", [pieces(a) for a in e.args], ")")
     if isinstance(e, doc.Inverse):
         inner = pieces(e.operand, 10)
         if _needs_parens(e.operand):

@@ -171,6 +171,9 @@ def _expr(e: syntax.Expr, names: _Names) -> doc.Expr:
         return doc.Field(_expr(e.obj, names), sym(e.field))
     if isinstance(e, syntax.Call):
         return doc.Call(e.function.text, tuple(_expr(a, names) for a in e.args))
+    if isinstance(e, syntax.FrameLiteral):
+        frames = e.reference.text + (f" <- {e.frame.text}" if e.frame is not None else "")
+        return doc.Literal(f"{e.kind.text}[{frames}]", tuple(_expr(a, names) for a in e.args))
     if isinstance(e, syntax.Binary):
         return doc.Binary(e.op, _expr(e.left, names), _expr(e.right, names))
     if isinstance(e, syntax.Inverse):

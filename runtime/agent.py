@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Protocol
 
 from .kinds import ElementKind
 
@@ -59,20 +59,58 @@ class FallbackCounter(dict):
         self[site] = self.get(site, 0) + 1
 
 
+class InputTimes(Protocol):
+    """What the runtime knows of the values in an element's input buffers at instant i (the
+    scheduler's element state provides it): for the spec's ``new``, ``age``, ``origin``, ``at``."""
+
+    def is_new(self, slot: str) -> bool: ...
+    def produced_us(self, slot: str) -> int | None: ...
+    def origin_us(self, slot: str) -> int | None: ...
+    def value_at(self, slot: str, origin_us: int) -> Any: ...
+
+
 @dataclass
 class StepContext:
     """What a transition function reads besides its inputs and memory: the element's ``period``
-    (seconds, the spec's ``period``), where it counts the fallbacks of ``??``, and, when a run
-    records them, where it leaves the values it names (``named``: symbol -> value)."""
+    (seconds, the spec's ``period``), where it counts the fallbacks of ``??``, when a run records
+    them, where it leaves the values it names (``named``: symbol -> value), and the time of the
+    step (``now_us``) and of its inputs' values (``times``), for ``now``, ``new(x)``, ``age(x)``,
+    ``origin(x)`` and ``at(x, t)``."""
 
     period: float
     fallbacks: FallbackCounter = field(default_factory=FallbackCounter)
     named: dict[str, Any] | None = None
+    now_us: int = 0
+    times: InputTimes | None = None
 
     def fell_back(self, site: str, default: Any) -> Any:
         """``a ?? b`` with ``a`` none: count it at ``site`` (file:line) and give ``b``."""
         self.fallbacks.count(site)
         return default
+
+    @property
+    def now(self) -> float:
+        """``now``: the time of instant i, seconds."""
+        return self.now_us * 1e-6
+
+    def new(self, slot: str) -> bool:
+        """``new(x)``: x received a value since the element's previous step."""
+        return self.times is not None and self.times.is_new(slot)
+
+    def age(self, slot: str) -> float | None:
+        """``age(x)``: seconds since x's value was produced (none: it never received one)."""
+        produced = None if self.times is None else self.times.produced_us(slot)
+        return None if produced is None else (self.now_us - produced) * 1e-6
+
+    def origin(self, slot: str) -> float | None:
+        """``origin(x)``: the time (s) of the oldest reading behind x's value."""
+        origin = None if self.times is None else self.times.origin_us(slot)
+        return None if origin is None else origin * 1e-6
+
+    def at(self, slot: str, t: float) -> Any:
+        """``at(x, t)``: the value x held whose origin is the latest at or before t (none: its
+        history does not reach back to t)."""
+        return None if self.times is None else self.times.value_at(slot, int(round(t * 1e6)))
 
 
 class ElementDefinition:
@@ -83,6 +121,7 @@ class ElementDefinition:
     kind: str = ""
     inputs: Mapping = MappingProxyType({})
     max_age_us: Mapping = MappingProxyType({})  # input slot -> data age limit
+    history_us: Mapping = MappingProxyType({})  # input slot -> how far back (by origin) it keeps values
     outputs: Mapping = MappingProxyType({})
     memory: Mapping = MappingProxyType({})
     functions: Mapping[str, FunctionInfo] = MappingProxyType({})

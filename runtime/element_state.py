@@ -3,6 +3,7 @@ read-only view of it that everything outside the scheduler gets, and the records
 (commits, switches of behaviour). Only :mod:`.scheduler` mutates an :class:`ElementState`."""
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Callable, Mapping, Protocol
@@ -61,6 +62,63 @@ class ElementState:
     declared: tuple[str, ...] = ()  # slots of the transition functions it runs (before fusion)
     named: dict[str, Any] | None = None  # the values its last step named, when observed
     task: TaskState | None = None
+    #: the time of the oldest reading behind each value (a real element's tick; see :meth:`committed`)
+    output_origins: dict[str, int] = field(default_factory=dict)
+    input_origins: dict[str, int] = field(default_factory=dict)
+    fresh: set[str] = field(default_factory=set)  # inputs that received a value since its last step
+    histories: dict[str, deque] = field(default_factory=dict)  # input slot -> (origin, value), oldest first
+
+    def committed(self, outputs: Mapping[str, Any], now_us: int) -> None:
+        """The end of a step at ``now_us``: its outputs' times, and their origins: the oldest origin
+        of the inputs the function writing each one reads (a device's reading, or a function that
+        reads no input: the step itself). The inputs seen by this step are no longer new."""
+        functions = self.instance.definition.functions
+        for k in outputs:
+            self.output_times[k] = now_us
+            self.output_origins[k] = now_us
+        for f in self.declared:
+            info = functions.get(f)
+            if info is None:
+                continue
+            origins = [self.input_origins[r] for r in info.reads if self.input_origins.get(r, -1) >= 0]
+            for k in info.outputs:
+                if k in outputs and origins:
+                    self.output_origins[k] = min(origins)
+        self.fresh.clear()
+
+    def receive(self, slot: str, value: Any, produced_us: int, origin_us: int, now_us: int) -> None:
+        """Transport (between steps): a producer's value reaches input ``slot``."""
+        self.inputs[slot] = value
+        self.input_times[slot] = produced_us
+        self.input_origins[slot] = origin_us
+        if produced_us < 0:  # the producer has produced nothing yet
+            return
+        self.fresh.add(slot)
+        limit = self.instance.definition.history_us.get(slot)
+        if limit is not None:
+            history = self.histories.setdefault(slot, deque())
+            history.append((origin_us, value))
+            while len(history) > 1 and history[0][0] < now_us - limit:
+                history.popleft()
+
+    # ---- InputTimes (runtime/agent.py), for the step's context ----
+    def is_new(self, slot: str) -> bool:
+        return slot in self.fresh
+
+    def produced_us(self, slot: str) -> int | None:
+        t = self.input_times.get(slot)
+        return None if t is None or t < 0 else t
+
+    def origin_us(self, slot: str) -> int | None:
+        t = self.input_origins.get(slot)
+        return None if t is None or t < 0 else t
+
+    def value_at(self, slot: str, origin_us: int) -> Any:
+        found, latest = None, -1
+        for origin, value in self.histories.get(slot, ()):
+            if latest <= origin <= origin_us:
+                found, latest = value, origin
+        return found
 
 
 class ElementView:
@@ -117,6 +175,10 @@ class ElementView:
     def input_time_us(self, buffer: str) -> int | None:
         """When the value in input ``buffer`` was produced (None: never received one)."""
         return self._state.input_times.get(buffer)
+
+    def input_origin_us(self, buffer: str) -> int | None:
+        """The time of the oldest reading behind the value in input ``buffer`` (None: no value)."""
+        return self._state.origin_us(buffer)
 
     def output_time_us(self, buffer: str) -> int | None:
         """When output ``buffer`` was last committed (None: never)."""

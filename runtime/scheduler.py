@@ -187,7 +187,7 @@ class Scheduler:
                 for v in outputs.values():
                     freeze(v)
                 e.outputs.update(outputs)
-                e.output_times.update({k: 0 for k in outputs})
+                e.committed(outputs, 0)
         self._transport()
 
     def _transport(self, producers: list[str] | None = None) -> None:
@@ -197,8 +197,9 @@ class Scheduler:
             [ln for p in producers for ln in self._links_from.get(p, ())]
         for ln in links:
             producer, consumer = self._elements[ln.producer], self._elements[ln.consumer]
-            consumer.inputs[ln.consumer_buffer] = producer.outputs[ln.producer_buffer]
-            consumer.input_times[ln.consumer_buffer] = producer.output_times.get(ln.producer_buffer, -1)
+            consumer.receive(ln.consumer_buffer, producer.outputs[ln.producer_buffer],
+                             producer.output_times.get(ln.producer_buffer, -1),
+                             producer.output_origins.get(ln.producer_buffer, -1), self.time_us)
         for hook in self._after_transport:
             hook(self)
 
@@ -255,13 +256,15 @@ class Scheduler:
 
     def replace_input(self, element: str, buffer: str, value: Any, produced_us: int | None = None) -> None:
         """Put ``value`` into an input buffer in place of what was delivered (keeping its
-        production time unless ``produced_us`` is given); meant for after-transport hooks."""
+        production time unless ``produced_us`` is given, then taken as its origin too); meant for
+        after-transport hooks."""
         e = self._elements[element]
         if buffer not in e.inputs:
             raise KeyError(f"{e.instance.symbol} has no input buffer {buffer!r}")
         e.inputs[buffer] = freeze(value)
         if produced_us is not None:
             e.input_times[buffer] = produced_us
+            e.input_origins[buffer] = produced_us
 
     def input_age_us(self, element: str, buffer: str) -> int | None:
         """Age of the value in an input buffer now (None: it never received one)."""
@@ -366,7 +369,7 @@ class Scheduler:
                     self.stale_by_input[key] = self.stale_by_input.get(key, 0) + 1
         x = Record(inputs)
         m = Record(e.memory)
-        ctx = StepContext(inst.period_us * 1e-6, self.fallbacks, None if e.named is None else {})
+        ctx = StepContext(inst.period_us * 1e-6, self.fallbacks, None if e.named is None else {}, self.time_us, e)
         outputs = {}
         memory: dict = {}
         for slot, fn in e.functions:
@@ -418,8 +421,7 @@ class Scheduler:
         for v in memory.values():
             freeze(v)
         e.outputs.update(outputs)
-        for k in outputs:
-            e.output_times[k] = now
+        e.committed(outputs, now)
         e.memory.update(memory)
         e.step += 1
         if e.task is not None and e.task.pending is not None:

@@ -13,10 +13,33 @@ from easpec.runtime.values import Record
 __all__ = ["FallbackCounter", "call", "freeze", "function_line", "function_writes", "spec_location"]
 
 
+#: the time of the instant a drawn snapshot is taken at (``now``), us
+NOW_US = 1_000_000
+
+
+class _SnapshotTimes:
+    """The times of a drawn snapshot's inputs (for ``new``, ``age``, ``origin``, ``at``): each value
+    held was just received, produced and read one period ago; its history is that value alone."""
+
+    def __init__(self, x: Record, period_us: int) -> None:
+        self.x, self.then = x, NOW_US - period_us
+
+    def is_new(self, slot: str) -> bool:
+        return self.x.get(slot) is not None
+
+    def produced_us(self, slot: str) -> int | None:
+        return None if self.x.get(slot) is None else self.then
+
+    origin_us = produced_us
+
+    def value_at(self, slot: str, origin_us: int):
+        return self.x.get(slot) if origin_us >= self.then else None
+
+
 def call(fn: Callable, x: Record, m: Record, period: float, fallbacks: FallbackCounter) -> tuple[dict, dict]:
     """Run one generated transition function (or step) on a snapshot, counting its ``??``
     fallbacks in ``fallbacks``; returns the output buffers and memory fields it wrote."""
-    return fn(x, m, StepContext(period, fallbacks))
+    return fn(x, m, StepContext(period, fallbacks, None, NOW_US, _SnapshotTimes(x, int(round(period * 1e6)))))
 
 
 def function_writes(definition: type[ElementDefinition], slot: str) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
