@@ -220,6 +220,8 @@ def _element_blocks(e: doc.Element, agent: doc.Agent) -> list[Block]:
     rows = []
     for b in e.buffers:
         age = f"within {_duration(b.max_age_us)}" if b.max_age_us is not None else ""
+        if b.history_us is not None:
+            age += ("; " if age else "") + f"history {_duration(b.history_us)}"
         rows.append(((Math(nt.symbol_tex(b.sym)),), (b.direction + " ",) + _peer_of(e, b, agent),
                      (Math(nt.type_tex(b.type)),), (age,)))
     out.append(Table(("buffer", "direction", "type", "age limit"), tuple(rows)))

@@ -126,6 +126,7 @@ class Buffer:
     peer: str  # left superscript: c, e, r, E, R, T
     type: str
     max_age_us: int | None
+    history_us: int | None = None  # `history ...`: how far back at(x, t) reaches
 
 
 @dataclass(frozen=True)

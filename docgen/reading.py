@@ -136,7 +136,7 @@ def _field_sym(memory_decl: syntax.MemoryDecl | None, name: str) -> doc.Sym:
 
 
 def _buffer(b) -> doc.Buffer:
-    return doc.Buffer(sym(b.symbol), b.direction, b.peer, str(b.type), b.max_age_us)
+    return doc.Buffer(sym(b.symbol), b.direction, b.peer, str(b.type), b.max_age_us, b.history_us)
 
 
 def _function(f, decl: syntax.FunctionDecl, names: _Names) -> doc.Function:
