@@ -443,7 +443,6 @@ class ExpressionChecker:
         self.sink.report("type", e.span, f"cannot apply {e.op} to {li} and {ri}")
         return model.Lit("None", span=e.span), ty.Unknown()
 
-
     def _time(self, e: syntax.Call, key: str, scope: Scope):
         """``new(x)``, ``age(x)``, ``origin(x)``, ``at(x, t)`` of an input buffer ``x`` of the element:
         what the runtime knows of the value x holds at instant i (see docs/language.md, "Time")."""
@@ -560,7 +559,7 @@ class ExpressionChecker:
         """``P[A <- B](x, y, z)``, ``V[A](x, y, z)``: coordinates written in the spec, frames named."""
         kind = e.kind.text
         if (kind, e.frame is None) not in (("P", False), ("V", True)):
-            self.sink.report("type", e.span, f"`{print_frame_literal_head(e)}(...)` is not a literal",
+            self.sink.report("type", e.span, f"`{_literal_head(e)}(...)` is not a literal",
                              "literals in named frames are P[A <- B](x, y, z) and V[A](x, y, z)")
             return model.Lit("None", span=e.span), ty.Unknown()
         frames = [e.reference] + ([e.frame] if e.frame is not None else [])
@@ -615,7 +614,7 @@ class ExpressionChecker:
         return False
 
 
-def print_frame_literal_head(e: syntax.FrameLiteral) -> str:
+def _literal_head(e: syntax.FrameLiteral) -> str:
     return f"{e.kind.text}[{e.reference.text}{' <- ' + e.frame.text if e.frame is not None else ''}]"
 
 

@@ -284,6 +284,7 @@ class Scheduler:
         for k, v in (memory or {}).items():
             e.memory[self._memory_slot(e.instance, k)] = freeze(v)
         e.input_times.update(input_times or {})
+        e.input_origins.update(input_times or {})  # a recorded instant's origins are not kept: its times
 
     # ---- stepping ----
     def set_next_ticks(self, ticks: Mapping[str, int]) -> None:
