@@ -49,4 +49,3 @@ def next_waypoint(trajectory: tuple, k: int, pose_c: np.ndarray, tolerance: floa
     if err <= tolerance and rot <= 10 * tolerance and k < len(trajectory) - 1:
         return k + 1
     return k
-
