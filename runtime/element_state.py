@@ -68,23 +68,41 @@ class ElementState:
     fresh: set[str] = field(default_factory=set)  # inputs that received a value since its last step
     histories: dict[str, deque] = field(default_factory=dict)  # input slot -> (origin, value), oldest first
 
+    def __post_init__(self) -> None:
+        self._history_limits = dict(self.instance.definition.history_us)
+        self._origin_plans: dict[tuple[str, ...], tuple[tuple[str, tuple[str, ...]], ...]] = {}
+
+    def _origin_plan(self) -> tuple[tuple[str, tuple[str, ...]], ...]:
+        """For the functions it runs now: each output and the inputs its writer reads."""
+        plan = self._origin_plans.get(self.declared)
+        if plan is None:
+            functions = self.instance.definition.functions
+            plan = tuple((k, tuple(functions[f].reads)) for f in self.declared if f in functions
+                         for k in functions[f].outputs if functions[f].reads)
+            self._origin_plans[self.declared] = plan
+        return plan
+
     def committed(self, outputs: Mapping[str, Any], now_us: int) -> None:
         """The end of a step at ``now_us``: its outputs' times, and their origins: the oldest origin
         of the inputs the function writing each one reads (a device's reading, or a function that
         reads no input: the step itself). The inputs seen by this step are no longer new."""
-        functions = self.instance.definition.functions
+        times, origins = self.output_times, self.output_origins
         for k in outputs:
-            self.output_times[k] = now_us
-            self.output_origins[k] = now_us
-        for f in self.declared:
-            info = functions.get(f)
-            if info is None:
-                continue
-            origins = [self.input_origins[r] for r in info.reads if self.input_origins.get(r, -1) >= 0]
-            for k in info.outputs:
-                if k in outputs and origins:
-                    self.output_origins[k] = min(origins)
-        self.fresh.clear()
+            times[k] = now_us
+            origins[k] = now_us
+        plan = self._origin_plan() if outputs else ()
+        if plan:
+            received = self.input_origins
+            for k, reads in plan:
+                if k in outputs:
+                    oldest = now_us
+                    for r in reads:
+                        t = received.get(r, -1)
+                        if 0 <= t < oldest:
+                            oldest = t
+                    origins[k] = oldest
+        if self.fresh:
+            self.fresh.clear()
 
     def receive(self, slot: str, value: Any, produced_us: int, origin_us: int, now_us: int) -> None:
         """Transport (between steps): a producer's value reaches input ``slot``."""
@@ -94,7 +112,7 @@ class ElementState:
         if produced_us < 0:  # the producer has produced nothing yet
             return
         self.fresh.add(slot)
-        limit = self.instance.definition.history_us.get(slot)
+        limit = self._history_limits.get(slot) if self._history_limits else None
         if limit is not None:
             history = self.histories.setdefault(slot, deque())
             history.append((origin_us, value))
