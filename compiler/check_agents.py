@@ -71,7 +71,8 @@ def requalified(t: ty.Ty, producer: str, consumer: str) -> ty.Ty:
         agent = producer if agent is None else agent
         return ty.frame_of_agent(None if agent == consumer else agent, inner)
 
-    return ty.map_frames(t, frame)
+    out = ty.map_frames(t, frame)
+    return out if out == t else _unnamed(out)  # a record type's name is of the frames it had
 
 
 def _link_type(a: model.AgentDef, b: model.BufferDef, peer: model.AgentDef, out: model.BufferDef,

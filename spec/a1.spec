@@ -52,10 +52,9 @@ operation translation_norm(t: T[?a <- ?b]) -> real = conditions.translation_norm
 operation rotation_norm(t: T[?a <- ?b]) -> real = conditions.rotation_norm
 operation held_for(condition: bool, held: real, dt: real) -> real = conditions.held_for
 
-% ---- for what the conveyor a_2 sends (spec/a2.spec): its carrier's velocity in a_1's axes, and the
-% servo's target moved ahead by it (a velocity feed-forward) ----
-operation rotate(t: T[?a <- ?b], v: vector[3]) -> vector[3] = geometry.rotate
-operation lead(increment: T[?c <- ?d], pose_c: T[0 <- ?c], velocity: vector[3], time: real) -> T[?c <- ?d] = motion.lead
+% ---- for what the conveyor a_2 sends (spec/a2.spec): the servo's target moved ahead by the
+% carrier's velocity (a velocity feed-forward) ----
+operation lead(increment: T[?c <- ?d], pose_c: T[0 <- ?c], velocity: V[0], time: real) -> T[?c <- ?d] = motion.lead
 
 % ---- calibration of the scene (runtime/world/irp6.xml; tests check these against the model) ----
 constant ^0_C T : T[0 <- C] = pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633)   % SAC camera R_{1,1}
@@ -165,7 +164,7 @@ agent a_1 {
     input  ^r_x c_{1,2} : optional[P[C <- O_c]] within 100 ms   % from r_{1,2} (EIH)
     % from c_2 of the conveyor agent a_2: the carrier's position and velocity, in a_2's frames
     % (a_2.0 the conveyor's base); none while a_1 runs alone (spec-run spec/a1.spec)
-    input  ^T_x c_{1,2} : optional[record { position : P[a_2.0 <- a_2.O_c], velocity : vector[3] }] within 20 ms
+    input  ^T_x c_{1,2} : optional[record { position : P[a_2.0 <- a_2.O_c], velocity : V[a_2.0] }] within 20 ms
     output ^e_y c_{1,1} : optional[T[E_c <- E_{d'}]]             % to e_{1,1}; none: hold
     memory ^c c_1 {
       ^0_C T   : T[0 <- C] = ^0_C T                                  % pose of the SAC camera
@@ -193,7 +192,7 @@ agent a_1 {
       lost_limit : real = 0.3                                        % then the task falls back to SAC
       ^0_B T     : T[0 <- a_2.0] = pose(0.8, 0.0, 0.0, 0.0, 0.0, 0.0) % calibration: a_2's base B in 0
       \tau_ff    : real = 0.0833333                                  % feed-forward lead: 1 / \lambda_H
-      v_0        : vector[3] = [0, 0, 0]                              % no carrier velocity known
+      v_0        : V[0] = V[0](0, 0, 0)                               % no carrier velocity known
     }
 
     % Fig. 8: position motion through the trajectory held in memory.
@@ -242,11 +241,11 @@ agent a_1 {
 
     % PB-EOL-EIH with the carrier's velocity from a_2 fed forward: the proportional law asks for
     % \lambda_H times the error plus the carrier's velocity (the target led by v \tau_ff, \tau_ff = 1/\lambda_H).
-    % The velocity comes in a_2's axes: the calibration ^0_B T turns it into a_1's. Without a_2 (or
+    % The velocity comes in a_2's frame: the calibration ^0_B T turns it into a_1's. Without a_2 (or
     % with its data older than 20 ms) it is PB-EOL-EIH.
     function ^{c,e}f_{1,4} {
       ^E_O P_c = ^c c_1^i.^E_C T * ^r_x c_{1,2}^i
-      ^0 v_O = rotate(^c c_1^i.^0_B T, ^T_x c_{1,2}^i.velocity) ?? ^c c_1^i.v_0
+      ^0 v_O = ^c c_1^i.^0_B T * ^T_x c_{1,2}^i.velocity ?? ^c c_1^i.v_0
       ^E T_{d,c} = limit_to_workspace(lead(aligned(^E_O P_c) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1}^i, ^0 v_O,
           ^c c_1^i.\tau_ff), ^e_x c_{1,1}^i, ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
       ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,c}, ^c c_1^i.\lambda_H, ^e_x c_{1,1}^i,

@@ -10,20 +10,16 @@
 library geometry = easpec.runtime.ops.geometry
 library scalar   = easpec.runtime.ops.scalar
 
-operation pose(x: real, y: real, z: real, roll: real, pitch: real, yaw: real) -> T[?a <- ?b] = geometry.pose
-operation along(start: T[?a <- ?b], axis: vector[3], s: real) -> P[?a <- ?c] = geometry.along
-operation moving_point(position: P[?a <- ?b], velocity: vector[3])
-    -> record { position : P[?a <- ?b], velocity : vector[3] } = geometry.moving_point
+operation moving_point(position: P[?a <- ?b], velocity: V[?a])
+    -> record { position : P[?a <- ?b], velocity : V[?a] } = geometry.moving_point
 operation cos(x: real) -> real = scalar.cos
 operation sin(x: real) -> real = scalar.sin
 operation component(v: vector[?], k: int) -> real = scalar.component
-operation scaled(v: vector[3], s: real) -> vector[3] = scalar.scaled
 
 constant \pi : real = 3.14159265358979
 
 % the carrier as a_2 sends it: the ball's position in the conveyor's frame and its velocity
-% (a free vector in the axes of that frame: vector[3] until the language has a type for it)
-type Carrier = record { position : P[0 <- O_c], velocity : vector[3] }
+type Carrier = record { position : P[0 <- O_c], velocity : V[0] }
 
 agent a_2 {
 
@@ -70,8 +66,8 @@ agent a_2 {
       % step: reached at T + 6 ms = t + 7 ms. So the carriage is at x(T) at world time T, as the
       % scripted conveyor was (within 3 um over 4 s, tests/test_system.py).
       lead : real = 0.007
-      ^0_O T_0 : T[0 <- O_0] = pose(0.0, -0.1, 0.35, 0.0, 0.0, 0.0)   % the ball at travel 0
-      axis : vector[3] = [0, 1, 0]                           % the direction of travel, in 0
+      ^0_O P_0 : P[0 <- O_0] = P[0 <- O_0](0.0, -0.1, 0.35)  % the ball at travel 0
+      axis : V[0] = V[0](0, 1, 0)                            % the direction of travel
     }
 
     % the law of motion, from memory: x(t) = A (1 - cos 2 pi f t), commanded ahead of time
@@ -85,9 +81,9 @@ agent a_2 {
     % dx/dt = 2 pi f A sin(2 pi f t) along the axis of travel
     function ^{c,T}f_{2,1} {
       \omega = 2 * \pi * ^c c_2^i.f
-      v = ^c c_2^i.A * \omega * sin(\omega * ^c c_2^i.t)
-      ^T_y c_{2,1}^{i+1} = moving_point(along(^c c_2^i.^0_O T_0, ^c c_2^i.axis, ^e_x c_{2,1}^i),
-          scaled(^c c_2^i.axis, v))
+      ^0 v_O = ^c c_2^i.axis * (^c c_2^i.A * \omega * sin(\omega * ^c c_2^i.t))
+      ^0_O P_c : optional[P[0 <- O_c]] = ^c c_2^i.^0_O P_0 + ^c c_2^i.axis * ^e_x c_{2,1}^i
+      ^T_y c_{2,1}^{i+1} = moving_point(^0_O P_c, ^0 v_O)
     }
 
     behaviour convey { ^{c,e}f_{2,1} ^{c,c}f_{2,1} ^{c,T}f_{2,1} }

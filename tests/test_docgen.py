@@ -103,7 +103,7 @@ def test_tex_is_a_plain_article(docs):
 
 
 # ---- dataflow diagrams: everything of the function, nothing overlapping -------------------------------
-_PRIMITIVE_TITLES = {"rt.compose": "*", "rt.mul": "*", "rt.transform_point": "*", "rt.inverse": "^{-1}",
+_PRIMITIVE_TITLES = {"rt.compose": "*", "rt.mul": "*", "rt.transform_point": "*", "rt.rotate": "*", "rt.inverse": "^{-1}",
                      "rt.add": "+", "rt.sub": "-", "rt.div": "/", "rt.neg": "-", "rt.is_none": "==",
                      "rt.not": "not", "rt.and": "and", "rt.or": "or", "rt.lt": "<", "rt.le": "<=", "rt.gt": ">",
                      "rt.ge": ">=", "rt.eq": "==", "rt.ne": "!="}

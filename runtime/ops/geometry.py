@@ -1,5 +1,5 @@
 """Geometry operations of the specification: pose constructors, the orientation of a position-only
-object frame, and trajectories held in memory."""
+object frame, products and norms of free vectors, and trajectories held in memory."""
 from __future__ import annotations
 
 import numpy as np
@@ -19,6 +19,23 @@ def aligned(p: np.ndarray) -> np.ndarray:
     return se3.pose(np.eye(3), p)
 
 
+# ---- free vectors V[A] (displacements, velocities): frame-invariant numbers and the cross product ----
+def dot(a: np.ndarray, b: np.ndarray) -> float:
+    """a . b of two free vectors expressed in the same frame (the checker sees to it)."""
+    return float(np.dot(a, b))
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two free vectors in the same frame, in that frame (rotations preserve it)."""
+    return np.cross(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
+
+
+def norm(v: np.ndarray) -> float:
+    """|v|: the length of a free vector, the same in every frame."""
+    return float(np.linalg.norm(v))
+
+
+# ---- trajectories held in memory ----
 def waypoint(trajectory: tuple, k: int) -> np.ndarray:
     """The k-th pose of a trajectory held in memory (the last one once k runs past the end)."""
     return trajectory[min(max(int(k), 0), len(trajectory) - 1)]
@@ -35,22 +52,6 @@ def next_waypoint(trajectory: tuple, k: int, pose_c: np.ndarray, tolerance: floa
     return k
 
 
-def position(t: np.ndarray) -> np.ndarray:
-    """The position part of a pose T[A <- B]: P[A <- B]."""
-    return np.array(t[:3, 3], dtype=np.float64)
-
-
-def along(start: np.ndarray, axis: np.ndarray, s: float) -> np.ndarray:
-    """The position reached from the pose ``start`` by moving ``s`` along ``axis`` (a unit vector
-    in the start frame's axes): the carrier of a linear axis (a conveyor) at travel ``s``."""
-    return start[:3, 3] + start[:3, :3] @ (np.asarray(axis, dtype=np.float64) * float(s))
-
-
 def moving_point(position: np.ndarray, velocity: np.ndarray) -> Record:
     """A point and its velocity, as one value: the record ``{position, velocity}``."""
     return Record(position=np.asarray(position, dtype=np.float64), velocity=np.asarray(velocity, dtype=np.float64))
-
-
-def rotate(t: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """A free vector (a velocity) given in B's axes, in A's axes: the rotation of T[A <- B] applied."""
-    return t[:3, :3] @ np.asarray(v, dtype=np.float64)
