@@ -196,7 +196,21 @@ class _Builder(Transformer):
     def behaviour_decl(self, meta, children):
         functions = tuple(self._sym(t) for t in children[1:] if isinstance(t, Token))
         conditions = tuple(c for c in children[1:] if isinstance(c, syntax.BehaviourCondition))
-        return syntax.BehaviourDecl(self._sym(children[0]), functions, conditions, self._span(meta))
+        invariants = tuple(c for c in children[1:] if isinstance(c, syntax.InvariantDecl))
+        return syntax.BehaviourDecl(self._sym(children[0]), functions, conditions, self._span(meta), invariants)
+
+    @v_args(meta=True)
+    def invariant_line(self, meta, children):
+        clause = syntax.InvariantClause(None, children[1], children[1].span)
+        return syntax.InvariantDecl(self._sym(children[0]), (clause,), self._span(meta))
+
+    @v_args(meta=True)
+    def invariant_block(self, meta, children):
+        return syntax.InvariantDecl(self._sym(children[0]), tuple(children[1:]), self._span(meta))
+
+    @v_args(meta=True)
+    def invariant_clause(self, meta, children):
+        return syntax.InvariantClause(self._sym(children[0]), children[1], self._span(meta))
 
     @v_args(meta=True)
     def behaviour_condition(self, meta, children):

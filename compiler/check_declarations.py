@@ -65,6 +65,7 @@ class Element:
     functions: list[syntax.FunctionDecl] = field(default_factory=list)
     behaviours: list[syntax.BehaviourDecl] = field(default_factory=list)
     tasks: list[syntax.TaskDecl] = field(default_factory=list)
+    invariants: list[syntax.InvariantDecl] = field(default_factory=list)  # of the element, every behaviour
     #: the types of its buffers and memory fields (by symbol), resolved once, here
     buffer_types: dict[str, ty.Ty] = field(default_factory=dict)
     memory_types: dict[str, ty.Ty] = field(default_factory=dict)
@@ -279,6 +280,12 @@ class DeclarationChecker:
                     element.behaviours.append(m)
                 else:
                     element.tasks.append(m)
+            elif isinstance(m, syntax.InvariantDecl):
+                if is_real:
+                    self.sink.report("element-kind", m.span, f"{sym} is real hardware: it has no step whose "
+                                     "invariants could be checked", "state them of the virtual element it talks to")
+                else:
+                    element.invariants.append(m)
             elif isinstance(m, syntax.InitDecl):
                 self.sink.report("like", m.span, "`init` overrides memory of an element declared `like` another",
                                  "give the initial value in the memory: field : type = value")

@@ -36,6 +36,8 @@ class Scope:
     memory_reads: set[str] = field(default_factory=set)
     writes: dict[tuple[str, str], Span] = field(default_factory=dict)
     in_function: bool = False
+    #: an invariant's expression: it also reads the outputs and memory the step wrote, at ^{i+1}
+    step_after: bool = False
 
     @property
     def owner(self) -> Element:
@@ -50,7 +52,11 @@ MAX_SUGGESTIONS = 20
 
 
 class _MemoryValue:
-    """Marker IR for ``^e e_{1,1}^i`` before its ``.field``."""
+    """Marker IR for ``^e e_{1,1}^i`` (``next``: ``^e e_{1,1}^{i+1}``, in an invariant) before its
+    ``.field``."""
+
+    def __init__(self, next: bool = False) -> None:
+        self.next = next
 
 
 class ExpressionChecker:
@@ -220,6 +226,11 @@ class ExpressionChecker:
         if el is not None and scope.in_function:
             if key in el.buffers:
                 b = el.buffers[key]
+                if b.direction == "output" and scope.step_after:
+                    if e.instant != "i+1":
+                        self.sink.report("instant", e.span, f"output buffer {key} has a value at instant i+1 only: "
+                                         "an invariant reads what the step wrote", f"write {key}^{{i+1}}")
+                    return model.Ref("output", self.chk.buffer_slots[key], span=e.span), el.buffer_types[key]
                 if b.direction == "output":
                     self.sink.report("read-output", e.span, f"{key} is an output buffer: functions do not read it",
                                      "read the element's input buffers (left subscript x) and memory")
@@ -227,6 +238,8 @@ class ExpressionChecker:
                 self._check_read_instant(e, key)
                 return model.Ref("input", self.chk.buffer_slots[key], span=e.span), el.buffer_types[key]
             if el.memory is not None and key == el.memory.name.key():
+                if scope.step_after and e.instant == "i+1":
+                    return _MemoryValue(next=True), ty.Unknown()
                 self._check_read_instant(e, key)
                 return _MemoryValue(), ty.Unknown()
             other = self.chk.foreign(key, el)
@@ -272,7 +285,7 @@ class ExpressionChecker:
                                  f"fields: {', '.join(self.chk.memory_fields) or 'none'}")
                 return model.Lit("None", span=e.span), ty.Unknown()
             scope.memory_reads.add(fk)
-            return model.Ref("memory", entry[1], span=e.span), entry[0]
+            return model.Ref("next_memory" if obj.next else "memory", entry[1], span=e.span), entry[0]
         inner, opt = ty.strip_optional(scope.unifier.apply(t))
         if isinstance(inner, ty.Unknown):
             return model.Lit("None", span=e.span), inner

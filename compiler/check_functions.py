@@ -21,6 +21,7 @@ from .check_declarations import (
     plain_name,
 )
 from .check_expressions import ExpressionChecker, Local, Scope
+from .check_invariants import InvariantChecker
 from .check_tasks import TaskChecker
 from .diagnostics import DiagnosticSink
 from .resolve_types import MAX_DEPENDENCY_CHAIN, TypeResolver
@@ -197,6 +198,10 @@ class FunctionChecker:
         if el.tasks:
             element = dataclasses.replace(element, tasks=tasks.tasks(behaviours, element))
         memory_reads |= tasks.memory_reads
+        invariants = InvariantChecker(self, el)
+        if el.invariants or any(b.invariants for b in el.behaviours):
+            element = dataclasses.replace(element, invariants=invariants.invariants(behaviours))
+        memory_reads |= invariants.memory_reads
         for k, (_, _, span) in self.memory_fields.items():
             if k not in memory_reads and el.kind != ElementKind.REAL_EFFECTOR:
                 self.sink.report("unused-memory", span, f"memory field {k} of {el.symbol} is never read",

@@ -72,9 +72,13 @@ _OPERATORS = {"rt.add": "+", "rt.sub": "-", "rt.mul": "*", "rt.div": "/", "rt.lt
               "rt.gt": ">", "rt.ge": ">=", "rt.eq": "==", "rt.ne": "!=", "rt.and": "and", "rt.or": "or"}
 
 
+#: the records a reference reads: inputs and memory at i; in an invariant, outputs and memory at i+1
+_RECORDS = {"input": "x", "memory": "m", "output": "y", "next_memory": "n"}
+
+
 def emit_expr(ir: model.IR, in_step: bool = True, nested: bool = False) -> str:
     """IR -> a Python expression over the step's inputs ``x``, memory ``m``, context ``ctx`` and
-    named values. A ``None`` test reads a name (the lowering in fuse.py makes it one), so each
+    named values (an invariant's also over the outputs ``y`` and memory ``n`` at i+1). A ``None`` test reads a name (the lowering in fuse.py makes it one), so each
     operand is evaluated once. ``in_step`` is false for constants and initial values, computed
     before any step: they have no ``ctx``."""
     if isinstance(ir, model.Lit):
@@ -85,9 +89,10 @@ def emit_expr(ir: model.IR, in_step: bool = True, nested: bool = False) -> str:
         return "ctx.period"
     if isinstance(ir, model.Ref):
         slot = _ident(ir.slot)
-        if ir.space in ("input", "memory") and slot in _RECORD_METHODS:  # m.values would be the method
-            return f"{'x' if ir.space == 'input' else 'm'}[{slot!r}]"
-        return {"input": f"x.{slot}", "memory": f"m.{slot}", "local": slot, "constant": slot}[ir.space]
+        record = _RECORDS.get(ir.space)
+        if record is not None:
+            return f"{record}[{slot!r}]" if slot in _RECORD_METHODS else f"{record}.{slot}"  # m.values: the method
+        return slot
     if isinstance(ir, model.ListLit):
         items = ", ".join(emit_expr(i, in_step) for i in ir.items)
         return f"_rt.vector(({items},))" if ir.kind == "vector" else f"_rt.trajectory(({items},))"
@@ -236,6 +241,13 @@ def _guard_name(task: model.TaskDef, number: int) -> str:
     return f"guard_{task.name}_{number}"
 
 
+def _invariant_info(el: model.ElementDef, inv: model.InvariantDef) -> str:
+    assume = repr(f"assume_{inv.name}") if inv.assume is not None else "None"
+    return (f"_agent.InvariantInfo({inv.name!r}, {inv.span.location()!r}, {inv.text!r}, "
+            f"holds={f'invariant_{inv.name}'!r}, assume={assume}, assumes={inv.assumes!r}, "
+            f"behaviour={inv.behaviour!r}, reads={inv.reads!r})")
+
+
 def generate_module(spec: model.CheckedSpec, agent: model.AgentDef) -> str:
     # one class per definition: an element declared `like` another shares its base's class
     definitions = [el for el in agent.elements if el.definition == el.slot]
@@ -265,6 +277,7 @@ def generate_module(spec: model.CheckedSpec, agent: model.AgentDef) -> str:
         function_info=_function_info,
         guard_step=_guard_step,
         guard_name=_guard_name,
+        invariant_info=_invariant_info,
         step_symbols=lambda el, step: ", ".join(fn.symbol.text() for fn in el.functions if fn.slot in step.functions),
         buffer_symbols=lambda el: repr({b.slot: b.symbol.text() for b in el.inputs + el.outputs}),
         behaviour_table=lambda el: repr({b.name: b.functions for b in el.behaviours}),

@@ -60,6 +60,7 @@ CODES: dict[str, ErrorCode] = _registry(
     ErrorCode("library", E, "an operation is bound to a module the spec does not import"),
     ErrorCode("behaviour", E, "a behaviour is malformed"),
     ErrorCode("condition", E, "a condition of a behaviour or task is not a bool"),
+    ErrorCode("invariant", E, "an invariant (or its assumption) that is not a bool, or a malformed invariant block"),
     ErrorCode("task", E, "a task names a behaviour or condition that does not exist, or leaves a final state"),
     ErrorCode("period", E, "an element's period is missing or invalid"),
     ErrorCode("like", E, "an element cannot be derived from the one it is like"),

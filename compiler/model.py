@@ -24,7 +24,8 @@ def _at() -> Any:
 
 @dataclass(frozen=True)
 class Ref:
-    """``space``: input | memory | local | constant."""
+    """``space``: input | memory | local | constant, and in an invariant output | next_memory (the
+    output buffers and memory at instant i+1)."""
 
     space: str
     slot: str
@@ -175,6 +176,23 @@ class ConditionDef:
 
 
 @dataclass(frozen=True)
+class InvariantDef:
+    """A property of one step: ``holds`` is a bool over the instant-i inputs and memory and the
+    instant-(i+1) outputs and memory, required whenever ``assume`` (instant i only; None: always)
+    holds. ``behaviour`` "": under every behaviour; ``text`` and ``assumes`` are ``holds`` and
+    ``assume`` as written (printed), ``reads`` the input slots."""
+
+    name: str
+    behaviour: str
+    assume: IR | None
+    holds: IR
+    text: str
+    assumes: str
+    reads: tuple[str, ...]
+    span: Span
+
+
+@dataclass(frozen=True)
 class BehaviourDef:
     name: str
     functions: tuple[str, ...]  # function slots of the control subsystem
@@ -224,6 +242,7 @@ class ElementDef:
     behaviours: tuple[BehaviourDef, ...]
     span: Span
     tasks: tuple[TaskDef, ...] = ()
+    invariants: tuple[InvariantDef, ...] = ()  # the element's, then each behaviour's
 
 
 @dataclass(frozen=True)

@@ -71,7 +71,10 @@ def _member(m) -> list[str]:
         return [f"init {_sym(m.field)} = {print_expr(m.value)}"]
     if isinstance(m, syntax.BehaviourDecl):
         conditions = "".join(f" {_sym(c.name)}: {print_expr(c.value)}" for c in m.conditions)
-        return [f"behaviour {_sym(m.name)} {{ {' '.join(_sym(f) for f in m.functions)}{conditions} }}"]
+        invariants = "".join(" " + _invariant(i) for i in m.invariants)
+        return [f"behaviour {_sym(m.name)} {{ {' '.join(_sym(f) for f in m.functions)}{conditions}{invariants} }}"]
+    if isinstance(m, syntax.InvariantDecl):
+        return [_invariant(m)]
     if isinstance(m, syntax.TaskDecl):
         lines = [f"task {_sym(m.name)} {{", f"  initial {_sym(m.initial)}"]
         for t in m.transitions:
@@ -83,6 +86,14 @@ def _member(m) -> list[str]:
     if isinstance(m, syntax.FunctionDecl):
         return [f"function {_sym(m.name)} {{"] + ["  " + _statement(s) for s in m.body] + ["}"]
     raise AssertionError(m)
+
+
+def _invariant(m: syntax.InvariantDecl) -> str:
+    if len(m.clauses) == 1 and m.clauses[0].label is None:
+        return f"invariant {_sym(m.name)}: {print_expr(m.clauses[0].value)}"
+    clauses = " ".join(f"{_sym(c.label) if c.label is not None else 'holds'}: {print_expr(c.value)}"
+                       for c in m.clauses)
+    return f"invariant {_sym(m.name)} {{ {clauses} }}"
 
 
 def _instant(instant: str | None) -> str:

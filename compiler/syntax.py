@@ -322,11 +322,31 @@ class BehaviourCondition:
 
 
 @dataclass(frozen=True)
+class InvariantClause:
+    """``assume: expr`` or ``holds: expr`` of an invariant block; ``label`` None: the one-line
+    form ``invariant name: expr``, whose expression is what holds."""
+
+    label: Sym | None
+    value: "Expr"
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class InvariantDecl:
+    """``invariant name { assume: expr  holds: expr }``: a property of one step of the element."""
+
+    name: Sym
+    clauses: tuple[InvariantClause, ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
 class BehaviourDecl:
     name: Sym
     functions: tuple[Sym, ...]
     conditions: tuple[BehaviourCondition, ...] = ()
     span: Span = _span()
+    invariants: tuple[InvariantDecl, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -358,7 +378,7 @@ class FunctionDecl:
 
 
 Member_ = Union[PeriodDecl, DeviceDecl, BufferDecl, MemoryDecl, InitDecl, BehaviourDecl, FunctionDecl,
-                TaskDecl]
+                TaskDecl, InvariantDecl]
 
 
 @dataclass(frozen=True)

@@ -46,10 +46,15 @@ op_position_norm = _rt.bind('easpec.runtime.ops.conditions', 'position_norm', 'p
 op_translation_norm = _rt.bind('easpec.runtime.ops.conditions', 'translation_norm', 'translation_norm')  # spec/a1.spec:51  translation_norm
 op_rotation_norm = _rt.bind('easpec.runtime.ops.conditions', 'rotation_norm', 'rotation_norm')  # spec/a1.spec:52  rotation_norm
 op_held_for = _rt.bind('easpec.runtime.ops.conditions', 'held_for', 'held_for')  # spec/a1.spec:53  held_for
+op_finite = _rt.bind('easpec.runtime.ops.conditions', 'finite', 'finite')  # spec/a1.spec:56  finite
+op_finite_transform = _rt.bind('easpec.runtime.ops.conditions', 'finite_transform', 'finite_transform')  # spec/a1.spec:57  finite_transform
+op_within_joint_limits = _rt.bind('easpec.runtime.ops.conditions', 'within_joint_limits', 'within_joint_limits')  # spec/a1.spec:58  within_joint_limits
+op_in_front = _rt.bind('easpec.runtime.ops.conditions', 'in_front', 'in_front')  # spec/a1.spec:59  in_front
+op_length = _rt.bind('easpec.runtime.ops.conditions', 'length', 'length')  # spec/a1.spec:60  length
 
 # ---- constants ----------------------------------------------------------------------------
-k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:56  ^0_C T
-k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:57  h_O
+k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:63  ^0_C T
+k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:64  h_O
 
 
 class E_1(_agent.ElementDefinition):
@@ -57,10 +62,10 @@ class E_1(_agent.ElementDefinition):
 
     kind = 'real_effector'
     inputs = _rt.frozen({
-        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:64  ^e_x E_{1,1}
+        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:71  ^e_x E_{1,1}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:65  ^e_y E_{1,1}
+        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:72  ^e_y E_{1,1}
     })
 
 
@@ -69,7 +74,7 @@ class R_1_1(_agent.ElementDefinition):
 
     kind = 'real_receptor'
     outputs = _rt.frozen({
-        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:71  ^r_y R_{1,1,1}
+        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:78  ^r_y R_{1,1,1}
     })
 
 
@@ -78,7 +83,7 @@ class R_1_2(_agent.ElementDefinition):
 
     kind = 'real_receptor'
     outputs = _rt.frozen({
-        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:77  ^r_y R_{1,2,2}
+        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:84  ^r_y R_{1,2,2}
     })
 
 
@@ -87,21 +92,21 @@ class e_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_effector'
     inputs = _rt.frozen({
-        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:83  ^E_x e_{1,1}
-        'c_x': _types.OptionalType(_types.TransformType('E_c', "E_d'")),  # spec/a1.spec:84  ^c_x e_{1,1}
+        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:90  ^E_x e_{1,1}
+        'c_x': _types.OptionalType(_types.TransformType('E_c', "E_d'")),  # spec/a1.spec:91  ^c_x e_{1,1}
     })
     outputs = _rt.frozen({
-        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:85  ^E_y e_{1,1}
-        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:86  ^c_y e_{1,1}
+        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:92  ^E_y e_{1,1}
+        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:93  ^c_y e_{1,1}
     })
     max_age_us = _rt.frozen({
         'E_x': 10000,
     })
     memory = _rt.frozen({
-        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:88  model
-        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:89  gear
-        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:90  offset
-        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:91  \Theta_p
+        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:95  model
+        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:96  gear
+        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:97  offset
+        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:98  \Theta_p
     })
     functions = _rt.frozen({
         'f_e_c': _agent.FunctionInfo('^{e,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('E_x',), values=('\\Theta_c',)),
@@ -110,65 +115,95 @@ class e_1_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:94  ^{e,c}f_{1,1}
+    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:101  ^{e,c}f_{1,1}
         """The transition function ^{e,c}f_{1,1}."""
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:95  \Theta_c
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:102  \Theta_c
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '\\Theta_c': v_Theta_c, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:96  ^c_y e_{1,1}^{i+1}
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:103  ^c_y e_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:104  ^{e,E}f_{1,1}
+    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:111  ^{e,E}f_{1,1}
         """The transition function ^{e,E}f_{1,1}."""
-        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:105  ^0_E T_c
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:106  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:110
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:109
-        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:109', m.Theta_p)  # spec/a1.spec:109  \Theta_{d'}
+        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:112  ^0_E T_c
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:113  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:117
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:116
+        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:116', m.Theta_p)  # spec/a1.spec:116  \Theta_{d'}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_c': v_s_0_E_T_c, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
         out: dict = {}
         mem: dict = {}
-        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:111  ^E_y e_{1,1}^{i+1}
+        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:118  ^E_y e_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:116  ^{e,e}f_{1,1}
+    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:123  ^{e,e}f_{1,1}
         """The transition function ^{e,e}f_{1,1}."""
-        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:117  ^0_E T_c
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:118  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:120
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:119
+        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:124  ^0_E T_c
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:125  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:127
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:126
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_c': v_s_0_E_T_c, "^0_E T_{d'}": v_s_0_E_T_dprime, })
         out: dict = {}
         mem: dict = {}
-        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:119', m.Theta_p)  # spec/a1.spec:119  ^e e_{1,1}^{i+1}.\Theta_p
+        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:126', m.Theta_p)  # spec/a1.spec:126  ^e e_{1,1}^{i+1}.\Theta_p
         return out, mem
 
     @staticmethod
     def step(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{e,c}f_{1,1}, ^{e,E}f_{1,1}, ^{e,e}f_{1,1} in one step: values they share are computed once."""
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:95  \Theta_c
-        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:105  ^0_E T_c
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:106  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:110
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:109
-        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:109', m.Theta_p)  # spec/a1.spec:109  \Theta_{d'}
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:102  \Theta_c
+        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:112  ^0_E T_c
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:113  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:117
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:116
+        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:116', m.Theta_p)  # spec/a1.spec:116  \Theta_{d'}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '\\Theta_c': v_Theta_c, '^0_E T_c': v_s_0_E_T_c, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:96  ^c_y e_{1,1}^{i+1}
-        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:111  ^E_y e_{1,1}^{i+1}
-        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:119', m.Theta_p)  # spec/a1.spec:119  ^e e_{1,1}^{i+1}.\Theta_p
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:103  ^c_y e_{1,1}^{i+1}
+        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:118  ^E_y e_{1,1}^{i+1}
+        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:126', m.Theta_p)  # spec/a1.spec:126  ^e e_{1,1}^{i+1}.\Theta_p
         return out, mem
 
     fused_steps = _rt.frozen({
         '': 'step',
+    })
+
+    @staticmethod
+    def assume_finite_command(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:133
+        """The assumption of invariant finite_command, on the inputs ``x`` and memory ``m`` at instant i."""
+        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:134
+        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:134
+        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:135
+        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:134', True)) and (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:134', True))) and t_3  # spec/a1.spec:134
+
+    @staticmethod
+    def invariant_finite_command(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:133
+        """Invariant finite_command, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
+        return op_finite(y.E_y)  # spec/a1.spec:136
+
+    @staticmethod
+    def assume_joints_within_limits(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:138
+        """The assumption of invariant joints_within_limits, on the inputs ``x`` and memory ``m`` at instant i."""
+        return op_within_joint_limits(m.model, m.Theta_p)  # spec/a1.spec:139
+
+    @staticmethod
+    def invariant_joints_within_limits(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:138
+        """Invariant joints_within_limits, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
+        t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:142
+        t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:141
+        return op_within_joint_limits(m.model, n.Theta_p) and t_2  # spec/a1.spec:140
+
+    invariants = _rt.frozen({
+        'finite_command': _agent.InvariantInfo('finite_command', 'spec/a1.spec:133', 'finite(^E_y e_{1,1}^{i+1})', holds='invariant_finite_command', assume='assume_finite_command', assumes='finite(^E_x e_{1,1}) ?? true and finite_transform(^c_x e_{1,1}) ?? true and finite(^e e_{1,1}.\\Theta_p)', behaviour='', reads=('E_x', 'c_x')),
+        'joints_within_limits': _agent.InvariantInfo('joints_within_limits', 'spec/a1.spec:138', 'within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}^{i+1}.\\Theta_p) and within_joint_limits(^e e_{1,1}.model, motors_to_joints(^E_y e_{1,1}^{i+1}, ^e e_{1,1}.gear, ^e e_{1,1}.offset))', holds='invariant_joints_within_limits', assume='assume_joints_within_limits', assumes='within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}.\\Theta_p)', behaviour='', reads=()),
     })
 
 
@@ -177,45 +212,55 @@ class r_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_receptor'
     inputs = _rt.frozen({
-        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:127  ^R_x r_{1,1,1}
+        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:149  ^R_x r_{1,1,1}
     })
     outputs = _rt.frozen({
-        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:128  ^c_y r_{1,1}
+        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:150  ^c_y r_{1,1}
     })
     max_age_us = _rt.frozen({
         'R_x_1': 60000,
     })
     memory = _rt.frozen({
-        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:130  hsv_low
-        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:131  hsv_high
-        'min_area': _types.Scalar('real'),  # spec/a1.spec:132  min_area
-        'aspect': _types.Scalar('real'),  # spec/a1.spec:133  aspect
-        'hu_1': _types.Scalar('real'),  # spec/a1.spec:134  hu_1
-        'radius': _types.Scalar('real'),  # spec/a1.spec:135  radius
-        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:138  plane
+        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:152  hsv_low
+        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:153  hsv_high
+        'min_area': _types.Scalar('real'),  # spec/a1.spec:154  min_area
+        'aspect': _types.Scalar('real'),  # spec/a1.spec:155  aspect
+        'hu_1': _types.Scalar('real'),  # spec/a1.spec:156  hu_1
+        'radius': _types.Scalar('real'),  # spec/a1.spec:157  radius
+        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:160  plane
     })
     functions = _rt.frozen({
         'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C S', '^C F', '^C F_O')),
     })
 
     @staticmethod
-    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:141  ^{r,c}f_{1,1}
+    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:163  ^{r,c}f_{1,1}
         """The transition function ^{r,c}f_{1,1}."""
-        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:142
-        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:142  ^C I_B
-        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:143  ^C S
-        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:144  ^C F
-        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:145  ^C F_O
-        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:146
+        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:164
+        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:164  ^C I_B
+        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:165  ^C S
+        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:166  ^C F
+        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:167  ^C F_O
+        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:168
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^C I_B': v_C_I_B, '^C S': v_C_S, '^C F': v_C_F, '^C F_O': v_C_F_O, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:146  ^c_y r_{1,1}^{i+1}
+        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:168  ^c_y r_{1,1}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
         '': 'f_r_c',
+    })
+
+    @staticmethod
+    def invariant_in_front_of_the_camera(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:171
+        """Invariant in_front_of_the_camera, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
+        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:171
+        return t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:171', True)  # spec/a1.spec:171
+
+    invariants = _rt.frozen({
+        'in_front_of_the_camera': _agent.InvariantInfo('in_front_of_the_camera', 'spec/a1.spec:171', 'in_front(^c_y r_{1,1}^{i+1}) ?? true', holds='invariant_in_front_of_the_camera', assume=None, assumes='', behaviour='', reads=()),
     })
 
 
@@ -224,12 +269,12 @@ class c_1(_agent.ElementDefinition):
 
     kind = 'control_subsystem'
     inputs = _rt.frozen({
-        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:158  ^e_x c_{1,1}
-        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:159  ^r_x c_{1,1}
-        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:160  ^r_x c_{1,2}
+        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:182  ^e_x c_{1,1}
+        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:183  ^r_x c_{1,1}
+        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:184  ^r_x c_{1,2}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.OptionalType(_types.TransformType('E_c', "E_d'")),  # spec/a1.spec:161  ^e_y c_{1,1}
+        'e_y_1': _types.OptionalType(_types.TransformType('E_c', "E_d'")),  # spec/a1.spec:185  ^e_y c_{1,1}
     })
     max_age_us = _rt.frozen({
         'e_x_1': 10000,
@@ -237,26 +282,26 @@ class c_1(_agent.ElementDefinition):
         'r_x_2': 100000,
     })
     memory = _rt.frozen({
-        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:163  ^0_C T
-        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:164  ^E_C T
-        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:165  ^E_O T_d
-        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:166  trajectory
-        'k': _types.Scalar('int'),  # spec/a1.spec:170  k
-        'tolerance': _types.Scalar('real'),  # spec/a1.spec:171  tolerance
-        's_0_E_T_p': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:172  ^0_E T_p
-        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:173  \lambda_P
-        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:174  \lambda_S
-        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:175  \lambda_H
-        'v_max': _types.Scalar('real'),  # spec/a1.spec:176  v_max
-        'omega_max': _types.Scalar('real'),  # spec/a1.spec:177  \omega_max
-        'a_max': _types.Scalar('real'),  # spec/a1.spec:178  a_max
-        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:179  \epsilon_max
-        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:180  box_min
-        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:181  box_max
-        'approach': _types.Array('vector', (3,)),  # spec/a1.spec:182  approach
-        'cone': _types.Scalar('real'),  # spec/a1.spec:183  cone
-        'lost_H': _types.Scalar('real'),  # spec/a1.spec:184  lost_H
-        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:185  lost_limit
+        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:187  ^0_C T
+        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:188  ^E_C T
+        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:189  ^E_O T_d
+        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:190  trajectory
+        'k': _types.Scalar('int'),  # spec/a1.spec:194  k
+        'tolerance': _types.Scalar('real'),  # spec/a1.spec:195  tolerance
+        's_0_E_T_p': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:196  ^0_E T_p
+        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:197  \lambda_P
+        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:198  \lambda_S
+        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:199  \lambda_H
+        'v_max': _types.Scalar('real'),  # spec/a1.spec:200  v_max
+        'omega_max': _types.Scalar('real'),  # spec/a1.spec:201  \omega_max
+        'a_max': _types.Scalar('real'),  # spec/a1.spec:202  a_max
+        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:203  \epsilon_max
+        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:204  box_min
+        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:205  box_max
+        'approach': _types.Array('vector', (3,)),  # spec/a1.spec:206  approach
+        'cone': _types.Scalar('real'),  # spec/a1.spec:207  cone
+        'lost_H': _types.Scalar('real'),  # spec/a1.spec:208  lost_H
+        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:209  lost_limit
     })
     functions = _rt.frozen({
         'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1',), values=('^0_E T_d', '^E T_{d,c}')),
@@ -268,122 +313,122 @@ class c_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:191  ^{c,e}f_{1,1}
+    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:215  ^{c,e}f_{1,1}
         """The transition function ^{c,e}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:193
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:192  ^0_E T_d
-        v_E_T_d_c = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:193  ^E T_{d,c}
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:217
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:216  ^0_E T_d
+        v_E_T_d_c = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:217  ^E T_{d,c}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:194  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:218  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:197  ^{c,c}f_{1,1}
+    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:221  ^{c,c}f_{1,1}
         """The transition function ^{c,c}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:198
+        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:222
         out: dict = {}
         mem: dict = {}
-        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:198', m.k)  # spec/a1.spec:198  ^c c_1^{i+1}.k
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:199  ^c c_1^{i+1}.^0_E T_p
+        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:222', m.k)  # spec/a1.spec:222  ^c c_1^{i+1}.k
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:223  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
-    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:205  ^{c,e}f_{1,2}
+    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:229  ^{c,e}f_{1,2}
         """The transition function ^{c,e}f_{1,2}."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:207
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:206  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:207  ^E_O P_c
-        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:209
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:209
-        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:209  ^E T_{d,c}
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:231
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:230  ^0_O P_c
+        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:231  ^E_O P_c
+        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:233
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:233
+        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:233  ^E T_{d,c}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:211  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:235  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:214  ^{c,c}f_{1,2}
+    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:238  ^{c,c}f_{1,2}
         """The transition function ^{c,c}f_{1,2}."""
         out: dict = {}
         mem: dict = {}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:215  ^c c_1^{i+1}.^0_E T_p
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:239  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
-    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:219  ^{c,e}f_{1,3}
+    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:243  ^{c,e}f_{1,3}
         """The transition function ^{c,e}f_{1,3}."""
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:220  ^E_O P_c
-        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:222
-        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:222
-        v_E_T_d_c = None if t_2 is None or x.e_x_1 is None else op_limit_to_workspace(t_2, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:222  ^E T_{d,c}
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:244  ^E_O P_c
+        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:246
+        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:246
+        v_E_T_d_c = None if t_2 is None or x.e_x_1 is None else op_limit_to_workspace(t_2, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:246  ^E T_{d,c}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:224  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:248  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:227  ^{c,c}f_{1,3}
+    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:251  ^{c,c}f_{1,3}
         """The transition function ^{c,c}f_{1,3}."""
         out: dict = {}
         mem: dict = {}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:228  ^c c_1^{i+1}.^0_E T_p
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:229  ^c c_1^{i+1}.lost_H
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:252  ^c c_1^{i+1}.^0_E T_p
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:253  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
     def step_position(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,1}, ^{c,c}f_{1,1} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:193
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:192  ^0_E T_d
-        v_E_T_d_c = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:193  ^E T_{d,c}
-        t_2 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:198
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:217
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:216  ^0_E T_d
+        v_E_T_d_c = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:217  ^E T_{d,c}
+        t_2 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:222
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:194  ^e_y c_{1,1}^{i+1}
-        mem['k'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:198', m.k)  # spec/a1.spec:198  ^c c_1^{i+1}.k
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:199  ^c c_1^{i+1}.^0_E T_p
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:218  ^e_y c_{1,1}^{i+1}
+        mem['k'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:222', m.k)  # spec/a1.spec:222  ^c c_1^{i+1}.k
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:223  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,2}, ^{c,c}f_{1,2} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:207
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:206  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:207  ^E_O P_c
-        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:209
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:209
-        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:209  ^E T_{d,c}
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:231
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:230  ^0_O P_c
+        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:231  ^E_O P_c
+        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:233
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:233
+        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:233  ^E T_{d,c}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:211  ^e_y c_{1,1}^{i+1}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:215  ^c c_1^{i+1}.^0_E T_p
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:235  ^e_y c_{1,1}^{i+1}
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:239  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,3}, ^{c,c}f_{1,3} in one step: values they share are computed once."""
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:220  ^E_O P_c
-        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:222
-        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:222
-        v_E_T_d_c = None if t_2 is None or x.e_x_1 is None else op_limit_to_workspace(t_2, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:222  ^E T_{d,c}
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:244  ^E_O P_c
+        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:246
+        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:246
+        v_E_T_d_c = None if t_2 is None or x.e_x_1 is None else op_limit_to_workspace(t_2, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:246  ^E T_{d,c}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:224  ^e_y c_{1,1}^{i+1}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:228  ^c c_1^{i+1}.^0_E T_p
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:229  ^c c_1^{i+1}.lost_H
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:248  ^e_y c_{1,1}^{i+1}
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:252  ^c c_1^{i+1}.^0_E T_p
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:253  ^c c_1^{i+1}.lost_H
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -393,91 +438,130 @@ class c_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:247
+    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:290
         """Task track_ball: position -> pb_eol_sac on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:237
-        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:237
-        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:237
-        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:237', 1)) < 0.01  # spec/a1.spec:237
-        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:236
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:274
+        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:274
+        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:274
+        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:274', 1)) < 0.01  # spec/a1.spec:274
+        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:273
 
     @staticmethod
-    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:248
+    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:291
         """Task track_ball: pb_eol_sac -> pb_eol_eih when ^r_x c_{1,2} is not none."""
-        return x.r_x_2 is not None  # spec/a1.spec:248
+        return x.r_x_2 is not None  # spec/a1.spec:291
 
     @staticmethod
-    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:249
+    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:292
         """Task track_ball: pb_eol_eih -> pb_eol_sac on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit."""
-        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:240
+        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:277
 
     tasks = _rt.frozen({
         'track_ball': _agent.TaskInfo(
             'track_ball', initial='position', states=('position', 'pb_eol_sac', 'pb_eol_eih'),
             transitions=(
                 _agent.TransitionInfo('position', 'pb_eol_sac', 'guard_track_ball_1', 'on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01',
-                                      'spec/a1.spec:236', reads=('e_x_1', 'r_x_1')),
+                                      'spec/a1.spec:273', reads=('e_x_1', 'r_x_1')),
                 _agent.TransitionInfo('pb_eol_sac', 'pb_eol_eih', 'guard_track_ball_2', 'when ^r_x c_{1,2} is not none',
-                                      'spec/a1.spec:248', reads=('r_x_2',)),
+                                      'spec/a1.spec:291', reads=('r_x_2',)),
                 _agent.TransitionInfo('pb_eol_eih', 'pb_eol_sac', 'guard_track_ball_3', 'on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit',
-                                      'spec/a1.spec:240', reads=('r_x_2',)),
+                                      'spec/a1.spec:277', reads=('r_x_2',)),
             ),
             final=()),
+    })
+
+    @staticmethod
+    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:259
+        """The assumption of invariant increment_within_bounds, on the inputs ``x`` and memory ``m`` at instant i."""
+        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:260
+
+    @staticmethod
+    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:259
+        """Invariant increment_within_bounds, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
+        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:261
+        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:262
+        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:262', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:262
+        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:261', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:261
+
+    @staticmethod
+    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:264
+        """The assumption of invariant waypoint_in_range, on the inputs ``x`` and memory ``m`` at instant i."""
+        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:265
+
+    @staticmethod
+    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:264
+        """Invariant waypoint_in_range, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
+        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:266
+
+    @staticmethod
+    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:279
+        """The assumption of invariant lost_time_counts, on the inputs ``x`` and memory ``m`` at instant i."""
+        return m.lost_H >= 0  # spec/a1.spec:280
+
+    @staticmethod
+    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:279
+        """Invariant lost_time_counts of behaviour pb_eol_eih, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
+        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:281
+
+    invariants = _rt.frozen({
+        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:259', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
+        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:264', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
+        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:279', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
     })
 
 
 # ---- the agent: element instances and the links between their buffers ----------------------
 def _memory_a_1() -> dict[str, dict]:
     """Initial memory of every element, instant 0."""
-    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:167
-    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:168
-    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:169
+    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:191
+    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:192
+    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:193
     return {
         'e_1_1': {
-            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:88  model
-            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:89  gear
-            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:90  offset
-            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:91  \Theta_p
+            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:95  model
+            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:96  gear
+            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:97  offset
+            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:98  \Theta_p
         },
         'r_1_1': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:130  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:131  hsv_high
-            'min_area': 12,  # spec/a1.spec:132  min_area
-            'aspect': 0.5,  # spec/a1.spec:133  aspect
-            'hu_1': 0.03,  # spec/a1.spec:134  hu_1
-            'radius': 0.03,  # spec/a1.spec:135  radius
-            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:138  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:152  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:153  hsv_high
+            'min_area': 12,  # spec/a1.spec:154  min_area
+            'aspect': 0.5,  # spec/a1.spec:155  aspect
+            'hu_1': 0.03,  # spec/a1.spec:156  hu_1
+            'radius': 0.03,  # spec/a1.spec:157  radius
+            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:160  plane
         },
         'r_1_2': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:130 (via spec/a1.spec:151)  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:131 (via spec/a1.spec:151)  hsv_high
-            'min_area': 12,  # spec/a1.spec:132 (via spec/a1.spec:151)  min_area
-            'aspect': 0.5,  # spec/a1.spec:133 (via spec/a1.spec:151)  aspect
-            'hu_1': 0.03,  # spec/a1.spec:134 (via spec/a1.spec:151)  hu_1
-            'radius': 0.03,  # spec/a1.spec:135 (via spec/a1.spec:151)  radius
-            'plane': op_no_plane(),  # spec/a1.spec:152  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:152 (via spec/a1.spec:175)  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:153 (via spec/a1.spec:175)  hsv_high
+            'min_area': 12,  # spec/a1.spec:154 (via spec/a1.spec:175)  min_area
+            'aspect': 0.5,  # spec/a1.spec:155 (via spec/a1.spec:175)  aspect
+            'hu_1': 0.03,  # spec/a1.spec:156 (via spec/a1.spec:175)  hu_1
+            'radius': 0.03,  # spec/a1.spec:157 (via spec/a1.spec:175)  radius
+            'plane': op_no_plane(),  # spec/a1.spec:176  plane
         },
         'c_1': {
-            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:163  ^0_C T
-            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:164  ^E_C T
-            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:165  ^E_O T_d
-            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:166  trajectory
-            'k': 0,  # spec/a1.spec:170  k
-            'tolerance': 0.00005,  # spec/a1.spec:171  tolerance
-            's_0_E_T_p': None,  # spec/a1.spec:172  ^0_E T_p
-            'lambda_P': 40,  # spec/a1.spec:173  \lambda_P
-            'lambda_S': 25,  # spec/a1.spec:174  \lambda_S
-            'lambda_H': 12,  # spec/a1.spec:175  \lambda_H
-            'v_max': 0.3,  # spec/a1.spec:176  v_max
-            'omega_max': 0.5,  # spec/a1.spec:177  \omega_max
-            'a_max': 1.0,  # spec/a1.spec:178  a_max
-            'epsilon_max': 2.0,  # spec/a1.spec:179  \epsilon_max
-            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:180  box_min
-            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:181  box_max
-            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:182  approach
-            'cone': 0.35,  # spec/a1.spec:183  cone
-            'lost_H': 0,  # spec/a1.spec:184  lost_H
-            'lost_limit': 0.3,  # spec/a1.spec:185  lost_limit
+            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:187  ^0_C T
+            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:188  ^E_C T
+            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:189  ^E_O T_d
+            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:190  trajectory
+            'k': 0,  # spec/a1.spec:194  k
+            'tolerance': 0.00005,  # spec/a1.spec:195  tolerance
+            's_0_E_T_p': None,  # spec/a1.spec:196  ^0_E T_p
+            'lambda_P': 40,  # spec/a1.spec:197  \lambda_P
+            'lambda_S': 25,  # spec/a1.spec:198  \lambda_S
+            'lambda_H': 12,  # spec/a1.spec:199  \lambda_H
+            'v_max': 0.3,  # spec/a1.spec:200  v_max
+            'omega_max': 0.5,  # spec/a1.spec:201  \omega_max
+            'a_max': 1.0,  # spec/a1.spec:202  a_max
+            'epsilon_max': 2.0,  # spec/a1.spec:203  \epsilon_max
+            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:204  box_min
+            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:205  box_max
+            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:206  approach
+            'cone': 0.35,  # spec/a1.spec:207  cone
+            'lost_H': 0,  # spec/a1.spec:208  lost_H
+            'lost_limit': 0.3,  # spec/a1.spec:209  lost_limit
         },
     }
 
@@ -487,34 +571,34 @@ AGENT = _agent.AgentDefinition(
     source=SOURCE,
     elements=(
         _agent.ElementInstance('E_1', 'E_1', E_1, period_us=2000, phase_us=0, device='irp6',
-                               buffers={'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}'}),  # spec/a1.spec:61  E_1
+                               buffers={'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}'}),  # spec/a1.spec:68  E_1
         _agent.ElementInstance('R_1_1', 'R_{1,1}', R_1_1, period_us=40000, phase_us=0, device='R_1_1',
-                               buffers={'r_y_1': '^r_y R_{1,1,1}'}),  # spec/a1.spec:68  R_{1,1}
+                               buffers={'r_y_1': '^r_y R_{1,1,1}'}),  # spec/a1.spec:75  R_{1,1}
         _agent.ElementInstance('R_1_2', 'R_{1,2}', R_1_2, period_us=40000, phase_us=0, device='R_1_2',
-                               buffers={'r_y_2': '^r_y R_{1,2,2}'}),  # spec/a1.spec:74  R_{1,2}
+                               buffers={'r_y_2': '^r_y R_{1,2,2}'}),  # spec/a1.spec:81  R_{1,2}
         _agent.ElementInstance('e_1_1', 'e_{1,1}', e_1_1, period_us=2000, phase_us=0, device=None,
                                buffers={'E_x': '^E_x e_{1,1}', 'c_x': '^c_x e_{1,1}', 'E_y': '^E_y e_{1,1}', 'c_y': '^c_y e_{1,1}'},
-                               memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:81  e_{1,1}
+                               memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:88  e_{1,1}
         _agent.ElementInstance('r_1_1', 'r_{1,1}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,1,1}', 'c_y': '^c_y r_{1,1}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:125  r_{1,1}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:147  r_{1,1}
         _agent.ElementInstance('r_1_2', 'r_{1,2}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,2,2}', 'c_y': '^c_y r_{1,2}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:151  r_{1,2}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:175  r_{1,2}
         _agent.ElementInstance('c_1', 'c_1', c_1, period_us=2000, phase_us=1000, device=None,
                                buffers={'e_x_1': '^e_x c_{1,1}', 'r_x_1': '^r_x c_{1,1}', 'r_x_2': '^r_x c_{1,2}', 'e_y_1': '^e_y c_{1,1}'},
                                behaviours={'position': ('f_c_e_1', 'f_c_c_1'), 'pb_eol_sac': ('f_c_e_2', 'f_c_c_2'), 'pb_eol_eih': ('f_c_e_3', 'f_c_c_3')},
-                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 's_0_E_T_p': '^0_E T_p', 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit'}),  # spec/a1.spec:156  c_1
+                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 's_0_E_T_p': '^0_E T_p', 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit'}),  # spec/a1.spec:180  c_1
     ),
     links=(
-        _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:64
-        _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:83
-        _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:84
-        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:127
-        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:127 (via spec/a1.spec:151)
-        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:158
-        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:159
-        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:160
+        _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:71
+        _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:90
+        _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:91
+        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:149
+        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:149 (via spec/a1.spec:175)
+        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:182
+        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:183
+        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:184
     ),
     initial_memory=_memory_a_1,
 )
@@ -527,56 +611,65 @@ SPEC_LINES = _rt.frozen({
     34: 'spec/a1.spec:28', 35: 'spec/a1.spec:29', 36: 'spec/a1.spec:33', 37: 'spec/a1.spec:38',
     38: 'spec/a1.spec:41', 39: 'spec/a1.spec:42', 40: 'spec/a1.spec:43', 41: 'spec/a1.spec:44',
     42: 'spec/a1.spec:45', 43: 'spec/a1.spec:46', 44: 'spec/a1.spec:47', 45: 'spec/a1.spec:50',
-    46: 'spec/a1.spec:51', 47: 'spec/a1.spec:52', 48: 'spec/a1.spec:53', 51: 'spec/a1.spec:56',
-    52: 'spec/a1.spec:57', 60: 'spec/a1.spec:64', 63: 'spec/a1.spec:65', 72: 'spec/a1.spec:71',
-    81: 'spec/a1.spec:77', 90: 'spec/a1.spec:83', 91: 'spec/a1.spec:84', 94: 'spec/a1.spec:85',
-    95: 'spec/a1.spec:86', 101: 'spec/a1.spec:88', 102: 'spec/a1.spec:89', 103: 'spec/a1.spec:90',
-    104: 'spec/a1.spec:91', 113: 'spec/a1.spec:94', 115: 'spec/a1.spec:95', 120: 'spec/a1.spec:96',
-    124: 'spec/a1.spec:104', 126: 'spec/a1.spec:105', 127: 'spec/a1.spec:106', 128: 'spec/a1.spec:110',
-    129: 'spec/a1.spec:109', 130: 'spec/a1.spec:109', 135: 'spec/a1.spec:111', 139: 'spec/a1.spec:116',
-    141: 'spec/a1.spec:117', 142: 'spec/a1.spec:118', 143: 'spec/a1.spec:120', 144: 'spec/a1.spec:119',
-    149: 'spec/a1.spec:119', 155: 'spec/a1.spec:95', 156: 'spec/a1.spec:105', 157: 'spec/a1.spec:106',
-    158: 'spec/a1.spec:110', 159: 'spec/a1.spec:109', 160: 'spec/a1.spec:109', 165: 'spec/a1.spec:96',
-    166: 'spec/a1.spec:111', 167: 'spec/a1.spec:119', 180: 'spec/a1.spec:127', 183: 'spec/a1.spec:128',
-    189: 'spec/a1.spec:130', 190: 'spec/a1.spec:131', 191: 'spec/a1.spec:132', 192: 'spec/a1.spec:133',
-    193: 'spec/a1.spec:134', 194: 'spec/a1.spec:135', 195: 'spec/a1.spec:138', 202: 'spec/a1.spec:141',
-    204: 'spec/a1.spec:142', 205: 'spec/a1.spec:142', 206: 'spec/a1.spec:143', 207: 'spec/a1.spec:144',
-    208: 'spec/a1.spec:145', 209: 'spec/a1.spec:146', 214: 'spec/a1.spec:146', 227: 'spec/a1.spec:158',
-    228: 'spec/a1.spec:159', 229: 'spec/a1.spec:160', 232: 'spec/a1.spec:161', 240: 'spec/a1.spec:163',
-    241: 'spec/a1.spec:164', 242: 'spec/a1.spec:165', 243: 'spec/a1.spec:166', 244: 'spec/a1.spec:170',
-    245: 'spec/a1.spec:171', 246: 'spec/a1.spec:172', 247: 'spec/a1.spec:173', 248: 'spec/a1.spec:174',
-    249: 'spec/a1.spec:175', 250: 'spec/a1.spec:176', 251: 'spec/a1.spec:177', 252: 'spec/a1.spec:178',
-    253: 'spec/a1.spec:179', 254: 'spec/a1.spec:180', 255: 'spec/a1.spec:181', 256: 'spec/a1.spec:182',
-    257: 'spec/a1.spec:183', 258: 'spec/a1.spec:184', 259: 'spec/a1.spec:185', 271: 'spec/a1.spec:191',
-    273: 'spec/a1.spec:193', 274: 'spec/a1.spec:192', 275: 'spec/a1.spec:193', 280: 'spec/a1.spec:194',
-    284: 'spec/a1.spec:197', 286: 'spec/a1.spec:198', 289: 'spec/a1.spec:198', 290: 'spec/a1.spec:199',
-    294: 'spec/a1.spec:205', 296: 'spec/a1.spec:207', 297: 'spec/a1.spec:206', 298: 'spec/a1.spec:207',
-    299: 'spec/a1.spec:209', 300: 'spec/a1.spec:209', 301: 'spec/a1.spec:209', 306: 'spec/a1.spec:211',
-    310: 'spec/a1.spec:214', 314: 'spec/a1.spec:215', 318: 'spec/a1.spec:219', 320: 'spec/a1.spec:220',
-    321: 'spec/a1.spec:222', 322: 'spec/a1.spec:222', 323: 'spec/a1.spec:222', 328: 'spec/a1.spec:224',
-    332: 'spec/a1.spec:227', 336: 'spec/a1.spec:228', 337: 'spec/a1.spec:229', 343: 'spec/a1.spec:193',
-    344: 'spec/a1.spec:192', 345: 'spec/a1.spec:193', 346: 'spec/a1.spec:198', 351: 'spec/a1.spec:194',
-    352: 'spec/a1.spec:198', 353: 'spec/a1.spec:199', 359: 'spec/a1.spec:207', 360: 'spec/a1.spec:206',
-    361: 'spec/a1.spec:207', 362: 'spec/a1.spec:209', 363: 'spec/a1.spec:209', 364: 'spec/a1.spec:209',
-    369: 'spec/a1.spec:211', 370: 'spec/a1.spec:215', 376: 'spec/a1.spec:220', 377: 'spec/a1.spec:222',
-    378: 'spec/a1.spec:222', 379: 'spec/a1.spec:222', 384: 'spec/a1.spec:224', 385: 'spec/a1.spec:228',
-    386: 'spec/a1.spec:229', 396: 'spec/a1.spec:247', 398: 'spec/a1.spec:237', 399: 'spec/a1.spec:237',
-    400: 'spec/a1.spec:237', 401: 'spec/a1.spec:237', 402: 'spec/a1.spec:236', 405: 'spec/a1.spec:248',
-    407: 'spec/a1.spec:248', 410: 'spec/a1.spec:249', 412: 'spec/a1.spec:240', 432: 'spec/a1.spec:167',
-    433: 'spec/a1.spec:168', 434: 'spec/a1.spec:169', 437: 'spec/a1.spec:88', 438: 'spec/a1.spec:89',
-    439: 'spec/a1.spec:90', 440: 'spec/a1.spec:91', 443: 'spec/a1.spec:130', 444: 'spec/a1.spec:131',
-    445: 'spec/a1.spec:132', 446: 'spec/a1.spec:133', 447: 'spec/a1.spec:134', 448: 'spec/a1.spec:135',
-    449: 'spec/a1.spec:138', 452: 'spec/a1.spec:130 (via spec/a1.spec:151)',
-    453: 'spec/a1.spec:131 (via spec/a1.spec:151)', 454: 'spec/a1.spec:132 (via spec/a1.spec:151)',
-    455: 'spec/a1.spec:133 (via spec/a1.spec:151)', 456: 'spec/a1.spec:134 (via spec/a1.spec:151)',
-    457: 'spec/a1.spec:135 (via spec/a1.spec:151)', 458: 'spec/a1.spec:152', 461: 'spec/a1.spec:163',
-    462: 'spec/a1.spec:164', 463: 'spec/a1.spec:165', 464: 'spec/a1.spec:166', 465: 'spec/a1.spec:170',
-    466: 'spec/a1.spec:171', 467: 'spec/a1.spec:172', 468: 'spec/a1.spec:173', 469: 'spec/a1.spec:174',
-    470: 'spec/a1.spec:175', 471: 'spec/a1.spec:176', 472: 'spec/a1.spec:177', 473: 'spec/a1.spec:178',
-    474: 'spec/a1.spec:179', 475: 'spec/a1.spec:180', 476: 'spec/a1.spec:181', 477: 'spec/a1.spec:182',
-    478: 'spec/a1.spec:183', 479: 'spec/a1.spec:184', 480: 'spec/a1.spec:185', 490: 'spec/a1.spec:61',
-    492: 'spec/a1.spec:68', 494: 'spec/a1.spec:74', 497: 'spec/a1.spec:81', 500: 'spec/a1.spec:125',
-    503: 'spec/a1.spec:151', 507: 'spec/a1.spec:156', 510: 'spec/a1.spec:64', 511: 'spec/a1.spec:83',
-    512: 'spec/a1.spec:84', 513: 'spec/a1.spec:127', 514: 'spec/a1.spec:127 (via spec/a1.spec:151)',
-    515: 'spec/a1.spec:158', 516: 'spec/a1.spec:159', 517: 'spec/a1.spec:160',
+    46: 'spec/a1.spec:51', 47: 'spec/a1.spec:52', 48: 'spec/a1.spec:53', 49: 'spec/a1.spec:56',
+    50: 'spec/a1.spec:57', 51: 'spec/a1.spec:58', 52: 'spec/a1.spec:59', 53: 'spec/a1.spec:60',
+    56: 'spec/a1.spec:63', 57: 'spec/a1.spec:64', 65: 'spec/a1.spec:71', 68: 'spec/a1.spec:72',
+    77: 'spec/a1.spec:78', 86: 'spec/a1.spec:84', 95: 'spec/a1.spec:90', 96: 'spec/a1.spec:91',
+    99: 'spec/a1.spec:92', 100: 'spec/a1.spec:93', 106: 'spec/a1.spec:95', 107: 'spec/a1.spec:96',
+    108: 'spec/a1.spec:97', 109: 'spec/a1.spec:98', 118: 'spec/a1.spec:101', 120: 'spec/a1.spec:102',
+    125: 'spec/a1.spec:103', 129: 'spec/a1.spec:111', 131: 'spec/a1.spec:112', 132: 'spec/a1.spec:113',
+    133: 'spec/a1.spec:117', 134: 'spec/a1.spec:116', 135: 'spec/a1.spec:116', 140: 'spec/a1.spec:118',
+    144: 'spec/a1.spec:123', 146: 'spec/a1.spec:124', 147: 'spec/a1.spec:125', 148: 'spec/a1.spec:127',
+    149: 'spec/a1.spec:126', 154: 'spec/a1.spec:126', 160: 'spec/a1.spec:102', 161: 'spec/a1.spec:112',
+    162: 'spec/a1.spec:113', 163: 'spec/a1.spec:117', 164: 'spec/a1.spec:116', 165: 'spec/a1.spec:116',
+    170: 'spec/a1.spec:103', 171: 'spec/a1.spec:118', 172: 'spec/a1.spec:126', 180: 'spec/a1.spec:133',
+    182: 'spec/a1.spec:134', 183: 'spec/a1.spec:134', 184: 'spec/a1.spec:135', 185: 'spec/a1.spec:134',
+    188: 'spec/a1.spec:133', 190: 'spec/a1.spec:136', 193: 'spec/a1.spec:138', 195: 'spec/a1.spec:139',
+    198: 'spec/a1.spec:138', 200: 'spec/a1.spec:142', 201: 'spec/a1.spec:141', 202: 'spec/a1.spec:140',
+    215: 'spec/a1.spec:149', 218: 'spec/a1.spec:150', 224: 'spec/a1.spec:152', 225: 'spec/a1.spec:153',
+    226: 'spec/a1.spec:154', 227: 'spec/a1.spec:155', 228: 'spec/a1.spec:156', 229: 'spec/a1.spec:157',
+    230: 'spec/a1.spec:160', 237: 'spec/a1.spec:163', 239: 'spec/a1.spec:164', 240: 'spec/a1.spec:164',
+    241: 'spec/a1.spec:165', 242: 'spec/a1.spec:166', 243: 'spec/a1.spec:167', 244: 'spec/a1.spec:168',
+    249: 'spec/a1.spec:168', 257: 'spec/a1.spec:171', 259: 'spec/a1.spec:171', 260: 'spec/a1.spec:171',
+    272: 'spec/a1.spec:182', 273: 'spec/a1.spec:183', 274: 'spec/a1.spec:184', 277: 'spec/a1.spec:185',
+    285: 'spec/a1.spec:187', 286: 'spec/a1.spec:188', 287: 'spec/a1.spec:189', 288: 'spec/a1.spec:190',
+    289: 'spec/a1.spec:194', 290: 'spec/a1.spec:195', 291: 'spec/a1.spec:196', 292: 'spec/a1.spec:197',
+    293: 'spec/a1.spec:198', 294: 'spec/a1.spec:199', 295: 'spec/a1.spec:200', 296: 'spec/a1.spec:201',
+    297: 'spec/a1.spec:202', 298: 'spec/a1.spec:203', 299: 'spec/a1.spec:204', 300: 'spec/a1.spec:205',
+    301: 'spec/a1.spec:206', 302: 'spec/a1.spec:207', 303: 'spec/a1.spec:208', 304: 'spec/a1.spec:209',
+    316: 'spec/a1.spec:215', 318: 'spec/a1.spec:217', 319: 'spec/a1.spec:216', 320: 'spec/a1.spec:217',
+    325: 'spec/a1.spec:218', 329: 'spec/a1.spec:221', 331: 'spec/a1.spec:222', 334: 'spec/a1.spec:222',
+    335: 'spec/a1.spec:223', 339: 'spec/a1.spec:229', 341: 'spec/a1.spec:231', 342: 'spec/a1.spec:230',
+    343: 'spec/a1.spec:231', 344: 'spec/a1.spec:233', 345: 'spec/a1.spec:233', 346: 'spec/a1.spec:233',
+    351: 'spec/a1.spec:235', 355: 'spec/a1.spec:238', 359: 'spec/a1.spec:239', 363: 'spec/a1.spec:243',
+    365: 'spec/a1.spec:244', 366: 'spec/a1.spec:246', 367: 'spec/a1.spec:246', 368: 'spec/a1.spec:246',
+    373: 'spec/a1.spec:248', 377: 'spec/a1.spec:251', 381: 'spec/a1.spec:252', 382: 'spec/a1.spec:253',
+    388: 'spec/a1.spec:217', 389: 'spec/a1.spec:216', 390: 'spec/a1.spec:217', 391: 'spec/a1.spec:222',
+    396: 'spec/a1.spec:218', 397: 'spec/a1.spec:222', 398: 'spec/a1.spec:223', 404: 'spec/a1.spec:231',
+    405: 'spec/a1.spec:230', 406: 'spec/a1.spec:231', 407: 'spec/a1.spec:233', 408: 'spec/a1.spec:233',
+    409: 'spec/a1.spec:233', 414: 'spec/a1.spec:235', 415: 'spec/a1.spec:239', 421: 'spec/a1.spec:244',
+    422: 'spec/a1.spec:246', 423: 'spec/a1.spec:246', 424: 'spec/a1.spec:246', 429: 'spec/a1.spec:248',
+    430: 'spec/a1.spec:252', 431: 'spec/a1.spec:253', 441: 'spec/a1.spec:290', 443: 'spec/a1.spec:274',
+    444: 'spec/a1.spec:274', 445: 'spec/a1.spec:274', 446: 'spec/a1.spec:274', 447: 'spec/a1.spec:273',
+    450: 'spec/a1.spec:291', 452: 'spec/a1.spec:291', 455: 'spec/a1.spec:292', 457: 'spec/a1.spec:277',
+    474: 'spec/a1.spec:259', 476: 'spec/a1.spec:260', 479: 'spec/a1.spec:259', 481: 'spec/a1.spec:261',
+    482: 'spec/a1.spec:262', 483: 'spec/a1.spec:262', 484: 'spec/a1.spec:261', 487: 'spec/a1.spec:264',
+    489: 'spec/a1.spec:265', 492: 'spec/a1.spec:264', 494: 'spec/a1.spec:266', 497: 'spec/a1.spec:279',
+    499: 'spec/a1.spec:280', 502: 'spec/a1.spec:279', 504: 'spec/a1.spec:281', 516: 'spec/a1.spec:191',
+    517: 'spec/a1.spec:192', 518: 'spec/a1.spec:193', 521: 'spec/a1.spec:95', 522: 'spec/a1.spec:96',
+    523: 'spec/a1.spec:97', 524: 'spec/a1.spec:98', 527: 'spec/a1.spec:152', 528: 'spec/a1.spec:153',
+    529: 'spec/a1.spec:154', 530: 'spec/a1.spec:155', 531: 'spec/a1.spec:156', 532: 'spec/a1.spec:157',
+    533: 'spec/a1.spec:160', 536: 'spec/a1.spec:152 (via spec/a1.spec:175)',
+    537: 'spec/a1.spec:153 (via spec/a1.spec:175)', 538: 'spec/a1.spec:154 (via spec/a1.spec:175)',
+    539: 'spec/a1.spec:155 (via spec/a1.spec:175)', 540: 'spec/a1.spec:156 (via spec/a1.spec:175)',
+    541: 'spec/a1.spec:157 (via spec/a1.spec:175)', 542: 'spec/a1.spec:176', 545: 'spec/a1.spec:187',
+    546: 'spec/a1.spec:188', 547: 'spec/a1.spec:189', 548: 'spec/a1.spec:190', 549: 'spec/a1.spec:194',
+    550: 'spec/a1.spec:195', 551: 'spec/a1.spec:196', 552: 'spec/a1.spec:197', 553: 'spec/a1.spec:198',
+    554: 'spec/a1.spec:199', 555: 'spec/a1.spec:200', 556: 'spec/a1.spec:201', 557: 'spec/a1.spec:202',
+    558: 'spec/a1.spec:203', 559: 'spec/a1.spec:204', 560: 'spec/a1.spec:205', 561: 'spec/a1.spec:206',
+    562: 'spec/a1.spec:207', 563: 'spec/a1.spec:208', 564: 'spec/a1.spec:209', 574: 'spec/a1.spec:68',
+    576: 'spec/a1.spec:75', 578: 'spec/a1.spec:81', 581: 'spec/a1.spec:88', 584: 'spec/a1.spec:147',
+    587: 'spec/a1.spec:175', 591: 'spec/a1.spec:180', 594: 'spec/a1.spec:71', 595: 'spec/a1.spec:90',
+    596: 'spec/a1.spec:91', 597: 'spec/a1.spec:149', 598: 'spec/a1.spec:149 (via spec/a1.spec:175)',
+    599: 'spec/a1.spec:182', 600: 'spec/a1.spec:183', 601: 'spec/a1.spec:184',
 })

@@ -51,6 +51,28 @@ class TaskInfo:
         return tuple(t for t in self.transitions if t.source == state)
 
 
+@dataclass(frozen=True)
+class InvariantInfo:
+    """An invariant of an element definition: ``holds`` names the method testing it on one step
+    (inputs ``x`` and memory ``m`` at instant i, outputs ``y`` and memory ``n`` at i+1), ``assume``
+    the one testing its assumption on ``x``, ``m`` (None: none). ``where`` is its spec line,
+    ``text`` what holds as written, ``assumes`` the assumption; ``behaviour`` "" means every
+    behaviour, ``reads`` its input buffers."""
+
+    name: str
+    where: str
+    text: str
+    holds: str
+    assume: str | None = None
+    assumes: str = ""
+    behaviour: str = ""
+    reads: tuple[str, ...] = ()
+
+    def applies(self, behaviour: str | None) -> bool:
+        """Whether it is required of a step computing ``behaviour`` (None, "": no behaviour)."""
+        return not self.behaviour or self.behaviour == behaviour
+
+
 class FallbackCounter(dict):
     """How often each ``a ?? b`` of the spec fell back to ``b``, by its spec line: the faults the
     specification handled (no target, unreachable pose, stale data) made visible."""
@@ -88,6 +110,7 @@ class ElementDefinition:
     functions: Mapping[str, FunctionInfo] = MappingProxyType({})
     fused_steps: Mapping[str, str] = MappingProxyType({})  # behaviour ("" for all) -> step method
     tasks: Mapping[str, TaskInfo] = MappingProxyType({})  # of a control subsystem, by name
+    invariants: Mapping[str, InvariantInfo] = MappingProxyType({})  # by name
 
 
 @dataclass(frozen=True)

@@ -95,12 +95,18 @@ def main(argv: list[str] | None = None) -> int:
         v = outcome.violation
         if v is None:
             fell = sum(outcome.fallbacks.values())
-            print(f"  ok    {run.label}: {outcome.examples} steps, {fell} ?? fallbacks, {outcome.seconds:.1f} s")
+            held = f", {len(outcome.invariants)} invariants" if outcome.invariants else ""
+            print(f"  ok    {run.label}: {outcome.examples} steps, {fell} ?? fallbacks{held}, {outcome.seconds:.1f} s")
+            for name in outcome.vacuous():
+                info = run.definition.invariants[name]
+                print(f"{info.where}: warning: invariant {name} of {run.instance.symbol} was required of "
+                      f"{outcome.invariants[name]} of {outcome.examples} steps only: its assumption rarely holds "
+                      "of the drawn snapshots")
         else:
             print(f"  FAIL  {run.label}: {v.prop}")
             print(f"{v.where or agent.source}: {run.instance.symbol}: {v.message}")
             print("counterexample (shrunk):")
-            print(describe_snapshot(run, v.snapshot))
+            print(describe_snapshot(run, v.snapshot, v.after))
     total = time.perf_counter() - start
     failed = [o for o in outcomes if not o.passed]
     print(f"spec-test: {len(outcomes) - len(failed)} passed, {len(failed)} failed in {total:.1f} s")
@@ -121,7 +127,9 @@ def _write_report(path: Path, agent, args, outcomes, total: float) -> None:
     def entry(o):
         e = {"element": o.run.instance.symbol, "slot": o.run.instance.slot, "behaviour": o.run.behaviour,
              "passed": o.passed, "examples": o.examples, "seconds": round(o.seconds, 3),
-             "fallbacks": o.fallbacks}
+             "fallbacks": o.fallbacks,
+             "invariants": {k: {"where": o.run.definition.invariants[k].where, "required": n,
+                                "vacuous": k in o.vacuous()} for k, n in o.invariants.items()}}
         if o.violation is not None:
             v, inst = o.violation, o.run.instance
             e["violation"] = {

@@ -1,13 +1,16 @@
 """The properties every step of a generated element must have, whatever the spec: it raises
 nothing (a missing value is the spec's to handle, with ``??``), every value it writes is of its
 declared type and shape, it is deterministic, and the fused step the compiler generates computes
-what the functions compute one by one. A violation names buffers and memory by their spec symbols."""
+what the functions compute one by one; and the properties the spec states of it, its invariants
+(each under its assumption). A violation names buffers and memory by their spec symbols."""
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
 
+from easpec.runtime import invariants as _invariants
+from easpec.runtime.invariants import describe_value
 from easpec.runtime.value_types import BufferTypeError
 from easpec.runtime.values import Record, Segments
 
@@ -21,13 +24,14 @@ class PropertyViolation(AssertionError):
     """A step broke a property; ``run`` and ``snapshot`` say where, ``prop`` which one."""
 
     def __init__(self, run: ElementRun, snapshot: Snapshot, prop: str, message: str,
-                 where: str | None = None) -> None:
+                 where: str | None = None, after: StepResult | None = None) -> None:
         self.run, self.snapshot, self.prop, self.message, self.where = run, snapshot, prop, message, where
+        self.after = after  # for an invariant: the step it does not hold of
         super().__init__(self.report())
 
     def report(self) -> str:
         head = f"{self.where + ': ' if self.where else ''}{self.run.label}: {self.prop}: {self.message}"
-        return head + "\n" + describe_snapshot(self.run, self.snapshot)
+        return head + "\n" + describe_snapshot(self.run, self.snapshot, self.after)
 
 
 def check_step(run: ElementRun, snapshot: Snapshot) -> StepResult:
@@ -41,7 +45,28 @@ def check_step(run: ElementRun, snapshot: Snapshot) -> StepResult:
         separate = _guarded(run, snapshot, fused=False)
         _compare(run, snapshot, separate, first, "fused step",
                  f"{run.fused} gave a different {{what}} than {', '.join(run.functions)} one by one")
+    _check_invariants(run, snapshot, first)
     return first
+
+
+def _check_invariants(run: ElementRun, snapshot: Snapshot, result: StepResult) -> None:
+    """Each invariant of the run's behaviour, on the step from ``snapshot`` to ``result``; which
+    ones were required (their assumption held) is left in ``result.required``."""
+    d = run.definition
+    memory_after = {**snapshot.memory, **result.memory}
+    for info in _invariants.applicable(d, run.behaviour):
+        try:
+            holds = _invariants.evaluate(d, info, snapshot.inputs, snapshot.memory, result.outputs,
+                                         memory_after, run.period)
+        except _invariants.InvariantFailure as exc:
+            raise PropertyViolation(run, snapshot, f"invariant {info.name}",
+                                    f"{type(exc.error).__name__}: {exc.error}",
+                                    _generated.spec_location(exc.error) or info.where, result) from None
+        result.required[info.name] = holds is not None
+        if holds is False:
+            assuming = f"\n  assuming {info.assumes}, which holds" if info.assumes else ""
+            raise PropertyViolation(run, snapshot, f"invariant {info.name}",
+                                    f"invariant {info.name} does not hold:\n  {info.text}{assuming}", info.where, result)
 
 
 def _guarded(run: ElementRun, snapshot: Snapshot, fused: bool) -> StepResult:
@@ -117,42 +142,15 @@ def equal_values(a: Any, b: Any) -> bool:
     return a is b or (type(a) is type(b) and a == b)
 
 
-def describe_value(v: Any) -> str:
-    """A value as a reader of the spec would want to see it (images summarised)."""
-    if v is None:
-        return "none"
-    if isinstance(v, np.ndarray):
-        if v.dtype == np.uint8 and v.ndim >= 2:
-            return f"{'image' if v.ndim == 3 else 'binary'} {'x'.join(map(str, v.shape))} uint8" \
-                   f" (mean {np.round(v.reshape(-1, *v.shape[2:]).mean(axis=0), 1).tolist()})"
-        return np.array2string(v, precision=6, separator=", ", suppress_small=True, max_line_width=100)
-    if isinstance(v, Record):
-        return "{" + ", ".join(f"{k}: {describe_value(x)}" for k, x in v.items()) + "}"
-    if isinstance(v, tuple):
-        return "(" + ", ".join(describe_value(x) for x in v) + ")"
-    if isinstance(v, Segments):
-        return f"segments ({len(v)})"
-    return repr(v)
-
-
-def describe_snapshot(run: ElementRun, snapshot: Snapshot) -> str:
+def describe_snapshot(run: ElementRun, snapshot: Snapshot, after: StepResult | None = None) -> str:
     """The snapshot in spec vocabulary: buffer and memory symbols with their values; memory fields
-    still at the spec's initial value say so (what is left is what the counterexample needs)."""
-    inst = run.instance
+    still at the spec's initial value say so (what is left is what the counterexample needs). With
+    ``after``, also the outputs and memory fields the step wrote for instant i+1."""
     try:
         initial = run.initial_memory()
     except Exception:  # the description must not fail where the memory cannot be built
         initial = {}
-    lines = ["  inputs at instant i:"]
-    lines += [f"    {inst.buffers.get(k, k)} = {_indent(describe_value(v))}" for k, v in snapshot.inputs.items()]
-    lines += ["    (none)"] * (not snapshot.inputs)
-    lines.append("  memory at instant i:")
-    lines += [f"    {inst.memory_symbols.get(k, k)} = {_indent(describe_value(v))}"
-              f"{'   (initial value)' if k in initial and equal_values(v, initial[k]) else ''}"
-              for k, v in snapshot.memory.items()]
-    lines += ["    (none)"] * (not snapshot.memory)
-    return "\n".join(lines)
-
-
-def _indent(text: str) -> str:
-    return text.replace("\n", "\n      ")
+    unchanged = {k: v for k, v in snapshot.memory.items() if k in initial and equal_values(v, initial[k])}
+    return _invariants.describe_step(run.instance, snapshot.inputs, snapshot.memory, unchanged,
+                                     None if after is None else after.outputs,
+                                     None if after is None else after.memory)

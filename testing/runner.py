@@ -10,6 +10,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import seed as hypothesis_seed
 from hypothesis.errors import Flaky
 
+from easpec.runtime.invariants import applicable
+
 from .properties import PropertyViolation, check_step
 from .stepping import ElementRun
 
@@ -28,7 +30,16 @@ class Outcome:
     examples: int = 0  # steps checked
     seconds: float = 0.0
     fallbacks: dict = field(default_factory=dict)  # spec line -> ?? fallbacks over all examples
+    #: invariant -> steps of which it was required (its assumption held), of ``examples``
+    invariants: dict = field(default_factory=dict)
     violation: PropertyViolation | None = None
+
+    #: an invariant required of fewer than this share of the steps is reported as nearly vacuous
+    VACUOUS = 0.1
+
+    def vacuous(self) -> list[str]:
+        """The invariants whose assumption held too rarely for the check to say much."""
+        return [k for k, n in self.invariants.items() if self.examples and n < self.VACUOUS * self.examples]
 
     @property
     def passed(self) -> bool:
@@ -38,6 +49,7 @@ class Outcome:
 def check_run(run: ElementRun, examples: int = 200, seed: int = 0, memory: str = "around") -> Outcome:
     """Check ``examples`` drawn snapshots of ``run``; a violation is shrunk to a small counterexample."""
     outcome = Outcome(run)
+    outcome.invariants = {i.name: 0 for i in applicable(run.definition, run.behaviour)}
 
     @hypothesis_seed(seed)
     @settings(SETTINGS, max_examples=examples)
@@ -47,6 +59,8 @@ def check_run(run: ElementRun, examples: int = 200, seed: int = 0, memory: str =
         outcome.examples += 1
         for site, n in result.fallbacks.items():
             outcome.fallbacks[site] = outcome.fallbacks.get(site, 0) + n
+        for name, required in result.required.items():
+            outcome.invariants[name] += required
 
     start = time.perf_counter()
     try:

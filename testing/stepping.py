@@ -29,6 +29,7 @@ class StepResult:
     outputs: dict  # output buffer slot -> value at i+1
     memory: dict  # memory fields written (slot -> value at i+1)
     fallbacks: dict = field(default_factory=dict)  # spec line of a ?? -> times it fell back
+    required: dict = field(default_factory=dict)  # invariant -> whether its assumption held (it was checked)
 
 
 @dataclass(frozen=True)

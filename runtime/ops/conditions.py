@@ -29,3 +29,46 @@ def held_for(condition: bool, held_s: float, dt: float) -> float:
     """How long ``condition`` has held, after one more step of ``dt`` seconds: ``held_s + dt``
     while it holds, 0 once it does not."""
     return float(held_s) + float(dt) if condition else 0.0
+
+
+# ---- for invariants: finite values, bounds, what is in front of a camera ----
+
+def finite(v: np.ndarray) -> bool:
+    """Whether every entry of a vector or matrix is finite (no NaN, no infinity)."""
+    return bool(np.isfinite(np.asarray(v, dtype=np.float64)).all())
+
+
+def finite_transform(t: np.ndarray) -> bool:
+    """Whether a transformation T[A <- B] (4, 4) has only finite entries."""
+    return finite(t)
+
+
+def all_within(v: np.ndarray, low: np.ndarray, high: np.ndarray) -> bool:
+    """Whether ``low <= v <= high`` entry by entry (NaN is within nothing)."""
+    v = np.asarray(v, dtype=np.float64)
+    return bool(((v >= np.asarray(low, dtype=np.float64)) & (v <= np.asarray(high, dtype=np.float64))).all())
+
+
+#: the slack of joint-limit tests, as the kinematics' own (runtime/ops/motion.py admissible_joints)
+JOINT_LIMIT_TOLERANCE = 1e-9
+
+
+def within_joint_limits(model, theta: np.ndarray) -> bool:
+    """Whether joint positions ``theta`` are finite and within the kinematic model's limits
+    (``model.lower``, ``model.upper``; an unlimited joint has infinite ones)."""
+    theta = np.asarray(theta, dtype=np.float64)
+    lower, upper = np.asarray(model.lower), np.asarray(model.upper)
+    if theta.shape != lower.shape or not np.isfinite(theta).all():
+        return False
+    return bool(((theta >= lower - JOINT_LIMIT_TOLERANCE) & (theta <= upper + JOINT_LIMIT_TOLERANCE)).all())
+
+
+def in_front(p: np.ndarray) -> bool:
+    """Whether a position P[C <- X] lies in front of the camera C (z > 0) and is finite."""
+    p = np.asarray(p, dtype=np.float64)
+    return bool(np.isfinite(p).all() and p[2] > 0.0)
+
+
+def length(trajectory: tuple) -> int:
+    """The number of waypoints of a trajectory."""
+    return len(trajectory)

@@ -47,6 +47,13 @@ operation translation_norm(t: T[?a <- ?b]) -> real = conditions.translation_norm
 operation rotation_norm(t: T[?a <- ?b]) -> real = conditions.rotation_norm
 operation held_for(condition: bool, held: real, dt: real) -> real = conditions.held_for
 
+% ---- for the invariants of the elements: finite values, joint limits, what is in front of a camera ----
+operation finite(v: vector[?]) -> bool = conditions.finite
+operation finite_transform(t: T[?a <- ?b]) -> bool = conditions.finite_transform
+operation within_joint_limits(model: KinematicModel, \Theta: vector[?]) -> bool = conditions.within_joint_limits
+operation in_front(p: P[?a <- ?b]) -> bool = conditions.in_front
+operation length(trajectory: trajectory[T[?a <- ?b]]) -> int = conditions.length
+
 % ---- calibration of the scene (runtime/world/irp6.xml; tests check these against the model) ----
 constant ^0_C T : T[0 <- C] = pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633)   % SAC camera R_{1,1}
 constant h_O : real = 0.35                                                          % height of the ball's centre on the conveyor

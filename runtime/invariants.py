@@ -1,0 +1,106 @@
+"""The invariants a spec states of its elements' steps, evaluated on one step, and the step
+described in the spec's vocabulary: what ``spec-test`` (on drawn snapshots) and ``spec-run`` (at
+every step of the closed loop) share. The generated methods' calling convention is known here only."""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+from .agent import ElementDefinition, ElementInstance, FallbackCounter, InvariantInfo, StepContext
+from .values import Record, Segments
+
+__all__ = ["InvariantFailure", "applicable", "evaluate", "describe_value", "describe_step"]
+
+
+class InvariantFailure(Exception):
+    """Evaluating an invariant (or its assumption) raised ``error``."""
+
+    def __init__(self, info: InvariantInfo, error: BaseException) -> None:
+        self.info, self.error = info, error
+        super().__init__(f"invariant {info.name} ({info.where}) raised {type(error).__name__}: {error}")
+
+
+def applicable(definition: type[ElementDefinition], behaviour: str | None) -> tuple[InvariantInfo, ...]:
+    """The invariants required of a step of ``definition`` computing ``behaviour`` (None or "":
+    an element without behaviours): the element's own and those of that behaviour."""
+    return tuple(i for i in definition.invariants.values() if i.applies(behaviour))
+
+
+def evaluate(definition: type[ElementDefinition], info: InvariantInfo, x: Mapping[str, Any],
+             m: Mapping[str, Any], y: Mapping[str, Any], n: Mapping[str, Any], period: float) -> bool | None:
+    """Whether invariant ``info`` holds of the step from inputs ``x`` and memory ``m`` at instant i
+    to outputs ``y`` and memory ``n`` (the whole memory) at i+1; None when its assumption does not
+    hold of ``x``, ``m`` (nothing is required). Its ``??`` fallbacks are not the run's: they are
+    counted apart. Raises :class:`InvariantFailure` when the evaluation raises."""
+    xs, ms = _record(x), _record(m)
+    ctx = StepContext(period, FallbackCounter())
+    try:
+        if info.assume is not None and not getattr(definition, info.assume)(xs, ms, ctx):
+            return None
+        return bool(getattr(definition, info.holds)(xs, ms, _record(y), _record(n), ctx))
+    except Exception as exc:  # an invariant that cannot be evaluated is a finding, at its line
+        raise InvariantFailure(info, exc) from exc
+
+
+def _record(values: Mapping[str, Any]) -> Record:
+    return values if isinstance(values, Record) else Record(dict(values))
+
+
+def describe_value(v: Any) -> str:
+    """A value as a reader of the spec would want to see it (images summarised)."""
+    if v is None:
+        return "none"
+    if isinstance(v, np.ndarray):
+        if v.dtype == np.uint8 and v.ndim >= 2:
+            return f"{'image' if v.ndim == 3 else 'binary'} {'x'.join(map(str, v.shape))} uint8" \
+                   f" (mean {np.round(v.reshape(-1, *v.shape[2:]).mean(axis=0), 1).tolist()})"
+        return np.array2string(v, precision=6, separator=", ", suppress_small=True, max_line_width=100)
+    if isinstance(v, Record):
+        return "{" + ", ".join(f"{k}: {describe_value(x)}" for k, x in v.items()) + "}"
+    if isinstance(v, tuple):
+        return "(" + ", ".join(describe_value(x) for x in v) + ")"
+    if isinstance(v, Segments):
+        return f"segments ({len(v)})"
+    return repr(v)
+
+
+def describe_step(instance: ElementInstance, inputs: Mapping[str, Any], memory: Mapping[str, Any],
+                  initial: Mapping[str, Any] | None = None, outputs: Mapping[str, Any] | None = None,
+                  written: Mapping[str, Any] | None = None) -> str:
+    """A step in spec vocabulary: buffer and memory symbols with their values at instant i (memory
+    fields still at ``initial`` say so), and, when given, the outputs and the memory fields
+    ``written`` at i+1."""
+    initial = initial or {}
+    lines = ["  inputs at instant i:"]
+    lines += [f"    {instance.buffers.get(k, k)} = {_indent(describe_value(v))}" for k, v in inputs.items()]
+    lines += ["    (none)"] * (not inputs)
+    lines.append("  memory at instant i:")
+    lines += [f"    {instance.memory_symbols.get(k, k)} = {_indent(describe_value(v))}"
+              f"{'   (initial value)' if k in initial and _same(v, initial[k]) else ''}"
+              for k, v in memory.items()]
+    lines += ["    (none)"] * (not memory)
+    if outputs is not None:
+        lines.append("  outputs at instant i+1:")
+        lines += [f"    {instance.buffers.get(k, k)} = {_indent(describe_value(v))}" for k, v in outputs.items()]
+    if written:
+        lines.append("  memory written for instant i+1:")
+        lines += [f"    {instance.memory_symbols.get(k, k)} = {_indent(describe_value(v))}" for k, v in written.items()]
+    return "\n".join(lines)
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Whether a memory value is still its initial one (arrays by entries)."""
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape and \
+            a.dtype == b.dtype and bool(np.array_equal(a, b, equal_nan=a.dtype.kind in "fc"))
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(_same(u, v) for u, v in zip(a, b))
+    try:
+        return a is b or (type(a) is type(b) and bool(a == b))
+    except Exception:
+        return False
+
+
+def _indent(text: str) -> str:
+    return text.replace("\n", "\n      ")
