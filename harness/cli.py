@@ -21,7 +21,9 @@ ball, stand-alone and eye-in-hand cameras: runtime/world/paper.toml). Writes to 
                  truth as the world file's [metrics.BEHAVIOUR] says, real-time factor, control
                  steps, frames, frames without target, ?? fallbacks per spec line, stale and
                  non-finite inputs per buffer, the faults injected and the check of every
-                 motor command; "status": running (a checkpoint), completed or interrupted
+                 motor command, the spec's invariants checked at every step (per invariant:
+                 spec line, checks, violations, time of the first); "status": running (a
+                 checkpoint), completed, interrupted or invariant violated (--strict)
   trace.npz      time, every [truth] quantity of the world, desired position, approach axis,
                  the running counts of fallbacks, stale and non-finite inputs and frames
                  without target, recorded buffers (record/NAME; images as image/NAME)
@@ -47,8 +49,8 @@ examples:
 trace.npz and metrics.json are rewritten every 2 simulated seconds and every output is written
 atomically: a killed run leaves the previous file or a complete one, never a partial file.
 
-exit status: 0 run completed, 1 the spec does not compile, does not fit the world, or the run
-failed, 2 usage error,
+exit status: 0 run completed, 1 the spec does not compile, does not fit the world, the run
+failed, or (--strict) a step broke an invariant, 2 usage error,
 130 interrupted by SIGINT (Ctrl-C), 143 by SIGTERM (outputs of the steps so far are still written).
 
 """
@@ -87,6 +89,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rerun", metavar="FILE.rrd", help="also record the run for the Rerun viewer "
                    "(needs pip install -e '.[rerun]')")
     p.add_argument("--debug", action="store_true", help="check every buffer write against its declared type")
+    p.add_argument("--strict", action="store_true", help="stop at the first step that breaks an invariant of the "
+                   "spec, print it with its snapshot and exit 1")
+    p.add_argument("--no-monitor", action="store_true", help="do not check the spec's invariants at every step")
     p.add_argument("--allow-library", action="append", default=[], metavar="MODULE",
                    help="let operations bind to MODULE (and its submodules) besides easpec.runtime.ops")
     p.add_argument("--fault", action="append", default=[], metavar="FAULT",
@@ -107,6 +112,8 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--image-size must be positive, got {args.image_size!r}")
     if args.duration <= 0 or args.settle < 0:
         p.error("--duration must be positive and --settle non-negative")
+    if args.strict and args.no_monitor:
+        p.error("--strict stops at a violation of an invariant, which --no-monitor does not check")
     if args.settle >= args.duration:
         p.error(f"--settle {args.settle:g} must be shorter than --duration {args.duration:g}: "
                 "no sample would be left for the error statistics")
@@ -162,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     options = RunOptions(args.behaviour, args.duration, args.settle, args.amplitude, args.frequency,
                          w, h, args.debug, tuple(args.record), video_frames=bool(args.video), memory=memory,
-                         world=world)
+                         world=world, monitor=not args.no_monitor, strict=args.strict)
     plan = None
     if args.fault:
         from .faults import FaultPlan, FaultSyntaxError
@@ -254,6 +261,17 @@ def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
             mc = m["faults"]["motor_commands"]
             print(f"  faults injected: {m['faults']['injected']}; motor commands: {mc['count']}, "
                   f"{mc['non_finite']} non-finite, {mc['out_of_limits']} out of limits", file=sys.stderr)
+        invariants = m.get("invariants") or {}
+        if invariants:
+            broken = {k: v for k, v in invariants.items() if v["violations"]}
+            print(f"  invariants: {len(invariants)} monitored, "
+                  f"{sum(v['checked'] for v in invariants.values())} checks, {len(broken)} violated", file=sys.stderr)
+            for k, v in broken.items():
+                print(f"  {v['where']}: {k} violated {v['violations']} times of {v['checked']}, first at "
+                      f"{v['first_time_s']} s", file=sys.stderr)
+    if result.violation is not None:
+        print(f"spec-run: stopped (--strict): {result.violation}", file=sys.stderr)
+        return 1
     if not result.interrupted:
         return 0
     return 143 if interrupted["signal"] == signal.SIGTERM else 130

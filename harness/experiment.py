@@ -17,6 +17,7 @@ from easpec.runtime.world.description import WorldDescription, load_world
 from easpec.runtime.world.scene import SceneOptions, World
 
 from .binding import Binding, BindingError, bind, check_calibration, memory_field
+from .monitor import InvariantMonitor, InvariantViolation
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,8 @@ class RunOptions:
     #: initial memory overrides, element slot -> field slot -> value (see binding.parse_settings)
     memory: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     world: WorldDescription | None = None  # None: the paper's world
+    monitor: bool = True  # check the spec's invariants at every step (metrics["invariants"])
+    strict: bool = False  # stop at the first violation of an invariant (RunResult.violation)
 
 
 @dataclass
@@ -44,6 +47,7 @@ class RunResult:
     video: list[np.ndarray] = field(default_factory=list)
     interrupted: bool = False
     camera_frames: dict[str, np.ndarray] = field(default_factory=dict)  # last image of each camera
+    violation: str | None = None  # with RunOptions.strict: the invariant that stopped the run, and where
 
 
 class Observer(Protocol):
@@ -221,7 +225,13 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
     cameras = {e.slot: e.symbol for e in agent.elements if e.definition.kind == "real_receptor"}
     last_image: dict[str, np.ndarray] = {}  # camera symbol -> the last image it delivered
 
+    monitor: list[InvariantMonitor] = []
+
     def on_commit(rec: StepRecord) -> None:
+        if monitor:  # its cost is the time split's "monitors"
+            t0 = time.perf_counter()
+            monitor[0].committed(rec)
+            timer.totals["monitors"] = timer.totals.get("monitors", 0.0) + time.perf_counter() - t0
         if rec.element in cameras:
             reading = next(iter(rec.outputs.values()), None)
             if isinstance(reading, Mapping) and isinstance(reading.get("image"), np.ndarray):
@@ -255,6 +265,9 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
     # the transition functions are given (NaN/Inf readings)
     non_finite: dict[str, int] = {}
     scheduler.wrap_steps(lambda element, slot, fn: _watch_inputs(element, timer.wrap("controller", fn), non_finite))
+    if options.monitor:  # outermost: what it checks is the step as the scheduler sees it
+        monitor.append(InvariantMonitor(scheduler, options.strict))
+        monitor[0].attach()
     if faults is not None and hasattr(faults, "attach"):
         faults.attach(scheduler, world)
     if on_scheduler is not None:
@@ -282,6 +295,7 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
     n_samples = int(round(options.duration_s / options.sample_period_s))
     wall0 = time.perf_counter()
     interrupted = False
+    violation: str | None = None
     controls = [v for v in scheduler.elements.values() if v.kind == "control_subsystem"]
 
     def lost_total() -> int:
@@ -297,6 +311,7 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
         metrics["stale_inputs_by_buffer"] = {
             _buffer_name(scheduler, el, slot): n for (el, slot), n in sorted(scheduler.stale_by_input.items())}
         metrics["non_finite_inputs"] = dict(sorted(non_finite.items()))
+        metrics["invariants"] = monitor[0].summary() if monitor else None
         if faults is not None and hasattr(faults, "summary"):
             metrics["faults"] = faults.summary()
         return metrics
@@ -340,16 +355,18 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
                 progress(world.time, options.duration_s, err)
     except KeyboardInterrupt:
         interrupted = True
+    except InvariantViolation as exc:  # --strict: the run stops at the step that broke it
+        violation = exc.report
     for observer in observers:
         observer.finish(scheduler, world)
     wall = time.perf_counter() - wall0
     camera_frames = {name: np.asarray(image) for name, image in last_image.items()}
     trace = trace_now()
-    metrics = collect(trace, wall, "interrupted" if interrupted else "completed")
+    metrics = collect(trace, wall, "interrupted" if interrupted else "invariant violated" if violation else "completed")
     if metric is not None and metric.kind == "waypoints":
         metrics["final_position_error_m"], metrics["final_rotation_error_rad"] = \
             _final_pose_error(scheduler, binding, world.pose(metric.follower))
-    return RunResult(metrics, trace, video, interrupted, camera_frames)
+    return RunResult(metrics, trace, video, interrupted, camera_frames, violation)
 
 
 def _truth_value(world: World, t) -> Any:

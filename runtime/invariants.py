@@ -10,7 +10,7 @@ import numpy as np
 from .agent import ElementDefinition, ElementInstance, FallbackCounter, InvariantInfo, StepContext
 from .values import Record, Segments
 
-__all__ = ["InvariantFailure", "applicable", "evaluate", "describe_value", "describe_step"]
+__all__ = ["InvariantFailure", "applicable", "evaluate", "evaluate_all", "describe_value", "describe_step"]
 
 
 class InvariantFailure(Exception):
@@ -33,12 +33,32 @@ def evaluate(definition: type[ElementDefinition], info: InvariantInfo, x: Mappin
     to outputs ``y`` and memory ``n`` (the whole memory) at i+1; None when its assumption does not
     hold of ``x``, ``m`` (nothing is required). Its ``??`` fallbacks are not the run's: they are
     counted apart. Raises :class:`InvariantFailure` when the evaluation raises."""
-    xs, ms = _record(x), _record(m)
+    return _evaluate(definition, info, _record(x), _record(m), _record(y), _record(n),
+                     StepContext(period, FallbackCounter()))
+
+
+def evaluate_all(definition: type[ElementDefinition], infos: tuple[InvariantInfo, ...], x: Mapping[str, Any],
+                 m: Mapping[str, Any], y: Mapping[str, Any], n: Mapping[str, Any],
+                 period: float) -> list[tuple[InvariantInfo, bool | None, InvariantFailure | None]]:
+    """:func:`evaluate` for each of ``infos`` on one step (its records built once): each with
+    its result, or False and the failure when it raised."""
+    xs, ms, ys, ns = _record(x), _record(m), _record(y), _record(n)
     ctx = StepContext(period, FallbackCounter())
+    results: list[tuple[InvariantInfo, bool | None, InvariantFailure | None]] = []
+    for info in infos:
+        try:
+            results.append((info, _evaluate(definition, info, xs, ms, ys, ns, ctx), None))
+        except InvariantFailure as exc:
+            results.append((info, False, exc))
+    return results
+
+
+def _evaluate(definition: type[ElementDefinition], info: InvariantInfo, x: Record, m: Record, y: Record,
+              n: Record, ctx: StepContext) -> bool | None:
     try:
-        if info.assume is not None and not getattr(definition, info.assume)(xs, ms, ctx):
+        if info.assume is not None and not getattr(definition, info.assume)(x, m, ctx):
             return None
-        return bool(getattr(definition, info.holds)(xs, ms, _record(y), _record(n), ctx))
+        return bool(getattr(definition, info.holds)(x, m, y, n, ctx))
     except Exception as exc:  # an invariant that cannot be evaluated is a finding, at its line
         raise InvariantFailure(info, exc) from exc
 

@@ -6,7 +6,7 @@ import time
 import warnings
 from dataclasses import dataclass, field
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import seed as hypothesis_seed
 from hypothesis.errors import Flaky
 
@@ -18,8 +18,11 @@ from .stepping import ElementRun
 __all__ = ["Outcome", "SETTINGS", "check_run"]
 
 #: what every property run uses: no deadline (the first call of a kinematic model or an image
-#: operation is slow), no example database (spec-test runs are reproducible from --seed)
+#: operation is slow), no example database (spec-test runs are reproducible from --seed), and no
+#: "explain" phase (Hypothesis's notes on which parts of a counterexample matter: spec-test prints
+#: the snapshot itself, and on a 4x4 transform the phase costs far more than the shrinking)
 SETTINGS = settings(deadline=None, database=None, report_multiple_bugs=False,
+                    phases=[Phase.explicit, Phase.reuse, Phase.generate, Phase.target, Phase.shrink],
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                            HealthCheck.large_base_example, HealthCheck.filter_too_much])
 

@@ -145,6 +145,60 @@ def test_broken_spec_fails_with_counterexamples_in_spec_symbols(in_root, capsys,
     assert violations["e_{1,1}"]["property"] == "declared type"
 
 
+def test_an_unreduced_increment_fails_its_invariant_at_its_line(in_root, capsys, tmp_path):
+    """The bound missing (tests/specs/unreduced.spec): the invariant the paper's bounds imply fails,
+    named by its spec line, with the shrunk snapshot and what the step wrote."""
+    report = tmp_path / "report.json"
+    status = spec_test(["tests/specs/unreduced.spec", "--examples", "50", "--report", str(report)])
+    out = capsys.readouterr().out
+    assert status == 1
+    lines = (ROOT / "tests/specs/unreduced.spec").read_text().splitlines()
+    line = next(n for n, text in enumerate(lines, 1) if "invariant increment_within_bounds" in text)
+    assert f"tests/specs/unreduced.spec:{line}: c_1: invariant increment_within_bounds does not hold:" in out
+    assert "FAIL  c_1 (behaviour position): invariant increment_within_bounds" in out
+    assert "outputs at instant i+1:\n    ^e_y c_{1,1} = " in out and "memory at instant i:" in out
+    assert "1 passed, 1 failed" in out
+    data = json.loads(report.read_text())
+    c1 = next(r for r in data["runs"] if r["slot"] == "c_1")
+    assert c1["violation"]["property"] == "invariant increment_within_bounds"
+    assert c1["violation"]["where"] == f"tests/specs/unreduced.spec:{line}"
+
+
+def test_invariants_are_checked_and_counted_on_the_paper_agent(in_root, capsys, tmp_path):
+    report = tmp_path / "report.json"
+    assert spec_test(["spec/", "--examples", "30", "--element", "c_1", "--report", str(report)]) == 0
+    data = json.loads(report.read_text())
+    runs = {r["behaviour"]: r["invariants"] for r in data["runs"]}
+    # the element's invariants under every behaviour, a behaviour's own under it only
+    assert set(runs["position"]) == {"increment_within_bounds", "waypoint_in_range"}
+    assert set(runs["pb_eol_eih"]) == {"increment_within_bounds", "waypoint_in_range", "lost_time_counts"}
+    for invariants in runs.values():
+        for entry in invariants.values():
+            assert 0 < entry["required"] <= 30 and entry["where"].startswith("spec/a1.spec:")
+    # an assumption that never holds: the check is vacuous, and spec-test says so
+    from easpec.testing.runner import Outcome
+
+    outcome = Outcome(spt.run_of(spt.load_agent("spec/").AGENT, "c_1", "position"), examples=200,
+                      invariants={"waypoint_in_range": 3, "increment_within_bounds": 200})
+    assert outcome.vacuous() == ["waypoint_in_range"]
+
+
+def test_a_violated_invariant_is_a_property_violation(in_root):
+    """check_step raises on a step that breaks an invariant under its assumption, and not when
+    the assumption does not hold of the snapshot."""
+    module = spt.load_agent("tests/specs/unreduced.spec")
+    run = spt.run_of(module.AGENT, "c_1", "position")
+    memory = run.initial_memory()
+    far = np.eye(4)
+    far[0, 3] = 2.0  # the current pose 2 m from the desired one: the raw increment is about 2 m
+    with pytest.raises(spt.PropertyViolation, match="invariant increment_within_bounds does not hold"):
+        spt.check_step(run, spt.Snapshot({"e_x_1": far}, memory))
+    result = spt.check_step(run, spt.Snapshot({"e_x_1": far}, {**memory, "v_max": -1.0}))  # assumption false
+    assert result.required == {"increment_within_bounds": False}
+    result = spt.check_step(run, spt.Snapshot({"e_x_1": None}, memory))  # no pose: no increment, none
+    assert result.required == {"increment_within_bounds": True}
+
+
 def _import(path):
     spec = importlib.util.spec_from_file_location(f"emitted_{path.stem}", path)
     module = importlib.util.module_from_spec(spec)

@@ -35,7 +35,10 @@ def held_for(condition: bool, held_s: float, dt: float) -> float:
 
 def finite(v: np.ndarray) -> bool:
     """Whether every entry of a vector or matrix is finite (no NaN, no infinity)."""
-    return bool(np.isfinite(np.asarray(v, dtype=np.float64)).all())
+    a = np.asarray(v, dtype=np.float64)
+    if a.size <= 16:  # the monitors call it at every step: Python floats beat a ufunc on a few entries
+        return all(map(math.isfinite, a.ravel().tolist()))
+    return bool(np.isfinite(a).all())
 
 
 def finite_transform(t: np.ndarray) -> bool:
@@ -56,17 +59,18 @@ JOINT_LIMIT_TOLERANCE = 1e-9
 def within_joint_limits(model, theta: np.ndarray) -> bool:
     """Whether joint positions ``theta`` are finite and within the kinematic model's limits
     (``model.lower``, ``model.upper``; an unlimited joint has infinite ones)."""
-    theta = np.asarray(theta, dtype=np.float64)
-    lower, upper = np.asarray(model.lower), np.asarray(model.upper)
-    if theta.shape != lower.shape or not np.isfinite(theta).all():
+    q = np.asarray(theta, dtype=np.float64).tolist()
+    lower, upper = model.lower.tolist(), model.upper.tolist()
+    if not isinstance(q, list) or len(q) != len(lower):
         return False
-    return bool(((theta >= lower - JOINT_LIMIT_TOLERANCE) & (theta <= upper + JOINT_LIMIT_TOLERANCE)).all())
+    tol = JOINT_LIMIT_TOLERANCE
+    return all(math.isfinite(x) and lo - tol <= x <= hi + tol for x, lo, hi in zip(q, lower, upper))
 
 
 def in_front(p: np.ndarray) -> bool:
     """Whether a position P[C <- X] lies in front of the camera C (z > 0) and is finite."""
-    p = np.asarray(p, dtype=np.float64)
-    return bool(np.isfinite(p).all() and p[2] > 0.0)
+    x, y, z = np.asarray(p, dtype=np.float64).tolist()
+    return math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and z > 0.0
 
 
 def length(trajectory: tuple) -> int:

@@ -1,0 +1,115 @@
+"""spec-run's monitors: the spec's invariants checked at every committed step of a run, through
+the scheduler's extension points (harness/monitor.py), counted per invariant or, strict, stopping
+at the first violation with the snapshot that broke it."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from easpec.harness.cli import main
+from easpec.harness.loader import load_agent_module
+from easpec.harness.monitor import InvariantMonitor, InvariantViolation
+from easpec.runtime import invariants as inv
+from easpec.runtime.scheduler import Scheduler
+
+
+def _run(path: str, strict: bool, seconds: float = 0.1, **kw) -> InvariantMonitor:
+    module = load_agent_module(path)
+    monitor: list[InvariantMonitor] = []
+    scheduler = Scheduler(module.AGENT, "position", {}, on_commit=lambda rec: monitor[0].committed(rec), **kw)
+    monitor.append(InvariantMonitor(scheduler, strict))
+    monitor[0].attach()
+    scheduler.run_until(int(seconds * 1e6))
+    return monitor[0]
+
+
+def test_violations_are_counted_per_invariant_with_the_first_time(in_root):
+    """tests/specs/unreduced.spec sends the raw increment (about 0.22 m) every period: each step
+    of c_1 from the first with a pose breaks the bound of 0.3 m/s * 2 ms."""
+    summary = _run("tests/specs/unreduced.spec", strict=False).summary()
+    entry = summary["c_1.increment_within_bounds"]
+    assert entry["where"].startswith("tests/specs/unreduced.spec:")
+    # e_{1,1} reports its pose at 0, c_1 (phase 1 ms) steps at 1, 3, 5 ms ...: all 50 steps break it
+    assert entry["checked"] == 50 and entry["violations"] == 50
+    assert entry["first_time_s"] == pytest.approx(0.001)
+
+
+def test_an_invariant_that_holds_is_checked_without_violations(in_root):
+    """The same spec with c_1 at its desired pose already: the increment is the identity."""
+    module = load_agent_module("tests/specs/unreduced.spec")
+    desired = module.AGENT.initial_memory()["c_1"]["s_0_E_T_d"]
+    summary = _run("tests/specs/unreduced.spec", strict=False, memory={"e_1_1": {"s_0_E_T_c": desired}}).summary()
+    assert summary["c_1.increment_within_bounds"]["checked"] == 50
+    assert summary["c_1.increment_within_bounds"]["violations"] == 0
+
+
+def test_strict_stops_at_the_first_violation_with_its_snapshot(in_root):
+    with pytest.raises(InvariantViolation) as caught:
+        _run("tests/specs/unreduced.spec", strict=True)
+    report = caught.value.report
+    assert "c_1: invariant increment_within_bounds does not hold at t = 0.001000 s" in report
+    assert "inputs at instant i:\n    ^e_x c_{1,1} = " in report
+    assert "outputs at instant i+1:\n    ^e_y c_{1,1} = " in report
+    assert "v_max = 0.3" in report
+
+
+def test_the_assumption_decides_what_is_required(in_root):
+    module = load_agent_module("tests/specs/unreduced.spec")
+    d = module.AGENT.element("c_1").definition
+    info = d.invariants["increment_within_bounds"]
+    step = np.eye(4)
+    step[0, 3] = 1.0
+    memory = {"v_max": 0.3, "omega_max": 0.5}
+    assert inv.evaluate(d, info, {}, memory, {"e_y_1": step}, memory, 0.002) is False
+    assert inv.evaluate(d, info, {}, memory, {"e_y_1": np.eye(4)}, memory, 0.002) is True
+    assert inv.evaluate(d, info, {}, memory, {"e_y_1": None}, memory, 0.002) is True  # none: ?? 0
+    negative = {**memory, "v_max": -1.0}
+    assert inv.evaluate(d, info, {}, negative, {"e_y_1": step}, negative, 0.002) is None
+    with pytest.raises(inv.InvariantFailure, match="increment_within_bounds"):
+        inv.evaluate(d, info, {}, memory, {"e_y_1": "no pose"}, memory, 0.002)
+
+
+def test_spec_run_reports_the_invariants_of_the_paper_agent(tmp_path, in_root):
+    out = tmp_path / "run"
+    assert main(["spec/", "--behaviour", "pb_eol_eih", "--duration", "0.5", "--settle", "0.1",
+                 "--out", str(out), "--quiet", "--no-plot", "--strict"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    inv_ = m["invariants"]
+    # every virtual element running states some; r_{1,1} is idle under pb_eol_eih
+    assert {k.split(".")[0] for k in inv_} == {"e_{1,1}", "r_{1,2}", "c_1"}
+    assert all(v["violations"] == 0 and v["first_time_s"] is None for v in inv_.values())
+    assert inv_["c_1.increment_within_bounds"]["checked"] == 250
+    assert inv_["c_1.lost_time_counts"]["behaviour"] == "pb_eol_eih"
+    assert m["status"] == "completed"
+
+
+def test_no_monitor_and_strict_exclude_each_other(in_root, capsys, tmp_path):
+    with pytest.raises(SystemExit) as e:
+        main(["spec/", "-b", "pb_eol_eih", "--strict", "--no-monitor", "--out", str(tmp_path)])
+    assert e.value.code == 2
+    assert main(["spec/", "-b", "pb_eol_eih", "--duration", "0.1", "--settle", "0", "--no-monitor",
+                 "--out", str(tmp_path), "--quiet", "--no-plot"]) == 0
+    assert json.loads((tmp_path / "metrics.json").read_text())["invariants"] is None
+
+
+def test_the_operations_of_invariants():
+    from easpec.runtime.ops import conditions as c
+
+    assert c.finite(np.zeros(6)) and not c.finite(np.array([0.0, np.nan])) and not c.finite(np.array([np.inf]))
+    assert c.finite(np.zeros((20, 20))) and not c.finite(np.full((20, 20), np.nan))
+    assert c.finite_transform(np.eye(4)) and not c.finite_transform(np.full((4, 4), np.inf))
+    assert c.all_within(np.array([1.0, 2.0]), np.zeros(2), np.full(2, 2.0))
+    assert not c.all_within(np.array([1.0, np.nan]), np.zeros(2), np.full(2, 2.0))
+
+    class Model:
+        lower, upper = np.array([-1.0, -2.0]), np.array([1.0, np.inf])
+
+    assert c.within_joint_limits(Model, np.array([1.0 + 5e-10, 100.0]))
+    assert not c.within_joint_limits(Model, np.array([1.0 + 1e-8, 0.0]))
+    assert not c.within_joint_limits(Model, np.array([0.0, np.nan]))
+    assert not c.within_joint_limits(Model, np.zeros(3))
+    assert c.in_front(np.array([0.0, 0.0, 0.1])) and not c.in_front(np.array([0.0, 0.0, -0.1]))
+    assert not c.in_front(np.array([np.nan, 0.0, 1.0]))
+    assert c.length((np.eye(4),) * 3) == 3
