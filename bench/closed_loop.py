@@ -56,8 +56,10 @@ def closed_loop(duration_s: float, reps: int, behaviours: tuple, trace_lengths: 
             gc.collect()
             reset = footprint.reset_peak_rss()
             vision["s"] = 0.0
-            result = run_experiment(module, RunOptions(behaviour=b, duration_s=duration_s, world=world),
-                                    on_scheduler=time_vision)
+            # the controller as it runs on a robot: without spec-run's invariant monitors (their cost
+            # is docs/testing.md's, measured in every run's time split)
+            result = run_experiment(module, RunOptions(behaviour=b, duration_s=duration_s, world=world,
+                                                       monitor=False), on_scheduler=time_vision)
             hwm = footprint.vm_hwm_kb()
             m = result.metrics
             # The harness's split: "controller" = all element functions (vision included), the
@@ -92,7 +94,7 @@ def _profile(module, world, behaviours: tuple, duration_s: float, out: Path) -> 
     for b in behaviours:
         profiler = Profiler(interval=0.001)
         profiler.start()
-        run_experiment(module, RunOptions(behaviour=b, duration_s=duration_s, world=world))
+        run_experiment(module, RunOptions(behaviour=b, duration_s=duration_s, world=world, monitor=False))
         profiler.stop()
         out.mkdir(parents=True, exist_ok=True)
         (out / f"profile_loop_{b}.txt").write_text(profiler.output_text(unicode=False, color=False))

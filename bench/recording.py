@@ -68,7 +68,7 @@ def record(module: ModuleType, behaviour: str, duration_s: float = 0.5,
         return {name: _Recorder(d, rec.readings[name]) for name, d in devices.items()}
 
     run_experiment(module, RunOptions(behaviour=behaviour, duration_s=duration_s, image_width=image_size[0],
-                                      image_height=image_size[1], world=world),
+                                      image_height=image_size[1], world=world, monitor=False),
                    faults=recorders, on_scheduler=kept.append)
     (sched,) = kept
     rec.time_us = sched.time_us

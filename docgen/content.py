@@ -171,6 +171,22 @@ def agent_blocks(spec: doc.Spec, agent: doc.Agent) -> list[Block]:
         if always:
             blocks.append(Para(tuple(["The virtual effectors and receptors compute all their functions in every "
                                       "behaviour: "] + _joined([Math(nt.symbol_tex(s)) for s in always]) + ["."])))
+    invariants = [(e, i) for e in agent.elements for i in e.invariants]
+    if invariants:
+        blocks.append(Heading(1, ("Invariants",)))
+        blocks.append(Para(("Properties of one step of an element, over its inputs and memory at instant ", Math("i"),
+                            " and its outputs and memory at ", Math("i+1"), "; each is required of the steps whose "
+                            "snapshot satisfies its assumption.")))
+        items = []
+        for e, inv in invariants:
+            head: list[Inline] = [Math(nt.escape_name(inv.name)), " of ", Math(nt.symbol_tex(e.sym))]
+            if inv.behaviour:
+                head += [" (behaviour ", Math(nt.escape_name(inv.behaviour)), ")"]
+            head += [": ", Math(nt.expr_tex(inv.holds))]
+            if inv.assume is not None:
+                head += [", assuming ", Math(nt.expr_tex(inv.assume))]
+            items.append(tuple(head))
+        blocks.append(Items(tuple(items)))
     for e in agent.elements:
         for t in e.tasks:
             blocks.append(Heading(1, ("Task ", Math(nt.escape_name(t.name)), " of ", Math(nt.symbol_tex(e.sym)))))

@@ -144,6 +144,16 @@ class Behaviour:
 
 
 @dataclass(frozen=True)
+class Invariant:
+    """A property of one step of an element (of one behaviour's steps when ``behaviour``)."""
+
+    name: str
+    behaviour: str
+    assume: Expr | None
+    holds: Expr
+
+
+@dataclass(frozen=True)
 class Transition:
     source: str
     target: str
@@ -176,6 +186,7 @@ class Element:
     behaviours: tuple[Behaviour, ...]
     like: Like | None
     tasks: tuple[Task, ...] = ()
+    invariants: tuple[Invariant, ...] = ()  # its own, then its behaviours'; none for a `like` copy
 
     @property
     def buffers(self) -> tuple[Buffer, ...]:

@@ -122,6 +122,8 @@ def pieces(e: doc.Expr, parent: int = 0) -> list[Piece]:
     if isinstance(e, doc.Binary):
         p = _PRECEDENCE[e.op]
         left, right = pieces(e.left, p), pieces(e.right, p + 1)
+        if p == 0:  # comparisons do not chain, and a ?? compared reads better bracketed: (a ?? 0) <= b
+            left, right = pieces(e.left, 2), pieces(e.right, 2)
         if e.op == "*" and _juxtaposed(e.left, e.right):
             op = r"\,"
         else:

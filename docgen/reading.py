@@ -85,6 +85,7 @@ class _Names:
     memory: str | None = None
     constants: set[str] | frozenset[str] = frozenset()
     locals: set[str] | None = None
+    outputs: frozenset[str] = frozenset()  # read by invariants only, at i+1
 
 
 def _element(el, decls: dict[str, syntax.ElementDecl], constants: set[str]) -> doc.Element:
@@ -123,9 +124,23 @@ def _element(el, decls: dict[str, syntax.ElementDecl], constants: set[str]) -> d
                        _expr(tr.when, names) if tr.when is not None else None) for tr in t.transitions),
         tuple(f.key() for f in t.finals)) for t in decl.members if isinstance(t, syntax.TaskDecl))
     kind = str(getattr(el.kind, "value", el.kind))  # the kind's name, also where it is an enum
+    invariants: tuple[doc.Invariant, ...] = ()
+    if decl.like is None:
+        with_outputs = _Names(names.inputs, names.memory, names.constants,
+                              outputs=frozenset(sym(b.symbol).spec for b in el.outputs))
+        declared = [("", m) for m in decl.members if isinstance(m, syntax.InvariantDecl)]
+        declared += [(b.name.key(), i) for b in written.values() for i in b.invariants]
+        invariants = tuple(_invariant(behaviour, i, with_outputs) for behaviour, i in declared)
     return doc.Element(sym(el.symbol), kind, el.period_us, el.phase_us, el.device, inputs,
                        tuple(_buffer(b) for b in el.outputs), memory, fields, functions, behaviours, like,
-                       tasks)
+                       tasks, invariants)
+
+
+def _invariant(behaviour: str, decl: syntax.InvariantDecl, names: _Names) -> doc.Invariant:
+    clauses = {("holds" if c.label is None else c.label.key()): c.value for c in decl.clauses}
+    assume = clauses.get("assume")
+    return doc.Invariant(decl.name.key(), behaviour, _expr(assume, names) if assume is not None else None,
+                         _expr(clauses["holds"], names))
 
 
 def _field_sym(memory_decl: syntax.MemoryDecl | None, name: str) -> doc.Sym:
@@ -160,6 +175,8 @@ def _expr(e: syntax.Expr, names: _Names) -> doc.Expr:
             role = "local"
         elif key in names.inputs:
             role = "input"
+        elif key in names.outputs:
+            role = "output"
         elif key == names.memory:
             role = "memory"
         elif key in names.constants:

@@ -28,13 +28,15 @@ def applicable(definition: type[ElementDefinition], behaviour: str | None) -> tu
 
 
 def evaluate(definition: type[ElementDefinition], info: InvariantInfo, x: Mapping[str, Any],
-             m: Mapping[str, Any], y: Mapping[str, Any], n: Mapping[str, Any], period: float) -> bool | None:
+             m: Mapping[str, Any], y: Mapping[str, Any], n: Mapping[str, Any], period: float,
+             fallbacks: FallbackCounter | None = None) -> bool | None:
     """Whether invariant ``info`` holds of the step from inputs ``x`` and memory ``m`` at instant i
     to outputs ``y`` and memory ``n`` (the whole memory) at i+1; None when its assumption does not
     hold of ``x``, ``m`` (nothing is required). Its ``??`` fallbacks are not the run's: they are
-    counted apart. Raises :class:`InvariantFailure` when the evaluation raises."""
+    counted in ``fallbacks`` when given (a step an invariant decided by a default says little).
+    Raises :class:`InvariantFailure` when the evaluation raises."""
     return _evaluate(definition, info, _record(x), _record(m), _record(y), _record(n),
-                     StepContext(period, FallbackCounter()))
+                     StepContext(period, fallbacks if fallbacks is not None else FallbackCounter()))
 
 
 def evaluate_all(definition: type[ElementDefinition], infos: tuple[InvariantInfo, ...], x: Mapping[str, Any],
@@ -55,8 +57,8 @@ def evaluate_all(definition: type[ElementDefinition], infos: tuple[InvariantInfo
 
 def _evaluate(definition: type[ElementDefinition], info: InvariantInfo, x: Record, m: Record, y: Record,
               n: Record, ctx: StepContext) -> bool | None:
-    try:
-        if info.assume is not None and not getattr(definition, info.assume)(x, m, ctx):
+    try:  # the assumption's ?? defaults choose the steps; only those of what holds are counted
+        if info.assume is not None and not getattr(definition, info.assume)(x, m, StepContext(ctx.period)):
             return None
         return bool(getattr(definition, info.holds)(x, m, y, n, ctx))
     except Exception as exc:  # an invariant that cannot be evaluated is a finding, at its line

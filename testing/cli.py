@@ -16,9 +16,11 @@ subsystem) of an agent on snapshots Hypothesis draws from the declared types: in
 of their type (optional ones sometimes none), memory around the spec's initial values (--memory).
 For each step: no exception (a missing value is handled only by the spec's ?? fallbacks, which are
 counted), every output and memory field written is of its declared type and shape, the same
-snapshot gives the same result, and the fused step equals the functions run one by one.
-A failure prints the shrunk counterexample in the spec's symbols. PATH is a .spec file, a folder
-of them, or a generated module; kinematic models come from --world, else world.toml beside the
+snapshot gives the same result, the fused step equals the functions run one by one, and every
+invariant the spec states holds (of the steps whose snapshot satisfies its assumption; an
+assumption that held in under 10% of the steps is warned of). A failure prints the shrunk
+counterexample in the spec's symbols, with the spec line of what failed. PATH is a .spec file,
+a folder of them, or a generated module; kinematic models come from --world, else world.toml beside the
 spec, else the paper's world.
 """
 
@@ -95,13 +97,15 @@ def main(argv: list[str] | None = None) -> int:
         v = outcome.violation
         if v is None:
             fell = sum(outcome.fallbacks.values())
-            held = f", {len(outcome.invariants)} invariants" if outcome.invariants else ""
+            held = f", {len(outcome.invariants)} invariant{'s' * (len(outcome.invariants) > 1)} held " \
+                   f"(each required of >= {min(outcome.invariants.values())} steps)" if outcome.invariants else ""
             print(f"  ok    {run.label}: {outcome.examples} steps, {fell} ?? fallbacks{held}, {outcome.seconds:.1f} s")
             for name in outcome.vacuous():
                 info = run.definition.invariants[name]
-                print(f"{info.where}: warning: invariant {name} of {run.instance.symbol} was required of "
-                      f"{outcome.invariants[name]} of {outcome.examples} steps only: its assumption rarely holds "
-                      "of the drawn snapshots")
+                n, d = outcome.invariants[name], outcome.defaulted.get(name, 0)
+                why = f"its assumption held of {n} of {outcome.examples} steps" + \
+                    (f", and a ?? default of it decided {d} of those" if d else "")
+                print(f"{info.where}: warning: invariant {name} of {run.instance.symbol} says little: {why}")
         else:
             print(f"  FAIL  {run.label}: {v.prop}")
             print(f"{v.where or agent.source}: {run.instance.symbol}: {v.message}")
@@ -129,7 +133,8 @@ def _write_report(path: Path, agent, args, outcomes, total: float) -> None:
              "passed": o.passed, "examples": o.examples, "seconds": round(o.seconds, 3),
              "fallbacks": o.fallbacks,
              "invariants": {k: {"where": o.run.definition.invariants[k].where, "required": n,
-                                "vacuous": k in o.vacuous()} for k, n in o.invariants.items()}}
+                                "decided_by_default": o.defaulted.get(k, 0), "vacuous": k in o.vacuous()}
+                            for k, n in o.invariants.items()}}
         if o.violation is not None:
             v, inst = o.violation, o.run.instance
             e["violation"] = {

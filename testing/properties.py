@@ -51,18 +51,21 @@ def check_step(run: ElementRun, snapshot: Snapshot) -> StepResult:
 
 def _check_invariants(run: ElementRun, snapshot: Snapshot, result: StepResult) -> None:
     """Each invariant of the run's behaviour, on the step from ``snapshot`` to ``result``; which
-    ones were required (their assumption held) is left in ``result.required``."""
+    ones were required (their assumption held) is left in ``result.required``, which of those a
+    ``??`` default decided (e.g. ``in_front(p) ?? true`` with no estimate) in ``result.defaulted``."""
     d = run.definition
     memory_after = {**snapshot.memory, **result.memory}
     for info in _invariants.applicable(d, run.behaviour):
+        defaults = _generated.FallbackCounter()
         try:
             holds = _invariants.evaluate(d, info, snapshot.inputs, snapshot.memory, result.outputs,
-                                         memory_after, run.period)
+                                         memory_after, run.period, defaults)
         except _invariants.InvariantFailure as exc:
             raise PropertyViolation(run, snapshot, f"invariant {info.name}",
                                     f"{type(exc.error).__name__}: {exc.error}",
                                     _generated.spec_location(exc.error) or info.where, result) from None
         result.required[info.name] = holds is not None
+        result.defaulted[info.name] = holds is not None and bool(defaults)
         if holds is False:
             assuming = f"\n  assuming {info.assumes}, which holds" if info.assumes else ""
             raise PropertyViolation(run, snapshot, f"invariant {info.name}",

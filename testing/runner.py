@@ -35,14 +35,22 @@ class Outcome:
     fallbacks: dict = field(default_factory=dict)  # spec line -> ?? fallbacks over all examples
     #: invariant -> steps of which it was required (its assumption held), of ``examples``
     invariants: dict = field(default_factory=dict)
+    #: invariant -> required steps it passed only through a ``??`` default of its own
+    defaulted: dict = field(default_factory=dict)
     violation: PropertyViolation | None = None
 
-    #: an invariant required of fewer than this share of the steps is reported as nearly vacuous
+    #: an invariant decided on its own terms in fewer than this share of the steps is reported as
+    #: nearly vacuous
     VACUOUS = 0.1
 
+    def decided(self, name: str) -> int:
+        """The steps of which invariant ``name`` was required and decided without a ``??`` default."""
+        return self.invariants[name] - self.defaulted.get(name, 0)
+
     def vacuous(self) -> list[str]:
-        """The invariants whose assumption held too rarely for the check to say much."""
-        return [k for k, n in self.invariants.items() if self.examples and n < self.VACUOUS * self.examples]
+        """The invariants whose assumption held, or that were decided without a default, too rarely
+        for the check to say much."""
+        return [k for k in self.invariants if self.examples and self.decided(k) < self.VACUOUS * self.examples]
 
     @property
     def passed(self) -> bool:
@@ -64,6 +72,7 @@ def check_run(run: ElementRun, examples: int = 200, seed: int = 0, memory: str =
             outcome.fallbacks[site] = outcome.fallbacks.get(site, 0) + n
         for name, required in result.required.items():
             outcome.invariants[name] += required
+            outcome.defaulted[name] = outcome.defaulted.get(name, 0) + result.defaulted.get(name, False)
 
     start = time.perf_counter()
     try:

@@ -30,6 +30,7 @@ class StepResult:
     memory: dict  # memory fields written (slot -> value at i+1)
     fallbacks: dict = field(default_factory=dict)  # spec line of a ?? -> times it fell back
     required: dict = field(default_factory=dict)  # invariant -> whether its assumption held (it was checked)
+    defaulted: dict = field(default_factory=dict)  # invariant -> whether a ?? default of it was taken
 
 
 @dataclass(frozen=True)
