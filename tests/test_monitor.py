@@ -113,3 +113,16 @@ def test_the_operations_of_invariants():
     assert c.in_front(np.array([0.0, 0.0, 0.1])) and not c.in_front(np.array([0.0, 0.0, -0.1]))
     assert not c.in_front(np.array([np.nan, 0.0, 1.0]))
     assert c.length((np.eye(4),) * 3) == 3
+
+
+@pytest.mark.parametrize("path", ["spec/", "examples/ur5e", "examples/panda"])
+def test_every_virtual_element_of_the_paper_agent_states_invariants(in_root, path):
+    """e_{1,1}: finite commands, joints within limits; r_{1,1}, r_{1,2}: the estimate in front of
+    the camera; c_1: the increment within the bounds under every behaviour, the waypoint in range."""
+    agent = load_agent_module(path).AGENT
+    for e in agent.elements:
+        if not e.is_device:
+            assert e.definition.invariants, f"{e.symbol} states no invariant"
+    c1 = agent.element("c_1").definition.invariants
+    assert c1["increment_within_bounds"].behaviour == "" and c1["waypoint_in_range"].behaviour == ""
+    assert set(agent.element("e_{1,1}").definition.invariants) == {"finite_command", "joints_within_limits"}

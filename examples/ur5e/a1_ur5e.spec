@@ -11,6 +11,7 @@ library geometry   = easpec.runtime.ops.geometry
 library kinematics = easpec.runtime.ops.kinematics
 library motion     = easpec.runtime.ops.motion
 library vision     = easpec.runtime.ops.vision
+library conditions = easpec.runtime.ops.conditions
 
 type CameraFrame    = record { image : image[?, ?, 3], K : matrix[3, 3] }
 type KinematicModel = opaque "easpec.runtime.ops.kinematics:KinematicModel"
@@ -45,6 +46,15 @@ operation select_ball(features: features, min_area: real, max_aspect_deviation: 
 operation ball_position(feature: vector[12], K: matrix[3, 3], radius: real, plane: vector[4]) -> optional[P[?c <- ?o]] = vision.ball_position
 operation plane_in_camera(camera: T[0 <- ?c], height: real) -> vector[4] = vision.plane_in_camera
 operation no_plane() -> vector[4] = vision.no_plane
+
+% ---- for the invariants of the elements (as in spec/a1.spec): norms, finite values, joint limits ----
+operation translation_norm(t: T[?a <- ?b]) -> real = conditions.translation_norm
+operation rotation_norm(t: T[?a <- ?b]) -> real = conditions.rotation_norm
+operation finite(v: vector[?]) -> bool = conditions.finite
+operation finite_transform(t: T[?a <- ?b]) -> bool = conditions.finite_transform
+operation within_joint_limits(model: KinematicModel, \Theta: vector[?]) -> bool = conditions.within_joint_limits
+operation in_front(p: P[?a <- ?b]) -> bool = conditions.in_front
+operation length(trajectory: trajectory[T[?a <- ?b]]) -> int = conditions.length
 
 % ---- calibration of the scene (ur5e.xml; world.toml checks these against the model) ----
 constant ^0_C T : T[0 <- C] = pose(1.0, 0.0, 1.6, -2.79603704, 0.0, 1.57079633)   % SAC camera R_{1,1}
@@ -113,6 +123,21 @@ agent a_1 {
       ^e e_{1,1}^{i+1}.\Theta_p = admissible_joints(^e e_{1,1}^i.model,
           inverse_kinematics(^e e_{1,1}^i.model, ^0_E T_{d'}, ^e e_{1,1}^i.\Theta_p)) ?? ^e e_{1,1}^i.\Theta_p
     }
+
+    % Invariants of one step (spec-test checks them on drawn snapshots, spec-run at every step):
+    % finite inputs give a finite command, and the joints commanded and remembered stay within the
+    % model's limits (MRROC++'s EDP refuses a command outside them; here e_{1,1} holds the last one).
+    invariant finite_command {
+      assume: (finite(^E_x e_{1,1}) ?? true) and (finite_transform(^c_x e_{1,1}) ?? true) and
+          finite(^e e_{1,1}.\Theta_p)
+      holds: finite(^E_y e_{1,1}^{i+1})
+    }
+    invariant joints_within_limits {
+      assume: within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}.\Theta_p)
+      holds: within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}^{i+1}.\Theta_p) and
+          within_joint_limits(^e e_{1,1}.model,
+              motors_to_joints(^E_y e_{1,1}^{i+1}, ^e e_{1,1}.gear, ^e e_{1,1}.offset))
+    }
   }
 
   % ---- the virtual receptor of the SAC camera; r_{1,2} below is the same definition ----
@@ -139,6 +164,8 @@ agent a_1 {
       ^C F_O = select_ball(^C F, ^r r_{1,1}^i.min_area, ^r r_{1,1}^i.aspect, ^r r_{1,1}^i.hu_1)
       ^c_y r_{1,1}^{i+1} = ball_position(^C F_O, ^R_x r_{1,1,1}^i.K, ^r r_{1,1}^i.radius, ^r r_{1,1}^i.plane)
     }
+    % the estimate is none (no ball in view) or in front of the camera
+    invariant in_front_of_the_camera: in_front(^c_y r_{1,1}^{i+1}) ?? true
   }
 
   % The eye-in-hand camera moves with the gripper, so no fixed plane is known: depth from size.
@@ -218,6 +245,19 @@ agent a_1 {
     }
     function ^{c,c}f_{1,3} {
       ^c c_1^{i+1}.^0_E T_p = ^e_x c_{1,1}^i
+    }
+
+    % Invariants under every behaviour: the increment is realisable, i.e. within the velocity bounds
+    % of MRROC++'s object follower for one period (Sections 5.2, 5.4), and the current waypoint
+    % stays one of the trajectory's.
+    invariant increment_within_bounds {
+      assume: ^c c_1.v_max >= 0 and ^c c_1.\omega_max >= 0
+      holds: (translation_norm(^e_y c_{1,1}^{i+1}) ?? 0) <= ^c c_1.v_max * period + 1e-9 and
+          (rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0) <= ^c c_1.\omega_max * period + 1e-9
+    }
+    invariant waypoint_in_range {
+      assume: 0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)
+      holds: 0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)
     }
 
     behaviour position   { ^{c,e}f_{1,1} ^{c,c}f_{1,1} }
