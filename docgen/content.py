@@ -179,13 +179,13 @@ def agent_blocks(spec: doc.Spec, agent: doc.Agent) -> list[Block]:
                             "snapshot satisfies its assumption.")))
         items = []
         for e, inv in invariants:
-            head: list[Inline] = [Math(nt.escape_name(inv.name)), " of ", Math(nt.symbol_tex(e.sym))]
+            line: list[Inline] = [Math(nt.escape_name(inv.name)), " of ", Math(nt.symbol_tex(e.sym))]
             if inv.behaviour:
-                head += [" (behaviour ", Math(nt.escape_name(inv.behaviour)), ")"]
-            head += [": ", Math(nt.expr_tex(inv.holds))]
+                line += [" (behaviour ", Math(nt.escape_name(inv.behaviour)), ")"]
+            line += [": ", Math(nt.expr_tex(inv.holds))]
             if inv.assume is not None:
-                head += [", assuming ", Math(nt.expr_tex(inv.assume))]
-            items.append(tuple(head))
+                line += [", assuming ", Math(nt.expr_tex(inv.assume))]
+            items.append(tuple(line))
         blocks.append(Items(tuple(items)))
     for e in agent.elements:
         for t in e.tasks:
