@@ -126,3 +126,29 @@ def test_every_virtual_element_of_the_paper_agent_states_invariants(in_root, pat
     c1 = agent.element("c_1").definition.invariants
     assert c1["increment_within_bounds"].behaviour == "" and c1["waypoint_in_range"].behaviour == ""
     assert set(agent.element("e_{1,1}").definition.invariants) == {"finite_command", "joints_within_limits"}
+
+
+def test_strict_spec_run_stops_writes_what_it_ran_and_exits_1(tmp_path, in_root, capsys, monkeypatch):
+    """The paper's spec keeps its invariants, so a broken one is simulated: every check of
+    increment_within_bounds fails. spec-run --strict stops at the first, prints it with its
+    snapshot, still writes the metrics of the steps so far, and exits 1."""
+    from easpec.harness import monitor
+
+    real = monitor.inv.evaluate_all
+
+    def broken(definition, infos, *args):
+        return [(i, False if i.name == "increment_within_bounds" and r is not None else r, f)
+                for i, r, f in real(definition, infos, *args)]
+
+    monkeypatch.setattr(monitor.inv, "evaluate_all", broken)
+    out = tmp_path / "run"
+    assert main(["spec/", "-b", "pb_eol_eih", "--duration", "0.5", "--settle", "0.1", "--out", str(out),
+                 "--no-plot", "--strict"]) == 1
+    err = capsys.readouterr().err
+    assert "spec-run: stopped (--strict): spec/a1.spec:" in err
+    assert "c_1: invariant increment_within_bounds does not hold at t = 0.001000 s" in err
+    assert "inputs at instant i:\n    ^e_x c_{1,1} = " in err and "outputs at instant i+1:" in err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "invariant violated"
+    assert m["invariants"]["c_1.increment_within_bounds"]["violations"] == 1
+    assert m["invariants"]["c_1.increment_within_bounds"]["first_time_s"] == pytest.approx(0.001)
