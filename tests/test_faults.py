@@ -377,8 +377,8 @@ EFFECTOR_FAULTS = {
 
 @pytest.mark.parametrize("case", sorted(EFFECTOR_FAULTS))
 def test_virtual_effector_never_commands_a_non_finite_or_out_of_limit_position(a1, c1, case):
-    """e_{1,1}'s input from c_1 is replaced by bad increments. The virtual effector holds (?? at
-    spec lines 102/112) and never sends a non-finite or out-of-limit motor command."""
+    """e_{1,1}'s input from c_1 is replaced by bad increments. The virtual effector holds (the ?? of
+    its two statements computing the admissible joints) and never sends a non-finite or out-of-limit motor command."""
     faults, joint, duration = EFFECTOR_FAULTS[case]
     result, plan = run(a1, "pb_eol_sac", faults, duration=duration)
     trace, m = result.trace, result.metrics
@@ -390,7 +390,9 @@ def test_virtual_effector_never_commands_a_non_finite_or_out_of_limit_position(a
         inside = (t >= t0) & (t <= t1 + 0.01)
         assert np.diff(fb, prepend=fb[0])[inside].sum() > 0, f"{fault}: no ?? fallback in its window"
         assert m["faults"]["injected"][fault] > 0
-    assert m["fallbacks"]["spec/a1.spec:109"] > 100 and m["fallbacks"]["spec/a1.spec:119"] > 100
+    lines = (ROOT / "spec/a1.spec").read_text().splitlines()  # the two ?? of the admissible joints
+    sites = [f"spec/a1.spec:{n}" for n, line in enumerate(lines, 1) if "= admissible_joints(" in line]
+    assert len(sites) == 2 and all(m["fallbacks"][site] > 100 for site in sites)
     # the last drive reached the limit it aims at and stopped within one period's motion of it
     # (motor rad: j3 gear 110 at <= 0.25 m/s, j6 gear 60 at 3 rad/s: < 0.4 per period)
     cmds, times = plan.log.array(), np.array(plan.log.times)
