@@ -52,11 +52,21 @@ def test_the_shared_inverse_kinematics_is_one_value_of_the_fused_step(a1):
         assert len(_calls(alone, "op_inverse_kinematics")) == 1
 
 
+def _a1_line(text: str) -> int:
+    """The line of spec/a1.spec where ``text`` first occurs (the spec changes; its text stays)."""
+    lines = (ROOT / "spec" / "a1.spec").read_text(encoding="utf-8").splitlines()
+    return next(n for n, line in enumerate(lines, 1) if text in line)
+
+
 def test_a_shared_value_has_the_location_of_its_own_node_not_of_a_write(a1):
     [step] = fused_steps(a1["e_1_1"])
-    assert _temp(step, "op_inverse_kinematics").span.line == 110  # written on the continuation line
-    assert _temp(step, "op_admissible_joints").span.line == 109
-    assert {w.slot: w.span.line for w in step.writes} == {"c_y": 96, "E_y": 111, "Theta_p": 119}
+    admissible = _a1_line("\\Theta_{d'} = admissible_joints(")
+    assert _temp(step, "op_inverse_kinematics").span.line == admissible + 1  # written on the continuation line
+    assert _temp(step, "op_admissible_joints").span.line == admissible
+    assert {w.slot: w.span.line for w in step.writes} == {
+        "c_y": _a1_line("^c_y e_{1,1}^{i+1} = forward_kinematics("),
+        "E_y": _a1_line("^E_y e_{1,1}^{i+1} = joints_to_motors("),
+        "Theta_p": _a1_line("^e e_{1,1}^{i+1}.\\Theta_p = admissible_joints(")}
 
 
 def test_each_fallback_of_the_spec_is_kept_in_the_fused_step(a1):
@@ -64,7 +74,8 @@ def test_each_fallback_of_the_spec_is_kept_in_the_fused_step(a1):
     [step] = fused_steps(a1["e_1_1"])
     exprs = [t.value for t in step.temps] + [w.value for w in step.writes]
     lines = sorted(n.span.line for e in exprs for n in _nodes(e) if isinstance(n, model.Coalesce))
-    assert lines == [109, 119]
+    assert lines == [_a1_line("\\Theta_{d'} = admissible_joints("),
+                     _a1_line("^e e_{1,1}^{i+1}.\\Theta_p = admissible_joints(")]
 
 
 def test_a_step_of_one_function_is_that_function(a1):
