@@ -72,11 +72,15 @@ class _Builder(Transformer):
     @v_args(meta=True)
     def operation_decl(self, meta, children):
         name, *rest = children
+        unchecked = rest.pop()  # None, or the reason (a str)
         lib, fn = rest[-2], rest[-1]
         result = rest[-3]
         params = tuple(p for p in rest[:-3] if p is not None)
         return syntax.OperationDecl(self._sym(name), params, result, self._sym(lib), self._sym(fn),
-                                 self._span(meta))
+                                    self._span(meta), unchecked)
+
+    def unchecked(self, children):
+        return str(children[0])[1:-1]
 
     @v_args(meta=True)
     def param(self, meta, children):
@@ -106,6 +110,10 @@ class _Builder(Transformer):
     @v_args(meta=True)
     def position_type(self, meta, children):
         return syntax.PositionType(children[0], children[1], self._span(meta))
+
+    @v_args(meta=True)
+    def free_vector_type(self, meta, children):
+        return syntax.FreeVectorType(children[0], self._span(meta))
 
     @v_args(meta=True)
     def optional_type(self, meta, children):
@@ -178,7 +186,11 @@ class _Builder(Transformer):
     @v_args(meta=True)
     def buffer_decl(self, meta, children):
         age = None if children[3] is None else (str(children[3]), str(children[4]))
-        return syntax.BufferDecl(str(children[0]), self._sym(children[1]), children[2], age, self._span(meta))
+        return syntax.BufferDecl(str(children[0]), self._sym(children[1]), children[2], age, self._span(meta),
+                                 children[5])
+
+    def history(self, children):
+        return (str(children[0]), str(children[1]))
 
     @v_args(meta=True)
     def memory_decl(self, meta, children):
@@ -274,6 +286,12 @@ class _Builder(Transformer):
         return syntax.Call(self._sym(fn), tuple(a for a in args if a is not None), self._span(meta))
 
     @v_args(meta=True)
+    def frame_literal(self, meta, children):
+        kind, reference, frame, *args = children
+        return syntax.FrameLiteral(self._sym(kind), reference, frame, tuple(a for a in args if a is not None),
+                                   self._span(meta))
+
+    @v_args(meta=True)
     def number(self, meta, children):
         return syntax.Number(str(children[0]), self._span(meta))
 
@@ -300,6 +318,10 @@ class _Builder(Transformer):
     @v_args(meta=True)
     def period_value(self, meta, _):
         return syntax.Constant("period", self._span(meta))
+
+    @v_args(meta=True)
+    def now_value(self, meta, _):
+        return syntax.Constant("now", self._span(meta))
 
     add = _binary_rule("+")
     sub = _binary_rule("-")
