@@ -6,9 +6,11 @@ import time
 import warnings
 from dataclasses import dataclass, field
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import seed as hypothesis_seed
 from hypothesis.errors import Flaky
+
+from easpec.runtime.invariants import applicable
 
 from .properties import PropertyViolation, check_step
 from .stepping import ElementRun
@@ -16,8 +18,11 @@ from .stepping import ElementRun
 __all__ = ["Outcome", "SETTINGS", "check_run"]
 
 #: what every property run uses: no deadline (the first call of a kinematic model or an image
-#: operation is slow), no example database (spec-test runs are reproducible from --seed)
+#: operation is slow), no example database (spec-test runs are reproducible from --seed), and no
+#: "explain" phase (Hypothesis's notes on which parts of a counterexample matter: spec-test prints
+#: the snapshot itself, and on a 4x4 transform the phase costs far more than the shrinking)
 SETTINGS = settings(deadline=None, database=None, report_multiple_bugs=False,
+                    phases=[Phase.explicit, Phase.reuse, Phase.generate, Phase.target, Phase.shrink],
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                            HealthCheck.large_base_example, HealthCheck.filter_too_much])
 
@@ -28,7 +33,24 @@ class Outcome:
     examples: int = 0  # steps checked
     seconds: float = 0.0
     fallbacks: dict = field(default_factory=dict)  # spec line -> ?? fallbacks over all examples
+    #: invariant -> steps of which it was required (its assumption held), of ``examples``
+    invariants: dict = field(default_factory=dict)
+    #: invariant -> required steps it passed only through a ``??`` default of its own
+    defaulted: dict = field(default_factory=dict)
     violation: PropertyViolation | None = None
+
+    #: an invariant decided on its own terms in fewer than this share of the steps is reported as
+    #: nearly vacuous
+    VACUOUS = 0.1
+
+    def decided(self, name: str) -> int:
+        """The steps of which invariant ``name`` was required and decided without a ``??`` default."""
+        return self.invariants[name] - self.defaulted.get(name, 0)
+
+    def vacuous(self) -> list[str]:
+        """The invariants whose assumption held, or that were decided without a default, too rarely
+        for the check to say much."""
+        return [k for k in self.invariants if self.examples and self.decided(k) < self.VACUOUS * self.examples]
 
     @property
     def passed(self) -> bool:
@@ -38,6 +60,7 @@ class Outcome:
 def check_run(run: ElementRun, examples: int = 200, seed: int = 0, memory: str = "around") -> Outcome:
     """Check ``examples`` drawn snapshots of ``run``; a violation is shrunk to a small counterexample."""
     outcome = Outcome(run)
+    outcome.invariants = {i.name: 0 for i in applicable(run.definition, run.behaviour)}
 
     @hypothesis_seed(seed)
     @settings(SETTINGS, max_examples=examples)
@@ -47,6 +70,9 @@ def check_run(run: ElementRun, examples: int = 200, seed: int = 0, memory: str =
         outcome.examples += 1
         for site, n in result.fallbacks.items():
             outcome.fallbacks[site] = outcome.fallbacks.get(site, 0) + n
+        for name, required in result.required.items():
+            outcome.invariants[name] += required
+            outcome.defaulted[name] = outcome.defaulted.get(name, 0) + result.defaulted.get(name, False)
 
     start = time.perf_counter()
     try:

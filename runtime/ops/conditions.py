@@ -29,3 +29,50 @@ def held_for(condition: bool, held_s: float, dt: float) -> float:
     """How long ``condition`` has held, after one more step of ``dt`` seconds: ``held_s + dt``
     while it holds, 0 once it does not."""
     return float(held_s) + float(dt) if condition else 0.0
+
+
+# ---- for invariants: finite values, bounds, what is in front of a camera ----
+
+def finite(v: np.ndarray) -> bool:
+    """Whether every entry of a vector or matrix is finite (no NaN, no infinity)."""
+    a = np.asarray(v, dtype=np.float64)
+    if a.size <= 16:  # the monitors call it at every step: Python floats beat a ufunc on a few entries
+        return all(map(math.isfinite, a.ravel().tolist()))
+    return bool(np.isfinite(a).all())
+
+
+def finite_transform(t: np.ndarray) -> bool:
+    """Whether a transformation T[A <- B] (4, 4) has only finite entries."""
+    return finite(t)
+
+
+def all_within(v: np.ndarray, low: np.ndarray, high: np.ndarray) -> bool:
+    """Whether ``low <= v <= high`` entry by entry (NaN is within nothing)."""
+    v = np.asarray(v, dtype=np.float64)
+    return bool(((v >= np.asarray(low, dtype=np.float64)) & (v <= np.asarray(high, dtype=np.float64))).all())
+
+
+#: the slack of joint-limit tests, as the kinematics' own (runtime/ops/motion.py admissible_joints)
+JOINT_LIMIT_TOLERANCE = 1e-9
+
+
+def within_joint_limits(model, theta: np.ndarray) -> bool:
+    """Whether joint positions ``theta`` are finite and within the kinematic model's limits
+    (``model.lower``, ``model.upper``; an unlimited joint has infinite ones)."""
+    q = np.asarray(theta, dtype=np.float64).tolist()
+    lower, upper = model.lower.tolist(), model.upper.tolist()
+    if not isinstance(q, list) or len(q) != len(lower):
+        return False
+    tol = JOINT_LIMIT_TOLERANCE
+    return all(math.isfinite(x) and lo - tol <= x <= hi + tol for x, lo, hi in zip(q, lower, upper))
+
+
+def in_front(p: np.ndarray) -> bool:
+    """Whether a position P[C <- X] lies in front of the camera C (z > 0) and is finite."""
+    x, y, z = np.asarray(p, dtype=np.float64).tolist()
+    return math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and z > 0.0
+
+
+def length(trajectory: tuple) -> int:
+    """The number of waypoints of a trajectory."""
+    return len(trajectory)
