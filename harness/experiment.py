@@ -35,6 +35,15 @@ class RunOptions:
     #: initial memory overrides, element slot -> field slot -> value (see binding.parse_settings)
     memory: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     world: WorldDescription | None = None  # None: the paper's world
+    #: render the cameras in a child process, pipelined (the same images; see
+    #: runtime/world/render_process.py): None decides -- on for runs of at least
+    #: RENDER_PROCESS_MIN_S simulated seconds (its start-up costs a fraction of a second), where
+    #: a second core is free to run it (the world checks)
+    render_process: bool | None = None
+
+
+#: the shortest run (simulated seconds) for which RunOptions.render_process=None starts a render process
+RENDER_PROCESS_MIN_S = 5.0
 
 
 @dataclass
@@ -191,7 +200,10 @@ def run_experiment(module: ModuleType, options: RunOptions,
     timer = _Timer()
     world = World(SceneOptions(amplitude_m=options.amplitude_m, frequency_hz=options.frequency_hz,
                                image_width=options.image_width, image_height=options.image_height,
-                               command_period=dict(binding.command_periods)), description)
+                               command_period=dict(binding.command_periods),
+                               render_process=(options.duration_s >= RENDER_PROCESS_MIN_S
+                                               if options.render_process is None else options.render_process)),
+                  description)
     try:
         return _run(module, options, binding, world, timer, progress, stop, checkpoint, checkpoint_every_s,
                     faults, checkpoint_metrics, on_scheduler, observers)
@@ -219,13 +231,13 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
     settle_us = int(options.settle_s * 1e6)
     film: list[str | None] = [None]
     cameras = {e.slot: e.symbol for e in agent.elements if e.definition.kind == "real_receptor"}
-    last_image: dict[str, np.ndarray] = {}  # camera symbol -> the last image it delivered
+    last_reading: dict[str, Mapping] = {}  # camera symbol -> the last reading it delivered
 
     def on_commit(rec: StepRecord) -> None:
         if rec.element in cameras:
             reading = next(iter(rec.outputs.values()), None)
-            if isinstance(reading, Mapping) and isinstance(reading.get("image"), np.ndarray):
-                last_image[cameras[rec.element]] = reading["image"]
+            if isinstance(reading, Mapping):  # its image is looked at after the run (it may be rendering)
+                last_reading[cameras[rec.element]] = reading
         frames = counted.get(rec.element)
         if frames is not None:
             frames["count"] += 1
@@ -343,7 +355,8 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
     for observer in observers:
         observer.finish(scheduler, world)
     wall = time.perf_counter() - wall0
-    camera_frames = {name: np.asarray(image) for name, image in last_image.items()}
+    camera_frames = {name: np.asarray(r["image"]) for name, r in last_reading.items()
+                     if isinstance(r.get("image"), np.ndarray)}
     trace = trace_now()
     metrics = collect(trace, wall, "interrupted" if interrupted else "completed")
     if metric is not None and metric.kind == "waypoints":

@@ -11,7 +11,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from .values import Record
+from .values import DeferredRecord, Record
 
 __all__ = ["Record", "bind", "compose", "inverse", "transform_point"]
 
@@ -70,7 +70,7 @@ def freeze(value):
     elif isinstance(value, tuple):
         for v in value:
             freeze(v)
-    elif isinstance(value, Record):
+    elif isinstance(value, Record) and not isinstance(value, DeferredRecord):  # that one arrives frozen
         for v in value.values():
             freeze(v)
     return value

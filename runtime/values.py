@@ -15,7 +15,7 @@ operations written by different people agree:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Iterator, Mapping
+from typing import Any, Callable, Iterator, Mapping
 
 import numpy as np
 
@@ -78,3 +78,28 @@ class Record(Mapping[str, Any]):
     def __repr__(self) -> str:
         inner = ", ".join(f"{k}={v!r}" for k, v in self._fields.items())
         return f"Record({inner})"
+
+
+class DeferredRecord(Record):
+    """A record whose fields arrive later (a camera image rendered in another process while the
+    simulation goes on): ``produce()`` gives them on first access, once. What it produces must be
+    immutable (read-only arrays), so freezing the record need not wait for it. Pickled or
+    copied, it is a plain :class:`Record`."""
+
+    __slots__ = ("_produce", "_value")
+
+    def __init__(self, produce: Callable[[], Mapping[str, Any]]) -> None:
+        object.__setattr__(self, "_produce", produce)
+        object.__setattr__(self, "_value", None)
+
+    @property
+    def _fields(self) -> dict[str, Any]:
+        value = self._value
+        if value is None:
+            value = dict(self._produce())
+            object.__setattr__(self, "_value", value)
+            object.__setattr__(self, "_produce", None)
+        return value
+
+    def __reduce__(self):
+        return Record, (self._fields,)

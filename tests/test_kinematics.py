@@ -118,8 +118,9 @@ def test_ik_round_trip_random(km):
             continue
         assert np.all(km.lower <= q) and np.all(q <= km.upper)
         T = kin.forward_kinematics(km, q)
-        assert np.linalg.norm(T[:3, 3] - target[:3, 3]) < 1e-9
-        assert np.linalg.norm(pin.log3(T[:3, :3].T @ target[:3, :3])) < 1e-9
+        # iterations stop within 1e-8 (100x inside the 1e-6 acceptance tolerance)
+        assert np.linalg.norm(T[:3, 3] - target[:3, 3]) < 1e-8
+        assert np.linalg.norm(pin.log3(T[:3, :3].T @ target[:3, :3])) < 1e-8
 
 
 def test_ik_round_trip_exact_and_nearest(km):

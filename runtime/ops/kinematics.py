@@ -40,7 +40,8 @@ __all__ = [
 
 # inverse-kinematics tuning
 _IK_MAX_ITER = 40
-_IK_STOP = 1e-12  # stop iterating when position (m) and angle (rad) errors are below this
+_IK_STOP = 1e-8  # stop iterating when position (m) and angle (rad) errors are below this (100x inside
+# the acceptance tolerance; one step from Θ_p gets there for the increments of a control period)
 _IK_TOL_POS = 1e-6  # accept a solution within these tolerances
 _IK_TOL_ROT = 1e-6
 _IK_MAX_STEP = 0.3  # rad: largest joint change per iteration (keeps the solution on theta_p's branch)
@@ -240,23 +241,35 @@ def forward_kinematics(model: KinematicModel, theta) -> np.ndarray:
     return _frame_pose(model, q).homogeneous.copy()
 
 
-def _valid_pose(T: np.ndarray) -> bool:
-    if T.shape != (4, 4) or not np.isfinite(T).all():
-        return False
-    r0, r1, r2, r3 = T.tolist()
-    if max(abs(r3[0]), abs(r3[1]), abs(r3[2]), abs(r3[3] - 1.0)) > 1e-9:
-        return False
-    # R^T R == I within 1e-6 and det R > 0, on Python floats (cheaper than NumPy for 3x3)
-    c0, c1, c2 = (r0[0], r1[0], r2[0]), (r0[1], r1[1], r2[1]), (r0[2], r1[2], r2[2])
-    def dot(a, b):
-        return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-    if max(abs(dot(c0, c0) - 1.0), abs(dot(c1, c1) - 1.0), abs(dot(c2, c2) - 1.0),
-           abs(dot(c0, c1)), abs(dot(c0, c2)), abs(dot(c1, c2))) >= 1e-6:
-        return False
-    det = (c0[0] * (c1[1] * c2[2] - c1[2] * c2[1]) - c1[0] * (c0[1] * c2[2] - c0[2] * c2[1])
-           + c2[0] * (c0[1] * c1[2] - c0[2] * c1[1]))
-    return det > 0.0
+def _rigid(T: np.ndarray) -> tuple[list, list] | None:
+    """The rotation (rows, re-orthonormalised so that log6 is well defined) and translation of a
+    rigid transformation T (4, 4) given within 1e-6 (R^T R == I, det R > 0, last row 0 0 0 1
+    within 1e-9), or None for anything else (a non-finite entry included). On Python floats: for
+    a 4x4 cheaper than NumPy, and one pass serves the check and the projection."""
+    rows = T.tolist()
+    (a, b, c, x), (d, e, f, y), (g, h, i, z), (p0, p1, p2, p3) = rows
+    if not math.isfinite(a + b + c + x + d + e + f + y + g + h + i + z + p0 + p1 + p2 + p3):
+        return None
+    if max(abs(p0), abs(p1), abs(p2), abs(p3 - 1.0)) > 1e-9:
+        return None
+    # E = R^T R - I (symmetric)
+    e00, e11, e22 = a * a + d * d + g * g - 1.0, b * b + e * e + h * h - 1.0, c * c + f * f + i * i - 1.0
+    e01, e02, e12 = a * b + d * e + g * h, a * c + d * f + g * i, b * c + e * f + h * i
+    worst = max(abs(e00), abs(e11), abs(e22), abs(e01), abs(e02), abs(e12))
+    if worst >= 1e-6:
+        return None
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    if det <= 0.0:
+        return None
+    if worst > 1e-12:  # further off than rounding: the nearest rotation by SVD
+        return se3.project_rotation(np.array([[a, b, c], [d, e, f], [g, h, i]])).tolist(), [x, y, z]
+    # one Newton step of the polar decomposition, Q = R - R E / 2 (se3.project_rotation's fast path)
+    return [[a - 0.5 * (a * e00 + b * e01 + c * e02), b - 0.5 * (a * e01 + b * e11 + c * e12),
+             c - 0.5 * (a * e02 + b * e12 + c * e22)],
+            [d - 0.5 * (d * e00 + e * e01 + f * e02), e - 0.5 * (d * e01 + e * e11 + f * e12),
+             f - 0.5 * (d * e02 + e * e12 + f * e22)],
+            [g - 0.5 * (g * e00 + h * e01 + i * e02), h - 0.5 * (g * e01 + h * e11 + i * e12),
+             i - 0.5 * (g * e02 + h * e12 + i * e22)]], [x, y, z]
 
 
 def _solve(H: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -284,50 +297,50 @@ def inverse_kinematics(model: KinematicModel, target, theta_p) -> np.ndarray | N
 
 
 def _inverse_kinematics(model: KinematicModel, T: np.ndarray, q: np.ndarray) -> np.ndarray | None:
-    if not np.isfinite(q).all() or not _valid_pose(T):
+    """Damped least squares (Levenberg-Marquardt) on the SE(3) log error, warm-started at Θ_p:
+    for the increments of one control period the first step already lands within _IK_STOP (its
+    residual is quadratic in the increment), so a call usually costs two evaluations of the error
+    and one solve. The loop continues (up to _IK_MAX_ITER) for larger moves."""
+    rigid = _rigid(T)
+    if rigid is None or not math.isfinite(sum(q.tolist())):
         return None
     pm, pd, fid = model.model, model.data, model.frame_id
     lower, upper = model.lower, model.upper
-    R = T[:3, :3]
-    # re-orthonormalise (tolerance above is 1e-6) so that log6 is well defined
-    oMdes = pin.SE3(se3.project_rotation(R), T[:3, 3].copy())
-    q = np.minimum(np.maximum(q, lower), upper)  # == np.clip(q, lower, upper), cheaper
-    lam = 1e-10
-    oMf = None  # pose of E at q, once computed
+    oMdes = pin.SE3(np.array(rigid[0]), np.array(rigid[1]))
+    q = np.minimum(np.maximum(q, lower), upper)  # == np.clip(q, lower, upper), cheaper; a new array
+    stop2 = _IK_STOP * _IK_STOP
     for _ in range(_IK_MAX_ITER):
         pin.computeJointJacobians(pm, pd, q)  # forward kinematics + joint Jacobians
-        oMf = pin.updateFramePlacement(pm, pd, fid)
-        iMd = oMf.actInv(oMdes)
+        iMd = pin.updateFramePlacement(pm, pd, fid).actInv(oMdes)
         err = pin.log6(iMd).vector  # (v, w) in the local frame
-        t = iMd.translation
-        ep = math.sqrt(float(t @ t))
-        w = err[3:]
-        er = math.sqrt(float(w @ w))
-        if ep < _IK_STOP and er < _IK_STOP:
-            # the acceptance test below would compute the same errors (|R^T dt| = |dt|, and the
-            # angular part of log6 is log3 of the rotation): 1e-12 is far inside 1e-6
-            return q.copy()
-        # err(q + dq) ~ err - Jlog6(iMd^-1) J dq  ->  Newton step solves Je dq = err
-        J = pin.getFrameJacobian(pm, pd, fid, pin.LOCAL)
-        Je = pin.Jlog6(iMd.inverse()) @ J
+        t0, t1, t2 = iMd.translation.tolist()
+        _, _, _, w0, w1, w2 = err.tolist()
+        # |R^T dt| = |dt|, and the angular part of log6 is log3 of the rotation error: these are
+        # the acceptance test's own errors
+        if t0 * t0 + t1 * t1 + t2 * t2 < stop2 and w0 * w0 + w1 * w1 + w2 * w2 < stop2:
+            return q
+        # err(q + dq) ~ err - Jlog6(iMd^-1) J dq  ->  Newton step solves Je dq = err. Near the goal
+        # Jlog6 = I + O(|err|), which changes the step by O(|err|^2), the order of the Newton
+        # step's own residual: the plain Jacobian is used there
         e2 = float(err @ err)
+        Je = pin.getFrameJacobian(pm, pd, fid, pin.LOCAL)
+        if e2 > 1e-6:
+            Je = pin.Jlog6(iMd.inverse()) @ Je
         H = Je @ Je.T
-        H.flat[::7] += lam + 1e-3 * e2  # Levenberg-Marquardt damping, vanishes near the goal
+        H.flat[::7] += 1e-10 + 1e-3 * e2  # Levenberg-Marquardt damping, vanishes near the goal
         dq = Je.T @ _solve(H, err)
         n = max(map(abs, dq.tolist()))
         if n > _IK_MAX_STEP:
             dq *= _IK_MAX_STEP / n
         q_new = np.minimum(np.maximum(q + dq, lower), upper)
-        if (q_new == q).all():
+        if q_new.tolist() == q.tolist():
             break  # stuck (at a limit or singular)
         q = q_new
-        oMf = None
-    if oMf is None:
-        oMf = _frame_pose(model, q)
+    oMf = _frame_pose(model, q)
     d = oMf.translation - oMdes.translation
     dp = math.sqrt(float(d @ d))
     r = pin.log3(oMf.rotation.T @ oMdes.rotation)
     dr = math.sqrt(float(r @ r))
     if dp <= _IK_TOL_POS and dr <= _IK_TOL_ROT:
-        return q.copy()
+        return q
     return None

@@ -9,7 +9,9 @@ from typing import TYPE_CHECKING, Any, Mapping
 import mujoco
 import numpy as np
 
+from ..values import DeferredRecord
 from .description import CameraSpec, JointDriveSpec, MachineSpec, SensorSpec
+from .render_process import make_renderer, render_state
 
 if TYPE_CHECKING:
     from .scene import SceneOptions, World
@@ -148,6 +150,7 @@ class CameraDevice:
         self.width, self.height = width, height
         self.camera_id = world._id(mujoco.mjtObj.mjOBJ_CAMERA, spec.camera, f"devices.{spec.name}", "camera")
         self._renderer: mujoco.Renderer | None = None
+        self.index = 0  # among the world's cameras (the render process's numbering; World sets it)
         self.K = self.intrinsics()
 
     def intrinsics(self) -> np.ndarray:
@@ -159,19 +162,23 @@ class CameraDevice:
 
     def _get_renderer(self) -> mujoco.Renderer:
         if self._renderer is None:
-            r = mujoco.Renderer(self._world.model, height=self.height, width=self.width)
-            # shadows and reflections multiply the cost of a frame; the scene needs neither
-            r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-            r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-            r.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
-            self._renderer = r
+            self._renderer = make_renderer(self._world.model, self.width, self.height)
         return self._renderer
 
-    def read(self) -> dict[str, np.ndarray]:
-        """Render the current state: ``{"image": uint8 (h, w, 3) RGB, "K": float64 (3, 3)}``."""
+    def read(self) -> Mapping[str, np.ndarray]:
+        """Render the current state: ``{"image": uint8 (h, w, 3) RGB, "K": float64 (3, 3)}``. With
+        the world's render process running, the image is rendered there and the reading is a
+        record whose image arrives when first read (the same pixels)."""
+        w = self._world
+        rp = w._render_process
+        if rp is not None and rp.ready:
+            job = rp.submit(self.index, render_state(w.model, w.data))
+            K = self.K.copy()
+            K.setflags(write=False)
+            return DeferredRecord(lambda: {"image": rp.collect(job), "K": K})
         r = self._get_renderer()
-        self._world._refresh_kinematics()
-        r.update_scene(self._world.data, camera=self.camera_id)
+        w._refresh_kinematics()
+        r.update_scene(w.data, camera=self.camera_id)
         return {"image": r.render(), "K": self.K.copy()}
 
     def pose_cv(self) -> np.ndarray:

@@ -31,6 +31,7 @@ import numpy as np
 
 from .description import WorldDescription, WorldError, load_world
 from .devices import CameraDevice, JointDrive, Machine, SensorDevice
+from .render_process import RenderProcess
 
 __all__ = ["CameraDevice", "JointDrive", "SceneOptions", "SensorDevice", "World"]
 
@@ -53,6 +54,15 @@ class SceneOptions:
     #: every command a plain position step
     command_period: float | Mapping[str, float] = 0.0
     machine_parameters: Mapping[str, float] = field(default_factory=dict)
+    #: render the cameras in a child process, pipelined (:mod:`.render_process`; the same
+    #: images), where it helps: only with a second core to run it on
+    render_process: bool = False
+
+
+def render_process_helps() -> bool:
+    """A render process overlaps rendering with the simulation only on a second core: on one
+    (a process pinned to it) it only adds the cost of sending the state and the image."""
+    return len(os.sched_getaffinity(0)) >= 2
 
 
 class World:
@@ -76,6 +86,8 @@ class World:
         self.drives: dict[str, JointDrive] = {n: JointDrive(self, s, options) for n, s in d.drives.items()}
         self.cameras: dict[str, CameraDevice] = {
             n: CameraDevice(self, s, *size) for (n, s), size in zip(d.cameras.items(), sizes)}
+        for i, cam in enumerate(self.cameras.values()):
+            cam.index = i
         self.sensors: dict[str, SensorDevice] = {n: SensorDevice(self, s) for n, s in d.sensors.items()}
         self.machines: dict[str, Machine] = {}
         for n, s in d.machines.items():
@@ -94,6 +106,10 @@ class World:
         self._fresh = True
         self._devices: dict[str, Any] = {**self.drives, **self.cameras, **self.sensors}
         self._register_kinematics()
+        self._render_process: RenderProcess | None = None
+        if options.render_process and self.cameras and render_process_helps():
+            self._render_process = RenderProcess(
+                model, [(c.camera_id, c.width, c.height) for c in self.cameras.values()])
 
     def _register_kinematics(self) -> None:
         """The kinematic models the spec's ``load_kinematic_model(NAME)`` may load."""
@@ -314,6 +330,9 @@ class World:
 
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
+        if self._render_process is not None:
+            self._render_process.close()
+            self._render_process = None
         for cam in self.cameras.values():
             cam.close()
 
