@@ -66,24 +66,45 @@ class Observer(Protocol):
 
 
 class _Timer:
+    """Wall-clock time per part of the loop. Its wrappers are called thousands of times per
+    simulated second: each costs two clock reads and a dict update, no more."""
+
     def __init__(self) -> None:
         self.totals: dict[str, float] = {}
 
     def wrap(self, key: str, fn: Callable) -> Callable:
+        totals, clock = self.totals, time.perf_counter
+
         def timed(*a, **kw):
-            t0 = time.perf_counter()
+            t0 = clock()
             try:
                 return fn(*a, **kw)
             finally:
-                self.totals[key] = self.totals.get(key, 0.0) + time.perf_counter() - t0
+                totals[key] = totals.get(key, 0.0) + clock() - t0
         return timed
 
 
 class _TimedDevice:
     def __init__(self, device, timer: _Timer, key: str) -> None:
-        self.read = timer.wrap(key, device.read)
+        totals, clock, read = timer.totals, time.perf_counter, device.read
+
+        def timed_read():
+            t0 = clock()
+            try:
+                return read()
+            finally:
+                totals[key] = totals.get(key, 0.0) + clock() - t0
+        self.read = timed_read
         if hasattr(device, "write"):
-            self.write = timer.wrap(key, device.write)
+            write = device.write
+
+            def timed_write(value):
+                t0 = clock()
+                try:
+                    return write(value)
+                finally:
+                    totals[key] = totals.get(key, 0.0) + clock() - t0
+            self.write = timed_write
 
 
 def resolve_record(agent, name: str) -> tuple[str, str, str]:
@@ -266,7 +287,7 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
     # time the generated controller separately from the runtime, and count the non-finite values
     # the transition functions are given (NaN/Inf readings)
     non_finite: dict[str, int] = {}
-    scheduler.wrap_steps(lambda element, slot, fn: _watch_inputs(element, timer.wrap("controller", fn), non_finite))
+    scheduler.wrap_steps(lambda element, slot, fn: _watch_inputs(element, fn, non_finite, timer.totals))
     if faults is not None and hasattr(faults, "attach"):
         faults.attach(scheduler, world)
     if on_scheduler is not None:
@@ -389,20 +410,33 @@ def _non_finite(value) -> bool:
     return False
 
 
-def _watch_inputs(element, fn: Callable, counts: dict[str, int]) -> Callable:
+def _watch_inputs(element, fn: Callable, counts: dict[str, int], totals: dict[str, float]) -> Callable:
     """``fn``, wrapped to count, once per step, each input buffer of ``element`` that holds a
-    non-finite value (``counts`` by "element.buffer" symbol)."""
+    non-finite value (``counts`` by "element.buffer" symbol), and timed into
+    ``totals["controller"]``. Buffer values are immutable, so a value is examined once, when it
+    first arrives: while it stays in the buffer, its verdict counts again each step."""
     inst = element.instance
     last: list = [None]
+    seen: dict[str, tuple[Any, bool]] = {}  # input slot -> (the value last examined, whether non-finite)
+    clock = time.perf_counter
 
     def watched(x, m, ctx):
         if x is not last[0]:  # the scheduler builds one snapshot x per step
             last[0] = x
             for slot, value in x.items():
-                if value is not None and _non_finite(value):
+                if value is None:
+                    continue
+                known = seen.get(slot)
+                if known is None or known[0] is not value:
+                    known = seen[slot] = (value, _non_finite(value))
+                if known[1]:
                     key = f"{inst.symbol}.{inst.buffers.get(slot, slot)}"
                     counts[key] = counts.get(key, 0) + 1
-        return fn(x, m, ctx)
+        t0 = clock()
+        try:
+            return fn(x, m, ctx)
+        finally:
+            totals["controller"] = totals.get("controller", 0.0) + clock() - t0
     return watched
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import heapq
 from dataclasses import replace
+from heapq import heappop, heappush
 from types import MappingProxyType
 from typing import Any, Callable, Mapping
 
@@ -141,6 +142,17 @@ class Scheduler:
         self._links_from: dict[str, list] = {}
         for ln in agent.links:
             self._links_from.setdefault(ln.producer, []).append(ln)
+        # for the hot loop: each producer's links as (producer, buffer, consumer, buffer) states,
+        # each element's inputs that are not optional, and a step context to reuse while no run
+        # records the values its steps name (the context is then never written)
+        self._routes: dict[str, tuple] = {
+            p: tuple((self._elements[ln.producer], ln.producer_buffer, self._elements[ln.consumer], ln.consumer_buffer)
+                     for ln in lns) for p, lns in self._links_from.items()}
+        self._required: dict[str, tuple[str, ...]] = {
+            slot: tuple(k for k, t in e.instance.definition.inputs.items() if not isinstance(t, OptionalType))
+            for slot, e in self._elements.items()}
+        self._contexts: dict[str, StepContext] = {
+            slot: StepContext(e.instance.period_us * 1e-6, self.fallbacks) for slot, e in self._elements.items()}
         self._prime_devices()
 
     def _behaviour_steps(self, inst: ElementInstance, behaviour: str) -> tuple[tuple, tuple]:
@@ -193,12 +205,17 @@ class Scheduler:
     def _transport(self, producers: list[str] | None = None) -> None:
         """Producers' output buffers reach their consumers' input buffers (between steps); only the
         links out of ``producers`` (those that just committed) when given, all links otherwise."""
-        links = self.agent.links if producers is None else \
-            [ln for p in producers for ln in self._links_from.get(p, ())]
-        for ln in links:
-            producer, consumer = self._elements[ln.producer], self._elements[ln.consumer]
-            consumer.inputs[ln.consumer_buffer] = producer.outputs[ln.producer_buffer]
-            consumer.input_times[ln.consumer_buffer] = producer.output_times.get(ln.producer_buffer, -1)
+        if producers is None:
+            for ln in self.agent.links:
+                producer, consumer = self._elements[ln.producer], self._elements[ln.consumer]
+                consumer.inputs[ln.consumer_buffer] = producer.outputs[ln.producer_buffer]
+                consumer.input_times[ln.consumer_buffer] = producer.output_times.get(ln.producer_buffer, -1)
+        else:
+            routes = self._routes
+            for p in producers:
+                for producer, out, consumer, into in routes.get(p, ()):
+                    consumer.inputs[into] = producer.outputs[out]
+                    consumer.input_times[into] = producer.output_times.get(out, -1)
         for hook in self._after_transport:
             hook(self)
 
@@ -299,18 +316,20 @@ class Scheduler:
         clock = self._clock
         now = clock[0][0]
         self.time_us = now
-        keys = []
+        elements = self._elements
+        due = []  # popped in (time, declaration order): already in declaration order
         while clock and clock[0][0] == now:
-            keys.append(heapq.heappop(clock))
-        due = [self._elements[slot] for _, _, slot in sorted(keys, key=lambda k: k[1])]
+            due.append(elements[heappop(clock)[2]])
         results = [(e, *self._compute(e)) for e in due if self._may_run(e)]
         for e, outputs, memory in results:  # commit together: instant i+1
             self._commit(e, outputs, memory, now)
-        self._transport([e.instance.slot for e, _, _ in results])
+        ran = [e.instance.slot for e, _, _ in results]
+        self._transport(ran)
+        order = self._order
         for e in due:
             e.next_tick_us += e.instance.period_us
-            heapq.heappush(clock, (e.next_tick_us, self._order[e.instance.slot], e.instance.slot))
-        return [e.instance.slot for e, _, _ in results]
+            heappush(clock, (e.next_tick_us, order[e.instance.slot], e.instance.slot))
+        return ran
 
     def _may_run(self, e: ElementState) -> bool:
         """Devices always run; a virtual element once it is ready. Every run condition is
@@ -322,21 +341,20 @@ class Scheduler:
                 return False
         return e.device is not None or self._ready(e)
 
-    @staticmethod
-    def _ready(e: ElementState) -> bool:
+    def _ready(self, e: ElementState) -> bool:
         """An element's instant 0 is its first tick at which every input buffer that is not
         optional holds a value: before that it has nothing to compute from."""
-        for slot, rtype in e.instance.definition.inputs.items():
-            if e.inputs[slot] is None and not isinstance(rtype, OptionalType):
+        inputs = e.inputs
+        for slot in self._required[e.instance.slot]:
+            if inputs[slot] is None:
                 return False
         return True
 
     def run_until(self, t_us: int, advance_world: Callable[[int], None] | None = None) -> None:
         """Tick until simulated time t_us; ``advance_world(t)`` moves the world to time t first."""
-        while self.next_event_us() <= t_us:
-            t = self.next_event_us()
+        while self._clock and self._clock[0][0] <= t_us:  # (set_next_ticks may replace the clock)
             if advance_world is not None:
-                advance_world(t)
+                advance_world(self._clock[0][0])
             self.tick()
 
     def _compute(self, e: ElementState, write: bool = True) -> tuple[dict, dict]:
@@ -353,38 +371,48 @@ class Scheduler:
                 for slot in inst.definition.outputs:
                     outputs[slot] = reading
             return outputs, {}
-        inputs = e.inputs
+        inputs = dict(e.inputs)  # the snapshot at instant i
         ages = inst.definition.max_age_us
         if ages:
             now = self.time_us
-            inputs = dict(inputs)
+            times = e.input_times
             for slot, limit in ages.items():
-                if inputs[slot] is not None and now - e.input_times.get(slot, now) > limit:
+                if inputs[slot] is not None and now - times.get(slot, now) > limit:
                     inputs[slot] = None  # older than its limit: treated as missing
                     self.stale_reads += 1
                     key = (inst.slot, slot)
                     self.stale_by_input[key] = self.stale_by_input.get(key, 0) + 1
-        x = Record(inputs)
+        x = Record.of(inputs)
         m = Record(e.memory)
-        ctx = StepContext(inst.period_us * 1e-6, self.fallbacks, None if e.named is None else {})
-        outputs = {}
-        memory: dict = {}
-        for slot, fn in e.functions:
+        ctx = self._contexts[inst.slot] if e.named is None else \
+            StepContext(inst.period_us * 1e-6, self.fallbacks, {})
+        functions = e.functions
+        if len(functions) == 1:  # a fused step (or a single function): its dicts are the step's
             try:
-                out, mem = fn(x, m, ctx)
+                outputs, memory = functions[0][1](x, m, ctx)
             except Exception as exc:
-                where = spec_location(exc) or self.agent.source
-                symbol = inst.definition.functions[slot].symbol if slot in inst.definition.functions else \
-                    "the step of " + ", ".join(inst.definition.functions[f].symbol for f, _ in self.functions_of[inst.slot])
-                raise SpecRuntimeError(f"{where}: in {symbol} of {inst.symbol} at step {e.step}: "
-                                       f"{type(exc).__name__}: {exc}") from exc
-            outputs.update(out)
-            memory.update(mem)
+                raise self._step_error(e, functions[0][0], exc) from exc
+        else:
+            outputs, memory = {}, {}
+            for slot, fn in functions:
+                try:
+                    out, mem = fn(x, m, ctx)
+                except Exception as exc:
+                    raise self._step_error(e, slot, exc) from exc
+                outputs.update(out)
+                memory.update(mem)
         if ctx.named is not None:
             e.named = ctx.named
         if e.task is not None:
             e.task.pending = self._transition(e, x, m, ctx)
         return outputs, memory
+
+    def _step_error(self, e: ElementState, slot: str, exc: Exception) -> SpecRuntimeError:
+        inst = e.instance
+        where = spec_location(exc) or self.agent.source
+        symbol = inst.definition.functions[slot].symbol if slot in inst.definition.functions else \
+            "the step of " + ", ".join(inst.definition.functions[f].symbol for f, _ in self.functions_of[inst.slot])
+        return SpecRuntimeError(f"{where}: in {symbol} of {inst.symbol} at step {e.step}: {type(exc).__name__}: {exc}")
 
     def _transition(self, e: ElementState, x: Record, m: Record, ctx: StepContext) -> TransitionInfo | None:
         """The first transition out of the current behaviour whose guard holds on the snapshot."""
@@ -413,13 +441,13 @@ class Scheduler:
                     d.memory[k].check(v, f"{e.instance.symbol} memory {k}")
                 except BufferTypeError as exc:
                     raise SpecRuntimeError(f"{self.agent.source}: step {e.step}: {exc}") from exc
-        for v in outputs.values():
+        times = e.output_times
+        for k, v in outputs.items():
             freeze(v)
+            times[k] = now
         for v in memory.values():
             freeze(v)
         e.outputs.update(outputs)
-        for k in outputs:
-            e.output_times[k] = now
         e.memory.update(memory)
         e.step += 1
         if e.task is not None and e.task.pending is not None:

@@ -52,6 +52,13 @@ class Record(Mapping[str, Any]):
         data.update(kw)
         object.__setattr__(self, "_fields", data)
 
+    @classmethod
+    def of(cls, fields: dict[str, Any]) -> Record:
+        """A record of the dict ``fields`` itself, not a copy (the caller gives it up)."""
+        r = object.__new__(cls)
+        object.__setattr__(r, "_fields", fields)
+        return r
+
     def __getitem__(self, key: str) -> Any:
         return self._fields[key]
 

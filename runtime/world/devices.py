@@ -28,6 +28,14 @@ def _per_drive(value: Any, name: str, default: Any) -> Any:
     return value
 
 
+def _view(array: np.ndarray, index: np.ndarray) -> np.ndarray | None:
+    """``array[index]`` as a view (a slice) when ``index`` is a run of consecutive indices, else None."""
+    index = np.asarray(index)
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return array[int(index[0]):int(index[0]) + index.size]
+    return None
+
+
 class JointDrive:
     """A real effector's hardware: encoders (read) and motor position commands (write)."""
 
@@ -72,11 +80,17 @@ class JointDrive:
         self._t_write = 0.0
         self._ff = -model.actuator_biasprm[act, 2] / model.actuator_gainprm[act, 0]  # kv/kp
         data.ctrl[act] = self._target
+        # views of the joints' positions and the actuators' controls when they are contiguous (as
+        # MJCF usually lays them out): the same values as indexing, without a copy per access
+        self._qpos = _view(data.qpos, self._qadr)
+        self._ctrl = _view(data.ctrl, act)
+        self._stream = self.servo == "stream" and self.command_period > 0.0
 
     # ---- the device protocol ----
     def read(self) -> np.ndarray:
         """Current motor shaft positions m (n,) = gear * q + offset."""
-        return self.gear * self._world.data.qpos[self._qadr] + self.offset
+        q = self._qpos if self._qpos is not None else self._world.data.qpos[self._qadr]
+        return self.gear * q + self.offset
 
     def write(self, m_desired: Any) -> None:
         """Command desired motor shaft positions (n,), to be reached within one command period.
@@ -85,9 +99,9 @@ class JointDrive:
         m = np.asarray(m_desired, dtype=np.float64).reshape(-1)
         if m.shape != (self.n,):
             raise ValueError(f"{self.name}.write expects {self.n} motor positions, got shape {np.shape(m_desired)}")
-        if not np.all(np.isfinite(m)):
+        if not all(map(math.isfinite, m.tolist())):  # (np.isfinite(m).all(), cheaper for a few values)
             return
-        self._command(np.clip(m - self.offset, self._ctrl_lo, self._ctrl_hi))
+        self._command(np.minimum(np.maximum(m - self.offset, self._ctrl_lo), self._ctrl_hi))  # == np.clip
 
     def command(self) -> np.ndarray:
         """The motor positions currently commanded (last accepted write, clipped)."""
@@ -108,7 +122,8 @@ class JointDrive:
     # ---- the motor controllers ----
     def _command(self, target: np.ndarray) -> None:
         """A new motor-position command (without offset) arrives."""
-        span = target - self.gear * self._world.data.qpos[self._qadr]
+        q = self._qpos if self._qpos is not None else self._world.data.qpos[self._qadr]
+        span = target - self.gear * q
         moved = target - self._target
         # Continuity of the commanded motion: the part of this command's displacement that
         # continues a steady stream of commands -- same direction as the previous command's
@@ -129,15 +144,18 @@ class JointDrive:
         the displacement is a step. The reference is sampled at the start of each physics step:
         with the semi-implicit integrator the displacement executed in one command period then
         equals the commanded one."""
-        data = self._world.data
-        T = self.command_period if self.servo == "stream" else 0.0
+        T = self.command_period
         elapsed = t - self._t_write
-        if T <= 0.0 or elapsed >= T - 1e-9:
-            data.ctrl[self._act] = self._target
-            return
-        ramp = self._ramp
-        ref = self._target - ramp * (1.0 - elapsed / T)
-        data.ctrl[self._act] = np.clip(ref + self._ff * (ramp / T), self._ctrl_lo, self._ctrl_hi)
+        if not self._stream or elapsed >= T - 1e-9:
+            value = self._target
+        else:
+            ramp = self._ramp
+            ref = self._target - ramp * (1.0 - elapsed / T)
+            value = np.minimum(np.maximum(ref + self._ff * (ramp / T), self._ctrl_lo), self._ctrl_hi)  # == np.clip
+        if self._ctrl is not None:
+            self._ctrl[:] = value
+        else:
+            self._world.data.ctrl[self._act] = value
 
 
 class CameraDevice:

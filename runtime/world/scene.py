@@ -171,19 +171,22 @@ class World:
     def step(self) -> None:
         """One physics step. First the machines' controllers set their servo targets for the end
         of the step, and the drives' motor controllers advance their references."""
-        t_next = self.data.time + self.model.opt.timestep
+        data = self.data
+        now = data.time
+        t_next = now + self.model.opt.timestep
         for m in self.machines.values():
             m.control(t_next)
         for drive in self.drives.values():
-            drive._servo_reference(self.data.time)
-        mujoco.mj_step(self.model, self.data)
+            drive._servo_reference(now)
+        mujoco.mj_step(self.model, data)
         self._fresh = False
 
     def advance_to(self, t: float) -> None:
         """Step the physics until simulated time ``t`` (s)."""
         target = t - 1e-9
-        while self.data.time < target:
-            self.step()
+        data, step = self.data, self.step
+        while data.time < target:
+            step()
 
     def _refresh_kinematics(self) -> None:
         # after mj_step the derived quantities (xpos, cam_xpos, ...) belong to the previous qpos
