@@ -10,7 +10,8 @@ process pinned to one core, so that its peak RSS is its own), with the quartiles
 Comparisons (generated / hand-written, growth with the number of agents, ...) are ratios of
 medians measured side by side in the same run, their repetitions interleaved.
 Options: --out FILE, --no-pin (closed loop on all cores), --profile DIR (pyinstrument profiles
-of the control step and of a closed-loop run, if pyinstrument is installed), --only SECTION.
+of the control step and of a closed-loop run, if pyinstrument is installed), --only SECTION
+(--section realtime: the real-time factor as spec-run gets it, on every core, with CPU times).
 
 One module per section (compiler_times, control_step, vision_step, closed_loop + footprint,
 scaling), statistics and the table in stats; what is particular to the paper's agent is in
@@ -39,12 +40,13 @@ import compiler_times
 import control_step
 import numpy as np
 import paper
+import realtime
 import recording
 import scaling
 import vision_step
 from stats import Table
 
-SECTIONS = ("compiler", "step", "vision", "closed_loop", "scaling")
+SECTIONS = ("compiler", "step", "vision", "closed_loop", "scaling", "realtime")
 
 
 @dataclass(frozen=True)
@@ -115,7 +117,7 @@ def run(config: Config, out: Path | None, pin: bool = True, profile_dir: Path | 
             say("1 compiler")
             results["compiler"] = compiler_times.bench_compiler(config, table, Path(tmp))
         module = rec = None
-        if {"step", "vision", "scaling"} & set(sections):
+        if {"step", "vision", "scaling", "realtime"} & set(sections):
             say(f"recording {config.record_s:g} s of closed loop ({the_paper.behaviour})")
             module = load_agent_module(the_paper.spec_folder)
             rec = recording.record(module, the_paper.behaviour, config.record_s, (320, 240), the_paper.world())
@@ -137,6 +139,10 @@ def run(config: Config, out: Path | None, pin: bool = True, profile_dir: Path | 
         if "scaling" in sections:
             say("5 runtime scaling")
             results["scaling"] = scaling.bench_scaling(config, rec, table)
+        if "realtime" in sections:
+            say(f"6 real time ({config.loop_reps} x {config.loop_duration_s:g} s per behaviour, all cores, "
+                "a fresh process each)")
+            results["realtime"] = realtime.bench_realtime(config, module, rec, table)
     results["table"] = table.render()
     results["targets"] = table.targets()
     results["bench_wall_s"] = time.perf_counter() - t_start
@@ -166,7 +172,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default=str(HERE / "results.json"), help="results file (default bench/results.json)")
     p.add_argument("--no-pin", action="store_true", help="closed loop on all cores instead of one")
     p.add_argument("--profile", metavar="DIR", help="write pyinstrument profiles of the step and the closed loop")
-    p.add_argument("--only", action="append", choices=SECTIONS, help="run only these sections (repeatable)")
+    p.add_argument("--only", "--section", action="append", choices=SECTIONS, dest="only",
+                   help="run only these sections (repeatable); --section realtime: the real-time factor on "
+                        "every core with the CPU time per simulated second and per-part minima (bench/realtime.py)")
     args = p.parse_args(argv)
     config = CONFIGS[args.config or ("quick" if args.quick else "full")]
     run(config, Path(args.out), pin=not args.no_pin, profile_dir=Path(args.profile) if args.profile else None,

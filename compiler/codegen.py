@@ -30,7 +30,7 @@ class CodegenError(RuntimeError):
 
 #: Attributes of easpec.runtime.values.Record, the type of ``x`` and ``m``: a memory field of one of
 #: these names is read by subscript, as ``m.values`` is the Mapping method.
-_RECORD_METHODS = frozenset({"get", "items", "keys", "replace", "values"})
+_RECORD_METHODS = frozenset({"_fields", "get", "items", "keys", "replace", "values"})
 
 
 def _ident(name: str) -> str:

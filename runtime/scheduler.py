@@ -20,6 +20,8 @@ from heapq import heappop, heappush
 from types import MappingProxyType
 from typing import Any, Callable, Mapping
 
+from numpy import ndarray
+
 from .agent import (
     AgentDefinition,
     ElementInstance,
@@ -320,7 +322,10 @@ class Scheduler:
         due = []  # popped in (time, declaration order): already in declaration order
         while clock and clock[0][0] == now:
             due.append(elements[heappop(clock)[2]])
-        results = [(e, *self._compute(e)) for e in due if self._may_run(e)]
+        if self._run_conditions:
+            results = [(e, *self._compute(e)) for e in due if self._may_run(e)]
+        else:  # (_may_run without conditions)
+            results = [(e, *self._compute(e)) for e in due if e.device is not None or self._ready(e)]
         for e, outputs, memory in results:  # commit together: instant i+1
             self._commit(e, outputs, memory, now)
         ran = [e.instance.slot for e, _, _ in results]
@@ -443,10 +448,18 @@ class Scheduler:
                     raise SpecRuntimeError(f"{self.agent.source}: step {e.step}: {exc}") from exc
         times = e.output_times
         for k, v in outputs.items():
-            freeze(v)
+            if type(v) is ndarray:  # freeze(v), inlined for the common case
+                if v.flags.writeable:
+                    v.setflags(write=False)
+            else:
+                freeze(v)
             times[k] = now
         for v in memory.values():
-            freeze(v)
+            if type(v) is ndarray:
+                if v.flags.writeable:
+                    v.setflags(write=False)
+            else:
+                freeze(v)
         e.outputs.update(outputs)
         e.memory.update(memory)
         e.step += 1

@@ -42,45 +42,72 @@ class Segments:
         return int(self.stats.shape[0])
 
 
+class _Method:
+    """A method of :class:`Record` that no field can hide: a record's fields live in its instance
+    dict (so that ``r.field`` is a plain attribute lookup, the cost generated code pays for every
+    buffer and memory read), and a data descriptor on the class comes before the instance dict."""
+
+    __slots__ = ("fn",)
+
+    def __init__(self, fn: Callable) -> None:
+        self.fn = fn
+
+    def __get__(self, obj: Any, cls: Any = None) -> Any:
+        return self.fn if obj is None else self.fn.__get__(obj, cls)
+
+    def __set__(self, obj: Any, value: Any) -> None:
+        raise AttributeError("records are immutable")
+
+
 class Record(Mapping[str, Any]):
     """An immutable record value: named fields, read with ``r["field"]`` or ``r.field``."""
 
-    __slots__ = ("_fields",)
+    __slots__ = ("__dict__",)
 
     def __init__(self, fields: Mapping[str, Any] | None = None, /, **kw: Any) -> None:
         data = dict(fields or {})
         data.update(kw)
-        object.__setattr__(self, "_fields", data)
+        object.__setattr__(self, "__dict__", data)
 
     @classmethod
     def of(cls, fields: dict[str, Any]) -> Record:
         """A record of the dict ``fields`` itself, not a copy (the caller gives it up)."""
         r = object.__new__(cls)
-        object.__setattr__(r, "_fields", fields)
+        object.__setattr__(r, "__dict__", fields)
         return r
 
-    def __getitem__(self, key: str) -> Any:
-        return self._fields[key]
+    @property
+    def _fields(self) -> dict[str, Any]:
+        return self.__dict__
 
-    def __getattr__(self, key: str) -> Any:
-        try:
-            return self._fields[key]
-        except KeyError:
-            raise AttributeError(key) from None
+    def __getitem__(self, key: str) -> Any:
+        return self.__dict__[key]
 
     def __setattr__(self, key: str, value: Any) -> None:
         raise AttributeError("records are immutable")
 
+    def __delattr__(self, key: str) -> None:
+        raise AttributeError("records are immutable")
+
     def __iter__(self) -> Iterator[str]:
-        return iter(self._fields)
+        return iter(self.__dict__)
 
     def __len__(self) -> int:
-        return len(self._fields)
+        return len(self.__dict__)
 
-    def replace(self, **changes: Any) -> "Record":
+    def __reduce__(self):
+        return Record, (dict(self._fields),)
+
+    def _replace(self, **changes: Any) -> Record:
         data = dict(self._fields)
         data.update(changes)
         return Record(data)
+
+    replace = _Method(_replace)
+    get = _Method(Mapping.get)
+    keys = _Method(Mapping.keys)
+    items = _Method(Mapping.items)
+    values = _Method(Mapping.values)
 
     def __repr__(self) -> str:
         inner = ", ".join(f"{k}={v!r}" for k, v in self._fields.items())
@@ -93,20 +120,33 @@ class DeferredRecord(Record):
     immutable (read-only arrays), so freezing the record need not wait for it. Pickled or
     copied, it is a plain :class:`Record`."""
 
-    __slots__ = ("_produce", "_value")
+    __slots__ = ("_produce",)
 
     def __init__(self, produce: Callable[[], Mapping[str, Any]]) -> None:
+        object.__setattr__(self, "__dict__", {})
         object.__setattr__(self, "_produce", produce)
-        object.__setattr__(self, "_value", None)
 
     @property
     def _fields(self) -> dict[str, Any]:
-        value = self._value
-        if value is None:
-            value = dict(self._produce())
-            object.__setattr__(self, "_value", value)
+        produce = self._produce
+        if produce is not None:
+            self.__dict__.update(produce())
             object.__setattr__(self, "_produce", None)
-        return value
+        return self.__dict__
 
-    def __reduce__(self):
-        return Record, (self._fields,)
+    def __getattr__(self, key: str) -> Any:  # only for a field not yet produced
+        if key.startswith("__") or self._produce is None:
+            raise AttributeError(key)
+        try:
+            return self._fields[key]
+        except KeyError:
+            raise AttributeError(key) from None
+
+    def __getitem__(self, key: str) -> Any:
+        return self._fields[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._fields)
+
+    def __len__(self) -> int:
+        return len(self._fields)

@@ -15,7 +15,9 @@ def pose(x: float, y: float, z: float, roll: float, pitch: float, yaw: float) ->
 def aligned(p: np.ndarray) -> np.ndarray:
     """A full pose for a position whose orientation is undetermined (the ball is a sphere): the object
     frame is given the orientation of the reference frame."""
-    return se3.pose(np.eye(3), p)
+    t = np.eye(4)
+    t[:3, 3] = p
+    return t
 
 
 def waypoint(trajectory: tuple, k: int) -> np.ndarray:

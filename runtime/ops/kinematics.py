@@ -212,18 +212,32 @@ def _pinocchio_model(m: mujoco.MjModel, path: pathlib.Path, root: str, joints: t
 
 
 # ---------------------------------------------------------------------- motors <-> joints
+def _f64(*arrays) -> bool:
+    """Whether every argument is already a float64 array (then np.asarray would change nothing)."""
+    for a in arrays:
+        if type(a) is not np.ndarray or a.dtype != np.float64:
+            return False
+    return True
+
+
 def motors_to_joints(m, gear, offset) -> np.ndarray:
     """Joint positions Θ = (m - offset) / gear from motor shaft positions m."""
+    if _f64(m, gear, offset):
+        return (m - offset) / gear
     return (np.asarray(m, dtype=np.float64) - np.asarray(offset, dtype=np.float64)) / np.asarray(gear, dtype=np.float64)
 
 
 def joints_to_motors(theta, gear, offset) -> np.ndarray:
     """Motor shaft positions m = gear * Θ + offset from joint positions Θ."""
+    if _f64(theta, gear, offset):
+        return gear * theta + offset
     return np.asarray(gear, dtype=np.float64) * np.asarray(theta, dtype=np.float64) + np.asarray(offset, dtype=np.float64)
 
 
 # ---------------------------------------------------------------------- kinematics
 def _as_joints(model: KinematicModel, theta) -> np.ndarray:
+    if type(theta) is np.ndarray and theta.dtype == np.float64 and theta.shape == (model.nq,):
+        return theta
     q = np.asarray(theta, dtype=np.float64).reshape(-1)
     if q.shape != (model.nq,):
         raise ValueError(f"expected {model.nq} joint positions, got shape {np.shape(theta)}")
