@@ -49,8 +49,8 @@ def _one_run(behaviour: str, duration_s: float, render_process: bool | None) -> 
     world = the_paper.world()
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     c0 = time.process_time()
-    result = run_experiment(module, RunOptions(behaviour=behaviour, duration_s=duration_s, world=world,
-                                               render_process=render_process))
+    extra = {} if render_process is None else {"render_process": render_process}
+    result = run_experiment(module, RunOptions(behaviour=behaviour, duration_s=duration_s, world=world, **extra))
     cpu = time.process_time() - c0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the render process, exited with the world
     m = result.metrics

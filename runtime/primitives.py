@@ -77,20 +77,57 @@ def freeze(value):
 
 
 # ---- primitives of the language's operators ----
+# The operators below keep their last result for read-only arguments (frozen buffer and memory
+# values: the same objects are the same values): between two camera frames a control step
+# composes the same target with the same constants at every step. What they keep is read-only.
+_last_compose: list = [None, None, None]
+_last_point: list = [None, None, None]
+
+
+def _frozen(a, b) -> bool:
+    return type(a) is np.ndarray and type(b) is np.ndarray and not a.flags.writeable and not b.flags.writeable
+
+
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return a @ b
+    last = _last_compose
+    if a is last[0] and b is last[1]:
+        return last[2]
+    out = a @ b
+    if _frozen(a, b):
+        out.setflags(write=False)
+        last[0], last[1], last[2] = a, b, out
+    return out
+
+
+_last_inverse: list = [None, None]  # (the last read-only argument, its inverse)
 
 
 def inverse(t: np.ndarray) -> np.ndarray:
+    """``T^{-1}``. The inverse of a value in memory that no function writes (``^E_O T_d^{-1}``)
+    is the same at every step: the last read-only argument's inverse is kept, read-only too.
+    (A read-only array is a frozen buffer or memory value: the same object, the same value.)"""
+    last = _last_inverse
+    if t is last[0]:
+        return last[1]
     r = t[:3, :3]
     out = np.eye(4)
     out[:3, :3] = r.T
     out[:3, 3] = -r.T @ t[:3, 3]
+    if type(t) is np.ndarray and not t.flags.writeable:
+        out.setflags(write=False)
+        last[0], last[1] = t, out
     return out
 
 
 def transform_point(t: np.ndarray, p: np.ndarray) -> np.ndarray:
-    return t[:3, :3] @ p + t[:3, 3]
+    last = _last_point
+    if t is last[0] and p is last[1]:
+        return last[2]
+    out = t[:3, :3] @ p + t[:3, 3]
+    if _frozen(t, p):
+        out.setflags(write=False)
+        last[0], last[1], last[2] = t, p, out
+    return out
 
 
 def vector(items) -> np.ndarray:

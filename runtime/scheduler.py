@@ -324,8 +324,10 @@ class Scheduler:
             due.append(elements[heappop(clock)[2]])
         if self._run_conditions:
             results = [(e, *self._compute(e)) for e in due if self._may_run(e)]
-        else:  # (_may_run without conditions)
-            results = [(e, *self._compute(e)) for e in due if e.device is not None or self._ready(e)]
+        else:  # (_may_run without conditions; an element without required inputs is always ready)
+            required = self._required
+            results = [(e, *self._compute(e)) for e in due
+                       if e.device is not None or not required[e.instance.slot] or self._ready(e)]
         for e, outputs, memory in results:  # commit together: instant i+1
             self._commit(e, outputs, memory, now)
         ran = [e.instance.slot for e, _, _ in results]
@@ -388,7 +390,7 @@ class Scheduler:
                     key = (inst.slot, slot)
                     self.stale_by_input[key] = self.stale_by_input.get(key, 0) + 1
         x = Record.of(inputs)
-        m = Record(e.memory)
+        m = Record.of(e.memory.copy())
         ctx = self._contexts[inst.slot] if e.named is None else \
             StepContext(inst.period_us * 1e-6, self.fallbacks, {})
         functions = e.functions
@@ -434,8 +436,8 @@ class Scheduler:
         return None
 
     def _commit(self, e: ElementState, outputs: dict, memory: dict, now: int) -> None:
-        d = e.instance.definition
         if self.debug:
+            d = e.instance.definition
             for k, v in outputs.items():
                 try:
                     d.outputs[k].check(v, f"{e.instance.symbol} output {e.instance.buffers.get(k, k)}")
@@ -448,16 +450,14 @@ class Scheduler:
                     raise SpecRuntimeError(f"{self.agent.source}: step {e.step}: {exc}") from exc
         times = e.output_times
         for k, v in outputs.items():
-            if type(v) is ndarray:  # freeze(v), inlined for the common case
-                if v.flags.writeable:
-                    v.setflags(write=False)
+            if type(v) is ndarray:  # freeze(v), inlined for the common case (read-only stays read-only)
+                v.setflags(write=False)
             else:
                 freeze(v)
             times[k] = now
         for v in memory.values():
             if type(v) is ndarray:
-                if v.flags.writeable:
-                    v.setflags(write=False)
+                v.setflags(write=False)
             else:
                 freeze(v)
         e.outputs.update(outputs)

@@ -12,11 +12,21 @@ def pose(x: float, y: float, z: float, roll: float, pitch: float, yaw: float) ->
     return se3.pose(se3.rpy(roll, pitch, yaw), (x, y, z))
 
 
+_last_aligned: list = [None, None]  # (the last read-only position, its pose, read-only)
+
+
 def aligned(p: np.ndarray) -> np.ndarray:
     """A full pose for a position whose orientation is undetermined (the ball is a sphere): the object
-    frame is given the orientation of the reference frame."""
+    frame is given the orientation of the reference frame. (The pose of the last read-only position
+    is kept: between two camera frames a control step asks for the same one.)"""
+    last = _last_aligned
+    if p is last[0]:
+        return last[1]
     t = np.eye(4)
     t[:3, 3] = p
+    if type(p) is np.ndarray and not p.flags.writeable:
+        t.setflags(write=False)
+        last[0], last[1] = p, t
     return t
 
 
