@@ -13,6 +13,7 @@ import numpy as np
 
 from easpec.runtime import se3
 from easpec.runtime.scheduler import Scheduler, StepRecord
+from easpec.runtime.values import DeferredRecord
 from easpec.runtime.world.description import WorldDescription, load_world
 from easpec.runtime.world.scene import SceneOptions, World
 
@@ -428,7 +429,12 @@ def _watch_inputs(element, fn: Callable, counts: dict[str, int], totals: dict[st
                     continue
                 known = seen.get(slot)
                 if known is None or known[0] is not value:
-                    known = seen[slot] = (value, _non_finite(value))
+                    if type(value) is DeferredRecord:  # a frame from the render process: waiting for it
+                        t0 = clock()  # (if it is not done yet) is rendering
+                        known = seen[slot] = (value, _non_finite(value))
+                        totals["rendering"] = totals.get("rendering", 0.0) + clock() - t0
+                    else:
+                        known = seen[slot] = (value, _non_finite(value))
                 if known[1]:
                     key = f"{inst.symbol}.{inst.buffers.get(slot, slot)}"
                     counts[key] = counts.get(key, 0) + 1
