@@ -377,14 +377,23 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
     for observer in observers:
         observer.finish(scheduler, world)
     wall = time.perf_counter() - wall0
-    camera_frames = {name: np.asarray(r["image"]) for name, r in last_reading.items()
-                     if isinstance(r.get("image"), np.ndarray)}
+    camera_frames = {name: np.asarray(image) for name, image in
+                     ((name, _image_of(r)) for name, r in last_reading.items()) if isinstance(image, np.ndarray)}
     trace = trace_now()
     metrics = collect(trace, wall, "interrupted" if interrupted else "completed")
     if metric is not None and metric.kind == "waypoints":
         metrics["final_position_error_m"], metrics["final_rotation_error_rad"] = \
             _final_pose_error(scheduler, binding, world.pose(metric.follower))
     return RunResult(metrics, trace, video, interrupted, camera_frames)
+
+
+def _image_of(reading: Mapping) -> Any:
+    """A camera reading's image; None for a frame of a render process that ended before it was
+    collected (an interrupted run: the outputs are still written, without that picture)."""
+    try:
+        return reading.get("image")
+    except RuntimeError:
+        return None
 
 
 def _truth_value(world: World, t) -> Any:

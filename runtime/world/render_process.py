@@ -21,6 +21,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import collections
 import pickle
 import select
+import signal
 import struct
 import subprocess
 import sys
@@ -136,8 +137,11 @@ class RenderProcess:
         return job
 
     def collect(self, job: int) -> np.ndarray:
-        """The image (h, w, 3) uint8 of ``job``, read-only; waits for the child if it is not done."""
+        """The image (h, w, 3) uint8 of ``job``, read-only; waits for the child if it is not done.
+        RuntimeError once the process has ended (closed, or interrupted while an image arrived)."""
         while job not in self._done:
+            if self._proc is None:
+                raise RuntimeError("the render process has ended; this frame was not collected before")
             self._take()
         return self._done.pop(job)
 
@@ -147,7 +151,12 @@ class RenderProcess:
         job, camera = self._pending.popleft()
         h, w = self._sizes[camera]
         image = np.empty((h, w, 3), dtype=np.uint8)
-        if not _read_exact(self._res, image.data.cast("B")):
+        try:
+            complete = _read_exact(self._res, image.data.cast("B"))
+        except BaseException:  # interrupted mid-image (Ctrl-C): the stream is out of step, end it
+            self.close()
+            raise
+        if not complete:
             self._fail()
         image.setflags(write=False)
         self._done[job] = image
@@ -174,6 +183,7 @@ class RenderProcess:
 
 
 def _child(req_fd: int, res_fd: int) -> int:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it closes the pipes
     setup = _receive(req_fd)
     if setup is None:
         return 0
