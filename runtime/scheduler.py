@@ -145,8 +145,8 @@ class Scheduler:
         for ln in agent.links:
             self._links_from.setdefault(ln.producer, []).append(ln)
         # for the hot loop: each producer's links as (producer, buffer, consumer, buffer) states,
-        # each element's inputs that are not optional, and a step context to reuse while no run
-        # records the values its steps name (the context is then never written)
+        # each element's inputs that are not optional, and a step context to reuse (its time moved
+        # to each step) while no run records the values its steps name
         self._routes: dict[str, tuple] = {
             p: tuple((self._elements[ln.producer], ln.producer_buffer, self._elements[ln.consumer], ln.consumer_buffer)
                      for ln in lns) for p, lns in self._links_from.items()}
@@ -154,7 +154,7 @@ class Scheduler:
             slot: tuple(k for k, t in e.instance.definition.inputs.items() if not isinstance(t, OptionalType))
             for slot, e in self._elements.items()}
         self._contexts: dict[str, StepContext] = {
-            slot: StepContext(e.instance.period_us * 1e-6, self.fallbacks) for slot, e in self._elements.items()}
+            slot: StepContext(e.instance.period_us * 1e-6, self.fallbacks, None, 0, e) for slot, e in self._elements.items()}
         self._prime_devices()
 
     def _behaviour_steps(self, inst: ElementInstance, behaviour: str) -> tuple[tuple, tuple]:
@@ -201,23 +201,25 @@ class Scheduler:
                 for v in outputs.values():
                     freeze(v)
                 e.outputs.update(outputs)
-                e.output_times.update({k: 0 for k in outputs})
+                e.committed(outputs, 0)
         self._transport()
 
     def _transport(self, producers: list[str] | None = None) -> None:
         """Producers' output buffers reach their consumers' input buffers (between steps); only the
         links out of ``producers`` (those that just committed) when given, all links otherwise."""
+        now = self.time_us
         if producers is None:
             for ln in self.agent.links:
                 producer, consumer = self._elements[ln.producer], self._elements[ln.consumer]
-                consumer.inputs[ln.consumer_buffer] = producer.outputs[ln.producer_buffer]
-                consumer.input_times[ln.consumer_buffer] = producer.output_times.get(ln.producer_buffer, -1)
+                consumer.receive(ln.consumer_buffer, producer.outputs[ln.producer_buffer],
+                                 producer.output_times.get(ln.producer_buffer, -1),
+                                 producer.output_origins.get(ln.producer_buffer, -1), now)
         else:
             routes = self._routes
             for p in producers:
                 for producer, out, consumer, into in routes.get(p, ()):
-                    consumer.inputs[into] = producer.outputs[out]
-                    consumer.input_times[into] = producer.output_times.get(out, -1)
+                    consumer.receive(into, producer.outputs[out], producer.output_times.get(out, -1),
+                                     producer.output_origins.get(out, -1), now)
         for hook in self._after_transport:
             hook(self)
 
@@ -274,13 +276,15 @@ class Scheduler:
 
     def replace_input(self, element: str, buffer: str, value: Any, produced_us: int | None = None) -> None:
         """Put ``value`` into an input buffer in place of what was delivered (keeping its
-        production time unless ``produced_us`` is given); meant for after-transport hooks."""
+        production time unless ``produced_us`` is given, then taken as its origin too); meant for
+        after-transport hooks."""
         e = self._elements[element]
         if buffer not in e.inputs:
             raise KeyError(f"{e.instance.symbol} has no input buffer {buffer!r}")
         e.inputs[buffer] = freeze(value)
         if produced_us is not None:
             e.input_times[buffer] = produced_us
+            e.input_origins[buffer] = produced_us
 
     def input_age_us(self, element: str, buffer: str) -> int | None:
         """Age of the value in an input buffer now (None: it never received one)."""
@@ -300,6 +304,7 @@ class Scheduler:
         for k, v in (memory or {}).items():
             e.memory[self._memory_slot(e.instance, k)] = freeze(v)
         e.input_times.update(input_times or {})
+        e.input_origins.update(input_times or {})  # a recorded instant's origins are not kept: its times
 
     # ---- stepping ----
     def set_next_ticks(self, ticks: Mapping[str, int]) -> None:
@@ -391,8 +396,11 @@ class Scheduler:
                     self.stale_by_input[key] = self.stale_by_input.get(key, 0) + 1
         x = Record.of(inputs)
         m = Record.of(e.memory.copy())
-        ctx = self._contexts[inst.slot] if e.named is None else \
-            StepContext(inst.period_us * 1e-6, self.fallbacks, {})
+        if e.named is None:  # the element's context, its time moved to this step
+            ctx = self._contexts[inst.slot]
+            ctx.now_us = self.time_us
+        else:
+            ctx = StepContext(inst.period_us * 1e-6, self.fallbacks, {}, self.time_us, e)
         functions = e.functions
         if len(functions) == 1:  # a fused step (or a single function): its dicts are the step's
             try:
@@ -448,19 +456,18 @@ class Scheduler:
                     d.memory[k].check(v, f"{e.instance.symbol} memory {k}")
                 except BufferTypeError as exc:
                     raise SpecRuntimeError(f"{self.agent.source}: step {e.step}: {exc}") from exc
-        times = e.output_times
-        for k, v in outputs.items():
+        for v in outputs.values():
             if type(v) is ndarray:  # freeze(v), inlined for the common case (read-only stays read-only)
                 v.setflags(write=False)
             else:
                 freeze(v)
-            times[k] = now
         for v in memory.values():
             if type(v) is ndarray:
                 v.setflags(write=False)
             else:
                 freeze(v)
         e.outputs.update(outputs)
+        e.committed(outputs, now)
         e.memory.update(memory)
         e.step += 1
         if e.task is not None and e.task.pending is not None:
