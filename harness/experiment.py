@@ -13,6 +13,7 @@ import numpy as np
 
 from easpec.runtime import se3
 from easpec.runtime.scheduler import Scheduler, StepRecord
+from easpec.runtime.values import DeferredRecord
 from easpec.runtime.world.description import WorldDescription, load_world
 from easpec.runtime.world.scene import SceneOptions, World
 
@@ -40,6 +41,15 @@ class RunOptions:
     behaviours: Mapping[str, str] = field(default_factory=dict)
     monitor: bool = True  # check the spec's invariants at every step (metrics["invariants"])
     strict: bool = False  # stop at the first violation of an invariant (RunResult.violation)
+    #: render the cameras in a child process, pipelined (the same images; see
+    #: runtime/world/render_process.py): None decides -- on for runs of at least
+    #: RENDER_PROCESS_MIN_S simulated seconds (its start-up costs a fraction of a second), where
+    #: a second core is free to run it (the world checks)
+    render_process: bool | None = None
+
+
+#: the shortest run (simulated seconds) for which RunOptions.render_process=None starts a render process
+RENDER_PROCESS_MIN_S = 5.0
 
 
 @dataclass
@@ -63,24 +73,45 @@ class Observer(Protocol):
 
 
 class _Timer:
+    """Wall-clock time per part of the loop. Its wrappers are called thousands of times per
+    simulated second: each costs two clock reads and a dict update, no more."""
+
     def __init__(self) -> None:
         self.totals: dict[str, float] = {}
 
     def wrap(self, key: str, fn: Callable) -> Callable:
+        totals, clock = self.totals, time.perf_counter
+
         def timed(*a, **kw):
-            t0 = time.perf_counter()
+            t0 = clock()
             try:
                 return fn(*a, **kw)
             finally:
-                self.totals[key] = self.totals.get(key, 0.0) + time.perf_counter() - t0
+                totals[key] = totals.get(key, 0.0) + clock() - t0
         return timed
 
 
 class _TimedDevice:
     def __init__(self, device, timer: _Timer, key: str) -> None:
-        self.read = timer.wrap(key, device.read)
+        totals, clock, read = timer.totals, time.perf_counter, device.read
+
+        def timed_read():
+            t0 = clock()
+            try:
+                return read()
+            finally:
+                totals[key] = totals.get(key, 0.0) + clock() - t0
+        self.read = timed_read
         if hasattr(device, "write"):
-            self.write = timer.wrap(key, device.write)
+            write = device.write
+
+            def timed_write(value):
+                t0 = clock()
+                try:
+                    return write(value)
+                finally:
+                    totals[key] = totals.get(key, 0.0) + clock() - t0
+            self.write = timed_write
 
 
 def resolve_record(agent, name: str) -> tuple[str, str, str]:
@@ -198,7 +229,10 @@ def run_experiment(module: ModuleType, options: RunOptions,
     world = World(SceneOptions(amplitude_m=options.amplitude_m, frequency_hz=options.frequency_hz,
                                image_width=options.image_width, image_height=options.image_height,
                                command_period=dict(binding.command_periods),
-                               bound_devices=frozenset(e.device for e in agent.elements if e.device)), description)
+                               bound_devices=frozenset(e.device for e in agent.elements if e.device),
+                               render_process=(options.duration_s >= RENDER_PROCESS_MIN_S
+                                               if options.render_process is None else options.render_process)),
+                  description)
     try:
         return _run(module, options, binding, world, timer, progress, stop, checkpoint, checkpoint_every_s,
                     faults, checkpoint_metrics, on_scheduler, observers)
@@ -232,7 +266,7 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
     settle_us = int(options.settle_s * 1e6)
     film: list[str | None] = [None]
     cameras = {e.slot: e.symbol for e in agent.elements if e.definition.kind == "real_receptor"}
-    last_image: dict[str, np.ndarray] = {}  # camera symbol -> the last image it delivered
+    last_reading: dict[str, Mapping] = {}  # camera symbol -> the last reading it delivered
 
     monitor: list[InvariantMonitor] = []
 
@@ -243,8 +277,8 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
             timer.totals["monitors"] = timer.totals.get("monitors", 0.0) + time.perf_counter() - t0
         if rec.element in cameras:
             reading = next(iter(rec.outputs.values()), None)
-            if isinstance(reading, Mapping) and isinstance(reading.get("image"), np.ndarray):
-                last_image[cameras[rec.element]] = reading["image"]
+            if isinstance(reading, Mapping):  # its image is looked at after the run (it may be rendering)
+                last_reading[cameras[rec.element]] = reading
         frames = counted.get(rec.element)
         if frames is not None:
             frames["count"] += 1
@@ -273,7 +307,7 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
     # time the generated controller separately from the runtime, and count the non-finite values
     # the transition functions are given (NaN/Inf readings)
     non_finite: dict[str, int] = {}
-    scheduler.wrap_steps(lambda element, slot, fn: _watch_inputs(element, timer.wrap("controller", fn), non_finite))
+    scheduler.wrap_steps(lambda element, slot, fn: _watch_inputs(element, fn, non_finite, timer.totals))
     if options.monitor:  # outermost: what it checks is the step as the scheduler sees it
         monitor.append(InvariantMonitor(scheduler, options.strict))
         monitor[0].attach()
@@ -371,13 +405,23 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
     for observer in observers:
         observer.finish(scheduler, world)
     wall = time.perf_counter() - wall0
-    camera_frames = {name: np.asarray(image) for name, image in last_image.items()}
+    camera_frames = {name: np.asarray(image) for name, image in
+                     ((name, _image_of(r)) for name, r in last_reading.items()) if isinstance(image, np.ndarray)}
     trace = trace_now()
     metrics = collect(trace, wall, "interrupted" if interrupted else "invariant violated" if violation else "completed")
     if metric is not None and metric.kind == "waypoints":
         metrics["final_position_error_m"], metrics["final_rotation_error_rad"] = \
             _final_pose_error(scheduler, binding, world.pose(metric.follower))
     return RunResult(metrics, trace, video, interrupted, camera_frames, violation)
+
+
+def _image_of(reading: Mapping) -> Any:
+    """A camera reading's image; None for a frame of a render process that ended before it was
+    collected (an interrupted run: the outputs are still written, without that picture)."""
+    try:
+        return reading.get("image")
+    except RuntimeError:
+        return None
 
 
 def _truth_value(world: World, t) -> Any:
@@ -404,20 +448,38 @@ def _non_finite(value) -> bool:
     return False
 
 
-def _watch_inputs(element, fn: Callable, counts: dict[str, int]) -> Callable:
+def _watch_inputs(element, fn: Callable, counts: dict[str, int], totals: dict[str, float]) -> Callable:
     """``fn``, wrapped to count, once per step, each input buffer of ``element`` that holds a
-    non-finite value (``counts`` by "element.buffer" symbol)."""
+    non-finite value (``counts`` by "element.buffer" symbol), and timed into
+    ``totals["controller"]``. Buffer values are immutable, so a value is examined once, when it
+    first arrives: while it stays in the buffer, its verdict counts again each step."""
     inst = element.instance
     last: list = [None]
+    seen: dict[str, tuple[Any, bool]] = {}  # input slot -> (the value last examined, whether non-finite)
+    clock = time.perf_counter
 
     def watched(x, m, ctx):
         if x is not last[0]:  # the scheduler builds one snapshot x per step
             last[0] = x
             for slot, value in x.items():
-                if value is not None and _non_finite(value):
+                if value is None:
+                    continue
+                known = seen.get(slot)
+                if known is None or known[0] is not value:
+                    if type(value) is DeferredRecord:  # a frame from the render process: waiting for it
+                        t0 = clock()  # (if it is not done yet) is rendering
+                        known = seen[slot] = (value, _non_finite(value))
+                        totals["rendering"] = totals.get("rendering", 0.0) + clock() - t0
+                    else:
+                        known = seen[slot] = (value, _non_finite(value))
+                if known[1]:
                     key = f"{inst.symbol}.{inst.buffers.get(slot, slot)}"
                     counts[key] = counts.get(key, 0) + 1
-        return fn(x, m, ctx)
+        t0 = clock()
+        try:
+            return fn(x, m, ctx)
+        finally:
+            totals["controller"] = totals.get("controller", 0.0) + clock() - t0
     return watched
 
 

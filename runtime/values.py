@@ -15,7 +15,7 @@ operations written by different people agree:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Iterator, Mapping
+from typing import Any, Callable, Iterator, Mapping
 
 import numpy as np
 
@@ -42,39 +42,111 @@ class Segments:
         return int(self.stats.shape[0])
 
 
+class _Method:
+    """A method of :class:`Record` that no field can hide: a record's fields live in its instance
+    dict (so that ``r.field`` is a plain attribute lookup, the cost generated code pays for every
+    buffer and memory read), and a data descriptor on the class comes before the instance dict."""
+
+    __slots__ = ("fn",)
+
+    def __init__(self, fn: Callable) -> None:
+        self.fn = fn
+
+    def __get__(self, obj: Any, cls: Any = None) -> Any:
+        return self.fn if obj is None else self.fn.__get__(obj, cls)
+
+    def __set__(self, obj: Any, value: Any) -> None:
+        raise AttributeError("records are immutable")
+
+
 class Record(Mapping[str, Any]):
     """An immutable record value: named fields, read with ``r["field"]`` or ``r.field``."""
 
-    __slots__ = ("_fields",)
+    __slots__ = ("__dict__",)
 
     def __init__(self, fields: Mapping[str, Any] | None = None, /, **kw: Any) -> None:
         data = dict(fields or {})
         data.update(kw)
-        object.__setattr__(self, "_fields", data)
+        object.__setattr__(self, "__dict__", data)
+
+    @classmethod
+    def of(cls, fields: dict[str, Any]) -> Record:
+        """A record of the dict ``fields`` itself, not a copy (the caller gives it up)."""
+        r = object.__new__(cls)
+        object.__setattr__(r, "__dict__", fields)
+        return r
+
+    @property
+    def _fields(self) -> dict[str, Any]:
+        return self.__dict__
 
     def __getitem__(self, key: str) -> Any:
-        return self._fields[key]
+        return self.__dict__[key]
 
-    def __getattr__(self, key: str) -> Any:
+    def __setattr__(self, key: str, value: Any) -> None:
+        raise AttributeError("records are immutable")
+
+    def __delattr__(self, key: str) -> None:
+        raise AttributeError("records are immutable")
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.__dict__)
+
+    def __len__(self) -> int:
+        return len(self.__dict__)
+
+    def __reduce__(self):
+        return Record, (dict(self._fields),)
+
+    def _replace(self, **changes: Any) -> Record:
+        data = dict(self._fields)
+        data.update(changes)
+        return Record(data)
+
+    replace = _Method(_replace)
+    get = _Method(Mapping.get)
+    keys = _Method(Mapping.keys)
+    items = _Method(Mapping.items)
+    values = _Method(Mapping.values)
+
+    def __repr__(self) -> str:
+        inner = ", ".join(f"{k}={v!r}" for k, v in self._fields.items())
+        return f"Record({inner})"
+
+
+class DeferredRecord(Record):
+    """A record whose fields arrive later (a camera image rendered in another process while the
+    simulation goes on): ``produce()`` gives them on first access, once. What it produces must be
+    immutable (read-only arrays), so freezing the record need not wait for it. Pickled or
+    copied, it is a plain :class:`Record`."""
+
+    __slots__ = ("_produce",)
+
+    def __init__(self, produce: Callable[[], Mapping[str, Any]]) -> None:
+        object.__setattr__(self, "__dict__", {})
+        object.__setattr__(self, "_produce", produce)
+
+    @property
+    def _fields(self) -> dict[str, Any]:
+        produce = self._produce
+        if produce is not None:
+            self.__dict__.update(produce())
+            object.__setattr__(self, "_produce", None)
+        return self.__dict__
+
+    def __getattr__(self, key: str) -> Any:  # only for a field not yet produced
+        if key.startswith("__") or self._produce is None:
+            raise AttributeError(key)
         try:
             return self._fields[key]
         except KeyError:
             raise AttributeError(key) from None
 
-    def __setattr__(self, key: str, value: Any) -> None:
-        raise AttributeError("records are immutable")
+    def __getitem__(self, key: str) -> Any:
+        return self._fields[key]
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._fields)
 
     def __len__(self) -> int:
         return len(self._fields)
-
-    def replace(self, **changes: Any) -> "Record":
-        data = dict(self._fields)
-        data.update(changes)
-        return Record(data)
-
-    def __repr__(self) -> str:
-        inner = ", ".join(f"{k}={v!r}" for k, v in self._fields.items())
-        return f"Record({inner})"

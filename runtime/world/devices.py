@@ -9,7 +9,9 @@ from typing import TYPE_CHECKING, Any, Mapping
 import mujoco
 import numpy as np
 
+from ..values import DeferredRecord
 from .description import CameraSpec, JointDriveSpec, MachineSpec, SensorSpec
+from .render_process import make_renderer, render_state
 
 if TYPE_CHECKING:
     from .scene import SceneOptions, World
@@ -24,6 +26,14 @@ def _per_drive(value: Any, name: str, default: Any) -> Any:
     if isinstance(value, Mapping):
         return value.get(name, default)
     return value
+
+
+def _view(array: np.ndarray, index: np.ndarray) -> np.ndarray | None:
+    """``array[index]`` as a view (a slice) when ``index`` is a run of consecutive indices, else None."""
+    index = np.asarray(index)
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return array[int(index[0]):int(index[0]) + index.size]
+    return None
 
 
 class JointDrive:
@@ -70,11 +80,17 @@ class JointDrive:
         self._t_write = 0.0
         self._ff = -model.actuator_biasprm[act, 2] / model.actuator_gainprm[act, 0]  # kv/kp
         data.ctrl[act] = self._target
+        # views of the joints' positions and the actuators' controls when they are contiguous (as
+        # MJCF usually lays them out): the same values as indexing, without a copy per access
+        self._qpos = _view(data.qpos, self._qadr)
+        self._ctrl = _view(data.ctrl, act)
+        self._stream = self.servo == "stream" and self.command_period > 0.0
 
     # ---- the device protocol ----
     def read(self) -> np.ndarray:
         """Current motor shaft positions m (n,) = gear * q + offset."""
-        return self.gear * self._world.data.qpos[self._qadr] + self.offset
+        q = self._qpos if self._qpos is not None else self._world.data.qpos[self._qadr]
+        return self.gear * q + self.offset
 
     def write(self, m_desired: Any) -> None:
         """Command desired motor shaft positions (n,), to be reached within one command period.
@@ -83,9 +99,9 @@ class JointDrive:
         m = np.asarray(m_desired, dtype=np.float64).reshape(-1)
         if m.shape != (self.n,):
             raise ValueError(f"{self.name}.write expects {self.n} motor positions, got shape {np.shape(m_desired)}")
-        if not np.all(np.isfinite(m)):
+        if not all(map(math.isfinite, m.tolist())):  # (np.isfinite(m).all(), cheaper for a few values)
             return
-        self._command(np.clip(m - self.offset, self._ctrl_lo, self._ctrl_hi))
+        self._command(np.minimum(np.maximum(m - self.offset, self._ctrl_lo), self._ctrl_hi))  # == np.clip
 
     def command(self) -> np.ndarray:
         """The motor positions currently commanded (last accepted write, clipped)."""
@@ -106,7 +122,8 @@ class JointDrive:
     # ---- the motor controllers ----
     def _command(self, target: np.ndarray) -> None:
         """A new motor-position command (without offset) arrives."""
-        span = target - self.gear * self._world.data.qpos[self._qadr]
+        q = self._qpos if self._qpos is not None else self._world.data.qpos[self._qadr]
+        span = target - self.gear * q
         moved = target - self._target
         # Continuity of the commanded motion: the part of this command's displacement that
         # continues a steady stream of commands -- same direction as the previous command's
@@ -127,15 +144,18 @@ class JointDrive:
         the displacement is a step. The reference is sampled at the start of each physics step:
         with the semi-implicit integrator the displacement executed in one command period then
         equals the commanded one."""
-        data = self._world.data
-        T = self.command_period if self.servo == "stream" else 0.0
+        T = self.command_period
         elapsed = t - self._t_write
-        if T <= 0.0 or elapsed >= T - 1e-9:
-            data.ctrl[self._act] = self._target
-            return
-        ramp = self._ramp
-        ref = self._target - ramp * (1.0 - elapsed / T)
-        data.ctrl[self._act] = np.clip(ref + self._ff * (ramp / T), self._ctrl_lo, self._ctrl_hi)
+        if not self._stream or elapsed >= T - 1e-9:
+            value = self._target
+        else:
+            ramp = self._ramp
+            ref = self._target - ramp * (1.0 - elapsed / T)
+            value = np.minimum(np.maximum(ref + self._ff * (ramp / T), self._ctrl_lo), self._ctrl_hi)  # == np.clip
+        if self._ctrl is not None:
+            self._ctrl[:] = value
+        else:
+            self._world.data.ctrl[self._act] = value
 
 
 class CameraDevice:
@@ -148,6 +168,7 @@ class CameraDevice:
         self.width, self.height = width, height
         self.camera_id = world._id(mujoco.mjtObj.mjOBJ_CAMERA, spec.camera, f"devices.{spec.name}", "camera")
         self._renderer: mujoco.Renderer | None = None
+        self.index = 0  # among the world's cameras (the render process's numbering; World sets it)
         self.K = self.intrinsics()
 
     def intrinsics(self) -> np.ndarray:
@@ -159,19 +180,23 @@ class CameraDevice:
 
     def _get_renderer(self) -> mujoco.Renderer:
         if self._renderer is None:
-            r = mujoco.Renderer(self._world.model, height=self.height, width=self.width)
-            # shadows and reflections multiply the cost of a frame; the scene needs neither
-            r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-            r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-            r.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
-            self._renderer = r
+            self._renderer = make_renderer(self._world.model, self.width, self.height)
         return self._renderer
 
-    def read(self) -> dict[str, np.ndarray]:
-        """Render the current state: ``{"image": uint8 (h, w, 3) RGB, "K": float64 (3, 3)}``."""
+    def read(self) -> Mapping[str, np.ndarray]:
+        """Render the current state: ``{"image": uint8 (h, w, 3) RGB, "K": float64 (3, 3)}``. With
+        the world's render process running, the image is rendered there and the reading is a
+        record whose image arrives when first read (the same pixels)."""
+        w = self._world
+        rp = w._render_process
+        if rp is not None and rp.ready:
+            job = rp.submit(self.index, render_state(w.model, w.data))
+            K = self.K.copy()
+            K.setflags(write=False)
+            return DeferredRecord(lambda: {"image": rp.collect(job), "K": K})
         r = self._get_renderer()
-        self._world._refresh_kinematics()
-        r.update_scene(self._world.data, camera=self.camera_id)
+        w._refresh_kinematics()
+        r.update_scene(w.data, camera=self.camera_id)
         return {"image": r.render(), "K": self.K.copy()}
 
     def pose_cv(self) -> np.ndarray:

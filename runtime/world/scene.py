@@ -31,6 +31,7 @@ import numpy as np
 
 from .description import WorldDescription, WorldError, load_world
 from .devices import CameraDevice, JointDrive, Machine, SensorDevice
+from .render_process import RenderProcess
 
 __all__ = ["CameraDevice", "JointDrive", "SceneOptions", "SensorDevice", "World"]
 
@@ -57,6 +58,15 @@ class SceneOptions:
     #: scripted machine is the alternative to it: it runs only when bound, and then the machine
     #: does not (an agent drives the conveyor instead of its script)
     bound_devices: frozenset[str] | None = None
+    #: render the cameras in a child process, pipelined (:mod:`.render_process`; the same
+    #: images), where it helps: only with a second core to run it on
+    render_process: bool = False
+
+
+def render_process_helps() -> bool:
+    """A render process overlaps rendering with the simulation only on a second core: on one
+    (a process pinned to it) it only adds the cost of sending the state and the image."""
+    return len(os.sched_getaffinity(0)) >= 2
 
 
 class World:
@@ -84,6 +94,8 @@ class World:
         driven = {j for drive in self.drives.values() for j in drive.joint_names}
         self.cameras: dict[str, CameraDevice] = {
             n: CameraDevice(self, s, *size) for (n, s), size in zip(d.cameras.items(), sizes)}
+        for i, cam in enumerate(self.cameras.values()):
+            cam.index = i
         self.sensors: dict[str, SensorDevice] = {n: SensorDevice(self, s) for n, s in d.sensors.items()}
         self.machines: dict[str, Machine] = {}
         for n, s in d.machines.items():
@@ -104,6 +116,10 @@ class World:
         self._fresh = True
         self._devices: dict[str, Any] = {**self.drives, **self.cameras, **self.sensors}
         self._register_kinematics()
+        self._render_process: RenderProcess | None = None
+        if options.render_process and self.cameras and render_process_helps():
+            self._render_process = RenderProcess(
+                model, [(c.camera_id, c.width, c.height) for c in self.cameras.values()])
 
     def _register_kinematics(self) -> None:
         """The kinematic models the spec's ``load_kinematic_model(NAME)`` may load."""
@@ -165,19 +181,22 @@ class World:
     def step(self) -> None:
         """One physics step. First the machines' controllers set their servo targets for the end
         of the step, and the drives' motor controllers advance their references."""
-        t_next = self.data.time + self.model.opt.timestep
+        data = self.data
+        now = data.time
+        t_next = now + self.model.opt.timestep
         for m in self.machines.values():
             m.control(t_next)
         for drive in self.drives.values():
-            drive._servo_reference(self.data.time)
-        mujoco.mj_step(self.model, self.data)
+            drive._servo_reference(now)
+        mujoco.mj_step(self.model, data)
         self._fresh = False
 
     def advance_to(self, t: float) -> None:
         """Step the physics until simulated time ``t`` (s)."""
         target = t - 1e-9
-        while self.data.time < target:
-            self.step()
+        data, step = self.data, self.step
+        while data.time < target:
+            step()
 
     def _refresh_kinematics(self) -> None:
         # after mj_step the derived quantities (xpos, cam_xpos, ...) belong to the previous qpos
@@ -332,6 +351,9 @@ class World:
 
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
+        if self._render_process is not None:
+            self._render_process.close()
+            self._render_process = None
         for cam in self.cameras.values():
             cam.close()
 
