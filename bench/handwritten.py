@@ -57,16 +57,18 @@ class Params:
 
 
 def control_step(p: Params, encoders: np.ndarray | None, increment: np.ndarray | None, joints: np.ndarray,
-                 pose: np.ndarray | None, target: np.ndarray | None, previous_pose: np.ndarray | None) -> dict:
+                 pose: np.ndarray | None, commanded: np.ndarray | None, target: np.ndarray | None,
+                 previous_increment: np.ndarray) -> dict:
     """One tick of the virtual effector e_{1,1} and the control subsystem c_1 (pb_eol_eih) from
     the same inputs and memory as the generated functions (spec/a1.spec, faults included: a
     missing encoder reading, pose or target gives none, an inadmissible joint solution holds);
-    returns what they write: the effector's motor command and current pose, the joints it
-    remembers, the subsystem's realisable increment and the pose it remembers."""
+    returns what they write: the effector's motor command, current pose and the pose it
+    commanded, the joints it remembers, the subsystem's realisable increment (relative to the
+    pose last commanded) and the increment it remembers."""
     model = p.model
     # e_{1,1}, Fig. 5: proprioception
     pose_now = None if encoders is None else kinematics.forward_kinematics(model, (encoders - p.offset) / p.gear)
-    # Figs. 6 and 7: one inverse kinematics serves the motor command and the memory
+    # Figs. 6 and 7: one inverse kinematics serves the motor command, the memory and the pose reported
     theta_d = None
     if increment is not None:
         desired = kinematics.forward_kinematics(model, joints) @ increment
@@ -76,22 +78,29 @@ def control_step(p: Params, encoders: np.ndarray | None, increment: np.ndarray |
     if theta_d is None:
         theta_d = joints
     command = p.gear * theta_d + p.offset
-    # c_1, Fig. 11: PB-EOL-EIH
-    delta = inc = None
-    if target is not None and pose is not None:
+    commanded_now = kinematics.forward_kinematics(model, theta_d)
+    # c_1, Fig. 11: PB-EOL-EIH, from the pose last commanded
+    delta = None
+    if target is not None and pose is not None and commanded is not None:
+        in_gripper = p.camera_in_gripper[:3, :3] @ target + p.camera_in_gripper[:3, 3]  # ball in E_c
+        rc = commanded[:3, :3].T
+        commanded_inv = np.eye(4)
+        commanded_inv[:3, :3] = rc
+        commanded_inv[:3, 3] = -rc @ commanded[:3, 3]
+        relative = commanded_inv @ pose  # E_c in E_p
         obj = np.eye(4)
-        obj[:3, 3] = p.camera_in_gripper[:3, :3] @ target + p.camera_in_gripper[:3, 3]
+        obj[:3, 3] = relative[:3, :3] @ in_gripper + relative[:3, 3]  # ball in E_p, E_p's orientation
         rt = p.desired_offset[:3, :3].T
         inv = np.eye(4)
         inv[:3, :3] = rt
         inv[:3, 3] = -rt @ p.desired_offset[:3, 3]
         delta = obj @ inv
         if p.workspace_low is not None:
-            delta = motion.limit_to_workspace(delta, pose, p.workspace_low, p.workspace_high, p.approach, p.cone)
-    if pose is not None:
-        inc = motion.realisable_increment(delta, p.gain, pose, previous_pose, p.period, p.max_speed, p.max_rate,
-                                          p.max_acceleration, p.max_angular_acceleration)
-    return {"command": command, "pose": pose_now, "joints": theta_d, "increment": inc, "previous_pose": pose}
+            delta = motion.limit_to_workspace(delta, commanded, p.workspace_low, p.workspace_high, p.approach, p.cone)
+    inc = motion.realisable_increment(delta, p.gain, previous_increment, p.period, p.max_speed, p.max_rate,
+                                      p.max_acceleration, p.max_angular_acceleration)
+    return {"command": command, "pose": pose_now, "commanded": commanded_now, "joints": theta_d,
+            "increment": inc, "previous_increment": inc}
 
 
 def aggregate(p: Params, frame: dict) -> np.ndarray | None:

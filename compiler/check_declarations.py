@@ -324,11 +324,14 @@ class DeclarationChecker:
             return
         peer = s.left_sup[0]
         expected = len(element.indices) + (0 if peer in SINGLE_PER_AGENT else 1)
-        if len(s.right_sub) != expected:
+        # a second (third, ...) buffer toward the same peer carries its number last: ^c_y e_{1,1,2}
+        numbered = len(s.right_sub) == expected + 1 and buffer_number(s.right_sub[-1]) >= 2
+        if len(s.right_sub) != expected and not numbered:
             self.sink.report("index-arity", b.name.span,
                              f"{what} has {len(s.right_sub)} index(es), expected {expected}",
                              f"the element's indices {','.join(element.indices)}"
-                             + ("" if peer in SINGLE_PER_AGENT else f" then the number of the {peer} it talks to"))
+                             + ("" if peer in SINGLE_PER_AGENT else f" then the number of the {peer} it talks to")
+                             + "; a second buffer toward the same peer adds its number, 2 or more")
             return
         if s.right_sub[:len(element.indices)] != element.indices:
             self.sink.report("index-mismatch", b.name.span,
@@ -382,16 +385,20 @@ class DeclarationChecker:
                 s = b.name.checked
                 peer = s.left_sup[0]
                 j = agent.number
+                own = len(el.indices)
                 if peer in SINGLE_PER_AGENT:
                     producer_key = Symbol(peer, right_sub=(j,)).text()
+                    number = s.right_sub[own:]  # the buffer's number, if it is not the first
                 else:
-                    producer_key = Symbol(peer, right_sub=(j, s.right_sub[-1])).text()
+                    producer_key = Symbol(peer, right_sub=(j, s.right_sub[own])).text()
+                    number = s.right_sub[own + 1:]
                 producer = agent.elements.get(producer_key)
                 back = el.letter
                 extra = () if el.letter in SINGLE_PER_AGENT else (el.indices[-1],)
                 producer_indices = producer.indices if producer else \
-                    ((j,) if peer in SINGLE_PER_AGENT else (j, s.right_sub[-1]))
-                out_key = Symbol(peer, left_sup=(back,), left_sub=("y",), right_sub=producer_indices + extra).text()
+                    ((j,) if peer in SINGLE_PER_AGENT else (j, s.right_sub[own]))
+                out_key = Symbol(peer, left_sup=(back,), left_sub=("y",),
+                                 right_sub=producer_indices + extra + number).text()
                 if producer is None:
                     self.sink.report("link-missing", b.name.span,
                                      f"input buffer {key} expects a producer {producer_key}, which is not declared",
@@ -417,6 +424,11 @@ class DeclarationChecker:
                 if b.direction == "output" and (el.key, key) not in consumed:
                     self.sink.report("unconnected", b.name.span, f"output buffer {key} has no consumer",
                                      "declare the matching input buffer on the peer, or remove this one")
+
+
+def buffer_number(component: str) -> int:
+    """The number of a second (third, ...) buffer between the same two elements; 0 if not one."""
+    return int(component) if component.isdigit() else 0
 
 
 def _same_type(a: ty.Ty, b: ty.Ty) -> bool:

@@ -33,23 +33,23 @@ op_joints_to_motors = _rt.bind('easpec.runtime.ops.kinematics', 'joints_to_motor
 op_forward_kinematics = _rt.bind('easpec.runtime.ops.kinematics', 'forward_kinematics', 'forward_kinematics')  # spec/a1.spec:27  forward_kinematics
 op_inverse_kinematics = _rt.bind('easpec.runtime.ops.kinematics', 'inverse_kinematics', 'inverse_kinematics')  # spec/a1.spec:28  inverse_kinematics
 op_admissible_joints = _rt.bind('easpec.runtime.ops.motion', 'admissible_joints', 'admissible_joints')  # spec/a1.spec:29  admissible_joints
-op_realisable_increment = _rt.bind('easpec.runtime.ops.motion', 'realisable_increment', 'realisable_increment')  # spec/a1.spec:33  realisable_increment
-op_limit_to_workspace = _rt.bind('easpec.runtime.ops.motion', 'limit_to_workspace', 'limit_to_workspace')  # spec/a1.spec:38  limit_to_workspace
-op_classify_colour = _rt.bind('easpec.runtime.ops.vision', 'classify_colour', 'classify_colour')  # spec/a1.spec:41  classify_colour
-op_segment = _rt.bind('easpec.runtime.ops.vision', 'segment', 'segment')  # spec/a1.spec:42  segment
-op_describe_segments = _rt.bind('easpec.runtime.ops.vision', 'describe_segments', 'describe_segments')  # spec/a1.spec:43  describe_segments
-op_select_ball = _rt.bind('easpec.runtime.ops.vision', 'select_ball', 'select_ball')  # spec/a1.spec:44  select_ball
-op_ball_position = _rt.bind('easpec.runtime.ops.vision', 'ball_position', 'ball_position')  # spec/a1.spec:45  ball_position
-op_plane_in_camera = _rt.bind('easpec.runtime.ops.vision', 'plane_in_camera', 'plane_in_camera')  # spec/a1.spec:46  plane_in_camera
-op_no_plane = _rt.bind('easpec.runtime.ops.vision', 'no_plane', 'no_plane')  # spec/a1.spec:47  no_plane
-op_position_norm = _rt.bind('easpec.runtime.ops.conditions', 'position_norm', 'position_norm')  # spec/a1.spec:50  position_norm
-op_translation_norm = _rt.bind('easpec.runtime.ops.conditions', 'translation_norm', 'translation_norm')  # spec/a1.spec:51  translation_norm
-op_rotation_norm = _rt.bind('easpec.runtime.ops.conditions', 'rotation_norm', 'rotation_norm')  # spec/a1.spec:52  rotation_norm
-op_held_for = _rt.bind('easpec.runtime.ops.conditions', 'held_for', 'held_for')  # spec/a1.spec:53  held_for
+op_realisable_increment = _rt.bind('easpec.runtime.ops.motion', 'realisable_increment', 'realisable_increment')  # spec/a1.spec:34  realisable_increment
+op_limit_to_workspace = _rt.bind('easpec.runtime.ops.motion', 'limit_to_workspace', 'limit_to_workspace')  # spec/a1.spec:39  limit_to_workspace
+op_classify_colour = _rt.bind('easpec.runtime.ops.vision', 'classify_colour', 'classify_colour')  # spec/a1.spec:42  classify_colour
+op_segment = _rt.bind('easpec.runtime.ops.vision', 'segment', 'segment')  # spec/a1.spec:43  segment
+op_describe_segments = _rt.bind('easpec.runtime.ops.vision', 'describe_segments', 'describe_segments')  # spec/a1.spec:44  describe_segments
+op_select_ball = _rt.bind('easpec.runtime.ops.vision', 'select_ball', 'select_ball')  # spec/a1.spec:45  select_ball
+op_ball_position = _rt.bind('easpec.runtime.ops.vision', 'ball_position', 'ball_position')  # spec/a1.spec:46  ball_position
+op_plane_in_camera = _rt.bind('easpec.runtime.ops.vision', 'plane_in_camera', 'plane_in_camera')  # spec/a1.spec:47  plane_in_camera
+op_no_plane = _rt.bind('easpec.runtime.ops.vision', 'no_plane', 'no_plane')  # spec/a1.spec:48  no_plane
+op_position_norm = _rt.bind('easpec.runtime.ops.conditions', 'position_norm', 'position_norm')  # spec/a1.spec:51  position_norm
+op_translation_norm = _rt.bind('easpec.runtime.ops.conditions', 'translation_norm', 'translation_norm')  # spec/a1.spec:52  translation_norm
+op_rotation_norm = _rt.bind('easpec.runtime.ops.conditions', 'rotation_norm', 'rotation_norm')  # spec/a1.spec:53  rotation_norm
+op_held_for = _rt.bind('easpec.runtime.ops.conditions', 'held_for', 'held_for')  # spec/a1.spec:54  held_for
 
 # ---- constants ----------------------------------------------------------------------------
-k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:56  ^0_C T
-k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:57  h_O
+k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:57  ^0_C T
+k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:58  h_O
 
 
 class E_1(_agent.ElementDefinition):
@@ -57,10 +57,10 @@ class E_1(_agent.ElementDefinition):
 
     kind = 'real_effector'
     inputs = _rt.frozen({
-        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:64  ^e_x E_{1,1}
+        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:65  ^e_x E_{1,1}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:65  ^e_y E_{1,1}
+        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:66  ^e_y E_{1,1}
     })
 
 
@@ -69,7 +69,7 @@ class R_1_1(_agent.ElementDefinition):
 
     kind = 'real_receptor'
     outputs = _rt.frozen({
-        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:71  ^r_y R_{1,1,1}
+        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:72  ^r_y R_{1,1,1}
     })
 
 
@@ -78,7 +78,7 @@ class R_1_2(_agent.ElementDefinition):
 
     kind = 'real_receptor'
     outputs = _rt.frozen({
-        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:77  ^r_y R_{1,2,2}
+        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:78  ^r_y R_{1,2,2}
     })
 
 
@@ -87,84 +87,93 @@ class e_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_effector'
     inputs = _rt.frozen({
-        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:83  ^E_x e_{1,1}
-        'c_x': _types.OptionalType(_types.TransformType('E_c', "E_d'")),  # spec/a1.spec:84  ^c_x e_{1,1}
+        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:84  ^E_x e_{1,1}
+        'c_x': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:85  ^c_x e_{1,1}
     })
     outputs = _rt.frozen({
-        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:85  ^E_y e_{1,1}
-        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:86  ^c_y e_{1,1}
+        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:86  ^E_y e_{1,1}
+        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:87  ^c_y e_{1,1}
+        'c_y_2': _types.TransformType('0', 'E_p'),  # spec/a1.spec:88  ^c_y e_{1,1,2}
     })
     max_age_us = _rt.frozen({
         'E_x': 10000,
     })
     memory = _rt.frozen({
-        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:88  model
-        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:89  gear
-        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:90  offset
-        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:91  \Theta_p
+        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:90  model
+        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:91  gear
+        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:92  offset
+        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:93  \Theta_p
     })
     functions = _rt.frozen({
-        'f_e_c': _agent.FunctionInfo('^{e,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('E_x',), values=('\\Theta_c',)),
-        'f_e_E': _agent.FunctionInfo('^{e,E}f_{1,1}', outputs=('E_y',), memory=(), reads=('c_x',), values=('^0_E T_c', "^0_E T_{d'}", "\\Theta_{d'}")),
-        'f_e_e': _agent.FunctionInfo('^{e,e}f_{1,1}', outputs=(), memory=('Theta_p',), reads=('c_x',), values=('^0_E T_c', "^0_E T_{d'}")),
+        'f_e_c': _agent.FunctionInfo('^{e,c}f_{1,1}', outputs=('c_y', 'c_y_2'), memory=(), reads=('E_x', 'c_x'), values=('\\Theta_c', '^0_E T_p', "^0_E T_{d'}", "\\Theta_{d'}")),
+        'f_e_E': _agent.FunctionInfo('^{e,E}f_{1,1}', outputs=('E_y',), memory=(), reads=('c_x',), values=('^0_E T_p', "^0_E T_{d'}", "\\Theta_{d'}")),
+        'f_e_e': _agent.FunctionInfo('^{e,e}f_{1,1}', outputs=(), memory=('Theta_p',), reads=('c_x',), values=('^0_E T_p', "^0_E T_{d'}")),
     })
 
     @staticmethod
-    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:94  ^{e,c}f_{1,1}
+    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:99  ^{e,c}f_{1,1}
         """The transition function ^{e,c}f_{1,1}."""
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:95  \Theta_c
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:100  \Theta_c
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:102  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:103  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:105
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:104
+        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:104', m.Theta_p)  # spec/a1.spec:104  \Theta_{d'}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '\\Theta_c': v_Theta_c, })
+            ctx.named.update({ '\\Theta_c': v_Theta_c, '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:96  ^c_y e_{1,1}^{i+1}
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:101  ^c_y e_{1,1}^{i+1}
+        out['c_y_2'] = op_forward_kinematics(m.model, v_Theta_dprime)  # spec/a1.spec:106  ^c_y e_{1,1,2}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:104  ^{e,E}f_{1,1}
+    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:114  ^{e,E}f_{1,1}
         """The transition function ^{e,E}f_{1,1}."""
-        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:105  ^0_E T_c
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:106  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:110
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:109
-        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:109', m.Theta_p)  # spec/a1.spec:109  \Theta_{d'}
-        if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_c': v_s_0_E_T_c, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
-        out: dict = {}
-        mem: dict = {}
-        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:111  ^E_y e_{1,1}^{i+1}
-        return out, mem
-
-    @staticmethod
-    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:116  ^{e,e}f_{1,1}
-        """The transition function ^{e,e}f_{1,1}."""
-        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:117  ^0_E T_c
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:118  ^0_E T_{d'}
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:115  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:116  ^0_E T_{d'}
         t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:120
         t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:119
+        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:119', m.Theta_p)  # spec/a1.spec:119  \Theta_{d'}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_c': v_s_0_E_T_c, "^0_E T_{d'}": v_s_0_E_T_dprime, })
+            ctx.named.update({ '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
         out: dict = {}
         mem: dict = {}
-        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:119', m.Theta_p)  # spec/a1.spec:119  ^e e_{1,1}^{i+1}.\Theta_p
+        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:121  ^E_y e_{1,1}^{i+1}
+        return out, mem
+
+    @staticmethod
+    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:126  ^{e,e}f_{1,1}
+        """The transition function ^{e,e}f_{1,1}."""
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:127  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:128  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:130
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:129
+        if ctx.named is not None:  # the values the spec names, when a run records them
+            ctx.named.update({ '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, })
+        out: dict = {}
+        mem: dict = {}
+        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:129', m.Theta_p)  # spec/a1.spec:129  ^e e_{1,1}^{i+1}.\Theta_p
         return out, mem
 
     @staticmethod
     def step(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{e,c}f_{1,1}, ^{e,E}f_{1,1}, ^{e,e}f_{1,1} in one step: values they share are computed once."""
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:95  \Theta_c
-        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:105  ^0_E T_c
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:106  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:110
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:109
-        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:109', m.Theta_p)  # spec/a1.spec:109  \Theta_{d'}
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:100  \Theta_c
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:102  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:103  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:105
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:104
+        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:104', m.Theta_p)  # spec/a1.spec:104  \Theta_{d'}
+        v_Theta_dprime_2 = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:119', m.Theta_p)  # spec/a1.spec:119  \Theta_{d'}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '\\Theta_c': v_Theta_c, '^0_E T_c': v_s_0_E_T_c, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
+            ctx.named.update({ '\\Theta_c': v_Theta_c, '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, "\\Theta_{d'}": v_Theta_dprime_2, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:96  ^c_y e_{1,1}^{i+1}
-        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:111  ^E_y e_{1,1}^{i+1}
-        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:119', m.Theta_p)  # spec/a1.spec:119  ^e e_{1,1}^{i+1}.\Theta_p
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:101  ^c_y e_{1,1}^{i+1}
+        out['c_y_2'] = op_forward_kinematics(m.model, v_Theta_dprime)  # spec/a1.spec:106  ^c_y e_{1,1,2}^{i+1}
+        out['E_y'] = op_joints_to_motors(v_Theta_dprime_2, m.gear, m.offset)  # spec/a1.spec:121  ^E_y e_{1,1}^{i+1}
+        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:129', m.Theta_p)  # spec/a1.spec:129  ^e e_{1,1}^{i+1}.\Theta_p
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -177,41 +186,41 @@ class r_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_receptor'
     inputs = _rt.frozen({
-        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:127  ^R_x r_{1,1,1}
+        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:137  ^R_x r_{1,1,1}
     })
     outputs = _rt.frozen({
-        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:128  ^c_y r_{1,1}
+        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:138  ^c_y r_{1,1}
     })
     max_age_us = _rt.frozen({
         'R_x_1': 60000,
     })
     memory = _rt.frozen({
-        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:130  hsv_low
-        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:131  hsv_high
-        'min_area': _types.Scalar('real'),  # spec/a1.spec:132  min_area
-        'aspect': _types.Scalar('real'),  # spec/a1.spec:133  aspect
-        'hu_1': _types.Scalar('real'),  # spec/a1.spec:134  hu_1
-        'radius': _types.Scalar('real'),  # spec/a1.spec:135  radius
-        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:138  plane
+        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:140  hsv_low
+        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:141  hsv_high
+        'min_area': _types.Scalar('real'),  # spec/a1.spec:142  min_area
+        'aspect': _types.Scalar('real'),  # spec/a1.spec:143  aspect
+        'hu_1': _types.Scalar('real'),  # spec/a1.spec:144  hu_1
+        'radius': _types.Scalar('real'),  # spec/a1.spec:145  radius
+        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:148  plane
     })
     functions = _rt.frozen({
         'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C S', '^C F', '^C F_O')),
     })
 
     @staticmethod
-    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:141  ^{r,c}f_{1,1}
+    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:151  ^{r,c}f_{1,1}
         """The transition function ^{r,c}f_{1,1}."""
-        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:142
-        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:142  ^C I_B
-        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:143  ^C S
-        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:144  ^C F
-        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:145  ^C F_O
-        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:146
+        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:152
+        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:152  ^C I_B
+        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:153  ^C S
+        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:154  ^C F
+        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:155  ^C F_O
+        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:156
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^C I_B': v_C_I_B, '^C S': v_C_S, '^C F': v_C_F, '^C F_O': v_C_F_O, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:146  ^c_y r_{1,1}^{i+1}
+        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:156  ^c_y r_{1,1}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -224,166 +233,199 @@ class c_1(_agent.ElementDefinition):
 
     kind = 'control_subsystem'
     inputs = _rt.frozen({
-        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:158  ^e_x c_{1,1}
-        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:159  ^r_x c_{1,1}
-        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:160  ^r_x c_{1,2}
+        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:168  ^e_x c_{1,1}
+        'e_x_1_2': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:169  ^e_x c_{1,1,2}
+        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:170  ^r_x c_{1,1}
+        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:171  ^r_x c_{1,2}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.OptionalType(_types.TransformType('E_c', "E_d'")),  # spec/a1.spec:161  ^e_y c_{1,1}
+        'e_y_1': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:172  ^e_y c_{1,1}
     })
     max_age_us = _rt.frozen({
         'e_x_1': 10000,
+        'e_x_1_2': 10000,
         'r_x_1': 100000,
         'r_x_2': 100000,
     })
     memory = _rt.frozen({
-        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:163  ^0_C T
-        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:164  ^E_C T
-        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:165  ^E_O T_d
-        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:166  trajectory
-        'k': _types.Scalar('int'),  # spec/a1.spec:170  k
-        'tolerance': _types.Scalar('real'),  # spec/a1.spec:171  tolerance
-        's_0_E_T_p': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:172  ^0_E T_p
-        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:173  \lambda_P
-        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:174  \lambda_S
-        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:175  \lambda_H
-        'v_max': _types.Scalar('real'),  # spec/a1.spec:176  v_max
-        'omega_max': _types.Scalar('real'),  # spec/a1.spec:177  \omega_max
-        'a_max': _types.Scalar('real'),  # spec/a1.spec:178  a_max
-        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:179  \epsilon_max
-        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:180  box_min
-        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:181  box_max
-        'approach': _types.Array('vector', (3,)),  # spec/a1.spec:182  approach
-        'cone': _types.Scalar('real'),  # spec/a1.spec:183  cone
-        'lost_H': _types.Scalar('real'),  # spec/a1.spec:184  lost_H
-        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:185  lost_limit
+        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:174  ^0_C T
+        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:175  ^E_C T
+        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:176  ^E_O T_d
+        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:177  trajectory
+        'k': _types.Scalar('int'),  # spec/a1.spec:181  k
+        'tolerance': _types.Scalar('real'),  # spec/a1.spec:182  tolerance
+        'E_T_dprime_p': _types.TransformType('E_p', "E_d'"),  # spec/a1.spec:185  ^E T_{d',p}
+        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:186  \lambda_P
+        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:187  \lambda_S
+        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:188  \lambda_H
+        'v_max': _types.Scalar('real'),  # spec/a1.spec:189  v_max
+        'omega_max': _types.Scalar('real'),  # spec/a1.spec:190  \omega_max
+        'a_max': _types.Scalar('real'),  # spec/a1.spec:191  a_max
+        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:192  \epsilon_max
+        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:193  box_min
+        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:194  box_max
+        'approach': _types.Array('vector', (3,)),  # spec/a1.spec:195  approach
+        'cone': _types.Scalar('real'),  # spec/a1.spec:196  cone
+        'lost_H': _types.Scalar('real'),  # spec/a1.spec:197  lost_H
+        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:198  lost_limit
     })
     functions = _rt.frozen({
-        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1',), values=('^0_E T_d', '^E T_{d,c}')),
-        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 's_0_E_T_p'), reads=('e_x_1',), values=()),
-        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'r_x_1'), values=('^0_O P_c', '^E_O P_c', '^E T_{d,c}')),
-        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('s_0_E_T_p',), reads=('e_x_1',), values=()),
-        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'r_x_2'), values=('^E_O P_c', '^E T_{d,c}')),
-        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('s_0_E_T_p', 'lost_H'), reads=('e_x_1', 'r_x_2'), values=()),
+        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d', '^E T_{d,p}')),
+        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2'), values=('^0_E T_d', '^E T_{d,p}')),
+        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}')),
+        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('E_T_dprime_p',), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}')),
+        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}')),
+        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}')),
     })
 
     @staticmethod
-    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:191  ^{c,e}f_{1,1}
+    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:205  ^{c,e}f_{1,1}
         """The transition function ^{c,e}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:193
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:192  ^0_E T_d
-        v_E_T_d_c = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:193  ^E T_{d,c}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:207
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:206  ^0_E T_d
+        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:207  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,c}': v_E_T_d_c, })
+            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:194  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:208  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:197  ^{c,c}f_{1,1}
+    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:212  ^{c,c}f_{1,1}
         """The transition function ^{c,c}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:198
+        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:213
+        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:215
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:214  ^0_E T_d
+        v_E_T_d_p = None if t_2 is None else _rt.compose(t_2, v_s_0_E_T_d)  # spec/a1.spec:215  ^E T_{d,p}
+        if ctx.named is not None:  # the values the spec names, when a run records them
+            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:198', m.k)  # spec/a1.spec:198  ^c c_1^{i+1}.k
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:199  ^c c_1^{i+1}.^0_E T_p
+        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:213', m.k)  # spec/a1.spec:213  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:216  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:205  ^{c,e}f_{1,2}
+    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:225  ^{c,e}f_{1,2}
         """The transition function ^{c,e}f_{1,2}."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:207
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:206  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:207  ^E_O P_c
-        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:209
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:209
-        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:209  ^E T_{d,c}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:227
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:226  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:227  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:229
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:229
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:229  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:211  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:231  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:214  ^{c,c}f_{1,2}
+    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:234  ^{c,c}f_{1,2}
         """The transition function ^{c,c}f_{1,2}."""
-        out: dict = {}
-        mem: dict = {}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:215  ^c c_1^{i+1}.^0_E T_p
-        return out, mem
-
-    @staticmethod
-    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:219  ^{c,e}f_{1,3}
-        """The transition function ^{c,e}f_{1,3}."""
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:220  ^E_O P_c
-        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:222
-        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:222
-        v_E_T_d_c = None if t_2 is None or x.e_x_1 is None else op_limit_to_workspace(t_2, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:222  ^E T_{d,c}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:236
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:235  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:236  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:237
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:237
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:237  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:224  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:239  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:227  ^{c,c}f_{1,3}
-        """The transition function ^{c,c}f_{1,3}."""
+    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:246  ^{c,e}f_{1,3}
+        """The transition function ^{c,e}f_{1,3}."""
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:248
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:248
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:247  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:248  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:250
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:250
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:250  ^E T_{d,p}
+        if ctx.named is not None:  # the values the spec names, when a run records them
+            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:228  ^c c_1^{i+1}.^0_E T_p
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:229  ^c c_1^{i+1}.lost_H
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:252  ^e_y c_{1,1}^{i+1}
+        return out, mem
+
+    @staticmethod
+    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:255  ^{c,c}f_{1,3}
+        """The transition function ^{c,c}f_{1,3}."""
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:257
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:257
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:256  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:257  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:258
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:258
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:258  ^E T_{d,p}
+        if ctx.named is not None:  # the values the spec names, when a run records them
+            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
+        out: dict = {}
+        mem: dict = {}
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:260  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:262  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
     def step_position(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,1}, ^{c,c}f_{1,1} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:193
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:192  ^0_E T_d
-        v_E_T_d_c = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:193  ^E T_{d,c}
-        t_2 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:198
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:207
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:206  ^0_E T_d
+        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:207  ^E T_{d,p}
+        t_2 = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:208
+        t_3 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:213
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,c}': v_E_T_d_c, })
+            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:194  ^e_y c_{1,1}^{i+1}
-        mem['k'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:198', m.k)  # spec/a1.spec:198  ^c c_1^{i+1}.k
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:199  ^c c_1^{i+1}.^0_E T_p
+        out['e_y_1'] = t_2  # spec/a1.spec:208  ^e_y c_{1,1}^{i+1}
+        mem['k'] = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:213', m.k)  # spec/a1.spec:213  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = t_2  # spec/a1.spec:216  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,2}, ^{c,c}f_{1,2} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:207
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:206  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:207  ^E_O P_c
-        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:209
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:209
-        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:209  ^E T_{d,c}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:227
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:226  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:227  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:229
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:229
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:229  ^E T_{d,p}
+        t_4 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:231
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:211  ^e_y c_{1,1}^{i+1}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:215  ^c c_1^{i+1}.^0_E T_p
+        out['e_y_1'] = t_4  # spec/a1.spec:231  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_4  # spec/a1.spec:239  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,3}, ^{c,c}f_{1,3} in one step: values they share are computed once."""
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:220  ^E_O P_c
-        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:222
-        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:222
-        v_E_T_d_c = None if t_2 is None or x.e_x_1 is None else op_limit_to_workspace(t_2, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:222  ^E T_{d,c}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:248
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:248
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:247  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:248  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:250
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:250
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:250  ^E T_{d,p}
+        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:252
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
+            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:224  ^e_y c_{1,1}^{i+1}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:228  ^c c_1^{i+1}.^0_E T_p
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:229  ^c c_1^{i+1}.lost_H
+        out['e_y_1'] = t_5  # spec/a1.spec:252  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:260  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:262  ^c c_1^{i+1}.lost_H
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -393,34 +435,34 @@ class c_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:247
+    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:280
         """Task track_ball: position -> pb_eol_sac on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:237
-        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:237
-        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:237
-        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:237', 1)) < 0.01  # spec/a1.spec:237
-        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:236
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:270
+        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:270
+        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:270
+        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:270', 1)) < 0.01  # spec/a1.spec:270
+        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:269
 
     @staticmethod
-    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:248
+    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:281
         """Task track_ball: pb_eol_sac -> pb_eol_eih when ^r_x c_{1,2} is not none."""
-        return x.r_x_2 is not None  # spec/a1.spec:248
+        return x.r_x_2 is not None  # spec/a1.spec:281
 
     @staticmethod
-    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:249
+    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:282
         """Task track_ball: pb_eol_eih -> pb_eol_sac on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit."""
-        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:240
+        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:273
 
     tasks = _rt.frozen({
         'track_ball': _agent.TaskInfo(
             'track_ball', initial='position', states=('position', 'pb_eol_sac', 'pb_eol_eih'),
             transitions=(
                 _agent.TransitionInfo('position', 'pb_eol_sac', 'guard_track_ball_1', 'on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01',
-                                      'spec/a1.spec:236', reads=('e_x_1', 'r_x_1')),
+                                      'spec/a1.spec:269', reads=('e_x_1', 'r_x_1')),
                 _agent.TransitionInfo('pb_eol_sac', 'pb_eol_eih', 'guard_track_ball_2', 'when ^r_x c_{1,2} is not none',
-                                      'spec/a1.spec:248', reads=('r_x_2',)),
+                                      'spec/a1.spec:281', reads=('r_x_2',)),
                 _agent.TransitionInfo('pb_eol_eih', 'pb_eol_sac', 'guard_track_ball_3', 'on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit',
-                                      'spec/a1.spec:240', reads=('r_x_2',)),
+                                      'spec/a1.spec:273', reads=('r_x_2',)),
             ),
             final=()),
     })
@@ -429,55 +471,55 @@ class c_1(_agent.ElementDefinition):
 # ---- the agent: element instances and the links between their buffers ----------------------
 def _memory_a_1() -> dict[str, dict]:
     """Initial memory of every element, instant 0."""
-    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:167
-    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:168
-    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:169
+    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:178
+    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:179
+    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:180
     return {
         'e_1_1': {
-            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:88  model
-            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:89  gear
-            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:90  offset
-            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:91  \Theta_p
+            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:90  model
+            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:91  gear
+            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:92  offset
+            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:93  \Theta_p
         },
         'r_1_1': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:130  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:131  hsv_high
-            'min_area': 12,  # spec/a1.spec:132  min_area
-            'aspect': 0.5,  # spec/a1.spec:133  aspect
-            'hu_1': 0.03,  # spec/a1.spec:134  hu_1
-            'radius': 0.03,  # spec/a1.spec:135  radius
-            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:138  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:140  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:141  hsv_high
+            'min_area': 12,  # spec/a1.spec:142  min_area
+            'aspect': 0.5,  # spec/a1.spec:143  aspect
+            'hu_1': 0.03,  # spec/a1.spec:144  hu_1
+            'radius': 0.03,  # spec/a1.spec:145  radius
+            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:148  plane
         },
         'r_1_2': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:130 (via spec/a1.spec:151)  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:131 (via spec/a1.spec:151)  hsv_high
-            'min_area': 12,  # spec/a1.spec:132 (via spec/a1.spec:151)  min_area
-            'aspect': 0.5,  # spec/a1.spec:133 (via spec/a1.spec:151)  aspect
-            'hu_1': 0.03,  # spec/a1.spec:134 (via spec/a1.spec:151)  hu_1
-            'radius': 0.03,  # spec/a1.spec:135 (via spec/a1.spec:151)  radius
-            'plane': op_no_plane(),  # spec/a1.spec:152  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:140 (via spec/a1.spec:161)  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:141 (via spec/a1.spec:161)  hsv_high
+            'min_area': 12,  # spec/a1.spec:142 (via spec/a1.spec:161)  min_area
+            'aspect': 0.5,  # spec/a1.spec:143 (via spec/a1.spec:161)  aspect
+            'hu_1': 0.03,  # spec/a1.spec:144 (via spec/a1.spec:161)  hu_1
+            'radius': 0.03,  # spec/a1.spec:145 (via spec/a1.spec:161)  radius
+            'plane': op_no_plane(),  # spec/a1.spec:162  plane
         },
         'c_1': {
-            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:163  ^0_C T
-            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:164  ^E_C T
-            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:165  ^E_O T_d
-            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:166  trajectory
-            'k': 0,  # spec/a1.spec:170  k
-            'tolerance': 0.00005,  # spec/a1.spec:171  tolerance
-            's_0_E_T_p': None,  # spec/a1.spec:172  ^0_E T_p
-            'lambda_P': 40,  # spec/a1.spec:173  \lambda_P
-            'lambda_S': 25,  # spec/a1.spec:174  \lambda_S
-            'lambda_H': 12,  # spec/a1.spec:175  \lambda_H
-            'v_max': 0.3,  # spec/a1.spec:176  v_max
-            'omega_max': 0.5,  # spec/a1.spec:177  \omega_max
-            'a_max': 1.0,  # spec/a1.spec:178  a_max
-            'epsilon_max': 2.0,  # spec/a1.spec:179  \epsilon_max
-            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:180  box_min
-            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:181  box_max
-            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:182  approach
-            'cone': 0.35,  # spec/a1.spec:183  cone
-            'lost_H': 0,  # spec/a1.spec:184  lost_H
-            'lost_limit': 0.3,  # spec/a1.spec:185  lost_limit
+            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:174  ^0_C T
+            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:175  ^E_C T
+            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:176  ^E_O T_d
+            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:177  trajectory
+            'k': 0,  # spec/a1.spec:181  k
+            'tolerance': 0.00005,  # spec/a1.spec:182  tolerance
+            'E_T_dprime_p': op_pose(0, 0, 0, 0, 0, 0),  # spec/a1.spec:185  ^E T_{d',p}
+            'lambda_P': 40,  # spec/a1.spec:186  \lambda_P
+            'lambda_S': 25,  # spec/a1.spec:187  \lambda_S
+            'lambda_H': 12,  # spec/a1.spec:188  \lambda_H
+            'v_max': 0.3,  # spec/a1.spec:189  v_max
+            'omega_max': 0.5,  # spec/a1.spec:190  \omega_max
+            'a_max': 1.0,  # spec/a1.spec:191  a_max
+            'epsilon_max': 2.0,  # spec/a1.spec:192  \epsilon_max
+            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:193  box_min
+            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:194  box_max
+            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:195  approach
+            'cone': 0.35,  # spec/a1.spec:196  cone
+            'lost_H': 0,  # spec/a1.spec:197  lost_H
+            'lost_limit': 0.3,  # spec/a1.spec:198  lost_limit
         },
     }
 
@@ -487,34 +529,35 @@ AGENT = _agent.AgentDefinition(
     source=SOURCE,
     elements=(
         _agent.ElementInstance('E_1', 'E_1', E_1, period_us=2000, phase_us=0, device='irp6',
-                               buffers={'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}'}),  # spec/a1.spec:61  E_1
+                               buffers={'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}'}),  # spec/a1.spec:62  E_1
         _agent.ElementInstance('R_1_1', 'R_{1,1}', R_1_1, period_us=40000, phase_us=0, device='R_1_1',
-                               buffers={'r_y_1': '^r_y R_{1,1,1}'}),  # spec/a1.spec:68  R_{1,1}
+                               buffers={'r_y_1': '^r_y R_{1,1,1}'}),  # spec/a1.spec:69  R_{1,1}
         _agent.ElementInstance('R_1_2', 'R_{1,2}', R_1_2, period_us=40000, phase_us=0, device='R_1_2',
-                               buffers={'r_y_2': '^r_y R_{1,2,2}'}),  # spec/a1.spec:74  R_{1,2}
+                               buffers={'r_y_2': '^r_y R_{1,2,2}'}),  # spec/a1.spec:75  R_{1,2}
         _agent.ElementInstance('e_1_1', 'e_{1,1}', e_1_1, period_us=2000, phase_us=0, device=None,
-                               buffers={'E_x': '^E_x e_{1,1}', 'c_x': '^c_x e_{1,1}', 'E_y': '^E_y e_{1,1}', 'c_y': '^c_y e_{1,1}'},
-                               memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:81  e_{1,1}
+                               buffers={'E_x': '^E_x e_{1,1}', 'c_x': '^c_x e_{1,1}', 'E_y': '^E_y e_{1,1}', 'c_y': '^c_y e_{1,1}', 'c_y_2': '^c_y e_{1,1,2}'},
+                               memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:82  e_{1,1}
         _agent.ElementInstance('r_1_1', 'r_{1,1}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,1,1}', 'c_y': '^c_y r_{1,1}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:125  r_{1,1}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:135  r_{1,1}
         _agent.ElementInstance('r_1_2', 'r_{1,2}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,2,2}', 'c_y': '^c_y r_{1,2}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:151  r_{1,2}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:161  r_{1,2}
         _agent.ElementInstance('c_1', 'c_1', c_1, period_us=2000, phase_us=1000, device=None,
-                               buffers={'e_x_1': '^e_x c_{1,1}', 'r_x_1': '^r_x c_{1,1}', 'r_x_2': '^r_x c_{1,2}', 'e_y_1': '^e_y c_{1,1}'},
+                               buffers={'e_x_1': '^e_x c_{1,1}', 'e_x_1_2': '^e_x c_{1,1,2}', 'r_x_1': '^r_x c_{1,1}', 'r_x_2': '^r_x c_{1,2}', 'e_y_1': '^e_y c_{1,1}'},
                                behaviours={'position': ('f_c_e_1', 'f_c_c_1'), 'pb_eol_sac': ('f_c_e_2', 'f_c_c_2'), 'pb_eol_eih': ('f_c_e_3', 'f_c_c_3')},
-                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 's_0_E_T_p': '^0_E T_p', 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit'}),  # spec/a1.spec:156  c_1
+                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 'E_T_dprime_p': "^E T_{d',p}", 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit'}),  # spec/a1.spec:166  c_1
     ),
     links=(
-        _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:64
-        _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:83
-        _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:84
-        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:127
-        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:127 (via spec/a1.spec:151)
-        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:158
-        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:159
-        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:160
+        _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:65
+        _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:84
+        _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:85
+        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:137
+        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:137 (via spec/a1.spec:161)
+        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:168
+        _agent.Link('e_1_1', 'c_y_2', 'c_1', 'e_x_1_2'),  # spec/a1.spec:169
+        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:170
+        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:171
     ),
     initial_memory=_memory_a_1,
 )
@@ -524,59 +567,68 @@ AGENT = _agent.AgentDefinition(
 SPEC_LINES = _rt.frozen({
     26: 'spec/a1.spec:19', 27: 'spec/a1.spec:20', 28: 'spec/a1.spec:21', 29: 'spec/a1.spec:22',
     30: 'spec/a1.spec:24', 31: 'spec/a1.spec:25', 32: 'spec/a1.spec:26', 33: 'spec/a1.spec:27',
-    34: 'spec/a1.spec:28', 35: 'spec/a1.spec:29', 36: 'spec/a1.spec:33', 37: 'spec/a1.spec:38',
-    38: 'spec/a1.spec:41', 39: 'spec/a1.spec:42', 40: 'spec/a1.spec:43', 41: 'spec/a1.spec:44',
-    42: 'spec/a1.spec:45', 43: 'spec/a1.spec:46', 44: 'spec/a1.spec:47', 45: 'spec/a1.spec:50',
-    46: 'spec/a1.spec:51', 47: 'spec/a1.spec:52', 48: 'spec/a1.spec:53', 51: 'spec/a1.spec:56',
-    52: 'spec/a1.spec:57', 60: 'spec/a1.spec:64', 63: 'spec/a1.spec:65', 72: 'spec/a1.spec:71',
-    81: 'spec/a1.spec:77', 90: 'spec/a1.spec:83', 91: 'spec/a1.spec:84', 94: 'spec/a1.spec:85',
-    95: 'spec/a1.spec:86', 101: 'spec/a1.spec:88', 102: 'spec/a1.spec:89', 103: 'spec/a1.spec:90',
-    104: 'spec/a1.spec:91', 113: 'spec/a1.spec:94', 115: 'spec/a1.spec:95', 120: 'spec/a1.spec:96',
-    124: 'spec/a1.spec:104', 126: 'spec/a1.spec:105', 127: 'spec/a1.spec:106', 128: 'spec/a1.spec:110',
-    129: 'spec/a1.spec:109', 130: 'spec/a1.spec:109', 135: 'spec/a1.spec:111', 139: 'spec/a1.spec:116',
-    141: 'spec/a1.spec:117', 142: 'spec/a1.spec:118', 143: 'spec/a1.spec:120', 144: 'spec/a1.spec:119',
-    149: 'spec/a1.spec:119', 155: 'spec/a1.spec:95', 156: 'spec/a1.spec:105', 157: 'spec/a1.spec:106',
-    158: 'spec/a1.spec:110', 159: 'spec/a1.spec:109', 160: 'spec/a1.spec:109', 165: 'spec/a1.spec:96',
-    166: 'spec/a1.spec:111', 167: 'spec/a1.spec:119', 180: 'spec/a1.spec:127', 183: 'spec/a1.spec:128',
-    189: 'spec/a1.spec:130', 190: 'spec/a1.spec:131', 191: 'spec/a1.spec:132', 192: 'spec/a1.spec:133',
-    193: 'spec/a1.spec:134', 194: 'spec/a1.spec:135', 195: 'spec/a1.spec:138', 202: 'spec/a1.spec:141',
-    204: 'spec/a1.spec:142', 205: 'spec/a1.spec:142', 206: 'spec/a1.spec:143', 207: 'spec/a1.spec:144',
-    208: 'spec/a1.spec:145', 209: 'spec/a1.spec:146', 214: 'spec/a1.spec:146', 227: 'spec/a1.spec:158',
-    228: 'spec/a1.spec:159', 229: 'spec/a1.spec:160', 232: 'spec/a1.spec:161', 240: 'spec/a1.spec:163',
-    241: 'spec/a1.spec:164', 242: 'spec/a1.spec:165', 243: 'spec/a1.spec:166', 244: 'spec/a1.spec:170',
-    245: 'spec/a1.spec:171', 246: 'spec/a1.spec:172', 247: 'spec/a1.spec:173', 248: 'spec/a1.spec:174',
-    249: 'spec/a1.spec:175', 250: 'spec/a1.spec:176', 251: 'spec/a1.spec:177', 252: 'spec/a1.spec:178',
-    253: 'spec/a1.spec:179', 254: 'spec/a1.spec:180', 255: 'spec/a1.spec:181', 256: 'spec/a1.spec:182',
-    257: 'spec/a1.spec:183', 258: 'spec/a1.spec:184', 259: 'spec/a1.spec:185', 271: 'spec/a1.spec:191',
-    273: 'spec/a1.spec:193', 274: 'spec/a1.spec:192', 275: 'spec/a1.spec:193', 280: 'spec/a1.spec:194',
-    284: 'spec/a1.spec:197', 286: 'spec/a1.spec:198', 289: 'spec/a1.spec:198', 290: 'spec/a1.spec:199',
-    294: 'spec/a1.spec:205', 296: 'spec/a1.spec:207', 297: 'spec/a1.spec:206', 298: 'spec/a1.spec:207',
-    299: 'spec/a1.spec:209', 300: 'spec/a1.spec:209', 301: 'spec/a1.spec:209', 306: 'spec/a1.spec:211',
-    310: 'spec/a1.spec:214', 314: 'spec/a1.spec:215', 318: 'spec/a1.spec:219', 320: 'spec/a1.spec:220',
-    321: 'spec/a1.spec:222', 322: 'spec/a1.spec:222', 323: 'spec/a1.spec:222', 328: 'spec/a1.spec:224',
-    332: 'spec/a1.spec:227', 336: 'spec/a1.spec:228', 337: 'spec/a1.spec:229', 343: 'spec/a1.spec:193',
-    344: 'spec/a1.spec:192', 345: 'spec/a1.spec:193', 346: 'spec/a1.spec:198', 351: 'spec/a1.spec:194',
-    352: 'spec/a1.spec:198', 353: 'spec/a1.spec:199', 359: 'spec/a1.spec:207', 360: 'spec/a1.spec:206',
-    361: 'spec/a1.spec:207', 362: 'spec/a1.spec:209', 363: 'spec/a1.spec:209', 364: 'spec/a1.spec:209',
-    369: 'spec/a1.spec:211', 370: 'spec/a1.spec:215', 376: 'spec/a1.spec:220', 377: 'spec/a1.spec:222',
-    378: 'spec/a1.spec:222', 379: 'spec/a1.spec:222', 384: 'spec/a1.spec:224', 385: 'spec/a1.spec:228',
-    386: 'spec/a1.spec:229', 396: 'spec/a1.spec:247', 398: 'spec/a1.spec:237', 399: 'spec/a1.spec:237',
-    400: 'spec/a1.spec:237', 401: 'spec/a1.spec:237', 402: 'spec/a1.spec:236', 405: 'spec/a1.spec:248',
-    407: 'spec/a1.spec:248', 410: 'spec/a1.spec:249', 412: 'spec/a1.spec:240', 432: 'spec/a1.spec:167',
-    433: 'spec/a1.spec:168', 434: 'spec/a1.spec:169', 437: 'spec/a1.spec:88', 438: 'spec/a1.spec:89',
-    439: 'spec/a1.spec:90', 440: 'spec/a1.spec:91', 443: 'spec/a1.spec:130', 444: 'spec/a1.spec:131',
-    445: 'spec/a1.spec:132', 446: 'spec/a1.spec:133', 447: 'spec/a1.spec:134', 448: 'spec/a1.spec:135',
-    449: 'spec/a1.spec:138', 452: 'spec/a1.spec:130 (via spec/a1.spec:151)',
-    453: 'spec/a1.spec:131 (via spec/a1.spec:151)', 454: 'spec/a1.spec:132 (via spec/a1.spec:151)',
-    455: 'spec/a1.spec:133 (via spec/a1.spec:151)', 456: 'spec/a1.spec:134 (via spec/a1.spec:151)',
-    457: 'spec/a1.spec:135 (via spec/a1.spec:151)', 458: 'spec/a1.spec:152', 461: 'spec/a1.spec:163',
-    462: 'spec/a1.spec:164', 463: 'spec/a1.spec:165', 464: 'spec/a1.spec:166', 465: 'spec/a1.spec:170',
-    466: 'spec/a1.spec:171', 467: 'spec/a1.spec:172', 468: 'spec/a1.spec:173', 469: 'spec/a1.spec:174',
-    470: 'spec/a1.spec:175', 471: 'spec/a1.spec:176', 472: 'spec/a1.spec:177', 473: 'spec/a1.spec:178',
-    474: 'spec/a1.spec:179', 475: 'spec/a1.spec:180', 476: 'spec/a1.spec:181', 477: 'spec/a1.spec:182',
-    478: 'spec/a1.spec:183', 479: 'spec/a1.spec:184', 480: 'spec/a1.spec:185', 490: 'spec/a1.spec:61',
-    492: 'spec/a1.spec:68', 494: 'spec/a1.spec:74', 497: 'spec/a1.spec:81', 500: 'spec/a1.spec:125',
-    503: 'spec/a1.spec:151', 507: 'spec/a1.spec:156', 510: 'spec/a1.spec:64', 511: 'spec/a1.spec:83',
-    512: 'spec/a1.spec:84', 513: 'spec/a1.spec:127', 514: 'spec/a1.spec:127 (via spec/a1.spec:151)',
-    515: 'spec/a1.spec:158', 516: 'spec/a1.spec:159', 517: 'spec/a1.spec:160',
+    34: 'spec/a1.spec:28', 35: 'spec/a1.spec:29', 36: 'spec/a1.spec:34', 37: 'spec/a1.spec:39',
+    38: 'spec/a1.spec:42', 39: 'spec/a1.spec:43', 40: 'spec/a1.spec:44', 41: 'spec/a1.spec:45',
+    42: 'spec/a1.spec:46', 43: 'spec/a1.spec:47', 44: 'spec/a1.spec:48', 45: 'spec/a1.spec:51',
+    46: 'spec/a1.spec:52', 47: 'spec/a1.spec:53', 48: 'spec/a1.spec:54', 51: 'spec/a1.spec:57',
+    52: 'spec/a1.spec:58', 60: 'spec/a1.spec:65', 63: 'spec/a1.spec:66', 72: 'spec/a1.spec:72',
+    81: 'spec/a1.spec:78', 90: 'spec/a1.spec:84', 91: 'spec/a1.spec:85', 94: 'spec/a1.spec:86',
+    95: 'spec/a1.spec:87', 96: 'spec/a1.spec:88', 102: 'spec/a1.spec:90', 103: 'spec/a1.spec:91',
+    104: 'spec/a1.spec:92', 105: 'spec/a1.spec:93', 114: 'spec/a1.spec:99', 116: 'spec/a1.spec:100',
+    117: 'spec/a1.spec:102', 118: 'spec/a1.spec:103', 119: 'spec/a1.spec:105', 120: 'spec/a1.spec:104',
+    121: 'spec/a1.spec:104', 126: 'spec/a1.spec:101', 127: 'spec/a1.spec:106', 131: 'spec/a1.spec:114',
+    133: 'spec/a1.spec:115', 134: 'spec/a1.spec:116', 135: 'spec/a1.spec:120', 136: 'spec/a1.spec:119',
+    137: 'spec/a1.spec:119', 142: 'spec/a1.spec:121', 146: 'spec/a1.spec:126', 148: 'spec/a1.spec:127',
+    149: 'spec/a1.spec:128', 150: 'spec/a1.spec:130', 151: 'spec/a1.spec:129', 156: 'spec/a1.spec:129',
+    162: 'spec/a1.spec:100', 163: 'spec/a1.spec:102', 164: 'spec/a1.spec:103', 165: 'spec/a1.spec:105',
+    166: 'spec/a1.spec:104', 167: 'spec/a1.spec:104', 168: 'spec/a1.spec:119', 173: 'spec/a1.spec:101',
+    174: 'spec/a1.spec:106', 175: 'spec/a1.spec:121', 176: 'spec/a1.spec:129', 189: 'spec/a1.spec:137',
+    192: 'spec/a1.spec:138', 198: 'spec/a1.spec:140', 199: 'spec/a1.spec:141', 200: 'spec/a1.spec:142',
+    201: 'spec/a1.spec:143', 202: 'spec/a1.spec:144', 203: 'spec/a1.spec:145', 204: 'spec/a1.spec:148',
+    211: 'spec/a1.spec:151', 213: 'spec/a1.spec:152', 214: 'spec/a1.spec:152', 215: 'spec/a1.spec:153',
+    216: 'spec/a1.spec:154', 217: 'spec/a1.spec:155', 218: 'spec/a1.spec:156', 223: 'spec/a1.spec:156',
+    236: 'spec/a1.spec:168', 237: 'spec/a1.spec:169', 238: 'spec/a1.spec:170', 239: 'spec/a1.spec:171',
+    242: 'spec/a1.spec:172', 251: 'spec/a1.spec:174', 252: 'spec/a1.spec:175', 253: 'spec/a1.spec:176',
+    254: 'spec/a1.spec:177', 255: 'spec/a1.spec:181', 256: 'spec/a1.spec:182', 257: 'spec/a1.spec:185',
+    258: 'spec/a1.spec:186', 259: 'spec/a1.spec:187', 260: 'spec/a1.spec:188', 261: 'spec/a1.spec:189',
+    262: 'spec/a1.spec:190', 263: 'spec/a1.spec:191', 264: 'spec/a1.spec:192', 265: 'spec/a1.spec:193',
+    266: 'spec/a1.spec:194', 267: 'spec/a1.spec:195', 268: 'spec/a1.spec:196', 269: 'spec/a1.spec:197',
+    270: 'spec/a1.spec:198', 282: 'spec/a1.spec:205', 284: 'spec/a1.spec:207', 285: 'spec/a1.spec:206',
+    286: 'spec/a1.spec:207', 291: 'spec/a1.spec:208', 295: 'spec/a1.spec:212', 297: 'spec/a1.spec:213',
+    298: 'spec/a1.spec:215', 299: 'spec/a1.spec:214', 300: 'spec/a1.spec:215', 305: 'spec/a1.spec:213',
+    306: 'spec/a1.spec:216', 310: 'spec/a1.spec:225', 312: 'spec/a1.spec:227', 313: 'spec/a1.spec:226',
+    314: 'spec/a1.spec:227', 315: 'spec/a1.spec:229', 316: 'spec/a1.spec:229', 317: 'spec/a1.spec:229',
+    322: 'spec/a1.spec:231', 326: 'spec/a1.spec:234', 328: 'spec/a1.spec:236', 329: 'spec/a1.spec:235',
+    330: 'spec/a1.spec:236', 331: 'spec/a1.spec:237', 332: 'spec/a1.spec:237', 333: 'spec/a1.spec:237',
+    338: 'spec/a1.spec:239', 342: 'spec/a1.spec:246', 344: 'spec/a1.spec:248', 345: 'spec/a1.spec:248',
+    346: 'spec/a1.spec:247', 347: 'spec/a1.spec:248', 348: 'spec/a1.spec:250', 349: 'spec/a1.spec:250',
+    350: 'spec/a1.spec:250', 355: 'spec/a1.spec:252', 359: 'spec/a1.spec:255', 361: 'spec/a1.spec:257',
+    362: 'spec/a1.spec:257', 363: 'spec/a1.spec:256', 364: 'spec/a1.spec:257', 365: 'spec/a1.spec:258',
+    366: 'spec/a1.spec:258', 367: 'spec/a1.spec:258', 372: 'spec/a1.spec:260', 373: 'spec/a1.spec:262',
+    379: 'spec/a1.spec:207', 380: 'spec/a1.spec:206', 381: 'spec/a1.spec:207', 382: 'spec/a1.spec:208',
+    383: 'spec/a1.spec:213', 388: 'spec/a1.spec:208', 389: 'spec/a1.spec:213', 390: 'spec/a1.spec:216',
+    396: 'spec/a1.spec:227', 397: 'spec/a1.spec:226', 398: 'spec/a1.spec:227', 399: 'spec/a1.spec:229',
+    400: 'spec/a1.spec:229', 401: 'spec/a1.spec:229', 402: 'spec/a1.spec:231', 407: 'spec/a1.spec:231',
+    408: 'spec/a1.spec:239', 414: 'spec/a1.spec:248', 415: 'spec/a1.spec:248', 416: 'spec/a1.spec:247',
+    417: 'spec/a1.spec:248', 418: 'spec/a1.spec:250', 419: 'spec/a1.spec:250', 420: 'spec/a1.spec:250',
+    421: 'spec/a1.spec:252', 426: 'spec/a1.spec:252', 427: 'spec/a1.spec:260', 428: 'spec/a1.spec:262',
+    438: 'spec/a1.spec:280', 440: 'spec/a1.spec:270', 441: 'spec/a1.spec:270', 442: 'spec/a1.spec:270',
+    443: 'spec/a1.spec:270', 444: 'spec/a1.spec:269', 447: 'spec/a1.spec:281', 449: 'spec/a1.spec:281',
+    452: 'spec/a1.spec:282', 454: 'spec/a1.spec:273', 474: 'spec/a1.spec:178', 475: 'spec/a1.spec:179',
+    476: 'spec/a1.spec:180', 479: 'spec/a1.spec:90', 480: 'spec/a1.spec:91', 481: 'spec/a1.spec:92',
+    482: 'spec/a1.spec:93', 485: 'spec/a1.spec:140', 486: 'spec/a1.spec:141', 487: 'spec/a1.spec:142',
+    488: 'spec/a1.spec:143', 489: 'spec/a1.spec:144', 490: 'spec/a1.spec:145', 491: 'spec/a1.spec:148',
+    494: 'spec/a1.spec:140 (via spec/a1.spec:161)', 495: 'spec/a1.spec:141 (via spec/a1.spec:161)',
+    496: 'spec/a1.spec:142 (via spec/a1.spec:161)', 497: 'spec/a1.spec:143 (via spec/a1.spec:161)',
+    498: 'spec/a1.spec:144 (via spec/a1.spec:161)', 499: 'spec/a1.spec:145 (via spec/a1.spec:161)',
+    500: 'spec/a1.spec:162', 503: 'spec/a1.spec:174', 504: 'spec/a1.spec:175', 505: 'spec/a1.spec:176',
+    506: 'spec/a1.spec:177', 507: 'spec/a1.spec:181', 508: 'spec/a1.spec:182', 509: 'spec/a1.spec:185',
+    510: 'spec/a1.spec:186', 511: 'spec/a1.spec:187', 512: 'spec/a1.spec:188', 513: 'spec/a1.spec:189',
+    514: 'spec/a1.spec:190', 515: 'spec/a1.spec:191', 516: 'spec/a1.spec:192', 517: 'spec/a1.spec:193',
+    518: 'spec/a1.spec:194', 519: 'spec/a1.spec:195', 520: 'spec/a1.spec:196', 521: 'spec/a1.spec:197',
+    522: 'spec/a1.spec:198', 532: 'spec/a1.spec:62', 534: 'spec/a1.spec:69', 536: 'spec/a1.spec:75',
+    539: 'spec/a1.spec:82', 542: 'spec/a1.spec:135', 545: 'spec/a1.spec:161', 549: 'spec/a1.spec:166',
+    552: 'spec/a1.spec:65', 553: 'spec/a1.spec:84', 554: 'spec/a1.spec:85', 555: 'spec/a1.spec:137',
+    556: 'spec/a1.spec:137 (via spec/a1.spec:161)', 557: 'spec/a1.spec:168', 558: 'spec/a1.spec:169',
+    559: 'spec/a1.spec:170', 560: 'spec/a1.spec:171',
 })

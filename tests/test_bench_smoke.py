@@ -46,8 +46,8 @@ def test_smallest_benchmark_runs_in_process(tmp_path):
     assert step["checks"]["control_step"]["elements"] == ["e_1_1", "c_1"]
     assert step["checks"]["control_step"]["ran"] == ["e_1_1", "c_1"]
     assert step["checks"]["control_step+vision"]["elements"] == ["e_1_1", "r_1_2", "c_1"]
-    assert step["checks"]["control_step"]["compared"] == ["command", "increment", "joints", "pose",
-                                                           "previous_pose"]
+    assert step["checks"]["control_step"]["compared"] == ["command", "commanded", "increment", "joints", "pose",
+                                                           "previous_increment"]
     assert "target" in step["checks"]["control_step+vision"]["compared"]
     assert step["ratio"]["median"] > 0
     vis = results["vision"]["320x240"]
@@ -94,7 +94,8 @@ def test_hand_written_step_fields_resolve_against_the_agent():
     p = paper.load()
     assert p.behaviour in AGENT.behaviours and set(p.closed_loop_behaviours) <= set(AGENT.behaviours)
     fields = {g: p.handwritten_fields(AGENT, g) for g in ("params", "inputs", "outputs")}
-    assert fields["inputs"]["previous_pose"] == paper.FieldRef("c_1", "memory", "s_0_E_T_p")
+    assert fields["inputs"]["previous_increment"] == paper.FieldRef("c_1", "memory", "E_T_dprime_p")
+    assert fields["inputs"]["commanded"] == paper.FieldRef("c_1", "inputs", "e_x_1_2")
     assert fields["outputs"]["command"] == paper.FieldRef("e_1_1", "outputs", "E_y")
     assert fields["params"]["max_angular_acceleration"].key == "epsilon_max"
     with pytest.raises(KeyError, match="no_such_field"):
@@ -115,6 +116,6 @@ def test_bench_code_names_no_field_of_the_paper_agent():
     for e in AGENT.elements:
         names |= {e.slot} | ({e.device} if e.device else set()) | set(e.definition.inputs) \
             | set(e.definition.outputs) | {m for m in e.definition.memory if not re.fullmatch(r"[a-z]+", m)}
-    assert {"E_x", "c_y", "hsv_low", "v_max", "s_0_E_T_p", "position"} <= names
+    assert {"E_x", "c_y", "hsv_low", "v_max", "E_T_dprime_p", "position"} <= names
     hits = [h for p in python_files("bench") for h in names_in_code(p, names)]
     assert not hits, "names of the paper's agent in bench/ code (put them in bench/paper.toml):\n" + "\n".join(hits)

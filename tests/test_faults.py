@@ -21,11 +21,14 @@ import pytest
 from conftest import ROOT
 
 from easpec.harness.experiment import RunOptions, run_experiment
+from commanded_motion import CommandedMotion, commanded_motion
+
 from easpec.harness.faults import (
     FAULT_NAMES,
     FaultPlan,
     FaultSyntaxError,
     Freeze,
+    LinkFault,
     ReplaceInput,
     non_finite_like,
     parse_fault,
@@ -39,6 +42,11 @@ from easpec.runtime.world.scene import World
 pytestmark = pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
 
 A_TOL = 2.0  # acceleration bound, in units of the spec's a_max (see the module docstring)
+#: the commanded motion's bounds hold exactly, up to the inverse kinematics' accuracy: its solution
+#: reaches the desired pose within 1e-12 m (1e-12 rad, its stopping rule), so a velocity (a first
+#: difference over dt = 2 ms) is exact within 2e-12 / 2e-3 = 1e-9, an acceleration (a second
+#: difference over dt^2) within 4e-12 / 4e-6 = 1e-6 (m/s, m/s^2; rad/s, rad/s^2)
+V_CMD_TOL, A_CMD_TOL = 1e-9, 2e-6
 V_TOL = 1.02  # speed bound, in units of v_max
 REACQUIRE_M, REACQUIRE_S = 0.015, 2.0
 #: a lost target is seen by c_1 one or two frames later (40-80 ms), and braking to rest takes ~0.2 s:
@@ -60,10 +68,21 @@ def c1(a1):
     return a1.AGENT.initial_memory()["c_1"]
 
 
+#: the commanded motion of each closed-loop run of this module and the windows in which a fault
+#: replaced the commands, by the run's behaviour, faults, duration and seed: the bounds test at the
+#: end of the module judges the runs the other tests made (the suite runs each once)
+COMMANDED: dict[tuple, tuple[CommandedMotion, list[tuple[float, float]]]] = {}
+
+
 def run(a1, behaviour: str, faults, duration: float, record=(), seed: int = 0):
     plan = FaultPlan(faults, seed=seed)
     result = run_experiment(a1, RunOptions(behaviour, duration_s=duration, settle_s=1.0, record=tuple(record)),
                             faults=plan)
+    kinds = {e.slot: e.definition.kind for e in a1.AGENT.elements}
+    replaced = [(f.t0, f.t1) for f in plan.faults if isinstance(f, LinkFault) and any(
+        (kinds[producer], kinds[consumer]) == ("control_subsystem", "virtual_effector")
+        for consumer, _, producer, _ in f.links)]
+    COMMANDED[(behaviour, tuple(faults), duration, seed)] = (commanded_motion(plan.log), replaced)
     return result, plan
 
 
@@ -205,22 +224,21 @@ def test_a_lost_target_brakes_within_a_max_instead_of_stopping_dead():
     dt, v_max, w_max, a_max, eps_max = 0.002, 0.3, 0.5, 1.0, 2.0
     pose = geometry.pose(0.8, 0.0, 0.6, math.pi, 0.0, 0.0)
     step = np.eye(4)
-    step[:3, 3] = (0.1 * dt, 0.0, 0.0)  # moving at 0.1 m/s along E x
-    prev = pose @ np.linalg.inv(step)
+    step[:3, 3] = (0.1 * dt, 0.0, 0.0)  # moving at 0.1 m/s along E x: the increment sent last
     for delta in (None, np.full((4, 4), np.nan)):
-        p, q, speeds = pose.copy(), prev.copy(), [0.1]
+        p, previous, speeds = pose.copy(), step, [0.1]
         for _ in range(200):
-            inc = motion.realisable_increment(delta, 25, p, q, dt, v_max, w_max, a_max, eps_max)
-            q, p = p, p @ inc
+            inc = motion.realisable_increment(delta, 25, previous, dt, v_max, w_max, a_max, eps_max)
+            p, previous = p @ inc, inc
             speeds.append(np.linalg.norm(inc[:3, 3]) / dt)
         dv = -np.diff(speeds)
         assert dv.max() <= a_max * dt * (1 + 1e-6) and dv.min() >= -1e-12  # braking, bounded
         assert speeds[-1] < 1e-6  # at rest
         travelled = np.linalg.norm(p[:3, 3] - pose[:3, 3])
         assert travelled == pytest.approx(0.1 ** 2 / (2 * a_max), rel=0.1)  # v^2 / 2a: 5 mm
-    # a non-finite measured pose: the velocity is unknown, hold now
+    # a non-finite previous increment: the velocity is unknown, hold now
     bad = np.full((4, 4), np.nan)
-    assert np.array_equal(motion.realisable_increment(None, 25, bad, prev, dt, v_max, w_max, a_max, eps_max), np.eye(4))
+    assert np.array_equal(motion.realisable_increment(None, 25, bad, dt, v_max, w_max, a_max, eps_max), np.eye(4))
 
 
 # =============================================================================================
@@ -247,22 +265,23 @@ def test_lost_target_holds_without_a_jump_then_reacquires(a1, c1, behaviour, fau
     # the servo braked and held its pose: at rest from HOLD_S into the window
     speed, _, ts = kinematics_of(trace)
     assert speed[(ts > t0 + HOLD_S) & (ts < t1)].max() < 1e-3
-    # without a jump, losing the target and holding; SAC also catching up again (EIH: see the xfail)
-    assert_never_jumps(trace, c1, until=math.inf if behaviour == "pb_eol_sac" else t1 + 0.1)
+    # without a jump, losing the target, holding and catching up again
+    assert_never_jumps(trace, c1)
     # and reacquired the ball once it was back
     assert reacquisition_time(trace, t1) <= REACQUIRE_S
     assert error(trace)[-1] < 0.01
     assert_commands_safe(plan)
 
 
-@pytest.mark.xfail(strict=True, reason="EIH catching up after an outage brakes at ~3.5 a_max: the "
-                   "eye-in-hand target is measured relative to the gripper 40-80 ms earlier, so at "
-                   "catch-up speed the arm reaches it sooner than the estimate says and the law's "
-                   "no-overshoot braking is harder than a_max (needs latency compensation in the spec)")
 def test_eih_catching_up_after_a_long_outage_keeps_the_acceleration_bound(a1, c1):
-    result, _ = run(a1, "pb_eol_eih", ["burst:2.2-3.2"], duration=5.2)
-    assert reacquisition_time(result.trace, 3.2) <= REACQUIRE_S  # this part holds
+    """The eye-in-hand target is measured relative to the gripper 40-80 ms earlier, so at catch-up
+    speed the arm reaches it sooner than the estimate says. c_1 bounds its increment against the
+    one it sent last (not the measured velocity, four periods behind), so braking then stays
+    within a_max (it reached ~4 a_max when the bound was applied against the measured velocity)."""
+    result, plan = run(a1, "pb_eol_eih", ["burst:2.2-3.2"], duration=5.2)
+    assert reacquisition_time(result.trace, 3.2) <= REACQUIRE_S
     assert_never_jumps(result.trace, c1)
+    assert commanded_motion(plan.log).a.max() <= c1["a_max"] + A_CMD_TOL
 
 
 @pytest.mark.parametrize("behaviour", ["pb_eol_sac", "pb_eol_eih"])
@@ -365,6 +384,11 @@ def test_non_finite_and_stale_inputs_never_reach_the_motors_and_are_visible(a1, 
     assert reacquisition_time(trace, window(faults[-1][0])[1]) <= REACQUIRE_S
 
 
+#: the spec lines of e_{1,1}'s joint guard (`\Theta = admissible_joints(...) ?? \Theta_p`), where
+#: the metrics count its fallbacks
+GUARD_LINES = [f"spec/a1.spec:{n}" for n, text in enumerate((ROOT / "spec" / "a1.spec").read_text().splitlines(), 1)
+               if "= admissible_joints(" in text]
+
 EFFECTOR_FAULTS = {
     # an unreachable increment, an increment to a singular pose, a non-rigid one (each: hold, then
     # c_1 takes over again), then a rotation about the approach axis past j6's limit
@@ -377,8 +401,9 @@ EFFECTOR_FAULTS = {
 
 @pytest.mark.parametrize("case", sorted(EFFECTOR_FAULTS))
 def test_virtual_effector_never_commands_a_non_finite_or_out_of_limit_position(a1, c1, case):
-    """e_{1,1}'s input from c_1 is replaced by bad increments. The virtual effector holds (?? at
-    spec lines 102/112) and never sends a non-finite or out-of-limit motor command."""
+    """e_{1,1}'s input from c_1 is replaced by bad increments. The virtual effector holds (the ??
+    of its joint guard, written in each of its three functions) and never sends a non-finite or
+    out-of-limit motor command."""
     faults, joint, duration = EFFECTOR_FAULTS[case]
     result, plan = run(a1, "pb_eol_sac", faults, duration=duration)
     trace, m = result.trace, result.metrics
@@ -390,7 +415,7 @@ def test_virtual_effector_never_commands_a_non_finite_or_out_of_limit_position(a
         inside = (t >= t0) & (t <= t1 + 0.01)
         assert np.diff(fb, prepend=fb[0])[inside].sum() > 0, f"{fault}: no ?? fallback in its window"
         assert m["faults"]["injected"][fault] > 0
-    assert m["fallbacks"]["spec/a1.spec:109"] > 100 and m["fallbacks"]["spec/a1.spec:119"] > 100
+    assert len(GUARD_LINES) == 3 and all(m["fallbacks"][line] > 100 for line in GUARD_LINES)
     # the last drive reached the limit it aims at and stopped within one period's motion of it
     # (motor rad: j3 gear 110 at <= 0.25 m/s, j6 gear 60 at 3 rad/s: < 0.4 per period)
     cmds, times = plan.log.array(), np.array(plan.log.times)
@@ -572,3 +597,58 @@ def test_blind_hides_the_ball_from_one_camera_only(a1):
     blind = plan.faults[0]
     assert blind.wrap_device("R_1_1", Camera(), world).read() == "frame"
     assert blind.wrap_device("R_1_2", Camera(), world).read() is None
+
+
+# =============================================================================================
+# 5. the commanded motion: v_max, omega_max, a_max, epsilon_max under every fault class
+# =============================================================================================
+#: the closed-loop runs of this module (the same arguments as the tests above, which made them;
+#: the last one is this test's own) and, together, every fault class
+BOUND_RUNS = [
+    ("pb_eol_sac", ("burst:2.2-3.2",), 5.7), ("pb_eol_sac", ("occlude:2.2-3.2",), 5.7),
+    ("pb_eol_eih", ("burst:2.2-2.7",), 5.2), ("pb_eol_eih", ("out-of-view:2.2-2.7",), 5.2),
+    ("pb_eol_eih", ("burst:2.2-3.2",), 5.2),
+    ("pb_eol_sac", ("drop:0.3",), 5.0), ("pb_eol_eih", ("drop:0.3",), 5.0),
+    ("pb_eol_sac", ("decoy:0.5-4",), 4.0), ("pb_eol_eih", ("decoy:0.5-4",), 4.0),
+    ("pb_eol_sac", ("noise:30", "speckle:0.01"), 4.0), ("pb_eol_eih", ("noise:30", "speckle:0.01"), 4.0),
+    *[(b, tuple(f for f, _ in SENSOR_FAULTS[b]), 5.0) for b in sorted(SENSOR_FAULTS)],
+    *[("pb_eol_sac", tuple(EFFECTOR_FAULTS[c][0]), EFFECTOR_FAULTS[c][2]) for c in sorted(EFFECTOR_FAULTS)],
+    ("pb_eol_sac", ("freeze:r_1_1:1.5-2.5",), 4.5),
+    ("pb_eol_sac", ("runaway:1-3",), 4.5), ("pb_eol_eih", ("runaway:1-3.5:0,0.35,0",), 4.5),
+    ("pb_eol_sac", ("occlude:1-4.5", "decoy-at:1-4.5:1.15,-0.4,0.35"), 4.5),
+    ("pb_eol_eih", ("blind:R_1_2:1.5-1.8", "push:2.2-2.5:0.1,0,0.05"), 3.5),
+]
+
+
+def test_the_bound_runs_cover_every_fault_class():
+    assert {parse_fault(f).text.partition(":")[0] for _, faults, _ in BOUND_RUNS for f in faults} == set(FAULT_NAMES)
+
+
+@pytest.mark.parametrize("behaviour,faults,duration", BOUND_RUNS,
+                         ids=[f"{b}-{'+'.join(f.partition(':')[0] for f in fs)}" for b, fs, _ in BOUND_RUNS])
+def test_the_commanded_motion_never_exceeds_v_max_omega_max_a_max_epsilon_max(a1, c1, behaviour, faults, duration):
+    """Issue 12, item 5. The motion every motor command asked for (E_1's input through the world's
+    transmissions and MuJoCo's kinematics: tests/commanded_motion.py), never c_1's own values,
+    stays within the spec's four bounds over each run. A fault that replaces e_{1,1}'s input from
+    c_1 (a NaN or an unreachable increment, a drive past a joint limit) commands the arm itself:
+    there the commands are the fault's, judged from the period after its window."""
+    key = (behaviour, faults, duration, 0)
+    if key not in COMMANDED:  # run alone, or this test's own run
+        run(a1, behaviour, list(faults), duration)
+    motion, replaced = COMMANDED[key]
+    assert len(motion.t) == round(duration / 0.002) and np.allclose(np.diff(motion.t), 0.002)
+
+    def own(t):  # the commands c_1's increments made: a replacing fault's window and one period after
+        keep = np.ones(t.shape, bool)
+        for t0, t1 in replaced:
+            keep &= (t < t0 - 1e-9) | (t > t1 + 0.0041)
+        return keep
+
+    peak = motion.window(own)
+    bounds = {"v": c1["v_max"] + V_CMD_TOL, "w": c1["omega_max"] + V_CMD_TOL,
+              "a": c1["a_max"] + A_CMD_TOL, "eps": c1["epsilon_max"] + A_CMD_TOL}
+    assert all(peak[k] <= bounds[k] for k in bounds), (peak, bounds)
+    assert peak["a"] > 0.5 * c1["a_max"]  # the servo did accelerate (the bound is not vacuous)
+    if replaced:  # and the replacing faults did command motion outside the bounds (or a hold)
+        inside = motion.window(lambda t: ~own(t))
+        assert inside["a"] > c1["a_max"] or inside["eps"] > c1["epsilon_max"], inside

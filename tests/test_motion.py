@@ -18,14 +18,22 @@ DOWN = geometry.pose(0.8, 0.0, 0.6, np.pi, 0.0, 0.0)
 
 
 def run_to(target_increment: np.ndarray, gain: float, steps: int):
-    """Apply the reduction repeatedly as an ideal arm would: returns the commanded increments."""
-    pose, prev, out = DOWN.copy(), None, []
+    """Apply the reduction repeatedly as an ideal arm would (from rest): returns the commanded increments."""
+    pose, prev, out = DOWN.copy(), np.eye(4), []
     goal = DOWN @ target_increment
     for _ in range(steps):
-        inc = motion.realisable_increment(np.linalg.inv(pose) @ goal, gain, pose, prev, DT, V, W, A, EPS)
-        prev, pose = pose, pose @ inc
+        inc = motion.realisable_increment(np.linalg.inv(pose) @ goal, gain, prev, DT, V, W, A, EPS)
+        prev, pose = inc, pose @ inc
         out.append(inc)
     return pose, goal, out
+
+
+def velocities(prev: np.ndarray, inc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Linear and angular velocity of two consecutive increments, both in the frame the second one
+    starts from (where the first one ends): what the commanded motion's acceleration is made of."""
+    v0 = prev[:3, :3].T @ prev[:3, 3] / DT
+    w0 = np.asarray(pin.log3(prev[:3, :3])) / DT
+    return v0, w0, inc[:3, 3] / DT, np.asarray(pin.log3(inc[:3, :3])) / DT
 
 
 @settings(max_examples=25, deadline=None)
@@ -33,15 +41,18 @@ def run_to(target_increment: np.ndarray, gain: float, steps: int):
 def test_increments_stay_within_the_bounds_and_reach_the_target(t, r, gain):
     target = geometry.pose(*t, *r)
     pose, goal, incs = run_to(target, gain, 3000)
-    steps = np.array([np.linalg.norm(i[:3, 3]) for i in incs])
-    assert steps.max() <= V * DT + 1e-12
-    assert np.abs(np.diff(steps / DT)).max() <= A * DT + 1e-9
+    prev = np.eye(4)
+    for inc in incs:
+        v0, w0, v, w = velocities(prev, inc)
+        assert np.linalg.norm(v) <= V * (1 + 1e-12) and np.linalg.norm(w) <= W * (1 + 1e-12)
+        assert np.linalg.norm(v - v0) <= A * DT * (1 + 1e-9) and np.linalg.norm(w - w0) <= EPS * DT * (1 + 1e-9)
+        prev = inc
     assert np.linalg.norm(pose[:3, 3] - goal[:3, 3]) < 1e-4
 
 
 def test_no_target_holds_and_first_step_starts_from_rest():
-    assert np.allclose(motion.realisable_increment(None, 10, DOWN, DOWN, DT, V, W, A, EPS), np.eye(4))
-    first = motion.realisable_increment(geometry.pose(0.1, 0, 0, 0, 0, 0), 10, DOWN, None, DT, V, W, A, EPS)
+    assert np.allclose(motion.realisable_increment(None, 10, np.eye(4), DT, V, W, A, EPS), np.eye(4))
+    first = motion.realisable_increment(geometry.pose(0.1, 0, 0, 0, 0, 0), 10, np.eye(4), DT, V, W, A, EPS)
     assert np.linalg.norm(first[:3, 3]) <= A * DT * DT + 1e-12
 
 
@@ -72,81 +83,73 @@ def _discrete_brake(dist, acc, dt):
 @FAST
 @given(
     t_dir=vec3, t_len=st.floats(0.0, 0.5), r_dir=vec3, r_len=st.floats(0.0, 3.0),
-    v_dir=vec3, v_mag=st.floats(0.0, 0.6), w_dir=vec3, w_mag=st.floats(0.0, 3.0),
-    c_rv=vec3, c_t=vec3, gain=st.one_of(st.floats(0.0, 200.0), st.just(UNBOUNDED_GAIN)),
+    v_dir=vec3, v_frac=st.floats(0.0, 1.0), w_dir=vec3, w_frac=st.floats(0.0, 1.0),
+    gain=st.one_of(st.floats(0.0, 200.0), st.just(UNBOUNDED_GAIN)),
     v_max=st.floats(0.01, 0.5), w_max=st.floats(0.05, 2.0), a_max=st.floats(0.1, 5.0), eps_max=st.floats(0.5, 20.0),
 )
-def test_realisable_increment_bounds(t_dir, t_len, r_dir, r_len, v_dir, v_mag, w_dir, w_mag, c_rv, c_t, gain,
+def test_realisable_increment_bounds(t_dir, t_len, r_dir, r_len, v_dir, v_frac, w_dir, w_frac, gain,
                                      v_max, w_max, a_max, eps_max):
+    """From any previous increment within the speed bounds: the new one is within them too, its
+    velocity differs from the previous one by at most a_max * dt (eps_max * dt) as a vector, and
+    it moves toward the target as the servo law and the braking bound allow."""
     assume(np.linalg.norm(t_dir) > 1e-3 and np.linalg.norm(r_dir) > 1e-3)
     assume(np.linalg.norm(v_dir) > 1e-3 and np.linalg.norm(w_dir) > 1e-3)
     t_d = t_dir / np.linalg.norm(t_dir) * t_len
     r_d = r_dir / np.linalg.norm(r_dir) * r_len
     delta = pose(r_d, t_d)
-    pose_c = pose(c_rv * 3.0, c_t)
-    v = v_dir / np.linalg.norm(v_dir) * v_mag  # measured velocities in E_c
-    w = w_dir / np.linalg.norm(w_dir) * w_mag
-    # previous pose: one period before, moving with (v, w) expressed in E_c
-    step = pose(w * DT, v * DT)  # T[E_p <- E_c]
-    pose_p = pose_c @ np.linalg.inv(step)
-    out = motion.realisable_increment(delta, gain, pose_c, pose_p, DT, v_max, w_max, a_max, eps_max)
+    v_p = v_dir / np.linalg.norm(v_dir) * v_frac * v_max  # previous velocities, in the new start frame
+    w_p = w_dir / np.linalg.norm(w_dir) * w_frac * w_max
+    R = pin.exp3(w_p * DT)
+    previous = pose(w_p * DT, R @ v_p * DT)  # its translation is along the axes it starts from
+    out = motion.realisable_increment(delta, gain, previous, DT, v_max, w_max, a_max, eps_max)
     assert out.shape == (4, 4) and out.dtype == np.float64
     np.testing.assert_allclose(out[3], [0, 0, 0, 1])
     np.testing.assert_allclose(out[:3, :3].T @ out[:3, :3], np.eye(3), atol=1e-12)
-    t_o, r_o = decompose(out)
-    # measured velocity as the function sees it (in E_c)
-    v_m = pose_c[:3, :3].T @ (pose_c[:3, 3] - pose_p[:3, 3]) / DT
-    w_m = np.asarray(pin.log3(pose_p[:3, :3].T @ pose_c[:3, :3])) / DT
+    v0, w0, v, w = velocities(previous, out)
+    np.testing.assert_allclose(v0, v_p, atol=1e-9)
+    np.testing.assert_allclose(w0, w_p, atol=1e-9)
     tol = 1e-9
-    for (o, d, meas, s_max, acc) in ((t_o, t_d, v_m, v_max, a_max), (r_o, r_d, w_m, w_max, eps_max)):
+    for (o, d, prev, s_max, acc) in ((v, t_d, v0, v_max, a_max), (w, r_d, w0, w_max, eps_max)):
+        assert np.linalg.norm(o) <= s_max * (1 + tol) + tol  # speed bound
+        assert np.linalg.norm(o - prev) <= acc * DT * (1 + tol) + tol  # acceleration bound, as a vector
         dist = np.linalg.norm(d)
-        n_o = np.linalg.norm(o)
-        speed = n_o / DT
-        if dist < 1e-12:
-            assert n_o < 1e-12
-            continue
-        u = d / dist
-        assert np.linalg.norm(o - n_o * u) < 1e-9  # same direction as delta
-        assert n_o <= dist + 1e-12  # never beyond the target
-        assert speed <= s_max * (1 + tol) + tol  # speed bound
-        # the servo law: no faster than gain * distance, unless braking harder than acc would be needed
-        assert speed <= max(gain * dist, np.linalg.norm(meas) - acc * DT) * (1 + tol) + tol
-        s_par = float(meas @ u)
-        assert speed <= max(0.0, s_par + acc * DT) + 1e-6  # acceleration bound
-        assert speed <= math.sqrt(2 * acc * dist) + tol  # braking bound
-        # deceleration is not harder than the bounds force
-        s_lo = max(0.0, s_par - acc * DT)
-        if s_lo <= min(s_max, _discrete_brake(dist, acc, DT)):
-            assert speed >= s_lo - 1e-6
+        # the velocity the law asks for: toward the target, gain * distance, braking-limited
+        want = d / dist * min(s_max, gain * dist, _discrete_brake(dist, acc, DT)) if dist > 1e-12 else 0 * d
+        if np.linalg.norm(want - prev) <= acc * DT:  # reachable within one period: reached
+            np.testing.assert_allclose(o, want, atol=1e-9)
+        else:  # else moved toward it by exactly acc * dt
+            assert np.linalg.norm(o - prev) == pytest.approx(acc * DT, rel=1e-9)
+            assert np.linalg.norm(o - want) < np.linalg.norm(prev - want)
 
 
-def test_invalid_inputs_hold_and_no_target_at_rest_stays():
+def test_invalid_inputs_hold_and_no_target_brakes():
     delta = pose([0.1, 0, 0], [0.01, 0, 0])
     identity = np.eye(4)
     args = {"gain": 10.0, "dt": DT, "v_max": 0.2, "w_max": 1.0, "a_max": 1.0, "eps_max": 5.0}
 
-    def inc(d, c, p, **kw):
-        return motion.realisable_increment(d, kw["gain"], c, p, kw["dt"], kw["v_max"], kw["w_max"],
+    def inc(d, p, **kw):
+        return motion.realisable_increment(d, kw["gain"], p, kw["dt"], kw["v_max"], kw["w_max"],
                                            kw["a_max"], kw["eps_max"])
 
+    moving = pose([0, 0, 0], [0.1 * DT, 0, 0])  # 0.1 m/s along x
     for bad in (np.nan, np.inf):
         d = delta.copy()
         d[0, 3] = bad
-        np.testing.assert_array_equal(inc(d, identity, identity, **args), identity)  # no target, at rest
-        c = identity.copy()
-        c[1, 1] = bad
-        np.testing.assert_array_equal(inc(delta, c, identity, **args), identity)
-        np.testing.assert_array_equal(inc(delta, identity, c, **args), identity)
+        np.testing.assert_array_equal(inc(d, identity, **args), identity)  # no target, at rest
+        braked = inc(d, moving, **args)  # no target, moving: one period's braking
+        assert braked[0, 3] / DT == pytest.approx(0.1 - 1.0 * DT) and np.allclose(braked[:3, :3], np.eye(3))
+        p = identity.copy()
+        p[1, 1] = bad
+        np.testing.assert_array_equal(inc(delta, p, **args), identity)  # the velocity is unknown
         for k in args:
-            if k != "gain":
-                np.testing.assert_array_equal(inc(delta, identity, identity, **{**args, k: bad}), identity)
+            np.testing.assert_array_equal(inc(delta, identity, **{**args, k: bad}), identity)
     for k in ("dt", "a_max", "eps_max"):
-        np.testing.assert_array_equal(inc(delta, identity, identity, **{**args, k: 0.0}), identity)
-    np.testing.assert_array_equal(inc(delta, identity, identity, **{**args, "v_max": -1.0}), identity)
-    np.testing.assert_array_equal(inc(np.eye(4), identity, identity, **args), identity)
-    np.testing.assert_array_equal(inc(None, identity, identity, **args), identity)
-    np.testing.assert_array_equal(inc(delta[:3], identity, identity, **args), identity)
-    assert not np.array_equal(inc(delta, identity, identity, **args), identity)  # a valid one moves
+        np.testing.assert_array_equal(inc(delta, identity, **{**args, k: 0.0}), identity)
+    np.testing.assert_array_equal(inc(delta, identity, **{**args, "v_max": -1.0}), identity)
+    np.testing.assert_array_equal(inc(np.eye(4), identity, **args), identity)
+    np.testing.assert_array_equal(inc(None, identity, **args), identity)
+    np.testing.assert_array_equal(inc(delta[:3], identity, **args), identity)
+    assert not np.array_equal(inc(delta, identity, **args), identity)  # a valid one moves
 
 
 @pytest.mark.parametrize(
@@ -163,7 +166,7 @@ def test_bounded_motion_converges_in_near_minimum_time_without_overshoot(goal_t,
     start = pose([0.2, -0.1, 0.3], [0.5, 0.1, 0.6])
     goal = start @ pose(goal_r, goal_t)  # fixed target T[0 <- E_d]
     pose_c = start
-    pose_p = start @ np.linalg.inv(pose([0, 0, 0], np.asarray(v0, float) * DT))
+    prev = pose([0, 0, 0], np.asarray(v0, float) * DT)
     d0 = np.linalg.norm(goal_t)
     a0 = np.linalg.norm(goal_r)
     dist_prev, ang_prev = math.inf, math.inf
@@ -171,16 +174,17 @@ def test_bounded_motion_converges_in_near_minimum_time_without_overshoot(goal_t,
     n_steps = 0
     for n_steps in range(1, 5000):
         delta = np.linalg.inv(pose_c) @ goal
-        inc = motion.realisable_increment(delta, UNBOUNDED_GAIN, pose_c, pose_p, DT, v_max, w_max, a_max, eps_max)
-        pose_p, pose_c = pose_c, pose_c @ inc  # ideal servo: the increment is executed exactly
+        inc = motion.realisable_increment(delta, UNBOUNDED_GAIN, prev, DT, v_max, w_max, a_max, eps_max)
+        prev, pose_c = inc, pose_c @ inc  # ideal servo: the increment is executed exactly
         rem = np.linalg.inv(pose_c) @ goal
         dist = np.linalg.norm(rem[:3, 3])
         ang = np.linalg.norm(pin.log3(rem[:3, :3]))
-        # no overshoot: the origin stays on the segment towards the goal (world frame)
-        to_goal = goal[:3, 3] - pose_c[:3, 3]
-        start_to_goal = goal[:3, 3] - start[:3, 3]
-        assert to_goal @ start_to_goal >= -1e-12
-        assert dist <= dist_prev + 1e-12 or n_steps == 1
+        if not np.any(v0):
+            # no overshoot: the origin stays on the segment towards the goal (world frame)
+            to_goal = goal[:3, 3] - pose_c[:3, 3]
+            start_to_goal = goal[:3, 3] - start[:3, 3]
+            assert to_goal @ start_to_goal >= -1e-12
+            assert dist <= dist_prev + 1e-12 or n_steps == 1
         assert ang <= ang_prev + 1e-12
         dist_prev, ang_prev = dist, ang
         speeds.append(np.linalg.norm(inc[:3, 3]) / DT)
@@ -190,14 +194,14 @@ def test_bounded_motion_converges_in_near_minimum_time_without_overshoot(goal_t,
     assert dist < 1e-10 and ang < 1e-10
     speeds, wspeeds = np.array(speeds), np.array(wspeeds)
     assert speeds.max() <= v_max + 1e-12 and wspeeds.max() <= w_max + 1e-12
-    # speed changes of the planned profile stay within a*dt (after the initial reversal)
-    if not np.any(v0):
-        assert np.abs(np.diff(speeds)).max() <= a_max * DT * (1 + 1e-9)
+    # speed changes of the planned profile stay within a*dt
+    assert np.abs(np.diff(speeds)).max() <= a_max * DT * (1 + 1e-9)
     assert np.abs(np.diff(wspeeds)).max() <= eps_max * DT * (1 + 1e-9)
-    # time close to the minimum-time trapezoid / triangle profile
+    # time close to the minimum-time trapezoid / triangle profile (plus reversing first)
     t_lin = d0 / v_max + v_max / a_max if d0 > v_max**2 / a_max else 2 * math.sqrt(d0 / a_max)
     t_ang = a0 / w_max + w_max / eps_max if a0 > w_max**2 / eps_max else 2 * math.sqrt(a0 / eps_max)
-    assert n_steps * DT <= 1.1 * max(t_lin, t_ang) + 30 * DT
+    t_rev = 2 * np.linalg.norm(v0) / a_max
+    assert n_steps * DT <= 1.1 * max(t_lin + t_rev, t_ang) + 30 * DT
 
 
 # ---------------------------------------------------------------------- workspace, joints, waypoints

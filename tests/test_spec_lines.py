@@ -50,9 +50,12 @@ SITES = _call_sites()
 
 
 def test_every_operation_call_of_a_function_is_found():
-    """Every call site of a1's functions, each (function, operation) once: the test below can tell
-    which call failed by the function it failed in."""
-    assert len(SITES) == len({(el, fn, op) for _, el, fn, op, _ in SITES}) >= 20
+    """Every call site of a1's functions, each (function, operation, line) once: the test below
+    can tell which call failed by the function it failed in and the line it is written on (a
+    function may call one operation on several lines: ^{e,c}f_{1,1} calls forward_kinematics for
+    the measured pose, the pose last commanded and the one just commanded)."""
+    assert len(SITES) == len({(el, fn, op, line) for _, el, fn, op, line in SITES}) >= 20
+    assert len({(el, fn, op) for _, el, fn, op, _ in SITES}) < len(SITES)  # so the line is needed
     assert {op for *_, op, _ in SITES} >= {"op_inverse_kinematics", "op_ball_position", "op_limit_to_workspace"}
 
 
@@ -65,9 +68,14 @@ def _run_until_error(behaviour: str, debug: bool) -> SpecRuntimeError | None:
     return None
 
 
-def _failing_in(function: str, real):
+def _failing_in(function: str, real, line: int | None = None):
+    """``real``, failing when called from the generated ``function`` (and, given ``line``, only
+    from generated code of that spec line, by the module's line table)."""
+    where = None if line is None else f"spec/a1.spec:{line}"
+
     def fail_in_one_function(*args):
-        if sys._getframe(1).f_code.co_name == function:
+        caller = sys._getframe(1)
+        if caller.f_code.co_name == function and (where is None or a_1.SPEC_LINES.get(caller.f_lineno) == where):
             raise InjectedFailure(f"injected into {real.__name__}")
         return real(*args)
     return fail_in_one_function
@@ -77,7 +85,7 @@ def _failing_in(function: str, real):
                          ids=[f"{fn}-{op[3:]}-{line}" for _, _, fn, op, line in SITES])
 def test_a_failing_call_is_reported_at_its_own_spec_line(monkeypatch, behaviour, element, function,
                                                         operation, line):
-    monkeypatch.setattr(a_1, operation, _failing_in(function, getattr(a_1, operation)))
+    monkeypatch.setattr(a_1, operation, _failing_in(function, getattr(a_1, operation), line))
     exc = _run_until_error(behaviour, debug=True)
     assert exc is not None, f"{operation} was never called in {function}"
     assert isinstance(exc.__cause__, InjectedFailure)

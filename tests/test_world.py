@@ -205,22 +205,21 @@ def test_closed_loop_position_motion_through_ik_and_realisable_increment():
     goal = w.pose("gripper") @ np.array([[1, 0, 0, 0.03], [0, 1, 0, -0.04], [0, 0, 1, 0.0], [0, 0, 0, 1.0]])
     goal[:3, :3] = goal[:3, :3] @ pin.exp3(np.array([0.0, 0.0, 0.2]))
     theta_p = kin.motors_to_joints(arm.read(), w.drives["irp6"].gear, w.drives["irp6"].offset)
-    pose_p = kin.forward_kinematics(km, theta_p)
-    start = pose_p[:3, 3].copy()
+    start = kin.forward_kinematics(km, theta_p)[:3, 3].copy()
     d0 = np.linalg.norm(goal[:3, 3] - start)
-    speeds = []
+    speeds, previous = [], np.eye(4)
     for _ in range(400):  # 0.8 s
-        theta_c = kin.motors_to_joints(arm.read(), w.drives["irp6"].gear, w.drives["irp6"].offset)
-        pose_c = kin.forward_kinematics(km, theta_c)
-        delta = np.linalg.inv(pose_c) @ goal  # T[E_c <- E_d]
-        inc = motion.realisable_increment(delta, gain, pose_c, pose_p, dt, v_max, w_max, a_max, eps_max)
-        theta_d = kin.inverse_kinematics(km, pose_c @ inc, theta_p)
+        pose_p = kin.forward_kinematics(km, theta_p)  # the pose last commanded, as e_{1,1} reports it
+        delta = np.linalg.inv(pose_p) @ goal  # T[E_p <- E_d]
+        inc = motion.realisable_increment(delta, gain, previous, dt, v_max, w_max, a_max, eps_max)
+        theta_d = kin.inverse_kinematics(km, pose_p @ inc, theta_p)
         assert theta_d is not None
+        before = w.pose("gripper")[:3, 3].copy()
         arm.write(kin.joints_to_motors(theta_d, w.drives["irp6"].gear, w.drives["irp6"].offset))
-        theta_p, pose_p = theta_c, pose_c
+        theta_p, previous = theta_d, inc
         w.step()
         w.step()
-        speeds.append(np.linalg.norm(w.pose("gripper")[:3, 3] - pose_c[:3, 3]) / dt)
+        speeds.append(np.linalg.norm(w.pose("gripper")[:3, 3] - before) / dt)
         # progress along the straight line never passes the goal
         along = (w.pose("gripper")[:3, 3] - start) @ (goal[:3, 3] - start) / d0
         assert along <= d0 + 2e-4

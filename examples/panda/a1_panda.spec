@@ -30,9 +30,10 @@ operation inverse_kinematics(model: KinematicModel, pose: T[0 <- ?e], \Theta_p: 
 operation admissible_joints(model: KinematicModel, \Theta: optional[vector[7]]) -> optional[vector[7]] = motion.admissible_joints
 
 % The realisable-increment reduction (Sections 5.2, 5.4, 5.5): a proportional servo law, then the
-% velocity and acceleration bounds of one time quantum. No increment (no target) means: stop.
-operation realisable_increment(increment: optional[T[?c <- ?d]], gain: real, pose_c: T[0 <- ?c],
-    pose_p: optional[T[0 <- ?p]], dt: real, v_max: real, \omega_max: real, a_max: real,
+% velocity and acceleration bounds of one time quantum, against the increment sent one period
+% before (`previous`, the result of the last call: hence its type). No increment (no target): stop.
+operation realisable_increment(increment: optional[T[?c <- ?d]], gain: real, previous: T[?c <- ?r],
+    dt: real, v_max: real, \omega_max: real, a_max: real,
     \varepsilon_max: real) -> T[?c <- ?r] = motion.realisable_increment
 % The workspace the servos may not leave (MRROC++'s object follower: a box for the gripper position,
 % a cone of allowed approach directions): a target outside stops the arm at the boundary.
@@ -76,9 +77,10 @@ agent a_1 {
   virtual effector e_{1,1} {
     period 2 ms
     input  ^E_x e_{1,1} : optional[vector[7]] within 10 ms   % m_c from the encoders of E_1
-    input  ^c_x e_{1,1} : optional[T[E_c <- E_{d'}]]   % realisable increment from c_1 (none before the first)
+    input  ^c_x e_{1,1} : optional[T[E_p <- E_{d'}]]   % realisable increment from c_1 (none before the first)
     output ^E_y e_{1,1} : vector[7]           % m_{d'} to the motor drives of E_1
     output ^c_y e_{1,1} : optional[T[0 <- E_c]]    % current pose of the end-effector, to c_1
+    output ^c_y e_{1,1,2} : T[0 <- E_p]            % the pose just commanded, to c_1 (as MRROC++'s EDP)
     memory ^e e_{1,1} {
       model    : KinematicModel = load_kinematic_model("panda")
       gear     : vector[7] = [100, 100, 100, 100, 100, 100, 100]
@@ -86,19 +88,27 @@ agent a_1 {
       \Theta_p : vector[7] = [-0.091879247, -0.081670226, -0.103889378, -2.239716424, -0.010165542, 2.158460755, 0.595609446]
     }
 
-    function ^{e,c}f_{1,1} {                  % Fig. 5: proprioception
+    % Fig. 5: proprioception; and, as MRROC++'s EDP also reports it, the pose just commanded (the one
+    % the next increment is composed with, Fig. 6), so that c_1 bounds the commanded motion itself.
+    % It repeats the computation of ^{e,E}f_{1,1}; the generated step computes it once.
+    function ^{e,c}f_{1,1} {
       \Theta_c = motors_to_joints(^E_x e_{1,1}^i, ^e e_{1,1}^i.gear, ^e e_{1,1}^i.offset)
       ^c_y e_{1,1}^{i+1} = forward_kinematics(^e e_{1,1}^i.model, \Theta_c)
+      ^0_E T_p : T[0 <- E_p] = forward_kinematics(^e e_{1,1}^i.model, ^e e_{1,1}^i.\Theta_p)
+      ^0_E T_{d'} = ^0_E T_p * ^c_x e_{1,1}^i
+      \Theta_{d'} = admissible_joints(^e e_{1,1}^i.model,
+          inverse_kinematics(^e e_{1,1}^i.model, ^0_E T_{d'}, ^e e_{1,1}^i.\Theta_p)) ?? ^e e_{1,1}^i.\Theta_p
+      ^c_y e_{1,1,2}^{i+1} = forward_kinematics(^e e_{1,1}^i.model, \Theta_{d'})
     }
 
     % Fig. 6: control of the real effector. The paper composes the increment with the pose measured
     % by the encoders. A position servo lags its command, so commanding "measured pose + increment"
     % leaves the servo without stiffness, and with one period of delay the loop oscillates. As in
-    % MRROC++'s EDP, the increment is applied to the pose last commanded, which the servo tracks:
-    % \Theta_p in memory is the previous desired joint position (Fig. 7 keeps the measured one).
+    % MRROC++'s EDP, the increment is applied to the pose last commanded (E_p), which the servo
+    % tracks: \Theta_p in memory is the previous desired joint position (Fig. 7 keeps the measured one).
     function ^{e,E}f_{1,1} {
-      ^0_E T_c : T[0 <- E_c] = forward_kinematics(^e e_{1,1}^i.model, ^e e_{1,1}^i.\Theta_p)
-      ^0_E T_{d'} = ^0_E T_c * ^c_x e_{1,1}^i
+      ^0_E T_p : T[0 <- E_p] = forward_kinematics(^e e_{1,1}^i.model, ^e e_{1,1}^i.\Theta_p)
+      ^0_E T_{d'} = ^0_E T_p * ^c_x e_{1,1}^i
       % the remembered \Theta_p picks the inverse-kinematics solution; the command is finite and
       % within the joint limits, or (unreachable pose, bad input) e_{1,1} holds the last one
       \Theta_{d'} = admissible_joints(^e e_{1,1}^i.model,
@@ -109,8 +119,8 @@ agent a_1 {
     % Fig. 7: memory of the joint positions, here the ones just commanded (see Fig. 6). It repeats
     % the computation of ^{e,E}f_{1,1}, as the paper allows; the generated step computes it once.
     function ^{e,e}f_{1,1} {
-      ^0_E T_c : T[0 <- E_c] = forward_kinematics(^e e_{1,1}^i.model, ^e e_{1,1}^i.\Theta_p)
-      ^0_E T_{d'} = ^0_E T_c * ^c_x e_{1,1}^i
+      ^0_E T_p : T[0 <- E_p] = forward_kinematics(^e e_{1,1}^i.model, ^e e_{1,1}^i.\Theta_p)
+      ^0_E T_{d'} = ^0_E T_p * ^c_x e_{1,1}^i
       ^e e_{1,1}^{i+1}.\Theta_p = admissible_joints(^e e_{1,1}^i.model,
           inverse_kinematics(^e e_{1,1}^i.model, ^0_E T_{d'}, ^e e_{1,1}^i.\Theta_p)) ?? ^e e_{1,1}^i.\Theta_p
     }
@@ -150,10 +160,11 @@ agent a_1 {
   % ---- the control subsystem ----
   control subsystem c_1 {
     period 2 ms phase 1 ms                         % half a period after e_{1,1}: c_1 -> e_{1,1} in one period
-    input  ^e_x c_{1,1} : optional[T[0 <- E_c]] within 10 ms    % from e_{1,1}
+    input  ^e_x c_{1,1} : optional[T[0 <- E_c]] within 10 ms    % from e_{1,1}: the measured pose
+    input  ^e_x c_{1,1,2} : optional[T[0 <- E_p]] within 10 ms  % from e_{1,1}: the pose last commanded
     input  ^r_x c_{1,1} : optional[P[C <- O_c]] within 100 ms   % from r_{1,1} (SAC); older: no target
     input  ^r_x c_{1,2} : optional[P[C <- O_c]] within 100 ms   % from r_{1,2} (EIH)
-    output ^e_y c_{1,1} : optional[T[E_c <- E_{d'}]]             % to e_{1,1}; none: hold
+    output ^e_y c_{1,1} : optional[T[E_p <- E_{d'}]]             % to e_{1,1}; none: hold
     memory ^c c_1 {
       ^0_C T   : T[0 <- C] = ^0_C T                                  % pose of the SAC camera
       ^E_C T   : T[E_c <- C] = pose(-0.055, 0.0, -0.06, 0.0, 0.0, 0.0)  % EIH camera in the gripper
@@ -164,7 +175,9 @@ agent a_1 {
           pose(0.45, 0.05, 0.55, 3.14159265, 0.0, 0.1)]
       k          : int = 0                                           % current waypoint
       tolerance  : real = 0.00005                                     % reach a waypoint (nearly) at rest
-      ^0_E T_p   : optional[T[0 <- E_p]] = none                      % measured pose one step ago
+      % the increment sent last (the commanded velocity): read at i, it led to E_p from the pose
+      % commanded before; the bounds are applied against it, so they hold on the command itself
+      ^E T_{d',p} : T[E_p <- E_{d'}] = pose(0, 0, 0, 0, 0, 0)        % at rest
       \lambda_P  : real = 40                                         % servo gains, 1/s
       \lambda_S  : real = 25                                         % SAC: the target is absolute
       \lambda_H  : real = 12                                         % EIH: the target moves with the camera
@@ -180,45 +193,65 @@ agent a_1 {
 
     % Fig. 8: position motion through the trajectory held in memory.
     % The paper writes ^E T_{d,c} = (^0_E T_d)^{-1} ^0_E T_c, the pose of E_c in E_d; the virtual
-    % effector composes ^0_E T_c ^E T_{d',c} (Fig. 6), which needs the pose of E_d in E_c: the inverse.
+    % effector composes ^0_E T_p ^E T_{d',p} (Fig. 6), which needs the pose of E_d in E_p, the pose
+    % it last commanded (e_{1,1} reports it): the inverse, from E_p.
     function ^{c,e}f_{1,1} {
       ^0_E T_d : T[0 <- E_d] = waypoint(^c c_1^i.trajectory, ^c c_1^i.k)
-      ^E T_{d,c} = ^e_x c_{1,1}^i^{-1} * ^0_E T_d
-      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,c}, ^c c_1^i.\lambda_P, ^e_x c_{1,1}^i,
-          ^c c_1^i.^0_E T_p, period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+      ^E T_{d,p} = ^e_x c_{1,1,2}^i^{-1} * ^0_E T_d
+      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_P, ^c c_1^i.^E T_{d',p},
+          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
+    % the memory of the increment repeats ^{c,e}f's computation (the generated step computes it once)
     function ^{c,c}f_{1,1} {
       ^c c_1^{i+1}.k = next_waypoint(^c c_1^i.trajectory, ^c c_1^i.k, ^e_x c_{1,1}^i, ^c c_1^i.tolerance) ?? ^c c_1^i.k
-      ^c c_1^{i+1}.^0_E T_p = ^e_x c_{1,1}^i      % E_c at i is E_p at i+1
+      ^0_E T_d : T[0 <- E_d] = waypoint(^c c_1^i.trajectory, ^c c_1^i.k)
+      ^E T_{d,p} = ^e_x c_{1,1,2}^i^{-1} * ^0_E T_d
+      ^c c_1^{i+1}.^E T_{d',p} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_P, ^c c_1^i.^E T_{d',p},
+          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
 
     % Fig. 10: PB-EOL-SAC. The paper's ^E T_{d,c} = ^E_O T_d (^0_O T_c)^{-1} ^0_E T_c is, again, the
-    % pose of E_c in E_d; the increment is its inverse. The ball's orientation is undetermined, so
-    % the object frame takes the orientation of E_c.
+    % pose of E_c in E_d; the increment is its inverse. It starts from the pose last commanded, E_p
+    % (Fig. 6), so the ball is taken in E_p: (^0_E T_p)^{-1} ^0_E T_c ^E_O P_c with the paper's
+    % ^E_O P_c = (^0_E T_c)^{-1} ^0_O P_c, that is (^0_E T_p)^{-1} ^0_O P_c. The ball's orientation is
+    % undetermined, so the object frame takes the orientation of E_p: the servo keeps the commanded one.
     function ^{c,e}f_{1,2} {
       ^0_O P_c = ^c c_1^i.^0_C T * ^r_x c_{1,1}^i
-      ^E_O P_c = ^e_x c_{1,1}^i^{-1} * ^0_O P_c
+      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^0_O P_c
       % the desired pose is kept inside the workspace: a target outside stops the arm at its boundary
-      ^E T_{d,c} = limit_to_workspace(aligned(^E_O P_c) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1}^i,
+      ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,
           ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
-      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,c}, ^c c_1^i.\lambda_S, ^e_x c_{1,1}^i,
-          ^c c_1^i.^0_E T_p, period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_S, ^c c_1^i.^E T_{d',p},
+          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
     function ^{c,c}f_{1,2} {
-      ^c c_1^{i+1}.^0_E T_p = ^e_x c_{1,1}^i
+      ^0_O P_c = ^c c_1^i.^0_C T * ^r_x c_{1,1}^i
+      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^0_O P_c
+      ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,
+          ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
+      ^c c_1^{i+1}.^E T_{d',p} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_S, ^c c_1^i.^E T_{d',p},
+          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
 
-    % Fig. 11: PB-EOL-EIH, ^E T_{d,c} = ^E_O T_d (^E_O T_c)^{-1} in the paper; inverted as above.
+    % Fig. 11: PB-EOL-EIH, ^E T_{d,c} = ^E_O T_d (^E_O T_c)^{-1} in the paper; inverted and taken
+    % from the pose last commanded as above. The camera is on the gripper, so the ball is seen from
+    % the measured pose E_c: in E_p it is (^0_E T_p)^{-1} ^0_E T_c ^E_O P_c.
     function ^{c,e}f_{1,3} {
       ^E_O P_c = ^c c_1^i.^E_C T * ^r_x c_{1,2}^i
+      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^e_x c_{1,1}^i * ^E_O P_c
       % the desired pose is kept inside the workspace: a target outside stops the arm at its boundary
-      ^E T_{d,c} = limit_to_workspace(aligned(^E_O P_c) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1}^i,
+      ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,
           ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
-      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,c}, ^c c_1^i.\lambda_H, ^e_x c_{1,1}^i,
-          ^c c_1^i.^0_E T_p, period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_H, ^c c_1^i.^E T_{d',p},
+          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
     function ^{c,c}f_{1,3} {
-      ^c c_1^{i+1}.^0_E T_p = ^e_x c_{1,1}^i
+      ^E_O P_c = ^c c_1^i.^E_C T * ^r_x c_{1,2}^i
+      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^e_x c_{1,1}^i * ^E_O P_c
+      ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,
+          ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
+      ^c c_1^{i+1}.^E T_{d',p} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_H, ^c c_1^i.^E T_{d',p},
+          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
 
     behaviour position   { ^{c,e}f_{1,1} ^{c,c}f_{1,1} }

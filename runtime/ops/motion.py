@@ -9,102 +9,86 @@ import numpy as np
 from .. import se3
 
 
-def realisable_increment(delta: np.ndarray | None, gain: float, pose_c: np.ndarray,
-                         pose_p: np.ndarray | None, dt: float, v_max: float, w_max: float,
-                         a_max: float, eps_max: float) -> np.ndarray:
-    """The desired increment ``delta`` = T[E_c <- E_d] reduced to T[E_c <- E_d'], realisable in one
-    period ``dt``.
+def realisable_increment(delta: np.ndarray | None, gain: float, previous: np.ndarray, dt: float,
+                         v_max: float, w_max: float, a_max: float, eps_max: float) -> np.ndarray:
+    """The desired increment ``delta`` = T[E_p <- E_d] from the pose last commanded (E_p) reduced to
+    T[E_p <- E_d'], realisable in one period ``dt``.
 
-    ``pose_c``, ``pose_p``: current and previous measured T[0 <- E] (``dt`` seconds apart) give the
-    measured linear and angular velocity; ``pose_p`` none (the first step): at rest.
+    ``previous`` is the increment commanded one period before (T[E_q <- E_p]): it gives the
+    commanded linear and angular velocity, so the bounds hold on the command itself, not on a
+    measured velocity that lags it. The servo law asks for the velocity ``gain * distance``
+    (``gain * angle``) toward the desired pose, at most ``v_max`` (``w_max``) and slow enough to
+    stop on the target braking at ``a_max`` (``eps_max``) — in its discrete form
+    s^2 <= 2 a (D - s dt). The result is the previous velocity moved toward that one by at most
+    ``a_max * dt`` (``eps_max * dt``): as vectors, so a change of direction counts too. Its speeds
+    are at most ``v_max`` / ``w_max``.
 
-    The servo law asks for speed ``gain * distance`` (and ``gain * angle``) toward the desired pose,
-    but slows down no faster than ``a_max`` (``eps_max``) allows — braking near the target is the
-    reduction's own, which never overshoots. The result translates along delta's translation and
-    rotates about delta's rotation axis; its speeds (distance/dt, angle/dt) are at most ``v_max`` /
-    ``w_max``, exceed the measured speed along that direction by at most ``a_max*dt`` /
-    ``eps_max*dt``, never overshoot delta, and obey the braking bound in its discrete form
-    s^2 <= 2 a (D - s dt), so that braking itself needs at most ``a*dt`` of speed change per period.
-
-    ``delta`` none (no target) means stop and hold: brake from the measured velocity within
-    ``a_max`` (``eps_max``) to rest, then hold (an immediate stop would be a jump of the velocity,
-    the very thing the bounds exist to prevent). A non-finite ``delta`` is no target either. A
-    non-finite measured pose (the velocity is unknown), a non-finite or non-positive bound or
-    period: hold now (identity)."""
+    ``delta`` none or non-finite (no target) means stop and hold: brake within ``a_max``
+    (``eps_max``) to rest. A non-finite or non-rigid ``previous`` (the velocity is unknown), a
+    non-finite or non-positive bound or period: hold now (identity)."""
     hold = np.eye(4)
     try:
-        Tc = np.asarray(pose_c, dtype=np.float64)
-        Tp = Tc if pose_p is None else np.asarray(pose_p, dtype=np.float64)
+        Q = np.asarray(previous, dtype=np.float64)
         D = None if delta is None else np.asarray(delta, dtype=np.float64)
-        params = [float(x) for x in (gain, dt, v_max, w_max, a_max, eps_max)]
+        gain, dt, v_max, w_max, a_max, eps_max = (float(x) for x in (gain, dt, v_max, w_max, a_max, eps_max))
     except (TypeError, ValueError):
         return hold
-    if Tc.shape != (4, 4) or Tp.shape != (4, 4) or (D is not None and D.shape != (4, 4)):
+    if Q.shape != (4, 4) or (D is not None and D.shape != (4, 4)):
         return hold
-    if not (np.isfinite(Tc).all() and np.isfinite(Tp).all()):
+    if not (math.isfinite(dt) and math.isfinite(v_max) and math.isfinite(w_max) and math.isfinite(a_max)
+            and math.isfinite(eps_max) and math.isfinite(gain)):
         return hold
-    gain, dt, v_max, w_max, a_max, eps_max = params
-    if not all(math.isfinite(x) for x in params[1:]):
+    if dt <= 0.0 or v_max < 0.0 or w_max < 0.0 or a_max <= 0.0 or eps_max <= 0.0 or gain < 0.0:
         return hold
-    if dt <= 0.0 or v_max < 0.0 or w_max < 0.0 or a_max <= 0.0 or eps_max <= 0.0:
+    q = Q.tolist()
+    if not all(math.isfinite(x) for row in q for x in row):
         return hold
-
-    v_meas, w_meas = _measured_velocity(Tc, Tp, dt)
+    # the previous velocity, in E_p: its translation was along E_q's axes, R_q^T t_q
+    (r00, r01, r02, tx), (r10, r11, r12, ty), (r20, r21, r22, tz) = q[0], q[1], q[2]
+    v0 = ((r00 * tx + r10 * ty + r20 * tz) / dt, (r01 * tx + r11 * ty + r21 * tz) / dt,
+          (r02 * tx + r12 * ty + r22 * tz) / dt)
+    w0 = tuple(x / dt for x in se3.log3(Q[:3, :3]).tolist())  # the same axis in E_q and E_p
     if D is None or not np.isfinite(D).all():  # no (valid) target: brake to rest
-        D = _stopping_increment(v_meas, w_meas, a_max, eps_max)
-    t = D[:3, 3]
-    dist = math.sqrt(float(t @ t))
-    rv = se3.log3(D[:3, :3])
-    angle = math.sqrt(float(rv @ rv))
-    # the servo law's speeds, but never a deceleration beyond a_max (eps_max)
-    v_lim = min(v_max, max(gain * dist, math.sqrt(float(v_meas @ v_meas)) - a_max * dt))
-    w_lim = min(w_max, max(gain * angle, math.sqrt(float(w_meas @ w_meas)) - eps_max * dt))
-    if v_lim < 0.0 or w_lim < 0.0:  # a negative gain
-        return hold
-
-    out = np.eye(4)
-    if dist > 0.0:
-        u = t / dist
-        s = _limited_speed(dist, float(v_meas @ u), dt, v_lim, a_max)
-        out[:3, 3] = u * min(s * dt, dist)
-    if angle > 0.0:
-        axis = rv / angle
-        s = _limited_speed(angle, float(w_meas @ axis), dt, w_lim, eps_max)
-        out[:3, :3] = se3.exp3(axis * min(s * dt, angle))
-    return out
+        v_des: tuple[float, ...] = (0.0, 0.0, 0.0)
+        w_des: tuple[float, ...] = (0.0, 0.0, 0.0)
+    else:
+        d = D.tolist()
+        v_des = _desired_velocity((d[0][3], d[1][3], d[2][3]), gain, dt, v_max, a_max)
+        w_des = _desired_velocity(tuple(se3.log3(D[:3, :3]).tolist()), gain, dt, w_max, eps_max)
+    v = _toward(v0, v_des, a_max * dt, v_max)
+    w = _toward(w0, w_des, eps_max * dt, w_max)
+    out = se3.exp3(np.array([w[0] * dt, w[1] * dt, w[2] * dt]))
+    return np.array([[*out[0].tolist(), v[0] * dt], [*out[1].tolist(), v[1] * dt],
+                     [*out[2].tolist(), v[2] * dt], [0.0, 0.0, 0.0, 1.0]])
 
 
-def _measured_velocity(pose_c: np.ndarray, pose_p: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Linear and angular velocity over the last period, both in E_c (the angular velocity's axis
-    is the same in E_p and E_c)."""
-    Rc = pose_c[:3, :3]
-    v = Rc.T @ (pose_c[:3, 3] - pose_p[:3, 3]) / dt
-    w = se3.log3(pose_p[:3, :3].T @ Rc) / dt
-    return v, w
-
-
-def _stopping_increment(v: np.ndarray, w: np.ndarray, a_max: float, eps_max: float) -> np.ndarray:
-    """T[E_c <- E_s]: the pose where the arm comes to rest braking at ``a_max`` (``eps_max``) from
-    the measured velocity (v, w) in E_c: v^2 / (2 a_max) ahead along v, turned by w^2 / (2 eps_max)
-    about w. Identity at rest."""
-    out = np.eye(4)
-    out[:3, 3] = v * (math.sqrt(float(v @ v)) / (2.0 * a_max))
-    speed = math.sqrt(float(w @ w))
-    if speed > 0.0:
-        out[:3, :3] = se3.exp3(w * (speed / (2.0 * eps_max)))
-    return out
-
-
-def _limited_speed(dist: float, s_meas: float, dt: float, s_max: float, acc: float) -> float:
-    """Largest speed >= 0 along the remaining distance ``dist`` that respects the speed bound
-    ``s_max``, the change bound ``s_meas + acc*dt`` and braking: after moving ``s*dt`` the
-    remaining distance must still allow stopping with deceleration ``acc``, i.e.
-    s^2 <= 2 acc (dist - s dt)  (which implies s <= sqrt(2 acc dist) and s dt <= dist)."""
+def _desired_velocity(d: tuple[float, ...], gain: float, dt: float, s_max: float, acc: float) -> tuple[float, ...]:
+    """The servo law's velocity toward the remaining displacement ``d`` (a translation or a rotation
+    vector): speed ``gain * |d|``, at most ``s_max`` and at most what still stops on the target
+    braking with ``acc``: s^2 <= 2 acc (|d| - s dt), which implies s dt <= |d|."""
+    dist = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
     if dist <= 0.0:
-        return 0.0
+        return (0.0, 0.0, 0.0)
     s_brake = -acc * dt + math.sqrt((acc * dt) ** 2 + 2.0 * acc * dist)
-    s = min(s_max, s_meas + acc * dt, s_brake, dist / dt)
-    return max(s, 0.0)
+    k = max(min(s_max, gain * dist, s_brake), 0.0) / dist
+    return (d[0] * k, d[1] * k, d[2] * k)
+
+
+def _toward(v0: tuple[float, ...], v1: tuple[float, ...], step: float, s_max: float) -> tuple[float, ...]:
+    """``v0`` moved toward ``v1`` by at most ``step`` (a vector bound on the change); when both are
+    within ``s_max`` so is the result (it lies between them). A ``v0`` beyond ``s_max`` (not one
+    this function made) is scaled back to it."""
+    dx, dy, dz = v1[0] - v0[0], v1[1] - v0[1], v1[2] - v0[2]
+    n = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if n > step:
+        k = step / n
+        dx, dy, dz = dx * k, dy * k, dz * k
+    x, y, z = v0[0] + dx, v0[1] + dy, v0[2] + dz
+    s = math.sqrt(x * x + y * y + z * z)
+    if s > s_max:
+        k = s_max / s
+        x, y, z = x * k, y * k, z * k
+    return (x, y, z)
 
 
 def limit_to_workspace(increment: np.ndarray, pose_c: np.ndarray, box_min: np.ndarray, box_max: np.ndarray,
