@@ -246,11 +246,19 @@ def instantiate(t: Ty, unifier: Unifier, scope: dict[str, FrameVar]) -> Ty:
     return t
 
 
+#: the i -> i+1 rule for frame qualifiers: what is current (c) or realisable desired, about to be
+#: commanded (d'), at i is previous (p) at i+1, and what is previous at i is the one before (pp)
+_NEXT_QUALIFIER = {"c": "p", "d'": "p", "p": "pp"}
+
+
 def shift_current_to_previous(t: Ty) -> Ty:
-    """The i -> i+1 rule for frames: what is current (``X_c``) at i is previous (``X_p``) at i+1."""
+    """The i -> i+1 rule for frames: ``X_c`` and ``X_{d'}`` at i are ``X_p`` at i+1, ``X_p`` at i
+    is ``X_{pp}`` at i+1 (all frames of the type at once)."""
     def frame(f: Frame) -> Frame:
-        if isinstance(f, str) and f.endswith("_c"):
-            return f[:-2] + "_p"
+        if isinstance(f, str) and "_" in f:
+            base, _, qualifier = f.partition("_")
+            if qualifier.strip("{}") in _NEXT_QUALIFIER:
+                return f"{base}_{_NEXT_QUALIFIER[qualifier.strip('{}')]}"
         return f
 
     if isinstance(t, Transform):

@@ -18,11 +18,10 @@ import math
 import numpy as np
 import operations_for_tests
 import pytest
+from commanded_motion import CommandedMotion, commanded_motion
 from conftest import ROOT
 
 from easpec.harness.experiment import RunOptions, run_experiment
-from commanded_motion import CommandedMotion, commanded_motion
-
 from easpec.harness.faults import (
     FAULT_NAMES,
     FaultPlan,
@@ -49,10 +48,9 @@ A_TOL = 2.0  # acceleration bound, in units of the spec's a_max (see the module 
 V_CMD_TOL, A_CMD_TOL = 1e-9, 2e-6
 V_TOL = 1.02  # speed bound, in units of v_max
 REACQUIRE_M, REACQUIRE_S = 0.015, 2.0
-#: a lost target is seen by c_1 one or two frames later (40-80 ms), and braking to rest takes ~0.2 s:
-#: the law bounds the change of speed relative to the *measured* speed, which lags the command by
-#: four control periods (c_1 -> e_{1,1} -> E_1 -> servo -> encoders -> e_{1,1} -> c_1), so when that
-#: bound binds the deceleration is ~a_max / 4
+#: a lost target is seen by c_1 one or two frames later (40-80 ms); braking to rest from the
+#: conveyor's top speed (0.063 m/s) at a_max takes 63 ms of commands, and the arm's servo follows
+#: them a few periods later: at rest well within this
 HOLD_S = 0.35
 SAMPLE = 0.01  # trace row spacing (RunOptions.sample_period_s)
 
@@ -71,7 +69,7 @@ def c1(a1):
 #: the commanded motion of each closed-loop run of this module and the windows in which a fault
 #: replaced the commands, by the run's behaviour, faults, duration and seed: the bounds test at the
 #: end of the module judges the runs the other tests made (the suite runs each once)
-COMMANDED: dict[tuple, tuple[CommandedMotion, list[tuple[float, float]]]] = {}
+COMMANDED: dict[tuple, tuple[CommandedMotion, list[tuple[float, float]], list[float]]] = {}
 
 
 def run(a1, behaviour: str, faults, duration: float, record=(), seed: int = 0):
@@ -82,8 +80,21 @@ def run(a1, behaviour: str, faults, duration: float, record=(), seed: int = 0):
     replaced = [(f.t0, f.t1) for f in plan.faults if isinstance(f, LinkFault) and any(
         (kinds[producer], kinds[consumer]) == ("control_subsystem", "virtual_effector")
         for consumer, _, producer, _ in f.links)]
-    COMMANDED[(behaviour, tuple(faults), duration, seed)] = (commanded_motion(plan.log), replaced)
+    COMMANDED[(behaviour, tuple(faults), duration, seed)] = (commanded_motion(plan.log), replaced,
+                                                              guard_holds(result.trace, plan))
     return result, plan
+
+
+def guard_holds(trace, plan) -> list[float]:
+    """Times of the motor commands that repeat the one before while a ?? fell back (within the
+    10 ms trace sample around it, and the period from e_{1,1}'s step to the command's write):
+    e_{1,1}'s joint guard refusing an increment (unreachable, singular, past a joint limit) and
+    holding its last command."""
+    m, times = plan.log.array(), np.asarray(plan.log.times)
+    repeats = times[1:][np.all(m[1:] == m[:-1], axis=1)]
+    t, fb = trace["time"], trace["fallbacks"]
+    rose = t[np.diff(fb, prepend=fb[0]) > 0]  # the count rose in the 10 ms before these samples
+    return [float(x) for x in repeats if np.any((rose > x - 0.0041) & (rose < x + 0.0101))]
 
 
 def window(fault: str) -> tuple[float, float]:
@@ -384,10 +395,10 @@ def test_non_finite_and_stale_inputs_never_reach_the_motors_and_are_visible(a1, 
     assert reacquisition_time(trace, window(faults[-1][0])[1]) <= REACQUIRE_S
 
 
-#: the spec lines of e_{1,1}'s joint guard (`\Theta = admissible_joints(...) ?? \Theta_p`), where
-#: the metrics count its fallbacks
+#: the spec lines of e_{1,1}'s joint guard (`admissible_joints(...) ?? \Theta_p`), where the
+#: metrics count its fallbacks
 GUARD_LINES = [f"spec/a1.spec:{n}" for n, text in enumerate((ROOT / "spec" / "a1.spec").read_text().splitlines(), 1)
-               if "= admissible_joints(" in text]
+               if "admissible_joints(^e e_{1,1}^i.model," in text]
 
 EFFECTOR_FAULTS = {
     # an unreachable increment, an increment to a singular pose, a non-rigid one (each: hold, then
@@ -631,17 +642,23 @@ def test_the_commanded_motion_never_exceeds_v_max_omega_max_a_max_epsilon_max(a1
     transmissions and MuJoCo's kinematics: tests/commanded_motion.py), never c_1's own values,
     stays within the spec's four bounds over each run. A fault that replaces e_{1,1}'s input from
     c_1 (a NaN or an unreachable increment, a drive past a joint limit) commands the arm itself:
-    there the commands are the fault's, judged from the period after its window."""
+    there the commands are the fault's, judged from the period after its window. Where e_{1,1}'s
+    joint guard holds (the arm such a fault left at a joint limit refuses c_1's next increments)
+    the command stops dead, which no bound of c_1 can prevent: those periods are left out too,
+    and they happen in no other run."""
     key = (behaviour, faults, duration, 0)
     if key not in COMMANDED:  # run alone, or this test's own run
         run(a1, behaviour, list(faults), duration)
-    motion, replaced = COMMANDED[key]
+    motion, replaced, holds = COMMANDED[key]
     assert len(motion.t) == round(duration / 0.002) and np.allclose(np.diff(motion.t), 0.002)
+    assert replaced or not holds, holds  # the guard holds only where a fault drove the arm
 
-    def own(t):  # the commands c_1's increments made: a replacing fault's window and one period after
+    def own(t):  # the commands c_1's increments made: not a replacing fault's window, not a hold
         keep = np.ones(t.shape, bool)
         for t0, t1 in replaced:
             keep &= (t < t0 - 1e-9) | (t > t1 + 0.0041)
+        for h in holds:  # the stop, and the restart (c_1 sees the commanded pose stand still)
+            keep &= (t < h - 1e-9) | (t > h + 0.0041)
         return keep
 
     peak = motion.window(own)

@@ -42,29 +42,41 @@ def _temp(step: Step, operation: str):
     return next(t for t in step.temps if isinstance(t.value, model.Op) and t.value.function == operation)
 
 
+def _lines(text: str) -> list[int]:
+    """The lines of spec/a1.spec that contain ``text``."""
+    return [n for n, line in enumerate((ROOT / "spec" / "a1.spec").read_text().splitlines(), 1) if text in line]
+
+
 def test_the_shared_inverse_kinematics_is_one_value_of_the_fused_step(a1):
     e = a1["e_1_1"]
     [step] = fused_steps(e)
     assert step.functions == ("f_e_c", "f_e_E", "f_e_e")
     assert len(_calls(step, "op_inverse_kinematics")) == 1
-    assert len(_calls(step, "op_forward_kinematics")) == 2  # ^0_E T_c once, and ^c_y e_{1,1}
+    # ^0_E T_p once, the measured pose ^c_y e_{1,1} and the commanded one ^c_y e_{1,1,2}
+    assert len(_calls(step, "op_forward_kinematics")) == 3
     for alone in function_steps(e)[1:]:
         assert len(_calls(alone, "op_inverse_kinematics")) == 1
 
 
 def test_a_shared_value_has_the_location_of_its_own_node_not_of_a_write(a1):
+    """The shared call is located where it is first written (in ^{e,c}f_{1,1}): the inverse
+    kinematics on its continuation line, the joint guard on the line it starts."""
     [step] = fused_steps(a1["e_1_1"])
-    assert _temp(step, "op_inverse_kinematics").span.line == 110  # written on the continuation line
-    assert _temp(step, "op_admissible_joints").span.line == 109
-    assert {w.slot: w.span.line for w in step.writes} == {"c_y": 96, "E_y": 111, "Theta_p": 119}
+    guard = _lines("admissible_joints(^e e_{1,1}^i.model,")
+    assert len(guard) == 3 and _lines("inverse_kinematics(^e e_{1,1}^i.model, ^0_E T_{d'}")[0] == guard[0] + 1
+    assert _temp(step, "op_inverse_kinematics").span.line == guard[0] + 1  # written on the continuation line
+    assert _temp(step, "op_admissible_joints").span.line == guard[0]
+    [c_y], [c_y_2], [e_y], [theta_p] = (_lines(t) for t in (
+        "^c_y e_{1,1}^{i+1} =", "^c_y e_{1,1,2}^{i+1} =", "^E_y e_{1,1}^{i+1} =", "^e e_{1,1}^{i+1}.\\Theta_p ="))
+    assert {w.slot: w.span.line for w in step.writes} == {"c_y": c_y, "c_y_2": c_y_2, "E_y": e_y, "Theta_p": theta_p}
 
 
 def test_each_fallback_of_the_spec_is_kept_in_the_fused_step(a1):
-    """The two ``??`` of e_{1,1} compute the same value; each counts its own fallbacks."""
+    """The three ``??`` of e_{1,1} compute the same value; each counts its own fallbacks."""
     [step] = fused_steps(a1["e_1_1"])
     exprs = [t.value for t in step.temps] + [w.value for w in step.writes]
     lines = sorted(n.span.line for e in exprs for n in _nodes(e) if isinstance(n, model.Coalesce))
-    assert lines == [109, 119]
+    assert lines == _lines("admissible_joints(^e e_{1,1}^i.model,") and len(lines) == 3
 
 
 def test_a_step_of_one_function_is_that_function(a1):

@@ -128,7 +128,7 @@ def test_ground_truth_desired_machines_and_records_per_sample(recording):
 def test_the_estimates_are_drawn_in_frame_0_only_where_their_frame_is_known(recording):
     """^r_x c_{1,2} is P[C <- O_c] from the eye-in-hand camera: put into frame 0 through that
     camera's ground-truth pose when the image was taken, it lies on the true ball; the pose
-    ^e_x c_{1,1} (frame 0) lies on the gripper; the increment T[E_c <- E_{d'}] is not drawn."""
+    ^e_x c_{1,1} (frame 0) lies on the gripper; the increment T[E_p <- E_{d'}] is not drawn."""
     _, rows, _ = recording
     ball = with_component(rows[entity("world", "truth", "ball")], "Points3D:positions")
     estimates = with_component(rows[entity("a_1", "c_1", "^r_x c_{1,2}")], "Points3D:positions")
@@ -145,7 +145,7 @@ def test_the_estimates_are_drawn_in_frame_0_only_where_their_frame_is_known(reco
     assert max(np.linalg.norm(np.array(a[0]) - np.array(b[0])) for (_, a), (_, b) in zip(pose, gripper)) < 0.01
     increment = rows[entity("a_1", "c_1", "^e_y c_{1,1}")]
     assert not with_component(increment, "Points3D:positions")
-    assert len(with_component(rows[entity("a_1", "c_1", "^e_y c_{1,1}", "in E_c")], "Scalars:scalars")) > 0
+    assert len(with_component(rows[entity("a_1", "c_1", "^e_y c_{1,1}", "in E_p")], "Scalars:scalars")) > 0
 
 
 @needs_rerun

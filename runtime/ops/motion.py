@@ -128,3 +128,12 @@ def admissible_joints(model, theta: np.ndarray | None) -> np.ndarray | None:
     if (theta < model.lower - 1e-9).any() or (theta > model.upper + 1e-9).any():
         return None
     return theta
+
+
+def finite(value: np.ndarray | None) -> np.ndarray | None:
+    """``value`` if all its numbers are finite, else none: a non-finite reading or a pose computed
+    from one is no value, which the spec can then replace (``??``)."""
+    if value is None:
+        return None
+    array = np.asarray(value, dtype=np.float64)
+    return value if bool(np.isfinite(array).all()) else None

@@ -24,9 +24,10 @@ operation inverse_kinematics(model: KinematicModel, pose: T[0 <- ?e], \Theta_p: 
 operation admissible_joints(model: KinematicModel, \Theta: optional[vector[6]]) -> optional[vector[6]] = motion.admissible_joints
 
 % The realisable-increment reduction (Sections 5.2, 5.4, 5.5): a proportional servo law, then the
-% velocity and acceleration bounds of one time quantum. No increment (no target) means: stop.
-operation realisable_increment(increment: optional[T[?c <- ?d]], gain: real, pose_c: T[0 <- ?c],
-    pose_p: optional[T[0 <- ?p]], dt: real, v_max: real, \omega_max: real, a_max: real,
+% velocity and acceleration bounds of one time quantum, against the increment sent one period
+% before (`previous`, the result of the last call: hence its type). No increment (no target): stop.
+operation realisable_increment(increment: optional[T[?c <- ?d]], gain: real, previous: T[?c <- ?r],
+    dt: real, v_max: real, \omega_max: real, a_max: real,
     \varepsilon_max: real) -> T[?c <- ?r] = motion.realisable_increment
 % The workspace the servos may not leave (MRROC++'s object follower: a box for the gripper position,
 % a cone of allowed approach directions): a target outside stops the arm at the boundary.
