@@ -413,7 +413,7 @@ class c_1(_agent.ElementDefinition):
         t_5 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:217
         v_E_T_p_pp_2 = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:220', m.E_T_dprime_p)  # spec/a1.spec:220  ^E T_{p,pp}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, '^E T_{p,pp}': v_E_T_p_pp, '^E T_{p,pp}': v_E_T_p_pp_2, })
+            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, '^E T_{p,pp}': v_E_T_p_pp, })
         out: dict = {}
         mem: dict = {}
         out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, v_E_T_p_pp, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:211  ^e_y c_{1,1}^{i+1}
@@ -437,7 +437,7 @@ class c_1(_agent.ElementDefinition):
         v_E_T_p_pp = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:237', m.E_T_dprime_p)  # spec/a1.spec:237  ^E T_{p,pp}
         v_E_T_p_pp_2 = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:246', m.E_T_dprime_p)  # spec/a1.spec:246  ^E T_{p,pp}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E T_{p,pp}': v_E_T_p_pp, '^E T_{p,pp}': v_E_T_p_pp_2, })
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E T_{p,pp}': v_E_T_p_pp, })
         out: dict = {}
         mem: dict = {}
         out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, v_E_T_p_pp, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:238  ^e_y c_{1,1}^{i+1}
@@ -461,7 +461,7 @@ class c_1(_agent.ElementDefinition):
         v_E_T_p_pp = t_7 if t_7 is not None else ctx.fell_back('spec/a1.spec:261', m.E_T_dprime_p)  # spec/a1.spec:261  ^E T_{p,pp}
         v_E_T_p_pp_2 = t_7 if t_7 is not None else ctx.fell_back('spec/a1.spec:270', m.E_T_dprime_p)  # spec/a1.spec:270  ^E T_{p,pp}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E T_{p,pp}': v_E_T_p_pp, '^E T_{p,pp}': v_E_T_p_pp_2, })
+            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E T_{p,pp}': v_E_T_p_pp, })
         out: dict = {}
         mem: dict = {}
         out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, v_E_T_p_pp, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:262  ^e_y c_{1,1}^{i+1}

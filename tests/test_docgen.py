@@ -87,7 +87,7 @@ def test_every_formula_renders_with_mathtext(docs):
     tex = (docs / "a_1.tex").read_text(encoding="utf-8")
     formulas = _tex_formulas(tex)
     assert len(formulas) > 300
-    assert r"{}^{c}c_{1}^{i+1} = {}^{c,c}f_{1,2}({}^{e}_{x}c_{1,1}^{i})" in formulas
+    assert r"{}^{c}c_{1}^{i+1} = {}^{c,c}f_{1,2}({}^{c}c_{1}^{i}, {}^{e}_{x}c_{1,1,2}^{i}, {}^{r}_{x}c_{1,1}^{i})" in formulas
     parser = MathTextParser("agg")  # rasterises: a formula that parses but cannot be drawn fails too
     for f in formulas:
         parser.parse(f"${f}$", dpi=72)
@@ -186,7 +186,8 @@ def test_fig_11_has_the_paper_s_inputs_and_blocks(docs):
     nodes = _nodes(docs / "f_c_e_1_3.svg")
     titles = {t for _, t, _ in nodes}
     assert {"^r_x c_{1,2}", "^e_x c_{1,1}", "^c c_1.^E_C T", "^c c_1.^E_O T_d", "^e_y c_{1,1}",
-            "realisable_increment", "limit_to_workspace", "aligned", "^E_O P_c", "^E T_{d,c}"} <= titles
+            "realisable_increment", "limit_to_workspace", "aligned", "^E_O P_c", "^E_O P_p", "^E T_{d,p}",
+            "^e_x c_{1,1,2}", "^c c_1.^E T_{d',p}", "finite"} <= titles
 
 
 def test_structure_figure_shows_every_element_buffer_and_link(docs, checked):
@@ -232,8 +233,8 @@ def test_index_html_is_offline_and_complete(docs):
 # ---- the command ---------------------------------------------------------------------------------------
 def test_bad_spec_gets_located_diagnostics_and_no_documents(tmp_path, capsys, monkeypatch):
     bad = tmp_path / "bad.spec"
-    bad.write_text(SPEC.read_text(encoding="utf-8").replace("^e_x c_{1,1}^i^{-1} * ^0_E T_d",
-                                                            "^e_x c_{1,1}^i * ^0_E T_d"), encoding="utf-8")
+    bad.write_text(SPEC.read_text(encoding="utf-8").replace("^e_x c_{1,1,2}^i^{-1} * ^0_E T_d",
+                                                            "^e_x c_{1,1,2}^i * ^0_E T_d"), encoding="utf-8")
     monkeypatch.chdir(tmp_path)
     out = tmp_path / "doc"
     assert cli.main(["bad.spec", "-o", str(out)]) == 1
@@ -269,11 +270,14 @@ def test_signatures_are_the_paper_s_equations():
     spec = read([SPEC]).specs[0]
     c1 = spec.agents[0].element("c_1")
     by_name = {f.sym.spec: f for f in c1.functions}
-    assert signature_tex(by_name["^{c,c}f_{1,2}"], c1) == (r"{}^{c}c_{1}^{i+1}", r"{}^{c,c}f_{1,2}({}^{e}_{x}c_{1,1}^{i})")
+    assert signature_tex(by_name["^{c,c}f_{1,2}"], c1) == (
+        r"{}^{c}c_{1}^{i+1}", r"{}^{c,c}f_{1,2}({}^{c}c_{1}^{i}, {}^{e}_{x}c_{1,1,2}^{i}, {}^{r}_{x}c_{1,1}^{i})")
     assert signature_tex(by_name["^{c,c}f_{1,3}"], c1) == (
-        r"{}^{c}c_{1}^{i+1}", r"{}^{c,c}f_{1,3}({}^{c}c_{1}^{i}, {}^{e}_{x}c_{1,1}^{i}, {}^{r}_{x}c_{1,2}^{i})")
+        r"{}^{c}c_{1}^{i+1}",
+        r"{}^{c,c}f_{1,3}({}^{c}c_{1}^{i}, {}^{e}_{x}c_{1,1}^{i}, {}^{e}_{x}c_{1,1,2}^{i}, {}^{r}_{x}c_{1,2}^{i})")
     assert signature_tex(by_name["^{c,e}f_{1,3}"], c1) == (
-        r"{}^{e}_{y}c_{1,1}^{i+1}", r"{}^{c,e}f_{1,3}({}^{c}c_{1}^{i}, {}^{e}_{x}c_{1,1}^{i}, {}^{r}_{x}c_{1,2}^{i})")
+        r"{}^{e}_{y}c_{1,1}^{i+1}",
+        r"{}^{c,e}f_{1,3}({}^{c}c_{1}^{i}, {}^{e}_{x}c_{1,1}^{i}, {}^{e}_{x}c_{1,1,2}^{i}, {}^{r}_{x}c_{1,2}^{i})")
     fig6 = spec.agents[0].element("e_{1,1}").functions[1]
     assert symbol_tex(fig6.statements[2].target) == r"\Theta_{d'}"
 

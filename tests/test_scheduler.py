@@ -137,8 +137,9 @@ def test_fused_steps_compute_what_the_functions_compute():
 @pytest.mark.parametrize("behaviour", ["position", "pb_eol_sac", "pb_eol_eih"])
 def test_a1s_fused_steps_compute_the_shared_inverse_kinematics_once_with_the_same_results(behaviour,
                                                                                       monkeypatch):
-    """On the paper's agent: ^{e,E}f_{1,1} and ^{e,e}f_{1,1} both solve the inverse kinematics;
-    the fused step of e_{1,1} solves it once per step, and every committed value is the same."""
+    """On the paper's agent: ^{e,c}f_{1,1} (for the pose it reports commanded), ^{e,E}f_{1,1} and
+    ^{e,e}f_{1,1} all solve the inverse kinematics; the fused step of e_{1,1} solves it once per
+    step, and every committed value is the same."""
     runs = []
     for debug in (True, False):
         calls: list[int] = []
@@ -156,9 +157,9 @@ def test_a1s_fused_steps_compute_the_shared_inverse_kinematics_once_with_the_sam
         steps_with_increment = sum(1 for r in commits if r.element == "c_1" and r.outputs["e_y_1"] is not None)
         runs.append(([(r.element, r.time_us, _plain(r.outputs), _plain(r.memory)) for r in commits], len(calls)))
         assert steps_with_increment > 10  # the IK had a pose to solve for
-    (per_function, solved_twice), (fused, solved_once) = runs
+    (per_function, solved_thrice), (fused, solved_once) = runs
     assert per_function == fused
-    assert solved_twice == 2 * solved_once > 0
+    assert solved_thrice == 3 * solved_once > 0
 
 
 def _plain(value):

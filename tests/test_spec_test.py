@@ -118,10 +118,10 @@ def test_paper_agent_passes(in_root, capsys, tmp_path):
     assert data["passed"] and len(data["runs"]) == 6
     assert {(r["element"], r["behaviour"]) for r in data["runs"]} >= {("e_{1,1}", ""), ("c_1", "pb_eol_eih")}
     e11 = next(r for r in data["runs"] if r["slot"] == "e_1_1")
-    # e_{1,1}'s fallbacks are its two ?? (the statements computing the admissible joints)
+    # e_{1,1}'s fallbacks are its three ?? (the statements computing the admissible joints)
     lines = (ROOT / "spec/a1.spec").read_text().splitlines()
-    sites = {f"spec/a1.spec:{n}" for n, line in enumerate(lines, 1) if "= admissible_joints(" in line}
-    assert e11["examples"] == 40 and len(sites) == 2 and set(e11["fallbacks"]) <= sites
+    sites = {f"spec/a1.spec:{n}" for n, line in enumerate(lines, 1) if "admissible_joints(^e e_{1,1}^i.model," in line}
+    assert e11["examples"] == 40 and len(sites) == 3 and set(e11["fallbacks"]) <= sites
 
 
 def test_broken_spec_fails_with_counterexamples_in_spec_symbols(in_root, capsys, tmp_path):

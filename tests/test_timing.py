@@ -161,7 +161,11 @@ def test_the_paper_s_chains(in_root):
     assert chains["pb_eol_sac"].path == ("R_{1,1}", "r_{1,1}", "c_1", "e_{1,1}", "E_1")
     b = eih.bounds
     assert (b.min_us, b.max_us, b.min_ticks, b.max_ticks, b.exact) == (44_000, 82_000, 22, 41, True)
-    assert {(d.code, d.span.line) for d in diagnostics} == {("oversampling", 159), ("oversampling", 160)}
+    # c_1 (every 2 ms) reads the receptors' outputs (every 40 ms): the two inputs from r_{1,1}, r_{1,2}
+    lines = Path("spec/a1.spec").read_text().splitlines()
+    inputs = {n for n, text in enumerate(lines, 1) if text.lstrip().startswith(("input  ^r_x c_{1,1}", "input  ^r_x c_{1,2}"))}
+    assert len(inputs) == 2
+    assert {(d.code, d.span.line) for d in diagnostics} == {("oversampling", n) for n in inputs}
 
 
 def test_only_running_functions_count(in_root):
