@@ -5,11 +5,12 @@ box, cone) and the MJCF (joint ranges, gears, offsets). Over 500 lines on purpos
 test per fault class, sharing the runs (module fixtures) and the judging helpers above them.
 
 What "never jumps" means here: in the 10 ms trace, the gripper's speed stays within v_max and its
-acceleration within A_TOL * a_max. Nominal tracking already reaches ~1.5 a_max at that sampling
-(the SAC estimate jitters by a fraction of a pixel and the realisable-increment law brakes without
-overshoot, so a target that comes closer is braked for harder than a_max); a velocity jump (an
-immediate stop from tracking speed, as the servo did on a lost target before the fix in
-runtime/ops/motion.py) gives 3.6-10 a_max.
+acceleration within A_TOL * a_max. The commands themselves keep a_max exactly (section 5 below:
+c_1 bounds each increment against the one e_{1,1} commanded last); the arm's servo follows them,
+and nominal tracking measures 0.5 (EIH) to 1.03 (SAC) a_max at that sampling (1.5-1.6 a_max when
+the bound was applied against the measured velocity); a velocity jump (an immediate stop from
+tracking speed, as the servo did on a lost target before the fix in runtime/ops/motion.py) gives
+3.6-10 a_max.
 """
 from __future__ import annotations
 
