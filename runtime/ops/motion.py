@@ -14,9 +14,9 @@ def realisable_increment(delta: np.ndarray | None, gain: float, previous: np.nda
     """The desired increment ``delta`` = T[E_p <- E_d] from the pose last commanded (E_p) reduced to
     T[E_p <- E_d'], realisable in one period ``dt``.
 
-    ``previous`` is the increment commanded one period before (T[E_q <- E_p]): it gives the
-    commanded linear and angular velocity, so the bounds hold on the command itself, not on a
-    measured velocity that lags it. The servo law asks for the velocity ``gain * distance``
+    ``previous`` is the increment commanded one period before (T[E_pp <- E_p], ending where this
+    one starts): it gives the commanded linear and angular velocity, so the bounds hold on the
+    command itself, not on a measured velocity that lags it. The servo law asks for the velocity ``gain * distance``
     (``gain * angle``) toward the desired pose, at most ``v_max`` (``w_max``) and slow enough to
     stop on the target braking at ``a_max`` (``eps_max``) — in its discrete form
     s^2 <= 2 a (D - s dt). The result is the previous velocity moved toward that one by at most
@@ -24,8 +24,8 @@ def realisable_increment(delta: np.ndarray | None, gain: float, previous: np.nda
     are at most ``v_max`` / ``w_max``.
 
     ``delta`` none or non-finite (no target) means stop and hold: brake within ``a_max``
-    (``eps_max``) to rest. A non-finite or non-rigid ``previous`` (the velocity is unknown), a
-    non-finite or non-positive bound or period: hold now (identity)."""
+    (``eps_max``) to rest. A non-finite ``previous`` (the velocity is unknown), a non-finite or
+    non-positive bound or period: hold now (identity)."""
     hold = np.eye(4)
     try:
         Q = np.asarray(previous, dtype=np.float64)
@@ -43,11 +43,11 @@ def realisable_increment(delta: np.ndarray | None, gain: float, previous: np.nda
     q = Q.tolist()
     if not all(math.isfinite(x) for row in q for x in row):
         return hold
-    # the previous velocity, in E_p: its translation was along E_q's axes, R_q^T t_q
+    # the previous velocity, in E_p: its translation was along E_pp's axes, R^T t
     (r00, r01, r02, tx), (r10, r11, r12, ty), (r20, r21, r22, tz) = q[0], q[1], q[2]
     v0 = ((r00 * tx + r10 * ty + r20 * tz) / dt, (r01 * tx + r11 * ty + r21 * tz) / dt,
           (r02 * tx + r12 * ty + r22 * tz) / dt)
-    w0 = tuple(x / dt for x in se3.log3(Q[:3, :3]).tolist())  # the same axis in E_q and E_p
+    w0 = tuple(x / dt for x in se3.log3(Q[:3, :3]).tolist())  # the same axis in E_pp and E_p
     if D is None or not np.isfinite(D).all():  # no (valid) target: brake to rest
         v_des: tuple[float, ...] = (0.0, 0.0, 0.0)
         w_des: tuple[float, ...] = (0.0, 0.0, 0.0)
