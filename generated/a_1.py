@@ -34,23 +34,22 @@ op_forward_kinematics = _rt.bind('easpec.runtime.ops.kinematics', 'forward_kinem
 op_inverse_kinematics = _rt.bind('easpec.runtime.ops.kinematics', 'inverse_kinematics', 'inverse_kinematics')  # spec/a1.spec:28  inverse_kinematics
 op_admissible_joints = _rt.bind('easpec.runtime.ops.motion', 'admissible_joints', 'admissible_joints')  # spec/a1.spec:29  admissible_joints
 op_realisable_increment = _rt.bind('easpec.runtime.ops.motion', 'realisable_increment', 'realisable_increment')  # spec/a1.spec:34  realisable_increment
-op_finite = _rt.bind('easpec.runtime.ops.motion', 'finite', 'finite')  # spec/a1.spec:37  finite
-op_limit_to_workspace = _rt.bind('easpec.runtime.ops.motion', 'limit_to_workspace', 'limit_to_workspace')  # spec/a1.spec:40  limit_to_workspace
-op_classify_colour = _rt.bind('easpec.runtime.ops.vision', 'classify_colour', 'classify_colour')  # spec/a1.spec:43  classify_colour
-op_segment = _rt.bind('easpec.runtime.ops.vision', 'segment', 'segment')  # spec/a1.spec:44  segment
-op_describe_segments = _rt.bind('easpec.runtime.ops.vision', 'describe_segments', 'describe_segments')  # spec/a1.spec:45  describe_segments
-op_select_ball = _rt.bind('easpec.runtime.ops.vision', 'select_ball', 'select_ball')  # spec/a1.spec:46  select_ball
-op_ball_position = _rt.bind('easpec.runtime.ops.vision', 'ball_position', 'ball_position')  # spec/a1.spec:47  ball_position
-op_plane_in_camera = _rt.bind('easpec.runtime.ops.vision', 'plane_in_camera', 'plane_in_camera')  # spec/a1.spec:48  plane_in_camera
-op_no_plane = _rt.bind('easpec.runtime.ops.vision', 'no_plane', 'no_plane')  # spec/a1.spec:49  no_plane
-op_position_norm = _rt.bind('easpec.runtime.ops.conditions', 'position_norm', 'position_norm')  # spec/a1.spec:52  position_norm
-op_translation_norm = _rt.bind('easpec.runtime.ops.conditions', 'translation_norm', 'translation_norm')  # spec/a1.spec:53  translation_norm
-op_rotation_norm = _rt.bind('easpec.runtime.ops.conditions', 'rotation_norm', 'rotation_norm')  # spec/a1.spec:54  rotation_norm
-op_held_for = _rt.bind('easpec.runtime.ops.conditions', 'held_for', 'held_for')  # spec/a1.spec:55  held_for
+op_limit_to_workspace = _rt.bind('easpec.runtime.ops.motion', 'limit_to_workspace', 'limit_to_workspace')  # spec/a1.spec:39  limit_to_workspace
+op_classify_colour = _rt.bind('easpec.runtime.ops.vision', 'classify_colour', 'classify_colour')  # spec/a1.spec:42  classify_colour
+op_segment = _rt.bind('easpec.runtime.ops.vision', 'segment', 'segment')  # spec/a1.spec:43  segment
+op_describe_segments = _rt.bind('easpec.runtime.ops.vision', 'describe_segments', 'describe_segments')  # spec/a1.spec:44  describe_segments
+op_select_ball = _rt.bind('easpec.runtime.ops.vision', 'select_ball', 'select_ball')  # spec/a1.spec:45  select_ball
+op_ball_position = _rt.bind('easpec.runtime.ops.vision', 'ball_position', 'ball_position')  # spec/a1.spec:46  ball_position
+op_plane_in_camera = _rt.bind('easpec.runtime.ops.vision', 'plane_in_camera', 'plane_in_camera')  # spec/a1.spec:47  plane_in_camera
+op_no_plane = _rt.bind('easpec.runtime.ops.vision', 'no_plane', 'no_plane')  # spec/a1.spec:48  no_plane
+op_position_norm = _rt.bind('easpec.runtime.ops.conditions', 'position_norm', 'position_norm')  # spec/a1.spec:51  position_norm
+op_translation_norm = _rt.bind('easpec.runtime.ops.conditions', 'translation_norm', 'translation_norm')  # spec/a1.spec:52  translation_norm
+op_rotation_norm = _rt.bind('easpec.runtime.ops.conditions', 'rotation_norm', 'rotation_norm')  # spec/a1.spec:53  rotation_norm
+op_held_for = _rt.bind('easpec.runtime.ops.conditions', 'held_for', 'held_for')  # spec/a1.spec:54  held_for
 
 # ---- constants ----------------------------------------------------------------------------
-k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:58  ^0_C T
-k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:59  h_O
+k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:57  ^0_C T
+k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:58  h_O
 
 
 class E_1(_agent.ElementDefinition):
@@ -58,10 +57,10 @@ class E_1(_agent.ElementDefinition):
 
     kind = 'real_effector'
     inputs = _rt.frozen({
-        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:66  ^e_x E_{1,1}
+        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:65  ^e_x E_{1,1}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:67  ^e_y E_{1,1}
+        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:66  ^e_y E_{1,1}
     })
 
 
@@ -70,7 +69,7 @@ class R_1_1(_agent.ElementDefinition):
 
     kind = 'real_receptor'
     outputs = _rt.frozen({
-        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:73  ^r_y R_{1,1,1}
+        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:72  ^r_y R_{1,1,1}
     })
 
 
@@ -79,7 +78,7 @@ class R_1_2(_agent.ElementDefinition):
 
     kind = 'real_receptor'
     outputs = _rt.frozen({
-        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:79  ^r_y R_{1,2,2}
+        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:78  ^r_y R_{1,2,2}
     })
 
 
@@ -88,22 +87,22 @@ class e_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_effector'
     inputs = _rt.frozen({
-        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:85  ^E_x e_{1,1}
-        'c_x': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:86  ^c_x e_{1,1}
+        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:84  ^E_x e_{1,1}
+        'c_x': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:85  ^c_x e_{1,1}
     })
     outputs = _rt.frozen({
-        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:87  ^E_y e_{1,1}
-        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:88  ^c_y e_{1,1}
-        'c_y_2': _types.TransformType('0', 'E_p'),  # spec/a1.spec:89  ^c_y e_{1,1,2}
+        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:86  ^E_y e_{1,1}
+        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:87  ^c_y e_{1,1}
+        'c_y_2': _types.TransformType('0', 'E_p'),  # spec/a1.spec:88  ^c_y e_{1,1,2}
     })
     max_age_us = _rt.frozen({
         'E_x': 10000,
     })
     memory = _rt.frozen({
-        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:91  model
-        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:92  gear
-        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:93  offset
-        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:94  \Theta_p
+        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:90  model
+        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:91  gear
+        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:92  offset
+        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:93  \Theta_p
     })
     functions = _rt.frozen({
         'f_e_c': _agent.FunctionInfo('^{e,c}f_{1,1}', outputs=('c_y', 'c_y_2'), memory=(), reads=('E_x', 'c_x'), values=('\\Theta_c', '^0_E T_p', "^0_E T_{d'}")),
@@ -112,67 +111,67 @@ class e_1_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:100  ^{e,c}f_{1,1}
+    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:99  ^{e,c}f_{1,1}
         """The transition function ^{e,c}f_{1,1}."""
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:101  \Theta_c
-        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:103  ^0_E T_p
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:104  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:106
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:105
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:100  \Theta_c
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:102  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:103  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:105
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:104
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '\\Theta_c': v_Theta_c, '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:102  ^c_y e_{1,1}^{i+1}
-        out['c_y_2'] = op_forward_kinematics(m.model, t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:105', m.Theta_p))  # spec/a1.spec:105  ^c_y e_{1,1,2}^{i+1}
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:101  ^c_y e_{1,1}^{i+1}
+        out['c_y_2'] = op_forward_kinematics(m.model, t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:104', m.Theta_p))  # spec/a1.spec:104  ^c_y e_{1,1,2}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:114  ^{e,E}f_{1,1}
+    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:113  ^{e,E}f_{1,1}
         """The transition function ^{e,E}f_{1,1}."""
-        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:115  ^0_E T_p
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:116  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:120
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:119
-        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:119', m.Theta_p)  # spec/a1.spec:119  \Theta_{d'}
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:114  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:115  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:119
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:118
+        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:118', m.Theta_p)  # spec/a1.spec:118  \Theta_{d'}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
         out: dict = {}
         mem: dict = {}
-        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:121  ^E_y e_{1,1}^{i+1}
+        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:120  ^E_y e_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:126  ^{e,e}f_{1,1}
+    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:125  ^{e,e}f_{1,1}
         """The transition function ^{e,e}f_{1,1}."""
-        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:127  ^0_E T_p
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:128  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:130
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:129
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:126  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:127  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:129
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:128
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, })
         out: dict = {}
         mem: dict = {}
-        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:129', m.Theta_p)  # spec/a1.spec:129  ^e e_{1,1}^{i+1}.\Theta_p
+        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:128', m.Theta_p)  # spec/a1.spec:128  ^e e_{1,1}^{i+1}.\Theta_p
         return out, mem
 
     @staticmethod
     def step(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{e,c}f_{1,1}, ^{e,E}f_{1,1}, ^{e,e}f_{1,1} in one step: values they share are computed once."""
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:101  \Theta_c
-        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:103  ^0_E T_p
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:104  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:106
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:105
-        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:119', m.Theta_p)  # spec/a1.spec:119  \Theta_{d'}
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:100  \Theta_c
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:102  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:103  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:105
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:104
+        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:118', m.Theta_p)  # spec/a1.spec:118  \Theta_{d'}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '\\Theta_c': v_Theta_c, '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:102  ^c_y e_{1,1}^{i+1}
-        out['c_y_2'] = op_forward_kinematics(m.model, t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:105', m.Theta_p))  # spec/a1.spec:105  ^c_y e_{1,1,2}^{i+1}
-        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:121  ^E_y e_{1,1}^{i+1}
-        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:129', m.Theta_p)  # spec/a1.spec:129  ^e e_{1,1}^{i+1}.\Theta_p
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:101  ^c_y e_{1,1}^{i+1}
+        out['c_y_2'] = op_forward_kinematics(m.model, t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:104', m.Theta_p))  # spec/a1.spec:104  ^c_y e_{1,1,2}^{i+1}
+        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:120  ^E_y e_{1,1}^{i+1}
+        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:128', m.Theta_p)  # spec/a1.spec:128  ^e e_{1,1}^{i+1}.\Theta_p
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -185,41 +184,41 @@ class r_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_receptor'
     inputs = _rt.frozen({
-        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:137  ^R_x r_{1,1,1}
+        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:136  ^R_x r_{1,1,1}
     })
     outputs = _rt.frozen({
-        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:138  ^c_y r_{1,1}
+        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:137  ^c_y r_{1,1}
     })
     max_age_us = _rt.frozen({
         'R_x_1': 60000,
     })
     memory = _rt.frozen({
-        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:140  hsv_low
-        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:141  hsv_high
-        'min_area': _types.Scalar('real'),  # spec/a1.spec:142  min_area
-        'aspect': _types.Scalar('real'),  # spec/a1.spec:143  aspect
-        'hu_1': _types.Scalar('real'),  # spec/a1.spec:144  hu_1
-        'radius': _types.Scalar('real'),  # spec/a1.spec:145  radius
-        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:148  plane
+        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:139  hsv_low
+        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:140  hsv_high
+        'min_area': _types.Scalar('real'),  # spec/a1.spec:141  min_area
+        'aspect': _types.Scalar('real'),  # spec/a1.spec:142  aspect
+        'hu_1': _types.Scalar('real'),  # spec/a1.spec:143  hu_1
+        'radius': _types.Scalar('real'),  # spec/a1.spec:144  radius
+        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:147  plane
     })
     functions = _rt.frozen({
         'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C S', '^C F', '^C F_O')),
     })
 
     @staticmethod
-    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:151  ^{r,c}f_{1,1}
+    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:150  ^{r,c}f_{1,1}
         """The transition function ^{r,c}f_{1,1}."""
-        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:152
-        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:152  ^C I_B
-        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:153  ^C S
-        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:154  ^C F
-        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:155  ^C F_O
-        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:156
+        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:151
+        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:151  ^C I_B
+        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:152  ^C S
+        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:153  ^C F
+        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:154  ^C F_O
+        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:155
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^C I_B': v_C_I_B, '^C S': v_C_S, '^C F': v_C_F, '^C F_O': v_C_F_O, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:156  ^c_y r_{1,1}^{i+1}
+        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:155  ^c_y r_{1,1}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -232,13 +231,13 @@ class c_1(_agent.ElementDefinition):
 
     kind = 'control_subsystem'
     inputs = _rt.frozen({
-        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:168  ^e_x c_{1,1}
-        'e_x_1_2': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:169  ^e_x c_{1,1,2}
-        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:170  ^r_x c_{1,1}
-        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:171  ^r_x c_{1,2}
+        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:167  ^e_x c_{1,1}
+        'e_x_1_2': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:168  ^e_x c_{1,1,2}
+        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:169  ^r_x c_{1,1}
+        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:170  ^r_x c_{1,2}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:172  ^e_y c_{1,1}
+        'e_y_1': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:171  ^e_y c_{1,1}
     })
     max_age_us = _rt.frozen({
         'e_x_1': 10000,
@@ -247,227 +246,184 @@ class c_1(_agent.ElementDefinition):
         'r_x_2': 100000,
     })
     memory = _rt.frozen({
-        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:174  ^0_C T
-        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:175  ^E_C T
-        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:176  ^E_O T_d
-        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:177  trajectory
-        'k': _types.Scalar('int'),  # spec/a1.spec:181  k
-        'tolerance': _types.Scalar('real'),  # spec/a1.spec:182  tolerance
-        's_0_E_T_pp': _types.OptionalType(_types.TransformType('0', 'E_pp')),  # spec/a1.spec:186  ^0_E T_{pp}
-        'E_T_dprime_p': _types.TransformType('E_pp', 'E_p'),  # spec/a1.spec:187  ^E T_{d',p}
-        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:188  \lambda_P
-        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:189  \lambda_S
-        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:190  \lambda_H
-        'v_max': _types.Scalar('real'),  # spec/a1.spec:191  v_max
-        'omega_max': _types.Scalar('real'),  # spec/a1.spec:192  \omega_max
-        'a_max': _types.Scalar('real'),  # spec/a1.spec:193  a_max
-        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:194  \epsilon_max
-        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:195  box_min
-        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:196  box_max
-        'approach': _types.Array('vector', (3,)),  # spec/a1.spec:197  approach
-        'cone': _types.Scalar('real'),  # spec/a1.spec:198  cone
-        'lost_H': _types.Scalar('real'),  # spec/a1.spec:199  lost_H
-        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:200  lost_limit
+        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:173  ^0_C T
+        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:174  ^E_C T
+        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:175  ^E_O T_d
+        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:176  trajectory
+        'k': _types.Scalar('int'),  # spec/a1.spec:180  k
+        'tolerance': _types.Scalar('real'),  # spec/a1.spec:181  tolerance
+        'E_T_dprime_p': _types.TransformType('E_pp', 'E_p'),  # spec/a1.spec:184  ^E T_{d',p}
+        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:185  \lambda_P
+        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:186  \lambda_S
+        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:187  \lambda_H
+        'v_max': _types.Scalar('real'),  # spec/a1.spec:188  v_max
+        'omega_max': _types.Scalar('real'),  # spec/a1.spec:189  \omega_max
+        'a_max': _types.Scalar('real'),  # spec/a1.spec:190  a_max
+        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:191  \epsilon_max
+        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:192  box_min
+        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:193  box_max
+        'approach': _types.Array('vector', (3,)),  # spec/a1.spec:194  approach
+        'cone': _types.Scalar('real'),  # spec/a1.spec:195  cone
+        'lost_H': _types.Scalar('real'),  # spec/a1.spec:196  lost_H
+        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:197  lost_limit
     })
     functions = _rt.frozen({
-        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d', '^E T_{d,p}', '^E T_{p,pp}')),
-        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 'E_T_dprime_p', 's_0_E_T_pp'), reads=('e_x_1', 'e_x_1_2'), values=('^0_E T_d', '^E T_{d,p}', '^E T_{p,pp}')),
-        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E T_{p,pp}')),
-        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('E_T_dprime_p', 's_0_E_T_pp'), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E T_{p,pp}')),
-        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}', '^E T_{p,pp}')),
-        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 's_0_E_T_pp', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}', '^E T_{p,pp}')),
+        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d', '^E T_{d,p}')),
+        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2'), values=('^0_E T_d', '^E T_{d,p}')),
+        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}')),
+        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('E_T_dprime_p',), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}')),
+        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}')),
+        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}')),
     })
 
     @staticmethod
-    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:207  ^{c,e}f_{1,1}
+    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:204  ^{c,e}f_{1,1}
         """The transition function ^{c,e}f_{1,1}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:209
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:208  ^0_E T_d
-        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:209  ^E T_{d,p}
-        t_2 = None if m.s_0_E_T_pp is None else _rt.inverse(m.s_0_E_T_pp)  # spec/a1.spec:210
-        t_3 = None if t_2 is None or x.e_x_1_2 is None else _rt.compose(t_2, x.e_x_1_2)  # spec/a1.spec:210
-        t_4 = None if t_3 is None else op_finite(t_3)  # spec/a1.spec:210
-        v_E_T_p_pp = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:210', m.E_T_dprime_p)  # spec/a1.spec:210  ^E T_{p,pp}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:206
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:205  ^0_E T_d
+        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:206  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, '^E T_{p,pp}': v_E_T_p_pp, })
+            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, v_E_T_p_pp, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:211  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:207  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:216  ^{c,c}f_{1,1}
+    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:211  ^{c,c}f_{1,1}
         """The transition function ^{c,c}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:217
-        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:219
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:218  ^0_E T_d
-        v_E_T_d_p = None if t_2 is None else _rt.compose(t_2, v_s_0_E_T_d)  # spec/a1.spec:219  ^E T_{d,p}
-        t_3 = None if m.s_0_E_T_pp is None else _rt.inverse(m.s_0_E_T_pp)  # spec/a1.spec:220
-        t_4 = None if t_3 is None or x.e_x_1_2 is None else _rt.compose(t_3, x.e_x_1_2)  # spec/a1.spec:220
-        t_5 = None if t_4 is None else op_finite(t_4)  # spec/a1.spec:220
-        v_E_T_p_pp = t_5 if t_5 is not None else ctx.fell_back('spec/a1.spec:220', m.E_T_dprime_p)  # spec/a1.spec:220  ^E T_{p,pp}
+        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:212
+        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:214
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:213  ^0_E T_d
+        v_E_T_d_p = None if t_2 is None else _rt.compose(t_2, v_s_0_E_T_d)  # spec/a1.spec:214  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, '^E T_{p,pp}': v_E_T_p_pp, })
+            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:217', m.k)  # spec/a1.spec:217  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, v_E_T_p_pp, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:221  ^c c_1^{i+1}.^E T_{d',p}
-        mem['s_0_E_T_pp'] = x.e_x_1_2  # spec/a1.spec:223  ^c c_1^{i+1}.^0_E T_{pp}
+        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:212', m.k)  # spec/a1.spec:212  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:215  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:231  ^{c,e}f_{1,2}
+    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:224  ^{c,e}f_{1,2}
         """The transition function ^{c,e}f_{1,2}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:233
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:232  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:233  ^E_O P_p
-        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:235
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:235
-        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:235  ^E T_{d,p}
-        t_4 = None if m.s_0_E_T_pp is None else _rt.inverse(m.s_0_E_T_pp)  # spec/a1.spec:237
-        t_5 = None if t_4 is None or x.e_x_1_2 is None else _rt.compose(t_4, x.e_x_1_2)  # spec/a1.spec:237
-        t_6 = None if t_5 is None else op_finite(t_5)  # spec/a1.spec:237
-        v_E_T_p_pp = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:237', m.E_T_dprime_p)  # spec/a1.spec:237  ^E T_{p,pp}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:226
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:225  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:226  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:228
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:228
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:228  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E T_{p,pp}': v_E_T_p_pp, })
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, v_E_T_p_pp, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:238  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:230  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:241  ^{c,c}f_{1,2}
+    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:233  ^{c,c}f_{1,2}
         """The transition function ^{c,c}f_{1,2}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:243
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:242  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:243  ^E_O P_p
-        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:244
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:244
-        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:244  ^E T_{d,p}
-        t_4 = None if m.s_0_E_T_pp is None else _rt.inverse(m.s_0_E_T_pp)  # spec/a1.spec:246
-        t_5 = None if t_4 is None or x.e_x_1_2 is None else _rt.compose(t_4, x.e_x_1_2)  # spec/a1.spec:246
-        t_6 = None if t_5 is None else op_finite(t_5)  # spec/a1.spec:246
-        v_E_T_p_pp = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:246', m.E_T_dprime_p)  # spec/a1.spec:246  ^E T_{p,pp}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:235
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:234  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:235  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:236
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:236
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:236  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E T_{p,pp}': v_E_T_p_pp, })
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, v_E_T_p_pp, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:247  ^c c_1^{i+1}.^E T_{d',p}
-        mem['s_0_E_T_pp'] = x.e_x_1_2  # spec/a1.spec:249  ^c c_1^{i+1}.^0_E T_{pp}
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:238  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:255  ^{c,e}f_{1,3}
+    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:245  ^{c,e}f_{1,3}
         """The transition function ^{c,e}f_{1,3}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:257
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:257
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:256  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:257  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:259
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:259
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:259  ^E T_{d,p}
-        t_5 = None if m.s_0_E_T_pp is None else _rt.inverse(m.s_0_E_T_pp)  # spec/a1.spec:261
-        t_6 = None if t_5 is None or x.e_x_1_2 is None else _rt.compose(t_5, x.e_x_1_2)  # spec/a1.spec:261
-        t_7 = None if t_6 is None else op_finite(t_6)  # spec/a1.spec:261
-        v_E_T_p_pp = t_7 if t_7 is not None else ctx.fell_back('spec/a1.spec:261', m.E_T_dprime_p)  # spec/a1.spec:261  ^E T_{p,pp}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:247
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:247
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:246  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:247  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:249
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:249
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:249  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E T_{p,pp}': v_E_T_p_pp, })
+            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, v_E_T_p_pp, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:262  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:251  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:265  ^{c,c}f_{1,3}
+    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:254  ^{c,c}f_{1,3}
         """The transition function ^{c,c}f_{1,3}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:267
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:267
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:266  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:267  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:268
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:268
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:268  ^E T_{d,p}
-        t_5 = None if m.s_0_E_T_pp is None else _rt.inverse(m.s_0_E_T_pp)  # spec/a1.spec:270
-        t_6 = None if t_5 is None or x.e_x_1_2 is None else _rt.compose(t_5, x.e_x_1_2)  # spec/a1.spec:270
-        t_7 = None if t_6 is None else op_finite(t_6)  # spec/a1.spec:270
-        v_E_T_p_pp = t_7 if t_7 is not None else ctx.fell_back('spec/a1.spec:270', m.E_T_dprime_p)  # spec/a1.spec:270  ^E T_{p,pp}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:256
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:256
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:255  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:256  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:257
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:257
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:257  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E T_{p,pp}': v_E_T_p_pp, })
+            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, v_E_T_p_pp, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:271  ^c c_1^{i+1}.^E T_{d',p}
-        mem['s_0_E_T_pp'] = x.e_x_1_2  # spec/a1.spec:273  ^c c_1^{i+1}.^0_E T_{pp}
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:274  ^c c_1^{i+1}.lost_H
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:259  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:261  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
     def step_position(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,1}, ^{c,c}f_{1,1} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:209
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:208  ^0_E T_d
-        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:209  ^E T_{d,p}
-        t_2 = None if m.s_0_E_T_pp is None else _rt.inverse(m.s_0_E_T_pp)  # spec/a1.spec:210
-        t_3 = None if t_2 is None or x.e_x_1_2 is None else _rt.compose(t_2, x.e_x_1_2)  # spec/a1.spec:210
-        t_4 = None if t_3 is None else op_finite(t_3)  # spec/a1.spec:210
-        v_E_T_p_pp = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:210', m.E_T_dprime_p)  # spec/a1.spec:210  ^E T_{p,pp}
-        t_5 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:217
-        v_E_T_p_pp_2 = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:220', m.E_T_dprime_p)  # spec/a1.spec:220  ^E T_{p,pp}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:206
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:205  ^0_E T_d
+        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:206  ^E T_{d,p}
+        t_2 = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:207
+        t_3 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:212
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, '^E T_{p,pp}': v_E_T_p_pp, })
+            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, v_E_T_p_pp, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:211  ^e_y c_{1,1}^{i+1}
-        mem['k'] = t_5 if t_5 is not None else ctx.fell_back('spec/a1.spec:217', m.k)  # spec/a1.spec:217  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, v_E_T_p_pp_2, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:221  ^c c_1^{i+1}.^E T_{d',p}
-        mem['s_0_E_T_pp'] = x.e_x_1_2  # spec/a1.spec:223  ^c c_1^{i+1}.^0_E T_{pp}
+        out['e_y_1'] = t_2  # spec/a1.spec:207  ^e_y c_{1,1}^{i+1}
+        mem['k'] = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:212', m.k)  # spec/a1.spec:212  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = t_2  # spec/a1.spec:215  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,2}, ^{c,c}f_{1,2} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:233
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:232  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:233  ^E_O P_p
-        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:235
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:235
-        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:235  ^E T_{d,p}
-        t_4 = None if m.s_0_E_T_pp is None else _rt.inverse(m.s_0_E_T_pp)  # spec/a1.spec:237
-        t_5 = None if t_4 is None or x.e_x_1_2 is None else _rt.compose(t_4, x.e_x_1_2)  # spec/a1.spec:237
-        t_6 = None if t_5 is None else op_finite(t_5)  # spec/a1.spec:237
-        v_E_T_p_pp = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:237', m.E_T_dprime_p)  # spec/a1.spec:237  ^E T_{p,pp}
-        v_E_T_p_pp_2 = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:246', m.E_T_dprime_p)  # spec/a1.spec:246  ^E T_{p,pp}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:226
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:225  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:226  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:228
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:228
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:228  ^E T_{d,p}
+        t_4 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:230
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E T_{p,pp}': v_E_T_p_pp, })
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, v_E_T_p_pp, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:238  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, v_E_T_p_pp_2, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:247  ^c c_1^{i+1}.^E T_{d',p}
-        mem['s_0_E_T_pp'] = x.e_x_1_2  # spec/a1.spec:249  ^c c_1^{i+1}.^0_E T_{pp}
+        out['e_y_1'] = t_4  # spec/a1.spec:230  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_4  # spec/a1.spec:238  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,3}, ^{c,c}f_{1,3} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:257
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:257
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:256  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:257  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:259
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:259
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:259  ^E T_{d,p}
-        t_5 = None if m.s_0_E_T_pp is None else _rt.inverse(m.s_0_E_T_pp)  # spec/a1.spec:261
-        t_6 = None if t_5 is None or x.e_x_1_2 is None else _rt.compose(t_5, x.e_x_1_2)  # spec/a1.spec:261
-        t_7 = None if t_6 is None else op_finite(t_6)  # spec/a1.spec:261
-        v_E_T_p_pp = t_7 if t_7 is not None else ctx.fell_back('spec/a1.spec:261', m.E_T_dprime_p)  # spec/a1.spec:261  ^E T_{p,pp}
-        v_E_T_p_pp_2 = t_7 if t_7 is not None else ctx.fell_back('spec/a1.spec:270', m.E_T_dprime_p)  # spec/a1.spec:270  ^E T_{p,pp}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:247
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:247
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:246  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:247  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:249
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:249
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:249  ^E T_{d,p}
+        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:251
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E T_{p,pp}': v_E_T_p_pp, })
+            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, v_E_T_p_pp, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:262  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, v_E_T_p_pp_2, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:271  ^c c_1^{i+1}.^E T_{d',p}
-        mem['s_0_E_T_pp'] = x.e_x_1_2  # spec/a1.spec:273  ^c c_1^{i+1}.^0_E T_{pp}
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:274  ^c c_1^{i+1}.lost_H
+        out['e_y_1'] = t_5  # spec/a1.spec:251  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:259  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:261  ^c c_1^{i+1}.lost_H
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -477,34 +433,34 @@ class c_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:292
+    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:279
         """Task track_ball: position -> pb_eol_sac on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:282
-        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:282
-        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:282
-        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:282', 1)) < 0.01  # spec/a1.spec:282
-        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:281
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:269
+        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:269
+        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:269
+        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:269', 1)) < 0.01  # spec/a1.spec:269
+        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:268
 
     @staticmethod
-    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:293
+    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:280
         """Task track_ball: pb_eol_sac -> pb_eol_eih when ^r_x c_{1,2} is not none."""
-        return x.r_x_2 is not None  # spec/a1.spec:293
+        return x.r_x_2 is not None  # spec/a1.spec:280
 
     @staticmethod
-    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:294
+    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:281
         """Task track_ball: pb_eol_eih -> pb_eol_sac on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit."""
-        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:285
+        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:272
 
     tasks = _rt.frozen({
         'track_ball': _agent.TaskInfo(
             'track_ball', initial='position', states=('position', 'pb_eol_sac', 'pb_eol_eih'),
             transitions=(
                 _agent.TransitionInfo('position', 'pb_eol_sac', 'guard_track_ball_1', 'on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01',
-                                      'spec/a1.spec:281', reads=('e_x_1', 'r_x_1')),
+                                      'spec/a1.spec:268', reads=('e_x_1', 'r_x_1')),
                 _agent.TransitionInfo('pb_eol_sac', 'pb_eol_eih', 'guard_track_ball_2', 'when ^r_x c_{1,2} is not none',
-                                      'spec/a1.spec:293', reads=('r_x_2',)),
+                                      'spec/a1.spec:280', reads=('r_x_2',)),
                 _agent.TransitionInfo('pb_eol_eih', 'pb_eol_sac', 'guard_track_ball_3', 'on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit',
-                                      'spec/a1.spec:285', reads=('r_x_2',)),
+                                      'spec/a1.spec:272', reads=('r_x_2',)),
             ),
             final=()),
     })
@@ -513,56 +469,55 @@ class c_1(_agent.ElementDefinition):
 # ---- the agent: element instances and the links between their buffers ----------------------
 def _memory_a_1() -> dict[str, dict]:
     """Initial memory of every element, instant 0."""
-    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:178
-    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:179
-    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:180
+    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:177
+    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:178
+    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:179
     return {
         'e_1_1': {
-            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:91  model
-            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:92  gear
-            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:93  offset
-            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:94  \Theta_p
+            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:90  model
+            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:91  gear
+            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:92  offset
+            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:93  \Theta_p
         },
         'r_1_1': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:140  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:141  hsv_high
-            'min_area': 12,  # spec/a1.spec:142  min_area
-            'aspect': 0.5,  # spec/a1.spec:143  aspect
-            'hu_1': 0.03,  # spec/a1.spec:144  hu_1
-            'radius': 0.03,  # spec/a1.spec:145  radius
-            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:148  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:139  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:140  hsv_high
+            'min_area': 12,  # spec/a1.spec:141  min_area
+            'aspect': 0.5,  # spec/a1.spec:142  aspect
+            'hu_1': 0.03,  # spec/a1.spec:143  hu_1
+            'radius': 0.03,  # spec/a1.spec:144  radius
+            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:147  plane
         },
         'r_1_2': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:140 (via spec/a1.spec:161)  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:141 (via spec/a1.spec:161)  hsv_high
-            'min_area': 12,  # spec/a1.spec:142 (via spec/a1.spec:161)  min_area
-            'aspect': 0.5,  # spec/a1.spec:143 (via spec/a1.spec:161)  aspect
-            'hu_1': 0.03,  # spec/a1.spec:144 (via spec/a1.spec:161)  hu_1
-            'radius': 0.03,  # spec/a1.spec:145 (via spec/a1.spec:161)  radius
-            'plane': op_no_plane(),  # spec/a1.spec:162  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:139 (via spec/a1.spec:160)  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:140 (via spec/a1.spec:160)  hsv_high
+            'min_area': 12,  # spec/a1.spec:141 (via spec/a1.spec:160)  min_area
+            'aspect': 0.5,  # spec/a1.spec:142 (via spec/a1.spec:160)  aspect
+            'hu_1': 0.03,  # spec/a1.spec:143 (via spec/a1.spec:160)  hu_1
+            'radius': 0.03,  # spec/a1.spec:144 (via spec/a1.spec:160)  radius
+            'plane': op_no_plane(),  # spec/a1.spec:161  plane
         },
         'c_1': {
-            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:174  ^0_C T
-            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:175  ^E_C T
-            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:176  ^E_O T_d
-            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:177  trajectory
-            'k': 0,  # spec/a1.spec:181  k
-            'tolerance': 0.00005,  # spec/a1.spec:182  tolerance
-            's_0_E_T_pp': None,  # spec/a1.spec:186  ^0_E T_{pp}
-            'E_T_dprime_p': op_pose(0, 0, 0, 0, 0, 0),  # spec/a1.spec:187  ^E T_{d',p}
-            'lambda_P': 40,  # spec/a1.spec:188  \lambda_P
-            'lambda_S': 25,  # spec/a1.spec:189  \lambda_S
-            'lambda_H': 12,  # spec/a1.spec:190  \lambda_H
-            'v_max': 0.3,  # spec/a1.spec:191  v_max
-            'omega_max': 0.5,  # spec/a1.spec:192  \omega_max
-            'a_max': 1.0,  # spec/a1.spec:193  a_max
-            'epsilon_max': 2.0,  # spec/a1.spec:194  \epsilon_max
-            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:195  box_min
-            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:196  box_max
-            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:197  approach
-            'cone': 0.35,  # spec/a1.spec:198  cone
-            'lost_H': 0,  # spec/a1.spec:199  lost_H
-            'lost_limit': 0.3,  # spec/a1.spec:200  lost_limit
+            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:173  ^0_C T
+            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:174  ^E_C T
+            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:175  ^E_O T_d
+            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:176  trajectory
+            'k': 0,  # spec/a1.spec:180  k
+            'tolerance': 0.00005,  # spec/a1.spec:181  tolerance
+            'E_T_dprime_p': op_pose(0, 0, 0, 0, 0, 0),  # spec/a1.spec:184  ^E T_{d',p}
+            'lambda_P': 40,  # spec/a1.spec:185  \lambda_P
+            'lambda_S': 25,  # spec/a1.spec:186  \lambda_S
+            'lambda_H': 12,  # spec/a1.spec:187  \lambda_H
+            'v_max': 0.3,  # spec/a1.spec:188  v_max
+            'omega_max': 0.5,  # spec/a1.spec:189  \omega_max
+            'a_max': 1.0,  # spec/a1.spec:190  a_max
+            'epsilon_max': 2.0,  # spec/a1.spec:191  \epsilon_max
+            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:192  box_min
+            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:193  box_max
+            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:194  approach
+            'cone': 0.35,  # spec/a1.spec:195  cone
+            'lost_H': 0,  # spec/a1.spec:196  lost_H
+            'lost_limit': 0.3,  # spec/a1.spec:197  lost_limit
         },
     }
 
@@ -572,35 +527,35 @@ AGENT = _agent.AgentDefinition(
     source=SOURCE,
     elements=(
         _agent.ElementInstance('E_1', 'E_1', E_1, period_us=2000, phase_us=0, device='irp6',
-                               buffers={'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}'}),  # spec/a1.spec:63  E_1
+                               buffers={'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}'}),  # spec/a1.spec:62  E_1
         _agent.ElementInstance('R_1_1', 'R_{1,1}', R_1_1, period_us=40000, phase_us=0, device='R_1_1',
-                               buffers={'r_y_1': '^r_y R_{1,1,1}'}),  # spec/a1.spec:70  R_{1,1}
+                               buffers={'r_y_1': '^r_y R_{1,1,1}'}),  # spec/a1.spec:69  R_{1,1}
         _agent.ElementInstance('R_1_2', 'R_{1,2}', R_1_2, period_us=40000, phase_us=0, device='R_1_2',
-                               buffers={'r_y_2': '^r_y R_{1,2,2}'}),  # spec/a1.spec:76  R_{1,2}
+                               buffers={'r_y_2': '^r_y R_{1,2,2}'}),  # spec/a1.spec:75  R_{1,2}
         _agent.ElementInstance('e_1_1', 'e_{1,1}', e_1_1, period_us=2000, phase_us=0, device=None,
                                buffers={'E_x': '^E_x e_{1,1}', 'c_x': '^c_x e_{1,1}', 'E_y': '^E_y e_{1,1}', 'c_y': '^c_y e_{1,1}', 'c_y_2': '^c_y e_{1,1,2}'},
-                               memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:83  e_{1,1}
+                               memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:82  e_{1,1}
         _agent.ElementInstance('r_1_1', 'r_{1,1}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,1,1}', 'c_y': '^c_y r_{1,1}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:135  r_{1,1}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:134  r_{1,1}
         _agent.ElementInstance('r_1_2', 'r_{1,2}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,2,2}', 'c_y': '^c_y r_{1,2}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:161  r_{1,2}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:160  r_{1,2}
         _agent.ElementInstance('c_1', 'c_1', c_1, period_us=2000, phase_us=1000, device=None,
                                buffers={'e_x_1': '^e_x c_{1,1}', 'e_x_1_2': '^e_x c_{1,1,2}', 'r_x_1': '^r_x c_{1,1}', 'r_x_2': '^r_x c_{1,2}', 'e_y_1': '^e_y c_{1,1}'},
                                behaviours={'position': ('f_c_e_1', 'f_c_c_1'), 'pb_eol_sac': ('f_c_e_2', 'f_c_c_2'), 'pb_eol_eih': ('f_c_e_3', 'f_c_c_3')},
-                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 's_0_E_T_pp': '^0_E T_{pp}', 'E_T_dprime_p': "^E T_{d',p}", 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit'}),  # spec/a1.spec:166  c_1
+                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 'E_T_dprime_p': "^E T_{d',p}", 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit'}),  # spec/a1.spec:165  c_1
     ),
     links=(
-        _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:66
-        _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:85
-        _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:86
-        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:137
-        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:137 (via spec/a1.spec:161)
-        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:168
-        _agent.Link('e_1_1', 'c_y_2', 'c_1', 'e_x_1_2'),  # spec/a1.spec:169
-        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:170
-        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:171
+        _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:65
+        _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:84
+        _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:85
+        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:136
+        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:136 (via spec/a1.spec:160)
+        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:167
+        _agent.Link('e_1_1', 'c_y_2', 'c_1', 'e_x_1_2'),  # spec/a1.spec:168
+        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:169
+        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:170
     ),
     initial_memory=_memory_a_1,
 )
@@ -610,79 +565,67 @@ AGENT = _agent.AgentDefinition(
 SPEC_LINES = _rt.frozen({
     26: 'spec/a1.spec:19', 27: 'spec/a1.spec:20', 28: 'spec/a1.spec:21', 29: 'spec/a1.spec:22',
     30: 'spec/a1.spec:24', 31: 'spec/a1.spec:25', 32: 'spec/a1.spec:26', 33: 'spec/a1.spec:27',
-    34: 'spec/a1.spec:28', 35: 'spec/a1.spec:29', 36: 'spec/a1.spec:34', 37: 'spec/a1.spec:37',
-    38: 'spec/a1.spec:40', 39: 'spec/a1.spec:43', 40: 'spec/a1.spec:44', 41: 'spec/a1.spec:45',
-    42: 'spec/a1.spec:46', 43: 'spec/a1.spec:47', 44: 'spec/a1.spec:48', 45: 'spec/a1.spec:49',
-    46: 'spec/a1.spec:52', 47: 'spec/a1.spec:53', 48: 'spec/a1.spec:54', 49: 'spec/a1.spec:55',
-    52: 'spec/a1.spec:58', 53: 'spec/a1.spec:59', 61: 'spec/a1.spec:66', 64: 'spec/a1.spec:67',
-    73: 'spec/a1.spec:73', 82: 'spec/a1.spec:79', 91: 'spec/a1.spec:85', 92: 'spec/a1.spec:86',
-    95: 'spec/a1.spec:87', 96: 'spec/a1.spec:88', 97: 'spec/a1.spec:89', 103: 'spec/a1.spec:91',
-    104: 'spec/a1.spec:92', 105: 'spec/a1.spec:93', 106: 'spec/a1.spec:94', 115: 'spec/a1.spec:100',
-    117: 'spec/a1.spec:101', 118: 'spec/a1.spec:103', 119: 'spec/a1.spec:104', 120: 'spec/a1.spec:106',
-    121: 'spec/a1.spec:105', 126: 'spec/a1.spec:102', 127: 'spec/a1.spec:105', 131: 'spec/a1.spec:114',
-    133: 'spec/a1.spec:115', 134: 'spec/a1.spec:116', 135: 'spec/a1.spec:120', 136: 'spec/a1.spec:119',
-    137: 'spec/a1.spec:119', 142: 'spec/a1.spec:121', 146: 'spec/a1.spec:126', 148: 'spec/a1.spec:127',
-    149: 'spec/a1.spec:128', 150: 'spec/a1.spec:130', 151: 'spec/a1.spec:129', 156: 'spec/a1.spec:129',
-    162: 'spec/a1.spec:101', 163: 'spec/a1.spec:103', 164: 'spec/a1.spec:104', 165: 'spec/a1.spec:106',
-    166: 'spec/a1.spec:105', 167: 'spec/a1.spec:119', 172: 'spec/a1.spec:102', 173: 'spec/a1.spec:105',
-    174: 'spec/a1.spec:121', 175: 'spec/a1.spec:129', 188: 'spec/a1.spec:137', 191: 'spec/a1.spec:138',
+    34: 'spec/a1.spec:28', 35: 'spec/a1.spec:29', 36: 'spec/a1.spec:34', 37: 'spec/a1.spec:39',
+    38: 'spec/a1.spec:42', 39: 'spec/a1.spec:43', 40: 'spec/a1.spec:44', 41: 'spec/a1.spec:45',
+    42: 'spec/a1.spec:46', 43: 'spec/a1.spec:47', 44: 'spec/a1.spec:48', 45: 'spec/a1.spec:51',
+    46: 'spec/a1.spec:52', 47: 'spec/a1.spec:53', 48: 'spec/a1.spec:54', 51: 'spec/a1.spec:57',
+    52: 'spec/a1.spec:58', 60: 'spec/a1.spec:65', 63: 'spec/a1.spec:66', 72: 'spec/a1.spec:72',
+    81: 'spec/a1.spec:78', 90: 'spec/a1.spec:84', 91: 'spec/a1.spec:85', 94: 'spec/a1.spec:86',
+    95: 'spec/a1.spec:87', 96: 'spec/a1.spec:88', 102: 'spec/a1.spec:90', 103: 'spec/a1.spec:91',
+    104: 'spec/a1.spec:92', 105: 'spec/a1.spec:93', 114: 'spec/a1.spec:99', 116: 'spec/a1.spec:100',
+    117: 'spec/a1.spec:102', 118: 'spec/a1.spec:103', 119: 'spec/a1.spec:105', 120: 'spec/a1.spec:104',
+    125: 'spec/a1.spec:101', 126: 'spec/a1.spec:104', 130: 'spec/a1.spec:113', 132: 'spec/a1.spec:114',
+    133: 'spec/a1.spec:115', 134: 'spec/a1.spec:119', 135: 'spec/a1.spec:118', 136: 'spec/a1.spec:118',
+    141: 'spec/a1.spec:120', 145: 'spec/a1.spec:125', 147: 'spec/a1.spec:126', 148: 'spec/a1.spec:127',
+    149: 'spec/a1.spec:129', 150: 'spec/a1.spec:128', 155: 'spec/a1.spec:128', 161: 'spec/a1.spec:100',
+    162: 'spec/a1.spec:102', 163: 'spec/a1.spec:103', 164: 'spec/a1.spec:105', 165: 'spec/a1.spec:104',
+    166: 'spec/a1.spec:118', 171: 'spec/a1.spec:101', 172: 'spec/a1.spec:104', 173: 'spec/a1.spec:120',
+    174: 'spec/a1.spec:128', 187: 'spec/a1.spec:136', 190: 'spec/a1.spec:137', 196: 'spec/a1.spec:139',
     197: 'spec/a1.spec:140', 198: 'spec/a1.spec:141', 199: 'spec/a1.spec:142', 200: 'spec/a1.spec:143',
-    201: 'spec/a1.spec:144', 202: 'spec/a1.spec:145', 203: 'spec/a1.spec:148', 210: 'spec/a1.spec:151',
-    212: 'spec/a1.spec:152', 213: 'spec/a1.spec:152', 214: 'spec/a1.spec:153', 215: 'spec/a1.spec:154',
-    216: 'spec/a1.spec:155', 217: 'spec/a1.spec:156', 222: 'spec/a1.spec:156', 235: 'spec/a1.spec:168',
-    236: 'spec/a1.spec:169', 237: 'spec/a1.spec:170', 238: 'spec/a1.spec:171', 241: 'spec/a1.spec:172',
-    250: 'spec/a1.spec:174', 251: 'spec/a1.spec:175', 252: 'spec/a1.spec:176', 253: 'spec/a1.spec:177',
-    254: 'spec/a1.spec:181', 255: 'spec/a1.spec:182', 256: 'spec/a1.spec:186', 257: 'spec/a1.spec:187',
-    258: 'spec/a1.spec:188', 259: 'spec/a1.spec:189', 260: 'spec/a1.spec:190', 261: 'spec/a1.spec:191',
-    262: 'spec/a1.spec:192', 263: 'spec/a1.spec:193', 264: 'spec/a1.spec:194', 265: 'spec/a1.spec:195',
-    266: 'spec/a1.spec:196', 267: 'spec/a1.spec:197', 268: 'spec/a1.spec:198', 269: 'spec/a1.spec:199',
-    270: 'spec/a1.spec:200', 282: 'spec/a1.spec:207', 284: 'spec/a1.spec:209', 285: 'spec/a1.spec:208',
-    286: 'spec/a1.spec:209', 287: 'spec/a1.spec:210', 288: 'spec/a1.spec:210', 289: 'spec/a1.spec:210',
-    290: 'spec/a1.spec:210', 295: 'spec/a1.spec:211', 299: 'spec/a1.spec:216', 301: 'spec/a1.spec:217',
-    302: 'spec/a1.spec:219', 303: 'spec/a1.spec:218', 304: 'spec/a1.spec:219', 305: 'spec/a1.spec:220',
-    306: 'spec/a1.spec:220', 307: 'spec/a1.spec:220', 308: 'spec/a1.spec:220', 313: 'spec/a1.spec:217',
-    314: 'spec/a1.spec:221', 315: 'spec/a1.spec:223', 319: 'spec/a1.spec:231', 321: 'spec/a1.spec:233',
-    322: 'spec/a1.spec:232', 323: 'spec/a1.spec:233', 324: 'spec/a1.spec:235', 325: 'spec/a1.spec:235',
-    326: 'spec/a1.spec:235', 327: 'spec/a1.spec:237', 328: 'spec/a1.spec:237', 329: 'spec/a1.spec:237',
-    330: 'spec/a1.spec:237', 335: 'spec/a1.spec:238', 339: 'spec/a1.spec:241', 341: 'spec/a1.spec:243',
-    342: 'spec/a1.spec:242', 343: 'spec/a1.spec:243', 344: 'spec/a1.spec:244', 345: 'spec/a1.spec:244',
-    346: 'spec/a1.spec:244', 347: 'spec/a1.spec:246', 348: 'spec/a1.spec:246', 349: 'spec/a1.spec:246',
-    350: 'spec/a1.spec:246', 355: 'spec/a1.spec:247', 356: 'spec/a1.spec:249', 360: 'spec/a1.spec:255',
-    362: 'spec/a1.spec:257', 363: 'spec/a1.spec:257', 364: 'spec/a1.spec:256', 365: 'spec/a1.spec:257',
-    366: 'spec/a1.spec:259', 367: 'spec/a1.spec:259', 368: 'spec/a1.spec:259', 369: 'spec/a1.spec:261',
-    370: 'spec/a1.spec:261', 371: 'spec/a1.spec:261', 372: 'spec/a1.spec:261', 377: 'spec/a1.spec:262',
-    381: 'spec/a1.spec:265', 383: 'spec/a1.spec:267', 384: 'spec/a1.spec:267', 385: 'spec/a1.spec:266',
-    386: 'spec/a1.spec:267', 387: 'spec/a1.spec:268', 388: 'spec/a1.spec:268', 389: 'spec/a1.spec:268',
-    390: 'spec/a1.spec:270', 391: 'spec/a1.spec:270', 392: 'spec/a1.spec:270', 393: 'spec/a1.spec:270',
-    398: 'spec/a1.spec:271', 399: 'spec/a1.spec:273', 400: 'spec/a1.spec:274', 406: 'spec/a1.spec:209',
-    407: 'spec/a1.spec:208', 408: 'spec/a1.spec:209', 409: 'spec/a1.spec:210', 410: 'spec/a1.spec:210',
-    411: 'spec/a1.spec:210', 412: 'spec/a1.spec:210', 413: 'spec/a1.spec:217', 414: 'spec/a1.spec:220',
-    419: 'spec/a1.spec:211', 420: 'spec/a1.spec:217', 421: 'spec/a1.spec:221', 422: 'spec/a1.spec:223',
-    428: 'spec/a1.spec:233', 429: 'spec/a1.spec:232', 430: 'spec/a1.spec:233', 431: 'spec/a1.spec:235',
-    432: 'spec/a1.spec:235', 433: 'spec/a1.spec:235', 434: 'spec/a1.spec:237', 435: 'spec/a1.spec:237',
-    436: 'spec/a1.spec:237', 437: 'spec/a1.spec:237', 438: 'spec/a1.spec:246', 443: 'spec/a1.spec:238',
-    444: 'spec/a1.spec:247', 445: 'spec/a1.spec:249', 451: 'spec/a1.spec:257', 452: 'spec/a1.spec:257',
-    453: 'spec/a1.spec:256', 454: 'spec/a1.spec:257', 455: 'spec/a1.spec:259', 456: 'spec/a1.spec:259',
-    457: 'spec/a1.spec:259', 458: 'spec/a1.spec:261', 459: 'spec/a1.spec:261', 460: 'spec/a1.spec:261',
-    461: 'spec/a1.spec:261', 462: 'spec/a1.spec:270', 467: 'spec/a1.spec:262', 468: 'spec/a1.spec:271',
-    469: 'spec/a1.spec:273', 470: 'spec/a1.spec:274', 480: 'spec/a1.spec:292', 482: 'spec/a1.spec:282',
-    483: 'spec/a1.spec:282', 484: 'spec/a1.spec:282', 485: 'spec/a1.spec:282', 486: 'spec/a1.spec:281',
-    489: 'spec/a1.spec:293', 491: 'spec/a1.spec:293', 494: 'spec/a1.spec:294', 496: 'spec/a1.spec:285',
-    516: 'spec/a1.spec:178', 517: 'spec/a1.spec:179', 518: 'spec/a1.spec:180', 521: 'spec/a1.spec:91',
-    522: 'spec/a1.spec:92', 523: 'spec/a1.spec:93', 524: 'spec/a1.spec:94', 527: 'spec/a1.spec:140',
-    528: 'spec/a1.spec:141', 529: 'spec/a1.spec:142', 530: 'spec/a1.spec:143', 531: 'spec/a1.spec:144',
-    532: 'spec/a1.spec:145', 533: 'spec/a1.spec:148', 536: 'spec/a1.spec:140 (via spec/a1.spec:161)',
-    537: 'spec/a1.spec:141 (via spec/a1.spec:161)', 538: 'spec/a1.spec:142 (via spec/a1.spec:161)',
-    539: 'spec/a1.spec:143 (via spec/a1.spec:161)', 540: 'spec/a1.spec:144 (via spec/a1.spec:161)',
-    541: 'spec/a1.spec:145 (via spec/a1.spec:161)', 542: 'spec/a1.spec:162', 545: 'spec/a1.spec:174',
-    546: 'spec/a1.spec:175', 547: 'spec/a1.spec:176', 548: 'spec/a1.spec:177', 549: 'spec/a1.spec:181',
-    550: 'spec/a1.spec:182', 551: 'spec/a1.spec:186', 552: 'spec/a1.spec:187', 553: 'spec/a1.spec:188',
-    554: 'spec/a1.spec:189', 555: 'spec/a1.spec:190', 556: 'spec/a1.spec:191', 557: 'spec/a1.spec:192',
-    558: 'spec/a1.spec:193', 559: 'spec/a1.spec:194', 560: 'spec/a1.spec:195', 561: 'spec/a1.spec:196',
-    562: 'spec/a1.spec:197', 563: 'spec/a1.spec:198', 564: 'spec/a1.spec:199', 565: 'spec/a1.spec:200',
-    575: 'spec/a1.spec:63', 577: 'spec/a1.spec:70', 579: 'spec/a1.spec:76', 582: 'spec/a1.spec:83',
-    585: 'spec/a1.spec:135', 588: 'spec/a1.spec:161', 592: 'spec/a1.spec:166', 595: 'spec/a1.spec:66',
-    596: 'spec/a1.spec:85', 597: 'spec/a1.spec:86', 598: 'spec/a1.spec:137',
-    599: 'spec/a1.spec:137 (via spec/a1.spec:161)', 600: 'spec/a1.spec:168', 601: 'spec/a1.spec:169',
-    602: 'spec/a1.spec:170', 603: 'spec/a1.spec:171',
+    201: 'spec/a1.spec:144', 202: 'spec/a1.spec:147', 209: 'spec/a1.spec:150', 211: 'spec/a1.spec:151',
+    212: 'spec/a1.spec:151', 213: 'spec/a1.spec:152', 214: 'spec/a1.spec:153', 215: 'spec/a1.spec:154',
+    216: 'spec/a1.spec:155', 221: 'spec/a1.spec:155', 234: 'spec/a1.spec:167', 235: 'spec/a1.spec:168',
+    236: 'spec/a1.spec:169', 237: 'spec/a1.spec:170', 240: 'spec/a1.spec:171', 249: 'spec/a1.spec:173',
+    250: 'spec/a1.spec:174', 251: 'spec/a1.spec:175', 252: 'spec/a1.spec:176', 253: 'spec/a1.spec:180',
+    254: 'spec/a1.spec:181', 255: 'spec/a1.spec:184', 256: 'spec/a1.spec:185', 257: 'spec/a1.spec:186',
+    258: 'spec/a1.spec:187', 259: 'spec/a1.spec:188', 260: 'spec/a1.spec:189', 261: 'spec/a1.spec:190',
+    262: 'spec/a1.spec:191', 263: 'spec/a1.spec:192', 264: 'spec/a1.spec:193', 265: 'spec/a1.spec:194',
+    266: 'spec/a1.spec:195', 267: 'spec/a1.spec:196', 268: 'spec/a1.spec:197', 280: 'spec/a1.spec:204',
+    282: 'spec/a1.spec:206', 283: 'spec/a1.spec:205', 284: 'spec/a1.spec:206', 289: 'spec/a1.spec:207',
+    293: 'spec/a1.spec:211', 295: 'spec/a1.spec:212', 296: 'spec/a1.spec:214', 297: 'spec/a1.spec:213',
+    298: 'spec/a1.spec:214', 303: 'spec/a1.spec:212', 304: 'spec/a1.spec:215', 308: 'spec/a1.spec:224',
+    310: 'spec/a1.spec:226', 311: 'spec/a1.spec:225', 312: 'spec/a1.spec:226', 313: 'spec/a1.spec:228',
+    314: 'spec/a1.spec:228', 315: 'spec/a1.spec:228', 320: 'spec/a1.spec:230', 324: 'spec/a1.spec:233',
+    326: 'spec/a1.spec:235', 327: 'spec/a1.spec:234', 328: 'spec/a1.spec:235', 329: 'spec/a1.spec:236',
+    330: 'spec/a1.spec:236', 331: 'spec/a1.spec:236', 336: 'spec/a1.spec:238', 340: 'spec/a1.spec:245',
+    342: 'spec/a1.spec:247', 343: 'spec/a1.spec:247', 344: 'spec/a1.spec:246', 345: 'spec/a1.spec:247',
+    346: 'spec/a1.spec:249', 347: 'spec/a1.spec:249', 348: 'spec/a1.spec:249', 353: 'spec/a1.spec:251',
+    357: 'spec/a1.spec:254', 359: 'spec/a1.spec:256', 360: 'spec/a1.spec:256', 361: 'spec/a1.spec:255',
+    362: 'spec/a1.spec:256', 363: 'spec/a1.spec:257', 364: 'spec/a1.spec:257', 365: 'spec/a1.spec:257',
+    370: 'spec/a1.spec:259', 371: 'spec/a1.spec:261', 377: 'spec/a1.spec:206', 378: 'spec/a1.spec:205',
+    379: 'spec/a1.spec:206', 380: 'spec/a1.spec:207', 381: 'spec/a1.spec:212', 386: 'spec/a1.spec:207',
+    387: 'spec/a1.spec:212', 388: 'spec/a1.spec:215', 394: 'spec/a1.spec:226', 395: 'spec/a1.spec:225',
+    396: 'spec/a1.spec:226', 397: 'spec/a1.spec:228', 398: 'spec/a1.spec:228', 399: 'spec/a1.spec:228',
+    400: 'spec/a1.spec:230', 405: 'spec/a1.spec:230', 406: 'spec/a1.spec:238', 412: 'spec/a1.spec:247',
+    413: 'spec/a1.spec:247', 414: 'spec/a1.spec:246', 415: 'spec/a1.spec:247', 416: 'spec/a1.spec:249',
+    417: 'spec/a1.spec:249', 418: 'spec/a1.spec:249', 419: 'spec/a1.spec:251', 424: 'spec/a1.spec:251',
+    425: 'spec/a1.spec:259', 426: 'spec/a1.spec:261', 436: 'spec/a1.spec:279', 438: 'spec/a1.spec:269',
+    439: 'spec/a1.spec:269', 440: 'spec/a1.spec:269', 441: 'spec/a1.spec:269', 442: 'spec/a1.spec:268',
+    445: 'spec/a1.spec:280', 447: 'spec/a1.spec:280', 450: 'spec/a1.spec:281', 452: 'spec/a1.spec:272',
+    472: 'spec/a1.spec:177', 473: 'spec/a1.spec:178', 474: 'spec/a1.spec:179', 477: 'spec/a1.spec:90',
+    478: 'spec/a1.spec:91', 479: 'spec/a1.spec:92', 480: 'spec/a1.spec:93', 483: 'spec/a1.spec:139',
+    484: 'spec/a1.spec:140', 485: 'spec/a1.spec:141', 486: 'spec/a1.spec:142', 487: 'spec/a1.spec:143',
+    488: 'spec/a1.spec:144', 489: 'spec/a1.spec:147', 492: 'spec/a1.spec:139 (via spec/a1.spec:160)',
+    493: 'spec/a1.spec:140 (via spec/a1.spec:160)', 494: 'spec/a1.spec:141 (via spec/a1.spec:160)',
+    495: 'spec/a1.spec:142 (via spec/a1.spec:160)', 496: 'spec/a1.spec:143 (via spec/a1.spec:160)',
+    497: 'spec/a1.spec:144 (via spec/a1.spec:160)', 498: 'spec/a1.spec:161', 501: 'spec/a1.spec:173',
+    502: 'spec/a1.spec:174', 503: 'spec/a1.spec:175', 504: 'spec/a1.spec:176', 505: 'spec/a1.spec:180',
+    506: 'spec/a1.spec:181', 507: 'spec/a1.spec:184', 508: 'spec/a1.spec:185', 509: 'spec/a1.spec:186',
+    510: 'spec/a1.spec:187', 511: 'spec/a1.spec:188', 512: 'spec/a1.spec:189', 513: 'spec/a1.spec:190',
+    514: 'spec/a1.spec:191', 515: 'spec/a1.spec:192', 516: 'spec/a1.spec:193', 517: 'spec/a1.spec:194',
+    518: 'spec/a1.spec:195', 519: 'spec/a1.spec:196', 520: 'spec/a1.spec:197', 530: 'spec/a1.spec:62',
+    532: 'spec/a1.spec:69', 534: 'spec/a1.spec:75', 537: 'spec/a1.spec:82', 540: 'spec/a1.spec:134',
+    543: 'spec/a1.spec:160', 547: 'spec/a1.spec:165', 550: 'spec/a1.spec:65', 551: 'spec/a1.spec:84',
+    552: 'spec/a1.spec:85', 553: 'spec/a1.spec:136', 554: 'spec/a1.spec:136 (via spec/a1.spec:160)',
+    555: 'spec/a1.spec:167', 556: 'spec/a1.spec:168', 557: 'spec/a1.spec:169', 558: 'spec/a1.spec:170',
 })

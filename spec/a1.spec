@@ -29,12 +29,11 @@ operation inverse_kinematics(model: KinematicModel, pose: T[0 <- ?e], \Theta_p: 
 operation admissible_joints(model: KinematicModel, \Theta: optional[vector[6]]) -> optional[vector[6]] = motion.admissible_joints
 
 % The realisable-increment reduction (Sections 5.2, 5.4, 5.5): a proportional servo law, then the
-% velocity and acceleration bounds of one time quantum, against the increment commanded one period
+% velocity and acceleration bounds of one time quantum, against the increment sent one period
 % before (`previous`, which ends where this one starts). No increment (no target): stop.
 operation realisable_increment(increment: optional[T[?c <- ?d]], gain: real, previous: T[?q <- ?c],
     dt: real, v_max: real, \omega_max: real, a_max: real,
     \varepsilon_max: real) -> T[?c <- ?r] = motion.realisable_increment
-operation finite(t: T[?a <- ?b]) -> optional[T[?a <- ?b]] = motion.finite   % none if not finite
 % The workspace the servos may not leave (MRROC++'s object follower: a box for the gripper position,
 % a cone of allowed approach directions): a target outside stops the arm at the boundary.
 operation limit_to_workspace(increment: T[?c <- ?d], pose_c: T[0 <- ?c], box_min: vector[3],
@@ -180,10 +179,8 @@ agent a_1 {
           pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)]
       k          : int = 0                                           % current waypoint
       tolerance  : real = 0.00005                                     % reach a waypoint (nearly) at rest
-      % the pose commanded one period before E_p, and the increment c_1 sent last (what is E_{d'}
-      % at i is E_p at i+1, E_p is E_{pp}): the bounds are applied against the increment from E_{pp}
-      % to E_p, so they hold on the command itself
-      ^0_E T_{pp} : optional[T[0 <- E_{pp}]] = none
+      % the increment c_1 sent last (what is E_{d'} at i is E_p at i+1, E_p is E_{pp}): the bounds
+      % are applied against it, the commanded velocity, so they hold on the command itself
       ^E T_{d',p} : T[E_{pp} <- E_p] = pose(0, 0, 0, 0, 0, 0)       % at rest
       \lambda_P  : real = 40                                         % servo gains, 1/s
       \lambda_S  : real = 25                                         % SAC: the target is absolute
@@ -207,20 +204,16 @@ agent a_1 {
     function ^{c,e}f_{1,1} {
       ^0_E T_d : T[0 <- E_d] = waypoint(^c c_1^i.trajectory, ^c c_1^i.k)
       ^E T_{d,p} = ^e_x c_{1,1,2}^i^{-1} * ^0_E T_d
-      ^E T_{p,pp} = finite(^c c_1^i.^0_E T_{pp}^{-1} * ^e_x c_{1,1,2}^i) ?? ^c c_1^i.^E T_{d',p}
-      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_P, ^E T_{p,pp},
+      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_P, ^c c_1^i.^E T_{d',p},
           period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
-    % the memory of the increment repeats ^{c,e}f's computation (the generated step computes it once);
-    % the increment from E_{pp} to E_p is the one e_{1,1} commanded (a NaN pose: the one c_1 sent)
+    % the memory of the increment repeats ^{c,e}f's computation (the generated step computes it once)
     function ^{c,c}f_{1,1} {
       ^c c_1^{i+1}.k = next_waypoint(^c c_1^i.trajectory, ^c c_1^i.k, ^e_x c_{1,1}^i, ^c c_1^i.tolerance) ?? ^c c_1^i.k
       ^0_E T_d : T[0 <- E_d] = waypoint(^c c_1^i.trajectory, ^c c_1^i.k)
       ^E T_{d,p} = ^e_x c_{1,1,2}^i^{-1} * ^0_E T_d
-      ^E T_{p,pp} = finite(^c c_1^i.^0_E T_{pp}^{-1} * ^e_x c_{1,1,2}^i) ?? ^c c_1^i.^E T_{d',p}
-      ^c c_1^{i+1}.^E T_{d',p} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_P, ^E T_{p,pp},
+      ^c c_1^{i+1}.^E T_{d',p} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_P, ^c c_1^i.^E T_{d',p},
           period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
-      ^c c_1^{i+1}.^0_E T_{pp} = ^e_x c_{1,1,2}^i                % E_p at i is E_{pp} at i+1
     }
 
     % Fig. 10: PB-EOL-SAC. The paper's ^E T_{d,c} = ^E_O T_d (^0_O T_c)^{-1} ^0_E T_c is, again, the
@@ -234,8 +227,7 @@ agent a_1 {
       % the desired pose is kept inside the workspace: a target outside stops the arm at its boundary
       ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,
           ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
-      ^E T_{p,pp} = finite(^c c_1^i.^0_E T_{pp}^{-1} * ^e_x c_{1,1,2}^i) ?? ^c c_1^i.^E T_{d',p}
-      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_S, ^E T_{p,pp},
+      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_S, ^c c_1^i.^E T_{d',p},
           period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
     function ^{c,c}f_{1,2} {
@@ -243,10 +235,8 @@ agent a_1 {
       ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^0_O P_c
       ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,
           ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
-      ^E T_{p,pp} = finite(^c c_1^i.^0_E T_{pp}^{-1} * ^e_x c_{1,1,2}^i) ?? ^c c_1^i.^E T_{d',p}
-      ^c c_1^{i+1}.^E T_{d',p} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_S, ^E T_{p,pp},
+      ^c c_1^{i+1}.^E T_{d',p} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_S, ^c c_1^i.^E T_{d',p},
           period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
-      ^c c_1^{i+1}.^0_E T_{pp} = ^e_x c_{1,1,2}^i                % E_p at i is E_{pp} at i+1
     }
 
     % Fig. 11: PB-EOL-EIH, ^E T_{d,c} = ^E_O T_d (^E_O T_c)^{-1} in the paper; inverted and taken
@@ -258,8 +248,7 @@ agent a_1 {
       % the desired pose is kept inside the workspace: a target outside stops the arm at its boundary
       ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,
           ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
-      ^E T_{p,pp} = finite(^c c_1^i.^0_E T_{pp}^{-1} * ^e_x c_{1,1,2}^i) ?? ^c c_1^i.^E T_{d',p}
-      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_H, ^E T_{p,pp},
+      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_H, ^c c_1^i.^E T_{d',p},
           period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
     function ^{c,c}f_{1,3} {
@@ -267,10 +256,8 @@ agent a_1 {
       ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^e_x c_{1,1}^i * ^E_O P_c
       ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,
           ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
-      ^E T_{p,pp} = finite(^c c_1^i.^0_E T_{pp}^{-1} * ^e_x c_{1,1,2}^i) ?? ^c c_1^i.^E T_{d',p}
-      ^c c_1^{i+1}.^E T_{d',p} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_H, ^E T_{p,pp},
+      ^c c_1^{i+1}.^E T_{d',p} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_H, ^c c_1^i.^E T_{d',p},
           period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
-      ^c c_1^{i+1}.^0_E T_{pp} = ^e_x c_{1,1,2}^i                % E_p at i is E_{pp} at i+1
       ^c c_1^{i+1}.lost_H = held_for(^r_x c_{1,2}^i is none, ^c c_1^i.lost_H, period)   % "held for N s"
     }
 

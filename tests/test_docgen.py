@@ -187,7 +187,7 @@ def test_fig_11_has_the_paper_s_inputs_and_blocks(docs):
     titles = {t for _, t, _ in nodes}
     assert {"^r_x c_{1,2}", "^e_x c_{1,1}", "^c c_1.^E_C T", "^c c_1.^E_O T_d", "^e_y c_{1,1}",
             "realisable_increment", "limit_to_workspace", "aligned", "^E_O P_c", "^E_O P_p", "^E T_{d,p}",
-            "^e_x c_{1,1,2}", "^c c_1.^E T_{d',p}", "finite"} <= titles
+            "^e_x c_{1,1,2}", "^c c_1.^E T_{d',p}"} <= titles
 
 
 def test_structure_figure_shows_every_element_buffer_and_link(docs, checked):

@@ -16,7 +16,7 @@ from easpec.runtime.scheduler import Scheduler
 
 #: what the paper's spec names: its devices, elements, behaviours and distinctive memory fields
 PAPER_NAMES = {"irp6", "R_1_1", "R_1_2", "E_1", "e_1_1", "r_1_1", "r_1_2", "c_1", "pb_eol_eih", "pb_eol_sac",
-               "Theta_p", "s_0_E_T_pp", "E_T_dprime_p", "E_O_T_d", "s_0_C_T", "E_C_T", "lambda_H", "lambda_S", "lambda_P"}
+               "Theta_p", "E_T_dprime_p", "E_O_T_d", "s_0_C_T", "E_C_T", "lambda_H", "lambda_S", "lambda_P"}
 
 
 #: module constants that are help text (documentation, like docstrings)

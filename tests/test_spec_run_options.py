@@ -55,10 +55,10 @@ def test_bad_settings_are_clear_errors(tmp_path, in_root, capsys, setting, says)
 
 
 def test_record_takes_memory_fields_by_symbol_and_images(tmp_path, in_root):
-    _, trace = run(tmp_path, "spec/", "-b", "pb_eol_eih", "--record", "c_1.^0_E T_{pp}",
+    _, trace = run(tmp_path, "spec/", "-b", "pb_eol_eih", "--record", "c_1.^E T_{d',p}",
                    "--record", "r_1_2.^R_x r_{1,2,2}")
     n = len(trace["time"])
-    assert trace["record/c_1.^0_E T_{pp}"].shape == (n, 16) and np.isfinite(trace["record/c_1.^0_E T_{pp}"][-1]).all()
+    assert trace["record/c_1.^E T_{d',p}"].shape == (n, 16) and np.isfinite(trace["record/c_1.^E T_{d',p}"][-1]).all()
     images = trace["image/r_1_2.^R_x r_{1,2,2}/image"]
     times = trace["image_time/r_1_2.^R_x r_{1,2,2}/image"]
     assert images.dtype == np.uint8 and images.shape[1:] == (240, 320, 3)

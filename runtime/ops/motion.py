@@ -14,8 +14,8 @@ def realisable_increment(delta: np.ndarray | None, gain: float, previous: np.nda
     """The desired increment ``delta`` = T[E_p <- E_d] from the pose last commanded (E_p) reduced to
     T[E_p <- E_d'], realisable in one period ``dt``.
 
-    ``previous`` is the increment commanded one period before (T[E_pp <- E_p], ending where this
-    one starts): it gives the commanded linear and angular velocity, so the bounds hold on the
+    ``previous`` is the increment sent one period before (T[E_pp <- E_p], ending where this one
+    starts): it gives the commanded linear and angular velocity, so the bounds hold on the
     command itself, not on a measured velocity that lags it. The servo law asks for the velocity ``gain * distance``
     (``gain * angle``) toward the desired pose, at most ``v_max`` (``w_max``) and slow enough to
     stop on the target braking at ``a_max`` (``eps_max``) — in its discrete form
@@ -129,11 +129,3 @@ def admissible_joints(model, theta: np.ndarray | None) -> np.ndarray | None:
         return None
     return theta
 
-
-def finite(value: np.ndarray | None) -> np.ndarray | None:
-    """``value`` if all its numbers are finite, else none: a non-finite reading or a pose computed
-    from one is no value, which the spec can then replace (``??``)."""
-    if value is None:
-        return None
-    array = np.asarray(value, dtype=np.float64)
-    return value if bool(np.isfinite(array).all()) else None
