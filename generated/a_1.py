@@ -33,29 +33,29 @@ op_joints_to_motors = _rt.bind('easpec.runtime.ops.kinematics', 'joints_to_motor
 op_forward_kinematics = _rt.bind('easpec.runtime.ops.kinematics', 'forward_kinematics', 'forward_kinematics')  # spec/a1.spec:27  forward_kinematics
 op_inverse_kinematics = _rt.bind('easpec.runtime.ops.kinematics', 'inverse_kinematics', 'inverse_kinematics')  # spec/a1.spec:28  inverse_kinematics
 op_admissible_joints = _rt.bind('easpec.runtime.ops.motion', 'admissible_joints', 'admissible_joints')  # spec/a1.spec:29  admissible_joints
-op_realisable_increment = _rt.bind('easpec.runtime.ops.motion', 'realisable_increment', 'realisable_increment')  # spec/a1.spec:33  realisable_increment
-op_limit_to_workspace = _rt.bind('easpec.runtime.ops.motion', 'limit_to_workspace', 'limit_to_workspace')  # spec/a1.spec:38  limit_to_workspace
-op_classify_colour = _rt.bind('easpec.runtime.ops.vision', 'classify_colour', 'classify_colour')  # spec/a1.spec:41  classify_colour
-op_segment = _rt.bind('easpec.runtime.ops.vision', 'segment', 'segment')  # spec/a1.spec:42  segment
-op_describe_segments = _rt.bind('easpec.runtime.ops.vision', 'describe_segments', 'describe_segments')  # spec/a1.spec:43  describe_segments
-op_select_ball = _rt.bind('easpec.runtime.ops.vision', 'select_ball', 'select_ball')  # spec/a1.spec:44  select_ball
-op_ball_position = _rt.bind('easpec.runtime.ops.vision', 'ball_position', 'ball_position')  # spec/a1.spec:45  ball_position
-op_plane_in_camera = _rt.bind('easpec.runtime.ops.vision', 'plane_in_camera', 'plane_in_camera')  # spec/a1.spec:46  plane_in_camera
-op_no_plane = _rt.bind('easpec.runtime.ops.vision', 'no_plane', 'no_plane')  # spec/a1.spec:47  no_plane
-op_position_norm = _rt.bind('easpec.runtime.ops.conditions', 'position_norm', 'position_norm')  # spec/a1.spec:50  position_norm
-op_translation_norm = _rt.bind('easpec.runtime.ops.conditions', 'translation_norm', 'translation_norm')  # spec/a1.spec:51  translation_norm
-op_rotation_norm = _rt.bind('easpec.runtime.ops.conditions', 'rotation_norm', 'rotation_norm')  # spec/a1.spec:52  rotation_norm
-op_held_for = _rt.bind('easpec.runtime.ops.conditions', 'held_for', 'held_for')  # spec/a1.spec:53  held_for
-op_lead = _rt.bind('easpec.runtime.ops.motion', 'lead', 'lead')  # spec/a1.spec:57  lead
-op_finite = _rt.bind('easpec.runtime.ops.conditions', 'finite', 'finite')  # spec/a1.spec:60  finite
-op_finite_transform = _rt.bind('easpec.runtime.ops.conditions', 'finite_transform', 'finite_transform')  # spec/a1.spec:61  finite_transform
-op_within_joint_limits = _rt.bind('easpec.runtime.ops.conditions', 'within_joint_limits', 'within_joint_limits')  # spec/a1.spec:62  within_joint_limits
-op_in_front = _rt.bind('easpec.runtime.ops.conditions', 'in_front', 'in_front')  # spec/a1.spec:63  in_front
-op_length = _rt.bind('easpec.runtime.ops.conditions', 'length', 'length')  # spec/a1.spec:64  length
+op_realisable_increment = _rt.bind('easpec.runtime.ops.motion', 'realisable_increment', 'realisable_increment')  # spec/a1.spec:34  realisable_increment
+op_limit_to_workspace = _rt.bind('easpec.runtime.ops.motion', 'limit_to_workspace', 'limit_to_workspace')  # spec/a1.spec:39  limit_to_workspace
+op_classify_colour = _rt.bind('easpec.runtime.ops.vision', 'classify_colour', 'classify_colour')  # spec/a1.spec:42  classify_colour
+op_segment = _rt.bind('easpec.runtime.ops.vision', 'segment', 'segment')  # spec/a1.spec:43  segment
+op_describe_segments = _rt.bind('easpec.runtime.ops.vision', 'describe_segments', 'describe_segments')  # spec/a1.spec:44  describe_segments
+op_select_ball = _rt.bind('easpec.runtime.ops.vision', 'select_ball', 'select_ball')  # spec/a1.spec:45  select_ball
+op_ball_position = _rt.bind('easpec.runtime.ops.vision', 'ball_position', 'ball_position')  # spec/a1.spec:46  ball_position
+op_plane_in_camera = _rt.bind('easpec.runtime.ops.vision', 'plane_in_camera', 'plane_in_camera')  # spec/a1.spec:47  plane_in_camera
+op_no_plane = _rt.bind('easpec.runtime.ops.vision', 'no_plane', 'no_plane')  # spec/a1.spec:48  no_plane
+op_position_norm = _rt.bind('easpec.runtime.ops.conditions', 'position_norm', 'position_norm')  # spec/a1.spec:51  position_norm
+op_translation_norm = _rt.bind('easpec.runtime.ops.conditions', 'translation_norm', 'translation_norm')  # spec/a1.spec:52  translation_norm
+op_rotation_norm = _rt.bind('easpec.runtime.ops.conditions', 'rotation_norm', 'rotation_norm')  # spec/a1.spec:53  rotation_norm
+op_held_for = _rt.bind('easpec.runtime.ops.conditions', 'held_for', 'held_for')  # spec/a1.spec:54  held_for
+op_lead = _rt.bind('easpec.runtime.ops.motion', 'lead', 'lead')  # spec/a1.spec:58  lead
+op_finite = _rt.bind('easpec.runtime.ops.conditions', 'finite', 'finite')  # spec/a1.spec:61  finite
+op_finite_transform = _rt.bind('easpec.runtime.ops.conditions', 'finite_transform', 'finite_transform')  # spec/a1.spec:62  finite_transform
+op_within_joint_limits = _rt.bind('easpec.runtime.ops.conditions', 'within_joint_limits', 'within_joint_limits')  # spec/a1.spec:63  within_joint_limits
+op_in_front = _rt.bind('easpec.runtime.ops.conditions', 'in_front', 'in_front')  # spec/a1.spec:64  in_front
+op_length = _rt.bind('easpec.runtime.ops.conditions', 'length', 'length')  # spec/a1.spec:65  length
 
 # ---- constants ----------------------------------------------------------------------------
-k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:67  ^0_C T
-k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:68  h_O
+k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:68  ^0_C T
+k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:69  h_O
 
 
 class E_1(_agent.ElementDefinition):
@@ -63,10 +63,10 @@ class E_1(_agent.ElementDefinition):
 
     kind = 'real_effector'
     inputs = _rt.frozen({
-        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:75  ^e_x E_{1,1}
+        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:76  ^e_x E_{1,1}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:76  ^e_y E_{1,1}
+        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:77  ^e_y E_{1,1}
     })
 
 
@@ -75,7 +75,7 @@ class R_1_1(_agent.ElementDefinition):
 
     kind = 'real_receptor'
     outputs = _rt.frozen({
-        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:82  ^r_y R_{1,1,1}
+        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:83  ^r_y R_{1,1,1}
     })
 
 
@@ -84,7 +84,7 @@ class R_1_2(_agent.ElementDefinition):
 
     kind = 'real_receptor'
     outputs = _rt.frozen({
-        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:88  ^r_y R_{1,2,2}
+        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:89  ^r_y R_{1,2,2}
     })
 
 
@@ -93,84 +93,91 @@ class e_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_effector'
     inputs = _rt.frozen({
-        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:94  ^E_x e_{1,1}
-        'c_x': _types.OptionalType(_types.TransformType('E_c', "E_d'")),  # spec/a1.spec:95  ^c_x e_{1,1}
+        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:95  ^E_x e_{1,1}
+        'c_x': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:96  ^c_x e_{1,1}
     })
     outputs = _rt.frozen({
-        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:96  ^E_y e_{1,1}
-        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:97  ^c_y e_{1,1}
+        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:97  ^E_y e_{1,1}
+        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:98  ^c_y e_{1,1}
+        'c_y_2': _types.TransformType('0', 'E_p'),  # spec/a1.spec:99  ^c_y e_{1,1,2}
     })
     max_age_us = _rt.frozen({
         'E_x': 10000,
     })
     memory = _rt.frozen({
-        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:99  model
-        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:100  gear
-        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:101  offset
-        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:102  \Theta_p
+        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:101  model
+        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:102  gear
+        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:103  offset
+        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:104  \Theta_p
     })
     functions = _rt.frozen({
-        'f_e_c': _agent.FunctionInfo('^{e,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('E_x',), values=('\\Theta_c',)),
-        'f_e_E': _agent.FunctionInfo('^{e,E}f_{1,1}', outputs=('E_y',), memory=(), reads=('c_x',), values=('^0_E T_c', "^0_E T_{d'}", "\\Theta_{d'}")),
-        'f_e_e': _agent.FunctionInfo('^{e,e}f_{1,1}', outputs=(), memory=('Theta_p',), reads=('c_x',), values=('^0_E T_c', "^0_E T_{d'}")),
+        'f_e_c': _agent.FunctionInfo('^{e,c}f_{1,1}', outputs=('c_y', 'c_y_2'), memory=(), reads=('E_x', 'c_x'), values=('\\Theta_c', '^0_E T_p', "^0_E T_{d'}")),
+        'f_e_E': _agent.FunctionInfo('^{e,E}f_{1,1}', outputs=('E_y',), memory=(), reads=('c_x',), values=('^0_E T_p', "^0_E T_{d'}", "\\Theta_{d'}")),
+        'f_e_e': _agent.FunctionInfo('^{e,e}f_{1,1}', outputs=(), memory=('Theta_p',), reads=('c_x',), values=('^0_E T_p', "^0_E T_{d'}")),
     })
 
     @staticmethod
-    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:105  ^{e,c}f_{1,1}
+    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:110  ^{e,c}f_{1,1}
         """The transition function ^{e,c}f_{1,1}."""
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:106  \Theta_c
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:111  \Theta_c
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:113  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:114  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:116
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:115
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '\\Theta_c': v_Theta_c, })
+            ctx.named.update({ '\\Theta_c': v_Theta_c, '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:107  ^c_y e_{1,1}^{i+1}
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:112  ^c_y e_{1,1}^{i+1}
+        out['c_y_2'] = op_forward_kinematics(m.model, t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:115', m.Theta_p))  # spec/a1.spec:115  ^c_y e_{1,1,2}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:115  ^{e,E}f_{1,1}
+    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:124  ^{e,E}f_{1,1}
         """The transition function ^{e,E}f_{1,1}."""
-        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:116  ^0_E T_c
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:117  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:121
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:120
-        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:120', m.Theta_p)  # spec/a1.spec:120  \Theta_{d'}
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:125  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:126  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:130
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:129
+        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:129', m.Theta_p)  # spec/a1.spec:129  \Theta_{d'}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_c': v_s_0_E_T_c, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
+            ctx.named.update({ '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
         out: dict = {}
         mem: dict = {}
-        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:122  ^E_y e_{1,1}^{i+1}
+        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:131  ^E_y e_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:127  ^{e,e}f_{1,1}
+    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:136  ^{e,e}f_{1,1}
         """The transition function ^{e,e}f_{1,1}."""
-        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:128  ^0_E T_c
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:129  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:131
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:130
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:137  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:138  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:140
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:139
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_c': v_s_0_E_T_c, "^0_E T_{d'}": v_s_0_E_T_dprime, })
+            ctx.named.update({ '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, })
         out: dict = {}
         mem: dict = {}
-        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:130', m.Theta_p)  # spec/a1.spec:130  ^e e_{1,1}^{i+1}.\Theta_p
+        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:139', m.Theta_p)  # spec/a1.spec:139  ^e e_{1,1}^{i+1}.\Theta_p
         return out, mem
 
     @staticmethod
     def step(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{e,c}f_{1,1}, ^{e,E}f_{1,1}, ^{e,e}f_{1,1} in one step: values they share are computed once."""
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:106  \Theta_c
-        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:116  ^0_E T_c
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:117  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:121
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:120
-        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:120', m.Theta_p)  # spec/a1.spec:120  \Theta_{d'}
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:111  \Theta_c
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:113  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:114  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:116
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:115
+        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:129', m.Theta_p)  # spec/a1.spec:129  \Theta_{d'}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '\\Theta_c': v_Theta_c, '^0_E T_c': v_s_0_E_T_c, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
+            ctx.named.update({ '\\Theta_c': v_Theta_c, '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:107  ^c_y e_{1,1}^{i+1}
-        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:122  ^E_y e_{1,1}^{i+1}
-        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:130', m.Theta_p)  # spec/a1.spec:130  ^e e_{1,1}^{i+1}.\Theta_p
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:112  ^c_y e_{1,1}^{i+1}
+        out['c_y_2'] = op_forward_kinematics(m.model, t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:115', m.Theta_p))  # spec/a1.spec:115  ^c_y e_{1,1,2}^{i+1}
+        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:131  ^E_y e_{1,1}^{i+1}
+        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:139', m.Theta_p)  # spec/a1.spec:139  ^e e_{1,1}^{i+1}.\Theta_p
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -178,33 +185,33 @@ class e_1_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def assume_finite_command(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:137
+    def assume_finite_command(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:146
         """The assumption of invariant finite_command, on the inputs ``x`` and memory ``m`` at instant i."""
-        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:138
-        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:138
-        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:139
-        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:138', True)) and (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:138', True))) and t_3  # spec/a1.spec:138
+        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:147
+        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:147
+        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:148
+        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:147', True)) and (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:147', True))) and t_3  # spec/a1.spec:147
 
     @staticmethod
-    def invariant_finite_command(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:137
+    def invariant_finite_command(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:146
         """Invariant finite_command, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return op_finite(y.E_y)  # spec/a1.spec:140
+        return op_finite(y.E_y)  # spec/a1.spec:149
 
     @staticmethod
-    def assume_joints_within_limits(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:142
+    def assume_joints_within_limits(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:151
         """The assumption of invariant joints_within_limits, on the inputs ``x`` and memory ``m`` at instant i."""
-        return op_within_joint_limits(m.model, m.Theta_p)  # spec/a1.spec:143
+        return op_within_joint_limits(m.model, m.Theta_p)  # spec/a1.spec:152
 
     @staticmethod
-    def invariant_joints_within_limits(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:142
+    def invariant_joints_within_limits(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:151
         """Invariant joints_within_limits, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:146
-        t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:145
-        return op_within_joint_limits(m.model, n.Theta_p) and t_2  # spec/a1.spec:144
+        t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:155
+        t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:154
+        return op_within_joint_limits(m.model, n.Theta_p) and t_2  # spec/a1.spec:153
 
     invariants = _rt.frozen({
-        'finite_command': _agent.InvariantInfo('finite_command', 'spec/a1.spec:137', 'finite(^E_y e_{1,1}^{i+1})', holds='invariant_finite_command', assume='assume_finite_command', assumes='finite(^E_x e_{1,1}) ?? true and finite_transform(^c_x e_{1,1}) ?? true and finite(^e e_{1,1}.\\Theta_p)', behaviour='', reads=('E_x', 'c_x')),
-        'joints_within_limits': _agent.InvariantInfo('joints_within_limits', 'spec/a1.spec:142', 'within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}^{i+1}.\\Theta_p) and within_joint_limits(^e e_{1,1}.model, motors_to_joints(^E_y e_{1,1}^{i+1}, ^e e_{1,1}.gear, ^e e_{1,1}.offset))', holds='invariant_joints_within_limits', assume='assume_joints_within_limits', assumes='within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}.\\Theta_p)', behaviour='', reads=()),
+        'finite_command': _agent.InvariantInfo('finite_command', 'spec/a1.spec:146', 'finite(^E_y e_{1,1}^{i+1})', holds='invariant_finite_command', assume='assume_finite_command', assumes='finite(^E_x e_{1,1}) ?? true and finite_transform(^c_x e_{1,1}) ?? true and finite(^e e_{1,1}.\\Theta_p)', behaviour='', reads=('E_x', 'c_x')),
+        'joints_within_limits': _agent.InvariantInfo('joints_within_limits', 'spec/a1.spec:151', 'within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}^{i+1}.\\Theta_p) and within_joint_limits(^e e_{1,1}.model, motors_to_joints(^E_y e_{1,1}^{i+1}, ^e e_{1,1}.gear, ^e e_{1,1}.offset))', holds='invariant_joints_within_limits', assume='assume_joints_within_limits', assumes='within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}.\\Theta_p)', behaviour='', reads=()),
     })
 
 
@@ -213,41 +220,41 @@ class r_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_receptor'
     inputs = _rt.frozen({
-        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:153  ^R_x r_{1,1,1}
+        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:162  ^R_x r_{1,1,1}
     })
     outputs = _rt.frozen({
-        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:154  ^c_y r_{1,1}
+        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:163  ^c_y r_{1,1}
     })
     max_age_us = _rt.frozen({
         'R_x_1': 60000,
     })
     memory = _rt.frozen({
-        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:156  hsv_low
-        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:157  hsv_high
-        'min_area': _types.Scalar('real'),  # spec/a1.spec:158  min_area
-        'aspect': _types.Scalar('real'),  # spec/a1.spec:159  aspect
-        'hu_1': _types.Scalar('real'),  # spec/a1.spec:160  hu_1
-        'radius': _types.Scalar('real'),  # spec/a1.spec:161  radius
-        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:164  plane
+        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:165  hsv_low
+        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:166  hsv_high
+        'min_area': _types.Scalar('real'),  # spec/a1.spec:167  min_area
+        'aspect': _types.Scalar('real'),  # spec/a1.spec:168  aspect
+        'hu_1': _types.Scalar('real'),  # spec/a1.spec:169  hu_1
+        'radius': _types.Scalar('real'),  # spec/a1.spec:170  radius
+        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:173  plane
     })
     functions = _rt.frozen({
         'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C S', '^C F', '^C F_O')),
     })
 
     @staticmethod
-    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:167  ^{r,c}f_{1,1}
+    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:176  ^{r,c}f_{1,1}
         """The transition function ^{r,c}f_{1,1}."""
-        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:168
-        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:168  ^C I_B
-        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:169  ^C S
-        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:170  ^C F
-        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:171  ^C F_O
-        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:172
+        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:177
+        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:177  ^C I_B
+        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:178  ^C S
+        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:179  ^C F
+        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:180  ^C F_O
+        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:181
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^C I_B': v_C_I_B, '^C S': v_C_S, '^C F': v_C_F, '^C F_O': v_C_F_O, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:172  ^c_y r_{1,1}^{i+1}
+        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:181  ^c_y r_{1,1}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -255,13 +262,13 @@ class r_1_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def invariant_in_front_of_the_camera(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:175
+    def invariant_in_front_of_the_camera(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:184
         """Invariant in_front_of_the_camera, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:175
-        return t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:175', True)  # spec/a1.spec:175
+        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:184
+        return t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:184', True)  # spec/a1.spec:184
 
     invariants = _rt.frozen({
-        'in_front_of_the_camera': _agent.InvariantInfo('in_front_of_the_camera', 'spec/a1.spec:175', 'in_front(^c_y r_{1,1}^{i+1}) ?? true', holds='invariant_in_front_of_the_camera', assume=None, assumes='', behaviour='', reads=()),
+        'in_front_of_the_camera': _agent.InvariantInfo('in_front_of_the_camera', 'spec/a1.spec:184', 'in_front(^c_y r_{1,1}^{i+1}) ?? true', holds='invariant_in_front_of_the_camera', assume=None, assumes='', behaviour='', reads=()),
     })
 
 
@@ -270,218 +277,273 @@ class c_1(_agent.ElementDefinition):
 
     kind = 'control_subsystem'
     inputs = _rt.frozen({
-        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:186  ^e_x c_{1,1}
-        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:187  ^r_x c_{1,1}
-        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:188  ^r_x c_{1,2}
-        'T_x_2': _types.OptionalType(_types.RecordType((('position', _types.PositionType('a_2.0', 'a_2.O_c')), ('velocity', _types.FreeVectorType('a_2.0'))), '')),  # spec/a1.spec:191  ^T_x c_{1,2}
+        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:195  ^e_x c_{1,1}
+        'e_x_1_2': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:196  ^e_x c_{1,1,2}
+        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:197  ^r_x c_{1,1}
+        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:198  ^r_x c_{1,2}
+        'T_x_2': _types.OptionalType(_types.RecordType((('position', _types.PositionType('a_2.0', 'a_2.O_c')), ('velocity', _types.FreeVectorType('a_2.0'))), '')),  # spec/a1.spec:201  ^T_x c_{1,2}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.OptionalType(_types.TransformType('E_c', "E_d'")),  # spec/a1.spec:192  ^e_y c_{1,1}
+        'e_y_1': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:202  ^e_y c_{1,1}
     })
     max_age_us = _rt.frozen({
         'e_x_1': 10000,
+        'e_x_1_2': 10000,
         'r_x_1': 100000,
         'r_x_2': 100000,
         'T_x_2': 20000,
     })
     memory = _rt.frozen({
-        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:194  ^0_C T
-        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:195  ^E_C T
-        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:196  ^E_O T_d
-        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:197  trajectory
-        'k': _types.Scalar('int'),  # spec/a1.spec:201  k
-        'tolerance': _types.Scalar('real'),  # spec/a1.spec:202  tolerance
-        's_0_E_T_p': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:203  ^0_E T_p
-        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:204  \lambda_P
-        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:205  \lambda_S
-        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:206  \lambda_H
-        'v_max': _types.Scalar('real'),  # spec/a1.spec:207  v_max
-        'omega_max': _types.Scalar('real'),  # spec/a1.spec:208  \omega_max
-        'a_max': _types.Scalar('real'),  # spec/a1.spec:209  a_max
-        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:210  \epsilon_max
-        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:211  box_min
-        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:212  box_max
-        'approach': _types.Array('vector', (3,)),  # spec/a1.spec:213  approach
-        'cone': _types.Scalar('real'),  # spec/a1.spec:214  cone
-        'lost_H': _types.Scalar('real'),  # spec/a1.spec:215  lost_H
-        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:216  lost_limit
-        's_0_B_T': _types.TransformType('0', 'a_2.0'),  # spec/a1.spec:217  ^0_B T
-        'tau_ff': _types.Scalar('real'),  # spec/a1.spec:218  \tau_ff
-        'v_0': _types.FreeVectorType('0'),  # spec/a1.spec:219  v_0
+        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:204  ^0_C T
+        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:205  ^E_C T
+        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:206  ^E_O T_d
+        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:207  trajectory
+        'k': _types.Scalar('int'),  # spec/a1.spec:211  k
+        'tolerance': _types.Scalar('real'),  # spec/a1.spec:212  tolerance
+        'E_T_dprime_p': _types.TransformType('E_pp', 'E_p'),  # spec/a1.spec:215  ^E T_{d',p}
+        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:216  \lambda_P
+        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:217  \lambda_S
+        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:218  \lambda_H
+        'v_max': _types.Scalar('real'),  # spec/a1.spec:219  v_max
+        'omega_max': _types.Scalar('real'),  # spec/a1.spec:220  \omega_max
+        'a_max': _types.Scalar('real'),  # spec/a1.spec:221  a_max
+        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:222  \epsilon_max
+        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:223  box_min
+        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:224  box_max
+        'approach': _types.Array('vector', (3,)),  # spec/a1.spec:225  approach
+        'cone': _types.Scalar('real'),  # spec/a1.spec:226  cone
+        'lost_H': _types.Scalar('real'),  # spec/a1.spec:227  lost_H
+        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:228  lost_limit
+        's_0_B_T': _types.TransformType('0', 'a_2.0'),  # spec/a1.spec:229  ^0_B T
+        'tau_ff': _types.Scalar('real'),  # spec/a1.spec:230  \tau_ff
+        'v_0': _types.FreeVectorType('0'),  # spec/a1.spec:231  v_0
     })
     functions = _rt.frozen({
-        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1',), values=('^0_E T_d', '^E T_{d,c}')),
-        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 's_0_E_T_p'), reads=('e_x_1',), values=()),
-        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'r_x_1'), values=('^0_O P_c', '^E_O P_c', '^E T_{d,c}')),
-        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('s_0_E_T_p',), reads=('e_x_1',), values=()),
-        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'r_x_2'), values=('^E_O P_c', '^E T_{d,c}')),
-        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('s_0_E_T_p', 'lost_H'), reads=('e_x_1', 'r_x_2'), values=()),
-        'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('T_x_2', 'e_x_1', 'r_x_2'), values=('^E_O P_c', '^0 v_O', '^E T_{d,c}')),
-        'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('s_0_E_T_p',), reads=('e_x_1',), values=()),
+        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d', '^E T_{d,p}')),
+        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2'), values=('^0_E T_d', '^E T_{d,p}')),
+        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}')),
+        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('E_T_dprime_p',), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}')),
+        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}')),
+        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}')),
+        'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^0 v_O', '^E T_{d,p}')),
+        'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('E_T_dprime_p',), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^0 v_O', '^E T_{d,p}')),
     })
 
     @staticmethod
-    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:225  ^{c,e}f_{1,1}
+    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:238  ^{c,e}f_{1,1}
         """The transition function ^{c,e}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:227
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:226  ^0_E T_d
-        v_E_T_d_c = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:227  ^E T_{d,c}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:240
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:239  ^0_E T_d
+        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:240  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,c}': v_E_T_d_c, })
+            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:228  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:241  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:231  ^{c,c}f_{1,1}
+    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:245  ^{c,c}f_{1,1}
         """The transition function ^{c,c}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:232
+        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:246
+        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:248
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:247  ^0_E T_d
+        v_E_T_d_p = None if t_2 is None else _rt.compose(t_2, v_s_0_E_T_d)  # spec/a1.spec:248  ^E T_{d,p}
+        if ctx.named is not None:  # the values the spec names, when a run records them
+            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:232', m.k)  # spec/a1.spec:232  ^c c_1^{i+1}.k
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:233  ^c c_1^{i+1}.^0_E T_p
+        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:246', m.k)  # spec/a1.spec:246  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:249  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:239  ^{c,e}f_{1,2}
+    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:258  ^{c,e}f_{1,2}
         """The transition function ^{c,e}f_{1,2}."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:241
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:240  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:241  ^E_O P_c
-        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:243
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:243
-        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:243  ^E T_{d,c}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:260
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:259  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:260  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:262
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:262
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:262  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:245  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:264  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:248  ^{c,c}f_{1,2}
+    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:267  ^{c,c}f_{1,2}
         """The transition function ^{c,c}f_{1,2}."""
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:269
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:268  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:269  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:270
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:270
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:270  ^E T_{d,p}
+        if ctx.named is not None:  # the values the spec names, when a run records them
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:249  ^c c_1^{i+1}.^0_E T_p
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:272  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:253  ^{c,e}f_{1,3}
+    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:279  ^{c,e}f_{1,3}
         """The transition function ^{c,e}f_{1,3}."""
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:254  ^E_O P_c
-        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:256
-        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:256
-        v_E_T_d_c = None if t_2 is None or x.e_x_1 is None else op_limit_to_workspace(t_2, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:256  ^E T_{d,c}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:281
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:281
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:280  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:281  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:283
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:283
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:283  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
+            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:258  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:285  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:261  ^{c,c}f_{1,3}
+    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:288  ^{c,c}f_{1,3}
         """The transition function ^{c,c}f_{1,3}."""
-        out: dict = {}
-        mem: dict = {}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:262  ^c c_1^{i+1}.^0_E T_p
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:263  ^c c_1^{i+1}.lost_H
-        return out, mem
-
-    @staticmethod
-    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:270  ^{c,e}f_{1,4}
-        """The transition function ^{c,e}f_{1,4}."""
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:271  ^E_O P_c
-        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:273
-        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:273
-        t_3 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:272
-        t_4 = None if t_3 is None else _rt.rotate(m.s_0_B_T, t_3)  # spec/a1.spec:272
-        v_s_0_v_O = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:272', m.v_0)  # spec/a1.spec:272  ^0 v_O
-        t_5 = None if t_2 is None or x.e_x_1 is None else op_lead(t_2, x.e_x_1, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:273
-        v_E_T_d_c = None if t_5 is None or x.e_x_1 is None else op_limit_to_workspace(t_5, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:273  ^E T_{d,c}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:290
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:290
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:289  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:290  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:291
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:291
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:291  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^0 v_O': v_s_0_v_O, '^E T_{d,c}': v_E_T_d_c, })
+            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:275  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:293  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:295  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
-    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:278  ^{c,c}f_{1,4}
-        """The transition function ^{c,c}f_{1,4}."""
+    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:302  ^{c,e}f_{1,4}
+        """The transition function ^{c,e}f_{1,4}."""
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:304
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:304
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:303  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:304  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:306
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:306
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:305
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:305
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:305', m.v_0)  # spec/a1.spec:305  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:306
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:306  ^E T_{d,p}
+        if ctx.named is not None:  # the values the spec names, when a run records them
+            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:279  ^c c_1^{i+1}.^0_E T_p
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:308  ^e_y c_{1,1}^{i+1}
+        return out, mem
+
+    @staticmethod
+    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:311  ^{c,c}f_{1,4}
+        """The transition function ^{c,c}f_{1,4}."""
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:313
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:313
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:312  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:313  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:314
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:314
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:314', m.v_0)  # spec/a1.spec:314  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:315
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:315  ^E T_{d,p}
+        if ctx.named is not None:  # the values the spec names, when a run records them
+            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
+        out: dict = {}
+        mem: dict = {}
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:317  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_position(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,1}, ^{c,c}f_{1,1} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:227
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:226  ^0_E T_d
-        v_E_T_d_c = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:227  ^E T_{d,c}
-        t_2 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:232
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:240
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:239  ^0_E T_d
+        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:240  ^E T_{d,p}
+        t_2 = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:241
+        t_3 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:246
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,c}': v_E_T_d_c, })
+            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:228  ^e_y c_{1,1}^{i+1}
-        mem['k'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:232', m.k)  # spec/a1.spec:232  ^c c_1^{i+1}.k
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:233  ^c c_1^{i+1}.^0_E T_p
+        out['e_y_1'] = t_2  # spec/a1.spec:241  ^e_y c_{1,1}^{i+1}
+        mem['k'] = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:246', m.k)  # spec/a1.spec:246  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = t_2  # spec/a1.spec:249  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,2}, ^{c,c}f_{1,2} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:241
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:240  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:241  ^E_O P_c
-        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:243
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:243
-        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:243  ^E T_{d,c}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:260
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:259  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:260  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:262
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:262
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:262  ^E T_{d,p}
+        t_4 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:264
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:245  ^e_y c_{1,1}^{i+1}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:249  ^c c_1^{i+1}.^0_E T_p
+        out['e_y_1'] = t_4  # spec/a1.spec:264  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_4  # spec/a1.spec:272  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,3}, ^{c,c}f_{1,3} in one step: values they share are computed once."""
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:254  ^E_O P_c
-        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:256
-        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:256
-        v_E_T_d_c = None if t_2 is None or x.e_x_1 is None else op_limit_to_workspace(t_2, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:256  ^E T_{d,c}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:281
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:281
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:280  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:281  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:283
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:283
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:283  ^E T_{d,p}
+        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:285
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
+            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:258  ^e_y c_{1,1}^{i+1}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:262  ^c c_1^{i+1}.^0_E T_p
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:263  ^c c_1^{i+1}.lost_H
+        out['e_y_1'] = t_5  # spec/a1.spec:285  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:293  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:295  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih_ff(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,4}, ^{c,c}f_{1,4} in one step: values they share are computed once."""
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:271  ^E_O P_c
-        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:273
-        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:273
-        t_3 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:272
-        t_4 = None if t_3 is None else _rt.rotate(m.s_0_B_T, t_3)  # spec/a1.spec:272
-        v_s_0_v_O = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:272', m.v_0)  # spec/a1.spec:272  ^0 v_O
-        t_5 = None if t_2 is None or x.e_x_1 is None else op_lead(t_2, x.e_x_1, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:273
-        v_E_T_d_c = None if t_5 is None or x.e_x_1 is None else op_limit_to_workspace(t_5, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:273  ^E T_{d,c}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:304
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:304
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:303  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:304  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:306
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:306
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:305
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:305
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:305', m.v_0)  # spec/a1.spec:305  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:306
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:306  ^E T_{d,p}
+        v_s_0_v_O_2 = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:314', m.v_0)  # spec/a1.spec:314  ^0 v_O
+        t_8 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O_2, m.tau_ff)  # spec/a1.spec:315
+        v_E_T_d_p_2 = None if t_8 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_8, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:315  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^0 v_O': v_s_0_v_O, '^E T_{d,c}': v_E_T_d_c, })
+            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:275  ^e_y c_{1,1}^{i+1}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:279  ^c c_1^{i+1}.^0_E T_p
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:308  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p_2, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:317  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -492,133 +554,133 @@ class c_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:317
+    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:356
         """Task track_ball: position -> pb_eol_sac on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:300
-        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:300
-        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:300
-        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:300', 1)) < 0.01  # spec/a1.spec:300
-        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:299
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:339
+        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:339
+        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:339
+        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:339', 1)) < 0.01  # spec/a1.spec:339
+        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:338
 
     @staticmethod
-    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:318
+    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:357
         """Task track_ball: pb_eol_sac -> pb_eol_eih when ^r_x c_{1,2} is not none."""
-        return x.r_x_2 is not None  # spec/a1.spec:318
+        return x.r_x_2 is not None  # spec/a1.spec:357
 
     @staticmethod
-    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:319
+    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:358
         """Task track_ball: pb_eol_eih -> pb_eol_sac on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit."""
-        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:303
+        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:342
 
     tasks = _rt.frozen({
         'track_ball': _agent.TaskInfo(
             'track_ball', initial='position', states=('position', 'pb_eol_sac', 'pb_eol_eih'),
             transitions=(
                 _agent.TransitionInfo('position', 'pb_eol_sac', 'guard_track_ball_1', 'on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01',
-                                      'spec/a1.spec:299', reads=('e_x_1', 'r_x_1')),
+                                      'spec/a1.spec:338', reads=('e_x_1', 'r_x_1')),
                 _agent.TransitionInfo('pb_eol_sac', 'pb_eol_eih', 'guard_track_ball_2', 'when ^r_x c_{1,2} is not none',
-                                      'spec/a1.spec:318', reads=('r_x_2',)),
+                                      'spec/a1.spec:357', reads=('r_x_2',)),
                 _agent.TransitionInfo('pb_eol_eih', 'pb_eol_sac', 'guard_track_ball_3', 'on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit',
-                                      'spec/a1.spec:303', reads=('r_x_2',)),
+                                      'spec/a1.spec:342', reads=('r_x_2',)),
             ),
             final=()),
     })
 
     @staticmethod
-    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:285
+    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:324
         """The assumption of invariant increment_within_bounds, on the inputs ``x`` and memory ``m`` at instant i."""
-        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:286
+        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:325
 
     @staticmethod
-    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:285
+    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:324
         """Invariant increment_within_bounds, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:287
-        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:288
-        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:288', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:288
-        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:287', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:287
+        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:326
+        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:327
+        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:327', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:327
+        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:326', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:326
 
     @staticmethod
-    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:290
+    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:329
         """The assumption of invariant waypoint_in_range, on the inputs ``x`` and memory ``m`` at instant i."""
-        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:291
+        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:330
 
     @staticmethod
-    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:290
+    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:329
         """Invariant waypoint_in_range, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:292
+        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:331
 
     @staticmethod
-    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:305
+    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:344
         """The assumption of invariant lost_time_counts, on the inputs ``x`` and memory ``m`` at instant i."""
-        return m.lost_H >= 0  # spec/a1.spec:306
+        return m.lost_H >= 0  # spec/a1.spec:345
 
     @staticmethod
-    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:305
+    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:344
         """Invariant lost_time_counts of behaviour pb_eol_eih, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:307
+        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:346
 
     invariants = _rt.frozen({
-        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:285', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
-        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:290', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
-        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:305', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
+        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:324', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
+        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:329', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
+        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:344', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
     })
 
 
 # ---- the agent: element instances and the links between their buffers ----------------------
 def _memory_a_1() -> dict[str, dict]:
     """Initial memory of every element, instant 0."""
-    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:198
-    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:199
-    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:200
+    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:208
+    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:209
+    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:210
     return {
         'e_1_1': {
-            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:99  model
-            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:100  gear
-            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:101  offset
-            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:102  \Theta_p
+            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:101  model
+            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:102  gear
+            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:103  offset
+            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:104  \Theta_p
         },
         'r_1_1': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:156  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:157  hsv_high
-            'min_area': 12,  # spec/a1.spec:158  min_area
-            'aspect': 0.5,  # spec/a1.spec:159  aspect
-            'hu_1': 0.03,  # spec/a1.spec:160  hu_1
-            'radius': 0.03,  # spec/a1.spec:161  radius
-            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:164  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:165  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:166  hsv_high
+            'min_area': 12,  # spec/a1.spec:167  min_area
+            'aspect': 0.5,  # spec/a1.spec:168  aspect
+            'hu_1': 0.03,  # spec/a1.spec:169  hu_1
+            'radius': 0.03,  # spec/a1.spec:170  radius
+            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:173  plane
         },
         'r_1_2': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:156 (via spec/a1.spec:179)  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:157 (via spec/a1.spec:179)  hsv_high
-            'min_area': 12,  # spec/a1.spec:158 (via spec/a1.spec:179)  min_area
-            'aspect': 0.5,  # spec/a1.spec:159 (via spec/a1.spec:179)  aspect
-            'hu_1': 0.03,  # spec/a1.spec:160 (via spec/a1.spec:179)  hu_1
-            'radius': 0.03,  # spec/a1.spec:161 (via spec/a1.spec:179)  radius
-            'plane': op_no_plane(),  # spec/a1.spec:180  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:165 (via spec/a1.spec:188)  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:166 (via spec/a1.spec:188)  hsv_high
+            'min_area': 12,  # spec/a1.spec:167 (via spec/a1.spec:188)  min_area
+            'aspect': 0.5,  # spec/a1.spec:168 (via spec/a1.spec:188)  aspect
+            'hu_1': 0.03,  # spec/a1.spec:169 (via spec/a1.spec:188)  hu_1
+            'radius': 0.03,  # spec/a1.spec:170 (via spec/a1.spec:188)  radius
+            'plane': op_no_plane(),  # spec/a1.spec:189  plane
         },
         'c_1': {
-            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:194  ^0_C T
-            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:195  ^E_C T
-            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:196  ^E_O T_d
-            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:197  trajectory
-            'k': 0,  # spec/a1.spec:201  k
-            'tolerance': 0.00005,  # spec/a1.spec:202  tolerance
-            's_0_E_T_p': None,  # spec/a1.spec:203  ^0_E T_p
-            'lambda_P': 40,  # spec/a1.spec:204  \lambda_P
-            'lambda_S': 25,  # spec/a1.spec:205  \lambda_S
-            'lambda_H': 12,  # spec/a1.spec:206  \lambda_H
-            'v_max': 0.3,  # spec/a1.spec:207  v_max
-            'omega_max': 0.5,  # spec/a1.spec:208  \omega_max
-            'a_max': 1.0,  # spec/a1.spec:209  a_max
-            'epsilon_max': 2.0,  # spec/a1.spec:210  \epsilon_max
-            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:211  box_min
-            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:212  box_max
-            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:213  approach
-            'cone': 0.35,  # spec/a1.spec:214  cone
-            'lost_H': 0,  # spec/a1.spec:215  lost_H
-            'lost_limit': 0.3,  # spec/a1.spec:216  lost_limit
-            's_0_B_T': op_pose(0.8, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:217  ^0_B T
-            'tau_ff': 0.0833333,  # spec/a1.spec:218  \tau_ff
-            'v_0': _rt.vector((0, 0, 0,)),  # spec/a1.spec:219  v_0
+            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:204  ^0_C T
+            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:205  ^E_C T
+            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:206  ^E_O T_d
+            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:207  trajectory
+            'k': 0,  # spec/a1.spec:211  k
+            'tolerance': 0.00005,  # spec/a1.spec:212  tolerance
+            'E_T_dprime_p': op_pose(0, 0, 0, 0, 0, 0),  # spec/a1.spec:215  ^E T_{d',p}
+            'lambda_P': 40,  # spec/a1.spec:216  \lambda_P
+            'lambda_S': 25,  # spec/a1.spec:217  \lambda_S
+            'lambda_H': 12,  # spec/a1.spec:218  \lambda_H
+            'v_max': 0.3,  # spec/a1.spec:219  v_max
+            'omega_max': 0.5,  # spec/a1.spec:220  \omega_max
+            'a_max': 1.0,  # spec/a1.spec:221  a_max
+            'epsilon_max': 2.0,  # spec/a1.spec:222  \epsilon_max
+            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:223  box_min
+            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:224  box_max
+            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:225  approach
+            'cone': 0.35,  # spec/a1.spec:226  cone
+            'lost_H': 0,  # spec/a1.spec:227  lost_H
+            'lost_limit': 0.3,  # spec/a1.spec:228  lost_limit
+            's_0_B_T': op_pose(0.8, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:229  ^0_B T
+            'tau_ff': 0.0833333,  # spec/a1.spec:230  \tau_ff
+            'v_0': _rt.vector((0, 0, 0,)),  # spec/a1.spec:231  v_0
         },
     }
 
@@ -628,38 +690,39 @@ AGENT = _agent.AgentDefinition(
     source=SOURCE,
     elements=(
         _agent.ElementInstance('E_1', 'E_1', E_1, period_us=2000, phase_us=0, device='irp6',
-                               buffers={'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}'}),  # spec/a1.spec:72  E_1
+                               buffers={'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}'}),  # spec/a1.spec:73  E_1
         _agent.ElementInstance('R_1_1', 'R_{1,1}', R_1_1, period_us=40000, phase_us=0, device='R_1_1',
-                               buffers={'r_y_1': '^r_y R_{1,1,1}'}),  # spec/a1.spec:79  R_{1,1}
+                               buffers={'r_y_1': '^r_y R_{1,1,1}'}),  # spec/a1.spec:80  R_{1,1}
         _agent.ElementInstance('R_1_2', 'R_{1,2}', R_1_2, period_us=40000, phase_us=0, device='R_1_2',
-                               buffers={'r_y_2': '^r_y R_{1,2,2}'}),  # spec/a1.spec:85  R_{1,2}
+                               buffers={'r_y_2': '^r_y R_{1,2,2}'}),  # spec/a1.spec:86  R_{1,2}
         _agent.ElementInstance('e_1_1', 'e_{1,1}', e_1_1, period_us=2000, phase_us=0, device=None,
-                               buffers={'E_x': '^E_x e_{1,1}', 'c_x': '^c_x e_{1,1}', 'E_y': '^E_y e_{1,1}', 'c_y': '^c_y e_{1,1}'},
-                               memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:92  e_{1,1}
+                               buffers={'E_x': '^E_x e_{1,1}', 'c_x': '^c_x e_{1,1}', 'E_y': '^E_y e_{1,1}', 'c_y': '^c_y e_{1,1}', 'c_y_2': '^c_y e_{1,1,2}'},
+                               memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:93  e_{1,1}
         _agent.ElementInstance('r_1_1', 'r_{1,1}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,1,1}', 'c_y': '^c_y r_{1,1}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:151  r_{1,1}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:160  r_{1,1}
         _agent.ElementInstance('r_1_2', 'r_{1,2}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,2,2}', 'c_y': '^c_y r_{1,2}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:179  r_{1,2}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:188  r_{1,2}
         _agent.ElementInstance('c_1', 'c_1', c_1, period_us=2000, phase_us=1000, device=None,
-                               buffers={'e_x_1': '^e_x c_{1,1}', 'r_x_1': '^r_x c_{1,1}', 'r_x_2': '^r_x c_{1,2}', 'T_x_2': '^T_x c_{1,2}', 'e_y_1': '^e_y c_{1,1}'},
+                               buffers={'e_x_1': '^e_x c_{1,1}', 'e_x_1_2': '^e_x c_{1,1,2}', 'r_x_1': '^r_x c_{1,1}', 'r_x_2': '^r_x c_{1,2}', 'T_x_2': '^T_x c_{1,2}', 'e_y_1': '^e_y c_{1,1}'},
                                behaviours={'position': ('f_c_e_1', 'f_c_c_1'), 'pb_eol_sac': ('f_c_e_2', 'f_c_c_2'), 'pb_eol_eih': ('f_c_e_3', 'f_c_c_3'), 'pb_eol_eih_ff': ('f_c_e_4', 'f_c_c_4')},
-                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 's_0_E_T_p': '^0_E T_p', 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit', 's_0_B_T': '^0_B T', 'tau_ff': '\\tau_ff', 'v_0': 'v_0'}),  # spec/a1.spec:184  c_1
+                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 'E_T_dprime_p': "^E T_{d',p}", 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit', 's_0_B_T': '^0_B T', 'tau_ff': '\\tau_ff', 'v_0': 'v_0'}),  # spec/a1.spec:193  c_1
     ),
     links=(
-        _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:75
-        _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:94
-        _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:95
-        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:153
-        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:153 (via spec/a1.spec:179)
-        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:186
-        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:187
-        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:188
+        _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:76
+        _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:95
+        _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:96
+        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:162
+        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:162 (via spec/a1.spec:188)
+        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:195
+        _agent.Link('e_1_1', 'c_y_2', 'c_1', 'e_x_1_2'),  # spec/a1.spec:196
+        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:197
+        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:198
     ),
     initial_memory=_memory_a_1,
     transmissions=(
-        _agent.Transmission('c_1', 'T_x_2', 'input', 'a_2', 'c_2', 'T_y_1'),  # spec/a1.spec:191  ^T_x c_{1,2}
+        _agent.Transmission('c_1', 'T_x_2', 'input', 'a_2', 'c_2', 'T_y_1'),  # spec/a1.spec:201  ^T_x c_{1,2}
     ),
 )
 
@@ -668,76 +731,89 @@ AGENT = _agent.AgentDefinition(
 SPEC_LINES = _rt.frozen({
     26: 'spec/a1.spec:19', 27: 'spec/a1.spec:20', 28: 'spec/a1.spec:21', 29: 'spec/a1.spec:22',
     30: 'spec/a1.spec:24', 31: 'spec/a1.spec:25', 32: 'spec/a1.spec:26', 33: 'spec/a1.spec:27',
-    34: 'spec/a1.spec:28', 35: 'spec/a1.spec:29', 36: 'spec/a1.spec:33', 37: 'spec/a1.spec:38',
-    38: 'spec/a1.spec:41', 39: 'spec/a1.spec:42', 40: 'spec/a1.spec:43', 41: 'spec/a1.spec:44',
-    42: 'spec/a1.spec:45', 43: 'spec/a1.spec:46', 44: 'spec/a1.spec:47', 45: 'spec/a1.spec:50',
-    46: 'spec/a1.spec:51', 47: 'spec/a1.spec:52', 48: 'spec/a1.spec:53', 49: 'spec/a1.spec:57',
-    50: 'spec/a1.spec:60', 51: 'spec/a1.spec:61', 52: 'spec/a1.spec:62', 53: 'spec/a1.spec:63',
-    54: 'spec/a1.spec:64', 57: 'spec/a1.spec:67', 58: 'spec/a1.spec:68', 66: 'spec/a1.spec:75',
-    69: 'spec/a1.spec:76', 78: 'spec/a1.spec:82', 87: 'spec/a1.spec:88', 96: 'spec/a1.spec:94',
-    97: 'spec/a1.spec:95', 100: 'spec/a1.spec:96', 101: 'spec/a1.spec:97', 107: 'spec/a1.spec:99',
-    108: 'spec/a1.spec:100', 109: 'spec/a1.spec:101', 110: 'spec/a1.spec:102', 119: 'spec/a1.spec:105',
-    121: 'spec/a1.spec:106', 126: 'spec/a1.spec:107', 130: 'spec/a1.spec:115', 132: 'spec/a1.spec:116',
-    133: 'spec/a1.spec:117', 134: 'spec/a1.spec:121', 135: 'spec/a1.spec:120', 136: 'spec/a1.spec:120',
-    141: 'spec/a1.spec:122', 145: 'spec/a1.spec:127', 147: 'spec/a1.spec:128', 148: 'spec/a1.spec:129',
-    149: 'spec/a1.spec:131', 150: 'spec/a1.spec:130', 155: 'spec/a1.spec:130', 161: 'spec/a1.spec:106',
-    162: 'spec/a1.spec:116', 163: 'spec/a1.spec:117', 164: 'spec/a1.spec:121', 165: 'spec/a1.spec:120',
-    166: 'spec/a1.spec:120', 171: 'spec/a1.spec:107', 172: 'spec/a1.spec:122', 173: 'spec/a1.spec:130',
-    181: 'spec/a1.spec:137', 183: 'spec/a1.spec:138', 184: 'spec/a1.spec:138', 185: 'spec/a1.spec:139',
-    186: 'spec/a1.spec:138', 189: 'spec/a1.spec:137', 191: 'spec/a1.spec:140', 194: 'spec/a1.spec:142',
-    196: 'spec/a1.spec:143', 199: 'spec/a1.spec:142', 201: 'spec/a1.spec:146', 202: 'spec/a1.spec:145',
-    203: 'spec/a1.spec:144', 216: 'spec/a1.spec:153', 219: 'spec/a1.spec:154', 225: 'spec/a1.spec:156',
-    226: 'spec/a1.spec:157', 227: 'spec/a1.spec:158', 228: 'spec/a1.spec:159', 229: 'spec/a1.spec:160',
-    230: 'spec/a1.spec:161', 231: 'spec/a1.spec:164', 238: 'spec/a1.spec:167', 240: 'spec/a1.spec:168',
-    241: 'spec/a1.spec:168', 242: 'spec/a1.spec:169', 243: 'spec/a1.spec:170', 244: 'spec/a1.spec:171',
-    245: 'spec/a1.spec:172', 250: 'spec/a1.spec:172', 258: 'spec/a1.spec:175', 260: 'spec/a1.spec:175',
-    261: 'spec/a1.spec:175', 273: 'spec/a1.spec:186', 274: 'spec/a1.spec:187', 275: 'spec/a1.spec:188',
-    276: 'spec/a1.spec:191', 279: 'spec/a1.spec:192', 288: 'spec/a1.spec:194', 289: 'spec/a1.spec:195',
-    290: 'spec/a1.spec:196', 291: 'spec/a1.spec:197', 292: 'spec/a1.spec:201', 293: 'spec/a1.spec:202',
-    294: 'spec/a1.spec:203', 295: 'spec/a1.spec:204', 296: 'spec/a1.spec:205', 297: 'spec/a1.spec:206',
-    298: 'spec/a1.spec:207', 299: 'spec/a1.spec:208', 300: 'spec/a1.spec:209', 301: 'spec/a1.spec:210',
-    302: 'spec/a1.spec:211', 303: 'spec/a1.spec:212', 304: 'spec/a1.spec:213', 305: 'spec/a1.spec:214',
-    306: 'spec/a1.spec:215', 307: 'spec/a1.spec:216', 308: 'spec/a1.spec:217', 309: 'spec/a1.spec:218',
-    310: 'spec/a1.spec:219', 324: 'spec/a1.spec:225', 326: 'spec/a1.spec:227', 327: 'spec/a1.spec:226',
-    328: 'spec/a1.spec:227', 333: 'spec/a1.spec:228', 337: 'spec/a1.spec:231', 339: 'spec/a1.spec:232',
-    342: 'spec/a1.spec:232', 343: 'spec/a1.spec:233', 347: 'spec/a1.spec:239', 349: 'spec/a1.spec:241',
-    350: 'spec/a1.spec:240', 351: 'spec/a1.spec:241', 352: 'spec/a1.spec:243', 353: 'spec/a1.spec:243',
-    354: 'spec/a1.spec:243', 359: 'spec/a1.spec:245', 363: 'spec/a1.spec:248', 367: 'spec/a1.spec:249',
-    371: 'spec/a1.spec:253', 373: 'spec/a1.spec:254', 374: 'spec/a1.spec:256', 375: 'spec/a1.spec:256',
-    376: 'spec/a1.spec:256', 381: 'spec/a1.spec:258', 385: 'spec/a1.spec:261', 389: 'spec/a1.spec:262',
-    390: 'spec/a1.spec:263', 394: 'spec/a1.spec:270', 396: 'spec/a1.spec:271', 397: 'spec/a1.spec:273',
-    398: 'spec/a1.spec:273', 399: 'spec/a1.spec:272', 400: 'spec/a1.spec:272', 401: 'spec/a1.spec:272',
-    402: 'spec/a1.spec:273', 403: 'spec/a1.spec:273', 408: 'spec/a1.spec:275', 412: 'spec/a1.spec:278',
-    416: 'spec/a1.spec:279', 422: 'spec/a1.spec:227', 423: 'spec/a1.spec:226', 424: 'spec/a1.spec:227',
-    425: 'spec/a1.spec:232', 430: 'spec/a1.spec:228', 431: 'spec/a1.spec:232', 432: 'spec/a1.spec:233',
-    438: 'spec/a1.spec:241', 439: 'spec/a1.spec:240', 440: 'spec/a1.spec:241', 441: 'spec/a1.spec:243',
-    442: 'spec/a1.spec:243', 443: 'spec/a1.spec:243', 448: 'spec/a1.spec:245', 449: 'spec/a1.spec:249',
-    455: 'spec/a1.spec:254', 456: 'spec/a1.spec:256', 457: 'spec/a1.spec:256', 458: 'spec/a1.spec:256',
-    463: 'spec/a1.spec:258', 464: 'spec/a1.spec:262', 465: 'spec/a1.spec:263', 471: 'spec/a1.spec:271',
-    472: 'spec/a1.spec:273', 473: 'spec/a1.spec:273', 474: 'spec/a1.spec:272', 475: 'spec/a1.spec:272',
-    476: 'spec/a1.spec:272', 477: 'spec/a1.spec:273', 478: 'spec/a1.spec:273', 483: 'spec/a1.spec:275',
-    484: 'spec/a1.spec:279', 495: 'spec/a1.spec:317', 497: 'spec/a1.spec:300', 498: 'spec/a1.spec:300',
-    499: 'spec/a1.spec:300', 500: 'spec/a1.spec:300', 501: 'spec/a1.spec:299', 504: 'spec/a1.spec:318',
-    506: 'spec/a1.spec:318', 509: 'spec/a1.spec:319', 511: 'spec/a1.spec:303', 528: 'spec/a1.spec:285',
-    530: 'spec/a1.spec:286', 533: 'spec/a1.spec:285', 535: 'spec/a1.spec:287', 536: 'spec/a1.spec:288',
-    537: 'spec/a1.spec:288', 538: 'spec/a1.spec:287', 541: 'spec/a1.spec:290', 543: 'spec/a1.spec:291',
-    546: 'spec/a1.spec:290', 548: 'spec/a1.spec:292', 551: 'spec/a1.spec:305', 553: 'spec/a1.spec:306',
-    556: 'spec/a1.spec:305', 558: 'spec/a1.spec:307', 570: 'spec/a1.spec:198', 571: 'spec/a1.spec:199',
-    572: 'spec/a1.spec:200', 575: 'spec/a1.spec:99', 576: 'spec/a1.spec:100', 577: 'spec/a1.spec:101',
-    578: 'spec/a1.spec:102', 581: 'spec/a1.spec:156', 582: 'spec/a1.spec:157', 583: 'spec/a1.spec:158',
-    584: 'spec/a1.spec:159', 585: 'spec/a1.spec:160', 586: 'spec/a1.spec:161', 587: 'spec/a1.spec:164',
-    590: 'spec/a1.spec:156 (via spec/a1.spec:179)', 591: 'spec/a1.spec:157 (via spec/a1.spec:179)',
-    592: 'spec/a1.spec:158 (via spec/a1.spec:179)', 593: 'spec/a1.spec:159 (via spec/a1.spec:179)',
-    594: 'spec/a1.spec:160 (via spec/a1.spec:179)', 595: 'spec/a1.spec:161 (via spec/a1.spec:179)',
-    596: 'spec/a1.spec:180', 599: 'spec/a1.spec:194', 600: 'spec/a1.spec:195', 601: 'spec/a1.spec:196',
-    602: 'spec/a1.spec:197', 603: 'spec/a1.spec:201', 604: 'spec/a1.spec:202', 605: 'spec/a1.spec:203',
-    606: 'spec/a1.spec:204', 607: 'spec/a1.spec:205', 608: 'spec/a1.spec:206', 609: 'spec/a1.spec:207',
-    610: 'spec/a1.spec:208', 611: 'spec/a1.spec:209', 612: 'spec/a1.spec:210', 613: 'spec/a1.spec:211',
-    614: 'spec/a1.spec:212', 615: 'spec/a1.spec:213', 616: 'spec/a1.spec:214', 617: 'spec/a1.spec:215',
-    618: 'spec/a1.spec:216', 619: 'spec/a1.spec:217', 620: 'spec/a1.spec:218', 621: 'spec/a1.spec:219',
-    631: 'spec/a1.spec:72', 633: 'spec/a1.spec:79', 635: 'spec/a1.spec:85', 638: 'spec/a1.spec:92',
-    641: 'spec/a1.spec:151', 644: 'spec/a1.spec:179', 648: 'spec/a1.spec:184', 651: 'spec/a1.spec:75',
-    652: 'spec/a1.spec:94', 653: 'spec/a1.spec:95', 654: 'spec/a1.spec:153',
-    655: 'spec/a1.spec:153 (via spec/a1.spec:179)', 656: 'spec/a1.spec:186', 657: 'spec/a1.spec:187',
-    658: 'spec/a1.spec:188', 662: 'spec/a1.spec:191',
+    34: 'spec/a1.spec:28', 35: 'spec/a1.spec:29', 36: 'spec/a1.spec:34', 37: 'spec/a1.spec:39',
+    38: 'spec/a1.spec:42', 39: 'spec/a1.spec:43', 40: 'spec/a1.spec:44', 41: 'spec/a1.spec:45',
+    42: 'spec/a1.spec:46', 43: 'spec/a1.spec:47', 44: 'spec/a1.spec:48', 45: 'spec/a1.spec:51',
+    46: 'spec/a1.spec:52', 47: 'spec/a1.spec:53', 48: 'spec/a1.spec:54', 49: 'spec/a1.spec:58',
+    50: 'spec/a1.spec:61', 51: 'spec/a1.spec:62', 52: 'spec/a1.spec:63', 53: 'spec/a1.spec:64',
+    54: 'spec/a1.spec:65', 57: 'spec/a1.spec:68', 58: 'spec/a1.spec:69', 66: 'spec/a1.spec:76',
+    69: 'spec/a1.spec:77', 78: 'spec/a1.spec:83', 87: 'spec/a1.spec:89', 96: 'spec/a1.spec:95',
+    97: 'spec/a1.spec:96', 100: 'spec/a1.spec:97', 101: 'spec/a1.spec:98', 102: 'spec/a1.spec:99',
+    108: 'spec/a1.spec:101', 109: 'spec/a1.spec:102', 110: 'spec/a1.spec:103', 111: 'spec/a1.spec:104',
+    120: 'spec/a1.spec:110', 122: 'spec/a1.spec:111', 123: 'spec/a1.spec:113', 124: 'spec/a1.spec:114',
+    125: 'spec/a1.spec:116', 126: 'spec/a1.spec:115', 131: 'spec/a1.spec:112', 132: 'spec/a1.spec:115',
+    136: 'spec/a1.spec:124', 138: 'spec/a1.spec:125', 139: 'spec/a1.spec:126', 140: 'spec/a1.spec:130',
+    141: 'spec/a1.spec:129', 142: 'spec/a1.spec:129', 147: 'spec/a1.spec:131', 151: 'spec/a1.spec:136',
+    153: 'spec/a1.spec:137', 154: 'spec/a1.spec:138', 155: 'spec/a1.spec:140', 156: 'spec/a1.spec:139',
+    161: 'spec/a1.spec:139', 167: 'spec/a1.spec:111', 168: 'spec/a1.spec:113', 169: 'spec/a1.spec:114',
+    170: 'spec/a1.spec:116', 171: 'spec/a1.spec:115', 172: 'spec/a1.spec:129', 177: 'spec/a1.spec:112',
+    178: 'spec/a1.spec:115', 179: 'spec/a1.spec:131', 180: 'spec/a1.spec:139', 188: 'spec/a1.spec:146',
+    190: 'spec/a1.spec:147', 191: 'spec/a1.spec:147', 192: 'spec/a1.spec:148', 193: 'spec/a1.spec:147',
+    196: 'spec/a1.spec:146', 198: 'spec/a1.spec:149', 201: 'spec/a1.spec:151', 203: 'spec/a1.spec:152',
+    206: 'spec/a1.spec:151', 208: 'spec/a1.spec:155', 209: 'spec/a1.spec:154', 210: 'spec/a1.spec:153',
+    223: 'spec/a1.spec:162', 226: 'spec/a1.spec:163', 232: 'spec/a1.spec:165', 233: 'spec/a1.spec:166',
+    234: 'spec/a1.spec:167', 235: 'spec/a1.spec:168', 236: 'spec/a1.spec:169', 237: 'spec/a1.spec:170',
+    238: 'spec/a1.spec:173', 245: 'spec/a1.spec:176', 247: 'spec/a1.spec:177', 248: 'spec/a1.spec:177',
+    249: 'spec/a1.spec:178', 250: 'spec/a1.spec:179', 251: 'spec/a1.spec:180', 252: 'spec/a1.spec:181',
+    257: 'spec/a1.spec:181', 265: 'spec/a1.spec:184', 267: 'spec/a1.spec:184', 268: 'spec/a1.spec:184',
+    280: 'spec/a1.spec:195', 281: 'spec/a1.spec:196', 282: 'spec/a1.spec:197', 283: 'spec/a1.spec:198',
+    284: 'spec/a1.spec:201', 287: 'spec/a1.spec:202', 297: 'spec/a1.spec:204', 298: 'spec/a1.spec:205',
+    299: 'spec/a1.spec:206', 300: 'spec/a1.spec:207', 301: 'spec/a1.spec:211', 302: 'spec/a1.spec:212',
+    303: 'spec/a1.spec:215', 304: 'spec/a1.spec:216', 305: 'spec/a1.spec:217', 306: 'spec/a1.spec:218',
+    307: 'spec/a1.spec:219', 308: 'spec/a1.spec:220', 309: 'spec/a1.spec:221', 310: 'spec/a1.spec:222',
+    311: 'spec/a1.spec:223', 312: 'spec/a1.spec:224', 313: 'spec/a1.spec:225', 314: 'spec/a1.spec:226',
+    315: 'spec/a1.spec:227', 316: 'spec/a1.spec:228', 317: 'spec/a1.spec:229', 318: 'spec/a1.spec:230',
+    319: 'spec/a1.spec:231', 333: 'spec/a1.spec:238', 335: 'spec/a1.spec:240', 336: 'spec/a1.spec:239',
+    337: 'spec/a1.spec:240', 342: 'spec/a1.spec:241', 346: 'spec/a1.spec:245', 348: 'spec/a1.spec:246',
+    349: 'spec/a1.spec:248', 350: 'spec/a1.spec:247', 351: 'spec/a1.spec:248', 356: 'spec/a1.spec:246',
+    357: 'spec/a1.spec:249', 361: 'spec/a1.spec:258', 363: 'spec/a1.spec:260', 364: 'spec/a1.spec:259',
+    365: 'spec/a1.spec:260', 366: 'spec/a1.spec:262', 367: 'spec/a1.spec:262', 368: 'spec/a1.spec:262',
+    373: 'spec/a1.spec:264', 377: 'spec/a1.spec:267', 379: 'spec/a1.spec:269', 380: 'spec/a1.spec:268',
+    381: 'spec/a1.spec:269', 382: 'spec/a1.spec:270', 383: 'spec/a1.spec:270', 384: 'spec/a1.spec:270',
+    389: 'spec/a1.spec:272', 393: 'spec/a1.spec:279', 395: 'spec/a1.spec:281', 396: 'spec/a1.spec:281',
+    397: 'spec/a1.spec:280', 398: 'spec/a1.spec:281', 399: 'spec/a1.spec:283', 400: 'spec/a1.spec:283',
+    401: 'spec/a1.spec:283', 406: 'spec/a1.spec:285', 410: 'spec/a1.spec:288', 412: 'spec/a1.spec:290',
+    413: 'spec/a1.spec:290', 414: 'spec/a1.spec:289', 415: 'spec/a1.spec:290', 416: 'spec/a1.spec:291',
+    417: 'spec/a1.spec:291', 418: 'spec/a1.spec:291', 423: 'spec/a1.spec:293', 424: 'spec/a1.spec:295',
+    428: 'spec/a1.spec:302', 430: 'spec/a1.spec:304', 431: 'spec/a1.spec:304', 432: 'spec/a1.spec:303',
+    433: 'spec/a1.spec:304', 434: 'spec/a1.spec:306', 435: 'spec/a1.spec:306', 436: 'spec/a1.spec:305',
+    437: 'spec/a1.spec:305', 438: 'spec/a1.spec:305', 439: 'spec/a1.spec:306', 440: 'spec/a1.spec:306',
+    445: 'spec/a1.spec:308', 449: 'spec/a1.spec:311', 451: 'spec/a1.spec:313', 452: 'spec/a1.spec:313',
+    453: 'spec/a1.spec:312', 454: 'spec/a1.spec:313', 455: 'spec/a1.spec:315', 456: 'spec/a1.spec:315',
+    457: 'spec/a1.spec:314', 458: 'spec/a1.spec:314', 459: 'spec/a1.spec:314', 460: 'spec/a1.spec:315',
+    461: 'spec/a1.spec:315', 466: 'spec/a1.spec:317', 472: 'spec/a1.spec:240', 473: 'spec/a1.spec:239',
+    474: 'spec/a1.spec:240', 475: 'spec/a1.spec:241', 476: 'spec/a1.spec:246', 481: 'spec/a1.spec:241',
+    482: 'spec/a1.spec:246', 483: 'spec/a1.spec:249', 489: 'spec/a1.spec:260', 490: 'spec/a1.spec:259',
+    491: 'spec/a1.spec:260', 492: 'spec/a1.spec:262', 493: 'spec/a1.spec:262', 494: 'spec/a1.spec:262',
+    495: 'spec/a1.spec:264', 500: 'spec/a1.spec:264', 501: 'spec/a1.spec:272', 507: 'spec/a1.spec:281',
+    508: 'spec/a1.spec:281', 509: 'spec/a1.spec:280', 510: 'spec/a1.spec:281', 511: 'spec/a1.spec:283',
+    512: 'spec/a1.spec:283', 513: 'spec/a1.spec:283', 514: 'spec/a1.spec:285', 519: 'spec/a1.spec:285',
+    520: 'spec/a1.spec:293', 521: 'spec/a1.spec:295', 527: 'spec/a1.spec:304', 528: 'spec/a1.spec:304',
+    529: 'spec/a1.spec:303', 530: 'spec/a1.spec:304', 531: 'spec/a1.spec:306', 532: 'spec/a1.spec:306',
+    533: 'spec/a1.spec:305', 534: 'spec/a1.spec:305', 535: 'spec/a1.spec:305', 536: 'spec/a1.spec:306',
+    537: 'spec/a1.spec:306', 538: 'spec/a1.spec:314', 539: 'spec/a1.spec:315', 540: 'spec/a1.spec:315',
+    545: 'spec/a1.spec:308', 546: 'spec/a1.spec:317', 557: 'spec/a1.spec:356', 559: 'spec/a1.spec:339',
+    560: 'spec/a1.spec:339', 561: 'spec/a1.spec:339', 562: 'spec/a1.spec:339', 563: 'spec/a1.spec:338',
+    566: 'spec/a1.spec:357', 568: 'spec/a1.spec:357', 571: 'spec/a1.spec:358', 573: 'spec/a1.spec:342',
+    590: 'spec/a1.spec:324', 592: 'spec/a1.spec:325', 595: 'spec/a1.spec:324', 597: 'spec/a1.spec:326',
+    598: 'spec/a1.spec:327', 599: 'spec/a1.spec:327', 600: 'spec/a1.spec:326', 603: 'spec/a1.spec:329',
+    605: 'spec/a1.spec:330', 608: 'spec/a1.spec:329', 610: 'spec/a1.spec:331', 613: 'spec/a1.spec:344',
+    615: 'spec/a1.spec:345', 618: 'spec/a1.spec:344', 620: 'spec/a1.spec:346', 632: 'spec/a1.spec:208',
+    633: 'spec/a1.spec:209', 634: 'spec/a1.spec:210', 637: 'spec/a1.spec:101', 638: 'spec/a1.spec:102',
+    639: 'spec/a1.spec:103', 640: 'spec/a1.spec:104', 643: 'spec/a1.spec:165', 644: 'spec/a1.spec:166',
+    645: 'spec/a1.spec:167', 646: 'spec/a1.spec:168', 647: 'spec/a1.spec:169', 648: 'spec/a1.spec:170',
+    649: 'spec/a1.spec:173', 652: 'spec/a1.spec:165 (via spec/a1.spec:188)',
+    653: 'spec/a1.spec:166 (via spec/a1.spec:188)', 654: 'spec/a1.spec:167 (via spec/a1.spec:188)',
+    655: 'spec/a1.spec:168 (via spec/a1.spec:188)', 656: 'spec/a1.spec:169 (via spec/a1.spec:188)',
+    657: 'spec/a1.spec:170 (via spec/a1.spec:188)', 658: 'spec/a1.spec:189', 661: 'spec/a1.spec:204',
+    662: 'spec/a1.spec:205', 663: 'spec/a1.spec:206', 664: 'spec/a1.spec:207', 665: 'spec/a1.spec:211',
+    666: 'spec/a1.spec:212', 667: 'spec/a1.spec:215', 668: 'spec/a1.spec:216', 669: 'spec/a1.spec:217',
+    670: 'spec/a1.spec:218', 671: 'spec/a1.spec:219', 672: 'spec/a1.spec:220', 673: 'spec/a1.spec:221',
+    674: 'spec/a1.spec:222', 675: 'spec/a1.spec:223', 676: 'spec/a1.spec:224', 677: 'spec/a1.spec:225',
+    678: 'spec/a1.spec:226', 679: 'spec/a1.spec:227', 680: 'spec/a1.spec:228', 681: 'spec/a1.spec:229',
+    682: 'spec/a1.spec:230', 683: 'spec/a1.spec:231', 693: 'spec/a1.spec:73', 695: 'spec/a1.spec:80',
+    697: 'spec/a1.spec:86', 700: 'spec/a1.spec:93', 703: 'spec/a1.spec:160', 706: 'spec/a1.spec:188',
+    710: 'spec/a1.spec:193', 713: 'spec/a1.spec:76', 714: 'spec/a1.spec:95', 715: 'spec/a1.spec:96',
+    716: 'spec/a1.spec:162', 717: 'spec/a1.spec:162 (via spec/a1.spec:188)', 718: 'spec/a1.spec:195',
+    719: 'spec/a1.spec:196', 720: 'spec/a1.spec:197', 721: 'spec/a1.spec:198', 725: 'spec/a1.spec:201',
 })
