@@ -35,6 +35,9 @@ class RunOptions:
     #: initial memory overrides, element slot -> field slot -> value (see binding.parse_settings)
     memory: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     world: WorldDescription | None = None  # None: the paper's world
+    #: run the agents' virtual elements in separate OS processes (harness/processes.py)
+    processes: Any = None  # a ProcessOptions, or None: one process
+    realtime: bool = False  # pace simulated time to the wall clock (never faster than it)
 
 
 @dataclass
@@ -192,15 +195,22 @@ def run_experiment(module: ModuleType, options: RunOptions,
     world = World(SceneOptions(amplitude_m=options.amplitude_m, frequency_hz=options.frequency_hz,
                                image_width=options.image_width, image_height=options.image_height,
                                command_period=dict(binding.command_periods)), description)
+    cluster = None
     try:
+        if options.processes is not None:
+            from .processes import ProcessCluster
+
+            cluster = ProcessCluster(options.processes, agent, description.path)
         return _run(module, options, binding, world, timer, progress, stop, checkpoint, checkpoint_every_s,
-                    faults, checkpoint_metrics, on_scheduler, observers)
+                    faults, checkpoint_metrics, on_scheduler, observers, cluster)
     finally:
+        if cluster is not None:
+            cluster.close()
         world.close()
 
 
 def _run(module, options, binding: Binding, world: World, timer: _Timer, progress, stop, checkpoint,
-         checkpoint_every_s, faults, checkpoint_metrics, on_scheduler, observers) -> RunResult:
+         checkpoint_every_s, faults, checkpoint_metrics, on_scheduler, observers, cluster) -> RunResult:
     agent = module.AGENT
     devices: dict[str, Any] = {name: _TimedDevice(world.device(name), timer,
                                                   "physics" if name in world.drives else "rendering")
@@ -251,6 +261,8 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
     if metric is not None and metric.kind == "tracking" and not receptors:
         raise BindingError(f"{binding.world.path}: [metrics.{options.behaviour}] measures how the {metric.follower} "
                            f"tracks the {metric.target}, but behaviour {options.behaviour} reads no virtual receptor")
+    if cluster is not None:  # before the wrappers below, so that they wrap the remote steps
+        cluster.start(scheduler, options.memory)
     # time the generated controller separately from the runtime, and count the non-finite values
     # the transition functions are given (NaN/Inf readings)
     non_finite: dict[str, int] = {}
@@ -268,7 +280,20 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
             scheduler.observe_named_values(el)
     timer.totals.clear()  # the split covers the loop, not building the scheduler and priming devices
 
+    pacing = {"events": 0, "late": 0, "max_lag_s": 0.0, "slept_s": 0.0}
+
     def advance(t_us: int) -> None:
+        if options.realtime:  # simulated time never runs ahead of the wall clock
+            ahead = t_us * 1e-6 - (time.perf_counter() - wall0)
+            pacing["events"] += 1
+            if ahead > 0:
+                time.sleep(ahead)
+                pacing["slept_s"] += ahead
+            elif ahead < -1e-3:
+                pacing["late"] += 1
+                pacing["max_lag_s"] = max(pacing["max_lag_s"], -ahead)
+        if cluster is not None:
+            cluster.advance(t_us * 1e-6)
         t0 = time.perf_counter()
         if move_world is not None:
             move_world(world, t_us * 1e-6)
@@ -299,6 +324,12 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
         metrics["non_finite_inputs"] = dict(sorted(non_finite.items()))
         if faults is not None and hasattr(faults, "summary"):
             metrics["faults"] = faults.summary()
+        if cluster is not None:
+            metrics["processes"] = cluster.summary()
+        if options.realtime:
+            metrics["realtime"] = {"paced": True, "events": pacing["events"],
+                                   "late_events": pacing["late"], "max_lag_ms": round(pacing["max_lag_s"] * 1e3, 3),
+                                   "idle_s": round(pacing["slept_s"], 3)}
         return metrics
 
     def trace_now() -> dict:
@@ -343,6 +374,8 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
     for observer in observers:
         observer.finish(scheduler, world)
     wall = time.perf_counter() - wall0
+    if cluster is not None:
+        cluster.finish()  # each process reports its counts and ends
     camera_frames = {name: np.asarray(image) for name, image in last_image.items()}
     trace = trace_now()
     metrics = collect(trace, wall, "interrupted" if interrupted else "completed")

@@ -236,6 +236,16 @@ class Scheduler:
             else:
                 e.functions = tuple((f, wrapper(view, f, fn)) for f, fn in e.functions)
 
+    def delegate_steps(self, element: str, make_step: Callable[[ElementView, str], Callable]) -> None:
+        """Compute ``element``'s steps elsewhere (another process): ``make_step(element, slot)``
+        returns the callable used in place of the function or fused step ``slot``, with its
+        signature ``(x, m, ctx) -> (outputs, memory)``. The scheduler still owns the clocks, the
+        age limits, the commit and transport, and evaluates a task's guards on its copy of the
+        memory, which the delegate's memory updates keep equal. Call it before :meth:`wrap_steps`
+        so that the wrappers wrap the delegate."""
+        view = self.element(element)
+        self.wrap_steps(lambda v, slot, fn: make_step(v, slot) if v.slot == view.slot else fn)
+
     def observe_named_values(self, element: str) -> None:
         """Keep the values each step of ``element`` names (its functions' locals, by symbol) for
         :attr:`ElementView.named_values` (recording; costs a dict per step of that element)."""

@@ -1,0 +1,729 @@
+"""Agents in separate OS processes over eclipse-zenoh (docs/processes.md), run in lock step so
+that a run split over processes computes exactly what the single process computes.
+
+The world process keeps the simulated world, the devices, the clocks and the order of events
+(the :class:`~easpec.runtime.scheduler.Scheduler`); a *process* is a group of an agent's virtual
+elements (its virtual effectors, receptors and control subsystem, or one virtual receptor on
+its own), whose memory lives there. When such an element is due, the world process sends it its
+instant-i input buffers (a ``step`` message, runtime/wire.py); the process computes the step
+with its own memory, keeps the memory for i+1, and replies the outputs, the memory fields that
+can cross processes (opaque ones such as a kinematic model stay), the ``??`` fallbacks taken
+and, when recorded, the named values. The world process commits and transports as usual
+(:meth:`Scheduler.delegate_steps`).
+
+Transport: Zenoh queries (``get``/``reply``) in peer mode, no router: the world process listens
+on an endpoint (loopback by default), every process connects to it; multicast scouting is off.
+A process that does not answer within the timeout (killed, hung, its machine gone) is *lost*:
+its elements stop stepping, their outputs age, consumers' ``within`` limits make them treat the
+data as missing, the real effectors hold their last command, and metrics.json names the lost
+process. A message that is not ours (foreign bytes, another version, a wrong element or
+sequence) is rejected and counted on either side, never acted on.
+
+``spec-agent`` (:func:`main`) is the process side: started by ``spec-run --processes`` itself,
+or by hand on another machine (``--zenoh-connect``).
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import secrets
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+from easpec.runtime import wire
+from easpec.runtime.agent import AgentDefinition, FallbackCounter, StepContext, spec_location
+from easpec.runtime.value_types import (
+    OpaqueType,
+    OptionalType,
+    RecordType,
+    RuntimeType,
+    TrajectoryType,
+)
+from easpec.runtime.values import Record
+
+MODES = ("agents", "receptors", "elements")
+ZENOH_HINT = "agents in separate processes need eclipse-zenoh: pip install -e '.[processes]'"
+
+
+class ProcessError(RuntimeError):
+    """A process could not be started, did not join, or speaks another spec or format."""
+
+
+def require_zenoh():
+    try:
+        import zenoh
+    except ImportError as exc:
+        raise ProcessError(f"{ZENOH_HINT} ({exc})") from None
+    return zenoh
+
+
+@dataclass(frozen=True)
+class ProcessOptions:
+    """How ``spec-run --processes`` splits and connects a run. ``source`` (and ``agent``,
+    ``libraries``) is what each spawned process loads: the spec file or folder, or a generated
+    module, as given to spec-run. ``remote``: processes not spawned here but started by hand
+    (``spec-agent``), possibly on another machine; ``kill``: (process, simulated time) pairs at
+    which a spawned process is sent SIGKILL (the fault test)."""
+
+    source: str
+    agent: str | None = None
+    mode: str = "agents"
+    listen: tuple[str, ...] = ()  # default: tcp/127.0.0.1 on a free port
+    connect: tuple[str, ...] = ()
+    key: str | None = None  # key-expression prefix; default easpec/<random>
+    remote: tuple[str, ...] = ()
+    timeout_s: float = 2.0
+    startup_s: float = 60.0
+    libraries: tuple[str, ...] = ()
+    kill: tuple[tuple[str, float], ...] = ()
+
+
+@dataclass(frozen=True)
+class ProcessGroup:
+    """One OS process: a name (a Zenoh key chunk), the agent, the element slots it runs."""
+
+    name: str
+    agent: str
+    elements: tuple[str, ...]
+
+
+def plan_processes(agent: AgentDefinition, idle: frozenset[str] | set[str], mode: str = "agents") -> list[ProcessGroup]:
+    """The processes of a run: ``agents``: one per agent, with all its virtual elements;
+    ``receptors``: besides, each running virtual receptor in a process of its own (the usual
+    candidate for another machine); ``elements``: every running virtual element on its own.
+    Real effectors and receptors stay with the world (they are its devices)."""
+    if mode not in MODES:
+        raise ProcessError(f"--processes {mode!r}: choose one of {', '.join(MODES)}")
+    by_agent: dict[str, list[str]] = {}
+    alone: list[ProcessGroup] = []
+    for inst in agent.elements:
+        if inst.is_device:
+            continue
+        owner = getattr(inst, "agent", None) or agent.name
+        kind = inst.definition.kind
+        if inst.slot not in idle and (mode == "elements" or (mode == "receptors" and kind == "virtual_receptor")):
+            alone.append(ProcessGroup(f"{owner}-{inst.slot}", owner, (inst.slot,)))
+        else:
+            by_agent.setdefault(owner, []).append(inst.slot)
+    return [ProcessGroup(a, a, tuple(slots)) for a, slots in by_agent.items()] + alone
+
+
+def transferable(rtype: RuntimeType) -> bool:
+    """Whether values of ``rtype`` can cross processes: everything but opaque values."""
+    if isinstance(rtype, OpaqueType):
+        return False
+    if isinstance(rtype, (OptionalType, TrajectoryType)):
+        return transferable(rtype.inner)
+    if isinstance(rtype, RecordType):
+        return all(transferable(t) for _, t in rtype.fields)
+    return True
+
+
+def fingerprint(agent: AgentDefinition) -> str:
+    """A digest of the agent's structure (elements, buffers, memory fields, functions, links):
+    both ends of a run must have compiled the same spec."""
+    parts: list[str] = [agent.name]
+    for inst in agent.elements:
+        d = inst.definition
+        parts.append(repr((inst.slot, inst.symbol, d.kind, inst.period_us, inst.phase_us, inst.device,
+                           tuple((k, str(t)) for k, t in d.inputs.items()),
+                           tuple((k, str(t)) for k, t in d.outputs.items()),
+                           tuple((k, str(t)) for k, t in d.memory.items()),
+                           tuple(sorted(d.max_age_us.items())), tuple(d.functions), tuple(d.fused_steps.items()))))
+    parts += [repr((ln.producer, ln.producer_buffer, ln.consumer, ln.consumer_buffer)) for ln in agent.links]
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:32]
+
+
+def zenoh_config(listen: tuple[str, ...] | list[str] = (), connect: tuple[str, ...] | list[str] = ()):
+    """A peer-mode Zenoh configuration on explicit endpoints: no router, no multicast scouting."""
+    zenoh = require_zenoh()
+    config = zenoh.Config()
+    config.insert_json5("mode", '"peer"')
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    config.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    return config
+
+
+def free_endpoint(host: str = "127.0.0.1") -> str:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return f"tcp/{host}:{s.getsockname()[1]}"
+
+
+def _loopback(endpoint: str) -> str:
+    """Where a process on this machine connects to reach ``endpoint`` (0.0.0.0 -> 127.0.0.1)."""
+    return endpoint.replace("/0.0.0.0:", "/127.0.0.1:").replace("/[::]:", "/[::1]:")
+
+
+def _stats(values: list[float]) -> dict | None:
+    if not values:
+        return None
+    v = sorted(values)
+    return {"median": round(v[len(v) // 2] * 1e3, 4), "p99": round(v[min(len(v) - 1, int(len(v) * 0.99))] * 1e3, 4),
+            "max": round(v[-1] * 1e3, 4), "count": len(v)}
+
+
+class RemoteStepError(RuntimeError):
+    """A transition function raised in its process; the message points at the spec line."""
+
+
+@dataclass
+class _Remote:
+    group: ProcessGroup
+    querier: Any = None
+    child: subprocess.Popen | None = None
+    stderr: Path | None = None
+    pid: int | None = None
+    host: str | None = None
+    steps: int = 0
+    lost: dict | None = None
+    stats: dict | None = None  # what the process reported at the end
+    round_trips: list[float] = field(default_factory=list)
+    computes: list[float] = field(default_factory=list)
+
+
+class ProcessCluster:
+    """The world process's side: spawns the processes of :func:`plan_processes`, hands them
+    their elements, and computes those elements' steps through them."""
+
+    def __init__(self, options: ProcessOptions, agent: AgentDefinition, world: str | Path | None = None) -> None:
+        self.zenoh = require_zenoh()
+        self.world = world  # the world file whose [kinematics] the processes register
+        self.options = options
+        self.agent = agent
+        self.key = options.key or f"easpec/{secrets.token_hex(6)}"
+        self.listen = options.listen or (free_endpoint(),)
+        self.session: Any = None
+        self.remotes: dict[str, _Remote] = {}
+        self.host_of: dict[str, _Remote] = {}  # element slot -> its process
+        self.rejected = 0  # replies that were not ours or malformed
+        self.rejections: list[str] = []  # the first few, why
+        self.lost: list[dict] = []
+        self._sequence = 0
+        self._scheduler: Any = None
+        self._kills = sorted(((t, name) for name, t in options.kill), reverse=True)
+        self._token: Any = None
+        self._tmp = tempfile.TemporaryDirectory(prefix="easpec-processes-")
+
+    # ---- starting ----
+    def start(self, scheduler, overrides: Mapping[str, Mapping[str, Any]] | None = None) -> None:
+        """Plan, spawn, hand over: after this every remote element steps in its process.
+        ``overrides``: the run's initial-memory overrides (--set), checked to be transferable."""
+        self._scheduler = scheduler
+        idle = {slot for slot, v in scheduler.elements.items() if v.idle}
+        groups = plan_processes(self.agent, idle, self.options.mode)
+        unknown = set(self.options.remote) - {g.name for g in groups}
+        unknown |= {n for n, _ in self.options.kill} - {g.name for g in groups}
+        if unknown:
+            raise ProcessError(f"no process {', '.join(sorted(unknown))} in this run (its processes: "
+                               f"{', '.join(g.name for g in groups)})")
+        for name, _ in self.options.kill:
+            if name in self.options.remote:
+                raise ProcessError(f"process {name} is remote: it cannot be killed from here")
+        for g in groups:
+            for slot in g.elements:
+                inst = self.agent.element(slot)
+                for k in (overrides or {}).get(slot, {}):
+                    if not transferable(inst.definition.memory[k]):
+                        raise ProcessError(f"{inst.symbol}.{inst.memory_symbols.get(k, k)} is opaque: it cannot be "
+                                           "set for a run in separate processes (it stays in its process)")
+        self.session = self.zenoh.open(zenoh_config(self.listen, self.options.connect))
+        self._token = self.session.liveliness().declare_token(f"{self.key}/world/alive")
+        for g in groups:
+            r = _Remote(g)
+            r.querier = self.session.declare_querier(
+                f"{self.key}/{g.name}/step", target=self.zenoh.QueryTarget.ALL,
+                consolidation=self.zenoh.ConsolidationMode.NONE, timeout=self.options.timeout_s)
+            self.remotes[g.name] = r
+            for slot in g.elements:
+                self.host_of[slot] = r
+            if g.name not in self.options.remote:
+                self._spawn(r)
+        for r in self.remotes.values():
+            self._handshake(r)
+        for slot in self.host_of:
+            scheduler.delegate_steps(slot, self._make_step)
+        scheduler.add_run_condition(lambda sched, view: (r := self.host_of.get(view.slot)) is None or r.lost is None)
+
+    def _spawn(self, r: _Remote) -> None:
+        assert r.group.name not in self.options.remote
+        r.stderr = Path(self._tmp.name) / f"{r.group.name}.stderr"
+        cmd = [sys.executable, "-m", "easpec.harness.processes", self.options.source, "--name", r.group.name,
+               "--key", self.key, "--parent-pid", str(os.getpid())]
+        for ep in self.listen:
+            cmd += ["--zenoh-connect", _loopback(ep)]
+        if self.options.agent:
+            cmd += ["--agent", self.options.agent]
+        if self.world is not None:
+            cmd += ["--world", str(self.world)]
+        for lib in self.options.libraries:
+            cmd += ["--allow-library", lib]
+        with open(r.stderr, "wb") as err:
+            r.child = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err,
+                                       env=dict(os.environ))
+
+    def _stderr_tail(self, r: _Remote) -> str:
+        if r.stderr is None or not r.stderr.exists():
+            return ""
+        text = r.stderr.read_text(errors="replace").strip()
+        return ("; its stderr: " + text[-2000:]) if text else ""
+
+    def _handshake(self, r: _Remote) -> None:
+        """INIT -> READY: the process loads the same spec (checked by its fingerprint) and gets
+        the initial memory of its elements (the transferable fields, after --set)."""
+        sched = self._scheduler
+        memory = {slot: {k: v for k, v in sched.elements[slot].memory.items()
+                         if transferable(self.agent.element(slot).definition.memory[k])}
+                  for slot in r.group.elements}
+        body = {"agent": self.agent.name, "elements": r.group.elements, "fingerprint": fingerprint(self.agent),
+                "memory": memory, "world_alive": f"{self.key}/world/alive"}
+        seq = self._next()
+        payload = wire.encode(wire.Message(wire.INIT, seq, r.group.name, body=body))
+        deadline = time.monotonic() + self.options.startup_s
+        where = "spawned here" if r.child is not None else "expected from spec-agent"
+        while True:
+            if r.child is not None and r.child.poll() is not None:
+                raise ProcessError(f"process {r.group.name} exited with status {r.child.returncode} before it was "
+                                   f"ready{self._stderr_tail(r)}")
+            for reply in self.session.get(f"{self.key}/{r.group.name}/step", payload=payload, timeout=2.0):
+                msg = self._decode(reply, seq, r.group.name, (wire.READY, wire.ERROR))
+                if msg is None:
+                    continue
+                if msg.kind == wire.ERROR:
+                    raise ProcessError(f"process {r.group.name} refused its elements: {_message(msg.body)}")
+                if isinstance(msg.body, dict):
+                    r.pid = msg.body.get("pid") if isinstance(msg.body.get("pid"), int) else None
+                    r.host = msg.body.get("host") if isinstance(msg.body.get("host"), str) else None
+                return
+            if time.monotonic() > deadline:
+                raise ProcessError(f"process {r.group.name} ({where}) did not join {self.key} on "
+                                   f"{', '.join(self.listen)} within {self.options.startup_s:g} s"
+                                   f"{self._stderr_tail(r)}")
+            time.sleep(0.05)
+
+    def _next(self) -> int:
+        self._sequence += 1
+        return self._sequence
+
+    def _decode(self, reply, seq: int, element: str, kinds: tuple[int, ...]) -> wire.Message | None:
+        """The reply as our message, or None (counted) if it is not one."""
+        sample = reply.ok
+        why = None
+        if sample is None:
+            why = "an error reply"
+        else:
+            try:
+                msg = wire.decode(sample.payload.to_bytes())
+            except wire.WireError as exc:
+                why = str(exc)
+            else:
+                if msg.kind not in kinds or msg.sequence != seq or msg.element != element:
+                    why = (f"unexpected {wire.KINDS.get(msg.kind)} #{msg.sequence} for {msg.element!r} "
+                           f"(waiting for #{seq} of {element!r})")
+                else:
+                    return msg
+        self.rejected += 1
+        if len(self.rejections) < 10:
+            self.rejections.append(why)
+        return None
+
+    # ---- stepping ----
+    def _make_step(self, view, slot: str) -> Callable:
+        r = self.host_of[view.slot]
+        definition = view.instance.definition
+
+        def step(x: Record, m: Record, ctx: StepContext) -> tuple[dict, dict]:
+            return self._step(r, view, definition, slot, x, ctx)
+        return step
+
+    def _step(self, r: _Remote, view, definition, slot: str, x: Record, ctx: StepContext) -> tuple[dict, dict]:
+        if r.lost is not None:
+            return {}, {}
+        seq = self._next()
+        payload = wire.encode(wire.Message(
+            wire.STEP, seq, view.slot, view.step, self._scheduler.time_us,
+            {"fn": slot, "x": x, "period": ctx.period, "named": ctx.named is not None}))
+        t0 = time.perf_counter()
+        found = None
+        for reply in r.querier.get(payload=payload):
+            msg = self._decode(reply, seq, view.slot, (wire.RESULT, wire.ERROR))
+            if msg is None:
+                continue
+            if found is not None:
+                self.rejected += 1  # a second answer: the first one counts
+                continue
+            if msg.kind == wire.ERROR or _valid_result(msg.body, definition):
+                found = msg
+            else:
+                self._decode_failed(f"a malformed result for {view.slot}")
+        rtt = time.perf_counter() - t0
+        if found is None:
+            self._lose(r, f"no reply to step {view.step} of {view.symbol} within {self.options.timeout_s:g} s")
+            return {}, {}
+        if found.kind == wire.ERROR:
+            raise RemoteStepError(f"in process {r.group.name}: {_message(found.body)}")
+        body = found.body
+        r.steps += 1
+        r.round_trips.append(rtt)
+        r.computes.append(body["compute_us"] * 1e-6)
+        for site, n in body["fallbacks"].items():
+            ctx.fallbacks[site] = ctx.fallbacks.get(site, 0) + n
+        if ctx.named is not None and body["named"] is not None:
+            ctx.named.update(body["named"])
+        return body["out"], body["mem"]
+
+    def _decode_failed(self, why: str) -> None:
+        self.rejected += 1
+        if len(self.rejections) < 10:
+            self.rejections.append(why)
+
+    def _lose(self, r: _Remote, reason: str) -> None:
+        if r.lost is not None:
+            return
+        now = self._scheduler.time_us * 1e-6 if self._scheduler is not None else 0.0
+        r.lost = {"process": r.group.name, "agent": r.group.agent,
+                  "elements": [self.agent.element(s).symbol for s in r.group.elements],
+                  "time_s": round(now, 6), "reason": reason}
+        if r.child is not None and r.child.poll() is None:
+            r.child.kill()  # hung rather than gone: it must not come back half-way
+        if r.child is not None:
+            try:
+                r.child.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                pass
+            r.lost["exit_status"] = r.child.returncode
+        self.lost.append(r.lost)
+
+    def advance(self, t_s: float) -> None:
+        """Before the world moves to ``t_s``: the scheduled kills (SIGKILL, the fault test)."""
+        while self._kills and self._kills[-1][0] <= t_s + 1e-12:
+            _, name = self._kills.pop()
+            r = self.remotes[name]
+            if r.child is not None and r.child.poll() is None:
+                os.kill(r.child.pid, signal.SIGKILL)
+                r.child.wait(timeout=10)
+
+    # ---- ending ----
+    def finish(self) -> None:
+        """FINISH to every process still there: it reports its counts and exits."""
+        if self.session is None:
+            return
+        for r in self.remotes.values():
+            if r.lost is not None or r.stats is not None:
+                continue
+            seq = self._next()
+            payload = wire.encode(wire.Message(wire.FINISH, seq, r.group.name))
+            for reply in self.session.get(f"{self.key}/{r.group.name}/step", payload=payload, timeout=2.0):
+                msg = self._decode(reply, seq, r.group.name, (wire.STATS,))
+                if msg is not None and isinstance(msg.body, dict):
+                    r.stats = {k: v for k, v in msg.body.items() if isinstance(v, (int, float, str, type(None)))}
+
+    def close(self) -> None:
+        """End what was spawned here (after :meth:`finish`, they are ending already) and the
+        session; safe to call more than once."""
+        try:
+            self.finish()
+        finally:
+            for r in self.remotes.values():
+                if r.child is not None and r.child.poll() is None:
+                    try:
+                        r.child.wait(timeout=5)
+                    except subprocess.TimeoutExpired:
+                        r.child.kill()
+                        r.child.wait(timeout=5)
+            if self.session is not None:
+                for r in self.remotes.values():
+                    if r.querier is not None:
+                        r.querier.undeclare()
+                        r.querier = None
+                if self._token is not None:
+                    self._token.undeclare()
+                    self._token = None
+                self.session.close()
+                self.session = None
+            self._tmp.cleanup()
+
+    def summary(self) -> dict:
+        """metrics.json "processes": the processes, the lost ones, the messages rejected, and
+        the latency measured over Zenoh (round trip; remote compute; their difference, the
+        transport of two messages, halved: the per-message latency)."""
+        procs = []
+        one_way: list[float] = []
+        for r in self.remotes.values():
+            transport = [max(0.0, a - b) for a, b in zip(r.round_trips, r.computes)]
+            one_way += [t / 2 for t in transport]
+            procs.append({"name": r.group.name, "agent": r.group.agent,
+                          "elements": [self.agent.element(s).symbol for s in r.group.elements],
+                          "spawned": r.group.name not in self.options.remote, "pid": r.pid, "host": r.host,
+                          "steps": r.steps, "round_trip_ms": _stats(r.round_trips),
+                          "compute_ms": _stats(r.computes), "transport_ms": _stats(transport),
+                          "lost": r.lost, "reported": r.stats})
+        return {"mode": self.options.mode, "wire_version": wire.VERSION, "key": self.key,
+                "endpoints": list(self.listen), "timeout_s": self.options.timeout_s, "processes": procs,
+                "lost": list(self.lost), "rejected_messages": self.rejected, "rejections": list(self.rejections),
+                "message_latency_ms": _stats(one_way)}
+
+
+def _message(body: Any) -> str:
+    if isinstance(body, dict) and isinstance(body.get("message"), str):
+        return body["message"]
+    return "(no message)"
+
+
+def _valid_result(body: Any, definition) -> bool:
+    """A result names only the element's own buffers and memory fields, with counts and names
+    of the right kinds: a foreign reply cannot write anything else."""
+    if not isinstance(body, dict) or set(body) != {"out", "mem", "fallbacks", "named", "compute_us"}:
+        return False
+    out, mem, fb, named = body["out"], body["mem"], body["fallbacks"], body["named"]
+    return (isinstance(out, dict) and set(out) <= set(definition.outputs)
+            and isinstance(mem, dict) and set(mem) <= set(definition.memory)
+            and isinstance(fb, dict) and all(type(n) is int and n >= 0 for n in fb.values())
+            and (named is None or isinstance(named, dict)) and type(body["compute_us"]) is int)
+
+
+# ---------------------------------------------------------------------------------------------
+# the process side
+# ---------------------------------------------------------------------------------------------
+class ElementHost:
+    """The elements of one process: their memory, and the steps the world process asks for.
+    ``handle(bytes)`` gives the reply's bytes, or None for a message it rejects (counted)."""
+
+    def __init__(self, agent: AgentDefinition, name: str) -> None:
+        self.agent = agent
+        self.name = name
+        self.memory: dict[str, dict[str, Any]] = {}
+        self.pending: dict[str, dict[str, Any]] = {}  # memory for i+1, committed at the next step
+        self.instant: dict[str, int] = {}
+        self.rejected = 0
+        self.rejections: list[str] = []
+        self.steps = 0
+        self.compute_s = 0.0
+        self.finished = False
+        self.world_alive: str | None = None
+
+    def _reject(self, why: str) -> None:
+        self.rejected += 1
+        if len(self.rejections) < 10:
+            self.rejections.append(why)
+
+    def handle(self, data: bytes) -> bytes | None:
+        try:
+            msg = wire.decode(data)
+        except wire.WireError as exc:
+            self._reject(str(exc))
+            return None
+        try:
+            if msg.kind == wire.INIT:
+                return self._init(msg)
+            if msg.kind == wire.STEP:
+                return self._step(msg)
+            if msg.kind == wire.FINISH and msg.element == self.name:
+                self.finished = True
+                return self._reply(wire.STATS, msg, {"rejected_messages": self.rejected, "steps": self.steps,
+                                                     "compute_s": round(self.compute_s, 6), "pid": os.getpid(),
+                                                     "first_rejection": self.rejections[0] if self.rejections else None})
+            self._reject(f"unexpected {wire.KINDS[msg.kind]} message for {msg.element!r}")
+            return None
+        except _Rejected as exc:
+            self._reject(str(exc))
+            return None
+        except Exception as exc:  # never crash on what was received; say why
+            return self._reply(wire.ERROR, msg, {"message": f"{type(exc).__name__}: {exc}"})
+
+    def _reply(self, kind: int, msg: wire.Message, body: Any) -> bytes:
+        return wire.encode(wire.Message(kind, msg.sequence, msg.element, msg.instant, msg.time_us, body))
+
+    def _init(self, msg: wire.Message) -> bytes | None:
+        body = msg.body
+        if msg.element != self.name or not isinstance(body, dict):
+            raise _Rejected(f"an init for {msg.element!r}, this is {self.name!r}")
+        if body.get("fingerprint") != fingerprint(self.agent) or body.get("agent") != self.agent.name:
+            return self._reply(wire.ERROR, msg, {"message": f"this process loaded another spec of agent "
+                                                 f"{self.agent.name} (fingerprint {fingerprint(self.agent)}, the world "
+                                                 f"runs {body.get('agent')!r} {body.get('fingerprint')!r})"})
+        elements, memory = body.get("elements"), body.get("memory")
+        if not isinstance(elements, tuple) or not isinstance(memory, dict):
+            raise _Rejected("a malformed init")
+        initial = self.agent.initial_memory()
+        self.memory, self.pending, self.instant = {}, {}, {}
+        for slot in elements:
+            try:
+                inst = self.agent.element(slot) if isinstance(slot, str) else None
+            except KeyError:
+                inst = None
+            if inst is None or inst.is_device:
+                return self._reply(wire.ERROR, msg, {"message": f"no virtual element {slot!r} in {self.agent.name}"})
+            given = memory.get(slot, {})
+            if not isinstance(given, dict) or not set(given) <= set(inst.definition.memory):
+                raise _Rejected(f"a malformed memory for {slot}")
+            self.memory[slot] = {**initial.get(slot, {}), **given}
+            self.instant[slot] = -1
+        if isinstance(body.get("world_alive"), str):
+            self.world_alive = body["world_alive"]
+        return self._reply(wire.READY, msg, {"pid": os.getpid(), "host": socket.gethostname(),
+                                             "elements": tuple(self.memory)})
+
+    def _step(self, msg: wire.Message) -> bytes | None:
+        slot = msg.element
+        if slot not in self.memory:
+            raise _Rejected(f"a step of {slot!r}, which this process does not run")
+        inst = self.agent.element(slot)
+        d = inst.definition
+        body = msg.body
+        if not isinstance(body, dict) or set(body) != {"fn", "x", "period", "named"}:
+            raise _Rejected(f"a malformed step of {slot}")
+        fn_name, x, period, named = body["fn"], body["x"], body["period"], body["named"]
+        # only the element's own transition functions and fused steps: nothing received names code
+        allowed = set(d.functions) | set(d.fused_steps.values())
+        if fn_name not in allowed or not isinstance(x, Record) or set(x) != set(d.inputs) \
+                or type(period) is not float or type(named) is not bool:
+            raise _Rejected(f"a step of {slot} with an unknown function or wrong inputs")
+        if msg.instant != self.instant[slot]:  # a new instant: the last step's memory is i now
+            if msg.instant < self.instant[slot]:
+                raise _Rejected(f"step {msg.instant} of {slot} after step {self.instant[slot]}")
+            self.memory[slot].update(self.pending.pop(slot, {}))
+            self.instant[slot] = msg.instant
+        ctx = StepContext(period, FallbackCounter(), {} if named else None)
+        t0 = time.perf_counter()
+        try:
+            out, mem = getattr(d, fn_name)(x, Record(self.memory[slot]), ctx)
+        except Exception as exc:
+            where = spec_location(exc) or self.agent.source
+            fn = d.functions[fn_name].symbol if fn_name in d.functions else "the step"
+            return self._reply(wire.ERROR, msg, {"message": f"{where}: in {fn} of {inst.symbol} at step "
+                                                 f"{msg.instant}: {type(exc).__name__}: {exc}"})
+        dt = time.perf_counter() - t0
+        self.compute_s += dt
+        self.steps += 1
+        self.pending.setdefault(slot, {}).update(mem)
+        shared = {k: v for k, v in mem.items() if transferable(d.memory[k])}
+        return self._reply(wire.RESULT, msg, {"out": dict(out), "mem": shared, "fallbacks": dict(ctx.fallbacks),
+                                              "named": ctx.named, "compute_us": int(dt * 1e6)})
+
+
+class _Rejected(Exception):
+    pass
+
+
+def _die_with_parent(parent: int | None) -> None:
+    """A spawned process ends when the world process does: PR_SET_PDEATHSIG on Linux, and a
+    watch of the parent's pid everywhere."""
+    if parent is None:
+        return
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent:
+                os._exit(3)
+            time.sleep(0.5)
+    threading.Thread(target=watch, daemon=True).start()
+
+
+AGENT_DESCRIPTION = """\
+Run elements of an agent for a world process (spec-run --processes), over Zenoh. spec-run
+starts these processes itself; start one by hand, e.g. on another machine, for a process
+spec-run was told is remote (--remote-process NAME):
+
+  machine A:  spec-run spec/ -b pb_eol_eih --processes receptors --zenoh-listen tcp/0.0.0.0:7447 \\
+                --zenoh-key easpec/lab --remote-process a_1-r_1_2
+  machine B:  spec-agent spec/ --name a_1-r_1_2 --zenoh-key easpec/lab --zenoh-connect tcp/A:7447
+
+PATH is the same spec (or generated module) the world process runs: it is checked by a
+fingerprint of the agent's structure. The process exits when the run ends, and when the world
+process is gone.
+"""
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``spec-agent``: the process side of a run in separate processes."""
+    p = argparse.ArgumentParser(prog="spec-agent", description=AGENT_DESCRIPTION,
+                                formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
+    p.add_argument("path", metavar="PATH", help="the spec file or folder, or the generated module, of the run")
+    p.add_argument("--agent", help="agent when the spec defines several")
+    p.add_argument("--name", required=True, help="the process's name in the run (spec-run --processes prints them)")
+    p.add_argument("--zenoh-key", "--key", required=True, dest="key", metavar="PREFIX",
+                   help="the run's key-expression prefix (spec-run --zenoh-key)")
+    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT", dest="connect",
+                   help="Zenoh endpoint of the world process, e.g. tcp/192.168.1.5:7447 (repeatable)")
+    p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT", dest="listen",
+                   help="Zenoh endpoint to listen on instead (the world process connects)")
+    p.add_argument("--world", metavar="FILE", help="the world file whose [kinematics] models the elements load "
+                   "(default: world.toml beside the spec, else the paper's world)")
+    p.add_argument("--allow-library", action="append", default=[], metavar="MODULE")
+    p.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    _die_with_parent(args.parent_pid)
+    from easpec.runtime.ops import kinematics
+    from easpec.runtime.world.description import WorldError, load_world
+
+    from .loader import SpecError, allow_libraries, find_world, load_agent_module
+
+    allow_libraries(args.allow_library)
+    try:
+        world = load_world(find_world(args.path, args.world))
+        for name, k in world.kinematics.items():  # what the spec's load_kinematic_model loads
+            kinematics.register_kinematic_model(name, world.mjcf, k.root, k.joints, k.frame)
+        module = load_agent_module(args.path, args.agent, prog="spec-agent")
+    except SpecError as exc:
+        sys.stderr.write(exc.report)
+        return 1
+    except (ImportError, WorldError, ValueError) as exc:
+        print(f"spec-agent: error: {exc}", file=sys.stderr)
+        return 1
+    try:
+        zenoh = require_zenoh()
+        session = zenoh.open(zenoh_config(args.listen, args.connect))
+    except Exception as exc:
+        print(f"spec-agent: error: cannot open a Zenoh session ({exc})", file=sys.stderr)
+        return 1
+    host = ElementHost(module.AGENT, args.name)
+    key = f"{args.key}/{args.name}/step"
+    queryable = session.declare_queryable(key)
+    watcher = None
+    try:
+        while not host.finished:
+            query = queryable.recv()
+            with query:
+                payload = query.payload
+                reply = host.handle(payload.to_bytes() if payload is not None else b"")
+                if reply is not None:
+                    query.reply(key, reply)
+            if host.world_alive is not None and watcher is None:
+                # the world process's liveliness token: once it is gone, so is this process
+                watcher = session.liveliness().declare_subscriber(host.world_alive, _exit_on_delete)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if watcher is not None:
+            watcher.undeclare()
+        queryable.undeclare()
+        session.close()
+    return 0
+
+
+def _exit_on_delete(sample) -> None:
+    if str(sample.kind).endswith("DELETE"):
+        os._exit(4)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
