@@ -93,6 +93,29 @@ def main(argv: list[str] | None = None) -> int:
                    help="inject a fault, e.g. drop:0.3, burst:5-6, occlude:8-10, noise:20, "
                         "nan-encoders:7-7.1 (repeatable; the list is below)")
     p.add_argument("--fault-seed", type=int, default=0, metavar="N", help="seed of the random faults (default 0)")
+    g = p.add_argument_group("separate processes (docs/processes.md; needs pip install -e '.[processes]')")
+    g.add_argument("--processes", nargs="?", const="agents", choices=("agents", "receptors", "elements"),
+                   help="run each agent's virtual elements in an OS process of its own, buffers carried over "
+                        "Zenoh, in lock step with the world: the trace is the single-process one bit for bit; "
+                        "'receptors': each running virtual receptor in a process of its own too; 'elements': "
+                        "every running virtual element alone")
+    g.add_argument("--realtime", action="store_true",
+                   help="pace simulated time to the wall clock (for agents run against something live)")
+    g.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint the world process listens on (default tcp/127.0.0.1 on a free port; "
+                        "tcp/0.0.0.0:7447 lets other machines join)")
+    g.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint the world process connects to (a process that listens)")
+    g.add_argument("--zenoh-key", metavar="PREFIX", help="key-expression prefix of the run (default easpec/<random>); "
+                   "spec-agent --zenoh-key must give the same")
+    g.add_argument("--remote-process", action="append", default=[], metavar="NAME",
+                   help="do not start process NAME: wait for a spec-agent started by hand (another machine)")
+    g.add_argument("--process-timeout", type=float, default=2.0, metavar="S",
+                   help="a process that does not reply within S wall seconds is lost (default 2)")
+    g.add_argument("--startup-timeout", type=float, default=60.0, metavar="S",
+                   help="wall seconds to wait for every process to join (default 60)")
+    g.add_argument("--kill-process", action="append", default=[], metavar="NAME:T",
+                   help="send SIGKILL to process NAME at simulated time T (the fault test; repeatable)")
     p.add_argument("--no-plot", action="store_true", help="skip tracking.png")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress output")
     args = p.parse_args(argv)
@@ -160,9 +183,38 @@ def main(argv: list[str] | None = None) -> int:
     except (WorldError, BindingError) as exc:
         print(f"spec-run: error: {exc}", file=sys.stderr)
         return 1
+    processes = None
+    if args.processes is None:
+        used = [o for o, v in (("--zenoh-listen", args.zenoh_listen), ("--zenoh-connect", args.zenoh_connect),
+                               ("--zenoh-key", args.zenoh_key), ("--remote-process", args.remote_process),
+                               ("--kill-process", args.kill_process)) if v]
+        if used:
+            p.error(f"{', '.join(used)} need --processes")
+    else:
+        from .processes import ProcessError, ProcessOptions, require_zenoh
+
+        kills = []
+        for k in args.kill_process:
+            name, _, t = k.rpartition(":")
+            try:
+                kills.append((name, float(t)))
+            except ValueError:
+                p.error(f"--kill-process expects NAME:T (simulated seconds), got {k!r}")
+            if not name:
+                p.error(f"--kill-process expects NAME:T (simulated seconds), got {k!r}")
+        if args.process_timeout <= 0 or args.startup_timeout <= 0:
+            p.error("--process-timeout and --startup-timeout must be positive")
+        try:
+            require_zenoh()
+        except ProcessError as exc:
+            print(f"spec-run: error: {exc}", file=sys.stderr)
+            return 1
+        processes = ProcessOptions(args.path, args.agent, args.processes, tuple(args.zenoh_listen),
+                                   tuple(args.zenoh_connect), args.zenoh_key, tuple(args.remote_process),
+                                   args.process_timeout, args.startup_timeout, tuple(args.allow_library), tuple(kills))
     options = RunOptions(args.behaviour, args.duration, args.settle, args.amplitude, args.frequency,
                          w, h, args.debug, tuple(args.record), video_frames=bool(args.video), memory=memory,
-                         world=world)
+                         world=world, processes=processes, realtime=args.realtime)
     plan = None
     if args.fault:
         from .faults import FaultPlan, FaultSyntaxError
@@ -250,6 +302,18 @@ def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
             print(f"  stale inputs (older than their limit): {m['stale_inputs_by_buffer']}", file=sys.stderr)
         if m["non_finite_inputs"]:
             print(f"  non-finite inputs: {m['non_finite_inputs']}", file=sys.stderr)
+        if "processes" in m:
+            pm = m["processes"]
+            lat = pm["message_latency_ms"]
+            print(f"  processes ({pm['mode']}, Zenoh {', '.join(pm['endpoints'])}, key {pm['key']}): "
+                  + ", ".join(f"{q['name']} ({', '.join(q['elements'])})" for q in pm["processes"])
+                  + (f"; per-message latency median {lat['median']:.3f} ms, p99 {lat['p99']:.3f} ms" if lat else ""),
+                  file=sys.stderr)
+            for lost in pm["lost"]:
+                print(f"  lost process {lost['process']} (agent {lost['agent']}: {', '.join(lost['elements'])}) at "
+                      f"{lost['time_s']:.3f} s: {lost['reason']}", file=sys.stderr)
+            if pm["rejected_messages"]:
+                print(f"  rejected messages: {pm['rejected_messages']}", file=sys.stderr)
         if "faults" in m:
             mc = m["faults"]["motor_commands"]
             print(f"  faults injected: {m['faults']['injected']}; motor commands: {mc['count']}, "

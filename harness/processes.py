@@ -296,7 +296,7 @@ class ProcessCluster:
             if r.child is not None and r.child.poll() is not None:
                 raise ProcessError(f"process {r.group.name} exited with status {r.child.returncode} before it was "
                                    f"ready{self._stderr_tail(r)}")
-            for reply in self.session.get(f"{self.key}/{r.group.name}/step", payload=payload, timeout=2.0):
+            for reply in self._get(r, payload):
                 msg = self._decode(reply, seq, r.group.name, (wire.READY, wire.ERROR))
                 if msg is None:
                     continue
@@ -311,6 +311,11 @@ class ProcessCluster:
                                    f"{', '.join(self.listen)} within {self.options.startup_s:g} s"
                                    f"{self._stderr_tail(r)}")
             time.sleep(0.05)
+
+    def _get(self, r: _Remote, payload: bytes):
+        """Every queryable on the process's key answers (a foreign one cannot hide the real one)."""
+        return self.session.get(f"{self.key}/{r.group.name}/step", payload=payload, timeout=2.0,
+                                target=self.zenoh.QueryTarget.ALL, consolidation=self.zenoh.ConsolidationMode.NONE)
 
     def _next(self) -> int:
         self._sequence += 1
@@ -424,7 +429,7 @@ class ProcessCluster:
                 continue
             seq = self._next()
             payload = wire.encode(wire.Message(wire.FINISH, seq, r.group.name))
-            for reply in self.session.get(f"{self.key}/{r.group.name}/step", payload=payload, timeout=2.0):
+            for reply in self._get(r, payload):
                 msg = self._decode(reply, seq, r.group.name, (wire.STATS,))
                 if msg is not None and isinstance(msg.body, dict):
                     r.stats = {k: v for k, v in msg.body.items() if isinstance(v, (int, float, str, type(None)))}

@@ -175,13 +175,12 @@ def _put_array(out: bytearray, a: np.ndarray) -> None:
         raise WireError(f"an array of {a.ndim} dimensions")
     # the memory order is kept (a Fortran-ordered array stays one) so that what is computed
     # from the decoded value takes the same paths in numpy and BLAS
-    order = "F" if _f_only(a) else "C"
+    fortran = _f_only(a)
     out.append(_ARRAY)
-    out += bytes((_DTYPE_CODE[dt], a.ndim, 1 if order == "F" else 0))
+    out += bytes((_DTYPE_CODE[dt], a.ndim, 1 if fortran else 0))
     for s in a.shape:
         out += _U32.pack(s)
-    data = np.asarray(a, dtype=dt).tobytes(order=order)
-    out += data
+    out += np.asarray(a, dtype=dt).tobytes(order="F" if fortran else "C")
 
 
 def _take(buf: memoryview, pos: int, n: int) -> tuple[memoryview, int]:

@@ -1,0 +1,415 @@
+"""Agents in separate OS processes (docs/processes.md): the wire format round-trips every buffer
+type exactly and rejects anything else; a run split over processes gives the single process's
+trace bit for bit; a killed process is noticed, named, and the arm holds; malformed and foreign
+messages are counted, never acted on, never crash a process."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import struct
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from conftest import ROOT
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from easpec.generated import a_1
+from easpec.harness.processes import ElementHost, fingerprint, plan_processes, transferable
+from easpec.runtime import value_types as vt
+from easpec.runtime import wire
+from easpec.runtime.values import Record, Segments
+from easpec.testing import strategies as S
+
+GENERATED = str(ROOT / "generated" / "a_1.py")
+
+
+# ---- the wire format ----------------------------------------------------------------------
+def _types_of_the_agent() -> list[vt.RuntimeType]:
+    """Every buffer and memory type of the paper's agent that crosses processes (opaque excluded)."""
+    types = []
+    for inst in a_1.AGENT.elements:
+        d = inst.definition
+        for table in (d.inputs, d.outputs, d.memory):
+            types += [t for t in table.values() if transferable(t) and t not in types]
+    return types
+
+
+AGENT_TYPES = _types_of_the_agent()
+EXTRA_TYPES = [vt.SegmentsType(), vt.FeaturesType(), vt.Array("binary", (None, None)), vt.Scalar("string"),
+               vt.Scalar("bool"), vt.TrajectoryType(vt.PositionType("0", "B"))]
+
+
+def _odd_values() -> st.SearchStrategy:
+    """What a transition function may also leave in a buffer: numpy scalars, NaN with a payload,
+    -0.0, infinities, Fortran-ordered and empty arrays, nested tuples and records."""
+    floats = st.floats(allow_nan=True, allow_infinity=True)
+    scalars = st.one_of(floats, st.integers(-2**63, 2**63 - 1), st.booleans(), st.none(), st.text(max_size=8),
+                        floats.map(np.float64), st.integers(-2**31, 2**31 - 1).map(np.int32),
+                        st.booleans().map(np.bool_), st.just(struct.unpack("<d", b"\x01\x00\x00\x00\x00\x00\xf8\x7f")[0]),
+                        st.just(-0.0))
+    arrays = st.one_of(
+        S.matrices((3, 4)).map(np.asfortranarray), S.matrices((None,)), st.just(np.zeros((0, 12))),
+        st.lists(st.floats(width=32), min_size=1, max_size=6).map(lambda v: np.array(v, dtype=np.float32)),
+        st.just(np.arange(12, dtype=np.int32).reshape(3, 4)[:, ::2]))  # a non-contiguous view
+    return st.recursive(st.one_of(scalars, arrays), lambda inner: st.one_of(
+        st.lists(inner, max_size=4).map(tuple),
+        st.dictionaries(st.text(max_size=6), inner, max_size=4).map(Record),
+        st.dictionaries(st.text(max_size=6), inner, max_size=4)), max_leaves=12)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.one_of(*(S.from_type(t) for t in AGENT_TYPES + EXTRA_TYPES), _odd_values()),
+       st.integers(0, 2**64 - 1), st.integers(-2**63, 2**63 - 1))
+def test_every_buffer_type_round_trips_bit_for_bit(value, seq, t_us):
+    msg = wire.Message(wire.STEP, seq, "e_x", seq % 1000, t_us, {"x": value})
+    back = wire.decode(wire.encode(msg))
+    assert (back.kind, back.sequence, back.element, back.instant, back.time_us) == (wire.STEP, seq, "e_x", seq % 1000, t_us)
+    assert wire.same(back.body["x"], value)
+    for leaf in _arrays(back.body):
+        assert not leaf.flags.writeable and leaf.flags.aligned  # frozen as buffers are, and aligned
+
+
+def _arrays(v):
+    if isinstance(v, np.ndarray):
+        yield v
+    elif isinstance(v, (tuple, list)):
+        for x in v:
+            yield from _arrays(x)
+    elif isinstance(v, (dict, Record)):
+        for x in v.values():
+            yield from _arrays(x)
+    elif isinstance(v, Segments):
+        yield from (v.labels, v.stats, v.centroids)
+
+
+def test_the_format_keeps_what_equality_would_miss():
+    """-0.0 and 0.0, float and numpy float64, C and Fortran order, tuple and list, record and
+    map are different values on the wire; ``same`` tells them apart, so the round-trip test can fail."""
+    assert not wire.same(-0.0, 0.0) and not wire.same(np.float64(1.0), 1.0)
+    f = np.asfortranarray(np.arange(6.0).reshape(2, 3))
+    assert not wire.same(f, np.ascontiguousarray(f))
+    back = wire.decode(wire.encode(wire.Message(wire.RESULT, 1, "e", body=f))).body
+    assert back.flags.f_contiguous and not back.flags.c_contiguous
+    assert type(wire.decode(wire.encode(wire.Message(wire.RESULT, 1, "e", body=Record(a=1)))).body) is Record
+    assert type(wire.decode(wire.encode(wire.Message(wire.RESULT, 1, "e", body={"a": 1}))).body) is dict
+
+
+def test_opaque_values_do_not_cross():
+    model = a_1.AGENT.initial_memory()["e_1_1"]["model"]
+    assert not wire.encodable(model)
+    with pytest.raises(wire.WireError, match="opaque"):
+        wire.encode(wire.Message(wire.RESULT, 1, "e", body={"model": model}))
+    for bad in (object(), [1, 2], {1: "a"}, 2**70, np.zeros(2, dtype=np.complex128), lambda: 0):
+        assert not wire.encodable(bad)
+
+
+VALID = wire.encode(wire.Message(wire.STEP, 5, "e_1_1", 3, 6000, {"fn": "step", "x": Record(
+    E_x=np.arange(6.0), c_x=None), "period": 0.002, "named": False}))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=200))
+def test_garbage_is_a_wire_error_and_nothing_else(data):
+    for candidate in (data, wire.MAGIC + data, VALID[:14] + data):
+        try:
+            wire.decode(candidate)
+        except wire.WireError:
+            pass
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, len(VALID) - 1), st.integers(0, 255))
+def test_a_flipped_byte_is_rejected_or_decodes_to_a_message(position, byte):
+    data = bytearray(VALID)
+    data[position] = byte
+    try:
+        msg = wire.decode(bytes(data))
+    except wire.WireError:
+        return
+    assert isinstance(msg, wire.Message)
+
+
+def test_truncated_wrong_version_and_foreign_messages_are_rejected():
+    for n in range(len(VALID)):
+        with pytest.raises(wire.WireError):
+            wire.decode(VALID[:n])
+    with pytest.raises(wire.WireError, match="version 2"):
+        wire.decode(VALID[:4] + struct.pack("<H", 2) + VALID[6:])
+    with pytest.raises(wire.WireError, match="magic"):
+        wire.decode(b"XXXX" + VALID[4:])
+    with pytest.raises(wire.WireError, match="after the value"):
+        wire.decode(VALID + b"\x00")
+    huge = bytearray(wire.encode(wire.Message(wire.RESULT, 1, "e", body=np.zeros(3))))
+    huge[-3 * 8 - 4:-3 * 8] = struct.pack("<I", 2**31)  # an array claiming 2^31 elements
+    with pytest.raises(wire.WireError, match="truncated"):
+        wire.decode(bytes(huge))
+
+
+# ---- the process side, without a network --------------------------------------------------
+def _init(host: ElementHost, elements=("e_1_1",), **change) -> wire.Message:
+    initial = a_1.AGENT.initial_memory()
+    memory = {s: {k: v for k, v in initial[s].items() if transferable(a_1.AGENT.element(s).definition.memory[k])}
+              for s in elements if s in initial}
+    body = {"agent": "a_1", "elements": tuple(elements), "fingerprint": fingerprint(a_1.AGENT), "memory": memory,
+            "world_alive": "k/world/alive", **change}
+    reply = host.handle(wire.encode(wire.Message(wire.INIT, 1, host.name, body=body)))
+    assert reply is not None
+    return wire.decode(reply)
+
+
+def _step(host, instant, fn="step", x=None, element="e_1_1", **body):
+    x = Record(E_x=a_1.AGENT.initial_memory()["e_1_1"]["Theta_p"] * 0 + 1.0, c_x=np.eye(4)) if x is None else x
+    msg = wire.Message(wire.STEP, 10 + instant, element, instant, 2000 * instant,
+                       {"fn": fn, "x": x, "period": 0.002, "named": False, **body})
+    reply = host.handle(wire.encode(msg))
+    return None if reply is None else wire.decode(reply)
+
+
+def test_a_process_rejects_and_counts_what_is_not_its_own_and_keeps_serving():
+    host = ElementHost(a_1.AGENT, "a_1")
+    assert _init(host).kind == wire.READY
+    good = _step(host, 0)
+    assert good.kind == wire.RESULT and set(good.body["out"]) == {"E_y", "c_y"}
+    bad = [b"", b"garbage", wire.MAGIC + b"\x00" * 40, VALID[:20],
+           VALID[:4] + struct.pack("<H", 99) + VALID[6:]]  # another version
+    for data in bad:
+        assert host.handle(data) is None
+    assert _step(host, 1, element="r_9_9") is None  # an element this process does not run
+    for fn in ("__init__", "initial_memory", "__class__", "f_r_c", "guard_x"):  # nothing received names code
+        assert _step(host, 1, fn=fn) is None
+    assert _step(host, 1, x=Record(E_x=np.zeros(6))) is None  # wrong inputs
+    assert _step(host, 1, period=1) is None  # an int period: malformed
+    assert _step(host, 1, extra=1) is None
+    assert host.handle(wire.encode(wire.Message(wire.RESULT, 3, "e_1_1", body={}))) is None  # a reply is no request
+    assert host.rejected == len(bad) + 1 + 5 + 3 + 1
+    again = _step(host, 1)
+    assert again.kind == wire.RESULT and wire.same(again.body["out"], _step(host, 1).body["out"])
+    assert _step(host, 0) is None  # an instant in the past
+    stats = wire.decode(host.handle(wire.encode(wire.Message(wire.FINISH, 99, "a_1"))))
+    assert stats.kind == wire.STATS and stats.body["rejected_messages"] == host.rejected and host.finished
+
+
+def test_a_process_refuses_another_spec_and_unknown_elements():
+    host = ElementHost(a_1.AGENT, "a_1")
+    assert _init(host, fingerprint="0" * 32).kind == wire.ERROR
+    assert "another spec" in _init(host, fingerprint="0" * 32).body["message"]
+    assert _init(host, elements=("E_1",)).kind == wire.ERROR  # a device stays with the world
+    assert _init(host, elements=("nope",)).kind == wire.ERROR
+
+
+def test_memory_lives_in_the_process_and_commits_at_the_next_instant():
+    """The process keeps its memory: a step's updates are the memory of the next instant; the
+    opaque kinematic model never leaves (the reply carries the transferable fields only)."""
+    host = ElementHost(a_1.AGENT, "a_1")
+    _init(host)
+    before = host.memory["e_1_1"]["Theta_p"]
+    r0 = _step(host, 0)
+    assert "model" not in r0.body["mem"] and "Theta_p" in r0.body["mem"]
+    assert host.memory["e_1_1"]["Theta_p"] is before  # not yet: instant 0 may still be asked again
+    _step(host, 1)
+    now = host.memory["e_1_1"]["Theta_p"]
+    assert now is not before and wire.same(now, r0.body["mem"]["Theta_p"])
+
+
+def test_the_plan_puts_devices_with_the_world():
+    idle = {"r_1_1"}
+    agents = plan_processes(a_1.AGENT, idle, "agents")
+    assert [(g.name, g.elements) for g in agents] == [("a_1", ("e_1_1", "r_1_1", "r_1_2", "c_1"))]
+    receptors = plan_processes(a_1.AGENT, idle, "receptors")
+    assert [(g.name, g.elements) for g in receptors] == [("a_1", ("e_1_1", "r_1_1", "c_1")), ("a_1-r_1_2", ("r_1_2",))]
+    assert len(plan_processes(a_1.AGENT, idle, "elements")) == 1 + 3  # the idle receptor stays with its agent
+
+
+# ---- runs over Zenoh -----------------------------------------------------------------------
+zenoh = pytest.importorskip("zenoh")
+
+from easpec.harness.experiment import RunOptions, run_experiment  # noqa: E402
+from easpec.harness.faults import FaultPlan  # noqa: E402
+from easpec.harness.processes import ProcessOptions, free_endpoint, zenoh_config  # noqa: E402
+
+
+def _traces_equal(a: dict, b: dict) -> list[str]:
+    assert set(a) == set(b)
+    return [k for k in a if a[k].dtype != b[k].dtype or a[k].shape != b[k].shape or a[k].tobytes() != b[k].tobytes()]
+
+
+@pytest.fixture(scope="module")
+def single_run():
+    return run_experiment(a_1, RunOptions("pb_eol_eih", duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",)))
+
+
+class _Rogue:
+    """A foreign peer on the run's key space: a queryable answering garbage on a process's key
+    (the world process gets its replies beside the real ones)."""
+
+    def __init__(self, key: str, name: str) -> None:
+        self.endpoint = free_endpoint()
+        self.session = zenoh.open(zenoh_config([self.endpoint], []))
+        self.answers = [b"not ours", wire.MAGIC + struct.pack("<H", 7) + b"\x00" * 30,
+                        VALID, VALID[:-3]]
+        self.asked = 0
+        self.queryable = self.session.declare_queryable(f"{key}/{name}/step", self._answer)
+
+    def _answer(self, query) -> None:
+        self.asked += 1
+        query.reply(query.key_expr, self.answers[self.asked % len(self.answers)])
+
+    def close(self) -> None:
+        self.queryable.undeclare()
+        self.session.close()
+
+
+def test_a_run_in_processes_gives_the_single_process_trace_bit_for_bit_despite_foreign_replies(single_run):
+    key = f"easpec/test{os.getpid()}"
+    rogue = _Rogue(key, "a_1-r_1_2")
+    try:
+        split = run_experiment(a_1, RunOptions(
+            "pb_eol_eih", duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
+            processes=ProcessOptions(GENERATED, mode="receptors", key=key, connect=(rogue.endpoint,))))
+    finally:
+        rogue.close()
+    assert not _traces_equal(single_run.trace, split.trace)
+    assert len(split.trace["time"]) == 100 and np.isfinite(split.trace["record/c_1.^E_O P_c"]).any()
+    for k in ("fallbacks", "stale_inputs", "stale_inputs_by_buffer", "non_finite_inputs", "rms_error_m", "frames",
+              "control_steps", "transitions"):
+        assert single_run.metrics[k] == split.metrics[k], k
+    p = split.metrics["processes"]
+    assert [q["name"] for q in p["processes"]] == ["a_1", "a_1-r_1_2"] and not p["lost"]
+    assert p["processes"][1]["elements"] == ["r_{1,2}"] and p["processes"][1]["steps"] == 26
+    assert rogue.asked > 0 and p["rejected_messages"] >= rogue.asked  # every foreign reply counted, none used
+    assert p["message_latency_ms"]["median"] > 0 and p["message_latency_ms"]["count"] > 900
+    json.dumps(split.metrics)  # metrics.json stays JSON
+
+
+def test_a_killed_agent_process_is_named_and_the_arm_holds():
+    plan = FaultPlan([])  # no fault: it logs and checks every motor command
+    r = run_experiment(a_1, RunOptions("pb_eol_eih", duration_s=1.0, settle_s=0.2, processes=ProcessOptions(
+        GENERATED, kill=(("a_1", 0.5),), timeout_s=5.0)), faults=plan)
+    lost = r.metrics["processes"]["lost"]
+    assert len(lost) == 1 and lost[0]["process"] == "a_1" and lost[0]["agent"] == "a_1"
+    assert 0.5 <= lost[0]["time_s"] <= 0.503 and "c_1" in lost[0]["elements"]
+    assert lost[0]["exit_status"] == -9
+    assert r.metrics["status"] == "completed" and len(r.trace["time"]) == 100  # the run went on to its end
+    mc = r.metrics["faults"]["motor_commands"]
+    assert mc["count"] == 500 and mc["non_finite"] == 0 and mc["out_of_limits"] == 0
+    times, commands = np.array(plan.log.times), plan.log.array()
+    after = commands[times > lost[0]["time_s"] + 0.002]
+    assert len(after) > 200 and np.all(after == after[0])  # the real effector holds its last command
+    gripper = r.trace[r.metrics["metric"]["follower"]]
+    assert np.abs(gripper[-1] - gripper[70]).max() < 2e-3  # the arm stands still
+
+
+def test_a_killed_receptor_process_makes_the_servo_hold_through_its_within_limit():
+    plan = FaultPlan([])
+    r = run_experiment(a_1, RunOptions("pb_eol_eih", duration_s=1.0, settle_s=0.2, processes=ProcessOptions(
+        GENERATED, mode="receptors", kill=(("a_1-r_1_2", 0.3),))), faults=plan)
+    m = r.metrics
+    assert [x["process"] for x in m["processes"]["lost"]] == ["a_1-r_1_2"]
+    assert m["processes"]["lost"][0]["elements"] == ["r_{1,2}"]
+    assert m["stale_inputs_by_buffer"].get("c_1.^r_x c_{1,2}", 0) > 200  # older than its within: missing
+    mc = m["faults"]["motor_commands"]
+    assert mc["non_finite"] == 0 and mc["out_of_limits"] == 0
+    assert m["status"] == "completed" and len(r.trace["time"]) == 100
+
+
+def test_spec_agent_survives_garbage_on_its_key_and_reports_it():
+    """A process started by hand (spec-agent, as on another machine) gets garbage and foreign
+    requests on its key space, rejects and counts them, then still serves and ends on FINISH."""
+    endpoint = free_endpoint()
+    session = zenoh.open(zenoh_config([endpoint], []))
+    key = f"easpec/agent{os.getpid()}"
+    child = subprocess.Popen([sys.executable, "-m", "easpec.harness.processes", GENERATED, "--name", "a_1",
+                              "--zenoh-key", key, "--zenoh-connect", endpoint], stderr=subprocess.PIPE)
+    try:
+        host = ElementHost(a_1.AGENT, "a_1")  # builds the same init as the world process would
+        init = _init_bytes(host)
+        ready = _ask(session, f"{key}/a_1/step", init, until=time.monotonic() + 60)
+        assert ready is not None and wire.decode(ready).kind == wire.READY
+        garbage = [b"", b"\xff" * 64, VALID[:17], VALID[:4] + struct.pack("<H", 9) + VALID[6:],
+                   wire.encode(wire.Message(wire.STEP, 3, "r_7_7", body={})), VALID.replace(b"step", b"f_e_x")]
+        for g in garbage:
+            assert _ask(session, f"{key}/a_1/step", g) is None  # no answer, and no crash
+        good = _ask(session, f"{key}/a_1/step", VALID)
+        assert good is not None and wire.decode(good).kind == wire.RESULT
+        stats = wire.decode(_ask(session, f"{key}/a_1/step", wire.encode(wire.Message(wire.FINISH, 9, "a_1"))))
+        assert stats.body["rejected_messages"] == len(garbage)
+        assert child.wait(timeout=20) == 0
+    finally:
+        if child.poll() is None:
+            child.kill()
+        child.wait()
+        session.close()
+
+
+def _init_bytes(host: ElementHost) -> bytes:
+    memory = {"e_1_1": {k: v for k, v in a_1.AGENT.initial_memory()["e_1_1"].items()
+                        if transferable(a_1.e_1_1.memory[k])}}
+    return wire.encode(wire.Message(wire.INIT, 1, "a_1", body={
+        "agent": "a_1", "elements": ("e_1_1",), "fingerprint": fingerprint(a_1.AGENT), "memory": memory}))
+
+
+def _ask(session, key: str, payload: bytes, until: float | None = None) -> bytes | None:
+    while True:
+        for reply in session.get(key, payload=payload, timeout=2.0):
+            if reply.ok is not None:
+                return reply.ok.payload.to_bytes()
+        if until is None or time.monotonic() > until:
+            return None
+        time.sleep(0.05)
+
+
+def test_a_spawned_process_ends_with_the_world_process():
+    """The world process killed: its spawned process does not linger (parent-death signal)."""
+    out = ROOT / "build" / "test-processes-orphan"
+    proc = subprocess.Popen([sys.executable, "-m", "easpec.harness.cli", GENERATED, "-b", "pb_eol_eih", "--duration",
+                             "30", "--processes", "--out", str(out), "--no-plot", "--quiet"],
+                            stderr=subprocess.DEVNULL, env={**os.environ, "MUJOCO_GL": "egl"})
+    children: list[int] = []
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline and not children:
+        children = _children(proc.pid)
+        time.sleep(0.2)
+    assert children, "spec-run --processes started no process"
+    time.sleep(1.0)
+    proc.kill()
+    proc.wait()
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and any(_alive(c) for c in children):
+        time.sleep(0.1)
+    assert not any(_alive(c) for c in children)
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as f:
+            return [int(c) for c in f.read().split()]
+    except OSError:
+        return []
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.slow
+def test_spec_run_processes_20_s_trace_is_the_single_process_one(tmp_path):
+    """The issue's criterion: spec-run spec/ --behaviour pb_eol_eih --processes, 20 s."""
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    for name, extra in (("single", []), ("split", ["--processes"])):
+        subprocess.run([sys.executable, "-m", "easpec.harness.cli", str(ROOT / "spec"), "-b", "pb_eol_eih",
+                        "--out", str(tmp_path / name), "--no-plot", "--quiet", *extra], check=True, env=env, cwd=ROOT)
+    a, b = (np.load(tmp_path / n / "trace.npz") for n in ("single", "split"))
+    assert set(a.files) == set(b.files)
+    assert all(a[k].tobytes() == b[k].tobytes() for k in a.files)
+    m = json.loads((tmp_path / "split" / "metrics.json").read_text())
+    assert m["processes"]["processes"][0]["steps"] > 10000 and not m["processes"]["lost"]
+    assert math.isfinite(m["rms_error_m"])
