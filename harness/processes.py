@@ -109,7 +109,7 @@ def plan_processes(agent: AgentDefinition, idle: frozenset[str] | set[str], mode
     for inst in agent.elements:
         if inst.is_device:
             continue
-        owner = getattr(inst, "agent", None) or agent.name
+        owner = agent.agent_of(inst.slot).name
         kind = inst.definition.kind
         if inst.slot not in idle and (mode == "elements" or (mode == "receptors" and kind == "virtual_receptor")):
             alone.append(ProcessGroup(f"{owner}-{inst.slot}", owner, (inst.slot,)))
