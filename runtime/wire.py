@@ -38,7 +38,8 @@ _NONE, _FALSE, _TRUE, _INT, _FLOAT, _STR, _ARRAY, _NPSCALAR, _TUPLE, _RECORD, _M
 
 #: the array and scalar dtypes the format carries (little-endian), by their code on the wire
 _DTYPES = ("|b1", "|i1", "|u1", "<i2", "<u2", "<i4", "<u4", "<i8", "<u8", "<f4", "<f8")
-_DTYPE_CODE = {np.dtype(d): i for i, d in enumerate(_DTYPES)}
+_DT = tuple(np.dtype(d) for d in _DTYPES)
+_DTYPE_CODE = {d: i for i, d in enumerate(_DT)}
 _MAX_DEPTH = 32
 _MAX_NDIM = 8
 _I64 = struct.Struct("<q")
@@ -74,9 +75,10 @@ def encode(message: Message) -> bytes:
 
 def decode(data: bytes | bytearray | memoryview) -> Message:
     """The message in ``data``; :class:`WireError` if it is not one (any bytes at all)."""
-    buf = memoryview(bytes(data))
-    if len(buf) < _HEADER.size:
-        raise WireError(f"{len(buf)} bytes: shorter than a header ({_HEADER.size})")
+    buf = bytes(data)
+    size = len(buf)
+    if size < _HEADER.size:
+        raise WireError(f"{size} bytes: shorter than a header ({_HEADER.size})")
     magic, version, kind, _, seq, instant, time_us, n = _HEADER.unpack_from(buf, 0)
     if magic != MAGIC:
         raise WireError("not an easpec message (bad magic)")
@@ -85,18 +87,18 @@ def decode(data: bytes | bytearray | memoryview) -> Message:
     if kind not in KINDS:
         raise WireError(f"unknown message kind {kind}")
     pos = _HEADER.size
-    if pos + n > len(buf):
+    if pos + n > size:
         raise WireError("truncated element name")
     try:
-        element = bytes(buf[pos:pos + n]).decode("utf-8")
-        pos += n
-        body, pos = _get(buf, pos, 0)
+        element = buf[pos:pos + n].decode("utf-8")
+        body, pos = _get(buf, pos + n, 0)
     except WireError:
         raise
-    except (struct.error, UnicodeDecodeError, ValueError, TypeError, OverflowError, MemoryError) as exc:
+    except (struct.error, UnicodeDecodeError, ValueError, TypeError, OverflowError, MemoryError,
+            IndexError) as exc:
         raise WireError(f"malformed value: {exc}") from None
-    if pos != len(buf):
-        raise WireError(f"{len(buf) - pos} bytes after the value")
+    if pos != size:
+        raise WireError(f"{size - pos} bytes after the value")
     return Message(kind, seq, element, instant, time_us, body)
 
 
@@ -113,22 +115,41 @@ def encodable(value: Any) -> bool:
 def _put(out: bytearray, v: Any, depth: int) -> None:
     if depth > _MAX_DEPTH:
         raise WireError("value nested too deeply")
-    if v is None:
+    t = type(v)
+    if t is np.ndarray:
+        _put_array(out, v)
+    elif v is None:
         out.append(_NONE)
-    elif v is True or v is False:
+    elif t is float:
+        out.append(_FLOAT)
+        out += _F64.pack(v)
+    elif t is bool:
         out.append(_TRUE if v else _FALSE)
-    elif type(v) is int:
+    elif t is int:
         if not -2**63 <= v < 2**63:
             raise WireError(f"integer {v} does not fit 64 bits")
         out.append(_INT)
         out += _I64.pack(v)
-    elif type(v) is float:
-        out.append(_FLOAT)
-        out += _F64.pack(v)
-    elif type(v) is str:
+    elif t is str:
         b = v.encode("utf-8")
         out.append(_STR)
-        out += _U32.pack(len(b)) + b
+        out += _U32.pack(len(b))
+        out += b
+    elif isinstance(v, (Record, dict)):
+        out.append(_RECORD if isinstance(v, Record) else _MAP)
+        out += _U32.pack(len(v))
+        for k, item in v.items():
+            if type(k) is not str:
+                raise WireError(f"field name {k!r} is not a string")
+            b = k.encode("utf-8")
+            out += _U32.pack(len(b))
+            out += b
+            _put(out, item, depth + 1)
+    elif isinstance(v, tuple):
+        out.append(_TUPLE)
+        out += _U32.pack(len(v))
+        for item in v:
+            _put(out, item, depth + 1)
     elif isinstance(v, np.ndarray):
         _put_array(out, v)
     elif isinstance(v, np.generic):
@@ -136,29 +157,16 @@ def _put(out: bytearray, v: Any, depth: int) -> None:
         out.append(_NPSCALAR)
         out.append(_DTYPE_CODE[dt])
         out += np.asarray(v, dtype=dt).tobytes()
-    elif isinstance(v, tuple):
-        out.append(_TUPLE)
-        out += _U32.pack(len(v))
-        for item in v:
-            _put(out, item, depth + 1)
-    elif isinstance(v, Record) or isinstance(v, dict):
-        out.append(_RECORD if isinstance(v, Record) else _MAP)
-        out += _U32.pack(len(v))
-        for k, item in v.items():
-            if type(k) is not str:
-                raise WireError(f"field name {k!r} is not a string")
-            b = k.encode("utf-8")
-            out += _U32.pack(len(b)) + b
-            _put(out, item, depth + 1)
     elif isinstance(v, Segments):
         out.append(_SEGMENTS)
         for a in (v.labels, v.stats, v.centroids):
             _put_array(out, a)
-    elif isinstance(v, bytes):
+    elif t is bytes:
         out.append(_BYTES)
-        out += _U32.pack(len(v)) + v
+        out += _U32.pack(len(v))
+        out += v
     else:
-        raise WireError(f"a {type(v).__module__}.{type(v).__qualname__} does not cross processes "
+        raise WireError(f"a {t.__module__}.{t.__qualname__} does not cross processes "
                         "(opaque values stay in the process that owns them)")
 
 
@@ -171,99 +179,75 @@ def _wire_dtype(dt: np.dtype) -> np.dtype:
 
 def _put_array(out: bytearray, a: np.ndarray) -> None:
     dt = _wire_dtype(a.dtype)
-    if a.ndim > _MAX_NDIM:
-        raise WireError(f"an array of {a.ndim} dimensions")
+    ndim = a.ndim
+    if ndim > _MAX_NDIM:
+        raise WireError(f"an array of {ndim} dimensions")
     # the memory order is kept (a Fortran-ordered array stays one) so that what is computed
     # from the decoded value takes the same paths in numpy and BLAS
     fortran = _f_only(a)
-    out.append(_ARRAY)
-    out += bytes((_DTYPE_CODE[dt], a.ndim, 1 if fortran else 0))
-    for s in a.shape:
-        out += _U32.pack(s)
-    out += np.asarray(a, dtype=dt).tobytes(order="F" if fortran else "C")
+    out += bytes((_ARRAY, _DTYPE_CODE[dt], ndim, 1 if fortran else 0))
+    out += struct.pack(f"<{ndim}I", *a.shape)
+    if dt is not a.dtype and dt != a.dtype:
+        a = a.astype(dt)
+    out += a.tobytes(order="F" if fortran else "C")
 
 
-def _take(buf: memoryview, pos: int, n: int) -> tuple[memoryview, int]:
-    if n < 0 or pos + n > len(buf):
+def _need(buf: bytes, pos: int, n: int) -> None:
+    if pos + n > len(buf):
         raise WireError(f"truncated: {n} bytes wanted at {pos}, {len(buf) - pos} left")
-    return buf[pos:pos + n], pos + n
 
 
-def _u32(buf: memoryview, pos: int) -> tuple[int, int]:
-    b, pos = _take(buf, pos, 4)
-    return _U32.unpack(b)[0], pos
+def _text(buf: bytes, pos: int) -> tuple[str, int]:
+    (n,) = _U32.unpack_from(buf, pos)  # struct.error when truncated (a WireError in decode)
+    pos += 4
+    end = pos + n
+    if end > len(buf):
+        raise WireError(f"truncated: a text of {n} bytes at {pos}")
+    return buf[pos:end].decode("utf-8"), end
 
 
-def _text(buf: memoryview, pos: int) -> tuple[str, int]:
-    n, pos = _u32(buf, pos)
-    b, pos = _take(buf, pos, n)
-    return bytes(b).decode("utf-8"), pos
+def _dtype(code: int) -> np.dtype:
+    if code >= len(_DT):
+        raise WireError(f"unknown dtype code {code}")
+    return _DT[code]
 
 
-def _dtype(buf: memoryview, pos: int) -> tuple[np.dtype, int]:
-    b, pos = _take(buf, pos, 1)
-    if b[0] >= len(_DTYPES):
-        raise WireError(f"unknown dtype code {b[0]}")
-    return np.dtype(_DTYPES[b[0]]), pos
-
-
-def _get_array(buf: memoryview, pos: int) -> tuple[np.ndarray, int]:
-    dt, pos = _dtype(buf, pos)
-    b, pos = _take(buf, pos, 2)
-    ndim, order = b[0], b[1]
+def _get_array(buf: bytes, pos: int) -> tuple[np.ndarray, int]:
+    _need(buf, pos, 3)
+    dt, ndim, order = _dtype(buf[pos]), buf[pos + 1], buf[pos + 2]
+    pos += 3
     if ndim > _MAX_NDIM or order > 1:
         raise WireError(f"bad array header (ndim {ndim}, order {order})")
-    shape = []
-    for _ in range(ndim):
-        s, pos = _u32(buf, pos)
-        shape.append(s)
+    _need(buf, pos, 4 * ndim)
+    shape = struct.unpack_from(f"<{ndim}I", buf, pos)
+    pos += 4 * ndim
     count = math.prod(shape)
-    raw, pos = _take(buf, pos, count * dt.itemsize)  # checked against what is left before copying
-    a = np.frombuffer(raw, dtype=dt, count=count).copy()  # a copy: aligned, owning its memory
-    a = a.reshape(shape, order="F" if order else "C")
-    if dt == np.bool_ and a.view(np.uint8).max(initial=0) > 1:
+    nbytes = count * dt.itemsize
+    _need(buf, pos, nbytes)  # checked against what is left before anything is allocated
+    # a copy: aligned, owning its memory, in the order it was sent
+    a = np.frombuffer(buf, dtype=dt, count=count, offset=pos).reshape(shape, order="F" if order else "C").copy(
+        order="F" if order else "C")
+    if dt.kind == "b" and count and a.view(np.uint8).max() > 1:
         raise WireError("a boolean array holds values other than 0 and 1")
     a.setflags(write=False)
-    return a, pos
+    return a, pos + nbytes
 
 
-def _get(buf: memoryview, pos: int, depth: int) -> tuple[Any, int]:
+def _get(buf: bytes, pos: int, depth: int) -> tuple[Any, int]:
     if depth > _MAX_DEPTH:
         raise WireError("value nested too deeply")
-    b, pos = _take(buf, pos, 1)
-    tag = b[0]
-    if tag == _NONE:
-        return None, pos
-    if tag == _FALSE or tag == _TRUE:
-        return tag == _TRUE, pos
-    if tag == _INT:
-        b, pos = _take(buf, pos, 8)
-        return _I64.unpack(b)[0], pos
-    if tag == _FLOAT:
-        b, pos = _take(buf, pos, 8)
-        return _F64.unpack(b)[0], pos
-    if tag == _STR:
-        return _text(buf, pos)
+    tag = buf[pos]  # IndexError when truncated (a WireError in decode)
+    pos += 1
     if tag == _ARRAY:
         return _get_array(buf, pos)
-    if tag == _NPSCALAR:
-        dt, pos = _dtype(buf, pos)
-        b, pos = _take(buf, pos, dt.itemsize)
-        if dt == np.bool_ and b[0] > 1:
-            raise WireError("a boolean holds a value other than 0 and 1")
-        return np.frombuffer(b, dtype=dt, count=1)[0], pos
-    if tag == _TUPLE:
-        n, pos = _u32(buf, pos)
-        if n > len(buf) - pos:  # every item takes at least one byte
-            raise WireError(f"truncated: a tuple of {n} items")
-        items = []
-        for _ in range(n):
-            item, pos = _get(buf, pos, depth + 1)
-            items.append(item)
-        return tuple(items), pos
+    if tag == _NONE:
+        return None, pos
+    if tag == _FLOAT:
+        return _F64.unpack_from(buf, pos)[0], pos + 8
     if tag == _RECORD or tag == _MAP:
-        n, pos = _u32(buf, pos)
-        if n > len(buf) - pos:
+        (n,) = _U32.unpack_from(buf, pos)
+        pos += 4
+        if n > len(buf) - pos:  # every field takes at least a byte
             raise WireError(f"truncated: a record of {n} fields")
         fields: dict[str, Any] = {}
         for _ in range(n):
@@ -272,23 +256,47 @@ def _get(buf: memoryview, pos: int, depth: int) -> tuple[Any, int]:
                 raise WireError(f"field {k!r} twice")
             fields[k], pos = _get(buf, pos, depth + 1)
         return (Record(fields) if tag == _RECORD else fields), pos
+    if tag == _FALSE or tag == _TRUE:
+        return tag == _TRUE, pos
+    if tag == _INT:
+        return _I64.unpack_from(buf, pos)[0], pos + 8
+    if tag == _STR:
+        return _text(buf, pos)
+    if tag == _NPSCALAR:
+        _need(buf, pos, 1)
+        dt = _dtype(buf[pos])
+        pos += 1
+        _need(buf, pos, dt.itemsize)
+        if dt.kind == "b" and buf[pos] > 1:
+            raise WireError("a boolean holds a value other than 0 and 1")
+        return np.frombuffer(buf, dtype=dt, count=1, offset=pos)[0], pos + dt.itemsize
+    if tag == _TUPLE:
+        _need(buf, pos, 4)
+        (n,) = _U32.unpack_from(buf, pos)
+        pos += 4
+        if n > len(buf) - pos:  # every item takes at least a byte
+            raise WireError(f"truncated: a tuple of {n} items")
+        items = []
+        for _ in range(n):
+            item, pos = _get(buf, pos, depth + 1)
+            items.append(item)
+        return tuple(items), pos
     if tag == _SEGMENTS:
-        labels, pos = _get_tagged_array(buf, pos)
-        stats, pos = _get_tagged_array(buf, pos)
-        centroids, pos = _get_tagged_array(buf, pos)
-        return Segments(labels, stats, centroids), pos
+        arrays = []
+        for _ in range(3):
+            _need(buf, pos, 1)
+            if buf[pos] != _ARRAY:
+                raise WireError("a segmentation holds something other than arrays")
+            a, pos = _get_array(buf, pos + 1)
+            arrays.append(a)
+        return Segments(*arrays), pos
     if tag == _BYTES:
-        n, pos = _u32(buf, pos)
-        b, pos = _take(buf, pos, n)
-        return bytes(b), pos
+        _need(buf, pos, 4)
+        (n,) = _U32.unpack_from(buf, pos)
+        pos += 4
+        _need(buf, pos, n)
+        return buf[pos:pos + n], pos + n
     raise WireError(f"unknown value tag {tag}")
-
-
-def _get_tagged_array(buf: memoryview, pos: int) -> tuple[np.ndarray, int]:
-    b, pos = _take(buf, pos, 1)
-    if b[0] != _ARRAY:
-        raise WireError("a segmentation holds something other than arrays")
-    return _get_array(buf, pos)
 
 
 def same(a: Any, b: Any) -> bool:
