@@ -1,6 +1,6 @@
 #!/usr/bin/env python
 """Benchmarks of easpec: compiler, generated control step vs hand-written, vision, closed loop
-(with its memory and trace footprint), runtime scaling.  One command:
+(with its memory and trace footprint), runtime scaling, agents in separate processes.  One command:
 
     python bench/run.py            # full run (several minutes), writes bench/results.json
     python bench/run.py --quick    # smoke-sized, < 60 s (what CI runs)
@@ -39,12 +39,13 @@ import compiler_times
 import control_step
 import numpy as np
 import paper
+import processes
 import recording
 import scaling
 import vision_step
 from stats import Table
 
-SECTIONS = ("compiler", "step", "vision", "closed_loop", "scaling")
+SECTIONS = ("compiler", "step", "vision", "closed_loop", "scaling", "processes")
 
 
 @dataclass(frozen=True)
@@ -69,19 +70,25 @@ class Config:
     scaling_windows: int = 2  # 40 ms windows of simulated time per repetition
     scaling_reps: int = 5
     scaling_variants: tuple = ("separate", "merged", "merged_staggered")
+    processes_duration_s: float = 20.0
+    processes_reps: int = 3
+    processes_realtime_s: float = 10.0
+    processes_realtime_reps: int = 1
 
 
 CONFIGS = {
     "full": Config("full"),
     "quick": Config("quick", compile_reps=3, agent_counts=(1, 10), cli_runs=2, cli_agent_counts=(),
                     record_s=0.3, step_reps=100, vision_reps=40, loop_duration_s=1.0, loop_reps=1,
-                    trace_lengths_s=(0.5, 1.0), scaling_counts=(1, 10), scaling_windows=1, scaling_reps=3),
+                    trace_lengths_s=(0.5, 1.0), scaling_counts=(1, 10), scaling_windows=1, scaling_reps=3,
+                    processes_duration_s=2.0, processes_reps=1, processes_realtime_s=2.0),
     # the smallest configuration: what tests/test_bench_smoke.py runs, in-process
     "smoke": Config("smoke", compile_reps=2, agent_counts=(1, 2), cli_runs=1, cli_agent_counts=(),
                     record_s=0.1, step_reps=5, vision_reps=3, vision_sizes=((320, 240),),
                     loop_duration_s=0.2, loop_reps=1, loop_behaviours_max=1,
                     trace_lengths_s=(0.1, 0.2), loop_in_process=True, scaling_counts=(1, 2),
-                    scaling_windows=1, scaling_reps=2, scaling_variants=("separate", "merged")),
+                    scaling_windows=1, scaling_reps=2, scaling_variants=("separate", "merged"),
+                    processes_duration_s=0.2, processes_reps=1, processes_realtime_reps=0),
 }
 
 
@@ -137,6 +144,10 @@ def run(config: Config, out: Path | None, pin: bool = True, profile_dir: Path | 
         if "scaling" in sections:
             say("5 runtime scaling")
             results["scaling"] = scaling.bench_scaling(config, rec, table)
+        if "processes" in sections:
+            say(f"6 processes ({config.processes_reps} x {config.processes_duration_s:g} s, one process and "
+                "separate ones)")
+            results["processes"] = processes.bench_processes(config, table)
     results["table"] = table.render()
     results["targets"] = table.targets()
     results["bench_wall_s"] = time.perf_counter() - t_start

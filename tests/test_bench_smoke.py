@@ -33,7 +33,7 @@ def test_smallest_benchmark_runs_in_process(tmp_path):
     out = tmp_path / "results.json"
     results = run.run(run.CONFIGS["smoke"], out, echo=False)
     saved = json.loads(out.read_text())
-    assert set(saved) >= {"compiler", "step", "vision", "closed_loop", "scaling", "table", "targets"}
+    assert set(saved) >= {"compiler", "step", "vision", "closed_loop", "scaling", "processes", "table", "targets"}
     comp = results["compiler"]
     assert comp["agents_1"]["diagnostics"] == 0 and comp["agents_2"]["diagnostics"] == 0
     assert comp["a1.spec"]["parse"]["n"] == run.CONFIGS["smoke"].compile_reps
@@ -59,6 +59,11 @@ def test_smallest_benchmark_runs_in_process(tmp_path):
     assert loop["trace_npz_bytes"]["0.2"]["median"] > loop["trace_npz_bytes"]["0.1"]["median"] > 0
     for variant in ("separate", "merged"):
         assert set(results["scaling"]["variants"][variant]["per_window_s"]) == {"1", "2"}
+    procs = results["processes"]
+    if "skipped" not in procs:  # eclipse-zenoh installed (the processes extra)
+        assert procs["identical_traces"] == [True]
+        assert procs["processes_realtime_factor"]["median"] > 0
+        assert procs["processes_latency_ms"]["median"]["median"] > 0
     assert "section" in results["table"].splitlines()[0]
 
 
