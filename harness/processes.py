@@ -98,20 +98,21 @@ class ProcessGroup:
 
 
 def plan_processes(agent: AgentDefinition, idle: frozenset[str] | set[str], mode: str = "agents") -> list[ProcessGroup]:
-    """The processes of a run: ``agents``: one per agent, with all its virtual elements;
+    """The processes of a run: ``agents``: one per agent, with all its running virtual elements;
     ``receptors``: besides, each running virtual receptor in a process of its own (the usual
     candidate for another machine); ``elements``: every running virtual element on its own.
-    Real effectors and receptors stay with the world (they are its devices)."""
+    Real effectors and receptors stay with the world (they are its devices), and so do idle
+    elements (nothing reads their outputs under this behaviour: they never run)."""
     if mode not in MODES:
         raise ProcessError(f"--processes {mode!r}: choose one of {', '.join(MODES)}")
     by_agent: dict[str, list[str]] = {}
     alone: list[ProcessGroup] = []
     for inst in agent.elements:
-        if inst.is_device:
+        if inst.is_device or inst.slot in idle:
             continue
         owner = agent.agent_of(inst.slot).name
         kind = inst.definition.kind
-        if inst.slot not in idle and (mode == "elements" or (mode == "receptors" and kind == "virtual_receptor")):
+        if mode == "elements" or (mode == "receptors" and kind == "virtual_receptor"):
             alone.append(ProcessGroup(f"{owner}-{inst.slot}", owner, (inst.slot,)))
         else:
             by_agent.setdefault(owner, []).append(inst.slot)

@@ -86,7 +86,7 @@ agent a_1 {
   virtual effector e_{1,1} {
     period 2 ms
     input  ^E_x e_{1,1} : optional[vector[6]] within 10 ms   % m_c from the encoders of E_1
-    input  ^c_x e_{1,1} : optional[T[E_c <- E_{d'}]]   % realisable increment from c_1 (none before the first)
+    input  ^c_x e_{1,1} : optional[T[E_c <- E_{d'}]] within 10 ms   % increment from c_1 (none before the first; older: c_1 hung or gone, hold)
     output ^E_y e_{1,1} : vector[6]           % m_{d'} to the motor drives of E_1
     output ^c_y e_{1,1} : optional[T[0 <- E_c]]    % current pose of the end-effector, to c_1
     memory ^e e_{1,1} {

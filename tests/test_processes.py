@@ -219,10 +219,11 @@ def test_memory_lives_in_the_process_and_commits_at_the_next_instant():
 def test_the_plan_puts_devices_with_the_world():
     idle = {"r_1_1"}
     agents = plan_processes(a_1.AGENT, idle, "agents")
-    assert [(g.name, g.elements) for g in agents] == [("a_1", ("e_1_1", "r_1_1", "r_1_2", "c_1"))]
+    assert [(g.name, g.elements) for g in agents] == [("a_1", ("e_1_1", "r_1_2", "c_1"))]
     receptors = plan_processes(a_1.AGENT, idle, "receptors")
-    assert [(g.name, g.elements) for g in receptors] == [("a_1", ("e_1_1", "r_1_1", "c_1")), ("a_1-r_1_2", ("r_1_2",))]
-    assert len(plan_processes(a_1.AGENT, idle, "elements")) == 1 + 3  # the idle receptor stays with its agent
+    assert [(g.name, g.elements) for g in receptors] == [("a_1", ("e_1_1", "c_1")), ("a_1-r_1_2", ("r_1_2",))]
+    elements = plan_processes(a_1.AGENT, idle, "elements")
+    assert [g.name for g in elements] == ["a_1-e_1_1", "a_1-r_1_2", "a_1-c_1"]  # the idle one never runs
 
 
 # ---- runs over Zenoh -----------------------------------------------------------------------
@@ -304,16 +305,25 @@ def test_a_killed_agent_process_is_named_and_the_arm_holds():
     assert np.abs(gripper[-1] - gripper[70]).max() < 2e-3  # the arm stands still
 
 
-def test_a_killed_receptor_process_makes_the_servo_hold_through_its_within_limit():
+def test_killed_receptor_and_control_processes_make_their_consumers_hold_through_within():
+    """Every element in a process of its own: r_{1,2}'s process killed at 0.3 s, c_1's at 0.6 s.
+    c_1's input from r_{1,2} ages past its within: no target, the servo brakes and holds; then
+    e_{1,1}'s increment from c_1 ages past its within: e_{1,1} holds the last joints (a repeated
+    increment would keep the arm moving). The motors never get a non-finite or out-of-limit command."""
     plan = FaultPlan([])
     r = run_experiment(a_1, RunOptions("pb_eol_eih", duration_s=1.0, settle_s=0.2, processes=ProcessOptions(
-        GENERATED, mode="receptors", kill=(("a_1-r_1_2", 0.3),))), faults=plan)
+        GENERATED, mode="elements", kill=(("a_1-r_1_2", 0.3), ("a_1-c_1", 0.6)))), faults=plan)
     m = r.metrics
-    assert [x["process"] for x in m["processes"]["lost"]] == ["a_1-r_1_2"]
-    assert m["processes"]["lost"][0]["elements"] == ["r_{1,2}"]
-    assert m["stale_inputs_by_buffer"].get("c_1.^r_x c_{1,2}", 0) > 200  # older than its within: missing
+    assert [(x["process"], x["elements"]) for x in m["processes"]["lost"]] == [
+        ("a_1-r_1_2", ["r_{1,2}"]), ("a_1-c_1", ["c_1"])]
+    assert 0.3 <= m["processes"]["lost"][0]["time_s"] <= 0.341 and 0.6 <= m["processes"]["lost"][1]["time_s"] <= 0.603
+    stale = m["stale_inputs_by_buffer"]
+    assert stale.get("c_1.^r_x c_{1,2}", 0) > 50 and stale.get("e_{1,1}.^c_x e_{1,1}", 0) > 150
     mc = m["faults"]["motor_commands"]
     assert mc["non_finite"] == 0 and mc["out_of_limits"] == 0
+    times, commands = np.array(plan.log.times), plan.log.array()
+    held = commands[times > 0.62]
+    assert len(held) > 150 and np.all(held == held[0])
     assert m["status"] == "completed" and len(r.trace["time"]) == 100
 
 
