@@ -215,6 +215,7 @@ class ProcessCluster:
         self._scheduler: Any = None
         self._kills = sorted(((t, name) for name, t in options.kill), reverse=True)
         self._token: Any = None
+        self._pending: dict[str, tuple] = {}  # element slot -> (instant, fn, sequence, replies, t0)
         self._tmp = tempfile.TemporaryDirectory(prefix="easpec-processes-")
 
     # ---- starting ----
@@ -255,6 +256,7 @@ class ProcessCluster:
             self._handshake(r)
         for slot in self.host_of:
             scheduler.delegate_steps(slot, self._make_step)
+        scheduler.add_before_compute(self._prefetch)
         scheduler.add_run_condition(lambda sched, view: (r := self.host_of.get(view.slot)) is None or r.lost is None)
 
     def _spawn(self, r: _Remote) -> None:
@@ -353,16 +355,34 @@ class ProcessCluster:
             return self._step(r, view, definition, slot, x, ctx)
         return step
 
-    def _step(self, r: _Remote, view, definition, slot: str, x: Record, ctx: StepContext) -> tuple[dict, dict]:
-        if r.lost is not None:
-            return {}, {}
+    def _request(self, r: _Remote, view, slot: str, x: Record, named: bool) -> tuple:
         seq = self._next()
         payload = wire.encode(wire.Message(
             wire.STEP, seq, view.slot, view.step, self._scheduler.time_us,
-            {"fn": slot, "x": x, "period": ctx.period, "named": ctx.named is not None}))
-        t0 = time.perf_counter()
+            {"fn": slot, "x": x, "period": view.instance.period_us * 1e-6, "named": named}))
+        return seq, r.querier.get(payload=payload), time.perf_counter()
+
+    def _prefetch(self, scheduler, views) -> None:
+        """Before an instant's steps: send the step of every element of another process due now,
+        so that elements in different processes compute at once (each from the snapshot at i)."""
+        for view in views:
+            r = self.host_of.get(view.slot)
+            if r is None or r.lost is not None or len(view.step_functions) != 1:
+                continue
+            slot = view.step_functions[0]
+            self._pending[view.slot] = (view.step, slot, *self._request(
+                r, view, slot, scheduler.step_inputs(view.slot), view.observes_named_values))
+
+    def _step(self, r: _Remote, view, definition, slot: str, x: Record, ctx: StepContext) -> tuple[dict, dict]:
+        if r.lost is not None:
+            return {}, {}
+        pending = self._pending.pop(view.slot, None)
+        if pending is not None and pending[:2] == (view.step, slot):
+            seq, replies, t0 = pending[2:]
+        else:
+            seq, replies, t0 = self._request(r, view, slot, x, ctx.named is not None)
         found = None
-        for reply in r.querier.get(payload=payload):
+        for reply in replies:
             msg = self._decode(reply, seq, view.slot, (wire.RESULT, wire.ERROR))
             if msg is None:
                 continue

@@ -129,6 +129,16 @@ class ElementView:
         return MappingProxyType(self._state.named or {})
 
     @property
+    def observes_named_values(self) -> bool:
+        """Whether its steps keep the values they name (see :meth:`Scheduler.observe_named_values`)."""
+        return self._state.named is not None
+
+    @property
+    def step_functions(self) -> tuple[str, ...]:
+        """The slots of what one step computes now: the fused step, or each function (debug)."""
+        return tuple(f for f, _ in self._state.functions)
+
+    @property
     def running_functions(self) -> tuple[str, ...]:
         """The slots of the transition functions this element runs now (its behaviour's, or all)."""
         return tuple(self._state.declared)

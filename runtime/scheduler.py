@@ -70,6 +70,7 @@ class Scheduler:
         self.agent = agent
         self._after_transport: list[TransportHook] = []
         self._run_conditions: list[RunCondition] = []
+        self._before_compute: list[Callable[["Scheduler", list[ElementView]], None]] = []
         self.debug = debug
         self.time_us = 0
         self.on_commit = on_commit
@@ -293,6 +294,23 @@ class Scheduler:
         where what an input receives may be altered (faults), see :meth:`replace_input`."""
         self._after_transport.append(hook)
 
+    def add_before_compute(self, hook: Callable[["Scheduler", list[ElementView]], None]) -> None:
+        """``hook(scheduler, elements)`` runs at every tick once it is known which elements
+        compute at this instant, before any of them does (their steps are independent: each reads
+        the snapshot at i): the place to start steps computed elsewhere, so that they overlap."""
+        self._before_compute.append(hook)
+
+    def step_inputs(self, element: str) -> Record:
+        """The input record ``x`` the element's step at this instant reads: its input buffers,
+        those older than their age limit as none (counting nothing; the step counts them)."""
+        e = self._elements[element]
+        ages = e.instance.definition.max_age_us
+        if not ages:
+            return Record(e.inputs)
+        now = self.time_us
+        return Record({slot: None if slot in ages and v is not None and now - e.input_times.get(slot, now) > ages[slot]
+                       else v for slot, v in e.inputs.items()})
+
     def add_run_condition(self, condition: RunCondition) -> None:
         """``condition(scheduler, element)`` must hold for an element to run at a tick (a hung
         element is one whose condition fails)."""
@@ -348,7 +366,12 @@ class Scheduler:
         while clock and clock[0][0] == now:
             keys.append(heapq.heappop(clock))
         due = [self._elements[slot] for _, _, slot in sorted(keys, key=lambda k: k[1])]
-        results = [(e, *self._compute(e)) for e in due if self._may_run(e)]
+        runnable = [e for e in due if self._may_run(e)]
+        if self._before_compute and runnable:
+            views = [self.elements[e.instance.slot] for e in runnable]
+            for hook in self._before_compute:
+                hook(self, views)
+        results = [(e, *self._compute(e)) for e in runnable]
         for e, outputs, memory in results:  # commit together: instant i+1
             self._commit(e, outputs, memory, now)
         self._transport([e.instance.slot for e, _, _ in results])
