@@ -423,3 +423,26 @@ def test_spec_run_processes_20_s_trace_is_the_single_process_one(tmp_path):
     m = json.loads((tmp_path / "split" / "metrics.json").read_text())
     assert m["processes"]["processes"][0]["steps"] > 10000 and not m["processes"]["lost"]
     assert math.isfinite(m["rms_error_m"])
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--kill-process", "a_1:1"], "--kill-process need --processes"),
+    (["--zenoh-listen", "tcp/127.0.0.1:7447"], "--zenoh-listen need --processes"),
+    (["--processes", "--kill-process", "a_1"], "--kill-process expects NAME:T"),
+    (["--processes", "--process-timeout", "0"], "must be positive"),
+    (["--processes", "nodes"], "invalid choice: 'nodes'"),
+])
+def test_process_options_are_checked_before_the_run(capsys, args, says):
+    from easpec.harness.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main([GENERATED, "-b", "pb_eol_eih", *args])
+    assert exc.value.code == 2 and says in capsys.readouterr().err
+
+
+def test_an_unknown_process_name_is_an_error_naming_the_processes(tmp_path, capsys):
+    from easpec.harness.cli import main
+
+    code = main([GENERATED, "-b", "pb_eol_eih", "--processes", "--kill-process", "a_9:1", "--duration", "0.1",
+                 "--settle", "0", "--out", str(tmp_path), "--quiet"])
+    assert code == 1 and "no process a_9 in this run (its processes: a_1)" in capsys.readouterr().err
