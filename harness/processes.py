@@ -240,7 +240,15 @@ class ProcessCluster:
                     if not transferable(inst.definition.memory[k]):
                         raise ProcessError(f"{inst.symbol}.{inst.memory_symbols.get(k, k)} is opaque: it cannot be "
                                            "set for a run in separate processes (it stays in its process)")
-        self.session = self.zenoh.open(zenoh_config(self.listen, self.options.connect))
+        for attempt in range(3):
+            try:
+                self.session = self.zenoh.open(zenoh_config(self.listen, self.options.connect))
+                break
+            except Exception as exc:  # the free port was taken meanwhile: another one, unless given
+                if self.options.listen or attempt == 2:
+                    raise ProcessError(f"cannot open a Zenoh session listening on {', '.join(self.listen)}: "
+                                       f"{exc}") from None
+                self.listen = (free_endpoint(),)
         self._token = self.session.liveliness().declare_token(f"{self.key}/world/alive")
         for g in groups:
             r = _Remote(g)
@@ -460,6 +468,8 @@ class ProcessCluster:
         session; safe to call more than once."""
         try:
             self.finish()
+        except Exception:  # ending anyway: what was spawned is ended below
+            pass
         finally:
             for r in self.remotes.values():
                 if r.child is not None and r.child.poll() is None:
