@@ -446,3 +446,13 @@ def test_an_unknown_process_name_is_an_error_naming_the_processes(tmp_path, caps
     code = main([GENERATED, "-b", "pb_eol_eih", "--processes", "--kill-process", "a_9:1", "--duration", "0.1",
                  "--settle", "0", "--out", str(tmp_path), "--quiet"])
     assert code == 1 and "no process a_9 in this run (its processes: a_1)" in capsys.readouterr().err
+
+
+def test_a_process_that_cannot_start_is_a_clear_error_with_its_stderr():
+    from easpec.harness.processes import ProcessError
+
+    with pytest.raises(ProcessError) as exc:
+        run_experiment(a_1, RunOptions("pb_eol_eih", duration_s=0.1, settle_s=0.0, processes=ProcessOptions(
+            str(ROOT / "no-such.spec"), startup_s=60)))
+    text = str(exc.value)
+    assert "process a_1 exited with status 1 before it was ready" in text and "no-such.spec" in text
