@@ -31,7 +31,8 @@ def _item(item) -> list[str]:
     if isinstance(item, syntax.OperationDecl):
         params = ", ".join(f"{_sym(p.name)}: {print_type(p.type)}" for p in item.params)
         return [f"operation {_sym(item.name)}({params}) -> {print_type(item.result)} = "
-                f"{_sym(item.library)}.{_sym(item.function)}"]
+                f"{_sym(item.library)}.{_sym(item.function)}"
+                + (f' unchecked "{item.unchecked}"' if item.unchecked is not None else "")]
     if isinstance(item, syntax.AgentDecl):
         lines = [f"agent {_sym(item.name)} {{"]
         for el in item.elements:
@@ -62,7 +63,8 @@ def _member(m) -> list[str]:
         return [f'device "{m.name}"']
     if isinstance(m, syntax.BufferDecl):
         age = f" within {m.max_age[0]} {m.max_age[1]}" if m.max_age is not None else ""
-        return [f"{m.direction} {_sym(m.name)} : {print_type(m.type)}{age}"]
+        history = f" history {m.history[0]} {m.history[1]}" if m.history is not None else ""
+        return [f"{m.direction} {_sym(m.name)} : {print_type(m.type)}{age}{history}"]
     if isinstance(m, syntax.MemoryDecl):
         return ([f"memory {_sym(m.name)} {{"]
                 + [f"  {_sym(f.name)} : {print_type(f.type)} = {print_expr(f.value)}" for f in m.fields]
@@ -109,6 +111,8 @@ def print_type(t) -> str:
         return f"T[{t.reference.text} <- {t.frame.text}]"
     if isinstance(t, syntax.PositionType):
         return f"P[{t.reference.text} <- {t.frame.text}]"
+    if isinstance(t, syntax.FreeVectorType):
+        return f"V[{t.frame.text}]"
     if isinstance(t, syntax.OptionalType):
         return f"optional[{print_type(t.inner)}]"
     if isinstance(t, syntax.TrajectoryType):
@@ -139,6 +143,9 @@ def print_expr(e, parent: int = 0) -> str:
         return "[" + ", ".join(print_expr(i) for i in e.items) + "]"
     if isinstance(e, syntax.Call):
         return f"{_sym(e.function)}(" + ", ".join(print_expr(a) for a in e.args) + ")"
+    if isinstance(e, syntax.FrameLiteral):
+        frames = e.reference.text + (f" <- {e.frame.text}" if e.frame is not None else "")
+        return f"{_sym(e.kind)}[{frames}](" + ", ".join(print_expr(a) for a in e.args) + ")"
     if isinstance(e, syntax.Member):
         return f"{print_expr(e.obj, 10)}.{_sym(e.field)}"
     if isinstance(e, syntax.Inverse):

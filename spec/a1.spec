@@ -54,7 +54,7 @@ operation held_for(condition: bool, held: real, dt: real) -> real = conditions.h
 
 % ---- for what the conveyor a_2 sends (spec/a2.spec): its carrier's velocity in a_1's axes, and the
 % servo's target moved ahead by it (a velocity feed-forward) ----
-operation rotate(t: T[?a <- ?b], v: vector[3]) -> vector[3] = geometry.rotate
+operation rotate(t: T[?a <- ?b], v: vector[3]) -> vector[3] = geometry.rotate unchecked "a velocity in ?b's axes re-expressed in ?a's (the rotation of t only)"
 operation lead(increment: T[?c <- ?d], pose_c: T[0 <- ?c], velocity: vector[3], time: real) -> T[?c <- ?d] = motion.lead
 
 % ---- calibration of the scene (runtime/world/irp6.xml; tests check these against the model) ----

@@ -11,9 +11,9 @@ library geometry = easpec.runtime.ops.geometry
 library scalar   = easpec.runtime.ops.scalar
 
 operation pose(x: real, y: real, z: real, roll: real, pitch: real, yaw: real) -> T[?a <- ?b] = geometry.pose
-operation along(start: T[?a <- ?b], axis: vector[3], s: real) -> P[?a <- ?c] = geometry.along
+operation along(start: T[?a <- ?b], axis: vector[3], s: real) -> P[?a <- ?c] = geometry.along unchecked "the carrier's point at s along the conveyor's axis, given in the base frame ?b"
 operation moving_point(position: P[?a <- ?b], velocity: vector[3])
-    -> record { position : P[?a <- ?b], velocity : vector[3] } = geometry.moving_point
+    -> record { position : P[?a <- ?b], velocity : vector[3] } = geometry.moving_point unchecked "the velocity is in ?a's axes, as the position"
 operation cos(x: real) -> real = scalar.cos
 operation sin(x: real) -> real = scalar.sin
 operation component(v: vector[?], k: int) -> real = scalar.component
