@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from typing import Callable, Union
+from typing import Union
 
 
 @dataclass(frozen=True)
@@ -144,6 +144,23 @@ def frames_of(t: "Ty") -> list[Frame]:
     if isinstance(t, RecordT):
         return [f for _, v in t.fields for f in frames_of(v)]
     return []
+
+
+def map_frames(t: "Ty", frame) -> "Ty":
+    """``t`` with every frame replaced by ``frame(f)``."""
+    if isinstance(t, Transform):
+        return Transform(frame(t.reference), frame(t.frame))
+    if isinstance(t, Position):
+        return Position(frame(t.reference), frame(t.frame))
+    if isinstance(t, FreeVector):
+        return FreeVector(frame(t.reference))
+    if isinstance(t, OptionalT):
+        return OptionalT(map_frames(t.inner, frame))
+    if isinstance(t, Trajectory):
+        return Trajectory(map_frames(t.inner, frame))
+    if isinstance(t, RecordT):
+        return RecordT(tuple((k, map_frames(v, frame)) for k, v in t.fields), t.name)
+    return t
 
 
 @dataclass(frozen=True)
@@ -275,24 +292,6 @@ def instantiate(t: Ty, unifier: Unifier, scope: dict[str, FrameVar]) -> Ty:
         return f
 
     return map_frames(t, frame)
-
-
-def map_frames(t: Ty, fn: Callable[[Frame], Frame]) -> Ty:
-    """``t`` with every frame ``f`` of its transforms and positions replaced by ``fn(f)``."""
-    if isinstance(t, Transform):
-        return Transform(fn(t.reference), fn(t.frame))
-    if isinstance(t, Position):
-        return Position(fn(t.reference), fn(t.frame))
-    if isinstance(t, FreeVector):
-        return FreeVector(fn(t.reference))
-    if isinstance(t, OptionalT):
-        return OptionalT(map_frames(t.inner, fn))
-    if isinstance(t, Trajectory):
-        return Trajectory(map_frames(t.inner, fn))
-    if isinstance(t, RecordT):
-        fields = tuple((k, map_frames(v, fn)) for k, v in t.fields)
-        return RecordT(fields, t.name if fields == t.fields else "")  # the name is of the frames it had
-    return t
 
 
 def shift_current_to_previous(t: Ty) -> Ty:

@@ -23,16 +23,13 @@ from easpec.runtime import value_types as _types
 SOURCE = 'spec/a2.spec'
 
 # ---- operations (spec/a2.spec) -------------------------------------------------------------
-op_pose = _rt.bind('easpec.runtime.ops.geometry', 'pose', 'pose')  # spec/a2.spec:13  pose
-op_along = _rt.bind('easpec.runtime.ops.geometry', 'along', 'along')  # spec/a2.spec:14  along
-op_moving_point = _rt.bind('easpec.runtime.ops.geometry', 'moving_point', 'moving_point')  # spec/a2.spec:15  moving_point
-op_cos = _rt.bind('easpec.runtime.ops.scalar', 'cos', 'cos')  # spec/a2.spec:17  cos
-op_sin = _rt.bind('easpec.runtime.ops.scalar', 'sin', 'sin')  # spec/a2.spec:18  sin
-op_component = _rt.bind('easpec.runtime.ops.scalar', 'component', 'component')  # spec/a2.spec:19  component
-op_scaled = _rt.bind('easpec.runtime.ops.scalar', 'scaled', 'scaled')  # spec/a2.spec:20  scaled
+op_moving_point = _rt.bind('easpec.runtime.ops.geometry', 'moving_point', 'moving_point')  # spec/a2.spec:13  moving_point
+op_cos = _rt.bind('easpec.runtime.ops.scalar', 'cos', 'cos')  # spec/a2.spec:15  cos
+op_sin = _rt.bind('easpec.runtime.ops.scalar', 'sin', 'sin')  # spec/a2.spec:16  sin
+op_component = _rt.bind('easpec.runtime.ops.scalar', 'component', 'component')  # spec/a2.spec:17  component
 
 # ---- constants ----------------------------------------------------------------------------
-k_pi = _rt.constant(3.14159265358979, _types.Scalar('real'), '\\pi')  # spec/a2.spec:22  \pi
+k_pi = _rt.constant(3.14159265358979, _types.Scalar('real'), '\\pi')  # spec/a2.spec:19  \pi
 
 
 class E_2(_agent.ElementDefinition):
@@ -40,10 +37,10 @@ class E_2(_agent.ElementDefinition):
 
     kind = 'real_effector'
     inputs = _rt.frozen({
-        'e_x_1': _types.Array('vector', (1,)),  # spec/a2.spec:33  ^e_x E_{2,1}
+        'e_x_1': _types.Array('vector', (1,)),  # spec/a2.spec:29  ^e_x E_{2,1}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.Array('vector', (1,)),  # spec/a2.spec:34  ^e_y E_{2,1}
+        'e_y_1': _types.Array('vector', (1,)),  # spec/a2.spec:30  ^e_y E_{2,1}
     })
 
 
@@ -52,18 +49,18 @@ class e_2_1(_agent.ElementDefinition):
 
     kind = 'virtual_effector'
     inputs = _rt.frozen({
-        'E_x': _types.OptionalType(_types.Array('vector', (1,))),  # spec/a2.spec:39  ^E_x e_{2,1}
-        'c_x': _types.OptionalType(_types.Scalar('real')),  # spec/a2.spec:40  ^c_x e_{2,1}
+        'E_x': _types.OptionalType(_types.Array('vector', (1,))),  # spec/a2.spec:35  ^E_x e_{2,1}
+        'c_x': _types.OptionalType(_types.Scalar('real')),  # spec/a2.spec:36  ^c_x e_{2,1}
     })
     outputs = _rt.frozen({
-        'E_y': _types.Array('vector', (1,)),  # spec/a2.spec:41  ^E_y e_{2,1}
-        'c_y': _types.OptionalType(_types.Scalar('real')),  # spec/a2.spec:42  ^c_y e_{2,1}
+        'E_y': _types.Array('vector', (1,)),  # spec/a2.spec:37  ^E_y e_{2,1}
+        'c_y': _types.OptionalType(_types.Scalar('real')),  # spec/a2.spec:38  ^c_y e_{2,1}
     })
     max_age_us = _rt.frozen({
         'E_x': 10000,
     })
     memory = _rt.frozen({
-        's_p': _types.Scalar('real'),  # spec/a2.spec:44  s_p
+        's_p': _types.Scalar('real'),  # spec/a2.spec:40  s_p
     })
     functions = _rt.frozen({
         'f_e_c': _agent.FunctionInfo('^{e,c}f_{2,1}', outputs=('c_y',), memory=(), reads=('E_x',), values=()),
@@ -72,27 +69,27 @@ class e_2_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:47  ^{e,c}f_{2,1}
+    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:43  ^{e,c}f_{2,1}
         """The transition function ^{e,c}f_{2,1}."""
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if x.E_x is None else op_component(x.E_x, 0)  # spec/a2.spec:48  ^c_y e_{2,1}^{i+1}
+        out['c_y'] = None if x.E_x is None else op_component(x.E_x, 0)  # spec/a2.spec:44  ^c_y e_{2,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:50  ^{e,E}f_{2,1}
+    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:46  ^{e,E}f_{2,1}
         """The transition function ^{e,E}f_{2,1}."""
         out: dict = {}
         mem: dict = {}
-        out['E_y'] = _rt.vector((x.c_x if x.c_x is not None else ctx.fell_back('spec/a2.spec:51', m.s_p),))  # spec/a2.spec:51  ^E_y e_{2,1}^{i+1}
+        out['E_y'] = _rt.vector((x.c_x if x.c_x is not None else ctx.fell_back('spec/a2.spec:47', m.s_p),))  # spec/a2.spec:47  ^E_y e_{2,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:53  ^{e,e}f_{2,1}
+    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:49  ^{e,e}f_{2,1}
         """The transition function ^{e,e}f_{2,1}."""
         out: dict = {}
         mem: dict = {}
-        mem['s_p'] = x.c_x if x.c_x is not None else ctx.fell_back('spec/a2.spec:54', m.s_p)  # spec/a2.spec:54  ^e e_{2,1}^{i+1}.s_p
+        mem['s_p'] = x.c_x if x.c_x is not None else ctx.fell_back('spec/a2.spec:50', m.s_p)  # spec/a2.spec:50  ^e e_{2,1}^{i+1}.s_p
         return out, mem
 
     @staticmethod
@@ -100,9 +97,9 @@ class e_2_1(_agent.ElementDefinition):
         """^{e,c}f_{2,1}, ^{e,E}f_{2,1}, ^{e,e}f_{2,1} in one step: values they share are computed once."""
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if x.E_x is None else op_component(x.E_x, 0)  # spec/a2.spec:48  ^c_y e_{2,1}^{i+1}
-        out['E_y'] = _rt.vector((x.c_x if x.c_x is not None else ctx.fell_back('spec/a2.spec:51', m.s_p),))  # spec/a2.spec:51  ^E_y e_{2,1}^{i+1}
-        mem['s_p'] = x.c_x if x.c_x is not None else ctx.fell_back('spec/a2.spec:54', m.s_p)  # spec/a2.spec:54  ^e e_{2,1}^{i+1}.s_p
+        out['c_y'] = None if x.E_x is None else op_component(x.E_x, 0)  # spec/a2.spec:44  ^c_y e_{2,1}^{i+1}
+        out['E_y'] = _rt.vector((x.c_x if x.c_x is not None else ctx.fell_back('spec/a2.spec:47', m.s_p),))  # spec/a2.spec:47  ^E_y e_{2,1}^{i+1}
+        mem['s_p'] = x.c_x if x.c_x is not None else ctx.fell_back('spec/a2.spec:50', m.s_p)  # spec/a2.spec:50  ^e e_{2,1}^{i+1}.s_p
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -115,73 +112,73 @@ class c_2(_agent.ElementDefinition):
 
     kind = 'control_subsystem'
     inputs = _rt.frozen({
-        'e_x_1': _types.OptionalType(_types.Scalar('real')),  # spec/a2.spec:60  ^e_x c_{2,1}
+        'e_x_1': _types.OptionalType(_types.Scalar('real')),  # spec/a2.spec:56  ^e_x c_{2,1}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.Scalar('real'),  # spec/a2.spec:61  ^e_y c_{2,1}
-        'T_y_1': _types.OptionalType(_types.RecordType((('position', _types.PositionType('0', 'O_c')), ('velocity', _types.Array('vector', (3,)))), 'Carrier')),  # spec/a2.spec:62  ^T_y c_{2,1}
+        'e_y_1': _types.Scalar('real'),  # spec/a2.spec:57  ^e_y c_{2,1}
+        'T_y_1': _types.OptionalType(_types.RecordType((('position', _types.PositionType('0', 'O_c')), ('velocity', _types.FreeVectorType('0'))), 'Carrier')),  # spec/a2.spec:58  ^T_y c_{2,1}
     })
     max_age_us = _rt.frozen({
         'e_x_1': 10000,
     })
     memory = _rt.frozen({
-        'A': _types.Scalar('real'),  # spec/a2.spec:64  A
-        'f': _types.Scalar('real'),  # spec/a2.spec:65  f
-        't': _types.Scalar('real'),  # spec/a2.spec:66  t
-        'lead': _types.Scalar('real'),  # spec/a2.spec:72  lead
-        's_0_O_T_0': _types.TransformType('0', 'O_0'),  # spec/a2.spec:73  ^0_O T_0
-        'axis': _types.Array('vector', (3,)),  # spec/a2.spec:74  axis
+        'A': _types.Scalar('real'),  # spec/a2.spec:60  A
+        'f': _types.Scalar('real'),  # spec/a2.spec:61  f
+        't': _types.Scalar('real'),  # spec/a2.spec:62  t
+        'lead': _types.Scalar('real'),  # spec/a2.spec:68  lead
+        's_0_O_P_0': _types.PositionType('0', 'O_0'),  # spec/a2.spec:69  ^0_O P_0
+        'axis': _types.FreeVectorType('0'),  # spec/a2.spec:70  axis
     })
     functions = _rt.frozen({
         'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{2,1}', outputs=('e_y_1',), memory=(), reads=(), values=()),
         'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{2,1}', outputs=(), memory=('t',), reads=(), values=()),
-        'f_c_T_1': _agent.FunctionInfo('^{c,T}f_{2,1}', outputs=('T_y_1',), memory=(), reads=('e_x_1',), values=('\\omega', 'v')),
+        'f_c_T_1': _agent.FunctionInfo('^{c,T}f_{2,1}', outputs=('T_y_1',), memory=(), reads=('e_x_1',), values=('\\omega', '^0 v_O', '^0_O P_c')),
     })
 
     @staticmethod
-    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:78  ^{c,e}f_{2,1}
+    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:74  ^{c,e}f_{2,1}
         """The transition function ^{c,e}f_{2,1}."""
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = m.A * (1 - op_cos(((2 * k_pi) * m.f) * (m.t + m.lead)))  # spec/a2.spec:79  ^e_y c_{2,1}^{i+1}
+        out['e_y_1'] = m.A * (1 - op_cos(((2 * k_pi) * m.f) * (m.t + m.lead)))  # spec/a2.spec:75  ^e_y c_{2,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:81  ^{c,c}f_{2,1}
+    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:77  ^{c,c}f_{2,1}
         """The transition function ^{c,c}f_{2,1}."""
         out: dict = {}
         mem: dict = {}
-        mem['t'] = m.t + ctx.period  # spec/a2.spec:82  ^c c_2^{i+1}.t
+        mem['t'] = m.t + ctx.period  # spec/a2.spec:78  ^c c_2^{i+1}.t
         return out, mem
 
     @staticmethod
-    def f_c_T_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:86  ^{c,T}f_{2,1}
+    def f_c_T_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:82  ^{c,T}f_{2,1}
         """The transition function ^{c,T}f_{2,1}."""
-        t_1 = None if x.e_x_1 is None else op_along(m.s_0_O_T_0, m.axis, x.e_x_1)  # spec/a2.spec:89
-        v_omega = (2 * k_pi) * m.f  # spec/a2.spec:87  \omega
-        v_v = (m.A * v_omega) * op_sin(v_omega * m.t)  # spec/a2.spec:88  v
-        t_2 = op_scaled(m.axis, v_v)  # spec/a2.spec:90
+        t_1 = None if x.e_x_1 is None else m.axis * x.e_x_1  # spec/a2.spec:85
+        v_s_0_O_P_c = None if t_1 is None else m.s_0_O_P_0 + t_1  # spec/a2.spec:85  ^0_O P_c
+        v_omega = (2 * k_pi) * m.f  # spec/a2.spec:83  \omega
+        v_s_0_v_O = m.axis * ((m.A * v_omega) * op_sin(v_omega * m.t))  # spec/a2.spec:84  ^0 v_O
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '\\omega': v_omega, 'v': v_v, })
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '\\omega': v_omega, '^0 v_O': v_s_0_v_O, })
         out: dict = {}
         mem: dict = {}
-        out['T_y_1'] = None if t_1 is None else op_moving_point(t_1, t_2)  # spec/a2.spec:89  ^T_y c_{2,1}^{i+1}
+        out['T_y_1'] = None if v_s_0_O_P_c is None else op_moving_point(v_s_0_O_P_c, v_s_0_v_O)  # spec/a2.spec:86  ^T_y c_{2,1}^{i+1}
         return out, mem
 
     @staticmethod
     def step_convey(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{2,1}, ^{c,c}f_{2,1}, ^{c,T}f_{2,1} in one step: values they share are computed once."""
-        v_omega = (2 * k_pi) * m.f  # spec/a2.spec:79  \omega
-        t_1 = None if x.e_x_1 is None else op_along(m.s_0_O_T_0, m.axis, x.e_x_1)  # spec/a2.spec:89
-        v_v = (m.A * v_omega) * op_sin(v_omega * m.t)  # spec/a2.spec:88  v
-        t_2 = op_scaled(m.axis, v_v)  # spec/a2.spec:90
+        v_omega = (2 * k_pi) * m.f  # spec/a2.spec:75  \omega
+        t_1 = None if x.e_x_1 is None else m.axis * x.e_x_1  # spec/a2.spec:85
+        v_s_0_O_P_c = None if t_1 is None else m.s_0_O_P_0 + t_1  # spec/a2.spec:85  ^0_O P_c
+        v_s_0_v_O = m.axis * ((m.A * v_omega) * op_sin(v_omega * m.t))  # spec/a2.spec:84  ^0 v_O
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '\\omega': v_omega, 'v': v_v, })
+            ctx.named.update({ '\\omega': v_omega, '^0_O P_c': v_s_0_O_P_c, '^0 v_O': v_s_0_v_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = m.A * (1 - op_cos(v_omega * (m.t + m.lead)))  # spec/a2.spec:79  ^e_y c_{2,1}^{i+1}
-        mem['t'] = m.t + ctx.period  # spec/a2.spec:82  ^c c_2^{i+1}.t
-        out['T_y_1'] = None if t_1 is None else op_moving_point(t_1, t_2)  # spec/a2.spec:89  ^T_y c_{2,1}^{i+1}
+        out['e_y_1'] = m.A * (1 - op_cos(v_omega * (m.t + m.lead)))  # spec/a2.spec:75  ^e_y c_{2,1}^{i+1}
+        mem['t'] = m.t + ctx.period  # spec/a2.spec:78  ^c c_2^{i+1}.t
+        out['T_y_1'] = None if v_s_0_O_P_c is None else op_moving_point(v_s_0_O_P_c, v_s_0_v_O)  # spec/a2.spec:86  ^T_y c_{2,1}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -194,15 +191,15 @@ def _memory_a_2() -> dict[str, dict]:
     """Initial memory of every element, instant 0."""
     return {
         'e_2_1': {
-            's_p': 0,  # spec/a2.spec:44  s_p
+            's_p': 0,  # spec/a2.spec:40  s_p
         },
         'c_2': {
-            'A': 0.1,  # spec/a2.spec:64  A
-            'f': 0.1,  # spec/a2.spec:65  f
-            't': 0,  # spec/a2.spec:66  t
-            'lead': 0.007,  # spec/a2.spec:72  lead
-            's_0_O_T_0': op_pose(0.0, -0.1, 0.35, 0.0, 0.0, 0.0),  # spec/a2.spec:73  ^0_O T_0
-            'axis': _rt.vector((0, 1, 0,)),  # spec/a2.spec:74  axis
+            'A': 0.1,  # spec/a2.spec:60  A
+            'f': 0.1,  # spec/a2.spec:61  f
+            't': 0,  # spec/a2.spec:62  t
+            'lead': 0.007,  # spec/a2.spec:68  lead
+            's_0_O_P_0': _rt.vector((0.0, -0.1, 0.35,)),  # spec/a2.spec:69  ^0_O P_0
+            'axis': _rt.vector((0, 1, 0,)),  # spec/a2.spec:70  axis
         },
     }
 
@@ -212,45 +209,44 @@ AGENT = _agent.AgentDefinition(
     source=SOURCE,
     elements=(
         _agent.ElementInstance('E_2', 'E_2', E_2, period_us=2000, phase_us=0, device='conveyor',
-                               buffers={'e_x_1': '^e_x E_{2,1}', 'e_y_1': '^e_y E_{2,1}'}),  # spec/a2.spec:30  E_2
+                               buffers={'e_x_1': '^e_x E_{2,1}', 'e_y_1': '^e_y E_{2,1}'}),  # spec/a2.spec:26  E_2
         _agent.ElementInstance('e_2_1', 'e_{2,1}', e_2_1, period_us=2000, phase_us=0, device=None,
                                buffers={'E_x': '^E_x e_{2,1}', 'c_x': '^c_x e_{2,1}', 'E_y': '^E_y e_{2,1}', 'c_y': '^c_y e_{2,1}'},
-                               memory_symbols={'s_p': 's_p'}),  # spec/a2.spec:37  e_{2,1}
+                               memory_symbols={'s_p': 's_p'}),  # spec/a2.spec:33  e_{2,1}
         _agent.ElementInstance('c_2', 'c_2', c_2, period_us=2000, phase_us=1000, device=None,
                                buffers={'e_x_1': '^e_x c_{2,1}', 'e_y_1': '^e_y c_{2,1}', 'T_y_1': '^T_y c_{2,1}'},
                                behaviours={'convey': ('f_c_e_1', 'f_c_c_1', 'f_c_T_1')},
-                               memory_symbols={'A': 'A', 'f': 'f', 't': 't', 'lead': 'lead', 's_0_O_T_0': '^0_O T_0', 'axis': 'axis'}),  # spec/a2.spec:58  c_2
+                               memory_symbols={'A': 'A', 'f': 'f', 't': 't', 'lead': 'lead', 's_0_O_P_0': '^0_O P_0', 'axis': 'axis'}),  # spec/a2.spec:54  c_2
     ),
     links=(
-        _agent.Link('e_2_1', 'E_y', 'E_2', 'e_x_1'),  # spec/a2.spec:33
-        _agent.Link('E_2', 'e_y_1', 'e_2_1', 'E_x'),  # spec/a2.spec:39
-        _agent.Link('c_2', 'e_y_1', 'e_2_1', 'c_x'),  # spec/a2.spec:40
-        _agent.Link('e_2_1', 'c_y', 'c_2', 'e_x_1'),  # spec/a2.spec:60
+        _agent.Link('e_2_1', 'E_y', 'E_2', 'e_x_1'),  # spec/a2.spec:29
+        _agent.Link('E_2', 'e_y_1', 'e_2_1', 'E_x'),  # spec/a2.spec:35
+        _agent.Link('c_2', 'e_y_1', 'e_2_1', 'c_x'),  # spec/a2.spec:36
+        _agent.Link('e_2_1', 'c_y', 'c_2', 'e_x_1'),  # spec/a2.spec:56
     ),
     initial_memory=_memory_a_2,
     transmissions=(
-        _agent.Transmission('c_2', 'T_y_1', 'output', 'a_1', 'c_1', 'T_x_2'),  # spec/a2.spec:62  ^T_y c_{2,1}
+        _agent.Transmission('c_2', 'T_y_1', 'output', 'a_1', 'c_1', 'T_x_2'),  # spec/a2.spec:58  ^T_y c_{2,1}
     ),
 )
 
 
 # ---- line table: generated line -> the spec text it was generated from ----
 SPEC_LINES = _rt.frozen({
-    26: 'spec/a2.spec:13', 27: 'spec/a2.spec:14', 28: 'spec/a2.spec:15', 29: 'spec/a2.spec:17',
-    30: 'spec/a2.spec:18', 31: 'spec/a2.spec:19', 32: 'spec/a2.spec:20', 35: 'spec/a2.spec:22',
-    43: 'spec/a2.spec:33', 46: 'spec/a2.spec:34', 55: 'spec/a2.spec:39', 56: 'spec/a2.spec:40',
-    59: 'spec/a2.spec:41', 60: 'spec/a2.spec:42', 66: 'spec/a2.spec:44', 75: 'spec/a2.spec:47',
-    79: 'spec/a2.spec:48', 83: 'spec/a2.spec:50', 87: 'spec/a2.spec:51', 91: 'spec/a2.spec:53',
-    95: 'spec/a2.spec:54', 103: 'spec/a2.spec:48', 104: 'spec/a2.spec:51', 105: 'spec/a2.spec:54',
-    118: 'spec/a2.spec:60', 121: 'spec/a2.spec:61', 122: 'spec/a2.spec:62', 128: 'spec/a2.spec:64',
-    129: 'spec/a2.spec:65', 130: 'spec/a2.spec:66', 131: 'spec/a2.spec:72', 132: 'spec/a2.spec:73',
-    133: 'spec/a2.spec:74', 142: 'spec/a2.spec:78', 146: 'spec/a2.spec:79', 150: 'spec/a2.spec:81',
-    154: 'spec/a2.spec:82', 158: 'spec/a2.spec:86', 160: 'spec/a2.spec:89', 161: 'spec/a2.spec:87',
-    162: 'spec/a2.spec:88', 163: 'spec/a2.spec:90', 168: 'spec/a2.spec:89', 174: 'spec/a2.spec:79',
-    175: 'spec/a2.spec:89', 176: 'spec/a2.spec:88', 177: 'spec/a2.spec:90', 182: 'spec/a2.spec:79',
-    183: 'spec/a2.spec:82', 184: 'spec/a2.spec:89', 197: 'spec/a2.spec:44', 200: 'spec/a2.spec:64',
-    201: 'spec/a2.spec:65', 202: 'spec/a2.spec:66', 203: 'spec/a2.spec:72', 204: 'spec/a2.spec:73',
-    205: 'spec/a2.spec:74', 215: 'spec/a2.spec:30', 218: 'spec/a2.spec:37', 222: 'spec/a2.spec:58',
-    225: 'spec/a2.spec:33', 226: 'spec/a2.spec:39', 227: 'spec/a2.spec:40', 228: 'spec/a2.spec:60',
-    232: 'spec/a2.spec:62',
+    26: 'spec/a2.spec:13', 27: 'spec/a2.spec:15', 28: 'spec/a2.spec:16', 29: 'spec/a2.spec:17',
+    32: 'spec/a2.spec:19', 40: 'spec/a2.spec:29', 43: 'spec/a2.spec:30', 52: 'spec/a2.spec:35',
+    53: 'spec/a2.spec:36', 56: 'spec/a2.spec:37', 57: 'spec/a2.spec:38', 63: 'spec/a2.spec:40',
+    72: 'spec/a2.spec:43', 76: 'spec/a2.spec:44', 80: 'spec/a2.spec:46', 84: 'spec/a2.spec:47',
+    88: 'spec/a2.spec:49', 92: 'spec/a2.spec:50', 100: 'spec/a2.spec:44', 101: 'spec/a2.spec:47',
+    102: 'spec/a2.spec:50', 115: 'spec/a2.spec:56', 118: 'spec/a2.spec:57', 119: 'spec/a2.spec:58',
+    125: 'spec/a2.spec:60', 126: 'spec/a2.spec:61', 127: 'spec/a2.spec:62', 128: 'spec/a2.spec:68',
+    129: 'spec/a2.spec:69', 130: 'spec/a2.spec:70', 139: 'spec/a2.spec:74', 143: 'spec/a2.spec:75',
+    147: 'spec/a2.spec:77', 151: 'spec/a2.spec:78', 155: 'spec/a2.spec:82', 157: 'spec/a2.spec:85',
+    158: 'spec/a2.spec:85', 159: 'spec/a2.spec:83', 160: 'spec/a2.spec:84', 165: 'spec/a2.spec:86',
+    171: 'spec/a2.spec:75', 172: 'spec/a2.spec:85', 173: 'spec/a2.spec:85', 174: 'spec/a2.spec:84',
+    179: 'spec/a2.spec:75', 180: 'spec/a2.spec:78', 181: 'spec/a2.spec:86', 194: 'spec/a2.spec:40',
+    197: 'spec/a2.spec:60', 198: 'spec/a2.spec:61', 199: 'spec/a2.spec:62', 200: 'spec/a2.spec:68',
+    201: 'spec/a2.spec:69', 202: 'spec/a2.spec:70', 212: 'spec/a2.spec:26', 215: 'spec/a2.spec:33',
+    219: 'spec/a2.spec:54', 222: 'spec/a2.spec:29', 223: 'spec/a2.spec:35', 224: 'spec/a2.spec:36',
+    225: 'spec/a2.spec:56', 229: 'spec/a2.spec:58',
 })

@@ -18,8 +18,3 @@ def sin(x: float) -> float:
 def component(v: np.ndarray, k: int) -> float:
     """The k-th component (from 0) of a vector."""
     return float(np.asarray(v, dtype=np.float64).reshape(-1)[int(k)])
-
-
-def scaled(v: np.ndarray, s: float) -> np.ndarray:
-    """The vector ``v`` times the scalar ``s``."""
-    return np.asarray(v, dtype=np.float64) * float(s)
