@@ -41,6 +41,9 @@ class RunOptions:
     behaviours: Mapping[str, str] = field(default_factory=dict)
     monitor: bool = True  # check the spec's invariants at every step (metrics["invariants"])
     strict: bool = False  # stop at the first violation of an invariant (RunResult.violation)
+    #: run the agents' virtual elements in separate OS processes (harness/processes.py)
+    processes: Any = None  # a ProcessOptions, or None: one process
+    realtime: bool = False  # pace simulated time to the wall clock (never faster than it)
     #: render the cameras in a child process, pipelined (the same images; see
     #: runtime/world/render_process.py): None decides -- on for runs of at least
     #: RENDER_PROCESS_MIN_S simulated seconds (its start-up costs a fraction of a second), where
@@ -233,15 +236,22 @@ def run_experiment(module: ModuleType, options: RunOptions,
                                render_process=(options.duration_s >= RENDER_PROCESS_MIN_S
                                                if options.render_process is None else options.render_process)),
                   description)
+    cluster = None
     try:
+        if options.processes is not None:
+            from .processes import ProcessCluster
+
+            cluster = ProcessCluster(options.processes, agent, description.path)
         return _run(module, options, binding, world, timer, progress, stop, checkpoint, checkpoint_every_s,
-                    faults, checkpoint_metrics, on_scheduler, observers)
+                    faults, checkpoint_metrics, on_scheduler, observers, cluster)
     finally:
+        if cluster is not None:
+            cluster.close()
         world.close()
 
 
 def _run(module, options, binding: Binding, world: World, timer: _Timer, progress, stop, checkpoint,
-         checkpoint_every_s, faults, checkpoint_metrics, on_scheduler, observers) -> RunResult:
+         checkpoint_every_s, faults, checkpoint_metrics, on_scheduler, observers, cluster) -> RunResult:
     agent = module.AGENT
     for option, value, parameter in (("--amplitude", options.amplitude_m, "amplitude"),
                                      ("--frequency", options.frequency_hz, "frequency")):
@@ -304,6 +314,8 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
     if metric is not None and metric.kind == "tracking" and not receptors:
         raise BindingError(f"{binding.world.path}: [metrics.{options.behaviour}] measures how the {metric.follower} "
                            f"tracks the {metric.target}, but behaviour {options.behaviour} reads no virtual receptor")
+    if cluster is not None:  # before the wrappers below, so that they wrap the remote steps
+        cluster.start(scheduler, options.memory)
     # time the generated controller separately from the runtime, and count the non-finite values
     # the transition functions are given (NaN/Inf readings)
     non_finite: dict[str, int] = {}
@@ -324,7 +336,20 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
             scheduler.observe_named_values(el)
     timer.totals.clear()  # the split covers the loop, not building the scheduler and priming devices
 
+    pacing = {"events": 0, "late": 0, "max_lag_s": 0.0, "slept_s": 0.0}
+
     def advance(t_us: int) -> None:
+        if options.realtime:  # simulated time never runs ahead of the wall clock
+            ahead = t_us * 1e-6 - (time.perf_counter() - wall0)
+            pacing["events"] += 1
+            if ahead > 0:
+                time.sleep(ahead)
+                pacing["slept_s"] += ahead
+            elif ahead < -1e-3:
+                pacing["late"] += 1
+                pacing["max_lag_s"] = max(pacing["max_lag_s"], -ahead)
+        if cluster is not None:
+            cluster.advance(t_us * 1e-6)
         t0 = time.perf_counter()
         if move_world is not None:
             move_world(world, t_us * 1e-6)
@@ -359,6 +384,12 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
         metrics["invariants"] = monitor[0].summary() if monitor else None
         if faults is not None and hasattr(faults, "summary"):
             metrics["faults"] = faults.summary()
+        if cluster is not None:
+            metrics["processes"] = cluster.summary()
+        if options.realtime:
+            metrics["realtime"] = {"paced": True, "events": pacing["events"],
+                                   "late_events": pacing["late"], "max_lag_ms": round(pacing["max_lag_s"] * 1e3, 3),
+                                   "idle_s": round(pacing["slept_s"], 3)}
         return metrics
 
     def trace_now() -> dict:
@@ -405,6 +436,8 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
     for observer in observers:
         observer.finish(scheduler, world)
     wall = time.perf_counter() - wall0
+    if cluster is not None:
+        cluster.finish()  # each process reports its counts and ends
     camera_frames = {name: np.asarray(image) for name, image in
                      ((name, _image_of(r)) for name, r in last_reading.items()) if isinstance(image, np.ndarray)}
     trace = trace_now()

@@ -73,6 +73,7 @@ class Scheduler:
         self.agent = agent
         self._after_transport: list[TransportHook] = []
         self._run_conditions: list[RunCondition] = []
+        self._before_compute: list[Callable[["Scheduler", list[ElementView]], None]] = []
         self.debug = debug
         self.time_us = 0
         self.on_commit = on_commit
@@ -292,6 +293,16 @@ class Scheduler:
             else:
                 e.functions = tuple((f, wrapper(view, f, fn)) for f, fn in e.functions)
 
+    def delegate_steps(self, element: str, make_step: Callable[[ElementView, str], Callable]) -> None:
+        """Compute ``element``'s steps elsewhere (another process): ``make_step(element, slot)``
+        returns the callable used in place of the function or fused step ``slot``, with its
+        signature ``(x, m, ctx) -> (outputs, memory)``. The scheduler still owns the clocks, the
+        age limits, the commit and transport, and evaluates a task's guards on its copy of the
+        memory, which the delegate's memory updates keep equal. Call it before :meth:`wrap_steps`
+        so that the wrappers wrap the delegate."""
+        view = self.element(element)
+        self.wrap_steps(lambda v, slot, fn: make_step(v, slot) if v.slot == view.slot else fn)
+
     def observe_named_values(self, element: str) -> None:
         """Keep the values each step of ``element`` names (its functions' locals, by symbol) for
         :attr:`ElementView.named_values` (recording; costs a dict per step of that element)."""
@@ -303,6 +314,23 @@ class Scheduler:
         """``hook(scheduler)`` runs after every transport of buffers, between steps: the place
         where what an input receives may be altered (faults), see :meth:`replace_input`."""
         self._after_transport.append(hook)
+
+    def add_before_compute(self, hook: Callable[["Scheduler", list[ElementView]], None]) -> None:
+        """``hook(scheduler, elements)`` runs at every tick once it is known which elements
+        compute at this instant, before any of them does (their steps are independent: each reads
+        the snapshot at i): the place to start steps computed elsewhere, so that they overlap."""
+        self._before_compute.append(hook)
+
+    def step_inputs(self, element: str) -> Record:
+        """The input record ``x`` the element's step at this instant reads: its input buffers,
+        those older than their age limit as none (counting nothing; the step counts them)."""
+        e = self._elements[element]
+        ages = e.instance.definition.max_age_us
+        if not ages:
+            return Record(e.inputs)
+        now = self.time_us
+        return Record({slot: None if slot in ages and v is not None and now - e.input_times.get(slot, now) > ages[slot]
+                       else v for slot, v in e.inputs.items()})
 
     def add_run_condition(self, condition: RunCondition) -> None:
         """``condition(scheduler, element)`` must hold for an element to run at a tick (a hung
@@ -363,11 +391,15 @@ class Scheduler:
         while clock and clock[0][0] == now:
             due.append(elements[heappop(clock)[2]])
         if self._run_conditions:
-            results = [(e, *self._compute(e)) for e in due if self._may_run(e)]
+            runnable = [e for e in due if self._may_run(e)]
         else:  # (_may_run without conditions; an element without required inputs is always ready)
             required = self._required
-            results = [(e, *self._compute(e)) for e in due
-                       if e.device is not None or not required[e.instance.slot] or self._ready(e)]
+            runnable = [e for e in due if e.device is not None or not required[e.instance.slot] or self._ready(e)]
+        if self._before_compute and runnable:
+            views = [self.elements[e.instance.slot] for e in runnable]
+            for hook in self._before_compute:
+                hook(self, views)
+        results = [(e, *self._compute(e)) for e in runnable]
         for e, outputs, memory in results:  # commit together: instant i+1
             self._commit(e, outputs, memory, now)
         ran = [e.instance.slot for e, _, _ in results]

@@ -1,0 +1,323 @@
+"""The wire format of buffers between processes (docs/processes.md): a versioned header and the
+runtime's values (runtime/values.py) encoded by type, arrays as raw bytes with their dtype and
+shape. Exact: a decoded value equals the encoded one bit for bit (NaN payloads, -0.0, the numpy
+scalar types and array memory order included), so a run split over processes computes what the
+single process computes. Nothing received is executed: the decoder only builds numbers, strings,
+arrays, tuples, records and segmentations, checks every length against what is left, and raises
+:class:`WireError` (never anything else) on malformed, truncated or foreign bytes.
+
+Layout, little-endian::
+
+    message = header value
+    header  = "EASP" u16:version u8:kind u8:0 u64:sequence u64:instant i64:time_us u16:n utf8[n]:element
+    value   = u8:tag payload   (the tags below)
+"""
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from .values import Record, Segments
+
+MAGIC = b"EASP"
+VERSION = 1
+
+#: message kinds
+INIT, READY, STEP, RESULT, ERROR, FINISH, STATS = 1, 2, 3, 4, 5, 6, 7
+KINDS = {INIT: "init", READY: "ready", STEP: "step", RESULT: "result", ERROR: "error", FINISH: "finish",
+         STATS: "stats"}
+
+_HEADER = struct.Struct("<4sHBBQQqH")
+
+#: value tags
+_NONE, _FALSE, _TRUE, _INT, _FLOAT, _STR, _ARRAY, _NPSCALAR, _TUPLE, _RECORD, _MAP, _SEGMENTS, _BYTES = range(13)
+
+#: the array and scalar dtypes the format carries (little-endian), by their code on the wire
+_DTYPES = ("|b1", "|i1", "|u1", "<i2", "<u2", "<i4", "<u4", "<i8", "<u8", "<f4", "<f8")
+_DT = tuple(np.dtype(d) for d in _DTYPES)
+_DTYPE_CODE = {d: i for i, d in enumerate(_DT)}
+_MAX_DEPTH = 32
+_MAX_NDIM = 8
+_I64 = struct.Struct("<q")
+_F64 = struct.Struct("<d")
+_U32 = struct.Struct("<I")
+
+
+class WireError(ValueError):
+    """Bytes that are not a message of this format (foreign, malformed, truncated, another
+    version), or a value the format does not carry (an opaque object: it stays in its process)."""
+
+
+@dataclass(frozen=True)
+class Message:
+    kind: int
+    sequence: int
+    element: str
+    instant: int = 0
+    time_us: int = 0
+    body: Any = None
+
+
+def encode(message: Message) -> bytes:
+    name = message.element.encode("utf-8")
+    if len(name) > 0xFFFF:
+        raise WireError("element name too long")
+    out = bytearray(_HEADER.pack(MAGIC, VERSION, message.kind, 0, message.sequence, message.instant,
+                                 message.time_us, len(name)))
+    out += name
+    _put(out, message.body, 0)
+    return bytes(out)
+
+
+def decode(data: bytes | bytearray | memoryview) -> Message:
+    """The message in ``data``; :class:`WireError` if it is not one (any bytes at all)."""
+    buf = bytes(data)
+    size = len(buf)
+    if size < _HEADER.size:
+        raise WireError(f"{size} bytes: shorter than a header ({_HEADER.size})")
+    magic, version, kind, _, seq, instant, time_us, n = _HEADER.unpack_from(buf, 0)
+    if magic != MAGIC:
+        raise WireError("not an easpec message (bad magic)")
+    if version != VERSION:
+        raise WireError(f"wire format version {version}, this process speaks {VERSION}")
+    if kind not in KINDS:
+        raise WireError(f"unknown message kind {kind}")
+    pos = _HEADER.size
+    if pos + n > size:
+        raise WireError("truncated element name")
+    try:
+        element = buf[pos:pos + n].decode("utf-8")
+        body, pos = _get(buf, pos + n, 0)
+    except WireError:
+        raise
+    except (struct.error, UnicodeDecodeError, ValueError, TypeError, OverflowError, MemoryError,
+            IndexError) as exc:
+        raise WireError(f"malformed value: {exc}") from None
+    if pos != size:
+        raise WireError(f"{size - pos} bytes after the value")
+    return Message(kind, seq, element, instant, time_us, body)
+
+
+def encodable(value: Any) -> bool:
+    """Whether ``value`` can cross a process boundary (opaque values cannot)."""
+    try:
+        _put(bytearray(), value, 0)
+    except WireError:
+        return False
+    return True
+
+
+# ---- values ----
+def _put(out: bytearray, v: Any, depth: int) -> None:
+    if depth > _MAX_DEPTH:
+        raise WireError("value nested too deeply")
+    t = type(v)
+    if t is np.ndarray:
+        _put_array(out, v)
+    elif v is None:
+        out.append(_NONE)
+    elif t is float:
+        out.append(_FLOAT)
+        out += _F64.pack(v)
+    elif t is bool:
+        out.append(_TRUE if v else _FALSE)
+    elif t is int:
+        if not -2**63 <= v < 2**63:
+            raise WireError(f"integer {v} does not fit 64 bits")
+        out.append(_INT)
+        out += _I64.pack(v)
+    elif t is str:
+        b = v.encode("utf-8")
+        out.append(_STR)
+        out += _U32.pack(len(b))
+        out += b
+    elif isinstance(v, (Record, dict)):
+        out.append(_RECORD if isinstance(v, Record) else _MAP)
+        out += _U32.pack(len(v))
+        for k, item in v.items():
+            if type(k) is not str:
+                raise WireError(f"field name {k!r} is not a string")
+            b = k.encode("utf-8")
+            out += _U32.pack(len(b))
+            out += b
+            _put(out, item, depth + 1)
+    elif isinstance(v, tuple):
+        out.append(_TUPLE)
+        out += _U32.pack(len(v))
+        for item in v:
+            _put(out, item, depth + 1)
+    elif isinstance(v, np.ndarray):
+        _put_array(out, v)
+    elif isinstance(v, np.generic):
+        dt = _wire_dtype(v.dtype)
+        out.append(_NPSCALAR)
+        out.append(_DTYPE_CODE[dt])
+        out += np.asarray(v, dtype=dt).tobytes()
+    elif isinstance(v, Segments):
+        out.append(_SEGMENTS)
+        for a in (v.labels, v.stats, v.centroids):
+            _put_array(out, a)
+    elif t is bytes:
+        out.append(_BYTES)
+        out += _U32.pack(len(v))
+        out += v
+    else:
+        raise WireError(f"a {t.__module__}.{t.__qualname__} does not cross processes "
+                        "(opaque values stay in the process that owns them)")
+
+
+def _wire_dtype(dt: np.dtype) -> np.dtype:
+    le = dt.newbyteorder("<") if dt.byteorder == ">" else dt
+    if le not in _DTYPE_CODE:
+        raise WireError(f"arrays of {dt} are not carried")
+    return le
+
+
+def _put_array(out: bytearray, a: np.ndarray) -> None:
+    dt = _wire_dtype(a.dtype)
+    ndim = a.ndim
+    if ndim > _MAX_NDIM:
+        raise WireError(f"an array of {ndim} dimensions")
+    # the memory order is kept (a Fortran-ordered array stays one) so that what is computed
+    # from the decoded value takes the same paths in numpy and BLAS
+    fortran = _f_only(a)
+    out += bytes((_ARRAY, _DTYPE_CODE[dt], ndim, 1 if fortran else 0))
+    out += struct.pack(f"<{ndim}I", *a.shape)
+    if dt is not a.dtype and dt != a.dtype:
+        a = a.astype(dt)
+    out += a.tobytes(order="F" if fortran else "C")
+
+
+def _need(buf: bytes, pos: int, n: int) -> None:
+    if pos + n > len(buf):
+        raise WireError(f"truncated: {n} bytes wanted at {pos}, {len(buf) - pos} left")
+
+
+def _text(buf: bytes, pos: int) -> tuple[str, int]:
+    (n,) = _U32.unpack_from(buf, pos)  # struct.error when truncated (a WireError in decode)
+    pos += 4
+    end = pos + n
+    if end > len(buf):
+        raise WireError(f"truncated: a text of {n} bytes at {pos}")
+    return buf[pos:end].decode("utf-8"), end
+
+
+def _dtype(code: int) -> np.dtype:
+    if code >= len(_DT):
+        raise WireError(f"unknown dtype code {code}")
+    return _DT[code]
+
+
+def _get_array(buf: bytes, pos: int) -> tuple[np.ndarray, int]:
+    _need(buf, pos, 3)
+    dt, ndim, order = _dtype(buf[pos]), buf[pos + 1], buf[pos + 2]
+    pos += 3
+    if ndim > _MAX_NDIM or order > 1:
+        raise WireError(f"bad array header (ndim {ndim}, order {order})")
+    _need(buf, pos, 4 * ndim)
+    shape = struct.unpack_from(f"<{ndim}I", buf, pos)
+    pos += 4 * ndim
+    count = math.prod(shape)
+    nbytes = count * dt.itemsize
+    _need(buf, pos, nbytes)  # checked against what is left before anything is allocated
+    # a copy: aligned, owning its memory, in the order it was sent
+    a = np.frombuffer(buf, dtype=dt, count=count, offset=pos).reshape(shape, order="F" if order else "C").copy(
+        order="F" if order else "C")
+    if dt.kind == "b" and count and a.view(np.uint8).max() > 1:
+        raise WireError("a boolean array holds values other than 0 and 1")
+    a.setflags(write=False)
+    return a, pos + nbytes
+
+
+def _get(buf: bytes, pos: int, depth: int) -> tuple[Any, int]:
+    if depth > _MAX_DEPTH:
+        raise WireError("value nested too deeply")
+    tag = buf[pos]  # IndexError when truncated (a WireError in decode)
+    pos += 1
+    if tag == _ARRAY:
+        return _get_array(buf, pos)
+    if tag == _NONE:
+        return None, pos
+    if tag == _FLOAT:
+        return _F64.unpack_from(buf, pos)[0], pos + 8
+    if tag == _RECORD or tag == _MAP:
+        (n,) = _U32.unpack_from(buf, pos)
+        pos += 4
+        if n > len(buf) - pos:  # every field takes at least a byte
+            raise WireError(f"truncated: a record of {n} fields")
+        fields: dict[str, Any] = {}
+        for _ in range(n):
+            k, pos = _text(buf, pos)
+            if k in fields:
+                raise WireError(f"field {k!r} twice")
+            fields[k], pos = _get(buf, pos, depth + 1)
+        return (Record(fields) if tag == _RECORD else fields), pos
+    if tag == _FALSE or tag == _TRUE:
+        return tag == _TRUE, pos
+    if tag == _INT:
+        return _I64.unpack_from(buf, pos)[0], pos + 8
+    if tag == _STR:
+        return _text(buf, pos)
+    if tag == _NPSCALAR:
+        _need(buf, pos, 1)
+        dt = _dtype(buf[pos])
+        pos += 1
+        _need(buf, pos, dt.itemsize)
+        if dt.kind == "b" and buf[pos] > 1:
+            raise WireError("a boolean holds a value other than 0 and 1")
+        return np.frombuffer(buf, dtype=dt, count=1, offset=pos)[0], pos + dt.itemsize
+    if tag == _TUPLE:
+        _need(buf, pos, 4)
+        (n,) = _U32.unpack_from(buf, pos)
+        pos += 4
+        if n > len(buf) - pos:  # every item takes at least a byte
+            raise WireError(f"truncated: a tuple of {n} items")
+        items = []
+        for _ in range(n):
+            item, pos = _get(buf, pos, depth + 1)
+            items.append(item)
+        return tuple(items), pos
+    if tag == _SEGMENTS:
+        arrays = []
+        for _ in range(3):
+            _need(buf, pos, 1)
+            if buf[pos] != _ARRAY:
+                raise WireError("a segmentation holds something other than arrays")
+            a, pos = _get_array(buf, pos + 1)
+            arrays.append(a)
+        return Segments(*arrays), pos
+    if tag == _BYTES:
+        _need(buf, pos, 4)
+        (n,) = _U32.unpack_from(buf, pos)
+        pos += 4
+        _need(buf, pos, n)
+        return buf[pos:pos + n], pos + n
+    raise WireError(f"unknown value tag {tag}")
+
+
+def same(a: Any, b: Any) -> bool:
+    """Bit-for-bit equality of two values as the format carries them (type, dtype, shape,
+    memory order and bytes; NaN equals the same NaN): what a round trip must preserve."""
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, np.ndarray):
+        return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes() and _f_only(a) == _f_only(b)
+    if isinstance(a, np.generic):
+        return a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    if isinstance(a, float):
+        return _F64.pack(a) == _F64.pack(b)
+    if isinstance(a, tuple):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    if isinstance(a, Mapping):
+        return list(a) == list(b) and all(same(a[k], b[k]) for k in a)
+    if isinstance(a, Segments):
+        return all(same(x, y) for x, y in ((a.labels, b.labels), (a.stats, b.stats), (a.centroids, b.centroids)))
+    return bool(a == b)
+
+
+def _f_only(a: np.ndarray) -> bool:
+    return a.ndim > 1 and a.flags.f_contiguous and not a.flags.c_contiguous
