@@ -11,8 +11,11 @@ library kinematics = easpec.runtime.ops.kinematics
 library motion     = easpec.runtime.ops.motion
 library vision     = easpec.runtime.ops.vision
 library conditions = easpec.runtime.ops.conditions
+library estimation = easpec.runtime.ops.estimation
+library tracking   = easpec.runtime.ops.tracking
 
 type CameraFrame    = record { image : image[?, ?, 3], K : matrix[3, 3] }
+type BallCandidates = record { F : features, K : matrix[3, 3] }   % every ball-like segment, largest first
 type KinematicModel = opaque "easpec.runtime.ops.kinematics:KinematicModel"
 
 % ---- operations: signatures the checker knows, bound to Python callables in runtime/ ----
@@ -46,6 +49,35 @@ operation ball_position(feature: vector[12], K: matrix[3, 3], radius: real, plan
 operation plane_in_camera(camera: T[0 <- ?c], height: real) -> vector[4] = vision.plane_in_camera
 operation no_plane() -> vector[4] = vision.no_plane
 
+% ---- the predictive servos: the receptor delivers every ball-like segment, c_1 chooses the one
+% nearest to where it predicts the ball, and estimates the ball's motion (its state in c_1's memory)
+operation ball_candidates(features: features, K: matrix[3, 3], min_area: real, max_aspect_deviation: real,
+    max_hu1_deviation: real) -> optional[BallCandidates] = vision.ball_candidates
+operation select_ball_near(candidates: BallCandidates, prediction: optional[P[?c <- ?o]], new: bool,
+    gate: real) -> optional[vector[12]] = vision.select_ball_near
+operation is_new(x: optional[BallCandidates], last: optional[BallCandidates]) -> bool = estimation.is_new
+% an alpha-beta-gamma filter of a point's position, velocity and acceleration (gamma = 0: constant
+% velocity); a measurement z taken `latency` seconds before the step that first reads it
+operation tracked_position(p: optional[P[?a <- ?o]], v: V[?a], acc: V[?a], z: optional[P[?a <- ?o]], new: bool,
+    since: real, dt: real, latency: real, \alpha: real, \beta: real, \gamma: real, coast: real)
+    -> optional[P[?a <- ?o]] = estimation.tracked_position
+operation tracked_velocity(p: optional[P[?a <- ?o]], v: V[?a], acc: V[?a], z: optional[P[?a <- ?o]], new: bool,
+    since: real, dt: real, latency: real, \alpha: real, \beta: real, \gamma: real, coast: real)
+    -> V[?a] = estimation.tracked_velocity
+operation tracked_acceleration(p: optional[P[?a <- ?o]], v: V[?a], acc: V[?a], z: optional[P[?a <- ?o]], new: bool,
+    since: real, dt: real, latency: real, \alpha: real, \beta: real, \gamma: real, coast: real)
+    -> V[?a] = estimation.tracked_acceleration
+% the pose `age` seconds ago at the twist of the last period: where the eye-in-hand camera was
+operation pose_ago(pose_c: T[0 <- ?c], pose_p: optional[T[0 <- ?p]], dt: real, age: real) -> T[0 <- ?c] = estimation.pose_ago
+% the ball's radius, estimated: the factor that puts a ball located by size on the plane z_0 = height
+operation plane_scale(p: optional[P[?c <- ?o]], camera: optional[T[0 <- ?c]], height: real) -> optional[real] = estimation.plane_scale
+operation rescaled(p: P[?a <- ?b], s: real) -> P[?a <- ?b] = estimation.rescaled
+operation averaged(mean: real, sample: optional[real], new: bool, weight: real) -> real = estimation.averaged
+% the proportional law plus the target's velocity (feed-forward), bounded as realisable_increment
+operation tracking_increment(increment: optional[T[?c <- ?d]], velocity: optional[V[?c]], gain: real,
+    pose_c: T[0 <- ?c], pose_p: optional[T[0 <- ?p]], dt: real, v_max: real, \omega_max: real, a_max: real,
+    \varepsilon_max: real) -> T[?c <- ?r] = tracking.tracking_increment
+
 % ---- for the conditions of behaviours: norms, and how long a condition has held (kept in memory) ----
 operation position_norm(p: P[?a <- ?b]) -> real = conditions.position_norm
 operation translation_norm(t: T[?a <- ?b]) -> real = conditions.translation_norm
@@ -69,12 +101,14 @@ agent a_1 {
     device "R_1_1"
     period 40 ms
     output ^r_y R_{1,1,1} : optional[CameraFrame]   % none: the frame was dropped
+    output ^r_y R_{1,1,3} : optional[CameraFrame]   % the same frame, to r_{1,3}
   }
 
   real receptor R_{1,2} {                % camera integrated with the gripper (EIH)
     device "R_1_2"
     period 40 ms
     output ^r_y R_{1,2,2} : optional[CameraFrame]
+    output ^r_y R_{1,2,4} : optional[CameraFrame]   % the same frame, to r_{1,4}
   }
 
   % ---- the virtual effector, shared by all three behaviours ----
@@ -152,12 +186,37 @@ agent a_1 {
     init plane = no_plane()
   }
 
+  % ---- the receptors of the predictive servos: every ball-like segment; c_1, which predicts where
+  % the ball is, chooses among them (a larger blue blob elsewhere does not capture the servo) ----
+  virtual receptor r_{1,3} {
+    period 40 ms
+    input  ^R_x r_{1,3,1} : optional[CameraFrame] within 60 ms
+    output ^c_y r_{1,3}   : optional[BallCandidates]   % none: no frame, or nothing ball-like in it
+    memory ^r r_{1,3} {
+      hsv_low   : vector[3] = [100, 120, 40]
+      hsv_high  : vector[3] = [140, 255, 255]
+      min_area  : real = 12
+      aspect    : real = 0.5
+      hu_1      : real = 0.03
+    }
+
+    function ^{r,c}f_{1,3} {
+      ^C I_B = classify_colour(^R_x r_{1,3,1}^i.image, ^r r_{1,3}^i.hsv_low, ^r r_{1,3}^i.hsv_high)
+      ^C F   = describe_segments(segment(^C I_B))
+      ^c_y r_{1,3}^{i+1} = ball_candidates(^C F, ^R_x r_{1,3,1}^i.K, ^r r_{1,3}^i.min_area, ^r r_{1,3}^i.aspect,
+          ^r r_{1,3}^i.hu_1)
+    }
+  }
+  virtual receptor r_{1,4} like r_{1,3} (R_{1,1} -> R_{1,2}) {}
+
   % ---- the control subsystem ----
   control subsystem c_1 {
     period 2 ms phase 1 ms                         % half a period after e_{1,1}: c_1 -> e_{1,1} in one period
     input  ^e_x c_{1,1} : optional[T[0 <- E_c]] within 10 ms    % from e_{1,1}
     input  ^r_x c_{1,1} : optional[P[C <- O_c]] within 100 ms   % from r_{1,1} (SAC); older: no target
     input  ^r_x c_{1,2} : optional[P[C <- O_c]] within 100 ms   % from r_{1,2} (EIH)
+    input  ^r_x c_{1,3} : optional[BallCandidates] within 100 ms   % from r_{1,3} (SAC, predictive)
+    input  ^r_x c_{1,4} : optional[BallCandidates] within 100 ms   % from r_{1,4} (EIH, predictive)
     output ^e_y c_{1,1} : optional[T[E_c <- E_{d'}]]             % to e_{1,1}; none: hold
     memory ^c c_1 {
       ^0_C T   : T[0 <- C] = ^0_C T                                  % pose of the SAC camera
@@ -183,6 +242,26 @@ agent a_1 {
       cone       : real = 0.35                                       % ... within 20 degrees
       lost_H     : real = 0                                          % for how long r_{1,2} has seen no ball, s
       lost_limit : real = 0.3                                        % then the task falls back to SAC
+      % the predictive servos: the ball's estimated motion, and what estimating it needs
+      ^0_O P_e   : optional[P[0 <- O_c]] = none                      % the ball now (none: not tracking)
+      ^0 V_O     : V[0] = V[0](0, 0, 0)                              % its velocity ...
+      ^0 A_O     : V[0] = V[0](0, 0, 0)                              % ... and acceleration
+      \alpha     : real = 0.4                                        % gains of the alpha-beta-gamma filter
+      \beta      : real = 0.08
+      \gamma     : real = 0.005
+      coast      : real = 0.2                                        % no measurement for longer: not tracking
+      % spec-compile --timing: an image is 41 ms old when c_1 first reads what r_{1,x} made of it
+      % (one receptor period, then c_1's phase), and the encoders' pose 3 ms (E_1 -> e_{1,1} -> c_1)
+      latency    : real = 0.041
+      pose_age   : real = 0.003
+      gate       : real = 40                                         % pixels from the prediction
+      \lambda_F  : real = 20                                         % gain of the predictive law, 1/s
+      plane_S    : vector[4] = plane_in_camera(^0_C T, h_O)          % the SAC camera's plane constraint
+      r_O        : real = 0                                          % the ball's radius as estimated (0: not yet)
+      \kappa     : real = 0.05                                       % weight of each new radius sample
+      since      : real = 0                                          % since the last new measurement, s
+      z_S        : optional[BallCandidates] = none                   % the values last read, to tell new ones
+      z_H        : optional[BallCandidates] = none
     }
 
     % Fig. 8: position motion through the trajectory held in memory.
@@ -229,6 +308,77 @@ agent a_1 {
       ^c c_1^{i+1}.lost_H = held_for(^r_x c_{1,2}^i is none, ^c c_1^i.lost_H, period)   % "held for N s"
     }
 
+    % PB-EOL-SAC, predictive: the ball's motion is estimated in frame 0 from the stand-alone
+    % camera's measurements (each compared with where the estimate put the ball when the image was
+    % taken); the servo aims at the estimate now and feeds its velocity forward, so the lag of the
+    % proportional law (its 1/lambda) and the camera's latency no longer leave the gripper behind.
+    function ^{c,e}f_{1,4} {
+      ^0_O P_c : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * ^c c_1^i.pose_age  % as old as the pose
+      ^E_O P_c = ^e_x c_{1,1}^i^{-1} * ^0_O P_c
+      ^E T_{d,c} = limit_to_workspace(aligned(^E_O P_c) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1}^i,
+          ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
+      ^E V_O = ^e_x c_{1,1}^i^{-1} * ^c c_1^i.^0 V_O
+      ^e_y c_{1,1}^{i+1} = tracking_increment(^E T_{d,c}, ^E V_O, ^c c_1^i.\lambda_F, ^e_x c_{1,1}^i,
+          ^c c_1^i.^0_E T_p, period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+    }
+    function ^{c,c}f_{1,4} {
+      new = is_new(^r_x c_{1,3}^i, ^c c_1^i.z_S)
+      % where the estimate put the ball when the image was taken: the candidate nearest to it
+      ^0_O P_m : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * ^c c_1^i.latency
+      ^C F_O = select_ball_near(^r_x c_{1,3}^i, ^c c_1^i.^0_C T^{-1} * ^0_O P_m, new, ^c c_1^i.gate)
+      ^C_O P_z : optional[P[C <- O_c]] = ball_position(^C F_O, ^r_x c_{1,3}^i.K, 1, ^c c_1^i.plane_S)   % (no radius)
+      ^0_O P_z = ^c c_1^i.^0_C T * ^C_O P_z
+      ^c c_1^{i+1}.^0_O P_e = tracked_position(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
+          ^0_O P_z is not none, ^c c_1^i.since, period, ^c c_1^i.latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
+          ^c c_1^i.\gamma, ^c c_1^i.coast)
+      ^c c_1^{i+1}.^0 V_O = tracked_velocity(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
+          ^0_O P_z is not none, ^c c_1^i.since, period, ^c c_1^i.latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
+          ^c c_1^i.\gamma, ^c c_1^i.coast)
+      ^c c_1^{i+1}.^0 A_O = tracked_acceleration(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
+          ^0_O P_z is not none, ^c c_1^i.since, period, ^c c_1^i.latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
+          ^c c_1^i.\gamma, ^c c_1^i.coast)
+      ^c c_1^{i+1}.since = held_for(^0_O P_z is none, ^c c_1^i.since, period)
+      ^c c_1^{i+1}.z_S = ^r_x c_{1,3}^i
+      ^c c_1^{i+1}.^0_E T_p = ^e_x c_{1,1}^i
+    }
+
+    % PB-EOL-EIH, predictive: as above, the measurement placed in frame 0 through the camera's pose
+    % when the image was taken; depth from size with the ball's radius estimated by c_1 itself:
+    % the radius that puts the ball's centre on the conveyor's plane z_0 = h_O (a running mean).
+    function ^{c,e}f_{1,5} {
+      ^0_O P_c : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * ^c c_1^i.pose_age
+      ^E_O P_c = ^e_x c_{1,1}^i^{-1} * ^0_O P_c
+      ^E T_{d,c} = limit_to_workspace(aligned(^E_O P_c) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1}^i,
+          ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
+      ^E V_O = ^e_x c_{1,1}^i^{-1} * ^c c_1^i.^0 V_O
+      ^e_y c_{1,1}^{i+1} = tracking_increment(^E T_{d,c}, ^E V_O, ^c c_1^i.\lambda_F, ^e_x c_{1,1}^i,
+          ^c c_1^i.^0_E T_p, period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+    }
+    function ^{c,c}f_{1,5} {
+      new = is_new(^r_x c_{1,4}^i, ^c c_1^i.z_H)
+      ^0_E T_m : optional[T[0 <- E_c]] = pose_ago(^e_x c_{1,1}^i, ^c c_1^i.^0_E T_p, period,
+          ^c c_1^i.latency - ^c c_1^i.pose_age)     % E_c when the image was taken
+      ^0_C T_m = ^0_E T_m * ^c c_1^i.^E_C T
+      ^0_O P_m : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * ^c c_1^i.latency
+      ^C F_O = select_ball_near(^r_x c_{1,4}^i, ^0_C T_m^{-1} * ^0_O P_m, new, ^c c_1^i.gate)
+      ^C_O P_1 : optional[P[C <- O_c]] = ball_position(^C F_O, ^r_x c_{1,4}^i.K, 1, no_plane())   % were its radius 1
+      r = averaged(^c c_1^i.r_O, plane_scale(^C_O P_1, ^0_C T_m, h_O), ^C_O P_1 is not none, ^c c_1^i.\kappa)
+      ^0_O P_z = ^0_C T_m * rescaled(^C_O P_1, r)
+      ^c c_1^{i+1}.^0_O P_e = tracked_position(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
+          ^0_O P_z is not none, ^c c_1^i.since, period, ^c c_1^i.latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
+          ^c c_1^i.\gamma, ^c c_1^i.coast)
+      ^c c_1^{i+1}.^0 V_O = tracked_velocity(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
+          ^0_O P_z is not none, ^c c_1^i.since, period, ^c c_1^i.latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
+          ^c c_1^i.\gamma, ^c c_1^i.coast)
+      ^c c_1^{i+1}.^0 A_O = tracked_acceleration(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
+          ^0_O P_z is not none, ^c c_1^i.since, period, ^c c_1^i.latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
+          ^c c_1^i.\gamma, ^c c_1^i.coast)
+      ^c c_1^{i+1}.r_O = r
+      ^c c_1^{i+1}.since = held_for(^0_O P_z is none, ^c c_1^i.since, period)
+      ^c c_1^{i+1}.z_H = ^r_x c_{1,4}^i
+      ^c c_1^{i+1}.^0_E T_p = ^e_x c_{1,1}^i
+    }
+
     % Conditions, read at instant i like the functions. Position ends at the last pose of its
     % trajectory (above the conveyor, within 1 cm) once the stand-alone camera sees the ball; the
     % error of PB-EOL-EIH: its camera has seen no ball for lost_limit seconds, and still sees none.
@@ -236,6 +386,8 @@ agent a_1 {
       terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and
           (translation_norm(^e_x c_{1,1}^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1) < 0.01 }
     behaviour pb_eol_sac { ^{c,e}f_{1,2} ^{c,c}f_{1,2} }
+    behaviour pb_eol_sac_predictive { ^{c,e}f_{1,4} ^{c,c}f_{1,4} }
+    behaviour pb_eol_eih_predictive { ^{c,e}f_{1,5} ^{c,c}f_{1,5} }
     behaviour pb_eol_eih { ^{c,e}f_{1,3} ^{c,c}f_{1,3}
       error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit }
 

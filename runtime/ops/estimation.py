@@ -29,12 +29,12 @@ def _finite_point(z) -> np.ndarray | None:
     return a if a.shape == (3,) and np.isfinite(a).all() else None
 
 
-def is_new(z: np.ndarray | None, last: np.ndarray | None) -> bool:
-    """Whether a measurement held in an input buffer is a new delivery: present, finite and not the
-    very value the memory kept from the previous step (a receptor's value is held for many steps of
-    a faster control subsystem; two deliveries may hold equal numbers when the image did not
-    change, so the value's identity, not its numbers, tells them apart)."""
-    return z is not None and z is not last and _finite_point(z) is not None
+def is_new(z, last) -> bool:
+    """Whether a value held in an input buffer is a new delivery: present and not the very value
+    the memory kept from the previous step (a receptor's value is held for many steps of a faster
+    control subsystem; two deliveries may hold equal numbers when the image did not change, so the
+    value's identity, not its numbers, tells them apart)."""
+    return z is not None and z is not last
 
 
 def _vector(v) -> np.ndarray:
@@ -145,9 +145,12 @@ def plane_scale(p: np.ndarray | None, camera: np.ndarray | None, height: float) 
 
 def averaged(mean: float, sample: float | None, new: bool, weight: float) -> float:
     """A running mean kept in memory: moved by ``weight`` toward each new sample (an exponential
-    average over about 1 / weight samples); unchanged without one."""
+    average over about 1 / weight samples); unchanged without one. A mean <= 0 means none yet:
+    the first sample is taken as it is."""
     if not new or sample is None or not math.isfinite(float(sample)):
         return float(mean)
+    if not float(mean) > 0.0:
+        return float(sample)
     return float(mean) + float(weight) * (float(sample) - float(mean))
 
 

@@ -19,13 +19,15 @@ import math
 import cv2
 import numpy as np
 
-from ..values import FEATURE_COLUMNS, FEATURE_LENGTH, Segments
+from ..values import FEATURE_COLUMNS, FEATURE_LENGTH, Record, Segments
 
 __all__ = [
     "classify_colour",
     "segment",
     "describe_segments",
     "select_ball",
+    "ball_candidates",
+    "select_ball_near",
     "ball_position",
     "plane_in_camera",
     "no_plane",
@@ -213,6 +215,56 @@ def select_ball(features: np.ndarray, min_area: float, max_aspect_deviation: flo
     # lexsort: last key is primary -> largest area, then smallest hu1 deviation, then index
     best = idx[np.lexsort((idx, hu1_dev[idx], -area[idx]))[0]]
     return f[best].copy()
+
+
+def ball_candidates(features: np.ndarray, K: np.ndarray, min_area: float, max_aspect_deviation: float,
+                    max_hu1_deviation: float) -> Record | None:
+    """Every segment that looks like the ball (the criteria of :func:`select_ball`), largest first,
+    with the camera matrix they were seen through: a record (F: their rows, K), or none when no
+    segment qualifies. What a receptor delivers when the control subsystem, which knows where the
+    ball should be, chooses among them (:func:`select_ball_near`)."""
+    f = np.asarray(features, dtype=np.float64)
+    if f.ndim != 2 or f.shape[1] != FEATURE_LENGTH:
+        raise ValueError(f"features must be (n, {FEATURE_LENGTH}), got {f.shape}")
+    keys = []
+    for i, row in enumerate(f.tolist()):
+        area, w, h, hu1 = row[_AREA], row[_W], row[_H], row[_HU1]
+        if not (all(math.isfinite(v) for v in row) and h > 0 and area >= min_area):
+            continue
+        hu1_dev = abs(hu1 - DISC_HU1)
+        if abs(w / h - 1.0) <= max_aspect_deviation and hu1_dev <= max_hu1_deviation:
+            keys.append((-area, hu1_dev, i))
+    if not keys:
+        return None
+    rows = f[[i for _, _, i in sorted(keys)]]
+    return Record(F=rows, K=np.asarray(K, dtype=np.float64))
+
+
+def select_ball_near(candidates: Record, prediction: np.ndarray | None, new: bool, gate: float) -> np.ndarray | None:
+    """The ball among the candidates of :func:`ball_candidates`: with no ``prediction`` (not
+    tracking) the largest, as :func:`select_ball`; once tracking, the candidate whose centre is
+    nearest to where ``prediction`` (the ball's predicted position in camera frame C) projects
+    through the candidates' K, if within ``gate`` pixels, else none: a larger blob elsewhere (a
+    decoy) does not capture the tracker. ``new`` false (a value already used): none."""
+    if not new:
+        return None
+    f = np.asarray(candidates["F"], dtype=np.float64)
+    if f.ndim != 2 or f.shape[1] != FEATURE_LENGTH:
+        raise ValueError(f"candidates must be (n, {FEATURE_LENGTH}), got {f.shape}")
+    if f.shape[0] == 0:
+        return None
+    if prediction is None:
+        return f[0].copy()
+    p = np.asarray(prediction, dtype=np.float64).reshape(-1)
+    Km = np.asarray(candidates["K"], dtype=np.float64)
+    if p.shape != (3,) or Km.shape != (3, 3) or not (np.isfinite(p).all() and np.isfinite(Km).all()):
+        return None
+    q = Km @ p
+    if not q[2] > 0.0:
+        return None
+    d = np.hypot(f[:, _CX] - q[0] / q[2], f[:, _CY] - q[1] / q[2])
+    best = int(np.argmin(d))
+    return f[best].copy() if d[best] <= float(gate) else None
 
 
 # --------------------------------------------------------------------------------------------
