@@ -69,7 +69,8 @@ def test_shared_definitions_are_generated_once(in_root):
     from easpec.generated import a_1
     assert a_1.AGENT.element("r_{1,2}").definition is a_1.AGENT.element("r_{1,1}").definition
     c = a_1.AGENT.element("c_1")
-    assert set(c.behaviours) == {"position", "pb_eol_sac", "pb_eol_eih"}
+    assert set(c.behaviours) == {"position", "pb_eol_sac", "pb_eol_eih", "pb_eol_sac_predictive",
+                                "pb_eol_eih_predictive"}
 
 
 def test_cli_check_and_generate(tmp_path, in_root):

@@ -63,7 +63,8 @@ def _stem(symbol) -> str:
 # ---- the files -------------------------------------------------------------------------------------
 def test_spec_doc_writes_every_document(docs, checked):
     functions = list(_definitions(checked))
-    assert len(functions) == 10  # Figs. 5-11: e_{1,1} three, r_{1,1} one, c_1 six
+    # Figs. 5-11: e_{1,1} three, r_{1,1} one, c_1 six; the predictive servos: r_{1,3} one, c_1 four
+    assert len(functions) == 15
     expected = {"a_1.tex", "a_1-structure.svg", "a_1-structure.dot", "index.html"}
     expected |= {f"{_stem(f.symbol)}.{ext}" for _, f in functions for ext in ("svg", "dot")}
     assert {p.name for p in docs.iterdir()} == expected

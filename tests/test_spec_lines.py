@@ -38,8 +38,10 @@ def _call_sites() -> list[tuple[str, str, str, str, int]]:
         if el.definition != el.slot:
             continue  # r_{1,2} runs r_{1,1}'s definition
         behaviours = {b.name: b.functions for b in el.behaviours}
+        # a receptor's functions run in every behaviour that reads it: r_{1,3} only in the predictive SAC servo
+        runs_in = "pb_eol_sac_predictive" if el.slot == "r_1_3" else "pb_eol_sac"
         for fn in el.functions:
-            behaviour = next((b for b, fns in behaviours.items() if fn.slot in fns), "pb_eol_sac")
+            behaviour = next((b for b, fns in behaviours.items() if fn.slot in fns), runs_in)
             for st in fn.statements:
                 for op in _calls(st.value):
                     sites.append((behaviour, el.slot, fn.slot, op.function, op.span.line))

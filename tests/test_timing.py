@@ -154,14 +154,16 @@ def test_the_paper_s_chains(in_root):
     result = compile_paths([Path("spec/a1.spec")], generate=False)
     [report], diagnostics = timing_of(result)
     chains = {c.behaviour: c for c in report.chains}
-    assert report.behaviours == ("position", "pb_eol_sac", "pb_eol_eih")
+    assert report.behaviours == ("position", "pb_eol_sac", "pb_eol_sac_predictive", "pb_eol_eih_predictive",
+                                 "pb_eol_eih")
     assert set(chains) == {"pb_eol_sac", "pb_eol_eih"} and len(report.chains) == 2  # position has no receptor
     eih = chains["pb_eol_eih"]
     assert eih.path == ("R_{1,2}", "r_{1,2}", "c_1", "e_{1,1}", "E_1")
     assert chains["pb_eol_sac"].path == ("R_{1,1}", "r_{1,1}", "c_1", "e_{1,1}", "E_1")
     b = eih.bounds
     assert (b.min_us, b.max_us, b.min_ticks, b.max_ticks, b.exact) == (44_000, 82_000, 22, 41, True)
-    assert {(d.code, d.span.line) for d in diagnostics} == {("oversampling", 159), ("oversampling", 160)}
+    # the predictive servos read their receptors into c_1's memory: no chain (the report follows buffers only)
+    assert {(d.code, d.span.line) for d in diagnostics} == {("oversampling", n) for n in (216, 217, 218, 219)}
 
 
 def test_only_running_functions_count(in_root):
@@ -174,7 +176,7 @@ def test_only_running_functions_count(in_root):
     for name in report.behaviours:
         assert BehaviourDataflow(report.agent, name).idle == _scheduler_idle(a1.AGENT, name), name
     # in pb_eol_eih, c_1 reads r_{1,2} and not r_{1,1}: the stand-alone camera is idle
-    assert BehaviourDataflow(report.agent, "pb_eol_eih").idle == {"R_1_1", "r_1_1"}
+    assert BehaviourDataflow(report.agent, "pb_eol_eih").idle == {"R_1_1", "r_1_1", "r_1_3", "r_1_4"}
 
 
 class _Silent:
