@@ -102,7 +102,7 @@ def test_tex_is_a_plain_article(docs):
 
 
 # ---- dataflow diagrams: everything of the function, nothing overlapping -------------------------------
-_PRIMITIVE_TITLES = {"rt.compose": "*", "rt.mul": "*", "rt.transform_point": "*", "rt.inverse": "^{-1}",
+_PRIMITIVE_TITLES = {"rt.compose": "*", "rt.mul": "*", "rt.transform_point": "*", "rt.rotate": "*", "rt.inverse": "^{-1}",
                      "rt.add": "+", "rt.sub": "-", "rt.div": "/", "rt.neg": "-", "rt.is_none": "==",
                      "rt.not": "not", "rt.and": "and", "rt.or": "or", "rt.lt": "<", "rt.le": "<=", "rt.gt": ">",
                      "rt.ge": ">=", "rt.eq": "==", "rt.ne": "!="}
@@ -227,7 +227,7 @@ def test_index_html_is_offline_and_complete(docs):
     used = set(re.findall(r'<use href="#(m\d+)"', html))
     defined = set(re.findall(r'<g id="(m\d+)"', html))
     assert used and used <= defined
-    assert len(re.findall(r"<img src=", html)) == 11  # the structure figure and ten functions
+    assert len(re.findall(r"<img src=", html)) == 16  # the structure figure and fifteen functions
 
 
 # ---- the command ---------------------------------------------------------------------------------------
