@@ -44,23 +44,21 @@ op_plane_in_camera = _rt.bind('easpec.runtime.ops.vision', 'plane_in_camera', 'p
 op_no_plane = _rt.bind('easpec.runtime.ops.vision', 'no_plane', 'no_plane')  # spec/a1.spec:50  no_plane
 op_ball_candidates = _rt.bind('easpec.runtime.ops.vision', 'ball_candidates', 'ball_candidates')  # spec/a1.spec:54  ball_candidates
 op_select_ball_near = _rt.bind('easpec.runtime.ops.vision', 'select_ball_near', 'select_ball_near')  # spec/a1.spec:56  select_ball_near
-op_is_new = _rt.bind('easpec.runtime.ops.estimation', 'is_new', 'is_new')  # spec/a1.spec:58  is_new
-op_tracked_position = _rt.bind('easpec.runtime.ops.estimation', 'tracked_position', 'tracked_position')  # spec/a1.spec:61  tracked_position
-op_tracked_velocity = _rt.bind('easpec.runtime.ops.estimation', 'tracked_velocity', 'tracked_velocity')  # spec/a1.spec:64  tracked_velocity
-op_tracked_acceleration = _rt.bind('easpec.runtime.ops.estimation', 'tracked_acceleration', 'tracked_acceleration')  # spec/a1.spec:67  tracked_acceleration
-op_pose_ago = _rt.bind('easpec.runtime.ops.estimation', 'pose_ago', 'pose_ago')  # spec/a1.spec:71  pose_ago
-op_plane_scale = _rt.bind('easpec.runtime.ops.estimation', 'plane_scale', 'plane_scale')  # spec/a1.spec:73  plane_scale
-op_rescaled = _rt.bind('easpec.runtime.ops.estimation', 'rescaled', 'rescaled')  # spec/a1.spec:74  rescaled
-op_averaged = _rt.bind('easpec.runtime.ops.estimation', 'averaged', 'averaged')  # spec/a1.spec:75  averaged
-op_tracking_increment = _rt.bind('easpec.runtime.ops.tracking', 'tracking_increment', 'tracking_increment')  # spec/a1.spec:77  tracking_increment
-op_position_norm = _rt.bind('easpec.runtime.ops.conditions', 'position_norm', 'position_norm')  # spec/a1.spec:82  position_norm
-op_translation_norm = _rt.bind('easpec.runtime.ops.conditions', 'translation_norm', 'translation_norm')  # spec/a1.spec:83  translation_norm
-op_rotation_norm = _rt.bind('easpec.runtime.ops.conditions', 'rotation_norm', 'rotation_norm')  # spec/a1.spec:84  rotation_norm
-op_held_for = _rt.bind('easpec.runtime.ops.conditions', 'held_for', 'held_for')  # spec/a1.spec:85  held_for
+op_tracked_position = _rt.bind('easpec.runtime.ops.estimation', 'tracked_position', 'tracked_position')  # spec/a1.spec:60  tracked_position
+op_tracked_velocity = _rt.bind('easpec.runtime.ops.estimation', 'tracked_velocity', 'tracked_velocity')  # spec/a1.spec:63  tracked_velocity
+op_tracked_acceleration = _rt.bind('easpec.runtime.ops.estimation', 'tracked_acceleration', 'tracked_acceleration')  # spec/a1.spec:66  tracked_acceleration
+op_plane_scale = _rt.bind('easpec.runtime.ops.estimation', 'plane_scale', 'plane_scale')  # spec/a1.spec:70  plane_scale
+op_rescaled = _rt.bind('easpec.runtime.ops.estimation', 'rescaled', 'rescaled')  # spec/a1.spec:71  rescaled
+op_averaged = _rt.bind('easpec.runtime.ops.estimation', 'averaged', 'averaged')  # spec/a1.spec:72  averaged
+op_tracking_increment = _rt.bind('easpec.runtime.ops.tracking', 'tracking_increment', 'tracking_increment')  # spec/a1.spec:74  tracking_increment
+op_position_norm = _rt.bind('easpec.runtime.ops.conditions', 'position_norm', 'position_norm')  # spec/a1.spec:79  position_norm
+op_translation_norm = _rt.bind('easpec.runtime.ops.conditions', 'translation_norm', 'translation_norm')  # spec/a1.spec:80  translation_norm
+op_rotation_norm = _rt.bind('easpec.runtime.ops.conditions', 'rotation_norm', 'rotation_norm')  # spec/a1.spec:81  rotation_norm
+op_held_for = _rt.bind('easpec.runtime.ops.conditions', 'held_for', 'held_for')  # spec/a1.spec:82  held_for
 
 # ---- constants ----------------------------------------------------------------------------
-k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:88  ^0_C T
-k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:89  h_O
+k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:85  ^0_C T
+k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:86  h_O
 
 
 class E_1(_agent.ElementDefinition):
@@ -68,10 +66,10 @@ class E_1(_agent.ElementDefinition):
 
     kind = 'real_effector'
     inputs = _rt.frozen({
-        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:96  ^e_x E_{1,1}
+        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:93  ^e_x E_{1,1}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:97  ^e_y E_{1,1}
+        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:94  ^e_y E_{1,1}
     })
 
 
@@ -80,8 +78,8 @@ class R_1_1(_agent.ElementDefinition):
 
     kind = 'real_receptor'
     outputs = _rt.frozen({
-        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:103  ^r_y R_{1,1,1}
-        'r_y_3': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:104  ^r_y R_{1,1,3}
+        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:100  ^r_y R_{1,1,1}
+        'r_y_3': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:101  ^r_y R_{1,1,3}
     })
 
 
@@ -90,8 +88,8 @@ class R_1_2(_agent.ElementDefinition):
 
     kind = 'real_receptor'
     outputs = _rt.frozen({
-        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:110  ^r_y R_{1,2,2}
-        'r_y_4': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:111  ^r_y R_{1,2,4}
+        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:107  ^r_y R_{1,2,2}
+        'r_y_4': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:108  ^r_y R_{1,2,4}
     })
 
 
@@ -100,21 +98,21 @@ class e_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_effector'
     inputs = _rt.frozen({
-        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:117  ^E_x e_{1,1}
-        'c_x': _types.OptionalType(_types.TransformType('E_c', "E_d'")),  # spec/a1.spec:118  ^c_x e_{1,1}
+        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:114  ^E_x e_{1,1}
+        'c_x': _types.OptionalType(_types.TransformType('E_c', "E_d'")),  # spec/a1.spec:115  ^c_x e_{1,1}
     })
     outputs = _rt.frozen({
-        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:119  ^E_y e_{1,1}
-        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:120  ^c_y e_{1,1}
+        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:116  ^E_y e_{1,1}
+        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:117  ^c_y e_{1,1}
     })
     max_age_us = _rt.frozen({
         'E_x': 10000,
     })
     memory = _rt.frozen({
-        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:122  model
-        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:123  gear
-        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:124  offset
-        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:125  \Theta_p
+        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:119  model
+        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:120  gear
+        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:121  offset
+        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:122  \Theta_p
     })
     functions = _rt.frozen({
         'f_e_c': _agent.FunctionInfo('^{e,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('E_x',), values=('\\Theta_c',)),
@@ -123,61 +121,61 @@ class e_1_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:128  ^{e,c}f_{1,1}
+    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:125  ^{e,c}f_{1,1}
         """The transition function ^{e,c}f_{1,1}."""
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:129  \Theta_c
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:126  \Theta_c
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '\\Theta_c': v_Theta_c, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:130  ^c_y e_{1,1}^{i+1}
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:127  ^c_y e_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:138  ^{e,E}f_{1,1}
+    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:135  ^{e,E}f_{1,1}
         """The transition function ^{e,E}f_{1,1}."""
-        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:139  ^0_E T_c
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:140  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:144
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:143
-        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:143', m.Theta_p)  # spec/a1.spec:143  \Theta_{d'}
+        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:136  ^0_E T_c
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:137  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:141
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:140
+        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:140', m.Theta_p)  # spec/a1.spec:140  \Theta_{d'}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_c': v_s_0_E_T_c, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
         out: dict = {}
         mem: dict = {}
-        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:145  ^E_y e_{1,1}^{i+1}
+        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:142  ^E_y e_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:150  ^{e,e}f_{1,1}
+    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:147  ^{e,e}f_{1,1}
         """The transition function ^{e,e}f_{1,1}."""
-        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:151  ^0_E T_c
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:152  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:154
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:153
+        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:148  ^0_E T_c
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:149  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:151
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:150
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_c': v_s_0_E_T_c, "^0_E T_{d'}": v_s_0_E_T_dprime, })
         out: dict = {}
         mem: dict = {}
-        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:153', m.Theta_p)  # spec/a1.spec:153  ^e e_{1,1}^{i+1}.\Theta_p
+        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:150', m.Theta_p)  # spec/a1.spec:150  ^e e_{1,1}^{i+1}.\Theta_p
         return out, mem
 
     @staticmethod
     def step(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{e,c}f_{1,1}, ^{e,E}f_{1,1}, ^{e,e}f_{1,1} in one step: values they share are computed once."""
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:129  \Theta_c
-        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:139  ^0_E T_c
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:140  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:144
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:143
-        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:143', m.Theta_p)  # spec/a1.spec:143  \Theta_{d'}
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:126  \Theta_c
+        v_s_0_E_T_c = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:136  ^0_E T_c
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_c, x.c_x)  # spec/a1.spec:137  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:141
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:140
+        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:140', m.Theta_p)  # spec/a1.spec:140  \Theta_{d'}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '\\Theta_c': v_Theta_c, '^0_E T_c': v_s_0_E_T_c, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:130  ^c_y e_{1,1}^{i+1}
-        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:145  ^E_y e_{1,1}^{i+1}
-        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:153', m.Theta_p)  # spec/a1.spec:153  ^e e_{1,1}^{i+1}.\Theta_p
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:127  ^c_y e_{1,1}^{i+1}
+        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:142  ^E_y e_{1,1}^{i+1}
+        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:150', m.Theta_p)  # spec/a1.spec:150  ^e e_{1,1}^{i+1}.\Theta_p
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -190,41 +188,41 @@ class r_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_receptor'
     inputs = _rt.frozen({
-        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:161  ^R_x r_{1,1,1}
+        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:158  ^R_x r_{1,1,1}
     })
     outputs = _rt.frozen({
-        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:162  ^c_y r_{1,1}
+        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:159  ^c_y r_{1,1}
     })
     max_age_us = _rt.frozen({
         'R_x_1': 60000,
     })
     memory = _rt.frozen({
-        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:164  hsv_low
-        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:165  hsv_high
-        'min_area': _types.Scalar('real'),  # spec/a1.spec:166  min_area
-        'aspect': _types.Scalar('real'),  # spec/a1.spec:167  aspect
-        'hu_1': _types.Scalar('real'),  # spec/a1.spec:168  hu_1
-        'radius': _types.Scalar('real'),  # spec/a1.spec:169  radius
-        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:172  plane
+        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:161  hsv_low
+        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:162  hsv_high
+        'min_area': _types.Scalar('real'),  # spec/a1.spec:163  min_area
+        'aspect': _types.Scalar('real'),  # spec/a1.spec:164  aspect
+        'hu_1': _types.Scalar('real'),  # spec/a1.spec:165  hu_1
+        'radius': _types.Scalar('real'),  # spec/a1.spec:166  radius
+        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:169  plane
     })
     functions = _rt.frozen({
         'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C S', '^C F', '^C F_O')),
     })
 
     @staticmethod
-    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:175  ^{r,c}f_{1,1}
+    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:172  ^{r,c}f_{1,1}
         """The transition function ^{r,c}f_{1,1}."""
-        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:176
-        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:176  ^C I_B
-        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:177  ^C S
-        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:178  ^C F
-        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:179  ^C F_O
-        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:180
+        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:173
+        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:173  ^C I_B
+        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:174  ^C S
+        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:175  ^C F
+        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:176  ^C F_O
+        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:177
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^C I_B': v_C_I_B, '^C S': v_C_S, '^C F': v_C_F, '^C F_O': v_C_F_O, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:180  ^c_y r_{1,1}^{i+1}
+        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:177  ^c_y r_{1,1}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -237,38 +235,38 @@ class r_1_3(_agent.ElementDefinition):
 
     kind = 'virtual_receptor'
     inputs = _rt.frozen({
-        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:193  ^R_x r_{1,3,1}
+        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:190  ^R_x r_{1,3,1}
     })
     outputs = _rt.frozen({
-        'c_y': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:194  ^c_y r_{1,3}
+        'c_y': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:191  ^c_y r_{1,3}
     })
     max_age_us = _rt.frozen({
         'R_x_1': 60000,
     })
     memory = _rt.frozen({
-        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:196  hsv_low
-        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:197  hsv_high
-        'min_area': _types.Scalar('real'),  # spec/a1.spec:198  min_area
-        'aspect': _types.Scalar('real'),  # spec/a1.spec:199  aspect
-        'hu_1': _types.Scalar('real'),  # spec/a1.spec:200  hu_1
+        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:193  hsv_low
+        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:194  hsv_high
+        'min_area': _types.Scalar('real'),  # spec/a1.spec:195  min_area
+        'aspect': _types.Scalar('real'),  # spec/a1.spec:196  aspect
+        'hu_1': _types.Scalar('real'),  # spec/a1.spec:197  hu_1
     })
     functions = _rt.frozen({
         'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,3}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C F')),
     })
 
     @staticmethod
-    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:203  ^{r,c}f_{1,3}
+    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:200  ^{r,c}f_{1,3}
         """The transition function ^{r,c}f_{1,3}."""
-        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:204
-        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:204  ^C I_B
-        t_2 = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:205
-        v_C_F = None if t_2 is None else op_describe_segments(t_2)  # spec/a1.spec:205  ^C F
-        t_3 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:206
+        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:201
+        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:201  ^C I_B
+        t_2 = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:202
+        v_C_F = None if t_2 is None else op_describe_segments(t_2)  # spec/a1.spec:202  ^C F
+        t_3 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:203
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^C I_B': v_C_I_B, '^C F': v_C_F, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_C_F is None or t_3 is None else op_ball_candidates(v_C_F, t_3, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:206  ^c_y r_{1,3}^{i+1}
+        out['c_y'] = None if v_C_F is None or t_3 is None else op_ball_candidates(v_C_F, t_3, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:203  ^c_y r_{1,3}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -281,14 +279,14 @@ class c_1(_agent.ElementDefinition):
 
     kind = 'control_subsystem'
     inputs = _rt.frozen({
-        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:215  ^e_x c_{1,1}
-        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:216  ^r_x c_{1,1}
-        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:217  ^r_x c_{1,2}
-        'r_x_3': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:218  ^r_x c_{1,3}
-        'r_x_4': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:219  ^r_x c_{1,4}
+        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:212  ^e_x c_{1,1}
+        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:213  ^r_x c_{1,1}
+        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:214  ^r_x c_{1,2}
+        'r_x_3': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:215  ^r_x c_{1,3}
+        'r_x_4': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:216  ^r_x c_{1,4}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.OptionalType(_types.TransformType('E_c', "E_d'")),  # spec/a1.spec:220  ^e_y c_{1,1}
+        'e_y_1': _types.OptionalType(_types.TransformType('E_c', "E_d'")),  # spec/a1.spec:217  ^e_y c_{1,1}
     })
     max_age_us = _rt.frozen({
         'e_x_1': 10000,
@@ -297,44 +295,43 @@ class c_1(_agent.ElementDefinition):
         'r_x_3': 100000,
         'r_x_4': 100000,
     })
+    history_us = _rt.frozen({
+        'e_x_1': 100000,
+    })
     memory = _rt.frozen({
-        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:222  ^0_C T
-        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:223  ^E_C T
-        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:224  ^E_O T_d
-        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:225  trajectory
-        'k': _types.Scalar('int'),  # spec/a1.spec:229  k
-        'tolerance': _types.Scalar('real'),  # spec/a1.spec:230  tolerance
-        's_0_E_T_p': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:231  ^0_E T_p
-        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:232  \lambda_P
-        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:233  \lambda_S
-        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:234  \lambda_H
-        'v_max': _types.Scalar('real'),  # spec/a1.spec:235  v_max
-        'omega_max': _types.Scalar('real'),  # spec/a1.spec:236  \omega_max
-        'a_max': _types.Scalar('real'),  # spec/a1.spec:237  a_max
-        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:238  \epsilon_max
-        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:239  box_min
-        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:240  box_max
-        'approach': _types.Array('vector', (3,)),  # spec/a1.spec:241  approach
-        'cone': _types.Scalar('real'),  # spec/a1.spec:242  cone
-        'lost_H': _types.Scalar('real'),  # spec/a1.spec:243  lost_H
-        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:244  lost_limit
-        's_0_O_P_e': _types.OptionalType(_types.PositionType('0', 'O_c')),  # spec/a1.spec:246  ^0_O P_e
-        's_0_V_O': _types.FreeVectorType('0'),  # spec/a1.spec:247  ^0 V_O
-        's_0_A_O': _types.FreeVectorType('0'),  # spec/a1.spec:248  ^0 A_O
-        'alpha': _types.Scalar('real'),  # spec/a1.spec:249  \alpha
-        'beta': _types.Scalar('real'),  # spec/a1.spec:250  \beta
-        'gamma': _types.Scalar('real'),  # spec/a1.spec:251  \gamma
-        'coast': _types.Scalar('real'),  # spec/a1.spec:252  coast
-        'latency': _types.Scalar('real'),  # spec/a1.spec:255  latency
-        'pose_age': _types.Scalar('real'),  # spec/a1.spec:256  pose_age
-        'gate': _types.Scalar('real'),  # spec/a1.spec:257  gate
-        'lambda_F': _types.Scalar('real'),  # spec/a1.spec:258  \lambda_F
-        'plane_S': _types.Array('vector', (4,)),  # spec/a1.spec:259  plane_S
-        'r_O': _types.Scalar('real'),  # spec/a1.spec:260  r_O
-        'kappa': _types.Scalar('real'),  # spec/a1.spec:261  \kappa
-        'since': _types.Scalar('real'),  # spec/a1.spec:262  since
-        'z_S': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:263  z_S
-        'z_H': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:264  z_H
+        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:219  ^0_C T
+        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:220  ^E_C T
+        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:221  ^E_O T_d
+        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:222  trajectory
+        'k': _types.Scalar('int'),  # spec/a1.spec:226  k
+        'tolerance': _types.Scalar('real'),  # spec/a1.spec:227  tolerance
+        's_0_E_T_p': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:228  ^0_E T_p
+        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:229  \lambda_P
+        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:230  \lambda_S
+        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:231  \lambda_H
+        'v_max': _types.Scalar('real'),  # spec/a1.spec:232  v_max
+        'omega_max': _types.Scalar('real'),  # spec/a1.spec:233  \omega_max
+        'a_max': _types.Scalar('real'),  # spec/a1.spec:234  a_max
+        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:235  \epsilon_max
+        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:236  box_min
+        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:237  box_max
+        'approach': _types.Array('vector', (3,)),  # spec/a1.spec:238  approach
+        'cone': _types.Scalar('real'),  # spec/a1.spec:239  cone
+        'lost_H': _types.Scalar('real'),  # spec/a1.spec:240  lost_H
+        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:241  lost_limit
+        's_0_O_P_e': _types.OptionalType(_types.PositionType('0', 'O_c')),  # spec/a1.spec:243  ^0_O P_e
+        's_0_V_O': _types.FreeVectorType('0'),  # spec/a1.spec:244  ^0 V_O
+        's_0_A_O': _types.FreeVectorType('0'),  # spec/a1.spec:245  ^0 A_O
+        'alpha': _types.Scalar('real'),  # spec/a1.spec:246  \alpha
+        'beta': _types.Scalar('real'),  # spec/a1.spec:247  \beta
+        'gamma': _types.Scalar('real'),  # spec/a1.spec:248  \gamma
+        'coast': _types.Scalar('real'),  # spec/a1.spec:249  coast
+        'gate': _types.Scalar('real'),  # spec/a1.spec:250  gate
+        'lambda_F': _types.Scalar('real'),  # spec/a1.spec:251  \lambda_F
+        'plane_S': _types.Array('vector', (4,)),  # spec/a1.spec:252  plane_S
+        'r_O': _types.Scalar('real'),  # spec/a1.spec:253  r_O
+        'kappa': _types.Scalar('real'),  # spec/a1.spec:254  \kappa
+        'since': _types.Scalar('real'),  # spec/a1.spec:255  since
     })
     functions = _rt.frozen({
         'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1',), values=('^0_E T_d', '^E T_{d,c}')),
@@ -344,284 +341,297 @@ class c_1(_agent.ElementDefinition):
         'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'r_x_2'), values=('^E_O P_c', '^E T_{d,c}')),
         'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('s_0_E_T_p', 'lost_H'), reads=('e_x_1', 'r_x_2'), values=()),
         'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('e_x_1',), values=('^0_O P_c', '^E_O P_c', '^E T_{d,c}', '^E V_O')),
-        'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 'z_S', 's_0_E_T_p'), reads=('e_x_1', 'r_x_3'), values=('new', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z')),
+        'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 's_0_E_T_p'), reads=('e_x_1', 'r_x_3'), values=('latency', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z')),
         'f_c_e_5': _agent.FunctionInfo('^{c,e}f_{1,5}', outputs=('e_y_1',), memory=(), reads=('e_x_1',), values=('^0_O P_c', '^E_O P_c', '^E T_{d,c}', '^E V_O')),
-        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 'z_H', 's_0_E_T_p'), reads=('e_x_1', 'r_x_4'), values=('new', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z')),
+        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 's_0_E_T_p'), reads=('e_x_1', 'r_x_4'), values=('latency', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z')),
     })
 
     @staticmethod
-    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:270  ^{c,e}f_{1,1}
+    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:261  ^{c,e}f_{1,1}
         """The transition function ^{c,e}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:272
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:271  ^0_E T_d
-        v_E_T_d_c = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:272  ^E T_{d,c}
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:263
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:262  ^0_E T_d
+        v_E_T_d_c = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:263  ^E T_{d,c}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:273  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:264  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:276  ^{c,c}f_{1,1}
+    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:267  ^{c,c}f_{1,1}
         """The transition function ^{c,c}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:277
+        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:268
         out: dict = {}
         mem: dict = {}
-        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:277', m.k)  # spec/a1.spec:277  ^c c_1^{i+1}.k
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:278  ^c c_1^{i+1}.^0_E T_p
+        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:268', m.k)  # spec/a1.spec:268  ^c c_1^{i+1}.k
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:269  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
-    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:284  ^{c,e}f_{1,2}
+    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:275  ^{c,e}f_{1,2}
         """The transition function ^{c,e}f_{1,2}."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:286
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:285  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:286  ^E_O P_c
-        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:288
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:288
-        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:288  ^E T_{d,c}
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:277
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:276  ^0_O P_c
+        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:277  ^E_O P_c
+        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:279
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:279
+        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:279  ^E T_{d,c}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:290  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:281  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:293  ^{c,c}f_{1,2}
+    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:284  ^{c,c}f_{1,2}
         """The transition function ^{c,c}f_{1,2}."""
         out: dict = {}
         mem: dict = {}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:294  ^c c_1^{i+1}.^0_E T_p
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:285  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
-    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:298  ^{c,e}f_{1,3}
+    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:289  ^{c,e}f_{1,3}
         """The transition function ^{c,e}f_{1,3}."""
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:299  ^E_O P_c
-        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:301
-        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:301
-        v_E_T_d_c = None if t_2 is None or x.e_x_1 is None else op_limit_to_workspace(t_2, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:301  ^E T_{d,c}
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:290  ^E_O P_c
+        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:292
+        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:292
+        v_E_T_d_c = None if t_2 is None or x.e_x_1 is None else op_limit_to_workspace(t_2, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:292  ^E T_{d,c}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:303  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:294  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:306  ^{c,c}f_{1,3}
+    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:297  ^{c,c}f_{1,3}
         """The transition function ^{c,c}f_{1,3}."""
         out: dict = {}
         mem: dict = {}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:307  ^c c_1^{i+1}.^0_E T_p
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:308  ^c c_1^{i+1}.lost_H
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:298  ^c c_1^{i+1}.^0_E T_p
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:299  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
-    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:315  ^{c,e}f_{1,4}
+    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:306  ^{c,e}f_{1,4}
         """The transition function ^{c,e}f_{1,4}."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:317
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * m.pose_age)  # spec/a1.spec:316  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:317  ^E_O P_c
-        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:318
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:318
-        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:318  ^E T_{d,c}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:320  ^E V_O
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:309
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:308
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:308
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:308', 0)))  # spec/a1.spec:308  ^0_O P_c
+        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:309  ^E_O P_c
+        t_4 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:310
+        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        v_E_T_d_c = None if t_5 is None or x.e_x_1 is None else op_limit_to_workspace(t_5, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:310  ^E T_{d,c}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:312  ^E V_O
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_tracking_increment(v_E_T_d_c, v_E_V_O, m.lambda_F, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:321  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = None if x.e_x_1 is None else op_tracking_increment(v_E_T_d_c, v_E_V_O, m.lambda_F, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:313  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:324  ^{c,c}f_{1,4}
+    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:316  ^{c,c}f_{1,4}
         """The transition function ^{c,c}f_{1,4}."""
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * m.latency)  # spec/a1.spec:327  ^0_O P_m
-        v_new = op_is_new(x.r_x_3, m.z_S)  # spec/a1.spec:325  new
-        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), v_new, m.gate)  # spec/a1.spec:328  ^C F_O
-        t_1 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:329
-        v_C_O_P_z = None if v_C_F_O is None or t_1 is None else op_ball_position(v_C_F_O, t_1, 1, m.plane_S)  # spec/a1.spec:329  ^C_O P_z
-        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:330  ^0_O P_z
-        t_2 = v_s_0_O_P_z is None  # spec/a1.spec:332
-        t_3 = not t_2  # spec/a1.spec:332
+        t_1 = ctx.origin('r_x_3')  # spec/a1.spec:318
+        t_2 = None if t_1 is None else ctx.now - t_1  # spec/a1.spec:318
+        v_latency = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:318', 0)  # spec/a1.spec:318  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:320  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:321  ^C F_O
+        t_3 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:322
+        v_C_O_P_z = None if v_C_F_O is None or t_3 is None else op_ball_position(v_C_F_O, t_3, 1, m.plane_S)  # spec/a1.spec:322  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:323  ^0_O P_z
+        t_4 = v_s_0_O_P_z is None  # spec/a1.spec:325
+        t_5 = not t_4  # spec/a1.spec:325
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_m': v_s_0_O_P_m, 'new': v_new, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
+            ctx.named.update({ 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_3, m.since, ctx.period, m.latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:331  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_3, m.since, ctx.period, m.latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:334  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_3, m.since, ctx.period, m.latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:337  ^c c_1^{i+1}.^0 A_O
-        mem['since'] = op_held_for(t_2, m.since, ctx.period)  # spec/a1.spec:340  ^c c_1^{i+1}.since
-        mem['z_S'] = x.r_x_3  # spec/a1.spec:341  ^c c_1^{i+1}.z_S
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:342  ^c c_1^{i+1}.^0_E T_p
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_5, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:324  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_5, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:327  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_5, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:330  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = op_held_for(t_4, m.since, ctx.period)  # spec/a1.spec:333  ^c c_1^{i+1}.since
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:334  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
-    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:348  ^{c,e}f_{1,5}
+    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:340  ^{c,e}f_{1,5}
         """The transition function ^{c,e}f_{1,5}."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:350
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * m.pose_age)  # spec/a1.spec:349  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:350  ^E_O P_c
-        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:351
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:351
-        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:351  ^E T_{d,c}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:353  ^E V_O
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:342
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:341
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:341
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:341', 0)))  # spec/a1.spec:341  ^0_O P_c
+        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:342  ^E_O P_c
+        t_4 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:343
+        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:343
+        v_E_T_d_c = None if t_5 is None or x.e_x_1 is None else op_limit_to_workspace(t_5, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:343  ^E T_{d,c}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:345  ^E V_O
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_tracking_increment(v_E_T_d_c, v_E_V_O, m.lambda_F, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:354  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = None if x.e_x_1 is None else op_tracking_increment(v_E_T_d_c, v_E_V_O, m.lambda_F, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:346  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:357  ^{c,c}f_{1,5}
+    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:349  ^{c,c}f_{1,5}
         """The transition function ^{c,c}f_{1,5}."""
-        t_1 = m.latency - m.pose_age  # spec/a1.spec:360
-        v_s_0_E_T_m = None if x.e_x_1 is None else op_pose_ago(x.e_x_1, m.s_0_E_T_p, ctx.period, t_1)  # spec/a1.spec:359  ^0_E T_m
-        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:361  ^0_C T_m
-        t_2 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:363
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * m.latency)  # spec/a1.spec:362  ^0_O P_m
-        v_new = op_is_new(x.r_x_4, m.z_H)  # spec/a1.spec:358  new
-        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_2 is None or v_s_0_O_P_m is None else _rt.transform_point(t_2, v_s_0_O_P_m), v_new, m.gate)  # spec/a1.spec:363  ^C F_O
-        t_3 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:364
-        v_C_O_P_1 = None if v_C_F_O is None or t_3 is None else op_ball_position(v_C_F_O, t_3, 1, op_no_plane())  # spec/a1.spec:364  ^C_O P_1
-        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:365  r
-        t_4 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:366
-        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_4 is None else _rt.transform_point(v_s_0_C_T_m, t_4)  # spec/a1.spec:366  ^0_O P_z
-        t_5 = v_s_0_O_P_z is None  # spec/a1.spec:368
-        t_6 = not t_5  # spec/a1.spec:368
+        t_1 = ctx.origin('r_x_4')  # spec/a1.spec:351
+        t_2 = ctx.now  # spec/a1.spec:351
+        v_s_0_E_T_m = ctx.at('e_x_1', t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:351', t_2))  # spec/a1.spec:351  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:352  ^0_C T_m
+        t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:354
+        t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:350
+        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:350', 0)  # spec/a1.spec:350  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:353  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:354  ^C F_O
+        t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:355
+        v_C_O_P_1 = None if v_C_F_O is None or t_5 is None else op_ball_position(v_C_F_O, t_5, 1, op_no_plane())  # spec/a1.spec:355  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:356  r
+        t_6 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:357
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_6 is None else _rt.transform_point(v_s_0_C_T_m, t_6)  # spec/a1.spec:357  ^0_O P_z
+        t_7 = v_s_0_O_P_z is None  # spec/a1.spec:359
+        t_8 = not t_7  # spec/a1.spec:359
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, '^0_O P_m': v_s_0_O_P_m, 'new': v_new, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
+            ctx.named.update({ '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, m.latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:367  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, m.latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:370  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, m.latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:373  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:365  ^c c_1^{i+1}.r_O
-        mem['since'] = op_held_for(t_5, m.since, ctx.period)  # spec/a1.spec:377  ^c c_1^{i+1}.since
-        mem['z_H'] = x.r_x_4  # spec/a1.spec:378  ^c c_1^{i+1}.z_H
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:379  ^c c_1^{i+1}.^0_E T_p
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:358  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:361  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:364  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:356  ^c c_1^{i+1}.r_O
+        mem['since'] = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:368  ^c c_1^{i+1}.since
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:369  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
     def step_position(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,1}, ^{c,c}f_{1,1} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:272
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:271  ^0_E T_d
-        v_E_T_d_c = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:272  ^E T_{d,c}
-        t_2 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:277
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:263
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:262  ^0_E T_d
+        v_E_T_d_c = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:263  ^E T_{d,c}
+        t_2 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:268
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:273  ^e_y c_{1,1}^{i+1}
-        mem['k'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:277', m.k)  # spec/a1.spec:277  ^c c_1^{i+1}.k
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:278  ^c c_1^{i+1}.^0_E T_p
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:264  ^e_y c_{1,1}^{i+1}
+        mem['k'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:268', m.k)  # spec/a1.spec:268  ^c c_1^{i+1}.k
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:269  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,2}, ^{c,c}f_{1,2} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:286
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:285  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:286  ^E_O P_c
-        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:288
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:288
-        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:288  ^E T_{d,c}
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:277
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:276  ^0_O P_c
+        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:277  ^E_O P_c
+        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:279
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:279
+        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:279  ^E T_{d,c}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:290  ^e_y c_{1,1}^{i+1}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:294  ^c c_1^{i+1}.^0_E T_p
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:281  ^e_y c_{1,1}^{i+1}
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:285  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,4}, ^{c,c}f_{1,4} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:317
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * m.pose_age)  # spec/a1.spec:316  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:317  ^E_O P_c
-        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:318
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:318
-        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:318  ^E T_{d,c}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:320  ^E V_O
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * m.latency)  # spec/a1.spec:327  ^0_O P_m
-        v_new = op_is_new(x.r_x_3, m.z_S)  # spec/a1.spec:325  new
-        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), v_new, m.gate)  # spec/a1.spec:328  ^C F_O
-        t_4 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:329
-        v_C_O_P_z = None if v_C_F_O is None or t_4 is None else op_ball_position(v_C_F_O, t_4, 1, m.plane_S)  # spec/a1.spec:329  ^C_O P_z
-        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:330  ^0_O P_z
-        t_5 = v_s_0_O_P_z is None  # spec/a1.spec:332
-        t_6 = not t_5  # spec/a1.spec:332
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:309
+        t_2 = ctx.now  # spec/a1.spec:308
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:308
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:308
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:308', 0)))  # spec/a1.spec:308  ^0_O P_c
+        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:309  ^E_O P_c
+        t_5 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:310
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        v_E_T_d_c = None if t_6 is None or x.e_x_1 is None else op_limit_to_workspace(t_6, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:310  ^E T_{d,c}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:312  ^E V_O
+        t_7 = ctx.origin('r_x_3')  # spec/a1.spec:318
+        t_8 = None if t_7 is None else t_2 - t_7  # spec/a1.spec:318
+        v_latency = t_8 if t_8 is not None else ctx.fell_back('spec/a1.spec:318', 0)  # spec/a1.spec:318  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:320  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:321  ^C F_O
+        t_9 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:322
+        v_C_O_P_z = None if v_C_F_O is None or t_9 is None else op_ball_position(v_C_F_O, t_9, 1, m.plane_S)  # spec/a1.spec:322  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:323  ^0_O P_z
+        t_10 = v_s_0_O_P_z is None  # spec/a1.spec:325
+        t_11 = not t_10  # spec/a1.spec:325
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, '^E V_O': v_E_V_O, '^0_O P_m': v_s_0_O_P_m, 'new': v_new, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, '^E V_O': v_E_V_O, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_tracking_increment(v_E_T_d_c, v_E_V_O, m.lambda_F, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:321  ^e_y c_{1,1}^{i+1}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, m.latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:331  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, m.latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:334  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, m.latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:337  ^c c_1^{i+1}.^0 A_O
-        mem['since'] = op_held_for(t_5, m.since, ctx.period)  # spec/a1.spec:340  ^c c_1^{i+1}.since
-        mem['z_S'] = x.r_x_3  # spec/a1.spec:341  ^c c_1^{i+1}.z_S
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:342  ^c c_1^{i+1}.^0_E T_p
+        out['e_y_1'] = None if x.e_x_1 is None else op_tracking_increment(v_E_T_d_c, v_E_V_O, m.lambda_F, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:313  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_11, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:324  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_11, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:327  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_11, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:330  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = op_held_for(t_10, m.since, ctx.period)  # spec/a1.spec:333  ^c c_1^{i+1}.since
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:334  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,5}, ^{c,c}f_{1,5} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:350
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * m.pose_age)  # spec/a1.spec:349  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:350  ^E_O P_c
-        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:351
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:351
-        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:351  ^E T_{d,c}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:353  ^E V_O
-        t_4 = m.latency - m.pose_age  # spec/a1.spec:360
-        v_s_0_E_T_m = None if x.e_x_1 is None else op_pose_ago(x.e_x_1, m.s_0_E_T_p, ctx.period, t_4)  # spec/a1.spec:359  ^0_E T_m
-        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:361  ^0_C T_m
-        t_5 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:363
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * m.latency)  # spec/a1.spec:362  ^0_O P_m
-        v_new = op_is_new(x.r_x_4, m.z_H)  # spec/a1.spec:358  new
-        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_5 is None or v_s_0_O_P_m is None else _rt.transform_point(t_5, v_s_0_O_P_m), v_new, m.gate)  # spec/a1.spec:363  ^C F_O
-        t_6 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:364
-        v_C_O_P_1 = None if v_C_F_O is None or t_6 is None else op_ball_position(v_C_F_O, t_6, 1, op_no_plane())  # spec/a1.spec:364  ^C_O P_1
-        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:365  r
-        t_7 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:366
-        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_7 is None else _rt.transform_point(v_s_0_C_T_m, t_7)  # spec/a1.spec:366  ^0_O P_z
-        t_8 = v_s_0_O_P_z is None  # spec/a1.spec:368
-        t_9 = not t_8  # spec/a1.spec:368
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:342
+        t_2 = ctx.now  # spec/a1.spec:341
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:341
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:341
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:341', 0)))  # spec/a1.spec:341  ^0_O P_c
+        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:342  ^E_O P_c
+        t_5 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:343
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:343
+        v_E_T_d_c = None if t_6 is None or x.e_x_1 is None else op_limit_to_workspace(t_6, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:343  ^E T_{d,c}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:345  ^E V_O
+        t_7 = ctx.origin('r_x_4')  # spec/a1.spec:351
+        v_s_0_E_T_m = ctx.at('e_x_1', t_7 if t_7 is not None else ctx.fell_back('spec/a1.spec:351', t_2))  # spec/a1.spec:351  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:352  ^0_C T_m
+        t_8 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:354
+        t_9 = None if t_7 is None else t_2 - t_7  # spec/a1.spec:350
+        v_latency = t_9 if t_9 is not None else ctx.fell_back('spec/a1.spec:350', 0)  # spec/a1.spec:350  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:353  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_8 is None or v_s_0_O_P_m is None else _rt.transform_point(t_8, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:354  ^C F_O
+        t_10 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:355
+        v_C_O_P_1 = None if v_C_F_O is None or t_10 is None else op_ball_position(v_C_F_O, t_10, 1, op_no_plane())  # spec/a1.spec:355  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:356  r
+        t_11 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:357
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_11 is None else _rt.transform_point(v_s_0_C_T_m, t_11)  # spec/a1.spec:357  ^0_O P_z
+        t_12 = v_s_0_O_P_z is None  # spec/a1.spec:359
+        t_13 = not t_12  # spec/a1.spec:359
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, '^E V_O': v_E_V_O, '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, '^0_O P_m': v_s_0_O_P_m, 'new': v_new, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, '^E V_O': v_E_V_O, '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_tracking_increment(v_E_T_d_c, v_E_V_O, m.lambda_F, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:354  ^e_y c_{1,1}^{i+1}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_9, m.since, ctx.period, m.latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:367  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_9, m.since, ctx.period, m.latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:370  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_9, m.since, ctx.period, m.latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:373  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:365  ^c c_1^{i+1}.r_O
-        mem['since'] = op_held_for(t_8, m.since, ctx.period)  # spec/a1.spec:377  ^c c_1^{i+1}.since
-        mem['z_H'] = x.r_x_4  # spec/a1.spec:378  ^c c_1^{i+1}.z_H
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:379  ^c c_1^{i+1}.^0_E T_p
+        out['e_y_1'] = None if x.e_x_1 is None else op_tracking_increment(v_E_T_d_c, v_E_V_O, m.lambda_F, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:346  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_13, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:358  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_13, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:361  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_13, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:364  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:356  ^c c_1^{i+1}.r_O
+        mem['since'] = op_held_for(t_12, m.since, ctx.period)  # spec/a1.spec:368  ^c c_1^{i+1}.since
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:369  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,3}, ^{c,c}f_{1,3} in one step: values they share are computed once."""
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:299  ^E_O P_c
-        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:301
-        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:301
-        v_E_T_d_c = None if t_2 is None or x.e_x_1 is None else op_limit_to_workspace(t_2, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:301  ^E T_{d,c}
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:290  ^E_O P_c
+        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:292
+        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:292
+        v_E_T_d_c = None if t_2 is None or x.e_x_1 is None else op_limit_to_workspace(t_2, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:292  ^E T_{d,c}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:303  ^e_y c_{1,1}^{i+1}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:307  ^c c_1^{i+1}.^0_E T_p
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:308  ^c c_1^{i+1}.lost_H
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:294  ^e_y c_{1,1}^{i+1}
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:298  ^c c_1^{i+1}.^0_E T_p
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:299  ^c c_1^{i+1}.lost_H
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -633,34 +643,34 @@ class c_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:399
+    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:389
         """Task track_ball: position -> pb_eol_sac on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:387
-        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:387
-        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:387
-        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:387', 1)) < 0.01  # spec/a1.spec:387
-        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:386
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:377
+        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:377
+        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:377
+        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:377', 1)) < 0.01  # spec/a1.spec:377
+        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:376
 
     @staticmethod
-    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:400
+    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:390
         """Task track_ball: pb_eol_sac -> pb_eol_eih when ^r_x c_{1,2} is not none."""
-        return x.r_x_2 is not None  # spec/a1.spec:400
+        return x.r_x_2 is not None  # spec/a1.spec:390
 
     @staticmethod
-    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:401
+    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:391
         """Task track_ball: pb_eol_eih -> pb_eol_sac on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit."""
-        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:392
+        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:382
 
     tasks = _rt.frozen({
         'track_ball': _agent.TaskInfo(
             'track_ball', initial='position', states=('position', 'pb_eol_sac', 'pb_eol_eih'),
             transitions=(
                 _agent.TransitionInfo('position', 'pb_eol_sac', 'guard_track_ball_1', 'on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01',
-                                      'spec/a1.spec:386', reads=('e_x_1', 'r_x_1')),
+                                      'spec/a1.spec:376', reads=('e_x_1', 'r_x_1')),
                 _agent.TransitionInfo('pb_eol_sac', 'pb_eol_eih', 'guard_track_ball_2', 'when ^r_x c_{1,2} is not none',
-                                      'spec/a1.spec:400', reads=('r_x_2',)),
+                                      'spec/a1.spec:390', reads=('r_x_2',)),
                 _agent.TransitionInfo('pb_eol_eih', 'pb_eol_sac', 'guard_track_ball_3', 'on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit',
-                                      'spec/a1.spec:392', reads=('r_x_2',)),
+                                      'spec/a1.spec:382', reads=('r_x_2',)),
             ),
             final=()),
     })
@@ -669,86 +679,82 @@ class c_1(_agent.ElementDefinition):
 # ---- the agent: element instances and the links between their buffers ----------------------
 def _memory_a_1() -> dict[str, dict]:
     """Initial memory of every element, instant 0."""
-    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:226
-    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:227
-    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:228
+    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:223
+    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:224
+    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:225
     return {
         'e_1_1': {
-            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:122  model
-            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:123  gear
-            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:124  offset
-            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:125  \Theta_p
+            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:119  model
+            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:120  gear
+            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:121  offset
+            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:122  \Theta_p
         },
         'r_1_1': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:164  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:165  hsv_high
-            'min_area': 12,  # spec/a1.spec:166  min_area
-            'aspect': 0.5,  # spec/a1.spec:167  aspect
-            'hu_1': 0.03,  # spec/a1.spec:168  hu_1
-            'radius': 0.03,  # spec/a1.spec:169  radius
-            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:172  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:161  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:162  hsv_high
+            'min_area': 12,  # spec/a1.spec:163  min_area
+            'aspect': 0.5,  # spec/a1.spec:164  aspect
+            'hu_1': 0.03,  # spec/a1.spec:165  hu_1
+            'radius': 0.03,  # spec/a1.spec:166  radius
+            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:169  plane
         },
         'r_1_2': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:164 (via spec/a1.spec:185)  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:165 (via spec/a1.spec:185)  hsv_high
-            'min_area': 12,  # spec/a1.spec:166 (via spec/a1.spec:185)  min_area
-            'aspect': 0.5,  # spec/a1.spec:167 (via spec/a1.spec:185)  aspect
-            'hu_1': 0.03,  # spec/a1.spec:168 (via spec/a1.spec:185)  hu_1
-            'radius': 0.03,  # spec/a1.spec:169 (via spec/a1.spec:185)  radius
-            'plane': op_no_plane(),  # spec/a1.spec:186  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:161 (via spec/a1.spec:182)  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:162 (via spec/a1.spec:182)  hsv_high
+            'min_area': 12,  # spec/a1.spec:163 (via spec/a1.spec:182)  min_area
+            'aspect': 0.5,  # spec/a1.spec:164 (via spec/a1.spec:182)  aspect
+            'hu_1': 0.03,  # spec/a1.spec:165 (via spec/a1.spec:182)  hu_1
+            'radius': 0.03,  # spec/a1.spec:166 (via spec/a1.spec:182)  radius
+            'plane': op_no_plane(),  # spec/a1.spec:183  plane
         },
         'r_1_3': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:196  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:197  hsv_high
-            'min_area': 12,  # spec/a1.spec:198  min_area
-            'aspect': 0.5,  # spec/a1.spec:199  aspect
-            'hu_1': 0.03,  # spec/a1.spec:200  hu_1
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:193  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:194  hsv_high
+            'min_area': 12,  # spec/a1.spec:195  min_area
+            'aspect': 0.5,  # spec/a1.spec:196  aspect
+            'hu_1': 0.03,  # spec/a1.spec:197  hu_1
         },
         'r_1_4': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:196 (via spec/a1.spec:210)  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:197 (via spec/a1.spec:210)  hsv_high
-            'min_area': 12,  # spec/a1.spec:198 (via spec/a1.spec:210)  min_area
-            'aspect': 0.5,  # spec/a1.spec:199 (via spec/a1.spec:210)  aspect
-            'hu_1': 0.03,  # spec/a1.spec:200 (via spec/a1.spec:210)  hu_1
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:193 (via spec/a1.spec:207)  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:194 (via spec/a1.spec:207)  hsv_high
+            'min_area': 12,  # spec/a1.spec:195 (via spec/a1.spec:207)  min_area
+            'aspect': 0.5,  # spec/a1.spec:196 (via spec/a1.spec:207)  aspect
+            'hu_1': 0.03,  # spec/a1.spec:197 (via spec/a1.spec:207)  hu_1
         },
         'c_1': {
-            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:222  ^0_C T
-            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:223  ^E_C T
-            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:224  ^E_O T_d
-            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:225  trajectory
-            'k': 0,  # spec/a1.spec:229  k
-            'tolerance': 0.00005,  # spec/a1.spec:230  tolerance
-            's_0_E_T_p': None,  # spec/a1.spec:231  ^0_E T_p
-            'lambda_P': 40,  # spec/a1.spec:232  \lambda_P
-            'lambda_S': 25,  # spec/a1.spec:233  \lambda_S
-            'lambda_H': 12,  # spec/a1.spec:234  \lambda_H
-            'v_max': 0.3,  # spec/a1.spec:235  v_max
-            'omega_max': 0.5,  # spec/a1.spec:236  \omega_max
-            'a_max': 1.0,  # spec/a1.spec:237  a_max
-            'epsilon_max': 2.0,  # spec/a1.spec:238  \epsilon_max
-            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:239  box_min
-            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:240  box_max
-            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:241  approach
-            'cone': 0.35,  # spec/a1.spec:242  cone
-            'lost_H': 0,  # spec/a1.spec:243  lost_H
-            'lost_limit': 0.3,  # spec/a1.spec:244  lost_limit
-            's_0_O_P_e': None,  # spec/a1.spec:246  ^0_O P_e
-            's_0_V_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:247  ^0 V_O
-            's_0_A_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:248  ^0 A_O
-            'alpha': 0.4,  # spec/a1.spec:249  \alpha
-            'beta': 0.08,  # spec/a1.spec:250  \beta
-            'gamma': 0.005,  # spec/a1.spec:251  \gamma
-            'coast': 0.2,  # spec/a1.spec:252  coast
-            'latency': 0.041,  # spec/a1.spec:255  latency
-            'pose_age': 0.003,  # spec/a1.spec:256  pose_age
-            'gate': 40,  # spec/a1.spec:257  gate
-            'lambda_F': 20,  # spec/a1.spec:258  \lambda_F
-            'plane_S': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:259  plane_S
-            'r_O': 0,  # spec/a1.spec:260  r_O
-            'kappa': 0.05,  # spec/a1.spec:261  \kappa
-            'since': 0,  # spec/a1.spec:262  since
-            'z_S': None,  # spec/a1.spec:263  z_S
-            'z_H': None,  # spec/a1.spec:264  z_H
+            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:219  ^0_C T
+            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:220  ^E_C T
+            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:221  ^E_O T_d
+            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:222  trajectory
+            'k': 0,  # spec/a1.spec:226  k
+            'tolerance': 0.00005,  # spec/a1.spec:227  tolerance
+            's_0_E_T_p': None,  # spec/a1.spec:228  ^0_E T_p
+            'lambda_P': 40,  # spec/a1.spec:229  \lambda_P
+            'lambda_S': 25,  # spec/a1.spec:230  \lambda_S
+            'lambda_H': 12,  # spec/a1.spec:231  \lambda_H
+            'v_max': 0.3,  # spec/a1.spec:232  v_max
+            'omega_max': 0.5,  # spec/a1.spec:233  \omega_max
+            'a_max': 1.0,  # spec/a1.spec:234  a_max
+            'epsilon_max': 2.0,  # spec/a1.spec:235  \epsilon_max
+            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:236  box_min
+            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:237  box_max
+            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:238  approach
+            'cone': 0.35,  # spec/a1.spec:239  cone
+            'lost_H': 0,  # spec/a1.spec:240  lost_H
+            'lost_limit': 0.3,  # spec/a1.spec:241  lost_limit
+            's_0_O_P_e': None,  # spec/a1.spec:243  ^0_O P_e
+            's_0_V_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:244  ^0 V_O
+            's_0_A_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:245  ^0 A_O
+            'alpha': 0.4,  # spec/a1.spec:246  \alpha
+            'beta': 0.08,  # spec/a1.spec:247  \beta
+            'gamma': 0.005,  # spec/a1.spec:248  \gamma
+            'coast': 0.2,  # spec/a1.spec:249  coast
+            'gate': 40,  # spec/a1.spec:250  gate
+            'lambda_F': 20,  # spec/a1.spec:251  \lambda_F
+            'plane_S': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:252  plane_S
+            'r_O': 0,  # spec/a1.spec:253  r_O
+            'kappa': 0.05,  # spec/a1.spec:254  \kappa
+            'since': 0,  # spec/a1.spec:255  since
         },
     }
 
@@ -758,44 +764,44 @@ AGENT = _agent.AgentDefinition(
     source=SOURCE,
     elements=(
         _agent.ElementInstance('E_1', 'E_1', E_1, period_us=2000, phase_us=0, device='irp6',
-                               buffers={'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}'}),  # spec/a1.spec:93  E_1
+                               buffers={'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}'}),  # spec/a1.spec:90  E_1
         _agent.ElementInstance('R_1_1', 'R_{1,1}', R_1_1, period_us=40000, phase_us=0, device='R_1_1',
-                               buffers={'r_y_1': '^r_y R_{1,1,1}', 'r_y_3': '^r_y R_{1,1,3}'}),  # spec/a1.spec:100  R_{1,1}
+                               buffers={'r_y_1': '^r_y R_{1,1,1}', 'r_y_3': '^r_y R_{1,1,3}'}),  # spec/a1.spec:97  R_{1,1}
         _agent.ElementInstance('R_1_2', 'R_{1,2}', R_1_2, period_us=40000, phase_us=0, device='R_1_2',
-                               buffers={'r_y_2': '^r_y R_{1,2,2}', 'r_y_4': '^r_y R_{1,2,4}'}),  # spec/a1.spec:107  R_{1,2}
+                               buffers={'r_y_2': '^r_y R_{1,2,2}', 'r_y_4': '^r_y R_{1,2,4}'}),  # spec/a1.spec:104  R_{1,2}
         _agent.ElementInstance('e_1_1', 'e_{1,1}', e_1_1, period_us=2000, phase_us=0, device=None,
                                buffers={'E_x': '^E_x e_{1,1}', 'c_x': '^c_x e_{1,1}', 'E_y': '^E_y e_{1,1}', 'c_y': '^c_y e_{1,1}'},
-                               memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:115  e_{1,1}
+                               memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:112  e_{1,1}
         _agent.ElementInstance('r_1_1', 'r_{1,1}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,1,1}', 'c_y': '^c_y r_{1,1}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:159  r_{1,1}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:156  r_{1,1}
         _agent.ElementInstance('r_1_2', 'r_{1,2}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,2,2}', 'c_y': '^c_y r_{1,2}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:185  r_{1,2}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:182  r_{1,2}
         _agent.ElementInstance('r_1_3', 'r_{1,3}', r_1_3, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,3,1}', 'c_y': '^c_y r_{1,3}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:191  r_{1,3}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:188  r_{1,3}
         _agent.ElementInstance('r_1_4', 'r_{1,4}', r_1_3, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,4,2}', 'c_y': '^c_y r_{1,4}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:210  r_{1,4}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:207  r_{1,4}
         _agent.ElementInstance('c_1', 'c_1', c_1, period_us=2000, phase_us=1000, device=None,
                                buffers={'e_x_1': '^e_x c_{1,1}', 'r_x_1': '^r_x c_{1,1}', 'r_x_2': '^r_x c_{1,2}', 'r_x_3': '^r_x c_{1,3}', 'r_x_4': '^r_x c_{1,4}', 'e_y_1': '^e_y c_{1,1}'},
                                behaviours={'position': ('f_c_e_1', 'f_c_c_1'), 'pb_eol_sac': ('f_c_e_2', 'f_c_c_2'), 'pb_eol_sac_predictive': ('f_c_e_4', 'f_c_c_4'), 'pb_eol_eih_predictive': ('f_c_e_5', 'f_c_c_5'), 'pb_eol_eih': ('f_c_e_3', 'f_c_c_3')},
-                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 's_0_E_T_p': '^0_E T_p', 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit', 's_0_O_P_e': '^0_O P_e', 's_0_V_O': '^0 V_O', 's_0_A_O': '^0 A_O', 'alpha': '\\alpha', 'beta': '\\beta', 'gamma': '\\gamma', 'coast': 'coast', 'latency': 'latency', 'pose_age': 'pose_age', 'gate': 'gate', 'lambda_F': '\\lambda_F', 'plane_S': 'plane_S', 'r_O': 'r_O', 'kappa': '\\kappa', 'since': 'since', 'z_S': 'z_S', 'z_H': 'z_H'}),  # spec/a1.spec:213  c_1
+                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 's_0_E_T_p': '^0_E T_p', 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit', 's_0_O_P_e': '^0_O P_e', 's_0_V_O': '^0 V_O', 's_0_A_O': '^0 A_O', 'alpha': '\\alpha', 'beta': '\\beta', 'gamma': '\\gamma', 'coast': 'coast', 'gate': 'gate', 'lambda_F': '\\lambda_F', 'plane_S': 'plane_S', 'r_O': 'r_O', 'kappa': '\\kappa', 'since': 'since'}),  # spec/a1.spec:210  c_1
     ),
     links=(
-        _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:96
-        _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:117
-        _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:118
-        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:161
-        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:161 (via spec/a1.spec:185)
-        _agent.Link('R_1_1', 'r_y_3', 'r_1_3', 'R_x_1'),  # spec/a1.spec:193
-        _agent.Link('R_1_2', 'r_y_4', 'r_1_4', 'R_x_1'),  # spec/a1.spec:193 (via spec/a1.spec:210)
-        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:215
-        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:216
-        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:217
-        _agent.Link('r_1_3', 'c_y', 'c_1', 'r_x_3'),  # spec/a1.spec:218
-        _agent.Link('r_1_4', 'c_y', 'c_1', 'r_x_4'),  # spec/a1.spec:219
+        _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:93
+        _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:114
+        _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:115
+        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:158
+        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:158 (via spec/a1.spec:182)
+        _agent.Link('R_1_1', 'r_y_3', 'r_1_3', 'R_x_1'),  # spec/a1.spec:190
+        _agent.Link('R_1_2', 'r_y_4', 'r_1_4', 'R_x_1'),  # spec/a1.spec:190 (via spec/a1.spec:207)
+        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:212
+        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:213
+        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:214
+        _agent.Link('r_1_3', 'c_y', 'c_1', 'r_x_3'),  # spec/a1.spec:215
+        _agent.Link('r_1_4', 'c_y', 'c_1', 'r_x_4'),  # spec/a1.spec:216
     ),
     initial_memory=_memory_a_1,
 )
@@ -808,104 +814,104 @@ SPEC_LINES = _rt.frozen({
     34: 'spec/a1.spec:31', 35: 'spec/a1.spec:32', 36: 'spec/a1.spec:36', 37: 'spec/a1.spec:41',
     38: 'spec/a1.spec:44', 39: 'spec/a1.spec:45', 40: 'spec/a1.spec:46', 41: 'spec/a1.spec:47',
     42: 'spec/a1.spec:48', 43: 'spec/a1.spec:49', 44: 'spec/a1.spec:50', 45: 'spec/a1.spec:54',
-    46: 'spec/a1.spec:56', 47: 'spec/a1.spec:58', 48: 'spec/a1.spec:61', 49: 'spec/a1.spec:64',
-    50: 'spec/a1.spec:67', 51: 'spec/a1.spec:71', 52: 'spec/a1.spec:73', 53: 'spec/a1.spec:74',
-    54: 'spec/a1.spec:75', 55: 'spec/a1.spec:77', 56: 'spec/a1.spec:82', 57: 'spec/a1.spec:83',
-    58: 'spec/a1.spec:84', 59: 'spec/a1.spec:85', 62: 'spec/a1.spec:88', 63: 'spec/a1.spec:89',
-    71: 'spec/a1.spec:96', 74: 'spec/a1.spec:97', 83: 'spec/a1.spec:103', 84: 'spec/a1.spec:104',
-    93: 'spec/a1.spec:110', 94: 'spec/a1.spec:111', 103: 'spec/a1.spec:117', 104: 'spec/a1.spec:118',
-    107: 'spec/a1.spec:119', 108: 'spec/a1.spec:120', 114: 'spec/a1.spec:122', 115: 'spec/a1.spec:123',
-    116: 'spec/a1.spec:124', 117: 'spec/a1.spec:125', 126: 'spec/a1.spec:128', 128: 'spec/a1.spec:129',
-    133: 'spec/a1.spec:130', 137: 'spec/a1.spec:138', 139: 'spec/a1.spec:139', 140: 'spec/a1.spec:140',
-    141: 'spec/a1.spec:144', 142: 'spec/a1.spec:143', 143: 'spec/a1.spec:143', 148: 'spec/a1.spec:145',
-    152: 'spec/a1.spec:150', 154: 'spec/a1.spec:151', 155: 'spec/a1.spec:152', 156: 'spec/a1.spec:154',
-    157: 'spec/a1.spec:153', 162: 'spec/a1.spec:153', 168: 'spec/a1.spec:129', 169: 'spec/a1.spec:139',
-    170: 'spec/a1.spec:140', 171: 'spec/a1.spec:144', 172: 'spec/a1.spec:143', 173: 'spec/a1.spec:143',
-    178: 'spec/a1.spec:130', 179: 'spec/a1.spec:145', 180: 'spec/a1.spec:153', 193: 'spec/a1.spec:161',
-    196: 'spec/a1.spec:162', 202: 'spec/a1.spec:164', 203: 'spec/a1.spec:165', 204: 'spec/a1.spec:166',
-    205: 'spec/a1.spec:167', 206: 'spec/a1.spec:168', 207: 'spec/a1.spec:169', 208: 'spec/a1.spec:172',
-    215: 'spec/a1.spec:175', 217: 'spec/a1.spec:176', 218: 'spec/a1.spec:176', 219: 'spec/a1.spec:177',
-    220: 'spec/a1.spec:178', 221: 'spec/a1.spec:179', 222: 'spec/a1.spec:180', 227: 'spec/a1.spec:180',
-    240: 'spec/a1.spec:193', 243: 'spec/a1.spec:194', 249: 'spec/a1.spec:196', 250: 'spec/a1.spec:197',
-    251: 'spec/a1.spec:198', 252: 'spec/a1.spec:199', 253: 'spec/a1.spec:200', 260: 'spec/a1.spec:203',
-    262: 'spec/a1.spec:204', 263: 'spec/a1.spec:204', 264: 'spec/a1.spec:205', 265: 'spec/a1.spec:205',
-    266: 'spec/a1.spec:206', 271: 'spec/a1.spec:206', 284: 'spec/a1.spec:215', 285: 'spec/a1.spec:216',
-    286: 'spec/a1.spec:217', 287: 'spec/a1.spec:218', 288: 'spec/a1.spec:219', 291: 'spec/a1.spec:220',
-    301: 'spec/a1.spec:222', 302: 'spec/a1.spec:223', 303: 'spec/a1.spec:224', 304: 'spec/a1.spec:225',
-    305: 'spec/a1.spec:229', 306: 'spec/a1.spec:230', 307: 'spec/a1.spec:231', 308: 'spec/a1.spec:232',
-    309: 'spec/a1.spec:233', 310: 'spec/a1.spec:234', 311: 'spec/a1.spec:235', 312: 'spec/a1.spec:236',
-    313: 'spec/a1.spec:237', 314: 'spec/a1.spec:238', 315: 'spec/a1.spec:239', 316: 'spec/a1.spec:240',
-    317: 'spec/a1.spec:241', 318: 'spec/a1.spec:242', 319: 'spec/a1.spec:243', 320: 'spec/a1.spec:244',
-    321: 'spec/a1.spec:246', 322: 'spec/a1.spec:247', 323: 'spec/a1.spec:248', 324: 'spec/a1.spec:249',
-    325: 'spec/a1.spec:250', 326: 'spec/a1.spec:251', 327: 'spec/a1.spec:252', 328: 'spec/a1.spec:255',
-    329: 'spec/a1.spec:256', 330: 'spec/a1.spec:257', 331: 'spec/a1.spec:258', 332: 'spec/a1.spec:259',
-    333: 'spec/a1.spec:260', 334: 'spec/a1.spec:261', 335: 'spec/a1.spec:262', 336: 'spec/a1.spec:263',
-    337: 'spec/a1.spec:264', 353: 'spec/a1.spec:270', 355: 'spec/a1.spec:272', 356: 'spec/a1.spec:271',
-    357: 'spec/a1.spec:272', 362: 'spec/a1.spec:273', 366: 'spec/a1.spec:276', 368: 'spec/a1.spec:277',
-    371: 'spec/a1.spec:277', 372: 'spec/a1.spec:278', 376: 'spec/a1.spec:284', 378: 'spec/a1.spec:286',
-    379: 'spec/a1.spec:285', 380: 'spec/a1.spec:286', 381: 'spec/a1.spec:288', 382: 'spec/a1.spec:288',
-    383: 'spec/a1.spec:288', 388: 'spec/a1.spec:290', 392: 'spec/a1.spec:293', 396: 'spec/a1.spec:294',
-    400: 'spec/a1.spec:298', 402: 'spec/a1.spec:299', 403: 'spec/a1.spec:301', 404: 'spec/a1.spec:301',
-    405: 'spec/a1.spec:301', 410: 'spec/a1.spec:303', 414: 'spec/a1.spec:306', 418: 'spec/a1.spec:307',
-    419: 'spec/a1.spec:308', 423: 'spec/a1.spec:315', 425: 'spec/a1.spec:317', 426: 'spec/a1.spec:316',
-    427: 'spec/a1.spec:317', 428: 'spec/a1.spec:318', 429: 'spec/a1.spec:318', 430: 'spec/a1.spec:318',
-    431: 'spec/a1.spec:320', 436: 'spec/a1.spec:321', 440: 'spec/a1.spec:324', 442: 'spec/a1.spec:327',
-    443: 'spec/a1.spec:325', 444: 'spec/a1.spec:328', 445: 'spec/a1.spec:329', 446: 'spec/a1.spec:329',
-    447: 'spec/a1.spec:330', 448: 'spec/a1.spec:332', 449: 'spec/a1.spec:332', 454: 'spec/a1.spec:331',
-    455: 'spec/a1.spec:334', 456: 'spec/a1.spec:337', 457: 'spec/a1.spec:340', 458: 'spec/a1.spec:341',
-    459: 'spec/a1.spec:342', 463: 'spec/a1.spec:348', 465: 'spec/a1.spec:350', 466: 'spec/a1.spec:349',
-    467: 'spec/a1.spec:350', 468: 'spec/a1.spec:351', 469: 'spec/a1.spec:351', 470: 'spec/a1.spec:351',
-    471: 'spec/a1.spec:353', 476: 'spec/a1.spec:354', 480: 'spec/a1.spec:357', 482: 'spec/a1.spec:360',
-    483: 'spec/a1.spec:359', 484: 'spec/a1.spec:361', 485: 'spec/a1.spec:363', 486: 'spec/a1.spec:362',
-    487: 'spec/a1.spec:358', 488: 'spec/a1.spec:363', 489: 'spec/a1.spec:364', 490: 'spec/a1.spec:364',
-    491: 'spec/a1.spec:365', 492: 'spec/a1.spec:366', 493: 'spec/a1.spec:366', 494: 'spec/a1.spec:368',
-    495: 'spec/a1.spec:368', 500: 'spec/a1.spec:367', 501: 'spec/a1.spec:370', 502: 'spec/a1.spec:373',
-    503: 'spec/a1.spec:365', 504: 'spec/a1.spec:377', 505: 'spec/a1.spec:378', 506: 'spec/a1.spec:379',
-    512: 'spec/a1.spec:272', 513: 'spec/a1.spec:271', 514: 'spec/a1.spec:272', 515: 'spec/a1.spec:277',
-    520: 'spec/a1.spec:273', 521: 'spec/a1.spec:277', 522: 'spec/a1.spec:278', 528: 'spec/a1.spec:286',
-    529: 'spec/a1.spec:285', 530: 'spec/a1.spec:286', 531: 'spec/a1.spec:288', 532: 'spec/a1.spec:288',
-    533: 'spec/a1.spec:288', 538: 'spec/a1.spec:290', 539: 'spec/a1.spec:294', 545: 'spec/a1.spec:317',
-    546: 'spec/a1.spec:316', 547: 'spec/a1.spec:317', 548: 'spec/a1.spec:318', 549: 'spec/a1.spec:318',
-    550: 'spec/a1.spec:318', 551: 'spec/a1.spec:320', 552: 'spec/a1.spec:327', 553: 'spec/a1.spec:325',
-    554: 'spec/a1.spec:328', 555: 'spec/a1.spec:329', 556: 'spec/a1.spec:329', 557: 'spec/a1.spec:330',
-    558: 'spec/a1.spec:332', 559: 'spec/a1.spec:332', 564: 'spec/a1.spec:321', 565: 'spec/a1.spec:331',
-    566: 'spec/a1.spec:334', 567: 'spec/a1.spec:337', 568: 'spec/a1.spec:340', 569: 'spec/a1.spec:341',
-    570: 'spec/a1.spec:342', 576: 'spec/a1.spec:350', 577: 'spec/a1.spec:349', 578: 'spec/a1.spec:350',
-    579: 'spec/a1.spec:351', 580: 'spec/a1.spec:351', 581: 'spec/a1.spec:351', 582: 'spec/a1.spec:353',
-    583: 'spec/a1.spec:360', 584: 'spec/a1.spec:359', 585: 'spec/a1.spec:361', 586: 'spec/a1.spec:363',
-    587: 'spec/a1.spec:362', 588: 'spec/a1.spec:358', 589: 'spec/a1.spec:363', 590: 'spec/a1.spec:364',
-    591: 'spec/a1.spec:364', 592: 'spec/a1.spec:365', 593: 'spec/a1.spec:366', 594: 'spec/a1.spec:366',
-    595: 'spec/a1.spec:368', 596: 'spec/a1.spec:368', 601: 'spec/a1.spec:354', 602: 'spec/a1.spec:367',
-    603: 'spec/a1.spec:370', 604: 'spec/a1.spec:373', 605: 'spec/a1.spec:365', 606: 'spec/a1.spec:377',
-    607: 'spec/a1.spec:378', 608: 'spec/a1.spec:379', 614: 'spec/a1.spec:299', 615: 'spec/a1.spec:301',
-    616: 'spec/a1.spec:301', 617: 'spec/a1.spec:301', 622: 'spec/a1.spec:303', 623: 'spec/a1.spec:307',
-    624: 'spec/a1.spec:308', 636: 'spec/a1.spec:399', 638: 'spec/a1.spec:387', 639: 'spec/a1.spec:387',
-    640: 'spec/a1.spec:387', 641: 'spec/a1.spec:387', 642: 'spec/a1.spec:386', 645: 'spec/a1.spec:400',
-    647: 'spec/a1.spec:400', 650: 'spec/a1.spec:401', 652: 'spec/a1.spec:392', 672: 'spec/a1.spec:226',
-    673: 'spec/a1.spec:227', 674: 'spec/a1.spec:228', 677: 'spec/a1.spec:122', 678: 'spec/a1.spec:123',
-    679: 'spec/a1.spec:124', 680: 'spec/a1.spec:125', 683: 'spec/a1.spec:164', 684: 'spec/a1.spec:165',
-    685: 'spec/a1.spec:166', 686: 'spec/a1.spec:167', 687: 'spec/a1.spec:168', 688: 'spec/a1.spec:169',
-    689: 'spec/a1.spec:172', 692: 'spec/a1.spec:164 (via spec/a1.spec:185)',
-    693: 'spec/a1.spec:165 (via spec/a1.spec:185)', 694: 'spec/a1.spec:166 (via spec/a1.spec:185)',
-    695: 'spec/a1.spec:167 (via spec/a1.spec:185)', 696: 'spec/a1.spec:168 (via spec/a1.spec:185)',
-    697: 'spec/a1.spec:169 (via spec/a1.spec:185)', 698: 'spec/a1.spec:186', 701: 'spec/a1.spec:196',
-    702: 'spec/a1.spec:197', 703: 'spec/a1.spec:198', 704: 'spec/a1.spec:199', 705: 'spec/a1.spec:200',
-    708: 'spec/a1.spec:196 (via spec/a1.spec:210)', 709: 'spec/a1.spec:197 (via spec/a1.spec:210)',
-    710: 'spec/a1.spec:198 (via spec/a1.spec:210)', 711: 'spec/a1.spec:199 (via spec/a1.spec:210)',
-    712: 'spec/a1.spec:200 (via spec/a1.spec:210)', 715: 'spec/a1.spec:222', 716: 'spec/a1.spec:223',
-    717: 'spec/a1.spec:224', 718: 'spec/a1.spec:225', 719: 'spec/a1.spec:229', 720: 'spec/a1.spec:230',
-    721: 'spec/a1.spec:231', 722: 'spec/a1.spec:232', 723: 'spec/a1.spec:233', 724: 'spec/a1.spec:234',
-    725: 'spec/a1.spec:235', 726: 'spec/a1.spec:236', 727: 'spec/a1.spec:237', 728: 'spec/a1.spec:238',
-    729: 'spec/a1.spec:239', 730: 'spec/a1.spec:240', 731: 'spec/a1.spec:241', 732: 'spec/a1.spec:242',
-    733: 'spec/a1.spec:243', 734: 'spec/a1.spec:244', 735: 'spec/a1.spec:246', 736: 'spec/a1.spec:247',
-    737: 'spec/a1.spec:248', 738: 'spec/a1.spec:249', 739: 'spec/a1.spec:250', 740: 'spec/a1.spec:251',
-    741: 'spec/a1.spec:252', 742: 'spec/a1.spec:255', 743: 'spec/a1.spec:256', 744: 'spec/a1.spec:257',
-    745: 'spec/a1.spec:258', 746: 'spec/a1.spec:259', 747: 'spec/a1.spec:260', 748: 'spec/a1.spec:261',
-    749: 'spec/a1.spec:262', 750: 'spec/a1.spec:263', 751: 'spec/a1.spec:264', 761: 'spec/a1.spec:93',
-    763: 'spec/a1.spec:100', 765: 'spec/a1.spec:107', 768: 'spec/a1.spec:115', 771: 'spec/a1.spec:159',
-    774: 'spec/a1.spec:185', 777: 'spec/a1.spec:191', 780: 'spec/a1.spec:210', 784: 'spec/a1.spec:213',
-    787: 'spec/a1.spec:96', 788: 'spec/a1.spec:117', 789: 'spec/a1.spec:118', 790: 'spec/a1.spec:161',
-    791: 'spec/a1.spec:161 (via spec/a1.spec:185)', 792: 'spec/a1.spec:193',
-    793: 'spec/a1.spec:193 (via spec/a1.spec:210)', 794: 'spec/a1.spec:215', 795: 'spec/a1.spec:216',
-    796: 'spec/a1.spec:217', 797: 'spec/a1.spec:218', 798: 'spec/a1.spec:219',
+    46: 'spec/a1.spec:56', 47: 'spec/a1.spec:60', 48: 'spec/a1.spec:63', 49: 'spec/a1.spec:66',
+    50: 'spec/a1.spec:70', 51: 'spec/a1.spec:71', 52: 'spec/a1.spec:72', 53: 'spec/a1.spec:74',
+    54: 'spec/a1.spec:79', 55: 'spec/a1.spec:80', 56: 'spec/a1.spec:81', 57: 'spec/a1.spec:82',
+    60: 'spec/a1.spec:85', 61: 'spec/a1.spec:86', 69: 'spec/a1.spec:93', 72: 'spec/a1.spec:94',
+    81: 'spec/a1.spec:100', 82: 'spec/a1.spec:101', 91: 'spec/a1.spec:107', 92: 'spec/a1.spec:108',
+    101: 'spec/a1.spec:114', 102: 'spec/a1.spec:115', 105: 'spec/a1.spec:116', 106: 'spec/a1.spec:117',
+    112: 'spec/a1.spec:119', 113: 'spec/a1.spec:120', 114: 'spec/a1.spec:121', 115: 'spec/a1.spec:122',
+    124: 'spec/a1.spec:125', 126: 'spec/a1.spec:126', 131: 'spec/a1.spec:127', 135: 'spec/a1.spec:135',
+    137: 'spec/a1.spec:136', 138: 'spec/a1.spec:137', 139: 'spec/a1.spec:141', 140: 'spec/a1.spec:140',
+    141: 'spec/a1.spec:140', 146: 'spec/a1.spec:142', 150: 'spec/a1.spec:147', 152: 'spec/a1.spec:148',
+    153: 'spec/a1.spec:149', 154: 'spec/a1.spec:151', 155: 'spec/a1.spec:150', 160: 'spec/a1.spec:150',
+    166: 'spec/a1.spec:126', 167: 'spec/a1.spec:136', 168: 'spec/a1.spec:137', 169: 'spec/a1.spec:141',
+    170: 'spec/a1.spec:140', 171: 'spec/a1.spec:140', 176: 'spec/a1.spec:127', 177: 'spec/a1.spec:142',
+    178: 'spec/a1.spec:150', 191: 'spec/a1.spec:158', 194: 'spec/a1.spec:159', 200: 'spec/a1.spec:161',
+    201: 'spec/a1.spec:162', 202: 'spec/a1.spec:163', 203: 'spec/a1.spec:164', 204: 'spec/a1.spec:165',
+    205: 'spec/a1.spec:166', 206: 'spec/a1.spec:169', 213: 'spec/a1.spec:172', 215: 'spec/a1.spec:173',
+    216: 'spec/a1.spec:173', 217: 'spec/a1.spec:174', 218: 'spec/a1.spec:175', 219: 'spec/a1.spec:176',
+    220: 'spec/a1.spec:177', 225: 'spec/a1.spec:177', 238: 'spec/a1.spec:190', 241: 'spec/a1.spec:191',
+    247: 'spec/a1.spec:193', 248: 'spec/a1.spec:194', 249: 'spec/a1.spec:195', 250: 'spec/a1.spec:196',
+    251: 'spec/a1.spec:197', 258: 'spec/a1.spec:200', 260: 'spec/a1.spec:201', 261: 'spec/a1.spec:201',
+    262: 'spec/a1.spec:202', 263: 'spec/a1.spec:202', 264: 'spec/a1.spec:203', 269: 'spec/a1.spec:203',
+    282: 'spec/a1.spec:212', 283: 'spec/a1.spec:213', 284: 'spec/a1.spec:214', 285: 'spec/a1.spec:215',
+    286: 'spec/a1.spec:216', 289: 'spec/a1.spec:217', 302: 'spec/a1.spec:219', 303: 'spec/a1.spec:220',
+    304: 'spec/a1.spec:221', 305: 'spec/a1.spec:222', 306: 'spec/a1.spec:226', 307: 'spec/a1.spec:227',
+    308: 'spec/a1.spec:228', 309: 'spec/a1.spec:229', 310: 'spec/a1.spec:230', 311: 'spec/a1.spec:231',
+    312: 'spec/a1.spec:232', 313: 'spec/a1.spec:233', 314: 'spec/a1.spec:234', 315: 'spec/a1.spec:235',
+    316: 'spec/a1.spec:236', 317: 'spec/a1.spec:237', 318: 'spec/a1.spec:238', 319: 'spec/a1.spec:239',
+    320: 'spec/a1.spec:240', 321: 'spec/a1.spec:241', 322: 'spec/a1.spec:243', 323: 'spec/a1.spec:244',
+    324: 'spec/a1.spec:245', 325: 'spec/a1.spec:246', 326: 'spec/a1.spec:247', 327: 'spec/a1.spec:248',
+    328: 'spec/a1.spec:249', 329: 'spec/a1.spec:250', 330: 'spec/a1.spec:251', 331: 'spec/a1.spec:252',
+    332: 'spec/a1.spec:253', 333: 'spec/a1.spec:254', 334: 'spec/a1.spec:255', 350: 'spec/a1.spec:261',
+    352: 'spec/a1.spec:263', 353: 'spec/a1.spec:262', 354: 'spec/a1.spec:263', 359: 'spec/a1.spec:264',
+    363: 'spec/a1.spec:267', 365: 'spec/a1.spec:268', 368: 'spec/a1.spec:268', 369: 'spec/a1.spec:269',
+    373: 'spec/a1.spec:275', 375: 'spec/a1.spec:277', 376: 'spec/a1.spec:276', 377: 'spec/a1.spec:277',
+    378: 'spec/a1.spec:279', 379: 'spec/a1.spec:279', 380: 'spec/a1.spec:279', 385: 'spec/a1.spec:281',
+    389: 'spec/a1.spec:284', 393: 'spec/a1.spec:285', 397: 'spec/a1.spec:289', 399: 'spec/a1.spec:290',
+    400: 'spec/a1.spec:292', 401: 'spec/a1.spec:292', 402: 'spec/a1.spec:292', 407: 'spec/a1.spec:294',
+    411: 'spec/a1.spec:297', 415: 'spec/a1.spec:298', 416: 'spec/a1.spec:299', 420: 'spec/a1.spec:306',
+    422: 'spec/a1.spec:309', 423: 'spec/a1.spec:308', 424: 'spec/a1.spec:308', 425: 'spec/a1.spec:308',
+    426: 'spec/a1.spec:309', 427: 'spec/a1.spec:310', 428: 'spec/a1.spec:310', 429: 'spec/a1.spec:310',
+    430: 'spec/a1.spec:312', 435: 'spec/a1.spec:313', 439: 'spec/a1.spec:316', 441: 'spec/a1.spec:318',
+    442: 'spec/a1.spec:318', 443: 'spec/a1.spec:318', 444: 'spec/a1.spec:320', 445: 'spec/a1.spec:321',
+    446: 'spec/a1.spec:322', 447: 'spec/a1.spec:322', 448: 'spec/a1.spec:323', 449: 'spec/a1.spec:325',
+    450: 'spec/a1.spec:325', 455: 'spec/a1.spec:324', 456: 'spec/a1.spec:327', 457: 'spec/a1.spec:330',
+    458: 'spec/a1.spec:333', 459: 'spec/a1.spec:334', 463: 'spec/a1.spec:340', 465: 'spec/a1.spec:342',
+    466: 'spec/a1.spec:341', 467: 'spec/a1.spec:341', 468: 'spec/a1.spec:341', 469: 'spec/a1.spec:342',
+    470: 'spec/a1.spec:343', 471: 'spec/a1.spec:343', 472: 'spec/a1.spec:343', 473: 'spec/a1.spec:345',
+    478: 'spec/a1.spec:346', 482: 'spec/a1.spec:349', 484: 'spec/a1.spec:351', 485: 'spec/a1.spec:351',
+    486: 'spec/a1.spec:351', 487: 'spec/a1.spec:352', 488: 'spec/a1.spec:354', 489: 'spec/a1.spec:350',
+    490: 'spec/a1.spec:350', 491: 'spec/a1.spec:353', 492: 'spec/a1.spec:354', 493: 'spec/a1.spec:355',
+    494: 'spec/a1.spec:355', 495: 'spec/a1.spec:356', 496: 'spec/a1.spec:357', 497: 'spec/a1.spec:357',
+    498: 'spec/a1.spec:359', 499: 'spec/a1.spec:359', 504: 'spec/a1.spec:358', 505: 'spec/a1.spec:361',
+    506: 'spec/a1.spec:364', 507: 'spec/a1.spec:356', 508: 'spec/a1.spec:368', 509: 'spec/a1.spec:369',
+    515: 'spec/a1.spec:263', 516: 'spec/a1.spec:262', 517: 'spec/a1.spec:263', 518: 'spec/a1.spec:268',
+    523: 'spec/a1.spec:264', 524: 'spec/a1.spec:268', 525: 'spec/a1.spec:269', 531: 'spec/a1.spec:277',
+    532: 'spec/a1.spec:276', 533: 'spec/a1.spec:277', 534: 'spec/a1.spec:279', 535: 'spec/a1.spec:279',
+    536: 'spec/a1.spec:279', 541: 'spec/a1.spec:281', 542: 'spec/a1.spec:285', 548: 'spec/a1.spec:309',
+    549: 'spec/a1.spec:308', 550: 'spec/a1.spec:308', 551: 'spec/a1.spec:308', 552: 'spec/a1.spec:308',
+    553: 'spec/a1.spec:309', 554: 'spec/a1.spec:310', 555: 'spec/a1.spec:310', 556: 'spec/a1.spec:310',
+    557: 'spec/a1.spec:312', 558: 'spec/a1.spec:318', 559: 'spec/a1.spec:318', 560: 'spec/a1.spec:318',
+    561: 'spec/a1.spec:320', 562: 'spec/a1.spec:321', 563: 'spec/a1.spec:322', 564: 'spec/a1.spec:322',
+    565: 'spec/a1.spec:323', 566: 'spec/a1.spec:325', 567: 'spec/a1.spec:325', 572: 'spec/a1.spec:313',
+    573: 'spec/a1.spec:324', 574: 'spec/a1.spec:327', 575: 'spec/a1.spec:330', 576: 'spec/a1.spec:333',
+    577: 'spec/a1.spec:334', 583: 'spec/a1.spec:342', 584: 'spec/a1.spec:341', 585: 'spec/a1.spec:341',
+    586: 'spec/a1.spec:341', 587: 'spec/a1.spec:341', 588: 'spec/a1.spec:342', 589: 'spec/a1.spec:343',
+    590: 'spec/a1.spec:343', 591: 'spec/a1.spec:343', 592: 'spec/a1.spec:345', 593: 'spec/a1.spec:351',
+    594: 'spec/a1.spec:351', 595: 'spec/a1.spec:352', 596: 'spec/a1.spec:354', 597: 'spec/a1.spec:350',
+    598: 'spec/a1.spec:350', 599: 'spec/a1.spec:353', 600: 'spec/a1.spec:354', 601: 'spec/a1.spec:355',
+    602: 'spec/a1.spec:355', 603: 'spec/a1.spec:356', 604: 'spec/a1.spec:357', 605: 'spec/a1.spec:357',
+    606: 'spec/a1.spec:359', 607: 'spec/a1.spec:359', 612: 'spec/a1.spec:346', 613: 'spec/a1.spec:358',
+    614: 'spec/a1.spec:361', 615: 'spec/a1.spec:364', 616: 'spec/a1.spec:356', 617: 'spec/a1.spec:368',
+    618: 'spec/a1.spec:369', 624: 'spec/a1.spec:290', 625: 'spec/a1.spec:292', 626: 'spec/a1.spec:292',
+    627: 'spec/a1.spec:292', 632: 'spec/a1.spec:294', 633: 'spec/a1.spec:298', 634: 'spec/a1.spec:299',
+    646: 'spec/a1.spec:389', 648: 'spec/a1.spec:377', 649: 'spec/a1.spec:377', 650: 'spec/a1.spec:377',
+    651: 'spec/a1.spec:377', 652: 'spec/a1.spec:376', 655: 'spec/a1.spec:390', 657: 'spec/a1.spec:390',
+    660: 'spec/a1.spec:391', 662: 'spec/a1.spec:382', 682: 'spec/a1.spec:223', 683: 'spec/a1.spec:224',
+    684: 'spec/a1.spec:225', 687: 'spec/a1.spec:119', 688: 'spec/a1.spec:120', 689: 'spec/a1.spec:121',
+    690: 'spec/a1.spec:122', 693: 'spec/a1.spec:161', 694: 'spec/a1.spec:162', 695: 'spec/a1.spec:163',
+    696: 'spec/a1.spec:164', 697: 'spec/a1.spec:165', 698: 'spec/a1.spec:166', 699: 'spec/a1.spec:169',
+    702: 'spec/a1.spec:161 (via spec/a1.spec:182)', 703: 'spec/a1.spec:162 (via spec/a1.spec:182)',
+    704: 'spec/a1.spec:163 (via spec/a1.spec:182)', 705: 'spec/a1.spec:164 (via spec/a1.spec:182)',
+    706: 'spec/a1.spec:165 (via spec/a1.spec:182)', 707: 'spec/a1.spec:166 (via spec/a1.spec:182)',
+    708: 'spec/a1.spec:183', 711: 'spec/a1.spec:193', 712: 'spec/a1.spec:194', 713: 'spec/a1.spec:195',
+    714: 'spec/a1.spec:196', 715: 'spec/a1.spec:197', 718: 'spec/a1.spec:193 (via spec/a1.spec:207)',
+    719: 'spec/a1.spec:194 (via spec/a1.spec:207)', 720: 'spec/a1.spec:195 (via spec/a1.spec:207)',
+    721: 'spec/a1.spec:196 (via spec/a1.spec:207)', 722: 'spec/a1.spec:197 (via spec/a1.spec:207)',
+    725: 'spec/a1.spec:219', 726: 'spec/a1.spec:220', 727: 'spec/a1.spec:221', 728: 'spec/a1.spec:222',
+    729: 'spec/a1.spec:226', 730: 'spec/a1.spec:227', 731: 'spec/a1.spec:228', 732: 'spec/a1.spec:229',
+    733: 'spec/a1.spec:230', 734: 'spec/a1.spec:231', 735: 'spec/a1.spec:232', 736: 'spec/a1.spec:233',
+    737: 'spec/a1.spec:234', 738: 'spec/a1.spec:235', 739: 'spec/a1.spec:236', 740: 'spec/a1.spec:237',
+    741: 'spec/a1.spec:238', 742: 'spec/a1.spec:239', 743: 'spec/a1.spec:240', 744: 'spec/a1.spec:241',
+    745: 'spec/a1.spec:243', 746: 'spec/a1.spec:244', 747: 'spec/a1.spec:245', 748: 'spec/a1.spec:246',
+    749: 'spec/a1.spec:247', 750: 'spec/a1.spec:248', 751: 'spec/a1.spec:249', 752: 'spec/a1.spec:250',
+    753: 'spec/a1.spec:251', 754: 'spec/a1.spec:252', 755: 'spec/a1.spec:253', 756: 'spec/a1.spec:254',
+    757: 'spec/a1.spec:255', 767: 'spec/a1.spec:90', 769: 'spec/a1.spec:97', 771: 'spec/a1.spec:104',
+    774: 'spec/a1.spec:112', 777: 'spec/a1.spec:156', 780: 'spec/a1.spec:182', 783: 'spec/a1.spec:188',
+    786: 'spec/a1.spec:207', 790: 'spec/a1.spec:210', 793: 'spec/a1.spec:93', 794: 'spec/a1.spec:114',
+    795: 'spec/a1.spec:115', 796: 'spec/a1.spec:158', 797: 'spec/a1.spec:158 (via spec/a1.spec:182)',
+    798: 'spec/a1.spec:190', 799: 'spec/a1.spec:190 (via spec/a1.spec:207)', 800: 'spec/a1.spec:212',
+    801: 'spec/a1.spec:213', 802: 'spec/a1.spec:214', 803: 'spec/a1.spec:215', 804: 'spec/a1.spec:216',
 })

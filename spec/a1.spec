@@ -55,9 +55,8 @@ operation ball_candidates(features: features, K: matrix[3, 3], min_area: real, m
     max_hu1_deviation: real) -> optional[BallCandidates] = vision.ball_candidates
 operation select_ball_near(candidates: BallCandidates, prediction: optional[P[?c <- ?o]], new: bool,
     gate: real) -> optional[vector[12]] = vision.select_ball_near
-operation is_new(x: optional[BallCandidates], last: optional[BallCandidates]) -> bool = estimation.is_new
 % an alpha-beta-gamma filter of a point's position, velocity and acceleration (gamma = 0: constant
-% velocity); a measurement z taken `latency` seconds before the step that first reads it
+% velocity); a measurement z taken `latency` seconds before the step that reads it
 operation tracked_position(p: optional[P[?a <- ?o]], v: V[?a], acc: V[?a], z: optional[P[?a <- ?o]], new: bool,
     since: real, dt: real, latency: real, \alpha: real, \beta: real, \gamma: real, coast: real)
     -> optional[P[?a <- ?o]] = estimation.tracked_position
@@ -67,8 +66,6 @@ operation tracked_velocity(p: optional[P[?a <- ?o]], v: V[?a], acc: V[?a], z: op
 operation tracked_acceleration(p: optional[P[?a <- ?o]], v: V[?a], acc: V[?a], z: optional[P[?a <- ?o]], new: bool,
     since: real, dt: real, latency: real, \alpha: real, \beta: real, \gamma: real, coast: real)
     -> V[?a] = estimation.tracked_acceleration
-% the pose `age` seconds ago at the twist of the last period: where the eye-in-hand camera was
-operation pose_ago(pose_c: T[0 <- ?c], pose_p: optional[T[0 <- ?p]], dt: real, age: real) -> T[0 <- ?c] = estimation.pose_ago
 % the ball's radius, estimated: the factor that puts a ball located by size on the plane z_0 = height
 operation plane_scale(p: optional[P[?c <- ?o]], camera: optional[T[0 <- ?c]], height: real) -> optional[real] = estimation.plane_scale
 operation rescaled(p: P[?a <- ?b], s: real) -> P[?a <- ?b] = estimation.rescaled
@@ -212,7 +209,7 @@ agent a_1 {
   % ---- the control subsystem ----
   control subsystem c_1 {
     period 2 ms phase 1 ms                         % half a period after e_{1,1}: c_1 -> e_{1,1} in one period
-    input  ^e_x c_{1,1} : optional[T[0 <- E_c]] within 10 ms    % from e_{1,1}
+    input  ^e_x c_{1,1} : optional[T[0 <- E_c]] within 10 ms history 100 ms   % from e_{1,1}; kept 0.1 s for at(...)
     input  ^r_x c_{1,1} : optional[P[C <- O_c]] within 100 ms   % from r_{1,1} (SAC); older: no target
     input  ^r_x c_{1,2} : optional[P[C <- O_c]] within 100 ms   % from r_{1,2} (EIH)
     input  ^r_x c_{1,3} : optional[BallCandidates] within 100 ms   % from r_{1,3} (SAC, predictive)
@@ -250,18 +247,12 @@ agent a_1 {
       \beta      : real = 0.08
       \gamma     : real = 0.005
       coast      : real = 0.2                                        % no measurement for longer: not tracking
-      % spec-compile --timing: an image is 41 ms old when c_1 first reads what r_{1,x} made of it
-      % (one receptor period, then c_1's phase), and the encoders' pose 3 ms (E_1 -> e_{1,1} -> c_1)
-      latency    : real = 0.041
-      pose_age   : real = 0.003
       gate       : real = 40                                         % pixels from the prediction
       \lambda_F  : real = 20                                         % gain of the predictive law, 1/s
       plane_S    : vector[4] = plane_in_camera(^0_C T, h_O)          % the SAC camera's plane constraint
       r_O        : real = 0                                          % the ball's radius as estimated (0: not yet)
       \kappa     : real = 0.05                                       % weight of each new radius sample
       since      : real = 0                                          % since the last new measurement, s
-      z_S        : optional[BallCandidates] = none                   % the values last read, to tell new ones
-      z_H        : optional[BallCandidates] = none
     }
 
     % Fig. 8: position motion through the trajectory held in memory.
@@ -313,7 +304,8 @@ agent a_1 {
     % taken); the servo aims at the estimate now and feeds its velocity forward, so the lag of the
     % proportional law (its 1/lambda) and the camera's latency no longer leave the gripper behind.
     function ^{c,e}f_{1,4} {
-      ^0_O P_c : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * ^c c_1^i.pose_age  % as old as the pose
+      % the ball when the encoders behind the pose were read (their origin), the pose the law closes on
+      ^0_O P_c : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * ((now - origin(^e_x c_{1,1})) ?? 0)
       ^E_O P_c = ^e_x c_{1,1}^i^{-1} * ^0_O P_c
       ^E T_{d,c} = limit_to_workspace(aligned(^E_O P_c) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1}^i,
           ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
@@ -322,23 +314,23 @@ agent a_1 {
           ^c c_1^i.^0_E T_p, period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
     function ^{c,c}f_{1,4} {
-      new = is_new(^r_x c_{1,3}^i, ^c c_1^i.z_S)
-      % where the estimate put the ball when the image was taken: the candidate nearest to it
-      ^0_O P_m : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * ^c c_1^i.latency
-      ^C F_O = select_ball_near(^r_x c_{1,3}^i, ^c c_1^i.^0_C T^{-1} * ^0_O P_m, new, ^c c_1^i.gate)
+      % the latency: how long ago the frame behind the candidates was taken
+      latency = (now - origin(^r_x c_{1,3})) ?? 0
+      % where the estimate put the ball then: the candidate nearest to it, in a new value only
+      ^0_O P_m : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * latency
+      ^C F_O = select_ball_near(^r_x c_{1,3}^i, ^c c_1^i.^0_C T^{-1} * ^0_O P_m, new(^r_x c_{1,3}), ^c c_1^i.gate)
       ^C_O P_z : optional[P[C <- O_c]] = ball_position(^C F_O, ^r_x c_{1,3}^i.K, 1, ^c c_1^i.plane_S)   % (no radius)
       ^0_O P_z = ^c c_1^i.^0_C T * ^C_O P_z
       ^c c_1^{i+1}.^0_O P_e = tracked_position(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, ^c c_1^i.latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
+          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
           ^c c_1^i.\gamma, ^c c_1^i.coast)
       ^c c_1^{i+1}.^0 V_O = tracked_velocity(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, ^c c_1^i.latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
+          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
           ^c c_1^i.\gamma, ^c c_1^i.coast)
       ^c c_1^{i+1}.^0 A_O = tracked_acceleration(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, ^c c_1^i.latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
+          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
           ^c c_1^i.\gamma, ^c c_1^i.coast)
       ^c c_1^{i+1}.since = held_for(^0_O P_z is none, ^c c_1^i.since, period)
-      ^c c_1^{i+1}.z_S = ^r_x c_{1,3}^i
       ^c c_1^{i+1}.^0_E T_p = ^e_x c_{1,1}^i
     }
 
@@ -346,7 +338,7 @@ agent a_1 {
     % when the image was taken; depth from size with the ball's radius estimated by c_1 itself:
     % the radius that puts the ball's centre on the conveyor's plane z_0 = h_O (a running mean).
     function ^{c,e}f_{1,5} {
-      ^0_O P_c : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * ^c c_1^i.pose_age
+      ^0_O P_c : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * ((now - origin(^e_x c_{1,1})) ?? 0)
       ^E_O P_c = ^e_x c_{1,1}^i^{-1} * ^0_O P_c
       ^E T_{d,c} = limit_to_workspace(aligned(^E_O P_c) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1}^i,
           ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
@@ -355,27 +347,25 @@ agent a_1 {
           ^c c_1^i.^0_E T_p, period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
     function ^{c,c}f_{1,5} {
-      new = is_new(^r_x c_{1,4}^i, ^c c_1^i.z_H)
-      ^0_E T_m : optional[T[0 <- E_c]] = pose_ago(^e_x c_{1,1}^i, ^c c_1^i.^0_E T_p, period,
-          ^c c_1^i.latency - ^c c_1^i.pose_age)     % E_c when the image was taken
+      latency = (now - origin(^r_x c_{1,4})) ?? 0
+      ^0_E T_m : optional[T[0 <- E_c]] = at(^e_x c_{1,1}, origin(^r_x c_{1,4}) ?? now)   % when the frame was taken
       ^0_C T_m = ^0_E T_m * ^c c_1^i.^E_C T
-      ^0_O P_m : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * ^c c_1^i.latency
-      ^C F_O = select_ball_near(^r_x c_{1,4}^i, ^0_C T_m^{-1} * ^0_O P_m, new, ^c c_1^i.gate)
+      ^0_O P_m : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * latency
+      ^C F_O = select_ball_near(^r_x c_{1,4}^i, ^0_C T_m^{-1} * ^0_O P_m, new(^r_x c_{1,4}), ^c c_1^i.gate)
       ^C_O P_1 : optional[P[C <- O_c]] = ball_position(^C F_O, ^r_x c_{1,4}^i.K, 1, no_plane())   % were its radius 1
       r = averaged(^c c_1^i.r_O, plane_scale(^C_O P_1, ^0_C T_m, h_O), ^C_O P_1 is not none, ^c c_1^i.\kappa)
       ^0_O P_z = ^0_C T_m * rescaled(^C_O P_1, r)
       ^c c_1^{i+1}.^0_O P_e = tracked_position(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, ^c c_1^i.latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
+          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
           ^c c_1^i.\gamma, ^c c_1^i.coast)
       ^c c_1^{i+1}.^0 V_O = tracked_velocity(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, ^c c_1^i.latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
+          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
           ^c c_1^i.\gamma, ^c c_1^i.coast)
       ^c c_1^{i+1}.^0 A_O = tracked_acceleration(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, ^c c_1^i.latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
+          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
           ^c c_1^i.\gamma, ^c c_1^i.coast)
       ^c c_1^{i+1}.r_O = r
       ^c c_1^{i+1}.since = held_for(^0_O P_z is none, ^c c_1^i.since, period)
-      ^c c_1^{i+1}.z_H = ^r_x c_{1,4}^i
       ^c c_1^{i+1}.^0_E T_p = ^e_x c_{1,1}^i
     }
 

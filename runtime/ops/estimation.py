@@ -1,14 +1,15 @@
-"""Estimation operations: a constant-velocity estimate of a point (an alpha-beta filter) whose state
-lives in the control subsystem's memory, as the paper wants experience kept (the state is two
-memory fields, the estimated position now and its velocity; each step of ${}^{c,c}f$ writes the
-next one), and the pose of a moving frame some time ago, to place a measurement taken then.
+"""Estimation operations: an alpha-beta-gamma estimate of a point (gamma = 0: the constant-velocity
+alpha-beta filter) whose state lives in the control subsystem's memory, as the paper wants
+experience kept: the estimated position now, its velocity and acceleration are memory fields, and
+each step of ${}^{c,c}f$ writes the next ones; and the scale of depth from apparent size (the
+ball's radius) estimated from a plane the point is known to lie on.
 
 The filter runs at the control subsystem's period ``dt`` and keeps the estimate of the point *now*:
-between measurements it moves the point at the estimated velocity; a new measurement ``z``, taken
-``latency`` seconds before the step that first reads it, is compared with where the estimate put
-the point then (``p - v latency``), and the residual corrects position (``alpha``) and velocity
-(``beta`` per measurement interval). All functions are pure: the spec passes the state in and
-stores what they return.
+between measurements it moves the point at the estimated velocity and acceleration; a new
+measurement ``z``, taken ``latency`` seconds before the step that reads it (the spec computes it
+as ``now - origin(x)``), is compared with where the estimate put the point then, and the residual
+corrects position (``alpha``), velocity (``beta`` per measurement interval) and acceleration
+(``gamma``). All functions are pure: the spec passes the state in and stores what they return.
 """
 from __future__ import annotations
 
@@ -16,10 +17,7 @@ import math
 
 import numpy as np
 
-from .. import se3
-
-__all__ = ["is_new", "tracked_position", "tracked_velocity", "tracked_acceleration", "pose_ago", "plane_scale",
-           "averaged", "rescaled"]
+__all__ = ["tracked_position", "tracked_velocity", "tracked_acceleration", "plane_scale", "averaged", "rescaled"]
 
 
 def _finite_point(z) -> np.ndarray | None:
@@ -27,14 +25,6 @@ def _finite_point(z) -> np.ndarray | None:
         return None
     a = np.asarray(z, dtype=np.float64)
     return a if a.shape == (3,) and np.isfinite(a).all() else None
-
-
-def is_new(z, last) -> bool:
-    """Whether a value held in an input buffer is a new delivery: present and not the very value
-    the memory kept from the previous step (a receptor's value is held for many steps of a faster
-    control subsystem; two deliveries may hold equal numbers when the image did not change, so the
-    value's identity, not its numbers, tells them apart)."""
-    return z is not None and z is not last
 
 
 def _vector(v) -> np.ndarray:
@@ -100,27 +90,6 @@ def tracked_acceleration(p: np.ndarray | None, v: np.ndarray, a: np.ndarray, z: 
     gamma = 0); see :func:`tracked_position`."""
     s = _step(p, v, a, z, bool(new), *_args(since, dt, latency, alpha, beta, gamma, coast))
     return np.zeros(3) if s is None else s[2]
-
-
-def pose_ago(pose_c: np.ndarray, pose_p: np.ndarray | None, dt: float, age: float) -> np.ndarray:
-    """The pose T[0 <- X] ``age`` seconds ago, extrapolated back from the last two poses
-    (``pose_p`` one period ``dt`` before ``pose_c``) at their constant twist: where a camera moving
-    with X was when it took an image that old. ``pose_p`` none, or bad values: ``pose_c``."""
-    Tc = np.asarray(pose_c, dtype=np.float64)
-    if pose_p is None:
-        return Tc
-    Tp = np.asarray(pose_p, dtype=np.float64)
-    try:
-        k = float(age) / float(dt)
-    except (TypeError, ValueError, ZeroDivisionError):
-        return Tc
-    if Tp.shape != (4, 4) or not (np.isfinite(Tp).all() and np.isfinite(Tc).all() and math.isfinite(k)):
-        return Tc
-    out = np.eye(4)
-    out[:3, 3] = Tc[:3, 3] - k * (Tc[:3, 3] - Tp[:3, 3])
-    w = se3.log3(Tp[:3, :3].T @ Tc[:3, :3])  # rotation over one period, in the current frame
-    out[:3, :3] = Tc[:3, :3] @ se3.exp3(-k * w)
-    return out
 
 
 # ---- the scale of depth from apparent size, estimated from a plane the point is known to lie on ----
