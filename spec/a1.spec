@@ -68,7 +68,7 @@ operation tracked_acceleration(p: optional[P[?a <- ?o]], v: V[?a], acc: V[?a], z
     -> V[?a] = estimation.tracked_acceleration
 % the ball's radius, estimated: the factor that puts a ball located by size on the plane z_0 = height
 operation plane_scale(p: optional[P[?c <- ?o]], camera: optional[T[0 <- ?c]], height: real) -> optional[real] = estimation.plane_scale
-operation rescaled(p: P[?a <- ?b], s: real) -> P[?a <- ?b] = estimation.rescaled
+operation rescaled(p: P[?a <- ?b], s: real) -> optional[P[?a <- ?b]] = estimation.rescaled
 operation averaged(mean: real, sample: optional[real], new: bool, weight: real) -> real = estimation.averaged
 % the proportional law plus the target's velocity (feed-forward), bounded as realisable_increment
 operation tracking_increment(increment: optional[T[?c <- ?d]], velocity: optional[V[?c]], gain: real,

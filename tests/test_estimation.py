@@ -95,6 +95,7 @@ def test_plane_scale_is_the_radius_ratio_that_puts_the_ball_on_the_plane():
     assert est.averaged(0.03, 0.04, True, 0.1) == pytest.approx(0.031)
     assert est.averaged(0.03, 0.04, False, 0.1) == 0.03
     assert np.allclose(est.rescaled(ball_c, 2.0), 2 * ball_c)
+    assert est.rescaled(ball_c, 0.0) is None  # no radius yet: no position
 
 
 def _bounds(**kw):

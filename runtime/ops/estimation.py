@@ -123,7 +123,10 @@ def averaged(mean: float, sample: float | None, new: bool, weight: float) -> flo
     return float(mean) + float(weight) * (float(sample) - float(mean))
 
 
-def rescaled(p: np.ndarray, s: float) -> np.ndarray:
+def rescaled(p: np.ndarray, s: float) -> np.ndarray | None:
     """The point s times as far along the same ray from the origin of its frame (depth from size
-    with the radius scaled by s)."""
-    return np.asarray(p, dtype=np.float64) * float(s)
+    with the radius scaled by s); none for s <= 0 (no radius estimated yet) or a non-finite s."""
+    s = float(s)
+    if not (math.isfinite(s) and s > 0.0):
+        return None
+    return np.asarray(p, dtype=np.float64) * s
