@@ -322,16 +322,19 @@ class c_1(_agent.ElementDefinition):
         's_0_O_P_e': _types.OptionalType(_types.PositionType('0', 'O_c')),  # spec/a1.spec:243  ^0_O P_e
         's_0_V_O': _types.FreeVectorType('0'),  # spec/a1.spec:244  ^0 V_O
         's_0_A_O': _types.FreeVectorType('0'),  # spec/a1.spec:245  ^0 A_O
-        'alpha': _types.Scalar('real'),  # spec/a1.spec:246  \alpha
-        'beta': _types.Scalar('real'),  # spec/a1.spec:247  \beta
-        'gamma': _types.Scalar('real'),  # spec/a1.spec:248  \gamma
-        'coast': _types.Scalar('real'),  # spec/a1.spec:249  coast
-        'gate': _types.Scalar('real'),  # spec/a1.spec:250  gate
-        'lambda_F': _types.Scalar('real'),  # spec/a1.spec:251  \lambda_F
-        'plane_S': _types.Array('vector', (4,)),  # spec/a1.spec:252  plane_S
-        'r_O': _types.Scalar('real'),  # spec/a1.spec:253  r_O
-        'kappa': _types.Scalar('real'),  # spec/a1.spec:254  \kappa
-        'since': _types.Scalar('real'),  # spec/a1.spec:255  since
+        'alpha_S': _types.Scalar('real'),  # spec/a1.spec:246  \alpha_S
+        'beta_S': _types.Scalar('real'),  # spec/a1.spec:247  \beta_S
+        'gamma_S': _types.Scalar('real'),  # spec/a1.spec:248  \gamma_S
+        'alpha_H': _types.Scalar('real'),  # spec/a1.spec:249  \alpha_H
+        'beta_H': _types.Scalar('real'),  # spec/a1.spec:250  \beta_H
+        'gamma_H': _types.Scalar('real'),  # spec/a1.spec:251  \gamma_H
+        'coast': _types.Scalar('real'),  # spec/a1.spec:252  coast
+        'gate': _types.Scalar('real'),  # spec/a1.spec:253  gate
+        'lambda_F': _types.Scalar('real'),  # spec/a1.spec:254  \lambda_F
+        'plane_S': _types.Array('vector', (4,)),  # spec/a1.spec:255  plane_S
+        'r_O': _types.Scalar('real'),  # spec/a1.spec:256  r_O
+        'kappa': _types.Scalar('real'),  # spec/a1.spec:257  \kappa
+        'since': _types.Scalar('real'),  # spec/a1.spec:258  since
     })
     functions = _rt.frozen({
         'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1',), values=('^0_E T_d', '^E T_{d,c}')),
@@ -347,291 +350,291 @@ class c_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:261  ^{c,e}f_{1,1}
+    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:264  ^{c,e}f_{1,1}
         """The transition function ^{c,e}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:263
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:262  ^0_E T_d
-        v_E_T_d_c = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:263  ^E T_{d,c}
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:266
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:265  ^0_E T_d
+        v_E_T_d_c = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:266  ^E T_{d,c}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:264  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:267  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:267  ^{c,c}f_{1,1}
+    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:270  ^{c,c}f_{1,1}
         """The transition function ^{c,c}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:268
+        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:271
         out: dict = {}
         mem: dict = {}
-        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:268', m.k)  # spec/a1.spec:268  ^c c_1^{i+1}.k
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:269  ^c c_1^{i+1}.^0_E T_p
+        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:271', m.k)  # spec/a1.spec:271  ^c c_1^{i+1}.k
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:272  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
-    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:275  ^{c,e}f_{1,2}
+    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:278  ^{c,e}f_{1,2}
         """The transition function ^{c,e}f_{1,2}."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:277
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:276  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:277  ^E_O P_c
-        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:279
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:279
-        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:279  ^E T_{d,c}
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:280
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:279  ^0_O P_c
+        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:280  ^E_O P_c
+        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:282
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:282
+        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:282  ^E T_{d,c}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:281  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:284  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:284  ^{c,c}f_{1,2}
+    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:287  ^{c,c}f_{1,2}
         """The transition function ^{c,c}f_{1,2}."""
         out: dict = {}
         mem: dict = {}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:285  ^c c_1^{i+1}.^0_E T_p
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:288  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
-    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:289  ^{c,e}f_{1,3}
+    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:292  ^{c,e}f_{1,3}
         """The transition function ^{c,e}f_{1,3}."""
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:290  ^E_O P_c
-        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:292
-        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:292
-        v_E_T_d_c = None if t_2 is None or x.e_x_1 is None else op_limit_to_workspace(t_2, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:292  ^E T_{d,c}
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:293  ^E_O P_c
+        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:295
+        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:295
+        v_E_T_d_c = None if t_2 is None or x.e_x_1 is None else op_limit_to_workspace(t_2, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:295  ^E T_{d,c}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:294  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:297  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:297  ^{c,c}f_{1,3}
+    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:300  ^{c,c}f_{1,3}
         """The transition function ^{c,c}f_{1,3}."""
         out: dict = {}
         mem: dict = {}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:298  ^c c_1^{i+1}.^0_E T_p
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:299  ^c c_1^{i+1}.lost_H
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:301  ^c c_1^{i+1}.^0_E T_p
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:302  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
-    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:306  ^{c,e}f_{1,4}
+    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:309  ^{c,e}f_{1,4}
         """The transition function ^{c,e}f_{1,4}."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:309
-        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:308
-        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:308
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:308', 0)))  # spec/a1.spec:308  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:309  ^E_O P_c
-        t_4 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:310
-        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
-        v_E_T_d_c = None if t_5 is None or x.e_x_1 is None else op_limit_to_workspace(t_5, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:310  ^E T_{d,c}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:312  ^E V_O
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:312
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:311
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:311
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:311', 0)))  # spec/a1.spec:311  ^0_O P_c
+        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:312  ^E_O P_c
+        t_4 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:313
+        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:313
+        v_E_T_d_c = None if t_5 is None or x.e_x_1 is None else op_limit_to_workspace(t_5, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:313  ^E T_{d,c}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:315  ^E V_O
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_tracking_increment(v_E_T_d_c, v_E_V_O, m.lambda_F, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:313  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = None if x.e_x_1 is None else op_tracking_increment(v_E_T_d_c, v_E_V_O, m.lambda_F, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:316  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:316  ^{c,c}f_{1,4}
+    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:319  ^{c,c}f_{1,4}
         """The transition function ^{c,c}f_{1,4}."""
-        t_1 = ctx.origin('r_x_3')  # spec/a1.spec:318
-        t_2 = None if t_1 is None else ctx.now - t_1  # spec/a1.spec:318
-        v_latency = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:318', 0)  # spec/a1.spec:318  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:320  ^0_O P_m
-        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:321  ^C F_O
-        t_3 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:322
-        v_C_O_P_z = None if v_C_F_O is None or t_3 is None else op_ball_position(v_C_F_O, t_3, 1, m.plane_S)  # spec/a1.spec:322  ^C_O P_z
-        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:323  ^0_O P_z
-        t_4 = v_s_0_O_P_z is None  # spec/a1.spec:325
-        t_5 = not t_4  # spec/a1.spec:325
+        t_1 = ctx.origin('r_x_3')  # spec/a1.spec:321
+        t_2 = None if t_1 is None else ctx.now - t_1  # spec/a1.spec:321
+        v_latency = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:321', 0)  # spec/a1.spec:321  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:323  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:324  ^C F_O
+        t_3 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:325
+        v_C_O_P_z = None if v_C_F_O is None or t_3 is None else op_ball_position(v_C_F_O, t_3, 1, m.plane_S)  # spec/a1.spec:325  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:326  ^0_O P_z
+        t_4 = v_s_0_O_P_z is None  # spec/a1.spec:328
+        t_5 = not t_4  # spec/a1.spec:328
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_5, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:324  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_5, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:327  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_5, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:330  ^c c_1^{i+1}.^0 A_O
-        mem['since'] = op_held_for(t_4, m.since, ctx.period)  # spec/a1.spec:333  ^c c_1^{i+1}.since
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:334  ^c c_1^{i+1}.^0_E T_p
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_5, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:327  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_5, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:330  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_5, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:333  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = op_held_for(t_4, m.since, ctx.period)  # spec/a1.spec:336  ^c c_1^{i+1}.since
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:337  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
-    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:340  ^{c,e}f_{1,5}
+    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:343  ^{c,e}f_{1,5}
         """The transition function ^{c,e}f_{1,5}."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:342
-        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:341
-        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:341
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:341', 0)))  # spec/a1.spec:341  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:342  ^E_O P_c
-        t_4 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:343
-        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:343
-        v_E_T_d_c = None if t_5 is None or x.e_x_1 is None else op_limit_to_workspace(t_5, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:343  ^E T_{d,c}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:345  ^E V_O
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:345
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:344
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:344
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:344', 0)))  # spec/a1.spec:344  ^0_O P_c
+        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:345  ^E_O P_c
+        t_4 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:346
+        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:346
+        v_E_T_d_c = None if t_5 is None or x.e_x_1 is None else op_limit_to_workspace(t_5, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:346  ^E T_{d,c}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:348  ^E V_O
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_tracking_increment(v_E_T_d_c, v_E_V_O, m.lambda_F, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:346  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = None if x.e_x_1 is None else op_tracking_increment(v_E_T_d_c, v_E_V_O, m.lambda_F, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:349  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:349  ^{c,c}f_{1,5}
+    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:352  ^{c,c}f_{1,5}
         """The transition function ^{c,c}f_{1,5}."""
-        t_1 = ctx.origin('r_x_4')  # spec/a1.spec:351
-        t_2 = ctx.now  # spec/a1.spec:351
-        v_s_0_E_T_m = ctx.at('e_x_1', t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:351', t_2))  # spec/a1.spec:351  ^0_E T_m
-        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:352  ^0_C T_m
-        t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:354
-        t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:350
-        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:350', 0)  # spec/a1.spec:350  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:353  ^0_O P_m
-        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:354  ^C F_O
-        t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:355
-        v_C_O_P_1 = None if v_C_F_O is None or t_5 is None else op_ball_position(v_C_F_O, t_5, 1, op_no_plane())  # spec/a1.spec:355  ^C_O P_1
-        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:356  r
-        t_6 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:357
-        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_6 is None else _rt.transform_point(v_s_0_C_T_m, t_6)  # spec/a1.spec:357  ^0_O P_z
-        t_7 = v_s_0_O_P_z is None  # spec/a1.spec:359
-        t_8 = not t_7  # spec/a1.spec:359
+        t_1 = ctx.origin('r_x_4')  # spec/a1.spec:354
+        t_2 = ctx.now  # spec/a1.spec:354
+        v_s_0_E_T_m = ctx.at('e_x_1', t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:354', t_2))  # spec/a1.spec:354  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:355  ^0_C T_m
+        t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:357
+        t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:353
+        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:353', 0)  # spec/a1.spec:353  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:356  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:357  ^C F_O
+        t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:358
+        v_C_O_P_1 = None if v_C_F_O is None or t_5 is None else op_ball_position(v_C_F_O, t_5, 1, op_no_plane())  # spec/a1.spec:358  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:359  r
+        t_6 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:360
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_6 is None else _rt.transform_point(v_s_0_C_T_m, t_6)  # spec/a1.spec:360  ^0_O P_z
+        t_7 = v_s_0_O_P_z is None  # spec/a1.spec:362
+        t_8 = not t_7  # spec/a1.spec:362
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:358  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:361  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:364  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:356  ^c c_1^{i+1}.r_O
-        mem['since'] = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:368  ^c c_1^{i+1}.since
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:369  ^c c_1^{i+1}.^0_E T_p
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:361  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:364  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:367  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:359  ^c c_1^{i+1}.r_O
+        mem['since'] = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:371  ^c c_1^{i+1}.since
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:372  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
     def step_position(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,1}, ^{c,c}f_{1,1} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:263
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:262  ^0_E T_d
-        v_E_T_d_c = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:263  ^E T_{d,c}
-        t_2 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:268
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:266
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:265  ^0_E T_d
+        v_E_T_d_c = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:266  ^E T_{d,c}
+        t_2 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:271
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:264  ^e_y c_{1,1}^{i+1}
-        mem['k'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:268', m.k)  # spec/a1.spec:268  ^c c_1^{i+1}.k
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:269  ^c c_1^{i+1}.^0_E T_p
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_P, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:267  ^e_y c_{1,1}^{i+1}
+        mem['k'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:271', m.k)  # spec/a1.spec:271  ^c c_1^{i+1}.k
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:272  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,2}, ^{c,c}f_{1,2} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:277
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:276  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:277  ^E_O P_c
-        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:279
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:279
-        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:279  ^E T_{d,c}
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:280
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:279  ^0_O P_c
+        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:280  ^E_O P_c
+        t_2 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:282
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:282
+        v_E_T_d_c = None if t_3 is None or x.e_x_1 is None else op_limit_to_workspace(t_3, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:282  ^E T_{d,c}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:281  ^e_y c_{1,1}^{i+1}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:285  ^c c_1^{i+1}.^0_E T_p
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_S, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:284  ^e_y c_{1,1}^{i+1}
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:288  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,4}, ^{c,c}f_{1,4} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:309
-        t_2 = ctx.now  # spec/a1.spec:308
-        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:308
-        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:308
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:308', 0)))  # spec/a1.spec:308  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:309  ^E_O P_c
-        t_5 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:310
-        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
-        v_E_T_d_c = None if t_6 is None or x.e_x_1 is None else op_limit_to_workspace(t_6, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:310  ^E T_{d,c}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:312  ^E V_O
-        t_7 = ctx.origin('r_x_3')  # spec/a1.spec:318
-        t_8 = None if t_7 is None else t_2 - t_7  # spec/a1.spec:318
-        v_latency = t_8 if t_8 is not None else ctx.fell_back('spec/a1.spec:318', 0)  # spec/a1.spec:318  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:320  ^0_O P_m
-        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:321  ^C F_O
-        t_9 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:322
-        v_C_O_P_z = None if v_C_F_O is None or t_9 is None else op_ball_position(v_C_F_O, t_9, 1, m.plane_S)  # spec/a1.spec:322  ^C_O P_z
-        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:323  ^0_O P_z
-        t_10 = v_s_0_O_P_z is None  # spec/a1.spec:325
-        t_11 = not t_10  # spec/a1.spec:325
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:312
+        t_2 = ctx.now  # spec/a1.spec:311
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:311
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:311
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:311', 0)))  # spec/a1.spec:311  ^0_O P_c
+        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:312  ^E_O P_c
+        t_5 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:313
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:313
+        v_E_T_d_c = None if t_6 is None or x.e_x_1 is None else op_limit_to_workspace(t_6, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:313  ^E T_{d,c}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:315  ^E V_O
+        t_7 = ctx.origin('r_x_3')  # spec/a1.spec:321
+        t_8 = None if t_7 is None else t_2 - t_7  # spec/a1.spec:321
+        v_latency = t_8 if t_8 is not None else ctx.fell_back('spec/a1.spec:321', 0)  # spec/a1.spec:321  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:323  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:324  ^C F_O
+        t_9 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:325
+        v_C_O_P_z = None if v_C_F_O is None or t_9 is None else op_ball_position(v_C_F_O, t_9, 1, m.plane_S)  # spec/a1.spec:325  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:326  ^0_O P_z
+        t_10 = v_s_0_O_P_z is None  # spec/a1.spec:328
+        t_11 = not t_10  # spec/a1.spec:328
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, '^E V_O': v_E_V_O, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_tracking_increment(v_E_T_d_c, v_E_V_O, m.lambda_F, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:313  ^e_y c_{1,1}^{i+1}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_11, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:324  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_11, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:327  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_11, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:330  ^c c_1^{i+1}.^0 A_O
-        mem['since'] = op_held_for(t_10, m.since, ctx.period)  # spec/a1.spec:333  ^c c_1^{i+1}.since
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:334  ^c c_1^{i+1}.^0_E T_p
+        out['e_y_1'] = None if x.e_x_1 is None else op_tracking_increment(v_E_T_d_c, v_E_V_O, m.lambda_F, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:316  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_11, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:327  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_11, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:330  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_11, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:333  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = op_held_for(t_10, m.since, ctx.period)  # spec/a1.spec:336  ^c c_1^{i+1}.since
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:337  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,5}, ^{c,c}f_{1,5} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:342
-        t_2 = ctx.now  # spec/a1.spec:341
-        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:341
-        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:341
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:341', 0)))  # spec/a1.spec:341  ^0_O P_c
-        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:342  ^E_O P_c
-        t_5 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:343
-        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:343
-        v_E_T_d_c = None if t_6 is None or x.e_x_1 is None else op_limit_to_workspace(t_6, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:343  ^E T_{d,c}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:345  ^E V_O
-        t_7 = ctx.origin('r_x_4')  # spec/a1.spec:351
-        v_s_0_E_T_m = ctx.at('e_x_1', t_7 if t_7 is not None else ctx.fell_back('spec/a1.spec:351', t_2))  # spec/a1.spec:351  ^0_E T_m
-        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:352  ^0_C T_m
-        t_8 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:354
-        t_9 = None if t_7 is None else t_2 - t_7  # spec/a1.spec:350
-        v_latency = t_9 if t_9 is not None else ctx.fell_back('spec/a1.spec:350', 0)  # spec/a1.spec:350  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:353  ^0_O P_m
-        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_8 is None or v_s_0_O_P_m is None else _rt.transform_point(t_8, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:354  ^C F_O
-        t_10 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:355
-        v_C_O_P_1 = None if v_C_F_O is None or t_10 is None else op_ball_position(v_C_F_O, t_10, 1, op_no_plane())  # spec/a1.spec:355  ^C_O P_1
-        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:356  r
-        t_11 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:357
-        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_11 is None else _rt.transform_point(v_s_0_C_T_m, t_11)  # spec/a1.spec:357  ^0_O P_z
-        t_12 = v_s_0_O_P_z is None  # spec/a1.spec:359
-        t_13 = not t_12  # spec/a1.spec:359
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:345
+        t_2 = ctx.now  # spec/a1.spec:344
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:344
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:344
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:344', 0)))  # spec/a1.spec:344  ^0_O P_c
+        v_E_O_P_c = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:345  ^E_O P_c
+        t_5 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:346
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:346
+        v_E_T_d_c = None if t_6 is None or x.e_x_1 is None else op_limit_to_workspace(t_6, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:346  ^E T_{d,c}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:348  ^E V_O
+        t_7 = ctx.origin('r_x_4')  # spec/a1.spec:354
+        v_s_0_E_T_m = ctx.at('e_x_1', t_7 if t_7 is not None else ctx.fell_back('spec/a1.spec:354', t_2))  # spec/a1.spec:354  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:355  ^0_C T_m
+        t_8 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:357
+        t_9 = None if t_7 is None else t_2 - t_7  # spec/a1.spec:353
+        v_latency = t_9 if t_9 is not None else ctx.fell_back('spec/a1.spec:353', 0)  # spec/a1.spec:353  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:356  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_8 is None or v_s_0_O_P_m is None else _rt.transform_point(t_8, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:357  ^C F_O
+        t_10 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:358
+        v_C_O_P_1 = None if v_C_F_O is None or t_10 is None else op_ball_position(v_C_F_O, t_10, 1, op_no_plane())  # spec/a1.spec:358  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:359  r
+        t_11 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:360
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_11 is None else _rt.transform_point(v_s_0_C_T_m, t_11)  # spec/a1.spec:360  ^0_O P_z
+        t_12 = v_s_0_O_P_z is None  # spec/a1.spec:362
+        t_13 = not t_12  # spec/a1.spec:362
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, '^E V_O': v_E_V_O, '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_tracking_increment(v_E_T_d_c, v_E_V_O, m.lambda_F, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:346  ^e_y c_{1,1}^{i+1}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_13, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:358  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_13, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:361  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_13, m.since, ctx.period, v_latency, m.alpha, m.beta, m.gamma, m.coast)  # spec/a1.spec:364  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:356  ^c c_1^{i+1}.r_O
-        mem['since'] = op_held_for(t_12, m.since, ctx.period)  # spec/a1.spec:368  ^c c_1^{i+1}.since
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:369  ^c c_1^{i+1}.^0_E T_p
+        out['e_y_1'] = None if x.e_x_1 is None else op_tracking_increment(v_E_T_d_c, v_E_V_O, m.lambda_F, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:349  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_13, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:361  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_13, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:364  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_13, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:367  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:359  ^c c_1^{i+1}.r_O
+        mem['since'] = op_held_for(t_12, m.since, ctx.period)  # spec/a1.spec:371  ^c c_1^{i+1}.since
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:372  ^c c_1^{i+1}.^0_E T_p
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,3}, ^{c,c}f_{1,3} in one step: values they share are computed once."""
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:290  ^E_O P_c
-        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:292
-        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:292
-        v_E_T_d_c = None if t_2 is None or x.e_x_1 is None else op_limit_to_workspace(t_2, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:292  ^E T_{d,c}
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:293  ^E_O P_c
+        t_1 = None if v_E_O_P_c is None else op_aligned(v_E_O_P_c)  # spec/a1.spec:295
+        t_2 = None if t_1 is None else _rt.compose(t_1, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:295
+        v_E_T_d_c = None if t_2 is None or x.e_x_1 is None else op_limit_to_workspace(t_2, x.e_x_1, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:295  ^E T_{d,c}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E T_{d,c}': v_E_T_d_c, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:294  ^e_y c_{1,1}^{i+1}
-        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:298  ^c c_1^{i+1}.^0_E T_p
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:299  ^c c_1^{i+1}.lost_H
+        out['e_y_1'] = None if x.e_x_1 is None else op_realisable_increment(v_E_T_d_c, m.lambda_H, x.e_x_1, m.s_0_E_T_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:297  ^e_y c_{1,1}^{i+1}
+        mem['s_0_E_T_p'] = x.e_x_1  # spec/a1.spec:301  ^c c_1^{i+1}.^0_E T_p
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:302  ^c c_1^{i+1}.lost_H
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -643,34 +646,34 @@ class c_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:389
+    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:392
         """Task track_ball: position -> pb_eol_sac on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:377
-        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:377
-        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:377
-        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:377', 1)) < 0.01  # spec/a1.spec:377
-        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:376
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:380
+        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:380
+        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:380
+        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:380', 1)) < 0.01  # spec/a1.spec:380
+        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:379
 
     @staticmethod
-    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:390
+    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:393
         """Task track_ball: pb_eol_sac -> pb_eol_eih when ^r_x c_{1,2} is not none."""
-        return x.r_x_2 is not None  # spec/a1.spec:390
+        return x.r_x_2 is not None  # spec/a1.spec:393
 
     @staticmethod
-    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:391
+    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:394
         """Task track_ball: pb_eol_eih -> pb_eol_sac on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit."""
-        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:382
+        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:385
 
     tasks = _rt.frozen({
         'track_ball': _agent.TaskInfo(
             'track_ball', initial='position', states=('position', 'pb_eol_sac', 'pb_eol_eih'),
             transitions=(
                 _agent.TransitionInfo('position', 'pb_eol_sac', 'guard_track_ball_1', 'on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01',
-                                      'spec/a1.spec:376', reads=('e_x_1', 'r_x_1')),
+                                      'spec/a1.spec:379', reads=('e_x_1', 'r_x_1')),
                 _agent.TransitionInfo('pb_eol_sac', 'pb_eol_eih', 'guard_track_ball_2', 'when ^r_x c_{1,2} is not none',
-                                      'spec/a1.spec:390', reads=('r_x_2',)),
+                                      'spec/a1.spec:393', reads=('r_x_2',)),
                 _agent.TransitionInfo('pb_eol_eih', 'pb_eol_sac', 'guard_track_ball_3', 'on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit',
-                                      'spec/a1.spec:382', reads=('r_x_2',)),
+                                      'spec/a1.spec:385', reads=('r_x_2',)),
             ),
             final=()),
     })
@@ -745,16 +748,19 @@ def _memory_a_1() -> dict[str, dict]:
             's_0_O_P_e': None,  # spec/a1.spec:243  ^0_O P_e
             's_0_V_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:244  ^0 V_O
             's_0_A_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:245  ^0 A_O
-            'alpha': 0.4,  # spec/a1.spec:246  \alpha
-            'beta': 0.08,  # spec/a1.spec:247  \beta
-            'gamma': 0.005,  # spec/a1.spec:248  \gamma
-            'coast': 0.2,  # spec/a1.spec:249  coast
-            'gate': 40,  # spec/a1.spec:250  gate
-            'lambda_F': 20,  # spec/a1.spec:251  \lambda_F
-            'plane_S': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:252  plane_S
-            'r_O': 0,  # spec/a1.spec:253  r_O
-            'kappa': 0.05,  # spec/a1.spec:254  \kappa
-            'since': 0,  # spec/a1.spec:255  since
+            'alpha_S': 0.4,  # spec/a1.spec:246  \alpha_S
+            'beta_S': 0.08,  # spec/a1.spec:247  \beta_S
+            'gamma_S': 0.005,  # spec/a1.spec:248  \gamma_S
+            'alpha_H': 0.4,  # spec/a1.spec:249  \alpha_H
+            'beta_H': 0.12,  # spec/a1.spec:250  \beta_H
+            'gamma_H': 0.01,  # spec/a1.spec:251  \gamma_H
+            'coast': 0.2,  # spec/a1.spec:252  coast
+            'gate': 40,  # spec/a1.spec:253  gate
+            'lambda_F': 20,  # spec/a1.spec:254  \lambda_F
+            'plane_S': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:255  plane_S
+            'r_O': 0,  # spec/a1.spec:256  r_O
+            'kappa': 0.05,  # spec/a1.spec:257  \kappa
+            'since': 0,  # spec/a1.spec:258  since
         },
     }
 
@@ -787,7 +793,7 @@ AGENT = _agent.AgentDefinition(
         _agent.ElementInstance('c_1', 'c_1', c_1, period_us=2000, phase_us=1000, device=None,
                                buffers={'e_x_1': '^e_x c_{1,1}', 'r_x_1': '^r_x c_{1,1}', 'r_x_2': '^r_x c_{1,2}', 'r_x_3': '^r_x c_{1,3}', 'r_x_4': '^r_x c_{1,4}', 'e_y_1': '^e_y c_{1,1}'},
                                behaviours={'position': ('f_c_e_1', 'f_c_c_1'), 'pb_eol_sac': ('f_c_e_2', 'f_c_c_2'), 'pb_eol_sac_predictive': ('f_c_e_4', 'f_c_c_4'), 'pb_eol_eih_predictive': ('f_c_e_5', 'f_c_c_5'), 'pb_eol_eih': ('f_c_e_3', 'f_c_c_3')},
-                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 's_0_E_T_p': '^0_E T_p', 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit', 's_0_O_P_e': '^0_O P_e', 's_0_V_O': '^0 V_O', 's_0_A_O': '^0 A_O', 'alpha': '\\alpha', 'beta': '\\beta', 'gamma': '\\gamma', 'coast': 'coast', 'gate': 'gate', 'lambda_F': '\\lambda_F', 'plane_S': 'plane_S', 'r_O': 'r_O', 'kappa': '\\kappa', 'since': 'since'}),  # spec/a1.spec:210  c_1
+                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 's_0_E_T_p': '^0_E T_p', 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit', 's_0_O_P_e': '^0_O P_e', 's_0_V_O': '^0 V_O', 's_0_A_O': '^0 A_O', 'alpha_S': '\\alpha_S', 'beta_S': '\\beta_S', 'gamma_S': '\\gamma_S', 'alpha_H': '\\alpha_H', 'beta_H': '\\beta_H', 'gamma_H': '\\gamma_H', 'coast': 'coast', 'gate': 'gate', 'lambda_F': '\\lambda_F', 'plane_S': 'plane_S', 'r_O': 'r_O', 'kappa': '\\kappa', 'since': 'since'}),  # spec/a1.spec:210  c_1
     ),
     links=(
         _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:93
@@ -844,74 +850,76 @@ SPEC_LINES = _rt.frozen({
     320: 'spec/a1.spec:240', 321: 'spec/a1.spec:241', 322: 'spec/a1.spec:243', 323: 'spec/a1.spec:244',
     324: 'spec/a1.spec:245', 325: 'spec/a1.spec:246', 326: 'spec/a1.spec:247', 327: 'spec/a1.spec:248',
     328: 'spec/a1.spec:249', 329: 'spec/a1.spec:250', 330: 'spec/a1.spec:251', 331: 'spec/a1.spec:252',
-    332: 'spec/a1.spec:253', 333: 'spec/a1.spec:254', 334: 'spec/a1.spec:255', 350: 'spec/a1.spec:261',
-    352: 'spec/a1.spec:263', 353: 'spec/a1.spec:262', 354: 'spec/a1.spec:263', 359: 'spec/a1.spec:264',
-    363: 'spec/a1.spec:267', 365: 'spec/a1.spec:268', 368: 'spec/a1.spec:268', 369: 'spec/a1.spec:269',
-    373: 'spec/a1.spec:275', 375: 'spec/a1.spec:277', 376: 'spec/a1.spec:276', 377: 'spec/a1.spec:277',
-    378: 'spec/a1.spec:279', 379: 'spec/a1.spec:279', 380: 'spec/a1.spec:279', 385: 'spec/a1.spec:281',
-    389: 'spec/a1.spec:284', 393: 'spec/a1.spec:285', 397: 'spec/a1.spec:289', 399: 'spec/a1.spec:290',
-    400: 'spec/a1.spec:292', 401: 'spec/a1.spec:292', 402: 'spec/a1.spec:292', 407: 'spec/a1.spec:294',
-    411: 'spec/a1.spec:297', 415: 'spec/a1.spec:298', 416: 'spec/a1.spec:299', 420: 'spec/a1.spec:306',
-    422: 'spec/a1.spec:309', 423: 'spec/a1.spec:308', 424: 'spec/a1.spec:308', 425: 'spec/a1.spec:308',
-    426: 'spec/a1.spec:309', 427: 'spec/a1.spec:310', 428: 'spec/a1.spec:310', 429: 'spec/a1.spec:310',
-    430: 'spec/a1.spec:312', 435: 'spec/a1.spec:313', 439: 'spec/a1.spec:316', 441: 'spec/a1.spec:318',
-    442: 'spec/a1.spec:318', 443: 'spec/a1.spec:318', 444: 'spec/a1.spec:320', 445: 'spec/a1.spec:321',
-    446: 'spec/a1.spec:322', 447: 'spec/a1.spec:322', 448: 'spec/a1.spec:323', 449: 'spec/a1.spec:325',
-    450: 'spec/a1.spec:325', 455: 'spec/a1.spec:324', 456: 'spec/a1.spec:327', 457: 'spec/a1.spec:330',
-    458: 'spec/a1.spec:333', 459: 'spec/a1.spec:334', 463: 'spec/a1.spec:340', 465: 'spec/a1.spec:342',
-    466: 'spec/a1.spec:341', 467: 'spec/a1.spec:341', 468: 'spec/a1.spec:341', 469: 'spec/a1.spec:342',
-    470: 'spec/a1.spec:343', 471: 'spec/a1.spec:343', 472: 'spec/a1.spec:343', 473: 'spec/a1.spec:345',
-    478: 'spec/a1.spec:346', 482: 'spec/a1.spec:349', 484: 'spec/a1.spec:351', 485: 'spec/a1.spec:351',
-    486: 'spec/a1.spec:351', 487: 'spec/a1.spec:352', 488: 'spec/a1.spec:354', 489: 'spec/a1.spec:350',
-    490: 'spec/a1.spec:350', 491: 'spec/a1.spec:353', 492: 'spec/a1.spec:354', 493: 'spec/a1.spec:355',
-    494: 'spec/a1.spec:355', 495: 'spec/a1.spec:356', 496: 'spec/a1.spec:357', 497: 'spec/a1.spec:357',
-    498: 'spec/a1.spec:359', 499: 'spec/a1.spec:359', 504: 'spec/a1.spec:358', 505: 'spec/a1.spec:361',
-    506: 'spec/a1.spec:364', 507: 'spec/a1.spec:356', 508: 'spec/a1.spec:368', 509: 'spec/a1.spec:369',
-    515: 'spec/a1.spec:263', 516: 'spec/a1.spec:262', 517: 'spec/a1.spec:263', 518: 'spec/a1.spec:268',
-    523: 'spec/a1.spec:264', 524: 'spec/a1.spec:268', 525: 'spec/a1.spec:269', 531: 'spec/a1.spec:277',
-    532: 'spec/a1.spec:276', 533: 'spec/a1.spec:277', 534: 'spec/a1.spec:279', 535: 'spec/a1.spec:279',
-    536: 'spec/a1.spec:279', 541: 'spec/a1.spec:281', 542: 'spec/a1.spec:285', 548: 'spec/a1.spec:309',
-    549: 'spec/a1.spec:308', 550: 'spec/a1.spec:308', 551: 'spec/a1.spec:308', 552: 'spec/a1.spec:308',
-    553: 'spec/a1.spec:309', 554: 'spec/a1.spec:310', 555: 'spec/a1.spec:310', 556: 'spec/a1.spec:310',
-    557: 'spec/a1.spec:312', 558: 'spec/a1.spec:318', 559: 'spec/a1.spec:318', 560: 'spec/a1.spec:318',
-    561: 'spec/a1.spec:320', 562: 'spec/a1.spec:321', 563: 'spec/a1.spec:322', 564: 'spec/a1.spec:322',
-    565: 'spec/a1.spec:323', 566: 'spec/a1.spec:325', 567: 'spec/a1.spec:325', 572: 'spec/a1.spec:313',
-    573: 'spec/a1.spec:324', 574: 'spec/a1.spec:327', 575: 'spec/a1.spec:330', 576: 'spec/a1.spec:333',
-    577: 'spec/a1.spec:334', 583: 'spec/a1.spec:342', 584: 'spec/a1.spec:341', 585: 'spec/a1.spec:341',
-    586: 'spec/a1.spec:341', 587: 'spec/a1.spec:341', 588: 'spec/a1.spec:342', 589: 'spec/a1.spec:343',
-    590: 'spec/a1.spec:343', 591: 'spec/a1.spec:343', 592: 'spec/a1.spec:345', 593: 'spec/a1.spec:351',
-    594: 'spec/a1.spec:351', 595: 'spec/a1.spec:352', 596: 'spec/a1.spec:354', 597: 'spec/a1.spec:350',
-    598: 'spec/a1.spec:350', 599: 'spec/a1.spec:353', 600: 'spec/a1.spec:354', 601: 'spec/a1.spec:355',
-    602: 'spec/a1.spec:355', 603: 'spec/a1.spec:356', 604: 'spec/a1.spec:357', 605: 'spec/a1.spec:357',
-    606: 'spec/a1.spec:359', 607: 'spec/a1.spec:359', 612: 'spec/a1.spec:346', 613: 'spec/a1.spec:358',
-    614: 'spec/a1.spec:361', 615: 'spec/a1.spec:364', 616: 'spec/a1.spec:356', 617: 'spec/a1.spec:368',
-    618: 'spec/a1.spec:369', 624: 'spec/a1.spec:290', 625: 'spec/a1.spec:292', 626: 'spec/a1.spec:292',
-    627: 'spec/a1.spec:292', 632: 'spec/a1.spec:294', 633: 'spec/a1.spec:298', 634: 'spec/a1.spec:299',
-    646: 'spec/a1.spec:389', 648: 'spec/a1.spec:377', 649: 'spec/a1.spec:377', 650: 'spec/a1.spec:377',
-    651: 'spec/a1.spec:377', 652: 'spec/a1.spec:376', 655: 'spec/a1.spec:390', 657: 'spec/a1.spec:390',
-    660: 'spec/a1.spec:391', 662: 'spec/a1.spec:382', 682: 'spec/a1.spec:223', 683: 'spec/a1.spec:224',
-    684: 'spec/a1.spec:225', 687: 'spec/a1.spec:119', 688: 'spec/a1.spec:120', 689: 'spec/a1.spec:121',
-    690: 'spec/a1.spec:122', 693: 'spec/a1.spec:161', 694: 'spec/a1.spec:162', 695: 'spec/a1.spec:163',
-    696: 'spec/a1.spec:164', 697: 'spec/a1.spec:165', 698: 'spec/a1.spec:166', 699: 'spec/a1.spec:169',
-    702: 'spec/a1.spec:161 (via spec/a1.spec:182)', 703: 'spec/a1.spec:162 (via spec/a1.spec:182)',
-    704: 'spec/a1.spec:163 (via spec/a1.spec:182)', 705: 'spec/a1.spec:164 (via spec/a1.spec:182)',
-    706: 'spec/a1.spec:165 (via spec/a1.spec:182)', 707: 'spec/a1.spec:166 (via spec/a1.spec:182)',
-    708: 'spec/a1.spec:183', 711: 'spec/a1.spec:193', 712: 'spec/a1.spec:194', 713: 'spec/a1.spec:195',
-    714: 'spec/a1.spec:196', 715: 'spec/a1.spec:197', 718: 'spec/a1.spec:193 (via spec/a1.spec:207)',
-    719: 'spec/a1.spec:194 (via spec/a1.spec:207)', 720: 'spec/a1.spec:195 (via spec/a1.spec:207)',
-    721: 'spec/a1.spec:196 (via spec/a1.spec:207)', 722: 'spec/a1.spec:197 (via spec/a1.spec:207)',
-    725: 'spec/a1.spec:219', 726: 'spec/a1.spec:220', 727: 'spec/a1.spec:221', 728: 'spec/a1.spec:222',
-    729: 'spec/a1.spec:226', 730: 'spec/a1.spec:227', 731: 'spec/a1.spec:228', 732: 'spec/a1.spec:229',
-    733: 'spec/a1.spec:230', 734: 'spec/a1.spec:231', 735: 'spec/a1.spec:232', 736: 'spec/a1.spec:233',
-    737: 'spec/a1.spec:234', 738: 'spec/a1.spec:235', 739: 'spec/a1.spec:236', 740: 'spec/a1.spec:237',
-    741: 'spec/a1.spec:238', 742: 'spec/a1.spec:239', 743: 'spec/a1.spec:240', 744: 'spec/a1.spec:241',
-    745: 'spec/a1.spec:243', 746: 'spec/a1.spec:244', 747: 'spec/a1.spec:245', 748: 'spec/a1.spec:246',
-    749: 'spec/a1.spec:247', 750: 'spec/a1.spec:248', 751: 'spec/a1.spec:249', 752: 'spec/a1.spec:250',
-    753: 'spec/a1.spec:251', 754: 'spec/a1.spec:252', 755: 'spec/a1.spec:253', 756: 'spec/a1.spec:254',
-    757: 'spec/a1.spec:255', 767: 'spec/a1.spec:90', 769: 'spec/a1.spec:97', 771: 'spec/a1.spec:104',
-    774: 'spec/a1.spec:112', 777: 'spec/a1.spec:156', 780: 'spec/a1.spec:182', 783: 'spec/a1.spec:188',
-    786: 'spec/a1.spec:207', 790: 'spec/a1.spec:210', 793: 'spec/a1.spec:93', 794: 'spec/a1.spec:114',
-    795: 'spec/a1.spec:115', 796: 'spec/a1.spec:158', 797: 'spec/a1.spec:158 (via spec/a1.spec:182)',
-    798: 'spec/a1.spec:190', 799: 'spec/a1.spec:190 (via spec/a1.spec:207)', 800: 'spec/a1.spec:212',
-    801: 'spec/a1.spec:213', 802: 'spec/a1.spec:214', 803: 'spec/a1.spec:215', 804: 'spec/a1.spec:216',
+    332: 'spec/a1.spec:253', 333: 'spec/a1.spec:254', 334: 'spec/a1.spec:255', 335: 'spec/a1.spec:256',
+    336: 'spec/a1.spec:257', 337: 'spec/a1.spec:258', 353: 'spec/a1.spec:264', 355: 'spec/a1.spec:266',
+    356: 'spec/a1.spec:265', 357: 'spec/a1.spec:266', 362: 'spec/a1.spec:267', 366: 'spec/a1.spec:270',
+    368: 'spec/a1.spec:271', 371: 'spec/a1.spec:271', 372: 'spec/a1.spec:272', 376: 'spec/a1.spec:278',
+    378: 'spec/a1.spec:280', 379: 'spec/a1.spec:279', 380: 'spec/a1.spec:280', 381: 'spec/a1.spec:282',
+    382: 'spec/a1.spec:282', 383: 'spec/a1.spec:282', 388: 'spec/a1.spec:284', 392: 'spec/a1.spec:287',
+    396: 'spec/a1.spec:288', 400: 'spec/a1.spec:292', 402: 'spec/a1.spec:293', 403: 'spec/a1.spec:295',
+    404: 'spec/a1.spec:295', 405: 'spec/a1.spec:295', 410: 'spec/a1.spec:297', 414: 'spec/a1.spec:300',
+    418: 'spec/a1.spec:301', 419: 'spec/a1.spec:302', 423: 'spec/a1.spec:309', 425: 'spec/a1.spec:312',
+    426: 'spec/a1.spec:311', 427: 'spec/a1.spec:311', 428: 'spec/a1.spec:311', 429: 'spec/a1.spec:312',
+    430: 'spec/a1.spec:313', 431: 'spec/a1.spec:313', 432: 'spec/a1.spec:313', 433: 'spec/a1.spec:315',
+    438: 'spec/a1.spec:316', 442: 'spec/a1.spec:319', 444: 'spec/a1.spec:321', 445: 'spec/a1.spec:321',
+    446: 'spec/a1.spec:321', 447: 'spec/a1.spec:323', 448: 'spec/a1.spec:324', 449: 'spec/a1.spec:325',
+    450: 'spec/a1.spec:325', 451: 'spec/a1.spec:326', 452: 'spec/a1.spec:328', 453: 'spec/a1.spec:328',
+    458: 'spec/a1.spec:327', 459: 'spec/a1.spec:330', 460: 'spec/a1.spec:333', 461: 'spec/a1.spec:336',
+    462: 'spec/a1.spec:337', 466: 'spec/a1.spec:343', 468: 'spec/a1.spec:345', 469: 'spec/a1.spec:344',
+    470: 'spec/a1.spec:344', 471: 'spec/a1.spec:344', 472: 'spec/a1.spec:345', 473: 'spec/a1.spec:346',
+    474: 'spec/a1.spec:346', 475: 'spec/a1.spec:346', 476: 'spec/a1.spec:348', 481: 'spec/a1.spec:349',
+    485: 'spec/a1.spec:352', 487: 'spec/a1.spec:354', 488: 'spec/a1.spec:354', 489: 'spec/a1.spec:354',
+    490: 'spec/a1.spec:355', 491: 'spec/a1.spec:357', 492: 'spec/a1.spec:353', 493: 'spec/a1.spec:353',
+    494: 'spec/a1.spec:356', 495: 'spec/a1.spec:357', 496: 'spec/a1.spec:358', 497: 'spec/a1.spec:358',
+    498: 'spec/a1.spec:359', 499: 'spec/a1.spec:360', 500: 'spec/a1.spec:360', 501: 'spec/a1.spec:362',
+    502: 'spec/a1.spec:362', 507: 'spec/a1.spec:361', 508: 'spec/a1.spec:364', 509: 'spec/a1.spec:367',
+    510: 'spec/a1.spec:359', 511: 'spec/a1.spec:371', 512: 'spec/a1.spec:372', 518: 'spec/a1.spec:266',
+    519: 'spec/a1.spec:265', 520: 'spec/a1.spec:266', 521: 'spec/a1.spec:271', 526: 'spec/a1.spec:267',
+    527: 'spec/a1.spec:271', 528: 'spec/a1.spec:272', 534: 'spec/a1.spec:280', 535: 'spec/a1.spec:279',
+    536: 'spec/a1.spec:280', 537: 'spec/a1.spec:282', 538: 'spec/a1.spec:282', 539: 'spec/a1.spec:282',
+    544: 'spec/a1.spec:284', 545: 'spec/a1.spec:288', 551: 'spec/a1.spec:312', 552: 'spec/a1.spec:311',
+    553: 'spec/a1.spec:311', 554: 'spec/a1.spec:311', 555: 'spec/a1.spec:311', 556: 'spec/a1.spec:312',
+    557: 'spec/a1.spec:313', 558: 'spec/a1.spec:313', 559: 'spec/a1.spec:313', 560: 'spec/a1.spec:315',
+    561: 'spec/a1.spec:321', 562: 'spec/a1.spec:321', 563: 'spec/a1.spec:321', 564: 'spec/a1.spec:323',
+    565: 'spec/a1.spec:324', 566: 'spec/a1.spec:325', 567: 'spec/a1.spec:325', 568: 'spec/a1.spec:326',
+    569: 'spec/a1.spec:328', 570: 'spec/a1.spec:328', 575: 'spec/a1.spec:316', 576: 'spec/a1.spec:327',
+    577: 'spec/a1.spec:330', 578: 'spec/a1.spec:333', 579: 'spec/a1.spec:336', 580: 'spec/a1.spec:337',
+    586: 'spec/a1.spec:345', 587: 'spec/a1.spec:344', 588: 'spec/a1.spec:344', 589: 'spec/a1.spec:344',
+    590: 'spec/a1.spec:344', 591: 'spec/a1.spec:345', 592: 'spec/a1.spec:346', 593: 'spec/a1.spec:346',
+    594: 'spec/a1.spec:346', 595: 'spec/a1.spec:348', 596: 'spec/a1.spec:354', 597: 'spec/a1.spec:354',
+    598: 'spec/a1.spec:355', 599: 'spec/a1.spec:357', 600: 'spec/a1.spec:353', 601: 'spec/a1.spec:353',
+    602: 'spec/a1.spec:356', 603: 'spec/a1.spec:357', 604: 'spec/a1.spec:358', 605: 'spec/a1.spec:358',
+    606: 'spec/a1.spec:359', 607: 'spec/a1.spec:360', 608: 'spec/a1.spec:360', 609: 'spec/a1.spec:362',
+    610: 'spec/a1.spec:362', 615: 'spec/a1.spec:349', 616: 'spec/a1.spec:361', 617: 'spec/a1.spec:364',
+    618: 'spec/a1.spec:367', 619: 'spec/a1.spec:359', 620: 'spec/a1.spec:371', 621: 'spec/a1.spec:372',
+    627: 'spec/a1.spec:293', 628: 'spec/a1.spec:295', 629: 'spec/a1.spec:295', 630: 'spec/a1.spec:295',
+    635: 'spec/a1.spec:297', 636: 'spec/a1.spec:301', 637: 'spec/a1.spec:302', 649: 'spec/a1.spec:392',
+    651: 'spec/a1.spec:380', 652: 'spec/a1.spec:380', 653: 'spec/a1.spec:380', 654: 'spec/a1.spec:380',
+    655: 'spec/a1.spec:379', 658: 'spec/a1.spec:393', 660: 'spec/a1.spec:393', 663: 'spec/a1.spec:394',
+    665: 'spec/a1.spec:385', 685: 'spec/a1.spec:223', 686: 'spec/a1.spec:224', 687: 'spec/a1.spec:225',
+    690: 'spec/a1.spec:119', 691: 'spec/a1.spec:120', 692: 'spec/a1.spec:121', 693: 'spec/a1.spec:122',
+    696: 'spec/a1.spec:161', 697: 'spec/a1.spec:162', 698: 'spec/a1.spec:163', 699: 'spec/a1.spec:164',
+    700: 'spec/a1.spec:165', 701: 'spec/a1.spec:166', 702: 'spec/a1.spec:169',
+    705: 'spec/a1.spec:161 (via spec/a1.spec:182)', 706: 'spec/a1.spec:162 (via spec/a1.spec:182)',
+    707: 'spec/a1.spec:163 (via spec/a1.spec:182)', 708: 'spec/a1.spec:164 (via spec/a1.spec:182)',
+    709: 'spec/a1.spec:165 (via spec/a1.spec:182)', 710: 'spec/a1.spec:166 (via spec/a1.spec:182)',
+    711: 'spec/a1.spec:183', 714: 'spec/a1.spec:193', 715: 'spec/a1.spec:194', 716: 'spec/a1.spec:195',
+    717: 'spec/a1.spec:196', 718: 'spec/a1.spec:197', 721: 'spec/a1.spec:193 (via spec/a1.spec:207)',
+    722: 'spec/a1.spec:194 (via spec/a1.spec:207)', 723: 'spec/a1.spec:195 (via spec/a1.spec:207)',
+    724: 'spec/a1.spec:196 (via spec/a1.spec:207)', 725: 'spec/a1.spec:197 (via spec/a1.spec:207)',
+    728: 'spec/a1.spec:219', 729: 'spec/a1.spec:220', 730: 'spec/a1.spec:221', 731: 'spec/a1.spec:222',
+    732: 'spec/a1.spec:226', 733: 'spec/a1.spec:227', 734: 'spec/a1.spec:228', 735: 'spec/a1.spec:229',
+    736: 'spec/a1.spec:230', 737: 'spec/a1.spec:231', 738: 'spec/a1.spec:232', 739: 'spec/a1.spec:233',
+    740: 'spec/a1.spec:234', 741: 'spec/a1.spec:235', 742: 'spec/a1.spec:236', 743: 'spec/a1.spec:237',
+    744: 'spec/a1.spec:238', 745: 'spec/a1.spec:239', 746: 'spec/a1.spec:240', 747: 'spec/a1.spec:241',
+    748: 'spec/a1.spec:243', 749: 'spec/a1.spec:244', 750: 'spec/a1.spec:245', 751: 'spec/a1.spec:246',
+    752: 'spec/a1.spec:247', 753: 'spec/a1.spec:248', 754: 'spec/a1.spec:249', 755: 'spec/a1.spec:250',
+    756: 'spec/a1.spec:251', 757: 'spec/a1.spec:252', 758: 'spec/a1.spec:253', 759: 'spec/a1.spec:254',
+    760: 'spec/a1.spec:255', 761: 'spec/a1.spec:256', 762: 'spec/a1.spec:257', 763: 'spec/a1.spec:258',
+    773: 'spec/a1.spec:90', 775: 'spec/a1.spec:97', 777: 'spec/a1.spec:104', 780: 'spec/a1.spec:112',
+    783: 'spec/a1.spec:156', 786: 'spec/a1.spec:182', 789: 'spec/a1.spec:188', 792: 'spec/a1.spec:207',
+    796: 'spec/a1.spec:210', 799: 'spec/a1.spec:93', 800: 'spec/a1.spec:114', 801: 'spec/a1.spec:115',
+    802: 'spec/a1.spec:158', 803: 'spec/a1.spec:158 (via spec/a1.spec:182)', 804: 'spec/a1.spec:190',
+    805: 'spec/a1.spec:190 (via spec/a1.spec:207)', 806: 'spec/a1.spec:212', 807: 'spec/a1.spec:213',
+    808: 'spec/a1.spec:214', 809: 'spec/a1.spec:215', 810: 'spec/a1.spec:216',
 })

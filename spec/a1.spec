@@ -243,9 +243,12 @@ agent a_1 {
       ^0_O P_e   : optional[P[0 <- O_c]] = none                      % the ball now (none: not tracking)
       ^0 V_O     : V[0] = V[0](0, 0, 0)                              % its velocity ...
       ^0 A_O     : V[0] = V[0](0, 0, 0)                              % ... and acceleration
-      \alpha     : real = 0.4                                        % gains of the alpha-beta-gamma filter
-      \beta      : real = 0.08
-      \gamma     : real = 0.005
+      \alpha_S   : real = 0.4                                        % gains of the alpha-beta-gamma filter: SAC,
+      \beta_S    : real = 0.08                                       % whose measurements are noisier (1.3 m away) ...
+      \gamma_S   : real = 0.005
+      \alpha_H   : real = 0.4                                        % ... than EIH's (0.25 m)
+      \beta_H    : real = 0.12
+      \gamma_H   : real = 0.01
       coast      : real = 0.2                                        % no measurement for longer: not tracking
       gate       : real = 40                                         % pixels from the prediction
       \lambda_F  : real = 20                                         % gain of the predictive law, 1/s
@@ -322,14 +325,14 @@ agent a_1 {
       ^C_O P_z : optional[P[C <- O_c]] = ball_position(^C F_O, ^r_x c_{1,3}^i.K, 1, ^c c_1^i.plane_S)   % (no radius)
       ^0_O P_z = ^c c_1^i.^0_C T * ^C_O P_z
       ^c c_1^{i+1}.^0_O P_e = tracked_position(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
-          ^c c_1^i.\gamma, ^c c_1^i.coast)
+          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha_S, ^c c_1^i.\beta_S,
+          ^c c_1^i.\gamma_S, ^c c_1^i.coast)
       ^c c_1^{i+1}.^0 V_O = tracked_velocity(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
-          ^c c_1^i.\gamma, ^c c_1^i.coast)
+          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha_S, ^c c_1^i.\beta_S,
+          ^c c_1^i.\gamma_S, ^c c_1^i.coast)
       ^c c_1^{i+1}.^0 A_O = tracked_acceleration(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
-          ^c c_1^i.\gamma, ^c c_1^i.coast)
+          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha_S, ^c c_1^i.\beta_S,
+          ^c c_1^i.\gamma_S, ^c c_1^i.coast)
       ^c c_1^{i+1}.since = held_for(^0_O P_z is none, ^c c_1^i.since, period)
       ^c c_1^{i+1}.^0_E T_p = ^e_x c_{1,1}^i
     }
@@ -356,14 +359,14 @@ agent a_1 {
       r = averaged(^c c_1^i.r_O, plane_scale(^C_O P_1, ^0_C T_m, h_O), ^C_O P_1 is not none, ^c c_1^i.\kappa)
       ^0_O P_z = ^0_C T_m * rescaled(^C_O P_1, r)
       ^c c_1^{i+1}.^0_O P_e = tracked_position(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
-          ^c c_1^i.\gamma, ^c c_1^i.coast)
+          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha_H, ^c c_1^i.\beta_H,
+          ^c c_1^i.\gamma_H, ^c c_1^i.coast)
       ^c c_1^{i+1}.^0 V_O = tracked_velocity(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
-          ^c c_1^i.\gamma, ^c c_1^i.coast)
+          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha_H, ^c c_1^i.\beta_H,
+          ^c c_1^i.\gamma_H, ^c c_1^i.coast)
       ^c c_1^{i+1}.^0 A_O = tracked_acceleration(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha, ^c c_1^i.\beta,
-          ^c c_1^i.\gamma, ^c c_1^i.coast)
+          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha_H, ^c c_1^i.\beta_H,
+          ^c c_1^i.\gamma_H, ^c c_1^i.coast)
       ^c c_1^{i+1}.r_O = r
       ^c c_1^{i+1}.since = held_for(^0_O P_z is none, ^c c_1^i.since, period)
       ^c c_1^{i+1}.^0_E T_p = ^e_x c_{1,1}^i
