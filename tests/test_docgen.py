@@ -111,7 +111,12 @@ _PRIMITIVE_TITLES = {"rt.compose": "*", "rt.mul": "*", "rt.transform_point": "*"
 def _blocks(ir, cs: model.CheckedSpec, out: Counter) -> None:
     """The blocks a diagram must have for an IR expression: one per operation, operator, ?? and field."""
     names = {o.slot: o.name for o in cs.operations}
-    if isinstance(ir, model.Op):
+    if isinstance(ir, model.Op) and ir.function == "ctx.now":  # `now`, like `period`: a value, no block
+        children = ()
+    elif isinstance(ir, model.Op) and ir.function.startswith("ctx."):  # new(x), age(x), origin(x), at(x, t)
+        out[ir.function[4:]] += 1
+        children = ir.args
+    elif isinstance(ir, model.Op):
         out[names.get(ir.function) or _PRIMITIVE_TITLES[ir.function]] += 1
         children = ir.args
     elif isinstance(ir, model.Coalesce):

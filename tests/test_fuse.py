@@ -54,9 +54,9 @@ def test_the_shared_inverse_kinematics_is_one_value_of_the_fused_step(a1):
 
 def test_a_shared_value_has_the_location_of_its_own_node_not_of_a_write(a1):
     [step] = fused_steps(a1["e_1_1"])
-    assert _temp(step, "op_inverse_kinematics").span.line == 110  # written on the continuation line
-    assert _temp(step, "op_admissible_joints").span.line == 109
-    assert {w.slot: w.span.line for w in step.writes} == {"c_y": 96, "E_y": 111, "Theta_p": 119}
+    assert _temp(step, "op_inverse_kinematics").span.line == 141  # written on the continuation line
+    assert _temp(step, "op_admissible_joints").span.line == 140
+    assert {w.slot: w.span.line for w in step.writes} == {"c_y": 127, "E_y": 142, "Theta_p": 150}
 
 
 def test_each_fallback_of_the_spec_is_kept_in_the_fused_step(a1):
@@ -64,7 +64,7 @@ def test_each_fallback_of_the_spec_is_kept_in_the_fused_step(a1):
     [step] = fused_steps(a1["e_1_1"])
     exprs = [t.value for t in step.temps] + [w.value for w in step.writes]
     lines = sorted(n.span.line for e in exprs for n in _nodes(e) if isinstance(n, model.Coalesce))
-    assert lines == [109, 119]
+    assert lines == [140, 150]
 
 
 def test_a_step_of_one_function_is_that_function(a1):
@@ -72,6 +72,8 @@ def test_a_step_of_one_function_is_that_function(a1):
     assert fused_steps(r) == ()
     assert step_table(r) == (("", "f_r_c"),)
     assert step_table(a1["c_1"]) == (("position", "step_position"), ("pb_eol_sac", "step_pb_eol_sac"),
+                                     ("pb_eol_sac_predictive", "step_pb_eol_sac_predictive"),
+                                     ("pb_eol_eih_predictive", "step_pb_eol_eih_predictive"),
                                      ("pb_eol_eih", "step_pb_eol_eih"))
     assert step_table(a1["E_1"]) == ()
 

@@ -37,7 +37,7 @@ def test_unknown_behaviour_is_a_usage_error(in_root, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["spec/", "--behaviour", "dance", "--quiet"])
     assert exc.value.code == 2
-    assert "choose one of: position, pb_eol_sac, pb_eol_eih" in capsys.readouterr().err
+    assert "choose one of: position, pb_eol_sac, pb_eol_sac_predictive, pb_eol_eih_predictive, pb_eol_eih" in capsys.readouterr().err
 
 
 def test_a_spec_with_errors_gives_diagnostics_not_a_traceback(tmp_path, in_root):
