@@ -46,7 +46,7 @@ def _step(p, v, a, z, new: bool, since: float, dt: float, latency: float, alpha:
     if zz is None and (pp is None or not (math.isfinite(since) and since <= coast)):
         return None  # no estimate yet, or the target lost for longer than coast: forget it
     if pp is None:  # the first measurement: where the point is, at rest as far as we know
-        return zz, np.zeros(3), np.zeros(3)
+        return (None if zz is None else (zz, np.zeros(3), np.zeros(3)))
     if zz is not None:
         interval = since + dt  # since the previous measurement (longer when frames were dropped)
         if math.isfinite(interval) and interval > 0.0:
