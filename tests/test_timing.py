@@ -163,7 +163,7 @@ def test_the_paper_s_chains(in_root):
     b = eih.bounds
     assert (b.min_us, b.max_us, b.min_ticks, b.max_ticks, b.exact) == (44_000, 82_000, 22, 41, True)
     # the predictive servos read their receptors into c_1's memory: no chain (the report follows buffers only)
-    assert {(d.code, d.span.line) for d in diagnostics} == {("oversampling", n) for n in (216, 217, 218, 219)}
+    assert {(d.code, d.span.line) for d in diagnostics} == {("oversampling", n) for n in (213, 214, 215, 216)}
 
 
 def test_only_running_functions_count(in_root):
