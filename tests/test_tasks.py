@@ -174,4 +174,5 @@ def test_spec_run_runs_a_task_like_a_behaviour(tmp_path, in_root, capsys):
     assert set(m["frames_by_receptor"]) == {"r_1_1", "r_1_2"}  # the task's guards read both cameras
     with pytest.raises(SystemExit):
         main(["spec/", "-b", "track", "--out", str(out)])
-    assert "position, pb_eol_sac, pb_eol_eih, track_ball" in capsys.readouterr().err
+    assert "position, pb_eol_sac, pb_eol_sac_predictive, pb_eol_eih_predictive, pb_eol_eih, track_ball" in \
+        capsys.readouterr().err
