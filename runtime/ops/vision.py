@@ -251,13 +251,14 @@ def select_ball_near(candidates: Record, prediction: np.ndarray | None, new: boo
     f = np.asarray(candidates["F"], dtype=np.float64)
     if f.ndim != 2 or f.shape[1] != FEATURE_LENGTH:
         raise ValueError(f"candidates must be (n, {FEATURE_LENGTH}), got {f.shape}")
-    if f.shape[0] == 0:
-        return None
+    Km = np.asarray(candidates["K"], dtype=np.float64)
+    if f.shape[0] == 0 or Km.shape != (3, 3) or not np.isfinite(Km).all() \
+            or Km[2, 0] != 0.0 or Km[2, 1] != 0.0 or Km[2, 2] == 0.0:
+        return None  # nothing, or not a camera matrix (ball_position could not use it)
     if prediction is None:
         return f[0].copy()
     p = np.asarray(prediction, dtype=np.float64).reshape(-1)
-    Km = np.asarray(candidates["K"], dtype=np.float64)
-    if p.shape != (3,) or Km.shape != (3, 3) or not (np.isfinite(p).all() and np.isfinite(Km).all()):
+    if p.shape != (3,) or not np.isfinite(p).all():
         return None
     q = Km @ p
     if not q[2] > 0.0:
