@@ -23,39 +23,48 @@ from easpec.runtime import value_types as _types
 SOURCE = 'spec/a1.spec'
 
 # ---- operations (spec/a1.spec) -------------------------------------------------------------
-op_pose = _rt.bind('easpec.runtime.ops.geometry', 'pose', 'pose')  # spec/a1.spec:19  pose
-op_aligned = _rt.bind('easpec.runtime.ops.geometry', 'aligned', 'aligned')  # spec/a1.spec:20  aligned
-op_waypoint = _rt.bind('easpec.runtime.ops.geometry', 'waypoint', 'waypoint')  # spec/a1.spec:21  waypoint
-op_next_waypoint = _rt.bind('easpec.runtime.ops.geometry', 'next_waypoint', 'next_waypoint')  # spec/a1.spec:22  next_waypoint
-op_load_kinematic_model = _rt.bind('easpec.runtime.ops.kinematics', 'load_kinematic_model', 'load_kinematic_model')  # spec/a1.spec:24  load_kinematic_model
-op_motors_to_joints = _rt.bind('easpec.runtime.ops.kinematics', 'motors_to_joints', 'motors_to_joints')  # spec/a1.spec:25  motors_to_joints
-op_joints_to_motors = _rt.bind('easpec.runtime.ops.kinematics', 'joints_to_motors', 'joints_to_motors')  # spec/a1.spec:26  joints_to_motors
-op_forward_kinematics = _rt.bind('easpec.runtime.ops.kinematics', 'forward_kinematics', 'forward_kinematics')  # spec/a1.spec:27  forward_kinematics
-op_inverse_kinematics = _rt.bind('easpec.runtime.ops.kinematics', 'inverse_kinematics', 'inverse_kinematics')  # spec/a1.spec:28  inverse_kinematics
-op_admissible_joints = _rt.bind('easpec.runtime.ops.motion', 'admissible_joints', 'admissible_joints')  # spec/a1.spec:29  admissible_joints
-op_realisable_increment = _rt.bind('easpec.runtime.ops.motion', 'realisable_increment', 'realisable_increment')  # spec/a1.spec:34  realisable_increment
-op_limit_to_workspace = _rt.bind('easpec.runtime.ops.motion', 'limit_to_workspace', 'limit_to_workspace')  # spec/a1.spec:39  limit_to_workspace
-op_classify_colour = _rt.bind('easpec.runtime.ops.vision', 'classify_colour', 'classify_colour')  # spec/a1.spec:42  classify_colour
-op_segment = _rt.bind('easpec.runtime.ops.vision', 'segment', 'segment')  # spec/a1.spec:43  segment
-op_describe_segments = _rt.bind('easpec.runtime.ops.vision', 'describe_segments', 'describe_segments')  # spec/a1.spec:44  describe_segments
-op_select_ball = _rt.bind('easpec.runtime.ops.vision', 'select_ball', 'select_ball')  # spec/a1.spec:45  select_ball
-op_ball_position = _rt.bind('easpec.runtime.ops.vision', 'ball_position', 'ball_position')  # spec/a1.spec:46  ball_position
-op_plane_in_camera = _rt.bind('easpec.runtime.ops.vision', 'plane_in_camera', 'plane_in_camera')  # spec/a1.spec:47  plane_in_camera
-op_no_plane = _rt.bind('easpec.runtime.ops.vision', 'no_plane', 'no_plane')  # spec/a1.spec:48  no_plane
-op_position_norm = _rt.bind('easpec.runtime.ops.conditions', 'position_norm', 'position_norm')  # spec/a1.spec:51  position_norm
-op_translation_norm = _rt.bind('easpec.runtime.ops.conditions', 'translation_norm', 'translation_norm')  # spec/a1.spec:52  translation_norm
-op_rotation_norm = _rt.bind('easpec.runtime.ops.conditions', 'rotation_norm', 'rotation_norm')  # spec/a1.spec:53  rotation_norm
-op_held_for = _rt.bind('easpec.runtime.ops.conditions', 'held_for', 'held_for')  # spec/a1.spec:54  held_for
-op_lead = _rt.bind('easpec.runtime.ops.motion', 'lead', 'lead')  # spec/a1.spec:58  lead
-op_finite = _rt.bind('easpec.runtime.ops.conditions', 'finite', 'finite')  # spec/a1.spec:61  finite
-op_finite_transform = _rt.bind('easpec.runtime.ops.conditions', 'finite_transform', 'finite_transform')  # spec/a1.spec:62  finite_transform
-op_within_joint_limits = _rt.bind('easpec.runtime.ops.conditions', 'within_joint_limits', 'within_joint_limits')  # spec/a1.spec:63  within_joint_limits
-op_in_front = _rt.bind('easpec.runtime.ops.conditions', 'in_front', 'in_front')  # spec/a1.spec:64  in_front
-op_length = _rt.bind('easpec.runtime.ops.conditions', 'length', 'length')  # spec/a1.spec:65  length
+op_pose = _rt.bind('easpec.runtime.ops.geometry', 'pose', 'pose')  # spec/a1.spec:21  pose
+op_aligned = _rt.bind('easpec.runtime.ops.geometry', 'aligned', 'aligned')  # spec/a1.spec:22  aligned
+op_waypoint = _rt.bind('easpec.runtime.ops.geometry', 'waypoint', 'waypoint')  # spec/a1.spec:23  waypoint
+op_next_waypoint = _rt.bind('easpec.runtime.ops.geometry', 'next_waypoint', 'next_waypoint')  # spec/a1.spec:24  next_waypoint
+op_load_kinematic_model = _rt.bind('easpec.runtime.ops.kinematics', 'load_kinematic_model', 'load_kinematic_model')  # spec/a1.spec:26  load_kinematic_model
+op_motors_to_joints = _rt.bind('easpec.runtime.ops.kinematics', 'motors_to_joints', 'motors_to_joints')  # spec/a1.spec:27  motors_to_joints
+op_joints_to_motors = _rt.bind('easpec.runtime.ops.kinematics', 'joints_to_motors', 'joints_to_motors')  # spec/a1.spec:28  joints_to_motors
+op_forward_kinematics = _rt.bind('easpec.runtime.ops.kinematics', 'forward_kinematics', 'forward_kinematics')  # spec/a1.spec:29  forward_kinematics
+op_inverse_kinematics = _rt.bind('easpec.runtime.ops.kinematics', 'inverse_kinematics', 'inverse_kinematics')  # spec/a1.spec:30  inverse_kinematics
+op_admissible_joints = _rt.bind('easpec.runtime.ops.motion', 'admissible_joints', 'admissible_joints')  # spec/a1.spec:31  admissible_joints
+op_realisable_increment = _rt.bind('easpec.runtime.ops.motion', 'realisable_increment', 'realisable_increment')  # spec/a1.spec:36  realisable_increment
+op_limit_to_workspace = _rt.bind('easpec.runtime.ops.motion', 'limit_to_workspace', 'limit_to_workspace')  # spec/a1.spec:41  limit_to_workspace
+op_classify_colour = _rt.bind('easpec.runtime.ops.vision', 'classify_colour', 'classify_colour')  # spec/a1.spec:44  classify_colour
+op_segment = _rt.bind('easpec.runtime.ops.vision', 'segment', 'segment')  # spec/a1.spec:45  segment
+op_describe_segments = _rt.bind('easpec.runtime.ops.vision', 'describe_segments', 'describe_segments')  # spec/a1.spec:46  describe_segments
+op_select_ball = _rt.bind('easpec.runtime.ops.vision', 'select_ball', 'select_ball')  # spec/a1.spec:47  select_ball
+op_ball_position = _rt.bind('easpec.runtime.ops.vision', 'ball_position', 'ball_position')  # spec/a1.spec:48  ball_position
+op_plane_in_camera = _rt.bind('easpec.runtime.ops.vision', 'plane_in_camera', 'plane_in_camera')  # spec/a1.spec:49  plane_in_camera
+op_no_plane = _rt.bind('easpec.runtime.ops.vision', 'no_plane', 'no_plane')  # spec/a1.spec:50  no_plane
+op_ball_candidates = _rt.bind('easpec.runtime.ops.vision', 'ball_candidates', 'ball_candidates')  # spec/a1.spec:54  ball_candidates
+op_select_ball_near = _rt.bind('easpec.runtime.ops.vision', 'select_ball_near', 'select_ball_near')  # spec/a1.spec:56  select_ball_near
+op_tracked_position = _rt.bind('easpec.runtime.ops.estimation', 'tracked_position', 'tracked_position')  # spec/a1.spec:60  tracked_position
+op_tracked_velocity = _rt.bind('easpec.runtime.ops.estimation', 'tracked_velocity', 'tracked_velocity')  # spec/a1.spec:63  tracked_velocity
+op_tracked_acceleration = _rt.bind('easpec.runtime.ops.estimation', 'tracked_acceleration', 'tracked_acceleration')  # spec/a1.spec:66  tracked_acceleration
+op_plane_scale = _rt.bind('easpec.runtime.ops.estimation', 'plane_scale', 'plane_scale')  # spec/a1.spec:70  plane_scale
+op_rescaled = _rt.bind('easpec.runtime.ops.estimation', 'rescaled', 'rescaled')  # spec/a1.spec:71  rescaled
+op_averaged = _rt.bind('easpec.runtime.ops.estimation', 'averaged', 'averaged')  # spec/a1.spec:72  averaged
+op_tracking_increment = _rt.bind('easpec.runtime.ops.motion', 'tracking_increment', 'tracking_increment')  # spec/a1.spec:74  tracking_increment
+op_position_norm = _rt.bind('easpec.runtime.ops.conditions', 'position_norm', 'position_norm')  # spec/a1.spec:79  position_norm
+op_translation_norm = _rt.bind('easpec.runtime.ops.conditions', 'translation_norm', 'translation_norm')  # spec/a1.spec:80  translation_norm
+op_rotation_norm = _rt.bind('easpec.runtime.ops.conditions', 'rotation_norm', 'rotation_norm')  # spec/a1.spec:81  rotation_norm
+op_held_for = _rt.bind('easpec.runtime.ops.conditions', 'held_for', 'held_for')  # spec/a1.spec:82  held_for
+op_lead = _rt.bind('easpec.runtime.ops.motion', 'lead', 'lead')  # spec/a1.spec:86  lead
+op_finite = _rt.bind('easpec.runtime.ops.conditions', 'finite', 'finite')  # spec/a1.spec:89  finite
+op_finite_transform = _rt.bind('easpec.runtime.ops.conditions', 'finite_transform', 'finite_transform')  # spec/a1.spec:90  finite_transform
+op_within_joint_limits = _rt.bind('easpec.runtime.ops.conditions', 'within_joint_limits', 'within_joint_limits')  # spec/a1.spec:91  within_joint_limits
+op_in_front = _rt.bind('easpec.runtime.ops.conditions', 'in_front', 'in_front')  # spec/a1.spec:92  in_front
+op_length = _rt.bind('easpec.runtime.ops.conditions', 'length', 'length')  # spec/a1.spec:93  length
 
 # ---- constants ----------------------------------------------------------------------------
-k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:68  ^0_C T
-k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:69  h_O
+k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:96  ^0_C T
+k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:97  h_O
 
 
 class E_1(_agent.ElementDefinition):
@@ -63,10 +72,10 @@ class E_1(_agent.ElementDefinition):
 
     kind = 'real_effector'
     inputs = _rt.frozen({
-        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:76  ^e_x E_{1,1}
+        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:104  ^e_x E_{1,1}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:77  ^e_y E_{1,1}
+        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:105  ^e_y E_{1,1}
     })
 
 
@@ -75,7 +84,8 @@ class R_1_1(_agent.ElementDefinition):
 
     kind = 'real_receptor'
     outputs = _rt.frozen({
-        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:83  ^r_y R_{1,1,1}
+        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:111  ^r_y R_{1,1,1}
+        'r_y_3': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:112  ^r_y R_{1,1,3}
     })
 
 
@@ -84,7 +94,8 @@ class R_1_2(_agent.ElementDefinition):
 
     kind = 'real_receptor'
     outputs = _rt.frozen({
-        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:89  ^r_y R_{1,2,2}
+        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:118  ^r_y R_{1,2,2}
+        'r_y_4': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:119  ^r_y R_{1,2,4}
     })
 
 
@@ -93,23 +104,23 @@ class e_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_effector'
     inputs = _rt.frozen({
-        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:95  ^E_x e_{1,1}
-        'c_x': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:96  ^c_x e_{1,1}
+        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:125  ^E_x e_{1,1}
+        'c_x': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:126  ^c_x e_{1,1}
     })
     outputs = _rt.frozen({
-        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:97  ^E_y e_{1,1}
-        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:98  ^c_y e_{1,1}
-        'c_y_2': _types.TransformType('0', 'E_p'),  # spec/a1.spec:99  ^c_y e_{1,1,2}
+        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:127  ^E_y e_{1,1}
+        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:128  ^c_y e_{1,1}
+        'c_y_2': _types.TransformType('0', 'E_p'),  # spec/a1.spec:129  ^c_y e_{1,1,2}
     })
     max_age_us = _rt.frozen({
         'E_x': 10000,
         'c_x': 10000,
     })
     memory = _rt.frozen({
-        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:101  model
-        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:102  gear
-        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:103  offset
-        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:104  \Theta_p
+        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:131  model
+        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:132  gear
+        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:133  offset
+        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:134  \Theta_p
     })
     functions = _rt.frozen({
         'f_e_c': _agent.FunctionInfo('^{e,c}f_{1,1}', outputs=('c_y', 'c_y_2'), memory=(), reads=('E_x', 'c_x'), values=('\\Theta_c', '^0_E T_p', "^0_E T_{d'}")),
@@ -118,67 +129,67 @@ class e_1_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:110  ^{e,c}f_{1,1}
+    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:140  ^{e,c}f_{1,1}
         """The transition function ^{e,c}f_{1,1}."""
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:111  \Theta_c
-        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:113  ^0_E T_p
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:114  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:116
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:115
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:141  \Theta_c
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:143  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:144  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:146
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:145
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '\\Theta_c': v_Theta_c, '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:112  ^c_y e_{1,1}^{i+1}
-        out['c_y_2'] = op_forward_kinematics(m.model, t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:115', m.Theta_p))  # spec/a1.spec:115  ^c_y e_{1,1,2}^{i+1}
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:142  ^c_y e_{1,1}^{i+1}
+        out['c_y_2'] = op_forward_kinematics(m.model, t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:145', m.Theta_p))  # spec/a1.spec:145  ^c_y e_{1,1,2}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:124  ^{e,E}f_{1,1}
+    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:154  ^{e,E}f_{1,1}
         """The transition function ^{e,E}f_{1,1}."""
-        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:125  ^0_E T_p
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:126  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:130
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:129
-        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:129', m.Theta_p)  # spec/a1.spec:129  \Theta_{d'}
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:155  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:156  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:160
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:159
+        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:159', m.Theta_p)  # spec/a1.spec:159  \Theta_{d'}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
         out: dict = {}
         mem: dict = {}
-        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:131  ^E_y e_{1,1}^{i+1}
+        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:161  ^E_y e_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:136  ^{e,e}f_{1,1}
+    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:166  ^{e,e}f_{1,1}
         """The transition function ^{e,e}f_{1,1}."""
-        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:137  ^0_E T_p
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:138  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:140
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:139
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:167  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:168  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:170
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:169
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, })
         out: dict = {}
         mem: dict = {}
-        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:139', m.Theta_p)  # spec/a1.spec:139  ^e e_{1,1}^{i+1}.\Theta_p
+        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:169', m.Theta_p)  # spec/a1.spec:169  ^e e_{1,1}^{i+1}.\Theta_p
         return out, mem
 
     @staticmethod
     def step(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{e,c}f_{1,1}, ^{e,E}f_{1,1}, ^{e,e}f_{1,1} in one step: values they share are computed once."""
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:111  \Theta_c
-        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:113  ^0_E T_p
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:114  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:116
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:115
-        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:129', m.Theta_p)  # spec/a1.spec:129  \Theta_{d'}
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:141  \Theta_c
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:143  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:144  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:146
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:145
+        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:159', m.Theta_p)  # spec/a1.spec:159  \Theta_{d'}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '\\Theta_c': v_Theta_c, '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:112  ^c_y e_{1,1}^{i+1}
-        out['c_y_2'] = op_forward_kinematics(m.model, t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:115', m.Theta_p))  # spec/a1.spec:115  ^c_y e_{1,1,2}^{i+1}
-        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:131  ^E_y e_{1,1}^{i+1}
-        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:139', m.Theta_p)  # spec/a1.spec:139  ^e e_{1,1}^{i+1}.\Theta_p
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:142  ^c_y e_{1,1}^{i+1}
+        out['c_y_2'] = op_forward_kinematics(m.model, t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:145', m.Theta_p))  # spec/a1.spec:145  ^c_y e_{1,1,2}^{i+1}
+        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:161  ^E_y e_{1,1}^{i+1}
+        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:169', m.Theta_p)  # spec/a1.spec:169  ^e e_{1,1}^{i+1}.\Theta_p
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -186,33 +197,33 @@ class e_1_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def assume_finite_command(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:146
+    def assume_finite_command(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:176
         """The assumption of invariant finite_command, on the inputs ``x`` and memory ``m`` at instant i."""
-        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:147
-        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:147
-        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:148
-        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:147', True)) and (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:147', True))) and t_3  # spec/a1.spec:147
+        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:177
+        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:177
+        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:178
+        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:177', True)) and (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:177', True))) and t_3  # spec/a1.spec:177
 
     @staticmethod
-    def invariant_finite_command(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:146
+    def invariant_finite_command(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:176
         """Invariant finite_command, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return op_finite(y.E_y)  # spec/a1.spec:149
+        return op_finite(y.E_y)  # spec/a1.spec:179
 
     @staticmethod
-    def assume_joints_within_limits(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:151
+    def assume_joints_within_limits(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:181
         """The assumption of invariant joints_within_limits, on the inputs ``x`` and memory ``m`` at instant i."""
-        return op_within_joint_limits(m.model, m.Theta_p)  # spec/a1.spec:152
+        return op_within_joint_limits(m.model, m.Theta_p)  # spec/a1.spec:182
 
     @staticmethod
-    def invariant_joints_within_limits(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:151
+    def invariant_joints_within_limits(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:181
         """Invariant joints_within_limits, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:155
-        t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:154
-        return op_within_joint_limits(m.model, n.Theta_p) and t_2  # spec/a1.spec:153
+        t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:185
+        t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:184
+        return op_within_joint_limits(m.model, n.Theta_p) and t_2  # spec/a1.spec:183
 
     invariants = _rt.frozen({
-        'finite_command': _agent.InvariantInfo('finite_command', 'spec/a1.spec:146', 'finite(^E_y e_{1,1}^{i+1})', holds='invariant_finite_command', assume='assume_finite_command', assumes='finite(^E_x e_{1,1}) ?? true and finite_transform(^c_x e_{1,1}) ?? true and finite(^e e_{1,1}.\\Theta_p)', behaviour='', reads=('E_x', 'c_x')),
-        'joints_within_limits': _agent.InvariantInfo('joints_within_limits', 'spec/a1.spec:151', 'within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}^{i+1}.\\Theta_p) and within_joint_limits(^e e_{1,1}.model, motors_to_joints(^E_y e_{1,1}^{i+1}, ^e e_{1,1}.gear, ^e e_{1,1}.offset))', holds='invariant_joints_within_limits', assume='assume_joints_within_limits', assumes='within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}.\\Theta_p)', behaviour='', reads=()),
+        'finite_command': _agent.InvariantInfo('finite_command', 'spec/a1.spec:176', 'finite(^E_y e_{1,1}^{i+1})', holds='invariant_finite_command', assume='assume_finite_command', assumes='finite(^E_x e_{1,1}) ?? true and finite_transform(^c_x e_{1,1}) ?? true and finite(^e e_{1,1}.\\Theta_p)', behaviour='', reads=('E_x', 'c_x')),
+        'joints_within_limits': _agent.InvariantInfo('joints_within_limits', 'spec/a1.spec:181', 'within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}^{i+1}.\\Theta_p) and within_joint_limits(^e e_{1,1}.model, motors_to_joints(^E_y e_{1,1}^{i+1}, ^e e_{1,1}.gear, ^e e_{1,1}.offset))', holds='invariant_joints_within_limits', assume='assume_joints_within_limits', assumes='within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}.\\Theta_p)', behaviour='', reads=()),
     })
 
 
@@ -221,41 +232,41 @@ class r_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_receptor'
     inputs = _rt.frozen({
-        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:162  ^R_x r_{1,1,1}
+        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:192  ^R_x r_{1,1,1}
     })
     outputs = _rt.frozen({
-        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:163  ^c_y r_{1,1}
+        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:193  ^c_y r_{1,1}
     })
     max_age_us = _rt.frozen({
         'R_x_1': 60000,
     })
     memory = _rt.frozen({
-        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:165  hsv_low
-        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:166  hsv_high
-        'min_area': _types.Scalar('real'),  # spec/a1.spec:167  min_area
-        'aspect': _types.Scalar('real'),  # spec/a1.spec:168  aspect
-        'hu_1': _types.Scalar('real'),  # spec/a1.spec:169  hu_1
-        'radius': _types.Scalar('real'),  # spec/a1.spec:170  radius
-        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:173  plane
+        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:195  hsv_low
+        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:196  hsv_high
+        'min_area': _types.Scalar('real'),  # spec/a1.spec:197  min_area
+        'aspect': _types.Scalar('real'),  # spec/a1.spec:198  aspect
+        'hu_1': _types.Scalar('real'),  # spec/a1.spec:199  hu_1
+        'radius': _types.Scalar('real'),  # spec/a1.spec:200  radius
+        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:203  plane
     })
     functions = _rt.frozen({
         'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C S', '^C F', '^C F_O')),
     })
 
     @staticmethod
-    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:176  ^{r,c}f_{1,1}
+    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:206  ^{r,c}f_{1,1}
         """The transition function ^{r,c}f_{1,1}."""
-        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:177
-        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:177  ^C I_B
-        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:178  ^C S
-        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:179  ^C F
-        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:180  ^C F_O
-        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:181
+        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:207
+        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:207  ^C I_B
+        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:208  ^C S
+        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:209  ^C F
+        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:210  ^C F_O
+        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:211
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^C I_B': v_C_I_B, '^C S': v_C_S, '^C F': v_C_F, '^C F_O': v_C_F_O, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:181  ^c_y r_{1,1}^{i+1}
+        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:211  ^c_y r_{1,1}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -263,13 +274,57 @@ class r_1_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def invariant_in_front_of_the_camera(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:184
+    def invariant_in_front_of_the_camera(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:214
         """Invariant in_front_of_the_camera, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:184
-        return t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:184', True)  # spec/a1.spec:184
+        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:214
+        return t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:214', True)  # spec/a1.spec:214
 
     invariants = _rt.frozen({
-        'in_front_of_the_camera': _agent.InvariantInfo('in_front_of_the_camera', 'spec/a1.spec:184', 'in_front(^c_y r_{1,1}^{i+1}) ?? true', holds='invariant_in_front_of_the_camera', assume=None, assumes='', behaviour='', reads=()),
+        'in_front_of_the_camera': _agent.InvariantInfo('in_front_of_the_camera', 'spec/a1.spec:214', 'in_front(^c_y r_{1,1}^{i+1}) ?? true', holds='invariant_in_front_of_the_camera', assume=None, assumes='', behaviour='', reads=()),
+    })
+
+
+class r_1_3(_agent.ElementDefinition):
+    """virtual receptor r_{1,3}."""
+
+    kind = 'virtual_receptor'
+    inputs = _rt.frozen({
+        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:226  ^R_x r_{1,3,1}
+    })
+    outputs = _rt.frozen({
+        'c_y': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:227  ^c_y r_{1,3}
+    })
+    max_age_us = _rt.frozen({
+        'R_x_1': 60000,
+    })
+    memory = _rt.frozen({
+        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:229  hsv_low
+        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:230  hsv_high
+        'min_area': _types.Scalar('real'),  # spec/a1.spec:231  min_area
+        'aspect': _types.Scalar('real'),  # spec/a1.spec:232  aspect
+        'hu_1': _types.Scalar('real'),  # spec/a1.spec:233  hu_1
+    })
+    functions = _rt.frozen({
+        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,3}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C F')),
+    })
+
+    @staticmethod
+    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:236  ^{r,c}f_{1,3}
+        """The transition function ^{r,c}f_{1,3}."""
+        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:237
+        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:237  ^C I_B
+        t_2 = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:238
+        v_C_F = None if t_2 is None else op_describe_segments(t_2)  # spec/a1.spec:238  ^C F
+        t_3 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:239
+        if ctx.named is not None:  # the values the spec names, when a run records them
+            ctx.named.update({ '^C I_B': v_C_I_B, '^C F': v_C_F, })
+        out: dict = {}
+        mem: dict = {}
+        out['c_y'] = None if v_C_F is None or t_3 is None else op_ball_candidates(v_C_F, t_3, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:239  ^c_y r_{1,3}^{i+1}
+        return out, mem
+
+    fused_steps = _rt.frozen({
+        '': 'f_r_c',
     })
 
 
@@ -278,46 +333,69 @@ class c_1(_agent.ElementDefinition):
 
     kind = 'control_subsystem'
     inputs = _rt.frozen({
-        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:195  ^e_x c_{1,1}
-        'e_x_1_2': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:196  ^e_x c_{1,1,2}
-        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:197  ^r_x c_{1,1}
-        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:198  ^r_x c_{1,2}
-        'T_x_2': _types.OptionalType(_types.RecordType((('position', _types.PositionType('a_2.0', 'a_2.O_c')), ('velocity', _types.FreeVectorType('a_2.0'))), '')),  # spec/a1.spec:201  ^T_x c_{1,2}
+        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:248  ^e_x c_{1,1}
+        'e_x_1_2': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:249  ^e_x c_{1,1,2}
+        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:250  ^r_x c_{1,1}
+        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:251  ^r_x c_{1,2}
+        'r_x_3': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:252  ^r_x c_{1,3}
+        'r_x_4': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:253  ^r_x c_{1,4}
+        'T_x_2': _types.OptionalType(_types.RecordType((('position', _types.PositionType('a_2.0', 'a_2.O_c')), ('velocity', _types.FreeVectorType('a_2.0'))), '')),  # spec/a1.spec:256  ^T_x c_{1,2}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:202  ^e_y c_{1,1}
+        'e_y_1': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:257  ^e_y c_{1,1}
     })
     max_age_us = _rt.frozen({
         'e_x_1': 10000,
         'e_x_1_2': 10000,
         'r_x_1': 100000,
         'r_x_2': 100000,
+        'r_x_3': 100000,
+        'r_x_4': 100000,
         'T_x_2': 20000,
     })
+    history_us = _rt.frozen({
+        'e_x_1': 100000,
+    })
     memory = _rt.frozen({
-        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:204  ^0_C T
-        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:205  ^E_C T
-        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:206  ^E_O T_d
-        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:207  trajectory
-        'k': _types.Scalar('int'),  # spec/a1.spec:211  k
-        'tolerance': _types.Scalar('real'),  # spec/a1.spec:212  tolerance
-        'E_T_dprime_p': _types.TransformType('E_pp', 'E_p'),  # spec/a1.spec:215  ^E T_{d',p}
-        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:216  \lambda_P
-        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:217  \lambda_S
-        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:218  \lambda_H
-        'v_max': _types.Scalar('real'),  # spec/a1.spec:219  v_max
-        'omega_max': _types.Scalar('real'),  # spec/a1.spec:220  \omega_max
-        'a_max': _types.Scalar('real'),  # spec/a1.spec:221  a_max
-        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:222  \epsilon_max
-        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:223  box_min
-        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:224  box_max
-        'approach': _types.Array('vector', (3,)),  # spec/a1.spec:225  approach
-        'cone': _types.Scalar('real'),  # spec/a1.spec:226  cone
-        'lost_H': _types.Scalar('real'),  # spec/a1.spec:227  lost_H
-        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:228  lost_limit
-        's_0_B_T': _types.TransformType('0', 'a_2.0'),  # spec/a1.spec:229  ^0_B T
-        'tau_ff': _types.Scalar('real'),  # spec/a1.spec:230  \tau_ff
-        'v_0': _types.FreeVectorType('0'),  # spec/a1.spec:231  v_0
+        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:259  ^0_C T
+        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:260  ^E_C T
+        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:261  ^E_O T_d
+        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:262  trajectory
+        'k': _types.Scalar('int'),  # spec/a1.spec:266  k
+        'tolerance': _types.Scalar('real'),  # spec/a1.spec:267  tolerance
+        'E_T_dprime_p': _types.TransformType('E_pp', 'E_p'),  # spec/a1.spec:270  ^E T_{d',p}
+        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:271  \lambda_P
+        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:272  \lambda_S
+        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:273  \lambda_H
+        'v_max': _types.Scalar('real'),  # spec/a1.spec:274  v_max
+        'omega_max': _types.Scalar('real'),  # spec/a1.spec:275  \omega_max
+        'a_max': _types.Scalar('real'),  # spec/a1.spec:276  a_max
+        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:277  \epsilon_max
+        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:278  box_min
+        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:279  box_max
+        'approach': _types.Array('vector', (3,)),  # spec/a1.spec:280  approach
+        'cone': _types.Scalar('real'),  # spec/a1.spec:281  cone
+        'lost_H': _types.Scalar('real'),  # spec/a1.spec:282  lost_H
+        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:283  lost_limit
+        's_0_B_T': _types.TransformType('0', 'a_2.0'),  # spec/a1.spec:284  ^0_B T
+        'tau_ff': _types.Scalar('real'),  # spec/a1.spec:285  \tau_ff
+        'v_0': _types.FreeVectorType('0'),  # spec/a1.spec:286  v_0
+        's_0_O_P_e': _types.OptionalType(_types.PositionType('0', 'O_c')),  # spec/a1.spec:288  ^0_O P_e
+        's_0_V_O': _types.FreeVectorType('0'),  # spec/a1.spec:289  ^0 V_O
+        's_0_A_O': _types.FreeVectorType('0'),  # spec/a1.spec:290  ^0 A_O
+        'alpha_S': _types.Scalar('real'),  # spec/a1.spec:291  \alpha_S
+        'beta_S': _types.Scalar('real'),  # spec/a1.spec:292  \beta_S
+        'gamma_S': _types.Scalar('real'),  # spec/a1.spec:293  \gamma_S
+        'alpha_H': _types.Scalar('real'),  # spec/a1.spec:294  \alpha_H
+        'beta_H': _types.Scalar('real'),  # spec/a1.spec:295  \beta_H
+        'gamma_H': _types.Scalar('real'),  # spec/a1.spec:296  \gamma_H
+        'coast': _types.Scalar('real'),  # spec/a1.spec:297  coast
+        'gate': _types.Scalar('real'),  # spec/a1.spec:298  gate
+        'lambda_F': _types.Scalar('real'),  # spec/a1.spec:299  \lambda_F
+        'plane_S': _types.Array('vector', (4,)),  # spec/a1.spec:300  plane_S
+        'r_O': _types.Scalar('real'),  # spec/a1.spec:301  r_O
+        'kappa': _types.Scalar('real'),  # spec/a1.spec:302  \kappa
+        'since': _types.Scalar('real'),  # spec/a1.spec:303  since
     })
     functions = _rt.frozen({
         'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d', '^E T_{d,p}')),
@@ -328,360 +406,596 @@ class c_1(_agent.ElementDefinition):
         'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}')),
         'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^0 v_O', '^E T_{d,p}')),
         'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('E_T_dprime_p',), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^0 v_O', '^E T_{d,p}')),
+        'f_c_e_5': _agent.FunctionInfo('^{c,e}f_{1,5}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O')),
+        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_3'), values=('latency', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z', '^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O')),
+        'f_c_e_6': _agent.FunctionInfo('^{c,e}f_{1,6}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O')),
+        'f_c_c_6': _agent.FunctionInfo('^{c,c}f_{1,6}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_4'), values=('latency', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z', '^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O')),
     })
 
     @staticmethod
-    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:238  ^{c,e}f_{1,1}
+    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:310  ^{c,e}f_{1,1}
         """The transition function ^{c,e}f_{1,1}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:240
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:239  ^0_E T_d
-        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:240  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:312
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:311  ^0_E T_d
+        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:312  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:241  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:313  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:245  ^{c,c}f_{1,1}
+    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:317  ^{c,c}f_{1,1}
         """The transition function ^{c,c}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:246
-        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:248
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:247  ^0_E T_d
-        v_E_T_d_p = None if t_2 is None else _rt.compose(t_2, v_s_0_E_T_d)  # spec/a1.spec:248  ^E T_{d,p}
+        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:318
+        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:320
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:319  ^0_E T_d
+        v_E_T_d_p = None if t_2 is None else _rt.compose(t_2, v_s_0_E_T_d)  # spec/a1.spec:320  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:246', m.k)  # spec/a1.spec:246  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:249  ^c c_1^{i+1}.^E T_{d',p}
+        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:318', m.k)  # spec/a1.spec:318  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:321  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:258  ^{c,e}f_{1,2}
+    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:330  ^{c,e}f_{1,2}
         """The transition function ^{c,e}f_{1,2}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:260
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:259  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:260  ^E_O P_p
-        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:262
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:262
-        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:262  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:332
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:331  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:332  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:334
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:334
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:334  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:264  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:336  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:267  ^{c,c}f_{1,2}
+    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:339  ^{c,c}f_{1,2}
         """The transition function ^{c,c}f_{1,2}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:269
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:268  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:269  ^E_O P_p
-        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:270
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:270
-        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:270  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:341
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:340  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:341  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:342
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:342
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:342  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:272  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:344  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:279  ^{c,e}f_{1,3}
+    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:351  ^{c,e}f_{1,3}
         """The transition function ^{c,e}f_{1,3}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:281
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:281
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:280  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:281  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:283
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:283
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:283  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:353
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:353
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:352  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:353  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:355
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:355
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:355  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:285  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:357  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:288  ^{c,c}f_{1,3}
+    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:360  ^{c,c}f_{1,3}
         """The transition function ^{c,c}f_{1,3}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:290
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:290
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:289  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:290  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:291
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:291
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:291  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:362
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:362
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:361  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:362  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:363
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:363
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:363  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:293  ^c c_1^{i+1}.^E T_{d',p}
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:295  ^c c_1^{i+1}.lost_H
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:365  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:367  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
-    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:302  ^{c,e}f_{1,4}
+    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:374  ^{c,e}f_{1,4}
         """The transition function ^{c,e}f_{1,4}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:304
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:304
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:303  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:304  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:306
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:306
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:305
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:305
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:305', m.v_0)  # spec/a1.spec:305  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:306
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:306  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:376
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:376
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:375  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:376  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:378
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:378
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:377
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:377
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:377', m.v_0)  # spec/a1.spec:377  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:378
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:378  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:308  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:380  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:311  ^{c,c}f_{1,4}
+    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:383  ^{c,c}f_{1,4}
         """The transition function ^{c,c}f_{1,4}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:313
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:313
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:312  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:313  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:314
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:314
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:314', m.v_0)  # spec/a1.spec:314  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:315
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:315  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:385
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:385
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:384  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:385  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:387
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:387
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:386
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:386
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:386', m.v_0)  # spec/a1.spec:386  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:387
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:387  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:317  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:389  ^c c_1^{i+1}.^E T_{d',p}
+        return out, mem
+
+    @staticmethod
+    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:410  ^{c,e}f_{1,5}
+        """The transition function ^{c,e}f_{1,5}."""
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:413
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:412
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:412
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:412', 0)))  # spec/a1.spec:412  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:413  ^E_O P_p
+        t_4 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:414
+        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:414
+        v_E_T_d_p = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:414  ^E T_{d,p}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:416  ^E V_O
+        if ctx.named is not None:  # the values the spec names, when a run records them
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, })
+        out: dict = {}
+        mem: dict = {}
+        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:417  ^e_y c_{1,1}^{i+1}
+        return out, mem
+
+    @staticmethod
+    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:420  ^{c,c}f_{1,5}
+        """The transition function ^{c,c}f_{1,5}."""
+        t_1 = ctx.now  # spec/a1.spec:422
+        t_2 = ctx.origin('r_x_3')  # spec/a1.spec:422
+        t_3 = None if t_2 is None else t_1 - t_2  # spec/a1.spec:422
+        v_latency = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:422', 0)  # spec/a1.spec:422  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:424  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:425  ^C F_O
+        t_4 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:426
+        v_C_O_P_z = None if v_C_F_O is None or t_4 is None else op_ball_position(v_C_F_O, t_4, 1, m.plane_S)  # spec/a1.spec:426  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:427  ^0_O P_z
+        t_5 = v_s_0_O_P_z is None  # spec/a1.spec:429
+        t_6 = not t_5  # spec/a1.spec:429
+        t_7 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:439
+        t_8 = ctx.origin('e_x_1')  # spec/a1.spec:438
+        t_9 = None if t_8 is None else t_1 - t_8  # spec/a1.spec:438
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_9 if t_9 is not None else ctx.fell_back('spec/a1.spec:438', 0)))  # spec/a1.spec:438  ^0_O P_c
+        v_E_O_P_p = None if t_7 is None or v_s_0_O_P_c is None else _rt.transform_point(t_7, v_s_0_O_P_c)  # spec/a1.spec:439  ^E_O P_p
+        t_10 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:440
+        t_11 = None if t_10 is None else _rt.compose(t_10, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:440
+        v_E_T_d_p = None if t_11 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_11, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:440  ^E T_{d,p}
+        v_E_V_O = None if t_7 is None else _rt.rotate(t_7, m.s_0_V_O)  # spec/a1.spec:442  ^E V_O
+        if ctx.named is not None:  # the values the spec names, when a run records them
+            ctx.named.update({ 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, })
+        out: dict = {}
+        mem: dict = {}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:428  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:431  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:434  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = op_held_for(t_5, m.since, ctx.period)  # spec/a1.spec:437  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:443  ^c c_1^{i+1}.^E T_{d',p}
+        return out, mem
+
+    @staticmethod
+    def f_c_e_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:450  ^{c,e}f_{1,6}
+        """The transition function ^{c,e}f_{1,6}."""
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:452
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:451
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:451
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:451', 0)))  # spec/a1.spec:451  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:452  ^E_O P_p
+        t_4 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:453
+        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:453
+        v_E_T_d_p = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:453  ^E T_{d,p}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:455  ^E V_O
+        if ctx.named is not None:  # the values the spec names, when a run records them
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, })
+        out: dict = {}
+        mem: dict = {}
+        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:456  ^e_y c_{1,1}^{i+1}
+        return out, mem
+
+    @staticmethod
+    def f_c_c_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:459  ^{c,c}f_{1,6}
+        """The transition function ^{c,c}f_{1,6}."""
+        t_1 = ctx.origin('r_x_4')  # spec/a1.spec:461
+        t_2 = ctx.now  # spec/a1.spec:461
+        v_s_0_E_T_m = ctx.at('e_x_1', t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:461', t_2))  # spec/a1.spec:461  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:462  ^0_C T_m
+        t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:464
+        t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:460
+        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:460', 0)  # spec/a1.spec:460  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:463  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:464  ^C F_O
+        t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:465
+        v_C_O_P_1 = None if v_C_F_O is None or t_5 is None else op_ball_position(v_C_F_O, t_5, 1, op_no_plane())  # spec/a1.spec:465  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:466  r
+        t_6 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:467
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_6 is None else _rt.transform_point(v_s_0_C_T_m, t_6)  # spec/a1.spec:467  ^0_O P_z
+        t_7 = v_s_0_O_P_z is None  # spec/a1.spec:469
+        t_8 = not t_7  # spec/a1.spec:469
+        t_9 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:480
+        t_10 = ctx.origin('e_x_1')  # spec/a1.spec:479
+        t_11 = None if t_10 is None else t_2 - t_10  # spec/a1.spec:479
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_11 if t_11 is not None else ctx.fell_back('spec/a1.spec:479', 0)))  # spec/a1.spec:479  ^0_O P_c
+        v_E_O_P_p = None if t_9 is None or v_s_0_O_P_c is None else _rt.transform_point(t_9, v_s_0_O_P_c)  # spec/a1.spec:480  ^E_O P_p
+        t_12 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:481
+        t_13 = None if t_12 is None else _rt.compose(t_12, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:481
+        v_E_T_d_p = None if t_13 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_13, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:481  ^E T_{d,p}
+        v_E_V_O = None if t_9 is None else _rt.rotate(t_9, m.s_0_V_O)  # spec/a1.spec:483  ^E V_O
+        if ctx.named is not None:  # the values the spec names, when a run records them
+            ctx.named.update({ '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, })
+        out: dict = {}
+        mem: dict = {}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:468  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:471  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:474  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:466  ^c c_1^{i+1}.r_O
+        mem['since'] = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:478  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:484  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_position(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,1}, ^{c,c}f_{1,1} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:240
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:239  ^0_E T_d
-        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:240  ^E T_{d,p}
-        t_2 = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:241
-        t_3 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:246
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:312
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:311  ^0_E T_d
+        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:312  ^E T_{d,p}
+        t_2 = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:313
+        t_3 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:318
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_2  # spec/a1.spec:241  ^e_y c_{1,1}^{i+1}
-        mem['k'] = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:246', m.k)  # spec/a1.spec:246  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = t_2  # spec/a1.spec:249  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_2  # spec/a1.spec:313  ^e_y c_{1,1}^{i+1}
+        mem['k'] = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:318', m.k)  # spec/a1.spec:318  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = t_2  # spec/a1.spec:321  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,2}, ^{c,c}f_{1,2} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:260
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:259  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:260  ^E_O P_p
-        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:262
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:262
-        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:262  ^E T_{d,p}
-        t_4 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:264
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:332
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:331  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:332  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:334
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:334
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:334  ^E T_{d,p}
+        t_4 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:336
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_4  # spec/a1.spec:264  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_4  # spec/a1.spec:272  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_4  # spec/a1.spec:336  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_4  # spec/a1.spec:344  ^c c_1^{i+1}.^E T_{d',p}
+        return out, mem
+
+    @staticmethod
+    def step_pb_eol_sac_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
+        """^{c,e}f_{1,5}, ^{c,c}f_{1,5} in one step: values they share are computed once."""
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:413
+        t_2 = ctx.now  # spec/a1.spec:412
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:412
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:412
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:412', 0)))  # spec/a1.spec:412  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:413  ^E_O P_p
+        t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:414
+        t_6 = _rt.inverse(m.E_O_T_d)  # spec/a1.spec:414
+        t_7 = None if t_5 is None else _rt.compose(t_5, t_6)  # spec/a1.spec:414
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:414  ^E T_{d,p}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:416  ^E V_O
+        t_8 = ctx.origin('r_x_3')  # spec/a1.spec:422
+        t_9 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:422
+        v_latency = t_9 if t_9 is not None else ctx.fell_back('spec/a1.spec:422', 0)  # spec/a1.spec:422  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:424  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:425  ^C F_O
+        t_10 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:426
+        v_C_O_P_z = None if v_C_F_O is None or t_10 is None else op_ball_position(v_C_F_O, t_10, 1, m.plane_S)  # spec/a1.spec:426  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:427  ^0_O P_z
+        t_11 = v_s_0_O_P_z is None  # spec/a1.spec:429
+        t_12 = not t_11  # spec/a1.spec:429
+        v_s_0_O_P_c_2 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:438', 0)))  # spec/a1.spec:438  ^0_O P_c
+        v_E_O_P_p_2 = None if t_1 is None or v_s_0_O_P_c_2 is None else _rt.transform_point(t_1, v_s_0_O_P_c_2)  # spec/a1.spec:439  ^E_O P_p
+        t_13 = None if v_E_O_P_p_2 is None else op_aligned(v_E_O_P_p_2)  # spec/a1.spec:440
+        t_14 = None if t_13 is None else _rt.compose(t_13, t_6)  # spec/a1.spec:440
+        v_E_T_d_p_2 = None if t_14 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_14, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:440  ^E T_{d,p}
+        if ctx.named is not None:  # the values the spec names, when a run records them
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
+        out: dict = {}
+        mem: dict = {}
+        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:417  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:428  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:431  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:434  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = op_held_for(t_11, m.since, ctx.period)  # spec/a1.spec:437  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = op_tracking_increment(v_E_T_d_p_2, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:443  ^c c_1^{i+1}.^E T_{d',p}
+        return out, mem
+
+    @staticmethod
+    def step_pb_eol_eih_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
+        """^{c,e}f_{1,6}, ^{c,c}f_{1,6} in one step: values they share are computed once."""
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:452
+        t_2 = ctx.now  # spec/a1.spec:451
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:451
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:451
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:451', 0)))  # spec/a1.spec:451  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:452  ^E_O P_p
+        t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:453
+        t_6 = _rt.inverse(m.E_O_T_d)  # spec/a1.spec:453
+        t_7 = None if t_5 is None else _rt.compose(t_5, t_6)  # spec/a1.spec:453
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:453  ^E T_{d,p}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:455  ^E V_O
+        t_8 = ctx.origin('r_x_4')  # spec/a1.spec:461
+        v_s_0_E_T_m = ctx.at('e_x_1', t_8 if t_8 is not None else ctx.fell_back('spec/a1.spec:461', t_2))  # spec/a1.spec:461  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:462  ^0_C T_m
+        t_9 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:464
+        t_10 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:460
+        v_latency = t_10 if t_10 is not None else ctx.fell_back('spec/a1.spec:460', 0)  # spec/a1.spec:460  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:463  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_9 is None or v_s_0_O_P_m is None else _rt.transform_point(t_9, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:464  ^C F_O
+        t_11 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:465
+        v_C_O_P_1 = None if v_C_F_O is None or t_11 is None else op_ball_position(v_C_F_O, t_11, 1, op_no_plane())  # spec/a1.spec:465  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:466  r
+        t_12 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:467
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_12 is None else _rt.transform_point(v_s_0_C_T_m, t_12)  # spec/a1.spec:467  ^0_O P_z
+        t_13 = v_s_0_O_P_z is None  # spec/a1.spec:469
+        t_14 = not t_13  # spec/a1.spec:469
+        v_s_0_O_P_c_2 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:479', 0)))  # spec/a1.spec:479  ^0_O P_c
+        v_E_O_P_p_2 = None if t_1 is None or v_s_0_O_P_c_2 is None else _rt.transform_point(t_1, v_s_0_O_P_c_2)  # spec/a1.spec:480  ^E_O P_p
+        t_15 = None if v_E_O_P_p_2 is None else op_aligned(v_E_O_P_p_2)  # spec/a1.spec:481
+        t_16 = None if t_15 is None else _rt.compose(t_15, t_6)  # spec/a1.spec:481
+        v_E_T_d_p_2 = None if t_16 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_16, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:481  ^E T_{d,p}
+        if ctx.named is not None:  # the values the spec names, when a run records them
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
+        out: dict = {}
+        mem: dict = {}
+        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:456  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:468  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:471  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:474  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:466  ^c c_1^{i+1}.r_O
+        mem['since'] = op_held_for(t_13, m.since, ctx.period)  # spec/a1.spec:478  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = op_tracking_increment(v_E_T_d_p_2, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:484  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,3}, ^{c,c}f_{1,3} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:281
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:281
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:280  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:281  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:283
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:283
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:283  ^E T_{d,p}
-        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:285
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:353
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:353
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:352  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:353  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:355
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:355
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:355  ^E T_{d,p}
+        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:357
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_5  # spec/a1.spec:285  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:293  ^c c_1^{i+1}.^E T_{d',p}
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:295  ^c c_1^{i+1}.lost_H
+        out['e_y_1'] = t_5  # spec/a1.spec:357  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:365  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:367  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih_ff(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,4}, ^{c,c}f_{1,4} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:304
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:304
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:303  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:304  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:306
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:306
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:305
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:305
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:305', m.v_0)  # spec/a1.spec:305  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:306
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:306  ^E T_{d,p}
-        v_s_0_v_O_2 = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:314', m.v_0)  # spec/a1.spec:314  ^0 v_O
-        t_8 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O_2, m.tau_ff)  # spec/a1.spec:315
-        v_E_T_d_p_2 = None if t_8 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_8, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:315  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:376
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:376
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:375  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:376  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:378
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:378
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:377
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:377
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:377', m.v_0)  # spec/a1.spec:377  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:378
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:378  ^E T_{d,p}
+        v_s_0_v_O_2 = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:386', m.v_0)  # spec/a1.spec:386  ^0 v_O
+        t_8 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O_2, m.tau_ff)  # spec/a1.spec:387
+        v_E_T_d_p_2 = None if t_8 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_8, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:387  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:308  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p_2, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:317  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:380  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p_2, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:389  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     fused_steps = _rt.frozen({
         'position': 'step_position',
         'pb_eol_sac': 'step_pb_eol_sac',
+        'pb_eol_sac_predictive': 'step_pb_eol_sac_predictive',
+        'pb_eol_eih_predictive': 'step_pb_eol_eih_predictive',
         'pb_eol_eih': 'step_pb_eol_eih',
         'pb_eol_eih_ff': 'step_pb_eol_eih_ff',
     })
 
     @staticmethod
-    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:356
+    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:512
         """Task track_ball: position -> pb_eol_sac on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:339
-        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:339
-        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:339
-        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:339', 1)) < 0.01  # spec/a1.spec:339
-        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:338
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:493
+        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:493
+        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:493
+        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:493', 1)) < 0.01  # spec/a1.spec:493
+        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:492
 
     @staticmethod
-    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:357
+    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:513
         """Task track_ball: pb_eol_sac -> pb_eol_eih when ^r_x c_{1,2} is not none."""
-        return x.r_x_2 is not None  # spec/a1.spec:357
+        return x.r_x_2 is not None  # spec/a1.spec:513
 
     @staticmethod
-    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:358
+    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:514
         """Task track_ball: pb_eol_eih -> pb_eol_sac on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit."""
-        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:342
+        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:498
 
     tasks = _rt.frozen({
         'track_ball': _agent.TaskInfo(
             'track_ball', initial='position', states=('position', 'pb_eol_sac', 'pb_eol_eih'),
             transitions=(
                 _agent.TransitionInfo('position', 'pb_eol_sac', 'guard_track_ball_1', 'on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01',
-                                      'spec/a1.spec:338', reads=('e_x_1', 'r_x_1')),
+                                      'spec/a1.spec:492', reads=('e_x_1', 'r_x_1')),
                 _agent.TransitionInfo('pb_eol_sac', 'pb_eol_eih', 'guard_track_ball_2', 'when ^r_x c_{1,2} is not none',
-                                      'spec/a1.spec:357', reads=('r_x_2',)),
+                                      'spec/a1.spec:513', reads=('r_x_2',)),
                 _agent.TransitionInfo('pb_eol_eih', 'pb_eol_sac', 'guard_track_ball_3', 'on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit',
-                                      'spec/a1.spec:342', reads=('r_x_2',)),
+                                      'spec/a1.spec:498', reads=('r_x_2',)),
             ),
             final=()),
     })
 
     @staticmethod
-    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:324
+    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:396
         """The assumption of invariant increment_within_bounds, on the inputs ``x`` and memory ``m`` at instant i."""
-        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:325
+        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:397
 
     @staticmethod
-    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:324
+    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:396
         """Invariant increment_within_bounds, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:326
-        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:327
-        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:327', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:327
-        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:326', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:326
+        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:398
+        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:399
+        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:399', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:399
+        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:398', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:398
 
     @staticmethod
-    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:329
+    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:401
         """The assumption of invariant waypoint_in_range, on the inputs ``x`` and memory ``m`` at instant i."""
-        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:330
+        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:402
 
     @staticmethod
-    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:329
+    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:401
         """Invariant waypoint_in_range, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:331
+        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:403
 
     @staticmethod
-    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:344
+    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:500
         """The assumption of invariant lost_time_counts, on the inputs ``x`` and memory ``m`` at instant i."""
-        return m.lost_H >= 0  # spec/a1.spec:345
+        return m.lost_H >= 0  # spec/a1.spec:501
 
     @staticmethod
-    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:344
+    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:500
         """Invariant lost_time_counts of behaviour pb_eol_eih, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:346
+        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:502
 
     invariants = _rt.frozen({
-        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:324', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
-        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:329', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
-        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:344', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
+        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:396', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
+        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:401', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
+        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:500', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
     })
 
 
 # ---- the agent: element instances and the links between their buffers ----------------------
 def _memory_a_1() -> dict[str, dict]:
     """Initial memory of every element, instant 0."""
-    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:208
-    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:209
-    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:210
+    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:263
+    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:264
+    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:265
     return {
         'e_1_1': {
-            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:101  model
-            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:102  gear
-            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:103  offset
-            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:104  \Theta_p
+            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:131  model
+            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:132  gear
+            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:133  offset
+            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:134  \Theta_p
         },
         'r_1_1': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:165  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:166  hsv_high
-            'min_area': 12,  # spec/a1.spec:167  min_area
-            'aspect': 0.5,  # spec/a1.spec:168  aspect
-            'hu_1': 0.03,  # spec/a1.spec:169  hu_1
-            'radius': 0.03,  # spec/a1.spec:170  radius
-            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:173  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:195  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:196  hsv_high
+            'min_area': 12,  # spec/a1.spec:197  min_area
+            'aspect': 0.5,  # spec/a1.spec:198  aspect
+            'hu_1': 0.03,  # spec/a1.spec:199  hu_1
+            'radius': 0.03,  # spec/a1.spec:200  radius
+            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:203  plane
         },
         'r_1_2': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:165 (via spec/a1.spec:188)  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:166 (via spec/a1.spec:188)  hsv_high
-            'min_area': 12,  # spec/a1.spec:167 (via spec/a1.spec:188)  min_area
-            'aspect': 0.5,  # spec/a1.spec:168 (via spec/a1.spec:188)  aspect
-            'hu_1': 0.03,  # spec/a1.spec:169 (via spec/a1.spec:188)  hu_1
-            'radius': 0.03,  # spec/a1.spec:170 (via spec/a1.spec:188)  radius
-            'plane': op_no_plane(),  # spec/a1.spec:189  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:195 (via spec/a1.spec:218)  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:196 (via spec/a1.spec:218)  hsv_high
+            'min_area': 12,  # spec/a1.spec:197 (via spec/a1.spec:218)  min_area
+            'aspect': 0.5,  # spec/a1.spec:198 (via spec/a1.spec:218)  aspect
+            'hu_1': 0.03,  # spec/a1.spec:199 (via spec/a1.spec:218)  hu_1
+            'radius': 0.03,  # spec/a1.spec:200 (via spec/a1.spec:218)  radius
+            'plane': op_no_plane(),  # spec/a1.spec:219  plane
+        },
+        'r_1_3': {
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:229  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:230  hsv_high
+            'min_area': 12,  # spec/a1.spec:231  min_area
+            'aspect': 0.5,  # spec/a1.spec:232  aspect
+            'hu_1': 0.03,  # spec/a1.spec:233  hu_1
+        },
+        'r_1_4': {
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:229 (via spec/a1.spec:243)  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:230 (via spec/a1.spec:243)  hsv_high
+            'min_area': 12,  # spec/a1.spec:231 (via spec/a1.spec:243)  min_area
+            'aspect': 0.5,  # spec/a1.spec:232 (via spec/a1.spec:243)  aspect
+            'hu_1': 0.03,  # spec/a1.spec:233 (via spec/a1.spec:243)  hu_1
         },
         'c_1': {
-            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:204  ^0_C T
-            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:205  ^E_C T
-            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:206  ^E_O T_d
-            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:207  trajectory
-            'k': 0,  # spec/a1.spec:211  k
-            'tolerance': 0.00005,  # spec/a1.spec:212  tolerance
-            'E_T_dprime_p': op_pose(0, 0, 0, 0, 0, 0),  # spec/a1.spec:215  ^E T_{d',p}
-            'lambda_P': 40,  # spec/a1.spec:216  \lambda_P
-            'lambda_S': 25,  # spec/a1.spec:217  \lambda_S
-            'lambda_H': 12,  # spec/a1.spec:218  \lambda_H
-            'v_max': 0.3,  # spec/a1.spec:219  v_max
-            'omega_max': 0.5,  # spec/a1.spec:220  \omega_max
-            'a_max': 1.0,  # spec/a1.spec:221  a_max
-            'epsilon_max': 2.0,  # spec/a1.spec:222  \epsilon_max
-            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:223  box_min
-            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:224  box_max
-            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:225  approach
-            'cone': 0.35,  # spec/a1.spec:226  cone
-            'lost_H': 0,  # spec/a1.spec:227  lost_H
-            'lost_limit': 0.3,  # spec/a1.spec:228  lost_limit
-            's_0_B_T': op_pose(0.8, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:229  ^0_B T
-            'tau_ff': 0.0833333,  # spec/a1.spec:230  \tau_ff
-            'v_0': _rt.vector((0, 0, 0,)),  # spec/a1.spec:231  v_0
+            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:259  ^0_C T
+            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:260  ^E_C T
+            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:261  ^E_O T_d
+            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:262  trajectory
+            'k': 0,  # spec/a1.spec:266  k
+            'tolerance': 0.00005,  # spec/a1.spec:267  tolerance
+            'E_T_dprime_p': op_pose(0, 0, 0, 0, 0, 0),  # spec/a1.spec:270  ^E T_{d',p}
+            'lambda_P': 40,  # spec/a1.spec:271  \lambda_P
+            'lambda_S': 25,  # spec/a1.spec:272  \lambda_S
+            'lambda_H': 12,  # spec/a1.spec:273  \lambda_H
+            'v_max': 0.3,  # spec/a1.spec:274  v_max
+            'omega_max': 0.5,  # spec/a1.spec:275  \omega_max
+            'a_max': 1.0,  # spec/a1.spec:276  a_max
+            'epsilon_max': 2.0,  # spec/a1.spec:277  \epsilon_max
+            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:278  box_min
+            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:279  box_max
+            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:280  approach
+            'cone': 0.35,  # spec/a1.spec:281  cone
+            'lost_H': 0,  # spec/a1.spec:282  lost_H
+            'lost_limit': 0.3,  # spec/a1.spec:283  lost_limit
+            's_0_B_T': op_pose(0.8, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:284  ^0_B T
+            'tau_ff': 0.0833333,  # spec/a1.spec:285  \tau_ff
+            'v_0': _rt.vector((0, 0, 0,)),  # spec/a1.spec:286  v_0
+            's_0_O_P_e': None,  # spec/a1.spec:288  ^0_O P_e
+            's_0_V_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:289  ^0 V_O
+            's_0_A_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:290  ^0 A_O
+            'alpha_S': 0.4,  # spec/a1.spec:291  \alpha_S
+            'beta_S': 0.08,  # spec/a1.spec:292  \beta_S
+            'gamma_S': 0.005,  # spec/a1.spec:293  \gamma_S
+            'alpha_H': 0.4,  # spec/a1.spec:294  \alpha_H
+            'beta_H': 0.12,  # spec/a1.spec:295  \beta_H
+            'gamma_H': 0.01,  # spec/a1.spec:296  \gamma_H
+            'coast': 0.2,  # spec/a1.spec:297  coast
+            'gate': 40,  # spec/a1.spec:298  gate
+            'lambda_F': 20,  # spec/a1.spec:299  \lambda_F
+            'plane_S': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:300  plane_S
+            'r_O': 0,  # spec/a1.spec:301  r_O
+            'kappa': 0.05,  # spec/a1.spec:302  \kappa
+            'since': 0,  # spec/a1.spec:303  since
         },
     }
 
@@ -691,130 +1005,198 @@ AGENT = _agent.AgentDefinition(
     source=SOURCE,
     elements=(
         _agent.ElementInstance('E_1', 'E_1', E_1, period_us=2000, phase_us=0, device='irp6',
-                               buffers={'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}'}),  # spec/a1.spec:73  E_1
+                               buffers={'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}'}),  # spec/a1.spec:101  E_1
         _agent.ElementInstance('R_1_1', 'R_{1,1}', R_1_1, period_us=40000, phase_us=0, device='R_1_1',
-                               buffers={'r_y_1': '^r_y R_{1,1,1}'}),  # spec/a1.spec:80  R_{1,1}
+                               buffers={'r_y_1': '^r_y R_{1,1,1}', 'r_y_3': '^r_y R_{1,1,3}'}),  # spec/a1.spec:108  R_{1,1}
         _agent.ElementInstance('R_1_2', 'R_{1,2}', R_1_2, period_us=40000, phase_us=0, device='R_1_2',
-                               buffers={'r_y_2': '^r_y R_{1,2,2}'}),  # spec/a1.spec:86  R_{1,2}
+                               buffers={'r_y_2': '^r_y R_{1,2,2}', 'r_y_4': '^r_y R_{1,2,4}'}),  # spec/a1.spec:115  R_{1,2}
         _agent.ElementInstance('e_1_1', 'e_{1,1}', e_1_1, period_us=2000, phase_us=0, device=None,
                                buffers={'E_x': '^E_x e_{1,1}', 'c_x': '^c_x e_{1,1}', 'E_y': '^E_y e_{1,1}', 'c_y': '^c_y e_{1,1}', 'c_y_2': '^c_y e_{1,1,2}'},
-                               memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:93  e_{1,1}
+                               memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:123  e_{1,1}
         _agent.ElementInstance('r_1_1', 'r_{1,1}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,1,1}', 'c_y': '^c_y r_{1,1}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:160  r_{1,1}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:190  r_{1,1}
         _agent.ElementInstance('r_1_2', 'r_{1,2}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,2,2}', 'c_y': '^c_y r_{1,2}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:188  r_{1,2}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:218  r_{1,2}
+        _agent.ElementInstance('r_1_3', 'r_{1,3}', r_1_3, period_us=40000, phase_us=0, device=None,
+                               buffers={'R_x_1': '^R_x r_{1,3,1}', 'c_y': '^c_y r_{1,3}'},
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:224  r_{1,3}
+        _agent.ElementInstance('r_1_4', 'r_{1,4}', r_1_3, period_us=40000, phase_us=0, device=None,
+                               buffers={'R_x_1': '^R_x r_{1,4,2}', 'c_y': '^c_y r_{1,4}'},
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:243  r_{1,4}
         _agent.ElementInstance('c_1', 'c_1', c_1, period_us=2000, phase_us=1000, device=None,
-                               buffers={'e_x_1': '^e_x c_{1,1}', 'e_x_1_2': '^e_x c_{1,1,2}', 'r_x_1': '^r_x c_{1,1}', 'r_x_2': '^r_x c_{1,2}', 'T_x_2': '^T_x c_{1,2}', 'e_y_1': '^e_y c_{1,1}'},
-                               behaviours={'position': ('f_c_e_1', 'f_c_c_1'), 'pb_eol_sac': ('f_c_e_2', 'f_c_c_2'), 'pb_eol_eih': ('f_c_e_3', 'f_c_c_3'), 'pb_eol_eih_ff': ('f_c_e_4', 'f_c_c_4')},
-                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 'E_T_dprime_p': "^E T_{d',p}", 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit', 's_0_B_T': '^0_B T', 'tau_ff': '\\tau_ff', 'v_0': 'v_0'}),  # spec/a1.spec:193  c_1
+                               buffers={'e_x_1': '^e_x c_{1,1}', 'e_x_1_2': '^e_x c_{1,1,2}', 'r_x_1': '^r_x c_{1,1}', 'r_x_2': '^r_x c_{1,2}', 'r_x_3': '^r_x c_{1,3}', 'r_x_4': '^r_x c_{1,4}', 'T_x_2': '^T_x c_{1,2}', 'e_y_1': '^e_y c_{1,1}'},
+                               behaviours={'position': ('f_c_e_1', 'f_c_c_1'), 'pb_eol_sac': ('f_c_e_2', 'f_c_c_2'), 'pb_eol_sac_predictive': ('f_c_e_5', 'f_c_c_5'), 'pb_eol_eih_predictive': ('f_c_e_6', 'f_c_c_6'), 'pb_eol_eih': ('f_c_e_3', 'f_c_c_3'), 'pb_eol_eih_ff': ('f_c_e_4', 'f_c_c_4')},
+                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 'E_T_dprime_p': "^E T_{d',p}", 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit', 's_0_B_T': '^0_B T', 'tau_ff': '\\tau_ff', 'v_0': 'v_0', 's_0_O_P_e': '^0_O P_e', 's_0_V_O': '^0 V_O', 's_0_A_O': '^0 A_O', 'alpha_S': '\\alpha_S', 'beta_S': '\\beta_S', 'gamma_S': '\\gamma_S', 'alpha_H': '\\alpha_H', 'beta_H': '\\beta_H', 'gamma_H': '\\gamma_H', 'coast': 'coast', 'gate': 'gate', 'lambda_F': '\\lambda_F', 'plane_S': 'plane_S', 'r_O': 'r_O', 'kappa': '\\kappa', 'since': 'since'}),  # spec/a1.spec:246  c_1
     ),
     links=(
-        _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:76
-        _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:95
-        _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:96
-        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:162
-        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:162 (via spec/a1.spec:188)
-        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:195
-        _agent.Link('e_1_1', 'c_y_2', 'c_1', 'e_x_1_2'),  # spec/a1.spec:196
-        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:197
-        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:198
+        _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:104
+        _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:125
+        _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:126
+        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:192
+        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:192 (via spec/a1.spec:218)
+        _agent.Link('R_1_1', 'r_y_3', 'r_1_3', 'R_x_1'),  # spec/a1.spec:226
+        _agent.Link('R_1_2', 'r_y_4', 'r_1_4', 'R_x_1'),  # spec/a1.spec:226 (via spec/a1.spec:243)
+        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:248
+        _agent.Link('e_1_1', 'c_y_2', 'c_1', 'e_x_1_2'),  # spec/a1.spec:249
+        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:250
+        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:251
+        _agent.Link('r_1_3', 'c_y', 'c_1', 'r_x_3'),  # spec/a1.spec:252
+        _agent.Link('r_1_4', 'c_y', 'c_1', 'r_x_4'),  # spec/a1.spec:253
     ),
     initial_memory=_memory_a_1,
     transmissions=(
-        _agent.Transmission('c_1', 'T_x_2', 'input', 'a_2', 'c_2', 'T_y_1'),  # spec/a1.spec:201  ^T_x c_{1,2}
+        _agent.Transmission('c_1', 'T_x_2', 'input', 'a_2', 'c_2', 'T_y_1'),  # spec/a1.spec:256  ^T_x c_{1,2}
     ),
 )
 
 
 # ---- line table: generated line -> the spec text it was generated from ----
 SPEC_LINES = _rt.frozen({
-    26: 'spec/a1.spec:19', 27: 'spec/a1.spec:20', 28: 'spec/a1.spec:21', 29: 'spec/a1.spec:22',
-    30: 'spec/a1.spec:24', 31: 'spec/a1.spec:25', 32: 'spec/a1.spec:26', 33: 'spec/a1.spec:27',
-    34: 'spec/a1.spec:28', 35: 'spec/a1.spec:29', 36: 'spec/a1.spec:34', 37: 'spec/a1.spec:39',
-    38: 'spec/a1.spec:42', 39: 'spec/a1.spec:43', 40: 'spec/a1.spec:44', 41: 'spec/a1.spec:45',
-    42: 'spec/a1.spec:46', 43: 'spec/a1.spec:47', 44: 'spec/a1.spec:48', 45: 'spec/a1.spec:51',
-    46: 'spec/a1.spec:52', 47: 'spec/a1.spec:53', 48: 'spec/a1.spec:54', 49: 'spec/a1.spec:58',
-    50: 'spec/a1.spec:61', 51: 'spec/a1.spec:62', 52: 'spec/a1.spec:63', 53: 'spec/a1.spec:64',
-    54: 'spec/a1.spec:65', 57: 'spec/a1.spec:68', 58: 'spec/a1.spec:69', 66: 'spec/a1.spec:76',
-    69: 'spec/a1.spec:77', 78: 'spec/a1.spec:83', 87: 'spec/a1.spec:89', 96: 'spec/a1.spec:95',
-    97: 'spec/a1.spec:96', 100: 'spec/a1.spec:97', 101: 'spec/a1.spec:98', 102: 'spec/a1.spec:99',
-    109: 'spec/a1.spec:101', 110: 'spec/a1.spec:102', 111: 'spec/a1.spec:103', 112: 'spec/a1.spec:104',
-    121: 'spec/a1.spec:110', 123: 'spec/a1.spec:111', 124: 'spec/a1.spec:113', 125: 'spec/a1.spec:114',
-    126: 'spec/a1.spec:116', 127: 'spec/a1.spec:115', 132: 'spec/a1.spec:112', 133: 'spec/a1.spec:115',
-    137: 'spec/a1.spec:124', 139: 'spec/a1.spec:125', 140: 'spec/a1.spec:126', 141: 'spec/a1.spec:130',
-    142: 'spec/a1.spec:129', 143: 'spec/a1.spec:129', 148: 'spec/a1.spec:131', 152: 'spec/a1.spec:136',
-    154: 'spec/a1.spec:137', 155: 'spec/a1.spec:138', 156: 'spec/a1.spec:140', 157: 'spec/a1.spec:139',
-    162: 'spec/a1.spec:139', 168: 'spec/a1.spec:111', 169: 'spec/a1.spec:113', 170: 'spec/a1.spec:114',
-    171: 'spec/a1.spec:116', 172: 'spec/a1.spec:115', 173: 'spec/a1.spec:129', 178: 'spec/a1.spec:112',
-    179: 'spec/a1.spec:115', 180: 'spec/a1.spec:131', 181: 'spec/a1.spec:139', 189: 'spec/a1.spec:146',
-    191: 'spec/a1.spec:147', 192: 'spec/a1.spec:147', 193: 'spec/a1.spec:148', 194: 'spec/a1.spec:147',
-    197: 'spec/a1.spec:146', 199: 'spec/a1.spec:149', 202: 'spec/a1.spec:151', 204: 'spec/a1.spec:152',
-    207: 'spec/a1.spec:151', 209: 'spec/a1.spec:155', 210: 'spec/a1.spec:154', 211: 'spec/a1.spec:153',
-    224: 'spec/a1.spec:162', 227: 'spec/a1.spec:163', 233: 'spec/a1.spec:165', 234: 'spec/a1.spec:166',
-    235: 'spec/a1.spec:167', 236: 'spec/a1.spec:168', 237: 'spec/a1.spec:169', 238: 'spec/a1.spec:170',
-    239: 'spec/a1.spec:173', 246: 'spec/a1.spec:176', 248: 'spec/a1.spec:177', 249: 'spec/a1.spec:177',
-    250: 'spec/a1.spec:178', 251: 'spec/a1.spec:179', 252: 'spec/a1.spec:180', 253: 'spec/a1.spec:181',
-    258: 'spec/a1.spec:181', 266: 'spec/a1.spec:184', 268: 'spec/a1.spec:184', 269: 'spec/a1.spec:184',
-    281: 'spec/a1.spec:195', 282: 'spec/a1.spec:196', 283: 'spec/a1.spec:197', 284: 'spec/a1.spec:198',
-    285: 'spec/a1.spec:201', 288: 'spec/a1.spec:202', 298: 'spec/a1.spec:204', 299: 'spec/a1.spec:205',
-    300: 'spec/a1.spec:206', 301: 'spec/a1.spec:207', 302: 'spec/a1.spec:211', 303: 'spec/a1.spec:212',
-    304: 'spec/a1.spec:215', 305: 'spec/a1.spec:216', 306: 'spec/a1.spec:217', 307: 'spec/a1.spec:218',
-    308: 'spec/a1.spec:219', 309: 'spec/a1.spec:220', 310: 'spec/a1.spec:221', 311: 'spec/a1.spec:222',
-    312: 'spec/a1.spec:223', 313: 'spec/a1.spec:224', 314: 'spec/a1.spec:225', 315: 'spec/a1.spec:226',
-    316: 'spec/a1.spec:227', 317: 'spec/a1.spec:228', 318: 'spec/a1.spec:229', 319: 'spec/a1.spec:230',
-    320: 'spec/a1.spec:231', 334: 'spec/a1.spec:238', 336: 'spec/a1.spec:240', 337: 'spec/a1.spec:239',
-    338: 'spec/a1.spec:240', 343: 'spec/a1.spec:241', 347: 'spec/a1.spec:245', 349: 'spec/a1.spec:246',
-    350: 'spec/a1.spec:248', 351: 'spec/a1.spec:247', 352: 'spec/a1.spec:248', 357: 'spec/a1.spec:246',
-    358: 'spec/a1.spec:249', 362: 'spec/a1.spec:258', 364: 'spec/a1.spec:260', 365: 'spec/a1.spec:259',
-    366: 'spec/a1.spec:260', 367: 'spec/a1.spec:262', 368: 'spec/a1.spec:262', 369: 'spec/a1.spec:262',
-    374: 'spec/a1.spec:264', 378: 'spec/a1.spec:267', 380: 'spec/a1.spec:269', 381: 'spec/a1.spec:268',
-    382: 'spec/a1.spec:269', 383: 'spec/a1.spec:270', 384: 'spec/a1.spec:270', 385: 'spec/a1.spec:270',
-    390: 'spec/a1.spec:272', 394: 'spec/a1.spec:279', 396: 'spec/a1.spec:281', 397: 'spec/a1.spec:281',
-    398: 'spec/a1.spec:280', 399: 'spec/a1.spec:281', 400: 'spec/a1.spec:283', 401: 'spec/a1.spec:283',
-    402: 'spec/a1.spec:283', 407: 'spec/a1.spec:285', 411: 'spec/a1.spec:288', 413: 'spec/a1.spec:290',
-    414: 'spec/a1.spec:290', 415: 'spec/a1.spec:289', 416: 'spec/a1.spec:290', 417: 'spec/a1.spec:291',
-    418: 'spec/a1.spec:291', 419: 'spec/a1.spec:291', 424: 'spec/a1.spec:293', 425: 'spec/a1.spec:295',
-    429: 'spec/a1.spec:302', 431: 'spec/a1.spec:304', 432: 'spec/a1.spec:304', 433: 'spec/a1.spec:303',
-    434: 'spec/a1.spec:304', 435: 'spec/a1.spec:306', 436: 'spec/a1.spec:306', 437: 'spec/a1.spec:305',
-    438: 'spec/a1.spec:305', 439: 'spec/a1.spec:305', 440: 'spec/a1.spec:306', 441: 'spec/a1.spec:306',
-    446: 'spec/a1.spec:308', 450: 'spec/a1.spec:311', 452: 'spec/a1.spec:313', 453: 'spec/a1.spec:313',
-    454: 'spec/a1.spec:312', 455: 'spec/a1.spec:313', 456: 'spec/a1.spec:315', 457: 'spec/a1.spec:315',
-    458: 'spec/a1.spec:314', 459: 'spec/a1.spec:314', 460: 'spec/a1.spec:314', 461: 'spec/a1.spec:315',
-    462: 'spec/a1.spec:315', 467: 'spec/a1.spec:317', 473: 'spec/a1.spec:240', 474: 'spec/a1.spec:239',
-    475: 'spec/a1.spec:240', 476: 'spec/a1.spec:241', 477: 'spec/a1.spec:246', 482: 'spec/a1.spec:241',
-    483: 'spec/a1.spec:246', 484: 'spec/a1.spec:249', 490: 'spec/a1.spec:260', 491: 'spec/a1.spec:259',
-    492: 'spec/a1.spec:260', 493: 'spec/a1.spec:262', 494: 'spec/a1.spec:262', 495: 'spec/a1.spec:262',
-    496: 'spec/a1.spec:264', 501: 'spec/a1.spec:264', 502: 'spec/a1.spec:272', 508: 'spec/a1.spec:281',
-    509: 'spec/a1.spec:281', 510: 'spec/a1.spec:280', 511: 'spec/a1.spec:281', 512: 'spec/a1.spec:283',
-    513: 'spec/a1.spec:283', 514: 'spec/a1.spec:283', 515: 'spec/a1.spec:285', 520: 'spec/a1.spec:285',
-    521: 'spec/a1.spec:293', 522: 'spec/a1.spec:295', 528: 'spec/a1.spec:304', 529: 'spec/a1.spec:304',
-    530: 'spec/a1.spec:303', 531: 'spec/a1.spec:304', 532: 'spec/a1.spec:306', 533: 'spec/a1.spec:306',
-    534: 'spec/a1.spec:305', 535: 'spec/a1.spec:305', 536: 'spec/a1.spec:305', 537: 'spec/a1.spec:306',
-    538: 'spec/a1.spec:306', 539: 'spec/a1.spec:314', 540: 'spec/a1.spec:315', 541: 'spec/a1.spec:315',
-    546: 'spec/a1.spec:308', 547: 'spec/a1.spec:317', 558: 'spec/a1.spec:356', 560: 'spec/a1.spec:339',
-    561: 'spec/a1.spec:339', 562: 'spec/a1.spec:339', 563: 'spec/a1.spec:339', 564: 'spec/a1.spec:338',
-    567: 'spec/a1.spec:357', 569: 'spec/a1.spec:357', 572: 'spec/a1.spec:358', 574: 'spec/a1.spec:342',
-    591: 'spec/a1.spec:324', 593: 'spec/a1.spec:325', 596: 'spec/a1.spec:324', 598: 'spec/a1.spec:326',
-    599: 'spec/a1.spec:327', 600: 'spec/a1.spec:327', 601: 'spec/a1.spec:326', 604: 'spec/a1.spec:329',
-    606: 'spec/a1.spec:330', 609: 'spec/a1.spec:329', 611: 'spec/a1.spec:331', 614: 'spec/a1.spec:344',
-    616: 'spec/a1.spec:345', 619: 'spec/a1.spec:344', 621: 'spec/a1.spec:346', 633: 'spec/a1.spec:208',
-    634: 'spec/a1.spec:209', 635: 'spec/a1.spec:210', 638: 'spec/a1.spec:101', 639: 'spec/a1.spec:102',
-    640: 'spec/a1.spec:103', 641: 'spec/a1.spec:104', 644: 'spec/a1.spec:165', 645: 'spec/a1.spec:166',
-    646: 'spec/a1.spec:167', 647: 'spec/a1.spec:168', 648: 'spec/a1.spec:169', 649: 'spec/a1.spec:170',
-    650: 'spec/a1.spec:173', 653: 'spec/a1.spec:165 (via spec/a1.spec:188)',
-    654: 'spec/a1.spec:166 (via spec/a1.spec:188)', 655: 'spec/a1.spec:167 (via spec/a1.spec:188)',
-    656: 'spec/a1.spec:168 (via spec/a1.spec:188)', 657: 'spec/a1.spec:169 (via spec/a1.spec:188)',
-    658: 'spec/a1.spec:170 (via spec/a1.spec:188)', 659: 'spec/a1.spec:189', 662: 'spec/a1.spec:204',
-    663: 'spec/a1.spec:205', 664: 'spec/a1.spec:206', 665: 'spec/a1.spec:207', 666: 'spec/a1.spec:211',
-    667: 'spec/a1.spec:212', 668: 'spec/a1.spec:215', 669: 'spec/a1.spec:216', 670: 'spec/a1.spec:217',
-    671: 'spec/a1.spec:218', 672: 'spec/a1.spec:219', 673: 'spec/a1.spec:220', 674: 'spec/a1.spec:221',
-    675: 'spec/a1.spec:222', 676: 'spec/a1.spec:223', 677: 'spec/a1.spec:224', 678: 'spec/a1.spec:225',
-    679: 'spec/a1.spec:226', 680: 'spec/a1.spec:227', 681: 'spec/a1.spec:228', 682: 'spec/a1.spec:229',
-    683: 'spec/a1.spec:230', 684: 'spec/a1.spec:231', 694: 'spec/a1.spec:73', 696: 'spec/a1.spec:80',
-    698: 'spec/a1.spec:86', 701: 'spec/a1.spec:93', 704: 'spec/a1.spec:160', 707: 'spec/a1.spec:188',
-    711: 'spec/a1.spec:193', 714: 'spec/a1.spec:76', 715: 'spec/a1.spec:95', 716: 'spec/a1.spec:96',
-    717: 'spec/a1.spec:162', 718: 'spec/a1.spec:162 (via spec/a1.spec:188)', 719: 'spec/a1.spec:195',
-    720: 'spec/a1.spec:196', 721: 'spec/a1.spec:197', 722: 'spec/a1.spec:198', 726: 'spec/a1.spec:201',
+    26: 'spec/a1.spec:21', 27: 'spec/a1.spec:22', 28: 'spec/a1.spec:23', 29: 'spec/a1.spec:24',
+    30: 'spec/a1.spec:26', 31: 'spec/a1.spec:27', 32: 'spec/a1.spec:28', 33: 'spec/a1.spec:29',
+    34: 'spec/a1.spec:30', 35: 'spec/a1.spec:31', 36: 'spec/a1.spec:36', 37: 'spec/a1.spec:41',
+    38: 'spec/a1.spec:44', 39: 'spec/a1.spec:45', 40: 'spec/a1.spec:46', 41: 'spec/a1.spec:47',
+    42: 'spec/a1.spec:48', 43: 'spec/a1.spec:49', 44: 'spec/a1.spec:50', 45: 'spec/a1.spec:54',
+    46: 'spec/a1.spec:56', 47: 'spec/a1.spec:60', 48: 'spec/a1.spec:63', 49: 'spec/a1.spec:66',
+    50: 'spec/a1.spec:70', 51: 'spec/a1.spec:71', 52: 'spec/a1.spec:72', 53: 'spec/a1.spec:74',
+    54: 'spec/a1.spec:79', 55: 'spec/a1.spec:80', 56: 'spec/a1.spec:81', 57: 'spec/a1.spec:82',
+    58: 'spec/a1.spec:86', 59: 'spec/a1.spec:89', 60: 'spec/a1.spec:90', 61: 'spec/a1.spec:91',
+    62: 'spec/a1.spec:92', 63: 'spec/a1.spec:93', 66: 'spec/a1.spec:96', 67: 'spec/a1.spec:97',
+    75: 'spec/a1.spec:104', 78: 'spec/a1.spec:105', 87: 'spec/a1.spec:111', 88: 'spec/a1.spec:112',
+    97: 'spec/a1.spec:118', 98: 'spec/a1.spec:119', 107: 'spec/a1.spec:125', 108: 'spec/a1.spec:126',
+    111: 'spec/a1.spec:127', 112: 'spec/a1.spec:128', 113: 'spec/a1.spec:129', 120: 'spec/a1.spec:131',
+    121: 'spec/a1.spec:132', 122: 'spec/a1.spec:133', 123: 'spec/a1.spec:134', 132: 'spec/a1.spec:140',
+    134: 'spec/a1.spec:141', 135: 'spec/a1.spec:143', 136: 'spec/a1.spec:144', 137: 'spec/a1.spec:146',
+    138: 'spec/a1.spec:145', 143: 'spec/a1.spec:142', 144: 'spec/a1.spec:145', 148: 'spec/a1.spec:154',
+    150: 'spec/a1.spec:155', 151: 'spec/a1.spec:156', 152: 'spec/a1.spec:160', 153: 'spec/a1.spec:159',
+    154: 'spec/a1.spec:159', 159: 'spec/a1.spec:161', 163: 'spec/a1.spec:166', 165: 'spec/a1.spec:167',
+    166: 'spec/a1.spec:168', 167: 'spec/a1.spec:170', 168: 'spec/a1.spec:169', 173: 'spec/a1.spec:169',
+    179: 'spec/a1.spec:141', 180: 'spec/a1.spec:143', 181: 'spec/a1.spec:144', 182: 'spec/a1.spec:146',
+    183: 'spec/a1.spec:145', 184: 'spec/a1.spec:159', 189: 'spec/a1.spec:142', 190: 'spec/a1.spec:145',
+    191: 'spec/a1.spec:161', 192: 'spec/a1.spec:169', 200: 'spec/a1.spec:176', 202: 'spec/a1.spec:177',
+    203: 'spec/a1.spec:177', 204: 'spec/a1.spec:178', 205: 'spec/a1.spec:177', 208: 'spec/a1.spec:176',
+    210: 'spec/a1.spec:179', 213: 'spec/a1.spec:181', 215: 'spec/a1.spec:182', 218: 'spec/a1.spec:181',
+    220: 'spec/a1.spec:185', 221: 'spec/a1.spec:184', 222: 'spec/a1.spec:183', 235: 'spec/a1.spec:192',
+    238: 'spec/a1.spec:193', 244: 'spec/a1.spec:195', 245: 'spec/a1.spec:196', 246: 'spec/a1.spec:197',
+    247: 'spec/a1.spec:198', 248: 'spec/a1.spec:199', 249: 'spec/a1.spec:200', 250: 'spec/a1.spec:203',
+    257: 'spec/a1.spec:206', 259: 'spec/a1.spec:207', 260: 'spec/a1.spec:207', 261: 'spec/a1.spec:208',
+    262: 'spec/a1.spec:209', 263: 'spec/a1.spec:210', 264: 'spec/a1.spec:211', 269: 'spec/a1.spec:211',
+    277: 'spec/a1.spec:214', 279: 'spec/a1.spec:214', 280: 'spec/a1.spec:214', 292: 'spec/a1.spec:226',
+    295: 'spec/a1.spec:227', 301: 'spec/a1.spec:229', 302: 'spec/a1.spec:230', 303: 'spec/a1.spec:231',
+    304: 'spec/a1.spec:232', 305: 'spec/a1.spec:233', 312: 'spec/a1.spec:236', 314: 'spec/a1.spec:237',
+    315: 'spec/a1.spec:237', 316: 'spec/a1.spec:238', 317: 'spec/a1.spec:238', 318: 'spec/a1.spec:239',
+    323: 'spec/a1.spec:239', 336: 'spec/a1.spec:248', 337: 'spec/a1.spec:249', 338: 'spec/a1.spec:250',
+    339: 'spec/a1.spec:251', 340: 'spec/a1.spec:252', 341: 'spec/a1.spec:253', 342: 'spec/a1.spec:256',
+    345: 'spec/a1.spec:257', 360: 'spec/a1.spec:259', 361: 'spec/a1.spec:260', 362: 'spec/a1.spec:261',
+    363: 'spec/a1.spec:262', 364: 'spec/a1.spec:266', 365: 'spec/a1.spec:267', 366: 'spec/a1.spec:270',
+    367: 'spec/a1.spec:271', 368: 'spec/a1.spec:272', 369: 'spec/a1.spec:273', 370: 'spec/a1.spec:274',
+    371: 'spec/a1.spec:275', 372: 'spec/a1.spec:276', 373: 'spec/a1.spec:277', 374: 'spec/a1.spec:278',
+    375: 'spec/a1.spec:279', 376: 'spec/a1.spec:280', 377: 'spec/a1.spec:281', 378: 'spec/a1.spec:282',
+    379: 'spec/a1.spec:283', 380: 'spec/a1.spec:284', 381: 'spec/a1.spec:285', 382: 'spec/a1.spec:286',
+    383: 'spec/a1.spec:288', 384: 'spec/a1.spec:289', 385: 'spec/a1.spec:290', 386: 'spec/a1.spec:291',
+    387: 'spec/a1.spec:292', 388: 'spec/a1.spec:293', 389: 'spec/a1.spec:294', 390: 'spec/a1.spec:295',
+    391: 'spec/a1.spec:296', 392: 'spec/a1.spec:297', 393: 'spec/a1.spec:298', 394: 'spec/a1.spec:299',
+    395: 'spec/a1.spec:300', 396: 'spec/a1.spec:301', 397: 'spec/a1.spec:302', 398: 'spec/a1.spec:303',
+    416: 'spec/a1.spec:310', 418: 'spec/a1.spec:312', 419: 'spec/a1.spec:311', 420: 'spec/a1.spec:312',
+    425: 'spec/a1.spec:313', 429: 'spec/a1.spec:317', 431: 'spec/a1.spec:318', 432: 'spec/a1.spec:320',
+    433: 'spec/a1.spec:319', 434: 'spec/a1.spec:320', 439: 'spec/a1.spec:318', 440: 'spec/a1.spec:321',
+    444: 'spec/a1.spec:330', 446: 'spec/a1.spec:332', 447: 'spec/a1.spec:331', 448: 'spec/a1.spec:332',
+    449: 'spec/a1.spec:334', 450: 'spec/a1.spec:334', 451: 'spec/a1.spec:334', 456: 'spec/a1.spec:336',
+    460: 'spec/a1.spec:339', 462: 'spec/a1.spec:341', 463: 'spec/a1.spec:340', 464: 'spec/a1.spec:341',
+    465: 'spec/a1.spec:342', 466: 'spec/a1.spec:342', 467: 'spec/a1.spec:342', 472: 'spec/a1.spec:344',
+    476: 'spec/a1.spec:351', 478: 'spec/a1.spec:353', 479: 'spec/a1.spec:353', 480: 'spec/a1.spec:352',
+    481: 'spec/a1.spec:353', 482: 'spec/a1.spec:355', 483: 'spec/a1.spec:355', 484: 'spec/a1.spec:355',
+    489: 'spec/a1.spec:357', 493: 'spec/a1.spec:360', 495: 'spec/a1.spec:362', 496: 'spec/a1.spec:362',
+    497: 'spec/a1.spec:361', 498: 'spec/a1.spec:362', 499: 'spec/a1.spec:363', 500: 'spec/a1.spec:363',
+    501: 'spec/a1.spec:363', 506: 'spec/a1.spec:365', 507: 'spec/a1.spec:367', 511: 'spec/a1.spec:374',
+    513: 'spec/a1.spec:376', 514: 'spec/a1.spec:376', 515: 'spec/a1.spec:375', 516: 'spec/a1.spec:376',
+    517: 'spec/a1.spec:378', 518: 'spec/a1.spec:378', 519: 'spec/a1.spec:377', 520: 'spec/a1.spec:377',
+    521: 'spec/a1.spec:377', 522: 'spec/a1.spec:378', 523: 'spec/a1.spec:378', 528: 'spec/a1.spec:380',
+    532: 'spec/a1.spec:383', 534: 'spec/a1.spec:385', 535: 'spec/a1.spec:385', 536: 'spec/a1.spec:384',
+    537: 'spec/a1.spec:385', 538: 'spec/a1.spec:387', 539: 'spec/a1.spec:387', 540: 'spec/a1.spec:386',
+    541: 'spec/a1.spec:386', 542: 'spec/a1.spec:386', 543: 'spec/a1.spec:387', 544: 'spec/a1.spec:387',
+    549: 'spec/a1.spec:389', 553: 'spec/a1.spec:410', 555: 'spec/a1.spec:413', 556: 'spec/a1.spec:412',
+    557: 'spec/a1.spec:412', 558: 'spec/a1.spec:412', 559: 'spec/a1.spec:413', 560: 'spec/a1.spec:414',
+    561: 'spec/a1.spec:414', 562: 'spec/a1.spec:414', 563: 'spec/a1.spec:416', 568: 'spec/a1.spec:417',
+    572: 'spec/a1.spec:420', 574: 'spec/a1.spec:422', 575: 'spec/a1.spec:422', 576: 'spec/a1.spec:422',
+    577: 'spec/a1.spec:422', 578: 'spec/a1.spec:424', 579: 'spec/a1.spec:425', 580: 'spec/a1.spec:426',
+    581: 'spec/a1.spec:426', 582: 'spec/a1.spec:427', 583: 'spec/a1.spec:429', 584: 'spec/a1.spec:429',
+    585: 'spec/a1.spec:439', 586: 'spec/a1.spec:438', 587: 'spec/a1.spec:438', 588: 'spec/a1.spec:438',
+    589: 'spec/a1.spec:439', 590: 'spec/a1.spec:440', 591: 'spec/a1.spec:440', 592: 'spec/a1.spec:440',
+    593: 'spec/a1.spec:442', 598: 'spec/a1.spec:428', 599: 'spec/a1.spec:431', 600: 'spec/a1.spec:434',
+    601: 'spec/a1.spec:437', 602: 'spec/a1.spec:443', 606: 'spec/a1.spec:450', 608: 'spec/a1.spec:452',
+    609: 'spec/a1.spec:451', 610: 'spec/a1.spec:451', 611: 'spec/a1.spec:451', 612: 'spec/a1.spec:452',
+    613: 'spec/a1.spec:453', 614: 'spec/a1.spec:453', 615: 'spec/a1.spec:453', 616: 'spec/a1.spec:455',
+    621: 'spec/a1.spec:456', 625: 'spec/a1.spec:459', 627: 'spec/a1.spec:461', 628: 'spec/a1.spec:461',
+    629: 'spec/a1.spec:461', 630: 'spec/a1.spec:462', 631: 'spec/a1.spec:464', 632: 'spec/a1.spec:460',
+    633: 'spec/a1.spec:460', 634: 'spec/a1.spec:463', 635: 'spec/a1.spec:464', 636: 'spec/a1.spec:465',
+    637: 'spec/a1.spec:465', 638: 'spec/a1.spec:466', 639: 'spec/a1.spec:467', 640: 'spec/a1.spec:467',
+    641: 'spec/a1.spec:469', 642: 'spec/a1.spec:469', 643: 'spec/a1.spec:480', 644: 'spec/a1.spec:479',
+    645: 'spec/a1.spec:479', 646: 'spec/a1.spec:479', 647: 'spec/a1.spec:480', 648: 'spec/a1.spec:481',
+    649: 'spec/a1.spec:481', 650: 'spec/a1.spec:481', 651: 'spec/a1.spec:483', 656: 'spec/a1.spec:468',
+    657: 'spec/a1.spec:471', 658: 'spec/a1.spec:474', 659: 'spec/a1.spec:466', 660: 'spec/a1.spec:478',
+    661: 'spec/a1.spec:484', 667: 'spec/a1.spec:312', 668: 'spec/a1.spec:311', 669: 'spec/a1.spec:312',
+    670: 'spec/a1.spec:313', 671: 'spec/a1.spec:318', 676: 'spec/a1.spec:313', 677: 'spec/a1.spec:318',
+    678: 'spec/a1.spec:321', 684: 'spec/a1.spec:332', 685: 'spec/a1.spec:331', 686: 'spec/a1.spec:332',
+    687: 'spec/a1.spec:334', 688: 'spec/a1.spec:334', 689: 'spec/a1.spec:334', 690: 'spec/a1.spec:336',
+    695: 'spec/a1.spec:336', 696: 'spec/a1.spec:344', 702: 'spec/a1.spec:413', 703: 'spec/a1.spec:412',
+    704: 'spec/a1.spec:412', 705: 'spec/a1.spec:412', 706: 'spec/a1.spec:412', 707: 'spec/a1.spec:413',
+    708: 'spec/a1.spec:414', 709: 'spec/a1.spec:414', 710: 'spec/a1.spec:414', 711: 'spec/a1.spec:414',
+    712: 'spec/a1.spec:416', 713: 'spec/a1.spec:422', 714: 'spec/a1.spec:422', 715: 'spec/a1.spec:422',
+    716: 'spec/a1.spec:424', 717: 'spec/a1.spec:425', 718: 'spec/a1.spec:426', 719: 'spec/a1.spec:426',
+    720: 'spec/a1.spec:427', 721: 'spec/a1.spec:429', 722: 'spec/a1.spec:429', 723: 'spec/a1.spec:438',
+    724: 'spec/a1.spec:439', 725: 'spec/a1.spec:440', 726: 'spec/a1.spec:440', 727: 'spec/a1.spec:440',
+    732: 'spec/a1.spec:417', 733: 'spec/a1.spec:428', 734: 'spec/a1.spec:431', 735: 'spec/a1.spec:434',
+    736: 'spec/a1.spec:437', 737: 'spec/a1.spec:443', 743: 'spec/a1.spec:452', 744: 'spec/a1.spec:451',
+    745: 'spec/a1.spec:451', 746: 'spec/a1.spec:451', 747: 'spec/a1.spec:451', 748: 'spec/a1.spec:452',
+    749: 'spec/a1.spec:453', 750: 'spec/a1.spec:453', 751: 'spec/a1.spec:453', 752: 'spec/a1.spec:453',
+    753: 'spec/a1.spec:455', 754: 'spec/a1.spec:461', 755: 'spec/a1.spec:461', 756: 'spec/a1.spec:462',
+    757: 'spec/a1.spec:464', 758: 'spec/a1.spec:460', 759: 'spec/a1.spec:460', 760: 'spec/a1.spec:463',
+    761: 'spec/a1.spec:464', 762: 'spec/a1.spec:465', 763: 'spec/a1.spec:465', 764: 'spec/a1.spec:466',
+    765: 'spec/a1.spec:467', 766: 'spec/a1.spec:467', 767: 'spec/a1.spec:469', 768: 'spec/a1.spec:469',
+    769: 'spec/a1.spec:479', 770: 'spec/a1.spec:480', 771: 'spec/a1.spec:481', 772: 'spec/a1.spec:481',
+    773: 'spec/a1.spec:481', 778: 'spec/a1.spec:456', 779: 'spec/a1.spec:468', 780: 'spec/a1.spec:471',
+    781: 'spec/a1.spec:474', 782: 'spec/a1.spec:466', 783: 'spec/a1.spec:478', 784: 'spec/a1.spec:484',
+    790: 'spec/a1.spec:353', 791: 'spec/a1.spec:353', 792: 'spec/a1.spec:352', 793: 'spec/a1.spec:353',
+    794: 'spec/a1.spec:355', 795: 'spec/a1.spec:355', 796: 'spec/a1.spec:355', 797: 'spec/a1.spec:357',
+    802: 'spec/a1.spec:357', 803: 'spec/a1.spec:365', 804: 'spec/a1.spec:367', 810: 'spec/a1.spec:376',
+    811: 'spec/a1.spec:376', 812: 'spec/a1.spec:375', 813: 'spec/a1.spec:376', 814: 'spec/a1.spec:378',
+    815: 'spec/a1.spec:378', 816: 'spec/a1.spec:377', 817: 'spec/a1.spec:377', 818: 'spec/a1.spec:377',
+    819: 'spec/a1.spec:378', 820: 'spec/a1.spec:378', 821: 'spec/a1.spec:386', 822: 'spec/a1.spec:387',
+    823: 'spec/a1.spec:387', 828: 'spec/a1.spec:380', 829: 'spec/a1.spec:389', 842: 'spec/a1.spec:512',
+    844: 'spec/a1.spec:493', 845: 'spec/a1.spec:493', 846: 'spec/a1.spec:493', 847: 'spec/a1.spec:493',
+    848: 'spec/a1.spec:492', 851: 'spec/a1.spec:513', 853: 'spec/a1.spec:513', 856: 'spec/a1.spec:514',
+    858: 'spec/a1.spec:498', 875: 'spec/a1.spec:396', 877: 'spec/a1.spec:397', 880: 'spec/a1.spec:396',
+    882: 'spec/a1.spec:398', 883: 'spec/a1.spec:399', 884: 'spec/a1.spec:399', 885: 'spec/a1.spec:398',
+    888: 'spec/a1.spec:401', 890: 'spec/a1.spec:402', 893: 'spec/a1.spec:401', 895: 'spec/a1.spec:403',
+    898: 'spec/a1.spec:500', 900: 'spec/a1.spec:501', 903: 'spec/a1.spec:500', 905: 'spec/a1.spec:502',
+    917: 'spec/a1.spec:263', 918: 'spec/a1.spec:264', 919: 'spec/a1.spec:265', 922: 'spec/a1.spec:131',
+    923: 'spec/a1.spec:132', 924: 'spec/a1.spec:133', 925: 'spec/a1.spec:134', 928: 'spec/a1.spec:195',
+    929: 'spec/a1.spec:196', 930: 'spec/a1.spec:197', 931: 'spec/a1.spec:198', 932: 'spec/a1.spec:199',
+    933: 'spec/a1.spec:200', 934: 'spec/a1.spec:203', 937: 'spec/a1.spec:195 (via spec/a1.spec:218)',
+    938: 'spec/a1.spec:196 (via spec/a1.spec:218)', 939: 'spec/a1.spec:197 (via spec/a1.spec:218)',
+    940: 'spec/a1.spec:198 (via spec/a1.spec:218)', 941: 'spec/a1.spec:199 (via spec/a1.spec:218)',
+    942: 'spec/a1.spec:200 (via spec/a1.spec:218)', 943: 'spec/a1.spec:219', 946: 'spec/a1.spec:229',
+    947: 'spec/a1.spec:230', 948: 'spec/a1.spec:231', 949: 'spec/a1.spec:232', 950: 'spec/a1.spec:233',
+    953: 'spec/a1.spec:229 (via spec/a1.spec:243)', 954: 'spec/a1.spec:230 (via spec/a1.spec:243)',
+    955: 'spec/a1.spec:231 (via spec/a1.spec:243)', 956: 'spec/a1.spec:232 (via spec/a1.spec:243)',
+    957: 'spec/a1.spec:233 (via spec/a1.spec:243)', 960: 'spec/a1.spec:259', 961: 'spec/a1.spec:260',
+    962: 'spec/a1.spec:261', 963: 'spec/a1.spec:262', 964: 'spec/a1.spec:266', 965: 'spec/a1.spec:267',
+    966: 'spec/a1.spec:270', 967: 'spec/a1.spec:271', 968: 'spec/a1.spec:272', 969: 'spec/a1.spec:273',
+    970: 'spec/a1.spec:274', 971: 'spec/a1.spec:275', 972: 'spec/a1.spec:276', 973: 'spec/a1.spec:277',
+    974: 'spec/a1.spec:278', 975: 'spec/a1.spec:279', 976: 'spec/a1.spec:280', 977: 'spec/a1.spec:281',
+    978: 'spec/a1.spec:282', 979: 'spec/a1.spec:283', 980: 'spec/a1.spec:284', 981: 'spec/a1.spec:285',
+    982: 'spec/a1.spec:286', 983: 'spec/a1.spec:288', 984: 'spec/a1.spec:289', 985: 'spec/a1.spec:290',
+    986: 'spec/a1.spec:291', 987: 'spec/a1.spec:292', 988: 'spec/a1.spec:293', 989: 'spec/a1.spec:294',
+    990: 'spec/a1.spec:295', 991: 'spec/a1.spec:296', 992: 'spec/a1.spec:297', 993: 'spec/a1.spec:298',
+    994: 'spec/a1.spec:299', 995: 'spec/a1.spec:300', 996: 'spec/a1.spec:301', 997: 'spec/a1.spec:302',
+    998: 'spec/a1.spec:303', 1008: 'spec/a1.spec:101', 1010: 'spec/a1.spec:108', 1012: 'spec/a1.spec:115',
+    1015: 'spec/a1.spec:123', 1018: 'spec/a1.spec:190', 1021: 'spec/a1.spec:218', 1024: 'spec/a1.spec:224',
+    1027: 'spec/a1.spec:243', 1031: 'spec/a1.spec:246', 1034: 'spec/a1.spec:104', 1035: 'spec/a1.spec:125',
+    1036: 'spec/a1.spec:126', 1037: 'spec/a1.spec:192', 1038: 'spec/a1.spec:192 (via spec/a1.spec:218)',
+    1039: 'spec/a1.spec:226', 1040: 'spec/a1.spec:226 (via spec/a1.spec:243)', 1041: 'spec/a1.spec:248',
+    1042: 'spec/a1.spec:249', 1043: 'spec/a1.spec:250', 1044: 'spec/a1.spec:251', 1045: 'spec/a1.spec:252',
+    1046: 'spec/a1.spec:253', 1050: 'spec/a1.spec:256',
 })

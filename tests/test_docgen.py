@@ -63,8 +63,9 @@ def _stem(symbol) -> str:
 # ---- the files -------------------------------------------------------------------------------------
 def test_spec_doc_writes_every_document(docs, checked):
     functions = list(_definitions(checked))
-    # Figs. 5-11: e_{1,1} three, r_{1,1} one, c_1 eight (with pb_eol_eih_ff); a_2: e_{2,1} three, c_2 three
-    assert len(functions) == 18
+    # Figs. 5-11: e_{1,1} three, r_{1,1} one, c_1 eight (with pb_eol_eih_ff); the predictive servos:
+    # r_{1,3} one, c_1 four; a_2: e_{2,1} three, c_2 three
+    assert len(functions) == 23
     expected = {"a_1.tex", "a_1-structure.svg", "a_1-structure.dot", "a_2.tex", "a_2-structure.svg",
                 "a_2-structure.dot", "index.html"}
     expected |= {f"{_stem(f.symbol)}.{ext}" for _, f in functions for ext in ("svg", "dot")}
@@ -112,7 +113,12 @@ _PRIMITIVE_TITLES = {"rt.compose": "*", "rt.mul": "*", "rt.transform_point": "*"
 def _blocks(ir, cs: tuple[model.CheckedSpec, ...], out: Counter) -> None:
     """The blocks a diagram must have for an IR expression: one per operation, operator, ?? and field."""
     names = {o.slot: o.name for c in cs for o in c.operations}
-    if isinstance(ir, model.Op):
+    if isinstance(ir, model.Op) and ir.function == "ctx.now":  # `now`, like `period`: a value, no block
+        children = ()
+    elif isinstance(ir, model.Op) and ir.function.startswith("ctx."):  # new(x), age(x), origin(x), at(x, t)
+        out[ir.function[4:]] += 1
+        children = ir.args
+    elif isinstance(ir, model.Op):
         out[names.get(ir.function) or _PRIMITIVE_TITLES[ir.function]] += 1
         children = ir.args
     elif isinstance(ir, model.Coalesce):
@@ -229,7 +235,7 @@ def test_index_html_is_offline_and_complete(docs):
     used = set(re.findall(r'<use href="#(m\d+)"', html))
     defined = set(re.findall(r'<g id="(m\d+)"', html))
     assert used and used <= defined
-    assert len(re.findall(r"<img src=", html)) == 20  # two structure figures and 18 functions
+    assert len(re.findall(r"<img src=", html)) == 25  # two structure figures and 23 functions
 
 
 # ---- the command ---------------------------------------------------------------------------------------

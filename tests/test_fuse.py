@@ -94,6 +94,8 @@ def test_a_step_of_one_function_is_that_function(a1):
     assert fused_steps(r) == ()
     assert step_table(r) == (("", "f_r_c"),)
     assert step_table(a1["c_1"]) == (("position", "step_position"), ("pb_eol_sac", "step_pb_eol_sac"),
+                                     ("pb_eol_sac_predictive", "step_pb_eol_sac_predictive"),
+                                     ("pb_eol_eih_predictive", "step_pb_eol_eih_predictive"),
                                      ("pb_eol_eih", "step_pb_eol_eih"), ("pb_eol_eih_ff", "step_pb_eol_eih_ff"))
     assert step_table(a1["E_1"]) == ()
 

@@ -154,8 +154,10 @@ def test_the_paper_s_chains(in_root):
     result = compile_paths([Path("spec/a1.spec")], generate=False)
     [report], diagnostics = timing_of(result)
     chains = {c.behaviour: c for c in report.chains}
-    assert report.behaviours == ("position", "pb_eol_sac", "pb_eol_eih", "pb_eol_eih_ff")
-    # position has no receptor; pb_eol_eih_ff's chain is pb_eol_eih's (what a_2 sends comes from no receptor of a_1)
+    assert report.behaviours == ("position", "pb_eol_sac", "pb_eol_sac_predictive", "pb_eol_eih_predictive",
+                                 "pb_eol_eih", "pb_eol_eih_ff")
+    # position has no receptor; the predictive servos read their receptors into c_1's memory (the report
+    # follows buffers only); pb_eol_eih_ff's chain is pb_eol_eih's (what a_2 sends comes from no receptor of a_1)
     assert set(chains) == {"pb_eol_sac", "pb_eol_eih", "pb_eol_eih_ff"} and len(report.chains) == 3
     assert chains["pb_eol_eih_ff"].path == chains["pb_eol_eih"].path
     eih = chains["pb_eol_eih"]
@@ -163,10 +165,10 @@ def test_the_paper_s_chains(in_root):
     assert chains["pb_eol_sac"].path == ("R_{1,1}", "r_{1,1}", "c_1", "e_{1,1}", "E_1")
     b = eih.bounds
     assert (b.min_us, b.max_us, b.min_ticks, b.max_ticks, b.exact) == (44_000, 82_000, 22, 41, True)
-    # c_1 (every 2 ms) reads the receptors' outputs (every 40 ms): the two inputs from r_{1,1}, r_{1,2}
+    # c_1 (every 2 ms) reads the receptors' outputs (every 40 ms): its four inputs from r_{1,1} ... r_{1,4}
     lines = Path("spec/a1.spec").read_text().splitlines()
-    inputs = {n for n, text in enumerate(lines, 1) if text.lstrip().startswith(("input  ^r_x c_{1,1}", "input  ^r_x c_{1,2}"))}
-    assert len(inputs) == 2
+    inputs = {n for n, text in enumerate(lines, 1) if text.lstrip().startswith("input  ^r_x c_{1,")}
+    assert len(inputs) == 4
     assert {(d.code, d.span.line) for d in diagnostics} == {("oversampling", n) for n in inputs}
 
 
@@ -180,7 +182,7 @@ def test_only_running_functions_count(in_root):
     for name in report.behaviours:
         assert BehaviourDataflow(report.agent, name).idle == _scheduler_idle(a1.AGENT, name), name
     # in pb_eol_eih, c_1 reads r_{1,2} and not r_{1,1}: the stand-alone camera is idle
-    assert BehaviourDataflow(report.agent, "pb_eol_eih").idle == {"R_1_1", "r_1_1"}
+    assert BehaviourDataflow(report.agent, "pb_eol_eih").idle == {"R_1_1", "r_1_1", "r_1_3", "r_1_4"}
 
 
 class _Silent:
