@@ -14,6 +14,6 @@ def test_spec_test_bench_reports_its_time(tmp_path):
     done = subprocess.run([sys.executable, str(ROOT / "bench" / "spec_test.py"), "--examples", "3", "--reps", "1",
                            "--out", str(out)], capture_output=True, text=True, check=True)
     results = json.loads(out.read_text())
-    assert results["median_s"] > 0 and len(results["runs"]) == 6
+    assert results["median_s"] > 0 and len(results["runs"]) == 10
     assert all(r["passed"] and r["examples"] == 3 for r in results["runs"])
     assert "target < 120 s" in done.stdout

@@ -113,9 +113,9 @@ def test_paper_agent_passes(in_root, capsys, tmp_path):
     report = tmp_path / "report.json"
     assert spec_test(["spec/", "--examples", "40", "--report", str(report)]) == 0
     out = capsys.readouterr().out
-    assert "6 passed, 0 failed" in out
+    assert "10 passed, 0 failed" in out  # with the predictive servos' r_{1,3}, r_{1,4} and two behaviours
     data = json.loads(report.read_text())
-    assert data["passed"] and len(data["runs"]) == 6
+    assert data["passed"] and len(data["runs"]) == 10
     assert {(r["element"], r["behaviour"]) for r in data["runs"]} >= {("e_{1,1}", ""), ("c_1", "pb_eol_eih")}
     e11 = next(r for r in data["runs"] if r["slot"] == "e_1_1")
     # e_{1,1}'s fallbacks are its two ?? (the statements computing the admissible joints)
@@ -161,7 +161,8 @@ def test_emitted_pytest_file_runs_the_same_checks(in_root, capsys, tmp_path):
                           "--allow-library", "operations_for_tests"]) == 1
     paper = _import(good)
     tests = sorted(n for n in dir(paper) if n.startswith("test_"))
-    assert tests == ["test_c_1_pb_eol_eih", "test_c_1_pb_eol_sac", "test_c_1_position"]
+    assert tests == ["test_c_1_pb_eol_eih", "test_c_1_pb_eol_eih_predictive", "test_c_1_pb_eol_sac",
+                     "test_c_1_pb_eol_sac_predictive", "test_c_1_position"]
     for name in tests:
         getattr(paper, name)()
     assert "libraries=['operations_for_tests']" in bad.read_text()
@@ -227,7 +228,7 @@ def test_usage_and_load_errors_are_reported_without_traceback(in_root, capsys):
     with pytest.raises(SystemExit) as stop:
         spec_test(["spec/", "--element", "nobody"])
     assert stop.value.code == 2
-    assert "has no element with functions named nobody (it has: e_{1,1}, r_{1,1}, r_{1,2}, c_1)" in \
+    assert "has no element with functions named nobody (it has: e_{1,1}, r_{1,1}, r_{1,2}, r_{1,3}, r_{1,4}, c_1)" in \
         capsys.readouterr().err
 
 
