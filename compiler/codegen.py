@@ -240,8 +240,9 @@ def _function_info(fn: model.FunctionDef) -> str:
     outputs = tuple(slot for kind, slot in fn.writes if kind == "output")
     memory = tuple(slot for kind, slot in fn.writes if kind == "memory")
     values = tuple(st.symbol for st in fn.statements if st.kind == "local")
+    origins = model.output_dependencies(fn.statements)
     return (f"_agent.FunctionInfo({fn.symbol.text()!r}, outputs={outputs!r}, memory={memory!r}, "
-            f"reads={fn.reads!r}, values={values!r})")
+            f"reads={fn.reads!r}, values={values!r}, origins={origins!r})")
 
 
 def _guard_step(guard: model.IR) -> tuple[tuple, model.IR]:

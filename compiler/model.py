@@ -165,6 +165,26 @@ def input_reads(ir: IR) -> set[str]:
     return set().union(*(input_reads(c) for c in children(ir)))
 
 
+def output_dependencies(statements: tuple[StatementDef, ...]) -> dict[str, tuple[str, ...]]:
+    """For each output a function writes, the input buffer slots its value depends on, through the
+    values it names: what the value's origin is the oldest of."""
+    local: dict[str, set[str]] = {}
+    outputs: dict[str, tuple[str, ...]] = {}
+
+    def deps(ir: IR) -> set[str]:
+        if isinstance(ir, Ref):
+            return {ir.slot} if ir.space == "input" else set(local.get(ir.slot, ())) if ir.space == "local" else set()
+        return set().union(*(deps(c) for c in children(ir)))
+
+    for st in statements:
+        found = deps(st.value)
+        if st.kind == "local":
+            local[st.slot] = found
+        elif st.kind == "output":
+            outputs[st.slot] = tuple(sorted(found))
+    return outputs
+
+
 @dataclass(frozen=True)
 class ConditionDef:
     """A condition of a behaviour (``terminal``, ``error`` or a named one): a bool over the

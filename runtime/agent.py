@@ -13,13 +13,16 @@ from .kinds import ElementKind
 @dataclass(frozen=True)
 class FunctionInfo:
     """A transition function of an element definition, as the scheduler needs it: the spec symbol,
-    the output buffers and memory fields it writes at i+1, the input buffers it reads at i."""
+    the output buffers and memory fields it writes at i+1, the input buffers it reads at i, and,
+    for each output, the inputs its value depends on (``origins``: what its origin is the oldest
+    of; an output missing there depends on all of ``reads``)."""
 
     symbol: str
     outputs: tuple[str, ...] = ()
     memory: tuple[str, ...] = ()
     reads: tuple[str, ...] = ()
     values: tuple[str, ...] = ()  # the symbols of the values it names (\Theta_c, ^E_O P_c, ...)
+    origins: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -73,19 +73,20 @@ class ElementState:
         self._origin_plans: dict[tuple[str, ...], tuple[tuple[str, tuple[str, ...]], ...]] = {}
 
     def _origin_plan(self) -> tuple[tuple[str, tuple[str, ...]], ...]:
-        """For the functions it runs now: each output and the inputs its writer reads."""
+        """For the functions it runs now: each output and the inputs its value depends on."""
         plan = self._origin_plans.get(self.declared)
         if plan is None:
             functions = self.instance.definition.functions
-            plan = tuple((k, tuple(functions[f].reads)) for f in self.declared if f in functions
-                         for k in functions[f].outputs if functions[f].reads)
+            plan = tuple((k, deps) for f in self.declared if f in functions
+                         for k in functions[f].outputs
+                         for deps in (tuple(functions[f].origins.get(k, functions[f].reads)),) if deps)
             self._origin_plans[self.declared] = plan
         return plan
 
     def committed(self, outputs: Mapping[str, Any], now_us: int) -> None:
         """The end of a step at ``now_us``: its outputs' times, and their origins: the oldest origin
-        of the inputs the function writing each one reads (a device's reading, or a function that
-        reads no input: the step itself). The inputs seen by this step are no longer new."""
+        of the inputs each one's value depends on (a device's reading, or a value that depends on
+        no input: the step itself). The inputs seen by this step are no longer new."""
         times, origins = self.output_times, self.output_origins
         for k in outputs:
             times[k] = now_us

@@ -99,3 +99,14 @@ def test_cli_json_diagnostics(tmp_path, capsys, in_root):
     assert main(["--check", "--diagnostics-format", "json", str(bad)]) == 1
     items = json.loads(capsys.readouterr().out)
     assert items and items[0]["code"] == "period" and items[0]["line"] == 2
+
+
+def test_an_outputs_origin_follows_what_its_value_depends_on():
+    """e_{1,1}'s proprioception writes the measured pose (from the encoders) and the pose it
+    commands (from c_1's increment): the measured pose's origin is the encoders' reading alone, or
+    the latency c_1 computes from it would be the age of an increment chain that never ends."""
+    from easpec.generated import a_1
+
+    info = a_1.AGENT.element("e_{1,1}").definition.functions["f_e_c"]
+    assert set(info.reads) == {"E_x", "c_x"}
+    assert info.origins == {"c_y": ("E_x",), "c_y_2": ("c_x",)}
