@@ -327,22 +327,36 @@ class r_1_3(_agent.ElementDefinition):
         '': 'f_r_c',
     })
 
+    @staticmethod
+    def assume_no_frame_no_candidates(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:243
+        """The assumption of invariant no_frame_no_candidates, on the inputs ``x`` and memory ``m`` at instant i."""
+        return x.R_x_1 is None  # spec/a1.spec:244
+
+    @staticmethod
+    def invariant_no_frame_no_candidates(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:243
+        """Invariant no_frame_no_candidates, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
+        return y.c_y is None  # spec/a1.spec:245
+
+    invariants = _rt.frozen({
+        'no_frame_no_candidates': _agent.InvariantInfo('no_frame_no_candidates', 'spec/a1.spec:243', '^c_y r_{1,3}^{i+1} is none', holds='invariant_no_frame_no_candidates', assume='assume_no_frame_no_candidates', assumes='^R_x r_{1,3,1} is none', behaviour='', reads=('R_x_1',)),
+    })
+
 
 class c_1(_agent.ElementDefinition):
     """control subsystem c_1."""
 
     kind = 'control_subsystem'
     inputs = _rt.frozen({
-        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:248  ^e_x c_{1,1}
-        'e_x_1_2': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:249  ^e_x c_{1,1,2}
-        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:250  ^r_x c_{1,1}
-        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:251  ^r_x c_{1,2}
-        'r_x_3': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:252  ^r_x c_{1,3}
-        'r_x_4': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:253  ^r_x c_{1,4}
-        'T_x_2': _types.OptionalType(_types.RecordType((('position', _types.PositionType('a_2.0', 'a_2.O_c')), ('velocity', _types.FreeVectorType('a_2.0'))), '')),  # spec/a1.spec:256  ^T_x c_{1,2}
+        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:253  ^e_x c_{1,1}
+        'e_x_1_2': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:254  ^e_x c_{1,1,2}
+        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:255  ^r_x c_{1,1}
+        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:256  ^r_x c_{1,2}
+        'r_x_3': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:257  ^r_x c_{1,3}
+        'r_x_4': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:258  ^r_x c_{1,4}
+        'T_x_2': _types.OptionalType(_types.RecordType((('position', _types.PositionType('a_2.0', 'a_2.O_c')), ('velocity', _types.FreeVectorType('a_2.0'))), '')),  # spec/a1.spec:261  ^T_x c_{1,2}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:257  ^e_y c_{1,1}
+        'e_y_1': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:262  ^e_y c_{1,1}
     })
     max_age_us = _rt.frozen({
         'e_x_1': 10000,
@@ -357,45 +371,45 @@ class c_1(_agent.ElementDefinition):
         'e_x_1': 100000,
     })
     memory = _rt.frozen({
-        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:259  ^0_C T
-        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:260  ^E_C T
-        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:261  ^E_O T_d
-        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:262  trajectory
-        'k': _types.Scalar('int'),  # spec/a1.spec:266  k
-        'tolerance': _types.Scalar('real'),  # spec/a1.spec:267  tolerance
-        'E_T_dprime_p': _types.TransformType('E_pp', 'E_p'),  # spec/a1.spec:270  ^E T_{d',p}
-        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:271  \lambda_P
-        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:272  \lambda_S
-        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:273  \lambda_H
-        'v_max': _types.Scalar('real'),  # spec/a1.spec:274  v_max
-        'omega_max': _types.Scalar('real'),  # spec/a1.spec:275  \omega_max
-        'a_max': _types.Scalar('real'),  # spec/a1.spec:276  a_max
-        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:277  \epsilon_max
-        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:278  box_min
-        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:279  box_max
-        'approach': _types.Array('vector', (3,)),  # spec/a1.spec:280  approach
-        'cone': _types.Scalar('real'),  # spec/a1.spec:281  cone
-        'lost_H': _types.Scalar('real'),  # spec/a1.spec:282  lost_H
-        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:283  lost_limit
-        's_0_B_T': _types.TransformType('0', 'a_2.0'),  # spec/a1.spec:284  ^0_B T
-        'tau_ff': _types.Scalar('real'),  # spec/a1.spec:285  \tau_ff
-        'v_0': _types.FreeVectorType('0'),  # spec/a1.spec:286  v_0
-        's_0_O_P_e': _types.OptionalType(_types.PositionType('0', 'O_c')),  # spec/a1.spec:288  ^0_O P_e
-        's_0_V_O': _types.FreeVectorType('0'),  # spec/a1.spec:289  ^0 V_O
-        's_0_A_O': _types.FreeVectorType('0'),  # spec/a1.spec:290  ^0 A_O
-        'alpha_S': _types.Scalar('real'),  # spec/a1.spec:291  \alpha_S
-        'beta_S': _types.Scalar('real'),  # spec/a1.spec:292  \beta_S
-        'gamma_S': _types.Scalar('real'),  # spec/a1.spec:293  \gamma_S
-        'alpha_H': _types.Scalar('real'),  # spec/a1.spec:294  \alpha_H
-        'beta_H': _types.Scalar('real'),  # spec/a1.spec:295  \beta_H
-        'gamma_H': _types.Scalar('real'),  # spec/a1.spec:296  \gamma_H
-        'coast': _types.Scalar('real'),  # spec/a1.spec:297  coast
-        'gate': _types.Scalar('real'),  # spec/a1.spec:298  gate
-        'lambda_F': _types.Scalar('real'),  # spec/a1.spec:299  \lambda_F
-        'plane_S': _types.Array('vector', (4,)),  # spec/a1.spec:300  plane_S
-        'r_O': _types.Scalar('real'),  # spec/a1.spec:301  r_O
-        'kappa': _types.Scalar('real'),  # spec/a1.spec:302  \kappa
-        'since': _types.Scalar('real'),  # spec/a1.spec:303  since
+        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:264  ^0_C T
+        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:265  ^E_C T
+        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:266  ^E_O T_d
+        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:267  trajectory
+        'k': _types.Scalar('int'),  # spec/a1.spec:271  k
+        'tolerance': _types.Scalar('real'),  # spec/a1.spec:272  tolerance
+        'E_T_dprime_p': _types.TransformType('E_pp', 'E_p'),  # spec/a1.spec:275  ^E T_{d',p}
+        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:276  \lambda_P
+        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:277  \lambda_S
+        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:278  \lambda_H
+        'v_max': _types.Scalar('real'),  # spec/a1.spec:279  v_max
+        'omega_max': _types.Scalar('real'),  # spec/a1.spec:280  \omega_max
+        'a_max': _types.Scalar('real'),  # spec/a1.spec:281  a_max
+        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:282  \epsilon_max
+        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:283  box_min
+        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:284  box_max
+        'approach': _types.Array('vector', (3,)),  # spec/a1.spec:285  approach
+        'cone': _types.Scalar('real'),  # spec/a1.spec:286  cone
+        'lost_H': _types.Scalar('real'),  # spec/a1.spec:287  lost_H
+        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:288  lost_limit
+        's_0_B_T': _types.TransformType('0', 'a_2.0'),  # spec/a1.spec:289  ^0_B T
+        'tau_ff': _types.Scalar('real'),  # spec/a1.spec:290  \tau_ff
+        'v_0': _types.FreeVectorType('0'),  # spec/a1.spec:291  v_0
+        's_0_O_P_e': _types.OptionalType(_types.PositionType('0', 'O_c')),  # spec/a1.spec:293  ^0_O P_e
+        's_0_V_O': _types.FreeVectorType('0'),  # spec/a1.spec:294  ^0 V_O
+        's_0_A_O': _types.FreeVectorType('0'),  # spec/a1.spec:295  ^0 A_O
+        'alpha_S': _types.Scalar('real'),  # spec/a1.spec:296  \alpha_S
+        'beta_S': _types.Scalar('real'),  # spec/a1.spec:297  \beta_S
+        'gamma_S': _types.Scalar('real'),  # spec/a1.spec:298  \gamma_S
+        'alpha_H': _types.Scalar('real'),  # spec/a1.spec:299  \alpha_H
+        'beta_H': _types.Scalar('real'),  # spec/a1.spec:300  \beta_H
+        'gamma_H': _types.Scalar('real'),  # spec/a1.spec:301  \gamma_H
+        'coast': _types.Scalar('real'),  # spec/a1.spec:302  coast
+        'gate': _types.Scalar('real'),  # spec/a1.spec:303  gate
+        'lambda_F': _types.Scalar('real'),  # spec/a1.spec:304  \lambda_F
+        'plane_S': _types.Array('vector', (4,)),  # spec/a1.spec:305  plane_S
+        'r_O': _types.Scalar('real'),  # spec/a1.spec:306  r_O
+        'kappa': _types.Scalar('real'),  # spec/a1.spec:307  \kappa
+        'since': _types.Scalar('real'),  # spec/a1.spec:308  since
     })
     functions = _rt.frozen({
         'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2',)}),
@@ -413,420 +427,420 @@ class c_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:310  ^{c,e}f_{1,1}
+    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:315  ^{c,e}f_{1,1}
         """The transition function ^{c,e}f_{1,1}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:312
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:311  ^0_E T_d
-        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:312  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:317
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:316  ^0_E T_d
+        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:317  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:313  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:318  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:317  ^{c,c}f_{1,1}
+    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:322  ^{c,c}f_{1,1}
         """The transition function ^{c,c}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:318
-        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:320
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:319  ^0_E T_d
-        v_E_T_d_p = None if t_2 is None else _rt.compose(t_2, v_s_0_E_T_d)  # spec/a1.spec:320  ^E T_{d,p}
+        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:323
+        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:325
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:324  ^0_E T_d
+        v_E_T_d_p = None if t_2 is None else _rt.compose(t_2, v_s_0_E_T_d)  # spec/a1.spec:325  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:318', m.k)  # spec/a1.spec:318  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:321  ^c c_1^{i+1}.^E T_{d',p}
+        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:323', m.k)  # spec/a1.spec:323  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:326  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:330  ^{c,e}f_{1,2}
+    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:335  ^{c,e}f_{1,2}
         """The transition function ^{c,e}f_{1,2}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:332
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:331  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:332  ^E_O P_p
-        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:334
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:334
-        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:334  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:337
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:336  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:337  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:339
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:339
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:339  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:336  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:341  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:339  ^{c,c}f_{1,2}
+    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:344  ^{c,c}f_{1,2}
         """The transition function ^{c,c}f_{1,2}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:341
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:340  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:341  ^E_O P_p
-        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:342
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:342
-        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:342  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:346
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:345  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:346  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:347
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:347
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:347  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:344  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:349  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:351  ^{c,e}f_{1,3}
+    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:356  ^{c,e}f_{1,3}
         """The transition function ^{c,e}f_{1,3}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:353
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:353
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:352  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:353  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:355
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:355
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:355  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:358
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:358
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:357  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:358  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:360
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:360
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:360  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:357  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:362  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:360  ^{c,c}f_{1,3}
+    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:365  ^{c,c}f_{1,3}
         """The transition function ^{c,c}f_{1,3}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:362
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:362
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:361  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:362  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:363
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:363
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:363  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:367
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:367
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:366  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:367  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:368
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:368
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:368  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:365  ^c c_1^{i+1}.^E T_{d',p}
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:367  ^c c_1^{i+1}.lost_H
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:370  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:372  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
-    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:374  ^{c,e}f_{1,4}
+    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:379  ^{c,e}f_{1,4}
         """The transition function ^{c,e}f_{1,4}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:376
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:376
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:375  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:376  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:378
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:378
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:377
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:377
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:377', m.v_0)  # spec/a1.spec:377  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:378
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:378  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:381
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:381
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:380  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:381  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:383
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:383
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:382
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:382
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:382', m.v_0)  # spec/a1.spec:382  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:383
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:383  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:380  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:385  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:383  ^{c,c}f_{1,4}
+    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:388  ^{c,c}f_{1,4}
         """The transition function ^{c,c}f_{1,4}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:385
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:385
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:384  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:385  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:387
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:387
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:386
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:386
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:386', m.v_0)  # spec/a1.spec:386  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:387
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:387  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:390
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:390
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:389  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:390  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:392
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:392
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:391
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:391
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:391', m.v_0)  # spec/a1.spec:391  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:392
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:392  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:389  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:394  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:410  ^{c,e}f_{1,5}
+    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:415  ^{c,e}f_{1,5}
         """The transition function ^{c,e}f_{1,5}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:413
-        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:412
-        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:412
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:412', 0)))  # spec/a1.spec:412  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:413  ^E_O P_p
-        t_4 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:414
-        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:414
-        v_E_T_d_p = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:414  ^E T_{d,p}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:416  ^E V_O
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:418
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:417
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:417
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:417', 0)))  # spec/a1.spec:417  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:418  ^E_O P_p
+        t_4 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:419
+        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:419
+        v_E_T_d_p = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:419  ^E T_{d,p}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:421  ^E V_O
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:417  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:422  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:420  ^{c,c}f_{1,5}
+    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:425  ^{c,c}f_{1,5}
         """The transition function ^{c,c}f_{1,5}."""
-        t_1 = ctx.now  # spec/a1.spec:422
-        t_2 = ctx.origin('r_x_3')  # spec/a1.spec:422
-        t_3 = None if t_2 is None else t_1 - t_2  # spec/a1.spec:422
-        v_latency = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:422', 0)  # spec/a1.spec:422  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:424  ^0_O P_m
-        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:425  ^C F_O
-        t_4 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:426
-        v_C_O_P_z = None if v_C_F_O is None or t_4 is None else op_ball_position(v_C_F_O, t_4, 1, m.plane_S)  # spec/a1.spec:426  ^C_O P_z
-        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:427  ^0_O P_z
-        t_5 = v_s_0_O_P_z is None  # spec/a1.spec:429
-        t_6 = not t_5  # spec/a1.spec:429
-        t_7 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:439
-        t_8 = ctx.origin('e_x_1')  # spec/a1.spec:438
-        t_9 = None if t_8 is None else t_1 - t_8  # spec/a1.spec:438
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_9 if t_9 is not None else ctx.fell_back('spec/a1.spec:438', 0)))  # spec/a1.spec:438  ^0_O P_c
-        v_E_O_P_p = None if t_7 is None or v_s_0_O_P_c is None else _rt.transform_point(t_7, v_s_0_O_P_c)  # spec/a1.spec:439  ^E_O P_p
-        t_10 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:440
-        t_11 = None if t_10 is None else _rt.compose(t_10, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:440
-        v_E_T_d_p = None if t_11 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_11, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:440  ^E T_{d,p}
-        v_E_V_O = None if t_7 is None else _rt.rotate(t_7, m.s_0_V_O)  # spec/a1.spec:442  ^E V_O
+        t_1 = ctx.now  # spec/a1.spec:427
+        t_2 = ctx.origin('r_x_3')  # spec/a1.spec:427
+        t_3 = None if t_2 is None else t_1 - t_2  # spec/a1.spec:427
+        v_latency = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:427', 0)  # spec/a1.spec:427  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:429  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:430  ^C F_O
+        t_4 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:431
+        v_C_O_P_z = None if v_C_F_O is None or t_4 is None else op_ball_position(v_C_F_O, t_4, 1, m.plane_S)  # spec/a1.spec:431  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:432  ^0_O P_z
+        t_5 = v_s_0_O_P_z is None  # spec/a1.spec:434
+        t_6 = not t_5  # spec/a1.spec:434
+        t_7 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:444
+        t_8 = ctx.origin('e_x_1')  # spec/a1.spec:443
+        t_9 = None if t_8 is None else t_1 - t_8  # spec/a1.spec:443
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_9 if t_9 is not None else ctx.fell_back('spec/a1.spec:443', 0)))  # spec/a1.spec:443  ^0_O P_c
+        v_E_O_P_p = None if t_7 is None or v_s_0_O_P_c is None else _rt.transform_point(t_7, v_s_0_O_P_c)  # spec/a1.spec:444  ^E_O P_p
+        t_10 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:445
+        t_11 = None if t_10 is None else _rt.compose(t_10, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:445
+        v_E_T_d_p = None if t_11 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_11, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:445  ^E T_{d,p}
+        v_E_V_O = None if t_7 is None else _rt.rotate(t_7, m.s_0_V_O)  # spec/a1.spec:447  ^E V_O
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:428  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:431  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:434  ^c c_1^{i+1}.^0 A_O
-        mem['since'] = op_held_for(t_5, m.since, ctx.period)  # spec/a1.spec:437  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:443  ^c c_1^{i+1}.^E T_{d',p}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:433  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:436  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:439  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = op_held_for(t_5, m.since, ctx.period)  # spec/a1.spec:442  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:448  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:450  ^{c,e}f_{1,6}
+    def f_c_e_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:455  ^{c,e}f_{1,6}
         """The transition function ^{c,e}f_{1,6}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:452
-        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:451
-        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:451
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:451', 0)))  # spec/a1.spec:451  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:452  ^E_O P_p
-        t_4 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:453
-        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:453
-        v_E_T_d_p = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:453  ^E T_{d,p}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:455  ^E V_O
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:457
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:456
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:456
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:456', 0)))  # spec/a1.spec:456  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:457  ^E_O P_p
+        t_4 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:458
+        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:458
+        v_E_T_d_p = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:458  ^E T_{d,p}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:460  ^E V_O
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:456  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:461  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:459  ^{c,c}f_{1,6}
+    def f_c_c_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:464  ^{c,c}f_{1,6}
         """The transition function ^{c,c}f_{1,6}."""
-        t_1 = ctx.origin('r_x_4')  # spec/a1.spec:461
-        t_2 = ctx.now  # spec/a1.spec:461
-        v_s_0_E_T_m = ctx.at('e_x_1', t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:461', t_2))  # spec/a1.spec:461  ^0_E T_m
-        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:462  ^0_C T_m
-        t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:464
-        t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:460
-        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:460', 0)  # spec/a1.spec:460  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:463  ^0_O P_m
-        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:464  ^C F_O
-        t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:465
-        v_C_O_P_1 = None if v_C_F_O is None or t_5 is None else op_ball_position(v_C_F_O, t_5, 1, op_no_plane())  # spec/a1.spec:465  ^C_O P_1
-        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:466  r
-        t_6 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:467
-        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_6 is None else _rt.transform_point(v_s_0_C_T_m, t_6)  # spec/a1.spec:467  ^0_O P_z
-        t_7 = v_s_0_O_P_z is None  # spec/a1.spec:469
-        t_8 = not t_7  # spec/a1.spec:469
-        t_9 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:480
-        t_10 = ctx.origin('e_x_1')  # spec/a1.spec:479
-        t_11 = None if t_10 is None else t_2 - t_10  # spec/a1.spec:479
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_11 if t_11 is not None else ctx.fell_back('spec/a1.spec:479', 0)))  # spec/a1.spec:479  ^0_O P_c
-        v_E_O_P_p = None if t_9 is None or v_s_0_O_P_c is None else _rt.transform_point(t_9, v_s_0_O_P_c)  # spec/a1.spec:480  ^E_O P_p
-        t_12 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:481
-        t_13 = None if t_12 is None else _rt.compose(t_12, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:481
-        v_E_T_d_p = None if t_13 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_13, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:481  ^E T_{d,p}
-        v_E_V_O = None if t_9 is None else _rt.rotate(t_9, m.s_0_V_O)  # spec/a1.spec:483  ^E V_O
+        t_1 = ctx.origin('r_x_4')  # spec/a1.spec:466
+        t_2 = ctx.now  # spec/a1.spec:466
+        v_s_0_E_T_m = ctx.at('e_x_1', t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:466', t_2))  # spec/a1.spec:466  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:467  ^0_C T_m
+        t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:469
+        t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:465
+        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:465', 0)  # spec/a1.spec:465  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:468  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:469  ^C F_O
+        t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:470
+        v_C_O_P_1 = None if v_C_F_O is None or t_5 is None else op_ball_position(v_C_F_O, t_5, 1, op_no_plane())  # spec/a1.spec:470  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:471  r
+        t_6 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:472
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_6 is None else _rt.transform_point(v_s_0_C_T_m, t_6)  # spec/a1.spec:472  ^0_O P_z
+        t_7 = v_s_0_O_P_z is None  # spec/a1.spec:474
+        t_8 = not t_7  # spec/a1.spec:474
+        t_9 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:485
+        t_10 = ctx.origin('e_x_1')  # spec/a1.spec:484
+        t_11 = None if t_10 is None else t_2 - t_10  # spec/a1.spec:484
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_11 if t_11 is not None else ctx.fell_back('spec/a1.spec:484', 0)))  # spec/a1.spec:484  ^0_O P_c
+        v_E_O_P_p = None if t_9 is None or v_s_0_O_P_c is None else _rt.transform_point(t_9, v_s_0_O_P_c)  # spec/a1.spec:485  ^E_O P_p
+        t_12 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:486
+        t_13 = None if t_12 is None else _rt.compose(t_12, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:486
+        v_E_T_d_p = None if t_13 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_13, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:486  ^E T_{d,p}
+        v_E_V_O = None if t_9 is None else _rt.rotate(t_9, m.s_0_V_O)  # spec/a1.spec:488  ^E V_O
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:468  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:471  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:474  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:466  ^c c_1^{i+1}.r_O
-        mem['since'] = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:478  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:484  ^c c_1^{i+1}.^E T_{d',p}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:473  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:476  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:479  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:471  ^c c_1^{i+1}.r_O
+        mem['since'] = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:483  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:489  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_position(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,1}, ^{c,c}f_{1,1} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:312
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:311  ^0_E T_d
-        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:312  ^E T_{d,p}
-        t_2 = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:313
-        t_3 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:318
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:317
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:316  ^0_E T_d
+        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:317  ^E T_{d,p}
+        t_2 = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:318
+        t_3 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:323
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_2  # spec/a1.spec:313  ^e_y c_{1,1}^{i+1}
-        mem['k'] = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:318', m.k)  # spec/a1.spec:318  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = t_2  # spec/a1.spec:321  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_2  # spec/a1.spec:318  ^e_y c_{1,1}^{i+1}
+        mem['k'] = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:323', m.k)  # spec/a1.spec:323  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = t_2  # spec/a1.spec:326  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,2}, ^{c,c}f_{1,2} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:332
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:331  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:332  ^E_O P_p
-        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:334
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:334
-        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:334  ^E T_{d,p}
-        t_4 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:336
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:337
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:336  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:337  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:339
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:339
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:339  ^E T_{d,p}
+        t_4 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:341
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_4  # spec/a1.spec:336  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_4  # spec/a1.spec:344  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_4  # spec/a1.spec:341  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_4  # spec/a1.spec:349  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,5}, ^{c,c}f_{1,5} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:413
-        t_2 = ctx.now  # spec/a1.spec:412
-        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:412
-        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:412
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:412', 0)))  # spec/a1.spec:412  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:413  ^E_O P_p
-        t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:414
-        t_6 = _rt.inverse(m.E_O_T_d)  # spec/a1.spec:414
-        t_7 = None if t_5 is None else _rt.compose(t_5, t_6)  # spec/a1.spec:414
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:414  ^E T_{d,p}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:416  ^E V_O
-        t_8 = ctx.origin('r_x_3')  # spec/a1.spec:422
-        t_9 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:422
-        v_latency = t_9 if t_9 is not None else ctx.fell_back('spec/a1.spec:422', 0)  # spec/a1.spec:422  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:424  ^0_O P_m
-        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:425  ^C F_O
-        t_10 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:426
-        v_C_O_P_z = None if v_C_F_O is None or t_10 is None else op_ball_position(v_C_F_O, t_10, 1, m.plane_S)  # spec/a1.spec:426  ^C_O P_z
-        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:427  ^0_O P_z
-        t_11 = v_s_0_O_P_z is None  # spec/a1.spec:429
-        t_12 = not t_11  # spec/a1.spec:429
-        v_s_0_O_P_c_2 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:438', 0)))  # spec/a1.spec:438  ^0_O P_c
-        v_E_O_P_p_2 = None if t_1 is None or v_s_0_O_P_c_2 is None else _rt.transform_point(t_1, v_s_0_O_P_c_2)  # spec/a1.spec:439  ^E_O P_p
-        t_13 = None if v_E_O_P_p_2 is None else op_aligned(v_E_O_P_p_2)  # spec/a1.spec:440
-        t_14 = None if t_13 is None else _rt.compose(t_13, t_6)  # spec/a1.spec:440
-        v_E_T_d_p_2 = None if t_14 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_14, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:440  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:418
+        t_2 = ctx.now  # spec/a1.spec:417
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:417
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:417
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:417', 0)))  # spec/a1.spec:417  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:418  ^E_O P_p
+        t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:419
+        t_6 = _rt.inverse(m.E_O_T_d)  # spec/a1.spec:419
+        t_7 = None if t_5 is None else _rt.compose(t_5, t_6)  # spec/a1.spec:419
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:419  ^E T_{d,p}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:421  ^E V_O
+        t_8 = ctx.origin('r_x_3')  # spec/a1.spec:427
+        t_9 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:427
+        v_latency = t_9 if t_9 is not None else ctx.fell_back('spec/a1.spec:427', 0)  # spec/a1.spec:427  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:429  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:430  ^C F_O
+        t_10 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:431
+        v_C_O_P_z = None if v_C_F_O is None or t_10 is None else op_ball_position(v_C_F_O, t_10, 1, m.plane_S)  # spec/a1.spec:431  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:432  ^0_O P_z
+        t_11 = v_s_0_O_P_z is None  # spec/a1.spec:434
+        t_12 = not t_11  # spec/a1.spec:434
+        v_s_0_O_P_c_2 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:443', 0)))  # spec/a1.spec:443  ^0_O P_c
+        v_E_O_P_p_2 = None if t_1 is None or v_s_0_O_P_c_2 is None else _rt.transform_point(t_1, v_s_0_O_P_c_2)  # spec/a1.spec:444  ^E_O P_p
+        t_13 = None if v_E_O_P_p_2 is None else op_aligned(v_E_O_P_p_2)  # spec/a1.spec:445
+        t_14 = None if t_13 is None else _rt.compose(t_13, t_6)  # spec/a1.spec:445
+        v_E_T_d_p_2 = None if t_14 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_14, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:445  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:417  ^e_y c_{1,1}^{i+1}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:428  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:431  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:434  ^c c_1^{i+1}.^0 A_O
-        mem['since'] = op_held_for(t_11, m.since, ctx.period)  # spec/a1.spec:437  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = op_tracking_increment(v_E_T_d_p_2, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:443  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:422  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:433  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:436  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:439  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = op_held_for(t_11, m.since, ctx.period)  # spec/a1.spec:442  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = op_tracking_increment(v_E_T_d_p_2, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:448  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,6}, ^{c,c}f_{1,6} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:452
-        t_2 = ctx.now  # spec/a1.spec:451
-        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:451
-        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:451
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:451', 0)))  # spec/a1.spec:451  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:452  ^E_O P_p
-        t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:453
-        t_6 = _rt.inverse(m.E_O_T_d)  # spec/a1.spec:453
-        t_7 = None if t_5 is None else _rt.compose(t_5, t_6)  # spec/a1.spec:453
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:453  ^E T_{d,p}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:455  ^E V_O
-        t_8 = ctx.origin('r_x_4')  # spec/a1.spec:461
-        v_s_0_E_T_m = ctx.at('e_x_1', t_8 if t_8 is not None else ctx.fell_back('spec/a1.spec:461', t_2))  # spec/a1.spec:461  ^0_E T_m
-        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:462  ^0_C T_m
-        t_9 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:464
-        t_10 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:460
-        v_latency = t_10 if t_10 is not None else ctx.fell_back('spec/a1.spec:460', 0)  # spec/a1.spec:460  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:463  ^0_O P_m
-        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_9 is None or v_s_0_O_P_m is None else _rt.transform_point(t_9, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:464  ^C F_O
-        t_11 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:465
-        v_C_O_P_1 = None if v_C_F_O is None or t_11 is None else op_ball_position(v_C_F_O, t_11, 1, op_no_plane())  # spec/a1.spec:465  ^C_O P_1
-        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:466  r
-        t_12 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:467
-        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_12 is None else _rt.transform_point(v_s_0_C_T_m, t_12)  # spec/a1.spec:467  ^0_O P_z
-        t_13 = v_s_0_O_P_z is None  # spec/a1.spec:469
-        t_14 = not t_13  # spec/a1.spec:469
-        v_s_0_O_P_c_2 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:479', 0)))  # spec/a1.spec:479  ^0_O P_c
-        v_E_O_P_p_2 = None if t_1 is None or v_s_0_O_P_c_2 is None else _rt.transform_point(t_1, v_s_0_O_P_c_2)  # spec/a1.spec:480  ^E_O P_p
-        t_15 = None if v_E_O_P_p_2 is None else op_aligned(v_E_O_P_p_2)  # spec/a1.spec:481
-        t_16 = None if t_15 is None else _rt.compose(t_15, t_6)  # spec/a1.spec:481
-        v_E_T_d_p_2 = None if t_16 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_16, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:481  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:457
+        t_2 = ctx.now  # spec/a1.spec:456
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:456
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:456
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:456', 0)))  # spec/a1.spec:456  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:457  ^E_O P_p
+        t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:458
+        t_6 = _rt.inverse(m.E_O_T_d)  # spec/a1.spec:458
+        t_7 = None if t_5 is None else _rt.compose(t_5, t_6)  # spec/a1.spec:458
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:458  ^E T_{d,p}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:460  ^E V_O
+        t_8 = ctx.origin('r_x_4')  # spec/a1.spec:466
+        v_s_0_E_T_m = ctx.at('e_x_1', t_8 if t_8 is not None else ctx.fell_back('spec/a1.spec:466', t_2))  # spec/a1.spec:466  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:467  ^0_C T_m
+        t_9 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:469
+        t_10 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:465
+        v_latency = t_10 if t_10 is not None else ctx.fell_back('spec/a1.spec:465', 0)  # spec/a1.spec:465  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:468  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_9 is None or v_s_0_O_P_m is None else _rt.transform_point(t_9, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:469  ^C F_O
+        t_11 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:470
+        v_C_O_P_1 = None if v_C_F_O is None or t_11 is None else op_ball_position(v_C_F_O, t_11, 1, op_no_plane())  # spec/a1.spec:470  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:471  r
+        t_12 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:472
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_12 is None else _rt.transform_point(v_s_0_C_T_m, t_12)  # spec/a1.spec:472  ^0_O P_z
+        t_13 = v_s_0_O_P_z is None  # spec/a1.spec:474
+        t_14 = not t_13  # spec/a1.spec:474
+        v_s_0_O_P_c_2 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:484', 0)))  # spec/a1.spec:484  ^0_O P_c
+        v_E_O_P_p_2 = None if t_1 is None or v_s_0_O_P_c_2 is None else _rt.transform_point(t_1, v_s_0_O_P_c_2)  # spec/a1.spec:485  ^E_O P_p
+        t_15 = None if v_E_O_P_p_2 is None else op_aligned(v_E_O_P_p_2)  # spec/a1.spec:486
+        t_16 = None if t_15 is None else _rt.compose(t_15, t_6)  # spec/a1.spec:486
+        v_E_T_d_p_2 = None if t_16 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_16, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:486  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:456  ^e_y c_{1,1}^{i+1}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:468  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:471  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:474  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:466  ^c c_1^{i+1}.r_O
-        mem['since'] = op_held_for(t_13, m.since, ctx.period)  # spec/a1.spec:478  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = op_tracking_increment(v_E_T_d_p_2, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:484  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:461  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:473  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:476  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:479  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:471  ^c c_1^{i+1}.r_O
+        mem['since'] = op_held_for(t_13, m.since, ctx.period)  # spec/a1.spec:483  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = op_tracking_increment(v_E_T_d_p_2, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:489  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,3}, ^{c,c}f_{1,3} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:353
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:353
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:352  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:353  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:355
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:355
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:355  ^E T_{d,p}
-        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:357
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:358
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:358
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:357  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:358  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:360
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:360
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:360  ^E T_{d,p}
+        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:362
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_5  # spec/a1.spec:357  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:365  ^c c_1^{i+1}.^E T_{d',p}
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:367  ^c c_1^{i+1}.lost_H
+        out['e_y_1'] = t_5  # spec/a1.spec:362  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:370  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:372  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih_ff(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,4}, ^{c,c}f_{1,4} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:376
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:376
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:375  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:376  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:378
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:378
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:377
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:377
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:377', m.v_0)  # spec/a1.spec:377  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:378
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:378  ^E T_{d,p}
-        v_s_0_v_O_2 = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:386', m.v_0)  # spec/a1.spec:386  ^0 v_O
-        t_8 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O_2, m.tau_ff)  # spec/a1.spec:387
-        v_E_T_d_p_2 = None if t_8 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_8, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:387  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:381
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:381
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:380  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:381  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:383
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:383
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:382
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:382
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:382', m.v_0)  # spec/a1.spec:382  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:383
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:383  ^E T_{d,p}
+        v_s_0_v_O_2 = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:391', m.v_0)  # spec/a1.spec:391  ^0 v_O
+        t_8 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O_2, m.tau_ff)  # spec/a1.spec:392
+        v_E_T_d_p_2 = None if t_8 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_8, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:392  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:380  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p_2, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:389  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:385  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p_2, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:394  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -839,84 +853,84 @@ class c_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:512
+    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:517
         """Task track_ball: position -> pb_eol_sac on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:493
-        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:493
-        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:493
-        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:493', 1)) < 0.01  # spec/a1.spec:493
-        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:492
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:498
+        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:498
+        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:498
+        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:498', 1)) < 0.01  # spec/a1.spec:498
+        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:497
 
     @staticmethod
-    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:513
+    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:518
         """Task track_ball: pb_eol_sac -> pb_eol_eih when ^r_x c_{1,2} is not none."""
-        return x.r_x_2 is not None  # spec/a1.spec:513
+        return x.r_x_2 is not None  # spec/a1.spec:518
 
     @staticmethod
-    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:514
+    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:519
         """Task track_ball: pb_eol_eih -> pb_eol_sac on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit."""
-        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:498
+        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:503
 
     tasks = _rt.frozen({
         'track_ball': _agent.TaskInfo(
             'track_ball', initial='position', states=('position', 'pb_eol_sac', 'pb_eol_eih'),
             transitions=(
                 _agent.TransitionInfo('position', 'pb_eol_sac', 'guard_track_ball_1', 'on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01',
-                                      'spec/a1.spec:492', reads=('e_x_1', 'r_x_1')),
+                                      'spec/a1.spec:497', reads=('e_x_1', 'r_x_1')),
                 _agent.TransitionInfo('pb_eol_sac', 'pb_eol_eih', 'guard_track_ball_2', 'when ^r_x c_{1,2} is not none',
-                                      'spec/a1.spec:513', reads=('r_x_2',)),
+                                      'spec/a1.spec:518', reads=('r_x_2',)),
                 _agent.TransitionInfo('pb_eol_eih', 'pb_eol_sac', 'guard_track_ball_3', 'on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit',
-                                      'spec/a1.spec:498', reads=('r_x_2',)),
+                                      'spec/a1.spec:503', reads=('r_x_2',)),
             ),
             final=()),
     })
 
     @staticmethod
-    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:396
+    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:401
         """The assumption of invariant increment_within_bounds, on the inputs ``x`` and memory ``m`` at instant i."""
-        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:397
+        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:402
 
     @staticmethod
-    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:396
+    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:401
         """Invariant increment_within_bounds, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:398
-        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:399
-        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:399', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:399
-        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:398', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:398
+        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:403
+        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:404
+        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:404', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:404
+        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:403', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:403
 
     @staticmethod
-    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:401
+    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:406
         """The assumption of invariant waypoint_in_range, on the inputs ``x`` and memory ``m`` at instant i."""
-        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:402
+        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:407
 
     @staticmethod
-    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:401
+    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:406
         """Invariant waypoint_in_range, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:403
+        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:408
 
     @staticmethod
-    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:500
+    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:505
         """The assumption of invariant lost_time_counts, on the inputs ``x`` and memory ``m`` at instant i."""
-        return m.lost_H >= 0  # spec/a1.spec:501
+        return m.lost_H >= 0  # spec/a1.spec:506
 
     @staticmethod
-    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:500
+    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:505
         """Invariant lost_time_counts of behaviour pb_eol_eih, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:502
+        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:507
 
     invariants = _rt.frozen({
-        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:396', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
-        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:401', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
-        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:500', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
+        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:401', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
+        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:406', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
+        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:505', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
     })
 
 
 # ---- the agent: element instances and the links between their buffers ----------------------
 def _memory_a_1() -> dict[str, dict]:
     """Initial memory of every element, instant 0."""
-    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:263
-    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:264
-    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:265
+    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:268
+    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:269
+    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:270
     return {
         'e_1_1': {
             'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:131  model
@@ -950,52 +964,52 @@ def _memory_a_1() -> dict[str, dict]:
             'hu_1': 0.03,  # spec/a1.spec:233  hu_1
         },
         'r_1_4': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:229 (via spec/a1.spec:243)  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:230 (via spec/a1.spec:243)  hsv_high
-            'min_area': 12,  # spec/a1.spec:231 (via spec/a1.spec:243)  min_area
-            'aspect': 0.5,  # spec/a1.spec:232 (via spec/a1.spec:243)  aspect
-            'hu_1': 0.03,  # spec/a1.spec:233 (via spec/a1.spec:243)  hu_1
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:229 (via spec/a1.spec:248)  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:230 (via spec/a1.spec:248)  hsv_high
+            'min_area': 12,  # spec/a1.spec:231 (via spec/a1.spec:248)  min_area
+            'aspect': 0.5,  # spec/a1.spec:232 (via spec/a1.spec:248)  aspect
+            'hu_1': 0.03,  # spec/a1.spec:233 (via spec/a1.spec:248)  hu_1
         },
         'c_1': {
-            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:259  ^0_C T
-            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:260  ^E_C T
-            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:261  ^E_O T_d
-            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:262  trajectory
-            'k': 0,  # spec/a1.spec:266  k
-            'tolerance': 0.00005,  # spec/a1.spec:267  tolerance
-            'E_T_dprime_p': op_pose(0, 0, 0, 0, 0, 0),  # spec/a1.spec:270  ^E T_{d',p}
-            'lambda_P': 40,  # spec/a1.spec:271  \lambda_P
-            'lambda_S': 25,  # spec/a1.spec:272  \lambda_S
-            'lambda_H': 12,  # spec/a1.spec:273  \lambda_H
-            'v_max': 0.3,  # spec/a1.spec:274  v_max
-            'omega_max': 0.5,  # spec/a1.spec:275  \omega_max
-            'a_max': 1.0,  # spec/a1.spec:276  a_max
-            'epsilon_max': 2.0,  # spec/a1.spec:277  \epsilon_max
-            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:278  box_min
-            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:279  box_max
-            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:280  approach
-            'cone': 0.35,  # spec/a1.spec:281  cone
-            'lost_H': 0,  # spec/a1.spec:282  lost_H
-            'lost_limit': 0.3,  # spec/a1.spec:283  lost_limit
-            's_0_B_T': op_pose(0.8, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:284  ^0_B T
-            'tau_ff': 0.0833333,  # spec/a1.spec:285  \tau_ff
-            'v_0': _rt.vector((0, 0, 0,)),  # spec/a1.spec:286  v_0
-            's_0_O_P_e': None,  # spec/a1.spec:288  ^0_O P_e
-            's_0_V_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:289  ^0 V_O
-            's_0_A_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:290  ^0 A_O
-            'alpha_S': 0.4,  # spec/a1.spec:291  \alpha_S
-            'beta_S': 0.08,  # spec/a1.spec:292  \beta_S
-            'gamma_S': 0.005,  # spec/a1.spec:293  \gamma_S
-            'alpha_H': 0.4,  # spec/a1.spec:294  \alpha_H
-            'beta_H': 0.12,  # spec/a1.spec:295  \beta_H
-            'gamma_H': 0.01,  # spec/a1.spec:296  \gamma_H
-            'coast': 0.2,  # spec/a1.spec:297  coast
-            'gate': 40,  # spec/a1.spec:298  gate
-            'lambda_F': 20,  # spec/a1.spec:299  \lambda_F
-            'plane_S': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:300  plane_S
-            'r_O': 0,  # spec/a1.spec:301  r_O
-            'kappa': 0.05,  # spec/a1.spec:302  \kappa
-            'since': 0,  # spec/a1.spec:303  since
+            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:264  ^0_C T
+            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:265  ^E_C T
+            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:266  ^E_O T_d
+            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:267  trajectory
+            'k': 0,  # spec/a1.spec:271  k
+            'tolerance': 0.00005,  # spec/a1.spec:272  tolerance
+            'E_T_dprime_p': op_pose(0, 0, 0, 0, 0, 0),  # spec/a1.spec:275  ^E T_{d',p}
+            'lambda_P': 40,  # spec/a1.spec:276  \lambda_P
+            'lambda_S': 25,  # spec/a1.spec:277  \lambda_S
+            'lambda_H': 12,  # spec/a1.spec:278  \lambda_H
+            'v_max': 0.3,  # spec/a1.spec:279  v_max
+            'omega_max': 0.5,  # spec/a1.spec:280  \omega_max
+            'a_max': 1.0,  # spec/a1.spec:281  a_max
+            'epsilon_max': 2.0,  # spec/a1.spec:282  \epsilon_max
+            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:283  box_min
+            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:284  box_max
+            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:285  approach
+            'cone': 0.35,  # spec/a1.spec:286  cone
+            'lost_H': 0,  # spec/a1.spec:287  lost_H
+            'lost_limit': 0.3,  # spec/a1.spec:288  lost_limit
+            's_0_B_T': op_pose(0.8, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:289  ^0_B T
+            'tau_ff': 0.0833333,  # spec/a1.spec:290  \tau_ff
+            'v_0': _rt.vector((0, 0, 0,)),  # spec/a1.spec:291  v_0
+            's_0_O_P_e': None,  # spec/a1.spec:293  ^0_O P_e
+            's_0_V_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:294  ^0 V_O
+            's_0_A_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:295  ^0 A_O
+            'alpha_S': 0.4,  # spec/a1.spec:296  \alpha_S
+            'beta_S': 0.08,  # spec/a1.spec:297  \beta_S
+            'gamma_S': 0.005,  # spec/a1.spec:298  \gamma_S
+            'alpha_H': 0.4,  # spec/a1.spec:299  \alpha_H
+            'beta_H': 0.12,  # spec/a1.spec:300  \beta_H
+            'gamma_H': 0.01,  # spec/a1.spec:301  \gamma_H
+            'coast': 0.2,  # spec/a1.spec:302  coast
+            'gate': 40,  # spec/a1.spec:303  gate
+            'lambda_F': 20,  # spec/a1.spec:304  \lambda_F
+            'plane_S': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:305  plane_S
+            'r_O': 0,  # spec/a1.spec:306  r_O
+            'kappa': 0.05,  # spec/a1.spec:307  \kappa
+            'since': 0,  # spec/a1.spec:308  since
         },
     }
 
@@ -1024,11 +1038,11 @@ AGENT = _agent.AgentDefinition(
                                memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:224  r_{1,3}
         _agent.ElementInstance('r_1_4', 'r_{1,4}', r_1_3, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,4,2}', 'c_y': '^c_y r_{1,4}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:243  r_{1,4}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:248  r_{1,4}
         _agent.ElementInstance('c_1', 'c_1', c_1, period_us=2000, phase_us=1000, device=None,
                                buffers={'e_x_1': '^e_x c_{1,1}', 'e_x_1_2': '^e_x c_{1,1,2}', 'r_x_1': '^r_x c_{1,1}', 'r_x_2': '^r_x c_{1,2}', 'r_x_3': '^r_x c_{1,3}', 'r_x_4': '^r_x c_{1,4}', 'T_x_2': '^T_x c_{1,2}', 'e_y_1': '^e_y c_{1,1}'},
                                behaviours={'position': ('f_c_e_1', 'f_c_c_1'), 'pb_eol_sac': ('f_c_e_2', 'f_c_c_2'), 'pb_eol_sac_predictive': ('f_c_e_5', 'f_c_c_5'), 'pb_eol_eih_predictive': ('f_c_e_6', 'f_c_c_6'), 'pb_eol_eih': ('f_c_e_3', 'f_c_c_3'), 'pb_eol_eih_ff': ('f_c_e_4', 'f_c_c_4')},
-                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 'E_T_dprime_p': "^E T_{d',p}", 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit', 's_0_B_T': '^0_B T', 'tau_ff': '\\tau_ff', 'v_0': 'v_0', 's_0_O_P_e': '^0_O P_e', 's_0_V_O': '^0 V_O', 's_0_A_O': '^0 A_O', 'alpha_S': '\\alpha_S', 'beta_S': '\\beta_S', 'gamma_S': '\\gamma_S', 'alpha_H': '\\alpha_H', 'beta_H': '\\beta_H', 'gamma_H': '\\gamma_H', 'coast': 'coast', 'gate': 'gate', 'lambda_F': '\\lambda_F', 'plane_S': 'plane_S', 'r_O': 'r_O', 'kappa': '\\kappa', 'since': 'since'}),  # spec/a1.spec:246  c_1
+                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 'E_T_dprime_p': "^E T_{d',p}", 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit', 's_0_B_T': '^0_B T', 'tau_ff': '\\tau_ff', 'v_0': 'v_0', 's_0_O_P_e': '^0_O P_e', 's_0_V_O': '^0 V_O', 's_0_A_O': '^0 A_O', 'alpha_S': '\\alpha_S', 'beta_S': '\\beta_S', 'gamma_S': '\\gamma_S', 'alpha_H': '\\alpha_H', 'beta_H': '\\beta_H', 'gamma_H': '\\gamma_H', 'coast': 'coast', 'gate': 'gate', 'lambda_F': '\\lambda_F', 'plane_S': 'plane_S', 'r_O': 'r_O', 'kappa': '\\kappa', 'since': 'since'}),  # spec/a1.spec:251  c_1
     ),
     links=(
         _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:104
@@ -1037,17 +1051,17 @@ AGENT = _agent.AgentDefinition(
         _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:192
         _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:192 (via spec/a1.spec:218)
         _agent.Link('R_1_1', 'r_y_3', 'r_1_3', 'R_x_1'),  # spec/a1.spec:226
-        _agent.Link('R_1_2', 'r_y_4', 'r_1_4', 'R_x_1'),  # spec/a1.spec:226 (via spec/a1.spec:243)
-        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:248
-        _agent.Link('e_1_1', 'c_y_2', 'c_1', 'e_x_1_2'),  # spec/a1.spec:249
-        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:250
-        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:251
-        _agent.Link('r_1_3', 'c_y', 'c_1', 'r_x_3'),  # spec/a1.spec:252
-        _agent.Link('r_1_4', 'c_y', 'c_1', 'r_x_4'),  # spec/a1.spec:253
+        _agent.Link('R_1_2', 'r_y_4', 'r_1_4', 'R_x_1'),  # spec/a1.spec:226 (via spec/a1.spec:248)
+        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:253
+        _agent.Link('e_1_1', 'c_y_2', 'c_1', 'e_x_1_2'),  # spec/a1.spec:254
+        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:255
+        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:256
+        _agent.Link('r_1_3', 'c_y', 'c_1', 'r_x_3'),  # spec/a1.spec:257
+        _agent.Link('r_1_4', 'c_y', 'c_1', 'r_x_4'),  # spec/a1.spec:258
     ),
     initial_memory=_memory_a_1,
     transmissions=(
-        _agent.Transmission('c_1', 'T_x_2', 'input', 'a_2', 'c_2', 'T_y_1'),  # spec/a1.spec:256  ^T_x c_{1,2}
+        _agent.Transmission('c_1', 'T_x_2', 'input', 'a_2', 'c_2', 'T_y_1'),  # spec/a1.spec:261  ^T_x c_{1,2}
     ),
 )
 
@@ -1087,116 +1101,117 @@ SPEC_LINES = _rt.frozen({
     295: 'spec/a1.spec:227', 301: 'spec/a1.spec:229', 302: 'spec/a1.spec:230', 303: 'spec/a1.spec:231',
     304: 'spec/a1.spec:232', 305: 'spec/a1.spec:233', 312: 'spec/a1.spec:236', 314: 'spec/a1.spec:237',
     315: 'spec/a1.spec:237', 316: 'spec/a1.spec:238', 317: 'spec/a1.spec:238', 318: 'spec/a1.spec:239',
-    323: 'spec/a1.spec:239', 336: 'spec/a1.spec:248', 337: 'spec/a1.spec:249', 338: 'spec/a1.spec:250',
-    339: 'spec/a1.spec:251', 340: 'spec/a1.spec:252', 341: 'spec/a1.spec:253', 342: 'spec/a1.spec:256',
-    345: 'spec/a1.spec:257', 360: 'spec/a1.spec:259', 361: 'spec/a1.spec:260', 362: 'spec/a1.spec:261',
-    363: 'spec/a1.spec:262', 364: 'spec/a1.spec:266', 365: 'spec/a1.spec:267', 366: 'spec/a1.spec:270',
-    367: 'spec/a1.spec:271', 368: 'spec/a1.spec:272', 369: 'spec/a1.spec:273', 370: 'spec/a1.spec:274',
-    371: 'spec/a1.spec:275', 372: 'spec/a1.spec:276', 373: 'spec/a1.spec:277', 374: 'spec/a1.spec:278',
-    375: 'spec/a1.spec:279', 376: 'spec/a1.spec:280', 377: 'spec/a1.spec:281', 378: 'spec/a1.spec:282',
-    379: 'spec/a1.spec:283', 380: 'spec/a1.spec:284', 381: 'spec/a1.spec:285', 382: 'spec/a1.spec:286',
-    383: 'spec/a1.spec:288', 384: 'spec/a1.spec:289', 385: 'spec/a1.spec:290', 386: 'spec/a1.spec:291',
-    387: 'spec/a1.spec:292', 388: 'spec/a1.spec:293', 389: 'spec/a1.spec:294', 390: 'spec/a1.spec:295',
-    391: 'spec/a1.spec:296', 392: 'spec/a1.spec:297', 393: 'spec/a1.spec:298', 394: 'spec/a1.spec:299',
-    395: 'spec/a1.spec:300', 396: 'spec/a1.spec:301', 397: 'spec/a1.spec:302', 398: 'spec/a1.spec:303',
-    416: 'spec/a1.spec:310', 418: 'spec/a1.spec:312', 419: 'spec/a1.spec:311', 420: 'spec/a1.spec:312',
-    425: 'spec/a1.spec:313', 429: 'spec/a1.spec:317', 431: 'spec/a1.spec:318', 432: 'spec/a1.spec:320',
-    433: 'spec/a1.spec:319', 434: 'spec/a1.spec:320', 439: 'spec/a1.spec:318', 440: 'spec/a1.spec:321',
-    444: 'spec/a1.spec:330', 446: 'spec/a1.spec:332', 447: 'spec/a1.spec:331', 448: 'spec/a1.spec:332',
-    449: 'spec/a1.spec:334', 450: 'spec/a1.spec:334', 451: 'spec/a1.spec:334', 456: 'spec/a1.spec:336',
-    460: 'spec/a1.spec:339', 462: 'spec/a1.spec:341', 463: 'spec/a1.spec:340', 464: 'spec/a1.spec:341',
-    465: 'spec/a1.spec:342', 466: 'spec/a1.spec:342', 467: 'spec/a1.spec:342', 472: 'spec/a1.spec:344',
-    476: 'spec/a1.spec:351', 478: 'spec/a1.spec:353', 479: 'spec/a1.spec:353', 480: 'spec/a1.spec:352',
-    481: 'spec/a1.spec:353', 482: 'spec/a1.spec:355', 483: 'spec/a1.spec:355', 484: 'spec/a1.spec:355',
-    489: 'spec/a1.spec:357', 493: 'spec/a1.spec:360', 495: 'spec/a1.spec:362', 496: 'spec/a1.spec:362',
-    497: 'spec/a1.spec:361', 498: 'spec/a1.spec:362', 499: 'spec/a1.spec:363', 500: 'spec/a1.spec:363',
-    501: 'spec/a1.spec:363', 506: 'spec/a1.spec:365', 507: 'spec/a1.spec:367', 511: 'spec/a1.spec:374',
-    513: 'spec/a1.spec:376', 514: 'spec/a1.spec:376', 515: 'spec/a1.spec:375', 516: 'spec/a1.spec:376',
-    517: 'spec/a1.spec:378', 518: 'spec/a1.spec:378', 519: 'spec/a1.spec:377', 520: 'spec/a1.spec:377',
-    521: 'spec/a1.spec:377', 522: 'spec/a1.spec:378', 523: 'spec/a1.spec:378', 528: 'spec/a1.spec:380',
-    532: 'spec/a1.spec:383', 534: 'spec/a1.spec:385', 535: 'spec/a1.spec:385', 536: 'spec/a1.spec:384',
-    537: 'spec/a1.spec:385', 538: 'spec/a1.spec:387', 539: 'spec/a1.spec:387', 540: 'spec/a1.spec:386',
-    541: 'spec/a1.spec:386', 542: 'spec/a1.spec:386', 543: 'spec/a1.spec:387', 544: 'spec/a1.spec:387',
-    549: 'spec/a1.spec:389', 553: 'spec/a1.spec:410', 555: 'spec/a1.spec:413', 556: 'spec/a1.spec:412',
-    557: 'spec/a1.spec:412', 558: 'spec/a1.spec:412', 559: 'spec/a1.spec:413', 560: 'spec/a1.spec:414',
-    561: 'spec/a1.spec:414', 562: 'spec/a1.spec:414', 563: 'spec/a1.spec:416', 568: 'spec/a1.spec:417',
-    572: 'spec/a1.spec:420', 574: 'spec/a1.spec:422', 575: 'spec/a1.spec:422', 576: 'spec/a1.spec:422',
-    577: 'spec/a1.spec:422', 578: 'spec/a1.spec:424', 579: 'spec/a1.spec:425', 580: 'spec/a1.spec:426',
-    581: 'spec/a1.spec:426', 582: 'spec/a1.spec:427', 583: 'spec/a1.spec:429', 584: 'spec/a1.spec:429',
-    585: 'spec/a1.spec:439', 586: 'spec/a1.spec:438', 587: 'spec/a1.spec:438', 588: 'spec/a1.spec:438',
-    589: 'spec/a1.spec:439', 590: 'spec/a1.spec:440', 591: 'spec/a1.spec:440', 592: 'spec/a1.spec:440',
-    593: 'spec/a1.spec:442', 598: 'spec/a1.spec:428', 599: 'spec/a1.spec:431', 600: 'spec/a1.spec:434',
-    601: 'spec/a1.spec:437', 602: 'spec/a1.spec:443', 606: 'spec/a1.spec:450', 608: 'spec/a1.spec:452',
-    609: 'spec/a1.spec:451', 610: 'spec/a1.spec:451', 611: 'spec/a1.spec:451', 612: 'spec/a1.spec:452',
-    613: 'spec/a1.spec:453', 614: 'spec/a1.spec:453', 615: 'spec/a1.spec:453', 616: 'spec/a1.spec:455',
-    621: 'spec/a1.spec:456', 625: 'spec/a1.spec:459', 627: 'spec/a1.spec:461', 628: 'spec/a1.spec:461',
-    629: 'spec/a1.spec:461', 630: 'spec/a1.spec:462', 631: 'spec/a1.spec:464', 632: 'spec/a1.spec:460',
-    633: 'spec/a1.spec:460', 634: 'spec/a1.spec:463', 635: 'spec/a1.spec:464', 636: 'spec/a1.spec:465',
-    637: 'spec/a1.spec:465', 638: 'spec/a1.spec:466', 639: 'spec/a1.spec:467', 640: 'spec/a1.spec:467',
-    641: 'spec/a1.spec:469', 642: 'spec/a1.spec:469', 643: 'spec/a1.spec:480', 644: 'spec/a1.spec:479',
-    645: 'spec/a1.spec:479', 646: 'spec/a1.spec:479', 647: 'spec/a1.spec:480', 648: 'spec/a1.spec:481',
-    649: 'spec/a1.spec:481', 650: 'spec/a1.spec:481', 651: 'spec/a1.spec:483', 656: 'spec/a1.spec:468',
-    657: 'spec/a1.spec:471', 658: 'spec/a1.spec:474', 659: 'spec/a1.spec:466', 660: 'spec/a1.spec:478',
-    661: 'spec/a1.spec:484', 667: 'spec/a1.spec:312', 668: 'spec/a1.spec:311', 669: 'spec/a1.spec:312',
-    670: 'spec/a1.spec:313', 671: 'spec/a1.spec:318', 676: 'spec/a1.spec:313', 677: 'spec/a1.spec:318',
-    678: 'spec/a1.spec:321', 684: 'spec/a1.spec:332', 685: 'spec/a1.spec:331', 686: 'spec/a1.spec:332',
-    687: 'spec/a1.spec:334', 688: 'spec/a1.spec:334', 689: 'spec/a1.spec:334', 690: 'spec/a1.spec:336',
-    695: 'spec/a1.spec:336', 696: 'spec/a1.spec:344', 702: 'spec/a1.spec:413', 703: 'spec/a1.spec:412',
-    704: 'spec/a1.spec:412', 705: 'spec/a1.spec:412', 706: 'spec/a1.spec:412', 707: 'spec/a1.spec:413',
-    708: 'spec/a1.spec:414', 709: 'spec/a1.spec:414', 710: 'spec/a1.spec:414', 711: 'spec/a1.spec:414',
-    712: 'spec/a1.spec:416', 713: 'spec/a1.spec:422', 714: 'spec/a1.spec:422', 715: 'spec/a1.spec:422',
-    716: 'spec/a1.spec:424', 717: 'spec/a1.spec:425', 718: 'spec/a1.spec:426', 719: 'spec/a1.spec:426',
-    720: 'spec/a1.spec:427', 721: 'spec/a1.spec:429', 722: 'spec/a1.spec:429', 723: 'spec/a1.spec:438',
-    724: 'spec/a1.spec:439', 725: 'spec/a1.spec:440', 726: 'spec/a1.spec:440', 727: 'spec/a1.spec:440',
-    732: 'spec/a1.spec:417', 733: 'spec/a1.spec:428', 734: 'spec/a1.spec:431', 735: 'spec/a1.spec:434',
-    736: 'spec/a1.spec:437', 737: 'spec/a1.spec:443', 743: 'spec/a1.spec:452', 744: 'spec/a1.spec:451',
-    745: 'spec/a1.spec:451', 746: 'spec/a1.spec:451', 747: 'spec/a1.spec:451', 748: 'spec/a1.spec:452',
-    749: 'spec/a1.spec:453', 750: 'spec/a1.spec:453', 751: 'spec/a1.spec:453', 752: 'spec/a1.spec:453',
-    753: 'spec/a1.spec:455', 754: 'spec/a1.spec:461', 755: 'spec/a1.spec:461', 756: 'spec/a1.spec:462',
-    757: 'spec/a1.spec:464', 758: 'spec/a1.spec:460', 759: 'spec/a1.spec:460', 760: 'spec/a1.spec:463',
-    761: 'spec/a1.spec:464', 762: 'spec/a1.spec:465', 763: 'spec/a1.spec:465', 764: 'spec/a1.spec:466',
-    765: 'spec/a1.spec:467', 766: 'spec/a1.spec:467', 767: 'spec/a1.spec:469', 768: 'spec/a1.spec:469',
-    769: 'spec/a1.spec:479', 770: 'spec/a1.spec:480', 771: 'spec/a1.spec:481', 772: 'spec/a1.spec:481',
-    773: 'spec/a1.spec:481', 778: 'spec/a1.spec:456', 779: 'spec/a1.spec:468', 780: 'spec/a1.spec:471',
-    781: 'spec/a1.spec:474', 782: 'spec/a1.spec:466', 783: 'spec/a1.spec:478', 784: 'spec/a1.spec:484',
-    790: 'spec/a1.spec:353', 791: 'spec/a1.spec:353', 792: 'spec/a1.spec:352', 793: 'spec/a1.spec:353',
-    794: 'spec/a1.spec:355', 795: 'spec/a1.spec:355', 796: 'spec/a1.spec:355', 797: 'spec/a1.spec:357',
-    802: 'spec/a1.spec:357', 803: 'spec/a1.spec:365', 804: 'spec/a1.spec:367', 810: 'spec/a1.spec:376',
-    811: 'spec/a1.spec:376', 812: 'spec/a1.spec:375', 813: 'spec/a1.spec:376', 814: 'spec/a1.spec:378',
-    815: 'spec/a1.spec:378', 816: 'spec/a1.spec:377', 817: 'spec/a1.spec:377', 818: 'spec/a1.spec:377',
-    819: 'spec/a1.spec:378', 820: 'spec/a1.spec:378', 821: 'spec/a1.spec:386', 822: 'spec/a1.spec:387',
-    823: 'spec/a1.spec:387', 828: 'spec/a1.spec:380', 829: 'spec/a1.spec:389', 842: 'spec/a1.spec:512',
-    844: 'spec/a1.spec:493', 845: 'spec/a1.spec:493', 846: 'spec/a1.spec:493', 847: 'spec/a1.spec:493',
-    848: 'spec/a1.spec:492', 851: 'spec/a1.spec:513', 853: 'spec/a1.spec:513', 856: 'spec/a1.spec:514',
-    858: 'spec/a1.spec:498', 875: 'spec/a1.spec:396', 877: 'spec/a1.spec:397', 880: 'spec/a1.spec:396',
-    882: 'spec/a1.spec:398', 883: 'spec/a1.spec:399', 884: 'spec/a1.spec:399', 885: 'spec/a1.spec:398',
-    888: 'spec/a1.spec:401', 890: 'spec/a1.spec:402', 893: 'spec/a1.spec:401', 895: 'spec/a1.spec:403',
-    898: 'spec/a1.spec:500', 900: 'spec/a1.spec:501', 903: 'spec/a1.spec:500', 905: 'spec/a1.spec:502',
-    917: 'spec/a1.spec:263', 918: 'spec/a1.spec:264', 919: 'spec/a1.spec:265', 922: 'spec/a1.spec:131',
-    923: 'spec/a1.spec:132', 924: 'spec/a1.spec:133', 925: 'spec/a1.spec:134', 928: 'spec/a1.spec:195',
-    929: 'spec/a1.spec:196', 930: 'spec/a1.spec:197', 931: 'spec/a1.spec:198', 932: 'spec/a1.spec:199',
-    933: 'spec/a1.spec:200', 934: 'spec/a1.spec:203', 937: 'spec/a1.spec:195 (via spec/a1.spec:218)',
-    938: 'spec/a1.spec:196 (via spec/a1.spec:218)', 939: 'spec/a1.spec:197 (via spec/a1.spec:218)',
-    940: 'spec/a1.spec:198 (via spec/a1.spec:218)', 941: 'spec/a1.spec:199 (via spec/a1.spec:218)',
-    942: 'spec/a1.spec:200 (via spec/a1.spec:218)', 943: 'spec/a1.spec:219', 946: 'spec/a1.spec:229',
-    947: 'spec/a1.spec:230', 948: 'spec/a1.spec:231', 949: 'spec/a1.spec:232', 950: 'spec/a1.spec:233',
-    953: 'spec/a1.spec:229 (via spec/a1.spec:243)', 954: 'spec/a1.spec:230 (via spec/a1.spec:243)',
-    955: 'spec/a1.spec:231 (via spec/a1.spec:243)', 956: 'spec/a1.spec:232 (via spec/a1.spec:243)',
-    957: 'spec/a1.spec:233 (via spec/a1.spec:243)', 960: 'spec/a1.spec:259', 961: 'spec/a1.spec:260',
-    962: 'spec/a1.spec:261', 963: 'spec/a1.spec:262', 964: 'spec/a1.spec:266', 965: 'spec/a1.spec:267',
-    966: 'spec/a1.spec:270', 967: 'spec/a1.spec:271', 968: 'spec/a1.spec:272', 969: 'spec/a1.spec:273',
-    970: 'spec/a1.spec:274', 971: 'spec/a1.spec:275', 972: 'spec/a1.spec:276', 973: 'spec/a1.spec:277',
-    974: 'spec/a1.spec:278', 975: 'spec/a1.spec:279', 976: 'spec/a1.spec:280', 977: 'spec/a1.spec:281',
-    978: 'spec/a1.spec:282', 979: 'spec/a1.spec:283', 980: 'spec/a1.spec:284', 981: 'spec/a1.spec:285',
-    982: 'spec/a1.spec:286', 983: 'spec/a1.spec:288', 984: 'spec/a1.spec:289', 985: 'spec/a1.spec:290',
-    986: 'spec/a1.spec:291', 987: 'spec/a1.spec:292', 988: 'spec/a1.spec:293', 989: 'spec/a1.spec:294',
-    990: 'spec/a1.spec:295', 991: 'spec/a1.spec:296', 992: 'spec/a1.spec:297', 993: 'spec/a1.spec:298',
-    994: 'spec/a1.spec:299', 995: 'spec/a1.spec:300', 996: 'spec/a1.spec:301', 997: 'spec/a1.spec:302',
-    998: 'spec/a1.spec:303', 1008: 'spec/a1.spec:101', 1010: 'spec/a1.spec:108', 1012: 'spec/a1.spec:115',
-    1015: 'spec/a1.spec:123', 1018: 'spec/a1.spec:190', 1021: 'spec/a1.spec:218', 1024: 'spec/a1.spec:224',
-    1027: 'spec/a1.spec:243', 1031: 'spec/a1.spec:246', 1034: 'spec/a1.spec:104', 1035: 'spec/a1.spec:125',
-    1036: 'spec/a1.spec:126', 1037: 'spec/a1.spec:192', 1038: 'spec/a1.spec:192 (via spec/a1.spec:218)',
-    1039: 'spec/a1.spec:226', 1040: 'spec/a1.spec:226 (via spec/a1.spec:243)', 1041: 'spec/a1.spec:248',
-    1042: 'spec/a1.spec:249', 1043: 'spec/a1.spec:250', 1044: 'spec/a1.spec:251', 1045: 'spec/a1.spec:252',
-    1046: 'spec/a1.spec:253', 1050: 'spec/a1.spec:256',
+    323: 'spec/a1.spec:239', 331: 'spec/a1.spec:243', 333: 'spec/a1.spec:244', 336: 'spec/a1.spec:243',
+    338: 'spec/a1.spec:245', 350: 'spec/a1.spec:253', 351: 'spec/a1.spec:254', 352: 'spec/a1.spec:255',
+    353: 'spec/a1.spec:256', 354: 'spec/a1.spec:257', 355: 'spec/a1.spec:258', 356: 'spec/a1.spec:261',
+    359: 'spec/a1.spec:262', 374: 'spec/a1.spec:264', 375: 'spec/a1.spec:265', 376: 'spec/a1.spec:266',
+    377: 'spec/a1.spec:267', 378: 'spec/a1.spec:271', 379: 'spec/a1.spec:272', 380: 'spec/a1.spec:275',
+    381: 'spec/a1.spec:276', 382: 'spec/a1.spec:277', 383: 'spec/a1.spec:278', 384: 'spec/a1.spec:279',
+    385: 'spec/a1.spec:280', 386: 'spec/a1.spec:281', 387: 'spec/a1.spec:282', 388: 'spec/a1.spec:283',
+    389: 'spec/a1.spec:284', 390: 'spec/a1.spec:285', 391: 'spec/a1.spec:286', 392: 'spec/a1.spec:287',
+    393: 'spec/a1.spec:288', 394: 'spec/a1.spec:289', 395: 'spec/a1.spec:290', 396: 'spec/a1.spec:291',
+    397: 'spec/a1.spec:293', 398: 'spec/a1.spec:294', 399: 'spec/a1.spec:295', 400: 'spec/a1.spec:296',
+    401: 'spec/a1.spec:297', 402: 'spec/a1.spec:298', 403: 'spec/a1.spec:299', 404: 'spec/a1.spec:300',
+    405: 'spec/a1.spec:301', 406: 'spec/a1.spec:302', 407: 'spec/a1.spec:303', 408: 'spec/a1.spec:304',
+    409: 'spec/a1.spec:305', 410: 'spec/a1.spec:306', 411: 'spec/a1.spec:307', 412: 'spec/a1.spec:308',
+    430: 'spec/a1.spec:315', 432: 'spec/a1.spec:317', 433: 'spec/a1.spec:316', 434: 'spec/a1.spec:317',
+    439: 'spec/a1.spec:318', 443: 'spec/a1.spec:322', 445: 'spec/a1.spec:323', 446: 'spec/a1.spec:325',
+    447: 'spec/a1.spec:324', 448: 'spec/a1.spec:325', 453: 'spec/a1.spec:323', 454: 'spec/a1.spec:326',
+    458: 'spec/a1.spec:335', 460: 'spec/a1.spec:337', 461: 'spec/a1.spec:336', 462: 'spec/a1.spec:337',
+    463: 'spec/a1.spec:339', 464: 'spec/a1.spec:339', 465: 'spec/a1.spec:339', 470: 'spec/a1.spec:341',
+    474: 'spec/a1.spec:344', 476: 'spec/a1.spec:346', 477: 'spec/a1.spec:345', 478: 'spec/a1.spec:346',
+    479: 'spec/a1.spec:347', 480: 'spec/a1.spec:347', 481: 'spec/a1.spec:347', 486: 'spec/a1.spec:349',
+    490: 'spec/a1.spec:356', 492: 'spec/a1.spec:358', 493: 'spec/a1.spec:358', 494: 'spec/a1.spec:357',
+    495: 'spec/a1.spec:358', 496: 'spec/a1.spec:360', 497: 'spec/a1.spec:360', 498: 'spec/a1.spec:360',
+    503: 'spec/a1.spec:362', 507: 'spec/a1.spec:365', 509: 'spec/a1.spec:367', 510: 'spec/a1.spec:367',
+    511: 'spec/a1.spec:366', 512: 'spec/a1.spec:367', 513: 'spec/a1.spec:368', 514: 'spec/a1.spec:368',
+    515: 'spec/a1.spec:368', 520: 'spec/a1.spec:370', 521: 'spec/a1.spec:372', 525: 'spec/a1.spec:379',
+    527: 'spec/a1.spec:381', 528: 'spec/a1.spec:381', 529: 'spec/a1.spec:380', 530: 'spec/a1.spec:381',
+    531: 'spec/a1.spec:383', 532: 'spec/a1.spec:383', 533: 'spec/a1.spec:382', 534: 'spec/a1.spec:382',
+    535: 'spec/a1.spec:382', 536: 'spec/a1.spec:383', 537: 'spec/a1.spec:383', 542: 'spec/a1.spec:385',
+    546: 'spec/a1.spec:388', 548: 'spec/a1.spec:390', 549: 'spec/a1.spec:390', 550: 'spec/a1.spec:389',
+    551: 'spec/a1.spec:390', 552: 'spec/a1.spec:392', 553: 'spec/a1.spec:392', 554: 'spec/a1.spec:391',
+    555: 'spec/a1.spec:391', 556: 'spec/a1.spec:391', 557: 'spec/a1.spec:392', 558: 'spec/a1.spec:392',
+    563: 'spec/a1.spec:394', 567: 'spec/a1.spec:415', 569: 'spec/a1.spec:418', 570: 'spec/a1.spec:417',
+    571: 'spec/a1.spec:417', 572: 'spec/a1.spec:417', 573: 'spec/a1.spec:418', 574: 'spec/a1.spec:419',
+    575: 'spec/a1.spec:419', 576: 'spec/a1.spec:419', 577: 'spec/a1.spec:421', 582: 'spec/a1.spec:422',
+    586: 'spec/a1.spec:425', 588: 'spec/a1.spec:427', 589: 'spec/a1.spec:427', 590: 'spec/a1.spec:427',
+    591: 'spec/a1.spec:427', 592: 'spec/a1.spec:429', 593: 'spec/a1.spec:430', 594: 'spec/a1.spec:431',
+    595: 'spec/a1.spec:431', 596: 'spec/a1.spec:432', 597: 'spec/a1.spec:434', 598: 'spec/a1.spec:434',
+    599: 'spec/a1.spec:444', 600: 'spec/a1.spec:443', 601: 'spec/a1.spec:443', 602: 'spec/a1.spec:443',
+    603: 'spec/a1.spec:444', 604: 'spec/a1.spec:445', 605: 'spec/a1.spec:445', 606: 'spec/a1.spec:445',
+    607: 'spec/a1.spec:447', 612: 'spec/a1.spec:433', 613: 'spec/a1.spec:436', 614: 'spec/a1.spec:439',
+    615: 'spec/a1.spec:442', 616: 'spec/a1.spec:448', 620: 'spec/a1.spec:455', 622: 'spec/a1.spec:457',
+    623: 'spec/a1.spec:456', 624: 'spec/a1.spec:456', 625: 'spec/a1.spec:456', 626: 'spec/a1.spec:457',
+    627: 'spec/a1.spec:458', 628: 'spec/a1.spec:458', 629: 'spec/a1.spec:458', 630: 'spec/a1.spec:460',
+    635: 'spec/a1.spec:461', 639: 'spec/a1.spec:464', 641: 'spec/a1.spec:466', 642: 'spec/a1.spec:466',
+    643: 'spec/a1.spec:466', 644: 'spec/a1.spec:467', 645: 'spec/a1.spec:469', 646: 'spec/a1.spec:465',
+    647: 'spec/a1.spec:465', 648: 'spec/a1.spec:468', 649: 'spec/a1.spec:469', 650: 'spec/a1.spec:470',
+    651: 'spec/a1.spec:470', 652: 'spec/a1.spec:471', 653: 'spec/a1.spec:472', 654: 'spec/a1.spec:472',
+    655: 'spec/a1.spec:474', 656: 'spec/a1.spec:474', 657: 'spec/a1.spec:485', 658: 'spec/a1.spec:484',
+    659: 'spec/a1.spec:484', 660: 'spec/a1.spec:484', 661: 'spec/a1.spec:485', 662: 'spec/a1.spec:486',
+    663: 'spec/a1.spec:486', 664: 'spec/a1.spec:486', 665: 'spec/a1.spec:488', 670: 'spec/a1.spec:473',
+    671: 'spec/a1.spec:476', 672: 'spec/a1.spec:479', 673: 'spec/a1.spec:471', 674: 'spec/a1.spec:483',
+    675: 'spec/a1.spec:489', 681: 'spec/a1.spec:317', 682: 'spec/a1.spec:316', 683: 'spec/a1.spec:317',
+    684: 'spec/a1.spec:318', 685: 'spec/a1.spec:323', 690: 'spec/a1.spec:318', 691: 'spec/a1.spec:323',
+    692: 'spec/a1.spec:326', 698: 'spec/a1.spec:337', 699: 'spec/a1.spec:336', 700: 'spec/a1.spec:337',
+    701: 'spec/a1.spec:339', 702: 'spec/a1.spec:339', 703: 'spec/a1.spec:339', 704: 'spec/a1.spec:341',
+    709: 'spec/a1.spec:341', 710: 'spec/a1.spec:349', 716: 'spec/a1.spec:418', 717: 'spec/a1.spec:417',
+    718: 'spec/a1.spec:417', 719: 'spec/a1.spec:417', 720: 'spec/a1.spec:417', 721: 'spec/a1.spec:418',
+    722: 'spec/a1.spec:419', 723: 'spec/a1.spec:419', 724: 'spec/a1.spec:419', 725: 'spec/a1.spec:419',
+    726: 'spec/a1.spec:421', 727: 'spec/a1.spec:427', 728: 'spec/a1.spec:427', 729: 'spec/a1.spec:427',
+    730: 'spec/a1.spec:429', 731: 'spec/a1.spec:430', 732: 'spec/a1.spec:431', 733: 'spec/a1.spec:431',
+    734: 'spec/a1.spec:432', 735: 'spec/a1.spec:434', 736: 'spec/a1.spec:434', 737: 'spec/a1.spec:443',
+    738: 'spec/a1.spec:444', 739: 'spec/a1.spec:445', 740: 'spec/a1.spec:445', 741: 'spec/a1.spec:445',
+    746: 'spec/a1.spec:422', 747: 'spec/a1.spec:433', 748: 'spec/a1.spec:436', 749: 'spec/a1.spec:439',
+    750: 'spec/a1.spec:442', 751: 'spec/a1.spec:448', 757: 'spec/a1.spec:457', 758: 'spec/a1.spec:456',
+    759: 'spec/a1.spec:456', 760: 'spec/a1.spec:456', 761: 'spec/a1.spec:456', 762: 'spec/a1.spec:457',
+    763: 'spec/a1.spec:458', 764: 'spec/a1.spec:458', 765: 'spec/a1.spec:458', 766: 'spec/a1.spec:458',
+    767: 'spec/a1.spec:460', 768: 'spec/a1.spec:466', 769: 'spec/a1.spec:466', 770: 'spec/a1.spec:467',
+    771: 'spec/a1.spec:469', 772: 'spec/a1.spec:465', 773: 'spec/a1.spec:465', 774: 'spec/a1.spec:468',
+    775: 'spec/a1.spec:469', 776: 'spec/a1.spec:470', 777: 'spec/a1.spec:470', 778: 'spec/a1.spec:471',
+    779: 'spec/a1.spec:472', 780: 'spec/a1.spec:472', 781: 'spec/a1.spec:474', 782: 'spec/a1.spec:474',
+    783: 'spec/a1.spec:484', 784: 'spec/a1.spec:485', 785: 'spec/a1.spec:486', 786: 'spec/a1.spec:486',
+    787: 'spec/a1.spec:486', 792: 'spec/a1.spec:461', 793: 'spec/a1.spec:473', 794: 'spec/a1.spec:476',
+    795: 'spec/a1.spec:479', 796: 'spec/a1.spec:471', 797: 'spec/a1.spec:483', 798: 'spec/a1.spec:489',
+    804: 'spec/a1.spec:358', 805: 'spec/a1.spec:358', 806: 'spec/a1.spec:357', 807: 'spec/a1.spec:358',
+    808: 'spec/a1.spec:360', 809: 'spec/a1.spec:360', 810: 'spec/a1.spec:360', 811: 'spec/a1.spec:362',
+    816: 'spec/a1.spec:362', 817: 'spec/a1.spec:370', 818: 'spec/a1.spec:372', 824: 'spec/a1.spec:381',
+    825: 'spec/a1.spec:381', 826: 'spec/a1.spec:380', 827: 'spec/a1.spec:381', 828: 'spec/a1.spec:383',
+    829: 'spec/a1.spec:383', 830: 'spec/a1.spec:382', 831: 'spec/a1.spec:382', 832: 'spec/a1.spec:382',
+    833: 'spec/a1.spec:383', 834: 'spec/a1.spec:383', 835: 'spec/a1.spec:391', 836: 'spec/a1.spec:392',
+    837: 'spec/a1.spec:392', 842: 'spec/a1.spec:385', 843: 'spec/a1.spec:394', 856: 'spec/a1.spec:517',
+    858: 'spec/a1.spec:498', 859: 'spec/a1.spec:498', 860: 'spec/a1.spec:498', 861: 'spec/a1.spec:498',
+    862: 'spec/a1.spec:497', 865: 'spec/a1.spec:518', 867: 'spec/a1.spec:518', 870: 'spec/a1.spec:519',
+    872: 'spec/a1.spec:503', 889: 'spec/a1.spec:401', 891: 'spec/a1.spec:402', 894: 'spec/a1.spec:401',
+    896: 'spec/a1.spec:403', 897: 'spec/a1.spec:404', 898: 'spec/a1.spec:404', 899: 'spec/a1.spec:403',
+    902: 'spec/a1.spec:406', 904: 'spec/a1.spec:407', 907: 'spec/a1.spec:406', 909: 'spec/a1.spec:408',
+    912: 'spec/a1.spec:505', 914: 'spec/a1.spec:506', 917: 'spec/a1.spec:505', 919: 'spec/a1.spec:507',
+    931: 'spec/a1.spec:268', 932: 'spec/a1.spec:269', 933: 'spec/a1.spec:270', 936: 'spec/a1.spec:131',
+    937: 'spec/a1.spec:132', 938: 'spec/a1.spec:133', 939: 'spec/a1.spec:134', 942: 'spec/a1.spec:195',
+    943: 'spec/a1.spec:196', 944: 'spec/a1.spec:197', 945: 'spec/a1.spec:198', 946: 'spec/a1.spec:199',
+    947: 'spec/a1.spec:200', 948: 'spec/a1.spec:203', 951: 'spec/a1.spec:195 (via spec/a1.spec:218)',
+    952: 'spec/a1.spec:196 (via spec/a1.spec:218)', 953: 'spec/a1.spec:197 (via spec/a1.spec:218)',
+    954: 'spec/a1.spec:198 (via spec/a1.spec:218)', 955: 'spec/a1.spec:199 (via spec/a1.spec:218)',
+    956: 'spec/a1.spec:200 (via spec/a1.spec:218)', 957: 'spec/a1.spec:219', 960: 'spec/a1.spec:229',
+    961: 'spec/a1.spec:230', 962: 'spec/a1.spec:231', 963: 'spec/a1.spec:232', 964: 'spec/a1.spec:233',
+    967: 'spec/a1.spec:229 (via spec/a1.spec:248)', 968: 'spec/a1.spec:230 (via spec/a1.spec:248)',
+    969: 'spec/a1.spec:231 (via spec/a1.spec:248)', 970: 'spec/a1.spec:232 (via spec/a1.spec:248)',
+    971: 'spec/a1.spec:233 (via spec/a1.spec:248)', 974: 'spec/a1.spec:264', 975: 'spec/a1.spec:265',
+    976: 'spec/a1.spec:266', 977: 'spec/a1.spec:267', 978: 'spec/a1.spec:271', 979: 'spec/a1.spec:272',
+    980: 'spec/a1.spec:275', 981: 'spec/a1.spec:276', 982: 'spec/a1.spec:277', 983: 'spec/a1.spec:278',
+    984: 'spec/a1.spec:279', 985: 'spec/a1.spec:280', 986: 'spec/a1.spec:281', 987: 'spec/a1.spec:282',
+    988: 'spec/a1.spec:283', 989: 'spec/a1.spec:284', 990: 'spec/a1.spec:285', 991: 'spec/a1.spec:286',
+    992: 'spec/a1.spec:287', 993: 'spec/a1.spec:288', 994: 'spec/a1.spec:289', 995: 'spec/a1.spec:290',
+    996: 'spec/a1.spec:291', 997: 'spec/a1.spec:293', 998: 'spec/a1.spec:294', 999: 'spec/a1.spec:295',
+    1000: 'spec/a1.spec:296', 1001: 'spec/a1.spec:297', 1002: 'spec/a1.spec:298', 1003: 'spec/a1.spec:299',
+    1004: 'spec/a1.spec:300', 1005: 'spec/a1.spec:301', 1006: 'spec/a1.spec:302', 1007: 'spec/a1.spec:303',
+    1008: 'spec/a1.spec:304', 1009: 'spec/a1.spec:305', 1010: 'spec/a1.spec:306', 1011: 'spec/a1.spec:307',
+    1012: 'spec/a1.spec:308', 1022: 'spec/a1.spec:101', 1024: 'spec/a1.spec:108', 1026: 'spec/a1.spec:115',
+    1029: 'spec/a1.spec:123', 1032: 'spec/a1.spec:190', 1035: 'spec/a1.spec:218', 1038: 'spec/a1.spec:224',
+    1041: 'spec/a1.spec:248', 1045: 'spec/a1.spec:251', 1048: 'spec/a1.spec:104', 1049: 'spec/a1.spec:125',
+    1050: 'spec/a1.spec:126', 1051: 'spec/a1.spec:192', 1052: 'spec/a1.spec:192 (via spec/a1.spec:218)',
+    1053: 'spec/a1.spec:226', 1054: 'spec/a1.spec:226 (via spec/a1.spec:248)', 1055: 'spec/a1.spec:253',
+    1056: 'spec/a1.spec:254', 1057: 'spec/a1.spec:255', 1058: 'spec/a1.spec:256', 1059: 'spec/a1.spec:257',
+    1060: 'spec/a1.spec:258', 1064: 'spec/a1.spec:261',
 })

@@ -106,28 +106,42 @@ class e_2_1(_agent.ElementDefinition):
         '': 'step',
     })
 
+    @staticmethod
+    def assume_holds_without_a_command(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a2.spec:54
+        """The assumption of invariant holds_without_a_command, on the inputs ``x`` and memory ``m`` at instant i."""
+        return x.c_x is None  # spec/a2.spec:55
+
+    @staticmethod
+    def invariant_holds_without_a_command(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a2.spec:54
+        """Invariant holds_without_a_command, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
+        return n.s_p == m.s_p  # spec/a2.spec:56
+
+    invariants = _rt.frozen({
+        'holds_without_a_command': _agent.InvariantInfo('holds_without_a_command', 'spec/a2.spec:54', '^e e_{2,1}^{i+1}.s_p == ^e e_{2,1}.s_p', holds='invariant_holds_without_a_command', assume='assume_holds_without_a_command', assumes='^c_x e_{2,1} is none', behaviour='', reads=('c_x',)),
+    })
+
 
 class c_2(_agent.ElementDefinition):
     """control subsystem c_2."""
 
     kind = 'control_subsystem'
     inputs = _rt.frozen({
-        'e_x_1': _types.OptionalType(_types.Scalar('real')),  # spec/a2.spec:56  ^e_x c_{2,1}
+        'e_x_1': _types.OptionalType(_types.Scalar('real')),  # spec/a2.spec:62  ^e_x c_{2,1}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.Scalar('real'),  # spec/a2.spec:57  ^e_y c_{2,1}
-        'T_y_1': _types.OptionalType(_types.RecordType((('position', _types.PositionType('0', 'O_c')), ('velocity', _types.FreeVectorType('0'))), 'Carrier')),  # spec/a2.spec:58  ^T_y c_{2,1}
+        'e_y_1': _types.Scalar('real'),  # spec/a2.spec:63  ^e_y c_{2,1}
+        'T_y_1': _types.OptionalType(_types.RecordType((('position', _types.PositionType('0', 'O_c')), ('velocity', _types.FreeVectorType('0'))), 'Carrier')),  # spec/a2.spec:64  ^T_y c_{2,1}
     })
     max_age_us = _rt.frozen({
         'e_x_1': 10000,
     })
     memory = _rt.frozen({
-        'A': _types.Scalar('real'),  # spec/a2.spec:60  A
-        'f': _types.Scalar('real'),  # spec/a2.spec:61  f
-        't': _types.Scalar('real'),  # spec/a2.spec:62  t
-        'lead': _types.Scalar('real'),  # spec/a2.spec:68  lead
-        's_0_O_P_0': _types.PositionType('0', 'O_0'),  # spec/a2.spec:69  ^0_O P_0
-        'axis': _types.FreeVectorType('0'),  # spec/a2.spec:70  axis
+        'A': _types.Scalar('real'),  # spec/a2.spec:66  A
+        'f': _types.Scalar('real'),  # spec/a2.spec:67  f
+        't': _types.Scalar('real'),  # spec/a2.spec:68  t
+        'lead': _types.Scalar('real'),  # spec/a2.spec:74  lead
+        's_0_O_P_0': _types.PositionType('0', 'O_0'),  # spec/a2.spec:75  ^0_O P_0
+        'axis': _types.FreeVectorType('0'),  # spec/a2.spec:76  axis
     })
     functions = _rt.frozen({
         'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{2,1}', outputs=('e_y_1',), memory=(), reads=(), values=(), origins={'e_y_1': ()}),
@@ -136,53 +150,73 @@ class c_2(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:74  ^{c,e}f_{2,1}
+    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:80  ^{c,e}f_{2,1}
         """The transition function ^{c,e}f_{2,1}."""
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = m.A * (1 - op_cos(((2 * k_pi) * m.f) * (m.t + m.lead)))  # spec/a2.spec:75  ^e_y c_{2,1}^{i+1}
+        out['e_y_1'] = m.A * (1 - op_cos(((2 * k_pi) * m.f) * (m.t + m.lead)))  # spec/a2.spec:81  ^e_y c_{2,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:77  ^{c,c}f_{2,1}
+    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:83  ^{c,c}f_{2,1}
         """The transition function ^{c,c}f_{2,1}."""
         out: dict = {}
         mem: dict = {}
-        mem['t'] = m.t + ctx.period  # spec/a2.spec:78  ^c c_2^{i+1}.t
+        mem['t'] = m.t + ctx.period  # spec/a2.spec:84  ^c c_2^{i+1}.t
         return out, mem
 
     @staticmethod
-    def f_c_T_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:82  ^{c,T}f_{2,1}
+    def f_c_T_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a2.spec:88  ^{c,T}f_{2,1}
         """The transition function ^{c,T}f_{2,1}."""
-        t_1 = None if x.e_x_1 is None else m.axis * x.e_x_1  # spec/a2.spec:85
-        v_s_0_O_P_c = None if t_1 is None else m.s_0_O_P_0 + t_1  # spec/a2.spec:85  ^0_O P_c
-        v_omega = (2 * k_pi) * m.f  # spec/a2.spec:83  \omega
-        v_s_0_v_O = m.axis * ((m.A * v_omega) * op_sin(v_omega * m.t))  # spec/a2.spec:84  ^0 v_O
+        t_1 = None if x.e_x_1 is None else m.axis * x.e_x_1  # spec/a2.spec:91
+        v_s_0_O_P_c = None if t_1 is None else m.s_0_O_P_0 + t_1  # spec/a2.spec:91  ^0_O P_c
+        v_omega = (2 * k_pi) * m.f  # spec/a2.spec:89  \omega
+        v_s_0_v_O = m.axis * ((m.A * v_omega) * op_sin(v_omega * m.t))  # spec/a2.spec:90  ^0 v_O
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '\\omega': v_omega, '^0 v_O': v_s_0_v_O, })
         out: dict = {}
         mem: dict = {}
-        out['T_y_1'] = None if v_s_0_O_P_c is None else op_moving_point(v_s_0_O_P_c, v_s_0_v_O)  # spec/a2.spec:86  ^T_y c_{2,1}^{i+1}
+        out['T_y_1'] = None if v_s_0_O_P_c is None else op_moving_point(v_s_0_O_P_c, v_s_0_v_O)  # spec/a2.spec:92  ^T_y c_{2,1}^{i+1}
         return out, mem
 
     @staticmethod
     def step_convey(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{2,1}, ^{c,c}f_{2,1}, ^{c,T}f_{2,1} in one step: values they share are computed once."""
-        v_omega = (2 * k_pi) * m.f  # spec/a2.spec:75  \omega
-        t_1 = None if x.e_x_1 is None else m.axis * x.e_x_1  # spec/a2.spec:85
-        v_s_0_O_P_c = None if t_1 is None else m.s_0_O_P_0 + t_1  # spec/a2.spec:85  ^0_O P_c
-        v_s_0_v_O = m.axis * ((m.A * v_omega) * op_sin(v_omega * m.t))  # spec/a2.spec:84  ^0 v_O
+        v_omega = (2 * k_pi) * m.f  # spec/a2.spec:81  \omega
+        t_1 = None if x.e_x_1 is None else m.axis * x.e_x_1  # spec/a2.spec:91
+        v_s_0_O_P_c = None if t_1 is None else m.s_0_O_P_0 + t_1  # spec/a2.spec:91  ^0_O P_c
+        v_s_0_v_O = m.axis * ((m.A * v_omega) * op_sin(v_omega * m.t))  # spec/a2.spec:90  ^0 v_O
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '\\omega': v_omega, '^0_O P_c': v_s_0_O_P_c, '^0 v_O': v_s_0_v_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = m.A * (1 - op_cos(v_omega * (m.t + m.lead)))  # spec/a2.spec:75  ^e_y c_{2,1}^{i+1}
-        mem['t'] = m.t + ctx.period  # spec/a2.spec:78  ^c c_2^{i+1}.t
-        out['T_y_1'] = None if v_s_0_O_P_c is None else op_moving_point(v_s_0_O_P_c, v_s_0_v_O)  # spec/a2.spec:86  ^T_y c_{2,1}^{i+1}
+        out['e_y_1'] = m.A * (1 - op_cos(v_omega * (m.t + m.lead)))  # spec/a2.spec:81  ^e_y c_{2,1}^{i+1}
+        mem['t'] = m.t + ctx.period  # spec/a2.spec:84  ^c c_2^{i+1}.t
+        out['T_y_1'] = None if v_s_0_O_P_c is None else op_moving_point(v_s_0_O_P_c, v_s_0_v_O)  # spec/a2.spec:92  ^T_y c_{2,1}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
         'convey': 'step_convey',
+    })
+
+    @staticmethod
+    def assume_travel_within_the_law(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a2.spec:96
+        """The assumption of invariant travel_within_the_law, on the inputs ``x`` and memory ``m`` at instant i."""
+        return m.A >= 0  # spec/a2.spec:97
+
+    @staticmethod
+    def invariant_travel_within_the_law(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a2.spec:96
+        """Invariant travel_within_the_law, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
+        return (y.e_y_1 >= -1e-12) and (y.e_y_1 <= ((2 * m.A) + 1e-12))  # spec/a2.spec:98
+
+    @staticmethod
+    def invariant_own_time_advances(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a2.spec:100
+        """Invariant own_time_advances, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
+        return n.t == (m.t + ctx.period)  # spec/a2.spec:100
+
+    invariants = _rt.frozen({
+        'travel_within_the_law': _agent.InvariantInfo('travel_within_the_law', 'spec/a2.spec:96', '^e_y c_{2,1}^{i+1} >= -1e-12 and ^e_y c_{2,1}^{i+1} <= 2 * ^c c_2.A + 1e-12', holds='invariant_travel_within_the_law', assume='assume_travel_within_the_law', assumes='^c c_2.A >= 0', behaviour='', reads=()),
+        'own_time_advances': _agent.InvariantInfo('own_time_advances', 'spec/a2.spec:100', '^c c_2^{i+1}.t == ^c c_2.t + period', holds='invariant_own_time_advances', assume=None, assumes='', behaviour='', reads=()),
     })
 
 
@@ -194,12 +228,12 @@ def _memory_a_2() -> dict[str, dict]:
             's_p': 0,  # spec/a2.spec:40  s_p
         },
         'c_2': {
-            'A': 0.1,  # spec/a2.spec:60  A
-            'f': 0.1,  # spec/a2.spec:61  f
-            't': 0,  # spec/a2.spec:62  t
-            'lead': 0.007,  # spec/a2.spec:68  lead
-            's_0_O_P_0': _rt.vector((0.0, -0.1, 0.35,)),  # spec/a2.spec:69  ^0_O P_0
-            'axis': _rt.vector((0, 1, 0,)),  # spec/a2.spec:70  axis
+            'A': 0.1,  # spec/a2.spec:66  A
+            'f': 0.1,  # spec/a2.spec:67  f
+            't': 0,  # spec/a2.spec:68  t
+            'lead': 0.007,  # spec/a2.spec:74  lead
+            's_0_O_P_0': _rt.vector((0.0, -0.1, 0.35,)),  # spec/a2.spec:75  ^0_O P_0
+            'axis': _rt.vector((0, 1, 0,)),  # spec/a2.spec:76  axis
         },
     }
 
@@ -216,17 +250,17 @@ AGENT = _agent.AgentDefinition(
         _agent.ElementInstance('c_2', 'c_2', c_2, period_us=2000, phase_us=1000, device=None,
                                buffers={'e_x_1': '^e_x c_{2,1}', 'e_y_1': '^e_y c_{2,1}', 'T_y_1': '^T_y c_{2,1}'},
                                behaviours={'convey': ('f_c_e_1', 'f_c_c_1', 'f_c_T_1')},
-                               memory_symbols={'A': 'A', 'f': 'f', 't': 't', 'lead': 'lead', 's_0_O_P_0': '^0_O P_0', 'axis': 'axis'}),  # spec/a2.spec:54  c_2
+                               memory_symbols={'A': 'A', 'f': 'f', 't': 't', 'lead': 'lead', 's_0_O_P_0': '^0_O P_0', 'axis': 'axis'}),  # spec/a2.spec:60  c_2
     ),
     links=(
         _agent.Link('e_2_1', 'E_y', 'E_2', 'e_x_1'),  # spec/a2.spec:29
         _agent.Link('E_2', 'e_y_1', 'e_2_1', 'E_x'),  # spec/a2.spec:35
         _agent.Link('c_2', 'e_y_1', 'e_2_1', 'c_x'),  # spec/a2.spec:36
-        _agent.Link('e_2_1', 'c_y', 'c_2', 'e_x_1'),  # spec/a2.spec:56
+        _agent.Link('e_2_1', 'c_y', 'c_2', 'e_x_1'),  # spec/a2.spec:62
     ),
     initial_memory=_memory_a_2,
     transmissions=(
-        _agent.Transmission('c_2', 'T_y_1', 'output', 'a_1', 'c_1', 'T_x_2'),  # spec/a2.spec:58  ^T_y c_{2,1}
+        _agent.Transmission('c_2', 'T_y_1', 'output', 'a_1', 'c_1', 'T_x_2'),  # spec/a2.spec:64  ^T_y c_{2,1}
     ),
 )
 
@@ -238,15 +272,17 @@ SPEC_LINES = _rt.frozen({
     53: 'spec/a2.spec:36', 56: 'spec/a2.spec:37', 57: 'spec/a2.spec:38', 63: 'spec/a2.spec:40',
     72: 'spec/a2.spec:43', 76: 'spec/a2.spec:44', 80: 'spec/a2.spec:46', 84: 'spec/a2.spec:47',
     88: 'spec/a2.spec:49', 92: 'spec/a2.spec:50', 100: 'spec/a2.spec:44', 101: 'spec/a2.spec:47',
-    102: 'spec/a2.spec:50', 115: 'spec/a2.spec:56', 118: 'spec/a2.spec:57', 119: 'spec/a2.spec:58',
-    125: 'spec/a2.spec:60', 126: 'spec/a2.spec:61', 127: 'spec/a2.spec:62', 128: 'spec/a2.spec:68',
-    129: 'spec/a2.spec:69', 130: 'spec/a2.spec:70', 139: 'spec/a2.spec:74', 143: 'spec/a2.spec:75',
-    147: 'spec/a2.spec:77', 151: 'spec/a2.spec:78', 155: 'spec/a2.spec:82', 157: 'spec/a2.spec:85',
-    158: 'spec/a2.spec:85', 159: 'spec/a2.spec:83', 160: 'spec/a2.spec:84', 165: 'spec/a2.spec:86',
-    171: 'spec/a2.spec:75', 172: 'spec/a2.spec:85', 173: 'spec/a2.spec:85', 174: 'spec/a2.spec:84',
-    179: 'spec/a2.spec:75', 180: 'spec/a2.spec:78', 181: 'spec/a2.spec:86', 194: 'spec/a2.spec:40',
-    197: 'spec/a2.spec:60', 198: 'spec/a2.spec:61', 199: 'spec/a2.spec:62', 200: 'spec/a2.spec:68',
-    201: 'spec/a2.spec:69', 202: 'spec/a2.spec:70', 212: 'spec/a2.spec:26', 215: 'spec/a2.spec:33',
-    219: 'spec/a2.spec:54', 222: 'spec/a2.spec:29', 223: 'spec/a2.spec:35', 224: 'spec/a2.spec:36',
-    225: 'spec/a2.spec:56', 229: 'spec/a2.spec:58',
+    102: 'spec/a2.spec:50', 110: 'spec/a2.spec:54', 112: 'spec/a2.spec:55', 115: 'spec/a2.spec:54',
+    117: 'spec/a2.spec:56', 129: 'spec/a2.spec:62', 132: 'spec/a2.spec:63', 133: 'spec/a2.spec:64',
+    139: 'spec/a2.spec:66', 140: 'spec/a2.spec:67', 141: 'spec/a2.spec:68', 142: 'spec/a2.spec:74',
+    143: 'spec/a2.spec:75', 144: 'spec/a2.spec:76', 153: 'spec/a2.spec:80', 157: 'spec/a2.spec:81',
+    161: 'spec/a2.spec:83', 165: 'spec/a2.spec:84', 169: 'spec/a2.spec:88', 171: 'spec/a2.spec:91',
+    172: 'spec/a2.spec:91', 173: 'spec/a2.spec:89', 174: 'spec/a2.spec:90', 179: 'spec/a2.spec:92',
+    185: 'spec/a2.spec:81', 186: 'spec/a2.spec:91', 187: 'spec/a2.spec:91', 188: 'spec/a2.spec:90',
+    193: 'spec/a2.spec:81', 194: 'spec/a2.spec:84', 195: 'spec/a2.spec:92', 203: 'spec/a2.spec:96',
+    205: 'spec/a2.spec:97', 208: 'spec/a2.spec:96', 210: 'spec/a2.spec:98', 213: 'spec/a2.spec:100',
+    215: 'spec/a2.spec:100', 228: 'spec/a2.spec:40', 231: 'spec/a2.spec:66', 232: 'spec/a2.spec:67',
+    233: 'spec/a2.spec:68', 234: 'spec/a2.spec:74', 235: 'spec/a2.spec:75', 236: 'spec/a2.spec:76',
+    246: 'spec/a2.spec:26', 249: 'spec/a2.spec:33', 253: 'spec/a2.spec:60', 256: 'spec/a2.spec:29',
+    257: 'spec/a2.spec:35', 258: 'spec/a2.spec:36', 259: 'spec/a2.spec:62', 263: 'spec/a2.spec:64',
 })

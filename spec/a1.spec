@@ -239,6 +239,11 @@ agent a_1 {
       ^c_y r_{1,3}^{i+1} = ball_candidates(^C F, ^R_x r_{1,3,1}^i.K, ^r r_{1,3}^i.min_area, ^r r_{1,3}^i.aspect,
           ^r r_{1,3}^i.hu_1)
     }
+    % no frame (dropped, or older than its age limit): no candidates, never those of an older frame
+    invariant no_frame_no_candidates {
+      assume: ^R_x r_{1,3,1} is none
+      holds: ^c_y r_{1,3}^{i+1} is none
+    }
   }
   virtual receptor r_{1,4} like r_{1,3} (R_{1,1} -> R_{1,2}) {}
 

@@ -49,6 +49,12 @@ agent a_2 {
     function ^{e,e}f_{2,1} {
       ^e e_{2,1}^{i+1}.s_p = ^c_x e_{2,1}^i ?? ^e e_{2,1}^i.s_p
     }
+
+    % no command from c_2 (none yet, or older than its age limit): the drive holds the last one
+    invariant holds_without_a_command {
+      assume: ^c_x e_{2,1} is none
+      holds: ^e e_{2,1}^{i+1}.s_p == ^e e_{2,1}.s_p
+    }
   }
 
   control subsystem c_2 {
@@ -85,6 +91,13 @@ agent a_2 {
       ^0_O P_c : optional[P[0 <- O_c]] = ^c c_2^i.^0_O P_0 + ^c c_2^i.axis * ^e_x c_{2,1}^i
       ^T_y c_{2,1}^{i+1} = moving_point(^0_O P_c, ^0 v_O)
     }
+
+    % the law keeps the carriage within its travel [0, 2A], and c_2's clock advances by its period
+    invariant travel_within_the_law {
+      assume: ^c c_2.A >= 0
+      holds: ^e_y c_{2,1}^{i+1} >= -1e-12 and ^e_y c_{2,1}^{i+1} <= 2 * ^c c_2.A + 1e-12
+    }
+    invariant own_time_advances: ^c c_2^{i+1}.t == ^c c_2.t + period
 
     behaviour convey { ^{c,e}f_{2,1} ^{c,c}f_{2,1} ^{c,T}f_{2,1} }
   }

@@ -43,10 +43,11 @@ pytestmark = pytest.mark.filterwarnings("ignore:invalid value encountered:Runtim
 
 A_TOL = 2.0  # acceleration bound, in units of the spec's a_max (see the module docstring)
 #: the commanded motion's bounds hold exactly, up to the inverse kinematics' accuracy: its solution
-#: reaches the desired pose within 1e-12 m (1e-12 rad, its stopping rule), so a velocity (a first
-#: difference over dt = 2 ms) is exact within 2e-12 / 2e-3 = 1e-9, an acceleration (a second
-#: difference over dt^2) within 4e-12 / 4e-6 = 1e-6 (m/s, m/s^2; rad/s, rad/s^2)
-V_CMD_TOL, A_CMD_TOL = 1e-9, 2e-6
+#: reaches the desired pose within 1e-8 m (1e-8 rad, its stopping rule _IK_STOP in
+#: runtime/ops/kinematics.py), so a velocity (a first difference over dt = 2 ms) is exact within
+#: 2e-8 / 2e-3 = 1e-5, an acceleration (a second difference over dt^2) within 4e-8 / 4e-6 = 1e-2
+#: (m/s, m/s^2; rad/s, rad/s^2)
+V_CMD_TOL, A_CMD_TOL = 1e-5, 1e-2
 V_TOL = 1.02  # speed bound, in units of v_max
 REACQUIRE_M, REACQUIRE_S = 0.015, 2.0
 #: a lost target is seen by c_1 one or two frames later (40-80 ms); braking to rest from the

@@ -77,8 +77,9 @@ def test_spec_run_reports_the_invariants_of_the_paper_agent(tmp_path, in_root):
                  "--out", str(out), "--quiet", "--no-plot", "--strict"]) == 0
     m = json.loads((out / "metrics.json").read_text())
     inv_ = m["invariants"]
-    # every virtual element running states some; r_{1,1} is idle under pb_eol_eih
-    assert {k.split(".")[0] for k in inv_} == {"e_{1,1}", "r_{1,2}", "c_1"}
+    # every virtual element running states some (the conveyor agent a_2's too); r_{1,1} is idle
+    # under pb_eol_eih, and so are the predictive servos' receptors r_{1,3}, r_{1,4}
+    assert {k.split(".")[0] for k in inv_} == {"e_{1,1}", "r_{1,2}", "c_1", "e_{2,1}", "c_2"}
     assert all(v["violations"] == 0 and v["first_time_s"] is None for v in inv_.values())
     assert inv_["c_1.increment_within_bounds"]["checked"] == 250
     assert inv_["c_1.lost_time_counts"]["behaviour"] == "pb_eol_eih"

@@ -174,7 +174,7 @@ def test_a_process_rejects_and_counts_what_is_not_its_own_and_keeps_serving():
     host = ElementHost(a_1.AGENT, "a_1")
     assert _init(host).kind == wire.READY
     good = _step(host, 0)
-    assert good.kind == wire.RESULT and set(good.body["out"]) == {"E_y", "c_y"}
+    assert good.kind == wire.RESULT and set(good.body["out"]) == {"E_y", "c_y", "c_y_2"}
     bad = [b"", b"garbage", wire.MAGIC + b"\x00" * 40, VALID[:20],
            VALID[:4] + struct.pack("<H", 99) + VALID[6:]]  # another version
     for data in bad:
@@ -217,7 +217,7 @@ def test_memory_lives_in_the_process_and_commits_at_the_next_instant():
 
 
 def test_the_plan_puts_devices_with_the_world():
-    idle = {"r_1_1"}
+    idle = {"r_1_1", "r_1_3", "r_1_4"}  # pb_eol_eih: the stand-alone camera's and the predictive servos' receptors
     agents = plan_processes(a_1.AGENT, idle, "agents")
     assert [(g.name, g.elements) for g in agents] == [("a_1", ("e_1_1", "r_1_2", "c_1"))]
     receptors = plan_processes(a_1.AGENT, idle, "receptors")
