@@ -20,7 +20,7 @@ DECOY = "decoy:8-12:0.045"  # larger than the ball (0.03 m), riding 9 cm beside 
 
 @pytest.fixture(scope="module")
 def a1():
-    return load_agent_module(ROOT / "spec")
+    return load_agent_module(ROOT / "spec" / "a1.spec")  # alone, with the scripted conveyor (--frequency)
 
 
 def run(a1, behaviour: str, duration: float, faults=(), **options):
