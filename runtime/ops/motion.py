@@ -26,41 +26,7 @@ def realisable_increment(delta: np.ndarray | None, gain: float, previous: np.nda
     ``delta`` none or non-finite (no target) means stop and hold: brake within ``a_max``
     (``eps_max``) to rest. A non-finite ``previous`` (the velocity is unknown), a non-finite or
     non-positive bound or period: hold now (identity)."""
-    hold = np.eye(4)
-    try:
-        Q = np.asarray(previous, dtype=np.float64)
-        D = None if delta is None else np.asarray(delta, dtype=np.float64)
-        gain, dt, v_max, w_max, a_max, eps_max = (float(x) for x in (gain, dt, v_max, w_max, a_max, eps_max))
-    except (TypeError, ValueError):
-        return hold
-    if Q.shape != (4, 4) or (D is not None and D.shape != (4, 4)):
-        return hold
-    if not (math.isfinite(dt) and math.isfinite(v_max) and math.isfinite(w_max) and math.isfinite(a_max)
-            and math.isfinite(eps_max) and math.isfinite(gain)):
-        return hold
-    if dt <= 0.0 or v_max < 0.0 or w_max < 0.0 or a_max <= 0.0 or eps_max <= 0.0 or gain < 0.0:
-        return hold
-    q = Q.tolist()
-    if not all(math.isfinite(x) for row in q for x in row):
-        return hold
-    # the previous velocity, in E_p: its translation was along E_pp's axes, R^T t
-    (r00, r01, r02, tx), (r10, r11, r12, ty), (r20, r21, r22, tz) = q[0], q[1], q[2]
-    v0 = ((r00 * tx + r10 * ty + r20 * tz) / dt, (r01 * tx + r11 * ty + r21 * tz) / dt,
-          (r02 * tx + r12 * ty + r22 * tz) / dt)
-    w0 = tuple(x / dt for x in se3.log3(Q[:3, :3]).tolist())  # the same axis in E_pp and E_p
-    if D is None or not np.isfinite(D).all():  # no (valid) target: brake to rest
-        v_des: tuple[float, ...] = (0.0, 0.0, 0.0)
-        w_des: tuple[float, ...] = (0.0, 0.0, 0.0)
-    else:
-        d = D.tolist()
-        v_des = _desired_velocity((d[0][3], d[1][3], d[2][3]), gain, dt, v_max, a_max)
-        w_des = _desired_velocity(tuple(se3.log3(D[:3, :3]).tolist()), gain, dt, w_max, eps_max)
-    v = _toward(v0, v_des, a_max * dt, v_max)
-    w = _toward(w0, w_des, eps_max * dt, w_max)
-    out = se3.exp3(np.array([w[0] * dt, w[1] * dt, w[2] * dt]))
-    return np.array([[*out[0].tolist(), v[0] * dt], [*out[1].tolist(), v[1] * dt],
-                     [*out[2].tolist(), v[2] * dt], [0.0, 0.0, 0.0, 1.0]])
-
+    return _bounded_increment(delta, None, gain, previous, dt, v_max, w_max, a_max, eps_max)
 
 
 def tracking_increment(delta: np.ndarray | None, velocity: np.ndarray | None, gain: float, previous: np.ndarray,
@@ -72,11 +38,21 @@ def tracking_increment(delta: np.ndarray | None, velocity: np.ndarray | None, ga
     previous increment's velocity moved toward it by at most ``a_max * dt``. The rotation is the
     proportional law's. Bounded as the proportional law is, against the increment sent last, so
     the bounds hold on the command itself. No target: brake to rest and hold."""
+    try:
+        vff = (0.0, 0.0, 0.0) if velocity is None else tuple(np.asarray(velocity, dtype=np.float64).reshape(3).tolist())
+    except (TypeError, ValueError):
+        return np.eye(4)
+    return _bounded_increment(delta, vff, gain, previous, dt, v_max, w_max, a_max, eps_max)
+
+
+def _bounded_increment(delta: np.ndarray | None, vff: tuple[float, ...] | None, gain: float, previous: np.ndarray,
+                       dt: float, v_max: float, w_max: float, a_max: float, eps_max: float) -> np.ndarray:
+    """Both laws: the velocity asked for (the proportional law's, plus ``vff`` when given), reached
+    from the previous increment's velocity within the acceleration bounds."""
     hold = np.eye(4)
     try:
         Q = np.asarray(previous, dtype=np.float64)
         D = None if delta is None else np.asarray(delta, dtype=np.float64)
-        vff = (0.0, 0.0, 0.0) if velocity is None else tuple(np.asarray(velocity, dtype=np.float64).reshape(3).tolist())
         gain, dt, v_max, w_max, a_max, eps_max = (float(x) for x in (gain, dt, v_max, w_max, a_max, eps_max))
     except (TypeError, ValueError):
         return hold
@@ -89,26 +65,31 @@ def tracking_increment(delta: np.ndarray | None, velocity: np.ndarray | None, ga
     q = Q.tolist()
     if not all(math.isfinite(x) for row in q for x in row):
         return hold
+    # the previous velocity, in E_p: its translation was along E_pp's axes, R^T t
     (r00, r01, r02, tx), (r10, r11, r12, ty), (r20, r21, r22, tz) = q[0], q[1], q[2]
     v0 = ((r00 * tx + r10 * ty + r20 * tz) / dt, (r01 * tx + r11 * ty + r21 * tz) / dt,
           (r02 * tx + r12 * ty + r22 * tz) / dt)
-    w0 = tuple(x / dt for x in se3.log3(Q[:3, :3]).tolist())
-    if D is None or not np.isfinite(D).all() or not all(math.isfinite(x) for x in vff):
-        v_des: tuple[float, ...] = (0.0, 0.0, 0.0)
+    w0 = tuple(x / dt for x in se3.log3(Q[:3, :3]).tolist())  # the same axis in E_pp and E_p
+    if D is None or not np.isfinite(D).all() or (vff is not None and not all(math.isfinite(x) for x in vff)):
+        v_des: tuple[float, ...] = (0.0, 0.0, 0.0)  # no (valid) target: brake to rest
         w_des: tuple[float, ...] = (0.0, 0.0, 0.0)
     else:
         d = D.tolist()
-        p = _desired_velocity((d[0][3], d[1][3], d[2][3]), gain, dt, math.inf, a_max)
-        x, y, z = vff[0] + p[0], vff[1] + p[1], vff[2] + p[2]
-        s = math.sqrt(x * x + y * y + z * z)
-        k = v_max / s if s > v_max else 1.0
-        v_des = (x * k, y * k, z * k)
+        if vff is None:
+            v_des = _desired_velocity((d[0][3], d[1][3], d[2][3]), gain, dt, v_max, a_max)
+        else:  # the proportional part within its braking distance, plus the feed-forward, at most v_max
+            p = _desired_velocity((d[0][3], d[1][3], d[2][3]), gain, dt, math.inf, a_max)
+            x, y, z = vff[0] + p[0], vff[1] + p[1], vff[2] + p[2]
+            s = math.sqrt(x * x + y * y + z * z)
+            k = v_max / s if s > v_max else 1.0
+            v_des = (x * k, y * k, z * k)
         w_des = _desired_velocity(tuple(se3.log3(D[:3, :3]).tolist()), gain, dt, w_max, eps_max)
     v = _toward(v0, v_des, a_max * dt, v_max)
     w = _toward(w0, w_des, eps_max * dt, w_max)
     out = se3.exp3(np.array([w[0] * dt, w[1] * dt, w[2] * dt]))
     return np.array([[*out[0].tolist(), v[0] * dt], [*out[1].tolist(), v[1] * dt],
                      [*out[2].tolist(), v[2] * dt], [0.0, 0.0, 0.0, 1.0]])
+
 
 def _desired_velocity(d: tuple[float, ...], gain: float, dt: float, s_max: float, acc: float) -> tuple[float, ...]:
     """The servo law's velocity toward the remaining displacement ``d`` (a translation or a rotation
