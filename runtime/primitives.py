@@ -77,11 +77,30 @@ def freeze(value):
 
 
 # ---- primitives of the language's operators ----
-# The operators below keep their last result for read-only arguments (frozen buffer and memory
+# The operators below keep their last two results for read-only arguments (frozen buffer and memory
 # values: the same objects are the same values): between two camera frames a control step
-# composes the same target with the same constants at every step. What they keep is read-only.
-_last_compose: list = [None, None, None]
-_last_point: list = [None, None, None]
+# composes the same target with the same constants at every step, and a step inverting both a
+# buffer value and a constant would evict one with the other if only one were kept. What they keep
+# is read-only. The 4x4 and 3-vector arithmetic is on Python floats where that is cheaper than
+# NumPy's per-call cost (inverse, transform_point); compose stays one NumPy product.
+
+
+class _Kept:
+    """The last two (arguments, result) of an operator, for read-only arguments."""
+
+    __slots__ = ("a0", "b0", "r0", "a1", "b1", "r1")
+
+    def __init__(self) -> None:
+        self.a0 = self.b0 = self.r0 = self.a1 = self.b1 = self.r1 = None
+
+    def keep(self, a, b, r) -> None:
+        self.a1, self.b1, self.r1 = self.a0, self.b0, self.r0
+        self.a0, self.b0, self.r0 = a, b, r
+
+
+_last_compose = _Kept()
+_last_point = _Kept()
+_last_inverse = _Kept()  # b unused
 
 
 def _frozen(a, b) -> bool:
@@ -89,44 +108,50 @@ def _frozen(a, b) -> bool:
 
 
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    last = _last_compose
-    if a is last[0] and b is last[1]:
-        return last[2]
+    k = _last_compose
+    if a is k.a0 and b is k.b0:
+        return k.r0
+    if a is k.a1 and b is k.b1:
+        return k.r1
     out = a @ b
     if _frozen(a, b):
         out.setflags(write=False)
-        last[0], last[1], last[2] = a, b, out
+        k.keep(a, b, out)
     return out
 
 
-_last_inverse: list = [None, None]  # (the last read-only argument, its inverse)
-
-
 def inverse(t: np.ndarray) -> np.ndarray:
-    """``T^{-1}``. The inverse of a value in memory that no function writes (``^E_O T_d^{-1}``)
-    is the same at every step: the last read-only argument's inverse is kept, read-only too.
-    (A read-only array is a frozen buffer or memory value: the same object, the same value.)"""
-    last = _last_inverse
-    if t is last[0]:
-        return last[1]
-    r = t[:3, :3]
-    out = np.eye(4)
-    out[:3, :3] = r.T
-    out[:3, 3] = -r.T @ t[:3, 3]
+    """``T^{-1}`` of a rigid transformation: (R^T, -R^T t). The inverse of a value in memory that
+    no function writes (``^E_O T_d^{-1}``) is the same at every step: the inverses of the last two
+    read-only arguments are kept, read-only too. (A read-only array is a frozen buffer or memory
+    value: the same object, the same value.)"""
+    k = _last_inverse
+    if t is k.a0:
+        return k.r0
+    if t is k.a1:
+        return k.r1
+    (a, b, c, x), (d, e, f, y), (g, h, i, z) = t[:3].tolist()
+    out = np.array([[a, d, g, -(a * x + d * y + g * z)], [b, e, h, -(b * x + e * y + h * z)],
+                    [c, f, i, -(c * x + f * y + i * z)], [0.0, 0.0, 0.0, 1.0]])
     if type(t) is np.ndarray and not t.flags.writeable:
         out.setflags(write=False)
-        last[0], last[1] = t, out
+        k.keep(t, None, out)
     return out
 
 
 def transform_point(t: np.ndarray, p: np.ndarray) -> np.ndarray:
-    last = _last_point
-    if t is last[0] and p is last[1]:
-        return last[2]
-    out = t[:3, :3] @ p + t[:3, 3]
+    """``T[A <- B] * P[B]``: R p + t."""
+    k = _last_point
+    if t is k.a0 and p is k.b0:
+        return k.r0
+    if t is k.a1 and p is k.b1:
+        return k.r1
+    (a, b, c, x), (d, e, f, y), (g, h, i, z) = t[:3].tolist()
+    p0, p1, p2 = p.tolist()
+    out = np.array([a * p0 + b * p1 + c * p2 + x, d * p0 + e * p1 + f * p2 + y, g * p0 + h * p1 + i * p2 + z])
     if _frozen(t, p):
         out.setflags(write=False)
-        last[0], last[1], last[2] = t, p, out
+        k.keep(t, p, out)
     return out
 
 

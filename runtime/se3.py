@@ -53,8 +53,11 @@ def rotation_angle(R: np.ndarray) -> float:
 
 
 def inverse(T: np.ndarray) -> np.ndarray:
-    """T[B <- A] from T[A <- B] for a rigid transformation: (R^T, -R^T t)."""
-    return pin.SE3(np.asarray(T, dtype=np.float64)).inverse().homogeneous
+    """T[B <- A] from T[A <- B] for a rigid transformation: (R^T, -R^T t). (On Python floats: for a
+    4x4 cheaper than a NumPy or Pinocchio call.)"""
+    (a, b, c, x), (d, e, f, y), (g, h, i, z) = np.asarray(T, dtype=np.float64)[:3].tolist()
+    return np.array([[a, d, g, -(a * x + d * y + g * z)], [b, e, h, -(b * x + e * y + h * z)],
+                     [c, f, i, -(c * x + f * y + i * z)], [0.0, 0.0, 0.0, 1.0]])
 
 
 def align(a: np.ndarray, b: np.ndarray) -> np.ndarray:

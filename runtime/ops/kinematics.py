@@ -67,6 +67,12 @@ class KinematicModel:
         self.upper: np.ndarray = np.array(model.upperPositionLimit, dtype=np.float64)
         self.lower.setflags(write=False)
         self.upper.setflags(write=False)
+        self.lower_list: tuple[float, ...] = tuple(self.lower.tolist())  # for checks on Python floats
+        self.upper_list: tuple[float, ...] = tuple(self.upper.tolist())
+        # the poses of the last two read-only joint vectors (q0, pose0, q1, pose1): inverse kinematics
+        # leaves its solution's pose here, so forward kinematics of the solution (the pose commanded)
+        # and, one step later, of the same vector remembered as Θ_p costs nothing
+        self.kept: list = [None, None, None, None]
         self.nq = int(model.nq)
 
     def __repr__(self) -> str:
@@ -250,9 +256,24 @@ def _frame_pose(model: KinematicModel, q: np.ndarray) -> pin.SE3:
 
 
 def forward_kinematics(model: KinematicModel, theta) -> np.ndarray:
-    """Pose of E in frame 0, T[0 <- E] (4, 4), for joint positions Θ (n,)."""
+    """Pose of E in frame 0, T[0 <- E] (4, 4), for joint positions Θ (n,). For a read-only Θ (a
+    frozen value: the same object, the same value) the pose is read-only and kept with it."""
+    kept = model.kept
+    if theta is kept[0]:
+        return kept[1]
+    if theta is kept[2]:
+        return kept[3]
     q = _as_joints(model, theta)
-    return _frame_pose(model, q).homogeneous.copy()
+    pose = _frame_pose(model, q).homogeneous.copy()
+    if q is theta and not q.flags.writeable:
+        pose.setflags(write=False)
+        _keep(model, q, pose)
+    return pose
+
+
+def _keep(model: KinematicModel, q: np.ndarray, pose: np.ndarray) -> None:
+    kept = model.kept
+    kept[2], kept[3], kept[0], kept[1] = kept[0], kept[1], q, pose
 
 
 def _rigid(T: np.ndarray) -> tuple[list, list] | None:
@@ -332,7 +353,7 @@ def _inverse_kinematics(model: KinematicModel, T: np.ndarray, q: np.ndarray) -> 
         # |R^T dt| = |dt|, and the angular part of log6 is log3 of the rotation error: these are
         # the acceptance test's own errors
         if t0 * t0 + t1 * t1 + t2 * t2 < stop2 and w0 * w0 + w1 * w1 + w2 * w2 < stop2:
-            return q
+            return _solution(model, q, pd.oMf[fid])
         # err(q + dq) ~ err - Jlog6(iMd^-1) J dq  ->  Newton step solves Je dq = err. Near the goal
         # Jlog6 = I + O(|err|), which changes the step by O(|err|^2), the order of the Newton
         # step's own residual: the plain Jacobian is used there
@@ -356,5 +377,15 @@ def _inverse_kinematics(model: KinematicModel, T: np.ndarray, q: np.ndarray) -> 
     r = pin.log3(oMf.rotation.T @ oMdes.rotation)
     dr = math.sqrt(float(r @ r))
     if dp <= _IK_TOL_POS and dr <= _IK_TOL_ROT:
-        return q
+        return _solution(model, q, oMf)
     return None
+
+
+def _solution(model: KinematicModel, q: np.ndarray, oMf: pin.SE3) -> np.ndarray:
+    """The solution q, read-only, its pose oMf (Pinocchio's forward kinematics at q, as
+    forward_kinematics computes it) kept for forward_kinematics."""
+    pose = oMf.homogeneous.copy()
+    pose.setflags(write=False)
+    q.setflags(write=False)
+    _keep(model, q, pose)
+    return q

@@ -45,40 +45,47 @@ def tracking_increment(delta: np.ndarray | None, velocity: np.ndarray | None, ga
     return _bounded_increment(delta, vff, gain, previous, dt, v_max, w_max, a_max, eps_max)
 
 
+def _finite(values: list) -> bool:
+    """Whether every entry is finite (one sum tests them all unless it overflows)."""
+    return math.isfinite(sum(values)) or all(map(math.isfinite, values))
+
+
 def _bounded_increment(delta: np.ndarray | None, vff: tuple[float, ...] | None, gain: float, previous: np.ndarray,
                        dt: float, v_max: float, w_max: float, a_max: float, eps_max: float) -> np.ndarray:
     """Both laws: the velocity asked for (the proportional law's, plus ``vff`` when given), reached
-    from the previous increment's velocity within the acceleration bounds."""
-    hold = np.eye(4)
+    from the previous increment's velocity within the acceleration bounds. (On Python floats but
+    for the rotations' log and exp: for 4x4 poses cheaper than NumPy's per-call cost.)"""
     try:
         Q = np.asarray(previous, dtype=np.float64)
         D = None if delta is None else np.asarray(delta, dtype=np.float64)
-        gain, dt, v_max, w_max, a_max, eps_max = (float(x) for x in (gain, dt, v_max, w_max, a_max, eps_max))
+        gain, dt, v_max, w_max = float(gain), float(dt), float(v_max), float(w_max)
+        a_max, eps_max = float(a_max), float(eps_max)
     except (TypeError, ValueError):
-        return hold
+        return np.eye(4)
     if Q.shape != (4, 4) or (D is not None and D.shape != (4, 4)):
-        return hold
-    if not all(math.isfinite(x) for x in (gain, dt, v_max, w_max, a_max, eps_max)):
-        return hold
+        return np.eye(4)
+    if not _finite([gain, dt, v_max, w_max, a_max, eps_max]):
+        return np.eye(4)
     if dt <= 0.0 or v_max < 0.0 or w_max < 0.0 or a_max <= 0.0 or eps_max <= 0.0 or gain < 0.0:
-        return hold
-    q = Q.tolist()
-    if not all(math.isfinite(x) for row in q for x in row):
-        return hold
+        return np.eye(4)
+    q = Q.ravel().tolist()
+    if not _finite(q):
+        return np.eye(4)
     # the previous velocity, in E_p: its translation was along E_pp's axes, R^T t
-    (r00, r01, r02, tx), (r10, r11, r12, ty), (r20, r21, r22, tz) = q[0], q[1], q[2]
+    r00, r01, r02, tx, r10, r11, r12, ty, r20, r21, r22, tz = q[:12]
     v0 = ((r00 * tx + r10 * ty + r20 * tz) / dt, (r01 * tx + r11 * ty + r21 * tz) / dt,
           (r02 * tx + r12 * ty + r22 * tz) / dt)
-    w0 = tuple(x / dt for x in se3.log3(Q[:3, :3]).tolist())  # the same axis in E_pp and E_p
-    if D is None or not np.isfinite(D).all() or (vff is not None and not all(math.isfinite(x) for x in vff)):
+    l0, l1, l2 = se3.log3(Q[:3, :3]).tolist()  # the same axis in E_pp and E_p
+    w0 = (l0 / dt, l1 / dt, l2 / dt)
+    d = None if D is None else D.ravel().tolist()
+    if d is None or not _finite(d) or (vff is not None and not _finite(list(vff))):
         v_des: tuple[float, ...] = (0.0, 0.0, 0.0)  # no (valid) target: brake to rest
         w_des: tuple[float, ...] = (0.0, 0.0, 0.0)
     else:
-        d = D.tolist()
         if vff is None:
-            v_des = _desired_velocity((d[0][3], d[1][3], d[2][3]), gain, dt, v_max, a_max)
+            v_des = _desired_velocity((d[3], d[7], d[11]), gain, dt, v_max, a_max)
         else:  # the proportional part within its braking distance, plus the feed-forward, at most v_max
-            p = _desired_velocity((d[0][3], d[1][3], d[2][3]), gain, dt, math.inf, a_max)
+            p = _desired_velocity((d[3], d[7], d[11]), gain, dt, math.inf, a_max)
             x, y, z = vff[0] + p[0], vff[1] + p[1], vff[2] + p[2]
             s = math.sqrt(x * x + y * y + z * z)
             k = v_max / s if s > v_max else 1.0
@@ -86,9 +93,9 @@ def _bounded_increment(delta: np.ndarray | None, vff: tuple[float, ...] | None, 
         w_des = _desired_velocity(tuple(se3.log3(D[:3, :3]).tolist()), gain, dt, w_max, eps_max)
     v = _toward(v0, v_des, a_max * dt, v_max)
     w = _toward(w0, w_des, eps_max * dt, w_max)
-    out = se3.exp3(np.array([w[0] * dt, w[1] * dt, w[2] * dt]))
-    return np.array([[*out[0].tolist(), v[0] * dt], [*out[1].tolist(), v[1] * dt],
-                     [*out[2].tolist(), v[2] * dt], [0.0, 0.0, 0.0, 1.0]])
+    (o00, o01, o02), (o10, o11, o12), (o20, o21, o22) = se3.exp3(np.array([w[0] * dt, w[1] * dt, w[2] * dt])).tolist()
+    return np.array([[o00, o01, o02, v[0] * dt], [o10, o11, o12, v[1] * dt],
+                     [o20, o21, o22, v[2] * dt], [0.0, 0.0, 0.0, 1.0]])
 
 
 def _desired_velocity(d: tuple[float, ...], gain: float, dt: float, s_max: float, acc: float) -> tuple[float, ...]:
@@ -128,11 +135,19 @@ def limit_to_workspace(increment: np.ndarray, pose_c: np.ndarray, box_min: np.nd
     orientation outside the cone is replaced by the current one when that is inside, else by the
     nearest orientation on the cone's axis side."""
     desired = pose_c @ increment
+    cos_limit = math.cos(cone_half_angle)
+    (d00, d01, d02, x), (d10, d11, d12, y), (d20, d21, d22, z), last = desired.tolist()
+    a0, a1, a2 = np.asarray(approach_axis, dtype=np.float64).tolist()
+    n = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    a0, a1, a2 = a0 / n, a1 / n, a2 / n
+    if d02 * a0 + d12 * a1 + d22 * a2 >= cos_limit:  # within the cone: the position alone is limited
+        (l0, l1, l2), (h0, h1, h2) = np.asarray(box_min).tolist(), np.asarray(box_max).tolist()
+        out = np.array([[d00, d01, d02, min(max(x, l0), h0)], [d10, d11, d12, min(max(y, l1), h1)],
+                        [d20, d21, d22, min(max(z, l2), h2)], last])  # (on Python floats: cheaper)
+        return se3.inverse(pose_c) @ out
     out = desired.copy()
     out[:3, 3] = np.minimum(np.maximum(desired[:3, 3], box_min), box_max)  # == np.clip, cheaper
-    axis = np.asarray(approach_axis, dtype=np.float64)
-    axis = axis / math.sqrt(float(axis @ axis))
-    cos_limit = math.cos(cone_half_angle)
+    axis = np.array([a0, a1, a2])
     if float(desired[:3, 2] @ axis) < cos_limit:
         current_ok = float(pose_c[:3, 2] @ axis) >= cos_limit
         if current_ok:
@@ -148,14 +163,17 @@ def limit_to_workspace(increment: np.ndarray, pose_c: np.ndarray, box_min: np.nd
 
 
 def admissible_joints(model, theta: np.ndarray | None) -> np.ndarray | None:
-    """``theta`` if it is finite and within the model's joint limits, else none (the caller holds)."""
+    """``theta`` if it is finite and within the model's joint limits, else none (the caller holds).
+    (On Python floats: for a handful of joints cheaper than NumPy's reductions.)"""
     if theta is None:
         return None
     theta = np.asarray(theta, dtype=np.float64)
-    if theta.shape != model.lower.shape or not np.isfinite(theta).all():
+    if theta.shape != model.lower.shape:
         return None
-    if (theta < model.lower - 1e-9).any() or (theta > model.upper + 1e-9).any():
-        return None
+    for q, lo, hi in zip(theta.tolist(), model.lower_list, model.upper_list):
+        # a NaN fails both comparisons' negations: not (q >= lo - 1e-9) holds for it
+        if not (lo - 1e-9 <= q <= hi + 1e-9) or q - q != 0.0:
+            return None
     return theta
 
 
