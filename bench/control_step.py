@@ -45,7 +45,7 @@ class GeneratedStep:
 
     def prepare(self) -> None:
         for slot in self.slots:
-            recording.restore(self.sched, self.rec, slot)
+            recording.restore(self.sched, self.rec, slot, fresh_values=True)
         self.sched.set_next_ticks({s: self.now for s in self.slots})
 
     def run(self) -> list[str]:
@@ -77,23 +77,32 @@ class StubbedStep(GeneratedStep):
 
 
 class FunctionsOnly:
-    """The generated functions alone, called on Records of the snapshot (no scheduler)."""
+    """The generated functions alone, called on Records of the snapshot (no scheduler); the
+    inputs and the memory the functions write as new objects at each repetition (GeneratedStep)."""
 
     def __init__(self, module, rec, vision: bool = False) -> None:
         sched = _scheduler(module, rec)
         slots = paper.step_elements(sched, vision)
-        self.calls = []
+        self.steps: list = []
+        self.calls: list = []
 
         def collect(element, name, fn):
             if element.slot in slots:
                 snap = rec.elements[element.slot]
-                x, m = _records(snap.inputs, snap.memory)
-                self.calls.append((fn, x, m, paper.context(element.instance.period_us * 1e-6)))
+                written = {f for info in element.instance.definition.functions.values() for f in info.memory}
+                self.steps.append((fn, snap, written, paper.context(element.instance.period_us * 1e-6)))
             return fn
         sched.wrap_steps(collect)
+        self.prepare()
 
     def prepare(self) -> None:
-        pass
+        from easpec.runtime.primitives import freeze
+
+        self.calls = []
+        for fn, snap, written, ctx in self.steps:
+            memory = {k: freeze(recording.fresh(v)) if k in written else v for k, v in snap.memory.items()}
+            x, m = _records({k: freeze(recording.fresh(v)) for k, v in snap.inputs.items()}, memory)
+            self.calls.append((fn, x, m, ctx))
 
     def run(self) -> None:
         for fn, x, m, ctx in self.calls:
@@ -104,12 +113,15 @@ class HandStep:
     """bench/handwritten.py on the recorded snapshot, its arguments named in paper.toml."""
 
     def __init__(self, module, rec: recording.Recording, vision: bool) -> None:
-        self.p, self.args, self.frame = hand_arguments(paper.load(), module.AGENT, rec)
+        self.p, self.recorded, self.frame = hand_arguments(paper.load(), module.AGENT, rec)
+        self.args = self.recorded
         self.vision = vision
         self.out: dict = {}
 
     def prepare(self) -> None:
-        pass
+        """Its arguments (the step's inputs and the memory it writes) as new objects, as the
+        generated step's are (GeneratedStep.prepare)."""
+        self.args = {k: recording.fresh(v) for k, v in self.recorded.items()}
 
     def run(self) -> None:
         self.out = handwritten.control_step(self.p, **self.args)

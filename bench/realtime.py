@@ -101,7 +101,7 @@ def microbenchmarks(module, rec, reps: int) -> dict:
     sched = gen.sched
     period = max(sched.elements[s].instance.period_us for s in gen.slots) * 1e-6
     out["control step, generated (Scheduler.tick)"] = (tmin(gen.run, reps, gen.prepare), 1.0 / period)
-    out["control step, hand-written"] = (tmin(hand.run, reps), 1.0 / period)
+    out["control step, hand-written"] = (tmin(hand.run, reps, hand.prepare), 1.0 / period)
     out["of which the runtime alone (stub functions)"] = (tmin(stub.run, reps, stub.prepare), 1.0 / period)
     world = World(recording_scene_options(rec), paper.load().world())
     try:

@@ -78,10 +78,32 @@ def record(module: ModuleType, behaviour: str, duration_s: float = 0.5,
     return rec
 
 
-def restore(scheduler, rec: Recording, slot: str) -> None:
-    """Put element ``slot`` of ``scheduler`` back to its recorded state."""
+def restore(scheduler, rec: Recording, slot: str, fresh_values: bool = False) -> None:
+    """Put element ``slot`` of ``scheduler`` back to its recorded state. ``fresh_values``: its
+    inputs and the memory its functions write as new objects (equal values), as a closed loop
+    gives them at each step, so that what the runtime keeps for the same objects (the last
+    results of operators, poses of read-only joints) helps no more than it would there; the memory
+    no function writes stays the same objects, as in a loop."""
     snap = rec.elements[slot]
-    scheduler.load_snapshot(slot, snap.inputs, snap.memory, snap.input_times)
+    inputs, memory = snap.inputs, snap.memory
+    if fresh_values:
+        written = {f for info in scheduler.elements[slot].instance.definition.functions.values() for f in info.memory}
+        inputs = {k: fresh(v) for k, v in inputs.items()}
+        memory = {k: fresh(v) if k in written else v for k, v in memory.items()}
+    scheduler.load_snapshot(slot, inputs, memory, snap.input_times)
+
+
+def fresh(value):
+    """An equal value of new objects (arrays copied, records and tuples rebuilt)."""
+    from easpec.runtime.values import Record
+
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    if isinstance(value, Record):
+        return Record({k: fresh(v) for k, v in value.items()})
+    if isinstance(value, tuple):
+        return tuple(fresh(v) for v in value)
+    return value
 
 
 class ReplayDevice:

@@ -82,7 +82,7 @@ def freeze(value):
 # composes the same target with the same constants at every step, and a step inverting both a
 # buffer value and a constant would evict one with the other if only one were kept. What they keep
 # is read-only. The 4x4 and 3-vector arithmetic is on Python floats where that is cheaper than
-# NumPy's per-call cost (inverse, transform_point); compose stays one NumPy product.
+# NumPy's per-call cost (inverse, transform_point; measured: compose stays one NumPy product).
 
 
 class _Kept:

@@ -14,8 +14,10 @@ import pinocchio as pin
 __all__ = [
     "align",
     "exp3",
+    "exp3_floats",
     "inverse",
     "log3",
+    "log3_floats",
     "pose",
     "project_rotation",
     "rotation_angle",
@@ -45,6 +47,41 @@ def log3(R: np.ndarray) -> np.ndarray:
     """Rotation vector (axis * angle, angle in [0, pi]) of the rotation R (a rotation up to rounding,
     such as a product of poses; project anything further off with :func:`project_rotation`)."""
     return pin.log3(np.asarray(R, dtype=np.float64))
+
+
+def log3_floats(r00: float, r01: float, r02: float, r10: float, r11: float, r12: float,
+                r20: float, r21: float, r22: float) -> tuple[float, float, float]:
+    """:func:`log3` of the rotation given by its entries, on Python floats (for one rotation cheaper
+    than a call into NumPy or Pinocchio; the control step calls it at every period). Within about
+    30 degrees of a half turn, where the skew part loses precision, it is Pinocchio's log3."""
+    c = 0.5 * (r00 + r11 + r22 - 1.0)
+    x, y, z = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)  # sin(angle) * axis
+    if c < -0.85:
+        return tuple(pin.log3(np.array([[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]])).tolist())
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-5:  # angle / sin(angle) = 1 + s^2 / 6 + O(s^4)
+        k = 1.0 + s * s / 6.0
+    else:
+        k = math.atan2(s, c) / s
+    return (x * k, y * k, z * k)
+
+
+def exp3_floats(x: float, y: float, z: float) -> tuple[tuple[float, float, float], ...]:
+    """:func:`exp3` of the rotation vector (x, y, z) on Python floats, as rows (Rodrigues' formula;
+    its coefficients by their series for small angles)."""
+    t2 = x * x + y * y + z * z
+    if t2 < 1e-8:  # sin(t)/t and (1 - cos(t))/t^2 to O(t^6)
+        a = 1.0 - t2 / 6.0 * (1.0 - t2 / 20.0)
+        b = 0.5 - t2 / 24.0 * (1.0 - t2 / 30.0)
+    else:
+        t = math.sqrt(t2)
+        a = math.sin(t) / t
+        b = (1.0 - math.cos(t)) / t2
+    xx, yy, zz, xy, xz, yz = b * x * x, b * y * y, b * z * z, b * x * y, b * x * z, b * y * z
+    ax, ay, az = a * x, a * y, a * z
+    return ((1.0 - yy - zz, xy - az, xz + ay),
+            (xy + az, 1.0 - xx - zz, yz - ax),
+            (xz - ay, yz + ax, 1.0 - xx - yy))
 
 
 def rotation_angle(R: np.ndarray) -> float:

@@ -23,8 +23,8 @@ def aligned(p: np.ndarray) -> np.ndarray:
     last = _last_aligned
     if p is last[0]:
         return last[1]
-    t = np.eye(4)
-    t[:3, 3] = p
+    x, y, z = np.asarray(p, dtype=np.float64).tolist()
+    t = np.array([[1.0, 0.0, 0.0, x], [0.0, 1.0, 0.0, y], [0.0, 0.0, 1.0, z], [0.0, 0.0, 0.0, 1.0]])
     if type(p) is np.ndarray and not p.flags.writeable:
         t.setflags(write=False)
         last[0], last[1] = p, t

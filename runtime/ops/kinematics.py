@@ -46,6 +46,9 @@ _IK_TOL_POS = 1e-6  # accept a solution within these tolerances
 _IK_TOL_ROT = 1e-6
 _IK_MAX_STEP = 0.3  # rad: largest joint change per iteration (keeps the solution on theta_p's branch)
 
+_EYE6 = np.eye(6)
+_EYE6.setflags(write=False)
+
 _HINGE, _SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
 
 
@@ -346,24 +349,26 @@ def _inverse_kinematics(model: KinematicModel, T: np.ndarray, q: np.ndarray) -> 
     stop2 = _IK_STOP * _IK_STOP
     for _ in range(_IK_MAX_ITER):
         pin.computeJointJacobians(pm, pd, q)  # forward kinematics + joint Jacobians
-        iMd = pin.updateFramePlacement(pm, pd, fid).actInv(oMdes)
+        oMf = pin.updateFramePlacement(pm, pd, fid)
+        iMd = oMf.actInv(oMdes)
         err = pin.log6(iMd).vector  # (v, w) in the local frame
         t0, t1, t2 = iMd.translation.tolist()
-        _, _, _, w0, w1, w2 = err.tolist()
+        v0, v1, v2, w0, w1, w2 = err.tolist()
         # |R^T dt| = |dt|, and the angular part of log6 is log3 of the rotation error: these are
         # the acceptance test's own errors
         if t0 * t0 + t1 * t1 + t2 * t2 < stop2 and w0 * w0 + w1 * w1 + w2 * w2 < stop2:
-            return _solution(model, q, pd.oMf[fid])
+            return _solution(model, q, oMf)
         # err(q + dq) ~ err - Jlog6(iMd^-1) J dq  ->  Newton step solves Je dq = err. Near the goal
         # Jlog6 = I + O(|err|), which changes the step by O(|err|^2), the order of the Newton
         # step's own residual: the plain Jacobian is used there
-        e2 = float(err @ err)
+        e2 = v0 * v0 + v1 * v1 + v2 * v2 + w0 * w0 + w1 * w1 + w2 * w2
         Je = pin.getFrameJacobian(pm, pd, fid, pin.LOCAL)
         if e2 > 1e-6:
             Je = pin.Jlog6(iMd.inverse()) @ Je
-        H = Je @ Je.T
-        H.flat[::7] += 1e-10 + 1e-3 * e2  # Levenberg-Marquardt damping, vanishes near the goal
-        dq = Je.T @ _solve(H, err)
+        JeT = Je.T
+        H = np.dot(Je, JeT)  # (np.dot: for 6x6 cheaper than @)
+        H += (1e-10 + 1e-3 * e2) * _EYE6  # Levenberg-Marquardt damping, vanishes near the goal
+        dq = np.dot(JeT, _solve(H, err))
         n = max(map(abs, dq.tolist()))
         if n > _IK_MAX_STEP:
             dq *= _IK_MAX_STEP / n

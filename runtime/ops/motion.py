@@ -53,8 +53,9 @@ def _finite(values: list) -> bool:
 def _bounded_increment(delta: np.ndarray | None, vff: tuple[float, ...] | None, gain: float, previous: np.ndarray,
                        dt: float, v_max: float, w_max: float, a_max: float, eps_max: float) -> np.ndarray:
     """Both laws: the velocity asked for (the proportional law's, plus ``vff`` when given), reached
-    from the previous increment's velocity within the acceleration bounds. (On Python floats but
-    for the rotations' log and exp: for 4x4 poses cheaper than NumPy's per-call cost.)"""
+    from the previous increment's velocity within the acceleration bounds. (On Python floats: for
+    4x4 poses cheaper than NumPy's and Pinocchio's per-call cost, above all in a closed loop whose
+    physics and rendering leave their code out of the caches between two steps.)"""
     try:
         Q = np.asarray(previous, dtype=np.float64)
         D = None if delta is None else np.asarray(delta, dtype=np.float64)
@@ -75,7 +76,7 @@ def _bounded_increment(delta: np.ndarray | None, vff: tuple[float, ...] | None, 
     r00, r01, r02, tx, r10, r11, r12, ty, r20, r21, r22, tz = q[:12]
     v0 = ((r00 * tx + r10 * ty + r20 * tz) / dt, (r01 * tx + r11 * ty + r21 * tz) / dt,
           (r02 * tx + r12 * ty + r22 * tz) / dt)
-    l0, l1, l2 = se3.log3(Q[:3, :3]).tolist()  # the same axis in E_pp and E_p
+    l0, l1, l2 = se3.log3_floats(r00, r01, r02, r10, r11, r12, r20, r21, r22)  # the same axis in E_pp and E_p
     w0 = (l0 / dt, l1 / dt, l2 / dt)
     d = None if D is None else D.ravel().tolist()
     if d is None or not _finite(d) or (vff is not None and not _finite(list(vff))):
@@ -90,10 +91,11 @@ def _bounded_increment(delta: np.ndarray | None, vff: tuple[float, ...] | None, 
             s = math.sqrt(x * x + y * y + z * z)
             k = v_max / s if s > v_max else 1.0
             v_des = (x * k, y * k, z * k)
-        w_des = _desired_velocity(tuple(se3.log3(D[:3, :3]).tolist()), gain, dt, w_max, eps_max)
+        w_des = _desired_velocity(se3.log3_floats(d[0], d[1], d[2], d[4], d[5], d[6], d[8], d[9], d[10]),
+                                  gain, dt, w_max, eps_max)
     v = _toward(v0, v_des, a_max * dt, v_max)
     w = _toward(w0, w_des, eps_max * dt, w_max)
-    (o00, o01, o02), (o10, o11, o12), (o20, o21, o22) = se3.exp3(np.array([w[0] * dt, w[1] * dt, w[2] * dt])).tolist()
+    (o00, o01, o02), (o10, o11, o12), (o20, o21, o22) = se3.exp3_floats(w[0] * dt, w[1] * dt, w[2] * dt)
     return np.array([[o00, o01, o02, v[0] * dt], [o10, o11, o12, v[1] * dt],
                      [o20, o21, o22, v[2] * dt], [0.0, 0.0, 0.0, 1.0]])
 
@@ -134,17 +136,25 @@ def limit_to_workspace(increment: np.ndarray, pose_c: np.ndarray, box_min: np.nd
     ``approach_axis``: a target outside makes the arm stop at the boundary, never cross it. A desired
     orientation outside the cone is replaced by the current one when that is inside, else by the
     nearest orientation on the cone's axis side."""
-    desired = pose_c @ increment
     cos_limit = math.cos(cone_half_angle)
-    (d00, d01, d02, x), (d10, d11, d12, y), (d20, d21, d22, z), last = desired.tolist()
+    (p00, p01, p02, px), (p10, p11, p12, py), (p20, p21, p22, pz) = np.asarray(pose_c, dtype=np.float64)[:3].tolist()
+    (i00, i01, i02, ix), (i10, i11, i12, iy), (i20, i21, i22, iz) = np.asarray(increment, dtype=np.float64)[:3].tolist()
     a0, a1, a2 = np.asarray(approach_axis, dtype=np.float64).tolist()
     n = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     a0, a1, a2 = a0 / n, a1 / n, a2 / n
-    if d02 * a0 + d12 * a1 + d22 * a2 >= cos_limit:  # within the cone: the position alone is limited
+    # the desired approach axis (third column of pose_c's rotation times the increment's)
+    z0, z1, z2 = (p00 * i02 + p01 * i12 + p02 * i22, p10 * i02 + p11 * i12 + p12 * i22,
+                  p20 * i02 + p21 * i12 + p22 * i22)
+    if z0 * a0 + z1 * a1 + z2 * a2 >= cos_limit:
+        # within the cone: the position alone is limited; the rotation stays the increment's and
+        # the result is pose_c^-1 (clamped desired position) (on Python floats: cheaper)
         (l0, l1, l2), (h0, h1, h2) = np.asarray(box_min).tolist(), np.asarray(box_max).tolist()
-        out = np.array([[d00, d01, d02, min(max(x, l0), h0)], [d10, d11, d12, min(max(y, l1), h1)],
-                        [d20, d21, d22, min(max(z, l2), h2)], last])  # (on Python floats: cheaper)
-        return se3.inverse(pose_c) @ out
+        x = min(max(p00 * ix + p01 * iy + p02 * iz + px, l0), h0) - px
+        y = min(max(p10 * ix + p11 * iy + p12 * iz + py, l1), h1) - py
+        z = min(max(p20 * ix + p21 * iy + p22 * iz + pz, l2), h2) - pz
+        return np.array([[i00, i01, i02, p00 * x + p10 * y + p20 * z], [i10, i11, i12, p01 * x + p11 * y + p21 * z],
+                         [i20, i21, i22, p02 * x + p12 * y + p22 * z], [0.0, 0.0, 0.0, 1.0]])
+    desired = pose_c @ increment
     out = desired.copy()
     out[:3, 3] = np.minimum(np.maximum(desired[:3, 3], box_min), box_max)  # == np.clip, cheaper
     axis = np.array([a0, a1, a2])
