@@ -103,8 +103,8 @@ def emit_expr(ir: model.IR, in_step: bool = True, nested: bool = False) -> str:
     if isinstance(ir, model.Coalesce):
         value, default = _name_of(ir.value), emit_expr(ir.default, in_step, nested=True)
         if in_step:
-            site = f"{_text(ir.span.file)}:{ir.span.line}"
-            default = f"ctx.fell_back({site!r}, {default})"
+            sites = tuple(f"{_text(s.file)}:{s.line}" for s in (ir.span, *ir.also))
+            default = f"ctx.fell_back({sites[0] if len(sites) == 1 else sites!r}, {default})"
         if isinstance(ir.value, model.Lit):  # known now: `none ?? b` is b, `1 ?? b` is 1
             return default if value == "None" else value
         text = f"{value} if {value} is not None else {default}"

@@ -68,7 +68,7 @@ def _rebuild(ir: model.IR, children: list[model.IR]) -> model.IR:
     if isinstance(ir, model.Field):
         return model.Field(children[0], ir.name, ir.lifted, span=ir.span)
     if isinstance(ir, model.Coalesce):
-        return model.Coalesce(children[0], children[1], span=ir.span)
+        return model.Coalesce(children[0], children[1], span=ir.span, also=ir.also)
     return ir
 
 
@@ -81,6 +81,65 @@ def _checked(ir: model.IR) -> tuple[bool, ...]:
     if isinstance(ir, model.Coalesce):
         return (True, False)
     return tuple(False for _ in model.children(ir))
+
+
+def _lazy(ir: model.IR) -> tuple[bool, ...]:
+    """For each child of ``ir``: whether the generated code may not evaluate it (the operands of
+    a lifted call after a None test, the right side of ``and`` / ``or``, the default of ``??``)."""
+    if isinstance(ir, model.Op):
+        if ir.lifted:
+            return tuple(i not in ir.lifted for i in range(len(ir.args)))
+        if ir.function in ("rt.and", "rt.or"):
+            return (False, True)
+    if isinstance(ir, model.Coalesce):
+        return (False, True)
+    return tuple(False for _ in model.children(ir))
+
+
+def _always_evaluated(ir: model.IR, lazy: bool, out: list[model.Coalesce]) -> None:
+    """The ``??`` in ``ir`` that the step evaluates whatever the values (not under a lazy operand)."""
+    if isinstance(ir, model.Coalesce) and not lazy and ir not in out:
+        out.append(ir)
+    for child, maybe in zip(model.children(ir), _lazy(ir)):
+        _always_evaluated(child, lazy or maybe, out)
+
+
+def _replace(ir: model.IR, mapping: dict[model.IR, model.IR]) -> model.IR:
+    if ir in mapping:
+        return mapping[ir]
+    return _rebuild(ir, [_replace(c, mapping) for c in model.children(ir)])
+
+
+def _share_coalesces(values: list[model.IR], named: dict[model.IR, tuple[str, str]]) -> dict[model.IR, model.IR]:
+    """One ``??`` for the ``??`` of the same operands on different spec lines that the step
+    evaluates at every step: e_{1,1}'s joint guard ``admissible_joints(...) ?? Θ_p`` is written
+    in three functions. The value is computed once, and when it falls back it counts every site it
+    stands for, as the three would (each is evaluated, so each would fall back, once per step).
+    A ``??`` under a lazy operand keeps its own count: it might not be evaluated. The first one
+    (in the order of the writes) stands for the others."""
+    found: list[model.Coalesce] = []
+    for v in values:
+        _always_evaluated(v, False, found)
+    groups: dict[tuple[model.IR, model.IR], list[model.Coalesce]] = {}
+    for c in found:
+        groups.setdefault((c.value, c.default), []).append(c)
+    mapping: dict[model.IR, model.IR] = {}
+    for group in groups.values():
+        if len(group) < 2:
+            continue
+        first = group[0]
+        spans = tuple(c.span for c in group[1:])
+        shared = model.Coalesce(first.value, first.default, span=first.span, also=spans)
+        for c in group:
+            mapping[c] = shared
+    return mapping
+
+
+def _at_own_line(ir: model.IR, span: Span | None) -> model.IR:
+    """A write of a shared ``??`` (a name) located at its own ``??``, not the one that stands for it."""
+    if span is not None and isinstance(ir, model.Ref):
+        return model.Ref(ir.space, ir.slot, span=span)
+    return ir
 
 
 def _substitute(ir: model.IR, env: dict[str, model.IR]) -> model.IR:
@@ -148,6 +207,15 @@ def fuse(name: str, functions: tuple[model.FunctionDef, ...]) -> Step:
                     slot, k = f"{st.slot}_{k}", k + 1
                 named[value] = (slot, st.symbol)
 
+    shared = _share_coalesces([value for _, value in writes], named)
+    own_span = {st.span: value.span for st, value in writes if value in shared}
+    if shared:
+        writes = [(st, _replace(value, shared)) for st, value in writes]
+        renamed: dict[model.IR, tuple[str, str]] = {}
+        for value, slot_symbol in named.items():
+            renamed.setdefault(_replace(value, shared), slot_symbol)
+        named = renamed
+
     counts: Counter = Counter()
 
     def count(ir: model.IR) -> None:
@@ -159,7 +227,8 @@ def fuse(name: str, functions: tuple[model.FunctionDef, ...]) -> Step:
     for _, value in writes:
         count(value)
     lowering = Lowering(counts, named)
-    rendered = tuple(Write(st.kind, st.slot, lowering.expression(value), st.symbol, st.span)
+    rendered = tuple(Write(st.kind, st.slot, _at_own_line(lowering.expression(value), own_span.get(st.span)),
+                           st.symbol, st.span)
                      for st, value in writes)
     return Step(name, tuple(fn.slot for fn in functions), lowering.take_temps(), rendered)
 

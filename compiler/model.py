@@ -67,11 +67,14 @@ class Field:
 @dataclass(frozen=True)
 class Coalesce:
     """``value ?? default``; the runtime counts, by the span's line, how often it fell back. Its
-    location is part of its identity: each ``??`` of the spec counts its own fallbacks."""
+    location is part of its identity: each ``??`` of the spec counts its own fallbacks. ``also``:
+    the other ``??`` of the same operands this one stands for in a fused step (fuse.py), each of
+    which it counts too."""
 
     value: "IR"
     default: "IR"
     span: Span = field(kw_only=True)
+    also: tuple[Span, ...] = field(default=(), kw_only=True)
 
 
 @dataclass(frozen=True)

@@ -181,15 +181,15 @@ class e_1_1(_agent.ElementDefinition):
         v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:144  ^0_E T_{d'}
         t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:146
         t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:145
-        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:159', m.Theta_p)  # spec/a1.spec:159  \Theta_{d'}
+        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back(('spec/a1.spec:145', 'spec/a1.spec:159', 'spec/a1.spec:169'), m.Theta_p)  # spec/a1.spec:145  \Theta_{d'}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '\\Theta_c': v_Theta_c, '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
         out: dict = {}
         mem: dict = {}
         out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:142  ^c_y e_{1,1}^{i+1}
-        out['c_y_2'] = op_forward_kinematics(m.model, t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:145', m.Theta_p))  # spec/a1.spec:145  ^c_y e_{1,1,2}^{i+1}
+        out['c_y_2'] = op_forward_kinematics(m.model, v_Theta_dprime)  # spec/a1.spec:145  ^c_y e_{1,1,2}^{i+1}
         out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:161  ^E_y e_{1,1}^{i+1}
-        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:169', m.Theta_p)  # spec/a1.spec:169  ^e e_{1,1}^{i+1}.\Theta_p
+        mem['Theta_p'] = v_Theta_dprime  # spec/a1.spec:169  ^e e_{1,1}^{i+1}.\Theta_p
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -1088,7 +1088,7 @@ SPEC_LINES = _rt.frozen({
     154: 'spec/a1.spec:159', 159: 'spec/a1.spec:161', 163: 'spec/a1.spec:166', 165: 'spec/a1.spec:167',
     166: 'spec/a1.spec:168', 167: 'spec/a1.spec:170', 168: 'spec/a1.spec:169', 173: 'spec/a1.spec:169',
     179: 'spec/a1.spec:141', 180: 'spec/a1.spec:143', 181: 'spec/a1.spec:144', 182: 'spec/a1.spec:146',
-    183: 'spec/a1.spec:145', 184: 'spec/a1.spec:159', 189: 'spec/a1.spec:142', 190: 'spec/a1.spec:145',
+    183: 'spec/a1.spec:145', 184: 'spec/a1.spec:145', 189: 'spec/a1.spec:142', 190: 'spec/a1.spec:145',
     191: 'spec/a1.spec:161', 192: 'spec/a1.spec:169', 200: 'spec/a1.spec:176', 202: 'spec/a1.spec:177',
     203: 'spec/a1.spec:177', 204: 'spec/a1.spec:178', 205: 'spec/a1.spec:177', 208: 'spec/a1.spec:176',
     210: 'spec/a1.spec:179', 213: 'spec/a1.spec:181', 215: 'spec/a1.spec:182', 218: 'spec/a1.spec:181',

@@ -95,11 +95,12 @@ class e_2_1(_agent.ElementDefinition):
     @staticmethod
     def step(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{e,c}f_{2,1}, ^{e,E}f_{2,1}, ^{e,e}f_{2,1} in one step: values they share are computed once."""
+        t_1 = x.c_x if x.c_x is not None else ctx.fell_back(('spec/a2.spec:47', 'spec/a2.spec:50'), m.s_p)  # spec/a2.spec:47
         out: dict = {}
         mem: dict = {}
         out['c_y'] = None if x.E_x is None else op_component(x.E_x, 0)  # spec/a2.spec:44  ^c_y e_{2,1}^{i+1}
-        out['E_y'] = _rt.vector((x.c_x if x.c_x is not None else ctx.fell_back('spec/a2.spec:47', m.s_p),))  # spec/a2.spec:47  ^E_y e_{2,1}^{i+1}
-        mem['s_p'] = x.c_x if x.c_x is not None else ctx.fell_back('spec/a2.spec:50', m.s_p)  # spec/a2.spec:50  ^e e_{2,1}^{i+1}.s_p
+        out['E_y'] = _rt.vector((t_1,))  # spec/a2.spec:47  ^E_y e_{2,1}^{i+1}
+        mem['s_p'] = t_1  # spec/a2.spec:50  ^e e_{2,1}^{i+1}.s_p
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -271,18 +272,19 @@ SPEC_LINES = _rt.frozen({
     32: 'spec/a2.spec:19', 40: 'spec/a2.spec:29', 43: 'spec/a2.spec:30', 52: 'spec/a2.spec:35',
     53: 'spec/a2.spec:36', 56: 'spec/a2.spec:37', 57: 'spec/a2.spec:38', 63: 'spec/a2.spec:40',
     72: 'spec/a2.spec:43', 76: 'spec/a2.spec:44', 80: 'spec/a2.spec:46', 84: 'spec/a2.spec:47',
-    88: 'spec/a2.spec:49', 92: 'spec/a2.spec:50', 100: 'spec/a2.spec:44', 101: 'spec/a2.spec:47',
-    102: 'spec/a2.spec:50', 110: 'spec/a2.spec:54', 112: 'spec/a2.spec:55', 115: 'spec/a2.spec:54',
-    117: 'spec/a2.spec:56', 129: 'spec/a2.spec:62', 132: 'spec/a2.spec:63', 133: 'spec/a2.spec:64',
-    139: 'spec/a2.spec:66', 140: 'spec/a2.spec:67', 141: 'spec/a2.spec:68', 142: 'spec/a2.spec:74',
-    143: 'spec/a2.spec:75', 144: 'spec/a2.spec:76', 153: 'spec/a2.spec:80', 157: 'spec/a2.spec:81',
-    161: 'spec/a2.spec:83', 165: 'spec/a2.spec:84', 169: 'spec/a2.spec:88', 171: 'spec/a2.spec:91',
-    172: 'spec/a2.spec:91', 173: 'spec/a2.spec:89', 174: 'spec/a2.spec:90', 179: 'spec/a2.spec:92',
-    185: 'spec/a2.spec:81', 186: 'spec/a2.spec:91', 187: 'spec/a2.spec:91', 188: 'spec/a2.spec:90',
-    193: 'spec/a2.spec:81', 194: 'spec/a2.spec:84', 195: 'spec/a2.spec:92', 203: 'spec/a2.spec:96',
-    205: 'spec/a2.spec:97', 208: 'spec/a2.spec:96', 210: 'spec/a2.spec:98', 213: 'spec/a2.spec:100',
-    215: 'spec/a2.spec:100', 228: 'spec/a2.spec:40', 231: 'spec/a2.spec:66', 232: 'spec/a2.spec:67',
-    233: 'spec/a2.spec:68', 234: 'spec/a2.spec:74', 235: 'spec/a2.spec:75', 236: 'spec/a2.spec:76',
-    246: 'spec/a2.spec:26', 249: 'spec/a2.spec:33', 253: 'spec/a2.spec:60', 256: 'spec/a2.spec:29',
-    257: 'spec/a2.spec:35', 258: 'spec/a2.spec:36', 259: 'spec/a2.spec:62', 263: 'spec/a2.spec:64',
+    88: 'spec/a2.spec:49', 92: 'spec/a2.spec:50', 98: 'spec/a2.spec:47', 101: 'spec/a2.spec:44',
+    102: 'spec/a2.spec:47', 103: 'spec/a2.spec:50', 111: 'spec/a2.spec:54', 113: 'spec/a2.spec:55',
+    116: 'spec/a2.spec:54', 118: 'spec/a2.spec:56', 130: 'spec/a2.spec:62', 133: 'spec/a2.spec:63',
+    134: 'spec/a2.spec:64', 140: 'spec/a2.spec:66', 141: 'spec/a2.spec:67', 142: 'spec/a2.spec:68',
+    143: 'spec/a2.spec:74', 144: 'spec/a2.spec:75', 145: 'spec/a2.spec:76', 154: 'spec/a2.spec:80',
+    158: 'spec/a2.spec:81', 162: 'spec/a2.spec:83', 166: 'spec/a2.spec:84', 170: 'spec/a2.spec:88',
+    172: 'spec/a2.spec:91', 173: 'spec/a2.spec:91', 174: 'spec/a2.spec:89', 175: 'spec/a2.spec:90',
+    180: 'spec/a2.spec:92', 186: 'spec/a2.spec:81', 187: 'spec/a2.spec:91', 188: 'spec/a2.spec:91',
+    189: 'spec/a2.spec:90', 194: 'spec/a2.spec:81', 195: 'spec/a2.spec:84', 196: 'spec/a2.spec:92',
+    204: 'spec/a2.spec:96', 206: 'spec/a2.spec:97', 209: 'spec/a2.spec:96', 211: 'spec/a2.spec:98',
+    214: 'spec/a2.spec:100', 216: 'spec/a2.spec:100', 229: 'spec/a2.spec:40', 232: 'spec/a2.spec:66',
+    233: 'spec/a2.spec:67', 234: 'spec/a2.spec:68', 235: 'spec/a2.spec:74', 236: 'spec/a2.spec:75',
+    237: 'spec/a2.spec:76', 247: 'spec/a2.spec:26', 250: 'spec/a2.spec:33', 254: 'spec/a2.spec:60',
+    257: 'spec/a2.spec:29', 258: 'spec/a2.spec:35', 259: 'spec/a2.spec:36', 260: 'spec/a2.spec:62',
+    264: 'spec/a2.spec:64',
 })

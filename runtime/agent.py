@@ -108,9 +108,15 @@ class StepContext:
     now_us: int = 0
     times: InputTimes | None = None
 
-    def fell_back(self, site: str, default: Any) -> Any:
-        """``a ?? b`` with ``a`` none: count it at ``site`` (file:line) and give ``b``."""
-        self.fallbacks.count(site)
+    def fell_back(self, site: str | tuple[str, ...], default: Any) -> Any:
+        """``a ?? b`` with ``a`` none: count it at ``site`` (file:line) and give ``b``. Several
+        sites: one value of a fused step standing for the ``??`` of the same operands on those
+        lines (each of which would have fallen back), each counted."""
+        if isinstance(site, tuple):
+            for s in site:
+                self.fallbacks.count(s)
+        else:
+            self.fallbacks.count(site)
         return default
 
     @property

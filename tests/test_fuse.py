@@ -82,11 +82,35 @@ def test_a_shared_value_has_the_location_of_its_own_node_not_of_a_write(a1):
 
 
 def test_each_fallback_of_the_spec_is_kept_in_the_fused_step(a1):
-    """The three ``??`` of e_{1,1} compute the same value; each counts its own fallbacks."""
+    """The three ``??`` of e_{1,1} compute the same value: the fused step computes it once, and
+    that one ``??`` stands for all three sites (each counted when it falls back); each function's
+    own step keeps its own."""
     [step] = fused_steps(a1["e_1_1"])
     exprs = [t.value for t in step.temps] + [w.value for w in step.writes]
-    lines = sorted(n.span.line for e in exprs for n in _nodes(e) if isinstance(n, model.Coalesce))
-    assert lines == _lines("admissible_joints(^e e_{1,1}^i.model,") and len(lines) == 3
+    [shared] = [n for e in exprs for n in _nodes(e) if isinstance(n, model.Coalesce)]
+    sites = _lines("admissible_joints(^e e_{1,1}^i.model,")
+    assert len(sites) == 3 and sorted([shared.span.line, *(s.line for s in shared.also)]) == sites
+    for alone in function_steps(a1["e_1_1"]):
+        nodes = [n for t in alone.temps for n in _nodes(t.value)] + [n for w in alone.writes for n in _nodes(w.value)]
+        assert all(not n.also for n in nodes if isinstance(n, model.Coalesce))
+
+
+def test_a_fallback_under_a_lazy_operand_keeps_its_own_site():
+    """A ``??`` that the step might not evaluate (here the operand of a lifted call) is not merged
+    with one it always evaluates: merged, it would count a fallback that did not happen."""
+    from easpec.compiler.fuse import _share_coalesces
+    from easpec.compiler.source import Span
+
+    def at(line):
+        return Span("s.spec", line, 1, line, 2)
+
+    x, d = model.Ref("input", "a", span=at(1)), model.Ref("memory", "b", span=at(1))
+    always, lazy = model.Coalesce(x, d, span=at(2)), model.Coalesce(x, d, span=at(3))
+    guarded = model.Op("op_f", (model.Ref("input", "c", span=at(3)), lazy), (0,), span=at(3))
+    assert _share_coalesces([always, guarded], {}) == {}
+    again = model.Coalesce(x, d, span=at(4))
+    merged = _share_coalesces([always, guarded, again], {})
+    assert set(merged) == {always, again} and merged[always].also == (at(4),)
 
 
 def test_a_step_of_one_function_is_that_function(a1):
