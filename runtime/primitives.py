@@ -81,8 +81,9 @@ def freeze(value):
 # values: the same objects are the same values): between two camera frames a control step
 # composes the same target with the same constants at every step, and a step inverting both a
 # buffer value and a constant would evict one with the other if only one were kept. What they keep
-# is read-only. The 4x4 and 3-vector arithmetic is on Python floats where that is cheaper than
-# NumPy's per-call cost (inverse, transform_point; measured: compose stays one NumPy product).
+# is read-only. Their arithmetic stays NumPy's: on Python floats they are no faster in a closed
+# loop (compose, measured) or round differently from NumPy's BLAS products, which moves the
+# predictive servos' 20 s RMS errors by ~0.01 mm (inverse, transform_point).
 
 
 class _Kept:
@@ -130,9 +131,10 @@ def inverse(t: np.ndarray) -> np.ndarray:
         return k.r0
     if t is k.a1:
         return k.r1
-    (a, b, c, x), (d, e, f, y), (g, h, i, z) = t[:3].tolist()
-    out = np.array([[a, d, g, -(a * x + d * y + g * z)], [b, e, h, -(b * x + e * y + h * z)],
-                    [c, f, i, -(c * x + f * y + i * z)], [0.0, 0.0, 0.0, 1.0]])
+    r = t[:3, :3]
+    out = np.eye(4)
+    out[:3, :3] = r.T
+    out[:3, 3] = -r.T @ t[:3, 3]
     if type(t) is np.ndarray and not t.flags.writeable:
         out.setflags(write=False)
         k.keep(t, None, out)
@@ -146,9 +148,7 @@ def transform_point(t: np.ndarray, p: np.ndarray) -> np.ndarray:
         return k.r0
     if t is k.a1 and p is k.b1:
         return k.r1
-    (a, b, c, x), (d, e, f, y), (g, h, i, z) = t[:3].tolist()
-    p0, p1, p2 = p.tolist()
-    out = np.array([a * p0 + b * p1 + c * p2 + x, d * p0 + e * p1 + f * p2 + y, g * p0 + h * p1 + i * p2 + z])
+    out = t[:3, :3] @ p + t[:3, 3]
     if _frozen(t, p):
         out.setflags(write=False)
         k.keep(t, p, out)
