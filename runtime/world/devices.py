@@ -75,11 +75,18 @@ class JointDrive:
             raise ValueError(f"initial joints of {spec.name} must be {self.n} finite joint positions, got {q0.tolist()}")
         data.qpos[self._qadr] = q0
         self._target = np.clip(self.gear * q0, self._ctrl_lo, self._ctrl_hi)
-        self._span = np.zeros(self.n)  # target - measured position when the command arrived
-        self._ramp = np.zeros(self.n)  # part of the current command executed as a ramp
         self._t_write = 0.0
         self._ff = -model.actuator_biasprm[act, 2] / model.actuator_gainprm[act, 0]  # kv/kp
         data.ctrl[act] = self._target
+        # The motor controllers' state per joint as Python floats: a handful of joints per drive,
+        # updated at the physics rate, where numpy's per-call cost is most of the work (the same
+        # IEEE operations either way: the same values)
+        self._span_f = [0.0] * self.n  # target - measured position when the command arrived
+        self._ramp_f = [0.0] * self.n  # part of the current command executed as a ramp
+        self._target_f = self._target.tolist()
+        self._gear_f = self.gear.tolist()
+        self._ff_f = self._ff.tolist()
+        self._lo_f, self._hi_f = self._ctrl_lo.tolist(), self._ctrl_hi.tolist()
         # views of the joints' positions and the actuators' controls when they are contiguous (as
         # MJCF usually lays them out): the same values as indexing, without a copy per access
         self._qpos = _view(data.qpos, self._qadr)
@@ -122,18 +129,25 @@ class JointDrive:
     # ---- the motor controllers ----
     def _command(self, target: np.ndarray) -> None:
         """A new motor-position command (without offset) arrives."""
-        q = self._qpos if self._qpos is not None else self._world.data.qpos[self._qadr]
-        span = target - self.gear * q
-        moved = target - self._target
+        q = (self._qpos if self._qpos is not None else self._world.data.qpos[self._qadr]).tolist()
+        new = target.tolist()
         # Continuity of the commanded motion: the part of this command's displacement that
         # continues a steady stream of commands -- same direction as the previous command's
         # displacement and as the motion of the commanded position itself, at most as large as
         # either -- is executed as a constant-velocity move over one command period; the rest
         # (all of it for an isolated step or a repeated fixed target) is applied as a step.
-        prev = self._span
-        same = (np.sign(span) == np.sign(prev)) & (np.sign(span) == np.sign(moved)) & (span != 0.0)
-        self._ramp = np.where(same, np.sign(span) * np.minimum(np.abs(span), np.minimum(np.abs(prev), np.abs(moved))), 0.0)
-        self._span = span
+        span = [t - g * qj for t, g, qj in zip(new, self._gear_f, q)]
+        ramp = []
+        for s, p, t, old in zip(span, self._span_f, new, self._target_f):
+            moved = t - old
+            if s != 0.0 and _sign(s) == _sign(p) == _sign(moved):
+                size = min(abs(s), min(abs(p), abs(moved)))
+                ramp.append(size if s > 0.0 else -size)
+            else:
+                ramp.append(0.0)
+        self._ramp_f = ramp
+        self._span_f = span
+        self._target_f = new
         self._target = target
         self._t_write = self._world.data.time
 
@@ -147,15 +161,20 @@ class JointDrive:
         T = self.command_period
         elapsed = t - self._t_write
         if not self._stream or elapsed >= T - 1e-9:
-            value = self._target
+            value = self._target_f
         else:
-            ramp = self._ramp
-            ref = self._target - ramp * (1.0 - elapsed / T)
-            value = np.minimum(np.maximum(ref + self._ff * (ramp / T), self._ctrl_lo), self._ctrl_hi)  # == np.clip
+            left = 1.0 - elapsed / T
+            value = [min(max((tg - r * left) + ff * (r / T), lo), hi)  # == np.clip
+                     for tg, r, ff, lo, hi in zip(self._target_f, self._ramp_f, self._ff_f, self._lo_f, self._hi_f)]
         if self._ctrl is not None:
             self._ctrl[:] = value
         else:
             self._world.data.ctrl[self._act] = value
+
+
+def _sign(x: float) -> int:
+    """np.sign for a finite float, as an int (0 for both zeros)."""
+    return (x > 0.0) - (x < 0.0)
 
 
 class CameraDevice:
