@@ -4,6 +4,7 @@ error measured from the world's ground truth as its world file says (follower, t
 desired offset read from a spec memory field), never from the controller's own estimates."""
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from types import ModuleType
@@ -471,6 +472,8 @@ def _buffer_name(scheduler: Scheduler, element: str, slot: str) -> str:
 def _non_finite(value) -> bool:
     """Whether a buffer value holds a NaN or an infinity (in a float array, a float, or a field)."""
     if isinstance(value, np.ndarray):
+        if value.dtype.kind == "f" and value.size <= 64:  # a pose or a vector: cheaper without a ufunc
+            return not all(map(math.isfinite, value.ravel().tolist()))
         return value.dtype.kind in "fc" and not np.isfinite(value).all()
     if isinstance(value, float):
         return not np.isfinite(value)

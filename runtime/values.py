@@ -103,11 +103,25 @@ class Record(Mapping[str, Any]):
         data.update(changes)
         return Record(data)
 
+    # the views of the fields' dict itself (read-only): Mapping's generic ones look every field
+    # up again through __getitem__, and the runtime walks records at every step
+    def _get(self, key: str, default: Any = None) -> Any:
+        return self._fields.get(key, default)
+
+    def _keys(self):
+        return self._fields.keys()
+
+    def _items(self):
+        return self._fields.items()
+
+    def _values(self):
+        return self._fields.values()
+
     replace = _Method(_replace)
-    get = _Method(Mapping.get)
-    keys = _Method(Mapping.keys)
-    items = _Method(Mapping.items)
-    values = _Method(Mapping.values)
+    get = _Method(_get)
+    keys = _Method(_keys)
+    items = _Method(_items)
+    values = _Method(_values)
 
     def __repr__(self) -> str:
         inner = ", ".join(f"{k}={v!r}" for k, v in self._fields.items())
