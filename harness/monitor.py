@@ -8,6 +8,7 @@ from typing import Any, Callable
 from easpec.runtime import invariants as inv
 from easpec.runtime.element_state import ElementView, StepRecord
 from easpec.runtime.scheduler import Scheduler
+from easpec.runtime.values import Record
 
 __all__ = ["InvariantMonitor", "InvariantViolation"]
 
@@ -32,7 +33,8 @@ class InvariantMonitor:
         self.strict = strict
         self.entries: dict[str, dict[str, Any]] = {}
         self._snapshots: dict[str, tuple[Any, Any, str]] = {}  # element slot -> x, m, behaviour of its step
-        self._applicable: dict[tuple[str, str], tuple] = {}  # (element slot, behaviour) -> its invariants
+        #: (element slot, behaviour) -> its invariants, and their entries by name
+        self._applicable: dict[tuple[str, str], tuple[tuple, dict[str, dict[str, Any]]]] = {}
         for view in scheduler.elements.values():
             if view.idle:
                 continue
@@ -75,10 +77,18 @@ class InvariantMonitor:
         x, m, behaviour = taken
         view = self.scheduler.elements[rec.element]
         definition = view.instance.definition
-        infos = self._applicable.get((rec.element, behaviour))
-        if infos is None:
-            infos = self._applicable[(rec.element, behaviour)] = inv.applicable(definition, behaviour)
-        memory_after = {**m, **rec.memory} if rec.memory else m
+        applicable = self._applicable.get((rec.element, behaviour))
+        if applicable is None:
+            infos = inv.applicable(definition, behaviour)
+            applicable = self._applicable[(rec.element, behaviour)] = \
+                (infos, {info.name: self.entries[self._key(view, info.name)] for info in infos})
+        infos, entries = applicable
+        if rec.memory:  # the whole memory at i+1 (a dict of the record's items: no lookups per field)
+            after = dict(m.items())
+            after.update(rec.memory)
+            memory_after = Record.of(after)
+        else:
+            memory_after = m
         results = inv.evaluate_all(definition, infos, x, m, rec.outputs, memory_after,
                                    view.instance.period_us * 1e-6)
         for info, holds, failure in results:
@@ -86,7 +96,7 @@ class InvariantMonitor:
                 continue
             problem = "does not hold" if failure is None else \
                 f"raised {type(failure.error).__name__}: {failure.error}"
-            entry = self.entries[self._key(view, info.name)]
+            entry = entries[info.name]
             entry["checked"] += 1
             if holds:
                 continue

@@ -58,11 +58,21 @@ def evaluate_all(definition: type[ElementDefinition], infos: tuple[InvariantInfo
 def _evaluate(definition: type[ElementDefinition], info: InvariantInfo, x: Record, m: Record, y: Record,
               n: Record, ctx: StepContext) -> bool | None:
     try:  # the assumption's ?? defaults choose the steps; only those of what holds are counted
-        if info.assume is not None and not getattr(definition, info.assume)(x, m, StepContext(ctx.period)):
+        if info.assume is not None and not getattr(definition, info.assume)(x, m, StepContext(ctx.period, _UNCOUNTED)):
             return None
         return bool(getattr(definition, info.holds)(x, m, y, n, ctx))
     except Exception as exc:  # an invariant that cannot be evaluated is a finding, at its line
         raise InvariantFailure(info, exc) from exc
+
+
+class _Uncounted(FallbackCounter):
+    """The fallbacks of an assumption: not counted anywhere (one shared, stateless)."""
+
+    def count(self, site: str) -> None:
+        pass
+
+
+_UNCOUNTED = _Uncounted()
 
 
 def _record(values: Mapping[str, Any]) -> Record:
