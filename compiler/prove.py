@@ -10,14 +10,42 @@ proved is reported as "may" (a warning), never as a fact.
 """
 from __future__ import annotations
 
+import ctypes
+import importlib.util
+import os
+import sys
 from fractions import Fraction
+from pathlib import Path
 from typing import Any
 
-import z3
 
-from . import model
-from . import spec_types as ty
-from .diagnostics import DiagnosticSink
+def _load_z3_library() -> None:
+    """Load the z3 wheel's libz3 bound to its own symbols (RTLD_DEEPBIND), before the z3 module
+    loads it. Mesa's software renderer (MuJoCo's offscreen cameras) links LLVM, which links the
+    system's libz3: in a process that rendered before its first compile, the wheel's libz3 loaded
+    after it would bind part of its code to that other version and abort the process at the first
+    numeral it prints (std::bad_variant_access)."""
+    if not sys.platform.startswith("linux") or not hasattr(os, "RTLD_DEEPBIND"):
+        return
+    spec = importlib.util.find_spec("z3")
+    if spec is None or not spec.submodule_search_locations:
+        return
+    lib = Path(next(iter(spec.submodule_search_locations))) / "lib"
+    for candidate in sorted(lib.glob("libz3.so.*")) + [lib / "libz3.so"]:  # the file z3core opens first
+        if candidate.is_file():
+            try:
+                ctypes.CDLL(str(candidate), mode=os.RTLD_NOW | os.RTLD_DEEPBIND)
+            except OSError:  # z3 itself will say what is wrong with it
+                pass
+            return
+
+
+_load_z3_library()
+import z3  # noqa: E402  (after its library)
+
+from . import model  # noqa: E402
+from . import spec_types as ty  # noqa: E402
+from .diagnostics import DiagnosticSink  # noqa: E402
 
 #: a solver gives up after this long (ms): the guard is then reported as not proved
 TIMEOUT_MS = 2000

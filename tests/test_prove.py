@@ -64,3 +64,27 @@ def test_an_operation_it_cannot_see_into_is_never_proved_exclusive():
     same = model.Op("rt.le", (held, model.Lit("0.1", span=AT)), span=AT)
     prover().check([transition("b", gt), transition("c", same)], sink)
     assert sink.items == []
+
+
+def test_proofs_run_in_a_process_that_rendered_before_its_first_compile():
+    """Mesa's renderer maps the system's libz3 (through LLVM); the wheel's libz3 loaded after it
+    used to bind to it and abort the process at the first numeral printed (a task's witness)."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    script = (
+        "import os\n"
+        "os.environ['MUJOCO_GL'] = 'egl'\n"
+        "import mujoco\n"
+        "m = mujoco.MjModel.from_xml_string(\"<mujoco><worldbody><geom size='1'/></worldbody></mujoco>\")\n"
+        "r = mujoco.Renderer(m, 32, 32); d = mujoco.MjData(m); r.update_scene(d); r.render()\n"
+        "from pathlib import Path\n"
+        "from easpec.compiler.driver import compile_paths\n"
+        f"compile_paths([Path({str(ROOT / 'spec' / 'a1.spec')!r}), Path({str(ROOT / 'spec' / 'a2.spec')!r})])\n"
+        "print('compiled')\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "compiled" in proc.stdout
