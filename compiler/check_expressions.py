@@ -94,6 +94,20 @@ class ExpressionChecker:
         else:
             self.sink.report("type", span, f"{what} has type {e}, got {a}")
 
+    def boolean(self, e: syntax.Expr, scope: Scope, code: str, what: str, optional_hint: str) -> model.IR | None:
+        """A condition (a task's guard, an invariant): ``e`` lowered, or None when it is in error
+        or not bool (reported under ``code``; ``optional_hint`` when it is an optional value)."""
+        errors = self.sink.error_count()
+        ir, t = self.expr(e, scope)
+        t = scope.unifier.apply(t)
+        if self.sink.error_count() != errors or isinstance(t, ty.Unknown):
+            return None
+        if t != ty.BOOL:
+            hint = optional_hint if isinstance(t, ty.OptionalT) else "compare it: <, <=, >, >=, ==, !="
+            self.sink.report(code, e.span, f"{what} must be bool, got {t}", hint)
+            return None
+        return ir
+
     def expr(self, e: syntax.Expr, scope: Scope) -> tuple[model.IR, ty.Ty]:
         ir, t = self._expr(e, scope)
         if isinstance(ir, _MemoryValue):

@@ -79,15 +79,7 @@ class InvariantChecker:
 
     def _bool(self, expr: syntax.Expr, step_after: bool, what: str) -> model.IR | None:
         scope = Scope(self.el, ty.Unifier(), in_function=True, step_after=step_after)
-        errors = self.sink.error_count()
-        ir, t = self.chk.exprs.expr(expr, scope)
+        ir = self.chk.exprs.boolean(expr, scope, "invariant", what, "an optional value may be none: say what none "
+                                    "means, e.g. (finite(x) ?? true), or test it with `is none`")
         self.memory_reads |= scope.memory_reads
-        t = scope.unifier.apply(t)
-        if self.sink.error_count() != errors or isinstance(t, ty.Unknown):
-            return None
-        if t != ty.BOOL:
-            hint = "an optional value may be none: say what none means, e.g. (finite(x) ?? true), or " \
-                   "test it with `is none`" if isinstance(t, ty.OptionalT) else "compare it: <, <=, >, >=, ==, !="
-            self.sink.report("invariant", expr.span, f"{what} must be bool, got {t}", hint)
-            return None
         return ir

@@ -36,18 +36,10 @@ class TaskChecker:
     def condition(self, expr: syntax.Expr, what: str) -> tuple[model.IR, tuple[str, ...]] | None:
         """A condition's IR and the input buffers it reads; None when it is in error (reported)."""
         scope = Scope(self.el, ty.Unifier(), in_function=True)
-        errors = self.sink.error_count()
-        ir, t = self.chk.exprs.expr(expr, scope)
+        ir = self.chk.exprs.boolean(expr, scope, "condition", what,
+                                    "test it with `is none` / `is not none`, or give a default with ??")
         self.memory_reads |= scope.memory_reads
-        t = scope.unifier.apply(t)
-        if self.sink.error_count() != errors or isinstance(t, ty.Unknown):
-            return None
-        if t != ty.BOOL:
-            hint = "test it with `is none` / `is not none`, or give a default with ??" \
-                if isinstance(t, ty.OptionalT) else "compare it: <, <=, >, >=, ==, !="
-            self.sink.report("condition", expr.span, f"{what} must be bool, got {t}", hint)
-            return None
-        return ir, tuple(sorted(model.input_reads(ir)))
+        return None if ir is None else (ir, tuple(sorted(model.input_reads(ir))))
 
     def behaviours(self, behaviours: tuple[model.BehaviourDef, ...]) -> tuple[model.BehaviourDef, ...]:
         """The behaviours with their conditions checked and attached."""
