@@ -176,6 +176,65 @@ def running_functions(element: model.ElementDef, behaviour: str | None) -> tuple
     return element.functions
 
 
+@dataclass(frozen=True)
+class Passage:
+    """How an input's data reaches an output within one element: directly in one step
+    (``memory`` empty), or through memory fields, each written for i+1 and read by a later
+    step: one tick of the element per field."""
+
+    memory: tuple[str, ...] = ()
+
+    @property
+    def delay_ticks(self) -> int:
+        return len(self.memory)
+
+
+def _element_flow(functions: Sequence[model.FunctionDef]) -> dict[tuple[str, str], tuple[str, ...]]:
+    """(input slot, output slot) -> the memory fields on the freshest way the input's data takes
+    to the output through the running functions' statements (empty: in one step). A statement's
+    value depends on the inputs and memory fields it reads, through the values it names; what it
+    writes to memory is read at the next step (0-1 breadth-first search: a memory write costs one
+    tick)."""
+    edges: dict[tuple[str, str], set[tuple[str, str]]] = {}
+
+    def deps(ir: model.IR, local: dict[str, set[tuple[str, str]]]) -> set[tuple[str, str]]:
+        if isinstance(ir, model.Ref):
+            if ir.space in ("input", "memory"):
+                return {(ir.space, ir.slot)}
+            return set(local.get(ir.slot, ())) if ir.space == "local" else set()
+        return set().union(*(deps(c, local) for c in model.children(ir)))
+
+    for f in functions:
+        local: dict[str, set[tuple[str, str]]] = {}
+        for st in f.statements:
+            found = deps(st.value, local)
+            if st.kind == "local":
+                local[st.slot] = found
+            else:
+                for d in found:
+                    edges.setdefault(d, set()).add((st.kind, st.slot))
+    flow: dict[tuple[str, str], tuple[str, ...]] = {}
+    for start in sorted(n for n in edges if n[0] == "input"):
+        best: dict[tuple[str, str], tuple[str, ...]] = {start: ()}
+        frontier = [start]
+        while frontier:  # by rounds of memory writes: the first way found is the freshest
+            nxt: list[tuple[str, str]] = []
+            queue = list(frontier)
+            while queue:
+                node = queue.pop()
+                for target in sorted(edges.get(node, ())):
+                    via = best[node] + ((target[1],) if target[0] == "memory" else ())
+                    if target in best and len(best[target]) <= len(via):
+                        continue
+                    best[target] = via
+                    (nxt if target[0] == "memory" else queue).append(target)
+            frontier = [n for n in nxt if n[0] == "memory"]
+        for (kind, slot), via in best.items():
+            if kind == "output":
+                flow[(start[1], slot)] = via
+    return flow
+
+
 class BehaviourDataflow:
     """The dataflow of one behaviour: which links carry data a running function uses."""
 
@@ -183,6 +242,7 @@ class BehaviourDataflow:
         self.agent = agent
         self.elements = {e.slot: e for e in agent.elements}
         self.functions = {slot: running_functions(e, behaviour) for slot, e in self.elements.items()}
+        self.flows = {slot: _element_flow(fs) for slot, fs in self.functions.items()}
         self.idle = self._idle()
 
     def is_device(self, slot: str) -> bool:
@@ -208,12 +268,15 @@ class BehaviourDataflow:
     def active(self, link: model.LinkDef) -> bool:
         return link.consumer not in self.idle and link.producer not in self.idle and self.reads(link)
 
-    def passes_on(self, slot: str, input_slot: str, output_slot: str) -> bool:
-        """Whether one running function of the element reads the input and writes the output."""
-        return any(input_slot in f.reads and ("output", output_slot) in f.writes for f in self.functions[slot])
+    def passes_on(self, slot: str, input_slot: str, output_slot: str) -> Passage | None:
+        """How the element's running functions pass the input's data on to the output (None: they
+        do not)."""
+        via = self.flows[slot].get((input_slot, output_slot))
+        return None if via is None else Passage(via)
 
     def paths(self) -> Iterable[tuple[model.LinkDef, ...]]:
-        """Simple paths of active links from a real receptor to a real effector."""
+        """Simple paths of active links from a real receptor to a real effector (through the
+        consumers' memory where their data goes that way: :meth:`passes_on`)."""
         out: dict[str, list[model.LinkDef]] = {}
         for ln in self.agent.links:
             if self.active(ln):
@@ -226,7 +289,7 @@ class BehaviourDataflow:
                 return
             for ln in out.get(last.consumer, ()):
                 if ln.consumer not in seen and self.passes_on(last.consumer, last.consumer_buffer,
-                                                              ln.producer_buffer):
+                                                              ln.producer_buffer) is not None:
                     yield from walk(links + (ln,), seen | {ln.consumer})
 
         for e in self.agent.elements:
@@ -246,6 +309,13 @@ def _hop(elements: dict[str, model.ElementDef], link: model.LinkDef) -> Hop:
     return Hop(str(p.symbol), str(c.symbol), str(_buffer(elements, link).symbol), lo, hi, rlo, rhi)
 
 
+def _memory_hop(element: model.ElementDef, field: str) -> Hop:
+    """The data waiting one tick of the element in one of its memory fields (written for i+1)."""
+    name = next((m.name for m in element.memory if m.slot == field), field)
+    me = str(element.symbol)
+    return Hop(me, me, f"^{element.kind.letter} {me}.{name}", element.period_us, element.period_us, 1, 1)
+
+
 def timing_report(agent: model.AgentDef, sink: DiagnosticSink | None = None) -> TimingReport:
     """Every receptor-to-effector chain of every behaviour with its age bounds; reports to
     ``sink`` the data age limits no value can meet and the links whose consumer reads each
@@ -257,9 +327,21 @@ def timing_report(agent: model.AgentDef, sink: DiagnosticSink | None = None) -> 
         flow = BehaviourDataflow(agent, name)
         for links in flow.paths():
             path = (links[0].producer,) + tuple(ln.consumer for ln in links)
-            bounds = chain_bounds([_clock(elements[s]) for s in path])
+            clocks: list[Clock] = [_clock(elements[path[0]])]
+            hops: list[Hop] = []
+            for ln, nxt in zip(links, links[1:] + (None,)):
+                hops.append(_hop(elements, ln))
+                clocks.append(_clock(elements[ln.consumer]))
+                if nxt is None:
+                    continue
+                passage = flow.passes_on(ln.consumer, ln.consumer_buffer, nxt.producer_buffer)
+                assert passage is not None
+                for field in passage.memory:  # read at the element's next tick: one period later
+                    hops.append(_memory_hop(elements[ln.consumer], field))
+                    clocks.append(clocks[-1])
+            bounds = chain_bounds(clocks)
             chains.append(Chain(str(agent.symbol), name, tuple(str(elements[s].symbol) for s in path),
-                                tuple(_hop(elements, ln) for ln in links), bounds, elements[path[-1]].period_us))
+                                tuple(hops), bounds, elements[path[-1]].period_us))
         if sink is not None:
             for ln in agent.links:
                 if flow.active(ln):

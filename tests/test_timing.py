@@ -137,6 +137,37 @@ def test_the_bounds_are_what_the_scheduler_does(chain):
     assert (min(ticks), max(ticks)) == (b.min_ticks, b.max_ticks)
 
 
+@settings(max_examples=30, deadline=None)
+@given(chain=st.lists(clocks, min_size=5, max_size=5))
+def test_a_memory_hop_is_one_tick_of_its_element(chain):
+    """relay_held passes the data through c_1's memory: the ages the scheduler gives are the bounds
+    of the chain with c_1's clock once more after it."""
+    ref: list = []
+    sensor, actuator = StampDevice(ref), StampDevice(ref)
+    s = Scheduler(CHAIN.AGENT, "relay_held", {"sensor": sensor, "actuator": actuator}, debug=True,
+                  periods_us={slot: c.period_us for slot, c in zip(CHAIN_PATH, chain)},
+                  phases_us={slot: c.phase_us for slot, c in zip(CHAIN_PATH, chain)})
+    ref.append(s)
+    b = chain_bounds(chain[:3] + [chain[2]] + chain[3:])
+    hyper = math.lcm(*(c.period_us for c in chain))
+    s.run_until(b.steady_from_us + 2 * hyper)
+    ages = [t - t0 for t, t0 in actuator.commands if t >= b.steady_from_us]
+    assert len(ages) >= 2 * hyper // chain[-1].period_us
+    assert (min(ages), max(ages)) == (b.min_us, b.max_us)
+
+
+def test_the_report_follows_memory(in_root):
+    """The report's chain of relay_held names the memory field, and its bounds are one c_1 period
+    later than relay's."""
+    [report], _ = timing_of(compile_paths([CHAIN_SPEC.relative_to(ROOT)], generate=False))
+    chains = {c.behaviour: c for c in report.chains}
+    direct, held = chains["relay"], chains["relay_held"]
+    assert held.path == direct.path
+    assert [h.buffer for h in held.hops] == [h.buffer for h in direct.hops][:2] + ["^c c_1.held"] + \
+        [h.buffer for h in direct.hops][2:]
+    assert (held.bounds.min_us, held.bounds.max_us) == (direct.bounds.min_us + 2000, direct.bounds.max_us + 2000)
+
+
 def test_the_first_commands_may_be_fresher(in_root):
     """Before the steady start the devices' readings at instant 0 reach their consumers before any
     step (the scheduler primes them): the bounds are stated from ``steady_from``."""
@@ -145,7 +176,8 @@ def test_the_first_commands_may_be_fresher(in_root):
     s = Scheduler(CHAIN.AGENT, "relay", {"sensor": sensor, "actuator": actuator})
     ref.append(s)
     s.run_until(100_000)
-    [chain] = timing_of(compile_paths([CHAIN_SPEC.relative_to(ROOT)], generate=False))[0][0].chains
+    [chain] = [c for c in timing_of(compile_paths([CHAIN_SPEC.relative_to(ROOT)], generate=False))[0][0].chains
+               if c.behaviour == "relay"]
     early = [t - t0 for t, t0 in actuator.commands if t < chain.bounds.steady_from_us]
     assert early and min(early) < chain.bounds.min_us
 
@@ -156,9 +188,15 @@ def test_the_paper_s_chains(in_root):
     chains = {c.behaviour: c for c in report.chains}
     assert report.behaviours == ("position", "pb_eol_sac", "pb_eol_sac_predictive", "pb_eol_eih_predictive",
                                  "pb_eol_eih", "pb_eol_eih_ff")
-    # position has no receptor; the predictive servos read their receptors into c_1's memory (the report
-    # follows buffers only); pb_eol_eih_ff's chain is pb_eol_eih's (what a_2 sends comes from no receptor of a_1)
-    assert set(chains) == {"pb_eol_sac", "pb_eol_eih", "pb_eol_eih_ff"} and len(report.chains) == 3
+    # position has no receptor; pb_eol_eih_ff's chain is pb_eol_eih's (what a_2 sends comes from no
+    # receptor of a_1); the predictive servos' data waits one tick of c_1 in its memory (the filter's state)
+    assert set(chains) == {"pb_eol_sac", "pb_eol_eih", "pb_eol_eih_ff", "pb_eol_sac_predictive",
+                           "pb_eol_eih_predictive"} and len(report.chains) == 5
+    predictive = chains["pb_eol_eih_predictive"]
+    assert predictive.path == ("R_{1,2}", "r_{1,4}", "c_1", "e_{1,1}", "E_1")
+    assert [h.producer == h.consumer == "c_1" and h.buffer.startswith("^c c_1.") for h in predictive.hops] == \
+        [False, False, True, False, False]
+    assert (predictive.bounds.min_us, predictive.bounds.max_us) == (46_000, 84_000)
     assert chains["pb_eol_eih_ff"].path == chains["pb_eol_eih"].path
     eih = chains["pb_eol_eih"]
     assert eih.path == ("R_{1,2}", "r_{1,2}", "c_1", "e_{1,1}", "E_1")
