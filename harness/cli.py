@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 import os
 import signal
 import sys
@@ -185,8 +186,9 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     behaviours = module.AGENT.behaviours + module.AGENT.tasks
     if args.behaviour not in behaviours:
-        p.error(f"agent {module.AGENT.name} has no behaviour or task {args.behaviour!r}; choose one of: "
-                f"{', '.join(behaviours)}")
+        near = difflib.get_close_matches(args.behaviour, behaviours, n=1)
+        p.error(f"agent {module.AGENT.name} has no behaviour or task {args.behaviour!r}"
+                f"{f' (did you mean {near[0]}?)' if near else ''}; choose one of: {', '.join(behaviours)}")
     from easpec.runtime.scheduler import Scheduler
 
     try:  # every choice of behaviour is checked before the world is built
@@ -297,7 +299,9 @@ def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
                                 checkpoint_metrics=lambda m: write_metrics(out / "metrics.json", m),
                                 faults=plan, observers=observers)
     except Exception as exc:  # a runtime error already points at the spec line; world errors name the file
-        print(f"spec-run: error: {exc}", file=sys.stderr)
+        # (a KeyError's str() is its message quoted: say the message)
+        message = exc.args[0] if isinstance(exc, KeyError) and exc.args and isinstance(exc.args[0], str) else exc
+        print(f"spec-run: error: {message}", file=sys.stderr)
         return 1
     finally:
         for observer in observers:

@@ -654,7 +654,17 @@ class FaultPlan:
 # the fault names
 # ---------------------------------------------------------------------------------------------
 def parse_fault(text: str, seed: int = 0) -> Fault:
-    """A fault from its text (see :data:`FAULT_HELP`); ``seed`` for the random ones."""
+    """A fault from its text (see :data:`FAULT_HELP`); ``seed`` for the random ones. An error
+    names the fault as given."""
+    try:
+        return _parse_fault(text, seed)
+    except FaultSyntaxError as exc:
+        if str(exc).startswith(("fault ", "unknown fault ")):
+            raise
+        raise FaultSyntaxError(f"fault {text!r}: {exc}") from None
+
+
+def _parse_fault(text: str, seed: int = 0) -> Fault:
     name, _, rest = text.strip().partition(":")
     args = rest.split(":") if rest else []
     # a buffer name may not contain ':' (symbols never do), so splitting on ':' is safe

@@ -91,6 +91,23 @@ def test_usage_errors_before_the_run(in_root, capsys, args, says):
     assert exc.value.code == 2 and says in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("args, says", [
+    (["-b", "pb_eol_eyh"], "no behaviour or task 'pb_eol_eyh' (did you mean pb_eol_eih?)"),
+    (["-b", "pb_eol_eih", "--fault", "noise:abc"], "fault 'noise:abc': expected a standard deviation"),
+])
+def test_misspelt_choices_say_what_was_meant(in_root, capsys, args, says):
+    with pytest.raises(SystemExit) as exc:
+        main(["spec/", *args])
+    assert exc.value.code == 2 and says in capsys.readouterr().err
+
+
+def test_an_unknown_recorded_name_is_a_plain_message(tmp_path, in_root, capsys):
+    assert main(["spec/", "-b", "pb_eol_eih", "--record", "c_1.foo", "--out", str(tmp_path), *SHORT]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("spec-run: error: c_1 has no buffer, memory field or named value 'foo'")
+    assert "\\\\" not in err  # the message itself, not its repr
+
+
 def test_options_are_not_abbreviated(in_root, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["spec/", "-b", "pb_eol_eih", "--sett", "1"])
