@@ -82,6 +82,8 @@ class _Timer:
 
     def __init__(self) -> None:
         self.totals: dict[str, float] = {}
+        #: the controller's part per element (symbol): which of a spec's elements the time goes to
+        self.by_element: dict[str, float] = {}
 
     def wrap(self, key: str, fn: Callable) -> Callable:
         totals, clock = self.totals, time.perf_counter
@@ -320,7 +322,8 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
     # time the generated controller separately from the runtime, and count the non-finite values
     # the transition functions are given (NaN/Inf readings)
     non_finite: dict[str, int] = {}
-    scheduler.wrap_steps(lambda element, slot, fn: _watch_inputs(element, fn, non_finite, timer.totals))
+    scheduler.wrap_steps(lambda element, slot, fn: _watch_inputs(element, fn, non_finite, timer.totals,
+                                                                 timer.by_element))
     if options.monitor:  # outermost: what it checks is the step as the scheduler sees it
         monitor.append(InvariantMonitor(scheduler, options.strict))
         monitor[0].attach()
@@ -336,6 +339,7 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
         if kind == "named":
             scheduler.observe_named_values(el)
     timer.totals.clear()  # the split covers the loop, not building the scheduler and priming devices
+    timer.by_element.clear()
 
     pacing = {"events": 0, "late": 0, "max_lag_s": 0.0, "slept_s": 0.0}
 
@@ -484,12 +488,14 @@ def _non_finite(value) -> bool:
     return False
 
 
-def _watch_inputs(element, fn: Callable, counts: dict[str, int], totals: dict[str, float]) -> Callable:
+def _watch_inputs(element, fn: Callable, counts: dict[str, int], totals: dict[str, float],
+                  by_element: dict[str, float]) -> Callable:
     """``fn``, wrapped to count, once per step, each input buffer of ``element`` that holds a
     non-finite value (``counts`` by "element.buffer" symbol), and timed into
-    ``totals["controller"]``. Buffer values are immutable, so a value is examined once, when it
+    ``totals["controller"]`` and ``by_element[its symbol]``. Buffer values are immutable, so a value is examined once, when it
     first arrives: while it stays in the buffer, its verdict counts again each step."""
     inst = element.instance
+    symbol = inst.symbol
     last: list = [None]
     seen: dict[str, tuple[Any, bool]] = {}  # input slot -> (the value last examined, whether non-finite)
     clock = time.perf_counter
@@ -515,7 +521,9 @@ def _watch_inputs(element, fn: Callable, counts: dict[str, int], totals: dict[st
         try:
             return fn(x, m, ctx)
         finally:
-            totals["controller"] = totals.get("controller", 0.0) + clock() - t0
+            dt = clock() - t0
+            totals["controller"] = totals.get("controller", 0.0) + dt
+            by_element[symbol] = by_element.get(symbol, 0.0) + dt
     return watched
 
 
@@ -607,5 +615,6 @@ def _metrics(options: RunOptions, binding: Binding, world_sim: World, trace: dic
         "machines": {n: dict(mach.parameters) for n, mach in world_sim.machines.items()},
         "image_size": {n: [c.width, c.height] for n, c in world_sim.cameras.items()},
         "time_split_s": split,
+        "controller_by_element_s": {k: round(v, 4) for k, v in sorted(timer.by_element.items(), key=lambda kv: -kv[1])},
         "interrupted": interrupted,
     }

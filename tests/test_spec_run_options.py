@@ -154,3 +154,13 @@ def test_record_names_what_can_be_recorded(tmp_path, in_root, capsys):
     assert main(["spec/", "-b", "pb_eol_eih", "--record", "c_1.^E_O Q", "--out", str(tmp_path), *SHORT]) == 1
     err = capsys.readouterr().err
     assert "c_1 has no buffer, memory field or named value '^E_O Q'" in err and "^E_O P_c" in err
+
+
+def test_the_controller_time_is_split_by_element(tmp_path, in_root):
+    """metrics.json says which elements the controller's time goes to: each running virtual
+    element, and together the controller's part of the time split."""
+    m, _ = run(tmp_path, "spec/", "-b", "pb_eol_eih")
+    by = m["controller_by_element_s"]
+    assert set(by) == {"c_1", "e_{1,1}", "r_{1,2}", "c_2", "e_{2,1}"}
+    assert all(v > 0 for v in by.values())
+    assert sum(by.values()) == pytest.approx(m["time_split_s"]["controller"], abs=1e-3)
