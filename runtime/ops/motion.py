@@ -165,8 +165,8 @@ def limit_to_workspace(increment: np.ndarray, pose_c: np.ndarray, box_min: np.nd
         else:  # rotate the desired approach axis onto the cone's boundary, keeping the rest
             z = desired[:3, 2]
             perp = z - (z @ axis) * axis
-            n = np.linalg.norm(perp)
-            perp = perp / n if n > 1e-12 else np.array([1.0, 0.0, 0.0])
+            pn = float(np.linalg.norm(perp))
+            perp = perp / pn if pn > 1e-12 else np.array([1.0, 0.0, 0.0])
             target = np.cos(cone_half_angle) * axis + np.sin(cone_half_angle) * perp
             out[:3, :3] = se3.align(z, target) @ desired[:3, :3]
     return se3.inverse(pose_c) @ out
