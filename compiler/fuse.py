@@ -135,9 +135,10 @@ def _share_coalesces(values: list[model.IR], named: dict[model.IR, tuple[str, st
     return mapping
 
 
-def _at_own_line(ir: model.IR, span: Span | None) -> model.IR:
-    """A write of a shared ``??`` (a name) located at its own ``??``, not the one that stands for it."""
-    if span is not None and isinstance(ir, model.Ref):
+def _at_own_line(ir: model.IR, span: Span) -> model.IR:
+    """A write of a shared value (a name) located at its own statement's value, not at the one
+    that stands for it."""
+    if isinstance(ir, model.Ref) and ir.space == "local":
         return model.Ref(ir.space, ir.slot, span=span)
     return ir
 
@@ -207,15 +208,35 @@ def fuse(name: str, functions: tuple[model.FunctionDef, ...]) -> Step:
                     slot, k = f"{st.slot}_{k}", k + 1
                 named[value] = (slot, st.symbol)
 
+    own_span = {st.span: value.span for st, value in writes}  # each write's own line
     shared = _share_coalesces([value for _, value in writes], named)
-    own_span = {st.span: value.span for st, value in writes if value in shared}
     if shared:
-        writes = [(st, _replace(value, shared)) for st, value in writes]
-        renamed: dict[model.IR, tuple[str, str]] = {}
-        for value, slot_symbol in named.items():
-            renamed.setdefault(_replace(value, shared), slot_symbol)
-        named = renamed
+        writes, named = _merged(writes, named, shared)
+    # values the step evaluates at every step (its temporaries, its writes) that differ only in
+    # where their ``??`` are written (^0_O P_c of a predictive servo, in ^{c,e}f and ^{c,c}f):
+    # one value, each ``??`` in it counting the sites of the same ``??`` in the others; what is
+    # computed from them becomes equal and is shared in turn
+    while True:
+        lowering, values = _lower(writes, named)
+        shared = _share_evaluated(list(lowering.slots) + [value for _, value in writes])
+        if not shared:
+            break
+        writes, named = _merged(writes, named, shared)
+    rendered = tuple(Write(st.kind, st.slot, _at_own_line(v, own_span[st.span]), st.symbol, st.span)
+                     for (st, _), v in zip(writes, values))
+    return Step(name, tuple(fn.slot for fn in functions), lowering.take_temps(), rendered)
 
+
+def _merged(writes: list, named: dict, shared: dict) -> tuple[list, dict]:
+    """The writes and named values with the values in ``shared`` replaced (the first name kept)."""
+    renamed: dict[model.IR, tuple[str, str]] = {}
+    for value, slot_symbol in named.items():
+        renamed.setdefault(_replace(value, shared), slot_symbol)
+    return [(st, _replace(value, shared)) for st, value in writes], renamed
+
+
+def _lower(writes: list, named: dict) -> tuple[Lowering, list[model.IR]]:
+    """The lowering of the writes' values (each value counted where it occurs) and what they become."""
     counts: Counter = Counter()
 
     def count(ir: model.IR) -> None:
@@ -227,10 +248,72 @@ def fuse(name: str, functions: tuple[model.FunctionDef, ...]) -> Step:
     for _, value in writes:
         count(value)
     lowering = Lowering(counts, named)
-    rendered = tuple(Write(st.kind, st.slot, _at_own_line(lowering.expression(value), own_span.get(st.span)),
-                           st.symbol, st.span)
-                     for st, value in writes)
-    return Step(name, tuple(fn.slot for fn in functions), lowering.take_temps(), rendered)
+    return lowering, [lowering.expression(value) for _, value in writes]
+
+
+_NOWHERE = Span("", 0, 0, 0, 0)
+
+
+def _strip(ir: model.IR) -> model.IR:
+    """``ir`` with every ``??`` at one place: equal for values that differ only in where their ``??`` are."""
+    if isinstance(ir, model.Coalesce):
+        return model.Coalesce(_strip(ir.value), _strip(ir.default), span=_NOWHERE)
+    return _rebuild(ir, [_strip(c) for c in model.children(ir)])
+
+
+def _coalesces(ir: model.IR, out: list[model.Coalesce]) -> list[model.Coalesce]:
+    """The ``??`` in ``ir``, in pre-order."""
+    if isinstance(ir, model.Coalesce):
+        out.append(ir)
+    for c in model.children(ir):
+        _coalesces(c, out)
+    return out
+
+
+def _with_sites(ir: model.IR, extra: dict[int, tuple[Span, ...]], counter: list[int]) -> model.IR:
+    """``ir`` with the k-th ``??`` (pre-order) also counting ``extra[k]``."""
+    if isinstance(ir, model.Coalesce):
+        k = counter[0]
+        counter[0] += 1
+        value = _with_sites(ir.value, extra, counter)
+        default = _with_sites(ir.default, extra, counter)
+        return model.Coalesce(value, default, span=ir.span, also=ir.also + extra.get(k, ()))
+    return _rebuild(ir, [_with_sites(c, extra, counter) for c in model.children(ir)])
+
+
+def _descendants(ir: model.IR, out: set) -> set:
+    for c in model.children(ir):
+        out.add(c)
+        _descendants(c, out)
+    return out
+
+
+def _share_evaluated(evaluated: list[model.IR]) -> dict[model.IR, model.IR]:
+    """One value for the values the step evaluates at every step (``evaluated``: its temporaries,
+    computed in sequence, and its writes) that are equal but for where their ``??`` are written.
+    Each ``??`` of the one kept counts the sites of its counterparts: the same operands under the
+    same conditions, so each of them would have fallen back at the same steps. The smallest such
+    values are merged first: what contains them is equal once they are (the caller lowers again)."""
+    groups: dict[model.IR, list[model.IR]] = {}
+    for ir in evaluated:
+        if not isinstance(ir, _ATOMIC) and _coalesces(ir, []):
+            members = groups.setdefault(_strip(ir), [])
+            if ir not in members:
+                members.append(ir)
+    mapping: dict[model.IR, model.IR] = {}
+    for key in sorted((k for k, g in groups.items() if len(g) > 1), key=lambda k: len(_descendants(k, set()))):
+        group = groups[key]
+        if any(_descendants(ir, set()) & mapping.keys() for ir in group):
+            continue  # it contains a value merged now: the next round sees it again
+        first, *others = group
+        extra: dict[int, tuple[Span, ...]] = {}
+        for other in others:
+            for k, c in enumerate(_coalesces(other, [])):
+                extra[k] = extra.get(k, ()) + (c.span, *c.also)
+        merged = _with_sites(first, extra, [0])
+        for ir in group:
+            mapping[ir] = merged
+    return mapping
 
 
 def function_steps(element: model.ElementDef) -> tuple[Step, ...]:

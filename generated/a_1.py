@@ -717,13 +717,13 @@ class c_1(_agent.ElementDefinition):
         t_2 = ctx.now  # spec/a1.spec:417
         t_3 = ctx.origin('e_x_1')  # spec/a1.spec:417
         t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:417
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:417', 0)))  # spec/a1.spec:417  ^0_O P_c
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back(('spec/a1.spec:417', 'spec/a1.spec:443'), 0)))  # spec/a1.spec:417  ^0_O P_c
         v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:418  ^E_O P_p
         t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:419
-        t_6 = _rt.inverse(m.E_O_T_d)  # spec/a1.spec:419
-        t_7 = None if t_5 is None else _rt.compose(t_5, t_6)  # spec/a1.spec:419
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:419  ^E T_{d,p}
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:419
+        v_E_T_d_p = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:419  ^E T_{d,p}
         v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:421  ^E V_O
+        t_7 = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:422
         t_8 = ctx.origin('r_x_3')  # spec/a1.spec:427
         t_9 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:427
         v_latency = t_9 if t_9 is not None else ctx.fell_back('spec/a1.spec:427', 0)  # spec/a1.spec:427  latency
@@ -734,21 +734,16 @@ class c_1(_agent.ElementDefinition):
         v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:432  ^0_O P_z
         t_11 = v_s_0_O_P_z is None  # spec/a1.spec:434
         t_12 = not t_11  # spec/a1.spec:434
-        v_s_0_O_P_c_2 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:443', 0)))  # spec/a1.spec:443  ^0_O P_c
-        v_E_O_P_p_2 = None if t_1 is None or v_s_0_O_P_c_2 is None else _rt.transform_point(t_1, v_s_0_O_P_c_2)  # spec/a1.spec:444  ^E_O P_p
-        t_13 = None if v_E_O_P_p_2 is None else op_aligned(v_E_O_P_p_2)  # spec/a1.spec:445
-        t_14 = None if t_13 is None else _rt.compose(t_13, t_6)  # spec/a1.spec:445
-        v_E_T_d_p_2 = None if t_14 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_14, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:445  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:422  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_7  # spec/a1.spec:422  ^e_y c_{1,1}^{i+1}
         mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:433  ^c c_1^{i+1}.^0_O P_e
         mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:436  ^c c_1^{i+1}.^0 V_O
         mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:439  ^c c_1^{i+1}.^0 A_O
         mem['since'] = op_held_for(t_11, m.since, ctx.period)  # spec/a1.spec:442  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = op_tracking_increment(v_E_T_d_p_2, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:448  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:448  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
@@ -758,13 +753,13 @@ class c_1(_agent.ElementDefinition):
         t_2 = ctx.now  # spec/a1.spec:456
         t_3 = ctx.origin('e_x_1')  # spec/a1.spec:456
         t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:456
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:456', 0)))  # spec/a1.spec:456  ^0_O P_c
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back(('spec/a1.spec:456', 'spec/a1.spec:484'), 0)))  # spec/a1.spec:456  ^0_O P_c
         v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:457  ^E_O P_p
         t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:458
-        t_6 = _rt.inverse(m.E_O_T_d)  # spec/a1.spec:458
-        t_7 = None if t_5 is None else _rt.compose(t_5, t_6)  # spec/a1.spec:458
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:458  ^E T_{d,p}
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:458
+        v_E_T_d_p = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:458  ^E T_{d,p}
         v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:460  ^E V_O
+        t_7 = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:461
         t_8 = ctx.origin('r_x_4')  # spec/a1.spec:466
         v_s_0_E_T_m = ctx.at('e_x_1', t_8 if t_8 is not None else ctx.fell_back('spec/a1.spec:466', t_2))  # spec/a1.spec:466  ^0_E T_m
         v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:467  ^0_C T_m
@@ -780,22 +775,17 @@ class c_1(_agent.ElementDefinition):
         v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_12 is None else _rt.transform_point(v_s_0_C_T_m, t_12)  # spec/a1.spec:472  ^0_O P_z
         t_13 = v_s_0_O_P_z is None  # spec/a1.spec:474
         t_14 = not t_13  # spec/a1.spec:474
-        v_s_0_O_P_c_2 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:484', 0)))  # spec/a1.spec:484  ^0_O P_c
-        v_E_O_P_p_2 = None if t_1 is None or v_s_0_O_P_c_2 is None else _rt.transform_point(t_1, v_s_0_O_P_c_2)  # spec/a1.spec:485  ^E_O P_p
-        t_15 = None if v_E_O_P_p_2 is None else op_aligned(v_E_O_P_p_2)  # spec/a1.spec:486
-        t_16 = None if t_15 is None else _rt.compose(t_15, t_6)  # spec/a1.spec:486
-        v_E_T_d_p_2 = None if t_16 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_16, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:486  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:461  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_7  # spec/a1.spec:461  ^e_y c_{1,1}^{i+1}
         mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:473  ^c c_1^{i+1}.^0_O P_e
         mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:476  ^c c_1^{i+1}.^0 V_O
         mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:479  ^c c_1^{i+1}.^0 A_O
         mem['r_O'] = v_r  # spec/a1.spec:471  ^c c_1^{i+1}.r_O
         mem['since'] = op_held_for(t_13, m.since, ctx.period)  # spec/a1.spec:483  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = op_tracking_increment(v_E_T_d_p_2, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:489  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:489  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
@@ -829,18 +819,16 @@ class c_1(_agent.ElementDefinition):
         t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:383
         t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:382
         t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:382
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:382', m.v_0)  # spec/a1.spec:382  ^0 v_O
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back(('spec/a1.spec:382', 'spec/a1.spec:391'), m.v_0)  # spec/a1.spec:382  ^0 v_O
         t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:383
         v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:383  ^E T_{d,p}
-        v_s_0_v_O_2 = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:391', m.v_0)  # spec/a1.spec:391  ^0 v_O
-        t_8 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O_2, m.tau_ff)  # spec/a1.spec:392
-        v_E_T_d_p_2 = None if t_8 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_8, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:392  ^E T_{d,p}
+        t_8 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:385
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:385  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p_2, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:394  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_8  # spec/a1.spec:385  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:394  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -1158,60 +1146,57 @@ SPEC_LINES = _rt.frozen({
     701: 'spec/a1.spec:339', 702: 'spec/a1.spec:339', 703: 'spec/a1.spec:339', 704: 'spec/a1.spec:341',
     709: 'spec/a1.spec:341', 710: 'spec/a1.spec:349', 716: 'spec/a1.spec:418', 717: 'spec/a1.spec:417',
     718: 'spec/a1.spec:417', 719: 'spec/a1.spec:417', 720: 'spec/a1.spec:417', 721: 'spec/a1.spec:418',
-    722: 'spec/a1.spec:419', 723: 'spec/a1.spec:419', 724: 'spec/a1.spec:419', 725: 'spec/a1.spec:419',
-    726: 'spec/a1.spec:421', 727: 'spec/a1.spec:427', 728: 'spec/a1.spec:427', 729: 'spec/a1.spec:427',
+    722: 'spec/a1.spec:419', 723: 'spec/a1.spec:419', 724: 'spec/a1.spec:419', 725: 'spec/a1.spec:421',
+    726: 'spec/a1.spec:422', 727: 'spec/a1.spec:427', 728: 'spec/a1.spec:427', 729: 'spec/a1.spec:427',
     730: 'spec/a1.spec:429', 731: 'spec/a1.spec:430', 732: 'spec/a1.spec:431', 733: 'spec/a1.spec:431',
-    734: 'spec/a1.spec:432', 735: 'spec/a1.spec:434', 736: 'spec/a1.spec:434', 737: 'spec/a1.spec:443',
-    738: 'spec/a1.spec:444', 739: 'spec/a1.spec:445', 740: 'spec/a1.spec:445', 741: 'spec/a1.spec:445',
-    746: 'spec/a1.spec:422', 747: 'spec/a1.spec:433', 748: 'spec/a1.spec:436', 749: 'spec/a1.spec:439',
-    750: 'spec/a1.spec:442', 751: 'spec/a1.spec:448', 757: 'spec/a1.spec:457', 758: 'spec/a1.spec:456',
-    759: 'spec/a1.spec:456', 760: 'spec/a1.spec:456', 761: 'spec/a1.spec:456', 762: 'spec/a1.spec:457',
-    763: 'spec/a1.spec:458', 764: 'spec/a1.spec:458', 765: 'spec/a1.spec:458', 766: 'spec/a1.spec:458',
-    767: 'spec/a1.spec:460', 768: 'spec/a1.spec:466', 769: 'spec/a1.spec:466', 770: 'spec/a1.spec:467',
-    771: 'spec/a1.spec:469', 772: 'spec/a1.spec:465', 773: 'spec/a1.spec:465', 774: 'spec/a1.spec:468',
-    775: 'spec/a1.spec:469', 776: 'spec/a1.spec:470', 777: 'spec/a1.spec:470', 778: 'spec/a1.spec:471',
-    779: 'spec/a1.spec:472', 780: 'spec/a1.spec:472', 781: 'spec/a1.spec:474', 782: 'spec/a1.spec:474',
-    783: 'spec/a1.spec:484', 784: 'spec/a1.spec:485', 785: 'spec/a1.spec:486', 786: 'spec/a1.spec:486',
-    787: 'spec/a1.spec:486', 792: 'spec/a1.spec:461', 793: 'spec/a1.spec:473', 794: 'spec/a1.spec:476',
-    795: 'spec/a1.spec:479', 796: 'spec/a1.spec:471', 797: 'spec/a1.spec:483', 798: 'spec/a1.spec:489',
-    804: 'spec/a1.spec:358', 805: 'spec/a1.spec:358', 806: 'spec/a1.spec:357', 807: 'spec/a1.spec:358',
-    808: 'spec/a1.spec:360', 809: 'spec/a1.spec:360', 810: 'spec/a1.spec:360', 811: 'spec/a1.spec:362',
-    816: 'spec/a1.spec:362', 817: 'spec/a1.spec:370', 818: 'spec/a1.spec:372', 824: 'spec/a1.spec:381',
-    825: 'spec/a1.spec:381', 826: 'spec/a1.spec:380', 827: 'spec/a1.spec:381', 828: 'spec/a1.spec:383',
-    829: 'spec/a1.spec:383', 830: 'spec/a1.spec:382', 831: 'spec/a1.spec:382', 832: 'spec/a1.spec:382',
-    833: 'spec/a1.spec:383', 834: 'spec/a1.spec:383', 835: 'spec/a1.spec:391', 836: 'spec/a1.spec:392',
-    837: 'spec/a1.spec:392', 842: 'spec/a1.spec:385', 843: 'spec/a1.spec:394', 856: 'spec/a1.spec:517',
-    858: 'spec/a1.spec:498', 859: 'spec/a1.spec:498', 860: 'spec/a1.spec:498', 861: 'spec/a1.spec:498',
-    862: 'spec/a1.spec:497', 865: 'spec/a1.spec:518', 867: 'spec/a1.spec:518', 870: 'spec/a1.spec:519',
-    872: 'spec/a1.spec:503', 889: 'spec/a1.spec:401', 891: 'spec/a1.spec:402', 894: 'spec/a1.spec:401',
-    896: 'spec/a1.spec:403', 897: 'spec/a1.spec:404', 898: 'spec/a1.spec:404', 899: 'spec/a1.spec:403',
-    902: 'spec/a1.spec:406', 904: 'spec/a1.spec:407', 907: 'spec/a1.spec:406', 909: 'spec/a1.spec:408',
-    912: 'spec/a1.spec:505', 914: 'spec/a1.spec:506', 917: 'spec/a1.spec:505', 919: 'spec/a1.spec:507',
-    931: 'spec/a1.spec:268', 932: 'spec/a1.spec:269', 933: 'spec/a1.spec:270', 936: 'spec/a1.spec:131',
-    937: 'spec/a1.spec:132', 938: 'spec/a1.spec:133', 939: 'spec/a1.spec:134', 942: 'spec/a1.spec:195',
-    943: 'spec/a1.spec:196', 944: 'spec/a1.spec:197', 945: 'spec/a1.spec:198', 946: 'spec/a1.spec:199',
-    947: 'spec/a1.spec:200', 948: 'spec/a1.spec:203', 951: 'spec/a1.spec:195 (via spec/a1.spec:218)',
-    952: 'spec/a1.spec:196 (via spec/a1.spec:218)', 953: 'spec/a1.spec:197 (via spec/a1.spec:218)',
-    954: 'spec/a1.spec:198 (via spec/a1.spec:218)', 955: 'spec/a1.spec:199 (via spec/a1.spec:218)',
-    956: 'spec/a1.spec:200 (via spec/a1.spec:218)', 957: 'spec/a1.spec:219', 960: 'spec/a1.spec:229',
-    961: 'spec/a1.spec:230', 962: 'spec/a1.spec:231', 963: 'spec/a1.spec:232', 964: 'spec/a1.spec:233',
-    967: 'spec/a1.spec:229 (via spec/a1.spec:248)', 968: 'spec/a1.spec:230 (via spec/a1.spec:248)',
-    969: 'spec/a1.spec:231 (via spec/a1.spec:248)', 970: 'spec/a1.spec:232 (via spec/a1.spec:248)',
-    971: 'spec/a1.spec:233 (via spec/a1.spec:248)', 974: 'spec/a1.spec:264', 975: 'spec/a1.spec:265',
-    976: 'spec/a1.spec:266', 977: 'spec/a1.spec:267', 978: 'spec/a1.spec:271', 979: 'spec/a1.spec:272',
-    980: 'spec/a1.spec:275', 981: 'spec/a1.spec:276', 982: 'spec/a1.spec:277', 983: 'spec/a1.spec:278',
-    984: 'spec/a1.spec:279', 985: 'spec/a1.spec:280', 986: 'spec/a1.spec:281', 987: 'spec/a1.spec:282',
-    988: 'spec/a1.spec:283', 989: 'spec/a1.spec:284', 990: 'spec/a1.spec:285', 991: 'spec/a1.spec:286',
-    992: 'spec/a1.spec:287', 993: 'spec/a1.spec:288', 994: 'spec/a1.spec:289', 995: 'spec/a1.spec:290',
-    996: 'spec/a1.spec:291', 997: 'spec/a1.spec:293', 998: 'spec/a1.spec:294', 999: 'spec/a1.spec:295',
-    1000: 'spec/a1.spec:296', 1001: 'spec/a1.spec:297', 1002: 'spec/a1.spec:298', 1003: 'spec/a1.spec:299',
-    1004: 'spec/a1.spec:300', 1005: 'spec/a1.spec:301', 1006: 'spec/a1.spec:302', 1007: 'spec/a1.spec:303',
-    1008: 'spec/a1.spec:304', 1009: 'spec/a1.spec:305', 1010: 'spec/a1.spec:306', 1011: 'spec/a1.spec:307',
-    1012: 'spec/a1.spec:308', 1022: 'spec/a1.spec:101', 1024: 'spec/a1.spec:108', 1026: 'spec/a1.spec:115',
-    1029: 'spec/a1.spec:123', 1032: 'spec/a1.spec:190', 1035: 'spec/a1.spec:218', 1038: 'spec/a1.spec:224',
-    1041: 'spec/a1.spec:248', 1045: 'spec/a1.spec:251', 1048: 'spec/a1.spec:104', 1049: 'spec/a1.spec:125',
-    1050: 'spec/a1.spec:126', 1051: 'spec/a1.spec:192', 1052: 'spec/a1.spec:192 (via spec/a1.spec:218)',
-    1053: 'spec/a1.spec:226', 1054: 'spec/a1.spec:226 (via spec/a1.spec:248)', 1055: 'spec/a1.spec:253',
-    1056: 'spec/a1.spec:254', 1057: 'spec/a1.spec:255', 1058: 'spec/a1.spec:256', 1059: 'spec/a1.spec:257',
-    1060: 'spec/a1.spec:258', 1064: 'spec/a1.spec:261',
+    734: 'spec/a1.spec:432', 735: 'spec/a1.spec:434', 736: 'spec/a1.spec:434', 741: 'spec/a1.spec:422',
+    742: 'spec/a1.spec:433', 743: 'spec/a1.spec:436', 744: 'spec/a1.spec:439', 745: 'spec/a1.spec:442',
+    746: 'spec/a1.spec:448', 752: 'spec/a1.spec:457', 753: 'spec/a1.spec:456', 754: 'spec/a1.spec:456',
+    755: 'spec/a1.spec:456', 756: 'spec/a1.spec:456', 757: 'spec/a1.spec:457', 758: 'spec/a1.spec:458',
+    759: 'spec/a1.spec:458', 760: 'spec/a1.spec:458', 761: 'spec/a1.spec:460', 762: 'spec/a1.spec:461',
+    763: 'spec/a1.spec:466', 764: 'spec/a1.spec:466', 765: 'spec/a1.spec:467', 766: 'spec/a1.spec:469',
+    767: 'spec/a1.spec:465', 768: 'spec/a1.spec:465', 769: 'spec/a1.spec:468', 770: 'spec/a1.spec:469',
+    771: 'spec/a1.spec:470', 772: 'spec/a1.spec:470', 773: 'spec/a1.spec:471', 774: 'spec/a1.spec:472',
+    775: 'spec/a1.spec:472', 776: 'spec/a1.spec:474', 777: 'spec/a1.spec:474', 782: 'spec/a1.spec:461',
+    783: 'spec/a1.spec:473', 784: 'spec/a1.spec:476', 785: 'spec/a1.spec:479', 786: 'spec/a1.spec:471',
+    787: 'spec/a1.spec:483', 788: 'spec/a1.spec:489', 794: 'spec/a1.spec:358', 795: 'spec/a1.spec:358',
+    796: 'spec/a1.spec:357', 797: 'spec/a1.spec:358', 798: 'spec/a1.spec:360', 799: 'spec/a1.spec:360',
+    800: 'spec/a1.spec:360', 801: 'spec/a1.spec:362', 806: 'spec/a1.spec:362', 807: 'spec/a1.spec:370',
+    808: 'spec/a1.spec:372', 814: 'spec/a1.spec:381', 815: 'spec/a1.spec:381', 816: 'spec/a1.spec:380',
+    817: 'spec/a1.spec:381', 818: 'spec/a1.spec:383', 819: 'spec/a1.spec:383', 820: 'spec/a1.spec:382',
+    821: 'spec/a1.spec:382', 822: 'spec/a1.spec:382', 823: 'spec/a1.spec:383', 824: 'spec/a1.spec:383',
+    825: 'spec/a1.spec:385', 830: 'spec/a1.spec:385', 831: 'spec/a1.spec:394', 844: 'spec/a1.spec:517',
+    846: 'spec/a1.spec:498', 847: 'spec/a1.spec:498', 848: 'spec/a1.spec:498', 849: 'spec/a1.spec:498',
+    850: 'spec/a1.spec:497', 853: 'spec/a1.spec:518', 855: 'spec/a1.spec:518', 858: 'spec/a1.spec:519',
+    860: 'spec/a1.spec:503', 877: 'spec/a1.spec:401', 879: 'spec/a1.spec:402', 882: 'spec/a1.spec:401',
+    884: 'spec/a1.spec:403', 885: 'spec/a1.spec:404', 886: 'spec/a1.spec:404', 887: 'spec/a1.spec:403',
+    890: 'spec/a1.spec:406', 892: 'spec/a1.spec:407', 895: 'spec/a1.spec:406', 897: 'spec/a1.spec:408',
+    900: 'spec/a1.spec:505', 902: 'spec/a1.spec:506', 905: 'spec/a1.spec:505', 907: 'spec/a1.spec:507',
+    919: 'spec/a1.spec:268', 920: 'spec/a1.spec:269', 921: 'spec/a1.spec:270', 924: 'spec/a1.spec:131',
+    925: 'spec/a1.spec:132', 926: 'spec/a1.spec:133', 927: 'spec/a1.spec:134', 930: 'spec/a1.spec:195',
+    931: 'spec/a1.spec:196', 932: 'spec/a1.spec:197', 933: 'spec/a1.spec:198', 934: 'spec/a1.spec:199',
+    935: 'spec/a1.spec:200', 936: 'spec/a1.spec:203', 939: 'spec/a1.spec:195 (via spec/a1.spec:218)',
+    940: 'spec/a1.spec:196 (via spec/a1.spec:218)', 941: 'spec/a1.spec:197 (via spec/a1.spec:218)',
+    942: 'spec/a1.spec:198 (via spec/a1.spec:218)', 943: 'spec/a1.spec:199 (via spec/a1.spec:218)',
+    944: 'spec/a1.spec:200 (via spec/a1.spec:218)', 945: 'spec/a1.spec:219', 948: 'spec/a1.spec:229',
+    949: 'spec/a1.spec:230', 950: 'spec/a1.spec:231', 951: 'spec/a1.spec:232', 952: 'spec/a1.spec:233',
+    955: 'spec/a1.spec:229 (via spec/a1.spec:248)', 956: 'spec/a1.spec:230 (via spec/a1.spec:248)',
+    957: 'spec/a1.spec:231 (via spec/a1.spec:248)', 958: 'spec/a1.spec:232 (via spec/a1.spec:248)',
+    959: 'spec/a1.spec:233 (via spec/a1.spec:248)', 962: 'spec/a1.spec:264', 963: 'spec/a1.spec:265',
+    964: 'spec/a1.spec:266', 965: 'spec/a1.spec:267', 966: 'spec/a1.spec:271', 967: 'spec/a1.spec:272',
+    968: 'spec/a1.spec:275', 969: 'spec/a1.spec:276', 970: 'spec/a1.spec:277', 971: 'spec/a1.spec:278',
+    972: 'spec/a1.spec:279', 973: 'spec/a1.spec:280', 974: 'spec/a1.spec:281', 975: 'spec/a1.spec:282',
+    976: 'spec/a1.spec:283', 977: 'spec/a1.spec:284', 978: 'spec/a1.spec:285', 979: 'spec/a1.spec:286',
+    980: 'spec/a1.spec:287', 981: 'spec/a1.spec:288', 982: 'spec/a1.spec:289', 983: 'spec/a1.spec:290',
+    984: 'spec/a1.spec:291', 985: 'spec/a1.spec:293', 986: 'spec/a1.spec:294', 987: 'spec/a1.spec:295',
+    988: 'spec/a1.spec:296', 989: 'spec/a1.spec:297', 990: 'spec/a1.spec:298', 991: 'spec/a1.spec:299',
+    992: 'spec/a1.spec:300', 993: 'spec/a1.spec:301', 994: 'spec/a1.spec:302', 995: 'spec/a1.spec:303',
+    996: 'spec/a1.spec:304', 997: 'spec/a1.spec:305', 998: 'spec/a1.spec:306', 999: 'spec/a1.spec:307',
+    1000: 'spec/a1.spec:308', 1010: 'spec/a1.spec:101', 1012: 'spec/a1.spec:108', 1014: 'spec/a1.spec:115',
+    1017: 'spec/a1.spec:123', 1020: 'spec/a1.spec:190', 1023: 'spec/a1.spec:218', 1026: 'spec/a1.spec:224',
+    1029: 'spec/a1.spec:248', 1033: 'spec/a1.spec:251', 1036: 'spec/a1.spec:104', 1037: 'spec/a1.spec:125',
+    1038: 'spec/a1.spec:126', 1039: 'spec/a1.spec:192', 1040: 'spec/a1.spec:192 (via spec/a1.spec:218)',
+    1041: 'spec/a1.spec:226', 1042: 'spec/a1.spec:226 (via spec/a1.spec:248)', 1043: 'spec/a1.spec:253',
+    1044: 'spec/a1.spec:254', 1045: 'spec/a1.spec:255', 1046: 'spec/a1.spec:256', 1047: 'spec/a1.spec:257',
+    1048: 'spec/a1.spec:258', 1052: 'spec/a1.spec:261',
 })

@@ -113,6 +113,19 @@ def test_a_fallback_under_a_lazy_operand_keeps_its_own_site():
     assert set(merged) == {always, again} and merged[always].also == (at(4),)
 
 
+def test_a_predictive_servo_computes_its_desired_increment_once(a1):
+    """^{c,e}f and ^{c,c}f of a predictive servo write the same ^0_O P_c with ``?? 0`` on two lines
+    (under a lifted call, so only the whole value can be merged): the fused step computes it, the
+    workspace limit and the tracking increment once; its ``??`` counts both lines."""
+    steps = {s.name: s for s in fused_steps(a1["c_1"])}
+    for behaviour in ("pb_eol_sac_predictive", "pb_eol_eih_predictive"):
+        step = steps[f"step_{behaviour}"]
+        assert len(_calls(step, "op_limit_to_workspace")) == 1 and len(_calls(step, "op_tracking_increment")) == 1
+        exprs = [t.value for t in step.temps] + [w.value for w in step.writes]
+        merged = [n for e in exprs for n in _nodes(e) if isinstance(n, model.Coalesce) and n.also]
+        assert len(merged) == 1 and len(merged[0].also) == 1
+
+
 def test_a_step_of_one_function_is_that_function(a1):
     r = a1["r_1_1"]
     assert fused_steps(r) == ()
