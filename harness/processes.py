@@ -28,6 +28,7 @@ import argparse
 import hashlib
 import json
 import os
+import queue
 import secrets
 import signal
 import socket
@@ -182,7 +183,9 @@ class RemoteStepError(RuntimeError):
 @dataclass
 class _Remote:
     group: ProcessGroup
-    querier: Any = None
+    publisher: Any = None  # PREFIX/NAME/steps, express: each message goes out at once
+    subscribers: list = field(default_factory=list)  # its results, and its liveliness
+    inbox: queue.SimpleQueue = field(default_factory=queue.SimpleQueue)  # result bytes; None: it is gone
     child: subprocess.Popen | None = None
     stderr: Path | None = None
     pid: int | None = None
@@ -215,7 +218,7 @@ class ProcessCluster:
         self._scheduler: Any = None
         self._kills = sorted(((t, name) for name, t in options.kill), reverse=True)
         self._token: Any = None
-        self._pending: dict[str, tuple] = {}  # element slot -> (instant, fn, sequence, replies, t0)
+        self._pending: dict[str, _Exchange] = {}  # element slot -> the exchange computing its step now
         self._tmp = tempfile.TemporaryDirectory(prefix="easpec-processes-")
 
     # ---- starting ----
@@ -252,9 +255,15 @@ class ProcessCluster:
         self._token = self.session.liveliness().declare_token(f"{self.key}/world/alive")
         for g in groups:
             r = _Remote(g)
-            r.querier = self.session.declare_querier(
-                f"{self.key}/{g.name}/step", target=self.zenoh.QueryTarget.ALL,
-                consolidation=self.zenoh.ConsolidationMode.NONE, timeout=self.options.timeout_s)
+            r.publisher = self.session.declare_publisher(
+                f"{self.key}/{g.name}/steps", express=True, congestion_control=self.zenoh.CongestionControl.BLOCK,
+                reliability=self.zenoh.Reliability.RELIABLE, priority=self.zenoh.Priority.REAL_TIME)
+            inbox = r.inbox
+            r.subscribers.append(self.session.declare_subscriber(
+                f"{self.key}/{g.name}/results", lambda sample, inbox=inbox: inbox.put(sample.payload.to_bytes())))
+            r.subscribers.append(self.session.liveliness().declare_subscriber(
+                f"{self.key}/{g.name}/alive", lambda sample, inbox=inbox: inbox.put(None)
+                if sample.kind == self.zenoh.SampleKind.DELETE else None))
             self.remotes[g.name] = r
             for slot in g.elements:
                 self.host_of[slot] = r
@@ -333,26 +342,26 @@ class ProcessCluster:
         return self._sequence
 
     def _decode(self, reply, seq: int, element: str, kinds: tuple[int, ...]) -> wire.Message | None:
-        """The reply as our message, or None (counted) if it is not one."""
+        """A query's reply as our message, or None (counted) if it is not one."""
         sample = reply.ok
-        why = None
         if sample is None:
-            why = "an error reply"
-        else:
-            try:
-                msg = wire.decode(sample.payload.to_bytes())
-            except wire.WireError as exc:
-                why = str(exc)
-            else:
-                if msg.kind not in kinds or msg.sequence != seq or msg.element != element:
-                    why = (f"unexpected {wire.KINDS.get(msg.kind)} #{msg.sequence} for {msg.element!r} "
-                           f"(waiting for #{seq} of {element!r})")
-                else:
-                    return msg
-        self.rejected += 1
-        if len(self.rejections) < 10:
-            self.rejections.append(why)
-        return None
+            self._decode_failed("an error reply")
+            return None
+        return self._decode_bytes(sample.payload.to_bytes(), seq, element, kinds)
+
+    def _decode_bytes(self, data: bytes, seq: int, element: str, kinds: tuple[int, ...]) -> wire.Message | None:
+        """``data`` as our message answering #``seq``, or None (counted) if it is not one: foreign
+        bytes, another kind, element or sequence (a second or a late answer)."""
+        try:
+            msg = wire.decode(data)
+        except wire.WireError as exc:
+            self._decode_failed(str(exc))
+            return None
+        if msg.kind not in kinds or msg.sequence != seq or msg.element != element:
+            self._decode_failed(f"unexpected {wire.KINDS.get(msg.kind)} #{msg.sequence} for {msg.element!r} "
+                                f"(waiting for #{seq} of {element!r})")
+            return None
+        return msg
 
     # ---- stepping ----
     def _make_step(self, view, slot: str) -> Callable:
@@ -363,59 +372,94 @@ class ProcessCluster:
             return self._step(r, view, definition, slot, x, ctx)
         return step
 
-    def _request(self, r: _Remote, view, slot: str, x: Record, named: bool) -> tuple:
+    def _send(self, r: _Remote, steps: list[tuple]) -> "_Exchange":
+        """One ``steps`` message to ``r``: every (view, slot, x, named) in it, in the scheduler's
+        order; the reply is collected when the first of them is needed (:meth:`_Exchange.wait`)."""
         seq = self._next()
-        payload = wire.encode(wire.Message(
-            wire.STEP, seq, view.slot, view.step, self._scheduler.time_us,
-            {"fn": slot, "x": x, "period": view.instance.period_us * 1e-6, "named": named}))
-        return seq, r.querier.get(payload=payload), time.perf_counter()
+        body = tuple((view.slot, view.step, slot, x, view.instance.period_us * 1e-6, named)
+                     for view, slot, x, named in steps)
+        payload = wire.encode(wire.Message(wire.STEPS, seq, r.group.name, 0, self._scheduler.time_us, body))
+        t0 = time.perf_counter()
+        r.publisher.put(payload)
+        return _Exchange(r, seq, {view.slot: (view.step, slot) for view, slot, _, _ in steps}, t0)
 
     def _prefetch(self, scheduler, views) -> None:
-        """Before an instant's steps: send the step of every element of another process due now,
-        so that elements in different processes compute at once (each from the snapshot at i)."""
+        """Before an instant's steps: one message to every process with an element due now, all
+        sent before any reply is awaited, so that the processes compute at once (each element
+        from the snapshot at i: the steps of one instant read nothing the others write)."""
+        due: dict[str, list] = {}
         for view in views:
             r = self.host_of.get(view.slot)
             if r is None or r.lost is not None or len(view.step_functions) != 1:
                 continue
-            slot = view.step_functions[0]
-            self._pending[view.slot] = (view.step, slot, *self._request(
-                r, view, slot, scheduler.step_inputs(view.slot), view.observes_named_values))
+            due.setdefault(r.group.name, []).append(
+                (view, view.step_functions[0], scheduler.step_inputs(view.slot), view.observes_named_values))
+        self._pending = {}
+        for name, steps in due.items():
+            exchange = self._send(self.remotes[name], steps)
+            for view, _, _, _ in steps:
+                self._pending[view.slot] = exchange
 
     def _step(self, r: _Remote, view, definition, slot: str, x: Record, ctx: StepContext) -> tuple[dict, dict]:
         if r.lost is not None:
             return {}, {}
-        pending = self._pending.pop(view.slot, None)
-        if pending is not None and pending[:2] == (view.step, slot):
-            seq, replies, t0 = pending[2:]
-        else:
-            seq, replies, t0 = self._request(r, view, slot, x, ctx.named is not None)
+        exchange = self._pending.pop(view.slot, None)
+        if exchange is None or exchange.expected.get(view.slot) != (view.step, slot):
+            exchange = self._send(r, [(view, slot, x, ctx.named is not None)])  # not prefetched (debug mode)
+        results = exchange.wait(self)
+        if results is None:
+            return {}, {}
+        out, mem, fallbacks, named = results[view.slot]
+        for site, n in fallbacks.items():
+            ctx.fallbacks[site] = ctx.fallbacks.get(site, 0) + n
+        if ctx.named is not None and named is not None:
+            ctx.named.update(named)
+        return out, mem
+
+    def _collect(self, exchange: "_Exchange") -> dict | None:
+        """The results of an exchange by element slot, after checking them; None: its process is lost."""
+        r = exchange.remote
         found = None
-        for reply in replies:
-            msg = self._decode(reply, seq, view.slot, (wire.RESULT, wire.ERROR))
+        deadline = exchange.t0 + self.options.timeout_s
+        gone = False
+        while found is None:
+            try:
+                data = r.inbox.get(timeout=max(0.0, deadline - time.perf_counter()))
+            except queue.Empty:
+                break
+            if data is None:  # its liveliness token is gone: the process died (what it sent came first)
+                gone = True
+                break
+            msg = self._decode_bytes(data, exchange.sequence, r.group.name, (wire.RESULTS, wire.ERROR))
             if msg is None:
                 continue
-            if found is not None:
-                self.rejected += 1  # a second answer: the first one counts
-                continue
-            if msg.kind == wire.ERROR or _valid_result(msg.body, definition):
+            if msg.kind == wire.ERROR or self._valid_results(msg.body, exchange.expected):
                 found = msg
             else:
-                self._decode_failed(f"a malformed result for {view.slot}")
-        rtt = time.perf_counter() - t0
+                self._decode_failed(f"a malformed result for {', '.join(exchange.expected)}")
+        rtt = time.perf_counter() - exchange.t0
         if found is None:
-            self._lose(r, f"no reply to step {view.step} of {view.symbol} within {self.options.timeout_s:g} s")
-            return {}, {}
+            steps = ", ".join(f"step {i} of {self.agent.element(s).symbol}" for s, (i, _) in exchange.expected.items())
+            self._lose(r, f"no reply to {steps}: " + ("its process is gone" if gone else
+                                                      f"none within {self.options.timeout_s:g} s"))
+            return None
         if found.kind == wire.ERROR:
             raise RemoteStepError(f"in process {r.group.name}: {_message(found.body)}")
-        body = found.body
-        r.steps += 1
+        r.steps += len(found.body)
         r.round_trips.append(rtt)
-        r.computes.append(body["compute_us"] * 1e-6)
-        for site, n in body["fallbacks"].items():
-            ctx.fallbacks[site] = ctx.fallbacks.get(site, 0) + n
-        if ctx.named is not None and body["named"] is not None:
-            ctx.named.update(body["named"])
-        return body["out"], body["mem"]
+        r.computes.append(sum(res[5] for res in found.body) * 1e-6)
+        return {res[0]: res[1:5] for res in found.body}
+
+    def _valid_results(self, body: Any, expected: Mapping[str, tuple]) -> bool:
+        """One result per element asked for, in order, each naming only that element's own
+        buffers and memory fields: a foreign reply cannot write anything else."""
+        if type(body) is not tuple or len(body) != len(expected):
+            return False
+        for res, slot in zip(body, expected):
+            if type(res) is not tuple or len(res) != 6 or res[0] != slot \
+                    or not _valid_result(res[1:], self.agent.element(slot).definition):
+                return False
+        return True
 
     def _decode_failed(self, why: str) -> None:
         self.rejected += 1
@@ -454,6 +498,13 @@ class ProcessCluster:
         if self.session is None:
             return
         for r in self.remotes.values():
+            while True:  # what came after the last exchange (a late or foreign answer) is rejected too
+                try:
+                    data = r.inbox.get_nowait()
+                except queue.Empty:
+                    break
+                if data is not None:
+                    self._decode_bytes(data, -1, r.group.name, ())
             if r.lost is not None or r.stats is not None:
                 continue
             seq = self._next()
@@ -480,9 +531,12 @@ class ProcessCluster:
                         r.child.wait(timeout=5)
             if self.session is not None:
                 for r in self.remotes.values():
-                    if r.querier is not None:
-                        r.querier.undeclare()
-                        r.querier = None
+                    for sub in r.subscribers:
+                        sub.undeclare()
+                    r.subscribers = []
+                    if r.publisher is not None:
+                        r.publisher.undeclare()
+                        r.publisher = None
                 if self._token is not None:
                     self._token.undeclare()
                     self._token = None
@@ -517,16 +571,31 @@ def _message(body: Any) -> str:
     return "(no message)"
 
 
-def _valid_result(body: Any, definition) -> bool:
-    """A result names only the element's own buffers and memory fields, with counts and names
-    of the right kinds: a foreign reply cannot write anything else."""
-    if not isinstance(body, dict) or set(body) != {"out", "mem", "fallbacks", "named", "compute_us"}:
-        return False
-    out, mem, fb, named = body["out"], body["mem"], body["fallbacks"], body["named"]
-    return (isinstance(out, dict) and set(out) <= set(definition.outputs)
-            and isinstance(mem, dict) and set(mem) <= set(definition.memory)
-            and isinstance(fb, dict) and all(type(n) is int and n >= 0 for n in fb.values())
-            and (named is None or isinstance(named, dict)) and type(body["compute_us"]) is int)
+def _valid_result(result: tuple, definition) -> bool:
+    """(out, mem, fallbacks, named, compute_us) names only the element's own buffers and memory
+    fields, with counts and names of the right kinds."""
+    out, mem, fb, named, compute_us = result
+    return (type(out) is dict and out.keys() <= definition.outputs.keys()
+            and type(mem) is dict and mem.keys() <= definition.memory.keys()
+            and type(fb) is dict and all(type(n) is int and n >= 0 for n in fb.values())
+            and (named is None or type(named) is dict) and type(compute_us) is int)
+
+
+class _Exchange:
+    """One ``steps`` message in flight and, once awaited, its checked results."""
+
+    __slots__ = ("remote", "sequence", "expected", "t0", "results", "done")
+
+    def __init__(self, remote: _Remote, sequence: int, expected: dict, t0: float) -> None:
+        self.remote, self.sequence, self.expected, self.t0 = remote, sequence, expected, t0
+        self.results: dict | None = None
+        self.done = False
+
+    def wait(self, cluster: ProcessCluster) -> dict | None:
+        if not self.done:
+            self.done = True
+            self.results = cluster._collect(self)
+        return self.results
 
 
 # ---------------------------------------------------------------------------------------------
@@ -548,21 +617,28 @@ class ElementHost:
         self.compute_s = 0.0
         self.finished = False
         self.world_alive: str | None = None
+        self._shared: dict[str, frozenset] = {}  # element slot -> its transferable memory fields
 
     def _reject(self, why: str) -> None:
         self.rejected += 1
         if len(self.rejections) < 10:
             self.rejections.append(why)
 
-    def handle(self, data: bytes) -> bytes | None:
+    def handle(self, data: bytes, kinds: tuple[int, ...] | None = None) -> bytes | None:
+        """``kinds``: the message kinds accepted (on the steps channel, only steps)."""
         try:
             msg = wire.decode(data)
         except wire.WireError as exc:
             self._reject(str(exc))
             return None
+        if kinds is not None and msg.kind not in kinds:
+            self._reject(f"a {wire.KINDS[msg.kind]} message on the steps channel")
+            return None
         try:
             if msg.kind == wire.INIT:
                 return self._init(msg)
+            if msg.kind == wire.STEPS:
+                return self._steps(msg)
             if msg.kind == wire.STEP:
                 return self._step(msg)
             if msg.kind == wire.FINISH and msg.element == self.name:
@@ -612,25 +688,55 @@ class ElementHost:
                                              "elements": tuple(self.memory)})
 
     def _step(self, msg: wire.Message) -> bytes | None:
-        slot = msg.element
+        """A ``step`` message: one element's step (its body a record)."""
+        body = msg.body
+        if not isinstance(body, dict) or set(body) != {"fn", "x", "period", "named"}:
+            raise _Rejected(f"a malformed step of {msg.element}")
+        result = self._compute(msg, msg.element, msg.instant, body["fn"], body["x"], body["period"], body["named"])
+        if type(result) is bytes:
+            return result
+        out, mem, fallbacks, named, compute_us = result
+        return self._reply(wire.RESULT, msg, {"out": out, "mem": mem, "fallbacks": fallbacks, "named": named,
+                                              "compute_us": compute_us})
+
+    def _steps(self, msg: wire.Message) -> bytes | None:
+        """A ``steps`` message: the steps of this process's elements due at one instant, each
+        computed from its own snapshot (nothing one computes is read by another at this
+        instant), in the order given (the scheduler's); one ``results`` reply."""
+        body = msg.body
+        if msg.element != self.name or type(body) is not tuple or not body:
+            raise _Rejected(f"a malformed steps message for {msg.element!r}")
+        seen = set()
+        for item in body:
+            if type(item) is not tuple or len(item) != 6 or type(item[0]) is not str or type(item[1]) is not int \
+                    or item[0] in seen:
+                raise _Rejected("a malformed steps message")
+            seen.add(item[0])
+        results = []
+        for slot, instant, fn_name, x, period, named in body:
+            result = self._compute(msg, slot, instant, fn_name, x, period, named)
+            if type(result) is bytes:
+                return result
+            results.append((slot, *result))
+        return self._reply(wire.RESULTS, msg, tuple(results))
+
+    def _compute(self, msg: wire.Message, slot: str, instant: int, fn_name: Any, x: Any, period: Any,
+                 named: Any) -> tuple | bytes:
+        """One element's step with its own memory: (out, mem, fallbacks, named, compute_us), or
+        an error reply's bytes; :class:`_Rejected` for a step that is not one of its own."""
         if slot not in self.memory:
             raise _Rejected(f"a step of {slot!r}, which this process does not run")
         inst = self.agent.element(slot)
         d = inst.definition
-        body = msg.body
-        if not isinstance(body, dict) or set(body) != {"fn", "x", "period", "named"}:
-            raise _Rejected(f"a malformed step of {slot}")
-        fn_name, x, period, named = body["fn"], body["x"], body["period"], body["named"]
         # only the element's own transition functions and fused steps: nothing received names code
-        allowed = set(d.functions) | set(d.fused_steps.values())
-        if fn_name not in allowed or not isinstance(x, Record) or set(x) != set(d.inputs) \
-                or type(period) is not float or type(named) is not bool:
+        if not (fn_name in d.functions or fn_name in d.fused_steps.values()) or not isinstance(x, Record) \
+                or x.keys() != d.inputs.keys() or type(period) is not float or type(named) is not bool:
             raise _Rejected(f"a step of {slot} with an unknown function or wrong inputs")
-        if msg.instant != self.instant[slot]:  # a new instant: the last step's memory is i now
-            if msg.instant < self.instant[slot]:
-                raise _Rejected(f"step {msg.instant} of {slot} after step {self.instant[slot]}")
+        if instant != self.instant[slot]:  # a new instant: the last step's memory is i now
+            if instant < self.instant[slot]:
+                raise _Rejected(f"step {instant} of {slot} after step {self.instant[slot]}")
             self.memory[slot].update(self.pending.pop(slot, {}))
-            self.instant[slot] = msg.instant
+            self.instant[slot] = instant
         ctx = StepContext(period, FallbackCounter(), {} if named else None)
         t0 = time.perf_counter()
         try:
@@ -639,14 +745,16 @@ class ElementHost:
             where = spec_location(exc) or self.agent.source
             fn = d.functions[fn_name].symbol if fn_name in d.functions else "the step"
             return self._reply(wire.ERROR, msg, {"message": f"{where}: in {fn} of {inst.symbol} at step "
-                                                 f"{msg.instant}: {type(exc).__name__}: {exc}"})
+                                                 f"{instant}: {type(exc).__name__}: {exc}"})
         dt = time.perf_counter() - t0
         self.compute_s += dt
         self.steps += 1
         self.pending.setdefault(slot, {}).update(mem)
-        shared = {k: v for k, v in mem.items() if transferable(d.memory[k])}
-        return self._reply(wire.RESULT, msg, {"out": dict(out), "mem": shared, "fallbacks": dict(ctx.fallbacks),
-                                              "named": ctx.named, "compute_us": int(dt * 1e6)})
+        shared = self._shared.get(slot)
+        if shared is None:
+            shared = self._shared[slot] = frozenset(k for k, t in d.memory.items() if transferable(t))
+        return (dict(out), {k: v for k, v in mem.items() if k in shared}, dict(ctx.fallbacks), ctx.named,
+                int(dt * 1e6))
 
 
 class _Rejected(Exception):
@@ -732,18 +840,37 @@ def main(argv: list[str] | None = None) -> int:
         print(f"spec-agent: error: cannot open a Zenoh session ({exc})", file=sys.stderr)
         return 1
     host = ElementHost(module.AGENT, args.name)
-    key = f"{args.key}/{args.name}/step"
-    queryable = session.declare_queryable(key)
+    prefix = f"{args.key}/{args.name}"
+    lock = threading.Lock()  # Zenoh may call back from more than one thread
+    joined, done = threading.Event(), threading.Event()
+    results = session.declare_publisher(f"{prefix}/results", express=True,
+                                        congestion_control=zenoh.CongestionControl.BLOCK,
+                                        reliability=zenoh.Reliability.RELIABLE, priority=zenoh.Priority.REAL_TIME)
+
+    def on_query(query) -> None:  # the handshake, the end, and anything asked by hand
+        payload = query.payload
+        with lock:
+            reply = host.handle(payload.to_bytes() if payload is not None else b"")
+        if reply is not None:
+            query.reply(f"{prefix}/step", reply)
+        if host.world_alive is not None:
+            joined.set()
+        if host.finished:
+            done.set()
+
+    def on_steps(sample) -> None:  # the lock step's hot path: steps in, results out
+        with lock:
+            reply = host.handle(sample.payload.to_bytes(), (wire.STEPS,))
+        if reply is not None:
+            results.put(reply)
+
+    token = session.liveliness().declare_token(f"{prefix}/alive")  # the world notices at once when it goes
+    steps = session.declare_subscriber(f"{prefix}/steps", on_steps)
+    queryable = session.declare_queryable(f"{prefix}/step", on_query)
     watcher = None
     try:
-        while not host.finished:
-            query = queryable.recv()
-            with query:
-                payload = query.payload
-                reply = host.handle(payload.to_bytes() if payload is not None else b"")
-                if reply is not None:
-                    query.reply(key, reply)
-            if host.world_alive is not None and watcher is None:
+        while not done.wait(0.2):  # blocks: the work happens in Zenoh's callbacks
+            if joined.is_set() and watcher is None and host.world_alive is not None:
                 # the world process's liveliness token: once it is gone, so is this process
                 watcher = session.liveliness().declare_subscriber(host.world_alive, _exit_on_delete)
     except KeyboardInterrupt:
@@ -752,6 +879,9 @@ def main(argv: list[str] | None = None) -> int:
         if watcher is not None:
             watcher.undeclare()
         queryable.undeclare()
+        steps.undeclare()
+        results.undeclare()
+        token.undeclare()
         session.close()
     return 0
 

@@ -24,12 +24,12 @@ import numpy as np
 from .values import Record, Segments
 
 MAGIC = b"EASP"
-VERSION = 1
+VERSION = 2
 
 #: message kinds
-INIT, READY, STEP, RESULT, ERROR, FINISH, STATS = 1, 2, 3, 4, 5, 6, 7
+INIT, READY, STEP, RESULT, ERROR, FINISH, STATS, STEPS, RESULTS = 1, 2, 3, 4, 5, 6, 7, 8, 9
 KINDS = {INIT: "init", READY: "ready", STEP: "step", RESULT: "result", ERROR: "error", FINISH: "finish",
-         STATS: "stats"}
+         STATS: "stats", STEPS: "steps", RESULTS: "results"}
 
 _HEADER = struct.Struct("<4sHBBQQqH")
 

@@ -138,8 +138,8 @@ def test_truncated_wrong_version_and_foreign_messages_are_rejected():
     for n in range(len(VALID)):
         with pytest.raises(wire.WireError):
             wire.decode(VALID[:n])
-    with pytest.raises(wire.WireError, match="version 2"):
-        wire.decode(VALID[:4] + struct.pack("<H", 2) + VALID[6:])
+    with pytest.raises(wire.WireError, match=f"version {wire.VERSION - 1}"):  # the last format
+        wire.decode(VALID[:4] + struct.pack("<H", wire.VERSION - 1) + VALID[6:])
     with pytest.raises(wire.WireError, match="magic"):
         wire.decode(b"XXXX" + VALID[4:])
     with pytest.raises(wire.WireError, match="after the value"):
