@@ -28,7 +28,6 @@ import argparse
 import hashlib
 import json
 import os
-import queue
 import secrets
 import signal
 import socket
@@ -185,7 +184,11 @@ class _Remote:
     group: ProcessGroup
     publisher: Any = None  # PREFIX/NAME/steps, express: each message goes out at once
     subscribers: list = field(default_factory=list)  # its results, and its liveliness
-    inbox: queue.SimpleQueue = field(default_factory=queue.SimpleQueue)  # result bytes; None: it is gone
+    results: Any = None  # the subscriber (a channel) of PREFIX/NAME/results
+    gone: bool = False  # its liveliness token was dropped: it died
+    waiting_since: float | None = None  # when the world began to wait for it (the watchdog's)
+    abandoned: set[int] = field(default_factory=set)  # sequences of steps sent ahead and not used
+    waits: list[float] = field(default_factory=list)  # how long the world waited for each answer
     child: subprocess.Popen | None = None
     stderr: Path | None = None
     pid: int | None = None
@@ -219,6 +222,11 @@ class ProcessCluster:
         self._kills = sorted(((t, name) for name, t in options.kill), reverse=True)
         self._token: Any = None
         self._pending: dict[str, _Exchange] = {}  # element slot -> the exchange computing its step now
+        self._ahead: dict[str, _Exchange] = {}  # process -> the steps of the next instant, sent ahead
+        self._running: list = []
+        self._wake_token = b"wake " + secrets.token_bytes(16)
+        self._closing = threading.Event()
+        self._required: dict[str, tuple[str, ...]] = {}
         self._tmp = tempfile.TemporaryDirectory(prefix="easpec-processes-")
 
     # ---- starting ----
@@ -258,12 +266,13 @@ class ProcessCluster:
             r.publisher = self.session.declare_publisher(
                 f"{self.key}/{g.name}/steps", express=True, congestion_control=self.zenoh.CongestionControl.BLOCK,
                 reliability=self.zenoh.Reliability.RELIABLE, priority=self.zenoh.Priority.REAL_TIME)
-            inbox = r.inbox
-            r.subscribers.append(self.session.declare_subscriber(
-                f"{self.key}/{g.name}/results", lambda sample, inbox=inbox: inbox.put(sample.payload.to_bytes())))
+            # the results through a channel: taken on the main thread, no Python callback (which
+            # would wait for the GIL while the world computes)
+            r.results = self.session.declare_subscriber(f"{self.key}/{g.name}/results",
+                                                        self.zenoh.handlers.FifoChannel(64))
+            r.subscribers.append(r.results)
             r.subscribers.append(self.session.liveliness().declare_subscriber(
-                f"{self.key}/{g.name}/alive", lambda sample, inbox=inbox: inbox.put(None)
-                if sample.kind == self.zenoh.SampleKind.DELETE else None))
+                f"{self.key}/{g.name}/alive", lambda sample, r=r: self._gone(r, sample)))
             self.remotes[g.name] = r
             for slot in g.elements:
                 self.host_of[slot] = r
@@ -274,6 +283,11 @@ class ProcessCluster:
         for slot in self.host_of:
             scheduler.delegate_steps(slot, self._make_step)
         scheduler.add_before_compute(self._prefetch)
+        self._running = [v for v in scheduler.elements.values() if not v.idle]
+        self._required = {v.slot: tuple(k for k, t in v.instance.definition.inputs.items()
+                                        if not isinstance(t, OptionalType)) for v in self._running}
+        scheduler.add_after_transport(self._send_ahead)
+        threading.Thread(target=self._watch, name="easpec-processes-watchdog", daemon=True).start()
         scheduler.add_run_condition(lambda sched, view: (r := self.host_of.get(view.slot)) is None or r.lost is None)
 
     def _spawn(self, r: _Remote) -> None:
@@ -349,13 +363,18 @@ class ProcessCluster:
             return None
         return self._decode_bytes(sample.payload.to_bytes(), seq, element, kinds)
 
-    def _decode_bytes(self, data: bytes, seq: int, element: str, kinds: tuple[int, ...]) -> wire.Message | None:
+    def _decode_bytes(self, data: bytes, seq: int, element: str, kinds: tuple[int, ...],
+                      abandoned: set[int] | None = None) -> wire.Message | None:
         """``data`` as our message answering #``seq``, or None (counted) if it is not one: foreign
-        bytes, another kind, element or sequence (a second or a late answer)."""
+        bytes, another kind, element or sequence (a second or a late answer). The answer to a
+        request in ``abandoned`` (steps sent ahead, not used) is dropped without counting."""
         try:
             msg = wire.decode(data)
         except wire.WireError as exc:
             self._decode_failed(str(exc))
+            return None
+        if abandoned and msg.sequence in abandoned and msg.element == element and msg.kind in kinds:
+            abandoned.discard(msg.sequence)
             return None
         if msg.kind not in kinds or msg.sequence != seq or msg.element != element:
             self._decode_failed(f"unexpected {wire.KINDS.get(msg.kind)} #{msg.sequence} for {msg.element!r} "
@@ -372,40 +391,104 @@ class ProcessCluster:
             return self._step(r, view, definition, slot, x, ctx)
         return step
 
-    def _send(self, r: _Remote, steps: list[tuple]) -> "_Exchange":
+    def _send(self, r: _Remote, steps: list[tuple], time_us: int) -> "_Exchange":
         """One ``steps`` message to ``r``: every (view, slot, x, named) in it, in the scheduler's
         order; the reply is collected when the first of them is needed (:meth:`_Exchange.wait`)."""
         seq = self._next()
         body = tuple((view.slot, view.step, slot, x, view.instance.period_us * 1e-6, named)
                      for view, slot, x, named in steps)
-        payload = wire.encode(wire.Message(wire.STEPS, seq, r.group.name, 0, self._scheduler.time_us, body))
+        payload = wire.encode(wire.Message(wire.STEPS, seq, r.group.name, 0, time_us, body))
         t0 = time.perf_counter()
         r.publisher.put(payload)
-        return _Exchange(r, seq, {view.slot: (view.step, slot) for view, slot, _, _ in steps}, t0)
+        return _Exchange(r, seq, {view.slot: (view.step, slot) for view, slot, _, _ in steps},
+                         {view.slot: x for view, _, x, _ in steps}, t0)
 
-    def _prefetch(self, scheduler, views) -> None:
-        """Before an instant's steps: one message to every process with an element due now, all
-        sent before any reply is awaited, so that the processes compute at once (each element
-        from the snapshot at i: the steps of one instant read nothing the others write)."""
+    def _due_steps(self, scheduler, views, at_us: int | None) -> dict[str, list]:
+        """The remote steps among ``views``, by process: (view, slot, x at ``at_us``, named)."""
         due: dict[str, list] = {}
         for view in views:
             r = self.host_of.get(view.slot)
-            if r is None or r.lost is not None or len(view.step_functions) != 1:
+            if r is None or r.lost is not None:
+                continue
+            functions = view.step_functions
+            if len(functions) != 1:  # debug mode: each function on its own, when it is computed
                 continue
             due.setdefault(r.group.name, []).append(
-                (view, view.step_functions[0], scheduler.step_inputs(view.slot), view.observes_named_values))
+                (view, functions[0], scheduler.step_inputs(view.slot, at_us), view.observes_named_values))
+        return due
+
+    def _send_ahead(self, scheduler) -> None:
+        """After the transport of an instant: the steps of the next instant, sent now, so that the
+        processes compute them while the world moves to it (physics, devices). Nothing the world
+        does in between changes a buffer, except what the hooks after this one do (faults): at
+        that instant the steps are used only if what they were sent is still what they read,
+        value for value (:meth:`_prefetch`), else sent again."""
+        self._abandon_ahead()
+        now = scheduler.time_us
+        ticks = [(v, v.next_tick_us if v.next_tick_us > now else v.next_tick_us + v.instance.period_us)
+                 for v in self._running]
+        if not ticks:
+            return
+        t_next = min(t for _, t in ticks)
+        due = [v for v, t in ticks if t == t_next and v.slot in self.host_of
+               and all(v.inputs[k] is not None for k in self._required[v.slot])]
+        for name, steps in self._due_steps(scheduler, due, t_next).items():
+            self._ahead[name] = self._send(self.remotes[name], steps, t_next)
+
+    def _gone(self, r: _Remote, sample) -> None:
+        """The liveliness callback: the process's token is gone (it died): wake a wait for it."""
+        if sample.kind == self.zenoh.SampleKind.DELETE:
+            r.gone = True
+            self._wake(r)
+
+    def _wake(self, r: _Remote) -> None:
+        """Unblock the world waiting on ``r``'s results channel: a token only this process knows,
+        put on that key from its own session."""
+        session = self.session
+        if session is not None:
+            try:
+                session.put(f"{self.key}/{r.group.name}/results", self._wake_token)
+            except Exception:  # the session is closing: nobody waits any more
+                pass
+
+    def _watch(self) -> None:
+        """The watchdog thread: a wait longer than the timeout (a hung process) is woken."""
+        while not self._closing.wait(0.1):
+            now = time.perf_counter()
+            for r in list(self.remotes.values()):
+                since = r.waiting_since
+                if since is not None and now - since > self.options.timeout_s:
+                    self._wake(r)
+
+    def _abandon_ahead(self, name: str | None = None) -> None:
+        """Steps sent ahead that will not be used: their answers are dropped when they come."""
+        for n in [name] if name is not None else list(self._ahead):
+            exchange = self._ahead.pop(n, None)
+            if exchange is not None:
+                exchange.remote.abandoned.add(exchange.sequence)
+
+    def _prefetch(self, scheduler, views) -> None:
+        """Before an instant's steps: one message to every process with an element due now (the
+        one sent ahead, if it asked for exactly these steps with exactly these inputs), all sent
+        before any reply is awaited, so that the processes compute at once (each element from
+        the snapshot at i: the steps of one instant read nothing the others write)."""
         self._pending = {}
-        for name, steps in due.items():
-            exchange = self._send(self.remotes[name], steps)
+        for name, steps in self._due_steps(scheduler, views, None).items():
+            exchange = self._ahead.pop(name, None)
+            if exchange is None or not exchange.asked(steps):
+                if exchange is not None:
+                    exchange.remote.abandoned.add(exchange.sequence)
+                exchange = self._send(self.remotes[name], steps, scheduler.time_us)
             for view, _, _, _ in steps:
                 self._pending[view.slot] = exchange
+        self._abandon_ahead()
 
     def _step(self, r: _Remote, view, definition, slot: str, x: Record, ctx: StepContext) -> tuple[dict, dict]:
         if r.lost is not None:
             return {}, {}
         exchange = self._pending.pop(view.slot, None)
         if exchange is None or exchange.expected.get(view.slot) != (view.step, slot):
-            exchange = self._send(r, [(view, slot, x, ctx.named is not None)])  # not prefetched (debug mode)
+            exchange = self._send(r, [(view, slot, x, ctx.named is not None)], self._scheduler.time_us)
         results = exchange.wait(self)
         if results is None:
             return {}, {}
@@ -421,23 +504,32 @@ class ProcessCluster:
         r = exchange.remote
         found = None
         deadline = exchange.t0 + self.options.timeout_s
-        gone = False
-        while found is None:
-            try:
-                data = r.inbox.get(timeout=max(0.0, deadline - time.perf_counter()))
-            except queue.Empty:
-                break
-            if data is None:  # its liveliness token is gone: the process died (what it sent came first)
-                gone = True
-                break
-            msg = self._decode_bytes(data, exchange.sequence, r.group.name, (wire.RESULTS, wire.ERROR))
-            if msg is None:
-                continue
-            if msg.kind == wire.ERROR or self._valid_results(msg.body, exchange.expected):
-                found = msg
-            else:
-                self._decode_failed(f"a malformed result for {', '.join(exchange.expected)}")
-        rtt = time.perf_counter() - exchange.t0
+        t_wait = time.perf_counter()
+        r.waiting_since = exchange.t0
+        try:
+            while found is None:
+                if r.gone or time.perf_counter() >= deadline:  # what it sent before it went still counts
+                    sample = r.results.try_recv()
+                    if sample is None:
+                        break
+                else:
+                    sample = r.results.recv()  # without the GIL; woken on loss or timeout (_wake)
+                data = sample.payload.to_bytes()
+                if data == self._wake_token:
+                    continue
+                msg = self._decode_bytes(data, exchange.sequence, r.group.name, (wire.RESULTS, wire.ERROR),
+                                         r.abandoned)
+                if msg is None:
+                    continue
+                if msg.kind == wire.ERROR or self._valid_results(msg.body, exchange.expected):
+                    found = msg
+                else:
+                    self._decode_failed(f"a malformed result for {', '.join(exchange.expected)}")
+        finally:
+            r.waiting_since = None
+        arrived = time.perf_counter()
+        gone = r.gone
+        r.waits.append(arrived - t_wait)
         if found is None:
             steps = ", ".join(f"step {i} of {self.agent.element(s).symbol}" for s, (i, _) in exchange.expected.items())
             self._lose(r, f"no reply to {steps}: " + ("its process is gone" if gone else
@@ -446,7 +538,7 @@ class ProcessCluster:
         if found.kind == wire.ERROR:
             raise RemoteStepError(f"in process {r.group.name}: {_message(found.body)}")
         r.steps += len(found.body)
-        r.round_trips.append(rtt)
+        r.round_trips.append(arrived - exchange.t0)
         r.computes.append(sum(res[5] for res in found.body) * 1e-6)
         return {res[0]: res[1:5] for res in found.body}
 
@@ -488,6 +580,7 @@ class ProcessCluster:
         while self._kills and self._kills[-1][0] <= t_s + 1e-12:
             _, name = self._kills.pop()
             r = self.remotes[name]
+            self._abandon_ahead(name)  # killed before it answered
             if r.child is not None and r.child.poll() is None:
                 os.kill(r.child.pid, signal.SIGKILL)
                 r.child.wait(timeout=10)
@@ -497,14 +590,17 @@ class ProcessCluster:
         """FINISH to every process still there: it reports its counts and exits."""
         if self.session is None:
             return
+        self._abandon_ahead()
         for r in self.remotes.values():
-            while True:  # what came after the last exchange (a late or foreign answer) is rejected too
-                try:
-                    data = r.inbox.get_nowait()
-                except queue.Empty:
+            if r.lost is None and r.abandoned:
+                time.sleep(0.05)  # the answers to steps sent ahead for an instant that did not come
+            while r.results is not None:  # what came after the last exchange (a late or foreign answer)
+                sample = r.results.try_recv()
+                if sample is None:
                     break
-                if data is not None:
-                    self._decode_bytes(data, -1, r.group.name, ())
+                data = sample.payload.to_bytes()
+                if data != self._wake_token:
+                    self._decode_bytes(data, -1, r.group.name, (wire.RESULTS, wire.ERROR), r.abandoned)
             if r.lost is not None or r.stats is not None:
                 continue
             seq = self._next()
@@ -517,6 +613,7 @@ class ProcessCluster:
     def close(self) -> None:
         """End what was spawned here (after :meth:`finish`, they are ending already) and the
         session; safe to call more than once."""
+        self._closing.set()
         try:
             self.finish()
         except Exception:  # ending anyway: what was spawned is ended below
@@ -558,6 +655,7 @@ class ProcessCluster:
                           "spawned": r.group.name not in self.options.remote, "pid": r.pid, "host": r.host,
                           "steps": r.steps, "round_trip_ms": _stats(r.round_trips),
                           "compute_ms": _stats(r.computes), "transport_ms": _stats(transport),
+                          "wait_ms": _stats(r.waits), "waited_s": round(sum(r.waits), 3),
                           "lost": r.lost, "reported": r.stats})
         return {"mode": self.options.mode, "wire_version": wire.VERSION, "key": self.key,
                 "endpoints": list(self.listen), "timeout_s": self.options.timeout_s, "processes": procs,
@@ -584,12 +682,26 @@ def _valid_result(result: tuple, definition) -> bool:
 class _Exchange:
     """One ``steps`` message in flight and, once awaited, its checked results."""
 
-    __slots__ = ("remote", "sequence", "expected", "t0", "results", "done")
+    __slots__ = ("remote", "sequence", "expected", "inputs", "t0", "results", "done")
 
-    def __init__(self, remote: _Remote, sequence: int, expected: dict, t0: float) -> None:
-        self.remote, self.sequence, self.expected, self.t0 = remote, sequence, expected, t0
+    def __init__(self, remote: _Remote, sequence: int, expected: dict, inputs: dict, t0: float) -> None:
+        self.remote, self.sequence, self.expected, self.inputs, self.t0 = remote, sequence, expected, inputs, t0
         self.results: dict | None = None
         self.done = False
+
+    def asked(self, steps: list[tuple]) -> bool:
+        """Whether this exchange asked for exactly ``steps`` (view, slot, x, named): the same
+        elements, steps and functions, in order, and the very same input values."""
+        if len(steps) != len(self.expected):
+            return False
+        for (view, slot, x, _), (expected_slot, expected) in zip(steps, self.expected.items()):
+            if view.slot != expected_slot or expected != (view.step, slot):
+                return False
+            sent = self.inputs[expected_slot]
+            for k, v in x.items():
+                if sent[k] is not v:
+                    return False
+        return True
 
     def wait(self, cluster: ProcessCluster) -> dict | None:
         if not self.done:
@@ -618,6 +730,7 @@ class ElementHost:
         self.finished = False
         self.world_alive: str | None = None
         self._shared: dict[str, frozenset] = {}  # element slot -> its transferable memory fields
+        self.computed: dict[str, set[str]] = {}  # element slot -> what was computed at its instant
 
     def _reject(self, why: str) -> None:
         self.rejected += 1
@@ -737,6 +850,12 @@ class ElementHost:
                 raise _Rejected(f"step {instant} of {slot} after step {self.instant[slot]}")
             self.memory[slot].update(self.pending.pop(slot, {}))
             self.instant[slot] = instant
+            self.computed[slot] = set()
+        elif fn_name in self.computed.setdefault(slot, set()):
+            # the same step again (the one sent ahead was not used): it replaces the last one
+            self.pending.pop(slot, None)
+            self.computed[slot] = set()
+        self.computed[slot].add(fn_name)
         ctx = StepContext(period, FallbackCounter(), {} if named else None)
         t0 = time.perf_counter()
         try:
@@ -842,7 +961,7 @@ def main(argv: list[str] | None = None) -> int:
     host = ElementHost(module.AGENT, args.name)
     prefix = f"{args.key}/{args.name}"
     lock = threading.Lock()  # Zenoh may call back from more than one thread
-    joined, done = threading.Event(), threading.Event()
+    done = threading.Event()
     results = session.declare_publisher(f"{prefix}/results", express=True,
                                         congestion_control=zenoh.CongestionControl.BLOCK,
                                         reliability=zenoh.Reliability.RELIABLE, priority=zenoh.Priority.REAL_TIME)
@@ -853,32 +972,34 @@ def main(argv: list[str] | None = None) -> int:
             reply = host.handle(payload.to_bytes() if payload is not None else b"")
         if reply is not None:
             query.reply(f"{prefix}/step", reply)
-        if host.world_alive is not None:
-            joined.set()
+        if host.world_alive is not None and not watcher:
+            # the world process's liveliness token: once it is gone, so is this process (declared
+            # here, in the callback's own Python thread, not Zenoh's)
+            watcher.append(session.liveliness().declare_subscriber(host.world_alive, _exit_on_delete))
         if host.finished:
             done.set()
-
-    def on_steps(sample) -> None:  # the lock step's hot path: steps in, results out
-        with lock:
-            reply = host.handle(sample.payload.to_bytes(), (wire.STEPS,))
-        if reply is not None:
-            results.put(reply)
+            session.put(f"{prefix}/steps", b"")  # wakes the loop below, which then ends
 
     token = session.liveliness().declare_token(f"{prefix}/alive")  # the world notices at once when it goes
-    steps = session.declare_subscriber(f"{prefix}/steps", on_steps)
+    # the lock step's hot path, on this thread: a channel (no Python callback, no thread hop)
+    steps = session.declare_subscriber(f"{prefix}/steps", zenoh.handlers.FifoChannel(64))
+    watcher: list = []
     queryable = session.declare_queryable(f"{prefix}/step", on_query)
-    watcher = None
     try:
-        while not done.wait(0.2):  # blocks: the work happens in Zenoh's callbacks
-            if joined.is_set() and watcher is None and host.world_alive is not None:
-                # the world process's liveliness token: once it is gone, so is this process
-                watcher = session.liveliness().declare_subscriber(host.world_alive, _exit_on_delete)
+        while not done.is_set():
+            sample = steps.recv()  # blocks without the GIL
+            if done.is_set():
+                break
+            with lock:
+                reply = host.handle(sample.payload.to_bytes(), (wire.STEPS,))
+            if reply is not None:
+                results.put(reply)
     except KeyboardInterrupt:
         pass
     finally:
-        if watcher is not None:
-            watcher.undeclare()
         queryable.undeclare()
+        for w in watcher:
+            w.undeclare()
         steps.undeclare()
         results.undeclare()
         token.undeclare()

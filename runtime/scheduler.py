@@ -321,14 +321,15 @@ class Scheduler:
         the snapshot at i): the place to start steps computed elsewhere, so that they overlap."""
         self._before_compute.append(hook)
 
-    def step_inputs(self, element: str) -> Record:
-        """The input record ``x`` the element's step at this instant reads: its input buffers,
-        those older than their age limit as none (counting nothing; the step counts them)."""
+    def step_inputs(self, element: str, at_us: int | None = None) -> Record:
+        """The input record ``x`` the element's step at this instant (or at time ``at_us``, were
+        nothing delivered before then) reads: its input buffers, those older than their age limit
+        as none (counting nothing; the step counts them)."""
         e = self._elements[element]
         ages = e.instance.definition.max_age_us
         if not ages:
             return Record(e.inputs)
-        now = self.time_us
+        now = self.time_us if at_us is None else at_us
         return Record({slot: None if slot in ages and v is not None and now - e.input_times.get(slot, now) > ages[slot]
                        else v for slot, v in e.inputs.items()})
 
