@@ -45,6 +45,16 @@ _MAX_NDIM = 8
 _I64 = struct.Struct("<q")
 _F64 = struct.Struct("<d")
 _U32 = struct.Struct("<I")
+_TAGGED_F64 = struct.Struct("<Bd")
+_TAGGED_I64 = struct.Struct("<Bq")
+_TAGGED_U32 = struct.Struct("<BI")
+_ARRAY_HEAD = struct.Struct("<4B")
+_SHAPES = tuple(struct.Struct(f"<{n}I") for n in range(_MAX_NDIM + 1))
+#: the array dtypes carried as they are, by dtype (hashing a dtype is cheaper than converting it)
+_CODE_OF = {d: i for i, d in enumerate(_DT)}
+#: encoded field names (u32 length + UTF-8), and decoded ones by their bytes: records repeat them
+_KEYS: dict[str, bytes] = {}
+_NAMES: dict[bytes, str] = {}
 
 
 class WireError(ValueError):
@@ -121,33 +131,48 @@ def _put(out: bytearray, v: Any, depth: int) -> None:
     elif v is None:
         out.append(_NONE)
     elif t is float:
-        out.append(_FLOAT)
-        out += _F64.pack(v)
+        out += _TAGGED_F64.pack(_FLOAT, v)
+    elif t is Record or t is dict:
+        _put_fields(out, _RECORD if t is Record else _MAP, vars(v) if t is Record else v, depth)
     elif t is bool:
         out.append(_TRUE if v else _FALSE)
     elif t is int:
         if not -2**63 <= v < 2**63:
             raise WireError(f"integer {v} does not fit 64 bits")
-        out.append(_INT)
-        out += _I64.pack(v)
+        out += _TAGGED_I64.pack(_INT, v)
     elif t is str:
         b = v.encode("utf-8")
-        out.append(_STR)
-        out += _U32.pack(len(b))
+        out += _TAGGED_U32.pack(_STR, len(b))
         out += b
-    elif isinstance(v, (Record, dict)):
-        out.append(_RECORD if isinstance(v, Record) else _MAP)
-        out += _U32.pack(len(v))
-        for k, item in v.items():
+    elif t is tuple:
+        out += _TAGGED_U32.pack(_TUPLE, len(v))
+        for item in v:
+            _put(out, item, depth + 1)
+    elif isinstance(v, (Record, dict)):  # a record computed on demand, a dict subclass
+        _put_fields(out, _RECORD if isinstance(v, Record) else _MAP, v, depth)
+    else:
+        _put_other(out, v, t, depth)
+
+
+def _put_fields(out: bytearray, tag: int, v: Mapping, depth: int) -> None:
+    out += _TAGGED_U32.pack(tag, len(v))
+    keys = _KEYS
+    for k, item in v.items():
+        b = keys.get(k) if type(k) is str else None
+        if b is None:
             if type(k) is not str:
                 raise WireError(f"field name {k!r} is not a string")
-            b = k.encode("utf-8")
-            out += _U32.pack(len(b))
-            out += b
-            _put(out, item, depth + 1)
-    elif isinstance(v, tuple):
-        out.append(_TUPLE)
-        out += _U32.pack(len(v))
+            b = _U32.pack(len(k.encode("utf-8"))) + k.encode("utf-8")
+            if len(keys) < 4096:
+                keys[k] = b
+        out += b
+        _put(out, item, depth + 1)
+
+
+def _put_other(out: bytearray, v: Any, t: type, depth: int) -> None:
+    """The rarer values: subclasses of the above, numpy scalars, segmentations, bytes."""
+    if isinstance(v, tuple):
+        out += _TAGGED_U32.pack(_TUPLE, len(v))
         for item in v:
             _put(out, item, depth + 1)
     elif isinstance(v, np.ndarray):
@@ -162,8 +187,7 @@ def _put(out: bytearray, v: Any, depth: int) -> None:
         for a in (v.labels, v.stats, v.centroids):
             _put_array(out, a)
     elif t is bytes:
-        out.append(_BYTES)
-        out += _U32.pack(len(v))
+        out += _TAGGED_U32.pack(_BYTES, len(v))
         out += v
     else:
         raise WireError(f"a {t.__module__}.{t.__qualname__} does not cross processes "
@@ -178,17 +202,20 @@ def _wire_dtype(dt: np.dtype) -> np.dtype:
 
 
 def _put_array(out: bytearray, a: np.ndarray) -> None:
-    dt = _wire_dtype(a.dtype)
+    dt = a.dtype
+    code = _CODE_OF.get(dt)  # the common case: a little-endian dtype the format carries
+    if code is None:
+        dt = _wire_dtype(dt)
+        code = _DTYPE_CODE[dt]
+        a = a.astype(dt)
     ndim = a.ndim
     if ndim > _MAX_NDIM:
         raise WireError(f"an array of {ndim} dimensions")
     # the memory order is kept (a Fortran-ordered array stays one) so that what is computed
     # from the decoded value takes the same paths in numpy and BLAS
-    fortran = _f_only(a)
-    out += bytes((_ARRAY, _DTYPE_CODE[dt], ndim, 1 if fortran else 0))
-    out += struct.pack(f"<{ndim}I", *a.shape)
-    if dt is not a.dtype and dt != a.dtype:
-        a = a.astype(dt)
+    fortran = ndim > 1 and _f_only(a)
+    out += _ARRAY_HEAD.pack(_ARRAY, code, ndim, 1 if fortran else 0)
+    out += _SHAPES[ndim].pack(*a.shape)
     out += a.tobytes(order="F" if fortran else "C")
 
 
@@ -213,24 +240,31 @@ def _dtype(code: int) -> np.dtype:
 
 
 def _get_array(buf: bytes, pos: int) -> tuple[np.ndarray, int]:
-    _need(buf, pos, 3)
-    dt, ndim, order = _dtype(buf[pos]), buf[pos + 1], buf[pos + 2]
-    pos += 3
+    if pos + 3 > len(buf):
+        raise WireError(f"truncated: an array header at {pos}")
+    code, ndim, order = buf[pos], buf[pos + 1], buf[pos + 2]
+    if code >= len(_DT):
+        raise WireError(f"unknown dtype code {code}")
     if ndim > _MAX_NDIM or order > 1:
         raise WireError(f"bad array header (ndim {ndim}, order {order})")
-    _need(buf, pos, 4 * ndim)
-    shape = struct.unpack_from(f"<{ndim}I", buf, pos)
+    dt = _DT[code]
+    pos += 3
+    shape = _SHAPES[ndim].unpack_from(buf, pos)  # struct.error when truncated (a WireError in decode)
     pos += 4 * ndim
     count = math.prod(shape)
-    nbytes = count * dt.itemsize
-    _need(buf, pos, nbytes)  # checked against what is left before anything is allocated
+    end = pos + count * dt.itemsize
+    if end > len(buf):  # checked against what is left before anything is allocated
+        raise WireError(f"truncated: {count * dt.itemsize} bytes wanted at {pos}, {len(buf) - pos} left")
     # a copy: aligned, owning its memory, in the order it was sent
-    a = np.frombuffer(buf, dtype=dt, count=count, offset=pos).reshape(shape, order="F" if order else "C").copy(
-        order="F" if order else "C")
+    flat = np.frombuffer(buf, dtype=dt, count=count, offset=pos)
+    if order:
+        a = flat.reshape(shape, order="F").copy(order="F")
+    else:
+        a = flat.reshape(shape).copy()
     if dt.kind == "b" and count and a.view(np.uint8).max() > 1:
         raise WireError("a boolean array holds values other than 0 and 1")
     a.setflags(write=False)
-    return a, pos + nbytes
+    return a, end
 
 
 def _get(buf: bytes, pos: int, depth: int) -> tuple[Any, int]:
@@ -250,12 +284,23 @@ def _get(buf: bytes, pos: int, depth: int) -> tuple[Any, int]:
         if n > len(buf) - pos:  # every field takes at least a byte
             raise WireError(f"truncated: a record of {n} fields")
         fields: dict[str, Any] = {}
+        names = _NAMES
         for _ in range(n):
-            k, pos = _text(buf, pos)
+            (length,) = _U32.unpack_from(buf, pos)
+            end = pos + 4 + length
+            if end > len(buf):
+                raise WireError(f"truncated: a text of {length} bytes at {pos + 4}")
+            raw = buf[pos + 4:end]
+            k = names.get(raw)
+            if k is None:
+                k = raw.decode("utf-8")
+                if len(names) < 4096:
+                    names[raw] = k
+            pos = end
             if k in fields:
                 raise WireError(f"field {k!r} twice")
             fields[k], pos = _get(buf, pos, depth + 1)
-        return (Record(fields) if tag == _RECORD else fields), pos
+        return (Record.of(fields) if tag == _RECORD else fields), pos
     if tag == _FALSE or tag == _TRUE:
         return tag == _TRUE, pos
     if tag == _INT:
