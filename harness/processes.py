@@ -226,6 +226,8 @@ class ProcessCluster:
         self._running: list = []
         self._wake_token = b"wake " + secrets.token_bytes(16)
         self._closing = threading.Event()
+        self._cpu0: float | None = None
+        self.cpu_s: float | None = None  # the world process's CPU time over the run (all its threads)
         self._required: dict[str, tuple[str, ...]] = {}
         self._tmp = tempfile.TemporaryDirectory(prefix="easpec-processes-")
 
@@ -288,6 +290,7 @@ class ProcessCluster:
                                         if not isinstance(t, OptionalType)) for v in self._running}
         scheduler.add_after_transport(self._send_ahead)
         threading.Thread(target=self._watch, name="easpec-processes-watchdog", daemon=True).start()
+        self._cpu0 = time.process_time()
         scheduler.add_run_condition(lambda sched, view: (r := self.host_of.get(view.slot)) is None or r.lost is None)
 
     def _spawn(self, r: _Remote) -> None:
@@ -590,6 +593,8 @@ class ProcessCluster:
         """FINISH to every process still there: it reports its counts and exits."""
         if self.session is None:
             return
+        if self.cpu_s is None and self._cpu0 is not None:
+            self.cpu_s = time.process_time() - self._cpu0
         self._abandon_ahead()
         for r in self.remotes.values():
             if r.lost is None and r.abandoned:
@@ -660,6 +665,9 @@ class ProcessCluster:
         return {"mode": self.options.mode, "wire_version": wire.VERSION, "key": self.key,
                 "endpoints": list(self.listen), "timeout_s": self.options.timeout_s, "processes": procs,
                 "lost": list(self.lost), "rejected_messages": self.rejected, "rejections": list(self.rejections),
+                "world_cpu_s": None if self.cpu_s is None else round(self.cpu_s, 3),
+                "processes_cpu_s": round(sum(r.stats.get("cpu_s", 0.0) for r in self.remotes.values()
+                                             if r.stats and isinstance(r.stats.get("cpu_s"), float)), 3),
                 "message_latency_ms": _stats(one_way)}
 
 
@@ -731,6 +739,7 @@ class ElementHost:
         self.world_alive: str | None = None
         self._shared: dict[str, frozenset] = {}  # element slot -> its transferable memory fields
         self.computed: dict[str, set[str]] = {}  # element slot -> what was computed at its instant
+        self.cpu0 = time.process_time()  # the CPU time of the run counts from the handshake
 
     def _reject(self, why: str) -> None:
         self.rejected += 1
@@ -758,6 +767,7 @@ class ElementHost:
                 self.finished = True
                 return self._reply(wire.STATS, msg, {"rejected_messages": self.rejected, "steps": self.steps,
                                                      "compute_s": round(self.compute_s, 6), "pid": os.getpid(),
+                                                     "cpu_s": round(time.process_time() - self.cpu0, 3),
                                                      "first_rejection": self.rejections[0] if self.rejections else None})
             self._reject(f"unexpected {wire.KINDS[msg.kind]} message for {msg.element!r}")
             return None
@@ -797,6 +807,7 @@ class ElementHost:
             self.instant[slot] = -1
         if isinstance(body.get("world_alive"), str):
             self.world_alive = body["world_alive"]
+        self.cpu0 = time.process_time()
         return self._reply(wire.READY, msg, {"pid": os.getpid(), "host": socket.gethostname(),
                                              "elements": tuple(self.memory)})
 

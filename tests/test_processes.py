@@ -246,21 +246,33 @@ def single_run():
 
 class _Rogue:
     """A foreign peer on the run's key space: a queryable answering garbage on a process's key
-    (the world process gets its replies beside the real ones)."""
+    (the world process gets its replies beside the real ones), and a subscriber to its steps
+    publishing garbage on its results key (the lock step's channel) for the first of them."""
 
-    def __init__(self, key: str, name: str) -> None:
+    def __init__(self, key: str, name: str, published: int = 10) -> None:
         self.endpoint = free_endpoint()
         self.session = zenoh.open(zenoh_config([self.endpoint], []))
         self.answers = [b"not ours", wire.MAGIC + struct.pack("<H", 7) + b"\x00" * 30,
-                        VALID, VALID[:-3]]
+                        VALID, VALID[:-3], wire.encode(wire.Message(wire.RESULTS, 1, name, body=()))]
         self.asked = 0
+        self.published = 0
+        self.limit = published
         self.queryable = self.session.declare_queryable(f"{key}/{name}/step", self._answer)
+        self.results = self.session.declare_publisher(f"{key}/{name}/results")
+        self.steps = self.session.declare_subscriber(f"{key}/{name}/steps", self._publish)
 
     def _answer(self, query) -> None:
         self.asked += 1
         query.reply(query.key_expr, self.answers[self.asked % len(self.answers)])
 
+    def _publish(self, sample) -> None:
+        if self.published < self.limit:
+            self.published += 1
+            self.results.put(self.answers[self.published % len(self.answers)])
+
     def close(self) -> None:
+        self.steps.undeclare()
+        self.results.undeclare()
         self.queryable.undeclare()
         self.session.close()
 
@@ -282,7 +294,9 @@ def test_a_run_in_processes_gives_the_single_process_trace_bit_for_bit_despite_f
     p = split.metrics["processes"]
     assert [q["name"] for q in p["processes"]] == ["a_1", "a_1-r_1_2"] and not p["lost"]
     assert p["processes"][1]["elements"] == ["r_{1,2}"] and p["processes"][1]["steps"] == 26
-    assert rogue.asked > 0 and p["rejected_messages"] >= rogue.asked  # every foreign reply counted, none used
+    # every foreign reply and result counted, none used
+    assert rogue.asked > 0 and rogue.published == rogue.limit
+    assert p["rejected_messages"] >= rogue.asked + rogue.published
     assert p["message_latency_ms"]["median"] > 0 and p["message_latency_ms"]["count"] > 900
     json.dumps(split.metrics)  # metrics.json stays JSON
 
