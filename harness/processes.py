@@ -224,6 +224,7 @@ class ProcessCluster:
         self._pending: dict[str, _Exchange] = {}  # element slot -> the exchange computing its step now
         self._ahead: dict[str, _Exchange] = {}  # process -> the steps of the next instant, sent ahead
         self._running: list = []
+        self._definitions: dict[str, Any] = {}  # element slot -> its definition (remote ones)
         self._wake_token = b"wake " + secrets.token_bytes(16)
         self._closing = threading.Event()
         self._cpu0: float | None = None
@@ -285,6 +286,7 @@ class ProcessCluster:
         for slot in self.host_of:
             scheduler.delegate_steps(slot, self._make_step)
         scheduler.add_before_compute(self._prefetch)
+        self._definitions = {slot: self.agent.element(slot).definition for slot in self.host_of}
         self._running = [v for v in scheduler.elements.values() if not v.idle]
         self._required = {v.slot: tuple(k for k, t in v.instance.definition.inputs.items()
                                         if not isinstance(t, OptionalType)) for v in self._running}
@@ -552,7 +554,7 @@ class ProcessCluster:
             return False
         for res, slot in zip(body, expected):
             if type(res) is not tuple or len(res) != 6 or res[0] != slot \
-                    or not _valid_result(res[1:], self.agent.element(slot).definition):
+                    or not _valid_result(res[1:], self._definitions[slot]):
                 return False
         return True
 
@@ -740,6 +742,7 @@ class ElementHost:
         self._shared: dict[str, frozenset] = {}  # element slot -> its transferable memory fields
         self.computed: dict[str, set[str]] = {}  # element slot -> what was computed at its instant
         self.cpu0 = time.process_time()  # the CPU time of the run counts from the handshake
+        self._instances: dict[str, Any] = {}
 
     def _reject(self, why: str) -> None:
         self.rejected += 1
@@ -850,7 +853,9 @@ class ElementHost:
         an error reply's bytes; :class:`_Rejected` for a step that is not one of its own."""
         if slot not in self.memory:
             raise _Rejected(f"a step of {slot!r}, which this process does not run")
-        inst = self.agent.element(slot)
+        inst = self._instances.get(slot)
+        if inst is None:
+            inst = self._instances[slot] = self.agent.element(slot)
         d = inst.definition
         # only the element's own transition functions and fused steps: nothing received names code
         if not (fn_name in d.functions or fn_name in d.fused_steps.values()) or not isinstance(x, Record) \
@@ -970,6 +975,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"spec-agent: error: cannot open a Zenoh session ({exc})", file=sys.stderr)
         return 1
     host = ElementHost(module.AGENT, args.name)
+    if args.parent_pid is not None and hasattr(os, "SCHED_BATCH"):
+        # spawned beside the world process: waking it for a step must not preempt the world
+        # (which goes on with its physics meanwhile); it runs on a free core, or once the world waits
+        try:
+            os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+        except OSError:
+            pass
     prefix = f"{args.key}/{args.name}"
     lock = threading.Lock()  # Zenoh may call back from more than one thread
     done = threading.Event()
