@@ -9,6 +9,7 @@ All processes share the machine's cores (no pinning: the point is using more tha
 from __future__ import annotations
 
 import os
+import time
 
 import paper
 from stats import Table, summary
@@ -40,9 +41,11 @@ def bench_processes(cfg, table: Table) -> dict:
             options = RunOptions(behaviour=b, duration_s=cfg.processes_duration_s, world=world,
                                  settle_s=min(2.0, cfg.processes_duration_s / 2),
                                  processes=ProcessOptions(folder) if variant == "processes" else None)
+            cpu0 = time.process_time()
             result = run_experiment(module, options)
+            cpu = time.process_time() - cpu0  # this process's (the world's), startup included
             traces[variant] = result.trace
-            runs[variant].append(_figures(result.metrics))
+            runs[variant].append({**_figures(result.metrics), "this_process_cpu_s": round(cpu, 3)})
         a, s = traces["single"], traces["processes"]
         identical.append(set(a) == set(s) and all(a[k].tobytes() == s[k].tobytes() for k in a))
     for _ in range(cfg.processes_realtime_reps):
@@ -59,6 +62,16 @@ def bench_processes(cfg, table: Table) -> dict:
         table.add(SEC, f"{b} {cfg.processes_duration_s:g} s, {what}: real-time factor ({cores} cores)",
                   f"{rtf['median']:.2f}x", f"{rtf['min']:.2f}-{rtf['max']:.2f}",
                   ">= 1x" if variant == "processes" else "", rtf["median"] >= 1 if variant == "processes" else None)
+    if runs["processes"]:
+        world = summary([r["world_cpu_s"] for r in runs["processes"]])
+        procs = summary([r["processes_cpu_s"] for r in runs["processes"]])
+        single = summary([r["this_process_cpu_s"] for r in runs["single"]])
+        waited = summary([r["waited_s"] for r in runs["processes"]])
+        res["cpu_s"] = {"single_process": single, "world": world, "processes": procs, "world_waited": waited}
+        table.add(SEC, "CPU time per simulated second: one process / world process + agent processes",
+                  f"{single['median'] / cfg.processes_duration_s:.2f} / {world['median'] / cfg.processes_duration_s:.2f}"
+                  f" + {procs['median'] / cfg.processes_duration_s:.2f} s",
+                  f"world waited {waited['median']:.1f} s of the run")
     for variant in ("processes", "realtime"):
         if not runs[variant]:
             continue
@@ -86,6 +99,8 @@ def _figures(m: dict) -> dict:
         rtts = [q["round_trip_ms"]["median"] for q in p["processes"] if q["round_trip_ms"]]
         out.update(latency_median_ms=lat["median"], latency_p99_ms=lat["p99"],
                    round_trip_median_ms=max(rtts) if rtts else float("nan"),
+                   world_cpu_s=p.get("world_cpu_s") or float("nan"), processes_cpu_s=p.get("processes_cpu_s", 0.0),
+                   waited_s=sum(q.get("waited_s", 0.0) for q in p["processes"]),
                    processes=[{"name": q["name"], "steps": q["steps"], "round_trip_ms": q["round_trip_ms"],
                                "compute_ms": q["compute_ms"]} for q in p["processes"]], lost=p["lost"])
     if "realtime" in m:

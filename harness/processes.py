@@ -4,16 +4,24 @@ that a run split over processes computes exactly what the single process compute
 The world process keeps the simulated world, the devices, the clocks and the order of events
 (the :class:`~easpec.runtime.scheduler.Scheduler`); a *process* is a group of an agent's virtual
 elements (its virtual effectors, receptors and control subsystem, or one virtual receptor on
-its own), whose memory lives there. When such an element is due, the world process sends it its
-instant-i input buffers (a ``step`` message, runtime/wire.py); the process computes the step
-with its own memory, keeps the memory for i+1, and replies the outputs, the memory fields that
-can cross processes (opaque ones such as a kinematic model stay), the ``??`` fallbacks taken
-and, when recorded, the named values. The world process commits and transports as usual
-(:meth:`Scheduler.delegate_steps`).
+its own), whose memory lives there. When elements of a process are due at an instant, the world
+process sends that process one ``steps`` message (runtime/wire.py) with each one's instant-i
+input buffers; the process computes each step with its own memory, keeps the memory for i+1, and
+replies one ``results`` message: per element the outputs, the memory fields that can cross
+processes (opaque ones such as a kinematic model stay), the ``??`` fallbacks taken and, when
+recorded, the named values. The world process commits and transports as usual
+(:meth:`Scheduler.delegate_steps`). The steps of the next instant are sent as soon as the
+transport of this one is done, so that the processes compute them while the world moves its
+physics and devices to that instant; they are used only if the elements, steps and input values
+due then are exactly those sent (a fault hook may change an input in between: then they are
+sent again).
 
-Transport: Zenoh queries (``get``/``reply``) in peer mode, no router: the world process listens
-on an endpoint (loopback by default), every process connects to it; multicast scouting is off.
-A process that does not answer within the timeout (killed, hung, its machine gone) is *lost*:
+Transport: Zenoh publisher/subscriber pairs in peer mode, no router (express, reliable; steps on
+``PREFIX/PROCESS/steps``, results on ``PREFIX/PROCESS/results``, both taken from channels on the
+main threads, so that no Python callback waits for the GIL), and a query (``PREFIX/PROCESS/step``)
+for the handshake and the end. The world process listens on an endpoint (loopback by default),
+every process connects to it; multicast scouting is off. A process whose liveliness token goes
+(killed, crashed, its machine gone) or that does not answer within the timeout (hung) is *lost*:
 its elements stop stepping, their outputs age, consumers' ``within`` limits make them treat the
 data as missing, the real effectors hold their last command, and metrics.json names the lost
 process. A message that is not ours (foreign bytes, another version, a wrong element or
