@@ -3,8 +3,9 @@
 paper's behaviour for some simulated seconds in one process and with each agent's virtual
 elements in a process of its own (buffers over Zenoh on loopback, lock step), the runs
 interleaved: real-time factor of each, the per-message latency measured over Zenoh (half of a
-round trip less the remote compute, median and p99), and whether the traces are identical bit
-for bit; then runs paced to the wall clock (--realtime), with the latency measured in that mode.
+round trip less the remote compute, median and p99), the CPU time spent (this process's for one
+process, startup included; the world process's and the agent processes' over the loop, as
+metrics.json reports them) and whether the traces are identical bit for bit; then runs paced to the wall clock (--realtime), with the latency measured in that mode.
 All processes share the machine's cores (no pinning: the point is using more than one)."""
 from __future__ import annotations
 
@@ -68,7 +69,7 @@ def bench_processes(cfg, table: Table) -> dict:
         single = summary([r["this_process_cpu_s"] for r in runs["single"]])
         waited = summary([r["waited_s"] for r in runs["processes"]])
         res["cpu_s"] = {"single_process": single, "world": world, "processes": procs, "world_waited": waited}
-        table.add(SEC, "CPU time per simulated second: one process / world process + agent processes",
+        table.add(SEC, "CPU s per simulated s: one process (whole run) / world process (loop) + agent processes",
                   f"{single['median'] / cfg.processes_duration_s:.2f} / {world['median'] / cfg.processes_duration_s:.2f}"
                   f" + {procs['median'] / cfg.processes_duration_s:.2f} s",
                   f"world waited {waited['median']:.1f} s of the run")
