@@ -301,6 +301,23 @@ def test_a_run_in_processes_gives_the_single_process_trace_bit_for_bit_despite_f
     json.dumps(split.metrics)  # metrics.json stays JSON
 
 
+def test_steps_sent_ahead_that_a_fault_invalidates_are_computed_again_identically():
+    """A link fault replaces e_{1,1}'s input after the transport and a freeze holds c_1 back: the
+    steps sent ahead for those instants asked for other inputs or for a step that does not run,
+    so they are sent again (and the process computes that step again from the same memory); the
+    trace stays the single-process one, bit for bit."""
+    faults = ["stale:e_1_1.^c_x e_{1,1}:0.3-0.33", "freeze:c_1:0.5-0.53"]
+    options = dict(duration_s=0.7, settle_s=0.1)
+    single = run_experiment(a_1, RunOptions("pb_eol_eih", **options), faults=FaultPlan(faults))
+    split_plan = FaultPlan(faults)
+    split = run_experiment(a_1, RunOptions("pb_eol_eih", **options, processes=ProcessOptions(GENERATED)),
+                           faults=split_plan)
+    assert all(f.injected > 0 for f in split_plan.faults)
+    assert not _traces_equal(single.trace, split.trace)
+    assert single.metrics["stale_inputs_by_buffer"] == split.metrics["stale_inputs_by_buffer"]
+    assert not split.metrics["processes"]["lost"] and split.metrics["processes"]["rejected_messages"] == 0
+
+
 def test_a_killed_agent_process_is_named_and_the_arm_holds():
     plan = FaultPlan([])  # no fault: it logs and checks every motor command
     r = run_experiment(a_1, RunOptions("pb_eol_eih", duration_s=1.0, settle_s=0.2, processes=ProcessOptions(
