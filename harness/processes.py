@@ -50,6 +50,7 @@ from typing import Any, Callable, Mapping
 
 from easpec.runtime import wire
 from easpec.runtime.agent import AgentDefinition, FallbackCounter, StepContext, spec_location
+from easpec.runtime.primitives import freeze
 from easpec.runtime.value_types import (
     OpaqueType,
     OptionalType,
@@ -231,6 +232,10 @@ class ProcessCluster:
         self._token: Any = None
         self._pending: dict[str, _Exchange] = {}  # element slot -> the exchange computing its step now
         self._ahead: dict[str, _Exchange] = {}  # process -> the steps of the next instant, sent ahead
+        self._chained: dict[str, _Exchange] = {}  # process -> the steps of the instant after, chained
+        self._links_into: dict[tuple[str, str], list[tuple[str, str]]] = {}  # (consumer, input) -> producers
+        #: whether the steps of the instant after the next are sent along when they can be (chained)
+        self.chain = True
         self._running: list = []
         self._definitions: dict[str, Any] = {}  # element slot -> its definition (remote ones)
         self._wake_token = b"wake " + secrets.token_bytes(16)
@@ -295,6 +300,8 @@ class ProcessCluster:
             scheduler.delegate_steps(slot, self._make_step)
         scheduler.add_before_compute(self._prefetch)
         self._definitions = {slot: self.agent.element(slot).definition for slot in self.host_of}
+        for ln in self.agent.links:
+            self._links_into.setdefault((ln.consumer, ln.consumer_buffer), []).append((ln.producer, ln.producer_buffer))
         self._running = [v for v in scheduler.elements.values() if not v.idle]
         self._required = {v.slot: tuple(k for k, t in v.instance.definition.inputs.items()
                                         if not isinstance(t, OptionalType)) for v in self._running}
@@ -404,17 +411,32 @@ class ProcessCluster:
             return self._step(r, view, definition, slot, x, ctx)
         return step
 
-    def _send(self, r: _Remote, steps: list[tuple], time_us: int) -> "_Exchange":
+    def _send(self, r: _Remote, steps: list[tuple], time_us: int,
+              then: tuple[list[tuple], int, dict] | None = None) -> "_Exchange":
         """One ``steps`` message to ``r``: every (view, slot, x, named) in it, in the scheduler's
-        order; the reply is collected when the first of them is needed (:meth:`_Exchange.wait`)."""
+        order; the reply is collected when the first of them is needed (:meth:`_Exchange.wait`).
+        ``then``: (steps, time, links) of the instant after, chained in the same message (the
+        process answers them apart, as sequence + 1): links, element slot -> ((input, producer,
+        buffer, fresh), ...), are inputs the process takes from the outputs of the first steps."""
         seq = self._next()
-        body = tuple((view.slot, view.step, slot, x, view.instance.period_us * 1e-6, named)
-                     for view, slot, x, named in steps)
+        body: tuple[tuple, ...] = tuple((view.slot, view.step, slot, x, view.instance.period_us * 1e-6, named)
+                                        for view, slot, x, named in steps)
+        follower = None
+        if then is not None:
+            steps2, time2, links = then
+            body += tuple((view.slot, view.step, slot, x, view.instance.period_us * 1e-6, named, links[view.slot])
+                          for view, slot, x, named in steps2)
+            seq2 = self._next()
         payload = wire.encode(wire.Message(wire.STEPS, seq, r.group.name, 0, time_us, body))
         t0 = time.perf_counter()
         r.publisher.put(payload)
-        return _Exchange(r, seq, {view.slot: (view.step, slot) for view, slot, _, _ in steps},
-                         {view.slot: x for view, _, x, _ in steps}, t0)
+        leader = _Exchange(r, seq, {view.slot: (view.step, slot) for view, slot, _, _ in steps},
+                           {view.slot: x for view, _, x, _ in steps}, t0, time_us)
+        if then is not None:
+            follower = _Exchange(r, seq2, {view.slot: (view.step, slot) for view, slot, _, _ in steps2},
+                                 {view.slot: x for view, _, x, _ in steps2}, t0, time2, links, leader)
+            self._chained[r.group.name] = follower
+        return leader
 
     def _due_steps(self, scheduler, views, at_us: int | None) -> dict[str, list]:
         """The remote steps among ``views``, by process: (view, slot, x at ``at_us``, named)."""
@@ -443,10 +465,59 @@ class ProcessCluster:
         if not ticks:
             return
         t_next = min(t for _, t in ticks)
+        chained, self._chained = self._chained, {}
+        for name, exchange in chained.items():  # the steps of this instant, sent with the last ones
+            if exchange.time_us == t_next and exchange.leader is not None and exchange.leader.results is not None:
+                self._ahead[name] = exchange
+            else:
+                exchange.remote.abandoned.add(exchange.sequence)
         due = [v for v, t in ticks if t == t_next and v.slot in self.host_of
-               and all(v.inputs[k] is not None for k in self._required[v.slot])]
+               and self.host_of[v.slot].group.name not in self._ahead and self._ready_now(v)]
+        if not due:
+            return
+        # and the instant after it: a process's steps whose inputs are all known now or are outputs
+        # of its own steps at t_next, which it computes first (two instants for one message sent)
+        after = [(v, t if t > t_next else t + v.instance.period_us) for v, t in ticks]
+        t_after = min(t for _, t in after)
+        at_next = {v.slot for v, t in ticks if t == t_next}
         for name, steps in self._due_steps(scheduler, due, t_next).items():
-            self._ahead[name] = self._send(self.remotes[name], steps, t_next)
+            r = self.remotes[name]
+            then = None
+            if self.chain:
+                first = {view.slot for view, _, _, _ in steps}
+                links: dict[str, tuple] = {}
+                second = []
+                for v, t in after:
+                    if t != t_after or v.slot in first or self.host_of.get(v.slot) is not r or not self._ready_now(v):
+                        continue
+                    found = self._chain_links(v.slot, at_next, first, t_after - t_next)
+                    if found is not None:
+                        second.append(v)
+                        links[v.slot] = found
+                for steps2 in self._due_steps(scheduler, second, t_after).values():
+                    then = (steps2, t_after, links)
+            self._ahead[name] = self._send(r, steps, t_next, then)
+
+    def _ready_now(self, v) -> bool:
+        inputs = v.inputs
+        return all(inputs[k] is not None for k in self._required[v.slot])
+
+    def _chain_links(self, slot: str, stepping: set[str], leading: set[str], gap_us: int) -> tuple | None:
+        """How ``slot``'s inputs at the instant after the next come from the steps ``leading`` of
+        its own process at the next one: ((input, producer, buffer, within its age limit), ...);
+        None when one of them comes from an element ``stepping`` then that is not among them."""
+        links = []
+        ages = self._definitions[slot].max_age_us
+        for k in self._definitions[slot].inputs:
+            sources = self._links_into.get((slot, k), ())
+            if len(sources) > 1:
+                return None
+            for producer, buffer in sources:
+                if producer in leading:
+                    links.append((k, producer, buffer, not (k in ages and gap_us > ages[k])))
+                elif producer in stepping:
+                    return None
+        return tuple(links)
 
     def _gone(self, r: _Remote, sample) -> None:
         """The liveliness callback: the process's token is gone (it died): wake a wait for it."""
@@ -473,12 +544,25 @@ class ProcessCluster:
                 if since is not None and now - since > self.options.timeout_s:
                     self._wake(r)
 
-    def _abandon_ahead(self, name: str | None = None) -> None:
-        """Steps sent ahead that will not be used: their answers are dropped when they come."""
+    def _abandon_ahead(self, name: str | None = None, chained: bool = False) -> None:
+        """Steps sent ahead that will not be used: their answers are dropped when they come (and
+        those of the steps chained after them: the process took their inputs from these)."""
         for n in [name] if name is not None else list(self._ahead):
             exchange = self._ahead.pop(n, None)
             if exchange is not None:
-                exchange.remote.abandoned.add(exchange.sequence)
+                self._abandon(exchange)
+        if chained:
+            for n in [name] if name is not None else list(self._chained):
+                exchange = self._chained.pop(n, None)
+                if exchange is not None:
+                    self._abandon(exchange)
+
+    def _abandon(self, exchange: "_Exchange") -> None:
+        exchange.remote.abandoned.add(exchange.sequence)
+        follower = self._chained.get(exchange.remote.group.name)
+        if follower is not None and follower.leader is exchange:
+            del self._chained[exchange.remote.group.name]
+            follower.remote.abandoned.add(follower.sequence)
 
     def _prefetch(self, scheduler, views) -> None:
         """Before an instant's steps: one message to every process with an element due now (the
@@ -490,7 +574,7 @@ class ProcessCluster:
             exchange = self._ahead.pop(name, None)
             if exchange is None or not exchange.asked(steps):
                 if exchange is not None:
-                    exchange.remote.abandoned.add(exchange.sequence)
+                    self._abandon(exchange)
                 exchange = self._send(self.remotes[name], steps, scheduler.time_us)
             for view, _, _, _ in steps:
                 self._pending[view.slot] = exchange
@@ -593,7 +677,7 @@ class ProcessCluster:
         while self._kills and self._kills[-1][0] <= t_s + 1e-12:
             _, name = self._kills.pop()
             r = self.remotes[name]
-            self._abandon_ahead(name)  # killed before it answered
+            self._abandon_ahead(name, chained=True)  # killed before it answered
             if r.child is not None and r.child.poll() is None:
                 os.kill(r.child.pid, signal.SIGKILL)
                 r.child.wait(timeout=10)
@@ -605,7 +689,7 @@ class ProcessCluster:
             return
         if self.cpu_s is None and self._cpu0 is not None:
             self.cpu_s = time.process_time() - self._cpu0
-        self._abandon_ahead()
+        self._abandon_ahead(chained=True)
         for r in self.remotes.values():
             if r.lost is None and r.abandoned:
                 time.sleep(0.05)  # the answers to steps sent ahead for an instant that did not come
@@ -700,10 +784,12 @@ def _valid_result(result: tuple, definition) -> bool:
 class _Exchange:
     """One ``steps`` message in flight and, once awaited, its checked results."""
 
-    __slots__ = ("remote", "sequence", "expected", "inputs", "t0", "results", "done")
+    __slots__ = ("remote", "sequence", "expected", "inputs", "t0", "time_us", "chained", "leader", "results", "done")
 
-    def __init__(self, remote: _Remote, sequence: int, expected: dict, inputs: dict, t0: float) -> None:
+    def __init__(self, remote: _Remote, sequence: int, expected: dict, inputs: dict, t0: float, time_us: int = 0,
+                 chained: dict | None = None, leader: "_Exchange | None" = None) -> None:
         self.remote, self.sequence, self.expected, self.inputs, self.t0 = remote, sequence, expected, inputs, t0
+        self.time_us, self.chained, self.leader = time_us, chained or {}, leader
         self.results: dict | None = None
         self.done = False
 
@@ -716,6 +802,18 @@ class _Exchange:
             if view.slot != expected_slot or expected != (view.step, slot):
                 return False
             sent = self.inputs[expected_slot]
+            links = self.chained.get(expected_slot)
+            if links:  # what the process took from its own outputs must be what the world delivered
+                sent = dict(sent)
+                leading = self.leader.results if self.leader is not None else None
+                if leading is None:
+                    return False
+                for k, producer, buffer, fresh in links:
+                    out = leading[producer][0] if producer in leading else None
+                    if out is None:
+                        return False
+                    if buffer in out:
+                        sent[k] = out[buffer] if fresh else None
             for k, v in x.items():
                 if sent[k] is not v:
                     return False
@@ -751,14 +849,17 @@ class ElementHost:
         self.computed: dict[str, set[str]] = {}  # element slot -> what was computed at its instant
         self.cpu0 = time.process_time()  # the CPU time of the run counts from the handshake
         self._instances: dict[str, Any] = {}
+        self.last_out: dict[str, Mapping[str, Any]] = {}  # element slot -> the outputs of its last step
 
     def _reject(self, why: str) -> None:
         self.rejected += 1
         if len(self.rejections) < 10:
             self.rejections.append(why)
 
-    def handle(self, data: bytes, kinds: tuple[int, ...] | None = None) -> bytes | None:
-        """``kinds``: the message kinds accepted (on the steps channel, only steps)."""
+    def handle(self, data: bytes, kinds: tuple[int, ...] | None = None,
+               send: Callable[[bytes], None] | None = None) -> bytes | None:
+        """``kinds``: the message kinds accepted (on the steps channel, only steps); ``send``: how a
+        first reply goes out before the last one is computed (steps of two instants)."""
         try:
             msg = wire.decode(data)
         except wire.WireError as exc:
@@ -771,7 +872,7 @@ class ElementHost:
             if msg.kind == wire.INIT:
                 return self._init(msg)
             if msg.kind == wire.STEPS:
-                return self._steps(msg)
+                return self._steps(msg, send)
             if msg.kind == wire.STEP:
                 return self._step(msg)
             if msg.kind == wire.FINISH and msg.element == self.name:
@@ -834,7 +935,7 @@ class ElementHost:
         return self._reply(wire.RESULT, msg, {"out": out, "mem": mem, "fallbacks": fallbacks, "named": named,
                                               "compute_us": compute_us})
 
-    def _steps(self, msg: wire.Message) -> bytes | None:
+    def _steps(self, msg: wire.Message, send: Callable[[bytes], None] | None = None) -> bytes | None:
         """A ``steps`` message: the steps of this process's elements due at one instant, each
         computed from its own snapshot (nothing one computes is read by another at this
         instant), in the order given (the scheduler's); one ``results`` reply."""
@@ -843,17 +944,52 @@ class ElementHost:
             raise _Rejected(f"a malformed steps message for {msg.element!r}")
         seen = set()
         for item in body:
-            if type(item) is not tuple or len(item) != 6 or type(item[0]) is not str or type(item[1]) is not int \
-                    or item[0] in seen:
+            if type(item) is not tuple or len(item) not in (6, 7) or type(item[0]) is not str \
+                    or type(item[1]) is not int or item[0] in seen or (len(item) == 7 and not self._links_ok(item)):
                 raise _Rejected("a malformed steps message")
             seen.add(item[0])
-        results = []
-        for slot, instant, fn_name, x, period, named in body:
+        results: list[tuple] = []
+        first = True
+        for item in body:
+            slot, instant, fn_name, x, period, named = item[:6]
+            if len(item) == 7 and first:  # the instant after: the first steps' results go out now
+                first = False
+                if results:
+                    reply = self._reply(wire.RESULTS, msg, tuple(results))
+                    if send is None:
+                        return reply
+                    send(reply)
+                msg = wire.Message(msg.kind, msg.sequence + 1, msg.element, msg.instant, msg.time_us, msg.body)
+                results = []
+            elif len(item) == 6 and not first:
+                raise _Rejected("a malformed steps message")
+            if len(item) == 7:  # chained: these inputs are outputs of this process's last steps
+                fields = dict(x)
+                for k, producer, buffer, fresh in item[6]:
+                    out = self.last_out.get(producer)
+                    if out is None:
+                        return self._reply(wire.ERROR, msg, {"message": f"step {instant} of {slot} reads "
+                                                             f"{producer}'s outputs, which it never computed"})
+                    if buffer in out:
+                        fields[k] = freeze(out[buffer]) if fresh else None
+                x = Record.of(fields)
             result = self._compute(msg, slot, instant, fn_name, x, period, named)
             if type(result) is bytes:
                 return result
             results.append((slot, *result))
         return self._reply(wire.RESULTS, msg, tuple(results))
+
+    def _links_ok(self, item: tuple) -> bool:
+        """A chained step's links name inputs of the element and outputs of this process's own."""
+        links = item[6]
+        if type(links) is not tuple or item[0] not in self.memory:
+            return False
+        inputs = self.agent.element(item[0]).definition.inputs
+        for link in links:
+            if type(link) is not tuple or len(link) != 4 or link[0] not in inputs or link[1] not in self.memory \
+                    or type(link[3]) is not bool or link[2] not in self.agent.element(link[1]).definition.outputs:
+                return False
+        return True
 
     def _compute(self, msg: wire.Message, slot: str, instant: int, fn_name: Any, x: Any, period: Any,
                  named: Any) -> tuple | bytes:
@@ -893,6 +1029,7 @@ class ElementHost:
         self.compute_s += dt
         self.steps += 1
         self.pending.setdefault(slot, {}).update(mem)
+        self.last_out[slot] = out
         shared = self._shared.get(slot)
         if shared is None:
             shared = self._shared[slot] = frozenset(k for k, t in d.memory.items() if transferable(t))
@@ -1022,7 +1159,7 @@ def main(argv: list[str] | None = None) -> int:
             if done.is_set():
                 break
             with lock:
-                reply = host.handle(sample.payload.to_bytes(), (wire.STEPS,))
+                reply = host.handle(sample.payload.to_bytes(), (wire.STEPS,), results.put)
             if reply is not None:
                 results.put(reply)
     except KeyboardInterrupt:

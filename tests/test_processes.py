@@ -247,7 +247,7 @@ def single_run():
 class _Rogue:
     """A foreign peer on the run's key space: a queryable answering garbage on a process's key
     (the world process gets its replies beside the real ones), and a subscriber to its steps
-    publishing garbage on its results key (the lock step's channel) for the first of them."""
+    publishing garbage on its results key (the lock step's channel) when it sees the first."""
 
     def __init__(self, key: str, name: str, published: int = 10) -> None:
         self.endpoint = free_endpoint()
@@ -266,7 +266,7 @@ class _Rogue:
         query.reply(query.key_expr, self.answers[self.asked % len(self.answers)])
 
     def _publish(self, sample) -> None:
-        if self.published < self.limit:
+        while self.published < self.limit:  # all at the first step seen: early in the run, all counted by its end
             self.published += 1
             self.results.put(self.answers[self.published % len(self.answers)])
 
