@@ -4,16 +4,24 @@ that a run split over processes computes exactly what the single process compute
 The world process keeps the simulated world, the devices, the clocks and the order of events
 (the :class:`~easpec.runtime.scheduler.Scheduler`); a *process* is a group of an agent's virtual
 elements (its virtual effectors, receptors and control subsystem, or one virtual receptor on
-its own), whose memory lives there. When such an element is due, the world process sends it its
-instant-i input buffers (a ``step`` message, runtime/wire.py); the process computes the step
-with its own memory, keeps the memory for i+1, and replies the outputs, the memory fields that
-can cross processes (opaque ones such as a kinematic model stay), the ``??`` fallbacks taken
-and, when recorded, the named values. The world process commits and transports as usual
-(:meth:`Scheduler.delegate_steps`).
+its own), whose memory lives there. When elements of a process are due at an instant, the world
+process sends that process one ``steps`` message (runtime/wire.py) with each one's instant-i
+input buffers; the process computes each step with its own memory, keeps the memory for i+1, and
+replies one ``results`` message: per element the outputs, the memory fields that can cross
+processes (opaque ones such as a kinematic model stay), the ``??`` fallbacks taken and, when
+recorded, the named values. The world process commits and transports as usual
+(:meth:`Scheduler.delegate_steps`). The steps of the next instant are sent as soon as the
+transport of this one is done, so that the processes compute them while the world moves its
+physics and devices to that instant; they are used only if the elements, steps and input values
+due then are exactly those sent (a fault hook may change an input in between: then they are
+sent again).
 
-Transport: Zenoh queries (``get``/``reply``) in peer mode, no router: the world process listens
-on an endpoint (loopback by default), every process connects to it; multicast scouting is off.
-A process that does not answer within the timeout (killed, hung, its machine gone) is *lost*:
+Transport: Zenoh publisher/subscriber pairs in peer mode, no router (express, reliable; steps on
+``PREFIX/PROCESS/steps``, results on ``PREFIX/PROCESS/results``, both taken from channels on the
+main threads, so that no Python callback waits for the GIL), and a query (``PREFIX/PROCESS/step``)
+for the handshake and the end. The world process listens on an endpoint (loopback by default),
+every process connects to it; multicast scouting is off. A process whose liveliness token goes
+(killed, crashed, its machine gone) or that does not answer within the timeout (hung) is *lost*:
 its elements stop stepping, their outputs age, consumers' ``within`` limits make them treat the
 data as missing, the real effectors hold their last command, and metrics.json names the lost
 process. A message that is not ours (foreign bytes, another version, a wrong element or
@@ -42,6 +50,7 @@ from typing import Any, Callable, Mapping
 
 from easpec.runtime import wire
 from easpec.runtime.agent import AgentDefinition, FallbackCounter, StepContext, spec_location
+from easpec.runtime.primitives import freeze
 from easpec.runtime.value_types import (
     OpaqueType,
     OptionalType,
@@ -182,7 +191,13 @@ class RemoteStepError(RuntimeError):
 @dataclass
 class _Remote:
     group: ProcessGroup
-    querier: Any = None
+    publisher: Any = None  # PREFIX/NAME/steps, express: each message goes out at once
+    subscribers: list = field(default_factory=list)  # its results, and its liveliness
+    results: Any = None  # the subscriber (a channel) of PREFIX/NAME/results
+    gone: bool = False  # its liveliness token was dropped: it died
+    waiting_since: float | None = None  # when the world began to wait for it (the watchdog's)
+    abandoned: set[int] = field(default_factory=set)  # sequences of steps sent ahead and not used
+    waits: list[float] = field(default_factory=list)  # how long the world waited for each answer
     child: subprocess.Popen | None = None
     stderr: Path | None = None
     pid: int | None = None
@@ -215,7 +230,19 @@ class ProcessCluster:
         self._scheduler: Any = None
         self._kills = sorted(((t, name) for name, t in options.kill), reverse=True)
         self._token: Any = None
-        self._pending: dict[str, tuple] = {}  # element slot -> (instant, fn, sequence, replies, t0)
+        self._pending: dict[str, _Exchange] = {}  # element slot -> the exchange computing its step now
+        self._ahead: dict[str, _Exchange] = {}  # process -> the steps of the next instant, sent ahead
+        self._chained: dict[str, _Exchange] = {}  # process -> the steps of the instant after, chained
+        self._links_into: dict[tuple[str, str], list[tuple[str, str]]] = {}  # (consumer, input) -> producers
+        #: whether the steps of the instant after the next are sent along when they can be (chained)
+        self.chain = True
+        self._running: list = []
+        self._definitions: dict[str, Any] = {}  # element slot -> its definition (remote ones)
+        self._wake_token = b"wake " + secrets.token_bytes(16)
+        self._closing = threading.Event()
+        self._cpu0: float | None = None
+        self.cpu_s: float | None = None  # the world process's CPU time over the run (all its threads)
+        self._required: dict[str, tuple[str, ...]] = {}
         self._tmp = tempfile.TemporaryDirectory(prefix="easpec-processes-")
 
     # ---- starting ----
@@ -252,9 +279,16 @@ class ProcessCluster:
         self._token = self.session.liveliness().declare_token(f"{self.key}/world/alive")
         for g in groups:
             r = _Remote(g)
-            r.querier = self.session.declare_querier(
-                f"{self.key}/{g.name}/step", target=self.zenoh.QueryTarget.ALL,
-                consolidation=self.zenoh.ConsolidationMode.NONE, timeout=self.options.timeout_s)
+            r.publisher = self.session.declare_publisher(
+                f"{self.key}/{g.name}/steps", express=True, congestion_control=self.zenoh.CongestionControl.BLOCK,
+                reliability=self.zenoh.Reliability.RELIABLE, priority=self.zenoh.Priority.REAL_TIME)
+            # the results through a channel: taken on the main thread, no Python callback (which
+            # would wait for the GIL while the world computes)
+            r.results = self.session.declare_subscriber(f"{self.key}/{g.name}/results",
+                                                        self.zenoh.handlers.FifoChannel(64))
+            r.subscribers.append(r.results)
+            r.subscribers.append(self.session.liveliness().declare_subscriber(
+                f"{self.key}/{g.name}/alive", lambda sample, r=r: self._gone(r, sample)))
             self.remotes[g.name] = r
             for slot in g.elements:
                 self.host_of[slot] = r
@@ -265,6 +299,15 @@ class ProcessCluster:
         for slot in self.host_of:
             scheduler.delegate_steps(slot, self._make_step)
         scheduler.add_before_compute(self._prefetch)
+        self._definitions = {slot: self.agent.element(slot).definition for slot in self.host_of}
+        for ln in self.agent.links:
+            self._links_into.setdefault((ln.consumer, ln.consumer_buffer), []).append((ln.producer, ln.producer_buffer))
+        self._running = [v for v in scheduler.elements.values() if not v.idle]
+        self._required = {v.slot: tuple(k for k, t in v.instance.definition.inputs.items()
+                                        if not isinstance(t, OptionalType)) for v in self._running}
+        scheduler.add_after_transport(self._send_ahead)
+        threading.Thread(target=self._watch, name="easpec-processes-watchdog", daemon=True).start()
+        self._cpu0 = time.process_time()
         scheduler.add_run_condition(lambda sched, view: (r := self.host_of.get(view.slot)) is None or r.lost is None)
 
     def _spawn(self, r: _Remote) -> None:
@@ -333,26 +376,31 @@ class ProcessCluster:
         return self._sequence
 
     def _decode(self, reply, seq: int, element: str, kinds: tuple[int, ...]) -> wire.Message | None:
-        """The reply as our message, or None (counted) if it is not one."""
+        """A query's reply as our message, or None (counted) if it is not one."""
         sample = reply.ok
-        why = None
         if sample is None:
-            why = "an error reply"
-        else:
-            try:
-                msg = wire.decode(sample.payload.to_bytes())
-            except wire.WireError as exc:
-                why = str(exc)
-            else:
-                if msg.kind not in kinds or msg.sequence != seq or msg.element != element:
-                    why = (f"unexpected {wire.KINDS.get(msg.kind)} #{msg.sequence} for {msg.element!r} "
-                           f"(waiting for #{seq} of {element!r})")
-                else:
-                    return msg
-        self.rejected += 1
-        if len(self.rejections) < 10:
-            self.rejections.append(why)
-        return None
+            self._decode_failed("an error reply")
+            return None
+        return self._decode_bytes(sample.payload.to_bytes(), seq, element, kinds)
+
+    def _decode_bytes(self, data: bytes, seq: int, element: str, kinds: tuple[int, ...],
+                      abandoned: set[int] | None = None) -> wire.Message | None:
+        """``data`` as our message answering #``seq``, or None (counted) if it is not one: foreign
+        bytes, another kind, element or sequence (a second or a late answer). The answer to a
+        request in ``abandoned`` (steps sent ahead, not used) is dropped without counting."""
+        try:
+            msg = wire.decode(data)
+        except wire.WireError as exc:
+            self._decode_failed(str(exc))
+            return None
+        if abandoned and msg.sequence in abandoned and msg.element == element and msg.kind in kinds:
+            abandoned.discard(msg.sequence)
+            return None
+        if msg.kind not in kinds or msg.sequence != seq or msg.element != element:
+            self._decode_failed(f"unexpected {wire.KINDS.get(msg.kind)} #{msg.sequence} for {msg.element!r} "
+                                f"(waiting for #{seq} of {element!r})")
+            return None
+        return msg
 
     # ---- stepping ----
     def _make_step(self, view, slot: str) -> Callable:
@@ -363,59 +411,244 @@ class ProcessCluster:
             return self._step(r, view, definition, slot, x, ctx)
         return step
 
-    def _request(self, r: _Remote, view, slot: str, x: Record, named: bool) -> tuple:
+    def _send(self, r: _Remote, steps: list[tuple], time_us: int,
+              then: tuple[list[tuple], int, dict] | None = None) -> "_Exchange":
+        """One ``steps`` message to ``r``: every (view, slot, x, named) in it, in the scheduler's
+        order; the reply is collected when the first of them is needed (:meth:`_Exchange.wait`).
+        ``then``: (steps, time, links) of the instant after, chained in the same message (the
+        process answers them apart, as sequence + 1): links, element slot -> ((input, producer,
+        buffer, fresh), ...), are inputs the process takes from the outputs of the first steps."""
         seq = self._next()
-        payload = wire.encode(wire.Message(
-            wire.STEP, seq, view.slot, view.step, self._scheduler.time_us,
-            {"fn": slot, "x": x, "period": view.instance.period_us * 1e-6, "named": named}))
-        return seq, r.querier.get(payload=payload), time.perf_counter()
+        body: tuple[tuple, ...] = tuple((view.slot, view.step, slot, x, view.instance.period_us * 1e-6, named)
+                                        for view, slot, x, named in steps)
+        follower = None
+        if then is not None:
+            steps2, time2, links = then
+            body += tuple((view.slot, view.step, slot, x, view.instance.period_us * 1e-6, named, links[view.slot])
+                          for view, slot, x, named in steps2)
+            seq2 = self._next()
+        payload = wire.encode(wire.Message(wire.STEPS, seq, r.group.name, 0, time_us, body))
+        t0 = time.perf_counter()
+        r.publisher.put(payload)
+        leader = _Exchange(r, seq, {view.slot: (view.step, slot) for view, slot, _, _ in steps},
+                           {view.slot: x for view, _, x, _ in steps}, t0, time_us)
+        if then is not None:
+            follower = _Exchange(r, seq2, {view.slot: (view.step, slot) for view, slot, _, _ in steps2},
+                                 {view.slot: x for view, _, x, _ in steps2}, t0, time2, links, leader)
+            self._chained[r.group.name] = follower
+        return leader
 
-    def _prefetch(self, scheduler, views) -> None:
-        """Before an instant's steps: send the step of every element of another process due now,
-        so that elements in different processes compute at once (each from the snapshot at i)."""
+    def _due_steps(self, scheduler, views, at_us: int | None) -> dict[str, list]:
+        """The remote steps among ``views``, by process: (view, slot, x at ``at_us``, named)."""
+        due: dict[str, list] = {}
         for view in views:
             r = self.host_of.get(view.slot)
-            if r is None or r.lost is not None or len(view.step_functions) != 1:
+            if r is None or r.lost is not None:
                 continue
-            slot = view.step_functions[0]
-            self._pending[view.slot] = (view.step, slot, *self._request(
-                r, view, slot, scheduler.step_inputs(view.slot), view.observes_named_values))
+            functions = view.step_functions
+            if len(functions) != 1:  # debug mode: each function on its own, when it is computed
+                continue
+            due.setdefault(r.group.name, []).append(
+                (view, functions[0], scheduler.step_inputs(view.slot, at_us), view.observes_named_values))
+        return due
+
+    def _send_ahead(self, scheduler) -> None:
+        """After the transport of an instant: the steps of the next instant, sent now, so that the
+        processes compute them while the world moves to it (physics, devices). Nothing the world
+        does in between changes a buffer, except what the hooks after this one do (faults): at
+        that instant the steps are used only if what they were sent is still what they read,
+        value for value (:meth:`_prefetch`), else sent again."""
+        self._abandon_ahead()
+        now = scheduler.time_us
+        ticks = [(v, v.next_tick_us if v.next_tick_us > now else v.next_tick_us + v.instance.period_us)
+                 for v in self._running]
+        if not ticks:
+            return
+        t_next = min(t for _, t in ticks)
+        chained, self._chained = self._chained, {}
+        for name, exchange in chained.items():  # the steps of this instant, sent with the last ones
+            if exchange.time_us == t_next and exchange.leader is not None and exchange.leader.results is not None:
+                self._ahead[name] = exchange
+            else:
+                exchange.remote.abandoned.add(exchange.sequence)
+        due = [v for v, t in ticks if t == t_next and v.slot in self.host_of
+               and self.host_of[v.slot].group.name not in self._ahead and self._ready_now(v)]
+        if not due:
+            return
+        # and the instant after it: a process's steps whose inputs are all known now or are outputs
+        # of its own steps at t_next, which it computes first (two instants for one message sent)
+        after = [(v, t if t > t_next else t + v.instance.period_us) for v, t in ticks]
+        t_after = min(t for _, t in after)
+        at_next = {v.slot for v, t in ticks if t == t_next}
+        for name, steps in self._due_steps(scheduler, due, t_next).items():
+            r = self.remotes[name]
+            then = None
+            if self.chain:
+                first = {view.slot for view, _, _, _ in steps}
+                links: dict[str, tuple] = {}
+                second = []
+                for v, t in after:
+                    if t != t_after or v.slot in first or self.host_of.get(v.slot) is not r or not self._ready_now(v):
+                        continue
+                    found = self._chain_links(v.slot, at_next, first, t_after - t_next)
+                    if found is not None:
+                        second.append(v)
+                        links[v.slot] = found
+                for steps2 in self._due_steps(scheduler, second, t_after).values():
+                    then = (steps2, t_after, links)
+            self._ahead[name] = self._send(r, steps, t_next, then)
+
+    def _ready_now(self, v) -> bool:
+        inputs = v.inputs
+        return all(inputs[k] is not None for k in self._required[v.slot])
+
+    def _chain_links(self, slot: str, stepping: set[str], leading: set[str], gap_us: int) -> tuple | None:
+        """How ``slot``'s inputs at the instant after the next come from the steps ``leading`` of
+        its own process at the next one: ((input, producer, buffer, within its age limit), ...);
+        None when one of them comes from an element ``stepping`` then that is not among them."""
+        links = []
+        ages = self._definitions[slot].max_age_us
+        for k in self._definitions[slot].inputs:
+            sources = self._links_into.get((slot, k), ())
+            if len(sources) > 1:
+                return None
+            for producer, buffer in sources:
+                if producer in leading:
+                    links.append((k, producer, buffer, not (k in ages and gap_us > ages[k])))
+                elif producer in stepping:
+                    return None
+        return tuple(links)
+
+    def _gone(self, r: _Remote, sample) -> None:
+        """The liveliness callback: the process's token is gone (it died): wake a wait for it."""
+        if sample.kind == self.zenoh.SampleKind.DELETE:
+            r.gone = True
+            self._wake(r)
+
+    def _wake(self, r: _Remote) -> None:
+        """Unblock the world waiting on ``r``'s results channel: a token only this process knows,
+        put on that key from its own session."""
+        session = self.session
+        if session is not None:
+            try:
+                session.put(f"{self.key}/{r.group.name}/results", self._wake_token)
+            except Exception:  # the session is closing: nobody waits any more
+                pass
+
+    def _watch(self) -> None:
+        """The watchdog thread: a wait longer than the timeout (a hung process) is woken."""
+        while not self._closing.wait(0.1):
+            now = time.perf_counter()
+            for r in list(self.remotes.values()):
+                since = r.waiting_since
+                if since is not None and now - since > self.options.timeout_s:
+                    self._wake(r)
+
+    def _abandon_ahead(self, name: str | None = None, chained: bool = False) -> None:
+        """Steps sent ahead that will not be used: their answers are dropped when they come (and
+        those of the steps chained after them: the process took their inputs from these)."""
+        for n in [name] if name is not None else list(self._ahead):
+            exchange = self._ahead.pop(n, None)
+            if exchange is not None:
+                self._abandon(exchange)
+        if chained:
+            for n in [name] if name is not None else list(self._chained):
+                exchange = self._chained.pop(n, None)
+                if exchange is not None:
+                    self._abandon(exchange)
+
+    def _abandon(self, exchange: "_Exchange") -> None:
+        exchange.remote.abandoned.add(exchange.sequence)
+        follower = self._chained.get(exchange.remote.group.name)
+        if follower is not None and follower.leader is exchange:
+            del self._chained[exchange.remote.group.name]
+            follower.remote.abandoned.add(follower.sequence)
+
+    def _prefetch(self, scheduler, views) -> None:
+        """Before an instant's steps: one message to every process with an element due now (the
+        one sent ahead, if it asked for exactly these steps with exactly these inputs), all sent
+        before any reply is awaited, so that the processes compute at once (each element from
+        the snapshot at i: the steps of one instant read nothing the others write)."""
+        self._pending = {}
+        for name, steps in self._due_steps(scheduler, views, None).items():
+            exchange = self._ahead.pop(name, None)
+            if exchange is None or not exchange.asked(steps):
+                if exchange is not None:
+                    self._abandon(exchange)
+                exchange = self._send(self.remotes[name], steps, scheduler.time_us)
+            for view, _, _, _ in steps:
+                self._pending[view.slot] = exchange
+        self._abandon_ahead()
 
     def _step(self, r: _Remote, view, definition, slot: str, x: Record, ctx: StepContext) -> tuple[dict, dict]:
         if r.lost is not None:
             return {}, {}
-        pending = self._pending.pop(view.slot, None)
-        if pending is not None and pending[:2] == (view.step, slot):
-            seq, replies, t0 = pending[2:]
-        else:
-            seq, replies, t0 = self._request(r, view, slot, x, ctx.named is not None)
-        found = None
-        for reply in replies:
-            msg = self._decode(reply, seq, view.slot, (wire.RESULT, wire.ERROR))
-            if msg is None:
-                continue
-            if found is not None:
-                self.rejected += 1  # a second answer: the first one counts
-                continue
-            if msg.kind == wire.ERROR or _valid_result(msg.body, definition):
-                found = msg
-            else:
-                self._decode_failed(f"a malformed result for {view.slot}")
-        rtt = time.perf_counter() - t0
-        if found is None:
-            self._lose(r, f"no reply to step {view.step} of {view.symbol} within {self.options.timeout_s:g} s")
+        exchange = self._pending.pop(view.slot, None)
+        if exchange is None or exchange.expected.get(view.slot) != (view.step, slot):
+            exchange = self._send(r, [(view, slot, x, ctx.named is not None)], self._scheduler.time_us)
+        results = exchange.wait(self)
+        if results is None:
             return {}, {}
+        out, mem, fallbacks, named = results[view.slot]
+        for site, n in fallbacks.items():
+            ctx.fallbacks[site] = ctx.fallbacks.get(site, 0) + n
+        if ctx.named is not None and named is not None:
+            ctx.named.update(named)
+        return out, mem
+
+    def _collect(self, exchange: "_Exchange") -> dict | None:
+        """The results of an exchange by element slot, after checking them; None: its process is lost."""
+        r = exchange.remote
+        found = None
+        deadline = exchange.t0 + self.options.timeout_s
+        t_wait = time.perf_counter()
+        r.waiting_since = exchange.t0
+        try:
+            while found is None:
+                if r.gone or time.perf_counter() >= deadline:  # what it sent before it went still counts
+                    sample = r.results.try_recv()
+                    if sample is None:
+                        break
+                else:
+                    sample = r.results.recv()  # without the GIL; woken on loss or timeout (_wake)
+                data = sample.payload.to_bytes()
+                if data == self._wake_token:
+                    continue
+                msg = self._decode_bytes(data, exchange.sequence, r.group.name, (wire.RESULTS, wire.ERROR),
+                                         r.abandoned)
+                if msg is None:
+                    continue
+                if msg.kind == wire.ERROR or self._valid_results(msg.body, exchange.expected):
+                    found = msg
+                else:
+                    self._decode_failed(f"a malformed result for {', '.join(exchange.expected)}")
+        finally:
+            r.waiting_since = None
+        arrived = time.perf_counter()
+        gone = r.gone
+        r.waits.append(arrived - t_wait)
+        if found is None:
+            steps = ", ".join(f"step {i} of {self.agent.element(s).symbol}" for s, (i, _) in exchange.expected.items())
+            self._lose(r, f"no reply to {steps}: " + ("its process is gone" if gone else
+                                                      f"none within {self.options.timeout_s:g} s"))
+            return None
         if found.kind == wire.ERROR:
             raise RemoteStepError(f"in process {r.group.name}: {_message(found.body)}")
-        body = found.body
-        r.steps += 1
-        r.round_trips.append(rtt)
-        r.computes.append(body["compute_us"] * 1e-6)
-        for site, n in body["fallbacks"].items():
-            ctx.fallbacks[site] = ctx.fallbacks.get(site, 0) + n
-        if ctx.named is not None and body["named"] is not None:
-            ctx.named.update(body["named"])
-        return body["out"], body["mem"]
+        r.steps += len(found.body)
+        r.round_trips.append(arrived - exchange.t0)
+        r.computes.append(sum(res[5] for res in found.body) * 1e-6)
+        return {res[0]: res[1:5] for res in found.body}
+
+    def _valid_results(self, body: Any, expected: Mapping[str, tuple]) -> bool:
+        """One result per element asked for, in order, each naming only that element's own
+        buffers and memory fields: a foreign reply cannot write anything else."""
+        if type(body) is not tuple or len(body) != len(expected):
+            return False
+        for res, slot in zip(body, expected):
+            if type(res) is not tuple or len(res) != 6 or res[0] != slot \
+                    or not _valid_result(res[1:], self._definitions[slot]):
+                return False
+        return True
 
     def _decode_failed(self, why: str) -> None:
         self.rejected += 1
@@ -444,6 +677,7 @@ class ProcessCluster:
         while self._kills and self._kills[-1][0] <= t_s + 1e-12:
             _, name = self._kills.pop()
             r = self.remotes[name]
+            self._abandon_ahead(name, chained=True)  # killed before it answered
             if r.child is not None and r.child.poll() is None:
                 os.kill(r.child.pid, signal.SIGKILL)
                 r.child.wait(timeout=10)
@@ -453,7 +687,19 @@ class ProcessCluster:
         """FINISH to every process still there: it reports its counts and exits."""
         if self.session is None:
             return
+        if self.cpu_s is None and self._cpu0 is not None:
+            self.cpu_s = time.process_time() - self._cpu0
+        self._abandon_ahead(chained=True)
         for r in self.remotes.values():
+            if r.lost is None and r.abandoned:
+                time.sleep(0.05)  # the answers to steps sent ahead for an instant that did not come
+            while r.results is not None:  # what came after the last exchange (a late or foreign answer)
+                sample = r.results.try_recv()
+                if sample is None:
+                    break
+                data = sample.payload.to_bytes()
+                if data != self._wake_token:
+                    self._decode_bytes(data, -1, r.group.name, (wire.RESULTS, wire.ERROR), r.abandoned)
             if r.lost is not None or r.stats is not None:
                 continue
             seq = self._next()
@@ -466,6 +712,7 @@ class ProcessCluster:
     def close(self) -> None:
         """End what was spawned here (after :meth:`finish`, they are ending already) and the
         session; safe to call more than once."""
+        self._closing.set()
         try:
             self.finish()
         except Exception:  # ending anyway: what was spawned is ended below
@@ -480,9 +727,12 @@ class ProcessCluster:
                         r.child.wait(timeout=5)
             if self.session is not None:
                 for r in self.remotes.values():
-                    if r.querier is not None:
-                        r.querier.undeclare()
-                        r.querier = None
+                    for sub in r.subscribers:
+                        sub.undeclare()
+                    r.subscribers = []
+                    if r.publisher is not None:
+                        r.publisher.undeclare()
+                        r.publisher = None
                 if self._token is not None:
                     self._token.undeclare()
                     self._token = None
@@ -504,10 +754,14 @@ class ProcessCluster:
                           "spawned": r.group.name not in self.options.remote, "pid": r.pid, "host": r.host,
                           "steps": r.steps, "round_trip_ms": _stats(r.round_trips),
                           "compute_ms": _stats(r.computes), "transport_ms": _stats(transport),
+                          "wait_ms": _stats(r.waits), "waited_s": round(sum(r.waits), 3),
                           "lost": r.lost, "reported": r.stats})
         return {"mode": self.options.mode, "wire_version": wire.VERSION, "key": self.key,
                 "endpoints": list(self.listen), "timeout_s": self.options.timeout_s, "processes": procs,
                 "lost": list(self.lost), "rejected_messages": self.rejected, "rejections": list(self.rejections),
+                "world_cpu_s": None if self.cpu_s is None else round(self.cpu_s, 3),
+                "processes_cpu_s": round(sum(r.stats.get("cpu_s", 0.0) for r in self.remotes.values()
+                                             if r.stats and isinstance(r.stats.get("cpu_s"), float)), 3),
                 "message_latency_ms": _stats(one_way)}
 
 
@@ -517,16 +771,59 @@ def _message(body: Any) -> str:
     return "(no message)"
 
 
-def _valid_result(body: Any, definition) -> bool:
-    """A result names only the element's own buffers and memory fields, with counts and names
-    of the right kinds: a foreign reply cannot write anything else."""
-    if not isinstance(body, dict) or set(body) != {"out", "mem", "fallbacks", "named", "compute_us"}:
-        return False
-    out, mem, fb, named = body["out"], body["mem"], body["fallbacks"], body["named"]
-    return (isinstance(out, dict) and set(out) <= set(definition.outputs)
-            and isinstance(mem, dict) and set(mem) <= set(definition.memory)
-            and isinstance(fb, dict) and all(type(n) is int and n >= 0 for n in fb.values())
-            and (named is None or isinstance(named, dict)) and type(body["compute_us"]) is int)
+def _valid_result(result: tuple, definition) -> bool:
+    """(out, mem, fallbacks, named, compute_us) names only the element's own buffers and memory
+    fields, with counts and names of the right kinds."""
+    out, mem, fb, named, compute_us = result
+    return (type(out) is dict and out.keys() <= definition.outputs.keys()
+            and type(mem) is dict and mem.keys() <= definition.memory.keys()
+            and type(fb) is dict and all(type(n) is int and n >= 0 for n in fb.values())
+            and (named is None or type(named) is dict) and type(compute_us) is int)
+
+
+class _Exchange:
+    """One ``steps`` message in flight and, once awaited, its checked results."""
+
+    __slots__ = ("remote", "sequence", "expected", "inputs", "t0", "time_us", "chained", "leader", "results", "done")
+
+    def __init__(self, remote: _Remote, sequence: int, expected: dict, inputs: dict, t0: float, time_us: int = 0,
+                 chained: dict | None = None, leader: "_Exchange | None" = None) -> None:
+        self.remote, self.sequence, self.expected, self.inputs, self.t0 = remote, sequence, expected, inputs, t0
+        self.time_us, self.chained, self.leader = time_us, chained or {}, leader
+        self.results: dict | None = None
+        self.done = False
+
+    def asked(self, steps: list[tuple]) -> bool:
+        """Whether this exchange asked for exactly ``steps`` (view, slot, x, named): the same
+        elements, steps and functions, in order, and the very same input values."""
+        if len(steps) != len(self.expected):
+            return False
+        for (view, slot, x, _), (expected_slot, expected) in zip(steps, self.expected.items()):
+            if view.slot != expected_slot or expected != (view.step, slot):
+                return False
+            sent = self.inputs[expected_slot]
+            links = self.chained.get(expected_slot)
+            if links:  # what the process took from its own outputs must be what the world delivered
+                sent = dict(sent)
+                leading = self.leader.results if self.leader is not None else None
+                if leading is None:
+                    return False
+                for k, producer, buffer, fresh in links:
+                    out = leading[producer][0] if producer in leading else None
+                    if out is None:
+                        return False
+                    if buffer in out:
+                        sent[k] = out[buffer] if fresh else None
+            for k, v in x.items():
+                if sent[k] is not v:
+                    return False
+        return True
+
+    def wait(self, cluster: ProcessCluster) -> dict | None:
+        if not self.done:
+            self.done = True
+            self.results = cluster._collect(self)
+        return self.results
 
 
 # ---------------------------------------------------------------------------------------------
@@ -548,27 +845,41 @@ class ElementHost:
         self.compute_s = 0.0
         self.finished = False
         self.world_alive: str | None = None
+        self._shared: dict[str, frozenset] = {}  # element slot -> its transferable memory fields
+        self.computed: dict[str, set[str]] = {}  # element slot -> what was computed at its instant
+        self.cpu0 = time.process_time()  # the CPU time of the run counts from the handshake
+        self._instances: dict[str, Any] = {}
+        self.last_out: dict[str, Mapping[str, Any]] = {}  # element slot -> the outputs of its last step
 
     def _reject(self, why: str) -> None:
         self.rejected += 1
         if len(self.rejections) < 10:
             self.rejections.append(why)
 
-    def handle(self, data: bytes) -> bytes | None:
+    def handle(self, data: bytes, kinds: tuple[int, ...] | None = None,
+               send: Callable[[bytes], None] | None = None) -> bytes | None:
+        """``kinds``: the message kinds accepted (on the steps channel, only steps); ``send``: how a
+        first reply goes out before the last one is computed (steps of two instants)."""
         try:
             msg = wire.decode(data)
         except wire.WireError as exc:
             self._reject(str(exc))
             return None
+        if kinds is not None and msg.kind not in kinds:
+            self._reject(f"a {wire.KINDS[msg.kind]} message on the steps channel")
+            return None
         try:
             if msg.kind == wire.INIT:
                 return self._init(msg)
+            if msg.kind == wire.STEPS:
+                return self._steps(msg, send)
             if msg.kind == wire.STEP:
                 return self._step(msg)
             if msg.kind == wire.FINISH and msg.element == self.name:
                 self.finished = True
                 return self._reply(wire.STATS, msg, {"rejected_messages": self.rejected, "steps": self.steps,
                                                      "compute_s": round(self.compute_s, 6), "pid": os.getpid(),
+                                                     "cpu_s": round(time.process_time() - self.cpu0, 3),
                                                      "first_rejection": self.rejections[0] if self.rejections else None})
             self._reject(f"unexpected {wire.KINDS[msg.kind]} message for {msg.element!r}")
             return None
@@ -608,29 +919,103 @@ class ElementHost:
             self.instant[slot] = -1
         if isinstance(body.get("world_alive"), str):
             self.world_alive = body["world_alive"]
+        self.cpu0 = time.process_time()
         return self._reply(wire.READY, msg, {"pid": os.getpid(), "host": socket.gethostname(),
                                              "elements": tuple(self.memory)})
 
     def _step(self, msg: wire.Message) -> bytes | None:
-        slot = msg.element
-        if slot not in self.memory:
-            raise _Rejected(f"a step of {slot!r}, which this process does not run")
-        inst = self.agent.element(slot)
-        d = inst.definition
+        """A ``step`` message: one element's step (its body a record)."""
         body = msg.body
         if not isinstance(body, dict) or set(body) != {"fn", "x", "period", "named"}:
-            raise _Rejected(f"a malformed step of {slot}")
-        fn_name, x, period, named = body["fn"], body["x"], body["period"], body["named"]
+            raise _Rejected(f"a malformed step of {msg.element}")
+        result = self._compute(msg, msg.element, msg.instant, body["fn"], body["x"], body["period"], body["named"])
+        if type(result) is bytes:
+            return result
+        out, mem, fallbacks, named, compute_us = result
+        return self._reply(wire.RESULT, msg, {"out": out, "mem": mem, "fallbacks": fallbacks, "named": named,
+                                              "compute_us": compute_us})
+
+    def _steps(self, msg: wire.Message, send: Callable[[bytes], None] | None = None) -> bytes | None:
+        """A ``steps`` message: the steps of this process's elements due at one instant, each
+        computed from its own snapshot (nothing one computes is read by another at this
+        instant), in the order given (the scheduler's); one ``results`` reply."""
+        body = msg.body
+        if msg.element != self.name or type(body) is not tuple or not body:
+            raise _Rejected(f"a malformed steps message for {msg.element!r}")
+        seen = set()
+        for item in body:
+            if type(item) is not tuple or len(item) not in (6, 7) or type(item[0]) is not str \
+                    or type(item[1]) is not int or item[0] in seen or (len(item) == 7 and not self._links_ok(item)):
+                raise _Rejected("a malformed steps message")
+            seen.add(item[0])
+        results: list[tuple] = []
+        first = True
+        for item in body:
+            slot, instant, fn_name, x, period, named = item[:6]
+            if len(item) == 7 and first:  # the instant after: the first steps' results go out now
+                first = False
+                if results:
+                    reply = self._reply(wire.RESULTS, msg, tuple(results))
+                    if send is None:
+                        return reply
+                    send(reply)
+                msg = wire.Message(msg.kind, msg.sequence + 1, msg.element, msg.instant, msg.time_us, msg.body)
+                results = []
+            elif len(item) == 6 and not first:
+                raise _Rejected("a malformed steps message")
+            if len(item) == 7:  # chained: these inputs are outputs of this process's last steps
+                fields = dict(x)
+                for k, producer, buffer, fresh in item[6]:
+                    out = self.last_out.get(producer)
+                    if out is None:
+                        return self._reply(wire.ERROR, msg, {"message": f"step {instant} of {slot} reads "
+                                                             f"{producer}'s outputs, which it never computed"})
+                    if buffer in out:
+                        fields[k] = freeze(out[buffer]) if fresh else None
+                x = Record.of(fields)
+            result = self._compute(msg, slot, instant, fn_name, x, period, named)
+            if type(result) is bytes:
+                return result
+            results.append((slot, *result))
+        return self._reply(wire.RESULTS, msg, tuple(results))
+
+    def _links_ok(self, item: tuple) -> bool:
+        """A chained step's links name inputs of the element and outputs of this process's own."""
+        links = item[6]
+        if type(links) is not tuple or item[0] not in self.memory:
+            return False
+        inputs = self.agent.element(item[0]).definition.inputs
+        for link in links:
+            if type(link) is not tuple or len(link) != 4 or link[0] not in inputs or link[1] not in self.memory \
+                    or type(link[3]) is not bool or link[2] not in self.agent.element(link[1]).definition.outputs:
+                return False
+        return True
+
+    def _compute(self, msg: wire.Message, slot: str, instant: int, fn_name: Any, x: Any, period: Any,
+                 named: Any) -> tuple | bytes:
+        """One element's step with its own memory: (out, mem, fallbacks, named, compute_us), or
+        an error reply's bytes; :class:`_Rejected` for a step that is not one of its own."""
+        if slot not in self.memory:
+            raise _Rejected(f"a step of {slot!r}, which this process does not run")
+        inst = self._instances.get(slot)
+        if inst is None:
+            inst = self._instances[slot] = self.agent.element(slot)
+        d = inst.definition
         # only the element's own transition functions and fused steps: nothing received names code
-        allowed = set(d.functions) | set(d.fused_steps.values())
-        if fn_name not in allowed or not isinstance(x, Record) or set(x) != set(d.inputs) \
-                or type(period) is not float or type(named) is not bool:
+        if not (fn_name in d.functions or fn_name in d.fused_steps.values()) or not isinstance(x, Record) \
+                or x.keys() != d.inputs.keys() or type(period) is not float or type(named) is not bool:
             raise _Rejected(f"a step of {slot} with an unknown function or wrong inputs")
-        if msg.instant != self.instant[slot]:  # a new instant: the last step's memory is i now
-            if msg.instant < self.instant[slot]:
-                raise _Rejected(f"step {msg.instant} of {slot} after step {self.instant[slot]}")
+        if instant != self.instant[slot]:  # a new instant: the last step's memory is i now
+            if instant < self.instant[slot]:
+                raise _Rejected(f"step {instant} of {slot} after step {self.instant[slot]}")
             self.memory[slot].update(self.pending.pop(slot, {}))
-            self.instant[slot] = msg.instant
+            self.instant[slot] = instant
+            self.computed[slot] = set()
+        elif fn_name in self.computed.setdefault(slot, set()):
+            # the same step again (the one sent ahead was not used): it replaces the last one
+            self.pending.pop(slot, None)
+            self.computed[slot] = set()
+        self.computed[slot].add(fn_name)
         ctx = StepContext(period, FallbackCounter(), {} if named else None)
         t0 = time.perf_counter()
         try:
@@ -639,14 +1024,17 @@ class ElementHost:
             where = spec_location(exc) or self.agent.source
             fn = d.functions[fn_name].symbol if fn_name in d.functions else "the step"
             return self._reply(wire.ERROR, msg, {"message": f"{where}: in {fn} of {inst.symbol} at step "
-                                                 f"{msg.instant}: {type(exc).__name__}: {exc}"})
+                                                 f"{instant}: {type(exc).__name__}: {exc}"})
         dt = time.perf_counter() - t0
         self.compute_s += dt
         self.steps += 1
         self.pending.setdefault(slot, {}).update(mem)
-        shared = {k: v for k, v in mem.items() if transferable(d.memory[k])}
-        return self._reply(wire.RESULT, msg, {"out": dict(out), "mem": shared, "fallbacks": dict(ctx.fallbacks),
-                                              "named": ctx.named, "compute_us": int(dt * 1e6)})
+        self.last_out[slot] = out
+        shared = self._shared.get(slot)
+        if shared is None:
+            shared = self._shared[slot] = frozenset(k for k, t in d.memory.items() if transferable(t))
+        return (dict(out), {k: v for k, v in mem.items() if k in shared}, dict(ctx.fallbacks), ctx.named,
+                int(dt * 1e6))
 
 
 class _Rejected(Exception):
@@ -732,26 +1120,57 @@ def main(argv: list[str] | None = None) -> int:
         print(f"spec-agent: error: cannot open a Zenoh session ({exc})", file=sys.stderr)
         return 1
     host = ElementHost(module.AGENT, args.name)
-    key = f"{args.key}/{args.name}/step"
-    queryable = session.declare_queryable(key)
-    watcher = None
+    if args.parent_pid is not None and hasattr(os, "SCHED_BATCH"):
+        # spawned beside the world process: waking it for a step must not preempt the world
+        # (which goes on with its physics meanwhile); it runs on a free core, or once the world waits
+        try:
+            os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+        except OSError:
+            pass
+    prefix = f"{args.key}/{args.name}"
+    lock = threading.Lock()  # Zenoh may call back from more than one thread
+    done = threading.Event()
+    results = session.declare_publisher(f"{prefix}/results", express=True,
+                                        congestion_control=zenoh.CongestionControl.BLOCK,
+                                        reliability=zenoh.Reliability.RELIABLE, priority=zenoh.Priority.REAL_TIME)
+
+    def on_query(query) -> None:  # the handshake, the end, and anything asked by hand
+        payload = query.payload
+        with lock:
+            reply = host.handle(payload.to_bytes() if payload is not None else b"")
+        if reply is not None:
+            query.reply(f"{prefix}/step", reply)
+        if host.world_alive is not None and not watcher:
+            # the world process's liveliness token: once it is gone, so is this process (declared
+            # here, in the callback's own Python thread, not Zenoh's)
+            watcher.append(session.liveliness().declare_subscriber(host.world_alive, _exit_on_delete))
+        if host.finished:
+            done.set()
+            session.put(f"{prefix}/steps", b"")  # wakes the loop below, which then ends
+
+    token = session.liveliness().declare_token(f"{prefix}/alive")  # the world notices at once when it goes
+    # the lock step's hot path, on this thread: a channel (no Python callback, no thread hop)
+    steps = session.declare_subscriber(f"{prefix}/steps", zenoh.handlers.FifoChannel(64))
+    watcher: list = []
+    queryable = session.declare_queryable(f"{prefix}/step", on_query)
     try:
-        while not host.finished:
-            query = queryable.recv()
-            with query:
-                payload = query.payload
-                reply = host.handle(payload.to_bytes() if payload is not None else b"")
-                if reply is not None:
-                    query.reply(key, reply)
-            if host.world_alive is not None and watcher is None:
-                # the world process's liveliness token: once it is gone, so is this process
-                watcher = session.liveliness().declare_subscriber(host.world_alive, _exit_on_delete)
+        while not done.is_set():
+            sample = steps.recv()  # blocks without the GIL
+            if done.is_set():
+                break
+            with lock:
+                reply = host.handle(sample.payload.to_bytes(), (wire.STEPS,), results.put)
+            if reply is not None:
+                results.put(reply)
     except KeyboardInterrupt:
         pass
     finally:
-        if watcher is not None:
-            watcher.undeclare()
         queryable.undeclare()
+        for w in watcher:
+            w.undeclare()
+        steps.undeclare()
+        results.undeclare()
+        token.undeclare()
         session.close()
     return 0
 

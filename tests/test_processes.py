@@ -138,8 +138,8 @@ def test_truncated_wrong_version_and_foreign_messages_are_rejected():
     for n in range(len(VALID)):
         with pytest.raises(wire.WireError):
             wire.decode(VALID[:n])
-    with pytest.raises(wire.WireError, match="version 2"):
-        wire.decode(VALID[:4] + struct.pack("<H", 2) + VALID[6:])
+    with pytest.raises(wire.WireError, match=f"version {wire.VERSION - 1}"):  # the last format
+        wire.decode(VALID[:4] + struct.pack("<H", wire.VERSION - 1) + VALID[6:])
     with pytest.raises(wire.WireError, match="magic"):
         wire.decode(b"XXXX" + VALID[4:])
     with pytest.raises(wire.WireError, match="after the value"):
@@ -246,21 +246,33 @@ def single_run():
 
 class _Rogue:
     """A foreign peer on the run's key space: a queryable answering garbage on a process's key
-    (the world process gets its replies beside the real ones)."""
+    (the world process gets its replies beside the real ones), and a subscriber to its steps
+    publishing garbage on its results key (the lock step's channel) when it sees the first."""
 
-    def __init__(self, key: str, name: str) -> None:
+    def __init__(self, key: str, name: str, published: int = 10) -> None:
         self.endpoint = free_endpoint()
         self.session = zenoh.open(zenoh_config([self.endpoint], []))
         self.answers = [b"not ours", wire.MAGIC + struct.pack("<H", 7) + b"\x00" * 30,
-                        VALID, VALID[:-3]]
+                        VALID, VALID[:-3], wire.encode(wire.Message(wire.RESULTS, 1, name, body=()))]
         self.asked = 0
+        self.published = 0
+        self.limit = published
         self.queryable = self.session.declare_queryable(f"{key}/{name}/step", self._answer)
+        self.results = self.session.declare_publisher(f"{key}/{name}/results")
+        self.steps = self.session.declare_subscriber(f"{key}/{name}/steps", self._publish)
 
     def _answer(self, query) -> None:
         self.asked += 1
         query.reply(query.key_expr, self.answers[self.asked % len(self.answers)])
 
+    def _publish(self, sample) -> None:
+        while self.published < self.limit:  # all at the first step seen: early in the run, all counted by its end
+            self.published += 1
+            self.results.put(self.answers[self.published % len(self.answers)])
+
     def close(self) -> None:
+        self.steps.undeclare()
+        self.results.undeclare()
         self.queryable.undeclare()
         self.session.close()
 
@@ -282,9 +294,28 @@ def test_a_run_in_processes_gives_the_single_process_trace_bit_for_bit_despite_f
     p = split.metrics["processes"]
     assert [q["name"] for q in p["processes"]] == ["a_1", "a_1-r_1_2"] and not p["lost"]
     assert p["processes"][1]["elements"] == ["r_{1,2}"] and p["processes"][1]["steps"] == 26
-    assert rogue.asked > 0 and p["rejected_messages"] >= rogue.asked  # every foreign reply counted, none used
+    # every foreign reply and result counted, none used
+    assert rogue.asked > 0 and rogue.published == rogue.limit
+    assert p["rejected_messages"] >= rogue.asked + rogue.published
     assert p["message_latency_ms"]["median"] > 0 and p["message_latency_ms"]["count"] > 900
     json.dumps(split.metrics)  # metrics.json stays JSON
+
+
+def test_steps_sent_ahead_that_a_fault_invalidates_are_computed_again_identically():
+    """A link fault replaces e_{1,1}'s input after the transport and a freeze holds c_1 back: the
+    steps sent ahead for those instants asked for other inputs or for a step that does not run,
+    so they are sent again (and the process computes that step again from the same memory); the
+    trace stays the single-process one, bit for bit."""
+    faults = ["stale:e_1_1.^c_x e_{1,1}:0.3-0.33", "freeze:c_1:0.5-0.53"]
+    options = dict(duration_s=0.7, settle_s=0.1)
+    single = run_experiment(a_1, RunOptions("pb_eol_eih", **options), faults=FaultPlan(faults))
+    split_plan = FaultPlan(faults)
+    split = run_experiment(a_1, RunOptions("pb_eol_eih", **options, processes=ProcessOptions(GENERATED)),
+                           faults=split_plan)
+    assert all(f.injected > 0 for f in split_plan.faults)
+    assert not _traces_equal(single.trace, split.trace)
+    assert single.metrics["stale_inputs_by_buffer"] == split.metrics["stale_inputs_by_buffer"]
+    assert not split.metrics["processes"]["lost"] and split.metrics["processes"]["rejected_messages"] == 0
 
 
 def test_a_killed_agent_process_is_named_and_the_arm_holds():
