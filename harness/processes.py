@@ -1095,6 +1095,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--allow-library", action="append", default=[], metavar="MODULE")
     p.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
+    if args.parent_pid is not None and hasattr(os, "SCHED_BATCH"):
+        # spawned beside the world process: waking it for a step must not preempt the world
+        # (which goes on with its physics meanwhile); it runs on a free core, or once the world
+        # waits. Before any thread starts (Zenoh's own), so that every thread of it inherits this.
+        try:
+            os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+        except OSError:
+            pass
     _die_with_parent(args.parent_pid)
     from easpec.runtime.ops import kinematics
     from easpec.runtime.world.description import WorldError, load_world
@@ -1120,13 +1128,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"spec-agent: error: cannot open a Zenoh session ({exc})", file=sys.stderr)
         return 1
     host = ElementHost(module.AGENT, args.name)
-    if args.parent_pid is not None and hasattr(os, "SCHED_BATCH"):
-        # spawned beside the world process: waking it for a step must not preempt the world
-        # (which goes on with its physics meanwhile); it runs on a free core, or once the world waits
-        try:
-            os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
-        except OSError:
-            pass
     prefix = f"{args.key}/{args.name}"
     lock = threading.Lock()  # Zenoh may call back from more than one thread
     done = threading.Event()
