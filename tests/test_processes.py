@@ -252,8 +252,10 @@ class _Rogue:
     def __init__(self, key: str, name: str, published: int = 10) -> None:
         self.endpoint = free_endpoint()
         self.session = zenoh.open(zenoh_config([self.endpoint], []))
+        # a well-formed results message, under a sequence the world never sends (one it sent
+        # ahead and abandoned would make it indistinguishable from that late answer, dropped uncounted)
         self.answers = [b"not ours", wire.MAGIC + struct.pack("<H", 7) + b"\x00" * 30,
-                        VALID, VALID[:-3], wire.encode(wire.Message(wire.RESULTS, 1, name, body=()))]
+                        VALID, VALID[:-3], wire.encode(wire.Message(wire.RESULTS, 2**62, name, body=()))]
         self.asked = 0
         self.published = 0
         self.limit = published
