@@ -296,9 +296,11 @@ def test_a_run_in_processes_gives_the_single_process_trace_bit_for_bit_despite_f
     p = split.metrics["processes"]
     assert [q["name"] for q in p["processes"]] == ["a_1", "a_1-r_1_2"] and not p["lost"]
     assert p["processes"][1]["elements"] == ["r_{1,2}"] and p["processes"][1]["steps"] == 26
-    # every foreign reply and result counted, none used
-    assert rogue.asked > 0 and rogue.published == rogue.limit
-    assert p["rejected_messages"] >= rogue.asked + rogue.published
+    # every foreign result counted, and the foreign answer to FINISH (the world reads every answer to
+    # it), none used; the handshake stops at the real READY, so a foreign answer to INIT that comes
+    # after it is not read at all (and may or may not be counted)
+    assert rogue.asked >= 2 and rogue.published == rogue.limit
+    assert p["rejected_messages"] >= rogue.published + 1
     assert p["message_latency_ms"]["median"] > 0 and p["message_latency_ms"]["count"] > 900
     json.dumps(split.metrics)  # metrics.json stays JSON
 
