@@ -74,16 +74,16 @@ class JointDrive:
         if q0.shape != (self.n,) or not np.all(np.isfinite(q0)):
             raise ValueError(f"initial joints of {spec.name} must be {self.n} finite joint positions, got {q0.tolist()}")
         data.qpos[self._qadr] = q0
-        self._target = np.clip(self.gear * q0, self._ctrl_lo, self._ctrl_hi)
+        target = np.clip(self.gear * q0, self._ctrl_lo, self._ctrl_hi)
         self._t_write = 0.0
         self._ff = -model.actuator_biasprm[act, 2] / model.actuator_gainprm[act, 0]  # kv/kp
-        data.ctrl[act] = self._target
+        data.ctrl[act] = target
         # The motor controllers' state per joint as Python floats: a handful of joints per drive,
         # updated at the physics rate, where numpy's per-call cost is most of the work (the same
         # IEEE operations either way: the same values)
         self._span_f = [0.0] * self.n  # target - measured position when the command arrived
         self._ramp_f = [0.0] * self.n  # part of the current command executed as a ramp
-        self._target_f = self._target.tolist()
+        self._target_f = target.tolist()  # the command being executed (without offset)
         self._gear_f = self.gear.tolist()
         self._ff_f = self._ff.tolist()
         self._lo_f, self._hi_f = self._ctrl_lo.tolist(), self._ctrl_hi.tolist()
@@ -112,7 +112,7 @@ class JointDrive:
 
     def command(self) -> np.ndarray:
         """The motor positions currently commanded (last accepted write, clipped)."""
-        return self._target + self.offset
+        return np.array(self._target_f) + self.offset
 
     def joint_positions(self) -> np.ndarray:
         """Ground-truth joint positions q (n,)."""
@@ -148,7 +148,6 @@ class JointDrive:
         self._ramp_f = ramp
         self._span_f = span
         self._target_f = new
-        self._target = target
         self._t_write = self._world.data.time
 
     def _servo_reference(self, t: float) -> None:
