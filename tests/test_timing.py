@@ -114,20 +114,27 @@ class StampDevice:
         self.commands.append((self.scheduler[0].time_us, int(value[0])))
 
 
+def _run_chain(behaviour: str, chain: list[Clock], until_us: int) -> StampDevice:
+    """chain.spec under ``behaviour`` with the elements of CHAIN_PATH on ``chain``'s clocks, run on
+    the real Scheduler until ``until_us``: the actuator, with the commands it got."""
+    ref: list = []
+    sensor, actuator = StampDevice(ref), StampDevice(ref)
+    s = Scheduler(CHAIN.AGENT, behaviour, {"sensor": sensor, "actuator": actuator}, debug=True,
+                  periods_us={slot: c.period_us for slot, c in zip(CHAIN_PATH, chain)},
+                  phases_us={slot: c.phase_us for slot, c in zip(CHAIN_PATH, chain)})
+    ref.append(s)
+    s.run_until(until_us)
+    return actuator
+
+
 @settings(max_examples=40, deadline=None)
 @given(chain=st.lists(clocks, min_size=5, max_size=5))
 def test_the_bounds_are_what_the_scheduler_does(chain):
     """chain.spec under chosen periods and phases: every command E_1 applies after the steady start
     carries sensor data whose age lies within the bounds, and both bounds occur."""
-    ref: list = []
-    sensor, actuator = StampDevice(ref), StampDevice(ref)
-    s = Scheduler(CHAIN.AGENT, "relay", {"sensor": sensor, "actuator": actuator}, debug=True,
-                  periods_us={slot: c.period_us for slot, c in zip(CHAIN_PATH, chain)},
-                  phases_us={slot: c.phase_us for slot, c in zip(CHAIN_PATH, chain)})
-    ref.append(s)
     b = chain_bounds(chain)
     hyper = math.lcm(*(c.period_us for c in chain))
-    s.run_until(b.steady_from_us + 2 * hyper)
+    actuator = _run_chain("relay", chain, b.steady_from_us + 2 * hyper)
     effector = chain[-1]
     ages = [t - t0 for t, t0 in actuator.commands if t >= b.steady_from_us]
     ticks = [(t - effector.phase_us) // effector.period_us - (t0 - effector.phase_us) // effector.period_us
@@ -142,15 +149,9 @@ def test_the_bounds_are_what_the_scheduler_does(chain):
 def test_a_memory_hop_is_one_tick_of_its_element(chain):
     """relay_held passes the data through c_1's memory: the ages the scheduler gives are the bounds
     of the chain with c_1's clock once more after it."""
-    ref: list = []
-    sensor, actuator = StampDevice(ref), StampDevice(ref)
-    s = Scheduler(CHAIN.AGENT, "relay_held", {"sensor": sensor, "actuator": actuator}, debug=True,
-                  periods_us={slot: c.period_us for slot, c in zip(CHAIN_PATH, chain)},
-                  phases_us={slot: c.phase_us for slot, c in zip(CHAIN_PATH, chain)})
-    ref.append(s)
     b = chain_bounds(chain[:3] + [chain[2]] + chain[3:])
     hyper = math.lcm(*(c.period_us for c in chain))
-    s.run_until(b.steady_from_us + 2 * hyper)
+    actuator = _run_chain("relay_held", chain, b.steady_from_us + 2 * hyper)
     ages = [t - t0 for t, t0 in actuator.commands if t >= b.steady_from_us]
     assert len(ages) >= 2 * hyper // chain[-1].period_us
     assert (min(ages), max(ages)) == (b.min_us, b.max_us)
