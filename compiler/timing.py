@@ -184,10 +184,6 @@ class Passage:
 
     memory: tuple[str, ...] = ()
 
-    @property
-    def delay_ticks(self) -> int:
-        return len(self.memory)
-
 
 def _element_flow(functions: Sequence[model.FunctionDef]) -> dict[tuple[str, str], tuple[str, ...]]:
     """(input slot, output slot) -> the memory fields on the freshest way the input's data takes
