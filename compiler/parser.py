@@ -2,14 +2,22 @@
 from __future__ import annotations
 
 import functools
+import hashlib
+import os
 import re
+import sys
+import tempfile
+import threading
 from importlib import resources
+from pathlib import Path
+from typing import Any
 
+import lark
 from lark import Lark, Token, Tree, UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
 from lark.exceptions import LarkError
 
 from . import syntax
-from .build_ast import build_ast
+from .build_ast import Reductions, build_ast, lalr_callbacks
 from .diagnostics import DiagnosticSink
 from .source import SourceFile, Span
 
@@ -45,10 +53,99 @@ def grammar_text() -> str:
     return resources.files("easpec.grammar").joinpath("espec.lark").read_text(encoding="utf-8")
 
 
+#: The Lark options of the parser (the LALR tables do not depend on propagate_positions).
+_OPTIONS: dict = {"parser": "lalr", "lexer": "contextual", "maybe_placeholders": True}
+
+
+def cache_dir() -> Path | None:
+    """Where the built parser is kept between runs: $EASPEC_CACHE_DIR (empty: nowhere), else the
+    user's cache directory ($XDG_CACHE_HOME or ~/.cache, then easpec/). Never the install
+    directory, which may be read-only, nor the shared temporary directory."""
+    configured = os.environ.get("EASPEC_CACHE_DIR")
+    if configured is not None:
+        return Path(configured) if configured else None
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    if not os.path.isabs(base):
+        return None
+    return Path(base) / "easpec"
+
+
+def _cache_key(options: dict) -> str:
+    """What the built parser depends on: the grammar, the options, Lark's and Python's versions."""
+    text = "\n".join([grammar_text(), repr(sorted(options.items())), lark.__version__, sys.version])
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _load_lark(options: dict) -> Lark:
+    """Lark's parser for the grammar, from the cache when a valid one is there (building the LALR
+    tables costs ~250 ms at every start); a missing, stale or unreadable cache is rebuilt, and a
+    cache that cannot be written is only skipped."""
+    folder = cache_dir()
+    key = _cache_key(options)
+    path = None if folder is None else folder / f"grammar-{key[:16]}.lark"
+    if path is not None:
+        try:
+            with open(path, "rb") as f:
+                if f.readline().rstrip(b"\n") == key.encode("ascii"):
+                    return Lark.load(f)
+        except Exception:  # missing, truncated, corrupt, from another Lark: build it anew
+            pass
+    parser = Lark(grammar_text(), **options)
+    if path is not None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+            try:
+                with os.fdopen(fd, "wb") as f:
+                    f.write(key.encode("ascii") + b"\n")
+                    parser.save(f)
+                os.replace(tmp, path)  # readers see the old file or the whole new one
+            finally:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+        except OSError:  # read-only or full: parse without a cache
+            pass
+    return parser
+
+
 @functools.lru_cache(maxsize=1)
 def _lark() -> Lark:
-    return Lark(grammar_text(), parser="lalr", lexer="contextual", propagate_positions=True,
-                maybe_placeholders=True)
+    """The parser that builds a Lark parse tree with positions (see _fast for the usual one)."""
+    return _load_lark({**_OPTIONS, "propagate_positions": True})
+
+
+class _FastParser:
+    """Lark's LALR parser and contextual lexer with callbacks that build the AST as the parser
+    reduces (compiler.build_ast.lalr_callbacks): no parse tree, no positions propagated through
+    it, no second walk. One parse at a time (the callbacks read the state of the current one)."""
+
+    def __init__(self, parser: Lark) -> None:
+        self.lark = parser
+        self.current: list = [None]
+        self.lock = threading.Lock()
+        table = parser._callbacks  # the dict the LALR parser calls, keyed by rule
+        table.clear()
+        table.update(lalr_callbacks(parser.rules, self.current))
+
+    def parse(self, text: str, file: str) -> tuple[Any, Reductions]:
+        with self.lock:
+            state = self.current[0] = Reductions(file, MAX_NUMBER_CHARS)
+            try:
+                return self.lark.parse(text), state
+            finally:
+                self.current[0] = None
+
+
+@functools.lru_cache(maxsize=1)
+def _fast() -> _FastParser | None:
+    """None where this Lark's parser does not call the callbacks this way (another version):
+    then every file is parsed through the tree."""
+    parser = _load_lark(dict(_OPTIONS))
+    table = getattr(parser, "_callbacks", None)
+    frontend = getattr(getattr(parser, "parser", None), "parser", None)
+    if not isinstance(table, dict) or getattr(getattr(frontend, "parser", None), "callbacks", None) is not table:
+        return None
+    return _FastParser(parser)
 
 
 def _describe_expected(expected: set[str]) -> str:
@@ -105,6 +202,19 @@ def parse_source(source: SourceFile, sink: DiagnosticSink, *, max_file_bytes: in
                     f"expressions nested more than {MAX_NESTING} levels deep",
                     "name intermediate values instead of nesting parentheses")
         return None
+    fast = _fast()
+    if fast is not None:
+        try:
+            node, state = fast.parse(source.text, source.name)
+        except UnexpectedInput as exc:
+            _report_syntax(exc, source, sink)
+            return None
+        except (LarkError, RecursionError) as exc:  # defensive: never let a parser failure escape
+            sink.report("syntax", Span(source.name, 1, 1, 1, 2), f"cannot parse: {type(exc).__name__}")
+            return None
+        if not (state.long_number or state.unexpected or node.height > MAX_TREE_DEPTH):
+            return node.value
+        # over a limit: the parse tree tells which node or number, as below
     try:
         tree = _lark().parse(source.text)
     except UnexpectedInput as exc:

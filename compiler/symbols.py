@@ -9,6 +9,7 @@ be written ``\\Theta`` or ``Θ``; both give the same canonical symbol.
 """
 from __future__ import annotations
 
+import functools
 import keyword
 import re
 from dataclasses import dataclass
@@ -60,6 +61,11 @@ class Symbol:
 
     def text(self) -> str:
         """Canonical source form, valid LaTeX in math mode up to the ``\\`` of Greek letters."""
+        return self._text
+
+    @functools.cached_property
+    def _text(self) -> str:
+        """text(), once per symbol: it is the key of every name lookup of the checker."""
         out = ""
         if self.left_sup:
             out += "^" + _group(self.left_sup)
@@ -124,8 +130,10 @@ def _components(braced: str | None, single: str | None) -> tuple[str, ...]:
     return ()
 
 
+@functools.lru_cache(maxsize=8192)
 def parse_symbol(text: str) -> Symbol:
-    """Split a SYMBOL token into its index positions (raises :class:`SymbolError`)."""
+    """Split a SYMBOL token into its index positions (raises :class:`SymbolError`). Symbols are
+    immutable: the same text, written again and again in a spec, is split once."""
     m = _SYMBOL_RE.match(text)
     if not m:
         raise SymbolError(f"{text!r} is not a symbol")
