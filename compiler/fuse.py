@@ -96,12 +96,17 @@ def _lazy(ir: model.IR) -> tuple[bool, ...]:
     return tuple(False for _ in model.children(ir))
 
 
-def _always_evaluated(ir: model.IR, lazy: bool, out: list[model.Coalesce]) -> None:
-    """The ``??`` in ``ir`` that the step evaluates whatever the values (not under a lazy operand)."""
+def _always_evaluated(ir: model.IR, lazy: bool, out: list[model.Coalesce],
+                      seen: set[tuple[model.IR, bool]]) -> None:
+    """The ``??`` in ``ir`` that the step evaluates whatever the values (not under a lazy operand).
+    ``seen``: the subexpressions already walked (walking one again would add nothing)."""
+    if (ir, lazy) in seen:
+        return
+    seen.add((ir, lazy))
     if isinstance(ir, model.Coalesce) and not lazy and ir not in out:
         out.append(ir)
     for child, maybe in zip(model.children(ir), _lazy(ir)):
-        _always_evaluated(child, lazy or maybe, out)
+        _always_evaluated(child, lazy or maybe, out, seen)
 
 
 def _replace(ir: model.IR, mapping: dict[model.IR, model.IR]) -> model.IR:
@@ -118,8 +123,9 @@ def _share_coalesces(values: list[model.IR], named: dict[model.IR, tuple[str, st
     A ``??`` under a lazy operand keeps its own count: it might not be evaluated. The first one
     (in the order of the writes) stands for the others."""
     found: list[model.Coalesce] = []
+    seen: set[tuple[model.IR, bool]] = set()
     for v in values:
-        _always_evaluated(v, False, found)
+        _always_evaluated(v, False, found, seen)
     groups: dict[tuple[model.IR, model.IR], list[model.Coalesce]] = {}
     for c in found:
         groups.setdefault((c.value, c.default), []).append(c)
@@ -254,11 +260,25 @@ def _lower(writes: list, named: dict) -> tuple[Lowering, list[model.IR]]:
 _NOWHERE = Span("", 0, 0, 0, 0)
 
 
-def _strip(ir: model.IR) -> model.IR:
-    """``ir`` with every ``??`` at one place: equal for values that differ only in where their ``??`` are."""
+def _strip(ir: model.IR, memo: dict[model.IR, model.IR]) -> model.IR:
+    """``ir`` with every ``??`` at one place: equal for values that differ only in where their ``??`` are.
+    ``memo``: the values already stripped (the values of a step share their subexpressions)."""
+    done = memo.get(ir)
+    if done is not None:
+        return done
     if isinstance(ir, model.Coalesce):
-        return model.Coalesce(_strip(ir.value), _strip(ir.default), span=_NOWHERE)
-    return _rebuild(ir, [_strip(c) for c in model.children(ir)])
+        done = model.Coalesce(_strip(ir.value, memo), _strip(ir.default, memo), span=_NOWHERE)
+    else:
+        done = _rebuild(ir, [_strip(c, memo) for c in model.children(ir)])
+    memo[ir] = done
+    return done
+
+
+def _has_coalesce(ir: model.IR, memo: dict[model.IR, bool]) -> bool:
+    found = memo.get(ir)
+    if found is None:
+        found = memo[ir] = isinstance(ir, model.Coalesce) or any(_has_coalesce(c, memo) for c in model.children(ir))
+    return found
 
 
 def _coalesces(ir: model.IR, out: list[model.Coalesce]) -> list[model.Coalesce]:
@@ -295,9 +315,11 @@ def _share_evaluated(evaluated: list[model.IR]) -> dict[model.IR, model.IR]:
     same conditions, so each of them would have fallen back at the same steps. The smallest such
     values are merged first: what contains them is equal once they are (the caller lowers again)."""
     groups: dict[model.IR, list[model.IR]] = {}
+    stripped: dict[model.IR, model.IR] = {}
+    has_coalesce: dict[model.IR, bool] = {}
     for ir in evaluated:
-        if not isinstance(ir, _ATOMIC) and _coalesces(ir, []):
-            members = groups.setdefault(_strip(ir), [])
+        if not isinstance(ir, _ATOMIC) and _has_coalesce(ir, has_coalesce):
+            members = groups.setdefault(_strip(ir, stripped), [])
             if ir not in members:
                 members.append(ir)
     mapping: dict[model.IR, model.IR] = {}

@@ -15,6 +15,28 @@ from .spec_types import Ty
 from .symbols import Symbol
 
 
+def _hash_once(cls):
+    """Keep the dataclass hash of an IR node once computed: the fusion pass keys dicts by whole
+    expressions, and the generated hash walks the subtree at every lookup (quadratic in depth).
+    The cached value is not pickled (string hashes differ between processes)."""
+    field_hash = cls.__hash__
+
+    def __hash__(self) -> int:
+        try:
+            return self.__dict__["_hash"]
+        except KeyError:
+            h = field_hash(self)
+            object.__setattr__(self, "_hash", h)
+            return h
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "_hash"}
+
+    cls.__hash__ = __hash__
+    cls.__getstate__ = __getstate__
+    return cls
+
+
 def _at() -> Any:
     """The source location of an IR node: required, keyword-only, and not part of the node's
     identity, so that the same computation written in two functions is one value for the fusion
@@ -22,6 +44,7 @@ def _at() -> Any:
     return field(compare=False, kw_only=True)
 
 
+@_hash_once
 @dataclass(frozen=True)
 class Ref:
     """``space``: input | memory | local | constant, and in an invariant output | next_memory (the
@@ -32,12 +55,14 @@ class Ref:
     span: Span = _at()
 
 
+@_hash_once
 @dataclass(frozen=True)
 class Lit:
     python: str  # a Python literal, e.g. "0.25", "'irp6'", "None"
     span: Span = _at()
 
 
+@_hash_once
 @dataclass(frozen=True)
 class ListLit:
     items: tuple["IR", ...]
@@ -45,6 +70,7 @@ class ListLit:
     span: Span = _at()
 
 
+@_hash_once
 @dataclass(frozen=True)
 class Op:
     """A runtime primitive (compose, inverse, add, ...) or a bound operation, possibly lifted over
@@ -56,6 +82,7 @@ class Op:
     span: Span = _at()
 
 
+@_hash_once
 @dataclass(frozen=True)
 class Field:
     obj: "IR"
@@ -64,6 +91,7 @@ class Field:
     span: Span = _at()
 
 
+@_hash_once
 @dataclass(frozen=True)
 class Coalesce:
     """``value ?? default``; the runtime counts, by the span's line, how often it fell back. Its
@@ -77,6 +105,7 @@ class Coalesce:
     also: tuple[Span, ...] = field(default=(), kw_only=True)
 
 
+@_hash_once
 @dataclass(frozen=True)
 class PeriodSeconds:
     span: Span = _at()

@@ -280,3 +280,18 @@ def _check_steps(first, second, inputs):
     for fn in functions:
         merged.update(_run_step(fuse(fn.slot, (fn,)), inputs))
     assert merged == expected
+
+
+def test_ir_hash_kept_but_not_pickled():
+    """An IR node's hash is computed once (fusion keys dicts by whole expressions); the kept
+    value is left out of a pickle, where another process's string hashes would differ."""
+    import pickle
+
+    at = Span("f.spec", 1, 1, 1, 2)
+    ir = model.Op("rt.add", (model.Ref("input", "x", span=at), model.Lit("1", span=at)), span=at)
+    h = hash(ir)
+    assert ir.__dict__["_hash"] == h == hash(ir)
+    copy = pickle.loads(pickle.dumps(ir))
+    assert "_hash" not in copy.__dict__ and copy == ir and hash(copy) == h
+    other = model.Op("rt.add", (model.Ref("input", "y", span=at), model.Lit("1", span=at)), span=at)
+    assert other != ir and {ir: 1}.get(other) is None
