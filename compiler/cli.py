@@ -6,10 +6,8 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .codegen import PACKAGE_INIT
 from .diagnostics import render_json, render_text, summary_line
 from .driver import compile_paths
-from .timing import render_timing_json, render_timing_text, timing_of
 
 DESCRIPTION = """\
 Check embodied-agent specifications (.spec) and compile each agent into a Python module
@@ -82,6 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     if not result.ok:
         return 1
     if not args.check:
+        from .codegen import PACKAGE_INIT  # Jinja2 and the templates: not needed to only check
+
         out = Path(args.output)
         out.mkdir(parents=True, exist_ok=True)
         (out / "__init__.py").write_text(PACKAGE_INIT, encoding="utf-8")
@@ -96,6 +96,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _timing(files: list[Path], diagnostics_format: str) -> int:
+    from .timing import render_timing_json, render_timing_text, timing_of
+
     result = compile_paths(files, generate=False)
     reports, diagnostics = timing_of(result)
     if diagnostics_format == "json":
