@@ -2,6 +2,12 @@
 of N agents (make_specs.py), in-process, through the compiler's public stages;
 ``spec-compile --check`` as a cold process; how fast bad input is rejected.
 
+Specs of more than ``GENERATE_MAX_AGENTS`` agents are parsed and checked, not generated, and have
+no cyclic-GC comparison: the compiler's work grows linearly with the agents (the same calls, the
+same number of times per agent, at 10 and 100 agents), each agent's module is generated on its own,
+and the 1000-agent copy is there for the growth of parse + check. The cold CLI runs up to 100
+agents (1000 files would be 1000 of its compiles, ~2 minutes a run).
+
 The synthetic specs of 100 and more agents exceed the parser's input limits (file size, token
 count). In-process they are parsed with the limits lifted for the measurement (:func:`parse`,
 reported per spec); the cold CLI, which has no option for them, gets such a system as the
@@ -23,6 +29,7 @@ from stats import Table, fmt_t, ratio, summary, timed
 SEC = "1 compiler (in-process)"
 SEC_CLI = "1 compiler (cold CLI)"
 UNLIMITED = 1 << 40
+GENERATE_MAX_AGENTS = 100
 
 
 def parse(src, sink, unlimited: bool = False):
@@ -55,8 +62,8 @@ def cyclic_gc(enabled: bool):
         (gc.enable if was else gc.disable)()
 
 
-def compile_once(src, cyclic: bool = False) -> tuple[float, float, float, int, int]:
-    """(parse, check, generate seconds, diagnostics, modules) of one spec."""
+def compile_once(src, cyclic: bool = False, generate: bool = True) -> tuple[float, float, float | None, int, int]:
+    """(parse, check, generate seconds (None: not generated), diagnostics, modules) of one spec."""
     from easpec.compiler.check import check_spec
     from easpec.compiler.codegen import generate_module
     from easpec.compiler.diagnostics import DiagnosticSink
@@ -67,6 +74,8 @@ def compile_once(src, cyclic: bool = False) -> tuple[float, float, float, int, i
         if tree is None:
             raise RuntimeError(f"{src.name} does not parse: {[str(d) for d in sink.sorted()][:3]}")
         tc, checked = timed(check_spec, tree, sink)
+        if not generate:
+            return tp, tc, None, len(sink.sorted()), 0
         tg, mods = timed(lambda: [generate_module(checked, a) for a in checked.agents])
     return tp, tc, tg, len(sink.sorted()), len(mods)
 
@@ -107,9 +116,11 @@ def bench_compiler(cfg, table: Table, workdir: Path) -> dict:
     for _, src in specs[:2]:  # warm-up: the grammar, template compilation, caches
         compile_once(src)
 
+    def big(name: str) -> bool:
+        return name != main_name and int(name.split("_")[1]) > GENERATE_MAX_AGENTS
+
     def reps_of(name: str) -> int:
-        big = name != main_name and int(name.split("_")[1]) > 100
-        return cfg.compile_reps_large if big else cfg.compile_reps
+        return cfg.compile_reps_large if big(name) else cfg.compile_reps
 
     gc_on = {name: [] for name, _ in specs}  # for comparison: the cyclic GC left on while compiling
     for rep in range(max(reps_of(n) for n, _ in specs)):
@@ -117,19 +128,22 @@ def bench_compiler(cfg, table: Table, workdir: Path) -> dict:
             if rep >= reps_of(name):
                 continue
             gc.collect()
-            tp, tc, tg, ndiag, nmod = compile_once(src)
+            tp, tc, tg, ndiag, nmod = compile_once(src, generate=not big(name))
             entry = info.setdefault(name, {"bytes": len(src.text.encode()), "diagnostics": ndiag, "modules": nmod,
                                            "over_parser_limits": too_big.get(name, [])})
             entry["diagnostics"] = max(entry["diagnostics"], ndiag)
             for k, v in (("parse", tp), ("check", tc), ("generate", tg), ("parse+check", tp + tc)):
-                samples[name][k].append(v)
-            if name != main_name:
+                if v is not None:
+                    samples[name][k].append(v)
+            if name != main_name and not big(name):
                 gc.collect()
                 tp, tc, _, _, _ = compile_once(src, cyclic=True)
                 gc_on[name].append(tp + tc)
     for name, _ in specs:
         res[name] = {**info[name], **{k: summary(v) for k, v in samples[name].items()}}
         for k in ("parse", "check", "generate", "parse+check"):
+            if not res[name][k].get("n"):
+                continue  # not generated (see the module docstring)
             v, spread = fmt_t(res[name][k])
             target, ok = "", None
             if name == main_name and k in ("check", "parse+check"):
@@ -141,7 +155,7 @@ def bench_compiler(cfg, table: Table, workdir: Path) -> dict:
                       f"{info[name]['bytes'] / 1e6:.2f} MB" + (f"; over {len(over)} parser limit(s), lifted" if over else ""),
                       "0", info[name]["diagnostics"] == 0)
     res["growth"] = _growth(cfg, res, table)
-    res["cyclic_gc_on"] = _gc_comparison(cfg, res, gc_on, specs[1:], table)
+    res["cyclic_gc_on"] = _gc_comparison(cfg, res, gc_on, [(n, s) for n, s in specs[1:] if gc_on[n]], table)
     res["cli"] = _cold_cli(cfg, p.spec, main_name, workdir, table)
     res["bad_input"] = bench_bad_input(p.spec, table, workdir)
     return res
@@ -174,6 +188,8 @@ def _growth(cfg, res: dict, table: Table) -> dict:
     counts = list(cfg.agent_counts)
     for small, big in zip(counts, counts[1:]):
         for k in ("parse", "check", "generate", "parse+check"):
+            if not res[f"agents_{big}"][k].get("n"):
+                continue  # not generated
             r = ratio(res[f"agents_{big}"][k], res[f"agents_{small}"][k])
             growth[f"{big}/{small} {k}"] = r
             if big == 1000 and small == 100:
@@ -192,7 +208,7 @@ def _gc_comparison(cfg, res: dict, gc_on: dict, specs: list, table: Table) -> di
         out[name] = {"parse+check": st, "slowdown": st["median"] / res[name]["parse+check"]["median"]}
         v, spread = fmt_t(st)
         table.add(SEC, f"for comparison, cyclic GC on: {name} parse+check", v, spread)
-    counts = list(cfg.agent_counts)
+    counts = [n for n in cfg.agent_counts if f"agents_{n}" in out]
     for small, big in zip(counts, counts[1:]):
         r = out[f"agents_{big}"]["parse+check"]["median"] / out[f"agents_{small}"]["parse+check"]["median"]
         out[f"growth {big}/{small}"] = r
