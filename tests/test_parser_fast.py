@@ -67,21 +67,25 @@ def test_callbacks_build_the_tree_walks_ast(monkeypatch):
     assert parsed > 50
 
 
-@pytest.mark.parametrize("text", [
-    "constant c : real = " + "(" * 150 + "1" + ")" * 150 + "\n",      # deep, under the bracket limit
-    "constant c : real = " + "- " * 250 + "1\n",                       # a deep tree without brackets
-    "constant c : real = 1" + " + 1" * 300 + "\n",
-    "constant c : real = " + "1" * 150 + "\n",                         # a number literal too long
-    "constant c : vector[" + "9" * 120 + "] = [1]\n",
-    "agent a_1 { virtual effector e_{1,1} { period " + "2" * 101 + " ms } }\n",
-    "",
-    "% only a comment\n",
-    "constant c : real = (1 + 2) * 3\nconstant d : real = ((4))\n",
-    "constant c : real = (1 +\n",
+@pytest.mark.parametrize("text, codes", [
+    ("constant c : real = " + "(" * 150 + "1" + ")" * 150 + "\n", []),   # deep, under the bracket limit
+    ("constant c : real = " + "- " * 250 + "1\n", ["limit"]),              # a deep tree without brackets
+    ("constant c : real = 1" + " + 1" * 300 + "\n", ["limit"]),
+    ("constant c : real = 1" + " + 1" * 200 + "\n", []),
+    ("constant c : real = " + "1" * 150 + "\n", ["limit"]),                # a number literal too long
+    ("constant c : vector[" + "9" * 120 + "] = [1]\n", ["limit"]),
+    ("agent a_1 { virtual effector e_{1,1} { period " + "2" * 101 + " ms } }\n", ["limit"]),
+    ("", []),
+    ("% only a comment\n", []),
+    ("constant c : real = (1 + 2) * 3\nconstant d : real = ((4))\n", []),
+    ("constant c : real = (1 +\n", ["syntax"]),
 ])
-def test_limits_and_edges_alike(text, monkeypatch):
+def test_limits_and_edges_alike(text, codes, monkeypatch):
+    """The tree's limits (depth, long numbers) checked in the reductions: over one, the file is
+    parsed again into a tree, which locates the offender as before."""
     fast, tree = parse_both(SourceFile("t.spec", text), monkeypatch)
     assert fast == tree
+    assert [d[0] for d in fast[1]] == codes
 
 
 def test_parenthesised_operand_spans_its_brackets():
