@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import re
 import subprocess
 import sys
 import time
@@ -216,6 +217,17 @@ def _gc_comparison(cfg, res: dict, gc_on: dict, specs: list, table: Table) -> di
     return out
 
 
+_LINK_MISSING = re.compile(r"^\S+:\d+:\d+: error: .*\[link-missing\]$")
+
+
+def _only_links_outside(stdout: str) -> bool:
+    """Whether every error is a link to an agent outside the copies: make_specs leads the copies'
+    transmission buffers there (each copy is a_1 alone), and a unit of several agents reports each
+    such link as missing. The check ran in full; only its verdict is expected to be 1."""
+    errors = [line for line in stdout.splitlines() if ": error: " in line]
+    return bool(errors) and all(_LINK_MISSING.match(line) for line in errors)
+
+
 def _cold_cli(cfg, spec: Path, main_name: str, workdir: Path, table: Table) -> dict:
     from easpec.compiler.source import SourceFile
 
@@ -247,7 +259,7 @@ def _cold_cli(cfg, spec: Path, main_name: str, workdir: Path, table: Table) -> d
             t0 = time.perf_counter()
             proc = subprocess.run([*base, "--check", str(path)], cwd=paper.ROOT, capture_output=True, text=True)
             samples[name].append(time.perf_counter() - t0)
-            if proc.returncode != 0:
+            if proc.returncode != 0 and not _only_links_outside(proc.stdout):
                 raise RuntimeError(f"spec-compile --check {path} failed:\n{proc.stdout}{proc.stderr}")
     cli: dict = {name: summary(v) for name, v in samples.items()}
     for name in samples:
