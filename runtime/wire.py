@@ -8,9 +8,10 @@ arrays, tuples, records and segmentations, checks every length against what is l
 
 Layout, little-endian::
 
-    message = header value
-    header  = "EASP" u16:version u8:kind u8:0 u64:sequence u64:instant i64:time_us u16:n utf8[n]:element
-    value   = u8:tag payload   (the tags below)
+    message  = header value
+    header   = "EASP" u16:version u8:kind u8:0 u64:sequence u64:instant i64:time_us u16:n utf8[n]:element
+    value    = u8:tag payload   (the tags below)
+    fragment = "EASF" u16:version u32:index u32:count bytes   (a message too large for one transport message)
 """
 from __future__ import annotations
 
@@ -24,7 +25,13 @@ import numpy as np
 from .values import Record, Segments
 
 MAGIC = b"EASP"
-VERSION = 2
+VERSION = 3
+FRAGMENT_MAGIC = b"EASF"
+#: the most bytes one transport message carries: Zenoh's low-latency transport has no
+#: fragmentation of its own (a message must fit one 64 KiB batch, its own headers included)
+FRAGMENT_BYTES = 60_000
+#: the largest message reassembled from fragments (as Zenoh's own defragmentation buffer)
+MAX_MESSAGE_BYTES = 1 << 30
 
 #: message kinds
 INIT, READY, STEP, RESULT, ERROR, FINISH, STATS, STEPS, RESULTS = 1, 2, 3, 4, 5, 6, 7, 8, 9
@@ -32,6 +39,7 @@ KINDS = {INIT: "init", READY: "ready", STEP: "step", RESULT: "result", ERROR: "e
          STATS: "stats", STEPS: "steps", RESULTS: "results"}
 
 _HEADER = struct.Struct("<4sHBBQQqH")
+_FRAGMENT = struct.Struct("<4sHII")
 
 #: value tags
 _NONE, _FALSE, _TRUE, _INT, _FLOAT, _STR, _ARRAY, _NPSCALAR, _TUPLE, _RECORD, _MAP, _SEGMENTS, _BYTES = range(13)
@@ -52,6 +60,7 @@ _ARRAY_HEAD = struct.Struct("<4B")
 _SHAPES = tuple(struct.Struct(f"<{n}I") for n in range(_MAX_NDIM + 1))
 #: the array dtypes carried as they are, by dtype (hashing a dtype is cheaper than converting it)
 _CODE_OF = {d: i for i, d in enumerate(_DT)}
+_BOOL = 0  # the code of |b1
 #: encoded field names (u32 length + UTF-8), and decoded ones by their bytes: records repeat them
 _KEYS: dict[str, bytes] = {}
 _NAMES: dict[bytes, str] = {}
@@ -110,6 +119,62 @@ def decode(data: bytes | bytearray | memoryview) -> Message:
     if pos != size:
         raise WireError(f"{size - pos} bytes after the value")
     return Message(kind, seq, element, instant, time_us, body)
+
+
+def fragments(data: bytes, limit: int = FRAGMENT_BYTES) -> list[bytes]:
+    """``data`` as it goes on the transport: itself when it fits ``limit`` bytes, else pieces of
+    it each behind a fragment header (index, count), to be published back to back by one
+    publisher (Zenoh's reliable transport keeps their order) and joined by :class:`Reassembly`."""
+    if len(data) <= limit:
+        return [data]
+    count = -(-len(data) // limit)
+    return [_FRAGMENT.pack(FRAGMENT_MAGIC, VERSION, i, count) + data[i * limit:(i + 1) * limit]
+            for i in range(count)]
+
+
+class Reassembly:
+    """The receiving end of :func:`fragments` on one subscription. :meth:`feed` gives back the
+    bytes of a whole message — the last fragment's, joined, or bytes that are no fragment (a
+    foreign publication in between is handed on and does not break the message being joined) —
+    or None while a message is still incomplete. A fragment out of sequence, of another version
+    or beyond :data:`MAX_MESSAGE_BYTES` drops the message being joined: :class:`WireError`."""
+
+    def __init__(self) -> None:
+        self._parts: list[bytes] = []
+        self._count = 0
+        self._size = 0
+
+    def feed(self, data: bytes) -> bytes | None:
+        if data[:4] != FRAGMENT_MAGIC:
+            return data
+        if len(data) < _FRAGMENT.size:
+            raise WireError(f"{len(data)} bytes: shorter than a fragment header")
+        _, version, index, count = _FRAGMENT.unpack_from(data, 0)
+        if version != VERSION:
+            raise WireError(f"a fragment of wire format version {version}, this process speaks {VERSION}")
+        parts, expected = self._parts, len(self._parts)
+        if count < 2 or index >= count or (index != expected and index != 0) or (expected and index and count != self._count):
+            self._drop()
+            raise WireError(f"fragment {index} of {count} out of sequence (expected {expected})")
+        broken = expected if index == 0 and expected else 0  # a new message before the last was whole
+        if broken:
+            self._drop()
+            parts = self._parts
+        self._size += len(data) - _FRAGMENT.size
+        if self._size > MAX_MESSAGE_BYTES:
+            self._drop()
+            raise WireError(f"a fragmented message of more than {MAX_MESSAGE_BYTES} bytes")
+        parts.append(data[_FRAGMENT.size:])
+        self._count = count
+        if broken:
+            raise WireError(f"a fragmented message left after {broken} fragments")
+        if index + 1 < count:
+            return None
+        self._drop()
+        return b"".join(parts)
+
+    def _drop(self) -> None:
+        self._parts, self._count, self._size = [], 0, 0
 
 
 def encodable(value: Any) -> bool:
@@ -251,44 +316,49 @@ def _get_array(buf: bytes, pos: int) -> tuple[np.ndarray, int]:
     pos += 3
     shape = _SHAPES[ndim].unpack_from(buf, pos)  # struct.error when truncated (a WireError in decode)
     pos += 4 * ndim
-    count = math.prod(shape)
+    count = shape[0] if ndim == 1 else math.prod(shape)
     end = pos + count * dt.itemsize
     if end > len(buf):  # checked against what is left before anything is allocated
         raise WireError(f"truncated: {count * dt.itemsize} bytes wanted at {pos}, {len(buf) - pos} left")
-    # a copy: aligned, owning its memory, in the order it was sent
-    flat = np.frombuffer(buf, dtype=dt, count=count, offset=pos)
+    # a copy of the bytes seen as the array: aligned, owning its memory, in the order it was sent
     if order:
-        a = flat.reshape(shape, order="F").copy(order="F")
+        a = np.ndarray(shape, dt, buf, pos, order="F").copy(order="F")
     else:
-        a = flat.reshape(shape).copy()
-    if dt.kind == "b" and count and a.view(np.uint8).max() > 1:
+        a = np.ndarray(shape, dt, buf, pos).copy()
+    if code == _BOOL and count and a.view(np.uint8).max() > 1:
         raise WireError("a boolean array holds values other than 0 and 1")
     a.setflags(write=False)
     return a, end
 
 
 def _get(buf: bytes, pos: int, depth: int) -> tuple[Any, int]:
-    if depth > _MAX_DEPTH:
-        raise WireError("value nested too deeply")
+    """The value at ``pos`` and the position after it; the commonest tags first (this runs for
+    every value of every message)."""
     tag = buf[pos]  # IndexError when truncated (a WireError in decode)
     pos += 1
     if tag == _ARRAY:
         return _get_array(buf, pos)
-    if tag == _NONE:
-        return None, pos
     if tag == _FLOAT:
         return _F64.unpack_from(buf, pos)[0], pos + 8
+    if tag == _STR:
+        return _text(buf, pos)
+    if tag == _NONE:
+        return None, pos
     if tag == _RECORD or tag == _MAP:
         (n,) = _U32.unpack_from(buf, pos)
+        if n and depth >= _MAX_DEPTH:
+            raise WireError("value nested too deeply")
         pos += 4
-        if n > len(buf) - pos:  # every field takes at least a byte
+        size = len(buf)
+        if n > size - pos:  # every field takes at least a byte
             raise WireError(f"truncated: a record of {n} fields")
         fields: dict[str, Any] = {}
         names = _NAMES
+        depth += 1
         for _ in range(n):
             (length,) = _U32.unpack_from(buf, pos)
             end = pos + 4 + length
-            if end > len(buf):
+            if end > size:
                 raise WireError(f"truncated: a text of {length} bytes at {pos + 4}")
             raw = buf[pos + 4:end]
             k = names.get(raw)
@@ -296,17 +366,27 @@ def _get(buf: bytes, pos: int, depth: int) -> tuple[Any, int]:
                 k = raw.decode("utf-8")
                 if len(names) < 4096:
                     names[raw] = k
-            pos = end
             if k in fields:
                 raise WireError(f"field {k!r} twice")
-            fields[k], pos = _get(buf, pos, depth + 1)
+            fields[k], pos = _get(buf, end, depth)
         return (Record.of(fields) if tag == _RECORD else fields), pos
-    if tag == _FALSE or tag == _TRUE:
-        return tag == _TRUE, pos
     if tag == _INT:
         return _I64.unpack_from(buf, pos)[0], pos + 8
-    if tag == _STR:
-        return _text(buf, pos)
+    if tag == _TUPLE:
+        (n,) = _U32.unpack_from(buf, pos)  # struct.error when truncated (a WireError in decode)
+        if n and depth >= _MAX_DEPTH:
+            raise WireError("value nested too deeply")
+        pos += 4
+        if n > len(buf) - pos:  # every item takes at least a byte
+            raise WireError(f"truncated: a tuple of {n} items")
+        items = []
+        depth += 1
+        for _ in range(n):
+            item, pos = _get(buf, pos, depth)
+            items.append(item)
+        return tuple(items), pos
+    if tag == _FALSE or tag == _TRUE:
+        return tag == _TRUE, pos
     if tag == _NPSCALAR:
         _need(buf, pos, 1)
         dt = _dtype(buf[pos])
@@ -315,17 +395,6 @@ def _get(buf: bytes, pos: int, depth: int) -> tuple[Any, int]:
         if dt.kind == "b" and buf[pos] > 1:
             raise WireError("a boolean holds a value other than 0 and 1")
         return np.frombuffer(buf, dtype=dt, count=1, offset=pos)[0], pos + dt.itemsize
-    if tag == _TUPLE:
-        _need(buf, pos, 4)
-        (n,) = _U32.unpack_from(buf, pos)
-        pos += 4
-        if n > len(buf) - pos:  # every item takes at least a byte
-            raise WireError(f"truncated: a tuple of {n} items")
-        items = []
-        for _ in range(n):
-            item, pos = _get(buf, pos, depth + 1)
-            items.append(item)
-        return tuple(items), pos
     if tag == _SEGMENTS:
         arrays = []
         for _ in range(3):

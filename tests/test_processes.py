@@ -150,6 +150,59 @@ def test_truncated_wrong_version_and_foreign_messages_are_rejected():
         wire.decode(bytes(huge))
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.binary(max_size=400).map(lambda b: wire.MAGIC + b), st.integers(10, 120), st.data())  # a message
+def test_fragments_join_to_the_message_whatever_comes_between_and_a_gap_is_an_error(data, limit, draw):
+    """A message larger than one transport message goes in fragments (the low-latency transport
+    has no fragmentation of its own): they join to the very bytes, foreign publications in
+    between pass through untouched, a missing or repeated fragment is a WireError (never a
+    wrong message), and the next message joins again."""
+    pieces = wire.fragments(data, limit)
+    assert (len(pieces) == 1 and pieces[0] == data) == (len(data) <= limit)
+    joiner = wire.Reassembly()
+    got = []
+    for piece in pieces:
+        foreign = draw.draw(st.one_of(st.none(), st.binary(max_size=20).filter(lambda b: b[:4] != wire.FRAGMENT_MAGIC)))
+        if foreign is not None:
+            assert joiner.feed(foreign) == foreign
+        got.append(joiner.feed(piece))
+    assert got[-1] == data and all(g is None for g in got[:-1])
+    if len(pieces) > 2:
+        broken = list(pieces)
+        del broken[draw.draw(st.integers(1, len(pieces) - 2))]  # one lost in the middle
+        outcomes = []
+        for piece in broken:
+            try:
+                outcomes.append(joiner.feed(piece))
+            except wire.WireError:
+                outcomes.append("error")
+        assert "error" in outcomes and data not in outcomes
+        again = []  # and the next message is whole again, on the same subscription
+        for piece in pieces:
+            try:
+                again.append(joiner.feed(piece))
+            except wire.WireError:  # (the broken one's rest, dropped when this one starts)
+                again.append("error")
+        assert again[-1] == data and data not in again[:-1]
+
+
+def test_a_fragment_of_another_version_or_out_of_sequence_is_rejected():
+    pieces = wire.fragments(bytes(range(200)), 64)
+    joiner = wire.Reassembly()
+    other = bytearray(pieces[0])
+    other[4:6] = struct.pack("<H", wire.VERSION - 1)
+    with pytest.raises(wire.WireError, match="version"):
+        joiner.feed(bytes(other))
+    with pytest.raises(wire.WireError, match="out of sequence"):
+        joiner.feed(pieces[1])
+    assert joiner.feed(pieces[0]) is None  # a new message starts at fragment 0
+    with pytest.raises(wire.WireError, match="left after 1"):
+        joiner.feed(pieces[0])  # ... again: the first is dropped, the second goes on
+    assert [joiner.feed(p) for p in pieces[1:]][-1] == bytes(range(200))
+    with pytest.raises(wire.WireError, match="shorter than a fragment header"):
+        joiner.feed(wire.FRAGMENT_MAGIC + b"\x03")
+
+
 # ---- the process side, without a network --------------------------------------------------
 def _init(host: ElementHost, elements=("e_1_1",), **change) -> wire.Message:
     initial = a_1.AGENT.initial_memory()
@@ -295,11 +348,14 @@ def test_a_run_in_processes_gives_the_single_process_trace_bit_for_bit_despite_f
         assert single_run.metrics[k] == split.metrics[k], k
     p = split.metrics["processes"]
     assert [q["name"] for q in p["processes"]] == ["a_1", "a_1-r_1_2"] and not p["lost"]
+    # (its 26 frames, 230 kB each, crossed in fragments: the trace above is the single run's)
     assert p["processes"][1]["elements"] == ["r_{1,2}"] and p["processes"][1]["steps"] == 26
+    assert p["endpoints"][0].startswith("unixsock-stream/")  # all spawned here: a Unix socket
     # every foreign result counted, and the foreign answer to FINISH (the world reads every answer to
     # it), none used; the handshake stops at the real READY, so a foreign answer to INIT that comes
-    # after it is not read at all (and may or may not be counted)
-    assert rogue.asked >= 2 and rogue.published == rogue.limit
+    # after it is not read at all (and may or may not be counted), and the INIT may even precede
+    # the news of the foreign queryable
+    assert rogue.asked >= 1 and rogue.published == rogue.limit
     assert p["rejected_messages"] >= rogue.published + 1
     assert p["message_latency_ms"]["median"] > 0 and p["message_latency_ms"]["count"] > 900
     json.dumps(split.metrics)  # metrics.json stays JSON
