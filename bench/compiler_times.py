@@ -31,6 +31,7 @@ SEC = "1 compiler (in-process)"
 SEC_CLI = "1 compiler (cold CLI)"
 UNLIMITED = 1 << 40
 GENERATE_MAX_AGENTS = 100
+LARGE = 10  # more agents than this: Config.compile_reps_large, cli_runs_large repetitions
 
 
 def parse(src, sink, unlimited: bool = False):
@@ -121,7 +122,8 @@ def bench_compiler(cfg, table: Table, workdir: Path) -> dict:
         return name != main_name and int(name.split("_")[1]) > GENERATE_MAX_AGENTS
 
     def reps_of(name: str) -> int:
-        return cfg.compile_reps_large if big(name) else cfg.compile_reps
+        large = name != main_name and int(name.split("_")[1]) > LARGE
+        return cfg.compile_reps_large if large else cfg.compile_reps
 
     gc_on = {name: [] for name, _ in specs}  # for comparison: the cyclic GC left on while compiling
     for rep in range(max(reps_of(n) for n, _ in specs)):
@@ -248,8 +250,8 @@ def _cold_cli(cfg, spec: Path, main_name: str, workdir: Path, table: Table) -> d
             targets.append((f"agents_{n}", path))
 
     def runs_of(name: str) -> int:
-        big = name != main_name and int(name.split("_")[1].split()[0]) > 100
-        return cfg.cli_runs_large if big else cfg.cli_runs
+        large = name != main_name and int(name.split("_")[1].split()[0]) > LARGE
+        return cfg.cli_runs_large if large else cfg.cli_runs
 
     samples: dict[str, list] = {name: [] for name, _ in targets}
     for rep in range(max(runs_of(n) for n, _ in targets)):

@@ -54,11 +54,11 @@ SECTIONS = ("compiler", "step", "vision", "closed_loop", "scaling", "realtime", 
 class Config:
     name: str
     compile_reps: int = 7
-    compile_reps_large: int = 2  # for specs of more than 100 agents (parse + check, ~1.5 min each)
+    compile_reps_large: int = 2  # for specs of more than 10 agents (1000: parse + check, ~1.5 min each)
     agent_counts: tuple = (1, 10, 100, 1000)
     cli_runs: int = 5
     cli_agent_counts: tuple = (1, 10, 100)  # 1000 files: 1000 compiles, ~2 min a run
-    cli_runs_large: int = 2
+    cli_runs_large: int = 2  # for systems of more than 10 agents
     record_s: float = 0.5
     step_reps: int = 400
     vision_reps: int = 200
