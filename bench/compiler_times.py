@@ -84,7 +84,8 @@ def compile_once(src, cyclic: bool = False, generate: bool = True) -> tuple[floa
 
 def _cold_start(spec: Path, reps: int) -> dict:
     """In fresh processes: importing the compiler, and its first parse over a second one (the
-    first builds the LALR tables, which spec-compile pays at every start)."""
+    first loads the parser, from the user's cache or building the LALR tables, and compiles the
+    lexer's regular expressions, which spec-compile pays at every start)."""
     code = ("import sys, time; t = time.perf_counter(); from easpec.compiler import parser; "
             "from easpec.compiler.diagnostics import DiagnosticSink; "
             "from easpec.compiler.source import SourceFile; import easpec.compiler.cli; "
@@ -269,7 +270,7 @@ def _cold_cli(cfg, spec: Path, main_name: str, workdir: Path, table: Table) -> d
         table.add(SEC_CLI, f"spec-compile --check {name}", v, spread)
     cli.update(_cold_start(spec, max(1, min(3, cfg.cli_runs))))
     for key, label in (("import_easpec_compiler_s", "of which: import easpec.compiler.cli"),
-                       ("grammar_build_s", "of which: grammar build (first parse - second)")):
+                       ("grammar_build_s", "of which: first parse - second (parser from the cache, lexer regexes)")):
         v, spread = fmt_t(cli[key])
         table.add(SEC_CLI, label, v, spread)
     return cli
