@@ -283,7 +283,20 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
 
     monitor: list[InvariantMonitor] = []
 
+    committed: list[StepRecord] = []  # the steps of this instant, looked at once it is transported
+
     def on_commit(rec: StepRecord) -> None:
+        committed.append(rec)
+
+    def after_instant(_scheduler) -> None:
+        """The steps committed at this instant, after its transport: from a snapshot, so that the
+        hooks before this one (the steps sent ahead to other processes) go first and their steps
+        compute while the invariants are checked here."""
+        for rec in committed:
+            observe(rec)
+        committed.clear()
+
+    def observe(rec: StepRecord) -> None:
         if monitor:  # its cost is the time split's "monitors"
             t0 = time.perf_counter()
             monitor[0].committed(rec)
@@ -319,6 +332,7 @@ def _run(module, options, binding: Binding, world: World, timer: _Timer, progres
                            f"tracks the {metric.target}, but behaviour {options.behaviour} reads no virtual receptor")
     if cluster is not None:  # before the wrappers below, so that they wrap the remote steps
         cluster.start(scheduler, options.memory)
+    scheduler.add_after_transport(after_instant)
     # time the generated controller separately from the runtime, and count the non-finite values
     # the transition functions are given (NaN/Inf readings)
     non_finite: dict[str, int] = {}

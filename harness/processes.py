@@ -62,6 +62,8 @@ from easpec.runtime.value_types import (
 from easpec.runtime.values import Record
 
 MODES = ("agents", "receptors", "elements")
+#: chained steps whose compute takes less (µs, mean so far) are answered with the first steps
+MERGE_BELOW_US = 50.0
 ZENOH_HINT = "agents in separate processes need eclipse-zenoh: pip install -e '.[processes]'"
 
 
@@ -220,6 +222,7 @@ class _Remote:
     pid: int | None = None
     host: str | None = None
     steps: int = 0
+    replies: int = 0  # results messages taken
     lost: dict | None = None
     stats: dict | None = None  # what the process reported at the end
     round_trips: list[float] = field(default_factory=list)
@@ -259,6 +262,7 @@ class ProcessCluster:
         self.chain = True
         self._running: list = []
         self._definitions: dict[str, Any] = {}  # element slot -> its definition (remote ones)
+        self._compute_us: dict[str, float] = {}  # element slot -> its steps' compute time in its process, mean
         self._wake_token = b"wake " + secrets.token_bytes(16)
         self._closing = threading.Event()
         self._cpu0: float | None = None
@@ -445,12 +449,17 @@ class ProcessCluster:
         body: tuple[tuple, ...] = tuple((view.slot, view.step, slot, x, view.instance.period_us * 1e-6, named)
                                         for view, slot, x, named in steps)
         follower = None
+        merged = False
         if then is not None:
             steps2, time2, links = then
             body += tuple((view.slot, view.step, slot, x, view.instance.period_us * 1e-6, named, links[view.slot])
                           for view, slot, x, named in steps2)
-            seq2 = self._next()
-        payload = wire.encode(wire.Message(wire.STEPS, seq, r.group.name, 0, time_us, body))
+            # the chained steps' results with the first ones when they take the process less than a
+            # message would cost (a message fewer each way), else apart, not to delay the first
+            compute = self._compute_us
+            merged = all(compute.get(view.slot, MERGE_BELOW_US) < MERGE_BELOW_US for view, _, _, _ in steps2)
+            seq2 = seq if merged else self._next()
+        payload = wire.encode(wire.Message(wire.STEPS, seq, r.group.name, 1 if merged else 0, time_us, body))
         t0 = time.perf_counter()
         if len(payload) <= wire.FRAGMENT_BYTES:
             r.publisher.put(payload)
@@ -462,6 +471,8 @@ class ProcessCluster:
         if then is not None:
             follower = _Exchange(r, seq2, {view.slot: (view.step, slot) for view, slot, _, _ in steps2},
                                  {view.slot: x for view, _, x, _ in steps2}, t0, time2, links, leader)
+            if merged:
+                leader.merged = follower
             self._chained[r.group.name] = follower
         return leader
 
@@ -627,6 +638,8 @@ class ProcessCluster:
         """The results of an exchange by element slot, after checking them; None: its process is lost."""
         r = exchange.remote
         found = None
+        follower = exchange.merged
+        expected = exchange.expected if follower is None else {**exchange.expected, **follower.expected}
         deadline = exchange.t0 + self.options.timeout_s
         t_wait = time.perf_counter()
         r.waiting_since = exchange.t0
@@ -645,10 +658,10 @@ class ProcessCluster:
                                          r.abandoned)
                 if msg is None:
                     continue
-                if msg.kind == wire.ERROR or self._valid_results(msg.body, exchange.expected):
+                if msg.kind == wire.ERROR or self._valid_results(msg.body, expected):
                     found = msg
                 else:
-                    self._decode_failed(f"a malformed result for {', '.join(exchange.expected)}")
+                    self._decode_failed(f"a malformed result for {', '.join(expected)}")
         finally:
             r.waiting_since = None
         arrived = time.perf_counter()
@@ -662,9 +675,20 @@ class ProcessCluster:
         if found.kind == wire.ERROR:
             raise RemoteStepError(f"in process {r.group.name}: {_message(found.body)}")
         r.steps += len(found.body)
+        r.replies += 1
         r.round_trips.append(arrived - exchange.t0)
         r.computes.append(sum(res[5] for res in found.body) * 1e-6)
-        return {res[0]: res[1:5] for res in found.body}
+        compute = self._compute_us
+        for res in found.body:  # (a running mean: whether chained steps' results come with the first)
+            compute[res[0]] = 0.9 * compute.get(res[0], res[5]) + 0.1 * res[5]
+        if follower is None:
+            return {res[0]: res[1:5] for res in found.body}
+        ours = {}
+        theirs = {}
+        for res in found.body:
+            (ours if res[0] in exchange.expected else theirs)[res[0]] = res[1:5]
+        follower.results, follower.done = theirs, True
+        return ours
 
     def _whole(self, r: _Remote, data: bytes) -> bytes | None:
         """A whole message from what ``r``'s results channel gave (None: a fragment, or a broken
@@ -788,7 +812,7 @@ class ProcessCluster:
             procs.append({"name": r.group.name, "agent": r.group.agent,
                           "elements": [self.agent.element(s).symbol for s in r.group.elements],
                           "spawned": r.group.name not in self.options.remote, "pid": r.pid, "host": r.host,
-                          "steps": r.steps, "round_trip_ms": _stats(r.round_trips),
+                          "steps": r.steps, "results_messages": r.replies, "round_trip_ms": _stats(r.round_trips),
                           "compute_ms": _stats(r.computes), "transport_ms": _stats(transport),
                           "wait_ms": _stats(r.waits), "waited_s": round(sum(r.waits), 3),
                           "lost": r.lost, "reported": r.stats})
@@ -820,7 +844,8 @@ def _valid_result(result: tuple, definition) -> bool:
 class _Exchange:
     """One ``steps`` message in flight and, once awaited, its checked results."""
 
-    __slots__ = ("remote", "sequence", "expected", "inputs", "t0", "time_us", "chained", "leader", "results", "done")
+    __slots__ = ("remote", "sequence", "expected", "inputs", "t0", "time_us", "chained", "leader", "results", "done",
+                 "merged")
 
     def __init__(self, remote: _Remote, sequence: int, expected: dict, inputs: dict, t0: float, time_us: int = 0,
                  chained: dict | None = None, leader: "_Exchange | None" = None) -> None:
@@ -828,6 +853,7 @@ class _Exchange:
         self.time_us, self.chained, self.leader = time_us, chained or {}, leader
         self.results: dict | None = None
         self.done = False
+        self.merged: _Exchange | None = None  # the chained steps answered in this exchange's results
 
     def asked(self, steps: list[tuple]) -> bool:
         """Whether this exchange asked for exactly ``steps`` (view, slot, x, named): the same
@@ -990,9 +1016,10 @@ class ElementHost:
             seen.add(item[0])
         results: list[tuple] = []
         first = True
+        merged = msg.instant == 1  # the chained steps' results in the same reply (else apart, as sequence + 1)
         for item in body:
             slot, instant, fn_name, x, period, named = item[:6]
-            if len(item) == 7 and first:  # the instant after: the first steps' results go out now
+            if len(item) == 7 and first and not merged:  # the instant after: the first steps' results go out now
                 first = False
                 if results:
                     reply = self._reply(wire.RESULTS, msg, tuple(results))
@@ -1001,7 +1028,9 @@ class ElementHost:
                     send(reply)
                 msg = wire.Message(msg.kind, msg.sequence + 1, msg.element, msg.instant, msg.time_us, msg.body)
                 results = []
-            elif len(item) == 6 and not first:
+            elif len(item) == 7:
+                first = False
+            elif not first:
                 raise _Rejected("a malformed steps message")
             if len(item) == 7:  # chained: these inputs are outputs of this process's last steps
                 fields = dict(x)

@@ -516,6 +516,22 @@ def test_spec_run_processes_20_s_trace_is_the_single_process_one(tmp_path):
     assert math.isfinite(m["rms_error_m"])
 
 
+def test_the_system_of_two_agents_in_processes_gives_its_single_process_trace_and_merges_cheap_replies():
+    """a_1 and a_2 (spec/), each in its process: the trace is the single process's; a_2's chained
+    steps (its virtual effector, microseconds) come back with the first ones, one results message
+    for two instants, while a_1's (the inverse kinematics) come back apart, not to delay c_1's."""
+    from easpec.harness.loader import load_agent_module
+    system = load_agent_module(str(ROOT / "spec"), None)
+    options = dict(duration_s=0.6, settle_s=0.1)
+    single = run_experiment(system, RunOptions("pb_eol_eih", **options))
+    split = run_experiment(system, RunOptions("pb_eol_eih", **options, processes=ProcessOptions(str(ROOT / "spec"))))
+    assert not _traces_equal(single.trace, split.trace)
+    assert single.metrics["rms_error_m"] == split.metrics["rms_error_m"]
+    p = {q["name"]: q for q in split.metrics["processes"]["processes"]}
+    assert set(p) == {"a_1", "a_2"} and not split.metrics["processes"]["lost"]
+    assert p["a_2"]["steps"] > 500 and p["a_2"]["results_messages"] < 0.7 * p["a_2"]["steps"]
+
+
 @pytest.mark.parametrize("args, says", [
     (["--kill-process", "a_1:1"], "--kill-process need --processes"),
     (["--zenoh-listen", "tcp/127.0.0.1:7447"], "--zenoh-listen need --processes"),
