@@ -683,8 +683,8 @@ class ProcessCluster:
             compute[res[0]] = 0.9 * compute.get(res[0], res[5]) + 0.1 * res[5]
         if follower is None:
             return {res[0]: res[1:5] for res in found.body}
-        ours = {}
-        theirs = {}
+        ours: dict[str, tuple] = {}
+        theirs: dict[str, tuple] = {}
         for res in found.body:
             (ours if res[0] in exchange.expected else theirs)[res[0]] = res[1:5]
         follower.results, follower.done = theirs, True
