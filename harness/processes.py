@@ -263,6 +263,9 @@ class ProcessCluster:
         self._running: list = []
         self._definitions: dict[str, Any] = {}  # element slot -> its definition (remote ones)
         self._compute_us: dict[str, float] = {}  # element slot -> its steps' compute time in its process, mean
+        self._periods: list[tuple[Any, int]] = []  # the running elements and their periods
+        self._inputs: dict[str, Mapping[str, Any]] = {}
+        self._links_of: dict[tuple, tuple | None] = {}  # _chain_links, by its arguments
         self._wake_token = b"wake " + secrets.token_bytes(16)
         self._closing = threading.Event()
         self._cpu0: float | None = None
@@ -327,6 +330,8 @@ class ProcessCluster:
         for ln in self.agent.links:
             self._links_into.setdefault((ln.consumer, ln.consumer_buffer), []).append((ln.producer, ln.producer_buffer))
         self._running = [v for v in scheduler.elements.values() if not v.idle]
+        self._periods = [(v, v.instance.period_us) for v in self._running]
+        self._inputs = {v.slot: v.inputs for v in self._running}  # (live read-only views)
         self._required = {v.slot: tuple(k for k, t in v.instance.definition.inputs.items()
                                         if not isinstance(t, OptionalType)) for v in self._running}
         scheduler.add_after_transport(self._send_ahead)
@@ -498,37 +503,44 @@ class ProcessCluster:
         value for value (:meth:`_prefetch`), else sent again."""
         self._abandon_ahead()
         now = scheduler.time_us
-        ticks = [(v, v.next_tick_us if v.next_tick_us > now else v.next_tick_us + v.instance.period_us)
-                 for v in self._running]
+        ticks = []
+        for v, period in self._periods:
+            t = v.next_tick_us
+            ticks.append((v, period, t if t > now else t + period))
         if not ticks:
             return
-        t_next = min(t for _, t in ticks)
+        t_next = min(t for _, _, t in ticks)
         chained, self._chained = self._chained, {}
         for name, exchange in chained.items():  # the steps of this instant, sent with the last ones
             if exchange.time_us == t_next and exchange.leader is not None and exchange.leader.results is not None:
                 self._ahead[name] = exchange
             else:
                 exchange.remote.abandoned.add(exchange.sequence)
-        due = [v for v, t in ticks if t == t_next and v.slot in self.host_of
-               and self.host_of[v.slot].group.name not in self._ahead and self._ready_now(v)]
+        host_of, ahead = self.host_of, self._ahead
+        due = [v for v, _, t in ticks if t == t_next and (r := host_of.get(v.slot)) is not None
+               and r.group.name not in ahead and self._ready_now(v)]
         if not due:
             return
         # and the instant after it: a process's steps whose inputs are all known now or are outputs
         # of its own steps at t_next, which it computes first (two instants for one message sent)
-        after = [(v, t if t > t_next else t + v.instance.period_us) for v, t in ticks]
+        after = [(v, t if t > t_next else t + period) for v, period, t in ticks]
         t_after = min(t for _, t in after)
-        at_next = {v.slot for v, t in ticks if t == t_next}
+        at_next = frozenset(v.slot for v, _, t in ticks if t == t_next)
         for name, steps in self._due_steps(scheduler, due, t_next).items():
             r = self.remotes[name]
             then = None
             if self.chain:
-                first = {view.slot for view, _, _, _ in steps}
+                first = frozenset(view.slot for view, _, _, _ in steps)
                 links: dict[str, tuple] = {}
                 second = []
                 for v, t in after:
-                    if t != t_after or v.slot in first or self.host_of.get(v.slot) is not r or not self._ready_now(v):
+                    if t != t_after or v.slot in first or host_of.get(v.slot) is not r or not self._ready_now(v):
                         continue
-                    found = self._chain_links(v.slot, at_next, first, t_after - t_next)
+                    key = (v.slot, at_next, first, t_after - t_next)  # (the same few, period after period)
+                    if key in self._links_of:
+                        found = self._links_of[key]
+                    else:
+                        found = self._links_of[key] = self._chain_links(v.slot, at_next, first, t_after - t_next)
                     if found is not None:
                         second.append(v)
                         links[v.slot] = found
@@ -537,10 +549,13 @@ class ProcessCluster:
             self._ahead[name] = self._send(r, steps, t_next, then)
 
     def _ready_now(self, v) -> bool:
-        inputs = v.inputs
-        return all(inputs[k] is not None for k in self._required[v.slot])
+        inputs = self._inputs[v.slot]
+        for k in self._required[v.slot]:
+            if inputs[k] is None:
+                return False
+        return True
 
-    def _chain_links(self, slot: str, stepping: set[str], leading: set[str], gap_us: int) -> tuple | None:
+    def _chain_links(self, slot: str, stepping: frozenset[str], leading: frozenset[str], gap_us: int) -> tuple | None:
         """How ``slot``'s inputs at the instant after the next come from the steps ``leading`` of
         its own process at the next one: ((input, producer, buffer, within its age limit), ...);
         None when one of them comes from an element ``stepping`` then that is not among them."""
