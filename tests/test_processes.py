@@ -19,7 +19,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from easpec.generated import a_1
-from easpec.harness.processes import ElementHost, fingerprint, plan_processes, transferable
+from easpec.harness.agent_process import ElementHost
+from easpec.harness.processes import fingerprint, plan_processes, transferable
 from easpec.runtime import value_types as vt
 from easpec.runtime import wire
 from easpec.runtime.values import Record, Segments
@@ -424,7 +425,7 @@ def test_spec_agent_survives_garbage_on_its_key_and_reports_it():
     endpoint = free_endpoint()
     session = zenoh.open(zenoh_config([endpoint], []))
     key = f"easpec/agent{os.getpid()}"
-    child = subprocess.Popen([sys.executable, "-m", "easpec.harness.processes", GENERATED, "--name", "a_1",
+    child = subprocess.Popen([sys.executable, "-m", "easpec.harness.agent_process", GENERATED, "--name", "a_1",
                               "--zenoh-key", key, "--zenoh-connect", endpoint], stderr=subprocess.PIPE)
     try:
         host = ElementHost(a_1.AGENT, "a_1")  # builds the same init as the world process would

@@ -1,0 +1,401 @@
+"""The process side of a run in separate processes (docs/processes.md): ``spec-agent``, started by
+``spec-run --processes`` itself or by hand on another machine, and :class:`ElementHost`, the
+elements it runs — their memory, and the steps the world process (harness/processes.py) asks for.
+It answers what it is asked and nothing else: a message that is not ours is rejected and
+counted, never acted on; a step names code only by one of the element's own functions.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import socket
+import sys
+import threading
+import time
+from typing import Any, Callable, Mapping
+
+from easpec.runtime import wire
+from easpec.runtime.agent import AgentDefinition, FallbackCounter, StepContext, spec_location
+from easpec.runtime.primitives import freeze
+from easpec.runtime.values import Record
+
+from .processes import fingerprint, require_zenoh, transferable, zenoh_config
+
+
+class ElementHost:
+    """The elements of one process: their memory, and the steps the world process asks for.
+    ``handle(bytes)`` gives the reply's bytes, or None for a message it rejects (counted)."""
+
+    def __init__(self, agent: AgentDefinition, name: str) -> None:
+        self.agent = agent
+        self.name = name
+        self.memory: dict[str, dict[str, Any]] = {}
+        self.pending: dict[str, dict[str, Any]] = {}  # memory for i+1, committed at the next step
+        self.instant: dict[str, int] = {}
+        self.rejected = 0
+        self.rejections: list[str] = []
+        self.steps = 0
+        self.compute_s = 0.0
+        self.finished = False
+        self.world_alive: str | None = None
+        self._shared: dict[str, frozenset] = {}  # element slot -> its transferable memory fields
+        self.computed: dict[str, set[str]] = {}  # element slot -> what was computed at its instant
+        self.cpu0 = time.process_time()  # the CPU time of the run counts from the handshake
+        self._instances: dict[str, Any] = {}
+        self.last_out: dict[str, Mapping[str, Any]] = {}  # element slot -> the outputs of its last step
+
+    def _reject(self, why: str) -> None:
+        self.rejected += 1
+        if len(self.rejections) < 10:
+            self.rejections.append(why)
+
+    def rejected_fragment(self, why: str) -> None:
+        """A fragment that breaks the message being joined (counted as a message rejected)."""
+        self._reject(why)
+
+    def handle(self, data: bytes, kinds: tuple[int, ...] | None = None,
+               send: Callable[[bytes], None] | None = None) -> bytes | None:
+        """``kinds``: the message kinds accepted (on the steps channel, only steps); ``send``: how a
+        first reply goes out before the last one is computed (steps of two instants)."""
+        try:
+            msg = wire.decode(data)
+        except wire.WireError as exc:
+            self._reject(str(exc))
+            return None
+        if kinds is not None and msg.kind not in kinds:
+            self._reject(f"a {wire.KINDS[msg.kind]} message on the steps channel")
+            return None
+        try:
+            if msg.kind == wire.INIT:
+                return self._init(msg)
+            if msg.kind == wire.STEPS:
+                return self._steps(msg, send)
+            if msg.kind == wire.STEP:
+                return self._step(msg)
+            if msg.kind == wire.FINISH and msg.element == self.name:
+                self.finished = True
+                return self._reply(wire.STATS, msg, {"rejected_messages": self.rejected, "steps": self.steps,
+                                                     "compute_s": round(self.compute_s, 6), "pid": os.getpid(),
+                                                     "cpu_s": round(time.process_time() - self.cpu0, 3),
+                                                     "first_rejection": self.rejections[0] if self.rejections else None})
+            self._reject(f"unexpected {wire.KINDS[msg.kind]} message for {msg.element!r}")
+            return None
+        except _Rejected as exc:
+            self._reject(str(exc))
+            return None
+        except Exception as exc:  # never crash on what was received; say why
+            return self._reply(wire.ERROR, msg, {"message": f"{type(exc).__name__}: {exc}"})
+
+    def _reply(self, kind: int, msg: wire.Message, body: Any) -> bytes:
+        return wire.encode(wire.Message(kind, msg.sequence, msg.element, msg.instant, msg.time_us, body))
+
+    def _init(self, msg: wire.Message) -> bytes | None:
+        body = msg.body
+        if msg.element != self.name or not isinstance(body, dict):
+            raise _Rejected(f"an init for {msg.element!r}, this is {self.name!r}")
+        if body.get("fingerprint") != fingerprint(self.agent) or body.get("agent") != self.agent.name:
+            return self._reply(wire.ERROR, msg, {"message": f"this process loaded another spec of agent "
+                                                 f"{self.agent.name} (fingerprint {fingerprint(self.agent)}, the world "
+                                                 f"runs {body.get('agent')!r} {body.get('fingerprint')!r})"})
+        elements, memory = body.get("elements"), body.get("memory")
+        if not isinstance(elements, tuple) or not isinstance(memory, dict):
+            raise _Rejected("a malformed init")
+        initial = self.agent.initial_memory()
+        self.memory, self.pending, self.instant = {}, {}, {}
+        for slot in elements:
+            try:
+                inst = self.agent.element(slot) if isinstance(slot, str) else None
+            except KeyError:
+                inst = None
+            if inst is None or inst.is_device:
+                return self._reply(wire.ERROR, msg, {"message": f"no virtual element {slot!r} in {self.agent.name}"})
+            given = memory.get(slot, {})
+            if not isinstance(given, dict) or not set(given) <= set(inst.definition.memory):
+                raise _Rejected(f"a malformed memory for {slot}")
+            self.memory[slot] = {**initial.get(slot, {}), **given}
+            self.instant[slot] = -1
+        if isinstance(body.get("world_alive"), str):
+            self.world_alive = body["world_alive"]
+        self.cpu0 = time.process_time()
+        return self._reply(wire.READY, msg, {"pid": os.getpid(), "host": socket.gethostname(),
+                                             "elements": tuple(self.memory)})
+
+    def _step(self, msg: wire.Message) -> bytes | None:
+        """A ``step`` message: one element's step (its body a record)."""
+        body = msg.body
+        if not isinstance(body, dict) or set(body) != {"fn", "x", "period", "named"}:
+            raise _Rejected(f"a malformed step of {msg.element}")
+        result = self._compute(msg, msg.element, msg.instant, body["fn"], body["x"], body["period"], body["named"])
+        if type(result) is bytes:
+            return result
+        out, mem, fallbacks, named, compute_us = result
+        return self._reply(wire.RESULT, msg, {"out": out, "mem": mem, "fallbacks": fallbacks, "named": named,
+                                              "compute_us": compute_us})
+
+    def _steps(self, msg: wire.Message, send: Callable[[bytes], None] | None = None) -> bytes | None:
+        """A ``steps`` message: the steps of this process's elements due at one instant, each
+        computed from its own snapshot (nothing one computes is read by another at this
+        instant), in the order given (the scheduler's); one ``results`` reply."""
+        body = msg.body
+        if msg.element != self.name or type(body) is not tuple or not body:
+            raise _Rejected(f"a malformed steps message for {msg.element!r}")
+        seen = set()
+        for item in body:
+            if type(item) is not tuple or len(item) not in (6, 7) or type(item[0]) is not str \
+                    or type(item[1]) is not int or item[0] in seen or (len(item) == 7 and not self._links_ok(item)):
+                raise _Rejected("a malformed steps message")
+            seen.add(item[0])
+        results: list[tuple] = []
+        first = True
+        merged = msg.instant == 1  # the chained steps' results in the same reply (else apart, as sequence + 1)
+        for item in body:
+            slot, instant, fn_name, x, period, named = item[:6]
+            if len(item) == 7 and first and not merged:  # the instant after: the first steps' results go out now
+                first = False
+                if results:
+                    reply = self._reply(wire.RESULTS, msg, tuple(results))
+                    if send is None:
+                        return reply
+                    send(reply)
+                msg = wire.Message(msg.kind, msg.sequence + 1, msg.element, msg.instant, msg.time_us, msg.body)
+                results = []
+            elif len(item) == 7:
+                first = False
+            elif not first:
+                raise _Rejected("a malformed steps message")
+            if len(item) == 7:  # chained: these inputs are outputs of this process's last steps
+                fields = dict(x)
+                for k, producer, buffer, fresh in item[6]:
+                    out = self.last_out.get(producer)
+                    if out is None:
+                        return self._reply(wire.ERROR, msg, {"message": f"step {instant} of {slot} reads "
+                                                             f"{producer}'s outputs, which it never computed"})
+                    if buffer in out:
+                        fields[k] = freeze(out[buffer]) if fresh else None
+                x = Record.of(fields)
+            result = self._compute(msg, slot, instant, fn_name, x, period, named)
+            if type(result) is bytes:
+                return result
+            results.append((slot, *result))
+        return self._reply(wire.RESULTS, msg, tuple(results))
+
+    def _links_ok(self, item: tuple) -> bool:
+        """A chained step's links name inputs of the element and outputs of this process's own."""
+        links = item[6]
+        if type(links) is not tuple or item[0] not in self.memory:
+            return False
+        inputs = self.agent.element(item[0]).definition.inputs
+        for link in links:
+            if type(link) is not tuple or len(link) != 4 or link[0] not in inputs or link[1] not in self.memory \
+                    or type(link[3]) is not bool or link[2] not in self.agent.element(link[1]).definition.outputs:
+                return False
+        return True
+
+    def _compute(self, msg: wire.Message, slot: str, instant: int, fn_name: Any, x: Any, period: Any,
+                 named: Any) -> tuple | bytes:
+        """One element's step with its own memory: (out, mem, fallbacks, named, compute_us), or
+        an error reply's bytes; :class:`_Rejected` for a step that is not one of its own."""
+        if slot not in self.memory:
+            raise _Rejected(f"a step of {slot!r}, which this process does not run")
+        inst = self._instances.get(slot)
+        if inst is None:
+            inst = self._instances[slot] = self.agent.element(slot)
+        d = inst.definition
+        # only the element's own transition functions and fused steps: nothing received names code
+        if not (fn_name in d.functions or fn_name in d.fused_steps.values()) or not isinstance(x, Record) \
+                or x.keys() != d.inputs.keys() or type(period) is not float or type(named) is not bool:
+            raise _Rejected(f"a step of {slot} with an unknown function or wrong inputs")
+        if instant != self.instant[slot]:  # a new instant: the last step's memory is i now
+            if instant < self.instant[slot]:
+                raise _Rejected(f"step {instant} of {slot} after step {self.instant[slot]}")
+            self.memory[slot].update(self.pending.pop(slot, {}))
+            self.instant[slot] = instant
+            self.computed[slot] = set()
+        elif fn_name in self.computed.setdefault(slot, set()):
+            # the same step again (the one sent ahead was not used): it replaces the last one
+            self.pending.pop(slot, None)
+            self.computed[slot] = set()
+        self.computed[slot].add(fn_name)
+        ctx = StepContext(period, FallbackCounter(), {} if named else None)
+        t0 = time.perf_counter()
+        try:
+            out, mem = getattr(d, fn_name)(x, Record(self.memory[slot]), ctx)
+        except Exception as exc:
+            where = spec_location(exc) or self.agent.source
+            fn = d.functions[fn_name].symbol if fn_name in d.functions else "the step"
+            return self._reply(wire.ERROR, msg, {"message": f"{where}: in {fn} of {inst.symbol} at step "
+                                                 f"{instant}: {type(exc).__name__}: {exc}"})
+        dt = time.perf_counter() - t0
+        self.compute_s += dt
+        self.steps += 1
+        self.pending.setdefault(slot, {}).update(mem)
+        self.last_out[slot] = out
+        shared = self._shared.get(slot)
+        if shared is None:
+            shared = self._shared[slot] = frozenset(k for k, t in d.memory.items() if transferable(t))
+        return (dict(out), {k: v for k, v in mem.items() if k in shared}, dict(ctx.fallbacks), ctx.named,
+                int(dt * 1e6))
+
+
+class _Rejected(Exception):
+    pass
+
+
+def _die_with_parent(parent: int | None) -> None:
+    """A spawned process ends when the world process does: PR_SET_PDEATHSIG on Linux, and a
+    watch of the parent's pid everywhere."""
+    if parent is None:
+        return
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent:
+                os._exit(3)
+            time.sleep(0.5)
+    threading.Thread(target=watch, daemon=True).start()
+
+
+AGENT_DESCRIPTION = """\
+Run elements of an agent for a world process (spec-run --processes), over Zenoh. spec-run
+starts these processes itself; start one by hand, e.g. on another machine, for a process
+spec-run was told is remote (--remote-process NAME):
+
+  machine A:  spec-run spec/ -b pb_eol_eih --processes receptors --zenoh-listen tcp/0.0.0.0:7447 \\
+                --zenoh-key easpec/lab --remote-process a_1-r_1_2
+  machine B:  spec-agent spec/ --name a_1-r_1_2 --zenoh-key easpec/lab --zenoh-connect tcp/A:7447
+
+PATH is the same spec (or generated module) the world process runs: it is checked by a
+fingerprint of the agent's structure. The process exits when the run ends, and when the world
+process is gone.
+"""
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``spec-agent``: the process side of a run in separate processes."""
+    p = argparse.ArgumentParser(prog="spec-agent", description=AGENT_DESCRIPTION,
+                                formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
+    p.add_argument("path", metavar="PATH", help="the spec file or folder, or the generated module, of the run")
+    p.add_argument("--agent", help="agent when the spec defines several")
+    p.add_argument("--name", required=True, help="the process's name in the run (spec-run --processes prints them)")
+    p.add_argument("--zenoh-key", "--key", required=True, dest="key", metavar="PREFIX",
+                   help="the run's key-expression prefix (spec-run --zenoh-key)")
+    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT", dest="connect",
+                   help="Zenoh endpoint of the world process, e.g. tcp/192.168.1.5:7447 (repeatable)")
+    p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT", dest="listen",
+                   help="Zenoh endpoint to listen on instead (the world process connects)")
+    p.add_argument("--world", metavar="FILE", help="the world file whose [kinematics] models the elements load "
+                   "(default: world.toml beside the spec, else the paper's world)")
+    p.add_argument("--allow-library", action="append", default=[], metavar="MODULE")
+    p.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.parent_pid is not None and hasattr(os, "SCHED_BATCH"):
+        # spawned beside the world process: waking it for a step must not preempt the world
+        # (which goes on with its physics meanwhile); it runs on a free core, or once the world
+        # waits. Before any thread starts (Zenoh's own), so that every thread of it inherits this.
+        try:
+            os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+        except OSError:
+            pass
+    _die_with_parent(args.parent_pid)
+    from easpec.runtime.ops import kinematics
+    from easpec.runtime.world.description import WorldError, load_world
+
+    from .loader import SpecError, allow_libraries, find_world, load_agent_module
+
+    allow_libraries(args.allow_library)
+    try:
+        world = load_world(find_world(args.path, args.world))
+        for name, k in world.kinematics.items():  # what the spec's load_kinematic_model loads
+            kinematics.register_kinematic_model(name, world.mjcf, k.root, k.joints, k.frame)
+        module = load_agent_module(args.path, args.agent, prog="spec-agent")
+    except SpecError as exc:
+        sys.stderr.write(exc.report)
+        return 1
+    except (ImportError, WorldError, ValueError) as exc:
+        print(f"spec-agent: error: {exc}", file=sys.stderr)
+        return 1
+    try:
+        zenoh = require_zenoh()
+        session = zenoh.open(zenoh_config(args.listen, args.connect))
+    except Exception as exc:
+        print(f"spec-agent: error: cannot open a Zenoh session ({exc})", file=sys.stderr)
+        return 1
+    host = ElementHost(module.AGENT, args.name)
+    prefix = f"{args.key}/{args.name}"
+    lock = threading.Lock()  # Zenoh may call back from more than one thread
+    done = threading.Event()
+    results = session.declare_publisher(f"{prefix}/results", express=True,
+                                        congestion_control=zenoh.CongestionControl.BLOCK,
+                                        reliability=zenoh.Reliability.RELIABLE, priority=zenoh.Priority.REAL_TIME)
+
+    def on_query(query) -> None:  # the handshake, the end, and anything asked by hand
+        payload = query.payload
+        with lock:
+            reply = host.handle(payload.to_bytes() if payload is not None else b"")
+        if reply is not None:
+            query.reply(f"{prefix}/step", reply)
+        if host.world_alive is not None and not watcher:
+            # the world process's liveliness token: once it is gone, so is this process (declared
+            # here, in the callback's own Python thread, not Zenoh's)
+            watcher.append(session.liveliness().declare_subscriber(host.world_alive, _exit_on_delete))
+        if host.finished:
+            done.set()
+            session.put(f"{prefix}/steps", b"")  # wakes the loop below, which then ends
+
+    token = session.liveliness().declare_token(f"{prefix}/alive")  # the world notices at once when it goes
+    # the lock step's hot path, on this thread: a channel (no Python callback, no thread hop)
+    steps = session.declare_subscriber(f"{prefix}/steps", zenoh.handlers.FifoChannel(64))
+    watcher: list = []
+    queryable = session.declare_queryable(f"{prefix}/step", on_query)
+    reassembly = wire.Reassembly()
+
+    def publish(reply: bytes) -> None:
+        if len(reply) <= wire.FRAGMENT_BYTES:
+            results.put(reply)
+        else:
+            for piece in wire.fragments(reply):
+                results.put(piece)
+    try:
+        while not done.is_set():
+            sample = steps.recv()  # blocks without the GIL
+            if done.is_set():
+                break
+            with lock:
+                try:
+                    data = reassembly.feed(sample.payload.to_bytes())
+                except wire.WireError as exc:
+                    host.rejected_fragment(str(exc))
+                    continue
+                if data is None:  # a fragment of a message not yet whole
+                    continue
+                reply = host.handle(data, (wire.STEPS,), publish)
+            if reply is not None:
+                publish(reply)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        queryable.undeclare()
+        for w in watcher:
+            w.undeclare()
+        steps.undeclare()
+        results.undeclare()
+        token.undeclare()
+        session.close()
+    return 0
+
+
+def _exit_on_delete(sample) -> None:
+    if str(sample.kind).endswith("DELETE"):
+        os._exit(4)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
