@@ -102,8 +102,10 @@ def _figures(m: dict) -> dict:
                    round_trip_median_ms=max(rtts) if rtts else float("nan"),
                    world_cpu_s=p.get("world_cpu_s") or float("nan"), processes_cpu_s=p.get("processes_cpu_s", 0.0),
                    waited_s=sum(q.get("waited_s", 0.0) for q in p["processes"]),
-                   processes=[{"name": q["name"], "steps": q["steps"], "round_trip_ms": q["round_trip_ms"],
-                               "compute_ms": q["compute_ms"]} for q in p["processes"]], lost=p["lost"])
+                   processes=[{"name": q["name"], "steps": q["steps"], "results_messages": q.get("results_messages"),
+                               "round_trip_ms": q["round_trip_ms"], "compute_ms": q["compute_ms"],
+                               "cpu_s": (q.get("reported") or {}).get("cpu_s")} for q in p["processes"]],
+                   lost=p["lost"])
     if "realtime" in m:
         out.update(late_events=m["realtime"]["late_events"], max_lag_ms=m["realtime"]["max_lag_ms"])
     return out
