@@ -19,7 +19,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from easpec.generated import a_1
-from easpec.harness.processes import ElementHost, fingerprint, plan_processes, transferable
+from easpec.harness.agent_process import ElementHost
+from easpec.harness.processes import fingerprint, plan_processes, transferable
 from easpec.runtime import value_types as vt
 from easpec.runtime import wire
 from easpec.runtime.values import Record, Segments
@@ -424,7 +425,7 @@ def test_spec_agent_survives_garbage_on_its_key_and_reports_it():
     endpoint = free_endpoint()
     session = zenoh.open(zenoh_config([endpoint], []))
     key = f"easpec/agent{os.getpid()}"
-    child = subprocess.Popen([sys.executable, "-m", "easpec.harness.processes", GENERATED, "--name", "a_1",
+    child = subprocess.Popen([sys.executable, "-m", "easpec.harness.agent_process", GENERATED, "--name", "a_1",
                               "--zenoh-key", key, "--zenoh-connect", endpoint], stderr=subprocess.PIPE)
     try:
         host = ElementHost(a_1.AGENT, "a_1")  # builds the same init as the world process would
@@ -514,6 +515,22 @@ def test_spec_run_processes_20_s_trace_is_the_single_process_one(tmp_path):
     m = json.loads((tmp_path / "split" / "metrics.json").read_text())
     assert m["processes"]["processes"][0]["steps"] > 10000 and not m["processes"]["lost"]
     assert math.isfinite(m["rms_error_m"])
+
+
+def test_the_system_of_two_agents_in_processes_gives_its_single_process_trace_and_merges_cheap_replies():
+    """a_1 and a_2 (spec/), each in its process: the trace is the single process's; a_2's chained
+    steps (its virtual effector, microseconds) come back with the first ones, one results message
+    for two instants, while a_1's (the inverse kinematics) come back apart, not to delay c_1's."""
+    from easpec.harness.loader import load_agent_module
+    system = load_agent_module(str(ROOT / "spec"), None)
+    options = dict(duration_s=0.6, settle_s=0.1)
+    single = run_experiment(system, RunOptions("pb_eol_eih", **options))
+    split = run_experiment(system, RunOptions("pb_eol_eih", **options, processes=ProcessOptions(str(ROOT / "spec"))))
+    assert not _traces_equal(single.trace, split.trace)
+    assert single.metrics["rms_error_m"] == split.metrics["rms_error_m"]
+    p = {q["name"]: q for q in split.metrics["processes"]["processes"]}
+    assert set(p) == {"a_1", "a_2"} and not split.metrics["processes"]["lost"]
+    assert p["a_2"]["steps"] > 500 and p["a_2"]["results_messages"] < 0.7 * p["a_2"]["steps"]
 
 
 @pytest.mark.parametrize("args, says", [
