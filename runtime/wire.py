@@ -368,7 +368,17 @@ def _get(buf: bytes, pos: int, depth: int) -> tuple[Any, int]:
                     names[raw] = k
             if k in fields:
                 raise WireError(f"field {k!r} twice")
-            fields[k], pos = _get(buf, end, depth)
+            t = buf[end]  # (the commonest field values without a call of their own)
+            if t == _ARRAY:
+                fields[k], pos = _get_array(buf, end + 1)
+            elif t == _FLOAT:
+                fields[k] = _F64.unpack_from(buf, end + 1)[0]
+                pos = end + 9
+            elif t == _NONE:
+                fields[k] = None
+                pos = end + 1
+            else:
+                fields[k], pos = _get(buf, end, depth)
         return (Record.of(fields) if tag == _RECORD else fields), pos
     if tag == _INT:
         return _I64.unpack_from(buf, pos)[0], pos + 8
@@ -382,7 +392,14 @@ def _get(buf: bytes, pos: int, depth: int) -> tuple[Any, int]:
         items = []
         depth += 1
         for _ in range(n):
-            item, pos = _get(buf, pos, depth)
+            t = buf[pos]
+            if t == _STR:
+                item, pos = _text(buf, pos + 1)
+            elif t == _INT:
+                item = _I64.unpack_from(buf, pos + 1)[0]
+                pos += 9
+            else:
+                item, pos = _get(buf, pos, depth)
             items.append(item)
         return tuple(items), pos
     if tag == _FALSE or tag == _TRUE:
