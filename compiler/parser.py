@@ -10,7 +10,7 @@ import tempfile
 import threading
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import lark
 from lark import Lark, Token, Tree, UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
@@ -204,28 +204,31 @@ def parse_source(source: SourceFile, sink: DiagnosticSink, *, max_file_bytes: in
         return None
     fast = _fast()
     if fast is not None:
-        try:
-            node, state = fast.parse(source.text, source.name)
-        except UnexpectedInput as exc:
-            _report_syntax(exc, source, sink)
+        parsed = _reporting(lambda: fast.parse(source.text, source.name), source, sink)
+        if parsed is None:
             return None
-        except (LarkError, RecursionError) as exc:  # defensive: never let a parser failure escape
-            sink.report("syntax", Span(source.name, 1, 1, 1, 2), f"cannot parse: {type(exc).__name__}")
-            return None
+        node, state = parsed
         if not (state.long_number or state.unexpected or node.height > MAX_TREE_DEPTH):
             return node.value
         # over a limit: the parse tree tells which node or number, as below
+    tree = _reporting(lambda: _lark().parse(source.text), source, sink)
+    if tree is None:
+        return None
+    if not _within_limits(tree, source, sink):
+        return None
+    return build_ast(tree, source.name)
+
+
+def _reporting(parse: Callable[[], Any], source: SourceFile, sink: DiagnosticSink) -> Any:
+    """``parse()``, or None with its syntax error reported (Lark's errors end here)."""
     try:
-        tree = _lark().parse(source.text)
+        return parse()
     except UnexpectedInput as exc:
         _report_syntax(exc, source, sink)
         return None
     except (LarkError, RecursionError) as exc:  # defensive: never let a parser failure escape
         sink.report("syntax", Span(source.name, 1, 1, 1, 2), f"cannot parse: {type(exc).__name__}")
         return None
-    if not _within_limits(tree, source, sink):
-        return None
-    return build_ast(tree, source.name)
 
 
 def _within_limits(tree: Tree, source: SourceFile, sink: DiagnosticSink) -> bool:
