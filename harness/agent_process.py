@@ -50,10 +50,6 @@ class ElementHost:
         if len(self.rejections) < 10:
             self.rejections.append(why)
 
-    def rejected_fragment(self, why: str) -> None:
-        """A fragment that breaks the message being joined (counted as a message rejected)."""
-        self._reject(why)
-
     def handle(self, data: bytes, kinds: tuple[int, ...] | None = None,
                send: Callable[[bytes], None] | None = None) -> bytes | None:
         """``kinds``: the message kinds accepted (on the steps channel, only steps); ``send``: how a
@@ -358,11 +354,8 @@ def main(argv: list[str] | None = None) -> int:
     reassembly = wire.Reassembly()
 
     def publish(reply: bytes) -> None:
-        if len(reply) <= wire.FRAGMENT_BYTES:
-            results.put(reply)
-        else:
-            for piece in wire.fragments(reply):
-                results.put(piece)
+        for piece in wire.fragments(reply):  # (the reply itself when it fits one)
+            results.put(piece)
     try:
         while not done.is_set():
             sample = steps.recv()  # blocks without the GIL
@@ -372,7 +365,7 @@ def main(argv: list[str] | None = None) -> int:
                 try:
                     data = reassembly.feed(sample.payload.to_bytes())
                 except wire.WireError as exc:
-                    host.rejected_fragment(str(exc))
+                    host._reject(str(exc))  # a fragment breaking the message being joined
                     continue
                 if data is None:  # a fragment of a message not yet whole
                     continue

@@ -464,11 +464,8 @@ class ProcessCluster:
             seq2 = seq if merged else self._next()
         payload = wire.encode(wire.Message(wire.STEPS, seq, r.group.name, 1 if merged else 0, time_us, body))
         t0 = time.perf_counter()
-        if len(payload) <= wire.FRAGMENT_BYTES:
-            r.publisher.put(payload)
-        else:
-            for piece in wire.fragments(payload):
-                r.publisher.put(piece)
+        for piece in wire.fragments(payload):  # (the message itself when it fits one)
+            r.publisher.put(piece)
         leader = _Exchange(r, seq, {view.slot: (view.step, slot) for view, slot, _, _ in steps},
                            {view.slot: x for view, _, x, _ in steps}, t0, time_us)
         if then is not None:
