@@ -241,8 +241,10 @@ def _function_info(fn: model.FunctionDef) -> str:
     memory = tuple(slot for kind, slot in fn.writes if kind == "memory")
     values = tuple(st.symbol for st in fn.statements if st.kind == "local")
     origins = model.output_dependencies(fn.statements)
+    times = model.time_reads(fn.statements)
     return (f"_agent.FunctionInfo({fn.symbol.text()!r}, outputs={outputs!r}, memory={memory!r}, "
-            f"reads={fn.reads!r}, values={values!r}, origins={origins!r})")
+            f"reads={fn.reads!r}, values={values!r}, origins={origins!r}"
+            + (f", times={times!r})" if times else ")"))
 
 
 def _guard_step(guard: model.IR) -> tuple[tuple, model.IR]:

@@ -197,6 +197,26 @@ def input_reads(ir: IR) -> set[str]:
     return set().union(*(input_reads(c) for c in children(ir)))
 
 
+#: the step-context operations that read an input buffer's times (``new``, ``age``, ``origin``, ``at``)
+TIME_OPERATIONS = frozenset({"ctx.new", "ctx.age", "ctx.origin", "ctx.at"})
+
+
+def time_reads(statements: tuple[StatementDef, ...]) -> tuple[str, ...]:
+    """The input buffer slots whose times (not only values) a function reads: what a step
+    computed in another process must be told besides the values (docs/processes.md)."""
+    found: set[str] = set()
+
+    def walk(ir: IR) -> None:
+        if isinstance(ir, Op) and ir.function in TIME_OPERATIONS and ir.args and isinstance(ir.args[0], Ref):
+            found.add(ir.args[0].slot)
+        for c in children(ir):
+            walk(c)
+
+    for st in statements:
+        walk(st.value)
+    return tuple(sorted(found))
+
+
 def output_dependencies(statements: tuple[StatementDef, ...]) -> dict[str, tuple[str, ...]]:
     """For each output a function writes, the input buffer slots its value depends on, through the
     values it names: what the value's origin is the oldest of."""

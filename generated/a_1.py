@@ -420,10 +420,10 @@ class c_1(_agent.ElementDefinition):
         'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={}),
         'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^0 v_O', '^E T_{d,p}'), origins={'e_y_1': ('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2')}),
         'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('E_T_dprime_p',), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^0 v_O', '^E T_{d,p}'), origins={}),
-        'f_c_e_5': _agent.FunctionInfo('^{c,e}f_{1,5}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}),
-        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_3'), values=('latency', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z', '^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={}),
-        'f_c_e_6': _agent.FunctionInfo('^{c,e}f_{1,6}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}),
-        'f_c_c_6': _agent.FunctionInfo('^{c,c}f_{1,6}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_4'), values=('latency', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z', '^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={}),
+        'f_c_e_5': _agent.FunctionInfo('^{c,e}f_{1,5}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',)),
+        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_3'), values=('latency', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z', '^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={}, times=('e_x_1', 'r_x_3')),
+        'f_c_e_6': _agent.FunctionInfo('^{c,e}f_{1,6}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',)),
+        'f_c_c_6': _agent.FunctionInfo('^{c,c}f_{1,6}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_4'), values=('latency', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z', '^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={}, times=('e_x_1', 'r_x_4')),
     })
 
     @staticmethod

@@ -16,7 +16,7 @@ import time
 from typing import Any, Callable, Mapping
 
 from easpec.runtime import wire
-from easpec.runtime.agent import AgentDefinition, FallbackCounter, StepContext, spec_location
+from easpec.runtime.agent import AgentDefinition, FallbackCounter, GivenInputTimes, StepContext, spec_location
 from easpec.runtime.primitives import freeze
 from easpec.runtime.values import Record
 
@@ -120,9 +120,10 @@ class ElementHost:
     def _step(self, msg: wire.Message) -> bytes | None:
         """A ``step`` message: one element's step (its body a record)."""
         body = msg.body
-        if not isinstance(body, dict) or set(body) != {"fn", "x", "period", "named"}:
+        if not isinstance(body, dict) or set(body) - {"now", "times"} != {"fn", "x", "period", "named"}:
             raise _Rejected(f"a malformed step of {msg.element}")
-        result = self._compute(msg, msg.element, msg.instant, body["fn"], body["x"], body["period"], body["named"])
+        result = self._compute(msg, msg.element, msg.instant, body["fn"], body["x"], body["period"], body["named"],
+                               body.get("now", msg.time_us), body.get("times", ()))
         if type(result) is bytes:
             return result
         out, mem, fallbacks, named, compute_us = result
@@ -138,16 +139,16 @@ class ElementHost:
             raise _Rejected(f"a malformed steps message for {msg.element!r}")
         seen = set()
         for item in body:
-            if type(item) is not tuple or len(item) not in (6, 7) or type(item[0]) is not str \
-                    or type(item[1]) is not int or item[0] in seen or (len(item) == 7 and not self._links_ok(item)):
+            if type(item) is not tuple or len(item) != 9 or type(item[0]) is not str or type(item[1]) is not int \
+                    or item[0] in seen or (item[8] is not None and not self._links_ok(item)):
                 raise _Rejected("a malformed steps message")
             seen.add(item[0])
         results: list[tuple] = []
         first = True
         merged = msg.instant == 1  # the chained steps' results in the same reply (else apart, as sequence + 1)
         for item in body:
-            slot, instant, fn_name, x, period, named = item[:6]
-            if len(item) == 7 and first and not merged:  # the instant after: the first steps' results go out now
+            slot, instant, fn_name, x, period, named, now_us, times, links = item
+            if links is not None and first and not merged:  # the instant after: the first steps' results go out now
                 first = False
                 if results:
                     reply = self._reply(wire.RESULTS, msg, tuple(results))
@@ -156,13 +157,13 @@ class ElementHost:
                     send(reply)
                 msg = wire.Message(msg.kind, msg.sequence + 1, msg.element, msg.instant, msg.time_us, msg.body)
                 results = []
-            elif len(item) == 7:
+            elif links is not None:
                 first = False
             elif not first:
                 raise _Rejected("a malformed steps message")
-            if len(item) == 7:  # chained: these inputs are outputs of this process's last steps
+            if links is not None:  # chained: these inputs are outputs of this process's last steps
                 fields = dict(x)
-                for k, producer, buffer, fresh in item[6]:
+                for k, producer, buffer, fresh in links:
                     out = self.last_out.get(producer)
                     if out is None:
                         return self._reply(wire.ERROR, msg, {"message": f"step {instant} of {slot} reads "
@@ -170,7 +171,7 @@ class ElementHost:
                     if buffer in out:
                         fields[k] = freeze(out[buffer]) if fresh else None
                 x = Record.of(fields)
-            result = self._compute(msg, slot, instant, fn_name, x, period, named)
+            result = self._compute(msg, slot, instant, fn_name, x, period, named, now_us, times)
             if type(result) is bytes:
                 return result
             results.append((slot, *result))
@@ -178,7 +179,7 @@ class ElementHost:
 
     def _links_ok(self, item: tuple) -> bool:
         """A chained step's links name inputs of the element and outputs of this process's own."""
-        links = item[6]
+        links = item[8]
         if type(links) is not tuple or item[0] not in self.memory:
             return False
         inputs = self.agent.element(item[0]).definition.inputs
@@ -189,9 +190,10 @@ class ElementHost:
         return True
 
     def _compute(self, msg: wire.Message, slot: str, instant: int, fn_name: Any, x: Any, period: Any,
-                 named: Any) -> tuple | bytes:
+                 named: Any, now_us: Any = 0, times: Any = ()) -> tuple | bytes:
         """One element's step with its own memory: (out, mem, fallbacks, named, compute_us), or
-        an error reply's bytes; :class:`_Rejected` for a step that is not one of its own."""
+        an error reply's bytes; :class:`_Rejected` for a step that is not one of its own. The
+        step's time ``now_us`` and ``times`` of its inputs (GivenInputTimes) are the world's."""
         if slot not in self.memory:
             raise _Rejected(f"a step of {slot!r}, which this process does not run")
         inst = self._instances.get(slot)
@@ -200,7 +202,8 @@ class ElementHost:
         d = inst.definition
         # only the element's own transition functions and fused steps: nothing received names code
         if not (fn_name in d.functions or fn_name in d.fused_steps.values()) or not isinstance(x, Record) \
-                or x.keys() != d.inputs.keys() or type(period) is not float or type(named) is not bool:
+                or x.keys() != d.inputs.keys() or type(period) is not float or type(named) is not bool \
+                or type(now_us) is not int or not _times_ok(times, d.inputs):
             raise _Rejected(f"a step of {slot} with an unknown function or wrong inputs")
         if instant != self.instant[slot]:  # a new instant: the last step's memory is i now
             if instant < self.instant[slot]:
@@ -213,7 +216,8 @@ class ElementHost:
             self.pending.pop(slot, None)
             self.computed[slot] = set()
         self.computed[slot].add(fn_name)
-        ctx = StepContext(period, FallbackCounter(), {} if named else None)
+        ctx = StepContext(period, FallbackCounter(), {} if named else None, now_us,
+                          GivenInputTimes(times) if times else None)
         t0 = time.perf_counter()
         try:
             out, mem = getattr(d, fn_name)(x, Record(self.memory[slot]), ctx)
@@ -236,6 +240,19 @@ class ElementHost:
 
 class _Rejected(Exception):
     pass
+
+
+def _times_ok(times: Any, inputs: Mapping[str, Any]) -> bool:
+    """Input times as Scheduler.step_times gives them: (slot, produced, origin, new, history)."""
+    if type(times) is not tuple:
+        return False
+    for e in times:
+        if type(e) is not tuple or len(e) != 5 or e[0] not in inputs or type(e[1]) is not int \
+                or type(e[2]) is not int or type(e[3]) is not bool or type(e[4]) is not tuple:
+            return False
+        if not all(type(h) is tuple and len(h) == 2 and type(h[0]) is int for h in e[4]):
+            return False
+    return True
 
 
 def _die_with_parent(parent: int | None) -> None:

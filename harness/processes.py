@@ -46,7 +46,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, NamedTuple
 
 from easpec.runtime import wire
 from easpec.runtime.agent import AgentDefinition, StepContext
@@ -441,43 +441,43 @@ class ProcessCluster:
             return self._step(r, view, definition, slot, x, ctx)
         return step
 
-    def _send(self, r: _Remote, steps: list[tuple], time_us: int,
-              then: tuple[list[tuple], int, dict] | None = None) -> "_Exchange":
-        """One ``steps`` message to ``r``: every (view, slot, x, named) in it, in the scheduler's
+    def _send(self, r: _Remote, steps: list[_Due], time_us: int,
+              then: tuple[list[_Due], int, dict] | None = None) -> "_Exchange":
+        """One ``steps`` message to ``r``: every step in it, in the scheduler's
         order; the reply is collected when the first of them is needed (:meth:`_Exchange.wait`).
         ``then``: (steps, time, links) of the instant after, chained in the same message (the
         process answers them apart, as sequence + 1): links, element slot -> ((input, producer,
         buffer, fresh), ...), are inputs the process takes from the outputs of the first steps."""
         seq = self._next()
-        body: tuple[tuple, ...] = tuple((view.slot, view.step, slot, x, view.instance.period_us * 1e-6, named)
-                                        for view, slot, x, named in steps)
+        body: tuple[tuple, ...] = tuple((d.view.slot, d.view.step, d.fn, d.x, d.view.instance.period_us * 1e-6,
+                                         d.named, d.now_us, d.times, None) for d in steps)
         follower = None
         merged = False
         if then is not None:
             steps2, time2, links = then
-            body += tuple((view.slot, view.step, slot, x, view.instance.period_us * 1e-6, named, links[view.slot])
-                          for view, slot, x, named in steps2)
+            body += tuple((d.view.slot, d.view.step, d.fn, d.x, d.view.instance.period_us * 1e-6, d.named,
+                           d.now_us, d.times, links[d.view.slot]) for d in steps2)
             # the chained steps' results with the first ones when they take the process less than a
             # message would cost (a message fewer each way), else apart, not to delay the first
             compute = self._compute_us
-            merged = all(compute.get(view.slot, MERGE_BELOW_US) < MERGE_BELOW_US for view, _, _, _ in steps2)
+            merged = all(compute.get(d.view.slot, MERGE_BELOW_US) < MERGE_BELOW_US for d in steps2)
             seq2 = seq if merged else self._next()
         payload = wire.encode(wire.Message(wire.STEPS, seq, r.group.name, 1 if merged else 0, time_us, body))
         t0 = time.perf_counter()
         for piece in wire.fragments(payload):  # (the message itself when it fits one)
             r.publisher.put(piece)
-        leader = _Exchange(r, seq, {view.slot: (view.step, slot) for view, slot, _, _ in steps},
-                           {view.slot: x for view, _, x, _ in steps}, t0, time_us)
+        leader = _Exchange(r, seq, {d.view.slot: (d.view.step, d.fn) for d in steps},
+                           {d.view.slot: d for d in steps}, t0, time_us)
         if then is not None:
-            follower = _Exchange(r, seq2, {view.slot: (view.step, slot) for view, slot, _, _ in steps2},
-                                 {view.slot: x for view, _, x, _ in steps2}, t0, time2, links, leader)
+            follower = _Exchange(r, seq2, {d.view.slot: (d.view.step, d.fn) for d in steps2},
+                                 {d.view.slot: d for d in steps2}, t0, time2, links, leader)
             if merged:
                 leader.merged = follower
             self._chained[r.group.name] = follower
         return leader
 
-    def _due_steps(self, scheduler, views, at_us: int | None) -> dict[str, list]:
-        """The remote steps among ``views``, by process: (view, slot, x at ``at_us``, named)."""
+    def _due_steps(self, scheduler, views, at_us: int | None) -> dict[str, list[_Due]]:
+        """The remote steps among ``views``, by process, as they would be at ``at_us`` (None: now)."""
         due: dict[str, list] = {}
         for view in views:
             r = self.host_of.get(view.slot)
@@ -486,8 +486,9 @@ class ProcessCluster:
             functions = view.step_functions
             if len(functions) != 1:  # debug mode: each function on its own, when it is computed
                 continue
-            due.setdefault(r.group.name, []).append(
-                (view, functions[0], scheduler.step_inputs(view.slot, at_us), view.observes_named_values))
+            due.setdefault(r.group.name, []).append(_Due(
+                view, functions[0], scheduler.step_inputs(view.slot, at_us), view.observes_named_values,
+                scheduler.time_us if at_us is None else at_us, scheduler.step_times(view.slot)))
         return due
 
     def _send_ahead(self, scheduler) -> None:
@@ -525,7 +526,7 @@ class ProcessCluster:
             r = self.remotes[name]
             then = None
             if self.chain:
-                first = frozenset(view.slot for view, _, _, _ in steps)
+                first = frozenset(d.view.slot for d in steps)
                 links: dict[str, tuple] = {}
                 second = []
                 for v, t in after:
@@ -540,7 +541,11 @@ class ProcessCluster:
                         second.append(v)
                         links[v.slot] = found
                 for steps2 in self._due_steps(scheduler, second, t_after).values():
-                    then = (steps2, t_after, links)
+                    # (a step reading the times of an input it takes from its process's own
+                    # outputs is not chained: those times are known only once they are committed)
+                    steps2 = [d for d in steps2 if not any(link[0] == e[0] for e in d.times for link in links[d.view.slot])]
+                    if steps2:
+                        then = (steps2, t_after, links)
             self._ahead[name] = self._send(r, steps, t_next, then)
 
     def _ready_now(self, v) -> bool:
@@ -624,8 +629,8 @@ class ProcessCluster:
                 if exchange is not None:
                     self._abandon(exchange)
                 exchange = self._send(self.remotes[name], steps, scheduler.time_us)
-            for view, _, _, _ in steps:
-                self._pending[view.slot] = exchange
+            for d in steps:
+                self._pending[d.view.slot] = exchange
         self._abandon_ahead()
 
     def _step(self, r: _Remote, view, definition, slot: str, x: Record, ctx: StepContext) -> tuple[dict, dict]:
@@ -633,7 +638,8 @@ class ProcessCluster:
             return {}, {}
         exchange = self._pending.pop(view.slot, None)
         if exchange is None or exchange.expected.get(view.slot) != (view.step, slot):
-            exchange = self._send(r, [(view, slot, x, ctx.named is not None)], self._scheduler.time_us)
+            exchange = self._send(r, [_Due(view, slot, x, ctx.named is not None, ctx.now_us,
+                                           self._scheduler.step_times(view.slot))], self._scheduler.time_us)
         results = exchange.wait(self)
         if results is None:
             return {}, {}
@@ -851,6 +857,30 @@ def _valid_result(result: tuple, definition) -> bool:
             and (named is None or type(named) is dict) and type(compute_us) is int)
 
 
+class _Due(NamedTuple):
+    """A remote element's step to compute: its view, the function or fused step, its inputs
+    ``x`` and the times of those it reads times of (Scheduler.step_times) at instant ``now_us``."""
+
+    view: Any
+    fn: str
+    x: Record
+    named: bool
+    now_us: int
+    times: tuple
+
+
+def _same_times(a: tuple, b: tuple) -> bool:
+    """Whether two records of input times are the same (history values: the very objects)."""
+    if len(a) != len(b):
+        return False
+    for (k, p, o, n, h), (k2, p2, o2, n2, h2) in zip(a, b):
+        if k != k2 or p != p2 or o != o2 or n != n2 or len(h) != len(h2):
+            return False
+        if any(t != t2 or v is not v2 for (t, v), (t2, v2) in zip(h, h2)):
+            return False
+    return True
+
+
 class _Exchange:
     """One ``steps`` message in flight and, once awaited, its checked results."""
 
@@ -865,15 +895,18 @@ class _Exchange:
         self.done = False
         self.merged: _Exchange | None = None  # the chained steps answered in this exchange's results
 
-    def asked(self, steps: list[tuple]) -> bool:
-        """Whether this exchange asked for exactly ``steps`` (view, slot, x, named): the same
-        elements, steps and functions, in order, and the very same input values."""
+    def asked(self, steps: list[_Due]) -> bool:
+        """Whether this exchange asked for exactly ``steps``: the same elements, steps and
+        functions, in order, the very same input values and the same times of them."""
         if len(steps) != len(self.expected):
             return False
-        for (view, slot, x, _), (expected_slot, expected) in zip(steps, self.expected.items()):
-            if view.slot != expected_slot or expected != (view.step, slot):
+        for d, (expected_slot, expected) in zip(steps, self.expected.items()):
+            if d.view.slot != expected_slot or expected != (d.view.step, d.fn):
                 return False
-            sent = self.inputs[expected_slot]
+            given = self.inputs[expected_slot]
+            if given.now_us != d.now_us or not _same_times(given.times, d.times):
+                return False
+            sent, x = given.x, d.x
             links = self.chained.get(expected_slot)
             if links:  # what the process took from its own outputs must be what the world delivered
                 sent = dict(sent)

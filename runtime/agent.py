@@ -15,7 +15,8 @@ class FunctionInfo:
     """A transition function of an element definition, as the scheduler needs it: the spec symbol,
     the output buffers and memory fields it writes at i+1, the input buffers it reads at i, and,
     for each output, the inputs its value depends on (``origins``: what its origin is the oldest
-    of; an output missing there depends on all of ``reads``)."""
+    of; an output missing there depends on all of ``reads``), and the inputs whose times it reads
+    (``times``: ``new``, ``age``, ``origin``, ``at``)."""
 
     symbol: str
     outputs: tuple[str, ...] = ()
@@ -23,6 +24,7 @@ class FunctionInfo:
     reads: tuple[str, ...] = ()
     values: tuple[str, ...] = ()  # the symbols of the values it names (\Theta_c, ^E_O P_c, ...)
     origins: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    times: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -92,6 +94,43 @@ class InputTimes(Protocol):
     def produced_us(self, slot: str) -> int | None: ...
     def origin_us(self, slot: str) -> int | None: ...
     def value_at(self, slot: str, origin_us: int) -> Any: ...
+
+
+def value_at(history, origin_us: int) -> Any:
+    """``at(x, t)`` over a history of (origin, value), oldest first: the value whose origin is the
+    latest at or before ``origin_us`` (None: the history does not reach back to it)."""
+    found, latest = None, -1
+    for origin, value in history:
+        if latest <= origin <= origin_us:
+            found, latest = value, origin
+    return found
+
+
+class GivenInputTimes:
+    """:class:`InputTimes` from a record of them, for a step computed away from the scheduler's
+    element state (in another process): ``entries`` is ((slot, produced_us, origin_us, new,
+    history), ...), times -1 for none, ``history`` ((origin_us, value), ...) oldest first."""
+
+    __slots__ = ("_entries",)
+
+    def __init__(self, entries: tuple) -> None:
+        self._entries = {e[0]: e for e in entries}
+
+    def is_new(self, slot: str) -> bool:
+        e = self._entries.get(slot)
+        return e is not None and e[3]
+
+    def produced_us(self, slot: str) -> int | None:
+        e = self._entries.get(slot)
+        return None if e is None or e[1] < 0 else e[1]
+
+    def origin_us(self, slot: str) -> int | None:
+        e = self._entries.get(slot)
+        return None if e is None or e[2] < 0 else e[2]
+
+    def value_at(self, slot: str, origin_us: int) -> Any:
+        e = self._entries.get(slot)
+        return None if e is None else value_at(e[4], origin_us)
 
 
 @dataclass

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Callable, Mapping, Protocol
 
-from .agent import ElementInstance, TaskInfo, TransitionInfo
+from .agent import ElementInstance, TaskInfo, TransitionInfo, value_at
 
 if TYPE_CHECKING:
     from .scheduler import Scheduler
@@ -133,11 +133,13 @@ class ElementState:
         return None if t is None or t < 0 else t
 
     def value_at(self, slot: str, origin_us: int) -> Any:
-        found, latest = None, -1
-        for origin, value in self.histories.get(slot, ()):
-            if latest <= origin <= origin_us:
-                found, latest = value, origin
-        return found
+        return value_at(self.histories.get(slot, ()), origin_us)
+
+    def times_of(self, slots: tuple[str, ...]) -> tuple:
+        """The times of inputs ``slots`` as :class:`~.agent.GivenInputTimes` takes them."""
+        times, origins, fresh, histories = self.input_times, self.input_origins, self.fresh, self.histories
+        return tuple((k, times.get(k, -1), origins.get(k, -1), k in fresh, tuple(histories.get(k, ())))
+                     for k in slots)
 
 
 class ElementView:

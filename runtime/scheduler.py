@@ -159,6 +159,7 @@ class Scheduler:
         self._required: dict[str, tuple[str, ...]] = {
             slot: tuple(k for k, t in e.instance.definition.inputs.items() if not isinstance(t, OptionalType))
             for slot, e in self._elements.items()}
+        self._time_slots: dict[tuple, tuple[str, ...]] = {}  # (element, its running functions) -> step_times' inputs
         self._contexts: dict[str, StepContext] = {
             slot: StepContext(e.instance.period_us * 1e-6, self.fallbacks, None, 0, e) for slot, e in self._elements.items()}
         self._prime_devices()
@@ -332,6 +333,19 @@ class Scheduler:
         now = self.time_us if at_us is None else at_us
         return Record({slot: None if slot in ages and v is not None and now - e.input_times.get(slot, now) > ages[slot]
                        else v for slot, v in e.inputs.items()})
+
+    def step_times(self, element: str) -> tuple:
+        """The times of the inputs whose times (``new``, ``age``, ``origin``, ``at``) the element's
+        running functions read, as :class:`~easpec.runtime.agent.GivenInputTimes` takes them: what
+        a step computed elsewhere is told besides its inputs (() when they read none)."""
+        e = self._elements[element]
+        key = (element, e.declared)
+        slots = self._time_slots.get(key)
+        if slots is None:
+            functions = e.instance.definition.functions
+            slots = self._time_slots[key] = tuple(sorted(
+                {k for f in e.declared if f in functions for k in functions[f].times}))
+        return e.times_of(slots) if slots else ()
 
     def add_run_condition(self, condition: RunCondition) -> None:
         """``condition(scheduler, element)`` must hold for an element to run at a tick (a hung

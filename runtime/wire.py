@@ -25,7 +25,7 @@ import numpy as np
 from .values import Record, Segments
 
 MAGIC = b"EASP"
-VERSION = 3
+VERSION = 4
 FRAGMENT_MAGIC = b"EASF"
 #: the most bytes one transport message carries: Zenoh's low-latency transport has no
 #: fragmentation of its own (a message must fit one 64 KiB batch, its own headers included)

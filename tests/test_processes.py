@@ -533,6 +533,20 @@ def test_the_system_of_two_agents_in_processes_gives_its_single_process_trace_an
     assert p["a_2"]["steps"] > 500 and p["a_2"]["results_messages"] < 0.7 * p["a_2"]["steps"]
 
 
+@pytest.mark.parametrize("behaviour", ["pb_eol_eih_predictive", "pb_eol_sac_predictive"])
+def test_steps_that_read_their_inputs_times_compute_in_processes_what_they_compute_here(behaviour):
+    """The predictive servos read ``now``, ``origin``, ``new`` and ``at`` (a 100 ms history): their
+    process is told each step's time and those inputs' times (Scheduler.step_times), so the trace
+    is the single process's, bit for bit (without them ``now`` was 0 there: 41 mm apart)."""
+    from easpec.harness.loader import load_agent_module
+    system = load_agent_module(str(ROOT / "spec"), None)
+    options = dict(duration_s=0.8, settle_s=0.1)
+    single = run_experiment(system, RunOptions(behaviour, **options))
+    split = run_experiment(system, RunOptions(behaviour, **options, processes=ProcessOptions(str(ROOT / "spec"))))
+    assert not _traces_equal(single.trace, split.trace)
+    assert single.metrics["fallbacks"] == split.metrics["fallbacks"] and not split.metrics["processes"]["lost"]
+
+
 @pytest.mark.parametrize("args, says", [
     (["--kill-process", "a_1:1"], "--kill-process need --processes"),
     (["--zenoh-listen", "tcp/127.0.0.1:7447"], "--zenoh-listen need --processes"),

@@ -102,3 +102,37 @@ def test_age_is_what_within_compares_and_the_views_report_origins():
     view = s.elements["c_1"]
     assert view.input_origin_us(slot) == view.inputs[slot][0] * 1e6
     assert view.input_origin_us(slot) < view.input_time_us(slot)
+
+
+@settings(max_examples=15, deadline=None)
+@given(camera_ms=st.sampled_from([20, 40, 50]), camera_phase_ms=st.integers(0, 9),
+       arm_ms=st.sampled_from([1, 2, 4]), c_phase_us=st.sampled_from([0, 500, 1000, 1500]))
+def test_a_step_given_the_recorded_times_computes_what_the_scheduler_computes(camera_ms, camera_phase_ms, arm_ms,
+                                                                              c_phase_us):
+    """What a step computed in another process is told (Scheduler.step_times, GivenInputTimes)
+    answers new, age, origin and at exactly as the element state does: same outputs and memory."""
+    from easpec.runtime.agent import FallbackCounter, GivenInputTimes, StepContext
+    ref: list = []
+    camera, arm = Stamp(ref), Stamp(ref)
+    s = Scheduler(CAPTURE.AGENT, "capture", {"camera": camera, "arm": arm},
+                  periods_us={"R_{1,1}": camera_ms * 1000, "r_{1,1}": camera_ms * 1000, "E_1": arm_ms * 1000,
+                              "e_{1,1}": arm_ms * 1000},
+                  phases_us={"R_{1,1}": camera_phase_ms * 1000, "r_{1,1}": camera_phase_ms * 1000, "c_1": c_phase_us})
+    ref.append(s)
+    compared = []
+
+    def wrapper(view, slot, fn):
+        if view.symbol != "c_1":
+            return fn
+
+        def both(x, m, ctx):
+            got = fn(x, m, ctx)
+            times = s.step_times(view.slot)
+            given = fn(x, m, StepContext(ctx.period, FallbackCounter(), None, ctx.now_us, GivenInputTimes(times)))
+            assert repr(given) == repr(got), (ctx.now_us, times)
+            compared.append(len(times))
+            return got
+        return both
+    s.wrap_steps(wrapper)
+    s.run_until(300_000)
+    assert len(compared) > 100 and all(n > 0 for n in compared)
