@@ -13,7 +13,7 @@ import socket
 import sys
 import threading
 import time
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 from easpec.runtime import wire
 from easpec.runtime.agent import AgentDefinition, FallbackCounter, GivenInputTimes, StepContext, spec_location
@@ -21,6 +21,10 @@ from easpec.runtime.primitives import freeze
 from easpec.runtime.values import Record
 
 from .processes import fingerprint, require_zenoh, transferable, zenoh_config
+
+
+#: how many instants back an element's memory and outputs are kept (a step asked again, a link)
+KEPT_INSTANTS = 4
 
 
 class ElementHost:
@@ -36,6 +40,7 @@ class ElementHost:
         self.rejected = 0
         self.rejections: list[str] = []
         self.steps = 0
+        self.again = 0  # steps computed again (the world asked for a step it had asked for before)
         self.compute_s = 0.0
         self.finished = False
         self.world_alive: str | None = None
@@ -43,17 +48,18 @@ class ElementHost:
         self.computed: dict[str, set[str]] = {}  # element slot -> what was computed at its instant
         self.cpu0 = time.process_time()  # the CPU time of the run counts from the handshake
         self._instances: dict[str, Any] = {}
-        self.last_out: dict[str, Mapping[str, Any]] = {}  # element slot -> the outputs of its last step
+        #: element slot -> instant -> the memory at its start, and the outputs of its step, for the
+        #: last few (a step asked for again starts from that memory; a link reads those outputs)
+        self.before: dict[str, dict[int, dict[str, Any]]] = {}
+        self.outs: dict[str, dict[int, Mapping[str, Any]]] = {}
 
     def _reject(self, why: str) -> None:
         self.rejected += 1
         if len(self.rejections) < 10:
             self.rejections.append(why)
 
-    def handle(self, data: bytes, kinds: tuple[int, ...] | None = None,
-               send: Callable[[bytes], None] | None = None) -> bytes | None:
-        """``kinds``: the message kinds accepted (on the steps channel, only steps); ``send``: how a
-        first reply goes out before the last one is computed (steps of two instants)."""
+    def handle(self, data: bytes, kinds: tuple[int, ...] | None = None) -> bytes | None:
+        """``kinds``: the message kinds accepted (on the steps channel, only steps)."""
         try:
             msg = wire.decode(data)
         except wire.WireError as exc:
@@ -66,12 +72,13 @@ class ElementHost:
             if msg.kind == wire.INIT:
                 return self._init(msg)
             if msg.kind == wire.STEPS:
-                return self._steps(msg, send)
+                return self._steps(msg)
             if msg.kind == wire.STEP:
                 return self._step(msg)
             if msg.kind == wire.FINISH and msg.element == self.name:
                 self.finished = True
                 return self._reply(wire.STATS, msg, {"rejected_messages": self.rejected, "steps": self.steps,
+                                                     "steps_computed_again": self.again,
                                                      "compute_s": round(self.compute_s, 6), "pid": os.getpid(),
                                                      "cpu_s": round(time.process_time() - self.cpu0, 3),
                                                      "first_rejection": self.rejections[0] if self.rejections else None})
@@ -98,7 +105,7 @@ class ElementHost:
         if not isinstance(elements, tuple) or not isinstance(memory, dict):
             raise _Rejected("a malformed init")
         initial = self.agent.initial_memory()
-        self.memory, self.pending, self.instant = {}, {}, {}
+        self.memory, self.pending, self.instant, self.before, self.outs = {}, {}, {}, {}, {}
         for slot in elements:
             try:
                 inst = self.agent.element(slot) if isinstance(slot, str) else None
@@ -130,45 +137,32 @@ class ElementHost:
         return self._reply(wire.RESULT, msg, {"out": out, "mem": mem, "fallbacks": fallbacks, "named": named,
                                               "compute_us": compute_us})
 
-    def _steps(self, msg: wire.Message, send: Callable[[bytes], None] | None = None) -> bytes | None:
-        """A ``steps`` message: the steps of this process's elements due at one instant, each
-        computed from its own snapshot (nothing one computes is read by another at this
-        instant), in the order given (the scheduler's); one ``results`` reply."""
+    def _steps(self, msg: wire.Message) -> bytes | None:
+        """A ``steps`` message: steps of this process's elements, each computed from its own
+        snapshot with its own memory, in the order given; an input it links is taken from what
+        this process computed for that producer's step (named by its number: a step asked for
+        before, in this message or an earlier one). One ``results`` reply."""
         body = msg.body
         if msg.element != self.name or type(body) is not tuple or not body:
             raise _Rejected(f"a malformed steps message for {msg.element!r}")
         seen = set()
         for item in body:
             if type(item) is not tuple or len(item) != 9 or type(item[0]) is not str or type(item[1]) is not int \
-                    or item[0] in seen or (item[8] is not None and not self._links_ok(item)):
+                    or item[0] in seen or not self._links_ok(item):
                 raise _Rejected("a malformed steps message")
             seen.add(item[0])
         results: list[tuple] = []
-        first = True
-        merged = msg.instant == 1  # the chained steps' results in the same reply (else apart, as sequence + 1)
         for item in body:
             slot, instant, fn_name, x, period, named, now_us, times, links = item
-            if links is not None and first and not merged:  # the instant after: the first steps' results go out now
-                first = False
-                if results:
-                    reply = self._reply(wire.RESULTS, msg, tuple(results))
-                    if send is None:
-                        return reply
-                    send(reply)
-                msg = wire.Message(msg.kind, msg.sequence + 1, msg.element, msg.instant, msg.time_us, msg.body)
-                results = []
-            elif links is not None:
-                first = False
-            elif not first:
-                raise _Rejected("a malformed steps message")
-            if links is not None:  # chained: these inputs are outputs of this process's last steps
+            if links:
                 fields = dict(x)
-                for k, producer, buffer, fresh in links:
-                    out = self.last_out.get(producer)
+                for k, producer, step, buffer, fresh in links:
+                    out = self.outs.get(producer, {}).get(step)
                     if out is None:
-                        return self._reply(wire.ERROR, msg, {"message": f"step {instant} of {slot} reads "
-                                                             f"{producer}'s outputs, which it never computed"})
-                    if buffer in out:
+                        return self._reply(wire.ERROR, msg, {"message": f"step {instant} of {slot} reads the outputs "
+                                                             f"of step {step} of {producer}, which it did not compute "
+                                                             f"(its last: {self.instant.get(producer)})"})
+                    if buffer in out:  # (else none: the world does not use a step computed so)
                         fields[k] = freeze(out[buffer]) if fresh else None
                 x = Record.of(fields)
             result = self._compute(msg, slot, instant, fn_name, x, period, named, now_us, times)
@@ -178,14 +172,15 @@ class ElementHost:
         return self._reply(wire.RESULTS, msg, tuple(results))
 
     def _links_ok(self, item: tuple) -> bool:
-        """A chained step's links name inputs of the element and outputs of this process's own."""
+        """A step's links name inputs of the element and outputs of this process's own elements."""
         links = item[8]
         if type(links) is not tuple or item[0] not in self.memory:
             return False
         inputs = self.agent.element(item[0]).definition.inputs
         for link in links:
-            if type(link) is not tuple or len(link) != 4 or link[0] not in inputs or link[1] not in self.memory \
-                    or type(link[3]) is not bool or link[2] not in self.agent.element(link[1]).definition.outputs:
+            if type(link) is not tuple or len(link) != 5 or link[0] not in inputs or link[1] not in self.memory \
+                    or type(link[2]) is not int or type(link[4]) is not bool \
+                    or link[3] not in self.agent.element(link[1]).definition.outputs:
                 return False
         return True
 
@@ -205,15 +200,35 @@ class ElementHost:
                 or x.keys() != d.inputs.keys() or type(period) is not float or type(named) is not bool \
                 or type(now_us) is not int or not _times_ok(times, d.inputs):
             raise _Rejected(f"a step of {slot} with an unknown function or wrong inputs")
-        if instant != self.instant[slot]:  # a new instant: the last step's memory is i now
-            if instant < self.instant[slot]:
-                raise _Rejected(f"step {instant} of {slot} after step {self.instant[slot]}")
-            self.memory[slot].update(self.pending.pop(slot, {}))
+        current = self.instant[slot]
+        if instant > current:  # a new instant: the last step's memory is i now (a new dict: the
+            memory = dict(self.memory[slot])  # one of each instant is kept, for a step asked again)
+            memory.update(self.pending.pop(slot, {}))
+            self.memory[slot] = memory
+            kept = self.before.setdefault(slot, {})
+            kept[instant] = memory
+            for j in [j for j in kept if j < instant - KEPT_INSTANTS]:
+                del kept[j]
+            self.instant[slot] = instant
+            self.computed[slot] = set()
+        elif instant < current:  # asked again for a step before the last one computed (its inputs
+            kept = self.before.get(slot, {})  # changed after it was sent ahead): from its memory then
+            if instant not in kept:
+                raise _Rejected(f"step {instant} of {slot} after step {current}")
+            for j in [j for j in kept if j > instant]:
+                del kept[j]
+            outs = self.outs.get(slot, {})
+            for j in [j for j in outs if j >= instant]:
+                del outs[j]
+            self.memory[slot] = kept[instant]
+            self.pending.pop(slot, None)
+            self.again += 1
             self.instant[slot] = instant
             self.computed[slot] = set()
         elif fn_name in self.computed.setdefault(slot, set()):
             # the same step again (the one sent ahead was not used): it replaces the last one
             self.pending.pop(slot, None)
+            self.again += 1
             self.computed[slot] = set()
         self.computed[slot].add(fn_name)
         ctx = StepContext(period, FallbackCounter(), {} if named else None, now_us,
@@ -230,7 +245,10 @@ class ElementHost:
         self.compute_s += dt
         self.steps += 1
         self.pending.setdefault(slot, {}).update(mem)
-        self.last_out[slot] = out
+        outs = self.outs.setdefault(slot, {})
+        outs[instant] = {**outs[instant], **out} if instant in outs else out
+        for j in [j for j in outs if j < instant - KEPT_INSTANTS]:
+            del outs[j]
         shared = self._shared.get(slot)
         if shared is None:
             shared = self._shared[slot] = frozenset(k for k, t in d.memory.items() if transferable(t))
@@ -386,7 +404,7 @@ def main(argv: list[str] | None = None) -> int:
                     continue
                 if data is None:  # a fragment of a message not yet whole
                     continue
-                reply = host.handle(data, (wire.STEPS,), publish)
+                reply = host.handle(data, (wire.STEPS,))
             if reply is not None:
                 publish(reply)
     except KeyboardInterrupt:

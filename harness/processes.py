@@ -60,8 +60,8 @@ from easpec.runtime.value_types import (
 from easpec.runtime.values import Record
 
 MODES = ("agents", "receptors", "elements")
-#: chained steps whose compute takes less (µs, mean so far) are answered with the first steps
-MERGE_BELOW_US = 50.0
+#: how many steps of each remote element may be asked for ahead of their instants
+AHEAD_STEPS = 2
 ZENOH_HINT = "agents in separate processes need eclipse-zenoh: pip install -e '.[processes]'"
 
 
@@ -212,7 +212,9 @@ class _Remote:
     results: Any = None  # the subscriber (a channel) of PREFIX/NAME/results
     gone: bool = False  # its liveliness token was dropped: it died
     waiting_since: float | None = None  # when the world began to wait for it (the watchdog's)
-    abandoned: set[int] = field(default_factory=set)  # sequences of steps sent ahead and not used
+    inflight: dict = field(default_factory=dict)  # sequence -> the exchange awaiting its answer
+    views: list = field(default_factory=list)  # its running elements, in the scheduler's order
+    used_ahead: int = 0  # steps computed from a message sent ahead of their instant
     reassembly: wire.Reassembly = field(default_factory=wire.Reassembly)  # of its fragmented results
     waits: list[float] = field(default_factory=list)  # how long the world waited for each answer
     child: subprocess.Popen | None = None
@@ -253,17 +255,17 @@ class ProcessCluster:
         self._kills = sorted(((t, name) for name, t in options.kill), reverse=True)
         self._token: Any = None
         self._pending: dict[str, _Exchange] = {}  # element slot -> the exchange computing its step now
-        self._ahead: dict[str, _Exchange] = {}  # process -> the steps of the next instant, sent ahead
-        self._chained: dict[str, _Exchange] = {}  # process -> the steps of the instant after, chained
+        #: remote element slot -> its steps sent ahead, in order: (instant, step number, exchange)
+        self._planned: dict[str, list[tuple[int, int, _Exchange]]] = {}
+        self._reads_of: dict[tuple, frozenset[str]] = {}  # (element, running functions) -> inputs read
         self._links_into: dict[tuple[str, str], list[tuple[str, str]]] = {}  # (consumer, input) -> producers
-        #: whether the steps of the instant after the next are sent along when they can be (chained)
-        self.chain = True
         self._running: list = []
         self._definitions: dict[str, Any] = {}  # element slot -> its definition (remote ones)
-        self._compute_us: dict[str, float] = {}  # element slot -> its steps' compute time in its process, mean
         self._periods: list[tuple[Any, int]] = []  # the running elements and their periods
         self._inputs: dict[str, Mapping[str, Any]] = {}
-        self._links_of: dict[tuple, tuple | None] = {}  # _chain_links, by its arguments
+        self._next_tick: dict[str, int] = {}  # running element slot -> its next tick (after this instant)
+        self._period_of: dict[str, int] = {}
+        self._view_of: dict[str, Any] = {}
         self._wake_token = b"wake " + secrets.token_bytes(16)
         self._closing = threading.Event()
         self._cpu0: float | None = None
@@ -329,6 +331,13 @@ class ProcessCluster:
             self._links_into.setdefault((ln.consumer, ln.consumer_buffer), []).append((ln.producer, ln.producer_buffer))
         self._running = [v for v in scheduler.elements.values() if not v.idle]
         self._periods = [(v, v.instance.period_us) for v in self._running]
+        self._period_of = {v.slot: p for v, p in self._periods}
+        self._view_of = {v.slot: v for v in self._running}
+        self._order_of = {v.slot: i for i, v in enumerate(self._running)}
+        self._planned = {slot: [] for slot in self.host_of}
+        for v in self._running:
+            if v.slot in self.host_of:
+                self.host_of[v.slot].views.append(v)
         self._inputs = {v.slot: v.inputs for v in self._running}  # (live read-only views)
         self._required = {v.slot: tuple(k for k, t in v.instance.definition.inputs.items()
                                         if not isinstance(t, OptionalType)) for v in self._running}
@@ -413,18 +422,13 @@ class ProcessCluster:
             return None
         return self._decode_bytes(sample.payload.to_bytes(), seq, element, kinds)
 
-    def _decode_bytes(self, data: bytes, seq: int, element: str, kinds: tuple[int, ...],
-                      abandoned: set[int] | None = None) -> wire.Message | None:
+    def _decode_bytes(self, data: bytes, seq: int, element: str, kinds: tuple[int, ...]) -> wire.Message | None:
         """``data`` as our message answering #``seq``, or None (counted) if it is not one: foreign
-        bytes, another kind, element or sequence (a second or a late answer). The answer to a
-        request in ``abandoned`` (steps sent ahead, not used) is dropped without counting."""
+        bytes, another kind, element or sequence (a second or a late answer)."""
         try:
             msg = wire.decode(data)
         except wire.WireError as exc:
             self._decode_failed(str(exc))
-            return None
-        if abandoned and msg.sequence in abandoned and msg.element == element and msg.kind in kinds:
-            abandoned.discard(msg.sequence)
             return None
         if msg.kind not in kinds or msg.sequence != seq or msg.element != element:
             self._decode_failed(f"unexpected {wire.KINDS.get(msg.kind)} #{msg.sequence} for {msg.element!r} "
@@ -441,44 +445,56 @@ class ProcessCluster:
             return self._step(r, view, definition, slot, x, ctx)
         return step
 
-    def _send(self, r: _Remote, steps: list[_Due], time_us: int,
-              then: tuple[list[_Due], int, dict] | None = None) -> "_Exchange":
-        """One ``steps`` message to ``r``: every step in it, in the scheduler's
-        order; the reply is collected when the first of them is needed (:meth:`_Exchange.wait`).
-        ``then``: (steps, time, links) of the instant after, chained in the same message (the
-        process answers them apart, as sequence + 1): links, element slot -> ((input, producer,
-        buffer, fresh), ...), are inputs the process takes from the outputs of the first steps."""
+    def _send(self, r: _Remote, steps: list[_Due], links: Mapping[str, tuple] | None = None,
+              sources: Mapping[str, Mapping[tuple, "_Exchange | None"]] | None = None) -> "_Exchange":
+        """One ``steps`` message to ``r``: ``steps`` in the order given (by instant, then the
+        scheduler's order). ``links``: element slot -> ((input, producer, its step, its output,
+        within the input's limit), ...), the inputs the process takes from what it computed for
+        a step of its own asked for before; ``sources``: element slot -> (producer, step) -> the
+        exchange that asked for that step (None: this one). Only the inputs a step reads are sent
+        (the others as none). The reply is taken when needed (:meth:`_collect`)."""
         seq = self._next()
-        body: tuple[tuple, ...] = tuple((d.view.slot, d.view.step, d.fn, d.x, d.view.instance.period_us * 1e-6,
-                                         d.named, d.now_us, d.times, None) for d in steps)
-        follower = None
-        merged = False
-        if then is not None:
-            steps2, time2, links = then
-            body += tuple((d.view.slot, d.view.step, d.fn, d.x, d.view.instance.period_us * 1e-6, d.named,
-                           d.now_us, d.times, links[d.view.slot]) for d in steps2)
-            # the chained steps' results with the first ones when they take the process less than a
-            # message would cost (a message fewer each way), else apart, not to delay the first
-            compute = self._compute_us
-            merged = all(compute.get(d.view.slot, MERGE_BELOW_US) < MERGE_BELOW_US for d in steps2)
-            seq2 = seq if merged else self._next()
-        payload = wire.encode(wire.Message(wire.STEPS, seq, r.group.name, 1 if merged else 0, time_us, body))
+        links = links or {}
+        body = []
+        for d in steps:
+            linked = links.get(d.view.slot, ())
+            taken = {link[0] for link in linked}
+            x = d.x
+            sent = Record.of({k: x[k] if k in d.reads and k not in taken else None for k in x})
+            body.append((d.view.slot, d.step, d.fn, sent, d.view.instance.period_us * 1e-6, d.named, d.now_us,
+                         d.times, linked))
+        payload = wire.encode(wire.Message(wire.STEPS, seq, r.group.name, 0, steps[0].now_us, tuple(body)))
         t0 = time.perf_counter()
         for piece in wire.fragments(payload):  # (the message itself when it fits one)
             r.publisher.put(piece)
-        leader = _Exchange(r, seq, {d.view.slot: (d.view.step, d.fn) for d in steps},
-                           {d.view.slot: d for d in steps}, t0, time_us)
-        if then is not None:
-            follower = _Exchange(r, seq2, {d.view.slot: (d.view.step, d.fn) for d in steps2},
-                                 {d.view.slot: d for d in steps2}, t0, time2, links, leader)
-            if merged:
-                leader.merged = follower
-            self._chained[r.group.name] = follower
-        return leader
+        exchange = _Exchange(r, seq, {d.view.slot: d for d in steps}, t0, links)
+        for slot, found in (sources or {}).items():
+            exchange.sources[slot] = {p: exchange if ex is None else ex for p, ex in found.items()}
+        r.inflight[seq] = exchange
+        return exchange
 
-    def _due_steps(self, scheduler, views, at_us: int | None) -> dict[str, list[_Due]]:
-        """The remote steps among ``views``, by process, as they would be at ``at_us`` (None: now)."""
+    def _reads(self, view) -> frozenset[str]:
+        """The inputs the element's running functions read (the others' values change nothing)."""
+        key = (view.slot, view.running_functions)
+        found = self._reads_of.get(key)
+        if found is None:
+            functions = view.instance.definition.functions
+            found = self._reads_of[key] = frozenset(k for f in key[1] if f in functions for k in functions[f].reads)
+        return found
+
+    def _writes(self, view) -> frozenset[str]:
+        """The outputs the element's running functions write at every step."""
+        key = (view.slot, view.running_functions, "out")
+        found = self._reads_of.get(key)
+        if found is None:
+            functions = view.instance.definition.functions
+            found = self._reads_of[key] = frozenset(k for f in key[1] if f in functions for k in functions[f].outputs)
+        return found
+
+    def _due_steps(self, scheduler, views) -> dict[str, list[_Due]]:
+        """The remote steps among ``views`` due now, by process."""
         due: dict[str, list] = {}
+        now = scheduler.time_us
         for view in views:
             r = self.host_of.get(view.slot)
             if r is None or r.lost is not None:
@@ -487,66 +503,97 @@ class ProcessCluster:
             if len(functions) != 1:  # debug mode: each function on its own, when it is computed
                 continue
             due.setdefault(r.group.name, []).append(_Due(
-                view, functions[0], scheduler.step_inputs(view.slot, at_us), view.observes_named_values,
-                scheduler.time_us if at_us is None else at_us, scheduler.step_times(view.slot)))
+                view, functions[0], scheduler.step_inputs(view.slot), view.observes_named_values, now,
+                scheduler.step_times(view.slot), view.step, self._reads(view)))
         return due
 
     def _send_ahead(self, scheduler) -> None:
-        """After the transport of an instant: the steps of the next instant, sent now, so that the
-        processes compute them while the world moves to it (physics, devices). Nothing the world
-        does in between changes a buffer, except what the hooks after this one do (faults): at
-        that instant the steps are used only if what they were sent is still what they read,
-        value for value (:meth:`_prefetch`), else sent again."""
-        self._abandon_ahead()
+        """After the transport of an instant: the remote elements' next steps (up to
+        ``AHEAD_STEPS`` of each), every one sent as soon as each input it reads then is known —
+        nothing reaches it before that instant — or is the output of a step of its own process
+        already asked for (the process takes it from what it computed: it computes the steps in
+        the order they come). So the processes compute while the world moves on: once E_1's
+        reading at i is in, a_1 gets e_{1,1}'s step at i+2 and c_1's at i+3, c_1's at i+1 still
+        computing, one message for the two. Nothing the world does in between changes a buffer
+        except the hooks after this one (faults): at its instant a step is used only if what it
+        was sent is still what it reads, value for value (:meth:`_prefetch`), else sent again
+        (and the process computes it again from the memory it had then)."""
         now = scheduler.time_us
-        ticks = []
+        nxt = self._next_tick
         for v, period in self._periods:
             t = v.next_tick_us
-            ticks.append((v, period, t if t > now else t + period))
-        if not ticks:
-            return
-        t_next = min(t for _, _, t in ticks)
-        chained, self._chained = self._chained, {}
-        for name, exchange in chained.items():  # the steps of this instant, sent with the last ones
-            if exchange.time_us == t_next and exchange.leader is not None and exchange.leader.results is not None:
-                self._ahead[name] = exchange
-            else:
-                exchange.remote.abandoned.add(exchange.sequence)
-        host_of, ahead = self.host_of, self._ahead
-        due = [v for v, _, t in ticks if t == t_next and (r := host_of.get(v.slot)) is not None
-               and r.group.name not in ahead and self._ready_now(v)]
-        if not due:
-            return
-        # and the instant after it: a process's steps whose inputs are all known now or are outputs
-        # of its own steps at t_next, which it computes first (two instants for one message sent)
-        after = [(v, t if t > t_next else t + period) for v, period, t in ticks]
-        t_after = min(t for _, t in after)
-        at_next = frozenset(v.slot for v, _, t in ticks if t == t_next)
-        for name, steps in self._due_steps(scheduler, due, t_next).items():
-            r = self.remotes[name]
-            then = None
-            if self.chain:
-                first = frozenset(d.view.slot for d in steps)
-                links: dict[str, tuple] = {}
-                second = []
-                for v, t in after:
-                    if t != t_after or v.slot in first or host_of.get(v.slot) is not r or not self._ready_now(v):
-                        continue
-                    key = (v.slot, at_next, first, t_after - t_next)  # (the same few, period after period)
-                    if key in self._links_of:
-                        found = self._links_of[key]
-                    else:
-                        found = self._links_of[key] = self._chain_links(v.slot, at_next, first, t_after - t_next)
-                    if found is not None:
-                        second.append(v)
-                        links[v.slot] = found
-                for steps2 in self._due_steps(scheduler, second, t_after).values():
-                    # (a step reading the times of an input it takes from its process's own
-                    # outputs is not chained: those times are known only once they are committed)
-                    steps2 = [d for d in steps2 if not any(link[0] == e[0] for e in d.times for link in links[d.view.slot])]
-                    if steps2:
-                        then = (steps2, t_after, links)
-            self._ahead[name] = self._send(r, steps, t_next, then)
+            nxt[v.slot] = t if t > now else t + period
+        planned = self._planned
+        for r in self.remotes.values():
+            if r.lost is not None:
+                continue
+            candidates = []
+            for v in r.views:
+                n = len(planned[v.slot])
+                if n < AHEAD_STEPS and len(v.step_functions) == 1 and self._ready_now(v):
+                    period = self._period_of[v.slot]
+                    for j in range(n, AHEAD_STEPS):
+                        candidates.append((nxt[v.slot] + j * period, self._order_of[v.slot], j, v))
+            if not candidates:
+                continue
+            candidates.sort(key=_first_two)
+            batch: list[_Due] = []
+            links: dict[str, tuple] = {}
+            sources: dict[str, dict] = {}
+            in_batch: set[tuple[str, int]] = set()
+            blocked: set[str] = set()
+            for at, _, j, v in candidates:
+                if v.slot in blocked:
+                    continue
+                found = self._ahead_step(scheduler, v, at, j, r, in_batch)
+                if found is None:
+                    blocked.add(v.slot)  # (and its later steps: they need this one's memory)
+                    continue
+                d, links[v.slot], sources[v.slot] = found
+                batch.append(d)
+                in_batch.add((v.slot, d.step))
+                blocked.add(v.slot)  # (one step of an element per message: its next goes in the next one)
+            if batch:
+                exchange = self._send(r, batch, links, sources)
+                for d in batch:
+                    planned[d.view.slot].append((d.now_us, d.step, exchange))
+
+    def _ahead_step(self, scheduler, v, at: int, j: int, r: _Remote,
+                    in_batch: set[tuple[str, int]]) -> tuple[_Due, tuple, dict] | None:
+        """Element ``v``'s step at ``at`` (its ``j``-th from now) if every input it reads then is
+        known now, with its links (see :meth:`_send`); None if one is not: its producer steps
+        before then and is not of ``r``, or that step is not asked for yet."""
+        times = scheduler.step_times(v.slot)
+        if times and j:  # (the times of its inputs at a later step are not those it has now)
+            return None
+        nxt, planned = self._next_tick, self._planned
+        links = []
+        sources: dict[tuple, Any] = {}
+        reads = self._reads(v)
+        ages = self._definitions[v.slot].max_age_us
+        for k in reads:
+            into = self._links_into.get((v.slot, k), ())
+            for producer, buffer in into:
+                t = nxt.get(producer)
+                if t is None or t >= at:  # nothing reaches it before then (an idle producer never steps)
+                    continue
+                if len(into) > 1 or self.host_of.get(producer) is not r or (times and any(e[0] == k for e in times)) \
+                        or buffer not in self._writes(self._view_of[producer]):
+                    return None
+                p = self._period_of[producer]
+                m = (at - 1 - t) // p  # the producer's last tick before then is its m-th from now
+                step = self._view_of[producer].step + m
+                if (producer, step) in in_batch:
+                    sources[(producer, step)] = None
+                else:
+                    source = next((ex for _, s, ex in planned[producer] if s == step), None)
+                    if source is None:
+                        return None
+                    sources[(producer, step)] = source
+                links.append((k, producer, step, buffer, not (k in ages and at - (t + m * p) > ages[k])))
+        d = _Due(v, v.step_functions[0], scheduler.step_inputs(v.slot, at), v.observes_named_values, at, times,
+                 v.step + j, reads)
+        return d, tuple(links), sources
 
     def _ready_now(self, v) -> bool:
         inputs = self._inputs[v.slot]
@@ -554,23 +601,6 @@ class ProcessCluster:
             if inputs[k] is None:
                 return False
         return True
-
-    def _chain_links(self, slot: str, stepping: frozenset[str], leading: frozenset[str], gap_us: int) -> tuple | None:
-        """How ``slot``'s inputs at the instant after the next come from the steps ``leading`` of
-        its own process at the next one: ((input, producer, buffer, within its age limit), ...);
-        None when one of them comes from an element ``stepping`` then that is not among them."""
-        links = []
-        ages = self._definitions[slot].max_age_us
-        for k in self._definitions[slot].inputs:
-            sources = self._links_into.get((slot, k), ())
-            if len(sources) > 1:
-                return None
-            for producer, buffer in sources:
-                if producer in leading:
-                    links.append((k, producer, buffer, not (k in ages and gap_us > ages[k])))
-                elif producer in stepping:
-                    return None
-        return tuple(links)
 
     def _gone(self, r: _Remote, sample) -> None:
         """The liveliness callback: the process's token is gone (it died): wake a wait for it."""
@@ -597,53 +627,59 @@ class ProcessCluster:
                 if since is not None and now - since > self.options.timeout_s:
                     self._wake(r)
 
-    def _abandon_ahead(self, name: str | None = None, chained: bool = False) -> None:
-        """Steps sent ahead that will not be used: their answers are dropped when they come (and
-        those of the steps chained after them: the process took their inputs from these)."""
-        for n in [name] if name is not None else list(self._ahead):
-            exchange = self._ahead.pop(n, None)
-            if exchange is not None:
-                self._abandon(exchange)
-        if chained:
-            for n in [name] if name is not None else list(self._chained):
-                exchange = self._chained.pop(n, None)
-                if exchange is not None:
-                    self._abandon(exchange)
-
-    def _abandon(self, exchange: "_Exchange") -> None:
-        exchange.remote.abandoned.add(exchange.sequence)
-        follower = self._chained.get(exchange.remote.group.name)
-        if follower is not None and follower.leader is exchange:
-            del self._chained[exchange.remote.group.name]
-            follower.remote.abandoned.add(follower.sequence)
+    def _drop_ahead(self, name: str | None = None) -> None:
+        """Steps sent ahead that will not be used (of process ``name``, or all): forgotten; their
+        answers are kept, unread, if they come while an answer is awaited."""
+        for slot, plan in self._planned.items():
+            if name is None or self.host_of[slot].group.name == name:
+                plan.clear()
 
     def _prefetch(self, scheduler, views) -> None:
-        """Before an instant's steps: one message to every process with an element due now (the
-        one sent ahead, if it asked for exactly these steps with exactly these inputs), all sent
-        before any reply is awaited, so that the processes compute at once (each element from
-        the snapshot at i: the steps of one instant read nothing the others write)."""
+        """Before an instant's steps: each remote step due now is the one sent ahead if that asked
+        for exactly this step with exactly these inputs; the others go now, one message to every
+        process, all sent before any reply is awaited, so that the processes compute at once
+        (each element from the snapshot at i: the steps of one instant read nothing the others
+        write). A step sent again drops the element's later steps sent ahead (the process
+        computed them from the memory this one is computed again from), and so do the steps
+        sent ahead for an instant that has come and that did not run (a fault held it back)."""
         self._pending = {}
-        for name, steps in self._due_steps(scheduler, views, None).items():
-            exchange = self._ahead.pop(name, None)
-            if exchange is None or not exchange.asked(steps):
-                if exchange is not None:
-                    self._abandon(exchange)
-                exchange = self._send(self.remotes[name], steps, scheduler.time_us)
+        now = scheduler.time_us
+        planned = self._planned
+        for name, steps in self._due_steps(scheduler, views).items():
+            r = self.remotes[name]
+            again = []
             for d in steps:
-                self._pending[d.view.slot] = exchange
-        self._abandon_ahead()
+                plan = planned[d.view.slot]
+                exchange = plan.pop(0)[2] if plan and plan[0][0] == now else None
+                if exchange is not None and exchange.matches(d):
+                    self._pending[d.view.slot] = exchange
+                    r.used_ahead += 1
+                else:
+                    again.append(d)
+                    plan.clear()
+            if again:
+                exchange = self._send(r, again)
+                for d in again:
+                    self._pending[d.view.slot] = exchange
+        for plan in planned.values():
+            if plan and plan[0][0] <= now:
+                plan.clear()
 
     def _step(self, r: _Remote, view, definition, slot: str, x: Record, ctx: StepContext) -> tuple[dict, dict]:
         if r.lost is not None:
             return {}, {}
         exchange = self._pending.pop(view.slot, None)
-        if exchange is None or exchange.expected.get(view.slot) != (view.step, slot):
+        if exchange is None or exchange.due[view.slot].fn != slot:
             exchange = self._send(r, [_Due(view, slot, x, ctx.named is not None, ctx.now_us,
-                                           self._scheduler.step_times(view.slot))], self._scheduler.time_us)
+                                           self._scheduler.step_times(view.slot), view.step,
+                                           frozenset(definition.inputs))])
         results = exchange.wait(self)
         if results is None:
             return {}, {}
+        if exchange.error is not None:
+            raise RemoteStepError(f"in process {r.group.name}: {exchange.error}")
         out, mem, fallbacks, named = results[view.slot]
+        r.steps += 1
         for site, n in fallbacks.items():
             ctx.fallbacks[site] = ctx.fallbacks.get(site, 0) + n
         if ctx.named is not None and named is not None:
@@ -651,60 +687,69 @@ class ProcessCluster:
         return out, mem
 
     def _collect(self, exchange: "_Exchange") -> dict | None:
-        """The results of an exchange by element slot, after checking them; None: its process is lost."""
+        """The results of an exchange by element slot, after checking them (an error: the
+        exchange's ``error``); None: its process is lost. The answers to other exchanges in flight
+        that come first (asked for later instants) are kept on them."""
         r = exchange.remote
-        found = None
-        follower = exchange.merged
-        expected = exchange.expected if follower is None else {**exchange.expected, **follower.expected}
         deadline = exchange.t0 + self.options.timeout_s
         t_wait = time.perf_counter()
         r.waiting_since = exchange.t0
+        blocked = False
         try:
-            while found is None:
+            while exchange.sequence in r.inflight:
                 if r.gone or time.perf_counter() >= deadline:  # what it sent before it went still counts
                     sample = r.results.try_recv()
                     if sample is None:
                         break
                 else:
-                    sample = r.results.recv()  # without the GIL; woken on loss or timeout (_wake)
+                    sample = r.results.try_recv()
+                    if sample is None:
+                        blocked = True
+                        sample = r.results.recv()  # without the GIL; woken on loss or timeout (_wake)
                 data = self._whole(r, sample.payload.to_bytes())
                 if data is None or data == self._wake_token:
                     continue
-                msg = self._decode_bytes(data, exchange.sequence, r.group.name, (wire.RESULTS, wire.ERROR),
-                                         r.abandoned)
-                if msg is None:
-                    continue
-                if msg.kind == wire.ERROR or self._valid_results(msg.body, expected):
-                    found = msg
-                else:
-                    self._decode_failed(f"a malformed result for {', '.join(expected)}")
+                self._take(r, data)
         finally:
             r.waiting_since = None
         arrived = time.perf_counter()
         gone = r.gone
         r.waits.append(arrived - t_wait)
-        if found is None:
-            steps = ", ".join(f"step {i} of {self.agent.element(s).symbol}" for s, (i, _) in exchange.expected.items())
+        if not exchange.done:
+            r.inflight.pop(exchange.sequence, None)
+            steps = ", ".join(f"step {d.view.step} of {d.view.symbol}" for d in exchange.due.values())
             self._lose(r, f"no reply to {steps}: " + ("its process is gone" if gone else
                                                       f"none within {self.options.timeout_s:g} s"))
             return None
-        if found.kind == wire.ERROR:
-            raise RemoteStepError(f"in process {r.group.name}: {_message(found.body)}")
-        r.steps += len(found.body)
-        r.replies += 1
-        r.round_trips.append(arrived - exchange.t0)
-        r.computes.append(sum(res[5] for res in found.body) * 1e-6)
-        compute = self._compute_us
-        for res in found.body:  # (a running mean: whether chained steps' results come with the first)
-            compute[res[0]] = 0.9 * compute.get(res[0], res[5]) + 0.1 * res[5]
-        if follower is None:
-            return {res[0]: res[1:5] for res in found.body}
-        ours: dict[str, tuple] = {}
-        theirs: dict[str, tuple] = {}
-        for res in found.body:
-            (ours if res[0] in exchange.expected else theirs)[res[0]] = res[1:5]
-        follower.results, follower.done = theirs, True
-        return ours
+        if blocked:  # (an answer that was there already says nothing of the transport)
+            r.round_trips.append(arrived - exchange.t0)
+            r.computes.append(exchange.compute_s)
+        return exchange.results
+
+    def _take(self, r: _Remote, data: bytes) -> None:
+        """An answer on ``r``'s results channel: the results (or error) of the exchange in flight
+        it answers, checked; anything else is rejected and counted."""
+        try:
+            msg = wire.decode(data)
+        except wire.WireError as exc:
+            self._decode_failed(str(exc))
+            return
+        exchange = r.inflight.get(msg.sequence) if msg.element == r.group.name else None
+        if exchange is None or msg.kind not in (wire.RESULTS, wire.ERROR):
+            self._decode_failed(f"unexpected {wire.KINDS.get(msg.kind)} #{msg.sequence} for {msg.element!r}")
+            return
+        if msg.kind == wire.ERROR:
+            exchange.error = _message(msg.body)
+            exchange.results = {}
+        elif self._valid_results(msg.body, exchange.due):
+            exchange.results = {res[0]: res[1:5] for res in msg.body}
+            exchange.compute_s = sum(res[5] for res in msg.body) * 1e-6
+            r.replies += 1
+        else:
+            self._decode_failed(f"a malformed result for {', '.join(exchange.due)}")
+            return
+        exchange.done = True
+        del r.inflight[msg.sequence]
 
     def _whole(self, r: _Remote, data: bytes) -> bytes | None:
         """A whole message from what ``r``'s results channel gave (None: a fragment, or a broken
@@ -753,7 +798,7 @@ class ProcessCluster:
         while self._kills and self._kills[-1][0] <= t_s + 1e-12:
             _, name = self._kills.pop()
             r = self.remotes[name]
-            self._abandon_ahead(name, chained=True)  # killed before it answered
+            self._drop_ahead(name)  # killed before it answered
             if r.child is not None and r.child.poll() is None:
                 os.kill(r.child.pid, signal.SIGKILL)
                 r.child.wait(timeout=10)
@@ -765,17 +810,17 @@ class ProcessCluster:
             return
         if self.cpu_s is None and self._cpu0 is not None:
             self.cpu_s = time.process_time() - self._cpu0
-        self._abandon_ahead(chained=True)
+        self._drop_ahead()
         for r in self.remotes.values():
-            if r.lost is None and r.abandoned:
-                time.sleep(0.05)  # the answers to steps sent ahead for an instant that did not come
+            if r.lost is None and r.inflight:
+                time.sleep(0.05)  # the answers to steps sent ahead for instants that did not come
             while r.results is not None:  # what came after the last exchange (a late or foreign answer)
                 sample = r.results.try_recv()
                 if sample is None:
                     break
                 data = self._whole(r, sample.payload.to_bytes())
                 if data is not None and data != self._wake_token:
-                    self._decode_bytes(data, -1, r.group.name, (wire.RESULTS, wire.ERROR), r.abandoned)
+                    self._take(r, data)
             if r.lost is not None or r.stats is not None:
                 continue
             seq = self._next()
@@ -828,7 +873,8 @@ class ProcessCluster:
             procs.append({"name": r.group.name, "agent": r.group.agent,
                           "elements": [self.agent.element(s).symbol for s in r.group.elements],
                           "spawned": r.group.name not in self.options.remote, "pid": r.pid, "host": r.host,
-                          "steps": r.steps, "results_messages": r.replies, "round_trip_ms": _stats(r.round_trips),
+                          "steps": r.steps, "results_messages": r.replies, "steps_sent_ahead": r.used_ahead,
+                          "round_trip_ms": _stats(r.round_trips),
                           "compute_ms": _stats(r.computes), "transport_ms": _stats(transport),
                           "wait_ms": _stats(r.waits), "waited_s": round(sum(r.waits), 3),
                           "lost": r.lost, "reported": r.stats})
@@ -867,6 +913,12 @@ class _Due(NamedTuple):
     named: bool
     now_us: int
     times: tuple
+    step: int  # its step number
+    reads: frozenset[str]  # the inputs its functions read
+
+
+def _first_two(candidate: tuple) -> tuple:
+    return candidate[0], candidate[1]
 
 
 def _same_times(a: tuple, b: tuple) -> bool:
@@ -882,50 +934,44 @@ def _same_times(a: tuple, b: tuple) -> bool:
 
 
 class _Exchange:
-    """One ``steps`` message in flight and, once awaited, its checked results."""
+    """One ``steps`` message in flight and, once answered, its checked results (or the error a
+    transition function raised, the world's to raise if it uses the step)."""
 
-    __slots__ = ("remote", "sequence", "expected", "inputs", "t0", "time_us", "chained", "leader", "results", "done",
-                 "merged")
+    __slots__ = ("remote", "sequence", "due", "t0", "links", "sources", "results", "error", "compute_s", "done")
 
-    def __init__(self, remote: _Remote, sequence: int, expected: dict, inputs: dict, t0: float, time_us: int = 0,
-                 chained: dict | None = None, leader: "_Exchange | None" = None) -> None:
-        self.remote, self.sequence, self.expected, self.inputs, self.t0 = remote, sequence, expected, inputs, t0
-        self.time_us, self.chained, self.leader = time_us, chained or {}, leader
+    def __init__(self, remote: _Remote, sequence: int, due: dict, t0: float, links: Mapping[str, tuple]) -> None:
+        self.remote, self.sequence, self.due, self.t0, self.links = remote, sequence, due, t0, links
+        self.sources: dict[str, dict[str, _Exchange]] = {}
         self.results: dict | None = None
+        self.error: str | None = None
+        self.compute_s = 0.0
         self.done = False
-        self.merged: _Exchange | None = None  # the chained steps answered in this exchange's results
 
-    def asked(self, steps: list[_Due]) -> bool:
-        """Whether this exchange asked for exactly ``steps``: the same elements, steps and
-        functions, in order, the very same input values and the same times of them."""
-        if len(steps) != len(self.expected):
+    def matches(self, d: _Due) -> bool:
+        """Whether this exchange asked for step ``d`` as it is due now: the same step, function
+        and time, the same times of the inputs, and the very same input values — those the
+        process took from its own outputs being the ones the world delivered from them."""
+        sent = self.due.get(d.view.slot)
+        if sent is None or sent.step != d.step or sent.fn != d.fn or sent.now_us != d.now_us \
+                or sent.named != d.named or not _same_times(sent.times, d.times):
             return False
-        for d, (expected_slot, expected) in zip(steps, self.expected.items()):
-            if d.view.slot != expected_slot or expected != (d.view.step, d.fn):
+        given = sent.x
+        taken = {}
+        for k, producer, step, buffer, fresh in self.links.get(d.view.slot, ()):
+            source = self.sources[d.view.slot][(producer, step)]
+            if source.results is None or producer not in source.results:
                 return False
-            given = self.inputs[expected_slot]
-            if given.now_us != d.now_us or not _same_times(given.times, d.times):
+            out = source.results[producer][0]
+            if buffer not in out:
                 return False
-            sent, x = given.x, d.x
-            links = self.chained.get(expected_slot)
-            if links:  # what the process took from its own outputs must be what the world delivered
-                sent = dict(sent)
-                leading = self.leader.results if self.leader is not None else None
-                if leading is None:
-                    return False
-                for k, producer, buffer, fresh in links:
-                    out = leading[producer][0] if producer in leading else None
-                    if out is None:
-                        return False
-                    if buffer in out:
-                        sent[k] = out[buffer] if fresh else None
-            for k, v in x.items():
-                if sent[k] is not v:
-                    return False
+            taken[k] = out[buffer] if fresh else None
+        x = d.x
+        for k in d.reads:  # (what it does not read changes nothing it computes)
+            if (taken[k] if k in taken else given[k]) is not x[k]:
+                return False
         return True
 
     def wait(self, cluster: ProcessCluster) -> dict | None:
-        if not self.done:
-            self.done = True
-            self.results = cluster._collect(self)
-        return self.results
+        if not self.done and self.sequence in self.remote.inflight:
+            cluster._collect(self)
+        return self.results if self.done else None

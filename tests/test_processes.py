@@ -243,7 +243,8 @@ def test_a_process_rejects_and_counts_what_is_not_its_own_and_keeps_serving():
     assert host.rejected == len(bad) + 1 + 5 + 3 + 1
     again = _step(host, 1)
     assert again.kind == wire.RESULT and wire.same(again.body["out"], _step(host, 1).body["out"])
-    assert _step(host, 0) is None  # an instant in the past
+    later = [_step(host, i) for i in range(2, 8)]
+    assert _step(host, 0) is None  # an instant further back than a step can be asked for again
     stats = wire.decode(host.handle(wire.encode(wire.Message(wire.FINISH, 99, "a_1"))))
     assert stats.kind == wire.STATS and stats.body["rejected_messages"] == host.rejected and host.finished
 
@@ -268,6 +269,21 @@ def test_memory_lives_in_the_process_and_commits_at_the_next_instant():
     _step(host, 1)
     now = host.memory["e_1_1"]["Theta_p"]
     assert now is not before and wire.same(now, r0.body["mem"]["Theta_p"])
+
+
+def test_a_step_asked_for_again_after_later_ones_is_computed_from_its_own_memory():
+    """Sent ahead, steps 1 to 3 of e_{1,1} were computed; the world asks for step 1 again (a fault
+    changed an input): the process computes it from the memory it had at step 1, and the steps
+    after it again from there, giving what it gave the first time."""
+    host = ElementHost(a_1.AGENT, "a_1")
+    _init(host)
+    first = [_step(host, i).body for i in range(4)]
+    again = [_step(host, i).body for i in range(1, 4)]
+    for a, b in zip(first[1:], again):
+        assert wire.same(a["out"], b["out"]) and wire.same(a["mem"], b["mem"])
+    other = _step(host, 2, x=Record(E_x=np.full(6, 0.5), c_x=np.eye(4))).body  # another input at 2: another step
+    assert not wire.same(other["out"], first[2]["out"])
+    assert wire.same(_step(host, 3).body["mem"], _step(host, 3).body["mem"])
 
 
 def test_the_plan_puts_devices_with_the_world():
@@ -358,7 +374,8 @@ def test_a_run_in_processes_gives_the_single_process_trace_bit_for_bit_despite_f
     # the news of the foreign queryable
     assert rogue.asked >= 1 and rogue.published == rogue.limit
     assert p["rejected_messages"] >= rogue.published + 1
-    assert p["message_latency_ms"]["median"] > 0 and p["message_latency_ms"]["count"] > 900
+    # (latency: from the answers the world waited for; one already there says nothing of the transport)
+    assert p["message_latency_ms"]["median"] > 0 and 10 <= p["message_latency_ms"]["count"] <= 1100
     json.dumps(split.metrics)  # metrics.json stays JSON
 
 
@@ -377,6 +394,7 @@ def test_steps_sent_ahead_that_a_fault_invalidates_are_computed_again_identicall
     assert not _traces_equal(single.trace, split.trace)
     assert single.metrics["stale_inputs_by_buffer"] == split.metrics["stale_inputs_by_buffer"]
     assert not split.metrics["processes"]["lost"] and split.metrics["processes"]["rejected_messages"] == 0
+    assert split.metrics["processes"]["processes"][0]["reported"]["steps_computed_again"] > 0
 
 
 def test_a_killed_agent_process_is_named_and_the_arm_holds():
@@ -517,10 +535,10 @@ def test_spec_run_processes_20_s_trace_is_the_single_process_one(tmp_path):
     assert math.isfinite(m["rms_error_m"])
 
 
-def test_the_system_of_two_agents_in_processes_gives_its_single_process_trace_and_merges_cheap_replies():
-    """a_1 and a_2 (spec/), each in its process: the trace is the single process's; a_2's chained
-    steps (its virtual effector, microseconds) come back with the first ones, one results message
-    for two instants, while a_1's (the inverse kinematics) come back apart, not to delay c_1's."""
+def test_the_system_of_two_agents_in_processes_gives_its_single_process_trace_with_its_steps_sent_ahead():
+    """a_1 and a_2 (spec/), each in its process: the trace is the single process's; almost every
+    step was asked for two instants ahead, in one message with the step after it (e_{1,1}'s at
+    i+2 and c_1's at i+3, which reads it: the process takes it from what it computed)."""
     from easpec.harness.loader import load_agent_module
     system = load_agent_module(str(ROOT / "spec"), None)
     options = dict(duration_s=0.6, settle_s=0.1)
@@ -530,7 +548,9 @@ def test_the_system_of_two_agents_in_processes_gives_its_single_process_trace_an
     assert single.metrics["rms_error_m"] == split.metrics["rms_error_m"]
     p = {q["name"]: q for q in split.metrics["processes"]["processes"]}
     assert set(p) == {"a_1", "a_2"} and not split.metrics["processes"]["lost"]
-    assert p["a_2"]["steps"] > 500 and p["a_2"]["results_messages"] < 0.7 * p["a_2"]["steps"]
+    for q in p.values():
+        assert q["steps"] > 500 and q["steps_sent_ahead"] > 0.95 * q["steps"], q
+        assert q["results_messages"] < 0.6 * q["steps"], q
 
 
 @pytest.mark.parametrize("behaviour", ["pb_eol_eih_predictive", "pb_eol_sac_predictive"])
