@@ -176,13 +176,21 @@ class ElementHost:
         links = item[8]
         if type(links) is not tuple or item[0] not in self.memory:
             return False
-        inputs = self.agent.element(item[0]).definition.inputs
+        if not links:
+            return True
+        inputs = self._instance(item[0]).definition.inputs
         for link in links:
             if type(link) is not tuple or len(link) != 5 or link[0] not in inputs or link[1] not in self.memory \
                     or type(link[2]) is not int or type(link[4]) is not bool \
-                    or link[3] not in self.agent.element(link[1]).definition.outputs:
+                    or link[3] not in self._instance(link[1]).definition.outputs:
                 return False
         return True
+
+    def _instance(self, slot: str):
+        inst = self._instances.get(slot)
+        if inst is None:
+            inst = self._instances[slot] = self.agent.element(slot)
+        return inst
 
     def _compute(self, msg: wire.Message, slot: str, instant: int, fn_name: Any, x: Any, period: Any,
                  named: Any, now_us: Any = 0, times: Any = ()) -> tuple | bytes:
@@ -191,9 +199,7 @@ class ElementHost:
         step's time ``now_us`` and ``times`` of its inputs (GivenInputTimes) are the world's."""
         if slot not in self.memory:
             raise _Rejected(f"a step of {slot!r}, which this process does not run")
-        inst = self._instances.get(slot)
-        if inst is None:
-            inst = self._instances[slot] = self.agent.element(slot)
+        inst = self._instance(slot)
         d = inst.definition
         # only the element's own transition functions and fused steps: nothing received names code
         if not (fn_name in d.functions or fn_name in d.fused_steps.values()) or not isinstance(x, Record) \

@@ -254,7 +254,8 @@ class ProcessCluster:
         self._scheduler: Any = None
         self._kills = sorted(((t, name) for name, t in options.kill), reverse=True)
         self._token: Any = None
-        self._pending: dict[str, _Exchange] = {}  # element slot -> the exchange computing its step now
+        #: element slot -> the exchange computing its step now, and whether it was sent ahead
+        self._pending: dict[str, tuple[_Exchange, bool]] = {}
         #: remote element slot -> its steps sent ahead, in order: (instant, step number, exchange)
         self._planned: dict[str, list[tuple[int, int, _Exchange]]] = {}
         self._reads_of: dict[tuple, frozenset[str]] = {}  # (element, running functions) -> inputs read
@@ -491,22 +492,6 @@ class ProcessCluster:
             found = self._reads_of[key] = frozenset(k for f in key[1] if f in functions for k in functions[f].outputs)
         return found
 
-    def _due_steps(self, scheduler, views) -> dict[str, list[_Due]]:
-        """The remote steps among ``views`` due now, by process."""
-        due: dict[str, list] = {}
-        now = scheduler.time_us
-        for view in views:
-            r = self.host_of.get(view.slot)
-            if r is None or r.lost is not None:
-                continue
-            functions = view.step_functions
-            if len(functions) != 1:  # debug mode: each function on its own, when it is computed
-                continue
-            due.setdefault(r.group.name, []).append(_Due(
-                view, functions[0], scheduler.step_inputs(view.slot), view.observes_named_values, now,
-                scheduler.step_times(view.slot), view.step, self._reads(view)))
-        return due
-
     def _send_ahead(self, scheduler) -> None:
         """After the transport of an instant: the remote elements' next steps (up to
         ``AHEAD_STEPS`` of each), every one sent as soon as each input it reads then is known —
@@ -553,10 +538,24 @@ class ProcessCluster:
                 batch.append(d)
                 in_batch.add((v.slot, d.step))
                 blocked.add(v.slot)  # (one step of an element per message: its next goes in the next one)
-            if batch:
-                exchange = self._send(r, batch, links, sources)
-                for d in batch:
-                    planned[d.view.slot].append((d.now_us, d.step, exchange))
+            # one message for the steps that come together; a step due much later (a receptor's, a
+            # camera period ahead) in one of its own, not to hold back the answer to the first
+            start, group, sent = None, [], {}
+            for d in batch + [None]:
+                if d is not None and (start is None or d.now_us - start <= self._period_of[batch[0].view.slot]):
+                    start = d.now_us if start is None else start
+                    group.append(d)
+                    continue
+                if not group:
+                    break
+                found = {g.view.slot: {p: sent.get(p) if ex is None else ex for p, ex in sources[g.view.slot].items()}
+                         for g in group}  # (None: in the message being sent)
+                exchange = self._send(r, group, {g.view.slot: links[g.view.slot] for g in group}, found)
+                for g in group:
+                    planned[g.view.slot].append((g.now_us, g.step, exchange))
+                    sent[(g.view.slot, g.step)] = exchange
+                if d is not None:
+                    start, group = d.now_us, [d]
 
     def _ahead_step(self, scheduler, v, at: int, j: int, r: _Remote,
                     in_batch: set[tuple[str, int]]) -> tuple[_Due, tuple, dict] | None:
@@ -635,40 +634,53 @@ class ProcessCluster:
                 plan.clear()
 
     def _prefetch(self, scheduler, views) -> None:
-        """Before an instant's steps: each remote step due now is the one sent ahead if that asked
-        for exactly this step with exactly these inputs; the others go now, one message to every
-        process, all sent before any reply is awaited, so that the processes compute at once
-        (each element from the snapshot at i: the steps of one instant read nothing the others
-        write). A step sent again drops the element's later steps sent ahead (the process
-        computed them from the memory this one is computed again from), and so do the steps
-        sent ahead for an instant that has come and that did not run (a fault held it back)."""
-        self._pending = {}
+        """Before an instant's steps: each remote step due now that was sent ahead is taken from
+        its exchange (checked when it is computed, :meth:`_step`); the others go now, one message
+        to every process, all sent before any reply is awaited, so that the processes compute at
+        once (each element from the snapshot at i: the steps of one instant read nothing the
+        others write). Steps sent ahead for an instant that has come and that did not run (a
+        fault held it back) are dropped, with the element's later ones (computed after them)."""
+        pending: dict[str, tuple[_Exchange, bool]] = {}
+        self._pending = pending
         now = scheduler.time_us
         planned = self._planned
-        for name, steps in self._due_steps(scheduler, views).items():
-            r = self.remotes[name]
-            again = []
+        fresh: dict[str, list[_Due]] = {}
+        for view in views:
+            r = self.host_of.get(view.slot)
+            if r is None or r.lost is not None:
+                continue
+            plan = planned[view.slot]
+            if plan and plan[0][0] == now:
+                pending[view.slot] = (plan.pop(0)[2], True)
+                continue
+            plan.clear()
+            functions = view.step_functions
+            if len(functions) == 1:  # (debug mode: each function on its own, when it is computed)
+                fresh.setdefault(r.group.name, []).append(_Due(
+                    view, functions[0], scheduler.step_inputs(view.slot), view.observes_named_values, now,
+                    scheduler.step_times(view.slot), view.step, self._reads(view)))
+        for name, steps in fresh.items():
+            exchange = self._send(self.remotes[name], steps)
             for d in steps:
-                plan = planned[d.view.slot]
-                exchange = plan.pop(0)[2] if plan and plan[0][0] == now else None
-                if exchange is not None and exchange.matches(d):
-                    self._pending[d.view.slot] = exchange
-                    r.used_ahead += 1
-                else:
-                    again.append(d)
-                    plan.clear()
-            if again:
-                exchange = self._send(r, again)
-                for d in again:
-                    self._pending[d.view.slot] = exchange
+                pending[d.view.slot] = (exchange, False)
         for plan in planned.values():
             if plan and plan[0][0] <= now:
                 plan.clear()
 
     def _step(self, r: _Remote, view, definition, slot: str, x: Record, ctx: StepContext) -> tuple[dict, dict]:
+        """A remote step: its answer, from the exchange that asked for it — sent ahead, if that
+        asked for exactly this step with exactly these inputs (else it is sent again now, and the
+        element's later steps sent ahead are dropped: they were computed after it)."""
         if r.lost is not None:
             return {}, {}
-        exchange = self._pending.pop(view.slot, None)
+        exchange, ahead = self._pending.pop(view.slot, (None, False))
+        if exchange is not None and ahead:
+            if exchange.matches(_Due(view, slot, x, ctx.named is not None, ctx.now_us,
+                                     self._scheduler.step_times(view.slot), view.step, self._reads(view))):
+                r.used_ahead += 1
+            else:
+                exchange = None
+                self._planned[view.slot].clear()
         if exchange is None or exchange.due[view.slot].fn != slot:
             exchange = self._send(r, [_Due(view, slot, x, ctx.named is not None, ctx.now_us,
                                            self._scheduler.step_times(view.slot), view.step,
