@@ -259,6 +259,7 @@ class ProcessCluster:
         #: remote element slot -> its steps sent ahead, in order: (instant, step number, exchange)
         self._planned: dict[str, list[tuple[int, int, _Exchange]]] = {}
         self._reads_of: dict[tuple, frozenset[str]] = {}  # (element, running functions) -> inputs read
+        self._plans: dict[tuple, tuple] = {}  # (element, running functions) -> _input_plan
         self._links_into: dict[tuple[str, str], list[tuple[str, str]]] = {}  # (consumer, input) -> producers
         self._running: list = []
         self._definitions: dict[str, Any] = {}  # element slot -> its definition (remote ones)
@@ -568,31 +569,47 @@ class ProcessCluster:
         nxt, planned = self._next_tick, self._planned
         links = []
         sources: dict[tuple, Any] = {}
-        reads = self._reads(v)
-        ages = self._definitions[v.slot].max_age_us
-        for k in reads:
-            into = self._links_into.get((v.slot, k), ())
-            for producer, buffer in into:
-                t = nxt.get(producer)
-                if t is None or t >= at:  # nothing reaches it before then (an idle producer never steps)
-                    continue
-                if len(into) > 1 or self.host_of.get(producer) is not r or (times and any(e[0] == k for e in times)) \
-                        or buffer not in self._writes(self._view_of[producer]):
-                    return None
-                p = self._period_of[producer]
-                m = (at - 1 - t) // p  # the producer's last tick before then is its m-th from now
-                step = self._view_of[producer].step + m
-                if (producer, step) in in_batch:
-                    sources[(producer, step)] = None
+        reads, inputs = self._input_plan(v, r)
+        for k, producer, buffer, linkable, p, age in inputs:
+            t = nxt.get(producer)
+            if t is None or t >= at:  # nothing reaches it before then (an idle producer never steps)
+                continue
+            if not linkable or (times and any(e[0] == k for e in times)) \
+                    or buffer not in self._writes(self._view_of[producer]):
+                return None
+            m = (at - 1 - t) // p  # the producer's last tick before then is its m-th from now
+            step = self._view_of[producer].step + m
+            if (producer, step) in in_batch:
+                sources[(producer, step)] = None
+            else:
+                for _, s, source in planned[producer]:
+                    if s == step:
+                        sources[(producer, step)] = source
+                        break
                 else:
-                    source = next((ex for _, s, ex in planned[producer] if s == step), None)
-                    if source is None:
-                        return None
-                    sources[(producer, step)] = source
-                links.append((k, producer, step, buffer, not (k in ages and at - (t + m * p) > ages[k])))
+                    return None
+            links.append((k, producer, step, buffer, age is None or at - (t + m * p) <= age))
         d = _Due(v, v.step_functions[0], scheduler.step_inputs(v.slot, at), v.observes_named_values, at, times,
                  v.step + j, reads)
         return d, tuple(links), sources
+
+    def _input_plan(self, v, r: _Remote) -> tuple[frozenset[str], tuple]:
+        """The inputs ``v``'s running functions read, and for each link into them: (input,
+        producer, its output, whether it can be taken in ``r`` from the producer's outputs (its
+        only source, of ``r``), the producer's period, the input's age limit or None)."""
+        key = (v.slot, v.running_functions)
+        found = self._plans.get(key)
+        if found is None:
+            reads = self._reads(v)
+            ages = self._definitions[v.slot].max_age_us
+            plan = []
+            for k in sorted(reads):
+                into = self._links_into.get((v.slot, k), ())
+                for producer, buffer in into:
+                    plan.append((k, producer, buffer, len(into) == 1 and self.host_of.get(producer) is r,
+                                 self._period_of.get(producer, 0), ages.get(k)))
+            found = self._plans[key] = (reads, tuple(plan))
+        return found
 
     def _ready_now(self, v) -> bool:
         inputs = self._inputs[v.slot]
