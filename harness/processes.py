@@ -260,6 +260,9 @@ class ProcessCluster:
         self._planned: dict[str, list[tuple[int, int, _Exchange]]] = {}
         self._reads_of: dict[tuple, frozenset[str]] = {}  # (element, running functions) -> inputs read
         self._plans: dict[tuple, tuple] = {}  # (element, running functions) -> _input_plan
+        #: (element, j) -> the tick of a producer of another process or of the world before which
+        #: its j-th next step cannot be sent (the step is not looked at again before then)
+        self._known_after: dict[tuple[str, int], int] = {}
         self._links_into: dict[tuple[str, str], list[tuple[str, str]]] = {}  # (consumer, input) -> producers
         self._running: list = []
         self._definitions: dict[str, Any] = {}  # element slot -> its definition (remote ones)
@@ -509,7 +512,7 @@ class ProcessCluster:
         for v, period in self._periods:
             t = v.next_tick_us
             nxt[v.slot] = t if t > now else t + period
-        planned = self._planned
+        planned, known_after = self._planned, self._known_after
         for r in self.remotes.values():
             if r.lost is not None:
                 continue
@@ -519,7 +522,8 @@ class ProcessCluster:
                 if n < AHEAD_STEPS and len(v.step_functions) == 1 and self._ready_now(v):
                     period = self._period_of[v.slot]
                     for j in range(n, AHEAD_STEPS):
-                        candidates.append((nxt[v.slot] + j * period, self._order_of[v.slot], j, v))
+                        if known_after.get((v.slot, j), now) <= now:
+                            candidates.append((nxt[v.slot] + j * period, self._order_of[v.slot], j, v))
             if not candidates:
                 continue
             candidates.sort(key=_first_two)
@@ -574,8 +578,10 @@ class ProcessCluster:
             t = nxt.get(producer)
             if t is None or t >= at:  # nothing reaches it before then (an idle producer never steps)
                 continue
-            if not linkable or (times and any(e[0] == k for e in times)) \
-                    or buffer not in self._writes(self._view_of[producer]):
+            if not linkable:  # (known once that producer has stepped: not looked at again before)
+                self._known_after[(v.slot, j)] = t
+                return None
+            if (times and any(e[0] == k for e in times)) or buffer not in self._writes(self._view_of[producer]):
                 return None
             m = (at - 1 - t) // p  # the producer's last tick before then is its m-th from now
             step = self._view_of[producer].step + m
