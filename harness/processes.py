@@ -10,11 +10,13 @@ input buffers; the process computes each step with its own memory, keeps the mem
 replies one ``results`` message: per element the outputs, the memory fields that can cross
 processes (opaque ones such as a kinematic model stay), the ``??`` fallbacks taken and, when
 recorded, the named values. The world process commits and transports as usual
-(:meth:`Scheduler.delegate_steps`). The steps of the next instant are sent as soon as the
-transport of this one is done, so that the processes compute them while the world moves its
-physics and devices to that instant; they are used only if the elements, steps and input values
-due then are exactly those sent (a fault hook may change an input in between: then they are
-sent again).
+(:meth:`Scheduler.delegate_steps`). A step is sent as soon as the inputs it reads at its instant
+are known — nothing reaches them before then, or they are outputs of its own process's steps
+already asked for, which the process takes from what it computed — so that the processes
+compute while the world moves its physics and devices (two instants ahead, in the paper's
+agent); a step is used only if the step, its time and the input values it reads are exactly
+those sent (a fault hook may change an input in between: then it is sent again, and the
+process computes it again from the memory it had then).
 
 Transport: Zenoh publisher/subscriber pairs in peer mode, no router (express, reliable; steps on
 ``PREFIX/PROCESS/steps``, results on ``PREFIX/PROCESS/results``, both taken from channels on the
