@@ -22,7 +22,6 @@ from easpec.runtime.values import Record
 
 from .processes import fingerprint, require_zenoh, transferable, zenoh_config
 
-
 #: how many instants back an element's memory and outputs are kept (a step asked again, a link)
 KEPT_INSTANTS = 4
 

@@ -260,7 +260,7 @@ class ProcessCluster:
         self._pending: dict[str, tuple[_Exchange, bool]] = {}
         #: remote element slot -> its steps sent ahead, in order: (instant, step number, exchange)
         self._planned: dict[str, list[tuple[int, int, _Exchange]]] = {}
-        self._reads_of: dict[tuple, frozenset[str]] = {}  # (element, running functions) -> inputs read
+        self._buffers_of: dict[tuple, frozenset[str]] = {}  # (element, running functions, what) -> buffers
         self._plans: dict[tuple, tuple] = {}  # (element, running functions) -> _input_plan
         #: (element, j) -> the tick of a producer of another process or of the world before which
         #: its j-th next step cannot be sent (the step is not looked at again before then)
@@ -482,20 +482,20 @@ class ProcessCluster:
 
     def _reads(self, view) -> frozenset[str]:
         """The inputs the element's running functions read (the others' values change nothing)."""
-        key = (view.slot, view.running_functions)
-        found = self._reads_of.get(key)
-        if found is None:
-            functions = view.instance.definition.functions
-            found = self._reads_of[key] = frozenset(k for f in key[1] if f in functions for k in functions[f].reads)
-        return found
+        return self._of_running(view, "reads")
 
     def _writes(self, view) -> frozenset[str]:
         """The outputs the element's running functions write at every step."""
-        key = (view.slot, view.running_functions, "out")
-        found = self._reads_of.get(key)
+        return self._of_running(view, "outputs")
+
+    def _of_running(self, view, what: str) -> frozenset[str]:
+        """The buffers (FunctionInfo ``what``) of the transition functions the element runs now."""
+        key = (view.slot, view.running_functions, what)
+        found = self._buffers_of.get(key)
         if found is None:
             functions = view.instance.definition.functions
-            found = self._reads_of[key] = frozenset(k for f in key[1] if f in functions for k in functions[f].outputs)
+            found = self._buffers_of[key] = frozenset(
+                k for f in key[1] if f in functions for k in getattr(functions[f], what))
         return found
 
     def _send_ahead(self, scheduler) -> None:
@@ -507,8 +507,8 @@ class ProcessCluster:
         reading at i is in, a_1 gets e_{1,1}'s step at i+2 and c_1's at i+3, c_1's at i+1 still
         computing, one message for the two. Nothing the world does in between changes a buffer
         except the hooks after this one (faults): at its instant a step is used only if what it
-        was sent is still what it reads, value for value (:meth:`_prefetch`), else sent again
-        (and the process computes it again from the memory it had then)."""
+        was sent is still what it reads, value for value (:meth:`_step`), else sent again (and
+        the process computes it again from the memory it had then)."""
         now = scheduler.time_us
         nxt = self._next_tick
         for v, period in self._periods:
@@ -547,22 +547,20 @@ class ProcessCluster:
                 blocked.add(v.slot)  # (one step of an element per message: its next goes in the next one)
             # one message for the steps that come together; a step due much later (a receptor's, a
             # camera period ahead) in one of its own, not to hold back the answer to the first
-            start, group, sent = None, [], {}
-            for d in batch + [None]:
-                if d is not None and (start is None or d.now_us - start <= self._period_of[batch[0].view.slot]):
-                    start = d.now_us if start is None else start
-                    group.append(d)
-                    continue
-                if not group:
-                    break
-                found = {g.view.slot: {p: sent.get(p) if ex is None else ex for p, ex in sources[g.view.slot].items()}
+            groups: list[list[_Due]] = []
+            for d in batch:
+                if groups and d.now_us - groups[-1][0].now_us <= self._period_of[batch[0].view.slot]:
+                    groups[-1].append(d)
+                else:
+                    groups.append([d])
+            sent: dict[tuple[str, int], _Exchange] = {}
+            for group in groups:
+                given = {g.view.slot: {p: sent.get(p) if ex is None else ex for p, ex in sources[g.view.slot].items()}
                          for g in group}  # (None: in the message being sent)
-                exchange = self._send(r, group, {g.view.slot: links[g.view.slot] for g in group}, found)
+                exchange = self._send(r, group, {g.view.slot: links[g.view.slot] for g in group}, given)
                 for g in group:
                     planned[g.view.slot].append((g.now_us, g.step, exchange))
                     sent[(g.view.slot, g.step)] = exchange
-                if d is not None:
-                    start, group = d.now_us, [d]
 
     def _ahead_step(self, scheduler, v, at: int, j: int, r: _Remote,
                     in_batch: set[tuple[str, int]]) -> tuple[_Due, tuple, dict] | None:
@@ -978,7 +976,7 @@ class _Exchange:
 
     def __init__(self, remote: _Remote, sequence: int, due: dict, t0: float, links: Mapping[str, tuple]) -> None:
         self.remote, self.sequence, self.due, self.t0, self.links = remote, sequence, due, t0, links
-        self.sources: dict[str, dict[str, _Exchange]] = {}
+        self.sources: dict[str, dict[tuple[str, int], _Exchange]] = {}  # element -> (producer, step) -> exchange
         self.results: dict | None = None
         self.error: str | None = None
         self.compute_s = 0.0

@@ -243,7 +243,7 @@ def test_a_process_rejects_and_counts_what_is_not_its_own_and_keeps_serving():
     assert host.rejected == len(bad) + 1 + 5 + 3 + 1
     again = _step(host, 1)
     assert again.kind == wire.RESULT and wire.same(again.body["out"], _step(host, 1).body["out"])
-    later = [_step(host, i) for i in range(2, 8)]
+    assert all(_step(host, i).kind == wire.RESULT for i in range(2, 8))
     assert _step(host, 0) is None  # an instant further back than a step can be asked for again
     stats = wire.decode(host.handle(wire.encode(wire.Message(wire.FINISH, 99, "a_1"))))
     assert stats.kind == wire.STATS and stats.body["rejected_messages"] == host.rejected and host.finished
