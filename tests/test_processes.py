@@ -316,8 +316,10 @@ def single_run():
 
 class _Rogue:
     """A foreign peer on the run's key space: a queryable answering garbage on a process's key
-    (the world process gets its replies beside the real ones), and a subscriber to its steps
-    publishing garbage on its results key (the lock step's channel) when it sees the first."""
+    (the world process gets its replies beside the real ones), and garbage published on its
+    results key (the lock step's channel) once the process is there (its liveliness token: a
+    tiny sample; a subscriber to its steps would get camera images, and in this Python process its
+    callbacks wait for the GIL the world holds, stalling this peer's own publications)."""
 
     def __init__(self, key: str, name: str, published: int = 10) -> None:
         self.endpoint = free_endpoint()
@@ -330,15 +332,18 @@ class _Rogue:
         self.published = 0
         self.limit = published
         self.queryable = self.session.declare_queryable(f"{key}/{name}/step", self._answer)
-        self.results = self.session.declare_publisher(f"{key}/{name}/results")
-        self.steps = self.session.declare_subscriber(f"{key}/{name}/steps", self._publish)
+        # (blocking, not dropping, when its link is busy: every one of them must reach the world)
+        self.results = self.session.declare_publisher(f"{key}/{name}/results", express=True,
+                                                      congestion_control=zenoh.CongestionControl.BLOCK,
+                                                      reliability=zenoh.Reliability.RELIABLE)
+        self.steps = self.session.liveliness().declare_subscriber(f"{key}/{name}/alive", self._publish)
 
     def _answer(self, query) -> None:
         self.asked += 1
         query.reply(query.key_expr, self.answers[self.asked % len(self.answers)])
 
     def _publish(self, sample) -> None:
-        while self.published < self.limit:  # all at the first step seen: early in the run, all counted by its end
+        while self.published < self.limit:  # all at once, before the run: all counted by its end
             self.published += 1
             self.results.put(self.answers[self.published % len(self.answers)])
 
