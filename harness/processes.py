@@ -47,6 +47,7 @@ import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
+from operator import itemgetter
 from pathlib import Path
 from typing import Any, Callable, Mapping, NamedTuple
 
@@ -446,10 +447,9 @@ class ProcessCluster:
     # ---- stepping ----
     def _make_step(self, view, slot: str) -> Callable:
         r = self.host_of[view.slot]
-        definition = view.instance.definition
 
         def step(x: Record, m: Record, ctx: StepContext) -> tuple[dict, dict]:
-            return self._step(r, view, definition, slot, x, ctx)
+            return self._step(r, view, slot, x, ctx)
         return step
 
     def _send(self, r: _Remote, steps: list[_Due], links: Mapping[str, tuple] | None = None,
@@ -503,9 +503,10 @@ class ProcessCluster:
         ``AHEAD_STEPS`` of each), every one sent as soon as each input it reads then is known —
         nothing reaches it before that instant — or is the output of a step of its own process
         already asked for (the process takes it from what it computed: it computes the steps in
-        the order they come). So the processes compute while the world moves on: once E_1's
-        reading at i is in, a_1 gets e_{1,1}'s step at i+2 and c_1's at i+3, c_1's at i+1 still
-        computing, one message for the two. Nothing the world does in between changes a buffer
+        the order they come). So the processes compute while the world moves on: once a
+        device's reading at i is in, the virtual effector reading it gets its step at i+2 and the
+        control subsystem reading that one its step at i+3, its step at i+1 still computing, one
+        message for the two. Nothing the world does in between changes a buffer
         except the hooks after this one (faults): at its instant a step is used only if what it
         was sent is still what it reads, value for value (:meth:`_step`), else sent again (and
         the process computes it again from the memory it had then)."""
@@ -528,7 +529,7 @@ class ProcessCluster:
                             candidates.append((nxt[v.slot] + j * period, self._order_of[v.slot], j, v))
             if not candidates:
                 continue
-            candidates.sort(key=_first_two)
+            candidates.sort(key=itemgetter(0, 1))  # (by instant, then the scheduler's order)
             batch: list[_Due] = []
             links: dict[str, tuple] = {}
             sources: dict[str, dict] = {}
@@ -690,24 +691,23 @@ class ProcessCluster:
             if plan and plan[0][0] <= now:
                 plan.clear()
 
-    def _step(self, r: _Remote, view, definition, slot: str, x: Record, ctx: StepContext) -> tuple[dict, dict]:
+    def _step(self, r: _Remote, view, slot: str, x: Record, ctx: StepContext) -> tuple[dict, dict]:
         """A remote step: its answer, from the exchange that asked for it — sent ahead, if that
         asked for exactly this step with exactly these inputs (else it is sent again now, and the
         element's later steps sent ahead are dropped: they were computed after it)."""
         if r.lost is not None:
             return {}, {}
         exchange, ahead = self._pending.pop(view.slot, (None, False))
+        d = _Due(view, slot, x, ctx.named is not None, ctx.now_us, self._scheduler.step_times(view.slot), view.step,
+                 self._reads(view))
         if exchange is not None and ahead:
-            if exchange.matches(_Due(view, slot, x, ctx.named is not None, ctx.now_us,
-                                     self._scheduler.step_times(view.slot), view.step, self._reads(view))):
+            if exchange.matches(d):
                 r.used_ahead += 1
             else:
                 exchange = None
                 self._planned[view.slot].clear()
         if exchange is None or exchange.due[view.slot].fn != slot:
-            exchange = self._send(r, [_Due(view, slot, x, ctx.named is not None, ctx.now_us,
-                                           self._scheduler.step_times(view.slot), view.step,
-                                           frozenset(definition.inputs))])
+            exchange = self._send(r, [d])
         results = exchange.wait(self)
         if results is None:
             return {}, {}
@@ -950,10 +950,6 @@ class _Due(NamedTuple):
     times: tuple
     step: int  # its step number
     reads: frozenset[str]  # the inputs its functions read
-
-
-def _first_two(candidate: tuple) -> tuple:
-    return candidate[0], candidate[1]
 
 
 def _same_times(a: tuple, b: tuple) -> bool:
