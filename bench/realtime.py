@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -31,6 +32,7 @@ HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
+import handwritten_loop  # noqa: E402
 import paper  # noqa: E402
 from stats import Table, summary  # noqa: E402
 
@@ -60,11 +62,22 @@ def _one_run(behaviour: str, duration_s: float, render_process: bool | None) -> 
             "cores": len(os.sched_getaffinity(0))}
 
 
-def closed_loop_runs(behaviours: tuple, duration_s: float, reps: int, render_process: bool | None = None) -> dict:
-    """``reps`` runs of each behaviour, each in a fresh process, interleaved."""
-    runs: dict[str, list] = {b: [] for b in behaviours}
+#: the key of the hand-written loop's runs among the behaviours' (handwritten_loop.py)
+BY_HAND = "by hand"
+
+
+def _hand_run(duration_s: float) -> dict:
+    return handwritten_loop.run(duration_s, settle_s=min(2.0, 0.5 * duration_s))
+
+
+def closed_loop_runs(behaviours: tuple, duration_s: float, reps: int, render_process: bool | None = None,
+                     by_hand: bool = False) -> dict:
+    """``reps`` runs of each behaviour (and, ``by_hand``, of the hand-written loop, key
+    :data:`BY_HAND`), each in a fresh process, interleaved."""
+    order = tuple(behaviours) + ((BY_HAND,) if by_hand else ())
+    runs: dict[str, list] = {b: [] for b in order}
     for rep in range(reps):
-        for b in (behaviours if rep % 2 == 0 else behaviours[::-1]):
+        for b in (order if rep % 2 == 0 else order[::-1]):
             args = json.dumps({"behaviour": b, "duration_s": duration_s, "render_process": render_process})
             proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child", args],
                                   capture_output=True, text=True)
@@ -134,8 +147,10 @@ def bench_realtime(cfg, module, rec, table: Table) -> dict:
     res: dict = {"duration_s": cfg.loop_duration_s, "reps": cfg.loop_reps, "behaviours": {}}
     if cfg.loop_in_process:  # the smoke configuration: one short run here, no child processes
         runs = {b: [_one_run(b, cfg.loop_duration_s, None)] for b in behaviours}
+        runs[BY_HAND] = [_hand_run(cfg.loop_duration_s)]
     else:
-        runs = closed_loop_runs(behaviours, cfg.loop_duration_s, cfg.loop_reps)
+        runs = closed_loop_runs(behaviours, cfg.loop_duration_s, cfg.loop_reps, by_hand=True)
+    hand_runs = runs.pop(BY_HAND)
     for b, rs in runs.items():
         sim = [r["duration_s"] for r in rs]
         rtf = summary([r["realtime_factor"] for r in rs])
@@ -159,6 +174,7 @@ def bench_realtime(cfg, module, rec, table: Table) -> dict:
         for k in parts:
             table.add(SEC, f"{b} wall per simulated second: {k}", f"{split[k]['median']:.1f} ms",
                       f"{split[k]['min']:.1f}-{split[k]['max']:.1f}")
+    _table_by_hand(res, hand_runs, cfg, table)
     if rec is not None:
         micro = microbenchmarks(module, rec, cfg.step_reps * 5)
         res["microbenchmarks"] = {k: {"min_s": t, "per_simulated_s": n, "ms_per_simulated_s": 1e3 * t * n}
@@ -172,6 +188,28 @@ def bench_realtime(cfg, module, rec, table: Table) -> dict:
     return res
 
 
+def _table_by_hand(res: dict, rs: list[dict], cfg, table: Table) -> None:
+    """The hand-written loop's figures, and the generated loop's real-time factor against it."""
+    b = rs[0]["behaviour"]
+    rtf = summary([r["realtime_factor"] for r in rs])
+    cpu = summary([1e3 * r["cpu_s"] / r["duration_s"] for r in rs])
+    rcpu = summary([1e3 * r["render_process_cpu_s"] / r["duration_s"] for r in rs])
+    rms = [r["rms_error_m"] for r in rs]
+    res["by_hand"] = {"behaviour": b, "spec": rs[0]["spec"], "realtime_factor": rtf, "cpu_ms_per_s": cpu,
+                      "render_process_cpu_ms_per_s": rcpu, "runs": rs}
+    table.add(SEC, f"{b} by hand ({rs[0]['spec']} alone; no scheduler, records, monitors or trace), real-time factor",
+              f"{rtf['median']:.2f}x", f"{rtf['q1']:.2f}-{rtf['q3']:.2f} | {rtf['min']:.2f}-{rtf['max']:.2f}")
+    table.add(SEC, f"{b} by hand: CPU per simulated second, simulating / render process",
+              f"{cpu['median']:.0f} / {rcpu['median']:.0f} ms", "")
+    if all(v is not None for v in rms):
+        table.add(SEC, f"{b} by hand: RMS error (ground truth)", f"{1e3 * statistics.median(rms):.2f} mm", "")
+    generated = res["behaviours"].get(b)
+    if generated is not None:
+        ratio = rtf["median"] / generated["realtime_factor"]["median"]
+        res["by_hand"]["generated_slower_by"] = ratio
+        table.add(SEC, f"{b} real-time factor by hand / generated (medians)", f"{ratio:.2f}", "")
+
+
 def main(argv: list[str] | None = None) -> int:
     import argparse
 
@@ -181,7 +219,8 @@ def main(argv: list[str] | None = None) -> int:
     args, rest = p.parse_known_args(argv)
     if args.child:
         a = json.loads(args.child)
-        print(json.dumps(_one_run(a["behaviour"], a["duration_s"], a.get("render_process"))))
+        print(json.dumps(_hand_run(a["duration_s"]) if a["behaviour"] == BY_HAND else
+                         _one_run(a["behaviour"], a["duration_s"], a.get("render_process"))))
         return 0
     import run
 

@@ -59,12 +59,31 @@ def test_smallest_benchmark_runs_in_process(tmp_path):
     assert loop["trace_npz_bytes"]["0.2"]["median"] > loop["trace_npz_bytes"]["0.1"]["median"] > 0
     for variant in ("separate", "merged"):
         assert set(results["scaling"]["variants"][variant]["per_window_s"]) == {"1", "2"}
+    hand = results["realtime"]["by_hand"]
+    (one,) = hand["runs"]
+    assert hand["behaviour"] == "pb_eol_eih" and one["control_steps"] == 100 and one["frames"] == 4
+    assert hand["realtime_factor"]["median"] > 0 and one["rms_error_m"] is not None
     procs = results["processes"]
     if "skipped" not in procs:  # eclipse-zenoh installed (the processes extra)
         assert procs["identical_traces"] == [True]
         assert procs["processes_realtime_factor"]["median"] > 0
         assert procs["processes_latency_ms"]["median"]["median"] > 0
     assert "section" in results["table"].splitlines()[0]
+
+
+def test_the_hand_written_loop_tracks_the_ball_from_ground_truth():
+    """bench/handwritten_loop.py is the floor the generated loop's real-time factor is read
+    against: it must do the real work (a loop that does not track would be fast for nothing)."""
+    sys.path.insert(0, str(BENCH))
+    try:
+        import handwritten_loop
+    finally:
+        sys.path.remove(str(BENCH))
+    r = handwritten_loop.run(3.0)
+    assert r["control_steps"] == 1500 and r["frames"] == 74 and r["target_lost_frames"] == 0
+    # PB-EOL-EIH lags the sinusoid by ~4-6 mm (the generated loop: 4.3 mm RMS over 20 s); a loop
+    # whose step or vision were wrong would be centimetres off or lose the ball
+    assert r["rms_error_m"] < 0.008 and r["max_error_m"] < 0.01, r
 
 
 def test_synthetic_specs_reindex_every_agent_symbol():
