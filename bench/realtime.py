@@ -102,6 +102,24 @@ def tmin(fn, reps: int, prepare=None) -> float:
     return best * 1e-9
 
 
+def tmin_interleaved(calls: dict, reps: int) -> dict:
+    """:func:`tmin` of several (fn, prepare) at once, their single calls taken turn about, so that
+    every minimum is taken over the same stretch of the machine's time (one after the other, a
+    busier minute for one than for the other moved their ratio from 1.0 to 1.8)."""
+    clock = time.perf_counter_ns
+    best = {k: 1 << 62 for k in calls}
+    order = list(calls.items())
+    for rep in range(reps):
+        for name, (fn, prepare) in (order if rep % 2 == 0 else order[::-1]):
+            prepare()
+            t0 = clock()
+            fn()
+            t1 = clock()
+            if t1 - t0 < best[name]:
+                best[name] = t1 - t0
+    return {k: v * 1e-9 for k, v in best.items()}
+
+
 def microbenchmarks(module, rec, reps: int) -> dict:
     """Per part: the shortest call (s) and the calls per simulated second of the recorded behaviour."""
     import control_step
@@ -113,9 +131,10 @@ def microbenchmarks(module, rec, reps: int) -> dict:
     stub = control_step.StubbedStep(module, rec)
     sched = gen.sched
     period = max(sched.elements[s].instance.period_us for s in gen.slots) * 1e-6
-    out["control step, generated (Scheduler.tick)"] = (tmin(gen.run, reps, gen.prepare), 1.0 / period)
-    out["control step, hand-written"] = (tmin(hand.run, reps, hand.prepare), 1.0 / period)
-    out["of which the runtime alone (stub functions)"] = (tmin(stub.run, reps, stub.prepare), 1.0 / period)
+    steps = tmin_interleaved({"control step, generated (Scheduler.tick)": (gen.run, gen.prepare),
+                              "control step, hand-written": (hand.run, hand.prepare),
+                              "of which the runtime alone (stub functions)": (stub.run, stub.prepare)}, reps)
+    out.update({k: (t, 1.0 / period) for k, t in steps.items()})
     world = World(recording_scene_options(rec), paper.load().world())
     try:
         drives = list(world.drives.values())
