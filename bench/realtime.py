@@ -39,15 +39,16 @@ from stats import Table, summary  # noqa: E402
 SEC = "6 real time"
 
 
-def _one_run(behaviour: str, duration_s: float, render_process: bool | None) -> dict:
-    """One closed-loop run in this process (the child's work)."""
+def _one_run(behaviour: str, duration_s: float, render_process: bool | None, alone: bool = False) -> dict:
+    """One closed-loop run in this process (the child's work): of the spec folder (every agent,
+    as ``spec-run spec/``) or, ``alone``, of the paper's spec file alone (as the loop by hand)."""
     import resource
 
     from easpec.harness.experiment import RunOptions, run_experiment
     from easpec.harness.loader import load_agent_module
 
     the_paper = paper.load()
-    module = load_agent_module(the_paper.spec_folder)
+    module = load_agent_module(the_paper.spec if alone else the_paper.spec_folder)
     world = the_paper.world()
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     c0 = time.process_time()
@@ -62,8 +63,10 @@ def _one_run(behaviour: str, duration_s: float, render_process: bool | None) -> 
             "cores": len(os.sched_getaffinity(0))}
 
 
-#: the key of the hand-written loop's runs among the behaviours' (handwritten_loop.py)
+#: the keys of the hand-written loop's runs (handwritten_loop.py) and of the generated loop of the
+#: same agent alone, among the behaviours'
 BY_HAND = "by hand"
+ALONE = "generated, alone"
 
 
 def _hand_run(duration_s: float) -> dict:
@@ -72,9 +75,10 @@ def _hand_run(duration_s: float) -> dict:
 
 def closed_loop_runs(behaviours: tuple, duration_s: float, reps: int, render_process: bool | None = None,
                      by_hand: bool = False) -> dict:
-    """``reps`` runs of each behaviour (and, ``by_hand``, of the hand-written loop, key
-    :data:`BY_HAND`), each in a fresh process, interleaved."""
-    order = tuple(behaviours) + ((BY_HAND,) if by_hand else ())
+    """``reps`` runs of each behaviour (and, ``by_hand``, of the hand-written loop and of the
+    generated one of the same agent alone, keys :data:`BY_HAND`, :data:`ALONE`), each in a fresh
+    process, interleaved."""
+    order = tuple(behaviours) + ((BY_HAND, ALONE) if by_hand else ())
     runs: dict[str, list] = {b: [] for b in order}
     for rep in range(reps):
         for b in (order if rep % 2 == 0 else order[::-1]):
@@ -167,9 +171,10 @@ def bench_realtime(cfg, module, rec, table: Table) -> dict:
     if cfg.loop_in_process:  # the smoke configuration: one short run here, no child processes
         runs = {b: [_one_run(b, cfg.loop_duration_s, None)] for b in behaviours}
         runs[BY_HAND] = [_hand_run(cfg.loop_duration_s)]
+        runs[ALONE] = [_one_run(paper.load().behaviour, cfg.loop_duration_s, None, alone=True)]
     else:
         runs = closed_loop_runs(behaviours, cfg.loop_duration_s, cfg.loop_reps, by_hand=True)
-    hand_runs = runs.pop(BY_HAND)
+    hand_runs, alone_runs = runs.pop(BY_HAND), runs.pop(ALONE)
     for b, rs in runs.items():
         sim = [r["duration_s"] for r in rs]
         rtf = summary([r["realtime_factor"] for r in rs])
@@ -193,7 +198,7 @@ def bench_realtime(cfg, module, rec, table: Table) -> dict:
         for k in parts:
             table.add(SEC, f"{b} wall per simulated second: {k}", f"{split[k]['median']:.1f} ms",
                       f"{split[k]['min']:.1f}-{split[k]['max']:.1f}")
-    _table_by_hand(res, hand_runs, cfg, table)
+    _table_by_hand(res, hand_runs, alone_runs, table)
     if rec is not None:
         micro = microbenchmarks(module, rec, cfg.step_reps * 5)
         res["microbenchmarks"] = {k: {"min_s": t, "per_simulated_s": n, "ms_per_simulated_s": 1e3 * t * n}
@@ -207,26 +212,32 @@ def bench_realtime(cfg, module, rec, table: Table) -> dict:
     return res
 
 
-def _table_by_hand(res: dict, rs: list[dict], cfg, table: Table) -> None:
-    """The hand-written loop's figures, and the generated loop's real-time factor against it."""
+def _table_by_hand(res: dict, rs: list[dict], alone: list[dict], table: Table) -> None:
+    """The hand-written loop's figures, and the generated loop of the same agent alone against it."""
     b = rs[0]["behaviour"]
     rtf = summary([r["realtime_factor"] for r in rs])
     cpu = summary([1e3 * r["cpu_s"] / r["duration_s"] for r in rs])
     rcpu = summary([1e3 * r["render_process_cpu_s"] / r["duration_s"] for r in rs])
+    gen = summary([r["realtime_factor"] for r in alone])
+    gen_cpu = summary([1e3 * r["cpu_s"] / r["duration_s"] for r in alone])
     rms = [r["rms_error_m"] for r in rs]
     res["by_hand"] = {"behaviour": b, "spec": rs[0]["spec"], "realtime_factor": rtf, "cpu_ms_per_s": cpu,
-                      "render_process_cpu_ms_per_s": rcpu, "runs": rs}
-    table.add(SEC, f"{b} by hand ({rs[0]['spec']} alone; no scheduler, records, monitors or trace), real-time factor",
+                      "render_process_cpu_ms_per_s": rcpu, "runs": rs,
+                      "generated_alone": {"realtime_factor": gen, "cpu_ms_per_s": gen_cpu, "runs": alone},
+                      "ratio": rtf["median"] / gen["median"]}
+    spec = rs[0]["spec"]
+    table.add(SEC, f"{b} by hand ({spec} alone; no scheduler, records, monitors or trace), real-time factor",
               f"{rtf['median']:.2f}x", f"{rtf['q1']:.2f}-{rtf['q3']:.2f} | {rtf['min']:.2f}-{rtf['max']:.2f}")
     table.add(SEC, f"{b} by hand: CPU per simulated second, simulating / render process",
               f"{cpu['median']:.0f} / {rcpu['median']:.0f} ms", "")
     if all(v is not None for v in rms):
         table.add(SEC, f"{b} by hand: RMS error (ground truth)", f"{1e3 * statistics.median(rms):.2f} mm", "")
-    generated = res["behaviours"].get(b)
-    if generated is not None:
-        ratio = rtf["median"] / generated["realtime_factor"]["median"]
-        res["by_hand"]["generated_slower_by"] = ratio
-        table.add(SEC, f"{b} real-time factor by hand / generated (medians)", f"{ratio:.2f}", "")
+    table.add(SEC, f"{b} generated, {spec} alone (as spec-run runs it), real-time factor",
+              f"{gen['median']:.2f}x", f"{gen['q1']:.2f}-{gen['q3']:.2f} | {gen['min']:.2f}-{gen['max']:.2f}")
+    table.add(SEC, f"{b} generated, {spec} alone: CPU per simulated second, simulating process",
+              f"{gen_cpu['median']:.0f} ms", "")
+    table.add(SEC, f"{b} real-time factor by hand / generated, {spec} alone (medians)",
+              f"{res['by_hand']['ratio']:.2f}", "")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -238,8 +249,12 @@ def main(argv: list[str] | None = None) -> int:
     args, rest = p.parse_known_args(argv)
     if args.child:
         a = json.loads(args.child)
-        print(json.dumps(_hand_run(a["duration_s"]) if a["behaviour"] == BY_HAND else
-                         _one_run(a["behaviour"], a["duration_s"], a.get("render_process"))))
+        if a["behaviour"] == BY_HAND:
+            print(json.dumps(_hand_run(a["duration_s"])))
+        elif a["behaviour"] == ALONE:
+            print(json.dumps(_one_run(paper.load().behaviour, a["duration_s"], a.get("render_process"), alone=True)))
+        else:
+            print(json.dumps(_one_run(a["behaviour"], a["duration_s"], a.get("render_process"))))
         return 0
     import run
 

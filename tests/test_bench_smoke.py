@@ -63,6 +63,7 @@ def test_smallest_benchmark_runs_in_process(tmp_path):
     (one,) = hand["runs"]
     assert hand["behaviour"] == "pb_eol_eih" and one["control_steps"] == 100 and one["frames"] == 4
     assert hand["realtime_factor"]["median"] > 0 and one["rms_error_m"] is not None
+    assert hand["generated_alone"]["realtime_factor"]["median"] > 0 and hand["ratio"] > 0
     procs = results["processes"]
     if "skipped" not in procs:  # eclipse-zenoh installed (the processes extra)
         assert procs["identical_traces"] == [True]
