@@ -350,6 +350,8 @@ def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
             mc = m["faults"]["motor_commands"]
             print(f"  faults injected: {m['faults']['injected']}; motor commands: {mc['count']}, "
                   f"{mc['non_finite']} non-finite, {mc['out_of_limits']} out of limits", file=sys.stderr)
+        for line in pacing_summary(m):
+            print(line, file=sys.stderr)
         invariants = m.get("invariants") or {}
         if invariants:
             broken = {k: v for k, v in invariants.items() if v["violations"]}
@@ -358,12 +360,43 @@ def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
             for k, v in broken.items():
                 print(f"  {v['where']}: {k} violated {v['violations']} times of {v['checked']}, first at "
                       f"{v['first_time_s']} s", file=sys.stderr)
+    warning = pacing_warning(m)
+    if warning is not None:  # asked for and not delivered: said even with --quiet
+        print(warning, file=sys.stderr)
     if result.violation is not None:
         print(f"spec-run: stopped (--strict): {result.violation}", file=sys.stderr)
         return 1
     if not result.interrupted:
         return 0
     return 143 if interrupted["signal"] == signal.SIGTERM else 130
+
+
+#: the share of --realtime's events over 1 ms late from which a run is said to have fallen behind
+FELL_BEHIND = 0.01
+
+
+def pacing_summary(m: dict) -> list[str]:
+    """What --realtime did (metrics.json "realtime"): the events paced, the time the loop waited
+    for the wall clock, and how many events it reached late."""
+    rt = m.get("realtime")
+    if not rt:
+        return []
+    late = rt["late_events"]
+    return [f"  --realtime: {rt['events']} events paced to the wall clock, {rt['idle_s']:.2f} s waited for it; "
+            f"{late} more than 1 ms late" + (f" (at most {rt['max_lag_ms']:.0f} ms)" if late else "")]
+
+
+def pacing_warning(m: dict) -> str | None:
+    """A warning when --realtime fell behind the wall clock (more than :data:`FELL_BEHIND` of its
+    events over 1 ms late): the loop is slower than real time with these options on this machine,
+    and whatever it talks to live saw it late."""
+    rt = m.get("realtime")
+    if not rt or not rt["events"] or rt["late_events"] <= FELL_BEHIND * rt["events"]:
+        return None
+    share = rt["late_events"] / rt["events"]
+    return (f"spec-run: warning: --realtime fell behind the wall clock: {100 * share:.0f} % of its events "
+            f"more than 1 ms late, at most {rt['max_lag_ms']:.0f} ms: this machine runs the loop slower than real "
+            f"time with these options (--no-monitor and a smaller --image-size make it cheaper)")
 
 
 if __name__ == "__main__":

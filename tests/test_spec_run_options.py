@@ -164,3 +164,31 @@ def test_the_controller_time_is_split_by_element(tmp_path, in_root):
     assert set(by) == {"c_1", "e_{1,1}", "r_{1,2}", "c_2", "e_{2,1}"}
     assert all(v > 0 for v in by.values())
     assert sum(by.values()) == pytest.approx(m["time_split_s"]["controller"], abs=1e-3)
+
+
+def test_realtime_paces_the_run_to_the_wall_clock_and_says_how_it_kept_up(tmp_path, in_root, capsys):
+    """--realtime: simulated time never runs ahead of the wall clock (the run takes at least its
+    simulated duration), and the summary says what the pacing did."""
+    out = tmp_path / "out"
+    assert main(["spec/a1.spec", "-b", "pb_eol_eih", "--realtime", "--duration", "0.6", "--settle", "0.2",
+                 "--no-plot", "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    rt = m["realtime"]
+    assert rt["paced"] and rt["events"] > 300 and m["wall_s"] >= 0.6 * 0.99 and m["realtime_factor"] <= 1.01
+    err = capsys.readouterr().err
+    assert f"--realtime: {rt['events']} events paced to the wall clock" in err, err
+
+
+@pytest.mark.parametrize("late, warned", [(0, False), (10, False), (11, True), (1000, True)])
+def test_realtime_warns_when_the_run_fell_behind_the_wall_clock(late, warned):
+    """More than 1 % of the events over 1 ms late: the loop is slower than real time here, which a
+    user of --realtime (something live on the other side) must hear, even with --quiet."""
+    from easpec.harness.cli import pacing_summary, pacing_warning
+
+    m = {"realtime": {"paced": True, "events": 1000, "late_events": late, "max_lag_ms": 4024.6, "idle_s": 0.5}}
+    warning = pacing_warning(m)
+    assert (warning is not None) == warned
+    if warned:
+        assert f"{late / 10:.0f} % of its events more than 1 ms late, at most 4025 ms" in warning
+    assert pacing_summary(m)[0].endswith("(at most 4025 ms)" if late else "0 more than 1 ms late")
+    assert pacing_warning({"realtime": None}) is None and pacing_summary({}) == []
