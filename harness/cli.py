@@ -110,7 +110,8 @@ def main(argv: list[str] | None = None) -> int:
                         "'receptors': each running virtual receptor in a process of its own too; 'elements': "
                         "every running virtual element alone")
     g.add_argument("--realtime", action="store_true",
-                   help="pace simulated time to the wall clock (for agents run against something live)")
+                   help="pace simulated time to the wall clock (for agents run against something live; "
+                        "warns when the run falls behind it)")
     g.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
                    help="Zenoh endpoint the world process listens on (default tcp/127.0.0.1 on a free port; "
                         "tcp/0.0.0.0:7447 lets other machines join)")
