@@ -12,8 +12,12 @@ Per behaviour of paper.toml's closed_loop_behaviours, the median over the repeti
 * the harness's split of the loop's wall time into parts (physics, rendering, controller with
   vision inside, logging, runtime overhead = the rest), per simulated second,
 
-and, per part, microbenchmarks: the minimum over many repetitions of one call (robust to other
-processes), times the calls per simulated second. ``python bench/realtime.py [--reps N]
+the same for the loop written by hand (handwritten_loop.py: paper.toml's behaviour of the paper's
+agent alone, no scheduler, records, monitors or trace) and for the generated loop of that agent
+alone, in the same rotation -- the floor of a Python implementation of the same work, and how far
+the generated loop is from it -- and, per part, microbenchmarks: the minimum over many repetitions
+of one call (robust to other processes; the control steps' calls taken turn about), times the
+calls per simulated second. ``python bench/realtime.py [--reps N]
 [--duration S] [--out FILE]`` or ``python bench/run.py --only realtime``.
 """
 from __future__ import annotations
