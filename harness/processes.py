@@ -261,7 +261,6 @@ class ProcessCluster:
         self._pending: dict[str, tuple[_Exchange, bool]] = {}
         #: remote element slot -> its steps sent ahead, in order: (instant, step number, exchange)
         self._planned: dict[str, list[tuple[int, int, _Exchange]]] = {}
-        self._buffers_of: dict[tuple, frozenset[str]] = {}  # (element, running functions, what) -> buffers
         self._plans: dict[tuple, tuple] = {}  # (element, running functions) -> _input_plan
         #: (element, j) -> the tick of a producer of another process or of the world before which
         #: its j-th next step cannot be sent (the step is not looked at again before then)
@@ -423,18 +422,14 @@ class ProcessCluster:
         return self._sequence
 
     def _decode(self, reply, seq: int, element: str, kinds: tuple[int, ...]) -> wire.Message | None:
-        """A query's reply as our message, or None (counted) if it is not one."""
+        """A query's reply as our message answering #``seq``, or None (counted) if it is not one:
+        an error reply, foreign bytes, another kind, element or sequence (a second or a late answer)."""
         sample = reply.ok
         if sample is None:
             self._decode_failed("an error reply")
             return None
-        return self._decode_bytes(sample.payload.to_bytes(), seq, element, kinds)
-
-    def _decode_bytes(self, data: bytes, seq: int, element: str, kinds: tuple[int, ...]) -> wire.Message | None:
-        """``data`` as our message answering #``seq``, or None (counted) if it is not one: foreign
-        bytes, another kind, element or sequence (a second or a late answer)."""
         try:
-            msg = wire.decode(data)
+            msg = wire.decode(sample.payload.to_bytes())
         except wire.WireError as exc:
             self._decode_failed(str(exc))
             return None
@@ -479,24 +474,6 @@ class ProcessCluster:
             exchange.sources[slot] = {p: exchange if ex is None else ex for p, ex in found.items()}
         r.inflight[seq] = exchange
         return exchange
-
-    def _reads(self, view) -> frozenset[str]:
-        """The inputs the element's running functions read (the others' values change nothing)."""
-        return self._of_running(view, "reads")
-
-    def _writes(self, view) -> frozenset[str]:
-        """The outputs the element's running functions write at every step."""
-        return self._of_running(view, "outputs")
-
-    def _of_running(self, view, what: str) -> frozenset[str]:
-        """The buffers (FunctionInfo ``what``) of the transition functions the element runs now."""
-        key = (view.slot, view.running_functions, what)
-        found = self._buffers_of.get(key)
-        if found is None:
-            functions = view.instance.definition.functions
-            found = self._buffers_of[key] = frozenset(
-                k for f in key[1] if f in functions for k in getattr(functions[f], what))
-        return found
 
     def _send_ahead(self, scheduler) -> None:
         """After the transport of an instant: the remote elements' next steps (up to
@@ -582,7 +559,8 @@ class ProcessCluster:
             if not linkable:  # (known once that producer has stepped: not looked at again before)
                 self._known_after[(v.slot, j)] = t
                 return None
-            if (times and any(e[0] == k for e in times)) or buffer not in self._writes(self._view_of[producer]):
+            writes = self._view_of[producer].running_buffers("outputs")
+            if (times and any(e[0] == k for e in times)) or buffer not in writes:
                 return None
             m = (at - 1 - t) // p  # the producer's last tick before then is its m-th from now
             step = self._view_of[producer].step + m
@@ -600,17 +578,17 @@ class ProcessCluster:
                  v.step + j, reads)
         return d, tuple(links), sources
 
-    def _input_plan(self, v, r: _Remote) -> tuple[frozenset[str], tuple]:
+    def _input_plan(self, v, r: _Remote) -> tuple[tuple[str, ...], tuple]:
         """The inputs ``v``'s running functions read, and for each link into them: (input,
         producer, its output, whether it can be taken in ``r`` from the producer's outputs (its
         only source, of ``r``), the producer's period, the input's age limit or None)."""
         key = (v.slot, v.running_functions)
         found = self._plans.get(key)
         if found is None:
-            reads = self._reads(v)
+            reads = v.running_buffers("reads")
             ages = self._definitions[v.slot].max_age_us
             plan = []
-            for k in sorted(reads):
+            for k in reads:
                 into = self._links_into.get((v.slot, k), ())
                 for producer, buffer in into:
                     plan.append((k, producer, buffer, len(into) == 1 and self.host_of.get(producer) is r,
@@ -682,7 +660,7 @@ class ProcessCluster:
             if len(functions) == 1:  # (debug mode: each function on its own, when it is computed)
                 fresh.setdefault(r.group.name, []).append(_Due(
                     view, functions[0], scheduler.step_inputs(view.slot), view.observes_named_values, now,
-                    scheduler.step_times(view.slot), view.step, self._reads(view)))
+                    scheduler.step_times(view.slot), view.step, view.running_buffers("reads")))
         for name, steps in fresh.items():
             exchange = self._send(self.remotes[name], steps)
             for d in steps:
@@ -699,7 +677,7 @@ class ProcessCluster:
             return {}, {}
         exchange, ahead = self._pending.pop(view.slot, (None, False))
         d = _Due(view, slot, x, ctx.named is not None, ctx.now_us, self._scheduler.step_times(view.slot), view.step,
-                 self._reads(view))
+                 view.running_buffers("reads"))
         if exchange is not None and ahead:
             if exchange.matches(d):
                 r.used_ahead += 1
@@ -949,7 +927,7 @@ class _Due(NamedTuple):
     now_us: int
     times: tuple
     step: int  # its step number
-    reads: frozenset[str]  # the inputs its functions read
+    reads: tuple[str, ...]  # the inputs its functions read
 
 
 def _same_times(a: tuple, b: tuple) -> bool:

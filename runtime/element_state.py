@@ -71,6 +71,7 @@ class ElementState:
     def __post_init__(self) -> None:
         self._history_limits = dict(self.instance.definition.history_us)
         self._origin_plans: dict[tuple[str, ...], tuple[tuple[str, tuple[str, ...]], ...]] = {}
+        self._running_buffers: dict[tuple[tuple[str, ...], str], tuple[str, ...]] = {}
 
     def _origin_plan(self) -> tuple[tuple[str, tuple[str, ...]], ...]:
         """For the functions it runs now: each output and the inputs its value depends on."""
@@ -82,6 +83,17 @@ class ElementState:
                          for deps in (tuple(functions[f].origins.get(k, functions[f].reads)),) if deps)
             self._origin_plans[self.declared] = plan
         return plan
+
+    def running_buffers(self, what: str) -> tuple[str, ...]:
+        """The buffers of the transition functions it runs now, sorted: their FunctionInfo field
+        ``what`` ("reads", "outputs", "times"), joined; kept per set of running functions."""
+        key = (self.declared, what)
+        found = self._running_buffers.get(key)
+        if found is None:
+            functions = self.instance.definition.functions
+            found = self._running_buffers[key] = tuple(sorted(
+                {k for f in self.declared if f in functions for k in getattr(functions[f], what)}))
+        return found
 
     def committed(self, outputs: Mapping[str, Any], now_us: int) -> None:
         """The end of a step at ``now_us``: its outputs' times, and their origins: the oldest origin
@@ -225,6 +237,11 @@ class ElementView:
     def running_functions(self) -> tuple[str, ...]:
         """The slots of the transition functions this element runs now (its behaviour's, or all)."""
         return tuple(self._state.declared)
+
+    def running_buffers(self, what: str) -> tuple[str, ...]:
+        """The input buffers its running functions read (``what`` "reads"), the outputs they write
+        ("outputs") or the inputs whose times they read ("times"), sorted."""
+        return self._state.running_buffers(what)
 
     @property
     def behaviour(self) -> str | None:

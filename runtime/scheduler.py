@@ -159,7 +159,6 @@ class Scheduler:
         self._required: dict[str, tuple[str, ...]] = {
             slot: tuple(k for k, t in e.instance.definition.inputs.items() if not isinstance(t, OptionalType))
             for slot, e in self._elements.items()}
-        self._time_slots: dict[tuple, tuple[str, ...]] = {}  # (element, its running functions) -> step_times' inputs
         self._contexts: dict[str, StepContext] = {
             slot: StepContext(e.instance.period_us * 1e-6, self.fallbacks, None, 0, e) for slot, e in self._elements.items()}
         self._prime_devices()
@@ -339,12 +338,7 @@ class Scheduler:
         running functions read, as :class:`~easpec.runtime.agent.GivenInputTimes` takes them: what
         a step computed elsewhere is told besides its inputs (() when they read none)."""
         e = self._elements[element]
-        key = (element, e.declared)
-        slots = self._time_slots.get(key)
-        if slots is None:
-            functions = e.instance.definition.functions
-            slots = self._time_slots[key] = tuple(sorted(
-                {k for f in e.declared if f in functions for k in functions[f].times}))
+        slots = e.running_buffers("times")
         return e.times_of(slots) if slots else ()
 
     def add_run_condition(self, condition: RunCondition) -> None:
