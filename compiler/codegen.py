@@ -13,9 +13,12 @@ import re
 
 import jinja2
 
+from easpec.runtime.plan import AgentPlan, StepPlan
+
 from . import __version__, model
 from . import spec_types as ty
 from .fuse import Lowering, function_steps, fused_steps, step_table
+from .plan import function_info, plan_of_agent
 from .source import Span
 
 #: the __init__.py of the package of generated modules (spec-compile -o DIR writes it)
@@ -237,14 +240,48 @@ def _comment(text: str) -> str:
 
 
 def _function_info(fn: model.FunctionDef) -> str:
-    outputs = tuple(slot for kind, slot in fn.writes if kind == "output")
-    memory = tuple(slot for kind, slot in fn.writes if kind == "memory")
-    values = tuple(st.symbol for st in fn.statements if st.kind == "local")
-    origins = model.output_dependencies(fn.statements)
-    times = model.time_reads(fn.statements)
-    return (f"_agent.FunctionInfo({fn.symbol.text()!r}, outputs={outputs!r}, memory={memory!r}, "
-            f"reads={fn.reads!r}, values={values!r}, origins={origins!r}"
-            + (f", times={times!r})" if times else ")"))
+    f = function_info(fn)
+    return (f"_agent.FunctionInfo({f.symbol!r}, outputs={f.outputs!r}, memory={f.memory!r}, "
+            f"reads={f.reads!r}, values={f.values!r}, origins={dict(f.origins)!r}"
+            + (f", times={f.times!r})" if f.times else ")"))
+
+
+def _step_plan(step: StepPlan) -> str:
+    """A step of the plan as it reads best: only what it has."""
+    parts = [repr(step.behaviour)]
+    for name in ("functions", "fused", "reads", "times", "outputs", "origins"):
+        value = getattr(step, name)
+        if value:
+            parts.append(f"{name}={value!r}")
+    return f"_plan.StepPlan({', '.join(parts)})"
+
+
+def _plan_lines(plan: AgentPlan, agent: model.AgentDef, where) -> list[str]:
+    """``PLAN = ...``: the agent's plan as data, one element, step, link and mode a line."""
+    spans = {e.slot: e.span for e in agent.elements}
+    lines = ["PLAN = _plan.AgentPlan(", f"    name={plan.name!r},", "    elements=("]
+    for e in plan.elements:
+        c = e.clock
+        head = (f"        _plan.ElementPlan({e.slot!r}, {e.kind!r}, _plan.Clock({c.period_us}, {c.phase_us}), "
+                f"required={e.required!r}, steps=(")
+        lines.append(f"{head}  {where(spans[e.slot], agent_symbol(agent, e.slot))}")
+        lines += [f"            {_step_plan(s)}," for s in e.steps]
+        if e.tasks:
+            lines.append("        ), tasks=(")
+            lines += [f"            _plan.TaskPlan({t.name!r}, {t.states!r}, guard_reads={t.guard_reads!r})," for t in e.tasks]
+        lines.append("        )),")
+    lines += ["    ),", "    links=("]
+    for ln, src in zip(plan.links, agent.links):
+        lines.append(f"        _agent.Link({ln.producer!r}, {ln.producer_buffer!r}, {ln.consumer!r}, "
+                     f"{ln.consumer_buffer!r}),  {where(src.span)}")
+    lines += ["    ),", "    modes=("]
+    lines += [f"        _plan.ModePlan({m.control!r}, {m.name!r}, runs={m.runs!r})," for m in plan.modes]
+    lines += ["    ),", ")"]
+    return lines
+
+
+def agent_symbol(agent: model.AgentDef, slot: str) -> str:
+    return next(e.symbol.text() for e in agent.elements if e.slot == slot)
 
 
 def _guard_step(guard: model.IR) -> tuple[tuple, model.IR]:
@@ -301,5 +338,6 @@ def generate_module(spec: model.CheckedSpec, agent: model.AgentDef) -> str:
         memory_symbols=lambda el: repr({f.slot: f.name for f in el.memory}),
         emit_type=emit_type,
         where=lines.where,
+        plan="\n".join(_plan_lines(plan_of_agent(agent), agent, lines.where)),
     )
     return lines.finish(text)

@@ -5,7 +5,8 @@ receptor to a real effector through the links whose consumer buffer a running fu
 whose data that function passes on to the next output buffer, and bounds the age of the
 receptor's reading when the effector applies the command, from the clocks and the i -> i+1 rule
 of runtime/scheduler.py: an element at its tick t reads what its producers committed at their
-last tick strictly before t (transport happens only between steps). The bounds are enumerated
+last tick strictly before t (transport happens only between steps). The clocks, what each step
+reads and which elements are idle are the agent's plan (runtime/plan.py), the one the scheduler runs. The bounds are enumerated
 exactly over one hyperperiod of the chain's clocks; the per-hop bounds are closed forms (below),
 which the tests check against the enumeration and against the real Scheduler.
 """
@@ -16,8 +17,11 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Iterable, Sequence
 
+from easpec.runtime.plan import Clock, RunPlan
+
 from . import model
 from .diagnostics import Diagnostic, DiagnosticSink, Severity
+from .plan import plan_of_agent
 
 if TYPE_CHECKING:
     from .driver import CompileResult
@@ -26,25 +30,6 @@ if TYPE_CHECKING:
 OVERSAMPLING_READS = 4
 #: beyond this many effector ticks per hyperperiod the chain bounds are the sums of the hop bounds
 MAX_ENUMERATED_TICKS = 200_000
-
-
-@dataclass(frozen=True)
-class Clock:
-    """An element's ticks: phase + k * period (k >= 0), integer microseconds."""
-
-    period_us: int
-    phase_us: int = 0
-
-    def last_tick_before(self, t_us: int) -> int | None:
-        """The element's latest tick strictly before ``t_us`` (None: it has not ticked yet)."""
-        if t_us <= self.phase_us:
-            return None
-        return self.phase_us + (t_us - 1 - self.phase_us) // self.period_us * self.period_us
-
-    def first_tick_after(self, t_us: int) -> int:
-        if t_us < self.phase_us:
-            return self.phase_us
-        return self.phase_us + ((t_us - self.phase_us) // self.period_us + 1) * self.period_us
 
 
 def hop_age_bounds(producer: Clock, consumer: Clock) -> tuple[int, int]:
@@ -157,8 +142,8 @@ class TimingReport:
     chains: tuple[Chain, ...]
 
 
-def _clock(e: model.ElementDef) -> Clock:
-    return Clock(e.period_us, e.phase_us)
+#: element slot -> its clock in the agent's plan
+Clocks = dict[str, Clock]
 
 
 def _behaviour_names(agent: model.AgentDef) -> tuple[str | None, ...]:
@@ -231,35 +216,28 @@ def _element_flow(functions: Sequence[model.FunctionDef]) -> dict[tuple[str, str
     return flow
 
 
+def run_plan(agent: model.AgentDef, behaviour: str | None) -> RunPlan:
+    """The agent's plan under ``behaviour`` (None: an agent without behaviours), as the scheduler
+    runs it."""
+    plan = plan_of_agent(agent)
+    controls = {m.control for m in plan.modes if m.control is not None and m.name == behaviour}
+    return plan.run({c: behaviour for c in controls if behaviour is not None})
+
+
 class BehaviourDataflow:
     """The dataflow of one behaviour: which links carry data a running function uses."""
 
     def __init__(self, agent: model.AgentDef, behaviour: str | None) -> None:
         self.agent = agent
+        self.plan = run_plan(agent, behaviour)
         self.elements = {e.slot: e for e in agent.elements}
         self.functions = {slot: running_functions(e, behaviour) for slot, e in self.elements.items()}
         self.flows = {slot: _element_flow(fs) for slot, fs in self.functions.items()}
-        self.idle = self._idle()
-
-    def is_device(self, slot: str) -> bool:
-        return self.elements[slot].kind in ("real_effector", "real_receptor")
+        self.idle = set(self.plan.idle)
 
     def reads(self, link: model.LinkDef) -> bool:
         """Whether the consumer uses what arrives over the link (a device takes it as a command)."""
-        return self.is_device(link.consumer) or any(link.consumer_buffer in f.reads
-                                                    for f in self.functions[link.consumer])
-
-    def _idle(self) -> set[str]:
-        """As the scheduler decides: elements whose outputs nothing running reads do not run."""
-        needed = {s for s, e in self.elements.items() if e.kind in ("real_effector", "control_subsystem")}
-        changed = True
-        while changed:
-            changed = False
-            for ln in self.agent.links:
-                if ln.consumer in needed and ln.producer not in needed and self.reads(ln):
-                    needed.add(ln.producer)
-                    changed = True
-        return set(self.elements) - needed
+        return self.plan.plan.element(link.consumer).is_device or link.consumer_buffer in self.plan.step(link.consumer).reads
 
     def active(self, link: model.LinkDef) -> bool:
         return link.consumer not in self.idle and link.producer not in self.idle and self.reads(link)
@@ -298,10 +276,10 @@ def _buffer(agent_elements: dict[str, model.ElementDef], link: model.LinkDef) ->
     return next(b for b in agent_elements[link.consumer].inputs if b.slot == link.consumer_buffer)
 
 
-def _hop(elements: dict[str, model.ElementDef], link: model.LinkDef) -> Hop:
+def _hop(elements: dict[str, model.ElementDef], clocks: Clocks, link: model.LinkDef) -> Hop:
     p, c = elements[link.producer], elements[link.consumer]
-    lo, hi = hop_age_bounds(_clock(p), _clock(c))
-    rlo, rhi = reads_per_value(_clock(p), _clock(c))
+    lo, hi = hop_age_bounds(clocks[p.slot], clocks[c.slot])
+    rlo, rhi = reads_per_value(clocks[p.slot], clocks[c.slot])
     return Hop(str(p.symbol), str(c.symbol), str(_buffer(elements, link).symbol), lo, hi, rlo, rhi)
 
 
@@ -317,17 +295,18 @@ def timing_report(agent: model.AgentDef, sink: DiagnosticSink | None = None) -> 
     ``sink`` the data age limits no value can meet and the links whose consumer reads each
     value many times."""
     elements = {e.slot: e for e in agent.elements}
+    of = {e.slot: e.clock for e in plan_of_agent(agent).elements}
     behaviours = _behaviour_names(agent)
     chains: list[Chain] = []
     for name in behaviours:
         flow = BehaviourDataflow(agent, name)
         for links in flow.paths():
             path = (links[0].producer,) + tuple(ln.consumer for ln in links)
-            clocks: list[Clock] = [_clock(elements[path[0]])]
+            clocks: list[Clock] = [of[path[0]]]
             hops: list[Hop] = []
             for ln, nxt in zip(links, links[1:] + (None,)):
-                hops.append(_hop(elements, ln))
-                clocks.append(_clock(elements[ln.consumer]))
+                hops.append(_hop(elements, of, ln))
+                clocks.append(of[ln.consumer])
                 if nxt is None:
                     continue
                 passage = flow.passes_on(ln.consumer, ln.consumer_buffer, nxt.producer_buffer)
@@ -341,10 +320,10 @@ def timing_report(agent: model.AgentDef, sink: DiagnosticSink | None = None) -> 
         if sink is not None:
             for ln in agent.links:
                 if flow.active(ln):
-                    _check_oversampling(elements, ln, sink)
+                    _check_oversampling(elements, of, ln, sink)
     if sink is not None:
         for ln in agent.links:
-            _check_age_limit(elements, ln, sink)
+            _check_age_limit(elements, of, ln, sink)
     return TimingReport(agent, behaviours, tuple(chains))
 
 
@@ -352,12 +331,13 @@ def _ms(us: int) -> str:
     return f"{us / 1000:g} ms"
 
 
-def _check_age_limit(elements: dict[str, model.ElementDef], link: model.LinkDef, sink: DiagnosticSink) -> None:
+def _check_age_limit(elements: dict[str, model.ElementDef], clocks: Clocks, link: model.LinkDef,
+                     sink: DiagnosticSink) -> None:
     buffer = _buffer(elements, link)
     if buffer.max_age_us is None:
         return
     p, c = elements[link.producer], elements[link.consumer]
-    lo, _ = hop_age_bounds(_clock(p), _clock(c))
+    lo, _ = hop_age_bounds(clocks[p.slot], clocks[c.slot])
     if lo > buffer.max_age_us:
         sink.report("age-limit", buffer.span,
                     f"{buffer.symbol} within {_ms(buffer.max_age_us)} can never be met: {c.symbol} (period "
@@ -366,9 +346,10 @@ def _check_age_limit(elements: dict[str, model.ElementDef], link: model.LinkDef,
                     f"every read gives none; allow at least {_ms(lo)}, or change the periods or phases")
 
 
-def _check_oversampling(elements: dict[str, model.ElementDef], link: model.LinkDef, sink: DiagnosticSink) -> None:
+def _check_oversampling(elements: dict[str, model.ElementDef], clocks: Clocks, link: model.LinkDef,
+                        sink: DiagnosticSink) -> None:
     p, c = elements[link.producer], elements[link.consumer]
-    lo, hi = reads_per_value(_clock(p), _clock(c))
+    lo, hi = reads_per_value(clocks[p.slot], clocks[c.slot])
     if lo >= OVERSAMPLING_READS:
         times = f"{lo} times" if lo == hi else f"{lo} to {hi} times"
         buffer = _buffer(elements, link)

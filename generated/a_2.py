@@ -17,6 +17,7 @@ and symbol it comes from; SPEC_LINES at the end maps generated lines to spec lin
 from __future__ import annotations
 
 from easpec.runtime import agent as _agent
+from easpec.runtime import plan as _plan
 from easpec.runtime import primitives as _rt
 from easpec.runtime import value_types as _types
 
@@ -221,7 +222,38 @@ class c_2(_agent.ElementDefinition):
     })
 
 
-# ---- the agent: element instances and the links between their buffers ----------------------
+# ---- the plan: the schedule, fixed at compile time ---------------------------------------------
+# Each element's clock (period, phase in us) and its step under each behaviour: the transition
+# functions it computes and the method computing them at once, the input buffers it reads at
+# instant i (and whose times it reads), the outputs it writes for i+1 and the inputs behind each
+# output's origin; the links a producer's outputs take to its consumers between steps; and under
+# each behaviour or task the elements that run (the others are idle: nothing running reads them).
+PLAN = _plan.AgentPlan(
+    name='a_2',
+    elements=(
+        _plan.ElementPlan('E_2', 'real_effector', _plan.Clock(2000, 0), required=('e_x_1',), steps=(  # spec/a2.spec:26  E_2
+            _plan.StepPlan(''),
+        )),
+        _plan.ElementPlan('e_2_1', 'virtual_effector', _plan.Clock(2000, 0), required=(), steps=(  # spec/a2.spec:33  e_{2,1}
+            _plan.StepPlan('', functions=('f_e_c', 'f_e_E', 'f_e_e'), fused='step', reads=('E_x', 'c_x'), outputs=('E_y', 'c_y'), origins=(('c_y', ('E_x',)), ('E_y', ('c_x',)))),
+        )),
+        _plan.ElementPlan('c_2', 'control_subsystem', _plan.Clock(2000, 1000), required=(), steps=(  # spec/a2.spec:60  c_2
+            _plan.StepPlan('convey', functions=('f_c_e_1', 'f_c_c_1', 'f_c_T_1'), fused='step_convey', reads=('e_x_1',), outputs=('T_y_1', 'e_y_1'), origins=(('T_y_1', ('e_x_1',)),)),
+        )),
+    ),
+    links=(
+        _agent.Link('e_2_1', 'E_y', 'E_2', 'e_x_1'),  # spec/a2.spec:29
+        _agent.Link('E_2', 'e_y_1', 'e_2_1', 'E_x'),  # spec/a2.spec:35
+        _agent.Link('c_2', 'e_y_1', 'e_2_1', 'c_x'),  # spec/a2.spec:36
+        _agent.Link('e_2_1', 'c_y', 'c_2', 'e_x_1'),  # spec/a2.spec:62
+    ),
+    modes=(
+        _plan.ModePlan('c_2', 'convey', runs=('E_2', 'e_2_1', 'c_2')),
+    ),
+)
+
+
+# ---- the agent: element instances, their memory at instant 0, and its plan -------------------
 def _memory_a_2() -> dict[str, dict]:
     """Initial memory of every element, instant 0."""
     return {
@@ -253,38 +285,34 @@ AGENT = _agent.AgentDefinition(
                                behaviours={'convey': ('f_c_e_1', 'f_c_c_1', 'f_c_T_1')},
                                memory_symbols={'A': 'A', 'f': 'f', 't': 't', 'lead': 'lead', 's_0_O_P_0': '^0_O P_0', 'axis': 'axis'}),  # spec/a2.spec:60  c_2
     ),
-    links=(
-        _agent.Link('e_2_1', 'E_y', 'E_2', 'e_x_1'),  # spec/a2.spec:29
-        _agent.Link('E_2', 'e_y_1', 'e_2_1', 'E_x'),  # spec/a2.spec:35
-        _agent.Link('c_2', 'e_y_1', 'e_2_1', 'c_x'),  # spec/a2.spec:36
-        _agent.Link('e_2_1', 'c_y', 'c_2', 'e_x_1'),  # spec/a2.spec:62
-    ),
+    links=PLAN.links,
     initial_memory=_memory_a_2,
     transmissions=(
         _agent.Transmission('c_2', 'T_y_1', 'output', 'a_1', 'c_1', 'T_x_2'),  # spec/a2.spec:64  ^T_y c_{2,1}
     ),
+    plan=PLAN,
 )
 
 
 # ---- line table: generated line -> the spec text it was generated from ----
 SPEC_LINES = _rt.frozen({
-    26: 'spec/a2.spec:13', 27: 'spec/a2.spec:15', 28: 'spec/a2.spec:16', 29: 'spec/a2.spec:17',
-    32: 'spec/a2.spec:19', 40: 'spec/a2.spec:29', 43: 'spec/a2.spec:30', 52: 'spec/a2.spec:35',
-    53: 'spec/a2.spec:36', 56: 'spec/a2.spec:37', 57: 'spec/a2.spec:38', 63: 'spec/a2.spec:40',
-    72: 'spec/a2.spec:43', 76: 'spec/a2.spec:44', 80: 'spec/a2.spec:46', 84: 'spec/a2.spec:47',
-    88: 'spec/a2.spec:49', 92: 'spec/a2.spec:50', 98: 'spec/a2.spec:47', 101: 'spec/a2.spec:44',
-    102: 'spec/a2.spec:47', 103: 'spec/a2.spec:50', 111: 'spec/a2.spec:54', 113: 'spec/a2.spec:55',
-    116: 'spec/a2.spec:54', 118: 'spec/a2.spec:56', 130: 'spec/a2.spec:62', 133: 'spec/a2.spec:63',
-    134: 'spec/a2.spec:64', 140: 'spec/a2.spec:66', 141: 'spec/a2.spec:67', 142: 'spec/a2.spec:68',
-    143: 'spec/a2.spec:74', 144: 'spec/a2.spec:75', 145: 'spec/a2.spec:76', 154: 'spec/a2.spec:80',
-    158: 'spec/a2.spec:81', 162: 'spec/a2.spec:83', 166: 'spec/a2.spec:84', 170: 'spec/a2.spec:88',
-    172: 'spec/a2.spec:91', 173: 'spec/a2.spec:91', 174: 'spec/a2.spec:89', 175: 'spec/a2.spec:90',
-    180: 'spec/a2.spec:92', 186: 'spec/a2.spec:81', 187: 'spec/a2.spec:91', 188: 'spec/a2.spec:91',
-    189: 'spec/a2.spec:90', 194: 'spec/a2.spec:81', 195: 'spec/a2.spec:84', 196: 'spec/a2.spec:92',
-    204: 'spec/a2.spec:96', 206: 'spec/a2.spec:97', 209: 'spec/a2.spec:96', 211: 'spec/a2.spec:98',
-    214: 'spec/a2.spec:100', 216: 'spec/a2.spec:100', 229: 'spec/a2.spec:40', 232: 'spec/a2.spec:66',
-    233: 'spec/a2.spec:67', 234: 'spec/a2.spec:68', 235: 'spec/a2.spec:74', 236: 'spec/a2.spec:75',
-    237: 'spec/a2.spec:76', 247: 'spec/a2.spec:26', 250: 'spec/a2.spec:33', 254: 'spec/a2.spec:60',
-    257: 'spec/a2.spec:29', 258: 'spec/a2.spec:35', 259: 'spec/a2.spec:36', 260: 'spec/a2.spec:62',
-    264: 'spec/a2.spec:64',
+    27: 'spec/a2.spec:13', 28: 'spec/a2.spec:15', 29: 'spec/a2.spec:16', 30: 'spec/a2.spec:17',
+    33: 'spec/a2.spec:19', 41: 'spec/a2.spec:29', 44: 'spec/a2.spec:30', 53: 'spec/a2.spec:35',
+    54: 'spec/a2.spec:36', 57: 'spec/a2.spec:37', 58: 'spec/a2.spec:38', 64: 'spec/a2.spec:40',
+    73: 'spec/a2.spec:43', 77: 'spec/a2.spec:44', 81: 'spec/a2.spec:46', 85: 'spec/a2.spec:47',
+    89: 'spec/a2.spec:49', 93: 'spec/a2.spec:50', 99: 'spec/a2.spec:47', 102: 'spec/a2.spec:44',
+    103: 'spec/a2.spec:47', 104: 'spec/a2.spec:50', 112: 'spec/a2.spec:54', 114: 'spec/a2.spec:55',
+    117: 'spec/a2.spec:54', 119: 'spec/a2.spec:56', 131: 'spec/a2.spec:62', 134: 'spec/a2.spec:63',
+    135: 'spec/a2.spec:64', 141: 'spec/a2.spec:66', 142: 'spec/a2.spec:67', 143: 'spec/a2.spec:68',
+    144: 'spec/a2.spec:74', 145: 'spec/a2.spec:75', 146: 'spec/a2.spec:76', 155: 'spec/a2.spec:80',
+    159: 'spec/a2.spec:81', 163: 'spec/a2.spec:83', 167: 'spec/a2.spec:84', 171: 'spec/a2.spec:88',
+    173: 'spec/a2.spec:91', 174: 'spec/a2.spec:91', 175: 'spec/a2.spec:89', 176: 'spec/a2.spec:90',
+    181: 'spec/a2.spec:92', 187: 'spec/a2.spec:81', 188: 'spec/a2.spec:91', 189: 'spec/a2.spec:91',
+    190: 'spec/a2.spec:90', 195: 'spec/a2.spec:81', 196: 'spec/a2.spec:84', 197: 'spec/a2.spec:92',
+    205: 'spec/a2.spec:96', 207: 'spec/a2.spec:97', 210: 'spec/a2.spec:96', 212: 'spec/a2.spec:98',
+    215: 'spec/a2.spec:100', 217: 'spec/a2.spec:100', 234: 'spec/a2.spec:26', 237: 'spec/a2.spec:33',
+    240: 'spec/a2.spec:60', 245: 'spec/a2.spec:29', 246: 'spec/a2.spec:35', 247: 'spec/a2.spec:36',
+    248: 'spec/a2.spec:62', 261: 'spec/a2.spec:40', 264: 'spec/a2.spec:66', 265: 'spec/a2.spec:67',
+    266: 'spec/a2.spec:68', 267: 'spec/a2.spec:74', 268: 'spec/a2.spec:75', 269: 'spec/a2.spec:76',
+    279: 'spec/a2.spec:26', 282: 'spec/a2.spec:33', 286: 'spec/a2.spec:60', 291: 'spec/a2.spec:64',
 })

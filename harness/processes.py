@@ -265,7 +265,6 @@ class ProcessCluster:
         #: (element, j) -> the tick of a producer of another process or of the world before which
         #: its j-th next step cannot be sent (the step is not looked at again before then)
         self._known_after: dict[tuple[str, int], int] = {}
-        self._links_into: dict[tuple[str, str], list[tuple[str, str]]] = {}  # (consumer, input) -> producers
         self._running: list = []
         self._definitions: dict[str, Any] = {}  # element slot -> its definition (remote ones)
         self._periods: list[tuple[Any, int]] = []  # the running elements and their periods
@@ -277,7 +276,7 @@ class ProcessCluster:
         self._closing = threading.Event()
         self._cpu0: float | None = None
         self.cpu_s: float | None = None  # the world process's CPU time over the run (all its threads)
-        self._required: dict[str, tuple[str, ...]] = {}
+        self._plan: Any = None  # the run's plan (the scheduler's): what each step reads, from which producer
 
     # ---- starting ----
     def start(self, scheduler, overrides: Mapping[str, Mapping[str, Any]] | None = None) -> None:
@@ -334,10 +333,9 @@ class ProcessCluster:
             scheduler.delegate_steps(slot, self._make_step)
         scheduler.add_before_compute(self._prefetch)
         self._definitions = {slot: self.agent.element(slot).definition for slot in self.host_of}
-        for ln in self.agent.links:
-            self._links_into.setdefault((ln.consumer, ln.consumer_buffer), []).append((ln.producer, ln.producer_buffer))
-        self._running = [v for v in scheduler.elements.values() if not v.idle]
-        self._periods = [(v, v.instance.period_us) for v in self._running]
+        self._plan = scheduler.plan
+        self._running = [scheduler.elements[e.slot] for e in self._plan.running]
+        self._periods = [(scheduler.elements[e.slot], e.clock.period_us) for e in self._plan.running]
         self._period_of = {v.slot: p for v, p in self._periods}
         self._view_of = {v.slot: v for v in self._running}
         self._order_of = {v.slot: i for i, v in enumerate(self._running)}
@@ -346,8 +344,6 @@ class ProcessCluster:
             if v.slot in self.host_of:
                 self.host_of[v.slot].views.append(v)
         self._inputs = {v.slot: v.inputs for v in self._running}  # (live read-only views)
-        self._required = {v.slot: tuple(k for k, t in v.instance.definition.inputs.items()
-                                        if not isinstance(t, OptionalType)) for v in self._running}
         scheduler.add_after_transport(self._send_ahead)
         threading.Thread(target=self._watch, name="easpec-processes-watchdog", daemon=True).start()
         self._cpu0 = time.process_time()
@@ -552,18 +548,20 @@ class ProcessCluster:
         links = []
         sources: dict[tuple, Any] = {}
         reads, inputs = self._input_plan(v, r)
-        for k, producer, buffer, linkable, p, age in inputs:
+        for k, link, linkable, age in inputs:
+            producer, buffer = link.producer, link.producer_buffer
             t = nxt.get(producer)
             if t is None or t >= at:  # nothing reaches it before then (an idle producer never steps)
                 continue
             if not linkable:  # (known once that producer has stepped: not looked at again before)
                 self._known_after[(v.slot, j)] = t
                 return None
-            writes = self._view_of[producer].running_buffers("outputs")
+            writes = self._view_of[producer].step_plan.outputs
             if (times and any(e[0] == k for e in times)) or buffer not in writes:
                 return None
-            m = (at - 1 - t) // p  # the producer's last tick before then is its m-th from now
-            step = self._view_of[producer].step + m
+            seen = self._plan.producer_tick(link, t, at)  # its last tick before then
+            assert seen is not None  # (t < at)
+            step = self._view_of[producer].step + seen.ahead
             if (producer, step) in in_batch:
                 sources[(producer, step)] = None
             else:
@@ -573,32 +571,31 @@ class ProcessCluster:
                         break
                 else:
                     return None
-            links.append((k, producer, step, buffer, age is None or at - (t + m * p) <= age))
+            links.append((k, producer, step, buffer, age is None or at - seen.time_us <= age))
         d = _Due(v, v.step_functions[0], scheduler.step_inputs(v.slot, at), v.observes_named_values, at, times,
                  v.step + j, reads)
         return d, tuple(links), sources
 
     def _input_plan(self, v, r: _Remote) -> tuple[tuple[str, ...], tuple]:
-        """The inputs ``v``'s running functions read, and for each link into them: (input,
-        producer, its output, whether it can be taken in ``r`` from the producer's outputs (its
-        only source, of ``r``), the producer's period, the input's age limit or None)."""
+        """The inputs ``v``'s step reads (the plan's), and for each link into them: (input, the
+        link, whether it can be taken in ``r`` from the producer's outputs (its only source, of
+        ``r``), the input's age limit or None)."""
         key = (v.slot, v.running_functions)
         found = self._plans.get(key)
         if found is None:
-            reads = v.running_buffers("reads")
+            reads = v.step_plan.reads
             ages = self._definitions[v.slot].max_age_us
             plan = []
             for k in reads:
-                into = self._links_into.get((v.slot, k), ())
-                for producer, buffer in into:
-                    plan.append((k, producer, buffer, len(into) == 1 and self.host_of.get(producer) is r,
-                                 self._period_of.get(producer, 0), ages.get(k)))
+                into = self._plan.links_into.get((v.slot, k), ())
+                for link in into:
+                    plan.append((k, link, len(into) == 1 and self.host_of.get(link.producer) is r, ages.get(k)))
             found = self._plans[key] = (reads, tuple(plan))
         return found
 
     def _ready_now(self, v) -> bool:
         inputs = self._inputs[v.slot]
-        for k in self._required[v.slot]:
+        for k in self._plan.plan.element(v.slot).required:
             if inputs[k] is None:
                 return False
         return True
@@ -660,7 +657,7 @@ class ProcessCluster:
             if len(functions) == 1:  # (debug mode: each function on its own, when it is computed)
                 fresh.setdefault(r.group.name, []).append(_Due(
                     view, functions[0], scheduler.step_inputs(view.slot), view.observes_named_values, now,
-                    scheduler.step_times(view.slot), view.step, view.running_buffers("reads")))
+                    scheduler.step_times(view.slot), view.step, view.step_plan.reads))
         for name, steps in fresh.items():
             exchange = self._send(self.remotes[name], steps)
             for d in steps:
@@ -677,7 +674,7 @@ class ProcessCluster:
             return {}, {}
         exchange, ahead = self._pending.pop(view.slot, (None, False))
         d = _Due(view, slot, x, ctx.named is not None, ctx.now_us, self._scheduler.step_times(view.slot), view.step,
-                 view.running_buffers("reads"))
+                 view.step_plan.reads)
         if exchange is not None and ahead:
             if exchange.matches(d):
                 r.used_ahead += 1

@@ -5,9 +5,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Callable, Mapping, Protocol
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Protocol
 
 from .kinds import ElementKind
+
+if TYPE_CHECKING:
+    from .plan import AgentPlan
 
 
 @dataclass(frozen=True)
@@ -246,7 +249,9 @@ class Transmission:
 class AgentDefinition:
     """An agent (a generated module's AGENT), or a system of agents composed into one schedule
     (:func:`easpec.runtime.system.compose`: then ``members`` are its agents and ``links`` include
-    those between them; ``transmissions`` are the ends that stay open)."""
+    those between them; ``transmissions`` are the ends that stay open). ``plan`` is its schedule
+    as the compiler fixed it (:mod:`easpec.runtime.plan`; None for an agent built by hand, whose
+    plan :func:`~easpec.runtime.plan.plan_of` builds)."""
 
     name: str
     source: str
@@ -255,6 +260,7 @@ class AgentDefinition:
     initial_memory: Callable[[], dict[str, dict[str, Any]]]
     transmissions: tuple[Transmission, ...] = ()
     members: tuple["AgentDefinition", ...] = ()
+    plan: "AgentPlan | None" = None
 
     def agent_of(self, element: str) -> "AgentDefinition":
         """The agent an element (slot or symbol) belongs to: a member of a system, else this one."""

@@ -9,6 +9,7 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Callable, Mapping, Protocol
 
 from .agent import ElementInstance, TaskInfo, TransitionInfo, value_at
+from .plan import StepPlan
 
 if TYPE_CHECKING:
     from .scheduler import Scheduler
@@ -23,13 +24,14 @@ class Device(Protocol):
 
 @dataclass
 class TaskState:
-    """A control subsystem running a task: its current behaviour, the step computing each of the
-    task's behaviours, and the transition taken at the step being computed (applied at commit)."""
+    """A control subsystem running a task: its current behaviour, what computes each of the
+    task's behaviours and the plan's step for it, and the transition taken at the step being
+    computed (applied at commit)."""
 
     info: TaskInfo
     current: str
     steps: dict[str, tuple[tuple[str, Callable], ...]]
-    declared: dict[str, tuple[str, ...]]
+    plans: dict[str, StepPlan]
     pending: TransitionInfo | None = None
 
 
@@ -67,33 +69,10 @@ class ElementState:
     input_origins: dict[str, int] = field(default_factory=dict)
     fresh: set[str] = field(default_factory=set)  # inputs that received a value since its last step
     histories: dict[str, deque] = field(default_factory=dict)  # input slot -> (origin, value), oldest first
+    plan: StepPlan = StepPlan("")  # the plan's step it computes now (what it reads and writes)
 
     def __post_init__(self) -> None:
         self._history_limits = dict(self.instance.definition.history_us)
-        self._origin_plans: dict[tuple[str, ...], tuple[tuple[str, tuple[str, ...]], ...]] = {}
-        self._running_buffers: dict[tuple[tuple[str, ...], str], tuple[str, ...]] = {}
-
-    def _origin_plan(self) -> tuple[tuple[str, tuple[str, ...]], ...]:
-        """For the functions it runs now: each output and the inputs its value depends on."""
-        plan = self._origin_plans.get(self.declared)
-        if plan is None:
-            functions = self.instance.definition.functions
-            plan = tuple((k, deps) for f in self.declared if f in functions
-                         for k in functions[f].outputs
-                         for deps in (tuple(functions[f].origins.get(k, functions[f].reads)),) if deps)
-            self._origin_plans[self.declared] = plan
-        return plan
-
-    def running_buffers(self, what: str) -> tuple[str, ...]:
-        """The buffers of the transition functions it runs now, sorted: their FunctionInfo field
-        ``what`` ("reads", "outputs", "times"), joined; kept per set of running functions."""
-        key = (self.declared, what)
-        found = self._running_buffers.get(key)
-        if found is None:
-            functions = self.instance.definition.functions
-            found = self._running_buffers[key] = tuple(sorted(
-                {k for f in self.declared if f in functions for k in getattr(functions[f], what)}))
-        return found
 
     def committed(self, outputs: Mapping[str, Any], now_us: int) -> None:
         """The end of a step at ``now_us``: its outputs' times, and their origins: the oldest origin
@@ -103,7 +82,7 @@ class ElementState:
         for k in outputs:
             times[k] = now_us
             origins[k] = now_us
-        plan = self._origin_plan() if outputs else ()
+        plan = self.plan.origins if outputs else ()
         if plan:
             received = self.input_origins
             for k, reads in plan:
@@ -238,10 +217,11 @@ class ElementView:
         """The slots of the transition functions this element runs now (its behaviour's, or all)."""
         return tuple(self._state.declared)
 
-    def running_buffers(self, what: str) -> tuple[str, ...]:
-        """The input buffers its running functions read (``what`` "reads"), the outputs they write
-        ("outputs") or the inputs whose times they read ("times"), sorted."""
-        return self._state.running_buffers(what)
+    @property
+    def step_plan(self) -> StepPlan:
+        """The plan's step it computes now: the inputs it reads (``reads``) and whose times it reads
+        (``times``), the outputs it writes (``outputs``), its functions."""
+        return self._state.plan
 
     @property
     def behaviour(self) -> str | None:

@@ -42,8 +42,9 @@ from .element_state import (
     TransitionRecord,
     TransportHook,
 )
+from .plan import Clock, RunPlan, StepPlan, plan_of
 from .primitives import freeze
-from .value_types import BufferTypeError, OptionalType
+from .value_types import BufferTypeError
 from .values import Record
 
 _NEVER = 2**62
@@ -96,47 +97,26 @@ class Scheduler:
         devices = dict(devices or {})
         self._elements: dict[str, ElementState] = {}
         self.functions_of: dict[str, tuple] = {}  # the transition functions each element may run
-        self._reads: dict[str, set[str]] = {}  # the input buffers each element's steps and guards read
         self.fallbacks = FallbackCounter()
         self.stale_reads = 0  # input values hidden because older than their age limit
         self.stale_by_input: dict[tuple[str, str], int] = {}  # (element slot, input slot) -> stale reads
         phases = dict(phases_us or {})
         periods = dict(periods_us or {})
+        instances = []
+        clocks: dict[str, Clock] = {}
         for inst in agent.elements:
             if inst.slot in periods or inst.symbol in periods:
                 inst = replace(inst, period_us=int(periods[inst.slot] if inst.slot in periods else periods[inst.symbol]))
-            d = inst.definition
-            task = None
-            if inst.is_device:
-                if inst.device not in devices:
-                    raise KeyError(f"{inst.symbol} is bound to device {inst.device!r}, which the world "
-                                   f"does not provide (it has: {', '.join(sorted(devices)) or 'none'})")
-                fns: tuple = ()
-                steps: tuple = ()
-            elif inst.slot in self.behaviours:
-                chosen = self.behaviours[inst.slot]
-                if chosen in d.tasks:
-                    task = self._task_state(inst, d.tasks[chosen])
-                    fns = tuple(dict.fromkeys((s, getattr(d, s)) for b in task.info.states
-                                              for s in inst.behaviours[b]))
-                    steps = task.steps[task.current]
-                else:
-                    fns, steps = self._behaviour_steps(inst, chosen)
-            else:
-                fns, steps = self._behaviour_steps(inst, "")
-            self.functions_of[inst.slot] = fns
-            self._reads[inst.slot] = {r for f, _ in fns for r in d.functions[f].reads} | \
-                ({r for t in task.info.transitions for r in t.reads} if task is not None else set())
-            mem = initial.get(inst.slot, {})
-            for k, v in mem.items():
-                if debug:
-                    d.memory[k].check(v, f"{inst.symbol} memory {k}")
-                freeze(v)
-            self._elements[inst.slot] = ElementState(
-                inst, steps, {k: None for k in d.inputs}, {k: None for k in d.outputs}, dict(mem),
-                phases.get(inst.slot, phases.get(inst.symbol, inst.phase_us)), device=devices.get(inst.device or ""),
-                declared=task.declared[task.current] if task is not None else tuple(f for f, _ in fns), task=task)
-        self.idle = frozenset(self._idle_elements())
+            phase = phases.get(inst.slot, phases.get(inst.symbol, inst.phase_us))
+            clocks[inst.slot] = Clock(inst.period_us, phase)
+            instances.append(inst)
+        base = plan_of(agent)
+        #: the plan this run runs: the compiler's, under the behaviours chosen, on these clocks
+        self.plan: RunPlan = base.with_clocks(
+            {slot: c for slot, c in clocks.items() if c != base.element(slot).clock}).run(self.behaviours)
+        for inst in instances:
+            self._elements[inst.slot] = self._element_state(inst, devices, initial.get(inst.slot, {}))
+        self.idle = self.plan.idle
         for slot in self.idle:
             self._elements[slot].next_tick_us = _NEVER
         #: read-only views of the elements, by slot
@@ -147,18 +127,13 @@ class Scheduler:
         self._clock = [(e.next_tick_us, self._order[slot], slot) for slot, e in self._elements.items()
                        if slot not in self.idle]
         heapq.heapify(self._clock)
-        self._links_from: dict[str, list] = {}
-        for ln in agent.links:
-            self._links_from.setdefault(ln.producer, []).append(ln)
         # for the hot loop: each producer's links as (producer, buffer, consumer, buffer) states,
         # each element's inputs that are not optional, and a step context to reuse (its time moved
         # to each step) while no run records the values its steps name
         self._routes: dict[str, tuple] = {
             p: tuple((self._elements[ln.producer], ln.producer_buffer, self._elements[ln.consumer], ln.consumer_buffer)
-                     for ln in lns) for p, lns in self._links_from.items()}
-        self._required: dict[str, tuple[str, ...]] = {
-            slot: tuple(k for k, t in e.instance.definition.inputs.items() if not isinstance(t, OptionalType))
-            for slot, e in self._elements.items()}
+                     for ln in lns) for p, lns in self.plan.links_from.items()}
+        self._required: dict[str, tuple[str, ...]] = {e.slot: e.required for e in self.plan.plan.elements}
         self._contexts: dict[str, StepContext] = {
             slot: StepContext(e.instance.period_us * 1e-6, self.fallbacks, None, 0, e) for slot, e in self._elements.items()}
         self._prime_devices()
@@ -193,40 +168,54 @@ class Scheduler:
             out[e.slot] = name
         return out
 
-    def _behaviour_steps(self, inst: ElementInstance, behaviour: str) -> tuple[tuple, tuple]:
-        """The functions of ``behaviour`` ("" for all of an element without behaviours), and the
-        step computing them: the fused one (not in debug mode, where each runs on its own)."""
+    def _element_state(self, inst: ElementInstance, devices: Mapping[str, Device],
+                       memory: Mapping[str, Any]) -> ElementState:
+        """An element's state at instant 0: its plan's steps bound to its definition's methods,
+        its memory, its clock."""
         d = inst.definition
-        slots = inst.behaviours[behaviour] if behaviour else tuple(d.functions)
-        fns = tuple((s, getattr(d, s)) for s in slots)
-        fused = None if self.debug else d.fused_steps.get(behaviour)
+        task = None
+        if inst.is_device:
+            if inst.device not in devices:
+                raise KeyError(f"{inst.symbol} is bound to device {inst.device!r}, which the world "
+                               f"does not provide (it has: {', '.join(sorted(devices)) or 'none'})")
+            fns: tuple = ()
+            steps: tuple = ()
+            plan = self.plan.step(inst.slot)
+        else:
+            chosen = self.plan.behaviour_of(inst.slot)
+            if chosen in d.tasks:
+                task = self._task_state(inst, d.tasks[chosen])
+                fns = tuple(dict.fromkeys((s, getattr(d, s)) for b in task.info.states
+                                          for s in inst.behaviours[b]))
+                steps = task.steps[task.current]
+                plan = task.plans[task.current]
+            else:
+                plan = self.plan.step(inst.slot)
+                fns, steps = self._behaviour_steps(inst, plan)
+        self.functions_of[inst.slot] = fns
+        for k, v in memory.items():
+            if self.debug:
+                d.memory[k].check(v, f"{inst.symbol} memory {k}")
+            freeze(v)
+        return ElementState(
+            inst, steps, {k: None for k in d.inputs}, {k: None for k in d.outputs}, dict(memory),
+            self.plan.plan.element(inst.slot).clock.phase_us, device=devices.get(inst.device or ""),
+            declared=plan.functions, task=task, plan=plan)
+
+    def _behaviour_steps(self, inst: ElementInstance, plan: StepPlan) -> tuple[tuple, tuple]:
+        """The functions of a step of the plan, and what computes them: the fused step (not in
+        debug mode, where each runs on its own)."""
+        d = inst.definition
+        fns = tuple((s, getattr(d, s)) for s in plan.functions)
+        fused = None if self.debug else plan.fused
         return fns, (((fused, getattr(d, fused)),) if fused else fns)
 
     def _task_state(self, inst: ElementInstance, info: TaskInfo) -> TaskState:
-        steps, declared = {}, {}
+        steps, plans = {}, {}
         for b in info.states:
-            fns, steps[b] = self._behaviour_steps(inst, b)
-            declared[b] = tuple(f for f, _ in fns)
-        return TaskState(info, info.initial, steps, declared)
-
-    def _idle_elements(self) -> set[str]:
-        """Elements whose outputs no running function reads (e.g. the stand-alone camera and its
-        receptor while the eye-in-hand servo runs) contribute nothing: they do not run. Real
-        effectors (they act on the world) and control subsystems always run. Under a task, what any
-        of its behaviours or guards reads is needed."""
-        needed = {slot for slot, e in self._elements.items()
-                  if e.instance.definition.kind in ("real_effector", "control_subsystem")}
-        changed = True
-        while changed:
-            changed = False
-            for ln in self.agent.links:
-                if ln.consumer not in needed or ln.producer in needed:
-                    continue
-                consumer = self._elements[ln.consumer]
-                if consumer.device is not None or ln.consumer_buffer in self._reads[ln.consumer]:
-                    needed.add(ln.producer)
-                    changed = True
-        return set(self._elements) - needed
+            plans[b] = self.plan.step(inst.slot, b)
+            _, steps[b] = self._behaviour_steps(inst, plans[b])
+        return TaskState(info, info.initial, steps, plans)
 
     def _prime_devices(self) -> None:
         """Instant 0: the real receptors' and effectors' first readings are in their output buffers
@@ -338,7 +327,7 @@ class Scheduler:
         running functions read, as :class:`~easpec.runtime.agent.GivenInputTimes` takes them: what
         a step computed elsewhere is told besides its inputs (() when they read none)."""
         e = self._elements[element]
-        slots = e.running_buffers("times")
+        slots = e.plan.times
         return e.times_of(slots) if slots else ()
 
     def add_run_condition(self, condition: RunCondition) -> None:
@@ -551,7 +540,8 @@ class Scheduler:
             task.pending = None
             task.current = t.target
             e.functions = task.steps[t.target]
-            e.declared = task.declared[t.target]
+            e.plan = task.plans[t.target]
+            e.declared = e.plan.functions
             self.transitions.append(TransitionRecord(e.instance.slot, now, e.step, t.source, t.target,
                                                      t.condition, t.where))
         if self.on_commit is not None:

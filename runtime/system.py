@@ -11,6 +11,7 @@ from dataclasses import replace
 from typing import Any, Mapping, Sequence
 
 from .agent import AgentDefinition, Link, Transmission
+from .plan import compose_plans, plan_of
 
 
 class CompositionError(ValueError):
@@ -49,6 +50,7 @@ def compose(agents: Sequence[AgentDefinition], clock_offsets_us: Mapping[str, in
             owner[e.slot] = a.name
             elements.append(replace(e, phase_us=e.phase_us + shift) if shift else e)
     links: list[Link] = [ln for a in agents for ln in a.links]
+    between: list[Link] = []  # the links between agents
     open_ends: list[Transmission] = []
     for a in agents:
         for t in a.transmissions:
@@ -64,7 +66,8 @@ def compose(agents: Sequence[AgentDefinition], clock_offsets_us: Mapping[str, in
                     f"{'an output' if t.direction == 'input' else 'an input'} {t.peer_buffer} of {t.peer_element} in "
                     f"{peer.name}, which {peer.name} does not declare")
             if t.direction == "input":
-                links.append(Link(t.peer_element, t.peer_buffer, t.element, t.buffer))
+                between.append(Link(t.peer_element, t.peer_buffer, t.element, t.buffer))
+    links += between
 
     def initial_memory() -> dict[str, dict[str, Any]]:
         memory: dict[str, dict[str, Any]] = {}
@@ -73,9 +76,11 @@ def compose(agents: Sequence[AgentDefinition], clock_offsets_us: Mapping[str, in
         return memory
 
     sources = list(dict.fromkeys(a.source for a in agents))
-    return AgentDefinition(name=name or " + ".join(by_name), source=", ".join(sources), elements=tuple(elements),
+    name = name or " + ".join(by_name)
+    plan = compose_plans(name, [plan_of(a) for a in agents], between, offsets)
+    return AgentDefinition(name=name, source=", ".join(sources), elements=tuple(elements),
                            links=tuple(links), initial_memory=initial_memory, transmissions=tuple(open_ends),
-                           members=agents)
+                           members=agents, plan=plan)
 
 
 def _symbol(agent: AgentDefinition, t: Transmission) -> str:

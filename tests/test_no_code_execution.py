@@ -166,7 +166,7 @@ def assert_inert(result, spec_text: str, marker: Path, monkeypatch) -> None:
                     chain.insert(0, root.attr)
                     root = root.value
                 # the runtime's modules, or the step context's two methods (a fallback, named values)
-                assert isinstance(root, ast.Name) and (root.id in {"_agent", "_rt", "_types"} or (
+                assert isinstance(root, ast.Name) and (root.id in {"_agent", "_plan", "_rt", "_types"} or (
                     root.id == "ctx" and chain in (["fell_back"], ["named", "update"]))), ast.unparse(node)
             else:
                 assert isinstance(f, ast.Name) and (f.id in operations or f.id in defined), ast.unparse(node)

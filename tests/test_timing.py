@@ -18,13 +18,13 @@ from easpec.compiler.cli import main
 from easpec.compiler.driver import compile_paths
 from easpec.compiler.timing import (
     BehaviourDataflow,
-    Clock,
     chain_bounds,
     hop_age_bounds,
     reads_per_value,
     timing_of,
 )
 from easpec.harness.loader import load_agent_module
+from easpec.runtime.plan import Clock
 from easpec.runtime.scheduler import Scheduler
 
 GOLDEN = ROOT / "tests" / "golden" / "timing"
