@@ -79,17 +79,18 @@ _OPERATORS = {"rt.add": "+", "rt.sub": "-", "rt.mul": "*", "rt.div": "/", "rt.lt
 _RECORDS = {"input": "x", "memory": "m", "output": "y", "next_memory": "n"}
 
 
-def emit_expr(ir: model.IR, in_step: bool = True, nested: bool = False) -> str:
+def emit_expr(ir: model.IR, in_step: bool = True, nested: bool = False, ctx: str = "ctx") -> str:
     """IR -> a Python expression over the step's inputs ``x``, memory ``m``, context ``ctx`` and
     named values (an invariant's also over the outputs ``y`` and memory ``n`` at i+1). A ``None`` test reads a name (the lowering in fuse.py makes it one), so each
     operand is evaluated once. ``in_step`` is false for constants and initial values, computed
-    before any step: they have no ``ctx``."""
+    before any step: they have no ``ctx``. ``ctx`` names the step context the expression reads
+    (an invariant's assumption reads one that counts no fallback)."""
     if isinstance(ir, model.Lit):
         return ir.python
     if isinstance(ir, model.PeriodSeconds):
         if not in_step:
             raise CodegenError("`period` outside a transition function")
-        return "ctx.period"
+        return f"{ctx}.period"
     if isinstance(ir, model.Ref):
         slot = _ident(ir.slot)
         record = _RECORDS.get(ir.space)
@@ -97,17 +98,17 @@ def emit_expr(ir: model.IR, in_step: bool = True, nested: bool = False) -> str:
             return f"{record}[{slot!r}]" if slot in _RECORD_METHODS else f"{record}.{slot}"  # m.values: the method
         return slot
     if isinstance(ir, model.ListLit):
-        items = ", ".join(emit_expr(i, in_step) for i in ir.items)
+        items = ", ".join(emit_expr(i, in_step, ctx=ctx) for i in ir.items)
         return f"_rt.vector(({items},))" if ir.kind == "vector" else f"_rt.trajectory(({items},))"
     if isinstance(ir, model.Field):
-        obj = emit_expr(ir.obj, in_step, nested=True)
+        obj = emit_expr(ir.obj, in_step, nested=True, ctx=ctx)
         read = f"{obj}[{_field_key(ir.name)!r}]"
         return _unless_none((ir.obj,), read, nested) if ir.lifted else read
     if isinstance(ir, model.Coalesce):
-        value, default = _name_of(ir.value), emit_expr(ir.default, in_step, nested=True)
+        value, default = _name_of(ir.value), emit_expr(ir.default, in_step, nested=True, ctx=ctx)
         if in_step:
             sites = tuple(f"{_text(s.file)}:{s.line}" for s in (ir.span, *ir.also))
-            default = f"ctx.fell_back({sites[0] if len(sites) == 1 else sites!r}, {default})"
+            default = f"{ctx}.fell_back({sites[0] if len(sites) == 1 else sites!r}, {default})"
         if isinstance(ir.value, model.Lit):  # known now: `none ?? b` is b, `1 ?? b` is 1
             return default if value == "None" else value
         text = f"{value} if {value} is not None else {default}"
@@ -115,31 +116,31 @@ def emit_expr(ir: model.IR, in_step: bool = True, nested: bool = False) -> str:
     if isinstance(ir, model.Op):
         operator = ir.function in _OPERATORS or ir.function in ("rt.neg", "rt.not", "rt.is_none")
         if ir.function in _OPERATORS:
-            left, right = (emit_expr(a, in_step, nested=True) for a in ir.args)
+            left, right = (emit_expr(a, in_step, nested=True, ctx=ctx) for a in ir.args)
             text = f"{left} {_OPERATORS[ir.function]} {right}"
         elif ir.function == "rt.neg":
-            text = f"-{emit_expr(ir.args[0], in_step, nested=True)}"
+            text = f"-{emit_expr(ir.args[0], in_step, nested=True, ctx=ctx)}"
         elif ir.function == "rt.not" and isinstance(ir.args[0], model.Op) and ir.args[0].function == "rt.is_none":
-            text = f"{emit_expr(ir.args[0].args[0], in_step, nested=True)} is not None"
+            text = f"{emit_expr(ir.args[0].args[0], in_step, nested=True, ctx=ctx)} is not None"
         elif ir.function == "rt.not":
-            text = f"not {emit_expr(ir.args[0], in_step, nested=True)}"
+            text = f"not {emit_expr(ir.args[0], in_step, nested=True, ctx=ctx)}"
         elif ir.function == "rt.is_none":
-            text = f"{emit_expr(ir.args[0], in_step, nested=True)} is None"
+            text = f"{emit_expr(ir.args[0], in_step, nested=True, ctx=ctx)} is None"
         elif ir.function.startswith("ctx."):  # now, new(x), age(x), origin(x), at(x, t): the step's times
             if not in_step:
                 raise CodegenError(f"{ir.function} outside a transition function")
             what = _ident(ir.function[4:])
             if not ir.args:
-                text = f"ctx.{what}"
+                text = f"{ctx}.{what}"
             else:
                 buffer = ir.args[0]
                 if not (isinstance(buffer, model.Ref) and buffer.space == "input"):
                     raise CodegenError(f"{ir.function} of {buffer!r}: the checker passes an input buffer")
-                rest = [emit_expr(a, in_step) for a in ir.args[1:]]
-                text = f"ctx.{what}({', '.join([repr(_ident(buffer.slot))] + rest)})"
+                rest = [emit_expr(a, in_step, ctx=ctx) for a in ir.args[1:]]
+                text = f"{ctx}.{what}({', '.join([repr(_ident(buffer.slot))] + rest)})"
         else:
             fn = "_rt." + _ident(ir.function[3:]) if ir.function.startswith("rt.") else _ident(ir.function)
-            text = f"{fn}({', '.join(emit_expr(a, in_step) for a in ir.args)})"
+            text = f"{fn}({', '.join(emit_expr(a, in_step, ctx=ctx) for a in ir.args)})"
         if operator and nested:
             text = f"({text})"
         return _unless_none(tuple(ir.args[i] for i in ir.lifted), text, nested) if ir.lifted else text
@@ -291,6 +292,42 @@ def _guard_step(guard: model.IR) -> tuple[tuple, model.IR]:
     return lowering.take_temps(), value
 
 
+def invariant_checks(el: model.ElementDef) -> tuple[tuple[str, str, tuple[model.InvariantDef, ...]], ...]:
+    """(behaviour, or "" for an element without behaviours; the method checking a step of it;
+    the invariants required of that step, in declaration order) for each that has any."""
+    names = tuple(b.name for b in el.behaviours) or ("",)
+    out = []
+    for name in names:
+        required = tuple(i for i in el.invariants if not i.behaviour or i.behaviour == name)
+        if required:
+            out.append((name, f"check_{name}" if name else "check", required))
+    return tuple(out)
+
+
+def _check_lines(required: tuple[model.InvariantDef, ...], where) -> list[str]:
+    """The body of a check method: each invariant's assumption on ``x``, ``m`` (its fallbacks
+    counted in ``quiet``), then, where it holds, what must hold of the step, as a bool."""
+    lines: list[str] = []
+    verdicts = []
+    for k, inv in enumerate(required, start=1):
+        verdict = f"verdict_{k}"
+        verdicts.append(verdict)
+        lines.append(f"        # invariant {inv.name}")
+        indent = "        "
+        if inv.assume is not None:
+            temps, value = _guard_step(inv.assume)
+            lines += [f"        {_ident(t.slot)} = {emit_expr(t.value, ctx='quiet')}  {where(t.span, t.symbol)}"
+                      for t in temps]
+            lines += [f"        {verdict} = None",
+                      f"        if {emit_expr(value, ctx='quiet')}:  {where(inv.assume.span)}"]
+            indent = "            "
+        temps, value = _guard_step(inv.holds)
+        lines += [f"{indent}{_ident(t.slot)} = {emit_expr(t.value)}  {where(t.span, t.symbol)}" for t in temps]
+        lines.append(f"{indent}{verdict} = bool({emit_expr(value)})  {where(inv.holds.span)}")
+    lines.append(f"        return ({', '.join(verdicts)},)")
+    return lines
+
+
 def _guard_name(task: model.TaskDef, number: int) -> str:
     return f"guard_{task.name}_{number}"
 
@@ -339,5 +376,8 @@ def generate_module(spec: model.CheckedSpec, agent: model.AgentDef) -> str:
         emit_type=emit_type,
         where=lines.where,
         plan="\n".join(_plan_lines(plan_of_agent(agent), agent, lines.where)),
+        invariant_checks=invariant_checks,
+        invariant_names=lambda required: tuple(i.name for i in required),
+        check_body=lambda required: "\n".join(_check_lines(required, lines.where)),
     )
     return lines.finish(text)

@@ -227,6 +227,28 @@ class e_1_1(_agent.ElementDefinition):
         'joints_within_limits': _agent.InvariantInfo('joints_within_limits', 'spec/a1.spec:181', 'within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}^{i+1}.\\Theta_p) and within_joint_limits(^e e_{1,1}.model, motors_to_joints(^E_y e_{1,1}^{i+1}, ^e e_{1,1}.gear, ^e e_{1,1}.offset))', holds='invariant_joints_within_limits', assume='assume_joints_within_limits', assumes='within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}.\\Theta_p)', behaviour='', reads=()),
     })
 
+    @staticmethod
+    def check(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
+        """The invariants required of a step, together: for each of ``checks['']``, None (its assumption does not hold), or whether it holds."""
+        # invariant finite_command
+        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:177
+        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:177
+        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:178
+        verdict_1 = None
+        if ((t_1 if t_1 is not None else quiet.fell_back('spec/a1.spec:177', True)) and (t_2 if t_2 is not None else quiet.fell_back('spec/a1.spec:177', True))) and t_3:  # spec/a1.spec:177
+            verdict_1 = bool(op_finite(y.E_y))  # spec/a1.spec:179
+        # invariant joints_within_limits
+        verdict_2 = None
+        if op_within_joint_limits(m.model, m.Theta_p):  # spec/a1.spec:182
+            t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:185
+            t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:184
+            verdict_2 = bool(op_within_joint_limits(m.model, n.Theta_p) and t_2)  # spec/a1.spec:183
+        return (verdict_1, verdict_2,)
+
+    checks = _rt.frozen({
+        '': _agent.CheckInfo('check', ('finite_command', 'joints_within_limits')),
+    })
+
 
 class r_1_1(_agent.ElementDefinition):
     """virtual receptor r_{1,1}."""
@@ -282,6 +304,18 @@ class r_1_1(_agent.ElementDefinition):
 
     invariants = _rt.frozen({
         'in_front_of_the_camera': _agent.InvariantInfo('in_front_of_the_camera', 'spec/a1.spec:214', 'in_front(^c_y r_{1,1}^{i+1}) ?? true', holds='invariant_in_front_of_the_camera', assume=None, assumes='', behaviour='', reads=()),
+    })
+
+    @staticmethod
+    def check(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
+        """The invariants required of a step, together: for each of ``checks['']``, None (its assumption does not hold), or whether it holds."""
+        # invariant in_front_of_the_camera
+        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:214
+        verdict_1 = bool(t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:214', True))  # spec/a1.spec:214
+        return (verdict_1,)
+
+    checks = _rt.frozen({
+        '': _agent.CheckInfo('check', ('in_front_of_the_camera',)),
     })
 
 
@@ -340,6 +374,19 @@ class r_1_3(_agent.ElementDefinition):
 
     invariants = _rt.frozen({
         'no_frame_no_candidates': _agent.InvariantInfo('no_frame_no_candidates', 'spec/a1.spec:243', '^c_y r_{1,3}^{i+1} is none', holds='invariant_no_frame_no_candidates', assume='assume_no_frame_no_candidates', assumes='^R_x r_{1,3,1} is none', behaviour='', reads=('R_x_1',)),
+    })
+
+    @staticmethod
+    def check(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
+        """The invariants required of a step, together: for each of ``checks['']``, None (its assumption does not hold), or whether it holds."""
+        # invariant no_frame_no_candidates
+        verdict_1 = None
+        if x.R_x_1 is None:  # spec/a1.spec:244
+            verdict_1 = bool(y.c_y is None)  # spec/a1.spec:245
+        return (verdict_1,)
+
+    checks = _rt.frozen({
+        '': _agent.CheckInfo('check', ('no_frame_no_candidates',)),
     })
 
 
@@ -913,6 +960,115 @@ class c_1(_agent.ElementDefinition):
         'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:505', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
     })
 
+    @staticmethod
+    def check_position(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
+        """The invariants required of a step of behaviour position, together: for each of ``checks['position']``, None (its assumption does not hold), or whether it holds."""
+        # invariant increment_within_bounds
+        verdict_1 = None
+        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:402
+            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:403
+            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:404
+            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:404', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:404
+            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:403', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:403
+        # invariant waypoint_in_range
+        verdict_2 = None
+        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:407
+            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:408
+        return (verdict_1, verdict_2,)
+
+    @staticmethod
+    def check_pb_eol_sac(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
+        """The invariants required of a step of behaviour pb_eol_sac, together: for each of ``checks['pb_eol_sac']``, None (its assumption does not hold), or whether it holds."""
+        # invariant increment_within_bounds
+        verdict_1 = None
+        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:402
+            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:403
+            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:404
+            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:404', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:404
+            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:403', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:403
+        # invariant waypoint_in_range
+        verdict_2 = None
+        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:407
+            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:408
+        return (verdict_1, verdict_2,)
+
+    @staticmethod
+    def check_pb_eol_sac_predictive(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
+        """The invariants required of a step of behaviour pb_eol_sac_predictive, together: for each of ``checks['pb_eol_sac_predictive']``, None (its assumption does not hold), or whether it holds."""
+        # invariant increment_within_bounds
+        verdict_1 = None
+        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:402
+            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:403
+            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:404
+            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:404', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:404
+            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:403', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:403
+        # invariant waypoint_in_range
+        verdict_2 = None
+        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:407
+            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:408
+        return (verdict_1, verdict_2,)
+
+    @staticmethod
+    def check_pb_eol_eih_predictive(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
+        """The invariants required of a step of behaviour pb_eol_eih_predictive, together: for each of ``checks['pb_eol_eih_predictive']``, None (its assumption does not hold), or whether it holds."""
+        # invariant increment_within_bounds
+        verdict_1 = None
+        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:402
+            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:403
+            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:404
+            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:404', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:404
+            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:403', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:403
+        # invariant waypoint_in_range
+        verdict_2 = None
+        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:407
+            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:408
+        return (verdict_1, verdict_2,)
+
+    @staticmethod
+    def check_pb_eol_eih(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
+        """The invariants required of a step of behaviour pb_eol_eih, together: for each of ``checks['pb_eol_eih']``, None (its assumption does not hold), or whether it holds."""
+        # invariant increment_within_bounds
+        verdict_1 = None
+        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:402
+            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:403
+            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:404
+            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:404', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:404
+            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:403', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:403
+        # invariant waypoint_in_range
+        verdict_2 = None
+        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:407
+            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:408
+        # invariant lost_time_counts
+        verdict_3 = None
+        if m.lost_H >= 0:  # spec/a1.spec:506
+            verdict_3 = bool((n.lost_H > 0) == (x.r_x_2 is None))  # spec/a1.spec:507
+        return (verdict_1, verdict_2, verdict_3,)
+
+    @staticmethod
+    def check_pb_eol_eih_ff(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
+        """The invariants required of a step of behaviour pb_eol_eih_ff, together: for each of ``checks['pb_eol_eih_ff']``, None (its assumption does not hold), or whether it holds."""
+        # invariant increment_within_bounds
+        verdict_1 = None
+        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:402
+            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:403
+            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:404
+            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:404', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:404
+            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:403', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:403
+        # invariant waypoint_in_range
+        verdict_2 = None
+        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:407
+            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:408
+        return (verdict_1, verdict_2,)
+
+    checks = _rt.frozen({
+        'position': _agent.CheckInfo('check_position', ('increment_within_bounds', 'waypoint_in_range')),
+        'pb_eol_sac': _agent.CheckInfo('check_pb_eol_sac', ('increment_within_bounds', 'waypoint_in_range')),
+        'pb_eol_sac_predictive': _agent.CheckInfo('check_pb_eol_sac_predictive', ('increment_within_bounds', 'waypoint_in_range')),
+        'pb_eol_eih_predictive': _agent.CheckInfo('check_pb_eol_eih_predictive', ('increment_within_bounds', 'waypoint_in_range')),
+        'pb_eol_eih': _agent.CheckInfo('check_pb_eol_eih', ('increment_within_bounds', 'waypoint_in_range', 'lost_time_counts')),
+        'pb_eol_eih_ff': _agent.CheckInfo('check_pb_eol_eih_ff', ('increment_within_bounds', 'waypoint_in_range')),
+    })
+
 
 # ---- the plan: the schedule, fixed at compile time ---------------------------------------------
 # Each element's clock (period, phase in us) and its step under each behaviour: the transition
@@ -1139,125 +1295,140 @@ SPEC_LINES = _rt.frozen({
     192: 'spec/a1.spec:161', 193: 'spec/a1.spec:169', 201: 'spec/a1.spec:176', 203: 'spec/a1.spec:177',
     204: 'spec/a1.spec:177', 205: 'spec/a1.spec:178', 206: 'spec/a1.spec:177', 209: 'spec/a1.spec:176',
     211: 'spec/a1.spec:179', 214: 'spec/a1.spec:181', 216: 'spec/a1.spec:182', 219: 'spec/a1.spec:181',
-    221: 'spec/a1.spec:185', 222: 'spec/a1.spec:184', 223: 'spec/a1.spec:183', 236: 'spec/a1.spec:192',
-    239: 'spec/a1.spec:193', 245: 'spec/a1.spec:195', 246: 'spec/a1.spec:196', 247: 'spec/a1.spec:197',
-    248: 'spec/a1.spec:198', 249: 'spec/a1.spec:199', 250: 'spec/a1.spec:200', 251: 'spec/a1.spec:203',
-    258: 'spec/a1.spec:206', 260: 'spec/a1.spec:207', 261: 'spec/a1.spec:207', 262: 'spec/a1.spec:208',
-    263: 'spec/a1.spec:209', 264: 'spec/a1.spec:210', 265: 'spec/a1.spec:211', 270: 'spec/a1.spec:211',
-    278: 'spec/a1.spec:214', 280: 'spec/a1.spec:214', 281: 'spec/a1.spec:214', 293: 'spec/a1.spec:226',
-    296: 'spec/a1.spec:227', 302: 'spec/a1.spec:229', 303: 'spec/a1.spec:230', 304: 'spec/a1.spec:231',
-    305: 'spec/a1.spec:232', 306: 'spec/a1.spec:233', 313: 'spec/a1.spec:236', 315: 'spec/a1.spec:237',
-    316: 'spec/a1.spec:237', 317: 'spec/a1.spec:238', 318: 'spec/a1.spec:238', 319: 'spec/a1.spec:239',
-    324: 'spec/a1.spec:239', 332: 'spec/a1.spec:243', 334: 'spec/a1.spec:244', 337: 'spec/a1.spec:243',
-    339: 'spec/a1.spec:245', 351: 'spec/a1.spec:253', 352: 'spec/a1.spec:254', 353: 'spec/a1.spec:255',
-    354: 'spec/a1.spec:256', 355: 'spec/a1.spec:257', 356: 'spec/a1.spec:258', 357: 'spec/a1.spec:261',
-    360: 'spec/a1.spec:262', 375: 'spec/a1.spec:264', 376: 'spec/a1.spec:265', 377: 'spec/a1.spec:266',
-    378: 'spec/a1.spec:267', 379: 'spec/a1.spec:271', 380: 'spec/a1.spec:272', 381: 'spec/a1.spec:275',
-    382: 'spec/a1.spec:276', 383: 'spec/a1.spec:277', 384: 'spec/a1.spec:278', 385: 'spec/a1.spec:279',
-    386: 'spec/a1.spec:280', 387: 'spec/a1.spec:281', 388: 'spec/a1.spec:282', 389: 'spec/a1.spec:283',
-    390: 'spec/a1.spec:284', 391: 'spec/a1.spec:285', 392: 'spec/a1.spec:286', 393: 'spec/a1.spec:287',
-    394: 'spec/a1.spec:288', 395: 'spec/a1.spec:289', 396: 'spec/a1.spec:290', 397: 'spec/a1.spec:291',
-    398: 'spec/a1.spec:293', 399: 'spec/a1.spec:294', 400: 'spec/a1.spec:295', 401: 'spec/a1.spec:296',
-    402: 'spec/a1.spec:297', 403: 'spec/a1.spec:298', 404: 'spec/a1.spec:299', 405: 'spec/a1.spec:300',
-    406: 'spec/a1.spec:301', 407: 'spec/a1.spec:302', 408: 'spec/a1.spec:303', 409: 'spec/a1.spec:304',
-    410: 'spec/a1.spec:305', 411: 'spec/a1.spec:306', 412: 'spec/a1.spec:307', 413: 'spec/a1.spec:308',
-    431: 'spec/a1.spec:315', 433: 'spec/a1.spec:317', 434: 'spec/a1.spec:316', 435: 'spec/a1.spec:317',
-    440: 'spec/a1.spec:318', 444: 'spec/a1.spec:322', 446: 'spec/a1.spec:323', 447: 'spec/a1.spec:325',
-    448: 'spec/a1.spec:324', 449: 'spec/a1.spec:325', 454: 'spec/a1.spec:323', 455: 'spec/a1.spec:326',
-    459: 'spec/a1.spec:335', 461: 'spec/a1.spec:337', 462: 'spec/a1.spec:336', 463: 'spec/a1.spec:337',
-    464: 'spec/a1.spec:339', 465: 'spec/a1.spec:339', 466: 'spec/a1.spec:339', 471: 'spec/a1.spec:341',
-    475: 'spec/a1.spec:344', 477: 'spec/a1.spec:346', 478: 'spec/a1.spec:345', 479: 'spec/a1.spec:346',
-    480: 'spec/a1.spec:347', 481: 'spec/a1.spec:347', 482: 'spec/a1.spec:347', 487: 'spec/a1.spec:349',
-    491: 'spec/a1.spec:356', 493: 'spec/a1.spec:358', 494: 'spec/a1.spec:358', 495: 'spec/a1.spec:357',
-    496: 'spec/a1.spec:358', 497: 'spec/a1.spec:360', 498: 'spec/a1.spec:360', 499: 'spec/a1.spec:360',
-    504: 'spec/a1.spec:362', 508: 'spec/a1.spec:365', 510: 'spec/a1.spec:367', 511: 'spec/a1.spec:367',
-    512: 'spec/a1.spec:366', 513: 'spec/a1.spec:367', 514: 'spec/a1.spec:368', 515: 'spec/a1.spec:368',
-    516: 'spec/a1.spec:368', 521: 'spec/a1.spec:370', 522: 'spec/a1.spec:372', 526: 'spec/a1.spec:379',
-    528: 'spec/a1.spec:381', 529: 'spec/a1.spec:381', 530: 'spec/a1.spec:380', 531: 'spec/a1.spec:381',
-    532: 'spec/a1.spec:383', 533: 'spec/a1.spec:383', 534: 'spec/a1.spec:382', 535: 'spec/a1.spec:382',
-    536: 'spec/a1.spec:382', 537: 'spec/a1.spec:383', 538: 'spec/a1.spec:383', 543: 'spec/a1.spec:385',
-    547: 'spec/a1.spec:388', 549: 'spec/a1.spec:390', 550: 'spec/a1.spec:390', 551: 'spec/a1.spec:389',
-    552: 'spec/a1.spec:390', 553: 'spec/a1.spec:392', 554: 'spec/a1.spec:392', 555: 'spec/a1.spec:391',
-    556: 'spec/a1.spec:391', 557: 'spec/a1.spec:391', 558: 'spec/a1.spec:392', 559: 'spec/a1.spec:392',
-    564: 'spec/a1.spec:394', 568: 'spec/a1.spec:415', 570: 'spec/a1.spec:418', 571: 'spec/a1.spec:417',
-    572: 'spec/a1.spec:417', 573: 'spec/a1.spec:417', 574: 'spec/a1.spec:418', 575: 'spec/a1.spec:419',
-    576: 'spec/a1.spec:419', 577: 'spec/a1.spec:419', 578: 'spec/a1.spec:421', 583: 'spec/a1.spec:422',
-    587: 'spec/a1.spec:425', 589: 'spec/a1.spec:427', 590: 'spec/a1.spec:427', 591: 'spec/a1.spec:427',
-    592: 'spec/a1.spec:427', 593: 'spec/a1.spec:429', 594: 'spec/a1.spec:430', 595: 'spec/a1.spec:431',
-    596: 'spec/a1.spec:431', 597: 'spec/a1.spec:432', 598: 'spec/a1.spec:434', 599: 'spec/a1.spec:434',
-    600: 'spec/a1.spec:444', 601: 'spec/a1.spec:443', 602: 'spec/a1.spec:443', 603: 'spec/a1.spec:443',
-    604: 'spec/a1.spec:444', 605: 'spec/a1.spec:445', 606: 'spec/a1.spec:445', 607: 'spec/a1.spec:445',
-    608: 'spec/a1.spec:447', 613: 'spec/a1.spec:433', 614: 'spec/a1.spec:436', 615: 'spec/a1.spec:439',
-    616: 'spec/a1.spec:442', 617: 'spec/a1.spec:448', 621: 'spec/a1.spec:455', 623: 'spec/a1.spec:457',
-    624: 'spec/a1.spec:456', 625: 'spec/a1.spec:456', 626: 'spec/a1.spec:456', 627: 'spec/a1.spec:457',
-    628: 'spec/a1.spec:458', 629: 'spec/a1.spec:458', 630: 'spec/a1.spec:458', 631: 'spec/a1.spec:460',
-    636: 'spec/a1.spec:461', 640: 'spec/a1.spec:464', 642: 'spec/a1.spec:466', 643: 'spec/a1.spec:466',
-    644: 'spec/a1.spec:466', 645: 'spec/a1.spec:467', 646: 'spec/a1.spec:469', 647: 'spec/a1.spec:465',
-    648: 'spec/a1.spec:465', 649: 'spec/a1.spec:468', 650: 'spec/a1.spec:469', 651: 'spec/a1.spec:470',
-    652: 'spec/a1.spec:470', 653: 'spec/a1.spec:471', 654: 'spec/a1.spec:472', 655: 'spec/a1.spec:472',
-    656: 'spec/a1.spec:474', 657: 'spec/a1.spec:474', 658: 'spec/a1.spec:485', 659: 'spec/a1.spec:484',
-    660: 'spec/a1.spec:484', 661: 'spec/a1.spec:484', 662: 'spec/a1.spec:485', 663: 'spec/a1.spec:486',
-    664: 'spec/a1.spec:486', 665: 'spec/a1.spec:486', 666: 'spec/a1.spec:488', 671: 'spec/a1.spec:473',
-    672: 'spec/a1.spec:476', 673: 'spec/a1.spec:479', 674: 'spec/a1.spec:471', 675: 'spec/a1.spec:483',
-    676: 'spec/a1.spec:489', 682: 'spec/a1.spec:317', 683: 'spec/a1.spec:316', 684: 'spec/a1.spec:317',
-    685: 'spec/a1.spec:318', 686: 'spec/a1.spec:323', 691: 'spec/a1.spec:318', 692: 'spec/a1.spec:323',
-    693: 'spec/a1.spec:326', 699: 'spec/a1.spec:337', 700: 'spec/a1.spec:336', 701: 'spec/a1.spec:337',
-    702: 'spec/a1.spec:339', 703: 'spec/a1.spec:339', 704: 'spec/a1.spec:339', 705: 'spec/a1.spec:341',
-    710: 'spec/a1.spec:341', 711: 'spec/a1.spec:349', 717: 'spec/a1.spec:418', 718: 'spec/a1.spec:417',
-    719: 'spec/a1.spec:417', 720: 'spec/a1.spec:417', 721: 'spec/a1.spec:417', 722: 'spec/a1.spec:418',
-    723: 'spec/a1.spec:419', 724: 'spec/a1.spec:419', 725: 'spec/a1.spec:419', 726: 'spec/a1.spec:421',
-    727: 'spec/a1.spec:422', 728: 'spec/a1.spec:427', 729: 'spec/a1.spec:427', 730: 'spec/a1.spec:427',
-    731: 'spec/a1.spec:429', 732: 'spec/a1.spec:430', 733: 'spec/a1.spec:431', 734: 'spec/a1.spec:431',
-    735: 'spec/a1.spec:432', 736: 'spec/a1.spec:434', 737: 'spec/a1.spec:434', 742: 'spec/a1.spec:422',
-    743: 'spec/a1.spec:433', 744: 'spec/a1.spec:436', 745: 'spec/a1.spec:439', 746: 'spec/a1.spec:442',
-    747: 'spec/a1.spec:448', 753: 'spec/a1.spec:457', 754: 'spec/a1.spec:456', 755: 'spec/a1.spec:456',
-    756: 'spec/a1.spec:456', 757: 'spec/a1.spec:456', 758: 'spec/a1.spec:457', 759: 'spec/a1.spec:458',
-    760: 'spec/a1.spec:458', 761: 'spec/a1.spec:458', 762: 'spec/a1.spec:460', 763: 'spec/a1.spec:461',
-    764: 'spec/a1.spec:466', 765: 'spec/a1.spec:466', 766: 'spec/a1.spec:467', 767: 'spec/a1.spec:469',
-    768: 'spec/a1.spec:465', 769: 'spec/a1.spec:465', 770: 'spec/a1.spec:468', 771: 'spec/a1.spec:469',
-    772: 'spec/a1.spec:470', 773: 'spec/a1.spec:470', 774: 'spec/a1.spec:471', 775: 'spec/a1.spec:472',
-    776: 'spec/a1.spec:472', 777: 'spec/a1.spec:474', 778: 'spec/a1.spec:474', 783: 'spec/a1.spec:461',
-    784: 'spec/a1.spec:473', 785: 'spec/a1.spec:476', 786: 'spec/a1.spec:479', 787: 'spec/a1.spec:471',
-    788: 'spec/a1.spec:483', 789: 'spec/a1.spec:489', 795: 'spec/a1.spec:358', 796: 'spec/a1.spec:358',
-    797: 'spec/a1.spec:357', 798: 'spec/a1.spec:358', 799: 'spec/a1.spec:360', 800: 'spec/a1.spec:360',
-    801: 'spec/a1.spec:360', 802: 'spec/a1.spec:362', 807: 'spec/a1.spec:362', 808: 'spec/a1.spec:370',
-    809: 'spec/a1.spec:372', 815: 'spec/a1.spec:381', 816: 'spec/a1.spec:381', 817: 'spec/a1.spec:380',
-    818: 'spec/a1.spec:381', 819: 'spec/a1.spec:383', 820: 'spec/a1.spec:383', 821: 'spec/a1.spec:382',
-    822: 'spec/a1.spec:382', 823: 'spec/a1.spec:382', 824: 'spec/a1.spec:383', 825: 'spec/a1.spec:383',
-    826: 'spec/a1.spec:385', 831: 'spec/a1.spec:385', 832: 'spec/a1.spec:394', 845: 'spec/a1.spec:517',
-    847: 'spec/a1.spec:498', 848: 'spec/a1.spec:498', 849: 'spec/a1.spec:498', 850: 'spec/a1.spec:498',
-    851: 'spec/a1.spec:497', 854: 'spec/a1.spec:518', 856: 'spec/a1.spec:518', 859: 'spec/a1.spec:519',
-    861: 'spec/a1.spec:503', 878: 'spec/a1.spec:401', 880: 'spec/a1.spec:402', 883: 'spec/a1.spec:401',
-    885: 'spec/a1.spec:403', 886: 'spec/a1.spec:404', 887: 'spec/a1.spec:404', 888: 'spec/a1.spec:403',
-    891: 'spec/a1.spec:406', 893: 'spec/a1.spec:407', 896: 'spec/a1.spec:406', 898: 'spec/a1.spec:408',
-    901: 'spec/a1.spec:505', 903: 'spec/a1.spec:506', 906: 'spec/a1.spec:505', 908: 'spec/a1.spec:507',
-    926: 'spec/a1.spec:101', 929: 'spec/a1.spec:108', 932: 'spec/a1.spec:115', 935: 'spec/a1.spec:123',
-    938: 'spec/a1.spec:190', 941: 'spec/a1.spec:218', 944: 'spec/a1.spec:224', 947: 'spec/a1.spec:248',
-    950: 'spec/a1.spec:251', 962: 'spec/a1.spec:104', 963: 'spec/a1.spec:125', 964: 'spec/a1.spec:126',
-    965: 'spec/a1.spec:192', 966: 'spec/a1.spec:192 (via spec/a1.spec:218)', 967: 'spec/a1.spec:226',
-    968: 'spec/a1.spec:226 (via spec/a1.spec:248)', 969: 'spec/a1.spec:253', 970: 'spec/a1.spec:254',
-    971: 'spec/a1.spec:255', 972: 'spec/a1.spec:256', 973: 'spec/a1.spec:257', 974: 'spec/a1.spec:258',
-    991: 'spec/a1.spec:268', 992: 'spec/a1.spec:269', 993: 'spec/a1.spec:270', 996: 'spec/a1.spec:131',
-    997: 'spec/a1.spec:132', 998: 'spec/a1.spec:133', 999: 'spec/a1.spec:134', 1002: 'spec/a1.spec:195',
-    1003: 'spec/a1.spec:196', 1004: 'spec/a1.spec:197', 1005: 'spec/a1.spec:198', 1006: 'spec/a1.spec:199',
-    1007: 'spec/a1.spec:200', 1008: 'spec/a1.spec:203', 1011: 'spec/a1.spec:195 (via spec/a1.spec:218)',
-    1012: 'spec/a1.spec:196 (via spec/a1.spec:218)', 1013: 'spec/a1.spec:197 (via spec/a1.spec:218)',
-    1014: 'spec/a1.spec:198 (via spec/a1.spec:218)', 1015: 'spec/a1.spec:199 (via spec/a1.spec:218)',
-    1016: 'spec/a1.spec:200 (via spec/a1.spec:218)', 1017: 'spec/a1.spec:219', 1020: 'spec/a1.spec:229',
-    1021: 'spec/a1.spec:230', 1022: 'spec/a1.spec:231', 1023: 'spec/a1.spec:232', 1024: 'spec/a1.spec:233',
-    1027: 'spec/a1.spec:229 (via spec/a1.spec:248)', 1028: 'spec/a1.spec:230 (via spec/a1.spec:248)',
-    1029: 'spec/a1.spec:231 (via spec/a1.spec:248)', 1030: 'spec/a1.spec:232 (via spec/a1.spec:248)',
-    1031: 'spec/a1.spec:233 (via spec/a1.spec:248)', 1034: 'spec/a1.spec:264', 1035: 'spec/a1.spec:265',
-    1036: 'spec/a1.spec:266', 1037: 'spec/a1.spec:267', 1038: 'spec/a1.spec:271', 1039: 'spec/a1.spec:272',
-    1040: 'spec/a1.spec:275', 1041: 'spec/a1.spec:276', 1042: 'spec/a1.spec:277', 1043: 'spec/a1.spec:278',
-    1044: 'spec/a1.spec:279', 1045: 'spec/a1.spec:280', 1046: 'spec/a1.spec:281', 1047: 'spec/a1.spec:282',
-    1048: 'spec/a1.spec:283', 1049: 'spec/a1.spec:284', 1050: 'spec/a1.spec:285', 1051: 'spec/a1.spec:286',
-    1052: 'spec/a1.spec:287', 1053: 'spec/a1.spec:288', 1054: 'spec/a1.spec:289', 1055: 'spec/a1.spec:290',
-    1056: 'spec/a1.spec:291', 1057: 'spec/a1.spec:293', 1058: 'spec/a1.spec:294', 1059: 'spec/a1.spec:295',
-    1060: 'spec/a1.spec:296', 1061: 'spec/a1.spec:297', 1062: 'spec/a1.spec:298', 1063: 'spec/a1.spec:299',
-    1064: 'spec/a1.spec:300', 1065: 'spec/a1.spec:301', 1066: 'spec/a1.spec:302', 1067: 'spec/a1.spec:303',
-    1068: 'spec/a1.spec:304', 1069: 'spec/a1.spec:305', 1070: 'spec/a1.spec:306', 1071: 'spec/a1.spec:307',
-    1072: 'spec/a1.spec:308', 1082: 'spec/a1.spec:101', 1084: 'spec/a1.spec:108', 1086: 'spec/a1.spec:115',
-    1089: 'spec/a1.spec:123', 1092: 'spec/a1.spec:190', 1095: 'spec/a1.spec:218', 1098: 'spec/a1.spec:224',
-    1101: 'spec/a1.spec:248', 1105: 'spec/a1.spec:251', 1110: 'spec/a1.spec:261',
+    221: 'spec/a1.spec:185', 222: 'spec/a1.spec:184', 223: 'spec/a1.spec:183', 234: 'spec/a1.spec:177',
+    235: 'spec/a1.spec:177', 236: 'spec/a1.spec:178', 238: 'spec/a1.spec:177', 239: 'spec/a1.spec:179',
+    242: 'spec/a1.spec:182', 243: 'spec/a1.spec:185', 244: 'spec/a1.spec:184', 245: 'spec/a1.spec:183',
+    258: 'spec/a1.spec:192', 261: 'spec/a1.spec:193', 267: 'spec/a1.spec:195', 268: 'spec/a1.spec:196',
+    269: 'spec/a1.spec:197', 270: 'spec/a1.spec:198', 271: 'spec/a1.spec:199', 272: 'spec/a1.spec:200',
+    273: 'spec/a1.spec:203', 280: 'spec/a1.spec:206', 282: 'spec/a1.spec:207', 283: 'spec/a1.spec:207',
+    284: 'spec/a1.spec:208', 285: 'spec/a1.spec:209', 286: 'spec/a1.spec:210', 287: 'spec/a1.spec:211',
+    292: 'spec/a1.spec:211', 300: 'spec/a1.spec:214', 302: 'spec/a1.spec:214', 303: 'spec/a1.spec:214',
+    313: 'spec/a1.spec:214', 314: 'spec/a1.spec:214', 327: 'spec/a1.spec:226', 330: 'spec/a1.spec:227',
+    336: 'spec/a1.spec:229', 337: 'spec/a1.spec:230', 338: 'spec/a1.spec:231', 339: 'spec/a1.spec:232',
+    340: 'spec/a1.spec:233', 347: 'spec/a1.spec:236', 349: 'spec/a1.spec:237', 350: 'spec/a1.spec:237',
+    351: 'spec/a1.spec:238', 352: 'spec/a1.spec:238', 353: 'spec/a1.spec:239', 358: 'spec/a1.spec:239',
+    366: 'spec/a1.spec:243', 368: 'spec/a1.spec:244', 371: 'spec/a1.spec:243', 373: 'spec/a1.spec:245',
+    384: 'spec/a1.spec:244', 385: 'spec/a1.spec:245', 398: 'spec/a1.spec:253', 399: 'spec/a1.spec:254',
+    400: 'spec/a1.spec:255', 401: 'spec/a1.spec:256', 402: 'spec/a1.spec:257', 403: 'spec/a1.spec:258',
+    404: 'spec/a1.spec:261', 407: 'spec/a1.spec:262', 422: 'spec/a1.spec:264', 423: 'spec/a1.spec:265',
+    424: 'spec/a1.spec:266', 425: 'spec/a1.spec:267', 426: 'spec/a1.spec:271', 427: 'spec/a1.spec:272',
+    428: 'spec/a1.spec:275', 429: 'spec/a1.spec:276', 430: 'spec/a1.spec:277', 431: 'spec/a1.spec:278',
+    432: 'spec/a1.spec:279', 433: 'spec/a1.spec:280', 434: 'spec/a1.spec:281', 435: 'spec/a1.spec:282',
+    436: 'spec/a1.spec:283', 437: 'spec/a1.spec:284', 438: 'spec/a1.spec:285', 439: 'spec/a1.spec:286',
+    440: 'spec/a1.spec:287', 441: 'spec/a1.spec:288', 442: 'spec/a1.spec:289', 443: 'spec/a1.spec:290',
+    444: 'spec/a1.spec:291', 445: 'spec/a1.spec:293', 446: 'spec/a1.spec:294', 447: 'spec/a1.spec:295',
+    448: 'spec/a1.spec:296', 449: 'spec/a1.spec:297', 450: 'spec/a1.spec:298', 451: 'spec/a1.spec:299',
+    452: 'spec/a1.spec:300', 453: 'spec/a1.spec:301', 454: 'spec/a1.spec:302', 455: 'spec/a1.spec:303',
+    456: 'spec/a1.spec:304', 457: 'spec/a1.spec:305', 458: 'spec/a1.spec:306', 459: 'spec/a1.spec:307',
+    460: 'spec/a1.spec:308', 478: 'spec/a1.spec:315', 480: 'spec/a1.spec:317', 481: 'spec/a1.spec:316',
+    482: 'spec/a1.spec:317', 487: 'spec/a1.spec:318', 491: 'spec/a1.spec:322', 493: 'spec/a1.spec:323',
+    494: 'spec/a1.spec:325', 495: 'spec/a1.spec:324', 496: 'spec/a1.spec:325', 501: 'spec/a1.spec:323',
+    502: 'spec/a1.spec:326', 506: 'spec/a1.spec:335', 508: 'spec/a1.spec:337', 509: 'spec/a1.spec:336',
+    510: 'spec/a1.spec:337', 511: 'spec/a1.spec:339', 512: 'spec/a1.spec:339', 513: 'spec/a1.spec:339',
+    518: 'spec/a1.spec:341', 522: 'spec/a1.spec:344', 524: 'spec/a1.spec:346', 525: 'spec/a1.spec:345',
+    526: 'spec/a1.spec:346', 527: 'spec/a1.spec:347', 528: 'spec/a1.spec:347', 529: 'spec/a1.spec:347',
+    534: 'spec/a1.spec:349', 538: 'spec/a1.spec:356', 540: 'spec/a1.spec:358', 541: 'spec/a1.spec:358',
+    542: 'spec/a1.spec:357', 543: 'spec/a1.spec:358', 544: 'spec/a1.spec:360', 545: 'spec/a1.spec:360',
+    546: 'spec/a1.spec:360', 551: 'spec/a1.spec:362', 555: 'spec/a1.spec:365', 557: 'spec/a1.spec:367',
+    558: 'spec/a1.spec:367', 559: 'spec/a1.spec:366', 560: 'spec/a1.spec:367', 561: 'spec/a1.spec:368',
+    562: 'spec/a1.spec:368', 563: 'spec/a1.spec:368', 568: 'spec/a1.spec:370', 569: 'spec/a1.spec:372',
+    573: 'spec/a1.spec:379', 575: 'spec/a1.spec:381', 576: 'spec/a1.spec:381', 577: 'spec/a1.spec:380',
+    578: 'spec/a1.spec:381', 579: 'spec/a1.spec:383', 580: 'spec/a1.spec:383', 581: 'spec/a1.spec:382',
+    582: 'spec/a1.spec:382', 583: 'spec/a1.spec:382', 584: 'spec/a1.spec:383', 585: 'spec/a1.spec:383',
+    590: 'spec/a1.spec:385', 594: 'spec/a1.spec:388', 596: 'spec/a1.spec:390', 597: 'spec/a1.spec:390',
+    598: 'spec/a1.spec:389', 599: 'spec/a1.spec:390', 600: 'spec/a1.spec:392', 601: 'spec/a1.spec:392',
+    602: 'spec/a1.spec:391', 603: 'spec/a1.spec:391', 604: 'spec/a1.spec:391', 605: 'spec/a1.spec:392',
+    606: 'spec/a1.spec:392', 611: 'spec/a1.spec:394', 615: 'spec/a1.spec:415', 617: 'spec/a1.spec:418',
+    618: 'spec/a1.spec:417', 619: 'spec/a1.spec:417', 620: 'spec/a1.spec:417', 621: 'spec/a1.spec:418',
+    622: 'spec/a1.spec:419', 623: 'spec/a1.spec:419', 624: 'spec/a1.spec:419', 625: 'spec/a1.spec:421',
+    630: 'spec/a1.spec:422', 634: 'spec/a1.spec:425', 636: 'spec/a1.spec:427', 637: 'spec/a1.spec:427',
+    638: 'spec/a1.spec:427', 639: 'spec/a1.spec:427', 640: 'spec/a1.spec:429', 641: 'spec/a1.spec:430',
+    642: 'spec/a1.spec:431', 643: 'spec/a1.spec:431', 644: 'spec/a1.spec:432', 645: 'spec/a1.spec:434',
+    646: 'spec/a1.spec:434', 647: 'spec/a1.spec:444', 648: 'spec/a1.spec:443', 649: 'spec/a1.spec:443',
+    650: 'spec/a1.spec:443', 651: 'spec/a1.spec:444', 652: 'spec/a1.spec:445', 653: 'spec/a1.spec:445',
+    654: 'spec/a1.spec:445', 655: 'spec/a1.spec:447', 660: 'spec/a1.spec:433', 661: 'spec/a1.spec:436',
+    662: 'spec/a1.spec:439', 663: 'spec/a1.spec:442', 664: 'spec/a1.spec:448', 668: 'spec/a1.spec:455',
+    670: 'spec/a1.spec:457', 671: 'spec/a1.spec:456', 672: 'spec/a1.spec:456', 673: 'spec/a1.spec:456',
+    674: 'spec/a1.spec:457', 675: 'spec/a1.spec:458', 676: 'spec/a1.spec:458', 677: 'spec/a1.spec:458',
+    678: 'spec/a1.spec:460', 683: 'spec/a1.spec:461', 687: 'spec/a1.spec:464', 689: 'spec/a1.spec:466',
+    690: 'spec/a1.spec:466', 691: 'spec/a1.spec:466', 692: 'spec/a1.spec:467', 693: 'spec/a1.spec:469',
+    694: 'spec/a1.spec:465', 695: 'spec/a1.spec:465', 696: 'spec/a1.spec:468', 697: 'spec/a1.spec:469',
+    698: 'spec/a1.spec:470', 699: 'spec/a1.spec:470', 700: 'spec/a1.spec:471', 701: 'spec/a1.spec:472',
+    702: 'spec/a1.spec:472', 703: 'spec/a1.spec:474', 704: 'spec/a1.spec:474', 705: 'spec/a1.spec:485',
+    706: 'spec/a1.spec:484', 707: 'spec/a1.spec:484', 708: 'spec/a1.spec:484', 709: 'spec/a1.spec:485',
+    710: 'spec/a1.spec:486', 711: 'spec/a1.spec:486', 712: 'spec/a1.spec:486', 713: 'spec/a1.spec:488',
+    718: 'spec/a1.spec:473', 719: 'spec/a1.spec:476', 720: 'spec/a1.spec:479', 721: 'spec/a1.spec:471',
+    722: 'spec/a1.spec:483', 723: 'spec/a1.spec:489', 729: 'spec/a1.spec:317', 730: 'spec/a1.spec:316',
+    731: 'spec/a1.spec:317', 732: 'spec/a1.spec:318', 733: 'spec/a1.spec:323', 738: 'spec/a1.spec:318',
+    739: 'spec/a1.spec:323', 740: 'spec/a1.spec:326', 746: 'spec/a1.spec:337', 747: 'spec/a1.spec:336',
+    748: 'spec/a1.spec:337', 749: 'spec/a1.spec:339', 750: 'spec/a1.spec:339', 751: 'spec/a1.spec:339',
+    752: 'spec/a1.spec:341', 757: 'spec/a1.spec:341', 758: 'spec/a1.spec:349', 764: 'spec/a1.spec:418',
+    765: 'spec/a1.spec:417', 766: 'spec/a1.spec:417', 767: 'spec/a1.spec:417', 768: 'spec/a1.spec:417',
+    769: 'spec/a1.spec:418', 770: 'spec/a1.spec:419', 771: 'spec/a1.spec:419', 772: 'spec/a1.spec:419',
+    773: 'spec/a1.spec:421', 774: 'spec/a1.spec:422', 775: 'spec/a1.spec:427', 776: 'spec/a1.spec:427',
+    777: 'spec/a1.spec:427', 778: 'spec/a1.spec:429', 779: 'spec/a1.spec:430', 780: 'spec/a1.spec:431',
+    781: 'spec/a1.spec:431', 782: 'spec/a1.spec:432', 783: 'spec/a1.spec:434', 784: 'spec/a1.spec:434',
+    789: 'spec/a1.spec:422', 790: 'spec/a1.spec:433', 791: 'spec/a1.spec:436', 792: 'spec/a1.spec:439',
+    793: 'spec/a1.spec:442', 794: 'spec/a1.spec:448', 800: 'spec/a1.spec:457', 801: 'spec/a1.spec:456',
+    802: 'spec/a1.spec:456', 803: 'spec/a1.spec:456', 804: 'spec/a1.spec:456', 805: 'spec/a1.spec:457',
+    806: 'spec/a1.spec:458', 807: 'spec/a1.spec:458', 808: 'spec/a1.spec:458', 809: 'spec/a1.spec:460',
+    810: 'spec/a1.spec:461', 811: 'spec/a1.spec:466', 812: 'spec/a1.spec:466', 813: 'spec/a1.spec:467',
+    814: 'spec/a1.spec:469', 815: 'spec/a1.spec:465', 816: 'spec/a1.spec:465', 817: 'spec/a1.spec:468',
+    818: 'spec/a1.spec:469', 819: 'spec/a1.spec:470', 820: 'spec/a1.spec:470', 821: 'spec/a1.spec:471',
+    822: 'spec/a1.spec:472', 823: 'spec/a1.spec:472', 824: 'spec/a1.spec:474', 825: 'spec/a1.spec:474',
+    830: 'spec/a1.spec:461', 831: 'spec/a1.spec:473', 832: 'spec/a1.spec:476', 833: 'spec/a1.spec:479',
+    834: 'spec/a1.spec:471', 835: 'spec/a1.spec:483', 836: 'spec/a1.spec:489', 842: 'spec/a1.spec:358',
+    843: 'spec/a1.spec:358', 844: 'spec/a1.spec:357', 845: 'spec/a1.spec:358', 846: 'spec/a1.spec:360',
+    847: 'spec/a1.spec:360', 848: 'spec/a1.spec:360', 849: 'spec/a1.spec:362', 854: 'spec/a1.spec:362',
+    855: 'spec/a1.spec:370', 856: 'spec/a1.spec:372', 862: 'spec/a1.spec:381', 863: 'spec/a1.spec:381',
+    864: 'spec/a1.spec:380', 865: 'spec/a1.spec:381', 866: 'spec/a1.spec:383', 867: 'spec/a1.spec:383',
+    868: 'spec/a1.spec:382', 869: 'spec/a1.spec:382', 870: 'spec/a1.spec:382', 871: 'spec/a1.spec:383',
+    872: 'spec/a1.spec:383', 873: 'spec/a1.spec:385', 878: 'spec/a1.spec:385', 879: 'spec/a1.spec:394',
+    892: 'spec/a1.spec:517', 894: 'spec/a1.spec:498', 895: 'spec/a1.spec:498', 896: 'spec/a1.spec:498',
+    897: 'spec/a1.spec:498', 898: 'spec/a1.spec:497', 901: 'spec/a1.spec:518', 903: 'spec/a1.spec:518',
+    906: 'spec/a1.spec:519', 908: 'spec/a1.spec:503', 925: 'spec/a1.spec:401', 927: 'spec/a1.spec:402',
+    930: 'spec/a1.spec:401', 932: 'spec/a1.spec:403', 933: 'spec/a1.spec:404', 934: 'spec/a1.spec:404',
+    935: 'spec/a1.spec:403', 938: 'spec/a1.spec:406', 940: 'spec/a1.spec:407', 943: 'spec/a1.spec:406',
+    945: 'spec/a1.spec:408', 948: 'spec/a1.spec:505', 950: 'spec/a1.spec:506', 953: 'spec/a1.spec:505',
+    955: 'spec/a1.spec:507', 968: 'spec/a1.spec:402', 969: 'spec/a1.spec:403', 970: 'spec/a1.spec:404',
+    971: 'spec/a1.spec:404', 972: 'spec/a1.spec:403', 975: 'spec/a1.spec:407', 976: 'spec/a1.spec:408',
+    984: 'spec/a1.spec:402', 985: 'spec/a1.spec:403', 986: 'spec/a1.spec:404', 987: 'spec/a1.spec:404',
+    988: 'spec/a1.spec:403', 991: 'spec/a1.spec:407', 992: 'spec/a1.spec:408', 1000: 'spec/a1.spec:402',
+    1001: 'spec/a1.spec:403', 1002: 'spec/a1.spec:404', 1003: 'spec/a1.spec:404', 1004: 'spec/a1.spec:403',
+    1007: 'spec/a1.spec:407', 1008: 'spec/a1.spec:408', 1016: 'spec/a1.spec:402', 1017: 'spec/a1.spec:403',
+    1018: 'spec/a1.spec:404', 1019: 'spec/a1.spec:404', 1020: 'spec/a1.spec:403', 1023: 'spec/a1.spec:407',
+    1024: 'spec/a1.spec:408', 1032: 'spec/a1.spec:402', 1033: 'spec/a1.spec:403', 1034: 'spec/a1.spec:404',
+    1035: 'spec/a1.spec:404', 1036: 'spec/a1.spec:403', 1039: 'spec/a1.spec:407', 1040: 'spec/a1.spec:408',
+    1043: 'spec/a1.spec:506', 1044: 'spec/a1.spec:507', 1052: 'spec/a1.spec:402', 1053: 'spec/a1.spec:403',
+    1054: 'spec/a1.spec:404', 1055: 'spec/a1.spec:404', 1056: 'spec/a1.spec:403', 1059: 'spec/a1.spec:407',
+    1060: 'spec/a1.spec:408', 1082: 'spec/a1.spec:101', 1085: 'spec/a1.spec:108', 1088: 'spec/a1.spec:115',
+    1091: 'spec/a1.spec:123', 1094: 'spec/a1.spec:190', 1097: 'spec/a1.spec:218', 1100: 'spec/a1.spec:224',
+    1103: 'spec/a1.spec:248', 1106: 'spec/a1.spec:251', 1118: 'spec/a1.spec:104', 1119: 'spec/a1.spec:125',
+    1120: 'spec/a1.spec:126', 1121: 'spec/a1.spec:192', 1122: 'spec/a1.spec:192 (via spec/a1.spec:218)',
+    1123: 'spec/a1.spec:226', 1124: 'spec/a1.spec:226 (via spec/a1.spec:248)', 1125: 'spec/a1.spec:253',
+    1126: 'spec/a1.spec:254', 1127: 'spec/a1.spec:255', 1128: 'spec/a1.spec:256', 1129: 'spec/a1.spec:257',
+    1130: 'spec/a1.spec:258', 1147: 'spec/a1.spec:268', 1148: 'spec/a1.spec:269', 1149: 'spec/a1.spec:270',
+    1152: 'spec/a1.spec:131', 1153: 'spec/a1.spec:132', 1154: 'spec/a1.spec:133', 1155: 'spec/a1.spec:134',
+    1158: 'spec/a1.spec:195', 1159: 'spec/a1.spec:196', 1160: 'spec/a1.spec:197', 1161: 'spec/a1.spec:198',
+    1162: 'spec/a1.spec:199', 1163: 'spec/a1.spec:200', 1164: 'spec/a1.spec:203',
+    1167: 'spec/a1.spec:195 (via spec/a1.spec:218)', 1168: 'spec/a1.spec:196 (via spec/a1.spec:218)',
+    1169: 'spec/a1.spec:197 (via spec/a1.spec:218)', 1170: 'spec/a1.spec:198 (via spec/a1.spec:218)',
+    1171: 'spec/a1.spec:199 (via spec/a1.spec:218)', 1172: 'spec/a1.spec:200 (via spec/a1.spec:218)',
+    1173: 'spec/a1.spec:219', 1176: 'spec/a1.spec:229', 1177: 'spec/a1.spec:230', 1178: 'spec/a1.spec:231',
+    1179: 'spec/a1.spec:232', 1180: 'spec/a1.spec:233', 1183: 'spec/a1.spec:229 (via spec/a1.spec:248)',
+    1184: 'spec/a1.spec:230 (via spec/a1.spec:248)', 1185: 'spec/a1.spec:231 (via spec/a1.spec:248)',
+    1186: 'spec/a1.spec:232 (via spec/a1.spec:248)', 1187: 'spec/a1.spec:233 (via spec/a1.spec:248)',
+    1190: 'spec/a1.spec:264', 1191: 'spec/a1.spec:265', 1192: 'spec/a1.spec:266', 1193: 'spec/a1.spec:267',
+    1194: 'spec/a1.spec:271', 1195: 'spec/a1.spec:272', 1196: 'spec/a1.spec:275', 1197: 'spec/a1.spec:276',
+    1198: 'spec/a1.spec:277', 1199: 'spec/a1.spec:278', 1200: 'spec/a1.spec:279', 1201: 'spec/a1.spec:280',
+    1202: 'spec/a1.spec:281', 1203: 'spec/a1.spec:282', 1204: 'spec/a1.spec:283', 1205: 'spec/a1.spec:284',
+    1206: 'spec/a1.spec:285', 1207: 'spec/a1.spec:286', 1208: 'spec/a1.spec:287', 1209: 'spec/a1.spec:288',
+    1210: 'spec/a1.spec:289', 1211: 'spec/a1.spec:290', 1212: 'spec/a1.spec:291', 1213: 'spec/a1.spec:293',
+    1214: 'spec/a1.spec:294', 1215: 'spec/a1.spec:295', 1216: 'spec/a1.spec:296', 1217: 'spec/a1.spec:297',
+    1218: 'spec/a1.spec:298', 1219: 'spec/a1.spec:299', 1220: 'spec/a1.spec:300', 1221: 'spec/a1.spec:301',
+    1222: 'spec/a1.spec:302', 1223: 'spec/a1.spec:303', 1224: 'spec/a1.spec:304', 1225: 'spec/a1.spec:305',
+    1226: 'spec/a1.spec:306', 1227: 'spec/a1.spec:307', 1228: 'spec/a1.spec:308', 1238: 'spec/a1.spec:101',
+    1240: 'spec/a1.spec:108', 1242: 'spec/a1.spec:115', 1245: 'spec/a1.spec:123', 1248: 'spec/a1.spec:190',
+    1251: 'spec/a1.spec:218', 1254: 'spec/a1.spec:224', 1257: 'spec/a1.spec:248', 1261: 'spec/a1.spec:251',
+    1266: 'spec/a1.spec:261',
 })

@@ -122,6 +122,19 @@ class e_2_1(_agent.ElementDefinition):
         'holds_without_a_command': _agent.InvariantInfo('holds_without_a_command', 'spec/a2.spec:54', '^e e_{2,1}^{i+1}.s_p == ^e e_{2,1}.s_p', holds='invariant_holds_without_a_command', assume='assume_holds_without_a_command', assumes='^c_x e_{2,1} is none', behaviour='', reads=('c_x',)),
     })
 
+    @staticmethod
+    def check(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
+        """The invariants required of a step, together: for each of ``checks['']``, None (its assumption does not hold), or whether it holds."""
+        # invariant holds_without_a_command
+        verdict_1 = None
+        if x.c_x is None:  # spec/a2.spec:55
+            verdict_1 = bool(n.s_p == m.s_p)  # spec/a2.spec:56
+        return (verdict_1,)
+
+    checks = _rt.frozen({
+        '': _agent.CheckInfo('check', ('holds_without_a_command',)),
+    })
+
 
 class c_2(_agent.ElementDefinition):
     """control subsystem c_2."""
@@ -221,6 +234,21 @@ class c_2(_agent.ElementDefinition):
         'own_time_advances': _agent.InvariantInfo('own_time_advances', 'spec/a2.spec:100', '^c c_2^{i+1}.t == ^c c_2.t + period', holds='invariant_own_time_advances', assume=None, assumes='', behaviour='', reads=()),
     })
 
+    @staticmethod
+    def check_convey(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
+        """The invariants required of a step of behaviour convey, together: for each of ``checks['convey']``, None (its assumption does not hold), or whether it holds."""
+        # invariant travel_within_the_law
+        verdict_1 = None
+        if m.A >= 0:  # spec/a2.spec:97
+            verdict_1 = bool((y.e_y_1 >= -1e-12) and (y.e_y_1 <= ((2 * m.A) + 1e-12)))  # spec/a2.spec:98
+        # invariant own_time_advances
+        verdict_2 = bool(n.t == (m.t + ctx.period))  # spec/a2.spec:100
+        return (verdict_1, verdict_2,)
+
+    checks = _rt.frozen({
+        'convey': _agent.CheckInfo('check_convey', ('travel_within_the_law', 'own_time_advances')),
+    })
+
 
 # ---- the plan: the schedule, fixed at compile time ---------------------------------------------
 # Each element's clock (period, phase in us) and its step under each behaviour: the transition
@@ -302,17 +330,19 @@ SPEC_LINES = _rt.frozen({
     73: 'spec/a2.spec:43', 77: 'spec/a2.spec:44', 81: 'spec/a2.spec:46', 85: 'spec/a2.spec:47',
     89: 'spec/a2.spec:49', 93: 'spec/a2.spec:50', 99: 'spec/a2.spec:47', 102: 'spec/a2.spec:44',
     103: 'spec/a2.spec:47', 104: 'spec/a2.spec:50', 112: 'spec/a2.spec:54', 114: 'spec/a2.spec:55',
-    117: 'spec/a2.spec:54', 119: 'spec/a2.spec:56', 131: 'spec/a2.spec:62', 134: 'spec/a2.spec:63',
-    135: 'spec/a2.spec:64', 141: 'spec/a2.spec:66', 142: 'spec/a2.spec:67', 143: 'spec/a2.spec:68',
-    144: 'spec/a2.spec:74', 145: 'spec/a2.spec:75', 146: 'spec/a2.spec:76', 155: 'spec/a2.spec:80',
-    159: 'spec/a2.spec:81', 163: 'spec/a2.spec:83', 167: 'spec/a2.spec:84', 171: 'spec/a2.spec:88',
-    173: 'spec/a2.spec:91', 174: 'spec/a2.spec:91', 175: 'spec/a2.spec:89', 176: 'spec/a2.spec:90',
-    181: 'spec/a2.spec:92', 187: 'spec/a2.spec:81', 188: 'spec/a2.spec:91', 189: 'spec/a2.spec:91',
-    190: 'spec/a2.spec:90', 195: 'spec/a2.spec:81', 196: 'spec/a2.spec:84', 197: 'spec/a2.spec:92',
-    205: 'spec/a2.spec:96', 207: 'spec/a2.spec:97', 210: 'spec/a2.spec:96', 212: 'spec/a2.spec:98',
-    215: 'spec/a2.spec:100', 217: 'spec/a2.spec:100', 234: 'spec/a2.spec:26', 237: 'spec/a2.spec:33',
-    240: 'spec/a2.spec:60', 245: 'spec/a2.spec:29', 246: 'spec/a2.spec:35', 247: 'spec/a2.spec:36',
-    248: 'spec/a2.spec:62', 261: 'spec/a2.spec:40', 264: 'spec/a2.spec:66', 265: 'spec/a2.spec:67',
-    266: 'spec/a2.spec:68', 267: 'spec/a2.spec:74', 268: 'spec/a2.spec:75', 269: 'spec/a2.spec:76',
-    279: 'spec/a2.spec:26', 282: 'spec/a2.spec:33', 286: 'spec/a2.spec:60', 291: 'spec/a2.spec:64',
+    117: 'spec/a2.spec:54', 119: 'spec/a2.spec:56', 130: 'spec/a2.spec:55', 131: 'spec/a2.spec:56',
+    144: 'spec/a2.spec:62', 147: 'spec/a2.spec:63', 148: 'spec/a2.spec:64', 154: 'spec/a2.spec:66',
+    155: 'spec/a2.spec:67', 156: 'spec/a2.spec:68', 157: 'spec/a2.spec:74', 158: 'spec/a2.spec:75',
+    159: 'spec/a2.spec:76', 168: 'spec/a2.spec:80', 172: 'spec/a2.spec:81', 176: 'spec/a2.spec:83',
+    180: 'spec/a2.spec:84', 184: 'spec/a2.spec:88', 186: 'spec/a2.spec:91', 187: 'spec/a2.spec:91',
+    188: 'spec/a2.spec:89', 189: 'spec/a2.spec:90', 194: 'spec/a2.spec:92', 200: 'spec/a2.spec:81',
+    201: 'spec/a2.spec:91', 202: 'spec/a2.spec:91', 203: 'spec/a2.spec:90', 208: 'spec/a2.spec:81',
+    209: 'spec/a2.spec:84', 210: 'spec/a2.spec:92', 218: 'spec/a2.spec:96', 220: 'spec/a2.spec:97',
+    223: 'spec/a2.spec:96', 225: 'spec/a2.spec:98', 228: 'spec/a2.spec:100', 230: 'spec/a2.spec:100',
+    242: 'spec/a2.spec:97', 243: 'spec/a2.spec:98', 245: 'spec/a2.spec:100', 262: 'spec/a2.spec:26',
+    265: 'spec/a2.spec:33', 268: 'spec/a2.spec:60', 273: 'spec/a2.spec:29', 274: 'spec/a2.spec:35',
+    275: 'spec/a2.spec:36', 276: 'spec/a2.spec:62', 289: 'spec/a2.spec:40', 292: 'spec/a2.spec:66',
+    293: 'spec/a2.spec:67', 294: 'spec/a2.spec:68', 295: 'spec/a2.spec:74', 296: 'spec/a2.spec:75',
+    297: 'spec/a2.spec:76', 307: 'spec/a2.spec:26', 310: 'spec/a2.spec:33', 314: 'spec/a2.spec:60',
+    319: 'spec/a2.spec:64',
 })

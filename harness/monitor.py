@@ -89,8 +89,8 @@ class InvariantMonitor:
             memory_after = Record.of(after)
         else:
             memory_after = m
-        results = inv.evaluate_all(definition, infos, x, m, rec.outputs, memory_after,
-                                   view.instance.period_us * 1e-6)
+        results = inv.check_step(definition, behaviour, infos, x, m, rec.outputs, memory_after,
+                                 view.instance.period_us * 1e-6)
         for info, holds, failure in results:
             if holds is None:
                 continue

@@ -81,6 +81,17 @@ class InvariantInfo:
         return not self.behaviour or self.behaviour == behaviour
 
 
+@dataclass(frozen=True)
+class CheckInfo:
+    """The generated method ``method`` that checks, on one step of a behaviour, every invariant it
+    requires (``invariants``, by name, in the order of its verdicts): ``method(x, m, y, n, ctx,
+    quiet)`` gives, for each, None (its assumption does not hold) or whether it holds; ``quiet``
+    is the context the assumptions count their fallbacks in (none are counted)."""
+
+    method: str
+    invariants: tuple[str, ...]
+
+
 class FallbackCounter(dict):
     """How often each ``a ?? b`` of the spec fell back to ``b``, by its spec line: the faults the
     specification handled (no target, unreachable pose, stale data) made visible."""
@@ -201,6 +212,7 @@ class ElementDefinition:
     fused_steps: Mapping[str, str] = MappingProxyType({})  # behaviour ("" for all) -> step method
     tasks: Mapping[str, TaskInfo] = MappingProxyType({})  # of a control subsystem, by name
     invariants: Mapping[str, InvariantInfo] = MappingProxyType({})  # by name
+    checks: Mapping[str, CheckInfo] = MappingProxyType({})  # behaviour ("" for all) -> its invariants' check
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,8 @@ import numpy as np
 from .agent import ElementDefinition, ElementInstance, FallbackCounter, InvariantInfo, StepContext
 from .values import Record, Segments
 
-__all__ = ["InvariantFailure", "applicable", "evaluate", "evaluate_all", "describe_value", "describe_step"]
+__all__ = ["InvariantFailure", "applicable", "check_step", "evaluate", "evaluate_all", "describe_value",
+           "describe_step"]
 
 
 class InvariantFailure(Exception):
@@ -55,6 +56,35 @@ def evaluate_all(definition: type[ElementDefinition], infos: tuple[InvariantInfo
     return results
 
 
+def check_step(definition: type[ElementDefinition], behaviour: str, infos: tuple[InvariantInfo, ...],
+               x: Record, m: Record, y: Mapping[str, Any], n: Record,
+               period: float) -> list[tuple[InvariantInfo, bool | None, InvariantFailure | None]]:
+    """:func:`evaluate_all` of the invariants a step of ``behaviour`` requires (``infos``, as
+    :func:`applicable` gives them), through the method the compiler generated to check them
+    together (``definition.checks``): one call, no fallback counted. If it raises, each is
+    evaluated on its own, to say which raised."""
+    check = definition.checks.get(behaviour)
+    if check is None or check.invariants != tuple(i.name for i in infos):
+        return evaluate_all(definition, infos, x, m, y, n, period)
+    ctx = _quiet(period)
+    ys = Record.of(dict(y)) if not isinstance(y, Record) else y
+    try:
+        verdicts = getattr(definition, check.method)(x, m, ys, n, ctx, ctx)
+    except Exception:
+        return evaluate_all(definition, infos, x, m, ys, n, period)
+    return [(info, verdict, None) for info, verdict in zip(infos, verdicts)]
+
+
+def _quiet(period: float) -> StepContext:
+    """The context of a compiled check: the element's period, its fallbacks counted nowhere (those
+    of an assumption never are; those of what holds are not the run's), at time 0 as
+    :func:`evaluate_all` gives it."""
+    ctx = _QUIET.get(period)
+    if ctx is None:
+        ctx = _QUIET[period] = StepContext(period, _UNCOUNTED)
+    return ctx
+
+
 def _evaluate(definition: type[ElementDefinition], info: InvariantInfo, x: Record, m: Record, y: Record,
               n: Record, ctx: StepContext) -> bool | None:
     try:  # the assumption's ?? defaults choose the steps; only those of what holds are counted
@@ -73,6 +103,7 @@ class _Uncounted(FallbackCounter):
 
 
 _UNCOUNTED = _Uncounted()
+_QUIET: dict[float, StepContext] = {}
 
 
 def _record(values: Mapping[str, Any]) -> Record:

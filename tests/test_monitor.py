@@ -135,13 +135,13 @@ def test_strict_spec_run_stops_writes_what_it_ran_and_exits_1(tmp_path, in_root,
     snapshot, still writes the metrics of the steps so far, and exits 1."""
     from easpec.harness import monitor
 
-    real = monitor.inv.evaluate_all
+    real = monitor.inv.check_step
 
-    def broken(definition, infos, *args):
+    def broken(definition, behaviour, infos, *args):
         return [(i, False if i.name == "increment_within_bounds" and r is not None else r, f)
-                for i, r, f in real(definition, infos, *args)]
+                for i, r, f in real(definition, behaviour, infos, *args)]
 
-    monkeypatch.setattr(monitor.inv, "evaluate_all", broken)
+    monkeypatch.setattr(monitor.inv, "check_step", broken)
     out = tmp_path / "run"
     assert main(["spec/", "-b", "pb_eol_eih", "--duration", "0.5", "--settle", "0.1", "--out", str(out),
                  "--no-plot", "--strict"]) == 1
@@ -153,3 +153,37 @@ def test_strict_spec_run_stops_writes_what_it_ran_and_exits_1(tmp_path, in_root,
     assert m["status"] == "invariant violated"
     assert m["invariants"]["c_1.increment_within_bounds"]["violations"] == 1
     assert m["invariants"]["c_1.increment_within_bounds"]["first_time_s"] == pytest.approx(0.001)
+
+
+def _element_runs():
+    from easpec.generated import a_1, a_2
+    from easpec.testing.stepping import runs
+
+    return [r for agent in (a_1.AGENT, a_2.AGENT) for r in runs(agent) if r.definition.invariants]
+
+
+@pytest.mark.parametrize("run", _element_runs(), ids=lambda r: r.test_name)
+def test_the_compiled_check_gives_each_invariant_s_own_verdict(run):
+    """What the monitor calls (one generated method per element and behaviour, checking every
+    invariant the step requires) agrees, verdict for verdict, with each invariant evaluated on its
+    own (the assumption's and the invariant's generated methods), on drawn snapshots; when it
+    raises, each is evaluated on its own."""
+    from hypothesis import HealthCheck, given, settings
+
+    from easpec.runtime.values import Record
+
+    infos = inv.applicable(run.definition, run.behaviour)
+    assert run.definition.checks[run.behaviour].invariants == tuple(i.name for i in infos)
+
+    @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+    @given(run.snapshots())
+    def agree(snapshot):
+        result = run.step(snapshot)
+        x, m = Record(snapshot.inputs), Record(snapshot.memory)
+        n = Record({**snapshot.memory, **result.memory})
+        alone = inv.evaluate_all(run.definition, infos, x, m, result.outputs, n, run.period)
+        together = inv.check_step(run.definition, run.behaviour, infos, x, m, result.outputs, n, run.period)
+        assert [(i.name, v) for i, v, _ in together] == [(i.name, v) for i, v, _ in alone]
+        assert [f is None for _, _, f in together] == [f is None for _, _, f in alone]
+
+    agree()
