@@ -16,7 +16,14 @@ import time
 from typing import Any, Mapping
 
 from easpec.runtime import wire
-from easpec.runtime.agent import AgentDefinition, FallbackCounter, GivenInputTimes, StepContext, spec_location
+from easpec.runtime.agent import (
+    AgentDefinition,
+    FallbackCounter,
+    GivenInputTimes,
+    InputTime,
+    StepContext,
+    spec_location,
+)
 from easpec.runtime.primitives import freeze
 from easpec.runtime.values import Record
 
@@ -150,12 +157,12 @@ class ElementHost:
                     or item[0] in seen or not self._links_ok(item):
                 raise _Rejected("a malformed steps message")
             seen.add(item[0])
-        results: list[tuple] = []
-        for item in body:
+        results: list[wire.StepReply] = []
+        for item in map(wire.StepRequest._make, body):
             slot, instant, fn_name, x, period, named, now_us, times, links = item
             if links:
                 fields = dict(x)
-                for k, producer, step, buffer, fresh in links:
+                for k, producer, step, buffer, fresh in map(wire.LinkedInput._make, links):
                     out = self.outs.get(producer, {}).get(step)
                     if out is None:
                         return self._reply(wire.ERROR, msg, {"message": f"step {instant} of {slot} reads the outputs "
@@ -167,7 +174,7 @@ class ElementHost:
             result = self._compute(msg, slot, instant, fn_name, x, period, named, now_us, times)
             if type(result) is bytes:
                 return result
-            results.append((slot, *result))
+            results.append(wire.StepReply(slot, *result))
         return self._reply(wire.RESULTS, msg, tuple(results))
 
     def _links_ok(self, item: tuple) -> bool:
@@ -266,14 +273,17 @@ class _Rejected(Exception):
 
 
 def _times_ok(times: Any, inputs: Mapping[str, Any]) -> bool:
-    """Input times as Scheduler.step_times gives them: (slot, produced, origin, new, history)."""
+    """Input times as Scheduler.step_times gives them: InputTime fields, in order, each."""
     if type(times) is not tuple:
         return False
     for e in times:
-        if type(e) is not tuple or len(e) != 5 or e[0] not in inputs or type(e[1]) is not int \
-                or type(e[2]) is not int or type(e[3]) is not bool or type(e[4]) is not tuple:
+        if type(e) is not tuple or len(e) != len(InputTime._fields):
             return False
-        if not all(type(h) is tuple and len(h) == 2 and type(h[0]) is int for h in e[4]):
+        t = InputTime(*e)
+        if t.slot not in inputs or type(t.produced_us) is not int or type(t.origin_us) is not int \
+                or type(t.new) is not bool or type(t.history) is not tuple:
+            return False
+        if not all(type(h) is tuple and len(h) == 2 and type(h[0]) is int for h in t.history):
             return False
     return True
 

@@ -52,7 +52,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, NamedTuple
 
 from easpec.runtime import wire
-from easpec.runtime.agent import AgentDefinition, StepContext
+from easpec.runtime.agent import AgentDefinition, InputTime, Link, StepContext
 from easpec.runtime.value_types import (
     OpaqueType,
     OptionalType,
@@ -260,7 +260,7 @@ class ProcessCluster:
         #: element slot -> the exchange computing its step now, and whether it was sent ahead
         self._pending: dict[str, tuple[_Exchange, bool]] = {}
         #: remote element slot -> its steps sent ahead, in order: (instant, step number, exchange)
-        self._planned: dict[str, list[tuple[int, int, _Exchange]]] = {}
+        self._planned: dict[str, list[_Planned]] = {}
         self._plans: dict[tuple, tuple] = {}  # (element, running functions) -> _input_plan
         #: (element, j) -> the tick of a producer of another process or of the world before which
         #: its j-th next step cannot be sent (the step is not looked at again before then)
@@ -446,9 +446,8 @@ class ProcessCluster:
     def _send(self, r: _Remote, steps: list[_Due], links: Mapping[str, tuple] | None = None,
               sources: Mapping[str, Mapping[tuple, "_Exchange | None"]] | None = None) -> "_Exchange":
         """One ``steps`` message to ``r``: ``steps`` in the order given (by instant, then the
-        scheduler's order). ``links``: element slot -> ((input, producer, its step, its output,
-        within the input's limit), ...), the inputs the process takes from what it computed for
-        a step of its own asked for before; ``sources``: element slot -> (producer, step) -> the
+        scheduler's order). ``links``: element slot -> its :class:`~easpec.runtime.wire.LinkedInput` s,
+        the inputs the process takes from what it computed for a step of its own asked for before; ``sources``: element slot -> (producer, step) -> the
         exchange that asked for that step (None: this one). Only the inputs a step reads are sent
         (the others as none). The reply is taken when needed (:meth:`_collect`)."""
         seq = self._next()
@@ -456,11 +455,11 @@ class ProcessCluster:
         body = []
         for d in steps:
             linked = links.get(d.view.slot, ())
-            taken = {link[0] for link in linked}
+            taken = {link.input for link in linked}
             x = d.x
             sent = Record.of({k: x[k] if k in d.reads and k not in taken else None for k in x})
-            body.append((d.view.slot, d.step, d.fn, sent, d.view.instance.period_us * 1e-6, d.named, d.now_us,
-                         d.times, linked))
+            body.append(wire.StepRequest(d.view.slot, d.step, d.fn, sent, d.view.instance.period_us * 1e-6, d.named,
+                                         d.now_us, d.times, linked))
         payload = wire.encode(wire.Message(wire.STEPS, seq, r.group.name, 0, steps[0].now_us, tuple(body)))
         t0 = time.perf_counter()
         for piece in wire.fragments(payload):  # (the message itself when it fits one)
@@ -499,7 +498,7 @@ class ProcessCluster:
                     period = self._period_of[v.slot]
                     for j in range(n, AHEAD_STEPS):
                         if known_after.get((v.slot, j), now) <= now:
-                            candidates.append((nxt[v.slot] + j * period, self._order_of[v.slot], j, v))
+                            candidates.append(_Candidate(nxt[v.slot] + j * period, self._order_of[v.slot], j, v))
             if not candidates:
                 continue
             candidates.sort(key=itemgetter(0, 1))  # (by instant, then the scheduler's order)
@@ -533,7 +532,7 @@ class ProcessCluster:
                          for g in group}  # (None: in the message being sent)
                 exchange = self._send(r, group, {g.view.slot: links[g.view.slot] for g in group}, given)
                 for g in group:
-                    planned[g.view.slot].append((g.now_us, g.step, exchange))
+                    planned[g.view.slot].append(_Planned(g.now_us, g.step, exchange))
                     sent[(g.view.slot, g.step)] = exchange
 
     def _ahead_step(self, scheduler, v, at: int, j: int, r: _Remote,
@@ -548,7 +547,7 @@ class ProcessCluster:
         links = []
         sources: dict[tuple, Any] = {}
         reads, inputs = self._input_plan(v, r)
-        for k, link, linkable, age in inputs:
+        for k, link, linkable, age in inputs:  # (an _InputSource each)
             producer, buffer = link.producer, link.producer_buffer
             t = nxt.get(producer)
             if t is None or t >= at:  # nothing reaches it before then (an idle producer never steps)
@@ -557,7 +556,7 @@ class ProcessCluster:
                 self._known_after[(v.slot, j)] = t
                 return None
             writes = self._view_of[producer].step_plan.outputs
-            if (times and any(e[0] == k for e in times)) or buffer not in writes:
+            if (times and any(e.slot == k for e in times)) or buffer not in writes:
                 return None
             seen = self._plan.producer_tick(link, t, at)  # its last tick before then
             assert seen is not None  # (t < at)
@@ -565,13 +564,13 @@ class ProcessCluster:
             if (producer, step) in in_batch:
                 sources[(producer, step)] = None
             else:
-                for _, s, source in planned[producer]:
-                    if s == step:
-                        sources[(producer, step)] = source
+                for p in planned[producer]:
+                    if p.step == step:
+                        sources[(producer, step)] = p.exchange
                         break
                 else:
                     return None
-            links.append((k, producer, step, buffer, age is None or at - seen.time_us <= age))
+            links.append(wire.LinkedInput(k, producer, step, buffer, age is None or at - seen.time_us <= age))
         d = _Due(v, v.step_functions[0], scheduler.step_inputs(v.slot, at), v.observes_named_values, at, times,
                  v.step + j, reads)
         return d, tuple(links), sources
@@ -589,7 +588,8 @@ class ProcessCluster:
             for k in reads:
                 into = self._plan.links_into.get((v.slot, k), ())
                 for link in into:
-                    plan.append((k, link, len(into) == 1 and self.host_of.get(link.producer) is r, ages.get(k)))
+                    plan.append(_InputSource(k, link, len(into) == 1 and self.host_of.get(link.producer) is r,
+                                             ages.get(k)))
             found = self._plans[key] = (reads, tuple(plan))
         return found
 
@@ -649,8 +649,8 @@ class ProcessCluster:
             if r is None or r.lost is not None:
                 continue
             plan = planned[view.slot]
-            if plan and plan[0][0] == now:
-                pending[view.slot] = (plan.pop(0)[2], True)
+            if plan and plan[0].now_us == now:
+                pending[view.slot] = (plan.pop(0).exchange, True)
                 continue
             plan.clear()
             functions = view.step_functions
@@ -663,7 +663,7 @@ class ProcessCluster:
             for d in steps:
                 pending[d.view.slot] = (exchange, False)
         for plan in planned.values():
-            if plan and plan[0][0] <= now:
+            if plan and plan[0].now_us <= now:
                 plan.clear()
 
     def _step(self, r: _Remote, view, slot: str, x: Record, ctx: StepContext) -> tuple[dict, dict]:
@@ -688,7 +688,8 @@ class ProcessCluster:
             return {}, {}
         if exchange.error is not None:
             raise RemoteStepError(f"in process {r.group.name}: {exchange.error}")
-        out, mem, fallbacks, named = results[view.slot]
+        reply = results[view.slot]
+        out, mem, fallbacks, named = reply.outputs, reply.memory, reply.fallbacks, reply.named
         r.steps += 1
         for site, n in fallbacks.items():
             ctx.fallbacks[site] = ctx.fallbacks.get(site, 0) + n
@@ -752,8 +753,9 @@ class ProcessCluster:
             exchange.error = _message(msg.body)
             exchange.results = {}
         elif self._valid_results(msg.body, exchange.due):
-            exchange.results = {res[0]: res[1:5] for res in msg.body}
-            exchange.compute_s = sum(res[5] for res in msg.body) * 1e-6
+            replies = [wire.StepReply(*res) for res in msg.body]
+            exchange.results = {reply.element: reply for reply in replies}
+            exchange.compute_s = sum(reply.compute_us for reply in replies) * 1e-6
             r.replies += 1
         else:
             self._decode_failed(f"a malformed result for {', '.join(exchange.due)}")
@@ -913,6 +915,35 @@ def _valid_result(result: tuple, definition) -> bool:
             and (named is None or type(named) is dict) and type(compute_us) is int)
 
 
+class _InputSource(NamedTuple):
+    """A link into an input a remote step reads: whether the process can take the value from
+    the producer's outputs it computed (the link is the input's only one, from a producer of the
+    same process), and the input's age limit (None: none)."""
+
+    input: str
+    link: Link
+    linkable: bool
+    age_limit_us: int | None
+
+
+class _Candidate(NamedTuple):
+    """A remote element's step that may be sent ahead: its instant, the scheduler's order of the
+    element, how many of its steps come before it from now, the element."""
+
+    at_us: int
+    order: int
+    ahead: int
+    view: Any
+
+
+class _Planned(NamedTuple):
+    """A step sent ahead: its instant, its step number, the exchange that asked for it."""
+
+    now_us: int
+    step: int
+    exchange: "_Exchange"
+
+
 class _Due(NamedTuple):
     """A remote element's step to compute: its view, the function or fused step, its inputs
     ``x`` and the times of those it reads times of (Scheduler.step_times) at instant ``now_us``."""
@@ -927,14 +958,15 @@ class _Due(NamedTuple):
     reads: tuple[str, ...]  # the inputs its functions read
 
 
-def _same_times(a: tuple, b: tuple) -> bool:
+def _same_times(a: tuple[InputTime, ...], b: tuple[InputTime, ...]) -> bool:
     """Whether two records of input times are the same (history values: the very objects)."""
     if len(a) != len(b):
         return False
-    for (k, p, o, n, h), (k2, p2, o2, n2, h2) in zip(a, b):
-        if k != k2 or p != p2 or o != o2 or n != n2 or len(h) != len(h2):
+    for t, u in zip(a, b):
+        if t.slot != u.slot or t.produced_us != u.produced_us or t.origin_us != u.origin_us or t.new != u.new \
+                or len(t.history) != len(u.history):
             return False
-        if any(t != t2 or v is not v2 for (t, v), (t2, v2) in zip(h, h2)):
+        if any(o != o2 or v is not v2 for (o, v), (o2, v2) in zip(t.history, u.history)):
             return False
     return True
 
@@ -963,14 +995,14 @@ class _Exchange:
             return False
         given = sent.x
         taken = {}
-        for k, producer, step, buffer, fresh in self.links.get(d.view.slot, ()):
-            source = self.sources[d.view.slot][(producer, step)]
-            if source.results is None or producer not in source.results:
+        for ln in self.links.get(d.view.slot, ()):
+            source = self.sources[d.view.slot][(ln.producer, ln.step)]
+            if source.results is None or ln.producer not in source.results:
                 return False
-            out = source.results[producer][0]
-            if buffer not in out:
+            out = source.results[ln.producer].outputs
+            if ln.output not in out:
                 return False
-            taken[k] = out[buffer] if fresh else None
+            taken[ln.input] = out[ln.output] if ln.fresh else None
         x = d.x
         for k in d.reads:  # (what it does not read changes nothing it computes)
             if (taken[k] if k in taken else given[k]) is not x[k]:

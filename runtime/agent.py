@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Protocol
+from typing import TYPE_CHECKING, Any, Callable, Mapping, NamedTuple, Protocol
 
 from .kinds import ElementKind
 
@@ -120,31 +120,45 @@ def value_at(history, origin_us: int) -> Any:
     return found
 
 
+class InputTime(NamedTuple):
+    """What is known of the value in one input buffer at a step, for ``new``, ``age``, ``origin``
+    and ``at``: when it was produced and the time of the oldest reading behind it (-1: none),
+    whether it arrived since the element's previous step, and the values it held by origin,
+    ((origin_us, value), ...) oldest first. A step computed in another process is told these
+    (on the wire as a plain tuple, in this order)."""
+
+    slot: str
+    produced_us: int
+    origin_us: int
+    new: bool
+    history: tuple
+
+
 class GivenInputTimes:
     """:class:`InputTimes` from a record of them, for a step computed away from the scheduler's
-    element state (in another process): ``entries`` is ((slot, produced_us, origin_us, new,
-    history), ...), times -1 for none, ``history`` ((origin_us, value), ...) oldest first."""
+    element state (in another process): ``entries`` are :class:`InputTime` records, or tuples of
+    their fields in order (as the wire gives them)."""
 
     __slots__ = ("_entries",)
 
     def __init__(self, entries: tuple) -> None:
-        self._entries = {e[0]: e for e in entries}
+        self._entries = {e[0]: InputTime(*e) for e in entries}
 
     def is_new(self, slot: str) -> bool:
         e = self._entries.get(slot)
-        return e is not None and e[3]
+        return e is not None and e.new
 
     def produced_us(self, slot: str) -> int | None:
         e = self._entries.get(slot)
-        return None if e is None or e[1] < 0 else e[1]
+        return None if e is None or e.produced_us < 0 else e.produced_us
 
     def origin_us(self, slot: str) -> int | None:
         e = self._entries.get(slot)
-        return None if e is None or e[2] < 0 else e[2]
+        return None if e is None or e.origin_us < 0 else e.origin_us
 
     def value_at(self, slot: str, origin_us: int) -> Any:
         e = self._entries.get(slot)
-        return None if e is None else value_at(e[4], origin_us)
+        return None if e is None else value_at(e.history, origin_us)
 
 
 @dataclass

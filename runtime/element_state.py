@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Callable, Mapping, Protocol
 
-from .agent import ElementInstance, TaskInfo, TransitionInfo, value_at
+from .agent import ElementInstance, InputTime, TaskInfo, TransitionInfo, value_at
 from .plan import StepPlan
 
 if TYPE_CHECKING:
@@ -126,10 +126,10 @@ class ElementState:
     def value_at(self, slot: str, origin_us: int) -> Any:
         return value_at(self.histories.get(slot, ()), origin_us)
 
-    def times_of(self, slots: tuple[str, ...]) -> tuple:
-        """The times of inputs ``slots`` as :class:`~.agent.GivenInputTimes` takes them."""
+    def times_of(self, slots: tuple[str, ...]) -> tuple[InputTime, ...]:
+        """What is known of the values in inputs ``slots`` now, as :class:`~.agent.GivenInputTimes` takes it."""
         times, origins, fresh, histories = self.input_times, self.input_origins, self.fresh, self.histories
-        return tuple((k, times.get(k, -1), origins.get(k, -1), k in fresh, tuple(histories.get(k, ())))
+        return tuple(InputTime(k, times.get(k, -1), origins.get(k, -1), k in fresh, tuple(histories.get(k, ())))
                      for k in slots)
 
 

@@ -26,6 +26,7 @@ from .agent import (
     AgentDefinition,
     ElementInstance,
     FallbackCounter,
+    InputTime,
     StepContext,
     TaskInfo,
     TransitionInfo,
@@ -322,10 +323,10 @@ class Scheduler:
         return Record({slot: None if slot in ages and v is not None and now - e.input_times.get(slot, now) > ages[slot]
                        else v for slot, v in e.inputs.items()})
 
-    def step_times(self, element: str) -> tuple:
-        """The times of the inputs whose times (``new``, ``age``, ``origin``, ``at``) the element's
-        running functions read, as :class:`~easpec.runtime.agent.GivenInputTimes` takes them: what
-        a step computed elsewhere is told besides its inputs (() when they read none)."""
+    def step_times(self, element: str) -> tuple[InputTime, ...]:
+        """What is known of the inputs whose times (``new``, ``age``, ``origin``, ``at``) the
+        element's step reads (:class:`~easpec.runtime.agent.InputTime` each): what a step computed
+        elsewhere is told besides its inputs (() when it reads none)."""
         e = self._elements[element]
         slots = e.plan.times
         return e.times_of(slots) if slots else ()

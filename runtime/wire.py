@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 import struct
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
@@ -79,6 +79,47 @@ class Message:
     instant: int = 0
     time_us: int = 0
     body: Any = None
+
+
+class LinkedInput(NamedTuple):
+    """In a ``steps`` message: an input the process takes from the outputs it computed for step
+    ``step`` of ``producer`` (its buffer ``output``), or none if not ``fresh`` (older than the
+    input's age limit by then)."""
+
+    input: str
+    producer: str
+    step: int
+    output: str
+    fresh: bool
+
+
+class StepRequest(NamedTuple):
+    """One item of a ``steps`` message's body: a step of ``element`` (its number ``step``)
+    computing ``function`` from inputs ``x`` at ``now_us``, with the element's ``period`` (s),
+    whether to keep the values it names, what is known of its inputs' times
+    (:class:`~easpec.runtime.agent.InputTime` fields), and its :class:`LinkedInput` s."""
+
+    element: str
+    step: int
+    function: str
+    x: Any
+    period: float
+    named: bool
+    now_us: int
+    times: tuple
+    links: tuple
+
+
+class StepReply(NamedTuple):
+    """One item of a ``results`` message's body: what a step of ``element`` wrote, the fallbacks
+    it took (spec line -> count), the values it named (None: not asked), its compute time."""
+
+    element: str
+    outputs: dict
+    memory: dict
+    fallbacks: dict
+    named: dict | None
+    compute_us: int
 
 
 def encode(message: Message) -> bytes:
