@@ -245,226 +245,316 @@ def run_experiment(module: ModuleType, options: RunOptions,
             from .processes import ProcessCluster
 
             cluster = ProcessCluster(options.processes, agent, description.path)
-        return _run(module, options, binding, world, timer, progress, stop, checkpoint, checkpoint_every_s,
-                    faults, checkpoint_metrics, on_scheduler, observers, cluster)
+        hooks = _Hooks(progress, stop, checkpoint, checkpoint_every_s, faults, checkpoint_metrics, on_scheduler,
+                       observers)
+        run = _Run(module, options, binding, world, timer, hooks, cluster)
+        run.timer.totals.clear()  # the split covers the loop, not building the scheduler and priming devices
+        run.timer.by_element.clear()
+        return run.loop()
     finally:
         if cluster is not None:
             cluster.close()
         world.close()
 
 
-def _run(module, options, binding: Binding, world: World, timer: _Timer, progress, stop, checkpoint,
-         checkpoint_every_s, faults, checkpoint_metrics, on_scheduler, observers, cluster) -> RunResult:
-    agent = module.AGENT
-    for option, value, parameter in (("--amplitude", options.amplitude_m, "amplitude"),
-                                     ("--frequency", options.frequency_hz, "frequency")):
-        if value is not None and not any(parameter in m.parameters for m in world.machines.values()):
-            raise BindingError(f"{option}: no scripted machine of {binding.world.path} has a {parameter} in this "
-                               f"run (a machine whose joint the spec's real effector drives does not run); "
-                               f"set the spec's memory with --set ELEMENT.FIELD=VALUE")
-    devices: dict[str, Any] = {name: _TimedDevice(world.device(name), timer,
-                                                  "physics" if name in world.drives else "rendering")
-                               for name in world.device_names}
-    if faults is not None:
-        devices = faults(world, devices)
-        if hasattr(faults, "advance"):
-            faults.advance(world, 0.0)  # a fault from t = 0 acts on the first readings too
-    memory = agent.initial_memory()
-    for el, fields in options.memory.items():
-        memory.setdefault(el, {}).update(fields)
-    check_calibration(world, agent, memory)
+@dataclass
+class _Hooks:
+    """What the caller of :func:`run_experiment` gives a run besides its options."""
 
-    counted: dict[str, dict[str, int]] = {}  # active virtual receptor -> frames, lost, lost after settle
-    video: list[np.ndarray] = []
-    settle_us = int(options.settle_s * 1e6)
-    film: list[str | None] = [None]
-    cameras = {e.slot: e.symbol for e in agent.elements if e.definition.kind == "real_receptor"}
-    last_reading: dict[str, Mapping] = {}  # camera symbol -> the last reading it delivered
+    progress: Callable[[float, float, float], None] | None = None
+    stop: Callable[[], bool] | None = None
+    checkpoint: Callable[[dict], None] | None = None
+    checkpoint_every_s: float = 2.0
+    faults: Any = None
+    checkpoint_metrics: Callable[[dict], None] | None = None
+    on_scheduler: Callable[[Scheduler], None] | None = None
+    observers: Sequence[Observer] = ()
 
-    monitor: list[InvariantMonitor] = []
 
-    committed: list[StepRecord] = []  # the steps of this instant, looked at once it is transported
+class _CommittedSteps:
+    """What a run learns from the steps committed at each instant, looked at once the instant is
+    transported (so that the hooks before it, the steps sent ahead to other processes, go first
+    and compute while it looks): the invariants checked, each camera's last reading, the frames
+    each running virtual receptor got and lost, the video's frames."""
 
-    def on_commit(rec: StepRecord) -> None:
-        committed.append(rec)
+    def __init__(self, run: "_Run") -> None:
+        self.run = run
+        self.pending: list[StepRecord] = []
+        self.monitor: InvariantMonitor | None = None
+        self.cameras = {e.slot: e.symbol for e in run.agent.elements if e.definition.kind == "real_receptor"}
+        self.last_reading: dict[str, Mapping] = {}  # camera symbol -> the last reading it delivered
+        #: running virtual receptor -> frames, lost, lost after the settle time
+        self.counted: dict[str, dict[str, int]] = {}
+        self.film: str | None = None  # the element whose outputs are the video's frames
+        self.video: list[np.ndarray] = []
+        self.settle_us = int(run.options.settle_s * 1e6)
 
-    def after_instant(_scheduler) -> None:
-        """The steps committed at this instant, after its transport: from a snapshot, so that the
-        hooks before this one (the steps sent ahead to other processes) go first and their steps
-        compute while the invariants are checked here."""
-        for rec in committed:
-            observe(rec)
-        committed.clear()
+    def after_instant(self, _scheduler) -> None:
+        for rec in self.pending:
+            self.observe(rec)
+        self.pending.clear()
 
-    def observe(rec: StepRecord) -> None:
-        if monitor:  # its cost is the time split's "monitors"
+    def observe(self, rec: StepRecord) -> None:
+        if self.monitor is not None:  # its cost is the time split's "monitors"
+            totals = self.run.timer.totals
             t0 = time.perf_counter()
-            monitor[0].committed(rec)
-            timer.totals["monitors"] = timer.totals.get("monitors", 0.0) + time.perf_counter() - t0
-        if rec.element in cameras:
+            self.monitor.committed(rec)
+            totals["monitors"] = totals.get("monitors", 0.0) + time.perf_counter() - t0
+        if rec.element in self.cameras:
             reading = next(iter(rec.outputs.values()), None)
             if isinstance(reading, Mapping):  # its image is looked at after the run (it may be rendering)
-                last_reading[cameras[rec.element]] = reading
-        frames = counted.get(rec.element)
+                self.last_reading[self.cameras[rec.element]] = reading
+        frames = self.counted.get(rec.element)
         if frames is not None:
             frames["count"] += 1
             if next(iter(rec.outputs.values()), None) is None:
                 frames["lost"] += 1
-                if rec.time_us >= settle_us:
+                if rec.time_us >= self.settle_us:
                     frames["lost_after_settle"] += 1
-        if options.video_frames and rec.element == film[0]:
-            frame = next(iter(rec.outputs.values()), None)
-            if frame is not None:
-                video.append(np.asarray(frame["image"]))
-            elif video:  # a dropped frame: the video shows the last one again, keeping its timing
-                video.append(video[-1])
+        if self.run.options.video_frames and rec.element == self.film:
+            self._film(next(iter(rec.outputs.values()), None))
 
-    scheduler = Scheduler(agent, options.behaviour, devices, debug=options.debug, on_commit=on_commit,
-                          memory=options.memory, behaviours=options.behaviours)
-    receptors = [v.slot for v in scheduler.elements.values() if v.kind == "virtual_receptor" and not v.idle]
-    counted.update({r: {"count": 0, "lost": 0, "lost_after_settle": 0} for r in receptors})
-    feeding = {ln.consumer: ln.producer for ln in agent.links if ln.consumer in receptors}
-    film[0] = feeding.get(receptors[0]) if receptors else next(
-        (v.slot for v in scheduler.elements.values() if v.kind == "real_receptor" and not v.idle), None)
-    metric = binding.metric
-    if metric is not None and metric.kind == "tracking" and not receptors:
-        raise BindingError(f"{binding.world.path}: [metrics.{options.behaviour}] measures how the {metric.follower} "
-                           f"tracks the {metric.target}, but behaviour {options.behaviour} reads no virtual receptor")
-    if cluster is not None:  # before the wrappers below, so that they wrap the remote steps
-        cluster.start(scheduler, options.memory)
-    scheduler.add_after_transport(after_instant)
-    # time the generated controller separately from the runtime, and count the non-finite values
-    # the transition functions are given (NaN/Inf readings)
-    non_finite: dict[str, int] = {}
-    scheduler.wrap_steps(lambda element, slot, fn: _watch_inputs(element, fn, non_finite, timer.totals,
-                                                                 timer.by_element))
-    if options.monitor:  # outermost: what it checks is the step as the scheduler sees it
-        monitor.append(InvariantMonitor(scheduler, options.strict))
-        monitor[0].attach()
-    if faults is not None and hasattr(faults, "attach"):
-        faults.attach(scheduler, world)
-    if on_scheduler is not None:
-        on_scheduler(scheduler)
-    for observer in observers:
-        observer.start(scheduler, world)
-    move_world = getattr(faults, "advance", None)
-    recorder = _Recorder(agent, options.record)
-    for el, kind, _ in recorder.where:
-        if kind == "named":
-            scheduler.observe_named_values(el)
-    timer.totals.clear()  # the split covers the loop, not building the scheduler and priming devices
-    timer.by_element.clear()
+    def _film(self, frame) -> None:
+        if frame is not None:
+            self.video.append(np.asarray(frame["image"]))
+        elif self.video:  # a dropped frame: the video shows the last one again, keeping its timing
+            self.video.append(self.video[-1])
 
-    pacing = {"events": 0, "late": 0, "max_lag_s": 0.0, "slept_s": 0.0}
+    def lost_total(self) -> int:
+        return sum(f["lost"] for f in self.counted.values())
 
-    def advance(t_us: int) -> None:
-        if options.realtime:  # simulated time never runs ahead of the wall clock
-            ahead = t_us * 1e-6 - (time.perf_counter() - wall0)
-            pacing["events"] += 1
-            if ahead > 0:
-                time.sleep(ahead)
-                pacing["slept_s"] += ahead
-            elif ahead < -1e-3:
-                pacing["late"] += 1
-                pacing["max_lag_s"] = max(pacing["max_lag_s"], -ahead)
-        if cluster is not None:
-            cluster.advance(t_us * 1e-6)
+
+class _Pacing:
+    """--realtime: simulated time never runs ahead of the wall clock; what the pacing did."""
+
+    def __init__(self) -> None:
+        self.events = self.late = 0
+        self.max_lag_s = self.slept_s = 0.0
+        self.wall0 = time.perf_counter()
+
+    def wait_for(self, t_us: int) -> None:
+        ahead = t_us * 1e-6 - (time.perf_counter() - self.wall0)
+        self.events += 1
+        if ahead > 0:
+            time.sleep(ahead)
+            self.slept_s += ahead
+        elif ahead < -1e-3:
+            self.late += 1
+            self.max_lag_s = max(self.max_lag_s, -ahead)
+
+    def summary(self) -> dict:
+        return {"paced": True, "events": self.events, "late_events": self.late,
+                "max_lag_ms": round(self.max_lag_s * 1e3, 3), "idle_s": round(self.slept_s, 3)}
+
+
+class _Run:
+    """One run of a behaviour, built step by step: the devices (timed, wrapped by the faults),
+    the scheduler and what watches it, then the loop of samples, then the metrics."""
+
+    def __init__(self, module, options: RunOptions, binding: Binding, world: World, timer: _Timer,
+                 hooks: _Hooks, cluster) -> None:
+        self.module, self.agent, self.options, self.binding = module, module.AGENT, options, binding
+        self.world, self.timer, self.hooks, self.cluster = world, timer, hooks, cluster
+        self._check_machine_options()
+        self.steps = _CommittedSteps(self)
+        self.non_finite: dict[str, int] = {}
+        self.pacing = _Pacing() if options.realtime else None
+        truth = binding.world.truth
+        self.columns = list(truth) + ["time", "desired", "approach", "fallbacks", "stale_inputs", "non_finite",
+                                      "target_lost_frames"]
+        self.rows: dict[str, list] = {k: [] for k in self.columns}
+        self.recorder = _Recorder(self.agent, options.record)
+        self.scheduler = self._scheduler()
+        self.move_world = getattr(hooks.faults, "advance", None)
+        # the control subsystems running the run's behaviour (in a system, not the other agents')
+        self.controls = [v for v in self.scheduler.elements.values() if v.kind == "control_subsystem"
+                         and self.scheduler.behaviours.get(v.slot, options.behaviour) == options.behaviour]
+
+    def _check_machine_options(self) -> None:
+        for option, value, parameter in (("--amplitude", self.options.amplitude_m, "amplitude"),
+                                         ("--frequency", self.options.frequency_hz, "frequency")):
+            if value is not None and not any(parameter in m.parameters for m in self.world.machines.values()):
+                raise BindingError(f"{option}: no scripted machine of {self.binding.world.path} has a {parameter} in "
+                                   f"this run (a machine whose joint the spec's real effector drives does not run); "
+                                   f"set the spec's memory with --set ELEMENT.FIELD=VALUE")
+
+    def _devices(self) -> dict[str, Any]:
+        world, faults = self.world, self.hooks.faults
+        devices: dict[str, Any] = {name: _TimedDevice(world.device(name), self.timer,
+                                                      "physics" if name in world.drives else "rendering")
+                                   for name in world.device_names}
+        if faults is not None:
+            devices = faults(world, devices)
+            if hasattr(faults, "advance"):
+                faults.advance(world, 0.0)  # a fault from t = 0 acts on the first readings too
+        return devices
+
+    def _scheduler(self) -> Scheduler:
+        """The scheduler, and, in this order, what watches it: the other processes, the committed
+        steps, the inputs and time of every step, the monitors, the faults, the caller's."""
+        options, steps = self.options, self.steps
+        devices = self._devices()
+        memory = self.agent.initial_memory()
+        for el, fields in options.memory.items():
+            memory.setdefault(el, {}).update(fields)
+        check_calibration(self.world, self.agent, memory)
+        scheduler = Scheduler(self.agent, options.behaviour, devices, debug=options.debug,
+                              on_commit=steps.pending.append, memory=options.memory, behaviours=options.behaviours)
+        self._count_frames(scheduler)
+        if self.cluster is not None:  # before the wrappers below, so that they wrap the remote steps
+            self.cluster.start(scheduler, options.memory)
+        scheduler.add_after_transport(steps.after_instant)
+        # time the generated controller separately from the runtime, and count the non-finite values
+        # the transition functions are given (NaN/Inf readings)
+        scheduler.wrap_steps(lambda element, slot, fn: _watch_inputs(element, fn, self.non_finite, self.timer.totals,
+                                                                     self.timer.by_element))
+        if options.monitor:  # outermost: what it checks is the step as the scheduler sees it
+            steps.monitor = InvariantMonitor(scheduler, options.strict)
+            steps.monitor.attach()
+        faults = self.hooks.faults
+        if faults is not None and hasattr(faults, "attach"):
+            faults.attach(scheduler, self.world)
+        if self.hooks.on_scheduler is not None:
+            self.hooks.on_scheduler(scheduler)
+        for observer in self.hooks.observers:
+            observer.start(scheduler, self.world)
+        for el, kind, _ in self.recorder.where:
+            if kind == "named":
+                scheduler.observe_named_values(el)
+        return scheduler
+
+    def _count_frames(self, scheduler: Scheduler) -> None:
+        """The running virtual receptors' frames are counted; the video films the camera feeding
+        the first (or the first running camera)."""
+        views = scheduler.elements.values()
+        receptors = [v.slot for v in views if v.kind == "virtual_receptor" and not v.idle]
+        self.steps.counted.update({r: {"count": 0, "lost": 0, "lost_after_settle": 0} for r in receptors})
+        feeding = {ln.consumer: ln.producer for ln in self.agent.links if ln.consumer in receptors}
+        self.steps.film = feeding.get(receptors[0]) if receptors else next(
+            (v.slot for v in views if v.kind == "real_receptor" and not v.idle), None)
+        metric = self.binding.metric
+        if metric is not None and metric.kind == "tracking" and not receptors:
+            raise BindingError(f"{self.binding.world.path}: [metrics.{self.options.behaviour}] measures how the "
+                               f"{metric.follower} tracks the {metric.target}, but behaviour {self.options.behaviour} "
+                               f"reads no virtual receptor")
+
+    # ---- the loop ----
+    def advance(self, t_us: int) -> None:
+        """The world to the next event's time (paced to the wall clock with --realtime)."""
+        if self.pacing is not None:
+            self.pacing.wait_for(t_us)
+        if self.cluster is not None:
+            self.cluster.advance(t_us * 1e-6)
         t0 = time.perf_counter()
-        if move_world is not None:
-            move_world(world, t_us * 1e-6)
-        world.advance_to(t_us * 1e-6)
-        timer.totals["physics"] = timer.totals.get("physics", 0.0) + time.perf_counter() - t0
+        if self.move_world is not None:
+            self.move_world(self.world, t_us * 1e-6)
+        self.world.advance_to(t_us * 1e-6)
+        totals = self.timer.totals
+        totals["physics"] = totals.get("physics", 0.0) + time.perf_counter() - t0
 
-    truth = binding.world.truth
-    columns = list(truth) + ["time", "desired", "approach", "fallbacks", "stale_inputs", "non_finite",
-                             "target_lost_frames"]
-    rows: dict[str, list] = {k: [] for k in columns}
-    n_samples = int(round(options.duration_s / options.sample_period_s))
-    wall0 = time.perf_counter()
-    interrupted = False
-    violation: str | None = None
-    # the control subsystems running the run's behaviour (in a system, not the other agents')
-    controls = [v for v in scheduler.elements.values() if v.kind == "control_subsystem"
-                and scheduler.behaviours.get(v.slot, options.behaviour) == options.behaviour]
+    def sample(self) -> None:
+        """One trace row, from the world's ground truth and the elements' state now."""
+        world, scheduler, rows = self.world, self.scheduler, self.rows
+        t0 = time.perf_counter()
+        truth = self.binding.world.truth
+        values = {name: _truth_value(world, t) for name, t in truth.items()}
+        desired, approach = _desired(world, scheduler, self.binding)
+        rows["time"].append(world.time)
+        for name in truth:
+            rows[name].append(values[name])
+        rows["desired"].append(desired)
+        rows["approach"].append(approach)
+        rows["fallbacks"].append(sum(scheduler.fallbacks.values()))
+        rows["stale_inputs"].append(scheduler.stale_reads)
+        rows["non_finite"].append(sum(self.non_finite.values()))
+        rows["target_lost_frames"].append(self.steps.lost_total())
+        self.recorder.sample(scheduler)
+        if self.hooks.observers:
+            row = {name: v[-1] for name, v in rows.items()}
+            for observer in self.hooks.observers:
+                observer.sample(scheduler, world, row)
+        totals = self.timer.totals
+        totals["logging"] = totals.get("logging", 0.0) + time.perf_counter() - t0
 
-    def lost_total() -> int:
-        return sum(f["lost"] for f in counted.values())
+    def _report(self, k: int, wall0: float) -> None:
+        """Every checkpoint_every_s the trace and metrics so far; every simulated second, progress."""
+        hooks, period = self.hooks, self.options.sample_period_s
+        if hooks.checkpoint is not None and k % max(1, int(round(hooks.checkpoint_every_s / period))) == 0:
+            flushed = self.trace()
+            hooks.checkpoint(flushed)
+            if hooks.checkpoint_metrics is not None:
+                hooks.checkpoint_metrics(self.collect(flushed, time.perf_counter() - wall0, "running"))
+        if hooks.progress is not None and k % max(1, int(round(1.0 / period))) == 0:
+            err = float("nan")
+            metric = self.binding.metric
+            if metric is not None:
+                err = float(np.linalg.norm(np.asarray(self.rows[metric.follower][-1]) - self.rows["desired"][-1]))
+            hooks.progress(self.world.time, self.options.duration_s, err)
 
-    def collect(trace: dict, wall: float, status: str) -> dict:
-        control_steps = sum(v.step for v in controls)
-        metrics = _metrics(options, binding, world, trace, wall, control_steps, counted, timer,
-                           status == "interrupted", scheduler.transitions)
+    def loop(self) -> RunResult:
+        options, hooks = self.options, self.hooks
+        n_samples = int(round(options.duration_s / options.sample_period_s))
+        wall0 = time.perf_counter()
+        if self.pacing is not None:
+            self.pacing.wall0 = wall0
+        interrupted = False
+        violation: str | None = None
+        try:
+            for k in range(1, n_samples + 1):
+                if hooks.stop is not None and hooks.stop():
+                    interrupted = True
+                    break
+                self.scheduler.run_until(int(round(k * options.sample_period_s * 1e6)), self.advance)
+                self.sample()
+                self._report(k, wall0)
+        except KeyboardInterrupt:
+            interrupted = True
+        except InvariantViolation as exc:  # --strict: the run stops at the step that broke it
+            violation = exc.report
+        for observer in hooks.observers:
+            observer.finish(self.scheduler, self.world)
+        wall = time.perf_counter() - wall0
+        return self._result(wall, interrupted, violation)
+
+    # ---- what it gives ----
+    def trace(self) -> dict:
+        return _trace(self.rows, self.recorder)
+
+    def collect(self, trace: dict, wall: float, status: str) -> dict:
+        scheduler = self.scheduler
+        control_steps = sum(v.step for v in self.controls)
+        metrics = _metrics(self.options, self.binding, self.world, trace, wall, control_steps, self.steps.counted,
+                           self.timer, status == "interrupted", scheduler.transitions)
         metrics["status"] = status
         metrics["fallbacks"] = dict(sorted(scheduler.fallbacks.items()))
         metrics["stale_inputs"] = scheduler.stale_reads
         metrics["stale_inputs_by_buffer"] = {
             _buffer_name(scheduler, el, slot): n for (el, slot), n in sorted(scheduler.stale_by_input.items())}
-        metrics["non_finite_inputs"] = dict(sorted(non_finite.items()))
-        metrics["invariants"] = monitor[0].summary() if monitor else None
+        metrics["non_finite_inputs"] = dict(sorted(self.non_finite.items()))
+        metrics["invariants"] = self.steps.monitor.summary() if self.steps.monitor is not None else None
+        faults = self.hooks.faults
         if faults is not None and hasattr(faults, "summary"):
             metrics["faults"] = faults.summary()
-        if cluster is not None:
-            metrics["processes"] = cluster.summary()
-        if options.realtime:
-            metrics["realtime"] = {"paced": True, "events": pacing["events"],
-                                   "late_events": pacing["late"], "max_lag_ms": round(pacing["max_lag_s"] * 1e3, 3),
-                                   "idle_s": round(pacing["slept_s"], 3)}
+        if self.cluster is not None:
+            metrics["processes"] = self.cluster.summary()
+        if self.pacing is not None:
+            metrics["realtime"] = self.pacing.summary()
         return metrics
 
-    def trace_now() -> dict:
-        return _trace(rows, recorder)
-
-    try:
-        for k in range(1, n_samples + 1):
-            if stop is not None and stop():
-                interrupted = True
-                break
-            scheduler.run_until(int(round(k * options.sample_period_s * 1e6)), advance)
-            t0 = time.perf_counter()
-            values = {name: _truth_value(world, t) for name, t in truth.items()}
-            desired, approach = _desired(world, scheduler, binding)
-            rows["time"].append(world.time)
-            for name in truth:
-                rows[name].append(values[name])
-            rows["desired"].append(desired)
-            rows["approach"].append(approach)
-            rows["fallbacks"].append(sum(scheduler.fallbacks.values()))
-            rows["stale_inputs"].append(scheduler.stale_reads)
-            rows["non_finite"].append(sum(non_finite.values()))
-            rows["target_lost_frames"].append(lost_total())
-            recorder.sample(scheduler)
-            if observers:
-                row = {name: v[-1] for name, v in rows.items()}
-                for observer in observers:
-                    observer.sample(scheduler, world, row)
-            timer.totals["logging"] = timer.totals.get("logging", 0.0) + time.perf_counter() - t0
-            if checkpoint is not None and k % max(1, int(round(checkpoint_every_s / options.sample_period_s))) == 0:
-                flushed = trace_now()
-                checkpoint(flushed)
-                if checkpoint_metrics is not None:
-                    checkpoint_metrics(collect(flushed, time.perf_counter() - wall0, "running"))
-            if progress is not None and k % max(1, int(round(1.0 / options.sample_period_s))) == 0:
-                err = float("nan")
-                if metric is not None:
-                    err = float(np.linalg.norm(np.asarray(rows[metric.follower][-1]) - desired))
-                progress(world.time, options.duration_s, err)
-    except KeyboardInterrupt:
-        interrupted = True
-    except InvariantViolation as exc:  # --strict: the run stops at the step that broke it
-        violation = exc.report
-    for observer in observers:
-        observer.finish(scheduler, world)
-    wall = time.perf_counter() - wall0
-    if cluster is not None:
-        cluster.finish()  # each process reports its counts and ends
-    camera_frames = {name: np.asarray(image) for name, image in
-                     ((name, _image_of(r)) for name, r in last_reading.items()) if isinstance(image, np.ndarray)}
-    trace = trace_now()
-    metrics = collect(trace, wall, "interrupted" if interrupted else "invariant violated" if violation else "completed")
-    if metric is not None and metric.kind == "waypoints":
-        metrics["final_position_error_m"], metrics["final_rotation_error_rad"] = \
-            _final_pose_error(scheduler, binding, world.pose(metric.follower))
-    return RunResult(metrics, trace, video, interrupted, camera_frames, violation)
+    def _result(self, wall: float, interrupted: bool, violation: str | None) -> RunResult:
+        if self.cluster is not None:
+            self.cluster.finish()  # each process reports its counts and ends
+        camera_frames = {name: np.asarray(image) for name, image in
+                         ((name, _image_of(r)) for name, r in self.steps.last_reading.items())
+                         if isinstance(image, np.ndarray)}
+        trace = self.trace()
+        status = "interrupted" if interrupted else "invariant violated" if violation else "completed"
+        metrics = self.collect(trace, wall, status)
+        metric = self.binding.metric
+        if metric is not None and metric.kind == "waypoints":
+            metrics["final_position_error_m"], metrics["final_rotation_error_rad"] = \
+                _final_pose_error(self.scheduler, self.binding, self.world.pose(metric.follower))
+        return RunResult(metrics, trace, self.steps.video, interrupted, camera_frames, violation)
 
 
 def _image_of(reading: Mapping) -> Any:
