@@ -198,6 +198,50 @@ class ElementHost:
             inst = self._instances[slot] = self.agent.element(slot)
         return inst
 
+    def _memory_at(self, slot: str, instant: int, fn_name: str) -> None:
+        """The element's memory for its step ``instant``: a new instant's (what the last step
+        wrote applied; one of each instant kept, for a step asked again), an earlier one's kept
+        (asked again after its inputs changed: the later ones forgotten), or the same instant's
+        again (the step sent ahead was not used: it replaces the last one)."""
+        current = self.instant[slot]
+        if instant > current:
+            memory = dict(self.memory[slot])  # (a new dict)
+            memory.update(self.pending.pop(slot, {}))
+            self.memory[slot] = memory
+            kept = self.before.setdefault(slot, {})
+            kept[instant] = memory
+            for j in [j for j in kept if j < instant - KEPT_INSTANTS]:
+                del kept[j]
+            self.instant[slot] = instant
+            self.computed[slot] = set()
+        elif instant < current:
+            kept = self.before.get(slot, {})
+            if instant not in kept:
+                raise _Rejected(f"step {instant} of {slot} after step {current}")
+            for j in [j for j in kept if j > instant]:
+                del kept[j]
+            outs = self.outs.get(slot, {})
+            for j in [j for j in outs if j >= instant]:
+                del outs[j]
+            self.memory[slot] = kept[instant]
+            self.pending.pop(slot, None)
+            self.again += 1
+            self.instant[slot] = instant
+            self.computed[slot] = set()
+        elif fn_name in self.computed.setdefault(slot, set()):
+            self.pending.pop(slot, None)
+            self.again += 1
+            self.computed[slot] = set()
+
+    def _keep(self, slot: str, instant: int, out: dict, mem: dict) -> None:
+        """What a step wrote: its memory for the element's next instant, its outputs for the steps
+        that link them (the last few instants')."""
+        self.pending.setdefault(slot, {}).update(mem)
+        outs = self.outs.setdefault(slot, {})
+        outs[instant] = {**outs[instant], **out} if instant in outs else out
+        for j in [j for j in outs if j < instant - KEPT_INSTANTS]:
+            del outs[j]
+
     def _compute(self, msg: wire.Message, slot: str, instant: int, fn_name: Any, x: Any, period: Any,
                  named: Any, now_us: Any = 0, times: Any = ()) -> tuple | bytes:
         """One element's step with its own memory: (out, mem, fallbacks, named, compute_us), or
@@ -212,36 +256,7 @@ class ElementHost:
                 or x.keys() != d.inputs.keys() or type(period) is not float or type(named) is not bool \
                 or type(now_us) is not int or not _times_ok(times, d.inputs):
             raise _Rejected(f"a step of {slot} with an unknown function or wrong inputs")
-        current = self.instant[slot]
-        if instant > current:  # a new instant: the last step's memory is i now (a new dict: the
-            memory = dict(self.memory[slot])  # one of each instant is kept, for a step asked again)
-            memory.update(self.pending.pop(slot, {}))
-            self.memory[slot] = memory
-            kept = self.before.setdefault(slot, {})
-            kept[instant] = memory
-            for j in [j for j in kept if j < instant - KEPT_INSTANTS]:
-                del kept[j]
-            self.instant[slot] = instant
-            self.computed[slot] = set()
-        elif instant < current:  # asked again for a step before the last one computed (its inputs
-            kept = self.before.get(slot, {})  # changed after it was sent ahead): from its memory then
-            if instant not in kept:
-                raise _Rejected(f"step {instant} of {slot} after step {current}")
-            for j in [j for j in kept if j > instant]:
-                del kept[j]
-            outs = self.outs.get(slot, {})
-            for j in [j for j in outs if j >= instant]:
-                del outs[j]
-            self.memory[slot] = kept[instant]
-            self.pending.pop(slot, None)
-            self.again += 1
-            self.instant[slot] = instant
-            self.computed[slot] = set()
-        elif fn_name in self.computed.setdefault(slot, set()):
-            # the same step again (the one sent ahead was not used): it replaces the last one
-            self.pending.pop(slot, None)
-            self.again += 1
-            self.computed[slot] = set()
+        self._memory_at(slot, instant, fn_name)
         self.computed[slot].add(fn_name)
         ctx = StepContext(period, FallbackCounter(), {} if named else None, now_us,
                           GivenInputTimes(times) if times else None)
@@ -256,11 +271,7 @@ class ElementHost:
         dt = time.perf_counter() - t0
         self.compute_s += dt
         self.steps += 1
-        self.pending.setdefault(slot, {}).update(mem)
-        outs = self.outs.setdefault(slot, {})
-        outs[instant] = {**outs[instant], **out} if instant in outs else out
-        for j in [j for j in outs if j < instant - KEPT_INSTANTS]:
-            del outs[j]
+        self._keep(slot, instant, out, mem)
         shared = self._shared.get(slot)
         if shared is None:
             shared = self._shared[slot] = frozenset(k for k, t in d.memory.items() if transferable(t))

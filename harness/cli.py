@@ -59,7 +59,7 @@ failed, or (--strict) a step broke an invariant, 2 usage error,
 """
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     from .faults import FAULT_HELP
 
     p = argparse.ArgumentParser(prog="spec-run", description=DESCRIPTION, epilog=EPILOG + FAULT_HELP,
@@ -129,7 +129,46 @@ def main(argv: list[str] | None = None) -> int:
                    help="send SIGKILL to process NAME at simulated time T (the fault test; repeatable)")
     p.add_argument("--no-plot", action="store_true", help="skip tracking.png")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress output")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = _parser()
     args = p.parse_args(argv)
+    chosen = _behaviour_choices(p, args)
+    size = _check_options(p, args)
+    loaded = _load(p, args, chosen)
+    if isinstance(loaded, int):
+        return loaded
+    module, world, memory = loaded
+    processes = _process_options(p, args)
+    if isinstance(processes, int):
+        return processes
+    from .experiment import RunOptions
+
+    options = RunOptions(args.behaviour, args.duration, args.settle, args.amplitude, args.frequency,
+                         size[0], size[1], args.debug, tuple(args.record), video_frames=bool(args.video), memory=memory,
+                         world=world, behaviours=chosen, monitor=not args.no_monitor,
+                         strict=args.strict, processes=processes, realtime=args.realtime)
+    plan = _fault_plan(p, args, module)
+    # SIGINT (Ctrl-C) and SIGTERM stop the run at the next sample; the handlers stay installed
+    # until every output is written, so a second signal cannot cut the writing short
+    interrupted = {"flag": False, "signal": None}
+
+    def on_signal(signum, frame):
+        interrupted["flag"] = True
+        interrupted["signal"] = interrupted["signal"] or signum
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return _run_and_write(args, module, options, plan, interrupted)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _behaviour_choices(p: argparse.ArgumentParser, args: argparse.Namespace) -> dict[str, str]:
+    """The run's behaviour (into ``args.behaviour``) and the other agents' (AGENT=NAME), returned."""
     plain = [b for b in args.behaviour if "=" not in b]
     chosen: dict[str, str] = {}
     for b in args.behaviour:
@@ -140,7 +179,11 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--behaviour: give the run's behaviour exactly once (got {', '.join(plain) or 'none'}); "
                 "other agents' are given as AGENT=NAME")
     args.behaviour = plain[0]
+    return chosen
 
+
+def _check_options(p: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[int | None, int | None]:
+    """The options that need nothing loaded, checked; the image size (None: the world file's)."""
     w = h = None
     if args.image_size is not None:
         try:
@@ -171,9 +214,13 @@ def main(argv: list[str] | None = None) -> int:
             require_rerun()
         except RerunUnavailable as exc:
             p.error(str(exc))
+    return w, h
 
+
+def _load(p: argparse.ArgumentParser, args: argparse.Namespace, chosen: dict[str, str]):
+    """The agent's module, its world and the memory --set and --offset give it, each checked;
+    an exit code when one fails."""
     from .binding import BindingError, memory_field, parse_settings
-    from .experiment import RunOptions
     from .loader import SpecError, allow_libraries, find_world, load_agent_module
 
     allow_libraries(args.allow_library)
@@ -213,6 +260,11 @@ def main(argv: list[str] | None = None) -> int:
     except (WorldError, BindingError) as exc:
         print(f"spec-run: error: {exc}", file=sys.stderr)
         return 1
+    return module, world, memory
+
+
+def _process_options(p: argparse.ArgumentParser, args: argparse.Namespace):
+    """--processes and its options (None: one process); an exit code when Zenoh is missing."""
     processes = None
     if args.processes is None:
         used = [o for o, v in (("--zenoh-listen", args.zenoh_listen), ("--zenoh-connect", args.zenoh_connect),
@@ -242,34 +294,21 @@ def main(argv: list[str] | None = None) -> int:
         processes = ProcessOptions(args.path, args.agent, args.processes, tuple(args.zenoh_listen),
                                    tuple(args.zenoh_connect), args.zenoh_key, tuple(args.remote_process),
                                    args.process_timeout, args.startup_timeout, tuple(args.allow_library), tuple(kills))
-    options = RunOptions(args.behaviour, args.duration, args.settle, args.amplitude, args.frequency,
-                         w, h, args.debug, tuple(args.record), video_frames=bool(args.video), memory=memory,
-                         world=world, behaviours=chosen, monitor=not args.no_monitor,
-                         strict=args.strict, processes=processes, realtime=args.realtime)
-    plan = None
-    if args.fault:
-        from .faults import FaultPlan, FaultSyntaxError
+    return processes
 
-        try:
-            plan = FaultPlan(args.fault, seed=args.fault_seed)
-            plan.check(module.AGENT)
-        except FaultSyntaxError as exc:
-            p.error(str(exc))
 
-    # SIGINT (Ctrl-C) and SIGTERM stop the run at the next sample; the handlers stay installed
-    # until every output is written, so a second signal cannot cut the writing short
-    interrupted = {"flag": False, "signal": None}
+def _fault_plan(p: argparse.ArgumentParser, args: argparse.Namespace, module):
+    """The faults --fault asks for, checked against the agent (None: none)."""
+    if not args.fault:
+        return None
+    from .faults import FaultPlan, FaultSyntaxError
 
-    def on_signal(signum, frame):
-        interrupted["flag"] = True
-        interrupted["signal"] = interrupted["signal"] or signum
-
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        return _run_and_write(args, module, options, plan, interrupted)
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        plan = FaultPlan(args.fault, seed=args.fault_seed)
+        plan.check(module.AGENT)
+    except FaultSyntaxError as exc:
+        p.error(str(exc))
+    return plan
 
 
 def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
@@ -318,49 +357,8 @@ def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
         write_video(Path(args.video), result.video)
     m = result.metrics
     if not args.quiet:
-        rms = m["rms_error_m"]
-        print(f"spec-run: {'interrupted, ' if result.interrupted else ''}wrote {out}/metrics.json, trace.npz"
-              + ("" if args.no_plot else ", tracking.png, cameras.png")
-              + (f" and {args.rerun} (open it with: rerun {args.rerun})" if args.rerun else ""), file=sys.stderr)
-        if rms is not None:
-            print(f"  RMS error {rms * 1000:.1f} mm, max {m['max_error_m'] * 1000:.1f} mm after {args.settle:g} s; "
-                  f"final {m['final_error_m'] * 1000:.1f} mm; real-time factor {m['realtime_factor']}x; "
-                  f"target lost in {m['target_lost_frames']} of {m['frames']} frames", file=sys.stderr)
-        for tr in m.get("transitions", ()):
-            print(f"  {tr['time_s']:7.3f} s: {tr['from']} -> {tr['to']} ({tr['condition']}, {tr['where']})",
-                  file=sys.stderr)
-        for site, n in m["fallbacks"].items():
-            print(f"  {site}: fell back {n} times (??)", file=sys.stderr)
-        if m["stale_inputs"]:
-            print(f"  stale inputs (older than their limit): {m['stale_inputs_by_buffer']}", file=sys.stderr)
-        if m["non_finite_inputs"]:
-            print(f"  non-finite inputs: {m['non_finite_inputs']}", file=sys.stderr)
-        if "processes" in m:
-            pm = m["processes"]
-            lat = pm["message_latency_ms"]
-            print(f"  processes ({pm['mode']}, Zenoh {', '.join(pm['endpoints'])}, key {pm['key']}): "
-                  + ", ".join(f"{q['name']} ({', '.join(q['elements'])})" for q in pm["processes"])
-                  + (f"; per-message latency median {lat['median']:.3f} ms, p99 {lat['p99']:.3f} ms" if lat else ""),
-                  file=sys.stderr)
-            for lost in pm["lost"]:
-                print(f"  lost process {lost['process']} (agent {lost['agent']}: {', '.join(lost['elements'])}) at "
-                      f"{lost['time_s']:.3f} s: {lost['reason']}", file=sys.stderr)
-            if pm["rejected_messages"]:
-                print(f"  rejected messages: {pm['rejected_messages']}", file=sys.stderr)
-        if "faults" in m:
-            mc = m["faults"]["motor_commands"]
-            print(f"  faults injected: {m['faults']['injected']}; motor commands: {mc['count']}, "
-                  f"{mc['non_finite']} non-finite, {mc['out_of_limits']} out of limits", file=sys.stderr)
-        for line in pacing_summary(m):
+        for line in summary_lines(args, out, result):
             print(line, file=sys.stderr)
-        invariants = m.get("invariants") or {}
-        if invariants:
-            broken = {k: v for k, v in invariants.items() if v["violations"]}
-            print(f"  invariants: {len(invariants)} monitored, "
-                  f"{sum(v['checked'] for v in invariants.values())} checks, {len(broken)} violated", file=sys.stderr)
-            for k, v in broken.items():
-                print(f"  {v['where']}: {k} violated {v['violations']} times of {v['checked']}, first at "
-                      f"{v['first_time_s']} s", file=sys.stderr)
     warning = pacing_warning(m)
     if warning is not None:  # asked for and not delivered: said even with --quiet
         print(warning, file=sys.stderr)
@@ -370,6 +368,57 @@ def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
     if not result.interrupted:
         return 0
     return 143 if interrupted["signal"] == signal.SIGTERM else 130
+
+
+def summary_lines(args: argparse.Namespace, out: Path, result) -> list[str]:
+    """What spec-run says of a run it wrote: the files, the error figures, the switches of
+    behaviour, the fallbacks and odd inputs, the processes, faults, pacing and invariants."""
+    m = result.metrics
+    lines = [f"spec-run: {'interrupted, ' if result.interrupted else ''}wrote {out}/metrics.json, trace.npz"
+             + ("" if args.no_plot else ", tracking.png, cameras.png")
+             + (f" and {args.rerun} (open it with: rerun {args.rerun})" if args.rerun else "")]
+    rms = m["rms_error_m"]
+    if rms is not None:
+        lines.append(f"  RMS error {rms * 1000:.1f} mm, max {m['max_error_m'] * 1000:.1f} mm after {args.settle:g} s; "
+                     f"final {m['final_error_m'] * 1000:.1f} mm; real-time factor {m['realtime_factor']}x; "
+                     f"target lost in {m['target_lost_frames']} of {m['frames']} frames")
+    lines += [f"  {tr['time_s']:7.3f} s: {tr['from']} -> {tr['to']} ({tr['condition']}, {tr['where']})"
+              for tr in m.get("transitions", ())]
+    lines += [f"  {site}: fell back {n} times (??)" for site, n in m["fallbacks"].items()]
+    if m["stale_inputs"]:
+        lines.append(f"  stale inputs (older than their limit): {m['stale_inputs_by_buffer']}")
+    if m["non_finite_inputs"]:
+        lines.append(f"  non-finite inputs: {m['non_finite_inputs']}")
+    if "processes" in m:
+        lines += _processes_lines(m["processes"])
+    if "faults" in m:
+        mc = m["faults"]["motor_commands"]
+        lines.append(f"  faults injected: {m['faults']['injected']}; motor commands: {mc['count']}, "
+                     f"{mc['non_finite']} non-finite, {mc['out_of_limits']} out of limits")
+    return lines + pacing_summary(m) + _invariant_lines(m.get("invariants") or {})
+
+
+def _processes_lines(pm: dict) -> list[str]:
+    lat = pm["message_latency_ms"]
+    lines = [f"  processes ({pm['mode']}, Zenoh {', '.join(pm['endpoints'])}, key {pm['key']}): "
+             + ", ".join(f"{q['name']} ({', '.join(q['elements'])})" for q in pm["processes"])
+             + (f"; per-message latency median {lat['median']:.3f} ms, p99 {lat['p99']:.3f} ms" if lat else "")]
+    lines += [f"  lost process {lost['process']} (agent {lost['agent']}: {', '.join(lost['elements'])}) at "
+              f"{lost['time_s']:.3f} s: {lost['reason']}" for lost in pm["lost"]]
+    if pm["rejected_messages"]:
+        lines.append(f"  rejected messages: {pm['rejected_messages']}")
+    return lines
+
+
+def _invariant_lines(invariants: dict) -> list[str]:
+    if not invariants:
+        return []
+    broken = {k: v for k, v in invariants.items() if v["violations"]}
+    lines = [f"  invariants: {len(invariants)} monitored, "
+             f"{sum(v['checked'] for v in invariants.values())} checks, {len(broken)} violated"]
+    lines += [f"  {v['where']}: {k} violated {v['violations']} times of {v['checked']}, first at "
+              f"{v['first_time_s']} s" for k, v in broken.items()]
+    return lines
 
 
 #: the share of --realtime's events over 1 ms late from which a run is said to have fallen behind

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -664,97 +665,95 @@ def parse_fault(text: str, seed: int = 0) -> Fault:
         raise FaultSyntaxError(f"fault {text!r}: {exc}") from None
 
 
+@dataclass(frozen=True)
+class _FaultSyntax:
+    """How a fault is written (``usage``, with ``fewest`` to ``most`` arguments after its name)
+    and what builds it: ``make(text, name, args, seed)``."""
+
+    usage: str
+    fewest: int
+    most: int
+    make: Callable[[str, str, list[str], int], Fault]
+
+
+def _opt_window(args: list[str], i: int) -> tuple[float, float]:
+    return _window(args[i]) if len(args) > i else (0.0, math.inf)
+
+
+def _bad_increment() -> np.ndarray:
+    bad = np.eye(4)
+    bad[:3, :3] *= 1.5
+    bad.setflags(write=False)
+    return bad
+
+
+def _fill(name: str) -> float:
+    return math.nan if name.startswith("nan") else math.inf
+
+
+def _non_finite_input(text: str, name: str, args: list[str]) -> Fault:
+    fill = _fill(name)
+    return ReplaceInput(text, _window(args[1]), (args[0],), lambda v: non_finite_like(v, fill))
+
+
+#: every fault by name, in the order FAULT_HELP lists them (a buffer name never contains ':')
+_FAULTS: dict[str, _FaultSyntax] = {
+    "drop": _FaultSyntax("drop:P[:WINDOW]", 1, 2, lambda t, n, a, seed: DropFrames(
+        t, _real(a[0], "a probability", 0.0, 1.0), _opt_window(a, 1), seed)),
+    "burst": _FaultSyntax("burst:WINDOW", 1, 1, lambda t, n, a, seed: DropFrames(t, 1.0, _window(a[0]), seed)),
+    "blind": _FaultSyntax("blind:CAMERA:WINDOW", 2, 2, lambda t, n, a, seed: Blind(t, a[0], _window(a[1]))),
+    "noise": _FaultSyntax("noise:SIGMA[:WINDOW]", 1, 2, lambda t, n, a, seed: ImageNoise(
+        t, _real(a[0], "a standard deviation in grey levels", 0.0, 255.0), _opt_window(a, 1), seed)),
+    "speckle": _FaultSyntax("speckle:P[:WINDOW]", 1, 2, lambda t, n, a, seed: Speckle(
+        t, _real(a[0], "a fraction of pixels", 0.0, 1.0), _opt_window(a, 1), seed)),
+    "nan-camera": _FaultSyntax("nan-camera:WINDOW", 1, 1,
+                               lambda t, n, a, seed: NonFiniteIntrinsics(t, _window(a[0]))),
+    "occlude": _FaultSyntax("occlude:WINDOW", 1, 1, lambda t, n, a, seed: Occlude(t, _window(a[0]))),
+    "out-of-view": _FaultSyntax("out-of-view:WINDOW[:DX,DY,DZ]", 1, 2, lambda t, n, a, seed: MoveBall(
+        t, _window(a[0]), _vec(a[1]) if len(a) > 1 else np.array([2.0, 0.0, 0.0]), keep=False)),
+    "runaway": _FaultSyntax("runaway:WINDOW[:DX,DY,DZ]", 1, 2, lambda t, n, a, seed: MoveBall(
+        t, _window(a[0]), _vec(a[1]) if len(a) > 1 else np.array([0.0, 0.5, 0.0]), keep=True)),
+    "decoy": _FaultSyntax("decoy:WINDOW[:R[:DX,DY,DZ]]", 1, 3, lambda t, n, a, seed: Decoy(
+        t, _window(a[0]), _real(a[1], "a radius", 1e-4, 1.0) if len(a) > 1 else 0.015,
+        offset=_vec(a[2]) if len(a) > 2 else np.array([0.09, 0.0, 0.0]))),
+    "decoy-at": _FaultSyntax("decoy-at:WINDOW:X,Y,Z[:R]", 2, 3, lambda t, n, a, seed: Decoy(
+        t, _window(a[0]), _real(a[2], "a radius", 1e-4, 1.0) if len(a) > 2 else 0.03, position=_vec(a[1]))),
+    **{name: _FaultSyntax(f"{name}:WINDOW", 1, 1, lambda t, n, a, seed: EncoderFault(t, _window(a[0]), _fill(n)))
+       for name in ("nan-encoders", "inf-encoders")},
+    "stale-encoders": _FaultSyntax("stale-encoders:WINDOW", 1, 1, lambda t, n, a, seed: StaleInput(
+        t, _window(a[0]), route=ROUTES[n])),
+    **{name: _FaultSyntax(f"{name}:WINDOW", 1, 1, lambda t, n, a, seed: ReplaceInput(
+        t, _window(a[0]), (), lambda v: non_finite_like(v, math.nan), route=ROUTES[n]))
+       for name in ("nan-target", "nan-pose", "nan-increment")},
+    **{name: _FaultSyntax(f"{name}:ELEMENT.BUFFER:WINDOW", 2, 2, lambda t, n, a, seed: _non_finite_input(t, n, a))
+       for name in ("nan", "inf")},
+    "stale": _FaultSyntax("stale:ELEMENT.BUFFER:WINDOW", 2, 2, lambda t, n, a, seed: StaleInput(
+        t, _window(a[1]), (a[0],))),
+    "freeze": _FaultSyntax("freeze:ELEMENT:WINDOW", 2, 2, lambda t, n, a, seed: Freeze(t, _window(a[1]), a[0])),
+    "unreachable": _FaultSyntax("unreachable:WINDOW", 1, 1, lambda t, n, a, seed: DriveEffector(
+        t, _window(a[0]), increment=_increment((0.0, 0.0, -2.0)))),
+    "singular": _FaultSyntax("singular:WINDOW", 1, 1, lambda t, n, a, seed: SingularPose(t, _window(a[0]))),
+    # at the ready pose E x = 0 x and E z = -0 z: outward and upward, along the upper arm's reach
+    "stretch": _FaultSyntax("stretch:WINDOW", 1, 1, lambda t, n, a, seed: DriveEffector(
+        t, _window(a[0]), velocity=0.25 * np.array([1.0, 0.0, -1.0]) / math.sqrt(2.0))),
+    "joint-limit": _FaultSyntax("joint-limit:WINDOW", 1, 1, lambda t, n, a, seed: DriveEffector(
+        t, _window(a[0]), velocity=np.zeros(3), angular=np.array([0.0, 0.0, 3.0]))),
+    "bad-increment": _FaultSyntax("bad-increment:WINDOW", 1, 1, lambda t, n, a, seed: DriveEffector(
+        t, _window(a[0]), increment=_bad_increment())),
+    "push": _FaultSyntax("push:WINDOW:VX,VY,VZ[:WX,WY,WZ]", 2, 3, lambda t, n, a, seed: DriveEffector(
+        t, _window(a[0]), velocity=_vec(a[1]), angular=_vec(a[2]) if len(a) > 2 else None)),
+}
+
+
 def _parse_fault(text: str, seed: int = 0) -> Fault:
     name, _, rest = text.strip().partition(":")
     args = rest.split(":") if rest else []
-    # a buffer name may not contain ':' (symbols never do), so splitting on ':' is safe
-
-    def need(n_min: int, n_max: int, usage: str) -> None:
-        if not n_min <= len(args) <= n_max:
-            raise FaultSyntaxError(f"fault {text!r}: usage {usage}")
-
-    def opt_window(i: int):
-        return _window(args[i]) if len(args) > i else (0.0, math.inf)
-
-    if name == "drop":
-        need(1, 2, "drop:P[:WINDOW]")
-        return DropFrames(text, _real(args[0], "a probability", 0.0, 1.0), opt_window(1), seed)
-    if name == "burst":
-        need(1, 1, "burst:WINDOW")
-        return DropFrames(text, 1.0, _window(args[0]), seed)
-    if name == "blind":
-        need(2, 2, "blind:CAMERA:WINDOW")
-        return Blind(text, args[0], _window(args[1]))
-    if name == "noise":
-        need(1, 2, "noise:SIGMA[:WINDOW]")
-        return ImageNoise(text, _real(args[0], "a standard deviation in grey levels", 0.0, 255.0), opt_window(1), seed)
-    if name == "speckle":
-        need(1, 2, "speckle:P[:WINDOW]")
-        return Speckle(text, _real(args[0], "a fraction of pixels", 0.0, 1.0), opt_window(1), seed)
-    if name == "nan-camera":
-        need(1, 1, "nan-camera:WINDOW")
-        return NonFiniteIntrinsics(text, _window(args[0]))
-    if name == "occlude":
-        need(1, 1, "occlude:WINDOW")
-        return Occlude(text, _window(args[0]))
-    if name in ("out-of-view", "runaway"):
-        need(1, 2, f"{name}:WINDOW[:DX,DY,DZ]")
-        default = np.array([2.0, 0.0, 0.0]) if name == "out-of-view" else np.array([0.0, 0.5, 0.0])
-        return MoveBall(text, _window(args[0]), _vec(args[1]) if len(args) > 1 else default, keep=name == "runaway")
-    if name == "decoy":
-        need(1, 3, "decoy:WINDOW[:R[:DX,DY,DZ]]")
-        return Decoy(text, _window(args[0]), _real(args[1], "a radius", 1e-4, 1.0) if len(args) > 1 else 0.015,
-                     offset=_vec(args[2]) if len(args) > 2 else np.array([0.09, 0.0, 0.0]))
-    if name == "decoy-at":
-        need(2, 3, "decoy-at:WINDOW:X,Y,Z[:R]")
-        return Decoy(text, _window(args[0]), _real(args[2], "a radius", 1e-4, 1.0) if len(args) > 2 else 0.03,
-                     position=_vec(args[1]))
-    if name in ("nan-encoders", "inf-encoders"):
-        need(1, 1, f"{name}:WINDOW")
-        return EncoderFault(text, _window(args[0]), math.nan if name == "nan-encoders" else math.inf)
-    if name == "stale-encoders":
-        need(1, 1, "stale-encoders:WINDOW")
-        return StaleInput(text, _window(args[0]), route=ROUTES[name])
-    if name in ("nan-target", "nan-pose", "nan-increment"):
-        need(1, 1, f"{name}:WINDOW")
-        return ReplaceInput(text, _window(args[0]), (), lambda v: non_finite_like(v, math.nan), route=ROUTES[name])
-    if name in ("nan", "inf"):
-        need(2, 2, f"{name}:ELEMENT.BUFFER:WINDOW")
-        fill = math.nan if name == "nan" else math.inf
-        return ReplaceInput(text, _window(args[1]), (args[0],), lambda v: non_finite_like(v, fill))
-    if name == "stale":
-        need(2, 2, "stale:ELEMENT.BUFFER:WINDOW")
-        return StaleInput(text, _window(args[1]), (args[0],))
-    if name == "freeze":
-        need(2, 2, "freeze:ELEMENT:WINDOW")
-        return Freeze(text, _window(args[1]), args[0])
-    if name == "unreachable":
-        need(1, 1, "unreachable:WINDOW")
-        return DriveEffector(text, _window(args[0]), increment=_increment((0.0, 0.0, -2.0)))
-    if name == "singular":
-        need(1, 1, "singular:WINDOW")
-        return SingularPose(text, _window(args[0]))
-    if name == "stretch":
-        need(1, 1, "stretch:WINDOW")
-        # at the ready pose E x = 0 x and E z = -0 z: outward and upward, along the upper arm's reach
-        return DriveEffector(text, _window(args[0]), velocity=0.25 * np.array([1.0, 0.0, -1.0]) / math.sqrt(2.0))
-    if name == "joint-limit":
-        need(1, 1, "joint-limit:WINDOW")
-        return DriveEffector(text, _window(args[0]), velocity=np.zeros(3), angular=np.array([0.0, 0.0, 3.0]))
-    if name == "bad-increment":
-        need(1, 1, "bad-increment:WINDOW")
-        bad = np.eye(4)
-        bad[:3, :3] *= 1.5
-        bad.setflags(write=False)
-        return DriveEffector(text, _window(args[0]), increment=bad)
-    if name == "push":
-        need(2, 3, "push:WINDOW:VX,VY,VZ[:WX,WY,WZ]")
-        return DriveEffector(text, _window(args[0]), velocity=_vec(args[1]),
-                             angular=_vec(args[2]) if len(args) > 2 else None)
-    raise FaultSyntaxError(f"unknown fault {name!r} in {text!r}; known: {', '.join(FAULT_NAMES)}")
+    syntax = _FAULTS.get(name)
+    if syntax is None:
+        raise FaultSyntaxError(f"unknown fault {name!r} in {text!r}; known: {', '.join(FAULT_NAMES)}")
+    if not syntax.fewest <= len(args) <= syntax.most:
+        raise FaultSyntaxError(f"fault {text!r}: usage {syntax.usage}")
+    return syntax.make(text, name, args, seed)
 
 
-FAULT_NAMES = ("drop", "burst", "blind", "noise", "speckle", "nan-camera", "occlude", "out-of-view", "runaway", "decoy",
-               "decoy-at", "nan-encoders", "inf-encoders", "stale-encoders", "nan-target", "nan-pose",
-               "nan-increment", "nan", "inf", "stale", "freeze", "unreachable", "singular", "stretch",
-               "joint-limit", "bad-increment", "push")
+FAULT_NAMES = tuple(_FAULTS)
