@@ -10,7 +10,9 @@ import math
 import pathlib
 import tomllib
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Mapping, TypeVar
+
+_T = TypeVar("_T")
 
 __all__ = ["WorldError", "WorldDescription", "load_world", "DEFAULT_WORLD"]
 
@@ -190,6 +192,11 @@ class _Table:
         if extra:
             raise self.fail(f"unknown key{'s' if len(extra) > 1 else ''} {', '.join(map(repr, extra))}")
 
+    def read(self, value: _T) -> _T:
+        """``value``, built from this table, once no key of the table is left unread (:meth:`done`)."""
+        self.done()
+        return value
+
 
 def _tables(top: _Table, item: str) -> dict[str, _Table]:
     section = top.get(item, dict, {})
@@ -215,23 +222,35 @@ def load_world(path: str | pathlib.Path | None = None) -> WorldDescription:
     mjcf = (path.parent / top.get("mjcf", str, what="the MJCF scene, relative to this file")).resolve()
     if not mjcf.is_file():
         raise top.fail(f"no MJCF file {mjcf}", "mjcf")
+    drives, cameras, sensors = _devices(top)
+    kinematics = {model: t.read(KinematicsSpec(model, t.get("root", str), t.names("joints"), t.get("frame", str)))
+                  for model, t in _tables(top, "kinematics").items()}
+    machines = {mach: _machine(mach, t) for mach, t in _tables(top, "machines").items()}
+    truth = {q: _truth(q, t) for q, t in _tables(top, "truth").items()}
+    metrics = {behaviour: _metric(behaviour, t, truth) for behaviour, t in _tables(top, "metrics").items()}
+    faults = _fault_targets(top, data, truth)
+    calibration = []
+    for i, entry in enumerate(top.get("calibration", list, [])):
+        t = _Table(path, f"calibration #{i + 1}", entry)
+        calibration.append(t.read(CalibrationSpec(t.get("spec", str), t.get("world", str),
+                                                  t.get("tolerance", float, 1e-6))))
+    top.done()
+    clash = {d for d in drives if d in cameras or d in sensors} | {d for d in cameras if d in sensors}
+    if clash:
+        raise top.fail(f"device names used twice: {sorted(clash)}", "devices")
+    return WorldDescription(path, name, mjcf, drives, cameras, sensors, kinematics, machines, truth,
+                            metrics, faults, tuple(calibration))
 
+
+def _devices(top: "_Table") -> tuple[dict[str, JointDriveSpec], dict[str, CameraSpec], dict[str, SensorSpec]]:
+    """[devices.NAME]: the joint drives, cameras and sensors, by device name."""
     drives: dict[str, JointDriveSpec] = {}
     cameras: dict[str, CameraSpec] = {}
     sensors: dict[str, SensorSpec] = {}
     for dev, t in _tables(top, "devices").items():
         kind = t.get("kind", str, what="joint_drive, camera or sensors")
         if kind == "joint_drive":
-            joints = t.names("joints")
-            actuators = t.names("actuators")
-            if len(actuators) != len(joints):
-                raise t.fail(f"{len(actuators)} actuators for {len(joints)} joints", "actuators")
-            servo = t.get("servo", str, "stream")
-            if servo not in SERVO_MODELS:
-                raise t.fail(f"unknown servo model {servo!r}; one of {', '.join(SERVO_MODELS)}", "servo")
-            drives[dev] = JointDriveSpec(dev, joints, actuators,
-                                         t.numbers("offset", (0.0,) * len(joints), len(joints)), servo,
-                                         t.numbers("initial", (0.0,) * len(joints), len(joints)))
+            drives[dev] = _joint_drive(dev, t)
         elif kind == "camera":
             width, height = t.get("width", int, 320), t.get("height", int, 240)
             if width <= 0 or height <= 0:
@@ -242,74 +261,65 @@ def load_world(path: str | pathlib.Path | None = None) -> WorldDescription:
         else:
             raise t.fail(f"unknown device kind {kind!r}; one of joint_drive, camera, sensors", "kind")
         t.done()
+    return drives, cameras, sensors
 
-    kinematics = {}
-    for model, t in _tables(top, "kinematics").items():
-        kinematics[model] = KinematicsSpec(model, t.get("root", str), t.names("joints"), t.get("frame", str))
-        t.done()
 
-    machines = {}
-    for mach, t in _tables(top, "machines").items():
-        law = t.get("law", str)
-        if law not in MACHINE_LAWS:
-            raise t.fail(f"unknown law {law!r}; one of {', '.join(MACHINE_LAWS)}", "law")
-        params = {p: t.get(p, float) for p in MACHINE_LAWS[law]}
-        machines[mach] = MachineSpec(mach, law, t.get("joint", str), t.get("actuator", str), params)
-        t.done()
+def _joint_drive(dev: str, t: "_Table") -> JointDriveSpec:
+    joints = t.names("joints")
+    actuators = t.names("actuators")
+    if len(actuators) != len(joints):
+        raise t.fail(f"{len(actuators)} actuators for {len(joints)} joints", "actuators")
+    servo = t.get("servo", str, "stream")
+    if servo not in SERVO_MODELS:
+        raise t.fail(f"unknown servo model {servo!r}; one of {', '.join(SERVO_MODELS)}", "servo")
+    return JointDriveSpec(dev, joints, actuators, t.numbers("offset", (0.0,) * len(joints), len(joints)), servo,
+                          t.numbers("initial", (0.0,) * len(joints), len(joints)))
 
-    truth = {}
-    for q, t in _tables(top, "truth").items():
-        given = [k for k in ("geom", "body", "site", "joint") if k in t.data]
-        if len(given) != 1:
-            raise t.fail("needs exactly one of geom, body, site, joint")
-        truth[q] = TruthSpec(q, given[0], t.get(given[0], str))
-        t.done()
 
-    metrics = {}
-    for behaviour, t in _tables(top, "metrics").items():
-        kind = t.get("kind", str)
-        if kind not in METRIC_KINDS:
-            raise t.fail(f"unknown metric kind {kind!r}; one of {', '.join(METRIC_KINDS)}", "kind")
-        follower = t.get("follower", str)
-        if kind == "tracking":
-            m = MetricSpec(behaviour, kind, follower, target=t.get("target", str),
-                           offset=t.get("offset", str, None))
-        else:
-            m = MetricSpec(behaviour, kind, follower, trajectory=t.get("trajectory", str),
-                           index=t.get("index", str))
-        for item in ("follower", "target"):
-            ref = getattr(m, item)
-            if ref is not None and ref not in truth:
-                raise t.fail(f"{ref!r} is not a [truth] quantity (known: {', '.join(truth) or 'none'})", item)
-        if truth[m.follower].shape != "pose":
-            raise t.fail(f"the follower {m.follower!r} must be a pose (a site or body)", "follower")
-        if m.target is not None and truth[m.target].shape == "scalar":
-            raise t.fail(f"the target {m.target!r} must be a point or pose", "target")
-        metrics[behaviour] = m
-        t.done()
+def _machine(mach: str, t: "_Table") -> MachineSpec:
+    law = t.get("law", str)
+    if law not in MACHINE_LAWS:
+        raise t.fail(f"unknown law {law!r}; one of {', '.join(MACHINE_LAWS)}", "law")
+    params = {p: t.get(p, float) for p in MACHINE_LAWS[law]}
+    return t.read(MachineSpec(mach, law, t.get("joint", str), t.get("actuator", str), params))
 
-    faults = FaultTargets()
+
+def _truth(q: str, t: "_Table") -> TruthSpec:
+    given = [k for k in ("geom", "body", "site", "joint") if k in t.data]
+    if len(given) != 1:
+        raise t.fail("needs exactly one of geom, body, site, joint")
+    return t.read(TruthSpec(q, given[0], t.get(given[0], str)))
+
+
+def _metric(behaviour: str, t: "_Table", truth: Mapping[str, TruthSpec]) -> MetricSpec:
+    kind = t.get("kind", str)
+    if kind not in METRIC_KINDS:
+        raise t.fail(f"unknown metric kind {kind!r}; one of {', '.join(METRIC_KINDS)}", "kind")
+    follower = t.get("follower", str)
+    if kind == "tracking":
+        m = MetricSpec(behaviour, kind, follower, target=t.get("target", str), offset=t.get("offset", str, None))
+    else:
+        m = MetricSpec(behaviour, kind, follower, trajectory=t.get("trajectory", str), index=t.get("index", str))
+    for item in ("follower", "target"):
+        ref = getattr(m, item)
+        if ref is not None and ref not in truth:
+            raise t.fail(f"{ref!r} is not a [truth] quantity (known: {', '.join(truth) or 'none'})", item)
+    if truth[m.follower].shape != "pose":
+        raise t.fail(f"the follower {m.follower!r} must be a pose (a site or body)", "follower")
+    if m.target is not None and truth[m.target].shape == "scalar":
+        raise t.fail(f"the target {m.target!r} must be a point or pose", "target")
+    return t.read(m)
+
+
+def _fault_targets(top: "_Table", data: Mapping[str, Any], truth: Mapping[str, TruthSpec]) -> FaultTargets:
     top.used.add("faults")
-    if "faults" in data:
-        t = _Table(path, "faults", data["faults"])
-        target = t.get("target", str, None)
-        if target is not None and (target not in truth or truth[target].kind != "geom"):
-            raise t.fail(f"{target!r} must be a [truth] quantity given by a geom", "target")
-        singular = t.get("singular", dict, {})
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in singular.values()):
-            raise t.fail("must map joint names to positions", "singular")
-        faults = FaultTargets(target, t.get("decoy", str, None), {j: float(v) for j, v in singular.items()})
-        t.done()
-
-    calibration = []
-    for i, entry in enumerate(top.get("calibration", list, [])):
-        t = _Table(path, f"calibration #{i + 1}", entry)
-        calibration.append(CalibrationSpec(t.get("spec", str), t.get("world", str), t.get("tolerance", float, 1e-6)))
-        t.done()
-    top.done()
-
-    clash = {d for d in drives if d in cameras or d in sensors} | {d for d in cameras if d in sensors}
-    if clash:
-        raise top.fail(f"device names used twice: {sorted(clash)}", "devices")
-    return WorldDescription(path, name, mjcf, drives, cameras, sensors, kinematics, machines, truth,
-                            metrics, faults, tuple(calibration))
+    if "faults" not in data:
+        return FaultTargets()
+    t = _Table(top.path, "faults", data["faults"])
+    target = t.get("target", str, None)
+    if target is not None and (target not in truth or truth[target].kind != "geom"):
+        raise t.fail(f"{target!r} must be a [truth] quantity given by a geom", "target")
+    singular = t.get("singular", dict, {})
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in singular.values()):
+        raise t.fail("must map joint names to positions", "singular")
+    return t.read(FaultTargets(target, t.get("decoy", str, None), {j: float(v) for j, v in singular.items()}))
