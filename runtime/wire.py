@@ -386,65 +386,81 @@ def _get(buf: bytes, pos: int, depth: int) -> tuple[Any, int]:
     if tag == _NONE:
         return None, pos
     if tag == _RECORD or tag == _MAP:
-        (n,) = _U32.unpack_from(buf, pos)
-        if n and depth >= _MAX_DEPTH:
-            raise WireError("value nested too deeply")
-        pos += 4
-        size = len(buf)
-        if n > size - pos:  # every field takes at least a byte
-            raise WireError(f"truncated: a record of {n} fields")
-        fields: dict[str, Any] = {}
-        names = _NAMES
-        depth += 1
-        for _ in range(n):
-            (length,) = _U32.unpack_from(buf, pos)
-            end = pos + 4 + length
-            if end > size:
-                raise WireError(f"truncated: a text of {length} bytes at {pos + 4}")
-            raw = buf[pos + 4:end]
-            k = names.get(raw)
-            if k is None:
-                k = raw.decode("utf-8")
-                if len(names) < 4096:
-                    names[raw] = k
-            if k in fields:
-                raise WireError(f"field {k!r} twice")
-            t = buf[end]  # (the commonest field values without a call of their own)
-            if t == _ARRAY:
-                fields[k], pos = _get_array(buf, end + 1)
-            elif t == _FLOAT:
-                fields[k] = _F64.unpack_from(buf, end + 1)[0]
-                pos = end + 9
-            elif t == _NONE:
-                fields[k] = None
-                pos = end + 1
-            else:
-                fields[k], pos = _get(buf, end, depth)
+        fields, pos = _get_fields(buf, pos, depth)
         return (Record.of(fields) if tag == _RECORD else fields), pos
     if tag == _INT:
         return _I64.unpack_from(buf, pos)[0], pos + 8
     if tag == _TUPLE:
-        (n,) = _U32.unpack_from(buf, pos)  # struct.error when truncated (a WireError in decode)
-        if n and depth >= _MAX_DEPTH:
-            raise WireError("value nested too deeply")
-        pos += 4
-        if n > len(buf) - pos:  # every item takes at least a byte
-            raise WireError(f"truncated: a tuple of {n} items")
-        items = []
-        depth += 1
-        for _ in range(n):
-            t = buf[pos]
-            if t == _STR:
-                item, pos = _text(buf, pos + 1)
-            elif t == _INT:
-                item = _I64.unpack_from(buf, pos + 1)[0]
-                pos += 9
-            else:
-                item, pos = _get(buf, pos, depth)
-            items.append(item)
-        return tuple(items), pos
+        return _get_tuple(buf, pos, depth)
     if tag == _FALSE or tag == _TRUE:
         return tag == _TRUE, pos
+    return _get_rare(tag, buf, pos)
+
+
+def _get_fields(buf: bytes, pos: int, depth: int) -> tuple[dict[str, Any], int]:
+    """A record's or map's fields (after its tag)."""
+    (n,) = _U32.unpack_from(buf, pos)
+    if n and depth >= _MAX_DEPTH:
+        raise WireError("value nested too deeply")
+    pos += 4
+    size = len(buf)
+    if n > size - pos:  # every field takes at least a byte
+        raise WireError(f"truncated: a record of {n} fields")
+    fields: dict[str, Any] = {}
+    names = _NAMES
+    depth += 1
+    for _ in range(n):
+        (length,) = _U32.unpack_from(buf, pos)
+        end = pos + 4 + length
+        if end > size:
+            raise WireError(f"truncated: a text of {length} bytes at {pos + 4}")
+        raw = buf[pos + 4:end]
+        k = names.get(raw)
+        if k is None:
+            k = raw.decode("utf-8")
+            if len(names) < 4096:
+                names[raw] = k
+        if k in fields:
+            raise WireError(f"field {k!r} twice")
+        t = buf[end]  # (the commonest field values without a call of their own)
+        if t == _ARRAY:
+            fields[k], pos = _get_array(buf, end + 1)
+        elif t == _FLOAT:
+            fields[k] = _F64.unpack_from(buf, end + 1)[0]
+            pos = end + 9
+        elif t == _NONE:
+            fields[k] = None
+            pos = end + 1
+        else:
+            fields[k], pos = _get(buf, end, depth)
+    return fields, pos
+
+
+def _get_tuple(buf: bytes, pos: int, depth: int) -> tuple[tuple, int]:
+    """A tuple's items (after its tag)."""
+    (n,) = _U32.unpack_from(buf, pos)  # struct.error when truncated (a WireError in decode)
+    if n and depth >= _MAX_DEPTH:
+        raise WireError("value nested too deeply")
+    pos += 4
+    if n > len(buf) - pos:  # every item takes at least a byte
+        raise WireError(f"truncated: a tuple of {n} items")
+    items = []
+    depth += 1
+    for _ in range(n):
+        t = buf[pos]
+        if t == _STR:
+            item, pos = _text(buf, pos + 1)
+        elif t == _INT:
+            item = _I64.unpack_from(buf, pos + 1)[0]
+            pos += 9
+        else:
+            item, pos = _get(buf, pos, depth)
+        items.append(item)
+    return tuple(items), pos
+
+
+def _get_rare(tag: int, buf: bytes, pos: int) -> tuple[Any, int]:
+    """The rarer values: NumPy scalars, segmentations, bytes."""
     if tag == _NPSCALAR:
         _need(buf, pos, 1)
         dt = _dtype(buf[pos])
