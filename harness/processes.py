@@ -285,6 +285,24 @@ class ProcessCluster:
         self._scheduler = scheduler
         idle = {slot for slot, v in scheduler.elements.items() if v.idle}
         groups = plan_processes(self.agent, idle, self.options.mode)
+        self._check(groups, overrides or {})
+        self._open_session()
+        for g in groups:
+            self._connect(g)
+        for r in self.remotes.values():
+            self._handshake(r)
+        for slot in self.host_of:
+            scheduler.delegate_steps(slot, self._make_step)
+        scheduler.add_before_compute(self._prefetch)
+        self._take_plan(scheduler)
+        scheduler.add_after_transport(self._send_ahead)
+        threading.Thread(target=self._watch, name="easpec-processes-watchdog", daemon=True).start()
+        self._cpu0 = time.process_time()
+        scheduler.add_run_condition(lambda sched, view: (r := self.host_of.get(view.slot)) is None or r.lost is None)
+
+    def _check(self, groups: list[ProcessGroup], overrides: Mapping[str, Mapping[str, Any]]) -> None:
+        """The processes named by --remote-process and --kill-process are this run's, none is both,
+        and no memory field --set overrides in a process is opaque."""
         unknown = set(self.options.remote) - {g.name for g in groups}
         unknown |= {n for n, _ in self.options.kill} - {g.name for g in groups}
         if unknown:
@@ -296,10 +314,13 @@ class ProcessCluster:
         for g in groups:
             for slot in g.elements:
                 inst = self.agent.element(slot)
-                for k in (overrides or {}).get(slot, {}):
+                for k in overrides.get(slot, {}):
                     if not transferable(inst.definition.memory[k]):
                         raise ProcessError(f"{inst.symbol}.{inst.memory_symbols.get(k, k)} is opaque: it cannot be "
                                            "set for a run in separate processes (it stays in its process)")
+
+    def _open_session(self) -> None:
+        """The world's Zenoh session, listening where the processes join it, and its liveliness."""
         for attempt in range(3):
             try:
                 self.session = self.zenoh.open(zenoh_config(self.listen, self.options.connect))
@@ -310,28 +331,30 @@ class ProcessCluster:
                                        f"{exc}") from None
                 self.listen = (free_endpoint(),)
         self._token = self.session.liveliness().declare_token(f"{self.key}/world/alive")
-        for g in groups:
-            r = _Remote(g)
-            r.publisher = self.session.declare_publisher(
-                f"{self.key}/{g.name}/steps", express=True, congestion_control=self.zenoh.CongestionControl.BLOCK,
-                reliability=self.zenoh.Reliability.RELIABLE, priority=self.zenoh.Priority.REAL_TIME)
-            # the results through a channel: taken on the main thread, no Python callback (which
-            # would wait for the GIL while the world computes)
-            r.results = self.session.declare_subscriber(f"{self.key}/{g.name}/results",
-                                                        self.zenoh.handlers.FifoChannel(64))
-            r.subscribers.append(r.results)
-            r.subscribers.append(self.session.liveliness().declare_subscriber(
-                f"{self.key}/{g.name}/alive", lambda sample, r=r: self._gone(r, sample)))
-            self.remotes[g.name] = r
-            for slot in g.elements:
-                self.host_of[slot] = r
-            if g.name not in self.options.remote:
-                self._spawn(r)
-        for r in self.remotes.values():
-            self._handshake(r)
-        for slot in self.host_of:
-            scheduler.delegate_steps(slot, self._make_step)
-        scheduler.add_before_compute(self._prefetch)
+
+    def _connect(self, g: ProcessGroup) -> None:
+        """A process's channels (steps out, results and liveliness in), and the process spawned
+        unless it is started by hand."""
+        r = _Remote(g)
+        r.publisher = self.session.declare_publisher(
+            f"{self.key}/{g.name}/steps", express=True, congestion_control=self.zenoh.CongestionControl.BLOCK,
+            reliability=self.zenoh.Reliability.RELIABLE, priority=self.zenoh.Priority.REAL_TIME)
+        # the results through a channel: taken on the main thread, no Python callback (which
+        # would wait for the GIL while the world computes)
+        r.results = self.session.declare_subscriber(f"{self.key}/{g.name}/results",
+                                                    self.zenoh.handlers.FifoChannel(64))
+        r.subscribers.append(r.results)
+        r.subscribers.append(self.session.liveliness().declare_subscriber(
+            f"{self.key}/{g.name}/alive", lambda sample, r=r: self._gone(r, sample)))
+        self.remotes[g.name] = r
+        for slot in g.elements:
+            self.host_of[slot] = r
+        if g.name not in self.options.remote:
+            self._spawn(r)
+
+    def _take_plan(self, scheduler) -> None:
+        """What the send-ahead reads of the run's plan: the running elements, their periods and
+        order, the remote ones by process."""
         self._definitions = {slot: self.agent.element(slot).definition for slot in self.host_of}
         self._plan = scheduler.plan
         self._running = [scheduler.elements[e.slot] for e in self._plan.running]
@@ -344,10 +367,6 @@ class ProcessCluster:
             if v.slot in self.host_of:
                 self.host_of[v.slot].views.append(v)
         self._inputs = {v.slot: v.inputs for v in self._running}  # (live read-only views)
-        scheduler.add_after_transport(self._send_ahead)
-        threading.Thread(target=self._watch, name="easpec-processes-watchdog", daemon=True).start()
-        self._cpu0 = time.process_time()
-        scheduler.add_run_condition(lambda sched, view: (r := self.host_of.get(view.slot)) is None or r.lost is None)
 
     def _spawn(self, r: _Remote) -> None:
         assert r.group.name not in self.options.remote
