@@ -117,3 +117,32 @@ def test_a_closed_loop_gives_the_same_trace_with_and_without_it():
     assert traces[0].keys() == traces[1].keys()
     for k in traces[0]:
         np.testing.assert_array_equal(traces[0][k], traces[1][k], err_msg=k)
+
+
+def test_the_framebuffer_of_the_largest_image_gives_the_images_of_the_mjcf_s_own():
+    """The world sizes the offscreen framebuffer to its largest camera image (cheaper frames);
+    the images are bit for bit those rendered with the MJCF's own framebuffer (1280x960)."""
+    import mujoco
+
+    from easpec.runtime.world.render_process import make_renderer
+
+    world = World(SceneOptions(image_width=320, image_height=240, render_process=False))
+    try:
+        assert (world.model.vis.global_.offwidth, world.model.vis.global_.offheight) == (320, 240)
+        reference = mujoco.MjModel.from_xml_path(str(world.description.mjcf))
+        reference.vis.quality.offsamples = 0
+        assert (reference.vis.global_.offwidth, reference.vis.global_.offheight) == (1280, 960)
+        data = mujoco.MjData(reference)
+        for step in range(3):
+            world.advance_to(0.2 * (step + 1))
+            data.qpos[:] = world.data.qpos
+            data.mocap_pos[:], data.mocap_quat[:] = world.data.mocap_pos, world.data.mocap_quat
+            mujoco.mj_forward(reference, data)
+            big = make_renderer(reference, 320, 240)
+            for name, camera in world.cameras.items():
+                image = np.asarray(camera.read()["image"])
+                big.update_scene(data, camera=world.description.cameras[name].camera)
+                assert np.array_equal(image, big.render()), name
+            big.close()
+    finally:
+        world.close()

@@ -82,8 +82,10 @@ class World:
             raise WorldError(f"{d.path}: [world.mjcf] MuJoCo cannot load {d.mjcf}: {exc}") from None
         sizes = [(options.image_width or c.width, options.image_height or c.height) for c in d.cameras.values()]
         model.vis.quality.offsamples = 0  # no multisampling (costly offscreen)
-        model.vis.global_.offwidth = max([int(model.vis.global_.offwidth)] + [w for w, _ in sizes])
-        model.vis.global_.offheight = max([int(model.vis.global_.offheight)] + [h for _, h in sizes])
+        if sizes:  # the offscreen framebuffer as large as the largest image, no larger: a frame at
+            # 320x240 costs 0.7 of one with the MJCF's 1280x960, the image bit for bit the same
+            model.vis.global_.offwidth = max(w for w, _ in sizes)
+            model.vis.global_.offheight = max(h for _, h in sizes)
         self.model = model
         self.data = mujoco.MjData(model)
 
