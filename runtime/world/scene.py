@@ -69,6 +69,16 @@ def render_process_helps() -> bool:
     return len(os.sched_getaffinity(0)) >= 2
 
 
+def _offscreen(model: mujoco.MjModel, sizes: list[tuple[int, int]]) -> None:
+    """Offscreen rendering without multisampling (costly offscreen), into a framebuffer as large
+    as the largest camera image and no larger: a frame at 320x240 costs 0.7 of one with the MJCF's
+    1280x960, the image bit for bit the same."""
+    model.vis.quality.offsamples = 0
+    if sizes:
+        model.vis.global_.offwidth = max(w for w, _ in sizes)
+        model.vis.global_.offheight = max(h for _, h in sizes)
+
+
 class World:
     """The simulated scene of a world description. Not thread-safe: call everything from one thread."""
 
@@ -81,11 +91,7 @@ class World:
         except ValueError as exc:
             raise WorldError(f"{d.path}: [world.mjcf] MuJoCo cannot load {d.mjcf}: {exc}") from None
         sizes = [(options.image_width or c.width, options.image_height or c.height) for c in d.cameras.values()]
-        model.vis.quality.offsamples = 0  # no multisampling (costly offscreen)
-        if sizes:  # the offscreen framebuffer as large as the largest image, no larger: a frame at
-            # 320x240 costs 0.7 of one with the MJCF's 1280x960, the image bit for bit the same
-            model.vis.global_.offwidth = max(w for w, _ in sizes)
-            model.vis.global_.offheight = max(h for _, h in sizes)
+        _offscreen(model, sizes)
         self.model = model
         self.data = mujoco.MjData(model)
 
