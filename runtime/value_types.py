@@ -180,10 +180,19 @@ class OpaqueType(RuntimeType):
     path: str
 
     def check(self, value, where):
+        """Whether ``value`` is of the class ``module:Class`` names, by the names of its classes
+        (nothing is imported for it); a class re-exported under another module's name is
+        imported to compare, only from an allowed operation library."""
         module, _, cls = self.path.partition(":")
-        expected = getattr(importlib.import_module(module), cls)
-        if not isinstance(value, expected):
-            self._fail(value, where, f"not a {cls}")
+        if any(f"{c.__module__}:{c.__qualname__}" == self.path for c in type(value).__mro__):
+            return
+        from .primitives import library_roots  # (the allow-list of operation libraries)
+
+        if any(module == r or module.startswith(r + ".") for r in library_roots()):
+            expected = getattr(importlib.import_module(module), cls, None)
+            if isinstance(expected, type) and isinstance(value, expected):
+                return
+        self._fail(value, where, f"not a {cls}")
 
     def __str__(self):
         return self.path
