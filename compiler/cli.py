@@ -51,7 +51,7 @@ def collect_spec_files(paths: list[str]) -> tuple[list[Path], list[str]]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="spec-compile", description=DESCRIPTION, epilog=EPILOG,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+                                     formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
     parser.add_argument("paths", nargs="+", metavar="PATH", help=".spec files or folders of them")
     parser.add_argument("--check", action="store_true", help="only check; write nothing")
     parser.add_argument("-o", "--output", default="generated", metavar="DIR",

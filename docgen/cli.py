@@ -73,7 +73,7 @@ def _cannot_write(out: Path, exc: OSError) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="spec-doc", description=DESCRIPTION, epilog=EPILOG,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+                                     formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
     parser.add_argument("paths", nargs="+", metavar="PATH", help=".spec files or folders of them")
     parser.add_argument("-o", "--output", required=True, metavar="DIR", help="folder for the documents")
     parser.add_argument("-q", "--quiet", action="store_true", help="do not list the files written")

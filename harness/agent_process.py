@@ -15,6 +15,7 @@ import threading
 import time
 from typing import Any, Mapping
 
+from easpec.compiler import __version__
 from easpec.runtime import wire
 from easpec.runtime.agent import (
     AgentDefinition,
@@ -340,6 +341,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="spec-agent", description=AGENT_DESCRIPTION,
                                 formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
     p.add_argument("path", metavar="PATH", help="the spec file or folder, or the generated module, of the run")
+    p.add_argument("--version", action="version", version=f"spec-agent {__version__}")
     p.add_argument("--agent", help="agent when the spec defines several")
     p.add_argument("--name", required=True, help="the process's name in the run (spec-run --processes prints them)")
     p.add_argument("--zenoh-key", "--key", required=True, dest="key", metavar="PREFIX",

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from easpec.compiler import __version__
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 DESCRIPTION = """\
@@ -129,6 +131,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="send SIGKILL to process NAME at simulated time T (the fault test; repeatable)")
     p.add_argument("--no-plot", action="store_true", help="skip tracking.png")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress output")
+    p.add_argument("--version", action="version", version=f"spec-run {__version__}")
     return p
 
 
@@ -347,7 +350,10 @@ def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
         for observer in observers:
             observer.close()
     write_trace(out / "trace.npz", result.trace)
-    write_metrics(out / "metrics.json", result.metrics)
+    not_finite = write_metrics(out / "metrics.json", result.metrics)
+    if not_finite:  # a figure that cannot be right is said even with --quiet
+        print(f"spec-run: warning: {len(not_finite)} figure(s) of the run are not finite, written as null in "
+              f"metrics.json: {', '.join(not_finite[:5])}{' ...' if len(not_finite) > 5 else ''}", file=sys.stderr)
     if not args.no_plot and len(result.trace["time"]):
         from .plot import plot_cameras, plot_tracking
         plot_tracking(out / "tracking.png", result.trace, result.metrics)

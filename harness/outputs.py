@@ -38,8 +38,32 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         raise
 
 
-def write_metrics(path: Path, metrics: dict) -> None:
-    atomic_write_bytes(path, (json.dumps(metrics, indent=2, sort_keys=False) + "\n").encode())
+def write_metrics(path: Path, metrics: dict) -> list[str]:
+    """metrics.json as strict JSON (RFC 8259 has no NaN or infinity): a figure that is not finite
+    is written as null and its place listed in ``non_finite_figures``; returns those places."""
+    found: list[str] = []
+    data = json_ready(metrics, "", found)
+    if found:
+        data["non_finite_figures"] = found
+    atomic_write_bytes(path, (json.dumps(data, indent=2, sort_keys=False, allow_nan=False) + "\n").encode())
+    return found
+
+
+def json_ready(value: Any, where: str, found: list[str]) -> Any:
+    """``value`` with every float that is not finite as None (its place, a dotted path, added to
+    ``found``), NumPy scalars and arrays as Python numbers and lists."""
+    if isinstance(value, dict):
+        return {k: json_ready(v, f"{where}.{k}" if where else str(k), found) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v, f"{where}[{i}]", found) for i, v in enumerate(value)]
+    if isinstance(value, np.ndarray):
+        return json_ready(value.tolist(), where, found)
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        found.append(where)
+        return None
+    return value
 
 
 def write_trace(path: Path, trace: dict[str, np.ndarray]) -> None:

@@ -8,6 +8,8 @@ import sys
 import time
 from pathlib import Path
 
+from easpec.compiler import __version__
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 DESCRIPTION = """\
@@ -38,6 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="spec-test", description=DESCRIPTION, epilog=EPILOG,
                                 formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
     p.add_argument("path", metavar="PATH", help="a .spec file, a folder of them, or a generated module")
+    p.add_argument("--version", action="version", version=f"spec-test {__version__}")
     p.add_argument("--agent", help="agent to test when the spec defines several")
     p.add_argument("--examples", type=int, default=200, metavar="N",
                    help="snapshots per element and behaviour (default 200)")

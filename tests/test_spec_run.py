@@ -52,3 +52,24 @@ def test_a_spec_with_errors_gives_diagnostics_not_a_traceback(tmp_path, in_root)
 def test_help_lists_outputs_and_examples():
     out = subprocess.run([sys.executable, "-m", "easpec.harness.cli", "--help"], capture_output=True, text=True)
     assert out.returncode == 0 and "tracking.png" in out.stdout and "examples:" in out.stdout
+
+
+def test_metrics_json_is_strict_json_and_says_which_figures_were_not_finite(tmp_path):
+    """RFC 8259 has no NaN: a figure that is not finite is null, and metrics.json lists where."""
+    import json
+
+    import numpy as np
+
+    from easpec.harness.outputs import write_metrics
+
+    path = tmp_path / "metrics.json"
+    found = write_metrics(path, {"rms_error_m": float("nan"), "ok": 1.5, "per": {"a": [1.0, np.inf]},
+                                 "n": np.int64(3)})
+    assert found == ["rms_error_m", "per.a[1]"]
+
+    def refuse(constant):
+        raise ValueError(f"not JSON: {constant}")
+
+    data = json.loads(path.read_text(), parse_constant=refuse)
+    assert data == {"rms_error_m": None, "ok": 1.5, "per": {"a": [1.0, None]}, "n": 3,
+                    "non_finite_figures": ["rms_error_m", "per.a[1]"]}

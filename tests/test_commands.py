@@ -1,0 +1,33 @@
+"""The five commands as the ecosystem expects them: each says its version, and none takes an
+abbreviated option (``spec-compile --chec`` would otherwise run ``--check``)."""
+from __future__ import annotations
+
+import pytest
+
+from easpec.compiler import __version__
+from easpec.compiler.cli import main as spec_compile
+from easpec.docgen.cli import main as spec_doc
+from easpec.harness.agent_process import main as spec_agent
+from easpec.harness.cli import main as spec_run
+from easpec.testing.cli import main as spec_test
+
+COMMANDS = {"spec-compile": spec_compile, "spec-run": spec_run, "spec-doc": spec_doc, "spec-test": spec_test,
+            "spec-agent": spec_agent}
+
+
+@pytest.mark.parametrize("name", COMMANDS)
+def test_each_command_says_its_version(name, capsys):
+    with pytest.raises(SystemExit) as exited:
+        COMMANDS[name](["--version"])
+    assert exited.value.code == 0
+    assert capsys.readouterr().out.strip() == f"{name} {__version__}"
+
+
+@pytest.mark.parametrize("name", COMMANDS)
+def test_no_command_takes_an_abbreviated_option(name, capsys):
+    """``--vers`` is not ``--version``: a usage error (exit 2), no version printed."""
+    with pytest.raises(SystemExit) as exited:
+        COMMANDS[name](["--vers"])
+    assert exited.value.code == 2
+    out, err = capsys.readouterr()
+    assert __version__ not in out and "error" in err
