@@ -83,16 +83,32 @@ def main(argv: list[str] | None = None) -> int:
         from .codegen import PACKAGE_INIT  # Jinja2 and the templates: not needed to only check
 
         out = Path(args.output)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "__init__.py").write_text(PACKAGE_INIT, encoding="utf-8")
-        for name, text in sorted(result.modules.items()):
-            target = out / name
-            tmp = target.with_suffix(".py.tmp")
+        try:
+            _write_modules(out, PACKAGE_INIT, result.modules, args.diagnostics_format == "text")
+        except OSError as exc:
+            print(f"spec-compile: error: -o {out}: cannot write the generated modules: "
+                  f"{exc.strerror or exc}{f' ({exc.filename})' if exc.filename else ''}", file=sys.stderr)
+            return 1
+    return 0
+
+
+def _write_modules(out: Path, package_init: str, modules: dict[str, str], say: bool) -> None:
+    """The generated modules into ``out``, each written whole or not at all (a temporary file
+    renamed over it; removed if writing fails)."""
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(20, "not a folder", str(out))
+    out.mkdir(parents=True, exist_ok=True)
+    for name, text in [("__init__.py", package_init), *sorted(modules.items())]:
+        target = out / name
+        tmp = target.with_name(target.name + ".tmp")
+        try:
             tmp.write_text(text, encoding="utf-8")
             tmp.replace(target)
-            if args.diagnostics_format == "text":
-                print(f"wrote {target.as_posix()}", file=sys.stderr)
-    return 0
+        except OSError:
+            tmp.unlink(missing_ok=True)
+            raise
+        if say and name != "__init__.py":
+            print(f"wrote {target.as_posix()}", file=sys.stderr)
 
 
 def _timing(files: list[Path], diagnostics_format: str) -> int:

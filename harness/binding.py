@@ -5,6 +5,7 @@ value). The one place that knows both sides; it knows no particular spec or worl
 from __future__ import annotations
 
 import ast
+import inspect
 import math
 from dataclasses import dataclass
 from types import ModuleType
@@ -71,14 +72,18 @@ def evaluate_value(module: ModuleType, ref: FieldRef, text: str, where: str) -> 
     """A value for a memory field, written as in the spec: numbers, lists ``[...]``, ``none``,
     and calls of the spec's operations with such arguments (``pose(0, 0, 0.3, 0, 0, 0)``).
     Nothing else is evaluated; the value is checked against the field's declared type."""
+    source = text.strip().replace("none", "None")
     try:
-        tree = ast.parse(text.strip().replace("none", "None"), mode="eval")
+        tree = ast.parse(source, mode="eval")
     except SyntaxError:
         raise BindingError(f"{where}: cannot read the value {text!r}") from None
 
     def value(node: ast.AST) -> Any:
         if isinstance(node, ast.Constant) and (node.value is None or isinstance(node.value, (int, float))) \
                 and not isinstance(node.value, bool):
+            if isinstance(node.value, float) and not math.isfinite(node.value):
+                written = ast.get_source_segment(source, node) or ast.unparse(node)
+                raise BindingError(f"{where}: {written} is not a finite number")
             return node.value
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
             v = value(node.operand)
@@ -90,10 +95,29 @@ def evaluate_value(module: ModuleType, ref: FieldRef, text: str, where: str) -> 
             op = getattr(module, "op_" + node.func.id, None)
             if not callable(op):
                 raise BindingError(f"{where}: {node.func.id!r} is not an operation of the spec")
-            return op(*[value(a) for a in node.args])
+            return _call(op, node.func.id, [value(a) for a in node.args], where)
         raise BindingError(f"{where}: {ast.unparse(node)!r} is not a number, list, none or operation call")
 
     return _coerce(value(tree.body), ref, where)
+
+
+def _call(op: Any, name: str, args: list, where: str) -> Any:
+    """An operation called with the arguments as written: a wrong count, or an operation that
+    refuses them, is said with the option, not as a traceback."""
+    try:
+        params = list(inspect.signature(op).parameters.values())
+    except (TypeError, ValueError):
+        params = None
+    if params is not None and not any(p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD) for p in params):
+        required = [p for p in params if p.default is p.empty]
+        if not len(required) <= len(args) <= len(params):
+            count = str(len(params)) if len(required) == len(params) else f"{len(required)} to {len(params)}"
+            raise BindingError(f"{where}: {name} takes {count} arguments ({', '.join(p.name for p in params)}), "
+                               f"got {len(args)}")
+    try:
+        return op(*args)
+    except Exception as exc:
+        raise BindingError(f"{where}: {name}({', '.join(map(repr, args))}) failed: {type(exc).__name__}: {exc}") from None
 
 
 def _coerce(v: Any, ref: FieldRef, where: str) -> Any:

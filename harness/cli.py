@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import math
 import os
 import signal
 import sys
@@ -170,6 +171,19 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(sig, handler)
 
 
+def _unwritable(folder: Path) -> str | None:
+    """Why the outputs cannot be written into ``folder`` (None: they can): found before the run,
+    not after it."""
+    for parent in (folder, *folder.parents):
+        if parent.exists():
+            if not parent.is_dir():
+                return f"{parent} is not a folder"
+            if not os.access(parent, os.W_OK | os.X_OK):
+                return f"{parent} is not writable"
+            return None
+    return None
+
+
 def _behaviour_choices(p: argparse.ArgumentParser, args: argparse.Namespace) -> dict[str, str]:
     """The run's behaviour (into ``args.behaviour``) and the other agents' (AGENT=NAME), returned."""
     plain = [b for b in args.behaviour if "=" not in b]
@@ -195,8 +209,16 @@ def _check_options(p: argparse.ArgumentParser, args: argparse.Namespace) -> tupl
             p.error(f"--image-size must be WxH, e.g. 320x240, got {args.image_size!r}")
         if w <= 0 or h <= 0:
             p.error(f"--image-size must be positive, got {args.image_size!r}")
+    for option, value in (("--duration", args.duration), ("--settle", args.settle), ("--amplitude", args.amplitude),
+                          ("--frequency", args.frequency), ("--offset", args.offset),
+                          ("--process-timeout", args.process_timeout), ("--startup-timeout", args.startup_timeout)):
+        if value is not None and not math.isfinite(value):
+            p.error(f"{option} must be a finite number, got {value}")
     if args.duration <= 0 or args.settle < 0:
         p.error("--duration must be positive and --settle non-negative")
+    problem = _unwritable(Path(args.out))
+    if problem is not None:
+        p.error(f"--out {args.out}: {problem}")
     if args.strict and args.no_monitor:
         p.error("--strict stops at a violation of an invariant, which --no-monitor does not check")
     if args.settle >= args.duration:

@@ -216,7 +216,7 @@ def run_experiment(module: ModuleType, options: RunOptions,
                    checkpoint: Callable[[dict], None] | None = None,
                    checkpoint_every_s: float = 2.0,
                    faults: Any = None,
-                   checkpoint_metrics: Callable[[dict], None] | None = None,
+                   checkpoint_metrics: Callable[[dict], Any] | None = None,
                    on_scheduler: Callable[[Scheduler], None] | None = None,
                    observers: Sequence[Observer] = ()) -> RunResult:
     """Run one behaviour. ``checkpoint(trace)`` is called every ``checkpoint_every_s`` simulated
@@ -266,7 +266,7 @@ class _Hooks:
     checkpoint: Callable[[dict], None] | None = None
     checkpoint_every_s: float = 2.0
     faults: Any = None
-    checkpoint_metrics: Callable[[dict], None] | None = None
+    checkpoint_metrics: Callable[[dict], Any] | None = None
     on_scheduler: Callable[[Scheduler], None] | None = None
     observers: Sequence[Observer] = ()
 

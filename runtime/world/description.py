@@ -210,6 +210,8 @@ def load_world(path: str | pathlib.Path | None = None) -> WorldDescription:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise WorldError(f"{path}: cannot read the world file: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise WorldError(f"{path}: not a UTF-8 text file (byte {exc.start}): a world file is TOML") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -232,8 +234,10 @@ def load_world(path: str | pathlib.Path | None = None) -> WorldDescription:
     calibration = []
     for i, entry in enumerate(top.get("calibration", list, [])):
         t = _Table(path, f"calibration #{i + 1}", entry)
-        calibration.append(t.read(CalibrationSpec(t.get("spec", str), t.get("world", str),
-                                                  t.get("tolerance", float, 1e-6))))
+        tolerance = t.get("tolerance", float, 1e-6)
+        if not math.isfinite(tolerance) or tolerance < 0:
+            raise t.fail(f"tolerance must be a finite number >= 0, got {tolerance}", "tolerance")
+        calibration.append(t.read(CalibrationSpec(t.get("spec", str), t.get("world", str), tolerance)))
     top.done()
     clash = {d for d in drives if d in cameras or d in sensors} | {d for d in cameras if d in sensors}
     if clash:

@@ -69,6 +69,21 @@ def render_process_helps() -> bool:
     return len(os.sched_getaffinity(0)) >= 2
 
 
+def _check_model(model: mujoco.MjModel, d: WorldDescription) -> None:
+    """What MuJoCo accepts but a run cannot use: a time step that is not a positive finite number
+    (the physics would never reach the next event, and no signal would stop it), a joint range
+    that is not finite (MuJoCo takes a NaN bound as no limit at all)."""
+    step = float(model.opt.timestep)
+    if not math.isfinite(step) or step <= 0:
+        raise WorldError(f"{d.path}: [world.mjcf] {d.mjcf}: <option timestep> must be a positive number of "
+                         f"seconds, got {step:g}")
+    for j in range(model.njnt):
+        if not np.all(np.isfinite(model.jnt_range[j])):
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+            raise WorldError(f"{d.path}: [world.mjcf] {d.mjcf}: the range of joint {name!r}, "
+                             f"{model.jnt_range[j].tolist()}, is not finite")
+
+
 def _offscreen(model: mujoco.MjModel, sizes: list[tuple[int, int]]) -> None:
     """Offscreen rendering without multisampling (costly offscreen), into a framebuffer as large
     as the largest camera image and no larger: a frame at 320x240 costs 0.7 of one with the MJCF's
@@ -90,6 +105,7 @@ class World:
             model = mujoco.MjModel.from_xml_path(str(d.mjcf))
         except ValueError as exc:
             raise WorldError(f"{d.path}: [world.mjcf] MuJoCo cannot load {d.mjcf}: {exc}") from None
+        _check_model(model, d)
         sizes = [(options.image_width or c.width, options.image_height or c.height) for c in d.cameras.values()]
         _offscreen(model, sizes)
         self.model = model
