@@ -409,7 +409,8 @@ def summary_lines(args: argparse.Namespace, out: Path, result) -> list[str]:
     if rms is not None:
         lines.append(f"  RMS error {rms * 1000:.1f} mm, max {m['max_error_m'] * 1000:.1f} mm after {args.settle:g} s; "
                      f"final {m['final_error_m'] * 1000:.1f} mm; real-time factor {m['realtime_factor']}x; "
-                     f"target lost in {m['target_lost_frames']} of {m['frames']} frames")
+                     f"target lost in {m['target_lost_frames']} of {m['frames']} frames "
+                     f"({m['target_lost_frames_after_settle']} of {m['frames_after_settle']} after {args.settle:g} s)")
     lines += [f"  {tr['time_s']:7.3f} s: {tr['from']} -> {tr['to']} ({tr['condition']}, {tr['where']})"
               for tr in m.get("transitions", ())]
     lines += [f"  {site}: fell back {n} times (??)" for site, n in m["fallbacks"].items()]

@@ -307,9 +307,12 @@ class _CommittedSteps:
         frames = self.counted.get(rec.element)
         if frames is not None:
             frames["count"] += 1
+            settled = rec.time_us >= self.settle_us
+            if settled:
+                frames["count_after_settle"] += 1
             if next(iter(rec.outputs.values()), None) is None:
                 frames["lost"] += 1
-                if rec.time_us >= self.settle_us:
+                if settled:
                     frames["lost_after_settle"] += 1
         if self.run.options.video_frames and rec.element == self.film:
             self._film(next(iter(rec.outputs.values()), None))
@@ -428,8 +431,10 @@ class _Run:
         the first (or the first running camera)."""
         views = scheduler.elements.values()
         receptors = [v.slot for v in views if v.kind == "virtual_receptor" and not v.idle]
-        self.steps.counted.update({r: {"count": 0, "lost": 0, "lost_after_settle": 0} for r in receptors})
         feeding = {ln.consumer: ln.producer for ln in self.agent.links if ln.consumer in receptors}
+        symbols = {e.slot: e.symbol for e in self.agent.elements}
+        self.steps.counted.update({r: {"camera": symbols.get(feeding.get(r, ""), None), "count": 0, "lost": 0,
+                                       "count_after_settle": 0, "lost_after_settle": 0} for r in receptors})
         self.steps.film = feeding.get(receptors[0]) if receptors else next(
             (v.slot for v in views if v.kind == "real_receptor" and not v.idle), None)
         metric = self.binding.metric
@@ -713,8 +718,12 @@ def _metrics(options: RunOptions, binding: Binding, world_sim: World, trace: dic
         "realtime_factor": round(simulated / wall, 3) if wall > 0 else None,
         "wall_s": round(wall, 3),
         "control_steps": int(control_steps),
+        # the frames the running virtual receptors got, and those without a target: both over the
+        # whole run, and both after the settle time (the window of the error statistics)
         "frames": int(sum(f["count"] for f in counted.values())),
-        "target_lost_frames": int(sum(f["lost_after_settle"] for f in counted.values())),
+        "target_lost_frames": int(sum(f["lost"] for f in counted.values())),
+        "frames_after_settle": int(sum(f["count_after_settle"] for f in counted.values())),
+        "target_lost_frames_after_settle": int(sum(f["lost_after_settle"] for f in counted.values())),
         "frames_by_receptor": {r: dict(f) for r, f in counted.items()},
         "machines": {n: dict(mach.parameters) for n, mach in world_sim.machines.items()},
         "image_size": {n: [c.width, c.height] for n, c in world_sim.cameras.items()},

@@ -192,3 +192,20 @@ def test_realtime_warns_when_the_run_fell_behind_the_wall_clock(late, warned):
         assert f"{late / 10:.0f} % of its events more than 1 ms late, at most 4025 ms" in warning
     assert pacing_summary(m)[0].endswith("(at most 4025 ms)" if late else "0 more than 1 ms late")
     assert pacing_warning({"realtime": None}) is None and pacing_summary({}) == []
+
+
+def test_frame_counts_are_over_one_window_each_and_per_camera(tmp_path, in_root, capsys):
+    """All frames lost (the eye-in-hand camera blind for the whole run): metrics.json says so in
+    both windows, whole run and after the settle time, and names the camera of each receptor."""
+    out = tmp_path / "out"
+    assert main(["spec/a1.spec", "-b", "pb_eol_eih", "--fault", "blind:R_1_2:0-100", "--out", str(out),
+                 *[a for a in SHORT if a != "--quiet"]]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["target_lost_frames"] == m["frames"] > 0
+    assert m["target_lost_frames_after_settle"] == m["frames_after_settle"] > 0
+    assert m["frames_after_settle"] < m["frames"]
+    counts = m["frames_by_receptor"]["r_1_2"]
+    assert counts["camera"] == "R_{1,2}" and counts["count"] == m["frames"]
+    err = capsys.readouterr().err
+    assert f"target lost in {m['frames']} of {m['frames']} frames ({m['frames_after_settle']} of " \
+           f"{m['frames_after_settle']} after" in err
