@@ -284,7 +284,7 @@ class _CommittedSteps:
         self.cameras = {e.slot: e.symbol for e in run.agent.elements if e.definition.kind == "real_receptor"}
         self.last_reading: dict[str, Mapping] = {}  # camera symbol -> the last reading it delivered
         #: running virtual receptor -> frames, lost, lost after the settle time
-        self.counted: dict[str, dict[str, int]] = {}
+        self.counted: dict[str, dict[str, Any]] = {}
         self.film: str | None = None  # the element whose outputs are the video's frames
         self.video: list[np.ndarray] = []
         self.settle_us = int(run.options.settle_s * 1e6)
