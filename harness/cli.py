@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import hashlib
 import math
 import os
 import signal
@@ -139,6 +140,7 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     p = _parser()
     args = p.parse_args(argv)
+    args.command = ["spec-run", *(sys.argv[1:] if argv is None else argv)]
     chosen = _behaviour_choices(p, args)
     size = _check_options(p, args)
     loaded = _load(p, args, chosen)
@@ -358,10 +360,11 @@ def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
 
         observers.append(RerunRecording(args.rerun, module.AGENT, options.world, options.record,
                                         plan.faults if plan is not None else ()))
+    provenance = _provenance(args, options.world)
     try:
         result = run_experiment(module, options, progress, stop=lambda: interrupted["flag"],
                                 checkpoint=lambda trace: write_trace(out / "trace.npz", trace),
-                                checkpoint_metrics=lambda m: write_metrics(out / "metrics.json", m),
+                                checkpoint_metrics=lambda m: write_metrics(out / "metrics.json", {**m, **provenance}),
                                 faults=plan, observers=observers)
     except Exception as exc:  # a runtime error already points at the spec line; world errors name the file
         # (a KeyError's str() is its message quoted: say the message)
@@ -372,6 +375,7 @@ def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
         for observer in observers:
             observer.close()
     write_trace(out / "trace.npz", result.trace)
+    result.metrics.update(provenance)
     not_finite = write_metrics(out / "metrics.json", result.metrics)
     if not_finite:  # a figure that cannot be right is said even with --quiet
         print(f"spec-run: warning: {len(not_finite)} figure(s) of the run are not finite, written as null in "
@@ -390,12 +394,26 @@ def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
     warning = pacing_warning(m)
     if warning is not None:  # asked for and not delivered: said even with --quiet
         print(warning, file=sys.stderr)
+    for text in m.get("warnings", ()):  # what makes the figures mean less: said even with --quiet
+        print(f"spec-run: warning: {text}", file=sys.stderr)
     if result.violation is not None:
         print(f"spec-run: stopped (--strict): {result.violation}", file=sys.stderr)
         return 1
     if not result.interrupted:
         return 0
     return 143 if interrupted["signal"] == signal.SIGTERM else 130
+
+
+def _provenance(args: argparse.Namespace, world) -> dict:
+    """What metrics.json says of how its run was made: the command line, the --set values as
+    given, the world file and the SHA-256 of its bytes and of its MJCF's."""
+    def sha256(path: Path) -> str | None:
+        try:
+            return hashlib.sha256(path.read_bytes()).hexdigest()
+        except OSError:
+            return None
+    return {"command": list(args.command), "settings": list(args.settings),
+            "world_sha256": sha256(Path(world.path)), "mjcf_sha256": sha256(Path(world.mjcf))}
 
 
 def summary_lines(args: argparse.Namespace, out: Path, result) -> list[str]:

@@ -544,7 +544,32 @@ class _Run:
             metrics["processes"] = self.cluster.summary()
         if self.pacing is not None:
             metrics["realtime"] = self.pacing.summary()
+        metrics["warnings"] = self.warnings(metrics)
         return metrics
+
+    def warnings(self, metrics: Mapping[str, Any]) -> list[str]:
+        """What makes the run's figures or options mean less than they seem: said in
+        metrics.json and by spec-run, never silent."""
+        found = []
+        if metrics["frames"] and metrics["target_lost_frames"] == metrics["frames"]:
+            found.append(f"no running receptor saw a target in any of its {metrics['frames']} frames: the error "
+                         f"figures measure an arm that never tracked what the world's metric names")
+        for key, entry in (metrics.get("invariants") or {}).items():
+            if entry["checked"] == 0:
+                found.append(f"invariant {key} ({entry['where']}) was never required: its assumption never held, "
+                             f"so '0 violated' says nothing of it")
+        idle = self.scheduler.idle
+        symbol = {e.slot: e.symbol for e in self.agent.elements}
+        found += [f"--set of {symbol[el]}: it does not run under {self.options.behaviour} (idle)"
+                  for el in self.options.memory if el in idle]
+        found += [f"--record {name}: {symbol[el]} does not run under {self.options.behaviour} (idle)"
+                  for name, (el, _, _) in zip(self.recorder.names, self.recorder.where) if el in idle]
+        if self.options.video_frames and self.steps.film is None:
+            found.append("--video: no camera runs under this behaviour: no frame to film")
+        faults = getattr(self.hooks.faults, "faults", ())
+        found += [f"--fault {f.text}: its window starts at {f.t0:g} s, after the run's end "
+                  f"({self.options.duration_s:g} s)" for f in faults if f.t0 >= self.options.duration_s]
+        return found
 
     def _result(self, wall: float, interrupted: bool, violation: str | None) -> RunResult:
         if self.cluster is not None:

@@ -209,3 +209,29 @@ def test_frame_counts_are_over_one_window_each_and_per_camera(tmp_path, in_root,
     err = capsys.readouterr().err
     assert f"target lost in {m['frames']} of {m['frames']} frames ({m['frames_after_settle']} of " \
            f"{m['frames_after_settle']} after" in err
+
+
+def test_metrics_say_how_the_run_was_made(tmp_path, in_root):
+    import hashlib
+
+    m, _ = run(tmp_path, "spec/a1.spec", "-b", "pb_eol_eih", "--set", "c_1.v_max=0.2")
+    assert m["command"][:4] == ["spec-run", "spec/a1.spec", "-b", "pb_eol_eih"]
+    assert m["settings"] == ["c_1.v_max=0.2"]
+    world = ROOT / "runtime" / "world" / "paper.toml"
+    assert m["world_sha256"] == hashlib.sha256(world.read_bytes()).hexdigest()
+    assert m["warnings"] == []
+
+
+def test_what_makes_figures_or_options_mean_less_is_warned(tmp_path, in_root, capsys):
+    """A camera that never sees the target, options that do nothing (a memory set and a buffer
+    recorded of an element that does not run, a fault after the end): said in metrics.json and on
+    the console even with --quiet."""
+    m, _ = run(tmp_path, "spec/a1.spec", "-b", "pb_eol_eih", "--fault", "blind:R_1_2:0-100",
+               "--fault", "occlude:50-60", "--set", "r_1_1.min_area=10", "--record", "r_1_1.^c_y r_{1,1}")
+    warnings = m["warnings"]
+    assert any(w.startswith("no running receptor saw a target in any of its") for w in warnings), warnings
+    assert "--set of r_{1,1}: it does not run under pb_eol_eih (idle)" in warnings
+    assert "--record r_1_1.^c_y r_{1,1}: r_{1,1} does not run under pb_eol_eih (idle)" in warnings
+    assert "--fault occlude:50-60: its window starts at 50 s, after the run's end (0.6 s)" in warnings
+    err = capsys.readouterr().err
+    assert all(f"spec-run: warning: {w}" in err for w in warnings)
