@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from . import model, syntax
+from .check_bindings import check_bindings
 from .check_declarations import DeclarationChecker
 from .check_functions import FunctionChecker
 from .diagnostics import DiagnosticSink
@@ -10,4 +11,6 @@ from .diagnostics import DiagnosticSink
 def check_spec(spec: syntax.Spec, sink: DiagnosticSink) -> model.CheckedSpec:
     declarations = DeclarationChecker(spec, sink)
     decls = declarations.run()
-    return FunctionChecker(decls, sink, spec.file, declarations.types).run()
+    checked = FunctionChecker(decls, sink, spec.file, declarations.types).run()
+    check_bindings(checked, sink)
+    return checked

@@ -59,6 +59,7 @@ CODES: dict[str, ErrorCode] = _registry(
     ErrorCode("frame-cast", E, "an operation converts between frame-typed values and untyped coordinates"),
     ErrorCode("call", E, "an operation is called with the wrong arguments"),
     ErrorCode("library", E, "an operation is bound to a module the spec does not import"),
+    ErrorCode("binding", E, "an operation's Python function does not exist or takes other parameters"),
     ErrorCode("behaviour", E, "a behaviour is malformed"),
     ErrorCode("condition", E, "a condition of a behaviour or task is not a bool"),
     ErrorCode("invariant", E, "an invariant (or its assumption) that is not a bool, or a malformed invariant block"),

@@ -4,13 +4,13 @@ arithmetic, list literals). Never imports the compiler."""
 from __future__ import annotations
 
 import importlib
-import os
 import re
 from types import MappingProxyType
 from typing import Callable, Mapping
 
 import numpy as np
 
+from .libraries import DEFAULT_LIBRARY_ROOTS, library_roots  # noqa: F401 (the allow-list, re-exported)
 from .values import DeferredRecord, Record
 
 __all__ = ["Record", "bind", "component", "compose", "inverse", "rotate", "transform_point"]
@@ -23,15 +23,6 @@ class OperationBindingError(ImportError):
     pass
 
 
-#: Modules operations may be bound to: the runtime's own and those named (comma separated) in the
-#: environment variable EASPEC_LIBRARIES, e.g. EASPEC_LIBRARIES=mylab.ops (spec-run --allow-library).
-#: A spec naming any other module (os, subprocess, ...) cannot make the runtime import it.
-DEFAULT_LIBRARY_ROOTS = ("easpec.runtime.ops",)
-
-
-def library_roots() -> tuple[str, ...]:
-    extra = tuple(r.strip() for r in os.environ.get("EASPEC_LIBRARIES", "").split(",") if r.strip())
-    return DEFAULT_LIBRARY_ROOTS + extra
 
 
 def bind(module: str, function: str, name: str) -> Callable:

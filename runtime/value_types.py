@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .libraries import allowed
 from .values import FEATURE_LENGTH, Record, Segments
 
 
@@ -186,9 +187,7 @@ class OpaqueType(RuntimeType):
         module, _, cls = self.path.partition(":")
         if any(f"{c.__module__}:{c.__qualname__}" == self.path for c in type(value).__mro__):
             return
-        from .primitives import library_roots  # (the allow-list of operation libraries)
-
-        if any(module == r or module.startswith(r + ".") for r in library_roots()):
+        if allowed(module):
             expected = getattr(importlib.import_module(module), cls, None)
             if isinstance(expected, type) and isinstance(value, expected):
                 return

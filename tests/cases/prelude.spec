@@ -6,6 +6,9 @@ library kinematics = easpec.runtime.ops.kinematics
 library motion     = easpec.runtime.ops.motion
 library vision     = easpec.runtime.ops.vision
 library conditions = easpec.runtime.ops.conditions
+% operations the cases declare only to check what uses them (never run): bound to a library outside
+% the allowed ones, whose bindings the compiler does not check (compiler/check_bindings.py)
+library fixture    = fixture
 
 type CameraFrame    = record { image : image[?, ?, 3], K : matrix[3, 3] }
 type KinematicModel = opaque "easpec.runtime.ops.kinematics:KinematicModel"
