@@ -245,6 +245,33 @@ def world_quantity(world_sim, key: str, where: str) -> np.ndarray:
                        f"cameras.CAMERA.pose, cameras.CAMERA.pose_in.SITE, bodies.BODY.pose; {d.path})")
 
 
+def _is_pose(key: str) -> bool:
+    parts = key.split(".")
+    return parts[-1] == "pose" or (len(parts) == 4 and parts[2] == "pose_in")
+
+
+def _in_declared_direction(ref: FieldRef, c, world_value: np.ndarray, where: str) -> np.ndarray:
+    """The world's pose as the spec's field declares it: the world file says between which of
+    the spec's frames it is (``frames``), and a field declared the other way holds its inverse.
+    Numbers alone cannot tell a pose from its inverse: a calibration written backwards would pass."""
+    if not _is_pose(c.world):
+        return world_value
+    declared = _base(ref.type)
+    if not isinstance(declared, rtypes.TransformType):
+        raise BindingError(f"{where}: world {c.world} is a pose, but spec {c.spec} is {ref.type}")
+    if c.frames is None:
+        raise BindingError(f"{where}: world {c.world} is a pose: say between which of the spec's frames it is, "
+                           f"frames = \"REFERENCE <- FRAME\" (spec {c.spec} is declared "
+                           f"{declared}: frames = \"{declared.reference} <- {declared.frame}\" if the world's pose "
+                           f"is that one)")
+    if (declared.reference, declared.frame) == c.frames:
+        return world_value
+    if (declared.frame, declared.reference) == c.frames:
+        return se3.inverse(world_value)
+    raise BindingError(f"{where}: world {c.world} is T[{c.frames[0]} <- {c.frames[1]}] in the spec's frames, but "
+                       f"spec {c.spec} is declared {declared}: not between those frames")
+
+
 def check_calibration(world_sim, agent: AgentDefinition, memory: Mapping[str, Mapping[str, Any]]) -> list[str]:
     """Every [[calibration]] entry: the spec's value (initial memory, after --set) against the
     world's. Returns the checks made; raises BindingError on the first mismatch."""
@@ -254,7 +281,7 @@ def check_calibration(world_sim, agent: AgentDefinition, memory: Mapping[str, Ma
         where = f"{d.path}: [[calibration]] #{i + 1}"
         ref = memory_field(agent, c.spec, where + " spec")
         spec_value = memory.get(ref.element, {}).get(ref.field)
-        world_value = world_quantity(world_sim, c.world, where)
+        world_value = _in_declared_direction(ref, c, world_quantity(world_sim, c.world, where), where)
         a = np.asarray(spec_value, dtype=np.float64) if spec_value is not None else None
         if a is None or a.shape != world_value.shape:
             raise BindingError(f"{where}: spec {c.spec} = {None if a is None else a.tolist()} and world {c.world} "

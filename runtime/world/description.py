@@ -112,8 +112,11 @@ class FaultTargets:
 @dataclass(frozen=True)
 class CalibrationSpec:
     spec: str  # ELEMENT.FIELD
-    world: str  # devices.NAME.QUANTITY | cameras.NAME.pose | cameras.NAME.pose_in.SITE
+    world: str  # devices.NAME.QUANTITY | cameras.NAME.pose | cameras.NAME.pose_in.SITE | bodies.NAME.pose
     tolerance: float
+    #: for a pose of the world: the spec's frames it is between, (reference, frame): the world's
+    #: pose is the spec's T[reference <- frame] (``frames = "0 <- C"``)
+    frames: tuple[str, str] | None = None
 
 
 @dataclass(frozen=True)
@@ -237,13 +240,29 @@ def load_world(path: str | pathlib.Path | None = None) -> WorldDescription:
         tolerance = t.get("tolerance", float, 1e-6)
         if not math.isfinite(tolerance) or tolerance < 0:
             raise t.fail(f"tolerance must be a finite number >= 0, got {tolerance}", "tolerance")
-        calibration.append(t.read(CalibrationSpec(t.get("spec", str), t.get("world", str), tolerance)))
+        frames = _frames(t)
+        calibration.append(t.read(CalibrationSpec(t.get("spec", str), t.get("world", str), tolerance, frames)))
     top.done()
     clash = {d for d in drives if d in cameras or d in sensors} | {d for d in cameras if d in sensors}
     if clash:
         raise top.fail(f"device names used twice: {sorted(clash)}", "devices")
     return WorldDescription(path, name, mjcf, drives, cameras, sensors, kinematics, machines, truth,
                             metrics, faults, tuple(calibration))
+
+
+def _frames(t: "_Table") -> tuple[str, str] | None:
+    """``frames = "REFERENCE <- FRAME"`` of a [[calibration]] entry (None: not given)."""
+    text = t.get("frames", str, None)
+    if text is None:
+        return None
+    inner = text.strip()
+    if inner.startswith("T[") and inner.endswith("]"):
+        inner = inner[2:-1]
+    reference, arrow, frame = (s.strip() for s in inner.partition("<-"))
+    if not arrow or not reference or not frame or "<-" in frame:
+        raise t.fail(f"frames must be written REFERENCE <- FRAME (the spec's frames of the pose, e.g. "
+                     f"\"0 <- C\"), got {text!r}", "frames")
+    return reference, frame
 
 
 def _devices(top: "_Table") -> tuple[dict[str, JointDriveSpec], dict[str, CameraSpec], dict[str, SensorSpec]]:
