@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from . import model, syntax
 from .check_bindings import check_bindings
+from .check_confusables import check_confusables
 from .check_declarations import DeclarationChecker
 from .check_functions import FunctionChecker
 from .diagnostics import DiagnosticSink
@@ -13,4 +14,5 @@ def check_spec(spec: syntax.Spec, sink: DiagnosticSink) -> model.CheckedSpec:
     decls = declarations.run()
     checked = FunctionChecker(decls, sink, spec.file, declarations.types).run()
     check_bindings(checked, sink)
+    check_confusables(checked, sink)
     return checked

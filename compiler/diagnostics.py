@@ -71,6 +71,7 @@ CODES: dict[str, ErrorCode] = _registry(
     ErrorCode("cycle", E, "declarations depend on each other in a cycle"),
     ErrorCode("limit", E, "the input exceeds a size limit of the compiler"),
     ErrorCode("unconnected", W, "a producer buffer has no consumer"),
+    ErrorCode("confusable", W, "two names differ only in letters that look the same (a Greek omicron and a Latin o)"),
     ErrorCode("unused-memory", W, "a memory field is never read"),
     ErrorCode("unused-value", W, "a named intermediate value is never used"),
     ErrorCode("unreachable", W, "a state of a task cannot be reached from its initial state"),
