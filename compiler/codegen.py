@@ -293,14 +293,25 @@ def _guard_step(guard: model.IR) -> tuple[tuple, model.IR]:
 
 
 def invariant_checks(el: model.ElementDef) -> tuple[tuple[str, str, tuple[model.InvariantDef, ...]], ...]:
-    """(behaviour, or "" for an element without behaviours; the method checking a step of it;
-    the invariants required of that step, in declaration order) for each that has any."""
-    names = tuple(b.name for b in el.behaviours) or ("",)
+    """The methods checking invariants, each once: (behaviour, "" for the element's own; the
+    method; its invariants, in declaration order), for each that has any."""
     out = []
-    for name in names:
-        required = tuple(i for i in el.invariants if not i.behaviour or i.behaviour == name)
-        if required:
-            out.append((name, f"check_{name}" if name else "check", required))
+    for name in ("",) + tuple(b.name for b in el.behaviours):
+        own = tuple(i for i in el.invariants if i.behaviour == name)
+        if own:
+            out.append((name, f"check_{name}" if name else "check", own))
+    return tuple(out)
+
+
+def check_table(el: model.ElementDef) -> tuple[tuple[str, tuple[tuple[str, tuple[str, ...]], ...]], ...]:
+    """(behaviour, "" for an element without behaviours) -> the checks a step of it calls, in
+    order: the element's own invariants, then the behaviour's."""
+    checks = {name: (method, tuple(i.name for i in own)) for name, method, own in invariant_checks(el)}
+    out = []
+    for name in tuple(b.name for b in el.behaviours) or ("",):
+        calls = tuple(checks[k] for k in dict.fromkeys(("", name)) if k in checks)
+        if calls:
+            out.append((name, calls))
     return tuple(out)
 
 
@@ -377,7 +388,9 @@ def generate_module(spec: model.CheckedSpec, agent: model.AgentDef) -> str:
         where=lines.where,
         plan="\n".join(_plan_lines(plan_of_agent(agent), agent, lines.where)),
         invariant_checks=invariant_checks,
-        invariant_names=lambda required: tuple(i.name for i in required),
+        check_table=check_table,
+        check_calls=lambda calls: "(" + ", ".join(f"_agent.CheckInfo({m!r}, {n!r})" for m, n in calls)
+                                  + ("," if len(calls) == 1 else "") + ")",
         check_body=lambda required: "\n".join(_check_lines(required, lines.where)),
     )
     return lines.finish(text)

@@ -229,7 +229,7 @@ class e_1_1(_agent.ElementDefinition):
 
     @staticmethod
     def check(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
-        """The invariants required of a step, together: for each of ``checks['']``, None (its assumption does not hold), or whether it holds."""
+        """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant finite_command
         t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:177
         t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:177
@@ -246,7 +246,7 @@ class e_1_1(_agent.ElementDefinition):
         return (verdict_1, verdict_2,)
 
     checks = _rt.frozen({
-        '': _agent.CheckInfo('check', ('finite_command', 'joints_within_limits')),
+        '': (_agent.CheckInfo('check', ('finite_command', 'joints_within_limits')),),
     })
 
 
@@ -308,14 +308,14 @@ class r_1_1(_agent.ElementDefinition):
 
     @staticmethod
     def check(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
-        """The invariants required of a step, together: for each of ``checks['']``, None (its assumption does not hold), or whether it holds."""
+        """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant in_front_of_the_camera
         t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:214
         verdict_1 = bool(t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:214', True))  # spec/a1.spec:214
         return (verdict_1,)
 
     checks = _rt.frozen({
-        '': _agent.CheckInfo('check', ('in_front_of_the_camera',)),
+        '': (_agent.CheckInfo('check', ('in_front_of_the_camera',)),),
     })
 
 
@@ -378,7 +378,7 @@ class r_1_3(_agent.ElementDefinition):
 
     @staticmethod
     def check(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
-        """The invariants required of a step, together: for each of ``checks['']``, None (its assumption does not hold), or whether it holds."""
+        """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant no_frame_no_candidates
         verdict_1 = None
         if x.R_x_1 is None:  # spec/a1.spec:244
@@ -386,7 +386,7 @@ class r_1_3(_agent.ElementDefinition):
         return (verdict_1,)
 
     checks = _rt.frozen({
-        '': _agent.CheckInfo('check', ('no_frame_no_candidates',)),
+        '': (_agent.CheckInfo('check', ('no_frame_no_candidates',)),),
     })
 
 
@@ -961,56 +961,8 @@ class c_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def check_position(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
-        """The invariants required of a step of behaviour position, together: for each of ``checks['position']``, None (its assumption does not hold), or whether it holds."""
-        # invariant increment_within_bounds
-        verdict_1 = None
-        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:402
-            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:403
-            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:404
-            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:404', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:404
-            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:403', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:403
-        # invariant waypoint_in_range
-        verdict_2 = None
-        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:407
-            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:408
-        return (verdict_1, verdict_2,)
-
-    @staticmethod
-    def check_pb_eol_sac(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
-        """The invariants required of a step of behaviour pb_eol_sac, together: for each of ``checks['pb_eol_sac']``, None (its assumption does not hold), or whether it holds."""
-        # invariant increment_within_bounds
-        verdict_1 = None
-        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:402
-            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:403
-            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:404
-            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:404', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:404
-            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:403', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:403
-        # invariant waypoint_in_range
-        verdict_2 = None
-        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:407
-            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:408
-        return (verdict_1, verdict_2,)
-
-    @staticmethod
-    def check_pb_eol_sac_predictive(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
-        """The invariants required of a step of behaviour pb_eol_sac_predictive, together: for each of ``checks['pb_eol_sac_predictive']``, None (its assumption does not hold), or whether it holds."""
-        # invariant increment_within_bounds
-        verdict_1 = None
-        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:402
-            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:403
-            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:404
-            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:404', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:404
-            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:403', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:403
-        # invariant waypoint_in_range
-        verdict_2 = None
-        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:407
-            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:408
-        return (verdict_1, verdict_2,)
-
-    @staticmethod
-    def check_pb_eol_eih_predictive(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
-        """The invariants required of a step of behaviour pb_eol_eih_predictive, together: for each of ``checks['pb_eol_eih_predictive']``, None (its assumption does not hold), or whether it holds."""
+    def check(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
+        """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant increment_within_bounds
         verdict_1 = None
         if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:402
@@ -1026,47 +978,20 @@ class c_1(_agent.ElementDefinition):
 
     @staticmethod
     def check_pb_eol_eih(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
-        """The invariants required of a step of behaviour pb_eol_eih, together: for each of ``checks['pb_eol_eih']``, None (its assumption does not hold), or whether it holds."""
-        # invariant increment_within_bounds
-        verdict_1 = None
-        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:402
-            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:403
-            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:404
-            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:404', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:404
-            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:403', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:403
-        # invariant waypoint_in_range
-        verdict_2 = None
-        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:407
-            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:408
+        """The invariants of behaviour pb_eol_eih, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant lost_time_counts
-        verdict_3 = None
-        if m.lost_H >= 0:  # spec/a1.spec:506
-            verdict_3 = bool((n.lost_H > 0) == (x.r_x_2 is None))  # spec/a1.spec:507
-        return (verdict_1, verdict_2, verdict_3,)
-
-    @staticmethod
-    def check_pb_eol_eih_ff(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
-        """The invariants required of a step of behaviour pb_eol_eih_ff, together: for each of ``checks['pb_eol_eih_ff']``, None (its assumption does not hold), or whether it holds."""
-        # invariant increment_within_bounds
         verdict_1 = None
-        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:402
-            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:403
-            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:404
-            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:404', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:404
-            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:403', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:403
-        # invariant waypoint_in_range
-        verdict_2 = None
-        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:407
-            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:408
-        return (verdict_1, verdict_2,)
+        if m.lost_H >= 0:  # spec/a1.spec:506
+            verdict_1 = bool((n.lost_H > 0) == (x.r_x_2 is None))  # spec/a1.spec:507
+        return (verdict_1,)
 
     checks = _rt.frozen({
-        'position': _agent.CheckInfo('check_position', ('increment_within_bounds', 'waypoint_in_range')),
-        'pb_eol_sac': _agent.CheckInfo('check_pb_eol_sac', ('increment_within_bounds', 'waypoint_in_range')),
-        'pb_eol_sac_predictive': _agent.CheckInfo('check_pb_eol_sac_predictive', ('increment_within_bounds', 'waypoint_in_range')),
-        'pb_eol_eih_predictive': _agent.CheckInfo('check_pb_eol_eih_predictive', ('increment_within_bounds', 'waypoint_in_range')),
-        'pb_eol_eih': _agent.CheckInfo('check_pb_eol_eih', ('increment_within_bounds', 'waypoint_in_range', 'lost_time_counts')),
-        'pb_eol_eih_ff': _agent.CheckInfo('check_pb_eol_eih_ff', ('increment_within_bounds', 'waypoint_in_range')),
+        'position': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range')),),
+        'pb_eol_sac': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range')),),
+        'pb_eol_sac_predictive': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range')),),
+        'pb_eol_eih_predictive': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range')),),
+        'pb_eol_eih': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range')), _agent.CheckInfo('check_pb_eol_eih', ('lost_time_counts',))),
+        'pb_eol_eih_ff': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range')),),
     })
 
 
@@ -1392,43 +1317,34 @@ SPEC_LINES = _rt.frozen({
     945: 'spec/a1.spec:408', 948: 'spec/a1.spec:505', 950: 'spec/a1.spec:506', 953: 'spec/a1.spec:505',
     955: 'spec/a1.spec:507', 968: 'spec/a1.spec:402', 969: 'spec/a1.spec:403', 970: 'spec/a1.spec:404',
     971: 'spec/a1.spec:404', 972: 'spec/a1.spec:403', 975: 'spec/a1.spec:407', 976: 'spec/a1.spec:408',
-    984: 'spec/a1.spec:402', 985: 'spec/a1.spec:403', 986: 'spec/a1.spec:404', 987: 'spec/a1.spec:404',
-    988: 'spec/a1.spec:403', 991: 'spec/a1.spec:407', 992: 'spec/a1.spec:408', 1000: 'spec/a1.spec:402',
-    1001: 'spec/a1.spec:403', 1002: 'spec/a1.spec:404', 1003: 'spec/a1.spec:404', 1004: 'spec/a1.spec:403',
-    1007: 'spec/a1.spec:407', 1008: 'spec/a1.spec:408', 1016: 'spec/a1.spec:402', 1017: 'spec/a1.spec:403',
-    1018: 'spec/a1.spec:404', 1019: 'spec/a1.spec:404', 1020: 'spec/a1.spec:403', 1023: 'spec/a1.spec:407',
-    1024: 'spec/a1.spec:408', 1032: 'spec/a1.spec:402', 1033: 'spec/a1.spec:403', 1034: 'spec/a1.spec:404',
-    1035: 'spec/a1.spec:404', 1036: 'spec/a1.spec:403', 1039: 'spec/a1.spec:407', 1040: 'spec/a1.spec:408',
-    1043: 'spec/a1.spec:506', 1044: 'spec/a1.spec:507', 1052: 'spec/a1.spec:402', 1053: 'spec/a1.spec:403',
-    1054: 'spec/a1.spec:404', 1055: 'spec/a1.spec:404', 1056: 'spec/a1.spec:403', 1059: 'spec/a1.spec:407',
-    1060: 'spec/a1.spec:408', 1082: 'spec/a1.spec:101', 1085: 'spec/a1.spec:108', 1088: 'spec/a1.spec:115',
-    1091: 'spec/a1.spec:123', 1094: 'spec/a1.spec:190', 1097: 'spec/a1.spec:218', 1100: 'spec/a1.spec:224',
-    1103: 'spec/a1.spec:248', 1106: 'spec/a1.spec:251', 1118: 'spec/a1.spec:104', 1119: 'spec/a1.spec:125',
-    1120: 'spec/a1.spec:126', 1121: 'spec/a1.spec:192', 1122: 'spec/a1.spec:192 (via spec/a1.spec:218)',
-    1123: 'spec/a1.spec:226', 1124: 'spec/a1.spec:226 (via spec/a1.spec:248)', 1125: 'spec/a1.spec:253',
-    1126: 'spec/a1.spec:254', 1127: 'spec/a1.spec:255', 1128: 'spec/a1.spec:256', 1129: 'spec/a1.spec:257',
-    1130: 'spec/a1.spec:258', 1147: 'spec/a1.spec:268', 1148: 'spec/a1.spec:269', 1149: 'spec/a1.spec:270',
-    1152: 'spec/a1.spec:131', 1153: 'spec/a1.spec:132', 1154: 'spec/a1.spec:133', 1155: 'spec/a1.spec:134',
-    1158: 'spec/a1.spec:195', 1159: 'spec/a1.spec:196', 1160: 'spec/a1.spec:197', 1161: 'spec/a1.spec:198',
-    1162: 'spec/a1.spec:199', 1163: 'spec/a1.spec:200', 1164: 'spec/a1.spec:203',
-    1167: 'spec/a1.spec:195 (via spec/a1.spec:218)', 1168: 'spec/a1.spec:196 (via spec/a1.spec:218)',
-    1169: 'spec/a1.spec:197 (via spec/a1.spec:218)', 1170: 'spec/a1.spec:198 (via spec/a1.spec:218)',
-    1171: 'spec/a1.spec:199 (via spec/a1.spec:218)', 1172: 'spec/a1.spec:200 (via spec/a1.spec:218)',
-    1173: 'spec/a1.spec:219', 1176: 'spec/a1.spec:229', 1177: 'spec/a1.spec:230', 1178: 'spec/a1.spec:231',
-    1179: 'spec/a1.spec:232', 1180: 'spec/a1.spec:233', 1183: 'spec/a1.spec:229 (via spec/a1.spec:248)',
-    1184: 'spec/a1.spec:230 (via spec/a1.spec:248)', 1185: 'spec/a1.spec:231 (via spec/a1.spec:248)',
-    1186: 'spec/a1.spec:232 (via spec/a1.spec:248)', 1187: 'spec/a1.spec:233 (via spec/a1.spec:248)',
-    1190: 'spec/a1.spec:264', 1191: 'spec/a1.spec:265', 1192: 'spec/a1.spec:266', 1193: 'spec/a1.spec:267',
-    1194: 'spec/a1.spec:271', 1195: 'spec/a1.spec:272', 1196: 'spec/a1.spec:275', 1197: 'spec/a1.spec:276',
-    1198: 'spec/a1.spec:277', 1199: 'spec/a1.spec:278', 1200: 'spec/a1.spec:279', 1201: 'spec/a1.spec:280',
-    1202: 'spec/a1.spec:281', 1203: 'spec/a1.spec:282', 1204: 'spec/a1.spec:283', 1205: 'spec/a1.spec:284',
-    1206: 'spec/a1.spec:285', 1207: 'spec/a1.spec:286', 1208: 'spec/a1.spec:287', 1209: 'spec/a1.spec:288',
-    1210: 'spec/a1.spec:289', 1211: 'spec/a1.spec:290', 1212: 'spec/a1.spec:291', 1213: 'spec/a1.spec:293',
-    1214: 'spec/a1.spec:294', 1215: 'spec/a1.spec:295', 1216: 'spec/a1.spec:296', 1217: 'spec/a1.spec:297',
-    1218: 'spec/a1.spec:298', 1219: 'spec/a1.spec:299', 1220: 'spec/a1.spec:300', 1221: 'spec/a1.spec:301',
-    1222: 'spec/a1.spec:302', 1223: 'spec/a1.spec:303', 1224: 'spec/a1.spec:304', 1225: 'spec/a1.spec:305',
-    1226: 'spec/a1.spec:306', 1227: 'spec/a1.spec:307', 1228: 'spec/a1.spec:308', 1238: 'spec/a1.spec:101',
-    1240: 'spec/a1.spec:108', 1242: 'spec/a1.spec:115', 1245: 'spec/a1.spec:123', 1248: 'spec/a1.spec:190',
-    1251: 'spec/a1.spec:218', 1254: 'spec/a1.spec:224', 1257: 'spec/a1.spec:248', 1261: 'spec/a1.spec:251',
-    1266: 'spec/a1.spec:261',
+    984: 'spec/a1.spec:506', 985: 'spec/a1.spec:507', 1007: 'spec/a1.spec:101', 1010: 'spec/a1.spec:108',
+    1013: 'spec/a1.spec:115', 1016: 'spec/a1.spec:123', 1019: 'spec/a1.spec:190', 1022: 'spec/a1.spec:218',
+    1025: 'spec/a1.spec:224', 1028: 'spec/a1.spec:248', 1031: 'spec/a1.spec:251', 1043: 'spec/a1.spec:104',
+    1044: 'spec/a1.spec:125', 1045: 'spec/a1.spec:126', 1046: 'spec/a1.spec:192',
+    1047: 'spec/a1.spec:192 (via spec/a1.spec:218)', 1048: 'spec/a1.spec:226',
+    1049: 'spec/a1.spec:226 (via spec/a1.spec:248)', 1050: 'spec/a1.spec:253', 1051: 'spec/a1.spec:254',
+    1052: 'spec/a1.spec:255', 1053: 'spec/a1.spec:256', 1054: 'spec/a1.spec:257', 1055: 'spec/a1.spec:258',
+    1072: 'spec/a1.spec:268', 1073: 'spec/a1.spec:269', 1074: 'spec/a1.spec:270', 1077: 'spec/a1.spec:131',
+    1078: 'spec/a1.spec:132', 1079: 'spec/a1.spec:133', 1080: 'spec/a1.spec:134', 1083: 'spec/a1.spec:195',
+    1084: 'spec/a1.spec:196', 1085: 'spec/a1.spec:197', 1086: 'spec/a1.spec:198', 1087: 'spec/a1.spec:199',
+    1088: 'spec/a1.spec:200', 1089: 'spec/a1.spec:203', 1092: 'spec/a1.spec:195 (via spec/a1.spec:218)',
+    1093: 'spec/a1.spec:196 (via spec/a1.spec:218)', 1094: 'spec/a1.spec:197 (via spec/a1.spec:218)',
+    1095: 'spec/a1.spec:198 (via spec/a1.spec:218)', 1096: 'spec/a1.spec:199 (via spec/a1.spec:218)',
+    1097: 'spec/a1.spec:200 (via spec/a1.spec:218)', 1098: 'spec/a1.spec:219', 1101: 'spec/a1.spec:229',
+    1102: 'spec/a1.spec:230', 1103: 'spec/a1.spec:231', 1104: 'spec/a1.spec:232', 1105: 'spec/a1.spec:233',
+    1108: 'spec/a1.spec:229 (via spec/a1.spec:248)', 1109: 'spec/a1.spec:230 (via spec/a1.spec:248)',
+    1110: 'spec/a1.spec:231 (via spec/a1.spec:248)', 1111: 'spec/a1.spec:232 (via spec/a1.spec:248)',
+    1112: 'spec/a1.spec:233 (via spec/a1.spec:248)', 1115: 'spec/a1.spec:264', 1116: 'spec/a1.spec:265',
+    1117: 'spec/a1.spec:266', 1118: 'spec/a1.spec:267', 1119: 'spec/a1.spec:271', 1120: 'spec/a1.spec:272',
+    1121: 'spec/a1.spec:275', 1122: 'spec/a1.spec:276', 1123: 'spec/a1.spec:277', 1124: 'spec/a1.spec:278',
+    1125: 'spec/a1.spec:279', 1126: 'spec/a1.spec:280', 1127: 'spec/a1.spec:281', 1128: 'spec/a1.spec:282',
+    1129: 'spec/a1.spec:283', 1130: 'spec/a1.spec:284', 1131: 'spec/a1.spec:285', 1132: 'spec/a1.spec:286',
+    1133: 'spec/a1.spec:287', 1134: 'spec/a1.spec:288', 1135: 'spec/a1.spec:289', 1136: 'spec/a1.spec:290',
+    1137: 'spec/a1.spec:291', 1138: 'spec/a1.spec:293', 1139: 'spec/a1.spec:294', 1140: 'spec/a1.spec:295',
+    1141: 'spec/a1.spec:296', 1142: 'spec/a1.spec:297', 1143: 'spec/a1.spec:298', 1144: 'spec/a1.spec:299',
+    1145: 'spec/a1.spec:300', 1146: 'spec/a1.spec:301', 1147: 'spec/a1.spec:302', 1148: 'spec/a1.spec:303',
+    1149: 'spec/a1.spec:304', 1150: 'spec/a1.spec:305', 1151: 'spec/a1.spec:306', 1152: 'spec/a1.spec:307',
+    1153: 'spec/a1.spec:308', 1163: 'spec/a1.spec:101', 1165: 'spec/a1.spec:108', 1167: 'spec/a1.spec:115',
+    1170: 'spec/a1.spec:123', 1173: 'spec/a1.spec:190', 1176: 'spec/a1.spec:218', 1179: 'spec/a1.spec:224',
+    1182: 'spec/a1.spec:248', 1186: 'spec/a1.spec:251', 1191: 'spec/a1.spec:261',
 })

@@ -124,7 +124,7 @@ class e_2_1(_agent.ElementDefinition):
 
     @staticmethod
     def check(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
-        """The invariants required of a step, together: for each of ``checks['']``, None (its assumption does not hold), or whether it holds."""
+        """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant holds_without_a_command
         verdict_1 = None
         if x.c_x is None:  # spec/a2.spec:55
@@ -132,7 +132,7 @@ class e_2_1(_agent.ElementDefinition):
         return (verdict_1,)
 
     checks = _rt.frozen({
-        '': _agent.CheckInfo('check', ('holds_without_a_command',)),
+        '': (_agent.CheckInfo('check', ('holds_without_a_command',)),),
     })
 
 
@@ -235,8 +235,8 @@ class c_2(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def check_convey(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
-        """The invariants required of a step of behaviour convey, together: for each of ``checks['convey']``, None (its assumption does not hold), or whether it holds."""
+    def check(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
+        """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant travel_within_the_law
         verdict_1 = None
         if m.A >= 0:  # spec/a2.spec:97
@@ -246,7 +246,7 @@ class c_2(_agent.ElementDefinition):
         return (verdict_1, verdict_2,)
 
     checks = _rt.frozen({
-        'convey': _agent.CheckInfo('check_convey', ('travel_within_the_law', 'own_time_advances')),
+        'convey': (_agent.CheckInfo('check', ('travel_within_the_law', 'own_time_advances')),),
     })
 
 

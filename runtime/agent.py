@@ -83,10 +83,10 @@ class InvariantInfo:
 
 @dataclass(frozen=True)
 class CheckInfo:
-    """The generated method ``method`` that checks, on one step of a behaviour, every invariant it
-    requires (``invariants``, by name, in the order of its verdicts): ``method(x, m, y, n, ctx,
-    quiet)`` gives, for each, None (its assumption does not hold) or whether it holds; ``quiet``
-    is the context the assumptions count their fallbacks in (none are counted)."""
+    """The generated method ``method`` that checks, on one step, the invariants ``invariants`` (by
+    name, in the order of its verdicts: the element's own, or one behaviour's): ``method(x, m, y,
+    n, ctx, quiet)`` gives, for each, None (its assumption does not hold) or whether it holds;
+    ``quiet`` is the context the assumptions count their fallbacks in (none are counted)."""
 
     method: str
     invariants: tuple[str, ...]
@@ -226,7 +226,8 @@ class ElementDefinition:
     fused_steps: Mapping[str, str] = MappingProxyType({})  # behaviour ("" for all) -> step method
     tasks: Mapping[str, TaskInfo] = MappingProxyType({})  # of a control subsystem, by name
     invariants: Mapping[str, InvariantInfo] = MappingProxyType({})  # by name
-    checks: Mapping[str, CheckInfo] = MappingProxyType({})  # behaviour ("" for all) -> its invariants' check
+    #: behaviour ("" for all) -> the checks of the invariants a step of it requires, in order
+    checks: Mapping[str, tuple[CheckInfo, ...]] = MappingProxyType({})
 
 
 @dataclass(frozen=True)

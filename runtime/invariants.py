@@ -63,16 +63,31 @@ def check_step(definition: type[ElementDefinition], behaviour: str, infos: tuple
     :func:`applicable` gives them), through the method the compiler generated to check them
     together (``definition.checks``): one call, no fallback counted. If it raises, each is
     evaluated on its own, to say which raised."""
-    check = definition.checks.get(behaviour)
-    if check is None or check.invariants != tuple(i.name for i in infos):
+    checks = _compiled_checks(definition, behaviour, infos)
+    if checks is None:
         return evaluate_all(definition, infos, x, m, y, n, period)
     ctx = _quiet(period)
     ys = Record.of(dict(y)) if not isinstance(y, Record) else y
     try:
-        verdicts = getattr(definition, check.method)(x, m, ys, n, ctx, ctx)
+        verdicts = [v for check in checks for v in check(x, m, ys, n, ctx, ctx)]
     except Exception:
         return evaluate_all(definition, infos, x, m, ys, n, period)
     return [(info, verdict, None) for info, verdict in zip(infos, verdicts)]
+
+
+def _compiled_checks(definition: type[ElementDefinition], behaviour: str,
+                     infos: tuple[InvariantInfo, ...]) -> tuple | None:
+    """The generated methods checking ``infos`` on a step of ``behaviour``, in order (None: the
+    definition's table does not give exactly those); kept per definition and behaviour."""
+    key = (definition, behaviour)
+    found = _CHECKS.get(key, _CHECKS)
+    if found is _CHECKS:
+        calls = definition.checks.get(behaviour, ())
+        names = tuple(name for c in calls for name in c.invariants)
+        found = tuple(getattr(definition, c.method) for c in calls) \
+            if calls and names == tuple(i.name for i in infos) else None
+        _CHECKS[key] = found
+    return found
 
 
 def _quiet(period: float) -> StepContext:
@@ -104,6 +119,7 @@ class _Uncounted(FallbackCounter):
 
 _UNCOUNTED = _Uncounted()
 _QUIET: dict[float, StepContext] = {}
+_CHECKS: dict = {}  # (definition, behaviour) -> its compiled checks (None: none that fit)
 
 
 def _record(values: Mapping[str, Any]) -> Record:

@@ -173,7 +173,8 @@ def test_the_compiled_check_gives_each_invariant_s_own_verdict(run):
     from easpec.runtime.values import Record
 
     infos = inv.applicable(run.definition, run.behaviour)
-    assert run.definition.checks[run.behaviour].invariants == tuple(i.name for i in infos)
+    checks = run.definition.checks[run.behaviour]
+    assert tuple(name for c in checks for name in c.invariants) == tuple(i.name for i in infos)
 
     @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
     @given(run.snapshots())
