@@ -566,6 +566,9 @@ class _Run:
                   for name, (el, _, _) in zip(self.recorder.names, self.recorder.where) if el in idle]
         if self.options.video_frames and self.steps.film is None:
             found.append("--video: no camera runs under this behaviour: no frame to film")
+        for lost in (metrics.get("processes") or {}).get("lost", ()):
+            found.append(f"process {lost['process']} ({', '.join(lost['elements'])}) was lost at {lost['time_s']:.3f} s: "
+                         f"{lost['reason']}; its elements did not step after that")
         faults = getattr(self.hooks.faults, "faults", ())
         found += [f"--fault {f.text}: its window starts at {f.t0:g} s, after the run's end "
                   f"({self.options.duration_s:g} s)" for f in faults if f.t0 >= self.options.duration_s]

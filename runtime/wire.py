@@ -28,8 +28,10 @@ MAGIC = b"EASP"
 VERSION = 4
 FRAGMENT_MAGIC = b"EASF"
 #: the most bytes one transport message carries: Zenoh's low-latency transport has no
-#: fragmentation of its own (a message must fit one 64 KiB batch, its own headers included)
-FRAGMENT_BYTES = 60_000
+#: fragmentation of its own (a message must fit one batch of the link, its own headers included),
+#: and a TCP link negotiates 49 152-byte batches (a 49 500-byte fragment was dropped on loopback,
+#: the process holding the cameras lost at 0 s): well below it, for every link
+FRAGMENT_BYTES = 32_000
 #: the largest message reassembled from fragments (as Zenoh's own defragmentation buffer)
 MAX_MESSAGE_BYTES = 1 << 30
 

@@ -603,3 +603,15 @@ def test_a_process_that_cannot_start_is_a_clear_error_with_its_stderr():
             str(ROOT / "no-such.spec"), startup_s=60)))
     text = str(exc.value)
     assert "process a_1 exited with status 1 before it was ready" in text and "no-such.spec" in text
+
+
+def test_a_run_over_tcp_gives_the_single_process_trace_bit_for_bit(single_run):
+    """Over TCP on loopback (the link a run across machines uses) the camera images cross in
+    fragments that fit the link's batches: no process lost, the single-process trace bit for bit."""
+    split = run_experiment(a_1, RunOptions(
+        "pb_eol_eih", duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
+        processes=ProcessOptions(GENERATED, mode="receptors", listen=(free_endpoint(),))))
+    p = split.metrics["processes"]
+    assert p["endpoints"][0].startswith("tcp/127.0.0.1:") and not p["lost"], p["lost"]
+    assert not _traces_equal(single_run.trace, split.trace)
+    assert split.metrics["warnings"] == []
