@@ -213,6 +213,7 @@ class DeclarationChecker:
                 "`= library.function unchecked \"why\"`")
         elif free and all(t in (ty.REAL, ty.INT) for _, t in params):
             self.decls.literal_constructors.add(key)
+        self._relabelling(key, op, params, result)
         framed = [(n, t) for n, t in params if ty.frames_of(t)]
         if framed and _coordinate_form(result):
             name, t = framed[0]
@@ -223,6 +224,28 @@ class DeclarationChecker:
                 "keep the frame in the result (V[?a], P[?a <- ?b]), or take a frame-invariant number "
                 "(a norm, a dot product, a component .x); if it must, declare it "
                 "`= library.function unchecked \"why\"`")
+
+    def _relabelling(self, key: str, op: syntax.OperationDecl, params: list[tuple[str, ty.Ty]],
+                     result: ty.Ty) -> None:
+        """[frame-cast]: a signature may not concretise a parameter's frame: ``P[?a <- ?b] ->
+        P[0 <- ?b]`` drops the frame variable ?a and puts the concrete frame 0 where nothing
+        concrete came in, so a point of any frame comes out in frame 0 (``unchecked`` says why)."""
+        result_frames = list(dict.fromkeys(ty.frames_of(result)))
+        if not result_frames:
+            return
+        given = {f for _, t in params for f in ty.frames_of(t)}
+        dropped = [f for f in dict.fromkeys(f for _, t in params for f in ty.frames_of(t))
+                   if _variable(f) and f not in result_frames]
+        introduced = [f for f in result_frames if not _variable(f) and f not in given]
+        if dropped and introduced:
+            self.sink.report(
+                "frame-cast", op.result.span,
+                f"operation {key} gives {result} from arguments in frame{'s' * (len(dropped) > 1)} "
+                f"{', '.join(map(str, dropped))}: it relabels {', '.join(map(str, dropped))} as "
+                f"{', '.join(map(str, introduced))}, so a value of any frame comes out in "
+                f"{', '.join(map(str, introduced))}",
+                "keep the frame variable in the result, or take a value in that frame (e.g. T[0 <- ?c]); if the "
+                "frames come from outside the spec, declare it `= library.function unchecked \"why\"`")
 
     # ---- agents and elements ----
     def _agent(self, decl: syntax.AgentDecl) -> None:
