@@ -82,7 +82,8 @@ def test_a_calibration_tolerance_must_be_a_finite_number_not_below_0(tolerance, 
     ('timestep="0.001"', 'timestep="0"', "<option timestep> must be a positive number"),
     ('range="-2.8 2.8"', 'range="-2.8 nan"', "the range of joint 'j1', .* is not finite"),
 ])
-def test_an_mjcf_a_run_cannot_use_is_refused_at_load(old, new, says, tmp_path):
+def test_an_mjcf_a_run_cannot_use_is_refused_at_load(old, new, says, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # (MuJoCo writes its warning of a NaN to MUJOCO_LOG.TXT here)
     world = load_world(_world(tmp_path, old, new))
     with pytest.raises(WorldError, match=says):
         World(SceneOptions(render_process=False), world)
