@@ -431,6 +431,9 @@ def summary_lines(args: argparse.Namespace, out: Path, result) -> list[str]:
                      f"({m['target_lost_frames_after_settle']} of {m['frames_after_settle']} after {args.settle:g} s)")
     lines += [f"  {tr['time_s']:7.3f} s: {tr['from']} -> {tr['to']} ({tr['condition']}, {tr['where']})"
               for tr in m.get("transitions", ())]
+    lines += [f"  phase {p['behaviour']} from {p['from_s']:.3f} s: RMS {p['rms_error_m'] * 1000:.1f} mm, max "
+              f"{p['max_error_m'] * 1000:.1f} mm after {args.settle:g} s" for p in m.get("phases", ())
+              if p["rms_error_m"] is not None]
     lines += [f"  {site}: fell back {n} times (??)" for site, n in m["fallbacks"].items()]
     if m["stale_inputs"]:
         lines.append(f"  stale inputs (older than their limit): {m['stale_inputs_by_buffer']}")

@@ -710,6 +710,22 @@ def _transitions(scheduler_transitions) -> list[dict]:
              "condition": r.condition, "where": r.where} for r in scheduler_transitions]
 
 
+def _phases(t: np.ndarray, err: np.ndarray, switches: list[dict], settle_s: float) -> list[dict]:
+    """A task's run cut at its switches: each phase's behaviour, its time span, and its error
+    after the settle time (None where none of it is after the settle time, or no metric)."""
+    bounds = [0.0] + [s["time_s"] for s in switches] + [math.inf]
+    names = [switches[0]["from"]] + [s["to"] for s in switches]
+    phases = []
+    for name, t0, t1 in zip(names, bounds, bounds[1:]):
+        inside = (t >= max(t0, settle_s)) & (t < t1)
+        e = err[inside] if len(err) else err
+        ok = bool(len(e)) and bool(np.all(np.isfinite(e)))
+        phases.append({"behaviour": name, "from_s": t0, "to_s": None if math.isinf(t1) else t1,
+                       "rms_error_m": float(np.sqrt(np.mean(e ** 2))) if ok else None,
+                       "max_error_m": float(np.max(e)) if ok else None, "samples": int(len(e))})
+    return phases
+
+
 def _metrics(options: RunOptions, binding: Binding, world_sim: World, trace: dict, wall: float,
              control_steps: int, counted: dict, timer: _Timer, interrupted: bool,
              transitions=()) -> dict:
@@ -720,8 +736,8 @@ def _metrics(options: RunOptions, binding: Binding, world_sim: World, trace: dic
     else:
         err = np.zeros(0)
     switches = _transitions(transitions)
-    # a task: the error of the behaviour it settled in, measured after its last switch
-    start = max(options.settle_s, switches[-1]["time_s"]) if switches else options.settle_s
+    # the whole run after the settle time; a task's phases (one behaviour each) on their own too
+    start = options.settle_s
     after = err[t[: len(err)] >= start] if len(err) else err
     simulated = float(t[-1]) if len(t) else 0.0
     split = {k: round(v, 4) for k, v in sorted(timer.totals.items())}
@@ -738,8 +754,9 @@ def _metrics(options: RunOptions, binding: Binding, world_sim: World, trace: dic
         "settle_s": options.settle_s,
         "transitions": switches,
         "error_from_s": start,
-        "error_window": "after the last switch of behaviour (and the settle time)" if switches else
+        "error_window": "after the settle time (a task's phases apart in phases)" if switches else
                         "after the settle time",
+        **({"phases": _phases(t[: len(err)], err, switches, start)} if switches else {}),
         "rms_error_m": float(np.sqrt(np.mean(after ** 2))) if finite else None,
         "max_error_m": float(np.max(after)) if finite else None,
         "final_error_m": float(err[-1]) if len(err) and np.isfinite(err[-1]) else None,

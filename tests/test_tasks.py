@@ -138,8 +138,11 @@ def test_track_ball_moves_above_the_conveyor_then_servos_with_sac_then_eih():
     m = result.metrics
     assert _order(m) == [("position", "pb_eol_sac"), ("pb_eol_sac", "pb_eol_eih")]  # and no oscillation
     assert m["transitions"][0]["time_s"] > 1.0  # position ran its trajectory first
-    assert m["error_from_s"] == m["transitions"][-1]["time_s"]
-    assert m["rms_error_m"] <= 0.015
+    # judged over the whole run after the settle time, and phase by phase
+    assert m["error_from_s"] == m["settle_s"]
+    assert [p["behaviour"] for p in m["phases"]] == ["position", "pb_eol_sac", "pb_eol_eih"]
+    assert m["phases"][-1]["from_s"] == m["transitions"][-1]["time_s"] and m["phases"][-1]["to_s"] is None
+    assert m["phases"][-1]["rms_error_m"] <= m["rms_error_m"] <= 0.015  # (the move onto the ball counts too)
     assert m["transitions"][1]["where"].startswith("spec/a1.spec:")
     assert _inside_workspace(result.trace)
 
@@ -158,7 +161,7 @@ def test_track_ball_falls_back_to_sac_while_the_eye_in_hand_camera_is_blind():
     assert m["faults"]["injected"]["blind:R_1_2:8-9"] > 0
     assert m["faults"]["motor_commands"]["out_of_limits"] == 0
     assert _inside_workspace(result.trace)
-    assert m["rms_error_m"] <= 0.015
+    assert m["phases"][-1]["behaviour"] == "pb_eol_eih" and m["phases"][-1]["rms_error_m"] <= 0.015
 
 
 def test_spec_run_runs_a_task_like_a_behaviour(tmp_path, in_root, capsys):
