@@ -9,6 +9,7 @@ import os
 import signal
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -165,12 +166,63 @@ def main(argv: list[str] | None = None) -> int:
         interrupted["flag"] = True
         interrupted["signal"] = interrupted["signal"] or signum
 
+    lock = _OutputLock(Path(args.out))
+    busy = lock.take()
+    if busy is not None:
+        print(f"spec-run: error: --out {args.out}: {busy}", file=sys.stderr)
+        return 1
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         return _run_and_write(args, module, options, plan, interrupted)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        lock.release()
+
+
+class _OutputLock:
+    """One run writes into an output folder at a time: a second spec-run with the same --out
+    would interleave its checkpoints with the first's. An advisory lock (flock) on a file in the
+    folder, held while the run writes, released (and the file removed) when it is done; a run
+    killed outright leaves the file, not the lock."""
+
+    NAME = ".spec-run.lock"
+
+    def __init__(self, folder: Path) -> None:
+        self.path = folder / self.NAME
+        self._file: Any = None
+
+    def take(self) -> str | None:
+        """None when the lock is held; else why not (another run's pid)."""
+        import fcntl
+
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            f = open(self.path, "a+", encoding="utf-8")
+        except OSError as exc:
+            return f"cannot write into it: {exc.strerror or exc}"
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.seek(0)
+            holder = f.read().strip() or "?"
+            f.close()
+            return f"another spec-run (pid {holder}) is writing into this folder; give another --out"
+        f.seek(0)
+        f.truncate()
+        f.write(str(os.getpid()))
+        f.flush()
+        self._file = f
+        return None
+
+    def release(self) -> None:
+        if self._file is not None:
+            try:
+                self.path.unlink()
+            except OSError:
+                pass
+            self._file.close()  # (closing releases the lock)
+            self._file = None
 
 
 def _unwritable(folder: Path) -> str | None:

@@ -235,3 +235,23 @@ def test_what_makes_figures_or_options_mean_less_is_warned(tmp_path, in_root, ca
     assert "--fault occlude:50-60: its window starts at 50 s, after the run's end (0.6 s)" in warnings
     err = capsys.readouterr().err
     assert all(f"spec-run: warning: {w}" in err for w in warnings)
+
+
+def test_two_runs_cannot_write_into_one_output_folder(tmp_path, in_root, capsys):
+    """While a run holds --out (its lock), a second run with the same --out is refused before it
+    starts; the first one's folder is left as it was, and the lock goes with the run."""
+    import fcntl
+    import os
+
+    out = tmp_path / "out"
+    out.mkdir()
+    with open(out / ".spec-run.lock", "w") as holder:
+        holder.write("4242")
+        holder.flush()
+        fcntl.flock(holder.fileno(), fcntl.LOCK_EX)
+        assert main(["spec/a1.spec", "-b", "pb_eol_eih", "--out", str(out), *SHORT]) == 1
+        assert "another spec-run (pid 4242) is writing into this folder" in capsys.readouterr().err
+        assert not (out / "metrics.json").exists()
+    os.unlink(out / ".spec-run.lock")
+    assert main(["spec/a1.spec", "-b", "pb_eol_eih", "--out", str(out), *SHORT]) == 0
+    assert (out / "metrics.json").exists() and not (out / ".spec-run.lock").exists()
