@@ -13,6 +13,7 @@ import socket
 import sys
 import threading
 import time
+from pathlib import Path
 from typing import Any, Mapping
 
 from easpec.compiler import __version__
@@ -28,7 +29,7 @@ from easpec.runtime.agent import (
 from easpec.runtime.primitives import freeze
 from easpec.runtime.values import Record
 
-from .processes import fingerprint, require_zenoh, transferable, zenoh_config
+from .processes import PROCESS_KEY_ENV, fingerprint, read_secret, require_zenoh, transferable, zenoh_config
 
 #: how many instants back an element's memory and outputs are kept (a step asked again, a link)
 KEPT_INSTANTS = 4
@@ -38,9 +39,11 @@ class ElementHost:
     """The elements of one process: their memory, and the steps the world process asks for.
     ``handle(bytes)`` gives the reply's bytes, or None for a message it rejects (counted)."""
 
-    def __init__(self, agent: AgentDefinition, name: str) -> None:
+    def __init__(self, agent: AgentDefinition, name: str, seal: wire.Seal) -> None:
         self.agent = agent
         self.name = name
+        self.seal = seal  # every message in and out: sealed with this process's key of the run
+        self.last_sequence = -1  # the world's last message taken: one with an older number is a replay
         self.memory: dict[str, dict[str, Any]] = {}
         self.pending: dict[str, dict[str, Any]] = {}  # memory for i+1, committed at the next step
         self.instant: dict[str, int] = {}
@@ -66,15 +69,21 @@ class ElementHost:
             self.rejections.append(why)
 
     def handle(self, data: bytes, kinds: tuple[int, ...] | None = None) -> bytes | None:
-        """``kinds``: the message kinds accepted (on the steps channel, only steps)."""
+        """``kinds``: the message kinds accepted (on the steps channel, only steps). A message is
+        taken only if it is sealed with this process's key and newer than the last one taken (the
+        handshake's, repeated until it is answered, may come again)."""
         try:
-            msg = wire.decode(data)
+            msg = wire.decode(self.seal.open(data))
         except wire.WireError as exc:
             self._reject(str(exc))
             return None
         if kinds is not None and msg.kind not in kinds:
             self._reject(f"a {wire.KINDS[msg.kind]} message on the steps channel")
             return None
+        if msg.sequence < self.last_sequence or (msg.sequence == self.last_sequence and msg.kind != wire.INIT):
+            self._reject(f"a replayed {wire.KINDS[msg.kind]} message (#{msg.sequence}, the last taken #{self.last_sequence})")
+            return None
+        self.last_sequence = msg.sequence
         try:
             if msg.kind == wire.INIT:
                 return self._init(msg)
@@ -98,7 +107,8 @@ class ElementHost:
             return self._reply(wire.ERROR, msg, {"message": f"{type(exc).__name__}: {exc}"})
 
     def _reply(self, kind: int, msg: wire.Message, body: Any) -> bytes:
-        return wire.encode(wire.Message(kind, msg.sequence, msg.element, msg.instant, msg.time_us, body))
+        return self.seal.seal(wire.encode(wire.Message(kind, msg.sequence, msg.element, msg.instant, msg.time_us,
+                                                       body)))
 
     def _init(self, msg: wire.Message) -> bytes | None:
         body = msg.body
@@ -284,6 +294,18 @@ class _Rejected(Exception):
     pass
 
 
+def _process_key(args: argparse.Namespace) -> bytes:
+    """This process's key of the run: from the environment (spawned by spec-run), or derived from
+    the run's secret (started by hand with --run-secret-file)."""
+    given = os.environ.get(PROCESS_KEY_ENV)
+    if args.run_secret_file is None and given:
+        return bytes.fromhex(given)
+    if args.run_secret_file is None:
+        raise ValueError(f"no key of the run: a process started by hand needs --run-secret-file (the file spec-run "
+                         f"--run-secret-file wrote); one spawned by spec-run gets {PROCESS_KEY_ENV}")
+    return wire.process_key(read_secret(Path(args.run_secret_file)), args.name)
+
+
 def _times_ok(times: Any, inputs: Mapping[str, Any]) -> bool:
     """Input times as Scheduler.step_times gives them: InputTime fields, in order, each."""
     if type(times) is not tuple:
@@ -326,9 +348,14 @@ Run elements of an agent for a world process (spec-run --processes), over Zenoh.
 starts these processes itself; start one by hand, e.g. on another machine, for a process
 spec-run was told is remote (--remote-process NAME):
 
-  machine A:  spec-run spec/ -b pb_eol_eih --processes receptors --zenoh-listen tcp/0.0.0.0:7447 \\
-                --zenoh-key easpec/lab --remote-process a_1-r_1_2
-  machine B:  spec-agent spec/ --name a_1-r_1_2 --zenoh-key easpec/lab --zenoh-connect tcp/A:7447
+  machine A:  spec-run spec/ -b pb_eol_eih --processes receptors --zenoh-listen tcp/192.168.1.5:7447 \\
+                --zenoh-key easpec/lab --remote-process a_1-r_1_2 --run-secret-file run.secret
+  machine B:  spec-agent spec/ --name a_1-r_1_2 --zenoh-key easpec/lab --zenoh-connect tcp/192.168.1.5:7447 \\
+                --run-secret-file run.secret
+
+Every message is sealed with a key of the run (HMAC-SHA256): spec-run writes a fresh secret into
+--run-secret-file (readable by its owner only) unless the file holds one; copy it to machine B.
+A process spawned by spec-run gets its own key in its environment (EASPEC_PROCESS_KEY).
 
 PATH is the same spec (or generated module) the world process runs: it is checked by a
 fingerprint of the agent's structure. The process exits when the run ends, and when the world
@@ -353,6 +380,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--world", metavar="FILE", help="the world file whose [kinematics] models the elements load "
                    "(default: world.toml beside the spec, else the paper's world)")
     p.add_argument("--allow-library", action="append", default=[], metavar="MODULE")
+    p.add_argument("--run-secret-file", metavar="FILE",
+                   help="the run's secret (spec-run --run-secret-file), for a process started by hand; a process "
+                        "spawned by spec-run gets its key in EASPEC_PROCESS_KEY")
     p.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.parent_pid is not None and hasattr(os, "SCHED_BATCH"):
@@ -387,7 +417,12 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:
         print(f"spec-agent: error: cannot open a Zenoh session ({exc})", file=sys.stderr)
         return 1
-    host = ElementHost(module.AGENT, args.name)
+    try:
+        seal = wire.Seal(_process_key(args))
+    except (OSError, ValueError) as exc:
+        print(f"spec-agent: error: {exc}", file=sys.stderr)
+        return 1
+    host = ElementHost(module.AGENT, args.name, seal)
     prefix = f"{args.key}/{args.name}"
     lock = threading.Lock()  # Zenoh may call back from more than one thread
     done = threading.Event()

@@ -130,6 +130,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="a process that does not reply within S wall seconds is lost (default 2)")
     g.add_argument("--startup-timeout", type=float, default=60.0, metavar="S",
                    help="wall seconds to wait for every process to join (default 60)")
+    g.add_argument("--run-secret-file", metavar="FILE",
+                   help="the run's secret, which seals every message between the processes (HMAC-SHA256): read "
+                        "from FILE, or written there fresh (owner-only) when it does not exist; needed to start a "
+                        "process by hand (spec-agent --run-secret-file); default: a fresh secret in memory")
     g.add_argument("--kill-process", action="append", default=[], metavar="NAME:T",
                    help="send SIGKILL to process NAME at simulated time T (the fault test; repeatable)")
     p.add_argument("--no-plot", action="store_true", help="skip tracking.png")
@@ -348,7 +352,7 @@ def _process_options(p: argparse.ArgumentParser, args: argparse.Namespace):
     if args.processes is None:
         used = [o for o, v in (("--zenoh-listen", args.zenoh_listen), ("--zenoh-connect", args.zenoh_connect),
                                ("--zenoh-key", args.zenoh_key), ("--remote-process", args.remote_process),
-                               ("--kill-process", args.kill_process)) if v]
+                               ("--kill-process", args.kill_process), ("--run-secret-file", args.run_secret_file)) if v]
         if used:
             p.error(f"{', '.join(used)} need --processes")
     else:
@@ -372,7 +376,8 @@ def _process_options(p: argparse.ArgumentParser, args: argparse.Namespace):
             return 1
         processes = ProcessOptions(args.path, args.agent, args.processes, tuple(args.zenoh_listen),
                                    tuple(args.zenoh_connect), args.zenoh_key, tuple(args.remote_process),
-                                   args.process_timeout, args.startup_timeout, tuple(args.allow_library), tuple(kills))
+                                   args.process_timeout, args.startup_timeout, tuple(args.allow_library), tuple(kills),
+                                   args.run_secret_file)
     return processes
 
 

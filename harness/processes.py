@@ -99,6 +99,9 @@ class ProcessOptions:
     startup_s: float = 60.0
     libraries: tuple[str, ...] = ()
     kill: tuple[tuple[str, float], ...] = ()
+    #: the file of the run's secret (hex; written fresh when it does not exist): for processes
+    #: started by hand, which read it with spec-agent --run-secret-file; None: a fresh secret in memory
+    secret_file: str | None = None
 
 
 @dataclass(frozen=True)
@@ -130,6 +133,33 @@ def plan_processes(agent: AgentDefinition, idle: frozenset[str] | set[str], mode
         else:
             by_agent.setdefault(owner, []).append(inst.slot)
     return [ProcessGroup(a, a, tuple(slots)) for a, slots in by_agent.items()] + alone
+
+
+def read_secret(path: Path) -> bytes:
+    """A run's secret from its file (hex)."""
+    try:
+        secret = bytes.fromhex(path.read_text(encoding="ascii").strip())
+    except (UnicodeDecodeError, ValueError):
+        raise ValueError(f"{path} does not hold a run's secret (hex)") from None
+    if len(secret) < 16:
+        raise ValueError(f"{path}: a run's secret has at least 16 bytes")
+    return secret
+
+
+#: the environment variable that gives a spawned process its key of the run (hex)
+PROCESS_KEY_ENV = "EASPEC_PROCESS_KEY"
+
+
+def load_or_make_secret(path: Path) -> bytes:
+    """The run's secret from ``path``, or a fresh one written there (readable by its owner only)
+    when the file does not exist: the operator copies it to the machines of the run."""
+    if path.exists():
+        return read_secret(path)
+    secret = secrets.token_bytes(32)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w", encoding="ascii") as f:
+        f.write(secret.hex() + "\n")
+    return secret
 
 
 def transferable(rtype: RuntimeType) -> bool:
@@ -210,6 +240,7 @@ class RemoteStepError(RuntimeError):
 @dataclass
 class _Remote:
     group: ProcessGroup
+    seal: wire.Seal  # every message to and from it: sealed with its own key of the run
     publisher: Any = None  # PREFIX/NAME/steps, express: each message goes out at once
     subscribers: list = field(default_factory=list)  # its results, and its liveliness
     results: Any = None  # the subscriber (a channel) of PREFIX/NAME/results
@@ -286,6 +317,7 @@ class ProcessCluster:
         idle = {slot for slot, v in scheduler.elements.items() if v.idle}
         groups = plan_processes(self.agent, idle, self.options.mode)
         self._check(groups, overrides or {})
+        self._secret = self._run_secret()
         self._open_session()
         for g in groups:
             self._connect(g)
@@ -319,6 +351,19 @@ class ProcessCluster:
                         raise ProcessError(f"{inst.symbol}.{inst.memory_symbols.get(k, k)} is opaque: it cannot be "
                                            "set for a run in separate processes (it stays in its process)")
 
+    def _run_secret(self) -> bytes:
+        """The run's secret: each process's key is derived from it. In a file when a process is
+        started by hand (it must get the secret there), else fresh and in memory only."""
+        if self.options.secret_file is not None:
+            try:
+                return load_or_make_secret(Path(self.options.secret_file))
+            except (OSError, ValueError) as exc:
+                raise ProcessError(f"--run-secret-file {self.options.secret_file}: {exc}") from None
+        if self.options.remote:
+            raise ProcessError(f"process {', '.join(self.options.remote)} is started by hand: it needs the run's "
+                               f"secret; give --run-secret-file FILE here and to its spec-agent")
+        return secrets.token_bytes(32)
+
     def _open_session(self) -> None:
         """The world's Zenoh session, listening where the processes join it, and its liveliness."""
         for attempt in range(3):
@@ -335,7 +380,7 @@ class ProcessCluster:
     def _connect(self, g: ProcessGroup) -> None:
         """A process's channels (steps out, results and liveliness in), and the process spawned
         unless it is started by hand."""
-        r = _Remote(g)
+        r = _Remote(g, wire.Seal(wire.process_key(self._secret, g.name)))
         r.publisher = self.session.declare_publisher(
             f"{self.key}/{g.name}/steps", express=True, congestion_control=self.zenoh.CongestionControl.BLOCK,
             reliability=self.zenoh.Reliability.RELIABLE, priority=self.zenoh.Priority.REAL_TIME)
@@ -381,9 +426,9 @@ class ProcessCluster:
             cmd += ["--world", str(self.world)]
         for lib in self.options.libraries:
             cmd += ["--allow-library", lib]
-        with open(r.stderr, "wb") as err:
-            r.child = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err,
-                                       env=dict(os.environ))
+        env = {**os.environ, PROCESS_KEY_ENV: wire.process_key(self._secret, r.group.name).hex()}
+        with open(r.stderr, "wb") as err:  # (its key in its environment: only its own user can read that)
+            r.child = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err, env=env)
 
     def _stderr_tail(self, r: _Remote) -> str:
         if r.stderr is None or not r.stderr.exists():
@@ -401,7 +446,7 @@ class ProcessCluster:
         body = {"agent": self.agent.name, "elements": r.group.elements, "fingerprint": fingerprint(self.agent),
                 "memory": memory, "world_alive": f"{self.key}/world/alive"}
         seq = self._next()
-        payload = wire.encode(wire.Message(wire.INIT, seq, r.group.name, body=body))
+        payload = r.seal.seal(wire.encode(wire.Message(wire.INIT, seq, r.group.name, body=body)))
         if len(payload) > wire.FRAGMENT_BYTES:  # a query goes in one transport message
             raise ProcessError(f"the initial memory of {', '.join(r.group.elements)} takes {len(payload)} bytes: more "
                                f"than the {wire.FRAGMENT_BYTES} one handshake message carries")
@@ -412,7 +457,7 @@ class ProcessCluster:
                 raise ProcessError(f"process {r.group.name} exited with status {r.child.returncode} before it was "
                                    f"ready{self._stderr_tail(r)}")
             for reply in self._get(r, payload):
-                msg = self._decode(reply, seq, r.group.name, (wire.READY, wire.ERROR))
+                msg = self._decode(reply, seq, r, (wire.READY, wire.ERROR))
                 if msg is None:
                     continue
                 if msg.kind == wire.ERROR:
@@ -436,15 +481,16 @@ class ProcessCluster:
         self._sequence += 1
         return self._sequence
 
-    def _decode(self, reply, seq: int, element: str, kinds: tuple[int, ...]) -> wire.Message | None:
+    def _decode(self, reply, seq: int, r: _Remote, kinds: tuple[int, ...]) -> wire.Message | None:
         """A query's reply as our message answering #``seq``, or None (counted) if it is not one:
         an error reply, foreign bytes, another kind, element or sequence (a second or a late answer)."""
         sample = reply.ok
         if sample is None:
             self._decode_failed("an error reply")
             return None
+        element = r.group.name
         try:
-            msg = wire.decode(sample.payload.to_bytes())
+            msg = wire.decode(r.seal.open(sample.payload.to_bytes()))
         except wire.WireError as exc:
             self._decode_failed(str(exc))
             return None
@@ -479,7 +525,8 @@ class ProcessCluster:
             sent = Record.of({k: x[k] if k in d.reads and k not in taken else None for k in x})
             body.append(wire.StepRequest(d.view.slot, d.step, d.fn, sent, d.view.instance.period_us * 1e-6, d.named,
                                          d.now_us, d.times, linked))
-        payload = wire.encode(wire.Message(wire.STEPS, seq, r.group.name, 0, steps[0].now_us, tuple(body)))
+        payload = r.seal.seal(wire.encode(wire.Message(wire.STEPS, seq, r.group.name, 0, steps[0].now_us,
+                                                       tuple(body))))
         t0 = time.perf_counter()
         for piece in wire.fragments(payload):  # (the message itself when it fits one)
             r.publisher.put(piece)
@@ -758,9 +805,10 @@ class ProcessCluster:
 
     def _take(self, r: _Remote, data: bytes) -> None:
         """An answer on ``r``'s results channel: the results (or error) of the exchange in flight
-        it answers, checked; anything else is rejected and counted."""
+        it answers, checked; anything else (not sealed with ``r``'s key: foreign, altered, of
+        another run or process) is rejected and counted."""
         try:
-            msg = wire.decode(data)
+            msg = wire.decode(r.seal.open(data))
         except wire.WireError as exc:
             self._decode_failed(str(exc))
             return
@@ -855,9 +903,9 @@ class ProcessCluster:
             if r.lost is not None or r.stats is not None:
                 continue
             seq = self._next()
-            payload = wire.encode(wire.Message(wire.FINISH, seq, r.group.name))
+            payload = r.seal.seal(wire.encode(wire.Message(wire.FINISH, seq, r.group.name)))
             for reply in self._get(r, payload):
-                msg = self._decode(reply, seq, r.group.name, (wire.STATS,))
+                msg = self._decode(reply, seq, r, (wire.STATS,))
                 if msg is not None and isinstance(msg.body, dict):
                     r.stats = {k: v for k, v in msg.body.items() if isinstance(v, (int, float, str, type(None)))}
 

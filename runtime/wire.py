@@ -15,6 +15,8 @@ Layout, little-endian::
 """
 from __future__ import annotations
 
+import hashlib
+import hmac
 import math
 import struct
 from dataclasses import dataclass
@@ -25,7 +27,7 @@ import numpy as np
 from .values import Record, Segments
 
 MAGIC = b"EASP"
-VERSION = 4
+VERSION = 5
 FRAGMENT_MAGIC = b"EASF"
 #: the most bytes one transport message carries: Zenoh's low-latency transport has no
 #: fragmentation of its own (a message must fit one batch of the link, its own headers included),
@@ -162,6 +164,41 @@ def decode(data: bytes | bytearray | memoryview) -> Message:
     if pos != size:
         raise WireError(f"{size - pos} bytes after the value")
     return Message(kind, seq, element, instant, time_us, body)
+
+
+#: the length of a message's seal (HMAC-SHA256)
+SEAL_BYTES = 32
+
+
+class Seal:
+    """Messages between the world and one process of a run, sealed with a key only the two
+    hold (HMAC-SHA256 over the whole message, appended): a peer that does not hold it — another
+    run, a foreign subscriber on the key space, anything on the link — can neither forge nor
+    alter one; the sequence numbers inside, checked by both ends, refuse replays. It does not
+    hide what a message says: a link across machines that must be private needs Zenoh's TLS."""
+
+    __slots__ = ("_key",)
+
+    def __init__(self, key: bytes) -> None:
+        if len(key) < 16:
+            raise ValueError("a seal's key has at least 16 bytes")
+        self._key = bytes(key)
+
+    def seal(self, data: bytes) -> bytes:
+        return data + hmac.new(self._key, data, hashlib.sha256).digest()
+
+    def open(self, data: bytes) -> bytes:
+        """The message, if ``data`` is one sealed with this key; else :class:`WireError`."""
+        body, tag = data[:-SEAL_BYTES], data[-SEAL_BYTES:]
+        if len(data) <= SEAL_BYTES or not hmac.compare_digest(tag, hmac.new(self._key, body, hashlib.sha256).digest()):
+            raise WireError("not sealed with this run's key (a foreign or altered message)")
+        return body
+
+
+def process_key(secret: bytes, process: str) -> bytes:
+    """The key of one process of a run, from the run's secret: each process holds its own only
+    (a process cannot speak for another)."""
+    return hmac.new(secret, b"easpec process " + process.encode("utf-8"), hashlib.sha256).digest()
 
 
 def fragments(data: bytes, limit: int = FRAGMENT_BYTES) -> list[bytes]:

@@ -205,27 +205,42 @@ def test_a_fragment_of_another_version_or_out_of_sequence_is_rejected():
 
 
 # ---- the process side, without a network --------------------------------------------------
+#: the key of process a_1 in these tests (a run derives each process's key from its secret)
+KEY = wire.process_key(b"a test run's secret, 32 bytes .", "a_1")
+SEAL = wire.Seal(KEY)
+_SEQUENCE = iter(range(100, 10**9))  # the world's messages are numbered in the order it sends them
+
+
+def _host() -> ElementHost:
+    return ElementHost(a_1.AGENT, "a_1", SEAL)
+
+
+def _ask_host(host: ElementHost, msg: wire.Message) -> wire.Message | None:
+    """A message sealed as the world seals it, and the reply opened."""
+    reply = host.handle(SEAL.seal(wire.encode(msg)))
+    return None if reply is None else wire.decode(SEAL.open(reply))
+
+
 def _init(host: ElementHost, elements=("e_1_1",), **change) -> wire.Message:
     initial = a_1.AGENT.initial_memory()
     memory = {s: {k: v for k, v in initial[s].items() if transferable(a_1.AGENT.element(s).definition.memory[k])}
               for s in elements if s in initial}
     body = {"agent": "a_1", "elements": tuple(elements), "fingerprint": fingerprint(a_1.AGENT), "memory": memory,
             "world_alive": "k/world/alive", **change}
-    reply = host.handle(wire.encode(wire.Message(wire.INIT, 1, host.name, body=body)))
+    reply = _ask_host(host, wire.Message(wire.INIT, next(_SEQUENCE), host.name, body=body))
     assert reply is not None
-    return wire.decode(reply)
+    return reply
 
 
 def _step(host, instant, fn="step", x=None, element="e_1_1", **body):
     x = Record(E_x=a_1.AGENT.initial_memory()["e_1_1"]["Theta_p"] * 0 + 1.0, c_x=np.eye(4)) if x is None else x
-    msg = wire.Message(wire.STEP, 10 + instant, element, instant, 2000 * instant,
+    msg = wire.Message(wire.STEP, next(_SEQUENCE), element, instant, 2000 * instant,
                        {"fn": fn, "x": x, "period": 0.002, "named": False, **body})
-    reply = host.handle(wire.encode(msg))
-    return None if reply is None else wire.decode(reply)
+    return _ask_host(host, msg)
 
 
 def test_a_process_rejects_and_counts_what_is_not_its_own_and_keeps_serving():
-    host = ElementHost(a_1.AGENT, "a_1")
+    host = _host()
     assert _init(host).kind == wire.READY
     good = _step(host, 0)
     assert good.kind == wire.RESULT and set(good.body["out"]) == {"E_y", "c_y", "c_y_2"}
@@ -239,18 +254,55 @@ def test_a_process_rejects_and_counts_what_is_not_its_own_and_keeps_serving():
     assert _step(host, 1, x=Record(E_x=np.zeros(6))) is None  # wrong inputs
     assert _step(host, 1, period=1) is None  # an int period: malformed
     assert _step(host, 1, extra=1) is None
-    assert host.handle(wire.encode(wire.Message(wire.RESULT, 3, "e_1_1", body={}))) is None  # a reply is no request
+    assert _ask_host(host, wire.Message(wire.RESULT, next(_SEQUENCE), "e_1_1", body={})) is None  # a reply is no request
     assert host.rejected == len(bad) + 1 + 5 + 3 + 1
     again = _step(host, 1)
     assert again.kind == wire.RESULT and wire.same(again.body["out"], _step(host, 1).body["out"])
     assert all(_step(host, i).kind == wire.RESULT for i in range(2, 8))
     assert _step(host, 0) is None  # an instant further back than a step can be asked for again
-    stats = wire.decode(host.handle(wire.encode(wire.Message(wire.FINISH, 99, "a_1"))))
+    stats = _ask_host(host, wire.Message(wire.FINISH, next(_SEQUENCE), "a_1"))
     assert stats.kind == wire.STATS and stats.body["rejected_messages"] == host.rejected and host.finished
 
 
+def test_a_process_takes_only_messages_sealed_with_its_key_and_never_one_twice():
+    """What a foreign peer cannot do: speak without the process's key of the run (another run's,
+    another process's, none, or a message altered on the way), or have the process act on a
+    message it already acted on (a replay, or an older one)."""
+    host = _host()
+    assert _init(host).kind == wire.READY
+    x = Record(E_x=np.ones(6), c_x=np.eye(4))
+    step = wire.encode(wire.Message(wire.STEP, next(_SEQUENCE), "e_1_1", 0, 0,
+                                    {"fn": "step", "x": x, "period": 0.002, "named": False}))
+    other_process = wire.Seal(wire.process_key(b"a test run's secret, 32 bytes .", "a_1-r_1_2"))
+    other_run = wire.Seal(wire.process_key(b"another run's secret, 32 bytes", "a_1"))
+    sealed = SEAL.seal(step)
+    for data in (step, other_process.seal(step), other_run.seal(step), sealed[:-1] + bytes([sealed[-1] ^ 1]),
+                 sealed.replace(b"step", b"f_e_x")):
+        assert host.handle(data) is None
+    assert host.rejected == 5 and all("not sealed with this run's key" in r for r in host.rejections)
+    assert wire.decode(SEAL.open(host.handle(sealed))).kind == wire.RESULT
+    assert host.handle(sealed) is None and "a replayed step message" in host.rejections[-1]
+    older = SEAL.seal(wire.encode(wire.Message(wire.FINISH, 1, "a_1")))
+    assert host.handle(older) is None and not host.finished
+
+
+def test_a_run_s_secret_is_written_owner_only_and_needed_for_a_process_started_by_hand(tmp_path):
+    from easpec.harness.processes import ProcessCluster, ProcessError, load_or_make_secret
+
+    path = tmp_path / "run.secret"
+    secret = load_or_make_secret(path)
+    assert len(secret) == 32 and (path.stat().st_mode & 0o777) == 0o600
+    assert load_or_make_secret(path) == secret  # read back, not replaced
+    cluster = ProcessCluster.__new__(ProcessCluster)
+    cluster.options = ProcessOptions(GENERATED, remote=("a_1-r_1_2",))
+    with pytest.raises(ProcessError, match="started by hand: it needs the run's secret; give --run-secret-file"):
+        cluster._run_secret()
+    cluster.options = ProcessOptions(GENERATED, remote=("a_1-r_1_2",), secret_file=str(path))
+    assert cluster._run_secret() == secret
+
+
 def test_a_process_refuses_another_spec_and_unknown_elements():
-    host = ElementHost(a_1.AGENT, "a_1")
+    host = _host()
     assert _init(host, fingerprint="0" * 32).kind == wire.ERROR
     assert "another spec" in _init(host, fingerprint="0" * 32).body["message"]
     assert _init(host, elements=("E_1",)).kind == wire.ERROR  # a device stays with the world
@@ -260,7 +312,7 @@ def test_a_process_refuses_another_spec_and_unknown_elements():
 def test_memory_lives_in_the_process_and_commits_at_the_next_instant():
     """The process keeps its memory: a step's updates are the memory of the next instant; the
     opaque kinematic model never leaves (the reply carries the transferable fields only)."""
-    host = ElementHost(a_1.AGENT, "a_1")
+    host = _host()
     _init(host)
     before = host.memory["e_1_1"]["Theta_p"]
     r0 = _step(host, 0)
@@ -275,7 +327,7 @@ def test_a_step_asked_for_again_after_later_ones_is_computed_from_its_own_memory
     """Sent ahead, steps 1 to 3 of e_{1,1} were computed; the world asks for step 1 again (a fault
     changed an input): the process computes it from the memory it had at step 1, and the steps
     after it again from there, giving what it gave the first time."""
-    host = ElementHost(a_1.AGENT, "a_1")
+    host = _host()
     _init(host)
     first = [_step(host, i).body for i in range(4)]
     again = [_step(host, i).body for i in range(1, 4)]
@@ -301,7 +353,7 @@ zenoh = pytest.importorskip("zenoh")
 
 from easpec.harness.experiment import RunOptions, run_experiment  # noqa: E402
 from easpec.harness.faults import FaultPlan  # noqa: E402
-from easpec.harness.processes import ProcessOptions, free_endpoint, zenoh_config  # noqa: E402
+from easpec.harness.processes import PROCESS_KEY_ENV, ProcessOptions, free_endpoint, zenoh_config  # noqa: E402
 
 
 def _traces_equal(a: dict, b: dict) -> list[str]:
@@ -449,20 +501,26 @@ def test_spec_agent_survives_garbage_on_its_key_and_reports_it():
     session = zenoh.open(zenoh_config([endpoint], []))
     key = f"easpec/agent{os.getpid()}"
     child = subprocess.Popen([sys.executable, "-m", "easpec.harness.agent_process", GENERATED, "--name", "a_1",
-                              "--zenoh-key", key, "--zenoh-connect", endpoint], stderr=subprocess.PIPE)
+                              "--zenoh-key", key, "--zenoh-connect", endpoint], stderr=subprocess.PIPE,
+                             env={**os.environ, PROCESS_KEY_ENV: KEY.hex()})
     try:
-        host = ElementHost(a_1.AGENT, "a_1")  # builds the same init as the world process would
-        init = _init_bytes(host)
+        init = _init_bytes()
         ready = _ask(session, f"{key}/a_1/step", init, until=time.monotonic() + 60)
-        assert ready is not None and wire.decode(ready).kind == wire.READY
+        assert ready is not None and wire.decode(SEAL.open(ready)).kind == wire.READY
+        sealed = SEAL.seal(VALID)
         garbage = [b"", b"\xff" * 64, VALID[:17], VALID[:4] + struct.pack("<H", 9) + VALID[6:],
-                   wire.encode(wire.Message(wire.STEP, 3, "r_7_7", body={})), VALID.replace(b"step", b"f_e_x")]
+                   SEAL.seal(wire.encode(wire.Message(wire.STEP, 3, "r_7_7", body={}))),
+                   sealed.replace(b"step", b"f_e_x"),  # altered on the way
+                   VALID,  # not sealed
+                   wire.Seal(wire.process_key(b"another run's secret, 32 bytes", "a_1")).seal(VALID)]
         for g in garbage:
             assert _ask(session, f"{key}/a_1/step", g) is None  # no answer, and no crash
-        good = _ask(session, f"{key}/a_1/step", VALID)
-        assert good is not None and wire.decode(good).kind == wire.RESULT
-        stats = wire.decode(_ask(session, f"{key}/a_1/step", wire.encode(wire.Message(wire.FINISH, 9, "a_1"))))
-        assert stats.body["rejected_messages"] == len(garbage)
+        good = _ask(session, f"{key}/a_1/step", sealed)
+        assert good is not None and wire.decode(SEAL.open(good)).kind == wire.RESULT
+        assert _ask(session, f"{key}/a_1/step", sealed) is None  # replayed
+        stats = wire.decode(SEAL.open(_ask(session, f"{key}/a_1/step",
+                                           SEAL.seal(wire.encode(wire.Message(wire.FINISH, 9, "a_1"))))))
+        assert stats.body["rejected_messages"] == len(garbage) + 1
         assert child.wait(timeout=20) == 0
     finally:
         if child.poll() is None:
@@ -471,11 +529,12 @@ def test_spec_agent_survives_garbage_on_its_key_and_reports_it():
         session.close()
 
 
-def _init_bytes(host: ElementHost) -> bytes:
+def _init_bytes() -> bytes:
+    """The init the world process would send to process a_1, sealed with its key."""
     memory = {"e_1_1": {k: v for k, v in a_1.AGENT.initial_memory()["e_1_1"].items()
                         if transferable(a_1.e_1_1.memory[k])}}
-    return wire.encode(wire.Message(wire.INIT, 1, "a_1", body={
-        "agent": "a_1", "elements": ("e_1_1",), "fingerprint": fingerprint(a_1.AGENT), "memory": memory}))
+    return SEAL.seal(wire.encode(wire.Message(wire.INIT, 1, "a_1", body={
+        "agent": "a_1", "elements": ("e_1_1",), "fingerprint": fingerprint(a_1.AGENT), "memory": memory})))
 
 
 def _ask(session, key: str, payload: bytes, until: float | None = None) -> bytes | None:
