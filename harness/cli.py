@@ -187,14 +187,16 @@ def main(argv: list[str] | None = None) -> int:
 class _OutputLock:
     """One run writes into an output folder at a time: a second spec-run with the same --out
     would interleave its checkpoints with the first's. An advisory lock (flock) on a file in the
-    folder, held while the run writes, released (and the file removed) when it is done; a run
-    killed outright leaves the file, not the lock."""
+    folder, held while the run writes, released (and the file removed, and the folder if the run
+    made it and wrote nothing there) when it is done; a run killed outright leaves the file, not
+    the lock."""
 
     NAME = ".spec-run.lock"
 
     def __init__(self, folder: Path) -> None:
         self.path = folder / self.NAME
         self._file: Any = None
+        self._made = not folder.exists()
 
     def take(self) -> str | None:
         """None when the lock is held; else why not (another run's pid)."""
@@ -223,6 +225,8 @@ class _OutputLock:
         if self._file is not None:
             try:
                 self.path.unlink()
+                if self._made and not any(self.path.parent.iterdir()):
+                    self.path.parent.rmdir()  # (a run refused before its first step leaves no folder)
             except OSError:
                 pass
             self._file.close()  # (closing releases the lock)
