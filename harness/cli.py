@@ -506,6 +506,8 @@ def summary_lines(args: argparse.Namespace, out: Path, result) -> list[str]:
         mc = m["faults"]["motor_commands"]
         lines.append(f"  faults injected: {m['faults']['injected']}; motor commands: {mc['count']}, "
                      f"{mc['non_finite']} non-finite, {mc['out_of_limits']} out of limits")
+        lines += [f"  fault {text} acts on {', '.join(targets) or 'nothing'}"
+                  for text, targets in m["faults"].get("targets", {}).items()]
     return lines + pacing_summary(m) + _invariant_lines(m.get("invariants") or {})
 
 

@@ -353,6 +353,22 @@ ROUTES = {"stale-encoders": ("real_effector", "virtual_effector"),
           "drive": ("control_subsystem", "virtual_effector")}
 
 
+def _running_agent(scheduler) -> set[str] | None:
+    """The elements of the agent whose control subsystem runs the run's behaviour (None: a single
+    agent, all of its elements): a routed fault acts on the arm being tested, not on every agent
+    of a system that happens to have a link of the same kinds (the conveyor's own increment)."""
+    agent = scheduler.agent
+    if not agent.members:
+        return None
+    chosen = {slot for slot, name in scheduler.behaviours.items() if name == scheduler.behaviour}
+    found: set[str] = set()
+    for member in agent.members:
+        slots = {e.slot for e in member.elements}
+        if slots & chosen:
+            found |= slots
+    return found or None
+
+
 class LinkFault(Fault):
     """Alters what an input buffer receives, after the scheduler's transport (between steps).
     ``buffers``: names as for --record ("element.buffer"), or ``route``: every link from an
@@ -364,16 +380,18 @@ class LinkFault(Fault):
         self.route = route
         self.links: list = []  # (consumer slot, consumer buffer slot, producer slot, producer buffer)
 
-    def resolve(self, agent) -> list:
+    def resolve(self, agent, within: set[str] | None = None) -> list:
         """(consumer slot, buffer slot, link) of each buffer named; FaultSyntaxError if one is not
-        an input buffer of the agent."""
+        an input buffer of the agent. A route's links are taken among the elements ``within``
+        (None: all): in a system, the agent whose behaviour the run runs, not the others."""
         from .experiment import resolve_record
 
         found = []
         if self.route is not None:
             kinds = {e.slot: e.definition.kind for e in agent.elements}
             found = [(ln.consumer, ln.consumer_buffer, ln) for ln in agent.links
-                     if (kinds[ln.producer], kinds[ln.consumer]) == self.route and self._carries(agent, ln)]
+                     if (kinds[ln.producer], kinds[ln.consumer]) == self.route and self._carries(agent, ln)
+                     and (within is None or ln.consumer in within)]
             if not found:
                 raise FaultSyntaxError(f"fault {self.text!r}: agent {agent.name} has no input of a "
                                        f"{self.route[1].replace('_', ' ')} from a {self.route[0].replace('_', ' ')}")
@@ -399,9 +417,17 @@ class LinkFault(Fault):
 
     def attach(self, scheduler, world):
         self.scheduler = scheduler
-        for slot, buf, ln in self.resolve(scheduler.agent):
+        for slot, buf, ln in self.resolve(scheduler.agent, _running_agent(scheduler)):
             self.links.append((slot, buf, ln.producer, ln.producer_buffer))
         self.setup(scheduler)
+
+    def targets(self) -> list[str]:
+        """The input buffers it acts on, as the spec writes them."""
+        scheduler = getattr(self, "scheduler", None)
+        if scheduler is None:
+            return []
+        return [f"{scheduler.elements[c].symbol}.{scheduler.elements[c].instance.buffers.get(b, b)}"
+                for c, b, _, _ in self.links]
 
     def setup(self, scheduler) -> None:
         pass
@@ -648,6 +674,7 @@ class FaultPlan:
 
     def summary(self) -> dict:
         return {"injected": {f.text: f.injected for f in self.faults},
+                "targets": {f.text: f.targets() for f in self.faults if isinstance(f, LinkFault)},
                 "motor_commands": self.log.summary() if self.log is not None else None}
 
 

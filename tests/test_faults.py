@@ -671,3 +671,18 @@ def test_the_commanded_motion_never_exceeds_v_max_omega_max_a_max_epsilon_max(a1
     if replaced:  # and the replacing faults did command motion outside the bounds (or a hold)
         inside = motion.window(lambda t: ~own(t))
         assert inside["a"] > c1["a_max"] or inside["eps"] > c1["epsilon_max"], inside
+
+
+def test_a_routed_fault_acts_on_the_agent_being_run_and_names_its_targets(in_root):
+    """In the two-agent system, nan-increment's route (control subsystem -> virtual effector)
+    also matches the conveyor's own c_2 -> e_{2,1}: it must act on the arm only, and say so."""
+    from easpec.harness.experiment import RunOptions, run_experiment
+    from easpec.harness.faults import FaultPlan
+    from easpec.harness.loader import load_agent_module
+
+    system = load_agent_module("spec")
+    plan = FaultPlan(["nan-increment:0.1-0.2"])
+    result = run_experiment(system, RunOptions("pb_eol_eih", duration_s=0.3, settle_s=0.1), faults=plan)
+    targets = result.metrics["faults"]["targets"]["nan-increment:0.1-0.2"]
+    assert targets == ["e_{1,1}.^c_x e_{1,1}"], targets
+    assert result.metrics["faults"]["injected"]["nan-increment:0.1-0.2"] > 0
