@@ -438,10 +438,10 @@ class _Run:
         self.steps.film = feeding.get(receptors[0]) if receptors else next(
             (v.slot for v in views if v.kind == "real_receptor" and not v.idle), None)
         metric = self.binding.metric
-        if metric is not None and metric.kind == "tracking" and not receptors:
+        if metric is not None and metric.kind == "tracking" and not receptors and not _fed_by_another_agent(scheduler):
             raise BindingError(f"{self.binding.world.path}: [metrics.{self.options.behaviour}] measures how the "
                                f"{metric.follower} tracks the {metric.target}, but behaviour {self.options.behaviour} "
-                               f"reads no virtual receptor")
+                               f"reads no virtual receptor, nor anything another agent sends")
 
     # ---- the loop ----
     def advance(self, t_us: int) -> None:
@@ -588,6 +588,24 @@ class _Run:
             metrics["final_position_error_m"], metrics["final_rotation_error_rad"] = \
                 _final_pose_error(self.scheduler, self.binding, self.world.pose(metric.follower))
         return RunResult(metrics, trace, self.steps.video, interrupted, camera_frames, violation)
+
+
+def _fed_by_another_agent(scheduler: Scheduler) -> bool:
+    """Whether a running control subsystem reads what another agent of the system sends (its
+    transmission buffers): a behaviour may track a target it gets that way, with no camera."""
+    agent = scheduler.agent
+    if not agent.members:
+        return False
+    owner = {e.slot: m.name for m in agent.members for e in m.elements}
+    plan = scheduler.plan
+    for e in plan.running:
+        if e.kind != "control_subsystem":
+            continue
+        reads = set(scheduler.elements[e.slot].step_plan.reads)
+        for (consumer, buffer), links in plan.links_into.items():
+            if consumer == e.slot and buffer in reads and any(owner[ln.producer] != owner[e.slot] for ln in links):
+                return True
+    return False
 
 
 def _image_of(reading: Mapping) -> Any:

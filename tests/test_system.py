@@ -174,3 +174,26 @@ def test_a_drive_on_a_machine_s_joint_replaces_the_machine_only_when_bound():
         assert "conveyor" not in scripted.device_names
     with World(SceneOptions(bound_devices=frozenset({"conveyor", "irp6"}))) as driven:
         assert driven.machines == {} and "conveyor" in driven.drives and "conveyor" in driven.device_names
+
+
+def test_a_behaviour_fed_by_another_agent_may_be_measured_without_a_camera(in_root):
+    """A tracking metric needs what the behaviour tracks from: a virtual receptor, or what another
+    agent sends (its transmission buffers). pb_eol_eih_ff reads a_2's carrier velocity;
+    pb_eol_eih reads nothing of a_2, and a_1 alone has no other agent."""
+    from easpec.harness.experiment import _fed_by_another_agent
+
+    system = load_agent_module(ROOT / "spec").AGENT
+    devices = {e.device: _Still() for e in system.elements if e.device}
+    assert _fed_by_another_agent(Scheduler(system, "pb_eol_eih_ff", devices))
+    assert not _fed_by_another_agent(Scheduler(system, "pb_eol_eih", devices))
+    alone = system.members[0]
+    assert not _fed_by_another_agent(Scheduler(alone, "pb_eol_eih_ff", {e.device: _Still() for e in alone.elements
+                                                                         if e.device}))
+
+
+class _Still:
+    def read(self):
+        return None
+
+    def write(self, value) -> None:
+        pass
