@@ -15,6 +15,8 @@ import numpy as np
 
 from easpec.compiler import __version__
 
+from .extras import MissingExtra
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 DESCRIPTION = """\
@@ -95,9 +97,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="also log a buffer or memory field by its spec symbol, e.g. 'c_1.^r_x c_{1,1}' "
                         "or 'c_1.^0_E T_p' (repeatable; images go to image/NAME in trace.npz)")
     p.add_argument("--video", metavar="FILE", help="write what the behaviour's camera saw, .mp4 or .gif "
-                   "(needs pip install -e '.[video]')")
+                   "(needs the video extra)")
     p.add_argument("--rerun", metavar="FILE.rrd", help="also record the run for the Rerun viewer "
-                   "(needs pip install -e '.[rerun]')")
+                   "(needs the rerun extra)")
     p.add_argument("--debug", action="store_true", help="check every buffer write against its declared type")
     p.add_argument("--strict", action="store_true", help="stop at the first step that breaks an invariant of the "
                    "spec, print it with its snapshot and exit 1")
@@ -108,7 +110,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="inject a fault, e.g. drop:0.3, burst:5-6, occlude:8-10, noise:20, "
                         "nan-encoders:7-7.1 (repeatable; the list is below)")
     p.add_argument("--fault-seed", type=int, default=0, metavar="N", help="seed of the random faults (default 0)")
-    g = p.add_argument_group("separate processes (docs/processes.md; needs pip install -e '.[processes]')")
+    g = p.add_argument_group("separate processes (docs/processes.md; needs the processes extra)")
     g.add_argument("--processes", nargs="?", const="agents", choices=("agents", "receptors", "elements"),
                    help="run each agent's virtual elements in an OS process of its own, buffers carried over "
                         "Zenoh, in lock step with the world: the trace is the single-process one bit for bit; "
@@ -147,7 +149,11 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     args.command = ["spec-run", *(sys.argv[1:] if argv is None else argv)]
     chosen = _behaviour_choices(p, args)
-    size = _check_options(p, args)
+    try:
+        size = _check_options(p, args)
+    except MissingExtra as exc:  # every missing extra alike: a message, exit 1
+        print(f"spec-run: error: {exc}", file=sys.stderr)
+        return 1
     loaded = _load(p, args, chosen)
     if isinstance(loaded, int):
         return loaded
@@ -293,14 +299,10 @@ def _check_options(p: argparse.ArgumentParser, args: argparse.Namespace) -> tupl
             check_video(Path(args.video))
         except VideoError as exc:
             p.error(str(exc))
-
     if args.rerun:
-        from .recording_rerun import RerunUnavailable, require_rerun
+        from .recording_rerun import require_rerun
 
-        try:
-            require_rerun()
-        except RerunUnavailable as exc:
-            p.error(str(exc))
+        require_rerun()  # (MissingExtra: the command line is right, the installation lacks a part)
     return w, h
 
 

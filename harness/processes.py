@@ -62,21 +62,27 @@ from easpec.runtime.value_types import (
 )
 from easpec.runtime.values import Record
 
+from .extras import MissingExtra, install_hint
+
 MODES = ("agents", "receptors", "elements")
 #: how many steps of each remote element may be asked for ahead of their instants
 AHEAD_STEPS = 2
-ZENOH_HINT = "agents in separate processes need eclipse-zenoh: pip install -e '.[processes]'"
 
 
 class ProcessError(RuntimeError):
     """A process could not be started, did not join, or speaks another spec or format."""
 
 
+class ZenohMissing(ProcessError, MissingExtra):
+    """eclipse-zenoh is not installed."""
+
+
 def require_zenoh():
     try:
         import zenoh
     except ImportError as exc:
-        raise ProcessError(f"{ZENOH_HINT} ({exc})") from None
+        raise ZenohMissing(f"agents in separate processes need eclipse-zenoh: {install_hint('processes')} "
+                           f"({exc})") from None
     return zenoh
 
 

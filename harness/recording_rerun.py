@@ -29,15 +29,15 @@ from easpec.runtime.world.description import WorldDescription
 
 from .binding import BindingError, memory_field
 from .experiment import _flatten, resolve_record
+from .extras import MissingExtra, install_hint
 
-INSTALL_HINT = "pip install -e '.[rerun]'"
 TIMELINE = "sim_time"  # simulated seconds
 _AXIS_LENGTH = 0.05  # m, the drawn x/y/z axes of a pose
 _AXIS_COLOURS = [(230, 40, 40), (40, 190, 40), (40, 90, 230)]
 _KEEP = 256  # image times remembered per camera (an estimate refers to a recent image)
 
 
-class RerunUnavailable(RuntimeError):
+class RerunUnavailable(MissingExtra):
     """The Rerun SDK is not installed; the message says how to install it."""
 
 
@@ -47,7 +47,7 @@ def require_rerun():
         import rerun
     except ImportError:
         raise RerunUnavailable("--rerun needs the Rerun SDK (rerun-sdk), which is not installed; install it with "
-                               f"{INSTALL_HINT} (about 650 MB with pyarrow)") from None
+                               f"{install_hint('rerun')} (about 650 MB with pyarrow)") from None
     return rerun
 
 

@@ -5,11 +5,19 @@ from pathlib import Path
 
 import numpy as np
 
-INSTALL = "pip install -e '.[video]' (imageio and imageio-ffmpeg)"
+from .extras import MissingExtra, install_hint
 
 
 class VideoError(ValueError):
     pass
+
+
+class VideoUnavailable(MissingExtra):
+    """imageio (or, for .mp4, imageio-ffmpeg) is not installed."""
+
+
+def _install() -> str:
+    return f"{install_hint('video')} (imageio and imageio-ffmpeg)"
 
 
 def check_video(path: Path) -> None:
@@ -20,12 +28,12 @@ def check_video(path: Path) -> None:
     try:
         import imageio.v3  # noqa: F401
     except ImportError:
-        raise VideoError(f"--video needs imageio: {INSTALL}") from None
+        raise VideoUnavailable(f"--video needs imageio: {_install()}") from None
     if suffix == ".mp4":
         try:
             import imageio_ffmpeg  # noqa: F401
         except ImportError:
-            raise VideoError(f"--video {path}: .mp4 needs imageio-ffmpeg: {INSTALL}; or write a .gif") from None
+            raise VideoUnavailable(f"--video {path}: .mp4 needs imageio-ffmpeg: {_install()}; or write a .gif") from None
 
 
 def write_video(path: Path, frames: list[np.ndarray], fps: int = 25) -> None:

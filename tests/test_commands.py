@@ -31,3 +31,15 @@ def test_no_command_takes_an_abbreviated_option(name, capsys):
     assert exited.value.code == 2
     out, err = capsys.readouterr()
     assert __version__ not in out and "error" in err
+
+
+def test_an_install_hint_works_where_the_user_is(tmp_path):
+    """In a checkout: the editable install of that checkout; installed from the index: the package."""
+    from conftest import ROOT
+
+    from easpec.harness.extras import install_hint
+
+    assert install_hint("rerun", ROOT) == f"pip install -e '{ROOT}[rerun]'"
+    assert install_hint("rerun", tmp_path) == "pip install 'easpec[rerun]'"  # (no pyproject.toml of easpec there)
+    (tmp_path / "pyproject.toml").write_text('[project]\nname = "other"\n')
+    assert install_hint("video", tmp_path) == "pip install 'easpec[video]'"

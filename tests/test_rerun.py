@@ -168,11 +168,11 @@ def test_behaviour_and_fault_events(recording):
 
 def test_without_the_sdk_the_option_fails_before_the_run(tmp_path, in_root, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "rerun", None)  # import rerun -> ImportError
-    with pytest.raises(SystemExit) as exc:
-        main(["spec/", "-b", "pb_eol_eih", "--duration", "1", "--settle", "0.5", "--out", str(tmp_path / "out"),
-              "--rerun", str(tmp_path / "run.rrd")])
+    code = main(["spec/", "-b", "pb_eol_eih", "--duration", "1", "--settle", "0.5", "--out", str(tmp_path / "out"),
+                 "--rerun", str(tmp_path / "run.rrd")])
     err = capsys.readouterr().err
-    assert exc.value.code == 2 and "pip install -e '.[rerun]'" in err and "Traceback" not in err, err
+    # a missing extra, as every one: exit 1, and how to install it where this easpec is (a checkout here)
+    assert code == 1 and "pip install -e '" in err and "[rerun]'" in err and "Traceback" not in err, err
     assert not (tmp_path / "out").exists() and not (tmp_path / "run.rrd").exists()
 
 
