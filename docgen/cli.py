@@ -72,6 +72,15 @@ def _cannot_write(out: Path, exc: OSError) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``spec-doc``; Ctrl-C (SIGINT) ends it with a line and exit 130, not a traceback."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("spec-doc: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv: list[str] | None) -> int:
     parser = argparse.ArgumentParser(prog="spec-doc", description=DESCRIPTION, epilog=EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
     parser.add_argument("paths", nargs="+", metavar="PATH", help=".spec files or folders of them")

@@ -37,6 +37,15 @@ exit status: 0 every property held, 1 a property failed or the spec does not com
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``spec-test``; Ctrl-C (SIGINT) ends it with a line and exit 130, not a traceback."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("spec-test: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv: list[str] | None) -> int:
     p = argparse.ArgumentParser(prog="spec-test", description=DESCRIPTION, epilog=EPILOG,
                                 formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
     p.add_argument("path", metavar="PATH", help="a .spec file, a folder of them, or a generated module")

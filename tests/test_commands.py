@@ -43,3 +43,20 @@ def test_an_install_hint_works_where_the_user_is(tmp_path):
     assert install_hint("rerun", tmp_path) == "pip install 'easpec[rerun]'"  # (no pyproject.toml of easpec there)
     (tmp_path / "pyproject.toml").write_text('[project]\nname = "other"\n')
     assert install_hint("video", tmp_path) == "pip install 'easpec[video]'"
+
+
+@pytest.mark.parametrize("name, module, inner", [("spec-doc", "easpec.docgen.cli", "read"),
+                                                 ("spec-test", "easpec.testing.agents", "load_agent")])
+def test_ctrl_c_ends_a_long_command_with_a_line_not_a_traceback(name, module, inner, monkeypatch, capsys, in_root):
+    import importlib
+
+    cli = importlib.import_module(module)
+
+    def interrupted(*a, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, inner, interrupted)
+    argv = ["spec/", "-o", "/tmp/easpec-never-written"] if name == "spec-doc" else ["spec/"]
+    assert COMMANDS[name](argv) == 130
+    err = capsys.readouterr().err
+    assert err.strip() == f"{name}: interrupted"
