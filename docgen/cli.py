@@ -41,9 +41,14 @@ exit status: 0 written, 1 errors in a spec (nothing written) or DIR not writable
 """
 
 
-def _outputs(specs) -> dict[str, str]:
+def _outputs(specs, progress=None) -> dict[str, str]:
+    """Every document and figure, by file name; ``progress(text)`` hears of each agent and
+    function as it is set (its formulas take most of the time)."""
     out: dict[str, str] = {}
     owners: dict[str, str] = {}
+    say = progress or (lambda text: None)
+    total = sum(len(element.functions) for spec in specs for agent in spec.agents for element in agent.elements)
+    done = 0
 
     def put(name: str, text: str, owner: str) -> None:
         if name in out:
@@ -54,14 +59,18 @@ def _outputs(specs) -> dict[str, str]:
         for agent in spec.agents:
             owner = f"agent {agent.sym.spec} of {spec.file}"
             stem = file_stem(agent.sym)
+            say(f"agent {agent.sym.spec} of {spec.file}: its document and structure")
             put(f"{stem}.tex", latex.agent_tex(spec, agent), owner)
             put(f"{stem}-structure.svg", structure.to_svg(agent), owner)
             put(f"{stem}-structure.dot", structure.to_dot(agent), owner)
             for element in agent.elements:
                 for f in element.functions:
+                    done += 1
+                    say(f"[{done}/{total}] dataflow of {f.sym.spec}")
                     graph = dataflow.build(f, element)
                     put(f"{file_stem(f.sym)}.svg", dataflow.to_svg(graph), f"{f.sym.spec} of {owner}")
                     put(f"{file_stem(f.sym)}.dot", dataflow.to_dot(graph), f"{f.sym.spec} of {owner}")
+    say("index.html")
     out["index.html"] = index_html(list(specs))
     return out
 
@@ -103,8 +112,12 @@ def _main(argv: list[str] | None) -> int:
         out.mkdir(parents=True, exist_ok=True)  # before the work: a folder it cannot make fails at once
     except OSError as exc:
         return _cannot_write(out, exc)
+    def progress(text: str) -> None:
+        if not args.quiet:
+            print(f"spec-doc: {text}", file=sys.stderr, flush=True)
+
     try:
-        outputs = _outputs(reading.specs)
+        outputs = _outputs(reading.specs, progress)
     except ValueError as exc:
         print(f"spec-doc: error: {exc}", file=sys.stderr)
         print("hint: number the agents apart (a_1, a_2, ...)", file=sys.stderr)
