@@ -52,7 +52,8 @@ def collect_spec_files(paths: list[str]) -> tuple[list[Path], list[str]]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="spec-compile", description=DESCRIPTION, epilog=EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
-    parser.add_argument("paths", nargs="+", metavar="PATH", help=".spec files or folders of them")
+    parser.add_argument("paths", nargs="+", metavar="PATH", help=".spec files or folders of them; - reads a spec "
+                        "from standard input (named <stdin> in diagnostics)")
     parser.add_argument("--check", action="store_true", help="only check; write nothing")
     parser.add_argument("-o", "--output", default="generated", metavar="DIR",
                         help="folder for the generated modules (default: generated)")
@@ -64,19 +65,23 @@ def main(argv: list[str] | None = None) -> int:
                              "list of chains and the diagnostics go to stderr")
     parser.add_argument("--version", action="version", version=f"spec-compile {__version__}")
     args = parser.parse_args(argv)
-    files, missing = collect_spec_files(args.paths)
+    if args.paths.count("-") > 1:
+        parser.error("- (standard input) can be given once")
+    stdin = sys.stdin.buffer.read() if "-" in args.paths else None
+    files, missing = collect_spec_files([p for p in args.paths if p != "-"])
     if missing:
         for m in missing:
             print(f"spec-compile: error: {m}", file=sys.stderr)
         return 2
+    count = len(files) + (stdin is not None)
     if args.timing:
-        return _timing(files, args.diagnostics_format)
-    result = compile_paths(files, generate=not args.check)
+        return _timing(files, args.diagnostics_format, stdin)
+    result = compile_paths(files, generate=not args.check, stdin=stdin)
     if args.diagnostics_format == "json":
         sys.stdout.write(render_json(result.diagnostics))
     else:
         sys.stdout.write(render_text(result.diagnostics, result.sources))
-        print(summary_line(result.diagnostics, len(files)), file=sys.stderr)
+        print(summary_line(result.diagnostics, count), file=sys.stderr)
     if not result.ok:
         return 1
     if not args.check:
@@ -111,10 +116,10 @@ def _write_modules(out: Path, package_init: str, modules: dict[str, str], say: b
             print(f"wrote {target.as_posix()}", file=sys.stderr)
 
 
-def _timing(files: list[Path], diagnostics_format: str) -> int:
+def _timing(files: list[Path], diagnostics_format: str, stdin: bytes | None = None) -> int:
     from .timing import render_timing_json, render_timing_text, timing_of
 
-    result = compile_paths(files, generate=False)
+    result = compile_paths(files, generate=False, stdin=stdin)
     reports, diagnostics = timing_of(result)
     if diagnostics_format == "json":
         sys.stdout.write(render_timing_json(reports))
@@ -122,7 +127,7 @@ def _timing(files: list[Path], diagnostics_format: str) -> int:
     else:
         sys.stdout.write(render_text(diagnostics, result.sources))
         sys.stdout.write(render_timing_text(reports))
-        print(summary_line(diagnostics, len(files)), file=sys.stderr)
+        print(summary_line(diagnostics, len(files) + (stdin is not None)), file=sys.stderr)
     return 0 if result.ok else 1
 
 

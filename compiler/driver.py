@@ -41,6 +41,16 @@ def read_source(path: Path, sink: DiagnosticSink) -> SourceFile | None:
     except OSError as exc:
         sink.report("io", Span(name, 0, 0, 0, 0), f"cannot read {name}: {exc.strerror or exc}")
         return None
+    return source_of(name, data, sink)
+
+
+#: how a spec read from standard input is named in diagnostics and generated modules
+STDIN_NAME = "<stdin>"
+
+
+def source_of(name: str, data: bytes, sink: DiagnosticSink) -> SourceFile:
+    """A spec's text from its bytes (a file's, or standard input's): UTF-8, a BOM dropped; bytes
+    that are not UTF-8 are an [encoding] error at their line and column."""
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -118,7 +128,10 @@ def _compile_sources(sources: list[SourceFile], generate: bool, sink: Diagnostic
     return CompileResult({s.name: s for s in sources}, sink.sorted(), tuple(checked), modules)
 
 
-def compile_paths(paths: list[Path], generate: bool = True) -> CompileResult:
+def compile_paths(paths: list[Path], generate: bool = True, stdin: bytes | None = None) -> CompileResult:
+    """Compile the files ``paths`` together, and ``stdin`` (a spec's bytes, read from standard
+    input: named <stdin>) first when given."""
     sink = DiagnosticSink()
-    sources = [s for s in (read_source(p, sink) for p in paths) if s is not None]
+    sources = [source_of(STDIN_NAME, stdin, sink)] if stdin is not None else []
+    sources += [s for s in (read_source(p, sink) for p in paths) if s is not None]
     return compile_sources(sources, generate, sink)
