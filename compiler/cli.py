@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .diagnostics import render_json, render_text, summary_line
+from .diagnostics import render_json, render_sarif, render_text, summary_line
 from .driver import compile_paths
 
 DESCRIPTION = """\
@@ -57,8 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true", help="only check; write nothing")
     parser.add_argument("-o", "--output", default="generated", metavar="DIR",
                         help="folder for the generated modules (default: generated)")
-    parser.add_argument("--diagnostics-format", choices=("text", "json"), default="text",
-                        help="text for people (default), json for editors and tools")
+    parser.add_argument("--diagnostics-format", choices=("text", "json", "sarif"), default="text",
+                        help="text for people (default), json for editors and tools, sarif (SARIF 2.1.0) for "
+                             "code-scanning services")
     parser.add_argument("--timing", action="store_true",
                         help="report, per behaviour, each receptor-to-effector chain with the minimum and "
                              "maximum age of its sensor data (implies --check); with json, stdout is the "
@@ -79,6 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     result = compile_paths(files, generate=not args.check, stdin=stdin)
     if args.diagnostics_format == "json":
         sys.stdout.write(render_json(result.diagnostics))
+    elif args.diagnostics_format == "sarif":
+        sys.stdout.write(render_sarif(result.diagnostics, "spec-compile", __version__))
     else:
         sys.stdout.write(render_text(result.diagnostics, result.sources))
         print(summary_line(result.diagnostics, count), file=sys.stderr)
@@ -121,9 +124,10 @@ def _timing(files: list[Path], diagnostics_format: str, stdin: bytes | None = No
 
     result = compile_paths(files, generate=False, stdin=stdin)
     reports, diagnostics = timing_of(result)
-    if diagnostics_format == "json":
+    if diagnostics_format in ("json", "sarif"):
         sys.stdout.write(render_timing_json(reports))
-        sys.stderr.write(render_json(diagnostics))
+        sys.stderr.write(render_json(diagnostics) if diagnostics_format == "json"
+                         else render_sarif(diagnostics, "spec-compile", __version__))
     else:
         sys.stdout.write(render_text(diagnostics, result.sources))
         sys.stdout.write(render_timing_text(reports))

@@ -178,6 +178,35 @@ def render_json(diagnostics: Iterable[Diagnostic]) -> str:
     return json.dumps(items, indent=2) + "\n"
 
 
+#: the SARIF version written (OASIS SARIF 2.1.0), and its schema
+SARIF_VERSION = "2.1.0"
+SARIF_SCHEMA = "https://json.schemastore.org/sarif-2.1.0.json"
+
+
+def render_sarif(diagnostics: Iterable[Diagnostic], tool: str, version: str) -> str:
+    """The diagnostics as a SARIF 2.1.0 log (code-scanning services, editors): the tool with one
+    rule per error code of the registry, one result per diagnostic with its region. Columns count
+    characters (Unicode code points), as the compiler does: said in the run's ``columnKind``."""
+    codes = list(CODES)
+    rules = [{"id": code, "shortDescription": {"text": CODES[code].summary},
+              "defaultConfiguration": {"level": "error" if CODES[code].severity is Severity.ERROR else "warning"}}
+             for code in codes]
+    results = []
+    for d in diagnostics:
+        text = d.message + (f" (hint: {d.hint})" if d.hint else "")
+        region = {"startLine": max(d.span.line, 1), "startColumn": max(d.span.column, 1),
+                  "endLine": max(d.span.end_line, d.span.line, 1), "endColumn": max(d.span.end_column, 1)}
+        results.append({"ruleId": d.code, "ruleIndex": codes.index(d.code),
+                        "level": "error" if d.severity is Severity.ERROR else "warning",
+                        "message": {"text": text},
+                        "locations": [{"physicalLocation": {"artifactLocation": {"uri": d.span.file},
+                                                            "region": region}}]})
+    log = {"version": SARIF_VERSION, "$schema": SARIF_SCHEMA, "runs": [{
+        "tool": {"driver": {"name": tool, "version": version, "rules": rules}},
+        "columnKind": "unicodeCodePoints", "results": results}]}
+    return json.dumps(log, indent=2) + "\n"
+
+
 def summary_line(diagnostics: list[Diagnostic], files: int) -> str:
     errors = sum(1 for d in diagnostics if d.severity is Severity.ERROR)
     warnings = len(diagnostics) - errors

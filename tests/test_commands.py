@@ -79,3 +79,30 @@ def test_spec_compile_reads_a_spec_from_standard_input(monkeypatch, capsys, in_r
     assert out.startswith("<stdin>:2:3: error: unexpected 'oops'  [syntax]")
     with pytest.raises(SystemExit):
         spec_compile(["-", "-", "--check"])
+
+
+def test_spec_compile_writes_sarif_that_a_sarif_library_reads_back(monkeypatch, capsys, tmp_path):
+    """--diagnostics-format sarif: SARIF 2.1.0, the tool and its rules (the code registry), one
+    result per diagnostic with its region, read back with sarif-tools."""
+    import io
+    import json
+
+    from sarif import loader
+
+    from easpec.compiler.diagnostics import CODES
+
+    monkeypatch.setattr("sys.stdin", io.TextIOWrapper(io.BytesIO(b"agent a_1 {\n  oops\n}\n")))
+    assert spec_compile(["-", "--check", "--diagnostics-format", "sarif"]) == 1
+    path = tmp_path / "check.sarif"
+    path.write_text(capsys.readouterr().out)
+    log = json.loads(path.read_text())
+    assert log["version"] == "2.1.0" and log["runs"][0]["columnKind"] == "unicodeCodePoints"
+    sarif = loader.load_sarif_file(str(path))
+    assert sarif.get_distinct_tool_names() == ["spec-compile"] and sarif.get_result_count() == 1
+    [rules] = [run["tool"]["driver"]["rules"] for run in log["runs"]]
+    assert [r["id"] for r in rules] == list(CODES)
+    [result] = log["runs"][0]["results"]
+    assert result["ruleId"] == "syntax" and rules[result["ruleIndex"]]["id"] == "syntax"
+    region = result["locations"][0]["physicalLocation"]["region"]
+    assert (region["startLine"], region["startColumn"]) == (2, 3)
+    assert result["locations"][0]["physicalLocation"]["artifactLocation"]["uri"] == "<stdin>"
