@@ -31,3 +31,16 @@ def test_the_example_needs_no_simulated_world():
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env={**os.environ, "MUJOCO_GL": "egl"},
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def test_importing_a_generated_controller_imports_no_simulator():
+    """A controller for a real robot imports what its operations use (NumPy, Pinocchio, OpenCV
+    for its vision) and not MuJoCo or its GL bindings: MuJoCo is imported only where a kinematic
+    model is built from an MJCF."""
+    import subprocess
+    import sys
+
+    code = ("import sys, easpec.generated.a_1; "
+            "print(sorted(m for m in ('mujoco', 'glfw', 'OpenGL', 'matplotlib', 'zenoh') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", out

@@ -19,13 +19,16 @@ from __future__ import annotations
 import math
 import pathlib
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
-import mujoco
 import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dgesv as _dgesv
 
 from .. import se3
+
+if TYPE_CHECKING:
+    import mujoco
 
 __all__ = [
     "KinematicModel",
@@ -49,7 +52,10 @@ _IK_MAX_STEP = 0.3  # rad: largest joint change per iteration (keeps the solutio
 _EYE6 = np.eye(6)
 _EYE6.setflags(write=False)
 
-_HINGE, _SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
+#: MuJoCo's joint types (mjtJoint): hinge and slide, the joints an arm's chain may have. MuJoCo
+#: itself is imported only where a model is built from an MJCF (register_kinematic_model): a
+#: generated controller that only steps imports none of it.
+_HINGE, _SLIDE = 3, 2
 
 
 class KinematicModel:
@@ -99,6 +105,8 @@ def register_kinematic_model(name: str, mjcf_path, root: str, joints: Sequence[s
     if known is not None and (known.path, known.root, known.joint_names, known.frame) == \
             (path, root, tuple(joints), frame):
         return known  # the same model again (each World of a world file registers its models)
+    import mujoco
+
     try:
         mj_model = mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:
@@ -130,11 +138,15 @@ def kinematic_model_names() -> list[str]:
     return sorted(_REGISTERED)
 
 
-def _pinocchio_model(m: mujoco.MjModel, path: pathlib.Path, root: str, joints: tuple[str, ...],
+def _pinocchio_model(m: "mujoco.MjModel", path: pathlib.Path, root: str, joints: tuple[str, ...],
                      frame: str) -> pin.Model:
     """Pinocchio model of the subtree ``root`` of the compiled MuJoCo model ``m``, from the world
     poses MuJoCo computes at the reference configuration qpos0 (so every way MJCF has of writing a
     pose, and every fixed body between two joints, is MuJoCo's own)."""
+    import mujoco
+
+    assert (_HINGE, _SLIDE) == (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+
     def name_of(kind, i):
         return mujoco.mj_id2name(m, kind, i)
 
