@@ -10,14 +10,13 @@ assignment, or in a compiled module) is taken on trust, and checked when the mod
 from __future__ import annotations
 
 import ast
-import importlib.machinery
-import sys
 from pathlib import Path
 
 from easpec.runtime.libraries import allowed
 
 from . import model
 from .diagnostics import DiagnosticSink
+from .modules import module_specs
 
 
 def check_bindings(spec: model.CheckedSpec, sink: DiagnosticSink) -> None:
@@ -114,30 +113,8 @@ class _Module:
 
 
 def _source_path(name: str) -> Path | None:
-    search = None
-    spec = None
-    parts = name.split(".")
-    for i in range(len(parts)):
-        full = ".".join(parts[:i + 1])
-        spec = _find(full, search)
-        if spec is None:
-            return None
-        search = spec.submodule_search_locations
+    specs = module_specs(name)
+    spec = specs[-1] if specs else None
     if spec is None or not spec.has_location or spec.origin is None or not spec.origin.endswith(".py"):
         return None
     return Path(spec.origin)
-
-
-def _find(name: str, path):
-    if name in sys.modules and getattr(sys.modules[name], "__spec__", None) is not None:
-        return sys.modules[name].__spec__
-    for finder in sys.meta_path:
-        find = getattr(finder, "find_spec", None)
-        if find is not None:
-            try:
-                spec = find(name, path)
-            except (ImportError, ValueError):
-                spec = None
-            if spec is not None:
-                return spec
-    return importlib.machinery.PathFinder.find_spec(name, path)
