@@ -10,7 +10,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from .libraries import DEFAULT_LIBRARY_ROOTS, library_roots  # noqa: F401 (the allow-list, re-exported)
+from .libraries import allowed, library_roots
 from .values import DeferredRecord, Record
 
 __all__ = ["Record", "bind", "component", "compose", "inverse", "rotate", "transform_point"]
@@ -29,10 +29,9 @@ def bind(module: str, function: str, name: str) -> Callable:
     """Resolve an operation's binding ``library.function`` to a Python callable."""
     if not _MODULE.match(module) or not _NAME.match(function) or function.startswith("_"):
         raise OperationBindingError(f"operation {name}: invalid binding {module}.{function}")
-    roots = library_roots()
-    if not any(module == r or module.startswith(r + ".") for r in roots):
+    if not allowed(module):
         raise OperationBindingError(
-            f"operation {name}: {module} is not an allowed operation library (allowed: {', '.join(roots)}); "
+            f"operation {name}: {module} is not an allowed operation library (allowed: {', '.join(library_roots())}); "
             "allow it with EASPEC_LIBRARIES=<module> or spec-run --allow-library <module>")
     try:
         mod = importlib.import_module(module)
