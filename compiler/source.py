@@ -49,3 +49,10 @@ class Span:
 
 
 NO_SPAN = Span("<builtin>", 0, 0, 0, 0)
+
+
+def printable(text: str) -> str:
+    """Spec text (a file name, a symbol) for a one-line comment of a generated file: printable
+    ASCII as it is, anything else escaped, so that no line break or control character can end the
+    comment and let the rest be read as code (Python's, TeX's)."""
+    return "".join(c if " " <= c <= "~" else ascii(c)[1:-1] for c in text)

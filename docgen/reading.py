@@ -15,6 +15,7 @@ from easpec.compiler.diagnostics import DiagnosticSink, render_text, summary_lin
 from easpec.compiler.driver import compile_paths
 from easpec.compiler.parser import parse_source
 from easpec.compiler.printer import print_type
+from easpec.compiler.source import printable  # noqa: F401 (the comments of the documents: latex.py)
 
 from . import document as doc
 
