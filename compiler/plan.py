@@ -31,8 +31,7 @@ def element_facts(el: model.ElementDef) -> ElementFacts:
         {fn.slot: function_info(fn) for fn in el.functions},
         {b.name: b.functions for b in el.behaviours},
         dict(step_table(el)),
-        tuple(TaskPlan(t.name, t.states, tuple(sorted({r for tr in t.transitions for r in tr.reads})))
-              for t in el.tasks))
+        tuple(TaskPlan.of(t) for t in el.tasks))
 
 
 def plan_of_agent(agent: model.AgentDef) -> AgentPlan:

@@ -77,6 +77,12 @@ class TaskPlan:
     states: tuple[str, ...]
     guard_reads: tuple[str, ...] = ()
 
+    @classmethod
+    def of(cls, task) -> "TaskPlan":
+        """From a task as the model or a generated definition gives it: its name, its states and
+        its transitions, each with the input buffers its guard reads (``reads``)."""
+        return cls(task.name, tuple(task.states), tuple(sorted({r for t in task.transitions for r in t.reads})))
+
 
 @dataclass(frozen=True)
 class ElementPlan:
@@ -357,6 +363,5 @@ def plan_of(agent) -> AgentPlan:
             inst.slot, d.kind, Clock(inst.period_us, inst.phase_us),
             tuple(k for k, t in d.inputs.items() if not isinstance(t, OptionalType)),
             dict(d.functions), dict(inst.behaviours), dict(d.fused_steps),
-            tuple(TaskPlan(t.name, t.states, tuple(sorted({r for tr in t.transitions for r in tr.reads})))
-                  for t in d.tasks.values())))
+            tuple(TaskPlan.of(t) for t in d.tasks.values())))
     return build_plan(agent.name, facts, agent.links)
