@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Iterable, Sequence
 
-from easpec.runtime.plan import Clock, RunPlan
+from easpec.runtime.plan import AgentPlan, Clock, RunPlan
 
 from . import model
 from .diagnostics import Diagnostic, DiagnosticSink, Severity
@@ -216,10 +216,9 @@ def _element_flow(functions: Sequence[model.FunctionDef]) -> dict[tuple[str, str
     return flow
 
 
-def run_plan(agent: model.AgentDef, behaviour: str | None) -> RunPlan:
+def run_plan(plan: AgentPlan, behaviour: str | None) -> RunPlan:
     """The agent's plan under ``behaviour`` (None: an agent without behaviours), as the scheduler
     runs it."""
-    plan = plan_of_agent(agent)
     controls = {m.control for m in plan.modes if m.control is not None and m.name == behaviour}
     return plan.run({c: behaviour for c in controls if behaviour is not None})
 
@@ -227,9 +226,9 @@ def run_plan(agent: model.AgentDef, behaviour: str | None) -> RunPlan:
 class BehaviourDataflow:
     """The dataflow of one behaviour: which links carry data a running function uses."""
 
-    def __init__(self, agent: model.AgentDef, behaviour: str | None) -> None:
+    def __init__(self, agent: model.AgentDef, behaviour: str | None, plan: AgentPlan | None = None) -> None:
         self.agent = agent
-        self.plan = run_plan(agent, behaviour)
+        self.plan = run_plan(plan if plan is not None else plan_of_agent(agent), behaviour)
         self.elements = {e.slot: e for e in agent.elements}
         self.functions = {slot: running_functions(e, behaviour) for slot, e in self.elements.items()}
         self.flows = {slot: _element_flow(fs) for slot, fs in self.functions.items()}
@@ -295,11 +294,12 @@ def timing_report(agent: model.AgentDef, sink: DiagnosticSink | None = None) -> 
     ``sink`` the data age limits no value can meet and the links whose consumer reads each
     value many times."""
     elements = {e.slot: e for e in agent.elements}
-    of = {e.slot: e.clock for e in plan_of_agent(agent).elements}
+    plan = plan_of_agent(agent)  # (once: every behaviour's dataflow and every hop reads it)
+    of = {e.slot: e.clock for e in plan.elements}
     behaviours = _behaviour_names(agent)
     chains: list[Chain] = []
     for name in behaviours:
-        flow = BehaviourDataflow(agent, name)
+        flow = BehaviourDataflow(agent, name, plan)
         for links in flow.paths():
             path = (links[0].producer,) + tuple(ln.consumer for ln in links)
             clocks: list[Clock] = [of[path[0]]]
