@@ -411,9 +411,8 @@ class _Run:
         # the transition functions are given (NaN/Inf readings)
         scheduler.wrap_steps(lambda element, slot, fn: _watch_inputs(element, fn, self.non_finite, self.timer.totals,
                                                                      self.timer.by_element))
-        if options.monitor:  # outermost: what it checks is the step as the scheduler sees it
+        if options.monitor:  # it checks each step from its commit record
             steps.monitor = InvariantMonitor(scheduler, options.strict)
-            steps.monitor.attach()
         faults = self.hooks.faults
         if faults is not None and hasattr(faults, "attach"):
             faults.attach(scheduler, self.world)

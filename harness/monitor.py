@@ -1,9 +1,10 @@
 """Monitors of a run: the invariants the spec states of its elements' steps, checked at every step
-of the closed loop, through the scheduler's extension points (a step wrapper keeps the snapshot a
-step computes from; the commit record gives what it wrote). Knows no particular spec."""
+of the closed loop from the scheduler's commit records (what a step wrote, and the snapshot it
+computed it from). Knows no particular spec."""
 from __future__ import annotations
 
-from typing import Any, Callable
+from dataclasses import dataclass
+from typing import Any
 
 from easpec.runtime import invariants as inv
 from easpec.runtime.element_state import ElementView, StepRecord
@@ -23,18 +24,19 @@ class InvariantViolation(RuntimeError):
 
 
 class InvariantMonitor:
-    """Checks every applicable invariant of every element at every step it commits: ``summary()``
+    """Checks every applicable invariant of every element at every step it commits (give
+    :meth:`committed` as the scheduler's ``on_commit``, or call it from there): ``summary()``
     gives, per ``element.invariant``, its spec line, the steps of which it was required (its
     assumption held), the violations and the simulated time of the first. ``strict``: the first
-    violation raises :class:`InvariantViolation` (out of the scheduler's tick)."""
+    violation raises :class:`InvariantViolation` (out of the scheduler's tick). What a step was
+    computed from (its snapshot at i) comes with its commit record: nothing wraps the steps."""
 
     def __init__(self, scheduler: Scheduler, strict: bool = False) -> None:
         self.scheduler = scheduler
         self.strict = strict
         self.entries: dict[str, dict[str, Any]] = {}
-        self._snapshots: dict[str, tuple[Any, Any, str]] = {}  # element slot -> x, m, behaviour of its step
-        #: (element slot, behaviour) -> its invariants, and their entries by name
-        self._applicable: dict[tuple[str, str], tuple[tuple, dict[str, dict[str, Any]]]] = {}
+        #: (element slot, behaviour) -> the invariants its steps require, or None: none
+        self._required: dict[tuple[str, str], _Required | None] = {}
         for view in scheduler.elements.values():
             if view.idle:
                 continue
@@ -49,54 +51,36 @@ class InvariantMonitor:
     def _key(view: ElementView, name: str) -> str:
         return f"{view.symbol}.{name}"
 
-    def attach(self) -> None:
-        """Wrap the scheduler's steps (call once, before running)."""
-        self.scheduler.wrap_steps(self.wrap)
-
-    def wrap(self, element: ElementView, slot: str, fn: Callable) -> Callable:
-        """``fn``, keeping the snapshot of its step for the commit (the same ``x``, ``m`` for every
-        function of one step in debug mode, where each runs on its own)."""
-        if not element.instance.definition.invariants:
-            return fn
-        snapshots, scheduler = self._snapshots, self.scheduler
-        has_behaviours = bool(element.instance.behaviours)
-
-        def monitored(x, m, ctx):
-            behaviour = element.behaviour
-            if behaviour is None:
-                behaviour = (scheduler.behaviour or "") if has_behaviours else ""
-            snapshots[element.slot] = (x, m, behaviour)
-            return fn(x, m, ctx)
-        return monitored
+    def _required_of(self, element: str, behaviour: str) -> "_Required | None":
+        """What a step of ``element`` under ``behaviour`` must keep (found once per pair)."""
+        view = self.scheduler.elements[element]
+        infos = inv.applicable(view.instance.definition, behaviour)
+        found = _Required(view, infos, tuple(self.entries[self._key(view, i.name)] for i in infos),
+                          view.instance.period_us * 1e-6) if infos else None
+        self._required[(element, behaviour)] = found
+        return found
 
     def committed(self, rec: StepRecord) -> None:
-        """Check the invariants of the step ``rec`` committed (for the scheduler's ``on_commit``)."""
-        taken = self._snapshots.pop(rec.element, None)
-        if taken is None:
+        """Check the invariants of the step ``rec`` committed."""
+        if rec.inputs is None:  # a device's reading: nothing was computed
             return
-        x, m, behaviour = taken
-        view = self.scheduler.elements[rec.element]
-        definition = view.instance.definition
-        applicable = self._applicable.get((rec.element, behaviour))
-        if applicable is None:
-            infos = inv.applicable(definition, behaviour)
-            applicable = self._applicable[(rec.element, behaviour)] = \
-                (infos, {info.name: self.entries[self._key(view, info.name)] for info in infos})
-        infos, entries = applicable
-        if rec.memory:  # the whole memory at i+1 (a dict of the record's items: no lookups per field)
-            after = dict(m.items())
+        key = (rec.element, rec.behaviour)
+        required = self._required[key] if key in self._required else self._required_of(*key)
+        if required is None:
+            return
+        x, m = rec.inputs, rec.memory_before
+        if rec.memory:  # the whole memory at i+1
+            after = dict(m._fields)
             after.update(rec.memory)
             memory_after = Record.of(after)
         else:
             memory_after = m
-        results = inv.check_step(definition, behaviour, infos, x, m, rec.outputs, memory_after,
-                                 view.instance.period_us * 1e-6)
-        for info, holds, failure in results:
+        definition = required.view.instance.definition
+        results = inv.check_step(definition, rec.behaviour, required.infos, x, m, rec.outputs, memory_after,
+                                 required.period)
+        for (info, holds, failure), entry in zip(results, required.entries):
             if holds is None:
                 continue
-            problem = "does not hold" if failure is None else \
-                f"raised {type(failure.error).__name__}: {failure.error}"
-            entry = entries[info.name]
             entry["checked"] += 1
             if holds:
                 continue
@@ -104,21 +88,35 @@ class InvariantMonitor:
             if entry["first_time_s"] is None:
                 entry["first_time_s"] = round(rec.time_us * 1e-6, 6)
             if self.strict:
-                assuming = f"\n  assuming {info.assumes}, which holds" if info.assumes else ""
-                raise InvariantViolation(
-                    f"{info.where}: {view.symbol}: invariant {info.name} {problem} at t = {rec.time_us * 1e-6:.6f} s "
-                    f"(step {rec.step - 1} -> {rec.step}{', behaviour ' + behaviour if behaviour else ''}):\n"
-                    f"  {info.text}{assuming}\n"
-                    + inv.describe_step(view.instance, dict(x), dict(m), None, rec.outputs, rec.memory))
+                raise InvariantViolation(self._report(required.view, info, failure, rec))
+
+    @staticmethod
+    def _report(view: ElementView, info, failure, rec: StepRecord) -> str:
+        problem = "does not hold" if failure is None else f"raised {type(failure.error).__name__}: {failure.error}"
+        assuming = f"\n  assuming {info.assumes}, which holds" if info.assumes else ""
+        return (f"{info.where}: {view.symbol}: invariant {info.name} {problem} at t = {rec.time_us * 1e-6:.6f} s "
+                f"(step {rec.step - 1} -> {rec.step}{', behaviour ' + rec.behaviour if rec.behaviour else ''}):\n"
+                f"  {info.text}{assuming}\n"
+                + inv.describe_step(view.instance, dict(rec.inputs), dict(rec.memory_before), None, rec.outputs,
+                                    rec.memory))
 
     def summary(self) -> dict[str, dict[str, Any]]:
         return {k: dict(v) for k, v in self.entries.items()}
 
 
+@dataclass(frozen=True)
+class _Required:
+    """The invariants a step of one element under one behaviour requires, and their entries."""
+
+    view: ElementView
+    infos: tuple
+    entries: tuple[dict[str, Any], ...]
+    period: float
+
+
 def _behaviours(scheduler: Scheduler, view: ElementView) -> tuple[str, ...]:
-    """The behaviours an element may compute in this run: a task's states, the behaviour run, or
-    none ("") for an element without behaviours."""
-    if not view.instance.behaviours:
-        return ("",)
-    task = view.instance.definition.tasks.get(scheduler.behaviour or "")
-    return task.states if task is not None else (scheduler.behaviour or "",)
+    """The behaviours an element may compute in this run, as its plan gives them: a task's
+    states, the behaviour it runs, or none ("") for an element without behaviours."""
+    name = scheduler.plan.behaviour_of(view.slot)
+    task = view.instance.definition.tasks.get(name) if name else None
+    return task.states if task is not None else (name,)

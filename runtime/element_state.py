@@ -239,10 +239,16 @@ RunCondition = Callable[["Scheduler", ElementView], bool]
 
 @dataclass
 class StepRecord:
-    """What one element committed at one tick (for traces and tests)."""
+    """What one element committed at one tick (for traces, monitors and tests): its outputs and
+    the memory fields it wrote for i+1, and what it computed them from: the behaviour of the step
+    ("": an element without behaviours, or a device) and the snapshot at i (the inputs ``x`` and
+    memory ``m`` its functions were given; None for a device)."""
 
     element: str
     time_us: int
     step: int
     outputs: dict[str, Any]
     memory: dict[str, Any]
+    behaviour: str = ""
+    inputs: Any = None
+    memory_before: Any = None

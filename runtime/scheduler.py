@@ -18,7 +18,7 @@ import heapq
 from dataclasses import replace
 from heapq import heappop, heappush
 from types import MappingProxyType
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, NamedTuple
 
 from numpy import ndarray
 
@@ -49,6 +49,17 @@ from .value_types import BufferTypeError
 from .values import Record
 
 _NEVER = 2**62
+
+
+class _Computed(NamedTuple):
+    """One element's step, computed and not yet committed: its outputs and memory for i+1, and
+    the snapshot at i they were computed from (None for a device)."""
+
+    element: ElementState
+    outputs: dict
+    memory: dict
+    inputs: Record | None
+    memory_before: Record | None
 
 
 class SpecRuntimeError(RuntimeError):
@@ -223,7 +234,7 @@ class Scheduler:
         and have reached their consumers before any function runs."""
         for slot, e in self._elements.items():
             if e.device is not None and e.instance.definition.outputs and slot not in self.idle:
-                outputs, _ = self._compute(e, write=False)
+                outputs = self._compute(e, write=False).outputs
                 for v in outputs.values():
                     freeze(v)
                 e.outputs.update(outputs)
@@ -398,10 +409,10 @@ class Scheduler:
             views = [self.elements[e.instance.slot] for e in runnable]
             for hook in self._before_compute:
                 hook(self, views)
-        results = [(e, *self._compute(e)) for e in runnable]
-        for e, outputs, memory in results:  # commit together: instant i+1
-            self._commit(e, outputs, memory, now)
-        ran = [e.instance.slot for e, _, _ in results]
+        results = [self._compute(e) for e in runnable]
+        for step in results:  # commit together: instant i+1
+            self._commit(step, now)
+        ran = [step.element.instance.slot for step in results]
         self._transport(ran)
         order = self._order
         for e in due:
@@ -435,7 +446,7 @@ class Scheduler:
                 advance_world(self._clock[0][0])
             self.tick()
 
-    def _compute(self, e: ElementState, write: bool = True) -> tuple[dict, dict]:
+    def _compute(self, e: ElementState, write: bool = True) -> "_Computed":
         inst = e.instance
         if e.device is not None:
             for value in e.inputs.values():
@@ -448,7 +459,7 @@ class Scheduler:
                     reading = Record(reading)
                 for slot in inst.definition.outputs:
                     outputs[slot] = reading
-            return outputs, {}
+            return _Computed(e, outputs, {}, None, None)
         inputs = dict(e.inputs)  # the snapshot at instant i
         ages = inst.definition.max_age_us
         if ages:
@@ -486,7 +497,7 @@ class Scheduler:
             e.named = ctx.named
         if e.task is not None:
             e.task.pending = self._transition(e, x, m, ctx)
-        return outputs, memory
+        return _Computed(e, outputs, memory, x, m)
 
     def _step_error(self, e: ElementState, slot: str, exc: Exception) -> SpecRuntimeError:
         inst = e.instance
@@ -509,7 +520,9 @@ class Scheduler:
                 return t
         return None
 
-    def _commit(self, e: ElementState, outputs: dict, memory: dict, now: int) -> None:
+    def _commit(self, step: "_Computed", now: int) -> None:
+        e, outputs, memory = step.element, step.outputs, step.memory
+        behaviour = e.plan.behaviour  # (before a task switches it)
         if self.debug:
             d = e.instance.definition
             for k, v in outputs.items():
@@ -546,4 +559,5 @@ class Scheduler:
             self.transitions.append(TransitionRecord(e.instance.slot, now, e.step, t.source, t.target,
                                                      t.condition, t.where))
         if self.on_commit is not None:
-            self.on_commit(StepRecord(e.instance.slot, now, e.step, outputs, memory))
+            self.on_commit(StepRecord(e.instance.slot, now, e.step, outputs, memory, behaviour, step.inputs,
+                                      step.memory_before))

@@ -20,7 +20,6 @@ def _run(path: str, strict: bool, seconds: float = 0.1, **kw) -> InvariantMonito
     monitor: list[InvariantMonitor] = []
     scheduler = Scheduler(module.AGENT, "position", {}, on_commit=lambda rec: monitor[0].committed(rec), **kw)
     monitor.append(InvariantMonitor(scheduler, strict))
-    monitor[0].attach()
     scheduler.run_until(int(seconds * 1e6))
     return monitor[0]
 
@@ -104,12 +103,15 @@ def test_the_operations_of_invariants():
     assert c.all_within(np.array([1.0, 2.0]), np.zeros(2), np.full(2, 2.0))
     assert not c.all_within(np.array([1.0, np.nan]), np.zeros(2), np.full(2, 2.0))
 
-    class Model:
+    class Model:  # as a KinematicModel keeps its limits: arrays, and Python floats for the checks
         lower, upper = np.array([-1.0, -2.0]), np.array([1.0, np.inf])
+        lower_list, upper_list = (-1.0, -2.0), (1.0, np.inf)
 
     assert c.within_joint_limits(Model, np.array([1.0 + 5e-10, 100.0]))
     assert not c.within_joint_limits(Model, np.array([1.0 + 1e-8, 0.0]))
     assert not c.within_joint_limits(Model, np.array([0.0, np.nan]))
+    assert not c.within_joint_limits(Model, np.array([0.0, np.inf]))  # an unlimited joint: still finite
+    assert not c.finite(np.array([1e308, 1e308, np.nan])) and c.finite(np.array([1e308, 1e308]))  # sum overflows
     assert not c.within_joint_limits(Model, np.zeros(3))
     assert c.in_front(np.array([0.0, 0.0, 0.1])) and not c.in_front(np.array([0.0, 0.0, -0.1]))
     assert not c.in_front(np.array([np.nan, 0.0, 1.0]))

@@ -35,9 +35,11 @@ def held_for(condition: bool, held_s: float, dt: float) -> float:
 
 def finite(v: np.ndarray) -> bool:
     """Whether every entry of a vector or matrix is finite (no NaN, no infinity)."""
-    a = np.asarray(v, dtype=np.float64)
+    a = v if type(v) is np.ndarray and v.dtype == np.float64 else np.asarray(v, dtype=np.float64)
     if a.size <= 16:  # the monitors call it at every step: Python floats beat a ufunc on a few entries
-        return all(map(math.isfinite, a.ravel().tolist()))
+        entries = a.ravel().tolist()
+        total = sum(entries)  # finite when every entry is, unless it overflows: then look at each
+        return total - total == 0.0 or all(map(math.isfinite, entries))
     return bool(np.isfinite(a).all())
 
 
@@ -58,13 +60,18 @@ JOINT_LIMIT_TOLERANCE = 1e-9
 
 def within_joint_limits(model, theta: np.ndarray) -> bool:
     """Whether joint positions ``theta`` are finite and within the kinematic model's limits
-    (``model.lower``, ``model.upper``; an unlimited joint has infinite ones)."""
-    q = np.asarray(theta, dtype=np.float64).tolist()
-    lower, upper = model.lower.tolist(), model.upper.tolist()
+    (``model.lower_list``, ``model.upper_list``, Python floats as a KinematicModel keeps them; an
+    unlimited joint has infinite ones)."""
+    a = theta if type(theta) is np.ndarray and theta.dtype == np.float64 else np.asarray(theta, dtype=np.float64)
+    q = a.tolist()
+    lower, upper = model.lower_list, model.upper_list
     if not isinstance(q, list) or len(q) != len(lower):
         return False
     tol = JOINT_LIMIT_TOLERANCE
-    return all(math.isfinite(x) and lo - tol <= x <= hi + tol for x, lo, hi in zip(q, lower, upper))
+    for x, lo, hi in zip(q, lower, upper):  # (x - x is 0 for a finite x, NaN for an infinite one)
+        if not (lo - tol <= x <= hi + tol and x - x == 0.0):
+            return False
+    return True
 
 
 def in_front(p: np.ndarray) -> bool:
