@@ -32,7 +32,9 @@ ball, stand-alone and eye-in-hand cameras: runtime/world/paper.toml). Writes to 
                  non-finite inputs per buffer, the faults injected and the check of every
                  motor command, the spec's invariants checked at every step (per invariant:
                  spec line, checks, violations, time of the first); "status": running (a
-                 checkpoint), completed, interrupted or invariant violated (--strict)
+                 checkpoint), completed, task ended (a task entered a final state: the
+                 run ends there; "task_ended" says which, when), interrupted or invariant
+                 violated (--strict)
   trace.npz      time, every [truth] quantity of the world, desired position, approach axis,
                  the running counts of fallbacks, stale and non-finite inputs and frames
                  without target, recorded buffers (record/NAME; images as image/NAME)
@@ -59,7 +61,7 @@ examples:
 trace.npz and metrics.json are rewritten every 2 simulated seconds and every output is written
 atomically: a killed run leaves the previous file or a complete one, never a partial file.
 
-exit status: 0 run completed, 1 the spec does not compile, does not fit the world, the run
+exit status: 0 run completed (or ended in a task's final state), 1 the spec does not compile, does not fit the world, the run
 failed, or (--strict) a step broke an invariant, 2 usage error,
 130 interrupted by SIGINT (Ctrl-C), 143 by SIGTERM (outputs of the steps so far are still written).
 
@@ -494,6 +496,10 @@ def summary_lines(args: argparse.Namespace, out: Path, result) -> list[str]:
                      f"({m['target_lost_frames_after_settle']} of {m['frames_after_settle']} after {args.settle:g} s)")
     lines += [f"  {tr['time_s']:7.3f} s: {tr['from']} -> {tr['to']} ({tr['condition']}, {tr['where']})"
               for tr in m.get("transitions", ())]
+    ended = m.get("task_ended")
+    if ended is not None:
+        lines.append(f"  {ended['element']} entered final state {ended['final_state']} at {ended['time_s']:.3f} s: "
+                     f"the run ended there (of --duration {args.duration:g} s)")
     lines += [f"  phase {p['behaviour']} from {p['from_s']:.3f} s: RMS {p['rms_error_m'] * 1000:.1f} mm, max "
               f"{p['max_error_m'] * 1000:.1f} mm after {args.settle:g} s" for p in m.get("phases", ())
               if p["rms_error_m"] is not None]

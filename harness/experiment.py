@@ -511,6 +511,8 @@ class _Run:
                 self.scheduler.run_until(int(round(k * options.sample_period_s * 1e6)), self.advance)
                 self.sample()
                 self._report(k, wall0)
+                if self.scheduler.ended is not None:  # a task's final state: the run is over
+                    break
         except KeyboardInterrupt:
             interrupted = True
         except InvariantViolation as exc:  # --strict: the run stops at the step that broke it
@@ -530,6 +532,10 @@ class _Run:
         metrics = _metrics(self.options, self.binding, self.world, trace, wall, control_steps, self.steps.counted,
                            self.timer, status == "interrupted", scheduler.transitions)
         metrics["status"] = status
+        ended = scheduler.ended
+        metrics["task_ended"] = None if ended is None else {
+            "element": scheduler.elements[ended.element].symbol, "final_state": ended.target, "from": ended.source,
+            "time_s": round(ended.time_us * 1e-6, 6), "where": ended.where}
         metrics["fallbacks"] = dict(sorted(scheduler.fallbacks.items()))
         metrics["stale_inputs"] = scheduler.stale_reads
         metrics["stale_inputs_by_buffer"] = {
@@ -580,7 +586,8 @@ class _Run:
                          ((name, _image_of(r)) for name, r in self.steps.last_reading.items())
                          if isinstance(image, np.ndarray)}
         trace = self.trace()
-        status = "interrupted" if interrupted else "invariant violated" if violation else "completed"
+        status = "interrupted" if interrupted else "invariant violated" if violation else \
+            "task ended" if self.scheduler.ended is not None else "completed"
         metrics = self.collect(trace, wall, status)
         metric = self.binding.metric
         if metric is not None and metric.kind == "waypoints":

@@ -101,6 +101,9 @@ class Scheduler:
         self.behaviours: Mapping[str, str] = MappingProxyType(self.choose_behaviours(agent, behaviour, behaviours or {}))
         #: the switches of behaviour of the task being run, in order
         self.transitions: list[TransitionRecord] = []
+        #: the switch into a final state of a task: the instant it was committed at was the run's
+        #: last (:meth:`run_until` steps no further); None while no task has ended
+        self.ended: TransitionRecord | None = None
         initial = agent.initial_memory()
         for element, fields in (memory or {}).items():
             inst = self._instance(element)
@@ -440,8 +443,9 @@ class Scheduler:
         return True
 
     def run_until(self, t_us: int, advance_world: Callable[[int], None] | None = None) -> None:
-        """Tick until simulated time t_us; ``advance_world(t)`` moves the world to time t first."""
-        while self._clock and self._clock[0][0] <= t_us:  # (set_next_ticks may replace the clock)
+        """Tick until simulated time t_us, or until a task has entered a final state (:attr:`ended`);
+        ``advance_world(t)`` moves the world to time t first."""
+        while self._clock and self._clock[0][0] <= t_us and self.ended is None:  # (set_next_ticks may replace the clock)
             if advance_world is not None:
                 advance_world(self._clock[0][0])
             self.tick()
@@ -558,6 +562,8 @@ class Scheduler:
             e.declared = e.plan.functions
             self.transitions.append(TransitionRecord(e.instance.slot, now, e.step, t.source, t.target,
                                                      t.condition, t.where))
+            if t.target in task.info.final and self.ended is None:
+                self.ended = self.transitions[-1]
         if self.on_commit is not None:
             self.on_commit(StepRecord(e.instance.slot, now, e.step, outputs, memory, behaviour, step.inputs,
                                       step.memory_before))

@@ -179,3 +179,50 @@ def test_spec_run_runs_a_task_like_a_behaviour(tmp_path, in_root, capsys):
         main(["spec/", "-b", "track", "--out", str(out)])
     assert "position, pb_eol_sac, pb_eol_sac_predictive, pb_eol_eih_predictive, pb_eol_eih, pb_eol_eih_ff, convey, track_ball" in \
         capsys.readouterr().err
+
+
+def test_entering_a_final_state_ends_the_run_at_that_instant(tmp_path):
+    """A task whose b is final: the step that switches into b is the last one of c_1 (and of every
+    element: the instant it commits at is the run's last), and :attr:`Scheduler.ended` says so."""
+    text = (ROOT / "tests" / "specs" / "switch.spec").read_text(encoding="utf-8")
+    text = text.replace("      b -> a on error\n", "      final b\n")
+    path = tmp_path / "final.spec"
+    path.write_text(text, encoding="utf-8")
+    with operations_for_tests.allowed():
+        module = load_agent_module(path)
+    ref: list = []
+    s = Scheduler(module.AGENT, "ab", {"clock": Clock(ref)})
+    ref.append(s)
+    s.run_until(100_000)
+    ended = s.ended
+    assert ended is not None and (ended.source, ended.target) == ("a", "b")
+    c = s.element("c_1")
+    # a >= 3 holds on the snapshot of the 4th step: it switches, and nothing steps after that instant
+    assert c.step == 4 and ended.step == 4 and c.behaviour == "b"
+    assert s.time_us == ended.time_us and all(v.step <= 50 for v in s.elements.values())
+    s.run_until(200_000)
+    assert s.time_us == ended.time_us and c.step == 4
+
+
+def test_spec_run_stops_where_the_task_enters_its_final_state_and_says_so(tmp_path, in_root, capsys):
+    """The paper's track_ball with pb_eol_eih final: spec-run ends at the switch into it (about
+    2.1 s into a 3 s run), with status "task ended", the state and time in metrics.json and the
+    console, and exit 0."""
+    import json
+
+    from easpec.harness.cli import main
+
+    text = (ROOT / "spec" / "a1.spec").read_text(encoding="utf-8")
+    assert "      pb_eol_eih -> pb_eol_sac on error\n" in text
+    spec = tmp_path / "a1.spec"
+    spec.write_text(text.replace("      pb_eol_eih -> pb_eol_sac on error\n", "      final pb_eol_eih\n"),
+                    encoding="utf-8")
+    out = tmp_path / "out"
+    assert main([str(spec), "-b", "track_ball", "--duration", "3", "--settle", "1", "--out", str(out),
+                 "--no-plot"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    ended = m["task_ended"]
+    assert m["status"] == "task ended" and ended["final_state"] == "pb_eol_eih" and ended["element"] == "c_1"
+    assert m["transitions"][-1]["to"] == "pb_eol_eih" and m["transitions"][-1]["time_s"] == ended["time_s"]
+    assert 1.0 < ended["time_s"] < 3.0 and m["duration_s"] == pytest.approx(ended["time_s"], abs=0.011)
+    assert f"c_1 entered final state pb_eol_eih at {ended['time_s']:.3f} s" in capsys.readouterr().err
