@@ -118,6 +118,10 @@ def _main(argv: list[str] | None) -> int:
                 why = f"its assumption held of {n} of {outcome.examples} steps" + \
                     (f", and a ?? default of it decided {d} of those" if d else "")
                 print(f"{info.where}: warning: invariant {name} of {run.instance.symbol} says little: {why}")
+            for site in outcome.mostly_default():
+                print(f"{site}: warning: {run.label}: {outcome.fell_back_in[site]} of {outcome.examples} drawn steps "
+                      f"took this ?? default: they mostly test the hold path, seldom what it guards "
+                      f"(a property of your own with narrower strategies tests that: docs/testing.md)")
         else:
             print(f"  FAIL  {run.label}: {v.prop}")
             print(f"{v.where or agent.source}: {run.instance.symbol}: {v.message}")
@@ -143,7 +147,7 @@ def _write_report(path: Path, agent, args, outcomes, total: float) -> None:
     def entry(o):
         e = {"element": o.run.instance.symbol, "slot": o.run.instance.slot, "behaviour": o.run.behaviour,
              "passed": o.passed, "examples": o.examples, "seconds": round(o.seconds, 3),
-             "fallbacks": o.fallbacks,
+             "fallbacks": o.fallbacks, "fell_back_in": o.fell_back_in, "mostly_default": o.mostly_default(),
              "invariants": {k: {"where": o.run.definition.invariants[k].where, "required": n,
                                 "decided_by_default": o.defaulted.get(k, 0), "vacuous": k in o.vacuous()}
                             for k, n in o.invariants.items()}}

@@ -33,6 +33,8 @@ class Outcome:
     examples: int = 0  # steps checked
     seconds: float = 0.0
     fallbacks: dict = field(default_factory=dict)  # spec line -> ?? fallbacks over all examples
+    #: spec line -> the examples whose step fell back there at least once
+    fell_back_in: dict = field(default_factory=dict)
     #: invariant -> steps of which it was required (its assumption held), of ``examples``
     invariants: dict = field(default_factory=dict)
     #: invariant -> required steps it passed only through a ``??`` default of its own
@@ -42,6 +44,13 @@ class Outcome:
     #: an invariant decided on its own terms in fewer than this share of the steps is reported as
     #: nearly vacuous
     VACUOUS = 0.1
+    #: a ``??`` that falls back in more than this share of the steps is reported: the drawn
+    #: snapshots mostly test its default (the hold path), seldom what it guards
+    MOSTLY_DEFAULT = 0.5
+
+    def mostly_default(self) -> list[str]:
+        """The spec lines of ``??`` whose default most drawn steps took, in line order."""
+        return sorted(k for k, n in self.fell_back_in.items() if self.examples and n > self.MOSTLY_DEFAULT * self.examples)
 
     def decided(self, name: str) -> int:
         """The steps of which invariant ``name`` was required and decided without a ``??`` default."""
@@ -70,6 +79,7 @@ def check_run(run: ElementRun, examples: int = 200, seed: int = 0, memory: str =
         outcome.examples += 1
         for site, n in result.fallbacks.items():
             outcome.fallbacks[site] = outcome.fallbacks.get(site, 0) + n
+            outcome.fell_back_in[site] = outcome.fell_back_in.get(site, 0) + (n > 0)
         for name, required in result.required.items():
             outcome.invariants[name] += required
             outcome.defaulted[name] = outcome.defaulted.get(name, 0) + result.defaulted.get(name, False)

@@ -339,3 +339,21 @@ def test_the_world_beside_the_spec_provides_its_kinematic_model(in_root, capsys)
     from easpec.runtime.ops import kinematics
 
     assert {"irp6", "ur5e"} <= set(kinematics.kinematic_model_names())
+
+
+def test_a_default_most_drawn_steps_take_is_reported_on_its_line(in_root, capsys, tmp_path):
+    """e_{1,1}'s inverse kinematics fails on almost every drawn increment (unreachable poses):
+    spec-test warns on the lines of that ?? and the report lists them; a site taken by few
+    steps is not reported."""
+    report = tmp_path / "report.json"
+    assert spec_test(["spec/", "--examples", "30", "--element", "e_{1,1}", "--report", str(report)]) == 0
+    out = capsys.readouterr().out
+    assert "spec/a1.spec:145: warning: e_{1,1} (all functions): " in out and "took this ?? default" in out
+    run = json.loads(report.read_text())["runs"][0]
+    assert "spec/a1.spec:145" in run["mostly_default"]
+    assert all(run["fell_back_in"][site] > 15 for site in run["mostly_default"])
+    from easpec.testing.runner import Outcome
+
+    outcome = Outcome(spt.run_of(spt.load_agent("spec/").AGENT, "e_{1,1}"), examples=10,
+                      fell_back_in={"a.spec:1": 5, "a.spec:2": 6})
+    assert outcome.mostly_default() == ["a.spec:2"]
