@@ -35,40 +35,34 @@ class InvariantMonitor:
         self.scheduler = scheduler
         self.strict = strict
         self.entries: dict[str, dict[str, Any]] = {}
-        #: (element slot, behaviour) -> the invariants its steps require, or None: none
-        self._required: dict[tuple[str, str], _Required | None] = {}
+        #: (element slot, behaviour) -> the invariants its steps require (none: not there)
+        self._required: dict[tuple[str, str], _Required] = {}
         for view in scheduler.elements.values():
             if view.idle:
                 continue
-            runs = _behaviours(scheduler, view)
-            for info in view.instance.definition.invariants.values():
-                if not any(info.applies(b) for b in runs):
-                    continue
-                self.entries[self._key(view, info.name)] = {"where": info.where, "behaviour": info.behaviour,
-                                                            "checked": 0, "violations": 0, "first_time_s": None}
+            definition, runs = view.instance.definition, _behaviours(scheduler, view)
+            for info in definition.invariants.values():
+                if any(info.applies(b) for b in runs):
+                    self.entries[self._key(view, info.name)] = {"where": info.where, "behaviour": info.behaviour,
+                                                                "checked": 0, "violations": 0, "first_time_s": None}
+            for b in runs:
+                infos = inv.applicable(definition, b)
+                if infos:
+                    self._required[(view.slot, b)] = _Required(
+                        view, infos, tuple(self.entries[self._key(view, i.name)] for i in infos),
+                        view.instance.period_us * 1e-6)
 
     @staticmethod
     def _key(view: ElementView, name: str) -> str:
         return f"{view.symbol}.{name}"
 
-    def _required_of(self, element: str, behaviour: str) -> "_Required | None":
-        """What a step of ``element`` under ``behaviour`` must keep (found once per pair)."""
-        view = self.scheduler.elements[element]
-        infos = inv.applicable(view.instance.definition, behaviour)
-        found = _Required(view, infos, tuple(self.entries[self._key(view, i.name)] for i in infos),
-                          view.instance.period_us * 1e-6) if infos else None
-        self._required[(element, behaviour)] = found
-        return found
-
     def committed(self, rec: StepRecord) -> None:
         """Check the invariants of the step ``rec`` committed."""
-        if rec.inputs is None:  # a device's reading: nothing was computed
-            return
-        key = (rec.element, rec.behaviour)
-        required = self._required[key] if key in self._required else self._required_of(*key)
-        if required is None:
+        required = self._required.get((rec.element, rec.behaviour))
+        if required is None:  # no invariant of the step (or a device's reading: nothing computed)
             return
         x, m = rec.inputs, rec.memory_before
+        assert x is not None and m is not None
         if rec.memory:  # the whole memory at i+1
             after = dict(m._fields)
             after.update(rec.memory)
@@ -88,17 +82,16 @@ class InvariantMonitor:
             if entry["first_time_s"] is None:
                 entry["first_time_s"] = round(rec.time_us * 1e-6, 6)
             if self.strict:
-                raise InvariantViolation(self._report(required.view, info, failure, rec))
+                raise InvariantViolation(self._report(required.view, info, failure, rec, x, m))
 
     @staticmethod
-    def _report(view: ElementView, info, failure, rec: StepRecord) -> str:
+    def _report(view: ElementView, info, failure, rec: StepRecord, x: Record, m: Record) -> str:
         problem = "does not hold" if failure is None else f"raised {type(failure.error).__name__}: {failure.error}"
         assuming = f"\n  assuming {info.assumes}, which holds" if info.assumes else ""
         return (f"{info.where}: {view.symbol}: invariant {info.name} {problem} at t = {rec.time_us * 1e-6:.6f} s "
                 f"(step {rec.step - 1} -> {rec.step}{', behaviour ' + rec.behaviour if rec.behaviour else ''}):\n"
                 f"  {info.text}{assuming}\n"
-                + inv.describe_step(view.instance, dict(rec.inputs), dict(rec.memory_before), None, rec.outputs,
-                                    rec.memory))
+                + inv.describe_step(view.instance, dict(x), dict(m), None, rec.outputs, rec.memory))
 
     def summary(self) -> dict[str, dict[str, Any]]:
         return {k: dict(v) for k, v in self.entries.items()}

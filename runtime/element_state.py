@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any, Callable, Mapping, Protocol
 
 from .agent import ElementInstance, InputTime, TaskInfo, TransitionInfo, value_at
 from .plan import StepPlan
+from .values import Record
 
 if TYPE_CHECKING:
     from .scheduler import Scheduler
@@ -61,7 +62,6 @@ class ElementState:
     device: Device | None = None
     output_times: dict[str, int] = field(default_factory=dict)  # when each output was committed
     input_times: dict[str, int] = field(default_factory=dict)  # when each input's value was produced
-    declared: tuple[str, ...] = ()  # slots of the transition functions it runs (before fusion)
     named: dict[str, Any] | None = None  # the values its last step named, when observed
     task: TaskState | None = None
     #: the time of the oldest reading behind each value (a real element's tick; see :meth:`committed`)
@@ -215,7 +215,7 @@ class ElementView:
     @property
     def running_functions(self) -> tuple[str, ...]:
         """The slots of the transition functions this element runs now (its behaviour's, or all)."""
-        return tuple(self._state.declared)
+        return self._state.plan.functions
 
     @property
     def step_plan(self) -> StepPlan:
@@ -250,5 +250,5 @@ class StepRecord:
     outputs: dict[str, Any]
     memory: dict[str, Any]
     behaviour: str = ""
-    inputs: Any = None
-    memory_before: Any = None
+    inputs: Record | None = None
+    memory_before: Record | None = None

@@ -23,8 +23,6 @@ class OperationBindingError(ImportError):
     pass
 
 
-
-
 def bind(module: str, function: str, name: str) -> Callable:
     """Resolve an operation's binding ``library.function`` to a Python callable."""
     if not _MODULE.match(module) or not _NAME.match(function) or function.startswith("_"):

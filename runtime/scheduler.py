@@ -215,7 +215,7 @@ class Scheduler:
         return ElementState(
             inst, steps, {k: None for k in d.inputs}, {k: None for k in d.outputs}, dict(memory),
             self.plan.plan.element(inst.slot).clock.phase_us, device=devices.get(inst.device or ""),
-            declared=plan.functions, task=task, plan=plan)
+            task=task, plan=plan)
 
     def _behaviour_steps(self, inst: ElementInstance, plan: StepPlan) -> tuple[tuple, tuple]:
         """The functions of a step of the plan, and what computes them: the fused step (not in
@@ -559,7 +559,6 @@ class Scheduler:
             task.current = t.target
             e.functions = task.steps[t.target]
             e.plan = task.plans[t.target]
-            e.declared = e.plan.functions
             self.transitions.append(TransitionRecord(e.instance.slot, now, e.step, t.source, t.target,
                                                      t.condition, t.where))
             if t.target in task.info.final and self.ended is None:
