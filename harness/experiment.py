@@ -14,7 +14,6 @@ import numpy as np
 
 from easpec.runtime import se3
 from easpec.runtime.scheduler import Scheduler, StepRecord
-from easpec.runtime.values import DeferredRecord
 from easpec.runtime.world.description import WorldDescription, load_world
 from easpec.runtime.world.scene import SceneOptions, World
 
@@ -78,12 +77,35 @@ class Observer(Protocol):
 
 class _Timer:
     """Wall-clock time per part of the loop. Its wrappers are called thousands of times per
-    simulated second: each costs two clock reads and a dict update, no more."""
+    simulated second: each costs two clock reads and a dict update, no more. The elements' steps
+    are timed by the scheduler (:meth:`Scheduler.time_steps`), the waits for frames rendered in
+    the render process by the world: :meth:`split` joins them."""
 
     def __init__(self) -> None:
         self.totals: dict[str, float] = {}
-        #: the controller's part per element (symbol): which of a spec's elements the time goes to
-        self.by_element: dict[str, float] = {}
+        self.symbols: dict[str, str] = {}  # element slot -> symbol
+        self._steps_from: dict[str, float] = {}  # the scheduler's step times when the loop began
+        self._render_wait_from = 0.0
+
+    def start(self, scheduler: Scheduler, world: World) -> None:
+        """The split covers what follows, not building the scheduler and priming the devices."""
+        self.totals.clear()
+        self.symbols = {v.slot: v.symbol for v in scheduler.elements.values()}
+        self._steps_from = dict(scheduler.step_seconds or {})
+        self._render_wait_from = world.render_wait_s
+
+    def by_element(self, scheduler: Scheduler) -> dict[str, float]:
+        """The controller's part per element (symbol): which of a spec's elements the time goes to."""
+        return {self.symbols[slot]: t - self._steps_from.get(slot, 0.0)
+                for slot, t in (scheduler.step_seconds or {}).items() if t > self._steps_from.get(slot, 0.0)}
+
+    def split(self, scheduler: Scheduler, world: World) -> dict[str, float]:
+        """Seconds per part: "controller" is what the elements' steps computed, "rendering"
+        the cameras' reads and the waits for their frames, the rest as the wrappers timed it."""
+        totals = dict(self.totals)
+        totals["controller"] = sum(self.by_element(scheduler).values())
+        totals["rendering"] = totals.get("rendering", 0.0) + world.render_wait_s - self._render_wait_from
+        return {k: v for k, v in totals.items() if v > 0.0}
 
     def wrap(self, key: str, fn: Callable) -> Callable:
         totals, clock = self.totals, time.perf_counter
@@ -248,8 +270,7 @@ def run_experiment(module: ModuleType, options: RunOptions,
         hooks = _Hooks(progress, stop, checkpoint, checkpoint_every_s, faults, checkpoint_metrics, on_scheduler,
                        observers)
         run = _Run(module, options, binding, world, timer, hooks, cluster)
-        run.timer.totals.clear()  # the split covers the loop, not building the scheduler and priming devices
-        run.timer.by_element.clear()
+        run.timer.start(run.scheduler, world)
         return run.loop()
     finally:
         if cluster is not None:
@@ -288,6 +309,11 @@ class _CommittedSteps:
         self.film: str | None = None  # the element whose outputs are the video's frames
         self.video: list[np.ndarray] = []
         self.settle_us = int(run.options.settle_s * 1e6)
+
+    def watched(self) -> frozenset[str]:
+        """The elements whose commit records it looks at (the others need build none)."""
+        monitored = self.monitor.elements if self.monitor is not None else frozenset()
+        return monitored | set(self.cameras) | set(self.counted) | ({self.film} if self.film else set())
 
     def after_instant(self, _scheduler) -> None:
         for rec in self.pending:
@@ -360,15 +386,14 @@ class _Run:
         self.world, self.timer, self.hooks, self.cluster = world, timer, hooks, cluster
         self._check_machine_options()
         self.steps = _CommittedSteps(self)
-        self.non_finite: dict[str, int] = {}
         self.pacing = _Pacing() if options.realtime else None
         truth = binding.world.truth
         self.columns = list(truth) + ["time", "desired", "approach", "fallbacks", "stale_inputs", "non_finite",
                                       "target_lost_frames"]
         self.rows: dict[str, list] = {k: [] for k in self.columns}
         self.recorder = _Recorder(self.agent, options.record)
-        self.scheduler = self._scheduler()
         self.move_world = getattr(hooks.faults, "advance", None)
+        self.scheduler = self._scheduler()
         # the control subsystems running the run's behaviour (in a system, not the other agents')
         self.controls = [v for v in self.scheduler.elements.values() if v.kind == "control_subsystem"
                          and self.scheduler.behaviours.get(v.slot, options.behaviour) == options.behaviour]
@@ -407,12 +432,12 @@ class _Run:
         if self.cluster is not None:  # before the wrappers below, so that they wrap the remote steps
             self.cluster.start(scheduler, options.memory)
         scheduler.add_after_transport(steps.after_instant)
-        # time the generated controller separately from the runtime, and count the non-finite values
-        # the transition functions are given (NaN/Inf readings)
-        scheduler.wrap_steps(lambda element, slot, fn: _watch_inputs(element, fn, self.non_finite, self.timer.totals,
-                                                                     self.timer.by_element))
+        scheduler.time_steps()  # the generated controller's time apart from the runtime's
+        if self.pacing is None and self.cluster is None and self.move_world is None:
+            scheduler.advance_world_at_devices_only()  # nothing else looks at the world between
         if options.monitor:  # it checks each step from its commit record
             steps.monitor = InvariantMonitor(scheduler, options.strict)
+        scheduler.record_commits_of(steps.watched())
         faults = self.hooks.faults
         if faults is not None and hasattr(faults, "attach"):
             faults.attach(scheduler, self.world)
@@ -470,7 +495,7 @@ class _Run:
         rows["approach"].append(approach)
         rows["fallbacks"].append(sum(scheduler.fallbacks.values()))
         rows["stale_inputs"].append(scheduler.stale_reads)
-        rows["non_finite"].append(sum(self.non_finite.values()))
+        rows["non_finite"].append(sum(scheduler.non_finite_by_input.values()))
         rows["target_lost_frames"].append(self.steps.lost_total())
         self.recorder.sample(scheduler)
         if self.hooks.observers:
@@ -530,7 +555,9 @@ class _Run:
         scheduler = self.scheduler
         control_steps = sum(v.step for v in self.controls)
         metrics = _metrics(self.options, self.binding, self.world, trace, wall, control_steps, self.steps.counted,
-                           self.timer, status == "interrupted", scheduler.transitions)
+                           self.timer.split(scheduler, self.world), status == "interrupted", scheduler.transitions)
+        metrics["controller_by_element_s"] = {k: round(v, 4) for k, v in sorted(
+            self.timer.by_element(scheduler).items(), key=lambda kv: -kv[1])}
         metrics["status"] = status
         ended = scheduler.ended
         metrics["task_ended"] = None if ended is None else {
@@ -540,7 +567,8 @@ class _Run:
         metrics["stale_inputs"] = scheduler.stale_reads
         metrics["stale_inputs_by_buffer"] = {
             _buffer_name(scheduler, el, slot): n for (el, slot), n in sorted(scheduler.stale_by_input.items())}
-        metrics["non_finite_inputs"] = dict(sorted(self.non_finite.items()))
+        metrics["non_finite_inputs"] = dict(sorted(
+            (_buffer_name(scheduler, el, slot), n) for (el, slot), n in scheduler.non_finite_by_input.items()))
         metrics["invariants"] = self.steps.monitor.summary() if self.steps.monitor is not None else None
         faults = self.hooks.faults
         if faults is not None and hasattr(faults, "summary"):
@@ -634,60 +662,6 @@ def _buffer_name(scheduler: Scheduler, element: str, slot: str) -> str:
     return f"{inst.symbol}.{inst.buffers.get(slot, slot)}"
 
 
-def _non_finite(value) -> bool:
-    """Whether a buffer value holds a NaN or an infinity (in a float array, a float, or a field)."""
-    if isinstance(value, np.ndarray):
-        if value.dtype.kind == "f" and value.size <= 64:  # a pose or a vector: cheaper without a ufunc
-            return not all(map(math.isfinite, value.ravel().tolist()))
-        return value.dtype.kind in "fc" and not np.isfinite(value).all()
-    if isinstance(value, float):
-        return not np.isfinite(value)
-    if isinstance(value, Mapping):
-        return any(_non_finite(v) for v in value.values())
-    if isinstance(value, tuple):
-        return any(_non_finite(v) for v in value)
-    return False
-
-
-def _watch_inputs(element, fn: Callable, counts: dict[str, int], totals: dict[str, float],
-                  by_element: dict[str, float]) -> Callable:
-    """``fn``, wrapped to count, once per step, each input buffer of ``element`` that holds a
-    non-finite value (``counts`` by "element.buffer" symbol), and timed into
-    ``totals["controller"]`` and ``by_element[its symbol]``. Buffer values are immutable, so a value is examined once, when it
-    first arrives: while it stays in the buffer, its verdict counts again each step."""
-    inst = element.instance
-    symbol = inst.symbol
-    last: list = [None]
-    seen: dict[str, tuple[Any, bool]] = {}  # input slot -> (the value last examined, whether non-finite)
-    clock = time.perf_counter
-
-    def watched(x, m, ctx):
-        if x is not last[0]:  # the scheduler builds one snapshot x per step
-            last[0] = x
-            for slot, value in x.items():
-                if value is None:
-                    continue
-                known = seen.get(slot)
-                if known is None or known[0] is not value:
-                    if type(value) is DeferredRecord:  # a frame from the render process: waiting for it
-                        t0 = clock()  # (if it is not done yet) is rendering
-                        known = seen[slot] = (value, _non_finite(value))
-                        totals["rendering"] = totals.get("rendering", 0.0) + clock() - t0
-                    else:
-                        known = seen[slot] = (value, _non_finite(value))
-                if known[1]:
-                    key = f"{inst.symbol}.{inst.buffers.get(slot, slot)}"
-                    counts[key] = counts.get(key, 0) + 1
-        t0 = clock()
-        try:
-            return fn(x, m, ctx)
-        finally:
-            dt = clock() - t0
-            totals["controller"] = totals.get("controller", 0.0) + dt
-            by_element[symbol] = by_element.get(symbol, 0.0) + dt
-    return watched
-
-
 def _trace(rows: dict[str, list], recorder: _Recorder) -> dict[str, np.ndarray]:
     # every column as long as the shortest: a run interrupted while a row was being appended
     # (KeyboardInterrupt outside spec-run) still gives a consistent trace
@@ -751,7 +725,7 @@ def _phases(t: np.ndarray, err: np.ndarray, switches: list[dict], settle_s: floa
 
 
 def _metrics(options: RunOptions, binding: Binding, world_sim: World, trace: dict, wall: float,
-             control_steps: int, counted: dict, timer: _Timer, interrupted: bool,
+             control_steps: int, counted: dict, timings: Mapping[str, float], interrupted: bool,
              transitions=()) -> dict:
     t = trace["time"]
     m = binding.metric
@@ -764,8 +738,8 @@ def _metrics(options: RunOptions, binding: Binding, world_sim: World, trace: dic
     start = options.settle_s
     after = err[t[: len(err)] >= start] if len(err) else err
     simulated = float(t[-1]) if len(t) else 0.0
-    split = {k: round(v, 4) for k, v in sorted(timer.totals.items())}
-    accounted = sum(timer.totals.values())
+    split = {k: round(v, 4) for k, v in sorted(timings.items())}
+    accounted = sum(timings.values())
     split["runtime_overhead"] = round(max(0.0, wall - accounted), 4)
     finite = bool(len(after)) and bool(np.all(np.isfinite(after)))
     world = binding.world
@@ -797,6 +771,5 @@ def _metrics(options: RunOptions, binding: Binding, world_sim: World, trace: dic
         "machines": {n: dict(mach.parameters) for n, mach in world_sim.machines.items()},
         "image_size": {n: [c.width, c.height] for n, c in world_sim.cameras.items()},
         "time_split_s": split,
-        "controller_by_element_s": {k: round(v, 4) for k, v in sorted(timer.by_element.items(), key=lambda kv: -kv[1])},
         "interrupted": interrupted,
     }

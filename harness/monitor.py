@@ -48,9 +48,15 @@ class InvariantMonitor:
             for b in runs:
                 infos = inv.applicable(definition, b)
                 if infos:
+                    period = view.instance.period_us * 1e-6
                     self._required[(view.slot, b)] = _Required(
-                        view, infos, tuple(self.entries[self._key(view, i.name)] for i in infos),
-                        view.instance.period_us * 1e-6)
+                        view, infos, tuple(self.entries[self._key(view, i.name)] for i in infos), period,
+                        inv.compiled_checks(definition, b, infos, period))
+
+    @property
+    def elements(self) -> frozenset[str]:
+        """The elements (slots) of which some step requires an invariant."""
+        return frozenset(slot for slot, _ in self._required)
 
     @staticmethod
     def _key(view: ElementView, name: str) -> str:
@@ -63,15 +69,29 @@ class InvariantMonitor:
             return
         x, m = rec.inputs, rec.memory_before
         assert x is not None and m is not None
-        if rec.memory:  # the whole memory at i+1
+        if not rec.memory:  # the whole memory at i+1
+            memory_after = m
+        elif required.view.step == rec.step:  # the element's memory now: the scheduler's record of it
+            memory_after = self.scheduler.memory_record(rec.element)
+        else:  # (a record looked at after the element stepped again)
             after = dict(m._fields)
             after.update(rec.memory)
             memory_after = Record.of(after)
-        else:
-            memory_after = m
-        definition = required.view.instance.definition
-        results = inv.check_step(definition, rec.behaviour, required.infos, x, m, rec.outputs, memory_after,
-                                 required.period)
+        outputs = Record.of(rec.outputs)  # (the record's own dict: nothing writes it after the commit)
+        verdicts = None
+        if required.checks is not None:  # the generated checks, in one call
+            try:
+                verdicts = required.checks(x, m, outputs, memory_after)
+            except Exception:  # each on its own, to say which raised
+                verdicts = None
+        if verdicts is not None and False not in verdicts:
+            for holds, entry in zip(verdicts, required.entries):
+                if holds is not None:
+                    entry["checked"] += 1
+            return
+        results = inv.evaluate_all(required.view.instance.definition, required.infos, x, m, outputs, memory_after,
+                                   required.period) if verdicts is None else \
+            [(info, holds, None) for info, holds in zip(required.infos, verdicts)]
         for (info, holds, failure), entry in zip(results, required.entries):
             if holds is None:
                 continue
@@ -105,6 +125,7 @@ class _Required:
     infos: tuple
     entries: tuple[dict[str, Any], ...]
     period: float
+    checks: inv.CompiledChecks | None  # None: evaluated one by one
 
 
 def _behaviours(scheduler: Scheduler, view: ElementView) -> tuple[str, ...]:

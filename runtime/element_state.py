@@ -21,8 +21,6 @@ class Device(Protocol):
     def write(self, value: Any) -> None: ...
 
 
-
-
 @dataclass
 class TaskState:
     """A control subsystem running a task: its current behaviour, what computes each of the
@@ -70,9 +68,23 @@ class ElementState:
     fresh: set[str] = field(default_factory=set)  # inputs that received a value since its last step
     histories: dict[str, deque] = field(default_factory=dict)  # input slot -> (origin, value), oldest first
     plan: StepPlan = StepPlan("")  # the plan's step it computes now (what it reads and writes)
+    #: its memory as a record, for the snapshot of its next step and whoever checks the last one
+    #: (None: not built since the memory last changed; see :meth:`memory_record`)
+    memory_snapshot: Record | None = None
+    #: input slot -> (the value last examined for NaN/Inf, whether it holds one): buffer values are
+    #: immutable, so a value is examined once, at the first step that is given it
+    examined: dict[str, tuple[Any, bool]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self._history_limits = dict(self.instance.definition.history_us)
+
+    def memory_record(self) -> Record:
+        """Its memory now as an immutable record: built once after each change, shared by the
+        next step's snapshot at i and a check of the last step (its memory at i+1)."""
+        m = self.memory_snapshot
+        if m is None:
+            m = self.memory_snapshot = Record.of(self.memory.copy())
+        return m
 
     def committed(self, outputs: Mapping[str, Any], now_us: int) -> None:
         """The end of a step at ``now_us``: its outputs' times, and their origins: the oldest origin

@@ -10,8 +10,8 @@ import numpy as np
 from .agent import ElementDefinition, ElementInstance, FallbackCounter, InvariantInfo, StepContext
 from .values import Record, Segments
 
-__all__ = ["InvariantFailure", "applicable", "check_step", "evaluate", "evaluate_all", "describe_value",
-           "describe_step"]
+__all__ = ["CompiledChecks", "InvariantFailure", "applicable", "check_step", "compiled_checks", "evaluate",
+           "evaluate_all", "describe_value", "describe_step"]
 
 
 class InvariantFailure(Exception):
@@ -73,6 +73,32 @@ def check_step(definition: type[ElementDefinition], behaviour: str, infos: tuple
     except Exception:
         return evaluate_all(definition, infos, x, m, ys, n, period)
     return [(info, verdict, None) for info, verdict in zip(infos, verdicts)]
+
+
+def compiled_checks(definition: type[ElementDefinition], behaviour: str,
+                    infos: tuple[InvariantInfo, ...], period: float) -> "CompiledChecks | None":
+    """The generated methods checking ``infos`` on a step of ``behaviour`` and the context they
+    run in, for a caller checking every step (a monitor): None when the definition's table does
+    not give exactly those (then :func:`evaluate_all`)."""
+    checks = _compiled_checks(definition, behaviour, infos)
+    return None if checks is None else CompiledChecks(checks, _quiet(period))
+
+
+class CompiledChecks:
+    """The generated check methods of one step's invariants (:func:`compiled_checks`): calling
+    it on a step gives each invariant's verdict, in order (None: its assumption does not hold),
+    or raises what a check raised."""
+
+    __slots__ = ("checks", "ctx")
+
+    def __init__(self, checks: tuple, ctx: StepContext) -> None:
+        self.checks, self.ctx = checks, ctx
+
+    def __call__(self, x: Record, m: Record, y: Record, n: Record) -> list:
+        ctx = self.ctx
+        if len(self.checks) == 1:
+            return list(self.checks[0](x, m, y, n, ctx, ctx))
+        return [v for check in self.checks for v in check(x, m, y, n, ctx, ctx)]
 
 
 def _compiled_checks(definition: type[ElementDefinition], behaviour: str,

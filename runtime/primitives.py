@@ -4,6 +4,7 @@ arithmetic, list literals). Never imports the compiler."""
 from __future__ import annotations
 
 import importlib
+import math
 import re
 from types import MappingProxyType
 from typing import Callable, Mapping
@@ -62,6 +63,22 @@ def freeze(value):
         for v in value.values():
             freeze(v)
     return value
+
+
+def non_finite(value) -> bool:
+    """Whether a buffer value holds a NaN or an infinity (in a float array, a float, a record's
+    or a tuple's fields): what the scheduler counts in the inputs a step is given."""
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind == "f" and value.size <= 64:  # a pose or a vector: cheaper without a ufunc
+            return not all(map(math.isfinite, value.ravel().tolist()))
+        return value.dtype.kind in "fc" and not np.isfinite(value).all()
+    if isinstance(value, float):
+        return not math.isfinite(value)
+    if isinstance(value, Mapping):
+        return any(non_finite(v) for v in value.values())
+    if isinstance(value, tuple):
+        return any(non_finite(v) for v in value)
+    return False
 
 
 # ---- primitives of the language's operators ----

@@ -15,6 +15,7 @@ Time is simulated, in integer microseconds.
 from __future__ import annotations
 
 import heapq
+import time
 from dataclasses import replace
 from heapq import heappop, heappush
 from types import MappingProxyType
@@ -43,8 +44,9 @@ from .element_state import (
     TransitionRecord,
     TransportHook,
 )
+from .instants import CompiledInstant, InstantParts, compile_instant
 from .plan import Clock, RunPlan, StepPlan, plan_of
-from .primitives import freeze
+from .primitives import freeze, non_finite
 from .value_types import BufferTypeError
 from .values import Record
 
@@ -115,6 +117,17 @@ class Scheduler:
         self.fallbacks = FallbackCounter()
         self.stale_reads = 0  # input values hidden because older than their age limit
         self.stale_by_input: dict[tuple[str, str], int] = {}  # (element slot, input slot) -> stale reads
+        #: (element slot, input slot) -> steps given a value holding a NaN or an infinity there
+        self.non_finite_by_input: dict[tuple[str, str], int] = {}
+        #: element slot -> seconds its transition functions took (None: not timed, see :meth:`time_steps`)
+        self.step_seconds: dict[str, float] | None = None
+        self._devices_move_world = False  # see advance_world_at_devices_only
+        self._moves_world: set[tuple[str, ...]] = set()  # sets of due elements with a device
+        self._instants: dict[tuple[str, ...], CompiledInstant] = {}  # due elements -> their instant
+        self._interpret_why: str | None = None
+        self._recorded: frozenset[str] | None = None  # see record_commits_of (None: all)
+        self._compiled = not debug  # see interpreted
+        self._world_us = 0  # the last time run_until moved the world to (it starts at 0)
         phases = dict(phases_us or {})
         periods = dict(periods_us or {})
         instances = []
@@ -313,6 +326,7 @@ class Scheduler:
         e = self._elements[element]
         if e.named is None:
             e.named = {}
+        self._decide()
 
     def add_after_transport(self, hook: TransportHook) -> None:
         """``hook(scheduler)`` runs after every transport of buffers, between steps: the place
@@ -324,6 +338,12 @@ class Scheduler:
         compute at this instant, before any of them does (their steps are independent: each reads
         the snapshot at i): the place to start steps computed elsewhere, so that they overlap."""
         self._before_compute.append(hook)
+        self._decide()
+
+    def memory_record(self, element: str) -> Record:
+        """The element's memory now as an immutable record (after a step's commit: its memory at
+        i+1, which its next step reads as its memory at i; the same record, built once)."""
+        return self._elements[element].memory_record()
 
     def step_inputs(self, element: str, at_us: int | None = None) -> Record:
         """The input record ``x`` the element's step at this instant (or at time ``at_us``, were
@@ -345,10 +365,36 @@ class Scheduler:
         slots = e.plan.times
         return e.times_of(slots) if slots else ()
 
+    def record_commits_of(self, elements) -> None:
+        """Give ``on_commit`` the records of these elements' steps only (slots): a record is
+        built for each step, so a caller that looks at some elements spares the others'."""
+        self._recorded = frozenset(elements)
+        self._instants.clear()
+
+    def records_commits(self, element: str) -> bool:
+        """Whether a step of ``element`` gives ``on_commit`` its record."""
+        return self.on_commit is not None and (self._recorded is None or element in self._recorded)
+
+    def time_steps(self) -> None:
+        """Time what every element's steps compute (its functions, or whatever computes them in
+        their place), by slot, into :attr:`step_seconds`: two clock reads per step."""
+        if self.step_seconds is None:
+            self.step_seconds = {slot: 0.0 for slot in self._elements}
+
+    def advance_world_at_devices_only(self) -> None:
+        """From now on :meth:`run_until` moves the world only to the instants at which a real
+        effector or receptor acts (and to the last instant it runs), not to those at which only
+        virtual elements and control subsystems step: what they compute depends on their buffers
+        alone. For a world whose motion between two instants does not depend on being stopped
+        at the instants between (a fixed-step simulation) and a caller that needs the world at
+        no other instant (no pacing to the wall clock, nothing moved by hand)."""
+        self._devices_move_world = True
+
     def add_run_condition(self, condition: RunCondition) -> None:
         """``condition(scheduler, element)`` must hold for an element to run at a tick (a hung
         element is one whose condition fails)."""
         self._run_conditions.append(condition)
+        self._decide()
 
     def replace_input(self, element: str, buffer: str, value: Any, produced_us: int | None = None) -> None:
         """Put ``value`` into an input buffer in place of what was delivered (keeping its
@@ -379,6 +425,7 @@ class Scheduler:
             e.inputs[k] = freeze(v)
         for k, v in (memory or {}).items():
             e.memory[self._memory_slot(e.instance, k)] = freeze(v)
+            e.memory_snapshot = None
         e.input_times.update(input_times or {})
         e.input_origins.update(input_times or {})  # a recorded instant's origins are not kept: its times
 
@@ -387,22 +434,34 @@ class Scheduler:
         """Move elements' clocks (slot -> time of their next tick, in us); for tests and benchmarks."""
         for slot, t in ticks.items():
             self._elements[slot].next_tick_us = t
-        self._clock = [(e.next_tick_us, self._order[slot], slot) for slot, e in self._elements.items()
-                       if slot not in self.idle and e.next_tick_us < _NEVER]
+        self._clock[:] = [(e.next_tick_us, self._order[slot], slot) for slot, e in self._elements.items()
+                          if slot not in self.idle and e.next_tick_us < _NEVER]  # (the same list: lent out)
         heapq.heapify(self._clock)
 
     def next_event_us(self) -> int:
         return self._clock[0][0] if self._clock else _NEVER
 
-    def tick(self) -> list[str]:
-        """Run every element due at the next event time; returns the slots of those that ran."""
+    def tick(self, advance_world: Callable[[int], None] | None = None) -> list[str]:
+        """Run every element due at the next event time; returns the slots of those that ran.
+        ``advance_world(t)`` moves the world to that time first (see :meth:`run_until`)."""
         clock = self._clock
         now = clock[0][0]
         self.time_us = now
-        elements = self._elements
-        due = []  # popped in (time, declaration order): already in declaration order
+        slots = []  # popped in (time, declaration order): already in declaration order
         while clock and clock[0][0] == now:
-            due.append(elements[heappop(clock)[2]])
+            slots.append(heappop(clock)[2])
+        key = tuple(slots)
+        if advance_world is not None:
+            if not self._devices_move_world or key in self._moves_world or self._due_device(key):
+                advance_world(now)
+                self._world_us = now
+        if self._compiled:
+            instant = self._instants.get(key)
+            if instant is None:
+                instant = self._instants[key] = compile_instant(self._instant_parts(), key)
+            return instant.run(now)
+        elements = self._elements
+        due = [elements[s] for s in slots]
         if self._run_conditions:
             runnable = [e for e in due if self._may_run(e)]
         else:  # (_may_run without conditions; an element without required inputs is always ready)
@@ -422,6 +481,52 @@ class Scheduler:
             e.next_tick_us += e.instance.period_us
             heappush(clock, (e.next_tick_us, order[e.instance.slot], e.instance.slot))
         return ran
+
+    def _due_device(self, key: tuple[str, ...]) -> bool:
+        """Whether a real effector or receptor is among the elements due (kept per set)."""
+        if any(self._elements[s].device is not None for s in key):
+            self._moves_world.add(key)
+            return True
+        return False
+
+    @property
+    def interpreted(self) -> str | None:
+        """Why the ticks are interpreted, element by element, rather than run by the compiled
+        instants of :mod:`easpec.runtime.instants` (None: they are compiled): debug mode, run
+        conditions, hooks before the compute, or recorded named values, which they do not cover."""
+        if self.debug:
+            return "debug mode checks every value"
+        if self._run_conditions:
+            return "run conditions decide which elements step"
+        if self._before_compute:
+            return "hooks start steps before the compute"
+        if any(e.named is not None for e in self._elements.values()):
+            return "named values are recorded"
+        return self._interpret_why
+
+    def interpret(self, why: str) -> None:
+        """Tick element by element from now on (tests comparing the two ways; ``why`` is said
+        by :attr:`interpreted`)."""
+        self._interpret_why = why
+        self._decide()
+
+    def _decide(self) -> None:
+        """Whether the next ticks run compiled: after anything that changes :attr:`interpreted`."""
+        self._compiled = self.interpreted is None
+
+    def instant_source(self, elements: tuple[str, ...]) -> str:
+        """The compiled text of the instants at which exactly ``elements`` (slots, declaration
+        order) tick: what the scheduler runs then."""
+        key = tuple(elements)
+        if key not in self._instants:
+            self._instants[key] = compile_instant(self._instant_parts(), key)
+        return self._instants[key].source
+
+    def _instant_parts(self) -> InstantParts:
+        return InstantParts(self, self._elements, self._contexts, self._required, self._routes, self._recorded,
+                            self._clock, self._order, self._after_transport, self._count_stale,
+                            self._count_non_finite, self._step_error, self._transition, self._switch_behaviour,
+                            self._compute_each)
 
     def _may_run(self, e: ElementState) -> bool:
         """Devices always run; a virtual element once it is ready. Every run condition is
@@ -446,9 +551,10 @@ class Scheduler:
         """Tick until simulated time t_us, or until a task has entered a final state (:attr:`ended`);
         ``advance_world(t)`` moves the world to time t first."""
         while self._clock and self._clock[0][0] <= t_us and self.ended is None:  # (set_next_ticks may replace the clock)
-            if advance_world is not None:
-                advance_world(self._clock[0][0])
-            self.tick()
+            self.tick(advance_world)
+        if advance_world is not None and self._world_us < self.time_us:  # the world at the last instant run
+            advance_world(self.time_us)
+            self._world_us = self.time_us
 
     def _compute(self, e: ElementState, write: bool = True) -> "_Computed":
         inst = e.instance
@@ -472,16 +578,27 @@ class Scheduler:
             for slot, limit in ages.items():
                 if inputs[slot] is not None and now - times.get(slot, now) > limit:
                     inputs[slot] = None  # older than its limit: treated as missing
-                    self.stale_reads += 1
-                    key = (inst.slot, slot)
-                    self.stale_by_input[key] = self.stale_by_input.get(key, 0) + 1
+                    self._count_stale(inst.slot, slot)
+        examined = e.examined
+        for slot, v in inputs.items():
+            if v is not None:
+                known = examined.get(slot)
+                if known is None or known[0] is not v:
+                    known = examined[slot] = (v, non_finite(v))
+                if known[1]:
+                    self._count_non_finite(inst.slot, slot)
         x = Record.of(inputs)
-        m = Record.of(e.memory.copy())
+        m = e.memory_snapshot
+        if m is None:
+            m = e.memory_record()
         if e.named is None:  # the element's context, its time moved to this step
             ctx = self._contexts[inst.slot]
             ctx.now_us = self.time_us
         else:
             ctx = StepContext(inst.period_us * 1e-6, self.fallbacks, {}, self.time_us, e)
+        timed = self.step_seconds
+        if timed is not None:
+            t0 = time.perf_counter()
         functions = e.functions
         if len(functions) == 1:  # a fused step (or a single function): its dicts are the step's
             try:
@@ -489,19 +606,38 @@ class Scheduler:
             except Exception as exc:
                 raise self._step_error(e, functions[0][0], exc) from exc
         else:
-            outputs, memory = {}, {}
-            for slot, fn in functions:
-                try:
-                    out, mem = fn(x, m, ctx)
-                except Exception as exc:
-                    raise self._step_error(e, slot, exc) from exc
-                outputs.update(out)
-                memory.update(mem)
+            outputs, memory = self._compute_each(e, x, m, ctx)
+        if timed is not None:
+            timed[inst.slot] += time.perf_counter() - t0
         if ctx.named is not None:
             e.named = ctx.named
         if e.task is not None:
             e.task.pending = self._transition(e, x, m, ctx)
         return _Computed(e, outputs, memory, x, m)
+
+    def _compute_each(self, e: ElementState, x: Record, m: Record, ctx: StepContext) -> tuple[dict, dict]:
+        """A step computed function by function (debug mode, or no fused step): their outputs
+        and memory updates together."""
+        outputs: dict = {}
+        memory: dict = {}
+        for slot, fn in e.functions:
+            try:
+                out, mem = fn(x, m, ctx)
+            except Exception as exc:
+                raise self._step_error(e, slot, exc) from exc
+            outputs.update(out)
+            memory.update(mem)
+        return outputs, memory
+
+    def _count_stale(self, element: str, slot: str) -> None:
+        """A value older than its age limit, hidden from a step (given as none)."""
+        self.stale_reads += 1
+        key = (element, slot)
+        self.stale_by_input[key] = self.stale_by_input.get(key, 0) + 1
+
+    def _count_non_finite(self, element: str, slot: str) -> None:
+        key = (element, slot)
+        self.non_finite_by_input[key] = self.non_finite_by_input.get(key, 0) + 1
 
     def _step_error(self, e: ElementState, slot: str, exc: Exception) -> SpecRuntimeError:
         inst = e.instance
@@ -551,18 +687,25 @@ class Scheduler:
                 freeze(v)
         e.outputs.update(outputs)
         e.committed(outputs, now)
-        e.memory.update(memory)
+        if memory:
+            e.memory.update(memory)
+            e.memory_snapshot = None
         e.step += 1
         if e.task is not None and e.task.pending is not None:
-            t, task = e.task.pending, e.task
-            task.pending = None
-            task.current = t.target
-            e.functions = task.steps[t.target]
-            e.plan = task.plans[t.target]
-            self.transitions.append(TransitionRecord(e.instance.slot, now, e.step, t.source, t.target,
-                                                     t.condition, t.where))
-            if t.target in task.info.final and self.ended is None:
-                self.ended = self.transitions[-1]
-        if self.on_commit is not None:
+            self._switch_behaviour(e, now)
+        if self.on_commit is not None and (self._recorded is None or e.instance.slot in self._recorded):
             self.on_commit(StepRecord(e.instance.slot, now, e.step, outputs, memory, behaviour, step.inputs,
                                       step.memory_before))
+
+    def _switch_behaviour(self, e: ElementState, now: int) -> None:
+        """A task's transition taken at the step just committed: the next step runs its target."""
+        assert e.task is not None and e.task.pending is not None
+        t, task = e.task.pending, e.task
+        task.pending = None
+        task.current = t.target
+        e.functions = task.steps[t.target]
+        e.plan = task.plans[t.target]
+        self.transitions.append(TransitionRecord(e.instance.slot, now, e.step, t.source, t.target,
+                                                 t.condition, t.where))
+        if t.target in task.info.final and self.ended is None:
+            self.ended = self.transitions[-1]

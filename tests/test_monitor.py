@@ -137,13 +137,14 @@ def test_strict_spec_run_stops_writes_what_it_ran_and_exits_1(tmp_path, in_root,
     snapshot, still writes the metrics of the steps so far, and exits 1."""
     from easpec.harness import monitor
 
-    real = monitor.inv.check_step
+    real = monitor.inv.compiled_checks
 
-    def broken(definition, behaviour, infos, *args):
-        return [(i, False if i.name == "increment_within_bounds" and r is not None else r, f)
-                for i, r, f in real(definition, behaviour, infos, *args)]
+    def broken(definition, behaviour, infos, period):
+        checks, names = real(definition, behaviour, infos, period), [i.name for i in infos]
+        return lambda *step: [False if name == "increment_within_bounds" and v is not None else v
+                              for name, v in zip(names, checks(*step))]
 
-    monkeypatch.setattr(monitor.inv, "check_step", broken)
+    monkeypatch.setattr(monitor.inv, "compiled_checks", broken)
     out = tmp_path / "run"
     assert main(["spec/", "-b", "pb_eol_eih", "--duration", "0.5", "--settle", "0.1", "--out", str(out),
                  "--no-plot", "--strict"]) == 1

@@ -25,6 +25,7 @@ import signal
 import struct
 import subprocess
 import sys
+import time
 from typing import Any
 
 import mujoco
@@ -116,6 +117,8 @@ class RenderProcess:
         self._next = 0
         self._pending: collections.deque[tuple[int, int]] = collections.deque()  # (job, camera) in order
         self._done: dict[int, np.ndarray] = {}
+        #: seconds the caller spent waiting for frames it collected (the rendering it could not overlap)
+        self.waited_s = 0.0
 
     @property
     def ready(self) -> bool:
@@ -139,10 +142,15 @@ class RenderProcess:
     def collect(self, job: int) -> np.ndarray:
         """The image (h, w, 3) uint8 of ``job``, read-only; waits for the child if it is not done.
         RuntimeError once the process has ended (closed, or interrupted while an image arrived)."""
-        while job not in self._done:
-            if self._proc is None:
-                raise RuntimeError("the render process has ended; this frame was not collected before")
-            self._take()
+        if job not in self._done:
+            t0 = time.perf_counter()
+            try:
+                while job not in self._done:
+                    if self._proc is None:
+                        raise RuntimeError("the render process has ended; this frame was not collected before")
+                    self._take()
+            finally:
+                self.waited_s += time.perf_counter() - t0
         return self._done.pop(job)
 
     def _take(self) -> None:

@@ -373,6 +373,12 @@ class World:
             return None
         return self.data.mocap_pos[self._decoy[1]].copy()
 
+    @property
+    def render_wait_s(self) -> float:
+        """Seconds spent waiting for frames from the render process (0 without one)."""
+        rp = self._render_process
+        return 0.0 if rp is None else rp.waited_s
+
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
         if self._render_process is not None:
