@@ -508,6 +508,9 @@ def summary_lines(args: argparse.Namespace, out: Path, result) -> list[str]:
         lines.append(f"  stale inputs (older than their limit): {m['stale_inputs_by_buffer']}")
     if m["non_finite_inputs"]:
         lines.append(f"  non-finite inputs: {m['non_finite_inputs']}")
+    schedule = m.get("schedule") or {}
+    if schedule.get("interpreted_because"):
+        lines.append(f"  instants interpreted element by element, not compiled: {schedule['interpreted_because']}")
     if "processes" in m:
         lines += _processes_lines(m["processes"])
     if "faults" in m:

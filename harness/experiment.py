@@ -570,6 +570,9 @@ class _Run:
         metrics["non_finite_inputs"] = dict(sorted(
             (_buffer_name(scheduler, el, slot), n) for (el, slot), n in scheduler.non_finite_by_input.items()))
         metrics["invariants"] = self.steps.monitor.summary() if self.steps.monitor is not None else None
+        # how the instants ran: compiled (runtime/instants.py), or interpreted element by element, and why
+        metrics["schedule"] = {"compiled_instants": scheduler.interpreted is None,
+                               "interpreted_because": scheduler.interpreted}
         faults = self.hooks.faults
         if faults is not None and hasattr(faults, "summary"):
             metrics["faults"] = faults.summary()

@@ -156,3 +156,25 @@ def test_an_instant_reads_as_the_plan_orders_it():
     assert "now - s1.input_times.get('E_x', now) > 10000" in text  # ^E_x's age limit, written out
     assert "s0.inputs['e_x_1'] = s1.outputs['E_y']" in text  # e_{1,1} -> E_1, written out
     compile(text, "<instant>", "exec")
+
+
+def test_spec_run_says_when_its_instants_are_interpreted(tmp_path, in_root, capsys):
+    """A freeze fault holds an element back by a run condition: the run says it ran interpreted."""
+    import json
+
+    from easpec.harness.cli import main
+
+    for name, extra in (("plain", []), ("frozen", ["--fault", "freeze:c_1:0.2-0.3"])):
+        out = tmp_path / name
+        assert main(["spec/a1.spec", "-b", "pb_eol_eih", "--duration", "0.4", "--settle", "0.1", "--out", str(out),
+                     "--no-plot", *extra]) == 0
+        schedule = json.loads((out / "metrics.json").read_text())["schedule"]
+        captured = capsys.readouterr()
+        said = captured.out + captured.err
+        if extra:
+            assert schedule == {"compiled_instants": False,
+                                "interpreted_because": "run conditions decide which elements step"}
+            assert "instants interpreted element by element, not compiled: run conditions" in said
+        else:
+            assert schedule == {"compiled_instants": True, "interpreted_because": None}
+            assert "interpreted" not in said
