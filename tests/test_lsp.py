@@ -1,0 +1,208 @@
+"""spec-lsp end to end: the server runs in its own process and is driven over stdio by pytest-lsp,
+as an editor drives it. One server for the module (it starts in ~0.5 s); each test opens its own
+document, so that none depends on another's."""
+from __future__ import annotations
+
+import asyncio
+import sys
+
+import pytest
+import pytest_lsp
+from conftest import ROOT
+from lsprotocol import types
+from pytest_lsp import ClientServerConfig, LanguageClient, client_capabilities
+
+A1 = (ROOT / "spec" / "a1.spec").read_text(encoding="utf-8")
+TIMEOUT = 20.0
+
+pytestmark = pytest.mark.asyncio(loop_scope="module")
+
+
+@pytest_lsp.fixture(scope="module", config=ClientServerConfig(server_command=[sys.executable, "-m", "easpec.lsp.server"]))
+async def client(lsp_client: LanguageClient):
+    await lsp_client.initialize_session(types.InitializeParams(
+        capabilities=client_capabilities("visual-studio-code"), root_uri=ROOT.as_uri()))
+    yield
+    await asyncio.wait_for(lsp_client.shutdown_session(), TIMEOUT)
+
+
+def _uri(name: str) -> str:
+    return (ROOT / "build" / "lsp-test" / name).as_uri()  # never written: the text is sent
+
+
+async def _diagnostics(client: LanguageClient, uri: str) -> list[types.Diagnostic]:
+    """Wait for the server's next diagnostics of ``uri`` (the caller removed the last ones)."""
+    async def arrived() -> None:
+        while uri not in client.diagnostics:
+            await client.wait_for_notification(types.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS)
+    await asyncio.wait_for(arrived(), TIMEOUT)
+    return list(client.diagnostics[uri])
+
+
+async def _open(client: LanguageClient, name: str, text: str) -> tuple[str, list[types.Diagnostic]]:
+    uri = _uri(name)
+    client.diagnostics.pop(uri, None)
+    client.text_document_did_open(types.DidOpenTextDocumentParams(
+        text_document=types.TextDocumentItem(uri=uri, language_id="easpec", version=1, text=text)))
+    return uri, await _diagnostics(client, uri)
+
+
+def _position(text: str, line_containing: str, token: str, skip: int = 0) -> types.Position:
+    """The LSP position (UTF-16 columns) of ``token`` in the first line that contains
+    ``line_containing`` (its ``skip``-th occurrence there)."""
+    lines = text.split("\n")
+    line = next(n for n, ln in enumerate(lines) if line_containing in ln)
+    start = -1
+    for _ in range(skip + 1):
+        start = lines[line].index(token, start + 1)
+    return types.Position(line, _utf16(lines[line][:start]))
+
+
+def _utf16(text: str) -> int:
+    return len(text.encode("utf-16-le")) // 2
+
+
+def _line_of(text: str, containing: str) -> int:
+    return next(n for n, ln in enumerate(text.split("\n")) if containing in ln)
+
+
+async def test_a1_has_no_error(client: LanguageClient):
+    _, found = await _open(client, "a1.spec", A1)
+    errors = [d for d in found if d.severity == types.DiagnosticSeverity.Error]
+    assert errors == [], errors
+
+
+#: a frame error in PB-EOL-SAC (the inverse of ^E_O T_d dropped, as in docs/usage.md) on a line that
+#: first names a value with a Greek letter and gives it a string of two characters beyond the BMP:
+#: the error's UTF-16 column is two more than its column in characters (and its UTF-8 one more still).
+SAC_LINE = "      ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,\n"
+SAC_NEXT = "          ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)\n" \
+    "      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,p}, ^c c_1^i.\\lambda_S"
+BAD_LINE = '      σ_x = "𝔸😀"; ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d, ^e_x c_{1,1,2}^i,\n'
+assert A1.count(SAC_LINE + SAC_NEXT) == 1
+MISFRAMED = A1.replace(SAC_LINE + SAC_NEXT, BAD_LINE + SAC_NEXT)
+
+
+async def test_a_frame_error_has_its_code_line_and_utf16_column(client: LanguageClient):
+    _, found = await _open(client, "misframed.spec", MISFRAMED)
+    frame = [d for d in found if d.code == "frame"]
+    assert len(frame) == 1, found
+    d = frame[0]
+    line = _line_of(MISFRAMED, '"𝔸😀"')
+    text = MISFRAMED.split("\n")[line]
+    start = text.index("aligned(^E_O P_p) * ^c c_1^i.^E_O T_d")
+    end = start + len("aligned(^E_O P_p) * ^c c_1^i.^E_O T_d")
+    assert _utf16(text[:start]) == start + 2  # (the test means something: two astral characters before)
+    assert d.range == types.Range(types.Position(line, _utf16(text[:start])), types.Position(line, _utf16(text[:end])))
+    assert d.severity == types.DiagnosticSeverity.Error
+    assert "inner frames" in d.message and d.source == "easpec"
+    hints = [r.message for r in d.related_information or []]
+    assert any(h.startswith("hint:") and "^{-1}" in h for h in hints), hints
+
+
+async def test_a_position_after_astral_characters_finds_its_name(client: LanguageClient):
+    """From the editor's UTF-16 column back to the compiler's character column."""
+    uri, _ = await _open(client, "misframed-definition.spec", MISFRAMED)
+    pos = _position(MISFRAMED, '"𝔸😀"', "^E_O T_d")
+    pos = types.Position(pos.line, pos.character + len("^E_O T_d") - 1)  # its last character: a column
+    # counted in characters (two fewer) would fall after the name
+    found = await client.text_document_definition_async(types.DefinitionParams(
+        text_document=types.TextDocumentIdentifier(uri=uri), position=pos))
+    assert isinstance(found, list) and len(found) == 1
+    assert found[0].range.start.line == _line_of(MISFRAMED, "^E_O T_d : T[E_d <- O_c] = pose(")
+
+
+async def test_a_parse_error_is_a_diagnostic_and_the_server_still_answers(client: LanguageClient):
+    broken = A1.replace("    behaviour pb_eol_sac { ^{c,e}f_{1,2} ^{c,c}f_{1,2} }",
+                        "    behaviour pb_eol_sac { ^{c,e}f_{1,2} ^{c,c}f_{1,2} = }")
+    assert broken != A1
+    uri, found = await _open(client, "broken.spec", broken)
+    assert [d.code for d in found] == ["syntax"], found
+    line = _line_of(broken, "^{c,c}f_{1,2} = }")
+    assert found[0].range.start == types.Position(line, broken.split("\n")[line].index("= }"))
+    assert "unexpected" in found[0].message
+    symbols = await client.text_document_document_symbol_async(types.DocumentSymbolParams(
+        text_document=types.TextDocumentIdentifier(uri=uri)))
+    assert symbols == []  # no tree, no symbols: but an answer
+    # fixed, after the pause the server waits for: the error goes
+    client.diagnostics.pop(uri, None)
+    client.text_document_did_change(types.DidChangeTextDocumentParams(
+        text_document=types.VersionedTextDocumentIdentifier(version=2, uri=uri),
+        content_changes=[types.TextDocumentContentChangeWholeDocument(text=A1)]))
+    assert await _diagnostics(client, uri) == []
+
+
+def _named(symbols, name: str):
+    return next(s for s in symbols if s.name == name)
+
+
+async def test_document_symbols_list_c1_and_its_behaviours(client: LanguageClient):
+    uri, _ = await _open(client, "symbols.spec", A1)
+    symbols = await client.text_document_document_symbol_async(types.DocumentSymbolParams(
+        text_document=types.TextDocumentIdentifier(uri=uri)))
+    assert symbols is not None
+    agent = _named(symbols, "a_1")
+    c1 = _named(agent.children, "c_1")
+    assert c1.kind == types.SymbolKind.Class and c1.detail == "control subsystem"
+    assert c1.selection_range.start == types.Position(_line_of(A1, "control subsystem c_1 {"), 20)
+    children = {s.name: s for s in c1.children}
+    behaviours = [s.name for s in c1.children if s.kind == types.SymbolKind.Method]
+    assert behaviours == ["position", "pb_eol_sac", "pb_eol_sac_predictive", "pb_eol_eih_predictive",
+                          "pb_eol_eih", "pb_eol_eih_ff"]
+    assert children["track_ball"].kind == types.SymbolKind.Event
+    assert children["^{c,e}f_{1,3}"].kind == types.SymbolKind.Function
+    assert "k" in [f.name for f in children["^c c_1"].children]
+    assert "pose" in [s.name for s in symbols if s.kind == types.SymbolKind.Function]
+
+
+async def _hover(client: LanguageClient, uri: str, pos: types.Position) -> str:
+    found = await client.text_document_hover_async(types.HoverParams(text_document=types.TextDocumentIdentifier(uri=uri), position=pos))
+    assert found is not None and isinstance(found.contents, types.MarkupContent)
+    return found.contents.value
+
+
+async def test_hover_on_an_element_a_buffer_and_an_operation(client: LanguageClient):
+    uri, _ = await _open(client, "hover.spec", A1)
+    element = await _hover(client, uri, _position(A1, "virtual effector e_{1,1} {", "e_{1,1}"))
+    assert "**virtual effector** `e_{1,1}`" in element
+    assert f"line {_line_of(A1, 'virtual effector e_{1,1} {') + 1}" in element
+    buffer = await _hover(client, uri, _position(A1, "^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^0_O P_c", "^e_x c_{1,1,2}"))
+    assert "**input buffer** `^e_x c_{1,1,2}` of `c_1`" in buffer and "optional[T[0 <- E_p]]" in buffer
+    assert "from `^c_y e_{1,1,2}` of `e_{1,1}`" in buffer
+    operation = await _hover(client, uri, _position(A1, "^C S   = segment(^C I_B)", "segment"))
+    assert "operation segment(binary: binary[?, ?]) -> segments = vision.segment" in operation
+
+
+async def test_definition_and_references_of_a_memory_field(client: LanguageClient):
+    uri, _ = await _open(client, "definition.spec", A1)
+    use = _position(A1, "^0_E T_d : T[0 <- E_d] = waypoint(^c c_1^i.trajectory, ^c c_1^i.k)", ".k", 0)
+    use = types.Position(use.line, use.character + 1)
+    found = await client.text_document_definition_async(types.DefinitionParams(text_document=types.TextDocumentIdentifier(uri=uri), position=use))
+    declared = _line_of(A1, "k          : int = 0")
+    assert isinstance(found, list) and [f.range.start for f in found] == [types.Position(declared, 6)]
+    refs = await client.text_document_references_async(types.ReferenceParams(
+        text_document=types.TextDocumentIdentifier(uri=uri), position=use,
+        context=types.ReferenceContext(include_declaration=False)))
+    assert refs is not None
+    lines = sorted({r.range.start.line for r in refs})
+    assert use.line in lines and declared not in lines
+    assert _line_of(A1, "terminal: ^c c_1.k == 2") in lines  # in a behaviour's condition too
+    assert _line_of(A1, "holds: 0 <= ^c c_1^{i+1}.k") in lines  # and in an invariant
+
+
+async def test_completion_offers_operations_and_memory_fields(client: LanguageClient):
+    uri, _ = await _open(client, "completion.spec", A1)
+    anywhere = await client.text_document_completion_async(types.CompletionParams(
+        text_document=types.TextDocumentIdentifier(uri=uri),
+        position=_position(A1, "^C S   = segment(^C I_B)", "segment")))
+    assert isinstance(anywhere, types.CompletionList)
+    by_label = {i.label: i for i in anywhere.items}
+    assert by_label["ball_position"].kind == types.CompletionItemKind.Function
+    assert by_label["ball_position"].detail and "plane: vector[4]" in by_label["ball_position"].detail
+    assert "c_1" in by_label and "pb_eol_eih" in by_label
+    after_dot = _position(A1, "^C F_O = select_ball(^C F, ^r r_{1,1}^i.min_area", "min_area")
+    fields = await client.text_document_completion_async(types.CompletionParams(
+        text_document=types.TextDocumentIdentifier(uri=uri), position=after_dot))
+    assert isinstance(fields, types.CompletionList)
+    assert {"hsv_low", "min_area", "plane"} <= {i.label for i in fields.items}
+    assert "pose" not in {i.label for i in fields.items}
