@@ -309,6 +309,7 @@ class _CommittedSteps:
         self.film: str | None = None  # the element whose outputs are the video's frames
         self.video: list[np.ndarray] = []
         self.settle_us = int(run.options.settle_s * 1e6)
+        self._looked: frozenset[str] | None = None
 
     def watched(self) -> frozenset[str]:
         """The elements whose commit records it looks at (the others need build none)."""
@@ -316,16 +317,33 @@ class _CommittedSteps:
         return monitored | set(self.cameras) | set(self.counted) | ({self.film} if self.film else set())
 
     def after_instant(self, _scheduler) -> None:
-        for rec in self.pending:
-            self.observe(rec)
-        self.pending.clear()
-
-    def observe(self, rec: StepRecord) -> None:
-        if self.monitor is not None:  # its cost is the time split's "monitors"
+        pending = self.pending
+        if not pending:
+            return
+        monitor = self.monitor
+        if monitor is not None:  # its cost is the time split's "monitors"
             totals = self.run.timer.totals
             t0 = time.perf_counter()
-            self.monitor.committed(rec)
+            for rec in pending:
+                monitor.committed(rec)
             totals["monitors"] = totals.get("monitors", 0.0) + time.perf_counter() - t0
+        looked = self.looked
+        for rec in pending:
+            if rec.element in looked:
+                self.observe(rec)
+        pending.clear()
+
+    @property
+    def looked(self) -> frozenset[str]:
+        """The elements whose records :meth:`observe` looks at (besides the monitor's)."""
+        found = self._looked
+        if found is None:
+            found = self._looked = frozenset(self.cameras) | frozenset(self.counted) | \
+                frozenset({self.film} if self.film else ())
+        return found
+
+    def observe(self, rec: StepRecord) -> None:
+        """A camera's reading, a running virtual receptor's frame, a frame of the video."""
         if rec.element in self.cameras:
             reading = next(iter(rec.outputs.values()), None)
             if isinstance(reading, Mapping):  # its image is looked at after the run (it may be rendering)

@@ -35,8 +35,8 @@ class InvariantMonitor:
         self.scheduler = scheduler
         self.strict = strict
         self.entries: dict[str, dict[str, Any]] = {}
-        #: (element slot, behaviour) -> the invariants its steps require (none: not there)
-        self._required: dict[tuple[str, str], _Required] = {}
+        #: element slot -> behaviour -> the invariants its steps require (none: not there)
+        self._by_element: dict[str, dict[str, _Required]] = {}
         for view in scheduler.elements.values():
             if view.idle:
                 continue
@@ -49,14 +49,14 @@ class InvariantMonitor:
                 infos = inv.applicable(definition, b)
                 if infos:
                     period = view.instance.period_us * 1e-6
-                    self._required[(view.slot, b)] = _Required(
+                    self._by_element.setdefault(view.slot, {})[b] = _Required(
                         view, infos, tuple(self.entries[self._key(view, i.name)] for i in infos), period,
                         inv.compiled_checks(definition, b, infos, period))
 
     @property
     def elements(self) -> frozenset[str]:
         """The elements (slots) of which some step requires an invariant."""
-        return frozenset(slot for slot, _ in self._required)
+        return frozenset(self._by_element)
 
     @staticmethod
     def _key(view: ElementView, name: str) -> str:
@@ -64,7 +64,8 @@ class InvariantMonitor:
 
     def committed(self, rec: StepRecord) -> None:
         """Check the invariants of the step ``rec`` committed."""
-        required = self._required.get((rec.element, rec.behaviour))
+        by_behaviour = self._by_element.get(rec.element)
+        required = None if by_behaviour is None else by_behaviour.get(rec.behaviour)
         if required is None:  # no invariant of the step (or a device's reading: nothing computed)
             return
         x, m = rec.inputs, rec.memory_before
