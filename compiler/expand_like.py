@@ -4,6 +4,7 @@ the result as it checks any element). The copy's spans stay those of the base's 
 from __future__ import annotations
 
 import dataclasses
+import re
 
 from easpec.runtime.kinds import ElementKind
 
@@ -15,7 +16,8 @@ from .symbols import Symbol
 
 def expand_like(el: syntax.ElementDecl, like: syntax.LikeClause, declared: dict[str, syntax.ElementDecl],
                 sink: DiagnosticSink) -> syntax.ElementDecl | None:
-    """``r_{1,2} like r_{1,1} (R_{1,1} -> R_{1,2})``: the base's members, re-indexed."""
+    """``r_{1,2} like r_{1,1} (R_{1,1} -> R_{1,2}, C -> C_H)``: the base's members, re-indexed,
+    fed by other devices and with frames renamed."""
     base_key = like.base.key()
     base = declared.get(base_key)
     if base is None:
@@ -35,14 +37,22 @@ def expand_like(el: syntax.ElementDecl, like: syntax.LikeClause, declared: dict[
         sink.report("like", el.name.span, f"{el.name.text} and {base_key} have different index arity")
         return None
     peer_map: dict[tuple[str, str], str] = {}
+    frame_map: dict[str, str] = {}
+    base_frames = _frames_of(base)
     for r in like.renamings:
         o, n = r.old.symbol, r.new.symbol
-        if o is None or n is None or o.main != n.main or len(o.right_sub) != 2 or len(n.right_sub) != 2:
-            sink.report("like", r.span, f"renaming {r.old.text} -> {r.new.text} must map one "
-                        "element X_{j,k} to another of the same kind")
-            continue
-        peer_map[(o.main, o.right_sub[1])] = n.right_sub[1]
-    renamer = _Reindexer(old.right_sub, new.right_sub, peer_map, like.span)
+        if _is_element(o):
+            if n is None or o is None or o.main != n.main or not _is_element(n):
+                sink.report("like", r.span, f"renaming {r.old.text} -> {r.new.text} must map one "
+                            "element X_{j,k} to another of the same kind")
+                continue
+            peer_map[(o.main, o.right_sub[1])] = n.right_sub[1]
+        elif _FRAME.fullmatch(r.old.text) and _FRAME.fullmatch(r.new.text):
+            _rename_frame(r, base_key, base_frames, frame_map, sink)
+        else:
+            sink.report("like", r.span, f"renaming {r.old.text} -> {r.new.text} must map one element X_{{j,k}} to "
+                        "another of the same kind, or one frame to another")
+    renamer = _Reindexer(old.right_sub, new.right_sub, peer_map, like.span, frame_map)
     members = []
     overrides = {m.field.key(): m for m in el.members if isinstance(m, syntax.InitDecl)}
     own_period = [m for m in el.members if isinstance(m, syntax.PeriodDecl)]
@@ -71,13 +81,55 @@ def expand_like(el: syntax.ElementDecl, like: syntax.LikeClause, declared: dict[
     return syntax.ElementDecl(el.kind, el.name, None, tuple(members), el.span)
 
 
+#: a frame as the grammar writes one in a type (its FRAME terminal; no frame variables here)
+_FRAME = re.compile(r"(a_(\{[0-9]+\}|[0-9]+)\.)?[A-Za-z0-9]+(_(\{[^{}\n]*\}|[A-Za-z0-9']+))?")
+
+
+def _is_element(s: Symbol | None) -> bool:
+    """X_{j,k}: an element's symbol, two numeric indices (what a renaming maps among devices)."""
+    return s is not None and len(s.right_sub) == 2 and all(i.isdigit() for i in s.right_sub)
+
+
+def _frames_of(node) -> set[str]:
+    """The frames the types and frame literals of an element name."""
+    found: set[str] = set()
+    stack = [node]
+    while stack:
+        n = stack.pop()
+        if isinstance(n, syntax.FrameRef):
+            found.add(n.text)
+        elif isinstance(n, tuple):
+            stack.extend(n)
+        elif dataclasses.is_dataclass(n) and not isinstance(n, type) and not isinstance(n, Span):
+            stack.extend(getattr(n, f.name) for f in dataclasses.fields(n))
+    return found
+
+
+def _rename_frame(r: syntax.Renaming, base_key: str, base_frames: set[str], frame_map: dict[str, str],
+                  sink: DiagnosticSink) -> None:
+    """``C -> C_H``: the copy's values in frame C are in frame C_H (another camera's, say): a frame
+    the base names, to one it does not (two frames merged would let the checker mix them up)."""
+    old, new = r.old.text, r.new.text
+    if old not in base_frames:
+        sink.report("like", r.old.span, f"{base_key} names no frame {old} in its types",
+                    f"its frames: {', '.join(sorted(base_frames)) or 'none'}")
+    elif new in base_frames or new in frame_map.values():
+        sink.report("like", r.new.span, f"renaming frame {old} -> {new} would merge two frames: {base_key} "
+                    f"already has one named {new}", "rename to a frame of its own")
+    elif old in frame_map:
+        sink.report("like", r.span, f"frame {old} is renamed twice")
+    else:
+        frame_map[old] = new
+
+
 class _Reindexer:
     """Rewrites the symbols of a base element for an element declared ``like`` it; every span of
     the copy keeps pointing at the base's text and records the ``like`` declaration as its ``via``."""
 
     def __init__(self, old: tuple[str, ...], new: tuple[str, ...], peers: dict[tuple[str, str], str],
-                 site: Span):
+                 site: Span, frames: dict[str, str] | None = None):
         self.old, self.new, self.peers, self.site = old, new, peers, site
+        self.frames = frames or {}
 
     def symbol(self, s: Symbol) -> Symbol:
         sub = s.right_sub
@@ -92,6 +144,8 @@ class _Reindexer:
     def visit(self, node):
         if isinstance(node, Span):
             return dataclasses.replace(node, via=self.site)
+        if isinstance(node, syntax.FrameRef) and node.text in self.frames:
+            return syntax.FrameRef(self.frames[node.text], self.visit(node.span))
         if isinstance(node, syntax.Sym):
             span = self.visit(node.span)
             if node.symbol is None:

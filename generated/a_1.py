@@ -398,7 +398,7 @@ class c_1(_agent.ElementDefinition):
         'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:253  ^e_x c_{1,1}
         'e_x_1_2': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:254  ^e_x c_{1,1,2}
         'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:255  ^r_x c_{1,1}
-        'r_x_2': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:256  ^r_x c_{1,2}
+        'r_x_2': _types.OptionalType(_types.PositionType('C_H', 'O_c')),  # spec/a1.spec:256  ^r_x c_{1,2}
         'r_x_3': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:257  ^r_x c_{1,3}
         'r_x_4': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:258  ^r_x c_{1,4}
         'T_x_2': _types.OptionalType(_types.RecordType((('position', _types.PositionType('a_2.0', 'a_2.O_c')), ('velocity', _types.FreeVectorType('a_2.0'))), '')),  # spec/a1.spec:261  ^T_x c_{1,2}
@@ -420,7 +420,7 @@ class c_1(_agent.ElementDefinition):
     })
     memory = _rt.frozen({
         's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:264  ^0_C T
-        'E_C_T': _types.TransformType('E_c', 'C'),  # spec/a1.spec:265  ^E_C T
+        'E_C_T': _types.TransformType('E_c', 'C_H'),  # spec/a1.spec:265  ^E_C T
         'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:266  ^E_O T_d
         'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:267  trajectory
         'k': _types.Scalar('int'),  # spec/a1.spec:271  k

@@ -215,7 +215,7 @@ agent a_1 {
   }
 
   % The eye-in-hand camera moves with the gripper, so no fixed plane is known: depth from size.
-  virtual receptor r_{1,2} like r_{1,1} (R_{1,1} -> R_{1,2}) {
+  virtual receptor r_{1,2} like r_{1,1} (R_{1,1} -> R_{1,2}, C -> C_H) {   % the EIH camera's frame is C_H
     init plane = no_plane()
   }
 
@@ -253,7 +253,7 @@ agent a_1 {
     input  ^e_x c_{1,1} : optional[T[0 <- E_c]] within 10 ms history 100 ms   % from e_{1,1}: the measured pose; kept 0.1 s for at(...)
     input  ^e_x c_{1,1,2} : optional[T[0 <- E_p]] within 10 ms  % from e_{1,1}: the pose last commanded
     input  ^r_x c_{1,1} : optional[P[C <- O_c]] within 100 ms   % from r_{1,1} (SAC); older: no target
-    input  ^r_x c_{1,2} : optional[P[C <- O_c]] within 100 ms   % from r_{1,2} (EIH)
+    input  ^r_x c_{1,2} : optional[P[C_H <- O_c]] within 100 ms   % from r_{1,2} (EIH), in its camera's frame
     input  ^r_x c_{1,3} : optional[BallCandidates] within 100 ms   % from r_{1,3} (SAC, predictive)
     input  ^r_x c_{1,4} : optional[BallCandidates] within 100 ms   % from r_{1,4} (EIH, predictive)
     % from c_2 of the conveyor agent a_2: the carrier's position and velocity, in a_2's frames
@@ -262,7 +262,7 @@ agent a_1 {
     output ^e_y c_{1,1} : optional[T[E_p <- E_{d'}]]             % to e_{1,1}; none: hold
     memory ^c c_1 {
       ^0_C T   : T[0 <- C] = ^0_C T                                  % pose of the SAC camera
-      ^E_C T   : T[E_c <- C] = pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0)  % EIH camera in the gripper
+      ^E_C T   : T[E_c <- C_H] = pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0)  % EIH camera in the gripper
       ^E_O T_d : T[E_d <- O_c] = pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0)  % ball 0.25 m ahead of the gripper
       trajectory : trajectory[T[0 <- E_d]] = [
           pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0),
@@ -467,7 +467,7 @@ agent a_1 {
       ^0_C T_m = ^0_E T_m * ^c c_1^i.^E_C T
       ^0_O P_m : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * latency
       ^C F_O = select_ball_near(^r_x c_{1,4}^i, ^0_C T_m^{-1} * ^0_O P_m, new(^r_x c_{1,4}), ^c c_1^i.gate)
-      ^C_O P_1 : optional[P[C <- O_c]] = ball_position(^C F_O, ^r_x c_{1,4}^i.K, 1, no_plane())   % were its radius 1
+      ^C_O P_1 : optional[P[C_H <- O_c]] = ball_position(^C F_O, ^r_x c_{1,4}^i.K, 1, no_plane())   % were its radius 1
       r = averaged(^c c_1^i.r_O, plane_scale(^C_O P_1, ^0_C T_m, h_O), ^C_O P_1 is not none, ^c c_1^i.\kappa)
       ^0_O P_z = ^0_C T_m * rescaled(^C_O P_1, r)
       ^c c_1^{i+1}.^0_O P_e = tracked_position(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,

@@ -178,8 +178,8 @@ def test_without_the_sdk_the_option_fails_before_the_run(tmp_path, in_root, monk
 
 @needs_rerun
 def test_a_camera_frame_the_world_does_not_calibrate_is_not_invented(tmp_path):
-    """Without the world's [[calibration]] entries nothing says which camera pose the spec's C is:
-    the estimate P[C <- O_c] is then plotted in C, never drawn in frame 0."""
+    """Without the world's [[calibration]] entries nothing says which camera pose the spec's C_H is:
+    the estimate P[C_H <- O_c] is then plotted in C_H, never drawn in frame 0."""
     from dataclasses import replace
 
     from easpec.generated import a_1
@@ -196,5 +196,5 @@ def test_a_camera_frame_the_world_does_not_calibrate_is_not_invented(tmp_path):
         recording.close()
     rows = read_rows(tmp_path / "run.rrd")
     assert not with_component(rows[entity("a_1", "c_1", "^r_x c_{1,2}")], "Points3D:positions")
-    assert len(with_component(rows[entity("a_1", "c_1", "^r_x c_{1,2}", "in C")], "Scalars:scalars")) >= 10
+    assert len(with_component(rows[entity("a_1", "c_1", "^r_x c_{1,2}", "in C_H")], "Scalars:scalars")) >= 10
     assert len(with_component(rows[entity("a_1", "c_1", "^e_x c_{1,1}")], "Points3D:positions")) == 50

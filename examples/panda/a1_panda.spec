@@ -179,7 +179,7 @@ agent a_1 {
   }
 
   % The eye-in-hand camera moves with the gripper, so no fixed plane is known: depth from size.
-  virtual receptor r_{1,2} like r_{1,1} (R_{1,1} -> R_{1,2}) {
+  virtual receptor r_{1,2} like r_{1,1} (R_{1,1} -> R_{1,2}, C -> C_H) {   % the EIH camera's frame is C_H
     init plane = no_plane()
   }
 
@@ -189,11 +189,11 @@ agent a_1 {
     input  ^e_x c_{1,1} : optional[T[0 <- E_c]] within 10 ms    % from e_{1,1}: the measured pose
     input  ^e_x c_{1,1,2} : optional[T[0 <- E_p]] within 10 ms  % from e_{1,1}: the pose last commanded
     input  ^r_x c_{1,1} : optional[P[C <- O_c]] within 100 ms   % from r_{1,1} (SAC); older: no target
-    input  ^r_x c_{1,2} : optional[P[C <- O_c]] within 100 ms   % from r_{1,2} (EIH)
+    input  ^r_x c_{1,2} : optional[P[C_H <- O_c]] within 100 ms   % from r_{1,2} (EIH), in its camera's frame
     output ^e_y c_{1,1} : optional[T[E_p <- E_{d'}]]             % to e_{1,1}; none: hold
     memory ^c c_1 {
       ^0_C T   : T[0 <- C] = ^0_C T                                  % pose of the SAC camera
-      ^E_C T   : T[E_c <- C] = pose(-0.055, 0.0, -0.06, 0.0, 0.0, 0.0)  % EIH camera in the gripper
+      ^E_C T   : T[E_c <- C_H] = pose(-0.055, 0.0, -0.06, 0.0, 0.0, 0.0)  % EIH camera in the gripper
       ^E_O T_d : T[E_d <- O_c] = pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0)  % ball 0.25 m ahead of the gripper
       trajectory : trajectory[T[0 <- E_d]] = [
           pose(0.50, 0.00, 0.55, 3.14159265, 0.0, 0.0),
