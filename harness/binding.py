@@ -166,8 +166,9 @@ class Binding:
     index: FieldRef | None
 
 
-def bind(agent: AgentDefinition, world: WorldDescription, behaviour: str) -> Binding:
-    """Check that ``agent`` fits ``world`` (before any simulation is built)."""
+def bind(agent: AgentDefinition, world: WorldDescription, behaviour: str, metric_table: str | None = None) -> Binding:
+    """Check that ``agent`` fits ``world`` (before any simulation is built); ``metric_table`` names
+    the world's metric table the run reports (None: the behaviour's own, else the default)."""
     spec = agent.source
     periods: dict[str, float] = {}
     for inst in agent.elements:
@@ -204,8 +205,11 @@ def bind(agent: AgentDefinition, world: WorldDescription, behaviour: str) -> Bin
                 if dev in world.sensors and not (isinstance(base, rtypes.Array) and base.kind == "vector"):
                     raise BindingError(f"{spec}: {inst.symbol}'s buffer {inst.buffers.get(slot, slot)} is {t}, but "
                                        f"device {dev!r} in {world.path} is a sensors device, which reads a vector")
-    metric = world.metrics.get(behaviour)
-    where = f"{world.path}: [metrics.{behaviour}]"
+    try:
+        metric = world.metric_for(behaviour, metric_table)
+    except WorldError as exc:
+        raise BindingError(f"--metric: {exc}") from None
+    where = f"{world.path}: [metrics.{metric.behaviour if metric is not None else behaviour}]"
     offset = trajectory = index = None
     if metric is not None:
         if metric.offset is not None:

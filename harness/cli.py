@@ -93,7 +93,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--frequency", type=float, metavar="HZ", help="frequency f of the world's machines (default: the world file's)")
     p.add_argument("--offset", type=float, metavar="M",
                    help="desired follower-to-target distance along the approach axis: sets the memory field "
-                        "the world's [metrics.BEHAVIOUR] offset names (the paper's ^E_O T_d, 0.25 m)")
+                        "the run's metric's offset names (the paper's ^E_O T_d, 0.25 m)")
+    p.add_argument("--metric", metavar="TABLE",
+                   help="measure the run by the world's [metrics.TABLE] (default: the behaviour's own table, "
+                        "else [metrics.default]; 'none': no error figures)")
     p.add_argument("--image-size", metavar="WxH", help="resolution of every camera (default: the world file's)")
     p.add_argument("--record", action="append", default=[], metavar="ELEMENT.NAME",
                    help="also log a buffer or memory field by its spec symbol, e.g. 'c_1.^r_x c_{1,1}' "
@@ -168,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     options = RunOptions(args.behaviour, args.duration, args.settle, args.amplitude, args.frequency,
                          size[0], size[1], args.debug, tuple(args.record), video_frames=bool(args.video), memory=memory,
                          world=world, behaviours=chosen, monitor=not args.no_monitor,
-                         strict=args.strict, processes=processes, realtime=args.realtime)
+                         strict=args.strict, processes=processes, realtime=args.realtime, metric=args.metric)
     plan = _fault_plan(p, args, module)
     # SIGINT (Ctrl-C) and SIGTERM stop the run at the next sample; the handlers stay installed
     # until every output is written, so a second signal cannot cut the writing short
@@ -339,16 +342,19 @@ def _load(p: argparse.ArgumentParser, args: argparse.Namespace, chosen: dict[str
     try:
         world = load_world(find_world(args.path, args.world))
         memory = parse_settings(module, args.settings)
+        metric = world.metric_for(args.behaviour, args.metric)  # (an unknown --metric is said here)
         if args.offset is not None:
-            metric = world.metrics.get(args.behaviour)
             if metric is None or metric.offset is None:
-                raise BindingError(f"--offset: {world.path} has no [metrics.{args.behaviour}] with an offset "
+                raise BindingError(f"--offset: {world.path} has no metric for {args.behaviour} with an offset "
                                    "field; use --set ELEMENT.FIELD=VALUE")
             ref = memory_field(module.AGENT, metric.offset, "--offset")
             t = np.eye(4)
             t[2, 3] = args.offset
             memory.setdefault(ref.element, {})[ref.field] = t
-    except (WorldError, BindingError) as exc:
+    except WorldError as exc:
+        print(f"spec-run: error: {'--metric: ' if args.metric and 'metrics.' in str(exc) else ''}{exc}", file=sys.stderr)
+        return 1
+    except BindingError as exc:
         print(f"spec-run: error: {exc}", file=sys.stderr)
         return 1
     return module, world, memory
@@ -415,9 +421,13 @@ def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
         world = options.world
         print(f"spec-run: {module.AGENT.name}, behaviour {args.behaviour}, {args.duration:g} s simulated, "
               f"world {world.name} ({world.path})", file=sys.stderr)
-        if args.behaviour not in world.metrics:
-            print(f"spec-run: note: {world.path} has no [metrics.{args.behaviour}]: no error figures",
-                  file=sys.stderr)
+        metric = world.metric_for(args.behaviour, args.metric)
+        if metric is None:
+            print(f"spec-run: note: no metric for {args.behaviour} ({world.path} has no [metrics.{args.behaviour}] "
+                  f"nor [metrics.default], or --metric none): no error figures", file=sys.stderr)
+        elif metric.behaviour != args.behaviour:
+            print(f"spec-run: measured by {world.path}'s [metrics.{metric.behaviour}] ({metric.kind}: "
+                  f"{metric.follower}{' on ' + metric.target if metric.target else ''})", file=sys.stderr)
     out = Path(args.out)
     observers = []
     if args.rerun:

@@ -49,6 +49,9 @@ class RunOptions:
     #: RENDER_PROCESS_MIN_S simulated seconds (its start-up costs a fraction of a second), where
     #: a second core is free to run it (the world checks)
     render_process: bool | None = None
+    #: the world's metric table the run reports (None: the behaviour's own, else [metrics.default];
+    #: "none": no error figures)
+    metric: str | None = None
 
 
 #: the shortest run (simulated seconds) for which RunOptions.render_process=None starts a render process
@@ -252,7 +255,7 @@ def run_experiment(module: ModuleType, options: RunOptions,
     ``observers`` is started then, given every sample, and finished after the last (:class:`Observer`)."""
     agent = module.AGENT
     description = options.world if options.world is not None else load_world()
-    binding = bind(agent, description, options.behaviour)
+    binding = bind(agent, description, options.behaviour, options.metric)
     timer = _Timer()
     world = World(SceneOptions(amplitude_m=options.amplitude_m, frequency_hz=options.frequency_hz,
                                image_width=options.image_width, image_height=options.image_height,
@@ -481,9 +484,11 @@ class _Run:
             (v.slot for v in views if v.kind == "real_receptor" and not v.idle), None)
         metric = self.binding.metric
         if metric is not None and metric.kind == "tracking" and not receptors and not _fed_by_another_agent(scheduler):
-            raise BindingError(f"{self.binding.world.path}: [metrics.{self.options.behaviour}] measures how the "
+            raise BindingError(f"{self.binding.world.path}: [metrics.{metric.behaviour}] measures how the "
                                f"{metric.follower} tracks the {metric.target}, but behaviour {self.options.behaviour} "
-                               f"reads no virtual receptor, nor anything another agent sends")
+                               f"reads no virtual receptor, nor anything another agent sends"
+                               + (f" (the world's default metric: --metric none, or a [metrics.{self.options.behaviour}] "
+                                  f"table of its own)" if metric.behaviour != self.options.behaviour else ""))
 
     # ---- the loop ----
     def advance(self, t_us: int) -> None:
@@ -605,6 +610,10 @@ class _Run:
         """What makes the run's figures or options mean less than they seem: said in
         metrics.json and by spec-run, never silent."""
         found = []
+        if self.binding.metric is None:
+            found.append(f"no metric: {self.binding.world.path} has no [metrics.{self.options.behaviour}] nor "
+                         f"[metrics.default]{' (--metric none)' if self.options.metric else ''}, so the run "
+                         f"reports no error figures")
         if metrics["frames"] and metrics["target_lost_frames"] == metrics["frames"]:
             found.append(f"no running receptor saw a target in any of its {metrics['frames']} frames: the error "
                          f"figures measure an arm that never tracked what the world's metric names")
@@ -767,7 +776,8 @@ def _metrics(options: RunOptions, binding: Binding, world_sim: World, trace: dic
     return {
         "behaviour": options.behaviour,
         "world": str(world.path),
-        "metric": None if m is None else {"kind": m.kind, "follower": m.follower, "target": m.target,
+        "metric": None if m is None else {"table": f"metrics.{m.behaviour}", "kind": m.kind,
+                                          "follower": m.follower, "target": m.target,
                                           "offset": m.offset, "trajectory": m.trajectory, "index": m.index},
         "duration_s": round(simulated, 6),
         "settle_s": options.settle_s,

@@ -238,7 +238,7 @@ class RerunRecording:
         if np.all(np.isfinite(desired)):
             self._series(["world", "metric", "desired"], "point", t, desired,
                          lambda: (rr.Points3D.from_fields(radii=0.008, colors=[(250, 200, 0)]),))
-            metric = self.description.metrics.get(scheduler.behaviour)
+            metric = self.description.metric_for(scheduler.behaviour)
             if metric is not None and metric.follower in row:
                 err = float(np.linalg.norm(np.asarray(row[metric.follower]) - desired))
                 self._series(["world", "metric", "error"], "scalars", t, [err])

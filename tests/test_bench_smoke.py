@@ -97,7 +97,7 @@ def test_synthetic_specs_reindex_every_agent_symbol():
     a3 = text[text.index("agent a_3"):]
     assert "_{1," not in a3 and "c_1" not in a3 and "E_1 " not in a3
     for symbol in ("E_3 {", "R_{3,2}", "e_{3,1}", "^e_x E_{3,1}", "^r_y R_{3,2,2}", "^c c_3^i", "^{c,e}f_{3,3}",
-                   'device "irp6_3"', 'device "R_3_1"', "r_{3,2} like r_{3,1} (R_{3,1} -> R_{3,2})"):
+                   'device "irp6_3"', 'device "R_3_1"', "r_{3,2} like r_{3,1} (R_{3,1} -> R_{3,2}, C -> C_H)"):
         assert symbol in a3, symbol
     a1 = text[text.index("agent a_1"):text.index("agent a_2")]
     assert 'device "irp6"' in a1 and 'device "R_1_2"' in a1

@@ -131,15 +131,33 @@ def test_a_fault_from_t0_acts_on_the_first_frame(tmp_path, in_root):
 
 
 def test_no_metric_for_a_behaviour_is_said(tmp_path, in_root, capsys):
-    text = (ROOT / "runtime/world/paper.toml").read_text().replace("[metrics.pb_eol_eih]", "[metrics.other]")
+    text = (ROOT / "runtime/world/paper.toml").read_text().replace("[metrics.default]", "[metrics.other]")
     shutil_copy = __import__("shutil").copy
     shutil_copy(ROOT / "runtime/world/irp6.xml", tmp_path / "irp6.xml")
     (tmp_path / "world.toml").write_text(text)
     code = main(["spec/", "-b", "pb_eol_eih", "--world", str(tmp_path / "world.toml"), "--out", str(tmp_path / "o"),
                  "--duration", "0.3", "--settle", "0.1", "--no-plot"])
     err = capsys.readouterr().err
-    assert code == 0 and "has no [metrics.pb_eol_eih]: no error figures" in err
-    assert json.loads((tmp_path / "o" / "metrics.json").read_text())["rms_error_m"] is None
+    assert code == 0 and "no metric for pb_eol_eih" in err and "no error figures" in err
+    m = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert m["rms_error_m"] is None and m["metric"] is None
+    assert any(w.startswith("no metric:") for w in m["warnings"])
+
+
+def test_a_behaviour_without_a_table_is_measured_by_the_default_or_the_chosen_one(tmp_path, in_root, capsys):
+    """The paper's world measures its servos by [metrics.default]; --metric chooses a table, and
+    none; an unknown table is an error naming those there are."""
+    m, _ = run(tmp_path / "a", "spec/", "-b", "pb_eol_eih")
+    assert m["metric"]["table"] == "metrics.default" and m["rms_error_m"] is not None
+    m, _ = run(tmp_path / "b", "spec/", "-b", "pb_eol_eih", "--metric", "none")
+    assert m["metric"] is None and m["rms_error_m"] is None and any(w.startswith("no metric:") for w in m["warnings"])
+    m, _ = run(tmp_path / "c", "spec/", "-b", "position", "--metric", "position")
+    assert m["metric"]["table"] == "metrics.position" and m["metric"]["kind"] == "waypoints"
+    capsys.readouterr()
+    code = main(["spec/", "-b", "pb_eol_eih", "--metric", "nonesuch", "--out", str(tmp_path / "d"), "--no-plot",
+                 "--duration", "0.3", "--settle", "0.1"])
+    err = capsys.readouterr().err
+    assert code == 1 and "--metric" in err and "no [metrics.nonesuch]" in err and "default" in err
 
 
 def test_record_takes_values_computed_inside_functions(tmp_path, in_root):

@@ -65,7 +65,7 @@ def test_a_name_the_mjcf_does_not_have_is_an_error_naming_the_key_and_the_file(t
     ('offset = [1.5, -2.25, 0.75, 3.1, -1.2, 2.4]', 'offset = [1.5, -2.25]', "[devices.irp6.offset]", "must have 6 values"),
     ('amplitude = 0.1', 'amplitude = "far"', "[machines.conveyor.amplitude]", "must be float"),
     ('follower = "gripper"\ntarget = "ball"\noffset', 'follower = "hand"\ntarget = "ball"\noffset',
-     "[metrics.pb_eol_eih.follower]", "'hand' is not a [truth] quantity"),
+     "[metrics.default.follower]", "'hand' is not a [truth] quantity"),
     ('mjcf = "irp6.xml"', 'mjcf = "ur5e.xml"', "[world.mjcf]", "no MJCF file"),
     ("format = 1", "format = 2", "[world.format]", "format 2 is not supported"),
 ])

@@ -119,6 +119,10 @@ class CalibrationSpec:
     frames: tuple[str, str] | None = None
 
 
+#: the metric table a behaviour without one of its own is measured by, and the name of no metric
+DEFAULT_METRIC, NO_METRIC = "default", "none"
+
+
 @dataclass(frozen=True)
 class WorldDescription:
     path: pathlib.Path
@@ -140,6 +144,20 @@ class WorldDescription:
 
     def error(self, key: str, message: str) -> WorldError:
         return WorldError(f"{self.path}: [{key}] {message}")
+
+    def metric_for(self, behaviour: str, chosen: str | None = None) -> MetricSpec | None:
+        """What a run of ``behaviour`` measures: the table ``chosen`` names (``spec-run --metric``;
+        "none": nothing), else the behaviour's own ``[metrics.BEHAVIOUR]``, else the world's
+        ``[metrics.default]``, which fits any behaviour that tracks what it names (None: no table
+        applies). A table's ``behaviour`` field is its name."""
+        if chosen is not None:
+            if chosen == NO_METRIC:
+                return None
+            if chosen not in self.metrics:
+                raise WorldError(f"{self.path}: no [metrics.{chosen}] (it has: "
+                                 f"{', '.join(sorted(self.metrics)) or 'none'}; or --metric {NO_METRIC})")
+            return self.metrics[chosen]
+        return self.metrics.get(behaviour, self.metrics.get(DEFAULT_METRIC))
 
 
 class _Table:
