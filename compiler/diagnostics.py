@@ -2,7 +2,9 @@
 
 ``file:line:col: error: message  [code]`` then the source line, a ``^~~~`` marker under the
 offending text and a ``hint:`` line. Every rule of the checker has one code in :data:`CODES`;
-the JSON form carries the same fields for editors and other tools.
+the JSON form carries the same fields for editors and other tools: a versioned document
+(:data:`DIAGNOSTICS_SCHEMA_VERSION`) whose JSON Schema ships with the package
+(:data:`DIAGNOSTICS_SCHEMA_PATH`, :func:`diagnostics_schema`; docs/usage.md, "Diagnostics as JSON").
 """
 from __future__ import annotations
 
@@ -10,8 +12,10 @@ import json
 import re
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Iterable
+from pathlib import Path
+from typing import Any, Iterable
 
+from . import __version__
 from .source import SourceFile, Span
 
 
@@ -160,22 +164,59 @@ def render_text(diagnostics: Iterable[Diagnostic], sources: dict[str, SourceFile
     return "\n".join(out) + ("\n" if out else "")
 
 
-def render_json(diagnostics: Iterable[Diagnostic]) -> str:
+#: The version of the JSON diagnostics document (``"version"``): a new one when a field changes
+#: meaning or goes away; fields may be added within a version (readers ignore what they do not know).
+DIAGNOSTICS_SCHEMA_VERSION = 1
+#: The JSON Schema (draft 2020-12) of that document, shipped with the package.
+DIAGNOSTICS_SCHEMA_PATH: Path = Path(__file__).resolve().with_name("schemas") / "diagnostics.schema.json"
+
+
+def diagnostics_schema() -> dict[str, Any]:
+    """The JSON Schema of :func:`render_json`'s document (``DIAGNOSTICS_SCHEMA_PATH``), parsed."""
+    schema: dict[str, Any] = json.loads(DIAGNOSTICS_SCHEMA_PATH.read_text(encoding="utf-8"))
+    return schema
+
+
+def _location(span: Span) -> dict[str, Any]:
+    return {"file": span.file, "line": span.line, "column": span.column,
+            "end_line": span.end_line, "end_column": span.end_column}
+
+
+def _via(span: Span) -> list[dict[str, Any]]:
+    """Where text written once is reused (``like``), innermost first."""
+    out = []
+    site = span.via
+    while site is not None:
+        out.append(_location(site))
+        site = site.via
+    return out
+
+
+def diagnostics_document(diagnostics: Iterable[Diagnostic], tool: str = "spec-compile",
+                         tool_version: str = __version__) -> dict[str, Any]:
+    """The diagnostics as the versioned JSON document (docs/usage.md, "Diagnostics as JSON"):
+    lines and columns 1-based, columns in Unicode code points, an end one past the last
+    character; 0 for no position (a file that cannot be read)."""
     items = [
         {
-            "file": d.span.file,
-            "line": d.span.line,
-            "column": d.span.column,
-            "end_line": d.span.end_line,
-            "end_column": d.span.end_column,
+            **_location(d.span),
             "severity": d.severity.value,
             "code": d.code,
             "message": d.message,
             "hint": d.hint,
+            "via": _via(d.span),
         }
         for d in diagnostics
     ]
-    return json.dumps(items, indent=2) + "\n"
+    return {"version": DIAGNOSTICS_SCHEMA_VERSION, "tool": tool, "tool_version": tool_version,
+            "position_base": 1, "columns": "unicode code points", "end": "exclusive",
+            "diagnostics": items}
+
+
+def render_json(diagnostics: Iterable[Diagnostic], tool: str = "spec-compile",
+                tool_version: str = __version__) -> str:
+    """:func:`diagnostics_document` as JSON text (``spec-compile --diagnostics-format json``)."""
+    return json.dumps(diagnostics_document(diagnostics, tool, tool_version), indent=2) + "\n"
 
 
 #: the SARIF version written (OASIS SARIF 2.1.0), and its schema

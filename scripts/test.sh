@@ -6,5 +6,5 @@ cd "$(dirname "$0")/.."
 export MUJOCO_GL=egl
 [ -x .venv/bin/python ] || python3 -m venv .venv
 .venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet -e '.[test,video,rerun,processes]'
+.venv/bin/python -m pip install --quiet -e '.[test,video,rerun,processes]' --constraint constraints.txt
 .venv/bin/python -m pytest -q "$@"

@@ -193,7 +193,9 @@ def test_cli_on_the_whole_folder(in_root, capsys):
     status = main(["--check", "--diagnostics-format", "json", FILES_DIR.relative_to(ROOT).as_posix()])
     out, _ = capsys.readouterr()
     assert status == 1
-    items = json.loads(out)
+    document = json.loads(out)
+    assert document["version"] == 1 and document["tool"] == "spec-compile"
+    items = document["diagnostics"]
     assert {i["file"] for i in items} <= {p.relative_to(ROOT).as_posix() for p in files}
     assert all(i["line"] >= 1 and i["code"] in CODES for i in items)
     # each file reports what it reports alone: files are checked one by one

@@ -97,7 +97,7 @@ def test_cli_json_diagnostics(tmp_path, capsys, in_root):
     bad = tmp_path / "bad.spec"
     bad.write_text("agent a_1 {\n  control subsystem c_1 { }\n}\n")
     assert main(["--check", "--diagnostics-format", "json", str(bad)]) == 1
-    items = json.loads(capsys.readouterr().out)
+    items = json.loads(capsys.readouterr().out)["diagnostics"]
     assert items and items[0]["code"] == "period" and items[0]["line"] == 2
 
 

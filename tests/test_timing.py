@@ -248,7 +248,7 @@ def test_golden_report_of_the_paper_s_spec(fmt, in_root, capsys, update_golden):
         chains = json.loads(out)
         assert all({"behaviour", "receptor", "effector", "path", "min_ms", "max_ms", "min_ticks",
                     "max_ticks"} <= set(c) for c in chains)
-        assert {d["code"] for d in json.loads(err)} == {"oversampling"}
+        assert {d["code"] for d in json.loads(err)["diagnostics"]} == {"oversampling"}
     assert not list(Path("generated").glob("*.tmp"))
 
 
@@ -264,7 +264,7 @@ def test_timing_of_a_spec_with_errors_reports_no_chain(tmp_path, monkeypatch, ca
     (tmp_path / "a.spec").write_text(CHAIN_SPEC.read_text().replace("period 40 ms\n    input", "input"))
     assert main(["--timing", "--diagnostics-format", "json", "a.spec"]) == 1
     out, err = capsys.readouterr()
-    assert json.loads(out) == [] and "period" in {d["code"] for d in json.loads(err)}
+    assert json.loads(out) == [] and "period" in {d["code"] for d in json.loads(err)["diagnostics"]}
 
 
 class ProvenanceProbe:

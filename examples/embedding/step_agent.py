@@ -3,7 +3,8 @@ against devices of your own: no simulator, no spec-run. A real robot's drivers w
 the two device classes are; here the arm is ideal (its encoders read what was commanded) and the
 cameras deliver no frame, which the position behaviour does not need (its receptors stay idle).
 
-Run from the repository root:  python examples/embedding/step_agent.py
+It needs only the installed package (pip install easpec): run it from anywhere,
+python examples/embedding/step_agent.py in a checkout or python step_agent.py beside a copy.
 """
 from __future__ import annotations
 
@@ -13,10 +14,12 @@ from pathlib import Path
 import numpy as np
 
 from easpec.generated import a_1
+from easpec.runtime import world
 from easpec.runtime.ops import kinematics
 from easpec.runtime.scheduler import Scheduler
 
-ROOT = Path(__file__).resolve().parents[2]
+#: the arm's MJCF, shipped with the package beside the paper's world file
+IRP6_MJCF = Path(world.__file__).with_name("irp6.xml")
 
 
 class IdealArm:
@@ -45,7 +48,7 @@ class NoCamera:
 def main() -> int:
     # the kinematic model the spec's load_kinematic_model("irp6") loads: the robot's own MJCF
     # (MuJoCo is used here only to read that file; nothing is simulated)
-    kinematics.register_kinematic_model("irp6", ROOT / "runtime/world/irp6.xml", "pedestal",
+    kinematics.register_kinematic_model("irp6", IRP6_MJCF, "pedestal",
                                         ["j1", "j2", "j3", "j4", "j5", "j6"], "E")
     e = a_1.AGENT.initial_memory()["e_1_1"]
     arm = IdealArm(e["gear"] * e["Theta_p"] + e["offset"])  # the arm starts where e_{1,1} thinks it is
