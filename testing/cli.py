@@ -67,6 +67,14 @@ def _main(argv: list[str] | None) -> int:
     args = p.parse_args(argv)
     if args.examples < 1:
         p.error("--examples must be at least 1")
+    try:
+        import hypothesis  # noqa: F401  (spec-test draws its snapshots with it: the testing extra)
+    except ModuleNotFoundError:
+        from easpec.harness.extras import install_hint
+
+        print(f"spec-test: error: it needs Hypothesis, which is not installed: {install_hint('testing')}",
+              file=sys.stderr)
+        return 1
 
     from easpec.harness.loader import SpecError
     from easpec.runtime.world.description import WorldError

@@ -357,3 +357,24 @@ def test_a_default_most_drawn_steps_take_is_reported_on_its_line(in_root, capsys
     outcome = Outcome(spt.run_of(spt.load_agent("spec/").AGENT, "e_{1,1}"), examples=10,
                       fell_back_in={"a.spec:1": 5, "a.spec:2": 6})
     assert outcome.mostly_default() == ["a.spec:2"]
+
+
+def test_spec_test_without_hypothesis_says_which_extra_to_install(tmp_path):
+    """--help and --version need nothing optional; a run without Hypothesis is told how to get it."""
+    import subprocess
+    import sys
+
+    blocker = ("import sys, importlib.abc\n"
+               "class Block(importlib.abc.MetaPathFinder):\n"
+               "    def find_spec(self, name, path, target=None):\n"
+               "        if name == 'hypothesis' or name.startswith('hypothesis.'):\n"
+               "            raise ModuleNotFoundError(\"No module named 'hypothesis'\", name='hypothesis')\n"
+               "sys.meta_path.insert(0, Block())\n"
+               "from easpec.testing.cli import main\n"
+               "raise SystemExit(main(sys.argv[1:]))\n")
+    ran = [subprocess.run([sys.executable, "-c", blocker, *args], capture_output=True, text=True, cwd=ROOT)
+           for args in (["--help"], ["--version"], ["spec/"])]
+    assert ran[0].returncode == 0 and "spec-test" in ran[0].stdout
+    assert ran[1].returncode == 0 and "spec-test" in ran[1].stdout
+    assert ran[2].returncode == 1 and "needs Hypothesis" in ran[2].stderr and "[testing]" in ran[2].stderr
+    assert "Traceback" not in ran[2].stderr
