@@ -4,36 +4,20 @@ so that this file can test them), every keyword of the Lark grammar matched by a
 the scope tests of editors/vscode/tests/ run with vscode-tmgrammar-test where npm has installed it."""
 from __future__ import annotations
 
-import importlib.resources
 import json
 import re
 import shutil
 import subprocess
 from pathlib import Path
 
-import lark
 import pytest
 from conftest import ROOT
-from lark.lexer import PatternStr
+from lark_words import lark_keywords
 
 EXTENSION = ROOT / "editors" / "vscode"
 GRAMMAR = EXTENSION / "syntaxes" / "easpec.tmLanguage.json"
 #: the scopes a keyword may get: a keyword, a declaration word, a type, a language constant or variable
 KEYWORD_SCOPES = ("keyword.", "storage.", "support.type.", "constant.language.", "variable.language.")
-
-
-def lark_keywords() -> set[str]:
-    """The words the Lark grammar reserves: its string terminals and the alternatives of DIRECTION
-    and UNIT (`"input" | "output"`), read from the parser Lark builds."""
-    text = (importlib.resources.files("easpec.grammar") / "espec.lark").read_text(encoding="utf-8")
-    found: set[str] = set()
-    for terminal in lark.Lark(text, parser="lalr").terminals:
-        value = terminal.pattern.value
-        if isinstance(terminal.pattern, PatternStr):
-            found.update([value] if value.isalpha() else [])
-        elif value.startswith("(?:") and value[3:-1].replace("|", "").isalpha():
-            found.update(value[3:-1].split("|"))
-    return found
 
 
 def load(path: Path) -> dict:

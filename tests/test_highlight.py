@@ -8,30 +8,15 @@ import importlib.resources
 import subprocess
 import sys
 
-import lark
 import pytest
 from conftest import ROOT
-from lark.lexer import PatternStr
+from lark_words import lark_keywords
 from pygments.lexers import get_lexer_by_name, get_lexer_for_filename
 from pygments.token import Comment, Error, Keyword, Name, Number, Operator, String
 
 from easpec.docgen.pygments_lexer import EaspecLexer
 
 SPECS = sorted([*(ROOT / "spec").glob("*.spec"), *(ROOT / "examples").glob("*/*.spec")])
-
-
-def lark_keywords() -> set[str]:
-    """The words the Lark grammar reserves: its string terminals and the alternatives of DIRECTION
-    and UNIT (`"input" | "output"`), read from the parser Lark builds."""
-    text = (importlib.resources.files("easpec.grammar") / "espec.lark").read_text(encoding="utf-8")
-    found: set[str] = set()
-    for terminal in lark.Lark(text, parser="lalr").terminals:
-        value = terminal.pattern.value
-        if isinstance(terminal.pattern, PatternStr):
-            found.update([value] if value.isalpha() else [])
-        elif value.startswith("(?:") and value[3:-1].replace("|", "").isalpha():
-            found.update(value[3:-1].split("|"))
-    return found
 
 
 def tokens(text: str) -> list[tuple[object, str]]:
