@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("compiler", "runtime", "grammar", "generated", "harness", "docgen", "testing", "lsp")
+PACKAGES = ("compiler", "runtime", "grammar", "generated", "harness", "docgen", "testing", "lsp", "native")
 
 
 def link_tree() -> Path:
