@@ -64,6 +64,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="report, per behaviour, each receptor-to-effector chain with the minimum and "
                              "maximum age of its sensor data (implies --check); with json, stdout is the "
                              "list of chains and the diagnostics go to stderr")
+    parser.add_argument("--target", choices=("python", "cpp"), default="python",
+                        help="python: the modules spec-run runs (default); cpp: each agent's steps in C++ on the "
+                             "native operations (AGENT_native.cpp; docs/native.md), and what they cover")
     parser.add_argument("--version", action="version", version=f"spec-compile {__version__}")
     args = parser.parse_args(argv)
     if args.paths.count("-") > 1:
@@ -77,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     count = len(files) + (stdin is not None)
     if args.timing:
         return _timing(files, args.diagnostics_format, stdin)
-    result = compile_paths(files, generate=not args.check, stdin=stdin)
+    result = compile_paths(files, generate=not args.check and args.target == "python", stdin=stdin)
     if args.diagnostics_format == "json":
         sys.stdout.write(render_json(result.diagnostics))
     elif args.diagnostics_format == "sarif":
@@ -92,7 +95,10 @@ def main(argv: list[str] | None = None) -> int:
 
         out = Path(args.output)
         try:
-            _write_modules(out, PACKAGE_INIT, result.modules, args.diagnostics_format == "text")
+            if args.target == "cpp":
+                _write_cpp(out, result, args.diagnostics_format == "text")
+            else:
+                _write_modules(out, PACKAGE_INIT, result.modules, args.diagnostics_format == "text")
         except OSError as exc:
             print(f"spec-compile: error: -o {out}: cannot write the generated modules: "
                   f"{exc.strerror or exc}{f' ({exc.filename})' if exc.filename else ''}", file=sys.stderr)
@@ -101,12 +107,17 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _write_modules(out: Path, package_init: str, modules: dict[str, str], say: bool) -> None:
-    """The generated modules into ``out``, each written whole or not at all (a temporary file
-    renamed over it; removed if writing fails)."""
+    """The generated modules into ``out`` (and its package's ``__init__.py``)."""
+    _write_files(out, [("__init__.py", package_init), *sorted(modules.items())], say, quiet=("__init__.py",))
+
+
+def _write_files(out: Path, files: list[tuple[str, str]], say: bool, quiet: tuple[str, ...] = ()) -> None:
+    """Files into ``out``, each written whole or not at all (a temporary file renamed over it;
+    removed if writing fails)."""
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(20, "not a folder", str(out))
     out.mkdir(parents=True, exist_ok=True)
-    for name, text in [("__init__.py", package_init), *sorted(modules.items())]:
+    for name, text in files:
         target = out / name
         tmp = target.with_name(target.name + ".tmp")
         try:
@@ -115,8 +126,25 @@ def _write_modules(out: Path, package_init: str, modules: dict[str, str], say: b
         except OSError:
             tmp.unlink(missing_ok=True)
             raise
-        if say and name != "__init__.py":
+        if say and name not in quiet:
             print(f"wrote {target.as_posix()}", file=sys.stderr)
+
+
+def _write_cpp(out: Path, result, say: bool) -> None:
+    """Each agent's C++ translation unit into ``out`` (``AGENT_native.cpp``), and what it covers."""
+    from .cpp import generate_cpp
+
+    units: dict[str, str] = {}
+    for spec in result.checked:
+        for agent in spec.agents:
+            text, coverage = generate_cpp(spec, agent, __version__)
+            units[f"{agent.slot}_native.cpp"] = text
+            if say:
+                for c in coverage:
+                    missing = "".join(f"; not {s}: {why}" for s, why in c.missing)
+                    print(f"spec-compile: {agent.slot} {c.definition}: "
+                          f"{', '.join(c.steps) or 'nothing'} in C++{missing}", file=sys.stderr)
+    _write_files(out, sorted(units.items()), say)
 
 
 def _timing(files: list[Path], diagnostics_format: str, stdin: bytes | None = None) -> int:

@@ -94,6 +94,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--offset", type=float, metavar="M",
                    help="desired follower-to-target distance along the approach axis: sets the memory field "
                         "the run's metric's offset names (the paper's ^E_O T_d, 0.25 m)")
+    p.add_argument("--native", action="store_true",
+                   help="compute in C++ the steps the C++ target covers (spec-compile --target cpp; built when "
+                        "the run starts, cached; the native extra and a C++ compiler), the others in Python")
     p.add_argument("--metric", metavar="TABLE",
                    help="measure the run by the world's [metrics.TABLE] (default: the behaviour's own table, "
                         "else [metrics.default]; 'none': no error figures)")
@@ -166,12 +169,16 @@ def main(argv: list[str] | None = None) -> int:
     processes = _process_options(p, args)
     if isinstance(processes, int):
         return processes
+    native = _native(args)
+    if isinstance(native, int):
+        return native
     from .experiment import RunOptions
 
     options = RunOptions(args.behaviour, args.duration, args.settle, args.amplitude, args.frequency,
                          size[0], size[1], args.debug, tuple(args.record), video_frames=bool(args.video), memory=memory,
                          world=world, behaviours=chosen, monitor=not args.no_monitor,
-                         strict=args.strict, processes=processes, realtime=args.realtime, metric=args.metric)
+                         strict=args.strict, processes=processes, realtime=args.realtime, metric=args.metric,
+                         native=native)
     plan = _fault_plan(p, args, module)
     # SIGINT (Ctrl-C) and SIGTERM stop the run at the next sample; the handlers stay installed
     # until every output is written, so a second signal cannot cut the writing short
@@ -358,6 +365,34 @@ def _load(p: argparse.ArgumentParser, args: argparse.Namespace, chosen: dict[str
         print(f"spec-run: error: {exc}", file=sys.stderr)
         return 1
     return module, world, memory
+
+
+def _native(args: argparse.Namespace):
+    """--native: the C++ steps of the spec, built now (None without --native; 1 when they cannot be)."""
+    if not args.native:
+        return None
+    if args.processes or args.debug:
+        print(f"spec-run: error: --native with {'--processes' if args.processes else '--debug'}: not supported "
+              "(the C++ steps are the fused steps of one process)", file=sys.stderr)
+        return 1
+    from .extras import install_hint
+    from .loader import SpecError
+
+    try:
+        from easpec.native import BuildError
+
+        from .native import build_native
+    except ModuleNotFoundError as exc:
+        print(f"spec-run: error: --native needs {exc.name}: {install_hint('native')}", file=sys.stderr)
+        return 1
+    try:
+        native = build_native(args.path)
+    except (BuildError, SpecError) as exc:
+        print(f"spec-run: error: {str(exc).rstrip()}", file=sys.stderr)
+        return 1
+    if not args.quiet:
+        print(f"spec-run: --native: in C++ {', '.join(native.summary()['steps']) or 'nothing'}", file=sys.stderr)
+    return native
 
 
 def _process_options(p: argparse.ArgumentParser, args: argparse.Namespace):

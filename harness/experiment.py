@@ -52,6 +52,9 @@ class RunOptions:
     #: the world's metric table the run reports (None: the behaviour's own, else [metrics.default];
     #: "none": no error figures)
     metric: str | None = None
+    #: the steps computed in C++ in place of the generated Python ones (harness/native.py's
+    #: build_native; None: all in Python)
+    native: Any = None
 
 
 #: the shortest run (simulated seconds) for which RunOptions.render_process=None starts a render process
@@ -450,6 +453,10 @@ class _Run:
         scheduler = Scheduler(self.agent, options.behaviour, devices, debug=options.debug,
                               on_commit=steps.pending.append, memory=options.memory, behaviours=options.behaviours)
         self._count_frames(scheduler)
+        if options.native is not None:  # the C++ steps in place of the Python ones
+            from .native import attach
+
+            attach(scheduler, options.native)
         if self.cluster is not None:  # before the wrappers below, so that they wrap the remote steps
             self.cluster.start(scheduler, options.memory)
         scheduler.add_after_transport(steps.after_instant)
@@ -596,6 +603,7 @@ class _Run:
         # how the instants ran: compiled (runtime/instants.py), or interpreted element by element, and why
         metrics["schedule"] = {"compiled_instants": scheduler.interpreted is None,
                                "interpreted_because": scheduler.interpreted}
+        metrics["native"] = None if self.options.native is None else self.options.native.summary()
         faults = self.hooks.faults
         if faults is not None and hasattr(faults, "summary"):
             metrics["faults"] = faults.summary()

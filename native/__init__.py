@@ -17,7 +17,8 @@ from typing import Any
 from . import build
 from .build import BuildError
 
-__all__ = ["BuildError", "available", "blas", "kinematic_model", "load", "why_unavailable"]
+__all__ = ["BuildError", "available", "blas", "kinematic_model", "load", "load_generated", "native_steps",
+           "why_unavailable"]
 
 _state: dict[str, Any] = {"module": None, "error": None, "blas": ""}
 #: Python KinematicModel -> its C++ twin (model + data + frame + limits), one per model
@@ -52,6 +53,46 @@ def load() -> ModuleType:
     _state["blas"] = linalg.wire(module)
     _state["module"] = module
     return module
+
+
+def load_generated(source, module: str) -> ModuleType:
+    """The compiled module of a translation unit ``spec-compile --target cpp`` wrote (``source``,
+    its ``NB_MODULE`` named ``module``), built first if the cache does not have it, using numpy's
+    BLAS as the native module does. Raises BuildError naming what to install."""
+    from pathlib import Path
+
+    path = build.build_generated(Path(source), module)
+    spec = importlib.util.spec_from_file_location(module, path)
+    if spec is None or spec.loader is None:
+        raise BuildError(f"easpec.native: cannot load {path}")
+    compiled = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(compiled)
+    from . import linalg
+
+    linalg.wire(compiled)
+    return compiled
+
+
+def native_steps(compiled: ModuleType) -> dict[tuple[str, str], Any]:
+    """The steps of a module ``load_generated`` gave, as the scheduler calls a step:
+    ``(x, m, ctx) -> (outputs, memory)``, by (element definition, step method) as the Python
+    target names them; the ``??`` fallbacks a step took are counted in ``ctx`` as the Python step
+    counts them (a value shared by several lines of a fused step: each line)."""
+    sites = compiled.SITES
+    steps: dict[tuple[str, str], Any] = {}
+    for definition, method, name in compiled.STEPS:
+        steps[(definition, method)] = _step(getattr(compiled, name), sites)
+    return steps
+
+
+def _step(fn, sites):
+    def run(x, m, ctx):
+        outputs, memory, fell_back = fn(x, m, ctx.period)
+        for i in fell_back:
+            group = sites[i]
+            ctx.fell_back(group if len(group) > 1 else group[0], None)
+        return outputs, memory
+    return run
 
 
 def available() -> bool:

@@ -285,3 +285,33 @@ def build(root: Path | None = None) -> Path:
         _link(tc, objects, target)
         _say(f"built {target} in {time.perf_counter() - start:.1f} s")
     return target
+
+
+#: what a generated step module's object depends on besides its own text
+GENERATED_SOURCES = ("include/easpec/ops.hpp", "include/easpec/model_io.hpp", "include/easpec/generated.hpp")
+
+
+def build_generated(source: Path, module: str, root: Path | None = None) -> Path:
+    """The compiled module ``module`` of a translation unit ``spec-compile --target cpp`` wrote,
+    built unless the cache has it (keyed by its text, the headers it includes and the toolchain);
+    nanobind's core and the model reader are the objects the native module uses, compiled once."""
+    tc = toolchain()
+    root = root or cache_root()
+    k = keys(tc)
+    own = digest("generated", *_common(tc), source.read_bytes(), *_sources(GENERATED_SOURCES))
+    target = root / digest("generated-module", own, k["nanobind"], k["model_io"], " ".join(LIBRARIES)) / \
+        (module + tc.ext_suffix)
+    if target.is_file():
+        return target
+    with _locked(root):
+        if target.is_file():
+            return target
+        _say(f"building {source.name} with {tc.cxx_version} (cache {root}) ...")
+        start = time.perf_counter()
+        nb_src = tc.nanobind / "src" / "nb_combined.cpp"
+        objects = [_object(tc, root, k["nanobind"], nb_src, NANOBIND_FLAGS, "[1/3]"),
+                   _object(tc, root, k["model_io"], HERE / "model_io.cpp", (), "[2/3]"),
+                   _object(tc, root, own, source, (), "[3/3]")]
+        _link(tc, objects, target)
+        _say(f"built {target} in {time.perf_counter() - start:.1f} s")
+    return target
