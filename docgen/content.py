@@ -22,13 +22,22 @@ class Math:
     tex: str
 
 
-Inline = Union[str, Math]
+@dataclass(frozen=True)
+class Linked:
+    """A formula that names something the document has a section for (``anchor``): a link in HTML."""
+
+    math: Math
+    anchor: str
+
+
+Inline = Union[str, Math, Linked]
 
 
 @dataclass(frozen=True)
 class Heading:
     level: int  # 1 section, 2 subsection
     parts: tuple[Inline, ...]
+    anchor: str = ""  # an id for links to it (HTML), a label (LaTeX)
 
 
 @dataclass(frozen=True)
@@ -39,6 +48,7 @@ class Para:
 @dataclass(frozen=True)
 class Items:
     items: tuple[tuple[Inline, ...], ...]
+    anchors: tuple[str, ...] = ()  # one per item, when they are linked to
 
 
 @dataclass(frozen=True)
@@ -87,7 +97,7 @@ def formulas(blocks: list[Block]) -> list[str]:
     out: list[str] = []
 
     def inline(parts):
-        out.extend(p.tex for p in parts if isinstance(p, Math))
+        out.extend(p.tex if isinstance(p, Math) else p.math.tex for p in parts if isinstance(p, (Math, Linked)))
 
     for b in blocks:
         if isinstance(b, (Heading, Para, Figure)):
@@ -121,7 +131,38 @@ def _peer_of(element: doc.Element, b: doc.Buffer, agent: doc.Agent) -> tuple[Inl
             return ("from ", Math(nt.symbol_tex(ln.producer)))
         if ln.producer == element.sym and ln.output == b.sym:
             return ("to ", Math(nt.symbol_tex(ln.consumer)))
+    for t in agent.transmissions:
+        if t.element == element.sym and t.buffer == b.sym:
+            return _transmission_peer(t)
     return ("not connected",)
+
+
+def _transmission_peer(t: doc.Transmission) -> tuple[Inline, ...]:
+    """``from ^T_y c_{2,1} of c_2 in a_2``; a peer agent not among the specs read is named as such."""
+    where: tuple[Inline, ...] = (Math(nt.symbol_tex(t.peer_buffer)), " of ", Math(nt.symbol_tex(t.peer_element)),
+                                 " in ", Math(nt.symbol_tex(t.peer)))
+    head = "from " if t.direction == "input" else "to "
+    if t.connected:
+        return (head,) + where
+    return (head,) + where + (" (not among the specs read)",)
+
+
+def function_anchor(f: doc.Sym) -> str:
+    """The id of a function's section: its figure's name, ``f_c_e_1_3`` (unique over the specs read)."""
+    return file_stem(f)
+
+
+def behaviour_anchor(agent: doc.Agent, element: doc.Element, name: str) -> str:
+    return f"behaviour-{file_stem(agent.sym)}-{file_stem(element.sym)}-{name}"
+
+
+def task_anchor(agent: doc.Agent, element: doc.Element, task: doc.Task) -> str:
+    return f"task-{file_stem(agent.sym)}-{file_stem(element.sym)}-{task.name}"
+
+
+def task_file(agent: doc.Agent, element: doc.Element, task: doc.Task) -> str:
+    """The state machine figure of a task: ``a_1-c_1-track_ball.svg``."""
+    return f"{file_stem(agent.sym)}-{file_stem(element.sym)}-{task.name}.svg"
 
 
 def agent_blocks(spec: doc.Spec, agent: doc.Agent) -> list[Block]:
@@ -138,74 +179,121 @@ def agent_blocks(spec: doc.Spec, agent: doc.Agent) -> list[Block]:
     blocks.append(Heading(1, ("Elements and buffers",)))
     for e in agent.elements:
         blocks.extend(_element_blocks(e, agent))
-    if agent.links:
-        blocks.append(Heading(2, ("Links",)))
-        blocks.append(Items(tuple((Math(nt.symbol_tex(ln.output) + r" \rightarrow " + nt.symbol_tex(ln.input)),
-                                   " (", Math(nt.symbol_tex(ln.producer)), " to ", Math(nt.symbol_tex(ln.consumer)), ")")
-                                  for ln in agent.links)))
+    blocks.extend(_link_blocks(agent))
     blocks.append(Heading(1, ("Transition functions",)))
     for e in agent.elements:
-        for f in e.functions:
-            blocks.extend(_function_blocks(f, e))
-        if e.like is not None and e.like.functions:
-            computes: list[Inline] = [Math(nt.symbol_tex(e.sym)), " computes "]
-            blocks.append(Para(tuple(
-                computes
-                + _joined([Math(nt.symbol_tex(s)) for s in e.like.functions])
-                + [": the functions of ", Math(nt.symbol_tex(e.like.base)), " with "]
-                + _joined([Math(nt.symbol_tex(a) + r" \mapsto " + nt.symbol_tex(b)) for a, b in e.like.renamings])
-                + ["."])))
-    behaviours = [(e, b) for e in agent.elements for b in e.behaviours]
-    if behaviours:
-        blocks.append(Heading(1, ("Behaviours",)))
-        always = [f.sym for e in agent.elements if e.kind != "control_subsystem" for f in e.functions]
-        always += [s for e in agent.elements if e.like is not None for s in e.like.functions]
-        items = []
-        for e, b in behaviours:
-            head: list[Inline] = [Math(nt.escape_name(b.name)), " of ", Math(nt.symbol_tex(e.sym)), ": "]
-            conditions: list[Inline] = []
-            for name, value in b.conditions:  # evaluated on the instant-i values its functions read
-                conditions += ["; ", name, ": ", Math(nt.expr_tex(value))]
-            items.append(tuple(head + _joined([Math(nt.symbol_tex(s)) for s in b.functions]) + conditions))
-        blocks.append(Items(tuple(items)))
-        if always:
-            blocks.append(Para(tuple(["The virtual effectors and receptors compute all their functions in every "
-                                      "behaviour: "] + _joined([Math(nt.symbol_tex(s)) for s in always]) + ["."])))
-    invariants = [(e, i) for e in agent.elements for i in e.invariants]
-    if invariants:
-        blocks.append(Heading(1, ("Invariants",)))
-        blocks.append(Para(("Properties of one step of an element, over its inputs and memory at instant ", Math("i"),
-                            " and its outputs and memory at ", Math("i+1"), "; each is required of the steps whose "
-                            "snapshot satisfies its assumption.")))
-        items = []
-        for e, inv in invariants:
-            line: list[Inline] = [Math(nt.escape_name(inv.name)), " of ", Math(nt.symbol_tex(e.sym))]
-            if inv.behaviour:
-                line += [" (behaviour ", Math(nt.escape_name(inv.behaviour)), ")"]
-            line += [": ", Math(nt.expr_tex(inv.holds))]
-            if inv.assume is not None:
-                line += [", assuming ", Math(nt.expr_tex(inv.assume))]
-            items.append(tuple(line))
-        blocks.append(Items(tuple(items)))
+        blocks.extend(_element_function_blocks(e))
+    blocks.extend(_behaviour_blocks(agent))
+    blocks.extend(_invariant_blocks(agent))
     for e in agent.elements:
         for t in e.tasks:
-            blocks.append(Heading(1, ("Task ", Math(nt.escape_name(t.name)), " of ", Math(nt.symbol_tex(e.sym)))))
-            ends: list[Inline] = [", and ends in "] if t.finals else []
-            ends += _joined([Math(nt.escape_name(f)) for f in t.finals])
-            blocks.append(Para(("It starts with ", Math(nt.escape_name(t.initial)), *ends,
-                                ". A condition holding at instant ", Math("i"), " makes the step at ",
-                                Math("i+1"), " run the next behaviour; the first transition written wins.")))
-            moves = []
-            for tr in t.transitions:
-                arrow: list[Inline] = [Math(nt.escape_name(tr.source) + r" \rightarrow " + nt.escape_name(tr.target))]
-                if tr.on is not None:
-                    arrow += [" on ", tr.on]
-                if tr.when is not None:
-                    arrow += [" when ", Math(nt.expr_tex(tr.when))]
-                moves.append(tuple(arrow))
-            blocks.append(Items(tuple(moves)))
+            blocks.extend(_task_blocks(agent, e, t))
     blocks.extend(_spec_blocks(spec))
     return blocks
+
+
+def _link_blocks(agent: doc.Agent) -> list[Block]:
+    """The links inside the agent, then those to other agents (its transmission buffers)."""
+    items: list[tuple[Inline, ...]] = [
+        (Math(nt.symbol_tex(ln.output) + r" \rightarrow " + nt.symbol_tex(ln.input)),
+         " (", Math(nt.symbol_tex(ln.producer)), " to ", Math(nt.symbol_tex(ln.consumer)), ")") for ln in agent.links]
+    for t in agent.transmissions:
+        ours, theirs = Math(nt.symbol_tex(t.element)), Math(nt.symbol_tex(t.peer_element))
+        where: tuple[Inline, ...] = (" of ", Math(nt.symbol_tex(t.peer)))
+        source, target = (t.peer_buffer, t.buffer) if t.direction == "input" else (t.buffer, t.peer_buffer)
+        ends = (theirs, *where, " to ", ours) if t.direction == "input" else (ours, " to ", theirs, *where)
+        state = () if t.connected else ("; ", Math(nt.symbol_tex(t.peer)), " is not among the specs read")
+        items.append((Math(nt.symbol_tex(source) + r" \rightarrow " + nt.symbol_tex(target)), " (", *ends, *state,
+                      ")"))
+    return [Heading(2, ("Links",)), Items(tuple(items))] if items else []
+
+
+def _element_function_blocks(e: doc.Element) -> list[Block]:
+    blocks: list[Block] = []
+    for f in e.functions:
+        blocks.extend(_function_blocks(f, e))
+    if e.like is not None and e.like.functions:
+        computes: list[Inline] = [Math(nt.symbol_tex(e.sym)), " computes "]
+        blocks.append(Para(tuple(
+            computes
+            + _joined([Math(nt.symbol_tex(s)) for s in e.like.functions])
+            + [": the functions of ", Math(nt.symbol_tex(e.like.base)), " with "]
+            + _joined([Math(nt.symbol_tex(a) + r" \mapsto " + nt.symbol_tex(b)) for a, b in e.like.renamings])
+            + ["."])))
+    return blocks
+
+
+def _behaviour_blocks(agent: doc.Agent) -> list[Block]:
+    behaviours = [(e, b) for e in agent.elements for b in e.behaviours]
+    if not behaviours:
+        return []
+    defined = {f.sym for e in agent.elements for f in e.functions}
+
+    def fn(s: doc.Sym) -> Inline:
+        return Linked(Math(nt.symbol_tex(s)), function_anchor(s)) if s in defined else Math(nt.symbol_tex(s))
+
+    always = [f.sym for e in agent.elements if e.kind != "control_subsystem" for f in e.functions]
+    always += [s for e in agent.elements if e.like is not None for s in e.like.functions]
+    items = []
+    for e, b in behaviours:
+        head: list[Inline] = [Math(nt.escape_name(b.name)), " of ", Math(nt.symbol_tex(e.sym)), ": "]
+        conditions: list[Inline] = []
+        for name, value in b.conditions:  # evaluated on the instant-i values its functions read
+            conditions += ["; ", name, ": ", Math(nt.expr_tex(value))]
+        items.append(tuple(head + _joined([fn(s) for s in b.functions]) + conditions))
+    blocks: list[Block] = [Heading(1, ("Behaviours",)),
+                           Items(tuple(items), tuple(behaviour_anchor(agent, e, b.name) for e, b in behaviours))]
+    if always:
+        blocks.append(Para(tuple(["The virtual effectors and receptors compute all their functions in every "
+                                  "behaviour: "] + _joined([fn(s) for s in always]) + ["."])))
+    return blocks
+
+
+def _invariant_blocks(agent: doc.Agent) -> list[Block]:
+    invariants = [(e, i) for e in agent.elements for i in e.invariants]
+    if not invariants:
+        return []
+    items = []
+    for e, inv in invariants:
+        line: list[Inline] = [Math(nt.escape_name(inv.name)), " of ", Math(nt.symbol_tex(e.sym))]
+        if inv.behaviour:
+            line += [" (behaviour ", Math(nt.escape_name(inv.behaviour)), ")"]
+        line += [": ", Math(nt.expr_tex(inv.holds))]
+        if inv.assume is not None:
+            line += [", assuming ", Math(nt.expr_tex(inv.assume))]
+        items.append(tuple(line))
+    return [Heading(1, ("Invariants",)),
+            Para(("Properties of one step of an element, over its inputs and memory at instant ", Math("i"),
+                  " and its outputs and memory at ", Math("i+1"), "; each is required of the steps whose "
+                  "snapshot satisfies its assumption.")),
+            Items(tuple(items))]
+
+
+def _task_blocks(agent: doc.Agent, e: doc.Element, t: doc.Task) -> list[Block]:
+    def state(name: str) -> Inline:
+        b = behaviour_anchor(agent, e, name)
+        return Linked(Math(nt.escape_name(name)), b) if any(x.name == name for x in e.behaviours) \
+            else Math(nt.escape_name(name))
+
+    ends: list[Inline] = [", and ends in "] if t.finals else []
+    ends += _joined([state(f) for f in t.finals])
+    moves = []
+    for tr in t.transitions:
+        arrow: list[Inline] = [Math(nt.escape_name(tr.source) + r" \rightarrow " + nt.escape_name(tr.target))]
+        if tr.on is not None:
+            arrow += [" on ", tr.on]
+        if tr.when is not None:
+            arrow += [" when ", Math(nt.expr_tex(tr.when))]
+        moves.append(tuple(arrow))
+    return [Heading(1, ("Task ", Math(nt.escape_name(t.name)), " of ", Math(nt.symbol_tex(e.sym))),
+                    task_anchor(agent, e, t)),
+            Para(("It starts with ", state(t.initial), *ends,
+                  ". A condition holding at instant ", Math("i"), " makes the step at ",
+                  Math("i+1"), " run the next behaviour; the first transition written wins.")),
+            Items(tuple(moves)),
+            Figure(task_file(agent, e, t), ("The task ", Math(nt.escape_name(t.name)), " as a state machine: "
+                                            "its behaviours as states, each transition labelled with the "
+                                            "condition it waits on."))]
 
 
 def _joined(parts: list[Inline], sep: str = ", ") -> list[Inline]:
@@ -251,7 +339,8 @@ def _element_blocks(e: doc.Element, agent: doc.Agent) -> list[Block]:
 
 def _function_blocks(f: doc.Function, e: doc.Element) -> list[Block]:
     lhs, rhs = nt.signature_tex(f, e)
-    out: list[Block] = [Heading(2, ("Function ", Math(nt.symbol_tex(f.sym)), " of ", Math(nt.symbol_tex(e.sym)))),
+    out: list[Block] = [Heading(2, ("Function ", Math(nt.symbol_tex(f.sym)), " of ", Math(nt.symbol_tex(e.sym))),
+                                function_anchor(f.sym)),
                         Equations((EqRow(lhs, "=", (rhs,)),))]
     out.append(Equations(tuple(equation(nt.target_tex(s), "=", nt.pieces(s.value)) for s in f.statements)))
     out.append(Table(("value", "type"), tuple(((Math(nt.target_tex(s)),), (Math(nt.type_tex(s.type)),))

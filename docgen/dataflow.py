@@ -4,14 +4,23 @@ Input buffers and memory fields at instant i on the left, one block per operatio
 (named with its symbol), the named intermediate values (``\\Theta_c``, ``{}^{0}_{E}T_c``) as labels
 between blocks, and the output buffers and memory fields at i+1 on the right. Written as SVG (laid
 out by :mod:`layout`) and as Graphviz DOT.
+
+A function too big to read so (more than ``BANDED_EDGES`` wires: the predictive servos, whose
+filters take a dozen arguments each) is drawn *banded*: one band per statement, top to bottom in
+the order written, each laid out on its own from the buffers, memory fields and named values it
+reads (a named value computed by an earlier band is a node of its own here, not a wire across the
+figure) to what it computes; the inputs of a block with three or more are labelled with the
+operation's parameter names. Its PDF is cut between bands into pages the LaTeX page can hold.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from . import document as doc
+from . import dot
 from . import notation as nt
-from .layout import LayoutNode, layered
+from .layout import Layout, LayoutNode, layered
+from .pdf import page_breaks
 from .svg import Canvas, measure
 
 #: Graph roles, the layout role they take, and how they are drawn (fill colour, corner radius).
@@ -22,11 +31,18 @@ KINDS = {
     "literal": ("floating", "#ffffff", 0.0),
     "operation": ("inner", "#ffffff", 6.0),
     "value": ("inner", None, 0.0),
+    "value-ref": ("source", "#eaf5ea", 3.0),  # a named value read in a band (banded figures only)
     "output": ("sink", "#e8f0fb", 0.0),
     "memory-out": ("sink", "#fdf3dc", 0.0),
 }
-LABEL_SIZE = 10.0
+LABEL_SIZE, PORT_SIZE, TITLE_SIZE = 10.0, 7.0, 12.0
 PAD_X, PAD_Y = 7.0, 5.0
+#: More wires than this and the figure is drawn in bands, one per statement.
+BANDED_EDGES = 60
+#: A block with this many inputs or more has them labelled (banded figures).
+PORT_LABELS = 3
+PORT_STEP, BAND_GAP = 11.0, 14.0
+VALUE_FILL = "#eaf5ea"
 
 
 @dataclass(frozen=True)
@@ -35,6 +51,7 @@ class Node:
     kind: str  # a key of KINDS
     tex: str  # its label, LaTeX math
     title: str  # what it is, in spec text: the buffer, field or operation
+    band: int = 0  # the statement it belongs to, in a banded figure
 
 
 @dataclass(frozen=True)
@@ -43,143 +60,272 @@ class Graph:
     element: doc.Element
     nodes: tuple[Node, ...]
     edges: tuple[tuple[str, str], ...]
+    banded: bool = False
+    ports: tuple[str, ...] = ()  # per edge: the name of the parameter it feeds ("" unlabelled)
 
 
-def build(f: doc.Function, element: doc.Element) -> Graph:
-    nodes: dict[str, Node] = {}
-    edges: list[tuple[str, str]] = []
-    local_nodes: dict[str, str] = {}
-    counter = [0]
+def param_tex(name: str) -> str:
+    r"""A parameter's name: ``\Theta_p`` -> ``\Theta_{p}``, ``pose_c`` -> ``\mathrm{pose\_c}``."""
+    if name.startswith("\\"):
+        main, _, sub = name.partition("_")
+        return main + ("_{" + sub + "}" if sub else "")
+    return nt.escape_name(name)
 
-    def add(key: str, kind: str, tex: str, title: str) -> str:
-        if key not in nodes:
-            nodes[key] = Node(key, kind, tex, title)
+
+@dataclass
+class _Builder:
+    banded: bool
+    params: dict[str, tuple[str, ...]]
+    nodes: dict[str, Node] = field(default_factory=dict)
+    edges: list[tuple[str, str]] = field(default_factory=list)
+    ports: list[str] = field(default_factory=list)
+    locals: dict[str, str] = field(default_factory=dict)
+    counter: int = 0
+    band: int = 0
+
+    def add(self, key: str, kind: str, tex: str, title: str) -> str:
+        if self.banded:  # each band has its own sources
+            key = f"{self.band}/{key}"
+        if key not in self.nodes:
+            self.nodes[key] = Node(key, kind, tex, title, self.band)
         return key
 
-    def fresh(kind: str, tex: str, title: str) -> str:
-        counter[0] += 1
-        return add(f"{kind}{counter[0]}", kind, tex, title)
+    def fresh(self, kind: str, tex: str, title: str) -> str:
+        self.counter += 1
+        return self.add(f"{kind}{self.counter}", kind, tex, title)
 
-    def visit(e: doc.Expr) -> str:
+    def edge(self, a: str, b: str, port: str = "") -> None:
+        self.edges.append((a, b))
+        self.ports.append(port)
+
+    def visit(self, e: doc.Expr) -> str:
         if isinstance(e, doc.Ref):
-            if e.role == "local":
-                return local_nodes[e.sym.spec]
-            kind = {"input": "input", "memory": "memory"}.get(e.role, "constant")
-            return add(f"{kind}:{e.sym.spec}", kind, nt.symbol_tex(e.sym, e.instant), e.sym.spec)
+            return self._ref(e)
         if isinstance(e, doc.Field) and isinstance(e.obj, doc.Ref) and e.obj.role == "memory":
-            return add(f"memory:{e.field.spec}", "memory", nt.field_tex(e.obj.sym, e.field, e.obj.instant),
-                       f"{e.obj.sym.spec}.{e.field.spec}")
+            return self.add(f"memory:{e.field.spec}", "memory", nt.field_tex(e.obj.sym, e.field, e.obj.instant),
+                            f"{e.obj.sym.spec}.{e.field.spec}")
         if isinstance(e, (doc.Number, doc.String)):
-            return fresh("literal", nt.expr_tex(e), nt.expr_tex(e))
+            return self.fresh("literal", nt.expr_tex(e), nt.expr_tex(e))
         if isinstance(e, doc.Keyword):
-            return add(f"constant:{e.name}", "constant", nt.KEYWORD_TEX[e.name], e.name)
-        if isinstance(e, doc.Field):
-            tex, title = "." + nt.symbol_tex(e.field), "." + e.field.spec
-        elif isinstance(e, doc.Call):
-            tex, title = nt.escape_name(e.operation), e.operation
-        elif isinstance(e, doc.Literal):
-            tex, title = nt.type_tex(e.type), e.type
-        elif isinstance(e, doc.Binary):
-            tex, title = nt.OPERATOR_TEX[e.op], e.op
-        elif isinstance(e, doc.Inverse):
-            tex, title = nt.INVERSE_TEX, "^{-1}"
-        elif isinstance(e, doc.Neg):
-            tex, title = nt.NEG_TEX, "-"
-        elif isinstance(e, doc.ListOf):
-            tex, title = r"[\ldots]", "[...]"
-        else:
-            raise TypeError(type(e).__name__)
-        block = fresh("operation", tex, title)
-        for child in doc.children(e):
-            edges.append((visit(child), block))
+            return self.add(f"constant:{e.name}", "constant", nt.KEYWORD_TEX[e.name], e.name)
+        tex, title = _block_label(e)
+        block = self.fresh("operation", tex, title)
+        args = doc.children(e)
+        names = self.params.get(e.operation, ()) if isinstance(e, doc.Call) and self.banded else ()
+        for n, child in enumerate(args):
+            port = names[n] if len(args) >= PORT_LABELS and n < len(names) else ""
+            self.edge(self.visit(child), block, port)
         return block
 
-    for s in f.statements:
-        value = visit(s.value)
+    def _ref(self, e: doc.Ref) -> str:
+        if e.role == "local":
+            if self.banded:  # a named value read here: a node of this band
+                return self.add(f"value-ref:{e.sym.spec}", "value-ref", nt.symbol_tex(e.sym), e.sym.spec)
+            return self.locals[e.sym.spec]
+        kind = {"input": "input", "memory": "memory"}.get(e.role, "constant")
+        return self.add(f"{kind}:{e.sym.spec}", kind, nt.symbol_tex(e.sym, e.instant), e.sym.spec)
+
+    def statement(self, s: doc.Statement) -> None:
+        value = self.visit(s.value)
         if s.kind == "local":
-            target = add(f"value:{s.target.spec}", "value", nt.symbol_tex(s.target), s.target.spec)
-            local_nodes[s.target.spec] = target
+            target = self.add(f"value:{s.target.spec}", "value", nt.symbol_tex(s.target), s.target.spec)
+            self.locals[s.target.spec] = target
         elif s.kind == "memory" and s.field is not None:
-            target = add(f"memory-out:{s.field.spec}", "memory-out", nt.target_tex(s),
-                         f"{s.target.spec}.{s.field.spec}")
+            target = self.add(f"memory-out:{s.field.spec}", "memory-out", nt.target_tex(s),
+                              f"{s.target.spec}.{s.field.spec}")
         else:
-            target = add(f"output:{s.target.spec}", "output", nt.target_tex(s), s.target.spec)
-        edges.append((value, target))
-    return Graph(f, element, tuple(nodes.values()), tuple(edges))
+            target = self.add(f"output:{s.target.spec}", "output", nt.target_tex(s), s.target.spec)
+        self.edge(value, target)
 
 
-def _size(node: Node, inputs: int) -> tuple[float, float]:
-    """Label and padding; a block with many inputs is tall enough to keep their arrows apart."""
+def _block_label(e: doc.Expr) -> tuple[str, str]:
+    """An operation's or operator's block: its label (LaTeX) and title (spec text)."""
+    if isinstance(e, doc.Field):
+        return "." + nt.symbol_tex(e.field), "." + e.field.spec
+    if isinstance(e, doc.Call):
+        return nt.escape_name(e.operation), e.operation
+    if isinstance(e, doc.Literal):
+        return nt.type_tex(e.type), e.type
+    if isinstance(e, doc.Binary):
+        return nt.OPERATOR_TEX[e.op], e.op
+    if isinstance(e, doc.Inverse):
+        return nt.INVERSE_TEX, "^{-1}"
+    if isinstance(e, doc.Neg):
+        return nt.NEG_TEX, "-"
+    if isinstance(e, doc.ListOf):
+        return r"[\ldots]", "[...]"
+    raise TypeError(type(e).__name__)
+
+
+def _graph(f: doc.Function, element: doc.Element, banded: bool, params: dict[str, tuple[str, ...]]) -> Graph:
+    b = _Builder(banded, params)
+    for n, s in enumerate(f.statements):
+        b.band = n if banded else 0
+        b.statement(s)
+    return Graph(f, element, tuple(b.nodes.values()), tuple(b.edges), banded, tuple(b.ports))
+
+
+def build(f: doc.Function, element: doc.Element, operations: tuple[doc.Operation, ...] = ()) -> Graph:
+    """The function's graph: wired as one, or banded when it has more than BANDED_EDGES wires."""
+    wired = _graph(f, element, False, {})
+    if len(wired.edges) <= BANDED_EDGES:
+        return wired
+    return _graph(f, element, True, {o.name: tuple(p.spec for p, _ in o.params) for o in operations})
+
+
+# ---- drawing -----------------------------------------------------------------------------------------
+def _size(node: Node, inputs: int, ports: list[str], banded: bool) -> tuple[float, float]:
+    """Label and padding; a block with many inputs is tall enough to keep their arrows apart, and
+    with labelled inputs wide and tall enough for the labels under its name."""
     box = measure(node.tex, LABEL_SIZE)
-    if node.kind == "value":
+    if node.kind == "value" and not banded:
         return box.width + 4, box.total + 4
+    if any(ports):
+        widest = max(measure(param_tex(p), PORT_SIZE).width for p in ports if p)
+        return max(box.width, widest + 8) + 2 * PAD_X, box.total + 2 * PAD_Y + PORT_STEP * len(ports)
     return box.width + 2 * PAD_X, max(box.total + 2 * PAD_Y, 20.0, 6.0 * inputs)
 
 
-def to_svg(g: Graph) -> str:
+def _layout(g: Graph, nodes: list[Node], edge_ids: list[int]) -> Layout:
     lnodes = []
-    for n in g.nodes:
-        w, h = _size(n, sum(1 for _, b in g.edges if b == n.id))
+    for n in nodes:
+        ks = [k for k in edge_ids if g.edges[k][1] == n.id]
+        ports = [g.ports[k] for k in ks] if g.ports else []
+        w, h = _size(n, len(ks), ports, g.banded)
         lnodes.append(LayoutNode(n.id, w, h, KINDS[n.kind][0]))
-    lay = layered(lnodes, list(g.edges))
+    return layered(lnodes, [g.edges[k] for k in edge_ids])
+
+
+def to_svg(g: Graph) -> str:
+    return draw(g).to_string()
+
+
+def draw(g: Graph) -> Canvas:
+    """The diagram, drawn once for its SVG and its PDF."""
     title_tex = nt.symbol_tex(g.function.sym)
-    head = measure(title_tex, 12.0)
+    head = measure(title_tex, TITLE_SIZE)
     top = head.total + 16
-    canvas = Canvas(max(lay.width, head.width + 24), lay.height + top, f"{g.function.sym.spec} of {g.element.sym.spec}")
-    canvas.math(title_tex, canvas.width / 2, 8 + head.total / 2, 12.0)
+    if not g.banded:
+        lay = _layout(g, list(g.nodes), list(range(len(g.edges))))
+        canvas = Canvas(max(lay.width, head.width + 24), lay.height + top,
+                        f"{g.function.sym.spec} of {g.element.sym.spec}")
+        canvas.math(title_tex, canvas.width / 2, 8 + head.total / 2, TITLE_SIZE)
+        _draw_part(canvas, g, lay, list(range(len(g.edges))), top)
+        return canvas
+    bands = sorted({n.band for n in g.nodes})
+    parts = []
+    for band in bands:
+        ids = [k for k, (a, _) in enumerate(g.edges) if _band_of(g, a) == band]
+        parts.append((ids, _layout(g, [n for n in g.nodes if n.band == band], ids)))
+    width = max([head.width + 24] + [lay.width for _, lay in parts])
+    canvas = Canvas(width, top + sum(lay.height for _, lay in parts) + BAND_GAP * (len(parts) - 1),
+                    f"{g.function.sym.spec} of {g.element.sym.spec}")
+    canvas.math(title_tex, canvas.width / 2, 8 + head.total / 2, TITLE_SIZE)
+    y, cuts = top, []
+    for n, (ids, lay) in enumerate(parts):
+        if n:
+            canvas.curve([(8.0, y - BAND_GAP / 2), (width - 8.0, y - BAND_GAP / 2)], arrow=False, stroke="#ccc")
+            cuts.append(y - BAND_GAP / 2)
+        _draw_part(canvas, g, lay, ids, y, band=n)
+        y += lay.height + BAND_GAP
+    canvas.breaks = page_breaks(cuts, width, canvas.height)
+    return canvas
+
+
+def _band_of(g: Graph, node_id: str) -> int:
+    return next(n.band for n in g.nodes if n.id == node_id)
+
+
+def _arrivals(g: Graph, lay: Layout, edge_ids: list[int]) -> dict[int, float]:
+    """Where each edge meets its target: an edge into a block with several inputs arrives at its
+    own point on the block's side (below the block's name when its inputs are labelled), in the
+    order the edges come, so that they do not cross."""
     by_id = {n.id: n for n in g.nodes}
-    # an edge into a block with several inputs arrives at its own point on the block's side
     incoming: dict[str, list[int]] = {}
-    for k, (_, b, _) in enumerate(lay.edges):
-        incoming.setdefault(b, []).append(k)
-    ends: dict[int, float] = {}
-    def arrival(k: int) -> float:  # where the edge leaves the column before its target's
-        points, left = lay.edges[k][2], lay.columns[lay.nodes[lay.edges[k][1]].layer][0]
+    for j, (_, b, _) in enumerate(lay.edges):
+        incoming.setdefault(b, []).append(j)
+
+    def arrival(j: int) -> float:  # where the edge leaves the column before its target's
+        points, left = lay.edges[j][2], lay.columns[lay.nodes[lay.edges[j][1]].layer][0]
         return next((y for x, y in reversed(points) if x < left - 1e-9), points[-1][1])
 
-    for b, ks in incoming.items():
+    ends: dict[int, float] = {}
+    for b, js in incoming.items():
         node = lay.nodes[b]
-        ks.sort(key=arrival)
-        span = node.height - 8.0 if by_id[b].kind != "value" else 0.0
-        for i, k in enumerate(ks):
-            ends[k] = node.y - span / 2 + (span * i / (len(ks) - 1) if len(ks) > 1 else span / 2)
-    for k, (_, b, points) in enumerate(lay.edges):
+        js.sort(key=arrival)
+        lo, hi = node.y - node.height / 2 + 4.0, node.y + node.height / 2 - 4.0
+        if g.ports and any(g.ports[edge_ids[j]] for j in js):  # under the name, one step per input
+            lo = node.y - node.height / 2 + measure(by_id[b].tex, LABEL_SIZE).total + 2 * PAD_Y + PORT_STEP / 2
+            hi = lo + PORT_STEP * (len(js) - 1)
+        if by_id[b].kind == "value" and not g.banded:
+            lo = hi = node.y
+        for i, j in enumerate(js):
+            ends[j] = lo + ((hi - lo) * i / (len(js) - 1) if len(js) > 1 else (hi - lo) / 2)
+    return ends
+
+
+def _draw_part(canvas: Canvas, g: Graph, lay: Layout, edge_ids: list[int], top: float, band: int = 0) -> None:
+    """A layout's edges and nodes, ``top`` down the canvas."""
+    ends = _arrivals(g, lay, edge_ids)
+    for j, (_, b, points) in enumerate(lay.edges):
         left = lay.columns[lay.nodes[b].layer][0]  # the straight run into the target, at its own height
-        canvas.curve([(x, (ends[k] if x >= left - 1e-9 else y) + top) for x, y in points])
-    for n in g.nodes:
+        canvas.curve([(x, (ends[j] if x >= left - 1e-9 else y) + top) for x, y in points])
+    for n in (n for n in g.nodes if n.id in lay.nodes):
         ln = lay.nodes[n.id]
         _, fill, radius = KINDS[n.kind]
-        canvas.open_group(f"node {n.kind}", n.title, kind=n.kind, spec=n.title)
-        if fill is not None:
-            canvas.rect(ln.x - ln.width / 2, ln.y - ln.height / 2 + top, ln.width, ln.height, fill=fill, rx=radius,
-                        dash="3,2" if n.kind == "literal" else "")
+        canvas.open_group(f"node {n.kind}", n.title, kind=n.kind, spec=n.title, **({"band": str(band)} if g.banded else {}))
+        x0, y0 = ln.x - ln.width / 2, ln.y - ln.height / 2 + top
+        if n.kind == "value" and g.banded:
+            canvas.rect(x0, y0, ln.width, ln.height, fill=VALUE_FILL, rx=3.0)
+        elif fill is not None:
+            canvas.rect(x0, y0, ln.width, ln.height, fill=fill, rx=radius, dash="3,2" if n.kind == "literal" else "")
         else:  # a named value: a label on its line, on a white ground
-            canvas.rect(ln.x - ln.width / 2, ln.y - ln.height / 2 + top, ln.width, ln.height, fill="#fff",
-                        stroke="none")
-        canvas.math(n.tex, ln.x, ln.y + top, LABEL_SIZE)
+            canvas.rect(x0, y0, ln.width, ln.height, fill="#fff", stroke="none")
+        ports = [(ends[j], g.ports[edge_ids[j]]) for j, e in enumerate(lay.edges)
+                 if e[1] == n.id and g.ports and g.ports[edge_ids[j]]]
+        if ports:  # the name on top, each input's parameter where it arrives
+            box = measure(n.tex, LABEL_SIZE)
+            canvas.math(n.tex, ln.x, y0 + PAD_Y + box.total / 2, LABEL_SIZE)
+            for y, name in ports:
+                tex = param_tex(name)
+                canvas.open_group("port", name, parameter=name, block=n.title)
+                canvas.math(tex, x0 + 4 + measure(tex, PORT_SIZE).width / 2, y + top, PORT_SIZE)
+                canvas.close_group()
+        else:
+            canvas.math(n.tex, ln.x, ln.y + top, LABEL_SIZE)
         canvas.close_group()
-    return canvas.to_string()
 
 
-def _dot_id(text: str) -> str:
-    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+# ---- DOT ---------------------------------------------------------------------------------------------
+_dot_id = dot.quote
 
 
-DOT_SHAPES = {"operation": "box, style=rounded", "value": "plaintext", "literal": "box, style=dashed"}
+DOT_SHAPES = {"operation": "box, style=rounded", "value": "plaintext", "literal": "box, style=dashed",
+              "value-ref": "box, style=rounded"}
 
 
 def to_dot(g: Graph) -> str:
-    """Graphviz DOT; ``label`` is the spec text, ``texlbl`` the LaTeX (as dot2tex reads it)."""
+    """Graphviz DOT; ``label`` is the spec text, ``texlbl`` the LaTeX (as dot2tex reads it). A banded
+    figure has a cluster per band, and its labelled inputs as edge head labels."""
     lines = [f"digraph {_dot_id(g.function.sym.spec)} {{", "  rankdir=LR;",
              f"  label={_dot_id(g.function.sym.spec)}; labelloc=t;", "  node [shape=box, fontsize=10];"]
-    for n in g.nodes:
-        lines.append(f"  {_dot_id(n.id)} [label={_dot_id(n.title)}, texlbl={_dot_id('$' + n.tex + '$')}, "
-                     f"shape={DOT_SHAPES.get(n.kind, 'box')}, class={_dot_id(n.kind)}];")
+    for band in sorted({n.band for n in g.nodes}):
+        indent = "  "
+        if g.banded:
+            lines.append(f"  subgraph {_dot_id(f'cluster_{band}')} {{ label=\"\"; style=dotted;")
+            indent = "    "
+        for n in (n for n in g.nodes if n.band == band):
+            lines.append(f"{indent}{_dot_id(n.id)} [label={_dot_id(n.title)}, texlbl={dot.tex(n.tex)}, "
+                         f"shape={DOT_SHAPES.get(n.kind, 'box')}, class={_dot_id(n.kind)}];")
+        if g.banded:
+            lines.append("  }")
     for rank, kinds in (("source", ("input", "memory", "constant")), ("sink", ("output", "memory-out"))):
         members = " ".join(_dot_id(n.id) + ";" for n in g.nodes if n.kind in kinds)
-        if members:
+        if members and not g.banded:
             lines.append(f"  {{ rank={rank}; {members} }}")
-    for a, b in g.edges:
-        lines.append(f"  {_dot_id(a)} -> {_dot_id(b)};")
+    for k, (a, b) in enumerate(g.edges):
+        port = g.ports[k] if g.ports else ""
+        extra = f" [headlabel={_dot_id(port)}, fontsize=7]" if port else ""
+        lines.append(f"  {_dot_id(a)} -> {_dot_id(b)}{extra};")
     lines.append("}")
     return "\n".join(lines) + "\n"

@@ -213,10 +213,27 @@ class Link:
 
 
 @dataclass(frozen=True)
+class Transmission:
+    """A transmission buffer of ``element`` and its other end, as the notation names it: ``buffer``
+    (``^T_x c_{1,2}``) is fed by (``direction`` input) or feeds ``peer_buffer`` (``^T_y c_{2,1}``) of
+    ``peer_element`` in agent ``peer``. ``connected``: that agent and buffer are among the specs read
+    (checked together, as ``spec-run`` composes them); otherwise the link leads outside them."""
+
+    element: Sym
+    buffer: Sym
+    direction: str  # input | output
+    peer: Sym
+    peer_element: Sym
+    peer_buffer: Sym
+    connected: bool
+
+
+@dataclass(frozen=True)
 class Agent:
     sym: Sym
     elements: tuple[Element, ...]
     links: tuple[Link, ...]
+    transmissions: tuple[Transmission, ...] = ()
 
     def element(self, spec: str) -> Element:
         return next(e for e in self.elements if e.sym.spec == spec)

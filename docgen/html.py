@@ -1,7 +1,9 @@
 """``index.html``: every agent's document with its figures, readable offline.
 
 Formulas are SVG outlines set by mathtext (no MathJax, no fonts, no network); each distinct formula
-is defined once and used wherever it appears.
+is defined once and used wherever it appears. A formula is sized in ``em`` (set at SIZE points, one
+em being SIZE), so that it takes the size of the text around it: body text, a heading, a caption.
+Every function, behaviour and task has an id to link to; a behaviour's functions link to theirs.
 """
 from __future__ import annotations
 
@@ -33,6 +35,11 @@ svg.math { overflow: visible; }
 """
 
 
+def _em(points: float) -> str:
+    """A length of a formula set at SIZE points, in em of the text it sits in."""
+    return f"{points / SIZE:.3f}".rstrip("0").rstrip(".") + "em"
+
+
 class _Formulas:
     """Each distinct formula once, in a hidden SVG, made of glyphs defined once; shown through ``<use>``."""
 
@@ -43,8 +50,8 @@ class _Formulas:
         box = measure(tex, SIZE)
         fid = self.ids.setdefault(tex, f"m{len(self.ids)}")
         w, h = box.width + 2 * PAD, box.total + 2 * PAD
-        return (f'<svg class="math" role="img" aria-label="{escape(tex)}" width="{fmt(w)}pt" height="{fmt(h)}pt" '
-                f'viewBox="0 0 {fmt(w)} {fmt(h)}" style="vertical-align:-{fmt(box.depth + PAD)}pt">'
+        return (f'<svg class="math" role="img" aria-label="{escape(tex)}" width="{_em(w)}" height="{_em(h)}" '
+                f'viewBox="0 0 {fmt(w)} {fmt(h)}" style="vertical-align:-{_em(box.depth + PAD)}">'
                 f'<use href="#{fid}" x="{fmt(PAD)}" y="{fmt(PAD + box.height)}"/></svg>')
 
     def definitions(self) -> str:
@@ -55,21 +62,32 @@ class _Formulas:
                 f"{formulas}</defs></svg>")
 
 
+def _part(p: ct.Inline, math: _Formulas) -> str:
+    if isinstance(p, ct.Linked):
+        return f'<a href="#{escape(p.anchor)}">{math.inline(p.math.tex)}</a>'
+    return math.inline(p.tex) if isinstance(p, ct.Math) else escape(p)
+
+
 def _inline(parts, math: _Formulas) -> str:
-    return "".join(math.inline(p.tex) if isinstance(p, ct.Math) else escape(p) for p in parts)
+    return "".join(_part(p, math) for p in parts)
+
+
+def _id(anchor: str) -> str:
+    return f' id="{escape(anchor)}"' if anchor else ""
 
 
 def _block(b: ct.Block, math: _Formulas) -> str:
     if isinstance(b, ct.Heading):
         tag = "h3" if b.level == 1 else "h4"
-        return f"<{tag}>{_inline(b.parts, math)}</{tag}>"
+        return f"<{tag}{_id(b.anchor)}>{_inline(b.parts, math)}</{tag}>"
     if isinstance(b, ct.Para):
         return f"<p>{_inline(b.parts, math)}</p>"
     if isinstance(b, ct.Figure):
         return (f'<figure><img src="{escape(b.file)}" alt="{escape(b.file)}">'
                 f"<figcaption>{_inline(b.caption, math)}</figcaption></figure>")
     if isinstance(b, ct.Items):
-        return "<ul>" + "".join(f"<li>{_inline(i, math)}</li>" for i in b.items) + "</ul>"
+        anchors = b.anchors or ("",) * len(b.items)
+        return "<ul>" + "".join(f"<li{_id(a)}>{_inline(i, math)}</li>" for i, a in zip(b.items, anchors)) + "</ul>"
     if isinstance(b, ct.Table):
         head = "".join(f"<th>{escape(h)}</th>" for h in b.header)
         rows = "".join("<tr>" + "".join(f"<td>{_inline(c, math)}</td>" for c in row) + "</tr>" for row in b.rows)

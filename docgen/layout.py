@@ -43,7 +43,21 @@ def layered(nodes: list[LayoutNode], edges: list[tuple[str, str]], column_gap: f
         succ[a].append(b)
         pred[b].append(a)
     order = _topological(nodes, succ, pred)
-    for nid in order:  # longest path from the sources
+    last = _assign_layers(nodes, order, by_id, succ, pred)
+    layers, chains, nbrs_up, nbrs_down = _with_dummies(order, edges, by_id, last)
+    _reduce_crossings(layers, nbrs_up, nbrs_down)
+    columns, width = _columns(layers, by_id, column_gap, margin)
+    height = _rows(layers, by_id, nbrs_up, nbrs_down, gap, margin)
+    routed = [(a, b, _route(chain, a, b, by_id, columns)) for a, b, chain in chains]
+    real = {n.id: n for n in nodes}
+    return Layout(real, routed, width, height, columns)
+
+
+def _assign_layers(nodes: list[LayoutNode], order: list[str], by_id: dict[str, LayoutNode],
+                   succ: dict[str, list[str]], pred: dict[str, list[str]]) -> int:
+    """Longest path from the sources; sinks in the last layer; a floating source (a literal) just
+    before its first consumer. Returns the last layer."""
+    for nid in order:
         n = by_id[nid]
         n.layer = 0 if n.role in ("source", "floating") or not pred[nid] else \
             max(by_id[p].layer for p in pred[nid]) + 1
@@ -52,11 +66,15 @@ def layered(nodes: list[LayoutNode], edges: list[tuple[str, str]], column_gap: f
     for n in nodes:
         if n.role == "sink":
             n.layer = last
-    for nid in reversed(order):  # a floating source (a literal) sits just before its first consumer
+    for nid in reversed(order):
         n = by_id[nid]
         if n.role == "floating" and succ[nid]:
             n.layer = max(0, min(by_id[s].layer for s in succ[nid]) - 1)
-    # dummy nodes
+    return last
+
+
+def _with_dummies(order: list[str], edges: list[tuple[str, str]], by_id: dict[str, LayoutNode], last: int):
+    """The layers, with a dummy node wherever an edge crosses one; each edge as its chain of nodes."""
     chains: list[tuple[str, str, list[str]]] = []
     layers: list[list[str]] = [[] for _ in range(last + 1)]
     for nid in order:
@@ -79,8 +97,11 @@ def layered(nodes: list[LayoutNode], edges: list[tuple[str, str]], column_gap: f
             nbrs_down[u].append(v)
             nbrs_up[v].append(u)
         chains.append((a, b, chain))
-    _reduce_crossings(layers, nbrs_up, nbrs_down)
-    # x: columns
+    return layers, chains, nbrs_up, nbrs_down
+
+
+def _columns(layers: list[list[str]], by_id: dict[str, LayoutNode], column_gap: float, margin: float) -> tuple[list[tuple[float, float]], float]:
+    """Each layer a column as wide as its widest node; the layout's width."""
     columns = []
     x = margin
     for layer in layers:
@@ -89,8 +110,12 @@ def layered(nodes: list[LayoutNode], edges: list[tuple[str, str]], column_gap: f
         for nid in layer:
             by_id[nid].x = x + w / 2
         x += w + column_gap
-    width = x - column_gap + margin
-    # y: stack, then pull towards neighbours
+    return columns, x - column_gap + margin
+
+
+def _rows(layers: list[list[str]], by_id: dict[str, LayoutNode], nbrs_up: dict[str, list[str]],
+          nbrs_down: dict[str, list[str]], gap: float, margin: float) -> float:
+    """Stack each column, then pull each node towards its neighbours; the layout's height."""
     for layer in layers:
         _stack(layer, by_id, gap)
     for _ in range(8):
@@ -103,20 +128,21 @@ def layered(nodes: list[LayoutNode], edges: list[tuple[str, str]], column_gap: f
     top = min((by_id[n].y - by_id[n].height / 2 for layer in layers for n in layer), default=0.0)
     for node in by_id.values():
         node.y += margin - top
-    height = max((node.y + node.height / 2 for node in by_id.values()), default=0.0) + margin
-    routed = []
-    for a, b, chain in chains:  # straight across columns, curved only in the gaps between them
-        points: list[tuple[float, float]] = []
-        for nid in chain:
-            node = by_id[nid]
-            left, right = columns[node.layer]
-            if nid != a:
-                points += [(left, node.y)] + ([(node.x - node.width / 2, node.y)] if nid == b else [])
-            if nid != b:
-                points += ([(node.x + node.width / 2, node.y)] if nid == a else []) + [(right, node.y)]
-        routed.append((a, b, _distinct(points)))
-    real = {n.id: n for n in nodes}
-    return Layout(real, routed, width, height, columns)
+    return max((node.y + node.height / 2 for node in by_id.values()), default=0.0) + margin
+
+
+def _route(chain: list[str], a: str, b: str, by_id: dict[str, LayoutNode],
+           columns: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """Straight across columns, curved only in the gaps between them."""
+    points: list[tuple[float, float]] = []
+    for nid in chain:
+        node = by_id[nid]
+        left, right = columns[node.layer]
+        if nid != a:
+            points += [(left, node.y)] + ([(node.x - node.width / 2, node.y)] if nid == b else [])
+        if nid != b:
+            points += ([(node.x + node.width / 2, node.y)] if nid == a else []) + [(right, node.y)]
+    return _distinct(points)
 
 
 def _distinct(points: list[tuple[float, float]]) -> list[tuple[float, float]]:

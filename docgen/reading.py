@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from easpec.compiler import syntax
 from easpec.compiler.diagnostics import DiagnosticSink, render_text, summary_line
@@ -35,10 +36,11 @@ def read(paths: list[Path]) -> Reading:
     if not result.ok:
         return Reading((), False, text, summary)
     specs = []
+    unit = tuple(a for checked in result.checked for a in checked.agents)  # checked together: one system
     for checked in result.checked:
         tree = parse_source(result.sources[checked.source], DiagnosticSink())
         if tree is not None:  # it parsed once already, so it does again
-            specs.append(_spec(checked, tree))
+            specs.append(_spec(checked, tree, unit))
     return Reading(tuple(specs), True, text, summary)
 
 
@@ -49,7 +51,7 @@ def sym(s) -> doc.Sym:
                    tuple(symbol.right_sup), symbol.text())
 
 
-def _spec(checked, tree: syntax.Spec) -> doc.Spec:
+def _spec(checked, tree: syntax.Spec, unit: tuple = ()) -> doc.Spec:
     types = tuple(doc.TypeDecl(sym(i.name), print_type(i.type)) for i in tree.items
                   if isinstance(i, syntax.TypeDecl))
     constants_ast = {i.name.key(): i for i in tree.items if isinstance(i, syntax.ConstantDecl)}
@@ -60,11 +62,11 @@ def _spec(checked, tree: syntax.Spec) -> doc.Spec:
     operations = tuple(doc.Operation(o.name, tuple((doc.Sym(p, spec=p), str(t)) for p, t in o.params),
                                      str(o.result)) for o in checked.operations)
     agents_ast = {i.name.key(): i for i in tree.items if isinstance(i, syntax.AgentDecl)}
-    agents = tuple(_agent(a, agents_ast[a.symbol.text()], constant_keys) for a in checked.agents)
+    agents = tuple(_agent(a, agents_ast[a.symbol.text()], constant_keys, unit) for a in checked.agents)
     return doc.Spec(checked.source, types, operations, constants, agents)
 
 
-def _agent(agent, decl: syntax.AgentDecl, constants: set[str]) -> doc.Agent:
+def _agent(agent, decl: syntax.AgentDecl, constants: set[str], unit: tuple = ()) -> doc.Agent:
     decls = {e.name.key(): e for e in decl.elements}
     by_slot = {e.slot: e for e in agent.elements}
     elements = tuple(_element(e, decls, constants) for e in agent.elements)
@@ -75,7 +77,36 @@ def _agent(agent, decl: syntax.AgentDecl, constants: set[str]) -> doc.Agent:
     links = tuple(doc.Link(sym(by_slot[ln.producer].symbol), buffer_sym(by_slot[ln.producer], ln.producer_buffer),
                            sym(by_slot[ln.consumer].symbol), buffer_sym(by_slot[ln.consumer], ln.consumer_buffer))
                   for ln in agent.links)
-    return doc.Agent(sym(agent.symbol), elements, links)
+    return doc.Agent(sym(agent.symbol), elements, links, _transmissions(agent, unit))
+
+
+def _transmissions(agent, unit: tuple) -> tuple[doc.Transmission, ...]:
+    """Each transmission buffer of ``agent`` with its other end, found as the checker's pass over the
+    unit finds it (compiler/check_agents.py) and as ``spec-run`` composes the agents: the peer agent by
+    its number, its element and buffer by the symbols the notation gives them (``^T_x c_{1,2}`` of
+    a_1 is fed by ``^T_y c_{2,1}`` of c_2 in a_2), the directions opposite."""
+    by_number: dict[str, Any] = {}
+    for a in unit:
+        by_number.setdefault(a.symbol.right_sub[0], a)
+    by_slot = {e.slot: e for e in agent.elements}
+    out = []
+    for t in agent.transmissions:
+        peer = by_number.get(t.peer.right_sub[0]) if t.peer.right_sub else None
+        other = _peer_buffer(peer, t) if peer is not None and peer is not agent else None
+        if peer is not None and other is not None and other.direction != t.buffer.direction:
+            ends = (sym(peer.symbol), sym(t.peer_element), sym(other.symbol), True)
+        else:
+            ends = (sym(t.peer), sym(t.peer_element), sym(t.peer_buffer), False)
+        out.append(doc.Transmission(sym(by_slot[t.element].symbol), sym(t.buffer.symbol), t.buffer.direction, *ends))
+    return tuple(out)
+
+
+def _peer_buffer(peer, t):
+    """The buffer at the other end of a transmission, in the peer agent (compiler/check_agents.py)."""
+    for el in peer.elements:
+        if el.slot == t.peer_element_slot:
+            return next((b for b in el.inputs + el.outputs if b.symbol == t.peer_buffer), None)
+    return None
 
 
 @dataclass
@@ -94,19 +125,9 @@ def _element(el, decls: dict[str, syntax.ElementDecl], constants: set[str]) -> d
     base = decls.get(decl.like.base.key()) if decl.like is not None else decl
     members = base.members if base is not None else ()
     memory_decl = next((m for m in members if isinstance(m, syntax.MemoryDecl)), None)
-    memory = None
-    if el.memory:  # an element declared `like` another has its own memory: ^r r_{1,2}
-        memory = doc.Sym(el.symbol.main, (el.symbol.main,), (), tuple(el.symbol.right_sub),
-                         spec=f"^{el.symbol.main} {el.symbol.text()}")
-        if memory_decl is not None and base is decl:
-            memory = sym(memory_decl.name)
     inputs = tuple(_buffer(b) for b in el.inputs)
     names = _Names(frozenset(b.sym.spec for b in inputs),
                    memory_decl.name.key() if memory_decl is not None else None, constants)
-    initial = {f.name.key(): f.value for f in (memory_decl.fields if memory_decl is not None else ())}
-    initial.update({m.field.key(): m.value for m in decl.members if isinstance(m, syntax.InitDecl)})
-    fields = tuple(doc.MemoryField(_field_sym(memory_decl, f.name), str(f.type), _expr(initial[f.name], names))
-                   for f in el.memory if f.name in initial)
     functions: tuple[doc.Function, ...] = ()
     like = None
     if decl.like is None:
@@ -115,26 +136,56 @@ def _element(el, decls: dict[str, syntax.ElementDecl], constants: set[str]) -> d
     else:
         like = doc.Like(sym(decl.like.base), tuple((sym(r.old), sym(r.new)) for r in decl.like.renamings),
                         tuple(sym(f.symbol) for f in el.functions))
-    fn_syms = {f.slot: sym(f.symbol) for f in el.functions}
     written = {m.name.key(): m for m in decl.members if isinstance(m, syntax.BehaviourDecl)}
-    behaviours = tuple(doc.Behaviour(b.name, tuple(fn_syms[s] for s in b.functions), tuple(
+    kind = str(getattr(el.kind, "value", el.kind))  # the kind's name, also where it is an enum
+    return doc.Element(sym(el.symbol), kind, el.period_us, el.phase_us, el.device, inputs,
+                       tuple(_buffer(b) for b in el.outputs), _memory(el, memory_decl, base is decl),
+                       _fields(el, decl, memory_decl, names), functions, _behaviours(el, written, names), like,
+                       _tasks(decl, names), _invariants(el, decl, written, names))
+
+
+def _memory(el, memory_decl: syntax.MemoryDecl | None, own: bool) -> doc.Sym | None:
+    """The element's memory; one declared `like` another has its own: ^r r_{1,2}."""
+    if not el.memory:
+        return None
+    if memory_decl is not None and own:
+        return sym(memory_decl.name)
+    return doc.Sym(el.symbol.main, (el.symbol.main,), (), tuple(el.symbol.right_sub),
+                   spec=f"^{el.symbol.main} {el.symbol.text()}")
+
+
+def _fields(el, decl: syntax.ElementDecl, memory_decl: syntax.MemoryDecl | None,
+            names: _Names) -> tuple[doc.MemoryField, ...]:
+    """Memory fields with their initial values (an `init` of the element over the declaration's)."""
+    initial = {f.name.key(): f.value for f in (memory_decl.fields if memory_decl is not None else ())}
+    initial.update({m.field.key(): m.value for m in decl.members if isinstance(m, syntax.InitDecl)})
+    return tuple(doc.MemoryField(_field_sym(memory_decl, f.name), str(f.type), _expr(initial[f.name], names))
+                 for f in el.memory if f.name in initial)
+
+
+def _behaviours(el, written: dict, names: _Names) -> tuple[doc.Behaviour, ...]:
+    fn_syms = {f.slot: sym(f.symbol) for f in el.functions}
+    return tuple(doc.Behaviour(b.name, tuple(fn_syms[s] for s in b.functions), tuple(
         (c.name.key(), _expr(c.value, names)) for c in (written[b.name].conditions if b.name in written else ())))
         for b in el.behaviours)
-    tasks = tuple(doc.Task(t.name.key(), t.initial.key(), tuple(
+
+
+def _tasks(decl: syntax.ElementDecl, names: _Names) -> tuple[doc.Task, ...]:
+    return tuple(doc.Task(t.name.key(), t.initial.key(), tuple(
         doc.Transition(tr.source.key(), tr.target.key(), tr.on.key() if tr.on is not None else None,
                        _expr(tr.when, names) if tr.when is not None else None) for tr in t.transitions),
         tuple(f.key() for f in t.finals)) for t in decl.members if isinstance(t, syntax.TaskDecl))
-    kind = str(getattr(el.kind, "value", el.kind))  # the kind's name, also where it is an enum
-    invariants: tuple[doc.Invariant, ...] = ()
-    if decl.like is None:
-        with_outputs = _Names(names.inputs, names.memory, names.constants,
-                              outputs=frozenset(sym(b.symbol).spec for b in el.outputs))
-        declared = [("", m) for m in decl.members if isinstance(m, syntax.InvariantDecl)]
-        declared += [(b.name.key(), i) for b in written.values() for i in b.invariants]
-        invariants = tuple(_invariant(behaviour, i, with_outputs) for behaviour, i in declared)
-    return doc.Element(sym(el.symbol), kind, el.period_us, el.phase_us, el.device, inputs,
-                       tuple(_buffer(b) for b in el.outputs), memory, fields, functions, behaviours, like,
-                       tasks, invariants)
+
+
+def _invariants(el, decl: syntax.ElementDecl, written: dict, names: _Names) -> tuple[doc.Invariant, ...]:
+    """The element's own, then its behaviours'; none for a `like` copy."""
+    if decl.like is not None:
+        return ()
+    with_outputs = _Names(names.inputs, names.memory, names.constants,
+                          outputs=frozenset(sym(b.symbol).spec for b in el.outputs))
+    declared = [("", m) for m in decl.members if isinstance(m, syntax.InvariantDecl)]
+    declared += [(b.name.key(), i) for b in written.values() for i in b.invariants]
+    return tuple(_invariant(behaviour, i, with_outputs) for behaviour, i in declared)
 
 
 def _invariant(behaviour: str, decl: syntax.InvariantDecl, names: _Names) -> doc.Invariant:

@@ -60,6 +60,8 @@ def _path_data(verts, codes) -> str:
 
 #: Outline of every glyph set so far (font units at _SET_SIZE, y up), by id; written once per document.
 _GLYPHS: dict[str, str] = {}
+#: The same outlines as matplotlib paths, for the PDF figures (:mod:`easpec.docgen.pdf`).
+GLYPH_PATHS: dict[str, Path] = {}
 
 
 def _glyph_id(key: str) -> str:
@@ -72,6 +74,7 @@ class SetMath:
     box: Box  # at _SET_SIZE
     glyphs: tuple[tuple[str, float, float, float], ...]  # glyph id, x, y, scale
     rules: tuple[str, ...]  # fraction bars and the like, as path data
+    rule_paths: tuple[Path, ...] = ()  # the same, as matplotlib paths
 
 
 @functools.lru_cache(maxsize=8192)
@@ -82,9 +85,11 @@ def set_math(tex: str) -> SetMath:
     info, new_glyphs, rects = text_to_path.get_glyphs_mathtext(prop, f"${tex}$")
     for key, (verts, codes) in new_glyphs.items():
         _GLYPHS.setdefault(_glyph_id(key), _path_data(verts, codes))
+        GLYPH_PATHS.setdefault(_glyph_id(key), Path(verts, codes))
     glyphs = tuple((_glyph_id(key), float(x), float(y), float(scale)) for key, x, y, scale in info)
     rules = tuple(_path_data(verts, codes) for verts, codes in rects)
-    return SetMath(Box(float(width), float(height - depth), float(depth)), glyphs, rules)
+    return SetMath(Box(float(width), float(height - depth), float(depth)), glyphs, rules,
+                   tuple(Path(verts, codes) for verts, codes in rects))
 
 
 def measure(tex: str, size: float = 10.0) -> Box:
@@ -115,10 +120,13 @@ def glyph_defs(used: set[str]) -> str:
 
 
 class Canvas:
-    """An SVG document built element by element."""
+    """An SVG document built element by element. ``ops`` keeps what was drawn (rectangles, formulas,
+    curves) for the PDF of the same figure; ``breaks`` are heights where a PDF of it may start a page."""
 
     def __init__(self, width: float, height: float, title: str) -> None:
         self.width, self.height = width, height
+        self.ops: list[tuple] = []
+        self.breaks: list[float] = []
         self.parts: list[str] = [
             '<defs><marker id="arrow" viewBox="0 0 10 10" refX="10" refY="5" markerWidth="7" markerHeight="7" '
             'orient="auto-start-reverse"><path d="M0 0L10 5L0 10z" fill="#333"/></marker></defs>',
@@ -137,17 +145,19 @@ class Canvas:
     def rect(self, x: float, y: float, w: float, h: float, fill: str = "#fff", stroke: str = "#333",
              rx: float = 0.0, dash: str = "", width: float = 1.0) -> None:
         extra = f' stroke-dasharray="{dash}"' if dash else ""
+        self.ops.append(("rect", x, y, w, h, fill, stroke, rx, dash, width))
         self.parts.append(f'<rect x="{fmt(x)}" y="{fmt(y)}" width="{fmt(w)}" height="{fmt(h)}" rx="{fmt(rx)}" '
                           f'fill="{fill}" stroke="{stroke}" stroke-width="{fmt(width)}"{extra}/>')
 
     def math(self, tex: str, cx: float, cy: float, size: float = 10.0, fill: str = "#000") -> None:
         """A formula centred on (cx, cy)."""
         box = measure(tex, size)
+        self.ops.append(("math", tex, cx - box.width / 2, cy - box.total / 2 + box.height, size, fill))
         self.parts.append(math_group(tex, cx - box.width / 2, cy - box.total / 2 + box.height, size, fill,
                                      self.glyphs))
 
     def curve(self, points: list[tuple[float, float]], horizontal: bool = True, arrow: bool = True,
-              stroke: str = "#333") -> None:
+              stroke: str = "#333", dash: str = "") -> None:
         """A smooth line through ``points``: cubic pieces leaving and entering each point
         horizontally (or vertically), so it stays in the gaps between the columns (rows) it joins."""
         d = f"M{fmt(points[0][0])} {fmt(points[0][1])}"
@@ -158,8 +168,20 @@ class Canvas:
             else:
                 my = (y0 + y1) / 2
                 d += f"C{fmt(x0)} {fmt(my)} {fmt(x1)} {fmt(my)} {fmt(x1)} {fmt(y1)}"
+        self.ops.append(("curve", tuple(points), horizontal, arrow, stroke, dash))
         marker = ' marker-end="url(#arrow)"' if arrow else ""
-        self.parts.append(f'<path d="{d}" fill="none" stroke="{stroke}" stroke-width="1"{marker}/>')
+        extra = f' stroke-dasharray="{dash}"' if dash else ""
+        self.parts.append(f'<path d="{d}" fill="none" stroke="{stroke}" stroke-width="1"{extra}{marker}/>')
+
+    def cubics(self, start: tuple[float, float], pieces: list[tuple[tuple[float, float], ...]], arrow: bool = True,
+               stroke: str = "#333", dash: str = "") -> None:
+        """A line of cubic Bezier pieces from ``start``, each (control, control, end)."""
+        self.ops.append(("cubics", (start, *(p for piece in pieces for p in piece)), arrow, stroke, dash))
+        d = "M" + " ".join(fmt(v) for v in start) + "".join(
+            "C" + " ".join(fmt(v) for p in piece for v in p) for piece in pieces)
+        marker = ' marker-end="url(#arrow)"' if arrow else ""
+        extra = f' stroke-dasharray="{dash}"' if dash else ""
+        self.parts.append(f'<path d="{d}" fill="none" stroke="{stroke}" stroke-width="1"{extra}{marker}/>')
 
     def to_string(self) -> str:
         w, h = fmt(self.width), fmt(self.height)

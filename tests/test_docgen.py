@@ -66,9 +66,9 @@ def test_spec_doc_writes_every_document(docs, checked):
     # Figs. 5-11: e_{1,1} three, r_{1,1} one, c_1 eight (with pb_eol_eih_ff); the predictive servos:
     # r_{1,3} one, c_1 four; a_2: e_{2,1} three, c_2 three
     assert len(functions) == 23
-    expected = {"a_1.tex", "a_1-structure.svg", "a_1-structure.dot", "a_2.tex", "a_2-structure.svg",
-                "a_2-structure.dot", "index.html"}
-    expected |= {f"{_stem(f.symbol)}.{ext}" for _, f in functions for ext in ("svg", "dot")}
+    figures = {"a_1-structure", "a_2-structure", "a_1-c_1-track_ball"}  # and the task of a_1 as a state machine
+    figures |= {_stem(f.symbol) for _, f in functions}
+    expected = {"a_1.tex", "a_2.tex", "index.html"} | {f"{stem}.{ext}" for stem in figures for ext in ("svg", "pdf", "dot")}
     assert {p.name for p in docs.iterdir()} == expected
 
 
@@ -97,8 +97,9 @@ def test_every_formula_renders_with_mathtext(docs):
 
 
 def test_tex_is_a_plain_article(docs):
+    """Packages of every TeX distribution only (amsmath and the LaTeX tools: array, longtable, graphicx)."""
     tex = (docs / "a_1.tex").read_text(encoding="utf-8")
-    assert set(re.findall(r"\\usepackage\{(\w+)\}", tex)) <= {"amsmath", "amssymb"}
+    assert set(re.findall(r"\\usepackage\{(\w+)\}", tex)) <= {"amsmath", "amssymb", "array", "longtable", "graphicx"}
     assert tex.count(r"\begin{") == tex.count(r"\end{")
     assert r"\documentclass[10pt]{article}" in tex
 
@@ -172,12 +173,14 @@ def test_each_function_diagram_shows_its_buffers_memory_and_blocks(docs, checked
         titles = {kind: [t for k, t in ((k, t) for k, t, _ in nodes) if k == kind] for kind in
                   ("input", "memory", "operation", "output", "memory-out", "value")}
         inputs = {b.slot: b.symbol.text() for b in el.inputs}
-        assert sorted(titles["input"]) == sorted(inputs[s] for s in f.reads), f.symbol
+        banded = any(g.get("data-band") is not None for g in ET.parse(docs / f"{_stem(f.symbol)}.svg").getroot().iter())
+        once = (lambda ts: sorted(set(ts))) if banded else sorted  # a banded figure shows a source in each band
+        assert once(titles["input"]) == sorted(inputs[s] for s in f.reads), f.symbol
         memory = {m.slot: m.name for m in el.memory}
         reads: set[str] = set()
         for s in f.statements:
             _memory_reads(s.value, reads)
-        assert sorted(t.rsplit(".", 1)[-1] for t in titles["memory"]) == sorted(memory[s] for s in reads)
+        assert once(t.rsplit(".", 1)[-1] for t in titles["memory"]) == sorted(memory[s] for s in reads)
         expected: Counter = Counter()
         for s in f.statements:
             _blocks(s.value, checked, expected)
@@ -235,7 +238,7 @@ def test_index_html_is_offline_and_complete(docs):
     used = set(re.findall(r'<use href="#(m\d+)"', html))
     defined = set(re.findall(r'<g id="(m\d+)"', html))
     assert used and used <= defined
-    assert len(re.findall(r"<img src=", html)) == 25  # two structure figures and 23 functions
+    assert len(re.findall(r"<img src=", html)) == 26  # two structure figures, 23 functions and the task
 
 
 # ---- the command ---------------------------------------------------------------------------------------
@@ -369,3 +372,437 @@ def test_tasks_and_conditions_are_in_the_document(docs):
         assert (rf"\mathrm{{{source.replace('_', chr(92) + '_')}}} \rightarrow "
                 rf"\mathrm{{{target.replace('_', chr(92) + '_')}}}") in tex
     assert r"error: $({}^{r}_{x}c_{1,2} = \varnothing \wedge" in tex
+
+
+# ---- documents that read well: tables that fit, agents linked, tasks, figures in the PDF, DOT, HTML ----
+TEXT_WIDTH = 345.0  # pt: the text width of the 10 pt article class
+_MATH = MathTextParser("path")
+
+
+def _width(tex: str) -> float:
+    """The width of a formula at 10 pt as mathtext sets it (Computer Modern, as TeX sets it; set at
+    100 pt, which mathtext measures in whole points)."""
+    from matplotlib.font_manager import FontProperties
+    return _MATH.parse(f"${tex}$", 72, FontProperties(size=100, math_fontfamily="cm")).width / 10
+
+
+def _longtables(tex: str) -> list[tuple[str, list[str]]]:
+    """(column spec, rows) of every longtable of a .tex."""
+    out = []
+    for spec, body in re.findall(r"\\begin\{longtable\}\{(.*?)\}\n(.*?)\\end\{longtable\}", tex, re.S):
+        rows = [r.strip().removesuffix(r"\\").strip() for r in body.split("\n")
+                if r.strip().endswith(r"\\") and "&" in r]
+        out.append((spec, rows))
+    return out
+
+
+def _runs(cell: str) -> list[str]:
+    """What a line cannot break inside: the cell split at spaces outside $...$."""
+    return [r for r in re.split(r" +(?![^$]*\$(?:[^$]*\$[^$]*\$)*[^$]*$)", cell.strip()) if r]
+
+
+def _run_width(run: str) -> float:
+    """Formulas as mathtext sets them, text as upright math (letters and digits as themselves)."""
+    width = 0.0
+    for k, piece in enumerate(re.split(r"(?<!\\)\$", run)):
+        if not piece:
+            continue
+        if k % 2:
+            width += _width(piece)
+        else:
+            text = re.sub(r"\\[a-z]+\{\}|\\(.)", r"\1", piece)
+            width += _width(r"\mathrm{" + re.sub(r"[^A-Za-z0-9.,;:()]", "x", text) + "}")
+    return width
+
+
+def test_every_table_fits_the_text_width_with_wrapping_columns(docs):
+    """c_1's buffer table (its transmission buffer's record type) overflowed by 217 pt as l columns:
+    now every column wraps (p), the columns with their separation fit the text width, and nothing a
+    line cannot break is wider than its column."""
+    tables = [t for name in ("a_1.tex", "a_2.tex") for t in _longtables((docs / name).read_text(encoding="utf-8"))]
+    assert len(tables) > 10
+    assert r"\begin{tabular}" not in (docs / "a_1.tex").read_text(encoding="utf-8")
+    widest = 0.0
+    for spec, rows in tables:
+        columns = re.findall(r"(\w)\{([\d.]+)\\linewidth\}", spec)
+        assert columns and all(kind == "p" for kind, _ in columns), spec
+        assert spec.count("p{") == len(columns)  # no l, c or r column beside them
+        widths = [float(w) * TEXT_WIDTH for _, w in columns]
+        assert sum(widths) + 12.0 * len(widths) <= TEXT_WIDTH, spec  # \tabcolsep 6 pt each side
+        for row in rows:
+            cells = re.split(r"(?<!\\)&", row)
+            assert len(cells) == len(widths), row
+            for cell, w in zip(cells, widths):
+                for run in _runs(cell):
+                    widest = max(widest, _run_width(run))
+                    assert _run_width(run) <= w + 0.5, (run, w)
+    c1 = next(rows for _, rows in tables if any(r"{}^{T}_{x}c_{1,2}" in r for r in rows))
+    assert any(r"\mathrm{record}" in r for r in c1) and widest > 100
+
+
+def test_the_transmission_buffers_of_a_1_and_a_2_are_connected_when_both_are_read(docs):
+    """spec-doc spec/ reads both agents: ^T_y c_{2,1} of a_2 feeds ^T_x c_{1,2} of a_1 (the link
+    runtime/system.py's compose makes, cross-checked here), in the LaTeX, the HTML, both structure
+    figures and their DOT."""
+    from easpec.harness.loader import load_agent_module
+    system = load_agent_module(ROOT / "spec").AGENT
+    owner = {e.slot: (a.name, e) for a in system.members for e in a.elements}
+    composed = {(owner[ln.producer][1].symbol, owner[ln.producer][1].buffers[ln.producer_buffer],
+                 owner[ln.consumer][1].symbol, owner[ln.consumer][1].buffers[ln.consumer_buffer])
+                for ln in system.links if owner[ln.producer][0] != owner[ln.consumer][0]}
+    assert composed == {("c_2", "^T_y c_{2,1}", "c_1", "^T_x c_{1,2}")}
+    for name in ("a_1.tex", "a_2.tex", "index.html"):
+        assert "not connected" not in (docs / name).read_text(encoding="utf-8"), name
+    a1 = (docs / "a_1.tex").read_text(encoding="utf-8")
+    assert r"${}^{T}_{x}c_{1,2}$ & input from ${}^{T}_{y}c_{2,1}$ of $c_{2}$ in $a_{2}$ &" in a1
+    assert r"${}^{T}_{y}c_{2,1}$ & output to ${}^{T}_{x}c_{1,2}$ of $c_{1}$ in $a_{1}$ &" in \
+        (docs / "a_2.tex").read_text(encoding="utf-8")
+    for agent, (producer, output, consumer, input_) in (("a_1", ("a_2", "^T_y c_{2,1}", "c_1", "^T_x c_{1,2}")),
+                                                        ("a_2", ("c_2", "^T_y c_{2,1}", "a_1", "^T_x c_{1,2}"))):
+        svg = docs / f"{agent}-structure.svg"
+        root = ET.parse(svg).getroot()
+        links = [g for g in root.iter(f"{SVG}g") if g.get("class") == "transmission"]
+        assert len(links) == 1, agent
+        peer_buffers = _nodes(svg, "peer-buffer")
+        assert [t for _, t, _ in peer_buffers] == [output if agent == "a_1" else input_]
+        ours = next(box for _, t, box in _nodes(svg, "buffer") if t in (output, input_))
+        theirs = peer_buffers[0][2]
+        ends = [tuple(map(float, p[1:].split())) for p in re.findall(r"[MC][^MC]*", links[0].find(f"{SVG}path").get("d"))]
+        start, end = ends[0], ends[-1][-2:]
+        # the line runs from the producer's buffer to the consumer's, from the lower edge of the peer's
+        # buffer (the peer is drawn above) to the upper edge of ours, or back
+        lower_edge_of_theirs, upper_edge_of_ours = theirs[1] + theirs[3], ours[1]
+        if agent == "a_1":  # a_2 produces
+            assert (abs(start[1] - lower_edge_of_theirs), abs(end[1] - upper_edge_of_ours)) < (0.01, 0.01)
+        else:
+            assert (abs(start[1] - upper_edge_of_ours), abs(end[1] - lower_edge_of_theirs)) < (0.01, 0.01)
+        assert abs(start[0] - (theirs if agent == "a_1" else ours)[0] - (theirs if agent == "a_1" else ours)[2] / 2) < 0.01
+        dot = (docs / f"{agent}-structure.dot").read_text(encoding="utf-8")
+        if agent == "a_1":
+            assert f'"{producer}: {output}" -> "{input_}";' in dot
+        else:
+            assert f'"{consumer}: {input_}" -> "{output}" [dir=back];' in dot
+
+
+def test_a_transmission_to_an_agent_not_read_says_so():
+    """spec/a1.spec alone: its transmission buffer leads to a_2, which is not among the specs read."""
+    from easpec.docgen import content, latex, structure
+    spec = read([SPEC]).specs[0]
+    agent = spec.agents[0]
+    assert [t.connected for t in agent.transmissions] == [False]
+    tex = latex.agent_tex(spec, agent)
+    assert r"${}^{T}_{x}c_{1,2}$ & input from ${}^{T}_{y}c_{2,1}$ of $c_{2}$ in $a_{2}$ (not among the specs read)" \
+        in tex
+    assert "not connected" not in tex
+    assert not content.formulas(content.agent_blocks(spec, agent)) == []
+    svg = structure.to_svg(agent)
+    assert 'class="transmission"' not in svg and 'class="peer-agent"' not in svg
+
+
+def test_the_task_is_drawn_as_a_state_machine(docs, checked):
+    """track_ball: every state once (the initial one marked), every transition an arc from its source
+    to its target labelled with its condition as a formula; in the LaTeX (PDF) and the HTML (SVG)."""
+    from easpec.docgen import notation as nt
+    task = next(t for a in checked[0].agents for e in a.elements for t in e.tasks)
+    svg = docs / "a_1-c_1-track_ball.svg"
+    root = ET.parse(svg).getroot()
+    states = _nodes(svg, "state")
+    assert sorted(t for _, t, _ in states) == sorted(task.states)
+    groups = {g.find(f"{SVG}title").text: g for g in root.iter(f"{SVG}g") if g.get("class") == "state"}
+    assert [n for n, g in groups.items() if g.get("data-initial") == "true"] == [task.initial]
+    assert _overlapping([box for _, _, box in states]) is None
+    transitions = [g for g in root.iter(f"{SVG}g") if g.get("class") == "transition"]
+    assert [(g.get("data-source"), g.get("data-target")) for g in transitions] == \
+        [(t.source, t.target) for t in task.transitions]
+    spec = read([SPEC]).specs[0]
+    c1 = spec.agents[0].element("c_1")
+    doc_task = c1.tasks[0]
+    labels = []
+    for g, tr in zip(transitions, doc_task.transitions):
+        tex = " ".join(m.get("data-tex") for m in g.iter(f"{SVG}g") if m.get("data-tex"))
+        condition = tr.when if tr.when is not None else dict(next(b for b in c1.behaviours
+                                                                  if b.name == tr.source).conditions)[tr.on]
+        assert nt.escape_name(tr.on) in tex if tr.on else r"\mathrm{when}" in tex
+        first = nt.pieces(condition)[0][0]  # the label is the condition, broken into lines
+        assert first.strip() in tex, (first, tex)
+        labels.append(tuple(float(g.find(f"{SVG}rect").get(k)) for k in ("x", "y", "width", "height")))
+    assert _overlapping(labels + [box for _, _, box in states]) is None
+    tex = (docs / "a_1.tex").read_text(encoding="utf-8")
+    assert re.search(r"\\includegraphics\[[^]]*\]\{a_1-c_1-track_ball\.pdf\}", tex)
+    assert '<img src="a_1-c_1-track_ball.svg"' in (docs / "index.html").read_text(encoding="utf-8")
+    dot = (docs / "a_1-c_1-track_ball.dot").read_text(encoding="utf-8")
+    for tr in task.transitions:
+        assert f'"{tr.source}" -> "{tr.target}"' in dot
+
+
+def test_final_states_and_loops_are_drawn():
+    """A task with a final state (double border) and a transition back to its own state."""
+    from easpec.docgen import document as doc
+    from easpec.docgen import statemachine
+    spec = read([SPEC]).specs[0]
+    agent = spec.agents[0]
+    c1 = agent.element("c_1")
+    task = doc.Task("t", "position", (doc.Transition("position", "position", None, doc.Keyword("true")),
+                                      doc.Transition("position", "pb_eol_sac", "terminal", None)), ("pb_eol_sac",))
+    root = ET.fromstring(statemachine.to_svg(agent, c1, task))
+    states = {g.find(f"{SVG}title").text: g for g in root.iter(f"{SVG}g") if g.get("class") == "state"}
+    assert set(states) == {"position", "pb_eol_sac"}
+    assert states["pb_eol_sac"].get("data-final") == "true" and len(states["pb_eol_sac"].findall(f"{SVG}rect")) == 2
+    assert len(states["position"].findall(f"{SVG}rect")) == 1
+    assert len([g for g in root.iter(f"{SVG}g") if g.get("class") == "transition"]) == 2
+    assert "peripheries=2" in statemachine.to_dot(agent, c1, task)
+
+
+def _cubic_points(d: str, steps: int = 12) -> list[tuple[float, float]]:
+    """Points along an SVG path of M and C commands, as it is drawn."""
+    numbers = [float(v) for v in re.findall(r"-?[\d.]+", d)]
+    start, pieces = numbers[:2], numbers[2:]
+    out = []
+    for k in range(0, len(pieces), 6):
+        (x0, y0), (x1, y1, x2, y2, x3, y3) = start, pieces[k:k + 6]
+        for i in range(steps + 1):
+            t = i / steps
+            a, b, c, e = (1 - t) ** 3, 3 * (1 - t) ** 2 * t, 3 * (1 - t) * t ** 2, t ** 3
+            out.append((a * x0 + b * x1 + c * x2 + e * x3, a * y0 + b * y1 + c * y2 + e * y3))
+        start = [x3, y3]
+    return out
+
+
+def test_state_machine_lines_cross_no_state_and_no_label():
+    """Many transitions over and under a row of four states, forward, back, over two gaps and a
+    loop: no line runs through a state or another transition's label, no two labels overlap."""
+    from easpec.docgen import document as doc
+    from easpec.docgen import statemachine
+    spec = read([SPEC]).specs[0]
+    agent = spec.agents[0]
+    c1 = agent.element("c_1")
+    guard, T = c1.tasks[0].transitions[1].when, doc.Transition
+    task = doc.Task("many", "position", (
+        T("position", "pb_eol_sac", "terminal", None), T("pb_eol_sac", "pb_eol_eih", None, guard),
+        T("pb_eol_eih", "pb_eol_sac", "error", None), T("position", "pb_eol_eih", None, guard),
+        T("pb_eol_eih", "position", None, guard), T("pb_eol_sac", "pb_eol_sac", None, guard),
+        T("pb_eol_eih", "pb_eol_eih_ff", None, guard)), ("pb_eol_eih_ff",))
+    root = ET.fromstring(statemachine.to_svg(agent, c1, task))
+    states = {g.find(f"{SVG}title").text: tuple(float(g.find(f"{SVG}rect").get(k)) for k in ("x", "y", "width", "height"))
+              for g in root.iter(f"{SVG}g") if g.get("class") == "state"}
+    arcs = []
+    for g in (g for g in root.iter(f"{SVG}g") if g.get("class") == "transition"):
+        label = tuple(float(g.find(f"{SVG}rect").get(k)) for k in ("x", "y", "width", "height"))
+        arcs.append((g.get("data-source"), g.get("data-target"), _cubic_points(g.find(f"{SVG}path").get("d")), label))
+    assert len(arcs) == 7 and _overlapping([label for *_, label in arcs] + list(states.values())) is None
+
+    def inside(p, box, margin=0.5):
+        return box[0] + margin < p[0] < box[0] + box[2] - margin and box[1] + margin < p[1] < box[1] + box[3] - margin
+    for n, (source, target, points, _) in enumerate(arcs):
+        for p in points:
+            assert not any(inside(p, box) for name, box in states.items()), (source, target, p)
+            assert not any(inside(p, label) for k, (*_, label) in enumerate(arcs) if k != n), (source, target, p)
+
+
+def _pdf_pages(data: bytes) -> list[tuple[float, float]]:
+    """Width and height of each page of a PDF, from its MediaBoxes."""
+    assert data.startswith(b"%PDF-")
+    boxes = re.findall(rb"/MediaBox\s*\[\s*([\d.]+)\s+([\d.]+)\s+([\d.]+)\s+([\d.]+)\s*\]", data)
+    return [(float(x1) - float(x0), float(y1) - float(y0)) for x0, y0, x1, y1 in boxes]
+
+
+def test_the_latex_includes_its_figures_as_pdf_written_next_to_it(docs):
+    """Every figure of the document is a PDF in the same folder, included with \\includegraphics at
+    no more than the line width and a page's height; a figure of several pages page by page."""
+    for name in ("a_1.tex", "a_2.tex"):
+        tex = (docs / name).read_text(encoding="utf-8")
+        included = re.findall(r"\\includegraphics\[([^]]*)\]\{([^}]+)\}", tex)
+        figures = {f for _, f in included}
+        assert len(figures) == (19 if name == "a_1.tex" else 7)  # structure, task, 17 functions; a_2: structure, 3 + 3
+        for options, file in included:
+            data = (docs / file).read_bytes()
+            pages = _pdf_pages(data)
+            page = int(re.search(r"page=(\d+)", options).group(1)) if "page=" in options else 1
+            assert 1 <= page <= len(pages), (file, options)
+            w, h = pages[page - 1]
+            scale = float(re.search(r"width=([\d.]+)\\linewidth", options).group(1)) * TEXT_WIDTH / w
+            assert scale <= 1.0 + 1e-3 and h * scale <= 0.8 * 550 + 1, (file, options, w, h)
+        for file in figures:  # every page of a multi-page figure is included
+            pages = len(_pdf_pages((docs / file).read_bytes()))
+            assert sorted(int(p) for p in re.findall(r"page=(\d+)\]\{" + re.escape(file), tex)) == \
+                (list(range(1, pages + 1)) if pages > 1 else []), file
+    assert "Figure: \\texttt{a\\_1-structure.svg}" not in (docs / "a_1.tex").read_text(encoding="utf-8")
+
+
+def test_pdf_figures_are_the_same_bytes_each_time():
+    from easpec.docgen import pdf, structure
+    agent = read([SPEC]).specs[0].agents[0]
+    assert pdf.to_pdf(structure.draw(agent)) == pdf.to_pdf(structure.draw(agent))
+    assert b"CreationDate" not in pdf.to_pdf(structure.draw(agent))
+
+
+def _dot_attrs(text: str, name: str) -> list[str]:
+    return re.findall(name + r'="((?:[^"\\]|\\.)*)"', text)
+
+
+def test_dot_texlbl_is_latex_with_single_backslashes(docs):
+    """dot2tex takes texlbl as it stands: \\\\cdot would print a line break and "cdot"."""
+    texlbls = [t for dot in sorted(docs.glob("*.dot")) for t in _dot_attrs(dot.read_text(encoding="utf-8"), "texlbl")]
+    assert len(texlbls) > 500
+    assert any(r"\cdot" in t for t in texlbls) and any(r"\mathrm{aligned}" in t for t in texlbls)
+    for t in texlbls:
+        assert "\\\\" not in t, t
+        assert t.startswith("$") and t.endswith("$")
+        _MATH.parse(t, dpi=72)  # LaTeX that mathtext sets too
+    # labels are spec text, which Graphviz reads with \l and \n as line breaks: doubled there
+    labels = _dot_attrs((docs / "f_c_c_1_3.dot").read_text(encoding="utf-8"), "label")
+    assert any("\\\\" in t for t in labels)
+
+
+def _dot_structure(text: str):
+    """Nodes with their attributes, edges (tail, head, attributes) and rank=same groups of our DOT."""
+    nodes = dict(re.findall(r'^\s*("(?:[^"\\]|\\.)*") \[(.*)\];$', text, re.M))
+    edges = re.findall(r'("(?:[^"\\]|\\.)*") -> ("(?:[^"\\]|\\.)*")(?: \[(.*?)\])?;', text)
+    ranks = [re.findall(r'"(?:[^"\\]|\\.)*"', g) for g in re.findall(r"\{ rank=same; (.*?) \}", text)]
+    return nodes, edges, ranks
+
+
+def test_structure_dot_ranks_elements_by_kind(docs, checked):
+    """The structure figure as Graphviz lays it out: control subsystem above the virtual elements
+    above the real ones (a rank=same subgraph each), their buffers between them; every edge runs
+    downwards (dir=back where data flows up), so dot needs to reverse none and no rank collapses."""
+    for agent in (a for cs in checked for a in cs.agents):
+        text = (docs / f"{agent.symbol.text()}-structure.dot").read_text(encoding="utf-8")
+        nodes, edges, ranks = _dot_structure(text)
+        assert "rankdir=TB" in text
+        by_kind = {kind: {f'"element {e.symbol.text()}"' for e in agent.elements if e.kind.startswith(kind)}
+                   for kind in ("control", "virtual", "real")}
+        for members in by_kind.values():  # each kind of element is one rank, of elements of that kind only
+            assert any(members <= set(r) and {m for m in r if m.startswith('"element ')} == members for r in ranks)
+        group = {m: k for k, r in enumerate(ranks) for m in r}
+        level: dict[str, int] = {}  # the rank dot gives each group: the longest path over the edges
+        for _ in range(len(nodes)):
+            for tail, head, _ in edges:
+                if tail in group and head in group:
+                    level[group[head]] = max(level.get(group[head], 0), level.get(group[tail], 0) + 1)
+        for tail, head, _ in edges:  # all downwards: a cycle would have grown the levels without end
+            assert level.get(group[head], 0) > level.get(group[tail], 0), (tail, head)
+        rank_of = {kind: {level.get(group[m], 0) for m in members} for kind, members in by_kind.items() if members}
+        assert max(rank_of["control"]) < min(rank_of["virtual"])
+        assert max(rank_of["virtual"]) < min(rank_of["real"])
+        for e in agent.elements:  # every buffer a node, inside its element's cluster
+            for b in e.inputs + e.outputs:
+                assert f'"{b.symbol.text().replace(chr(92), chr(92) * 2)}"' in nodes
+
+
+def test_html_has_an_anchor_for_every_function_behaviour_and_task(docs, checked):
+    html = (docs / "index.html").read_text(encoding="utf-8")
+    ids = re.findall(r' id="([^"]+)"', html)
+    assert len(ids) == len(set(ids))
+    for _, f in _definitions(checked):
+        assert _stem(f.symbol) in ids, f.symbol
+    for agent in (a for cs in checked for a in cs.agents):
+        for el in agent.elements:
+            for b in el.behaviours:
+                assert f"behaviour-{agent.symbol.text()}-{_stem(el.symbol)}-{b.name}" in ids
+            for t in el.tasks:
+                assert f"task-{agent.symbol.text()}-{_stem(el.symbol)}-{t.name}" in ids
+    links = re.findall(r'<a href="#([^"]+)"', html)
+    assert links and set(links) <= set(ids)
+    assert "#f_c_e_1_3" in {f"#{x}" for x in links}  # pb_eol_eih's functions link to their sections
+
+
+def test_html_math_is_at_text_size(docs):
+    """Inline formulas are sized in em: the size of the text around them (body, heading, caption)."""
+    html = (docs / "index.html").read_text(encoding="utf-8")
+    svgs = re.findall(r'<svg class="math"[^>]*>', html)
+    assert len(svgs) > 1000
+    for tag in svgs:
+        for attr in ("width", "height"):
+            assert re.search(attr + r'="[\d.]+em"', tag), tag
+        assert re.search(r'vertical-align:-[\d.]+em', tag), tag
+    # 12 pt mathtext = 1 em: a lowercase symbol is about an x-height tall
+    x = re.search(r'<svg class="math" role="img" aria-label="a" width="([\d.]+)em" height="([\d.]+)em"', html)
+    assert x and 0.5 < float(x.group(2)) < 1.0
+
+
+def test_the_predictive_servos_figures_are_banded_with_named_values_as_nodes(docs, checked):
+    """^{c,c}f_{1,5} and ^{c,c}f_{1,6} (the filters: 120-145 wires) are drawn one band per statement:
+    no wire between bands, a named value read by a statement is a node of its band, and each input
+    of a block with three or more names the operation's parameter it feeds."""
+    params = {o.name: [p for p, _ in o.params] for cs in checked for o in cs.operations}
+    slots = {o.slot: o.name for cs in checked for o in cs.operations}
+    banded = []
+    for _, f in _definitions(checked):
+        svg = docs / f"{_stem(f.symbol)}.svg"
+        root = ET.parse(svg).getroot()
+        groups = [g for g in root.iter(f"{SVG}g") if g.get("class", "").startswith("node ")]
+        if not any(g.get("data-band") for g in groups):
+            continue
+        banded.append(f.symbol.text())
+        bands = {int(g.get("data-band")) for g in groups}
+        assert bands == set(range(len(f.statements)))
+        ids = {g.get("data-band"): [] for g in groups}
+        for g in groups:
+            ids[g.get("data-band")].append((g.get("data-kind"), g.find(f"{SVG}title").text))
+        named = {s.slot: s.symbol for s in f.statements if s.kind == "local"}
+        for n, s in enumerate(f.statements):  # what it computes, and the named values it reads as nodes
+            kinds = ids[str(n)]
+            assert sum(k in ("value", "output", "memory-out") for k, _ in kinds) == 1
+            assert sorted(t for k, t in kinds if k == "value-ref") == sorted({named[v] for v in _locals_read(s.value)})
+        ports = [g for g in root.iter(f"{SVG}g") if g.get("class") == "port"]
+        by_block: dict[str, Counter] = {}
+        for g in ports:
+            by_block.setdefault(g.get("data-block"), Counter())[g.get("data-parameter")] += 1
+        calls = Counter(o for s in f.statements for o in _calls(s.value, slots) if len(params[o]) >= 3)
+        assert set(by_block) == set(calls)
+        for op, count in calls.items():
+            assert by_block[op] == Counter({p: count for p in params[op]}), op
+        # the DOT: no node feeds more than 3 wires (the wired figure had a field feeding 7)
+        _, edges, _ = _dot_structure((docs / f"{_stem(f.symbol)}.dot").read_text(encoding="utf-8"))
+        assert max(Counter(t for t, _, _ in edges).values()) <= 3
+        pages = _pdf_pages((docs / f"{_stem(f.symbol)}.pdf").read_bytes())
+        assert len(pages) > 1 and all(h <= 0.8 * 550 * max(1.0, w / TEXT_WIDTH) + 150 for w, h in pages)
+    assert sorted(banded) == ["^{c,c}f_{1,5}", "^{c,c}f_{1,6}"]
+
+
+def _locals_read(ir):
+    if isinstance(ir, model.Ref) and ir.space == "local":
+        yield ir.slot
+    for c in getattr(ir, "args", ()) + getattr(ir, "items", ()):
+        yield from _locals_read(c)
+    for name in ("obj", "value", "default"):
+        if hasattr(ir, name) and not isinstance(getattr(ir, name), str):
+            yield from _locals_read(getattr(ir, name))
+
+
+def _calls(ir, slots):
+    """The operations an IR expression calls, by name."""
+    if isinstance(ir, model.Op) and ir.function in slots:
+        yield slots[ir.function]
+    for c in getattr(ir, "args", ()) + getattr(ir, "items", ()):
+        yield from _calls(c, slots)
+    for name in ("obj", "value", "default"):
+        if hasattr(ir, name) and not isinstance(getattr(ir, name), str):
+            yield from _calls(getattr(ir, name), slots)
+
+
+def test_docgen_functions_stay_small():
+    """No function of docgen above radon's complexity 30 (as tests/test_complexity.py for the glue)."""
+    from radon.complexity import cc_visit
+    from radon.visitors import Function
+    blocks = [(path.name, b) for path in sorted((ROOT / "docgen").glob("*.py")) if path.name != "pygments_lexer.py"
+              for b in cc_visit(path.read_text(encoding="utf-8")) if isinstance(b, Function)]
+    assert len(blocks) > 100
+    over = [f"{name}:{b.lineno} {b.fullname} ({b.complexity})" for name, b in blocks if b.complexity > 30]
+    assert not over, over
+
+
+def test_docs_documents_md_counts_what_spec_doc_writes(docs, checked):
+    """docs/documents.md's numbers are those of the documents (no "ten figures" where there are 17)."""
+    from easpec.docgen import dataflow
+    text = re.sub(r"\s+", " ", (ROOT / "docs" / "documents.md").read_text(encoding="utf-8"))
+    a1 = [f for el, f in _definitions(checked[:1])]
+    assert f"{len(a1)} for $a_1$" in text
+    assert f"more than {dataflow.BANDED_EDGES} wires" in text
+    spec = read([SPEC]).specs[0]
+    c1 = spec.agents[0].element("c_1")
+    wires = [len(dataflow.build(f, c1).edges) for f in c1.functions if f.sym.spec in ("^{c,c}f_{1,5}", "^{c,c}f_{1,6}")]
+    assert f"{wires[0]} and {wires[1]} wires" in text
+    for name in re.findall(r"`([\w-]+\.(?:svg|tex))`", text):  # the files it names are written
+        assert (docs / name).exists(), name
