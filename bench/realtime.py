@@ -43,9 +43,11 @@ from stats import Table, summary  # noqa: E402
 SEC = "6 real time"
 
 
-def _one_run(behaviour: str, duration_s: float, render_process: bool | None, alone: bool = False) -> dict:
+def _one_run(behaviour: str, duration_s: float, render_process: bool | None, alone: bool = False,
+             native: bool = False) -> dict:
     """One closed-loop run in this process (the child's work): of the spec folder (every agent,
-    as ``spec-run spec/``) or, ``alone``, of the paper's spec file alone (as the loop by hand)."""
+    as ``spec-run spec/``) or, ``alone``, of the paper's spec file alone (as the loop by hand);
+    ``native``: with the steps the C++ target covers computed in C++ (``spec-run --native``)."""
     import resource
 
     from easpec.harness.experiment import RunOptions, run_experiment
@@ -56,7 +58,11 @@ def _one_run(behaviour: str, duration_s: float, render_process: bool | None, alo
     world = the_paper.world()
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     c0 = time.process_time()
-    extra = {} if render_process is None else {"render_process": render_process}
+    extra: dict = {} if render_process is None else {"render_process": render_process}
+    if native:
+        from easpec.harness.native import build_native
+
+        extra["native"] = build_native(the_paper.spec if alone else the_paper.spec_folder)
     result = run_experiment(module, RunOptions(behaviour=behaviour, duration_s=duration_s, world=world, **extra))
     cpu = time.process_time() - c0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the render process, exited with the world
@@ -71,6 +77,8 @@ def _one_run(behaviour: str, duration_s: float, render_process: bool | None, alo
 #: same agent alone, among the behaviours'
 BY_HAND = "by hand"
 ALONE = "generated, alone"
+#: the generated loop of the spec folder with the C++ steps (spec-run --native), paper.toml's behaviour
+NATIVE = "generated, --native"
 
 
 def _hand_run(duration_s: float) -> dict:
@@ -82,7 +90,7 @@ def closed_loop_runs(behaviours: tuple, duration_s: float, reps: int, render_pro
     """``reps`` runs of each behaviour (and, ``by_hand``, of the hand-written loop and of the
     generated one of the same agent alone, keys :data:`BY_HAND`, :data:`ALONE`), each in a fresh
     process, interleaved."""
-    order = tuple(behaviours) + ((BY_HAND, ALONE) if by_hand else ())
+    order = tuple(behaviours) + ((BY_HAND, ALONE, NATIVE) if by_hand else ())
     runs: dict[str, list] = {b: [] for b in order}
     for rep in range(reps):
         for b in (order if rep % 2 == 0 else order[::-1]):
@@ -176,9 +184,11 @@ def bench_realtime(cfg, module, rec, table: Table) -> dict:
         runs = {b: [_one_run(b, cfg.loop_duration_s, None)] for b in behaviours}
         runs[BY_HAND] = [_hand_run(cfg.loop_duration_s)]
         runs[ALONE] = [_one_run(paper.load().behaviour, cfg.loop_duration_s, None, alone=True)]
+        runs[NATIVE] = [_one_run(paper.load().behaviour, cfg.loop_duration_s, None, native=True)]
     else:
         runs = closed_loop_runs(behaviours, cfg.loop_duration_s, cfg.loop_reps, by_hand=True)
     hand_runs, alone_runs = runs.pop(BY_HAND), runs.pop(ALONE)
+    native_runs = runs.pop(NATIVE)
     for b, rs in runs.items():
         sim = [r["duration_s"] for r in rs]
         rtf = summary([r["realtime_factor"] for r in rs])
@@ -203,6 +213,7 @@ def bench_realtime(cfg, module, rec, table: Table) -> dict:
             table.add(SEC, f"{b} wall per simulated second: {k}", f"{split[k]['median']:.1f} ms",
                       f"{split[k]['min']:.1f}-{split[k]['max']:.1f}")
     _table_by_hand(res, hand_runs, alone_runs, table)
+    _table_native(res, native_runs, table)
     if rec is not None:
         micro = microbenchmarks(module, rec, cfg.step_reps * 5)
         res["microbenchmarks"] = {k: {"min_s": t, "per_simulated_s": n, "ms_per_simulated_s": 1e3 * t * n}
@@ -214,6 +225,17 @@ def bench_realtime(cfg, module, rec, table: Table) -> dict:
         table.add(SEC, "control step generated / hand-written (ratio of minima)", f"{g / h:.2f}", "", "<= 1.1",
                   g / h <= 1.1)
     return res
+
+
+def _table_native(res: dict, rs: list[dict], table: Table) -> None:
+    """The spec folder's loop with the C++ steps (spec-run --native), as its Python twin is given."""
+    b = paper.load().behaviour
+    rtf = summary([r["realtime_factor"] for r in rs])
+    cpu = summary([1e3 * r["cpu_s"] / r["duration_s"] for r in rs])
+    res["native"] = {"behaviour": b, "realtime_factor": rtf, "cpu_ms_per_s": cpu, "runs": rs}
+    table.add(SEC, f"{b} --native (the C++ target's steps), real-time factor", f"{rtf['median']:.2f}x",
+              f"{rtf['q1']:.2f}-{rtf['q3']:.2f} | {rtf['min']:.2f}-{rtf['max']:.2f}", ">= 10x", rtf["median"] >= 10)
+    table.add(SEC, f"{b} --native: CPU per simulated second, simulating process", f"{cpu['median']:.0f} ms", "")
 
 
 def _table_by_hand(res: dict, rs: list[dict], alone: list[dict], table: Table) -> None:
@@ -257,6 +279,8 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps(_hand_run(a["duration_s"])))
         elif a["behaviour"] == ALONE:
             print(json.dumps(_one_run(paper.load().behaviour, a["duration_s"], a.get("render_process"), alone=True)))
+        elif a["behaviour"] == NATIVE:
+            print(json.dumps(_one_run(paper.load().behaviour, a["duration_s"], a.get("render_process"), native=True)))
         else:
             print(json.dumps(_one_run(a["behaviour"], a["duration_s"], a.get("render_process"))))
         return 0
