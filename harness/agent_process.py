@@ -29,7 +29,17 @@ from easpec.runtime.agent import (
 from easpec.runtime.primitives import freeze
 from easpec.runtime.values import Record
 
-from .processes import PROCESS_KEY_ENV, fingerprint, read_secret, require_zenoh, transferable, zenoh_config
+from .processes import (
+    AUTHENTICATED,
+    PROCESS_KEY_ENV,
+    ProcessError,
+    fingerprint,
+    read_secret,
+    require_zenoh,
+    secure_endpoints,
+    transferable,
+    zenoh_config,
+)
 
 #: how many instants back an element's memory and outputs are kept (a step asked again, a link)
 KEPT_INSTANTS = 4
@@ -306,6 +316,23 @@ def _process_key(args: argparse.Namespace) -> bytes:
     return wire.process_key(read_secret(Path(args.run_secret_file)), args.name)
 
 
+def _endpoints(args: argparse.Namespace) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """--zenoh-listen and --zenoh-connect as the process uses them: tcp/ taken as tls/ unless
+    --insecure-transport, a Unix socket as it is (the world's private one: its folder is its
+    owner's only); a TLS link needs --zenoh-config (its certificates)."""
+    private = ("unixsock-stream",)
+    listen = secure_endpoints(args.listen, args.insecure_transport, private)
+    connect = secure_endpoints(args.connect, args.insecure_transport, private)
+    if not listen and not connect:
+        raise ProcessError("give the world process's endpoint: --zenoh-connect ENDPOINT (or --zenoh-listen)")
+    tls = [ep for ep in listen + connect if ep.partition("/")[0] in AUTHENTICATED]
+    if tls and args.zenoh_config is None:
+        raise ProcessError(f"{', '.join(tls)}: a TLS link needs this process's certificates: --zenoh-config FILE "
+                           f"(docs/processes.md, 'Running agents on other machines'), or --insecure-transport "
+                           f"for plain tcp/")
+    return listen, connect
+
+
 def _times_ok(times: Any, inputs: Mapping[str, Any]) -> bool:
     """Input times as Scheduler.step_times gives them: InputTime fields, in order, each."""
     if type(times) is not tuple:
@@ -348,14 +375,18 @@ Run elements of an agent for a world process (spec-run --processes), over Zenoh.
 starts these processes itself; start one by hand, e.g. on another machine, for a process
 spec-run was told is remote (--remote-process NAME):
 
-  machine A:  spec-run spec/ -b pb_eol_eih --processes receptors --zenoh-listen tcp/192.168.1.5:7447 \\
+  machine A:  spec-run spec/ -b pb_eol_eih --processes receptors --zenoh-config world.json5 \\
                 --zenoh-key easpec/lab --remote-process a_1-r_1_2 --run-secret-file run.secret
-  machine B:  spec-agent spec/ --name a_1-r_1_2 --zenoh-key easpec/lab --zenoh-connect tcp/192.168.1.5:7447 \\
-                --run-secret-file run.secret
+  machine B:  spec-agent spec/ --name a_1-r_1_2 --zenoh-key easpec/lab --zenoh-connect tls/192.168.1.5:7447 \\
+                --zenoh-config agent.json5 --run-secret-file run.secret
 
-Every message is sealed with a key of the run (HMAC-SHA256): spec-run writes a fresh secret into
+The link is TLS with mutual authentication (tcp/ is taken as tls/; plain TCP only with
+--insecure-transport): world.json5 and agent.json5 give each end its certificate, signed by an
+authority of yours (docs/processes.md: how to make them with openssl, what to copy to B). Every
+message is sealed with a key of the run (HMAC-SHA256): spec-run writes a fresh secret into
 --run-secret-file (readable by its owner only) unless the file holds one; copy it to machine B.
-A process spawned by spec-run gets its own key in its environment (EASPEC_PROCESS_KEY).
+A process spawned by spec-run gets its own key in its environment (EASPEC_PROCESS_KEY), and the
+run's certificate for it in --zenoh-config.
 
 PATH is the same spec (or generated module) the world process runs: it is checked by a
 fingerprint of the agent's structure. The process exits when the run ends, and when the world
@@ -383,6 +414,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--run-secret-file", metavar="FILE",
                    help="the run's secret (spec-run --run-secret-file), for a process started by hand; a process "
                         "spawned by spec-run gets its key in EASPEC_PROCESS_KEY")
+    p.add_argument("--zenoh-config", metavar="FILE",
+                   help="a Zenoh configuration file (JSON5) with the TLS certificates of this process "
+                        "(transport.link.tls: root_ca_certificate, connect_certificate, connect_private_key, "
+                        "enable_mtls; docs/processes.md); a process spawned by spec-run gets the run's")
+    p.add_argument("--insecure-transport", action="store_true",
+                   help="let tcp/ endpoints stay plain TCP (no authentication, nothing hidden; else tcp/ is "
+                        "taken as tls/)")
     p.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.parent_pid is not None and hasattr(os, "SCHED_BATCH"):
@@ -412,8 +450,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"spec-agent: error: {exc}", file=sys.stderr)
         return 1
     try:
+        listen, connect = _endpoints(args)
+    except ProcessError as exc:
+        print(f"spec-agent: error: {exc}", file=sys.stderr)
+        return 2
+    if args.insecure_transport and not args.parent_pid:
+        plain = [ep for ep in listen + connect if ep.partition("/")[0] not in AUTHENTICATED + ("unixsock-stream",)]
+        if plain:
+            print(f"spec-agent: warning: --insecure-transport: {', '.join(plain)} authenticate no one and hide "
+                  f"nothing (the messages are still sealed)", file=sys.stderr)
+    try:
         zenoh = require_zenoh()
-        session = zenoh.open(zenoh_config(args.listen, args.connect))
+        session = zenoh.open(zenoh_config(listen, connect, args.zenoh_config))
     except Exception as exc:
         print(f"spec-agent: error: cannot open a Zenoh session ({exc})", file=sys.stderr)
         return 1

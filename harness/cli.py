@@ -128,10 +128,19 @@ def _parser() -> argparse.ArgumentParser:
                    help="pace simulated time to the wall clock (for agents run against something live; "
                         "warns when the run falls behind it)")
     g.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
-                   help="Zenoh endpoint the world process listens on (default tcp/127.0.0.1 on a free port; "
-                        "tcp/0.0.0.0:7447 lets other machines join)")
+                   help="Zenoh endpoint the world process listens on, e.g. tls/192.168.1.5:7447 (default: a Unix "
+                        "socket in the run's private folder; with --remote-process tls/127.0.0.1 on a free port); "
+                        "tcp/ is taken as tls/: TLS with mutual authentication, certificates made for the run "
+                        "unless --zenoh-config gives yours")
     g.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
-                   help="Zenoh endpoint the world process connects to (a process that listens)")
+                   help="Zenoh endpoint the world process connects to (a process that listens); tcp/ as tls/")
+    g.add_argument("--zenoh-config", metavar="FILE",
+                   help="a Zenoh configuration file (JSON5) of yours, for the world process and the processes it "
+                        "starts: your TLS certificates (transport.link.tls), for a run across machines "
+                        "(docs/processes.md)")
+    g.add_argument("--insecure-transport", action="store_true",
+                   help="let tcp/ (and other unauthenticated) endpoints stay plain: anyone who reaches them can read "
+                        "the run's buffers and join it (its messages are still sealed); warned about")
     g.add_argument("--zenoh-key", metavar="PREFIX", help="key-expression prefix of the run (default easpec/<random>); "
                    "spec-agent --zenoh-key must give the same")
     g.add_argument("--remote-process", action="append", default=[], metavar="NAME",
@@ -401,7 +410,9 @@ def _process_options(p: argparse.ArgumentParser, args: argparse.Namespace):
     if args.processes is None:
         used = [o for o, v in (("--zenoh-listen", args.zenoh_listen), ("--zenoh-connect", args.zenoh_connect),
                                ("--zenoh-key", args.zenoh_key), ("--remote-process", args.remote_process),
-                               ("--kill-process", args.kill_process), ("--run-secret-file", args.run_secret_file)) if v]
+                               ("--kill-process", args.kill_process), ("--run-secret-file", args.run_secret_file),
+                               ("--zenoh-config", args.zenoh_config),
+                               ("--insecure-transport", args.insecure_transport)) if v]
         if used:
             p.error(f"{', '.join(used)} need --processes")
     else:
@@ -423,10 +434,16 @@ def _process_options(p: argparse.ArgumentParser, args: argparse.Namespace):
         except ProcessError as exc:
             print(f"spec-run: error: {exc}", file=sys.stderr)
             return 1
+        if args.zenoh_config is not None and not Path(args.zenoh_config).is_file():
+            p.error(f"--zenoh-config {args.zenoh_config}: no such file")
+        if args.insecure_transport:  # said before the run, even with --quiet (and in metrics.json)
+            print("spec-run: warning: --insecure-transport: tcp/ endpoints stay plain TCP: whoever reaches them can "
+                  "read every buffer of the run and join its key space (its messages are still sealed)",
+                  file=sys.stderr)
         processes = ProcessOptions(args.path, args.agent, args.processes, tuple(args.zenoh_listen),
                                    tuple(args.zenoh_connect), args.zenoh_key, tuple(args.remote_process),
                                    args.process_timeout, args.startup_timeout, tuple(args.allow_library), tuple(kills),
-                                   args.run_secret_file)
+                                   args.run_secret_file, args.zenoh_config, args.insecure_transport)
     return processes
 
 
@@ -576,6 +593,14 @@ def _processes_lines(pm: dict) -> list[str]:
               f"{lost['time_s']:.3f} s: {lost['reason']}" for lost in pm["lost"]]
     if pm["rejected_messages"]:
         lines.append(f"  rejected messages: {pm['rejected_messages']}")
+    t = pm.get("transport") or {}
+    if t.get("tls"):
+        lines.append("  transport: TLS" + (", mutual authentication" if t.get("mutual_authentication") else
+                                           ", the world's certificate only") + f"; credentials {t['credentials']}"
+                     + (f"; access control {t['access_control']}" if t.get("access_control") else ""))
+    elif t.get("private_socket") and not t.get("plain"):
+        lines.append("  transport: the run's private Unix socket (its folder is its owner's only)")
+    lines += [f"  warning: {w}" for w in pm.get("warnings", ())]
     return lines
 
 

@@ -637,6 +637,7 @@ class _Run:
                   for name, (el, _, _) in zip(self.recorder.names, self.recorder.where) if el in idle]
         if self.options.video_frames and self.steps.film is None:
             found.append("--video: no camera runs under this behaviour: no frame to film")
+        found += (metrics.get("processes") or {}).get("warnings", [])  # (an insecure transport, say)
         for lost in (metrics.get("processes") or {}).get("lost", ()):
             found.append(f"process {lost['process']} ({', '.join(lost['elements'])}) was lost at {lost['time_s']:.3f} s: "
                          f"{lost['reason']}; its elements did not step after that")

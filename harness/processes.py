@@ -21,9 +21,14 @@ process computes it again from the memory it had then).
 Transport: Zenoh publisher/subscriber pairs in peer mode, no router (express, reliable; steps on
 ``PREFIX/PROCESS/steps``, results on ``PREFIX/PROCESS/results``, both taken from channels on the
 main threads, so that no Python callback waits for the GIL; the low-latency transport, messages
-over 60 kB in fragments), and a query (``PREFIX/PROCESS/step``) for the handshake and the end.
-The world process listens on an endpoint (a Unix socket by default, TCP for processes started by
-hand), every process connects to it; multicast scouting is off. A process whose liveliness token goes
+over 32 kB in fragments), and a query (``PREFIX/PROCESS/step``) for the handshake and the end.
+The world process listens on an endpoint, every process connects to it; multicast scouting is off.
+By default a Unix socket in the run's private folder (0700); any TCP link is TLS with mutual
+authentication (tcp/ is taken as tls/; plain only with --insecure-transport), on credentials made
+for the run (:class:`RunCredentials`: a CA, a certificate for the world and for each spawned
+process, removed once they have joined) with access control by their names
+(:func:`access_control`: each process to its own keys), or on the user's own Zenoh configuration
+(--zenoh-config: their certificates, for processes started by hand on other machines). A process whose liveliness token goes
 (killed, crashed, its machine gone) or that does not answer within the timeout (hung) is *lost*:
 its elements stop stepping, their outputs age, consumers' ``within`` limits make them treat the
 data as missing, the real effectors hold their last command, and metrics.json names the lost
@@ -39,6 +44,7 @@ import hashlib
 import json
 import os
 import secrets
+import shutil
 import signal
 import socket
 import subprocess
@@ -97,7 +103,7 @@ class ProcessOptions:
     source: str
     agent: str | None = None
     mode: str = "agents"
-    listen: tuple[str, ...] = ()  # default: tcp/127.0.0.1 on a free port
+    listen: tuple[str, ...] = ()  # default: the run's private Unix socket (remote processes: tls/127.0.0.1, a free port)
     connect: tuple[str, ...] = ()
     key: str | None = None  # key-expression prefix; default easpec/<random>
     remote: tuple[str, ...] = ()
@@ -108,6 +114,12 @@ class ProcessOptions:
     #: the file of the run's secret (hex; written fresh when it does not exist): for processes
     #: started by hand, which read it with spec-agent --run-secret-file; None: a fresh secret in memory
     secret_file: str | None = None
+    #: a Zenoh configuration file of the user's (their TLS certificates, for a run across machines),
+    #: the base of the world's configuration and of every spawned process's; None: TLS credentials
+    #: made for the run whenever a link is TCP
+    zenoh_config: str | None = None
+    #: let tcp/ endpoints stay plain TCP (no authentication, nothing hidden): said in a warning
+    insecure: bool = False
 
 
 @dataclass(frozen=True)
@@ -194,21 +206,248 @@ def fingerprint(agent: AgentDefinition) -> str:
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:32]
 
 
-def zenoh_config(listen: tuple[str, ...] | list[str] = (), connect: tuple[str, ...] | list[str] = ()):
+def zenoh_config(listen: tuple[str, ...] | list[str] = (), connect: tuple[str, ...] | list[str] = (),
+                 base: str | Path | None = None, tls: Mapping[str, Any] | None = None,
+                 access: Mapping[str, Any] | None = None):
     """A peer-mode Zenoh configuration on explicit endpoints: no router, no multicast scouting,
     and the low-latency transport (no batching pipeline and its thread between a put and the
     socket: measured here, 40 % less CPU per exchange), which needs QoS off and carries no message
     over 64 KiB: larger ones go as :func:`wire.fragments`. A peer configured otherwise still
-    connects (the transport then falls back to Zenoh's usual one)."""
+    connects (the transport then falls back to Zenoh's usual one). ``base``: a Zenoh configuration
+    file (--zenoh-config: the user's TLS certificates, or the one the run made for a spawned
+    process) these settings go over; ``tls``: ``transport/link/tls`` settings (the run's
+    credentials, :meth:`RunCredentials.tls`); ``access``: an ``access_control`` section
+    (:func:`access_control`)."""
     zenoh = require_zenoh()
-    config = zenoh.Config()
+    config = zenoh.Config.from_file(str(base)) if base is not None else zenoh.Config()
     config.insert_json5("mode", '"peer"')
     config.insert_json5("scouting/multicast/enabled", "false")
     config.insert_json5("transport/unicast/lowlatency", "true")
     config.insert_json5("transport/unicast/qos/enabled", "false")
     config.insert_json5("listen/endpoints", json.dumps(list(listen)))
     config.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    for k, v in (tls or {}).items():
+        config.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
+    if access is not None:
+        config.insert_json5("access_control", json.dumps(access))
     return config
+
+
+#: the link protocols that authenticate both ends (Zenoh's TLS, with mutual authentication):
+#: the only ones a run uses without --insecure-transport, but for the run's private Unix socket
+AUTHENTICATED = ("tls",)
+
+
+def secure_endpoints(endpoints: tuple[str, ...] | list[str], insecure: bool = False,
+                     private: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """``endpoints`` as the run uses them: ``tcp/`` taken as ``tls/`` (Zenoh's TLS over the same
+    TCP port), ``tls/`` as it is; any other link (udp, ws, a Unix socket not in ``private``)
+    refused, unless ``insecure``: then every endpoint stays as given."""
+    out = []
+    for ep in endpoints:
+        proto, sep, address = ep.partition("/")
+        if not sep or not address:
+            raise ProcessError(f"{ep!r} is not a Zenoh endpoint: PROTOCOL/ADDRESS, e.g. tls/192.168.1.5:7447")
+        if insecure or proto in AUTHENTICATED or proto in private:
+            out.append(ep)
+        elif proto == "tcp":
+            out.append(f"tls/{address}")
+        else:
+            raise ProcessError(f"{ep}: a {proto} link authenticates no one; give a tls/ (or tcp/, taken as tls/) "
+                               f"endpoint, or --insecure-transport to use it anyway")
+    return tuple(out)
+
+
+def _endpoint_host(endpoint: str) -> str | None:
+    """The host of ``PROTO/HOST:PORT`` (IPv6 without its brackets), None for a Unix socket."""
+    proto, _, address = endpoint.partition("/")
+    if proto.startswith("unix"):
+        return None
+    address = address.split("#", 1)[0].split("?", 1)[0]
+    host = address.rpartition(":")[0] if ":" in address else address
+    return host[1:-1] if host.startswith("[") and host.endswith("]") else host or None
+
+
+#: how long the certificates made for a run are valid: from 5 minutes before it starts (clocks
+#: apart) to this after; only joining needs them, a link made then outlives them
+CREDENTIALS_LIFETIME_S = 3600.0
+#: the common name of the world process's certificate made for a run (a process's is its name)
+WORLD_NAME = "easpec-world"
+
+
+class RunCredentials:
+    """TLS credentials made for one run (docs/processes.md): a certificate authority whose private
+    key never leaves memory (it signs the run's certificates, then is dropped), and a certificate
+    and private key for the world process (common name :data:`WORLD_NAME`, for TLS server and
+    client, its names the hosts it listens on and loopback) and for each process it spawns (its
+    name, client only: a process cannot pose as the world), short-lived, in ``folder`` (made
+    owner-only, 0700; every file 0600), with a Zenoh configuration file per process that points at
+    its own (spawned processes get it with ``spec-agent --zenoh-config``). :meth:`remove` deletes
+    it all."""
+
+    def __init__(self, folder: Path, processes: list[str] | tuple[str, ...], hosts: list[str] | tuple[str, ...] = (),
+                 lifetime_s: float = CREDENTIALS_LIFETIME_S) -> None:
+        try:
+            import datetime
+            import ipaddress
+
+            from cryptography import x509
+            from cryptography.hazmat.primitives import hashes, serialization
+            from cryptography.hazmat.primitives.asymmetric import ec
+            from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
+        except ImportError as exc:
+            raise CryptographyMissing(f"TLS between the processes needs the cryptography package, to make the run's "
+                                      f"certificates: {install_hint('processes')} ({exc})") from None
+        self.folder = Path(folder)
+        self.folder.mkdir(mode=0o700)
+        os.chmod(self.folder, 0o700)  # (whatever the umask)
+        now = datetime.datetime.now(datetime.timezone.utc)
+        self.not_after = now + datetime.timedelta(seconds=lifetime_s)
+
+        def name(cn: str):
+            return x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, cn)])
+
+        def usage(ca: bool):
+            return x509.KeyUsage(digital_signature=not ca, content_commitment=False, key_encipherment=False,
+                                 data_encipherment=False, key_agreement=False, key_cert_sign=ca, crl_sign=ca,
+                                 encipher_only=False, decipher_only=False)
+
+        def certificate(subject, key, issuer, signer, ca: bool = False, server: bool = False, sans=()):
+            b = (x509.CertificateBuilder().subject_name(subject).issuer_name(issuer).public_key(key.public_key())
+                 .serial_number(x509.random_serial_number())
+                 .not_valid_before(now - datetime.timedelta(minutes=5)).not_valid_after(self.not_after)
+                 .add_extension(x509.BasicConstraints(ca=ca, path_length=0 if ca else None), critical=True)
+                 .add_extension(usage(ca), critical=True)
+                 .add_extension(x509.SubjectKeyIdentifier.from_public_key(key.public_key()), critical=False))
+            if not ca:
+                b = b.add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.CLIENT_AUTH] + (
+                    [ExtendedKeyUsageOID.SERVER_AUTH] if server else [])), critical=False)
+                b = b.add_extension(x509.AuthorityKeyIdentifier.from_issuer_public_key(signer.public_key()),
+                                    critical=False)
+            if sans:
+                b = b.add_extension(x509.SubjectAlternativeName(list(sans)), critical=False)
+            return b.sign(signer, hashes.SHA256())
+
+        def write(stem: str, data: bytes) -> str:
+            path = self.folder / stem
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+            return str(path)
+
+        def pair(stem: str, cn: str, server: bool = False, sans=()) -> tuple[str, str]:
+            key = ec.generate_private_key(ec.SECP256R1())
+            cert = certificate(name(cn), key, ca_cert.subject, ca_key, server=server, sans=sans)
+            return (write(f"{stem}.key", key.private_bytes(serialization.Encoding.PEM,
+                                                           serialization.PrivateFormat.PKCS8,
+                                                           serialization.NoEncryption())),
+                    write(f"{stem}.pem", cert.public_bytes(serialization.Encoding.PEM)))
+
+        ca_key = ec.generate_private_key(ec.SECP256R1())
+        ca_name = name(f"easpec run {secrets.token_hex(4)}")
+        ca_cert = certificate(ca_name, ca_key, ca_name, ca_key, ca=True)
+        self.ca = write("ca.pem", ca_cert.public_bytes(serialization.Encoding.PEM))
+        names: list[x509.GeneralName] = []
+        for host in ("127.0.0.1", "::1", "localhost", *hosts):
+            entry: x509.GeneralName
+            try:
+                entry = x509.IPAddress(ipaddress.ip_address(host))
+            except ValueError:
+                entry = x509.DNSName(host)
+            if entry not in names:
+                names.append(entry)
+        self.world = pair("world", WORLD_NAME, server=True, sans=names)
+        self.configs: dict[str, str] = {}
+        for process in processes:
+            key, cert = pair(process, process)
+            self.configs[process] = write(f"{process}.json5", json.dumps({"transport": {"link": {"tls": {
+                "root_ca_certificate": self.ca, "enable_mtls": True,
+                "connect_private_key": key, "connect_certificate": cert}}}}, indent=2).encode())
+        # (ca_key, never written, goes with this frame: no certificate of this run can be made any more)
+
+    def tls(self) -> dict[str, Any]:
+        """The world process's ``transport/link/tls`` settings: mutual authentication, its own
+        certificate on both sides of a link."""
+        key, cert = self.world
+        return {"root_ca_certificate": self.ca, "enable_mtls": True, "listen_private_key": key,
+                "listen_certificate": cert, "connect_private_key": key, "connect_certificate": cert}
+
+    def remove(self) -> None:
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+
+@dataclass(frozen=True)
+class _UserConfig:
+    """A Zenoh configuration file of the user's (--zenoh-config), and what the run reads of it:
+    its endpoints (taken when none is given on the command line), its TLS settings, and whether it
+    has an access control of its own."""
+
+    path: Path
+    listen: tuple[str, ...]
+    connect: tuple[str, ...]
+    tls: Mapping[str, Any]
+    access_control: bool
+
+    @classmethod
+    def read(cls, zenoh, path: str) -> "_UserConfig":
+        where = Path(path).expanduser().resolve()
+        try:
+            config = zenoh.Config.from_file(str(where))
+        except Exception as exc:
+            raise ProcessError(f"--zenoh-config {path}: {exc}") from None
+
+        def value(key: str) -> Any:
+            try:
+                return json.loads(config.get_json(key))
+            except Exception:  # (not set)
+                return None
+
+        def endpoints(key: str) -> tuple[str, ...]:
+            v = value(key)
+            return tuple(v) if isinstance(v, list) and all(isinstance(e, str) for e in v) else ()
+        tls = {k: value(f"transport/link/tls/{k}") for k in ("root_ca_certificate", "enable_mtls",
+                                                               "listen_certificate", "connect_certificate")}
+        return cls(where, endpoints("listen/endpoints"), endpoints("connect/endpoints"),
+                   {k: v for k, v in tls.items() if v is not None}, value("access_control/enabled") is True)
+
+
+class CryptographyMissing(ProcessError, MissingExtra):
+    """The cryptography package (the run's TLS certificates) is not installed."""
+
+
+def access_control(key: str, processes: list[str] | tuple[str, ...]) -> dict:
+    """The world process's Zenoh ``access_control`` for a run whose processes hold certificates
+    with their names as common names (:class:`RunCredentials`): everything denied but, for each
+    process, its own channels under the run's key prefix — from it: its results, its replies,
+    its subscription to its steps, its queryable, its liveliness token and its watch of the
+    world's; to it: its steps, the queries for it, the world's subscription to its results and
+    liveliness, and the world's token. A process cannot speak on, nor hear, another's keys, nor
+    any key outside the run's."""
+    rules, subjects, policies = [], [], []
+    world_alive = f"{key}/world/alive"
+    for i, name in enumerate(processes):
+        own = f"{key}/{name}"
+        allowed = [
+            ("ingress", ["put"], [f"{own}/results"]),
+            ("ingress", ["reply", "declare_queryable"], [f"{own}/step"]),
+            ("ingress", ["declare_subscriber"], [f"{own}/steps"]),
+            ("ingress", ["liveliness_token"], [f"{own}/alive"]),
+            ("ingress", ["declare_liveliness_subscriber"], [world_alive]),
+            ("egress", ["put"], [f"{own}/steps"]),
+            ("egress", ["query"], [f"{own}/step"]),
+            ("egress", ["declare_subscriber"], [f"{own}/results"]),
+            ("egress", ["declare_liveliness_subscriber"], [f"{own}/alive"]),
+            ("egress", ["liveliness_token"], [world_alive]),
+        ]
+        ids = []
+        for j, (flow, messages, keys) in enumerate(allowed):
+            ids.append(f"p{i}r{j}")
+            rules.append({"id": ids[-1], "permission": "allow", "flows": [flow], "messages": messages,
+                          "key_exprs": keys})
+        subjects.append({"id": f"p{i}", "cert_common_names": [name]})
+        policies.append({"id": f"p{i}", "rules": ids, "subjects": [f"p{i}"]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
+            "policies": policies}
 
 
 def local_endpoint(folder: str | Path) -> str | None:
@@ -279,11 +518,27 @@ class ProcessCluster:
         self.options = options
         self.agent = agent
         self.key = options.key or f"easpec/{secrets.token_hex(6)}"
+        # the links: TLS with mutual authentication for anything but the run's private Unix socket
+        # (tcp/ is taken as tls/), unless --insecure-transport; the user's Zenoh configuration
+        # (--zenoh-config: their certificates) or credentials made for the run (start)
+        self._user = _UserConfig.read(self.zenoh, options.zenoh_config) if options.zenoh_config else None
+        listen = secure_endpoints(options.listen or (self._user.listen if self._user else ()), options.insecure)
+        self.connect = secure_endpoints(options.connect or (self._user.connect if self._user else ()),
+                                        options.insecure)
         self._tmp = tempfile.TemporaryDirectory(prefix="easpec-processes-")
         # by default a Unix socket: every process is spawned here (one started by hand, remote,
-        # needs an endpoint it can reach: TCP, given with --zenoh-listen or a free loopback port)
+        # needs an endpoint it can reach: TLS, given with --zenoh-listen or a free loopback port)
         local = None if options.remote else local_endpoint(self._tmp.name)
-        self.listen = options.listen or ((local,) if local else (free_endpoint(),))
+        self._private = (local,) if local and not listen else ()  # its folder is the owner's only (0700)
+        self.listen = listen or self._private or (self._free_endpoint(),)
+        self.credentials: RunCredentials | None = None  # made in start, when a link is TLS
+        self._access: dict | None = None  # the access control of the world's session (with credentials)
+        self._access_note: str | None = None
+        try:
+            self._check_transport()
+        except ProcessError:
+            self._tmp.cleanup()
+            raise
         self.session: Any = None
         self.remotes: dict[str, _Remote] = {}
         self.host_of: dict[str, _Remote] = {}  # element slot -> its process
@@ -315,6 +570,56 @@ class ProcessCluster:
         self.cpu_s: float | None = None  # the world process's CPU time over the run (all its threads)
         self._plan: Any = None  # the run's plan (the scheduler's): what each step reads, from which producer
 
+    def _free_endpoint(self) -> str:
+        return secure_endpoints((free_endpoint(),), self.options.insecure)[0]
+
+    def _tls_links(self) -> list[str]:
+        return [ep for ep in self.listen + self.connect if ep.partition("/")[0] in AUTHENTICATED]
+
+    def _check_transport(self) -> None:
+        """TLS links need certificates: the user's (--zenoh-config, which must give them), or made
+        for the run, which only processes spawned here can be given: one started by hand needs the
+        user's."""
+        if not self._tls_links():
+            return
+        if self._user is not None:
+            if not self._user.tls.get("root_ca_certificate"):
+                raise ProcessError(f"--zenoh-config {self._user.path}: no transport.link.tls.root_ca_certificate: the "
+                                   f"run's links ({', '.join(self._tls_links())}) are TLS and need the certificates "
+                                   f"of your configuration (docs/processes.md, 'Running agents on other machines'); "
+                                   f"or --insecure-transport for plain tcp/")
+            return
+        if self.options.remote:
+            raise ProcessError(f"process {', '.join(self.options.remote)} is started by hand: its TLS link to the run "
+                               f"needs certificates of yours, which it holds too: give --zenoh-config FILE here and to "
+                               f"its spec-agent (docs/processes.md, 'Running agents on other machines'), or "
+                               f"--insecure-transport for plain tcp/")
+
+    def _make_credentials(self, groups: list[ProcessGroup]) -> None:
+        """The run's TLS credentials, when a link is TLS and the user gave none: a certificate
+        for the world and for each process spawned here, in the run's private folder; and access
+        control by their common names."""
+        if not self._tls_links() or self._user is not None:
+            return
+        hosts = [h for h in map(_endpoint_host, self.listen) if h and h not in ("0.0.0.0", "::")]
+        names = [g.name for g in groups]
+        self.credentials = RunCredentials(Path(self._tmp.name) / "tls", names, hosts)
+        self._access = access_control(self.key, names)
+
+    def _zenoh_config(self):
+        """The world's Zenoh configuration: on the user's, or with the run's credentials and
+        access control (left out, and said, if this eclipse-zenoh refuses it)."""
+        base = self._user.path if self._user is not None else None
+        tls = self.credentials.tls() if self.credentials is not None else None
+        if self._access is not None:
+            try:
+                return zenoh_config(self.listen, self.connect, base, tls, self._access)
+            except Exception as exc:  # an eclipse-zenoh without these access-control messages
+                self._access = None
+                self._access_note = (f"no access control: this eclipse-zenoh refuses the run's ({exc}); TLS with "
+                                     f"mutual authentication and the seals remain")
+        return zenoh_config(self.listen, self.connect, base, tls)
+
     # ---- starting ----
     def start(self, scheduler, overrides: Mapping[str, Mapping[str, Any]] | None = None) -> None:
         """Plan, spawn, hand over: after this every remote element steps in its process.
@@ -323,12 +628,16 @@ class ProcessCluster:
         idle = {slot for slot, v in scheduler.elements.items() if v.idle}
         groups = plan_processes(self.agent, idle, self.options.mode)
         self._check(groups, overrides or {})
+        self._groups = groups
         self._secret = self._run_secret()
+        self._make_credentials(groups)
         self._open_session()
         for g in groups:
             self._connect(g)
         for r in self.remotes.values():
             self._handshake(r)
+        if self.credentials is not None:  # every process has joined: its keys are of no more use
+            self.credentials.remove()
         for slot in self.host_of:
             scheduler.delegate_steps(slot, self._make_step)
         scheduler.add_before_compute(self._prefetch)
@@ -374,13 +683,16 @@ class ProcessCluster:
         """The world's Zenoh session, listening where the processes join it, and its liveliness."""
         for attempt in range(3):
             try:
-                self.session = self.zenoh.open(zenoh_config(self.listen, self.options.connect))
+                self.session = self.zenoh.open(self._zenoh_config())
                 break
             except Exception as exc:  # the free port was taken meanwhile (or no Unix socket): a TCP port, unless given
-                if self.options.listen or attempt == 2:
+                if self.options.listen or (self._user is not None and self._user.listen) or attempt == 2:
                     raise ProcessError(f"cannot open a Zenoh session listening on {', '.join(self.listen)}: "
                                        f"{exc}") from None
-                self.listen = (free_endpoint(),)
+                self._private = ()
+                self.listen = (self._free_endpoint(),)
+                if self.credentials is None:  # (from the private socket to a TLS port)
+                    self._make_credentials(self._groups)
         self._token = self.session.liveliness().declare_token(f"{self.key}/world/alive")
 
     def _connect(self, g: ProcessGroup) -> None:
@@ -426,6 +738,13 @@ class ProcessCluster:
                "--key", self.key, "--parent-pid", str(os.getpid())]
         for ep in self.listen:
             cmd += ["--zenoh-connect", _loopback(ep)]
+        # its Zenoh configuration: the run's credentials for it (its own certificate), or the user's
+        config = self.credentials.configs.get(r.group.name) if self.credentials is not None else \
+            self._user.path if self._user is not None else None
+        if config is not None:
+            cmd += ["--zenoh-config", str(config)]
+        if self.options.insecure:
+            cmd += ["--insecure-transport"]
         if self.options.agent:
             cmd += ["--agent", self.options.agent]
         if self.world is not None:
@@ -946,6 +1265,47 @@ class ProcessCluster:
                 self.session = None
             self._tmp.cleanup()
 
+    def transport(self) -> dict:
+        """metrics.json "processes.transport": how the links are protected. ``tls``: every link
+        but the private socket is TLS; ``mutual_authentication``: both ends of each show a
+        certificate of the run's authority (or, with --zenoh-config, whether its enable_mtls is
+        on); ``credentials``: made for the run (removed once every process joined) or the user's
+        file; ``access_control``: each process limited to its own keys under the run's prefix;
+        ``plain``: the endpoints that authenticate no one (--insecure-transport)."""
+        links = self.listen + self.connect
+        plain = [ep for ep in links if ep.partition("/")[0] not in AUTHENTICATED and ep not in self._private]
+        tls = bool(self._tls_links())
+        mutual: bool | None = None
+        credentials: str | None = None
+        access: str | None = None
+        if self.credentials is not None:
+            mutual, credentials = True, "made for this run (a CA, a certificate for the world and for each process)"
+            access = "per process: its own keys under the run's prefix, by its certificate's name" \
+                if self._access is not None else self._access_note
+        elif self._user is not None:
+            mutual, credentials = (bool(self._user.tls.get("enable_mtls")) if tls else None), \
+                f"--zenoh-config {self._user.path}"
+            access = f"the access_control of {self._user.path}" if self._user.access_control else None
+        return {"protocols": sorted({ep.partition("/")[0] for ep in links}), "tls": tls and not plain,
+                "mutual_authentication": mutual, "credentials": credentials, "access_control": access,
+                "private_socket": list(self._private), "plain": plain, "insecure_transport": self.options.insecure}
+
+    def transport_warnings(self, transport: Mapping[str, Any] | None = None) -> list[str]:
+        """What leaves the run's links less protected than by default (metrics.json
+        "processes.warnings", and spec-run's console)."""
+        t = self.transport() if transport is None else transport
+        found = []
+        if t["plain"]:
+            found.append(f"--insecure-transport: {', '.join(t['plain'])} authenticate no one and hide nothing: whoever "
+                         f"reaches them can read every buffer of the run and join its key space (a forged or replayed "
+                         f"message is still dropped: the seals); use tls/ endpoints")
+        elif self.options.insecure:
+            found.append("--insecure-transport changes nothing in this run: no link is plain")
+        if t["tls"] and t["mutual_authentication"] is False:
+            found.append(f"{t['credentials']}: TLS without mutual authentication (enable_mtls is off): any peer that "
+                         f"trusts the world's certificate can join the run's key space")
+        return found
+
     def summary(self) -> dict:
         """metrics.json "processes": the processes, the lost ones, the messages rejected, and
         the latency measured over Zenoh (round trip; remote compute; their difference, the
@@ -963,8 +1323,10 @@ class ProcessCluster:
                           "compute_ms": _stats(r.computes), "transport_ms": _stats(transport),
                           "wait_ms": _stats(r.waits), "waited_s": round(sum(r.waits), 3),
                           "lost": r.lost, "reported": r.stats})
+        link = self.transport()
         return {"mode": self.options.mode, "wire_version": wire.VERSION, "key": self.key,
-                "endpoints": list(self.listen), "timeout_s": self.options.timeout_s, "processes": procs,
+                "endpoints": list(self.listen), "connect": list(self.connect), "transport": link,
+                "warnings": self.transport_warnings(link), "timeout_s": self.options.timeout_s, "processes": procs,
                 "lost": list(self.lost), "rejected_messages": self.rejected, "rejections": list(self.rejections),
                 "world_cpu_s": None if self.cpu_s is None else round(self.cpu_s, 3),
                 "processes_cpu_s": round(sum(r.stats.get("cpu_s", 0.0) for r in self.remotes.values()

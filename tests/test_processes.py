@@ -353,7 +353,13 @@ zenoh = pytest.importorskip("zenoh")
 
 from easpec.harness.experiment import RunOptions, run_experiment  # noqa: E402
 from easpec.harness.faults import FaultPlan  # noqa: E402
-from easpec.harness.processes import PROCESS_KEY_ENV, ProcessOptions, free_endpoint, zenoh_config  # noqa: E402
+from easpec.harness.processes import (  # noqa: E402
+    PROCESS_KEY_ENV,
+    ProcessOptions,
+    RunCredentials,
+    free_endpoint,
+    zenoh_config,
+)
 
 
 def _traces_equal(a: dict, b: dict) -> list[str]:
@@ -407,12 +413,16 @@ class _Rogue:
 
 
 def test_a_run_in_processes_gives_the_single_process_trace_bit_for_bit_despite_foreign_replies(single_run):
+    """A foreign peer on the run's key space — one the world connects to over plain TCP (allowed
+    only by --insecure-transport: on TLS it could not join, tested below), as a peer on the run's
+    own Unix socket could: the seals alone keep it from driving anything."""
     key = f"easpec/test{os.getpid()}"
     rogue = _Rogue(key, "a_1-r_1_2")
     try:
         split = run_experiment(a_1, RunOptions(
             "pb_eol_eih", duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
-            processes=ProcessOptions(GENERATED, mode="receptors", key=key, connect=(rogue.endpoint,))))
+            processes=ProcessOptions(GENERATED, mode="receptors", key=key, connect=(rogue.endpoint,),
+                                     insecure=True)))
     finally:
         rogue.close()
     assert not _traces_equal(single_run.trace, split.trace)
@@ -494,14 +504,17 @@ def test_killed_receptor_and_control_processes_make_their_consumers_hold_through
     assert m["status"] == "completed" and len(r.trace["time"]) == 100
 
 
-def test_spec_agent_survives_garbage_on_its_key_and_reports_it():
-    """A process started by hand (spec-agent, as on another machine) gets garbage and foreign
-    requests on its key space, rejects and counts them, then still serves and ends on FINISH."""
-    endpoint = free_endpoint()
-    session = zenoh.open(zenoh_config([endpoint], []))
+def test_spec_agent_survives_garbage_on_its_key_and_reports_it(tmp_path):
+    """A process started by hand (spec-agent, as on another machine: over TLS, its certificate in
+    its --zenoh-config) gets garbage and foreign requests on its key space, rejects and counts
+    them, then still serves and ends on FINISH."""
+    endpoint = free_endpoint().replace("tcp/", "tls/")
+    credentials = RunCredentials(tmp_path / "tls", ["a_1"])
+    session = zenoh.open(zenoh_config([endpoint], [], tls=credentials.tls()))
     key = f"easpec/agent{os.getpid()}"
     child = subprocess.Popen([sys.executable, "-m", "easpec.harness.agent_process", GENERATED, "--name", "a_1",
-                              "--zenoh-key", key, "--zenoh-connect", endpoint], stderr=subprocess.PIPE,
+                              "--zenoh-key", key, "--zenoh-connect", endpoint,
+                              "--zenoh-config", credentials.configs["a_1"]], stderr=subprocess.PIPE,
                              env={**os.environ, PROCESS_KEY_ENV: KEY.hex()})
     try:
         init = _init_bytes()
@@ -637,6 +650,9 @@ def test_steps_that_read_their_inputs_times_compute_in_processes_what_they_compu
     (["--processes", "--kill-process", "a_1"], "--kill-process expects NAME:T"),
     (["--processes", "--process-timeout", "0"], "must be positive"),
     (["--processes", "nodes"], "invalid choice: 'nodes'"),
+    (["--insecure-transport"], "--insecure-transport need --processes"),
+    (["--zenoh-config", "z.json5"], "--zenoh-config need --processes"),
+    (["--processes", "--zenoh-config", "no-such.json5"], "--zenoh-config no-such.json5: no such file"),
 ])
 def test_process_options_are_checked_before_the_run(capsys, args, says):
     from easpec.harness.cli import main
@@ -664,13 +680,255 @@ def test_a_process_that_cannot_start_is_a_clear_error_with_its_stderr():
     assert "process a_1 exited with status 1 before it was ready" in text and "no-such.spec" in text
 
 
-def test_a_run_over_tcp_gives_the_single_process_trace_bit_for_bit(single_run):
-    """Over TCP on loopback (the link a run across machines uses) the camera images cross in
-    fragments that fit the link's batches: no process lost, the single-process trace bit for bit."""
+def test_a_run_over_plain_tcp_gives_the_single_process_trace_bit_for_bit_and_warns(single_run):
+    """Over plain TCP on loopback (--insecure-transport) the camera images cross in fragments
+    that fit the link's batches: no process lost, the single-process trace bit for bit; the
+    processes' entry of metrics.json says the link is plain, and warns."""
     split = run_experiment(a_1, RunOptions(
         "pb_eol_eih", duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
-        processes=ProcessOptions(GENERATED, mode="receptors", listen=(free_endpoint(),))))
+        processes=ProcessOptions(GENERATED, mode="receptors", listen=(free_endpoint(),), insecure=True)))
     p = split.metrics["processes"]
     assert p["endpoints"][0].startswith("tcp/127.0.0.1:") and not p["lost"], p["lost"]
     assert not _traces_equal(single_run.trace, split.trace)
-    assert split.metrics["warnings"] == []
+    assert p["transport"]["plain"] == p["endpoints"] and not p["transport"]["tls"]
+    assert len(p["warnings"]) == 1 and "--insecure-transport" in p["warnings"][0]
+
+
+# ---- the transport: TLS with mutual authentication, access control ------------------------
+def _spy_credentials(monkeypatch, copy) -> list[tuple]:
+    """The credentials the run makes: (folder, mode of the folder, {file: mode}) as made, and a
+    copy of the files in ``copy`` (the run removes its own once every process has joined)."""
+    import shutil
+
+    from easpec.harness import processes
+
+    made = []
+    make = processes.RunCredentials.__init__
+
+    def spy(self, *args, **kwargs):
+        make(self, *args, **kwargs)
+        made.append((self.folder, self.folder.stat().st_mode & 0o777,
+                     {f.name: f.stat().st_mode & 0o777 for f in self.folder.iterdir()}))
+        shutil.copytree(self.folder, copy)
+    monkeypatch.setattr(processes.RunCredentials, "__init__", spy)
+    return made
+
+
+def test_a_run_over_tls_gives_the_single_process_trace_and_its_credentials_are_private_and_removed(
+        single_run, monkeypatch, tmp_path):
+    """--zenoh-listen tcp/127.0.0.1:PORT is taken as tls/: TLS with mutual authentication, on
+    certificates made for the run (a CA whose key is never written, one for the world and one for
+    each process, short-lived, owner-only, removed once every process has joined and the run's
+    folder at its end); the trace is the single-process one bit for bit."""
+    from cryptography import x509
+
+    made = _spy_credentials(monkeypatch, tmp_path / "copy")
+    split = run_experiment(a_1, RunOptions(
+        "pb_eol_eih", duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
+        processes=ProcessOptions(GENERATED, mode="receptors", listen=(free_endpoint(),), timeout_s=10.0)))
+    p = split.metrics["processes"]
+    assert p["endpoints"][0].startswith("tls/127.0.0.1:") and not p["lost"], p["lost"]
+    assert not _traces_equal(single_run.trace, split.trace)
+    t = p["transport"]
+    assert t["protocols"] == ["tls"] and t["tls"] and t["mutual_authentication"] is True and not t["plain"]
+    assert t["credentials"].startswith("made for this run") and t["access_control"].startswith("per process")
+    assert p["warnings"] == [] and split.metrics["warnings"] == [] and p["rejected_messages"] == 0
+    assert len(made) == 1
+    folder, mode, files = made[0]
+    assert mode == 0o700 and set(files.values()) == {0o600}
+    assert set(files) == {"ca.pem", "world.key", "world.pem"} | {f"{n}.{e}" for n in ("a_1", "a_1-r_1_2")
+                                                                 for e in ("key", "pem", "json5")}
+    world = x509.load_pem_x509_certificate((tmp_path / "copy" / "world.pem").read_bytes())
+    assert (world.not_valid_after_utc - world.not_valid_before_utc).total_seconds() <= 3600 + 300
+    process = x509.load_pem_x509_certificate((tmp_path / "copy" / "a_1.pem").read_bytes())
+    assert process.subject.rfc4514_string() == "CN=a_1"
+    assert not folder.exists() and not folder.parent.exists()  # (the run's private folder, gone at its end)
+
+
+class _Intruders:
+    """Peers that try the run's TLS endpoint while it runs (an observer of the run: opened once
+    every process has joined): one holding a certificate of another authority, named like a
+    process of the run; one over plain TCP; and one holding the genuine certificate of process
+    a_1 (copied before the run removed it), which access control limits to a_1's own keys. Each
+    subscribes and publishes forged results; what reaches whom is counted."""
+
+    def __init__(self, key: str, endpoint: str, foreign: RunCredentials, copy) -> None:
+        self.key, self.endpoint, self.foreign, self.copy = key, endpoint, foreign, copy
+        self.published = False
+        self.peers: dict[str, int] = {}
+        self.sessions: dict = {}
+
+    def start(self, scheduler, world) -> None:
+        f = self.foreign
+        tls_foreign = {"root_ca_certificate": f.ca, "enable_mtls": True,
+                       "connect_private_key": str(f.folder / "a_1-r_1_2.key"),
+                       "connect_certificate": str(f.folder / "a_1-r_1_2.pem")}
+        tls_a_1 = {"root_ca_certificate": str(self.copy / "ca.pem"), "enable_mtls": True,
+                   "connect_private_key": str(self.copy / "a_1.key"), "connect_certificate": str(self.copy / "a_1.pem")}
+        plain = self.endpoint.replace("tls/", "tcp/")
+        self.sessions = {"foreign": zenoh.open(zenoh_config([], [self.endpoint], tls=tls_foreign)),
+                         "plain": zenoh.open(zenoh_config([], [plain])),
+                         "a_1": zenoh.open(zenoh_config([], [self.endpoint], tls=tls_a_1))}
+        ring = zenoh.handlers.RingChannel
+        self.subscribers = {(name, what): s.declare_subscriber(f"{self.key}/{what}", ring(16))
+                            for name, s in self.sessions.items()
+                            for what in ("**", "a_1/steps", "a_1-r_1_2/steps")}
+        self.publishers = {(name, what): s.declare_publisher(f"{self.key}/{what}/results")
+                           for name, s in self.sessions.items() for what in ("a_1", "a_1-r_1_2")}
+        deadline = time.monotonic() + 10  # a_1's holder joins (it has the world's subscription to a_1's results)
+        while time.monotonic() < deadline and not (self.publishers["a_1", "a_1"].matching_status.matching
+                                                   and self.publishers["a_1", "a_1-r_1_2"] is not None):
+            time.sleep(0.02)
+        self._count_peers()
+
+    def _count_peers(self) -> None:
+        for name, s in self.sessions.items():
+            self.peers[name] = max(self.peers.get(name, 0), len(list(s.info.peers_zid())))
+
+    def sample(self, scheduler, world, row) -> None:
+        if not self.published and world.time >= 0.3:
+            self.published = True
+            for (name, _), p in self.publishers.items():
+                for _ in range(3):
+                    p.put(f"forged by {name}".encode())
+            self._count_peers()
+
+    def finish(self, scheduler, world) -> None:
+        self._count_peers()
+        self.received = {}
+        for (name, what), sub in self.subscribers.items():
+            n = 0
+            while (sample := sub.try_recv()) is not None:
+                n += sample.payload.to_bytes() != f"forged by {name}".encode()  # (its own, delivered locally)
+            self.received[name, what] = n
+
+    def close(self) -> None:
+        for s in self.sessions.values():
+            s.close()
+
+
+def test_a_peer_without_the_run_s_certificate_gets_nothing_and_a_process_s_reaches_only_its_keys(
+        single_run, monkeypatch, tmp_path):
+    """A peer with a certificate of another authority (named like a process of the run) and one
+    over plain TCP cannot connect: they receive nothing and what they publish reaches no one.
+    One with a_1's own certificate joins, but access control limits it to a_1's keys: it hears
+    a_1's steps, not r_{1,2}'s; its forged results for a_1 reach the world (and are rejected by
+    their seals, counted), those for r_{1,2} do not. The run completes with the single-process
+    trace, bit for bit."""
+    copy = tmp_path / "copy"
+    foreign = RunCredentials(tmp_path / "foreign", ["a_1-r_1_2"])  # another authority's
+    _spy_credentials(monkeypatch, copy)
+    endpoint = free_endpoint().replace("tcp/", "tls/")
+    key = f"easpec/tls{os.getpid()}"
+    intruders = _Intruders(key, endpoint, foreign, copy)
+    try:
+        split = run_experiment(a_1, RunOptions(
+            "pb_eol_eih", duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
+            processes=ProcessOptions(GENERATED, mode="receptors", key=key, listen=(endpoint,), timeout_s=10.0)),
+            observers=[intruders])
+    finally:
+        intruders.close()
+    assert intruders.published
+    assert intruders.peers == {"foreign": 0, "plain": 0, "a_1": 1}
+    got = intruders.received
+    assert all(n == 0 for (name, _), n in got.items() if name != "a_1"), got
+    assert got["a_1", "a_1/steps"] > 0 and got["a_1", "a_1-r_1_2/steps"] == 0, got
+    p = split.metrics["processes"]
+    assert p["rejected_messages"] == 3 and not p["lost"]  # a_1's holder's forged results for a_1, no more
+    assert not _traces_equal(single_run.trace, split.trace)
+
+
+def test_transport_that_authenticates_no_one_is_refused_unless_insecure(tmp_path):
+    from easpec.harness.processes import ProcessCluster, ProcessError, secure_endpoints
+
+    assert secure_endpoints(("tcp/127.0.0.1:7447", "tls/[::1]:7447")) == ("tls/127.0.0.1:7447", "tls/[::1]:7447")
+    assert secure_endpoints(("tcp/127.0.0.1:7447",), insecure=True) == ("tcp/127.0.0.1:7447",)
+    for ep in ("udp/127.0.0.1:7447", "ws/127.0.0.1:7447", f"unixsock-stream/{tmp_path}/s"):
+        with pytest.raises(ProcessError, match="authenticates no one"):
+            ProcessCluster(ProcessOptions(GENERATED, listen=(ep,)), a_1.AGENT)
+    with pytest.raises(ProcessError, match="started by hand: its TLS link to the run needs certificates of yours, "
+                                           "which it holds too: give --zenoh-config FILE"):
+        ProcessCluster(ProcessOptions(GENERATED, remote=("a_1-r_1_2",), secret_file=str(tmp_path / "s")), a_1.AGENT)
+    plain = tmp_path / "plain.json5"
+    plain.write_text("{}")
+    with pytest.raises(ProcessError, match="no transport.link.tls.root_ca_certificate"):
+        ProcessCluster(ProcessOptions(GENERATED, listen=("tls/127.0.0.1:7447",), zenoh_config=str(plain)), a_1.AGENT)
+    out = subprocess.run([sys.executable, "-m", "easpec.harness.agent_process", GENERATED, "--name", "a_1",
+                          "--zenoh-key", "k", "--zenoh-connect", "tcp/127.0.0.1:7447"], capture_output=True, text=True,
+                         env={**os.environ, PROCESS_KEY_ENV: KEY.hex()}, timeout=120)
+    assert out.returncode == 2 and "tls/127.0.0.1:7447: a TLS link needs this process's certificates" in out.stderr
+
+
+def test_insecure_transport_warns_in_the_console_and_in_metrics(tmp_path, capsys):
+    from easpec.harness.cli import main
+
+    endpoint = free_endpoint()
+    code = main([GENERATED, "-b", "pb_eol_eih", "--processes", "--zenoh-listen", endpoint, "--insecure-transport",
+                 "--duration", "0.3", "--settle", "0.1", "--process-timeout", "10", "--out", str(tmp_path),
+                 "--no-plot", "--quiet"])
+    assert code == 0
+    assert "spec-run: warning: --insecure-transport: tcp/ endpoints stay plain TCP" in capsys.readouterr().err
+    p = json.loads((tmp_path / "metrics.json").read_text())["processes"]
+    assert p["endpoints"] == [endpoint] and p["transport"]["plain"] == [endpoint] and not p["transport"]["tls"]
+    assert len(p["warnings"]) == 1 and p["warnings"][0].startswith(f"--insecure-transport: {endpoint} authenticate")
+
+
+def _recipe(folder, endpoint: str, key: str) -> tuple[str, str]:
+    """docs/processes.md's recipe for two machines ("Running agents on other machines"), as it is
+    written there, on this machine: its openssl commands run in ``folder`` (with 127.0.0.1 for the
+    world's address), its world.json5 and agent.json5 written there (their paths, endpoint and key
+    prefix this test's). The configuration files' paths."""
+    import re
+
+    text = (ROOT / "docs" / "processes.md").read_text()
+    section = text[text.index("## Running agents on other machines"):]
+    blocks = re.findall(r"```(sh|json5)\n(.*?)```", section, re.S)
+    commands = next(body for kind, body in blocks if kind == "sh" and "openssl req -x509" in body)
+    subprocess.run(["bash", "-e", "-c", commands.replace("IP:192.168.1.5", "IP:127.0.0.1")], cwd=folder, check=True,
+                   capture_output=True)
+    paths = []
+    for name in ("world.json5", "agent.json5"):
+        body = next(body for kind, body in blocks if kind == "json5" and f"// {name}" in body)
+        body = body.replace("/home/lab/tls/", f"{folder}/").replace("tls/192.168.1.5:7447", endpoint)
+        path = folder / name
+        path.write_text(body.replace("easpec/lab", key))
+        paths.append(str(path))
+    return paths[0], paths[1]
+
+
+@pytest.mark.skipif(not os.path.exists("/usr/bin/openssl") and not os.path.exists("/bin/openssl"),
+                    reason="no openssl command")
+def test_the_two_machine_recipe_over_tls_with_the_user_s_certificates(single_run, tmp_path):
+    """docs/processes.md's recipe, as written there, on one machine: certificates made with its
+    openssl commands, the world with --zenoh-config world.json5 (its listening endpoint, its
+    certificates, an access control by their names) waiting for a_1-r_1_2, a spec-agent started
+    by hand with --zenoh-config agent.json5: the single-process trace bit for bit, over TLS with
+    mutual authentication."""
+    folder = tmp_path / "tls"
+    folder.mkdir(mode=0o700)
+    endpoint = free_endpoint().replace("tcp/", "tls/")
+    key = f"easpec/lab{os.getpid()}"
+    world_config, agent_config = _recipe(folder, endpoint, key)
+    secret = tmp_path / "run.secret"
+    from easpec.harness.processes import load_or_make_secret
+    load_or_make_secret(secret)
+    agent = subprocess.Popen([sys.executable, "-m", "easpec.harness.agent_process", GENERATED, "--name", "a_1-r_1_2",
+                              "--zenoh-key", key, "--zenoh-connect", endpoint, "--zenoh-config", agent_config,
+                              "--run-secret-file", str(secret)], stderr=subprocess.PIPE)
+    try:
+        split = run_experiment(a_1, RunOptions(
+            "pb_eol_eih", duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
+            processes=ProcessOptions(GENERATED, mode="receptors", key=key, remote=("a_1-r_1_2",),
+                                     secret_file=str(secret), zenoh_config=world_config, timeout_s=10.0)))
+        assert agent.wait(timeout=30) == 0, agent.stderr.read().decode()
+    finally:
+        if agent.poll() is None:
+            agent.kill()
+        agent.wait()
+    p = split.metrics["processes"]
+    assert p["endpoints"] == [endpoint] and not p["lost"] and p["rejected_messages"] == 0
+    t = p["transport"]
+    assert t["tls"] and t["mutual_authentication"] is True and t["credentials"] == f"--zenoh-config {world_config}"
+    assert t["access_control"] == f"the access_control of {world_config}" and p["warnings"] == []
+    assert [q["spawned"] for q in p["processes"]] == [True, False]
+    assert not _traces_equal(single_run.trace, split.trace)
