@@ -1,0 +1,56 @@
+"""README.md against what it describes, so that none of it goes stale: its spec excerpt is in the
+spec, its links lead to files, the suite duration it quotes is the one scripts/test.sh says, its
+length stays a README's, and its performance table names figures the benchmark measures."""
+from __future__ import annotations
+
+import re
+
+from conftest import ROOT
+
+README = (ROOT / "README.md").read_text(encoding="utf-8")
+
+
+def _spaces(text: str) -> str:
+    return " ".join(text.split())
+
+
+def test_the_spec_excerpt_is_in_the_spec():
+    """Each line of the excerpt is a line of spec/a1.spec (an abridged one: up to its "...")."""
+    excerpt = README.split("```\n", 2)[1]
+    spec = _spaces((ROOT / "spec" / "a1.spec").read_text(encoding="utf-8"))
+    lines = [ln.split("%")[0] for ln in excerpt.splitlines() if ln.strip() and ln.strip() != "}"]
+    assert len(lines) >= 4
+    for line in lines:
+        quoted = _spaces(line.split("...")[0].rstrip(", "))
+        assert quoted in spec, f"README quotes a line that is not in spec/a1.spec: {quoted!r}"
+
+
+def test_every_link_leads_to_a_file():
+    for target in re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", README):
+        if "://" in target:
+            continue
+        assert (ROOT / target).exists(), f"README links to {target}, which is not there"
+
+
+def test_the_suite_duration_is_the_one_the_test_script_says():
+    said = re.search(r"test suite \(~(\d+) min", README)
+    script = re.search(r"about (\d+) minutes", (ROOT / "scripts" / "test.sh").read_text(encoding="utf-8"))
+    assert said and script and said.group(1) == script.group(1)
+
+
+def test_it_stays_short():
+    assert len(README.splitlines()) <= 150
+
+
+def test_the_performance_figures_are_those_the_benchmark_measures():
+    """Each row of the performance table names a figure bench/ reports (so a figure is taken, not
+    remembered), and says whether its target is met."""
+    section = README.split("## Performance", 1)[1].split("\n## ", 1)[0]
+    rows = [ln for ln in section.splitlines() if ln.startswith("| ") and "---" not in ln][1:]
+    assert rows
+    bench = "\n".join(p.read_text(encoding="utf-8") for p in (ROOT / "bench").glob("*.py"))
+    for row in rows:
+        assert re.search(r"met|missed", row), f"a performance row without its verdict: {row}"
+    for measure in ("real-time factor", "by hand", "control step", "--native", "--processes"):
+        assert measure in section, measure
+        assert measure.strip("-") in bench, f"bench/ does not measure {measure!r}"
