@@ -272,16 +272,22 @@ def build(root: Path | None = None) -> Path:
     target = module_path(tc, root)
     if target.is_file():
         return target
+    return _built(tc, root, target, keys(tc)["bindings"], HERE / "bindings.cpp", "the native module")
+
+
+def _built(tc: Toolchain, root: Path, target: Path, key: str, source: Path, what: str) -> Path:
+    """``target`` linked from nanobind's core, the model reader and ``source`` (its object keyed
+    ``key``), each object compiled unless the cache has it; one build at a time per cache."""
     with _locked(root):
         if target.is_file():
             return target
-        _say(f"building the native module with {tc.cxx_version} (cache {root}) ...")
+        _say(f"building {what} with {tc.cxx_version} (cache {root}) ...")
         start = time.perf_counter()
         k = keys(tc)
         nb_src = tc.nanobind / "src" / "nb_combined.cpp"
         objects = [_object(tc, root, k["nanobind"], nb_src, NANOBIND_FLAGS, "[1/3]"),
                    _object(tc, root, k["model_io"], HERE / "model_io.cpp", (), "[2/3]"),
-                   _object(tc, root, k["bindings"], HERE / "bindings.cpp", (), "[3/3]")]
+                   _object(tc, root, key, source, (), "[3/3]")]
         _link(tc, objects, target)
         _say(f"built {target} in {time.perf_counter() - start:.1f} s")
     return target
@@ -303,15 +309,4 @@ def build_generated(source: Path, module: str, root: Path | None = None) -> Path
         (module + tc.ext_suffix)
     if target.is_file():
         return target
-    with _locked(root):
-        if target.is_file():
-            return target
-        _say(f"building {source.name} with {tc.cxx_version} (cache {root}) ...")
-        start = time.perf_counter()
-        nb_src = tc.nanobind / "src" / "nb_combined.cpp"
-        objects = [_object(tc, root, k["nanobind"], nb_src, NANOBIND_FLAGS, "[1/3]"),
-                   _object(tc, root, k["model_io"], HERE / "model_io.cpp", (), "[2/3]"),
-                   _object(tc, root, own, source, (), "[3/3]")]
-        _link(tc, objects, target)
-        _say(f"built {target} in {time.perf_counter() - start:.1f} s")
-    return target
+    return _built(tc, root, target, own, source, source.name)
