@@ -54,3 +54,20 @@ def test_the_performance_figures_are_those_the_benchmark_measures():
     for measure in ("real-time factor", "by hand", "control step", "--native", "--processes"):
         assert measure in section, measure
         assert measure.strip("-") in bench, f"bench/ does not measure {measure!r}"
+
+
+def test_the_diagnostic_example_of_the_usage_guide_is_what_the_checker_says(tmp_path, monkeypatch):
+    """docs/usage.md shows the checker's output for spec/a1.spec with one ^{-1} left out: it must
+    be that output, to the character (a stale example quotes lines the spec no longer has)."""
+    from easpec.compiler.diagnostics import render_text
+    from easpec.compiler.driver import compile_paths
+
+    usage = (ROOT / "docs" / "usage.md").read_text(encoding="utf-8")
+    shown = usage.split("Diagnostics look like mypy's", 1)[1].split("```\n", 2)[1]
+    text = (ROOT / "spec" / "a1.spec").read_text(encoding="utf-8")
+    inverse = "aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}"
+    (tmp_path / "spec").mkdir()
+    (tmp_path / "spec" / "a1.spec").write_text(text.replace(inverse, inverse[:-len("^{-1}")], 1), encoding="utf-8")
+    monkeypatch.chdir(tmp_path)
+    result = compile_paths([tmp_path / "spec" / "a1.spec"], generate=False)
+    assert render_text(result.diagnostics, result.sources) == shown
