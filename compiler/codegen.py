@@ -239,7 +239,9 @@ def _function_info(fn: model.FunctionDef) -> str:
     f = function_info(fn)
     return (f"_agent.FunctionInfo({f.symbol!r}, outputs={f.outputs!r}, memory={f.memory!r}, "
             f"reads={f.reads!r}, values={f.values!r}, origins={dict(f.origins)!r}"
-            + (f", times={f.times!r})" if f.times else ")"))
+            + (f", times={f.times!r}" if f.times else "")
+            + (f", output_lines={dict(f.output_lines)!r}" if f.output_lines else "")
+            + (f", memory_lines={dict(f.memory_lines)!r}" if f.memory_lines else "") + ")")
 
 
 def _step_plan(step: StepPlan) -> str:

@@ -21,7 +21,9 @@ def function_info(fn: model.FunctionDef) -> FunctionInfo:
         reads=fn.reads,
         values=tuple(st.symbol for st in fn.statements if st.kind == "local"),
         origins=model.output_dependencies(fn.statements),
-        times=model.time_reads(fn.statements))
+        times=model.time_reads(fn.statements),
+        output_lines={st.slot: st.span.location() for st in fn.statements if st.kind == "output"},
+        memory_lines={st.slot: st.span.location() for st in fn.statements if st.kind == "memory"})
 
 
 def element_facts(el: model.ElementDef) -> ElementFacts:

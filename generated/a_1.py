@@ -124,9 +124,9 @@ class e_1_1(_agent.ElementDefinition):
         'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:134  \Theta_p
     })
     functions = _rt.frozen({
-        'f_e_c': _agent.FunctionInfo('^{e,c}f_{1,1}', outputs=('c_y', 'c_y_2'), memory=(), reads=('E_x', 'c_x'), values=('\\Theta_c', '^0_E T_p', "^0_E T_{d'}"), origins={'c_y': ('E_x',), 'c_y_2': ('c_x',)}),
-        'f_e_E': _agent.FunctionInfo('^{e,E}f_{1,1}', outputs=('E_y',), memory=(), reads=('c_x',), values=('^0_E T_p', "^0_E T_{d'}", "\\Theta_{d'}"), origins={'E_y': ('c_x',)}),
-        'f_e_e': _agent.FunctionInfo('^{e,e}f_{1,1}', outputs=(), memory=('Theta_p',), reads=('c_x',), values=('^0_E T_p', "^0_E T_{d'}"), origins={}),
+        'f_e_c': _agent.FunctionInfo('^{e,c}f_{1,1}', outputs=('c_y', 'c_y_2'), memory=(), reads=('E_x', 'c_x'), values=('\\Theta_c', '^0_E T_p', "^0_E T_{d'}"), origins={'c_y': ('E_x',), 'c_y_2': ('c_x',)}, output_lines={'c_y': 'spec/a1.spec:142', 'c_y_2': 'spec/a1.spec:145'}),
+        'f_e_E': _agent.FunctionInfo('^{e,E}f_{1,1}', outputs=('E_y',), memory=(), reads=('c_x',), values=('^0_E T_p', "^0_E T_{d'}", "\\Theta_{d'}"), origins={'E_y': ('c_x',)}, output_lines={'E_y': 'spec/a1.spec:161'}),
+        'f_e_e': _agent.FunctionInfo('^{e,e}f_{1,1}', outputs=(), memory=('Theta_p',), reads=('c_x',), values=('^0_E T_p', "^0_E T_{d'}"), origins={}, memory_lines={'Theta_p': 'spec/a1.spec:169'}),
     })
 
     @staticmethod
@@ -273,7 +273,7 @@ class r_1_1(_agent.ElementDefinition):
         'plane': _types.Array('vector', (4,)),  # spec/a1.spec:203  plane
     })
     functions = _rt.frozen({
-        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C S', '^C F', '^C F_O'), origins={'c_y': ('R_x_1',)}),
+        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C S', '^C F', '^C F_O'), origins={'c_y': ('R_x_1',)}, output_lines={'c_y': 'spec/a1.spec:211'}),
     })
 
     @staticmethod
@@ -340,7 +340,7 @@ class r_1_3(_agent.ElementDefinition):
         'hu_1': _types.Scalar('real'),  # spec/a1.spec:233  hu_1
     })
     functions = _rt.frozen({
-        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,3}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C F'), origins={'c_y': ('R_x_1',)}),
+        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,3}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C F'), origins={'c_y': ('R_x_1',)}, output_lines={'c_y': 'spec/a1.spec:239'}),
     })
 
     @staticmethod
@@ -460,18 +460,18 @@ class c_1(_agent.ElementDefinition):
         'since': _types.Scalar('real'),  # spec/a1.spec:308  since
     })
     functions = _rt.frozen({
-        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2',)}),
-        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2'), values=('^0_E T_d', '^E T_{d,p}'), origins={}),
-        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2', 'r_x_1')}),
-        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('E_T_dprime_p',), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={}),
-        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1', 'e_x_1_2', 'r_x_2')}),
-        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={}),
-        'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^0 v_O', '^E T_{d,p}'), origins={'e_y_1': ('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2')}),
-        'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('E_T_dprime_p',), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^0 v_O', '^E T_{d,p}'), origins={}),
-        'f_c_e_5': _agent.FunctionInfo('^{c,e}f_{1,5}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',)),
-        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_3'), values=('latency', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z', '^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={}, times=('e_x_1', 'r_x_3')),
-        'f_c_e_6': _agent.FunctionInfo('^{c,e}f_{1,6}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',)),
-        'f_c_c_6': _agent.FunctionInfo('^{c,c}f_{1,6}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_4'), values=('latency', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z', '^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={}, times=('e_x_1', 'r_x_4')),
+        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2',)}, output_lines={'e_y_1': 'spec/a1.spec:318'}),
+        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2'), values=('^0_E T_d', '^E T_{d,p}'), origins={}, memory_lines={'k': 'spec/a1.spec:323', 'E_T_dprime_p': 'spec/a1.spec:326'}),
+        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2', 'r_x_1')}, output_lines={'e_y_1': 'spec/a1.spec:341'}),
+        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('E_T_dprime_p',), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:349'}),
+        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:362'}),
+        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:370', 'lost_H': 'spec/a1.spec:372'}),
+        'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^0 v_O', '^E T_{d,p}'), origins={'e_y_1': ('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:385'}),
+        'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('E_T_dprime_p',), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^0 v_O', '^E T_{d,p}'), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:394'}),
+        'f_c_e_5': _agent.FunctionInfo('^{c,e}f_{1,5}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:422'}),
+        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_3'), values=('latency', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z', '^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={}, times=('e_x_1', 'r_x_3'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:433', 's_0_V_O': 'spec/a1.spec:436', 's_0_A_O': 'spec/a1.spec:439', 'since': 'spec/a1.spec:442', 'E_T_dprime_p': 'spec/a1.spec:448'}),
+        'f_c_e_6': _agent.FunctionInfo('^{c,e}f_{1,6}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:461'}),
+        'f_c_c_6': _agent.FunctionInfo('^{c,c}f_{1,6}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_4'), values=('latency', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z', '^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={}, times=('e_x_1', 'r_x_4'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:473', 's_0_V_O': 'spec/a1.spec:476', 's_0_A_O': 'spec/a1.spec:479', 'r_O': 'spec/a1.spec:482', 'since': 'spec/a1.spec:483', 'E_T_dprime_p': 'spec/a1.spec:489'}),
     })
 
     @staticmethod

@@ -64,9 +64,9 @@ class e_2_1(_agent.ElementDefinition):
         's_p': _types.Scalar('real'),  # spec/a2.spec:40  s_p
     })
     functions = _rt.frozen({
-        'f_e_c': _agent.FunctionInfo('^{e,c}f_{2,1}', outputs=('c_y',), memory=(), reads=('E_x',), values=(), origins={'c_y': ('E_x',)}),
-        'f_e_E': _agent.FunctionInfo('^{e,E}f_{2,1}', outputs=('E_y',), memory=(), reads=('c_x',), values=(), origins={'E_y': ('c_x',)}),
-        'f_e_e': _agent.FunctionInfo('^{e,e}f_{2,1}', outputs=(), memory=('s_p',), reads=('c_x',), values=(), origins={}),
+        'f_e_c': _agent.FunctionInfo('^{e,c}f_{2,1}', outputs=('c_y',), memory=(), reads=('E_x',), values=(), origins={'c_y': ('E_x',)}, output_lines={'c_y': 'spec/a2.spec:44'}),
+        'f_e_E': _agent.FunctionInfo('^{e,E}f_{2,1}', outputs=('E_y',), memory=(), reads=('c_x',), values=(), origins={'E_y': ('c_x',)}, output_lines={'E_y': 'spec/a2.spec:47'}),
+        'f_e_e': _agent.FunctionInfo('^{e,e}f_{2,1}', outputs=(), memory=('s_p',), reads=('c_x',), values=(), origins={}, memory_lines={'s_p': 'spec/a2.spec:50'}),
     })
 
     @staticmethod
@@ -159,9 +159,9 @@ class c_2(_agent.ElementDefinition):
         'axis': _types.FreeVectorType('0'),  # spec/a2.spec:76  axis
     })
     functions = _rt.frozen({
-        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{2,1}', outputs=('e_y_1',), memory=(), reads=(), values=(), origins={'e_y_1': ()}),
-        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{2,1}', outputs=(), memory=('t',), reads=(), values=(), origins={}),
-        'f_c_T_1': _agent.FunctionInfo('^{c,T}f_{2,1}', outputs=('T_y_1',), memory=(), reads=('e_x_1',), values=('\\omega', '^0 v_O', '^0_O P_c'), origins={'T_y_1': ('e_x_1',)}),
+        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{2,1}', outputs=('e_y_1',), memory=(), reads=(), values=(), origins={'e_y_1': ()}, output_lines={'e_y_1': 'spec/a2.spec:81'}),
+        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{2,1}', outputs=(), memory=('t',), reads=(), values=(), origins={}, memory_lines={'t': 'spec/a2.spec:84'}),
+        'f_c_T_1': _agent.FunctionInfo('^{c,T}f_{2,1}', outputs=('T_y_1',), memory=(), reads=('e_x_1',), values=('\\omega', '^0 v_O', '^0_O P_c'), origins={'T_y_1': ('e_x_1',)}, output_lines={'T_y_1': 'spec/a2.spec:92'}),
     })
 
     @staticmethod

@@ -112,7 +112,8 @@ class InvariantMonitor:
         return (f"{info.where}: {view.symbol}: invariant {info.name} {problem} at t = {rec.time_us * 1e-6:.6f} s "
                 f"(step {rec.step - 1} -> {rec.step}{', behaviour ' + rec.behaviour if rec.behaviour else ''}):\n"
                 f"  {info.text}{assuming}\n"
-                + inv.describe_step(view.instance, dict(x), dict(m), None, rec.outputs, rec.memory))
+                + inv.describe_step(view.instance, dict(x), dict(m), None, rec.outputs, rec.memory,
+                                    rec.behaviour or None))
 
     def summary(self) -> dict[str, dict[str, Any]]:
         return {k: dict(v) for k, v in self.entries.items()}

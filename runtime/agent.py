@@ -18,8 +18,9 @@ class FunctionInfo:
     """A transition function of an element definition, as the scheduler needs it: the spec symbol,
     the output buffers and memory fields it writes at i+1, the input buffers it reads at i, and,
     for each output, the inputs its value depends on (``origins``: what its origin is the oldest
-    of; an output missing there depends on all of ``reads``), and the inputs whose times it reads
-    (``times``: ``new``, ``age``, ``origin``, ``at``)."""
+    of; an output missing there depends on all of ``reads``), the inputs whose times it reads
+    (``times``: ``new``, ``age``, ``origin``, ``at``), and where each output and memory field it
+    writes is written (``output_lines``, ``memory_lines``)."""
 
     symbol: str
     outputs: tuple[str, ...] = ()
@@ -28,6 +29,10 @@ class FunctionInfo:
     values: tuple[str, ...] = ()  # the symbols of the values it names (\Theta_c, ^E_O P_c, ...)
     origins: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     times: tuple[str, ...] = ()
+    #: output slot -> the spec line (file:line) of the statement writing it; memory slot -> likewise:
+    #: what a counterexample names besides the invariant that failed
+    output_lines: Mapping[str, str] = field(default_factory=dict)
+    memory_lines: Mapping[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -172,11 +172,12 @@ def describe_value(v: Any) -> str:
 
 def describe_step(instance: ElementInstance, inputs: Mapping[str, Any], memory: Mapping[str, Any],
                   initial: Mapping[str, Any] | None = None, outputs: Mapping[str, Any] | None = None,
-                  written: Mapping[str, Any] | None = None) -> str:
+                  written: Mapping[str, Any] | None = None, behaviour: str | None = None) -> str:
     """A step in spec vocabulary: buffer and memory symbols with their values at instant i (memory
     fields still at ``initial`` say so), and, when given, the outputs and the memory fields
-    ``written`` at i+1."""
+    ``written`` at i+1, each with the spec line that wrote it (under ``behaviour``: its functions')."""
     initial = initial or {}
+    out_at, mem_at = written_at(instance, behaviour)
     lines = ["  inputs at instant i:"]
     lines += [f"    {instance.buffers.get(k, k)} = {_indent(describe_value(v))}" for k, v in inputs.items()]
     lines += ["    (none)"] * (not inputs)
@@ -187,11 +188,34 @@ def describe_step(instance: ElementInstance, inputs: Mapping[str, Any], memory: 
     lines += ["    (none)"] * (not memory)
     if outputs is not None:
         lines.append("  outputs at instant i+1:")
-        lines += [f"    {instance.buffers.get(k, k)} = {_indent(describe_value(v))}" for k, v in outputs.items()]
+        lines += [f"    {instance.buffers.get(k, k)} = {_indent(describe_value(v))}{_at(out_at, k)}"
+                  for k, v in outputs.items()]
     if written:
         lines.append("  memory written for instant i+1:")
-        lines += [f"    {instance.memory_symbols.get(k, k)} = {_indent(describe_value(v))}" for k, v in written.items()]
+        lines += [f"    {instance.memory_symbols.get(k, k)} = {_indent(describe_value(v))}{_at(mem_at, k)}"
+                  for k, v in written.items()]
     return "\n".join(lines)
+
+
+def written_at(instance: ElementInstance, behaviour: str | None = None) -> tuple[dict[str, str], dict[str, str]]:
+    """Where the element's functions (under ``behaviour``: those it runs) write each output and
+    memory field: slot -> the spec lines (file:line, several when several functions write it)."""
+    d = instance.definition
+    slots = instance.behaviours.get(behaviour, tuple(d.functions)) if behaviour else tuple(d.functions)
+    outputs: dict[str, str] = {}
+    memory: dict[str, str] = {}
+    for slot in slots:
+        info = d.functions.get(slot)
+        if info is None:
+            continue
+        for table, lines in ((outputs, info.output_lines), (memory, info.memory_lines)):
+            for k, where in lines.items():
+                table[k] = where if k not in table or table[k] == where else f"{table[k]}, {where}"
+    return outputs, memory
+
+
+def _at(lines: Mapping[str, str], slot: str) -> str:
+    return f"   (written at {lines[slot]})" if slot in lines else ""
 
 
 def _same(a: Any, b: Any) -> bool:

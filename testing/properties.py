@@ -156,4 +156,4 @@ def describe_snapshot(run: ElementRun, snapshot: Snapshot, after: StepResult | N
     unchanged = {k: v for k, v in snapshot.memory.items() if k in initial and equal_values(v, initial[k])}
     return _invariants.describe_step(run.instance, snapshot.inputs, snapshot.memory, unchanged,
                                      None if after is None else after.outputs,
-                                     None if after is None else after.memory)
+                                     None if after is None else after.memory, run.behaviour or None)

@@ -4,6 +4,8 @@ at the first violation with the snapshot that broke it."""
 from __future__ import annotations
 
 import json
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -152,6 +154,9 @@ def test_strict_spec_run_stops_writes_what_it_ran_and_exits_1(tmp_path, in_root,
     assert "spec-run: stopped (--strict): spec/a1.spec:" in err
     assert "c_1: invariant increment_within_bounds does not hold at t = 0.001000 s" in err
     assert "inputs at instant i:\n    ^e_x c_{1,1} = " in err and "outputs at instant i+1:" in err
+    written = re.search(r"\^e_y c_\{1,1\} = .*?\(written at (spec/a1\.spec:\d+)\)", err, re.S)
+    spec = Path("spec/a1.spec").read_text().splitlines()  # (in_root)
+    assert written and "^e_y c_{1,1}^{i+1}" in spec[int(written.group(1).split(":")[1]) - 1]  # pb_eol_eih's line
     m = json.loads((out / "metrics.json").read_text())
     assert m["status"] == "invariant violated"
     assert m["invariants"]["c_1.increment_within_bounds"]["violations"] == 1

@@ -158,6 +158,8 @@ def test_an_unreduced_increment_fails_its_invariant_at_its_line(in_root, capsys,
     assert f"tests/specs/unreduced.spec:{line}: c_1: invariant increment_within_bounds does not hold:" in out
     assert "FAIL  c_1 (behaviour position): invariant increment_within_bounds" in out
     assert "outputs at instant i+1:\n    ^e_y c_{1,1} = " in out and "memory at instant i:" in out
+    writes = next(n for n, text in enumerate(lines, 1) if "^e_y c_{1,1}^{i+1} =" in text)
+    assert f"(written at tests/specs/unreduced.spec:{writes})" in out  # the line that wrote the value
     assert "1 passed, 1 failed" in out
     data = json.loads(report.read_text())
     c1 = next(r for r in data["runs"] if r["slot"] == "c_1")
