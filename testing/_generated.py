@@ -10,7 +10,7 @@ from easpec.runtime.agent import ElementDefinition, FallbackCounter, StepContext
 from easpec.runtime.primitives import freeze
 from easpec.runtime.values import Record
 
-__all__ = ["FallbackCounter", "call", "freeze", "function_line", "function_writes", "spec_location"]
+__all__ = ["FallbackCounter", "call", "freeze", "function_line", "function_writes", "guard", "spec_location"]
 
 
 #: the time of the instant a drawn snapshot is taken at (``now``), us
@@ -40,6 +40,14 @@ def call(fn: Callable, x: Record, m: Record, period: float, fallbacks: FallbackC
     """Run one generated transition function (or step) on a snapshot, counting its ``??``
     fallbacks in ``fallbacks``; returns the output buffers and memory fields it wrote."""
     return fn(x, m, StepContext(period, fallbacks, None, NOW_US, _SnapshotTimes(x, int(round(period * 1e6)))))
+
+
+def guard(definition: type[ElementDefinition], transition, x: Record, m: Record, period: float) -> object:
+    """The value of a task transition's guard (TransitionInfo.guard names its method) on a snapshot,
+    in the context a step of that snapshot has (its ``??`` defaults counted nowhere: a guard's
+    fallbacks are not the step's)."""
+    ctx = StepContext(period, FallbackCounter(), None, NOW_US, _SnapshotTimes(x, int(round(period * 1e6))))
+    return getattr(definition, transition.guard)(x, m, ctx)
 
 
 def function_writes(definition: type[ElementDefinition], slot: str) -> tuple[str, tuple[str, ...], tuple[str, ...]]:

@@ -126,6 +126,11 @@ def _main(argv: list[str] | None) -> int:
                 why = f"its assumption held of {n} of {outcome.examples} steps" + \
                     (f", and a ?? default of it decided {d} of those" if d else "")
                 print(f"{info.where}: warning: invariant {name} of {run.instance.symbol} says little: {why}")
+            for t in run.transitions():
+                n = outcome.guards[f"{t.source} -> {t.target}"]
+                print(f"        guard {t.source} -> {t.target} held of {n} of {outcome.examples} steps"
+                      + ("" if n else f"\n{t.where}: warning: the condition of {t.source} -> {t.target} never held "
+                                      f"on a drawn snapshot of {run.label}: the transition is untested"))
             for site in outcome.mostly_default():
                 print(f"{site}: warning: {run.label}: {outcome.fell_back_in[site]} of {outcome.examples} drawn steps "
                       f"took this ?? default: they mostly test the hold path, seldom what it guards "
@@ -158,7 +163,8 @@ def _write_report(path: Path, agent, args, outcomes, total: float) -> None:
              "fallbacks": o.fallbacks, "fell_back_in": o.fell_back_in, "mostly_default": o.mostly_default(),
              "invariants": {k: {"where": o.run.definition.invariants[k].where, "required": n,
                                 "decided_by_default": o.defaulted.get(k, 0), "vacuous": k in o.vacuous()}
-                            for k, n in o.invariants.items()}}
+                            for k, n in o.invariants.items()},
+             "guards": {k: {"held": n} for k, n in o.guards.items()}}
         if o.violation is not None:
             v, inst = o.violation, o.run.instance
             e["violation"] = {

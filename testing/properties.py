@@ -46,7 +46,34 @@ def check_step(run: ElementRun, snapshot: Snapshot) -> StepResult:
         _compare(run, snapshot, separate, first, "fused step",
                  f"{run.fused} gave a different {{what}} than {', '.join(run.functions)} one by one")
     _check_invariants(run, snapshot, first)
+    _check_guards(run, snapshot, first)
     return first
+
+
+def _check_guards(run: ElementRun, snapshot: Snapshot, result: StepResult) -> None:
+    """The guards of the task transitions leaving the run's behaviour, on the snapshot the step
+    read (as the scheduler evaluates them): each gives a truth value without raising, and no two
+    leaving one state hold at once (the checker proves them exclusive; a drawn snapshot on which
+    two hold contradicts it). Which held is left in ``result.guards``."""
+    d = run.definition
+    held = []
+    for t in run.transitions():
+        name = f"{t.source} -> {t.target}"
+        try:
+            value = _generated.guard(d, t, Record(snapshot.inputs), Record(snapshot.memory), run.period)
+        except Exception as exc:
+            raise PropertyViolation(run, snapshot, f"guard of {name}", f"the condition of {name} ({t.condition}) "
+                                    f"raised {type(exc).__name__}: {exc}", t.where) from exc
+        if not isinstance(value, (bool, np.bool_)):
+            raise PropertyViolation(run, snapshot, f"guard of {name}", f"the condition of {name} gave "
+                                    f"{describe_value(value)}, not a truth value", t.where)
+        result.guards[name] = bool(value)
+        if value:
+            held.append(t)
+    if len(held) > 1:
+        raise PropertyViolation(run, snapshot, "exclusive guards", "the conditions of "
+                                + " and ".join(f"{t.source} -> {t.target} ({t.where})" for t in held)
+                                + " hold at once", held[1].where)
 
 
 def _check_invariants(run: ElementRun, snapshot: Snapshot, result: StepResult) -> None:

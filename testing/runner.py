@@ -40,6 +40,8 @@ class Outcome:
     #: invariant -> required steps it passed only through a ``??`` default of its own
     defaulted: dict = field(default_factory=dict)
     violation: PropertyViolation | None = None
+    #: "source -> target" of each task transition leaving the run's behaviour -> steps its guard held of
+    guards: dict = field(default_factory=dict)
 
     #: an invariant decided on its own terms in fewer than this share of the steps is reported as
     #: nearly vacuous
@@ -70,6 +72,7 @@ def check_run(run: ElementRun, examples: int = 200, seed: int = 0, memory: str =
     """Check ``examples`` drawn snapshots of ``run``; a violation is shrunk to a small counterexample."""
     outcome = Outcome(run)
     outcome.invariants = {i.name: 0 for i in applicable(run.definition, run.behaviour)}
+    outcome.guards = {f"{t.source} -> {t.target}": 0 for t in run.transitions()}
 
     @hypothesis_seed(seed)
     @settings(SETTINGS, max_examples=examples)
@@ -80,6 +83,8 @@ def check_run(run: ElementRun, examples: int = 200, seed: int = 0, memory: str =
         for site, n in result.fallbacks.items():
             outcome.fallbacks[site] = outcome.fallbacks.get(site, 0) + n
             outcome.fell_back_in[site] = outcome.fell_back_in.get(site, 0) + (n > 0)
+        for name, held in result.guards.items():
+            outcome.guards[name] += held
         for name, required in result.required.items():
             outcome.invariants[name] += required
             outcome.defaulted[name] = outcome.defaulted.get(name, 0) + result.defaulted.get(name, False)

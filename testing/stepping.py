@@ -31,6 +31,8 @@ class StepResult:
     fallbacks: dict = field(default_factory=dict)  # spec line of a ?? -> times it fell back
     required: dict = field(default_factory=dict)  # invariant -> whether its assumption held (it was checked)
     defaulted: dict = field(default_factory=dict)  # invariant -> whether a ?? default of it was taken
+    #: "source -> target" of each task transition leaving the run's behaviour -> whether its guard held
+    guards: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -79,6 +81,13 @@ class ElementRun:
             outs += [k for k in o if k not in outs]
             mems += [k for k in m if k not in mems]
         return tuple(outs), tuple(mems)
+
+    def transitions(self) -> tuple:
+        """The transitions of the element's tasks that leave the behaviour it runs (TransitionInfo),
+        in written order: their guards are evaluated on the same snapshot as its step."""
+        if not self.behaviour:
+            return ()
+        return tuple(t for task in self.definition.tasks.values() for t in task.leaving(self.behaviour))
 
     def initial_memory(self) -> dict:
         """The element's memory at instant 0, as the spec initialises it."""

@@ -380,3 +380,22 @@ def test_spec_test_without_hypothesis_says_which_extra_to_install(tmp_path):
     assert ran[1].returncode == 0 and "spec-test" in ran[1].stdout
     assert ran[2].returncode == 1 and "needs Hypothesis" in ran[2].stderr and "[testing]" in ran[2].stderr
     assert "Traceback" not in ran[2].stderr
+
+
+def test_task_guards_are_evaluated_on_the_drawn_snapshots(tmp_path):
+    """A control subsystem's run under a state of a task also evaluates the guards leaving that
+    state on each snapshot: how often each held is counted, and a guard that raises is a failure
+    at its line (here ``1.0 / a`` with a drawn ``a = 0``)."""
+    from easpec.harness.loader import load_agent_module
+
+    spec = ROOT / "tests" / "specs" / "switch.spec"
+    with operations_for_tests.allowed():
+        agent = load_agent_module(spec).AGENT
+        outcome = spt.check_run(spt.run_of(agent, "c_1", "a"), examples=60)
+        assert outcome.passed and set(outcome.guards) == {"a -> b"} and 0 < outcome.guards["a -> b"] < 60
+        broken = tmp_path / "switch.spec"
+        broken.write_text(spec.read_text().replace("terminal: ^c c_1.a >= 3", "terminal: 1.0 / ^c c_1.a >= 3"))
+        outcome = spt.check_run(spt.run_of(load_agent_module(broken).AGENT, "c_1", "a"), examples=60)
+    assert not outcome.passed and outcome.violation.prop == "guard of a -> b"
+    line = next(n for n, text in enumerate(spec.read_text().splitlines(), 1) if "terminal:" in text)
+    assert "raised ZeroDivisionError" in outcome.violation.message and outcome.violation.where.endswith(f":{line}")
