@@ -6,7 +6,7 @@ which age limits, which links) instead of worked out again at every instant.
 At one instant (the paper's i -> i+1), in the plan's order (declaration order):
 
 1. compute: every due element that is ready, from the snapshot at i (a device takes its
-   command and gives its reading);
+   command and gives its reading), after the hooks before the compute (remote steps start there);
 2. commit: their outputs and memory, read-only, for i+1 (a task's switch of behaviour with them);
 3. transport: the links out of those that ran, to their consumers' input buffers;
 4. the scheduler's after-transport hooks.
@@ -17,8 +17,8 @@ occurs (an agent has a handful: one per pattern of its clocks). Elements are ref
 position, buffers by ``repr`` of their slots: no text of a spec becomes code. ``source`` keeps
 the text, for a reader (:meth:`Scheduler.instant_source`) and for the tracebacks.
 
-What the compiled instants do not cover, the scheduler's interpreted tick does (debug mode, run
-conditions, hooks before the compute, recorded named values); the equivalence of the two is
+What the compiled instants do not cover, the scheduler's interpreted tick does (debug mode,
+recorded named values); the equivalence of the two is
 tested on every behaviour of the shipped specs and on drawn clocks.
 """
 from __future__ import annotations
@@ -53,6 +53,9 @@ class InstantParts(NamedTuple):
     clock: list
     order: Mapping[str, int]
     after_transport: list
+    before_compute: list
+    run_conditions: list  # (scheduler, element view) -> whether it may run (a hung element may not)
+    views: Mapping[str, Any]  # element slot -> its ElementView (what the hooks before the compute get)
     count_stale: Callable[[str, str], None]
     count_non_finite: Callable[[str, str], None]
     step_error: Callable
@@ -96,7 +99,8 @@ class _Writer:
             "perf_counter": time.perf_counter, "clock": parts.clock, "order": parts.order,
             "stale": parts.count_stale, "count_non_finite": parts.count_non_finite, "step_error": parts.step_error,
             "transition": parts.transition, "switch": parts.switch, "compute_each": parts.compute_each,
-            "after_transport": parts.after_transport,
+            "after_transport": parts.after_transport, "before_compute": parts.before_compute,
+            "run_conditions": parts.run_conditions,
         }
 
     def say(self, depth: int, text: str) -> None:
@@ -112,6 +116,16 @@ class _Writer:
         for k, e in enumerate(self.due):
             self.bound[f"s{k}"] = e
             self.bound[f"ctx{k}"] = self.parts.contexts[e.instance.slot]
+            self.bound[f"view{k}"] = self.parts.views[e.instance.slot]
+        self.say(1, "# ---- which are ready (a device always; a virtual element once its inputs hold values) ----")
+        for k, e in enumerate(self.due):
+            self._ready(k, e)
+        self.say(1, "if before_compute:  # (steps computed elsewhere start here, to overlap)")
+        self.say(2, "views = [view for view, ready in (" + "".join(f"(view{k}, ready{k}), " for k in range(len(self.due)))
+                 + ") if ready]")
+        self.say(2, "if views:")
+        self.say(3, "for hook in before_compute:")
+        self.say(4, "hook(sched, views)")
         self.say(1, "# ---- compute, from the snapshot at i ----")
         for k, e in enumerate(self.due):
             self._compute(k, e)
@@ -132,20 +146,22 @@ class _Writer:
         return "\n".join(self.lines) + "\n"
 
     # ---- compute ----
+    def _ready(self, k: int, e: ElementState) -> None:
+        """Every run condition, each evaluated (each may count what it held back), then the inputs
+        that are not optional: as Scheduler._may_run."""
+        required = () if e.device is not None else self.parts.required[e.instance.slot]
+        checks = ["(not run_conditions or all([c(sched, view%d) for c in run_conditions]))" % k]
+        checks += [f"s{k}.inputs[{s!r}] is not None" for s in required]
+        self.say(1, f"ready{k} = " + " and ".join(checks) + f"  # {_safe(e.instance.symbol)}")
+
     def _compute(self, k: int, e: ElementState) -> None:
         inst = e.instance
         self.say(1, f"# {_safe(inst.symbol)} ({inst.definition.kind})")
         if e.device is not None:
             self._compute_device(k, e)
             return
-        required = self.parts.required[inst.slot]
-        depth = 1
-        if required:
-            self.say(1, f"ready{k} = " + " and ".join(f"s{k}.inputs[{s!r}] is not None" for s in required))
-            self.say(1, f"if ready{k}:")
-            depth = 2
-        else:
-            self.say(1, f"ready{k} = True")
+        self.say(1, f"if ready{k}:")
+        depth = 2
         d = inst.definition
         self.say(depth, f"x{k} = dict(s{k}.inputs)")
         for slot, limit in d.max_age_us.items():
@@ -184,18 +200,18 @@ class _Writer:
     def _compute_device(self, k: int, e: ElementState) -> None:
         d = e.instance.definition
         self.bound[f"dev{k}"] = e.device
-        self.say(1, f"ready{k} = True")
+        self.say(1, f"if ready{k}:")
         for slot in d.inputs:
-            self.say(1, f"v = s{k}.inputs[{slot!r}]")
-            self.say(1, "if v is not None:")
-            self.say(2, f"dev{k}.write(v)")
+            self.say(2, f"v = s{k}.inputs[{slot!r}]")
+            self.say(2, "if v is not None:")
+            self.say(3, f"dev{k}.write(v)")
         if not d.outputs:
-            self.say(1, f"y{k} = {{}}")
+            self.say(2, f"y{k} = {{}}")
             return
-        self.say(1, f"reading = dev{k}.read()")
-        self.say(1, "if isinstance(reading, dict) and not isinstance(reading, Record):")
-        self.say(2, "reading = Record(reading)")
-        self.say(1, f"y{k} = {{" + ", ".join(f"{s!r}: reading" for s in d.outputs) + "}")
+        self.say(2, f"reading = dev{k}.read()")
+        self.say(2, "if isinstance(reading, dict) and not isinstance(reading, Record):")
+        self.say(3, "reading = Record(reading)")
+        self.say(2, f"y{k} = {{" + ", ".join(f"{s!r}: reading" for s in d.outputs) + "}")
 
     # ---- commit ----
     def _commit(self, k: int, e: ElementState) -> None:

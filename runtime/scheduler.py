@@ -492,14 +492,10 @@ class Scheduler:
     @property
     def interpreted(self) -> str | None:
         """Why the ticks are interpreted, element by element, rather than run by the compiled
-        instants of :mod:`easpec.runtime.instants` (None: they are compiled): debug mode, run
-        conditions, hooks before the compute, or recorded named values, which they do not cover."""
+        instants of :mod:`easpec.runtime.instants` (None: they are compiled): debug mode or
+        recorded named values, which they do not cover."""
         if self.debug:
             return "debug mode checks every value"
-        if self._run_conditions:
-            return "run conditions decide which elements step"
-        if self._before_compute:
-            return "hooks start steps before the compute"
         if any(e.named is not None for e in self._elements.values()):
             return "named values are recorded"
         return self._interpret_why
@@ -524,7 +520,8 @@ class Scheduler:
 
     def _instant_parts(self) -> InstantParts:
         return InstantParts(self, self._elements, self._contexts, self._required, self._routes, self._recorded,
-                            self._clock, self._order, self._after_transport, self._count_stale,
+                            self._clock, self._order, self._after_transport, self._before_compute,
+                            self._run_conditions, self.elements, self._count_stale,
                             self._count_non_finite, self._step_error, self._transition, self._switch_behaviour,
                             self._compute_each)
 

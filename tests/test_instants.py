@@ -141,7 +141,7 @@ def test_the_scheduler_says_why_it_interprets():
     assert "debug" in Scheduler(A1.AGENT, "pb_eol_eih", devices, debug=True).interpreted
     s = Scheduler(A1.AGENT, "pb_eol_eih", devices)
     s.add_run_condition(lambda scheduler, element: True)
-    assert "run conditions" in s.interpreted
+    assert s.interpreted is None  # (run conditions are evaluated by the compiled instants too)
     s = Scheduler(A1.AGENT, "pb_eol_eih", devices)
     s.observe_named_values("c_1")
     assert "named values" in s.interpreted
@@ -159,12 +159,12 @@ def test_an_instant_reads_as_the_plan_orders_it():
 
 
 def test_spec_run_says_when_its_instants_are_interpreted(tmp_path, in_root, capsys):
-    """A freeze fault holds an element back by a run condition: the run says it ran interpreted."""
+    """--debug checks every value a step writes: the run says it ran interpreted, and why."""
     import json
 
     from easpec.harness.cli import main
 
-    for name, extra in (("plain", []), ("frozen", ["--fault", "freeze:c_1:0.2-0.3"])):
+    for name, extra in (("plain", []), ("debug", ["--debug"])):
         out = tmp_path / name
         assert main(["spec/a1.spec", "-b", "pb_eol_eih", "--duration", "0.4", "--settle", "0.1", "--out", str(out),
                      "--no-plot", *extra]) == 0
@@ -172,9 +172,56 @@ def test_spec_run_says_when_its_instants_are_interpreted(tmp_path, in_root, caps
         captured = capsys.readouterr()
         said = captured.out + captured.err
         if extra:
-            assert schedule == {"compiled_instants": False,
-                                "interpreted_because": "run conditions decide which elements step"}
-            assert "instants interpreted element by element, not compiled: run conditions" in said
+            assert schedule == {"compiled_instants": False, "interpreted_because": "debug mode checks every value"}
+            assert "instants interpreted element by element, not compiled: debug mode" in said
         else:
             assert schedule == {"compiled_instants": True, "interpreted_because": None}
             assert "interpreted" not in said
+
+
+def test_hooks_before_the_compute_see_the_same_ready_elements_compiled():
+    """A hook before the compute (where the process cluster starts remote steps) is given, at each
+    instant, the elements about to compute, in order, as the interpreted tick gives them."""
+    seen: dict[bool, list] = {True: [], False: []}
+    for interpreted in (False, True):
+        s = Scheduler(A1.AGENT, "track_ball", a1_doubles.devices())
+        s.add_before_compute(lambda sched, views, log=seen[interpreted]: log.append(
+            (sched.time_us, tuple(v.slot for v in views))))
+        if interpreted:
+            s.interpret("the test compares the two ways")
+        assert (s.interpreted is None) is not interpreted
+        s.run_until(100_000)
+    assert seen[False] == seen[True] and len(seen[False]) > 100
+
+
+class _Hang:
+    """A run condition holding an element back in a window of time (as the freeze fault does),
+    counting the steps it held back."""
+
+    def __init__(self, slot: str, start_us: int, end_us: int) -> None:
+        self.slot, self.start_us, self.end_us, self.held = slot, start_us, end_us, 0
+
+    def __call__(self, scheduler: Scheduler, element) -> bool:
+        hung = element.slot == self.slot and self.start_us <= scheduler.time_us < self.end_us
+        self.held += hung
+        return not hung
+
+
+@pytest.mark.parametrize("slot", ["c_1", "E_1", "r_1_2"])
+def test_an_element_held_back_by_a_run_condition_is_held_back_the_same_compiled(slot):
+    runs = []
+    for interpreted in (False, True):
+        records: list[StepRecord] = []
+        s = Scheduler(A1.AGENT, "pb_eol_eih", a1_doubles.devices(), on_commit=records.append)
+        hang = _Hang(slot, 20_000, 90_000)
+        s.add_run_condition(hang)
+        if interpreted:
+            s.interpret("the test compares the two ways")
+        s.run_until(200_000)
+        runs.append((records, _state(s), hang.held))
+    (rc, sc, hc), (ri, si, hi) = runs
+    assert hc == hi > 0 and len(rc) == len(ri)
+    for a, b in zip(rc, ri):
+        assert _same(_record(a), _record(b)), (a.element, a.time_us)
+    for key in sc:
+        assert _same(sc[key], si[key]), key
