@@ -5,8 +5,10 @@ which age limits, which links) instead of worked out again at every instant.
 
 At one instant (the paper's i -> i+1), in the plan's order (declaration order):
 
-1. compute: every due element that is ready, from the snapshot at i (a device takes its
-   command and gives its reading), after the hooks before the compute (remote steps start there);
+1. compute: every due element that may run (every run condition holds: a fault may hang an
+   element) and is ready (its inputs that are not optional hold values), from the snapshot at i (a
+   device takes its command and gives its reading), after the hooks before the compute (remote
+   steps start there);
 2. commit: their outputs and memory, read-only, for i+1 (a task's switch of behaviour with them);
 3. transport: the links out of those that ran, to their consumers' input buffers;
 4. the scheduler's after-transport hooks.
@@ -18,8 +20,8 @@ position, buffers by ``repr`` of their slots: no text of a spec becomes code. ``
 the text, for a reader (:meth:`Scheduler.instant_source`) and for the tracebacks.
 
 What the compiled instants do not cover, the scheduler's interpreted tick does (debug mode,
-recorded named values); the equivalence of the two is
-tested on every behaviour of the shipped specs and on drawn clocks.
+recorded named values); the equivalence of the two is tested (tests/test_instants.py) on every
+behaviour of the shipped specs, the system of both agents, drawn clocks, hung elements and hooks.
 """
 from __future__ import annotations
 
@@ -41,8 +43,9 @@ class InstantParts(NamedTuple):
     scheduler itself (its public ``on_commit``, ``step_seconds``; its hooks' argument), the
     element states and step contexts by slot, each element's required inputs, each producer's
     routes ((producer, output, consumer, input) states and slots), whose commits are recorded
-    (None: all), the heap of next ticks and the declaration order, the after-transport hooks, and
-    the scheduler's own bookkeeping, shared with its interpreted tick."""
+    (None: all), the heap of next ticks and the declaration order, the hooks after the transport
+    and before the compute, the run conditions, the elements' views, and the scheduler's own
+    bookkeeping, shared with its interpreted tick."""
 
     scheduler: Any
     states: Mapping[str, ElementState]
