@@ -71,3 +71,27 @@ def test_the_diagnostic_example_of_the_usage_guide_is_what_the_checker_says(tmp_
     monkeypatch.chdir(tmp_path)
     result = compile_paths([tmp_path / "spec" / "a1.spec"], generate=False)
     assert render_text(result.diagnostics, result.sources) == shown
+
+
+_RESULT_ROW = re.compile(r"^\| `(?P<behaviour>[a-z_]+)`(?: \(with \$a_2\$\))? \| (?P<rms>[0-9.]+) mm \| "
+                         r"(?P<max>[0-9.]+) mm \| (?P<lost>\d+) of (?P<frames>\d+) \|$", re.M)
+
+
+def test_the_results_table_is_what_spec_run_measures(tmp_path, in_root):
+    """Each servo's row of the results table: `spec-run spec/ -b BEHAVIOUR --duration 20` gives
+    its RMS and maximum error (to the digits written) and its lost frames (five 20 s runs, about
+    15 s here: the table's figures cannot go stale)."""
+    import json
+
+    from easpec.harness.cli import main
+
+    rows = list(_RESULT_ROW.finditer(README))
+    assert len(rows) >= 5
+    for row in rows:
+        out = tmp_path / row["behaviour"]
+        assert main(["spec/", "-b", row["behaviour"], "--duration", "20", "--out", str(out), "--no-plot", "-q"]) == 0
+        m = json.loads((out / "metrics.json").read_text())
+        for key, written in (("rms_error_m", row["rms"]), ("max_error_m", row["max"])):
+            digits = len(written.split(".")[1])
+            assert f"{m[key] * 1000:.{digits}f}" == written, (row["behaviour"], key, m[key])
+        assert (m["target_lost_frames"], m["frames"]) == (int(row["lost"]), int(row["frames"])), row["behaviour"]
