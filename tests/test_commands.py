@@ -23,6 +23,21 @@ def test_each_command_says_its_version(name, capsys):
     assert capsys.readouterr().out.strip() == f"{name} {__version__}"
 
 
+def test_the_package_says_its_version_from_the_one_source():
+    """easpec.__version__ is the compiler's (pyproject.toml reads it from there), and importing the
+    package imports none of its parts."""
+    import subprocess
+    import sys
+
+    import easpec
+
+    assert easpec.__version__ == __version__
+    loaded = subprocess.run([sys.executable, "-c", "import sys, easpec; print(sorted(m for m in sys.modules "
+                             "if m.startswith('easpec.') or m in ('numpy', 'mujoco', 'lark')))"],
+                            capture_output=True, text=True, check=True).stdout.strip()
+    assert loaded == "[]"
+
+
 @pytest.mark.parametrize("name", COMMANDS)
 def test_no_command_takes_an_abbreviated_option(name, capsys):
     """``--vers`` is not ``--version``: a usage error (exit 2), no version printed."""
