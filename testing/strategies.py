@@ -4,8 +4,8 @@ descriptors the generated modules declare every buffer and memory field with.
 :func:`from_type` is the entry point: ``from_type(element.definition.inputs["c_x"])`` draws values
 an input buffer may hold. Every value is finite; bounds are keyword arguments. Values are drawn the
 way a producer would make them: transforms are proper rigid transforms (orthonormal rotation,
-det +1), images are small synthetic pictures of a blue disc on a background (what the paper's
-receptors look for), segments and features are what :mod:`easpec.runtime.ops.vision` computes
+det +1), images are small synthetic pictures of a disc of any saturated colour on a background
+(what a receptor looks for: the paper's a blue one, another a red one), segments and features are what :mod:`easpec.runtime.ops.vision` computes
 from such pictures, a kinematic model is one of those registered.
 """
 from __future__ import annotations
@@ -112,8 +112,31 @@ def positions(bound: float = TRANSLATION_BOUND) -> st.SearchStrategy:
 # ---- images and what vision makes of them -------------------------------------------------
 @st.composite
 def images(draw, height: int | None = None, width: int | None = None, disc: bool | None = None) -> np.ndarray:
-    """RGB uint8 (h, w, 3): a background colour with noise and, unless ``disc`` is False, a blue
-    disc at a random place and size (it may be cut by the border); ``disc`` None: sometimes none."""
+    """RGB uint8 (h, w, 3): a background colour with noise and, unless ``disc`` is False, a disc
+    of a saturated colour at a random place and size (it may be cut by the border); ``disc`` None:
+    sometimes none."""
+    return draw(_pictures(height, width, disc))[0]
+
+
+#: the disc's colour: OpenCV's HSV (hue 0-180, wrapping), saturated and bright enough to be a
+#: target, of any hue: a receptor looking for a red ball is given red discs as often as one looking
+#: for the paper's blue one is given blue ones
+DISC_SATURATION, DISC_VALUE = (110, 255), (90, 255)
+
+
+def _disc_colour(draw) -> tuple[int, int, int]:
+    import cv2  # (OpenCV's own HSV, as the receptors' classify_colour reads it)
+
+    hsv = np.array([[[draw(st.integers(0, 179)), draw(st.integers(*DISC_SATURATION)),
+                      draw(st.integers(*DISC_VALUE))]]], np.uint8)
+    r, g, b = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0, 0].tolist()
+    return r, g, b
+
+
+@st.composite
+def _pictures(draw, height: int | None = None, width: int | None = None,
+              disc: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """An image (as :func:`images`) and the mask of its disc's pixels (bool; all False: none)."""
     h = height if height is not None else draw(st.integers(*IMAGE_SIDES))
     w = width if width is not None else draw(st.integers(*IMAGE_SIDES))
     background = draw(st.tuples(*(st.integers(0, 255) for _ in range(3))))
@@ -124,24 +147,19 @@ def images(draw, height: int | None = None, width: int | None = None, disc: bool
     img[:] = background
     if noise:
         img += rng.integers(-noise, noise + 1, size=img.shape, dtype=np.int16)
+    mask = np.zeros((h, w), bool)
     if disc if disc is not None else draw(st.integers(0, 3)) > 0:  # a disc three times in four
         cx, cy = draw(st.floats(-0.1 * w, 1.1 * w)), draw(st.floats(-0.1 * h, 1.1 * h))
         radius = draw(st.floats(1.0, max(1.5, 0.45 * min(h, w))))
-        colour = (draw(st.integers(0, 60)), draw(st.integers(0, 80)), draw(st.integers(120, 255)))
         yy, xx = np.mgrid[0:h, 0:w]
-        img[(xx - cx) ** 2 + (yy - cy) ** 2 <= radius ** 2] = colour
-    return np.clip(img, 0, 255).astype(np.uint8)
-
-
-def _binary_of(img: np.ndarray) -> np.ndarray:
-    """The pixels of an image's disc (bluer than red and green by a margin) as 0/255."""
-    i = img.astype(np.int16)
-    return np.where((i[..., 2] - np.maximum(i[..., 0], i[..., 1])) > 60, 255, 0).astype(np.uint8)
+        mask = (xx - cx) ** 2 + (yy - cy) ** 2 <= radius ** 2
+        img[mask] = _disc_colour(draw)
+    return np.clip(img, 0, 255).astype(np.uint8), mask
 
 
 def binaries(height: int | None = None, width: int | None = None) -> st.SearchStrategy:
     """``binary[h, w]``: uint8 0/255, a disc (or nothing) on a blank background."""
-    return images(height, width).map(_binary_of)
+    return _pictures(height, width).map(lambda picture: np.where(picture[1], 255, 0).astype(np.uint8))
 
 
 def segments() -> st.SearchStrategy:

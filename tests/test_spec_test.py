@@ -63,12 +63,34 @@ def test_drawn_values_have_their_declared_type(rtype):
     prop()
 
 
-def test_images_show_a_blue_disc_the_receptor_can_find():
+def test_images_show_a_disc_the_paper_s_receptor_can_find():
     """Drawn camera frames are realistic enough for the paper's receptor: some give a position."""
     run = spt.run_of(PAPER.AGENT, "r_{1,1}")
     found = []
 
     @settings(max_examples=150, deadline=None, database=None)
+    @given(run.snapshots("initial"))
+    def prop(snapshot):
+        found.append(spt.check_step(run, snapshot).outputs["c_y"] is not None)
+
+    prop()
+    assert any(found) and not all(found)
+
+
+def test_a_receptor_of_another_colour_is_given_discs_it_can_find(tmp_path):
+    """The drawn discs are of any saturated hue: a receptor looking for a red ball (OpenCV hue
+    0-10) finds one in some frames, as the paper's blue one does."""
+    from easpec.harness.loader import load_agent_module
+
+    text = (ROOT / "spec" / "a1.spec").read_text()
+    red = text.replace("hsv_low   : vector[3] = [100, 120, 40]", "hsv_low   : vector[3] = [0, 120, 40]", 1) \
+              .replace("hsv_high  : vector[3] = [140, 255, 255]", "hsv_high  : vector[3] = [10, 255, 255]", 1)
+    assert red != text
+    (tmp_path / "a1.spec").write_text(red)
+    run = spt.run_of(load_agent_module(tmp_path / "a1.spec").AGENT, "r_{1,1}")
+    found = []
+
+    @settings(max_examples=200, deadline=None, database=None)
     @given(run.snapshots("initial"))
     def prop(snapshot):
         found.append(spt.check_step(run, snapshot).outputs["c_y"] is not None)
