@@ -37,7 +37,8 @@ faults (--fault, repeatable; times in simulated seconds, WINDOW = T0-T1, T1 may 
   blind:CAMERA:WINDOW        drop every frame of one camera (its device name or the real
                              receptor's symbol, e.g. R_1_2 or R_{1,2}) in the window
   noise:SIGMA[:WINDOW]       add Gaussian noise of SIGMA grey levels to every pixel
-  speckle:P[:WINDOW]         paint a fraction P of the pixels the ball's blue
+  speckle:P[:WINDOW]         paint a fraction P of the pixels the target's colour (the world's
+                             [faults] target: the paper's ball is blue)
   nan-camera:WINDOW          frames whose intrinsic matrix K is NaN
  scene (the target and decoy named in the world file's [faults])
   occlude:WINDOW             hide the target from every camera
@@ -222,14 +223,24 @@ class ImageNoise(CameraFault):
 
 
 class Speckle(CameraFault):
+    """A fraction of the pixels painted the colour of the world's target (its [faults] target's
+    material: the paper's ball is blue, another scene's may be red), so that they pass a receptor's
+    colour classification as the target's pixels would."""
+
     def __init__(self, text, p: float, window=(0.0, math.inf), seed: int = 0, cameras=None) -> None:
         super().__init__(text, window, cameras)
         self.p = p
         self.rng = np.random.default_rng(seed)
+        self.colour = (0, 0, 255)
+
+    def wrap_device(self, name, device, world):
+        rgba = world.target_colour()
+        self.colour = tuple(int(round(255 * c)) for c in np.clip(rgba[:3], 0.0, 1.0))
+        return super().wrap_device(name, device, world)
 
     def alter(self, frame):
         img = np.array(frame["image"])
-        img[self.rng.random(img.shape[:2]) < self.p] = (0, 0, 255)
+        img[self.rng.random(img.shape[:2]) < self.p] = self.colour
         return {**frame, "image": img}
 
 

@@ -686,3 +686,18 @@ def test_a_routed_fault_acts_on_the_agent_being_run_and_names_its_targets(in_roo
     targets = result.metrics["faults"]["targets"]["nan-increment:0.1-0.2"]
     assert targets == ["e_{1,1}.^c_x e_{1,1}"], targets
     assert result.metrics["faults"]["injected"]["nan-increment:0.1-0.2"] > 0
+
+
+def test_speckle_paints_the_colour_of_the_world_s_target():
+    """Another scene's target (a red ball): the speckles are red, as that scene's receptor would
+    classify them, not the paper's blue."""
+    from types import SimpleNamespace
+
+    from easpec.harness.faults import Speckle
+
+    frame = {"image": np.zeros((40, 40, 3), np.uint8), "K": np.eye(3)}
+    camera = SimpleNamespace(read=lambda: frame)
+    world = SimpleNamespace(cameras=("cam",), time=0.0, target_colour=lambda: np.array([0.9, 0.05, 0.0, 1.0]))
+    speckled = Speckle("speckle:0.2", 0.2).wrap_device("cam", camera, world).read()["image"]
+    painted = speckled.reshape(-1, 3)[speckled.reshape(-1, 3).any(axis=1)]
+    assert len(painted) > 100 and {tuple(p) for p in painted.tolist()} == {(230, 13, 0)}

@@ -359,6 +359,11 @@ class World:
             self.data.mocap_pos[mocap] = p
         self._fresh = False
 
+    def target_colour(self) -> np.ndarray:
+        """The RGBA (0..1) of the world's [faults] target as its material gives it (the paper's
+        ball: blue; a decoy and a speckle fault paint it): what a receptor of this scene looks for."""
+        return self._target_colour()
+
     def _target_colour(self) -> np.ndarray:
         target = self.description.faults.target
         if target is None:
