@@ -62,10 +62,10 @@ faults (--fault, repeatable; times in simulated seconds, WINDOW = T0-T1, T1 may 
   freeze:ELEMENT:WINDOW      an element hangs: it does not run, its outputs age
                              (a device: its consumers keep their last reading)
  the virtual effector driven by a wrong increment (replaces its input from the control subsystem)
-  unreachable:WINDOW         an increment to a pose 2 m above the gripper
+  unreachable:WINDOW         an increment to a pose 2 m above the gripper (in frame 0)
   singular:WINDOW            an increment to the singular pose named in the world's [faults]
-  stretch:WINDOW             a drive at 0.25 m/s along the gripper's x and -z axes (up and out
-                             at a downward-pointing gripper)
+  stretch:WINDOW             a drive at 0.25 m/s along the arm's reach (horizontally away from
+                             its base) and up, in frame 0
   joint-limit:WINDOW         a rotation about the approach axis at 3 rad/s, past a joint limit
   bad-increment:WINDOW       a non-rigid increment (a rotation scaled by 1.5)
   push:WINDOW:V[:W]          a drive at V = VX,VY,VZ m/s, W = WX,WY,WZ rad/s in the gripper frame
@@ -559,6 +559,60 @@ class DriveEffector(ReplaceInput):
             self.value = _increment(self.velocity * dt, (self.angular if self.angular is not None else np.zeros(3)) * dt)
 
 
+def _arm(world, text: str):
+    """The joint drive with a [kinematics] model of the world (the arm the faults drive), and that
+    model's name; FaultSyntaxError when the world has none."""
+    d = world.description
+    for drive in world.drives.values():
+        model = next((k for k in d.kinematics.values() if k.joints == drive.joint_names), None)
+        if model is not None:
+            return drive, model.name
+    raise FaultSyntaxError(f"fault {text!r}: {d.path}: no joint drive has a [kinematics] model")
+
+
+class WorldMotion(DriveEffector):
+    """An increment stated in frame 0, not in the gripper's: ``displacement`` (m, frame 0) per
+    step, or ``velocity(pose)`` (m/s, frame 0, from the gripper's pose: its reach outward, say),
+    turned into the gripper's frame E at each step through the arm's kinematic model. So the fault
+    means the same for any arm and any gripper orientation."""
+
+    def __init__(self, text, window, displacement: np.ndarray | None = None,
+                 velocity: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> None:
+        super().__init__(text, window, increment=np.eye(4))
+        self.replace = self._in_gripper_frame
+        self.displacement, self.world_velocity = displacement, velocity
+        self.drive = self.model = None
+        self.dt = 0.0
+
+    def attach(self, scheduler, world):
+        from easpec.runtime.ops.kinematics import load_kinematic_model
+
+        self.drive, self.model = _arm(world, self.text)
+        # the arm's base in frame 0: where its first joint sits (the model's placement of it)
+        self.base = np.eye(4)
+        self.base[:3, 3] = np.asarray(load_kinematic_model(self.model).model.jointPlacements[1].translation)
+        super().attach(scheduler, world)
+
+    def setup(self, scheduler):
+        self.dt = scheduler.elements[self.links[0][0]].instance.period_us * 1e-6
+
+    def _in_gripper_frame(self, value):
+        from easpec.runtime.ops.kinematics import forward_kinematics, load_kinematic_model
+
+        pose = forward_kinematics(load_kinematic_model(self.model), self.drive.joint_positions())
+        d = self.displacement if self.displacement is not None else self.world_velocity(pose, self.base) * self.dt
+        return _increment(pose[:3, :3].T @ d)
+
+
+def _reach_out_and_up(pose: np.ndarray, base: np.ndarray) -> np.ndarray:
+    """0.25 m/s along the arm's reach (horizontally away from its base) and up, in frame 0."""
+    out = pose[:3, 3] - base[:3, 3]
+    out[2] = 0.0
+    n = float(np.linalg.norm(out))
+    out = out / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
+    return 0.25 * (out + np.array([0.0, 0.0, 1.0])) / math.sqrt(2.0)
+
+
 class SingularPose(DriveEffector):
     """An increment from the arm's current pose to the singular configuration the world file
     names ([faults] singular: some joints set, the others kept), through the world's kinematic
@@ -768,12 +822,11 @@ _FAULTS: dict[str, _FaultSyntax] = {
     "stale": _FaultSyntax("stale:ELEMENT.BUFFER:WINDOW", 2, 2, lambda t, n, a, seed: StaleInput(
         t, _window(a[1]), (a[0],))),
     "freeze": _FaultSyntax("freeze:ELEMENT:WINDOW", 2, 2, lambda t, n, a, seed: Freeze(t, _window(a[1]), a[0])),
-    "unreachable": _FaultSyntax("unreachable:WINDOW", 1, 1, lambda t, n, a, seed: DriveEffector(
-        t, _window(a[0]), increment=_increment((0.0, 0.0, -2.0)))),
+    "unreachable": _FaultSyntax("unreachable:WINDOW", 1, 1, lambda t, n, a, seed: WorldMotion(
+        t, _window(a[0]), displacement=np.array([0.0, 0.0, 2.0]))),
     "singular": _FaultSyntax("singular:WINDOW", 1, 1, lambda t, n, a, seed: SingularPose(t, _window(a[0]))),
-    # at the ready pose E x = 0 x and E z = -0 z: outward and upward, along the upper arm's reach
-    "stretch": _FaultSyntax("stretch:WINDOW", 1, 1, lambda t, n, a, seed: DriveEffector(
-        t, _window(a[0]), velocity=0.25 * np.array([1.0, 0.0, -1.0]) / math.sqrt(2.0))),
+    "stretch": _FaultSyntax("stretch:WINDOW", 1, 1, lambda t, n, a, seed: WorldMotion(
+        t, _window(a[0]), velocity=_reach_out_and_up)),
     "joint-limit": _FaultSyntax("joint-limit:WINDOW", 1, 1, lambda t, n, a, seed: DriveEffector(
         t, _window(a[0]), velocity=np.zeros(3), angular=np.array([0.0, 0.0, 3.0]))),
     "bad-increment": _FaultSyntax("bad-increment:WINDOW", 1, 1, lambda t, n, a, seed: DriveEffector(

@@ -701,3 +701,28 @@ def test_speckle_paints_the_colour_of_the_world_s_target():
     speckled = Speckle("speckle:0.2", 0.2).wrap_device("cam", camera, world).read()["image"]
     painted = speckled.reshape(-1, 3)[speckled.reshape(-1, 3).any(axis=1)]
     assert len(painted) > 100 and {tuple(p) for p in painted.tolist()} == {(230, 13, 0)}
+
+
+def test_unreachable_and_stretch_are_stated_in_frame_0_for_any_gripper():
+    """`unreachable` moves the commanded pose 2 m up in frame 0 and `stretch` along the arm's
+    reach and up, whatever way the gripper points: the increments are turned into its frame."""
+    from easpec.harness.faults import WorldMotion, _arm, _reach_out_and_up
+    from easpec.runtime.ops.kinematics import forward_kinematics, load_kinematic_model
+    from easpec.runtime.world.scene import SceneOptions, World
+
+    with World(SceneOptions()) as world:
+        drive, name = _arm(world, "test")
+        pose = forward_kinematics(load_kinematic_model(name), drive.joint_positions())
+        up = WorldMotion("unreachable", (0, 1), displacement=np.array([0.0, 0.0, 2.0]))
+        out = WorldMotion("stretch", (0, 1), velocity=_reach_out_and_up)
+        for fault in (up, out):
+            fault.drive, fault.model, fault.dt = drive, name, 0.002
+            fault.base = np.eye(4)
+            fault.base[:3, 3] = load_kinematic_model(name).model.jointPlacements[1].translation
+        moved = (pose @ up._in_gripper_frame(None))[:3, 3] - pose[:3, 3]
+        assert np.allclose(moved, [0.0, 0.0, 2.0], atol=1e-12)
+        step = (pose @ out._in_gripper_frame(None))[:3, 3] - pose[:3, 3]
+        reach = pose[:3, 3] - out.base[:3, 3]
+        reach[2] = 0.0
+        assert step[2] > 0 and float(step[:2] @ reach[:2]) > 0
+        assert np.isclose(np.linalg.norm(step), 0.25 * 0.002)
