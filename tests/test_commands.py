@@ -1,4 +1,4 @@
-"""The five commands as the ecosystem expects them: each says its version, and none takes an
+"""The commands as the ecosystem expects them: each says its version, and none takes an
 abbreviated option (``spec-compile --chec`` would otherwise run ``--check``)."""
 from __future__ import annotations
 
@@ -9,10 +9,11 @@ from easpec.compiler.cli import main as spec_compile
 from easpec.docgen.cli import main as spec_doc
 from easpec.harness.agent_process import main as spec_agent
 from easpec.harness.cli import main as spec_run
+from easpec.harness.world_tools import main as spec_world
 from easpec.testing.cli import main as spec_test
 
 COMMANDS = {"spec-compile": spec_compile, "spec-run": spec_run, "spec-doc": spec_doc, "spec-test": spec_test,
-            "spec-agent": spec_agent}
+            "spec-agent": spec_agent, "spec-world": spec_world}
 
 
 @pytest.mark.parametrize("name", COMMANDS)
