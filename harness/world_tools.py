@@ -38,6 +38,13 @@ def _numbers(text: str, n: int | None, what: str) -> np.ndarray:
     return values
 
 
+def _point(option: str):
+    """The argparse type of a point given as X,Y,Z to ``option``."""
+    def parse(text: str) -> np.ndarray:
+        return _numbers(text, 3, option)
+    return parse
+
+
 def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray) -> np.ndarray:
     """T[0 <- C] of a camera at ``eye`` looking at ``target``, in OpenCV's axes (z forward along the
     line of sight, x right, y down), ``up`` towards the top of the image. ValueError when the line
@@ -81,7 +88,7 @@ def _ready_pose(args) -> int:
         print(f"spec-world: error: {exc}", file=sys.stderr)
         return 1
     names = sorted(description.kinematics)
-    name = args.model or (names[0] if len(names) == 1 else None)
+    name: str = args.model or (names[0] if len(names) == 1 else "")
     if name not in description.kinematics:
         print(f"spec-world: error: {args.world}: --model one of {', '.join(names) or 'none'}", file=sys.stderr)
         return 1 if not names else 2
@@ -128,8 +135,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=lambda v: _numbers(v, None, "--seed"), metavar="Q1,...",
                    help="joint angles to start from: the solution is on their branch (default: zeros, within limits)")
     a = sub.add_parser("look-at", allow_abbrev=False, help="the pose of a camera aimed from one point at another")
-    for name, what in (("--eye", "where the camera is (frame 0)"), ("--target", "the point it looks at (frame 0)")):
-        a.add_argument(name, required=True, type=lambda v, n=name: _numbers(v, 3, n), metavar="X,Y,Z", help=what)
+    a.add_argument("--eye", required=True, type=_point("--eye"), metavar="X,Y,Z", help="where the camera is (frame 0)")
+    a.add_argument("--target", required=True, type=_point("--target"), metavar="X,Y,Z",
+                   help="the point it looks at (frame 0)")
     a.add_argument("--up", type=lambda v: _numbers(v, 3, "--up"), default=np.array([0.0, 0.0, 1.0]),
                    metavar="X,Y,Z", help="towards the top of the image (default 0,0,1)")
     return p
