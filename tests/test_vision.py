@@ -446,3 +446,13 @@ def test_property_size_method_inverts_sphere_silhouette_area(cx, cy, depth, radi
     f[COL["area"]] = area_n * K640[0, 0] * K640[1, 1]
     q = v.ball_position(f, K640, radius, v.no_plane())
     assert np.linalg.norm(q - c) < 1e-7 * D
+
+
+def test_a_degenerate_intrinsic_matrix_gives_no_position_rather_than_an_error():
+    """K[2, 2] so small that its square underflows (a drawn snapshot found it): no ray, none."""
+    from easpec.runtime.ops import vision
+
+    feature = np.zeros(vision.FEATURE_LENGTH)
+    feature[:5] = (10.0, 12.0, 4.0, 4.0, 12.0)
+    K = np.array([[600.0, 0.0, 320.0], [0.0, 600.0, 240.0], [0.0, 0.0, 1e-200]])
+    assert vision.ball_position(feature, K, 0.03, vision.no_plane()) is None

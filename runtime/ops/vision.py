@@ -324,8 +324,11 @@ def _sphere_axis(feature: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, float]
     if Km[2, 0] != 0.0 or Km[2, 1] != 0.0 or Km[2, 2] == 0.0:
         raise ValueError("K must have the form [[fx, s, cx], [a, fy, cy], [0, 0, k]] with k != 0")
     k22 = float(Km[2, 2])
-    det = abs(float(Km[0, 0] * Km[1, 1] - Km[0, 1] * Km[1, 0])) / (k22 * k22)  # pixels^2 per unit^2 on z = 1
-    if det == 0.0:
+    scale = k22 * k22
+    if scale == 0.0:  # a k so small that k^2 underflows: a degenerate camera, no ray to trust
+        return None
+    det = abs(float(Km[0, 0] * Km[1, 1] - Km[0, 1] * Km[1, 0])) / scale  # pixels^2 per unit^2 on z = 1
+    if det == 0.0 or not math.isfinite(det):
         return None
     ray = np.linalg.solve(Km, np.array([cx, cy, 1.0])).tolist()
     if not (all(math.isfinite(r) for r in ray) and ray[2] != 0.0):
