@@ -75,6 +75,12 @@ def _site(span: Span) -> str:
     return f"{span.file}:{span.line}"
 
 
+def _string(text: str) -> str:
+    """A C++ string literal of ``text`` (slots and spec lines: never code)."""
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+
 class _StepWriter:
     """One step as the body of a C++ function: its reads, its named values, its writes."""
 
@@ -179,20 +185,20 @@ class _StepWriter:
             lines.append(f"  const auto l_{temp.slot} = {self.expr(temp.value)};  // {_site(temp.span)}{what}")
         for w in self.step.writes:
             target = "out" if w.kind == "output" else "mem"
-            lines.append(f"  {target}[{w.slot!r}] = gen::to_python({self.expr(w.value)});  "
-                         f"// {_site(w.span)}  {w.symbol}".replace("'", '"'))
+            lines.append(f"  {target}[{_string(w.slot)}] = gen::to_python({self.expr(w.value)});  "
+                         f"// {_site(w.span)}  {w.symbol}")
         return lines
 
     def reads(self) -> list[str]:
         lines = []
         for slot, t in self.read_inputs.items():
-            lines.append(f"  const auto x_{slot} = gen::read<{t}>(x, {slot!r});  "
-                         f"// {_site(self.inputs[slot].span)}  {self.inputs[slot].symbol.text()}".replace("'", '"'))
+            lines.append(f"  const auto x_{slot} = gen::read<{t}>(x, {_string(slot)});  "
+                         f"// {_site(self.inputs[slot].span)}  {self.inputs[slot].symbol.text()}")
         for slot, t in self.read_memory.items():
             field = self.memory[slot]
-            read = f"gen::model(m, {slot!r})" if t == "model" else f"gen::read<{t}>(m, {slot!r})"
+            read = f"gen::model(m, {_string(slot)})" if t == "model" else f"gen::read<{t}>(m, {_string(slot)})"
             kind = "auto&" if t == "model" else "auto"
-            lines.append(f"  {kind} m_{slot} = {read};  // {_site(field.span)}  {field.name}".replace("'", '"'))
+            lines.append(f"  {kind} m_{slot} = {read};  // {_site(field.span)}  {field.name}")
         return lines
 
 
@@ -246,8 +252,8 @@ def _module(spec: model.CheckedSpec, agent: model.AgentDef, version: str, functi
     said = [f"//   {c.definition}: " + (", ".join(c.steps) or "nothing")
             + "".join(f"; not {s} ({why})" for s, why in c.missing) for c in coverage]
     defs = [f'  mod.def("{name}", &{name}, "x"_a, "m"_a, "period"_a);' for _, _, name in exported]
-    table = ", ".join(f'nb::make_tuple("{d}", "{s}", "{n}")' for d, s, n in exported)
-    site_list = ", ".join("nb::make_tuple(" + ", ".join(f'"{s}"' for s in group) + ")" for group in sites)
+    table = ", ".join(f"nb::make_tuple({_string(d)}, {_string(s)}, {_string(n)})" for d, s, n in exported)
+    site_list = ", ".join("nb::make_tuple(" + ", ".join(map(_string, group)) + ")" for group in sites)
     return "\n".join([
         f"// {spec.source}, agent {agent.symbol.text()}: its steps in C++ (spec-compile --target cpp, easpec {version}).",
         "// Generated: do not edit. What it covers, by element definition and step:",

@@ -319,8 +319,7 @@ class _CommittedSteps:
 
     def watched(self) -> frozenset[str]:
         """The elements whose commit records it looks at (the others need build none)."""
-        monitored = self.monitor.elements if self.monitor is not None else frozenset()
-        return monitored | set(self.cameras) | set(self.counted) | ({self.film} if self.film else set())
+        return (self.monitor.elements if self.monitor is not None else frozenset()) | self.looked
 
     def after_instant(self, _scheduler) -> None:
         pending = self.pending

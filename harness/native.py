@@ -6,7 +6,6 @@ for bit (tests/test_cpp_target.py), in less time."""
 from __future__ import annotations
 
 import hashlib
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -17,6 +16,7 @@ from easpec.compiler.driver import compile_paths
 from easpec.runtime.scheduler import Scheduler
 
 from .loader import SpecError, spec_files
+from .outputs import atomic_write_bytes
 
 
 @dataclass(frozen=True)
@@ -59,13 +59,9 @@ def _unit(agent: str, text: str) -> Path:
     """The translation unit written where the native builds are cached, named by its content."""
     from easpec.native.build import cache_root
 
-    folder = cache_root() / "units" / hashlib.sha256(text.encode()).hexdigest()[:20]
-    folder.mkdir(parents=True, exist_ok=True)
-    source = folder / f"{agent}_native.cpp"
+    source = cache_root() / "units" / hashlib.sha256(text.encode()).hexdigest()[:20] / f"{agent}_native.cpp"
     if not source.is_file():
-        tmp = source.with_name(f".{source.name}.{os.getpid()}.tmp")
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(source)
+        atomic_write_bytes(source, text.encode("utf-8"))
     return source
 
 

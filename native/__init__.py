@@ -25,8 +25,9 @@ _state: dict[str, Any] = {"module": None, "error": None, "blas": ""}
 _models: "weakref.WeakKeyDictionary[Any, Any]" = weakref.WeakKeyDictionary()
 
 
-def _import(path) -> ModuleType:
-    spec = importlib.util.spec_from_file_location("_easpec_native", path)
+def _import(path, name: str = build.MODULE) -> ModuleType:
+    """The extension module ``name`` from the shared object at ``path``."""
+    spec = importlib.util.spec_from_file_location(name, path)
     if spec is None or spec.loader is None:
         raise BuildError(f"easpec.native: cannot load {path}")
     module = importlib.util.module_from_spec(spec)
@@ -61,12 +62,7 @@ def load_generated(source, module: str) -> ModuleType:
     BLAS as the native module does. Raises BuildError naming what to install."""
     from pathlib import Path
 
-    path = build.build_generated(Path(source), module)
-    spec = importlib.util.spec_from_file_location(module, path)
-    if spec is None or spec.loader is None:
-        raise BuildError(f"easpec.native: cannot load {path}")
-    compiled = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(compiled)
+    compiled = _import(build.build_generated(Path(source), module), module)
     from . import linalg
 
     linalg.wire(compiled)

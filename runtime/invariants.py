@@ -63,13 +63,12 @@ def check_step(definition: type[ElementDefinition], behaviour: str, infos: tuple
     :func:`applicable` gives them), through the method the compiler generated to check them
     together (``definition.checks``): one call, no fallback counted. If it raises, each is
     evaluated on its own, to say which raised."""
-    checks = _compiled_checks(definition, behaviour, infos)
+    checks = compiled_checks(definition, behaviour, infos, period)
     if checks is None:
         return evaluate_all(definition, infos, x, m, y, n, period)
-    ctx = _quiet(period)
     ys = Record.of(dict(y)) if not isinstance(y, Record) else y
     try:
-        verdicts = [v for check in checks for v in check(x, m, ys, n, ctx, ctx)]
+        verdicts = checks(x, m, ys, n)
     except Exception:
         return evaluate_all(definition, infos, x, m, ys, n, period)
     return [(info, verdict, None) for info, verdict in zip(infos, verdicts)]

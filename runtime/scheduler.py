@@ -122,7 +122,7 @@ class Scheduler:
         #: element slot -> seconds its transition functions took (None: not timed, see :meth:`time_steps`)
         self.step_seconds: dict[str, float] | None = None
         self._devices_move_world = False  # see advance_world_at_devices_only
-        self._moves_world: set[tuple[str, ...]] = set()  # sets of due elements with a device
+        self._moves_world: dict[tuple[str, ...], bool] = {}  # a set of due elements -> whether a device is among them
         self._instants: dict[tuple[str, ...], CompiledInstant] = {}  # due elements -> their instant
         self._interpret_why: str | None = None
         self._recorded: frozenset[str] | None = None  # see record_commits_of (None: all)
@@ -371,10 +371,6 @@ class Scheduler:
         self._recorded = frozenset(elements)
         self._instants.clear()
 
-    def records_commits(self, element: str) -> bool:
-        """Whether a step of ``element`` gives ``on_commit`` its record."""
-        return self.on_commit is not None and (self._recorded is None or element in self._recorded)
-
     def time_steps(self) -> None:
         """Time what every element's steps compute (its functions, or whatever computes them in
         their place), by slot, into :attr:`step_seconds`: two clock reads per step."""
@@ -452,7 +448,10 @@ class Scheduler:
             slots.append(heappop(clock)[2])
         key = tuple(slots)
         if advance_world is not None:
-            if not self._devices_move_world or key in self._moves_world or self._due_device(key):
+            moves = self._moves_world.get(key)
+            if moves is None:
+                moves = self._moves_world[key] = any(self._elements[s].device is not None for s in key)
+            if moves or not self._devices_move_world:
                 advance_world(now)
                 self._world_us = now
         if self._compiled:
@@ -481,13 +480,6 @@ class Scheduler:
             e.next_tick_us += e.instance.period_us
             heappush(clock, (e.next_tick_us, order[e.instance.slot], e.instance.slot))
         return ran
-
-    def _due_device(self, key: tuple[str, ...]) -> bool:
-        """Whether a real effector or receptor is among the elements due (kept per set)."""
-        if any(self._elements[s].device is not None for s in key):
-            self._moves_world.add(key)
-            return True
-        return False
 
     @property
     def interpreted(self) -> str | None:

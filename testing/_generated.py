@@ -39,15 +39,19 @@ class _SnapshotTimes:
 def call(fn: Callable, x: Record, m: Record, period: float, fallbacks: FallbackCounter) -> tuple[dict, dict]:
     """Run one generated transition function (or step) on a snapshot, counting its ``??``
     fallbacks in ``fallbacks``; returns the output buffers and memory fields it wrote."""
-    return fn(x, m, StepContext(period, fallbacks, None, NOW_US, _SnapshotTimes(x, int(round(period * 1e6)))))
+    return fn(x, m, _context(x, period, fallbacks))
+
+
+def _context(x: Record, period: float, fallbacks: FallbackCounter) -> StepContext:
+    """The context of a step of a drawn snapshot: at NOW_US, its inputs just received."""
+    return StepContext(period, fallbacks, None, NOW_US, _SnapshotTimes(x, int(round(period * 1e6))))
 
 
 def guard(definition: type[ElementDefinition], transition, x: Record, m: Record, period: float) -> object:
     """The value of a task transition's guard (TransitionInfo.guard names its method) on a snapshot,
     in the context a step of that snapshot has (its ``??`` defaults counted nowhere: a guard's
     fallbacks are not the step's)."""
-    ctx = StepContext(period, FallbackCounter(), None, NOW_US, _SnapshotTimes(x, int(round(period * 1e6))))
-    return getattr(definition, transition.guard)(x, m, ctx)
+    return getattr(definition, transition.guard)(x, m, _context(x, period, FallbackCounter()))
 
 
 def function_writes(definition: type[ElementDefinition], slot: str) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
