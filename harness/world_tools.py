@@ -24,6 +24,7 @@ examples:
   spec-world look-at --eye 1.25,0,1.6 --target 0.8,0,0.35
 
 Angles are radians; a pose is x,y,z,a,b,c with R = Rz(c) Ry(b) Rx(a), as the spec's pose().
+A list whose first number is negative is written with '=': --pose=-0.2,0.1,0.6,3.14159265,0,0.
 exit status: 0 done, 1 no solution (or a world that cannot be read), 2 usage error.
 """
 
