@@ -98,11 +98,17 @@ class _Builder:
         return syntax.NamedType(self._sym(children[0]), span)
 
     def sized_type(self, span, children):
-        return syntax.SizedType(self._sym(children[0]), tuple(children[1:]), span)
+        name, dims = self._sym(children[0]), children[1:]
+        if name.text == "real" and len(dims) == 1 and dims[0] is not None:
+            return syntax.CoordinateType(dims[0], span)
+        return syntax.SizedType(name, tuple(None if d is None else int(d.text) if _is_size(d.text) else d.text
+                                            for d in dims), span)
 
     def dim(self, span, children):
+        """A dimension, or the frame of ``real[C]``: the lexer cannot tell ``0`` the frame from ``0``
+        the size, so both are a FRAME token here and sized_type decides."""
         tok = children[0]
-        return None if tok.type == "ANY_DIM" else int(tok)
+        return None if tok.type == "ANY_DIM" else syntax.FrameRef(str(tok), span)
 
     def frame(self, span, children):
         return syntax.FrameRef(str(children[0]), span)
@@ -349,7 +355,7 @@ class _Node:
 
 class Reductions:
     """The state of one parse through :func:`lalr_callbacks`: the builder of the file being
-    parsed, the tallest parse-tree node and whether a NUMBER or INT longer than ``max_number``
+    parsed, the tallest parse-tree node and whether a number longer than ``max_number``
     was seen (the parser's limits, checked as they would be on the tree)."""
 
     def __init__(self, file: str, max_number: int) -> None:
@@ -357,6 +363,11 @@ class Reductions:
         self.max_number = max_number
         self.long_number = False
         self.unexpected = False  # a shape the callbacks do not reproduce (never, for this grammar)
+
+
+def _is_size(text: str) -> bool:
+    """A dimension written as a number (at most 9 digits: a longer one is refused by the checker)."""
+    return text.isdigit() and len(text) <= 9
 
 
 def lalr_callbacks(rules: list, current: list[Reductions]) -> dict:
@@ -386,7 +397,8 @@ def _callback(rule, current: list[Reductions]) -> Callable[[list], Any]:
             include.append((i, not sym.is_term and sym.name.startswith("_"), pending))
             pending = 0
     trailing = pending + nones[len(expansion)]
-    numbers = [i for i, sym in enumerate(expansion) if sym.is_term and sym.name in ("NUMBER", "INT")]
+    # a dimension is a FRAME token (see dim): a number there is limited as NUMBERs are
+    numbers = [i for i, sym in enumerate(expansion) if sym.is_term and sym.name in ("NUMBER", "FRAME")]
 
     if expand1 and len(expansion) == 1 and not expansion[0].is_term and not empty:
         return _first  # ?rule: child -- the child itself, its positions unchanged
@@ -395,7 +407,7 @@ def _callback(rule, current: list[Reductions]) -> Callable[[list], Any]:
         state = current[0]
         if numbers:
             for i in numbers:
-                if len(s[i]) > state.max_number:
+                if len(s[i]) > state.max_number and (s[i].type == "NUMBER" or s[i].isdigit()):
                     state.long_number = True
         filtered: list = []
         for i, splice, add_none in include:

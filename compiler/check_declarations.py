@@ -222,7 +222,7 @@ class DeclarationChecker:
                 f"operation {key} gives the coordinates of {name}: {t} as an untyped {result}: its frames "
                 "are dropped, and nothing checks where those coordinates go next",
                 "keep the frame in the result (V[?a], P[?a <- ?b]), or take a frame-invariant number "
-                "(a norm, a dot product, a component .x); if it must, declare it "
+                "(a norm, a dot product), or a component .x, which keeps its frame as real[A]; if it must, declare it "
                 "`= library.function unchecked \"why\"`")
 
     def _relabelling(self, key: str, op: syntax.OperationDecl, params: list[tuple[str, ty.Ty]],

@@ -91,6 +91,11 @@ class ExpressionChecker:
         elif isinstance(ai, ty.FRAMED) and type(ai) is type(ei):
             self.sink.report("frame", span, f"{what} is {e} but the value is {a}",
                              _frame_hint(ai, ei))
+        elif isinstance(ai, ty.Coordinate) and ei in (ty.REAL, ty.INT):
+            self.sink.report("frame", span, f"{what} is {e} but the value is a coordinate of frame "
+                             f"{scope.unifier.resolve(ai.reference)} ({a})",
+                             f"declare it {ai} (a component keeps its frame), or take a frame-invariant number: "
+                             "a norm, a dot product")
         else:
             self.sink.report("type", span, f"{what} has type {e}, got {a}")
 
@@ -225,8 +230,9 @@ class ExpressionChecker:
         lt, rt = u.apply(lt), u.apply(rt)
         if isinstance(lt, ty.Unknown) or isinstance(rt, ty.Unknown):
             return model.Lit("None", span=e.span), ty.Unknown()
-        scalars = isinstance(lt, ty.Scalar) and isinstance(rt, ty.Scalar) and \
-            lt in (ty.INT, ty.REAL) and rt in (ty.INT, ty.REAL)
+        scalars = _number(lt) and _number(rt)
+        if scalars and self._coordinate_frame(e, lt, rt, u, "compare") is None:
+            return model.Lit("None", span=e.span), ty.Unknown()
         bools = lt == rt == ty.BOOL and e.op in ("==", "!=")
         if not (scalars or bools):
             hint = "test it first with `is none`, or give a default with ??" \
@@ -319,7 +325,8 @@ class ExpressionChecker:
         if isinstance(inner, (ty.Position, ty.FreeVector)) and fk in _COMPONENTS:
             read = model.Op("rt.component", (obj, model.Lit(str(_COMPONENTS[fk]), span=e.field.span)),
                             (0,) if opt else (), span=e.span)
-            return read, (ty.OptionalT(ty.REAL) if opt else ty.REAL)
+            component = ty.Coordinate(scope.unifier.resolve(inner.reference))
+            return read, (ty.OptionalT(component) if opt else component)
         if not isinstance(inner, ty.RecordT):
             hint = "a position or free vector has components .x, .y, .z" \
                 if isinstance(inner, (ty.Position, ty.FreeVector)) else ""
@@ -338,6 +345,13 @@ class ExpressionChecker:
             return model.Lit("None", span=e.span), ty.Unknown()
         parts = [self.expr(x, scope) for x in e.items]
         types = [scope.unifier.apply(t) for _, t in parts]
+        coordinate = next((x for x, t in zip(e.items, types) if isinstance(t, ty.Coordinate)), None)
+        if coordinate is not None:
+            self.sink.report("frame-cast", coordinate.span,
+                             f"a list of numbers is an untyped vector: the coordinate {types[e.items.index(coordinate)]} "
+                             "would lose its frame in it",
+                             "keep the value itself (P, V), or its frame-invariant numbers (a norm, a dot product)")
+            return model.Lit("None", span=e.span), ty.Unknown()
         if all(t in (ty.INT, ty.REAL) for t in types):
             return model.ListLit(tuple(ir for ir, _ in parts), "vector", span=e.span), ty.Array("vector", (len(parts),))
         first = types[0]
@@ -387,6 +401,7 @@ class ExpressionChecker:
         u = scope.unifier
         args, lifted = [], []
         arg_types = []
+        coordinates: list[tuple[syntax.Expr, ty.Coordinate]] = []
         for i, ((pname, ptype), arg) in enumerate(zip(params, e.args)):
             ir, at = self.expr(arg, scope)
             args.append(ir)
@@ -397,6 +412,10 @@ class ExpressionChecker:
                     not isinstance(actual.inner, ty.Unknown):
                 lifted.append(i)
                 actual = actual.inner
+            if isinstance(ty.strip_optional(actual)[0], ty.Coordinate) and \
+                    ty.strip_optional(u.apply(expected))[0] == ty.REAL:
+                coordinates.append((arg, ty.strip_optional(actual)[0]))  # type: ignore[arg-type]
+                actual = ty.OptionalT(ty.REAL) if isinstance(actual, ty.OptionalT) else ty.REAL
             if not u.unify(actual, expected):
                 got, want = u.apply(actual), u.apply(expected)
                 code = "frame" if isinstance(got, ty.FRAMED) and type(got) is type(want) else "call"
@@ -409,7 +428,33 @@ class ExpressionChecker:
         if any(isinstance(u.apply(t), ty.Unknown) for t in arg_types):
             rt = ty.Unknown()  # an argument is in error (reported): do not cascade from a made-up result
         op = self.decls.operations[key]
+        if coordinates and not isinstance(rt, ty.Unknown) and key not in self.decls.literal_constructors:
+            rt = self._coordinate_result(key, op.unchecked is not None, coordinates, rt, u)
         return model.Op("op_" + op.name.checked.python_name(), tuple(args), tuple(lifted), span=e.span), rt
+
+    def _coordinate_result(self, key: str, unchecked: bool, coordinates: list[tuple[syntax.Expr, ty.Coordinate]],
+                           rt: ty.Ty, u: ty.Unifier) -> ty.Ty:
+        """An operation given coordinates for its real parameters: a real result is a coordinate
+        of their frame (they must share one); a frame-typed result made from them needs
+        ``unchecked``, as a signature that concretises a frame does."""
+        (first_arg, first), frame = coordinates[0], coordinates[0][1].reference
+        for arg, c in coordinates[1:]:
+            if not u.unify_frames(frame, c.reference):
+                self.sink.report("frame", arg.span, f"{key} is given coordinates of two frames, "
+                                 f"{u.resolve(frame)} and {u.resolve(c.reference)}",
+                                 "transform the values into one frame before taking their components")
+                return ty.Unknown()
+        inner, opt = ty.strip_optional(rt)
+        if inner == ty.REAL:
+            coordinate = ty.Coordinate(u.resolve(frame))
+            return ty.OptionalT(coordinate) if opt else coordinate
+        if ty.frames_of(inner) and not unchecked:
+            self.sink.report("frame-cast", first_arg.span,
+                             f"{key} would make {inner} from a coordinate of frame {u.resolve(first.reference)}",
+                             "a component keeps its frame; give the operation the value itself (P, V), or "
+                             "declare it unchecked \"why\" if its frames are right")
+            return ty.Unknown()
+        return rt
 
     def _binary(self, e: syntax.Binary, scope: Scope):
         u = scope.unifier
@@ -460,6 +505,8 @@ class ExpressionChecker:
                              "a position P[A <- B] has no orientation: transform it (T[X <- A] * P[A <- B])"
                              if isinstance(li, ty.Position) else "T * T and T * P are the compositions")
             return model.Lit("None", span=e.span), ty.Unknown()
+        if isinstance(li, ty.Coordinate) or isinstance(ri, ty.Coordinate):
+            return self._coordinate_arithmetic(e, li, ri, lir, rir, lifted, u)
         if _numeric(li) and _numeric(ri):
             arith = _arith_type(e.op, li, ri)
             if arith is None:
@@ -469,6 +516,35 @@ class ExpressionChecker:
             return model.Op(fn, (lir, rir), lifted, span=e.span), wrap(arith)
         self.sink.report("type", e.span, f"cannot apply {e.op} to {li} and {ri}")
         return model.Lit("None", span=e.span), ty.Unknown()
+
+    def _coordinate_arithmetic(self, e: syntax.Binary, li: ty.Ty, ri: ty.Ty, lir: model.IR, rir: model.IR,
+                               lifted: tuple[int, ...], u: ty.Unifier):
+        """``+ - * /`` with a coordinate ``real[A]`` on a side (no vector: _point_algebra has those):
+        with a number or a coordinate of A, a coordinate of A; never an untyped array."""
+        if not (_number(li) and _number(ri)):
+            self.sink.report("frame-cast", e.span, f"cannot apply {e.op} to {li} and {ri}: an untyped array would "
+                             "carry a coordinate without its frame",
+                             "keep the value itself (P, V), or its frame-invariant numbers (a norm, a dot product)")
+            return model.Lit("None", span=e.span), ty.Unknown()
+        coordinate = self._coordinate_frame(e, li, ri, u, {"+": "add", "-": "subtract", "*": "multiply",
+                                                           "/": "divide"}[e.op])
+        if coordinate is None:
+            return model.Lit("None", span=e.span), ty.Unknown()
+        fn = {"*": "rt.mul", "/": "rt.div", "+": "rt.add", "-": "rt.sub"}[e.op]
+        return model.Op(fn, (lir, rir), lifted, span=e.span), (ty.OptionalT(coordinate) if lifted else coordinate)
+
+    def _coordinate_frame(self, e: syntax.Binary, li: ty.Ty, ri: ty.Ty, u: ty.Unifier,
+                          what: str) -> ty.Ty | None:
+        """The frame two numbers share, as the type of their combination: a coordinate of A with a
+        plain number or another coordinate of A is real[A]; two plain numbers, real (unused);
+        coordinates of two frames do not mix (reported, None)."""
+        frames = [t.reference for t in (li, ri) if isinstance(t, ty.Coordinate)]
+        if len(frames) == 2 and not u.unify_frames(frames[0], frames[1]):
+            self.sink.report("frame", e.span, f"cannot {what} {li} and {ri}: coordinates of different frames, "
+                             f"{u.resolve(frames[0])} and {u.resolve(frames[1])}",
+                             "transform one value into the other's frame (T * P, T * V) before taking components")
+            return None
+        return ty.Coordinate(u.resolve(frames[0])) if frames else ty.REAL
 
     def _time(self, e: syntax.Call, key: str, scope: Scope):
         """``new(x)``, ``age(x)``, ``origin(x)``, ``at(x, t)`` of an input buffer ``x`` of the element:
@@ -563,9 +639,17 @@ class ExpressionChecker:
                 return None
             # a displaced point is no longer p's frame origin: a fresh frame, named where it is used
             return ("rt.add" if op == "+" else "rt.sub"), P(u.resolve(p.reference), u.fresh("?moved"))
-        if isinstance(li, V) and ri in (ty.REAL, ty.INT) and op in "*/" or \
-                li in (ty.REAL, ty.INT) and isinstance(ri, V) and op == "*":
-            return ("rt.mul" if op == "*" else "rt.div"), (li if isinstance(li, V) else ri)
+        if isinstance(li, V) and _number(ri) and op in "*/" or _number(li) and isinstance(ri, V) and op == "*":
+            scaled, k = (li, ri) if isinstance(li, V) else (ri, li)
+            assert isinstance(scaled, V)
+            if isinstance(k, ty.Coordinate) and not u.unify_frames(scaled.reference, k.reference):
+                self.sink.report("frame", e.span, f"cannot scale {scaled} by {k}, a coordinate of frame "
+                                 f"{u.resolve(k.reference)}: the result would carry {u.resolve(k.reference)}'s "
+                                 f"coordinates in {u.resolve(scaled.reference)}",
+                                 "transform the value whose component this is into the vector's frame first "
+                                 "(T * P, T * V)")
+                return None
+            return ("rt.mul" if op == "*" else "rt.div"), V(u.resolve(scaled.reference))
         if isinstance(li, P) and isinstance(ri, P) and op == "+":
             self.sink.report("frame", e.span, f"cannot add {li} and {ri}: the sum of two points is no point",
                              "P - P is the V[A] between two points; P + V[A] moves a point")
@@ -607,7 +691,7 @@ class ExpressionChecker:
             items.append(ir)
             if isinstance(t, ty.Unknown):
                 ok = False
-            elif t not in (ty.REAL, ty.INT):
+            elif not _number(t):
                 self.sink.report("type", arg.span, f"a coordinate is a real, got {t}")
                 ok = False
             elif not self._written_number(arg, scope):
@@ -661,7 +745,12 @@ _COMPARISONS = {"<": "rt.lt", "<=": "rt.le", ">": "rt.gt", ">=": "rt.ge", "==": 
 
 
 def _numeric(t: ty.Ty) -> bool:
-    return t in (ty.INT, ty.REAL) or (isinstance(t, ty.Array) and t.kind in ("vector", "matrix"))
+    return _number(t) or (isinstance(t, ty.Array) and t.kind in ("vector", "matrix"))
+
+
+def _number(t: ty.Ty) -> bool:
+    """A number: int, real, or a coordinate real[A]."""
+    return t in (ty.INT, ty.REAL) or isinstance(t, ty.Coordinate)
 
 
 def _arith_type(op: str, a: ty.Ty, b: ty.Ty) -> ty.Ty | None:

@@ -169,6 +169,8 @@ def emit_type(t: ty.Ty) -> str:
     """A runtime type descriptor (easpec.runtime.value_types) for debug-mode checks of buffer writes."""
     if isinstance(t, ty.Scalar):
         return f"_types.Scalar({t.name!r})"
+    if isinstance(t, ty.Coordinate):  # a float at run time: the frame is the checker's
+        return "_types.Scalar('real')"
     if isinstance(t, ty.Array):
         return f"_types.Array({t.kind!r}, {t.dims!r})"
     if isinstance(t, ty.Builtin):

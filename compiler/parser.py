@@ -42,7 +42,7 @@ _TERMINAL_NAMES = {
     "SYMBOL": "a name or indexed symbol", "NUMBER": "a number", "STRING": "a string",
     "LBRACE": "'{'", "RBRACE": "'}'", "LPAR": "'('", "RPAR": "')'", "LSQB": "'['", "RSQB": "']'",
     "EQUAL": "'='", "COLON": "':'", "COMMA": "','", "DOT": "'.'", "STAR": "'*'", "SLASH": "'/'",
-    "PLUS": "'+'", "MINUS": "'-'", "INVERSE": "'^{-1}'", "FRAME": "a frame", "INT": "an integer",
+    "PLUS": "'+'", "MINUS": "'-'", "INVERSE": "'^{-1}'", "FRAME": "a frame",
     "ANY_DIM": "'?'", "UNIT": "a unit (ms, s, us, Hz)", "DIRECTION": "'input' or 'output'",
     "$END": "end of file", "__ANON_0": "'<-'", "__ANON_1": "'->'", "__ANON_2": "'??'",
 }
@@ -149,6 +149,8 @@ def _fast() -> _FastParser | None:
 
 
 def _describe_expected(expected: set[str]) -> str:
+    if expected == {"ANY_DIM", "FRAME"}:  # inside a sized type's brackets (see the grammar's dim)
+        return "a size (a number, or ?), or the frame of real[A]"
     names = sorted({_TERMINAL_NAMES.get(e, f"'{e.lower()}'" if e.isupper() else e) for e in expected})
     if len(names) > 8:
         names = names[:8] + ["..."]
@@ -246,8 +248,8 @@ def _within_limits(tree: Tree, source: SourceFile, sink: DiagnosticSink) -> bool
         for child in reversed(node.children):  # in source order: report the leftmost offender
             if isinstance(child, Tree):
                 stack.append((child, depth + 1))
-            elif isinstance(child, Token) and child.type in ("NUMBER", "INT") and \
-                    len(child) > MAX_NUMBER_CHARS:
+            elif isinstance(child, Token) and (child.type == "NUMBER" or child.type == "FRAME" and child.isdigit()) \
+                    and len(child) > MAX_NUMBER_CHARS:
                 line, column = child.line or 1, child.column or 1
                 sink.report("limit", Span(source.name, line, column, line, column + len(child)),
                             f"number literal of {len(child)} characters (at most {MAX_NUMBER_CHARS})",

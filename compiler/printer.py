@@ -118,6 +118,8 @@ def print_type(t) -> str:
         return _sym(t.name)
     if isinstance(t, syntax.SizedType):
         return f"{_sym(t.name)}[{', '.join('?' if d is None else str(d) for d in t.dims)}]"
+    if isinstance(t, syntax.CoordinateType):
+        return f"real[{t.frame.text}]"
     if isinstance(t, syntax.TransformType):
         return f"T[{t.reference.text} <- {t.frame.text}]"
     if isinstance(t, syntax.PositionType):

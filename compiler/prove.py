@@ -92,7 +92,7 @@ class GuardProver:
             return z3.BoolSort()
         if t == ty.INT:
             return z3.IntSort()
-        if t == ty.REAL:
+        if t == ty.REAL or isinstance(t, ty.Coordinate):
             return z3.RealSort()
         return None
 

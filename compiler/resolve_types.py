@@ -82,7 +82,14 @@ class TypeResolver:
                 self.sink.report("type", texpr.span,
                                  f"{name} takes {ty.ARRAY_KINDS[name]} dimension(s), got {len(texpr.dims)}")
                 return ty.Unknown()
-            return ty.Array(name, texpr.dims)
+            bad = next((d for d in texpr.dims if isinstance(d, str)), None)
+            if bad is not None:
+                self.sink.report("type", texpr.span, f"a dimension of {name} is a number (at most 9 digits) or ?, "
+                                 f"got {bad}", "real[A] is the one type whose brackets name a frame")
+                return ty.Unknown()
+            return ty.Array(name, tuple(d for d in texpr.dims if not isinstance(d, str)))
+        if isinstance(texpr, syntax.CoordinateType):
+            return ty.Coordinate(ty.normalize_frame(texpr.frame.text))
         if isinstance(texpr, (syntax.TransformType, syntax.PositionType)):
             ref, frm = (ty.normalize_frame(texpr.reference.text), ty.normalize_frame(texpr.frame.text))
             cls = ty.Transform if isinstance(texpr, syntax.TransformType) else ty.Position

@@ -129,15 +129,29 @@ class FreeVector(Ty):
         return f"V[{self.reference}]"
 
 
+@dataclass(frozen=True)
+class Coordinate(Ty):
+    """``real[A]``: a real that is a coordinate of a value expressed in A (``p.x`` of a
+    ``P[A <- B]``, ``v.z`` of a ``V[A]``). It keeps its frame as a unit would: arithmetic and
+    comparisons with plain numbers keep it, coordinates of two frames do not mix, and it scales
+    only vectors of its own frame, so a value's coordinates cannot be rebuilt in another frame.
+    At run time it is a float, as ``real`` is."""
+
+    reference: Frame
+
+    def __str__(self) -> str:
+        return f"real[{self.reference}]"
+
+
 #: the types that carry frames, for messages and checks
-FRAMED = (Transform, Position, FreeVector)
+FRAMED = (Transform, Position, FreeVector, Coordinate)
 
 
 def frames_of(t: "Ty") -> list[Frame]:
     """Every frame (or frame variable) written in a type, outermost first."""
     if isinstance(t, (Transform, Position)):
         return [t.reference, t.frame]
-    if isinstance(t, FreeVector):
+    if isinstance(t, (FreeVector, Coordinate)):
         return [t.reference]
     if isinstance(t, (OptionalT, Trajectory)):
         return frames_of(t.inner)
@@ -154,6 +168,8 @@ def map_frames(t: "Ty", frame) -> "Ty":
         return Position(frame(t.reference), frame(t.frame))
     if isinstance(t, FreeVector):
         return FreeVector(frame(t.reference))
+    if isinstance(t, Coordinate):
+        return Coordinate(frame(t.reference))
     if isinstance(t, OptionalT):
         return OptionalT(map_frames(t.inner, frame))
     if isinstance(t, Trajectory):
@@ -266,8 +282,11 @@ class Unifier:
                 return True
             self.bindings = snapshot
             return False
-        if isinstance(actual, FreeVector) and isinstance(expected, FreeVector):
+        if isinstance(actual, FreeVector) and isinstance(expected, FreeVector) or \
+                isinstance(actual, Coordinate) and isinstance(expected, Coordinate):
             return self.unify_frames(actual.reference, expected.reference)
+        if isinstance(expected, Coordinate):  # a plain number is a coordinate of any frame (a literal's are)
+            return actual in (REAL, INT)
         if isinstance(actual, Array) and isinstance(expected, Array):
             return actual.kind == expected.kind and len(actual.dims) == len(expected.dims) and all(
                 a is None or e is None or a == e for a, e in zip(actual.dims, expected.dims))
@@ -309,7 +328,7 @@ def shift_current_to_previous(t: Ty) -> Ty:
                 return f"{base}_{_NEXT_QUALIFIER[qualifier.strip('{}')]}"
         return f
 
-    if isinstance(t, (Transform, Position, FreeVector)):
+    if isinstance(t, FRAMED):
         return map_frames(t, frame)
     if isinstance(t, OptionalT):
         return OptionalT(shift_current_to_previous(t.inner))

@@ -58,8 +58,20 @@ class NamedType:
 
 @dataclass(frozen=True)
 class SizedType:
+    """``vector[3]``, ``matrix[?, 4]``; a dimension written as a name (not a number or ``?``) is
+    kept as its text, for the checker to refuse."""
+
     name: Sym
-    dims: tuple[int | None, ...]
+    dims: tuple[int | str | None, ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class CoordinateType:
+    """``real[C]``: a real that is a coordinate of a value expressed in frame C (``p.x`` of a
+    ``P[C <- O]``), so that it cannot scale or build a value of another frame."""
+
+    frame: FrameRef
     span: Span = _span()
 
 
@@ -116,7 +128,7 @@ class OpaqueType:
     span: Span = _span()
 
 
-TypeExpr = Union[NamedType, SizedType, TransformType, PositionType, FreeVectorType, OptionalType,
+TypeExpr = Union[NamedType, SizedType, CoordinateType, TransformType, PositionType, FreeVectorType, OptionalType,
                  TrajectoryType, RecordType, OpaqueType]
 
 

@@ -88,3 +88,44 @@ def test_wrong_direction_gets_an_inversion_hint():
     text = spec_for(["0", "C"], [False]).replace("out : T[0 <- C]", "out : T[C <- 0]")
     (e,) = errors(text)
     assert e.code == "frame" and "wrong direction" in e.hint
+
+
+# ---- components keep their frame (issue 24) ----
+def component_spec(terms: list[tuple[str, str]], ops: list[str], scaled: str) -> str:
+    """``V[scaled](1, 0, 0) * (t0 op t1 op ...)``: each term a component of a point in a frame, or a
+    number (frame "")."""
+    frames = sorted({f for f, _ in terms if f})
+    fields = " ".join(f"p{k} : P[{f} <- X] = P[{f} <- X](0, 0, 1)" for k, f in enumerate(frames))
+    written = [f"^c c_1^i.p{frames.index(f)}.{axis}" if f else axis for f, axis in terms]
+    expr = written[0] + "".join(f" {op} {t}" for op, t in zip(ops, written[1:]))
+    return f"""
+agent a_1 {{
+  control subsystem c_1 {{
+    period 2 ms
+    memory ^c c_1 {{ {fields} out : V[{scaled}] = V[{scaled}](0, 0, 0) }}
+    function ^{{c,c}}f_{{1,1}} {{ ^c c_1^{{i+1}}.out = V[{scaled}](1, 0, 0) * ({expr}) }}
+    behaviour b {{ ^{{c,c}}f_{{1,1}} }}
+  }}
+}}
+"""
+
+
+terms = st.lists(st.tuples(st.sampled_from(["0", "C", "C_H", ""]), st.sampled_from(["x", "y", "z"])),
+                 min_size=1, max_size=5).filter(lambda ts: any(f for f, _ in ts))
+
+
+@settings(max_examples=150, deadline=None)
+@given(terms, st.data())
+def test_components_scale_only_vectors_of_their_frame(ts, data):
+    """An arithmetic of components and numbers type-checks as a scale of V[F] exactly when every
+    component is of F; otherwise the errors are [frame] errors (components of two frames, where
+    they meet, or a vector of another frame)."""
+    ts = [(f, axis if f else "0.5") for f, axis in ts]
+    ops = data.draw(st.lists(st.sampled_from(["+", "-", "*", "/"]), min_size=len(ts) - 1, max_size=len(ts) - 1))
+    scaled = data.draw(st.sampled_from(["0", "C", "C_H"]))
+    found = errors(component_spec(ts, ops, scaled))
+    frames = {f for f, _ in ts if f}
+    if frames == {scaled}:
+        assert found == []
+    else:
+        assert found and {d.code for d in found} == {"frame"}, found
