@@ -15,13 +15,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from easpec.compiler.cli import main
+from easpec.compiler.diagnostics import DiagnosticSink
 from easpec.compiler.driver import compile_paths
 from easpec.compiler.timing import (
     BehaviourDataflow,
     chain_bounds,
     hop_age_bounds,
     reads_per_value,
+    render_timing_json,
+    render_timing_text,
+    system_of,
     timing_of,
+    timing_report,
 )
 from easpec.harness.loader import load_agent_module
 from easpec.runtime.plan import Clock
@@ -211,6 +216,38 @@ def test_the_paper_s_chains(in_root):
     assert {(d.code, d.span.line) for d in diagnostics} == {("oversampling", n) for n in inputs}
 
 
+def test_the_paper_s_task_guards(in_root):
+    """track_ball's guards, at c_1's ticks: position's terminal reads ^r_x c_{1,1} (the SAC camera's
+    chain up to c_1) and ^e_x c_{1,1} (the encoders: no receptor); the other two ^r_x c_{1,2}."""
+    [report], _ = timing_of(compile_paths([Path("spec/a1.spec")], generate=False))
+    [task] = report.tasks
+    assert (task.element, task.name, task.states) == ("c_1", "track_ball", ("position", "pb_eol_sac", "pb_eol_eih"))
+    assert set(task.states) <= set(report.behaviours)
+    assert [(g.transition, g.reads) for g in task.guards] == [
+        ("position -> pb_eol_sac", ("^e_x c_{1,1}", "^r_x c_{1,1}")),
+        ("pb_eol_sac -> pb_eol_eih", ("^r_x c_{1,2}",)), ("pb_eol_eih -> pb_eol_sac", ("^r_x c_{1,2}",))]
+    paths = [(c.transition, c.reads, c.path, c.bounds.min_us, c.bounds.max_us) for c in report.guards]
+    assert paths == [
+        ("position -> pb_eol_sac", "^r_x c_{1,1}", ("R_{1,1}", "r_{1,1}", "c_1"), 41_000, 79_000),
+        ("pb_eol_sac -> pb_eol_eih", "^r_x c_{1,2}", ("R_{1,2}", "r_{1,2}", "c_1"), 41_000, 79_000),
+        ("pb_eol_eih -> pb_eol_sac", "^r_x c_{1,2}", ("R_{1,2}", "r_{1,2}", "c_1"), 41_000, 79_000)]
+    assert all(c.kind == "guard" and c.effector_period_us == 2000 for c in report.guards)
+
+
+def test_the_paper_s_system(in_root):
+    """spec/ compiled together: what a_2 sends reaches E_1 under pb_eol_eih_ff (from c_2: a_2
+    has no receptor), 5 ms after c_2's step; c_2 and c_1 tick together, so ^T_x c_{1,2} holds
+    values 2 ms old and within 20 ms holds."""
+    reports, diagnostics = timing_of(compile_paths([Path("spec/a1.spec"), Path("spec/a2.spec")], generate=False))
+    a1 = next(r for r in reports if str(r.agent.symbol) == "a_1")
+    [sent] = [c for c in a1.chains if c.source == "transmission"]
+    assert (sent.behaviour, sent.path, sent.agents) == ("pb_eol_eih_ff", ("c_2", "c_1", "e_{1,1}", "E_1"),
+                                                        (("a_2", "convey"),))
+    assert (sent.bounds.min_us, sent.bounds.max_us, sent.hops[0].min_age_us, sent.hops[0].max_age_us) == \
+        (5000, 5000, 2000, 2000)
+    assert {d.code for d in diagnostics} == {"oversampling"}
+
+
 def test_only_running_functions_count(in_root):
     """The elements the report treats as idle are the scheduler's, behaviour by behaviour, and
     a buffer no running function reads carries no chain."""
@@ -336,3 +373,239 @@ def test_closed_loop_ages_lie_within_the_static_bounds(in_root):
     ticks = [(t - clock.phase_us) // clock.period_us - (t - age - clock.phase_us) // clock.period_us
              for t, age in measured]
     assert (min(ticks), max(ticks)) == (b.min_ticks, b.max_ticks)
+
+
+# ---- tasks and links between agents ----
+#: two agents in one file: R_{2,1}'s reading travels r_{2,1} -> c_2 -> (transmission) -> c_1 ->
+#: e_{1,1} -> E_1 unchanged under sense; under count c_2 sends a value of its memory instead.
+#: c_1's task reads the transmission in its guards (hold -> relay never fires: k stays 0).
+SYSTEM_TEXT = """\
+library testing = operations_for_tests
+operation stamp(reading: vector[2]) -> vector[2] = testing.pass_through
+
+agent a_1 {
+  control subsystem c_1 {
+    period 2 ms phase 1 ms
+    input  ^T_x c_{1,2} : optional[vector[2]]
+    output ^e_y c_{1,1} : vector[2]
+    memory ^c c_1 { k : int = 0 }
+    function ^{c,e}f_{1,1} { ^e_y c_{1,1}^{i+1} = ^T_x c_{1,2}^i ?? [-1, 0] }
+    function ^{c,e}f_{1,2} { ^e_y c_{1,1}^{i+1} = [-1, 0] }
+    behaviour relay { ^{c,e}f_{1,1} }
+    behaviour hold { ^{c,e}f_{1,2} }
+    task wait {
+      initial hold
+      hold -> relay when ^T_x c_{1,2} is not none and ^c c_1.k < 0
+      relay -> hold when ^T_x c_{1,2} is none
+    }
+  }
+  virtual effector e_{1,1} {
+    period 2 ms
+    input  ^c_x e_{1,1} : vector[2]
+    output ^E_y e_{1,1} : vector[2]
+    function ^{e,E}f_{1,1} { ^E_y e_{1,1}^{i+1} = ^c_x e_{1,1}^i }
+  }
+  real effector E_1 {
+    device "actuator"
+    period 2 ms
+    input  ^e_x E_{1,1} : vector[2]
+  }
+}
+
+agent a_2 {
+  real receptor R_{2,1} {
+    device "sensor"
+    period 40 ms
+    output ^r_y R_{2,1,1} : vector[2]
+  }
+  virtual receptor r_{2,1} {
+    period 40 ms
+    input  ^R_x r_{2,1,1} : vector[2]
+    output ^c_y r_{2,1}   : vector[2]
+    function ^{r,c}f_{2,1} { ^c_y r_{2,1}^{i+1} = stamp(^R_x r_{2,1,1}^i) }
+  }
+  control subsystem c_2 {
+    period 4 ms
+    input  ^r_x c_{2,1} : optional[vector[2]]
+    output ^T_y c_{2,1} : vector[2]
+    memory ^c c_2 { n : vector[2] = [-2, 0] }
+    function ^{c,T}f_{2,1} { ^T_y c_{2,1}^{i+1} = ^r_x c_{2,1}^i ?? [-1, 0] }
+    function ^{c,T}f_{2,2} { ^T_y c_{2,1}^{i+1} = ^c c_2^i.n }
+    behaviour sense { ^{c,T}f_{2,1} }
+    behaviour count { ^{c,T}f_{2,2} }
+  }
+}
+"""
+#: the system's chain, receptor first, and the elements of a_2 on it
+SYSTEM_PATH = ("R_2_1", "r_2_1", "c_2", "c_1", "e_1_1", "E_1")
+OF_A2 = ("R_2_1", "r_2_1", "c_2")
+AGENTS_SPEC = ROOT / "tests" / "specs" / "agents.spec"
+
+
+@pytest.fixture(scope="module")
+def system_spec(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("system") / "system.spec"
+    path.write_text(SYSTEM_TEXT)
+    return path
+
+
+def _reports(path: Path, **kw) -> dict[str, object]:
+    reports, _ = timing_of(compile_paths([path], generate=False), **kw)
+    return {str(r.agent.symbol): r for r in reports}
+
+
+def test_a_chain_crosses_agents_compiled_together(system_spec):
+    """Compiled together, a_2's receptor reaches a_1's effector through the transmission buffer,
+    under the behaviour of a_2 that passes the reading on; under the other, the chain starts at
+    c_2 (what a_2 sent). Each hop is the hop formula, the chain the enumeration of its clocks."""
+    result = compile_paths([system_spec], generate=False)
+    [a1, a2] = [a for cs in result.checked for a in cs.agents]
+    report = timing_report(a1, system=system_of([a1, a2]))
+    relay = [c for c in report.chains if c.behaviour == "relay"]
+    assert [(c.path, c.source, c.agents) for c in relay] == [
+        (("R_{2,1}", "r_{2,1}", "c_2", "c_1", "e_{1,1}", "E_1"), "receptor", (("a_2", "sense"),)),
+        (("c_2", "c_1", "e_{1,1}", "E_1"), "transmission", (("a_2", "count"),))]
+    clocks = [Clock(40000), Clock(40000), Clock(4000), Clock(2000, 1000), Clock(2000), Clock(2000)]
+    assert relay[0].bounds == chain_bounds(clocks) and relay[1].bounds == chain_bounds(clocks[2:])
+    between = relay[0].hops[2]
+    assert (between.producer, between.consumer, between.buffer) == ("c_2", "c_1", "^T_x c_{1,2}")
+    assert (between.min_age_us, between.max_age_us) == hop_age_bounds(Clock(4000), Clock(2000, 1000))
+    # alone, a_1's transmission input has no producer: no chain, as before
+    alone = timing_report(a1)
+    assert not alone.chains and not alone.guards
+    json_chains = json.loads(render_timing_json([report]))
+    assert {c["kind"] for c in json_chains} == {"command", "guard"}
+    assert json_chains[0]["receptor"] == "R_{2,1}" and json_chains[1]["receptor"] is None
+    assert json_chains[1]["source"] == "transmission" and json_chains[1]["source_element"] == "c_2"
+
+
+def test_guards_read_chains_of_their_own(system_spec):
+    """Each guard of c_1's task, for each input buffer it reads, has the chains to that read,
+    ending at c_1's clock, whatever the state it leaves reads (hold reads nothing)."""
+    report = _reports(system_spec)["a_1"]
+    [task] = report.tasks
+    assert (task.element, task.name, task.states, task.period_us) == ("c_1", "wait", ("hold", "relay"), 2000)
+    assert [(g.transition, g.reads) for g in task.guards] == [("hold -> relay", ("^T_x c_{1,2}",)),
+                                                              ("relay -> hold", ("^T_x c_{1,2}",))]
+    guard = [c for c in report.guards if c.transition == "hold -> relay"]
+    assert [(c.kind, c.behaviour, c.path, c.reads) for c in guard] == [
+        ("guard", "hold", ("R_{2,1}", "r_{2,1}", "c_2", "c_1"), "^T_x c_{1,2}"),
+        ("guard", "hold", ("c_2", "c_1"), "^T_x c_{1,2}")]
+    clocks = [Clock(40000), Clock(40000), Clock(4000), Clock(2000, 1000)]
+    assert guard[0].bounds == chain_bounds(clocks) and guard[1].bounds == chain_bounds(clocks[2:])
+    text = render_timing_text([report])
+    assert "task wait of c_1: runs hold, relay" in text and "R_{2,1} -> r_{2,1} -> c_2 -> c_1: 45 .. 83 ms" in text
+
+
+def _scheduler_ages(agent, behaviour: str, links: list[tuple[str, str]], until_us: int, **kw) -> list[tuple[int, int]]:
+    """(tick of the last element, time of the reading behind what it read) along ``links``
+    (consumer, buffer slot; from the last element back), on the real Scheduler."""
+    ref: list = []
+    devices = {"sensor": StampDevice(ref), "actuator": StampDevice(ref)}
+    s = Scheduler(agent, behaviour, devices, debug=True, **kw)
+    ref.append(s)
+    probe = ProvenanceProbe(s)
+    s.run_until(until_us)
+    return probe.ages(links)
+
+
+def _slots_back(agent, chain) -> list[tuple[str, str]]:
+    """A report chain as the probe follows it: (consumer slot, buffer slot), from the end back."""
+    slots = [next(e.slot for e in agent.elements if e.symbol == symbol) for symbol in chain.path]
+    out = []
+    for hop, consumer in zip(reversed(chain.hops), reversed(slots[1:])):
+        buffers = {symbol: slot for slot, symbol in agent.element(consumer).buffers.items()}
+        out.append((consumer, buffers[hop.buffer]))
+    return out
+
+
+system_clocks = st.lists(clocks, min_size=6, max_size=6)
+
+
+@settings(max_examples=25, deadline=None)
+@given(chain=system_clocks, offset=st.integers(0, 8))
+def test_the_system_s_chains_are_what_the_scheduler_does(system_spec, chain, offset):
+    """The system of both agents on chosen clocks (a_2's at their spec phase 0, shifted as a whole
+    by ``offset`` half milliseconds: compose's clock_offsets_us), run on the real Scheduler: the
+    command chain across agents and the guard chain to c_1's read have exactly the enumerated
+    bounds."""
+    from easpec.runtime.system import compose
+
+    with operations_for_tests.allowed():
+        system = load_agent_module(system_spec)
+    shift = offset * 500
+    agent = compose([m.AGENT for m in system.MODULES], clock_offsets_us={"a_2": shift})
+    final = {slot: Clock(c.period_us, shift) if slot in OF_A2 else c for slot, c in zip(SYSTEM_PATH, chain)}
+    result = compile_paths([system_spec], generate=False)
+    agents = [a for cs in result.checked for a in cs.agents]
+    timed = system_of(agents, {"a_2": shift}, final)
+    report = timing_report(agents[0], system=timed)
+    [command] = [c for c in report.chains if c.behaviour == "relay" and c.source == "receptor"]
+    [guard] = [c for c in report.guards if c.transition == "hold -> relay" and c.source == "receptor"]
+    assert command.bounds == chain_bounds([final[s] for s in SYSTEM_PATH])
+    assert guard.bounds == chain_bounds([final[s] for s in SYSTEM_PATH[:4]])
+    periods = {slot: c.period_us for slot, c in zip(SYSTEM_PATH, chain)}
+    phases = {slot: c.phase_us for slot, c in zip(SYSTEM_PATH, chain) if slot not in OF_A2}
+    hyper = math.lcm(*(c.period_us for c in final.values()))
+    for c, behaviour in ((command, "relay"), (guard, "wait")):
+        ages = [t - t0 for t, t0 in _scheduler_ages(agent, behaviour, _slots_back(agent, c),
+                                                   c.bounds.steady_from_us + 2 * hyper, periods_us=periods,
+                                                   phases_us=phases, behaviours={"a_2": "sense"})
+                if t >= c.bounds.steady_from_us]
+        assert len(ages) >= 2 * hyper // c.effector_period_us
+        assert (min(ages), max(ages)) == (c.bounds.min_us, c.bounds.max_us), c.kind
+
+
+def _agents_spec_system(c1: Clock, c2_period_us: int, shift: int):
+    """agents.spec's two agents, compiled together: c_1 on ``c1``, c_2 every ``c2_period_us`` at
+    its spec phase 1 ms, a_2 shifted by ``shift``."""
+    result = compile_paths([AGENTS_SPEC], generate=False)
+    agents = [a for cs in result.checked for a in cs.agents]
+    return agents, system_of(agents, {"a_2": shift}, {"c_1": c1, "c_2": Clock(c2_period_us, 1000 + shift)})
+
+
+@settings(max_examples=60, deadline=None)
+@given(c1=clocks, c2=clocks, offset=st.integers(0, 8))
+def test_a_hop_between_agents_is_the_hop_formula_and_the_scheduler_s(c1, c2, offset):
+    """agents.spec (c_1 and c_2 send each other their step counts) on chosen clocks and a_2's
+    shift: the hop over each link between agents equals the enumeration over a hyperperiod and
+    the ages c_1 and c_2 read on the composed Scheduler; c_1's ``within 2 ms`` is warned about
+    exactly when no read of the run sees a value within it (c_1 never remembers a count)."""
+    from easpec.runtime.system import compose
+
+    with operations_for_tests.allowed():
+        system = load_agent_module(AGENTS_SPEC)
+    shift = offset * 500
+    agents, timed = _agents_spec_system(c1, c2.period_us, shift)
+    producer2 = Clock(c2.period_us, 1000 + shift)
+    ends = {(ln.producer, ln.consumer): ln for ln in timed.between}
+    assert set(ends) == {("c_2", "c_1"), ("c_1", "c_2")}
+    agent = compose([m.AGENT for m in system.MODULES], clock_offsets_us={"a_2": shift})
+    s = Scheduler(agent, "count", {}, periods_us={"c_1": c1.period_us, "c_2": c2.period_us},
+                  phases_us={"c_1": c1.phase_us})
+    probe = ProvenanceProbe(s)
+    hyper = math.lcm(c1.period_us, c2.period_us)
+    start = max(c1.phase_us, producer2.phase_us) + max(c1.period_us, c2.period_us)
+    s.run_until(start + 3 * hyper)
+    for (p, c), producer, consumer in ((("c_2", "c_1"), producer2, c1), (("c_1", "c_2"), c1, producer2)):
+        hop = timed.hop(ends[(p, c)])
+        ages, _ = _brute_hop(producer, consumer)
+        assert (hop.min_age_us, hop.max_age_us) == (min(ages), max(ages))
+        buffer = ends[(p, c)].consumer_buffer
+        seen = [t - times[buffer] for (slot, t), times in probe.read_at.items()
+                if slot == c and t >= start and times.get(buffer) is not None]
+        assert (min(seen), max(seen)) == (hop.min_age_us, hop.max_age_us)
+    sink = DiagnosticSink()
+    timing_report(agents[0], sink, timed)
+    warned = [d.code for d in sink.items] == ["age-limit"]
+    assert warned == all(age > 2000 for (slot, t), times in probe.read_at.items() if slot == "c_1" and t >= start
+                         for age in (t - times["T_x_2"],))
+
+
+def test_the_transport_between_agents_is_the_scheduler_s_rule():
+    """The runtime's transport: a step of c_1 at the same instant as one of c_2 sees c_2's previous
+    value (a whole period old), as a link inside an agent."""
+    agents, timed = _agents_spec_system(Clock(2000, 1000), 2000, 0)
+    [ln] = [ln for ln in timed.between if ln.consumer == "c_1"]
+    hop = timed.hop(ln)
+    assert (hop.min_age_us, hop.max_age_us, hop.min_reads, hop.max_reads) == (2000, 2000, 1, 1)
