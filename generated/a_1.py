@@ -435,7 +435,7 @@ class c_1(_agent.ElementDefinition):
         'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:282  \epsilon_max
         'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:283  box_min
         'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:284  box_max
-        'approach': _types.Array('vector', (3,)),  # spec/a1.spec:285  approach
+        'approach': _types.FreeVectorType('0'),  # spec/a1.spec:285  approach
         'cone': _types.Scalar('real'),  # spec/a1.spec:286  cone
         'lost_H': _types.Scalar('real'),  # spec/a1.spec:287  lost_H
         'lost_limit': _types.Scalar('real'),  # spec/a1.spec:288  lost_limit
@@ -945,6 +945,15 @@ class c_1(_agent.ElementDefinition):
         return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:408
 
     @staticmethod
+    def invariant_workspace_points_down(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:526
+        """Invariant workspace_points_down, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
+        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:529
+        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:528
+        t_3 = 0 < n.cone  # spec/a1.spec:530
+        t_4 = n.cone < 1.5707963  # spec/a1.spec:530
+        return (((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4  # spec/a1.spec:527
+
+    @staticmethod
     def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:505
         """The assumption of invariant lost_time_counts, on the inputs ``x`` and memory ``m`` at instant i."""
         return m.lost_H >= 0  # spec/a1.spec:506
@@ -957,6 +966,7 @@ class c_1(_agent.ElementDefinition):
     invariants = _rt.frozen({
         'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:401', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
         'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:406', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
+        'workspace_points_down': _agent.InvariantInfo('workspace_points_down', 'spec/a1.spec:526', '^c c_1^{i+1}.approach.z < 0 and ^c c_1^{i+1}.approach.x * ^c c_1^{i+1}.approach.x + ^c c_1^{i+1}.approach.y * ^c c_1^{i+1}.approach.y <= 0.01 * ^c c_1^{i+1}.approach.z * ^c c_1^{i+1}.approach.z and 0 < ^c c_1^{i+1}.cone and ^c c_1^{i+1}.cone < 1.5707963', holds='invariant_workspace_points_down', assume=None, assumes='', behaviour='', reads=()),
         'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:505', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
     })
 
@@ -974,7 +984,13 @@ class c_1(_agent.ElementDefinition):
         verdict_2 = None
         if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:407
             verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:408
-        return (verdict_1, verdict_2,)
+        # invariant workspace_points_down
+        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:529
+        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:528
+        t_3 = 0 < n.cone  # spec/a1.spec:530
+        t_4 = n.cone < 1.5707963  # spec/a1.spec:530
+        verdict_3 = bool((((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4)  # spec/a1.spec:527
+        return (verdict_1, verdict_2, verdict_3,)
 
     @staticmethod
     def check_pb_eol_eih(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
@@ -986,12 +1002,12 @@ class c_1(_agent.ElementDefinition):
         return (verdict_1,)
 
     checks = _rt.frozen({
-        'position': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range')),),
-        'pb_eol_sac': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range')),),
-        'pb_eol_sac_predictive': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range')),),
-        'pb_eol_eih_predictive': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range')),),
-        'pb_eol_eih': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range')), _agent.CheckInfo('check_pb_eol_eih', ('lost_time_counts',))),
-        'pb_eol_eih_ff': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range')),),
+        'position': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range', 'workspace_points_down')),),
+        'pb_eol_sac': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range', 'workspace_points_down')),),
+        'pb_eol_sac_predictive': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range', 'workspace_points_down')),),
+        'pb_eol_eih_predictive': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range', 'workspace_points_down')),),
+        'pb_eol_eih': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range', 'workspace_points_down')), _agent.CheckInfo('check_pb_eol_eih', ('lost_time_counts',))),
+        'pb_eol_eih_ff': (_agent.CheckInfo('check', ('increment_within_bounds', 'waypoint_in_range', 'workspace_points_down')),),
     })
 
 
@@ -1314,37 +1330,40 @@ SPEC_LINES = _rt.frozen({
     906: 'spec/a1.spec:519', 908: 'spec/a1.spec:503', 925: 'spec/a1.spec:401', 927: 'spec/a1.spec:402',
     930: 'spec/a1.spec:401', 932: 'spec/a1.spec:403', 933: 'spec/a1.spec:404', 934: 'spec/a1.spec:404',
     935: 'spec/a1.spec:403', 938: 'spec/a1.spec:406', 940: 'spec/a1.spec:407', 943: 'spec/a1.spec:406',
-    945: 'spec/a1.spec:408', 948: 'spec/a1.spec:505', 950: 'spec/a1.spec:506', 953: 'spec/a1.spec:505',
-    955: 'spec/a1.spec:507', 968: 'spec/a1.spec:402', 969: 'spec/a1.spec:403', 970: 'spec/a1.spec:404',
-    971: 'spec/a1.spec:404', 972: 'spec/a1.spec:403', 975: 'spec/a1.spec:407', 976: 'spec/a1.spec:408',
-    984: 'spec/a1.spec:506', 985: 'spec/a1.spec:507', 1007: 'spec/a1.spec:101', 1010: 'spec/a1.spec:108',
-    1013: 'spec/a1.spec:115', 1016: 'spec/a1.spec:123', 1019: 'spec/a1.spec:190', 1022: 'spec/a1.spec:218',
-    1025: 'spec/a1.spec:224', 1028: 'spec/a1.spec:248', 1031: 'spec/a1.spec:251', 1043: 'spec/a1.spec:104',
-    1044: 'spec/a1.spec:125', 1045: 'spec/a1.spec:126', 1046: 'spec/a1.spec:192',
-    1047: 'spec/a1.spec:192 (via spec/a1.spec:218)', 1048: 'spec/a1.spec:226',
-    1049: 'spec/a1.spec:226 (via spec/a1.spec:248)', 1050: 'spec/a1.spec:253', 1051: 'spec/a1.spec:254',
-    1052: 'spec/a1.spec:255', 1053: 'spec/a1.spec:256', 1054: 'spec/a1.spec:257', 1055: 'spec/a1.spec:258',
-    1072: 'spec/a1.spec:268', 1073: 'spec/a1.spec:269', 1074: 'spec/a1.spec:270', 1077: 'spec/a1.spec:131',
-    1078: 'spec/a1.spec:132', 1079: 'spec/a1.spec:133', 1080: 'spec/a1.spec:134', 1083: 'spec/a1.spec:195',
-    1084: 'spec/a1.spec:196', 1085: 'spec/a1.spec:197', 1086: 'spec/a1.spec:198', 1087: 'spec/a1.spec:199',
-    1088: 'spec/a1.spec:200', 1089: 'spec/a1.spec:203', 1092: 'spec/a1.spec:195 (via spec/a1.spec:218)',
-    1093: 'spec/a1.spec:196 (via spec/a1.spec:218)', 1094: 'spec/a1.spec:197 (via spec/a1.spec:218)',
-    1095: 'spec/a1.spec:198 (via spec/a1.spec:218)', 1096: 'spec/a1.spec:199 (via spec/a1.spec:218)',
-    1097: 'spec/a1.spec:200 (via spec/a1.spec:218)', 1098: 'spec/a1.spec:219', 1101: 'spec/a1.spec:229',
-    1102: 'spec/a1.spec:230', 1103: 'spec/a1.spec:231', 1104: 'spec/a1.spec:232', 1105: 'spec/a1.spec:233',
-    1108: 'spec/a1.spec:229 (via spec/a1.spec:248)', 1109: 'spec/a1.spec:230 (via spec/a1.spec:248)',
-    1110: 'spec/a1.spec:231 (via spec/a1.spec:248)', 1111: 'spec/a1.spec:232 (via spec/a1.spec:248)',
-    1112: 'spec/a1.spec:233 (via spec/a1.spec:248)', 1115: 'spec/a1.spec:264', 1116: 'spec/a1.spec:265',
-    1117: 'spec/a1.spec:266', 1118: 'spec/a1.spec:267', 1119: 'spec/a1.spec:271', 1120: 'spec/a1.spec:272',
-    1121: 'spec/a1.spec:275', 1122: 'spec/a1.spec:276', 1123: 'spec/a1.spec:277', 1124: 'spec/a1.spec:278',
-    1125: 'spec/a1.spec:279', 1126: 'spec/a1.spec:280', 1127: 'spec/a1.spec:281', 1128: 'spec/a1.spec:282',
-    1129: 'spec/a1.spec:283', 1130: 'spec/a1.spec:284', 1131: 'spec/a1.spec:285', 1132: 'spec/a1.spec:286',
-    1133: 'spec/a1.spec:287', 1134: 'spec/a1.spec:288', 1135: 'spec/a1.spec:289', 1136: 'spec/a1.spec:290',
-    1137: 'spec/a1.spec:291', 1138: 'spec/a1.spec:293', 1139: 'spec/a1.spec:294', 1140: 'spec/a1.spec:295',
-    1141: 'spec/a1.spec:296', 1142: 'spec/a1.spec:297', 1143: 'spec/a1.spec:298', 1144: 'spec/a1.spec:299',
-    1145: 'spec/a1.spec:300', 1146: 'spec/a1.spec:301', 1147: 'spec/a1.spec:302', 1148: 'spec/a1.spec:303',
-    1149: 'spec/a1.spec:304', 1150: 'spec/a1.spec:305', 1151: 'spec/a1.spec:306', 1152: 'spec/a1.spec:307',
-    1153: 'spec/a1.spec:308', 1163: 'spec/a1.spec:101', 1165: 'spec/a1.spec:108', 1167: 'spec/a1.spec:115',
-    1170: 'spec/a1.spec:123', 1173: 'spec/a1.spec:190', 1176: 'spec/a1.spec:218', 1179: 'spec/a1.spec:224',
-    1182: 'spec/a1.spec:248', 1186: 'spec/a1.spec:251', 1191: 'spec/a1.spec:261',
+    945: 'spec/a1.spec:408', 948: 'spec/a1.spec:526', 950: 'spec/a1.spec:529', 951: 'spec/a1.spec:528',
+    952: 'spec/a1.spec:530', 953: 'spec/a1.spec:530', 954: 'spec/a1.spec:527', 957: 'spec/a1.spec:505',
+    959: 'spec/a1.spec:506', 962: 'spec/a1.spec:505', 964: 'spec/a1.spec:507', 978: 'spec/a1.spec:402',
+    979: 'spec/a1.spec:403', 980: 'spec/a1.spec:404', 981: 'spec/a1.spec:404', 982: 'spec/a1.spec:403',
+    985: 'spec/a1.spec:407', 986: 'spec/a1.spec:408', 988: 'spec/a1.spec:529', 989: 'spec/a1.spec:528',
+    990: 'spec/a1.spec:530', 991: 'spec/a1.spec:530', 992: 'spec/a1.spec:527', 1000: 'spec/a1.spec:506',
+    1001: 'spec/a1.spec:507', 1023: 'spec/a1.spec:101', 1026: 'spec/a1.spec:108', 1029: 'spec/a1.spec:115',
+    1032: 'spec/a1.spec:123', 1035: 'spec/a1.spec:190', 1038: 'spec/a1.spec:218', 1041: 'spec/a1.spec:224',
+    1044: 'spec/a1.spec:248', 1047: 'spec/a1.spec:251', 1059: 'spec/a1.spec:104', 1060: 'spec/a1.spec:125',
+    1061: 'spec/a1.spec:126', 1062: 'spec/a1.spec:192', 1063: 'spec/a1.spec:192 (via spec/a1.spec:218)',
+    1064: 'spec/a1.spec:226', 1065: 'spec/a1.spec:226 (via spec/a1.spec:248)', 1066: 'spec/a1.spec:253',
+    1067: 'spec/a1.spec:254', 1068: 'spec/a1.spec:255', 1069: 'spec/a1.spec:256', 1070: 'spec/a1.spec:257',
+    1071: 'spec/a1.spec:258', 1088: 'spec/a1.spec:268', 1089: 'spec/a1.spec:269', 1090: 'spec/a1.spec:270',
+    1093: 'spec/a1.spec:131', 1094: 'spec/a1.spec:132', 1095: 'spec/a1.spec:133', 1096: 'spec/a1.spec:134',
+    1099: 'spec/a1.spec:195', 1100: 'spec/a1.spec:196', 1101: 'spec/a1.spec:197', 1102: 'spec/a1.spec:198',
+    1103: 'spec/a1.spec:199', 1104: 'spec/a1.spec:200', 1105: 'spec/a1.spec:203',
+    1108: 'spec/a1.spec:195 (via spec/a1.spec:218)', 1109: 'spec/a1.spec:196 (via spec/a1.spec:218)',
+    1110: 'spec/a1.spec:197 (via spec/a1.spec:218)', 1111: 'spec/a1.spec:198 (via spec/a1.spec:218)',
+    1112: 'spec/a1.spec:199 (via spec/a1.spec:218)', 1113: 'spec/a1.spec:200 (via spec/a1.spec:218)',
+    1114: 'spec/a1.spec:219', 1117: 'spec/a1.spec:229', 1118: 'spec/a1.spec:230', 1119: 'spec/a1.spec:231',
+    1120: 'spec/a1.spec:232', 1121: 'spec/a1.spec:233', 1124: 'spec/a1.spec:229 (via spec/a1.spec:248)',
+    1125: 'spec/a1.spec:230 (via spec/a1.spec:248)', 1126: 'spec/a1.spec:231 (via spec/a1.spec:248)',
+    1127: 'spec/a1.spec:232 (via spec/a1.spec:248)', 1128: 'spec/a1.spec:233 (via spec/a1.spec:248)',
+    1131: 'spec/a1.spec:264', 1132: 'spec/a1.spec:265', 1133: 'spec/a1.spec:266', 1134: 'spec/a1.spec:267',
+    1135: 'spec/a1.spec:271', 1136: 'spec/a1.spec:272', 1137: 'spec/a1.spec:275', 1138: 'spec/a1.spec:276',
+    1139: 'spec/a1.spec:277', 1140: 'spec/a1.spec:278', 1141: 'spec/a1.spec:279', 1142: 'spec/a1.spec:280',
+    1143: 'spec/a1.spec:281', 1144: 'spec/a1.spec:282', 1145: 'spec/a1.spec:283', 1146: 'spec/a1.spec:284',
+    1147: 'spec/a1.spec:285', 1148: 'spec/a1.spec:286', 1149: 'spec/a1.spec:287', 1150: 'spec/a1.spec:288',
+    1151: 'spec/a1.spec:289', 1152: 'spec/a1.spec:290', 1153: 'spec/a1.spec:291', 1154: 'spec/a1.spec:293',
+    1155: 'spec/a1.spec:294', 1156: 'spec/a1.spec:295', 1157: 'spec/a1.spec:296', 1158: 'spec/a1.spec:297',
+    1159: 'spec/a1.spec:298', 1160: 'spec/a1.spec:299', 1161: 'spec/a1.spec:300', 1162: 'spec/a1.spec:301',
+    1163: 'spec/a1.spec:302', 1164: 'spec/a1.spec:303', 1165: 'spec/a1.spec:304', 1166: 'spec/a1.spec:305',
+    1167: 'spec/a1.spec:306', 1168: 'spec/a1.spec:307', 1169: 'spec/a1.spec:308', 1179: 'spec/a1.spec:101',
+    1181: 'spec/a1.spec:108', 1183: 'spec/a1.spec:115', 1186: 'spec/a1.spec:123', 1189: 'spec/a1.spec:190',
+    1192: 'spec/a1.spec:218', 1195: 'spec/a1.spec:224', 1198: 'spec/a1.spec:248', 1202: 'spec/a1.spec:251',
+    1207: 'spec/a1.spec:261',
 })

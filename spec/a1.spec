@@ -39,7 +39,7 @@ operation realisable_increment(increment: optional[T[?c <- ?d]], gain: real, pre
 % The workspace the servos may not leave (MRROC++'s object follower: a box for the gripper position,
 % a cone of allowed approach directions): a target outside stops the arm at the boundary.
 operation limit_to_workspace(increment: T[?c <- ?d], pose_c: T[0 <- ?c], box_min: vector[3],
-    box_max: vector[3], approach: vector[3], cone: real) -> T[?c <- ?d] = motion.limit_to_workspace
+    box_max: vector[3], approach: V[0], cone: real) -> T[?c <- ?d] = motion.limit_to_workspace
 
 operation classify_colour(image: image[?, ?, 3], low: vector[3], high: vector[3]) -> binary[?, ?] = vision.classify_colour
 operation segment(binary: binary[?, ?]) -> segments = vision.segment
@@ -282,7 +282,7 @@ agent a_1 {
       \varepsilon_max : real = 2.0
       box_min    : vector[3] = [0.55, -0.30, 0.45]                   % workspace of the servos
       box_max    : vector[3] = [1.00, 0.30, 0.90]
-      approach   : vector[3] = [0, 0, -1]                            % gripper pointing down ...
+      approach   : V[0] = V[0](0, 0, -1)                             % gripper pointing down ...
       cone       : real = 0.35                                       % ... within 20 degrees
       lost_H     : real = 0                                          % for how long r_{1,2} has seen no ball, s
       lost_limit : real = 0.3                                        % then the task falls back to SAC
@@ -517,6 +517,17 @@ agent a_1 {
       position   -> pb_eol_sac on terminal
       pb_eol_sac -> pb_eol_eih when ^r_x c_{1,2} is not none
       pb_eol_eih -> pb_eol_sac on error
+    }
+
+    % The workspace keeps the gripper pointing down, as the servos need (the camera in the hand looks
+    % at the conveyor below): a cone about another axis steers the arm away from the ball (about
+    % [0, 0, 1]: 97 mm RMS, and nothing else fails). Its parameters, which c_1 never writes; the
+    % components of approach are coordinates in 0, real[0].
+    invariant workspace_points_down {
+      holds: ^c c_1^{i+1}.approach.z < 0 and
+          ^c c_1^{i+1}.approach.x * ^c c_1^{i+1}.approach.x + ^c c_1^{i+1}.approach.y * ^c c_1^{i+1}.approach.y <=
+              0.01 * ^c c_1^{i+1}.approach.z * ^c c_1^{i+1}.approach.z and
+          0 < ^c c_1^{i+1}.cone and ^c c_1^{i+1}.cone < 1.5707963
     }
   }
 }

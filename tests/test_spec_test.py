@@ -189,6 +189,22 @@ def test_an_unreduced_increment_fails_its_invariant_at_its_line(in_root, capsys,
     assert c1["violation"]["where"] == f"tests/specs/unreduced.spec:{line}"
 
 
+def test_a_workspace_about_another_axis_fails_its_invariant(in_root, capsys, tmp_path):
+    """Issue 24: the workspace limit's approach flipped (the gripper kept pointing up: 97 mm in the
+    closed loop) passed spec-test; the paper's workspace_points_down now fails it, under every
+    behaviour of c_1, at its line."""
+    text = (ROOT / "spec/a1.spec").read_text()
+    flipped = text.replace("approach   : V[0] = V[0](0, 0, -1)", "approach   : V[0] = V[0](0, 0, 1)", 1)
+    assert flipped != text
+    (tmp_path / "a1.spec").write_text(flipped)  # (c_1 needs no world)
+    line = next(n for n, t in enumerate(text.splitlines(), 1) if "invariant workspace_points_down" in t)
+    assert spec_test([str(tmp_path / "a1.spec"), "--element", "c_1", "--examples", "1", "--memory", "initial"]) == 1
+    out = capsys.readouterr().out
+    assert f"a1.spec:{line}: c_1: invariant workspace_points_down does not hold:" in out
+    assert out.count("invariant workspace_points_down\n") == 6 and "0 passed, 6 failed" in out
+    # (the paper's own spec passes: test_paper_agent_passes)
+
+
 def test_invariants_are_checked_and_counted_on_the_paper_agent(in_root, capsys, tmp_path):
     report = tmp_path / "report.json"
     assert spec_test(["spec/", "--examples", "30", "--element", "c_1", "--report", str(report)]) == 0
