@@ -50,13 +50,12 @@ def run(duration_s: float = 20.0, settle_s: float = 2.0, sample_period_s: float 
     from easpec.harness.binding import bind
     from easpec.harness.experiment import RENDER_PROCESS_MIN_S
     from easpec.harness.loader import load_agent_module
-    from easpec.runtime.world.description import load_world
     from easpec.runtime.world.scene import SceneOptions, World
 
     the_paper = paper.load()
     module = load_agent_module(the_paper.spec)
     agent = module.AGENT
-    description = the_paper.world() or load_world()
+    description = the_paper.world()
     binding = bind(agent, description, the_paper.behaviour)
     metric = binding.metric
     if metric is None or metric.kind != "tracking":

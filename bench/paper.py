@@ -44,13 +44,15 @@ class Paper:
         return self.spec.parent
 
     def world(self):
-        """The world the spec runs in: its folder's world.toml, or None for the paper's world
-        (what spec-run picks without --world)."""
-        from easpec.harness.loader import find_world
+        """The world the spec runs in: its folder's world.toml (what spec-run picks without
+        --world); SystemExit with spec-run's line when there is none (no world is built in)."""
+        from easpec.harness.loader import find_world, no_world_message
         from easpec.runtime.world.description import load_world
 
-        path = find_world(self.spec_folder, None)
-        return load_world(path) if path is not None else None
+        path = find_world(self.spec, None)
+        if path is None:
+            raise SystemExit(no_world_message(self.spec, "bench", f"put one beside it or change {DATA.name}'s spec"))
+        return load_world(path)
 
     def handwritten_fields(self, agent, group: str) -> dict[str, FieldRef]:
         """bench/handwritten.py's names of ``group`` ("params", "inputs", "outputs") -> fields."""

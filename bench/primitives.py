@@ -6,7 +6,7 @@
 - SO(3)/SE(3) (runtime/se3.py): rotation angle, logarithm, exponential, rigid inverse;
 - inverse kinematics of every known kinematic model, from the middle of its joint limits to
   poses 2 mm / 2 mrad away (target: median < 0.6 ms; ~0.13 ms on the development machine);
-- rendering one camera image of the default scene at 320x240 (target: < 25 ms; ~2 ms with EGL).
+- rendering one camera image of the paper's scene at 320x240 (target: < 25 ms; ~2 ms with EGL).
 
 Each figure is the median of N repetitions (with quartiles); the table goes to stdout, the figures
 to --out as JSON. On a shared machine the load average matters: it is recorded too.
@@ -20,10 +20,16 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+HERE = Path(__file__).resolve().parent
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
+
 import numpy as np  # noqa: E402
+import paper  # noqa: E402
 
 #: what the removed wall-clock asserts of the tests required, now targets of this bench
 TARGETS_S = {"inverse_kinematics": 0.6e-3, "render_frame": 25e-3}
@@ -64,9 +70,8 @@ def _solver(ik, model, targets: list, q0: np.ndarray) -> Callable[[], object]:
 def bench_inverse_kinematics(reps: int) -> dict[str, dict]:
     from easpec.runtime import se3
     from easpec.runtime.ops import kinematics as kin
-    from easpec.runtime.world import load_world
 
-    world = load_world()  # the paper's world: its [kinematics] models
+    world = paper.load().world()  # the paper's world (beside its spec): its [kinematics] models
     for name, k in world.kinematics.items():
         kin.register_kinematic_model(name, world.mjcf, k.root, k.joints, k.frame)
     out = {}
@@ -84,9 +89,7 @@ def bench_inverse_kinematics(reps: int) -> dict[str, dict]:
 def bench_render(reps: int, width: int = 320, height: int = 240) -> dict[str, dict]:
     import mujoco
 
-    from easpec.runtime.world import load_world
-
-    m = mujoco.MjModel.from_xml_path(str(load_world().mjcf))
+    m = mujoco.MjModel.from_xml_path(str(paper.load().world().mjcf))
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     renderer = mujoco.Renderer(m, height, width)

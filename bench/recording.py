@@ -56,7 +56,7 @@ class Recording:
 def record(module: ModuleType, behaviour: str, duration_s: float = 0.5,
            image_size: tuple[int, int] = (320, 240), world=None) -> Recording:
     """Run the closed loop (harness.run_experiment, in ``world``: a world description, None the
-    paper's) for ``duration_s`` simulated seconds and record what the devices gave, through the
+    world.toml beside the module's spec) for ``duration_s`` simulated seconds and record what the devices gave, through the
     harness's hook for wrapping devices (the one fault injection uses)."""
     from easpec.harness.experiment import RunOptions, run_experiment
 

@@ -409,7 +409,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT", dest="listen",
                    help="Zenoh endpoint to listen on instead (the world process connects)")
     p.add_argument("--world", metavar="FILE", help="the world file whose [kinematics] models the elements load "
-                   "(default: world.toml beside the spec, else the paper's world)")
+                   "(default: world.toml in the spec's folder; needed for a module given by name)")
     p.add_argument("--allow-library", action="append", default=[], metavar="MODULE")
     p.add_argument("--run-secret-file", metavar="FILE",
                    help="the run's secret (spec-run --run-secret-file), for a process started by hand; a process "
@@ -435,11 +435,16 @@ def main(argv: list[str] | None = None) -> int:
     from easpec.runtime.ops import kinematics
     from easpec.runtime.world.description import WorldError, load_world
 
-    from .loader import SpecError, allow_libraries, find_world, load_agent_module
+    from .loader import NoWorldError, SpecError, allow_libraries, load_agent_module, require_world
 
     allow_libraries(args.allow_library)
     try:
-        world = load_world(find_world(args.path, args.world))
+        world_file = require_world(args.path, args.world, prog="spec-agent")
+    except NoWorldError as exc:
+        print(exc, file=sys.stderr)
+        return 2
+    try:
+        world = load_world(world_file)
         for name, k in world.kinematics.items():  # what the spec's load_kinematic_model loads
             kinematics.register_kinematic_model(name, world.mjcf, k.root, k.joints, k.frame)
         module = load_agent_module(args.path, args.agent, prog="spec-agent")

@@ -24,8 +24,10 @@ Run one behaviour of an agent against a MuJoCo world in simulated time. PATH is 
 a folder of them (compiled in memory; several agents run together as one system, linked through
 their transmission buffers, unless --agent picks one), or a generated module (a .py file written
 by spec-compile, or a dotted name such as easpec.generated.a_1). The world is --world FILE, else
-world.toml beside the spec, else the paper's world (IRp-6-like arm, conveyor with a blue
-ball, stand-alone and eye-in-hand cameras: runtime/world/paper.toml). Writes to --out:
+world.toml in the spec's folder (PATH's folder, or PATH when it is one; the paper's world is
+spec/world.toml: IRp-6-like arm, conveyor with a blue ball, stand-alone and eye-in-hand cameras);
+no world is built in: without either (or for a module given by name, without --world) spec-run
+stops before the run, exit status 2. Writes to --out:
   metrics.json   RMS/max/final error after the settle window, measured from MuJoCo's ground
                  truth as the world file's [metrics.BEHAVIOUR] says, real-time factor, control
                  steps, frames, frames without target, ?? fallbacks per spec line, stale and
@@ -53,7 +55,7 @@ examples:
   spec-run spec/ --behaviour pb_eol_eih_ff --behaviour a_2=convey --out out/ff   (both agents)
   spec-run spec/ --behaviour pb_eol_sac --record "c_1.^r_x c_{1,1}" --video out/sac.mp4
   spec-run spec/ -b pb_eol_eih --set "c_1.^E_O T_d=pose(0, 0, 0.3, 0, 0, 0)" --out out/far
-  spec-run generated/a_1.py -b pb_eol_eih --out out/generated
+  spec-run generated/a_1.py -b pb_eol_eih --world spec/world.toml --out out/generated
   spec-run examples/ur5e -b pb_eol_eih --out out/ur5e
   spec-run spec/ -b pb_eol_sac --duration 12 --fault burst:5-6 --fault noise:20 --out out/faults
   spec-run spec/ -b pb_eol_eih --duration 10 --rerun out/run.rrd   (then: rerun out/run.rrd)
@@ -62,7 +64,7 @@ trace.npz and metrics.json are rewritten every 2 simulated seconds and every out
 atomically: a killed run leaves the previous file or a complete one, never a partial file.
 
 exit status: 0 run completed (or ended in a task's final state), 1 the spec does not compile, does not fit the world, the run
-failed, or (--strict) a step broke an invariant, 2 usage error,
+failed, or (--strict) a step broke an invariant, 2 usage error (a run without a world too),
 130 interrupted by SIGINT (Ctrl-C), 143 by SIGTERM (outputs of the steps so far are still written).
 
 """
@@ -84,7 +86,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="seconds excluded from the error statistics (default 2)")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default out)")
     p.add_argument("--world", metavar="FILE", help="world description (TOML, docs/worlds.md); default: "
-                   "world.toml beside the spec, else the paper's world")
+                   "world.toml in the spec's folder (needed for a module given by name)")
     p.add_argument("--set", action="append", default=[], metavar="ELEMENT.FIELD=VALUE", dest="settings",
                    help="override a memory field's initial value, written as in the spec, e.g. "
                         "'c_1.^E_O T_d=pose(0, 0, 0.3, 0, 0, 0)' (repeatable)")
@@ -331,11 +333,15 @@ def _load(p: argparse.ArgumentParser, args: argparse.Namespace, chosen: dict[str
     """The agent's module, its world and the memory --set and --offset give it, each checked;
     an exit code when one fails."""
     from .binding import BindingError, memory_field, parse_settings
-    from .loader import SpecError, allow_libraries, find_world, load_agent_module
+    from .loader import NoWorldError, SpecError, allow_libraries, load_agent_module, require_world
 
     allow_libraries(args.allow_library)
-    try:
+    try:  # what PATH is (a spec that compiles, a generated module) is said first, then a missing world
         module = load_agent_module(args.path, args.agent)
+        world_file = require_world(args.path, args.world)
+    except NoWorldError as exc:
+        print(exc, file=sys.stderr)
+        return 2
     except SpecError as exc:
         sys.stdout.write(exc.report)
         return 1
@@ -356,7 +362,7 @@ def _load(p: argparse.ArgumentParser, args: argparse.Namespace, chosen: dict[str
     from easpec.runtime.world.description import WorldError, load_world
 
     try:
-        world = load_world(find_world(args.path, args.world))
+        world = load_world(world_file)
         memory = parse_settings(module, args.settings)
         metric = world.metric_for(args.behaviour, args.metric)  # (an unknown --metric is said here)
         if args.offset is not None:

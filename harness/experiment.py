@@ -14,7 +14,7 @@ import numpy as np
 
 from easpec.runtime import se3
 from easpec.runtime.scheduler import Scheduler, StepRecord
-from easpec.runtime.world.description import WorldDescription, load_world
+from easpec.runtime.world.description import WorldDescription, WorldError, load_world
 from easpec.runtime.world.scene import SceneOptions, World
 
 from .binding import Binding, BindingError, bind, check_calibration, memory_field
@@ -36,7 +36,8 @@ class RunOptions:
     video_frames: bool = False
     #: initial memory overrides, element slot -> field slot -> value (see binding.parse_settings)
     memory: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
-    world: WorldDescription | None = None  # None: the paper's world
+    #: None: the world.toml beside the module's spec (load_agent_module's LOADED_FROM; no world is built in)
+    world: WorldDescription | None = None
     #: in a system of agents, the behaviours of the other control subsystems (agent or element -> name)
     behaviours: Mapping[str, str] = field(default_factory=dict)
     monitor: bool = True  # check the spec's invariants at every step (metrics["invariants"])
@@ -238,6 +239,19 @@ class _Recorder:
         return out
 
 
+def world_of(module: ModuleType) -> WorldDescription:
+    """The world beside the spec ``module`` was loaded from (its ``LOADED_FROM``, see
+    :func:`~easpec.harness.loader.load_agent_module`); WorldError when there is none."""
+    from .loader import find_world, no_world_message
+
+    origin = getattr(module, "LOADED_FROM", None)
+    path = find_world(origin, None) if origin is not None else None
+    if path is None:
+        raise WorldError(no_world_message(origin if origin is not None else module.__name__, "run_experiment",
+                                          "give one as RunOptions(world=load_world(FILE))"))
+    return load_world(path)
+
+
 def run_experiment(module: ModuleType, options: RunOptions,
                    progress: Callable[[float, float, float], None] | None = None,
                    stop: Callable[[], bool] | None = None,
@@ -257,7 +271,7 @@ def run_experiment(module: ModuleType, options: RunOptions,
     ``on_scheduler(scheduler)`` is called once the scheduler exists (instrumentation); each of
     ``observers`` is started then, given every sample, and finished after the last (:class:`Observer`)."""
     agent = module.AGENT
-    description = options.world if options.world is not None else load_world()
+    description = options.world if options.world is not None else world_of(module)
     binding = bind(agent, description, options.behaviour, options.metric)
     timer = _Timer()
     world = World(SceneOptions(amplitude_m=options.amplitude_m, frequency_hz=options.frequency_hz,

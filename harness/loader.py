@@ -42,7 +42,17 @@ def spec_files(path: Path) -> list[Path]:
 def load_agent_module(path: Path | str, agent: str | None = None, prog: str = "spec-run") -> types.ModuleType:
     """The module of ``agent`` (or of the only one, or of all the agents as one system, see
     :func:`system_module`): compiled in memory from the .spec file(s) at ``path``, or a generated
-    module given as a ``.py`` file or a dotted name; ``prog`` names the tool in error messages."""
+    module given as a ``.py`` file or a dotted name; ``prog`` names the tool in error messages.
+    A module loaded from a file or folder has ``LOADED_FROM`` (that path): where
+    :func:`easpec.harness.experiment.run_experiment` looks for its world (:func:`find_world`)."""
+    module = _load_agent_module(path, agent, prog)
+    origin = Path(str(path))
+    if origin.exists():  # (a dotted name's module is shared through sys.modules: left as it is)
+        module.LOADED_FROM = origin.resolve()  # type: ignore[attr-defined]
+    return module
+
+
+def _load_agent_module(path: Path | str, agent: str | None, prog: str) -> types.ModuleType:
     text = str(path)
     p = Path(text)
     if p.suffix == ".py":
@@ -160,15 +170,45 @@ def _generated(module: types.ModuleType, where: object, prog: str) -> types.Modu
     return module
 
 
-def find_world(path: Path | str, world: str | None) -> Path | None:
-    """The world file of a run: ``--world``, else ``world.toml`` in the spec's folder (or beside
-    the spec file or generated module), else None (the paper's world)."""
+#: the file name of a spec's world, in the spec's folder
+WORLD_FILE = "world.toml"
+
+
+class NoWorldError(Exception):
+    """A run that has no world: no --world and no world.toml beside the spec (no world is built
+    in). ``str(error)`` is the one line that says so, with the fix."""
+
+
+def find_world(path: Path | str, world: str | Path | None) -> Path | None:
+    """The world file of a run: ``world`` (--world) when given, else ``world.toml`` in the spec's
+    folder (``path`` itself when it is a folder, else the folder of the .spec file or of the
+    generated module's .py file), else None (a dotted module name has no folder)."""
     if world is not None:
         return Path(world)
     p = Path(str(path))
     folder = p if p.is_dir() else p.parent
-    candidate = folder / "world.toml"
+    candidate = folder / WORLD_FILE
     return candidate if p.exists() and candidate.is_file() else None
+
+
+def no_world_message(path: Path | str, prog: str = "spec-run", fix: str = "give one with --world FILE") -> str:
+    """The one line a run without a world stops with."""
+    p = Path(str(path))
+    if p.is_dir():
+        why = f"no {WORLD_FILE} in it"
+    elif p.exists():
+        why = f"no {WORLD_FILE} beside it"
+    else:
+        why = "a module given by name has no folder to look for a world.toml in"
+    return f"{prog}: error: no world for {path}: {why}; {fix} (see docs/worlds.md)"
+
+
+def require_world(path: Path | str, world: str | Path | None, prog: str = "spec-run") -> Path:
+    """:func:`find_world`, or :class:`NoWorldError` when there is none."""
+    found = find_world(path, world)
+    if found is None:
+        raise NoWorldError(no_world_message(path, prog))
+    return found
 
 
 def module_from_source(module_name: str, source: str, filename: str) -> types.ModuleType:

@@ -19,7 +19,7 @@ DESCRIPTION = __doc__
 
 EPILOG = """\
 examples:
-  spec-world ready-pose runtime/world/paper.toml --pose 0.8,-0.1,0.6,3.14159265,0,0
+  spec-world ready-pose spec/world.toml --pose 0.8,-0.1,0.6,3.14159265,0,0
   spec-world ready-pose examples/ur5e/world.toml --pose 0.5,0,0.4,3.14159265,0,0 --seed 3,-1.5,1.5,-1.5,-1.5,-2
   spec-world look-at --eye 1.25,0,1.6 --target 0.8,0,0.35
 

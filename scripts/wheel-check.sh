@@ -2,7 +2,8 @@
 # The package as a user gets it (CI runs this after the tests; docs/packaging.md):
 #   1. build the sdist, and the wheel from the sdist (python -m build), into a temporary folder;
 #   2. check that the sdist holds every tracked file (what its tests need) and the wheel the
-#      package data (grammar, templates, world files, schema, generated modules);
+#      package data (grammar, templates, schema, generated modules; no world: a spec's world
+#      lives beside it, the paper's in spec/);
 #   3. install the wheel in a fresh virtual environment (its dependencies from pip's cache,
 #      --constraint constraints.txt: the versions CI passed with);
 #   4. from a temporary folder outside the checkout, holding a copy of spec/ only, run every
@@ -74,21 +75,23 @@ else
     : >"$WORK/tracked"  # not a checkout (an unpacked sdist): the fixed list below only
 fi
 check_archives() {
-    "$BUILD_PYTHON" - "$SDIST" "$WHEEL" "$WORK/tracked" <<'EOF'
+    "$BUILD_PYTHON" - "$SDIST" "$WHEEL" "$WORK/tracked" "$ROOT" <<'EOF'
+import os
 import sys
 import tarfile
 import zipfile
 
-sdist, wheel, tracked = sys.argv[1:4]
+sdist, wheel, tracked, root = sys.argv[1:5]
 with tarfile.open(sdist) as t:
     names = {n.split("/", 1)[1] for n in t.getnames() if "/" in n}
-files = [p for p in open(tracked, encoding="utf-8").read().split("\0") if p]
+# (a tracked file deleted or moved away in the work tree, not yet committed, is not asked for)
+files = [p for p in open(tracked, encoding="utf-8").read().split("\0") if p and os.path.lexists(os.path.join(root, p))]
 # what the tests read beyond the packages: present even when there is no git to list files
 needed = ["pyproject.toml", "README.md", "LICENSE", "MANIFEST.in", "constraints.txt",
           "tests/conftest.py", "tests/casefile.py", "tests/cases/README.md", "tests/golden",
           "tests/specs", "tests/worlds", "spec/a1.spec", "spec/a2.spec", "grammar/espec.lark",
           "compiler/templates/agent.py.jinja", "compiler/schemas/diagnostics.schema.json",
-          "runtime/world/paper.toml", "runtime/world/irp6.xml", "generated/a_1.py",
+          "spec/world.toml", "spec/irp6.xml", "generated/a_1.py",
           "examples/embedding/step_agent.py", "examples/ur5e/world.toml", "examples/panda/world.toml",
           "docs/language.md", "docs/embedding.md", "editors/vscode/syntaxes/easpec.tmLanguage.json",
           "bench/run.py", "scripts/test.sh", "scripts/wheel-check.sh"]
@@ -99,16 +102,19 @@ with zipfile.ZipFile(wheel) as z:
     wnames = set(z.namelist())
 in_wheel = ["easpec/grammar/espec.lark", "easpec/compiler/templates/agent.py.jinja",
             "easpec/compiler/schemas/diagnostics.schema.json", "easpec/compiler/py.typed",
-            "easpec/runtime/world/paper.toml", "easpec/runtime/world/irp6.xml",
             "easpec/generated/a_1.py", "easpec/generated/a_2.py"]
 wmissing = [p for p in in_wheel if p not in wnames]
+# no world is built into the packages: a spec's world (TOML, MJCF) lives beside the spec
+worlds = sorted(n for n in wnames if n.endswith((".toml", ".xml")))
 for p in sorted(set(missing)):
     print(f"not in the sdist: {p}")
 for p in stray:
     print(f"in the sdist but should not be: {p}")
 for p in wmissing:
     print(f"not in the wheel: {p}")
-if missing or stray or wmissing:
+for p in worlds:
+    print(f"in the wheel but should not be (a world belongs beside its spec): {p}")
+if missing or stray or wmissing or worlds:
     print("(MANIFEST.in says what the sdist holds; pyproject.toml's package-data what the wheel holds)")
     sys.exit(1)
 print(f"sdist: {len(names)} entries, every one of the {len(files)} tracked files; wheel: {len(wnames)} files")
@@ -161,8 +167,17 @@ for f in metrics.json trace.npz; do
 done
 step "spec-run's metrics.json says the run completed" "$PY" -c "
 import json; m = json.load(open('out/metrics.json')); assert m['status'] == 'completed', m['status']"
-step "spec-run gen/a_1.py (what spec-compile wrote) -b position --duration 0.2" \
-    spec-run gen/a_1.py -b position --duration 0.2 --settle 0.1 --out out-gen/ --no-plot
+# a generated module has no world beside it (gen/): --world names the paper's, beside its spec
+step "spec-run gen/a_1.py (what spec-compile wrote) -b position --world spec/world.toml --duration 0.2" \
+    spec-run gen/a_1.py -b position --world spec/world.toml --duration 0.2 --settle 0.1 --out out-gen/ --no-plot
+no_world() {  # spec-run without a world stops with one line and exit status 2 (no world is built in)
+    local status=0
+    spec-run gen/a_1.py -b position --duration 0.2 --settle 0.1 --out out-none/ --no-plot 2>"$WORK/no-world.err" || status=$?
+    cat "$WORK/no-world.err"
+    [ "$status" = 2 ] && [ "$(wc -l <"$WORK/no-world.err")" = 1 ] && [ ! -e out-none/metrics.json ]
+}
+step "spec-run gen/a_1.py without --world: one line, exit status 2" no_world
+expect "spec-run gen/a_1.py without --world" "spec-run: error: no world for gen/a_1.py: no world.toml beside it; give one with --world FILE" "$LOG"
 help_and_version() {
     local cmd
     for cmd in "$@"; do

@@ -4,7 +4,7 @@
 % effector e_{2,1} (travel in metres <-> the drive's vector), and a control subsystem c_2 whose
 % memory holds the law of motion x(t) = A (1 - cos 2 pi f t) and its own time t. c_2 sends the ball
 % carrier's position and velocity to a_1 through its transmission buffer ^T_y c_{2,1}.
-% Frames of a_2: 0 is the conveyor's base (its body in runtime/world/irp6.xml), O the ball it carries.
+% Frames of a_2: 0 is the conveyor's base (its body in spec/irp6.xml), O the ball it carries.
 % In a_1 these frames are written a_2.0 and a_2.O_c (docs/language.md, "Links between agents").
 
 library geometry = easpec.runtime.ops.geometry

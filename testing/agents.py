@@ -11,9 +11,9 @@ from easpec.runtime.world.description import WorldDescription, load_world
 __all__ = ["load_agent", "register_world_kinematics"]
 
 
-def register_world_kinematics(world: str | Path | WorldDescription | None = None) -> list[str]:
-    """Register the [kinematics] models of a world file (the paper's world when None), as a World
-    does, so that ``load_kinematic_model(name)`` finds them; returns their names."""
+def register_world_kinematics(world: str | Path | WorldDescription) -> list[str]:
+    """Register the [kinematics] models of a world file, as a World does, so that
+    ``load_kinematic_model(name)`` finds them; returns their names."""
     description = world if isinstance(world, WorldDescription) else load_world(world)
     for name, k in description.kinematics.items():
         kinematics.register_kinematic_model(name, description.mjcf, k.root, k.joints, k.frame)
@@ -23,9 +23,12 @@ def register_world_kinematics(world: str | Path | WorldDescription | None = None
 def load_agent(path: str | Path, agent: str | None = None, world: str | Path | None = None,
                libraries: list[str] | tuple[str, ...] = ()) -> types.ModuleType:
     """The generated module of the agent at ``path`` (a .spec file, a folder of them, or a generated
-    module), with the kinematic models of its world registered: ``world``, else world.toml beside
-    the spec, else the paper's world; ``libraries``: operation libraries to allow besides the
-    runtime's. Raises harness.loader.SpecError when the spec does not compile."""
+    module), with the kinematic models of its world registered: ``world``, else world.toml in the
+    spec's folder; with neither, none (spec-test simulates nothing: a world only lends its
+    kinematic models); ``libraries``: operation libraries to allow besides the runtime's. Raises
+    harness.loader.SpecError when the spec does not compile."""
     allow_libraries(libraries)
-    register_world_kinematics(find_world(path, None if world is None else str(world)))
+    found = find_world(path, world)
+    if found is not None:
+        register_world_kinematics(found)
     return load_agent_module(path, agent, prog="spec-test")

@@ -22,8 +22,11 @@ snapshot gives the same result, the fused step equals the functions run one by o
 invariant the spec states holds (of the steps whose snapshot satisfies its assumption; an
 assumption that held in under 10% of the steps is warned of). A failure prints the shrunk
 counterexample in the spec's symbols, with the spec line of what failed. PATH is a .spec file,
-a folder of them, or a generated module; kinematic models come from --world, else world.toml beside the
-spec, else the paper's world.
+a folder of them, or a generated module; kinematic models come from --world, else world.toml in the
+spec's folder (with neither, none are registered: spec-test simulates nothing). --target cpp builds
+the C++ steps spec-run --target cpp runs and checks each of them as well, and that it gives what the
+Python step gives on the same snapshot, bit for bit ("targets agree"); elements the C++ target does
+not cover are tested in Python only, and the summary says so.
 """
 
 EPILOG = """\
@@ -31,6 +34,7 @@ examples:
   spec-test spec/
   spec-test spec/ --examples 500 --seed 7 --report out/spec-test.json
   spec-test spec/a1.spec --emit tests/test_spec_properties.py
+  spec-test spec/ --target cpp --examples 50
 
 exit status: 0 every property held, 1 a property failed or the spec does not compile, 2 usage error.
 """
@@ -62,6 +66,10 @@ def _main(argv: list[str] | None) -> int:
                    help="test only this element (slot or spec symbol; repeatable)")
     p.add_argument("--allow-library", action="append", default=[], metavar="MODULE",
                    help="let operations bind to MODULE (and its submodules) besides easpec.runtime.ops")
+    p.add_argument("--target", choices=("python", "cpp"), default="python",
+                   help="python: check the generated Python steps (default); cpp: also the C++ steps of the "
+                        "elements the C++ target covers (built as spec-run --target cpp builds them; the native "
+                        "extra and a C++ compiler), and that they agree with the Python ones bit for bit")
     p.add_argument("--report", metavar="FILE.json", help="write the results as JSON")
     p.add_argument("--emit", metavar="FILE.py", help="also write a pytest file running these checks")
     args = p.parse_args(argv)
@@ -80,7 +88,6 @@ def _main(argv: list[str] | None) -> int:
     from easpec.runtime.world.description import WorldError
 
     from .agents import load_agent
-    from .properties import describe_snapshot
     from .runner import check_run
     from .stepping import runs
     from .strategies import OpaqueProviderError
@@ -102,9 +109,23 @@ def _main(argv: list[str] | None) -> int:
             p.error(f"agent {agent.name} has no element with functions named {', '.join(unknown)} "
                     f"(it has: {', '.join(dict.fromkeys(r.instance.symbol for r in selected))})")
         selected = [r for r in selected if {r.instance.slot, r.instance.symbol} & set(args.element)]
+    python_only: list[str] = []
+    reasons: dict[str, str] = {}  # run label -> why the C++ target does not cover it
+    if args.target == "cpp":
+        built = _native(args.path)
+        if isinstance(built, int):
+            return built
+        from .native import attach, python_only_lines
+
+        attached = attach(selected, built)
+        selected = [r for r, _ in attached]
+        python_only = python_only_lines(attached)
+        reasons = {r.label: why for r, why in attached if why is not None}
 
     print(f"spec-test: agent {agent.name} ({agent.source}), {len(selected)} element runs, "
-          f"{args.examples} examples each, seed {args.seed}, memory {args.memory}")
+          f"{args.examples} examples each, seed {args.seed}, memory {args.memory}"
+          + (f", target cpp ({sum(r.cpp is not None for r in selected)} of the runs in C++ as well)"
+             if args.target == "cpp" else ""))
     start = time.perf_counter()
     outcomes = []
     for run in selected:
@@ -119,7 +140,9 @@ def _main(argv: list[str] | None) -> int:
             fell = sum(outcome.fallbacks.values())
             held = f", {len(outcome.invariants)} invariant{'s' * (len(outcome.invariants) > 1)} held " \
                    f"(each required of >= {min(outcome.invariants.values())} steps)" if outcome.invariants else ""
-            print(f"  ok    {run.label}: {outcome.examples} steps, {fell} ?? fallbacks{held}, {outcome.seconds:.1f} s")
+            both = ", Python and C++ agree" if run.cpp is not None else ""
+            print(f"  ok    {run.label}: {outcome.examples} steps{both}, {fell} ?? fallbacks{held}, "
+                  f"{outcome.seconds:.1f} s")
             for name in outcome.vacuous():
                 info = run.definition.invariants[name]
                 n, d = outcome.invariants[name], outcome.defaulted.get(name, 0)
@@ -136,15 +159,19 @@ def _main(argv: list[str] | None) -> int:
                       f"took this ?? default: they mostly test the hold path, seldom what it guards "
                       f"(a property of your own with narrower strategies tests that: docs/testing.md)")
         else:
-            print(f"  FAIL  {run.label}: {v.prop}")
+            print(f"  FAIL  {run.label}: {v.title}")
             print(f"{v.where or agent.source}: {run.instance.symbol}: {v.message}")
             print("counterexample (shrunk):")
-            print(describe_snapshot(run, v.snapshot, v.after))
+            print(v.counterexample())
     total = time.perf_counter() - start
     failed = [o for o in outcomes if not o.passed]
-    print(f"spec-test: {len(outcomes) - len(failed)} passed, {len(failed)} failed in {total:.1f} s")
+    for line in python_only:
+        print(f"  {line}")
+    both = sum(o.target == "cpp" for o in outcomes)
+    print(f"spec-test: {len(outcomes) - len(failed)} passed, {len(failed)} failed in {total:.1f} s"
+          + (f"; {both} runs in Python and C++, {len(outcomes) - both} in Python only" if args.target == "cpp" else ""))
     if args.report:
-        _write_report(Path(args.report), agent, args, outcomes, total)
+        _write_report(Path(args.report), agent, args, outcomes, total, reasons)
     if args.emit:
         from .emit import write_pytest_file
 
@@ -154,7 +181,27 @@ def _main(argv: list[str] | None) -> int:
     return 1 if failed else 0
 
 
-def _write_report(path: Path, agent, args, outcomes, total: float) -> None:
+def _native(path: str):
+    """--target cpp: the C++ steps of the spec at ``path``, built as spec-run --target cpp builds
+    them (cached); 1, the error said in one line, when they cannot be."""
+    from easpec.harness.extras import install_hint
+    from easpec.harness.loader import SpecError
+
+    try:
+        from easpec.harness import native
+        from easpec.native import BuildError
+    except ModuleNotFoundError as exc:
+        print(f"spec-test: error: --target cpp needs {exc.name}: {install_hint('native')}", file=sys.stderr)
+        return 1
+    try:
+        return native.build_native(path)
+    except (BuildError, SpecError) as exc:
+        message = str(exc).rstrip().replace("--native: ", "--target cpp: ", 1)
+        print(f"spec-test: error: {message}", file=sys.stderr)
+        return 1
+
+
+def _write_report(path: Path, agent, args, outcomes, total: float, python_only: dict[str, str]) -> None:
     from .properties import describe_value
 
     def entry(o):
@@ -164,19 +211,23 @@ def _write_report(path: Path, agent, args, outcomes, total: float) -> None:
              "invariants": {k: {"where": o.run.definition.invariants[k].where, "required": n,
                                 "decided_by_default": o.defaulted.get(k, 0), "vacuous": k in o.vacuous()}
                             for k, n in o.invariants.items()},
-             "guards": {k: {"held": n} for k, n in o.guards.items()}}
+             "guards": {k: {"held": n} for k, n in o.guards.items()}, "target": o.target}
+        if args.target == "cpp" and o.target == "python":
+            e["python_only"] = python_only.get(o.run.label)
         if o.violation is not None:
             v, inst = o.violation, o.run.instance
             e["violation"] = {
-                "property": v.prop, "message": v.message, "where": v.where,
+                "property": v.prop, "target": v.target, "message": v.message, "where": v.where,
                 "inputs": {inst.buffers.get(k, k): describe_value(x) for k, x in v.snapshot.inputs.items()},
                 "memory": {inst.memory_symbols.get(k, k): describe_value(x) for k, x in v.snapshot.memory.items()},
             }
+            if v.parting is not None:
+                e["violation"].update(v.parting.as_json())
         return e
 
     path.parent.mkdir(parents=True, exist_ok=True)
     report = {"agent": agent.name, "source": agent.source, "examples": args.examples, "seed": args.seed,
-              "memory": args.memory, "seconds": round(total, 3), "passed": all(o.passed for o in outcomes),
+              "memory": args.memory, "target": args.target, "seconds": round(total, 3), "passed": all(o.passed for o in outcomes),
               "runs": [entry(o) for o in outcomes]}
     path.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
 

@@ -6,12 +6,16 @@ consecutive velocities, all in frame 0 (angular: the rotation vector of R_k R_{k
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
 import pinocchio as pin
 
 from easpec.runtime.world.description import load_world
+
+#: the paper's world, beside its spec
+PAPER_WORLD_FILE = Path(__file__).resolve().parent.parent / "spec" / "world.toml"
 
 
 @dataclass(frozen=True)
@@ -32,7 +36,7 @@ class CommandedMotion:
 
 
 def commanded_motion(log, drive: str = "irp6", site: str = "E", world=None) -> CommandedMotion:
-    description = world if world is not None else load_world()
+    description = world if world is not None else load_world(PAPER_WORLD_FILE)
     spec = description.drives[drive]
     model = mujoco.MjModel.from_xml_path(str(description.mjcf))
     data = mujoco.MjData(model)

@@ -13,10 +13,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 ROOT = Path(__file__).resolve().parent.parent
 
-#: the paper's world (runtime/world/paper.toml): its MJCF and the arm's ready pose
+#: the paper's world, beside its spec (spec/world.toml; no world is built into the packages): its
+#: MJCF (spec/irp6.xml) and the arm's ready pose
 from easpec.runtime.world.description import load_world  # noqa: E402
 
-PAPER_WORLD = load_world()
+PAPER_WORLD_FILE = ROOT / "spec" / "world.toml"
+PAPER_WORLD = load_world(PAPER_WORLD_FILE)
 SCENE_PATH = PAPER_WORLD.mjcf
 READY_JOINTS = PAPER_WORLD.drives["irp6"].initial
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import PAPER_WORLD, ROOT
 
 from easpec.harness.experiment import RunOptions, run_experiment
 from easpec.harness.loader import load_agent_module
@@ -18,7 +18,7 @@ def a1():
 
 
 def test_position_reaches_its_final_pose_within_the_increment_bound(a1):
-    world = World(SceneOptions())
+    world = World(SceneOptions(), PAPER_WORLD)
     increments = []
 
     def on_commit(r):
@@ -48,7 +48,7 @@ def test_position_reaches_its_final_pose_within_the_increment_bound(a1):
 
 
 def test_position_motion_respects_the_acceleration_bound(a1):
-    world = World(SceneOptions())
+    world = World(SceneOptions(), PAPER_WORLD)
     s = Scheduler(a1.AGENT, "position", {n: world.device(n) for n in ("irp6", "R_1_1", "R_1_2")})
 
     def advance(t_us):

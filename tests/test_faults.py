@@ -20,7 +20,7 @@ import numpy as np
 import operations_for_tests
 import pytest
 from commanded_motion import CommandedMotion, commanded_motion
-from conftest import ROOT
+from conftest import PAPER_WORLD, ROOT
 
 from easpec.harness.experiment import RunOptions, run_experiment
 from easpec.harness.faults import (
@@ -36,7 +36,7 @@ from easpec.harness.faults import (
 from easpec.harness.loader import load_agent_module
 from easpec.runtime.ops import geometry, motion
 from easpec.runtime.scheduler import Scheduler
-from easpec.runtime.world.scene import World
+from easpec.runtime.world.scene import SceneOptions, World
 
 # the injected NaN/Inf values propagate through the operations (that is the point): numpy says so
 pytestmark = pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
@@ -212,7 +212,7 @@ def test_scene_manipulations_are_seen_by_the_cameras():
         feats = vision.describe_segments(vision.segment(vision.classify_colour(img, [100, 120, 40], [140, 255, 255])))
         return sorted(feats[:, 4].tolist(), reverse=True)  # areas
 
-    with World() as w:
+    with World(SceneOptions(), PAPER_WORLD) as w:
         base = {c: blobs(w, c) for c in ("R_1_1", "R_1_2")}
         assert all(len(b) == 1 for b in base.values()) and w.decoy_position() is None
         w.set_decoy(w.point("ball") + [0.09, 0, 0], 0.015)
@@ -708,9 +708,8 @@ def test_unreachable_and_stretch_are_stated_in_frame_0_for_any_gripper():
     reach and up, whatever way the gripper points: the increments are turned into its frame."""
     from easpec.harness.faults import WorldMotion, _arm, _reach_out_and_up
     from easpec.runtime.ops.kinematics import forward_kinematics, load_kinematic_model
-    from easpec.runtime.world.scene import SceneOptions, World
 
-    with World(SceneOptions()) as world:
+    with World(SceneOptions(), PAPER_WORLD) as world:
         drive, name = _arm(world, "test")
         pose = forward_kinematics(load_kinematic_model(name), drive.joint_positions())
         up = WorldMotion("unreachable", (0, 1), displacement=np.array([0.0, 0.0, 2.0]))

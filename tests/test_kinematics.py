@@ -1,4 +1,4 @@
-"""Tests of easpec.runtime.ops.kinematics: the Pinocchio model built from runtime/world/irp6.xml and
+"""Tests of easpec.runtime.ops.kinematics: the Pinocchio model built from spec/irp6.xml and
 from MJCF files that Pinocchio's own parser misreads, motor <-> joint conversion, forward / inverse
 kinematics."""
 from __future__ import annotations

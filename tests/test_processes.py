@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import PAPER_WORLD, ROOT
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -27,6 +27,8 @@ from easpec.runtime.values import Record, Segments
 from easpec.testing import strategies as S
 
 GENERATED = str(ROOT / "generated" / "a_1.py")
+#: a generated module has no world beside it (generated/): the paper's, beside its spec
+WORLD = ["--world", str(PAPER_WORLD.path)]
 
 
 # ---- the wire format ----------------------------------------------------------------------
@@ -369,7 +371,7 @@ def _traces_equal(a: dict, b: dict) -> list[str]:
 
 @pytest.fixture(scope="module")
 def single_run():
-    return run_experiment(a_1, RunOptions("pb_eol_eih", duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",)))
+    return run_experiment(a_1, RunOptions("pb_eol_eih", world=PAPER_WORLD, duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",)))
 
 
 class _Rogue:
@@ -420,7 +422,7 @@ def test_a_run_in_processes_gives_the_single_process_trace_bit_for_bit_despite_f
     rogue = _Rogue(key, "a_1-r_1_2")
     try:
         split = run_experiment(a_1, RunOptions(
-            "pb_eol_eih", duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
+            "pb_eol_eih", world=PAPER_WORLD, duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
             processes=ProcessOptions(GENERATED, mode="receptors", key=key, connect=(rogue.endpoint,),
                                      insecure=True)))
     finally:
@@ -453,9 +455,9 @@ def test_steps_sent_ahead_that_a_fault_invalidates_are_computed_again_identicall
     trace stays the single-process one, bit for bit."""
     faults = ["stale:e_1_1.^c_x e_{1,1}:0.3-0.33", "freeze:c_1:0.5-0.53"]
     options = dict(duration_s=0.7, settle_s=0.1)
-    single = run_experiment(a_1, RunOptions("pb_eol_eih", **options), faults=FaultPlan(faults))
+    single = run_experiment(a_1, RunOptions("pb_eol_eih", world=PAPER_WORLD, **options), faults=FaultPlan(faults))
     split_plan = FaultPlan(faults)
-    split = run_experiment(a_1, RunOptions("pb_eol_eih", **options, processes=ProcessOptions(GENERATED)),
+    split = run_experiment(a_1, RunOptions("pb_eol_eih", world=PAPER_WORLD, **options, processes=ProcessOptions(GENERATED)),
                            faults=split_plan)
     assert all(f.injected > 0 for f in split_plan.faults)
     assert not _traces_equal(single.trace, split.trace)
@@ -466,7 +468,7 @@ def test_steps_sent_ahead_that_a_fault_invalidates_are_computed_again_identicall
 
 def test_a_killed_agent_process_is_named_and_the_arm_holds():
     plan = FaultPlan([])  # no fault: it logs and checks every motor command
-    r = run_experiment(a_1, RunOptions("pb_eol_eih", duration_s=1.0, settle_s=0.2, processes=ProcessOptions(
+    r = run_experiment(a_1, RunOptions("pb_eol_eih", world=PAPER_WORLD, duration_s=1.0, settle_s=0.2, processes=ProcessOptions(
         GENERATED, kill=(("a_1", 0.5),), timeout_s=5.0)), faults=plan)
     lost = r.metrics["processes"]["lost"]
     assert len(lost) == 1 and lost[0]["process"] == "a_1" and lost[0]["agent"] == "a_1"
@@ -488,7 +490,7 @@ def test_killed_receptor_and_control_processes_make_their_consumers_hold_through
     e_{1,1}'s increment from c_1 ages past its within: e_{1,1} holds the last joints (a repeated
     increment would keep the arm moving). The motors never get a non-finite or out-of-limit command."""
     plan = FaultPlan([])
-    r = run_experiment(a_1, RunOptions("pb_eol_eih", duration_s=1.0, settle_s=0.2, processes=ProcessOptions(
+    r = run_experiment(a_1, RunOptions("pb_eol_eih", world=PAPER_WORLD, duration_s=1.0, settle_s=0.2, processes=ProcessOptions(
         GENERATED, mode="elements", kill=(("a_1-r_1_2", 0.3), ("a_1-c_1", 0.6)))), faults=plan)
     m = r.metrics
     assert [(x["process"], x["elements"]) for x in m["processes"]["lost"]] == [
@@ -512,7 +514,7 @@ def test_spec_agent_survives_garbage_on_its_key_and_reports_it(tmp_path):
     credentials = RunCredentials(tmp_path / "tls", ["a_1"])
     session = zenoh.open(zenoh_config([endpoint], [], tls=credentials.tls()))
     key = f"easpec/agent{os.getpid()}"
-    child = subprocess.Popen([sys.executable, "-m", "easpec.harness.agent_process", GENERATED, "--name", "a_1",
+    child = subprocess.Popen([sys.executable, "-m", "easpec.harness.agent_process", GENERATED, *WORLD, "--name", "a_1",
                               "--zenoh-key", key, "--zenoh-connect", endpoint,
                               "--zenoh-config", credentials.configs["a_1"]], stderr=subprocess.PIPE,
                              env={**os.environ, PROCESS_KEY_ENV: KEY.hex()})
@@ -563,7 +565,7 @@ def _ask(session, key: str, payload: bytes, until: float | None = None) -> bytes
 def test_a_spawned_process_ends_with_the_world_process():
     """The world process killed: its spawned process does not linger (parent-death signal)."""
     out = ROOT / "build" / "test-processes-orphan"
-    proc = subprocess.Popen([sys.executable, "-m", "easpec.harness.cli", GENERATED, "-b", "pb_eol_eih", "--duration",
+    proc = subprocess.Popen([sys.executable, "-m", "easpec.harness.cli", GENERATED, *WORLD, "-b", "pb_eol_eih", "--duration",
                              "30", "--processes", "--out", str(out), "--no-plot", "--quiet"],
                             stderr=subprocess.DEVNULL, env={**os.environ, "MUJOCO_GL": "egl"})
     children: list[int] = []
@@ -658,14 +660,14 @@ def test_process_options_are_checked_before_the_run(capsys, args, says):
     from easpec.harness.cli import main
 
     with pytest.raises(SystemExit) as exc:
-        main([GENERATED, "-b", "pb_eol_eih", *args])
+        main([GENERATED, *WORLD, "-b", "pb_eol_eih", *args])
     assert exc.value.code == 2 and says in capsys.readouterr().err
 
 
 def test_an_unknown_process_name_is_an_error_naming_the_processes(tmp_path, capsys):
     from easpec.harness.cli import main
 
-    code = main([GENERATED, "-b", "pb_eol_eih", "--processes", "--kill-process", "a_9:1", "--duration", "0.1",
+    code = main([GENERATED, *WORLD, "-b", "pb_eol_eih", "--processes", "--kill-process", "a_9:1", "--duration", "0.1",
                  "--settle", "0", "--out", str(tmp_path), "--quiet"])
     assert code == 1 and "no process a_9 in this run (its processes: a_1)" in capsys.readouterr().err
 
@@ -674,7 +676,7 @@ def test_a_process_that_cannot_start_is_a_clear_error_with_its_stderr():
     from easpec.harness.processes import ProcessError
 
     with pytest.raises(ProcessError) as exc:
-        run_experiment(a_1, RunOptions("pb_eol_eih", duration_s=0.1, settle_s=0.0, processes=ProcessOptions(
+        run_experiment(a_1, RunOptions("pb_eol_eih", world=PAPER_WORLD, duration_s=0.1, settle_s=0.0, processes=ProcessOptions(
             str(ROOT / "no-such.spec"), startup_s=60)))
     text = str(exc.value)
     assert "process a_1 exited with status 1 before it was ready" in text and "no-such.spec" in text
@@ -685,7 +687,7 @@ def test_a_run_over_plain_tcp_gives_the_single_process_trace_bit_for_bit_and_war
     that fit the link's batches: no process lost, the single-process trace bit for bit; the
     processes' entry of metrics.json says the link is plain, and warns."""
     split = run_experiment(a_1, RunOptions(
-        "pb_eol_eih", duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
+        "pb_eol_eih", world=PAPER_WORLD, duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
         processes=ProcessOptions(GENERATED, mode="receptors", listen=(free_endpoint(),), insecure=True)))
     p = split.metrics["processes"]
     assert p["endpoints"][0].startswith("tcp/127.0.0.1:") and not p["lost"], p["lost"]
@@ -724,7 +726,7 @@ def test_a_run_over_tls_gives_the_single_process_trace_and_its_credentials_are_p
 
     made = _spy_credentials(monkeypatch, tmp_path / "copy")
     split = run_experiment(a_1, RunOptions(
-        "pb_eol_eih", duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
+        "pb_eol_eih", world=PAPER_WORLD, duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
         processes=ProcessOptions(GENERATED, mode="receptors", listen=(free_endpoint(),), timeout_s=10.0)))
     p = split.metrics["processes"]
     assert p["endpoints"][0].startswith("tls/127.0.0.1:") and not p["lost"], p["lost"]
@@ -823,7 +825,7 @@ def test_a_peer_without_the_run_s_certificate_gets_nothing_and_a_process_s_reach
     intruders = _Intruders(key, endpoint, foreign, copy)
     try:
         split = run_experiment(a_1, RunOptions(
-            "pb_eol_eih", duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
+            "pb_eol_eih", world=PAPER_WORLD, duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
             processes=ProcessOptions(GENERATED, mode="receptors", key=key, listen=(endpoint,), timeout_s=10.0)),
             observers=[intruders])
     finally:
@@ -853,7 +855,7 @@ def test_transport_that_authenticates_no_one_is_refused_unless_insecure(tmp_path
     plain.write_text("{}")
     with pytest.raises(ProcessError, match="no transport.link.tls.root_ca_certificate"):
         ProcessCluster(ProcessOptions(GENERATED, listen=("tls/127.0.0.1:7447",), zenoh_config=str(plain)), a_1.AGENT)
-    out = subprocess.run([sys.executable, "-m", "easpec.harness.agent_process", GENERATED, "--name", "a_1",
+    out = subprocess.run([sys.executable, "-m", "easpec.harness.agent_process", GENERATED, *WORLD, "--name", "a_1",
                           "--zenoh-key", "k", "--zenoh-connect", "tcp/127.0.0.1:7447"], capture_output=True, text=True,
                          env={**os.environ, PROCESS_KEY_ENV: KEY.hex()}, timeout=120)
     assert out.returncode == 2 and "tls/127.0.0.1:7447: a TLS link needs this process's certificates" in out.stderr
@@ -863,7 +865,7 @@ def test_insecure_transport_warns_in_the_console_and_in_metrics(tmp_path, capsys
     from easpec.harness.cli import main
 
     endpoint = free_endpoint()
-    code = main([GENERATED, "-b", "pb_eol_eih", "--processes", "--zenoh-listen", endpoint, "--insecure-transport",
+    code = main([GENERATED, *WORLD, "-b", "pb_eol_eih", "--processes", "--zenoh-listen", endpoint, "--insecure-transport",
                  "--duration", "0.3", "--settle", "0.1", "--process-timeout", "10", "--out", str(tmp_path),
                  "--no-plot", "--quiet"])
     assert code == 0
@@ -912,12 +914,12 @@ def test_the_two_machine_recipe_over_tls_with_the_user_s_certificates(single_run
     secret = tmp_path / "run.secret"
     from easpec.harness.processes import load_or_make_secret
     load_or_make_secret(secret)
-    agent = subprocess.Popen([sys.executable, "-m", "easpec.harness.agent_process", GENERATED, "--name", "a_1-r_1_2",
+    agent = subprocess.Popen([sys.executable, "-m", "easpec.harness.agent_process", GENERATED, *WORLD, "--name", "a_1-r_1_2",
                               "--zenoh-key", key, "--zenoh-connect", endpoint, "--zenoh-config", agent_config,
                               "--run-secret-file", str(secret)], stderr=subprocess.PIPE)
     try:
         split = run_experiment(a_1, RunOptions(
-            "pb_eol_eih", duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
+            "pb_eol_eih", world=PAPER_WORLD, duration_s=1.0, settle_s=0.2, record=("c_1.^E_O P_c",),
             processes=ProcessOptions(GENERATED, mode="receptors", key=key, remote=("a_1-r_1_2",),
                                      secret_file=str(secret), zenoh_config=world_config, timeout_s=10.0)))
         assert agent.wait(timeout=30) == 0, agent.stderr.read().decode()

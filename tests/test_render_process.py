@@ -12,6 +12,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 import pytest
+from conftest import PAPER_WORLD
 
 from easpec.harness.experiment import RunOptions, run_experiment
 from easpec.harness.loader import load_agent_module
@@ -38,7 +39,7 @@ def _wait_ready(world: World) -> None:
 
 @two_cores
 def test_images_are_bit_identical_to_rendering_in_process():
-    local, remote = World(SceneOptions(render_process=False)), World(SceneOptions(render_process=True))
+    local, remote = World(SceneOptions(render_process=False), PAPER_WORLD), World(SceneOptions(render_process=True), PAPER_WORLD)
     try:
         assert local._render_process is None
         _wait_ready(remote)
@@ -89,11 +90,11 @@ def test_a_deferred_record_produces_its_fields_once_and_pickles_as_a_record():
 
 
 def test_the_world_starts_it_only_when_asked_and_with_a_second_core(monkeypatch):
-    w = World()
+    w = World(SceneOptions(), PAPER_WORLD)
     assert w._render_process is None  # off unless asked
     w.close()
     monkeypatch.setattr(scene.os, "sched_getaffinity", lambda pid: {0})
-    w = World(SceneOptions(render_process=True))
+    w = World(SceneOptions(render_process=True), PAPER_WORLD)
     assert w._render_process is None  # one core: it would not overlap anything
     w.close()
 
@@ -126,7 +127,7 @@ def test_the_framebuffer_of_the_largest_image_gives_the_images_of_the_mjcf_s_own
 
     from easpec.runtime.world.render_process import make_renderer
 
-    world = World(SceneOptions(image_width=320, image_height=240, render_process=False))
+    world = World(SceneOptions(image_width=320, image_height=240, render_process=False), PAPER_WORLD)
     try:
         assert (world.model.vis.global_.offwidth, world.model.vis.global_.offheight) == (320, 240)
         reference = mujoco.MjModel.from_xml_path(str(world.description.mjcf))

@@ -182,13 +182,14 @@ def test_a_camera_frame_the_world_does_not_calibrate_is_not_invented(tmp_path):
     the estimate P[C_H <- O_c] is then plotted in C_H, never drawn in frame 0."""
     from dataclasses import replace
 
+    from conftest import PAPER_WORLD
+
     from easpec.generated import a_1
     from easpec.harness.experiment import RunOptions, run_experiment
     from easpec.harness.recording_rerun import RerunRecording
-    from easpec.runtime.world.description import load_world
 
     os.environ["RERUN_ANALYTICS"] = "0"
-    world = replace(load_world(), calibration=())
+    world = replace(PAPER_WORLD, calibration=())
     recording = RerunRecording(tmp_path / "run.rrd", a_1.AGENT, world)
     try:
         run_experiment(a_1, RunOptions("pb_eol_eih", duration_s=0.5, settle_s=0.1, world=world), observers=[recording])

@@ -1,5 +1,5 @@
-"""The spec's constants of the scene agree with the paper's world (runtime/world/paper.toml and
-irp6.xml): the world file's [[calibration]] entries, checked as spec-run checks them."""
+"""The spec's constants of the scene agree with the paper's world (spec/world.toml and
+spec/irp6.xml): the world file's [[calibration]] entries, checked as spec-run checks them."""
 from __future__ import annotations
 
 import numpy as np
@@ -8,12 +8,12 @@ from conftest import PAPER_WORLD
 
 from easpec.generated import a_1
 from easpec.harness.binding import BindingError, check_calibration
-from easpec.runtime.world.scene import World
+from easpec.runtime.world.scene import SceneOptions, World
 
 
 @pytest.fixture(scope="module")
 def world():
-    w = World()
+    w = World(SceneOptions(), PAPER_WORLD)
     yield w
     w.close()
 
@@ -86,9 +86,9 @@ def test_a_calibration_declared_backwards_with_the_inverse_numbers_holds(world, 
 def test_a_pose_between_other_frames_or_without_frames_is_refused(world, tmp_path):
     from dataclasses import replace
 
-    from easpec.runtime.world.description import load_world
+    from conftest import PAPER_WORLD
 
-    d = load_world()
+    d = PAPER_WORLD
     entries = list(d.calibration)
     k = next(i for i, c in enumerate(entries) if c.world == "bodies.conveyor.pose")
     for frames, says in ((("0", "C"), r"is T\[0 <- C\] in the spec's frames, but spec c_1\.\^0_B T is declared "

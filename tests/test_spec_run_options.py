@@ -68,8 +68,9 @@ def test_record_takes_memory_fields_by_symbol_and_images(tmp_path, in_root):
 
 def test_a_generated_module_runs_as_the_spec_does(tmp_path, in_root):
     m_spec, t_spec = run(tmp_path / "a", "spec/a1.spec", "-b", "pb_eol_eih")  # the agent generated/a_1.py holds
-    m_file, t_file = run(tmp_path / "b", "generated/a_1.py", "-b", "pb_eol_eih")
-    m_name, _ = run(tmp_path / "c", "easpec.generated.a_1", "-b", "pb_eol_eih")
+    # a generated module has no world beside it (generated/): --world names the paper's
+    m_file, t_file = run(tmp_path / "b", "generated/a_1.py", "-b", "pb_eol_eih", "--world", "spec/world.toml")
+    m_name, _ = run(tmp_path / "c", "easpec.generated.a_1", "-b", "pb_eol_eih", "--world", "spec/world.toml")
     assert m_spec["rms_error_m"] == m_file["rms_error_m"] == m_name["rms_error_m"]
     assert np.array_equal(t_spec["gripper"], t_file["gripper"])
 
@@ -131,9 +132,9 @@ def test_a_fault_from_t0_acts_on_the_first_frame(tmp_path, in_root):
 
 
 def test_no_metric_for_a_behaviour_is_said(tmp_path, in_root, capsys):
-    text = (ROOT / "runtime/world/paper.toml").read_text().replace("[metrics.default]", "[metrics.other]")
+    text = (ROOT / "spec/world.toml").read_text().replace("[metrics.default]", "[metrics.other]")
     shutil_copy = __import__("shutil").copy
-    shutil_copy(ROOT / "runtime/world/irp6.xml", tmp_path / "irp6.xml")
+    shutil_copy(ROOT / "spec/irp6.xml", tmp_path / "irp6.xml")
     (tmp_path / "world.toml").write_text(text)
     code = main(["spec/", "-b", "pb_eol_eih", "--world", str(tmp_path / "world.toml"), "--out", str(tmp_path / "o"),
                  "--duration", "0.3", "--settle", "0.1", "--no-plot"])
@@ -235,7 +236,7 @@ def test_metrics_say_how_the_run_was_made(tmp_path, in_root):
     m, _ = run(tmp_path, "spec/a1.spec", "-b", "pb_eol_eih", "--set", "c_1.v_max=0.2")
     assert m["command"][:4] == ["spec-run", "spec/a1.spec", "-b", "pb_eol_eih"]
     assert m["settings"] == ["c_1.v_max=0.2"]
-    world = ROOT / "runtime" / "world" / "paper.toml"
+    world = ROOT / "spec" / "world.toml"
     assert m["world_sha256"] == hashlib.sha256(world.read_bytes()).hexdigest()
     assert m["warnings"] == []
 

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import operations_for_tests
 import pytest
-from conftest import ROOT
+from conftest import PAPER_WORLD, ROOT
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -211,8 +211,9 @@ def test_invariants_are_checked_and_counted_on_the_paper_agent(in_root, capsys, 
     data = json.loads(report.read_text())
     runs = {r["behaviour"]: r["invariants"] for r in data["runs"]}
     # the element's invariants under every behaviour, a behaviour's own under it only
-    assert set(runs["position"]) == {"increment_within_bounds", "waypoint_in_range"}
-    assert set(runs["pb_eol_eih"]) == {"increment_within_bounds", "waypoint_in_range", "lost_time_counts"}
+    every = {"increment_within_bounds", "waypoint_in_range", "workspace_points_down"}
+    assert set(runs["position"]) == every
+    assert set(runs["pb_eol_eih"]) == every | {"lost_time_counts"}
     for invariants in runs.values():
         for entry in invariants.values():
             assert 0 < entry["required"] <= 30 and entry["where"].startswith("spec/a1.spec:")
@@ -347,10 +348,10 @@ def _receptor_finds(world, run, hidden_sometimes: bool) -> list[bool]:
 def test_rendered_frames_show_the_ball_to_the_receptor():
     """Frames rendered from the paper's world, the ball displaced: the receptor finds it in every
     frame that shows it, and not when it is hidden."""
-    from easpec.runtime.world import World
+    from easpec.runtime.world import SceneOptions, World
 
     run = spt.run_of(PAPER.AGENT, "r_{1,1}")
-    with World() as world:
+    with World(SceneOptions(), PAPER_WORLD) as world:
         shown, sometimes_hidden = _receptor_finds(world, run, False), _receptor_finds(world, run, True)
         assert world.visible("ball") and not world.offset("ball").any()  # the world is left as it was
     assert all(shown) and len(shown) == 16

@@ -10,7 +10,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import PAPER_WORLD, ROOT
 
 from easpec.harness.cli import main as spec_run
 from easpec.harness.loader import load_agent_module
@@ -169,10 +169,10 @@ def test_the_frame_error_at_the_boundary_names_the_calibration(tmp_path):
 def test_a_drive_on_a_machine_s_joint_replaces_the_machine_only_when_bound():
     from easpec.runtime.world.scene import SceneOptions, World
 
-    with World(SceneOptions()) as scripted:
+    with World(SceneOptions(), PAPER_WORLD) as scripted:
         assert "conveyor" in scripted.machines and "conveyor" not in scripted.drives
         assert "conveyor" not in scripted.device_names
-    with World(SceneOptions(bound_devices=frozenset({"conveyor", "irp6"}))) as driven:
+    with World(SceneOptions(bound_devices=frozenset({"conveyor", "irp6"})), PAPER_WORLD) as driven:
         assert driven.machines == {} and "conveyor" in driven.drives and "conveyor" in driven.device_names
 
 

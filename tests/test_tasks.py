@@ -6,7 +6,7 @@ import a1_doubles
 import numpy as np
 import operations_for_tests
 import pytest
-from conftest import ROOT
+from conftest import PAPER_WORLD, ROOT
 from test_scheduler import Clock
 
 from easpec.generated import a_1 as A1
@@ -134,7 +134,7 @@ def _inside_workspace(trace) -> bool:
 def test_track_ball_moves_above_the_conveyor_then_servos_with_sac_then_eih():
     from easpec.harness.experiment import RunOptions, run_experiment
 
-    result = run_experiment(A1, RunOptions("track_ball", duration_s=20.0))
+    result = run_experiment(A1, RunOptions("track_ball", duration_s=20.0, world=PAPER_WORLD))
     m = result.metrics
     assert _order(m) == [("position", "pb_eol_sac"), ("pb_eol_sac", "pb_eol_eih")]  # and no oscillation
     assert m["transitions"][0]["time_s"] > 1.0  # position ran its trajectory first
@@ -152,7 +152,7 @@ def test_track_ball_falls_back_to_sac_while_the_eye_in_hand_camera_is_blind():
     from easpec.harness.experiment import RunOptions, run_experiment
     from easpec.harness.faults import FaultPlan
 
-    result = run_experiment(A1, RunOptions("track_ball", duration_s=20.0), faults=FaultPlan(["blind:R_1_2:8-9"]))
+    result = run_experiment(A1, RunOptions("track_ball", duration_s=20.0, world=PAPER_WORLD), faults=FaultPlan(["blind:R_1_2:8-9"]))
     m = result.metrics
     assert _order(m) == [("position", "pb_eol_sac"), ("pb_eol_sac", "pb_eol_eih"),
                          ("pb_eol_eih", "pb_eol_sac"), ("pb_eol_sac", "pb_eol_eih")]
@@ -219,7 +219,7 @@ def test_spec_run_stops_where_the_task_enters_its_final_state_and_says_so(tmp_pa
                     encoding="utf-8")
     out = tmp_path / "out"
     assert main([str(spec), "-b", "track_ball", "--duration", "3", "--settle", "1", "--out", str(out),
-                 "--no-plot"]) == 0
+                 "--world", str(ROOT / "spec" / "world.toml"), "--no-plot"]) == 0
     m = json.loads((out / "metrics.json").read_text())
     ended = m["task_ended"]
     assert m["status"] == "task ended" and ended["final_state"] == "pb_eol_eih" and ended["element"] == "c_1"

@@ -1,4 +1,4 @@
-"""Tests of the simulated world (runtime/world/irp6.xml + easpec.runtime.world.scene): model
+"""Tests of the simulated world (the paper's MJCF spec/irp6.xml + easpec.runtime.world.scene): model
 loading in MuJoCo and Pinocchio, drives (encoders, servo response), conveyor motion and cameras."""
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import READY_JOINTS, SCENE_PATH
+from conftest import PAPER_WORLD, READY_JOINTS, SCENE_PATH
 
 from easpec.runtime.world.scene import SceneOptions, World
 
@@ -30,7 +30,7 @@ T_E_EIH = np.array([[1.0, 0, 0, -0.045], [0, 1.0, 0, 0], [0, 0, 1.0, 0], [0, 0, 
 
 @pytest.fixture(scope="module")
 def world():
-    w = World()
+    w = World(SceneOptions(), PAPER_WORLD)
     yield w
     w.close()
 
@@ -100,7 +100,7 @@ def test_world_initial_state(world):
 
 
 def test_encoders_obey_gear_and_offset():
-    w = World(SceneOptions(initial_joints=tuple(Q_READY + 0.05)))
+    w = World(SceneOptions(initial_joints=tuple(Q_READY + 0.05)), PAPER_WORLD)
     arm = w.device("irp6")
     rng = np.random.default_rng(0)
     for _ in range(5):
@@ -130,7 +130,7 @@ def test_pinocchio_fk_matches_world_gripper_pose():
     from easpec.runtime.ops.kinematics import forward_kinematics, load_kinematic_model, motors_to_joints
 
     km = load_kinematic_model("irp6")
-    w = World(SceneOptions(initial_joints=(0.3, 0.5, -0.3, 0.2, 0.4, -1.0)))
+    w = World(SceneOptions(initial_joints=(0.3, 0.5, -0.3, 0.2, 0.4, -1.0)), PAPER_WORLD)
     arm = w.device("irp6")
     arm.write(GEAR * np.array([0.25, 0.45, -0.2, 0.1, 0.3, -0.8]) + OFFSET)
     for _ in range(7):
@@ -142,7 +142,7 @@ def test_pinocchio_fk_matches_world_gripper_pose():
 
 # ---------------------------------------------------------------------- servo
 def _step_response(q0, dq, n, repeat=False, command_period=0.002):
-    w = World(SceneOptions(initial_joints=tuple(q0), command_period=command_period))
+    w = World(SceneOptions(initial_joints=tuple(q0), command_period=command_period), PAPER_WORLD)
     arm = w.device("irp6")
     traj = []
     for k in range(n):
@@ -176,7 +176,7 @@ def test_servo_executes_a_stream_of_relative_commands(seed):
     virtual effector does), are executed fully within their period: measured speed ==
     commanded increment / period, so velocity limits computed from measured poses hold."""
     rng = np.random.default_rng(seed)
-    w = World(SceneOptions(command_period=0.002))
+    w = World(SceneOptions(command_period=0.002), PAPER_WORLD)
     arm = w.device("irp6")
     v = rng.uniform(-0.1, 0.1, size=6)  # joint speeds, rad/s
     speeds = []
@@ -198,7 +198,7 @@ def test_closed_loop_position_motion_through_ik_and_realisable_increment():
     from easpec.runtime.ops import motion
 
     km = kin.load_kinematic_model("irp6")
-    w = World(SceneOptions(command_period=0.002))
+    w = World(SceneOptions(command_period=0.002), PAPER_WORLD)
     arm = w.device("irp6")
     dt, v_max, w_max, a_max, eps_max = 0.002, 0.2, 1.0, 2.0, 5.0
     gain = 1e12  # so high that only the bounds shape the motion
@@ -232,7 +232,7 @@ def test_closed_loop_position_motion_through_ik_and_realisable_increment():
 
 def test_servo_holds_pose_against_gravity():
     for q0 in (Q_READY, np.array([0.5, 1.0, 0.5, -1.2, 1.0, 2.0]), np.array([-1.0, -0.5, -1.0, 1.5, -1.3, -2.0])):
-        w = World(SceneOptions(initial_joints=tuple(q0)))
+        w = World(SceneOptions(initial_joints=tuple(q0)), PAPER_WORLD)
         for _ in range(500):
             w.step()
         np.testing.assert_allclose(w.drives["irp6"].joint_positions(), q0, atol=1e-9)
@@ -242,7 +242,7 @@ def test_servo_holds_pose_against_gravity():
 # ---------------------------------------------------------------------- conveyor
 @pytest.mark.parametrize("amplitude, freq, seconds", [(0.1, 0.1, 10.0), (0.1, 0.5, 2.0)])
 def test_conveyor_follows_reference(amplitude, freq, seconds):
-    w = World(SceneOptions(amplitude_m=amplitude, frequency_hz=freq))
+    w = World(SceneOptions(amplitude_m=amplitude, frequency_hz=freq), PAPER_WORLD)
     worst = 0.0
     z0 = w.point("ball")[2]
     for k in range(round(seconds / w.timestep)):
@@ -261,7 +261,7 @@ def test_conveyor_follows_reference(amplitude, freq, seconds):
 # ---------------------------------------------------------------------- cameras
 def test_intrinsics_consistent_with_fovy():
     for size in ((320, 240), (640, 480)):
-        w = World(SceneOptions(image_width=size[0], image_height=size[1]))
+        w = World(SceneOptions(image_width=size[0], image_height=size[1]), PAPER_WORLD)
         for n in ("R_1_1", "R_1_2"):
             K = w.cameras[n].intrinsics()
             fovy = math.radians(w.model.cam_fovy[w.model.camera(n).id])
@@ -306,7 +306,7 @@ def test_camera_pose_cv_projects_ball_onto_blob(world):
 
 def test_camera_pose_cv_other_poses():
     # conveyor at its far end (0.5 Hz: x(1 s) = 2A); SAC still sees the ball where predicted
-    w = World(SceneOptions(frequency_hz=0.5))
+    w = World(SceneOptions(frequency_hz=0.5), PAPER_WORLD)
     for _ in range(1000):
         w.step()
     assert w.scalar("conveyor") == pytest.approx(0.2, abs=1e-3)
@@ -314,7 +314,7 @@ def test_camera_pose_cv_other_poses():
     w.close()
     # arm turned and tilted: EIH (moving with E) still consistent
     q = Q_READY + np.array([0.03, 0.02, 0.03, -0.03, -0.06, 0.7])
-    w = World(SceneOptions(initial_joints=tuple(q)))
+    w = World(SceneOptions(initial_joints=tuple(q)), PAPER_WORLD)
     _check_projection(w, "R_1_2")
     _check_projection(w, "R_1_1")
     w.close()
@@ -323,7 +323,7 @@ def test_camera_pose_cv_other_poses():
 def test_camera_mounting_constants(world):
     """^0_C T of the SAC and ^E_C T of the EIH (OpenCV axes) are the constants the spec uses."""
     np.testing.assert_allclose(world.cameras["R_1_1"].pose_cv(), T_0_SAC, atol=1e-9)
-    w = World(SceneOptions(initial_joints=(0.4, 0.2, 0.1, -0.5, 0.6, 1.0)))
+    w = World(SceneOptions(initial_joints=(0.4, 0.2, 0.1, -0.5, 0.6, 1.0)), PAPER_WORLD)
     for T in (world, w):
         T_E_C = np.linalg.inv(T.pose("gripper")) @ T.cameras["R_1_2"].pose_cv()
         np.testing.assert_allclose(T_E_C, T_E_EIH, atol=1e-9)

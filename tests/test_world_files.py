@@ -15,7 +15,7 @@ from easpec.harness.binding import BindingError, bind
 from easpec.harness.cli import main
 from easpec.harness.experiment import RunOptions, run_experiment
 from easpec.runtime.world.description import WorldError, load_world
-from easpec.runtime.world.scene import World
+from easpec.runtime.world.scene import SceneOptions, World
 
 PAPER_TEXT = PAPER_WORLD.path.read_text(encoding="utf-8")
 
@@ -33,7 +33,7 @@ def world_file(tmp_path: Path, old: str = "", new: str = "", text: str | None = 
 
 
 def test_the_paper_world_loads_and_binds():
-    w = load_world()
+    w = load_world(ROOT / "spec" / "world.toml")
     # the devices of both agents of spec/: a_1's arm and cameras, the conveyor agent a_2's drive
     assert set(w.devices) == {e.device for m in (a_1, a_2) for e in m.AGENT.elements if e.device}
     b = bind(a_1.AGENT, w, "pb_eol_eih")
@@ -54,7 +54,7 @@ def test_the_paper_world_loads_and_binds():
 def test_a_name_the_mjcf_does_not_have_is_an_error_naming_the_key_and_the_file(tmp_path, old, new, key, says):
     path = world_file(tmp_path, old, new)
     with pytest.raises(WorldError) as err:
-        World(description=load_world(path)).close()
+        World(SceneOptions(), load_world(path)).close()
     assert str(path) in str(err.value) and key in str(err.value) and says in str(err.value), str(err.value)
 
 
@@ -143,7 +143,7 @@ def test_a_forward_kinematics_mismatch_names_the_model_and_the_file(tmp_path, mo
     monkeypatch.setattr(kinematics, "_pinocchio_model", misread)
     path = world_file(tmp_path, "[kinematics.irp6]", "[kinematics.irp6_misread]")
     with pytest.raises(WorldError) as err:
-        World(description=load_world(path)).close()
+        World(SceneOptions(), load_world(path)).close()
     text = str(err.value)
     assert str(path) in text and "[kinematics.irp6_misread]" in text and "frame 'E'" in text
     assert "differs from MuJoCo" in text
@@ -166,6 +166,76 @@ def test_a_spec_folder_carries_its_own_world(tmp_path):
     assert find_world(tmp_path, None) == tmp_path / "world.toml"
     assert find_world(tmp_path / "a.spec", None) == tmp_path / "world.toml"
     assert find_world(tmp_path, "other.toml") == Path("other.toml")
+
+
+NO_WORLD_FIX = "give one with --world FILE (see docs/worlds.md)"
+
+
+@pytest.mark.parametrize("given, why", [
+    ("folder", "no world.toml in it"),
+    ("folder/a.spec", "no world.toml beside it"),
+])
+def test_a_spec_without_a_world_is_one_line_before_anything_runs(tmp_path, monkeypatch, capsys, given, why):
+    """No world is built in: a spec folder (or file) without a world.toml, run without --world,
+    stops with one line and the fix, exit status 2 (a usage error), no traceback, nothing written."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "folder").mkdir()
+    shutil.copy(ROOT / "spec" / "a1.spec", tmp_path / "folder" / "a.spec")
+    code = main([given, "-b", "pb_eol_eih", "--duration", "0.1", "--settle", "0", "--out", "out", "-q"])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == ""
+    assert err == f"spec-run: error: no world for {given}: {why}; {NO_WORLD_FIX}\n"
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_module_given_by_name_needs_a_world(tmp_path, capsys):
+    """A generated module imported by name has no folder to look in: --world names its world."""
+    code = main(["easpec.generated.a_1", "-b", "pb_eol_eih", "--duration", "0.1", "--settle", "0",
+                 "--out", str(tmp_path / "out"), "-q"])
+    err = capsys.readouterr().err
+    assert code == 2 and err == ("spec-run: error: no world for easpec.generated.a_1: a module given by name has no "
+                                 f"folder to look for a world.toml in; {NO_WORLD_FIX}\n")
+    assert not (tmp_path / "out").exists()
+
+
+def test_spec_agent_without_a_world_is_the_same_line(tmp_path, capsys):
+    from easpec.harness.agent_process import main as spec_agent
+
+    (tmp_path / "a.spec").write_text("% nothing\n")
+    code = spec_agent([str(tmp_path / "a.spec"), "--name", "a_1", "--zenoh-key", "k"])  # (said before it compiles)
+    assert code == 2
+    assert capsys.readouterr().err == f"spec-agent: error: no world for {tmp_path / 'a.spec'}: no world.toml beside it; {NO_WORLD_FIX}\n"
+
+
+def test_the_paper_spec_runs_in_the_world_beside_it(tmp_path, in_root):
+    """spec-run spec/... without --world: spec/world.toml (and its MJCF spec/irp6.xml), as
+    metrics.json records it; and run_experiment of a module loaded from spec/ finds the same."""
+    import json
+
+    from easpec.harness.loader import load_agent_module
+
+    for path in ("spec/", "spec/a1.spec"):
+        out = tmp_path / path.replace("/", "_")
+        assert main([path, "-b", "pb_eol_eih", "--duration", "0.1", "--settle", "0", "--out", str(out), "-q",
+                     "--no-plot"]) == 0
+        m = json.loads((out / "metrics.json").read_text())
+        assert Path(m["world"]).resolve() == ROOT / "spec" / "world.toml"
+        assert m["mjcf_sha256"] == __import__("hashlib").sha256((ROOT / "spec" / "irp6.xml").read_bytes()).hexdigest()
+    result = run_experiment(load_agent_module("spec/a1.spec"), RunOptions("position", duration_s=0.05, settle_s=0.0))
+    assert Path(result.metrics["world"]).resolve() == ROOT / "spec" / "world.toml"
+    with pytest.raises(WorldError, match="no world for easpec.generated.a_1: .*RunOptions\\(world=load_world\\(FILE\\)\\)"):
+        run_experiment(a_1, RunOptions("position", duration_s=0.05, settle_s=0.0))
+
+
+def test_no_world_is_built_into_the_packages():
+    """The runtime's world package holds code only: no world file, no MJCF, no default."""
+    import easpec.runtime.world as world
+
+    folder = Path(world.__file__).parent
+    assert not [p.name for p in folder.iterdir() if p.suffix in (".toml", ".xml")]
+    assert not hasattr(world, "DEFAULT_WORLD")
+    with pytest.raises(TypeError):
+        load_world()  # type: ignore[call-arg]
 
 
 def test_docs_show_the_paper_world_unchanged():

@@ -15,8 +15,8 @@ def _numbers(text: str) -> list[float]:
 
 
 def test_the_ready_pose_of_the_paper_s_arm_is_the_world_s_initial_joints(capsys):
-    """0.25 m above the ball's track, pointing down: the joints paper.toml starts the arm at."""
-    assert main(["ready-pose", str(ROOT / "runtime/world/paper.toml"), "--pose", "0.8,-0.1,0.6,3.141592653589793,0,0"]) == 0
+    """0.25 m above the ball's track, pointing down: the joints spec/world.toml starts the arm at."""
+    assert main(["ready-pose", str(ROOT / "spec/world.toml"), "--pose", "0.8,-0.1,0.6,3.141592653589793,0,0"]) == 0
     out = capsys.readouterr().out
     joints = _numbers(out.splitlines()[0].split(":", 1)[1])
     initial = [-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355]
@@ -24,7 +24,7 @@ def test_the_ready_pose_of_the_paper_s_arm_is_the_world_s_initial_joints(capsys)
 
 
 def test_an_unreachable_pose_has_no_ready_pose(capsys):
-    assert main(["ready-pose", str(ROOT / "runtime/world/paper.toml"), "--pose", "5,0,0.6,3.14159,0,0"]) == 1
+    assert main(["ready-pose", str(ROOT / "spec/world.toml"), "--pose", "5,0,0.6,3.14159,0,0"]) == 1
     assert "no joint angles" in capsys.readouterr().err
 
 
@@ -34,7 +34,7 @@ def test_look_at_gives_the_paper_s_stand_alone_camera(capsys):
     out = capsys.readouterr().out
     spec = _numbers(out.splitlines()[0].split("pose(", 1)[1])
     assert np.allclose(spec, [1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633], atol=1e-7)
-    mjcf = (ROOT / "runtime/world/irp6.xml").read_text()
+    mjcf = (ROOT / "spec/irp6.xml").read_text()
     camera = re.search(r'<camera name="R_1_1" pos="([^"]+)" xyaxes="([^"]+)"', mjcf)
     assert camera and f'pos="{camera.group(1)}" xyaxes="{camera.group(2)}"' in out
 

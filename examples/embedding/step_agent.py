@@ -3,8 +3,10 @@ against devices of your own: no simulator, no spec-run. A real robot's drivers w
 the two device classes are; here the arm is ideal (its encoders read what was commanded) and the
 cameras deliver no frame, which the position behaviour does not need (its receptors stay idle).
 
-It needs only the installed package (pip install easpec): run it from anywhere,
-python examples/embedding/step_agent.py in a checkout or python step_agent.py beside a copy.
+It needs the installed package (pip install easpec) and the arm's MJCF, which lives beside the
+paper's spec (spec/irp6.xml; no robot is built into the package): run it from a folder holding
+spec/, python examples/embedding/step_agent.py in a checkout or python step_agent.py beside a
+copy of spec/, or give the MJCF: python step_agent.py path/to/irp6.xml.
 """
 from __future__ import annotations
 
@@ -14,12 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from easpec.generated import a_1
-from easpec.runtime import world
 from easpec.runtime.ops import kinematics
 from easpec.runtime.scheduler import Scheduler
 
-#: the arm's MJCF, shipped with the package beside the paper's world file
-IRP6_MJCF = Path(world.__file__).with_name("irp6.xml")
+#: the arm's MJCF, beside the paper's spec and its world file (spec/world.toml)
+IRP6_MJCF = Path("spec") / "irp6.xml"
 
 
 class IdealArm:
@@ -45,10 +46,15 @@ class NoCamera:
         return None
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    mjcf = Path(args[0]) if args else IRP6_MJCF
+    if not mjcf.is_file():
+        print(f"step_agent.py: no {mjcf}: run it where spec/ is, or give the arm's MJCF", file=sys.stderr)
+        return 2
     # the kinematic model the spec's load_kinematic_model("irp6") loads: the robot's own MJCF
     # (MuJoCo is used here only to read that file; nothing is simulated)
-    kinematics.register_kinematic_model("irp6", IRP6_MJCF, "pedestal",
+    kinematics.register_kinematic_model("irp6", mjcf, "pedestal",
                                         ["j1", "j2", "j3", "j4", "j5", "j6"], "E")
     e = a_1.AGENT.initial_memory()["e_1_1"]
     arm = IdealArm(e["gear"] * e["Theta_p"] + e["offset"])  # the arm starts where e_{1,1} thinks it is

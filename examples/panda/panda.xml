@@ -3,7 +3,7 @@
   (R_panda_hand), the paper's conveyor carrying a blue ball, the decoy, and a stand-alone camera
   above the conveyor (R_panda_scene).  Loaded by MuJoCo (simulation, rendering) and by Pinocchio
   (kinematics of the subtree "panda_base": joints joint1 .. joint7 and the site "E").
-  Laid out like runtime/world/irp6.xml; primitive geometry only (capsules, cylinders, boxes).
+  Laid out like spec/irp6.xml; primitive geometry only (capsules, cylinders, boxes).
 
   Units: metres, radians, seconds.  World frame == robot base frame "0" (base at the origin, z up).
   Arm joints are qpos[0..6] (same order in Pinocchio); the conveyor slide is qpos[7].

@@ -3,7 +3,7 @@
   (R_ur5e_hand), the paper's conveyor carrying a blue ball, the decoy, and a stand-alone camera
   above the conveyor (R_ur5e_scene).  Loaded by MuJoCo (simulation, rendering) and by Pinocchio
   (kinematics of the subtree "ur5e_base": joints shoulder_pan .. wrist_3 and the site "E").
-  Laid out like runtime/world/irp6.xml; primitive geometry only (capsules, cylinders, boxes).
+  Laid out like spec/irp6.xml; primitive geometry only (capsules, cylinders, boxes).
 
   Units: metres, radians, seconds.  World frame == robot base frame "0" (base at the origin, z up).
   Arm joints are qpos[0..5] (same order in Pinocchio); the conveyor slide is qpos[6].

@@ -14,10 +14,7 @@ from typing import Any, Mapping, TypeVar
 
 _T = TypeVar("_T")
 
-__all__ = ["WorldError", "WorldDescription", "load_world", "DEFAULT_WORLD"]
-
-#: The paper's world (Section 6): the IRp-6-like arm, the conveyor and the two cameras.
-DEFAULT_WORLD: pathlib.Path = pathlib.Path(__file__).resolve().with_name("paper.toml")
+__all__ = ["WorldError", "WorldDescription", "load_world"]
 
 FORMAT = 1
 SERVO_MODELS = ("stream", "position")
@@ -224,9 +221,10 @@ def _tables(top: _Table, item: str) -> dict[str, _Table]:
     return {name: _Table(top.path, f"{item}.{name}", value) for name, value in section.items()}
 
 
-def load_world(path: str | pathlib.Path | None = None) -> WorldDescription:
-    """Read and validate a world file (the paper's world when ``path`` is None)."""
-    path = pathlib.Path(path) if path is not None else DEFAULT_WORLD
+def load_world(path: str | pathlib.Path) -> WorldDescription:
+    """Read and validate a world file. No world is built in: a spec's world is the file it names
+    (spec-run looks for ``world.toml`` beside the spec, harness/loader.py's find_world)."""
+    path = pathlib.Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:

@@ -29,7 +29,7 @@ from typing import Any, Mapping
 import mujoco
 import numpy as np
 
-from .description import WorldDescription, WorldError, load_world
+from .description import WorldDescription, WorldError
 from .devices import CameraDevice, JointDrive, Machine, SensorDevice
 from .render_process import RenderProcess
 
@@ -97,8 +97,10 @@ def _offscreen(model: mujoco.MjModel, sizes: list[tuple[int, int]]) -> None:
 class World:
     """The simulated scene of a world description. Not thread-safe: call everything from one thread."""
 
-    def __init__(self, options: SceneOptions = SceneOptions(), description: WorldDescription | None = None) -> None:
-        self.description = description if description is not None else load_world()
+    def __init__(self, options: SceneOptions, description: WorldDescription) -> None:
+        """The scene of ``description`` (a world file read by :func:`~.description.load_world`: no
+        world is built in)."""
+        self.description = description
         self.options = options
         d = self.description
         try:

@@ -58,6 +58,6 @@ operation within_joint_limits(model: KinematicModel, \Theta: vector[?]) -> bool 
 operation in_front(p: P[?a <- ?b]) -> bool = conditions.in_front
 operation length(trajectory: trajectory[T[?a <- ?b]]) -> int = conditions.length
 
-% ---- calibration of the scene (runtime/world/irp6.xml; tests check these against the model) ----
+% ---- calibration of the scene (spec/irp6.xml; tests check these against the model) ----
 constant ^0_C T : T[0 <- C] = pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633)   % SAC camera R_{1,1}
 constant h_O : real = 0.35                                                          % height of the ball's centre on the conveyor
