@@ -221,6 +221,9 @@ def bind(agent: AgentDefinition, world: WorldDescription, behaviour: str, metric
             index = memory_field(agent, metric.index, where + " index")
             if not isinstance(_base(trajectory.type), rtypes.TrajectoryType):
                 raise BindingError(f"{where} trajectory: {metric.trajectory} is {trajectory.type}, not a trajectory")
+            if _base(index.type) != rtypes.Scalar("int"):
+                raise BindingError(f"{where} index: {metric.index} is {index.type}, not an int (the waypoint "
+                                   "the follower is heading for)")
     return Binding(agent, world, periods, metric, offset, trajectory, index)
 
 

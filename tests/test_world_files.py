@@ -103,6 +103,19 @@ def test_a_camera_bound_where_the_spec_has_an_effector(tmp_path):
         bind(a_1.AGENT, load_world(path), "pb_eol_eih")
 
 
+@pytest.mark.parametrize("old, new, behaviour, says", [
+    ('offset = "c_1.^E_O T_d"', 'offset = "c_1.k"', "pb_eol_eih", r"\[metrics.default\] offset: c_1.k is int, not a transform"),
+    ('trajectory = "c_1.trajectory"', 'trajectory = "c_1.k"', "position", r"trajectory: c_1.k is int, not a trajectory"),
+    ('index = "c_1.k"', 'index = "c_1.trajectory"', "position", r"index: c_1.trajectory is trajectory.*, not an int"),
+])
+def test_a_metric_reference_of_the_wrong_type_is_refused_before_the_run(tmp_path, old, new, behaviour, says):
+    """Issue 24: a metric's memory reference of another type ran on into a TypeError (the waypoint
+    index given a trajectory); each is checked when the world is bound, naming the table and key."""
+    path = world_file(tmp_path, old, new)
+    with pytest.raises(BindingError, match=says):
+        bind(a_1.AGENT, load_world(path), behaviour)
+
+
 def test_a_six_joint_spec_against_a_five_joint_drive_names_the_buffer_and_both_sizes(tmp_path):
     path = world_file(tmp_path, 'joints = ["j1", "j2", "j3", "j4", "j5", "j6"]\nactuators = ["m1", "m2", "m3", "m4", "m5", "m6"]\n'
                                 'offset = [1.5, -2.25, 0.75, 3.1, -1.2, 2.4]',
