@@ -96,9 +96,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--offset", type=float, metavar="M",
                    help="desired follower-to-target distance along the approach axis: sets the memory field "
                         "the run's metric's offset names (the paper's ^E_O T_d, 0.25 m)")
-    p.add_argument("--native", action="store_true",
-                   help="compute in C++ the steps the C++ target covers (spec-compile --target cpp; built when "
-                        "the run starts, cached; the native extra and a C++ compiler), the others in Python")
+    p.add_argument("--target", choices=("python", "cpp"), default="python",
+                   help="python: every step in Python (default); cpp: the steps the C++ target covers in C++ "
+                        "(spec-compile --target cpp; built when the run starts, cached; the native extra and a "
+                        "C++ compiler), the others in Python")
+    p.add_argument("--native", action="store_const", const="cpp", dest="target",
+                   help="the same as --target cpp")
     p.add_argument("--metric", metavar="TABLE",
                    help="measure the run by the world's [metrics.TABLE] (default: the behaviour's own table, "
                         "else [metrics.default]; 'none': no error figures)")
@@ -383,11 +386,11 @@ def _load(p: argparse.ArgumentParser, args: argparse.Namespace, chosen: dict[str
 
 
 def _native(args: argparse.Namespace):
-    """--native: the C++ steps of the spec, built now (None without --native; 1 when they cannot be)."""
-    if not args.native:
+    """--target cpp: the C++ steps of the spec, built now (None for the Python target; 1 when they cannot be)."""
+    if args.target != "cpp":
         return None
     if args.processes or args.debug:
-        print(f"spec-run: error: --native with {'--processes' if args.processes else '--debug'}: not supported "
+        print(f"spec-run: error: --target cpp with {'--processes' if args.processes else '--debug'}: not supported "
               "(the C++ steps are the fused steps of one process)", file=sys.stderr)
         return 1
     from .extras import install_hint
@@ -398,7 +401,7 @@ def _native(args: argparse.Namespace):
 
         from .native import build_native
     except ModuleNotFoundError as exc:
-        print(f"spec-run: error: --native needs {exc.name}: {install_hint('native')}", file=sys.stderr)
+        print(f"spec-run: error: --target cpp needs {exc.name}: {install_hint('native')}", file=sys.stderr)
         return 1
     try:
         native = build_native(args.path)
@@ -406,7 +409,7 @@ def _native(args: argparse.Namespace):
         print(f"spec-run: error: {str(exc).rstrip()}", file=sys.stderr)
         return 1
     if not args.quiet:
-        print(f"spec-run: --native: in C++ {', '.join(native.summary()['steps']) or 'nothing'}", file=sys.stderr)
+        print(f"spec-run: --target cpp: in C++ {', '.join(native.summary()['steps']) or 'nothing'}", file=sys.stderr)
     return native
 
 

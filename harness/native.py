@@ -71,5 +71,11 @@ def attach(scheduler: Scheduler, native: NativeSteps) -> None:
     steps = native.steps
 
     def wrap(view, slot: str, fn: Callable[..., Any]) -> Callable[..., Any]:
-        return steps.get((view.instance.definition.__name__, slot), fn)
+        cpp = steps.get((view.instance.definition.__name__, slot))
+        if cpp is None:
+            return fn
+
+        def step(x, m, ctx):  # a run recording the values a step names (--record E.NAME) gets them from Python
+            return fn(x, m, ctx) if ctx.named is not None else cpp(x, m, ctx)
+        return step
     scheduler.wrap_steps(wrap)

@@ -83,7 +83,7 @@ def native_steps(compiled: ModuleType) -> dict[tuple[str, str], Any]:
 
 def _step(fn, sites):
     def run(x, m, ctx):
-        outputs, memory, fell_back = fn(x, m, ctx.period)
+        outputs, memory, fell_back = fn(x, m, ctx.period, ctx)
         for i in fell_back:
             group = sites[i]
             ctx.fell_back(group if len(group) > 1 else group[0], None)

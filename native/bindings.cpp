@@ -5,6 +5,7 @@
 #include <optional>
 #include <string>
 #include <tuple>
+#include <vector>
 
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
@@ -12,6 +13,7 @@
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
+#include <nanobind/stl/vector.h>
 
 #include "easpec/model_io.hpp"
 #include "easpec/ops.hpp"
@@ -57,6 +59,9 @@ NB_MODULE(_easpec_native, m) {
         "LP64 Fortran dgesv) for the products and the solve: the twins' own, for bit-identity.");
   m.def("reset_blas", [] { ops::blas::routines() = ops::blas::Routines(); },
         "Back to the plain loops and Eigen's LU (what a C++ host without BLAS gets).");
+  m.def("set_lapack64", [](std::uintptr_t dgesv64) {
+    ops::blas::routines().dgesv64 = as_function<decltype(ops::blas::routines().dgesv64)>(dgesv64);
+  }, "dgesv64"_a, "numpy.linalg's dgesv (ILP64 Fortran, scipy_dgesv_64_) for np.linalg.solve's twin (0: none).");
   m.def("blas_backend", [] { return std::string(ops::blas::routines().complete() ? "blas" : "plain"); });
 
   // ---- runtime/ops/kinematics.py
@@ -95,6 +100,34 @@ NB_MODULE(_easpec_native, m) {
   m.def("limit_to_workspace", &ops::limit_to_workspace, "increment"_a, "pose_c"_a, "box_min"_a, "box_max"_a,
         "approach_axis"_a, "cone_half_angle"_a);
   m.def("admissible_joints", &ops::admissible_joints, "model"_a, "theta"_a.none());
+  m.def("tracking_increment", &ops::tracking_increment, "delta"_a.none(), "velocity"_a.none(), "gain"_a,
+        "previous"_a, "dt"_a, "v_max"_a, "w_max"_a, "a_max"_a, "eps_max"_a);
+  m.def("lead", &ops::lead, "increment"_a, "pose_c"_a, "velocity"_a, "time"_a);
+
+  // ---- runtime/ops/estimation.py
+  m.def("tracked_position", &ops::tracked_position, "p"_a.none(), "v"_a, "a"_a, "z"_a.none(), "new"_a, "since"_a,
+        "dt"_a, "latency"_a, "alpha"_a, "beta"_a, "gamma"_a, "coast"_a);
+  m.def("tracked_velocity", &ops::tracked_velocity, "p"_a.none(), "v"_a, "a"_a, "z"_a.none(), "new"_a, "since"_a,
+        "dt"_a, "latency"_a, "alpha"_a, "beta"_a, "gamma"_a, "coast"_a);
+  m.def("tracked_acceleration", &ops::tracked_acceleration, "p"_a.none(), "v"_a, "a"_a, "z"_a.none(), "new"_a,
+        "since"_a, "dt"_a, "latency"_a, "alpha"_a, "beta"_a, "gamma"_a, "coast"_a);
+  m.def("plane_scale", &ops::plane_scale, "p"_a.none(), "camera"_a.none(), "height"_a);
+  m.def("averaged", &ops::averaged, "mean"_a, "sample"_a.none(), "new"_a, "weight"_a);
+  m.def("rescaled", &ops::rescaled, "p"_a, "s"_a);
+
+  // ---- runtime/ops/vision.py (the arithmetic on features: no image)
+  m.def("no_plane", &ops::no_plane);
+  m.def(
+      "select_ball_near",
+      [](const ops::Features& F, const ops::Mat3R& K, const std::optional<ops::Vec3>& prediction, bool is_new,
+         double gate) { return ops::select_ball_near(F, K, prediction, is_new, gate); },
+      "F"_a, "K"_a, "prediction"_a.none(), "new"_a, "gate"_a);
+  m.def("ball_position", &ops::ball_position, "feature"_a, "K"_a, "radius"_a, "plane"_a);
+
+  // ---- runtime/ops/scalar.py
+  m.def("cos", &ops::cos, "x"_a);
+  m.def("sin", &ops::sin, "x"_a);
+  m.def("component", &ops::component, "v"_a, "k"_a);
 
   // ---- runtime/ops/conditions.py, runtime/ops/geometry.py
   m.def("held_for", &ops::held_for, "condition"_a, "held_s"_a, "dt"_a);
@@ -103,11 +136,22 @@ NB_MODULE(_easpec_native, m) {
   m.def("translation_norm", &ops::translation_norm, "t"_a);
   m.def("rotation_norm", &ops::rotation_norm, "t"_a);
   m.def("aligned", &ops::aligned, "p"_a);
+  m.def("waypoint", [](const std::vector<ops::Pose>& t, std::int64_t k) { return ops::Pose(ops::waypoint(t, k)); },
+        "trajectory"_a, "k"_a);
+  m.def("next_waypoint", &ops::next_waypoint, "trajectory"_a, "k"_a, "pose_c"_a, "tolerance"_a);
+  m.def(
+      "moving_point",
+      [](const ops::Vec3& p, const ops::Vec3& v) {
+        ops::MovingPoint r = ops::moving_point(p, v);
+        return std::make_tuple(r.position, r.velocity);
+      },
+      "position"_a, "velocity"_a);
 
   // ---- runtime/primitives.py
   m.def("compose", &ops::compose, "a"_a, "b"_a);
   m.def("inverse", &ops::inverse, "t"_a);
   m.def("transform_point", &ops::transform_point, "t"_a, "p"_a);
+  m.def("rotate", &ops::rotate, "t"_a, "v"_a);
 
   // ---- runtime/se3.py
   m.def(
@@ -123,5 +167,8 @@ NB_MODULE(_easpec_native, m) {
   m.def("project_rotation_svd", &ops::project_rotation_svd, "R"_a);
   m.def(
       "align", [](const ops::Vec3& a, const ops::Vec3& b) { return ops::align(a.data(), 1, b); }, "a"_a, "b"_a);
-  m.def("hypot", &ops::py::hypot, "x"_a, "y"_a, "z"_a, "math.hypot(x, y, z) as CPython computes it.");
+  m.def("hypot", static_cast<double (*)(double, double, double)>(&ops::py::hypot), "x"_a, "y"_a, "z"_a,
+        "math.hypot(x, y, z) as CPython computes it.");
+  m.def("hypot2", static_cast<double (*)(double, double)>(&ops::py::hypot), "x"_a, "y"_a,
+        "math.hypot(x, y) as CPython computes it.");
 }

@@ -67,6 +67,20 @@ def _dgesv() -> int | None:
     return get_pointer(capsule, get_name(capsule)) or None
 
 
+def _numpy_dgesv() -> int | None:
+    """The address of the dgesv np.linalg.solve runs: the ILP64 Fortran one of numpy's OpenBLAS."""
+    for path in _mapped_openblas():
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in ("scipy_dgesv_64_", "dgesv_64_"):
+            f = getattr(lib, name, None)
+            if f is not None:
+                return ctypes.cast(f, ctypes.c_void_p).value or None
+    return None
+
+
 def routines() -> tuple[dict[str, int] | None, str]:
     """The addresses (dgemm, dgemv, dsyrk, ddot, dgesv) and where they come from, or None and why
     not."""
@@ -91,4 +105,9 @@ def wire(module) -> str:
         module.reset_blas()
         return f"plain loops and Eigen's LU ({where})"
     module.set_blas(found["dgemm"], found["dgemv"], found["dsyrk"], found["ddot"], found["dgesv"])
+    if hasattr(module, "set_lapack64"):  # np.linalg.solve's own dgesv (numpy's ILP64 OpenBLAS)
+        dgesv64 = _numpy_dgesv()
+        module.set_lapack64(dgesv64 or 0)
+        if dgesv64:
+            where += ", numpy's dgesv"
     return where

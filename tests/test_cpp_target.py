@@ -1,7 +1,8 @@
 """The C++ target (compiler/cpp.py, spec-compile --target cpp): the steps it covers compute what
-the Python target's fused steps compute, bit for bit, on the snapshots of a closed loop and on
-drawn variations of them (missing inputs, non-finite values, other memory), with the same ??
-fallbacks counted; what it does not cover it says."""
+the Python target's fused steps compute, bit for bit, on the snapshots of a closed loop (every
+behaviour of a_1, the task track_ball, a_2's elements) and on drawn variations of them (missing
+inputs, non-finite values, other memory, other times), with the same ?? fallbacks counted; what
+it does not cover it says; and spec-run --native gives the Python run's trace, bit for bit."""
 from __future__ import annotations
 
 import math
@@ -15,7 +16,8 @@ from hypothesis import strategies as st
 
 from easpec.compiler.cli import main as spec_compile
 from easpec.generated import a_1 as A1
-from easpec.runtime.agent import FallbackCounter, StepContext
+from easpec.generated import a_2 as A2
+from easpec.runtime.agent import FallbackCounter, GivenInputTimes, InputTime, StepContext
 from easpec.runtime.scheduler import Scheduler
 from easpec.runtime.values import Record
 
@@ -23,48 +25,88 @@ native = pytest.importorskip("easpec.native")
 if not native.available():
     pytest.skip(f"the native toolchain is missing here: {native.why_unavailable()}", allow_module_level=True)
 
-COVERED = {("e_1_1", "step"), ("c_1", "step_pb_eol_sac"), ("c_1", "step_pb_eol_eih")}
+BEHAVIOURS = ("position", "pb_eol_sac", "pb_eol_sac_predictive", "pb_eol_eih_predictive", "pb_eol_eih",
+              "pb_eol_eih_ff")
+COVERED = {("e_1_1", "step"), *(("c_1", f"step_{b}") for b in BEHAVIOURS), ("e_2_1", "step"), ("c_2", "step_convey")}
+AGENTS = {"e_1_1": A1, "c_1": A1, "e_2_1": A2, "c_2": A2}
 
 
 @pytest.fixture(scope="module")
 def steps(tmp_path_factory):
     out = tmp_path_factory.mktemp("cpp")
-    assert spec_compile([str(ROOT / "spec" / "a1.spec"), "--target", "cpp", "-o", str(out)]) == 0
-    return native.native_steps(native.load_generated(out / "a_1_native.cpp", "a_1_native"))
+    assert spec_compile([str(ROOT / "spec"), "--target", "cpp", "-o", str(out)]) == 0
+    found = native.native_steps(native.load_generated(out / "a_1_native.cpp", "a_1_native"))
+    found.update(native.native_steps(native.load_generated(out / "a_2_native.cpp", "a_2_native")))
+    return found
+
+
+class Conveyor:
+    """a_2's drive as a perfect position servo: it reports the travel it was last commanded."""
+
+    def __init__(self) -> None:
+        self.travel = np.zeros(1)
+
+    def read(self):
+        return np.array(self.travel)
+
+    def write(self, value) -> None:
+        self.travel = np.array(value)
+
+
+def _capture(scheduler, found, elements):
+    """Record (definition, step method, x, m, period, now_us, times) of every step of ``elements``:
+    the step's times frozen as a step in another process is given them."""
+    def wrap(view, slot, fn):
+        if view.slot not in elements:
+            return fn
+
+        def step(x, m, ctx):
+            times = () if ctx.times is None else ctx.times.times_of(tuple(view.instance.definition.inputs))
+            found.append((view.instance.definition.__name__, slot, x, m, ctx.period, ctx.now_us, times))
+            return fn(x, m, ctx)
+        return step
+    scheduler.wrap_steps(wrap)
 
 
 @pytest.fixture(scope="module")
 def snapshots():
-    """(definition, step method, x, m, period) of every step of e_{1,1} and c_1 in 0.6 s of each
-    servo, stepped against the test doubles."""
-    found = []
-    for behaviour in ("pb_eol_eih", "pb_eol_sac"):
-        records: list = []
-        s = Scheduler(A1.AGENT, behaviour, a1_doubles.devices(), on_commit=records.append)
-        s.run_until(600_000)
-        for rec in records:
-            if rec.element in ("e_1_1", "c_1") and rec.inputs is not None:
-                method = "step" if rec.element == "e_1_1" else f"step_{behaviour}"
-                found.append((rec.element, method, rec.inputs, rec.memory_before,
-                              A1.AGENT.element(rec.element).period_us * 1e-6))
+    """Every step of e_{1,1} and c_1 in 0.6 s of each behaviour of a_1 and of the task track_ball
+    (1.2 s: it reaches the servos), and of e_{2,1} and c_2 in 0.6 s, stepped against the test doubles."""
+    found: list = []
+    for behaviour, until in (*((b, 600_000) for b in BEHAVIOURS), ("track_ball", 1_200_000)):
+        s = Scheduler(A1.AGENT, behaviour, a1_doubles.devices())
+        _capture(s, found, ("e_1_1", "c_1"))
+        s.run_until(until)
+    s = Scheduler(A2.AGENT, "convey", {"conveyor": Conveyor()})
+    _capture(s, found, ("e_2_1", "c_2"))
+    s.run_until(600_000)
     return found
+
+
+def _context(period, now_us, times):
+    return StepContext(period, FallbackCounter(), None, now_us, GivenInputTimes(times) if times else None)
 
 
 def _same(a, b) -> bool:
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         return (isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.dtype == b.dtype
                 and a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=True)))
+    if isinstance(a, Record) or isinstance(b, Record):
+        return (type(a) is type(b) and list(a) == list(b) and all(_same(a[k], b[k]) for k in a))
     if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
         return True
     return type(a) is type(b) and a == b
 
 
-def _both(steps, definition, method, x, m, period):
+def _python_step(definition, method):
+    return getattr(AGENTS[definition].AGENT.element(definition).definition, method)
+
+
+def _both(steps, definition, method, x, m, period, now_us, times):
     """The Python fused step's and the C++ step's (outputs, memory, fallbacks counted)."""
-    python = getattr(A1.AGENT.element(definition).definition, method)
     results = []
-    for fn in (python, steps[(definition, method)]):
-        ctx = StepContext(period, FallbackCounter())
+    for fn in (_python_step(definition, method), steps[(definition, method)]):
+        ctx = _context(period, now_us, times)
         out, mem = fn(x, m, ctx)
         results.append((dict(out), dict(mem), dict(ctx.fallbacks)))
     return results
@@ -77,32 +119,40 @@ def _assert_same(py, cpp):
             assert _same(a[k], b[k]), (part, k, a[k], b[k])
 
 
-def test_it_covers_the_servos_and_says_what_it_does_not(tmp_path, capsys):
+def test_it_covers_every_step_but_the_receptors_and_says_so(tmp_path, capsys):
     assert spec_compile([str(ROOT / "spec"), "--target", "cpp", "-o", str(tmp_path)]) == 0
     err = capsys.readouterr().err
-    assert "a_1 e_1_1: step in C++" in err and "a_1 c_1: step_pb_eol_sac, step_pb_eol_eih in C++" in err
-    assert "not step_pb_eol_eih_predictive: the primitive now" in err
+    assert "a_1 e_1_1: step in C++" in err
+    assert f"a_1 c_1: {', '.join(f'step_{b}' for b in A1.c_1.fused_steps)} in C++\n" in err
+    assert "a_2 e_2_1: step in C++\n" in err and "a_2 c_2: step_convey in C++\n" in err
+    assert "a_1 r_1_1: nothing in C++; not f_r_c: a virtual receptor: its work is OpenCV's" in err
     text = (tmp_path / "a_1_native.cpp").read_text()
     assert "// spec/a1.spec:145  \\Theta_{d'}" in text  # every line traced to the spec
+    assert "gen::at<std::optional<ops::Pose>>(ctx, \"e_x_1\"" in text  # the step's times from its context
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_1_native.cpp", "a_2_native.cpp"]
 
 
+def test_the_coverage_table_names_every_kind_of_element():
+    from easpec.compiler.cpp import COVERAGE
+
+    kinds = {k for k, _, _ in COVERAGE}
+    assert kinds == {"virtual effectors", "control subsystems", "virtual receptors", "real effectors and receptors"}
+    assert dict((k, t) for k, t, _ in COVERAGE)["virtual receptors"] == ("python",)
+
+
 def test_the_cpp_steps_compute_the_python_steps_bit_for_bit_in_the_closed_loop(steps, snapshots):
-    assert {(d, s) for d, s, *_ in snapshots} == COVERED and len(snapshots) > 900
-    for definition, method, x, m, period in snapshots:
-        py, cpp = _both(steps, definition, method, x, m, period)
+    assert {(d, s) for d, s, *_ in snapshots} == COVERED and len(snapshots) > 5000
+    for definition, method, x, m, period, now_us, times in snapshots:
+        py, cpp = _both(steps, definition, method, x, m, period, now_us, times)
         _assert_same(py, cpp)
+    predictive = [m for d, s, x, m, *_ in snapshots if s.endswith("predictive")]
+    assert any(m.s_0_O_P_e is not None for m in predictive)  # the estimate tracked: its whole arithmetic ran
 
 
-@settings(max_examples=150, deadline=None)
-@given(data=st.data())
-def test_on_drawn_variations_of_a_snapshot_they_agree_too(steps, snapshots, data):
-    """Inputs missing or non-finite, memory moved: the same values, the same fallbacks (the hold
-    path of e_{1,1}, a lost target of c_1), or the same error raised."""
-    definition, method, x, m, period = data.draw(st.sampled_from(snapshots))
+def _vary_inputs(data, x):
     inputs = dict(x)
     for slot in inputs:
-        choice = data.draw(st.sampled_from(["keep", "none", "nan", "scale"]))
+        choice = data.draw(st.sampled_from(["keep", "keep", "none", "nan", "scale"]))
         value = inputs[slot]
         if choice == "none":
             inputs[slot] = None
@@ -112,12 +162,58 @@ def test_on_drawn_variations_of_a_snapshot_they_agree_too(steps, snapshots, data
             inputs[slot] = v
         elif isinstance(value, np.ndarray) and choice == "scale":
             inputs[slot] = value * data.draw(st.floats(0.5, 1.5))
-    x2, m2 = Record(inputs), Record(dict(m))
+        elif isinstance(value, float) and choice in ("nan", "scale"):
+            inputs[slot] = value * data.draw(st.floats(0.5, 1.5)) if choice == "scale" else math.nan
+    if "T_x_2" in inputs and inputs["T_x_2"] is None and data.draw(st.booleans()):  # a_2's carrier, for ..._ff
+        inputs["T_x_2"] = Record(position=np.array([0.0, data.draw(st.floats(-0.1, 0.2)), 0.35]),
+                                 velocity=np.array([0.0, data.draw(st.floats(-0.1, 0.1)), 0.0]))
+    return inputs
+
+
+def _vary_memory(data, m):
+    memory = dict(m)
+    slot = data.draw(st.sampled_from(sorted(memory)))
+    value = memory[slot]
+    if isinstance(value, float) and data.draw(st.booleans()):
+        memory[slot] = value * data.draw(st.floats(0.0, 2.0))
+    elif isinstance(value, np.ndarray) and value.dtype == np.float64 and value.shape in ((3,), (4, 4)):
+        memory[slot] = value + data.draw(st.floats(-0.01, 0.01))
+    if "s_0_O_P_e" in memory and data.draw(st.integers(0, 3)) == 0:  # the estimate lost, or just found
+        memory["s_0_O_P_e"] = None if memory["s_0_O_P_e"] is not None else np.array([0.8, 0.0, 0.35])
+    return memory
+
+
+def _vary_times(data, now_us, times):
+    if not times:
+        return now_us, times
+    changed = []
+    for t in times:
+        choice = data.draw(st.sampled_from(["keep", "keep", "new", "origin", "never"]))
+        if choice == "new":
+            t = t._replace(new=not t.new)
+        elif choice == "origin" and t.origin_us >= 0:
+            t = t._replace(origin_us=t.origin_us - data.draw(st.integers(0, 80_000)))
+        elif choice == "never":
+            t = InputTime(t.slot, -1, -1, False, ())
+        changed.append(t)
+    return now_us + data.draw(st.sampled_from([0, 1000, 50_000])), tuple(changed)
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_on_drawn_variations_of_a_snapshot_they_agree_too(steps, snapshots, data):
+    """Inputs missing or non-finite, memory moved, the step's times moved: the same values, the
+    same fallbacks (the hold path of e_{1,1}, a lost target of c_1, no estimate, no carrier), or
+    the same error raised."""
+    definition, method, x, m, period, now_us, times = data.draw(st.sampled_from(snapshots))
+    x2, m2 = Record(_vary_inputs(data, x)), Record(_vary_memory(data, m))
+    now_us, times = _vary_times(data, now_us, times)
     outcomes = []
-    for fn in (getattr(A1.AGENT.element(definition).definition, method), steps[(definition, method)]):
-        ctx = StepContext(period, FallbackCounter())
+    for fn in (_python_step(definition, method), steps[(definition, method)]):
+        ctx = _context(period, now_us, times)
         try:
-            out, mem = fn(x2, m2, ctx)
+            with np.errstate(all="ignore"):
+                out, mem = fn(x2, m2, ctx)
             outcomes.append(("ok", dict(out), dict(mem), dict(ctx.fallbacks)))
         except Exception as exc:  # the twins raise where the Python ops raise
             outcomes.append(("raised", type(exc).__name__))
@@ -127,26 +223,53 @@ def test_on_drawn_variations_of_a_snapshot_they_agree_too(steps, snapshots, data
     _assert_same(outcomes[0][1:], outcomes[1][1:])
 
 
-def test_spec_run_native_gives_the_python_run_s_trace_bit_for_bit(tmp_path, in_root, capsys):
-    """--native computes e_{1,1}'s and c_1's steps in C++: the same trace, value for value, and
-    metrics.json says which steps ran in C++ and which did not, and why."""
+def _python_and_native_runs(tmp_path, path, behaviour, duration="2", native_flag="--native"):
+    """spec-run without and with the C++ steps: (trace, metrics) of each."""
+    import json
+
     from easpec.harness.cli import main as spec_run
 
-    runs = {}
-    for name, extra in (("python", []), ("native", ["--native"])):
+    runs = []
+    for name, extra in (("python", []), ("native", [native_flag])):
         out = tmp_path / name
-        assert spec_run(["spec/a1.spec", "-b", "pb_eol_eih", "--duration", "0.6", "--settle", "0.2", "--out", str(out),
-                         "--no-plot", *extra]) == 0
-        runs[name] = (np.load(out / "trace.npz"), __import__("json").loads((out / "metrics.json").read_text()))
-    (py, m_py), (cpp, m_cpp) = runs["python"], runs["native"]
+        assert spec_run([path, "-b", behaviour, "--duration", duration, "--settle", "0.2", "--out", str(out),
+                         "--no-plot", "--quiet", *extra]) == 0
+        runs.append((np.load(out / "trace.npz"), json.loads((out / "metrics.json").read_text())))
+    return runs
+
+
+def _assert_same_run(runs):
+    (py, m_py), (cpp, m_cpp) = runs
     assert sorted(py.files) == sorted(cpp.files)
     for k in py.files:
         assert np.array_equal(py[k], cpp[k], equal_nan=True), k
     assert m_py["native"] is None
-    assert m_cpp["native"]["steps"] == ["c_1.step_pb_eol_eih", "c_1.step_pb_eol_sac", "e_1_1.step"]
-    assert "a_1.c_1.step_pb_eol_eih_predictive" in m_cpp["native"]["not_covered"]
-    assert m_cpp["fallbacks"] == m_py["fallbacks"] and m_cpp["invariants"] == m_py["invariants"]
-    assert "--native: in C++ c_1.step_pb_eol_eih" in capsys.readouterr().err
+    for k in ("fallbacks", "invariants", "stale_inputs", "stale_inputs_by_buffer", "non_finite_inputs", "control_steps",
+              "transitions", "frames", "target_lost_frames", "rms_error_m", "final_error_m"):
+        assert m_cpp.get(k) == m_py.get(k), k
+
+
+def test_spec_run_native_gives_the_python_run_s_trace_bit_for_bit(tmp_path, in_root, capsys):
+    """--native computes e_{1,1}'s and c_1's steps in C++: the same trace, value for value, and
+    metrics.json says which steps ran in C++ and which did not, and why."""
+    runs = _python_and_native_runs(tmp_path, "spec/a1.spec", "pb_eol_eih", duration="0.6")
+    _assert_same_run(runs)
+    m_cpp = runs[1][1]
+    assert m_cpp["native"]["steps"] == sorted(["e_1_1.step", *(f"c_1.step_{b}" for b in BEHAVIOURS)])
+    assert set(m_cpp["native"]["not_covered"]) == {"a_1.r_1_1.f_r_c", "a_1.r_1_3.f_r_c"}
+
+
+@pytest.mark.parametrize("path, behaviour", [
+    *(("spec/a1.spec", b) for b in BEHAVIOURS), ("spec/a1.spec", "track_ball"),
+    ("spec", "pb_eol_eih_ff"), ("spec", "track_ball")])
+def test_spec_run_native_gives_the_python_trace_for_every_behaviour_task_and_both_agents(tmp_path, in_root, path,
+                                                                                          behaviour):
+    """2 s of every behaviour of a_1, of its task (whose guards the scheduler evaluates in Python
+    after the C++ step), and of both agents together (a_2's steps in C++ too): the same trace."""
+    runs = _python_and_native_runs(tmp_path, path, behaviour)
+    _assert_same_run(runs)
+    if path == "spec":
+        assert {"e_2_1.step", "c_2.step_convey"} <= set(runs[1][1]["native"]["steps"])
 
 
 def test_spec_run_native_without_a_compiler_says_what_to_install(tmp_path, in_root):
@@ -160,3 +283,28 @@ def test_spec_run_native_without_a_compiler_says_what_to_install(tmp_path, in_ro
                          capture_output=True, text=True, env=env, cwd=ROOT)
     assert ran.returncode == 1 and "Traceback" not in ran.stderr, ran.stderr[-2000:]
     assert "no-such-compiler" in ran.stderr and "spec-run: error:" in ran.stderr
+
+
+def test_a_run_recording_named_values_gets_them_from_the_python_steps(tmp_path, in_root):
+    """--record of a value a step names: the C++ steps do not name values, so a step whose context
+    records them is the Python one; the recorded values and the trace are the Python run's."""
+    import json
+
+    from easpec.harness.cli import main as spec_run
+
+    traces = []
+    for name, extra in (("python", []), ("native", ["--native"])):
+        out = tmp_path / name
+        assert spec_run(["spec/a1.spec", "-b", "pb_eol_eih", "--duration", "0.4", "--settle", "0.1", "--out", str(out),
+                         "--no-plot", "--quiet", "--record", "c_1.^E T_{d,p}", *extra]) == 0
+        traces.append((np.load(out / "trace.npz"), json.loads((out / "metrics.json").read_text())))
+    (py, _), (cpp, m_cpp) = traces
+    assert "record__c_1.^E T_{d,p}" in py.files and sorted(py.files) == sorted(cpp.files)
+    for k in py.files:
+        assert np.array_equal(py[k], cpp[k], equal_nan=True), k
+    assert "e_1_1.step" in m_cpp["native"]["steps"]
+
+
+def test_spec_run_target_cpp_is_native(tmp_path, in_root):
+    """spec-run --target cpp, spec-compile's spelling; --native is the same."""
+    _assert_same_run(_python_and_native_runs(tmp_path, "spec/a1.spec", "pb_eol_sac", "0.6", "--target=cpp"))

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import PAPER_WORLD
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -37,7 +38,7 @@ NAN, INF = math.nan, math.inf
 @pytest.fixture(scope="module")
 def arm():
     """The paper's arm (spec/a1.spec loads it as "irp6"), in Python and in C++."""
-    World(SceneOptions())
+    World(SceneOptions(), PAPER_WORLD)
     model = kinematics.load_kinematic_model("irp6")
     return model, native.kinematic_model(model)
 
@@ -415,3 +416,172 @@ def test_cache_is_by_content(monkeypatch, tmp_path):
         assert changed["bindings"] != keys["bindings"] and changed["nanobind"] == keys["nanobind"]
     monkeypatch.setenv("EASPEC_NATIVE_CACHE", str(tmp_path))
     assert build.cache_root() == tmp_path
+
+
+# ---------------------------------------------------------------------- issue 23: the ops the other steps call
+from easpec.runtime.ops import estimation, scalar, vision  # noqa: E402
+from easpec.runtime.values import Record  # noqa: E402
+
+
+def _same_tuple(py, cpp) -> bool:
+    return py[0] == cpp[0] and (all(bits(a, b) for a, b in zip(py[1], cpp[1])) if py[0] == "ok" else py[1] is cpp[1])
+
+
+@SETTINGS
+@given(delta=st.one_of(st.none(), maybe_bad(pose(0.5, 0.2))), velocity=st.one_of(st.none(), vec(3, 0.5)),
+       previous=maybe_bad(pose(0.05, 0.01)), gain=st.one_of(st.floats(0.0, 40.0), st.sampled_from([-1.0, NAN])),
+       dt=st.one_of(st.floats(1e-4, 0.1), st.sampled_from([0.0, INF])), v_max=bound, w_max=bound, a_max=bound,
+       eps_max=bound)
+def test_tracking_increment(delta, velocity, previous, gain, dt, v_max, w_max, a_max, eps_max):
+    """BITS: tracking_increment (the feed-forward branch of _bounded_increment, on Python floats)
+    with and without a velocity, non-finite ones, bad bounds; the same error where Python raises."""
+    args = (delta, velocity, gain, previous, dt, v_max, w_max, a_max, eps_max)
+    assert same_outcome(outcome(motion.tracking_increment, *args), outcome(N.tracking_increment, *args))
+
+
+@SETTINGS
+@given(increment=maybe_bad(pose(1.0, 0.3)), pose_c=maybe_bad(pose(math.pi, 1.0)), velocity=vec(3, 0.5),
+       time=st.one_of(st.floats(-1.0, 1.0), st.sampled_from([NAN, INF])))
+def test_lead(increment, pose_c, velocity, time):
+    """BITS (numpy's dgemv on pose_c[:3, :3].T wired in; else 1e-12): lead."""
+    with np.errstate(all="ignore"):
+        assert products(motion.lead(increment, pose_c, velocity, time), N.lead(increment, pose_c, velocity, time))
+
+
+@SETTINGS
+@given(t=maybe_bad(pose(math.pi, 2.0)), v=vec(3, 2.0))
+def test_rotate(t, v):
+    """BITS (numpy's dgemv wired in): primitives.rotate, T * V."""
+    with np.errstate(all="ignore"):
+        assert products(primitives.rotate(t, v), N.rotate(t, v))
+
+
+@SETTINGS
+@given(data=st.data(), n=st.integers(0, 4), tolerance=st.sampled_from([5e-5, 1e-3, 0.1, 10.0, NAN]),
+       k=st.integers(-2, 5), noise=st.sampled_from([0.0, 1e-6, 1e-4, 1e-2]))
+def test_waypoints(data, n, tolerance, k, noise):
+    """BITS: waypoint and next_waypoint (np.linalg.norm: ddot; the rotation error: numpy's dgemm on
+    the two views, se3.rotation_angle) near and away from the waypoint; IndexError for no waypoint."""
+    trajectory = tuple(data.draw(pose(math.pi, 1.0)) for _ in range(n))
+    if n:
+        base = trajectory[min(max(k, 0), n - 1)]
+        pose_c = base @ se3.pose(se3.exp3(data.draw(vec(3, noise, bad=False))), data.draw(vec(3, noise, bad=False)))
+    else:
+        pose_c = data.draw(pose())
+    for f, g in ((geometry.waypoint, N.waypoint),):
+        py, cpp = outcome_any(f, trajectory, k), outcome_any(g, trajectory, k)
+        assert py[0] == cpp[0] and (bits(py[1], cpp[1]) if py[0] == "ok" else py[1] is cpp[1])
+    py = outcome_any(geometry.next_waypoint, trajectory, k, pose_c, tolerance)
+    cpp = outcome_any(N.next_waypoint, trajectory, k, pose_c, tolerance)
+    assert py[0] == cpp[0] and (type(py[1]) is type(cpp[1]) and py[1] == cpp[1] if py[0] == "ok" else py[1] is cpp[1])
+
+
+def outcome_any(f, *args):
+    """outcome() with IndexError too."""
+    try:
+        return "ok", f(*args)
+    except IndexError:
+        return "raises", IndexError
+    except (ZeroDivisionError, OverflowError, ValueError) as exc:
+        return "raises", type(exc)
+
+
+@SETTINGS
+@given(p=st.one_of(st.none(), vec(3, 2.0)), v=vec(3, 1.0), a=vec(3, 1.0), z=st.one_of(st.none(), vec(3, 2.0)),
+       new=st.booleans(), since=st.one_of(st.floats(0.0, 0.5), st.sampled_from([INF, NAN, -0.002])),
+       dt=st.sampled_from([0.002, 0.04, 0.0]), latency=st.floats(0.0, 0.2), alpha=st.floats(0.0, 1.0),
+       beta=st.floats(0.0, 0.5), gamma=st.floats(0.0, 0.1), coast=st.sampled_from([0.2, 0.0, INF]))
+def test_tracked_estimate(p, v, a, z, new, since, dt, latency, alpha, beta, gamma, coast):
+    """BITS: tracked_position, tracked_velocity, tracked_acceleration (the alpha-beta-gamma step on
+    numpy's elementwise float64 arithmetic) for first, new, old and non-finite measurements; the
+    same ZeroDivisionError for an interval whose square underflows."""
+    args = (p, v, a, z, new, since, dt, latency, alpha, beta, gamma, coast)
+    for f, g in ((estimation.tracked_position, N.tracked_position), (estimation.tracked_velocity, N.tracked_velocity),
+                 (estimation.tracked_acceleration, N.tracked_acceleration)):
+        with np.errstate(all="ignore"):
+            assert same_outcome(outcome(f, *args), outcome(g, *args)), f.__name__
+
+
+@example(p=np.zeros(3), v=np.zeros(3), a=np.zeros(3), z=np.zeros(3), new=True, since=2.225073858507203e-309, dt=0.0,
+         latency=0.0, alpha=0.0, beta=0.0, gamma=0.0, coast=0.2)
+@given(p=st.none(), v=vec(3), a=vec(3), z=st.none(), new=st.just(False), since=st.just(0.0), dt=st.just(0.0),
+       latency=st.just(0.0), alpha=st.just(0.0), beta=st.just(0.0), gamma=st.just(0.0), coast=st.just(0.0))
+def test_tracked_estimate_underflowing_interval(p, v, a, z, new, since, dt, latency, alpha, beta, gamma, coast):
+    """The drawn case Hypothesis found: (since + dt)**2 underflows to 0, ZeroDivisionError in both."""
+    test_tracked_estimate.hypothesis.inner_test(p, v, a, z, new, since, dt, latency, alpha, beta, gamma, coast)
+
+
+@SETTINGS
+@given(p=st.one_of(st.none(), vec(3, 2.0)), camera=st.one_of(st.none(), maybe_bad(pose(math.pi, 2.0))),
+       height=st.floats(-1.0, 2.0), mean=st.one_of(st.floats(-0.1, 0.1), st.sampled_from([0.0, NAN])),
+       sample=st.one_of(st.none(), st.floats(0.0, 0.1), st.sampled_from([NAN, INF])), new=st.booleans(),
+       weight=st.floats(0.0, 1.0), s=st.one_of(st.floats(-1.0, 3.0), st.sampled_from([NAN, INF, 0.0])))
+def test_scale_estimates(p, camera, height, mean, sample, new, weight, s):
+    """BITS: plane_scale (numpy's ddot of T[2, :3] and p), averaged, rescaled."""
+    assert bits(estimation.plane_scale(p, camera, height), N.plane_scale(p, camera, height))
+    py, cpp = estimation.averaged(mean, sample, new, weight), N.averaged(mean, sample, new, weight)
+    assert type(py) is type(cpp) and bits(py, cpp)
+    if p is not None:
+        assert bits(estimation.rescaled(p, s), N.rescaled(p, s))
+
+
+def _features(draw, n: int, image: float = 640.0):
+    rows = []
+    for _ in range(n):
+        row = np.zeros(12)
+        row[0], row[1] = draw(st.floats(-50.0, image + 50)), draw(st.floats(-50.0, image * 0.75 + 50))
+        row[2] = row[3] = draw(st.floats(1.0, 80.0))
+        row[4] = draw(st.one_of(st.floats(0.0, 5000.0), st.sampled_from([0.0, -1.0, NAN])))
+        row[5] = draw(st.floats(0.15, 0.17))
+        rows.append(row)
+    return np.array(rows).reshape(n, 12)
+
+
+def _camera(draw):
+    f = draw(st.floats(100.0, 1500.0))
+    K = np.array([[f, draw(st.sampled_from([0.0, 0.5])), 320.0], [0.0, f * draw(st.floats(0.9, 1.1)), 240.0],
+                  [0.0, 0.0, draw(st.sampled_from([1.0, 1.0, 2.0, 1e-200, 0.0]))]])
+    if draw(st.integers(0, 9)) == 0:
+        K[draw(st.integers(0, 2)), draw(st.integers(0, 2))] = draw(odd)
+    return K
+
+
+@SETTINGS
+@given(data=st.data(), n=st.integers(0, 5), new=st.booleans(), gate=st.sampled_from([40.0, 1e6, 0.0]))
+def test_select_ball_near(data, n, new, gate):
+    """BITS: select_ball_near (numpy's dgemv of K and the prediction, np.hypot, np.argmin) with and
+    without a prediction, behind the camera, non-finite and bad camera matrices."""
+    F, K = _features(data.draw, n), _camera(data.draw)
+    prediction = data.draw(st.one_of(st.none(), vec(3, 1.0), st.just(np.array([0.05, -0.02, 1.2]))))
+    py = outcome_any(vision.select_ball_near, Record(F=F, K=K), prediction, new, gate)
+    cpp = outcome_any(N.select_ball_near, F, K, prediction, new, gate)
+    assert py[0] == cpp[0] and (bits(py[1], cpp[1]) if py[0] == "ok" else py[1] is cpp[1])
+
+
+@SETTINGS
+@given(data=st.data(), radius=st.sampled_from([1.0, 0.03, 0, -1.0, NAN]),
+       plane=st.one_of(st.just(np.zeros(4)), vec(4, 1.0), st.just(np.array([0.0, -0.34, -0.94, -1.2]))))
+def test_ball_position(data, radius, plane):
+    """BITS (numpy's dgesv and ddot wired in; else 1e-12): ball_position, both methods (the sphere's
+    axis: CPython's atan, asin, log, log1p, pow, hypot; np.linalg.solve's dgesv), no_plane; the
+    same ValueError for a bad camera matrix."""
+    feature, K = _features(data.draw, 1)[0], _camera(data.draw)
+    py = outcome_any(vision.ball_position, feature, K, radius, plane)
+    cpp = outcome_any(N.ball_position, feature, K, radius, plane)
+    assert py[0] == cpp[0] and (products(py[1], cpp[1]) if py[0] == "ok" else py[1] is cpp[1]), (py, cpp)
+    assert bits(vision.no_plane(), N.no_plane())
+
+
+@SETTINGS
+@given(x=st.one_of(st.floats(-1e6, 1e6), st.sampled_from([NAN, INF])), v=vec(4, 3.0), k=st.integers(-5, 5),
+       y=st.floats(allow_nan=True, allow_infinity=True))
+def test_scalar_and_records(x, v, k, y):
+    """BITS: scalar.cos, sin (math's; ValueError for an infinity), component (IndexError out of
+    range), math.hypot of two; moving_point's fields."""
+    for f, g in ((scalar.cos, N.cos), (scalar.sin, N.sin)):
+        assert same_outcome(outcome(f, x), outcome(g, x))
+    py, cpp = outcome_any(scalar.component, v, k), outcome_any(N.component, v, k)
+    assert py[0] == cpp[0] and (bits(py[1], cpp[1]) if py[0] == "ok" else py[1] is cpp[1])
+    assert bits(math.hypot(x, y), N.hypot2(x, y))
+    r = geometry.moving_point(v[:3], v[1:])
+    assert all(bits(a, b) for a, b in zip((r.position, r.velocity), N.moving_point(v[:3], v[1:])))

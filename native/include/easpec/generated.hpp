@@ -6,6 +6,7 @@
 #pragma once
 
 #include <cstdint>
+#include <initializer_list>
 #include <memory>
 #include <optional>
 #include <string>
@@ -91,16 +92,61 @@ struct is_optional : std::false_type {};
 template <class T>
 struct is_optional<std::optional<T>> : std::true_type {};
 
-/// A buffer or memory field of a record (``x.E_x``): none stays none for an optional type.
+/// A generated record struct reads itself (``static T from_python(nb::handle)``).
+template <class T, class = void>
+struct is_record : std::false_type {};
 template <class T>
-T read(nb::handle record, const char* field) {
-  nb::object value = record.attr(field);
+struct is_record<T, std::void_t<decltype(T::from_python(std::declval<nb::handle>()))>> : std::true_type {};
+
+/// A Python value as the C++ type T: none stays none for an optional type.
+template <class T>
+T cast(nb::handle value) {
   if constexpr (is_optional<T>::value) {
     if (value.is_none()) return std::nullopt;
-    return nb::cast<typename T::value_type>(value);
+    return cast<typename T::value_type>(value);
+  } else if constexpr (is_record<T>::value) {
+    return T::from_python(value);
   } else {
     return nb::cast<T>(value);
   }
+}
+
+/// A buffer or memory field of a record (``x.E_x``).
+template <class T>
+T read(nb::handle record, const char* field) {
+  return cast<T>(record.attr(field));
+}
+
+/// A field of a Python Record value (``r["F"]``).
+template <class T>
+T field(nb::handle record, const char* name) {
+  return cast<T>(record[name]);
+}
+
+/// A vector literal ``[a, b, ...]``: np.asarray(items, dtype=float64).
+inline VecX vector(std::initializer_list<double> items) {
+  VecX v(static_cast<Eigen::Index>(items.size()));
+  Eigen::Index i = 0;
+  for (double x : items) v[i++] = x;
+  return v;
+}
+
+// ---- the step's times, from the scheduler's step context (runtime/agent.py:StepContext) -----
+/// ``now``: ctx.now, the time of instant i in seconds.
+inline double now(nb::handle ctx) { return nb::cast<double>(ctx.attr("now")); }
+/// ``new(x)``: whether x received a value since the element's previous step.
+inline bool is_new(nb::handle ctx, const char* slot) { return nb::cast<bool>(ctx.attr("new")(slot)); }
+/// ``age(x)``, ``origin(x)``: seconds, none when x never received a value.
+inline std::optional<double> age(nb::handle ctx, const char* slot) {
+  return cast<std::optional<double>>(ctx.attr("age")(slot));
+}
+inline std::optional<double> origin(nb::handle ctx, const char* slot) {
+  return cast<std::optional<double>>(ctx.attr("origin")(slot));
+}
+/// ``at(x, t)``: the value x held at time t, from the buffer's history (none: not that far back).
+template <class T>
+T at(nb::handle ctx, const char* slot, double t) {
+  return cast<T>(ctx.attr("at")(slot, t));
 }
 
 /// The C++ twin of a Python KinematicModel (runtime/ops/kinematics.py), made once per model from
@@ -124,13 +170,23 @@ inline ops::KinematicModel& model(nb::handle record, const char* field) {
 }
 
 // ---- handing values back ---------------------------------------------------------------------
+/// runtime/values.py:Record, the class a record value is.
+inline nb::handle record_type() {
+  static nb::object type = nb::module_::import_("easpec.runtime.values").attr("Record");  // kept for the process
+  return type;
+}
+
 template <class T>
 nb::object to_python(const T& value) {
-  return nb::cast(value);
+  if constexpr (is_record<T>::value) return value.to_python();
+  else return nb::cast(value);
+}
+inline nb::object to_python(const ops::MovingPoint& value) {
+  return record_type()(nb::arg("position") = nb::cast(value.position), nb::arg("velocity") = nb::cast(value.velocity));
 }
 template <class T>
 nb::object to_python(const std::optional<T>& value) {
-  return value.has_value() ? nb::cast(*value) : nb::none();
+  return value.has_value() ? to_python(*value) : nb::none();
 }
 
 }  // namespace gen

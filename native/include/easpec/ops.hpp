@@ -19,6 +19,7 @@
 //    computeJointJacobians, getFrameJacobian, log6, Jlog6, log3, exp3).
 #pragma once
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdint>
@@ -122,6 +123,47 @@ inline double pow2(double x) {
     errno = 0;
     throw std::overflow_error("(34, 'Numerical result out of range')");
   }
+  return r;
+}
+
+/// math.atan (never an error), math.asin (ValueError outside [-1, 1]): the C library's.
+inline double atan(double x) { return libm(static_cast<double (*)(double)>(&::atan), x); }
+inline double asin(double x) {
+  if (!std::isnan(x) && (x < -1.0 || x > 1.0)) throw std::domain_error("math domain error");
+  return libm(static_cast<double (*)(double)>(&::asin), x);
+}
+/// math.log of a float: CPython's m_log (ValueError for x <= 0), else the C library's log.
+inline double log(double x) {
+  if (std::isnan(x)) return x;
+  if (!(x > 0.0)) throw std::domain_error("math domain error");
+  if (std::isinf(x)) return x;
+  return libm(static_cast<double (*)(double)>(&::log), x);
+}
+/// math.log1p: ValueError for x <= -1, else the C library's log1p (0 and -0 kept).
+inline double log1p(double x) {
+  if (std::isnan(x)) return x;
+  if (x <= -1.0) throw std::domain_error("math domain error");
+  if (x == 0.0) return x;
+  return libm(static_cast<double (*)(double)>(&::log1p), x);
+}
+/// x ** y on Python floats for a y that is not an integer (1.5, ...): CPython's float_pow.
+inline double pow(double x, double y) {
+  if (y == 0.0) return 1.0;
+  if (std::isnan(x)) return y == 0.0 ? 1.0 : x;
+  if (std::isnan(y)) return x == 1.0 ? 1.0 : y;
+  if (x == 0.0) {
+    if (y < 0.0) throw ZeroDivisionError("0.0 cannot be raised to a negative power");
+    return 0.0;
+  }
+  if (x < 0.0 && y != std::floor(y)) throw std::domain_error("negative number cannot be raised to a fractional power");
+  if (x == 1.0) return 1.0;
+  errno = 0;
+  double r = libm2(static_cast<double (*)(double, double)>(&::pow), x, y);
+  if (std::isinf(r) && std::isfinite(x) && std::isfinite(y)) {
+    errno = 0;
+    throw std::overflow_error("(34, 'Numerical result out of range')");
+  }
+  errno = 0;
   return r;
 }
 
@@ -255,6 +297,19 @@ inline int& python_minor() {
   return minor;
 }
 
+/// math.hypot(x, y): CPython's algorithm on two values.
+inline double hypot(double x, double y) {
+  double v[2] = {std::fabs(x), std::fabs(y)};
+  double max = 0.0;
+  bool found_nan = false;
+  for (double a : v) {
+    found_nan |= std::isnan(a);
+    if (a > max) max = a;
+  }
+  if (python_minor() < 12) return detail::vector_norm_311(2, v, max, found_nan);
+  return detail::vector_norm_312(2, v, max, found_nan);
+}
+
 /// math.hypot(x, y, z): CPython's algorithm, not the C library's hypot.
 inline double hypot(double x, double y, double z) {
   double v[3] = {std::fabs(x), std::fabs(y), std::fabs(z)};
@@ -275,6 +330,19 @@ namespace np {
 /// np.maximum / np.minimum of two floats: a NaN in either propagates.
 inline double maximum(double a, double b) { return (a >= b || a != a) ? a : b; }
 inline double minimum(double a, double b) { return (a <= b || a != a) ? a : b; }
+/// np.hypot of two floats: the C library's hypot (npy_hypot).
+inline double hypot(double a, double b) {
+  return py::libm2(static_cast<double (*)(double, double)>(&::hypot), a, b);
+}
+/// np.argmin of a float vector: the first NaN if there is one, else the first smallest.
+inline Eigen::Index argmin(const VecX& d) {
+  Eigen::Index best = 0;
+  for (Eigen::Index i = 0; i < d.size(); ++i) {
+    if (std::isnan(d[i])) return i;
+    if (d[i] < d[best]) best = i;
+  }
+  return best;
+}
 inline VecX clip(const VecX& q, const VecX& lower, const VecX& upper) {  // np.minimum(np.maximum(q, lo), hi)
   VecX out(q.size());
   for (Eigen::Index i = 0; i < q.size(); ++i) out[i] = minimum(maximum(q[i], lower[i]), upper[i]);
@@ -297,6 +365,8 @@ struct Routines {
   void (*dsyrk)(int, int, int, i64, i64, double, const double*, i64, double, double*, i64) = nullptr;
   double (*ddot)(i64, const double*, i64, const double*, i64) = nullptr;
   void (*dgesv)(const int*, const int*, double*, const int*, int*, double*, const int*, int*) = nullptr;
+  /// numpy.linalg's (ILP64 Fortran dgesv of its OpenBLAS: scipy_dgesv_64_); optional
+  void (*dgesv64)(const i64*, const i64*, double*, const i64*, i64*, double*, const i64*, i64*) = nullptr;
   bool complete() const { return dgemm && dgemv && dsyrk && ddot && dgesv; }
 };
 /// The process's routines; all null (the plain loops and Eigen) until a loader sets them.
@@ -371,6 +441,18 @@ inline int gesv(int n, double* a, double* b) {
     if (lu.matrixLU()(i, i) == 0.0) return i + 1;  // dgetrf's exactly singular U
   B = lu.solve(Eigen::VectorXd(B));
   return 0;
+}
+
+/// np.linalg.solve(A, b) of an n x n A (column-major, as numpy linearises it) and a vector b,
+/// both overwritten: numpy's own dgesv (ILP64) when set, else the LP64 one, else Eigen's LU.
+inline int gesv_numpy(int n, double* a, double* b) {
+  if (auto f = routines().dgesv64) {
+    i64 nn = n, nrhs = 1, lda = n, ldb = n, info = 0;
+    std::vector<i64> ipiv(static_cast<size_t>(n));
+    f(&nn, &nrhs, a, &lda, ipiv.data(), b, &ldb, &info);
+    return static_cast<int>(info);
+  }
+  return gesv(n, a, b);
 }
 }  // namespace blas
 
@@ -762,9 +844,10 @@ inline bool finite_pose(const Pose& P) {
     if (!std::isfinite(P.data()[i])) return false;
   return true;
 }
-/// motion.py:_bounded_increment, the proportional law (vff none).
-inline Pose bounded_increment(const std::optional<Pose>& delta, double gain, const Pose& Q, double dt,
-                              double v_max, double w_max, double a_max, double eps_max) {
+/// motion.py:_bounded_increment: the proportional law (vff none), or with a feed-forward
+/// velocity vff (tracking_increment).
+inline Pose bounded_increment(const std::optional<Pose>& delta, const std::optional<Vec3>& vff, double gain,
+                              const Pose& Q, double dt, double v_max, double w_max, double a_max, double eps_max) {
   if (!all_finite({gain, dt, v_max, w_max, a_max, eps_max})) return Pose::Identity();
   if (dt <= 0.0 || v_max < 0.0 || w_max < 0.0 || a_max <= 0.0 || eps_max <= 0.0 || gain < 0.0)
     return Pose::Identity();
@@ -776,9 +859,17 @@ inline Pose bounded_increment(const std::optional<Pose>& delta, double gain, con
   const Vec3 l = log3_floats(r00, r01, r02, r10, r11, r12, r20, r21, r22);
   const Vec3 w0(py::div(l[0], dt), py::div(l[1], dt), py::div(l[2], dt));
   Vec3 v_des = Vec3::Zero(), w_des = Vec3::Zero();  // no (valid) target: brake to rest
-  if (delta && finite_pose(*delta)) {
+  if (delta && finite_pose(*delta) && !(vff && !all_finite({(*vff)[0], (*vff)[1], (*vff)[2]}))) {
     const Pose& D = *delta;
-    v_des = desired_velocity(Vec3(D(0, 3), D(1, 3), D(2, 3)), gain, dt, v_max, a_max);
+    if (!vff) {
+      v_des = desired_velocity(Vec3(D(0, 3), D(1, 3), D(2, 3)), gain, dt, v_max, a_max);
+    } else {  // the proportional part within its braking distance, plus the feed-forward, at most v_max
+      const Vec3 p = desired_velocity(Vec3(D(0, 3), D(1, 3), D(2, 3)), gain, dt, HUGE_VAL, a_max);
+      const double x = (*vff)[0] + p[0], y = (*vff)[1] + p[1], z = (*vff)[2] + p[2];
+      const double s = py::sqrt(x * x + y * y + z * z);
+      const double k = s > v_max ? py::div(v_max, s) : 1.0;
+      v_des = Vec3(x * k, y * k, z * k);
+    }
     w_des = desired_velocity(
         log3_floats(D(0, 0), D(0, 1), D(0, 2), D(1, 0), D(1, 1), D(1, 2), D(2, 0), D(2, 1), D(2, 2)), gain, dt,
         w_max, eps_max);
@@ -800,7 +891,27 @@ inline Pose bounded_increment(const std::optional<Pose>& delta, double gain, con
 /// previous increment); none or non-finite delta: brake to rest; bad bounds: identity.
 inline Pose realisable_increment(const std::optional<Pose>& delta, double gain, const Pose& previous, double dt,
                                  double v_max, double w_max, double a_max, double eps_max) {
-  return detail::bounded_increment(delta, gain, previous, dt, v_max, w_max, a_max, eps_max);
+  return detail::bounded_increment(delta, std::nullopt, gain, previous, dt, v_max, w_max, a_max, eps_max);
+}
+
+/// runtime/ops/motion.py:tracking_increment. realisable_increment with the velocity of a moving
+/// target fed forward (a free vector in E_p; none: at rest), bounded the same way.
+inline Pose tracking_increment(const std::optional<Pose>& delta, const std::optional<Vec3>& velocity, double gain,
+                               const Pose& previous, double dt, double v_max, double w_max, double a_max,
+                               double eps_max) {
+  const Vec3 vff = velocity ? *velocity : Vec3(0.0, 0.0, 0.0);
+  return detail::bounded_increment(delta, vff, gain, previous, dt, v_max, w_max, a_max, eps_max);
+}
+
+/// runtime/ops/motion.py:lead. The increment T[E_c <- E_d] with the desired position moved by
+/// velocity * time (frame 0's axes, turned into E_c's: numpy's dgemv on pose_c[:3, :3].T).
+inline Pose lead(const Pose& increment, const Pose& pose_c, const Vec3& velocity, double time) {
+  Pose out = increment;
+  const double shift[3] = {velocity[0] * time, velocity[1] * time, velocity[2] * time};
+  double y[3];
+  blas::gemv(blas::RowMajor, blas::Trans, 3, 3, pose_c.data(), 4, shift, 1, y);
+  for (int k = 0; k < 3; ++k) out(k, 3) = out(k, 3) + y[k];
+  return out;
 }
 
 /// runtime/ops/motion.py:limit_to_workspace. The increment T[E_c <- E_d] limited so that the
@@ -914,6 +1025,291 @@ inline double translation_norm(const Pose& t) { return py::hypot(t(0, 3), t(1, 3
 
 /// runtime/ops/conditions.py:rotation_norm. The rotation's angle, se3.rotation_angle.
 inline double rotation_norm(const Pose& t) { return rotation_angle(Eigen::Matrix3d(t.topLeftCorner<3, 3>())); }
+
+
+// ---------------------------------------------------------------- runtime/primitives.py (more)
+/// runtime/primitives.py:rotate. T[A <- B] * V[B]: R v (numpy's dgemv on the 3x3 view).
+inline Vec3 rotate(const Pose& t, const Vec3& v) {
+  double y[3];
+  blas::gemv(blas::ColMajor, blas::Trans, 3, 3, t.data(), 4, v.data(), 1, y);
+  return Vec3(y[0], y[1], y[2]);
+}
+
+// ------------------------------------------------------------- runtime/ops/geometry.py (more)
+/// runtime/ops/geometry.py:waypoint. The k-th pose of a trajectory (k clamped to it).
+inline const Pose& waypoint(const std::vector<Pose>& trajectory, std::int64_t k) {
+  if (trajectory.empty()) throw std::out_of_range("tuple index out of range");
+  const std::int64_t last = static_cast<std::int64_t>(trajectory.size()) - 1;
+  return trajectory[static_cast<size_t>(std::min(std::max(k, std::int64_t{0}), last))];
+}
+
+/// runtime/ops/geometry.py:next_waypoint. k + 1 once pose_c is within tolerance of waypoint k
+/// (np.linalg.norm of the position error: numpy's ddot; target[:3, :3].T @ pose_c[:3, :3]: its
+/// dgemm on the two views; se3.rotation_angle), else k.
+inline std::int64_t next_waypoint(const std::vector<Pose>& trajectory, std::int64_t k, const Pose& pose_c,
+                                  double tolerance) {
+  if (trajectory.empty()) throw std::out_of_range("tuple index out of range");
+  const std::int64_t last = static_cast<std::int64_t>(trajectory.size()) - 1;
+  k = std::min(std::max(k, std::int64_t{0}), last);
+  const Pose& target = trajectory[static_cast<size_t>(k)];
+  const double diff[3] = {target(0, 3) - pose_c(0, 3), target(1, 3) - pose_c(1, 3), target(2, 3) - pose_c(2, 3)};
+  const double err = std::sqrt(blas::dot(3, diff, 1, diff, 1));
+  Rot r;
+  blas::gemm(blas::RowMajor, blas::Trans, blas::NoTrans, 3, 3, 3, target.data(), 4, pose_c.data(), 4, r.data(), 3);
+  const double rot = rotation_angle(Eigen::Matrix3d(r));
+  if (err <= tolerance && rot <= 10 * tolerance && k < last) return k + 1;
+  return k;
+}
+
+/// runtime/ops/geometry.py:moving_point. A point and its velocity: the record {position, velocity}.
+struct MovingPoint {
+  Vec3 position;
+  Vec3 velocity;
+};
+inline MovingPoint moving_point(const Vec3& position, const Vec3& velocity) { return {position, velocity}; }
+
+// --------------------------------------------------------------------- runtime/ops/scalar.py
+/// runtime/ops/scalar.py:cos, sin: math.cos, math.sin.
+inline double cos(double x) { return py::cos(x); }
+inline double sin(double x) { return py::sin(x); }
+/// runtime/ops/scalar.py:component. The k-th entry of a vector (Python's negative indices).
+inline double component(const VecX& v, std::int64_t k) {
+  const std::int64_t n = v.size();
+  const std::int64_t i = k < 0 ? k + n : k;
+  if (i < 0 || i >= n) throw std::out_of_range("index out of bounds");
+  return v[i];
+}
+
+// ----------------------------------------------------------------- runtime/ops/estimation.py
+namespace detail {
+inline bool finite3(const Vec3& v) { return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]); }
+struct Track {
+  Vec3 p, v, a;
+};
+/// estimation.py:_step. One step of the alpha-beta-gamma filter (none: no estimate).
+inline std::optional<Track> track_step(const std::optional<Vec3>& p, const Vec3& v, const Vec3& a,
+                                       const std::optional<Vec3>& z, bool is_new, double since, double dt,
+                                       double latency, double alpha, double beta, double gamma, double coast) {
+  std::optional<Vec3> zz, pp;
+  if (is_new && z && finite3(*z)) zz = *z;
+  if (p && finite3(*p)) pp = *p;
+  Vec3 vv = finite3(v) ? v : Vec3::Zero();
+  Vec3 aa = finite3(a) ? a : Vec3::Zero();
+  if (!zz && (!pp || !(std::isfinite(since) && since <= coast))) return std::nullopt;
+  if (!pp) {
+    if (!zz) return std::nullopt;
+    return Track{*zz, Vec3::Zero(), Vec3::Zero()};
+  }
+  Vec3 P = *pp;
+  if (zz) {
+    const double interval = since + dt;
+    if (std::isfinite(interval) && interval > 0.0) {
+      const double half_l2 = 0.5 * latency * latency;
+      const double kb = py::div(beta, interval), kg = py::div(2.0 * gamma, interval * interval);  // (may underflow: ZeroDivisionError)
+      Vec3 r;
+      for (int i = 0; i < 3; ++i) {
+        const double vl = vv[i] * latency, ah = aa[i] * half_l2;
+        const double back = P[i] - vl;
+        r[i] = (*zz)[i] - (back + ah);
+      }
+      for (int i = 0; i < 3; ++i) {
+        const double ar = alpha * r[i], br = kb * r[i], gr = kg * r[i];
+        P[i] = P[i] + ar;
+        vv[i] = vv[i] + br;
+        aa[i] = aa[i] + gr;
+      }
+    }
+  }
+  const double half_dt2 = 0.5 * dt * dt;
+  Track out;
+  for (int i = 0; i < 3; ++i) {
+    const double vd = vv[i] * dt, ah = aa[i] * half_dt2, ad = aa[i] * dt;
+    const double moved = P[i] + vd;
+    out.p[i] = moved + ah;
+    out.v[i] = vv[i] + ad;
+  }
+  out.a = aa;
+  return out;
+}
+}  // namespace detail
+
+/// runtime/ops/estimation.py:tracked_position. The estimated position at the next step.
+inline std::optional<Vec3> tracked_position(const std::optional<Vec3>& p, const Vec3& v, const Vec3& a,
+                                            const std::optional<Vec3>& z, bool is_new, double since, double dt,
+                                            double latency, double alpha, double beta, double gamma, double coast) {
+  auto s = detail::track_step(p, v, a, z, is_new, since, dt, latency, alpha, beta, gamma, coast);
+  if (!s) return std::nullopt;
+  return s->p;
+}
+/// runtime/ops/estimation.py:tracked_velocity. Its velocity (zero with no estimate).
+inline Vec3 tracked_velocity(const std::optional<Vec3>& p, const Vec3& v, const Vec3& a,
+                             const std::optional<Vec3>& z, bool is_new, double since, double dt, double latency,
+                             double alpha, double beta, double gamma, double coast) {
+  auto s = detail::track_step(p, v, a, z, is_new, since, dt, latency, alpha, beta, gamma, coast);
+  return s ? s->v : Vec3(Vec3::Zero());
+}
+/// runtime/ops/estimation.py:tracked_acceleration. Its acceleration (zero with no estimate).
+inline Vec3 tracked_acceleration(const std::optional<Vec3>& p, const Vec3& v, const Vec3& a,
+                                 const std::optional<Vec3>& z, bool is_new, double since, double dt, double latency,
+                                 double alpha, double beta, double gamma, double coast) {
+  auto s = detail::track_step(p, v, a, z, is_new, since, dt, latency, alpha, beta, gamma, coast);
+  return s ? s->a : Vec3(Vec3::Zero());
+}
+
+/// runtime/ops/estimation.py:plane_scale. The factor putting p (in C) on the plane z_0 = height
+/// along its ray (camera: T[0 <- C]); none if it does not meet it in front (T[2, :3] @ p: numpy's ddot).
+inline std::optional<double> plane_scale(const std::optional<Vec3>& p, const std::optional<Pose>& camera,
+                                         double height) {
+  if (!p || !detail::finite3(*p) || !camera) return std::nullopt;
+  const Pose& T = *camera;
+  if (!detail::finite_pose(T)) return std::nullopt;
+  const double dz = blas::dot(3, T.data() + 8, 1, p->data(), 1);
+  if (std::fabs(dz) <= 1e-12) return std::nullopt;
+  const double s = (height - T(2, 3)) / dz;
+  if (std::isfinite(s) && s > 0.0) return s;
+  return std::nullopt;
+}
+
+/// runtime/ops/estimation.py:averaged. A running mean moved by weight toward each new sample.
+inline double averaged(double mean, const std::optional<double>& sample, bool is_new, double weight) {
+  if (!is_new || !sample || !std::isfinite(*sample)) return mean;
+  if (!(mean > 0.0)) return *sample;
+  return mean + weight * (*sample - mean);
+}
+
+/// runtime/ops/estimation.py:rescaled. p * s; none for a non-finite or non-positive s.
+inline std::optional<Vec3> rescaled(const Vec3& p, double s) {
+  if (!(std::isfinite(s) && s > 0.0)) return std::nullopt;
+  return Vec3(p[0] * s, p[1] * s, p[2] * s);
+}
+
+// ------------------------------------------------------ runtime/ops/vision.py (the arithmetic)
+/// The feature rows of runtime/values.py:FEATURE_COLUMNS (cx, cy, width, height, area, hu1..7).
+using Features = Eigen::Matrix<double, Eigen::Dynamic, 12, Eigen::RowMajor>;
+using Mat3R = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+namespace vision {
+constexpr int CX = 0, CY = 1, AREA = 4, FEATURE_LENGTH = 12;
+}
+
+/// runtime/ops/vision.py:no_plane. zeros(4): no plane known.
+inline VecX no_plane() { return VecX::Zero(4); }
+
+/// runtime/ops/vision.py:select_ball_near. The candidate (rows F, camera matrix K) nearest to
+/// where the prediction projects, within gate pixels; the first without one; none when not new.
+inline std::optional<VecX> select_ball_near(const Features& F, const Mat3R& K, const std::optional<Vec3>& prediction,
+                                            bool is_new, double gate) {
+  if (!is_new) return std::nullopt;
+  if (F.rows() == 0 || !finite(K) || K(2, 0) != 0.0 || K(2, 1) != 0.0 || K(2, 2) == 0.0) return std::nullopt;
+  if (!prediction) return VecX(F.row(0).transpose());
+  const Vec3& p = *prediction;
+  if (!detail::finite3(p)) return std::nullopt;
+  double q[3];
+  blas::gemv(blas::ColMajor, blas::Trans, 3, 3, K.data(), 3, p.data(), 1, q);
+  if (!(q[2] > 0.0)) return std::nullopt;
+  const double u = q[0] / q[2], v = q[1] / q[2];
+  VecX d(F.rows());
+  for (Eigen::Index i = 0; i < F.rows(); ++i) d[i] = np::hypot(F(i, vision::CX) - u, F(i, vision::CY) - v);
+  const Eigen::Index best = np::argmin(d);
+  if (d[best] <= gate) return VecX(F.row(best).transpose());
+  return std::nullopt;
+}
+/// The same on a record {F, K} (the spec's BallCandidates).
+template <class Candidates>
+inline std::optional<VecX> select_ball_near(const Candidates& c, const std::optional<Vec3>& prediction, bool is_new,
+                                            double gate) {
+  return select_ball_near(c.F, c.K, prediction, is_new, gate);
+}
+
+namespace detail {
+/// vision.py:_solve_sin2_alpha. x = sin^2(alpha) in (0, k): Newton on the logarithm, bisection-safe.
+inline double solve_sin2_alpha(double q, double k, double x0) {
+  double lo = 0.0, hi = k;
+  double x = (0.0 < x0 && x0 < k) ? x0 : py::div(q * py::pow(k, 1.5), 1.0 + q * py::sqrt(k));
+  const double lq = py::log(q);
+  for (int it = 0; it < 100; ++it) {
+    const double r = py::log(x) + 0.5 * py::log1p(-x) - 1.5 * py::log(k - x) - lq;
+    if (r > 0.0)
+      hi = x;
+    else
+      lo = x;
+    const double step = py::div(r, py::div(1.0, x) - py::div(0.5, 1.0 - x) + py::div(1.5, k - x));
+    if (std::fabs(step) <= 1e-15 * x) return x;
+    const double x_new = x - step;
+    x = (lo < x_new && x_new < hi) ? x_new : 0.5 * (lo + hi);
+  }
+  return x;
+}
+struct Axis {
+  Vec3 u;
+  double sin_alpha;
+};
+/// vision.py:_sphere_axis. The ray through the sphere's centre and sin(alpha), or none (the
+/// ray: np.linalg.solve, numpy's dgesv).
+inline std::optional<Axis> sphere_axis(const VecX& f, const Mat3R& K) {
+  const double pi = 3.141592653589793;
+  if (f.size() < vision::AREA + 1)
+    throw std::domain_error("K must be (3, 3) and feature a vector of 12");
+  const double cx = f[vision::CX], cy = f[vision::CY], area = f[vision::AREA];
+  if (!(finite(K) && std::isfinite(cx) && std::isfinite(cy) && std::isfinite(area))) return std::nullopt;
+  if (K(2, 0) != 0.0 || K(2, 1) != 0.0 || K(2, 2) == 0.0)
+    throw std::domain_error("K must have the form [[fx, s, cx], [a, fy, cy], [0, 0, k]] with k != 0");
+  const double k22 = K(2, 2);
+  const double scale = k22 * k22;
+  if (scale == 0.0) return std::nullopt;
+  const double k0011 = K(0, 0) * K(1, 1), k0110 = K(0, 1) * K(1, 0);
+  const double det = py::div(std::fabs(k0011 - k0110), scale);
+  if (det == 0.0 || !std::isfinite(det)) return std::nullopt;
+  double a[9];  // K in Fortran order, as numpy linearises it
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) a[3 * j + i] = K(i, j);
+  double ray[3] = {cx, cy, 1.0};
+  if (blas::gesv_numpy(3, a, ray) > 0) throw LinAlgError("Singular matrix");
+  if (!(std::isfinite(ray[0]) && std::isfinite(ray[1]) && std::isfinite(ray[2]) && ray[2] != 0.0)) return std::nullopt;
+  const double mx = py::div(ray[0], ray[2]), my = py::div(ray[1], ray[2]);
+  const double rho = py::hypot(mx, my);
+  const double beta = py::atan(rho);
+  const double q = area > 0.0 ? py::div(area, pi * det) : 0.0;
+  double theta = beta, s = 0.0;
+  if (q > 0.0) {
+    double x = 0.0;
+    const double c = py::div(rho, py::sqrt(1.0 + rho * rho));
+    for (int it = 0; it < 50; ++it) {
+      x = solve_sin2_alpha(q, py::pow2(py::cos(theta)), x);
+      const double theta_new = 0.5 * (beta + py::asin(c * (1.0 - 2.0 * x)));
+      const bool done = std::fabs(theta_new - theta) <= 1e-12;
+      theta = theta_new, s = py::sqrt(x);
+      if (done) break;
+    }
+  }
+  if (rho > 0.0) {
+    const double st = py::sin(theta);
+    return Axis{Vec3(py::div(st * mx, rho), py::div(st * my, rho), py::cos(theta)), s};
+  }
+  return Axis{Vec3(0.0, 0.0, 1.0), s};
+}
+}  // namespace detail
+
+/// runtime/ops/vision.py:ball_position. The ball's centre in the camera frame: the ray through
+/// it met with the plane (n . p = d, |n| > 0), or at radius / sin(alpha) along it (no plane).
+inline std::optional<Vec3> ball_position(const VecX& feature, const Mat3R& K, double radius, const VecX& plane) {
+  if (plane.size() != 4) throw std::domain_error("plane must be a vector of 4");
+  if (!finite(plane)) return std::nullopt;
+  const auto axis = detail::sphere_axis(feature, K);
+  if (!axis) return std::nullopt;
+  const Vec3& u = axis->u;
+  const double n_norm = std::sqrt(blas::dot(3, plane.data(), 1, plane.data(), 1));
+  if (n_norm > 0.0) {
+    const double n_u = py::div(blas::dot(3, plane.data(), 1, u.data(), 1), n_norm);
+    const double d = py::div(plane[3], n_norm);
+    if (std::fabs(n_u) <= 1e-12) return std::nullopt;
+    const double t = py::div(d, n_u);
+    if (!(std::isfinite(t) && t > 0.0)) return std::nullopt;
+    return Vec3(t * u[0], t * u[1], t * u[2]);
+  }
+  if (!(std::isfinite(radius) && radius > 0.0 && axis->sin_alpha > 0.0)) return std::nullopt;
+  const double k = py::div(radius, axis->sin_alpha);
+  return Vec3(k * u[0], k * u[1], k * u[2]);
+}
 
 }  // namespace ops
 }  // namespace easpec
