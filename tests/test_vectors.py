@@ -216,7 +216,7 @@ def test_random_well_framed_expressions_check_and_misframed_ones_do_not(frame, d
 IDENTITIES = spec(
     {"t": "T[A <- B]", "u": "T[B <- C]", "p": "P[B <- X]", "q": "P[B <- Y]", "v": "V[B]", "w": "V[C]",
      "k": "real", "d1": "V[A]", "d2": "V[A]", "m1": "P[A <- Z]", "m2": "P[A <- Z]", "r1": "V[A]", "r2": "V[A]",
-     "n1": "real", "n2": "real", "s1": "real", "s2": "real", "x": "real"},
+     "n1": "real", "n2": "real", "s1": "real", "s2": "real", "x": "real[B]"},
     ["^c c_1^{i+1}.d1 = ^c c_1^i.t * (^c c_1^i.p - ^c c_1^i.q)",
      "^c c_1^{i+1}.d2 = ^c c_1^i.t * ^c c_1^i.p - ^c c_1^i.t * ^c c_1^i.q",
      "^c c_1^{i+1}.m1 = ^c c_1^i.t * (^c c_1^i.p + ^c c_1^i.v * ^c c_1^i.k)",
@@ -227,7 +227,7 @@ IDENTITIES = spec(
      "^c c_1^{i+1}.n2 = norm(^c c_1^i.v)",
      "^c c_1^{i+1}.s1 = dot(^c c_1^i.t * ^c c_1^i.v, ^c c_1^i.t * (^c c_1^i.p - ^c c_1^i.q))",
      "^c c_1^{i+1}.s2 = dot(^c c_1^i.v, ^c c_1^i.p - ^c c_1^i.q)",
-     "^c c_1^{i+1}.x = (^c c_1^i.p - ^c c_1^i.q).x + (-^c c_1^i.v).z"])
+     "^c c_1^{i+1}.x = (^c c_1^i.p - ^c c_1^i.q).x + (-^c c_1^i.v).z"])  # components: real[B]
 
 
 def _step():
