@@ -306,6 +306,9 @@ class _Builder:
     def not_(self, span, children):
         return syntax.Not(children[0], span)
 
+    def conditional(self, span, children):
+        return syntax.Conditional(children[0], children[1], children[2], span)
+
     def is_none(self, span, children):
         return syntax.IsNone(children[0], False, span)
 

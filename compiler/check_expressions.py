@@ -188,6 +188,8 @@ class ExpressionChecker:
             if e.op in _COMPARISONS:
                 return self._comparison(e, scope)
             return self._binary(e, scope)
+        if isinstance(e, syntax.Conditional):
+            return self._conditional(e, scope)
         if isinstance(e, syntax.Not):
             ir, t = self.expr(e.operand, scope)
             if not self._is_bool(t, scope, e.operand.span, "the operand of not"):
@@ -214,6 +216,32 @@ class ExpressionChecker:
             self.sink.report("type", span, f"{what} must be bool, got {t}", hint)
             return False
         return True
+
+    def _conditional(self, e: syntax.Conditional, scope: Scope):
+        """``if c then a else b``: c a bool (never none: test it first, or give it a default), the
+        branches of one type; one optional (or ``none``) makes the result optional, a plain number
+        with a coordinate real[A] is a real[A], an int with a real a real."""
+        u = scope.unifier
+        cir, ct = self.expr(e.condition, scope)
+        air, at = self.expr(e.then, scope)
+        bir, bt = self.expr(e.otherwise, scope)
+        ok = self._is_bool(ct, scope, e.condition.span, "the condition of if")
+        at, bt = u.apply(at), u.apply(bt)
+        if not ok or isinstance(at, ty.Unknown) or isinstance(bt, ty.Unknown):
+            return model.Lit("None", span=e.span), ty.Unknown()
+        (ai, ao), (bi, bo) = ty.strip_optional(at), ty.strip_optional(bt)
+        if isinstance(ai, ty.Unknown) or isinstance(bi, ty.Unknown):  # a `none` branch: the other's, optional
+            result: ty.Ty = bi if isinstance(ai, ty.Unknown) else ai
+        elif u.unify(bi, ai):
+            result = u.apply(ai)
+        elif u.unify(ai, bi):
+            result = u.apply(bi)
+        else:
+            self.mismatch(bt, at, scope, e.otherwise.span, "the else branch (the then branch's type)")
+            return model.Lit("None", span=e.span), ty.Unknown()
+        if ao or bo:
+            result = ty.OptionalT(result)
+        return model.Conditional(cir, air, bir, span=e.span), result
 
     def _logical(self, e: syntax.Binary, scope: Scope):
         lir, lt = self.expr(e.left, scope)

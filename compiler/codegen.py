@@ -100,18 +100,24 @@ def emit_expr(ir: model.IR, in_step: bool = True, nested: bool = False, ctx: str
     if isinstance(ir, model.ListLit):
         items = ", ".join(emit_expr(i, in_step, ctx=ctx) for i in ir.items)
         return f"_rt.vector(({items},))" if ir.kind == "vector" else f"_rt.trajectory(({items},))"
+    if isinstance(ir, model.Conditional):  # (a branch is one expression: fuse.py)
+        parts = [emit_expr(p, in_step, nested=True, ctx=ctx) for p in (ir.then, ir.condition, ir.otherwise)]
+        text = f"{parts[0]} if {parts[1]} else {parts[2]}"
+        return f"({text})" if nested else text
+    if isinstance(ir, model.Bind):
+        return f"({_ident(ir.slot)} := {emit_expr(ir.value, in_step, ctx=ctx)})"
     if isinstance(ir, model.Field):
-        obj = emit_expr(ir.obj, in_step, nested=True, ctx=ctx)
+        obj = emit_expr(_use(ir.obj), in_step, nested=True, ctx=ctx)
         read = f"{obj}[{_field_key(ir.name)!r}]"
-        return _unless_none((ir.obj,), read, nested) if ir.lifted else read
+        return _unless_none((ir.obj,), read, nested, in_step, ctx) if ir.lifted else read
     if isinstance(ir, model.Coalesce):
-        value, default = _name_of(ir.value), emit_expr(ir.default, in_step, nested=True, ctx=ctx)
+        value, default = _name_of(ir.value, in_step, ctx), emit_expr(ir.default, in_step, nested=True, ctx=ctx)
         if in_step:
             sites = tuple(f"{_text(s.file)}:{s.line}" for s in (ir.span, *ir.also))
             default = f"{ctx}.fell_back({sites[0] if len(sites) == 1 else sites!r}, {default})"
         if isinstance(ir.value, model.Lit):  # known now: `none ?? b` is b, `1 ?? b` is 1
             return default if value == "None" else value
-        text = f"{value} if {value} is not None else {default}"
+        text = f"{emit_expr(_use(ir.value))} if {value} is not None else {default}"
         return f"({text})" if nested else text
     if isinstance(ir, model.Op):
         operator = ir.function in _OPERATORS or ir.function in ("rt.neg", "rt.not", "rt.is_none")
@@ -140,22 +146,31 @@ def emit_expr(ir: model.IR, in_step: bool = True, nested: bool = False, ctx: str
                 text = f"{ctx}.{what}({', '.join([repr(_ident(buffer.slot))] + rest)})"
         else:
             fn = "_rt." + _ident(ir.function[3:]) if ir.function.startswith("rt.") else _ident(ir.function)
-            text = f"{fn}({', '.join(emit_expr(a, in_step, ctx=ctx) for a in ir.args)})"
+            text = f"{fn}({', '.join(emit_expr(_use(a), in_step, ctx=ctx) for a in ir.args)})"
         if operator and nested:
             text = f"({text})"
-        return _unless_none(tuple(ir.args[i] for i in ir.lifted), text, nested) if ir.lifted else text
+        return _unless_none(tuple(ir.args[i] for i in ir.lifted), text, nested, in_step, ctx) if ir.lifted else text
     raise CodegenError(f"unknown IR node {ir!r}")
 
 
-def _name_of(ir: model.IR) -> str:
-    """A value a ``None`` test reads: a name or a literal, never a computation."""
+def _name_of(ir: model.IR, in_step: bool = True, ctx: str = "ctx") -> str:
+    """A value a ``None`` test reads: a name or a literal, never a computation; in a branch of a
+    conditional, a value bound where the test evaluates it (``(t := value)``)."""
+    if isinstance(ir, model.Bind):
+        return emit_expr(ir, in_step, ctx=ctx)
     if not isinstance(ir, (model.Ref, model.Lit)):
         raise CodegenError(f"a None test of a computed value {ir!r}: the lowering names it")
     return emit_expr(ir)
 
 
-def _unless_none(checked: tuple[model.IR, ...], text: str, nested: bool) -> str:
-    names = [_name_of(c) for c in checked]
+def _use(ir: model.IR) -> model.IR:
+    """Where a tested value is used after its test: the name its test bound."""
+    return model.Ref("local", ir.slot, span=ir.span) if isinstance(ir, model.Bind) else ir
+
+
+def _unless_none(checked: tuple[model.IR, ...], text: str, nested: bool, in_step: bool = True,
+                 ctx: str = "ctx") -> str:
+    names = [_name_of(c, in_step, ctx) for c in checked]
     if "None" in names:
         return "None"
     names = [n for c, n in zip(checked, names) if not isinstance(c, model.Lit)]  # a literal is not none

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from . import model
 from .source import Span
 
-_SHAREABLE = (model.Op, model.Field, model.Coalesce, model.ListLit)
+_SHAREABLE = (model.Op, model.Field, model.Coalesce, model.ListLit, model.Conditional)
 _ATOMIC = (model.Ref, model.Lit, model.PeriodSeconds)
 
 
@@ -69,6 +69,10 @@ def _rebuild(ir: model.IR, children: list[model.IR]) -> model.IR:
         return model.Field(children[0], ir.name, ir.lifted, span=ir.span)
     if isinstance(ir, model.Coalesce):
         return model.Coalesce(children[0], children[1], span=ir.span, also=ir.also)
+    if isinstance(ir, model.Conditional):
+        return model.Conditional(children[0], children[1], children[2], span=ir.span)
+    if isinstance(ir, model.Bind):
+        return model.Bind(ir.slot, children[0], span=ir.span)
     return ir
 
 
@@ -93,6 +97,8 @@ def _lazy(ir: model.IR) -> tuple[bool, ...]:
             return (False, True)
     if isinstance(ir, model.Coalesce):
         return (False, True)
+    if isinstance(ir, model.Conditional):
+        return (False, True, True)
     return tuple(False for _ in model.children(ir))
 
 
@@ -182,7 +188,11 @@ class Lowering:
         if isinstance(ir, _ATOMIC):
             return ir
         own = ir.span.line
-        out = _rebuild(ir, [self._render(c, own, chk) for c, chk in zip(model.children(ir), _checked(ir))])
+        if isinstance(ir, model.Conditional):  # its branches are evaluated only when taken
+            out: model.IR = model.Conditional(self._render(ir.condition, own, False), self._branch(ir.then),
+                                              self._branch(ir.otherwise), span=ir.span)
+        else:
+            out = _rebuild(ir, [self._render(c, own, chk) for c, chk in zip(model.children(ir), _checked(ir))])
         if not (self.counts[ir] > 1 or ir in self.named or checked or own != line):
             return out
         if ir in self.named:
@@ -193,6 +203,25 @@ class Lowering:
         self.slots[ir] = slot
         self.temps.append(Temp(slot, out, symbol))
         return model.Ref("local", slot, span=ir.span)
+
+
+    def _branch(self, ir: model.IR) -> model.IR:
+        """A branch of a conditional, evaluated only when taken: nothing of it becomes a temporary
+        of the step (values the step computed before it are read by name), and the operand of a
+        None test is bound where the test evaluates it (:class:`model.Bind`). So a branch is one
+        expression, located at the conditional's line."""
+        if ir in self.slots:
+            return model.Ref("local", self.slots[ir], span=ir.span)
+        if isinstance(ir, _ATOMIC):
+            return ir
+        return _rebuild(ir, [self._bound(c) if chk else self._branch(c) for c, chk in zip(model.children(ir), _checked(ir))])
+
+    def _bound(self, ir: model.IR) -> model.IR:
+        value = self._branch(ir)
+        if isinstance(value, (model.Ref, model.Lit)):
+            return value
+        self._anonymous += 1
+        return model.Bind(f"t_{self._anonymous}", value, span=ir.span)
 
 
 def fuse(name: str, functions: tuple[model.FunctionDef, ...]) -> Step:

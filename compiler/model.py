@@ -111,7 +111,31 @@ class PeriodSeconds:
     span: Span = _at()
 
 
-IR = Union[Ref, Lit, ListLit, Op, Field, Coalesce, PeriodSeconds]
+@_hash_once
+@dataclass(frozen=True)
+class Conditional:
+    """``if condition then then else otherwise``: only the branch the condition selects is
+    evaluated (fuse.py keeps each branch's values inside it)."""
+
+    condition: "IR"
+    then: "IR"
+    otherwise: "IR"
+    span: Span = _at()
+
+
+@_hash_once
+@dataclass(frozen=True)
+class Bind:
+    """Inside a branch of a conditional: ``value``, named ``slot`` where it is evaluated (the None
+    test of a ``??`` or of a lifted call), so the test and the use read one evaluation (fuse.py
+    makes it; the Python target writes ``(slot := value)``)."""
+
+    slot: str
+    value: "IR"
+    span: Span = _at()
+
+
+IR = Union[Ref, Lit, ListLit, Op, Field, Coalesce, PeriodSeconds, Conditional, Bind]
 
 
 @dataclass(frozen=True)
@@ -187,6 +211,10 @@ def children(ir: IR) -> tuple[IR, ...]:
         return (ir.obj,)
     if isinstance(ir, Coalesce):
         return (ir.value, ir.default)
+    if isinstance(ir, Conditional):
+        return (ir.condition, ir.then, ir.otherwise)
+    if isinstance(ir, Bind):
+        return (ir.value,)
     return ()
 
 

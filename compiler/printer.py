@@ -172,6 +172,10 @@ def print_expr(e, parent: int = 0) -> str:
     if isinstance(e, syntax.IsNone):
         text = _before_keyword(print_expr(e.operand, 5)) + (" is not none" if e.negated else " is none")
         return f"({text})" if parent >= 4 else text
+    if isinstance(e, syntax.Conditional):  # the loosest: bracketed inside anything
+        text = f"if {_before_keyword(print_expr(e.condition, 1))} then {_before_keyword(print_expr(e.then, 1))} " \
+               f"else {print_expr(e.otherwise)}"
+        return f"({text})" if parent > 0 else text
     if isinstance(e, syntax.Binary):
         p = _PRECEDENCE[e.op]
         left = p + 1 if e.op in _COMPARISONS else p  # comparisons do not chain

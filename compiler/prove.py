@@ -104,6 +104,8 @@ class GuardProver:
             return self._var(f"{name} is none", z3.BoolSort()) if isinstance(t, ty.OptionalT) else z3.BoolVal(False)
         if isinstance(ir, model.Coalesce):
             return z3.And(self.is_none(ir.value), self.is_none(ir.default))
+        if isinstance(ir, model.Conditional):
+            return z3.If(self.value(ir.condition, z3.BoolSort()), self.is_none(ir.then), self.is_none(ir.otherwise))
         if isinstance(ir, model.Op):
             lifted = [self.is_none(ir.args[i]) for i in ir.lifted]
             if ir.function.startswith("rt.") or ir.function in ("ctx.now", "ctx.new"):
@@ -136,6 +138,9 @@ class GuardProver:
                 return z3.ToReal(v) if own != sort else v
         if isinstance(ir, model.Coalesce):
             return z3.If(self.is_none(ir.value), self.value(ir.default, sort), self.value(ir.value, sort))
+        if isinstance(ir, model.Conditional):
+            return z3.If(self.value(ir.condition, z3.BoolSort()), self.value(ir.then, sort),
+                         self.value(ir.otherwise, sort))
         if isinstance(ir, model.Op):
             args = ir.args
             if ir.function in ("rt.and", "rt.or") and sort == z3.BoolSort():
@@ -197,6 +202,8 @@ class GuardProver:
 def _is_bool(ir: model.IR) -> bool:
     if isinstance(ir, model.Lit):
         return ir.python in ("True", "False")
+    if isinstance(ir, model.Conditional):
+        return _is_bool(ir.then) or _is_bool(ir.otherwise)
     return isinstance(ir, model.Op) and ir.function in ("rt.and", "rt.or", "rt.not", "rt.is_none", *_COMPARE)
 
 

@@ -234,8 +234,18 @@ class IsNone:
     span: Span = _span()
 
 
+@dataclass(frozen=True)
+class Conditional:
+    """``if condition then then else otherwise``."""
+
+    condition: "Expr"
+    then: "Expr"
+    otherwise: "Expr"
+    span: Span = _span()
+
+
 Expr = Union[Name, Call, FrameLiteral, Number, String, ListExpr, Constant, Binary, Neg, Inverse, Member, Not,
-             IsNone]
+             IsNone, Conditional]
 
 
 # ---- statements and declarations ------------------------------------------------------------

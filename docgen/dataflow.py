@@ -154,6 +154,8 @@ def _block_label(e: doc.Expr) -> tuple[str, str]:
         return nt.NEG_TEX, "-"
     if isinstance(e, doc.ListOf):
         return r"[\ldots]", "[...]"
+    if isinstance(e, doc.Conditional):  # a selector: the condition, then the two branches
+        return r"\mathbf{if}", "if then else"
     raise TypeError(type(e).__name__)
 
 

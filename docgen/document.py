@@ -93,7 +93,16 @@ class Keyword:
     name: str
 
 
-Expr = Union[Ref, Field, Call, Literal, Binary, Inverse, Neg, Number, String, ListOf, Keyword]
+@dataclass(frozen=True)
+class Conditional:
+    """``if condition then then else otherwise``."""
+
+    condition: "Expr"
+    then: "Expr"
+    otherwise: "Expr"
+
+
+Expr = Union[Ref, Field, Call, Literal, Binary, Inverse, Neg, Number, String, ListOf, Keyword, Conditional]
 
 
 # ---- declarations -----------------------------------------------------------------------------
@@ -279,6 +288,8 @@ def children(e: Expr) -> tuple[Expr, ...]:
         return (e.operand,)
     if isinstance(e, ListOf):
         return e.items
+    if isinstance(e, Conditional):
+        return (e.condition, e.then, e.otherwise)
     return ()
 
 

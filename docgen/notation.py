@@ -122,6 +122,11 @@ def pieces(e: doc.Expr, parent: int = 0) -> list[Piece]:
     if isinstance(e, doc.Neg):
         out = _wrap("-", pieces(e.operand, 5), "")
         return _wrap("(", out, ")") if parent > 4 else out
+    if isinstance(e, doc.Conditional):  # the loosest: bracketed inside anything
+        parts = [pieces(x) for x in (e.condition, e.then, e.otherwise)]
+        out = _wrap(r"\mathbf{if}\ ", parts[0], "") + _wrap(r"\ \mathbf{then}\ ", parts[1], "") + \
+            _wrap(r"\ \mathbf{else}\ ", parts[2], "")
+        return _wrap("(", out, ")") if parent != 0 else out  # (0: a whole expression, an argument)
     if isinstance(e, doc.Binary):
         p = _PRECEDENCE[e.op]
         left, right = pieces(e.left, p), pieces(e.right, p + 1)

@@ -55,7 +55,7 @@ DECLARATIONS = ("library", "type", "constant", "operation", "agent", "function",
                 "invariant", "task", "virtual", "effector", "receptor", "control", "subsystem")
 MODIFIERS = ("input", "output", "phase", "device", "init", "like", "unchecked", "within", "history")
 TASK_WORDS = ("initial", "final", "on", "when")
-OPERATOR_WORDS = ("and", "or", "not", "is")
+OPERATOR_WORDS = ("and", "or", "not", "is", "if", "then", "else")
 CONSTANTS = ("none", "true", "false")
 #: T, P, V before a [: the frame types; elsewhere a T is a symbol's letter (^0_C T)
 FRAME_TYPES = ("T", "P", "V")

@@ -262,6 +262,8 @@ def _expr(e: syntax.Expr, names: _Names) -> doc.Expr:
         return doc.Call("not", (test,)) if e.negated else test
     if isinstance(e, syntax.Not):
         return doc.Call("not", (_expr(e.operand, names),))
+    if isinstance(e, syntax.Conditional):
+        return doc.Conditional(_expr(e.condition, names), _expr(e.then, names), _expr(e.otherwise, names))
     if isinstance(e, syntax.FrameLiteral):  # V[0](0, 0, 0): its coordinates (the field's type names the frame)
         return doc.ListOf(tuple(_expr(a, names) for a in e.args))
     raise TypeError(f"unknown expression {type(e).__name__}")

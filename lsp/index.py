@@ -423,4 +423,6 @@ def _operands(e: syntax.Expr) -> tuple[syntax.Expr, ...]:
         return (e.left, e.right)
     if isinstance(e, (syntax.Neg, syntax.Inverse, syntax.Not, syntax.IsNone)):
         return (e.operand,)
+    if isinstance(e, syntax.Conditional):
+        return (e.condition, e.then, e.otherwise)
     return ()

@@ -110,3 +110,44 @@ def test_an_outputs_origin_follows_what_its_value_depends_on():
     info = a_1.AGENT.element("e_{1,1}").definition.functions["f_e_c"]
     assert set(info.reads) == {"E_x", "c_x"}
     assert info.origins == {"c_y": ("E_x",), "c_y_2": ("c_x",)}
+
+
+_CONDITIONAL_SPEC = """\
+agent a_1 {
+  control subsystem c_1 {
+    period 2 ms
+    memory ^c c_1 {
+      n : int = 0
+      s : real = 1
+      q : optional[real] = none
+    }
+    function ^{c,c}f_{1,1} {
+      ^c c_1^{i+1}.s = if ^c c_1^i.n > 0 then ^c c_1^i.s / ^c c_1^i.n else (^c c_1^i.q ?? 2)
+      ^c c_1^{i+1}.n = if ^c c_1^i.n > 0 then ^c c_1^i.n - 1 else ^c c_1^i.n
+    }
+    behaviour b { ^{c,c}f_{1,1} }
+  }
+}
+"""
+
+
+def test_a_conditional_evaluates_only_the_branch_its_condition_selects(tmp_path):
+    """``if c then a else b`` computes a or b, never both: the untaken division by zero does not
+    raise, and a ``??`` in the untaken branch is not counted as a fallback."""
+    from easpec.harness.loader import load_agent_module
+    from easpec.runtime.agent import StepContext
+    from easpec.runtime.values import Record
+
+    path = tmp_path / "conditional.spec"
+    path.write_text(_CONDITIONAL_SPEC)
+    c_1 = load_agent_module(path).AGENT.elements[0].definition
+
+    def step(**memory):
+        ctx = StepContext(period=0.002)
+        _, mem = c_1.f_c_c_1(Record(), Record(memory), ctx)
+        return mem, dict(ctx.fallbacks)
+
+    site = f"{path}:10"
+    assert step(n=0, s=1.0, q=None) == ({"s": 2, "n": 0}, {site: 1})  # else: the ?? falls back
+    assert step(n=0, s=1.0, q=0.5) == ({"s": 0.5, "n": 0}, {})
+    assert step(n=2, s=1.0, q=None) == ({"s": 0.5, "n": 1}, {})  # then: the else's ?? not run

@@ -806,3 +806,27 @@ def test_docs_documents_md_counts_what_spec_doc_writes(docs, checked):
     assert f"{wires[0]} and {wires[1]} wires" in text
     for name in re.findall(r"`([\w-]+\.(?:svg|tex))`", text):  # the files it names are written
         assert (docs / name).exists(), name
+
+
+def test_a_conditional_is_written_as_the_spec_says_it(tmp_path):
+    """``if c then a else b`` in the document: bold keywords, bracketed inside another operator,
+    and a formula mathtext renders."""
+    from easpec.docgen.notation import expr_tex
+
+    spec = tmp_path / "conditional.spec"
+    spec.write_text("""agent a_1 {
+  control subsystem c_1 {
+    period 2 ms
+    memory ^c c_1 { n : int = 0  s : real = 1 }
+    function ^{c,c}f_{1,1} {
+      ^c c_1^{i+1}.s = 2 * (if ^c c_1^i.n > 0 then ^c c_1^i.s / ^c c_1^i.n else ^c c_1^i.s)
+    }
+    behaviour b { ^{c,c}f_{1,1} }
+  }
+}
+""")
+    [statement] = read([spec]).specs[0].agents[0].element("c_1").functions[0].statements
+    tex = expr_tex(statement.value)
+    assert tex == (r"2 \cdot (\mathbf{if}\ {}^{c}c_{1}^{i}.n > 0\ \mathbf{then}\ {}^{c}c_{1}^{i}.s / {}^{c}c_{1}^{i}.n"
+                   r"\ \mathbf{else}\ {}^{c}c_{1}^{i}.s)")
+    MathTextParser("agg").parse(f"${tex}$")

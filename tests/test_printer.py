@@ -52,6 +52,7 @@ def compound(children):
                                                   "==", "!="]), children, children),
         st.builds(syntax.Not, children),
         st.builds(syntax.IsNone, children, st.booleans()),
+        st.builds(syntax.Conditional, children, children, children),
         st.builds(syntax.Neg, children),
         st.builds(syntax.Inverse, children),
         st.builds(syntax.Member, children, symbols().map(sym_node)),
