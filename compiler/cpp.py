@@ -3,16 +3,22 @@ on the native operations (native/include/easpec/ops.hpp, the bit-for-bit twins o
 ones), one function per element definition and step, each line with its ``// spec/FILE:LINE``.
 
 The same lowering as the Python target's (fuse.py: one step, shared values computed once, every
-value on its own spec line) written in another language: a step's inputs and memory are read from
-the records the scheduler gives it, its ``??`` fallbacks are returned by site for the Python side
-to count as the Python target counts them, its outputs and memory writes are handed back as the
-Python step's are. A step reads the step's times (``now``, ``new``, ``age``, ``origin``, ``at``)
-from the scheduler's step context, as the Python step does. An element is covered when everything
-its step computes has a C++ twin; the others (the virtual receptors: their work is OpenCV's,
-native already) stay Python, and the module says which and why (``COVERAGE``, per kind of
-element; ``Coverage``, per element definition and step). A task's guards are not part of any
-step: the scheduler evaluates them (the generated Python guard methods) after the step,
-whichever language computed it, so a task is covered when the behaviours it switches between are.
+value on its own spec line) written in another language, in two layers. The steps are plain C++:
+each element definition is a struct with its ``Inputs``, ``Outputs``, ``Memory`` and ``Times``
+(fields named by slot, typed by :func:`cpp_type`), and each step a static member
+``Outputs step(const Inputs& x, const Memory& m, Memory& n, const Times& t, gen::Fallbacks&)``:
+it reads the inputs and memory at instant i (``x``, ``m``), writes the memory for i+1 (``n``) and
+returns the outputs, never reading what it wrote; its ``??`` fallbacks are reported by site, and
+the step's times (``now``, ``new``, ``age``, ``origin``, ``at``) come from ``t``. Beside them, a
+thin nanobind adapter per step (what ``spec-run --target cpp`` calls) reads the scheduler's
+records and step context into those structs and hands the outputs and memory writes back as the
+Python step does, the fallbacks for the Python side to count. The C++ host (``cpp_host.py``)
+runs the same steps with no Python. An element is covered when everything its step computes has
+a C++ twin; the others (the virtual receptors: their work is OpenCV's, native already) stay
+Python, and the module says which and why (``COVERAGE``, per kind of element; ``Coverage``, per
+element definition and step). A task's guards are not part of any step: the scheduler evaluates
+them (the generated Python guard methods) after the step, whichever language computed it, so a
+task is covered when the behaviours it switches between are.
 
 Frames are the checker's: the C++ values are untyped coordinates (``ops::Pose``, ``ops::Vec3``),
 checked before any of this is written. This module emits text only; it imports no native code.
@@ -58,8 +64,6 @@ COVERAGE = (
 #: the language's primitives (rt.*) that have one
 _PRIMITIVES = {"rt.compose": "ops::compose", "rt.inverse": "ops::inverse", "rt.transform_point": "ops::transform_point",
                "rt.rotate": "ops::rotate"}
-#: the step's times (runtime/agent.py:StepContext), read from the context the scheduler passes
-_TIMES = {"ctx.new": "gen::is_new", "ctx.age": "gen::age", "ctx.origin": "gen::origin"}
 _ARITHMETIC = {"rt.add": "add", "rt.sub": "sub", "rt.mul": "mul", "rt.div": "div"}
 _COMPARISONS = {"rt.lt": "<", "rt.le": "<=", "rt.gt": ">", "rt.ge": ">=", "rt.eq": "==", "rt.ne": "!=",
                 "rt.and": "&&", "rt.or": "||"}
@@ -77,12 +81,14 @@ class Coverage:
 
 
 class Records:
-    """The record types of one translation unit: a C++ struct each, read from a Python Record
-    field by field and handed back as one."""
+    """The record types of one translation unit: a C++ struct each (plain C++), and how each
+    crosses to Python (``record_io``: read from a Python Record field by field, handed back as
+    one), written apart so that a C++ host includes the structs without the adapter."""
 
     def __init__(self) -> None:
         self.structs: dict[ty.RecordT, str] = {}
         self.text: list[str] = []
+        self.adapter: list[str] = []
 
     def struct(self, t: ty.RecordT) -> str:
         key = ty.RecordT(t.fields)
@@ -95,12 +101,18 @@ class Records:
         members = [(field, cpp_type(ft, self)) for field, ft in t.fields]
         name = self.structs[key] = f"rec_{len(self.structs) + 1}"
         reads = ", ".join(f"gen::field<{ct}>(h, {_string(f)})" for f, ct in members)
-        writes = ", ".join(f"nb::arg({_string(f)}) = gen::to_python({f})" for f, _ in members)
+        writes = ", ".join(f"nb::arg({_string(f)}) = gen::to_python(v.{f})" for f, _ in members)
+        moving = {f for f, _ in members} == {"position", "velocity"}
         self.text += [f"struct {name} {{  // record {{ {', '.join(f for f, _ in t.fields)} }}",
                       *(f"  {ct} {f};" for f, ct in members),
-                      f"  static {name} from_python(nb::handle h) {{ return {{{reads}}}; }}",
-                      f"  nb::object to_python() const {{ return gen::record_type()({writes}); }}",
+                      *([f"  static {name} from(const ops::MovingPoint& p) {{ {name} r; r.position = p.position; "
+                         "r.velocity = p.velocity; return r; }"] if moving else []),
                       "};", ""]
+        self.adapter += [f"template <> struct record_io<UNIT::{name}> {{",
+                         "  static constexpr bool defined = true;",
+                         f"  static UNIT::{name} from_python(nb::handle h) {{ return {{{reads}}}; }}",
+                         f"  static nb::object to_python(const UNIT::{name}& v) {{ return record_type()({writes}); }}",
+                         "};"]
         return name
 
 
@@ -164,6 +176,9 @@ class _StepWriter:
         self.read_memory: dict[str, str] = {}
         self.read_constants: dict[str, str] = {}
         self.raw_memory: set[str] = set()
+        self.times: dict[str, bool] = {}  # input slot -> whether the step reads its history (at)
+        self.writes_outputs: list[str] = []
+        self.writes_memory: list[str] = []
         self.uses_period = False
         self.uses_now = False
 
@@ -176,7 +191,7 @@ class _StepWriter:
             return self._literal(ir)
         if isinstance(ir, model.PeriodSeconds):
             self.uses_period = True
-            return "period"
+            return "t.period"
         if isinstance(ir, model.Ref):
             return self._ref(ir)
         if isinstance(ir, model.Coalesce):
@@ -246,12 +261,18 @@ class _StepWriter:
         buffer = ir.args[0] if ir.args else None
         if not (isinstance(buffer, model.Ref) and buffer.space == "input"):
             raise Unsupported(f"the primitive {f[4:]}")
-        slot = _string(buffer.slot)
-        if f in _TIMES and len(ir.args) == 1:
-            return f"{_TIMES[f]}(ctx, {slot})"
-        if f == "ctx.at" and len(ir.args) == 2:
-            t = self.type_of(self.inputs[buffer.slot].type)
-            return f"gen::at<{t}>(ctx, {slot}, {self.expr(ir.args[1])})"
+        slot = buffer.slot
+        self.times.setdefault(slot, False)
+        if f == "ctx.new" and len(ir.args) == 1:
+            return f"gen::is_new(t.{slot})"
+        if f == "ctx.age" and len(ir.args) == 1:
+            self.uses_now = True
+            return f"gen::age(t.now_us, t.{slot})"
+        if f == "ctx.origin" and len(ir.args) == 1:
+            return f"gen::origin(t.{slot})"
+        if f == "ctx.at" and len(ir.args) == 2 and not ir.lifted:
+            self.times[slot] = True
+            return f"gen::at(t.{slot}, {self.expr(ir.args[1])})"
         raise Unsupported(f"the primitive {f[4:]}")
 
     def _op(self, ir: model.Op) -> str:
@@ -292,9 +313,10 @@ class _StepWriter:
 
     # ---- the function ----
     def _passthrough(self, ir: model.IR) -> tuple[str, str] | None:
-        """A write whose value may be a real memory field's own Python object (``x ?? m.f`` with f
-        real: an int initial value stays the int it is, as in the Python step): (the optional
-        tested, the field), else None."""
+        """A write whose value may be a real memory field's own value (``x ?? m.f`` with f real):
+        (the optional tested, the field), else None. The step reports when it passed through, and
+        the adapter then hands back the field's own Python object (an int initial value stays the
+        int it is, as in the Python step)."""
         if isinstance(ir, model.Ref) and ir.space == "local" and ir.slot in self.temps:
             ir = self.temps[ir.slot]
         if not (isinstance(ir, model.Coalesce) and isinstance(ir.default, model.Ref)
@@ -310,33 +332,42 @@ class _StepWriter:
         for temp in self.step.temps:
             what = f"  {temp.symbol}" if temp.symbol else ""
             lines.append(f"  const auto l_{temp.slot} = {self.expr(temp.value)};  // {_site(temp.span)}{what}")
+        outputs = {b.slot: b for b in self.el.outputs}
         for w in self.step.writes:
-            target = "out" if w.kind == "output" else "mem"
-            value = f"gen::to_python({self.expr(w.value)})"
-            through = self._passthrough(w.value)
+            if w.kind == "output":
+                target, t = "y", outputs[w.slot].type
+                self.writes_outputs.append(w.slot)
+            else:
+                target, t = "n", self.memory[w.slot].type
+                self.writes_memory.append(w.slot)
+            value = self.expr(w.value)
+            lines.append(f"  {target}.{w.slot} = gen::as<{self.field_type(t)}>({value});  "
+                         f"// {_site(w.span)}  {w.symbol}")
+            through = self._passthrough(w.value) if w.kind == "memory" else None
             if through is not None:
                 tested, slot = through
                 self.raw_memory.add(slot)
-                value = f"({tested}.has_value() ? {value} : mo_{slot})"
-            lines.append(f"  {target}[{_string(w.slot)}] = {value};  // {_site(w.span)}  {w.symbol}")
+                lines.append(f"  if (!{tested}.has_value()) fell_back.keep({_string(slot)});  // {slot} as it was")
         return lines
 
+    def field_type(self, t: ty.Ty) -> str:
+        """The C++ type of a buffer or memory field of type ``t`` (the kinematic model: shared)."""
+        if isinstance(t, ty.Opaque) and t.path == _KINEMATIC_MODEL:
+            return "std::shared_ptr<ops::KinematicModel>"
+        return self.type_of(t)
+
     def reads(self) -> list[str]:
+        """The step's reads, from its structs: its constants, inputs and memory at instant i."""
         lines = [f"  static constexpr {text}" for text in self.read_constants.values()]
         if self.uses_now:
-            lines.append("  const double now = gen::now(ctx);")
-        for slot, t in self.read_inputs.items():
-            lines.append(f"  const auto x_{slot} = gen::read<{t}>(x, {_string(slot)});  "
-                         f"// {_site(self.inputs[slot].span)}  {self.inputs[slot].symbol.text()}")
+            lines.append("  const double now = gen::seconds(t.now_us);")
+        for slot in self.read_inputs:
+            b = self.inputs[slot]
+            lines.append(f"  const auto& x_{slot} = x.{slot};  // {_site(b.span)}  {b.symbol.text()}")
         for slot, t in self.read_memory.items():
             field = self.memory[slot]
-            if slot in self.raw_memory:
-                lines.append(f"  nb::object mo_{slot} = m.attr({_string(slot)});")
-                read = f"gen::cast<{t}>(mo_{slot})"
-            else:
-                read = f"gen::model(m, {_string(slot)})" if t == "model" else f"gen::read<{t}>(m, {_string(slot)})"
-            kind = "auto&" if t == "model" else "auto"
-            lines.append(f"  {kind} m_{slot} = {read};  // {_site(field.span)}  {field.name}")
+            read = f"auto& m_{slot} = *m.{slot};" if t == "model" else f"const auto& m_{slot} = m.{slot};"
+            lines.append(f"  {read}  // {_site(field.span)}  {field.name}")
         return lines
 
 
@@ -352,70 +383,220 @@ def _function_name(el: model.ElementDef, step: Step) -> str:
     return f"{el.definition}__{step.name}"
 
 
-def generate_cpp(spec: model.CheckedSpec, agent: model.AgentDef, version: str) -> tuple[str, tuple[Coverage, ...]]:
-    """The C++ translation unit of ``agent``'s covered steps, and what it covers."""
+@dataclass(frozen=True)
+class StepCode:
+    """One step in C++: its element definition and method (the Python target's names), the
+    plain C++ function (a static member of the definition's struct), and what its nanobind
+    adapter reads and hands back."""
+
+    definition: str
+    method: str
+    inputs: tuple[tuple[str, str], ...]  # (slot, C++ type) it reads
+    memory: tuple[tuple[str, str], ...]  # (slot, C++ type or "model") it reads
+    times: tuple[tuple[str, bool], ...]  # (input slot, whether it reads its history) whose times it reads
+    uses_now: bool
+    outputs: tuple[str, ...]  # the output buffers it writes
+    writes: tuple[str, ...]  # the memory fields it writes
+    raw: frozenset[str]  # real memory fields a write may pass through unchanged
+
+
+@dataclass(frozen=True)
+class Unit:
+    """An agent's C++: the record structs, each covered element definition's structs and steps
+    (plain C++), their nanobind adapters, the ?? sites, and what it covers."""
+
+    namespace: str
+    records: tuple[str, ...]
+    records_adapter: tuple[str, ...]
+    definitions: tuple[tuple[str, tuple[str, ...]], ...]  # (definition, its struct's text)
+    steps: tuple[StepCode, ...]
+    sites: tuple[tuple[str, ...], ...]
+    coverage: tuple[Coverage, ...]
+    field_types: dict[tuple[str, str], str]  # (definition, slot) -> C++ type, of its buffers and memory
+
+
+def _definition_struct(el: model.ElementDef, records: Records, members: list[list[str]],
+                       field_types: dict[tuple[str, str], str]) -> list[str]:
+    """The struct of an element definition: its Inputs, Outputs, Memory and Times (fields named
+    by slot, typed by cpp_type, each with its spec line and symbol), then its steps (members)."""
+    w = _StepWriter(el, Step("", (), (), ()), {}, [], records)  # (for the types)
+    lines = [f"/// {el.symbol.text()} ({el.kind.value}, {_site(el.span)}): its buffers, memory and steps",
+             f"struct {el.definition} {{"]
+
+    def block(name: str, what: str, fields: list[tuple[str, str, str]]) -> None:
+        lines.append(f"  struct {name} {{  // {what}")
+        lines.extend(f"    {ct} {slot}{{}};  // {where}" for slot, ct, where in fields)
+        lines.append("  };")
+
+    def typed(t: ty.Ty, slot: str) -> str:
+        return w.field_type(t)
+
+    inputs = [(b.slot, typed(b.type, b.slot), f"{_site(b.span)}  {b.symbol.text()}") for b in el.inputs]
+    outputs = [(b.slot, typed(b.type, b.slot), f"{_site(b.span)}  {b.symbol.text()}") for b in el.outputs]
+    memory = [(f.slot, w.field_type(f.type), f"{_site(f.span)}  {f.name}") for f in el.memory]
+    for slot, ct, _ in (*inputs, *outputs, *memory):
+        field_types[(el.definition, slot)] = ct
+    block("Inputs", "the input buffers at instant i (an optional one may be none)", inputs)
+    block("Outputs", "the output buffers for i+1 (a step writes those its functions write)", outputs)
+    block("Memory", "the memory at i (m), for i+1 (n)", memory)
+    times = [(b.slot, f"gen::InputTime<{_value_type(typed(b.type, b.slot))}>", f"{_site(b.span)}  {b.symbol.text()}")
+             for b in el.inputs]
+    lines.append("  struct Times {  // the step's period (s), its instant (us), what is known of each input's value")
+    lines.append("    double period = 0;")
+    lines.append("    std::int64_t now_us = 0;")
+    lines.extend(f"    {ct} {slot};  // {where}" for slot, ct, where in times)
+    lines.append("  };")
+    for m in members:
+        lines.extend(m)
+    lines += ["};", ""]
+    return lines
+
+
+def _value_type(ct: str) -> str:
+    """The C++ type behind an optional one (``T`` of ``std::optional<T>``)."""
+    return ct[len("std::optional<"):-1] if ct.startswith("std::optional<") and ct.endswith(">") else ct
+
+
+def build_unit(spec: model.CheckedSpec, agent: model.AgentDef) -> Unit:
+    """The C++ of ``agent``'s covered steps (what ``generate_cpp`` and the C++ host write)."""
     operations = {op.slot: op for op in spec.operations}
     constants = {k.slot: k for k in spec.constants}
     records = Records()
     sites: list[tuple[str, ...]] = []
-    functions: list[str] = []
-    exported: list[tuple[str, str, str]] = []  # (definition, step, C++ function)
+    definitions: list[tuple[str, tuple[str, ...]]] = []
+    codes: list[StepCode] = []
     coverage = []
+    field_types: dict[tuple[str, str], str] = {}
     for el in agent.elements:
         if el.definition != el.slot or el.kind.is_device:
             continue
-        covered, missing = [], []
+        covered, missing, members = [], [], []
         for step in _steps(el):
             if el.kind == "virtual_receptor":
                 missing.append((step.name, "a virtual receptor: its work is OpenCV's on images (stays in Python)"))
                 continue
-            mark, structs = len(sites), (dict(records.structs), len(records.text))
+            mark, structs = len(sites), (dict(records.structs), len(records.text), len(records.adapter))
             w = _StepWriter(el, step, operations, sites, records, constants)
             try:
                 body = w.body()
                 reads = w.reads()
             except Unsupported as exc:
                 del sites[mark:]
-                records.structs, records.text[structs[1]:] = structs[0], []
+                records.structs, records.text[structs[1]:], records.adapter[structs[2]:] = structs[0], [], []
                 missing.append((step.name, str(exc)))
                 continue
-            name = _function_name(el, step)
             symbols = ", ".join(fn.symbol.text() for fn in el.functions if fn.slot in step.functions)
-            functions += [f"// {el.symbol.text()}: {symbols}",
-                          f"nb::tuple {name}(nb::handle x, nb::handle m, double period, nb::handle ctx) {{",
-                          "  (void)period, (void)ctx;", "  gen::Fallbacks fell_back;", *reads, "  nb::dict out, mem;",
-                          *body,
-                          "  return nb::make_tuple(out, mem, fell_back.hit);", "}", ""]
-            exported.append((el.definition, step.name, name))
+            used = ["x", "m", "n", "t"]
+            members.append([
+                f"  // {el.symbol.text()}: {symbols}",
+                f"  static Outputs {step.name}(const Inputs& x, const Memory& m, Memory& n, const Times& t, "
+                "gen::Fallbacks& fell_back) {",
+                f"    (void){', (void)'.join(used)}, (void)fell_back;", *("  " + r for r in reads), "    Outputs y;",
+                *("  " + line for line in body), "    return y;", "  }"])
+            codes.append(StepCode(el.definition, step.name, tuple(w.read_inputs.items()),
+                                  tuple(w.read_memory.items()), tuple(w.times.items()), w.uses_now,
+                                  tuple(w.writes_outputs), tuple(w.writes_memory), frozenset(w.raw_memory)))
             covered.append(step.name)
         coverage.append(Coverage(el.definition, tuple(covered), tuple(missing)))
-    return _module(spec, agent, version, records.text + functions, exported, sites, coverage), tuple(coverage)
+        if covered:
+            try:
+                definitions.append((el.definition, tuple(_definition_struct(el, records, members, field_types))))
+            except Unsupported as exc:  # a buffer or field of a type the target has none of
+                codes = [c for c in codes if c.definition != el.definition]
+                coverage[-1] = Coverage(el.definition, (), tuple((s, str(exc)) for s in covered) + tuple(missing))
+    namespace = agent.slot
+    return Unit(namespace, tuple(records.text), tuple(x.replace("UNIT::", f"{namespace}::") for x in records.adapter),
+                tuple(definitions), tuple(codes), tuple(sites), tuple(coverage), field_types)
 
 
-def _module(spec: model.CheckedSpec, agent: model.AgentDef, version: str, functions: list[str],
-            exported: list[tuple[str, str, str]], sites: list[tuple[str, ...]], coverage: list[Coverage]) -> str:
+def steps_text(unit: Unit) -> list[str]:
+    """The plain C++ of a unit: its records and element definitions with their steps, in the
+    agent's namespace, and its ?? sites (SITES)."""
+    sites = ", ".join("{" + ", ".join(map(_string, group)) + "}" for group in unit.sites)
+    return [f"namespace {unit.namespace} {{", "",
+            "namespace ops = easpec::ops;", "namespace gen = easpec::gen;",
+            "using gen::add, gen::sub, gen::mul, gen::div, gen::when;", "",
+            "/// The spec lines of each ?? site a step counts (gen::Fallbacks::hit indexes it).",
+            f"inline const std::vector<std::vector<const char*>> SITES = {{{sites}}};", "",
+            *unit.records, *(line for _, text in unit.definitions for line in text),
+            f"}}  // namespace {unit.namespace}", ""]
+
+
+def _adapter(unit: Unit, code: StepCode, period_arg: str = "period") -> list[str]:
+    """The nanobind entry point of one step: the scheduler's records and context into the step's
+    structs, the step, its outputs and memory writes back as the Python step hands them."""
+    d, ns = code.definition, unit.namespace
+    name = f"{d}__{code.method}"
+    lines = [f"nb::tuple {name}(nb::handle x, nb::handle m, double {period_arg}, nb::handle ctx) {{",
+             f"  using E = {ns}::{d};", "  (void)ctx;", "  E::Inputs xi;", "  E::Memory mi, ni;", "  E::Times t;",
+             f"  t.period = {period_arg};"]
+    if code.uses_now:
+        lines.append("  t.now_us = gen::now_us(ctx);")
+    for slot, ct in code.inputs:
+        lines.append(f"  xi.{slot} = gen::read<{ct}>(x, {_string(slot)});")
+    for slot, ct in code.memory:
+        if slot in code.raw:
+            lines.append(f"  nb::object mo_{slot} = m.attr({_string(slot)});")
+            lines.append(f"  mi.{slot} = gen::cast<{ct}>(mo_{slot});")
+        elif ct == "model":
+            lines.append(f"  mi.{slot} = gen::model(m, {_string(slot)});")
+        else:
+            lines.append(f"  mi.{slot} = gen::read<{ct}>(m, {_string(slot)});")
+    for slot, history in code.times:
+        v = _value_type(unit.field_types[(d, slot)])
+        lines.append(f"  t.{slot} = gen::input_time<{v}>(ctx, {_string(slot)}, {'true' if history else 'false'});")
+    lines += ["  gen::Fallbacks fell_back;", f"  const E::Outputs y = E::{code.method}(xi, mi, ni, t, fell_back);",
+              "  nb::dict out, mem;"]
+    lines += [f"  out[{_string(s)}] = gen::to_python(y.{s});" for s in code.outputs]
+    for s in code.writes:
+        if s in code.raw:
+            lines.append(f"  mem[{_string(s)}] = fell_back.was_kept({_string(s)}) ? mo_{s} : gen::to_python(ni.{s});")
+        else:
+            lines.append(f"  mem[{_string(s)}] = gen::to_python(ni.{s});")
+    lines += ["  return nb::make_tuple(out, mem, fell_back.hit);", "}", ""]
+    return lines
+
+
+def generate_cpp(spec: model.CheckedSpec, agent: model.AgentDef, version: str) -> tuple[str, tuple[Coverage, ...]]:
+    """The C++ translation unit of ``agent``'s covered steps (plain C++ steps and their nanobind
+    adapters: the module spec-run --target cpp loads), and what it covers."""
+    unit = build_unit(spec, agent)
+    return _module(spec, agent, version, unit), unit.coverage
+
+
+def _module(spec: model.CheckedSpec, agent: model.AgentDef, version: str, unit: Unit) -> str:
     said = [f"//   {c.definition}: " + (", ".join(c.steps) or "nothing")
-            + "".join(f"; not {s} ({why})" for s, why in c.missing) for c in coverage]
-    defs = [f'  mod.def("{name}", &{name}, "x"_a, "m"_a, "period"_a, "ctx"_a);' for _, _, name in exported]
+            + "".join(f"; not {s} ({why})" for s, why in c.missing) for c in unit.coverage]
+    exported = [(c.definition, c.method, f"{c.definition}__{c.method}") for c in unit.steps]
+    defs = [f'  mod.def("{name}", &{unit.namespace}::{name}, "x"_a, "m"_a, "period"_a, "ctx"_a);'
+            for _, _, name in exported]
     table = ", ".join(f"nb::make_tuple({_string(d)}, {_string(s)}, {_string(n)})" for d, s, n in exported)
-    site_list = ", ".join("nb::make_tuple(" + ", ".join(map(_string, group)) + ")" for group in sites)
+    site_list = ", ".join("nb::make_tuple(" + ", ".join(map(_string, group)) + ")" for group in unit.sites)
+    adapters = [line for code in unit.steps for line in _adapter(unit, code)]
     return "\n".join([
         f"// {spec.source}, agent {agent.symbol.text()}: its steps in C++ (spec-compile --target cpp, easpec {version}).",
         "// Generated: do not edit. What it covers, by element definition and step:",
         *said,
-        "#include <cstdint>", "#include <optional>", "",
+        "// The steps are plain C++ (structs in, structs out: no Python); the nanobind adapter below them",
+        "// reads the scheduler's records into the structs and hands the results back.",
+        "#include <cstdint>", "#include <memory>", "#include <optional>", "#include <vector>", "",
         "#include <nanobind/nanobind.h>", "#include <nanobind/stl/vector.h>", "",
         '#include "easpec/generated.hpp"', "",
+        "// ---- the steps: plain C++ ----",
+        *steps_text(unit),
+        "// ---- the nanobind adapter ----",
         "namespace nb = nanobind;", "namespace ops = easpec::ops;", "namespace gen = easpec::gen;",
-        "using namespace nb::literals;", "using gen::add, gen::sub, gen::mul, gen::div, gen::when;", "",
-        "namespace {", "", *functions, "}  // namespace", "",
+        "using namespace nb::literals;", "",
+        "namespace easpec::gen {", *unit.records_adapter, "}  // namespace easpec::gen", "",
+        f"namespace {unit.namespace} {{", "namespace {", "", *adapters, "}  // namespace",
+        f"}}  // namespace {unit.namespace}", "",
         f"NB_MODULE({agent.slot}_native, mod) {{",
         *defs,
         f"  mod.attr(\"STEPS\") = nb::make_tuple({table});",
         f"  mod.attr(\"SITES\") = nb::make_tuple({site_list});",
         "  mod.def(\"set_blas\", [](std::uintptr_t dgemm, std::uintptr_t dgemv, std::uintptr_t dsyrk, std::uintptr_t ddot,",
         "                          std::uintptr_t dgesv) {",
-        "    auto& r = ops::blas::routines();",
+        "    auto& r = easpec::ops::blas::routines();",
         "    r.dgemm = reinterpret_cast<decltype(r.dgemm)>(dgemm);",
         "    r.dgemv = reinterpret_cast<decltype(r.dgemv)>(dgemv);",
         "    r.dsyrk = reinterpret_cast<decltype(r.dsyrk)>(dsyrk);",
@@ -423,7 +604,8 @@ def _module(spec: model.CheckedSpec, agent: model.AgentDef, version: str, functi
         "    r.dgesv = reinterpret_cast<decltype(r.dgesv)>(dgesv);",
         "  });",
         "  mod.def(\"set_lapack64\", [](std::uintptr_t dgesv64) {",
-        "    ops::blas::routines().dgesv64 = reinterpret_cast<decltype(ops::blas::routines().dgesv64)>(dgesv64);",
+        "    easpec::ops::blas::routines().dgesv64 =",
+        "        reinterpret_cast<decltype(easpec::ops::blas::routines().dgesv64)>(dgesv64);",
         "  });",
-        "  mod.def(\"reset_blas\", [] { ops::blas::routines() = ops::blas::Routines(); });",
+        "  mod.def(\"reset_blas\", [] { easpec::ops::blas::routines() = easpec::ops::blas::Routines(); });",
         "}", ""])

@@ -294,7 +294,8 @@ def _built(tc: Toolchain, root: Path, target: Path, key: str, source: Path, what
 
 
 #: what a generated step module's object depends on besides its own text
-GENERATED_SOURCES = ("include/easpec/ops.hpp", "include/easpec/model_io.hpp", "include/easpec/generated.hpp")
+GENERATED_SOURCES = ("include/easpec/ops.hpp", "include/easpec/model_io.hpp", "include/easpec/step.hpp",
+                     "include/easpec/generated.hpp")
 
 
 def build_generated(source: Path, module: str, root: Path | None = None) -> Path:

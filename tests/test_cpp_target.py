@@ -128,7 +128,10 @@ def test_it_covers_every_step_but_the_receptors_and_says_so(tmp_path, capsys):
     assert "a_1 r_1_1: nothing in C++; not f_r_c: a virtual receptor: its work is OpenCV's" in err
     text = (tmp_path / "a_1_native.cpp").read_text()
     assert "// spec/a1.spec:145  \\Theta_{d'}" in text  # every line traced to the spec
-    assert "gen::at<std::optional<ops::Pose>>(ctx, \"e_x_1\"" in text  # the step's times from its context
+    assert "gen::at(t.e_x_1, " in text  # the step's times from its Times struct
+    assert "static Outputs step_pb_eol_eih(const Inputs& x, const Memory& m, Memory& n, const Times& t" in text
+    steps = text[text.index("// ---- the steps: plain C++ ----"):text.index("// ---- the nanobind adapter ----")]
+    assert "nb::" not in steps and "ctx" not in steps  # the steps are plain C++: no Python in them
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_1_native.cpp", "a_2_native.cpp"]
 
 
