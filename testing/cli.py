@@ -167,9 +167,9 @@ def _main(argv: list[str] | None) -> int:
     failed = [o for o in outcomes if not o.passed]
     for line in python_only:
         print(f"  {line}")
-    both = sum(o.target == "cpp" for o in outcomes)
+    in_cpp = sum(o.target == "cpp" for o in outcomes)
     print(f"spec-test: {len(outcomes) - len(failed)} passed, {len(failed)} failed in {total:.1f} s"
-          + (f"; {both} runs in Python and C++, {len(outcomes) - both} in Python only" if args.target == "cpp" else ""))
+          + (f"; {in_cpp} runs in Python and C++, {len(outcomes) - in_cpp} in Python only" if args.target == "cpp" else ""))
     if args.report:
         _write_report(Path(args.report), agent, args, outcomes, total, reasons)
     if args.emit:

@@ -67,9 +67,15 @@ class Outcome:
     def passed(self) -> bool:
         return self.violation is None
 
+    @property
+    def target(self) -> str:
+        """"cpp" when the run's C++ twin was checked too (and compared with the Python step), else "python"."""
+        return "python" if self.run.cpp is None else "cpp"
+
 
 def check_run(run: ElementRun, examples: int = 200, seed: int = 0, memory: str = "around") -> Outcome:
-    """Check ``examples`` drawn snapshots of ``run``; a violation is shrunk to a small counterexample."""
+    """Check ``examples`` drawn snapshots of ``run`` (and of its C++ twin, ``run.cpp``, when it has
+    one); a violation is shrunk to a small counterexample."""
     outcome = Outcome(run)
     outcome.invariants = {i.name: 0 for i in applicable(run.definition, run.behaviour)}
     outcome.guards = {f"{t.source} -> {t.target}": 0 for t in run.transitions()}

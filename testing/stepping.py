@@ -4,7 +4,7 @@ buffers and memory at instant i, as the paper says elements can be tested -- ind
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from hypothesis import strategies as st
 
@@ -37,11 +37,14 @@ class StepResult:
 
 @dataclass(frozen=True)
 class ElementRun:
-    """An element of an agent computing under one behaviour ("" : all its functions)."""
+    """An element of an agent computing under one behaviour ("" : all its functions); ``cpp``, when
+    given, the C++ twin of its fused step (``spec-test --target cpp``: easpec.native's step of
+    :attr:`fused`, called as the Python one is), which the checks run too and compare with it."""
 
     agent: AgentDefinition
     instance: ElementInstance
     behaviour: str = ""
+    cpp: Callable[..., Any] | None = field(default=None, compare=False, repr=False)
 
     @property
     def definition(self) -> type[ElementDefinition]:
@@ -113,18 +116,28 @@ class ElementRun:
         """Snapshots to step from: :meth:`input_values` and :meth:`memory_values` together."""
         return st.builds(Snapshot, self.input_values(**bounds), self.memory_values(memory, **bounds))
 
-    def step(self, snapshot: Snapshot, fused: bool = True) -> StepResult:
+    def step(self, snapshot: Snapshot, fused: bool = True, target: str = "python") -> StepResult:
         """One step from ``snapshot``: the fused step when there is one and ``fused``, else the
-        functions one by one (all from the same snapshot, their writes merged)."""
+        functions one by one (all from the same snapshot, their writes merged); ``target="cpp"``:
+        the C++ twin of the fused step (:attr:`cpp`)."""
+        steps: tuple[Callable[..., Any], ...]
+        if target == "cpp":
+            if self.cpp is None:
+                raise ValueError(f"{self.label}: no C++ step (spec-test --target cpp gives the runs it covers one)")
+            steps = (self.cpp,)
+        elif target == "python":
+            names = (self.fused,) if fused and self.fused else self.functions
+            steps = tuple(getattr(self.definition, name) for name in names)
+        else:
+            raise ValueError(f"target must be python or cpp, not {target!r}")
         x, m = Record(snapshot.inputs), Record(snapshot.memory)
         for v in (*snapshot.inputs.values(), *snapshot.memory.values()):
             _generated.freeze(v)  # values in buffers are immutable, as under the scheduler
         fallbacks = _generated.FallbackCounter()
-        names = (self.fused,) if fused and self.fused else self.functions
         outputs: dict = {}
         memory: dict = {}
-        for name in names:
-            out, mem = _generated.call(getattr(self.definition, name), x, m, self.period, fallbacks)
+        for fn in steps:
+            out, mem = _generated.call(fn, x, m, self.period, fallbacks)
             outputs.update(out)
             memory.update(mem)
         return StepResult(outputs, memory, dict(fallbacks))
