@@ -69,6 +69,13 @@ class _Builder:
         name, module = children
         return syntax.LibraryDecl(self._sym(name), module, span)
 
+    def use_decl(self, span, children):
+        path, name, overrides = children
+        return syntax.UseDecl(str(path)[1:-1], self._sym(name), overrides or (), span)
+
+    def use_overrides(self, span, children):
+        return tuple(children)
+
     def dotted_name(self, span, children):
         return tuple(self._sym(t) for t in children)
 
@@ -164,9 +171,9 @@ class _Builder:
         return "control_subsystem"
 
     def like_clause(self, span, children):
-        base, *renamings = children
-        return syntax.LikeClause(self._sym(base), tuple(r for r in renamings if r is not None),
-                              span)
+        names = [self._sym(c) for c in children if isinstance(c, Token)]  # qualifier.qualifier.base
+        renamings = tuple(r for r in children if r is not None and not isinstance(r, Token))
+        return syntax.LikeClause(names[-1], renamings, span, tuple(names[:-1]))
 
     def renaming(self, span, children):
         return syntax.Renaming(self._sym(children[0]), self._sym(children[1]), span)

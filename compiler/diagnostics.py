@@ -42,6 +42,7 @@ CODES: dict[str, ErrorCode] = _registry(
     ErrorCode("syntax", E, "the text does not follow the grammar"),
     ErrorCode("encoding", E, "the file is not valid UTF-8 text"),
     ErrorCode("io", E, "the file cannot be read"),
+    ErrorCode("import", E, "a file named by `use` cannot be read, or has errors of its own"),
     ErrorCode("symbol", E, "an indexed symbol is malformed"),
     ErrorCode("undefined", E, "a name is used but never declared"),
     ErrorCode("duplicate", E, "a name is declared twice"),

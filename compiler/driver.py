@@ -10,6 +10,7 @@ from . import model
 from .check import check_spec
 from .check_agents import check_agents
 from .diagnostics import Diagnostic, DiagnosticSink
+from .imports import Imports
 from .parser import parse_source
 from .source import SourceFile, Span
 
@@ -92,11 +93,13 @@ def _compile_sources(sources: list[SourceFile], generate: bool, sink: Diagnostic
     modules: dict[str, str] = {}
     undecodable = {d.span.file for d in sink.items if d.code == "encoding"}
     agents: dict[str, model.AgentDef] = {}  # module name -> the agent generated as it, across files
+    imports = Imports(sink)  # the files they use (compiler/imports.py): read and checked once
     for src in sources:
         if src.name in undecodable:  # shown with replacement characters, but not parsed: no cascade
             continue
         before = sink.error_count()
-        tree = parse_source(src, sink)
+        parsed = parse_source(src, sink)
+        tree = None if parsed is None else imports.resolve(parsed)
         if tree is None:
             continue
         try:
@@ -125,7 +128,10 @@ def _compile_sources(sources: list[SourceFile], generate: bool, sink: Diagnostic
                 except RecursionError:  # defensive, as above
                     sink.report("limit", Span(cs.source, 1, 1, 1, 2), "the specification is nested too deeply "
                                 "to generate", "name intermediate values; define types and constants directly")
-    return CompileResult({s.name: s for s in sources}, sink.sorted(), tuple(checked), modules)
+    shown = {s.name: s for s in sources}
+    for name, used in imports.sources.items():  # the used files: their lines shown under their diagnostics
+        shown.setdefault(name, used)
+    return CompileResult(shown, sink.sorted(), tuple(checked), modules)
 
 
 def compile_paths(paths: list[Path], generate: bool = True, stdin: bytes | None = None) -> CompileResult:

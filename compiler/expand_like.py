@@ -17,8 +17,10 @@ from .symbols import Symbol
 def expand_like(el: syntax.ElementDecl, like: syntax.LikeClause, declared: dict[str, syntax.ElementDecl],
                 sink: DiagnosticSink) -> syntax.ElementDecl | None:
     """``r_{1,2} like r_{1,1} (R_{1,1} -> R_{1,2}, C -> C_H)``: the base's members, re-indexed,
-    fed by other devices and with frames renamed."""
+    fed by other devices and with frames renamed. ``declared``: the elements of the agent the base
+    is looked up in (this one, or an agent of a used file: ``like paper.c_1``)."""
     base_key = like.base.key()
+    shown = ".".join([q.text for q in like.qualifier] + [base_key])  # as written, qualified
     base = declared.get(base_key)
     if base is None:
         sink.report("undefined", like.base.span, f"{base_key} is not declared in this agent")
@@ -29,12 +31,12 @@ def expand_like(el: syntax.ElementDecl, like: syntax.LikeClause, declared: dict[
         return None
     if base.kind != el.kind:
         sink.report("like", like.base.span,
-                    f"{el.name.text} is a {ElementKind(el.kind).text} but {base_key} is a "
+                    f"{el.name.text} is a {ElementKind(el.kind).text} but {shown} is a "
                     f"{ElementKind(base.kind).text}")
         return None
     old, new = base.name.symbol, el.name.symbol
     if old is None or new is None or len(old.right_sub) != len(new.right_sub):
-        sink.report("like", el.name.span, f"{el.name.text} and {base_key} have different index arity")
+        sink.report("like", el.name.span, f"{el.name.text} and {shown} have different index arity")
         return None
     peer_map: dict[tuple[str, str], str] = {}
     frame_map: dict[str, str] = {}
@@ -48,23 +50,35 @@ def expand_like(el: syntax.ElementDecl, like: syntax.LikeClause, declared: dict[
                 continue
             peer_map[(o.main, o.right_sub[1])] = n.right_sub[1]
         elif _FRAME.fullmatch(r.old.text) and _FRAME.fullmatch(r.new.text):
-            _rename_frame(r, base_key, base_frames, frame_map, sink)
+            _rename_frame(r, shown, base_frames, frame_map, sink)
         else:
             sink.report("like", r.span, f"renaming {r.old.text} -> {r.new.text} must map one element X_{{j,k}} to "
                         "another of the same kind, or one frame to another")
     renamer = _Reindexer(old.right_sub, new.right_sub, peer_map, like.span, frame_map)
     members = []
     overrides = {m.field.key(): m for m in el.members if isinstance(m, syntax.InitDecl)}
+    # what the element declares itself replaces the base's: its period, its device, a buffer of
+    # the same name (another type), its whole memory
     own_period = [m for m in el.members if isinstance(m, syntax.PeriodDecl)]
+    own_device = [m for m in el.members if isinstance(m, syntax.DeviceDecl)]
+    own_buffers = {m.name.key(): m for m in el.members if isinstance(m, syntax.BufferDecl)}
+    own_memory = [m for m in el.members if isinstance(m, syntax.MemoryDecl)]
     for m in el.members:
-        if not isinstance(m, (syntax.InitDecl, syntax.PeriodDecl)):
-            sink.report("like", m.span, f"an element declared `like` {base_key} may only override "
-                        "its period and memory initial values (`init field = value`)")
+        if not isinstance(m, _OVERRIDES):
+            sink.report("like", m.span, f"an element declared `like` {shown} may only override its period, "
+                        "device, buffers' types, memory and memory initial values (`init field = value`)")
     used: set[str] = set()
+    replaced: set[str] = set()
     for m in base.members:
-        if isinstance(m, syntax.PeriodDecl) and own_period:
+        if isinstance(m, syntax.PeriodDecl) and own_period or isinstance(m, syntax.DeviceDecl) and own_device:
             continue
         m = renamer.visit(m)
+        if isinstance(m, syntax.BufferDecl) and m.name.key() in own_buffers:
+            replaced.add(m.name.key())
+            m = own_buffers[m.name.key()]
+        if isinstance(m, syntax.MemoryDecl) and own_memory:
+            replaced.add("memory")
+            m = own_memory[0]
         if isinstance(m, syntax.MemoryDecl):
             fields = []
             for f in m.fields:
@@ -75,10 +89,23 @@ def expand_like(el: syntax.ElementDecl, like: syntax.LikeClause, declared: dict[
             m = dataclasses.replace(m, fields=tuple(fields))
         members.append(m)
     members.extend(own_period)
+    members.extend(own_device)
+    for k, b in own_buffers.items():
+        if k not in replaced:
+            sink.report("like", b.name.span, f"{shown} has no buffer {k} to replace",
+                        "an element declared `like` another may give its buffers other types, not add buffers")
+    for mem in own_memory[:1]:
+        if "memory" not in replaced:
+            sink.report("like", mem.span, f"{shown} has no memory to replace")
+    members.extend(own_memory[1:])  # a second memory: reported as declared twice
     for k, init in overrides.items():
         if k not in used:
-            sink.report("undefined", init.field.span, f"{base_key}'s memory has no field {k}")
+            sink.report("undefined", init.field.span, f"{shown}'s memory has no field {k}")
     return syntax.ElementDecl(el.kind, el.name, None, tuple(members), el.span)
+
+
+#: the members an element declared `like` another may declare itself
+_OVERRIDES = (syntax.InitDecl, syntax.PeriodDecl, syntax.DeviceDecl, syntax.BufferDecl, syntax.MemoryDecl)
 
 
 #: a frame as the grammar writes one in a type (its FRAME terminal; no frame variables here)
@@ -142,8 +169,8 @@ class _Reindexer:
         return dataclasses.replace(s, right_sub=sub)
 
     def visit(self, node):
-        if isinstance(node, Span):
-            return dataclasses.replace(node, via=self.site)
+        if isinstance(node, Span):  # a copy of a copy (from a used file) keeps both sites, innermost first
+            return dataclasses.replace(node, via=_through(node.via, self.site))
         if isinstance(node, syntax.FrameRef) and node.text in self.frames:
             return syntax.FrameRef(self.frames[node.text], self.visit(node.span))
         if isinstance(node, syntax.Sym):
@@ -163,3 +190,8 @@ class _Reindexer:
                     changes[f.name] = nv
             return dataclasses.replace(node, **changes) if changes else node
         return node
+
+
+def _through(via: Span | None, site: Span) -> Span:
+    """The chain of instantiation sites ``via``, then ``site``."""
+    return site if via is None else dataclasses.replace(via, via=_through(via.via, site))

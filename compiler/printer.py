@@ -33,6 +33,11 @@ def _item(item) -> list[str]:
         return [f"operation {_sym(item.name)}({params}) -> {print_type(item.result)} = "
                 f"{_sym(item.library)}.{_sym(item.function)}"
                 + (f' unchecked "{item.unchecked}"' if item.unchecked is not None else "")]
+    if isinstance(item, syntax.UseDecl):
+        head = f'use "{item.path}" as {_sym(item.name)}'
+        if not item.overrides:
+            return [head]
+        return [head + " {"] + ["  " + line for o in item.overrides for line in _item(o)] + ["}"]
     if isinstance(item, syntax.AgentDecl):
         lines = [f"agent {_sym(item.name)} {{"]
         for el in item.elements:
@@ -45,7 +50,7 @@ def _item(item) -> list[str]:
 def _element(el: syntax.ElementDecl) -> list[str]:
     head = f"{ElementKind(el.kind).text} {_sym(el.name)}"
     if el.like is not None:
-        head += f" like {_sym(el.like.base)}"
+        head += f" like {''.join(_sym(q) + '.' for q in el.like.qualifier)}{_sym(el.like.base)}"
         if el.like.renamings:
             head += " (" + ", ".join(f"{_sym(r.old)} -> {_sym(r.new)}" for r in el.like.renamings) + ")"
     lines = [head + " {"]

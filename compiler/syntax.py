@@ -439,6 +439,8 @@ class LikeClause:
     base: Sym
     renamings: tuple[Renaming, ...]
     span: Span = _span()
+    #: ``like paper.c_1``: the name of a used file, then (if it has several agents) the agent
+    qualifier: tuple[Sym, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -457,7 +459,18 @@ class AgentDecl:
     span: Span = _span()
 
 
-Item = Union[LibraryDecl, TypeDecl, ConstantDecl, OperationDecl, AgentDecl]
+@dataclass(frozen=True)
+class UseDecl:
+    """``use "../spec/a1.spec" as paper { ... }``: another spec file's declarations in scope, its
+    elements bases of ``like paper.c_1``; ``overrides`` replace its declarations of those names."""
+
+    path: str
+    name: Sym
+    overrides: tuple[Union[LibraryDecl, TypeDecl, ConstantDecl, OperationDecl], ...] = ()
+    span: Span = _span()
+
+
+Item = Union[LibraryDecl, TypeDecl, ConstantDecl, OperationDecl, AgentDecl, UseDecl]
 
 
 @dataclass(frozen=True)

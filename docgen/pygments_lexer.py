@@ -51,9 +51,9 @@ FRAME = r"(?:a_(?:\{[0-9]+\}|[0-9]+)\.)?[A-Za-z0-9]+(?:_(?:\{[^{}\n]*\}|[A-Za-z0
 NUMBER = r"[0-9]+(?:\.[0-9]+)?(?:[eE][+-]?[0-9]+)?"
 
 # ---- the grammar's keywords, by what they do ---------------------------------------------------
-DECLARATIONS = ("library", "type", "constant", "operation", "agent", "function", "memory", "behaviour",
+DECLARATIONS = ("use", "library", "type", "constant", "operation", "agent", "function", "memory", "behaviour",
                 "invariant", "task", "virtual", "effector", "receptor", "control", "subsystem")
-MODIFIERS = ("input", "output", "phase", "device", "init", "like", "unchecked", "within", "history")
+MODIFIERS = ("as", "input", "output", "phase", "device", "init", "like", "unchecked", "within", "history")
 TASK_WORDS = ("initial", "final", "on", "when")
 OPERATOR_WORDS = ("and", "or", "not", "is", "if", "then", "else")
 CONSTANTS = ("none", "true", "false")

@@ -151,6 +151,10 @@ class _Builder:
         if isinstance(item, syntax.AgentDecl):
             self.roots.append(self._declare_agent(item))
             return
+        if isinstance(item, syntax.UseDecl):  # the used file is indexed when opened; its replacements here
+            for declaration in item.overrides:
+                self._declare_item(declaration)
+            return
         kind, label = {
             syntax.LibraryDecl: ("library", "library"), syntax.TypeDecl: ("type", "type"),
             syntax.ConstantDecl: ("constant", "constant"), syntax.OperationDecl: ("operation", "operation"),
@@ -268,7 +272,7 @@ class _Builder:
 
     def _link_base(self, scope: _ElementScope) -> None:
         like = scope.decl.like
-        if like is None:
+        if like is None or like.qualifier:  # a base in a used file: not in this document
             return
         scope.base = next((s for s in self.elements if s.decl.name == like.base and s is not scope), None)
 
@@ -280,7 +284,10 @@ class _Builder:
 
     def _resolve_item(self, item: syntax.Item) -> None:
         top = _Context()
-        if isinstance(item, syntax.TypeDecl):
+        if isinstance(item, syntax.UseDecl):
+            for declaration in item.overrides:
+                self._resolve_item(declaration)
+        elif isinstance(item, syntax.TypeDecl):
             self._type(item.type)
         elif isinstance(item, syntax.ConstantDecl):
             self._type(item.type)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from easpec.compiler.diagnostics import CODES, Severity
@@ -42,16 +42,18 @@ class Expected:
     column: int | None = None
     substring: str | None = None
     written: tuple[int, str] = field(default=(0, ""), compare=False)  # (line it is written on, its text)
+    file: str = ""  # a file the case uses (`use`), where the marker is written; "" the case itself
 
     def matches(self, d: Reported) -> bool:
-        return ((d.line, d.severity, d.code) == (self.line, self.severity, self.code)
+        return ((d.file, d.line, d.severity, d.code) == (self.file, self.line, self.severity, self.code)
                 and self.column in (None, d.column)
                 and (self.substring is None or self.substring in d.message))
 
     def __str__(self) -> str:
         col = f":{self.column}" if self.column is not None else ""
         sub = f" {self.substring!r}" if self.substring else ""
-        return f"line {self.line}{col}: {self.severity.value} [{self.code}]{sub}"
+        where = f"{self.file}:" if self.file else "line "
+        return f"{where}{self.line}{col}: {self.severity.value} [{self.code}]{sub}"
 
 
 @dataclass(frozen=True)
@@ -64,9 +66,11 @@ class Reported:
     code: str
     message: str
     in_prelude: bool = False
+    file: str = ""  # a file the case uses, for a diagnostic in it; "" the case itself
 
     def __str__(self) -> str:
-        where = f"prelude line {self.line}" if self.in_prelude else f"line {self.line}"
+        where = f"prelude line {self.line}" if self.in_prelude else f"{self.file}:{self.line}" if self.file \
+            else f"line {self.line}"
         return f"{where}:{self.column}: {self.severity.value} [{self.code}] {self.message}"
 
 
@@ -175,11 +179,27 @@ def compile_case(case: Case, prelude: str, generate: bool = True) -> tuple[Compi
         _, diagnostics = timing_of(result)
         result = CompileResult(result.sources, diagnostics, result.checked, result.modules)
     reported = []
+    own = case.path.relative_to(CASES_DIR.parent.parent).as_posix() if case.file_based else f"{case.name}.spec"
     for d in result.diagnostics:
+        if d.span.file != own:  # in a file the case uses: at that file's line
+            reported.append(Reported(d.span.line, d.span.column, d.severity, d.code, d.message, file=d.span.file))
+            continue
         in_prelude = d.span.line <= prelude_lines
         reported.append(Reported(d.span.line if in_prelude else d.span.line + offset, d.span.column,
                                  d.severity, d.code, d.message, in_prelude))
     return result, reported
+
+
+def expected_of(case: Case, result: CompileResult) -> tuple[Expected, ...]:
+    """The case's markers and those of the files it uses (``use``), which every case that uses
+    such a file expects: a file with markers is used by one case."""
+    own = case.path.relative_to(CASES_DIR.parent.parent).as_posix() if case.file_based else f"{case.name}.spec"
+    used = []
+    for name, source in result.sources.items():
+        if name != own:
+            marks, _ = parse_markers(source.text.split("\n"), 1)
+            used += [replace(e, file=name) for e in marks]
+    return case.expected + tuple(used)
 
 
 def compare(expected: Iterable[Expected], reported: Iterable[Reported]) -> tuple[list[Expected], list[Reported]]:
@@ -207,7 +227,8 @@ def failure_message(case: Case, expected: Iterable[Expected], reported: Iterable
     if unexpected:
         out += ["unexpected:"] + [f"  {d}" for d in unexpected]
     lines = case.text.split("\n")
-    shown = sorted({e.line for e in missing} | {d.line for d in unexpected if not d.in_prelude})
+    shown = sorted({e.line for e in missing if not e.file}
+                   | {d.line for d in unexpected if not d.in_prelude and not d.file})
     out += [f"{n:5} | {lines[n - case.first_line]}" for n in shown if 0 <= n - case.first_line < len(lines)]
     return "\n".join(out)
 
@@ -216,7 +237,7 @@ def rewrite_markers(case: Case, missing: list[Expected], unexpected: list[Report
     """``--update-golden`` for a case of a ``.test`` file: drop the markers that did not match and
     mark what was reported instead, on its own line; matched markers stay as written. No line is
     added or removed, so the other cases of the file keep their lines. Review the diff."""
-    if case.file_based or any(d.in_prelude for d in unexpected):
+    if case.file_based or any(d.in_prelude or d.file for d in unexpected) or any(e.file for e in missing):
         raise CaseFormatError(f"{case.location}: cannot be rewritten (a file-based case, or a report "
                               "in the prelude): edit it by hand")
     lines = case.path.read_text(encoding="utf-8").split("\n")

@@ -21,6 +21,7 @@ from casefile import (
     all_cases,
     compare,
     compile_case,
+    expected_of,
     failure_message,
     load_test_file,
     parse_markers,
@@ -57,12 +58,13 @@ def _param(case: Case):
 @pytest.mark.parametrize("case", [_param(c) for c in CASES])
 def test_case(case: Case, in_root, update_golden):
     result, reported = compile_case(case, PRELUDE)
-    missing, unexpected = compare(case.expected, reported)
+    expected = expected_of(case, result)  # with the markers of the files it uses
+    missing, unexpected = compare(expected, reported)
     if update_golden and (missing or unexpected) and not case.xfail:
         rewrite_markers(case, missing, unexpected)
         return
-    assert not missing and not unexpected, failure_message(case, case.expected, reported, missing, unexpected)
-    assert result.ok == all(e.severity is Severity.WARNING for e in case.expected)
+    assert not missing and not unexpected, failure_message(case, expected, reported, missing, unexpected)
+    assert result.ok == all(e.severity is Severity.WARNING for e in expected)
     for d in result.diagnostics:  # every diagnostic points into the text it is about
         assert d.span.line >= 1 and d.span.column >= 1, d
         if case.file_based:
@@ -73,7 +75,8 @@ def test_the_cases_are_all_there():
     names = [c.name for c in CASES]
     assert len(names) == len(set(names)), sorted(n for n in names if names.count(n) > 1)
     assert len(CASES) >= 140, "the corpus of tests/bad_specs/ had 143 cases"
-    assert all(c.file_based or c.prelude or c.expected for c in CASES)
+    # a no-prelude case with no marker of its own uses files (`use`) that hold its markers, or none
+    assert all(c.file_based or c.prelude or c.expected or re.search(r"^use ", c.text, re.M) for c in CASES)
     assert {c.path.name for c in CASES if not c.file_based} >= {"parse.test", "check-frames.test"}
 
 
@@ -189,7 +192,7 @@ def test_messages_quote_spec_text_without_control_characters(separator: str):
 
 
 def test_cli_on_the_whole_folder(in_root, capsys):
-    files = sorted(FILES_DIR.glob("*.spec"))
+    files = sorted(FILES_DIR.rglob("*.spec"))  # the folders of files that cases use, too
     status = main(["--check", "--diagnostics-format", "json", FILES_DIR.relative_to(ROOT).as_posix()])
     out, _ = capsys.readouterr()
     assert status == 1

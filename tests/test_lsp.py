@@ -206,3 +206,24 @@ async def test_completion_offers_operations_and_memory_fields(client: LanguageCl
     assert isinstance(fields, types.CompletionList)
     assert {"hsv_low", "min_area", "plane"} <= {i.label for i in fields.items}
     assert "pose" not in {i.label for i in fields.items}
+
+
+USING = """use "../../tests/cases/files/imports/arm.spec" as arm
+agent a_1 {
+  real effector E_1 like arm.E_1 {}
+  virtual effector e_{1,1} like arm.e_{1,1} {}
+  control subsystem c_1 like arm.c_1 {
+    init target = pose(0.6, 0.0, 0.5, 3.14159265, 0.0, 0.0)
+  }
+}
+"""
+
+
+async def test_a_document_that_uses_another_file_is_checked_with_it(client: LanguageClient):
+    """`use` is resolved from the document's own folder; an error of an element copied from the used
+    file is shown at this document's line."""
+    _, found = await _open(client, "using.spec", USING)
+    assert found == [], found
+    wrong = USING.replace("init target = pose(0.6, 0.0, 0.5, 3.14159265, 0.0, 0.0)", "init target = 1")
+    _, found = await _open(client, "using-wrong.spec", wrong)
+    assert [(d.code, d.range.start.line) for d in found] == [("type", _line_of(wrong, "init target = 1"))], found
