@@ -38,6 +38,11 @@ class Scope:
     in_function: bool = False
     #: an invariant's expression: it also reads the outputs and memory the step wrote, at ^{i+1}
     step_after: bool = False
+    #: a function body: the function (its slot), which may read at ^{i+1} what a function of its
+    #: index declared before it writes (FunctionChecker.written_value)
+    function: str | None = None
+    #: the type of the value each output and memory field of the function is written (its writes')
+    write_types: dict[tuple[str, str], ty.Ty] = field(default_factory=dict)
 
     @property
     def owner(self) -> Element:
@@ -55,8 +60,9 @@ class _MemoryValue:
     """Marker IR for ``^e e_{1,1}^i`` (``next``: ``^e e_{1,1}^{i+1}``, in an invariant) before its
     ``.field``."""
 
-    def __init__(self, next: bool = False) -> None:
+    def __init__(self, next: bool = False, written: str = "") -> None:
         self.next = next
+        self.written = written  # ^c c_1^{i+1} in a function (the memory's name): a field another writes
 
 
 class ExpressionChecker:
@@ -292,6 +298,8 @@ class ExpressionChecker:
                         self.sink.report("instant", e.span, f"output buffer {key} has a value at instant i+1 only: "
                                          "an invariant reads what the step wrote", f"write {key}^{{i+1}}")
                     return model.Ref("output", self.chk.buffer_slots[key], span=e.span), el.buffer_types[key]
+                if b.direction == "output" and scope.function is not None and e.instant == "i+1":
+                    return self.chk.written_value(("output", self.chk.buffer_slots[key]), f"{key}^{{i+1}}", e.span, scope)
                 if b.direction == "output":
                     self.sink.report("read-output", e.span, f"{key} is an output buffer: functions do not read it",
                                      "read the element's input buffers (left subscript x) and memory")
@@ -301,6 +309,8 @@ class ExpressionChecker:
             if el.memory is not None and key == el.memory.name.key():
                 if scope.step_after and e.instant == "i+1":
                     return _MemoryValue(next=True), ty.Unknown()
+                if scope.function is not None and e.instant == "i+1":
+                    return _MemoryValue(written=key), ty.Unknown()
                 self._check_read_instant(e, key)
                 return _MemoryValue(), ty.Unknown()
             other = self.chk.foreign(key, el)
@@ -346,6 +356,8 @@ class ExpressionChecker:
                                  f"fields: {', '.join(self.chk.memory_fields) or 'none'}")
                 return model.Lit("None", span=e.span), ty.Unknown()
             scope.memory_reads.add(fk)
+            if obj.written:
+                return self.chk.written_value(("memory", entry[1]), f"{obj.written}^{{i+1}}.{fk}", e.span, scope)
             return model.Ref("next_memory" if obj.next else "memory", entry[1], span=e.span), entry[0]
         inner, opt = ty.strip_optional(scope.unifier.apply(t))
         if isinstance(inner, ty.Unknown):

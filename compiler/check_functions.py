@@ -56,6 +56,11 @@ class FunctionChecker:
         # the element being checked: its buffers' slots and its memory fields (type, slot, span)
         self.buffer_slots: dict[str, str] = {}
         self.memory_fields: dict[str, tuple[ty.Ty, str, Span]] = {}
+        # the values of instant i+1 the functions of the element checked so far write, and which of
+        # them each function reads (``^e_y c_{1,1}^{i+1}`` in ^{c,c}f_{1,3}: written_value)
+        self._written: dict[tuple[str, str, str], _Written] = {}  # (kind, slot, index m) -> it
+        self._reads_written: dict[str, dict[str, str]] = {}  # function slot -> writer slot -> what
+        self._function_index: dict[str, str] = {}  # function slot -> its index m ("" for none)
         self.exprs = ExpressionChecker(self)
 
     # ---- entry ----
@@ -179,6 +184,7 @@ class FunctionChecker:
         fn_seen: dict[str, Span] = {}
         base_functions = {function_slot(fn, base): fn for fn in base.functions if fn.name.symbol}
         memory_reads: set[str] = set()
+        self._written, self._reads_written, self._function_index = {}, {}, {}
         for fn in el.functions:
             if not self._function_symbol(fn, el):
                 continue
@@ -255,12 +261,21 @@ class FunctionChecker:
 
     def _function(self, f: syntax.FunctionDecl, el: Element) -> tuple[model.FunctionDef, set[str]]:
         s = f.name.checked
-        scope = Scope(el, ty.Unifier(), destination=s.left_sup[1], in_function=True)
+        slot = function_slot(f, el)
+        self._function_index[slot] = _index_of(s, el)
+        self._reads_written[slot] = {}
+        scope = Scope(el, ty.Unifier(), destination=s.left_sup[1], in_function=True, function=slot)
         statements = []
         for st in f.body:
             out = self._statement(st, scope)
             if out is not None:
                 statements.append(out)
+        index = self._function_index[slot] if el.letter == "c" else ""  # the functions that run together
+        for done in statements:  # what it writes, as functions of instant i: for those declared after it
+            if done.kind != "local":
+                self._written.setdefault((done.kind, done.slot, index), _Written(
+                    model.inlined(statements, done.value), scope.write_types.get((done.kind, done.slot), done.type),
+                    slot))
         for name, loc in scope.locals.items():
             if not loc.used:
                 self.sink.report("unused-value", loc.span, f"value {name} is computed but never used",
@@ -318,9 +333,21 @@ class FunctionChecker:
                     where = f"behaviour {name}" if name else f"{el.symbol}"
                     self.sink.report("not-written", span, f"output buffer {out.symbol} is written by no function "
                                      f"of {where}", "every output buffer must be produced at each step")
+            self._check_values_read(name, span, members)
             if name:
                 result.append(model.BehaviourDef(name, tuple(fd.slot for fd in members), span))
         return tuple(result)
+
+    def _check_values_read(self, name: str, span: Span, members: list[model.FunctionDef]) -> None:
+        """A function that reads what another writes for i+1 runs with it: else the value it reads
+        would be one the behaviour never writes."""
+        slots = {fd.slot: fd for fd in members}
+        for fd in members:
+            for writer, what in self._reads_written.get(fd.slot, {}).items():
+                if writer not in slots:
+                    self.sink.report("behaviour", span, f"behaviour {name} runs {fd.symbol}, which reads "
+                                     f"{what}, but not the function that writes it",
+                                     "list the writer in the behaviour too")
 
     # ---- statements ----
     def _statement(self, st: syntax.Statement, scope: Scope) -> model.StatementDef | None:
@@ -355,6 +382,8 @@ class FunctionChecker:
             declared = el.buffer_types[key]
             self.exprs.expect(t, declared, scope, st.value.span, f"output buffer {key}")
             slot = self.buffer_slots[key]
+            written = scope.unifier.apply(t)  # the value's own type: a reader at i+1 gets it (unknown
+            scope.write_types[("output", slot)] = ty.Unknown() if _unresolved(written) else written  # after an error)
             self._record_write(scope, ("output", slot), tgt.sym.span, key)
             return model.StatementDef("output", slot, ir, declared, tgt.sym.text, st.span)
         other = self.foreign(key, el)
@@ -407,6 +436,24 @@ class FunctionChecker:
         self._record_write(scope, ("memory", slot), tgt.field.span, f"{key}.{fk}")
         return model.StatementDef("memory", slot, ir, declared, f"{tgt.sym.text}.{tgt.field.text}", st.span)
 
+    def written_value(self, write: tuple[str, str], shown: str, span: Span, scope: Scope) -> tuple[model.IR, ty.Ty]:
+        """``shown`` (``^e_y c_{1,1}^{i+1}``) read in a function: the value a function of the same
+        index, declared before it, writes for i+1 — a name for that value, computed once in the
+        fused step (its expression, of the snapshot at instant i, is the reader's too: each step
+        stays a function of instant i, and the reader's own step computes it when run alone)."""
+        reader = scope.function or ""
+        index = self._function_index.get(reader, "") if scope.owner.letter == "c" else ""
+        found = self._written.get((*write, index))
+        if found is None:
+            of = f" of index {index}" if index else ""
+            self.sink.report("instant", span, f"{shown} is read in the step that computes it, and no function{of} "
+                             "declared before this one writes it",
+                             "a function reads a value of instant i+1 only when a function of its index declared "
+                             "before it writes it (it is then that value); otherwise read it at ^i")
+            return model.Lit("None", span=span), ty.Unknown()
+        self._reads_written.setdefault(reader, {})[found.function] = shown
+        return model.Written(found.value, found.function, span=span), found.type
+
     def _record_write(self, scope: Scope, w: tuple[str, str], span: Span, name: str) -> None:
         if w in scope.writes:
             self.sink.report("multiple-writers", span, f"{name} is written twice in one function",
@@ -423,6 +470,27 @@ class FunctionChecker:
                 for name in names:
                     owners.setdefault(name, []).append(other)
         return next((str(other.symbol) for other in owners.get(key, ()) if other is not el), None)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Written:
+    """An output or memory field a function writes for i+1: the value (of instant i alone), its
+    type, and the function's slot."""
+
+    value: model.IR
+    type: ty.Ty
+    function: str
+
+
+def _index_of(s: Symbol, el: Element) -> str:
+    """The index m of a function: a control subsystem's behaviours group the functions of one."""
+    rest = s.right_sub[1:] if el.letter == "c" else s.right_sub[len(el.indices):]
+    return rest[0] if rest else ""
+
+
+def _unresolved(t: ty.Ty) -> bool:
+    """An erroneous value's type, or one with a frame no unification fixed: not one to hand on."""
+    return "Unknown(" in repr(t) or any(isinstance(f, ty.FrameVar) for f in ty.frames_of(t))
 
 
 def _transmissions(agent, elements: list[model.ElementDef]) -> tuple[model.TransmissionDef, ...]:

@@ -112,7 +112,7 @@ def emit_expr(ir: model.IR, in_step: bool = True, nested: bool = False, ctx: str
         return _unless_none((ir.obj,), read, nested, in_step, ctx) if ir.lifted else read
     if isinstance(ir, model.Coalesce):
         value, default = _name_of(ir.value, in_step, ctx), emit_expr(ir.default, in_step, nested=True, ctx=ctx)
-        if in_step:
+        if in_step and ir.counted:
             sites = tuple(f"{_text(s.file)}:{s.line}" for s in (ir.span, *ir.also))
             default = f"{ctx}.fell_back({sites[0] if len(sites) == 1 else sites!r}, {default})"
         if isinstance(ir.value, model.Lit):  # known now: `none ?? b` is b, `1 ?? b` is 1

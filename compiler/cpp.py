@@ -96,12 +96,12 @@ class Records:
         if name is not None:
             return name
         for field, _ in t.fields:
-            if not field.isidentifier() or not field.isascii() or field in _CPP_WORDS:
+            if not field.isidentifier() or not field.isascii() or field in CPP_WORDS:
                 raise Unsupported(f"the record field name {field}")
         members = [(field, cpp_type(ft, self)) for field, ft in t.fields]
         name = self.structs[key] = f"rec_{len(self.structs) + 1}"
-        reads = ", ".join(f"gen::field<{ct}>(h, {_string(f)})" for f, ct in members)
-        writes = ", ".join(f"nb::arg({_string(f)}) = gen::to_python(v.{f})" for f, _ in members)
+        reads = ", ".join(f"gen::field<{ct}>(h, {string_literal(f)})" for f, ct in members)
+        writes = ", ".join(f"nb::arg({string_literal(f)}) = gen::to_python(v.{f})" for f, _ in members)
         moving = {f for f, _ in members} == {"position", "velocity"}
         self.text += [f"struct {name} {{  // record {{ {', '.join(f for f, _ in t.fields)} }}",
                       *(f"  {ct} {f};" for f, ct in members),
@@ -116,7 +116,7 @@ class Records:
         return name
 
 
-_CPP_WORDS = frozenset({"auto", "bool", "break", "case", "char", "class", "const", "default", "delete", "do",
+CPP_WORDS = frozenset({"auto", "bool", "break", "case", "char", "class", "const", "default", "delete", "do",
                         "double", "else", "enum", "float", "for", "if", "int", "long", "new", "operator",
                         "private", "public", "return", "short", "signed", "sizeof", "static", "struct", "switch",
                         "template", "this", "throw", "try", "typedef", "union", "unsigned", "using", "virtual",
@@ -150,11 +150,12 @@ def cpp_type(t: ty.Ty, records: Records | None = None) -> str:
     raise Unsupported(f"values of type {t}")
 
 
-def _site(span: Span) -> str:
+def site_text(span: Span) -> str:
+    """``FILE:LINE`` of a span: the ``// spec/FILE:LINE`` comments and the ``??`` sites."""
     return f"{span.file}:{span.line}"
 
 
-def _string(text: str) -> str:
+def string_literal(text: str) -> str:
     """A C++ string literal of ``text`` (slots and spec lines: never code)."""
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
@@ -238,8 +239,9 @@ class _StepWriter:
 
     def _coalesce(self, ir: model.Coalesce) -> str:
         default = self.expr(ir.default)
-        self.sites.append(tuple(_site(s) for s in (ir.span, *ir.also)))
-        counted = f"(fell_back({len(self.sites) - 1}), {default})"
+        if ir.counted:
+            self.sites.append(tuple(site_text(s) for s in (ir.span, *ir.also)))
+        counted = f"(fell_back({len(self.sites) - 1}), {default})" if ir.counted else default
         if isinstance(ir.value, model.Lit):  # known now: `none ?? b` is b, `1 ?? b` is 1
             return counted if ir.value.python == "None" else self._literal(ir.value)
         value = self.expr(ir.value)
@@ -247,7 +249,7 @@ class _StepWriter:
 
     def _field(self, ir: model.Field) -> str:
         obj = self.expr(ir.obj)
-        if not ir.name.isidentifier() or ir.name in _CPP_WORDS:
+        if not ir.name.isidentifier() or ir.name in CPP_WORDS:
             raise Unsupported(f"the record field {ir.name}")
         if ir.lifted:
             return f"when({obj}.has_value(), [&] {{ return {obj}->{ir.name}; }})"
@@ -331,7 +333,7 @@ class _StepWriter:
         lines = []
         for temp in self.step.temps:
             what = f"  {temp.symbol}" if temp.symbol else ""
-            lines.append(f"  const auto l_{temp.slot} = {self.expr(temp.value)};  // {_site(temp.span)}{what}")
+            lines.append(f"  const auto l_{temp.slot} = {self.expr(temp.value)};  // {site_text(temp.span)}{what}")
         outputs = {b.slot: b for b in self.el.outputs}
         for w in self.step.writes:
             if w.kind == "output":
@@ -342,12 +344,12 @@ class _StepWriter:
                 self.writes_memory.append(w.slot)
             value = self.expr(w.value)
             lines.append(f"  {target}.{w.slot} = gen::as<{self.field_type(t)}>({value});  "
-                         f"// {_site(w.span)}  {w.symbol}")
+                         f"// {site_text(w.span)}  {w.symbol}")
             through = self._passthrough(w.value) if w.kind == "memory" else None
             if through is not None:
                 tested, slot = through
                 self.raw_memory.add(slot)
-                lines.append(f"  if (!{tested}.has_value()) fell_back.keep({_string(slot)});  // {slot} as it was")
+                lines.append(f"  if (!{tested}.has_value()) fell_back.keep({string_literal(slot)});  // {slot} as it was")
         return lines
 
     def field_type(self, t: ty.Ty) -> str:
@@ -363,11 +365,11 @@ class _StepWriter:
             lines.append("  const double now = gen::seconds(t.now_us);")
         for slot in self.read_inputs:
             b = self.inputs[slot]
-            lines.append(f"  const auto& x_{slot} = x.{slot};  // {_site(b.span)}  {b.symbol.text()}")
+            lines.append(f"  const auto& x_{slot} = x.{slot};  // {site_text(b.span)}  {b.symbol.text()}")
         for slot, t in self.read_memory.items():
             field = self.memory[slot]
             read = f"auto& m_{slot} = *m.{slot};" if t == "model" else f"const auto& m_{slot} = m.{slot};"
-            lines.append(f"  {read}  // {_site(field.span)}  {field.name}")
+            lines.append(f"  {read}  // {site_text(field.span)}  {field.name}")
         return lines
 
 
@@ -420,7 +422,7 @@ def _definition_struct(el: model.ElementDef, records: Records, members: list[lis
     """The struct of an element definition: its Inputs, Outputs, Memory and Times (fields named
     by slot, typed by cpp_type, each with its spec line and symbol), then its steps (members)."""
     w = _StepWriter(el, Step("", (), (), ()), {}, [], records)  # (for the types)
-    lines = [f"/// {el.symbol.text()} ({el.kind.value}, {_site(el.span)}): its buffers, memory and steps",
+    lines = [f"/// {el.symbol.text()} ({el.kind.value}, {site_text(el.span)}): its buffers, memory and steps",
              f"struct {el.definition} {{"]
 
     def block(name: str, what: str, fields: list[tuple[str, str, str]]) -> None:
@@ -431,15 +433,15 @@ def _definition_struct(el: model.ElementDef, records: Records, members: list[lis
     def typed(t: ty.Ty, slot: str) -> str:
         return w.field_type(t)
 
-    inputs = [(b.slot, typed(b.type, b.slot), f"{_site(b.span)}  {b.symbol.text()}") for b in el.inputs]
-    outputs = [(b.slot, typed(b.type, b.slot), f"{_site(b.span)}  {b.symbol.text()}") for b in el.outputs]
-    memory = [(f.slot, w.field_type(f.type), f"{_site(f.span)}  {f.name}") for f in el.memory]
+    inputs = [(b.slot, typed(b.type, b.slot), f"{site_text(b.span)}  {b.symbol.text()}") for b in el.inputs]
+    outputs = [(b.slot, typed(b.type, b.slot), f"{site_text(b.span)}  {b.symbol.text()}") for b in el.outputs]
+    memory = [(f.slot, w.field_type(f.type), f"{site_text(f.span)}  {f.name}") for f in el.memory]
     for slot, ct, _ in (*inputs, *outputs, *memory):
         field_types[(el.definition, slot)] = ct
     block("Inputs", "the input buffers at instant i (an optional one may be none)", inputs)
     block("Outputs", "the output buffers for i+1 (a step writes those its functions write)", outputs)
     block("Memory", "the memory at i (m), for i+1 (n)", memory)
-    times = [(b.slot, f"gen::InputTime<{_value_type(typed(b.type, b.slot))}>", f"{_site(b.span)}  {b.symbol.text()}")
+    times = [(b.slot, f"gen::InputTime<{value_type(typed(b.type, b.slot))}>", f"{site_text(b.span)}  {b.symbol.text()}")
              for b in el.inputs]
     lines.append("  struct Times {  // the step's period (s), its instant (us), what is known of each input's value")
     lines.append("    double period = 0;")
@@ -452,7 +454,7 @@ def _definition_struct(el: model.ElementDef, records: Records, members: list[lis
     return lines
 
 
-def _value_type(ct: str) -> str:
+def value_type(ct: str) -> str:
     """The C++ type behind an optional one (``T`` of ``std::optional<T>``)."""
     return ct[len("std::optional<"):-1] if ct.startswith("std::optional<") and ct.endswith(">") else ct
 
@@ -512,7 +514,7 @@ def build_unit(spec: model.CheckedSpec, agent: model.AgentDef) -> Unit:
 def steps_text(unit: Unit) -> list[str]:
     """The plain C++ of a unit: its records and element definitions with their steps, in the
     agent's namespace, and its ?? sites (SITES)."""
-    sites = ", ".join("{" + ", ".join(map(_string, group)) + "}" for group in unit.sites)
+    sites = ", ".join("{" + ", ".join(map(string_literal, group)) + "}" for group in unit.sites)
     return [f"namespace {unit.namespace} {{", "",
             "namespace ops = easpec::ops;", "namespace gen = easpec::gen;",
             "using gen::add, gen::sub, gen::mul, gen::div, gen::when;", "",
@@ -533,26 +535,26 @@ def _adapter(unit: Unit, code: StepCode, period_arg: str = "period") -> list[str
     if code.uses_now:
         lines.append("  t.now_us = gen::now_us(ctx);")
     for slot, ct in code.inputs:
-        lines.append(f"  xi.{slot} = gen::read<{ct}>(x, {_string(slot)});")
+        lines.append(f"  xi.{slot} = gen::read<{ct}>(x, {string_literal(slot)});")
     for slot, ct in code.memory:
         if slot in code.raw:
-            lines.append(f"  nb::object mo_{slot} = m.attr({_string(slot)});")
+            lines.append(f"  nb::object mo_{slot} = m.attr({string_literal(slot)});")
             lines.append(f"  mi.{slot} = gen::cast<{ct}>(mo_{slot});")
         elif ct == "model":
-            lines.append(f"  mi.{slot} = gen::model(m, {_string(slot)});")
+            lines.append(f"  mi.{slot} = gen::model(m, {string_literal(slot)});")
         else:
-            lines.append(f"  mi.{slot} = gen::read<{ct}>(m, {_string(slot)});")
+            lines.append(f"  mi.{slot} = gen::read<{ct}>(m, {string_literal(slot)});")
     for slot, history in code.times:
-        v = _value_type(unit.field_types[(d, slot)])
-        lines.append(f"  t.{slot} = gen::input_time<{v}>(ctx, {_string(slot)}, {'true' if history else 'false'});")
+        v = value_type(unit.field_types[(d, slot)])
+        lines.append(f"  t.{slot} = gen::input_time<{v}>(ctx, {string_literal(slot)}, {'true' if history else 'false'});")
     lines += ["  gen::Fallbacks fell_back;", f"  const E::Outputs y = E::{code.method}(xi, mi, ni, t, fell_back);",
               "  nb::dict out, mem;"]
-    lines += [f"  out[{_string(s)}] = gen::to_python(y.{s});" for s in code.outputs]
+    lines += [f"  out[{string_literal(s)}] = gen::to_python(y.{s});" for s in code.outputs]
     for s in code.writes:
         if s in code.raw:
-            lines.append(f"  mem[{_string(s)}] = fell_back.was_kept({_string(s)}) ? mo_{s} : gen::to_python(ni.{s});")
+            lines.append(f"  mem[{string_literal(s)}] = fell_back.was_kept({string_literal(s)}) ? mo_{s} : gen::to_python(ni.{s});")
         else:
-            lines.append(f"  mem[{_string(s)}] = gen::to_python(ni.{s});")
+            lines.append(f"  mem[{string_literal(s)}] = gen::to_python(ni.{s});")
     lines += ["  return nb::make_tuple(out, mem, fell_back.hit);", "}", ""]
     return lines
 
@@ -570,8 +572,8 @@ def _module(spec: model.CheckedSpec, agent: model.AgentDef, version: str, unit: 
     exported = [(c.definition, c.method, f"{c.definition}__{c.method}") for c in unit.steps]
     defs = [f'  mod.def("{name}", &{unit.namespace}::{name}, "x"_a, "m"_a, "period"_a, "ctx"_a);'
             for _, _, name in exported]
-    table = ", ".join(f"nb::make_tuple({_string(d)}, {_string(s)}, {_string(n)})" for d, s, n in exported)
-    site_list = ", ".join("nb::make_tuple(" + ", ".join(map(_string, group)) + ")" for group in unit.sites)
+    table = ", ".join(f"nb::make_tuple({string_literal(d)}, {string_literal(s)}, {string_literal(n)})" for d, s, n in exported)
+    site_list = ", ".join("nb::make_tuple(" + ", ".join(map(string_literal, group)) + ")" for group in unit.sites)
     adapters = [line for code in unit.steps for line in _adapter(unit, code)]
     return "\n".join([
         f"// {spec.source}, agent {agent.symbol.text()}: its steps in C++ (spec-compile --target cpp, easpec {version}).",

@@ -59,21 +59,7 @@ class Step:
     writes: tuple[Write, ...]
 
 
-def _rebuild(ir: model.IR, children: list[model.IR]) -> model.IR:
-    """``ir`` with new children (same location)."""
-    if isinstance(ir, model.Op):
-        return model.Op(ir.function, tuple(children), ir.lifted, span=ir.span)
-    if isinstance(ir, model.ListLit):
-        return model.ListLit(tuple(children), ir.kind, span=ir.span)
-    if isinstance(ir, model.Field):
-        return model.Field(children[0], ir.name, ir.lifted, span=ir.span)
-    if isinstance(ir, model.Coalesce):
-        return model.Coalesce(children[0], children[1], span=ir.span, also=ir.also)
-    if isinstance(ir, model.Conditional):
-        return model.Conditional(children[0], children[1], children[2], span=ir.span)
-    if isinstance(ir, model.Bind):
-        return model.Bind(ir.slot, children[0], span=ir.span)
-    return ir
+_rebuild = model.with_children
 
 
 def _checked(ir: model.IR) -> tuple[bool, ...]:
@@ -132,16 +118,16 @@ def _share_coalesces(values: list[model.IR], named: dict[model.IR, tuple[str, st
     seen: set[tuple[model.IR, bool]] = set()
     for v in values:
         _always_evaluated(v, False, found, seen)
-    groups: dict[tuple[model.IR, model.IR], list[model.Coalesce]] = {}
+    groups: dict[tuple[model.IR, model.IR, bool], list[model.Coalesce]] = {}
     for c in found:
-        groups.setdefault((c.value, c.default), []).append(c)
+        groups.setdefault((c.value, c.default, c.counted), []).append(c)
     mapping: dict[model.IR, model.IR] = {}
     for group in groups.values():
         if len(group) < 2:
             continue
         first = group[0]
         spans = tuple(c.span for c in group[1:])
-        shared = model.Coalesce(first.value, first.default, span=first.span, also=spans)
+        shared = model.Coalesce(first.value, first.default, span=first.span, also=spans, counted=first.counted)
         for c in group:
             mapping[c] = shared
     return mapping
@@ -155,10 +141,24 @@ def _at_own_line(ir: model.IR, span: Span) -> model.IR:
     return ir
 
 
-def _substitute(ir: model.IR, env: dict[str, model.IR]) -> model.IR:
-    if isinstance(ir, model.Ref):
-        return env.get(ir.slot, ir) if ir.space == "local" else ir
-    return _rebuild(ir, [_substitute(c, env) for c in model.children(ir)])
+_substitute = model.substitute_locals
+
+
+def _resolve_written(ir: model.IR, computed: set[str]) -> model.IR:
+    """Each value read from the function that writes it (model.Written): that function's value, one
+    with its occurrence in the writer when the step computes the writer (``computed``), else the
+    reader's own, whose ``??`` do not count (the writer's step counts them)."""
+    if isinstance(ir, model.Written):
+        value = _resolve_written(ir.value, computed)
+        return value if ir.function in computed else _uncounted(value)
+    return _rebuild(ir, [_resolve_written(c, computed) for c in model.children(ir)])
+
+
+def _uncounted(ir: model.IR) -> model.IR:
+    children = [_uncounted(c) for c in model.children(ir)]
+    if isinstance(ir, model.Coalesce):
+        return model.Coalesce(children[0], children[1], span=ir.span, also=ir.also, counted=False)
+    return _rebuild(ir, children)
 
 
 class Lowering:
@@ -228,10 +228,11 @@ def fuse(name: str, functions: tuple[model.FunctionDef, ...]) -> Step:
     """The step ``name`` computing ``functions`` from one snapshot."""
     writes: list[tuple[model.StatementDef, model.IR]] = []
     named: dict[model.IR, tuple[str, str]] = {}  # values the spec names -> (slot, symbol)
+    computed = {fn.slot for fn in functions}
     for fn in functions:
         env: dict[str, model.IR] = {}
         for st in fn.statements:
-            value = _substitute(st.value, env)
+            value = _substitute(_resolve_written(st.value, computed), env)
             if st.kind != "local":
                 writes.append((st, value))
                 continue
@@ -296,7 +297,7 @@ def _strip(ir: model.IR, memo: dict[model.IR, model.IR]) -> model.IR:
     if done is not None:
         return done
     if isinstance(ir, model.Coalesce):
-        done = model.Coalesce(_strip(ir.value, memo), _strip(ir.default, memo), span=_NOWHERE)
+        done = model.Coalesce(_strip(ir.value, memo), _strip(ir.default, memo), span=_NOWHERE, counted=ir.counted)
     else:
         done = _rebuild(ir, [_strip(c, memo) for c in model.children(ir)])
     memo[ir] = done
@@ -326,7 +327,7 @@ def _with_sites(ir: model.IR, extra: dict[int, tuple[Span, ...]], counter: list[
         counter[0] += 1
         value = _with_sites(ir.value, extra, counter)
         default = _with_sites(ir.default, extra, counter)
-        return model.Coalesce(value, default, span=ir.span, also=ir.also + extra.get(k, ()))
+        return model.Coalesce(value, default, span=ir.span, also=ir.also + extra.get(k, ()), counted=ir.counted)
     return _rebuild(ir, [_with_sites(c, extra, counter) for c in model.children(ir)])
 
 

@@ -103,6 +103,9 @@ class Coalesce:
     default: "IR"
     span: Span = field(kw_only=True)
     also: tuple[Span, ...] = field(default=(), kw_only=True)
+    #: False in a value a function reads from the function that writes it, computed by the reader's
+    #: own step (fuse.py): the writer counts its fallbacks
+    counted: bool = field(default=True, kw_only=True)
 
 
 @_hash_once
@@ -135,7 +138,20 @@ class Bind:
     span: Span = _at()
 
 
-IR = Union[Ref, Lit, ListLit, Op, Field, Coalesce, PeriodSeconds, Conditional, Bind]
+@_hash_once
+@dataclass(frozen=True)
+class Written:
+    """``^e_y c_{1,1}^{i+1}`` read in a function: ``value``, what ``function`` (a slot of the same
+    element) writes there, as an expression of instant i. fuse.py resolves it: in a step that
+    computes the writer it is the writer's value (computed once); in the reader's own step it is
+    computed there, its ``??`` not counted (the writer counts them)."""
+
+    value: "IR"
+    function: str
+    span: Span = _at()
+
+
+IR = Union[Ref, Lit, ListLit, Op, Field, Coalesce, PeriodSeconds, Conditional, Bind, Written]
 
 
 @dataclass(frozen=True)
@@ -213,9 +229,45 @@ def children(ir: IR) -> tuple[IR, ...]:
         return (ir.value, ir.default)
     if isinstance(ir, Conditional):
         return (ir.condition, ir.then, ir.otherwise)
-    if isinstance(ir, Bind):
+    if isinstance(ir, (Bind, Written)):
         return (ir.value,)
     return ()
+
+
+def with_children(ir: IR, children: list[IR]) -> IR:
+    """``ir`` with new children (same location)."""
+    if isinstance(ir, Op):
+        return Op(ir.function, tuple(children), ir.lifted, span=ir.span)
+    if isinstance(ir, ListLit):
+        return ListLit(tuple(children), ir.kind, span=ir.span)
+    if isinstance(ir, Field):
+        return Field(children[0], ir.name, ir.lifted, span=ir.span)
+    if isinstance(ir, Coalesce):
+        return Coalesce(children[0], children[1], span=ir.span, also=ir.also, counted=ir.counted)
+    if isinstance(ir, Conditional):
+        return Conditional(children[0], children[1], children[2], span=ir.span)
+    if isinstance(ir, Bind):
+        return Bind(ir.slot, children[0], span=ir.span)
+    if isinstance(ir, Written):
+        return Written(children[0], ir.function, span=ir.span)
+    return ir
+
+
+def substitute_locals(ir: IR, env: dict[str, IR]) -> IR:
+    """``ir`` with each value a function names (``Ref("local", slot)``) replaced by ``env[slot]``."""
+    if isinstance(ir, Ref):
+        return env.get(ir.slot, ir) if ir.space == "local" else ir
+    return with_children(ir, [substitute_locals(c, env) for c in children(ir)])
+
+
+def inlined(statements: tuple["StatementDef", ...] | list["StatementDef"], value: IR) -> IR:
+    """``value``, an expression of a function with ``statements``, with the values it names
+    replaced by their expressions: what it is a function of, the snapshot at instant i alone."""
+    env: dict[str, IR] = {}
+    for st in statements:
+        if st.kind == "local":
+            env[st.slot] = substitute_locals(st.value, env)
+    return substitute_locals(value, env)
 
 
 def input_reads(ir: IR) -> set[str]:

@@ -32,6 +32,7 @@ KINDS = {
     "operation": ("inner", "#ffffff", 6.0),
     "value": ("inner", None, 0.0),
     "value-ref": ("source", "#eaf5ea", 3.0),  # a named value read in a band (banded figures only)
+    "next": ("source", "#eaf5ea", 3.0),  # a value of instant i+1 another function of the step writes
     "output": ("sink", "#e8f0fb", 0.0),
     "memory-out": ("sink", "#fdf3dc", 0.0),
 }
@@ -101,6 +102,9 @@ class _Builder:
     def visit(self, e: doc.Expr) -> str:
         if isinstance(e, doc.Ref):
             return self._ref(e)
+        if isinstance(e, doc.Field) and isinstance(e.obj, doc.Ref) and e.obj.role == "memory" and e.obj.instant == "i+1":
+            return self.add(f"next:{e.field.spec}", "next", nt.field_tex(e.obj.sym, e.field, e.obj.instant),
+                            f"{e.obj.sym.spec}^{{i+1}}.{e.field.spec}")
         if isinstance(e, doc.Field) and isinstance(e.obj, doc.Ref) and e.obj.role == "memory":
             return self.add(f"memory:{e.field.spec}", "memory", nt.field_tex(e.obj.sym, e.field, e.obj.instant),
                             f"{e.obj.sym.spec}.{e.field.spec}")
@@ -122,6 +126,8 @@ class _Builder:
             if self.banded:  # a named value read here: a node of this band
                 return self.add(f"value-ref:{e.sym.spec}", "value-ref", nt.symbol_tex(e.sym), e.sym.spec)
             return self.locals[e.sym.spec]
+        if e.role == "output" and e.instant == "i+1":  # what another function of the step writes
+            return self.add(f"next:{e.sym.spec}", "next", nt.symbol_tex(e.sym, e.instant), f"{e.sym.spec}^{{i+1}}")
         kind = {"input": "input", "memory": "memory"}.get(e.role, "constant")
         return self.add(f"{kind}:{e.sym.spec}", kind, nt.symbol_tex(e.sym, e.instant), e.sym.spec)
 
@@ -303,7 +309,7 @@ _dot_id = dot.quote
 
 
 DOT_SHAPES = {"operation": "box, style=rounded", "value": "plaintext", "literal": "box, style=dashed",
-              "value-ref": "box, style=rounded"}
+              "value-ref": "box, style=rounded", "next": "box, style=rounded"}
 
 
 def to_dot(g: Graph) -> str:
@@ -321,7 +327,7 @@ def to_dot(g: Graph) -> str:
                          f"shape={DOT_SHAPES.get(n.kind, 'box')}, class={_dot_id(n.kind)}];")
         if g.banded:
             lines.append("  }")
-    for rank, kinds in (("source", ("input", "memory", "constant")), ("sink", ("output", "memory-out"))):
+    for rank, kinds in (("source", ("input", "memory", "constant", "next")), ("sink", ("output", "memory-out"))):
         members = " ".join(_dot_id(n.id) + ";" for n in g.nodes if n.kind in kinds)
         if members and not g.banded:
             lines.append(f"  {{ rank={rank}; {members} }}")

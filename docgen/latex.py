@@ -10,6 +10,7 @@ dataflow diagram cut between its statements) is included page by page.
 from __future__ import annotations
 
 import functools
+import math
 from pathlib import Path
 
 import matplotlib
@@ -177,7 +178,9 @@ def _figure(b: ct.Figure, figures: FigureSizes | None) -> list[str]:
     sizes = (figures or {}).get(b.file) or [(TEXT_WIDTH, FIGURE_HEIGHT)]
     lines = ["", r"\begin{center}"]
     for page, (w, h) in enumerate(sizes, 1):
-        options = f"width={figure_scale(w, h):.3f}" + r"\linewidth" + (f",page={page}" if len(sizes) > 1 else "")
+        # rounded down: a figure is never set larger than its own size (0.4855 as 0.486 would be)
+        options = f"width={math.floor(figure_scale(w, h) * 1000) / 1000:.3f}" + r"\linewidth" + \
+            (f",page={page}" if len(sizes) > 1 else "")
         lines.append(r"\includegraphics[" + options + "]{" + pdf_name(b.file) + "}" + r"\par")
     caption = r"\small Figure: \texttt{" + escape_text(pdf_name(b.file)) + "}. " + _inline(b.caption)
     return lines + [r"\medskip", r"{" + caption + "}", r"\end{center}"]

@@ -208,18 +208,37 @@ def type_tex(text: str) -> str:
 
 def function_args(f: doc.Function, element: doc.Element) -> list[str]:
     """The arguments of ``{}^{c,e}f_{1,3}(\\ldots)`` as in eqs. 1-3: the memory and the input buffers
-    it reads, at instant i, in the element's order."""
+    it reads, at instant i, in the element's order (through the values of instant i+1 it reads from
+    the function that writes them: what that one reads)."""
     read_inputs: set[str] = set()
-    reads_memory = False
-    for s in f.statements:
-        for node in doc.walk(s.value):
-            if isinstance(node, doc.Ref) and node.role == "input":
-                read_inputs.add(node.sym.spec)
-            if isinstance(node, doc.Ref) and node.role == "memory":
-                reads_memory = True
+    reads_memory = _reads(f, element, read_inputs, {f.sym.spec})
     args = [symbol_tex(element.memory, "i")] if reads_memory and element.memory is not None else []
     args += [symbol_tex(b.sym, "i") for b in element.inputs if b.sym.spec in read_inputs]
     return args
+
+
+def _reads(f: doc.Function, element: doc.Element, inputs: set[str], seen: set[str]) -> bool:
+    """Adds the input buffers ``f`` reads to ``inputs``; whether it reads the memory."""
+    memory = False
+    for s in f.statements:
+        for node in doc.walk(s.value):
+            if isinstance(node, doc.Ref) and node.role == "input":
+                inputs.add(node.sym.spec)
+            elif isinstance(node, doc.Ref) and node.instant == "i+1" and node.role in ("output", "memory"):
+                for writer in _writers(f, element, node.role, node.sym.spec):
+                    if writer.sym.spec not in seen:
+                        seen.add(writer.sym.spec)
+                        memory |= _reads(writer, element, inputs, seen)
+            elif isinstance(node, doc.Ref) and node.role == "memory":
+                memory = True
+    return memory
+
+
+def _writers(f: doc.Function, element: doc.Element, role: str, target: str) -> list[doc.Function]:
+    """The functions run with ``f`` (of its index, in a control subsystem) that write ``target``."""
+    index = f.sym.rb[1:] if element.sym.main == "c" else ()
+    return [g for g in element.functions if g is not f and (g.sym.rb[1:] == index or element.sym.main != "c")
+            and any(s.kind == role and s.target.spec == target for s in g.statements)]
 
 
 def function_outputs(f: doc.Function, element: doc.Element) -> list[str]:

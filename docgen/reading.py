@@ -117,7 +117,7 @@ class _Names:
     memory: str | None = None
     constants: set[str] | frozenset[str] = frozenset()
     locals: set[str] | None = None
-    outputs: frozenset[str] = frozenset()  # read by invariants only, at i+1
+    outputs: frozenset[str] = frozenset()  # read at i+1: by invariants, by a function from its writer
 
 
 def _element(el, decls: dict[str, syntax.ElementDecl], constants: set[str]) -> doc.Element:
@@ -127,7 +127,8 @@ def _element(el, decls: dict[str, syntax.ElementDecl], constants: set[str]) -> d
     memory_decl = next((m for m in members if isinstance(m, syntax.MemoryDecl)), None)
     inputs = tuple(_buffer(b) for b in el.inputs)
     names = _Names(frozenset(b.sym.spec for b in inputs),
-                   memory_decl.name.key() if memory_decl is not None else None, constants)
+                   memory_decl.name.key() if memory_decl is not None else None, constants,
+                   outputs=frozenset(sym(b.symbol).spec for b in el.outputs))  # read at i+1 (written values)
     functions: tuple[doc.Function, ...] = ()
     like = None
     if decl.like is None:
@@ -208,7 +209,7 @@ def _buffer(b) -> doc.Buffer:
 
 def _function(f, decl: syntax.FunctionDecl, names: _Names) -> doc.Function:
     local_names: set[str] = set()
-    scope = _Names(names.inputs, names.memory, names.constants, local_names)
+    scope = _Names(names.inputs, names.memory, names.constants, local_names, names.outputs)
     statements = []
     for checked, s in zip(f.statements, decl.body):
         value = _expr(s.value, scope)

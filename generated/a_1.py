@@ -124,73 +124,72 @@ class e_1_1(_agent.ElementDefinition):
         'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:134  \Theta_p
     })
     functions = _rt.frozen({
-        'f_e_c': _agent.FunctionInfo('^{e,c}f_{1,1}', outputs=('c_y', 'c_y_2'), memory=(), reads=('E_x', 'c_x'), values=('\\Theta_c', '^0_E T_p', "^0_E T_{d'}"), origins={'c_y': ('E_x',), 'c_y_2': ('c_x',)}, output_lines={'c_y': 'spec/a1.spec:142', 'c_y_2': 'spec/a1.spec:145'}),
-        'f_e_E': _agent.FunctionInfo('^{e,E}f_{1,1}', outputs=('E_y',), memory=(), reads=('c_x',), values=('^0_E T_p', "^0_E T_{d'}", "\\Theta_{d'}"), origins={'E_y': ('c_x',)}, output_lines={'E_y': 'spec/a1.spec:161'}),
-        'f_e_e': _agent.FunctionInfo('^{e,e}f_{1,1}', outputs=(), memory=('Theta_p',), reads=('c_x',), values=('^0_E T_p', "^0_E T_{d'}"), origins={}, memory_lines={'Theta_p': 'spec/a1.spec:169'}),
+        'f_e_e': _agent.FunctionInfo('^{e,e}f_{1,1}', outputs=(), memory=('Theta_p',), reads=('c_x',), values=('^0_E T_p', "^0_E T_{d'}"), origins={}, memory_lines={'Theta_p': 'spec/a1.spec:148'}),
+        'f_e_E': _agent.FunctionInfo('^{e,E}f_{1,1}', outputs=('E_y',), memory=(), reads=('c_x',), values=(), origins={'E_y': ('c_x',)}, output_lines={'E_y': 'spec/a1.spec:156'}),
+        'f_e_c': _agent.FunctionInfo('^{e,c}f_{1,1}', outputs=('c_y', 'c_y_2'), memory=(), reads=('E_x', 'c_x'), values=('\\Theta_c',), origins={'c_y': ('E_x',), 'c_y_2': ('c_x',)}, output_lines={'c_y': 'spec/a1.spec:163', 'c_y_2': 'spec/a1.spec:164'}),
     })
 
     @staticmethod
-    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:140  ^{e,c}f_{1,1}
-        """The transition function ^{e,c}f_{1,1}."""
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:141  \Theta_c
-        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:143  ^0_E T_p
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:144  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:146
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:145
-        if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '\\Theta_c': v_Theta_c, '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, })
-        out: dict = {}
-        mem: dict = {}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:142  ^c_y e_{1,1}^{i+1}
-        out['c_y_2'] = op_forward_kinematics(m.model, t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:145', m.Theta_p))  # spec/a1.spec:145  ^c_y e_{1,1,2}^{i+1}
-        return out, mem
-
-    @staticmethod
-    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:154  ^{e,E}f_{1,1}
-        """The transition function ^{e,E}f_{1,1}."""
-        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:155  ^0_E T_p
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:156  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:160
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:159
-        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:159', m.Theta_p)  # spec/a1.spec:159  \Theta_{d'}
-        if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
-        out: dict = {}
-        mem: dict = {}
-        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:161  ^E_y e_{1,1}^{i+1}
-        return out, mem
-
-    @staticmethod
-    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:166  ^{e,e}f_{1,1}
+    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:145  ^{e,e}f_{1,1}
         """The transition function ^{e,e}f_{1,1}."""
-        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:167  ^0_E T_p
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:168  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:170
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:169
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:146  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:147  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:149
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:148
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, })
         out: dict = {}
         mem: dict = {}
-        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:169', m.Theta_p)  # spec/a1.spec:169  ^e e_{1,1}^{i+1}.\Theta_p
+        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:148', m.Theta_p)  # spec/a1.spec:148  ^e e_{1,1}^{i+1}.\Theta_p
+        return out, mem
+
+    @staticmethod
+    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:155  ^{e,E}f_{1,1}
+        """The transition function ^{e,E}f_{1,1}."""
+        t_1 = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:146
+        t_2 = None if x.c_x is None else _rt.compose(t_1, x.c_x)  # spec/a1.spec:147
+        t_3 = None if t_2 is None else op_inverse_kinematics(m.model, t_2, m.Theta_p)  # spec/a1.spec:149
+        t_4 = op_admissible_joints(m.model, t_3)  # spec/a1.spec:148
+        t_5 = t_4 if t_4 is not None else m.Theta_p  # spec/a1.spec:148
+        out: dict = {}
+        mem: dict = {}
+        out['E_y'] = op_joints_to_motors(t_5, m.gear, m.offset)  # spec/a1.spec:156  ^E_y e_{1,1}^{i+1}
+        return out, mem
+
+    @staticmethod
+    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:161  ^{e,c}f_{1,1}
+        """The transition function ^{e,c}f_{1,1}."""
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:162  \Theta_c
+        t_1 = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:146
+        t_2 = None if x.c_x is None else _rt.compose(t_1, x.c_x)  # spec/a1.spec:147
+        t_3 = None if t_2 is None else op_inverse_kinematics(m.model, t_2, m.Theta_p)  # spec/a1.spec:149
+        t_4 = op_admissible_joints(m.model, t_3)  # spec/a1.spec:148
+        t_5 = t_4 if t_4 is not None else m.Theta_p  # spec/a1.spec:148
+        if ctx.named is not None:  # the values the spec names, when a run records them
+            ctx.named.update({ '\\Theta_c': v_Theta_c, })
+        out: dict = {}
+        mem: dict = {}
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:163  ^c_y e_{1,1}^{i+1}
+        out['c_y_2'] = op_forward_kinematics(m.model, t_5)  # spec/a1.spec:164  ^c_y e_{1,1,2}^{i+1}
         return out, mem
 
     @staticmethod
     def step(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
-        """^{e,c}f_{1,1}, ^{e,E}f_{1,1}, ^{e,e}f_{1,1} in one step: values they share are computed once."""
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:141  \Theta_c
-        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:143  ^0_E T_p
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:144  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:146
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:145
-        v_Theta_dprime = t_2 if t_2 is not None else ctx.fell_back(('spec/a1.spec:145', 'spec/a1.spec:159', 'spec/a1.spec:169'), m.Theta_p)  # spec/a1.spec:145  \Theta_{d'}
+        """^{e,e}f_{1,1}, ^{e,E}f_{1,1}, ^{e,c}f_{1,1} in one step: values they share are computed once."""
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:146  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:147  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:149
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:148
+        t_3 = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:148', m.Theta_p)  # spec/a1.spec:148
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:162  \Theta_c
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '\\Theta_c': v_Theta_c, '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, "\\Theta_{d'}": v_Theta_dprime, })
+            ctx.named.update({ '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, '\\Theta_c': v_Theta_c, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:142  ^c_y e_{1,1}^{i+1}
-        out['c_y_2'] = op_forward_kinematics(m.model, v_Theta_dprime)  # spec/a1.spec:145  ^c_y e_{1,1,2}^{i+1}
-        out['E_y'] = op_joints_to_motors(v_Theta_dprime, m.gear, m.offset)  # spec/a1.spec:161  ^E_y e_{1,1}^{i+1}
-        mem['Theta_p'] = v_Theta_dprime  # spec/a1.spec:169  ^e e_{1,1}^{i+1}.\Theta_p
+        mem['Theta_p'] = t_3  # spec/a1.spec:148  ^e e_{1,1}^{i+1}.\Theta_p
+        out['E_y'] = op_joints_to_motors(t_3, m.gear, m.offset)  # spec/a1.spec:156  ^E_y e_{1,1}^{i+1}
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:163  ^c_y e_{1,1}^{i+1}
+        out['c_y_2'] = op_forward_kinematics(m.model, t_3)  # spec/a1.spec:164  ^c_y e_{1,1,2}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -198,51 +197,51 @@ class e_1_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def assume_finite_command(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:176
+    def assume_finite_command(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:170
         """The assumption of invariant finite_command, on the inputs ``x`` and memory ``m`` at instant i."""
-        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:177
-        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:177
-        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:178
-        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:177', True)) and (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:177', True))) and t_3  # spec/a1.spec:177
+        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:171
+        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:171
+        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:172
+        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:171', True)) and (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:171', True))) and t_3  # spec/a1.spec:171
 
     @staticmethod
-    def invariant_finite_command(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:176
+    def invariant_finite_command(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:170
         """Invariant finite_command, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return op_finite(y.E_y)  # spec/a1.spec:179
+        return op_finite(y.E_y)  # spec/a1.spec:173
 
     @staticmethod
-    def assume_joints_within_limits(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:181
+    def assume_joints_within_limits(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:175
         """The assumption of invariant joints_within_limits, on the inputs ``x`` and memory ``m`` at instant i."""
-        return op_within_joint_limits(m.model, m.Theta_p)  # spec/a1.spec:182
+        return op_within_joint_limits(m.model, m.Theta_p)  # spec/a1.spec:176
 
     @staticmethod
-    def invariant_joints_within_limits(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:181
+    def invariant_joints_within_limits(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:175
         """Invariant joints_within_limits, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:185
-        t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:184
-        return op_within_joint_limits(m.model, n.Theta_p) and t_2  # spec/a1.spec:183
+        t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:179
+        t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:178
+        return op_within_joint_limits(m.model, n.Theta_p) and t_2  # spec/a1.spec:177
 
     invariants = _rt.frozen({
-        'finite_command': _agent.InvariantInfo('finite_command', 'spec/a1.spec:176', 'finite(^E_y e_{1,1}^{i+1})', holds='invariant_finite_command', assume='assume_finite_command', assumes='finite(^E_x e_{1,1}) ?? true and finite_transform(^c_x e_{1,1}) ?? true and finite(^e e_{1,1}.\\Theta_p)', behaviour='', reads=('E_x', 'c_x')),
-        'joints_within_limits': _agent.InvariantInfo('joints_within_limits', 'spec/a1.spec:181', 'within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}^{i+1}.\\Theta_p) and within_joint_limits(^e e_{1,1}.model, motors_to_joints(^E_y e_{1,1}^{i+1}, ^e e_{1,1}.gear, ^e e_{1,1}.offset))', holds='invariant_joints_within_limits', assume='assume_joints_within_limits', assumes='within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}.\\Theta_p)', behaviour='', reads=()),
+        'finite_command': _agent.InvariantInfo('finite_command', 'spec/a1.spec:170', 'finite(^E_y e_{1,1}^{i+1})', holds='invariant_finite_command', assume='assume_finite_command', assumes='finite(^E_x e_{1,1}) ?? true and finite_transform(^c_x e_{1,1}) ?? true and finite(^e e_{1,1}.\\Theta_p)', behaviour='', reads=('E_x', 'c_x')),
+        'joints_within_limits': _agent.InvariantInfo('joints_within_limits', 'spec/a1.spec:175', 'within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}^{i+1}.\\Theta_p) and within_joint_limits(^e e_{1,1}.model, motors_to_joints(^E_y e_{1,1}^{i+1}, ^e e_{1,1}.gear, ^e e_{1,1}.offset))', holds='invariant_joints_within_limits', assume='assume_joints_within_limits', assumes='within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}.\\Theta_p)', behaviour='', reads=()),
     })
 
     @staticmethod
     def check(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
         """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant finite_command
-        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:177
-        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:177
-        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:178
+        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:171
+        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:171
+        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:172
         verdict_1 = None
-        if ((t_1 if t_1 is not None else quiet.fell_back('spec/a1.spec:177', True)) and (t_2 if t_2 is not None else quiet.fell_back('spec/a1.spec:177', True))) and t_3:  # spec/a1.spec:177
-            verdict_1 = bool(op_finite(y.E_y))  # spec/a1.spec:179
+        if ((t_1 if t_1 is not None else quiet.fell_back('spec/a1.spec:171', True)) and (t_2 if t_2 is not None else quiet.fell_back('spec/a1.spec:171', True))) and t_3:  # spec/a1.spec:171
+            verdict_1 = bool(op_finite(y.E_y))  # spec/a1.spec:173
         # invariant joints_within_limits
         verdict_2 = None
-        if op_within_joint_limits(m.model, m.Theta_p):  # spec/a1.spec:182
-            t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:185
-            t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:184
-            verdict_2 = bool(op_within_joint_limits(m.model, n.Theta_p) and t_2)  # spec/a1.spec:183
+        if op_within_joint_limits(m.model, m.Theta_p):  # spec/a1.spec:176
+            t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:179
+            t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:178
+            verdict_2 = bool(op_within_joint_limits(m.model, n.Theta_p) and t_2)  # spec/a1.spec:177
         return (verdict_1, verdict_2,)
 
     checks = _rt.frozen({
@@ -255,41 +254,41 @@ class r_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_receptor'
     inputs = _rt.frozen({
-        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:192  ^R_x r_{1,1,1}
+        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:186  ^R_x r_{1,1,1}
     })
     outputs = _rt.frozen({
-        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:193  ^c_y r_{1,1}
+        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:187  ^c_y r_{1,1}
     })
     max_age_us = _rt.frozen({
         'R_x_1': 60000,
     })
     memory = _rt.frozen({
-        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:195  hsv_low
-        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:196  hsv_high
-        'min_area': _types.Scalar('real'),  # spec/a1.spec:197  min_area
-        'aspect': _types.Scalar('real'),  # spec/a1.spec:198  aspect
-        'hu_1': _types.Scalar('real'),  # spec/a1.spec:199  hu_1
-        'radius': _types.Scalar('real'),  # spec/a1.spec:200  radius
-        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:203  plane
+        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:189  hsv_low
+        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:190  hsv_high
+        'min_area': _types.Scalar('real'),  # spec/a1.spec:191  min_area
+        'aspect': _types.Scalar('real'),  # spec/a1.spec:192  aspect
+        'hu_1': _types.Scalar('real'),  # spec/a1.spec:193  hu_1
+        'radius': _types.Scalar('real'),  # spec/a1.spec:194  radius
+        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:197  plane
     })
     functions = _rt.frozen({
-        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C S', '^C F', '^C F_O'), origins={'c_y': ('R_x_1',)}, output_lines={'c_y': 'spec/a1.spec:211'}),
+        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C S', '^C F', '^C F_O'), origins={'c_y': ('R_x_1',)}, output_lines={'c_y': 'spec/a1.spec:205'}),
     })
 
     @staticmethod
-    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:206  ^{r,c}f_{1,1}
+    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:200  ^{r,c}f_{1,1}
         """The transition function ^{r,c}f_{1,1}."""
-        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:207
-        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:207  ^C I_B
-        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:208  ^C S
-        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:209  ^C F
-        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:210  ^C F_O
-        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:211
+        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:201
+        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:201  ^C I_B
+        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:202  ^C S
+        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:203  ^C F
+        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:204  ^C F_O
+        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:205
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^C I_B': v_C_I_B, '^C S': v_C_S, '^C F': v_C_F, '^C F_O': v_C_F_O, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:211  ^c_y r_{1,1}^{i+1}
+        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:205  ^c_y r_{1,1}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -297,21 +296,21 @@ class r_1_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def invariant_in_front_of_the_camera(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:214
+    def invariant_in_front_of_the_camera(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:208
         """Invariant in_front_of_the_camera, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:214
-        return t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:214', True)  # spec/a1.spec:214
+        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:208
+        return t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:208', True)  # spec/a1.spec:208
 
     invariants = _rt.frozen({
-        'in_front_of_the_camera': _agent.InvariantInfo('in_front_of_the_camera', 'spec/a1.spec:214', 'in_front(^c_y r_{1,1}^{i+1}) ?? true', holds='invariant_in_front_of_the_camera', assume=None, assumes='', behaviour='', reads=()),
+        'in_front_of_the_camera': _agent.InvariantInfo('in_front_of_the_camera', 'spec/a1.spec:208', 'in_front(^c_y r_{1,1}^{i+1}) ?? true', holds='invariant_in_front_of_the_camera', assume=None, assumes='', behaviour='', reads=()),
     })
 
     @staticmethod
     def check(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
         """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant in_front_of_the_camera
-        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:214
-        verdict_1 = bool(t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:214', True))  # spec/a1.spec:214
+        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:208
+        verdict_1 = bool(t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:208', True))  # spec/a1.spec:208
         return (verdict_1,)
 
     checks = _rt.frozen({
@@ -324,38 +323,38 @@ class r_1_3(_agent.ElementDefinition):
 
     kind = 'virtual_receptor'
     inputs = _rt.frozen({
-        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:226  ^R_x r_{1,3,1}
+        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:220  ^R_x r_{1,3,1}
     })
     outputs = _rt.frozen({
-        'c_y': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:227  ^c_y r_{1,3}
+        'c_y': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:221  ^c_y r_{1,3}
     })
     max_age_us = _rt.frozen({
         'R_x_1': 60000,
     })
     memory = _rt.frozen({
-        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:229  hsv_low
-        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:230  hsv_high
-        'min_area': _types.Scalar('real'),  # spec/a1.spec:231  min_area
-        'aspect': _types.Scalar('real'),  # spec/a1.spec:232  aspect
-        'hu_1': _types.Scalar('real'),  # spec/a1.spec:233  hu_1
+        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:223  hsv_low
+        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:224  hsv_high
+        'min_area': _types.Scalar('real'),  # spec/a1.spec:225  min_area
+        'aspect': _types.Scalar('real'),  # spec/a1.spec:226  aspect
+        'hu_1': _types.Scalar('real'),  # spec/a1.spec:227  hu_1
     })
     functions = _rt.frozen({
-        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,3}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C F'), origins={'c_y': ('R_x_1',)}, output_lines={'c_y': 'spec/a1.spec:239'}),
+        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,3}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C F'), origins={'c_y': ('R_x_1',)}, output_lines={'c_y': 'spec/a1.spec:233'}),
     })
 
     @staticmethod
-    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:236  ^{r,c}f_{1,3}
+    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:230  ^{r,c}f_{1,3}
         """The transition function ^{r,c}f_{1,3}."""
-        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:237
-        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:237  ^C I_B
-        t_2 = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:238
-        v_C_F = None if t_2 is None else op_describe_segments(t_2)  # spec/a1.spec:238  ^C F
-        t_3 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:239
+        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:231
+        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:231  ^C I_B
+        t_2 = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:232
+        v_C_F = None if t_2 is None else op_describe_segments(t_2)  # spec/a1.spec:232  ^C F
+        t_3 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:233
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^C I_B': v_C_I_B, '^C F': v_C_F, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_C_F is None or t_3 is None else op_ball_candidates(v_C_F, t_3, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:239  ^c_y r_{1,3}^{i+1}
+        out['c_y'] = None if v_C_F is None or t_3 is None else op_ball_candidates(v_C_F, t_3, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:233  ^c_y r_{1,3}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -363,17 +362,17 @@ class r_1_3(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def assume_no_frame_no_candidates(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:243
+    def assume_no_frame_no_candidates(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:237
         """The assumption of invariant no_frame_no_candidates, on the inputs ``x`` and memory ``m`` at instant i."""
-        return x.R_x_1 is None  # spec/a1.spec:244
+        return x.R_x_1 is None  # spec/a1.spec:238
 
     @staticmethod
-    def invariant_no_frame_no_candidates(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:243
+    def invariant_no_frame_no_candidates(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:237
         """Invariant no_frame_no_candidates, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return y.c_y is None  # spec/a1.spec:245
+        return y.c_y is None  # spec/a1.spec:239
 
     invariants = _rt.frozen({
-        'no_frame_no_candidates': _agent.InvariantInfo('no_frame_no_candidates', 'spec/a1.spec:243', '^c_y r_{1,3}^{i+1} is none', holds='invariant_no_frame_no_candidates', assume='assume_no_frame_no_candidates', assumes='^R_x r_{1,3,1} is none', behaviour='', reads=('R_x_1',)),
+        'no_frame_no_candidates': _agent.InvariantInfo('no_frame_no_candidates', 'spec/a1.spec:237', '^c_y r_{1,3}^{i+1} is none', holds='invariant_no_frame_no_candidates', assume='assume_no_frame_no_candidates', assumes='^R_x r_{1,3,1} is none', behaviour='', reads=('R_x_1',)),
     })
 
     @staticmethod
@@ -381,8 +380,8 @@ class r_1_3(_agent.ElementDefinition):
         """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant no_frame_no_candidates
         verdict_1 = None
-        if x.R_x_1 is None:  # spec/a1.spec:244
-            verdict_1 = bool(y.c_y is None)  # spec/a1.spec:245
+        if x.R_x_1 is None:  # spec/a1.spec:238
+            verdict_1 = bool(y.c_y is None)  # spec/a1.spec:239
         return (verdict_1,)
 
     checks = _rt.frozen({
@@ -395,16 +394,16 @@ class c_1(_agent.ElementDefinition):
 
     kind = 'control_subsystem'
     inputs = _rt.frozen({
-        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:253  ^e_x c_{1,1}
-        'e_x_1_2': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:254  ^e_x c_{1,1,2}
-        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:255  ^r_x c_{1,1}
-        'r_x_2': _types.OptionalType(_types.PositionType('C_H', 'O_c')),  # spec/a1.spec:256  ^r_x c_{1,2}
-        'r_x_3': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:257  ^r_x c_{1,3}
-        'r_x_4': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:258  ^r_x c_{1,4}
-        'T_x_2': _types.OptionalType(_types.RecordType((('position', _types.PositionType('a_2.0', 'a_2.O_c')), ('velocity', _types.FreeVectorType('a_2.0'))), '')),  # spec/a1.spec:261  ^T_x c_{1,2}
+        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:247  ^e_x c_{1,1}
+        'e_x_1_2': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:248  ^e_x c_{1,1,2}
+        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:249  ^r_x c_{1,1}
+        'r_x_2': _types.OptionalType(_types.PositionType('C_H', 'O_c')),  # spec/a1.spec:250  ^r_x c_{1,2}
+        'r_x_3': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:251  ^r_x c_{1,3}
+        'r_x_4': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:252  ^r_x c_{1,4}
+        'T_x_2': _types.OptionalType(_types.RecordType((('position', _types.PositionType('a_2.0', 'a_2.O_c')), ('velocity', _types.FreeVectorType('a_2.0'))), '')),  # spec/a1.spec:255  ^T_x c_{1,2}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:262  ^e_y c_{1,1}
+        'e_y_1': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:256  ^e_y c_{1,1}
     })
     max_age_us = _rt.frozen({
         'e_x_1': 10000,
@@ -419,464 +418,456 @@ class c_1(_agent.ElementDefinition):
         'e_x_1': 100000,
     })
     memory = _rt.frozen({
-        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:264  ^0_C T
-        'E_C_T': _types.TransformType('E_c', 'C_H'),  # spec/a1.spec:265  ^E_C T
-        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:266  ^E_O T_d
-        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:267  trajectory
-        'k': _types.Scalar('int'),  # spec/a1.spec:271  k
-        'tolerance': _types.Scalar('real'),  # spec/a1.spec:272  tolerance
-        'E_T_dprime_p': _types.TransformType('E_pp', 'E_p'),  # spec/a1.spec:275  ^E T_{d',p}
-        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:276  \lambda_P
-        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:277  \lambda_S
-        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:278  \lambda_H
-        'v_max': _types.Scalar('real'),  # spec/a1.spec:279  v_max
-        'omega_max': _types.Scalar('real'),  # spec/a1.spec:280  \omega_max
-        'a_max': _types.Scalar('real'),  # spec/a1.spec:281  a_max
-        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:282  \epsilon_max
-        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:283  box_min
-        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:284  box_max
-        'approach': _types.FreeVectorType('0'),  # spec/a1.spec:285  approach
-        'cone': _types.Scalar('real'),  # spec/a1.spec:286  cone
-        'lost_H': _types.Scalar('real'),  # spec/a1.spec:287  lost_H
-        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:288  lost_limit
-        's_0_B_T': _types.TransformType('0', 'a_2.0'),  # spec/a1.spec:289  ^0_B T
-        'tau_ff': _types.Scalar('real'),  # spec/a1.spec:290  \tau_ff
-        'v_0': _types.FreeVectorType('0'),  # spec/a1.spec:291  v_0
-        's_0_O_P_e': _types.OptionalType(_types.PositionType('0', 'O_c')),  # spec/a1.spec:293  ^0_O P_e
-        's_0_V_O': _types.FreeVectorType('0'),  # spec/a1.spec:294  ^0 V_O
-        's_0_A_O': _types.FreeVectorType('0'),  # spec/a1.spec:295  ^0 A_O
-        'alpha_S': _types.Scalar('real'),  # spec/a1.spec:296  \alpha_S
-        'beta_S': _types.Scalar('real'),  # spec/a1.spec:297  \beta_S
-        'gamma_S': _types.Scalar('real'),  # spec/a1.spec:298  \gamma_S
-        'alpha_H': _types.Scalar('real'),  # spec/a1.spec:299  \alpha_H
-        'beta_H': _types.Scalar('real'),  # spec/a1.spec:300  \beta_H
-        'gamma_H': _types.Scalar('real'),  # spec/a1.spec:301  \gamma_H
-        'coast': _types.Scalar('real'),  # spec/a1.spec:302  coast
-        'gate': _types.Scalar('real'),  # spec/a1.spec:303  gate
-        'lambda_F': _types.Scalar('real'),  # spec/a1.spec:304  \lambda_F
-        'plane_S': _types.Array('vector', (4,)),  # spec/a1.spec:305  plane_S
-        'r_O': _types.Scalar('real'),  # spec/a1.spec:306  r_O
-        'kappa': _types.Scalar('real'),  # spec/a1.spec:307  \kappa
-        'since': _types.Scalar('real'),  # spec/a1.spec:308  since
+        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:258  ^0_C T
+        'E_C_T': _types.TransformType('E_c', 'C_H'),  # spec/a1.spec:259  ^E_C T
+        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:260  ^E_O T_d
+        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:261  trajectory
+        'k': _types.Scalar('int'),  # spec/a1.spec:265  k
+        'tolerance': _types.Scalar('real'),  # spec/a1.spec:266  tolerance
+        'E_T_dprime_p': _types.TransformType('E_pp', 'E_p'),  # spec/a1.spec:269  ^E T_{d',p}
+        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:270  \lambda_P
+        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:271  \lambda_S
+        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:272  \lambda_H
+        'v_max': _types.Scalar('real'),  # spec/a1.spec:273  v_max
+        'omega_max': _types.Scalar('real'),  # spec/a1.spec:274  \omega_max
+        'a_max': _types.Scalar('real'),  # spec/a1.spec:275  a_max
+        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:276  \epsilon_max
+        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:277  box_min
+        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:278  box_max
+        'approach': _types.FreeVectorType('0'),  # spec/a1.spec:279  approach
+        'cone': _types.Scalar('real'),  # spec/a1.spec:280  cone
+        'lost_H': _types.Scalar('real'),  # spec/a1.spec:281  lost_H
+        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:282  lost_limit
+        's_0_B_T': _types.TransformType('0', 'a_2.0'),  # spec/a1.spec:283  ^0_B T
+        'tau_ff': _types.Scalar('real'),  # spec/a1.spec:284  \tau_ff
+        'v_0': _types.FreeVectorType('0'),  # spec/a1.spec:285  v_0
+        's_0_O_P_e': _types.OptionalType(_types.PositionType('0', 'O_c')),  # spec/a1.spec:287  ^0_O P_e
+        's_0_V_O': _types.FreeVectorType('0'),  # spec/a1.spec:288  ^0 V_O
+        's_0_A_O': _types.FreeVectorType('0'),  # spec/a1.spec:289  ^0 A_O
+        'alpha_S': _types.Scalar('real'),  # spec/a1.spec:290  \alpha_S
+        'beta_S': _types.Scalar('real'),  # spec/a1.spec:291  \beta_S
+        'gamma_S': _types.Scalar('real'),  # spec/a1.spec:292  \gamma_S
+        'alpha_H': _types.Scalar('real'),  # spec/a1.spec:293  \alpha_H
+        'beta_H': _types.Scalar('real'),  # spec/a1.spec:294  \beta_H
+        'gamma_H': _types.Scalar('real'),  # spec/a1.spec:295  \gamma_H
+        'coast': _types.Scalar('real'),  # spec/a1.spec:296  coast
+        'gate': _types.Scalar('real'),  # spec/a1.spec:297  gate
+        'lambda_F': _types.Scalar('real'),  # spec/a1.spec:298  \lambda_F
+        'plane_S': _types.Array('vector', (4,)),  # spec/a1.spec:299  plane_S
+        'r_O': _types.Scalar('real'),  # spec/a1.spec:300  r_O
+        'kappa': _types.Scalar('real'),  # spec/a1.spec:301  \kappa
+        'since': _types.Scalar('real'),  # spec/a1.spec:302  since
     })
     functions = _rt.frozen({
-        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2',)}, output_lines={'e_y_1': 'spec/a1.spec:318'}),
-        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2'), values=('^0_E T_d', '^E T_{d,p}'), origins={}, memory_lines={'k': 'spec/a1.spec:323', 'E_T_dprime_p': 'spec/a1.spec:326'}),
-        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2', 'r_x_1')}, output_lines={'e_y_1': 'spec/a1.spec:341'}),
-        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('E_T_dprime_p',), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:349'}),
-        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:362'}),
-        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:370', 'lost_H': 'spec/a1.spec:372'}),
-        'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^0 v_O', '^E T_{d,p}'), origins={'e_y_1': ('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:385'}),
-        'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('E_T_dprime_p',), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^0 v_O', '^E T_{d,p}'), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:394'}),
-        'f_c_e_5': _agent.FunctionInfo('^{c,e}f_{1,5}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:422'}),
-        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_3'), values=('latency', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z', '^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={}, times=('e_x_1', 'r_x_3'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:433', 's_0_V_O': 'spec/a1.spec:436', 's_0_A_O': 'spec/a1.spec:439', 'since': 'spec/a1.spec:442', 'E_T_dprime_p': 'spec/a1.spec:448'}),
-        'f_c_e_6': _agent.FunctionInfo('^{c,e}f_{1,6}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:461'}),
-        'f_c_c_6': _agent.FunctionInfo('^{c,c}f_{1,6}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_4'), values=('latency', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z', '^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={}, times=('e_x_1', 'r_x_4'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:473', 's_0_V_O': 'spec/a1.spec:476', 's_0_A_O': 'spec/a1.spec:479', 'r_O': 'spec/a1.spec:482', 'since': 'spec/a1.spec:483', 'E_T_dprime_p': 'spec/a1.spec:489'}),
+        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2',)}, output_lines={'e_y_1': 'spec/a1.spec:312'}),
+        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2'), values=(), origins={}, memory_lines={'k': 'spec/a1.spec:318', 'E_T_dprime_p': 'spec/a1.spec:319'}),
+        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2', 'r_x_1')}, output_lines={'e_y_1': 'spec/a1.spec:333'}),
+        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('E_T_dprime_p',), reads=('e_x_1_2', 'r_x_1'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:337'}),
+        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:349'}),
+        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:353', 'lost_H': 'spec/a1.spec:354'}),
+        'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^0 v_O', '^E T_{d,p}'), origins={'e_y_1': ('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:367'}),
+        'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('E_T_dprime_p',), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:371'}),
+        'f_c_e_5': _agent.FunctionInfo('^{c,e}f_{1,5}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:398'}),
+        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_3'), values=('latency', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z'), origins={}, times=('e_x_1', 'r_x_3'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:409', 's_0_V_O': 'spec/a1.spec:412', 's_0_A_O': 'spec/a1.spec:415', 'since': 'spec/a1.spec:418', 'E_T_dprime_p': 'spec/a1.spec:419'}),
+        'f_c_e_6': _agent.FunctionInfo('^{c,e}f_{1,6}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:431'}),
+        'f_c_c_6': _agent.FunctionInfo('^{c,c}f_{1,6}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_4'), values=('latency', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z'), origins={}, times=('e_x_1', 'r_x_4'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:443', 's_0_V_O': 'spec/a1.spec:446', 's_0_A_O': 'spec/a1.spec:449', 'r_O': 'spec/a1.spec:452', 'since': 'spec/a1.spec:453', 'E_T_dprime_p': 'spec/a1.spec:454'}),
     })
 
     @staticmethod
-    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:315  ^{c,e}f_{1,1}
+    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:309  ^{c,e}f_{1,1}
         """The transition function ^{c,e}f_{1,1}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:317
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:316  ^0_E T_d
-        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:317  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:311
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:310  ^0_E T_d
+        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:311  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:318  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:312  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:322  ^{c,c}f_{1,1}
+    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:317  ^{c,c}f_{1,1}
         """The transition function ^{c,c}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:323
-        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:325
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:324  ^0_E T_d
-        v_E_T_d_p = None if t_2 is None else _rt.compose(t_2, v_s_0_E_T_d)  # spec/a1.spec:325  ^E T_{d,p}
-        if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
+        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:318
+        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:311
+        t_3 = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:310
+        t_4 = None if t_2 is None else _rt.compose(t_2, t_3)  # spec/a1.spec:311
         out: dict = {}
         mem: dict = {}
-        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:323', m.k)  # spec/a1.spec:323  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:326  ^c c_1^{i+1}.^E T_{d',p}
+        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:318', m.k)  # spec/a1.spec:318  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = op_realisable_increment(t_4, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:312  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:335  ^{c,e}f_{1,2}
+    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:327  ^{c,e}f_{1,2}
         """The transition function ^{c,e}f_{1,2}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:337
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:336  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:337  ^E_O P_p
-        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:339
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:339
-        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:339  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:329
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:328  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:329  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:331
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:331
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:331  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:341  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:333  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:344  ^{c,c}f_{1,2}
+    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:336  ^{c,c}f_{1,2}
         """The transition function ^{c,c}f_{1,2}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:346
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:345  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:346  ^E_O P_p
-        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:347
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:347
-        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:347  ^E T_{d,p}
-        if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:329
+        t_2 = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:328
+        t_3 = None if t_1 is None or t_2 is None else _rt.transform_point(t_1, t_2)  # spec/a1.spec:329
+        t_4 = None if t_3 is None else op_aligned(t_3)  # spec/a1.spec:331
+        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:331
+        t_6 = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:331
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:349  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = op_realisable_increment(t_6, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:333  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:356  ^{c,e}f_{1,3}
+    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:343  ^{c,e}f_{1,3}
         """The transition function ^{c,e}f_{1,3}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:358
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:358
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:357  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:358  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:360
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:360
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:360  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:345
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:345
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:344  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:345  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:347
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:347
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:347  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:362  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:349  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:365  ^{c,c}f_{1,3}
+    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:352  ^{c,c}f_{1,3}
         """The transition function ^{c,c}f_{1,3}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:367
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:367
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:366  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:367  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:368
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:368
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:368  ^E T_{d,p}
-        if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:345
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:345
+        t_3 = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:344
+        t_4 = None if t_2 is None or t_3 is None else _rt.transform_point(t_2, t_3)  # spec/a1.spec:345
+        t_5 = None if t_4 is None else op_aligned(t_4)  # spec/a1.spec:347
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:347
+        t_7 = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:347
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:370  ^c c_1^{i+1}.^E T_{d',p}
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:372  ^c c_1^{i+1}.lost_H
+        mem['E_T_dprime_p'] = op_realisable_increment(t_7, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:349  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:354  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
-    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:379  ^{c,e}f_{1,4}
+    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:361  ^{c,e}f_{1,4}
         """The transition function ^{c,e}f_{1,4}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:381
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:381
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:380  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:381  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:383
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:383
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:382
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:382
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:382', m.v_0)  # spec/a1.spec:382  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:383
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:383  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:363
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:363
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:362  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:363  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:365
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:365
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:364
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:364
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:364', m.v_0)  # spec/a1.spec:364  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:365
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:365  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:385  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:367  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:388  ^{c,c}f_{1,4}
+    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:370  ^{c,c}f_{1,4}
         """The transition function ^{c,c}f_{1,4}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:390
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:390
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:389  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:390  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:392
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:392
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:391
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:391
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:391', m.v_0)  # spec/a1.spec:391  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:392
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:392  ^E T_{d,p}
-        if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:363
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:363
+        t_3 = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:362
+        t_4 = None if t_2 is None or t_3 is None else _rt.transform_point(t_2, t_3)  # spec/a1.spec:363
+        t_5 = None if t_4 is None else op_aligned(t_4)  # spec/a1.spec:365
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:365
+        t_7 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:364
+        t_8 = None if t_7 is None else _rt.rotate(m.s_0_B_T, t_7)  # spec/a1.spec:364
+        t_9 = t_8 if t_8 is not None else m.v_0  # spec/a1.spec:364
+        t_10 = None if t_6 is None or x.e_x_1_2 is None else op_lead(t_6, x.e_x_1_2, t_9, m.tau_ff)  # spec/a1.spec:365
+        t_11 = None if t_10 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_10, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:365
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:394  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = op_realisable_increment(t_11, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:367  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:415  ^{c,e}f_{1,5}
+    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:391  ^{c,e}f_{1,5}
         """The transition function ^{c,e}f_{1,5}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:418
-        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:417
-        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:417
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:417', 0)))  # spec/a1.spec:417  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:418  ^E_O P_p
-        t_4 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:419
-        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:419
-        v_E_T_d_p = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:419  ^E T_{d,p}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:421  ^E V_O
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:394
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:393
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:393
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:393', 0)))  # spec/a1.spec:393  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:394  ^E_O P_p
+        t_4 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:395
+        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:395
+        v_E_T_d_p = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:395  ^E T_{d,p}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:397  ^E V_O
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:422  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:398  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:425  ^{c,c}f_{1,5}
+    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:401  ^{c,c}f_{1,5}
         """The transition function ^{c,c}f_{1,5}."""
-        t_1 = ctx.now  # spec/a1.spec:427
-        t_2 = ctx.origin('r_x_3')  # spec/a1.spec:427
-        t_3 = None if t_2 is None else t_1 - t_2  # spec/a1.spec:427
-        v_latency = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:427', 0)  # spec/a1.spec:427  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:429  ^0_O P_m
-        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:430  ^C F_O
-        t_4 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:431
-        v_C_O_P_z = None if v_C_F_O is None or t_4 is None else op_ball_position(v_C_F_O, t_4, 1, m.plane_S)  # spec/a1.spec:431  ^C_O P_z
-        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:432  ^0_O P_z
-        t_5 = v_s_0_O_P_z is None  # spec/a1.spec:434
-        t_6 = not t_5  # spec/a1.spec:434
-        t_7 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:444
-        t_8 = ctx.origin('e_x_1')  # spec/a1.spec:443
-        t_9 = None if t_8 is None else t_1 - t_8  # spec/a1.spec:443
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_9 if t_9 is not None else ctx.fell_back('spec/a1.spec:443', 0)))  # spec/a1.spec:443  ^0_O P_c
-        v_E_O_P_p = None if t_7 is None or v_s_0_O_P_c is None else _rt.transform_point(t_7, v_s_0_O_P_c)  # spec/a1.spec:444  ^E_O P_p
-        t_10 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:445
-        t_11 = None if t_10 is None else _rt.compose(t_10, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:445
-        v_E_T_d_p = None if t_11 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_11, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:445  ^E T_{d,p}
-        v_E_V_O = None if t_7 is None else _rt.rotate(t_7, m.s_0_V_O)  # spec/a1.spec:447  ^E V_O
+        t_1 = ctx.now  # spec/a1.spec:403
+        t_2 = ctx.origin('r_x_3')  # spec/a1.spec:403
+        t_3 = None if t_2 is None else t_1 - t_2  # spec/a1.spec:403
+        v_latency = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:403', 0)  # spec/a1.spec:403  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:405  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:406  ^C F_O
+        t_4 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:407
+        v_C_O_P_z = None if v_C_F_O is None or t_4 is None else op_ball_position(v_C_F_O, t_4, 1, m.plane_S)  # spec/a1.spec:407  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:408  ^0_O P_z
+        t_5 = v_s_0_O_P_z is None  # spec/a1.spec:410
+        t_6 = not t_5  # spec/a1.spec:410
+        t_7 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:394
+        t_8 = ctx.origin('e_x_1')  # spec/a1.spec:393
+        t_9 = None if t_8 is None else t_1 - t_8  # spec/a1.spec:393
+        t_10 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_9 if t_9 is not None else 0))  # spec/a1.spec:393
+        t_11 = None if t_7 is None or t_10 is None else _rt.transform_point(t_7, t_10)  # spec/a1.spec:394
+        t_12 = None if t_11 is None else op_aligned(t_11)  # spec/a1.spec:395
+        t_13 = None if t_12 is None else _rt.compose(t_12, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:395
+        t_14 = None if t_13 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_13, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:395
+        t_15 = None if t_7 is None else _rt.rotate(t_7, m.s_0_V_O)  # spec/a1.spec:397
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, })
+            ctx.named.update({ 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:433  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:436  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:439  ^c c_1^{i+1}.^0 A_O
-        mem['since'] = op_held_for(t_5, m.since, ctx.period)  # spec/a1.spec:442  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:448  ^c c_1^{i+1}.^E T_{d',p}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:409  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:412  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:415  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = op_held_for(t_5, m.since, ctx.period)  # spec/a1.spec:418  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = op_tracking_increment(t_14, t_15, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:398  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:455  ^{c,e}f_{1,6}
+    def f_c_e_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:425  ^{c,e}f_{1,6}
         """The transition function ^{c,e}f_{1,6}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:457
-        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:456
-        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:456
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:456', 0)))  # spec/a1.spec:456  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:457  ^E_O P_p
-        t_4 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:458
-        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:458
-        v_E_T_d_p = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:458  ^E T_{d,p}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:460  ^E V_O
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:427
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:426
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:426
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:426', 0)))  # spec/a1.spec:426  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:427  ^E_O P_p
+        t_4 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:428
+        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:428
+        v_E_T_d_p = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:428  ^E T_{d,p}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:430  ^E V_O
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:461  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:431  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:464  ^{c,c}f_{1,6}
+    def f_c_c_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:434  ^{c,c}f_{1,6}
         """The transition function ^{c,c}f_{1,6}."""
-        t_1 = ctx.origin('r_x_4')  # spec/a1.spec:466
-        t_2 = ctx.now  # spec/a1.spec:466
-        v_s_0_E_T_m = ctx.at('e_x_1', t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:466', t_2))  # spec/a1.spec:466  ^0_E T_m
-        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:467  ^0_C T_m
-        t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:469
-        t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:465
-        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:465', 0)  # spec/a1.spec:465  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:468  ^0_O P_m
-        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:469  ^C F_O
-        t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:470
-        v_C_O_P_1 = None if v_C_F_O is None or t_5 is None else op_ball_position(v_C_F_O, t_5, 1, op_no_plane())  # spec/a1.spec:470  ^C_O P_1
-        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:471  r
-        t_6 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:472
-        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_6 is None else _rt.transform_point(v_s_0_C_T_m, t_6)  # spec/a1.spec:472  ^0_O P_z
-        t_7 = v_s_0_O_P_z is None  # spec/a1.spec:474
-        t_8 = not t_7  # spec/a1.spec:474
-        t_9 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:485
-        t_10 = ctx.origin('e_x_1')  # spec/a1.spec:484
-        t_11 = None if t_10 is None else t_2 - t_10  # spec/a1.spec:484
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_11 if t_11 is not None else ctx.fell_back('spec/a1.spec:484', 0)))  # spec/a1.spec:484  ^0_O P_c
-        v_E_O_P_p = None if t_9 is None or v_s_0_O_P_c is None else _rt.transform_point(t_9, v_s_0_O_P_c)  # spec/a1.spec:485  ^E_O P_p
-        t_12 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:486
-        t_13 = None if t_12 is None else _rt.compose(t_12, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:486
-        v_E_T_d_p = None if t_13 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_13, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:486  ^E T_{d,p}
-        v_E_V_O = None if t_9 is None else _rt.rotate(t_9, m.s_0_V_O)  # spec/a1.spec:488  ^E V_O
+        t_1 = ctx.origin('r_x_4')  # spec/a1.spec:436
+        t_2 = ctx.now  # spec/a1.spec:436
+        v_s_0_E_T_m = ctx.at('e_x_1', t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:436', t_2))  # spec/a1.spec:436  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:437  ^0_C T_m
+        t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:439
+        t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:435
+        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:435', 0)  # spec/a1.spec:435  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:438  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:439  ^C F_O
+        t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:440
+        v_C_O_P_1 = None if v_C_F_O is None or t_5 is None else op_ball_position(v_C_F_O, t_5, 1, op_no_plane())  # spec/a1.spec:440  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:441  r
+        t_6 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:442
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_6 is None else _rt.transform_point(v_s_0_C_T_m, t_6)  # spec/a1.spec:442  ^0_O P_z
+        t_7 = v_s_0_O_P_z is None  # spec/a1.spec:444
+        t_8 = not t_7  # spec/a1.spec:444
+        t_9 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:427
+        t_10 = ctx.origin('e_x_1')  # spec/a1.spec:426
+        t_11 = None if t_10 is None else t_2 - t_10  # spec/a1.spec:426
+        t_12 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_11 if t_11 is not None else 0))  # spec/a1.spec:426
+        t_13 = None if t_9 is None or t_12 is None else _rt.transform_point(t_9, t_12)  # spec/a1.spec:427
+        t_14 = None if t_13 is None else op_aligned(t_13)  # spec/a1.spec:428
+        t_15 = None if t_14 is None else _rt.compose(t_14, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:428
+        t_16 = None if t_15 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_15, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:428
+        t_17 = None if t_9 is None else _rt.rotate(t_9, m.s_0_V_O)  # spec/a1.spec:430
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, })
+            ctx.named.update({ '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:473  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:476  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:479  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:471  ^c c_1^{i+1}.r_O
-        mem['since'] = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:483  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:489  ^c c_1^{i+1}.^E T_{d',p}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:443  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:446  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:449  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:441  ^c c_1^{i+1}.r_O
+        mem['since'] = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:453  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = op_tracking_increment(t_16, t_17, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:431  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_position(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,1}, ^{c,c}f_{1,1} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:317
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:316  ^0_E T_d
-        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:317  ^E T_{d,p}
-        t_2 = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:318
-        t_3 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:323
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:311
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:310  ^0_E T_d
+        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:311  ^E T_{d,p}
+        t_2 = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:312
+        t_3 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:318
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_2  # spec/a1.spec:318  ^e_y c_{1,1}^{i+1}
-        mem['k'] = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:323', m.k)  # spec/a1.spec:323  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = t_2  # spec/a1.spec:326  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_2  # spec/a1.spec:312  ^e_y c_{1,1}^{i+1}
+        mem['k'] = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:318', m.k)  # spec/a1.spec:318  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = t_2  # spec/a1.spec:312  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,2}, ^{c,c}f_{1,2} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:337
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:336  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:337  ^E_O P_p
-        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:339
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:339
-        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:339  ^E T_{d,p}
-        t_4 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:341
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:329
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:328  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:329  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:331
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:331
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:331  ^E T_{d,p}
+        t_4 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:333
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_4  # spec/a1.spec:341  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_4  # spec/a1.spec:349  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_4  # spec/a1.spec:333  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_4  # spec/a1.spec:333  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,5}, ^{c,c}f_{1,5} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:418
-        t_2 = ctx.now  # spec/a1.spec:417
-        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:417
-        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:417
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back(('spec/a1.spec:417', 'spec/a1.spec:443'), 0)))  # spec/a1.spec:417  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:418  ^E_O P_p
-        t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:419
-        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:419
-        v_E_T_d_p = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:419  ^E T_{d,p}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:421  ^E V_O
-        t_7 = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:422
-        t_8 = ctx.origin('r_x_3')  # spec/a1.spec:427
-        t_9 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:427
-        v_latency = t_9 if t_9 is not None else ctx.fell_back('spec/a1.spec:427', 0)  # spec/a1.spec:427  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:429  ^0_O P_m
-        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:430  ^C F_O
-        t_10 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:431
-        v_C_O_P_z = None if v_C_F_O is None or t_10 is None else op_ball_position(v_C_F_O, t_10, 1, m.plane_S)  # spec/a1.spec:431  ^C_O P_z
-        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:432  ^0_O P_z
-        t_11 = v_s_0_O_P_z is None  # spec/a1.spec:434
-        t_12 = not t_11  # spec/a1.spec:434
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:394
+        t_2 = ctx.now  # spec/a1.spec:393
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:393
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:393
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:393', 0)))  # spec/a1.spec:393  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:394  ^E_O P_p
+        t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:395
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:395
+        v_E_T_d_p = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:395  ^E T_{d,p}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:397  ^E V_O
+        t_7 = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:398
+        t_8 = ctx.origin('r_x_3')  # spec/a1.spec:403
+        t_9 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:403
+        v_latency = t_9 if t_9 is not None else ctx.fell_back('spec/a1.spec:403', 0)  # spec/a1.spec:403  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:405  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:406  ^C F_O
+        t_10 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:407
+        v_C_O_P_z = None if v_C_F_O is None or t_10 is None else op_ball_position(v_C_F_O, t_10, 1, m.plane_S)  # spec/a1.spec:407  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:408  ^0_O P_z
+        t_11 = v_s_0_O_P_z is None  # spec/a1.spec:410
+        t_12 = not t_11  # spec/a1.spec:410
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_7  # spec/a1.spec:422  ^e_y c_{1,1}^{i+1}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:433  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:436  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:439  ^c c_1^{i+1}.^0 A_O
-        mem['since'] = op_held_for(t_11, m.since, ctx.period)  # spec/a1.spec:442  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:448  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_7  # spec/a1.spec:398  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:409  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:412  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:415  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = op_held_for(t_11, m.since, ctx.period)  # spec/a1.spec:418  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:398  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,6}, ^{c,c}f_{1,6} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:457
-        t_2 = ctx.now  # spec/a1.spec:456
-        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:456
-        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:456
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back(('spec/a1.spec:456', 'spec/a1.spec:484'), 0)))  # spec/a1.spec:456  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:457  ^E_O P_p
-        t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:458
-        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:458
-        v_E_T_d_p = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:458  ^E T_{d,p}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:460  ^E V_O
-        t_7 = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:461
-        t_8 = ctx.origin('r_x_4')  # spec/a1.spec:466
-        v_s_0_E_T_m = ctx.at('e_x_1', t_8 if t_8 is not None else ctx.fell_back('spec/a1.spec:466', t_2))  # spec/a1.spec:466  ^0_E T_m
-        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:467  ^0_C T_m
-        t_9 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:469
-        t_10 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:465
-        v_latency = t_10 if t_10 is not None else ctx.fell_back('spec/a1.spec:465', 0)  # spec/a1.spec:465  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:468  ^0_O P_m
-        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_9 is None or v_s_0_O_P_m is None else _rt.transform_point(t_9, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:469  ^C F_O
-        t_11 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:470
-        v_C_O_P_1 = None if v_C_F_O is None or t_11 is None else op_ball_position(v_C_F_O, t_11, 1, op_no_plane())  # spec/a1.spec:470  ^C_O P_1
-        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:471  r
-        t_12 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:472
-        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_12 is None else _rt.transform_point(v_s_0_C_T_m, t_12)  # spec/a1.spec:472  ^0_O P_z
-        t_13 = v_s_0_O_P_z is None  # spec/a1.spec:474
-        t_14 = not t_13  # spec/a1.spec:474
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:427
+        t_2 = ctx.now  # spec/a1.spec:426
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:426
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:426
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:426', 0)))  # spec/a1.spec:426  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:427  ^E_O P_p
+        t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:428
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:428
+        v_E_T_d_p = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:428  ^E T_{d,p}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:430  ^E V_O
+        t_7 = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:431
+        t_8 = ctx.origin('r_x_4')  # spec/a1.spec:436
+        v_s_0_E_T_m = ctx.at('e_x_1', t_8 if t_8 is not None else ctx.fell_back('spec/a1.spec:436', t_2))  # spec/a1.spec:436  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:437  ^0_C T_m
+        t_9 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:439
+        t_10 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:435
+        v_latency = t_10 if t_10 is not None else ctx.fell_back('spec/a1.spec:435', 0)  # spec/a1.spec:435  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:438  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_9 is None or v_s_0_O_P_m is None else _rt.transform_point(t_9, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:439  ^C F_O
+        t_11 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:440
+        v_C_O_P_1 = None if v_C_F_O is None or t_11 is None else op_ball_position(v_C_F_O, t_11, 1, op_no_plane())  # spec/a1.spec:440  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:441  r
+        t_12 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:442
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_12 is None else _rt.transform_point(v_s_0_C_T_m, t_12)  # spec/a1.spec:442  ^0_O P_z
+        t_13 = v_s_0_O_P_z is None  # spec/a1.spec:444
+        t_14 = not t_13  # spec/a1.spec:444
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_7  # spec/a1.spec:461  ^e_y c_{1,1}^{i+1}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:473  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:476  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:479  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:471  ^c c_1^{i+1}.r_O
-        mem['since'] = op_held_for(t_13, m.since, ctx.period)  # spec/a1.spec:483  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:489  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_7  # spec/a1.spec:431  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:443  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:446  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:449  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:441  ^c c_1^{i+1}.r_O
+        mem['since'] = op_held_for(t_13, m.since, ctx.period)  # spec/a1.spec:453  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:431  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,3}, ^{c,c}f_{1,3} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:358
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:358
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:357  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:358  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:360
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:360
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:360  ^E T_{d,p}
-        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:362
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:345
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:345
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:344  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:345  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:347
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:347
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:347  ^E T_{d,p}
+        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:349
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_5  # spec/a1.spec:362  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:370  ^c c_1^{i+1}.^E T_{d',p}
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:372  ^c c_1^{i+1}.lost_H
+        out['e_y_1'] = t_5  # spec/a1.spec:349  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:349  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:354  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih_ff(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,4}, ^{c,c}f_{1,4} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:381
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:381
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:380  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:381  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:383
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:383
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:382
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:382
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back(('spec/a1.spec:382', 'spec/a1.spec:391'), m.v_0)  # spec/a1.spec:382  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:383
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:383  ^E T_{d,p}
-        t_8 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:385
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:363
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:363
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:362  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:363  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:365
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:365
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:364
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:364
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:364', m.v_0)  # spec/a1.spec:364  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:365
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:365  ^E T_{d,p}
+        t_8 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:367
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_8  # spec/a1.spec:385  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:394  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_8  # spec/a1.spec:367  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:367  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -889,85 +880,85 @@ class c_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:517
+    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:481
         """Task track_ball: position -> pb_eol_sac on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:498
-        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:498
-        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:498
-        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:498', 1)) < 0.01  # spec/a1.spec:498
-        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:497
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:462
+        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:462
+        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:462
+        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:462', 1)) < 0.01  # spec/a1.spec:462
+        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:461
 
     @staticmethod
-    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:518
+    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:482
         """Task track_ball: pb_eol_sac -> pb_eol_eih when ^r_x c_{1,2} is not none."""
-        return x.r_x_2 is not None  # spec/a1.spec:518
+        return x.r_x_2 is not None  # spec/a1.spec:482
 
     @staticmethod
-    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:519
+    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:483
         """Task track_ball: pb_eol_eih -> pb_eol_sac on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit."""
-        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:503
+        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:467
 
     tasks = _rt.frozen({
         'track_ball': _agent.TaskInfo(
             'track_ball', initial='position', states=('position', 'pb_eol_sac', 'pb_eol_eih'),
             transitions=(
                 _agent.TransitionInfo('position', 'pb_eol_sac', 'guard_track_ball_1', 'on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01',
-                                      'spec/a1.spec:497', reads=('e_x_1', 'r_x_1')),
+                                      'spec/a1.spec:461', reads=('e_x_1', 'r_x_1')),
                 _agent.TransitionInfo('pb_eol_sac', 'pb_eol_eih', 'guard_track_ball_2', 'when ^r_x c_{1,2} is not none',
-                                      'spec/a1.spec:518', reads=('r_x_2',)),
+                                      'spec/a1.spec:482', reads=('r_x_2',)),
                 _agent.TransitionInfo('pb_eol_eih', 'pb_eol_sac', 'guard_track_ball_3', 'on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit',
-                                      'spec/a1.spec:503', reads=('r_x_2',)),
+                                      'spec/a1.spec:467', reads=('r_x_2',)),
             ),
             final=()),
     })
 
     @staticmethod
-    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:401
+    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:377
         """The assumption of invariant increment_within_bounds, on the inputs ``x`` and memory ``m`` at instant i."""
-        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:402
+        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:378
 
     @staticmethod
-    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:401
+    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:377
         """Invariant increment_within_bounds, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:403
-        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:404
-        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:404', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:404
-        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:403', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:403
+        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:379
+        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:380
+        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:380', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:380
+        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:379', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:379
 
     @staticmethod
-    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:406
+    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:382
         """The assumption of invariant waypoint_in_range, on the inputs ``x`` and memory ``m`` at instant i."""
-        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:407
+        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:383
 
     @staticmethod
-    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:406
+    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:382
         """Invariant waypoint_in_range, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:408
+        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:384
 
     @staticmethod
-    def invariant_workspace_points_down(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:526
+    def invariant_workspace_points_down(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:490
         """Invariant workspace_points_down, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:529
-        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:528
-        t_3 = 0 < n.cone  # spec/a1.spec:530
-        t_4 = n.cone < 1.5707963  # spec/a1.spec:530
-        return (((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4  # spec/a1.spec:527
+        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:493
+        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:492
+        t_3 = 0 < n.cone  # spec/a1.spec:494
+        t_4 = n.cone < 1.5707963  # spec/a1.spec:494
+        return (((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4  # spec/a1.spec:491
 
     @staticmethod
-    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:505
+    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:469
         """The assumption of invariant lost_time_counts, on the inputs ``x`` and memory ``m`` at instant i."""
-        return m.lost_H >= 0  # spec/a1.spec:506
+        return m.lost_H >= 0  # spec/a1.spec:470
 
     @staticmethod
-    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:505
+    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:469
         """Invariant lost_time_counts of behaviour pb_eol_eih, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:507
+        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:471
 
     invariants = _rt.frozen({
-        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:401', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
-        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:406', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
-        'workspace_points_down': _agent.InvariantInfo('workspace_points_down', 'spec/a1.spec:526', '^c c_1^{i+1}.approach.z < 0 and ^c c_1^{i+1}.approach.x * ^c c_1^{i+1}.approach.x + ^c c_1^{i+1}.approach.y * ^c c_1^{i+1}.approach.y <= 0.01 * ^c c_1^{i+1}.approach.z * ^c c_1^{i+1}.approach.z and 0 < ^c c_1^{i+1}.cone and ^c c_1^{i+1}.cone < 1.5707963', holds='invariant_workspace_points_down', assume=None, assumes='', behaviour='', reads=()),
-        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:505', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
+        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:377', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
+        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:382', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
+        'workspace_points_down': _agent.InvariantInfo('workspace_points_down', 'spec/a1.spec:490', '^c c_1^{i+1}.approach.z < 0 and ^c c_1^{i+1}.approach.x * ^c c_1^{i+1}.approach.x + ^c c_1^{i+1}.approach.y * ^c c_1^{i+1}.approach.y <= 0.01 * ^c c_1^{i+1}.approach.z * ^c c_1^{i+1}.approach.z and 0 < ^c c_1^{i+1}.cone and ^c c_1^{i+1}.cone < 1.5707963', holds='invariant_workspace_points_down', assume=None, assumes='', behaviour='', reads=()),
+        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:469', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
     })
 
     @staticmethod
@@ -975,21 +966,21 @@ class c_1(_agent.ElementDefinition):
         """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant increment_within_bounds
         verdict_1 = None
-        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:402
-            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:403
-            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:404
-            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:404', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:404
-            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:403', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:403
+        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:378
+            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:379
+            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:380
+            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:380', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:380
+            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:379', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:379
         # invariant waypoint_in_range
         verdict_2 = None
-        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:407
-            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:408
+        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:383
+            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:384
         # invariant workspace_points_down
-        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:529
-        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:528
-        t_3 = 0 < n.cone  # spec/a1.spec:530
-        t_4 = n.cone < 1.5707963  # spec/a1.spec:530
-        verdict_3 = bool((((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4)  # spec/a1.spec:527
+        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:493
+        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:492
+        t_3 = 0 < n.cone  # spec/a1.spec:494
+        t_4 = n.cone < 1.5707963  # spec/a1.spec:494
+        verdict_3 = bool((((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4)  # spec/a1.spec:491
         return (verdict_1, verdict_2, verdict_3,)
 
     @staticmethod
@@ -997,8 +988,8 @@ class c_1(_agent.ElementDefinition):
         """The invariants of behaviour pb_eol_eih, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant lost_time_counts
         verdict_1 = None
-        if m.lost_H >= 0:  # spec/a1.spec:506
-            verdict_1 = bool((n.lost_H > 0) == (x.r_x_2 is None))  # spec/a1.spec:507
+        if m.lost_H >= 0:  # spec/a1.spec:470
+            verdict_1 = bool((n.lost_H > 0) == (x.r_x_2 is None))  # spec/a1.spec:471
         return (verdict_1,)
 
     checks = _rt.frozen({
@@ -1030,21 +1021,21 @@ PLAN = _plan.AgentPlan(
             _plan.StepPlan(''),
         )),
         _plan.ElementPlan('e_1_1', 'virtual_effector', _plan.Clock(2000, 0), required=(), steps=(  # spec/a1.spec:123  e_{1,1}
-            _plan.StepPlan('', functions=('f_e_c', 'f_e_E', 'f_e_e'), fused='step', reads=('E_x', 'c_x'), outputs=('E_y', 'c_y', 'c_y_2'), origins=(('c_y', ('E_x',)), ('c_y_2', ('c_x',)), ('E_y', ('c_x',)))),
+            _plan.StepPlan('', functions=('f_e_e', 'f_e_E', 'f_e_c'), fused='step', reads=('E_x', 'c_x'), outputs=('E_y', 'c_y', 'c_y_2'), origins=(('E_y', ('c_x',)), ('c_y', ('E_x',)), ('c_y_2', ('c_x',)))),
         )),
-        _plan.ElementPlan('r_1_1', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:190  r_{1,1}
+        _plan.ElementPlan('r_1_1', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:184  r_{1,1}
             _plan.StepPlan('', functions=('f_r_c',), fused='f_r_c', reads=('R_x_1',), outputs=('c_y',), origins=(('c_y', ('R_x_1',)),)),
         )),
-        _plan.ElementPlan('r_1_2', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:218  r_{1,2}
+        _plan.ElementPlan('r_1_2', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:212  r_{1,2}
             _plan.StepPlan('', functions=('f_r_c',), fused='f_r_c', reads=('R_x_1',), outputs=('c_y',), origins=(('c_y', ('R_x_1',)),)),
         )),
-        _plan.ElementPlan('r_1_3', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:224  r_{1,3}
+        _plan.ElementPlan('r_1_3', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:218  r_{1,3}
             _plan.StepPlan('', functions=('f_r_c',), fused='f_r_c', reads=('R_x_1',), outputs=('c_y',), origins=(('c_y', ('R_x_1',)),)),
         )),
-        _plan.ElementPlan('r_1_4', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:248  r_{1,4}
+        _plan.ElementPlan('r_1_4', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:242  r_{1,4}
             _plan.StepPlan('', functions=('f_r_c',), fused='f_r_c', reads=('R_x_1',), outputs=('c_y',), origins=(('c_y', ('R_x_1',)),)),
         )),
-        _plan.ElementPlan('c_1', 'control_subsystem', _plan.Clock(2000, 1000), required=(), steps=(  # spec/a1.spec:251  c_1
+        _plan.ElementPlan('c_1', 'control_subsystem', _plan.Clock(2000, 1000), required=(), steps=(  # spec/a1.spec:245  c_1
             _plan.StepPlan('position', functions=('f_c_e_1', 'f_c_c_1'), fused='step_position', reads=('e_x_1', 'e_x_1_2'), outputs=('e_y_1',), origins=(('e_y_1', ('e_x_1_2',)),)),
             _plan.StepPlan('pb_eol_sac', functions=('f_c_e_2', 'f_c_c_2'), fused='step_pb_eol_sac', reads=('e_x_1_2', 'r_x_1'), outputs=('e_y_1',), origins=(('e_y_1', ('e_x_1_2', 'r_x_1')),)),
             _plan.StepPlan('pb_eol_sac_predictive', functions=('f_c_e_5', 'f_c_c_5'), fused='step_pb_eol_sac_predictive', reads=('e_x_1', 'e_x_1_2', 'r_x_3'), times=('e_x_1', 'r_x_3'), outputs=('e_y_1',), origins=(('e_y_1', ('e_x_1', 'e_x_1_2')),)),
@@ -1059,16 +1050,16 @@ PLAN = _plan.AgentPlan(
         _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:104
         _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:125
         _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:126
-        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:192
-        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:192 (via spec/a1.spec:218)
-        _agent.Link('R_1_1', 'r_y_3', 'r_1_3', 'R_x_1'),  # spec/a1.spec:226
-        _agent.Link('R_1_2', 'r_y_4', 'r_1_4', 'R_x_1'),  # spec/a1.spec:226 (via spec/a1.spec:248)
-        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:253
-        _agent.Link('e_1_1', 'c_y_2', 'c_1', 'e_x_1_2'),  # spec/a1.spec:254
-        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:255
-        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:256
-        _agent.Link('r_1_3', 'c_y', 'c_1', 'r_x_3'),  # spec/a1.spec:257
-        _agent.Link('r_1_4', 'c_y', 'c_1', 'r_x_4'),  # spec/a1.spec:258
+        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:186
+        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:186 (via spec/a1.spec:212)
+        _agent.Link('R_1_1', 'r_y_3', 'r_1_3', 'R_x_1'),  # spec/a1.spec:220
+        _agent.Link('R_1_2', 'r_y_4', 'r_1_4', 'R_x_1'),  # spec/a1.spec:220 (via spec/a1.spec:242)
+        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:247
+        _agent.Link('e_1_1', 'c_y_2', 'c_1', 'e_x_1_2'),  # spec/a1.spec:248
+        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:249
+        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:250
+        _agent.Link('r_1_3', 'c_y', 'c_1', 'r_x_3'),  # spec/a1.spec:251
+        _agent.Link('r_1_4', 'c_y', 'c_1', 'r_x_4'),  # spec/a1.spec:252
     ),
     modes=(
         _plan.ModePlan('c_1', 'position', runs=('E_1', 'e_1_1', 'c_1')),
@@ -1085,9 +1076,9 @@ PLAN = _plan.AgentPlan(
 # ---- the agent: element instances, their memory at instant 0, and its plan -------------------
 def _memory_a_1() -> dict[str, dict]:
     """Initial memory of every element, instant 0."""
-    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:268
-    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:269
-    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:270
+    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:262
+    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:263
+    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:264
     return {
         'e_1_1': {
             'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:131  model
@@ -1096,77 +1087,77 @@ def _memory_a_1() -> dict[str, dict]:
             'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:134  \Theta_p
         },
         'r_1_1': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:195  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:196  hsv_high
-            'min_area': 12,  # spec/a1.spec:197  min_area
-            'aspect': 0.5,  # spec/a1.spec:198  aspect
-            'hu_1': 0.03,  # spec/a1.spec:199  hu_1
-            'radius': 0.03,  # spec/a1.spec:200  radius
-            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:203  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:189  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:190  hsv_high
+            'min_area': 12,  # spec/a1.spec:191  min_area
+            'aspect': 0.5,  # spec/a1.spec:192  aspect
+            'hu_1': 0.03,  # spec/a1.spec:193  hu_1
+            'radius': 0.03,  # spec/a1.spec:194  radius
+            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:197  plane
         },
         'r_1_2': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:195 (via spec/a1.spec:218)  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:196 (via spec/a1.spec:218)  hsv_high
-            'min_area': 12,  # spec/a1.spec:197 (via spec/a1.spec:218)  min_area
-            'aspect': 0.5,  # spec/a1.spec:198 (via spec/a1.spec:218)  aspect
-            'hu_1': 0.03,  # spec/a1.spec:199 (via spec/a1.spec:218)  hu_1
-            'radius': 0.03,  # spec/a1.spec:200 (via spec/a1.spec:218)  radius
-            'plane': op_no_plane(),  # spec/a1.spec:219  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:189 (via spec/a1.spec:212)  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:190 (via spec/a1.spec:212)  hsv_high
+            'min_area': 12,  # spec/a1.spec:191 (via spec/a1.spec:212)  min_area
+            'aspect': 0.5,  # spec/a1.spec:192 (via spec/a1.spec:212)  aspect
+            'hu_1': 0.03,  # spec/a1.spec:193 (via spec/a1.spec:212)  hu_1
+            'radius': 0.03,  # spec/a1.spec:194 (via spec/a1.spec:212)  radius
+            'plane': op_no_plane(),  # spec/a1.spec:213  plane
         },
         'r_1_3': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:229  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:230  hsv_high
-            'min_area': 12,  # spec/a1.spec:231  min_area
-            'aspect': 0.5,  # spec/a1.spec:232  aspect
-            'hu_1': 0.03,  # spec/a1.spec:233  hu_1
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:223  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:224  hsv_high
+            'min_area': 12,  # spec/a1.spec:225  min_area
+            'aspect': 0.5,  # spec/a1.spec:226  aspect
+            'hu_1': 0.03,  # spec/a1.spec:227  hu_1
         },
         'r_1_4': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:229 (via spec/a1.spec:248)  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:230 (via spec/a1.spec:248)  hsv_high
-            'min_area': 12,  # spec/a1.spec:231 (via spec/a1.spec:248)  min_area
-            'aspect': 0.5,  # spec/a1.spec:232 (via spec/a1.spec:248)  aspect
-            'hu_1': 0.03,  # spec/a1.spec:233 (via spec/a1.spec:248)  hu_1
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:223 (via spec/a1.spec:242)  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:224 (via spec/a1.spec:242)  hsv_high
+            'min_area': 12,  # spec/a1.spec:225 (via spec/a1.spec:242)  min_area
+            'aspect': 0.5,  # spec/a1.spec:226 (via spec/a1.spec:242)  aspect
+            'hu_1': 0.03,  # spec/a1.spec:227 (via spec/a1.spec:242)  hu_1
         },
         'c_1': {
-            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:264  ^0_C T
-            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:265  ^E_C T
-            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:266  ^E_O T_d
-            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:267  trajectory
-            'k': 0,  # spec/a1.spec:271  k
-            'tolerance': 0.00005,  # spec/a1.spec:272  tolerance
-            'E_T_dprime_p': op_pose(0, 0, 0, 0, 0, 0),  # spec/a1.spec:275  ^E T_{d',p}
-            'lambda_P': 40,  # spec/a1.spec:276  \lambda_P
-            'lambda_S': 25,  # spec/a1.spec:277  \lambda_S
-            'lambda_H': 12,  # spec/a1.spec:278  \lambda_H
-            'v_max': 0.3,  # spec/a1.spec:279  v_max
-            'omega_max': 0.5,  # spec/a1.spec:280  \omega_max
-            'a_max': 1.0,  # spec/a1.spec:281  a_max
-            'epsilon_max': 2.0,  # spec/a1.spec:282  \epsilon_max
-            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:283  box_min
-            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:284  box_max
-            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:285  approach
-            'cone': 0.35,  # spec/a1.spec:286  cone
-            'lost_H': 0,  # spec/a1.spec:287  lost_H
-            'lost_limit': 0.3,  # spec/a1.spec:288  lost_limit
-            's_0_B_T': op_pose(0.8, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:289  ^0_B T
-            'tau_ff': 0.0833333,  # spec/a1.spec:290  \tau_ff
-            'v_0': _rt.vector((0, 0, 0,)),  # spec/a1.spec:291  v_0
-            's_0_O_P_e': None,  # spec/a1.spec:293  ^0_O P_e
-            's_0_V_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:294  ^0 V_O
-            's_0_A_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:295  ^0 A_O
-            'alpha_S': 0.4,  # spec/a1.spec:296  \alpha_S
-            'beta_S': 0.08,  # spec/a1.spec:297  \beta_S
-            'gamma_S': 0.005,  # spec/a1.spec:298  \gamma_S
-            'alpha_H': 0.4,  # spec/a1.spec:299  \alpha_H
-            'beta_H': 0.12,  # spec/a1.spec:300  \beta_H
-            'gamma_H': 0.01,  # spec/a1.spec:301  \gamma_H
-            'coast': 0.2,  # spec/a1.spec:302  coast
-            'gate': 40,  # spec/a1.spec:303  gate
-            'lambda_F': 20,  # spec/a1.spec:304  \lambda_F
-            'plane_S': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:305  plane_S
-            'r_O': 0,  # spec/a1.spec:306  r_O
-            'kappa': 0.05,  # spec/a1.spec:307  \kappa
-            'since': 0,  # spec/a1.spec:308  since
+            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:258  ^0_C T
+            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:259  ^E_C T
+            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:260  ^E_O T_d
+            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:261  trajectory
+            'k': 0,  # spec/a1.spec:265  k
+            'tolerance': 0.00005,  # spec/a1.spec:266  tolerance
+            'E_T_dprime_p': op_pose(0, 0, 0, 0, 0, 0),  # spec/a1.spec:269  ^E T_{d',p}
+            'lambda_P': 40,  # spec/a1.spec:270  \lambda_P
+            'lambda_S': 25,  # spec/a1.spec:271  \lambda_S
+            'lambda_H': 12,  # spec/a1.spec:272  \lambda_H
+            'v_max': 0.3,  # spec/a1.spec:273  v_max
+            'omega_max': 0.5,  # spec/a1.spec:274  \omega_max
+            'a_max': 1.0,  # spec/a1.spec:275  a_max
+            'epsilon_max': 2.0,  # spec/a1.spec:276  \epsilon_max
+            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:277  box_min
+            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:278  box_max
+            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:279  approach
+            'cone': 0.35,  # spec/a1.spec:280  cone
+            'lost_H': 0,  # spec/a1.spec:281  lost_H
+            'lost_limit': 0.3,  # spec/a1.spec:282  lost_limit
+            's_0_B_T': op_pose(0.8, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:283  ^0_B T
+            'tau_ff': 0.0833333,  # spec/a1.spec:284  \tau_ff
+            'v_0': _rt.vector((0, 0, 0,)),  # spec/a1.spec:285  v_0
+            's_0_O_P_e': None,  # spec/a1.spec:287  ^0_O P_e
+            's_0_V_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:288  ^0 V_O
+            's_0_A_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:289  ^0 A_O
+            'alpha_S': 0.4,  # spec/a1.spec:290  \alpha_S
+            'beta_S': 0.08,  # spec/a1.spec:291  \beta_S
+            'gamma_S': 0.005,  # spec/a1.spec:292  \gamma_S
+            'alpha_H': 0.4,  # spec/a1.spec:293  \alpha_H
+            'beta_H': 0.12,  # spec/a1.spec:294  \beta_H
+            'gamma_H': 0.01,  # spec/a1.spec:295  \gamma_H
+            'coast': 0.2,  # spec/a1.spec:296  coast
+            'gate': 40,  # spec/a1.spec:297  gate
+            'lambda_F': 20,  # spec/a1.spec:298  \lambda_F
+            'plane_S': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:299  plane_S
+            'r_O': 0,  # spec/a1.spec:300  r_O
+            'kappa': 0.05,  # spec/a1.spec:301  \kappa
+            'since': 0,  # spec/a1.spec:302  since
         },
     }
 
@@ -1186,25 +1177,25 @@ AGENT = _agent.AgentDefinition(
                                memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:123  e_{1,1}
         _agent.ElementInstance('r_1_1', 'r_{1,1}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,1,1}', 'c_y': '^c_y r_{1,1}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:190  r_{1,1}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:184  r_{1,1}
         _agent.ElementInstance('r_1_2', 'r_{1,2}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,2,2}', 'c_y': '^c_y r_{1,2}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:218  r_{1,2}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:212  r_{1,2}
         _agent.ElementInstance('r_1_3', 'r_{1,3}', r_1_3, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,3,1}', 'c_y': '^c_y r_{1,3}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:224  r_{1,3}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:218  r_{1,3}
         _agent.ElementInstance('r_1_4', 'r_{1,4}', r_1_3, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,4,2}', 'c_y': '^c_y r_{1,4}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:248  r_{1,4}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:242  r_{1,4}
         _agent.ElementInstance('c_1', 'c_1', c_1, period_us=2000, phase_us=1000, device=None,
                                buffers={'e_x_1': '^e_x c_{1,1}', 'e_x_1_2': '^e_x c_{1,1,2}', 'r_x_1': '^r_x c_{1,1}', 'r_x_2': '^r_x c_{1,2}', 'r_x_3': '^r_x c_{1,3}', 'r_x_4': '^r_x c_{1,4}', 'T_x_2': '^T_x c_{1,2}', 'e_y_1': '^e_y c_{1,1}'},
                                behaviours={'position': ('f_c_e_1', 'f_c_c_1'), 'pb_eol_sac': ('f_c_e_2', 'f_c_c_2'), 'pb_eol_sac_predictive': ('f_c_e_5', 'f_c_c_5'), 'pb_eol_eih_predictive': ('f_c_e_6', 'f_c_c_6'), 'pb_eol_eih': ('f_c_e_3', 'f_c_c_3'), 'pb_eol_eih_ff': ('f_c_e_4', 'f_c_c_4')},
-                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 'E_T_dprime_p': "^E T_{d',p}", 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit', 's_0_B_T': '^0_B T', 'tau_ff': '\\tau_ff', 'v_0': 'v_0', 's_0_O_P_e': '^0_O P_e', 's_0_V_O': '^0 V_O', 's_0_A_O': '^0 A_O', 'alpha_S': '\\alpha_S', 'beta_S': '\\beta_S', 'gamma_S': '\\gamma_S', 'alpha_H': '\\alpha_H', 'beta_H': '\\beta_H', 'gamma_H': '\\gamma_H', 'coast': 'coast', 'gate': 'gate', 'lambda_F': '\\lambda_F', 'plane_S': 'plane_S', 'r_O': 'r_O', 'kappa': '\\kappa', 'since': 'since'}),  # spec/a1.spec:251  c_1
+                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 'E_T_dprime_p': "^E T_{d',p}", 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit', 's_0_B_T': '^0_B T', 'tau_ff': '\\tau_ff', 'v_0': 'v_0', 's_0_O_P_e': '^0_O P_e', 's_0_V_O': '^0 V_O', 's_0_A_O': '^0 A_O', 'alpha_S': '\\alpha_S', 'beta_S': '\\beta_S', 'gamma_S': '\\gamma_S', 'alpha_H': '\\alpha_H', 'beta_H': '\\beta_H', 'gamma_H': '\\gamma_H', 'coast': 'coast', 'gate': 'gate', 'lambda_F': '\\lambda_F', 'plane_S': 'plane_S', 'r_O': 'r_O', 'kappa': '\\kappa', 'since': 'since'}),  # spec/a1.spec:245  c_1
     ),
     links=PLAN.links,
     initial_memory=_memory_a_1,
     transmissions=(
-        _agent.Transmission('c_1', 'T_x_2', 'input', 'a_2', 'c_2', 'T_y_1'),  # spec/a1.spec:261  ^T_x c_{1,2}
+        _agent.Transmission('c_1', 'T_x_2', 'input', 'a_2', 'c_2', 'T_y_1'),  # spec/a1.spec:255  ^T_x c_{1,2}
     ),
     plan=PLAN,
 )
@@ -1225,145 +1216,145 @@ SPEC_LINES = _rt.frozen({
     76: 'spec/a1.spec:104', 79: 'spec/a1.spec:105', 88: 'spec/a1.spec:111', 89: 'spec/a1.spec:112',
     98: 'spec/a1.spec:118', 99: 'spec/a1.spec:119', 108: 'spec/a1.spec:125', 109: 'spec/a1.spec:126',
     112: 'spec/a1.spec:127', 113: 'spec/a1.spec:128', 114: 'spec/a1.spec:129', 121: 'spec/a1.spec:131',
-    122: 'spec/a1.spec:132', 123: 'spec/a1.spec:133', 124: 'spec/a1.spec:134', 133: 'spec/a1.spec:140',
-    135: 'spec/a1.spec:141', 136: 'spec/a1.spec:143', 137: 'spec/a1.spec:144', 138: 'spec/a1.spec:146',
-    139: 'spec/a1.spec:145', 144: 'spec/a1.spec:142', 145: 'spec/a1.spec:145', 149: 'spec/a1.spec:154',
-    151: 'spec/a1.spec:155', 152: 'spec/a1.spec:156', 153: 'spec/a1.spec:160', 154: 'spec/a1.spec:159',
-    155: 'spec/a1.spec:159', 160: 'spec/a1.spec:161', 164: 'spec/a1.spec:166', 166: 'spec/a1.spec:167',
-    167: 'spec/a1.spec:168', 168: 'spec/a1.spec:170', 169: 'spec/a1.spec:169', 174: 'spec/a1.spec:169',
-    180: 'spec/a1.spec:141', 181: 'spec/a1.spec:143', 182: 'spec/a1.spec:144', 183: 'spec/a1.spec:146',
-    184: 'spec/a1.spec:145', 185: 'spec/a1.spec:145', 190: 'spec/a1.spec:142', 191: 'spec/a1.spec:145',
-    192: 'spec/a1.spec:161', 193: 'spec/a1.spec:169', 201: 'spec/a1.spec:176', 203: 'spec/a1.spec:177',
-    204: 'spec/a1.spec:177', 205: 'spec/a1.spec:178', 206: 'spec/a1.spec:177', 209: 'spec/a1.spec:176',
-    211: 'spec/a1.spec:179', 214: 'spec/a1.spec:181', 216: 'spec/a1.spec:182', 219: 'spec/a1.spec:181',
-    221: 'spec/a1.spec:185', 222: 'spec/a1.spec:184', 223: 'spec/a1.spec:183', 234: 'spec/a1.spec:177',
-    235: 'spec/a1.spec:177', 236: 'spec/a1.spec:178', 238: 'spec/a1.spec:177', 239: 'spec/a1.spec:179',
-    242: 'spec/a1.spec:182', 243: 'spec/a1.spec:185', 244: 'spec/a1.spec:184', 245: 'spec/a1.spec:183',
-    258: 'spec/a1.spec:192', 261: 'spec/a1.spec:193', 267: 'spec/a1.spec:195', 268: 'spec/a1.spec:196',
-    269: 'spec/a1.spec:197', 270: 'spec/a1.spec:198', 271: 'spec/a1.spec:199', 272: 'spec/a1.spec:200',
-    273: 'spec/a1.spec:203', 280: 'spec/a1.spec:206', 282: 'spec/a1.spec:207', 283: 'spec/a1.spec:207',
-    284: 'spec/a1.spec:208', 285: 'spec/a1.spec:209', 286: 'spec/a1.spec:210', 287: 'spec/a1.spec:211',
-    292: 'spec/a1.spec:211', 300: 'spec/a1.spec:214', 302: 'spec/a1.spec:214', 303: 'spec/a1.spec:214',
-    313: 'spec/a1.spec:214', 314: 'spec/a1.spec:214', 327: 'spec/a1.spec:226', 330: 'spec/a1.spec:227',
-    336: 'spec/a1.spec:229', 337: 'spec/a1.spec:230', 338: 'spec/a1.spec:231', 339: 'spec/a1.spec:232',
-    340: 'spec/a1.spec:233', 347: 'spec/a1.spec:236', 349: 'spec/a1.spec:237', 350: 'spec/a1.spec:237',
-    351: 'spec/a1.spec:238', 352: 'spec/a1.spec:238', 353: 'spec/a1.spec:239', 358: 'spec/a1.spec:239',
-    366: 'spec/a1.spec:243', 368: 'spec/a1.spec:244', 371: 'spec/a1.spec:243', 373: 'spec/a1.spec:245',
-    384: 'spec/a1.spec:244', 385: 'spec/a1.spec:245', 398: 'spec/a1.spec:253', 399: 'spec/a1.spec:254',
-    400: 'spec/a1.spec:255', 401: 'spec/a1.spec:256', 402: 'spec/a1.spec:257', 403: 'spec/a1.spec:258',
-    404: 'spec/a1.spec:261', 407: 'spec/a1.spec:262', 422: 'spec/a1.spec:264', 423: 'spec/a1.spec:265',
-    424: 'spec/a1.spec:266', 425: 'spec/a1.spec:267', 426: 'spec/a1.spec:271', 427: 'spec/a1.spec:272',
-    428: 'spec/a1.spec:275', 429: 'spec/a1.spec:276', 430: 'spec/a1.spec:277', 431: 'spec/a1.spec:278',
-    432: 'spec/a1.spec:279', 433: 'spec/a1.spec:280', 434: 'spec/a1.spec:281', 435: 'spec/a1.spec:282',
-    436: 'spec/a1.spec:283', 437: 'spec/a1.spec:284', 438: 'spec/a1.spec:285', 439: 'spec/a1.spec:286',
-    440: 'spec/a1.spec:287', 441: 'spec/a1.spec:288', 442: 'spec/a1.spec:289', 443: 'spec/a1.spec:290',
-    444: 'spec/a1.spec:291', 445: 'spec/a1.spec:293', 446: 'spec/a1.spec:294', 447: 'spec/a1.spec:295',
-    448: 'spec/a1.spec:296', 449: 'spec/a1.spec:297', 450: 'spec/a1.spec:298', 451: 'spec/a1.spec:299',
-    452: 'spec/a1.spec:300', 453: 'spec/a1.spec:301', 454: 'spec/a1.spec:302', 455: 'spec/a1.spec:303',
-    456: 'spec/a1.spec:304', 457: 'spec/a1.spec:305', 458: 'spec/a1.spec:306', 459: 'spec/a1.spec:307',
-    460: 'spec/a1.spec:308', 478: 'spec/a1.spec:315', 480: 'spec/a1.spec:317', 481: 'spec/a1.spec:316',
-    482: 'spec/a1.spec:317', 487: 'spec/a1.spec:318', 491: 'spec/a1.spec:322', 493: 'spec/a1.spec:323',
-    494: 'spec/a1.spec:325', 495: 'spec/a1.spec:324', 496: 'spec/a1.spec:325', 501: 'spec/a1.spec:323',
-    502: 'spec/a1.spec:326', 506: 'spec/a1.spec:335', 508: 'spec/a1.spec:337', 509: 'spec/a1.spec:336',
-    510: 'spec/a1.spec:337', 511: 'spec/a1.spec:339', 512: 'spec/a1.spec:339', 513: 'spec/a1.spec:339',
-    518: 'spec/a1.spec:341', 522: 'spec/a1.spec:344', 524: 'spec/a1.spec:346', 525: 'spec/a1.spec:345',
-    526: 'spec/a1.spec:346', 527: 'spec/a1.spec:347', 528: 'spec/a1.spec:347', 529: 'spec/a1.spec:347',
-    534: 'spec/a1.spec:349', 538: 'spec/a1.spec:356', 540: 'spec/a1.spec:358', 541: 'spec/a1.spec:358',
-    542: 'spec/a1.spec:357', 543: 'spec/a1.spec:358', 544: 'spec/a1.spec:360', 545: 'spec/a1.spec:360',
-    546: 'spec/a1.spec:360', 551: 'spec/a1.spec:362', 555: 'spec/a1.spec:365', 557: 'spec/a1.spec:367',
-    558: 'spec/a1.spec:367', 559: 'spec/a1.spec:366', 560: 'spec/a1.spec:367', 561: 'spec/a1.spec:368',
-    562: 'spec/a1.spec:368', 563: 'spec/a1.spec:368', 568: 'spec/a1.spec:370', 569: 'spec/a1.spec:372',
-    573: 'spec/a1.spec:379', 575: 'spec/a1.spec:381', 576: 'spec/a1.spec:381', 577: 'spec/a1.spec:380',
-    578: 'spec/a1.spec:381', 579: 'spec/a1.spec:383', 580: 'spec/a1.spec:383', 581: 'spec/a1.spec:382',
-    582: 'spec/a1.spec:382', 583: 'spec/a1.spec:382', 584: 'spec/a1.spec:383', 585: 'spec/a1.spec:383',
-    590: 'spec/a1.spec:385', 594: 'spec/a1.spec:388', 596: 'spec/a1.spec:390', 597: 'spec/a1.spec:390',
-    598: 'spec/a1.spec:389', 599: 'spec/a1.spec:390', 600: 'spec/a1.spec:392', 601: 'spec/a1.spec:392',
-    602: 'spec/a1.spec:391', 603: 'spec/a1.spec:391', 604: 'spec/a1.spec:391', 605: 'spec/a1.spec:392',
-    606: 'spec/a1.spec:392', 611: 'spec/a1.spec:394', 615: 'spec/a1.spec:415', 617: 'spec/a1.spec:418',
-    618: 'spec/a1.spec:417', 619: 'spec/a1.spec:417', 620: 'spec/a1.spec:417', 621: 'spec/a1.spec:418',
-    622: 'spec/a1.spec:419', 623: 'spec/a1.spec:419', 624: 'spec/a1.spec:419', 625: 'spec/a1.spec:421',
-    630: 'spec/a1.spec:422', 634: 'spec/a1.spec:425', 636: 'spec/a1.spec:427', 637: 'spec/a1.spec:427',
-    638: 'spec/a1.spec:427', 639: 'spec/a1.spec:427', 640: 'spec/a1.spec:429', 641: 'spec/a1.spec:430',
-    642: 'spec/a1.spec:431', 643: 'spec/a1.spec:431', 644: 'spec/a1.spec:432', 645: 'spec/a1.spec:434',
-    646: 'spec/a1.spec:434', 647: 'spec/a1.spec:444', 648: 'spec/a1.spec:443', 649: 'spec/a1.spec:443',
-    650: 'spec/a1.spec:443', 651: 'spec/a1.spec:444', 652: 'spec/a1.spec:445', 653: 'spec/a1.spec:445',
-    654: 'spec/a1.spec:445', 655: 'spec/a1.spec:447', 660: 'spec/a1.spec:433', 661: 'spec/a1.spec:436',
-    662: 'spec/a1.spec:439', 663: 'spec/a1.spec:442', 664: 'spec/a1.spec:448', 668: 'spec/a1.spec:455',
-    670: 'spec/a1.spec:457', 671: 'spec/a1.spec:456', 672: 'spec/a1.spec:456', 673: 'spec/a1.spec:456',
-    674: 'spec/a1.spec:457', 675: 'spec/a1.spec:458', 676: 'spec/a1.spec:458', 677: 'spec/a1.spec:458',
-    678: 'spec/a1.spec:460', 683: 'spec/a1.spec:461', 687: 'spec/a1.spec:464', 689: 'spec/a1.spec:466',
-    690: 'spec/a1.spec:466', 691: 'spec/a1.spec:466', 692: 'spec/a1.spec:467', 693: 'spec/a1.spec:469',
-    694: 'spec/a1.spec:465', 695: 'spec/a1.spec:465', 696: 'spec/a1.spec:468', 697: 'spec/a1.spec:469',
-    698: 'spec/a1.spec:470', 699: 'spec/a1.spec:470', 700: 'spec/a1.spec:471', 701: 'spec/a1.spec:472',
-    702: 'spec/a1.spec:472', 703: 'spec/a1.spec:474', 704: 'spec/a1.spec:474', 705: 'spec/a1.spec:485',
-    706: 'spec/a1.spec:484', 707: 'spec/a1.spec:484', 708: 'spec/a1.spec:484', 709: 'spec/a1.spec:485',
-    710: 'spec/a1.spec:486', 711: 'spec/a1.spec:486', 712: 'spec/a1.spec:486', 713: 'spec/a1.spec:488',
-    718: 'spec/a1.spec:473', 719: 'spec/a1.spec:476', 720: 'spec/a1.spec:479', 721: 'spec/a1.spec:471',
-    722: 'spec/a1.spec:483', 723: 'spec/a1.spec:489', 729: 'spec/a1.spec:317', 730: 'spec/a1.spec:316',
-    731: 'spec/a1.spec:317', 732: 'spec/a1.spec:318', 733: 'spec/a1.spec:323', 738: 'spec/a1.spec:318',
-    739: 'spec/a1.spec:323', 740: 'spec/a1.spec:326', 746: 'spec/a1.spec:337', 747: 'spec/a1.spec:336',
-    748: 'spec/a1.spec:337', 749: 'spec/a1.spec:339', 750: 'spec/a1.spec:339', 751: 'spec/a1.spec:339',
-    752: 'spec/a1.spec:341', 757: 'spec/a1.spec:341', 758: 'spec/a1.spec:349', 764: 'spec/a1.spec:418',
-    765: 'spec/a1.spec:417', 766: 'spec/a1.spec:417', 767: 'spec/a1.spec:417', 768: 'spec/a1.spec:417',
-    769: 'spec/a1.spec:418', 770: 'spec/a1.spec:419', 771: 'spec/a1.spec:419', 772: 'spec/a1.spec:419',
-    773: 'spec/a1.spec:421', 774: 'spec/a1.spec:422', 775: 'spec/a1.spec:427', 776: 'spec/a1.spec:427',
-    777: 'spec/a1.spec:427', 778: 'spec/a1.spec:429', 779: 'spec/a1.spec:430', 780: 'spec/a1.spec:431',
-    781: 'spec/a1.spec:431', 782: 'spec/a1.spec:432', 783: 'spec/a1.spec:434', 784: 'spec/a1.spec:434',
-    789: 'spec/a1.spec:422', 790: 'spec/a1.spec:433', 791: 'spec/a1.spec:436', 792: 'spec/a1.spec:439',
-    793: 'spec/a1.spec:442', 794: 'spec/a1.spec:448', 800: 'spec/a1.spec:457', 801: 'spec/a1.spec:456',
-    802: 'spec/a1.spec:456', 803: 'spec/a1.spec:456', 804: 'spec/a1.spec:456', 805: 'spec/a1.spec:457',
-    806: 'spec/a1.spec:458', 807: 'spec/a1.spec:458', 808: 'spec/a1.spec:458', 809: 'spec/a1.spec:460',
-    810: 'spec/a1.spec:461', 811: 'spec/a1.spec:466', 812: 'spec/a1.spec:466', 813: 'spec/a1.spec:467',
-    814: 'spec/a1.spec:469', 815: 'spec/a1.spec:465', 816: 'spec/a1.spec:465', 817: 'spec/a1.spec:468',
-    818: 'spec/a1.spec:469', 819: 'spec/a1.spec:470', 820: 'spec/a1.spec:470', 821: 'spec/a1.spec:471',
-    822: 'spec/a1.spec:472', 823: 'spec/a1.spec:472', 824: 'spec/a1.spec:474', 825: 'spec/a1.spec:474',
-    830: 'spec/a1.spec:461', 831: 'spec/a1.spec:473', 832: 'spec/a1.spec:476', 833: 'spec/a1.spec:479',
-    834: 'spec/a1.spec:471', 835: 'spec/a1.spec:483', 836: 'spec/a1.spec:489', 842: 'spec/a1.spec:358',
-    843: 'spec/a1.spec:358', 844: 'spec/a1.spec:357', 845: 'spec/a1.spec:358', 846: 'spec/a1.spec:360',
-    847: 'spec/a1.spec:360', 848: 'spec/a1.spec:360', 849: 'spec/a1.spec:362', 854: 'spec/a1.spec:362',
-    855: 'spec/a1.spec:370', 856: 'spec/a1.spec:372', 862: 'spec/a1.spec:381', 863: 'spec/a1.spec:381',
-    864: 'spec/a1.spec:380', 865: 'spec/a1.spec:381', 866: 'spec/a1.spec:383', 867: 'spec/a1.spec:383',
-    868: 'spec/a1.spec:382', 869: 'spec/a1.spec:382', 870: 'spec/a1.spec:382', 871: 'spec/a1.spec:383',
-    872: 'spec/a1.spec:383', 873: 'spec/a1.spec:385', 878: 'spec/a1.spec:385', 879: 'spec/a1.spec:394',
-    892: 'spec/a1.spec:517', 894: 'spec/a1.spec:498', 895: 'spec/a1.spec:498', 896: 'spec/a1.spec:498',
-    897: 'spec/a1.spec:498', 898: 'spec/a1.spec:497', 901: 'spec/a1.spec:518', 903: 'spec/a1.spec:518',
-    906: 'spec/a1.spec:519', 908: 'spec/a1.spec:503', 925: 'spec/a1.spec:401', 927: 'spec/a1.spec:402',
-    930: 'spec/a1.spec:401', 932: 'spec/a1.spec:403', 933: 'spec/a1.spec:404', 934: 'spec/a1.spec:404',
-    935: 'spec/a1.spec:403', 938: 'spec/a1.spec:406', 940: 'spec/a1.spec:407', 943: 'spec/a1.spec:406',
-    945: 'spec/a1.spec:408', 948: 'spec/a1.spec:526', 950: 'spec/a1.spec:529', 951: 'spec/a1.spec:528',
-    952: 'spec/a1.spec:530', 953: 'spec/a1.spec:530', 954: 'spec/a1.spec:527', 957: 'spec/a1.spec:505',
-    959: 'spec/a1.spec:506', 962: 'spec/a1.spec:505', 964: 'spec/a1.spec:507', 978: 'spec/a1.spec:402',
-    979: 'spec/a1.spec:403', 980: 'spec/a1.spec:404', 981: 'spec/a1.spec:404', 982: 'spec/a1.spec:403',
-    985: 'spec/a1.spec:407', 986: 'spec/a1.spec:408', 988: 'spec/a1.spec:529', 989: 'spec/a1.spec:528',
-    990: 'spec/a1.spec:530', 991: 'spec/a1.spec:530', 992: 'spec/a1.spec:527', 1000: 'spec/a1.spec:506',
-    1001: 'spec/a1.spec:507', 1023: 'spec/a1.spec:101', 1026: 'spec/a1.spec:108', 1029: 'spec/a1.spec:115',
-    1032: 'spec/a1.spec:123', 1035: 'spec/a1.spec:190', 1038: 'spec/a1.spec:218', 1041: 'spec/a1.spec:224',
-    1044: 'spec/a1.spec:248', 1047: 'spec/a1.spec:251', 1059: 'spec/a1.spec:104', 1060: 'spec/a1.spec:125',
-    1061: 'spec/a1.spec:126', 1062: 'spec/a1.spec:192', 1063: 'spec/a1.spec:192 (via spec/a1.spec:218)',
-    1064: 'spec/a1.spec:226', 1065: 'spec/a1.spec:226 (via spec/a1.spec:248)', 1066: 'spec/a1.spec:253',
-    1067: 'spec/a1.spec:254', 1068: 'spec/a1.spec:255', 1069: 'spec/a1.spec:256', 1070: 'spec/a1.spec:257',
-    1071: 'spec/a1.spec:258', 1088: 'spec/a1.spec:268', 1089: 'spec/a1.spec:269', 1090: 'spec/a1.spec:270',
-    1093: 'spec/a1.spec:131', 1094: 'spec/a1.spec:132', 1095: 'spec/a1.spec:133', 1096: 'spec/a1.spec:134',
-    1099: 'spec/a1.spec:195', 1100: 'spec/a1.spec:196', 1101: 'spec/a1.spec:197', 1102: 'spec/a1.spec:198',
-    1103: 'spec/a1.spec:199', 1104: 'spec/a1.spec:200', 1105: 'spec/a1.spec:203',
-    1108: 'spec/a1.spec:195 (via spec/a1.spec:218)', 1109: 'spec/a1.spec:196 (via spec/a1.spec:218)',
-    1110: 'spec/a1.spec:197 (via spec/a1.spec:218)', 1111: 'spec/a1.spec:198 (via spec/a1.spec:218)',
-    1112: 'spec/a1.spec:199 (via spec/a1.spec:218)', 1113: 'spec/a1.spec:200 (via spec/a1.spec:218)',
-    1114: 'spec/a1.spec:219', 1117: 'spec/a1.spec:229', 1118: 'spec/a1.spec:230', 1119: 'spec/a1.spec:231',
-    1120: 'spec/a1.spec:232', 1121: 'spec/a1.spec:233', 1124: 'spec/a1.spec:229 (via spec/a1.spec:248)',
-    1125: 'spec/a1.spec:230 (via spec/a1.spec:248)', 1126: 'spec/a1.spec:231 (via spec/a1.spec:248)',
-    1127: 'spec/a1.spec:232 (via spec/a1.spec:248)', 1128: 'spec/a1.spec:233 (via spec/a1.spec:248)',
-    1131: 'spec/a1.spec:264', 1132: 'spec/a1.spec:265', 1133: 'spec/a1.spec:266', 1134: 'spec/a1.spec:267',
-    1135: 'spec/a1.spec:271', 1136: 'spec/a1.spec:272', 1137: 'spec/a1.spec:275', 1138: 'spec/a1.spec:276',
-    1139: 'spec/a1.spec:277', 1140: 'spec/a1.spec:278', 1141: 'spec/a1.spec:279', 1142: 'spec/a1.spec:280',
-    1143: 'spec/a1.spec:281', 1144: 'spec/a1.spec:282', 1145: 'spec/a1.spec:283', 1146: 'spec/a1.spec:284',
-    1147: 'spec/a1.spec:285', 1148: 'spec/a1.spec:286', 1149: 'spec/a1.spec:287', 1150: 'spec/a1.spec:288',
-    1151: 'spec/a1.spec:289', 1152: 'spec/a1.spec:290', 1153: 'spec/a1.spec:291', 1154: 'spec/a1.spec:293',
-    1155: 'spec/a1.spec:294', 1156: 'spec/a1.spec:295', 1157: 'spec/a1.spec:296', 1158: 'spec/a1.spec:297',
-    1159: 'spec/a1.spec:298', 1160: 'spec/a1.spec:299', 1161: 'spec/a1.spec:300', 1162: 'spec/a1.spec:301',
-    1163: 'spec/a1.spec:302', 1164: 'spec/a1.spec:303', 1165: 'spec/a1.spec:304', 1166: 'spec/a1.spec:305',
-    1167: 'spec/a1.spec:306', 1168: 'spec/a1.spec:307', 1169: 'spec/a1.spec:308', 1179: 'spec/a1.spec:101',
-    1181: 'spec/a1.spec:108', 1183: 'spec/a1.spec:115', 1186: 'spec/a1.spec:123', 1189: 'spec/a1.spec:190',
-    1192: 'spec/a1.spec:218', 1195: 'spec/a1.spec:224', 1198: 'spec/a1.spec:248', 1202: 'spec/a1.spec:251',
-    1207: 'spec/a1.spec:261',
+    122: 'spec/a1.spec:132', 123: 'spec/a1.spec:133', 124: 'spec/a1.spec:134', 133: 'spec/a1.spec:145',
+    135: 'spec/a1.spec:146', 136: 'spec/a1.spec:147', 137: 'spec/a1.spec:149', 138: 'spec/a1.spec:148',
+    143: 'spec/a1.spec:148', 147: 'spec/a1.spec:155', 149: 'spec/a1.spec:146', 150: 'spec/a1.spec:147',
+    151: 'spec/a1.spec:149', 152: 'spec/a1.spec:148', 153: 'spec/a1.spec:148', 156: 'spec/a1.spec:156',
+    160: 'spec/a1.spec:161', 162: 'spec/a1.spec:162', 163: 'spec/a1.spec:146', 164: 'spec/a1.spec:147',
+    165: 'spec/a1.spec:149', 166: 'spec/a1.spec:148', 167: 'spec/a1.spec:148', 172: 'spec/a1.spec:163',
+    173: 'spec/a1.spec:164', 179: 'spec/a1.spec:146', 180: 'spec/a1.spec:147', 181: 'spec/a1.spec:149',
+    182: 'spec/a1.spec:148', 183: 'spec/a1.spec:148', 184: 'spec/a1.spec:162', 189: 'spec/a1.spec:148',
+    190: 'spec/a1.spec:156', 191: 'spec/a1.spec:163', 192: 'spec/a1.spec:164', 200: 'spec/a1.spec:170',
+    202: 'spec/a1.spec:171', 203: 'spec/a1.spec:171', 204: 'spec/a1.spec:172', 205: 'spec/a1.spec:171',
+    208: 'spec/a1.spec:170', 210: 'spec/a1.spec:173', 213: 'spec/a1.spec:175', 215: 'spec/a1.spec:176',
+    218: 'spec/a1.spec:175', 220: 'spec/a1.spec:179', 221: 'spec/a1.spec:178', 222: 'spec/a1.spec:177',
+    233: 'spec/a1.spec:171', 234: 'spec/a1.spec:171', 235: 'spec/a1.spec:172', 237: 'spec/a1.spec:171',
+    238: 'spec/a1.spec:173', 241: 'spec/a1.spec:176', 242: 'spec/a1.spec:179', 243: 'spec/a1.spec:178',
+    244: 'spec/a1.spec:177', 257: 'spec/a1.spec:186', 260: 'spec/a1.spec:187', 266: 'spec/a1.spec:189',
+    267: 'spec/a1.spec:190', 268: 'spec/a1.spec:191', 269: 'spec/a1.spec:192', 270: 'spec/a1.spec:193',
+    271: 'spec/a1.spec:194', 272: 'spec/a1.spec:197', 279: 'spec/a1.spec:200', 281: 'spec/a1.spec:201',
+    282: 'spec/a1.spec:201', 283: 'spec/a1.spec:202', 284: 'spec/a1.spec:203', 285: 'spec/a1.spec:204',
+    286: 'spec/a1.spec:205', 291: 'spec/a1.spec:205', 299: 'spec/a1.spec:208', 301: 'spec/a1.spec:208',
+    302: 'spec/a1.spec:208', 312: 'spec/a1.spec:208', 313: 'spec/a1.spec:208', 326: 'spec/a1.spec:220',
+    329: 'spec/a1.spec:221', 335: 'spec/a1.spec:223', 336: 'spec/a1.spec:224', 337: 'spec/a1.spec:225',
+    338: 'spec/a1.spec:226', 339: 'spec/a1.spec:227', 346: 'spec/a1.spec:230', 348: 'spec/a1.spec:231',
+    349: 'spec/a1.spec:231', 350: 'spec/a1.spec:232', 351: 'spec/a1.spec:232', 352: 'spec/a1.spec:233',
+    357: 'spec/a1.spec:233', 365: 'spec/a1.spec:237', 367: 'spec/a1.spec:238', 370: 'spec/a1.spec:237',
+    372: 'spec/a1.spec:239', 383: 'spec/a1.spec:238', 384: 'spec/a1.spec:239', 397: 'spec/a1.spec:247',
+    398: 'spec/a1.spec:248', 399: 'spec/a1.spec:249', 400: 'spec/a1.spec:250', 401: 'spec/a1.spec:251',
+    402: 'spec/a1.spec:252', 403: 'spec/a1.spec:255', 406: 'spec/a1.spec:256', 421: 'spec/a1.spec:258',
+    422: 'spec/a1.spec:259', 423: 'spec/a1.spec:260', 424: 'spec/a1.spec:261', 425: 'spec/a1.spec:265',
+    426: 'spec/a1.spec:266', 427: 'spec/a1.spec:269', 428: 'spec/a1.spec:270', 429: 'spec/a1.spec:271',
+    430: 'spec/a1.spec:272', 431: 'spec/a1.spec:273', 432: 'spec/a1.spec:274', 433: 'spec/a1.spec:275',
+    434: 'spec/a1.spec:276', 435: 'spec/a1.spec:277', 436: 'spec/a1.spec:278', 437: 'spec/a1.spec:279',
+    438: 'spec/a1.spec:280', 439: 'spec/a1.spec:281', 440: 'spec/a1.spec:282', 441: 'spec/a1.spec:283',
+    442: 'spec/a1.spec:284', 443: 'spec/a1.spec:285', 444: 'spec/a1.spec:287', 445: 'spec/a1.spec:288',
+    446: 'spec/a1.spec:289', 447: 'spec/a1.spec:290', 448: 'spec/a1.spec:291', 449: 'spec/a1.spec:292',
+    450: 'spec/a1.spec:293', 451: 'spec/a1.spec:294', 452: 'spec/a1.spec:295', 453: 'spec/a1.spec:296',
+    454: 'spec/a1.spec:297', 455: 'spec/a1.spec:298', 456: 'spec/a1.spec:299', 457: 'spec/a1.spec:300',
+    458: 'spec/a1.spec:301', 459: 'spec/a1.spec:302', 477: 'spec/a1.spec:309', 479: 'spec/a1.spec:311',
+    480: 'spec/a1.spec:310', 481: 'spec/a1.spec:311', 486: 'spec/a1.spec:312', 490: 'spec/a1.spec:317',
+    492: 'spec/a1.spec:318', 493: 'spec/a1.spec:311', 494: 'spec/a1.spec:310', 495: 'spec/a1.spec:311',
+    498: 'spec/a1.spec:318', 499: 'spec/a1.spec:312', 503: 'spec/a1.spec:327', 505: 'spec/a1.spec:329',
+    506: 'spec/a1.spec:328', 507: 'spec/a1.spec:329', 508: 'spec/a1.spec:331', 509: 'spec/a1.spec:331',
+    510: 'spec/a1.spec:331', 515: 'spec/a1.spec:333', 519: 'spec/a1.spec:336', 521: 'spec/a1.spec:329',
+    522: 'spec/a1.spec:328', 523: 'spec/a1.spec:329', 524: 'spec/a1.spec:331', 525: 'spec/a1.spec:331',
+    526: 'spec/a1.spec:331', 529: 'spec/a1.spec:333', 533: 'spec/a1.spec:343', 535: 'spec/a1.spec:345',
+    536: 'spec/a1.spec:345', 537: 'spec/a1.spec:344', 538: 'spec/a1.spec:345', 539: 'spec/a1.spec:347',
+    540: 'spec/a1.spec:347', 541: 'spec/a1.spec:347', 546: 'spec/a1.spec:349', 550: 'spec/a1.spec:352',
+    552: 'spec/a1.spec:345', 553: 'spec/a1.spec:345', 554: 'spec/a1.spec:344', 555: 'spec/a1.spec:345',
+    556: 'spec/a1.spec:347', 557: 'spec/a1.spec:347', 558: 'spec/a1.spec:347', 561: 'spec/a1.spec:349',
+    562: 'spec/a1.spec:354', 566: 'spec/a1.spec:361', 568: 'spec/a1.spec:363', 569: 'spec/a1.spec:363',
+    570: 'spec/a1.spec:362', 571: 'spec/a1.spec:363', 572: 'spec/a1.spec:365', 573: 'spec/a1.spec:365',
+    574: 'spec/a1.spec:364', 575: 'spec/a1.spec:364', 576: 'spec/a1.spec:364', 577: 'spec/a1.spec:365',
+    578: 'spec/a1.spec:365', 583: 'spec/a1.spec:367', 587: 'spec/a1.spec:370', 589: 'spec/a1.spec:363',
+    590: 'spec/a1.spec:363', 591: 'spec/a1.spec:362', 592: 'spec/a1.spec:363', 593: 'spec/a1.spec:365',
+    594: 'spec/a1.spec:365', 595: 'spec/a1.spec:364', 596: 'spec/a1.spec:364', 597: 'spec/a1.spec:364',
+    598: 'spec/a1.spec:365', 599: 'spec/a1.spec:365', 602: 'spec/a1.spec:367', 606: 'spec/a1.spec:391',
+    608: 'spec/a1.spec:394', 609: 'spec/a1.spec:393', 610: 'spec/a1.spec:393', 611: 'spec/a1.spec:393',
+    612: 'spec/a1.spec:394', 613: 'spec/a1.spec:395', 614: 'spec/a1.spec:395', 615: 'spec/a1.spec:395',
+    616: 'spec/a1.spec:397', 621: 'spec/a1.spec:398', 625: 'spec/a1.spec:401', 627: 'spec/a1.spec:403',
+    628: 'spec/a1.spec:403', 629: 'spec/a1.spec:403', 630: 'spec/a1.spec:403', 631: 'spec/a1.spec:405',
+    632: 'spec/a1.spec:406', 633: 'spec/a1.spec:407', 634: 'spec/a1.spec:407', 635: 'spec/a1.spec:408',
+    636: 'spec/a1.spec:410', 637: 'spec/a1.spec:410', 638: 'spec/a1.spec:394', 639: 'spec/a1.spec:393',
+    640: 'spec/a1.spec:393', 641: 'spec/a1.spec:393', 642: 'spec/a1.spec:394', 643: 'spec/a1.spec:395',
+    644: 'spec/a1.spec:395', 645: 'spec/a1.spec:395', 646: 'spec/a1.spec:397', 651: 'spec/a1.spec:409',
+    652: 'spec/a1.spec:412', 653: 'spec/a1.spec:415', 654: 'spec/a1.spec:418', 655: 'spec/a1.spec:398',
+    659: 'spec/a1.spec:425', 661: 'spec/a1.spec:427', 662: 'spec/a1.spec:426', 663: 'spec/a1.spec:426',
+    664: 'spec/a1.spec:426', 665: 'spec/a1.spec:427', 666: 'spec/a1.spec:428', 667: 'spec/a1.spec:428',
+    668: 'spec/a1.spec:428', 669: 'spec/a1.spec:430', 674: 'spec/a1.spec:431', 678: 'spec/a1.spec:434',
+    680: 'spec/a1.spec:436', 681: 'spec/a1.spec:436', 682: 'spec/a1.spec:436', 683: 'spec/a1.spec:437',
+    684: 'spec/a1.spec:439', 685: 'spec/a1.spec:435', 686: 'spec/a1.spec:435', 687: 'spec/a1.spec:438',
+    688: 'spec/a1.spec:439', 689: 'spec/a1.spec:440', 690: 'spec/a1.spec:440', 691: 'spec/a1.spec:441',
+    692: 'spec/a1.spec:442', 693: 'spec/a1.spec:442', 694: 'spec/a1.spec:444', 695: 'spec/a1.spec:444',
+    696: 'spec/a1.spec:427', 697: 'spec/a1.spec:426', 698: 'spec/a1.spec:426', 699: 'spec/a1.spec:426',
+    700: 'spec/a1.spec:427', 701: 'spec/a1.spec:428', 702: 'spec/a1.spec:428', 703: 'spec/a1.spec:428',
+    704: 'spec/a1.spec:430', 709: 'spec/a1.spec:443', 710: 'spec/a1.spec:446', 711: 'spec/a1.spec:449',
+    712: 'spec/a1.spec:441', 713: 'spec/a1.spec:453', 714: 'spec/a1.spec:431', 720: 'spec/a1.spec:311',
+    721: 'spec/a1.spec:310', 722: 'spec/a1.spec:311', 723: 'spec/a1.spec:312', 724: 'spec/a1.spec:318',
+    729: 'spec/a1.spec:312', 730: 'spec/a1.spec:318', 731: 'spec/a1.spec:312', 737: 'spec/a1.spec:329',
+    738: 'spec/a1.spec:328', 739: 'spec/a1.spec:329', 740: 'spec/a1.spec:331', 741: 'spec/a1.spec:331',
+    742: 'spec/a1.spec:331', 743: 'spec/a1.spec:333', 748: 'spec/a1.spec:333', 749: 'spec/a1.spec:333',
+    755: 'spec/a1.spec:394', 756: 'spec/a1.spec:393', 757: 'spec/a1.spec:393', 758: 'spec/a1.spec:393',
+    759: 'spec/a1.spec:393', 760: 'spec/a1.spec:394', 761: 'spec/a1.spec:395', 762: 'spec/a1.spec:395',
+    763: 'spec/a1.spec:395', 764: 'spec/a1.spec:397', 765: 'spec/a1.spec:398', 766: 'spec/a1.spec:403',
+    767: 'spec/a1.spec:403', 768: 'spec/a1.spec:403', 769: 'spec/a1.spec:405', 770: 'spec/a1.spec:406',
+    771: 'spec/a1.spec:407', 772: 'spec/a1.spec:407', 773: 'spec/a1.spec:408', 774: 'spec/a1.spec:410',
+    775: 'spec/a1.spec:410', 780: 'spec/a1.spec:398', 781: 'spec/a1.spec:409', 782: 'spec/a1.spec:412',
+    783: 'spec/a1.spec:415', 784: 'spec/a1.spec:418', 785: 'spec/a1.spec:398', 791: 'spec/a1.spec:427',
+    792: 'spec/a1.spec:426', 793: 'spec/a1.spec:426', 794: 'spec/a1.spec:426', 795: 'spec/a1.spec:426',
+    796: 'spec/a1.spec:427', 797: 'spec/a1.spec:428', 798: 'spec/a1.spec:428', 799: 'spec/a1.spec:428',
+    800: 'spec/a1.spec:430', 801: 'spec/a1.spec:431', 802: 'spec/a1.spec:436', 803: 'spec/a1.spec:436',
+    804: 'spec/a1.spec:437', 805: 'spec/a1.spec:439', 806: 'spec/a1.spec:435', 807: 'spec/a1.spec:435',
+    808: 'spec/a1.spec:438', 809: 'spec/a1.spec:439', 810: 'spec/a1.spec:440', 811: 'spec/a1.spec:440',
+    812: 'spec/a1.spec:441', 813: 'spec/a1.spec:442', 814: 'spec/a1.spec:442', 815: 'spec/a1.spec:444',
+    816: 'spec/a1.spec:444', 821: 'spec/a1.spec:431', 822: 'spec/a1.spec:443', 823: 'spec/a1.spec:446',
+    824: 'spec/a1.spec:449', 825: 'spec/a1.spec:441', 826: 'spec/a1.spec:453', 827: 'spec/a1.spec:431',
+    833: 'spec/a1.spec:345', 834: 'spec/a1.spec:345', 835: 'spec/a1.spec:344', 836: 'spec/a1.spec:345',
+    837: 'spec/a1.spec:347', 838: 'spec/a1.spec:347', 839: 'spec/a1.spec:347', 840: 'spec/a1.spec:349',
+    845: 'spec/a1.spec:349', 846: 'spec/a1.spec:349', 847: 'spec/a1.spec:354', 853: 'spec/a1.spec:363',
+    854: 'spec/a1.spec:363', 855: 'spec/a1.spec:362', 856: 'spec/a1.spec:363', 857: 'spec/a1.spec:365',
+    858: 'spec/a1.spec:365', 859: 'spec/a1.spec:364', 860: 'spec/a1.spec:364', 861: 'spec/a1.spec:364',
+    862: 'spec/a1.spec:365', 863: 'spec/a1.spec:365', 864: 'spec/a1.spec:367', 869: 'spec/a1.spec:367',
+    870: 'spec/a1.spec:367', 883: 'spec/a1.spec:481', 885: 'spec/a1.spec:462', 886: 'spec/a1.spec:462',
+    887: 'spec/a1.spec:462', 888: 'spec/a1.spec:462', 889: 'spec/a1.spec:461', 892: 'spec/a1.spec:482',
+    894: 'spec/a1.spec:482', 897: 'spec/a1.spec:483', 899: 'spec/a1.spec:467', 916: 'spec/a1.spec:377',
+    918: 'spec/a1.spec:378', 921: 'spec/a1.spec:377', 923: 'spec/a1.spec:379', 924: 'spec/a1.spec:380',
+    925: 'spec/a1.spec:380', 926: 'spec/a1.spec:379', 929: 'spec/a1.spec:382', 931: 'spec/a1.spec:383',
+    934: 'spec/a1.spec:382', 936: 'spec/a1.spec:384', 939: 'spec/a1.spec:490', 941: 'spec/a1.spec:493',
+    942: 'spec/a1.spec:492', 943: 'spec/a1.spec:494', 944: 'spec/a1.spec:494', 945: 'spec/a1.spec:491',
+    948: 'spec/a1.spec:469', 950: 'spec/a1.spec:470', 953: 'spec/a1.spec:469', 955: 'spec/a1.spec:471',
+    969: 'spec/a1.spec:378', 970: 'spec/a1.spec:379', 971: 'spec/a1.spec:380', 972: 'spec/a1.spec:380',
+    973: 'spec/a1.spec:379', 976: 'spec/a1.spec:383', 977: 'spec/a1.spec:384', 979: 'spec/a1.spec:493',
+    980: 'spec/a1.spec:492', 981: 'spec/a1.spec:494', 982: 'spec/a1.spec:494', 983: 'spec/a1.spec:491',
+    991: 'spec/a1.spec:470', 992: 'spec/a1.spec:471', 1014: 'spec/a1.spec:101', 1017: 'spec/a1.spec:108',
+    1020: 'spec/a1.spec:115', 1023: 'spec/a1.spec:123', 1026: 'spec/a1.spec:184', 1029: 'spec/a1.spec:212',
+    1032: 'spec/a1.spec:218', 1035: 'spec/a1.spec:242', 1038: 'spec/a1.spec:245', 1050: 'spec/a1.spec:104',
+    1051: 'spec/a1.spec:125', 1052: 'spec/a1.spec:126', 1053: 'spec/a1.spec:186',
+    1054: 'spec/a1.spec:186 (via spec/a1.spec:212)', 1055: 'spec/a1.spec:220',
+    1056: 'spec/a1.spec:220 (via spec/a1.spec:242)', 1057: 'spec/a1.spec:247', 1058: 'spec/a1.spec:248',
+    1059: 'spec/a1.spec:249', 1060: 'spec/a1.spec:250', 1061: 'spec/a1.spec:251', 1062: 'spec/a1.spec:252',
+    1079: 'spec/a1.spec:262', 1080: 'spec/a1.spec:263', 1081: 'spec/a1.spec:264', 1084: 'spec/a1.spec:131',
+    1085: 'spec/a1.spec:132', 1086: 'spec/a1.spec:133', 1087: 'spec/a1.spec:134', 1090: 'spec/a1.spec:189',
+    1091: 'spec/a1.spec:190', 1092: 'spec/a1.spec:191', 1093: 'spec/a1.spec:192', 1094: 'spec/a1.spec:193',
+    1095: 'spec/a1.spec:194', 1096: 'spec/a1.spec:197', 1099: 'spec/a1.spec:189 (via spec/a1.spec:212)',
+    1100: 'spec/a1.spec:190 (via spec/a1.spec:212)', 1101: 'spec/a1.spec:191 (via spec/a1.spec:212)',
+    1102: 'spec/a1.spec:192 (via spec/a1.spec:212)', 1103: 'spec/a1.spec:193 (via spec/a1.spec:212)',
+    1104: 'spec/a1.spec:194 (via spec/a1.spec:212)', 1105: 'spec/a1.spec:213', 1108: 'spec/a1.spec:223',
+    1109: 'spec/a1.spec:224', 1110: 'spec/a1.spec:225', 1111: 'spec/a1.spec:226', 1112: 'spec/a1.spec:227',
+    1115: 'spec/a1.spec:223 (via spec/a1.spec:242)', 1116: 'spec/a1.spec:224 (via spec/a1.spec:242)',
+    1117: 'spec/a1.spec:225 (via spec/a1.spec:242)', 1118: 'spec/a1.spec:226 (via spec/a1.spec:242)',
+    1119: 'spec/a1.spec:227 (via spec/a1.spec:242)', 1122: 'spec/a1.spec:258', 1123: 'spec/a1.spec:259',
+    1124: 'spec/a1.spec:260', 1125: 'spec/a1.spec:261', 1126: 'spec/a1.spec:265', 1127: 'spec/a1.spec:266',
+    1128: 'spec/a1.spec:269', 1129: 'spec/a1.spec:270', 1130: 'spec/a1.spec:271', 1131: 'spec/a1.spec:272',
+    1132: 'spec/a1.spec:273', 1133: 'spec/a1.spec:274', 1134: 'spec/a1.spec:275', 1135: 'spec/a1.spec:276',
+    1136: 'spec/a1.spec:277', 1137: 'spec/a1.spec:278', 1138: 'spec/a1.spec:279', 1139: 'spec/a1.spec:280',
+    1140: 'spec/a1.spec:281', 1141: 'spec/a1.spec:282', 1142: 'spec/a1.spec:283', 1143: 'spec/a1.spec:284',
+    1144: 'spec/a1.spec:285', 1145: 'spec/a1.spec:287', 1146: 'spec/a1.spec:288', 1147: 'spec/a1.spec:289',
+    1148: 'spec/a1.spec:290', 1149: 'spec/a1.spec:291', 1150: 'spec/a1.spec:292', 1151: 'spec/a1.spec:293',
+    1152: 'spec/a1.spec:294', 1153: 'spec/a1.spec:295', 1154: 'spec/a1.spec:296', 1155: 'spec/a1.spec:297',
+    1156: 'spec/a1.spec:298', 1157: 'spec/a1.spec:299', 1158: 'spec/a1.spec:300', 1159: 'spec/a1.spec:301',
+    1160: 'spec/a1.spec:302', 1170: 'spec/a1.spec:101', 1172: 'spec/a1.spec:108', 1174: 'spec/a1.spec:115',
+    1177: 'spec/a1.spec:123', 1180: 'spec/a1.spec:184', 1183: 'spec/a1.spec:212', 1186: 'spec/a1.spec:218',
+    1189: 'spec/a1.spec:242', 1193: 'spec/a1.spec:245', 1198: 'spec/a1.spec:255',
 })

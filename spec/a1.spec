@@ -134,40 +134,34 @@ agent a_1 {
       \Theta_p : vector[6] = [-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355]
     }
 
-    % Fig. 5: proprioception; and, as MRROC++'s EDP also reports it, the pose just commanded (the one
-    % the next increment is composed with, Fig. 6), so that c_1 bounds the commanded motion itself.
-    % It repeats the computation of ^{e,E}f_{1,1}; the generated step computes it once.
-    function ^{e,c}f_{1,1} {
-      \Theta_c = motors_to_joints(^E_x e_{1,1}^i, ^e e_{1,1}^i.gear, ^e e_{1,1}^i.offset)
-      ^c_y e_{1,1}^{i+1} = forward_kinematics(^e e_{1,1}^i.model, \Theta_c)
-      ^0_E T_p : T[0 <- E_p] = forward_kinematics(^e e_{1,1}^i.model, ^e e_{1,1}^i.\Theta_p)
-      ^0_E T_{d'} = ^0_E T_p * ^c_x e_{1,1}^i
-      ^c_y e_{1,1,2}^{i+1} = forward_kinematics(^e e_{1,1}^i.model, admissible_joints(^e e_{1,1}^i.model,
-          inverse_kinematics(^e e_{1,1}^i.model, ^0_E T_{d'}, ^e e_{1,1}^i.\Theta_p)) ?? ^e e_{1,1}^i.\Theta_p)
-    }
-
-    % Fig. 6: control of the real effector. The paper composes the increment with the pose measured
-    % by the encoders. A position servo lags its command, so commanding "measured pose + increment"
-    % leaves the servo without stiffness, and with one period of delay the loop oscillates. As in
-    % MRROC++'s EDP, the increment is applied to the pose last commanded (E_p), which the servo
-    % tracks: \Theta_p in memory is the previous desired joint position (Fig. 7 keeps the measured one).
-    function ^{e,E}f_{1,1} {
-      ^0_E T_p : T[0 <- E_p] = forward_kinematics(^e e_{1,1}^i.model, ^e e_{1,1}^i.\Theta_p)
-      ^0_E T_{d'} = ^0_E T_p * ^c_x e_{1,1}^i
-      % the remembered \Theta_p picks the inverse-kinematics solution; the command is finite and
-      % within the joint limits, or (unreachable pose, bad input) e_{1,1} holds the last one
-      \Theta_{d'} = admissible_joints(^e e_{1,1}^i.model,
-          inverse_kinematics(^e e_{1,1}^i.model, ^0_E T_{d'}, ^e e_{1,1}^i.\Theta_p)) ?? ^e e_{1,1}^i.\Theta_p
-      ^E_y e_{1,1}^{i+1} = joints_to_motors(\Theta_{d'}, ^e e_{1,1}^i.gear, ^e e_{1,1}^i.offset)
-    }
-
-    % Fig. 7: memory of the joint positions, here the ones just commanded (see Fig. 6). It repeats
-    % the computation of ^{e,E}f_{1,1}, as the paper allows; the generated step computes it once.
+    % Fig. 7: memory of the joint positions, here the ones commanded (Fig. 6 below). The paper
+    % composes the increment with the pose measured by the encoders. A position servo lags its
+    % command, so commanding "measured pose + increment" leaves the servo without stiffness, and with
+    % one period of delay the loop oscillates. As in MRROC++'s EDP, the increment is applied to the
+    % pose last commanded (E_p), which the servo tracks: \Theta_p is the previous desired joint
+    % position (Fig. 7 keeps the measured one). The remembered \Theta_p picks the inverse-kinematics
+    % solution; the joints are finite and within the limits, or (unreachable pose, bad input)
+    % e_{1,1} holds the last ones.
     function ^{e,e}f_{1,1} {
       ^0_E T_p : T[0 <- E_p] = forward_kinematics(^e e_{1,1}^i.model, ^e e_{1,1}^i.\Theta_p)
       ^0_E T_{d'} = ^0_E T_p * ^c_x e_{1,1}^i
       ^e e_{1,1}^{i+1}.\Theta_p = admissible_joints(^e e_{1,1}^i.model,
           inverse_kinematics(^e e_{1,1}^i.model, ^0_E T_{d'}, ^e e_{1,1}^i.\Theta_p)) ?? ^e e_{1,1}^i.\Theta_p
+    }
+
+    % Fig. 6: control of the real effector: the joints just remembered, \Theta_{d'}, as motor positions
+    % (^e e_{1,1}^{i+1}.\Theta_p names the value ^{e,e}f_{1,1} computes: docs/language.md, "Values of
+    % instant i+1 in a step")
+    function ^{e,E}f_{1,1} {
+      ^E_y e_{1,1}^{i+1} = joints_to_motors(^e e_{1,1}^{i+1}.\Theta_p, ^e e_{1,1}^i.gear, ^e e_{1,1}^i.offset)
+    }
+
+    % Fig. 5: proprioception; and, as MRROC++'s EDP also reports it, the pose just commanded (the one
+    % the next increment is composed with, Fig. 6), so that c_1 bounds the commanded motion itself.
+    function ^{e,c}f_{1,1} {
+      \Theta_c = motors_to_joints(^E_x e_{1,1}^i, ^e e_{1,1}^i.gear, ^e e_{1,1}^i.offset)
+      ^c_y e_{1,1}^{i+1} = forward_kinematics(^e e_{1,1}^i.model, \Theta_c)
+      ^c_y e_{1,1,2}^{i+1} = forward_kinematics(^e e_{1,1}^i.model, ^e e_{1,1}^{i+1}.\Theta_p)
     }
 
     % Invariants of one step (spec-test checks them on drawn snapshots, spec-run at every step):
@@ -318,13 +312,11 @@ agent a_1 {
       ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_P, ^c c_1^i.^E T_{d',p},
           period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
-    % the memory of the increment repeats ^{c,e}f's computation (the generated step computes it once)
+    % the increment sent is remembered: ^e_y c_{1,1}^{i+1} names the value ^{c,e}f_{1,1} computes
+    % (docs/language.md, "Values of instant i+1 in a step"); at i+1 its frames are E_{pp} <- E_p
     function ^{c,c}f_{1,1} {
       ^c c_1^{i+1}.k = next_waypoint(^c c_1^i.trajectory, ^c c_1^i.k, ^e_x c_{1,1}^i, ^c c_1^i.tolerance) ?? ^c c_1^i.k
-      ^0_E T_d : T[0 <- E_d] = waypoint(^c c_1^i.trajectory, ^c c_1^i.k)
-      ^E T_{d,p} = ^e_x c_{1,1,2}^i^{-1} * ^0_E T_d
-      ^c c_1^{i+1}.^E T_{d',p} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_P, ^c c_1^i.^E T_{d',p},
-          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+      ^c c_1^{i+1}.^E T_{d',p} = ^e_y c_{1,1}^{i+1}
     }
 
     % Fig. 10: PB-EOL-SAC. The paper's ^E T_{d,c} = ^E_O T_d (^0_O T_c)^{-1} ^0_E T_c is, again, the
@@ -342,12 +334,7 @@ agent a_1 {
           period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
     function ^{c,c}f_{1,2} {
-      ^0_O P_c = ^c c_1^i.^0_C T * ^r_x c_{1,1}^i
-      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^0_O P_c
-      ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,
-          ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
-      ^c c_1^{i+1}.^E T_{d',p} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_S, ^c c_1^i.^E T_{d',p},
-          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+      ^c c_1^{i+1}.^E T_{d',p} = ^e_y c_{1,1}^{i+1}
     }
 
     % Fig. 11: PB-EOL-EIH, ^E T_{d,c} = ^E_O T_d (^E_O T_c)^{-1} in the paper; inverted and taken
@@ -363,12 +350,7 @@ agent a_1 {
           period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
     function ^{c,c}f_{1,3} {
-      ^E_O P_c = ^c c_1^i.^E_C T * ^r_x c_{1,2}^i
-      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^e_x c_{1,1}^i * ^E_O P_c
-      ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,
-          ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
-      ^c c_1^{i+1}.^E T_{d',p} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_H, ^c c_1^i.^E T_{d',p},
-          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+      ^c c_1^{i+1}.^E T_{d',p} = ^e_y c_{1,1}^{i+1}
       ^c c_1^{i+1}.lost_H = held_for(^r_x c_{1,2}^i is none, ^c c_1^i.lost_H, period)   % "held for N s"
     }
 
@@ -386,13 +368,7 @@ agent a_1 {
           period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
     }
     function ^{c,c}f_{1,4} {
-      ^E_O P_c = ^c c_1^i.^E_C T * ^r_x c_{1,2}^i
-      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^e_x c_{1,1}^i * ^E_O P_c
-      ^0 v_O = ^c c_1^i.^0_B T * ^T_x c_{1,2}^i.velocity ?? ^c c_1^i.v_0
-      ^E T_{d,p} = limit_to_workspace(lead(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i, ^0 v_O,
-          ^c c_1^i.\tau_ff), ^e_x c_{1,1,2}^i, ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
-      ^c c_1^{i+1}.^E T_{d',p} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_H, ^c c_1^i.^E T_{d',p},
-          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+      ^c c_1^{i+1}.^E T_{d',p} = ^e_y c_{1,1}^{i+1}
     }
 
     % Invariants under every behaviour: the increment is realisable, i.e. within the velocity bounds
@@ -440,13 +416,7 @@ agent a_1 {
           ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha_S, ^c c_1^i.\beta_S,
           ^c c_1^i.\gamma_S, ^c c_1^i.coast)
       ^c c_1^{i+1}.since = held_for(^0_O P_z is none, ^c c_1^i.since, period)
-      ^0_O P_c : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * ((now - origin(^e_x c_{1,1})) ?? 0)
-      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^0_O P_c
-      ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,
-          ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
-      ^E V_O = ^e_x c_{1,1,2}^i^{-1} * ^c c_1^i.^0 V_O
-      ^c c_1^{i+1}.^E T_{d',p} = tracking_increment(^E T_{d,p}, ^E V_O, ^c c_1^i.\lambda_F, ^c c_1^i.^E T_{d',p},
-          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+      ^c c_1^{i+1}.^E T_{d',p} = ^e_y c_{1,1}^{i+1}
     }
 
     % PB-EOL-EIH, predictive: as above, the measurement placed in frame 0 through the camera's pose
@@ -481,13 +451,7 @@ agent a_1 {
           ^c c_1^i.\gamma_H, ^c c_1^i.coast)
       ^c c_1^{i+1}.r_O = r
       ^c c_1^{i+1}.since = held_for(^0_O P_z is none, ^c c_1^i.since, period)
-      ^0_O P_c : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * ((now - origin(^e_x c_{1,1})) ?? 0)
-      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^0_O P_c
-      ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,
-          ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
-      ^E V_O = ^e_x c_{1,1,2}^i^{-1} * ^c c_1^i.^0 V_O
-      ^c c_1^{i+1}.^E T_{d',p} = tracking_increment(^E T_{d,p}, ^E V_O, ^c c_1^i.\lambda_F, ^c c_1^i.^E T_{d',p},
-          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+      ^c c_1^{i+1}.^E T_{d',p} = ^e_y c_{1,1}^{i+1}
     }
 
     % Conditions, read at instant i like the functions. Position ends at the last pose of its

@@ -127,7 +127,9 @@ def test_it_covers_every_step_but_the_receptors_and_says_so(tmp_path, capsys):
     assert "a_2 e_2_1: step in C++\n" in err and "a_2 c_2: step_convey in C++\n" in err
     assert "a_1 r_1_1: nothing in C++; not f_r_c: a virtual receptor: its work is OpenCV's" in err
     text = (tmp_path / "a_1_native.cpp").read_text()
-    assert "// spec/a1.spec:145  \\Theta_{d'}" in text  # every line traced to the spec
+    theta_c = next(n for n, line in enumerate((ROOT / "spec/a1.spec").read_text().splitlines(), 1)
+                   if "\\Theta_c = motors_to_joints(" in line)
+    assert f"// spec/a1.spec:{theta_c}  \\Theta_c" in text  # every line traced to the spec
     assert "gen::at(t.e_x_1, " in text  # the step's times from its Times struct
     assert "static Outputs step_pb_eol_eih(const Inputs& x, const Memory& m, Memory& n, const Times& t" in text
     steps = text[text.index("// ---- the steps: plain C++ ----"):text.index("// ---- the nanobind adapter ----")]

@@ -137,7 +137,28 @@ def _blocks(ir, cs: tuple[model.CheckedSpec, ...], out: Counter) -> None:
         _blocks(c, cs, out)
 
 
+def _own_reads(ir, space: str, out: set[str]) -> set[str]:
+    """The slots of ``space`` an expression reads itself: not those of a value read from the
+    function that writes it (model.Written), which its figure shows as one node."""
+    if isinstance(ir, model.Ref) and ir.space == space:
+        out.add(ir.slot)
+    if not isinstance(ir, model.Written):
+        for c in model.children(ir):
+            _own_reads(c, space, out)
+    return out
+
+
+def _written(ir, out: set[str]) -> set[str]:
+    if isinstance(ir, model.Written):
+        out.add(repr(ir.value))
+    for c in model.children(ir):
+        _written(c, out)
+    return out
+
+
 def _memory_reads(ir, out: set[str]) -> None:
+    if isinstance(ir, model.Written):
+        return
     if isinstance(ir, model.Ref) and ir.space == "memory":
         out.add(ir.slot)
     for c in getattr(ir, "args", ()) + getattr(ir, "items", ()):
@@ -171,11 +192,13 @@ def test_each_function_diagram_shows_its_buffers_memory_and_blocks(docs, checked
     for el, f in _definitions(checked):
         nodes = _nodes(docs / f"{_stem(f.symbol)}.svg")
         titles = {kind: [t for k, t in ((k, t) for k, t, _ in nodes) if k == kind] for kind in
-                  ("input", "memory", "operation", "output", "memory-out", "value")}
+                  ("input", "memory", "operation", "output", "memory-out", "value", "next")}
         inputs = {b.slot: b.symbol.text() for b in el.inputs}
         banded = any(g.get("data-band") is not None for g in ET.parse(docs / f"{_stem(f.symbol)}.svg").getroot().iter())
         once = (lambda ts: sorted(set(ts))) if banded else sorted  # a banded figure shows a source in each band
-        assert once(titles["input"]) == sorted(inputs[s] for s in f.reads), f.symbol
+        own = set().union(*(_own_reads(s.value, "input", set()) for s in f.statements))
+        assert once(titles["input"]) == sorted(inputs[s] for s in own), f.symbol
+        assert len(set(titles["next"])) == len(set().union(*(_written(s.value, set()) for s in f.statements)))
         memory = {m.slot: m.name for m in el.memory}
         reads: set[str] = set()
         for s in f.statements:
@@ -289,8 +312,12 @@ def test_signatures_are_the_paper_s_equations():
     assert signature_tex(by_name["^{c,e}f_{1,3}"], c1) == (
         r"{}^{e}_{y}c_{1,1}^{i+1}",
         r"{}^{c,e}f_{1,3}({}^{c}c_{1}^{i}, {}^{e}_{x}c_{1,1}^{i}, {}^{e}_{x}c_{1,1,2}^{i}, {}^{r}_{x}c_{1,2}^{i})")
-    fig6 = spec.agents[0].element("e_{1,1}").functions[1]
-    assert symbol_tex(fig6.statements[2].target) == r"\Theta_{d'}"
+    fig7 = spec.agents[0].element("e_{1,1}").functions[0]
+    assert symbol_tex(fig7.statements[1].target) == r"{}^{0}_{E}T_{d'}"
+    # a value of i+1 read from its writer: the arguments are what the writer reads
+    e11 = spec.agents[0].element("e_{1,1}")
+    assert signature_tex(e11.functions[1], e11) == (
+        r"{}^{E}_{y}e_{1,1}^{i+1}", r"{}^{e,E}f_{1,1}({}^{e}e_{1,1}^{i}, {}^{c}_{x}e_{1,1}^{i})")
 
 
 @given(st.lists(st.tuples(st.floats(-1e3, 1e3), st.floats(0, 50)), min_size=1, max_size=30), st.floats(0, 20))
@@ -650,7 +677,7 @@ def test_dot_texlbl_is_latex_with_single_backslashes(docs):
         assert t.startswith("$") and t.endswith("$")
         _MATH.parse(t, dpi=72)  # LaTeX that mathtext sets too
     # labels are spec text, which Graphviz reads with \l and \n as line breaks: doubled there
-    labels = _dot_attrs((docs / "f_c_c_1_3.dot").read_text(encoding="utf-8"), "label")
+    labels = _dot_attrs((docs / "f_c_e_1_3.dot").read_text(encoding="utf-8"), "label")
     assert any("\\\\" in t for t in labels)
 
 
@@ -711,7 +738,7 @@ def test_html_math_is_at_text_size(docs):
     """Inline formulas are sized in em: the size of the text around them (body, heading, caption)."""
     html = (docs / "index.html").read_text(encoding="utf-8")
     svgs = re.findall(r'<svg class="math"[^>]*>', html)
-    assert len(svgs) > 1000
+    assert len(svgs) > 900
     for tag in svgs:
         for attr in ("width", "height"):
             assert re.search(attr + r'="[\d.]+em"', tag), tag
@@ -722,7 +749,7 @@ def test_html_math_is_at_text_size(docs):
 
 
 def test_the_predictive_servos_figures_are_banded_with_named_values_as_nodes(docs, checked):
-    """^{c,c}f_{1,5} and ^{c,c}f_{1,6} (the filters: 120-145 wires) are drawn one band per statement:
+    """^{c,c}f_{1,5} and ^{c,c}f_{1,6} (the filters: 84-107 wires) are drawn one band per statement:
     no wire between bands, a named value read by a statement is a node of its band, and each input
     of a block with three or more names the operation's parameter it feeds."""
     params = {o.name: [p for p, _ in o.params] for cs in checked for o in cs.operations}
@@ -772,7 +799,10 @@ def _locals_read(ir):
 
 
 def _calls(ir, slots):
-    """The operations an IR expression calls, by name."""
+    """The operations an IR expression calls, by name (not those of a value read from the function
+    that writes it: its figure shows that value as one node)."""
+    if isinstance(ir, model.Written):
+        return
     if isinstance(ir, model.Op) and ir.function in slots:
         yield slots[ir.function]
     for c in getattr(ir, "args", ()) + getattr(ir, "items", ()):

@@ -428,7 +428,7 @@ def test_virtual_effector_never_commands_a_non_finite_or_out_of_limit_position(a
         inside = (t >= t0) & (t <= t1 + 0.01)
         assert np.diff(fb, prepend=fb[0])[inside].sum() > 0, f"{fault}: no ?? fallback in its window"
         assert m["faults"]["injected"][fault] > 0
-    assert len(GUARD_LINES) == 3 and all(m["fallbacks"][line] > 100 for line in GUARD_LINES)
+    assert len(GUARD_LINES) == 1 and all(m["fallbacks"][line] > 100 for line in GUARD_LINES)  # said once
     # the last drive reached the limit it aims at and stopped within one period's motion of it
     # (motor rad: j3 gear 110 at <= 0.25 m/s, j6 gear 60 at 3 rad/s: < 0.4 per period)
     cmds, times = plan.log.array(), np.array(plan.log.times)

@@ -51,15 +51,42 @@ def _lines(text: str) -> list[int]:
     return [n for n, line in enumerate((ROOT / "spec" / "a1.spec").read_text().splitlines(), 1) if text in line]
 
 
-def test_the_shared_inverse_kinematics_is_one_value_of_the_fused_step(a1):
-    e = a1["e_1_1"]
+@pytest.fixture(scope="module")
+def repeated():
+    """tests/specs/repeated.spec: e_{1,1} with its inverse kinematics written in each function."""
+    return {el.slot: el for el in _agent(ROOT / "tests" / "specs" / "repeated.spec").elements}
+
+
+def _repeated_lines(text: str) -> list[int]:
+    return [n for n, line in enumerate((ROOT / "tests/specs/repeated.spec").read_text().splitlines(), 1) if text in line]
+
+
+def test_the_shared_inverse_kinematics_is_one_value_of_the_fused_step(repeated):
+    e = repeated["e_1_1"]
     [step] = fused_steps(e)
     assert step.functions == ("f_e_c", "f_e_E", "f_e_e")
     assert len(_calls(step, "op_inverse_kinematics")) == 1
-    # ^0_E T_p once, the measured pose ^c_y e_{1,1} and the commanded one ^c_y e_{1,1,2}
-    assert len(_calls(step, "op_forward_kinematics")) == 3
-    for alone in function_steps(e)[1:]:
+    # ^0_E T_p once, the pose ^c_y e_{1,1} of the joints commanded
+    assert len(_calls(step, "op_forward_kinematics")) == 2
+    for alone in function_steps(e):
         assert len(_calls(alone, "op_inverse_kinematics")) == 1
+
+
+def test_a_value_said_once_is_computed_once_and_by_each_reader_alone(a1):
+    """spec/a1.spec's e_{1,1} writes its inverse kinematics once (^{e,e}f_{1,1}, the joints it
+    remembers); ^{e,E}f_{1,1} and ^{e,c}f_{1,1} read them as ^e e_{1,1}^{i+1}.\\Theta_p: the fused
+    step computes them once, each reader's own step computes them too, its ?? uncounted."""
+    e = a1["e_1_1"]
+    [step] = fused_steps(e)
+    assert step.functions == ("f_e_e", "f_e_E", "f_e_c")
+    assert len(_calls(step, "op_inverse_kinematics")) == 1
+    assert len(_calls(step, "op_forward_kinematics")) == 3  # ^0_E T_p, ^c_y e_{1,1}, ^c_y e_{1,1,2}
+    [guard] = _lines("admissible_joints(^e e_{1,1}^i.model,")
+    for alone in function_steps(e):
+        assert len(_calls(alone, "op_inverse_kinematics")) == 1
+        values = [t.value for t in alone.temps] + [w.value for w in alone.writes]
+        coalesces = [n for v in values for n in _nodes(v) if isinstance(n, model.Coalesce)]
+        assert [c.counted for c in coalesces] == [alone.name == "f_e_e"] and coalesces[0].span.line == guard
 
 
 def _a1_line(text: str) -> int:
@@ -69,11 +96,11 @@ def _a1_line(text: str) -> int:
 
 
 def test_a_shared_value_has_the_location_of_its_own_node_not_of_a_write(a1):
-    """The shared call is located where it is first written (in ^{e,c}f_{1,1}): the inverse
+    """The shared call is located where it is written (in ^{e,e}f_{1,1}): the inverse
     kinematics on its continuation line, the joint guard on the line it starts."""
     [step] = fused_steps(a1["e_1_1"])
     guard = _lines("admissible_joints(^e e_{1,1}^i.model,")
-    assert len(guard) == 3 and _lines("inverse_kinematics(^e e_{1,1}^i.model, ^0_E T_{d'}")[0] == guard[0] + 1
+    assert len(guard) == 1 and _lines("inverse_kinematics(^e e_{1,1}^i.model, ^0_E T_{d'}")[0] == guard[0] + 1
     assert _temp(step, "op_inverse_kinematics").span.line == guard[0] + 1  # written on the continuation line
     assert _temp(step, "op_admissible_joints").span.line == guard[0]
     [c_y], [c_y_2], [e_y], [theta_p] = (_lines(t) for t in (
@@ -81,16 +108,16 @@ def test_a_shared_value_has_the_location_of_its_own_node_not_of_a_write(a1):
     assert {w.slot: w.span.line for w in step.writes} == {"c_y": c_y, "c_y_2": c_y_2, "E_y": e_y, "Theta_p": theta_p}
 
 
-def test_each_fallback_of_the_spec_is_kept_in_the_fused_step(a1):
+def test_each_fallback_of_the_spec_is_kept_in_the_fused_step(repeated):
     """The three ``??`` of e_{1,1} compute the same value: the fused step computes it once, and
     that one ``??`` stands for all three sites (each counted when it falls back); each function's
     own step keeps its own."""
-    [step] = fused_steps(a1["e_1_1"])
+    [step] = fused_steps(repeated["e_1_1"])
     exprs = [t.value for t in step.temps] + [w.value for w in step.writes]
     [shared] = [n for e in exprs for n in _nodes(e) if isinstance(n, model.Coalesce)]
-    sites = _lines("admissible_joints(^e e_{1,1}^i.model,")
+    sites = _repeated_lines("admissible_joints(^e e_{1,1}^i.model,")
     assert len(sites) == 3 and sorted([shared.span.line, *(s.line for s in shared.also)]) == sites
-    for alone in function_steps(a1["e_1_1"]):
+    for alone in function_steps(repeated["e_1_1"]):
         nodes = [n for t in alone.temps for n in _nodes(t.value)] + [n for w in alone.writes for n in _nodes(w.value)]
         assert all(not n.also for n in nodes if isinstance(n, model.Coalesce))
 
@@ -114,16 +141,15 @@ def test_a_fallback_under_a_lazy_operand_keeps_its_own_site():
 
 
 def test_a_predictive_servo_computes_its_desired_increment_once(a1):
-    """^{c,e}f and ^{c,c}f of a predictive servo write the same ^0_O P_c with ``?? 0`` on two lines
-    (under a lifted call, so only the whole value can be merged): the fused step computes it, the
-    workspace limit and the tracking increment once; its ``??`` counts both lines."""
+    """^{c,c}f of a predictive servo remembers the increment ^{c,e}f sends (^e_y c_{1,1}^{i+1}):
+    the fused step computes the estimate now, the workspace limit and the tracking increment
+    once, and the ``?? 0`` of the estimate's age is one site, counted once."""
     steps = {s.name: s for s in fused_steps(a1["c_1"])}
     for behaviour in ("pb_eol_sac_predictive", "pb_eol_eih_predictive"):
         step = steps[f"step_{behaviour}"]
         assert len(_calls(step, "op_limit_to_workspace")) == 1 and len(_calls(step, "op_tracking_increment")) == 1
         exprs = [t.value for t in step.temps] + [w.value for w in step.writes]
-        merged = [n for e in exprs for n in _nodes(e) if isinstance(n, model.Coalesce) and n.also]
-        assert len(merged) == 1 and len(merged[0].also) == 1
+        assert not [n for e in exprs for n in _nodes(e) if isinstance(n, model.Coalesce) and (n.also or not n.counted)]
 
 
 def test_a_step_of_one_function_is_that_function(a1):

@@ -144,7 +144,7 @@ def test_paper_agent_passes(in_root, capsys, tmp_path):
     # e_{1,1}'s fallbacks are its three ?? (the statements computing the admissible joints)
     lines = (ROOT / "spec/a1.spec").read_text().splitlines()
     sites = {f"spec/a1.spec:{n}" for n, line in enumerate(lines, 1) if "admissible_joints(^e e_{1,1}^i.model," in line}
-    assert e11["examples"] == 40 and len(sites) == 3 and set(e11["fallbacks"]) <= sites
+    assert e11["examples"] == 40 and len(sites) == 1 and set(e11["fallbacks"]) <= sites  # said once (^{e,e}f)
 
 
 def test_broken_spec_fails_with_counterexamples_in_spec_symbols(in_root, capsys, tmp_path):
@@ -389,9 +389,11 @@ def test_a_default_most_drawn_steps_take_is_reported_on_its_line(in_root, capsys
     report = tmp_path / "report.json"
     assert spec_test(["spec/", "--examples", "30", "--element", "e_{1,1}", "--report", str(report)]) == 0
     out = capsys.readouterr().out
-    assert "spec/a1.spec:145: warning: e_{1,1} (all functions): " in out and "took this ?? default" in out
+    lines = (ROOT / "spec/a1.spec").read_text().splitlines()
+    [site] = [f"spec/a1.spec:{n}" for n, line in enumerate(lines, 1) if "admissible_joints(^e e_{1,1}^i.model," in line]
+    assert f"{site}: warning: e_{{1,1}} (all functions): " in out and "took this ?? default" in out
     run = json.loads(report.read_text())["runs"][0]
-    assert "spec/a1.spec:145" in run["mostly_default"]
+    assert site in run["mostly_default"]
     assert all(run["fell_back_in"][site] > 15 for site in run["mostly_default"])
     from easpec.testing.runner import Outcome
 
