@@ -131,15 +131,20 @@ def _write_files(out: Path, files: list[tuple[str, str]], say: bool, quiet: tupl
 
 
 def _write_cpp(out: Path, result, say: bool) -> None:
-    """Each agent's C++ translation unit into ``out`` (``AGENT_native.cpp``), and what it covers."""
+    """Each agent's C++ translation unit into ``out`` (``AGENT_native.cpp``), what it covers, and
+    its C++ host (``AGENT_agent.hpp``: the steps and a class running them, no Python)."""
     from .cpp import generate_cpp
+    from .cpp_host import generate_host
 
     units: dict[str, str] = {}
     for spec in result.checked:
         for agent in spec.agents:
             text, coverage = generate_cpp(spec, agent, __version__)
             units[f"{agent.slot}_native.cpp"] = text
+            units[f"{agent.slot}_agent.hpp"], host = generate_host(spec, agent, __version__)
             if say:
+                print(f"spec-compile: {agent.slot} host ({agent.slot}_agent.hpp) runs: {', '.join(host.modes) or 'nothing'}"
+                      + "".join(f"; not {n}: {why}" for n, why in host.refused.items()), file=sys.stderr)
                 for c in coverage:
                     missing = "".join(f"; not {s}: {why}" for s, why in c.missing)
                     print(f"spec-compile: {agent.slot} {c.definition}: "

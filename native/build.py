@@ -311,3 +311,49 @@ def build_generated(source: Path, module: str, root: Path | None = None) -> Path
     if target.is_file():
         return target
     return _built(tc, root, target, own, source, source.name)
+
+
+# ---------------------------------------------------------------------- a C++ program hosting an agent
+#: what a program including a generated host (AGENT_agent.hpp) depends on besides its own text
+HOST_SOURCES = ("include/easpec/ops.hpp", "include/easpec/model_io.hpp", "include/easpec/step.hpp",
+                "include/easpec/host.hpp")
+#: a program is no shared object: no -fPIC, no hidden symbols; the same arithmetic flags
+PROGRAM_FLAGS = tuple(f for f in FLAGS if f not in ("-fPIC", "-fvisibility=hidden"))
+
+
+def program_command(tc: Toolchain, sources: list[Path], output: Path, includes: tuple[Path, ...] = ()) -> list[str]:
+    """The compiler's command line for a C++ program on the generated host and the native
+    operations (no Python, no nanobind): easpec's headers, Pinocchio's, Eigen's and Boost's, the
+    Boost defines Pinocchio needs, its libraries and their rpath."""
+    lib = tc.prefix / "lib"
+    dirs = [tc.prefix / "include", tc.prefix / "include" / "eigen3"]
+    return [tc.cxx, *PROGRAM_FLAGS, *[f"-D{d}" for d in tc.defines], "-I" + str(INCLUDE),
+            *["-I" + str(d) for d in includes], *[a for d in dirs for a in ("-isystem", str(d))],
+            *map(str, sources), f"-L{lib}", *[f"-l{name}" for name in LIBRARIES], f"-Wl,-rpath,{lib}",
+            "-o", str(output)]
+
+
+def build_program(source: Path, includes: tuple[Path, ...] = (), root: Path | None = None) -> Path:
+    """The executable of a C++ program ``source`` that includes a generated host (the headers in
+    ``includes``, e.g. spec-compile's output folder), built unless the cache has it (keyed by its
+    text, those headers, easpec's and the toolchain); the model reader is the native module's
+    object, compiled once."""
+    tc = toolchain()
+    root = root or cache_root()
+    headers = sorted(p for d in includes for p in Path(d).glob("*.hpp"))
+    own = digest("program", *_common(tc), " ".join(PROGRAM_FLAGS), source.read_bytes(),
+                 *(h.name.encode() + b"\0" + h.read_bytes() for h in headers), *_sources(HOST_SOURCES))
+    target = root / "programs" / own / source.stem
+    if target.is_file():
+        return target
+    with _locked(root):
+        if not target.is_file():
+            model_io = _object(tc, root, keys(tc)["model_io"], HERE / "model_io.cpp", (), "[1/2]")
+            target.parent.mkdir(parents=True, exist_ok=True)
+            tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+            _say(f"[2/2] compiling and linking {source.name} ...")
+            start = time.perf_counter()
+            _run(program_command(tc, [source, model_io], tmp, tuple(includes)), source.name)
+            os.replace(tmp, target)
+            _say(f"built {target} in {time.perf_counter() - start:.1f} s")
+    return target

@@ -134,7 +134,8 @@ def test_it_covers_every_step_but_the_receptors_and_says_so(tmp_path, capsys):
     assert "static Outputs step_pb_eol_eih(const Inputs& x, const Memory& m, Memory& n, const Times& t" in text
     steps = text[text.index("// ---- the steps: plain C++ ----"):text.index("// ---- the nanobind adapter ----")]
     assert "nb::" not in steps and "ctx" not in steps  # the steps are plain C++: no Python in them
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_1_native.cpp", "a_2_native.cpp"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_1_agent.hpp", "a_1_native.cpp", "a_2_agent.hpp",
+                                                           "a_2_native.cpp"]  # (the hosts: test_cpp_host.py)
 
 
 def test_the_coverage_table_names_every_kind_of_element():
