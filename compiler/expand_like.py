@@ -192,6 +192,11 @@ class _Reindexer:
         return node
 
 
+def reused_at(node, site: Span):
+    """``node`` as text written once and reused at ``site``: its spans record ``site`` as their ``via``."""
+    return _Reindexer((), (), {}, site).visit(node)
+
+
 def _through(via: Span | None, site: Span) -> Span:
     """The chain of instantiation sites ``via``, then ``site``."""
     return site if via is None else dataclasses.replace(via, via=_through(via.via, site))

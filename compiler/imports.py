@@ -9,7 +9,10 @@ module. What it offers the file that uses it:
 * its elements, as bases of ``like NAME.c_1`` (``like NAME.a_1.c_1`` when it has several agents),
   with all of ``like``'s renamings and overrides. The copy's spans stay those of the used file's
   text, with the ``like`` declaration as their ``via`` (expand_like.py): diagnostics and the
-  generated ``# FILE:LINE`` comments name the file a line is in.
+  generated ``# FILE:LINE`` comments name the file a line is in. An element the used file
+  derives from another (``r_{1,2} like r_{1,1}``) is derived here from this agent's copy of that
+  other when the copy is as it is (``like paper.r_{1,1} {}``), so that, as there, one generated
+  class serves both (:func:`_shared`).
 
 Resolving happens before the checker's passes: :meth:`Imports.resolve` gives the spec with the used
 declarations put before its own and its ``like NAME.x`` elements expanded, which the passes check as
@@ -18,14 +21,14 @@ further: the ``use`` line says why.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Union
 
 from . import syntax
 from .check import check_spec
 from .diagnostics import DiagnosticSink
-from .expand_like import expand_like
+from .expand_like import expand_like, reused_at
 from .parser import parse_source
 from .source import SourceFile
 from .symbols import is_identifier
@@ -44,6 +47,8 @@ class Used:
     #: agent -> element -> its definition (an element `like` another already expanded)
     agents: dict[str, dict[str, syntax.ElementDecl]]
     ok: bool
+    #: agent -> element -> as declared (an element `like` another of its agent not expanded)
+    declared: dict[str, dict[str, syntax.ElementDecl]] = field(default_factory=dict)
 
 
 def _path_of(name: str) -> Path:
@@ -139,8 +144,9 @@ class Imports:
             return Used(name, (), {}, ok=False)
         check_spec(resolved, self.sink)
         scope = tuple(i for i in resolved.items if isinstance(i, _DECLARATIONS))
-        agents = {a.name.key(): _definitions(a) for a in resolved.items if isinstance(a, syntax.AgentDecl)}
-        return Used(name, scope, agents, ok=self.sink.error_count() == before)
+        agents = [a for a in resolved.items if isinstance(a, syntax.AgentDecl)]
+        return Used(name, scope, {a.name.key(): _definitions(a) for a in agents}, ok=self.sink.error_count() == before,
+                    declared={a.name.key(): {el.name.key(): el for el in a.elements} for a in agents})
 
     # ---- what is in scope ----
     def _scope(self, spec: syntax.Spec, used: dict[str, tuple[syntax.UseDecl, Used]]
@@ -187,22 +193,26 @@ class Imports:
 
     # ---- elements like one of a used file ----
     def _agent(self, agent: syntax.AgentDecl, used: dict[str, tuple[syntax.UseDecl, Used]]) -> syntax.AgentDecl:
+        own = {el.name.key(): el for el in agent.elements}
         elements = []
         for el in agent.elements:
             if el.like is None or not el.like.qualifier:
                 elements.append(el)
                 continue
-            definitions = self._base_agent(el.like, used)
-            if definitions is None:
+            found = self._base_agent(el.like, used)
+            if found is None:
                 continue
-            expanded = expand_like(el, el.like, definitions, self.sink)
+            before = self.sink.error_count()
+            expanded = expand_like(el, el.like, found[0], self.sink)
             if expanded is not None:
-                elements.append(expanded)
+                clean = self.sink.error_count() == before
+                elements.append((clean and _shared(el, found[1], own)) or expanded)
         return replace(agent, elements=tuple(elements))
 
     def _base_agent(self, like: syntax.LikeClause, used: dict[str, tuple[syntax.UseDecl, Used]]
-                    ) -> dict[str, syntax.ElementDecl] | None:
-        """The elements of the agent ``like NAME.x`` or ``like NAME.a_j.x`` takes its base from."""
+                    ) -> tuple[dict[str, syntax.ElementDecl], dict[str, syntax.ElementDecl]] | None:
+        """The elements of the agent ``like NAME.x`` or ``like NAME.a_j.x`` takes its base from:
+        their definitions, and as declared."""
         name, *rest = like.qualifier
         if name.key() not in used:
             self.sink.report("undefined", name.span, f"no file is used as {name.key()}",
@@ -230,7 +240,55 @@ class Imports:
             self.sink.report("undefined", like.base.span, f"{u.file} declares no element {like.base.key()} "
                              f"in {agent}", f"its elements: {', '.join(u.agents[agent]) or 'none'}")
             return None
-        return u.agents[agent]
+        return u.agents[agent], u.declared[agent]
+
+
+def _shared(el: syntax.ElementDecl, declared: dict[str, syntax.ElementDecl],
+            own: dict[str, syntax.ElementDecl]) -> syntax.ElementDecl | None:
+    """``r_{1,2} like paper.r_{1,2}`` where the used file declares ``r_{1,2} like r_{1,1} (...)``
+    and this agent ``r_{1,1} like paper.r_{1,1} {}`` (that one as it is): ``r_{1,2} like r_{1,1}
+    (...)`` of this agent, with the used file's overrides and then its own, so that, as in the used
+    file, one generated class serves both. None when it is not so (the copy has a class of its own),
+    or when an element of this agent is declared like this one (which then holds the definition)."""
+    like = el.like
+    if like is None:
+        return None
+    base = declared[like.base.key()]
+    if base.like is None or base.like.qualifier or like.renamings or _is_base_here(el, own):
+        return None
+    if not _copied_as_it_is(own.get(base.like.base.key()), base.like.base.key(), like.qualifier):
+        return None
+    theirs = reused_at(base.members, like.span)
+    return replace(el, like=replace(base.like, span=like.span), members=_merged(theirs, el.members))
+
+
+def _is_base_here(el: syntax.ElementDecl, own: dict[str, syntax.ElementDecl]) -> bool:
+    """Whether an element of this agent is declared like ``el`` (``r_{1,3} like r_{1,2}``)."""
+    return any(o.like is not None and not o.like.qualifier and o.like.base.key() == el.name.key()
+               for o in own.values())
+
+
+def _copied_as_it_is(mine: syntax.ElementDecl | None, key: str, qualifier: tuple[syntax.Sym, ...]) -> bool:
+    """Whether ``mine`` is ``like NAME.key {}``, with ``qualifier`` its NAME: the used element as it is."""
+    return (mine is not None and mine.like is not None and not mine.members and not mine.like.renamings
+            and mine.like.base.key() == key and [q.key() for q in mine.like.qualifier] == [q.key() for q in qualifier])
+
+
+def _merged(theirs: tuple[syntax.Member_, ...], own: tuple[syntax.Member_, ...]) -> tuple[syntax.Member_, ...]:
+    """The overrides of a used element, then those of the element declared like it, which replace
+    them: its period, device, a buffer of one name, an initial value; its memory replaces the used
+    element's memory and initial values."""
+    def key(m: syntax.Member_) -> tuple[str, ...]:
+        if isinstance(m, syntax.InitDecl):
+            return ("init", m.field.key())
+        if isinstance(m, syntax.BufferDecl):
+            return ("buffer", m.name.key())
+        return (type(m).__name__,)
+
+    replaced = {key(m) for m in own}
+    if ("MemoryDecl",) in replaced:
+        replaced |= {key(m) for m in theirs if isinstance(m, syntax.InitDecl)}
+    return tuple(m for m in theirs if key(m) not in replaced) + own
 
 
 _DECLARATIONS = (syntax.LibraryDecl, syntax.TypeDecl, syntax.ConstantDecl, syntax.OperationDecl)

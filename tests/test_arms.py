@@ -1,12 +1,18 @@
 """The example arms (examples/ur5e, examples/panda): each scene's kinematics are the manufacturer's
 published ones, Pinocchio reads them as MuJoCo does, the drives settle like irp6.xml's, the ready
-pose and the cameras are as the spec and the world file say, each spec (a1.spec with another arm)
-compiles and binds to its world with its calibration holding, a 6-joint spec is refused by a
-7-joint world before the first step, and (slow) the three behaviours meet the targets of issue 8."""
+pose and the cameras are as the spec and the world file say, each spec (spec/a1.spec used, its
+elements `like` the paper's, only what differs written) compiles to the paper's module but for the
+arm's values and binds to its world with its calibration holding, a 6-joint spec is refused by a
+7-joint world before the first step, and (slow) the three behaviours meet the targets of issue 8
+and give examples/README.md's "Measured" table (bench/arms.py)."""
 from __future__ import annotations
 
+import difflib
+import importlib.util
 import math
 import os
+import re
+import sys
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -15,10 +21,13 @@ import mujoco
 import numpy as np
 import pytest
 
+from easpec.compiler import syntax
+from easpec.compiler.diagnostics import DiagnosticSink
 from easpec.compiler.driver import compile_paths
+from easpec.compiler.parser import parse_source
+from easpec.compiler.source import SourceFile
 from easpec.harness.binding import BindingError, bind, check_calibration
 from easpec.harness.cli import main as spec_run
-from easpec.harness.experiment import RunOptions, run_experiment
 from easpec.harness.loader import load_agent_module
 from easpec.runtime.ops.kinematics import forward_kinematics, load_kinematic_model
 from easpec.runtime.world.description import load_world
@@ -123,6 +132,118 @@ def test_examples_compile():
         assert result.ok and not result.diagnostics, (arm, result.diagnostics)
 
 
+# ---------------------------------------------------------------------- the paper's agent, reused
+#: what each example states of its own (examples/README.md, "What changes"): the declarations its
+#: `use` block replaces, and per element what it overrides (device, a buffer's type, the memory,
+#: a memory field's initial value); every other element is the paper's as it is
+KINEMATICS = {"motors_to_joints", "joints_to_motors", "forward_kinematics", "inverse_kinematics", "admissible_joints"}
+OWN = {
+    "ur5e": {"use": {"^0_C T"},
+             "E_1": {"device"}, "R_{1,1}": {"device"}, "R_{1,2}": {"device"},
+             "e_{1,1}": {"init model", "init gear", "init offset", "init \\Theta_p"},
+             "c_1": {"init ^E_C T", "init trajectory", "init box_min", "init box_max", "init ^0_B T"}},
+    "panda": {"use": {"^0_C T"} | KINEMATICS,
+              "E_1": {"device", "buffer ^e_x E_{1,1}", "buffer ^e_y E_{1,1}"},
+              "R_{1,1}": {"device"}, "R_{1,2}": {"device"},
+              "e_{1,1}": {"buffer ^E_x e_{1,1}", "buffer ^E_y e_{1,1}", "memory"},
+              "c_1": {"init ^E_C T", "init trajectory", "init box_min", "init box_max", "init ^0_B T"}},
+}
+JOINTS = {"ur5e": 6, "panda": 7}
+PAPER_ELEMENTS = ("E_1", "R_{1,1}", "R_{1,2}", "e_{1,1}", "r_{1,1}", "r_{1,2}", "r_{1,3}", "r_{1,4}", "c_1")
+
+
+def _parsed(arm: str) -> syntax.Spec:
+    path = EXAMPLES / arm / f"a1_{arm}.spec"
+    sink = DiagnosticSink()
+    tree = parse_source(SourceFile(path.name, path.read_text(encoding="utf-8")), sink)
+    assert tree is not None and not sink.sorted()
+    return tree
+
+
+def _overrides(member) -> str:
+    if isinstance(member, syntax.InitDecl):
+        return f"init {member.field.key()}"
+    if isinstance(member, syntax.BufferDecl):
+        return f"buffer {member.name.key()}"
+    return {syntax.DeviceDecl: "device", syntax.MemoryDecl: "memory"}.get(type(member), type(member).__name__)
+
+
+def _stated(tree: syntax.Spec) -> dict[str, set[str]]:
+    """What a spec states of its own: its use block's declarations, each element's overrides."""
+    (use,) = [i for i in tree.items if isinstance(i, syntax.UseDecl)]
+    (agent,) = [i for i in tree.items if isinstance(i, syntax.AgentDecl)]
+    assert use.path == "../../spec/a1.spec" and use.name.key() == "paper"
+    assert all(isinstance(i, (syntax.UseDecl, syntax.AgentDecl)) for i in tree.items), "declarations outside `use`"
+    stated = {"use": {d.name.key() for d in use.overrides}}
+    for el in agent.elements:
+        like = el.like
+        assert like is not None and [q.key() for q in like.qualifier] == ["paper"], f"{el.name.key()} is not the paper's"
+        assert like.base.key() == el.name.key() and not like.renamings, el.name.key()
+        if el.members:
+            stated[el.name.key()] = {_overrides(m) for m in el.members}
+    return stated | {"elements": tuple(el.name.key() for el in agent.elements)}
+
+
+@pytest.mark.parametrize("arm", ARMS)
+def test_examples_state_only_what_differs_from_the_paper(arm):
+    """Every element is the paper's (`like paper.X`), no function is written again, and what is
+    stated is what the arm changes: a function copied back in, or another override, fails here."""
+    tree = _parsed(arm)
+    assert "function" not in {w for line in (EXAMPLES / arm / f"a1_{arm}.spec").read_text().splitlines()
+                              for w in line.split("%")[0].split()}
+    stated = _stated(tree)
+    assert stated.pop("elements") == PAPER_ELEMENTS
+    assert stated == OWN[arm]
+
+
+_LOCATION = re.compile(r"[\w./-]+\.spec:\d+(?: \(via [\w./-]+\.spec:\d+\))?")
+
+
+def _without_locations(module: str) -> list[str]:
+    """A generated module without what names spec lines: `# FILE:LINE` comments, locations in
+    strings, the line table."""
+    lines = []
+    for line in module.split("\nSPEC_LINES = ")[0].splitlines():
+        line = re.sub(r"  # [\w./-]+\.spec:\d+.*$", "", line)
+        if not re.fullmatch(r" *# [\w./-]+\.spec:\d+.*", line):
+            lines.append(_LOCATION.sub("LOC", line))
+    return lines
+
+
+def _memory_section(lines: list[str]) -> set[int]:
+    """The lines of the function giving every element's memory at instant 0."""
+    start = next(i for i, line in enumerate(lines) if line.startswith("def _memory_"))
+    end = next(i for i in range(start + 1, len(lines)) if lines[i] and not lines[i][0].isspace())
+    return set(range(start, end))
+
+
+def _an_arm_value(paper: str, mine: str, joints: int) -> bool:
+    """Whether two lines differ only in what an arm changes: the source file named, a constant's
+    value, a device, the size of the joint vectors."""
+    masks = ((r"(generated by \S+ \S+ from |SOURCE = |# ---- operations \()\S+", r"\1FILE"),
+             (r"^(k_\w+ = _rt\.constant\().*?(, _types\.)", r"\1VALUE\2"), (r"device[= ]'?\w+'?", "device=DEVICE"))
+    for pattern, mask in masks:
+        paper, mine = re.sub(pattern, mask, paper), re.sub(pattern, mask, mine)
+    return paper.replace("'vector', (6,)", f"'vector', ({joints},)") == mine
+
+
+@pytest.mark.parametrize("arm", ARMS)
+def test_examples_generate_the_papers_module_but_for_the_arms_values(arm, in_root):
+    """The generated module is spec/a1.spec's, line for line (one class per definition, as there),
+    but for the arm's values: the memory at instant 0, the constants, the devices, the joint
+    vectors' size. Fails if an example's element diverges from the paper's in any other way."""
+    paper, mine = (_without_locations(compile_paths([Path(p)]).modules["a_1.py"])
+                   for p in ("spec/a1.spec", f"examples/{arm}/a1_{arm}.spec"))
+    in_paper, in_mine = _memory_section(paper), _memory_section(mine)
+    for op, i1, i2, j1, j2 in difflib.SequenceMatcher(None, paper, mine, autojunk=False).get_opcodes():
+        if op == "equal":
+            continue
+        assert op == "replace" and i2 - i1 == j2 - j1, (op, paper[i1:i2], mine[j1:j2])
+        for i, j in zip(range(i1, i2), range(j1, j2)):
+            assert (i in in_paper and j in in_mine) or _an_arm_value(paper[i], mine[j], JOINTS[arm]), \
+                (paper[i], mine[j])
+
+
 def test_kinematics_are_the_manufacturers(scene):
     rng = np.random.default_rng(8)
     for _ in range(30):
@@ -201,7 +322,7 @@ def test_drives_settle_in_5_ms_without_overshoot(scene):
 
 def test_each_spec_binds_to_its_world_and_its_calibration_holds(scene):
     agent = load_agent_module(EXAMPLES / scene.arm).AGENT
-    for behaviour in ("position", "pb_eol_sac", "pb_eol_eih"):
+    for behaviour in agent.behaviours:
         bind(agent, scene.world, behaviour)
     world = World(SceneOptions(), scene.world)
     try:
@@ -209,7 +330,7 @@ def test_each_spec_binds_to_its_world_and_its_calibration_holds(scene):
     finally:
         world.close()
     assert {d.split(" == ")[0] for d in done} == {
-        "e_1_1.gear", "e_1_1.offset", "e_1_1.\\Theta_p", "c_1.^0_C T", "c_1.^E_C T"}
+        "e_1_1.gear", "e_1_1.offset", "e_1_1.\\Theta_p", "c_1.^0_C T", "c_1.^E_C T", "c_1.^0_B T"}
 
 
 def test_a_6_joint_spec_is_refused_by_a_7_joint_world():
@@ -232,19 +353,56 @@ def test_spec_run_refuses_the_pair_before_the_first_step(tmp_path, capsys):
 
 
 # ---------------------------------------------------------------------- closed loop (issue 8's targets)
+def _bench_arms():
+    """bench/arms.py, which measures examples/README.md's table."""
+    spec = importlib.util.spec_from_file_location("easpec_bench_arms", ROOT / "bench" / "arms.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def measured():
+    """Every arm's servos and position motion, 20 s each, as bench/arms.py runs them (9 runs)."""
+    arms = _bench_arms()
+    config = arms.load()
+    return arms, config, arms.measure(config)
+
+
+def _metrics(measured, arm: str, behaviour: str) -> dict:
+    _, config, runs = measured
+    (name,) = [name for name, spec in config.rows if spec == f"examples/{arm}"]
+    return runs[name][behaviour]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("arm", ARMS)
 @pytest.mark.parametrize("behaviour", ["pb_eol_eih", "pb_eol_sac"])
-def test_servos_track_the_ball(arm, behaviour):
-    module = load_agent_module(EXAMPLES / arm)
-    result = run_experiment(module, RunOptions(behaviour, duration_s=20.0, world=load_world(EXAMPLES / arm / "world.toml")))
-    m = result.metrics
+def test_servos_track_the_ball(measured, arm, behaviour):
+    m = _metrics(measured, arm, behaviour)
     assert m["rms_error_m"] <= 0.015 and m["target_lost_frames"] == 0, m
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("arm", ARMS)
-def test_position_motion_ends_on_the_last_waypoint(arm):
-    module = load_agent_module(EXAMPLES / arm)
-    result = run_experiment(module, RunOptions("position", duration_s=20.0, world=load_world(EXAMPLES / arm / "world.toml")))
-    assert result.metrics["final_position_error_m"] <= 0.001, result.metrics
+def test_position_motion_ends_on_the_last_waypoint(measured, arm):
+    m = _metrics(measured, arm, "position")
+    assert m["final_position_error_m"] <= 0.001, m
+
+
+def _readme_table() -> str:
+    """The table under examples/README.md's "Measured" paragraph."""
+    text = (EXAMPLES / "README.md").read_text(encoding="utf-8")
+    after = text[text.index("**Measured**"):]
+    lines = after.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("|"))
+    end = next(i for i in range(start, len(lines) + 1) if i == len(lines) or not lines[i].startswith("|"))
+    return "\n".join(lines[start:end])
+
+
+@pytest.mark.slow
+def test_the_readme_quotes_what_the_arms_measure(measured):
+    """examples/README.md's table is bench/arms.py's, to the printed precision."""
+    arms, config, runs = measured
+    assert _readme_table() == arms.table(config, runs)
