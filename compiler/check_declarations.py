@@ -422,7 +422,7 @@ class DeclarationChecker:
             if b.direction != "input":
                 self.sink.report("freshness", b.span, f"{what}: only input buffers have a data age limit",
                                  "put `within ...` on the consumer's input buffer")
-            elif not isinstance(resolved := self.resolve_type(b.type), (ty.OptionalT, ty.Unknown)):
+            elif not isinstance(resolved := self.types.resolve_concrete(b.type, what), (ty.OptionalT, ty.Unknown)):
                 self.sink.report("freshness", b.type.span,
                                  f"{what} has a data age limit, so it must be optional[...]",
                                  "data older than the limit is treated as missing (none)")
@@ -440,7 +440,7 @@ class DeclarationChecker:
                              f"first declared at {element.buffers[key].name.span}")
             return
         element.buffers[key] = b
-        element.buffer_types[key] = self.resolve_type(b.type) if resolved is None else resolved
+        element.buffer_types[key] = self.types.resolve_concrete(b.type, what) if resolved is None else resolved
 
     def _memory(self, element: Element, mem: syntax.MemoryDecl) -> None:
         if not self._valid_symbol(mem.name):
@@ -458,7 +458,7 @@ class DeclarationChecker:
         element.memory = mem
         for f in mem.fields:  # the checks of the fields themselves are pass 2's
             if f.name.symbol is not None and f.name.key() not in element.memory_types:
-                element.memory_types[f.name.key()] = self.resolve_type(f.type)
+                element.memory_types[f.name.key()] = self.types.resolve_concrete(f.type, f"memory field {f.name.key()}")
 
     # ---- links ----
     def _links(self, agent: Agent) -> None:

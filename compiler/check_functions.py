@@ -104,7 +104,7 @@ class FunctionChecker:
             return ty.Unknown()
         self._constant_state[key] = "active"
         self._constant_stack.append(key)
-        declared = self.declarations_type(decl.type)
+        declared = self.declarations_type(decl.type, f"constant {key}")
         scope = Scope(None, ty.Unifier())
         ir, t = self.exprs.expr(decl.value, scope)
         self.exprs.expect(t, declared, scope, decl.value.span, f"constant {key}")
@@ -114,10 +114,10 @@ class FunctionChecker:
                                                    declared, ir, decl.span)
         return declared
 
-    def declarations_type(self, texpr: syntax.TypeExpr) -> ty.Ty:
+    def declarations_type(self, texpr: syntax.TypeExpr, what: str) -> ty.Ty:
         """The type of a constant or of a value's annotation (pass 1 resolved those of operations,
-        buffers and memory fields): each type expression is resolved once."""
-        return self._types.resolve(texpr)
+        buffers and memory fields): each type expression is resolved once; no frame variable."""
+        return self._types.resolve_concrete(texpr, what)
 
     # ---- agents and elements ----
     def _agent(self, agent) -> model.AgentDef:
@@ -359,7 +359,7 @@ class FunctionChecker:
                              malformed_reason(tgt.sym.text))
             return None
         key = tgt.sym.key()
-        annotation = self.declarations_type(st.annotation) if st.annotation is not None else None
+        annotation = self.declarations_type(st.annotation, f"value {key}") if st.annotation is not None else None
         if el.memory is not None and key == el.memory.name.key():
             return self._memory_write(st, scope, ir, t)
         if key in el.buffers:

@@ -54,6 +54,19 @@ class TypeResolver:
         self.decls.types[key] = t
         return t
 
+    def resolve_concrete(self, texpr: syntax.TypeExpr, what: str) -> ty.Ty:
+        """The type of a buffer, memory field, constant or named value: its frames are frames, a
+        frame variable (``?e``) is an operation signature's alone, bound at each call; here it
+        would let the value take any frame, [frame]."""
+        t = self.resolve(texpr)
+        variables = [f for f in ty.frames_of(t) if isinstance(f, str) and f.startswith("?")]
+        if variables:
+            self.sink.report("frame", texpr.span, f"the type of {what} has the frame variable {variables[0]}: "
+                             "frame variables belong to operation signatures, where each call binds them",
+                             f"name the frame of {what}, e.g. {str(t).replace(variables[0], 'E_c', 1)}")
+            return ty.Unknown()
+        return t
+
     def resolve(self, texpr: syntax.TypeExpr) -> ty.Ty:
         if isinstance(texpr, syntax.NamedType):
             name = texpr.name.key()
