@@ -470,6 +470,39 @@ def _fault_plan(p: argparse.ArgumentParser, args: argparse.Namespace, module):
     return plan
 
 
+class OutputUnwritable(Exception):
+    """A file of --out (or --video) cannot be written: which one, and why."""
+
+
+def _output(path: Path, write):
+    """``write(path, value)`` as a one-argument callable whose OSError names ``path``."""
+    def written(value):
+        try:
+            return write(path, value)
+        except OSError as exc:
+            raise OutputUnwritable(f"cannot write {path}: {exc.strerror or exc}; the run's outputs are "
+                                   "incomplete (free space, or choose another --out)") from exc
+    return written
+
+
+def _write_results(args, out: Path, result) -> None:
+    """The run's files: trace and metrics first (the figures), then the plots and the video."""
+    from .outputs import write_metrics, write_trace
+
+    _output(out / "trace.npz", write_trace)(result.trace)
+    not_finite = _output(out / "metrics.json", write_metrics)(result.metrics)
+    if not_finite:  # a figure that cannot be right is said even with --quiet
+        print(f"spec-run: warning: {len(not_finite)} figure(s) of the run are not finite, written as null in "
+              f"metrics.json: {', '.join(not_finite[:5])}{' ...' if len(not_finite) > 5 else ''}", file=sys.stderr)
+    if not args.no_plot and len(result.trace["time"]):
+        from .plot import plot_cameras, plot_tracking
+        _output(out / "tracking.png", lambda path, r: plot_tracking(path, r.trace, r.metrics))(result)
+        _output(out / "cameras.png", lambda path, r: plot_cameras(path, r.camera_frames, r.trace))(result)
+    if args.video and result.video:
+        from .video import write_video
+        _output(Path(args.video), write_video)(result.video)
+
+
 def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
     from .experiment import run_experiment
     from .outputs import write_metrics, write_trace
@@ -499,8 +532,9 @@ def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
     provenance = _provenance(args, options.world)
     try:
         result = run_experiment(module, options, progress, stop=lambda: interrupted["flag"],
-                                checkpoint=lambda trace: write_trace(out / "trace.npz", trace),
-                                checkpoint_metrics=lambda m: write_metrics(out / "metrics.json", {**m, **provenance}),
+                                checkpoint=_output(out / "trace.npz", write_trace),
+                                checkpoint_metrics=_output(out / "metrics.json",
+                                                           lambda path, m: write_metrics(path, {**m, **provenance})),
                                 faults=plan, observers=observers)
     except Exception as exc:  # a runtime error already points at the spec line; world errors name the file
         # (a KeyError's str() is its message quoted: say the message)
@@ -510,19 +544,12 @@ def _run_and_write(args, module, options, plan, interrupted: dict) -> int:
     finally:
         for observer in observers:
             observer.close()
-    write_trace(out / "trace.npz", result.trace)
     result.metrics.update(provenance)
-    not_finite = write_metrics(out / "metrics.json", result.metrics)
-    if not_finite:  # a figure that cannot be right is said even with --quiet
-        print(f"spec-run: warning: {len(not_finite)} figure(s) of the run are not finite, written as null in "
-              f"metrics.json: {', '.join(not_finite[:5])}{' ...' if len(not_finite) > 5 else ''}", file=sys.stderr)
-    if not args.no_plot and len(result.trace["time"]):
-        from .plot import plot_cameras, plot_tracking
-        plot_tracking(out / "tracking.png", result.trace, result.metrics)
-        plot_cameras(out / "cameras.png", result.camera_frames, result.trace)
-    if args.video and result.video:
-        from .video import write_video
-        write_video(Path(args.video), result.video)
+    try:
+        _write_results(args, out, result)
+    except OutputUnwritable as exc:  # a full or read-only disk: said, not a traceback; no .tmp is left
+        print(f"spec-run: error: {exc}", file=sys.stderr)
+        return 1
     m = result.metrics
     if not args.quiet:
         for line in summary_lines(args, out, result):

@@ -247,3 +247,28 @@ def test_an_interrupt_without_spec_run_still_gives_a_consistent_trace(a1):
                             faults=FaultPlan(["burst:0.2-0.3"]))
     assert result.interrupted and assert_consistent(result.trace) == 57
     assert result.metrics["faults"]["injected"]["burst:0.2-0.3"] == 3
+
+
+def _no_space(path, data):
+    raise OSError(28, "No space left on device")
+
+
+@pytest.mark.parametrize("fails", ["plot", "trace"])
+def test_a_full_disk_is_an_error_naming_the_file_not_a_traceback(tmp_path, monkeypatch, capfd, fails):
+    """A disk that fills after the figures (the plots) or before them (the trace, at a checkpoint or
+    at the end): spec-run says which file it could not write and why, exits 1, leaves no .tmp; what
+    was written before stays whole."""
+    from easpec.harness import outputs, plot
+    from easpec.harness.cli import main
+
+    monkeypatch.setattr(plot if fails == "plot" else outputs, "atomic_write_bytes", _no_space)
+    out = tmp_path / "out"
+    status = main([str(ROOT / "spec" / "a1.spec"), "-b", "position", "--duration", "0.2", "--settle", "0.1", "--out", str(out), "--quiet"])
+    err = capfd.readouterr().err
+    name = "tracking.png" if fails == "plot" else "trace.npz"
+    assert status == 1 and f"cannot write {out / name}: No space left on device" in err, err
+    assert "Traceback" not in err
+    assert not list(out.glob(".*.tmp")) if out.exists() else True
+    if fails == "plot":  # the figures were written whole before the plots failed
+        assert json.loads((out / "metrics.json").read_text())["status"] == "completed"
+        assert len(read_trace(out / "trace.npz")["time"]) == 20
