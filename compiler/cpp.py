@@ -150,6 +150,19 @@ def cpp_type(t: ty.Ty, records: Records | None = None) -> str:
     raise Unsupported(f"values of type {t}")
 
 
+def cpp_literal(text: str) -> str:
+    """A literal of the IR (a Python number, True, False) as C++; any other is Unsupported."""
+    if text in ("True", "False"):
+        return text.lower()
+    try:
+        float(text)
+    except ValueError:
+        raise Unsupported(f"the literal {text}") from None
+    if "_" in text:  # (Python's digit separators are not C++'s)
+        raise Unsupported(f"the literal {text}")
+    return text
+
+
 def site_text(span: Span) -> str:
     """``FILE:LINE`` of a span: the ``// spec/FILE:LINE`` comments and the ``??`` sites."""
     return f"{span.file}:{span.line}"
@@ -206,14 +219,7 @@ class _StepWriter:
         raise Unsupported(f"{type(ir).__name__.lower()} expressions")
 
     def _literal(self, ir: model.Lit) -> str:
-        text = ir.python
-        if text in ("True", "False"):
-            return text.lower()
-        try:
-            float(text)
-        except ValueError:
-            raise Unsupported(f"the literal {text}") from None
-        return text
+        return cpp_literal(ir.python)
 
     def _ref(self, ir: model.Ref) -> str:
         if ir.space == "input":

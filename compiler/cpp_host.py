@@ -30,6 +30,7 @@ from .cpp import (
     Unit,
     Unsupported,
     build_unit,
+    cpp_literal,
     cpp_type,
     site_text,
     string_literal,
@@ -139,23 +140,11 @@ def plan_host(spec: model.CheckedSpec, agent: model.AgentDef, unit: Unit | None 
 
 
 # ---- initial values ---------------------------------------------------------------------------
-def _literal(text: str) -> str:
-    if text in ("True", "False"):
-        return text.lower()
-    try:
-        float(text)
-    except ValueError:
-        raise Unsupported(f"the initial literal {text}") from None
-    if "_" in text:  # (Python's digit separators are not C++'s)
-        raise Unsupported(f"the initial literal {text}")
-    return text
-
-
 def _initial(host: Host, ir: model.IR) -> str:
     """An initial value as a C++ expression: literals, vectors, trajectories, constants, and the
     operations with a C++ twin (``load_kinematic_model``: the models the program gives)."""
     if isinstance(ir, model.Lit):
-        return _literal(ir.python)
+        return cpp_literal(ir.python)
     if isinstance(ir, model.ListLit):
         items = [_initial(host, i) for i in ir.items]
         if ir.kind == "vector":
