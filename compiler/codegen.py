@@ -188,8 +188,6 @@ def emit_type(t: ty.Ty) -> str:
         return "_types.Scalar('real')"
     if isinstance(t, ty.Array):
         return f"_types.Array({t.kind!r}, {t.dims!r})"
-    if isinstance(t, ty.Builtin):
-        return f"_types.{'SegmentsType' if t.name == 'segments' else 'FeaturesType'}()"
     if isinstance(t, ty.Transform):
         return f"_types.TransformType({str(t.reference)!r}, {str(t.frame)!r})"
     if isinstance(t, ty.Position):

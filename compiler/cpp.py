@@ -139,7 +139,7 @@ def cpp_type(t: ty.Ty, records: Records | None = None) -> str:
         return "ops::Vec3" if t.dims[0] == 3 else "ops::VecX"
     if isinstance(t, ty.Array) and t.kind == "matrix" and t.dims == (3, 3):
         return "ops::Mat3R"
-    if t == ty.BUILTINS["features"]:
+    if isinstance(t, ty.Array) and t.kind == "matrix" and t.dims == (None, 12):  # the vision library's Features
         return "ops::Features"
     if isinstance(t, ty.OptionalT):
         return f"std::optional<{cpp_type(t.inner, records)}>"

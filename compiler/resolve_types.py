@@ -72,17 +72,21 @@ class TypeResolver:
             name = texpr.name.key()
             if name in ty.SCALARS:
                 return ty.SCALARS[name]
-            if name in ty.BUILTINS:
-                return ty.BUILTINS[name]
             if name in self._type_decls:
                 return self._named_type(name, texpr.span)
             if name in ty.ARRAY_KINDS:
                 self.sink.report("type", texpr.span, f"{name} needs its dimensions",
                                  f"write {name}[{', '.join(['?'] * ty.ARRAY_KINDS[name])}] or give sizes")
                 return ty.Unknown()
+            if name in ty.VISION_TYPES:
+                declared = ty.VISION_TYPES[name].split()[1]
+                self.sink.report("undefined", texpr.span, f"unknown type {name}",
+                                 f"{name} is a type of the vision library: declare it, "
+                                 f"{ty.VISION_TYPES[name]}, and write {declared}")
+                return ty.Unknown()
             self.sink.report("undefined", texpr.span, f"unknown type {name}",
                              "built-in types: real, int, bool, string, vector[n], matrix[n, m], "
-                             "image[h, w, c], binary[h, w], segments, features, T[A <- B], P[A <- B], V[A], "
+                             "image[h, w, c], binary[h, w], T[A <- B], P[A <- B], V[A], "
                              "optional[...], trajectory[...], record {...}")
             return ty.Unknown()
         if isinstance(texpr, syntax.SizedType):

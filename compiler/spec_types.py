@@ -94,14 +94,6 @@ class Array(Ty):
 
 
 @dataclass(frozen=True)
-class Builtin(Ty):
-    name: str  # segments | features
-
-    def __str__(self) -> str:
-        return self.name
-
-
-@dataclass(frozen=True)
 class Transform(Ty):
     reference: Frame
     frame: Frame
@@ -225,7 +217,9 @@ REAL, INT, BOOL, STRING = Scalar("real"), Scalar("int"), Scalar("bool"), Scalar(
 NONE = OptionalT(Unknown())
 ARRAY_KINDS = {"vector": 1, "matrix": 2, "image": 3, "binary": 2}
 SCALARS = {"real": REAL, "int": INT, "bool": BOOL, "string": STRING}
-BUILTINS = {"segments": Builtin("segments"), "features": Builtin("features")}
+#: the vision library's types, built in before (issue 25): the declaration a spec writes for each
+VISION_TYPES = {"segments": 'type Segments = opaque "easpec.runtime.values:Segments"',
+                "features": "type Features = matrix[?, 12]"}
 
 
 def strip_optional(t: Ty) -> tuple[Ty, bool]:

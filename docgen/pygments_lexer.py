@@ -62,8 +62,7 @@ FRAME_TYPES = ("T", "P", "V")
 TYPE_WORDS = ("optional", "trajectory", "record", "opaque")
 #: the types every spec knows (docs/language.md, "Types"): symbols to the parser, types to a
 #: reader where a type stands (after `:`, `->` or `[`); `real` is also a keyword (`real effector`)
-BUILTIN_TYPES = ("real", "int", "bool", "string", "vector", "matrix", "image", "binary", "segments",
-                 "features")
+BUILTIN_TYPES = ("real", "int", "bool", "string", "vector", "matrix", "image", "binary")
 UNITS = ("ms", "us", "Hz", "s")
 #: the time expressions of functions and conditions (docs/language.md, "Time"), called like operations
 TIME_FUNCTIONS = ("new", "age", "origin", "at")

@@ -24,48 +24,48 @@ from easpec.runtime import value_types as _types
 SOURCE = 'spec/a1.spec'
 
 # ---- operations (spec/a1.spec) -------------------------------------------------------------
-op_pose = _rt.bind('easpec.runtime.ops.geometry', 'pose', 'pose')  # spec/a1.spec:21  pose
-op_aligned = _rt.bind('easpec.runtime.ops.geometry', 'aligned', 'aligned')  # spec/a1.spec:22  aligned
-op_waypoint = _rt.bind('easpec.runtime.ops.geometry', 'waypoint', 'waypoint')  # spec/a1.spec:23  waypoint
-op_next_waypoint = _rt.bind('easpec.runtime.ops.geometry', 'next_waypoint', 'next_waypoint')  # spec/a1.spec:24  next_waypoint
-op_load_kinematic_model = _rt.bind('easpec.runtime.ops.kinematics', 'load_kinematic_model', 'load_kinematic_model')  # spec/a1.spec:26  load_kinematic_model
-op_motors_to_joints = _rt.bind('easpec.runtime.ops.kinematics', 'motors_to_joints', 'motors_to_joints')  # spec/a1.spec:27  motors_to_joints
-op_joints_to_motors = _rt.bind('easpec.runtime.ops.kinematics', 'joints_to_motors', 'joints_to_motors')  # spec/a1.spec:28  joints_to_motors
-op_forward_kinematics = _rt.bind('easpec.runtime.ops.kinematics', 'forward_kinematics', 'forward_kinematics')  # spec/a1.spec:29  forward_kinematics
-op_inverse_kinematics = _rt.bind('easpec.runtime.ops.kinematics', 'inverse_kinematics', 'inverse_kinematics')  # spec/a1.spec:30  inverse_kinematics
-op_admissible_joints = _rt.bind('easpec.runtime.ops.motion', 'admissible_joints', 'admissible_joints')  # spec/a1.spec:31  admissible_joints
-op_realisable_increment = _rt.bind('easpec.runtime.ops.motion', 'realisable_increment', 'realisable_increment')  # spec/a1.spec:36  realisable_increment
-op_limit_to_workspace = _rt.bind('easpec.runtime.ops.motion', 'limit_to_workspace', 'limit_to_workspace')  # spec/a1.spec:41  limit_to_workspace
-op_classify_colour = _rt.bind('easpec.runtime.ops.vision', 'classify_colour', 'classify_colour')  # spec/a1.spec:44  classify_colour
-op_segment = _rt.bind('easpec.runtime.ops.vision', 'segment', 'segment')  # spec/a1.spec:45  segment
-op_describe_segments = _rt.bind('easpec.runtime.ops.vision', 'describe_segments', 'describe_segments')  # spec/a1.spec:46  describe_segments
-op_select_ball = _rt.bind('easpec.runtime.ops.vision', 'select_ball', 'select_ball')  # spec/a1.spec:47  select_ball
-op_ball_position = _rt.bind('easpec.runtime.ops.vision', 'ball_position', 'ball_position')  # spec/a1.spec:48  ball_position
-op_plane_in_camera = _rt.bind('easpec.runtime.ops.vision', 'plane_in_camera', 'plane_in_camera')  # spec/a1.spec:49  plane_in_camera
-op_no_plane = _rt.bind('easpec.runtime.ops.vision', 'no_plane', 'no_plane')  # spec/a1.spec:50  no_plane
-op_ball_candidates = _rt.bind('easpec.runtime.ops.vision', 'ball_candidates', 'ball_candidates')  # spec/a1.spec:54  ball_candidates
-op_select_ball_near = _rt.bind('easpec.runtime.ops.vision', 'select_ball_near', 'select_ball_near')  # spec/a1.spec:56  select_ball_near
-op_tracked_position = _rt.bind('easpec.runtime.ops.estimation', 'tracked_position', 'tracked_position')  # spec/a1.spec:60  tracked_position
-op_tracked_velocity = _rt.bind('easpec.runtime.ops.estimation', 'tracked_velocity', 'tracked_velocity')  # spec/a1.spec:63  tracked_velocity
-op_tracked_acceleration = _rt.bind('easpec.runtime.ops.estimation', 'tracked_acceleration', 'tracked_acceleration')  # spec/a1.spec:66  tracked_acceleration
-op_plane_scale = _rt.bind('easpec.runtime.ops.estimation', 'plane_scale', 'plane_scale')  # spec/a1.spec:70  plane_scale
-op_rescaled = _rt.bind('easpec.runtime.ops.estimation', 'rescaled', 'rescaled')  # spec/a1.spec:71  rescaled
-op_averaged = _rt.bind('easpec.runtime.ops.estimation', 'averaged', 'averaged')  # spec/a1.spec:72  averaged
-op_tracking_increment = _rt.bind('easpec.runtime.ops.motion', 'tracking_increment', 'tracking_increment')  # spec/a1.spec:74  tracking_increment
-op_position_norm = _rt.bind('easpec.runtime.ops.conditions', 'position_norm', 'position_norm')  # spec/a1.spec:79  position_norm
-op_translation_norm = _rt.bind('easpec.runtime.ops.conditions', 'translation_norm', 'translation_norm')  # spec/a1.spec:80  translation_norm
-op_rotation_norm = _rt.bind('easpec.runtime.ops.conditions', 'rotation_norm', 'rotation_norm')  # spec/a1.spec:81  rotation_norm
-op_held_for = _rt.bind('easpec.runtime.ops.conditions', 'held_for', 'held_for')  # spec/a1.spec:82  held_for
-op_lead = _rt.bind('easpec.runtime.ops.motion', 'lead', 'lead')  # spec/a1.spec:86  lead
-op_finite = _rt.bind('easpec.runtime.ops.conditions', 'finite', 'finite')  # spec/a1.spec:89  finite
-op_finite_transform = _rt.bind('easpec.runtime.ops.conditions', 'finite_transform', 'finite_transform')  # spec/a1.spec:90  finite_transform
-op_within_joint_limits = _rt.bind('easpec.runtime.ops.conditions', 'within_joint_limits', 'within_joint_limits')  # spec/a1.spec:91  within_joint_limits
-op_in_front = _rt.bind('easpec.runtime.ops.conditions', 'in_front', 'in_front')  # spec/a1.spec:92  in_front
-op_length = _rt.bind('easpec.runtime.ops.conditions', 'length', 'length')  # spec/a1.spec:93  length
+op_pose = _rt.bind('easpec.runtime.ops.geometry', 'pose', 'pose')  # spec/a1.spec:23  pose
+op_aligned = _rt.bind('easpec.runtime.ops.geometry', 'aligned', 'aligned')  # spec/a1.spec:24  aligned
+op_waypoint = _rt.bind('easpec.runtime.ops.geometry', 'waypoint', 'waypoint')  # spec/a1.spec:25  waypoint
+op_next_waypoint = _rt.bind('easpec.runtime.ops.geometry', 'next_waypoint', 'next_waypoint')  # spec/a1.spec:26  next_waypoint
+op_load_kinematic_model = _rt.bind('easpec.runtime.ops.kinematics', 'load_kinematic_model', 'load_kinematic_model')  # spec/a1.spec:28  load_kinematic_model
+op_motors_to_joints = _rt.bind('easpec.runtime.ops.kinematics', 'motors_to_joints', 'motors_to_joints')  # spec/a1.spec:29  motors_to_joints
+op_joints_to_motors = _rt.bind('easpec.runtime.ops.kinematics', 'joints_to_motors', 'joints_to_motors')  # spec/a1.spec:30  joints_to_motors
+op_forward_kinematics = _rt.bind('easpec.runtime.ops.kinematics', 'forward_kinematics', 'forward_kinematics')  # spec/a1.spec:31  forward_kinematics
+op_inverse_kinematics = _rt.bind('easpec.runtime.ops.kinematics', 'inverse_kinematics', 'inverse_kinematics')  # spec/a1.spec:32  inverse_kinematics
+op_admissible_joints = _rt.bind('easpec.runtime.ops.motion', 'admissible_joints', 'admissible_joints')  # spec/a1.spec:33  admissible_joints
+op_realisable_increment = _rt.bind('easpec.runtime.ops.motion', 'realisable_increment', 'realisable_increment')  # spec/a1.spec:38  realisable_increment
+op_limit_to_workspace = _rt.bind('easpec.runtime.ops.motion', 'limit_to_workspace', 'limit_to_workspace')  # spec/a1.spec:43  limit_to_workspace
+op_classify_colour = _rt.bind('easpec.runtime.ops.vision', 'classify_colour', 'classify_colour')  # spec/a1.spec:46  classify_colour
+op_segment = _rt.bind('easpec.runtime.ops.vision', 'segment', 'segment')  # spec/a1.spec:47  segment
+op_describe_segments = _rt.bind('easpec.runtime.ops.vision', 'describe_segments', 'describe_segments')  # spec/a1.spec:48  describe_segments
+op_select_ball = _rt.bind('easpec.runtime.ops.vision', 'select_ball', 'select_ball')  # spec/a1.spec:49  select_ball
+op_ball_position = _rt.bind('easpec.runtime.ops.vision', 'ball_position', 'ball_position')  # spec/a1.spec:50  ball_position
+op_plane_in_camera = _rt.bind('easpec.runtime.ops.vision', 'plane_in_camera', 'plane_in_camera')  # spec/a1.spec:51  plane_in_camera
+op_no_plane = _rt.bind('easpec.runtime.ops.vision', 'no_plane', 'no_plane')  # spec/a1.spec:52  no_plane
+op_ball_candidates = _rt.bind('easpec.runtime.ops.vision', 'ball_candidates', 'ball_candidates')  # spec/a1.spec:56  ball_candidates
+op_select_ball_near = _rt.bind('easpec.runtime.ops.vision', 'select_ball_near', 'select_ball_near')  # spec/a1.spec:58  select_ball_near
+op_tracked_position = _rt.bind('easpec.runtime.ops.estimation', 'tracked_position', 'tracked_position')  # spec/a1.spec:62  tracked_position
+op_tracked_velocity = _rt.bind('easpec.runtime.ops.estimation', 'tracked_velocity', 'tracked_velocity')  # spec/a1.spec:65  tracked_velocity
+op_tracked_acceleration = _rt.bind('easpec.runtime.ops.estimation', 'tracked_acceleration', 'tracked_acceleration')  # spec/a1.spec:68  tracked_acceleration
+op_plane_scale = _rt.bind('easpec.runtime.ops.estimation', 'plane_scale', 'plane_scale')  # spec/a1.spec:72  plane_scale
+op_rescaled = _rt.bind('easpec.runtime.ops.estimation', 'rescaled', 'rescaled')  # spec/a1.spec:73  rescaled
+op_averaged = _rt.bind('easpec.runtime.ops.estimation', 'averaged', 'averaged')  # spec/a1.spec:74  averaged
+op_tracking_increment = _rt.bind('easpec.runtime.ops.motion', 'tracking_increment', 'tracking_increment')  # spec/a1.spec:76  tracking_increment
+op_position_norm = _rt.bind('easpec.runtime.ops.conditions', 'position_norm', 'position_norm')  # spec/a1.spec:81  position_norm
+op_translation_norm = _rt.bind('easpec.runtime.ops.conditions', 'translation_norm', 'translation_norm')  # spec/a1.spec:82  translation_norm
+op_rotation_norm = _rt.bind('easpec.runtime.ops.conditions', 'rotation_norm', 'rotation_norm')  # spec/a1.spec:83  rotation_norm
+op_held_for = _rt.bind('easpec.runtime.ops.conditions', 'held_for', 'held_for')  # spec/a1.spec:84  held_for
+op_lead = _rt.bind('easpec.runtime.ops.motion', 'lead', 'lead')  # spec/a1.spec:88  lead
+op_finite = _rt.bind('easpec.runtime.ops.conditions', 'finite', 'finite')  # spec/a1.spec:91  finite
+op_finite_transform = _rt.bind('easpec.runtime.ops.conditions', 'finite_transform', 'finite_transform')  # spec/a1.spec:92  finite_transform
+op_within_joint_limits = _rt.bind('easpec.runtime.ops.conditions', 'within_joint_limits', 'within_joint_limits')  # spec/a1.spec:93  within_joint_limits
+op_in_front = _rt.bind('easpec.runtime.ops.conditions', 'in_front', 'in_front')  # spec/a1.spec:94  in_front
+op_length = _rt.bind('easpec.runtime.ops.conditions', 'length', 'length')  # spec/a1.spec:95  length
 
 # ---- constants ----------------------------------------------------------------------------
-k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:96  ^0_C T
-k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:97  h_O
+k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:98  ^0_C T
+k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:99  h_O
 
 
 class E_1(_agent.ElementDefinition):
@@ -73,10 +73,10 @@ class E_1(_agent.ElementDefinition):
 
     kind = 'real_effector'
     inputs = _rt.frozen({
-        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:104  ^e_x E_{1,1}
+        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:106  ^e_x E_{1,1}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:105  ^e_y E_{1,1}
+        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:107  ^e_y E_{1,1}
     })
 
 
@@ -85,8 +85,8 @@ class R_1_1(_agent.ElementDefinition):
 
     kind = 'real_receptor'
     outputs = _rt.frozen({
-        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:111  ^r_y R_{1,1,1}
-        'r_y_3': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:112  ^r_y R_{1,1,3}
+        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:113  ^r_y R_{1,1,1}
+        'r_y_3': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:114  ^r_y R_{1,1,3}
     })
 
 
@@ -95,8 +95,8 @@ class R_1_2(_agent.ElementDefinition):
 
     kind = 'real_receptor'
     outputs = _rt.frozen({
-        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:118  ^r_y R_{1,2,2}
-        'r_y_4': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:119  ^r_y R_{1,2,4}
+        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:120  ^r_y R_{1,2,2}
+        'r_y_4': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:121  ^r_y R_{1,2,4}
     })
 
 
@@ -105,91 +105,91 @@ class e_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_effector'
     inputs = _rt.frozen({
-        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:125  ^E_x e_{1,1}
-        'c_x': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:126  ^c_x e_{1,1}
+        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:127  ^E_x e_{1,1}
+        'c_x': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:128  ^c_x e_{1,1}
     })
     outputs = _rt.frozen({
-        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:127  ^E_y e_{1,1}
-        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:128  ^c_y e_{1,1}
-        'c_y_2': _types.TransformType('0', 'E_p'),  # spec/a1.spec:129  ^c_y e_{1,1,2}
+        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:129  ^E_y e_{1,1}
+        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:130  ^c_y e_{1,1}
+        'c_y_2': _types.TransformType('0', 'E_p'),  # spec/a1.spec:131  ^c_y e_{1,1,2}
     })
     max_age_us = _rt.frozen({
         'E_x': 10000,
         'c_x': 10000,
     })
     memory = _rt.frozen({
-        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:131  model
-        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:132  gear
-        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:133  offset
-        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:134  \Theta_p
+        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:133  model
+        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:134  gear
+        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:135  offset
+        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:136  \Theta_p
     })
     functions = _rt.frozen({
-        'f_e_e': _agent.FunctionInfo('^{e,e}f_{1,1}', outputs=(), memory=('Theta_p',), reads=('c_x',), values=('^0_E T_p', "^0_E T_{d'}"), origins={}, memory_lines={'Theta_p': 'spec/a1.spec:148'}),
-        'f_e_E': _agent.FunctionInfo('^{e,E}f_{1,1}', outputs=('E_y',), memory=(), reads=('c_x',), values=(), origins={'E_y': ('c_x',)}, output_lines={'E_y': 'spec/a1.spec:156'}),
-        'f_e_c': _agent.FunctionInfo('^{e,c}f_{1,1}', outputs=('c_y', 'c_y_2'), memory=(), reads=('E_x', 'c_x'), values=('\\Theta_c',), origins={'c_y': ('E_x',), 'c_y_2': ('c_x',)}, output_lines={'c_y': 'spec/a1.spec:163', 'c_y_2': 'spec/a1.spec:164'}),
+        'f_e_e': _agent.FunctionInfo('^{e,e}f_{1,1}', outputs=(), memory=('Theta_p',), reads=('c_x',), values=('^0_E T_p', "^0_E T_{d'}"), origins={}, memory_lines={'Theta_p': 'spec/a1.spec:150'}),
+        'f_e_E': _agent.FunctionInfo('^{e,E}f_{1,1}', outputs=('E_y',), memory=(), reads=('c_x',), values=(), origins={'E_y': ('c_x',)}, output_lines={'E_y': 'spec/a1.spec:158'}),
+        'f_e_c': _agent.FunctionInfo('^{e,c}f_{1,1}', outputs=('c_y', 'c_y_2'), memory=(), reads=('E_x', 'c_x'), values=('\\Theta_c',), origins={'c_y': ('E_x',), 'c_y_2': ('c_x',)}, output_lines={'c_y': 'spec/a1.spec:165', 'c_y_2': 'spec/a1.spec:166'}),
     })
 
     @staticmethod
-    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:145  ^{e,e}f_{1,1}
+    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:147  ^{e,e}f_{1,1}
         """The transition function ^{e,e}f_{1,1}."""
-        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:146  ^0_E T_p
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:147  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:149
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:148
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:148  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:149  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:151
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:150
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, })
         out: dict = {}
         mem: dict = {}
-        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:148', m.Theta_p)  # spec/a1.spec:148  ^e e_{1,1}^{i+1}.\Theta_p
+        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:150', m.Theta_p)  # spec/a1.spec:150  ^e e_{1,1}^{i+1}.\Theta_p
         return out, mem
 
     @staticmethod
-    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:155  ^{e,E}f_{1,1}
+    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:157  ^{e,E}f_{1,1}
         """The transition function ^{e,E}f_{1,1}."""
-        t_1 = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:146
-        t_2 = None if x.c_x is None else _rt.compose(t_1, x.c_x)  # spec/a1.spec:147
-        t_3 = None if t_2 is None else op_inverse_kinematics(m.model, t_2, m.Theta_p)  # spec/a1.spec:149
-        t_4 = op_admissible_joints(m.model, t_3)  # spec/a1.spec:148
-        t_5 = t_4 if t_4 is not None else m.Theta_p  # spec/a1.spec:148
+        t_1 = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:148
+        t_2 = None if x.c_x is None else _rt.compose(t_1, x.c_x)  # spec/a1.spec:149
+        t_3 = None if t_2 is None else op_inverse_kinematics(m.model, t_2, m.Theta_p)  # spec/a1.spec:151
+        t_4 = op_admissible_joints(m.model, t_3)  # spec/a1.spec:150
+        t_5 = t_4 if t_4 is not None else m.Theta_p  # spec/a1.spec:150
         out: dict = {}
         mem: dict = {}
-        out['E_y'] = op_joints_to_motors(t_5, m.gear, m.offset)  # spec/a1.spec:156  ^E_y e_{1,1}^{i+1}
+        out['E_y'] = op_joints_to_motors(t_5, m.gear, m.offset)  # spec/a1.spec:158  ^E_y e_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:161  ^{e,c}f_{1,1}
+    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:163  ^{e,c}f_{1,1}
         """The transition function ^{e,c}f_{1,1}."""
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:162  \Theta_c
-        t_1 = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:146
-        t_2 = None if x.c_x is None else _rt.compose(t_1, x.c_x)  # spec/a1.spec:147
-        t_3 = None if t_2 is None else op_inverse_kinematics(m.model, t_2, m.Theta_p)  # spec/a1.spec:149
-        t_4 = op_admissible_joints(m.model, t_3)  # spec/a1.spec:148
-        t_5 = t_4 if t_4 is not None else m.Theta_p  # spec/a1.spec:148
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:164  \Theta_c
+        t_1 = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:148
+        t_2 = None if x.c_x is None else _rt.compose(t_1, x.c_x)  # spec/a1.spec:149
+        t_3 = None if t_2 is None else op_inverse_kinematics(m.model, t_2, m.Theta_p)  # spec/a1.spec:151
+        t_4 = op_admissible_joints(m.model, t_3)  # spec/a1.spec:150
+        t_5 = t_4 if t_4 is not None else m.Theta_p  # spec/a1.spec:150
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '\\Theta_c': v_Theta_c, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:163  ^c_y e_{1,1}^{i+1}
-        out['c_y_2'] = op_forward_kinematics(m.model, t_5)  # spec/a1.spec:164  ^c_y e_{1,1,2}^{i+1}
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:165  ^c_y e_{1,1}^{i+1}
+        out['c_y_2'] = op_forward_kinematics(m.model, t_5)  # spec/a1.spec:166  ^c_y e_{1,1,2}^{i+1}
         return out, mem
 
     @staticmethod
     def step(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{e,e}f_{1,1}, ^{e,E}f_{1,1}, ^{e,c}f_{1,1} in one step: values they share are computed once."""
-        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:146  ^0_E T_p
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:147  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:149
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:148
-        t_3 = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:148', m.Theta_p)  # spec/a1.spec:148
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:162  \Theta_c
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:148  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:149  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:151
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:150
+        t_3 = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:150', m.Theta_p)  # spec/a1.spec:150
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:164  \Theta_c
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, '\\Theta_c': v_Theta_c, })
         out: dict = {}
         mem: dict = {}
-        mem['Theta_p'] = t_3  # spec/a1.spec:148  ^e e_{1,1}^{i+1}.\Theta_p
-        out['E_y'] = op_joints_to_motors(t_3, m.gear, m.offset)  # spec/a1.spec:156  ^E_y e_{1,1}^{i+1}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:163  ^c_y e_{1,1}^{i+1}
-        out['c_y_2'] = op_forward_kinematics(m.model, t_3)  # spec/a1.spec:164  ^c_y e_{1,1,2}^{i+1}
+        mem['Theta_p'] = t_3  # spec/a1.spec:150  ^e e_{1,1}^{i+1}.\Theta_p
+        out['E_y'] = op_joints_to_motors(t_3, m.gear, m.offset)  # spec/a1.spec:158  ^E_y e_{1,1}^{i+1}
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:165  ^c_y e_{1,1}^{i+1}
+        out['c_y_2'] = op_forward_kinematics(m.model, t_3)  # spec/a1.spec:166  ^c_y e_{1,1,2}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -197,51 +197,51 @@ class e_1_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def assume_finite_command(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:170
+    def assume_finite_command(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:172
         """The assumption of invariant finite_command, on the inputs ``x`` and memory ``m`` at instant i."""
-        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:171
-        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:171
-        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:172
-        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:171', True)) and (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:171', True))) and t_3  # spec/a1.spec:171
+        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:173
+        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:173
+        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:174
+        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:173', True)) and (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:173', True))) and t_3  # spec/a1.spec:173
 
     @staticmethod
-    def invariant_finite_command(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:170
+    def invariant_finite_command(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:172
         """Invariant finite_command, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return op_finite(y.E_y)  # spec/a1.spec:173
+        return op_finite(y.E_y)  # spec/a1.spec:175
 
     @staticmethod
-    def assume_joints_within_limits(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:175
+    def assume_joints_within_limits(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:177
         """The assumption of invariant joints_within_limits, on the inputs ``x`` and memory ``m`` at instant i."""
-        return op_within_joint_limits(m.model, m.Theta_p)  # spec/a1.spec:176
+        return op_within_joint_limits(m.model, m.Theta_p)  # spec/a1.spec:178
 
     @staticmethod
-    def invariant_joints_within_limits(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:175
+    def invariant_joints_within_limits(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:177
         """Invariant joints_within_limits, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:179
-        t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:178
-        return op_within_joint_limits(m.model, n.Theta_p) and t_2  # spec/a1.spec:177
+        t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:181
+        t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:180
+        return op_within_joint_limits(m.model, n.Theta_p) and t_2  # spec/a1.spec:179
 
     invariants = _rt.frozen({
-        'finite_command': _agent.InvariantInfo('finite_command', 'spec/a1.spec:170', 'finite(^E_y e_{1,1}^{i+1})', holds='invariant_finite_command', assume='assume_finite_command', assumes='finite(^E_x e_{1,1}) ?? true and finite_transform(^c_x e_{1,1}) ?? true and finite(^e e_{1,1}.\\Theta_p)', behaviour='', reads=('E_x', 'c_x')),
-        'joints_within_limits': _agent.InvariantInfo('joints_within_limits', 'spec/a1.spec:175', 'within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}^{i+1}.\\Theta_p) and within_joint_limits(^e e_{1,1}.model, motors_to_joints(^E_y e_{1,1}^{i+1}, ^e e_{1,1}.gear, ^e e_{1,1}.offset))', holds='invariant_joints_within_limits', assume='assume_joints_within_limits', assumes='within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}.\\Theta_p)', behaviour='', reads=()),
+        'finite_command': _agent.InvariantInfo('finite_command', 'spec/a1.spec:172', 'finite(^E_y e_{1,1}^{i+1})', holds='invariant_finite_command', assume='assume_finite_command', assumes='finite(^E_x e_{1,1}) ?? true and finite_transform(^c_x e_{1,1}) ?? true and finite(^e e_{1,1}.\\Theta_p)', behaviour='', reads=('E_x', 'c_x')),
+        'joints_within_limits': _agent.InvariantInfo('joints_within_limits', 'spec/a1.spec:177', 'within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}^{i+1}.\\Theta_p) and within_joint_limits(^e e_{1,1}.model, motors_to_joints(^E_y e_{1,1}^{i+1}, ^e e_{1,1}.gear, ^e e_{1,1}.offset))', holds='invariant_joints_within_limits', assume='assume_joints_within_limits', assumes='within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}.\\Theta_p)', behaviour='', reads=()),
     })
 
     @staticmethod
     def check(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
         """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant finite_command
-        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:171
-        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:171
-        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:172
+        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:173
+        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:173
+        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:174
         verdict_1 = None
-        if ((t_1 if t_1 is not None else quiet.fell_back('spec/a1.spec:171', True)) and (t_2 if t_2 is not None else quiet.fell_back('spec/a1.spec:171', True))) and t_3:  # spec/a1.spec:171
-            verdict_1 = bool(op_finite(y.E_y))  # spec/a1.spec:173
+        if ((t_1 if t_1 is not None else quiet.fell_back('spec/a1.spec:173', True)) and (t_2 if t_2 is not None else quiet.fell_back('spec/a1.spec:173', True))) and t_3:  # spec/a1.spec:173
+            verdict_1 = bool(op_finite(y.E_y))  # spec/a1.spec:175
         # invariant joints_within_limits
         verdict_2 = None
-        if op_within_joint_limits(m.model, m.Theta_p):  # spec/a1.spec:176
-            t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:179
-            t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:178
-            verdict_2 = bool(op_within_joint_limits(m.model, n.Theta_p) and t_2)  # spec/a1.spec:177
+        if op_within_joint_limits(m.model, m.Theta_p):  # spec/a1.spec:178
+            t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:181
+            t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:180
+            verdict_2 = bool(op_within_joint_limits(m.model, n.Theta_p) and t_2)  # spec/a1.spec:179
         return (verdict_1, verdict_2,)
 
     checks = _rt.frozen({
@@ -254,41 +254,41 @@ class r_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_receptor'
     inputs = _rt.frozen({
-        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:186  ^R_x r_{1,1,1}
+        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:188  ^R_x r_{1,1,1}
     })
     outputs = _rt.frozen({
-        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:187  ^c_y r_{1,1}
+        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:189  ^c_y r_{1,1}
     })
     max_age_us = _rt.frozen({
         'R_x_1': 60000,
     })
     memory = _rt.frozen({
-        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:189  hsv_low
-        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:190  hsv_high
-        'min_area': _types.Scalar('real'),  # spec/a1.spec:191  min_area
-        'aspect': _types.Scalar('real'),  # spec/a1.spec:192  aspect
-        'hu_1': _types.Scalar('real'),  # spec/a1.spec:193  hu_1
-        'radius': _types.Scalar('real'),  # spec/a1.spec:194  radius
-        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:197  plane
+        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:191  hsv_low
+        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:192  hsv_high
+        'min_area': _types.Scalar('real'),  # spec/a1.spec:193  min_area
+        'aspect': _types.Scalar('real'),  # spec/a1.spec:194  aspect
+        'hu_1': _types.Scalar('real'),  # spec/a1.spec:195  hu_1
+        'radius': _types.Scalar('real'),  # spec/a1.spec:196  radius
+        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:199  plane
     })
     functions = _rt.frozen({
-        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C S', '^C F', '^C F_O'), origins={'c_y': ('R_x_1',)}, output_lines={'c_y': 'spec/a1.spec:205'}),
+        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C S', '^C F', '^C F_O'), origins={'c_y': ('R_x_1',)}, output_lines={'c_y': 'spec/a1.spec:207'}),
     })
 
     @staticmethod
-    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:200  ^{r,c}f_{1,1}
+    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:202  ^{r,c}f_{1,1}
         """The transition function ^{r,c}f_{1,1}."""
-        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:201
-        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:201  ^C I_B
-        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:202  ^C S
-        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:203  ^C F
-        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:204  ^C F_O
-        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:205
+        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:203
+        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:203  ^C I_B
+        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:204  ^C S
+        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:205  ^C F
+        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:206  ^C F_O
+        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:207
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^C I_B': v_C_I_B, '^C S': v_C_S, '^C F': v_C_F, '^C F_O': v_C_F_O, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:205  ^c_y r_{1,1}^{i+1}
+        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:207  ^c_y r_{1,1}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -296,21 +296,21 @@ class r_1_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def invariant_in_front_of_the_camera(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:208
+    def invariant_in_front_of_the_camera(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:210
         """Invariant in_front_of_the_camera, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:208
-        return t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:208', True)  # spec/a1.spec:208
+        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:210
+        return t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:210', True)  # spec/a1.spec:210
 
     invariants = _rt.frozen({
-        'in_front_of_the_camera': _agent.InvariantInfo('in_front_of_the_camera', 'spec/a1.spec:208', 'in_front(^c_y r_{1,1}^{i+1}) ?? true', holds='invariant_in_front_of_the_camera', assume=None, assumes='', behaviour='', reads=()),
+        'in_front_of_the_camera': _agent.InvariantInfo('in_front_of_the_camera', 'spec/a1.spec:210', 'in_front(^c_y r_{1,1}^{i+1}) ?? true', holds='invariant_in_front_of_the_camera', assume=None, assumes='', behaviour='', reads=()),
     })
 
     @staticmethod
     def check(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
         """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant in_front_of_the_camera
-        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:208
-        verdict_1 = bool(t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:208', True))  # spec/a1.spec:208
+        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:210
+        verdict_1 = bool(t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:210', True))  # spec/a1.spec:210
         return (verdict_1,)
 
     checks = _rt.frozen({
@@ -323,38 +323,38 @@ class r_1_3(_agent.ElementDefinition):
 
     kind = 'virtual_receptor'
     inputs = _rt.frozen({
-        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:220  ^R_x r_{1,3,1}
+        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:222  ^R_x r_{1,3,1}
     })
     outputs = _rt.frozen({
-        'c_y': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:221  ^c_y r_{1,3}
+        'c_y': _types.OptionalType(_types.RecordType((('F', _types.Array('matrix', (None, 12))), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:223  ^c_y r_{1,3}
     })
     max_age_us = _rt.frozen({
         'R_x_1': 60000,
     })
     memory = _rt.frozen({
-        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:223  hsv_low
-        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:224  hsv_high
-        'min_area': _types.Scalar('real'),  # spec/a1.spec:225  min_area
-        'aspect': _types.Scalar('real'),  # spec/a1.spec:226  aspect
-        'hu_1': _types.Scalar('real'),  # spec/a1.spec:227  hu_1
+        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:225  hsv_low
+        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:226  hsv_high
+        'min_area': _types.Scalar('real'),  # spec/a1.spec:227  min_area
+        'aspect': _types.Scalar('real'),  # spec/a1.spec:228  aspect
+        'hu_1': _types.Scalar('real'),  # spec/a1.spec:229  hu_1
     })
     functions = _rt.frozen({
-        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,3}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C F'), origins={'c_y': ('R_x_1',)}, output_lines={'c_y': 'spec/a1.spec:233'}),
+        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,3}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C F'), origins={'c_y': ('R_x_1',)}, output_lines={'c_y': 'spec/a1.spec:235'}),
     })
 
     @staticmethod
-    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:230  ^{r,c}f_{1,3}
+    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:232  ^{r,c}f_{1,3}
         """The transition function ^{r,c}f_{1,3}."""
-        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:231
-        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:231  ^C I_B
-        t_2 = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:232
-        v_C_F = None if t_2 is None else op_describe_segments(t_2)  # spec/a1.spec:232  ^C F
-        t_3 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:233
+        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:233
+        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:233  ^C I_B
+        t_2 = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:234
+        v_C_F = None if t_2 is None else op_describe_segments(t_2)  # spec/a1.spec:234  ^C F
+        t_3 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:235
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^C I_B': v_C_I_B, '^C F': v_C_F, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_C_F is None or t_3 is None else op_ball_candidates(v_C_F, t_3, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:233  ^c_y r_{1,3}^{i+1}
+        out['c_y'] = None if v_C_F is None or t_3 is None else op_ball_candidates(v_C_F, t_3, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:235  ^c_y r_{1,3}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -362,17 +362,17 @@ class r_1_3(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def assume_no_frame_no_candidates(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:237
+    def assume_no_frame_no_candidates(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:239
         """The assumption of invariant no_frame_no_candidates, on the inputs ``x`` and memory ``m`` at instant i."""
-        return x.R_x_1 is None  # spec/a1.spec:238
+        return x.R_x_1 is None  # spec/a1.spec:240
 
     @staticmethod
-    def invariant_no_frame_no_candidates(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:237
+    def invariant_no_frame_no_candidates(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:239
         """Invariant no_frame_no_candidates, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return y.c_y is None  # spec/a1.spec:239
+        return y.c_y is None  # spec/a1.spec:241
 
     invariants = _rt.frozen({
-        'no_frame_no_candidates': _agent.InvariantInfo('no_frame_no_candidates', 'spec/a1.spec:237', '^c_y r_{1,3}^{i+1} is none', holds='invariant_no_frame_no_candidates', assume='assume_no_frame_no_candidates', assumes='^R_x r_{1,3,1} is none', behaviour='', reads=('R_x_1',)),
+        'no_frame_no_candidates': _agent.InvariantInfo('no_frame_no_candidates', 'spec/a1.spec:239', '^c_y r_{1,3}^{i+1} is none', holds='invariant_no_frame_no_candidates', assume='assume_no_frame_no_candidates', assumes='^R_x r_{1,3,1} is none', behaviour='', reads=('R_x_1',)),
     })
 
     @staticmethod
@@ -380,8 +380,8 @@ class r_1_3(_agent.ElementDefinition):
         """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant no_frame_no_candidates
         verdict_1 = None
-        if x.R_x_1 is None:  # spec/a1.spec:238
-            verdict_1 = bool(y.c_y is None)  # spec/a1.spec:239
+        if x.R_x_1 is None:  # spec/a1.spec:240
+            verdict_1 = bool(y.c_y is None)  # spec/a1.spec:241
         return (verdict_1,)
 
     checks = _rt.frozen({
@@ -394,16 +394,16 @@ class c_1(_agent.ElementDefinition):
 
     kind = 'control_subsystem'
     inputs = _rt.frozen({
-        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:247  ^e_x c_{1,1}
-        'e_x_1_2': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:248  ^e_x c_{1,1,2}
-        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:249  ^r_x c_{1,1}
-        'r_x_2': _types.OptionalType(_types.PositionType('C_H', 'O_c')),  # spec/a1.spec:250  ^r_x c_{1,2}
-        'r_x_3': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:251  ^r_x c_{1,3}
-        'r_x_4': _types.OptionalType(_types.RecordType((('F', _types.FeaturesType()), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:252  ^r_x c_{1,4}
-        'T_x_2': _types.OptionalType(_types.RecordType((('position', _types.PositionType('a_2.0', 'a_2.O_c')), ('velocity', _types.FreeVectorType('a_2.0'))), '')),  # spec/a1.spec:255  ^T_x c_{1,2}
+        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:249  ^e_x c_{1,1}
+        'e_x_1_2': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:250  ^e_x c_{1,1,2}
+        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:251  ^r_x c_{1,1}
+        'r_x_2': _types.OptionalType(_types.PositionType('C_H', 'O_c')),  # spec/a1.spec:252  ^r_x c_{1,2}
+        'r_x_3': _types.OptionalType(_types.RecordType((('F', _types.Array('matrix', (None, 12))), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:253  ^r_x c_{1,3}
+        'r_x_4': _types.OptionalType(_types.RecordType((('F', _types.Array('matrix', (None, 12))), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:254  ^r_x c_{1,4}
+        'T_x_2': _types.OptionalType(_types.RecordType((('position', _types.PositionType('a_2.0', 'a_2.O_c')), ('velocity', _types.FreeVectorType('a_2.0'))), '')),  # spec/a1.spec:257  ^T_x c_{1,2}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:256  ^e_y c_{1,1}
+        'e_y_1': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:258  ^e_y c_{1,1}
     })
     max_age_us = _rt.frozen({
         'e_x_1': 10000,
@@ -418,456 +418,456 @@ class c_1(_agent.ElementDefinition):
         'e_x_1': 100000,
     })
     memory = _rt.frozen({
-        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:258  ^0_C T
-        'E_C_T': _types.TransformType('E_c', 'C_H'),  # spec/a1.spec:259  ^E_C T
-        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:260  ^E_O T_d
-        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:261  trajectory
-        'k': _types.Scalar('int'),  # spec/a1.spec:265  k
-        'tolerance': _types.Scalar('real'),  # spec/a1.spec:266  tolerance
-        'E_T_dprime_p': _types.TransformType('E_pp', 'E_p'),  # spec/a1.spec:269  ^E T_{d',p}
-        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:270  \lambda_P
-        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:271  \lambda_S
-        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:272  \lambda_H
-        'v_max': _types.Scalar('real'),  # spec/a1.spec:273  v_max
-        'omega_max': _types.Scalar('real'),  # spec/a1.spec:274  \omega_max
-        'a_max': _types.Scalar('real'),  # spec/a1.spec:275  a_max
-        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:276  \epsilon_max
-        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:277  box_min
-        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:278  box_max
-        'approach': _types.FreeVectorType('0'),  # spec/a1.spec:279  approach
-        'cone': _types.Scalar('real'),  # spec/a1.spec:280  cone
-        'lost_H': _types.Scalar('real'),  # spec/a1.spec:281  lost_H
-        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:282  lost_limit
-        's_0_B_T': _types.TransformType('0', 'a_2.0'),  # spec/a1.spec:283  ^0_B T
-        'tau_ff': _types.Scalar('real'),  # spec/a1.spec:284  \tau_ff
-        'v_0': _types.FreeVectorType('0'),  # spec/a1.spec:285  v_0
-        's_0_O_P_e': _types.OptionalType(_types.PositionType('0', 'O_c')),  # spec/a1.spec:287  ^0_O P_e
-        's_0_V_O': _types.FreeVectorType('0'),  # spec/a1.spec:288  ^0 V_O
-        's_0_A_O': _types.FreeVectorType('0'),  # spec/a1.spec:289  ^0 A_O
-        'alpha_S': _types.Scalar('real'),  # spec/a1.spec:290  \alpha_S
-        'beta_S': _types.Scalar('real'),  # spec/a1.spec:291  \beta_S
-        'gamma_S': _types.Scalar('real'),  # spec/a1.spec:292  \gamma_S
-        'alpha_H': _types.Scalar('real'),  # spec/a1.spec:293  \alpha_H
-        'beta_H': _types.Scalar('real'),  # spec/a1.spec:294  \beta_H
-        'gamma_H': _types.Scalar('real'),  # spec/a1.spec:295  \gamma_H
-        'coast': _types.Scalar('real'),  # spec/a1.spec:296  coast
-        'gate': _types.Scalar('real'),  # spec/a1.spec:297  gate
-        'lambda_F': _types.Scalar('real'),  # spec/a1.spec:298  \lambda_F
-        'plane_S': _types.Array('vector', (4,)),  # spec/a1.spec:299  plane_S
-        'r_O': _types.Scalar('real'),  # spec/a1.spec:300  r_O
-        'kappa': _types.Scalar('real'),  # spec/a1.spec:301  \kappa
-        'since': _types.Scalar('real'),  # spec/a1.spec:302  since
+        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:260  ^0_C T
+        'E_C_T': _types.TransformType('E_c', 'C_H'),  # spec/a1.spec:261  ^E_C T
+        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:262  ^E_O T_d
+        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:263  trajectory
+        'k': _types.Scalar('int'),  # spec/a1.spec:267  k
+        'tolerance': _types.Scalar('real'),  # spec/a1.spec:268  tolerance
+        'E_T_dprime_p': _types.TransformType('E_pp', 'E_p'),  # spec/a1.spec:271  ^E T_{d',p}
+        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:272  \lambda_P
+        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:273  \lambda_S
+        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:274  \lambda_H
+        'v_max': _types.Scalar('real'),  # spec/a1.spec:275  v_max
+        'omega_max': _types.Scalar('real'),  # spec/a1.spec:276  \omega_max
+        'a_max': _types.Scalar('real'),  # spec/a1.spec:277  a_max
+        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:278  \epsilon_max
+        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:279  box_min
+        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:280  box_max
+        'approach': _types.FreeVectorType('0'),  # spec/a1.spec:281  approach
+        'cone': _types.Scalar('real'),  # spec/a1.spec:282  cone
+        'lost_H': _types.Scalar('real'),  # spec/a1.spec:283  lost_H
+        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:284  lost_limit
+        's_0_B_T': _types.TransformType('0', 'a_2.0'),  # spec/a1.spec:285  ^0_B T
+        'tau_ff': _types.Scalar('real'),  # spec/a1.spec:286  \tau_ff
+        'v_0': _types.FreeVectorType('0'),  # spec/a1.spec:287  v_0
+        's_0_O_P_e': _types.OptionalType(_types.PositionType('0', 'O_c')),  # spec/a1.spec:289  ^0_O P_e
+        's_0_V_O': _types.FreeVectorType('0'),  # spec/a1.spec:290  ^0 V_O
+        's_0_A_O': _types.FreeVectorType('0'),  # spec/a1.spec:291  ^0 A_O
+        'alpha_S': _types.Scalar('real'),  # spec/a1.spec:292  \alpha_S
+        'beta_S': _types.Scalar('real'),  # spec/a1.spec:293  \beta_S
+        'gamma_S': _types.Scalar('real'),  # spec/a1.spec:294  \gamma_S
+        'alpha_H': _types.Scalar('real'),  # spec/a1.spec:295  \alpha_H
+        'beta_H': _types.Scalar('real'),  # spec/a1.spec:296  \beta_H
+        'gamma_H': _types.Scalar('real'),  # spec/a1.spec:297  \gamma_H
+        'coast': _types.Scalar('real'),  # spec/a1.spec:298  coast
+        'gate': _types.Scalar('real'),  # spec/a1.spec:299  gate
+        'lambda_F': _types.Scalar('real'),  # spec/a1.spec:300  \lambda_F
+        'plane_S': _types.Array('vector', (4,)),  # spec/a1.spec:301  plane_S
+        'r_O': _types.Scalar('real'),  # spec/a1.spec:302  r_O
+        'kappa': _types.Scalar('real'),  # spec/a1.spec:303  \kappa
+        'since': _types.Scalar('real'),  # spec/a1.spec:304  since
     })
     functions = _rt.frozen({
-        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2',)}, output_lines={'e_y_1': 'spec/a1.spec:312'}),
-        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2'), values=(), origins={}, memory_lines={'k': 'spec/a1.spec:318', 'E_T_dprime_p': 'spec/a1.spec:319'}),
-        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2', 'r_x_1')}, output_lines={'e_y_1': 'spec/a1.spec:333'}),
-        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('E_T_dprime_p',), reads=('e_x_1_2', 'r_x_1'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:337'}),
-        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:349'}),
-        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:353', 'lost_H': 'spec/a1.spec:354'}),
-        'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^0 v_O', '^E T_{d,p}'), origins={'e_y_1': ('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:367'}),
-        'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('E_T_dprime_p',), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:371'}),
-        'f_c_e_5': _agent.FunctionInfo('^{c,e}f_{1,5}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:398'}),
-        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_3'), values=('latency', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z'), origins={}, times=('e_x_1', 'r_x_3'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:409', 's_0_V_O': 'spec/a1.spec:412', 's_0_A_O': 'spec/a1.spec:415', 'since': 'spec/a1.spec:418', 'E_T_dprime_p': 'spec/a1.spec:419'}),
-        'f_c_e_6': _agent.FunctionInfo('^{c,e}f_{1,6}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:431'}),
-        'f_c_c_6': _agent.FunctionInfo('^{c,c}f_{1,6}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_4'), values=('latency', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z'), origins={}, times=('e_x_1', 'r_x_4'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:443', 's_0_V_O': 'spec/a1.spec:446', 's_0_A_O': 'spec/a1.spec:449', 'r_O': 'spec/a1.spec:452', 'since': 'spec/a1.spec:453', 'E_T_dprime_p': 'spec/a1.spec:454'}),
+        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2',)}, output_lines={'e_y_1': 'spec/a1.spec:314'}),
+        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2'), values=(), origins={}, memory_lines={'k': 'spec/a1.spec:320', 'E_T_dprime_p': 'spec/a1.spec:321'}),
+        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2', 'r_x_1')}, output_lines={'e_y_1': 'spec/a1.spec:335'}),
+        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('E_T_dprime_p',), reads=('e_x_1_2', 'r_x_1'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:339'}),
+        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:351'}),
+        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:355', 'lost_H': 'spec/a1.spec:356'}),
+        'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^0 v_O', '^E T_{d,p}'), origins={'e_y_1': ('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:369'}),
+        'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('E_T_dprime_p',), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:373'}),
+        'f_c_e_5': _agent.FunctionInfo('^{c,e}f_{1,5}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:400'}),
+        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_3'), values=('latency', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z'), origins={}, times=('e_x_1', 'r_x_3'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:411', 's_0_V_O': 'spec/a1.spec:414', 's_0_A_O': 'spec/a1.spec:417', 'since': 'spec/a1.spec:420', 'E_T_dprime_p': 'spec/a1.spec:421'}),
+        'f_c_e_6': _agent.FunctionInfo('^{c,e}f_{1,6}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:433'}),
+        'f_c_c_6': _agent.FunctionInfo('^{c,c}f_{1,6}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_4'), values=('latency', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z'), origins={}, times=('e_x_1', 'r_x_4'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:445', 's_0_V_O': 'spec/a1.spec:448', 's_0_A_O': 'spec/a1.spec:451', 'r_O': 'spec/a1.spec:454', 'since': 'spec/a1.spec:455', 'E_T_dprime_p': 'spec/a1.spec:456'}),
     })
 
     @staticmethod
-    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:309  ^{c,e}f_{1,1}
+    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:311  ^{c,e}f_{1,1}
         """The transition function ^{c,e}f_{1,1}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:311
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:310  ^0_E T_d
-        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:311  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:313
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:312  ^0_E T_d
+        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:313  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:312  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:314  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:317  ^{c,c}f_{1,1}
+    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:319  ^{c,c}f_{1,1}
         """The transition function ^{c,c}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:318
-        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:311
-        t_3 = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:310
-        t_4 = None if t_2 is None else _rt.compose(t_2, t_3)  # spec/a1.spec:311
+        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:320
+        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:313
+        t_3 = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:312
+        t_4 = None if t_2 is None else _rt.compose(t_2, t_3)  # spec/a1.spec:313
         out: dict = {}
         mem: dict = {}
-        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:318', m.k)  # spec/a1.spec:318  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = op_realisable_increment(t_4, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:312  ^c c_1^{i+1}.^E T_{d',p}
+        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:320', m.k)  # spec/a1.spec:320  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = op_realisable_increment(t_4, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:314  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:327  ^{c,e}f_{1,2}
+    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:329  ^{c,e}f_{1,2}
         """The transition function ^{c,e}f_{1,2}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:329
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:328  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:329  ^E_O P_p
-        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:331
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:331
-        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:331  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:331
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:330  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:331  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:333
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:333
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:333  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:333  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:335  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:336  ^{c,c}f_{1,2}
+    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:338  ^{c,c}f_{1,2}
         """The transition function ^{c,c}f_{1,2}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:329
-        t_2 = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:328
-        t_3 = None if t_1 is None or t_2 is None else _rt.transform_point(t_1, t_2)  # spec/a1.spec:329
-        t_4 = None if t_3 is None else op_aligned(t_3)  # spec/a1.spec:331
-        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:331
-        t_6 = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:331
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:331
+        t_2 = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:330
+        t_3 = None if t_1 is None or t_2 is None else _rt.transform_point(t_1, t_2)  # spec/a1.spec:331
+        t_4 = None if t_3 is None else op_aligned(t_3)  # spec/a1.spec:333
+        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:333
+        t_6 = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:333
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(t_6, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:333  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = op_realisable_increment(t_6, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:335  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:343  ^{c,e}f_{1,3}
+    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:345  ^{c,e}f_{1,3}
         """The transition function ^{c,e}f_{1,3}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:345
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:345
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:344  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:345  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:347
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:347
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:347  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:347
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:347
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:346  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:347  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:349
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:349
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:349  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:349  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:351  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:352  ^{c,c}f_{1,3}
+    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:354  ^{c,c}f_{1,3}
         """The transition function ^{c,c}f_{1,3}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:345
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:345
-        t_3 = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:344
-        t_4 = None if t_2 is None or t_3 is None else _rt.transform_point(t_2, t_3)  # spec/a1.spec:345
-        t_5 = None if t_4 is None else op_aligned(t_4)  # spec/a1.spec:347
-        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:347
-        t_7 = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:347
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:347
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:347
+        t_3 = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:346
+        t_4 = None if t_2 is None or t_3 is None else _rt.transform_point(t_2, t_3)  # spec/a1.spec:347
+        t_5 = None if t_4 is None else op_aligned(t_4)  # spec/a1.spec:349
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:349
+        t_7 = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:349
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(t_7, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:349  ^c c_1^{i+1}.^E T_{d',p}
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:354  ^c c_1^{i+1}.lost_H
+        mem['E_T_dprime_p'] = op_realisable_increment(t_7, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:351  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:356  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
-    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:361  ^{c,e}f_{1,4}
+    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:363  ^{c,e}f_{1,4}
         """The transition function ^{c,e}f_{1,4}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:363
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:363
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:362  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:363  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:365
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:365
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:364
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:364
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:364', m.v_0)  # spec/a1.spec:364  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:365
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:365  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:365
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:365
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:364  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:365  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:367
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:367
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:366
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:366
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:366', m.v_0)  # spec/a1.spec:366  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:367
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:367  ^E T_{d,p}
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:367  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:369  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:370  ^{c,c}f_{1,4}
+    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:372  ^{c,c}f_{1,4}
         """The transition function ^{c,c}f_{1,4}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:363
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:363
-        t_3 = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:362
-        t_4 = None if t_2 is None or t_3 is None else _rt.transform_point(t_2, t_3)  # spec/a1.spec:363
-        t_5 = None if t_4 is None else op_aligned(t_4)  # spec/a1.spec:365
-        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:365
-        t_7 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:364
-        t_8 = None if t_7 is None else _rt.rotate(m.s_0_B_T, t_7)  # spec/a1.spec:364
-        t_9 = t_8 if t_8 is not None else m.v_0  # spec/a1.spec:364
-        t_10 = None if t_6 is None or x.e_x_1_2 is None else op_lead(t_6, x.e_x_1_2, t_9, m.tau_ff)  # spec/a1.spec:365
-        t_11 = None if t_10 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_10, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:365
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:365
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:365
+        t_3 = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:364
+        t_4 = None if t_2 is None or t_3 is None else _rt.transform_point(t_2, t_3)  # spec/a1.spec:365
+        t_5 = None if t_4 is None else op_aligned(t_4)  # spec/a1.spec:367
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:367
+        t_7 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:366
+        t_8 = None if t_7 is None else _rt.rotate(m.s_0_B_T, t_7)  # spec/a1.spec:366
+        t_9 = t_8 if t_8 is not None else m.v_0  # spec/a1.spec:366
+        t_10 = None if t_6 is None or x.e_x_1_2 is None else op_lead(t_6, x.e_x_1_2, t_9, m.tau_ff)  # spec/a1.spec:367
+        t_11 = None if t_10 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_10, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:367
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(t_11, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:367  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = op_realisable_increment(t_11, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:369  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:391  ^{c,e}f_{1,5}
+    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:393  ^{c,e}f_{1,5}
         """The transition function ^{c,e}f_{1,5}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:394
-        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:393
-        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:393
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:393', 0)))  # spec/a1.spec:393  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:394  ^E_O P_p
-        t_4 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:395
-        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:395
-        v_E_T_d_p = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:395  ^E T_{d,p}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:397  ^E V_O
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:396
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:395
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:395
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:395', 0)))  # spec/a1.spec:395  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:396  ^E_O P_p
+        t_4 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:397
+        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:397
+        v_E_T_d_p = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:397  ^E T_{d,p}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:399  ^E V_O
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:398  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:400  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:401  ^{c,c}f_{1,5}
+    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:403  ^{c,c}f_{1,5}
         """The transition function ^{c,c}f_{1,5}."""
-        t_1 = ctx.now  # spec/a1.spec:403
-        t_2 = ctx.origin('r_x_3')  # spec/a1.spec:403
-        t_3 = None if t_2 is None else t_1 - t_2  # spec/a1.spec:403
-        v_latency = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:403', 0)  # spec/a1.spec:403  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:405  ^0_O P_m
-        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:406  ^C F_O
-        t_4 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:407
-        v_C_O_P_z = None if v_C_F_O is None or t_4 is None else op_ball_position(v_C_F_O, t_4, 1, m.plane_S)  # spec/a1.spec:407  ^C_O P_z
-        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:408  ^0_O P_z
-        t_5 = v_s_0_O_P_z is None  # spec/a1.spec:410
-        t_6 = not t_5  # spec/a1.spec:410
-        t_7 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:394
-        t_8 = ctx.origin('e_x_1')  # spec/a1.spec:393
-        t_9 = None if t_8 is None else t_1 - t_8  # spec/a1.spec:393
-        t_10 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_9 if t_9 is not None else 0))  # spec/a1.spec:393
-        t_11 = None if t_7 is None or t_10 is None else _rt.transform_point(t_7, t_10)  # spec/a1.spec:394
-        t_12 = None if t_11 is None else op_aligned(t_11)  # spec/a1.spec:395
-        t_13 = None if t_12 is None else _rt.compose(t_12, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:395
-        t_14 = None if t_13 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_13, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:395
-        t_15 = None if t_7 is None else _rt.rotate(t_7, m.s_0_V_O)  # spec/a1.spec:397
+        t_1 = ctx.now  # spec/a1.spec:405
+        t_2 = ctx.origin('r_x_3')  # spec/a1.spec:405
+        t_3 = None if t_2 is None else t_1 - t_2  # spec/a1.spec:405
+        v_latency = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:405', 0)  # spec/a1.spec:405  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:407  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:408  ^C F_O
+        t_4 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:409
+        v_C_O_P_z = None if v_C_F_O is None or t_4 is None else op_ball_position(v_C_F_O, t_4, 1, m.plane_S)  # spec/a1.spec:409  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:410  ^0_O P_z
+        t_5 = v_s_0_O_P_z is None  # spec/a1.spec:412
+        t_6 = not t_5  # spec/a1.spec:412
+        t_7 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:396
+        t_8 = ctx.origin('e_x_1')  # spec/a1.spec:395
+        t_9 = None if t_8 is None else t_1 - t_8  # spec/a1.spec:395
+        t_10 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_9 if t_9 is not None else 0))  # spec/a1.spec:395
+        t_11 = None if t_7 is None or t_10 is None else _rt.transform_point(t_7, t_10)  # spec/a1.spec:396
+        t_12 = None if t_11 is None else op_aligned(t_11)  # spec/a1.spec:397
+        t_13 = None if t_12 is None else _rt.compose(t_12, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:397
+        t_14 = None if t_13 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_13, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:397
+        t_15 = None if t_7 is None else _rt.rotate(t_7, m.s_0_V_O)  # spec/a1.spec:399
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:409  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:412  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:415  ^c c_1^{i+1}.^0 A_O
-        mem['since'] = op_held_for(t_5, m.since, ctx.period)  # spec/a1.spec:418  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = op_tracking_increment(t_14, t_15, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:398  ^c c_1^{i+1}.^E T_{d',p}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:411  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:414  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:417  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = op_held_for(t_5, m.since, ctx.period)  # spec/a1.spec:420  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = op_tracking_increment(t_14, t_15, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:400  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:425  ^{c,e}f_{1,6}
+    def f_c_e_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:427  ^{c,e}f_{1,6}
         """The transition function ^{c,e}f_{1,6}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:427
-        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:426
-        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:426
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:426', 0)))  # spec/a1.spec:426  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:427  ^E_O P_p
-        t_4 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:428
-        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:428
-        v_E_T_d_p = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:428  ^E T_{d,p}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:430  ^E V_O
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:429
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:428
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:428
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:428', 0)))  # spec/a1.spec:428  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:429  ^E_O P_p
+        t_4 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:430
+        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:430
+        v_E_T_d_p = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:430  ^E T_{d,p}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:432  ^E V_O
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:431  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:433  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:434  ^{c,c}f_{1,6}
+    def f_c_c_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:436  ^{c,c}f_{1,6}
         """The transition function ^{c,c}f_{1,6}."""
-        t_1 = ctx.origin('r_x_4')  # spec/a1.spec:436
-        t_2 = ctx.now  # spec/a1.spec:436
-        v_s_0_E_T_m = ctx.at('e_x_1', t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:436', t_2))  # spec/a1.spec:436  ^0_E T_m
-        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:437  ^0_C T_m
-        t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:439
-        t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:435
-        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:435', 0)  # spec/a1.spec:435  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:438  ^0_O P_m
-        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:439  ^C F_O
-        t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:440
-        v_C_O_P_1 = None if v_C_F_O is None or t_5 is None else op_ball_position(v_C_F_O, t_5, 1, op_no_plane())  # spec/a1.spec:440  ^C_O P_1
-        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:441  r
-        t_6 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:442
-        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_6 is None else _rt.transform_point(v_s_0_C_T_m, t_6)  # spec/a1.spec:442  ^0_O P_z
-        t_7 = v_s_0_O_P_z is None  # spec/a1.spec:444
-        t_8 = not t_7  # spec/a1.spec:444
-        t_9 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:427
-        t_10 = ctx.origin('e_x_1')  # spec/a1.spec:426
-        t_11 = None if t_10 is None else t_2 - t_10  # spec/a1.spec:426
-        t_12 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_11 if t_11 is not None else 0))  # spec/a1.spec:426
-        t_13 = None if t_9 is None or t_12 is None else _rt.transform_point(t_9, t_12)  # spec/a1.spec:427
-        t_14 = None if t_13 is None else op_aligned(t_13)  # spec/a1.spec:428
-        t_15 = None if t_14 is None else _rt.compose(t_14, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:428
-        t_16 = None if t_15 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_15, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:428
-        t_17 = None if t_9 is None else _rt.rotate(t_9, m.s_0_V_O)  # spec/a1.spec:430
+        t_1 = ctx.origin('r_x_4')  # spec/a1.spec:438
+        t_2 = ctx.now  # spec/a1.spec:438
+        v_s_0_E_T_m = ctx.at('e_x_1', t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:438', t_2))  # spec/a1.spec:438  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:439  ^0_C T_m
+        t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:441
+        t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:437
+        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:437', 0)  # spec/a1.spec:437  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:440  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:441  ^C F_O
+        t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:442
+        v_C_O_P_1 = None if v_C_F_O is None or t_5 is None else op_ball_position(v_C_F_O, t_5, 1, op_no_plane())  # spec/a1.spec:442  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:443  r
+        t_6 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:444
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_6 is None else _rt.transform_point(v_s_0_C_T_m, t_6)  # spec/a1.spec:444  ^0_O P_z
+        t_7 = v_s_0_O_P_z is None  # spec/a1.spec:446
+        t_8 = not t_7  # spec/a1.spec:446
+        t_9 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:429
+        t_10 = ctx.origin('e_x_1')  # spec/a1.spec:428
+        t_11 = None if t_10 is None else t_2 - t_10  # spec/a1.spec:428
+        t_12 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_11 if t_11 is not None else 0))  # spec/a1.spec:428
+        t_13 = None if t_9 is None or t_12 is None else _rt.transform_point(t_9, t_12)  # spec/a1.spec:429
+        t_14 = None if t_13 is None else op_aligned(t_13)  # spec/a1.spec:430
+        t_15 = None if t_14 is None else _rt.compose(t_14, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:430
+        t_16 = None if t_15 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_15, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:430
+        t_17 = None if t_9 is None else _rt.rotate(t_9, m.s_0_V_O)  # spec/a1.spec:432
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:443  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:446  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:449  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:441  ^c c_1^{i+1}.r_O
-        mem['since'] = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:453  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = op_tracking_increment(t_16, t_17, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:431  ^c c_1^{i+1}.^E T_{d',p}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:445  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:448  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:451  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:443  ^c c_1^{i+1}.r_O
+        mem['since'] = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:455  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = op_tracking_increment(t_16, t_17, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:433  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_position(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,1}, ^{c,c}f_{1,1} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:311
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:310  ^0_E T_d
-        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:311  ^E T_{d,p}
-        t_2 = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:312
-        t_3 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:318
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:313
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:312  ^0_E T_d
+        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:313  ^E T_{d,p}
+        t_2 = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:314
+        t_3 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:320
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_2  # spec/a1.spec:312  ^e_y c_{1,1}^{i+1}
-        mem['k'] = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:318', m.k)  # spec/a1.spec:318  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = t_2  # spec/a1.spec:312  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_2  # spec/a1.spec:314  ^e_y c_{1,1}^{i+1}
+        mem['k'] = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:320', m.k)  # spec/a1.spec:320  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = t_2  # spec/a1.spec:314  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,2}, ^{c,c}f_{1,2} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:329
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:328  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:329  ^E_O P_p
-        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:331
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:331
-        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:331  ^E T_{d,p}
-        t_4 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:333
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:331
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:330  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:331  ^E_O P_p
+        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:333
+        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:333
+        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:333  ^E T_{d,p}
+        t_4 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:335
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_4  # spec/a1.spec:333  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_4  # spec/a1.spec:333  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_4  # spec/a1.spec:335  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_4  # spec/a1.spec:335  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,5}, ^{c,c}f_{1,5} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:394
-        t_2 = ctx.now  # spec/a1.spec:393
-        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:393
-        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:393
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:393', 0)))  # spec/a1.spec:393  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:394  ^E_O P_p
-        t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:395
-        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:395
-        v_E_T_d_p = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:395  ^E T_{d,p}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:397  ^E V_O
-        t_7 = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:398
-        t_8 = ctx.origin('r_x_3')  # spec/a1.spec:403
-        t_9 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:403
-        v_latency = t_9 if t_9 is not None else ctx.fell_back('spec/a1.spec:403', 0)  # spec/a1.spec:403  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:405  ^0_O P_m
-        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:406  ^C F_O
-        t_10 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:407
-        v_C_O_P_z = None if v_C_F_O is None or t_10 is None else op_ball_position(v_C_F_O, t_10, 1, m.plane_S)  # spec/a1.spec:407  ^C_O P_z
-        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:408  ^0_O P_z
-        t_11 = v_s_0_O_P_z is None  # spec/a1.spec:410
-        t_12 = not t_11  # spec/a1.spec:410
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:396
+        t_2 = ctx.now  # spec/a1.spec:395
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:395
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:395
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:395', 0)))  # spec/a1.spec:395  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:396  ^E_O P_p
+        t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:397
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:397
+        v_E_T_d_p = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:397  ^E T_{d,p}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:399  ^E V_O
+        t_7 = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:400
+        t_8 = ctx.origin('r_x_3')  # spec/a1.spec:405
+        t_9 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:405
+        v_latency = t_9 if t_9 is not None else ctx.fell_back('spec/a1.spec:405', 0)  # spec/a1.spec:405  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:407  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:408  ^C F_O
+        t_10 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:409
+        v_C_O_P_z = None if v_C_F_O is None or t_10 is None else op_ball_position(v_C_F_O, t_10, 1, m.plane_S)  # spec/a1.spec:409  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:410  ^0_O P_z
+        t_11 = v_s_0_O_P_z is None  # spec/a1.spec:412
+        t_12 = not t_11  # spec/a1.spec:412
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_7  # spec/a1.spec:398  ^e_y c_{1,1}^{i+1}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:409  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:412  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:415  ^c c_1^{i+1}.^0 A_O
-        mem['since'] = op_held_for(t_11, m.since, ctx.period)  # spec/a1.spec:418  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:398  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_7  # spec/a1.spec:400  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:411  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:414  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:417  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = op_held_for(t_11, m.since, ctx.period)  # spec/a1.spec:420  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:400  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,6}, ^{c,c}f_{1,6} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:427
-        t_2 = ctx.now  # spec/a1.spec:426
-        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:426
-        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:426
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:426', 0)))  # spec/a1.spec:426  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:427  ^E_O P_p
-        t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:428
-        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:428
-        v_E_T_d_p = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:428  ^E T_{d,p}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:430  ^E V_O
-        t_7 = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:431
-        t_8 = ctx.origin('r_x_4')  # spec/a1.spec:436
-        v_s_0_E_T_m = ctx.at('e_x_1', t_8 if t_8 is not None else ctx.fell_back('spec/a1.spec:436', t_2))  # spec/a1.spec:436  ^0_E T_m
-        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:437  ^0_C T_m
-        t_9 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:439
-        t_10 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:435
-        v_latency = t_10 if t_10 is not None else ctx.fell_back('spec/a1.spec:435', 0)  # spec/a1.spec:435  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:438  ^0_O P_m
-        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_9 is None or v_s_0_O_P_m is None else _rt.transform_point(t_9, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:439  ^C F_O
-        t_11 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:440
-        v_C_O_P_1 = None if v_C_F_O is None or t_11 is None else op_ball_position(v_C_F_O, t_11, 1, op_no_plane())  # spec/a1.spec:440  ^C_O P_1
-        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:441  r
-        t_12 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:442
-        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_12 is None else _rt.transform_point(v_s_0_C_T_m, t_12)  # spec/a1.spec:442  ^0_O P_z
-        t_13 = v_s_0_O_P_z is None  # spec/a1.spec:444
-        t_14 = not t_13  # spec/a1.spec:444
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:429
+        t_2 = ctx.now  # spec/a1.spec:428
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:428
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:428
+        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:428', 0)))  # spec/a1.spec:428  ^0_O P_c
+        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:429  ^E_O P_p
+        t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:430
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:430
+        v_E_T_d_p = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:430  ^E T_{d,p}
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:432  ^E V_O
+        t_7 = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:433
+        t_8 = ctx.origin('r_x_4')  # spec/a1.spec:438
+        v_s_0_E_T_m = ctx.at('e_x_1', t_8 if t_8 is not None else ctx.fell_back('spec/a1.spec:438', t_2))  # spec/a1.spec:438  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:439  ^0_C T_m
+        t_9 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:441
+        t_10 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:437
+        v_latency = t_10 if t_10 is not None else ctx.fell_back('spec/a1.spec:437', 0)  # spec/a1.spec:437  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:440  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_9 is None or v_s_0_O_P_m is None else _rt.transform_point(t_9, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:441  ^C F_O
+        t_11 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:442
+        v_C_O_P_1 = None if v_C_F_O is None or t_11 is None else op_ball_position(v_C_F_O, t_11, 1, op_no_plane())  # spec/a1.spec:442  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:443  r
+        t_12 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:444
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_12 is None else _rt.transform_point(v_s_0_C_T_m, t_12)  # spec/a1.spec:444  ^0_O P_z
+        t_13 = v_s_0_O_P_z is None  # spec/a1.spec:446
+        t_14 = not t_13  # spec/a1.spec:446
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_7  # spec/a1.spec:431  ^e_y c_{1,1}^{i+1}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:443  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:446  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:449  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:441  ^c c_1^{i+1}.r_O
-        mem['since'] = op_held_for(t_13, m.since, ctx.period)  # spec/a1.spec:453  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:431  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_7  # spec/a1.spec:433  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:445  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:448  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:451  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:443  ^c c_1^{i+1}.r_O
+        mem['since'] = op_held_for(t_13, m.since, ctx.period)  # spec/a1.spec:455  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:433  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,3}, ^{c,c}f_{1,3} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:345
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:345
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:344  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:345  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:347
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:347
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:347  ^E T_{d,p}
-        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:349
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:347
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:347
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:346  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:347  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:349
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:349
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:349  ^E T_{d,p}
+        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:351
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_5  # spec/a1.spec:349  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:349  ^c c_1^{i+1}.^E T_{d',p}
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:354  ^c c_1^{i+1}.lost_H
+        out['e_y_1'] = t_5  # spec/a1.spec:351  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:351  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:356  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih_ff(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,4}, ^{c,c}f_{1,4} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:363
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:363
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:362  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:363  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:365
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:365
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:364
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:364
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:364', m.v_0)  # spec/a1.spec:364  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:365
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:365  ^E T_{d,p}
-        t_8 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:367
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:365
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:365
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:364  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:365  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:367
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:367
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:366
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:366
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:366', m.v_0)  # spec/a1.spec:366  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:367
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:367  ^E T_{d,p}
+        t_8 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:369
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_8  # spec/a1.spec:367  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:367  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_8  # spec/a1.spec:369  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:369  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -880,85 +880,85 @@ class c_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:481
+    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:483
         """Task track_ball: position -> pb_eol_sac on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:462
-        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:462
-        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:462
-        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:462', 1)) < 0.01  # spec/a1.spec:462
-        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:461
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:464
+        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:464
+        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:464
+        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:464', 1)) < 0.01  # spec/a1.spec:464
+        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:463
 
     @staticmethod
-    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:482
+    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:484
         """Task track_ball: pb_eol_sac -> pb_eol_eih when ^r_x c_{1,2} is not none."""
-        return x.r_x_2 is not None  # spec/a1.spec:482
+        return x.r_x_2 is not None  # spec/a1.spec:484
 
     @staticmethod
-    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:483
+    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:485
         """Task track_ball: pb_eol_eih -> pb_eol_sac on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit."""
-        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:467
+        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:469
 
     tasks = _rt.frozen({
         'track_ball': _agent.TaskInfo(
             'track_ball', initial='position', states=('position', 'pb_eol_sac', 'pb_eol_eih'),
             transitions=(
                 _agent.TransitionInfo('position', 'pb_eol_sac', 'guard_track_ball_1', 'on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01',
-                                      'spec/a1.spec:461', reads=('e_x_1', 'r_x_1')),
+                                      'spec/a1.spec:463', reads=('e_x_1', 'r_x_1')),
                 _agent.TransitionInfo('pb_eol_sac', 'pb_eol_eih', 'guard_track_ball_2', 'when ^r_x c_{1,2} is not none',
-                                      'spec/a1.spec:482', reads=('r_x_2',)),
+                                      'spec/a1.spec:484', reads=('r_x_2',)),
                 _agent.TransitionInfo('pb_eol_eih', 'pb_eol_sac', 'guard_track_ball_3', 'on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit',
-                                      'spec/a1.spec:467', reads=('r_x_2',)),
+                                      'spec/a1.spec:469', reads=('r_x_2',)),
             ),
             final=()),
     })
 
     @staticmethod
-    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:377
+    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:379
         """The assumption of invariant increment_within_bounds, on the inputs ``x`` and memory ``m`` at instant i."""
-        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:378
+        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:380
 
     @staticmethod
-    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:377
+    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:379
         """Invariant increment_within_bounds, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:379
-        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:380
-        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:380', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:380
-        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:379', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:379
+        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:381
+        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:382
+        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:382', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:382
+        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:381', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:381
 
     @staticmethod
-    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:382
+    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:384
         """The assumption of invariant waypoint_in_range, on the inputs ``x`` and memory ``m`` at instant i."""
-        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:383
+        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:385
 
     @staticmethod
-    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:382
+    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:384
         """Invariant waypoint_in_range, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:384
+        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:386
 
     @staticmethod
-    def invariant_workspace_points_down(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:490
+    def invariant_workspace_points_down(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:492
         """Invariant workspace_points_down, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:493
-        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:492
-        t_3 = 0 < n.cone  # spec/a1.spec:494
-        t_4 = n.cone < 1.5707963  # spec/a1.spec:494
-        return (((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4  # spec/a1.spec:491
+        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:495
+        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:494
+        t_3 = 0 < n.cone  # spec/a1.spec:496
+        t_4 = n.cone < 1.5707963  # spec/a1.spec:496
+        return (((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4  # spec/a1.spec:493
 
     @staticmethod
-    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:469
+    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:471
         """The assumption of invariant lost_time_counts, on the inputs ``x`` and memory ``m`` at instant i."""
-        return m.lost_H >= 0  # spec/a1.spec:470
+        return m.lost_H >= 0  # spec/a1.spec:472
 
     @staticmethod
-    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:469
+    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:471
         """Invariant lost_time_counts of behaviour pb_eol_eih, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:471
+        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:473
 
     invariants = _rt.frozen({
-        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:377', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
-        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:382', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
-        'workspace_points_down': _agent.InvariantInfo('workspace_points_down', 'spec/a1.spec:490', '^c c_1^{i+1}.approach.z < 0 and ^c c_1^{i+1}.approach.x * ^c c_1^{i+1}.approach.x + ^c c_1^{i+1}.approach.y * ^c c_1^{i+1}.approach.y <= 0.01 * ^c c_1^{i+1}.approach.z * ^c c_1^{i+1}.approach.z and 0 < ^c c_1^{i+1}.cone and ^c c_1^{i+1}.cone < 1.5707963', holds='invariant_workspace_points_down', assume=None, assumes='', behaviour='', reads=()),
-        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:469', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
+        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:379', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
+        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:384', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
+        'workspace_points_down': _agent.InvariantInfo('workspace_points_down', 'spec/a1.spec:492', '^c c_1^{i+1}.approach.z < 0 and ^c c_1^{i+1}.approach.x * ^c c_1^{i+1}.approach.x + ^c c_1^{i+1}.approach.y * ^c c_1^{i+1}.approach.y <= 0.01 * ^c c_1^{i+1}.approach.z * ^c c_1^{i+1}.approach.z and 0 < ^c c_1^{i+1}.cone and ^c c_1^{i+1}.cone < 1.5707963', holds='invariant_workspace_points_down', assume=None, assumes='', behaviour='', reads=()),
+        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:471', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
     })
 
     @staticmethod
@@ -966,21 +966,21 @@ class c_1(_agent.ElementDefinition):
         """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant increment_within_bounds
         verdict_1 = None
-        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:378
-            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:379
-            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:380
-            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:380', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:380
-            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:379', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:379
+        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:380
+            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:381
+            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:382
+            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:382', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:382
+            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:381', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:381
         # invariant waypoint_in_range
         verdict_2 = None
-        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:383
-            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:384
+        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:385
+            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:386
         # invariant workspace_points_down
-        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:493
-        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:492
-        t_3 = 0 < n.cone  # spec/a1.spec:494
-        t_4 = n.cone < 1.5707963  # spec/a1.spec:494
-        verdict_3 = bool((((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4)  # spec/a1.spec:491
+        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:495
+        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:494
+        t_3 = 0 < n.cone  # spec/a1.spec:496
+        t_4 = n.cone < 1.5707963  # spec/a1.spec:496
+        verdict_3 = bool((((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4)  # spec/a1.spec:493
         return (verdict_1, verdict_2, verdict_3,)
 
     @staticmethod
@@ -988,8 +988,8 @@ class c_1(_agent.ElementDefinition):
         """The invariants of behaviour pb_eol_eih, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant lost_time_counts
         verdict_1 = None
-        if m.lost_H >= 0:  # spec/a1.spec:470
-            verdict_1 = bool((n.lost_H > 0) == (x.r_x_2 is None))  # spec/a1.spec:471
+        if m.lost_H >= 0:  # spec/a1.spec:472
+            verdict_1 = bool((n.lost_H > 0) == (x.r_x_2 is None))  # spec/a1.spec:473
         return (verdict_1,)
 
     checks = _rt.frozen({
@@ -1011,31 +1011,31 @@ class c_1(_agent.ElementDefinition):
 PLAN = _plan.AgentPlan(
     name='a_1',
     elements=(
-        _plan.ElementPlan('E_1', 'real_effector', _plan.Clock(2000, 0), required=('e_x_1',), steps=(  # spec/a1.spec:101  E_1
+        _plan.ElementPlan('E_1', 'real_effector', _plan.Clock(2000, 0), required=('e_x_1',), steps=(  # spec/a1.spec:103  E_1
             _plan.StepPlan(''),
         )),
-        _plan.ElementPlan('R_1_1', 'real_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:108  R_{1,1}
+        _plan.ElementPlan('R_1_1', 'real_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:110  R_{1,1}
             _plan.StepPlan(''),
         )),
-        _plan.ElementPlan('R_1_2', 'real_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:115  R_{1,2}
+        _plan.ElementPlan('R_1_2', 'real_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:117  R_{1,2}
             _plan.StepPlan(''),
         )),
-        _plan.ElementPlan('e_1_1', 'virtual_effector', _plan.Clock(2000, 0), required=(), steps=(  # spec/a1.spec:123  e_{1,1}
+        _plan.ElementPlan('e_1_1', 'virtual_effector', _plan.Clock(2000, 0), required=(), steps=(  # spec/a1.spec:125  e_{1,1}
             _plan.StepPlan('', functions=('f_e_e', 'f_e_E', 'f_e_c'), fused='step', reads=('E_x', 'c_x'), outputs=('E_y', 'c_y', 'c_y_2'), origins=(('E_y', ('c_x',)), ('c_y', ('E_x',)), ('c_y_2', ('c_x',)))),
         )),
-        _plan.ElementPlan('r_1_1', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:184  r_{1,1}
+        _plan.ElementPlan('r_1_1', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:186  r_{1,1}
             _plan.StepPlan('', functions=('f_r_c',), fused='f_r_c', reads=('R_x_1',), outputs=('c_y',), origins=(('c_y', ('R_x_1',)),)),
         )),
-        _plan.ElementPlan('r_1_2', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:212  r_{1,2}
+        _plan.ElementPlan('r_1_2', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:214  r_{1,2}
             _plan.StepPlan('', functions=('f_r_c',), fused='f_r_c', reads=('R_x_1',), outputs=('c_y',), origins=(('c_y', ('R_x_1',)),)),
         )),
-        _plan.ElementPlan('r_1_3', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:218  r_{1,3}
+        _plan.ElementPlan('r_1_3', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:220  r_{1,3}
             _plan.StepPlan('', functions=('f_r_c',), fused='f_r_c', reads=('R_x_1',), outputs=('c_y',), origins=(('c_y', ('R_x_1',)),)),
         )),
-        _plan.ElementPlan('r_1_4', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:242  r_{1,4}
+        _plan.ElementPlan('r_1_4', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:244  r_{1,4}
             _plan.StepPlan('', functions=('f_r_c',), fused='f_r_c', reads=('R_x_1',), outputs=('c_y',), origins=(('c_y', ('R_x_1',)),)),
         )),
-        _plan.ElementPlan('c_1', 'control_subsystem', _plan.Clock(2000, 1000), required=(), steps=(  # spec/a1.spec:245  c_1
+        _plan.ElementPlan('c_1', 'control_subsystem', _plan.Clock(2000, 1000), required=(), steps=(  # spec/a1.spec:247  c_1
             _plan.StepPlan('position', functions=('f_c_e_1', 'f_c_c_1'), fused='step_position', reads=('e_x_1', 'e_x_1_2'), outputs=('e_y_1',), origins=(('e_y_1', ('e_x_1_2',)),)),
             _plan.StepPlan('pb_eol_sac', functions=('f_c_e_2', 'f_c_c_2'), fused='step_pb_eol_sac', reads=('e_x_1_2', 'r_x_1'), outputs=('e_y_1',), origins=(('e_y_1', ('e_x_1_2', 'r_x_1')),)),
             _plan.StepPlan('pb_eol_sac_predictive', functions=('f_c_e_5', 'f_c_c_5'), fused='step_pb_eol_sac_predictive', reads=('e_x_1', 'e_x_1_2', 'r_x_3'), times=('e_x_1', 'r_x_3'), outputs=('e_y_1',), origins=(('e_y_1', ('e_x_1', 'e_x_1_2')),)),
@@ -1047,19 +1047,19 @@ PLAN = _plan.AgentPlan(
         )),
     ),
     links=(
-        _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:104
-        _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:125
-        _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:126
-        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:186
-        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:186 (via spec/a1.spec:212)
-        _agent.Link('R_1_1', 'r_y_3', 'r_1_3', 'R_x_1'),  # spec/a1.spec:220
-        _agent.Link('R_1_2', 'r_y_4', 'r_1_4', 'R_x_1'),  # spec/a1.spec:220 (via spec/a1.spec:242)
-        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:247
-        _agent.Link('e_1_1', 'c_y_2', 'c_1', 'e_x_1_2'),  # spec/a1.spec:248
-        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:249
-        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:250
-        _agent.Link('r_1_3', 'c_y', 'c_1', 'r_x_3'),  # spec/a1.spec:251
-        _agent.Link('r_1_4', 'c_y', 'c_1', 'r_x_4'),  # spec/a1.spec:252
+        _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:106
+        _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:127
+        _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:128
+        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:188
+        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:188 (via spec/a1.spec:214)
+        _agent.Link('R_1_1', 'r_y_3', 'r_1_3', 'R_x_1'),  # spec/a1.spec:222
+        _agent.Link('R_1_2', 'r_y_4', 'r_1_4', 'R_x_1'),  # spec/a1.spec:222 (via spec/a1.spec:244)
+        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:249
+        _agent.Link('e_1_1', 'c_y_2', 'c_1', 'e_x_1_2'),  # spec/a1.spec:250
+        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:251
+        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:252
+        _agent.Link('r_1_3', 'c_y', 'c_1', 'r_x_3'),  # spec/a1.spec:253
+        _agent.Link('r_1_4', 'c_y', 'c_1', 'r_x_4'),  # spec/a1.spec:254
     ),
     modes=(
         _plan.ModePlan('c_1', 'position', runs=('E_1', 'e_1_1', 'c_1')),
@@ -1076,88 +1076,88 @@ PLAN = _plan.AgentPlan(
 # ---- the agent: element instances, their memory at instant 0, and its plan -------------------
 def _memory_a_1() -> dict[str, dict]:
     """Initial memory of every element, instant 0."""
-    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:262
-    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:263
-    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:264
+    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:264
+    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:265
+    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:266
     return {
         'e_1_1': {
-            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:131  model
-            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:132  gear
-            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:133  offset
-            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:134  \Theta_p
+            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:133  model
+            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:134  gear
+            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:135  offset
+            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:136  \Theta_p
         },
         'r_1_1': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:189  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:190  hsv_high
-            'min_area': 12,  # spec/a1.spec:191  min_area
-            'aspect': 0.5,  # spec/a1.spec:192  aspect
-            'hu_1': 0.03,  # spec/a1.spec:193  hu_1
-            'radius': 0.03,  # spec/a1.spec:194  radius
-            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:197  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:191  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:192  hsv_high
+            'min_area': 12,  # spec/a1.spec:193  min_area
+            'aspect': 0.5,  # spec/a1.spec:194  aspect
+            'hu_1': 0.03,  # spec/a1.spec:195  hu_1
+            'radius': 0.03,  # spec/a1.spec:196  radius
+            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:199  plane
         },
         'r_1_2': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:189 (via spec/a1.spec:212)  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:190 (via spec/a1.spec:212)  hsv_high
-            'min_area': 12,  # spec/a1.spec:191 (via spec/a1.spec:212)  min_area
-            'aspect': 0.5,  # spec/a1.spec:192 (via spec/a1.spec:212)  aspect
-            'hu_1': 0.03,  # spec/a1.spec:193 (via spec/a1.spec:212)  hu_1
-            'radius': 0.03,  # spec/a1.spec:194 (via spec/a1.spec:212)  radius
-            'plane': op_no_plane(),  # spec/a1.spec:213  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:191 (via spec/a1.spec:214)  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:192 (via spec/a1.spec:214)  hsv_high
+            'min_area': 12,  # spec/a1.spec:193 (via spec/a1.spec:214)  min_area
+            'aspect': 0.5,  # spec/a1.spec:194 (via spec/a1.spec:214)  aspect
+            'hu_1': 0.03,  # spec/a1.spec:195 (via spec/a1.spec:214)  hu_1
+            'radius': 0.03,  # spec/a1.spec:196 (via spec/a1.spec:214)  radius
+            'plane': op_no_plane(),  # spec/a1.spec:215  plane
         },
         'r_1_3': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:223  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:224  hsv_high
-            'min_area': 12,  # spec/a1.spec:225  min_area
-            'aspect': 0.5,  # spec/a1.spec:226  aspect
-            'hu_1': 0.03,  # spec/a1.spec:227  hu_1
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:225  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:226  hsv_high
+            'min_area': 12,  # spec/a1.spec:227  min_area
+            'aspect': 0.5,  # spec/a1.spec:228  aspect
+            'hu_1': 0.03,  # spec/a1.spec:229  hu_1
         },
         'r_1_4': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:223 (via spec/a1.spec:242)  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:224 (via spec/a1.spec:242)  hsv_high
-            'min_area': 12,  # spec/a1.spec:225 (via spec/a1.spec:242)  min_area
-            'aspect': 0.5,  # spec/a1.spec:226 (via spec/a1.spec:242)  aspect
-            'hu_1': 0.03,  # spec/a1.spec:227 (via spec/a1.spec:242)  hu_1
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:225 (via spec/a1.spec:244)  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:226 (via spec/a1.spec:244)  hsv_high
+            'min_area': 12,  # spec/a1.spec:227 (via spec/a1.spec:244)  min_area
+            'aspect': 0.5,  # spec/a1.spec:228 (via spec/a1.spec:244)  aspect
+            'hu_1': 0.03,  # spec/a1.spec:229 (via spec/a1.spec:244)  hu_1
         },
         'c_1': {
-            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:258  ^0_C T
-            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:259  ^E_C T
-            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:260  ^E_O T_d
-            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:261  trajectory
-            'k': 0,  # spec/a1.spec:265  k
-            'tolerance': 0.00005,  # spec/a1.spec:266  tolerance
-            'E_T_dprime_p': op_pose(0, 0, 0, 0, 0, 0),  # spec/a1.spec:269  ^E T_{d',p}
-            'lambda_P': 40,  # spec/a1.spec:270  \lambda_P
-            'lambda_S': 25,  # spec/a1.spec:271  \lambda_S
-            'lambda_H': 12,  # spec/a1.spec:272  \lambda_H
-            'v_max': 0.3,  # spec/a1.spec:273  v_max
-            'omega_max': 0.5,  # spec/a1.spec:274  \omega_max
-            'a_max': 1.0,  # spec/a1.spec:275  a_max
-            'epsilon_max': 2.0,  # spec/a1.spec:276  \epsilon_max
-            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:277  box_min
-            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:278  box_max
-            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:279  approach
-            'cone': 0.35,  # spec/a1.spec:280  cone
-            'lost_H': 0,  # spec/a1.spec:281  lost_H
-            'lost_limit': 0.3,  # spec/a1.spec:282  lost_limit
-            's_0_B_T': op_pose(0.8, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:283  ^0_B T
-            'tau_ff': 0.0833333,  # spec/a1.spec:284  \tau_ff
-            'v_0': _rt.vector((0, 0, 0,)),  # spec/a1.spec:285  v_0
-            's_0_O_P_e': None,  # spec/a1.spec:287  ^0_O P_e
-            's_0_V_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:288  ^0 V_O
-            's_0_A_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:289  ^0 A_O
-            'alpha_S': 0.4,  # spec/a1.spec:290  \alpha_S
-            'beta_S': 0.08,  # spec/a1.spec:291  \beta_S
-            'gamma_S': 0.005,  # spec/a1.spec:292  \gamma_S
-            'alpha_H': 0.4,  # spec/a1.spec:293  \alpha_H
-            'beta_H': 0.12,  # spec/a1.spec:294  \beta_H
-            'gamma_H': 0.01,  # spec/a1.spec:295  \gamma_H
-            'coast': 0.2,  # spec/a1.spec:296  coast
-            'gate': 40,  # spec/a1.spec:297  gate
-            'lambda_F': 20,  # spec/a1.spec:298  \lambda_F
-            'plane_S': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:299  plane_S
-            'r_O': 0,  # spec/a1.spec:300  r_O
-            'kappa': 0.05,  # spec/a1.spec:301  \kappa
-            'since': 0,  # spec/a1.spec:302  since
+            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:260  ^0_C T
+            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:261  ^E_C T
+            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:262  ^E_O T_d
+            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:263  trajectory
+            'k': 0,  # spec/a1.spec:267  k
+            'tolerance': 0.00005,  # spec/a1.spec:268  tolerance
+            'E_T_dprime_p': op_pose(0, 0, 0, 0, 0, 0),  # spec/a1.spec:271  ^E T_{d',p}
+            'lambda_P': 40,  # spec/a1.spec:272  \lambda_P
+            'lambda_S': 25,  # spec/a1.spec:273  \lambda_S
+            'lambda_H': 12,  # spec/a1.spec:274  \lambda_H
+            'v_max': 0.3,  # spec/a1.spec:275  v_max
+            'omega_max': 0.5,  # spec/a1.spec:276  \omega_max
+            'a_max': 1.0,  # spec/a1.spec:277  a_max
+            'epsilon_max': 2.0,  # spec/a1.spec:278  \epsilon_max
+            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:279  box_min
+            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:280  box_max
+            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:281  approach
+            'cone': 0.35,  # spec/a1.spec:282  cone
+            'lost_H': 0,  # spec/a1.spec:283  lost_H
+            'lost_limit': 0.3,  # spec/a1.spec:284  lost_limit
+            's_0_B_T': op_pose(0.8, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:285  ^0_B T
+            'tau_ff': 0.0833333,  # spec/a1.spec:286  \tau_ff
+            'v_0': _rt.vector((0, 0, 0,)),  # spec/a1.spec:287  v_0
+            's_0_O_P_e': None,  # spec/a1.spec:289  ^0_O P_e
+            's_0_V_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:290  ^0 V_O
+            's_0_A_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:291  ^0 A_O
+            'alpha_S': 0.4,  # spec/a1.spec:292  \alpha_S
+            'beta_S': 0.08,  # spec/a1.spec:293  \beta_S
+            'gamma_S': 0.005,  # spec/a1.spec:294  \gamma_S
+            'alpha_H': 0.4,  # spec/a1.spec:295  \alpha_H
+            'beta_H': 0.12,  # spec/a1.spec:296  \beta_H
+            'gamma_H': 0.01,  # spec/a1.spec:297  \gamma_H
+            'coast': 0.2,  # spec/a1.spec:298  coast
+            'gate': 40,  # spec/a1.spec:299  gate
+            'lambda_F': 20,  # spec/a1.spec:300  \lambda_F
+            'plane_S': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:301  plane_S
+            'r_O': 0,  # spec/a1.spec:302  r_O
+            'kappa': 0.05,  # spec/a1.spec:303  \kappa
+            'since': 0,  # spec/a1.spec:304  since
         },
     }
 
@@ -1167,35 +1167,35 @@ AGENT = _agent.AgentDefinition(
     source=SOURCE,
     elements=(
         _agent.ElementInstance('E_1', 'E_1', E_1, period_us=2000, phase_us=0, device='irp6',
-                               buffers={'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}'}),  # spec/a1.spec:101  E_1
+                               buffers={'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}'}),  # spec/a1.spec:103  E_1
         _agent.ElementInstance('R_1_1', 'R_{1,1}', R_1_1, period_us=40000, phase_us=0, device='R_1_1',
-                               buffers={'r_y_1': '^r_y R_{1,1,1}', 'r_y_3': '^r_y R_{1,1,3}'}),  # spec/a1.spec:108  R_{1,1}
+                               buffers={'r_y_1': '^r_y R_{1,1,1}', 'r_y_3': '^r_y R_{1,1,3}'}),  # spec/a1.spec:110  R_{1,1}
         _agent.ElementInstance('R_1_2', 'R_{1,2}', R_1_2, period_us=40000, phase_us=0, device='R_1_2',
-                               buffers={'r_y_2': '^r_y R_{1,2,2}', 'r_y_4': '^r_y R_{1,2,4}'}),  # spec/a1.spec:115  R_{1,2}
+                               buffers={'r_y_2': '^r_y R_{1,2,2}', 'r_y_4': '^r_y R_{1,2,4}'}),  # spec/a1.spec:117  R_{1,2}
         _agent.ElementInstance('e_1_1', 'e_{1,1}', e_1_1, period_us=2000, phase_us=0, device=None,
                                buffers={'E_x': '^E_x e_{1,1}', 'c_x': '^c_x e_{1,1}', 'E_y': '^E_y e_{1,1}', 'c_y': '^c_y e_{1,1}', 'c_y_2': '^c_y e_{1,1,2}'},
-                               memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:123  e_{1,1}
+                               memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:125  e_{1,1}
         _agent.ElementInstance('r_1_1', 'r_{1,1}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,1,1}', 'c_y': '^c_y r_{1,1}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:184  r_{1,1}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:186  r_{1,1}
         _agent.ElementInstance('r_1_2', 'r_{1,2}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,2,2}', 'c_y': '^c_y r_{1,2}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:212  r_{1,2}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:214  r_{1,2}
         _agent.ElementInstance('r_1_3', 'r_{1,3}', r_1_3, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,3,1}', 'c_y': '^c_y r_{1,3}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:218  r_{1,3}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:220  r_{1,3}
         _agent.ElementInstance('r_1_4', 'r_{1,4}', r_1_3, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,4,2}', 'c_y': '^c_y r_{1,4}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:242  r_{1,4}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:244  r_{1,4}
         _agent.ElementInstance('c_1', 'c_1', c_1, period_us=2000, phase_us=1000, device=None,
                                buffers={'e_x_1': '^e_x c_{1,1}', 'e_x_1_2': '^e_x c_{1,1,2}', 'r_x_1': '^r_x c_{1,1}', 'r_x_2': '^r_x c_{1,2}', 'r_x_3': '^r_x c_{1,3}', 'r_x_4': '^r_x c_{1,4}', 'T_x_2': '^T_x c_{1,2}', 'e_y_1': '^e_y c_{1,1}'},
                                behaviours={'position': ('f_c_e_1', 'f_c_c_1'), 'pb_eol_sac': ('f_c_e_2', 'f_c_c_2'), 'pb_eol_sac_predictive': ('f_c_e_5', 'f_c_c_5'), 'pb_eol_eih_predictive': ('f_c_e_6', 'f_c_c_6'), 'pb_eol_eih': ('f_c_e_3', 'f_c_c_3'), 'pb_eol_eih_ff': ('f_c_e_4', 'f_c_c_4')},
-                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 'E_T_dprime_p': "^E T_{d',p}", 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit', 's_0_B_T': '^0_B T', 'tau_ff': '\\tau_ff', 'v_0': 'v_0', 's_0_O_P_e': '^0_O P_e', 's_0_V_O': '^0 V_O', 's_0_A_O': '^0 A_O', 'alpha_S': '\\alpha_S', 'beta_S': '\\beta_S', 'gamma_S': '\\gamma_S', 'alpha_H': '\\alpha_H', 'beta_H': '\\beta_H', 'gamma_H': '\\gamma_H', 'coast': 'coast', 'gate': 'gate', 'lambda_F': '\\lambda_F', 'plane_S': 'plane_S', 'r_O': 'r_O', 'kappa': '\\kappa', 'since': 'since'}),  # spec/a1.spec:245  c_1
+                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 'E_T_dprime_p': "^E T_{d',p}", 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit', 's_0_B_T': '^0_B T', 'tau_ff': '\\tau_ff', 'v_0': 'v_0', 's_0_O_P_e': '^0_O P_e', 's_0_V_O': '^0 V_O', 's_0_A_O': '^0 A_O', 'alpha_S': '\\alpha_S', 'beta_S': '\\beta_S', 'gamma_S': '\\gamma_S', 'alpha_H': '\\alpha_H', 'beta_H': '\\beta_H', 'gamma_H': '\\gamma_H', 'coast': 'coast', 'gate': 'gate', 'lambda_F': '\\lambda_F', 'plane_S': 'plane_S', 'r_O': 'r_O', 'kappa': '\\kappa', 'since': 'since'}),  # spec/a1.spec:247  c_1
     ),
     links=PLAN.links,
     initial_memory=_memory_a_1,
     transmissions=(
-        _agent.Transmission('c_1', 'T_x_2', 'input', 'a_2', 'c_2', 'T_y_1'),  # spec/a1.spec:255  ^T_x c_{1,2}
+        _agent.Transmission('c_1', 'T_x_2', 'input', 'a_2', 'c_2', 'T_y_1'),  # spec/a1.spec:257  ^T_x c_{1,2}
     ),
     plan=PLAN,
 )
@@ -1203,158 +1203,158 @@ AGENT = _agent.AgentDefinition(
 
 # ---- line table: generated line -> the spec text it was generated from ----
 SPEC_LINES = _rt.frozen({
-    27: 'spec/a1.spec:21', 28: 'spec/a1.spec:22', 29: 'spec/a1.spec:23', 30: 'spec/a1.spec:24',
-    31: 'spec/a1.spec:26', 32: 'spec/a1.spec:27', 33: 'spec/a1.spec:28', 34: 'spec/a1.spec:29',
-    35: 'spec/a1.spec:30', 36: 'spec/a1.spec:31', 37: 'spec/a1.spec:36', 38: 'spec/a1.spec:41',
-    39: 'spec/a1.spec:44', 40: 'spec/a1.spec:45', 41: 'spec/a1.spec:46', 42: 'spec/a1.spec:47',
-    43: 'spec/a1.spec:48', 44: 'spec/a1.spec:49', 45: 'spec/a1.spec:50', 46: 'spec/a1.spec:54',
-    47: 'spec/a1.spec:56', 48: 'spec/a1.spec:60', 49: 'spec/a1.spec:63', 50: 'spec/a1.spec:66',
-    51: 'spec/a1.spec:70', 52: 'spec/a1.spec:71', 53: 'spec/a1.spec:72', 54: 'spec/a1.spec:74',
-    55: 'spec/a1.spec:79', 56: 'spec/a1.spec:80', 57: 'spec/a1.spec:81', 58: 'spec/a1.spec:82',
-    59: 'spec/a1.spec:86', 60: 'spec/a1.spec:89', 61: 'spec/a1.spec:90', 62: 'spec/a1.spec:91',
-    63: 'spec/a1.spec:92', 64: 'spec/a1.spec:93', 67: 'spec/a1.spec:96', 68: 'spec/a1.spec:97',
-    76: 'spec/a1.spec:104', 79: 'spec/a1.spec:105', 88: 'spec/a1.spec:111', 89: 'spec/a1.spec:112',
-    98: 'spec/a1.spec:118', 99: 'spec/a1.spec:119', 108: 'spec/a1.spec:125', 109: 'spec/a1.spec:126',
-    112: 'spec/a1.spec:127', 113: 'spec/a1.spec:128', 114: 'spec/a1.spec:129', 121: 'spec/a1.spec:131',
-    122: 'spec/a1.spec:132', 123: 'spec/a1.spec:133', 124: 'spec/a1.spec:134', 133: 'spec/a1.spec:145',
-    135: 'spec/a1.spec:146', 136: 'spec/a1.spec:147', 137: 'spec/a1.spec:149', 138: 'spec/a1.spec:148',
-    143: 'spec/a1.spec:148', 147: 'spec/a1.spec:155', 149: 'spec/a1.spec:146', 150: 'spec/a1.spec:147',
-    151: 'spec/a1.spec:149', 152: 'spec/a1.spec:148', 153: 'spec/a1.spec:148', 156: 'spec/a1.spec:156',
-    160: 'spec/a1.spec:161', 162: 'spec/a1.spec:162', 163: 'spec/a1.spec:146', 164: 'spec/a1.spec:147',
-    165: 'spec/a1.spec:149', 166: 'spec/a1.spec:148', 167: 'spec/a1.spec:148', 172: 'spec/a1.spec:163',
-    173: 'spec/a1.spec:164', 179: 'spec/a1.spec:146', 180: 'spec/a1.spec:147', 181: 'spec/a1.spec:149',
-    182: 'spec/a1.spec:148', 183: 'spec/a1.spec:148', 184: 'spec/a1.spec:162', 189: 'spec/a1.spec:148',
-    190: 'spec/a1.spec:156', 191: 'spec/a1.spec:163', 192: 'spec/a1.spec:164', 200: 'spec/a1.spec:170',
-    202: 'spec/a1.spec:171', 203: 'spec/a1.spec:171', 204: 'spec/a1.spec:172', 205: 'spec/a1.spec:171',
-    208: 'spec/a1.spec:170', 210: 'spec/a1.spec:173', 213: 'spec/a1.spec:175', 215: 'spec/a1.spec:176',
-    218: 'spec/a1.spec:175', 220: 'spec/a1.spec:179', 221: 'spec/a1.spec:178', 222: 'spec/a1.spec:177',
-    233: 'spec/a1.spec:171', 234: 'spec/a1.spec:171', 235: 'spec/a1.spec:172', 237: 'spec/a1.spec:171',
-    238: 'spec/a1.spec:173', 241: 'spec/a1.spec:176', 242: 'spec/a1.spec:179', 243: 'spec/a1.spec:178',
-    244: 'spec/a1.spec:177', 257: 'spec/a1.spec:186', 260: 'spec/a1.spec:187', 266: 'spec/a1.spec:189',
-    267: 'spec/a1.spec:190', 268: 'spec/a1.spec:191', 269: 'spec/a1.spec:192', 270: 'spec/a1.spec:193',
-    271: 'spec/a1.spec:194', 272: 'spec/a1.spec:197', 279: 'spec/a1.spec:200', 281: 'spec/a1.spec:201',
-    282: 'spec/a1.spec:201', 283: 'spec/a1.spec:202', 284: 'spec/a1.spec:203', 285: 'spec/a1.spec:204',
-    286: 'spec/a1.spec:205', 291: 'spec/a1.spec:205', 299: 'spec/a1.spec:208', 301: 'spec/a1.spec:208',
-    302: 'spec/a1.spec:208', 312: 'spec/a1.spec:208', 313: 'spec/a1.spec:208', 326: 'spec/a1.spec:220',
-    329: 'spec/a1.spec:221', 335: 'spec/a1.spec:223', 336: 'spec/a1.spec:224', 337: 'spec/a1.spec:225',
-    338: 'spec/a1.spec:226', 339: 'spec/a1.spec:227', 346: 'spec/a1.spec:230', 348: 'spec/a1.spec:231',
-    349: 'spec/a1.spec:231', 350: 'spec/a1.spec:232', 351: 'spec/a1.spec:232', 352: 'spec/a1.spec:233',
-    357: 'spec/a1.spec:233', 365: 'spec/a1.spec:237', 367: 'spec/a1.spec:238', 370: 'spec/a1.spec:237',
-    372: 'spec/a1.spec:239', 383: 'spec/a1.spec:238', 384: 'spec/a1.spec:239', 397: 'spec/a1.spec:247',
-    398: 'spec/a1.spec:248', 399: 'spec/a1.spec:249', 400: 'spec/a1.spec:250', 401: 'spec/a1.spec:251',
-    402: 'spec/a1.spec:252', 403: 'spec/a1.spec:255', 406: 'spec/a1.spec:256', 421: 'spec/a1.spec:258',
-    422: 'spec/a1.spec:259', 423: 'spec/a1.spec:260', 424: 'spec/a1.spec:261', 425: 'spec/a1.spec:265',
-    426: 'spec/a1.spec:266', 427: 'spec/a1.spec:269', 428: 'spec/a1.spec:270', 429: 'spec/a1.spec:271',
-    430: 'spec/a1.spec:272', 431: 'spec/a1.spec:273', 432: 'spec/a1.spec:274', 433: 'spec/a1.spec:275',
-    434: 'spec/a1.spec:276', 435: 'spec/a1.spec:277', 436: 'spec/a1.spec:278', 437: 'spec/a1.spec:279',
-    438: 'spec/a1.spec:280', 439: 'spec/a1.spec:281', 440: 'spec/a1.spec:282', 441: 'spec/a1.spec:283',
-    442: 'spec/a1.spec:284', 443: 'spec/a1.spec:285', 444: 'spec/a1.spec:287', 445: 'spec/a1.spec:288',
-    446: 'spec/a1.spec:289', 447: 'spec/a1.spec:290', 448: 'spec/a1.spec:291', 449: 'spec/a1.spec:292',
-    450: 'spec/a1.spec:293', 451: 'spec/a1.spec:294', 452: 'spec/a1.spec:295', 453: 'spec/a1.spec:296',
-    454: 'spec/a1.spec:297', 455: 'spec/a1.spec:298', 456: 'spec/a1.spec:299', 457: 'spec/a1.spec:300',
-    458: 'spec/a1.spec:301', 459: 'spec/a1.spec:302', 477: 'spec/a1.spec:309', 479: 'spec/a1.spec:311',
-    480: 'spec/a1.spec:310', 481: 'spec/a1.spec:311', 486: 'spec/a1.spec:312', 490: 'spec/a1.spec:317',
-    492: 'spec/a1.spec:318', 493: 'spec/a1.spec:311', 494: 'spec/a1.spec:310', 495: 'spec/a1.spec:311',
-    498: 'spec/a1.spec:318', 499: 'spec/a1.spec:312', 503: 'spec/a1.spec:327', 505: 'spec/a1.spec:329',
-    506: 'spec/a1.spec:328', 507: 'spec/a1.spec:329', 508: 'spec/a1.spec:331', 509: 'spec/a1.spec:331',
-    510: 'spec/a1.spec:331', 515: 'spec/a1.spec:333', 519: 'spec/a1.spec:336', 521: 'spec/a1.spec:329',
-    522: 'spec/a1.spec:328', 523: 'spec/a1.spec:329', 524: 'spec/a1.spec:331', 525: 'spec/a1.spec:331',
-    526: 'spec/a1.spec:331', 529: 'spec/a1.spec:333', 533: 'spec/a1.spec:343', 535: 'spec/a1.spec:345',
-    536: 'spec/a1.spec:345', 537: 'spec/a1.spec:344', 538: 'spec/a1.spec:345', 539: 'spec/a1.spec:347',
-    540: 'spec/a1.spec:347', 541: 'spec/a1.spec:347', 546: 'spec/a1.spec:349', 550: 'spec/a1.spec:352',
-    552: 'spec/a1.spec:345', 553: 'spec/a1.spec:345', 554: 'spec/a1.spec:344', 555: 'spec/a1.spec:345',
-    556: 'spec/a1.spec:347', 557: 'spec/a1.spec:347', 558: 'spec/a1.spec:347', 561: 'spec/a1.spec:349',
-    562: 'spec/a1.spec:354', 566: 'spec/a1.spec:361', 568: 'spec/a1.spec:363', 569: 'spec/a1.spec:363',
-    570: 'spec/a1.spec:362', 571: 'spec/a1.spec:363', 572: 'spec/a1.spec:365', 573: 'spec/a1.spec:365',
-    574: 'spec/a1.spec:364', 575: 'spec/a1.spec:364', 576: 'spec/a1.spec:364', 577: 'spec/a1.spec:365',
-    578: 'spec/a1.spec:365', 583: 'spec/a1.spec:367', 587: 'spec/a1.spec:370', 589: 'spec/a1.spec:363',
-    590: 'spec/a1.spec:363', 591: 'spec/a1.spec:362', 592: 'spec/a1.spec:363', 593: 'spec/a1.spec:365',
-    594: 'spec/a1.spec:365', 595: 'spec/a1.spec:364', 596: 'spec/a1.spec:364', 597: 'spec/a1.spec:364',
-    598: 'spec/a1.spec:365', 599: 'spec/a1.spec:365', 602: 'spec/a1.spec:367', 606: 'spec/a1.spec:391',
-    608: 'spec/a1.spec:394', 609: 'spec/a1.spec:393', 610: 'spec/a1.spec:393', 611: 'spec/a1.spec:393',
-    612: 'spec/a1.spec:394', 613: 'spec/a1.spec:395', 614: 'spec/a1.spec:395', 615: 'spec/a1.spec:395',
-    616: 'spec/a1.spec:397', 621: 'spec/a1.spec:398', 625: 'spec/a1.spec:401', 627: 'spec/a1.spec:403',
-    628: 'spec/a1.spec:403', 629: 'spec/a1.spec:403', 630: 'spec/a1.spec:403', 631: 'spec/a1.spec:405',
-    632: 'spec/a1.spec:406', 633: 'spec/a1.spec:407', 634: 'spec/a1.spec:407', 635: 'spec/a1.spec:408',
-    636: 'spec/a1.spec:410', 637: 'spec/a1.spec:410', 638: 'spec/a1.spec:394', 639: 'spec/a1.spec:393',
-    640: 'spec/a1.spec:393', 641: 'spec/a1.spec:393', 642: 'spec/a1.spec:394', 643: 'spec/a1.spec:395',
-    644: 'spec/a1.spec:395', 645: 'spec/a1.spec:395', 646: 'spec/a1.spec:397', 651: 'spec/a1.spec:409',
-    652: 'spec/a1.spec:412', 653: 'spec/a1.spec:415', 654: 'spec/a1.spec:418', 655: 'spec/a1.spec:398',
-    659: 'spec/a1.spec:425', 661: 'spec/a1.spec:427', 662: 'spec/a1.spec:426', 663: 'spec/a1.spec:426',
-    664: 'spec/a1.spec:426', 665: 'spec/a1.spec:427', 666: 'spec/a1.spec:428', 667: 'spec/a1.spec:428',
-    668: 'spec/a1.spec:428', 669: 'spec/a1.spec:430', 674: 'spec/a1.spec:431', 678: 'spec/a1.spec:434',
-    680: 'spec/a1.spec:436', 681: 'spec/a1.spec:436', 682: 'spec/a1.spec:436', 683: 'spec/a1.spec:437',
-    684: 'spec/a1.spec:439', 685: 'spec/a1.spec:435', 686: 'spec/a1.spec:435', 687: 'spec/a1.spec:438',
-    688: 'spec/a1.spec:439', 689: 'spec/a1.spec:440', 690: 'spec/a1.spec:440', 691: 'spec/a1.spec:441',
-    692: 'spec/a1.spec:442', 693: 'spec/a1.spec:442', 694: 'spec/a1.spec:444', 695: 'spec/a1.spec:444',
-    696: 'spec/a1.spec:427', 697: 'spec/a1.spec:426', 698: 'spec/a1.spec:426', 699: 'spec/a1.spec:426',
-    700: 'spec/a1.spec:427', 701: 'spec/a1.spec:428', 702: 'spec/a1.spec:428', 703: 'spec/a1.spec:428',
-    704: 'spec/a1.spec:430', 709: 'spec/a1.spec:443', 710: 'spec/a1.spec:446', 711: 'spec/a1.spec:449',
-    712: 'spec/a1.spec:441', 713: 'spec/a1.spec:453', 714: 'spec/a1.spec:431', 720: 'spec/a1.spec:311',
-    721: 'spec/a1.spec:310', 722: 'spec/a1.spec:311', 723: 'spec/a1.spec:312', 724: 'spec/a1.spec:318',
-    729: 'spec/a1.spec:312', 730: 'spec/a1.spec:318', 731: 'spec/a1.spec:312', 737: 'spec/a1.spec:329',
-    738: 'spec/a1.spec:328', 739: 'spec/a1.spec:329', 740: 'spec/a1.spec:331', 741: 'spec/a1.spec:331',
-    742: 'spec/a1.spec:331', 743: 'spec/a1.spec:333', 748: 'spec/a1.spec:333', 749: 'spec/a1.spec:333',
-    755: 'spec/a1.spec:394', 756: 'spec/a1.spec:393', 757: 'spec/a1.spec:393', 758: 'spec/a1.spec:393',
-    759: 'spec/a1.spec:393', 760: 'spec/a1.spec:394', 761: 'spec/a1.spec:395', 762: 'spec/a1.spec:395',
-    763: 'spec/a1.spec:395', 764: 'spec/a1.spec:397', 765: 'spec/a1.spec:398', 766: 'spec/a1.spec:403',
-    767: 'spec/a1.spec:403', 768: 'spec/a1.spec:403', 769: 'spec/a1.spec:405', 770: 'spec/a1.spec:406',
-    771: 'spec/a1.spec:407', 772: 'spec/a1.spec:407', 773: 'spec/a1.spec:408', 774: 'spec/a1.spec:410',
-    775: 'spec/a1.spec:410', 780: 'spec/a1.spec:398', 781: 'spec/a1.spec:409', 782: 'spec/a1.spec:412',
-    783: 'spec/a1.spec:415', 784: 'spec/a1.spec:418', 785: 'spec/a1.spec:398', 791: 'spec/a1.spec:427',
-    792: 'spec/a1.spec:426', 793: 'spec/a1.spec:426', 794: 'spec/a1.spec:426', 795: 'spec/a1.spec:426',
-    796: 'spec/a1.spec:427', 797: 'spec/a1.spec:428', 798: 'spec/a1.spec:428', 799: 'spec/a1.spec:428',
-    800: 'spec/a1.spec:430', 801: 'spec/a1.spec:431', 802: 'spec/a1.spec:436', 803: 'spec/a1.spec:436',
-    804: 'spec/a1.spec:437', 805: 'spec/a1.spec:439', 806: 'spec/a1.spec:435', 807: 'spec/a1.spec:435',
-    808: 'spec/a1.spec:438', 809: 'spec/a1.spec:439', 810: 'spec/a1.spec:440', 811: 'spec/a1.spec:440',
-    812: 'spec/a1.spec:441', 813: 'spec/a1.spec:442', 814: 'spec/a1.spec:442', 815: 'spec/a1.spec:444',
-    816: 'spec/a1.spec:444', 821: 'spec/a1.spec:431', 822: 'spec/a1.spec:443', 823: 'spec/a1.spec:446',
-    824: 'spec/a1.spec:449', 825: 'spec/a1.spec:441', 826: 'spec/a1.spec:453', 827: 'spec/a1.spec:431',
-    833: 'spec/a1.spec:345', 834: 'spec/a1.spec:345', 835: 'spec/a1.spec:344', 836: 'spec/a1.spec:345',
-    837: 'spec/a1.spec:347', 838: 'spec/a1.spec:347', 839: 'spec/a1.spec:347', 840: 'spec/a1.spec:349',
-    845: 'spec/a1.spec:349', 846: 'spec/a1.spec:349', 847: 'spec/a1.spec:354', 853: 'spec/a1.spec:363',
-    854: 'spec/a1.spec:363', 855: 'spec/a1.spec:362', 856: 'spec/a1.spec:363', 857: 'spec/a1.spec:365',
-    858: 'spec/a1.spec:365', 859: 'spec/a1.spec:364', 860: 'spec/a1.spec:364', 861: 'spec/a1.spec:364',
-    862: 'spec/a1.spec:365', 863: 'spec/a1.spec:365', 864: 'spec/a1.spec:367', 869: 'spec/a1.spec:367',
-    870: 'spec/a1.spec:367', 883: 'spec/a1.spec:481', 885: 'spec/a1.spec:462', 886: 'spec/a1.spec:462',
-    887: 'spec/a1.spec:462', 888: 'spec/a1.spec:462', 889: 'spec/a1.spec:461', 892: 'spec/a1.spec:482',
-    894: 'spec/a1.spec:482', 897: 'spec/a1.spec:483', 899: 'spec/a1.spec:467', 916: 'spec/a1.spec:377',
-    918: 'spec/a1.spec:378', 921: 'spec/a1.spec:377', 923: 'spec/a1.spec:379', 924: 'spec/a1.spec:380',
-    925: 'spec/a1.spec:380', 926: 'spec/a1.spec:379', 929: 'spec/a1.spec:382', 931: 'spec/a1.spec:383',
-    934: 'spec/a1.spec:382', 936: 'spec/a1.spec:384', 939: 'spec/a1.spec:490', 941: 'spec/a1.spec:493',
-    942: 'spec/a1.spec:492', 943: 'spec/a1.spec:494', 944: 'spec/a1.spec:494', 945: 'spec/a1.spec:491',
-    948: 'spec/a1.spec:469', 950: 'spec/a1.spec:470', 953: 'spec/a1.spec:469', 955: 'spec/a1.spec:471',
-    969: 'spec/a1.spec:378', 970: 'spec/a1.spec:379', 971: 'spec/a1.spec:380', 972: 'spec/a1.spec:380',
-    973: 'spec/a1.spec:379', 976: 'spec/a1.spec:383', 977: 'spec/a1.spec:384', 979: 'spec/a1.spec:493',
-    980: 'spec/a1.spec:492', 981: 'spec/a1.spec:494', 982: 'spec/a1.spec:494', 983: 'spec/a1.spec:491',
-    991: 'spec/a1.spec:470', 992: 'spec/a1.spec:471', 1014: 'spec/a1.spec:101', 1017: 'spec/a1.spec:108',
-    1020: 'spec/a1.spec:115', 1023: 'spec/a1.spec:123', 1026: 'spec/a1.spec:184', 1029: 'spec/a1.spec:212',
-    1032: 'spec/a1.spec:218', 1035: 'spec/a1.spec:242', 1038: 'spec/a1.spec:245', 1050: 'spec/a1.spec:104',
-    1051: 'spec/a1.spec:125', 1052: 'spec/a1.spec:126', 1053: 'spec/a1.spec:186',
-    1054: 'spec/a1.spec:186 (via spec/a1.spec:212)', 1055: 'spec/a1.spec:220',
-    1056: 'spec/a1.spec:220 (via spec/a1.spec:242)', 1057: 'spec/a1.spec:247', 1058: 'spec/a1.spec:248',
-    1059: 'spec/a1.spec:249', 1060: 'spec/a1.spec:250', 1061: 'spec/a1.spec:251', 1062: 'spec/a1.spec:252',
-    1079: 'spec/a1.spec:262', 1080: 'spec/a1.spec:263', 1081: 'spec/a1.spec:264', 1084: 'spec/a1.spec:131',
-    1085: 'spec/a1.spec:132', 1086: 'spec/a1.spec:133', 1087: 'spec/a1.spec:134', 1090: 'spec/a1.spec:189',
-    1091: 'spec/a1.spec:190', 1092: 'spec/a1.spec:191', 1093: 'spec/a1.spec:192', 1094: 'spec/a1.spec:193',
-    1095: 'spec/a1.spec:194', 1096: 'spec/a1.spec:197', 1099: 'spec/a1.spec:189 (via spec/a1.spec:212)',
-    1100: 'spec/a1.spec:190 (via spec/a1.spec:212)', 1101: 'spec/a1.spec:191 (via spec/a1.spec:212)',
-    1102: 'spec/a1.spec:192 (via spec/a1.spec:212)', 1103: 'spec/a1.spec:193 (via spec/a1.spec:212)',
-    1104: 'spec/a1.spec:194 (via spec/a1.spec:212)', 1105: 'spec/a1.spec:213', 1108: 'spec/a1.spec:223',
-    1109: 'spec/a1.spec:224', 1110: 'spec/a1.spec:225', 1111: 'spec/a1.spec:226', 1112: 'spec/a1.spec:227',
-    1115: 'spec/a1.spec:223 (via spec/a1.spec:242)', 1116: 'spec/a1.spec:224 (via spec/a1.spec:242)',
-    1117: 'spec/a1.spec:225 (via spec/a1.spec:242)', 1118: 'spec/a1.spec:226 (via spec/a1.spec:242)',
-    1119: 'spec/a1.spec:227 (via spec/a1.spec:242)', 1122: 'spec/a1.spec:258', 1123: 'spec/a1.spec:259',
-    1124: 'spec/a1.spec:260', 1125: 'spec/a1.spec:261', 1126: 'spec/a1.spec:265', 1127: 'spec/a1.spec:266',
-    1128: 'spec/a1.spec:269', 1129: 'spec/a1.spec:270', 1130: 'spec/a1.spec:271', 1131: 'spec/a1.spec:272',
-    1132: 'spec/a1.spec:273', 1133: 'spec/a1.spec:274', 1134: 'spec/a1.spec:275', 1135: 'spec/a1.spec:276',
-    1136: 'spec/a1.spec:277', 1137: 'spec/a1.spec:278', 1138: 'spec/a1.spec:279', 1139: 'spec/a1.spec:280',
-    1140: 'spec/a1.spec:281', 1141: 'spec/a1.spec:282', 1142: 'spec/a1.spec:283', 1143: 'spec/a1.spec:284',
-    1144: 'spec/a1.spec:285', 1145: 'spec/a1.spec:287', 1146: 'spec/a1.spec:288', 1147: 'spec/a1.spec:289',
-    1148: 'spec/a1.spec:290', 1149: 'spec/a1.spec:291', 1150: 'spec/a1.spec:292', 1151: 'spec/a1.spec:293',
-    1152: 'spec/a1.spec:294', 1153: 'spec/a1.spec:295', 1154: 'spec/a1.spec:296', 1155: 'spec/a1.spec:297',
-    1156: 'spec/a1.spec:298', 1157: 'spec/a1.spec:299', 1158: 'spec/a1.spec:300', 1159: 'spec/a1.spec:301',
-    1160: 'spec/a1.spec:302', 1170: 'spec/a1.spec:101', 1172: 'spec/a1.spec:108', 1174: 'spec/a1.spec:115',
-    1177: 'spec/a1.spec:123', 1180: 'spec/a1.spec:184', 1183: 'spec/a1.spec:212', 1186: 'spec/a1.spec:218',
-    1189: 'spec/a1.spec:242', 1193: 'spec/a1.spec:245', 1198: 'spec/a1.spec:255',
+    27: 'spec/a1.spec:23', 28: 'spec/a1.spec:24', 29: 'spec/a1.spec:25', 30: 'spec/a1.spec:26',
+    31: 'spec/a1.spec:28', 32: 'spec/a1.spec:29', 33: 'spec/a1.spec:30', 34: 'spec/a1.spec:31',
+    35: 'spec/a1.spec:32', 36: 'spec/a1.spec:33', 37: 'spec/a1.spec:38', 38: 'spec/a1.spec:43',
+    39: 'spec/a1.spec:46', 40: 'spec/a1.spec:47', 41: 'spec/a1.spec:48', 42: 'spec/a1.spec:49',
+    43: 'spec/a1.spec:50', 44: 'spec/a1.spec:51', 45: 'spec/a1.spec:52', 46: 'spec/a1.spec:56',
+    47: 'spec/a1.spec:58', 48: 'spec/a1.spec:62', 49: 'spec/a1.spec:65', 50: 'spec/a1.spec:68',
+    51: 'spec/a1.spec:72', 52: 'spec/a1.spec:73', 53: 'spec/a1.spec:74', 54: 'spec/a1.spec:76',
+    55: 'spec/a1.spec:81', 56: 'spec/a1.spec:82', 57: 'spec/a1.spec:83', 58: 'spec/a1.spec:84',
+    59: 'spec/a1.spec:88', 60: 'spec/a1.spec:91', 61: 'spec/a1.spec:92', 62: 'spec/a1.spec:93',
+    63: 'spec/a1.spec:94', 64: 'spec/a1.spec:95', 67: 'spec/a1.spec:98', 68: 'spec/a1.spec:99',
+    76: 'spec/a1.spec:106', 79: 'spec/a1.spec:107', 88: 'spec/a1.spec:113', 89: 'spec/a1.spec:114',
+    98: 'spec/a1.spec:120', 99: 'spec/a1.spec:121', 108: 'spec/a1.spec:127', 109: 'spec/a1.spec:128',
+    112: 'spec/a1.spec:129', 113: 'spec/a1.spec:130', 114: 'spec/a1.spec:131', 121: 'spec/a1.spec:133',
+    122: 'spec/a1.spec:134', 123: 'spec/a1.spec:135', 124: 'spec/a1.spec:136', 133: 'spec/a1.spec:147',
+    135: 'spec/a1.spec:148', 136: 'spec/a1.spec:149', 137: 'spec/a1.spec:151', 138: 'spec/a1.spec:150',
+    143: 'spec/a1.spec:150', 147: 'spec/a1.spec:157', 149: 'spec/a1.spec:148', 150: 'spec/a1.spec:149',
+    151: 'spec/a1.spec:151', 152: 'spec/a1.spec:150', 153: 'spec/a1.spec:150', 156: 'spec/a1.spec:158',
+    160: 'spec/a1.spec:163', 162: 'spec/a1.spec:164', 163: 'spec/a1.spec:148', 164: 'spec/a1.spec:149',
+    165: 'spec/a1.spec:151', 166: 'spec/a1.spec:150', 167: 'spec/a1.spec:150', 172: 'spec/a1.spec:165',
+    173: 'spec/a1.spec:166', 179: 'spec/a1.spec:148', 180: 'spec/a1.spec:149', 181: 'spec/a1.spec:151',
+    182: 'spec/a1.spec:150', 183: 'spec/a1.spec:150', 184: 'spec/a1.spec:164', 189: 'spec/a1.spec:150',
+    190: 'spec/a1.spec:158', 191: 'spec/a1.spec:165', 192: 'spec/a1.spec:166', 200: 'spec/a1.spec:172',
+    202: 'spec/a1.spec:173', 203: 'spec/a1.spec:173', 204: 'spec/a1.spec:174', 205: 'spec/a1.spec:173',
+    208: 'spec/a1.spec:172', 210: 'spec/a1.spec:175', 213: 'spec/a1.spec:177', 215: 'spec/a1.spec:178',
+    218: 'spec/a1.spec:177', 220: 'spec/a1.spec:181', 221: 'spec/a1.spec:180', 222: 'spec/a1.spec:179',
+    233: 'spec/a1.spec:173', 234: 'spec/a1.spec:173', 235: 'spec/a1.spec:174', 237: 'spec/a1.spec:173',
+    238: 'spec/a1.spec:175', 241: 'spec/a1.spec:178', 242: 'spec/a1.spec:181', 243: 'spec/a1.spec:180',
+    244: 'spec/a1.spec:179', 257: 'spec/a1.spec:188', 260: 'spec/a1.spec:189', 266: 'spec/a1.spec:191',
+    267: 'spec/a1.spec:192', 268: 'spec/a1.spec:193', 269: 'spec/a1.spec:194', 270: 'spec/a1.spec:195',
+    271: 'spec/a1.spec:196', 272: 'spec/a1.spec:199', 279: 'spec/a1.spec:202', 281: 'spec/a1.spec:203',
+    282: 'spec/a1.spec:203', 283: 'spec/a1.spec:204', 284: 'spec/a1.spec:205', 285: 'spec/a1.spec:206',
+    286: 'spec/a1.spec:207', 291: 'spec/a1.spec:207', 299: 'spec/a1.spec:210', 301: 'spec/a1.spec:210',
+    302: 'spec/a1.spec:210', 312: 'spec/a1.spec:210', 313: 'spec/a1.spec:210', 326: 'spec/a1.spec:222',
+    329: 'spec/a1.spec:223', 335: 'spec/a1.spec:225', 336: 'spec/a1.spec:226', 337: 'spec/a1.spec:227',
+    338: 'spec/a1.spec:228', 339: 'spec/a1.spec:229', 346: 'spec/a1.spec:232', 348: 'spec/a1.spec:233',
+    349: 'spec/a1.spec:233', 350: 'spec/a1.spec:234', 351: 'spec/a1.spec:234', 352: 'spec/a1.spec:235',
+    357: 'spec/a1.spec:235', 365: 'spec/a1.spec:239', 367: 'spec/a1.spec:240', 370: 'spec/a1.spec:239',
+    372: 'spec/a1.spec:241', 383: 'spec/a1.spec:240', 384: 'spec/a1.spec:241', 397: 'spec/a1.spec:249',
+    398: 'spec/a1.spec:250', 399: 'spec/a1.spec:251', 400: 'spec/a1.spec:252', 401: 'spec/a1.spec:253',
+    402: 'spec/a1.spec:254', 403: 'spec/a1.spec:257', 406: 'spec/a1.spec:258', 421: 'spec/a1.spec:260',
+    422: 'spec/a1.spec:261', 423: 'spec/a1.spec:262', 424: 'spec/a1.spec:263', 425: 'spec/a1.spec:267',
+    426: 'spec/a1.spec:268', 427: 'spec/a1.spec:271', 428: 'spec/a1.spec:272', 429: 'spec/a1.spec:273',
+    430: 'spec/a1.spec:274', 431: 'spec/a1.spec:275', 432: 'spec/a1.spec:276', 433: 'spec/a1.spec:277',
+    434: 'spec/a1.spec:278', 435: 'spec/a1.spec:279', 436: 'spec/a1.spec:280', 437: 'spec/a1.spec:281',
+    438: 'spec/a1.spec:282', 439: 'spec/a1.spec:283', 440: 'spec/a1.spec:284', 441: 'spec/a1.spec:285',
+    442: 'spec/a1.spec:286', 443: 'spec/a1.spec:287', 444: 'spec/a1.spec:289', 445: 'spec/a1.spec:290',
+    446: 'spec/a1.spec:291', 447: 'spec/a1.spec:292', 448: 'spec/a1.spec:293', 449: 'spec/a1.spec:294',
+    450: 'spec/a1.spec:295', 451: 'spec/a1.spec:296', 452: 'spec/a1.spec:297', 453: 'spec/a1.spec:298',
+    454: 'spec/a1.spec:299', 455: 'spec/a1.spec:300', 456: 'spec/a1.spec:301', 457: 'spec/a1.spec:302',
+    458: 'spec/a1.spec:303', 459: 'spec/a1.spec:304', 477: 'spec/a1.spec:311', 479: 'spec/a1.spec:313',
+    480: 'spec/a1.spec:312', 481: 'spec/a1.spec:313', 486: 'spec/a1.spec:314', 490: 'spec/a1.spec:319',
+    492: 'spec/a1.spec:320', 493: 'spec/a1.spec:313', 494: 'spec/a1.spec:312', 495: 'spec/a1.spec:313',
+    498: 'spec/a1.spec:320', 499: 'spec/a1.spec:314', 503: 'spec/a1.spec:329', 505: 'spec/a1.spec:331',
+    506: 'spec/a1.spec:330', 507: 'spec/a1.spec:331', 508: 'spec/a1.spec:333', 509: 'spec/a1.spec:333',
+    510: 'spec/a1.spec:333', 515: 'spec/a1.spec:335', 519: 'spec/a1.spec:338', 521: 'spec/a1.spec:331',
+    522: 'spec/a1.spec:330', 523: 'spec/a1.spec:331', 524: 'spec/a1.spec:333', 525: 'spec/a1.spec:333',
+    526: 'spec/a1.spec:333', 529: 'spec/a1.spec:335', 533: 'spec/a1.spec:345', 535: 'spec/a1.spec:347',
+    536: 'spec/a1.spec:347', 537: 'spec/a1.spec:346', 538: 'spec/a1.spec:347', 539: 'spec/a1.spec:349',
+    540: 'spec/a1.spec:349', 541: 'spec/a1.spec:349', 546: 'spec/a1.spec:351', 550: 'spec/a1.spec:354',
+    552: 'spec/a1.spec:347', 553: 'spec/a1.spec:347', 554: 'spec/a1.spec:346', 555: 'spec/a1.spec:347',
+    556: 'spec/a1.spec:349', 557: 'spec/a1.spec:349', 558: 'spec/a1.spec:349', 561: 'spec/a1.spec:351',
+    562: 'spec/a1.spec:356', 566: 'spec/a1.spec:363', 568: 'spec/a1.spec:365', 569: 'spec/a1.spec:365',
+    570: 'spec/a1.spec:364', 571: 'spec/a1.spec:365', 572: 'spec/a1.spec:367', 573: 'spec/a1.spec:367',
+    574: 'spec/a1.spec:366', 575: 'spec/a1.spec:366', 576: 'spec/a1.spec:366', 577: 'spec/a1.spec:367',
+    578: 'spec/a1.spec:367', 583: 'spec/a1.spec:369', 587: 'spec/a1.spec:372', 589: 'spec/a1.spec:365',
+    590: 'spec/a1.spec:365', 591: 'spec/a1.spec:364', 592: 'spec/a1.spec:365', 593: 'spec/a1.spec:367',
+    594: 'spec/a1.spec:367', 595: 'spec/a1.spec:366', 596: 'spec/a1.spec:366', 597: 'spec/a1.spec:366',
+    598: 'spec/a1.spec:367', 599: 'spec/a1.spec:367', 602: 'spec/a1.spec:369', 606: 'spec/a1.spec:393',
+    608: 'spec/a1.spec:396', 609: 'spec/a1.spec:395', 610: 'spec/a1.spec:395', 611: 'spec/a1.spec:395',
+    612: 'spec/a1.spec:396', 613: 'spec/a1.spec:397', 614: 'spec/a1.spec:397', 615: 'spec/a1.spec:397',
+    616: 'spec/a1.spec:399', 621: 'spec/a1.spec:400', 625: 'spec/a1.spec:403', 627: 'spec/a1.spec:405',
+    628: 'spec/a1.spec:405', 629: 'spec/a1.spec:405', 630: 'spec/a1.spec:405', 631: 'spec/a1.spec:407',
+    632: 'spec/a1.spec:408', 633: 'spec/a1.spec:409', 634: 'spec/a1.spec:409', 635: 'spec/a1.spec:410',
+    636: 'spec/a1.spec:412', 637: 'spec/a1.spec:412', 638: 'spec/a1.spec:396', 639: 'spec/a1.spec:395',
+    640: 'spec/a1.spec:395', 641: 'spec/a1.spec:395', 642: 'spec/a1.spec:396', 643: 'spec/a1.spec:397',
+    644: 'spec/a1.spec:397', 645: 'spec/a1.spec:397', 646: 'spec/a1.spec:399', 651: 'spec/a1.spec:411',
+    652: 'spec/a1.spec:414', 653: 'spec/a1.spec:417', 654: 'spec/a1.spec:420', 655: 'spec/a1.spec:400',
+    659: 'spec/a1.spec:427', 661: 'spec/a1.spec:429', 662: 'spec/a1.spec:428', 663: 'spec/a1.spec:428',
+    664: 'spec/a1.spec:428', 665: 'spec/a1.spec:429', 666: 'spec/a1.spec:430', 667: 'spec/a1.spec:430',
+    668: 'spec/a1.spec:430', 669: 'spec/a1.spec:432', 674: 'spec/a1.spec:433', 678: 'spec/a1.spec:436',
+    680: 'spec/a1.spec:438', 681: 'spec/a1.spec:438', 682: 'spec/a1.spec:438', 683: 'spec/a1.spec:439',
+    684: 'spec/a1.spec:441', 685: 'spec/a1.spec:437', 686: 'spec/a1.spec:437', 687: 'spec/a1.spec:440',
+    688: 'spec/a1.spec:441', 689: 'spec/a1.spec:442', 690: 'spec/a1.spec:442', 691: 'spec/a1.spec:443',
+    692: 'spec/a1.spec:444', 693: 'spec/a1.spec:444', 694: 'spec/a1.spec:446', 695: 'spec/a1.spec:446',
+    696: 'spec/a1.spec:429', 697: 'spec/a1.spec:428', 698: 'spec/a1.spec:428', 699: 'spec/a1.spec:428',
+    700: 'spec/a1.spec:429', 701: 'spec/a1.spec:430', 702: 'spec/a1.spec:430', 703: 'spec/a1.spec:430',
+    704: 'spec/a1.spec:432', 709: 'spec/a1.spec:445', 710: 'spec/a1.spec:448', 711: 'spec/a1.spec:451',
+    712: 'spec/a1.spec:443', 713: 'spec/a1.spec:455', 714: 'spec/a1.spec:433', 720: 'spec/a1.spec:313',
+    721: 'spec/a1.spec:312', 722: 'spec/a1.spec:313', 723: 'spec/a1.spec:314', 724: 'spec/a1.spec:320',
+    729: 'spec/a1.spec:314', 730: 'spec/a1.spec:320', 731: 'spec/a1.spec:314', 737: 'spec/a1.spec:331',
+    738: 'spec/a1.spec:330', 739: 'spec/a1.spec:331', 740: 'spec/a1.spec:333', 741: 'spec/a1.spec:333',
+    742: 'spec/a1.spec:333', 743: 'spec/a1.spec:335', 748: 'spec/a1.spec:335', 749: 'spec/a1.spec:335',
+    755: 'spec/a1.spec:396', 756: 'spec/a1.spec:395', 757: 'spec/a1.spec:395', 758: 'spec/a1.spec:395',
+    759: 'spec/a1.spec:395', 760: 'spec/a1.spec:396', 761: 'spec/a1.spec:397', 762: 'spec/a1.spec:397',
+    763: 'spec/a1.spec:397', 764: 'spec/a1.spec:399', 765: 'spec/a1.spec:400', 766: 'spec/a1.spec:405',
+    767: 'spec/a1.spec:405', 768: 'spec/a1.spec:405', 769: 'spec/a1.spec:407', 770: 'spec/a1.spec:408',
+    771: 'spec/a1.spec:409', 772: 'spec/a1.spec:409', 773: 'spec/a1.spec:410', 774: 'spec/a1.spec:412',
+    775: 'spec/a1.spec:412', 780: 'spec/a1.spec:400', 781: 'spec/a1.spec:411', 782: 'spec/a1.spec:414',
+    783: 'spec/a1.spec:417', 784: 'spec/a1.spec:420', 785: 'spec/a1.spec:400', 791: 'spec/a1.spec:429',
+    792: 'spec/a1.spec:428', 793: 'spec/a1.spec:428', 794: 'spec/a1.spec:428', 795: 'spec/a1.spec:428',
+    796: 'spec/a1.spec:429', 797: 'spec/a1.spec:430', 798: 'spec/a1.spec:430', 799: 'spec/a1.spec:430',
+    800: 'spec/a1.spec:432', 801: 'spec/a1.spec:433', 802: 'spec/a1.spec:438', 803: 'spec/a1.spec:438',
+    804: 'spec/a1.spec:439', 805: 'spec/a1.spec:441', 806: 'spec/a1.spec:437', 807: 'spec/a1.spec:437',
+    808: 'spec/a1.spec:440', 809: 'spec/a1.spec:441', 810: 'spec/a1.spec:442', 811: 'spec/a1.spec:442',
+    812: 'spec/a1.spec:443', 813: 'spec/a1.spec:444', 814: 'spec/a1.spec:444', 815: 'spec/a1.spec:446',
+    816: 'spec/a1.spec:446', 821: 'spec/a1.spec:433', 822: 'spec/a1.spec:445', 823: 'spec/a1.spec:448',
+    824: 'spec/a1.spec:451', 825: 'spec/a1.spec:443', 826: 'spec/a1.spec:455', 827: 'spec/a1.spec:433',
+    833: 'spec/a1.spec:347', 834: 'spec/a1.spec:347', 835: 'spec/a1.spec:346', 836: 'spec/a1.spec:347',
+    837: 'spec/a1.spec:349', 838: 'spec/a1.spec:349', 839: 'spec/a1.spec:349', 840: 'spec/a1.spec:351',
+    845: 'spec/a1.spec:351', 846: 'spec/a1.spec:351', 847: 'spec/a1.spec:356', 853: 'spec/a1.spec:365',
+    854: 'spec/a1.spec:365', 855: 'spec/a1.spec:364', 856: 'spec/a1.spec:365', 857: 'spec/a1.spec:367',
+    858: 'spec/a1.spec:367', 859: 'spec/a1.spec:366', 860: 'spec/a1.spec:366', 861: 'spec/a1.spec:366',
+    862: 'spec/a1.spec:367', 863: 'spec/a1.spec:367', 864: 'spec/a1.spec:369', 869: 'spec/a1.spec:369',
+    870: 'spec/a1.spec:369', 883: 'spec/a1.spec:483', 885: 'spec/a1.spec:464', 886: 'spec/a1.spec:464',
+    887: 'spec/a1.spec:464', 888: 'spec/a1.spec:464', 889: 'spec/a1.spec:463', 892: 'spec/a1.spec:484',
+    894: 'spec/a1.spec:484', 897: 'spec/a1.spec:485', 899: 'spec/a1.spec:469', 916: 'spec/a1.spec:379',
+    918: 'spec/a1.spec:380', 921: 'spec/a1.spec:379', 923: 'spec/a1.spec:381', 924: 'spec/a1.spec:382',
+    925: 'spec/a1.spec:382', 926: 'spec/a1.spec:381', 929: 'spec/a1.spec:384', 931: 'spec/a1.spec:385',
+    934: 'spec/a1.spec:384', 936: 'spec/a1.spec:386', 939: 'spec/a1.spec:492', 941: 'spec/a1.spec:495',
+    942: 'spec/a1.spec:494', 943: 'spec/a1.spec:496', 944: 'spec/a1.spec:496', 945: 'spec/a1.spec:493',
+    948: 'spec/a1.spec:471', 950: 'spec/a1.spec:472', 953: 'spec/a1.spec:471', 955: 'spec/a1.spec:473',
+    969: 'spec/a1.spec:380', 970: 'spec/a1.spec:381', 971: 'spec/a1.spec:382', 972: 'spec/a1.spec:382',
+    973: 'spec/a1.spec:381', 976: 'spec/a1.spec:385', 977: 'spec/a1.spec:386', 979: 'spec/a1.spec:495',
+    980: 'spec/a1.spec:494', 981: 'spec/a1.spec:496', 982: 'spec/a1.spec:496', 983: 'spec/a1.spec:493',
+    991: 'spec/a1.spec:472', 992: 'spec/a1.spec:473', 1014: 'spec/a1.spec:103', 1017: 'spec/a1.spec:110',
+    1020: 'spec/a1.spec:117', 1023: 'spec/a1.spec:125', 1026: 'spec/a1.spec:186', 1029: 'spec/a1.spec:214',
+    1032: 'spec/a1.spec:220', 1035: 'spec/a1.spec:244', 1038: 'spec/a1.spec:247', 1050: 'spec/a1.spec:106',
+    1051: 'spec/a1.spec:127', 1052: 'spec/a1.spec:128', 1053: 'spec/a1.spec:188',
+    1054: 'spec/a1.spec:188 (via spec/a1.spec:214)', 1055: 'spec/a1.spec:222',
+    1056: 'spec/a1.spec:222 (via spec/a1.spec:244)', 1057: 'spec/a1.spec:249', 1058: 'spec/a1.spec:250',
+    1059: 'spec/a1.spec:251', 1060: 'spec/a1.spec:252', 1061: 'spec/a1.spec:253', 1062: 'spec/a1.spec:254',
+    1079: 'spec/a1.spec:264', 1080: 'spec/a1.spec:265', 1081: 'spec/a1.spec:266', 1084: 'spec/a1.spec:133',
+    1085: 'spec/a1.spec:134', 1086: 'spec/a1.spec:135', 1087: 'spec/a1.spec:136', 1090: 'spec/a1.spec:191',
+    1091: 'spec/a1.spec:192', 1092: 'spec/a1.spec:193', 1093: 'spec/a1.spec:194', 1094: 'spec/a1.spec:195',
+    1095: 'spec/a1.spec:196', 1096: 'spec/a1.spec:199', 1099: 'spec/a1.spec:191 (via spec/a1.spec:214)',
+    1100: 'spec/a1.spec:192 (via spec/a1.spec:214)', 1101: 'spec/a1.spec:193 (via spec/a1.spec:214)',
+    1102: 'spec/a1.spec:194 (via spec/a1.spec:214)', 1103: 'spec/a1.spec:195 (via spec/a1.spec:214)',
+    1104: 'spec/a1.spec:196 (via spec/a1.spec:214)', 1105: 'spec/a1.spec:215', 1108: 'spec/a1.spec:225',
+    1109: 'spec/a1.spec:226', 1110: 'spec/a1.spec:227', 1111: 'spec/a1.spec:228', 1112: 'spec/a1.spec:229',
+    1115: 'spec/a1.spec:225 (via spec/a1.spec:244)', 1116: 'spec/a1.spec:226 (via spec/a1.spec:244)',
+    1117: 'spec/a1.spec:227 (via spec/a1.spec:244)', 1118: 'spec/a1.spec:228 (via spec/a1.spec:244)',
+    1119: 'spec/a1.spec:229 (via spec/a1.spec:244)', 1122: 'spec/a1.spec:260', 1123: 'spec/a1.spec:261',
+    1124: 'spec/a1.spec:262', 1125: 'spec/a1.spec:263', 1126: 'spec/a1.spec:267', 1127: 'spec/a1.spec:268',
+    1128: 'spec/a1.spec:271', 1129: 'spec/a1.spec:272', 1130: 'spec/a1.spec:273', 1131: 'spec/a1.spec:274',
+    1132: 'spec/a1.spec:275', 1133: 'spec/a1.spec:276', 1134: 'spec/a1.spec:277', 1135: 'spec/a1.spec:278',
+    1136: 'spec/a1.spec:279', 1137: 'spec/a1.spec:280', 1138: 'spec/a1.spec:281', 1139: 'spec/a1.spec:282',
+    1140: 'spec/a1.spec:283', 1141: 'spec/a1.spec:284', 1142: 'spec/a1.spec:285', 1143: 'spec/a1.spec:286',
+    1144: 'spec/a1.spec:287', 1145: 'spec/a1.spec:289', 1146: 'spec/a1.spec:290', 1147: 'spec/a1.spec:291',
+    1148: 'spec/a1.spec:292', 1149: 'spec/a1.spec:293', 1150: 'spec/a1.spec:294', 1151: 'spec/a1.spec:295',
+    1152: 'spec/a1.spec:296', 1153: 'spec/a1.spec:297', 1154: 'spec/a1.spec:298', 1155: 'spec/a1.spec:299',
+    1156: 'spec/a1.spec:300', 1157: 'spec/a1.spec:301', 1158: 'spec/a1.spec:302', 1159: 'spec/a1.spec:303',
+    1160: 'spec/a1.spec:304', 1170: 'spec/a1.spec:103', 1172: 'spec/a1.spec:110', 1174: 'spec/a1.spec:117',
+    1177: 'spec/a1.spec:125', 1180: 'spec/a1.spec:186', 1183: 'spec/a1.spec:214', 1186: 'spec/a1.spec:220',
+    1189: 'spec/a1.spec:244', 1193: 'spec/a1.spec:247', 1198: 'spec/a1.spec:257',
 })

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .libraries import allowed
-from .values import FEATURE_LENGTH, Record, Segments
+from .values import Record
 
 
 class BufferTypeError(TypeError):
@@ -154,26 +154,6 @@ class RecordType(RuntimeType):
 
     def __str__(self):
         return self.name or "record"
-
-
-@dataclass(frozen=True)
-class SegmentsType(RuntimeType):
-    def check(self, value, where):
-        if not isinstance(value, Segments):
-            self._fail(value, where, "not a Segments value")
-
-    def __str__(self):
-        return "segments"
-
-
-@dataclass(frozen=True)
-class FeaturesType(RuntimeType):
-    def check(self, value, where):
-        if not isinstance(value, np.ndarray) or value.ndim != 2 or value.shape[1] != FEATURE_LENGTH:
-            self._fail(value, where, f"features are an (n, {FEATURE_LENGTH}) array")
-
-    def __str__(self):
-        return "features"
 
 
 @dataclass(frozen=True)

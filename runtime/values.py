@@ -8,7 +8,8 @@ operations written by different people agree:
 * ``P[A <- B]`` (position of B's origin in A, orientation undetermined): float64, shape (3,).
 * ``vector[n]``: float64, shape (n,);  ``matrix[n, m]``: float64, shape (n, m).
 * ``image[h, w, 3]``: uint8, shape (h, w, 3), RGB;  ``binary[h, w]``: uint8, shape (h, w), 0 or 255.
-* ``segments``: :class:`Segments`;  ``features``: float64, shape (n, FEATURE_LENGTH), one row per segment.
+* the vision library's ``Segments`` (``opaque "easpec.runtime.values:Segments"``): :class:`Segments`;
+  its ``Features`` (``matrix[?, 12]``): float64, shape (n, FEATURE_LENGTH), one row per segment.
 * ``optional[X]``: an X, or ``None`` for "no value" (e.g. no target in view).
 * records: :class:`Record`.
 """

@@ -14,7 +14,9 @@ library conditions = easpec.runtime.ops.conditions
 library estimation = easpec.runtime.ops.estimation
 
 type CameraFrame    = record { image : image[?, ?, 3], K : matrix[3, 3] }
-type BallCandidates = record { F : features, K : matrix[3, 3] }   % every ball-like segment, largest first
+type Segments       = opaque "easpec.runtime.values:Segments"   % the vision library's types: a segmentation,
+type Features       = matrix[?, 12]                             % a row per segment (centre, size, area, Hu 1-7)
+type BallCandidates = record { F : Features, K : matrix[3, 3] }   % every ball-like segment, largest first
 type KinematicModel = opaque "easpec.runtime.ops.kinematics:KinematicModel"
 
 % ---- operations: signatures the checker knows, bound to Python callables in runtime/ ----
@@ -42,16 +44,16 @@ operation limit_to_workspace(increment: T[?c <- ?d], pose_c: T[0 <- ?c], box_min
     box_max: vector[3], approach: V[0], cone: real) -> T[?c <- ?d] = motion.limit_to_workspace
 
 operation classify_colour(image: image[?, ?, 3], low: vector[3], high: vector[3]) -> binary[?, ?] = vision.classify_colour
-operation segment(binary: binary[?, ?]) -> segments = vision.segment
-operation describe_segments(segments: segments) -> features = vision.describe_segments
-operation select_ball(features: features, min_area: real, max_aspect_deviation: real, max_hu1_deviation: real) -> optional[vector[12]] = vision.select_ball
+operation segment(binary: binary[?, ?]) -> Segments = vision.segment
+operation describe_segments(segments: Segments) -> Features = vision.describe_segments
+operation select_ball(features: Features, min_area: real, max_aspect_deviation: real, max_hu1_deviation: real) -> optional[vector[12]] = vision.select_ball
 operation ball_position(feature: vector[12], K: matrix[3, 3], radius: real, plane: vector[4]) -> optional[P[?c <- ?o]] = vision.ball_position
 operation plane_in_camera(camera: T[0 <- ?c], height: real) -> vector[4] = vision.plane_in_camera
 operation no_plane() -> vector[4] = vision.no_plane
 
 % ---- the predictive servos: the receptor delivers every ball-like segment, c_1 chooses the one
 % nearest to where it predicts the ball, and estimates the ball's motion (its state in c_1's memory)
-operation ball_candidates(features: features, K: matrix[3, 3], min_area: real, max_aspect_deviation: real,
+operation ball_candidates(features: Features, K: matrix[3, 3], min_area: real, max_aspect_deviation: real,
     max_hu1_deviation: real) -> optional[BallCandidates] = vision.ball_candidates
 operation select_ball_near(candidates: BallCandidates, prediction: optional[P[?c <- ?o]], new: bool,
     gate: real) -> optional[vector[12]] = vision.select_ball_near

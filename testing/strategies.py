@@ -5,7 +5,8 @@ descriptors the generated modules declare every buffer and memory field with.
 an input buffer may hold. Every value is finite; bounds are keyword arguments. Values are drawn the
 way a producer would make them: transforms are proper rigid transforms (orthonormal rotation,
 det +1), images are small synthetic pictures of a disc of any saturated colour on a background
-(what a receptor looks for: the paper's a blue one, another a red one), segments and features are what :mod:`easpec.runtime.ops.vision` computes
+(what a receptor looks for: the paper's a blue one, another a red one), the vision library's
+Segments and Features (any ``matrix[?, 12]``) are what :mod:`easpec.runtime.ops.vision` computes
 from such pictures, a kinematic model is one of those registered.
 """
 from __future__ import annotations
@@ -17,7 +18,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from easpec.runtime import value_types as vt
-from easpec.runtime.values import Record
+from easpec.runtime.values import FEATURE_LENGTH, Record
 
 __all__ = [
     "REAL_BOUND", "TRANSLATION_BOUND", "OpaqueProviderError", "register_opaque", "from_type", "reals",
@@ -163,14 +164,16 @@ def binaries(height: int | None = None, width: int | None = None) -> st.SearchSt
 
 
 def segments() -> st.SearchStrategy:
-    """``segments``: the segmentation of a drawn binary image (runtime/ops/vision.segment)."""
+    """``Segments`` (the vision library's opaque type): the segmentation of a drawn binary image
+    (runtime/ops/vision.segment)."""
     from easpec.runtime.ops import vision
 
     return binaries().map(vision.segment)
 
 
 def features() -> st.SearchStrategy:
-    """``features``: the feature rows of a drawn segmentation (vision.describe_segments)."""
+    """``Features`` (the vision library's ``matrix[?, 12]``): the feature rows of a drawn
+    segmentation (vision.describe_segments)."""
     from easpec.runtime.ops import vision
 
     return segments().map(vision.describe_segments)
@@ -188,6 +191,9 @@ def camera_frames(draw, height: int | None = None, width: int | None = None) -> 
     return Record(image=img, K=k)
 
 
+_FEATURES = vt.Array("matrix", (None, FEATURE_LENGTH))
+
+
 def _is_camera_frame(rtype: vt.RecordType) -> bool:
     fields = dict(rtype.fields)
     return set(fields) == {"image", "K"} and isinstance(fields["image"], vt.Array) and \
@@ -196,6 +202,7 @@ def _is_camera_frame(rtype: vt.RecordType) -> bool:
 
 # ---- opaque values ------------------------------------------------------------------------
 _KINEMATIC_MODEL = "easpec.runtime.ops.kinematics:KinematicModel"
+_SEGMENTS = "easpec.runtime.values:Segments"  # the vision library's Segments
 
 #: opaque type path -> function returning a strategy (called when a value is drawn)
 _OPAQUE: dict[str, Callable[[], st.SearchStrategy]] = {}
@@ -219,6 +226,7 @@ def kinematic_models() -> st.SearchStrategy:
 
 
 register_opaque(_KINEMATIC_MODEL, kinematic_models)
+register_opaque(_SEGMENTS, segments)
 
 
 # ---- from a type descriptor ---------------------------------------------------------------
@@ -232,6 +240,8 @@ def from_type(rtype: vt.RuntimeType, *, bound: float = REAL_BOUND,
     if isinstance(rtype, vt.Scalar):
         return {"real": reals(bound), "int": integers(), "bool": st.booleans(), "string": st.text(max_size=16)}[rtype.name]
     if isinstance(rtype, vt.Array):
+        if rtype == _FEATURES:  # the vision library's Features: what it makes of a drawn picture
+            return features()
         if rtype.kind in ("vector", "matrix"):
             return matrices(rtype.dims, bound)
         if rtype.kind == "image":
@@ -254,10 +264,6 @@ def from_type(rtype: vt.RuntimeType, *, bound: float = REAL_BOUND,
             return camera_frames(image.dims[0], image.dims[1])
         names = [k for k, _ in rtype.fields]
         return st.tuples(*(of(t) for _, t in rtype.fields)).map(lambda vs: Record(dict(zip(names, vs))))
-    if isinstance(rtype, vt.SegmentsType):
-        return segments()
-    if isinstance(rtype, vt.FeaturesType):
-        return features()
     if isinstance(rtype, vt.OpaqueType):
         provider = _OPAQUE.get(rtype.path)
         if provider is None:

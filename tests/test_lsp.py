@@ -170,7 +170,7 @@ async def test_hover_on_an_element_a_buffer_and_an_operation(client: LanguageCli
     assert "**input buffer** `^e_x c_{1,1,2}` of `c_1`" in buffer and "optional[T[0 <- E_p]]" in buffer
     assert "from `^c_y e_{1,1,2}` of `e_{1,1}`" in buffer
     operation = await _hover(client, uri, _position(A1, "^C S   = segment(^C I_B)", "segment"))
-    assert "operation segment(binary: binary[?, ?]) -> segments = vision.segment" in operation
+    assert "operation segment(binary: binary[?, ?]) -> Segments = vision.segment" in operation
 
 
 async def test_definition_and_references_of_a_memory_field(client: LanguageClient):

@@ -43,8 +43,8 @@ def _types_of_the_agent() -> list[vt.RuntimeType]:
 
 
 AGENT_TYPES = _types_of_the_agent()
-EXTRA_TYPES = [vt.SegmentsType(), vt.FeaturesType(), vt.Array("binary", (None, None)), vt.Scalar("string"),
-               vt.Scalar("bool"), vt.TrajectoryType(vt.PositionType("0", "B"))]
+EXTRA_TYPES = [vt.OpaqueType("easpec.runtime.values:Segments"), vt.Array("matrix", (None, 12)),
+               vt.Array("binary", (None, None)), vt.Scalar("string"), vt.Scalar("bool"), vt.TrajectoryType(vt.PositionType("0", "B"))]
 
 
 def _odd_values() -> st.SearchStrategy:

@@ -47,7 +47,8 @@ def _declared_types():
                 yield pytest.param(rtype, id=f"{inst.slot}.{table}.{slot}")
 
 
-OTHER_TYPES = [vt.SegmentsType(), vt.FeaturesType(), vt.Array("binary", (None, None)),
+OTHER_TYPES = [vt.OpaqueType("easpec.runtime.values:Segments"), vt.Array("matrix", (None, 12)),
+               vt.Array("binary", (None, None)),
                vt.TrajectoryType(vt.PositionType("A", "B")), vt.Scalar("bool"),
                vt.RecordType((("a", vt.Scalar("int")), ("b", vt.OptionalType(vt.Scalar("real")))))]
 

@@ -11,6 +11,8 @@ library conditions = easpec.runtime.ops.conditions
 library fixture    = fixture
 
 type CameraFrame    = record { image : image[?, ?, 3], K : matrix[3, 3] }
+type Segments       = opaque "easpec.runtime.values:Segments"
+type Features       = matrix[?, 12]
 type KinematicModel = opaque "easpec.runtime.ops.kinematics:KinematicModel"
 
 % ---- operations: signatures the checker knows, bound to Python callables in runtime/ ----
@@ -38,9 +40,9 @@ operation limit_to_workspace(increment: T[?c <- ?d], pose_c: T[0 <- ?c], box_min
     box_max: vector[3], approach: vector[3], cone: real) -> T[?c <- ?d] = motion.limit_to_workspace
 
 operation classify_colour(image: image[?, ?, 3], low: vector[3], high: vector[3]) -> binary[?, ?] = vision.classify_colour
-operation segment(binary: binary[?, ?]) -> segments = vision.segment
-operation describe_segments(segments: segments) -> features = vision.describe_segments
-operation select_ball(features: features, min_area: real, max_aspect_deviation: real, max_hu1_deviation: real) -> optional[vector[12]] = vision.select_ball
+operation segment(binary: binary[?, ?]) -> Segments = vision.segment
+operation describe_segments(segments: Segments) -> Features = vision.describe_segments
+operation select_ball(features: Features, min_area: real, max_aspect_deviation: real, max_hu1_deviation: real) -> optional[vector[12]] = vision.select_ball
 operation ball_position(feature: vector[12], K: matrix[3, 3], radius: real, plane: vector[4]) -> optional[P[?c <- ?o]] = vision.ball_position
 operation plane_in_camera(camera: T[0 <- ?c], height: real) -> vector[4] = vision.plane_in_camera
 operation no_plane() -> vector[4] = vision.no_plane

@@ -5,10 +5,12 @@ library vision     = easpec.runtime.ops.vision
 library conditions = easpec.runtime.ops.conditions
 
 type CameraFrame = record { image : image[?, ?, 3], K : matrix[3, 3] }
+type Segments = opaque "easpec.runtime.values:Segments"
+type Features = matrix[?, 12]
 
 operation classify_colour(image: image[?, ?, 3], low: vector[3], high: vector[3]) -> binary[?, ?] = vision.classify_colour
-operation segment(binary: binary[?, ?]) -> segments = vision.segment
-operation describe_segments(segments: segments) -> features = vision.describe_segments
+operation segment(binary: binary[?, ?]) -> Segments = vision.segment
+operation describe_segments(segments: Segments) -> Features = vision.describe_segments
 operation held_for(condition: bool, held: real, dt: real) -> real = conditions.held_for
 
 agent a_1 {
@@ -26,7 +28,7 @@ agent a_1 {
   virtual receptor r_{1,1} {
     period 40 ms
     input  ^R_x r_{1,1,1} : optional[CameraFrame] within 60 ms
-    output ^c_y r_{1,1}   : optional[features]
+    output ^c_y r_{1,1}   : optional[Features]
     memory ^r r_{1,1} {
       low  : vector[3] = [100, 120, 40]
       high : vector[3] = [140, 255, 255]
@@ -42,8 +44,8 @@ agent a_1 {
 
   control subsystem c_1 {
     period 2 ms
-    input ^r_x c_{1,1} : optional[features] within 100 ms
-    input ^r_x c_{1,2} : optional[features] within 100 ms
+    input ^r_x c_{1,1} : optional[Features] within 100 ms
+    input ^r_x c_{1,2} : optional[Features] within 100 ms
     memory ^c c_1 {
       lost_1 : real = 0
       lost_2 : real = 0
