@@ -20,8 +20,12 @@ element definition and step). A task's guards are not part of any step: the sche
 them (the generated Python guard methods) after the step, whichever language computed it, so a
 task is covered when the behaviours it switches between are.
 
-Frames are the checker's: the C++ values are untyped coordinates (``ops::Pose``, ``ops::Vec3``),
-checked before any of this is written. This module emits text only; it imports no native code.
+Frames are the checker's, and the C++ compiler's too: in a step's body every pose, position and
+free vector whose frames are known is a typed value (easpec/frames.hpp: ``frames::T<A, B>``,
+``P<A, O>``, ``V<A>`` over one tag type per spec frame, :class:`FrameTags`), its compositions the
+typed ones, so a composition with mismatched frames does not compile; the structs, the ops and the
+records keep the plain coordinates (``ops::Pose``, ``ops::Vec3``). This module emits text only; it
+imports no native code.
 """
 from __future__ import annotations
 
@@ -173,14 +177,225 @@ def string_literal(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
+# ---- frames as C++ types (easpec/frames.hpp) ----
+_FRAMED = (ty.Transform, ty.Position, ty.FreeVector)
+_TYPED_PRIMITIVES = {"rt.compose": "compose", "rt.inverse": "inverse", "rt.transform_point": "transform_point",
+                     "rt.rotate": "rotate"}
+
+
+def concrete(t: ty.Ty | None) -> ty.Ty | None:
+    """``t`` if it is a pose, position or free vector (or an optional one) of known frames (what a
+    step carries as a typed value), else None."""
+    inner = ty.strip_optional(t)[0] if t is not None else None
+    if isinstance(inner, _FRAMED) and all(isinstance(f, str) for f in ty.frames_of(inner)):
+        return t
+    return None
+
+
+def typable(t: ty.Ty | None) -> ty.Ty | None:
+    """``t`` if it is a pose, position or free vector (or an optional one): a frame variable the
+    checker bound where the value goes (an operation's ``-> T[?c <- ?r]``) is ``frames::Free``."""
+    inner = ty.strip_optional(t)[0] if t is not None else None
+    return t if isinstance(inner, _FRAMED) else None
+
+
+def lift(t: ty.Ty) -> ty.Ty:
+    """The type of a lifted value: optional (once)."""
+    return t if isinstance(t, ty.OptionalT) else ty.OptionalT(t)
+
+
+def _numeric(t: ty.Ty) -> bool:
+    return t in (ty.REAL, ty.INT) or isinstance(t, ty.Coordinate)
+
+
+def framed_result(f: str, args: list[ty.Ty], u: ty.Unifier) -> ty.Ty:
+    """The checker's type of a primitive on framed values (check_expressions._point_algebra):
+    ``T[A <- B] T[B <- C] = T[A <- C]``, ... (Unknown: not framed)."""
+    a = ty.strip_optional(args[0])[0] if args else ty.Unknown()
+    b = ty.strip_optional(args[1])[0] if len(args) > 1 else ty.Unknown()
+    if f == "rt.compose" and isinstance(a, ty.Transform) and isinstance(b, ty.Transform):
+        return ty.Transform(a.reference, b.frame)
+    if f == "rt.inverse" and isinstance(a, ty.Transform):
+        return ty.Transform(a.frame, a.reference)
+    if f == "rt.transform_point" and isinstance(a, ty.Transform) and isinstance(b, ty.Position):
+        return ty.Position(a.reference, b.frame)
+    if f == "rt.rotate" and isinstance(a, ty.Transform) and isinstance(b, ty.FreeVector):
+        return ty.FreeVector(a.reference)
+    return _arithmetic_result(f, a, b, u) if f in _ARITHMETIC else ty.Unknown()
+
+
+def _arithmetic_result(f: str, a: ty.Ty, b: ty.Ty, u: ty.Unifier) -> ty.Ty:
+    """V + V, V - V, P - P = V; P + V = P (a fresh frame); V k, k V, V / k = V; numbers."""
+    if f in ("rt.add", "rt.sub") and isinstance(a, ty.FreeVector) and isinstance(b, ty.FreeVector) or \
+            f == "rt.sub" and isinstance(a, ty.Position) and isinstance(b, ty.Position):
+        return ty.FreeVector(a.reference)
+    if f in ("rt.add", "rt.sub") and {type(a), type(b)} == {ty.Position, ty.FreeVector}:
+        p = a if isinstance(a, ty.Position) else b
+        assert isinstance(p, ty.Position)
+        return ty.Position(p.reference, u.fresh("?moved"))  # a displaced point: a fresh frame
+    if f in ("rt.mul", "rt.div") and isinstance(a, ty.FreeVector) and _numeric(b):
+        return a
+    if f == "rt.mul" and _numeric(a) and isinstance(b, ty.FreeVector):
+        return b
+    if _numeric(a) and _numeric(b):  # (the frame of a coordinate is not carried)
+        return ty.INT if a == b == ty.INT else ty.REAL
+    return ty.Unknown()
+
+
+def _literal_type(text: str) -> ty.Ty:
+    if text == "None":
+        return ty.NONE
+    if text in ("True", "False"):
+        return ty.BOOL
+    try:
+        int(text)
+        return ty.INT
+    except ValueError:
+        return ty.REAL
+
+
+class FrameTags:
+    """The frame tag types of one translation unit (``struct F_E_p``), one per spec frame its
+    typed values name, each with the frame it is at the next instant (``using next``: E_c -> E_p,
+    the memory's i -> i+1 rule); a frame of another agent (``a_2.0``) has its own."""
+
+    def __init__(self) -> None:
+        self.names: dict[str, str] = {}
+
+    def tag(self, frame: str) -> str:
+        name = self.names.get(frame)
+        if name is None:
+            base = "F_" + "".join(c if c.isascii() and (c.isalnum() or c == "_") else
+                                  {"'": "prime", ".": "__"}.get(c, f"_x{ord(c):x}_") for c in frame)
+            name, n = base, 1
+            while name in self.names.values():
+                n += 1
+                name = f"{base}_{n}"
+            self.names[frame] = name
+            nxt = next_frame(frame)
+            if nxt != frame:
+                self.tag(nxt)
+        return name
+
+    def typed(self, t: ty.Ty) -> str:
+        """The typed C++ type of a pose, position or free vector (a frame variable: frames::Free)."""
+        def tag(f: ty.Frame) -> str:
+            return self.tag(f) if isinstance(f, str) else "frames::Free"
+
+        if isinstance(t, ty.Transform):
+            return f"frames::T<{tag(t.reference)}, {tag(t.frame)}>"
+        if isinstance(t, ty.Position):
+            return f"frames::P<{tag(t.reference)}, {tag(t.frame)}>"
+        assert isinstance(t, ty.FreeVector)
+        return f"frames::V<{tag(t.reference)}>"
+
+    def text(self) -> list[str]:
+        if not self.names:
+            return []
+        lines = ["/// The spec's frames, as types (easpec/frames.hpp): next is the frame at i+1 (memory).",
+                 *(f"struct {n};" for n in self.names.values())]
+        for frame, name in self.names.items():
+            nxt = next_frame(frame)
+            using = f" using next = {self.names[nxt]};" if nxt != frame else ""
+            lines.append(f"struct {name} {{{using} }};  // {frame}")
+        return [*lines, ""]
+
+
+def next_frame(frame: str) -> str:
+    """The frame at i+1 of ``frame`` at i (spec_types.shift_current_to_previous)."""
+    shifted = ty.shift_current_to_previous(ty.FreeVector(frame))
+    assert isinstance(shifted, ty.FreeVector)
+    return str(shifted.reference)
+
+
+class _SpecTypes:
+    """The checker's types of a step's IR, derived again from what the model holds (the declared
+    types of the buffers, memory and constants, the operations' signatures unified with their
+    arguments, the frame rules of the primitives): what the typed values are wrapped as."""
+
+    def __init__(self, w: "_StepWriter") -> None:
+        self.w = w
+        self.u = ty.Unifier()
+        self.memo: dict[model.IR, ty.Ty] = {}
+
+    def of(self, ir: model.IR) -> ty.Ty:
+        t = self.memo.get(ir)
+        if t is None:
+            t = self.memo[ir] = self._of(ir)
+        return t
+
+    def _of(self, ir: model.IR) -> ty.Ty:
+        if isinstance(ir, model.Ref):
+            return self._ref(ir)
+        if isinstance(ir, model.Coalesce):
+            default = self.of(ir.default)
+            return default if concrete(default) or isinstance(ir.value, model.Lit) else \
+                ty.strip_optional(self.of(ir.value))[0]
+        if isinstance(ir, model.Field):
+            obj = ty.strip_optional(self.of(ir.obj))[0]
+            t = (obj.field(ir.name) if isinstance(obj, ty.RecordT) else None) or ty.Unknown()
+            return lift(t) if ir.lifted else t
+        if isinstance(ir, model.Op):
+            return self._op(ir)
+        if isinstance(ir, model.Lit):
+            return _literal_type(ir.python)
+        return ty.REAL if isinstance(ir, model.PeriodSeconds) else ty.Unknown()
+
+    def _ref(self, ir: model.Ref) -> ty.Ty:
+        w = self.w
+        if ir.space == "input" and ir.slot in w.inputs:
+            return w.inputs[ir.slot].type
+        if ir.space == "memory" and ir.slot in w.memory:
+            return w.memory[ir.slot].type
+        if ir.space == "local" and ir.slot in w.temps:
+            return concrete(w.temp_types.get(ir.slot)) or self.of(w.temps[ir.slot])
+        if ir.space == "constant" and ir.slot in w.constants:
+            return w.constants[ir.slot].type
+        return ty.Unknown()
+
+    def _op(self, ir: model.Op) -> ty.Ty:
+        args = [ty.strip_optional(self.of(a))[0] if i in ir.lifted else self.of(a) for i, a in enumerate(ir.args)]
+        f = ir.function
+        if f == "ctx.at" and args:
+            t: ty.Ty = lift(ty.strip_optional(args[0])[0])
+        elif f in _PRIMITIVES or f in _ARITHMETIC:
+            t = framed_result(f, args, self.u)
+        elif f == "rt.neg" and args:
+            t = args[0]
+        elif f.startswith("ctx.") and f != "ctx.new":
+            t = ty.REAL
+        elif f.startswith(("rt.", "ctx.")):
+            t = ty.Unknown()
+        else:
+            t = self.result(f, args)
+        return lift(t) if ir.lifted else t
+
+    def result(self, slot: str, args: list[ty.Ty]) -> ty.Ty:
+        """An operation's result type, its signature's frame variables bound by its arguments."""
+        op = self.w.operations.get(slot)
+        if op is None:
+            return ty.Unknown()
+        scope: dict[str, ty.FrameVar] = {}
+        params = [ty.instantiate(t, self.u, scope) for _, t in op.params]
+        for a, p in zip(args, params):
+            self.u.unify(a, p)
+        return self.u.apply(ty.instantiate(op.result, self.u, scope))
+
+
 
 class _StepWriter:
     """One step as the body of a C++ function: its reads, its named values, its writes."""
 
     def __init__(self, el: model.ElementDef, step: Step, operations: dict[str, model.Operation],
                  sites: list[tuple[str, ...]], records: Records | None = None,
-                 constants: dict[str, model.ConstantDef] | None = None) -> None:
+                 constants: dict[str, model.ConstantDef] | None = None, frames: FrameTags | None = None) -> None:
         self.el, self.step, self.operations, self.sites = el, step, operations, sites
+        self.frames = frames if frames is not None else FrameTags()
+        self.types = _SpecTypes(self)
+        self.carried: dict[model.IR, ty.Ty | None] = {}  # the framed type a typed C++ expression has
+        self.typed_reads: dict[str, str] = {}  # a read (x_slot, m_slot) -> its typed C++ type
+        self.temp_types = _temp_types(el, step)  # a named value's declared type (its statement's)
+        self.temp_carried: dict[str, ty.Ty | None] = {}
         self.records = records if records is not None else Records()
         self.constants = constants or {}
         self.inputs = {b.slot: b for b in el.inputs}
@@ -198,6 +413,20 @@ class _StepWriter:
 
     def type_of(self, t: ty.Ty) -> str:
         return cpp_type(t, self.records)
+
+    # ---- typed values ----
+    def carries(self, ir: model.IR) -> ty.Ty | None:
+        """The framed type of ``ir``'s C++ expression if it is a typed value, else None (plain)."""
+        return self.carried.get(ir)
+
+    def _typed(self, ir: model.IR, text: str, t: ty.Ty) -> str:
+        """``text`` (plain coordinates) as the typed value of type ``t`` if its frames are known."""
+        c = self.carried[ir] = typable(t)
+        return text if c is None else f"frames::typed<{self.frames.typed(ty.strip_optional(c)[0])}>({text})"
+
+    def plain(self, ir: model.IR, text: str) -> str:
+        """``ir``'s expression ``text`` as plain coordinates (what ops and structs take)."""
+        return f"frames::raw({text})" if self.carries(ir) is not None else text
 
     # ---- expressions ----
     def expr(self, ir: model.IR) -> str:
@@ -225,6 +454,7 @@ class _StepWriter:
         if ir.space == "input":
             buffer = self.inputs[ir.slot]
             self.read_inputs[ir.slot] = self.type_of(buffer.type)
+            self._typed_read(ir, f"x_{ir.slot}", buffer.type)
             return f"x_{ir.slot}"
         if ir.space == "memory":
             field = self.memory[ir.slot]
@@ -232,8 +462,11 @@ class _StepWriter:
                 self.read_memory[ir.slot] = "model"
             else:
                 self.read_memory[ir.slot] = self.type_of(field.type)
+                self._typed_read(ir, f"m_{ir.slot}", field.type)
             return f"m_{ir.slot}"
         if ir.space == "local":
+            if ir.slot in self.temps:
+                self.carried[ir] = self.temp_carried.get(ir.slot, self.carries(self.temps[ir.slot]))
             return f"l_{ir.slot}"
         if ir.space == "constant":
             k = self.constants.get(ir.slot)
@@ -243,23 +476,40 @@ class _StepWriter:
             return f"k_{ir.slot}"
         raise Unsupported(f"references to {ir.space} values")
 
+    def _typed_read(self, ir: model.Ref, name: str, t: ty.Ty) -> None:
+        c = self.carried[ir] = concrete(t)
+        if c is not None:
+            self.typed_reads[name] = self.frames.typed(ty.strip_optional(c)[0])
+
     def _coalesce(self, ir: model.Coalesce) -> str:
         default = self.expr(ir.default)
         if ir.counted:
             self.sites.append(tuple(site_text(s) for s in (ir.span, *ir.also)))
-        counted = f"(fell_back({len(self.sites) - 1}), {default})" if ir.counted else default
+        site = len(self.sites) - 1
         if isinstance(ir.value, model.Lit):  # known now: `none ?? b` is b, `1 ?? b` is 1
-            return counted if ir.value.python == "None" else self._literal(ir.value)
+            if ir.value.python != "None":
+                return self._literal(ir.value)
+            self.carried[ir] = self.carries(ir.default)
+            return f"(fell_back({site}), {default})" if ir.counted else default
         value = self.expr(ir.value)
+        d, v = self.carries(ir.default), self.carries(ir.value)
+        if (d and ty.strip_optional(d)[0]) != (v and ty.strip_optional(v)[0]):  # not both typed alike: both plain
+            default, value = self.plain(ir.default, default), self.plain(ir.value, value)
+        else:
+            self.carried[ir] = d
+        counted = f"(fell_back({site}), {default})" if ir.counted else default
         return f"({value}.has_value() ? *{value} : {counted})"
 
     def _field(self, ir: model.Field) -> str:
         obj = self.expr(ir.obj)
         if not ir.name.isidentifier() or ir.name in CPP_WORDS:
             raise Unsupported(f"the record field {ir.name}")
+        t = self.types.of(ir)
         if ir.lifted:
-            return f"when({obj}.has_value(), [&] {{ return {obj}->{ir.name}; }})"
-        return f"{obj}.{ir.name}"
+            inner = self._typed(ir, f"{obj}->{ir.name}", ty.strip_optional(t)[0])
+            self.carried[ir] = typable(t)
+            return f"when({obj}.has_value(), [&] {{ return {inner}; }})"
+        return self._typed(ir, f"{obj}.{ir.name}", t)
 
     def _time(self, ir: model.Op) -> str:
         f = ir.function
@@ -280,7 +530,7 @@ class _StepWriter:
             return f"gen::origin(t.{slot})"
         if f == "ctx.at" and len(ir.args) == 2 and not ir.lifted:
             self.times[slot] = True
-            return f"gen::at(t.{slot}, {self.expr(ir.args[1])})"
+            return self._typed(ir, f"gen::at(t.{slot}, {self.expr(ir.args[1])})", self.types.of(ir))
         raise Unsupported(f"the primitive {f[4:]}")
 
     def _op(self, ir: model.Op) -> str:
@@ -292,23 +542,54 @@ class _StepWriter:
         if f == "rt.not":
             return f"!({self.expr(ir.args[0])})"
         if f == "rt.neg":
-            return f"(-{self.expr(ir.args[0])})"
+            value = self.expr(ir.args[0])
+            c = self.carried[ir] = self.carries(ir.args[0])
+            if c is None:
+                return f"(-{value})"
+            return f"frames::typed<{self.frames.typed(ty.strip_optional(c)[0])}>(-frames::raw({value}))"
         lifted = set(ir.lifted)
         args = [f"*{self.expr(a)}" if i in lifted else self.expr(a) for i, a in enumerate(ir.args)]
+        carried = self._carried_args(ir)
+        plain = [f"frames::raw({a})" if c is not None else a for a, c in zip(args, carried)]
+        inner = ty.strip_optional(self.types.of(ir))[0] if lifted else self.types.of(ir)
+        result: ty.Ty | None = None
         if f in _COMPARISONS:
-            text = f"({args[0]} {_COMPARISONS[f]} {args[1]})"
-        elif f in _ARITHMETIC:
-            text = f"{_ARITHMETIC[f]}({args[0]}, {args[1]})"
-        elif f in _PRIMITIVES:
-            text = f"{_PRIMITIVES[f]}({', '.join(args)})"
+            text = f"({plain[0]} {_COMPARISONS[f]} {plain[1]})"
+        elif f in _TYPED_PRIMITIVES and all(c is not None for c in carried):  # checked by the C++ compiler
+            text, result = f"frames::{_TYPED_PRIMITIVES[f]}({', '.join(args)})", typable(
+                framed_result(f, [c for c in carried if c is not None], self.types.u))
+        elif f in _ARITHMETIC and self._typed_arithmetic(ir, carried, inner):
+            text, result = f"frames::{_ARITHMETIC[f]}({', '.join(args)})", inner
+        elif f in _ARITHMETIC or f in _PRIMITIVES:
+            text = f"{_ARITHMETIC.get(f) or _PRIMITIVES[f]}({', '.join(plain)})"
+            text, result = self._typed(ir, text, inner), typable(inner)
         elif f.startswith("rt."):
             raise Unsupported(f"the primitive {f[f.index('.') + 1:]}")
         else:
-            text = self._operation(f, args)
+            text = self._typed(ir, self._operation(f, plain), inner)
+            result = typable(inner)
+        self.carried[ir] = result if not lifted or result is None else lift(result)
         if not lifted:
             return text
         ready = " && ".join(f"{self.expr(ir.args[i])}.has_value()" for i in sorted(lifted))
         return f"when({ready}, [&] {{ return {text}; }})"
+
+    def _carried_args(self, ir: model.Op) -> list[ty.Ty | None]:
+        """The framed types of an op's arguments as it takes them (a lifted one: its value)."""
+        carried = [self.carries(a) for a in ir.args]
+        return [ty.strip_optional(c)[0] if c is not None and i in ir.lifted else c for i, c in enumerate(carried)]
+
+    def _typed_arithmetic(self, ir: model.Op, carried: list[ty.Ty | None], result: ty.Ty) -> bool:
+        """Whether ``ir`` is V + V, V - V, P - P, V k, k V or V / k on typed values (frames.hpp's)."""
+        if not isinstance(typable(result), ty.FreeVector):
+            return False
+        lifted = set(ir.lifted)
+        for i, a in enumerate(ir.args):
+            t = self.types.of(a)
+            t = ty.strip_optional(t)[0] if i in lifted else t
+            if not (_numeric(t) or carried[i] is not None):
+                return False
+        return True
 
     def _operation(self, slot: str, args: list[str]) -> str:
         op = self.operations.get(slot)
@@ -339,7 +620,7 @@ class _StepWriter:
         lines = []
         for temp in self.step.temps:
             what = f"  {temp.symbol}" if temp.symbol else ""
-            lines.append(f"  const auto l_{temp.slot} = {self.expr(temp.value)};  // {site_text(temp.span)}{what}")
+            lines.append(f"  const auto l_{temp.slot} = {self._temp(temp.slot, temp.value)};  // {site_text(temp.span)}{what}")
         outputs = {b.slot: b for b in self.el.outputs}
         for w in self.step.writes:
             if w.kind == "output":
@@ -348,7 +629,7 @@ class _StepWriter:
             else:
                 target, t = "n", self.memory[w.slot].type
                 self.writes_memory.append(w.slot)
-            value = self.expr(w.value)
+            value = self._written(w.value, t, w.kind == "memory")
             lines.append(f"  {target}.{w.slot} = gen::as<{self.field_type(t)}>({value});  "
                          f"// {site_text(w.span)}  {w.symbol}")
             through = self._passthrough(w.value) if w.kind == "memory" else None
@@ -357,6 +638,28 @@ class _StepWriter:
                 self.raw_memory.add(slot)
                 lines.append(f"  if (!{tested}.has_value()) fell_back.keep({string_literal(slot)});  // {slot} as it was")
         return lines
+
+    def _temp(self, slot: str, ir: model.IR) -> str:
+        """A named value: typed as its statement declares it when its expression is plain (an
+        operation's result whose frames its arguments do not bind, a moved point)."""
+        value = self.expr(ir)
+        declared, carried = concrete(self.temp_types.get(slot)), self.carries(ir)
+        if declared is None or concrete(carried) is not None:
+            return value
+        self.temp_carried[slot] = declared
+        want = self.frames.typed(ty.strip_optional(declared)[0])
+        return f"frames::typed<{want}>({value if carried is None else f'frames::out<{want}>({value})'})"
+
+    def _written(self, ir: model.IR, declared: ty.Ty, memory: bool) -> str:
+        """The value of a write as plain coordinates, a typed one checked by the C++ compiler against
+        the buffer's (frames::out) or memory field's (frames::stored: at i, or shifted to i+1) frames."""
+        value = self.expr(ir)
+        if self.carries(ir) is None:
+            return value
+        want = concrete(declared)
+        if want is None:
+            return f"frames::raw({value})"
+        return f"frames::{'stored' if memory else 'out'}<{self.frames.typed(ty.strip_optional(want)[0])}>({value})"
 
     def field_type(self, t: ty.Ty) -> str:
         """The C++ type of a buffer or memory field of type ``t`` (the kinematic model: shared)."""
@@ -371,12 +674,32 @@ class _StepWriter:
             lines.append("  const double now = gen::seconds(t.now_us);")
         for slot in self.read_inputs:
             b = self.inputs[slot]
-            lines.append(f"  const auto& x_{slot} = x.{slot};  // {site_text(b.span)}  {b.symbol.text()}")
+            lines.append(f"  {self._read(f'x_{slot}', f'x.{slot}')}  // {site_text(b.span)}  {b.symbol.text()}")
         for slot, t in self.read_memory.items():
             field = self.memory[slot]
-            read = f"auto& m_{slot} = *m.{slot};" if t == "model" else f"const auto& m_{slot} = m.{slot};"
+            read = f"auto& m_{slot} = *m.{slot};" if t == "model" else self._read(f"m_{slot}", f"m.{slot}")
             lines.append(f"  {read}  // {site_text(field.span)}  {field.name}")
         return lines
+
+
+    def _read(self, name: str, member: str) -> str:
+        typed = self.typed_reads.get(name)
+        if typed is None:
+            return f"const auto& {name} = {member};"
+        return f"const auto {name} = frames::typed<{typed}>({member});"
+
+
+def _temp_types(el: model.ElementDef, step: Step) -> dict[str, ty.Ty]:
+    """The declared type of each named value of ``step`` (fuse names a value by its local's slot,
+    ``slot_2`` ... when two functions name different values alike): the type all the local
+    statements of that name and slot agree on."""
+    found: dict[str, set[ty.Ty]] = {}
+    statements = [st for fn in el.functions if fn.slot in step.functions for st in fn.statements if st.kind == "local"]
+    for temp in step.temps:
+        for st in statements:
+            if st.symbol == temp.symbol and (temp.slot == st.slot or temp.slot.startswith(st.slot + "_")):
+                found.setdefault(temp.slot, set()).add(st.type)
+    return {slot: next(iter(types)) for slot, types in found.items() if len(types) == 1}
 
 
 def _steps(el: model.ElementDef) -> tuple[Step, ...]:
@@ -421,6 +744,7 @@ class Unit:
     sites: tuple[tuple[str, ...], ...]
     coverage: tuple[Coverage, ...]
     field_types: dict[tuple[str, str], str]  # (definition, slot) -> C++ type, of its buffers and memory
+    frames: tuple[str, ...] = ()  # the frame tag types of its typed values (FrameTags.text)
 
 
 def _definition_struct(el: model.ElementDef, records: Records, members: list[list[str]],
@@ -470,6 +794,7 @@ def build_unit(spec: model.CheckedSpec, agent: model.AgentDef) -> Unit:
     operations = {op.slot: op for op in spec.operations}
     constants = {k.slot: k for k in spec.constants}
     records = Records()
+    frames = FrameTags()
     sites: list[tuple[str, ...]] = []
     definitions: list[tuple[str, tuple[str, ...]]] = []
     codes: list[StepCode] = []
@@ -484,7 +809,7 @@ def build_unit(spec: model.CheckedSpec, agent: model.AgentDef) -> Unit:
                 missing.append((step.name, "a virtual receptor: its work is OpenCV's on images (stays in Python)"))
                 continue
             mark, structs = len(sites), (dict(records.structs), len(records.text), len(records.adapter))
-            w = _StepWriter(el, step, operations, sites, records, constants)
+            w = _StepWriter(el, step, operations, sites, records, constants, frames)
             try:
                 body = w.body()
                 reads = w.reads()
@@ -514,7 +839,7 @@ def build_unit(spec: model.CheckedSpec, agent: model.AgentDef) -> Unit:
                 coverage[-1] = Coverage(el.definition, (), tuple((s, str(exc)) for s in covered) + tuple(missing))
     namespace = agent.slot
     return Unit(namespace, tuple(records.text), tuple(x.replace("UNIT::", f"{namespace}::") for x in records.adapter),
-                tuple(definitions), tuple(codes), tuple(sites), tuple(coverage), field_types)
+                tuple(definitions), tuple(codes), tuple(sites), tuple(coverage), field_types, tuple(frames.text()))
 
 
 def steps_text(unit: Unit) -> list[str]:
@@ -523,7 +848,8 @@ def steps_text(unit: Unit) -> list[str]:
     sites = ", ".join("{" + ", ".join(map(string_literal, group)) + "}" for group in unit.sites)
     return [f"namespace {unit.namespace} {{", "",
             "namespace ops = easpec::ops;", "namespace gen = easpec::gen;",
-            "using gen::add, gen::sub, gen::mul, gen::div, gen::when;", "",
+            "using gen::add, gen::sub, gen::mul, gen::div, gen::when;", "namespace frames = easpec::frames;", "",
+            *unit.frames,
             "/// The spec lines of each ?? site a step counts (gen::Fallbacks::hit indexes it).",
             f"inline const std::vector<std::vector<const char*>> SITES = {{{sites}}};", "",
             *unit.records, *(line for _, text in unit.definitions for line in text),

@@ -295,7 +295,7 @@ def _built(tc: Toolchain, root: Path, target: Path, key: str, source: Path, what
 
 #: what a generated step module's object depends on besides its own text
 GENERATED_SOURCES = ("include/easpec/ops.hpp", "include/easpec/model_io.hpp", "include/easpec/step.hpp",
-                     "include/easpec/generated.hpp")
+                     "include/easpec/frames.hpp", "include/easpec/generated.hpp")
 
 
 def build_generated(source: Path, module: str, root: Path | None = None) -> Path:
@@ -316,7 +316,7 @@ def build_generated(source: Path, module: str, root: Path | None = None) -> Path
 # ---------------------------------------------------------------------- a C++ program hosting an agent
 #: what a program including a generated host (AGENT_agent.hpp) depends on besides its own text
 HOST_SOURCES = ("include/easpec/ops.hpp", "include/easpec/model_io.hpp", "include/easpec/step.hpp",
-                "include/easpec/host.hpp")
+                "include/easpec/frames.hpp", "include/easpec/host.hpp")
 #: a program is no shared object: no -fPIC, no hidden symbols; the same arithmetic flags
 PROGRAM_FLAGS = tuple(f for f in FLAGS if f not in ("-fPIC", "-fvisibility=hidden"))
 

@@ -6,6 +6,7 @@ it does not cover it says; and spec-run --native gives the Python run's trace, b
 from __future__ import annotations
 
 import math
+import subprocess
 
 import a1_doubles
 import numpy as np
@@ -314,3 +315,70 @@ def test_a_run_recording_named_values_gets_them_from_the_python_steps(tmp_path, 
 def test_spec_run_target_cpp_is_native(tmp_path, in_root):
     """spec-run --target cpp, spec-compile's spelling; --native is the same."""
     _assert_same_run(_python_and_native_runs(tmp_path, "spec/a1.spec", "pb_eol_sac", "0.6", "--target=cpp"))
+
+
+# ---- frames as C++ types (native/include/easpec/frames.hpp) ----
+def _frames_snippet(tmp_path, body: str) -> subprocess.CompletedProcess:
+    """``body`` after frames.hpp and a stand-in of its coordinates (``frames::Ops``: plain doubles,
+    so that only the frames are compiled: no Eigen, no Pinocchio), g++ -fsyntax-only."""
+    from easpec.native import build
+
+    tc = build.toolchain()
+    source = tmp_path / "snippet.cpp"
+    source.write_text("\n".join([
+        '#include "easpec/frames.hpp"',
+        "struct easpec::frames::Ops {",
+        "  using Pose = double;", "  using Vec3 = double;",
+        "  static double compose(double a, double b) { return a * b; }",
+        "  static double inverse(double a) { return 1 / a; }",
+        "  static double transform_point(double a, double p) { return a * p; }",
+        "  static double rotate(double a, double v) { return a * v; }",
+        "};", "namespace frames = easpec::frames;", body, ""]))
+    cmd = [tc.cxx, "-std=c++17", "-fsyntax-only", *[f"-D{d}" for d in tc.defines], *tc.includes(), str(source)]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+
+
+def test_the_steps_compose_typed_values_with_the_spec_s_frames(tmp_path):
+    from easpec.compiler.cpp import build_unit, steps_text
+
+    unit = build_unit(*_a1_agent())
+    text = "\n".join(steps_text(unit))
+    assert "struct F_E_c { using next = F_E_p; };  // E_c" in text
+    assert "struct F_E_dprime { using next = F_E_p; };  // E_d'" in text
+    assert "const auto x_e_x_1_2 = frames::typed<frames::T<F_0, F_E_p>>(x.e_x_1_2);" in text
+    assert "return frames::compose(*l_t_1, l_v_s_0_E_T_d); });  // spec/a1.spec:" in text
+    # every composition, inversion, transformation and rotation of the steps is a typed one
+    for raw in ("ops::compose(", "ops::inverse(", "ops::transform_point(", "ops::rotate("):
+        assert raw not in text, raw
+    assert "frames::stored<frames::T<F_E_pp, F_E_p>>(" in text  # a memory write: E_d' at i is E_p at i+1
+
+
+def _a1_agent():
+    from easpec.compiler.driver import compile_paths
+
+    result = compile_paths([ROOT / "spec" / "a1.spec"], generate=False)
+    spec = result.checked[0]
+    return spec, next(a for a in spec.agents if a.slot == "a_1")
+
+
+def test_a_composition_with_mismatched_frames_does_not_compile_and_names_them(tmp_path):
+    import time
+
+    from easpec.compiler.cpp import build_unit
+
+    tags = "\n".join(build_unit(*_a1_agent()).frames)  # the generated unit's own frame tags
+    decls = tags + "\nvoid step(const frames::T<F_0, F_E_p>& x_e_x_1_2, const frames::T<F_0, F_E_d>& d) {\n"
+    good = decls + "  frames::T<F_E_p, F_E_d> e = frames::compose(frames::inverse(x_e_x_1_2), d); (void)e;\n" \
+        "  frames::T<F_E_pp, F_E_p> s = frames::typed<frames::T<F_E_pp, F_E_p>>(frames::stored<" \
+        "frames::T<F_E_pp, F_E_p>>(frames::T<F_E_p, F_E_dprime>{}));  (void)s;\n}"
+    started = time.monotonic()
+    ok = _frames_snippet(tmp_path, good)
+    assert ok.returncode == 0, ok.stderr
+    # the step's ^E T_{d,p} = (^0_E T_p)^-1 ^0_E T_d with the two operands exchanged
+    bad = _frames_snippet(tmp_path, decls + "  auto e = frames::compose(d, frames::inverse(x_e_x_1_2)); (void)e;\n}")
+    assert bad.returncode != 0
+    assert "the inner frames B and C differ" in bad.stderr
+    assert "B = F_E_d" in bad.stderr and "C = F_E_p" in bad.stderr, bad.stderr
+    stored = _frames_snippet(tmp_path, decls + "  (void)frames::stored<frames::T<F_E_pp, F_E_p>>(d);\n}")
+    assert stored.returncode != 0 and "the value stored has other frames than its memory field's" in stored.stderr
+    assert time.monotonic() - started < 10

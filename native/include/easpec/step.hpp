@@ -17,6 +17,7 @@
 #include <utility>
 #include <vector>
 
+#include "easpec/frames.hpp"
 #include "easpec/ops.hpp"
 
 namespace easpec {
@@ -210,4 +211,24 @@ auto value_at(const History& history, std::int64_t origin_us) -> std::decay_t<de
 }
 
 }  // namespace gen
+
+// ---- the typed values' coordinates and arithmetic (easpec/frames.hpp): the ops' own -----------
+namespace frames {
+struct Ops {
+  using Pose = ops::Pose;
+  using Vec3 = ops::Vec3;
+  static Pose compose(const Pose& a, const Pose& b) { return ops::compose(a, b); }
+  static Pose inverse(const Pose& a) { return ops::inverse(a); }
+  static Vec3 transform_point(const Pose& a, const Vec3& p) { return ops::transform_point(a, p); }
+  static Vec3 rotate(const Pose& a, const Vec3& u) { return ops::rotate(a, u); }
+  template <class X, class Y>
+  static Vec3 add(const X& a, const Y& b) { return gen::add(a, b); }
+  template <class X, class Y>
+  static Vec3 sub(const X& a, const Y& b) { return gen::sub(a, b); }
+  template <class X, class Y>
+  static Vec3 mul(const X& a, const Y& b) { return gen::mul(a, b); }
+  template <class X, class Y>
+  static Vec3 div(const X& a, const Y& b) { return gen::div(a, b); }
+};
+}  // namespace frames
 }  // namespace easpec
