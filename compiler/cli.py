@@ -134,7 +134,7 @@ def _write_cpp(out: Path, result, say: bool) -> None:
     """Each agent's C++ translation unit into ``out`` (``AGENT_native.cpp``), what it covers, and
     its C++ host (``AGENT_agent.hpp``: the steps and a class running them, no Python)."""
     from .cpp import generate_cpp
-    from .cpp_host import generate_host
+    from .cpp_host import checks_said, generate_host
 
     units: dict[str, str] = {}
     for spec in result.checked:
@@ -145,6 +145,7 @@ def _write_cpp(out: Path, result, say: bool) -> None:
             if say:
                 print(f"spec-compile: {agent.slot} host ({agent.slot}_agent.hpp) runs: {', '.join(host.modes) or 'nothing'}"
                       + "".join(f"; not {n}: {why}" for n, why in host.refused.items()), file=sys.stderr)
+                print(f"spec-compile: {agent.slot} host {checks_said(host)}", file=sys.stderr)
                 for c in coverage:
                     missing = "".join(f"; not {s}: {why}" for s, why in c.missing)
                     print(f"spec-compile: {agent.slot} {c.definition}: "

@@ -46,7 +46,8 @@ NATIVE_OPERATIONS = frozenset({
     "kinematics:motors_to_joints", "kinematics:joints_to_motors", "kinematics:forward_kinematics",
     "kinematics:inverse_kinematics", "motion:admissible_joints", "motion:realisable_increment",
     "motion:limit_to_workspace", "motion:tracking_increment", "motion:lead", "conditions:held_for",
-    "conditions:finite", "conditions:within_joint_limits", "conditions:translation_norm", "conditions:rotation_norm",
+    "conditions:finite", "conditions:finite_transform", "conditions:in_front", "conditions:length",
+    "conditions:within_joint_limits", "conditions:translation_norm", "conditions:rotation_norm",
     "geometry:aligned", "geometry:waypoint", "geometry:next_waypoint", "geometry:moving_point",
     "estimation:tracked_position", "estimation:tracked_velocity", "estimation:tracked_acceleration",
     "estimation:plane_scale", "estimation:averaged", "estimation:rescaled",
@@ -313,7 +314,7 @@ class _SpecTypes:
     types of the buffers, memory and constants, the operations' signatures unified with their
     arguments, the frame rules of the primitives): what the typed values are wrapped as."""
 
-    def __init__(self, w: "_StepWriter") -> None:
+    def __init__(self, w: "StepWriter") -> None:
         self.w = w
         self.u = ty.Unifier()
         self.memo: dict[model.IR, ty.Ty] = {}
@@ -383,7 +384,7 @@ class _SpecTypes:
 
 
 
-class _StepWriter:
+class StepWriter:
     """One step as the body of a C++ function: its reads, its named values, its writes."""
 
     def __init__(self, el: model.ElementDef, step: Step, operations: dict[str, model.Operation],
@@ -751,7 +752,7 @@ def _definition_struct(el: model.ElementDef, records: Records, members: list[lis
                        field_types: dict[tuple[str, str], str]) -> list[str]:
     """The struct of an element definition: its Inputs, Outputs, Memory and Times (fields named
     by slot, typed by cpp_type, each with its spec line and symbol), then its steps (members)."""
-    w = _StepWriter(el, Step("", (), (), ()), {}, [], records)  # (for the types)
+    w = StepWriter(el, Step("", (), (), ()), {}, [], records)  # (for the types)
     lines = [f"/// {el.symbol.text()} ({el.kind.value}, {site_text(el.span)}): its buffers, memory and steps",
              f"struct {el.definition} {{"]
 
@@ -809,7 +810,7 @@ def build_unit(spec: model.CheckedSpec, agent: model.AgentDef) -> Unit:
                 missing.append((step.name, "a virtual receptor: its work is OpenCV's on images (stays in Python)"))
                 continue
             mark, structs = len(sites), (dict(records.structs), len(records.text), len(records.adapter))
-            w = _StepWriter(el, step, operations, sites, records, constants, frames)
+            w = StepWriter(el, step, operations, sites, records, constants, frames)
             try:
                 body = w.body()
                 reads = w.reads()

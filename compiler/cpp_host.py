@@ -7,7 +7,9 @@ plan (``plan.py``: the elements' clocks, the links, what runs under each behavio
 buffers (``easpec/host.hpp``: an input's value with its times and history, an output's with its
 time and origin) and memory (the spec's initial values), the instant written out at compile time
 (compute every element due from the snapshot at i, commit for i+1, then transport), the age limits,
-the ``??`` fallbacks counted by spec line. The devices are the program's: an abstract ``Devices``
+the ``??`` fallbacks counted by spec line, and the spec's invariants of the steps it runs, checked
+after each step and counted as the Python monitor counts them (``cpp_invariants.py``: ``agent.invariants``;
+those it cannot evaluate in C++ it names, with why). The devices are the program's: an abstract ``Devices``
 with a ``read_NAME``/``write_NAME`` per real effector and receptor, by its device name; the
 kinematic models that ``load_kinematic_model`` loads are given to the constructor.
 
@@ -37,6 +39,7 @@ from .cpp import (
     value_type,
 )
 from .cpp import steps_text as _steps_text
+from .cpp_invariants import InvariantCode, invariant_code, sites_text
 from .plan import plan_of_agent
 
 #: operations of initial values only, with a C++ twin in easpec/host.hpp
@@ -60,6 +63,25 @@ class Host:
     types: dict[tuple[str, str], str] = field(default_factory=dict)
     control: str | None = None
     step_plans: dict[tuple[str, str], StepPlan] = field(default_factory=dict)  # (slot, method) -> its step
+    invariants: list["HostInvariant"] = field(default_factory=list)  # those it checks, in C++
+    unchecked: dict[str, str] = field(default_factory=dict)  # element.invariant -> why it is not checked
+    invariant_sites: list[tuple[str, ...]] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class HostInvariant:
+    """An invariant the host checks: its element, definition, C++ function, and the behaviours (by
+    their index in the host's) under which it is required."""
+
+    element: model.ElementDef
+    invariant: model.InvariantDef
+    code: InvariantCode
+    modes: tuple[int, ...]
+
+    @property
+    def key(self) -> str:
+        """``element.invariant``, as the Python monitor names it."""
+        return f"{self.element.symbol.text()}.{self.invariant.name}"
 
 
 def _device_types(el: model.ElementDef) -> dict[tuple[str, str], str]:
@@ -136,7 +158,33 @@ def plan_host(spec: model.CheckedSpec, agent: model.AgentDef, unit: Unit | None 
         _cover(host, mode.name, mode.runs)
     running = {slot for steps in host.modes.values() for slot in steps}
     host.held = [e for e in agent.elements if e.slot in running]
+    for el in host.held:
+        for inv in () if el.kind.is_device else el.invariants:
+            _plan_invariant(host, el, inv)
     return host
+
+
+def _plan_invariant(host: Host, el: model.ElementDef, inv: model.InvariantDef) -> None:
+    """Whether the host checks ``inv`` of ``el`` (under the covered behaviours that require it), or why not."""
+    modes = tuple(i for i, (name, steps) in enumerate(host.modes.items())
+                  if el.slot in steps and (not inv.behaviour or inv.behaviour == name))
+    if not modes:
+        return
+    key = f"{el.symbol.text()}.{inv.name}"
+    try:
+        code = invariant_code(host.spec, el, inv, host.invariant_sites)
+    except Unsupported as exc:
+        host.unchecked[key] = str(exc)
+        return
+    codes = {c.method: c for c in host.unit.steps if c.definition == el.definition}
+    names = list(host.modes)
+    for i in modes:
+        method = host.modes[names[i]][el.slot]
+        unwritten = [s for s in code.outputs if s not in codes[method].outputs]
+        if unwritten:
+            host.unchecked[key] = f"it reads {', '.join(unwritten)}, which the step {method} does not write"
+            return
+    host.invariants.append(HostInvariant(el, inv, code, modes))
 
 
 # ---- initial values ---------------------------------------------------------------------------
@@ -284,11 +332,28 @@ def _compute_virtual(host: Host, el: model.ElementDef) -> list[str]:
         lines.append(f"    x.{b.slot} = gen::as<{host.types[(slot, b.slot)]}>"
                      f"(host::snapshot(e.{b.slot}, now, {age}, stale_reads));")
     lines += [f"    {e}::Times t;", f"    t.period = gen::seconds({el.period_us});", "    t.now_us = now;"]
-    lines += [f"    t.{s} = e.{s}.time();" for s in sorted({s for m in methods for s, _ in codes[m].times})]
+    checked = [v for v in host.invariants if v.element.slot == slot]
+    times = {s for m in methods for s, _ in codes[m].times} | {s for v in checked for s in v.code.times}
+    lines += [f"    t.{s} = e.{s}.time();" for s in sorted(times)]
     lines += ["    gen::Fallbacks fell_back;", "    e.n = e.memory;", "    switch (e.method) {"]
     lines += [f"      case {i}: e.y = {e}::{m}(x, e.memory, e.n, t, fell_back); break;" for i, m in enumerate(methods)]
-    return lines + ["      default: return false;", "    }", f"    host::count(fallbacks, fell_back, ::{ns}::SITES);",
-                    "    return true;", "  }"]
+    lines += ["      default: return false;", "    }", f"    host::count(fallbacks, fell_back, ::{ns}::SITES);"]
+    return lines + [f"    check_{slot}(x, t, now);"] * bool(checked) + ["    return true;", "  }"]
+
+
+def _check(host: Host, el: model.ElementDef) -> list[str]:
+    """The invariants of an element's step at ``now`` that the behaviour run requires, on the snapshot
+    at i (x, its memory) and the step's results (y, n); their ?? counted apart from the run's."""
+    checked = [(k, v) for k, v in enumerate(host.invariants) if v.element.slot == el.slot]
+    if not checked:
+        return []
+    e, ns = f"::{host.unit.namespace}::{el.definition}", host.unit.namespace
+    lines = [f"  void check_{el.slot}(const {e}::Inputs& x, const {e}::Times& t, std::int64_t now) {{",
+             f"    auto& e = {el.slot};", "    gen::Fallbacks fell_back;"]
+    for k, v in checked:
+        lines.append(f"    host::tally(invariants, invariant_rows_[{k}], [&] {{ return ::{ns}::{v.code.function}"
+                     f"(x, e.memory, e.y, e.n, t, fell_back); }}, now);  // {v.key}")
+    return lines + [f"    host::count(invariant_fallbacks, fell_back, ::{ns}::INVARIANT_SITES);", "  }"]
 
 
 def _commit_virtual(host: Host, el: model.ElementDef) -> list[str]:
@@ -357,7 +422,20 @@ def _constructor(host: Host) -> list[str]:
     for el in host.held:
         if el.kind.is_device and el.outputs:
             lines.append(f"    if ({el.slot}.method >= 0 && compute_{el.slot}(false)) commit_{el.slot}(0, false);")
-    return lines + ["    const std::int64_t now = 0;", *_links(host), "  }"]
+    return lines + _invariant_rows(host) + ["    const std::int64_t now = 0;", *_links(host), "  }"]
+
+
+def _invariant_rows(host: Host) -> list[str]:
+    """The invariants the behaviour run requires, each a row of ``invariants`` (in INVARIANTS' order)."""
+    if not host.invariants:
+        return []
+    table = ", ".join("{" + ", ".join("true" if i in v.modes else "false" for v in host.invariants) + "}"
+                      for i in range(len(host.modes)))
+    return [f"    static constexpr bool REQUIRED[{len(host.modes)}][{len(host.invariants)}] = {{{table}}};",
+            f"    for (std::size_t k = 0; k < {len(host.invariants)}; ++k) {{",
+            "      invariant_rows_[k] = REQUIRED[mode_][k] ? static_cast<int>(invariants.size()) : -1;",
+            "      if (REQUIRED[mode_][k]) invariants.push_back({INVARIANTS[k].first, INVARIANTS[k].second});",
+            "    }"]
 
 
 def _mode_of(host: Host) -> list[str]:
@@ -387,7 +465,28 @@ def _plan_data(host: Host) -> list[str]:
             "inline const std::vector<host::ModePlan> MODES = {", *modes, "};",
             "/// The behaviours and tasks it does not run in C++, and why.",
             "inline const std::vector<std::pair<const char*, const char*>> NOT_COVERED = {",
-            *(f"    {{{string_literal(n)}, {string_literal(why)}}}," for n, why in host.refused.items()), "};", ""]
+            *(f"    {{{string_literal(n)}, {string_literal(why)}}}," for n, why in host.refused.items()), "};",
+            "/// The invariants it checks (element.invariant, spec line) and those it does not, and why.",
+            "inline const std::vector<std::pair<const char*, const char*>> INVARIANTS = {",
+            *(f"    {{{string_literal(v.key)}, {string_literal(v.invariant.span.location())}}}," for v in host.invariants),
+            "};", "inline const std::vector<std::pair<const char*, const char*>> INVARIANTS_NOT_CHECKED = {",
+            *(f"    {{{string_literal(n)}, {string_literal(why)}}}," for n, why in host.unchecked.items()), "};", ""]
+
+
+def _invariants_text(host: Host) -> list[str]:
+    """The invariant functions (cpp_invariants.py), in the steps' namespace, and their ?? sites."""
+    if not host.invariants:
+        return []
+    return [f"namespace {host.unit.namespace} {{", "",
+            "/// The spec lines of each ?? site an invariant counts (what its gen::Fallbacks indexes).",
+            f"inline const std::vector<std::vector<const char*>> INVARIANT_SITES = {{{sites_text(host.invariant_sites)}}};",
+            "", *(line for v in host.invariants for line in v.code.lines), f"}}  // namespace {host.unit.namespace}", ""]
+
+
+def checks_said(host: Host) -> str:
+    """What the host checks of the spec's invariants, in a sentence (the header's, spec-compile's)."""
+    checked = ", ".join(v.key for v in host.invariants) or "none"
+    return f"checks invariants: {checked}" + "".join(f"; not {n}: {why}" for n, why in host.unchecked.items())
 
 
 def _agent_class(host: Host) -> list[str]:
@@ -409,14 +508,19 @@ def _agent_class(host: Host) -> list[str]:
               "  /// Runs every instant up to ``t_us`` (the Python Scheduler.run_until).",
               "  void run_until(std::int64_t t_us) {", "    while (next_event_us() <= t_us) tick();", "  }", "",
               "  /// How often each ?? of the spec fell back, by spec line; the inputs hidden for their age.",
-              "  host::FallbackCounter fallbacks;", "  std::int64_t stale_reads = 0;", ""]
+              "  host::FallbackCounter fallbacks;", "  std::int64_t stale_reads = 0;",
+              "  /// The invariants of its steps the behaviour run requires (INVARIANTS' that apply), counted as",
+              "  /// the Python monitor counts them; the ?? of what they require, by spec line (not the run's).",
+              "  host::InvariantTable invariants;", "  host::FallbackCounter invariant_fallbacks;", ""]
     for el in host.held:
         lines += _state_struct(host, el)
     lines += ["", " private:", "  Devices& devices_;", "  int mode_;", "  std::string behaviour_;",
               "  std::int64_t time_us_ = 0;", *_mode_of(host)]
+    if host.invariants:
+        lines.append(f"  int invariant_rows_[{len(host.invariants)}] = {{}};  // INVARIANTS' row in invariants (-1: not required)")
     for el in host.held:
         lines += _compute_device(host, el) if el.kind.is_device else \
-            _compute_virtual(host, el) + _commit_virtual(host, el)
+            _compute_virtual(host, el) + _check(host, el) + _commit_virtual(host, el)
     return lines + ["};", ""]
 
 
@@ -427,6 +531,9 @@ def generate_host(spec: model.CheckedSpec, agent: model.AgentDef, version: str,
     host = plan_host(spec, agent, unit)
     ns = agent.slot
     said = [f"//   not {n}: {why}" for n, why in host.refused.items()]
+    said.append(f"// It checks invariants: {', '.join(v.key for v in host.invariants) or 'none'}"
+                " (after each step of theirs that the behaviour run requires).")
+    said += [f"//   not {n}: {why}" for n, why in host.unchecked.items()]
     body = (_devices_class(host) + _agent_class(host)) if host.modes else []
     return "\n".join([
         f"// {spec.source}, agent {agent.symbol.text()}: a C++ host of its steps, no Python (spec-compile --target cpp, "
@@ -436,6 +543,6 @@ def generate_host(spec: model.CheckedSpec, agent: model.AgentDef, version: str,
         "#pragma once", "", "#include <cstdint>", "#include <optional>", "#include <stdexcept>", "#include <string>",
         "#include <utility>", "#include <vector>", "", '#include "easpec/host.hpp"', "",
         "// ---- the steps: plain C++ (the same as in the nanobind module's translation unit) ----",
-        *_steps_text(host.unit),
+        *_steps_text(host.unit), *_invariants_text(host),
         "namespace easpec {", f"namespace {ns} {{", "", *_plan_data(host), *body,
         f"}}  // namespace {ns}", "}  // namespace easpec", ""]), host

@@ -133,6 +133,9 @@ NB_MODULE(_easpec_native, m) {
   m.def("held_for", &ops::held_for, "condition"_a, "held_s"_a, "dt"_a);
   m.def("finite", &finite_array, "v"_a);
   m.def("within_joint_limits", &ops::within_joint_limits, "model"_a, "theta"_a);
+  m.def("finite_transform", &ops::finite_transform, "t"_a);
+  m.def("in_front", &ops::in_front, "p"_a);
+  m.def("length", &ops::length, "trajectory"_a);
   m.def("translation_norm", &ops::translation_norm, "t"_a);
   m.def("rotation_norm", &ops::rotation_norm, "t"_a);
   m.def("aligned", &ops::aligned, "p"_a);

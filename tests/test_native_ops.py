@@ -296,10 +296,14 @@ def test_admissible_joints_and_limits(arm, data):
        held=st.floats(0.0, 100.0), dt=st.floats(0.0, 0.1), cond=st.booleans())
 def test_conditions(t, v, held, dt, cond):
     """BITS: translation_norm and rotation_norm (CPython's math.hypot, Pinocchio's log3), finite (poses,
-    vectors of 1, 3 and 20 entries), held_for, aligned."""
+    vectors of 1, 3 and 20 entries), finite_transform, in_front (positions, behind, at and in front of
+    the camera, non-finite ones), held_for, aligned."""
     assert bits(conditions.translation_norm(t), N.translation_norm(t))
     assert bits(conditions.rotation_norm(t), N.rotation_norm(t))
     assert conditions.finite(t) == N.finite(t) and conditions.finite(v) == N.finite(v)
+    assert conditions.finite_transform(t) == N.finite_transform(t)
+    if v.shape == (3,):
+        assert conditions.in_front(v) == N.in_front(v)
     assert bits(conditions.held_for(cond, held, dt), N.held_for(cond, held, dt))
     if v.shape == (3,):
         assert bits(geometry.aligned(v), N.aligned(v))
@@ -461,13 +465,15 @@ def test_rotate(t, v):
        k=st.integers(-2, 5), noise=st.sampled_from([0.0, 1e-6, 1e-4, 1e-2]))
 def test_waypoints(data, n, tolerance, k, noise):
     """BITS: waypoint and next_waypoint (np.linalg.norm: ddot; the rotation error: numpy's dgemm on
-    the two views, se3.rotation_angle) near and away from the waypoint; IndexError for no waypoint."""
+    the two views, se3.rotation_angle) near and away from the waypoint; IndexError for no waypoint;
+    length (empty trajectories too)."""
     trajectory = tuple(data.draw(pose(math.pi, 1.0)) for _ in range(n))
     if n:
         base = trajectory[min(max(k, 0), n - 1)]
         pose_c = base @ se3.pose(se3.exp3(data.draw(vec(3, noise, bad=False))), data.draw(vec(3, noise, bad=False)))
     else:
         pose_c = data.draw(pose())
+    assert conditions.length(trajectory) == N.length(trajectory)
     for f, g in ((geometry.waypoint, N.waypoint),):
         py, cpp = outcome_any(f, trajectory, k), outcome_any(g, trajectory, k)
         assert py[0] == cpp[0] and (bits(py[1], cpp[1]) if py[0] == "ok" else py[1] is cpp[1])

@@ -65,5 +65,11 @@ int main(int argc, char** argv) {
   for (Eigen::Index i = 0; i < arm.m.size(); ++i) std::printf(" %.17g", arm.m[i]);
   std::printf("\n");
   for (const auto& [line, n] : agent.fallbacks) std::printf("fell back at %s: %lld\n", line.c_str(), static_cast<long long>(n));
+  for (const auto& v : agent.invariants) {  // the spec's invariants of the steps run, checked after each
+    std::printf("invariant %s (%s): %lld checks, %lld violations", v.name.c_str(), v.where.c_str(),
+                static_cast<long long>(v.checks), static_cast<long long>(v.violations));
+    if (v.first_violation_us >= 0) std::printf(", the first at %.6f s", v.first_violation_us * 1e-6);
+    std::printf("\n");
+  }
   return error < 1e-3 ? 0 : 1;
 }

@@ -137,6 +137,40 @@ inline void count(FallbackCounter& counter, const gen::Fallbacks& fell_back,
     for (const char* line : sites[static_cast<std::size_t>(site)]) ++counter[line];
 }
 
+// ---- the invariants of the steps it runs (harness/monitor.py's counts) ---------------------------
+/// One invariant of one element, counted as the Python monitor counts it: ``name`` is
+/// ``element.invariant``, ``where`` its spec line; ``checks`` the steps of which it was required (its
+/// assumption held), ``violations`` those it did not hold of (or whose evaluation threw), and the
+/// time of the first (-1: none).
+struct InvariantCount {
+  std::string name;
+  std::string where;
+  std::int64_t checks = 0;
+  std::int64_t violations = 0;
+  std::int64_t first_violation_us = -1;
+};
+using InvariantTable = std::vector<InvariantCount>;
+
+/// Counts one step's verdict of an invariant (``row``: its entry; -1: not required under the
+/// behaviour run): ``evaluate()`` gives none (its assumption does not hold: not checked), or whether
+/// it holds; one that throws is a violation, as an invariant that raises is in Python.
+template <class F>
+inline void tally(InvariantTable& table, int row, F&& evaluate, std::int64_t now_us) {
+  if (row < 0) return;
+  std::optional<bool> holds;
+  try {
+    holds = evaluate();
+  } catch (const std::exception&) {
+    holds = false;
+  }
+  if (!holds) return;
+  InvariantCount& c = table[static_cast<std::size_t>(row)];
+  ++c.checks;
+  if (*holds) return;
+  ++c.violations;
+  if (c.first_violation_us < 0) c.first_violation_us = now_us;
+}
+
 // ---- what initial values need from outside the steps ----------------------------------------------
 /// The kinematic models the spec's load_kinematic_model(name) loads, by name: the program gives
 /// them (e.g. ops::model_from_archive of the archive pin.Model.saveToString() wrote).

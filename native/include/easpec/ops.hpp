@@ -1006,6 +1006,17 @@ inline bool finite(const Eigen::DenseBase<Derived>& v) {
   return true;
 }
 
+/// runtime/ops/conditions.py:finite_transform. Whether a transformation T[A <- B] has only finite entries.
+inline bool finite_transform(const Pose& t) { return finite(t); }
+
+/// runtime/ops/conditions.py:in_front. Whether a position P[C <- X] is finite and in front of the camera C (z > 0).
+inline bool in_front(const Vec3& p) {
+  return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0.0;
+}
+
+/// runtime/ops/conditions.py:length. The number of waypoints of a trajectory.
+inline std::int64_t length(const std::vector<Pose>& trajectory) { return static_cast<std::int64_t>(trajectory.size()); }
+
 /// runtime/ops/conditions.py:JOINT_LIMIT_TOLERANCE
 constexpr double JOINT_LIMIT_TOLERANCE = 1e-9;
 
