@@ -44,15 +44,7 @@ struct optional_of<std::optional<T>> {
 
 /// The value type behind an optional one (T for std::optional<T>, else T itself).
 template <class T>
-struct value_of {
-  using type = T;
-};
-template <class T>
-struct value_of<std::optional<T>> {
-  using type = T;
-};
-template <class T>
-using value_t = typename value_of<T>::type;
+using value_t = typename frames::unoptional<T>::type;
 
 /// ``None if a is None or ... else f()``: f's value (itself optional or not) when ``ready``.
 template <class F>
