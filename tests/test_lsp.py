@@ -227,3 +227,19 @@ async def test_a_document_that_uses_another_file_is_checked_with_it(client: Lang
     wrong = USING.replace("init target = pose(0.6, 0.0, 0.5, 3.14159265, 0.0, 0.0)", "init target = 1")
     _, found = await _open(client, "using-wrong.spec", wrong)
     assert [(d.code, d.range.start.line) for d in found] == [("type", _line_of(wrong, "init target = 1"))], found
+
+
+async def test_an_error_in_a_copied_element_is_shown_at_its_like_naming_the_used_file(client: LanguageClient):
+    """A memory that makes the used file's functions ill-typed (v_max a vector): the error of the
+    copied function is at this document's `like` line, and its message names the used file's line."""
+    wrong = USING.replace("    init target = pose(0.6, 0.0, 0.5, 3.14159265, 0.0, 0.0)\n", """    memory ^c c_1 {
+      target      : T[0 <- E_d] = pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)
+      ^E T_{d',p} : T[E_{pp} <- E_p] = pose(0, 0, 0, 0, 0, 0)
+      \\lambda     : real = 40
+      v_max       : vector[3] = [1, 2, 3]
+    }
+""")
+    assert wrong != USING
+    _, found = await _open(client, "using-copied.spec", wrong)
+    assert found and all(d.range.start.line == _line_of(wrong, "like arm.c_1") for d in found), found
+    assert all("tests/cases/files/imports/arm.spec:" in d.message and "reused here" in d.message for d in found)
