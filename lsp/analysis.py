@@ -8,10 +8,12 @@ spec/a1.spec), only when it parsed the first time.
 from __future__ import annotations
 
 import traceback
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
+from easpec.compiler import syntax
 from easpec.compiler.diagnostics import Diagnostic, DiagnosticSink
-from easpec.compiler.driver import compile_sources, source_of
+from easpec.compiler.driver import compile_sources, display_name, source_of
 from easpec.compiler.parser import parse_source
 from easpec.compiler.source import SourceFile
 
@@ -26,6 +28,8 @@ class Analysis:
     diagnostics: tuple[Diagnostic, ...]
     index: Index | None  # None: the text does not parse (or the checker failed)
     failure: str = ""  # the compiler's own crash, which the editor is told of instead of dying
+    #: the files the document uses (``use``), by the compiler's name: where a definition may be
+    others: dict[str, SourceFile] = field(default_factory=dict)
 
 
 def analyse(name: str, text: str) -> Analysis:
@@ -38,14 +42,27 @@ def analyse(name: str, text: str) -> Analysis:
     except Exception as exc:  # a compiler bug: say so, keep serving
         return Analysis(name, text, source, tuple(sink.sorted()), None, _crash(exc))
     checked = result.checked[0] if result.checked else None
+    others = {k: v for k, v in result.sources.items() if k != name}
     index = None
     if checked is not None:
         try:
             tree = parse_source(source, DiagnosticSink())
-            index = build_index(tree, source, checked) if tree is not None else None
+            index = build_index(tree, source, checked, _used(tree, others)) if tree is not None else None
         except Exception as exc:
-            return Analysis(name, text, source, tuple(result.diagnostics), None, _crash(exc))
-    return Analysis(name, text, source, tuple(result.diagnostics), index)
+            return Analysis(name, text, source, tuple(result.diagnostics), None, _crash(exc), others)
+    return Analysis(name, text, source, tuple(result.diagnostics), index, others=others)
+
+
+def _used(tree: syntax.Spec, others: dict[str, SourceFile]) -> dict[str, syntax.Spec]:
+    """The files the document uses, parsed, by the name it uses them as (``use ... as paper``)."""
+    here = Path(tree.file).resolve().parent
+    found = {}
+    for use in (i for i in tree.items if isinstance(i, syntax.UseDecl)):
+        source = others.get(display_name((here / use.path).resolve()))
+        parsed = parse_source(source, DiagnosticSink()) if source is not None else None
+        if parsed is not None:
+            found[use.name.key()] = parsed
+    return found
 
 
 def _crash(exc: Exception) -> str:

@@ -105,6 +105,16 @@ class _ElementScope:
         return None
 
 
+def _element_in(spec: syntax.Spec | None, like: syntax.LikeClause) -> syntax.ElementDecl | None:
+    """The element ``like NAME.x`` (``NAME.a_j.x``) names in the used file ``spec``."""
+    if spec is None:
+        return None
+    agents = [a for a in spec.items if isinstance(a, syntax.AgentDecl)]
+    if len(like.qualifier) > 1:
+        agents = [a for a in agents if a.name.key() == like.qualifier[1].key()]
+    return next((el for a in agents for el in a.elements if el.name.key() == like.base.key()), None)
+
+
 @dataclass
 class _Context:
     element: _ElementScope | None = None
@@ -112,13 +122,18 @@ class _Context:
     function: str = ""
 
 
-def build_index(spec: syntax.Spec, source: SourceFile, checked: model.CheckedSpec | None = None) -> Index:
-    return _Builder(spec, source, facts_of(checked)).build()
+def build_index(spec: syntax.Spec, source: SourceFile, checked: model.CheckedSpec | None = None,
+                used: dict[str, syntax.Spec] | None = None) -> Index:
+    """``used``: the files the document uses, parsed, by their ``use`` names: ``like paper.c_1``
+    leads to the element of that file."""
+    return _Builder(spec, source, facts_of(checked), used or {}).build()
 
 
 class _Builder:
-    def __init__(self, spec: syntax.Spec, source: SourceFile, facts: Facts) -> None:
+    def __init__(self, spec: syntax.Spec, source: SourceFile, facts: Facts,
+                 used: dict[str, syntax.Spec] | None = None) -> None:
         self.spec = spec
+        self.used = used or {}
         self.source = source
         self.facts = facts
         self.roots: list[Definition] = []
@@ -272,7 +287,15 @@ class _Builder:
 
     def _link_base(self, scope: _ElementScope) -> None:
         like = scope.decl.like
-        if like is None or like.qualifier:  # a base in a used file: not in this document
+        if like is None:
+            return
+        if like.qualifier:  # a base in a used file: its element there, as the definition
+            base = _element_in(self.used.get(like.qualifier[0].key()), like)
+            if base is not None:
+                target = Definition("element", ElementKind(base.kind).text, base.name.text, base.name.span, base.span,
+                                    declared=f"{ElementKind(base.kind).text} {base.name.text}",
+                                    note=f"in {base.span.file}")
+                self.occurrences.append(Occurrence(like.base.span, target))
             return
         scope.base = next((s for s in self.elements if s.decl.name == like.base and s is not scope), None)
 
@@ -307,7 +330,8 @@ class _Builder:
     def _resolve_element(self, scope: _ElementScope) -> None:
         like = scope.decl.like
         if like is not None:
-            self._use(like.base, self._element_named(like.base))
+            if not like.qualifier:  # (a base in a used file is that file's: _link_base)
+                self._use(like.base, self._element_named(like.base))
             for r in like.renamings:
                 self._use(r.old, self._element_named(r.old))
                 self._use(r.new, self._element_named(r.new))

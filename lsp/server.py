@@ -142,6 +142,10 @@ def _name_of(uri: str) -> str:
 
 
 def location(result: Analysis, uri: str, span: Span, encoding: str) -> types.Location:
+    """Where ``span`` is: in the document, or in a file it uses (``like paper.c_1``)."""
+    other = result.others.get(span.file) if span.file != result.source.name else None
+    if other is not None:
+        return types.Location(Path(span.file).resolve().as_uri(), convert.span_range(other, span, encoding))
     return types.Location(uri, convert.span_range(result.source, span, encoding))
 
 

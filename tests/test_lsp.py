@@ -243,3 +243,13 @@ async def test_an_error_in_a_copied_element_is_shown_at_its_like_naming_the_used
     _, found = await _open(client, "using-copied.spec", wrong)
     assert found and all(d.range.start.line == _line_of(wrong, "like arm.c_1") for d in found), found
     assert all("tests/cases/files/imports/arm.spec:" in d.message and "reused here" in d.message for d in found)
+
+
+async def test_the_base_of_like_in_a_used_file_leads_to_that_file(client: LanguageClient):
+    """Go to definition on ``c_1`` of ``like arm.c_1``: the element in the used file, at its line."""
+    uri, _ = await _open(client, "using-definition.spec", USING)
+    found = await client.text_document_definition_async(types.DefinitionParams(
+        text_document=types.TextDocumentIdentifier(uri=uri), position=_position(USING, "like arm.c_1", "c_1", 1)))
+    used = ROOT / "tests" / "cases" / "files" / "imports" / "arm.spec"
+    assert isinstance(found, list) and len(found) == 1 and found[0].uri == used.as_uri()
+    assert found[0].range.start.line == _line_of(used.read_text(encoding="utf-8"), "  control subsystem c_1 {")
