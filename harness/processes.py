@@ -181,9 +181,10 @@ def load_or_make_secret(path: Path) -> bytes:
 
 
 def transferable(rtype: RuntimeType) -> bool:
-    """Whether values of ``rtype`` can cross processes: everything but opaque values."""
+    """Whether values of ``rtype`` can cross processes: everything but the opaque values the wire
+    format does not carry (a kinematic model; a segmentation, the vision library's, crosses)."""
     if isinstance(rtype, OpaqueType):
-        return False
+        return rtype.path in wire.CARRIED_OPAQUE
     if isinstance(rtype, (OptionalType, TrajectoryType)):
         return transferable(rtype.inner)
     if isinstance(rtype, RecordType):

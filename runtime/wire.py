@@ -257,6 +257,10 @@ class Reassembly:
         self._parts, self._count, self._size = [], 0, 0
 
 
+#: the opaque types (``module:Class``) whose values the format carries: the others stay in their process
+CARRIED_OPAQUE = frozenset({f"{Segments.__module__}:{Segments.__qualname__}"})
+
+
 def encodable(value: Any) -> bool:
     """Whether ``value`` can cross a process boundary (opaque values cannot)."""
     try:

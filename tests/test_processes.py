@@ -934,3 +934,13 @@ def test_the_two_machine_recipe_over_tls_with_the_user_s_certificates(single_run
     assert t["access_control"] == f"the access_control of {world_config}" and p["warnings"] == []
     assert [q["spawned"] for q in p["processes"]] == [True, False]
     assert not _traces_equal(single_run.trace, split.trace)
+
+
+def test_opaque_values_cross_processes_only_where_the_wire_format_carries_them():
+    """A segmentation (the vision library's opaque Segments) is carried; a kinematic model stays."""
+    from easpec.runtime.values import Segments
+
+    assert transferable(vt.OpaqueType("easpec.runtime.values:Segments"))
+    assert transferable(vt.OptionalType(vt.OpaqueType("easpec.runtime.values:Segments")))
+    assert not transferable(vt.OpaqueType("easpec.runtime.ops.kinematics:KinematicModel"))
+    assert wire.CARRIED_OPAQUE == {f"{Segments.__module__}:{Segments.__qualname__}"}
