@@ -48,7 +48,7 @@ class TypeResolver:
         t = self.resolve(decl.type)
         if isinstance(t, ty.RecordT):
             t = dataclasses.replace(t, name=key)
-        elif isinstance(t, ty.Opaque):
+        elif isinstance(t, (ty.Opaque, ty.Array)):
             t = dataclasses.replace(t, name=key)
         self._resolving.pop()
         self.decls.types[key] = t

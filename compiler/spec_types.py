@@ -15,7 +15,7 @@ compiler, which the runtime never imports. codegen.emit_type is the one mapping 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Union
 
 
@@ -88,8 +88,14 @@ class Array(Ty):
 
     kind: str
     dims: tuple[int | None, ...]
+    #: the named type it was declared as (``type Features = matrix[?, 12]``): how it is shown; a
+    #: name, not a type of its own (any matrix[?, 12] is one)
+    name: str = field(default="", compare=False)
 
     def __str__(self) -> str:
+        return self.name or self.structure()
+
+    def structure(self) -> str:
         return f"{self.kind}[{', '.join('?' if d is None else str(d) for d in self.dims)}]"
 
 
