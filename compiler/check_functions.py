@@ -271,11 +271,12 @@ class FunctionChecker:
             if out is not None:
                 statements.append(out)
         index = self._function_index[slot] if el.letter == "c" else ""  # the functions that run together
+        env = model.named_values(statements)
         for done in statements:  # what it writes, as functions of instant i: for those declared after it
             if done.kind != "local":
                 self._written.setdefault((done.kind, done.slot, index), _Written(
-                    model.inlined(statements, done.value), scope.write_types.get((done.kind, done.slot), done.type),
-                    slot))
+                    model.substitute_locals(done.value, env),
+                    scope.write_types.get((done.kind, done.slot), done.type), slot))
         for name, loc in scope.locals.items():
             if not loc.used:
                 self.sink.report("unused-value", loc.span, f"value {name} is computed but never used",
@@ -490,7 +491,15 @@ def _index_of(s: Symbol, el: Element) -> str:
 
 def _unresolved(t: ty.Ty) -> bool:
     """An erroneous value's type, or one with a frame no unification fixed: not one to hand on."""
-    return "Unknown(" in repr(t) or any(isinstance(f, ty.FrameVar) for f in ty.frames_of(t))
+    return _has_unknown(t) or any(isinstance(f, ty.FrameVar) for f in ty.frames_of(t))
+
+
+def _has_unknown(t: ty.Ty) -> bool:
+    if isinstance(t, (ty.OptionalT, ty.Trajectory)):
+        return _has_unknown(t.inner)
+    if isinstance(t, ty.RecordT):
+        return any(_has_unknown(f) for _, f in t.fields)
+    return isinstance(t, ty.Unknown)
 
 
 def _transmissions(agent, elements: list[model.ElementDef]) -> tuple[model.TransmissionDef, ...]:

@@ -260,14 +260,14 @@ def substitute_locals(ir: IR, env: dict[str, IR]) -> IR:
     return with_children(ir, [substitute_locals(c, env) for c in children(ir)])
 
 
-def inlined(statements: tuple["StatementDef", ...] | list["StatementDef"], value: IR) -> IR:
-    """``value``, an expression of a function with ``statements``, with the values it names
-    replaced by their expressions: what it is a function of, the snapshot at instant i alone."""
+def named_values(statements: tuple["StatementDef", ...] | list["StatementDef"]) -> dict[str, IR]:
+    """The values a function names, each as its expression of the snapshot at instant i alone (the
+    values it reads replaced by theirs): with :func:`substitute_locals`, what a write is a function of."""
     env: dict[str, IR] = {}
     for st in statements:
         if st.kind == "local":
             env[st.slot] = substitute_locals(st.value, env)
-    return substitute_locals(value, env)
+    return env
 
 
 def input_reads(ir: IR) -> set[str]:
