@@ -652,14 +652,9 @@ def render_timing_text(reports: Iterable[TimingReport]) -> str:
         out.append(f"timing of agent {r.agent.symbol} ({r.agent.span.file}:{r.agent.span.line}): the age of the "
                    f"sensor data behind each effector command")
         for name in r.behaviours:
-            chains = [c for c in r.chains if c.behaviour == name]
             label = f"behaviour {name}" if name is not None else "all functions"
-            if not chains:
-                out.append(f"  {label}: no chain from a real receptor to a real effector")
-                continue
-            out.append(f"  {label}:")
-            for c in chains:
-                out += _chain_lines(c, "    ")
+            out += _chains_under(f"  {label}", [c for c in r.chains if c.behaviour == name],
+                                 "no chain from a real receptor to a real effector")
         for t in r.tasks:
             out.append(f"  task {t.name} of {t.element}: runs {', '.join(t.states)} (their chains above); "
                        f"the data its guards read, at the ticks of {t.element} ({_ms(t.period_us)}):")
@@ -670,13 +665,16 @@ def render_timing_text(reports: Iterable[TimingReport]) -> str:
                 for buffer in g.reads:
                     chains = [c for c in r.guards if c.task == t.name and c.transition == g.transition
                               and c.reads == buffer]
-                    if not chains:
-                        out.append(f"      {buffer}: no chain from a real receptor or another agent")
-                        continue
-                    out.append(f"      {buffer}:")
-                    for c in chains:
-                        out += _chain_lines(c, "        ")
+                    out += _chains_under(f"      {buffer}", chains, "no chain from a real receptor or another agent")
     return "\n".join(out) + ("\n" if out else "")
+
+
+def _chains_under(head: str, chains: list, none: str) -> list[str]:
+    """``head:`` and its chains, two spaces further in; ``head: none`` when there are none."""
+    if not chains:
+        return [f"{head}: {none}"]
+    indent = " " * (len(head) - len(head.lstrip()) + 2)
+    return [f"{head}:"] + [line for c in chains for line in _chain_lines(c, indent)]
 
 
 def render_timing_json(reports: Iterable[TimingReport]) -> str:
