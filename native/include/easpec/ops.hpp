@@ -297,30 +297,31 @@ inline int& python_minor() {
   return minor;
 }
 
+namespace detail {
+/// math.hypot of the n magnitudes ``v`` (already |x|): CPython's vector_norm, as the running
+/// Python's version computes it.
+inline double hypot_of(double* v, int n) {
+  double max = 0.0;
+  bool found_nan = false;
+  for (int k = 0; k < n; ++k) {
+    found_nan |= std::isnan(v[k]);
+    if (v[k] > max) max = v[k];
+  }
+  if (python_minor() < 12) return vector_norm_311(n, v, max, found_nan);
+  return vector_norm_312(n, v, max, found_nan);
+}
+}  // namespace detail
+
 /// math.hypot(x, y): CPython's algorithm on two values.
 inline double hypot(double x, double y) {
   double v[2] = {std::fabs(x), std::fabs(y)};
-  double max = 0.0;
-  bool found_nan = false;
-  for (double a : v) {
-    found_nan |= std::isnan(a);
-    if (a > max) max = a;
-  }
-  if (python_minor() < 12) return detail::vector_norm_311(2, v, max, found_nan);
-  return detail::vector_norm_312(2, v, max, found_nan);
+  return detail::hypot_of(v, 2);
 }
 
 /// math.hypot(x, y, z): CPython's algorithm, not the C library's hypot.
 inline double hypot(double x, double y, double z) {
   double v[3] = {std::fabs(x), std::fabs(y), std::fabs(z)};
-  double max = 0.0;
-  bool found_nan = false;
-  for (double a : v) {
-    found_nan |= std::isnan(a);
-    if (a > max) max = a;
-  }
-  if (python_minor() < 12) return detail::vector_norm_311(3, v, max, found_nan);
-  return detail::vector_norm_312(3, v, max, found_nan);
+  return detail::hypot_of(v, 3);
 }
 
 }  // namespace py
