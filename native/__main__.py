@@ -16,6 +16,12 @@ def _program(args: argparse.Namespace) -> int:
     from . import build
 
     source, includes = Path(args.program), tuple(Path(d) for d in args.include)
+    missing = [f"--program {source}: no such file"] if not source.is_file() else []
+    missing += [f"-I {d}: no such folder" for d in includes if not d.is_dir()]
+    if missing:
+        print(f"python -m easpec.native: error: {'; '.join(missing)} "
+              "(the headers come from spec-compile SPEC --target cpp -o DIR)", file=sys.stderr)
+        return 2
     if args.command:
         output = Path(args.output or source.stem)
         print(shlex.join(build.program_command(build.toolchain(), [source, build.HERE / "model_io.cpp"], output,

@@ -218,3 +218,12 @@ def test_a_2_convey_counts_its_invariants_as_python_does(tmp_path):
     s.run_until(1_000_000)
     expected = "".join(f"{k} {v['where']} {v['checked']} {v['violations']}\n" for k, v in monitor.summary().items())
     assert out == expected and len(monitor.summary()) == 3
+
+
+def test_building_a_program_that_is_not_there_is_one_line_not_a_traceback(tmp_path, capsys):
+    from easpec.native.__main__ import main
+
+    assert main(["--program", str(tmp_path / "none.cpp"), "-I", str(tmp_path / "nowhere")]) == 2
+    err = capsys.readouterr().err
+    assert "--program" in err and "no such file" in err and "-I" in err and "no such folder" in err
+    assert "Traceback" not in err
