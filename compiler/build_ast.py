@@ -94,6 +94,15 @@ class _Builder:
         return syntax.OperationDecl(self._sym(name), params, result, self._sym(lib), self._sym(fn),
                                     span, unchecked)
 
+    def defined_operation(self, span, children):
+        name, *params, result, (body, value) = children
+        return syntax.OperationDecl(self._sym(name), tuple(p for p in params if p is not None), result, None, None,
+                                    span, None, body, value)
+
+    def operation_body(self, span, children):
+        *body, value = children
+        return tuple(body), value
+
     def unchecked(self, span, children):
         return str(children[0])[1:-1]
 

@@ -48,6 +48,10 @@ def duration_us(value_text: str, unit: str, phase: bool = False) -> float:
     return value * _UNITS_US[unit]
 
 
+#: an operation's parameters (name, type) and its result type
+Signature = tuple[tuple[tuple[str, ty.Ty], ...], ty.Ty]
+
+
 @dataclass
 class Element:
     decl: syntax.ElementDecl  # after `like` expansion
@@ -66,6 +70,9 @@ class Element:
     behaviours: list[syntax.BehaviourDecl] = field(default_factory=list)
     tasks: list[syntax.TaskDecl] = field(default_factory=list)
     invariants: list[syntax.InvariantDecl] = field(default_factory=list)  # of the element, every behaviour
+    #: the operations written in it (they read its instant-i values), and their signatures
+    operations: dict[str, syntax.OperationDecl] = field(default_factory=dict)
+    operation_types: dict[str, "Signature"] = field(default_factory=dict)
     #: the types of its buffers and memory fields (by symbol), resolved once, here
     buffer_types: dict[str, ty.Ty] = field(default_factory=dict)
     memory_types: dict[str, ty.Ty] = field(default_factory=dict)
@@ -90,7 +97,7 @@ class Declarations:
     types: dict[str, ty.Ty] = field(default_factory=dict)
     type_decls: dict[str, syntax.TypeDecl] = field(default_factory=dict)
     operations: dict[str, syntax.OperationDecl] = field(default_factory=dict)
-    operation_types: dict[str, tuple[tuple[tuple[str, ty.Ty], ...], ty.Ty]] = field(default_factory=dict)
+    operation_types: dict[str, Signature] = field(default_factory=dict)
     constants: dict[str, syntax.ConstantDecl] = field(default_factory=dict)
     agents: list[Agent] = field(default_factory=list)
     #: operations that make a frame-typed value from plain numbers, with frames no argument gives
@@ -158,7 +165,9 @@ class DeclarationChecker:
         # declared even if invalid: its operations are not also reported as bound to an undeclared library
         self.decls.libraries[lib.name.key()] = lib
 
-    def _operation(self, key: str, op: syntax.OperationDecl) -> None:
+    def _signature(self, key: str, op: syntax.OperationDecl) -> Signature:
+        """An operation's parameters and result, resolved (frame variables stay ``?a``: each call
+        binds them; the body of an operation written in the spec is checked with them as they are)."""
         if key in ("new", "age", "origin", "at"):
             self.sink.report("duplicate", op.name.span, f"{key} is a built-in of the language (time of inputs)",
                              "name the operation otherwise")
@@ -172,9 +181,13 @@ class DeclarationChecker:
                 self.sink.report("duplicate", p.name.span, f"parameter {pk} is declared twice")
             seen.add(pk)
             params.append((pk, self.resolve_type(p.type)))
-        result = self.resolve_type(op.result)
-        self.decls.operation_types[key] = (tuple(params), result)
-        self._frame_sources(key, op, params, result)
+        return tuple(params), self.resolve_type(op.result)
+
+    def _operation(self, key: str, op: syntax.OperationDecl) -> None:
+        params, result = self.decls.operation_types[key] = self._signature(key, op)
+        if op.library is None or op.function is None:  # written in the spec: its body is checked (pass 2)
+            return
+        self._frame_sources(key, op, list(params), result)
         lib = op.library.key()
         if lib not in self.decls.libraries:
             self.sink.report("library", op.library.span,
@@ -274,7 +287,11 @@ class DeclarationChecker:
         self.decls.agents.append(agent)
 
     def _definition_of(self, el: syntax.ElementDecl, declared: dict[str, syntax.ElementDecl]) -> str:
+        """The element whose generated class ``el`` is: its base's, unless it writes an operation
+        of the base otherwise (its functions then compute otherwise: a class of its own)."""
         seen = set()
+        if any(isinstance(m, syntax.OperationDecl) for m in el.members):
+            return el.name.symbol.python_name() if el.name.symbol else el.name.text
         while el.like is not None and el.like.base.key() in declared and el.name.key() not in seen:
             seen.add(el.name.key())
             el = declared[el.like.base.key()]
@@ -355,9 +372,33 @@ class DeclarationChecker:
             elif isinstance(m, syntax.InitDecl):
                 self.sink.report("like", m.span, "`init` overrides memory of an element declared `like` another",
                                  "give the initial value in the memory: field : type = value")
+            elif isinstance(m, syntax.OperationDecl):
+                self._element_operation(element, m)
         if is_real and element.memory is not None:
             self.sink.report("element-kind", element.memory.span, f"{sym} is real hardware: it has no memory")
         return element
+
+    def _element_operation(self, element: Element, op: syntax.OperationDecl) -> None:
+        """An operation written in an element: it may also read the element's instant-i values."""
+        if element.kind.is_device:
+            self.sink.report("element-kind", op.span, f"{element.symbol} is real hardware: it computes nothing",
+                             "write the operation in the virtual element that uses it, or at the top of the file")
+            return
+        if not op.defined:
+            self.sink.report("operation", op.span, f"operation {op.name.text} of {element.symbol} is bound to a library",
+                             "bind library operations at the top of the file; in an element, write it in the "
+                             "spec: operation name(x: type) -> type { return ... }")
+            return
+        if not self._valid_symbol(op.name):
+            return
+        key = op.name.key()
+        if key in self.decls.operations or key in element.operations:
+            first = (self.decls.operations.get(key) or element.operations[key]).name.span
+            self.sink.report("duplicate", op.name.span, f"operation {key} is already declared",
+                             f"first declared at {first}")
+            return
+        element.operations[key] = op
+        element.operation_types[key] = self._signature(key, op)
 
     def _period(self, value_text: str, unit: str, span: Span, phase: bool = False) -> int:
         us = duration_us(value_text, unit, phase)

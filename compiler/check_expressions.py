@@ -43,6 +43,8 @@ class Scope:
     function: str | None = None
     #: the type of the value each output and memory field of the function is written (its writes')
     write_types: dict[tuple[str, str], ty.Ty] = field(default_factory=dict)
+    #: the values the operations called so far name (check_operations.py), not yet taken
+    implied: list[model.StatementDef] = field(default_factory=list)
 
     @property
     def owner(self) -> Element:
@@ -412,15 +414,22 @@ class ExpressionChecker:
         key = e.function.key()
         if key in TIME_BUILTINS:
             return self._time(e, key, scope)
-        if key not in self.decls.operation_types:
-            near = self.near(key, self.decls.operation_types)
+        signature, owner = self.chk.operations.signature(key, scope)
+        if signature is not None and owner is not None and not scope.in_function:
+            self.sink.report("operation", e.function.span, f"operation {key} of {owner.symbol} reads its values at "
+                             "instant i: initial values are computed before the first step",
+                             "use constants and literals here, or an operation declared at the top of the file")
+            return model.Lit("None", span=e.span), ty.Unknown()
+        if signature is None:
+            candidates = list(self.decls.operation_types) + list(scope.element.operation_types if scope.element else ())
+            near = self.near(key, candidates)
             self.sink.report("undefined", e.function.span, f"operation {key} is not declared",
                              f"did you mean {near}?" if near else
                              "declare it: operation name(param: type, ...) -> type = library.function")
             for a in e.args:
                 self.expr(a, scope)
             return model.Lit("None", span=e.span), ty.Unknown()
-        params, result = self.decls.operation_types[key]
+        params, result = signature
         if len(params) != len(e.args):
             self.sink.report("call", e.span, f"{key} takes {len(params)} argument(s), got {len(e.args)}",
                              f"{key}({', '.join(f'{n}: {t}' for n, t in params)})")
@@ -467,9 +476,13 @@ class ExpressionChecker:
             rt = ty.OptionalT(rt)
         if any(isinstance(u.apply(t), ty.Unknown) for t in arg_types):
             rt = ty.Unknown()  # an argument is in error (reported): do not cascade from a made-up result
-        op = self.decls.operations[key]
+        op = owner.operations[key] if owner is not None else self.decls.operations[key]
         if coordinates and not isinstance(rt, ty.Unknown) and key not in self.decls.literal_constructors:
             rt = self._coordinate_result(key, op.unchecked is not None, coordinates, rt, u)
+        defined = self.chk.operations.defined(key, owner)
+        if defined is not None:
+            scope.implied += self.chk.operations.implied(defined, args, lambda t: u.apply(ty.instantiate(t, u, frames)))
+            return self.chk.operations.expand(defined, args, lifted, e.span), rt
         return model.Op("op_" + op.name.checked.python_name(), tuple(args), tuple(lifted), span=e.span), rt
 
     def _coordinate_result(self, key: str, unchecked: bool, coordinates: list[tuple[syntax.Expr, ty.Coordinate]],

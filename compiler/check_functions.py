@@ -22,6 +22,7 @@ from .check_declarations import (
 )
 from .check_expressions import ExpressionChecker, Local, Scope
 from .check_invariants import InvariantChecker
+from .check_operations import Named, OperationChecker
 from .check_tasks import TaskChecker
 from .diagnostics import DiagnosticSink
 from .resolve_types import MAX_DEPENDENCY_CHAIN, TypeResolver
@@ -62,6 +63,7 @@ class FunctionChecker:
         self._reads_written: dict[str, dict[str, str]] = {}  # function slot -> writer slot -> what
         self._function_index: dict[str, str] = {}  # function slot -> its index m ("" for none)
         self.exprs = ExpressionChecker(self)
+        self.operations = OperationChecker(self)
 
     # ---- entry ----
     def run(self) -> model.CheckedSpec:
@@ -73,12 +75,15 @@ class FunctionChecker:
                                  f"Python name {slot}", "rename one of them")
         for key in self.decls.constants:
             self.constant_type(key)
+        for key in self.decls.operations:
+            self.operations.defined(key, None)
         operations = tuple(
             model.Operation(k, "op_" + op.name.checked.python_name(),
                             self.decls.libraries[op.library.key()].module_path if op.library.key() in
                             self.decls.libraries else "", op.function.text,
                             *self.decls.operation_types[k], op.span)
-            for k, op in self.decls.operations.items())
+            for k, op in self.decls.operations.items()
+            if op.library is not None and op.function is not None)  # (those written in the spec are expanded)
         agents = tuple(self._agent(a) for a in self.decls.agents)
         modules = tuple((k, lib.module_path) for k, lib in self.decls.libraries.items())
         return model.CheckedSpec(self.source, modules, operations,
@@ -184,6 +189,8 @@ class FunctionChecker:
         fn_seen: dict[str, Span] = {}
         base_functions = {function_slot(fn, base): fn for fn in base.functions if fn.name.symbol}
         memory_reads: set[str] = set()
+        for key in el.operations:  # checked once each, before the functions that call them
+            memory_reads |= self.operations.defined(key, el).memory_reads  # type: ignore[union-attr]
         self._written, self._reads_written, self._function_index = {}, {}, {}
         for fn in el.functions:
             if not self._function_symbol(fn, el):
@@ -218,7 +225,7 @@ class FunctionChecker:
     def operation_results(self) -> dict[str, ty.Ty]:
         """The result type of each operation, by its slot in the generated module."""
         return {"op_" + op.name.checked.python_name(): self.decls.operation_types[k][1]
-                for k, op in self.decls.operations.items() if k in self.decls.operation_types}
+                for k, op in self.decls.operations.items() if k in self.decls.operation_types and not op.defined}
 
     def _function_symbol(self, f: syntax.FunctionDecl, el: Element) -> bool:
         s = f.name.checked
@@ -265,11 +272,10 @@ class FunctionChecker:
         self._function_index[slot] = _index_of(s, el)
         self._reads_written[slot] = {}
         scope = Scope(el, ty.Unifier(), destination=s.left_sup[1], in_function=True, function=slot)
-        statements = []
+        named = Named(f.body)  # its statements, with the values the operations it calls name
         for st in f.body:
-            out = self._statement(st, scope)
-            if out is not None:
-                statements.append(out)
+            named.take(scope, self._statement(st, scope))
+        statements = named.statements
         index = self._function_index[slot] if el.letter == "c" else ""  # the functions that run together
         env = model.named_values(statements)
         for done in statements:  # what it writes, as functions of instant i: for those declared after it
@@ -360,7 +366,6 @@ class FunctionChecker:
                              malformed_reason(tgt.sym.text))
             return None
         key = tgt.sym.key()
-        annotation = self.declarations_type(st.annotation, f"value {key}") if st.annotation is not None else None
         if el.memory is not None and key == el.memory.name.key():
             return self._memory_write(st, scope, ir, t)
         if key in el.buffers:
@@ -395,6 +400,17 @@ class FunctionChecker:
         if tgt.field is not None or tgt.instant is not None:
             self.sink.report("undefined", tgt.sym.span, f"{key} is neither a buffer nor the memory of {el.symbol}")
             return None
+        return self.local_value(st, ir, t, scope)
+
+    def local_value(self, st: syntax.Statement, ir: model.IR, t: ty.Ty, scope: Scope) -> model.StatementDef | None:
+        """``x = value``, ``x : type = value``: a value the function (or operation) names."""
+        tgt = st.target
+        if tgt.sym.symbol is None:
+            self.sink.report("symbol", tgt.sym.span, f"malformed symbol `{tgt.sym.text}`",
+                             malformed_reason(tgt.sym.text))
+            return None
+        key = tgt.sym.key()
+        annotation = self.declarations_type(st.annotation, f"value {key}") if st.annotation is not None else None
         if key in scope.locals:
             self.sink.report("duplicate", tgt.sym.span, f"value {key} is already defined in this function",
                              f"first defined at {scope.locals[key].span}; values are single-assignment")

@@ -63,6 +63,7 @@ CODES: dict[str, ErrorCode] = _registry(
     ErrorCode("frame", E, "transformations composed or used with mismatched frames"),
     ErrorCode("frame-cast", E, "an operation converts between frame-typed values and untyped coordinates"),
     ErrorCode("call", E, "an operation is called with the wrong arguments"),
+    ErrorCode("operation", E, "an operation written in the spec writes, or reads what it may not"),
     ErrorCode("library", E, "an operation is bound to a module the spec does not import"),
     ErrorCode("binding", E, "an operation's Python function does not exist or takes other parameters"),
     ErrorCode("behaviour", E, "a behaviour is malformed"),

@@ -58,15 +58,17 @@ def expand_like(el: syntax.ElementDecl, like: syntax.LikeClause, declared: dict[
     members = []
     overrides = {m.field.key(): m for m in el.members if isinstance(m, syntax.InitDecl)}
     # what the element declares itself replaces the base's: its period, its device, a buffer of
-    # the same name (another type), its whole memory
+    # the same name (another type), its whole memory, an operation of the same name
     own_period = [m for m in el.members if isinstance(m, syntax.PeriodDecl)]
     own_device = [m for m in el.members if isinstance(m, syntax.DeviceDecl)]
     own_buffers = {m.name.key(): m for m in el.members if isinstance(m, syntax.BufferDecl)}
     own_memory = [m for m in el.members if isinstance(m, syntax.MemoryDecl)]
+    own_operations = {m.name.key(): m for m in el.members if isinstance(m, syntax.OperationDecl)}
     for m in el.members:
         if not isinstance(m, _OVERRIDES):
             sink.report("like", m.span, f"an element declared `like` {shown} may only override its period, "
-                        "device, buffers' types, memory and memory initial values (`init field = value`)")
+                        "device, buffers' types, memory, memory initial values (`init field = value`) "
+                        "and operations")
     used: set[str] = set()
     replaced: set[str] = set()
     for m in base.members:
@@ -79,6 +81,9 @@ def expand_like(el: syntax.ElementDecl, like: syntax.LikeClause, declared: dict[
         if isinstance(m, syntax.MemoryDecl) and own_memory:
             replaced.add("memory")
             m = own_memory[0]
+        if isinstance(m, syntax.OperationDecl) and m.name.key() in own_operations:
+            replaced.add("operation " + m.name.key())
+            m = own_operations[m.name.key()]
         if isinstance(m, syntax.MemoryDecl):
             fields = []
             for f in m.fields:
@@ -94,6 +99,10 @@ def expand_like(el: syntax.ElementDecl, like: syntax.LikeClause, declared: dict[
         if k not in replaced:
             sink.report("like", b.name.span, f"{shown} has no buffer {k} to replace",
                         "an element declared `like` another may give its buffers other types, not add buffers")
+    for k, op in own_operations.items():
+        if "operation " + k not in replaced:
+            sink.report("like", op.name.span, f"{shown} has no operation {k} to replace",
+                        "an element declared `like` another may write its operations otherwise, not add operations")
     for mem in own_memory[:1]:
         if "memory" not in replaced:
             sink.report("like", mem.span, f"{shown} has no memory to replace")
@@ -105,7 +114,8 @@ def expand_like(el: syntax.ElementDecl, like: syntax.LikeClause, declared: dict[
 
 
 #: the members an element declared `like` another may declare itself
-_OVERRIDES = (syntax.InitDecl, syntax.PeriodDecl, syntax.DeviceDecl, syntax.BufferDecl, syntax.MemoryDecl)
+_OVERRIDES = (syntax.InitDecl, syntax.PeriodDecl, syntax.DeviceDecl, syntax.BufferDecl, syntax.MemoryDecl,
+              syntax.OperationDecl)
 
 
 #: a frame as the grammar writes one in a type (its FRAME terminal; no frame variables here)

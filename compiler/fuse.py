@@ -134,8 +134,8 @@ def _share_coalesces(values: list[model.IR], named: dict[model.IR, tuple[str, st
 
 
 def _at_own_line(ir: model.IR, span: Span) -> model.IR:
-    """A write of a shared value (a name) located at its own statement's value, not at the one
-    that stands for it."""
+    """A write of a named value located at its own statement, not where the value is computed
+    (a value shared with another function, the body of an operation written in the spec)."""
     if isinstance(ir, model.Ref) and ir.space == "local":
         return model.Ref(ir.space, ir.slot, span=span)
     return ir
@@ -179,8 +179,10 @@ class Lowering:
         temps, self.temps = tuple(self.temps), []
         return temps
 
-    def expression(self, ir: model.IR) -> model.IR:
-        return self._render(ir, ir.span.line, False)
+    def expression(self, ir: model.IR, line: int | None = None) -> model.IR:
+        """``ir`` rendered on ``line`` (its own, by default): what is written on another line is
+        a named temporary of its own."""
+        return self._render(ir, ir.span.line if line is None else line, False)
 
     def _render(self, ir: model.IR, line: int, checked: bool) -> model.IR:
         if ir in self.slots:
@@ -244,7 +246,6 @@ def fuse(name: str, functions: tuple[model.FunctionDef, ...]) -> Step:
                     slot, k = f"{st.slot}_{k}", k + 1
                 named[value] = (slot, st.symbol)
 
-    own_span = {st.span: value.span for st, value in writes}  # each write's own line
     shared = _share_coalesces([value for _, value in writes], named)
     if shared:
         writes, named = _merged(writes, named, shared)
@@ -258,7 +259,7 @@ def fuse(name: str, functions: tuple[model.FunctionDef, ...]) -> Step:
         if not shared:
             break
         writes, named = _merged(writes, named, shared)
-    rendered = tuple(Write(st.kind, st.slot, _at_own_line(v, own_span[st.span]), st.symbol, st.span)
+    rendered = tuple(Write(st.kind, st.slot, _at_own_line(v, st.span), st.symbol, st.span)
                      for (st, _), v in zip(writes, values))
     return Step(name, tuple(fn.slot for fn in functions), lowering.take_temps(), rendered)
 
@@ -284,7 +285,7 @@ def _lower(writes: list, named: dict) -> tuple[Lowering, list[model.IR]]:
     for _, value in writes:
         count(value)
     lowering = Lowering(counts, named)
-    return lowering, [lowering.expression(value) for _, value in writes]
+    return lowering, [lowering.expression(value, st.span.line) for st, value in writes]
 
 
 _NOWHERE = Span("", 0, 0, 0, 0)

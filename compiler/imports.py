@@ -283,6 +283,8 @@ def _merged(theirs: tuple[syntax.Member_, ...], own: tuple[syntax.Member_, ...])
             return ("init", m.field.key())
         if isinstance(m, syntax.BufferDecl):
             return ("buffer", m.name.key())
+        if isinstance(m, syntax.OperationDecl):
+            return ("operation", m.name.key())
         return (type(m).__name__,)
 
     replaced = {key(m) for m in own}

@@ -203,6 +203,9 @@ class StatementDef:
     type: Ty
     symbol: str  # the target as written: \Theta_c, ^c_y e_{1,1}, ^e e_{1,1}.\Theta_p
     span: Span
+    #: a value the body of an operation the function calls names (``^E_O P_c`` of seen_in_hand):
+    #: a named value of the function too, so it can be recorded, at the body's line
+    implied: bool = False
 
 
 @dataclass(frozen=True)

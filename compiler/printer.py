@@ -29,10 +29,7 @@ def _item(item) -> list[str]:
     if isinstance(item, syntax.ConstantDecl):
         return [f"constant {_sym(item.name)} : {print_type(item.type)} = {print_expr(item.value)}"]
     if isinstance(item, syntax.OperationDecl):
-        params = ", ".join(f"{_sym(p.name)}: {print_type(p.type)}" for p in item.params)
-        return [f"operation {_sym(item.name)}({params}) -> {print_type(item.result)} = "
-                f"{_sym(item.library)}.{_sym(item.function)}"
-                + (f' unchecked "{item.unchecked}"' if item.unchecked is not None else "")]
+        return _operation(item)
     if isinstance(item, syntax.UseDecl):
         head = f'use "{item.path}" as {_sym(item.name)}'
         if not item.overrides:
@@ -45,6 +42,16 @@ def _item(item) -> list[str]:
         lines.append("}")
         return lines
     raise AssertionError(item)
+
+
+def _operation(op: syntax.OperationDecl) -> list[str]:
+    params = ", ".join(f"{_sym(p.name)}: {print_type(p.type)}" for p in op.params)
+    head = f"operation {_sym(op.name)}({params}) -> {print_type(op.result)}"
+    if op.value is not None:  # written in the spec
+        return [head + " {"] + ["  " + _statement(s) for s in op.body] + [f"  return {print_expr(op.value)}", "}"]
+    assert op.library is not None and op.function is not None
+    return [f"{head} = {_sym(op.library)}.{_sym(op.function)}"
+            + (f' unchecked "{op.unchecked}"' if op.unchecked is not None else "")]
 
 
 def _element(el: syntax.ElementDecl) -> list[str]:
@@ -92,6 +99,8 @@ def _member(m) -> list[str]:
         return lines + ["}"]
     if isinstance(m, syntax.FunctionDecl):
         return [f"function {_sym(m.name)} {{"] + ["  " + _statement(s) for s in m.body] + ["}"]
+    if isinstance(m, syntax.OperationDecl):
+        return _operation(m)
     raise AssertionError(m)
 
 

@@ -302,13 +302,24 @@ class Param:
 
 @dataclass(frozen=True)
 class OperationDecl:
+    """``operation f(x: T) -> R = library.function``, bound to a Python callable; or written in
+    the spec, ``operation f(x: T) -> R { named values  return expr }`` (``library`` and
+    ``function`` None), checked once and expanded where it is called."""
+
     name: Sym
     params: tuple[Param, ...]
     result: TypeExpr
-    library: Sym
-    function: Sym
+    library: Sym | None
+    function: Sym | None
     span: Span = _span()
     unchecked: str | None = None  # the reason the frame checker is told not to vouch for it
+    body: tuple[Statement, ...] = ()  # written in the spec: its named values
+    value: Expr | None = None  # written in the spec: what it returns
+
+    @property
+    def defined(self) -> bool:
+        """Whether it is written in the spec (not bound to a library)."""
+        return self.value is not None
 
 
 @dataclass(frozen=True)
@@ -424,7 +435,7 @@ class FunctionDecl:
 
 
 Member_ = Union[PeriodDecl, DeviceDecl, BufferDecl, MemoryDecl, InitDecl, BehaviourDecl, FunctionDecl,
-                TaskDecl, InvariantDecl]
+                TaskDecl, InvariantDecl, OperationDecl]
 
 
 @dataclass(frozen=True)

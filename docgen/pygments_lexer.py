@@ -54,7 +54,7 @@ NUMBER = r"[0-9]+(?:\.[0-9]+)?(?:[eE][+-]?[0-9]+)?"
 DECLARATIONS = ("use", "library", "type", "constant", "operation", "agent", "function", "memory", "behaviour",
                 "invariant", "task", "virtual", "effector", "receptor", "control", "subsystem")
 MODIFIERS = ("as", "input", "output", "phase", "device", "init", "like", "unchecked", "within", "history")
-TASK_WORDS = ("initial", "final", "on", "when")
+TASK_WORDS = ("initial", "final", "on", "when", "return")  # (and the result of an operation written in the spec)
 OPERATOR_WORDS = ("and", "or", "not", "is", "if", "then", "else")
 CONSTANTS = ("none", "true", "false")
 #: T, P, V before a [: the frame types; elsewhere a T is a symbol's letter (^0_C T)

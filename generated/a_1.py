@@ -493,10 +493,11 @@ class c_1(_agent.ElementDefinition):
         t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:313
         t_3 = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:312
         t_4 = None if t_2 is None else _rt.compose(t_2, t_3)  # spec/a1.spec:313
+        t_5 = op_realisable_increment(t_4, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:314
         out: dict = {}
         mem: dict = {}
         mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:320', m.k)  # spec/a1.spec:320  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = op_realisable_increment(t_4, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:314  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:321  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
@@ -524,9 +525,10 @@ class c_1(_agent.ElementDefinition):
         t_4 = None if t_3 is None else op_aligned(t_3)  # spec/a1.spec:333
         t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:333
         t_6 = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:333
+        t_7 = op_realisable_increment(t_6, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:335
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(t_6, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:335  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:339  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
@@ -556,9 +558,10 @@ class c_1(_agent.ElementDefinition):
         t_5 = None if t_4 is None else op_aligned(t_4)  # spec/a1.spec:349
         t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:349
         t_7 = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:349
+        t_8 = op_realisable_increment(t_7, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:351
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(t_7, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:351  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:355  ^c c_1^{i+1}.^E T_{d',p}
         mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:356  ^c c_1^{i+1}.lost_H
         return out, mem
 
@@ -597,9 +600,10 @@ class c_1(_agent.ElementDefinition):
         t_9 = t_8 if t_8 is not None else m.v_0  # spec/a1.spec:366
         t_10 = None if t_6 is None or x.e_x_1_2 is None else op_lead(t_6, x.e_x_1_2, t_9, m.tau_ff)  # spec/a1.spec:367
         t_11 = None if t_10 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_10, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:367
+        t_12 = op_realisable_increment(t_11, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:369
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = op_realisable_increment(t_11, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:369  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_12  # spec/a1.spec:373  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
@@ -644,6 +648,7 @@ class c_1(_agent.ElementDefinition):
         t_13 = None if t_12 is None else _rt.compose(t_12, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:397
         t_14 = None if t_13 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_13, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:397
         t_15 = None if t_7 is None else _rt.rotate(t_7, m.s_0_V_O)  # spec/a1.spec:399
+        t_16 = op_tracking_increment(t_14, t_15, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:400
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
@@ -652,7 +657,7 @@ class c_1(_agent.ElementDefinition):
         mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:414  ^c c_1^{i+1}.^0 V_O
         mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:417  ^c c_1^{i+1}.^0 A_O
         mem['since'] = op_held_for(t_5, m.since, ctx.period)  # spec/a1.spec:420  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = op_tracking_increment(t_14, t_15, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:400  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_16  # spec/a1.spec:421  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
@@ -702,6 +707,7 @@ class c_1(_agent.ElementDefinition):
         t_15 = None if t_14 is None else _rt.compose(t_14, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:430
         t_16 = None if t_15 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_15, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:430
         t_17 = None if t_9 is None else _rt.rotate(t_9, m.s_0_V_O)  # spec/a1.spec:432
+        t_18 = op_tracking_increment(t_16, t_17, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:433
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
@@ -709,9 +715,9 @@ class c_1(_agent.ElementDefinition):
         mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:445  ^c c_1^{i+1}.^0_O P_e
         mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:448  ^c c_1^{i+1}.^0 V_O
         mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:451  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:443  ^c c_1^{i+1}.r_O
+        mem['r_O'] = v_r  # spec/a1.spec:454  ^c c_1^{i+1}.r_O
         mem['since'] = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:455  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = op_tracking_increment(t_16, t_17, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:433  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_18  # spec/a1.spec:456  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
@@ -728,7 +734,7 @@ class c_1(_agent.ElementDefinition):
         mem: dict = {}
         out['e_y_1'] = t_2  # spec/a1.spec:314  ^e_y c_{1,1}^{i+1}
         mem['k'] = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:320', m.k)  # spec/a1.spec:320  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = t_2  # spec/a1.spec:314  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_2  # spec/a1.spec:321  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
@@ -746,7 +752,7 @@ class c_1(_agent.ElementDefinition):
         out: dict = {}
         mem: dict = {}
         out['e_y_1'] = t_4  # spec/a1.spec:335  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_4  # spec/a1.spec:335  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_4  # spec/a1.spec:339  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
@@ -782,7 +788,7 @@ class c_1(_agent.ElementDefinition):
         mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:414  ^c c_1^{i+1}.^0 V_O
         mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:417  ^c c_1^{i+1}.^0 A_O
         mem['since'] = op_held_for(t_11, m.since, ctx.period)  # spec/a1.spec:420  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:400  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:421  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
@@ -822,9 +828,9 @@ class c_1(_agent.ElementDefinition):
         mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:445  ^c c_1^{i+1}.^0_O P_e
         mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:448  ^c c_1^{i+1}.^0 V_O
         mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:451  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:443  ^c c_1^{i+1}.r_O
+        mem['r_O'] = v_r  # spec/a1.spec:454  ^c c_1^{i+1}.r_O
         mem['since'] = op_held_for(t_13, m.since, ctx.period)  # spec/a1.spec:455  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:433  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:456  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
@@ -843,7 +849,7 @@ class c_1(_agent.ElementDefinition):
         out: dict = {}
         mem: dict = {}
         out['e_y_1'] = t_5  # spec/a1.spec:351  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:351  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:355  ^c c_1^{i+1}.^E T_{d',p}
         mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:356  ^c c_1^{i+1}.lost_H
         return out, mem
 
@@ -867,7 +873,7 @@ class c_1(_agent.ElementDefinition):
         out: dict = {}
         mem: dict = {}
         out['e_y_1'] = t_8  # spec/a1.spec:369  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:369  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:373  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -1255,106 +1261,107 @@ SPEC_LINES = _rt.frozen({
     458: 'spec/a1.spec:303', 459: 'spec/a1.spec:304', 477: 'spec/a1.spec:311', 479: 'spec/a1.spec:313',
     480: 'spec/a1.spec:312', 481: 'spec/a1.spec:313', 486: 'spec/a1.spec:314', 490: 'spec/a1.spec:319',
     492: 'spec/a1.spec:320', 493: 'spec/a1.spec:313', 494: 'spec/a1.spec:312', 495: 'spec/a1.spec:313',
-    498: 'spec/a1.spec:320', 499: 'spec/a1.spec:314', 503: 'spec/a1.spec:329', 505: 'spec/a1.spec:331',
-    506: 'spec/a1.spec:330', 507: 'spec/a1.spec:331', 508: 'spec/a1.spec:333', 509: 'spec/a1.spec:333',
-    510: 'spec/a1.spec:333', 515: 'spec/a1.spec:335', 519: 'spec/a1.spec:338', 521: 'spec/a1.spec:331',
-    522: 'spec/a1.spec:330', 523: 'spec/a1.spec:331', 524: 'spec/a1.spec:333', 525: 'spec/a1.spec:333',
-    526: 'spec/a1.spec:333', 529: 'spec/a1.spec:335', 533: 'spec/a1.spec:345', 535: 'spec/a1.spec:347',
-    536: 'spec/a1.spec:347', 537: 'spec/a1.spec:346', 538: 'spec/a1.spec:347', 539: 'spec/a1.spec:349',
-    540: 'spec/a1.spec:349', 541: 'spec/a1.spec:349', 546: 'spec/a1.spec:351', 550: 'spec/a1.spec:354',
-    552: 'spec/a1.spec:347', 553: 'spec/a1.spec:347', 554: 'spec/a1.spec:346', 555: 'spec/a1.spec:347',
-    556: 'spec/a1.spec:349', 557: 'spec/a1.spec:349', 558: 'spec/a1.spec:349', 561: 'spec/a1.spec:351',
-    562: 'spec/a1.spec:356', 566: 'spec/a1.spec:363', 568: 'spec/a1.spec:365', 569: 'spec/a1.spec:365',
-    570: 'spec/a1.spec:364', 571: 'spec/a1.spec:365', 572: 'spec/a1.spec:367', 573: 'spec/a1.spec:367',
-    574: 'spec/a1.spec:366', 575: 'spec/a1.spec:366', 576: 'spec/a1.spec:366', 577: 'spec/a1.spec:367',
-    578: 'spec/a1.spec:367', 583: 'spec/a1.spec:369', 587: 'spec/a1.spec:372', 589: 'spec/a1.spec:365',
-    590: 'spec/a1.spec:365', 591: 'spec/a1.spec:364', 592: 'spec/a1.spec:365', 593: 'spec/a1.spec:367',
-    594: 'spec/a1.spec:367', 595: 'spec/a1.spec:366', 596: 'spec/a1.spec:366', 597: 'spec/a1.spec:366',
-    598: 'spec/a1.spec:367', 599: 'spec/a1.spec:367', 602: 'spec/a1.spec:369', 606: 'spec/a1.spec:393',
-    608: 'spec/a1.spec:396', 609: 'spec/a1.spec:395', 610: 'spec/a1.spec:395', 611: 'spec/a1.spec:395',
-    612: 'spec/a1.spec:396', 613: 'spec/a1.spec:397', 614: 'spec/a1.spec:397', 615: 'spec/a1.spec:397',
-    616: 'spec/a1.spec:399', 621: 'spec/a1.spec:400', 625: 'spec/a1.spec:403', 627: 'spec/a1.spec:405',
-    628: 'spec/a1.spec:405', 629: 'spec/a1.spec:405', 630: 'spec/a1.spec:405', 631: 'spec/a1.spec:407',
-    632: 'spec/a1.spec:408', 633: 'spec/a1.spec:409', 634: 'spec/a1.spec:409', 635: 'spec/a1.spec:410',
-    636: 'spec/a1.spec:412', 637: 'spec/a1.spec:412', 638: 'spec/a1.spec:396', 639: 'spec/a1.spec:395',
-    640: 'spec/a1.spec:395', 641: 'spec/a1.spec:395', 642: 'spec/a1.spec:396', 643: 'spec/a1.spec:397',
-    644: 'spec/a1.spec:397', 645: 'spec/a1.spec:397', 646: 'spec/a1.spec:399', 651: 'spec/a1.spec:411',
-    652: 'spec/a1.spec:414', 653: 'spec/a1.spec:417', 654: 'spec/a1.spec:420', 655: 'spec/a1.spec:400',
-    659: 'spec/a1.spec:427', 661: 'spec/a1.spec:429', 662: 'spec/a1.spec:428', 663: 'spec/a1.spec:428',
-    664: 'spec/a1.spec:428', 665: 'spec/a1.spec:429', 666: 'spec/a1.spec:430', 667: 'spec/a1.spec:430',
-    668: 'spec/a1.spec:430', 669: 'spec/a1.spec:432', 674: 'spec/a1.spec:433', 678: 'spec/a1.spec:436',
-    680: 'spec/a1.spec:438', 681: 'spec/a1.spec:438', 682: 'spec/a1.spec:438', 683: 'spec/a1.spec:439',
-    684: 'spec/a1.spec:441', 685: 'spec/a1.spec:437', 686: 'spec/a1.spec:437', 687: 'spec/a1.spec:440',
-    688: 'spec/a1.spec:441', 689: 'spec/a1.spec:442', 690: 'spec/a1.spec:442', 691: 'spec/a1.spec:443',
-    692: 'spec/a1.spec:444', 693: 'spec/a1.spec:444', 694: 'spec/a1.spec:446', 695: 'spec/a1.spec:446',
-    696: 'spec/a1.spec:429', 697: 'spec/a1.spec:428', 698: 'spec/a1.spec:428', 699: 'spec/a1.spec:428',
-    700: 'spec/a1.spec:429', 701: 'spec/a1.spec:430', 702: 'spec/a1.spec:430', 703: 'spec/a1.spec:430',
-    704: 'spec/a1.spec:432', 709: 'spec/a1.spec:445', 710: 'spec/a1.spec:448', 711: 'spec/a1.spec:451',
-    712: 'spec/a1.spec:443', 713: 'spec/a1.spec:455', 714: 'spec/a1.spec:433', 720: 'spec/a1.spec:313',
-    721: 'spec/a1.spec:312', 722: 'spec/a1.spec:313', 723: 'spec/a1.spec:314', 724: 'spec/a1.spec:320',
-    729: 'spec/a1.spec:314', 730: 'spec/a1.spec:320', 731: 'spec/a1.spec:314', 737: 'spec/a1.spec:331',
-    738: 'spec/a1.spec:330', 739: 'spec/a1.spec:331', 740: 'spec/a1.spec:333', 741: 'spec/a1.spec:333',
-    742: 'spec/a1.spec:333', 743: 'spec/a1.spec:335', 748: 'spec/a1.spec:335', 749: 'spec/a1.spec:335',
-    755: 'spec/a1.spec:396', 756: 'spec/a1.spec:395', 757: 'spec/a1.spec:395', 758: 'spec/a1.spec:395',
-    759: 'spec/a1.spec:395', 760: 'spec/a1.spec:396', 761: 'spec/a1.spec:397', 762: 'spec/a1.spec:397',
-    763: 'spec/a1.spec:397', 764: 'spec/a1.spec:399', 765: 'spec/a1.spec:400', 766: 'spec/a1.spec:405',
-    767: 'spec/a1.spec:405', 768: 'spec/a1.spec:405', 769: 'spec/a1.spec:407', 770: 'spec/a1.spec:408',
-    771: 'spec/a1.spec:409', 772: 'spec/a1.spec:409', 773: 'spec/a1.spec:410', 774: 'spec/a1.spec:412',
-    775: 'spec/a1.spec:412', 780: 'spec/a1.spec:400', 781: 'spec/a1.spec:411', 782: 'spec/a1.spec:414',
-    783: 'spec/a1.spec:417', 784: 'spec/a1.spec:420', 785: 'spec/a1.spec:400', 791: 'spec/a1.spec:429',
-    792: 'spec/a1.spec:428', 793: 'spec/a1.spec:428', 794: 'spec/a1.spec:428', 795: 'spec/a1.spec:428',
-    796: 'spec/a1.spec:429', 797: 'spec/a1.spec:430', 798: 'spec/a1.spec:430', 799: 'spec/a1.spec:430',
-    800: 'spec/a1.spec:432', 801: 'spec/a1.spec:433', 802: 'spec/a1.spec:438', 803: 'spec/a1.spec:438',
-    804: 'spec/a1.spec:439', 805: 'spec/a1.spec:441', 806: 'spec/a1.spec:437', 807: 'spec/a1.spec:437',
-    808: 'spec/a1.spec:440', 809: 'spec/a1.spec:441', 810: 'spec/a1.spec:442', 811: 'spec/a1.spec:442',
-    812: 'spec/a1.spec:443', 813: 'spec/a1.spec:444', 814: 'spec/a1.spec:444', 815: 'spec/a1.spec:446',
-    816: 'spec/a1.spec:446', 821: 'spec/a1.spec:433', 822: 'spec/a1.spec:445', 823: 'spec/a1.spec:448',
-    824: 'spec/a1.spec:451', 825: 'spec/a1.spec:443', 826: 'spec/a1.spec:455', 827: 'spec/a1.spec:433',
-    833: 'spec/a1.spec:347', 834: 'spec/a1.spec:347', 835: 'spec/a1.spec:346', 836: 'spec/a1.spec:347',
-    837: 'spec/a1.spec:349', 838: 'spec/a1.spec:349', 839: 'spec/a1.spec:349', 840: 'spec/a1.spec:351',
-    845: 'spec/a1.spec:351', 846: 'spec/a1.spec:351', 847: 'spec/a1.spec:356', 853: 'spec/a1.spec:365',
-    854: 'spec/a1.spec:365', 855: 'spec/a1.spec:364', 856: 'spec/a1.spec:365', 857: 'spec/a1.spec:367',
-    858: 'spec/a1.spec:367', 859: 'spec/a1.spec:366', 860: 'spec/a1.spec:366', 861: 'spec/a1.spec:366',
-    862: 'spec/a1.spec:367', 863: 'spec/a1.spec:367', 864: 'spec/a1.spec:369', 869: 'spec/a1.spec:369',
-    870: 'spec/a1.spec:369', 883: 'spec/a1.spec:483', 885: 'spec/a1.spec:464', 886: 'spec/a1.spec:464',
-    887: 'spec/a1.spec:464', 888: 'spec/a1.spec:464', 889: 'spec/a1.spec:463', 892: 'spec/a1.spec:484',
-    894: 'spec/a1.spec:484', 897: 'spec/a1.spec:485', 899: 'spec/a1.spec:469', 916: 'spec/a1.spec:379',
-    918: 'spec/a1.spec:380', 921: 'spec/a1.spec:379', 923: 'spec/a1.spec:381', 924: 'spec/a1.spec:382',
-    925: 'spec/a1.spec:382', 926: 'spec/a1.spec:381', 929: 'spec/a1.spec:384', 931: 'spec/a1.spec:385',
-    934: 'spec/a1.spec:384', 936: 'spec/a1.spec:386', 939: 'spec/a1.spec:492', 941: 'spec/a1.spec:495',
-    942: 'spec/a1.spec:494', 943: 'spec/a1.spec:496', 944: 'spec/a1.spec:496', 945: 'spec/a1.spec:493',
-    948: 'spec/a1.spec:471', 950: 'spec/a1.spec:472', 953: 'spec/a1.spec:471', 955: 'spec/a1.spec:473',
-    969: 'spec/a1.spec:380', 970: 'spec/a1.spec:381', 971: 'spec/a1.spec:382', 972: 'spec/a1.spec:382',
-    973: 'spec/a1.spec:381', 976: 'spec/a1.spec:385', 977: 'spec/a1.spec:386', 979: 'spec/a1.spec:495',
-    980: 'spec/a1.spec:494', 981: 'spec/a1.spec:496', 982: 'spec/a1.spec:496', 983: 'spec/a1.spec:493',
-    991: 'spec/a1.spec:472', 992: 'spec/a1.spec:473', 1014: 'spec/a1.spec:103', 1017: 'spec/a1.spec:110',
-    1020: 'spec/a1.spec:117', 1023: 'spec/a1.spec:125', 1026: 'spec/a1.spec:186', 1029: 'spec/a1.spec:214',
-    1032: 'spec/a1.spec:220', 1035: 'spec/a1.spec:244', 1038: 'spec/a1.spec:247', 1050: 'spec/a1.spec:106',
-    1051: 'spec/a1.spec:127', 1052: 'spec/a1.spec:128', 1053: 'spec/a1.spec:188',
-    1054: 'spec/a1.spec:188 (via spec/a1.spec:214)', 1055: 'spec/a1.spec:222',
-    1056: 'spec/a1.spec:222 (via spec/a1.spec:244)', 1057: 'spec/a1.spec:249', 1058: 'spec/a1.spec:250',
-    1059: 'spec/a1.spec:251', 1060: 'spec/a1.spec:252', 1061: 'spec/a1.spec:253', 1062: 'spec/a1.spec:254',
-    1079: 'spec/a1.spec:264', 1080: 'spec/a1.spec:265', 1081: 'spec/a1.spec:266', 1084: 'spec/a1.spec:133',
-    1085: 'spec/a1.spec:134', 1086: 'spec/a1.spec:135', 1087: 'spec/a1.spec:136', 1090: 'spec/a1.spec:191',
-    1091: 'spec/a1.spec:192', 1092: 'spec/a1.spec:193', 1093: 'spec/a1.spec:194', 1094: 'spec/a1.spec:195',
-    1095: 'spec/a1.spec:196', 1096: 'spec/a1.spec:199', 1099: 'spec/a1.spec:191 (via spec/a1.spec:214)',
-    1100: 'spec/a1.spec:192 (via spec/a1.spec:214)', 1101: 'spec/a1.spec:193 (via spec/a1.spec:214)',
-    1102: 'spec/a1.spec:194 (via spec/a1.spec:214)', 1103: 'spec/a1.spec:195 (via spec/a1.spec:214)',
-    1104: 'spec/a1.spec:196 (via spec/a1.spec:214)', 1105: 'spec/a1.spec:215', 1108: 'spec/a1.spec:225',
-    1109: 'spec/a1.spec:226', 1110: 'spec/a1.spec:227', 1111: 'spec/a1.spec:228', 1112: 'spec/a1.spec:229',
-    1115: 'spec/a1.spec:225 (via spec/a1.spec:244)', 1116: 'spec/a1.spec:226 (via spec/a1.spec:244)',
-    1117: 'spec/a1.spec:227 (via spec/a1.spec:244)', 1118: 'spec/a1.spec:228 (via spec/a1.spec:244)',
-    1119: 'spec/a1.spec:229 (via spec/a1.spec:244)', 1122: 'spec/a1.spec:260', 1123: 'spec/a1.spec:261',
-    1124: 'spec/a1.spec:262', 1125: 'spec/a1.spec:263', 1126: 'spec/a1.spec:267', 1127: 'spec/a1.spec:268',
-    1128: 'spec/a1.spec:271', 1129: 'spec/a1.spec:272', 1130: 'spec/a1.spec:273', 1131: 'spec/a1.spec:274',
-    1132: 'spec/a1.spec:275', 1133: 'spec/a1.spec:276', 1134: 'spec/a1.spec:277', 1135: 'spec/a1.spec:278',
-    1136: 'spec/a1.spec:279', 1137: 'spec/a1.spec:280', 1138: 'spec/a1.spec:281', 1139: 'spec/a1.spec:282',
-    1140: 'spec/a1.spec:283', 1141: 'spec/a1.spec:284', 1142: 'spec/a1.spec:285', 1143: 'spec/a1.spec:286',
-    1144: 'spec/a1.spec:287', 1145: 'spec/a1.spec:289', 1146: 'spec/a1.spec:290', 1147: 'spec/a1.spec:291',
-    1148: 'spec/a1.spec:292', 1149: 'spec/a1.spec:293', 1150: 'spec/a1.spec:294', 1151: 'spec/a1.spec:295',
-    1152: 'spec/a1.spec:296', 1153: 'spec/a1.spec:297', 1154: 'spec/a1.spec:298', 1155: 'spec/a1.spec:299',
-    1156: 'spec/a1.spec:300', 1157: 'spec/a1.spec:301', 1158: 'spec/a1.spec:302', 1159: 'spec/a1.spec:303',
-    1160: 'spec/a1.spec:304', 1170: 'spec/a1.spec:103', 1172: 'spec/a1.spec:110', 1174: 'spec/a1.spec:117',
-    1177: 'spec/a1.spec:125', 1180: 'spec/a1.spec:186', 1183: 'spec/a1.spec:214', 1186: 'spec/a1.spec:220',
-    1189: 'spec/a1.spec:244', 1193: 'spec/a1.spec:247', 1198: 'spec/a1.spec:257',
+    496: 'spec/a1.spec:314', 499: 'spec/a1.spec:320', 500: 'spec/a1.spec:321', 504: 'spec/a1.spec:329',
+    506: 'spec/a1.spec:331', 507: 'spec/a1.spec:330', 508: 'spec/a1.spec:331', 509: 'spec/a1.spec:333',
+    510: 'spec/a1.spec:333', 511: 'spec/a1.spec:333', 516: 'spec/a1.spec:335', 520: 'spec/a1.spec:338',
+    522: 'spec/a1.spec:331', 523: 'spec/a1.spec:330', 524: 'spec/a1.spec:331', 525: 'spec/a1.spec:333',
+    526: 'spec/a1.spec:333', 527: 'spec/a1.spec:333', 528: 'spec/a1.spec:335', 531: 'spec/a1.spec:339',
+    535: 'spec/a1.spec:345', 537: 'spec/a1.spec:347', 538: 'spec/a1.spec:347', 539: 'spec/a1.spec:346',
+    540: 'spec/a1.spec:347', 541: 'spec/a1.spec:349', 542: 'spec/a1.spec:349', 543: 'spec/a1.spec:349',
+    548: 'spec/a1.spec:351', 552: 'spec/a1.spec:354', 554: 'spec/a1.spec:347', 555: 'spec/a1.spec:347',
+    556: 'spec/a1.spec:346', 557: 'spec/a1.spec:347', 558: 'spec/a1.spec:349', 559: 'spec/a1.spec:349',
+    560: 'spec/a1.spec:349', 561: 'spec/a1.spec:351', 564: 'spec/a1.spec:355', 565: 'spec/a1.spec:356',
+    569: 'spec/a1.spec:363', 571: 'spec/a1.spec:365', 572: 'spec/a1.spec:365', 573: 'spec/a1.spec:364',
+    574: 'spec/a1.spec:365', 575: 'spec/a1.spec:367', 576: 'spec/a1.spec:367', 577: 'spec/a1.spec:366',
+    578: 'spec/a1.spec:366', 579: 'spec/a1.spec:366', 580: 'spec/a1.spec:367', 581: 'spec/a1.spec:367',
+    586: 'spec/a1.spec:369', 590: 'spec/a1.spec:372', 592: 'spec/a1.spec:365', 593: 'spec/a1.spec:365',
+    594: 'spec/a1.spec:364', 595: 'spec/a1.spec:365', 596: 'spec/a1.spec:367', 597: 'spec/a1.spec:367',
+    598: 'spec/a1.spec:366', 599: 'spec/a1.spec:366', 600: 'spec/a1.spec:366', 601: 'spec/a1.spec:367',
+    602: 'spec/a1.spec:367', 603: 'spec/a1.spec:369', 606: 'spec/a1.spec:373', 610: 'spec/a1.spec:393',
+    612: 'spec/a1.spec:396', 613: 'spec/a1.spec:395', 614: 'spec/a1.spec:395', 615: 'spec/a1.spec:395',
+    616: 'spec/a1.spec:396', 617: 'spec/a1.spec:397', 618: 'spec/a1.spec:397', 619: 'spec/a1.spec:397',
+    620: 'spec/a1.spec:399', 625: 'spec/a1.spec:400', 629: 'spec/a1.spec:403', 631: 'spec/a1.spec:405',
+    632: 'spec/a1.spec:405', 633: 'spec/a1.spec:405', 634: 'spec/a1.spec:405', 635: 'spec/a1.spec:407',
+    636: 'spec/a1.spec:408', 637: 'spec/a1.spec:409', 638: 'spec/a1.spec:409', 639: 'spec/a1.spec:410',
+    640: 'spec/a1.spec:412', 641: 'spec/a1.spec:412', 642: 'spec/a1.spec:396', 643: 'spec/a1.spec:395',
+    644: 'spec/a1.spec:395', 645: 'spec/a1.spec:395', 646: 'spec/a1.spec:396', 647: 'spec/a1.spec:397',
+    648: 'spec/a1.spec:397', 649: 'spec/a1.spec:397', 650: 'spec/a1.spec:399', 651: 'spec/a1.spec:400',
+    656: 'spec/a1.spec:411', 657: 'spec/a1.spec:414', 658: 'spec/a1.spec:417', 659: 'spec/a1.spec:420',
+    660: 'spec/a1.spec:421', 664: 'spec/a1.spec:427', 666: 'spec/a1.spec:429', 667: 'spec/a1.spec:428',
+    668: 'spec/a1.spec:428', 669: 'spec/a1.spec:428', 670: 'spec/a1.spec:429', 671: 'spec/a1.spec:430',
+    672: 'spec/a1.spec:430', 673: 'spec/a1.spec:430', 674: 'spec/a1.spec:432', 679: 'spec/a1.spec:433',
+    683: 'spec/a1.spec:436', 685: 'spec/a1.spec:438', 686: 'spec/a1.spec:438', 687: 'spec/a1.spec:438',
+    688: 'spec/a1.spec:439', 689: 'spec/a1.spec:441', 690: 'spec/a1.spec:437', 691: 'spec/a1.spec:437',
+    692: 'spec/a1.spec:440', 693: 'spec/a1.spec:441', 694: 'spec/a1.spec:442', 695: 'spec/a1.spec:442',
+    696: 'spec/a1.spec:443', 697: 'spec/a1.spec:444', 698: 'spec/a1.spec:444', 699: 'spec/a1.spec:446',
+    700: 'spec/a1.spec:446', 701: 'spec/a1.spec:429', 702: 'spec/a1.spec:428', 703: 'spec/a1.spec:428',
+    704: 'spec/a1.spec:428', 705: 'spec/a1.spec:429', 706: 'spec/a1.spec:430', 707: 'spec/a1.spec:430',
+    708: 'spec/a1.spec:430', 709: 'spec/a1.spec:432', 710: 'spec/a1.spec:433', 715: 'spec/a1.spec:445',
+    716: 'spec/a1.spec:448', 717: 'spec/a1.spec:451', 718: 'spec/a1.spec:454', 719: 'spec/a1.spec:455',
+    720: 'spec/a1.spec:456', 726: 'spec/a1.spec:313', 727: 'spec/a1.spec:312', 728: 'spec/a1.spec:313',
+    729: 'spec/a1.spec:314', 730: 'spec/a1.spec:320', 735: 'spec/a1.spec:314', 736: 'spec/a1.spec:320',
+    737: 'spec/a1.spec:321', 743: 'spec/a1.spec:331', 744: 'spec/a1.spec:330', 745: 'spec/a1.spec:331',
+    746: 'spec/a1.spec:333', 747: 'spec/a1.spec:333', 748: 'spec/a1.spec:333', 749: 'spec/a1.spec:335',
+    754: 'spec/a1.spec:335', 755: 'spec/a1.spec:339', 761: 'spec/a1.spec:396', 762: 'spec/a1.spec:395',
+    763: 'spec/a1.spec:395', 764: 'spec/a1.spec:395', 765: 'spec/a1.spec:395', 766: 'spec/a1.spec:396',
+    767: 'spec/a1.spec:397', 768: 'spec/a1.spec:397', 769: 'spec/a1.spec:397', 770: 'spec/a1.spec:399',
+    771: 'spec/a1.spec:400', 772: 'spec/a1.spec:405', 773: 'spec/a1.spec:405', 774: 'spec/a1.spec:405',
+    775: 'spec/a1.spec:407', 776: 'spec/a1.spec:408', 777: 'spec/a1.spec:409', 778: 'spec/a1.spec:409',
+    779: 'spec/a1.spec:410', 780: 'spec/a1.spec:412', 781: 'spec/a1.spec:412', 786: 'spec/a1.spec:400',
+    787: 'spec/a1.spec:411', 788: 'spec/a1.spec:414', 789: 'spec/a1.spec:417', 790: 'spec/a1.spec:420',
+    791: 'spec/a1.spec:421', 797: 'spec/a1.spec:429', 798: 'spec/a1.spec:428', 799: 'spec/a1.spec:428',
+    800: 'spec/a1.spec:428', 801: 'spec/a1.spec:428', 802: 'spec/a1.spec:429', 803: 'spec/a1.spec:430',
+    804: 'spec/a1.spec:430', 805: 'spec/a1.spec:430', 806: 'spec/a1.spec:432', 807: 'spec/a1.spec:433',
+    808: 'spec/a1.spec:438', 809: 'spec/a1.spec:438', 810: 'spec/a1.spec:439', 811: 'spec/a1.spec:441',
+    812: 'spec/a1.spec:437', 813: 'spec/a1.spec:437', 814: 'spec/a1.spec:440', 815: 'spec/a1.spec:441',
+    816: 'spec/a1.spec:442', 817: 'spec/a1.spec:442', 818: 'spec/a1.spec:443', 819: 'spec/a1.spec:444',
+    820: 'spec/a1.spec:444', 821: 'spec/a1.spec:446', 822: 'spec/a1.spec:446', 827: 'spec/a1.spec:433',
+    828: 'spec/a1.spec:445', 829: 'spec/a1.spec:448', 830: 'spec/a1.spec:451', 831: 'spec/a1.spec:454',
+    832: 'spec/a1.spec:455', 833: 'spec/a1.spec:456', 839: 'spec/a1.spec:347', 840: 'spec/a1.spec:347',
+    841: 'spec/a1.spec:346', 842: 'spec/a1.spec:347', 843: 'spec/a1.spec:349', 844: 'spec/a1.spec:349',
+    845: 'spec/a1.spec:349', 846: 'spec/a1.spec:351', 851: 'spec/a1.spec:351', 852: 'spec/a1.spec:355',
+    853: 'spec/a1.spec:356', 859: 'spec/a1.spec:365', 860: 'spec/a1.spec:365', 861: 'spec/a1.spec:364',
+    862: 'spec/a1.spec:365', 863: 'spec/a1.spec:367', 864: 'spec/a1.spec:367', 865: 'spec/a1.spec:366',
+    866: 'spec/a1.spec:366', 867: 'spec/a1.spec:366', 868: 'spec/a1.spec:367', 869: 'spec/a1.spec:367',
+    870: 'spec/a1.spec:369', 875: 'spec/a1.spec:369', 876: 'spec/a1.spec:373', 889: 'spec/a1.spec:483',
+    891: 'spec/a1.spec:464', 892: 'spec/a1.spec:464', 893: 'spec/a1.spec:464', 894: 'spec/a1.spec:464',
+    895: 'spec/a1.spec:463', 898: 'spec/a1.spec:484', 900: 'spec/a1.spec:484', 903: 'spec/a1.spec:485',
+    905: 'spec/a1.spec:469', 922: 'spec/a1.spec:379', 924: 'spec/a1.spec:380', 927: 'spec/a1.spec:379',
+    929: 'spec/a1.spec:381', 930: 'spec/a1.spec:382', 931: 'spec/a1.spec:382', 932: 'spec/a1.spec:381',
+    935: 'spec/a1.spec:384', 937: 'spec/a1.spec:385', 940: 'spec/a1.spec:384', 942: 'spec/a1.spec:386',
+    945: 'spec/a1.spec:492', 947: 'spec/a1.spec:495', 948: 'spec/a1.spec:494', 949: 'spec/a1.spec:496',
+    950: 'spec/a1.spec:496', 951: 'spec/a1.spec:493', 954: 'spec/a1.spec:471', 956: 'spec/a1.spec:472',
+    959: 'spec/a1.spec:471', 961: 'spec/a1.spec:473', 975: 'spec/a1.spec:380', 976: 'spec/a1.spec:381',
+    977: 'spec/a1.spec:382', 978: 'spec/a1.spec:382', 979: 'spec/a1.spec:381', 982: 'spec/a1.spec:385',
+    983: 'spec/a1.spec:386', 985: 'spec/a1.spec:495', 986: 'spec/a1.spec:494', 987: 'spec/a1.spec:496',
+    988: 'spec/a1.spec:496', 989: 'spec/a1.spec:493', 997: 'spec/a1.spec:472', 998: 'spec/a1.spec:473',
+    1020: 'spec/a1.spec:103', 1023: 'spec/a1.spec:110', 1026: 'spec/a1.spec:117', 1029: 'spec/a1.spec:125',
+    1032: 'spec/a1.spec:186', 1035: 'spec/a1.spec:214', 1038: 'spec/a1.spec:220', 1041: 'spec/a1.spec:244',
+    1044: 'spec/a1.spec:247', 1056: 'spec/a1.spec:106', 1057: 'spec/a1.spec:127', 1058: 'spec/a1.spec:128',
+    1059: 'spec/a1.spec:188', 1060: 'spec/a1.spec:188 (via spec/a1.spec:214)', 1061: 'spec/a1.spec:222',
+    1062: 'spec/a1.spec:222 (via spec/a1.spec:244)', 1063: 'spec/a1.spec:249', 1064: 'spec/a1.spec:250',
+    1065: 'spec/a1.spec:251', 1066: 'spec/a1.spec:252', 1067: 'spec/a1.spec:253', 1068: 'spec/a1.spec:254',
+    1085: 'spec/a1.spec:264', 1086: 'spec/a1.spec:265', 1087: 'spec/a1.spec:266', 1090: 'spec/a1.spec:133',
+    1091: 'spec/a1.spec:134', 1092: 'spec/a1.spec:135', 1093: 'spec/a1.spec:136', 1096: 'spec/a1.spec:191',
+    1097: 'spec/a1.spec:192', 1098: 'spec/a1.spec:193', 1099: 'spec/a1.spec:194', 1100: 'spec/a1.spec:195',
+    1101: 'spec/a1.spec:196', 1102: 'spec/a1.spec:199', 1105: 'spec/a1.spec:191 (via spec/a1.spec:214)',
+    1106: 'spec/a1.spec:192 (via spec/a1.spec:214)', 1107: 'spec/a1.spec:193 (via spec/a1.spec:214)',
+    1108: 'spec/a1.spec:194 (via spec/a1.spec:214)', 1109: 'spec/a1.spec:195 (via spec/a1.spec:214)',
+    1110: 'spec/a1.spec:196 (via spec/a1.spec:214)', 1111: 'spec/a1.spec:215', 1114: 'spec/a1.spec:225',
+    1115: 'spec/a1.spec:226', 1116: 'spec/a1.spec:227', 1117: 'spec/a1.spec:228', 1118: 'spec/a1.spec:229',
+    1121: 'spec/a1.spec:225 (via spec/a1.spec:244)', 1122: 'spec/a1.spec:226 (via spec/a1.spec:244)',
+    1123: 'spec/a1.spec:227 (via spec/a1.spec:244)', 1124: 'spec/a1.spec:228 (via spec/a1.spec:244)',
+    1125: 'spec/a1.spec:229 (via spec/a1.spec:244)', 1128: 'spec/a1.spec:260', 1129: 'spec/a1.spec:261',
+    1130: 'spec/a1.spec:262', 1131: 'spec/a1.spec:263', 1132: 'spec/a1.spec:267', 1133: 'spec/a1.spec:268',
+    1134: 'spec/a1.spec:271', 1135: 'spec/a1.spec:272', 1136: 'spec/a1.spec:273', 1137: 'spec/a1.spec:274',
+    1138: 'spec/a1.spec:275', 1139: 'spec/a1.spec:276', 1140: 'spec/a1.spec:277', 1141: 'spec/a1.spec:278',
+    1142: 'spec/a1.spec:279', 1143: 'spec/a1.spec:280', 1144: 'spec/a1.spec:281', 1145: 'spec/a1.spec:282',
+    1146: 'spec/a1.spec:283', 1147: 'spec/a1.spec:284', 1148: 'spec/a1.spec:285', 1149: 'spec/a1.spec:286',
+    1150: 'spec/a1.spec:287', 1151: 'spec/a1.spec:289', 1152: 'spec/a1.spec:290', 1153: 'spec/a1.spec:291',
+    1154: 'spec/a1.spec:292', 1155: 'spec/a1.spec:293', 1156: 'spec/a1.spec:294', 1157: 'spec/a1.spec:295',
+    1158: 'spec/a1.spec:296', 1159: 'spec/a1.spec:297', 1160: 'spec/a1.spec:298', 1161: 'spec/a1.spec:299',
+    1162: 'spec/a1.spec:300', 1163: 'spec/a1.spec:301', 1164: 'spec/a1.spec:302', 1165: 'spec/a1.spec:303',
+    1166: 'spec/a1.spec:304', 1176: 'spec/a1.spec:103', 1178: 'spec/a1.spec:110', 1180: 'spec/a1.spec:117',
+    1183: 'spec/a1.spec:125', 1186: 'spec/a1.spec:186', 1189: 'spec/a1.spec:214', 1192: 'spec/a1.spec:220',
+    1195: 'spec/a1.spec:244', 1199: 'spec/a1.spec:247', 1204: 'spec/a1.spec:257',
 })

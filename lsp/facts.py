@@ -91,7 +91,8 @@ def _element_facts(element: model.ElementDef) -> ElementFacts:
         found.fields[memory_field.name] = str(memory_field.type)
     for function in element.functions:
         for statement in function.statements:
-            found.values[(statement.span.line, statement.span.column)] = str(statement.type)
+            # (a value an operation's body names: the type of its first call)
+            found.values.setdefault((statement.span.line, statement.span.column), str(statement.type))
     return found
 
 

@@ -90,7 +90,7 @@ class _ElementScope:
         self.decl = decl
         self.base: _ElementScope | None = None
         self.tables: dict[str, dict[str, Definition]] = {
-            role: {} for role in ("buffer", "memory", "field", "function", "behaviour", "task")}
+            role: {} for role in ("buffer", "memory", "field", "function", "behaviour", "task", "operation")}
         self.conditions: dict[str, dict[str, Definition]] = {}  # behaviour -> its conditions
 
     def find(self, role: str, key: str) -> Definition | None:
@@ -178,8 +178,7 @@ class _Builder:
         if isinstance(item, syntax.ConstantDecl):
             d.type = self.facts.constants.get(item.name.key(), "")
         if isinstance(item, syntax.OperationDecl):
-            d.note = f"bound to `{item.library.text}.{item.function.text}`" + (
-                f"; unchecked: {item.unchecked}" if item.unchecked is not None else "")
+            d.note = _operation_note(item)
         self.globals[kind].setdefault(item.name.key(), d)
         self.roots.append(d)
 
@@ -241,6 +240,11 @@ class _Builder:
             return d
         if isinstance(member, syntax.InvariantDecl):
             return self._declare_invariant(member, owner)
+        if isinstance(member, syntax.OperationDecl):
+            d = self._define("operation", "operation", member.name, member.span, owner=owner,
+                             declared=self._text(member.span).split("{")[0].strip(), note=_operation_note(member))
+            scope.tables["operation"].setdefault(member.name.key(), d)
+            return d
         return None
 
     def _declare_memory(self, memory: syntax.MemoryDecl, scope: _ElementScope) -> Definition:
@@ -316,10 +320,7 @@ class _Builder:
             self._type(item.type)
             self._expr(item.value, top)
         elif isinstance(item, syntax.OperationDecl):
-            for p in item.params:
-                self._type(p.type)
-            self._type(item.result)
-            self._use(item.library, self.globals["library"].get(item.library.key()))
+            self._resolve_operation(item, top)
         elif isinstance(item, syntax.AgentDecl):
             for element in item.elements:
                 self._resolve_element(next(s for s in self.elements if s.decl is element))
@@ -358,6 +359,36 @@ class _Builder:
             self._resolve_task(member, ctx)
         elif isinstance(member, syntax.InvariantDecl):
             self._resolve_invariant(member, ctx)
+        elif isinstance(member, syntax.OperationDecl):
+            self._resolve_operation(member, ctx)
+
+    def _resolve_operation(self, op: syntax.OperationDecl, ctx: _Context) -> None:
+        """Its signature's types; bound: its library; written in the spec: its parameters and named
+        values (values of the operation), what its body reads."""
+        for p in op.params:
+            self._type(p.type)
+        self._type(op.result)
+        if op.library is not None:
+            self._use(op.library, self.globals["library"].get(op.library.key()))
+        if op.value is None:
+            return
+        values: dict[str, Definition] = {}
+        for p in op.params:
+            values[p.name.key()] = self._define("value", "parameter", p.name, p.span, owner=op.name.text,
+                                                declared=self._text(p.span))
+        body = _Context(ctx.element, values, op.name.text)
+        types = self.facts.element(ctx.element.decl.name.key()).values if ctx.element is not None else {}
+        for st in op.body:
+            if st.annotation is not None:
+                self._type(st.annotation)
+            self._expr(st.value, body)
+            if st.target.field is None and st.target.instant is None and st.target.sym.key() not in values:
+                values[st.target.sym.key()] = self._define("value", "value", st.target.sym, st.span,
+                                                           owner=op.name.text, declared=self._text(st.span),
+                                                           type=types.get((st.span.line, st.span.column), ""))
+            else:
+                self._target(st, body, "")
+        self._expr(op.value, body)
 
     def _resolve_function(self, function: syntax.FunctionDecl, scope: _ElementScope) -> None:
         ctx = _Context(scope, {}, function.name.text)
@@ -439,10 +470,18 @@ class _Builder:
                 self._use(e.field, self.fields_of.get(memory, {}).get(e.field.key()))
             return None
         if isinstance(e, syntax.Call):
-            self._use(e.function, self.globals["operation"].get(e.function.key()))
+            own = ctx.element.find("operation", e.function.key()) if ctx.element is not None else None
+            self._use(e.function, own or self.globals["operation"].get(e.function.key()))
         for child in _operands(e):
             self._expr(child, ctx)
         return None
+
+
+def _operation_note(op: syntax.OperationDecl) -> str:
+    if op.library is None or op.function is None:
+        return "written in the spec: expanded where it is called"
+    return f"bound to `{op.library.text}.{op.function.text}`" + (
+        f"; unchecked: {op.unchecked}" if op.unchecked is not None else "")
 
 
 def _operands(e: syntax.Expr) -> tuple[syntax.Expr, ...]:
