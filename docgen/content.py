@@ -334,6 +334,26 @@ def _element_blocks(e: doc.Element, agent: doc.Agent) -> list[Block]:
         out.append(Table(("field", "type"), tuple(((Math(nt.symbol_tex(f.name)),), (Math(nt.type_tex(f.type)),))
                                                   for f in e.fields)))
         out.append(Equations(tuple(equation(nt.symbol_tex(f.name), "=", nt.pieces(f.initial)) for f in e.fields)))
+    if e.operations:
+        out.append(Para(("Operations written in ", Math(nt.symbol_tex(e.sym)),
+                         ": what its functions call, expanded where they call it (their figures show it so); "
+                         "each reads the element's values at instant ", Math("i"), ".")))
+        out.extend(_written_blocks(e.operations))
+    return out
+
+
+def _written_blocks(operations: tuple[doc.Operation, ...]) -> list[Block]:
+    """Each operation written in the spec: its signature, then its named values and its result."""
+    out: list[Block] = []
+    for o in operations:
+        params = ", ".join(nt.symbol_tex(p) for p, _ in o.params)
+        types = [(nt.type_tex(t) + (r" \times " if n < len(o.params) - 1 else ""), 0) for n, (_, t) in enumerate(o.params)]
+        head = nt.escape_name(o.name)
+        rows = [equation(head, ":", (types or [("()", 0)]) + [(r" \to " + nt.type_tex(o.result), 0)])]
+        rows += [equation(nt.symbol_tex(name), "=", nt.pieces(value)) for name, value in o.values]
+        assert o.value is not None
+        rows.append(equation(f"{head}({params})", "=", nt.pieces(o.value)))
+        out.append(Equations(tuple(rows)))
     return out
 
 
@@ -366,12 +386,16 @@ def _spec_blocks(spec: doc.Spec) -> list[Block]:
         out.append(Para(("The blocks of the dataflow diagrams: each operation's parameters and result, "
                          "frames included (", Math("?a"), " is a frame variable).",)))
         rows = []
-        for o in spec.operations:
+        for o in (o for o in spec.operations if o.value is None):
             params = [(nt.type_tex(t) + (r" \times " if n < len(o.params) - 1 else ""), 0)
                       for n, (_, t) in enumerate(o.params)]
             rows.append(equation(nt.escape_name(o.name), ":", (params or [("()", 0)])
                                  + [(r" \to " + nt.type_tex(o.result), 0)]))
         out.append(Equations(tuple(rows)))
+        written = tuple(o for o in spec.operations if o.value is not None)
+        if written:
+            out.append(Para(("Written in the spec, and expanded where they are called:",)))
+            out.extend(_written_blocks(written))
     if spec.constants:
         out.append(Heading(1, ("Constants",)))
         out.append(Table(("constant", "type"), tuple(((Math(nt.symbol_tex(c.sym)),), (Math(nt.type_tex(c.type)),))

@@ -81,6 +81,7 @@ class _Builder:
     edges: list[tuple[str, str]] = field(default_factory=list)
     ports: list[str] = field(default_factory=list)
     locals: dict[str, str] = field(default_factory=dict)
+    named: dict[doc.Named, str] = field(default_factory=dict)  # labels of operations' named values
     counter: int = 0
     band: int = 0
 
@@ -102,6 +103,10 @@ class _Builder:
     def visit(self, e: doc.Expr) -> str:
         if isinstance(e, doc.Ref):
             return self._ref(e)
+        if isinstance(e, doc.Call) and e.expanded is not None:  # as the generated code computes it
+            return self.visit(e.expanded)
+        if isinstance(e, doc.Named):
+            return self._named(e)
         if isinstance(e, doc.Field) and isinstance(e.obj, doc.Ref) and e.obj.role == "memory" and e.obj.instant == "i+1":
             return self.add(f"next:{e.field.spec}", "next", nt.field_tex(e.obj.sym, e.field, e.obj.instant),
                             f"{e.obj.sym.spec}^{{i+1}}.{e.field.spec}")
@@ -120,6 +125,20 @@ class _Builder:
             port = names[n] if len(args) >= PORT_LABELS and n < len(names) else ""
             self.edge(self.visit(child), block, port)
         return block
+
+    def _named(self, e: doc.Named) -> str:
+        """A value an operation's body names: labelled as a function's named values are (once for
+        the same value; a second value of that name, from another call, is a label of its own)."""
+        if e in self.named:
+            return self.named[e]
+        value = self.visit(e.value)
+        key, n = f"value:{e.sym.spec}", 1
+        while (f"{self.band}/{key}" if self.banded else key) in self.nodes:
+            n += 1
+            key = f"value:{e.sym.spec}#{n}"
+        label = self.named[e] = self.add(key, "value", nt.symbol_tex(e.sym), e.sym.spec)
+        self.edge(value, label)
+        return label
 
     def _ref(self, e: doc.Ref) -> str:
         if e.role == "local":

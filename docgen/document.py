@@ -44,6 +44,17 @@ class Field:
 class Call:
     operation: str  # the operation's name as written, e.g. forward_kinematics
     args: tuple["Expr", ...]
+    #: an operation written in the spec: its body's value with the arguments for its parameters,
+    #: what the call reads and is drawn as (the call itself is written as it is in formulas)
+    expanded: "Expr | None" = None
+
+
+@dataclass(frozen=True)
+class Named:
+    """A value the body of an operation written in the spec names (in a call's expansion)."""
+
+    sym: Sym
+    value: "Expr"
 
 
 @dataclass(frozen=True)
@@ -102,7 +113,7 @@ class Conditional:
     otherwise: "Expr"
 
 
-Expr = Union[Ref, Field, Call, Literal, Binary, Inverse, Neg, Number, String, ListOf, Keyword, Conditional]
+Expr = Union[Ref, Field, Call, Literal, Binary, Inverse, Neg, Number, String, ListOf, Keyword, Conditional, Named]
 
 
 # ---- declarations -----------------------------------------------------------------------------
@@ -205,6 +216,7 @@ class Element:
     like: Like | None
     tasks: tuple[Task, ...] = ()
     invariants: tuple[Invariant, ...] = ()  # its own, then its behaviours'; none for a `like` copy
+    operations: tuple[Operation, ...] = ()  # those written in it (its own, or the ones it writes otherwise)
 
     @property
     def buffers(self) -> tuple[Buffer, ...]:
@@ -253,6 +265,9 @@ class Operation:
     name: str
     params: tuple[tuple[Sym, str], ...]
     result: str
+    #: written in the spec: the values its body names, in order, and what it returns
+    values: tuple[tuple[Sym, "Expr"], ...] = ()
+    value: "Expr | None" = None
 
 
 @dataclass(frozen=True)
@@ -280,6 +295,10 @@ class Spec:
 def children(e: Expr) -> tuple[Expr, ...]:
     if isinstance(e, Field):
         return (e.obj,)
+    if isinstance(e, Call) and e.expanded is not None:
+        return (e.expanded,)
+    if isinstance(e, Named):
+        return (e.value,)
     if isinstance(e, (Call, Literal)):
         return e.args
     if isinstance(e, Binary):

@@ -110,8 +110,10 @@ def pieces(e: doc.Expr, parent: int = 0) -> list[Piece]:
         return [(KEYWORD_TEX[e.name], 0)]
     if isinstance(e, doc.ListOf):
         return _bracketed("[", [pieces(i) for i in e.items], "]")
-    if isinstance(e, doc.Call):
+    if isinstance(e, doc.Call):  # as written (an operation written in the spec too)
         return _bracketed(escape_name(e.operation) + "(", [pieces(a) for a in e.args], ")")
+    if isinstance(e, doc.Named):  # (inside an expansion, which formulas do not show)
+        return [(symbol_tex(e.sym), 0)]
     if isinstance(e, doc.Literal):
         return _bracketed(type_tex(e.type) + "(", [pieces(a) for a in e.args], ")")
     if isinstance(e, doc.Inverse):

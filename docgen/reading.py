@@ -7,7 +7,7 @@ model's agents (kinds, periods, resolved types with frames, links, `like` expans
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -56,20 +56,23 @@ def _spec(checked, tree: syntax.Spec, unit: tuple = ()) -> doc.Spec:
                   if isinstance(i, syntax.TypeDecl))
     constants_ast = {i.name.key(): i for i in tree.items if isinstance(i, syntax.ConstantDecl)}
     constant_keys = set(constants_ast)
+    defined = {i.name.key(): i for i in tree.items if isinstance(i, syntax.OperationDecl) and i.defined}
     constants = tuple(doc.Constant(sym(c.symbol), str(c.type),
                                    _expr(constants_ast[c.symbol.text()].value, _Names(constants=constant_keys)))
                       for c in checked.constants if c.symbol.text() in constants_ast)
     operations = tuple(doc.Operation(o.name, tuple((doc.Sym(p, spec=p), str(t)) for p, t in o.params),
                                      str(o.result)) for o in checked.operations)
+    operations += tuple(_written(op, _Names(constants=constant_keys)) for op in defined.values())
     agents_ast = {i.name.key(): i for i in tree.items if isinstance(i, syntax.AgentDecl)}
-    agents = tuple(_agent(a, agents_ast[a.symbol.text()], constant_keys, unit) for a in checked.agents)
+    agents = tuple(_agent(a, agents_ast[a.symbol.text()], constant_keys, unit, defined) for a in checked.agents)
     return doc.Spec(checked.source, types, operations, constants, agents)
 
 
-def _agent(agent, decl: syntax.AgentDecl, constants: set[str], unit: tuple = ()) -> doc.Agent:
+def _agent(agent, decl: syntax.AgentDecl, constants: set[str], unit: tuple = (),
+           defined: dict[str, syntax.OperationDecl] | None = None) -> doc.Agent:
     decls = {e.name.key(): e for e in decl.elements}
     by_slot = {e.slot: e for e in agent.elements}
-    elements = tuple(_element(e, decls, constants) for e in agent.elements)
+    elements = tuple(_element(e, decls, constants, defined or {}) for e in agent.elements)
 
     def buffer_sym(element, slot: str):
         return next(sym(b.symbol) for b in element.inputs + element.outputs if b.slot == slot)
@@ -118,17 +121,27 @@ class _Names:
     constants: set[str] | frozenset[str] = frozenset()
     locals: set[str] | None = None
     outputs: frozenset[str] = frozenset()  # read at i+1: by invariants, by a function from its writer
+    #: the operations written in the spec (the file's and the element's): drawn expanded, as the
+    #: generated code computes them, so that a function's figure shows all it reads (the paper's)
+    operations: dict[str, syntax.OperationDecl] = field(default_factory=dict)
+    bound: dict[str, doc.Expr] = field(default_factory=dict)  # in an expanded body: its names' values
+
+    def within(self, **changes) -> "_Names":
+        return replace(self, **changes)
 
 
-def _element(el, decls: dict[str, syntax.ElementDecl], constants: set[str]) -> doc.Element:
+def _element(el, decls: dict[str, syntax.ElementDecl], constants: set[str],
+             defined: dict[str, syntax.OperationDecl]) -> doc.Element:
     decl = decls[el.symbol.text()]
     base = decls.get(decl.like.base.key()) if decl.like is not None else decl
     members = base.members if base is not None else ()
     memory_decl = next((m for m in members if isinstance(m, syntax.MemoryDecl)), None)
     inputs = tuple(_buffer(b) for b in el.inputs)
+    own = {m.name.key(): m for m in members if isinstance(m, syntax.OperationDecl) and m.defined}
     names = _Names(frozenset(b.sym.spec for b in inputs),
                    memory_decl.name.key() if memory_decl is not None else None, constants,
-                   outputs=frozenset(sym(b.symbol).spec for b in el.outputs))  # read at i+1 (written values)
+                   outputs=frozenset(sym(b.symbol).spec for b in el.outputs),  # read at i+1 (written values)
+                   operations={**defined, **own})
     functions: tuple[doc.Function, ...] = ()
     like = None
     if decl.like is None:
@@ -139,10 +152,12 @@ def _element(el, decls: dict[str, syntax.ElementDecl], constants: set[str]) -> d
                         tuple(sym(f.symbol) for f in el.functions))
     written = {m.name.key(): m for m in decl.members if isinstance(m, syntax.BehaviourDecl)}
     kind = str(getattr(el.kind, "value", el.kind))  # the kind's name, also where it is an enum
+    mine = own if decl.like is None else {m.name.key(): m for m in decl.members if isinstance(m, syntax.OperationDecl)}
     return doc.Element(sym(el.symbol), kind, el.period_us, el.phase_us, el.device, inputs,
                        tuple(_buffer(b) for b in el.outputs), _memory(el, memory_decl, base is decl),
                        _fields(el, decl, memory_decl, names), functions, _behaviours(el, written, names), like,
-                       _tasks(decl, names), _invariants(el, decl, written, names))
+                       _tasks(decl, names), _invariants(el, decl, written, names),
+                       tuple(_written(op, names) for op in mine.values()))
 
 
 def _memory(el, memory_decl: syntax.MemoryDecl | None, own: bool) -> doc.Sym | None:
@@ -182,8 +197,7 @@ def _invariants(el, decl: syntax.ElementDecl, written: dict, names: _Names) -> t
     """The element's own, then its behaviours'; none for a `like` copy."""
     if decl.like is not None:
         return ()
-    with_outputs = _Names(names.inputs, names.memory, names.constants,
-                          outputs=frozenset(sym(b.symbol).spec for b in el.outputs))
+    with_outputs = names.within(outputs=frozenset(sym(b.symbol).spec for b in el.outputs))
     declared = [("", m) for m in decl.members if isinstance(m, syntax.InvariantDecl)]
     declared += [(b.name.key(), i) for b in written.values() for i in b.invariants]
     return tuple(_invariant(behaviour, i, with_outputs) for behaviour, i in declared)
@@ -209,9 +223,9 @@ def _buffer(b) -> doc.Buffer:
 
 def _function(f, decl: syntax.FunctionDecl, names: _Names) -> doc.Function:
     local_names: set[str] = set()
-    scope = _Names(names.inputs, names.memory, names.constants, local_names, names.outputs)
+    scope = names.within(locals=local_names)
     statements = []
-    for checked, s in zip(f.statements, decl.body):
+    for checked, s in zip([st for st in f.statements if not st.implied], decl.body):  # (as written)
         value = _expr(s.value, scope)
         t = s.target
         if checked.kind == "local":
@@ -221,9 +235,36 @@ def _function(f, decl: syntax.FunctionDecl, names: _Names) -> doc.Function:
     return doc.Function(sym(f.symbol), f.source_kind, f.destination, tuple(statements), str(f.span))
 
 
+def _written(op: syntax.OperationDecl, names: _Names) -> doc.Operation:
+    """An operation written in the spec, as it is written: its parameters and named values are
+    names of its own (locals), the rest what its element or the file gives."""
+    local = {p.name.key() for p in op.params}
+    scope = names.within(locals=local)
+    values = []
+    for st in op.body:
+        values.append((sym(st.target.sym), _expr(st.value, scope)))
+        local.add(st.target.sym.key())
+    assert op.value is not None
+    return doc.Operation(op.name.text, tuple((sym(p.name), print_type(p.type)) for p in op.params),
+                         print_type(op.result), tuple(values), _expr(op.value, scope))
+
+
+def _expanded(op: syntax.OperationDecl, args: tuple[doc.Expr, ...], names: _Names) -> doc.Expr:
+    """A call of an operation written in the spec: its body's value, with the call's arguments for
+    its parameters (the checker has checked both)."""
+    bound = {p.name.key(): a for p, a in zip(op.params, args)}
+    body = names.within(bound=bound, locals=None)
+    for st in op.body:
+        bound[st.target.sym.key()] = doc.Named(sym(st.target.sym), _expr(st.value, body))
+    assert op.value is not None
+    return doc.Call(op.name.text, args, _expr(op.value, body))
+
+
 def _expr(e: syntax.Expr, names: _Names) -> doc.Expr:
     if isinstance(e, syntax.Name):
         key = e.sym.key()
+        if key in names.bound:
+            return names.bound[key]
         if names.locals is not None and key in names.locals:
             role = "local"
         elif key in names.inputs:
@@ -240,7 +281,9 @@ def _expr(e: syntax.Expr, names: _Names) -> doc.Expr:
     if isinstance(e, syntax.Member):
         return doc.Field(_expr(e.obj, names), sym(e.field))
     if isinstance(e, syntax.Call):
-        return doc.Call(e.function.text, tuple(_expr(a, names) for a in e.args))
+        args = tuple(_expr(a, names) for a in e.args)
+        op = names.operations.get(e.function.key())
+        return doc.Call(e.function.text, args) if op is None else _expanded(op, args, names)
     if isinstance(e, syntax.FrameLiteral):
         frames = e.reference.text + (f" <- {e.frame.text}" if e.frame is not None else "")
         return doc.Literal(f"{e.kind.text}[{frames}]", tuple(_expr(a, names) for a in e.args))
