@@ -459,421 +459,433 @@ class c_1(_agent.ElementDefinition):
         'since': _types.Scalar('real'),  # spec/a1.spec:304  since
     })
     functions = _rt.frozen({
-        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2',)}, output_lines={'e_y_1': 'spec/a1.spec:314'}),
-        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2'), values=(), origins={}, memory_lines={'k': 'spec/a1.spec:320', 'E_T_dprime_p': 'spec/a1.spec:321'}),
-        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2', 'r_x_1')}, output_lines={'e_y_1': 'spec/a1.spec:335'}),
-        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('E_T_dprime_p',), reads=('e_x_1_2', 'r_x_1'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:339'}),
-        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:351'}),
-        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:355', 'lost_H': 'spec/a1.spec:356'}),
-        'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^0 v_O', '^E T_{d,p}'), origins={'e_y_1': ('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:369'}),
-        'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('E_T_dprime_p',), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:373'}),
-        'f_c_e_5': _agent.FunctionInfo('^{c,e}f_{1,5}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:400'}),
-        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_3'), values=('latency', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z'), origins={}, times=('e_x_1', 'r_x_3'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:411', 's_0_V_O': 'spec/a1.spec:414', 's_0_A_O': 'spec/a1.spec:417', 'since': 'spec/a1.spec:420', 'E_T_dprime_p': 'spec/a1.spec:421'}),
-        'f_c_e_6': _agent.FunctionInfo('^{c,e}f_{1,6}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^0_O P_c', '^E_O P_p', '^E T_{d,p}', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:433'}),
-        'f_c_c_6': _agent.FunctionInfo('^{c,c}f_{1,6}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_4'), values=('latency', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z'), origins={}, times=('e_x_1', 'r_x_4'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:445', 's_0_V_O': 'spec/a1.spec:448', 's_0_A_O': 'spec/a1.spec:451', 'r_O': 'spec/a1.spec:454', 'since': 'spec/a1.spec:455', 'E_T_dprime_p': 'spec/a1.spec:456'}),
+        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d',), origins={'e_y_1': ('e_x_1_2',)}, output_lines={'e_y_1': 'spec/a1.spec:354'}),
+        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2'), values=(), origins={}, memory_lines={'k': 'spec/a1.spec:359', 'E_T_dprime_p': 'spec/a1.spec:360'}),
+        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2', 'r_x_1')}, output_lines={'e_y_1': 'spec/a1.spec:370'}),
+        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('E_T_dprime_p',), reads=('e_x_1_2', 'r_x_1'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:373'}),
+        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:380'}),
+        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:383', 'lost_H': 'spec/a1.spec:384'}),
+        'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^0 v_O', '^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:394'}),
+        'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('E_T_dprime_p',), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:397'}),
+        'f_c_e_5': _agent.FunctionInfo('^{c,e}f_{1,5}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^E_O P_p', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:418'}),
+        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_3'), values=('latency', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z'), origins={}, times=('e_x_1', 'r_x_3'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:428', 's_0_V_O': 'spec/a1.spec:431', 's_0_A_O': 'spec/a1.spec:434', 'since': 'spec/a1.spec:437', 'E_T_dprime_p': 'spec/a1.spec:438'}),
+        'f_c_e_6': _agent.FunctionInfo('^{c,e}f_{1,6}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^E_O P_p', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:445'}),
+        'f_c_c_6': _agent.FunctionInfo('^{c,c}f_{1,6}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_4'), values=('latency', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z'), origins={}, times=('e_x_1', 'r_x_4'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:456', 's_0_V_O': 'spec/a1.spec:459', 's_0_A_O': 'spec/a1.spec:462', 'r_O': 'spec/a1.spec:465', 'since': 'spec/a1.spec:466', 'E_T_dprime_p': 'spec/a1.spec:467'}),
     })
 
     @staticmethod
-    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:311  ^{c,e}f_{1,1}
+    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:352  ^{c,e}f_{1,1}
         """The transition function ^{c,e}f_{1,1}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:313
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:312  ^0_E T_d
-        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:313  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:354
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:353  ^0_E T_d
+        t_2 = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:354
+        t_3 = op_realisable_increment(t_2, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
+            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:314  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_3  # spec/a1.spec:354  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:319  ^{c,c}f_{1,1}
+    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:358  ^{c,c}f_{1,1}
         """The transition function ^{c,c}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:320
-        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:313
-        t_3 = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:312
-        t_4 = None if t_2 is None else _rt.compose(t_2, t_3)  # spec/a1.spec:313
-        t_5 = op_realisable_increment(t_4, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:314
+        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:359
+        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:354
+        t_3 = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:353
+        t_4 = None if t_2 is None else _rt.compose(t_2, t_3)  # spec/a1.spec:354
+        t_5 = op_realisable_increment(t_4, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
         out: dict = {}
         mem: dict = {}
-        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:320', m.k)  # spec/a1.spec:320  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:321  ^c c_1^{i+1}.^E T_{d',p}
+        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:359', m.k)  # spec/a1.spec:359  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:360  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:329  ^{c,e}f_{1,2}
+    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:367  ^{c,e}f_{1,2}
         """The transition function ^{c,e}f_{1,2}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:331
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:330  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:331  ^E_O P_p
-        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:333
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:333
-        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:333  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:369
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:368  ^0_O P_c
+        t_2 = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:369
+        t_3 = None if t_2 is None else op_aligned(t_2)  # spec/a1.spec:315
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319  ^E T_{d,p}
+        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:335  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_5  # spec/a1.spec:370  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:338  ^{c,c}f_{1,2}
+    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:372  ^{c,c}f_{1,2}
         """The transition function ^{c,c}f_{1,2}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:331
-        t_2 = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:330
-        t_3 = None if t_1 is None or t_2 is None else _rt.transform_point(t_1, t_2)  # spec/a1.spec:331
-        t_4 = None if t_3 is None else op_aligned(t_3)  # spec/a1.spec:333
-        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:333
-        t_6 = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:333
-        t_7 = op_realisable_increment(t_6, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:335
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:369
+        t_2 = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:368
+        t_3 = None if t_1 is None or t_2 is None else _rt.transform_point(t_1, t_2)  # spec/a1.spec:369
+        t_4 = None if t_3 is None else op_aligned(t_3)  # spec/a1.spec:315
+        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
+        t_6 = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
+        t_7 = op_realisable_increment(t_6, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:339  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:373  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:345  ^{c,e}f_{1,3}
+    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:378  ^{c,e}f_{1,3}
         """The transition function ^{c,e}f_{1,3}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:347
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:347
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:346  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:347  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:349
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:349
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:349  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:332
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:332
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:331  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:332  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319  ^E T_{d,p}
+        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:351  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_5  # spec/a1.spec:380  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:354  ^{c,c}f_{1,3}
+    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:382  ^{c,c}f_{1,3}
         """The transition function ^{c,c}f_{1,3}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:347
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:347
-        t_3 = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:346
-        t_4 = None if t_2 is None or t_3 is None else _rt.transform_point(t_2, t_3)  # spec/a1.spec:347
-        t_5 = None if t_4 is None else op_aligned(t_4)  # spec/a1.spec:349
-        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:349
-        t_7 = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:349
-        t_8 = op_realisable_increment(t_7, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:351
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:332
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:332
+        t_3 = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:331
+        t_4 = None if t_2 is None or t_3 is None else _rt.transform_point(t_2, t_3)  # spec/a1.spec:332
+        t_5 = None if t_4 is None else op_aligned(t_4)  # spec/a1.spec:315
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
+        t_7 = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
+        t_8 = op_realisable_increment(t_7, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:355  ^c c_1^{i+1}.^E T_{d',p}
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:356  ^c c_1^{i+1}.lost_H
+        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:383  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:384  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
-    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:363  ^{c,e}f_{1,4}
+    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:391  ^{c,e}f_{1,4}
         """The transition function ^{c,e}f_{1,4}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:365
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:365
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:364  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:365  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:367
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:367
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:366
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:366
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:366', m.v_0)  # spec/a1.spec:366  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:367
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:367  ^E T_{d,p}
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:332
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:332
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:331  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:332  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:392
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:392
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:392', m.v_0)  # spec/a1.spec:392  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:393
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319  ^E T_{d,p}
+        t_8 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:369  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_8  # spec/a1.spec:394  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:372  ^{c,c}f_{1,4}
+    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:396  ^{c,c}f_{1,4}
         """The transition function ^{c,c}f_{1,4}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:365
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:365
-        t_3 = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:364
-        t_4 = None if t_2 is None or t_3 is None else _rt.transform_point(t_2, t_3)  # spec/a1.spec:365
-        t_5 = None if t_4 is None else op_aligned(t_4)  # spec/a1.spec:367
-        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:367
-        t_7 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:366
-        t_8 = None if t_7 is None else _rt.rotate(m.s_0_B_T, t_7)  # spec/a1.spec:366
-        t_9 = t_8 if t_8 is not None else m.v_0  # spec/a1.spec:366
-        t_10 = None if t_6 is None or x.e_x_1_2 is None else op_lead(t_6, x.e_x_1_2, t_9, m.tau_ff)  # spec/a1.spec:367
-        t_11 = None if t_10 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_10, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:367
-        t_12 = op_realisable_increment(t_11, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:369
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:332
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:332
+        t_3 = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:331
+        t_4 = None if t_2 is None or t_3 is None else _rt.transform_point(t_2, t_3)  # spec/a1.spec:332
+        t_5 = None if t_4 is None else op_aligned(t_4)  # spec/a1.spec:315
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
+        t_7 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:392
+        t_8 = None if t_7 is None else _rt.rotate(m.s_0_B_T, t_7)  # spec/a1.spec:392
+        t_9 = t_8 if t_8 is not None else m.v_0  # spec/a1.spec:392
+        t_10 = None if t_6 is None or x.e_x_1_2 is None else op_lead(t_6, x.e_x_1_2, t_9, m.tau_ff)  # spec/a1.spec:393
+        t_11 = None if t_10 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_10, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
+        t_12 = op_realisable_increment(t_11, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = t_12  # spec/a1.spec:373  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_12  # spec/a1.spec:397  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:393  ^{c,e}f_{1,5}
+    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:417  ^{c,e}f_{1,5}
         """The transition function ^{c,e}f_{1,5}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:396
-        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:395
-        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:395
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:395', 0)))  # spec/a1.spec:395  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:396  ^E_O P_p
-        t_4 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:397
-        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:397
-        v_E_T_d_p = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:397  ^E T_{d,p}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:399  ^E V_O
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:342
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:342
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:342
+        t_4 = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:342', 0)  # spec/a1.spec:342
+        t_5 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_4)  # spec/a1.spec:337
+        v_E_O_P_p = None if t_1 is None or t_5 is None else _rt.transform_point(t_1, t_5)  # spec/a1.spec:342  ^E_O P_p
+        t_6 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
+        t_7 = None if t_6 is None else _rt.compose(t_6, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
+        t_8 = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:343  ^E V_O
+        t_9 = op_tracking_increment(t_8, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:344
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, })
+            ctx.named.update({ '^E_O P_p': v_E_O_P_p, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:400  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_9  # spec/a1.spec:418  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:403  ^{c,c}f_{1,5}
+    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:420  ^{c,c}f_{1,5}
         """The transition function ^{c,c}f_{1,5}."""
-        t_1 = ctx.now  # spec/a1.spec:405
-        t_2 = ctx.origin('r_x_3')  # spec/a1.spec:405
-        t_3 = None if t_2 is None else t_1 - t_2  # spec/a1.spec:405
-        v_latency = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:405', 0)  # spec/a1.spec:405  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:407  ^0_O P_m
-        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:408  ^C F_O
-        t_4 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:409
-        v_C_O_P_z = None if v_C_F_O is None or t_4 is None else op_ball_position(v_C_F_O, t_4, 1, m.plane_S)  # spec/a1.spec:409  ^C_O P_z
-        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:410  ^0_O P_z
-        t_5 = v_s_0_O_P_z is None  # spec/a1.spec:412
-        t_6 = not t_5  # spec/a1.spec:412
-        t_7 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:396
-        t_8 = ctx.origin('e_x_1')  # spec/a1.spec:395
-        t_9 = None if t_8 is None else t_1 - t_8  # spec/a1.spec:395
-        t_10 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_9 if t_9 is not None else 0))  # spec/a1.spec:395
-        t_11 = None if t_7 is None or t_10 is None else _rt.transform_point(t_7, t_10)  # spec/a1.spec:396
-        t_12 = None if t_11 is None else op_aligned(t_11)  # spec/a1.spec:397
-        t_13 = None if t_12 is None else _rt.compose(t_12, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:397
-        t_14 = None if t_13 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_13, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:397
-        t_15 = None if t_7 is None else _rt.rotate(t_7, m.s_0_V_O)  # spec/a1.spec:399
-        t_16 = op_tracking_increment(t_14, t_15, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:400
+        t_1 = ctx.now  # spec/a1.spec:422
+        t_2 = ctx.origin('r_x_3')  # spec/a1.spec:422
+        t_3 = None if t_2 is None else t_1 - t_2  # spec/a1.spec:422
+        v_latency = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:422', 0)  # spec/a1.spec:422  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:337  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:425  ^C F_O
+        t_4 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:426
+        v_C_O_P_z = None if v_C_F_O is None or t_4 is None else op_ball_position(v_C_F_O, t_4, 1, m.plane_S)  # spec/a1.spec:426  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:427  ^0_O P_z
+        t_5 = v_s_0_O_P_z is None  # spec/a1.spec:429
+        t_6 = not t_5  # spec/a1.spec:429
+        t_7 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:342
+        t_8 = ctx.origin('e_x_1')  # spec/a1.spec:342
+        t_9 = None if t_8 is None else t_1 - t_8  # spec/a1.spec:342
+        t_10 = t_9 if t_9 is not None else 0  # spec/a1.spec:342
+        t_11 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_10)  # spec/a1.spec:337
+        t_12 = None if t_7 is None or t_11 is None else _rt.transform_point(t_7, t_11)  # spec/a1.spec:342
+        t_13 = None if t_12 is None else op_aligned(t_12)  # spec/a1.spec:315
+        t_14 = None if t_13 is None else _rt.compose(t_13, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
+        t_15 = None if t_14 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_14, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
+        t_16 = None if t_7 is None else _rt.rotate(t_7, m.s_0_V_O)  # spec/a1.spec:343
+        t_17 = op_tracking_increment(t_15, t_16, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:344
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:411  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:414  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:417  ^c c_1^{i+1}.^0 A_O
-        mem['since'] = op_held_for(t_5, m.since, ctx.period)  # spec/a1.spec:420  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_16  # spec/a1.spec:421  ^c c_1^{i+1}.^E T_{d',p}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:428  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:431  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:434  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = op_held_for(t_5, m.since, ctx.period)  # spec/a1.spec:437  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = t_17  # spec/a1.spec:438  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:427  ^{c,e}f_{1,6}
+    def f_c_e_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:444  ^{c,e}f_{1,6}
         """The transition function ^{c,e}f_{1,6}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:429
-        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:428
-        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:428
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:428', 0)))  # spec/a1.spec:428  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:429  ^E_O P_p
-        t_4 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:430
-        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:430
-        v_E_T_d_p = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:430  ^E T_{d,p}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:432  ^E V_O
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:342
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:342
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:342
+        t_4 = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:342', 0)  # spec/a1.spec:342
+        t_5 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_4)  # spec/a1.spec:337
+        v_E_O_P_p = None if t_1 is None or t_5 is None else _rt.transform_point(t_1, t_5)  # spec/a1.spec:342  ^E_O P_p
+        t_6 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
+        t_7 = None if t_6 is None else _rt.compose(t_6, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
+        t_8 = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:343  ^E V_O
+        t_9 = op_tracking_increment(t_8, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:344
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, })
+            ctx.named.update({ '^E_O P_p': v_E_O_P_p, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:433  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_9  # spec/a1.spec:445  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:436  ^{c,c}f_{1,6}
+    def f_c_c_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:447  ^{c,c}f_{1,6}
         """The transition function ^{c,c}f_{1,6}."""
-        t_1 = ctx.origin('r_x_4')  # spec/a1.spec:438
-        t_2 = ctx.now  # spec/a1.spec:438
-        v_s_0_E_T_m = ctx.at('e_x_1', t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:438', t_2))  # spec/a1.spec:438  ^0_E T_m
-        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:439  ^0_C T_m
-        t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:441
-        t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:437
-        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:437', 0)  # spec/a1.spec:437  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:440  ^0_O P_m
-        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:441  ^C F_O
-        t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:442
-        v_C_O_P_1 = None if v_C_F_O is None or t_5 is None else op_ball_position(v_C_F_O, t_5, 1, op_no_plane())  # spec/a1.spec:442  ^C_O P_1
-        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:443  r
-        t_6 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:444
-        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_6 is None else _rt.transform_point(v_s_0_C_T_m, t_6)  # spec/a1.spec:444  ^0_O P_z
-        t_7 = v_s_0_O_P_z is None  # spec/a1.spec:446
-        t_8 = not t_7  # spec/a1.spec:446
-        t_9 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:429
-        t_10 = ctx.origin('e_x_1')  # spec/a1.spec:428
-        t_11 = None if t_10 is None else t_2 - t_10  # spec/a1.spec:428
-        t_12 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_11 if t_11 is not None else 0))  # spec/a1.spec:428
-        t_13 = None if t_9 is None or t_12 is None else _rt.transform_point(t_9, t_12)  # spec/a1.spec:429
-        t_14 = None if t_13 is None else op_aligned(t_13)  # spec/a1.spec:430
-        t_15 = None if t_14 is None else _rt.compose(t_14, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:430
-        t_16 = None if t_15 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_15, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:430
-        t_17 = None if t_9 is None else _rt.rotate(t_9, m.s_0_V_O)  # spec/a1.spec:432
-        t_18 = op_tracking_increment(t_16, t_17, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:433
+        t_1 = ctx.origin('r_x_4')  # spec/a1.spec:449
+        t_2 = ctx.now  # spec/a1.spec:449
+        v_s_0_E_T_m = ctx.at('e_x_1', t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:449', t_2))  # spec/a1.spec:449  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:450  ^0_C T_m
+        t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:452
+        t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:448
+        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:448', 0)  # spec/a1.spec:448  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:337  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:452  ^C F_O
+        t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:453
+        v_C_O_P_1 = None if v_C_F_O is None or t_5 is None else op_ball_position(v_C_F_O, t_5, 1, op_no_plane())  # spec/a1.spec:453  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:454  r
+        t_6 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:455
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_6 is None else _rt.transform_point(v_s_0_C_T_m, t_6)  # spec/a1.spec:455  ^0_O P_z
+        t_7 = v_s_0_O_P_z is None  # spec/a1.spec:457
+        t_8 = not t_7  # spec/a1.spec:457
+        t_9 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:342
+        t_10 = ctx.origin('e_x_1')  # spec/a1.spec:342
+        t_11 = None if t_10 is None else t_2 - t_10  # spec/a1.spec:342
+        t_12 = t_11 if t_11 is not None else 0  # spec/a1.spec:342
+        t_13 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_12)  # spec/a1.spec:337
+        t_14 = None if t_9 is None or t_13 is None else _rt.transform_point(t_9, t_13)  # spec/a1.spec:342
+        t_15 = None if t_14 is None else op_aligned(t_14)  # spec/a1.spec:315
+        t_16 = None if t_15 is None else _rt.compose(t_15, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
+        t_17 = None if t_16 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_16, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
+        t_18 = None if t_9 is None else _rt.rotate(t_9, m.s_0_V_O)  # spec/a1.spec:343
+        t_19 = op_tracking_increment(t_17, t_18, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:344
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:445  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:448  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:451  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:454  ^c c_1^{i+1}.r_O
-        mem['since'] = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:455  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_18  # spec/a1.spec:456  ^c c_1^{i+1}.^E T_{d',p}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:456  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:459  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:462  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:465  ^c c_1^{i+1}.r_O
+        mem['since'] = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:466  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = t_19  # spec/a1.spec:467  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_position(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,1}, ^{c,c}f_{1,1} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:313
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:312  ^0_E T_d
-        v_E_T_d_p = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:313  ^E T_{d,p}
-        t_2 = op_realisable_increment(v_E_T_d_p, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:314
-        t_3 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:320
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:354
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:353  ^0_E T_d
+        t_2 = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:354
+        t_3 = op_realisable_increment(t_2, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
+        t_4 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:359
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, '^E T_{d,p}': v_E_T_d_p, })
+            ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_2  # spec/a1.spec:314  ^e_y c_{1,1}^{i+1}
-        mem['k'] = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:320', m.k)  # spec/a1.spec:320  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = t_2  # spec/a1.spec:321  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_3  # spec/a1.spec:354  ^e_y c_{1,1}^{i+1}
+        mem['k'] = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:359', m.k)  # spec/a1.spec:359  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = t_3  # spec/a1.spec:360  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,2}, ^{c,c}f_{1,2} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:331
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:330  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:331  ^E_O P_p
-        t_2 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:333
-        t_3 = None if t_2 is None else _rt.compose(t_2, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:333
-        v_E_T_d_p = None if t_3 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_3, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:333  ^E T_{d,p}
-        t_4 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:335
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:369
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:368  ^0_O P_c
+        t_2 = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:369
+        t_3 = None if t_2 is None else op_aligned(t_2)  # spec/a1.spec:315
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319  ^E T_{d,p}
+        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
+            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_4  # spec/a1.spec:335  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_4  # spec/a1.spec:339  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_5  # spec/a1.spec:370  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:373  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,5}, ^{c,c}f_{1,5} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:396
-        t_2 = ctx.now  # spec/a1.spec:395
-        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:395
-        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:395
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:395', 0)))  # spec/a1.spec:395  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:396  ^E_O P_p
-        t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:397
-        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:397
-        v_E_T_d_p = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:397  ^E T_{d,p}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:399  ^E V_O
-        t_7 = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:400
-        t_8 = ctx.origin('r_x_3')  # spec/a1.spec:405
-        t_9 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:405
-        v_latency = t_9 if t_9 is not None else ctx.fell_back('spec/a1.spec:405', 0)  # spec/a1.spec:405  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:407  ^0_O P_m
-        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:408  ^C F_O
-        t_10 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:409
-        v_C_O_P_z = None if v_C_F_O is None or t_10 is None else op_ball_position(v_C_F_O, t_10, 1, m.plane_S)  # spec/a1.spec:409  ^C_O P_z
-        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:410  ^0_O P_z
-        t_11 = v_s_0_O_P_z is None  # spec/a1.spec:412
-        t_12 = not t_11  # spec/a1.spec:412
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:342
+        t_2 = ctx.now  # spec/a1.spec:342
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:342
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:342
+        t_5 = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:342', 0)  # spec/a1.spec:342
+        t_6 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_5)  # spec/a1.spec:337
+        v_E_O_P_p = None if t_1 is None or t_6 is None else _rt.transform_point(t_1, t_6)  # spec/a1.spec:342  ^E_O P_p
+        t_7 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
+        t_8 = None if t_7 is None else _rt.compose(t_7, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
+        t_9 = None if t_8 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_8, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:343  ^E V_O
+        t_10 = op_tracking_increment(t_9, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:344
+        t_11 = ctx.origin('r_x_3')  # spec/a1.spec:422
+        t_12 = None if t_11 is None else t_2 - t_11  # spec/a1.spec:422
+        v_latency = t_12 if t_12 is not None else ctx.fell_back('spec/a1.spec:422', 0)  # spec/a1.spec:422  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:337  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:425  ^C F_O
+        t_13 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:426
+        v_C_O_P_z = None if v_C_F_O is None or t_13 is None else op_ball_position(v_C_F_O, t_13, 1, m.plane_S)  # spec/a1.spec:426  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:427  ^0_O P_z
+        t_14 = v_s_0_O_P_z is None  # spec/a1.spec:429
+        t_15 = not t_14  # spec/a1.spec:429
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
+            ctx.named.update({ '^E_O P_p': v_E_O_P_p, '^E V_O': v_E_V_O, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_7  # spec/a1.spec:400  ^e_y c_{1,1}^{i+1}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:411  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:414  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_12, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:417  ^c c_1^{i+1}.^0 A_O
-        mem['since'] = op_held_for(t_11, m.since, ctx.period)  # spec/a1.spec:420  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:421  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_10  # spec/a1.spec:418  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_15, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:428  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_15, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:431  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_15, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:434  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = op_held_for(t_14, m.since, ctx.period)  # spec/a1.spec:437  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = t_10  # spec/a1.spec:438  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,6}, ^{c,c}f_{1,6} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:429
-        t_2 = ctx.now  # spec/a1.spec:428
-        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:428
-        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:428
-        v_s_0_O_P_c = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * (t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:428', 0)))  # spec/a1.spec:428  ^0_O P_c
-        v_E_O_P_p = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:429  ^E_O P_p
-        t_5 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:430
-        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:430
-        v_E_T_d_p = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:430  ^E T_{d,p}
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:432  ^E V_O
-        t_7 = op_tracking_increment(v_E_T_d_p, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:433
-        t_8 = ctx.origin('r_x_4')  # spec/a1.spec:438
-        v_s_0_E_T_m = ctx.at('e_x_1', t_8 if t_8 is not None else ctx.fell_back('spec/a1.spec:438', t_2))  # spec/a1.spec:438  ^0_E T_m
-        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:439  ^0_C T_m
-        t_9 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:441
-        t_10 = None if t_8 is None else t_2 - t_8  # spec/a1.spec:437
-        v_latency = t_10 if t_10 is not None else ctx.fell_back('spec/a1.spec:437', 0)  # spec/a1.spec:437  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:440  ^0_O P_m
-        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_9 is None or v_s_0_O_P_m is None else _rt.transform_point(t_9, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:441  ^C F_O
-        t_11 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:442
-        v_C_O_P_1 = None if v_C_F_O is None or t_11 is None else op_ball_position(v_C_F_O, t_11, 1, op_no_plane())  # spec/a1.spec:442  ^C_O P_1
-        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:443  r
-        t_12 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:444
-        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_12 is None else _rt.transform_point(v_s_0_C_T_m, t_12)  # spec/a1.spec:444  ^0_O P_z
-        t_13 = v_s_0_O_P_z is None  # spec/a1.spec:446
-        t_14 = not t_13  # spec/a1.spec:446
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:342
+        t_2 = ctx.now  # spec/a1.spec:342
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:342
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:342
+        t_5 = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:342', 0)  # spec/a1.spec:342
+        t_6 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_5)  # spec/a1.spec:337
+        v_E_O_P_p = None if t_1 is None or t_6 is None else _rt.transform_point(t_1, t_6)  # spec/a1.spec:342  ^E_O P_p
+        t_7 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
+        t_8 = None if t_7 is None else _rt.compose(t_7, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
+        t_9 = None if t_8 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_8, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:343  ^E V_O
+        t_10 = op_tracking_increment(t_9, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:344
+        t_11 = ctx.origin('r_x_4')  # spec/a1.spec:449
+        v_s_0_E_T_m = ctx.at('e_x_1', t_11 if t_11 is not None else ctx.fell_back('spec/a1.spec:449', t_2))  # spec/a1.spec:449  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:450  ^0_C T_m
+        t_12 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:452
+        t_13 = None if t_11 is None else t_2 - t_11  # spec/a1.spec:448
+        v_latency = t_13 if t_13 is not None else ctx.fell_back('spec/a1.spec:448', 0)  # spec/a1.spec:448  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:337  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_12 is None or v_s_0_O_P_m is None else _rt.transform_point(t_12, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:452  ^C F_O
+        t_14 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:453
+        v_C_O_P_1 = None if v_C_F_O is None or t_14 is None else op_ball_position(v_C_F_O, t_14, 1, op_no_plane())  # spec/a1.spec:453  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:454  r
+        t_15 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:455
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_15 is None else _rt.transform_point(v_s_0_C_T_m, t_15)  # spec/a1.spec:455  ^0_O P_z
+        t_16 = v_s_0_O_P_z is None  # spec/a1.spec:457
+        t_17 = not t_16  # spec/a1.spec:457
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, '^E V_O': v_E_V_O, '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
+            ctx.named.update({ '^E_O P_p': v_E_O_P_p, '^E V_O': v_E_V_O, '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_7  # spec/a1.spec:433  ^e_y c_{1,1}^{i+1}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:445  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:448  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_14, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:451  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:454  ^c c_1^{i+1}.r_O
-        mem['since'] = op_held_for(t_13, m.since, ctx.period)  # spec/a1.spec:455  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:456  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_10  # spec/a1.spec:445  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_17, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:456  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_17, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:459  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_17, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:462  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:465  ^c c_1^{i+1}.r_O
+        mem['since'] = op_held_for(t_16, m.since, ctx.period)  # spec/a1.spec:466  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = t_10  # spec/a1.spec:467  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,3}, ^{c,c}f_{1,3} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:347
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:347
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:346  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:347  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:349
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:349
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:349  ^E T_{d,p}
-        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:351
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:332
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:332
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:331  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:332  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319  ^E T_{d,p}
+        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_5  # spec/a1.spec:351  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:355  ^c c_1^{i+1}.^E T_{d',p}
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:356  ^c c_1^{i+1}.lost_H
+        out['e_y_1'] = t_5  # spec/a1.spec:380  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:383  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:384  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih_ff(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,4}, ^{c,c}f_{1,4} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:365
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:365
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:364  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:365  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:367
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:367
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:366
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:366
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:366', m.v_0)  # spec/a1.spec:366  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:367
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:367  ^E T_{d,p}
-        t_8 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:369
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:332
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:332
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:331  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:332  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:392
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:392
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:392', m.v_0)  # spec/a1.spec:392  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:393
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319  ^E T_{d,p}
+        t_8 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_8  # spec/a1.spec:369  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:373  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_8  # spec/a1.spec:394  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:397  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -886,85 +898,85 @@ class c_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:483
+    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:494
         """Task track_ball: position -> pb_eol_sac on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:464
-        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:464
-        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:464
-        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:464', 1)) < 0.01  # spec/a1.spec:464
-        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:463
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:475
+        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:475
+        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:475
+        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:475', 1)) < 0.01  # spec/a1.spec:475
+        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:474
 
     @staticmethod
-    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:484
+    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:495
         """Task track_ball: pb_eol_sac -> pb_eol_eih when ^r_x c_{1,2} is not none."""
-        return x.r_x_2 is not None  # spec/a1.spec:484
+        return x.r_x_2 is not None  # spec/a1.spec:495
 
     @staticmethod
-    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:485
+    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:496
         """Task track_ball: pb_eol_eih -> pb_eol_sac on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit."""
-        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:469
+        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:480
 
     tasks = _rt.frozen({
         'track_ball': _agent.TaskInfo(
             'track_ball', initial='position', states=('position', 'pb_eol_sac', 'pb_eol_eih'),
             transitions=(
                 _agent.TransitionInfo('position', 'pb_eol_sac', 'guard_track_ball_1', 'on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01',
-                                      'spec/a1.spec:463', reads=('e_x_1', 'r_x_1')),
+                                      'spec/a1.spec:474', reads=('e_x_1', 'r_x_1')),
                 _agent.TransitionInfo('pb_eol_sac', 'pb_eol_eih', 'guard_track_ball_2', 'when ^r_x c_{1,2} is not none',
-                                      'spec/a1.spec:484', reads=('r_x_2',)),
+                                      'spec/a1.spec:495', reads=('r_x_2',)),
                 _agent.TransitionInfo('pb_eol_eih', 'pb_eol_sac', 'guard_track_ball_3', 'on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit',
-                                      'spec/a1.spec:469', reads=('r_x_2',)),
+                                      'spec/a1.spec:480', reads=('r_x_2',)),
             ),
             final=()),
     })
 
     @staticmethod
-    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:379
+    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:403
         """The assumption of invariant increment_within_bounds, on the inputs ``x`` and memory ``m`` at instant i."""
-        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:380
+        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:404
 
     @staticmethod
-    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:379
+    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:403
         """Invariant increment_within_bounds, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:381
-        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:382
-        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:382', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:382
-        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:381', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:381
+        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:405
+        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:406
+        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:406', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:406
+        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:405', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:405
 
     @staticmethod
-    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:384
+    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:408
         """The assumption of invariant waypoint_in_range, on the inputs ``x`` and memory ``m`` at instant i."""
-        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:385
+        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:409
 
     @staticmethod
-    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:384
+    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:408
         """Invariant waypoint_in_range, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:386
+        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:410
 
     @staticmethod
-    def invariant_workspace_points_down(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:492
+    def invariant_workspace_points_down(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:503
         """Invariant workspace_points_down, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:495
-        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:494
-        t_3 = 0 < n.cone  # spec/a1.spec:496
-        t_4 = n.cone < 1.5707963  # spec/a1.spec:496
-        return (((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4  # spec/a1.spec:493
+        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:506
+        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:505
+        t_3 = 0 < n.cone  # spec/a1.spec:507
+        t_4 = n.cone < 1.5707963  # spec/a1.spec:507
+        return (((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4  # spec/a1.spec:504
 
     @staticmethod
-    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:471
+    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:482
         """The assumption of invariant lost_time_counts, on the inputs ``x`` and memory ``m`` at instant i."""
-        return m.lost_H >= 0  # spec/a1.spec:472
+        return m.lost_H >= 0  # spec/a1.spec:483
 
     @staticmethod
-    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:471
+    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:482
         """Invariant lost_time_counts of behaviour pb_eol_eih, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:473
+        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:484
 
     invariants = _rt.frozen({
-        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:379', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
-        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:384', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
-        'workspace_points_down': _agent.InvariantInfo('workspace_points_down', 'spec/a1.spec:492', '^c c_1^{i+1}.approach.z < 0 and ^c c_1^{i+1}.approach.x * ^c c_1^{i+1}.approach.x + ^c c_1^{i+1}.approach.y * ^c c_1^{i+1}.approach.y <= 0.01 * ^c c_1^{i+1}.approach.z * ^c c_1^{i+1}.approach.z and 0 < ^c c_1^{i+1}.cone and ^c c_1^{i+1}.cone < 1.5707963', holds='invariant_workspace_points_down', assume=None, assumes='', behaviour='', reads=()),
-        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:471', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
+        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:403', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
+        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:408', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
+        'workspace_points_down': _agent.InvariantInfo('workspace_points_down', 'spec/a1.spec:503', '^c c_1^{i+1}.approach.z < 0 and ^c c_1^{i+1}.approach.x * ^c c_1^{i+1}.approach.x + ^c c_1^{i+1}.approach.y * ^c c_1^{i+1}.approach.y <= 0.01 * ^c c_1^{i+1}.approach.z * ^c c_1^{i+1}.approach.z and 0 < ^c c_1^{i+1}.cone and ^c c_1^{i+1}.cone < 1.5707963', holds='invariant_workspace_points_down', assume=None, assumes='', behaviour='', reads=()),
+        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:482', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
     })
 
     @staticmethod
@@ -972,21 +984,21 @@ class c_1(_agent.ElementDefinition):
         """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant increment_within_bounds
         verdict_1 = None
-        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:380
-            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:381
-            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:382
-            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:382', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:382
-            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:381', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:381
+        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:404
+            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:405
+            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:406
+            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:406', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:406
+            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:405', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:405
         # invariant waypoint_in_range
         verdict_2 = None
-        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:385
-            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:386
+        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:409
+            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:410
         # invariant workspace_points_down
-        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:495
-        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:494
-        t_3 = 0 < n.cone  # spec/a1.spec:496
-        t_4 = n.cone < 1.5707963  # spec/a1.spec:496
-        verdict_3 = bool((((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4)  # spec/a1.spec:493
+        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:506
+        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:505
+        t_3 = 0 < n.cone  # spec/a1.spec:507
+        t_4 = n.cone < 1.5707963  # spec/a1.spec:507
+        verdict_3 = bool((((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4)  # spec/a1.spec:504
         return (verdict_1, verdict_2, verdict_3,)
 
     @staticmethod
@@ -994,8 +1006,8 @@ class c_1(_agent.ElementDefinition):
         """The invariants of behaviour pb_eol_eih, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant lost_time_counts
         verdict_1 = None
-        if m.lost_H >= 0:  # spec/a1.spec:472
-            verdict_1 = bool((n.lost_H > 0) == (x.r_x_2 is None))  # spec/a1.spec:473
+        if m.lost_H >= 0:  # spec/a1.spec:483
+            verdict_1 = bool((n.lost_H > 0) == (x.r_x_2 is None))  # spec/a1.spec:484
         return (verdict_1,)
 
     checks = _rt.frozen({
@@ -1258,110 +1270,113 @@ SPEC_LINES = _rt.frozen({
     446: 'spec/a1.spec:291', 447: 'spec/a1.spec:292', 448: 'spec/a1.spec:293', 449: 'spec/a1.spec:294',
     450: 'spec/a1.spec:295', 451: 'spec/a1.spec:296', 452: 'spec/a1.spec:297', 453: 'spec/a1.spec:298',
     454: 'spec/a1.spec:299', 455: 'spec/a1.spec:300', 456: 'spec/a1.spec:301', 457: 'spec/a1.spec:302',
-    458: 'spec/a1.spec:303', 459: 'spec/a1.spec:304', 477: 'spec/a1.spec:311', 479: 'spec/a1.spec:313',
-    480: 'spec/a1.spec:312', 481: 'spec/a1.spec:313', 486: 'spec/a1.spec:314', 490: 'spec/a1.spec:319',
-    492: 'spec/a1.spec:320', 493: 'spec/a1.spec:313', 494: 'spec/a1.spec:312', 495: 'spec/a1.spec:313',
-    496: 'spec/a1.spec:314', 499: 'spec/a1.spec:320', 500: 'spec/a1.spec:321', 504: 'spec/a1.spec:329',
-    506: 'spec/a1.spec:331', 507: 'spec/a1.spec:330', 508: 'spec/a1.spec:331', 509: 'spec/a1.spec:333',
-    510: 'spec/a1.spec:333', 511: 'spec/a1.spec:333', 516: 'spec/a1.spec:335', 520: 'spec/a1.spec:338',
-    522: 'spec/a1.spec:331', 523: 'spec/a1.spec:330', 524: 'spec/a1.spec:331', 525: 'spec/a1.spec:333',
-    526: 'spec/a1.spec:333', 527: 'spec/a1.spec:333', 528: 'spec/a1.spec:335', 531: 'spec/a1.spec:339',
-    535: 'spec/a1.spec:345', 537: 'spec/a1.spec:347', 538: 'spec/a1.spec:347', 539: 'spec/a1.spec:346',
-    540: 'spec/a1.spec:347', 541: 'spec/a1.spec:349', 542: 'spec/a1.spec:349', 543: 'spec/a1.spec:349',
-    548: 'spec/a1.spec:351', 552: 'spec/a1.spec:354', 554: 'spec/a1.spec:347', 555: 'spec/a1.spec:347',
-    556: 'spec/a1.spec:346', 557: 'spec/a1.spec:347', 558: 'spec/a1.spec:349', 559: 'spec/a1.spec:349',
-    560: 'spec/a1.spec:349', 561: 'spec/a1.spec:351', 564: 'spec/a1.spec:355', 565: 'spec/a1.spec:356',
-    569: 'spec/a1.spec:363', 571: 'spec/a1.spec:365', 572: 'spec/a1.spec:365', 573: 'spec/a1.spec:364',
-    574: 'spec/a1.spec:365', 575: 'spec/a1.spec:367', 576: 'spec/a1.spec:367', 577: 'spec/a1.spec:366',
-    578: 'spec/a1.spec:366', 579: 'spec/a1.spec:366', 580: 'spec/a1.spec:367', 581: 'spec/a1.spec:367',
-    586: 'spec/a1.spec:369', 590: 'spec/a1.spec:372', 592: 'spec/a1.spec:365', 593: 'spec/a1.spec:365',
-    594: 'spec/a1.spec:364', 595: 'spec/a1.spec:365', 596: 'spec/a1.spec:367', 597: 'spec/a1.spec:367',
-    598: 'spec/a1.spec:366', 599: 'spec/a1.spec:366', 600: 'spec/a1.spec:366', 601: 'spec/a1.spec:367',
-    602: 'spec/a1.spec:367', 603: 'spec/a1.spec:369', 606: 'spec/a1.spec:373', 610: 'spec/a1.spec:393',
-    612: 'spec/a1.spec:396', 613: 'spec/a1.spec:395', 614: 'spec/a1.spec:395', 615: 'spec/a1.spec:395',
-    616: 'spec/a1.spec:396', 617: 'spec/a1.spec:397', 618: 'spec/a1.spec:397', 619: 'spec/a1.spec:397',
-    620: 'spec/a1.spec:399', 625: 'spec/a1.spec:400', 629: 'spec/a1.spec:403', 631: 'spec/a1.spec:405',
-    632: 'spec/a1.spec:405', 633: 'spec/a1.spec:405', 634: 'spec/a1.spec:405', 635: 'spec/a1.spec:407',
-    636: 'spec/a1.spec:408', 637: 'spec/a1.spec:409', 638: 'spec/a1.spec:409', 639: 'spec/a1.spec:410',
-    640: 'spec/a1.spec:412', 641: 'spec/a1.spec:412', 642: 'spec/a1.spec:396', 643: 'spec/a1.spec:395',
-    644: 'spec/a1.spec:395', 645: 'spec/a1.spec:395', 646: 'spec/a1.spec:396', 647: 'spec/a1.spec:397',
-    648: 'spec/a1.spec:397', 649: 'spec/a1.spec:397', 650: 'spec/a1.spec:399', 651: 'spec/a1.spec:400',
-    656: 'spec/a1.spec:411', 657: 'spec/a1.spec:414', 658: 'spec/a1.spec:417', 659: 'spec/a1.spec:420',
-    660: 'spec/a1.spec:421', 664: 'spec/a1.spec:427', 666: 'spec/a1.spec:429', 667: 'spec/a1.spec:428',
-    668: 'spec/a1.spec:428', 669: 'spec/a1.spec:428', 670: 'spec/a1.spec:429', 671: 'spec/a1.spec:430',
-    672: 'spec/a1.spec:430', 673: 'spec/a1.spec:430', 674: 'spec/a1.spec:432', 679: 'spec/a1.spec:433',
-    683: 'spec/a1.spec:436', 685: 'spec/a1.spec:438', 686: 'spec/a1.spec:438', 687: 'spec/a1.spec:438',
-    688: 'spec/a1.spec:439', 689: 'spec/a1.spec:441', 690: 'spec/a1.spec:437', 691: 'spec/a1.spec:437',
-    692: 'spec/a1.spec:440', 693: 'spec/a1.spec:441', 694: 'spec/a1.spec:442', 695: 'spec/a1.spec:442',
-    696: 'spec/a1.spec:443', 697: 'spec/a1.spec:444', 698: 'spec/a1.spec:444', 699: 'spec/a1.spec:446',
-    700: 'spec/a1.spec:446', 701: 'spec/a1.spec:429', 702: 'spec/a1.spec:428', 703: 'spec/a1.spec:428',
-    704: 'spec/a1.spec:428', 705: 'spec/a1.spec:429', 706: 'spec/a1.spec:430', 707: 'spec/a1.spec:430',
-    708: 'spec/a1.spec:430', 709: 'spec/a1.spec:432', 710: 'spec/a1.spec:433', 715: 'spec/a1.spec:445',
-    716: 'spec/a1.spec:448', 717: 'spec/a1.spec:451', 718: 'spec/a1.spec:454', 719: 'spec/a1.spec:455',
-    720: 'spec/a1.spec:456', 726: 'spec/a1.spec:313', 727: 'spec/a1.spec:312', 728: 'spec/a1.spec:313',
-    729: 'spec/a1.spec:314', 730: 'spec/a1.spec:320', 735: 'spec/a1.spec:314', 736: 'spec/a1.spec:320',
-    737: 'spec/a1.spec:321', 743: 'spec/a1.spec:331', 744: 'spec/a1.spec:330', 745: 'spec/a1.spec:331',
-    746: 'spec/a1.spec:333', 747: 'spec/a1.spec:333', 748: 'spec/a1.spec:333', 749: 'spec/a1.spec:335',
-    754: 'spec/a1.spec:335', 755: 'spec/a1.spec:339', 761: 'spec/a1.spec:396', 762: 'spec/a1.spec:395',
-    763: 'spec/a1.spec:395', 764: 'spec/a1.spec:395', 765: 'spec/a1.spec:395', 766: 'spec/a1.spec:396',
-    767: 'spec/a1.spec:397', 768: 'spec/a1.spec:397', 769: 'spec/a1.spec:397', 770: 'spec/a1.spec:399',
-    771: 'spec/a1.spec:400', 772: 'spec/a1.spec:405', 773: 'spec/a1.spec:405', 774: 'spec/a1.spec:405',
-    775: 'spec/a1.spec:407', 776: 'spec/a1.spec:408', 777: 'spec/a1.spec:409', 778: 'spec/a1.spec:409',
-    779: 'spec/a1.spec:410', 780: 'spec/a1.spec:412', 781: 'spec/a1.spec:412', 786: 'spec/a1.spec:400',
-    787: 'spec/a1.spec:411', 788: 'spec/a1.spec:414', 789: 'spec/a1.spec:417', 790: 'spec/a1.spec:420',
-    791: 'spec/a1.spec:421', 797: 'spec/a1.spec:429', 798: 'spec/a1.spec:428', 799: 'spec/a1.spec:428',
-    800: 'spec/a1.spec:428', 801: 'spec/a1.spec:428', 802: 'spec/a1.spec:429', 803: 'spec/a1.spec:430',
-    804: 'spec/a1.spec:430', 805: 'spec/a1.spec:430', 806: 'spec/a1.spec:432', 807: 'spec/a1.spec:433',
-    808: 'spec/a1.spec:438', 809: 'spec/a1.spec:438', 810: 'spec/a1.spec:439', 811: 'spec/a1.spec:441',
-    812: 'spec/a1.spec:437', 813: 'spec/a1.spec:437', 814: 'spec/a1.spec:440', 815: 'spec/a1.spec:441',
-    816: 'spec/a1.spec:442', 817: 'spec/a1.spec:442', 818: 'spec/a1.spec:443', 819: 'spec/a1.spec:444',
-    820: 'spec/a1.spec:444', 821: 'spec/a1.spec:446', 822: 'spec/a1.spec:446', 827: 'spec/a1.spec:433',
-    828: 'spec/a1.spec:445', 829: 'spec/a1.spec:448', 830: 'spec/a1.spec:451', 831: 'spec/a1.spec:454',
-    832: 'spec/a1.spec:455', 833: 'spec/a1.spec:456', 839: 'spec/a1.spec:347', 840: 'spec/a1.spec:347',
-    841: 'spec/a1.spec:346', 842: 'spec/a1.spec:347', 843: 'spec/a1.spec:349', 844: 'spec/a1.spec:349',
-    845: 'spec/a1.spec:349', 846: 'spec/a1.spec:351', 851: 'spec/a1.spec:351', 852: 'spec/a1.spec:355',
-    853: 'spec/a1.spec:356', 859: 'spec/a1.spec:365', 860: 'spec/a1.spec:365', 861: 'spec/a1.spec:364',
-    862: 'spec/a1.spec:365', 863: 'spec/a1.spec:367', 864: 'spec/a1.spec:367', 865: 'spec/a1.spec:366',
-    866: 'spec/a1.spec:366', 867: 'spec/a1.spec:366', 868: 'spec/a1.spec:367', 869: 'spec/a1.spec:367',
-    870: 'spec/a1.spec:369', 875: 'spec/a1.spec:369', 876: 'spec/a1.spec:373', 889: 'spec/a1.spec:483',
-    891: 'spec/a1.spec:464', 892: 'spec/a1.spec:464', 893: 'spec/a1.spec:464', 894: 'spec/a1.spec:464',
-    895: 'spec/a1.spec:463', 898: 'spec/a1.spec:484', 900: 'spec/a1.spec:484', 903: 'spec/a1.spec:485',
-    905: 'spec/a1.spec:469', 922: 'spec/a1.spec:379', 924: 'spec/a1.spec:380', 927: 'spec/a1.spec:379',
-    929: 'spec/a1.spec:381', 930: 'spec/a1.spec:382', 931: 'spec/a1.spec:382', 932: 'spec/a1.spec:381',
-    935: 'spec/a1.spec:384', 937: 'spec/a1.spec:385', 940: 'spec/a1.spec:384', 942: 'spec/a1.spec:386',
-    945: 'spec/a1.spec:492', 947: 'spec/a1.spec:495', 948: 'spec/a1.spec:494', 949: 'spec/a1.spec:496',
-    950: 'spec/a1.spec:496', 951: 'spec/a1.spec:493', 954: 'spec/a1.spec:471', 956: 'spec/a1.spec:472',
-    959: 'spec/a1.spec:471', 961: 'spec/a1.spec:473', 975: 'spec/a1.spec:380', 976: 'spec/a1.spec:381',
-    977: 'spec/a1.spec:382', 978: 'spec/a1.spec:382', 979: 'spec/a1.spec:381', 982: 'spec/a1.spec:385',
-    983: 'spec/a1.spec:386', 985: 'spec/a1.spec:495', 986: 'spec/a1.spec:494', 987: 'spec/a1.spec:496',
-    988: 'spec/a1.spec:496', 989: 'spec/a1.spec:493', 997: 'spec/a1.spec:472', 998: 'spec/a1.spec:473',
-    1020: 'spec/a1.spec:103', 1023: 'spec/a1.spec:110', 1026: 'spec/a1.spec:117', 1029: 'spec/a1.spec:125',
-    1032: 'spec/a1.spec:186', 1035: 'spec/a1.spec:214', 1038: 'spec/a1.spec:220', 1041: 'spec/a1.spec:244',
-    1044: 'spec/a1.spec:247', 1056: 'spec/a1.spec:106', 1057: 'spec/a1.spec:127', 1058: 'spec/a1.spec:128',
-    1059: 'spec/a1.spec:188', 1060: 'spec/a1.spec:188 (via spec/a1.spec:214)', 1061: 'spec/a1.spec:222',
-    1062: 'spec/a1.spec:222 (via spec/a1.spec:244)', 1063: 'spec/a1.spec:249', 1064: 'spec/a1.spec:250',
-    1065: 'spec/a1.spec:251', 1066: 'spec/a1.spec:252', 1067: 'spec/a1.spec:253', 1068: 'spec/a1.spec:254',
-    1085: 'spec/a1.spec:264', 1086: 'spec/a1.spec:265', 1087: 'spec/a1.spec:266', 1090: 'spec/a1.spec:133',
-    1091: 'spec/a1.spec:134', 1092: 'spec/a1.spec:135', 1093: 'spec/a1.spec:136', 1096: 'spec/a1.spec:191',
-    1097: 'spec/a1.spec:192', 1098: 'spec/a1.spec:193', 1099: 'spec/a1.spec:194', 1100: 'spec/a1.spec:195',
-    1101: 'spec/a1.spec:196', 1102: 'spec/a1.spec:199', 1105: 'spec/a1.spec:191 (via spec/a1.spec:214)',
-    1106: 'spec/a1.spec:192 (via spec/a1.spec:214)', 1107: 'spec/a1.spec:193 (via spec/a1.spec:214)',
-    1108: 'spec/a1.spec:194 (via spec/a1.spec:214)', 1109: 'spec/a1.spec:195 (via spec/a1.spec:214)',
-    1110: 'spec/a1.spec:196 (via spec/a1.spec:214)', 1111: 'spec/a1.spec:215', 1114: 'spec/a1.spec:225',
-    1115: 'spec/a1.spec:226', 1116: 'spec/a1.spec:227', 1117: 'spec/a1.spec:228', 1118: 'spec/a1.spec:229',
-    1121: 'spec/a1.spec:225 (via spec/a1.spec:244)', 1122: 'spec/a1.spec:226 (via spec/a1.spec:244)',
-    1123: 'spec/a1.spec:227 (via spec/a1.spec:244)', 1124: 'spec/a1.spec:228 (via spec/a1.spec:244)',
-    1125: 'spec/a1.spec:229 (via spec/a1.spec:244)', 1128: 'spec/a1.spec:260', 1129: 'spec/a1.spec:261',
-    1130: 'spec/a1.spec:262', 1131: 'spec/a1.spec:263', 1132: 'spec/a1.spec:267', 1133: 'spec/a1.spec:268',
-    1134: 'spec/a1.spec:271', 1135: 'spec/a1.spec:272', 1136: 'spec/a1.spec:273', 1137: 'spec/a1.spec:274',
-    1138: 'spec/a1.spec:275', 1139: 'spec/a1.spec:276', 1140: 'spec/a1.spec:277', 1141: 'spec/a1.spec:278',
-    1142: 'spec/a1.spec:279', 1143: 'spec/a1.spec:280', 1144: 'spec/a1.spec:281', 1145: 'spec/a1.spec:282',
-    1146: 'spec/a1.spec:283', 1147: 'spec/a1.spec:284', 1148: 'spec/a1.spec:285', 1149: 'spec/a1.spec:286',
-    1150: 'spec/a1.spec:287', 1151: 'spec/a1.spec:289', 1152: 'spec/a1.spec:290', 1153: 'spec/a1.spec:291',
-    1154: 'spec/a1.spec:292', 1155: 'spec/a1.spec:293', 1156: 'spec/a1.spec:294', 1157: 'spec/a1.spec:295',
-    1158: 'spec/a1.spec:296', 1159: 'spec/a1.spec:297', 1160: 'spec/a1.spec:298', 1161: 'spec/a1.spec:299',
-    1162: 'spec/a1.spec:300', 1163: 'spec/a1.spec:301', 1164: 'spec/a1.spec:302', 1165: 'spec/a1.spec:303',
-    1166: 'spec/a1.spec:304', 1176: 'spec/a1.spec:103', 1178: 'spec/a1.spec:110', 1180: 'spec/a1.spec:117',
-    1183: 'spec/a1.spec:125', 1186: 'spec/a1.spec:186', 1189: 'spec/a1.spec:214', 1192: 'spec/a1.spec:220',
-    1195: 'spec/a1.spec:244', 1199: 'spec/a1.spec:247', 1204: 'spec/a1.spec:257',
+    458: 'spec/a1.spec:303', 459: 'spec/a1.spec:304', 477: 'spec/a1.spec:352', 479: 'spec/a1.spec:354',
+    480: 'spec/a1.spec:353', 481: 'spec/a1.spec:354', 482: 'spec/a1.spec:325', 487: 'spec/a1.spec:354',
+    491: 'spec/a1.spec:358', 493: 'spec/a1.spec:359', 494: 'spec/a1.spec:354', 495: 'spec/a1.spec:353',
+    496: 'spec/a1.spec:354', 497: 'spec/a1.spec:325', 500: 'spec/a1.spec:359', 501: 'spec/a1.spec:360',
+    505: 'spec/a1.spec:367', 507: 'spec/a1.spec:369', 508: 'spec/a1.spec:368', 509: 'spec/a1.spec:369',
+    510: 'spec/a1.spec:315', 511: 'spec/a1.spec:315', 512: 'spec/a1.spec:319', 513: 'spec/a1.spec:325',
+    518: 'spec/a1.spec:370', 522: 'spec/a1.spec:372', 524: 'spec/a1.spec:369', 525: 'spec/a1.spec:368',
+    526: 'spec/a1.spec:369', 527: 'spec/a1.spec:315', 528: 'spec/a1.spec:315', 529: 'spec/a1.spec:319',
+    530: 'spec/a1.spec:325', 533: 'spec/a1.spec:373', 537: 'spec/a1.spec:378', 539: 'spec/a1.spec:332',
+    540: 'spec/a1.spec:332', 541: 'spec/a1.spec:331', 542: 'spec/a1.spec:332', 543: 'spec/a1.spec:315',
+    544: 'spec/a1.spec:315', 545: 'spec/a1.spec:319', 546: 'spec/a1.spec:325', 551: 'spec/a1.spec:380',
+    555: 'spec/a1.spec:382', 557: 'spec/a1.spec:332', 558: 'spec/a1.spec:332', 559: 'spec/a1.spec:331',
+    560: 'spec/a1.spec:332', 561: 'spec/a1.spec:315', 562: 'spec/a1.spec:315', 563: 'spec/a1.spec:319',
+    564: 'spec/a1.spec:325', 567: 'spec/a1.spec:383', 568: 'spec/a1.spec:384', 572: 'spec/a1.spec:391',
+    574: 'spec/a1.spec:332', 575: 'spec/a1.spec:332', 576: 'spec/a1.spec:331', 577: 'spec/a1.spec:332',
+    578: 'spec/a1.spec:315', 579: 'spec/a1.spec:315', 580: 'spec/a1.spec:392', 581: 'spec/a1.spec:392',
+    582: 'spec/a1.spec:392', 583: 'spec/a1.spec:393', 584: 'spec/a1.spec:319', 585: 'spec/a1.spec:325',
+    590: 'spec/a1.spec:394', 594: 'spec/a1.spec:396', 596: 'spec/a1.spec:332', 597: 'spec/a1.spec:332',
+    598: 'spec/a1.spec:331', 599: 'spec/a1.spec:332', 600: 'spec/a1.spec:315', 601: 'spec/a1.spec:315',
+    602: 'spec/a1.spec:392', 603: 'spec/a1.spec:392', 604: 'spec/a1.spec:392', 605: 'spec/a1.spec:393',
+    606: 'spec/a1.spec:319', 607: 'spec/a1.spec:325', 610: 'spec/a1.spec:397', 614: 'spec/a1.spec:417',
+    616: 'spec/a1.spec:342', 617: 'spec/a1.spec:342', 618: 'spec/a1.spec:342', 619: 'spec/a1.spec:342',
+    620: 'spec/a1.spec:337', 621: 'spec/a1.spec:342', 622: 'spec/a1.spec:315', 623: 'spec/a1.spec:315',
+    624: 'spec/a1.spec:319', 625: 'spec/a1.spec:343', 626: 'spec/a1.spec:344', 631: 'spec/a1.spec:418',
+    635: 'spec/a1.spec:420', 637: 'spec/a1.spec:422', 638: 'spec/a1.spec:422', 639: 'spec/a1.spec:422',
+    640: 'spec/a1.spec:422', 641: 'spec/a1.spec:337', 642: 'spec/a1.spec:425', 643: 'spec/a1.spec:426',
+    644: 'spec/a1.spec:426', 645: 'spec/a1.spec:427', 646: 'spec/a1.spec:429', 647: 'spec/a1.spec:429',
+    648: 'spec/a1.spec:342', 649: 'spec/a1.spec:342', 650: 'spec/a1.spec:342', 651: 'spec/a1.spec:342',
+    652: 'spec/a1.spec:337', 653: 'spec/a1.spec:342', 654: 'spec/a1.spec:315', 655: 'spec/a1.spec:315',
+    656: 'spec/a1.spec:319', 657: 'spec/a1.spec:343', 658: 'spec/a1.spec:344', 663: 'spec/a1.spec:428',
+    664: 'spec/a1.spec:431', 665: 'spec/a1.spec:434', 666: 'spec/a1.spec:437', 667: 'spec/a1.spec:438',
+    671: 'spec/a1.spec:444', 673: 'spec/a1.spec:342', 674: 'spec/a1.spec:342', 675: 'spec/a1.spec:342',
+    676: 'spec/a1.spec:342', 677: 'spec/a1.spec:337', 678: 'spec/a1.spec:342', 679: 'spec/a1.spec:315',
+    680: 'spec/a1.spec:315', 681: 'spec/a1.spec:319', 682: 'spec/a1.spec:343', 683: 'spec/a1.spec:344',
+    688: 'spec/a1.spec:445', 692: 'spec/a1.spec:447', 694: 'spec/a1.spec:449', 695: 'spec/a1.spec:449',
+    696: 'spec/a1.spec:449', 697: 'spec/a1.spec:450', 698: 'spec/a1.spec:452', 699: 'spec/a1.spec:448',
+    700: 'spec/a1.spec:448', 701: 'spec/a1.spec:337', 702: 'spec/a1.spec:452', 703: 'spec/a1.spec:453',
+    704: 'spec/a1.spec:453', 705: 'spec/a1.spec:454', 706: 'spec/a1.spec:455', 707: 'spec/a1.spec:455',
+    708: 'spec/a1.spec:457', 709: 'spec/a1.spec:457', 710: 'spec/a1.spec:342', 711: 'spec/a1.spec:342',
+    712: 'spec/a1.spec:342', 713: 'spec/a1.spec:342', 714: 'spec/a1.spec:337', 715: 'spec/a1.spec:342',
+    716: 'spec/a1.spec:315', 717: 'spec/a1.spec:315', 718: 'spec/a1.spec:319', 719: 'spec/a1.spec:343',
+    720: 'spec/a1.spec:344', 725: 'spec/a1.spec:456', 726: 'spec/a1.spec:459', 727: 'spec/a1.spec:462',
+    728: 'spec/a1.spec:465', 729: 'spec/a1.spec:466', 730: 'spec/a1.spec:467', 736: 'spec/a1.spec:354',
+    737: 'spec/a1.spec:353', 738: 'spec/a1.spec:354', 739: 'spec/a1.spec:325', 740: 'spec/a1.spec:359',
+    745: 'spec/a1.spec:354', 746: 'spec/a1.spec:359', 747: 'spec/a1.spec:360', 753: 'spec/a1.spec:369',
+    754: 'spec/a1.spec:368', 755: 'spec/a1.spec:369', 756: 'spec/a1.spec:315', 757: 'spec/a1.spec:315',
+    758: 'spec/a1.spec:319', 759: 'spec/a1.spec:325', 764: 'spec/a1.spec:370', 765: 'spec/a1.spec:373',
+    771: 'spec/a1.spec:342', 772: 'spec/a1.spec:342', 773: 'spec/a1.spec:342', 774: 'spec/a1.spec:342',
+    775: 'spec/a1.spec:342', 776: 'spec/a1.spec:337', 777: 'spec/a1.spec:342', 778: 'spec/a1.spec:315',
+    779: 'spec/a1.spec:315', 780: 'spec/a1.spec:319', 781: 'spec/a1.spec:343', 782: 'spec/a1.spec:344',
+    783: 'spec/a1.spec:422', 784: 'spec/a1.spec:422', 785: 'spec/a1.spec:422', 786: 'spec/a1.spec:337',
+    787: 'spec/a1.spec:425', 788: 'spec/a1.spec:426', 789: 'spec/a1.spec:426', 790: 'spec/a1.spec:427',
+    791: 'spec/a1.spec:429', 792: 'spec/a1.spec:429', 797: 'spec/a1.spec:418', 798: 'spec/a1.spec:428',
+    799: 'spec/a1.spec:431', 800: 'spec/a1.spec:434', 801: 'spec/a1.spec:437', 802: 'spec/a1.spec:438',
+    808: 'spec/a1.spec:342', 809: 'spec/a1.spec:342', 810: 'spec/a1.spec:342', 811: 'spec/a1.spec:342',
+    812: 'spec/a1.spec:342', 813: 'spec/a1.spec:337', 814: 'spec/a1.spec:342', 815: 'spec/a1.spec:315',
+    816: 'spec/a1.spec:315', 817: 'spec/a1.spec:319', 818: 'spec/a1.spec:343', 819: 'spec/a1.spec:344',
+    820: 'spec/a1.spec:449', 821: 'spec/a1.spec:449', 822: 'spec/a1.spec:450', 823: 'spec/a1.spec:452',
+    824: 'spec/a1.spec:448', 825: 'spec/a1.spec:448', 826: 'spec/a1.spec:337', 827: 'spec/a1.spec:452',
+    828: 'spec/a1.spec:453', 829: 'spec/a1.spec:453', 830: 'spec/a1.spec:454', 831: 'spec/a1.spec:455',
+    832: 'spec/a1.spec:455', 833: 'spec/a1.spec:457', 834: 'spec/a1.spec:457', 839: 'spec/a1.spec:445',
+    840: 'spec/a1.spec:456', 841: 'spec/a1.spec:459', 842: 'spec/a1.spec:462', 843: 'spec/a1.spec:465',
+    844: 'spec/a1.spec:466', 845: 'spec/a1.spec:467', 851: 'spec/a1.spec:332', 852: 'spec/a1.spec:332',
+    853: 'spec/a1.spec:331', 854: 'spec/a1.spec:332', 855: 'spec/a1.spec:315', 856: 'spec/a1.spec:315',
+    857: 'spec/a1.spec:319', 858: 'spec/a1.spec:325', 863: 'spec/a1.spec:380', 864: 'spec/a1.spec:383',
+    865: 'spec/a1.spec:384', 871: 'spec/a1.spec:332', 872: 'spec/a1.spec:332', 873: 'spec/a1.spec:331',
+    874: 'spec/a1.spec:332', 875: 'spec/a1.spec:315', 876: 'spec/a1.spec:315', 877: 'spec/a1.spec:392',
+    878: 'spec/a1.spec:392', 879: 'spec/a1.spec:392', 880: 'spec/a1.spec:393', 881: 'spec/a1.spec:319',
+    882: 'spec/a1.spec:325', 887: 'spec/a1.spec:394', 888: 'spec/a1.spec:397', 901: 'spec/a1.spec:494',
+    903: 'spec/a1.spec:475', 904: 'spec/a1.spec:475', 905: 'spec/a1.spec:475', 906: 'spec/a1.spec:475',
+    907: 'spec/a1.spec:474', 910: 'spec/a1.spec:495', 912: 'spec/a1.spec:495', 915: 'spec/a1.spec:496',
+    917: 'spec/a1.spec:480', 934: 'spec/a1.spec:403', 936: 'spec/a1.spec:404', 939: 'spec/a1.spec:403',
+    941: 'spec/a1.spec:405', 942: 'spec/a1.spec:406', 943: 'spec/a1.spec:406', 944: 'spec/a1.spec:405',
+    947: 'spec/a1.spec:408', 949: 'spec/a1.spec:409', 952: 'spec/a1.spec:408', 954: 'spec/a1.spec:410',
+    957: 'spec/a1.spec:503', 959: 'spec/a1.spec:506', 960: 'spec/a1.spec:505', 961: 'spec/a1.spec:507',
+    962: 'spec/a1.spec:507', 963: 'spec/a1.spec:504', 966: 'spec/a1.spec:482', 968: 'spec/a1.spec:483',
+    971: 'spec/a1.spec:482', 973: 'spec/a1.spec:484', 987: 'spec/a1.spec:404', 988: 'spec/a1.spec:405',
+    989: 'spec/a1.spec:406', 990: 'spec/a1.spec:406', 991: 'spec/a1.spec:405', 994: 'spec/a1.spec:409',
+    995: 'spec/a1.spec:410', 997: 'spec/a1.spec:506', 998: 'spec/a1.spec:505', 999: 'spec/a1.spec:507',
+    1000: 'spec/a1.spec:507', 1001: 'spec/a1.spec:504', 1009: 'spec/a1.spec:483', 1010: 'spec/a1.spec:484',
+    1032: 'spec/a1.spec:103', 1035: 'spec/a1.spec:110', 1038: 'spec/a1.spec:117', 1041: 'spec/a1.spec:125',
+    1044: 'spec/a1.spec:186', 1047: 'spec/a1.spec:214', 1050: 'spec/a1.spec:220', 1053: 'spec/a1.spec:244',
+    1056: 'spec/a1.spec:247', 1068: 'spec/a1.spec:106', 1069: 'spec/a1.spec:127', 1070: 'spec/a1.spec:128',
+    1071: 'spec/a1.spec:188', 1072: 'spec/a1.spec:188 (via spec/a1.spec:214)', 1073: 'spec/a1.spec:222',
+    1074: 'spec/a1.spec:222 (via spec/a1.spec:244)', 1075: 'spec/a1.spec:249', 1076: 'spec/a1.spec:250',
+    1077: 'spec/a1.spec:251', 1078: 'spec/a1.spec:252', 1079: 'spec/a1.spec:253', 1080: 'spec/a1.spec:254',
+    1097: 'spec/a1.spec:264', 1098: 'spec/a1.spec:265', 1099: 'spec/a1.spec:266', 1102: 'spec/a1.spec:133',
+    1103: 'spec/a1.spec:134', 1104: 'spec/a1.spec:135', 1105: 'spec/a1.spec:136', 1108: 'spec/a1.spec:191',
+    1109: 'spec/a1.spec:192', 1110: 'spec/a1.spec:193', 1111: 'spec/a1.spec:194', 1112: 'spec/a1.spec:195',
+    1113: 'spec/a1.spec:196', 1114: 'spec/a1.spec:199', 1117: 'spec/a1.spec:191 (via spec/a1.spec:214)',
+    1118: 'spec/a1.spec:192 (via spec/a1.spec:214)', 1119: 'spec/a1.spec:193 (via spec/a1.spec:214)',
+    1120: 'spec/a1.spec:194 (via spec/a1.spec:214)', 1121: 'spec/a1.spec:195 (via spec/a1.spec:214)',
+    1122: 'spec/a1.spec:196 (via spec/a1.spec:214)', 1123: 'spec/a1.spec:215', 1126: 'spec/a1.spec:225',
+    1127: 'spec/a1.spec:226', 1128: 'spec/a1.spec:227', 1129: 'spec/a1.spec:228', 1130: 'spec/a1.spec:229',
+    1133: 'spec/a1.spec:225 (via spec/a1.spec:244)', 1134: 'spec/a1.spec:226 (via spec/a1.spec:244)',
+    1135: 'spec/a1.spec:227 (via spec/a1.spec:244)', 1136: 'spec/a1.spec:228 (via spec/a1.spec:244)',
+    1137: 'spec/a1.spec:229 (via spec/a1.spec:244)', 1140: 'spec/a1.spec:260', 1141: 'spec/a1.spec:261',
+    1142: 'spec/a1.spec:262', 1143: 'spec/a1.spec:263', 1144: 'spec/a1.spec:267', 1145: 'spec/a1.spec:268',
+    1146: 'spec/a1.spec:271', 1147: 'spec/a1.spec:272', 1148: 'spec/a1.spec:273', 1149: 'spec/a1.spec:274',
+    1150: 'spec/a1.spec:275', 1151: 'spec/a1.spec:276', 1152: 'spec/a1.spec:277', 1153: 'spec/a1.spec:278',
+    1154: 'spec/a1.spec:279', 1155: 'spec/a1.spec:280', 1156: 'spec/a1.spec:281', 1157: 'spec/a1.spec:282',
+    1158: 'spec/a1.spec:283', 1159: 'spec/a1.spec:284', 1160: 'spec/a1.spec:285', 1161: 'spec/a1.spec:286',
+    1162: 'spec/a1.spec:287', 1163: 'spec/a1.spec:289', 1164: 'spec/a1.spec:290', 1165: 'spec/a1.spec:291',
+    1166: 'spec/a1.spec:292', 1167: 'spec/a1.spec:293', 1168: 'spec/a1.spec:294', 1169: 'spec/a1.spec:295',
+    1170: 'spec/a1.spec:296', 1171: 'spec/a1.spec:297', 1172: 'spec/a1.spec:298', 1173: 'spec/a1.spec:299',
+    1174: 'spec/a1.spec:300', 1175: 'spec/a1.spec:301', 1176: 'spec/a1.spec:302', 1177: 'spec/a1.spec:303',
+    1178: 'spec/a1.spec:304', 1188: 'spec/a1.spec:103', 1190: 'spec/a1.spec:110', 1192: 'spec/a1.spec:117',
+    1195: 'spec/a1.spec:125', 1198: 'spec/a1.spec:186', 1201: 'spec/a1.spec:214', 1204: 'spec/a1.spec:220',
+    1207: 'spec/a1.spec:244', 1211: 'spec/a1.spec:247', 1216: 'spec/a1.spec:257',
 })

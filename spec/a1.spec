@@ -304,15 +304,54 @@ agent a_1 {
       since      : real = 0                                          % since the last new measurement, s
     }
 
+    % The laws of the servos, each written once and called by the functions that use it
+    % (docs/language.md, "Operations written in the spec"): they read c_1's memory and inputs at
+    % instant i, as its functions do, and write nothing.
+    % The desired pose for the ball at ^E_O P_p, in the frame of the pose last commanded, E_p: the
+    % paper's ^E T_{d,c} is the pose of E_c in E_d, and the increment its inverse from E_p (Fig. 6).
+    % The ball's orientation is undetermined, so the object frame takes the orientation of E_p: the
+    % servo keeps the commanded one.
+    operation desired(^E_O P_p: optional[P[E_p <- O_c]]) -> optional[T[E_p <- E_d]] {
+      return aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}
+    }
+    % a desired pose kept inside the workspace: a target outside stops the arm at its boundary
+    operation in_workspace(^E T_{d,p}: optional[T[E_p <- E_d]]) -> optional[T[E_p <- E_d]] {
+      return limit_to_workspace(^E T_{d,p}, ^e_x c_{1,1,2}^i, ^c c_1^i.box_min, ^c c_1^i.box_max,
+          ^c c_1^i.approach, ^c c_1^i.cone)
+    }
+    % the increment realisable in one period towards ^E T_{d,p}, with gain \lambda, bounded against
+    % the increment sent one period before
+    operation increment(^E T_{d,p}: optional[T[E_p <- E_d]], \lambda: real) -> T[E_p <- E_{d'}] {
+      return realisable_increment(^E T_{d,p}, \lambda, ^c c_1^i.^E T_{d',p}, period, ^c c_1^i.v_max,
+          ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+    }
+    % the ball the camera in the hand sees, in E_p: it is seen from the measured pose E_c, so in E_p
+    % it is (^0_E T_p)^{-1} ^0_E T_c ^E_O P_c
+    operation seen_in_hand() -> optional[P[E_p <- O_c]] {
+      ^E_O P_c = ^c c_1^i.^E_C T * ^r_x c_{1,2}^i
+      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^e_x c_{1,1}^i * ^E_O P_c
+      return ^E_O P_p
+    }
+    % where the estimate of the ball's motion puts it \tau seconds ago
+    operation estimated_ball(\tau: real) -> optional[P[0 <- O_c]] {
+      return ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * \tau
+    }
+    % the predictive servos' law: aim at the ball as estimated when the encoders behind the pose
+    % were read (their origin), the pose the law closes on, and feed its velocity forward
+    operation predictive_increment() -> T[E_p <- E_{d'}] {
+      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * estimated_ball((now - origin(^e_x c_{1,1})) ?? 0)
+      ^E V_O = ^e_x c_{1,1,2}^i^{-1} * ^c c_1^i.^0 V_O
+      return tracking_increment(in_workspace(desired(^E_O P_p)), ^E V_O, ^c c_1^i.\lambda_F, ^c c_1^i.^E T_{d',p},
+          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+    }
+
     % Fig. 8: position motion through the trajectory held in memory.
     % The paper writes ^E T_{d,c} = (^0_E T_d)^{-1} ^0_E T_c, the pose of E_c in E_d; the virtual
     % effector composes ^0_E T_p ^E T_{d',p} (Fig. 6), which needs the pose of E_d in E_p, the pose
     % it last commanded (e_{1,1} reports it): the inverse, from E_p.
     function ^{c,e}f_{1,1} {
       ^0_E T_d : T[0 <- E_d] = waypoint(^c c_1^i.trajectory, ^c c_1^i.k)
-      ^E T_{d,p} = ^e_x c_{1,1,2}^i^{-1} * ^0_E T_d
-      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_P, ^c c_1^i.^E T_{d',p},
-          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+      ^e_y c_{1,1}^{i+1} = increment(^e_x c_{1,1,2}^i^{-1} * ^0_E T_d, ^c c_1^i.\lambda_P)
     }
     % the increment sent is remembered: ^e_y c_{1,1}^{i+1} names the value ^{c,e}f_{1,1} computes
     % (docs/language.md, "Values of instant i+1 in a step"); at i+1 its frames are E_{pp} <- E_p
@@ -324,32 +363,21 @@ agent a_1 {
     % Fig. 10: PB-EOL-SAC. The paper's ^E T_{d,c} = ^E_O T_d (^0_O T_c)^{-1} ^0_E T_c is, again, the
     % pose of E_c in E_d; the increment is its inverse. It starts from the pose last commanded, E_p
     % (Fig. 6), so the ball is taken in E_p: (^0_E T_p)^{-1} ^0_E T_c ^E_O P_c with the paper's
-    % ^E_O P_c = (^0_E T_c)^{-1} ^0_O P_c, that is (^0_E T_p)^{-1} ^0_O P_c. The ball's orientation is
-    % undetermined, so the object frame takes the orientation of E_p: the servo keeps the commanded one.
+    % ^E_O P_c = (^0_E T_c)^{-1} ^0_O P_c, that is (^0_E T_p)^{-1} ^0_O P_c.
     function ^{c,e}f_{1,2} {
       ^0_O P_c = ^c c_1^i.^0_C T * ^r_x c_{1,1}^i
-      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^0_O P_c
-      % the desired pose is kept inside the workspace: a target outside stops the arm at its boundary
-      ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,
-          ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
-      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_S, ^c c_1^i.^E T_{d',p},
-          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+      ^E T_{d,p} = in_workspace(desired(^e_x c_{1,1,2}^i^{-1} * ^0_O P_c))
+      ^e_y c_{1,1}^{i+1} = increment(^E T_{d,p}, ^c c_1^i.\lambda_S)
     }
     function ^{c,c}f_{1,2} {
       ^c c_1^{i+1}.^E T_{d',p} = ^e_y c_{1,1}^{i+1}
     }
 
     % Fig. 11: PB-EOL-EIH, ^E T_{d,c} = ^E_O T_d (^E_O T_c)^{-1} in the paper; inverted and taken
-    % from the pose last commanded as above. The camera is on the gripper, so the ball is seen from
-    % the measured pose E_c: in E_p it is (^0_E T_p)^{-1} ^0_E T_c ^E_O P_c.
+    % from the pose last commanded as above, with the ball the camera in the hand sees.
     function ^{c,e}f_{1,3} {
-      ^E_O P_c = ^c c_1^i.^E_C T * ^r_x c_{1,2}^i
-      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^e_x c_{1,1}^i * ^E_O P_c
-      % the desired pose is kept inside the workspace: a target outside stops the arm at its boundary
-      ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,
-          ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
-      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_H, ^c c_1^i.^E T_{d',p},
-          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+      ^E T_{d,p} = in_workspace(desired(seen_in_hand()))
+      ^e_y c_{1,1}^{i+1} = increment(^E T_{d,p}, ^c c_1^i.\lambda_H)
     }
     function ^{c,c}f_{1,3} {
       ^c c_1^{i+1}.^E T_{d',p} = ^e_y c_{1,1}^{i+1}
@@ -361,13 +389,9 @@ agent a_1 {
     % The velocity comes in a_2's frame: the calibration ^0_B T turns it into a_1's. Without a_2 (or
     % with its data older than 20 ms) it is PB-EOL-EIH.
     function ^{c,e}f_{1,4} {
-      ^E_O P_c = ^c c_1^i.^E_C T * ^r_x c_{1,2}^i
-      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^e_x c_{1,1}^i * ^E_O P_c
       ^0 v_O = ^c c_1^i.^0_B T * ^T_x c_{1,2}^i.velocity ?? ^c c_1^i.v_0
-      ^E T_{d,p} = limit_to_workspace(lead(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i, ^0 v_O,
-          ^c c_1^i.\tau_ff), ^e_x c_{1,1,2}^i, ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
-      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,p}, ^c c_1^i.\lambda_H, ^c c_1^i.^E T_{d',p},
-          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+      ^E T_{d,p} = in_workspace(lead(desired(seen_in_hand()), ^e_x c_{1,1,2}^i, ^0 v_O, ^c c_1^i.\tau_ff))
+      ^e_y c_{1,1}^{i+1} = increment(^E T_{d,p}, ^c c_1^i.\lambda_H)
     }
     function ^{c,c}f_{1,4} {
       ^c c_1^{i+1}.^E T_{d',p} = ^e_y c_{1,1}^{i+1}
@@ -391,20 +415,13 @@ agent a_1 {
     % taken); the servo aims at the estimate now and feeds its velocity forward, so the lag of the
     % proportional law (its 1/lambda) and the camera's latency no longer leave the gripper behind.
     function ^{c,e}f_{1,5} {
-      % the ball when the encoders behind the pose were read (their origin), the pose the law closes on
-      ^0_O P_c : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * ((now - origin(^e_x c_{1,1})) ?? 0)
-      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^0_O P_c
-      ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,
-          ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
-      ^E V_O = ^e_x c_{1,1,2}^i^{-1} * ^c c_1^i.^0 V_O
-      ^e_y c_{1,1}^{i+1} = tracking_increment(^E T_{d,p}, ^E V_O, ^c c_1^i.\lambda_F, ^c c_1^i.^E T_{d',p},
-          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+      ^e_y c_{1,1}^{i+1} = predictive_increment()
     }
     function ^{c,c}f_{1,5} {
       % the latency: how long ago the frame behind the candidates was taken
       latency = (now - origin(^r_x c_{1,3})) ?? 0
       % where the estimate put the ball then: the candidate nearest to it, in a new value only
-      ^0_O P_m : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * latency
+      ^0_O P_m = estimated_ball(latency)
       ^C F_O = select_ball_near(^r_x c_{1,3}^i, ^c c_1^i.^0_C T^{-1} * ^0_O P_m, new(^r_x c_{1,3}), ^c c_1^i.gate)
       ^C_O P_z : optional[P[C <- O_c]] = ball_position(^C F_O, ^r_x c_{1,3}^i.K, 1, ^c c_1^i.plane_S)   % (no radius)
       ^0_O P_z = ^c c_1^i.^0_C T * ^C_O P_z
@@ -425,19 +442,13 @@ agent a_1 {
     % when the image was taken; depth from size with the ball's radius estimated by c_1 itself:
     % the radius that puts the ball's centre on the conveyor's plane z_0 = h_O (a running mean).
     function ^{c,e}f_{1,6} {
-      ^0_O P_c : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * ((now - origin(^e_x c_{1,1})) ?? 0)
-      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^0_O P_c
-      ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,
-          ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)
-      ^E V_O = ^e_x c_{1,1,2}^i^{-1} * ^c c_1^i.^0 V_O
-      ^e_y c_{1,1}^{i+1} = tracking_increment(^E T_{d,p}, ^E V_O, ^c c_1^i.\lambda_F, ^c c_1^i.^E T_{d',p},
-          period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
+      ^e_y c_{1,1}^{i+1} = predictive_increment()
     }
     function ^{c,c}f_{1,6} {
       latency = (now - origin(^r_x c_{1,4})) ?? 0
       ^0_E T_m : optional[T[0 <- E_c]] = at(^e_x c_{1,1}, origin(^r_x c_{1,4}) ?? now)   % when the frame was taken
       ^0_C T_m = ^0_E T_m * ^c c_1^i.^E_C T
-      ^0_O P_m : optional[P[0 <- O_c]] = ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * latency
+      ^0_O P_m = estimated_ball(latency)
       ^C F_O = select_ball_near(^r_x c_{1,4}^i, ^0_C T_m^{-1} * ^0_O P_m, new(^r_x c_{1,4}), ^c c_1^i.gate)
       ^C_O P_1 : optional[P[C_H <- O_c]] = ball_position(^C F_O, ^r_x c_{1,4}^i.K, 1, no_plane())   % were its radius 1
       r = averaged(^c c_1^i.r_O, plane_scale(^C_O P_1, ^0_C T_m, h_O), ^C_O P_1 is not none, ^c c_1^i.\kappa)

@@ -16,8 +16,11 @@ from hypothesis import given
 from hypothesis import strategies as st
 from matplotlib.mathtext import MathTextParser
 
-from easpec.compiler import model
+from easpec.compiler import model, syntax
+from easpec.compiler.diagnostics import DiagnosticSink
 from easpec.compiler.driver import compile_paths
+from easpec.compiler.parser import parse_source
+from easpec.compiler.source import SourceFile
 from easpec.docgen import cli
 from easpec.docgen.layout import spread
 from easpec.docgen.notation import signature_tex, symbol_tex
@@ -188,6 +191,13 @@ def _overlapping(boxes):
     return None
 
 
+#: the values the operations written in spec/a1.spec name in their bodies (drawn where they are called)
+_OPERATION_VALUES = {named.target.sym.text for item in parse_source(SourceFile("spec/a1.spec", SPEC.read_text()),
+                                                                    DiagnosticSink()).items
+                     if isinstance(item, syntax.AgentDecl) for el in item.elements for op in el.members
+                     if isinstance(op, syntax.OperationDecl) for named in op.body}
+
+
 def test_each_function_diagram_shows_its_buffers_memory_and_blocks(docs, checked):
     for el, f in _definitions(checked):
         nodes = _nodes(docs / f"{_stem(f.symbol)}.svg")
@@ -206,13 +216,15 @@ def test_each_function_diagram_shows_its_buffers_memory_and_blocks(docs, checked
         assert once(t.rsplit(".", 1)[-1] for t in titles["memory"]) == sorted(memory[s] for s in reads)
         expected: Counter = Counter()
         for s in f.statements:
-            _blocks(s.value, checked, expected)
+            if not s.implied:  # (a value an operation's body names: drawn in the call's expansion)
+                _blocks(s.value, checked, expected)
         assert Counter(titles["operation"]) == expected, f.symbol
         outputs = {b.slot: b.symbol.text() for b in el.outputs}
         assert sorted(titles["output"]) == sorted(outputs[s] for k, s in f.writes if k == "output")
         assert sorted(t.rsplit(".", 1)[-1] for t in titles["memory-out"]) == \
             sorted(memory[s] for k, s in f.writes if k == "memory")
-        assert len(titles["value"]) == sum(1 for s in f.statements if s.kind == "local")
+        named = [s.symbol for s in f.statements if s.kind == "local" and not s.implied]  # and the operations' values
+        assert sorted(t for t in titles["value"] if t not in _OPERATION_VALUES) == sorted(named), f.symbol
         assert _overlapping([box for _, _, box in nodes]) is None, f.symbol
 
 
@@ -860,3 +872,14 @@ def test_a_conditional_is_written_as_the_spec_says_it(tmp_path):
     assert tex == (r"2 \cdot (\mathbf{if}\ {}^{c}c_{1}^{i}.n > 0\ \mathbf{then}\ {}^{c}c_{1}^{i}.s / {}^{c}c_{1}^{i}.n"
                    r"\ \mathbf{else}\ {}^{c}c_{1}^{i}.s)")
     MathTextParser("agg").parse(f"${tex}$")
+
+
+def test_the_operations_written_in_c_1_are_written_out_once_and_called_as_written(docs):
+    """Their definitions in c_1's section; the functions' equations call them as the spec does,
+    while their figures draw the calls expanded (test_fig_11_has_the_paper_s_inputs_and_blocks)."""
+    tex = (docs / "a_1.tex").read_text(encoding="utf-8")
+    definition = r"\mathrm{increment}({}^{E}T_{d,p}, \lambda) &= \mathrm{realisable\_increment}("
+    assert tex.count(definition) == 1
+    assert tex.count(r"\mathrm{realisable\_increment}(") == 1  # said once: the functions call increment
+    assert tex.count(r"{}^{e}_{y}c_{1,1}^{i+1} &= \mathrm{predictive\_increment}()") == 2
+    assert tex.index("Operations written in $c_{1}$") < tex.index(definition)

@@ -72,13 +72,12 @@ async def test_a1_has_no_error(client: LanguageClient):
     assert errors == [], errors
 
 
-#: a frame error in PB-EOL-SAC (the inverse of ^E_O T_d dropped, as in docs/usage.md) on a line that
+#: a frame error in the servos' desired pose (the inverse of ^E_O T_d dropped, as in docs/usage.md) on a line that
 #: first names a value with a Greek letter and gives it a string of two characters beyond the BMP:
 #: the error's UTF-16 column is two more than its column in characters (and its UTF-8 one more still).
-SAC_LINE = "      ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}, ^e_x c_{1,1,2}^i,\n"
-SAC_NEXT = "          ^c c_1^i.box_min, ^c c_1^i.box_max, ^c c_1^i.approach, ^c c_1^i.cone)\n" \
-    "      ^e_y c_{1,1}^{i+1} = realisable_increment(^E T_{d,p}, ^c c_1^i.\\lambda_S"
-BAD_LINE = '      σ_x = "𝔸😀"; ^E T_{d,p} = limit_to_workspace(aligned(^E_O P_p) * ^c c_1^i.^E_O T_d, ^e_x c_{1,1,2}^i,\n'
+SAC_LINE = "      return aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}\n"
+SAC_NEXT = "    }\n    % a desired pose kept inside the workspace"
+BAD_LINE = '      σ_x = "𝔸😀"; return aligned(^E_O P_p) * ^c c_1^i.^E_O T_d\n'
 assert A1.count(SAC_LINE + SAC_NEXT) == 1
 MISFRAMED = A1.replace(SAC_LINE + SAC_NEXT, BAD_LINE + SAC_NEXT)
 
@@ -166,11 +165,24 @@ async def test_hover_on_an_element_a_buffer_and_an_operation(client: LanguageCli
     element = await _hover(client, uri, _position(A1, "virtual effector e_{1,1} {", "e_{1,1}"))
     assert "**virtual effector** `e_{1,1}`" in element
     assert f"line {_line_of(A1, 'virtual effector e_{1,1} {') + 1}" in element
-    buffer = await _hover(client, uri, _position(A1, "^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^0_O P_c", "^e_x c_{1,1,2}"))
+    buffer = await _hover(client, uri, _position(A1, "^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * estimated_ball(", "^e_x c_{1,1,2}"))
     assert "**input buffer** `^e_x c_{1,1,2}` of `c_1`" in buffer and "optional[T[0 <- E_p]]" in buffer
     assert "from `^c_y e_{1,1,2}` of `e_{1,1}`" in buffer
     operation = await _hover(client, uri, _position(A1, "^C S   = segment(^C I_B)", "segment"))
     assert "operation segment(binary: binary[?, ?]) -> Segments = vision.segment" in operation
+    # an operation written in c_1: its signature, where it is; its call leads to it
+    written = await _hover(client, uri, _position(A1, "^E T_{d,p} = in_workspace(desired(seen_in_hand()))", "desired"))
+    assert "operation desired(^E_O P_p: optional[P[E_p <- O_c]]) -> optional[T[E_p <- E_d]]" in written, written
+    assert "of `c_1`" in written and "written in the spec" in written
+    found = await client.text_document_definition_async(types.DefinitionParams(
+        text_document=types.TextDocumentIdentifier(uri=uri),
+        position=_position(A1, "^E T_{d,p} = in_workspace(desired(seen_in_hand()))", "seen_in_hand")))
+    assert isinstance(found, list) and [f.range.start.line for f in found] == [_line_of(A1, "operation seen_in_hand()")]
+    # a parameter read in the body leads to the parameter
+    found = await client.text_document_definition_async(types.DefinitionParams(
+        text_document=types.TextDocumentIdentifier(uri=uri),
+        position=_position(A1, "return aligned(^E_O P_p) * ^c c_1^i.^E_O T_d^{-1}", "^E_O P_p")))
+    assert isinstance(found, list) and [f.range.start.line for f in found] == [_line_of(A1, "operation desired(")]
 
 
 async def test_definition_and_references_of_a_memory_field(client: LanguageClient):

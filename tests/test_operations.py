@@ -6,6 +6,8 @@ by hand what a call is), and that spec/a1.spec writes each of its laws once.
 """
 from __future__ import annotations
 
+import re
+
 from conftest import ROOT
 
 from easpec.compiler import syntax
@@ -40,6 +42,16 @@ def test_operations_print_and_parse_back():
     assert again is not None and syntax.dump(again) == syntax.dump(tree)
     defined = [i for i in tree.items if isinstance(i, syntax.OperationDecl) and i.defined]
     assert [op.name.text for op in defined] == ["offset", "doubled"]
+
+
+def test_the_paper_s_spec_writes_each_law_once():
+    """Each call of the servos' laws in spec/a1.spec is the one in the operation that says it."""
+    text = (ROOT / "spec" / "a1.spec").read_text()
+    body = text[text.index("  control subsystem c_1 {"):]
+    for law in ("realisable_increment", "tracking_increment", "limit_to_workspace", "aligned"):
+        assert len(re.findall(rf"\b{law}\(", body)) == 1, law
+    functions = re.findall(r"function (\^\{c,e\}f_\{1,[56]\}) \{\n(.*?)\n    \}", body, re.S)
+    assert len(functions) == 2 and functions[0][1] == functions[1][1]  # the predictive law, called by both
 
 
 BASE = """agent a_1 {
