@@ -127,6 +127,10 @@ class Imports:
     def _read(self, use: syntax.UseDecl, path: Path) -> Used | None:
         from .driver import display_name, source_of  # the driver imports this module
         name = display_name(path)
+        if path.is_dir():
+            self.sink.report("import", use.span, f"use names {name}, a folder: it names one .spec file",
+                             "write the file's path, relative to the folder of the file that uses it")
+            return None
         try:
             data = path.read_bytes()
         except OSError as exc:
