@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from easpec.runtime import se3
 from easpec.runtime.ops import estimation as est
@@ -15,6 +17,7 @@ from easpec.runtime.ops import motion, vision
 from easpec.runtime.values import FEATURE_LENGTH
 
 DT, T = 0.002, 0.04  # the control subsystem's period, the camera's
+_points = st.lists(st.floats(-2, 2), min_size=3, max_size=3).map(np.array)
 
 
 def _run_filter(track, latency: float, alpha=0.4, beta=0.08, gamma=0.005, seconds=6.0, drop=()):
@@ -173,3 +176,20 @@ def test_the_candidate_nearest_the_prediction_wins_over_a_larger_one():
     assert vision.select_ball_near(cands, far, True, 40) is None
     assert vision.select_ball_near(cands, prediction, False, 40) is None  # a value already used
     assert vision.ball_candidates(np.array([square]), K, 12, 0.5, 0.03) is None
+
+
+@settings(max_examples=200, deadline=None)
+@given(p=st.none() | _points, v=_points, a=_points, z=st.none() | _points, new=st.booleans(),
+       since=st.floats(0, 0.5), latency=st.floats(0, 0.1),
+       gains=st.tuples(st.floats(0, 1), st.floats(0, 1), st.floats(0, 0.1)))
+def test_tracked_is_the_three_tracked_values_computed_once(p, v, a, z, new, since, latency, gains):
+    """The filter's step as one record: bit for bit what tracked_position, tracked_velocity and
+    tracked_acceleration give for the same state and measurement."""
+    args = (p, v, a, z, new, since, DT, latency, *gains, 0.2)
+    one = est.tracked(*args)
+    position = est.tracked_position(*args)
+    assert (one["position"] is None) == (position is None)
+    if position is not None:
+        assert np.array_equal(one["position"], position)
+    assert np.array_equal(one["velocity"], est.tracked_velocity(*args))
+    assert np.array_equal(one["acceleration"], est.tracked_acceleration(*args))

@@ -17,7 +17,10 @@ import math
 
 import numpy as np
 
-__all__ = ["tracked_position", "tracked_velocity", "tracked_acceleration", "plane_scale", "averaged", "rescaled"]
+from ..values import Record
+
+__all__ = ["tracked", "tracked_position", "tracked_velocity", "tracked_acceleration", "plane_scale", "averaged",
+           "rescaled"]
 
 
 def _finite_point(z) -> np.ndarray | None:
@@ -59,6 +62,17 @@ def _step(p, v, a, z, new: bool, since: float, dt: float, latency: float, alpha:
 
 def _args(*xs) -> list[float]:
     return [float(x) for x in xs]
+
+
+def tracked(p: np.ndarray | None, v: np.ndarray, a: np.ndarray, z: np.ndarray | None, new: bool, since: float,
+            dt: float, latency: float, alpha: float, beta: float, gamma: float, coast: float) -> Record:
+    """One step of the filter as one value, the record ``{position, velocity, acceleration}``:
+    what :func:`tracked_position`, :func:`tracked_velocity` and :func:`tracked_acceleration` give,
+    the step computed once (the position none, the others zero, with no estimate)."""
+    s = _step(p, v, a, z, bool(new), *_args(since, dt, latency, alpha, beta, gamma, coast))
+    if s is None:
+        return Record(position=None, velocity=np.zeros(3), acceleration=np.zeros(3))
+    return Record(position=s[0], velocity=s[1], acceleration=s[2])
 
 
 def tracked_position(p: np.ndarray | None, v: np.ndarray, a: np.ndarray, z: np.ndarray | None, new: bool,
