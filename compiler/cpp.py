@@ -11,9 +11,11 @@ it reads the inputs and memory at instant i (``x``, ``m``), writes the memory fo
 returns the outputs, never reading what it wrote; its ``??`` fallbacks are reported by site, and
 the step's times (``now``, ``new``, ``age``, ``origin``, ``at``) come from ``t``. Beside them, a
 thin nanobind adapter per step (what ``spec-run --target cpp`` calls) reads the scheduler's
-records and step context into those structs and hands the outputs and memory writes back as the
-Python step does, the fallbacks for the Python side to count. The C++ host (``cpp_host.py``)
-runs the same steps with no Python. An element is covered when everything its step computes has
+records and step context into those structs, counts the fallbacks in the context and hands the
+outputs and memory writes back as the Python step does; asked to (a mask of the definition's
+invariants, ``cpp_invariants.py``), it also evaluates the invariants the monitor requires of the
+step, on its structs, and leaves the verdicts for the monitor to count (``harness/native.py``).
+The C++ host (``cpp_host.py``) runs the same steps with no Python. An element is covered when everything its step computes has
 a C++ twin; the others (the virtual receptors: their work is OpenCV's, native already) stay
 Python, and the module says which and why (``COVERAGE``, per kind of element; ``Coverage``, per
 element definition and step). A task's guards are not part of any step: the scheduler evaluates
@@ -30,11 +32,15 @@ imports no native code.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from . import model
 from . import spec_types as ty
 from .fuse import Step, function_steps, fused_steps, step_table
 from .source import Span
+
+if TYPE_CHECKING:
+    from .cpp_invariants import InvariantCode
 
 
 class Unsupported(Exception):
@@ -49,7 +55,8 @@ NATIVE_OPERATIONS = frozenset({
     "conditions:finite", "conditions:finite_transform", "conditions:in_front", "conditions:length",
     "conditions:within_joint_limits", "conditions:translation_norm", "conditions:rotation_norm",
     "geometry:aligned", "geometry:waypoint", "geometry:next_waypoint", "geometry:moving_point",
-    "estimation:tracked_position", "estimation:tracked_velocity", "estimation:tracked_acceleration",
+    "estimation:tracked", "estimation:tracked_position", "estimation:tracked_velocity",
+    "estimation:tracked_acceleration",
     "estimation:plane_scale", "estimation:averaged", "estimation:rescaled",
     "vision:select_ball_near", "vision:ball_position", "vision:no_plane",
     "scalar:cos", "scalar:sin", "scalar:component",
@@ -105,13 +112,17 @@ class Records:
                 raise Unsupported(f"the record field name {field}")
         members = [(field, cpp_type(ft, self)) for field, ft in t.fields]
         name = self.structs[key] = f"rec_{len(self.structs) + 1}"
-        reads = ", ".join(f"gen::field<{ct}>(h, {string_literal(f)})" for f, ct in members)
+        reads = ", ".join(f"gen::field<{ct}>(h, {python_name(f)})" for f, ct in members)
         writes = ", ".join(f"nb::arg({string_literal(f)}) = gen::to_python(v.{f})" for f, _ in members)
         moving = {f for f, _ in members} == {"position", "velocity"}
+        filtered = {f for f, _ in members} == {"position", "velocity", "acceleration"}
         self.text += [f"struct {name} {{  // record {{ {', '.join(f for f, _ in t.fields)} }}",
                       *(f"  {ct} {f};" for f, ct in members),
                       *([f"  static {name} from(const ops::MovingPoint& p) {{ {name} r; r.position = p.position; "
                          "r.velocity = p.velocity; return r; }"] if moving else []),
+                      *([f"  static {name} from(const ops::Tracked& p) {{ {name} r; r.position = gen::as<"
+                         f"{dict(members)['position']}>(p.position); r.velocity = p.velocity; "
+                         "r.acceleration = p.acceleration; return r; }"] if filtered else []),
                       "};", ""]
         self.adapter += [f"template <> struct record_io<UNIT::{name}> {{",
                          "  static constexpr bool defined = true;",
@@ -176,6 +187,11 @@ def site_text(span: Span) -> str:
 def string_literal(text: str) -> str:
     """A C++ string literal of ``text`` (slots and spec lines: never code)."""
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def python_name(text: str) -> str:
+    """The Python string ``text`` (a buffer's, a field's name), made once where it is written."""
+    return f"EASPEC_NAME({string_literal(text)})"
 
 
 # ---- frames as C++ types (easpec/frames.hpp) ----
@@ -746,6 +762,7 @@ class Unit:
     coverage: tuple[Coverage, ...]
     field_types: dict[tuple[str, str], str]  # (definition, slot) -> C++ type, of its buffers and memory
     frames: tuple[str, ...] = ()  # the frame tag types of its typed values (FrameTags.text)
+    record_structs: tuple[tuple[ty.RecordT, str], ...] = ()  # each record type's struct
 
 
 def _definition_struct(el: model.ElementDef, records: Records, members: list[list[str]],
@@ -840,7 +857,8 @@ def build_unit(spec: model.CheckedSpec, agent: model.AgentDef) -> Unit:
                 coverage[-1] = Coverage(el.definition, (), tuple((s, str(exc)) for s in covered) + tuple(missing))
     namespace = agent.slot
     return Unit(namespace, tuple(records.text), tuple(x.replace("UNIT::", f"{namespace}::") for x in records.adapter),
-                tuple(definitions), tuple(codes), tuple(sites), tuple(coverage), field_types, tuple(frames.text()))
+                tuple(definitions), tuple(codes), tuple(sites), tuple(coverage), field_types, tuple(frames.text()),
+                tuple(records.structs.items()))
 
 
 def steps_text(unit: Unit) -> list[str]:
@@ -857,39 +875,83 @@ def steps_text(unit: Unit) -> list[str]:
             f"}}  // namespace {unit.namespace}", ""]
 
 
-def _adapter(unit: Unit, code: StepCode, period_arg: str = "period") -> list[str]:
+def _read_line(target: str, record: str, slot: str, ct: str) -> str:
+    """The adapter's read of buffer or memory field ``slot`` of a Python record into a struct's member."""
+    if ct == "model" or ct.startswith("std::shared_ptr<ops::KinematicModel"):
+        return f"{target}.{slot} = gen::model({record}, {python_name(slot)});"
+    return f"{target}.{slot} = gen::read<{ct}>({record}, {python_name(slot)});"
+
+
+def _adapter(unit: Unit, code: StepCode, invariants: tuple[tuple[int, "InvariantCode"], ...] = ()) -> list[str]:
     """The nanobind entry point of one step: the scheduler's records and context into the step's
-    structs, the step, its outputs and memory writes back as the Python step hands them."""
+    structs, the step, its ?? fallbacks counted in the context, its outputs and memory writes back
+    as the Python step hands them; and, when ``checks`` asks (``[mask, outputs, verdicts, tally]``),
+    the invariants of the definition the mask names evaluated on the step as the Python monitor
+    evaluates them (the snapshot at i, the outputs, the whole memory at i+1; at time 0, no input
+    times, their ?? counted nowhere): their verdicts left in ``checks`` beside the outputs, or
+    counted in its tally (gen::checked)."""
     d, ns = code.definition, unit.namespace
     name = f"{d}__{code.method}"
-    lines = [f"nb::tuple {name}(nb::handle x, nb::handle m, double {period_arg}, nb::handle ctx) {{",
-             f"  using E = {ns}::{d};", "  (void)ctx;", "  E::Inputs xi;", "  E::Memory mi, ni;", "  E::Times t;",
-             f"  t.period = {period_arg};"]
+    lines = [f"nb::object {name}(nb::handle x, nb::handle m, nb::handle ctx, nb::handle checks) {{",
+             f"  using E = {ns}::{d};", "  E::Inputs xi;", "  E::Memory mi, ni;", "  E::Times t;",
+             f"  t.period = nb::cast<double>(ctx.attr({python_name('period')}));", "  const std::uint64_t mask = gen::checks_of(checks);"]
     if code.uses_now:
         lines.append("  t.now_us = gen::now_us(ctx);")
     for slot, ct in code.inputs:
-        lines.append(f"  xi.{slot} = gen::read<{ct}>(x, {string_literal(slot)});")
+        lines.append("  " + _read_line("xi", "x", slot, ct))
     for slot, ct in code.memory:
         if slot in code.raw:
-            lines.append(f"  nb::object mo_{slot} = m.attr({string_literal(slot)});")
+            lines.append(f"  nb::object mo_{slot} = m.attr({python_name(slot)});")
             lines.append(f"  mi.{slot} = gen::cast<{ct}>(mo_{slot});")
-        elif ct == "model":
-            lines.append(f"  mi.{slot} = gen::model(m, {string_literal(slot)});")
         else:
-            lines.append(f"  mi.{slot} = gen::read<{ct}>(m, {string_literal(slot)});")
+            lines.append("  " + _read_line("mi", "m", slot, ct))
     for slot, history in code.times:
         v = value_type(unit.field_types[(d, slot)])
-        lines.append(f"  t.{slot} = gen::input_time<{v}>(ctx, {string_literal(slot)}, {'true' if history else 'false'});")
+        lines.append(f"  t.{slot} = gen::input_time<{v}>(ctx, {python_name(slot)}, {'true' if history else 'false'});")
     lines += ["  gen::Fallbacks fell_back;", f"  const E::Outputs y = E::{code.method}(xi, mi, ni, t, fell_back);",
-              "  nb::dict out, mem;"]
-    lines += [f"  out[{string_literal(s)}] = gen::to_python(y.{s});" for s in code.outputs]
+              f"  gen::count_fallbacks(ctx, fell_back.hit, {ns}::SITES);", "  nb::dict out, mem;"]
+    lines += [f"  out[{python_name(s)}] = gen::to_python(y.{s});" for s in code.outputs]
     for s in code.writes:
         if s in code.raw:
-            lines.append(f"  mem[{string_literal(s)}] = fell_back.was_kept({string_literal(s)}) ? mo_{s} : gen::to_python(ni.{s});")
+            lines.append(f"  mem[{python_name(s)}] = fell_back.was_kept({string_literal(s)}) ? mo_{s} : gen::to_python(ni.{s});")
         else:
-            lines.append(f"  mem[{string_literal(s)}] = gen::to_python(ni.{s});")
-    lines += ["  return nb::make_tuple(out, mem, fell_back.hit);", "}", ""]
-    return lines
+            lines.append(f"  mem[{python_name(s)}] = gen::to_python(ni.{s});")
+    if invariants:
+        lines += ["  if (mask) {", "    std::vector<gen::Verdict> verdicts;",
+                  f"    {name}__verdicts(x, m, mask, xi, mi, ni, y, t.period, verdicts);",
+                  "    gen::checked(checks, out, verdicts, ctx);", "  }"]
+    lines += ["  return nb::make_tuple(out, mem);", "}", ""]
+    return _verdicts(unit, code, invariants) + lines
+
+
+def _verdicts(unit: Unit, code: StepCode, invariants: tuple[tuple[int, "InvariantCode"], ...]) -> list[str]:
+    """The invariants ``mask`` names evaluated on one step, each on its own as the monitor's
+    ``evaluate_all`` does (``gen::Verdict``: none, false, true, or raised), in the definition's
+    order: what one reads that the step does not is read within it (once)."""
+    if not invariants:
+        return []
+    d, ns = code.definition, unit.namespace
+    read_x, read_m = {s for s, _ in code.inputs}, {s for s, _ in code.memory}
+    extra_x = {slot for _, v in invariants for slot, _ in v.inputs if slot not in read_x}
+    extra_m = {slot for _, v in invariants for slot in (*(s for s, _ in v.memory), *v.next_memory) if slot not in read_m}
+    lines = [f"void {d}__{code.method}__verdicts(nb::handle x, nb::handle m, std::uint64_t mask, "
+             f"{ns}::{d}::Inputs& xi, {ns}::{d}::Memory& mi, {ns}::{d}::Memory& ni, const {ns}::{d}::Outputs& y, "
+             "double period, std::vector<gen::Verdict>& verdicts) {", "  (void)x, (void)m;",
+             f"  {ns}::{d}::Times ti;  // the monitor's: at time 0, no input times", "  ti.period = period;",
+             "  gen::Fallbacks uncounted;  // (an invariant's ?? counted nowhere)",
+             *(f"  bool have_x_{slot} = false;" for slot in sorted(extra_x)),
+             *(f"  bool have_m_{slot} = false;" for slot in sorted(extra_m))]
+    for bit, v in invariants:
+        body = [f"if (!have_x_{slot}) {{ {_read_line('xi', 'x', slot, ct)} have_x_{slot} = true; }}"
+                for slot, ct in v.inputs if slot in extra_x]
+        body += [f"if (!have_m_{slot}) {{ {_read_line('mi', 'm', slot, unit.field_types[(d, slot)])} have_m_{slot} = true; }}"
+                 for slot in dict.fromkeys([*(s for s, _ in v.memory), *v.next_memory]) if slot in extra_m]
+        body += [f"ni.{slot} = mi.{slot};  // not written by the step: at i+1 as at i"
+                 for slot in v.next_memory if slot not in code.writes]
+        lines += [f"  if (mask & (std::uint64_t(1) << {bit})) verdicts.push_back(gen::evaluate([&] {{",
+                  *(f"    {line}" for line in body),
+                  f"    return {ns}::{v.function}(xi, mi, y, ni, ti, uncounted);", "  }));"]
+    return lines + ["}", ""]
 
 
 def generate_cpp(spec: model.CheckedSpec, agent: model.AgentDef, version: str) -> tuple[str, tuple[Coverage, ...]]:
@@ -899,15 +961,59 @@ def generate_cpp(spec: model.CheckedSpec, agent: model.AgentDef, version: str) -
     return _module(spec, agent, version, unit), unit.coverage
 
 
+@dataclass(frozen=True)
+class UnitInvariants:
+    """The invariants of a unit's covered element definitions in C++ (cpp_invariants.py), for the
+    steps' adapters to check as the Python monitor does: per definition, every invariant's name in
+    the model's order (its bit in a step's mask) and its code (None: no C++ twin)."""
+
+    by_definition: dict[str, tuple[tuple[str, "InvariantCode | None"], ...]]
+    lines: tuple[str, ...]
+
+    def of_step(self, code: StepCode) -> tuple[tuple[int, "InvariantCode"], ...]:
+        """The invariants a step can be checked against (by bit): those in C++ whose outputs it writes."""
+        return tuple((bit, v) for bit, (_, v) in enumerate(self.by_definition.get(code.definition, ()))
+                     if v is not None and set(v.outputs) <= set(code.outputs) and bit < 64)  # (a mask's bits)
+
+
+def unit_invariants(spec: model.CheckedSpec, agent: model.AgentDef, unit: Unit) -> UnitInvariants:
+    """The C++ of the invariants of ``unit``'s covered definitions (those without a twin: None)."""
+    from .cpp_invariants import KnownRecords, invariant_code
+
+    records = Records()
+    records.structs = dict(unit.record_structs)
+    covered = {c.definition for c in unit.steps}
+    found: dict[str, tuple[tuple[str, InvariantCode | None], ...]] = {}
+    lines: list[str] = []
+    for el in agent.elements:
+        if el.definition != el.slot or el.definition not in covered:
+            continue
+        codes: list[tuple[str, InvariantCode | None]] = []
+        for inv in el.invariants:
+            try:
+                v: InvariantCode | None = invariant_code(spec, el, inv, [], KnownRecords(records))
+            except Unsupported:
+                v = None
+            codes.append((inv.name, v))
+            lines += v.lines if v is not None else []
+        found[el.definition] = tuple(codes)
+    return UnitInvariants(found, tuple(lines))
+
+
 def _module(spec: model.CheckedSpec, agent: model.AgentDef, version: str, unit: Unit) -> str:
     said = [f"//   {c.definition}: " + (", ".join(c.steps) or "nothing")
             + "".join(f"; not {s} ({why})" for s, why in c.missing) for c in unit.coverage]
+    invariants = unit_invariants(spec, agent, unit)
     exported = [(c.definition, c.method, f"{c.definition}__{c.method}") for c in unit.steps]
-    defs = [f'  mod.def("{name}", &{unit.namespace}::{name}, "x"_a, "m"_a, "period"_a, "ctx"_a);'
+    defs = [f'  mod.def("{name}", &{unit.namespace}::{name}, "x"_a, "m"_a, "ctx"_a, "checks"_a.none());'
             for _, _, name in exported]
     table = ", ".join(f"nb::make_tuple({string_literal(d)}, {string_literal(s)}, {string_literal(n)})" for d, s, n in exported)
+    checks = ", ".join(f"nb::make_tuple({string_literal(c.definition)}, {string_literal(c.method)}, "
+                       f"std::uint64_t({sum(1 << bit for bit, _ in invariants.of_step(c))}))" for c in unit.steps)
+    names = ", ".join(f"nb::make_tuple({string_literal(d)}, nb::make_tuple({', '.join(string_literal(n) for n, _ in codes)}))"
+                      for d, codes in invariants.by_definition.items())
     site_list = ", ".join("nb::make_tuple(" + ", ".join(map(string_literal, group)) + ")" for group in unit.sites)
-    adapters = [line for code in unit.steps for line in _adapter(unit, code)]
+    adapters = [line for code in unit.steps for line in _adapter(unit, code, invariants.of_step(code))]
     return "\n".join([
         f"// {spec.source}, agent {agent.symbol.text()}: its steps in C++ (spec-compile --target cpp, easpec {version}).",
         "// Generated: do not edit. What it covers, by element definition and step:",
@@ -923,11 +1029,16 @@ def _module(spec: model.CheckedSpec, agent: model.AgentDef, version: str, unit: 
         "namespace nb = nanobind;", "namespace ops = easpec::ops;", "namespace gen = easpec::gen;",
         "using namespace nb::literals;", "",
         "namespace easpec::gen {", *unit.records_adapter, "}  // namespace easpec::gen", "",
+        "// ---- the invariants of the covered definitions (what the adapters check when asked) ----",
+        f"namespace {unit.namespace} {{", *invariants.lines, f"}}  // namespace {unit.namespace}", "",
         f"namespace {unit.namespace} {{", "namespace {", "", *adapters, "}  // namespace",
         f"}}  // namespace {unit.namespace}", "",
         f"NB_MODULE({agent.slot}_native, mod) {{",
         *defs,
         f"  mod.attr(\"STEPS\") = nb::make_tuple({table});",
+        "  // (definition, step, the invariants it can check: bit k for INVARIANTS' k-th of the definition)",
+        f"  mod.attr(\"CHECKS\") = nb::make_tuple({checks});",
+        f"  mod.attr(\"INVARIANTS\") = nb::make_tuple({names});",
         f"  mod.attr(\"SITES\") = nb::make_tuple({site_list});",
         "  mod.def(\"set_blas\", [](std::uintptr_t dgemm, std::uintptr_t dgemv, std::uintptr_t dsyrk, std::uintptr_t ddot,",
         "                          std::uintptr_t dgesv) {",

@@ -1,4 +1,5 @@
-"""The invariants of an agent's steps in C++, for its C++ host (``cpp_host.py``): each invariant of
+"""The invariants of an agent's steps in C++, for its C++ host (``cpp_host.py``) and the adapters of
+``spec-run --target cpp`` (``cpp.py``'s ``unit_invariants``: the monitor counts their verdicts): each invariant of
 an element definition as a plain C++ function over the step's structs, the snapshot at i (``x``,
 ``m``) and the step's results at i+1 (``y``, ``n``), written by the steps' expression writer
 (``cpp.py``'s ``StepWriter``) from the model's IR (``model.InvariantDef``: ``assume`` reads ``x``,
@@ -28,14 +29,18 @@ class InvariantCode:
     lines: tuple[str, ...]
     times: tuple[str, ...]
     outputs: tuple[str, ...]
+    inputs: tuple[tuple[str, str], ...] = ()  # (slot, C++ type) of the inputs it reads
+    memory: tuple[tuple[str, str], ...] = ()  # (slot, C++ type or "model") of the memory at i it reads
+    next_memory: tuple[str, ...] = ()  # the memory fields it reads at i+1
 
 
 class _InvariantWriter(StepWriter):
     """An invariant's expression over ``x``, ``m`` (at i), ``y``, ``n`` (at i+1), in plain coordinates."""
 
     def __init__(self, el: model.ElementDef, operations: dict[str, model.Operation],
-                 constants: dict[str, model.ConstantDef], sites: list[tuple[str, ...]]) -> None:
-        super().__init__(el, Step("", (), (), ()), operations, sites, Records(), constants, FrameTags())
+                 constants: dict[str, model.ConstantDef], sites: list[tuple[str, ...]],
+                 records: Records | None = None) -> None:
+        super().__init__(el, Step("", (), (), ()), operations, sites, records or Records(), constants, FrameTags())
         self.outputs = {b.slot: b for b in el.outputs}
         self.read_outputs: list[str] = []
         self.read_next: dict[str, bool] = {}  # memory slot -> whether it is a kinematic model
@@ -84,9 +89,27 @@ def _part(w: _InvariantWriter, ir: model.IR) -> tuple[list[str], str]:
     return w.reads(), value
 
 
+class KnownRecords(Records):
+    """The record structs of a translation unit, as they are: an invariant over a record type the
+    unit has no struct of is Unsupported (the unit's structs are written already)."""
+
+    def __init__(self, records: Records) -> None:
+        super().__init__()
+        self.structs = dict(records.structs)
+
+    def struct(self, t) -> str:
+        from . import spec_types as ty
+
+        name = self.structs.get(ty.RecordT(t.fields))
+        if name is None:
+            raise Unsupported(f"a record type its unit has no struct of ({t})")
+        return name
+
+
 def invariant_code(spec: model.CheckedSpec, el: model.ElementDef, inv: model.InvariantDef,
-                   sites: list[tuple[str, ...]]) -> InvariantCode:
-    """``inv`` of ``el`` as a C++ function (Unsupported: why not; ``sites`` then as it was)."""
+                   sites: list[tuple[str, ...]], records: Records | None = None) -> InvariantCode:
+    """``inv`` of ``el`` as a C++ function (Unsupported: why not; ``sites`` then as it was); its
+    record values typed as ``records`` names their structs (KnownRecords: a unit's), when given."""
     operations = {op.slot: op for op in spec.operations}
     constants = {k.slot: k for k in spec.constants}
     mark = len(sites)
@@ -94,14 +117,20 @@ def invariant_code(spec: model.CheckedSpec, el: model.ElementDef, inv: model.Inv
         parts: list[tuple[list[str], str] | None] = []
         times: set[str] = set()
         outputs: list[str] = []
+        inputs: dict[str, str] = {}
+        memory: dict[str, str] = {}
+        following: dict[str, bool] = {}
         for ir in (inv.assume, inv.holds):
             if ir is None:
                 parts.append(None)
                 continue
-            w = _InvariantWriter(el, operations, constants, sites)
+            w = _InvariantWriter(el, operations, constants, sites, records)
             parts.append(_part(w, ir))
             times |= set(w.times)
             outputs += [s for s in w.read_outputs if s not in outputs]
+            inputs.update(w.read_inputs)
+            memory.update(w.read_memory)
+            following.update(w.read_next)
     except Unsupported:
         del sites[mark:]
         raise
@@ -109,7 +138,8 @@ def invariant_code(spec: model.CheckedSpec, el: model.ElementDef, inv: model.Inv
     holds = parts[1]
     assert holds is not None
     return InvariantCode(function, tuple(_function_lines(el, inv, function, parts[0], holds)),
-                         tuple(sorted(times)), tuple(outputs))
+                         tuple(sorted(times)), tuple(outputs), tuple(inputs.items()), tuple(memory.items()),
+                         tuple(following))
 
 
 def _function_lines(el: model.ElementDef, inv: model.InvariantDef, function: str,

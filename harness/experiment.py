@@ -430,6 +430,7 @@ class _Run:
         self.rows: dict[str, list] = {k: [] for k in self.columns}
         self.recorder = _Recorder(self.agent, options.record)
         self.move_world = getattr(hooks.faults, "advance", None)
+        self.native_invariants: list[str] = []  # element.behaviour whose invariants the C++ steps check
         self.scheduler = self._scheduler()
         # the control subsystems running the run's behaviour (in a system, not the other agents')
         self.controls = [v for v in self.scheduler.elements.values() if v.kind == "control_subsystem"
@@ -466,10 +467,11 @@ class _Run:
         scheduler = Scheduler(self.agent, options.behaviour, devices, debug=options.debug,
                               on_commit=steps.pending.append, memory=options.memory, behaviours=options.behaviours)
         self._count_frames(scheduler)
+        attached = None
         if options.native is not None:  # the C++ steps in place of the Python ones
             from .native import attach
 
-            attach(scheduler, options.native)
+            attached = attach(scheduler, options.native)
         if self.cluster is not None:  # before the wrappers below, so that they wrap the remote steps
             self.cluster.start(scheduler, options.memory)
         scheduler.add_after_transport(steps.after_instant)
@@ -478,6 +480,9 @@ class _Run:
             scheduler.advance_world_at_devices_only()  # nothing else looks at the world between
         if options.monitor:  # it checks each step from its commit record
             steps.monitor = InvariantMonitor(scheduler, options.strict)
+            if attached is not None:  # the C++ steps check their invariants as the monitor would
+                named = frozenset(el for el, kind, _ in self.recorder.where if kind == "named")
+                self.native_invariants = attached.check_invariants(scheduler, steps.monitor, named)
         scheduler.record_commits_of(steps.watched())
         faults = self.hooks.faults
         if faults is not None and hasattr(faults, "attach"):
@@ -616,7 +621,8 @@ class _Run:
         # how the instants ran: compiled (runtime/instants.py), or interpreted element by element, and why
         metrics["schedule"] = {"compiled_instants": scheduler.interpreted is None,
                                "interpreted_because": scheduler.interpreted}
-        metrics["native"] = None if self.options.native is None else self.options.native.summary()
+        metrics["native"] = None if self.options.native is None else \
+            {**self.options.native.summary(), "invariants_checked": self.native_invariants}
         faults = self.hooks.faults
         if faults is not None and hasattr(faults, "summary"):
             metrics["faults"] = faults.summary()

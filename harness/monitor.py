@@ -3,7 +3,8 @@ of the closed loop from the scheduler's commit records (what a step wrote, and t
 computed it from). Knows no particular spec."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from array import array
+from dataclasses import dataclass, replace
 from typing import Any
 
 from easpec.runtime import invariants as inv
@@ -55,12 +56,40 @@ class InvariantMonitor:
 
     @property
     def elements(self) -> frozenset[str]:
-        """The elements (slots) of which some step requires an invariant."""
-        return frozenset(self._by_element)
+        """The elements (slots) of which some step requires an invariant checked here (from its
+        commit record): not those whose C++ steps count their invariants themselves."""
+        return frozenset(slot for slot, by_behaviour in self._by_element.items()
+                         if any(r.tally is None for r in by_behaviour.values()))
 
     @staticmethod
     def _key(view: ElementView, name: str) -> str:
         return f"{view.symbol}.{name}"
+
+    def required_invariants(self, element: str, behaviour: str) -> tuple | None:
+        """The invariants (InvariantInfo, in the order checked) a step of ``element`` under
+        ``behaviour`` requires; None: none."""
+        required = self._by_element.get(element, {}).get(behaviour)
+        return None if required is None else required.infos
+
+    def use_native_checks(self, element: str, behaviour: str, checks: list, count_there: bool = False) -> bool:
+        """Take the verdicts a C++ step leaves in ``checks`` (``[mask, outputs, verdicts, tally]``:
+        harness/native.py) for the invariants its steps under ``behaviour`` require, in their
+        order. ``count_there`` (not with ``strict``, which reports a violation from its record):
+        the step counts them itself in its tally (three int64 per invariant: checks, violations,
+        the time of the first, in us), which :meth:`summary` adds, and the element's records are
+        not needed for them (:attr:`elements`) -- for a step that computes each step of the
+        element under ``behaviour``. Otherwise the monitor counts its verdicts when the commit
+        record is that step's (its outputs are the dict it handed back); a step whose invariants
+        the C++ step did not evaluate (one raised there, or another computed the step) is checked
+        in Python as before. False: nothing required there."""
+        by_behaviour = self._by_element.get(element)
+        if by_behaviour is None or behaviour not in by_behaviour:
+            return False
+        required = by_behaviour[behaviour]
+        tally = array("q", [0, 0, -1] * len(required.infos)) if count_there and not self.strict else None
+        checks[3] = tally
+        by_behaviour[behaviour] = replace(required, native=checks, tally=tally)
+        return True
 
     def committed(self, rec: StepRecord) -> None:
         """Check the invariants of the step ``rec`` committed."""
@@ -68,6 +97,22 @@ class InvariantMonitor:
         required = None if by_behaviour is None else by_behaviour.get(rec.behaviour)
         if required is None:  # no invariant of the step (or a device's reading: nothing computed)
             return
+        native = required.native
+        verdicts = None
+        if native is not None and native[1] is rec.outputs:  # the C++ step's
+            if required.tally is not None:  # (counted there)
+                return
+            verdicts = native[2]
+        if verdicts is None:  # evaluated here
+            self._check(required, rec)
+        elif False not in verdicts:  # by the C++ step, on this step
+            for holds, entry in zip(verdicts, required.entries):
+                if holds is not None:
+                    entry["checked"] += 1
+        else:
+            self._count(required, rec, [(info, holds, None) for info, holds in zip(required.infos, verdicts)])
+
+    def _check(self, required: "_Required", rec: StepRecord) -> None:
         x, m = rec.inputs, rec.memory_before
         assert x is not None and m is not None
         if not rec.memory:  # the whole memory at i+1
@@ -93,6 +138,11 @@ class InvariantMonitor:
         results = inv.evaluate_all(required.view.instance.definition, required.infos, x, m, outputs, memory_after,
                                    required.period) if verdicts is None else \
             [(info, holds, None) for info, holds in zip(required.infos, verdicts)]
+        self._count(required, rec, results)
+
+    def _count(self, required: "_Required", rec: StepRecord, results) -> None:
+        """The verdicts of a step some invariant of which does not hold (or raised): counted, the
+        first time kept; ``strict``: the first violation raises."""
         for (info, holds, failure), entry in zip(results, required.entries):
             if holds is None:
                 continue
@@ -103,6 +153,8 @@ class InvariantMonitor:
             if entry["first_time_s"] is None:
                 entry["first_time_s"] = round(rec.time_us * 1e-6, 6)
             if self.strict:
+                x, m = rec.inputs, rec.memory_before
+                assert x is not None and m is not None
                 raise InvariantViolation(self._report(required.view, info, failure, rec, x, m))
 
     @staticmethod
@@ -116,7 +168,24 @@ class InvariantMonitor:
                                     rec.behaviour or None))
 
     def summary(self) -> dict[str, dict[str, Any]]:
-        return {k: dict(v) for k, v in self.entries.items()}
+        out = {k: dict(v) for k, v in self.entries.items()}
+        for by_behaviour in self._by_element.values():
+            for required in by_behaviour.values():
+                if required.tally is not None:  # what the C++ step counted
+                    self._add_tally(out, required)
+        return out
+
+    def _add_tally(self, out: dict[str, dict[str, Any]], required: "_Required") -> None:
+        tally = required.tally
+        assert tally is not None
+        for k, info in enumerate(required.infos):
+            entry = out[self._key(required.view, info.name)]
+            checks, violations, first_us = tally[3 * k:3 * k + 3]
+            entry["checked"] += checks
+            entry["violations"] += violations
+            if first_us >= 0:
+                first = round(first_us * 1e-6, 6)
+                entry["first_time_s"] = first if entry["first_time_s"] is None else min(entry["first_time_s"], first)
 
 
 @dataclass(frozen=True)
@@ -128,6 +197,8 @@ class _Required:
     entries: tuple[dict[str, Any], ...]
     period: float
     checks: inv.CompiledChecks | None  # None: evaluated one by one
+    native: list | None = None  # [mask, outputs, verdicts, tally] a C++ step leaves (use_native_checks)
+    tally: Any = None  # its counts, when the C++ step counts (array of int64: checks, violations, first us)
 
 
 def _behaviours(scheduler: Scheduler, view: ElementView) -> tuple[str, ...]:

@@ -2,7 +2,9 @@
 operations) computed in C++ in place of the generated Python ones, the rest as they are. The spec is
 compiled to C++ and built when the run starts (cached by content), and the scheduler's elements
 whose current step has a C++ twin call it instead (``Scheduler.wrap_steps``): the same values, bit
-for bit (tests/test_cpp_target.py), in less time."""
+for bit (tests/test_cpp_target.py), in less time. A C++ step also checks the invariants the monitor
+requires of it (:meth:`Attached.check_invariants`), on the values it computed, and the monitor counts
+its verdicts as its own (harness/monitor.py): the same counts, without the Python checks."""
 from __future__ import annotations
 
 import hashlib
@@ -65,17 +67,75 @@ def _unit(agent: str, text: str) -> Path:
     return source
 
 
-def attach(scheduler: Scheduler, native: NativeSteps) -> None:
+@dataclass
+class Attached:
+    """The C++ steps a scheduler computes (:func:`attach`), each with where it leaves its
+    invariants' verdicts (``[mask, outputs, verdicts, tally]``, by element slot and step method)
+    and the callable the scheduler was given for it."""
+
+    native: NativeSteps
+    checks: dict[tuple[str, str], tuple[Any, list, Callable[..., Any]]]  # (element, method) -> (C++ step, checks, step)
+
+    def check_invariants(self, scheduler: Scheduler, monitor: Any, named: frozenset[str] = frozenset()) -> list[str]:
+        """Let the C++ steps check the invariants the monitor requires of them: a step computing one
+        behaviour only, whose invariants (all of them) have C++ twins, and which the scheduler
+        still computes (not delegated to another process since), evaluates them as the monitor
+        would and counts them itself (the monitor adds its counts: harness/monitor.py), unless the
+        run records the values the element's steps name (``named``: then the Python steps compute
+        those, and the monitor checks them from their records) or stops at a violation
+        (``--strict``: the monitor counts the C++ step's verdicts from its records, to report it).
+        The others the monitor evaluates in Python. Returns the ``element.behaviour`` checked in C++."""
+        installed: dict[tuple[str, str], Any] = {}
+
+        def look(view, slot: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+            installed[(view.slot, slot)] = fn
+            return fn  # (nothing changed)
+        scheduler.wrap_steps(look)
+        done = []
+        for (slot, method), (cpp, checks, step) in self.checks.items():
+            behaviours = [b for b in _behaviours(scheduler, slot) if _method(scheduler, slot, b) == method]
+            infos = monitor.required_invariants(slot, behaviours[0]) if len(behaviours) == 1 else None
+            mask = cpp.mask_for(tuple(i.name for i in infos)) if infos else None
+            if mask is None or installed.get((slot, method)) is not step:
+                continue
+            if monitor.use_native_checks(slot, behaviours[0], checks, count_there=slot not in named):
+                checks[0] = mask
+                done.append(f"{slot}.{behaviours[0]}" if behaviours[0] else slot)
+        return sorted(done)
+
+
+def _behaviours(scheduler: Scheduler, slot: str) -> tuple[str, ...]:
+    name = scheduler.plan.behaviour_of(slot)
+    task = scheduler.elements[slot].instance.definition.tasks.get(name) if name else None
+    return task.states if task is not None else (name,)
+
+
+def _method(scheduler: Scheduler, slot: str, behaviour: str) -> str | None:
+    """The method computing an element's step under ``behaviour`` (its fused step or its one function)."""
+    step = scheduler.plan.step(slot, behaviour or None)  # (a task's state, else its behaviour's step)
+    return step.fused or (step.functions[0] if len(step.functions) == 1 else None)
+
+
+def attach(scheduler: Scheduler, native: NativeSteps) -> Attached:
     """Compute in C++ every step of the scheduler's elements that has a C++ twin (an element's
-    definition class is named by its definition slot, as the C++ target names it)."""
+    definition class is named by its definition slot, as the C++ target names it). What they check
+    of the invariants is decided once the monitor is there (:meth:`Attached.check_invariants`)."""
     steps = native.steps
+    checks: dict[tuple[str, str], tuple[Any, list, Callable[..., Any]]] = {}
 
     def wrap(view, slot: str, fn: Callable[..., Any]) -> Callable[..., Any]:
         cpp = steps.get((view.instance.definition.__name__, slot))
         if cpp is None:
             return fn
-
-        def step(x, m, ctx):  # a run recording the values a step names (--record E.NAME) gets them from Python
-            return fn(x, m, ctx) if ctx.named is not None else cpp(x, m, ctx)
-        return step
+        bound = getattr(cpp, "bound", None)
+        if bound is None:  # (a plain callable: no checks)
+            def step(x, m, ctx):  # a run recording the values a step names (--record E.NAME) gets them from Python
+                return fn(x, m, ctx) if ctx.named is not None else cpp(x, m, ctx)
+            return step
+        found = checks.get((view.slot, slot))
+        if found is None:  # (a method a task's states share: one step, one checks list)
+            holder: list = [0, None, None, None]
+            found = checks[(view.slot, slot)] = (cpp, holder, bound(fn, holder))
+        return found[2]
     scheduler.wrap_steps(wrap)
+    return Attached(native, checks)

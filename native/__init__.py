@@ -69,26 +69,52 @@ def load_generated(source, module: str) -> ModuleType:
     return compiled
 
 
-def native_steps(compiled: ModuleType) -> dict[tuple[str, str], Any]:
+def native_steps(compiled: ModuleType) -> dict[tuple[str, str], "NativeStep"]:
     """The steps of a module ``load_generated`` gave, as the scheduler calls a step:
     ``(x, m, ctx) -> (outputs, memory)``, by (element definition, step method) as the Python
     target names them; the ``??`` fallbacks a step took are counted in ``ctx`` as the Python step
     counts them (a value shared by several lines of a fused step: each line)."""
-    sites = compiled.SITES
-    steps: dict[tuple[str, str], Any] = {}
-    for definition, method, name in compiled.STEPS:
-        steps[(definition, method)] = _step(getattr(compiled, name), sites)
-    return steps
+    names = dict(getattr(compiled, "INVARIANTS", ()))
+    checkable = {(d, s): int(mask) for d, s, mask in getattr(compiled, "CHECKS", ())}
+    return {(definition, method): NativeStep(getattr(compiled, name), tuple(names.get(definition, ())),
+                                             checkable.get((definition, method), 0))
+            for definition, method, name in compiled.STEPS}
 
 
-def _step(fn, sites):
-    def run(x, m, ctx):
-        outputs, memory, fell_back = fn(x, m, ctx.period, ctx)
-        for i in fell_back:
-            group = sites[i]
-            ctx.fell_back(group if len(group) > 1 else group[0], None)
-        return outputs, memory
-    return run
+class NativeStep:
+    """One C++ step: called as the scheduler calls a step, or :meth:`bound` to the Python step it
+    replaces and to where its invariants' verdicts go (``checks``; which: :meth:`mask_for`)."""
+
+    __slots__ = ("adapter", "invariants", "checkable")
+
+    def __init__(self, adapter, invariants: tuple[str, ...], checkable: int) -> None:
+        self.adapter = adapter  # (x, m, ctx, checks) -> (outputs, memory)
+        self.invariants = invariants  # the definition's invariants, in order: bit k of a mask is the k-th
+        self.checkable = checkable  # the mask of those this step can check in C++
+
+    def __call__(self, x, m, ctx):
+        return self.adapter(x, m, ctx, None)
+
+    def mask_for(self, names: tuple[str, ...]) -> int | None:
+        """The mask under which the step checks the invariants ``names`` (in the order the monitor
+        has them: its verdicts come in that order); None when it cannot check them all in C++."""
+        bits = [self.invariants.index(n) if n in self.invariants else -1 for n in names]
+        mask = sum(1 << b for b in bits if b >= 0)
+        if not names or -1 in bits or bits != sorted(set(bits)) or mask & ~self.checkable:
+            return None
+        return mask
+
+    def bound(self, python, checks: list):
+        """The scheduler's step: this one in C++, checking the invariants ``checks[0]`` names (a
+        list ``[mask, outputs, verdicts, tally]``: a step checking some leaves its outputs dict
+        there, and its verdicts, or counts them in ``tally`` when it is one; the mask may be set
+        later, 0: none), unless the step's context records the values steps name (``--record
+        E.NAME``): then ``python``, which names them."""
+        adapter = self.adapter
+
+        def step(x, m, ctx):
+            return adapter(x, m, ctx, checks) if ctx.named is None else python(x, m, ctx)
+        return step
 
 
 def available() -> bool:

@@ -111,6 +111,15 @@ NB_MODULE(_easpec_native, m) {
         "dt"_a, "latency"_a, "alpha"_a, "beta"_a, "gamma"_a, "coast"_a);
   m.def("tracked_acceleration", &ops::tracked_acceleration, "p"_a.none(), "v"_a, "a"_a, "z"_a.none(), "new"_a,
         "since"_a, "dt"_a, "latency"_a, "alpha"_a, "beta"_a, "gamma"_a, "coast"_a);
+  m.def(
+      "tracked",
+      [](const std::optional<ops::Vec3>& p, const ops::Vec3& v, const ops::Vec3& a, const std::optional<ops::Vec3>& z,
+         bool is_new, double since, double dt, double latency, double alpha, double beta, double gamma, double coast) {
+        ops::Tracked r = ops::tracked(p, v, a, z, is_new, since, dt, latency, alpha, beta, gamma, coast);
+        return std::make_tuple(r.position, r.velocity, r.acceleration);
+      },
+      "p"_a.none(), "v"_a, "a"_a, "z"_a.none(), "new"_a, "since"_a, "dt"_a, "latency"_a, "alpha"_a, "beta"_a,
+      "gamma"_a, "coast"_a, "(position, velocity, acceleration): the fields of estimation.tracked's record.");
   m.def("plane_scale", &ops::plane_scale, "p"_a.none(), "camera"_a.none(), "height"_a);
   m.def("averaged", &ops::averaged, "mean"_a, "sample"_a.none(), "new"_a, "weight"_a);
   m.def("rescaled", &ops::rescaled, "p"_a, "s"_a);

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import subprocess
+from array import array
 
 import a1_doubles
 import numpy as np
@@ -264,6 +265,7 @@ def test_spec_run_native_gives_the_python_run_s_trace_bit_for_bit(tmp_path, in_r
     m_cpp = runs[1][1]
     assert m_cpp["native"]["steps"] == sorted(["e_1_1.step", *(f"c_1.step_{b}" for b in BEHAVIOURS)])
     assert set(m_cpp["native"]["not_covered"]) == {"a_1.r_1_1.f_r_c", "a_1.r_1_3.f_r_c"}
+    assert m_cpp["native"]["invariants_checked"] == ["c_1.pb_eol_eih", "e_1_1"]  # by the C++ steps
 
 
 @pytest.mark.parametrize("path, behaviour", [
@@ -382,3 +384,146 @@ def test_a_composition_with_mismatched_frames_does_not_compile_and_names_them(tm
     stored = _frames_snippet(tmp_path, decls + "  (void)frames::stored<frames::T<F_E_pp, F_E_p>>(d);\n}")
     assert stored.returncode != 0 and "the value stored has other frames than its memory field's" in stored.stderr
     assert time.monotonic() - started < 10
+
+
+# ---- the invariants, checked by the C++ steps as the monitor checks them (harness/monitor.py) ----
+def _behaviour_of(method: str) -> str:
+    return "" if method == "step" else method[len("step_"):]
+
+
+def _verdicts(steps, definition, method, x, m, period, now_us, times):
+    """The monitor's verdicts of the invariants a step requires (the generated Python checks, on
+    the step's outputs and whole memory at i+1: runtime/invariants.py) and the C++ step's (None:
+    one raised there, the monitor then evaluates them itself), or None when none are required."""
+    from easpec.runtime import invariants as inv
+
+    d = AGENTS[definition].AGENT.element(definition).definition
+    infos = inv.applicable(d, _behaviour_of(method))
+    if not infos:
+        return None
+    cpp = steps[(definition, method)]
+    mask = cpp.mask_for(tuple(i.name for i in infos))
+    assert mask is not None, (definition, method)  # every invariant of spec/ has a C++ twin
+    checks = [mask, None, None, None]  # (no tally: the verdicts)
+    out, mem = cpp.adapter(x, m, _context(period, now_us, times), checks)
+    assert checks[1] is out  # the outputs the commit record will hold: how the monitor knows the step
+    after = dict(m)
+    after.update(mem)
+    python = inv.check_step(d, _behaviour_of(method), infos, x, m, Record(dict(out)), Record(after), period)
+    counted = [mask, None, None, array("q", [0, 0, -1] * len(infos))]  # the same step, counted in a tally
+    cpp.adapter(x, m, _context(period, now_us, times), counted)
+    expected = [(0, 0, -1) if v is None else (1, 0, -1) if v and f is None else (1, 1, now_us) for _, v, f in python]
+    assert [tuple(counted[3][3 * k:3 * k + 3]) for k in range(len(infos))] == expected, (python, list(counted[3]))
+    return [(v, f is None) for _, v, f in python], checks[2]
+
+
+def test_the_cpp_steps_check_their_invariants_as_the_monitor_does_in_the_closed_loop(steps, snapshots):
+    """On every step of the closed loops, the verdicts a C++ step leaves for the monitor are the
+    ones the generated Python checks give, invariant by invariant, and what it counts in a tally
+    is what the monitor counts of them."""
+    checked = 0
+    for definition, method, x, m, period, now_us, times in snapshots:
+        found = _verdicts(steps, definition, method, x, m, period, now_us, times)
+        if found is None:
+            continue
+        python, cpp = found
+        assert all(ok for _, ok in python) and cpp is not None, (definition, method)
+        assert list(cpp) == [v for v, _ in python], (definition, method, python, cpp)
+        checked += 1
+    assert checked > 5000
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_on_drawn_variations_the_verdicts_agree_too(steps, snapshots, data):
+    """Inputs missing or non-finite, memory moved: the C++ verdicts are the Python checks' (an
+    assumption that does not hold: None; an invariant broken: False), or, where one raises, none
+    (the monitor evaluates them in Python, as it does for the Python steps); a tally counts what
+    the monitor counts (one that raised: a violation, as evaluate_all has it)."""
+    definition, method, x, m, period, now_us, times = data.draw(st.sampled_from(snapshots))
+    x2, m2 = Record(_vary_inputs(data, x)), Record(_vary_memory(data, m))
+    now_us, times = _vary_times(data, now_us, times)
+    try:
+        with np.errstate(all="ignore"):
+            found = _verdicts(steps, definition, method, x2, m2, period, now_us, times)
+    except Exception:  # the step itself raised (test_on_drawn_variations_of_a_snapshot_they_agree_too)
+        return
+    if found is None:
+        return
+    python, cpp = found
+    if cpp is not None:
+        assert all(ok for _, ok in python), (python, cpp)  # none raised in Python either
+        assert list(cpp) == [v for v, _ in python], (python, cpp)
+
+
+@pytest.fixture(scope="module")
+def failing_spec(tmp_path_factory):
+    """spec/a1.spec with c_1's increment_within_bounds made to fail (its bound 1 % of the law's)."""
+    text = (ROOT / "spec" / "a1.spec").read_text(encoding="utf-8")
+    bound = "v_max * period + 1e-9"
+    assert text.count(bound) == 1
+    folder = tmp_path_factory.mktemp("failing")
+    (folder / "a1.spec").write_text(text.replace(bound, "v_max * period * 0.01"), encoding="utf-8")
+    for name in ("world.toml", "irp6.xml"):
+        if (ROOT / "spec" / name).exists():
+            (folder / name).write_text((ROOT / "spec" / name).read_text(encoding="utf-8"), encoding="utf-8")
+    return folder / "a1.spec"
+
+
+@pytest.mark.parametrize("strict", [False, True])
+def test_a_broken_invariant_is_counted_and_reported_as_the_python_run_does(tmp_path, in_root, failing_spec, capsys,
+                                                                            strict):
+    """The verdicts the C++ steps leave are counted as the monitor counts its own: violations, the
+    time of the first, and with --strict the run stops at the same step with the same report."""
+    import json
+
+    from easpec.harness.cli import main as spec_run
+
+    metrics, stopped = [], []
+    for name, extra in (("python", []), ("native", ["--native"])):
+        out = tmp_path / name
+        spec_run([str(failing_spec), "-b", "position", "--duration", "0.6", "--settle", "0.2", "--out", str(out),
+                  "--no-plot", "--quiet", *(["--strict"] if strict else []), *extra])
+        metrics.append(json.loads((out / "metrics.json").read_text()))
+        stopped.append([ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("spec-run: stopped")])
+    m_py, m_cpp = metrics
+    broken = m_py["invariants"]["c_1.increment_within_bounds"]
+    assert broken["violations"] > 0 and broken["first_time_s"] is not None
+    assert m_cpp["invariants"] == m_py["invariants"]
+    assert m_cpp["status"] == m_py["status"] == ("invariant violated" if strict else "completed")
+    assert m_cpp["control_steps"] == m_py["control_steps"] and "e_1_1.step" in m_cpp["native"]["steps"]
+    assert stopped[0] == stopped[1] and bool(stopped[0]) == strict
+
+
+def test_the_monitor_counts_the_cpp_steps_verdicts_and_evaluates_none_itself(steps):
+    """harness/native.py: the C++ steps of e_{1,1} and c_1 check the invariants the monitor requires
+    of them and count them (its own checks are not called for them, nor their records built); the
+    monitor's summary is the one a run of the Python steps gives."""
+    from dataclasses import replace
+
+    from easpec.harness.monitor import InvariantMonitor
+    from easpec.harness.native import NativeSteps, attach
+
+    summaries, called = [], {}
+    for native in (False, True):
+        s = Scheduler(A1.AGENT, "pb_eol_eih", a1_doubles.devices())
+        attached = attach(s, NativeSteps(steps, ())) if native else None
+        monitor = InvariantMonitor(s)
+        s.on_commit = monitor.committed
+        if attached is not None:
+            assert attached.check_invariants(s, monitor) == ["c_1.pb_eol_eih", "e_1_1"]
+            assert monitor.elements == {"r_1_2"}  # the C++ steps count theirs: their records are not needed
+        s.record_commits_of(monitor.elements)
+        if attached is not None:
+            for slot, by_behaviour in monitor._by_element.items():
+                for b, required in by_behaviour.items():
+                    def counted(*a, _checks=required.checks, _key=(slot, b)):
+                        called[_key] = called.get(_key, 0) + 1
+                        return _checks(*a)
+                    by_behaviour[b] = replace(required, checks=counted)
+        s.run_until(400_000)
+        summaries.append(monitor.summary())
+    assert summaries[0] == summaries[1]
+    assert summaries[1]["c_1.lost_time_counts"]["checked"] > 150 and summaries[1]["e_{1,1}.finite_command"]["checked"] > 150
+    assert ("c_1", "pb_eol_eih") not in called and ("e_1_1", "") not in called
+    assert called.get(("r_1_2", ""), 0) > 0  # (a virtual receptor's step stays Python, and so do its checks)

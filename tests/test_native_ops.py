@@ -499,13 +499,19 @@ def outcome_any(f, *args):
        beta=st.floats(0.0, 0.5), gamma=st.floats(0.0, 0.1), coast=st.sampled_from([0.2, 0.0, INF]))
 def test_tracked_estimate(p, v, a, z, new, since, dt, latency, alpha, beta, gamma, coast):
     """BITS: tracked_position, tracked_velocity, tracked_acceleration (the alpha-beta-gamma step on
-    numpy's elementwise float64 arithmetic) for first, new, old and non-finite measurements; the
-    same ZeroDivisionError for an interval whose square underflows."""
+    numpy's elementwise float64 arithmetic) for first, new, old and non-finite measurements, and
+    tracked, their record computed once; the same ZeroDivisionError for an interval whose square
+    underflows."""
     args = (p, v, a, z, new, since, dt, latency, alpha, beta, gamma, coast)
-    for f, g in ((estimation.tracked_position, N.tracked_position), (estimation.tracked_velocity, N.tracked_velocity),
-                 (estimation.tracked_acceleration, N.tracked_acceleration)):
+    def fields(x, y) -> bool:
+        return len(x) == len(y) and all(bits(i, j) for i, j in zip(x, y))
+
+    for f, g, equal in ((estimation.tracked_position, N.tracked_position, bits),
+                        (estimation.tracked_velocity, N.tracked_velocity, bits),
+                        (estimation.tracked_acceleration, N.tracked_acceleration, bits),
+                        (lambda *xs: tuple(estimation.tracked(*xs).values()), N.tracked, fields)):
         with np.errstate(all="ignore"):
-            assert same_outcome(outcome(f, *args), outcome(g, *args)), f.__name__
+            assert same_outcome(outcome(f, *args), outcome(g, *args), equal), f
 
 
 @example(p=np.zeros(3), v=np.zeros(3), a=np.zeros(3), z=np.zeros(3), new=True, since=2.225073858507203e-309, dt=0.0,

@@ -1168,6 +1168,22 @@ inline Vec3 tracked_acceleration(const std::optional<Vec3>& p, const Vec3& v, co
   return s ? s->a : Vec3(Vec3::Zero());
 }
 
+/// runtime/ops/estimation.py:tracked. One step of the filter as one value: what tracked_position,
+/// tracked_velocity and tracked_acceleration give, the step computed once (the position none and
+/// the others zero, with no estimate); the record {position, velocity, acceleration} of the spec.
+struct Tracked {
+  std::optional<Vec3> position;
+  Vec3 velocity;
+  Vec3 acceleration;
+};
+inline Tracked tracked(const std::optional<Vec3>& p, const Vec3& v, const Vec3& a, const std::optional<Vec3>& z,
+                       bool is_new, double since, double dt, double latency, double alpha, double beta, double gamma,
+                       double coast) {
+  auto s = detail::track_step(p, v, a, z, is_new, since, dt, latency, alpha, beta, gamma, coast);
+  if (!s) return Tracked{std::nullopt, Vec3(Vec3::Zero()), Vec3(Vec3::Zero())};
+  return Tracked{s->p, s->v, s->a};
+}
+
 /// runtime/ops/estimation.py:plane_scale. The factor putting p (in C) on the plane z_0 = height
 /// along its ray (camera: T[0 <- C]); none if it does not meet it in front (T[2, :3] @ p: numpy's ddot).
 inline std::optional<double> plane_scale(const std::optional<Vec3>& p, const std::optional<Pose>& camera,

@@ -115,9 +115,15 @@ template <class T>
 struct from_moving_point<T, std::void_t<decltype(T::from(std::declval<const ops::MovingPoint&>()))>>
     : std::true_type {};
 
+/// A generated record struct made from estimation's ``tracked`` record (``static T from(const ops::Tracked&)``).
+template <class T, class = void>
+struct from_tracked : std::false_type {};
+template <class T>
+struct from_tracked<T, std::void_t<decltype(T::from(std::declval<const ops::Tracked&>()))>> : std::true_type {};
+
 /// ``value`` as a ``To``: the same value (none stays none; a value given where an optional one is
-/// expected is that value; an int where a real is, that number; ``moving_point``'s record as
-/// the unit's struct of the same fields).
+/// expected is that value; an int where a real is, that number; ``moving_point``'s and
+/// ``tracked``'s records as the unit's struct of the same fields).
 template <class To, class From>
 To as(const From& value) {
   if constexpr (std::is_same_v<To, From>) {
@@ -134,6 +140,8 @@ To as(const From& value) {
     if (!value.has_value()) throw std::invalid_argument("none where a value is required");
     return as<To>(*value);
   } else if constexpr (std::is_same_v<From, ops::MovingPoint> && from_moving_point<To>::value) {
+    return To::from(value);
+  } else if constexpr (std::is_same_v<From, ops::Tracked> && from_tracked<To>::value) {
     return To::from(value);
   } else {
     return To(value);
