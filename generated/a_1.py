@@ -45,27 +45,25 @@ op_plane_in_camera = _rt.bind('easpec.runtime.ops.vision', 'plane_in_camera', 'p
 op_no_plane = _rt.bind('easpec.runtime.ops.vision', 'no_plane', 'no_plane')  # spec/a1.spec:52  no_plane
 op_ball_candidates = _rt.bind('easpec.runtime.ops.vision', 'ball_candidates', 'ball_candidates')  # spec/a1.spec:56  ball_candidates
 op_select_ball_near = _rt.bind('easpec.runtime.ops.vision', 'select_ball_near', 'select_ball_near')  # spec/a1.spec:58  select_ball_near
-op_tracked_position = _rt.bind('easpec.runtime.ops.estimation', 'tracked_position', 'tracked_position')  # spec/a1.spec:62  tracked_position
-op_tracked_velocity = _rt.bind('easpec.runtime.ops.estimation', 'tracked_velocity', 'tracked_velocity')  # spec/a1.spec:65  tracked_velocity
-op_tracked_acceleration = _rt.bind('easpec.runtime.ops.estimation', 'tracked_acceleration', 'tracked_acceleration')  # spec/a1.spec:68  tracked_acceleration
-op_plane_scale = _rt.bind('easpec.runtime.ops.estimation', 'plane_scale', 'plane_scale')  # spec/a1.spec:72  plane_scale
-op_rescaled = _rt.bind('easpec.runtime.ops.estimation', 'rescaled', 'rescaled')  # spec/a1.spec:73  rescaled
-op_averaged = _rt.bind('easpec.runtime.ops.estimation', 'averaged', 'averaged')  # spec/a1.spec:74  averaged
-op_tracking_increment = _rt.bind('easpec.runtime.ops.motion', 'tracking_increment', 'tracking_increment')  # spec/a1.spec:76  tracking_increment
-op_position_norm = _rt.bind('easpec.runtime.ops.conditions', 'position_norm', 'position_norm')  # spec/a1.spec:81  position_norm
-op_translation_norm = _rt.bind('easpec.runtime.ops.conditions', 'translation_norm', 'translation_norm')  # spec/a1.spec:82  translation_norm
-op_rotation_norm = _rt.bind('easpec.runtime.ops.conditions', 'rotation_norm', 'rotation_norm')  # spec/a1.spec:83  rotation_norm
-op_held_for = _rt.bind('easpec.runtime.ops.conditions', 'held_for', 'held_for')  # spec/a1.spec:84  held_for
-op_lead = _rt.bind('easpec.runtime.ops.motion', 'lead', 'lead')  # spec/a1.spec:88  lead
-op_finite = _rt.bind('easpec.runtime.ops.conditions', 'finite', 'finite')  # spec/a1.spec:91  finite
-op_finite_transform = _rt.bind('easpec.runtime.ops.conditions', 'finite_transform', 'finite_transform')  # spec/a1.spec:92  finite_transform
-op_within_joint_limits = _rt.bind('easpec.runtime.ops.conditions', 'within_joint_limits', 'within_joint_limits')  # spec/a1.spec:93  within_joint_limits
-op_in_front = _rt.bind('easpec.runtime.ops.conditions', 'in_front', 'in_front')  # spec/a1.spec:94  in_front
-op_length = _rt.bind('easpec.runtime.ops.conditions', 'length', 'length')  # spec/a1.spec:95  length
+op_tracked = _rt.bind('easpec.runtime.ops.estimation', 'tracked', 'tracked')  # spec/a1.spec:63  tracked
+op_plane_scale = _rt.bind('easpec.runtime.ops.estimation', 'plane_scale', 'plane_scale')  # spec/a1.spec:67  plane_scale
+op_rescaled = _rt.bind('easpec.runtime.ops.estimation', 'rescaled', 'rescaled')  # spec/a1.spec:68  rescaled
+op_averaged = _rt.bind('easpec.runtime.ops.estimation', 'averaged', 'averaged')  # spec/a1.spec:69  averaged
+op_tracking_increment = _rt.bind('easpec.runtime.ops.motion', 'tracking_increment', 'tracking_increment')  # spec/a1.spec:71  tracking_increment
+op_position_norm = _rt.bind('easpec.runtime.ops.conditions', 'position_norm', 'position_norm')  # spec/a1.spec:76  position_norm
+op_translation_norm = _rt.bind('easpec.runtime.ops.conditions', 'translation_norm', 'translation_norm')  # spec/a1.spec:77  translation_norm
+op_rotation_norm = _rt.bind('easpec.runtime.ops.conditions', 'rotation_norm', 'rotation_norm')  # spec/a1.spec:78  rotation_norm
+op_held_for = _rt.bind('easpec.runtime.ops.conditions', 'held_for', 'held_for')  # spec/a1.spec:79  held_for
+op_lead = _rt.bind('easpec.runtime.ops.motion', 'lead', 'lead')  # spec/a1.spec:83  lead
+op_finite = _rt.bind('easpec.runtime.ops.conditions', 'finite', 'finite')  # spec/a1.spec:86  finite
+op_finite_transform = _rt.bind('easpec.runtime.ops.conditions', 'finite_transform', 'finite_transform')  # spec/a1.spec:87  finite_transform
+op_within_joint_limits = _rt.bind('easpec.runtime.ops.conditions', 'within_joint_limits', 'within_joint_limits')  # spec/a1.spec:88  within_joint_limits
+op_in_front = _rt.bind('easpec.runtime.ops.conditions', 'in_front', 'in_front')  # spec/a1.spec:89  in_front
+op_length = _rt.bind('easpec.runtime.ops.conditions', 'length', 'length')  # spec/a1.spec:90  length
 
 # ---- constants ----------------------------------------------------------------------------
-k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:98  ^0_C T
-k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:99  h_O
+k_s_0_C_T = _rt.constant(op_pose(1.25, 0.0, 1.6, -2.79603704, 0.0, 1.57079633), _types.TransformType('0', 'C'), '^0_C T')  # spec/a1.spec:93  ^0_C T
+k_h_O = _rt.constant(0.35, _types.Scalar('real'), 'h_O')  # spec/a1.spec:94  h_O
 
 
 class E_1(_agent.ElementDefinition):
@@ -73,10 +71,10 @@ class E_1(_agent.ElementDefinition):
 
     kind = 'real_effector'
     inputs = _rt.frozen({
-        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:106  ^e_x E_{1,1}
+        'e_x_1': _types.Array('vector', (6,)),  # spec/a1.spec:101  ^e_x E_{1,1}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:107  ^e_y E_{1,1}
+        'e_y_1': _types.Array('vector', (6,)),  # spec/a1.spec:102  ^e_y E_{1,1}
     })
 
 
@@ -85,8 +83,8 @@ class R_1_1(_agent.ElementDefinition):
 
     kind = 'real_receptor'
     outputs = _rt.frozen({
-        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:113  ^r_y R_{1,1,1}
-        'r_y_3': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:114  ^r_y R_{1,1,3}
+        'r_y_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:108  ^r_y R_{1,1,1}
+        'r_y_3': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:109  ^r_y R_{1,1,3}
     })
 
 
@@ -95,8 +93,8 @@ class R_1_2(_agent.ElementDefinition):
 
     kind = 'real_receptor'
     outputs = _rt.frozen({
-        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:120  ^r_y R_{1,2,2}
-        'r_y_4': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:121  ^r_y R_{1,2,4}
+        'r_y_2': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:115  ^r_y R_{1,2,2}
+        'r_y_4': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:116  ^r_y R_{1,2,4}
     })
 
 
@@ -105,91 +103,91 @@ class e_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_effector'
     inputs = _rt.frozen({
-        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:127  ^E_x e_{1,1}
-        'c_x': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:128  ^c_x e_{1,1}
+        'E_x': _types.OptionalType(_types.Array('vector', (6,))),  # spec/a1.spec:122  ^E_x e_{1,1}
+        'c_x': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:123  ^c_x e_{1,1}
     })
     outputs = _rt.frozen({
-        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:129  ^E_y e_{1,1}
-        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:130  ^c_y e_{1,1}
-        'c_y_2': _types.TransformType('0', 'E_p'),  # spec/a1.spec:131  ^c_y e_{1,1,2}
+        'E_y': _types.Array('vector', (6,)),  # spec/a1.spec:124  ^E_y e_{1,1}
+        'c_y': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:125  ^c_y e_{1,1}
+        'c_y_2': _types.TransformType('0', 'E_p'),  # spec/a1.spec:126  ^c_y e_{1,1,2}
     })
     max_age_us = _rt.frozen({
         'E_x': 10000,
         'c_x': 10000,
     })
     memory = _rt.frozen({
-        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:133  model
-        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:134  gear
-        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:135  offset
-        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:136  \Theta_p
+        'model': _types.OpaqueType('easpec.runtime.ops.kinematics:KinematicModel'),  # spec/a1.spec:128  model
+        'gear': _types.Array('vector', (6,)),  # spec/a1.spec:129  gear
+        'offset': _types.Array('vector', (6,)),  # spec/a1.spec:130  offset
+        'Theta_p': _types.Array('vector', (6,)),  # spec/a1.spec:131  \Theta_p
     })
     functions = _rt.frozen({
-        'f_e_e': _agent.FunctionInfo('^{e,e}f_{1,1}', outputs=(), memory=('Theta_p',), reads=('c_x',), values=('^0_E T_p', "^0_E T_{d'}"), origins={}, memory_lines={'Theta_p': 'spec/a1.spec:150'}),
-        'f_e_E': _agent.FunctionInfo('^{e,E}f_{1,1}', outputs=('E_y',), memory=(), reads=('c_x',), values=(), origins={'E_y': ('c_x',)}, output_lines={'E_y': 'spec/a1.spec:158'}),
-        'f_e_c': _agent.FunctionInfo('^{e,c}f_{1,1}', outputs=('c_y', 'c_y_2'), memory=(), reads=('E_x', 'c_x'), values=('\\Theta_c',), origins={'c_y': ('E_x',), 'c_y_2': ('c_x',)}, output_lines={'c_y': 'spec/a1.spec:165', 'c_y_2': 'spec/a1.spec:166'}),
+        'f_e_e': _agent.FunctionInfo('^{e,e}f_{1,1}', outputs=(), memory=('Theta_p',), reads=('c_x',), values=('^0_E T_p', "^0_E T_{d'}"), origins={}, memory_lines={'Theta_p': 'spec/a1.spec:145'}),
+        'f_e_E': _agent.FunctionInfo('^{e,E}f_{1,1}', outputs=('E_y',), memory=(), reads=('c_x',), values=(), origins={'E_y': ('c_x',)}, output_lines={'E_y': 'spec/a1.spec:153'}),
+        'f_e_c': _agent.FunctionInfo('^{e,c}f_{1,1}', outputs=('c_y', 'c_y_2'), memory=(), reads=('E_x', 'c_x'), values=('\\Theta_c',), origins={'c_y': ('E_x',), 'c_y_2': ('c_x',)}, output_lines={'c_y': 'spec/a1.spec:160', 'c_y_2': 'spec/a1.spec:161'}),
     })
 
     @staticmethod
-    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:147  ^{e,e}f_{1,1}
+    def f_e_e(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:142  ^{e,e}f_{1,1}
         """The transition function ^{e,e}f_{1,1}."""
-        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:148  ^0_E T_p
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:149  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:151
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:150
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:143  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:144  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:146
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:145
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, })
         out: dict = {}
         mem: dict = {}
-        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:150', m.Theta_p)  # spec/a1.spec:150  ^e e_{1,1}^{i+1}.\Theta_p
+        mem['Theta_p'] = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:145', m.Theta_p)  # spec/a1.spec:145  ^e e_{1,1}^{i+1}.\Theta_p
         return out, mem
 
     @staticmethod
-    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:157  ^{e,E}f_{1,1}
+    def f_e_E(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:152  ^{e,E}f_{1,1}
         """The transition function ^{e,E}f_{1,1}."""
-        t_1 = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:148
-        t_2 = None if x.c_x is None else _rt.compose(t_1, x.c_x)  # spec/a1.spec:149
-        t_3 = None if t_2 is None else op_inverse_kinematics(m.model, t_2, m.Theta_p)  # spec/a1.spec:151
-        t_4 = op_admissible_joints(m.model, t_3)  # spec/a1.spec:150
-        t_5 = t_4 if t_4 is not None else m.Theta_p  # spec/a1.spec:150
+        t_1 = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:143
+        t_2 = None if x.c_x is None else _rt.compose(t_1, x.c_x)  # spec/a1.spec:144
+        t_3 = None if t_2 is None else op_inverse_kinematics(m.model, t_2, m.Theta_p)  # spec/a1.spec:146
+        t_4 = op_admissible_joints(m.model, t_3)  # spec/a1.spec:145
+        t_5 = t_4 if t_4 is not None else m.Theta_p  # spec/a1.spec:145
         out: dict = {}
         mem: dict = {}
-        out['E_y'] = op_joints_to_motors(t_5, m.gear, m.offset)  # spec/a1.spec:158  ^E_y e_{1,1}^{i+1}
+        out['E_y'] = op_joints_to_motors(t_5, m.gear, m.offset)  # spec/a1.spec:153  ^E_y e_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:163  ^{e,c}f_{1,1}
+    def f_e_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:158  ^{e,c}f_{1,1}
         """The transition function ^{e,c}f_{1,1}."""
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:164  \Theta_c
-        t_1 = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:148
-        t_2 = None if x.c_x is None else _rt.compose(t_1, x.c_x)  # spec/a1.spec:149
-        t_3 = None if t_2 is None else op_inverse_kinematics(m.model, t_2, m.Theta_p)  # spec/a1.spec:151
-        t_4 = op_admissible_joints(m.model, t_3)  # spec/a1.spec:150
-        t_5 = t_4 if t_4 is not None else m.Theta_p  # spec/a1.spec:150
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:159  \Theta_c
+        t_1 = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:143
+        t_2 = None if x.c_x is None else _rt.compose(t_1, x.c_x)  # spec/a1.spec:144
+        t_3 = None if t_2 is None else op_inverse_kinematics(m.model, t_2, m.Theta_p)  # spec/a1.spec:146
+        t_4 = op_admissible_joints(m.model, t_3)  # spec/a1.spec:145
+        t_5 = t_4 if t_4 is not None else m.Theta_p  # spec/a1.spec:145
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '\\Theta_c': v_Theta_c, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:165  ^c_y e_{1,1}^{i+1}
-        out['c_y_2'] = op_forward_kinematics(m.model, t_5)  # spec/a1.spec:166  ^c_y e_{1,1,2}^{i+1}
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:160  ^c_y e_{1,1}^{i+1}
+        out['c_y_2'] = op_forward_kinematics(m.model, t_5)  # spec/a1.spec:161  ^c_y e_{1,1,2}^{i+1}
         return out, mem
 
     @staticmethod
     def step(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{e,e}f_{1,1}, ^{e,E}f_{1,1}, ^{e,c}f_{1,1} in one step: values they share are computed once."""
-        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:148  ^0_E T_p
-        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:149  ^0_E T_{d'}
-        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:151
-        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:150
-        t_3 = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:150', m.Theta_p)  # spec/a1.spec:150
-        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:164  \Theta_c
+        v_s_0_E_T_p = op_forward_kinematics(m.model, m.Theta_p)  # spec/a1.spec:143  ^0_E T_p
+        v_s_0_E_T_dprime = None if x.c_x is None else _rt.compose(v_s_0_E_T_p, x.c_x)  # spec/a1.spec:144  ^0_E T_{d'}
+        t_1 = None if v_s_0_E_T_dprime is None else op_inverse_kinematics(m.model, v_s_0_E_T_dprime, m.Theta_p)  # spec/a1.spec:146
+        t_2 = op_admissible_joints(m.model, t_1)  # spec/a1.spec:145
+        t_3 = t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:145', m.Theta_p)  # spec/a1.spec:145
+        v_Theta_c = None if x.E_x is None else op_motors_to_joints(x.E_x, m.gear, m.offset)  # spec/a1.spec:159  \Theta_c
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_p': v_s_0_E_T_p, "^0_E T_{d'}": v_s_0_E_T_dprime, '\\Theta_c': v_Theta_c, })
         out: dict = {}
         mem: dict = {}
-        mem['Theta_p'] = t_3  # spec/a1.spec:150  ^e e_{1,1}^{i+1}.\Theta_p
-        out['E_y'] = op_joints_to_motors(t_3, m.gear, m.offset)  # spec/a1.spec:158  ^E_y e_{1,1}^{i+1}
-        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:165  ^c_y e_{1,1}^{i+1}
-        out['c_y_2'] = op_forward_kinematics(m.model, t_3)  # spec/a1.spec:166  ^c_y e_{1,1,2}^{i+1}
+        mem['Theta_p'] = t_3  # spec/a1.spec:145  ^e e_{1,1}^{i+1}.\Theta_p
+        out['E_y'] = op_joints_to_motors(t_3, m.gear, m.offset)  # spec/a1.spec:153  ^E_y e_{1,1}^{i+1}
+        out['c_y'] = None if v_Theta_c is None else op_forward_kinematics(m.model, v_Theta_c)  # spec/a1.spec:160  ^c_y e_{1,1}^{i+1}
+        out['c_y_2'] = op_forward_kinematics(m.model, t_3)  # spec/a1.spec:161  ^c_y e_{1,1,2}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -197,51 +195,51 @@ class e_1_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def assume_finite_command(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:172
+    def assume_finite_command(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:167
         """The assumption of invariant finite_command, on the inputs ``x`` and memory ``m`` at instant i."""
-        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:173
-        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:173
-        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:174
-        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:173', True)) and (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:173', True))) and t_3  # spec/a1.spec:173
+        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:168
+        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:168
+        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:169
+        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:168', True)) and (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:168', True))) and t_3  # spec/a1.spec:168
 
     @staticmethod
-    def invariant_finite_command(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:172
+    def invariant_finite_command(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:167
         """Invariant finite_command, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return op_finite(y.E_y)  # spec/a1.spec:175
+        return op_finite(y.E_y)  # spec/a1.spec:170
 
     @staticmethod
-    def assume_joints_within_limits(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:177
+    def assume_joints_within_limits(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:172
         """The assumption of invariant joints_within_limits, on the inputs ``x`` and memory ``m`` at instant i."""
-        return op_within_joint_limits(m.model, m.Theta_p)  # spec/a1.spec:178
+        return op_within_joint_limits(m.model, m.Theta_p)  # spec/a1.spec:173
 
     @staticmethod
-    def invariant_joints_within_limits(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:177
+    def invariant_joints_within_limits(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:172
         """Invariant joints_within_limits, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:181
-        t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:180
-        return op_within_joint_limits(m.model, n.Theta_p) and t_2  # spec/a1.spec:179
+        t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:176
+        t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:175
+        return op_within_joint_limits(m.model, n.Theta_p) and t_2  # spec/a1.spec:174
 
     invariants = _rt.frozen({
-        'finite_command': _agent.InvariantInfo('finite_command', 'spec/a1.spec:172', 'finite(^E_y e_{1,1}^{i+1})', holds='invariant_finite_command', assume='assume_finite_command', assumes='finite(^E_x e_{1,1}) ?? true and finite_transform(^c_x e_{1,1}) ?? true and finite(^e e_{1,1}.\\Theta_p)', behaviour='', reads=('E_x', 'c_x')),
-        'joints_within_limits': _agent.InvariantInfo('joints_within_limits', 'spec/a1.spec:177', 'within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}^{i+1}.\\Theta_p) and within_joint_limits(^e e_{1,1}.model, motors_to_joints(^E_y e_{1,1}^{i+1}, ^e e_{1,1}.gear, ^e e_{1,1}.offset))', holds='invariant_joints_within_limits', assume='assume_joints_within_limits', assumes='within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}.\\Theta_p)', behaviour='', reads=()),
+        'finite_command': _agent.InvariantInfo('finite_command', 'spec/a1.spec:167', 'finite(^E_y e_{1,1}^{i+1})', holds='invariant_finite_command', assume='assume_finite_command', assumes='finite(^E_x e_{1,1}) ?? true and finite_transform(^c_x e_{1,1}) ?? true and finite(^e e_{1,1}.\\Theta_p)', behaviour='', reads=('E_x', 'c_x')),
+        'joints_within_limits': _agent.InvariantInfo('joints_within_limits', 'spec/a1.spec:172', 'within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}^{i+1}.\\Theta_p) and within_joint_limits(^e e_{1,1}.model, motors_to_joints(^E_y e_{1,1}^{i+1}, ^e e_{1,1}.gear, ^e e_{1,1}.offset))', holds='invariant_joints_within_limits', assume='assume_joints_within_limits', assumes='within_joint_limits(^e e_{1,1}.model, ^e e_{1,1}.\\Theta_p)', behaviour='', reads=()),
     })
 
     @staticmethod
     def check(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
         """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant finite_command
-        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:173
-        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:173
-        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:174
+        t_1 = None if x.E_x is None else op_finite(x.E_x)  # spec/a1.spec:168
+        t_2 = None if x.c_x is None else op_finite_transform(x.c_x)  # spec/a1.spec:168
+        t_3 = op_finite(m.Theta_p)  # spec/a1.spec:169
         verdict_1 = None
-        if ((t_1 if t_1 is not None else quiet.fell_back('spec/a1.spec:173', True)) and (t_2 if t_2 is not None else quiet.fell_back('spec/a1.spec:173', True))) and t_3:  # spec/a1.spec:173
-            verdict_1 = bool(op_finite(y.E_y))  # spec/a1.spec:175
+        if ((t_1 if t_1 is not None else quiet.fell_back('spec/a1.spec:168', True)) and (t_2 if t_2 is not None else quiet.fell_back('spec/a1.spec:168', True))) and t_3:  # spec/a1.spec:168
+            verdict_1 = bool(op_finite(y.E_y))  # spec/a1.spec:170
         # invariant joints_within_limits
         verdict_2 = None
-        if op_within_joint_limits(m.model, m.Theta_p):  # spec/a1.spec:178
-            t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:181
-            t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:180
-            verdict_2 = bool(op_within_joint_limits(m.model, n.Theta_p) and t_2)  # spec/a1.spec:179
+        if op_within_joint_limits(m.model, m.Theta_p):  # spec/a1.spec:173
+            t_1 = op_motors_to_joints(y.E_y, m.gear, m.offset)  # spec/a1.spec:176
+            t_2 = op_within_joint_limits(m.model, t_1)  # spec/a1.spec:175
+            verdict_2 = bool(op_within_joint_limits(m.model, n.Theta_p) and t_2)  # spec/a1.spec:174
         return (verdict_1, verdict_2,)
 
     checks = _rt.frozen({
@@ -254,41 +252,41 @@ class r_1_1(_agent.ElementDefinition):
 
     kind = 'virtual_receptor'
     inputs = _rt.frozen({
-        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:188  ^R_x r_{1,1,1}
+        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:183  ^R_x r_{1,1,1}
     })
     outputs = _rt.frozen({
-        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:189  ^c_y r_{1,1}
+        'c_y': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:184  ^c_y r_{1,1}
     })
     max_age_us = _rt.frozen({
         'R_x_1': 60000,
     })
     memory = _rt.frozen({
-        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:191  hsv_low
-        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:192  hsv_high
-        'min_area': _types.Scalar('real'),  # spec/a1.spec:193  min_area
-        'aspect': _types.Scalar('real'),  # spec/a1.spec:194  aspect
-        'hu_1': _types.Scalar('real'),  # spec/a1.spec:195  hu_1
-        'radius': _types.Scalar('real'),  # spec/a1.spec:196  radius
-        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:199  plane
+        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:186  hsv_low
+        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:187  hsv_high
+        'min_area': _types.Scalar('real'),  # spec/a1.spec:188  min_area
+        'aspect': _types.Scalar('real'),  # spec/a1.spec:189  aspect
+        'hu_1': _types.Scalar('real'),  # spec/a1.spec:190  hu_1
+        'radius': _types.Scalar('real'),  # spec/a1.spec:191  radius
+        'plane': _types.Array('vector', (4,)),  # spec/a1.spec:194  plane
     })
     functions = _rt.frozen({
-        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C S', '^C F', '^C F_O'), origins={'c_y': ('R_x_1',)}, output_lines={'c_y': 'spec/a1.spec:207'}),
+        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,1}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C S', '^C F', '^C F_O'), origins={'c_y': ('R_x_1',)}, output_lines={'c_y': 'spec/a1.spec:202'}),
     })
 
     @staticmethod
-    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:202  ^{r,c}f_{1,1}
+    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:197  ^{r,c}f_{1,1}
         """The transition function ^{r,c}f_{1,1}."""
-        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:203
-        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:203  ^C I_B
-        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:204  ^C S
-        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:205  ^C F
-        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:206  ^C F_O
-        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:207
+        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:198
+        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:198  ^C I_B
+        v_C_S = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:199  ^C S
+        v_C_F = None if v_C_S is None else op_describe_segments(v_C_S)  # spec/a1.spec:200  ^C F
+        v_C_F_O = None if v_C_F is None else op_select_ball(v_C_F, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:201  ^C F_O
+        t_2 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:202
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^C I_B': v_C_I_B, '^C S': v_C_S, '^C F': v_C_F, '^C F_O': v_C_F_O, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:207  ^c_y r_{1,1}^{i+1}
+        out['c_y'] = None if v_C_F_O is None or t_2 is None else op_ball_position(v_C_F_O, t_2, m.radius, m.plane)  # spec/a1.spec:202  ^c_y r_{1,1}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -296,21 +294,21 @@ class r_1_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def invariant_in_front_of_the_camera(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:210
+    def invariant_in_front_of_the_camera(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:205
         """Invariant in_front_of_the_camera, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:210
-        return t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:210', True)  # spec/a1.spec:210
+        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:205
+        return t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:205', True)  # spec/a1.spec:205
 
     invariants = _rt.frozen({
-        'in_front_of_the_camera': _agent.InvariantInfo('in_front_of_the_camera', 'spec/a1.spec:210', 'in_front(^c_y r_{1,1}^{i+1}) ?? true', holds='invariant_in_front_of_the_camera', assume=None, assumes='', behaviour='', reads=()),
+        'in_front_of_the_camera': _agent.InvariantInfo('in_front_of_the_camera', 'spec/a1.spec:205', 'in_front(^c_y r_{1,1}^{i+1}) ?? true', holds='invariant_in_front_of_the_camera', assume=None, assumes='', behaviour='', reads=()),
     })
 
     @staticmethod
     def check(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext, quiet: _agent.StepContext) -> tuple:
         """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant in_front_of_the_camera
-        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:210
-        verdict_1 = bool(t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:210', True))  # spec/a1.spec:210
+        t_1 = None if y.c_y is None else op_in_front(y.c_y)  # spec/a1.spec:205
+        verdict_1 = bool(t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:205', True))  # spec/a1.spec:205
         return (verdict_1,)
 
     checks = _rt.frozen({
@@ -323,38 +321,38 @@ class r_1_3(_agent.ElementDefinition):
 
     kind = 'virtual_receptor'
     inputs = _rt.frozen({
-        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:222  ^R_x r_{1,3,1}
+        'R_x_1': _types.OptionalType(_types.RecordType((('image', _types.Array('image', (None, None, 3))), ('K', _types.Array('matrix', (3, 3)))), 'CameraFrame')),  # spec/a1.spec:217  ^R_x r_{1,3,1}
     })
     outputs = _rt.frozen({
-        'c_y': _types.OptionalType(_types.RecordType((('F', _types.Array('matrix', (None, 12))), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:223  ^c_y r_{1,3}
+        'c_y': _types.OptionalType(_types.RecordType((('F', _types.Array('matrix', (None, 12))), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:218  ^c_y r_{1,3}
     })
     max_age_us = _rt.frozen({
         'R_x_1': 60000,
     })
     memory = _rt.frozen({
-        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:225  hsv_low
-        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:226  hsv_high
-        'min_area': _types.Scalar('real'),  # spec/a1.spec:227  min_area
-        'aspect': _types.Scalar('real'),  # spec/a1.spec:228  aspect
-        'hu_1': _types.Scalar('real'),  # spec/a1.spec:229  hu_1
+        'hsv_low': _types.Array('vector', (3,)),  # spec/a1.spec:220  hsv_low
+        'hsv_high': _types.Array('vector', (3,)),  # spec/a1.spec:221  hsv_high
+        'min_area': _types.Scalar('real'),  # spec/a1.spec:222  min_area
+        'aspect': _types.Scalar('real'),  # spec/a1.spec:223  aspect
+        'hu_1': _types.Scalar('real'),  # spec/a1.spec:224  hu_1
     })
     functions = _rt.frozen({
-        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,3}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C F'), origins={'c_y': ('R_x_1',)}, output_lines={'c_y': 'spec/a1.spec:235'}),
+        'f_r_c': _agent.FunctionInfo('^{r,c}f_{1,3}', outputs=('c_y',), memory=(), reads=('R_x_1',), values=('^C I_B', '^C F'), origins={'c_y': ('R_x_1',)}, output_lines={'c_y': 'spec/a1.spec:230'}),
     })
 
     @staticmethod
-    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:232  ^{r,c}f_{1,3}
+    def f_r_c(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:227  ^{r,c}f_{1,3}
         """The transition function ^{r,c}f_{1,3}."""
-        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:233
-        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:233  ^C I_B
-        t_2 = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:234
-        v_C_F = None if t_2 is None else op_describe_segments(t_2)  # spec/a1.spec:234  ^C F
-        t_3 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:235
+        t_1 = None if x.R_x_1 is None else x.R_x_1['image']  # spec/a1.spec:228
+        v_C_I_B = None if t_1 is None else op_classify_colour(t_1, m.hsv_low, m.hsv_high)  # spec/a1.spec:228  ^C I_B
+        t_2 = None if v_C_I_B is None else op_segment(v_C_I_B)  # spec/a1.spec:229
+        v_C_F = None if t_2 is None else op_describe_segments(t_2)  # spec/a1.spec:229  ^C F
+        t_3 = None if x.R_x_1 is None else x.R_x_1['K']  # spec/a1.spec:230
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^C I_B': v_C_I_B, '^C F': v_C_F, })
         out: dict = {}
         mem: dict = {}
-        out['c_y'] = None if v_C_F is None or t_3 is None else op_ball_candidates(v_C_F, t_3, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:235  ^c_y r_{1,3}^{i+1}
+        out['c_y'] = None if v_C_F is None or t_3 is None else op_ball_candidates(v_C_F, t_3, m.min_area, m.aspect, m.hu_1)  # spec/a1.spec:230  ^c_y r_{1,3}^{i+1}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -362,17 +360,17 @@ class r_1_3(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def assume_no_frame_no_candidates(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:239
+    def assume_no_frame_no_candidates(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:234
         """The assumption of invariant no_frame_no_candidates, on the inputs ``x`` and memory ``m`` at instant i."""
-        return x.R_x_1 is None  # spec/a1.spec:240
+        return x.R_x_1 is None  # spec/a1.spec:235
 
     @staticmethod
-    def invariant_no_frame_no_candidates(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:239
+    def invariant_no_frame_no_candidates(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:234
         """Invariant no_frame_no_candidates, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return y.c_y is None  # spec/a1.spec:241
+        return y.c_y is None  # spec/a1.spec:236
 
     invariants = _rt.frozen({
-        'no_frame_no_candidates': _agent.InvariantInfo('no_frame_no_candidates', 'spec/a1.spec:239', '^c_y r_{1,3}^{i+1} is none', holds='invariant_no_frame_no_candidates', assume='assume_no_frame_no_candidates', assumes='^R_x r_{1,3,1} is none', behaviour='', reads=('R_x_1',)),
+        'no_frame_no_candidates': _agent.InvariantInfo('no_frame_no_candidates', 'spec/a1.spec:234', '^c_y r_{1,3}^{i+1} is none', holds='invariant_no_frame_no_candidates', assume='assume_no_frame_no_candidates', assumes='^R_x r_{1,3,1} is none', behaviour='', reads=('R_x_1',)),
     })
 
     @staticmethod
@@ -380,8 +378,8 @@ class r_1_3(_agent.ElementDefinition):
         """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant no_frame_no_candidates
         verdict_1 = None
-        if x.R_x_1 is None:  # spec/a1.spec:240
-            verdict_1 = bool(y.c_y is None)  # spec/a1.spec:241
+        if x.R_x_1 is None:  # spec/a1.spec:235
+            verdict_1 = bool(y.c_y is None)  # spec/a1.spec:236
         return (verdict_1,)
 
     checks = _rt.frozen({
@@ -394,16 +392,16 @@ class c_1(_agent.ElementDefinition):
 
     kind = 'control_subsystem'
     inputs = _rt.frozen({
-        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:249  ^e_x c_{1,1}
-        'e_x_1_2': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:250  ^e_x c_{1,1,2}
-        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:251  ^r_x c_{1,1}
-        'r_x_2': _types.OptionalType(_types.PositionType('C_H', 'O_c')),  # spec/a1.spec:252  ^r_x c_{1,2}
-        'r_x_3': _types.OptionalType(_types.RecordType((('F', _types.Array('matrix', (None, 12))), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:253  ^r_x c_{1,3}
-        'r_x_4': _types.OptionalType(_types.RecordType((('F', _types.Array('matrix', (None, 12))), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:254  ^r_x c_{1,4}
-        'T_x_2': _types.OptionalType(_types.RecordType((('position', _types.PositionType('a_2.0', 'a_2.O_c')), ('velocity', _types.FreeVectorType('a_2.0'))), '')),  # spec/a1.spec:257  ^T_x c_{1,2}
+        'e_x_1': _types.OptionalType(_types.TransformType('0', 'E_c')),  # spec/a1.spec:244  ^e_x c_{1,1}
+        'e_x_1_2': _types.OptionalType(_types.TransformType('0', 'E_p')),  # spec/a1.spec:245  ^e_x c_{1,1,2}
+        'r_x_1': _types.OptionalType(_types.PositionType('C', 'O_c')),  # spec/a1.spec:246  ^r_x c_{1,1}
+        'r_x_2': _types.OptionalType(_types.PositionType('C_H', 'O_c')),  # spec/a1.spec:247  ^r_x c_{1,2}
+        'r_x_3': _types.OptionalType(_types.RecordType((('F', _types.Array('matrix', (None, 12))), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:248  ^r_x c_{1,3}
+        'r_x_4': _types.OptionalType(_types.RecordType((('F', _types.Array('matrix', (None, 12))), ('K', _types.Array('matrix', (3, 3)))), 'BallCandidates')),  # spec/a1.spec:249  ^r_x c_{1,4}
+        'T_x_2': _types.OptionalType(_types.RecordType((('position', _types.PositionType('a_2.0', 'a_2.O_c')), ('velocity', _types.FreeVectorType('a_2.0'))), '')),  # spec/a1.spec:252  ^T_x c_{1,2}
     })
     outputs = _rt.frozen({
-        'e_y_1': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:258  ^e_y c_{1,1}
+        'e_y_1': _types.OptionalType(_types.TransformType('E_p', "E_d'")),  # spec/a1.spec:253  ^e_y c_{1,1}
     })
     max_age_us = _rt.frozen({
         'e_x_1': 10000,
@@ -418,474 +416,474 @@ class c_1(_agent.ElementDefinition):
         'e_x_1': 100000,
     })
     memory = _rt.frozen({
-        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:260  ^0_C T
-        'E_C_T': _types.TransformType('E_c', 'C_H'),  # spec/a1.spec:261  ^E_C T
-        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:262  ^E_O T_d
-        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:263  trajectory
-        'k': _types.Scalar('int'),  # spec/a1.spec:267  k
-        'tolerance': _types.Scalar('real'),  # spec/a1.spec:268  tolerance
-        'E_T_dprime_p': _types.TransformType('E_pp', 'E_p'),  # spec/a1.spec:271  ^E T_{d',p}
-        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:272  \lambda_P
-        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:273  \lambda_S
-        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:274  \lambda_H
-        'v_max': _types.Scalar('real'),  # spec/a1.spec:275  v_max
-        'omega_max': _types.Scalar('real'),  # spec/a1.spec:276  \omega_max
-        'a_max': _types.Scalar('real'),  # spec/a1.spec:277  a_max
-        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:278  \epsilon_max
-        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:279  box_min
-        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:280  box_max
-        'approach': _types.FreeVectorType('0'),  # spec/a1.spec:281  approach
-        'cone': _types.Scalar('real'),  # spec/a1.spec:282  cone
-        'lost_H': _types.Scalar('real'),  # spec/a1.spec:283  lost_H
-        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:284  lost_limit
-        's_0_B_T': _types.TransformType('0', 'a_2.0'),  # spec/a1.spec:285  ^0_B T
-        'tau_ff': _types.Scalar('real'),  # spec/a1.spec:286  \tau_ff
-        'v_0': _types.FreeVectorType('0'),  # spec/a1.spec:287  v_0
-        's_0_O_P_e': _types.OptionalType(_types.PositionType('0', 'O_c')),  # spec/a1.spec:289  ^0_O P_e
-        's_0_V_O': _types.FreeVectorType('0'),  # spec/a1.spec:290  ^0 V_O
-        's_0_A_O': _types.FreeVectorType('0'),  # spec/a1.spec:291  ^0 A_O
-        'alpha_S': _types.Scalar('real'),  # spec/a1.spec:292  \alpha_S
-        'beta_S': _types.Scalar('real'),  # spec/a1.spec:293  \beta_S
-        'gamma_S': _types.Scalar('real'),  # spec/a1.spec:294  \gamma_S
-        'alpha_H': _types.Scalar('real'),  # spec/a1.spec:295  \alpha_H
-        'beta_H': _types.Scalar('real'),  # spec/a1.spec:296  \beta_H
-        'gamma_H': _types.Scalar('real'),  # spec/a1.spec:297  \gamma_H
-        'coast': _types.Scalar('real'),  # spec/a1.spec:298  coast
-        'gate': _types.Scalar('real'),  # spec/a1.spec:299  gate
-        'lambda_F': _types.Scalar('real'),  # spec/a1.spec:300  \lambda_F
-        'plane_S': _types.Array('vector', (4,)),  # spec/a1.spec:301  plane_S
-        'r_O': _types.Scalar('real'),  # spec/a1.spec:302  r_O
-        'kappa': _types.Scalar('real'),  # spec/a1.spec:303  \kappa
-        'since': _types.Scalar('real'),  # spec/a1.spec:304  since
+        's_0_C_T': _types.TransformType('0', 'C'),  # spec/a1.spec:255  ^0_C T
+        'E_C_T': _types.TransformType('E_c', 'C_H'),  # spec/a1.spec:256  ^E_C T
+        'E_O_T_d': _types.TransformType('E_d', 'O_c'),  # spec/a1.spec:257  ^E_O T_d
+        'trajectory': _types.TrajectoryType(_types.TransformType('0', 'E_d')),  # spec/a1.spec:258  trajectory
+        'k': _types.Scalar('int'),  # spec/a1.spec:262  k
+        'tolerance': _types.Scalar('real'),  # spec/a1.spec:263  tolerance
+        'E_T_dprime_p': _types.TransformType('E_pp', 'E_p'),  # spec/a1.spec:266  ^E T_{d',p}
+        'lambda_P': _types.Scalar('real'),  # spec/a1.spec:267  \lambda_P
+        'lambda_S': _types.Scalar('real'),  # spec/a1.spec:268  \lambda_S
+        'lambda_H': _types.Scalar('real'),  # spec/a1.spec:269  \lambda_H
+        'v_max': _types.Scalar('real'),  # spec/a1.spec:270  v_max
+        'omega_max': _types.Scalar('real'),  # spec/a1.spec:271  \omega_max
+        'a_max': _types.Scalar('real'),  # spec/a1.spec:272  a_max
+        'epsilon_max': _types.Scalar('real'),  # spec/a1.spec:273  \epsilon_max
+        'box_min': _types.Array('vector', (3,)),  # spec/a1.spec:274  box_min
+        'box_max': _types.Array('vector', (3,)),  # spec/a1.spec:275  box_max
+        'approach': _types.FreeVectorType('0'),  # spec/a1.spec:276  approach
+        'cone': _types.Scalar('real'),  # spec/a1.spec:277  cone
+        'lost_H': _types.Scalar('real'),  # spec/a1.spec:278  lost_H
+        'lost_limit': _types.Scalar('real'),  # spec/a1.spec:279  lost_limit
+        's_0_B_T': _types.TransformType('0', 'a_2.0'),  # spec/a1.spec:280  ^0_B T
+        'tau_ff': _types.Scalar('real'),  # spec/a1.spec:281  \tau_ff
+        'v_0': _types.FreeVectorType('0'),  # spec/a1.spec:282  v_0
+        's_0_O_P_e': _types.OptionalType(_types.PositionType('0', 'O_c')),  # spec/a1.spec:284  ^0_O P_e
+        's_0_V_O': _types.FreeVectorType('0'),  # spec/a1.spec:285  ^0 V_O
+        's_0_A_O': _types.FreeVectorType('0'),  # spec/a1.spec:286  ^0 A_O
+        'alpha_S': _types.Scalar('real'),  # spec/a1.spec:287  \alpha_S
+        'beta_S': _types.Scalar('real'),  # spec/a1.spec:288  \beta_S
+        'gamma_S': _types.Scalar('real'),  # spec/a1.spec:289  \gamma_S
+        'alpha_H': _types.Scalar('real'),  # spec/a1.spec:290  \alpha_H
+        'beta_H': _types.Scalar('real'),  # spec/a1.spec:291  \beta_H
+        'gamma_H': _types.Scalar('real'),  # spec/a1.spec:292  \gamma_H
+        'coast': _types.Scalar('real'),  # spec/a1.spec:293  coast
+        'gate': _types.Scalar('real'),  # spec/a1.spec:294  gate
+        'lambda_F': _types.Scalar('real'),  # spec/a1.spec:295  \lambda_F
+        'plane_S': _types.Array('vector', (4,)),  # spec/a1.spec:296  plane_S
+        'r_O': _types.Scalar('real'),  # spec/a1.spec:297  r_O
+        'kappa': _types.Scalar('real'),  # spec/a1.spec:298  \kappa
+        'since': _types.Scalar('real'),  # spec/a1.spec:299  since
     })
     functions = _rt.frozen({
-        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d',), origins={'e_y_1': ('e_x_1_2',)}, output_lines={'e_y_1': 'spec/a1.spec:354'}),
-        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2'), values=(), origins={}, memory_lines={'k': 'spec/a1.spec:359', 'E_T_dprime_p': 'spec/a1.spec:360'}),
-        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2', 'r_x_1')}, output_lines={'e_y_1': 'spec/a1.spec:370'}),
-        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('E_T_dprime_p',), reads=('e_x_1_2', 'r_x_1'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:373'}),
-        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:380'}),
-        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:383', 'lost_H': 'spec/a1.spec:384'}),
-        'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^0 v_O', '^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:394'}),
-        'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('E_T_dprime_p',), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:397'}),
-        'f_c_e_5': _agent.FunctionInfo('^{c,e}f_{1,5}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^E_O P_p', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:418'}),
-        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_3'), values=('latency', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z'), origins={}, times=('e_x_1', 'r_x_3'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:428', 's_0_V_O': 'spec/a1.spec:431', 's_0_A_O': 'spec/a1.spec:434', 'since': 'spec/a1.spec:437', 'E_T_dprime_p': 'spec/a1.spec:438'}),
-        'f_c_e_6': _agent.FunctionInfo('^{c,e}f_{1,6}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^E_O P_p', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:445'}),
-        'f_c_c_6': _agent.FunctionInfo('^{c,c}f_{1,6}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_4'), values=('latency', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z'), origins={}, times=('e_x_1', 'r_x_4'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:456', 's_0_V_O': 'spec/a1.spec:459', 's_0_A_O': 'spec/a1.spec:462', 'r_O': 'spec/a1.spec:465', 'since': 'spec/a1.spec:466', 'E_T_dprime_p': 'spec/a1.spec:467'}),
+        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d',), origins={'e_y_1': ('e_x_1_2',)}, output_lines={'e_y_1': 'spec/a1.spec:356'}),
+        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2'), values=(), origins={}, memory_lines={'k': 'spec/a1.spec:361', 'E_T_dprime_p': 'spec/a1.spec:362'}),
+        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2', 'r_x_1')}, output_lines={'e_y_1': 'spec/a1.spec:372'}),
+        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('E_T_dprime_p',), reads=('e_x_1_2', 'r_x_1'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:375'}),
+        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:382'}),
+        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:385', 'lost_H': 'spec/a1.spec:386'}),
+        'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^0 v_O', '^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:396'}),
+        'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('E_T_dprime_p',), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:399'}),
+        'f_c_e_5': _agent.FunctionInfo('^{c,e}f_{1,5}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^E_O P_p', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:420'}),
+        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_3'), values=('latency', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z', '^0 X_O'), origins={}, times=('e_x_1', 'r_x_3'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:431', 's_0_V_O': 'spec/a1.spec:432', 's_0_A_O': 'spec/a1.spec:433', 'since': 'spec/a1.spec:434', 'E_T_dprime_p': 'spec/a1.spec:435'}),
+        'f_c_e_6': _agent.FunctionInfo('^{c,e}f_{1,6}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^E_O P_p', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:442'}),
+        'f_c_c_6': _agent.FunctionInfo('^{c,c}f_{1,6}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_4'), values=('latency', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z', '^0 X_O'), origins={}, times=('e_x_1', 'r_x_4'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:454', 's_0_V_O': 'spec/a1.spec:455', 's_0_A_O': 'spec/a1.spec:456', 'r_O': 'spec/a1.spec:457', 'since': 'spec/a1.spec:458', 'E_T_dprime_p': 'spec/a1.spec:459'}),
     })
 
     @staticmethod
-    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:352  ^{c,e}f_{1,1}
+    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:354  ^{c,e}f_{1,1}
         """The transition function ^{c,e}f_{1,1}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:354
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:353  ^0_E T_d
-        t_2 = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:354
-        t_3 = op_realisable_increment(t_2, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:356
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:355  ^0_E T_d
+        t_2 = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:356
+        t_3 = op_realisable_increment(t_2, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_3  # spec/a1.spec:354  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_3  # spec/a1.spec:356  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:358  ^{c,c}f_{1,1}
+    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:360  ^{c,c}f_{1,1}
         """The transition function ^{c,c}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:359
-        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:354
-        t_3 = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:353
-        t_4 = None if t_2 is None else _rt.compose(t_2, t_3)  # spec/a1.spec:354
-        t_5 = op_realisable_increment(t_4, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
+        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:361
+        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:356
+        t_3 = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:355
+        t_4 = None if t_2 is None else _rt.compose(t_2, t_3)  # spec/a1.spec:356
+        t_5 = op_realisable_increment(t_4, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         out: dict = {}
         mem: dict = {}
-        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:359', m.k)  # spec/a1.spec:359  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:360  ^c c_1^{i+1}.^E T_{d',p}
+        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:361', m.k)  # spec/a1.spec:361  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:362  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:367  ^{c,e}f_{1,2}
+    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:369  ^{c,e}f_{1,2}
         """The transition function ^{c,e}f_{1,2}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:369
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:368  ^0_O P_c
-        t_2 = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:369
-        t_3 = None if t_2 is None else op_aligned(t_2)  # spec/a1.spec:315
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319  ^E T_{d,p}
-        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:371
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:370  ^0_O P_c
+        t_2 = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:371
+        t_3 = None if t_2 is None else op_aligned(t_2)  # spec/a1.spec:310
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314  ^E T_{d,p}
+        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_5  # spec/a1.spec:370  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_5  # spec/a1.spec:372  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:372  ^{c,c}f_{1,2}
+    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:374  ^{c,c}f_{1,2}
         """The transition function ^{c,c}f_{1,2}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:369
-        t_2 = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:368
-        t_3 = None if t_1 is None or t_2 is None else _rt.transform_point(t_1, t_2)  # spec/a1.spec:369
-        t_4 = None if t_3 is None else op_aligned(t_3)  # spec/a1.spec:315
-        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
-        t_6 = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
-        t_7 = op_realisable_increment(t_6, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:371
+        t_2 = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:370
+        t_3 = None if t_1 is None or t_2 is None else _rt.transform_point(t_1, t_2)  # spec/a1.spec:371
+        t_4 = None if t_3 is None else op_aligned(t_3)  # spec/a1.spec:310
+        t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        t_6 = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
+        t_7 = op_realisable_increment(t_6, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:373  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:375  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:378  ^{c,e}f_{1,3}
+    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:380  ^{c,e}f_{1,3}
         """The transition function ^{c,e}f_{1,3}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:332
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:332
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:331  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:332  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319  ^E T_{d,p}
-        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:327
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:327
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:326  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:327  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314  ^E T_{d,p}
+        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_5  # spec/a1.spec:380  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_5  # spec/a1.spec:382  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:382  ^{c,c}f_{1,3}
+    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:384  ^{c,c}f_{1,3}
         """The transition function ^{c,c}f_{1,3}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:332
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:332
-        t_3 = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:331
-        t_4 = None if t_2 is None or t_3 is None else _rt.transform_point(t_2, t_3)  # spec/a1.spec:332
-        t_5 = None if t_4 is None else op_aligned(t_4)  # spec/a1.spec:315
-        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
-        t_7 = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
-        t_8 = op_realisable_increment(t_7, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:327
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:327
+        t_3 = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:326
+        t_4 = None if t_2 is None or t_3 is None else _rt.transform_point(t_2, t_3)  # spec/a1.spec:327
+        t_5 = None if t_4 is None else op_aligned(t_4)  # spec/a1.spec:310
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        t_7 = None if t_6 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_6, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
+        t_8 = op_realisable_increment(t_7, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:383  ^c c_1^{i+1}.^E T_{d',p}
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:384  ^c c_1^{i+1}.lost_H
+        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:385  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:386  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
-    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:391  ^{c,e}f_{1,4}
+    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:393  ^{c,e}f_{1,4}
         """The transition function ^{c,e}f_{1,4}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:332
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:332
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:331  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:332  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:392
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:392
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:392', m.v_0)  # spec/a1.spec:392  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:393
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319  ^E T_{d,p}
-        t_8 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:327
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:327
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:326  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:327  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:394
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:394
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:394', m.v_0)  # spec/a1.spec:394  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:395
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314  ^E T_{d,p}
+        t_8 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_8  # spec/a1.spec:394  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_8  # spec/a1.spec:396  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:396  ^{c,c}f_{1,4}
+    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:398  ^{c,c}f_{1,4}
         """The transition function ^{c,c}f_{1,4}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:332
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:332
-        t_3 = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:331
-        t_4 = None if t_2 is None or t_3 is None else _rt.transform_point(t_2, t_3)  # spec/a1.spec:332
-        t_5 = None if t_4 is None else op_aligned(t_4)  # spec/a1.spec:315
-        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
-        t_7 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:392
-        t_8 = None if t_7 is None else _rt.rotate(m.s_0_B_T, t_7)  # spec/a1.spec:392
-        t_9 = t_8 if t_8 is not None else m.v_0  # spec/a1.spec:392
-        t_10 = None if t_6 is None or x.e_x_1_2 is None else op_lead(t_6, x.e_x_1_2, t_9, m.tau_ff)  # spec/a1.spec:393
-        t_11 = None if t_10 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_10, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
-        t_12 = op_realisable_increment(t_11, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:327
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:327
+        t_3 = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:326
+        t_4 = None if t_2 is None or t_3 is None else _rt.transform_point(t_2, t_3)  # spec/a1.spec:327
+        t_5 = None if t_4 is None else op_aligned(t_4)  # spec/a1.spec:310
+        t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        t_7 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:394
+        t_8 = None if t_7 is None else _rt.rotate(m.s_0_B_T, t_7)  # spec/a1.spec:394
+        t_9 = t_8 if t_8 is not None else m.v_0  # spec/a1.spec:394
+        t_10 = None if t_6 is None or x.e_x_1_2 is None else op_lead(t_6, x.e_x_1_2, t_9, m.tau_ff)  # spec/a1.spec:395
+        t_11 = None if t_10 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_10, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
+        t_12 = op_realisable_increment(t_11, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = t_12  # spec/a1.spec:397  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_12  # spec/a1.spec:399  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:417  ^{c,e}f_{1,5}
+    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:419  ^{c,e}f_{1,5}
         """The transition function ^{c,e}f_{1,5}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:342
-        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:342
-        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:342
-        t_4 = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:342', 0)  # spec/a1.spec:342
-        t_5 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_4)  # spec/a1.spec:337
-        v_E_O_P_p = None if t_1 is None or t_5 is None else _rt.transform_point(t_1, t_5)  # spec/a1.spec:342  ^E_O P_p
-        t_6 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
-        t_7 = None if t_6 is None else _rt.compose(t_6, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
-        t_8 = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:343  ^E V_O
-        t_9 = op_tracking_increment(t_8, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:344
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:344
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:344
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:344
+        t_4 = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:344', 0)  # spec/a1.spec:344
+        t_5 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_4)  # spec/a1.spec:332
+        v_E_O_P_p = None if t_1 is None or t_5 is None else _rt.transform_point(t_1, t_5)  # spec/a1.spec:344  ^E_O P_p
+        t_6 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
+        t_7 = None if t_6 is None else _rt.compose(t_6, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        t_8 = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:345  ^E V_O
+        t_9 = op_tracking_increment(t_8, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:346
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_p': v_E_O_P_p, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_9  # spec/a1.spec:418  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_9  # spec/a1.spec:420  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:420  ^{c,c}f_{1,5}
+    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:422  ^{c,c}f_{1,5}
         """The transition function ^{c,c}f_{1,5}."""
-        t_1 = ctx.now  # spec/a1.spec:422
-        t_2 = ctx.origin('r_x_3')  # spec/a1.spec:422
-        t_3 = None if t_2 is None else t_1 - t_2  # spec/a1.spec:422
-        v_latency = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:422', 0)  # spec/a1.spec:422  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:337  ^0_O P_m
-        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:425  ^C F_O
-        t_4 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:426
-        v_C_O_P_z = None if v_C_F_O is None or t_4 is None else op_ball_position(v_C_F_O, t_4, 1, m.plane_S)  # spec/a1.spec:426  ^C_O P_z
-        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:427  ^0_O P_z
-        t_5 = v_s_0_O_P_z is None  # spec/a1.spec:429
-        t_6 = not t_5  # spec/a1.spec:429
-        t_7 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:342
-        t_8 = ctx.origin('e_x_1')  # spec/a1.spec:342
-        t_9 = None if t_8 is None else t_1 - t_8  # spec/a1.spec:342
-        t_10 = t_9 if t_9 is not None else 0  # spec/a1.spec:342
-        t_11 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_10)  # spec/a1.spec:337
-        t_12 = None if t_7 is None or t_11 is None else _rt.transform_point(t_7, t_11)  # spec/a1.spec:342
-        t_13 = None if t_12 is None else op_aligned(t_12)  # spec/a1.spec:315
-        t_14 = None if t_13 is None else _rt.compose(t_13, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
-        t_15 = None if t_14 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_14, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
-        t_16 = None if t_7 is None else _rt.rotate(t_7, m.s_0_V_O)  # spec/a1.spec:343
-        t_17 = op_tracking_increment(t_15, t_16, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:344
+        t_1 = ctx.now  # spec/a1.spec:424
+        t_2 = ctx.origin('r_x_3')  # spec/a1.spec:424
+        t_3 = None if t_2 is None else t_1 - t_2  # spec/a1.spec:424
+        v_latency = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:424', 0)  # spec/a1.spec:424  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:332  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:427  ^C F_O
+        t_4 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:428
+        v_C_O_P_z = None if v_C_F_O is None or t_4 is None else op_ball_position(v_C_F_O, t_4, 1, m.plane_S)  # spec/a1.spec:428  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:429  ^0_O P_z
+        t_5 = v_s_0_O_P_z is None  # spec/a1.spec:338
+        v_s_0_X_O = op_tracked(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, not t_5, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:338  ^0 X_O
+        t_6 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:344
+        t_7 = ctx.origin('e_x_1')  # spec/a1.spec:344
+        t_8 = None if t_7 is None else t_1 - t_7  # spec/a1.spec:344
+        t_9 = t_8 if t_8 is not None else 0  # spec/a1.spec:344
+        t_10 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_9)  # spec/a1.spec:332
+        t_11 = None if t_6 is None or t_10 is None else _rt.transform_point(t_6, t_10)  # spec/a1.spec:344
+        t_12 = None if t_11 is None else op_aligned(t_11)  # spec/a1.spec:310
+        t_13 = None if t_12 is None else _rt.compose(t_12, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        t_14 = None if t_13 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_13, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
+        t_15 = None if t_6 is None else _rt.rotate(t_6, m.s_0_V_O)  # spec/a1.spec:345
+        t_16 = op_tracking_increment(t_14, t_15, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:346
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
+            ctx.named.update({ 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, '^0 X_O': v_s_0_X_O, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:428  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:431  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_6, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:434  ^c c_1^{i+1}.^0 A_O
-        mem['since'] = op_held_for(t_5, m.since, ctx.period)  # spec/a1.spec:437  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_17  # spec/a1.spec:438  ^c c_1^{i+1}.^E T_{d',p}
+        mem['s_0_O_P_e'] = v_s_0_X_O['position']  # spec/a1.spec:431  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = v_s_0_X_O['velocity']  # spec/a1.spec:432  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = v_s_0_X_O['acceleration']  # spec/a1.spec:433  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = op_held_for(t_5, m.since, ctx.period)  # spec/a1.spec:434  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = t_16  # spec/a1.spec:435  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:444  ^{c,e}f_{1,6}
+    def f_c_e_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:441  ^{c,e}f_{1,6}
         """The transition function ^{c,e}f_{1,6}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:342
-        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:342
-        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:342
-        t_4 = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:342', 0)  # spec/a1.spec:342
-        t_5 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_4)  # spec/a1.spec:337
-        v_E_O_P_p = None if t_1 is None or t_5 is None else _rt.transform_point(t_1, t_5)  # spec/a1.spec:342  ^E_O P_p
-        t_6 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
-        t_7 = None if t_6 is None else _rt.compose(t_6, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
-        t_8 = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:343  ^E V_O
-        t_9 = op_tracking_increment(t_8, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:344
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:344
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:344
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:344
+        t_4 = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:344', 0)  # spec/a1.spec:344
+        t_5 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_4)  # spec/a1.spec:332
+        v_E_O_P_p = None if t_1 is None or t_5 is None else _rt.transform_point(t_1, t_5)  # spec/a1.spec:344  ^E_O P_p
+        t_6 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
+        t_7 = None if t_6 is None else _rt.compose(t_6, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        t_8 = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:345  ^E V_O
+        t_9 = op_tracking_increment(t_8, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:346
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_p': v_E_O_P_p, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_9  # spec/a1.spec:445  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_9  # spec/a1.spec:442  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:447  ^{c,c}f_{1,6}
+    def f_c_c_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:444  ^{c,c}f_{1,6}
         """The transition function ^{c,c}f_{1,6}."""
-        t_1 = ctx.origin('r_x_4')  # spec/a1.spec:449
-        t_2 = ctx.now  # spec/a1.spec:449
-        v_s_0_E_T_m = ctx.at('e_x_1', t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:449', t_2))  # spec/a1.spec:449  ^0_E T_m
-        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:450  ^0_C T_m
-        t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:452
-        t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:448
-        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:448', 0)  # spec/a1.spec:448  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:337  ^0_O P_m
-        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:452  ^C F_O
-        t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:453
-        v_C_O_P_1 = None if v_C_F_O is None or t_5 is None else op_ball_position(v_C_F_O, t_5, 1, op_no_plane())  # spec/a1.spec:453  ^C_O P_1
-        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:454  r
-        t_6 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:455
-        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_6 is None else _rt.transform_point(v_s_0_C_T_m, t_6)  # spec/a1.spec:455  ^0_O P_z
-        t_7 = v_s_0_O_P_z is None  # spec/a1.spec:457
-        t_8 = not t_7  # spec/a1.spec:457
-        t_9 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:342
-        t_10 = ctx.origin('e_x_1')  # spec/a1.spec:342
-        t_11 = None if t_10 is None else t_2 - t_10  # spec/a1.spec:342
-        t_12 = t_11 if t_11 is not None else 0  # spec/a1.spec:342
-        t_13 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_12)  # spec/a1.spec:337
-        t_14 = None if t_9 is None or t_13 is None else _rt.transform_point(t_9, t_13)  # spec/a1.spec:342
-        t_15 = None if t_14 is None else op_aligned(t_14)  # spec/a1.spec:315
-        t_16 = None if t_15 is None else _rt.compose(t_15, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
-        t_17 = None if t_16 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_16, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
-        t_18 = None if t_9 is None else _rt.rotate(t_9, m.s_0_V_O)  # spec/a1.spec:343
-        t_19 = op_tracking_increment(t_17, t_18, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:344
+        t_1 = ctx.origin('r_x_4')  # spec/a1.spec:446
+        t_2 = ctx.now  # spec/a1.spec:446
+        v_s_0_E_T_m = ctx.at('e_x_1', t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:446', t_2))  # spec/a1.spec:446  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:447  ^0_C T_m
+        t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:449
+        t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:445
+        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:445', 0)  # spec/a1.spec:445  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:332  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:449  ^C F_O
+        t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:450
+        v_C_O_P_1 = None if v_C_F_O is None or t_5 is None else op_ball_position(v_C_F_O, t_5, 1, op_no_plane())  # spec/a1.spec:450  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:451  r
+        t_6 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:452
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_6 is None else _rt.transform_point(v_s_0_C_T_m, t_6)  # spec/a1.spec:452  ^0_O P_z
+        t_7 = v_s_0_O_P_z is None  # spec/a1.spec:338
+        v_s_0_X_O = op_tracked(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, not t_7, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:338  ^0 X_O
+        t_8 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:344
+        t_9 = ctx.origin('e_x_1')  # spec/a1.spec:344
+        t_10 = None if t_9 is None else t_2 - t_9  # spec/a1.spec:344
+        t_11 = t_10 if t_10 is not None else 0  # spec/a1.spec:344
+        t_12 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_11)  # spec/a1.spec:332
+        t_13 = None if t_8 is None or t_12 is None else _rt.transform_point(t_8, t_12)  # spec/a1.spec:344
+        t_14 = None if t_13 is None else op_aligned(t_13)  # spec/a1.spec:310
+        t_15 = None if t_14 is None else _rt.compose(t_14, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        t_16 = None if t_15 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_15, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
+        t_17 = None if t_8 is None else _rt.rotate(t_8, m.s_0_V_O)  # spec/a1.spec:345
+        t_18 = op_tracking_increment(t_16, t_17, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:346
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
+            ctx.named.update({ '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, '^0 X_O': v_s_0_X_O, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:456  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:459  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_8, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:462  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:465  ^c c_1^{i+1}.r_O
-        mem['since'] = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:466  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_19  # spec/a1.spec:467  ^c c_1^{i+1}.^E T_{d',p}
+        mem['s_0_O_P_e'] = v_s_0_X_O['position']  # spec/a1.spec:454  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = v_s_0_X_O['velocity']  # spec/a1.spec:455  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = v_s_0_X_O['acceleration']  # spec/a1.spec:456  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:457  ^c c_1^{i+1}.r_O
+        mem['since'] = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:458  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = t_18  # spec/a1.spec:459  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_position(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,1}, ^{c,c}f_{1,1} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:354
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:353  ^0_E T_d
-        t_2 = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:354
-        t_3 = op_realisable_increment(t_2, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
-        t_4 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:359
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:356
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:355  ^0_E T_d
+        t_2 = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:356
+        t_3 = op_realisable_increment(t_2, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
+        t_4 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:361
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_3  # spec/a1.spec:354  ^e_y c_{1,1}^{i+1}
-        mem['k'] = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:359', m.k)  # spec/a1.spec:359  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = t_3  # spec/a1.spec:360  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_3  # spec/a1.spec:356  ^e_y c_{1,1}^{i+1}
+        mem['k'] = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:361', m.k)  # spec/a1.spec:361  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = t_3  # spec/a1.spec:362  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,2}, ^{c,c}f_{1,2} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:369
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:368  ^0_O P_c
-        t_2 = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:369
-        t_3 = None if t_2 is None else op_aligned(t_2)  # spec/a1.spec:315
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319  ^E T_{d,p}
-        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:371
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:370  ^0_O P_c
+        t_2 = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:371
+        t_3 = None if t_2 is None else op_aligned(t_2)  # spec/a1.spec:310
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314  ^E T_{d,p}
+        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_5  # spec/a1.spec:370  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:373  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_5  # spec/a1.spec:372  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:375  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,5}, ^{c,c}f_{1,5} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:342
-        t_2 = ctx.now  # spec/a1.spec:342
-        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:342
-        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:342
-        t_5 = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:342', 0)  # spec/a1.spec:342
-        t_6 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_5)  # spec/a1.spec:337
-        v_E_O_P_p = None if t_1 is None or t_6 is None else _rt.transform_point(t_1, t_6)  # spec/a1.spec:342  ^E_O P_p
-        t_7 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
-        t_8 = None if t_7 is None else _rt.compose(t_7, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
-        t_9 = None if t_8 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_8, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:343  ^E V_O
-        t_10 = op_tracking_increment(t_9, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:344
-        t_11 = ctx.origin('r_x_3')  # spec/a1.spec:422
-        t_12 = None if t_11 is None else t_2 - t_11  # spec/a1.spec:422
-        v_latency = t_12 if t_12 is not None else ctx.fell_back('spec/a1.spec:422', 0)  # spec/a1.spec:422  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:337  ^0_O P_m
-        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:425  ^C F_O
-        t_13 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:426
-        v_C_O_P_z = None if v_C_F_O is None or t_13 is None else op_ball_position(v_C_F_O, t_13, 1, m.plane_S)  # spec/a1.spec:426  ^C_O P_z
-        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:427  ^0_O P_z
-        t_14 = v_s_0_O_P_z is None  # spec/a1.spec:429
-        t_15 = not t_14  # spec/a1.spec:429
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:344
+        t_2 = ctx.now  # spec/a1.spec:344
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:344
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:344
+        t_5 = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:344', 0)  # spec/a1.spec:344
+        t_6 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_5)  # spec/a1.spec:332
+        v_E_O_P_p = None if t_1 is None or t_6 is None else _rt.transform_point(t_1, t_6)  # spec/a1.spec:344  ^E_O P_p
+        t_7 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
+        t_8 = None if t_7 is None else _rt.compose(t_7, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        t_9 = None if t_8 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_8, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:345  ^E V_O
+        t_10 = op_tracking_increment(t_9, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:346
+        t_11 = ctx.origin('r_x_3')  # spec/a1.spec:424
+        t_12 = None if t_11 is None else t_2 - t_11  # spec/a1.spec:424
+        v_latency = t_12 if t_12 is not None else ctx.fell_back('spec/a1.spec:424', 0)  # spec/a1.spec:424  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:332  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:427  ^C F_O
+        t_13 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:428
+        v_C_O_P_z = None if v_C_F_O is None or t_13 is None else op_ball_position(v_C_F_O, t_13, 1, m.plane_S)  # spec/a1.spec:428  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:429  ^0_O P_z
+        t_14 = v_s_0_O_P_z is None  # spec/a1.spec:338
+        v_s_0_X_O = op_tracked(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, not t_14, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:338  ^0 X_O
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^E_O P_p': v_E_O_P_p, '^E V_O': v_E_V_O, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, })
+            ctx.named.update({ '^E_O P_p': v_E_O_P_p, '^E V_O': v_E_V_O, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, '^0 X_O': v_s_0_X_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_10  # spec/a1.spec:418  ^e_y c_{1,1}^{i+1}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_15, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:428  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_15, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:431  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_15, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:434  ^c c_1^{i+1}.^0 A_O
-        mem['since'] = op_held_for(t_14, m.since, ctx.period)  # spec/a1.spec:437  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_10  # spec/a1.spec:438  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_10  # spec/a1.spec:420  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = v_s_0_X_O['position']  # spec/a1.spec:431  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = v_s_0_X_O['velocity']  # spec/a1.spec:432  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = v_s_0_X_O['acceleration']  # spec/a1.spec:433  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = op_held_for(t_14, m.since, ctx.period)  # spec/a1.spec:434  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = t_10  # spec/a1.spec:435  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,6}, ^{c,c}f_{1,6} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:342
-        t_2 = ctx.now  # spec/a1.spec:342
-        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:342
-        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:342
-        t_5 = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:342', 0)  # spec/a1.spec:342
-        t_6 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_5)  # spec/a1.spec:337
-        v_E_O_P_p = None if t_1 is None or t_6 is None else _rt.transform_point(t_1, t_6)  # spec/a1.spec:342  ^E_O P_p
-        t_7 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
-        t_8 = None if t_7 is None else _rt.compose(t_7, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
-        t_9 = None if t_8 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_8, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:343  ^E V_O
-        t_10 = op_tracking_increment(t_9, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:344
-        t_11 = ctx.origin('r_x_4')  # spec/a1.spec:449
-        v_s_0_E_T_m = ctx.at('e_x_1', t_11 if t_11 is not None else ctx.fell_back('spec/a1.spec:449', t_2))  # spec/a1.spec:449  ^0_E T_m
-        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:450  ^0_C T_m
-        t_12 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:452
-        t_13 = None if t_11 is None else t_2 - t_11  # spec/a1.spec:448
-        v_latency = t_13 if t_13 is not None else ctx.fell_back('spec/a1.spec:448', 0)  # spec/a1.spec:448  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:337  ^0_O P_m
-        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_12 is None or v_s_0_O_P_m is None else _rt.transform_point(t_12, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:452  ^C F_O
-        t_14 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:453
-        v_C_O_P_1 = None if v_C_F_O is None or t_14 is None else op_ball_position(v_C_F_O, t_14, 1, op_no_plane())  # spec/a1.spec:453  ^C_O P_1
-        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:454  r
-        t_15 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:455
-        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_15 is None else _rt.transform_point(v_s_0_C_T_m, t_15)  # spec/a1.spec:455  ^0_O P_z
-        t_16 = v_s_0_O_P_z is None  # spec/a1.spec:457
-        t_17 = not t_16  # spec/a1.spec:457
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:344
+        t_2 = ctx.now  # spec/a1.spec:344
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:344
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:344
+        t_5 = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:344', 0)  # spec/a1.spec:344
+        t_6 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_5)  # spec/a1.spec:332
+        v_E_O_P_p = None if t_1 is None or t_6 is None else _rt.transform_point(t_1, t_6)  # spec/a1.spec:344  ^E_O P_p
+        t_7 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
+        t_8 = None if t_7 is None else _rt.compose(t_7, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        t_9 = None if t_8 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_8, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:345  ^E V_O
+        t_10 = op_tracking_increment(t_9, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:346
+        t_11 = ctx.origin('r_x_4')  # spec/a1.spec:446
+        v_s_0_E_T_m = ctx.at('e_x_1', t_11 if t_11 is not None else ctx.fell_back('spec/a1.spec:446', t_2))  # spec/a1.spec:446  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:447  ^0_C T_m
+        t_12 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:449
+        t_13 = None if t_11 is None else t_2 - t_11  # spec/a1.spec:445
+        v_latency = t_13 if t_13 is not None else ctx.fell_back('spec/a1.spec:445', 0)  # spec/a1.spec:445  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:332  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_12 is None or v_s_0_O_P_m is None else _rt.transform_point(t_12, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:449  ^C F_O
+        t_14 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:450
+        v_C_O_P_1 = None if v_C_F_O is None or t_14 is None else op_ball_position(v_C_F_O, t_14, 1, op_no_plane())  # spec/a1.spec:450  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:451  r
+        t_15 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:452
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_15 is None else _rt.transform_point(v_s_0_C_T_m, t_15)  # spec/a1.spec:452  ^0_O P_z
+        t_16 = v_s_0_O_P_z is None  # spec/a1.spec:338
+        v_s_0_X_O = op_tracked(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, not t_16, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:338  ^0 X_O
         if ctx.named is not None:  # the values the spec names, when a run records them
-            ctx.named.update({ '^E_O P_p': v_E_O_P_p, '^E V_O': v_E_V_O, '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, })
+            ctx.named.update({ '^E_O P_p': v_E_O_P_p, '^E V_O': v_E_V_O, '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, '^0 X_O': v_s_0_X_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_10  # spec/a1.spec:445  ^e_y c_{1,1}^{i+1}
-        mem['s_0_O_P_e'] = op_tracked_position(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_17, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:456  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = op_tracked_velocity(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_17, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:459  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = op_tracked_acceleration(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, t_17, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:462  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:465  ^c c_1^{i+1}.r_O
-        mem['since'] = op_held_for(t_16, m.since, ctx.period)  # spec/a1.spec:466  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_10  # spec/a1.spec:467  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_10  # spec/a1.spec:442  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = v_s_0_X_O['position']  # spec/a1.spec:454  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = v_s_0_X_O['velocity']  # spec/a1.spec:455  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = v_s_0_X_O['acceleration']  # spec/a1.spec:456  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:457  ^c c_1^{i+1}.r_O
+        mem['since'] = op_held_for(t_16, m.since, ctx.period)  # spec/a1.spec:458  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = t_10  # spec/a1.spec:459  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,3}, ^{c,c}f_{1,3} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:332
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:332
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:331  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:332  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
-        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319  ^E T_{d,p}
-        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:327
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:327
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:326  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:327  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314  ^E T_{d,p}
+        t_5 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_5  # spec/a1.spec:380  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:383  ^c c_1^{i+1}.^E T_{d',p}
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:384  ^c c_1^{i+1}.lost_H
+        out['e_y_1'] = t_5  # spec/a1.spec:382  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:385  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:386  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih_ff(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,4}, ^{c,c}f_{1,4} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:332
-        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:332
-        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:331  ^E_O P_c
-        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:332  ^E_O P_p
-        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:315
-        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:315
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:392
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:392
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:392', m.v_0)  # spec/a1.spec:392  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:393
-        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:319  ^E T_{d,p}
-        t_8 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:325
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:327
+        t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:327
+        v_E_O_P_c = None if x.r_x_2 is None else _rt.transform_point(m.E_C_T, x.r_x_2)  # spec/a1.spec:326  ^E_O P_c
+        v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:327  ^E_O P_p
+        t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
+        t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:394
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:394
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:394', m.v_0)  # spec/a1.spec:394  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:395
+        v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314  ^E T_{d,p}
+        t_8 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_8  # spec/a1.spec:394  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:397  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_8  # spec/a1.spec:396  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:399  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -898,85 +896,85 @@ class c_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:494
+    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:486
         """Task track_ball: position -> pb_eol_sac on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:475
-        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:475
-        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:475
-        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:475', 1)) < 0.01  # spec/a1.spec:475
-        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:474
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:467
+        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:467
+        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:467
+        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:467', 1)) < 0.01  # spec/a1.spec:467
+        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:466
 
     @staticmethod
-    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:495
+    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:487
         """Task track_ball: pb_eol_sac -> pb_eol_eih when ^r_x c_{1,2} is not none."""
-        return x.r_x_2 is not None  # spec/a1.spec:495
+        return x.r_x_2 is not None  # spec/a1.spec:487
 
     @staticmethod
-    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:496
+    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:488
         """Task track_ball: pb_eol_eih -> pb_eol_sac on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit."""
-        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:480
+        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:472
 
     tasks = _rt.frozen({
         'track_ball': _agent.TaskInfo(
             'track_ball', initial='position', states=('position', 'pb_eol_sac', 'pb_eol_eih'),
             transitions=(
                 _agent.TransitionInfo('position', 'pb_eol_sac', 'guard_track_ball_1', 'on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01',
-                                      'spec/a1.spec:474', reads=('e_x_1', 'r_x_1')),
+                                      'spec/a1.spec:466', reads=('e_x_1', 'r_x_1')),
                 _agent.TransitionInfo('pb_eol_sac', 'pb_eol_eih', 'guard_track_ball_2', 'when ^r_x c_{1,2} is not none',
-                                      'spec/a1.spec:495', reads=('r_x_2',)),
+                                      'spec/a1.spec:487', reads=('r_x_2',)),
                 _agent.TransitionInfo('pb_eol_eih', 'pb_eol_sac', 'guard_track_ball_3', 'on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit',
-                                      'spec/a1.spec:480', reads=('r_x_2',)),
+                                      'spec/a1.spec:472', reads=('r_x_2',)),
             ),
             final=()),
     })
 
     @staticmethod
-    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:403
+    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:405
         """The assumption of invariant increment_within_bounds, on the inputs ``x`` and memory ``m`` at instant i."""
-        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:404
+        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:406
 
     @staticmethod
-    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:403
+    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:405
         """Invariant increment_within_bounds, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:405
-        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:406
-        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:406', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:406
-        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:405', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:405
+        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:407
+        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:408
+        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:408', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:408
+        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:407', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:407
 
     @staticmethod
-    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:408
+    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:410
         """The assumption of invariant waypoint_in_range, on the inputs ``x`` and memory ``m`` at instant i."""
-        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:409
+        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:411
 
     @staticmethod
-    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:408
+    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:410
         """Invariant waypoint_in_range, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:410
+        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:412
 
     @staticmethod
-    def invariant_workspace_points_down(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:503
+    def invariant_workspace_points_down(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:495
         """Invariant workspace_points_down, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:506
-        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:505
-        t_3 = 0 < n.cone  # spec/a1.spec:507
-        t_4 = n.cone < 1.5707963  # spec/a1.spec:507
-        return (((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4  # spec/a1.spec:504
+        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:498
+        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:497
+        t_3 = 0 < n.cone  # spec/a1.spec:499
+        t_4 = n.cone < 1.5707963  # spec/a1.spec:499
+        return (((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4  # spec/a1.spec:496
 
     @staticmethod
-    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:482
+    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:474
         """The assumption of invariant lost_time_counts, on the inputs ``x`` and memory ``m`` at instant i."""
-        return m.lost_H >= 0  # spec/a1.spec:483
+        return m.lost_H >= 0  # spec/a1.spec:475
 
     @staticmethod
-    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:482
+    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:474
         """Invariant lost_time_counts of behaviour pb_eol_eih, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:484
+        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:476
 
     invariants = _rt.frozen({
-        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:403', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
-        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:408', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
-        'workspace_points_down': _agent.InvariantInfo('workspace_points_down', 'spec/a1.spec:503', '^c c_1^{i+1}.approach.z < 0 and ^c c_1^{i+1}.approach.x * ^c c_1^{i+1}.approach.x + ^c c_1^{i+1}.approach.y * ^c c_1^{i+1}.approach.y <= 0.01 * ^c c_1^{i+1}.approach.z * ^c c_1^{i+1}.approach.z and 0 < ^c c_1^{i+1}.cone and ^c c_1^{i+1}.cone < 1.5707963', holds='invariant_workspace_points_down', assume=None, assumes='', behaviour='', reads=()),
-        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:482', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
+        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:405', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
+        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:410', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
+        'workspace_points_down': _agent.InvariantInfo('workspace_points_down', 'spec/a1.spec:495', '^c c_1^{i+1}.approach.z < 0 and ^c c_1^{i+1}.approach.x * ^c c_1^{i+1}.approach.x + ^c c_1^{i+1}.approach.y * ^c c_1^{i+1}.approach.y <= 0.01 * ^c c_1^{i+1}.approach.z * ^c c_1^{i+1}.approach.z and 0 < ^c c_1^{i+1}.cone and ^c c_1^{i+1}.cone < 1.5707963', holds='invariant_workspace_points_down', assume=None, assumes='', behaviour='', reads=()),
+        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:474', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
     })
 
     @staticmethod
@@ -984,21 +982,21 @@ class c_1(_agent.ElementDefinition):
         """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant increment_within_bounds
         verdict_1 = None
-        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:404
-            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:405
-            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:406
-            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:406', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:406
-            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:405', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:405
+        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:406
+            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:407
+            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:408
+            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:408', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:408
+            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:407', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:407
         # invariant waypoint_in_range
         verdict_2 = None
-        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:409
-            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:410
+        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:411
+            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:412
         # invariant workspace_points_down
-        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:506
-        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:505
-        t_3 = 0 < n.cone  # spec/a1.spec:507
-        t_4 = n.cone < 1.5707963  # spec/a1.spec:507
-        verdict_3 = bool((((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4)  # spec/a1.spec:504
+        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:498
+        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:497
+        t_3 = 0 < n.cone  # spec/a1.spec:499
+        t_4 = n.cone < 1.5707963  # spec/a1.spec:499
+        verdict_3 = bool((((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4)  # spec/a1.spec:496
         return (verdict_1, verdict_2, verdict_3,)
 
     @staticmethod
@@ -1006,8 +1004,8 @@ class c_1(_agent.ElementDefinition):
         """The invariants of behaviour pb_eol_eih, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant lost_time_counts
         verdict_1 = None
-        if m.lost_H >= 0:  # spec/a1.spec:483
-            verdict_1 = bool((n.lost_H > 0) == (x.r_x_2 is None))  # spec/a1.spec:484
+        if m.lost_H >= 0:  # spec/a1.spec:475
+            verdict_1 = bool((n.lost_H > 0) == (x.r_x_2 is None))  # spec/a1.spec:476
         return (verdict_1,)
 
     checks = _rt.frozen({
@@ -1029,31 +1027,31 @@ class c_1(_agent.ElementDefinition):
 PLAN = _plan.AgentPlan(
     name='a_1',
     elements=(
-        _plan.ElementPlan('E_1', 'real_effector', _plan.Clock(2000, 0), required=('e_x_1',), steps=(  # spec/a1.spec:103  E_1
+        _plan.ElementPlan('E_1', 'real_effector', _plan.Clock(2000, 0), required=('e_x_1',), steps=(  # spec/a1.spec:98  E_1
             _plan.StepPlan(''),
         )),
-        _plan.ElementPlan('R_1_1', 'real_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:110  R_{1,1}
+        _plan.ElementPlan('R_1_1', 'real_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:105  R_{1,1}
             _plan.StepPlan(''),
         )),
-        _plan.ElementPlan('R_1_2', 'real_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:117  R_{1,2}
+        _plan.ElementPlan('R_1_2', 'real_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:112  R_{1,2}
             _plan.StepPlan(''),
         )),
-        _plan.ElementPlan('e_1_1', 'virtual_effector', _plan.Clock(2000, 0), required=(), steps=(  # spec/a1.spec:125  e_{1,1}
+        _plan.ElementPlan('e_1_1', 'virtual_effector', _plan.Clock(2000, 0), required=(), steps=(  # spec/a1.spec:120  e_{1,1}
             _plan.StepPlan('', functions=('f_e_e', 'f_e_E', 'f_e_c'), fused='step', reads=('E_x', 'c_x'), outputs=('E_y', 'c_y', 'c_y_2'), origins=(('E_y', ('c_x',)), ('c_y', ('E_x',)), ('c_y_2', ('c_x',)))),
         )),
-        _plan.ElementPlan('r_1_1', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:186  r_{1,1}
+        _plan.ElementPlan('r_1_1', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:181  r_{1,1}
             _plan.StepPlan('', functions=('f_r_c',), fused='f_r_c', reads=('R_x_1',), outputs=('c_y',), origins=(('c_y', ('R_x_1',)),)),
         )),
-        _plan.ElementPlan('r_1_2', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:214  r_{1,2}
+        _plan.ElementPlan('r_1_2', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:209  r_{1,2}
             _plan.StepPlan('', functions=('f_r_c',), fused='f_r_c', reads=('R_x_1',), outputs=('c_y',), origins=(('c_y', ('R_x_1',)),)),
         )),
-        _plan.ElementPlan('r_1_3', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:220  r_{1,3}
+        _plan.ElementPlan('r_1_3', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:215  r_{1,3}
             _plan.StepPlan('', functions=('f_r_c',), fused='f_r_c', reads=('R_x_1',), outputs=('c_y',), origins=(('c_y', ('R_x_1',)),)),
         )),
-        _plan.ElementPlan('r_1_4', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:244  r_{1,4}
+        _plan.ElementPlan('r_1_4', 'virtual_receptor', _plan.Clock(40000, 0), required=(), steps=(  # spec/a1.spec:239  r_{1,4}
             _plan.StepPlan('', functions=('f_r_c',), fused='f_r_c', reads=('R_x_1',), outputs=('c_y',), origins=(('c_y', ('R_x_1',)),)),
         )),
-        _plan.ElementPlan('c_1', 'control_subsystem', _plan.Clock(2000, 1000), required=(), steps=(  # spec/a1.spec:247  c_1
+        _plan.ElementPlan('c_1', 'control_subsystem', _plan.Clock(2000, 1000), required=(), steps=(  # spec/a1.spec:242  c_1
             _plan.StepPlan('position', functions=('f_c_e_1', 'f_c_c_1'), fused='step_position', reads=('e_x_1', 'e_x_1_2'), outputs=('e_y_1',), origins=(('e_y_1', ('e_x_1_2',)),)),
             _plan.StepPlan('pb_eol_sac', functions=('f_c_e_2', 'f_c_c_2'), fused='step_pb_eol_sac', reads=('e_x_1_2', 'r_x_1'), outputs=('e_y_1',), origins=(('e_y_1', ('e_x_1_2', 'r_x_1')),)),
             _plan.StepPlan('pb_eol_sac_predictive', functions=('f_c_e_5', 'f_c_c_5'), fused='step_pb_eol_sac_predictive', reads=('e_x_1', 'e_x_1_2', 'r_x_3'), times=('e_x_1', 'r_x_3'), outputs=('e_y_1',), origins=(('e_y_1', ('e_x_1', 'e_x_1_2')),)),
@@ -1065,19 +1063,19 @@ PLAN = _plan.AgentPlan(
         )),
     ),
     links=(
-        _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:106
-        _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:127
-        _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:128
-        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:188
-        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:188 (via spec/a1.spec:214)
-        _agent.Link('R_1_1', 'r_y_3', 'r_1_3', 'R_x_1'),  # spec/a1.spec:222
-        _agent.Link('R_1_2', 'r_y_4', 'r_1_4', 'R_x_1'),  # spec/a1.spec:222 (via spec/a1.spec:244)
-        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:249
-        _agent.Link('e_1_1', 'c_y_2', 'c_1', 'e_x_1_2'),  # spec/a1.spec:250
-        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:251
-        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:252
-        _agent.Link('r_1_3', 'c_y', 'c_1', 'r_x_3'),  # spec/a1.spec:253
-        _agent.Link('r_1_4', 'c_y', 'c_1', 'r_x_4'),  # spec/a1.spec:254
+        _agent.Link('e_1_1', 'E_y', 'E_1', 'e_x_1'),  # spec/a1.spec:101
+        _agent.Link('E_1', 'e_y_1', 'e_1_1', 'E_x'),  # spec/a1.spec:122
+        _agent.Link('c_1', 'e_y_1', 'e_1_1', 'c_x'),  # spec/a1.spec:123
+        _agent.Link('R_1_1', 'r_y_1', 'r_1_1', 'R_x_1'),  # spec/a1.spec:183
+        _agent.Link('R_1_2', 'r_y_2', 'r_1_2', 'R_x_1'),  # spec/a1.spec:183 (via spec/a1.spec:209)
+        _agent.Link('R_1_1', 'r_y_3', 'r_1_3', 'R_x_1'),  # spec/a1.spec:217
+        _agent.Link('R_1_2', 'r_y_4', 'r_1_4', 'R_x_1'),  # spec/a1.spec:217 (via spec/a1.spec:239)
+        _agent.Link('e_1_1', 'c_y', 'c_1', 'e_x_1'),  # spec/a1.spec:244
+        _agent.Link('e_1_1', 'c_y_2', 'c_1', 'e_x_1_2'),  # spec/a1.spec:245
+        _agent.Link('r_1_1', 'c_y', 'c_1', 'r_x_1'),  # spec/a1.spec:246
+        _agent.Link('r_1_2', 'c_y', 'c_1', 'r_x_2'),  # spec/a1.spec:247
+        _agent.Link('r_1_3', 'c_y', 'c_1', 'r_x_3'),  # spec/a1.spec:248
+        _agent.Link('r_1_4', 'c_y', 'c_1', 'r_x_4'),  # spec/a1.spec:249
     ),
     modes=(
         _plan.ModePlan('c_1', 'position', runs=('E_1', 'e_1_1', 'c_1')),
@@ -1094,88 +1092,88 @@ PLAN = _plan.AgentPlan(
 # ---- the agent: element instances, their memory at instant 0, and its plan -------------------
 def _memory_a_1() -> dict[str, dict]:
     """Initial memory of every element, instant 0."""
-    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:264
-    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:265
-    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:266
+    t_1 = op_pose(0.80, 0.00, 0.55, 3.14159265, 0.0, 0.0)  # spec/a1.spec:259
+    t_2 = op_pose(0.70, 0.10, 0.50, 3.14159265, 0.0, 0.3)  # spec/a1.spec:260
+    t_3 = op_pose(0.75, 0.05, 0.55, 3.14159265, 0.0, 0.1)  # spec/a1.spec:261
     return {
         'e_1_1': {
-            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:133  model
-            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:134  gear
-            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:135  offset
-            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:136  \Theta_p
+            'model': op_load_kinematic_model('irp6'),  # spec/a1.spec:128  model
+            'gear': _rt.vector((158, 120, 110, 90, 80, 60,)),  # spec/a1.spec:129  gear
+            'offset': _rt.vector((1.5, -2.25, 0.75, 3.1, -1.2, 2.4,)),  # spec/a1.spec:130  offset
+            'Theta_p': _rt.vector((-0.124355, 0.392076, -0.064057, -0.328019, 0.0, -0.124355,)),  # spec/a1.spec:131  \Theta_p
         },
         'r_1_1': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:191  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:192  hsv_high
-            'min_area': 12,  # spec/a1.spec:193  min_area
-            'aspect': 0.5,  # spec/a1.spec:194  aspect
-            'hu_1': 0.03,  # spec/a1.spec:195  hu_1
-            'radius': 0.03,  # spec/a1.spec:196  radius
-            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:199  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:186  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:187  hsv_high
+            'min_area': 12,  # spec/a1.spec:188  min_area
+            'aspect': 0.5,  # spec/a1.spec:189  aspect
+            'hu_1': 0.03,  # spec/a1.spec:190  hu_1
+            'radius': 0.03,  # spec/a1.spec:191  radius
+            'plane': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:194  plane
         },
         'r_1_2': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:191 (via spec/a1.spec:214)  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:192 (via spec/a1.spec:214)  hsv_high
-            'min_area': 12,  # spec/a1.spec:193 (via spec/a1.spec:214)  min_area
-            'aspect': 0.5,  # spec/a1.spec:194 (via spec/a1.spec:214)  aspect
-            'hu_1': 0.03,  # spec/a1.spec:195 (via spec/a1.spec:214)  hu_1
-            'radius': 0.03,  # spec/a1.spec:196 (via spec/a1.spec:214)  radius
-            'plane': op_no_plane(),  # spec/a1.spec:215  plane
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:186 (via spec/a1.spec:209)  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:187 (via spec/a1.spec:209)  hsv_high
+            'min_area': 12,  # spec/a1.spec:188 (via spec/a1.spec:209)  min_area
+            'aspect': 0.5,  # spec/a1.spec:189 (via spec/a1.spec:209)  aspect
+            'hu_1': 0.03,  # spec/a1.spec:190 (via spec/a1.spec:209)  hu_1
+            'radius': 0.03,  # spec/a1.spec:191 (via spec/a1.spec:209)  radius
+            'plane': op_no_plane(),  # spec/a1.spec:210  plane
         },
         'r_1_3': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:225  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:226  hsv_high
-            'min_area': 12,  # spec/a1.spec:227  min_area
-            'aspect': 0.5,  # spec/a1.spec:228  aspect
-            'hu_1': 0.03,  # spec/a1.spec:229  hu_1
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:220  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:221  hsv_high
+            'min_area': 12,  # spec/a1.spec:222  min_area
+            'aspect': 0.5,  # spec/a1.spec:223  aspect
+            'hu_1': 0.03,  # spec/a1.spec:224  hu_1
         },
         'r_1_4': {
-            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:225 (via spec/a1.spec:244)  hsv_low
-            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:226 (via spec/a1.spec:244)  hsv_high
-            'min_area': 12,  # spec/a1.spec:227 (via spec/a1.spec:244)  min_area
-            'aspect': 0.5,  # spec/a1.spec:228 (via spec/a1.spec:244)  aspect
-            'hu_1': 0.03,  # spec/a1.spec:229 (via spec/a1.spec:244)  hu_1
+            'hsv_low': _rt.vector((100, 120, 40,)),  # spec/a1.spec:220 (via spec/a1.spec:239)  hsv_low
+            'hsv_high': _rt.vector((140, 255, 255,)),  # spec/a1.spec:221 (via spec/a1.spec:239)  hsv_high
+            'min_area': 12,  # spec/a1.spec:222 (via spec/a1.spec:239)  min_area
+            'aspect': 0.5,  # spec/a1.spec:223 (via spec/a1.spec:239)  aspect
+            'hu_1': 0.03,  # spec/a1.spec:224 (via spec/a1.spec:239)  hu_1
         },
         'c_1': {
-            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:260  ^0_C T
-            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:261  ^E_C T
-            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:262  ^E_O T_d
-            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:263  trajectory
-            'k': 0,  # spec/a1.spec:267  k
-            'tolerance': 0.00005,  # spec/a1.spec:268  tolerance
-            'E_T_dprime_p': op_pose(0, 0, 0, 0, 0, 0),  # spec/a1.spec:271  ^E T_{d',p}
-            'lambda_P': 40,  # spec/a1.spec:272  \lambda_P
-            'lambda_S': 25,  # spec/a1.spec:273  \lambda_S
-            'lambda_H': 12,  # spec/a1.spec:274  \lambda_H
-            'v_max': 0.3,  # spec/a1.spec:275  v_max
-            'omega_max': 0.5,  # spec/a1.spec:276  \omega_max
-            'a_max': 1.0,  # spec/a1.spec:277  a_max
-            'epsilon_max': 2.0,  # spec/a1.spec:278  \epsilon_max
-            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:279  box_min
-            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:280  box_max
-            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:281  approach
-            'cone': 0.35,  # spec/a1.spec:282  cone
-            'lost_H': 0,  # spec/a1.spec:283  lost_H
-            'lost_limit': 0.3,  # spec/a1.spec:284  lost_limit
-            's_0_B_T': op_pose(0.8, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:285  ^0_B T
-            'tau_ff': 0.0833333,  # spec/a1.spec:286  \tau_ff
-            'v_0': _rt.vector((0, 0, 0,)),  # spec/a1.spec:287  v_0
-            's_0_O_P_e': None,  # spec/a1.spec:289  ^0_O P_e
-            's_0_V_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:290  ^0 V_O
-            's_0_A_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:291  ^0 A_O
-            'alpha_S': 0.4,  # spec/a1.spec:292  \alpha_S
-            'beta_S': 0.08,  # spec/a1.spec:293  \beta_S
-            'gamma_S': 0.005,  # spec/a1.spec:294  \gamma_S
-            'alpha_H': 0.4,  # spec/a1.spec:295  \alpha_H
-            'beta_H': 0.12,  # spec/a1.spec:296  \beta_H
-            'gamma_H': 0.01,  # spec/a1.spec:297  \gamma_H
-            'coast': 0.2,  # spec/a1.spec:298  coast
-            'gate': 40,  # spec/a1.spec:299  gate
-            'lambda_F': 20,  # spec/a1.spec:300  \lambda_F
-            'plane_S': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:301  plane_S
-            'r_O': 0,  # spec/a1.spec:302  r_O
-            'kappa': 0.05,  # spec/a1.spec:303  \kappa
-            'since': 0,  # spec/a1.spec:304  since
+            's_0_C_T': k_s_0_C_T,  # spec/a1.spec:255  ^0_C T
+            'E_C_T': op_pose(-0.045, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:256  ^E_C T
+            'E_O_T_d': op_pose(0.0, 0.0, 0.25, 0.0, 0.0, 0.0),  # spec/a1.spec:257  ^E_O T_d
+            'trajectory': _rt.trajectory((t_1, t_2, t_3,)),  # spec/a1.spec:258  trajectory
+            'k': 0,  # spec/a1.spec:262  k
+            'tolerance': 0.00005,  # spec/a1.spec:263  tolerance
+            'E_T_dprime_p': op_pose(0, 0, 0, 0, 0, 0),  # spec/a1.spec:266  ^E T_{d',p}
+            'lambda_P': 40,  # spec/a1.spec:267  \lambda_P
+            'lambda_S': 25,  # spec/a1.spec:268  \lambda_S
+            'lambda_H': 12,  # spec/a1.spec:269  \lambda_H
+            'v_max': 0.3,  # spec/a1.spec:270  v_max
+            'omega_max': 0.5,  # spec/a1.spec:271  \omega_max
+            'a_max': 1.0,  # spec/a1.spec:272  a_max
+            'epsilon_max': 2.0,  # spec/a1.spec:273  \epsilon_max
+            'box_min': _rt.vector((0.55, -0.30, 0.45,)),  # spec/a1.spec:274  box_min
+            'box_max': _rt.vector((1.00, 0.30, 0.90,)),  # spec/a1.spec:275  box_max
+            'approach': _rt.vector((0, 0, -1,)),  # spec/a1.spec:276  approach
+            'cone': 0.35,  # spec/a1.spec:277  cone
+            'lost_H': 0,  # spec/a1.spec:278  lost_H
+            'lost_limit': 0.3,  # spec/a1.spec:279  lost_limit
+            's_0_B_T': op_pose(0.8, 0.0, 0.0, 0.0, 0.0, 0.0),  # spec/a1.spec:280  ^0_B T
+            'tau_ff': 0.0833333,  # spec/a1.spec:281  \tau_ff
+            'v_0': _rt.vector((0, 0, 0,)),  # spec/a1.spec:282  v_0
+            's_0_O_P_e': None,  # spec/a1.spec:284  ^0_O P_e
+            's_0_V_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:285  ^0 V_O
+            's_0_A_O': _rt.vector((0, 0, 0,)),  # spec/a1.spec:286  ^0 A_O
+            'alpha_S': 0.4,  # spec/a1.spec:287  \alpha_S
+            'beta_S': 0.08,  # spec/a1.spec:288  \beta_S
+            'gamma_S': 0.005,  # spec/a1.spec:289  \gamma_S
+            'alpha_H': 0.4,  # spec/a1.spec:290  \alpha_H
+            'beta_H': 0.12,  # spec/a1.spec:291  \beta_H
+            'gamma_H': 0.01,  # spec/a1.spec:292  \gamma_H
+            'coast': 0.2,  # spec/a1.spec:293  coast
+            'gate': 40,  # spec/a1.spec:294  gate
+            'lambda_F': 20,  # spec/a1.spec:295  \lambda_F
+            'plane_S': op_plane_in_camera(k_s_0_C_T, k_h_O),  # spec/a1.spec:296  plane_S
+            'r_O': 0,  # spec/a1.spec:297  r_O
+            'kappa': 0.05,  # spec/a1.spec:298  \kappa
+            'since': 0,  # spec/a1.spec:299  since
         },
     }
 
@@ -1185,35 +1183,35 @@ AGENT = _agent.AgentDefinition(
     source=SOURCE,
     elements=(
         _agent.ElementInstance('E_1', 'E_1', E_1, period_us=2000, phase_us=0, device='irp6',
-                               buffers={'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}'}),  # spec/a1.spec:103  E_1
+                               buffers={'e_x_1': '^e_x E_{1,1}', 'e_y_1': '^e_y E_{1,1}'}),  # spec/a1.spec:98  E_1
         _agent.ElementInstance('R_1_1', 'R_{1,1}', R_1_1, period_us=40000, phase_us=0, device='R_1_1',
-                               buffers={'r_y_1': '^r_y R_{1,1,1}', 'r_y_3': '^r_y R_{1,1,3}'}),  # spec/a1.spec:110  R_{1,1}
+                               buffers={'r_y_1': '^r_y R_{1,1,1}', 'r_y_3': '^r_y R_{1,1,3}'}),  # spec/a1.spec:105  R_{1,1}
         _agent.ElementInstance('R_1_2', 'R_{1,2}', R_1_2, period_us=40000, phase_us=0, device='R_1_2',
-                               buffers={'r_y_2': '^r_y R_{1,2,2}', 'r_y_4': '^r_y R_{1,2,4}'}),  # spec/a1.spec:117  R_{1,2}
+                               buffers={'r_y_2': '^r_y R_{1,2,2}', 'r_y_4': '^r_y R_{1,2,4}'}),  # spec/a1.spec:112  R_{1,2}
         _agent.ElementInstance('e_1_1', 'e_{1,1}', e_1_1, period_us=2000, phase_us=0, device=None,
                                buffers={'E_x': '^E_x e_{1,1}', 'c_x': '^c_x e_{1,1}', 'E_y': '^E_y e_{1,1}', 'c_y': '^c_y e_{1,1}', 'c_y_2': '^c_y e_{1,1,2}'},
-                               memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:125  e_{1,1}
+                               memory_symbols={'model': 'model', 'gear': 'gear', 'offset': 'offset', 'Theta_p': '\\Theta_p'}),  # spec/a1.spec:120  e_{1,1}
         _agent.ElementInstance('r_1_1', 'r_{1,1}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,1,1}', 'c_y': '^c_y r_{1,1}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:186  r_{1,1}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:181  r_{1,1}
         _agent.ElementInstance('r_1_2', 'r_{1,2}', r_1_1, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,2,2}', 'c_y': '^c_y r_{1,2}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:214  r_{1,2}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1', 'radius': 'radius', 'plane': 'plane'}),  # spec/a1.spec:209  r_{1,2}
         _agent.ElementInstance('r_1_3', 'r_{1,3}', r_1_3, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,3,1}', 'c_y': '^c_y r_{1,3}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:220  r_{1,3}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:215  r_{1,3}
         _agent.ElementInstance('r_1_4', 'r_{1,4}', r_1_3, period_us=40000, phase_us=0, device=None,
                                buffers={'R_x_1': '^R_x r_{1,4,2}', 'c_y': '^c_y r_{1,4}'},
-                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:244  r_{1,4}
+                               memory_symbols={'hsv_low': 'hsv_low', 'hsv_high': 'hsv_high', 'min_area': 'min_area', 'aspect': 'aspect', 'hu_1': 'hu_1'}),  # spec/a1.spec:239  r_{1,4}
         _agent.ElementInstance('c_1', 'c_1', c_1, period_us=2000, phase_us=1000, device=None,
                                buffers={'e_x_1': '^e_x c_{1,1}', 'e_x_1_2': '^e_x c_{1,1,2}', 'r_x_1': '^r_x c_{1,1}', 'r_x_2': '^r_x c_{1,2}', 'r_x_3': '^r_x c_{1,3}', 'r_x_4': '^r_x c_{1,4}', 'T_x_2': '^T_x c_{1,2}', 'e_y_1': '^e_y c_{1,1}'},
                                behaviours={'position': ('f_c_e_1', 'f_c_c_1'), 'pb_eol_sac': ('f_c_e_2', 'f_c_c_2'), 'pb_eol_sac_predictive': ('f_c_e_5', 'f_c_c_5'), 'pb_eol_eih_predictive': ('f_c_e_6', 'f_c_c_6'), 'pb_eol_eih': ('f_c_e_3', 'f_c_c_3'), 'pb_eol_eih_ff': ('f_c_e_4', 'f_c_c_4')},
-                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 'E_T_dprime_p': "^E T_{d',p}", 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit', 's_0_B_T': '^0_B T', 'tau_ff': '\\tau_ff', 'v_0': 'v_0', 's_0_O_P_e': '^0_O P_e', 's_0_V_O': '^0 V_O', 's_0_A_O': '^0 A_O', 'alpha_S': '\\alpha_S', 'beta_S': '\\beta_S', 'gamma_S': '\\gamma_S', 'alpha_H': '\\alpha_H', 'beta_H': '\\beta_H', 'gamma_H': '\\gamma_H', 'coast': 'coast', 'gate': 'gate', 'lambda_F': '\\lambda_F', 'plane_S': 'plane_S', 'r_O': 'r_O', 'kappa': '\\kappa', 'since': 'since'}),  # spec/a1.spec:247  c_1
+                               memory_symbols={'s_0_C_T': '^0_C T', 'E_C_T': '^E_C T', 'E_O_T_d': '^E_O T_d', 'trajectory': 'trajectory', 'k': 'k', 'tolerance': 'tolerance', 'E_T_dprime_p': "^E T_{d',p}", 'lambda_P': '\\lambda_P', 'lambda_S': '\\lambda_S', 'lambda_H': '\\lambda_H', 'v_max': 'v_max', 'omega_max': '\\omega_max', 'a_max': 'a_max', 'epsilon_max': '\\epsilon_max', 'box_min': 'box_min', 'box_max': 'box_max', 'approach': 'approach', 'cone': 'cone', 'lost_H': 'lost_H', 'lost_limit': 'lost_limit', 's_0_B_T': '^0_B T', 'tau_ff': '\\tau_ff', 'v_0': 'v_0', 's_0_O_P_e': '^0_O P_e', 's_0_V_O': '^0 V_O', 's_0_A_O': '^0 A_O', 'alpha_S': '\\alpha_S', 'beta_S': '\\beta_S', 'gamma_S': '\\gamma_S', 'alpha_H': '\\alpha_H', 'beta_H': '\\beta_H', 'gamma_H': '\\gamma_H', 'coast': 'coast', 'gate': 'gate', 'lambda_F': '\\lambda_F', 'plane_S': 'plane_S', 'r_O': 'r_O', 'kappa': '\\kappa', 'since': 'since'}),  # spec/a1.spec:242  c_1
     ),
     links=PLAN.links,
     initial_memory=_memory_a_1,
     transmissions=(
-        _agent.Transmission('c_1', 'T_x_2', 'input', 'a_2', 'c_2', 'T_y_1'),  # spec/a1.spec:257  ^T_x c_{1,2}
+        _agent.Transmission('c_1', 'T_x_2', 'input', 'a_2', 'c_2', 'T_y_1'),  # spec/a1.spec:252  ^T_x c_{1,2}
     ),
     plan=PLAN,
 )
@@ -1226,157 +1224,157 @@ SPEC_LINES = _rt.frozen({
     35: 'spec/a1.spec:32', 36: 'spec/a1.spec:33', 37: 'spec/a1.spec:38', 38: 'spec/a1.spec:43',
     39: 'spec/a1.spec:46', 40: 'spec/a1.spec:47', 41: 'spec/a1.spec:48', 42: 'spec/a1.spec:49',
     43: 'spec/a1.spec:50', 44: 'spec/a1.spec:51', 45: 'spec/a1.spec:52', 46: 'spec/a1.spec:56',
-    47: 'spec/a1.spec:58', 48: 'spec/a1.spec:62', 49: 'spec/a1.spec:65', 50: 'spec/a1.spec:68',
-    51: 'spec/a1.spec:72', 52: 'spec/a1.spec:73', 53: 'spec/a1.spec:74', 54: 'spec/a1.spec:76',
-    55: 'spec/a1.spec:81', 56: 'spec/a1.spec:82', 57: 'spec/a1.spec:83', 58: 'spec/a1.spec:84',
-    59: 'spec/a1.spec:88', 60: 'spec/a1.spec:91', 61: 'spec/a1.spec:92', 62: 'spec/a1.spec:93',
-    63: 'spec/a1.spec:94', 64: 'spec/a1.spec:95', 67: 'spec/a1.spec:98', 68: 'spec/a1.spec:99',
-    76: 'spec/a1.spec:106', 79: 'spec/a1.spec:107', 88: 'spec/a1.spec:113', 89: 'spec/a1.spec:114',
-    98: 'spec/a1.spec:120', 99: 'spec/a1.spec:121', 108: 'spec/a1.spec:127', 109: 'spec/a1.spec:128',
-    112: 'spec/a1.spec:129', 113: 'spec/a1.spec:130', 114: 'spec/a1.spec:131', 121: 'spec/a1.spec:133',
-    122: 'spec/a1.spec:134', 123: 'spec/a1.spec:135', 124: 'spec/a1.spec:136', 133: 'spec/a1.spec:147',
-    135: 'spec/a1.spec:148', 136: 'spec/a1.spec:149', 137: 'spec/a1.spec:151', 138: 'spec/a1.spec:150',
-    143: 'spec/a1.spec:150', 147: 'spec/a1.spec:157', 149: 'spec/a1.spec:148', 150: 'spec/a1.spec:149',
-    151: 'spec/a1.spec:151', 152: 'spec/a1.spec:150', 153: 'spec/a1.spec:150', 156: 'spec/a1.spec:158',
-    160: 'spec/a1.spec:163', 162: 'spec/a1.spec:164', 163: 'spec/a1.spec:148', 164: 'spec/a1.spec:149',
-    165: 'spec/a1.spec:151', 166: 'spec/a1.spec:150', 167: 'spec/a1.spec:150', 172: 'spec/a1.spec:165',
-    173: 'spec/a1.spec:166', 179: 'spec/a1.spec:148', 180: 'spec/a1.spec:149', 181: 'spec/a1.spec:151',
-    182: 'spec/a1.spec:150', 183: 'spec/a1.spec:150', 184: 'spec/a1.spec:164', 189: 'spec/a1.spec:150',
-    190: 'spec/a1.spec:158', 191: 'spec/a1.spec:165', 192: 'spec/a1.spec:166', 200: 'spec/a1.spec:172',
-    202: 'spec/a1.spec:173', 203: 'spec/a1.spec:173', 204: 'spec/a1.spec:174', 205: 'spec/a1.spec:173',
-    208: 'spec/a1.spec:172', 210: 'spec/a1.spec:175', 213: 'spec/a1.spec:177', 215: 'spec/a1.spec:178',
-    218: 'spec/a1.spec:177', 220: 'spec/a1.spec:181', 221: 'spec/a1.spec:180', 222: 'spec/a1.spec:179',
-    233: 'spec/a1.spec:173', 234: 'spec/a1.spec:173', 235: 'spec/a1.spec:174', 237: 'spec/a1.spec:173',
-    238: 'spec/a1.spec:175', 241: 'spec/a1.spec:178', 242: 'spec/a1.spec:181', 243: 'spec/a1.spec:180',
-    244: 'spec/a1.spec:179', 257: 'spec/a1.spec:188', 260: 'spec/a1.spec:189', 266: 'spec/a1.spec:191',
-    267: 'spec/a1.spec:192', 268: 'spec/a1.spec:193', 269: 'spec/a1.spec:194', 270: 'spec/a1.spec:195',
-    271: 'spec/a1.spec:196', 272: 'spec/a1.spec:199', 279: 'spec/a1.spec:202', 281: 'spec/a1.spec:203',
-    282: 'spec/a1.spec:203', 283: 'spec/a1.spec:204', 284: 'spec/a1.spec:205', 285: 'spec/a1.spec:206',
-    286: 'spec/a1.spec:207', 291: 'spec/a1.spec:207', 299: 'spec/a1.spec:210', 301: 'spec/a1.spec:210',
-    302: 'spec/a1.spec:210', 312: 'spec/a1.spec:210', 313: 'spec/a1.spec:210', 326: 'spec/a1.spec:222',
-    329: 'spec/a1.spec:223', 335: 'spec/a1.spec:225', 336: 'spec/a1.spec:226', 337: 'spec/a1.spec:227',
-    338: 'spec/a1.spec:228', 339: 'spec/a1.spec:229', 346: 'spec/a1.spec:232', 348: 'spec/a1.spec:233',
-    349: 'spec/a1.spec:233', 350: 'spec/a1.spec:234', 351: 'spec/a1.spec:234', 352: 'spec/a1.spec:235',
-    357: 'spec/a1.spec:235', 365: 'spec/a1.spec:239', 367: 'spec/a1.spec:240', 370: 'spec/a1.spec:239',
-    372: 'spec/a1.spec:241', 383: 'spec/a1.spec:240', 384: 'spec/a1.spec:241', 397: 'spec/a1.spec:249',
-    398: 'spec/a1.spec:250', 399: 'spec/a1.spec:251', 400: 'spec/a1.spec:252', 401: 'spec/a1.spec:253',
-    402: 'spec/a1.spec:254', 403: 'spec/a1.spec:257', 406: 'spec/a1.spec:258', 421: 'spec/a1.spec:260',
-    422: 'spec/a1.spec:261', 423: 'spec/a1.spec:262', 424: 'spec/a1.spec:263', 425: 'spec/a1.spec:267',
-    426: 'spec/a1.spec:268', 427: 'spec/a1.spec:271', 428: 'spec/a1.spec:272', 429: 'spec/a1.spec:273',
-    430: 'spec/a1.spec:274', 431: 'spec/a1.spec:275', 432: 'spec/a1.spec:276', 433: 'spec/a1.spec:277',
-    434: 'spec/a1.spec:278', 435: 'spec/a1.spec:279', 436: 'spec/a1.spec:280', 437: 'spec/a1.spec:281',
-    438: 'spec/a1.spec:282', 439: 'spec/a1.spec:283', 440: 'spec/a1.spec:284', 441: 'spec/a1.spec:285',
-    442: 'spec/a1.spec:286', 443: 'spec/a1.spec:287', 444: 'spec/a1.spec:289', 445: 'spec/a1.spec:290',
-    446: 'spec/a1.spec:291', 447: 'spec/a1.spec:292', 448: 'spec/a1.spec:293', 449: 'spec/a1.spec:294',
-    450: 'spec/a1.spec:295', 451: 'spec/a1.spec:296', 452: 'spec/a1.spec:297', 453: 'spec/a1.spec:298',
-    454: 'spec/a1.spec:299', 455: 'spec/a1.spec:300', 456: 'spec/a1.spec:301', 457: 'spec/a1.spec:302',
-    458: 'spec/a1.spec:303', 459: 'spec/a1.spec:304', 477: 'spec/a1.spec:352', 479: 'spec/a1.spec:354',
-    480: 'spec/a1.spec:353', 481: 'spec/a1.spec:354', 482: 'spec/a1.spec:325', 487: 'spec/a1.spec:354',
-    491: 'spec/a1.spec:358', 493: 'spec/a1.spec:359', 494: 'spec/a1.spec:354', 495: 'spec/a1.spec:353',
-    496: 'spec/a1.spec:354', 497: 'spec/a1.spec:325', 500: 'spec/a1.spec:359', 501: 'spec/a1.spec:360',
-    505: 'spec/a1.spec:367', 507: 'spec/a1.spec:369', 508: 'spec/a1.spec:368', 509: 'spec/a1.spec:369',
-    510: 'spec/a1.spec:315', 511: 'spec/a1.spec:315', 512: 'spec/a1.spec:319', 513: 'spec/a1.spec:325',
-    518: 'spec/a1.spec:370', 522: 'spec/a1.spec:372', 524: 'spec/a1.spec:369', 525: 'spec/a1.spec:368',
-    526: 'spec/a1.spec:369', 527: 'spec/a1.spec:315', 528: 'spec/a1.spec:315', 529: 'spec/a1.spec:319',
-    530: 'spec/a1.spec:325', 533: 'spec/a1.spec:373', 537: 'spec/a1.spec:378', 539: 'spec/a1.spec:332',
-    540: 'spec/a1.spec:332', 541: 'spec/a1.spec:331', 542: 'spec/a1.spec:332', 543: 'spec/a1.spec:315',
-    544: 'spec/a1.spec:315', 545: 'spec/a1.spec:319', 546: 'spec/a1.spec:325', 551: 'spec/a1.spec:380',
-    555: 'spec/a1.spec:382', 557: 'spec/a1.spec:332', 558: 'spec/a1.spec:332', 559: 'spec/a1.spec:331',
-    560: 'spec/a1.spec:332', 561: 'spec/a1.spec:315', 562: 'spec/a1.spec:315', 563: 'spec/a1.spec:319',
-    564: 'spec/a1.spec:325', 567: 'spec/a1.spec:383', 568: 'spec/a1.spec:384', 572: 'spec/a1.spec:391',
-    574: 'spec/a1.spec:332', 575: 'spec/a1.spec:332', 576: 'spec/a1.spec:331', 577: 'spec/a1.spec:332',
-    578: 'spec/a1.spec:315', 579: 'spec/a1.spec:315', 580: 'spec/a1.spec:392', 581: 'spec/a1.spec:392',
-    582: 'spec/a1.spec:392', 583: 'spec/a1.spec:393', 584: 'spec/a1.spec:319', 585: 'spec/a1.spec:325',
-    590: 'spec/a1.spec:394', 594: 'spec/a1.spec:396', 596: 'spec/a1.spec:332', 597: 'spec/a1.spec:332',
-    598: 'spec/a1.spec:331', 599: 'spec/a1.spec:332', 600: 'spec/a1.spec:315', 601: 'spec/a1.spec:315',
-    602: 'spec/a1.spec:392', 603: 'spec/a1.spec:392', 604: 'spec/a1.spec:392', 605: 'spec/a1.spec:393',
-    606: 'spec/a1.spec:319', 607: 'spec/a1.spec:325', 610: 'spec/a1.spec:397', 614: 'spec/a1.spec:417',
-    616: 'spec/a1.spec:342', 617: 'spec/a1.spec:342', 618: 'spec/a1.spec:342', 619: 'spec/a1.spec:342',
-    620: 'spec/a1.spec:337', 621: 'spec/a1.spec:342', 622: 'spec/a1.spec:315', 623: 'spec/a1.spec:315',
-    624: 'spec/a1.spec:319', 625: 'spec/a1.spec:343', 626: 'spec/a1.spec:344', 631: 'spec/a1.spec:418',
-    635: 'spec/a1.spec:420', 637: 'spec/a1.spec:422', 638: 'spec/a1.spec:422', 639: 'spec/a1.spec:422',
-    640: 'spec/a1.spec:422', 641: 'spec/a1.spec:337', 642: 'spec/a1.spec:425', 643: 'spec/a1.spec:426',
-    644: 'spec/a1.spec:426', 645: 'spec/a1.spec:427', 646: 'spec/a1.spec:429', 647: 'spec/a1.spec:429',
-    648: 'spec/a1.spec:342', 649: 'spec/a1.spec:342', 650: 'spec/a1.spec:342', 651: 'spec/a1.spec:342',
-    652: 'spec/a1.spec:337', 653: 'spec/a1.spec:342', 654: 'spec/a1.spec:315', 655: 'spec/a1.spec:315',
-    656: 'spec/a1.spec:319', 657: 'spec/a1.spec:343', 658: 'spec/a1.spec:344', 663: 'spec/a1.spec:428',
-    664: 'spec/a1.spec:431', 665: 'spec/a1.spec:434', 666: 'spec/a1.spec:437', 667: 'spec/a1.spec:438',
-    671: 'spec/a1.spec:444', 673: 'spec/a1.spec:342', 674: 'spec/a1.spec:342', 675: 'spec/a1.spec:342',
-    676: 'spec/a1.spec:342', 677: 'spec/a1.spec:337', 678: 'spec/a1.spec:342', 679: 'spec/a1.spec:315',
-    680: 'spec/a1.spec:315', 681: 'spec/a1.spec:319', 682: 'spec/a1.spec:343', 683: 'spec/a1.spec:344',
-    688: 'spec/a1.spec:445', 692: 'spec/a1.spec:447', 694: 'spec/a1.spec:449', 695: 'spec/a1.spec:449',
-    696: 'spec/a1.spec:449', 697: 'spec/a1.spec:450', 698: 'spec/a1.spec:452', 699: 'spec/a1.spec:448',
-    700: 'spec/a1.spec:448', 701: 'spec/a1.spec:337', 702: 'spec/a1.spec:452', 703: 'spec/a1.spec:453',
-    704: 'spec/a1.spec:453', 705: 'spec/a1.spec:454', 706: 'spec/a1.spec:455', 707: 'spec/a1.spec:455',
-    708: 'spec/a1.spec:457', 709: 'spec/a1.spec:457', 710: 'spec/a1.spec:342', 711: 'spec/a1.spec:342',
-    712: 'spec/a1.spec:342', 713: 'spec/a1.spec:342', 714: 'spec/a1.spec:337', 715: 'spec/a1.spec:342',
-    716: 'spec/a1.spec:315', 717: 'spec/a1.spec:315', 718: 'spec/a1.spec:319', 719: 'spec/a1.spec:343',
-    720: 'spec/a1.spec:344', 725: 'spec/a1.spec:456', 726: 'spec/a1.spec:459', 727: 'spec/a1.spec:462',
-    728: 'spec/a1.spec:465', 729: 'spec/a1.spec:466', 730: 'spec/a1.spec:467', 736: 'spec/a1.spec:354',
-    737: 'spec/a1.spec:353', 738: 'spec/a1.spec:354', 739: 'spec/a1.spec:325', 740: 'spec/a1.spec:359',
-    745: 'spec/a1.spec:354', 746: 'spec/a1.spec:359', 747: 'spec/a1.spec:360', 753: 'spec/a1.spec:369',
-    754: 'spec/a1.spec:368', 755: 'spec/a1.spec:369', 756: 'spec/a1.spec:315', 757: 'spec/a1.spec:315',
-    758: 'spec/a1.spec:319', 759: 'spec/a1.spec:325', 764: 'spec/a1.spec:370', 765: 'spec/a1.spec:373',
-    771: 'spec/a1.spec:342', 772: 'spec/a1.spec:342', 773: 'spec/a1.spec:342', 774: 'spec/a1.spec:342',
-    775: 'spec/a1.spec:342', 776: 'spec/a1.spec:337', 777: 'spec/a1.spec:342', 778: 'spec/a1.spec:315',
-    779: 'spec/a1.spec:315', 780: 'spec/a1.spec:319', 781: 'spec/a1.spec:343', 782: 'spec/a1.spec:344',
-    783: 'spec/a1.spec:422', 784: 'spec/a1.spec:422', 785: 'spec/a1.spec:422', 786: 'spec/a1.spec:337',
-    787: 'spec/a1.spec:425', 788: 'spec/a1.spec:426', 789: 'spec/a1.spec:426', 790: 'spec/a1.spec:427',
-    791: 'spec/a1.spec:429', 792: 'spec/a1.spec:429', 797: 'spec/a1.spec:418', 798: 'spec/a1.spec:428',
-    799: 'spec/a1.spec:431', 800: 'spec/a1.spec:434', 801: 'spec/a1.spec:437', 802: 'spec/a1.spec:438',
-    808: 'spec/a1.spec:342', 809: 'spec/a1.spec:342', 810: 'spec/a1.spec:342', 811: 'spec/a1.spec:342',
-    812: 'spec/a1.spec:342', 813: 'spec/a1.spec:337', 814: 'spec/a1.spec:342', 815: 'spec/a1.spec:315',
-    816: 'spec/a1.spec:315', 817: 'spec/a1.spec:319', 818: 'spec/a1.spec:343', 819: 'spec/a1.spec:344',
-    820: 'spec/a1.spec:449', 821: 'spec/a1.spec:449', 822: 'spec/a1.spec:450', 823: 'spec/a1.spec:452',
-    824: 'spec/a1.spec:448', 825: 'spec/a1.spec:448', 826: 'spec/a1.spec:337', 827: 'spec/a1.spec:452',
-    828: 'spec/a1.spec:453', 829: 'spec/a1.spec:453', 830: 'spec/a1.spec:454', 831: 'spec/a1.spec:455',
-    832: 'spec/a1.spec:455', 833: 'spec/a1.spec:457', 834: 'spec/a1.spec:457', 839: 'spec/a1.spec:445',
-    840: 'spec/a1.spec:456', 841: 'spec/a1.spec:459', 842: 'spec/a1.spec:462', 843: 'spec/a1.spec:465',
-    844: 'spec/a1.spec:466', 845: 'spec/a1.spec:467', 851: 'spec/a1.spec:332', 852: 'spec/a1.spec:332',
-    853: 'spec/a1.spec:331', 854: 'spec/a1.spec:332', 855: 'spec/a1.spec:315', 856: 'spec/a1.spec:315',
-    857: 'spec/a1.spec:319', 858: 'spec/a1.spec:325', 863: 'spec/a1.spec:380', 864: 'spec/a1.spec:383',
-    865: 'spec/a1.spec:384', 871: 'spec/a1.spec:332', 872: 'spec/a1.spec:332', 873: 'spec/a1.spec:331',
-    874: 'spec/a1.spec:332', 875: 'spec/a1.spec:315', 876: 'spec/a1.spec:315', 877: 'spec/a1.spec:392',
-    878: 'spec/a1.spec:392', 879: 'spec/a1.spec:392', 880: 'spec/a1.spec:393', 881: 'spec/a1.spec:319',
-    882: 'spec/a1.spec:325', 887: 'spec/a1.spec:394', 888: 'spec/a1.spec:397', 901: 'spec/a1.spec:494',
-    903: 'spec/a1.spec:475', 904: 'spec/a1.spec:475', 905: 'spec/a1.spec:475', 906: 'spec/a1.spec:475',
-    907: 'spec/a1.spec:474', 910: 'spec/a1.spec:495', 912: 'spec/a1.spec:495', 915: 'spec/a1.spec:496',
-    917: 'spec/a1.spec:480', 934: 'spec/a1.spec:403', 936: 'spec/a1.spec:404', 939: 'spec/a1.spec:403',
-    941: 'spec/a1.spec:405', 942: 'spec/a1.spec:406', 943: 'spec/a1.spec:406', 944: 'spec/a1.spec:405',
-    947: 'spec/a1.spec:408', 949: 'spec/a1.spec:409', 952: 'spec/a1.spec:408', 954: 'spec/a1.spec:410',
-    957: 'spec/a1.spec:503', 959: 'spec/a1.spec:506', 960: 'spec/a1.spec:505', 961: 'spec/a1.spec:507',
-    962: 'spec/a1.spec:507', 963: 'spec/a1.spec:504', 966: 'spec/a1.spec:482', 968: 'spec/a1.spec:483',
-    971: 'spec/a1.spec:482', 973: 'spec/a1.spec:484', 987: 'spec/a1.spec:404', 988: 'spec/a1.spec:405',
-    989: 'spec/a1.spec:406', 990: 'spec/a1.spec:406', 991: 'spec/a1.spec:405', 994: 'spec/a1.spec:409',
-    995: 'spec/a1.spec:410', 997: 'spec/a1.spec:506', 998: 'spec/a1.spec:505', 999: 'spec/a1.spec:507',
-    1000: 'spec/a1.spec:507', 1001: 'spec/a1.spec:504', 1009: 'spec/a1.spec:483', 1010: 'spec/a1.spec:484',
-    1032: 'spec/a1.spec:103', 1035: 'spec/a1.spec:110', 1038: 'spec/a1.spec:117', 1041: 'spec/a1.spec:125',
-    1044: 'spec/a1.spec:186', 1047: 'spec/a1.spec:214', 1050: 'spec/a1.spec:220', 1053: 'spec/a1.spec:244',
-    1056: 'spec/a1.spec:247', 1068: 'spec/a1.spec:106', 1069: 'spec/a1.spec:127', 1070: 'spec/a1.spec:128',
-    1071: 'spec/a1.spec:188', 1072: 'spec/a1.spec:188 (via spec/a1.spec:214)', 1073: 'spec/a1.spec:222',
-    1074: 'spec/a1.spec:222 (via spec/a1.spec:244)', 1075: 'spec/a1.spec:249', 1076: 'spec/a1.spec:250',
-    1077: 'spec/a1.spec:251', 1078: 'spec/a1.spec:252', 1079: 'spec/a1.spec:253', 1080: 'spec/a1.spec:254',
-    1097: 'spec/a1.spec:264', 1098: 'spec/a1.spec:265', 1099: 'spec/a1.spec:266', 1102: 'spec/a1.spec:133',
-    1103: 'spec/a1.spec:134', 1104: 'spec/a1.spec:135', 1105: 'spec/a1.spec:136', 1108: 'spec/a1.spec:191',
-    1109: 'spec/a1.spec:192', 1110: 'spec/a1.spec:193', 1111: 'spec/a1.spec:194', 1112: 'spec/a1.spec:195',
-    1113: 'spec/a1.spec:196', 1114: 'spec/a1.spec:199', 1117: 'spec/a1.spec:191 (via spec/a1.spec:214)',
-    1118: 'spec/a1.spec:192 (via spec/a1.spec:214)', 1119: 'spec/a1.spec:193 (via spec/a1.spec:214)',
-    1120: 'spec/a1.spec:194 (via spec/a1.spec:214)', 1121: 'spec/a1.spec:195 (via spec/a1.spec:214)',
-    1122: 'spec/a1.spec:196 (via spec/a1.spec:214)', 1123: 'spec/a1.spec:215', 1126: 'spec/a1.spec:225',
-    1127: 'spec/a1.spec:226', 1128: 'spec/a1.spec:227', 1129: 'spec/a1.spec:228', 1130: 'spec/a1.spec:229',
-    1133: 'spec/a1.spec:225 (via spec/a1.spec:244)', 1134: 'spec/a1.spec:226 (via spec/a1.spec:244)',
-    1135: 'spec/a1.spec:227 (via spec/a1.spec:244)', 1136: 'spec/a1.spec:228 (via spec/a1.spec:244)',
-    1137: 'spec/a1.spec:229 (via spec/a1.spec:244)', 1140: 'spec/a1.spec:260', 1141: 'spec/a1.spec:261',
-    1142: 'spec/a1.spec:262', 1143: 'spec/a1.spec:263', 1144: 'spec/a1.spec:267', 1145: 'spec/a1.spec:268',
-    1146: 'spec/a1.spec:271', 1147: 'spec/a1.spec:272', 1148: 'spec/a1.spec:273', 1149: 'spec/a1.spec:274',
-    1150: 'spec/a1.spec:275', 1151: 'spec/a1.spec:276', 1152: 'spec/a1.spec:277', 1153: 'spec/a1.spec:278',
-    1154: 'spec/a1.spec:279', 1155: 'spec/a1.spec:280', 1156: 'spec/a1.spec:281', 1157: 'spec/a1.spec:282',
-    1158: 'spec/a1.spec:283', 1159: 'spec/a1.spec:284', 1160: 'spec/a1.spec:285', 1161: 'spec/a1.spec:286',
-    1162: 'spec/a1.spec:287', 1163: 'spec/a1.spec:289', 1164: 'spec/a1.spec:290', 1165: 'spec/a1.spec:291',
-    1166: 'spec/a1.spec:292', 1167: 'spec/a1.spec:293', 1168: 'spec/a1.spec:294', 1169: 'spec/a1.spec:295',
-    1170: 'spec/a1.spec:296', 1171: 'spec/a1.spec:297', 1172: 'spec/a1.spec:298', 1173: 'spec/a1.spec:299',
-    1174: 'spec/a1.spec:300', 1175: 'spec/a1.spec:301', 1176: 'spec/a1.spec:302', 1177: 'spec/a1.spec:303',
-    1178: 'spec/a1.spec:304', 1188: 'spec/a1.spec:103', 1190: 'spec/a1.spec:110', 1192: 'spec/a1.spec:117',
-    1195: 'spec/a1.spec:125', 1198: 'spec/a1.spec:186', 1201: 'spec/a1.spec:214', 1204: 'spec/a1.spec:220',
-    1207: 'spec/a1.spec:244', 1211: 'spec/a1.spec:247', 1216: 'spec/a1.spec:257',
+    47: 'spec/a1.spec:58', 48: 'spec/a1.spec:63', 49: 'spec/a1.spec:67', 50: 'spec/a1.spec:68',
+    51: 'spec/a1.spec:69', 52: 'spec/a1.spec:71', 53: 'spec/a1.spec:76', 54: 'spec/a1.spec:77',
+    55: 'spec/a1.spec:78', 56: 'spec/a1.spec:79', 57: 'spec/a1.spec:83', 58: 'spec/a1.spec:86',
+    59: 'spec/a1.spec:87', 60: 'spec/a1.spec:88', 61: 'spec/a1.spec:89', 62: 'spec/a1.spec:90',
+    65: 'spec/a1.spec:93', 66: 'spec/a1.spec:94', 74: 'spec/a1.spec:101', 77: 'spec/a1.spec:102',
+    86: 'spec/a1.spec:108', 87: 'spec/a1.spec:109', 96: 'spec/a1.spec:115', 97: 'spec/a1.spec:116',
+    106: 'spec/a1.spec:122', 107: 'spec/a1.spec:123', 110: 'spec/a1.spec:124', 111: 'spec/a1.spec:125',
+    112: 'spec/a1.spec:126', 119: 'spec/a1.spec:128', 120: 'spec/a1.spec:129', 121: 'spec/a1.spec:130',
+    122: 'spec/a1.spec:131', 131: 'spec/a1.spec:142', 133: 'spec/a1.spec:143', 134: 'spec/a1.spec:144',
+    135: 'spec/a1.spec:146', 136: 'spec/a1.spec:145', 141: 'spec/a1.spec:145', 145: 'spec/a1.spec:152',
+    147: 'spec/a1.spec:143', 148: 'spec/a1.spec:144', 149: 'spec/a1.spec:146', 150: 'spec/a1.spec:145',
+    151: 'spec/a1.spec:145', 154: 'spec/a1.spec:153', 158: 'spec/a1.spec:158', 160: 'spec/a1.spec:159',
+    161: 'spec/a1.spec:143', 162: 'spec/a1.spec:144', 163: 'spec/a1.spec:146', 164: 'spec/a1.spec:145',
+    165: 'spec/a1.spec:145', 170: 'spec/a1.spec:160', 171: 'spec/a1.spec:161', 177: 'spec/a1.spec:143',
+    178: 'spec/a1.spec:144', 179: 'spec/a1.spec:146', 180: 'spec/a1.spec:145', 181: 'spec/a1.spec:145',
+    182: 'spec/a1.spec:159', 187: 'spec/a1.spec:145', 188: 'spec/a1.spec:153', 189: 'spec/a1.spec:160',
+    190: 'spec/a1.spec:161', 198: 'spec/a1.spec:167', 200: 'spec/a1.spec:168', 201: 'spec/a1.spec:168',
+    202: 'spec/a1.spec:169', 203: 'spec/a1.spec:168', 206: 'spec/a1.spec:167', 208: 'spec/a1.spec:170',
+    211: 'spec/a1.spec:172', 213: 'spec/a1.spec:173', 216: 'spec/a1.spec:172', 218: 'spec/a1.spec:176',
+    219: 'spec/a1.spec:175', 220: 'spec/a1.spec:174', 231: 'spec/a1.spec:168', 232: 'spec/a1.spec:168',
+    233: 'spec/a1.spec:169', 235: 'spec/a1.spec:168', 236: 'spec/a1.spec:170', 239: 'spec/a1.spec:173',
+    240: 'spec/a1.spec:176', 241: 'spec/a1.spec:175', 242: 'spec/a1.spec:174', 255: 'spec/a1.spec:183',
+    258: 'spec/a1.spec:184', 264: 'spec/a1.spec:186', 265: 'spec/a1.spec:187', 266: 'spec/a1.spec:188',
+    267: 'spec/a1.spec:189', 268: 'spec/a1.spec:190', 269: 'spec/a1.spec:191', 270: 'spec/a1.spec:194',
+    277: 'spec/a1.spec:197', 279: 'spec/a1.spec:198', 280: 'spec/a1.spec:198', 281: 'spec/a1.spec:199',
+    282: 'spec/a1.spec:200', 283: 'spec/a1.spec:201', 284: 'spec/a1.spec:202', 289: 'spec/a1.spec:202',
+    297: 'spec/a1.spec:205', 299: 'spec/a1.spec:205', 300: 'spec/a1.spec:205', 310: 'spec/a1.spec:205',
+    311: 'spec/a1.spec:205', 324: 'spec/a1.spec:217', 327: 'spec/a1.spec:218', 333: 'spec/a1.spec:220',
+    334: 'spec/a1.spec:221', 335: 'spec/a1.spec:222', 336: 'spec/a1.spec:223', 337: 'spec/a1.spec:224',
+    344: 'spec/a1.spec:227', 346: 'spec/a1.spec:228', 347: 'spec/a1.spec:228', 348: 'spec/a1.spec:229',
+    349: 'spec/a1.spec:229', 350: 'spec/a1.spec:230', 355: 'spec/a1.spec:230', 363: 'spec/a1.spec:234',
+    365: 'spec/a1.spec:235', 368: 'spec/a1.spec:234', 370: 'spec/a1.spec:236', 381: 'spec/a1.spec:235',
+    382: 'spec/a1.spec:236', 395: 'spec/a1.spec:244', 396: 'spec/a1.spec:245', 397: 'spec/a1.spec:246',
+    398: 'spec/a1.spec:247', 399: 'spec/a1.spec:248', 400: 'spec/a1.spec:249', 401: 'spec/a1.spec:252',
+    404: 'spec/a1.spec:253', 419: 'spec/a1.spec:255', 420: 'spec/a1.spec:256', 421: 'spec/a1.spec:257',
+    422: 'spec/a1.spec:258', 423: 'spec/a1.spec:262', 424: 'spec/a1.spec:263', 425: 'spec/a1.spec:266',
+    426: 'spec/a1.spec:267', 427: 'spec/a1.spec:268', 428: 'spec/a1.spec:269', 429: 'spec/a1.spec:270',
+    430: 'spec/a1.spec:271', 431: 'spec/a1.spec:272', 432: 'spec/a1.spec:273', 433: 'spec/a1.spec:274',
+    434: 'spec/a1.spec:275', 435: 'spec/a1.spec:276', 436: 'spec/a1.spec:277', 437: 'spec/a1.spec:278',
+    438: 'spec/a1.spec:279', 439: 'spec/a1.spec:280', 440: 'spec/a1.spec:281', 441: 'spec/a1.spec:282',
+    442: 'spec/a1.spec:284', 443: 'spec/a1.spec:285', 444: 'spec/a1.spec:286', 445: 'spec/a1.spec:287',
+    446: 'spec/a1.spec:288', 447: 'spec/a1.spec:289', 448: 'spec/a1.spec:290', 449: 'spec/a1.spec:291',
+    450: 'spec/a1.spec:292', 451: 'spec/a1.spec:293', 452: 'spec/a1.spec:294', 453: 'spec/a1.spec:295',
+    454: 'spec/a1.spec:296', 455: 'spec/a1.spec:297', 456: 'spec/a1.spec:298', 457: 'spec/a1.spec:299',
+    475: 'spec/a1.spec:354', 477: 'spec/a1.spec:356', 478: 'spec/a1.spec:355', 479: 'spec/a1.spec:356',
+    480: 'spec/a1.spec:320', 485: 'spec/a1.spec:356', 489: 'spec/a1.spec:360', 491: 'spec/a1.spec:361',
+    492: 'spec/a1.spec:356', 493: 'spec/a1.spec:355', 494: 'spec/a1.spec:356', 495: 'spec/a1.spec:320',
+    498: 'spec/a1.spec:361', 499: 'spec/a1.spec:362', 503: 'spec/a1.spec:369', 505: 'spec/a1.spec:371',
+    506: 'spec/a1.spec:370', 507: 'spec/a1.spec:371', 508: 'spec/a1.spec:310', 509: 'spec/a1.spec:310',
+    510: 'spec/a1.spec:314', 511: 'spec/a1.spec:320', 516: 'spec/a1.spec:372', 520: 'spec/a1.spec:374',
+    522: 'spec/a1.spec:371', 523: 'spec/a1.spec:370', 524: 'spec/a1.spec:371', 525: 'spec/a1.spec:310',
+    526: 'spec/a1.spec:310', 527: 'spec/a1.spec:314', 528: 'spec/a1.spec:320', 531: 'spec/a1.spec:375',
+    535: 'spec/a1.spec:380', 537: 'spec/a1.spec:327', 538: 'spec/a1.spec:327', 539: 'spec/a1.spec:326',
+    540: 'spec/a1.spec:327', 541: 'spec/a1.spec:310', 542: 'spec/a1.spec:310', 543: 'spec/a1.spec:314',
+    544: 'spec/a1.spec:320', 549: 'spec/a1.spec:382', 553: 'spec/a1.spec:384', 555: 'spec/a1.spec:327',
+    556: 'spec/a1.spec:327', 557: 'spec/a1.spec:326', 558: 'spec/a1.spec:327', 559: 'spec/a1.spec:310',
+    560: 'spec/a1.spec:310', 561: 'spec/a1.spec:314', 562: 'spec/a1.spec:320', 565: 'spec/a1.spec:385',
+    566: 'spec/a1.spec:386', 570: 'spec/a1.spec:393', 572: 'spec/a1.spec:327', 573: 'spec/a1.spec:327',
+    574: 'spec/a1.spec:326', 575: 'spec/a1.spec:327', 576: 'spec/a1.spec:310', 577: 'spec/a1.spec:310',
+    578: 'spec/a1.spec:394', 579: 'spec/a1.spec:394', 580: 'spec/a1.spec:394', 581: 'spec/a1.spec:395',
+    582: 'spec/a1.spec:314', 583: 'spec/a1.spec:320', 588: 'spec/a1.spec:396', 592: 'spec/a1.spec:398',
+    594: 'spec/a1.spec:327', 595: 'spec/a1.spec:327', 596: 'spec/a1.spec:326', 597: 'spec/a1.spec:327',
+    598: 'spec/a1.spec:310', 599: 'spec/a1.spec:310', 600: 'spec/a1.spec:394', 601: 'spec/a1.spec:394',
+    602: 'spec/a1.spec:394', 603: 'spec/a1.spec:395', 604: 'spec/a1.spec:314', 605: 'spec/a1.spec:320',
+    608: 'spec/a1.spec:399', 612: 'spec/a1.spec:419', 614: 'spec/a1.spec:344', 615: 'spec/a1.spec:344',
+    616: 'spec/a1.spec:344', 617: 'spec/a1.spec:344', 618: 'spec/a1.spec:332', 619: 'spec/a1.spec:344',
+    620: 'spec/a1.spec:310', 621: 'spec/a1.spec:310', 622: 'spec/a1.spec:314', 623: 'spec/a1.spec:345',
+    624: 'spec/a1.spec:346', 629: 'spec/a1.spec:420', 633: 'spec/a1.spec:422', 635: 'spec/a1.spec:424',
+    636: 'spec/a1.spec:424', 637: 'spec/a1.spec:424', 638: 'spec/a1.spec:424', 639: 'spec/a1.spec:332',
+    640: 'spec/a1.spec:427', 641: 'spec/a1.spec:428', 642: 'spec/a1.spec:428', 643: 'spec/a1.spec:429',
+    644: 'spec/a1.spec:338', 645: 'spec/a1.spec:338', 646: 'spec/a1.spec:344', 647: 'spec/a1.spec:344',
+    648: 'spec/a1.spec:344', 649: 'spec/a1.spec:344', 650: 'spec/a1.spec:332', 651: 'spec/a1.spec:344',
+    652: 'spec/a1.spec:310', 653: 'spec/a1.spec:310', 654: 'spec/a1.spec:314', 655: 'spec/a1.spec:345',
+    656: 'spec/a1.spec:346', 661: 'spec/a1.spec:431', 662: 'spec/a1.spec:432', 663: 'spec/a1.spec:433',
+    664: 'spec/a1.spec:434', 665: 'spec/a1.spec:435', 669: 'spec/a1.spec:441', 671: 'spec/a1.spec:344',
+    672: 'spec/a1.spec:344', 673: 'spec/a1.spec:344', 674: 'spec/a1.spec:344', 675: 'spec/a1.spec:332',
+    676: 'spec/a1.spec:344', 677: 'spec/a1.spec:310', 678: 'spec/a1.spec:310', 679: 'spec/a1.spec:314',
+    680: 'spec/a1.spec:345', 681: 'spec/a1.spec:346', 686: 'spec/a1.spec:442', 690: 'spec/a1.spec:444',
+    692: 'spec/a1.spec:446', 693: 'spec/a1.spec:446', 694: 'spec/a1.spec:446', 695: 'spec/a1.spec:447',
+    696: 'spec/a1.spec:449', 697: 'spec/a1.spec:445', 698: 'spec/a1.spec:445', 699: 'spec/a1.spec:332',
+    700: 'spec/a1.spec:449', 701: 'spec/a1.spec:450', 702: 'spec/a1.spec:450', 703: 'spec/a1.spec:451',
+    704: 'spec/a1.spec:452', 705: 'spec/a1.spec:452', 706: 'spec/a1.spec:338', 707: 'spec/a1.spec:338',
+    708: 'spec/a1.spec:344', 709: 'spec/a1.spec:344', 710: 'spec/a1.spec:344', 711: 'spec/a1.spec:344',
+    712: 'spec/a1.spec:332', 713: 'spec/a1.spec:344', 714: 'spec/a1.spec:310', 715: 'spec/a1.spec:310',
+    716: 'spec/a1.spec:314', 717: 'spec/a1.spec:345', 718: 'spec/a1.spec:346', 723: 'spec/a1.spec:454',
+    724: 'spec/a1.spec:455', 725: 'spec/a1.spec:456', 726: 'spec/a1.spec:457', 727: 'spec/a1.spec:458',
+    728: 'spec/a1.spec:459', 734: 'spec/a1.spec:356', 735: 'spec/a1.spec:355', 736: 'spec/a1.spec:356',
+    737: 'spec/a1.spec:320', 738: 'spec/a1.spec:361', 743: 'spec/a1.spec:356', 744: 'spec/a1.spec:361',
+    745: 'spec/a1.spec:362', 751: 'spec/a1.spec:371', 752: 'spec/a1.spec:370', 753: 'spec/a1.spec:371',
+    754: 'spec/a1.spec:310', 755: 'spec/a1.spec:310', 756: 'spec/a1.spec:314', 757: 'spec/a1.spec:320',
+    762: 'spec/a1.spec:372', 763: 'spec/a1.spec:375', 769: 'spec/a1.spec:344', 770: 'spec/a1.spec:344',
+    771: 'spec/a1.spec:344', 772: 'spec/a1.spec:344', 773: 'spec/a1.spec:344', 774: 'spec/a1.spec:332',
+    775: 'spec/a1.spec:344', 776: 'spec/a1.spec:310', 777: 'spec/a1.spec:310', 778: 'spec/a1.spec:314',
+    779: 'spec/a1.spec:345', 780: 'spec/a1.spec:346', 781: 'spec/a1.spec:424', 782: 'spec/a1.spec:424',
+    783: 'spec/a1.spec:424', 784: 'spec/a1.spec:332', 785: 'spec/a1.spec:427', 786: 'spec/a1.spec:428',
+    787: 'spec/a1.spec:428', 788: 'spec/a1.spec:429', 789: 'spec/a1.spec:338', 790: 'spec/a1.spec:338',
+    795: 'spec/a1.spec:420', 796: 'spec/a1.spec:431', 797: 'spec/a1.spec:432', 798: 'spec/a1.spec:433',
+    799: 'spec/a1.spec:434', 800: 'spec/a1.spec:435', 806: 'spec/a1.spec:344', 807: 'spec/a1.spec:344',
+    808: 'spec/a1.spec:344', 809: 'spec/a1.spec:344', 810: 'spec/a1.spec:344', 811: 'spec/a1.spec:332',
+    812: 'spec/a1.spec:344', 813: 'spec/a1.spec:310', 814: 'spec/a1.spec:310', 815: 'spec/a1.spec:314',
+    816: 'spec/a1.spec:345', 817: 'spec/a1.spec:346', 818: 'spec/a1.spec:446', 819: 'spec/a1.spec:446',
+    820: 'spec/a1.spec:447', 821: 'spec/a1.spec:449', 822: 'spec/a1.spec:445', 823: 'spec/a1.spec:445',
+    824: 'spec/a1.spec:332', 825: 'spec/a1.spec:449', 826: 'spec/a1.spec:450', 827: 'spec/a1.spec:450',
+    828: 'spec/a1.spec:451', 829: 'spec/a1.spec:452', 830: 'spec/a1.spec:452', 831: 'spec/a1.spec:338',
+    832: 'spec/a1.spec:338', 837: 'spec/a1.spec:442', 838: 'spec/a1.spec:454', 839: 'spec/a1.spec:455',
+    840: 'spec/a1.spec:456', 841: 'spec/a1.spec:457', 842: 'spec/a1.spec:458', 843: 'spec/a1.spec:459',
+    849: 'spec/a1.spec:327', 850: 'spec/a1.spec:327', 851: 'spec/a1.spec:326', 852: 'spec/a1.spec:327',
+    853: 'spec/a1.spec:310', 854: 'spec/a1.spec:310', 855: 'spec/a1.spec:314', 856: 'spec/a1.spec:320',
+    861: 'spec/a1.spec:382', 862: 'spec/a1.spec:385', 863: 'spec/a1.spec:386', 869: 'spec/a1.spec:327',
+    870: 'spec/a1.spec:327', 871: 'spec/a1.spec:326', 872: 'spec/a1.spec:327', 873: 'spec/a1.spec:310',
+    874: 'spec/a1.spec:310', 875: 'spec/a1.spec:394', 876: 'spec/a1.spec:394', 877: 'spec/a1.spec:394',
+    878: 'spec/a1.spec:395', 879: 'spec/a1.spec:314', 880: 'spec/a1.spec:320', 885: 'spec/a1.spec:396',
+    886: 'spec/a1.spec:399', 899: 'spec/a1.spec:486', 901: 'spec/a1.spec:467', 902: 'spec/a1.spec:467',
+    903: 'spec/a1.spec:467', 904: 'spec/a1.spec:467', 905: 'spec/a1.spec:466', 908: 'spec/a1.spec:487',
+    910: 'spec/a1.spec:487', 913: 'spec/a1.spec:488', 915: 'spec/a1.spec:472', 932: 'spec/a1.spec:405',
+    934: 'spec/a1.spec:406', 937: 'spec/a1.spec:405', 939: 'spec/a1.spec:407', 940: 'spec/a1.spec:408',
+    941: 'spec/a1.spec:408', 942: 'spec/a1.spec:407', 945: 'spec/a1.spec:410', 947: 'spec/a1.spec:411',
+    950: 'spec/a1.spec:410', 952: 'spec/a1.spec:412', 955: 'spec/a1.spec:495', 957: 'spec/a1.spec:498',
+    958: 'spec/a1.spec:497', 959: 'spec/a1.spec:499', 960: 'spec/a1.spec:499', 961: 'spec/a1.spec:496',
+    964: 'spec/a1.spec:474', 966: 'spec/a1.spec:475', 969: 'spec/a1.spec:474', 971: 'spec/a1.spec:476',
+    985: 'spec/a1.spec:406', 986: 'spec/a1.spec:407', 987: 'spec/a1.spec:408', 988: 'spec/a1.spec:408',
+    989: 'spec/a1.spec:407', 992: 'spec/a1.spec:411', 993: 'spec/a1.spec:412', 995: 'spec/a1.spec:498',
+    996: 'spec/a1.spec:497', 997: 'spec/a1.spec:499', 998: 'spec/a1.spec:499', 999: 'spec/a1.spec:496',
+    1007: 'spec/a1.spec:475', 1008: 'spec/a1.spec:476', 1030: 'spec/a1.spec:98', 1033: 'spec/a1.spec:105',
+    1036: 'spec/a1.spec:112', 1039: 'spec/a1.spec:120', 1042: 'spec/a1.spec:181', 1045: 'spec/a1.spec:209',
+    1048: 'spec/a1.spec:215', 1051: 'spec/a1.spec:239', 1054: 'spec/a1.spec:242', 1066: 'spec/a1.spec:101',
+    1067: 'spec/a1.spec:122', 1068: 'spec/a1.spec:123', 1069: 'spec/a1.spec:183',
+    1070: 'spec/a1.spec:183 (via spec/a1.spec:209)', 1071: 'spec/a1.spec:217',
+    1072: 'spec/a1.spec:217 (via spec/a1.spec:239)', 1073: 'spec/a1.spec:244', 1074: 'spec/a1.spec:245',
+    1075: 'spec/a1.spec:246', 1076: 'spec/a1.spec:247', 1077: 'spec/a1.spec:248', 1078: 'spec/a1.spec:249',
+    1095: 'spec/a1.spec:259', 1096: 'spec/a1.spec:260', 1097: 'spec/a1.spec:261', 1100: 'spec/a1.spec:128',
+    1101: 'spec/a1.spec:129', 1102: 'spec/a1.spec:130', 1103: 'spec/a1.spec:131', 1106: 'spec/a1.spec:186',
+    1107: 'spec/a1.spec:187', 1108: 'spec/a1.spec:188', 1109: 'spec/a1.spec:189', 1110: 'spec/a1.spec:190',
+    1111: 'spec/a1.spec:191', 1112: 'spec/a1.spec:194', 1115: 'spec/a1.spec:186 (via spec/a1.spec:209)',
+    1116: 'spec/a1.spec:187 (via spec/a1.spec:209)', 1117: 'spec/a1.spec:188 (via spec/a1.spec:209)',
+    1118: 'spec/a1.spec:189 (via spec/a1.spec:209)', 1119: 'spec/a1.spec:190 (via spec/a1.spec:209)',
+    1120: 'spec/a1.spec:191 (via spec/a1.spec:209)', 1121: 'spec/a1.spec:210', 1124: 'spec/a1.spec:220',
+    1125: 'spec/a1.spec:221', 1126: 'spec/a1.spec:222', 1127: 'spec/a1.spec:223', 1128: 'spec/a1.spec:224',
+    1131: 'spec/a1.spec:220 (via spec/a1.spec:239)', 1132: 'spec/a1.spec:221 (via spec/a1.spec:239)',
+    1133: 'spec/a1.spec:222 (via spec/a1.spec:239)', 1134: 'spec/a1.spec:223 (via spec/a1.spec:239)',
+    1135: 'spec/a1.spec:224 (via spec/a1.spec:239)', 1138: 'spec/a1.spec:255', 1139: 'spec/a1.spec:256',
+    1140: 'spec/a1.spec:257', 1141: 'spec/a1.spec:258', 1142: 'spec/a1.spec:262', 1143: 'spec/a1.spec:263',
+    1144: 'spec/a1.spec:266', 1145: 'spec/a1.spec:267', 1146: 'spec/a1.spec:268', 1147: 'spec/a1.spec:269',
+    1148: 'spec/a1.spec:270', 1149: 'spec/a1.spec:271', 1150: 'spec/a1.spec:272', 1151: 'spec/a1.spec:273',
+    1152: 'spec/a1.spec:274', 1153: 'spec/a1.spec:275', 1154: 'spec/a1.spec:276', 1155: 'spec/a1.spec:277',
+    1156: 'spec/a1.spec:278', 1157: 'spec/a1.spec:279', 1158: 'spec/a1.spec:280', 1159: 'spec/a1.spec:281',
+    1160: 'spec/a1.spec:282', 1161: 'spec/a1.spec:284', 1162: 'spec/a1.spec:285', 1163: 'spec/a1.spec:286',
+    1164: 'spec/a1.spec:287', 1165: 'spec/a1.spec:288', 1166: 'spec/a1.spec:289', 1167: 'spec/a1.spec:290',
+    1168: 'spec/a1.spec:291', 1169: 'spec/a1.spec:292', 1170: 'spec/a1.spec:293', 1171: 'spec/a1.spec:294',
+    1172: 'spec/a1.spec:295', 1173: 'spec/a1.spec:296', 1174: 'spec/a1.spec:297', 1175: 'spec/a1.spec:298',
+    1176: 'spec/a1.spec:299', 1186: 'spec/a1.spec:98', 1188: 'spec/a1.spec:105', 1190: 'spec/a1.spec:112',
+    1193: 'spec/a1.spec:120', 1196: 'spec/a1.spec:181', 1199: 'spec/a1.spec:209', 1202: 'spec/a1.spec:215',
+    1205: 'spec/a1.spec:239', 1209: 'spec/a1.spec:242', 1214: 'spec/a1.spec:252',
 })

@@ -57,17 +57,12 @@ operation ball_candidates(features: Features, K: matrix[3, 3], min_area: real, m
     max_hu1_deviation: real) -> optional[BallCandidates] = vision.ball_candidates
 operation select_ball_near(candidates: BallCandidates, prediction: optional[P[?c <- ?o]], new: bool,
     gate: real) -> optional[vector[12]] = vision.select_ball_near
-% an alpha-beta-gamma filter of a point's position, velocity and acceleration (gamma = 0: constant
-% velocity); a measurement z taken `latency` seconds before the step that reads it
-operation tracked_position(p: optional[P[?a <- ?o]], v: V[?a], acc: V[?a], z: optional[P[?a <- ?o]], new: bool,
+% an alpha-beta-gamma filter of a point (gamma = 0: constant velocity), one step: its position,
+% velocity and acceleration at the next step, from a measurement z taken `latency` seconds before
+% the step that reads it
+operation tracked(p: optional[P[?a <- ?o]], v: V[?a], acc: V[?a], z: optional[P[?a <- ?o]], new: bool,
     since: real, dt: real, latency: real, \alpha: real, \beta: real, \gamma: real, coast: real)
-    -> optional[P[?a <- ?o]] = estimation.tracked_position
-operation tracked_velocity(p: optional[P[?a <- ?o]], v: V[?a], acc: V[?a], z: optional[P[?a <- ?o]], new: bool,
-    since: real, dt: real, latency: real, \alpha: real, \beta: real, \gamma: real, coast: real)
-    -> V[?a] = estimation.tracked_velocity
-operation tracked_acceleration(p: optional[P[?a <- ?o]], v: V[?a], acc: V[?a], z: optional[P[?a <- ?o]], new: bool,
-    since: real, dt: real, latency: real, \alpha: real, \beta: real, \gamma: real, coast: real)
-    -> V[?a] = estimation.tracked_acceleration
+    -> record { position : optional[P[?a <- ?o]], velocity : V[?a], acceleration : V[?a] } = estimation.tracked
 % the ball's radius, estimated: the factor that puts a ball located by size on the plane z_0 = height
 operation plane_scale(p: optional[P[?c <- ?o]], camera: optional[T[0 <- ?c]], height: real) -> optional[real] = estimation.plane_scale
 operation rescaled(p: P[?a <- ?b], s: real) -> optional[P[?a <- ?b]] = estimation.rescaled
@@ -336,6 +331,13 @@ agent a_1 {
     operation estimated_ball(\tau: real) -> optional[P[0 <- O_c]] {
       return ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * \tau
     }
+    % the ball's motion at the next step, as the filter estimates it from the measurement ^0_O P_z,
+    % taken `latency` seconds ago, with the gains of the camera that made it
+    operation filtered(^0_O P_z: optional[P[0 <- O_c]], latency: real, \alpha: real, \beta: real, \gamma: real)
+        -> record { position : optional[P[0 <- O_c]], velocity : V[0], acceleration : V[0] } {
+      return tracked(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z, ^0_O P_z is not none,
+          ^c c_1^i.since, period, latency, \alpha, \beta, \gamma, ^c c_1^i.coast)
+    }
     % the predictive servos' law: aim at the ball as estimated when the encoders behind the pose
     % were read (their origin), the pose the law closes on, and feed its velocity forward
     operation predictive_increment() -> T[E_p <- E_{d'}] {
@@ -425,15 +427,10 @@ agent a_1 {
       ^C F_O = select_ball_near(^r_x c_{1,3}^i, ^c c_1^i.^0_C T^{-1} * ^0_O P_m, new(^r_x c_{1,3}), ^c c_1^i.gate)
       ^C_O P_z : optional[P[C <- O_c]] = ball_position(^C F_O, ^r_x c_{1,3}^i.K, 1, ^c c_1^i.plane_S)   % (no radius)
       ^0_O P_z = ^c c_1^i.^0_C T * ^C_O P_z
-      ^c c_1^{i+1}.^0_O P_e = tracked_position(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha_S, ^c c_1^i.\beta_S,
-          ^c c_1^i.\gamma_S, ^c c_1^i.coast)
-      ^c c_1^{i+1}.^0 V_O = tracked_velocity(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha_S, ^c c_1^i.\beta_S,
-          ^c c_1^i.\gamma_S, ^c c_1^i.coast)
-      ^c c_1^{i+1}.^0 A_O = tracked_acceleration(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha_S, ^c c_1^i.\beta_S,
-          ^c c_1^i.\gamma_S, ^c c_1^i.coast)
+      ^0 X_O = filtered(^0_O P_z, latency, ^c c_1^i.\alpha_S, ^c c_1^i.\beta_S, ^c c_1^i.\gamma_S)
+      ^c c_1^{i+1}.^0_O P_e = ^0 X_O.position
+      ^c c_1^{i+1}.^0 V_O = ^0 X_O.velocity
+      ^c c_1^{i+1}.^0 A_O = ^0 X_O.acceleration
       ^c c_1^{i+1}.since = held_for(^0_O P_z is none, ^c c_1^i.since, period)
       ^c c_1^{i+1}.^E T_{d',p} = ^e_y c_{1,1}^{i+1}
     }
@@ -453,15 +450,10 @@ agent a_1 {
       ^C_O P_1 : optional[P[C_H <- O_c]] = ball_position(^C F_O, ^r_x c_{1,4}^i.K, 1, no_plane())   % were its radius 1
       r = averaged(^c c_1^i.r_O, plane_scale(^C_O P_1, ^0_C T_m, h_O), ^C_O P_1 is not none, ^c c_1^i.\kappa)
       ^0_O P_z = ^0_C T_m * rescaled(^C_O P_1, r)
-      ^c c_1^{i+1}.^0_O P_e = tracked_position(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha_H, ^c c_1^i.\beta_H,
-          ^c c_1^i.\gamma_H, ^c c_1^i.coast)
-      ^c c_1^{i+1}.^0 V_O = tracked_velocity(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha_H, ^c c_1^i.\beta_H,
-          ^c c_1^i.\gamma_H, ^c c_1^i.coast)
-      ^c c_1^{i+1}.^0 A_O = tracked_acceleration(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z,
-          ^0_O P_z is not none, ^c c_1^i.since, period, latency, ^c c_1^i.\alpha_H, ^c c_1^i.\beta_H,
-          ^c c_1^i.\gamma_H, ^c c_1^i.coast)
+      ^0 X_O = filtered(^0_O P_z, latency, ^c c_1^i.\alpha_H, ^c c_1^i.\beta_H, ^c c_1^i.\gamma_H)
+      ^c c_1^{i+1}.^0_O P_e = ^0 X_O.position
+      ^c c_1^{i+1}.^0 V_O = ^0 X_O.velocity
+      ^c c_1^{i+1}.^0 A_O = ^0 X_O.acceleration
       ^c c_1^{i+1}.r_O = r
       ^c c_1^{i+1}.since = held_for(^0_O P_z is none, ^c c_1^i.since, period)
       ^c c_1^{i+1}.^E T_{d',p} = ^e_y c_{1,1}^{i+1}

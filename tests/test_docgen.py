@@ -761,7 +761,7 @@ def test_html_math_is_at_text_size(docs):
 
 
 def test_the_predictive_servos_figures_are_banded_with_named_values_as_nodes(docs, checked):
-    """^{c,c}f_{1,5} and ^{c,c}f_{1,6} (the filters: 84-107 wires) are drawn one band per statement:
+    """^{c,c}f_{1,6} (the EIH filter and radius estimate: 81 wires) is drawn one band per statement:
     no wire between bands, a named value read by a statement is a node of its band, and each input
     of a block with three or more names the operation's parameter it feeds."""
     params = {o.name: [p for p, _ in o.params] for cs in checked for o in cs.operations}
@@ -797,7 +797,7 @@ def test_the_predictive_servos_figures_are_banded_with_named_values_as_nodes(doc
         assert max(Counter(t for t, _, _ in edges).values()) <= 3
         pages = _pdf_pages((docs / f"{_stem(f.symbol)}.pdf").read_bytes())
         assert len(pages) > 1 and all(h <= 0.8 * 550 * max(1.0, w / TEXT_WIDTH) + 150 for w, h in pages)
-    assert sorted(banded) == ["^{c,c}f_{1,5}", "^{c,c}f_{1,6}"]
+    assert sorted(banded) == ["^{c,c}f_{1,6}"]  # (^{c,c}f_{1,5}: 58 wires since its filter is one call)
 
 
 def _locals_read(ir):
@@ -845,7 +845,8 @@ def test_docs_documents_md_counts_what_spec_doc_writes(docs, checked):
     spec = read([SPEC]).specs[0]
     c1 = spec.agents[0].element("c_1")
     wires = [len(dataflow.build(f, c1).edges) for f in c1.functions if f.sym.spec in ("^{c,c}f_{1,5}", "^{c,c}f_{1,6}")]
-    assert f"{wires[0]} and {wires[1]} wires" in text
+    assert wires[0] <= dataflow.BANDED_EDGES < wires[1]
+    assert f"{wires[1]} wires) is drawn one band per statement" in text and f"{wires[0]} wires, is drawn wired" in text
     for name in re.findall(r"`([\w-]+\.(?:svg|tex))`", text):  # the files it names are written
         assert (docs / name).exists(), name
 
