@@ -457,54 +457,54 @@ class c_1(_agent.ElementDefinition):
         'since': _types.Scalar('real'),  # spec/a1.spec:299  since
     })
     functions = _rt.frozen({
-        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d',), origins={'e_y_1': ('e_x_1_2',)}, output_lines={'e_y_1': 'spec/a1.spec:356'}),
-        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2'), values=(), origins={}, memory_lines={'k': 'spec/a1.spec:361', 'E_T_dprime_p': 'spec/a1.spec:362'}),
-        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2', 'r_x_1')}, output_lines={'e_y_1': 'spec/a1.spec:372'}),
-        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('E_T_dprime_p',), reads=('e_x_1_2', 'r_x_1'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:375'}),
-        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:382'}),
-        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:385', 'lost_H': 'spec/a1.spec:386'}),
-        'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^0 v_O', '^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:396'}),
-        'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('E_T_dprime_p',), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:399'}),
-        'f_c_e_5': _agent.FunctionInfo('^{c,e}f_{1,5}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^E_O P_p', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:420'}),
-        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_3'), values=('latency', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z', '^0 X_O'), origins={}, times=('e_x_1', 'r_x_3'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:431', 's_0_V_O': 'spec/a1.spec:432', 's_0_A_O': 'spec/a1.spec:433', 'since': 'spec/a1.spec:434', 'E_T_dprime_p': 'spec/a1.spec:435'}),
-        'f_c_e_6': _agent.FunctionInfo('^{c,e}f_{1,6}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^E_O P_p', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:442'}),
-        'f_c_c_6': _agent.FunctionInfo('^{c,c}f_{1,6}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_4'), values=('latency', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z', '^0 X_O'), origins={}, times=('e_x_1', 'r_x_4'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:454', 's_0_V_O': 'spec/a1.spec:455', 's_0_A_O': 'spec/a1.spec:456', 'r_O': 'spec/a1.spec:457', 'since': 'spec/a1.spec:458', 'E_T_dprime_p': 'spec/a1.spec:459'}),
+        'f_c_e_1': _agent.FunctionInfo('^{c,e}f_{1,1}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2',), values=('^0_E T_d',), origins={'e_y_1': ('e_x_1_2',)}, output_lines={'e_y_1': 'spec/a1.spec:364'}),
+        'f_c_c_1': _agent.FunctionInfo('^{c,c}f_{1,1}', outputs=(), memory=('k', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2'), values=(), origins={}, memory_lines={'k': 'spec/a1.spec:369', 'E_T_dprime_p': 'spec/a1.spec:370'}),
+        'f_c_e_2': _agent.FunctionInfo('^{c,e}f_{1,2}', outputs=('e_y_1',), memory=(), reads=('e_x_1_2', 'r_x_1'), values=('^0_O P_c', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1_2', 'r_x_1')}, output_lines={'e_y_1': 'spec/a1.spec:380'}),
+        'f_c_c_2': _agent.FunctionInfo('^{c,c}f_{1,2}', outputs=(), memory=('E_T_dprime_p',), reads=('e_x_1_2', 'r_x_1'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:383'}),
+        'f_c_e_3': _agent.FunctionInfo('^{c,e}f_{1,3}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=('^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:390'}),
+        'f_c_c_3': _agent.FunctionInfo('^{c,c}f_{1,3}', outputs=(), memory=('E_T_dprime_p', 'lost_H'), reads=('e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:393', 'lost_H': 'spec/a1.spec:394'}),
+        'f_c_e_4': _agent.FunctionInfo('^{c,e}f_{1,4}', outputs=('e_y_1',), memory=(), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=('^0 v_O', '^E_O P_c', '^E_O P_p', '^E T_{d,p}'), origins={'e_y_1': ('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2')}, output_lines={'e_y_1': 'spec/a1.spec:404'}),
+        'f_c_c_4': _agent.FunctionInfo('^{c,c}f_{1,4}', outputs=(), memory=('E_T_dprime_p',), reads=('T_x_2', 'e_x_1', 'e_x_1_2', 'r_x_2'), values=(), origins={}, memory_lines={'E_T_dprime_p': 'spec/a1.spec:407'}),
+        'f_c_e_5': _agent.FunctionInfo('^{c,e}f_{1,5}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^E_O P_p', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:428'}),
+        'f_c_c_5': _agent.FunctionInfo('^{c,c}f_{1,5}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_3'), values=('latency', '^0_O P_m', '^C F_O', '^C_O P_z', '^0_O P_z', '^0 X_O'), origins={}, times=('e_x_1', 'r_x_3'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:439', 's_0_V_O': 'spec/a1.spec:440', 's_0_A_O': 'spec/a1.spec:441', 'since': 'spec/a1.spec:442', 'E_T_dprime_p': 'spec/a1.spec:443'}),
+        'f_c_e_6': _agent.FunctionInfo('^{c,e}f_{1,6}', outputs=('e_y_1',), memory=(), reads=('e_x_1', 'e_x_1_2'), values=('^E_O P_p', '^E V_O'), origins={'e_y_1': ('e_x_1', 'e_x_1_2')}, times=('e_x_1',), output_lines={'e_y_1': 'spec/a1.spec:450'}),
+        'f_c_c_6': _agent.FunctionInfo('^{c,c}f_{1,6}', outputs=(), memory=('s_0_O_P_e', 's_0_V_O', 's_0_A_O', 'r_O', 'since', 'E_T_dprime_p'), reads=('e_x_1', 'e_x_1_2', 'r_x_4'), values=('latency', '^0_E T_m', '^0_C T_m', '^0_O P_m', '^C F_O', '^C_O P_1', 'r', '^0_O P_z', '^0 X_O'), origins={}, times=('e_x_1', 'r_x_4'), memory_lines={'s_0_O_P_e': 'spec/a1.spec:462', 's_0_V_O': 'spec/a1.spec:463', 's_0_A_O': 'spec/a1.spec:464', 'r_O': 'spec/a1.spec:465', 'since': 'spec/a1.spec:466', 'E_T_dprime_p': 'spec/a1.spec:467'}),
     })
 
     @staticmethod
-    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:354  ^{c,e}f_{1,1}
+    def f_c_e_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:362  ^{c,e}f_{1,1}
         """The transition function ^{c,e}f_{1,1}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:356
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:355  ^0_E T_d
-        t_2 = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:356
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:364
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:363  ^0_E T_d
+        t_2 = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:364
         t_3 = op_realisable_increment(t_2, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_3  # spec/a1.spec:356  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_3  # spec/a1.spec:364  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:360  ^{c,c}f_{1,1}
+    def f_c_c_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:368  ^{c,c}f_{1,1}
         """The transition function ^{c,c}f_{1,1}."""
-        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:361
-        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:356
-        t_3 = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:355
-        t_4 = None if t_2 is None else _rt.compose(t_2, t_3)  # spec/a1.spec:356
+        t_1 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:369
+        t_2 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:364
+        t_3 = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:363
+        t_4 = None if t_2 is None else _rt.compose(t_2, t_3)  # spec/a1.spec:364
         t_5 = op_realisable_increment(t_4, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         out: dict = {}
         mem: dict = {}
-        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:361', m.k)  # spec/a1.spec:361  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:362  ^c c_1^{i+1}.^E T_{d',p}
+        mem['k'] = t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:369', m.k)  # spec/a1.spec:369  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:370  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:369  ^{c,e}f_{1,2}
+    def f_c_e_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:377  ^{c,e}f_{1,2}
         """The transition function ^{c,e}f_{1,2}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:371
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:370  ^0_O P_c
-        t_2 = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:371
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:379
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:378  ^0_O P_c
+        t_2 = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:379
         t_3 = None if t_2 is None else op_aligned(t_2)  # spec/a1.spec:310
         t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
         v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314  ^E T_{d,p}
@@ -513,26 +513,26 @@ class c_1(_agent.ElementDefinition):
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_5  # spec/a1.spec:372  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_5  # spec/a1.spec:380  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:374  ^{c,c}f_{1,2}
+    def f_c_c_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:382  ^{c,c}f_{1,2}
         """The transition function ^{c,c}f_{1,2}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:371
-        t_2 = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:370
-        t_3 = None if t_1 is None or t_2 is None else _rt.transform_point(t_1, t_2)  # spec/a1.spec:371
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:379
+        t_2 = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:378
+        t_3 = None if t_1 is None or t_2 is None else _rt.transform_point(t_1, t_2)  # spec/a1.spec:379
         t_4 = None if t_3 is None else op_aligned(t_3)  # spec/a1.spec:310
         t_5 = None if t_4 is None else _rt.compose(t_4, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
         t_6 = None if t_5 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_5, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
         t_7 = op_realisable_increment(t_6, m.lambda_S, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:375  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_7  # spec/a1.spec:383  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:380  ^{c,e}f_{1,3}
+    def f_c_e_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:388  ^{c,e}f_{1,3}
         """The transition function ^{c,e}f_{1,3}."""
         t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:327
         t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:327
@@ -546,11 +546,11 @@ class c_1(_agent.ElementDefinition):
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_5  # spec/a1.spec:382  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_5  # spec/a1.spec:390  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:384  ^{c,c}f_{1,3}
+    def f_c_c_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:392  ^{c,c}f_{1,3}
         """The transition function ^{c,c}f_{1,3}."""
         t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:327
         t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:327
@@ -562,12 +562,12 @@ class c_1(_agent.ElementDefinition):
         t_8 = op_realisable_increment(t_7, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:385  ^c c_1^{i+1}.^E T_{d',p}
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:386  ^c c_1^{i+1}.lost_H
+        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:393  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:394  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
-    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:393  ^{c,e}f_{1,4}
+    def f_c_e_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:401  ^{c,e}f_{1,4}
         """The transition function ^{c,e}f_{1,4}."""
         t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:327
         t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:327
@@ -575,21 +575,21 @@ class c_1(_agent.ElementDefinition):
         v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:327  ^E_O P_p
         t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
         t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:394
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:394
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:394', m.v_0)  # spec/a1.spec:394  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:395
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:402
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:402
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:402', m.v_0)  # spec/a1.spec:402  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:403
         v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314  ^E T_{d,p}
         t_8 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_8  # spec/a1.spec:396  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_8  # spec/a1.spec:404  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:398  ^{c,c}f_{1,4}
+    def f_c_c_4(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:406  ^{c,c}f_{1,4}
         """The transition function ^{c,c}f_{1,4}."""
         t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:327
         t_2 = None if t_1 is None or x.e_x_1 is None else _rt.compose(t_1, x.e_x_1)  # spec/a1.spec:327
@@ -597,160 +597,162 @@ class c_1(_agent.ElementDefinition):
         t_4 = None if t_2 is None or t_3 is None else _rt.transform_point(t_2, t_3)  # spec/a1.spec:327
         t_5 = None if t_4 is None else op_aligned(t_4)  # spec/a1.spec:310
         t_6 = None if t_5 is None else _rt.compose(t_5, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
-        t_7 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:394
-        t_8 = None if t_7 is None else _rt.rotate(m.s_0_B_T, t_7)  # spec/a1.spec:394
-        t_9 = t_8 if t_8 is not None else m.v_0  # spec/a1.spec:394
-        t_10 = None if t_6 is None or x.e_x_1_2 is None else op_lead(t_6, x.e_x_1_2, t_9, m.tau_ff)  # spec/a1.spec:395
+        t_7 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:402
+        t_8 = None if t_7 is None else _rt.rotate(m.s_0_B_T, t_7)  # spec/a1.spec:402
+        t_9 = t_8 if t_8 is not None else m.v_0  # spec/a1.spec:402
+        t_10 = None if t_6 is None or x.e_x_1_2 is None else op_lead(t_6, x.e_x_1_2, t_9, m.tau_ff)  # spec/a1.spec:403
         t_11 = None if t_10 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_10, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
         t_12 = op_realisable_increment(t_11, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         out: dict = {}
         mem: dict = {}
-        mem['E_T_dprime_p'] = t_12  # spec/a1.spec:399  ^c c_1^{i+1}.^E T_{d',p}
+        mem['E_T_dprime_p'] = t_12  # spec/a1.spec:407  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:419  ^{c,e}f_{1,5}
+    def f_c_e_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:427  ^{c,e}f_{1,5}
         """The transition function ^{c,e}f_{1,5}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:344
-        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:344
-        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:344
-        t_4 = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:344', 0)  # spec/a1.spec:344
-        t_5 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_4)  # spec/a1.spec:332
-        v_E_O_P_p = None if t_1 is None or t_5 is None else _rt.transform_point(t_1, t_5)  # spec/a1.spec:344  ^E_O P_p
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:352
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:352
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:332
+        t_4 = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:332', 0)  # spec/a1.spec:332
+        t_5 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_4)  # spec/a1.spec:336
+        v_E_O_P_p = None if t_1 is None or t_5 is None else _rt.transform_point(t_1, t_5)  # spec/a1.spec:352  ^E_O P_p
         t_6 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
         t_7 = None if t_6 is None else _rt.compose(t_6, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
         t_8 = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:345  ^E V_O
-        t_9 = op_tracking_increment(t_8, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:346
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:353  ^E V_O
+        t_9 = op_tracking_increment(t_8, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:354
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_p': v_E_O_P_p, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_9  # spec/a1.spec:420  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_9  # spec/a1.spec:428  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:422  ^{c,c}f_{1,5}
+    def f_c_c_5(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:430  ^{c,c}f_{1,5}
         """The transition function ^{c,c}f_{1,5}."""
-        t_1 = ctx.now  # spec/a1.spec:424
-        t_2 = ctx.origin('r_x_3')  # spec/a1.spec:424
-        t_3 = None if t_2 is None else t_1 - t_2  # spec/a1.spec:424
-        v_latency = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:424', 0)  # spec/a1.spec:424  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:332  ^0_O P_m
-        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:427  ^C F_O
-        t_4 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:428
-        v_C_O_P_z = None if v_C_F_O is None or t_4 is None else op_ball_position(v_C_F_O, t_4, 1, m.plane_S)  # spec/a1.spec:428  ^C_O P_z
-        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:429  ^0_O P_z
-        t_5 = v_s_0_O_P_z is None  # spec/a1.spec:338
-        v_s_0_X_O = op_tracked(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, not t_5, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:338  ^0 X_O
-        t_6 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:344
-        t_7 = ctx.origin('e_x_1')  # spec/a1.spec:344
-        t_8 = None if t_7 is None else t_1 - t_7  # spec/a1.spec:344
-        t_9 = t_8 if t_8 is not None else 0  # spec/a1.spec:344
-        t_10 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_9)  # spec/a1.spec:332
-        t_11 = None if t_6 is None or t_10 is None else _rt.transform_point(t_6, t_10)  # spec/a1.spec:344
-        t_12 = None if t_11 is None else op_aligned(t_11)  # spec/a1.spec:310
-        t_13 = None if t_12 is None else _rt.compose(t_12, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
-        t_14 = None if t_13 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_13, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
-        t_15 = None if t_6 is None else _rt.rotate(t_6, m.s_0_V_O)  # spec/a1.spec:345
-        t_16 = op_tracking_increment(t_14, t_15, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:346
+        t_1 = ctx.now  # spec/a1.spec:332
+        t_2 = ctx.origin('r_x_3')  # spec/a1.spec:432
+        t_3 = None if t_2 is None else t_1 - t_2  # spec/a1.spec:332
+        v_latency = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:332', 0)  # spec/a1.spec:332  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:336  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:435  ^C F_O
+        t_4 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:436
+        v_C_O_P_z = None if v_C_F_O is None or t_4 is None else op_ball_position(v_C_F_O, t_4, 1, m.plane_S)  # spec/a1.spec:436  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:437  ^0_O P_z
+        t_5 = v_s_0_O_P_z is None  # spec/a1.spec:342
+        v_s_0_X_O = op_tracked(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, not t_5, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:342  ^0 X_O
+        t_6 = op_held_for(t_5, m.since, ctx.period)  # spec/a1.spec:347
+        t_7 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:352
+        t_8 = ctx.origin('e_x_1')  # spec/a1.spec:352
+        t_9 = None if t_8 is None else t_1 - t_8  # spec/a1.spec:332
+        t_10 = t_9 if t_9 is not None else 0  # spec/a1.spec:332
+        t_11 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_10)  # spec/a1.spec:336
+        t_12 = None if t_7 is None or t_11 is None else _rt.transform_point(t_7, t_11)  # spec/a1.spec:352
+        t_13 = None if t_12 is None else op_aligned(t_12)  # spec/a1.spec:310
+        t_14 = None if t_13 is None else _rt.compose(t_13, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        t_15 = None if t_14 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_14, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
+        t_16 = None if t_7 is None else _rt.rotate(t_7, m.s_0_V_O)  # spec/a1.spec:353
+        t_17 = op_tracking_increment(t_15, t_16, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:354
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, '^0 X_O': v_s_0_X_O, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_O_P_e'] = v_s_0_X_O['position']  # spec/a1.spec:431  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = v_s_0_X_O['velocity']  # spec/a1.spec:432  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = v_s_0_X_O['acceleration']  # spec/a1.spec:433  ^c c_1^{i+1}.^0 A_O
-        mem['since'] = op_held_for(t_5, m.since, ctx.period)  # spec/a1.spec:434  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_16  # spec/a1.spec:435  ^c c_1^{i+1}.^E T_{d',p}
+        mem['s_0_O_P_e'] = v_s_0_X_O['position']  # spec/a1.spec:439  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = v_s_0_X_O['velocity']  # spec/a1.spec:440  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = v_s_0_X_O['acceleration']  # spec/a1.spec:441  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = t_6  # spec/a1.spec:442  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = t_17  # spec/a1.spec:443  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
-    def f_c_e_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:441  ^{c,e}f_{1,6}
+    def f_c_e_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:449  ^{c,e}f_{1,6}
         """The transition function ^{c,e}f_{1,6}."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:344
-        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:344
-        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:344
-        t_4 = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:344', 0)  # spec/a1.spec:344
-        t_5 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_4)  # spec/a1.spec:332
-        v_E_O_P_p = None if t_1 is None or t_5 is None else _rt.transform_point(t_1, t_5)  # spec/a1.spec:344  ^E_O P_p
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:352
+        t_2 = ctx.origin('e_x_1')  # spec/a1.spec:352
+        t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:332
+        t_4 = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:332', 0)  # spec/a1.spec:332
+        t_5 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_4)  # spec/a1.spec:336
+        v_E_O_P_p = None if t_1 is None or t_5 is None else _rt.transform_point(t_1, t_5)  # spec/a1.spec:352  ^E_O P_p
         t_6 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
         t_7 = None if t_6 is None else _rt.compose(t_6, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
         t_8 = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:345  ^E V_O
-        t_9 = op_tracking_increment(t_8, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:346
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:353  ^E V_O
+        t_9 = op_tracking_increment(t_8, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:354
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_p': v_E_O_P_p, '^E V_O': v_E_V_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_9  # spec/a1.spec:442  ^e_y c_{1,1}^{i+1}
+        out['e_y_1'] = t_9  # spec/a1.spec:450  ^e_y c_{1,1}^{i+1}
         return out, mem
 
     @staticmethod
-    def f_c_c_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:444  ^{c,c}f_{1,6}
+    def f_c_c_6(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:  # spec/a1.spec:452  ^{c,c}f_{1,6}
         """The transition function ^{c,c}f_{1,6}."""
-        t_1 = ctx.origin('r_x_4')  # spec/a1.spec:446
-        t_2 = ctx.now  # spec/a1.spec:446
-        v_s_0_E_T_m = ctx.at('e_x_1', t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:446', t_2))  # spec/a1.spec:446  ^0_E T_m
-        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:447  ^0_C T_m
-        t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:449
-        t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:445
-        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:445', 0)  # spec/a1.spec:445  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:332  ^0_O P_m
-        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:449  ^C F_O
-        t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:450
-        v_C_O_P_1 = None if v_C_F_O is None or t_5 is None else op_ball_position(v_C_F_O, t_5, 1, op_no_plane())  # spec/a1.spec:450  ^C_O P_1
-        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:451  r
-        t_6 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:452
-        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_6 is None else _rt.transform_point(v_s_0_C_T_m, t_6)  # spec/a1.spec:452  ^0_O P_z
-        t_7 = v_s_0_O_P_z is None  # spec/a1.spec:338
-        v_s_0_X_O = op_tracked(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, not t_7, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:338  ^0 X_O
-        t_8 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:344
-        t_9 = ctx.origin('e_x_1')  # spec/a1.spec:344
-        t_10 = None if t_9 is None else t_2 - t_9  # spec/a1.spec:344
-        t_11 = t_10 if t_10 is not None else 0  # spec/a1.spec:344
-        t_12 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_11)  # spec/a1.spec:332
-        t_13 = None if t_8 is None or t_12 is None else _rt.transform_point(t_8, t_12)  # spec/a1.spec:344
-        t_14 = None if t_13 is None else op_aligned(t_13)  # spec/a1.spec:310
-        t_15 = None if t_14 is None else _rt.compose(t_14, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
-        t_16 = None if t_15 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_15, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
-        t_17 = None if t_8 is None else _rt.rotate(t_8, m.s_0_V_O)  # spec/a1.spec:345
-        t_18 = op_tracking_increment(t_16, t_17, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:346
+        t_1 = ctx.origin('r_x_4')  # spec/a1.spec:454
+        t_2 = ctx.now  # spec/a1.spec:454
+        v_s_0_E_T_m = ctx.at('e_x_1', t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:454', t_2))  # spec/a1.spec:454  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:455  ^0_C T_m
+        t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:457
+        t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:332
+        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:332', 0)  # spec/a1.spec:332  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:336  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:457  ^C F_O
+        t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:458
+        v_C_O_P_1 = None if v_C_F_O is None or t_5 is None else op_ball_position(v_C_F_O, t_5, 1, op_no_plane())  # spec/a1.spec:458  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:459  r
+        t_6 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:460
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_6 is None else _rt.transform_point(v_s_0_C_T_m, t_6)  # spec/a1.spec:460  ^0_O P_z
+        t_7 = v_s_0_O_P_z is None  # spec/a1.spec:342
+        v_s_0_X_O = op_tracked(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, not t_7, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:342  ^0 X_O
+        t_8 = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:347
+        t_9 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:352
+        t_10 = ctx.origin('e_x_1')  # spec/a1.spec:352
+        t_11 = None if t_10 is None else t_2 - t_10  # spec/a1.spec:332
+        t_12 = t_11 if t_11 is not None else 0  # spec/a1.spec:332
+        t_13 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_12)  # spec/a1.spec:336
+        t_14 = None if t_9 is None or t_13 is None else _rt.transform_point(t_9, t_13)  # spec/a1.spec:352
+        t_15 = None if t_14 is None else op_aligned(t_14)  # spec/a1.spec:310
+        t_16 = None if t_15 is None else _rt.compose(t_15, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
+        t_17 = None if t_16 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_16, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
+        t_18 = None if t_9 is None else _rt.rotate(t_9, m.s_0_V_O)  # spec/a1.spec:353
+        t_19 = op_tracking_increment(t_17, t_18, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:354
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, '^0 X_O': v_s_0_X_O, })
         out: dict = {}
         mem: dict = {}
-        mem['s_0_O_P_e'] = v_s_0_X_O['position']  # spec/a1.spec:454  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = v_s_0_X_O['velocity']  # spec/a1.spec:455  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = v_s_0_X_O['acceleration']  # spec/a1.spec:456  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:457  ^c c_1^{i+1}.r_O
-        mem['since'] = op_held_for(t_7, m.since, ctx.period)  # spec/a1.spec:458  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_18  # spec/a1.spec:459  ^c c_1^{i+1}.^E T_{d',p}
+        mem['s_0_O_P_e'] = v_s_0_X_O['position']  # spec/a1.spec:462  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = v_s_0_X_O['velocity']  # spec/a1.spec:463  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = v_s_0_X_O['acceleration']  # spec/a1.spec:464  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:465  ^c c_1^{i+1}.r_O
+        mem['since'] = t_8  # spec/a1.spec:466  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = t_19  # spec/a1.spec:467  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_position(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,1}, ^{c,c}f_{1,1} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:356
-        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:355  ^0_E T_d
-        t_2 = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:356
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:364
+        v_s_0_E_T_d = op_waypoint(m.trajectory, m.k)  # spec/a1.spec:363  ^0_E T_d
+        t_2 = None if t_1 is None else _rt.compose(t_1, v_s_0_E_T_d)  # spec/a1.spec:364
         t_3 = op_realisable_increment(t_2, m.lambda_P, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
-        t_4 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:361
+        t_4 = None if x.e_x_1 is None else op_next_waypoint(m.trajectory, m.k, x.e_x_1, m.tolerance)  # spec/a1.spec:369
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^0_E T_d': v_s_0_E_T_d, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_3  # spec/a1.spec:356  ^e_y c_{1,1}^{i+1}
-        mem['k'] = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:361', m.k)  # spec/a1.spec:361  ^c c_1^{i+1}.k
-        mem['E_T_dprime_p'] = t_3  # spec/a1.spec:362  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_3  # spec/a1.spec:364  ^e_y c_{1,1}^{i+1}
+        mem['k'] = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:369', m.k)  # spec/a1.spec:369  ^c c_1^{i+1}.k
+        mem['E_T_dprime_p'] = t_3  # spec/a1.spec:370  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,2}, ^{c,c}f_{1,2} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:371
-        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:370  ^0_O P_c
-        t_2 = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:371
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:379
+        v_s_0_O_P_c = None if x.r_x_1 is None else _rt.transform_point(m.s_0_C_T, x.r_x_1)  # spec/a1.spec:378  ^0_O P_c
+        t_2 = None if t_1 is None or v_s_0_O_P_c is None else _rt.transform_point(t_1, v_s_0_O_P_c)  # spec/a1.spec:379
         t_3 = None if t_2 is None else op_aligned(t_2)  # spec/a1.spec:310
         t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
         v_E_T_d_p = None if t_4 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_4, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314  ^E T_{d,p}
@@ -759,88 +761,90 @@ class c_1(_agent.ElementDefinition):
             ctx.named.update({ '^0_O P_c': v_s_0_O_P_c, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_5  # spec/a1.spec:372  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:375  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_5  # spec/a1.spec:380  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:383  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_sac_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,5}, ^{c,c}f_{1,5} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:344
-        t_2 = ctx.now  # spec/a1.spec:344
-        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:344
-        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:344
-        t_5 = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:344', 0)  # spec/a1.spec:344
-        t_6 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_5)  # spec/a1.spec:332
-        v_E_O_P_p = None if t_1 is None or t_6 is None else _rt.transform_point(t_1, t_6)  # spec/a1.spec:344  ^E_O P_p
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:352
+        t_2 = ctx.now  # spec/a1.spec:332
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:352
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:332
+        t_5 = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:332', 0)  # spec/a1.spec:332
+        t_6 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_5)  # spec/a1.spec:336
+        v_E_O_P_p = None if t_1 is None or t_6 is None else _rt.transform_point(t_1, t_6)  # spec/a1.spec:352  ^E_O P_p
         t_7 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
         t_8 = None if t_7 is None else _rt.compose(t_7, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
         t_9 = None if t_8 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_8, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:345  ^E V_O
-        t_10 = op_tracking_increment(t_9, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:346
-        t_11 = ctx.origin('r_x_3')  # spec/a1.spec:424
-        t_12 = None if t_11 is None else t_2 - t_11  # spec/a1.spec:424
-        v_latency = t_12 if t_12 is not None else ctx.fell_back('spec/a1.spec:424', 0)  # spec/a1.spec:424  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:332  ^0_O P_m
-        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:427  ^C F_O
-        t_13 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:428
-        v_C_O_P_z = None if v_C_F_O is None or t_13 is None else op_ball_position(v_C_F_O, t_13, 1, m.plane_S)  # spec/a1.spec:428  ^C_O P_z
-        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:429  ^0_O P_z
-        t_14 = v_s_0_O_P_z is None  # spec/a1.spec:338
-        v_s_0_X_O = op_tracked(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, not t_14, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:338  ^0 X_O
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:353  ^E V_O
+        t_10 = op_tracking_increment(t_9, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:354
+        t_11 = ctx.origin('r_x_3')  # spec/a1.spec:432
+        t_12 = None if t_11 is None else t_2 - t_11  # spec/a1.spec:332
+        v_latency = t_12 if t_12 is not None else ctx.fell_back('spec/a1.spec:332', 0)  # spec/a1.spec:332  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:336  ^0_O P_m
+        v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:435  ^C F_O
+        t_13 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:436
+        v_C_O_P_z = None if v_C_F_O is None or t_13 is None else op_ball_position(v_C_F_O, t_13, 1, m.plane_S)  # spec/a1.spec:436  ^C_O P_z
+        v_s_0_O_P_z = None if v_C_O_P_z is None else _rt.transform_point(m.s_0_C_T, v_C_O_P_z)  # spec/a1.spec:437  ^0_O P_z
+        t_14 = v_s_0_O_P_z is None  # spec/a1.spec:342
+        v_s_0_X_O = op_tracked(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, not t_14, m.since, ctx.period, v_latency, m.alpha_S, m.beta_S, m.gamma_S, m.coast)  # spec/a1.spec:342  ^0 X_O
+        t_15 = op_held_for(t_14, m.since, ctx.period)  # spec/a1.spec:347
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_p': v_E_O_P_p, '^E V_O': v_E_V_O, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_z': v_C_O_P_z, '^0_O P_z': v_s_0_O_P_z, '^0 X_O': v_s_0_X_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_10  # spec/a1.spec:420  ^e_y c_{1,1}^{i+1}
-        mem['s_0_O_P_e'] = v_s_0_X_O['position']  # spec/a1.spec:431  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = v_s_0_X_O['velocity']  # spec/a1.spec:432  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = v_s_0_X_O['acceleration']  # spec/a1.spec:433  ^c c_1^{i+1}.^0 A_O
-        mem['since'] = op_held_for(t_14, m.since, ctx.period)  # spec/a1.spec:434  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_10  # spec/a1.spec:435  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_10  # spec/a1.spec:428  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = v_s_0_X_O['position']  # spec/a1.spec:439  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = v_s_0_X_O['velocity']  # spec/a1.spec:440  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = v_s_0_X_O['acceleration']  # spec/a1.spec:441  ^c c_1^{i+1}.^0 A_O
+        mem['since'] = t_15  # spec/a1.spec:442  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = t_10  # spec/a1.spec:443  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
     def step_pb_eol_eih_predictive(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> tuple[dict, dict]:
         """^{c,e}f_{1,6}, ^{c,c}f_{1,6} in one step: values they share are computed once."""
-        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:344
-        t_2 = ctx.now  # spec/a1.spec:344
-        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:344
-        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:344
-        t_5 = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:344', 0)  # spec/a1.spec:344
-        t_6 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_5)  # spec/a1.spec:332
-        v_E_O_P_p = None if t_1 is None or t_6 is None else _rt.transform_point(t_1, t_6)  # spec/a1.spec:344  ^E_O P_p
+        t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:352
+        t_2 = ctx.now  # spec/a1.spec:332
+        t_3 = ctx.origin('e_x_1')  # spec/a1.spec:352
+        t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:332
+        t_5 = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:332', 0)  # spec/a1.spec:332
+        t_6 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_5)  # spec/a1.spec:336
+        v_E_O_P_p = None if t_1 is None or t_6 is None else _rt.transform_point(t_1, t_6)  # spec/a1.spec:352  ^E_O P_p
         t_7 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
         t_8 = None if t_7 is None else _rt.compose(t_7, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
         t_9 = None if t_8 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_8, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314
-        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:345  ^E V_O
-        t_10 = op_tracking_increment(t_9, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:346
-        t_11 = ctx.origin('r_x_4')  # spec/a1.spec:446
-        v_s_0_E_T_m = ctx.at('e_x_1', t_11 if t_11 is not None else ctx.fell_back('spec/a1.spec:446', t_2))  # spec/a1.spec:446  ^0_E T_m
-        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:447  ^0_C T_m
-        t_12 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:449
-        t_13 = None if t_11 is None else t_2 - t_11  # spec/a1.spec:445
-        v_latency = t_13 if t_13 is not None else ctx.fell_back('spec/a1.spec:445', 0)  # spec/a1.spec:445  latency
-        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:332  ^0_O P_m
-        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_12 is None or v_s_0_O_P_m is None else _rt.transform_point(t_12, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:449  ^C F_O
-        t_14 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:450
-        v_C_O_P_1 = None if v_C_F_O is None or t_14 is None else op_ball_position(v_C_F_O, t_14, 1, op_no_plane())  # spec/a1.spec:450  ^C_O P_1
-        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:451  r
-        t_15 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:452
-        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_15 is None else _rt.transform_point(v_s_0_C_T_m, t_15)  # spec/a1.spec:452  ^0_O P_z
-        t_16 = v_s_0_O_P_z is None  # spec/a1.spec:338
-        v_s_0_X_O = op_tracked(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, not t_16, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:338  ^0 X_O
+        v_E_V_O = None if t_1 is None else _rt.rotate(t_1, m.s_0_V_O)  # spec/a1.spec:353  ^E V_O
+        t_10 = op_tracking_increment(t_9, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:354
+        t_11 = ctx.origin('r_x_4')  # spec/a1.spec:454
+        v_s_0_E_T_m = ctx.at('e_x_1', t_11 if t_11 is not None else ctx.fell_back('spec/a1.spec:454', t_2))  # spec/a1.spec:454  ^0_E T_m
+        v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:455  ^0_C T_m
+        t_12 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:457
+        t_13 = None if t_11 is None else t_2 - t_11  # spec/a1.spec:332
+        v_latency = t_13 if t_13 is not None else ctx.fell_back('spec/a1.spec:332', 0)  # spec/a1.spec:332  latency
+        v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:336  ^0_O P_m
+        v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_12 is None or v_s_0_O_P_m is None else _rt.transform_point(t_12, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:457  ^C F_O
+        t_14 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:458
+        v_C_O_P_1 = None if v_C_F_O is None or t_14 is None else op_ball_position(v_C_F_O, t_14, 1, op_no_plane())  # spec/a1.spec:458  ^C_O P_1
+        v_r = op_averaged(m.r_O, op_plane_scale(v_C_O_P_1, v_s_0_C_T_m, k_h_O), v_C_O_P_1 is not None, m.kappa)  # spec/a1.spec:459  r
+        t_15 = None if v_C_O_P_1 is None else op_rescaled(v_C_O_P_1, v_r)  # spec/a1.spec:460
+        v_s_0_O_P_z = None if v_s_0_C_T_m is None or t_15 is None else _rt.transform_point(v_s_0_C_T_m, t_15)  # spec/a1.spec:460  ^0_O P_z
+        t_16 = v_s_0_O_P_z is None  # spec/a1.spec:342
+        v_s_0_X_O = op_tracked(m.s_0_O_P_e, m.s_0_V_O, m.s_0_A_O, v_s_0_O_P_z, not t_16, m.since, ctx.period, v_latency, m.alpha_H, m.beta_H, m.gamma_H, m.coast)  # spec/a1.spec:342  ^0 X_O
+        t_17 = op_held_for(t_16, m.since, ctx.period)  # spec/a1.spec:347
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_p': v_E_O_P_p, '^E V_O': v_E_V_O, '^0_E T_m': v_s_0_E_T_m, '^0_C T_m': v_s_0_C_T_m, 'latency': v_latency, '^0_O P_m': v_s_0_O_P_m, '^C F_O': v_C_F_O, '^C_O P_1': v_C_O_P_1, 'r': v_r, '^0_O P_z': v_s_0_O_P_z, '^0 X_O': v_s_0_X_O, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_10  # spec/a1.spec:442  ^e_y c_{1,1}^{i+1}
-        mem['s_0_O_P_e'] = v_s_0_X_O['position']  # spec/a1.spec:454  ^c c_1^{i+1}.^0_O P_e
-        mem['s_0_V_O'] = v_s_0_X_O['velocity']  # spec/a1.spec:455  ^c c_1^{i+1}.^0 V_O
-        mem['s_0_A_O'] = v_s_0_X_O['acceleration']  # spec/a1.spec:456  ^c c_1^{i+1}.^0 A_O
-        mem['r_O'] = v_r  # spec/a1.spec:457  ^c c_1^{i+1}.r_O
-        mem['since'] = op_held_for(t_16, m.since, ctx.period)  # spec/a1.spec:458  ^c c_1^{i+1}.since
-        mem['E_T_dprime_p'] = t_10  # spec/a1.spec:459  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_10  # spec/a1.spec:450  ^e_y c_{1,1}^{i+1}
+        mem['s_0_O_P_e'] = v_s_0_X_O['position']  # spec/a1.spec:462  ^c c_1^{i+1}.^0_O P_e
+        mem['s_0_V_O'] = v_s_0_X_O['velocity']  # spec/a1.spec:463  ^c c_1^{i+1}.^0 V_O
+        mem['s_0_A_O'] = v_s_0_X_O['acceleration']  # spec/a1.spec:464  ^c c_1^{i+1}.^0 A_O
+        mem['r_O'] = v_r  # spec/a1.spec:465  ^c c_1^{i+1}.r_O
+        mem['since'] = t_17  # spec/a1.spec:466  ^c c_1^{i+1}.since
+        mem['E_T_dprime_p'] = t_10  # spec/a1.spec:467  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     @staticmethod
@@ -858,9 +862,9 @@ class c_1(_agent.ElementDefinition):
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_5  # spec/a1.spec:382  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:385  ^c c_1^{i+1}.^E T_{d',p}
-        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:386  ^c c_1^{i+1}.lost_H
+        out['e_y_1'] = t_5  # spec/a1.spec:390  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_5  # spec/a1.spec:393  ^c c_1^{i+1}.^E T_{d',p}
+        mem['lost_H'] = op_held_for(x.r_x_2 is None, m.lost_H, ctx.period)  # spec/a1.spec:394  ^c c_1^{i+1}.lost_H
         return out, mem
 
     @staticmethod
@@ -872,18 +876,18 @@ class c_1(_agent.ElementDefinition):
         v_E_O_P_p = None if t_2 is None or v_E_O_P_c is None else _rt.transform_point(t_2, v_E_O_P_c)  # spec/a1.spec:327  ^E_O P_p
         t_3 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
         t_4 = None if t_3 is None else _rt.compose(t_3, _rt.inverse(m.E_O_T_d))  # spec/a1.spec:310
-        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:394
-        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:394
-        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:394', m.v_0)  # spec/a1.spec:394  ^0 v_O
-        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:395
+        t_5 = None if x.T_x_2 is None else x.T_x_2['velocity']  # spec/a1.spec:402
+        t_6 = None if t_5 is None else _rt.rotate(m.s_0_B_T, t_5)  # spec/a1.spec:402
+        v_s_0_v_O = t_6 if t_6 is not None else ctx.fell_back('spec/a1.spec:402', m.v_0)  # spec/a1.spec:402  ^0 v_O
+        t_7 = None if t_4 is None or x.e_x_1_2 is None else op_lead(t_4, x.e_x_1_2, v_s_0_v_O, m.tau_ff)  # spec/a1.spec:403
         v_E_T_d_p = None if t_7 is None or x.e_x_1_2 is None else op_limit_to_workspace(t_7, x.e_x_1_2, m.box_min, m.box_max, m.approach, m.cone)  # spec/a1.spec:314  ^E T_{d,p}
         t_8 = op_realisable_increment(v_E_T_d_p, m.lambda_H, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:320
         if ctx.named is not None:  # the values the spec names, when a run records them
             ctx.named.update({ '^E_O P_c': v_E_O_P_c, '^E_O P_p': v_E_O_P_p, '^0 v_O': v_s_0_v_O, '^E T_{d,p}': v_E_T_d_p, })
         out: dict = {}
         mem: dict = {}
-        out['e_y_1'] = t_8  # spec/a1.spec:396  ^e_y c_{1,1}^{i+1}
-        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:399  ^c c_1^{i+1}.^E T_{d',p}
+        out['e_y_1'] = t_8  # spec/a1.spec:404  ^e_y c_{1,1}^{i+1}
+        mem['E_T_dprime_p'] = t_8  # spec/a1.spec:407  ^c c_1^{i+1}.^E T_{d',p}
         return out, mem
 
     fused_steps = _rt.frozen({
@@ -896,85 +900,85 @@ class c_1(_agent.ElementDefinition):
     })
 
     @staticmethod
-    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:486
+    def guard_track_ball_1(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:494
         """Task track_ball: position -> pb_eol_sac on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01."""
-        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:467
-        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:467
-        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:467
-        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:467', 1)) < 0.01  # spec/a1.spec:467
-        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:466
+        t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:475
+        t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:475
+        t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:475
+        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:475', 1)) < 0.01  # spec/a1.spec:475
+        return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:474
 
     @staticmethod
-    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:487
+    def guard_track_ball_2(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:495
         """Task track_ball: pb_eol_sac -> pb_eol_eih when ^r_x c_{1,2} is not none."""
-        return x.r_x_2 is not None  # spec/a1.spec:487
+        return x.r_x_2 is not None  # spec/a1.spec:495
 
     @staticmethod
-    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:488
+    def guard_track_ball_3(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:496
         """Task track_ball: pb_eol_eih -> pb_eol_sac on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit."""
-        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:472
+        return (x.r_x_2 is None) and (m.lost_H >= m.lost_limit)  # spec/a1.spec:480
 
     tasks = _rt.frozen({
         'track_ball': _agent.TaskInfo(
             'track_ball', initial='position', states=('position', 'pb_eol_sac', 'pb_eol_eih'),
             transitions=(
                 _agent.TransitionInfo('position', 'pb_eol_sac', 'guard_track_ball_1', 'on terminal: ^c c_1.k == 2 and ^r_x c_{1,1} is not none and translation_norm(^e_x c_{1,1} ^{-1} * waypoint(^c c_1.trajectory, 2)) ?? 1 < 0.01',
-                                      'spec/a1.spec:466', reads=('e_x_1', 'r_x_1')),
+                                      'spec/a1.spec:474', reads=('e_x_1', 'r_x_1')),
                 _agent.TransitionInfo('pb_eol_sac', 'pb_eol_eih', 'guard_track_ball_2', 'when ^r_x c_{1,2} is not none',
-                                      'spec/a1.spec:487', reads=('r_x_2',)),
+                                      'spec/a1.spec:495', reads=('r_x_2',)),
                 _agent.TransitionInfo('pb_eol_eih', 'pb_eol_sac', 'guard_track_ball_3', 'on error: ^r_x c_{1,2} is none and ^c c_1.lost_H >= ^c c_1.lost_limit',
-                                      'spec/a1.spec:472', reads=('r_x_2',)),
+                                      'spec/a1.spec:480', reads=('r_x_2',)),
             ),
             final=()),
     })
 
     @staticmethod
-    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:405
+    def assume_increment_within_bounds(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:413
         """The assumption of invariant increment_within_bounds, on the inputs ``x`` and memory ``m`` at instant i."""
-        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:406
+        return (m.v_max >= 0) and (m.omega_max >= 0)  # spec/a1.spec:414
 
     @staticmethod
-    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:405
+    def invariant_increment_within_bounds(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:413
         """Invariant increment_within_bounds, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:407
-        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:408
-        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:408', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:408
-        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:407', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:407
+        t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:415
+        t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:416
+        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:416', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:416
+        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:415', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:415
 
     @staticmethod
-    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:410
+    def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:418
         """The assumption of invariant waypoint_in_range, on the inputs ``x`` and memory ``m`` at instant i."""
-        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:411
+        return (0 <= m.k) and (m.k < op_length(m.trajectory))  # spec/a1.spec:419
 
     @staticmethod
-    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:410
+    def invariant_waypoint_in_range(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:418
         """Invariant waypoint_in_range, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:412
+        return (0 <= n.k) and (n.k < op_length(n.trajectory))  # spec/a1.spec:420
 
     @staticmethod
-    def invariant_workspace_points_down(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:495
+    def invariant_workspace_points_down(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:503
         """Invariant workspace_points_down, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:498
-        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:497
-        t_3 = 0 < n.cone  # spec/a1.spec:499
-        t_4 = n.cone < 1.5707963  # spec/a1.spec:499
-        return (((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4  # spec/a1.spec:496
+        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:506
+        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:505
+        t_3 = 0 < n.cone  # spec/a1.spec:507
+        t_4 = n.cone < 1.5707963  # spec/a1.spec:507
+        return (((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4  # spec/a1.spec:504
 
     @staticmethod
-    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:474
+    def assume_lost_time_counts(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:482
         """The assumption of invariant lost_time_counts, on the inputs ``x`` and memory ``m`` at instant i."""
-        return m.lost_H >= 0  # spec/a1.spec:475
+        return m.lost_H >= 0  # spec/a1.spec:483
 
     @staticmethod
-    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:474
+    def invariant_lost_time_counts(x: _rt.Record, m: _rt.Record, y: _rt.Record, n: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:482
         """Invariant lost_time_counts of behaviour pb_eol_eih, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
-        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:476
+        return (n.lost_H > 0) == (x.r_x_2 is None)  # spec/a1.spec:484
 
     invariants = _rt.frozen({
-        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:405', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
-        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:410', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
-        'workspace_points_down': _agent.InvariantInfo('workspace_points_down', 'spec/a1.spec:495', '^c c_1^{i+1}.approach.z < 0 and ^c c_1^{i+1}.approach.x * ^c c_1^{i+1}.approach.x + ^c c_1^{i+1}.approach.y * ^c c_1^{i+1}.approach.y <= 0.01 * ^c c_1^{i+1}.approach.z * ^c c_1^{i+1}.approach.z and 0 < ^c c_1^{i+1}.cone and ^c c_1^{i+1}.cone < 1.5707963', holds='invariant_workspace_points_down', assume=None, assumes='', behaviour='', reads=()),
-        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:474', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
+        'increment_within_bounds': _agent.InvariantInfo('increment_within_bounds', 'spec/a1.spec:413', 'translation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.v_max * period + 1e-9 and rotation_norm(^e_y c_{1,1}^{i+1}) ?? 0 <= ^c c_1.\\omega_max * period + 1e-9', holds='invariant_increment_within_bounds', assume='assume_increment_within_bounds', assumes='^c c_1.v_max >= 0 and ^c c_1.\\omega_max >= 0', behaviour='', reads=()),
+        'waypoint_in_range': _agent.InvariantInfo('waypoint_in_range', 'spec/a1.spec:418', '0 <= ^c c_1^{i+1}.k and ^c c_1^{i+1}.k < length(^c c_1^{i+1}.trajectory)', holds='invariant_waypoint_in_range', assume='assume_waypoint_in_range', assumes='0 <= ^c c_1.k and ^c c_1.k < length(^c c_1.trajectory)', behaviour='', reads=()),
+        'workspace_points_down': _agent.InvariantInfo('workspace_points_down', 'spec/a1.spec:503', '^c c_1^{i+1}.approach.z < 0 and ^c c_1^{i+1}.approach.x * ^c c_1^{i+1}.approach.x + ^c c_1^{i+1}.approach.y * ^c c_1^{i+1}.approach.y <= 0.01 * ^c c_1^{i+1}.approach.z * ^c c_1^{i+1}.approach.z and 0 < ^c c_1^{i+1}.cone and ^c c_1^{i+1}.cone < 1.5707963', holds='invariant_workspace_points_down', assume=None, assumes='', behaviour='', reads=()),
+        'lost_time_counts': _agent.InvariantInfo('lost_time_counts', 'spec/a1.spec:482', '(^c c_1^{i+1}.lost_H > 0) == (^r_x c_{1,2} is none)', holds='invariant_lost_time_counts', assume='assume_lost_time_counts', assumes='^c c_1.lost_H >= 0', behaviour='pb_eol_eih', reads=('r_x_2',)),
     })
 
     @staticmethod
@@ -982,21 +986,21 @@ class c_1(_agent.ElementDefinition):
         """The invariants of the element, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant increment_within_bounds
         verdict_1 = None
-        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:406
-            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:407
-            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:408
-            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:408', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:408
-            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:407', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:407
+        if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:414
+            t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:415
+            t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:416
+            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:416', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:416
+            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:415', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:415
         # invariant waypoint_in_range
         verdict_2 = None
-        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:411
-            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:412
+        if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:419
+            verdict_2 = bool((0 <= n.k) and (n.k < op_length(n.trajectory)))  # spec/a1.spec:420
         # invariant workspace_points_down
-        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:498
-        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:497
-        t_3 = 0 < n.cone  # spec/a1.spec:499
-        t_4 = n.cone < 1.5707963  # spec/a1.spec:499
-        verdict_3 = bool((((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4)  # spec/a1.spec:496
+        t_1 = (0.01 * _rt.component(n.approach, 2)) * _rt.component(n.approach, 2)  # spec/a1.spec:506
+        t_2 = ((_rt.component(n.approach, 0) * _rt.component(n.approach, 0)) + (_rt.component(n.approach, 1) * _rt.component(n.approach, 1))) <= t_1  # spec/a1.spec:505
+        t_3 = 0 < n.cone  # spec/a1.spec:507
+        t_4 = n.cone < 1.5707963  # spec/a1.spec:507
+        verdict_3 = bool((((_rt.component(n.approach, 2) < 0) and t_2) and t_3) and t_4)  # spec/a1.spec:504
         return (verdict_1, verdict_2, verdict_3,)
 
     @staticmethod
@@ -1004,8 +1008,8 @@ class c_1(_agent.ElementDefinition):
         """The invariants of behaviour pb_eol_eih, checked together on one step: for each, in order, None (its assumption does not hold), or whether it holds."""
         # invariant lost_time_counts
         verdict_1 = None
-        if m.lost_H >= 0:  # spec/a1.spec:475
-            verdict_1 = bool((n.lost_H > 0) == (x.r_x_2 is None))  # spec/a1.spec:476
+        if m.lost_H >= 0:  # spec/a1.spec:483
+            verdict_1 = bool((n.lost_H > 0) == (x.r_x_2 is None))  # spec/a1.spec:484
         return (verdict_1,)
 
     checks = _rt.frozen({
@@ -1268,113 +1272,114 @@ SPEC_LINES = _rt.frozen({
     446: 'spec/a1.spec:288', 447: 'spec/a1.spec:289', 448: 'spec/a1.spec:290', 449: 'spec/a1.spec:291',
     450: 'spec/a1.spec:292', 451: 'spec/a1.spec:293', 452: 'spec/a1.spec:294', 453: 'spec/a1.spec:295',
     454: 'spec/a1.spec:296', 455: 'spec/a1.spec:297', 456: 'spec/a1.spec:298', 457: 'spec/a1.spec:299',
-    475: 'spec/a1.spec:354', 477: 'spec/a1.spec:356', 478: 'spec/a1.spec:355', 479: 'spec/a1.spec:356',
-    480: 'spec/a1.spec:320', 485: 'spec/a1.spec:356', 489: 'spec/a1.spec:360', 491: 'spec/a1.spec:361',
-    492: 'spec/a1.spec:356', 493: 'spec/a1.spec:355', 494: 'spec/a1.spec:356', 495: 'spec/a1.spec:320',
-    498: 'spec/a1.spec:361', 499: 'spec/a1.spec:362', 503: 'spec/a1.spec:369', 505: 'spec/a1.spec:371',
-    506: 'spec/a1.spec:370', 507: 'spec/a1.spec:371', 508: 'spec/a1.spec:310', 509: 'spec/a1.spec:310',
-    510: 'spec/a1.spec:314', 511: 'spec/a1.spec:320', 516: 'spec/a1.spec:372', 520: 'spec/a1.spec:374',
-    522: 'spec/a1.spec:371', 523: 'spec/a1.spec:370', 524: 'spec/a1.spec:371', 525: 'spec/a1.spec:310',
-    526: 'spec/a1.spec:310', 527: 'spec/a1.spec:314', 528: 'spec/a1.spec:320', 531: 'spec/a1.spec:375',
-    535: 'spec/a1.spec:380', 537: 'spec/a1.spec:327', 538: 'spec/a1.spec:327', 539: 'spec/a1.spec:326',
+    475: 'spec/a1.spec:362', 477: 'spec/a1.spec:364', 478: 'spec/a1.spec:363', 479: 'spec/a1.spec:364',
+    480: 'spec/a1.spec:320', 485: 'spec/a1.spec:364', 489: 'spec/a1.spec:368', 491: 'spec/a1.spec:369',
+    492: 'spec/a1.spec:364', 493: 'spec/a1.spec:363', 494: 'spec/a1.spec:364', 495: 'spec/a1.spec:320',
+    498: 'spec/a1.spec:369', 499: 'spec/a1.spec:370', 503: 'spec/a1.spec:377', 505: 'spec/a1.spec:379',
+    506: 'spec/a1.spec:378', 507: 'spec/a1.spec:379', 508: 'spec/a1.spec:310', 509: 'spec/a1.spec:310',
+    510: 'spec/a1.spec:314', 511: 'spec/a1.spec:320', 516: 'spec/a1.spec:380', 520: 'spec/a1.spec:382',
+    522: 'spec/a1.spec:379', 523: 'spec/a1.spec:378', 524: 'spec/a1.spec:379', 525: 'spec/a1.spec:310',
+    526: 'spec/a1.spec:310', 527: 'spec/a1.spec:314', 528: 'spec/a1.spec:320', 531: 'spec/a1.spec:383',
+    535: 'spec/a1.spec:388', 537: 'spec/a1.spec:327', 538: 'spec/a1.spec:327', 539: 'spec/a1.spec:326',
     540: 'spec/a1.spec:327', 541: 'spec/a1.spec:310', 542: 'spec/a1.spec:310', 543: 'spec/a1.spec:314',
-    544: 'spec/a1.spec:320', 549: 'spec/a1.spec:382', 553: 'spec/a1.spec:384', 555: 'spec/a1.spec:327',
+    544: 'spec/a1.spec:320', 549: 'spec/a1.spec:390', 553: 'spec/a1.spec:392', 555: 'spec/a1.spec:327',
     556: 'spec/a1.spec:327', 557: 'spec/a1.spec:326', 558: 'spec/a1.spec:327', 559: 'spec/a1.spec:310',
-    560: 'spec/a1.spec:310', 561: 'spec/a1.spec:314', 562: 'spec/a1.spec:320', 565: 'spec/a1.spec:385',
-    566: 'spec/a1.spec:386', 570: 'spec/a1.spec:393', 572: 'spec/a1.spec:327', 573: 'spec/a1.spec:327',
+    560: 'spec/a1.spec:310', 561: 'spec/a1.spec:314', 562: 'spec/a1.spec:320', 565: 'spec/a1.spec:393',
+    566: 'spec/a1.spec:394', 570: 'spec/a1.spec:401', 572: 'spec/a1.spec:327', 573: 'spec/a1.spec:327',
     574: 'spec/a1.spec:326', 575: 'spec/a1.spec:327', 576: 'spec/a1.spec:310', 577: 'spec/a1.spec:310',
-    578: 'spec/a1.spec:394', 579: 'spec/a1.spec:394', 580: 'spec/a1.spec:394', 581: 'spec/a1.spec:395',
-    582: 'spec/a1.spec:314', 583: 'spec/a1.spec:320', 588: 'spec/a1.spec:396', 592: 'spec/a1.spec:398',
+    578: 'spec/a1.spec:402', 579: 'spec/a1.spec:402', 580: 'spec/a1.spec:402', 581: 'spec/a1.spec:403',
+    582: 'spec/a1.spec:314', 583: 'spec/a1.spec:320', 588: 'spec/a1.spec:404', 592: 'spec/a1.spec:406',
     594: 'spec/a1.spec:327', 595: 'spec/a1.spec:327', 596: 'spec/a1.spec:326', 597: 'spec/a1.spec:327',
-    598: 'spec/a1.spec:310', 599: 'spec/a1.spec:310', 600: 'spec/a1.spec:394', 601: 'spec/a1.spec:394',
-    602: 'spec/a1.spec:394', 603: 'spec/a1.spec:395', 604: 'spec/a1.spec:314', 605: 'spec/a1.spec:320',
-    608: 'spec/a1.spec:399', 612: 'spec/a1.spec:419', 614: 'spec/a1.spec:344', 615: 'spec/a1.spec:344',
-    616: 'spec/a1.spec:344', 617: 'spec/a1.spec:344', 618: 'spec/a1.spec:332', 619: 'spec/a1.spec:344',
-    620: 'spec/a1.spec:310', 621: 'spec/a1.spec:310', 622: 'spec/a1.spec:314', 623: 'spec/a1.spec:345',
-    624: 'spec/a1.spec:346', 629: 'spec/a1.spec:420', 633: 'spec/a1.spec:422', 635: 'spec/a1.spec:424',
-    636: 'spec/a1.spec:424', 637: 'spec/a1.spec:424', 638: 'spec/a1.spec:424', 639: 'spec/a1.spec:332',
-    640: 'spec/a1.spec:427', 641: 'spec/a1.spec:428', 642: 'spec/a1.spec:428', 643: 'spec/a1.spec:429',
-    644: 'spec/a1.spec:338', 645: 'spec/a1.spec:338', 646: 'spec/a1.spec:344', 647: 'spec/a1.spec:344',
-    648: 'spec/a1.spec:344', 649: 'spec/a1.spec:344', 650: 'spec/a1.spec:332', 651: 'spec/a1.spec:344',
-    652: 'spec/a1.spec:310', 653: 'spec/a1.spec:310', 654: 'spec/a1.spec:314', 655: 'spec/a1.spec:345',
-    656: 'spec/a1.spec:346', 661: 'spec/a1.spec:431', 662: 'spec/a1.spec:432', 663: 'spec/a1.spec:433',
-    664: 'spec/a1.spec:434', 665: 'spec/a1.spec:435', 669: 'spec/a1.spec:441', 671: 'spec/a1.spec:344',
-    672: 'spec/a1.spec:344', 673: 'spec/a1.spec:344', 674: 'spec/a1.spec:344', 675: 'spec/a1.spec:332',
-    676: 'spec/a1.spec:344', 677: 'spec/a1.spec:310', 678: 'spec/a1.spec:310', 679: 'spec/a1.spec:314',
-    680: 'spec/a1.spec:345', 681: 'spec/a1.spec:346', 686: 'spec/a1.spec:442', 690: 'spec/a1.spec:444',
-    692: 'spec/a1.spec:446', 693: 'spec/a1.spec:446', 694: 'spec/a1.spec:446', 695: 'spec/a1.spec:447',
-    696: 'spec/a1.spec:449', 697: 'spec/a1.spec:445', 698: 'spec/a1.spec:445', 699: 'spec/a1.spec:332',
-    700: 'spec/a1.spec:449', 701: 'spec/a1.spec:450', 702: 'spec/a1.spec:450', 703: 'spec/a1.spec:451',
-    704: 'spec/a1.spec:452', 705: 'spec/a1.spec:452', 706: 'spec/a1.spec:338', 707: 'spec/a1.spec:338',
-    708: 'spec/a1.spec:344', 709: 'spec/a1.spec:344', 710: 'spec/a1.spec:344', 711: 'spec/a1.spec:344',
-    712: 'spec/a1.spec:332', 713: 'spec/a1.spec:344', 714: 'spec/a1.spec:310', 715: 'spec/a1.spec:310',
-    716: 'spec/a1.spec:314', 717: 'spec/a1.spec:345', 718: 'spec/a1.spec:346', 723: 'spec/a1.spec:454',
-    724: 'spec/a1.spec:455', 725: 'spec/a1.spec:456', 726: 'spec/a1.spec:457', 727: 'spec/a1.spec:458',
-    728: 'spec/a1.spec:459', 734: 'spec/a1.spec:356', 735: 'spec/a1.spec:355', 736: 'spec/a1.spec:356',
-    737: 'spec/a1.spec:320', 738: 'spec/a1.spec:361', 743: 'spec/a1.spec:356', 744: 'spec/a1.spec:361',
-    745: 'spec/a1.spec:362', 751: 'spec/a1.spec:371', 752: 'spec/a1.spec:370', 753: 'spec/a1.spec:371',
-    754: 'spec/a1.spec:310', 755: 'spec/a1.spec:310', 756: 'spec/a1.spec:314', 757: 'spec/a1.spec:320',
-    762: 'spec/a1.spec:372', 763: 'spec/a1.spec:375', 769: 'spec/a1.spec:344', 770: 'spec/a1.spec:344',
-    771: 'spec/a1.spec:344', 772: 'spec/a1.spec:344', 773: 'spec/a1.spec:344', 774: 'spec/a1.spec:332',
-    775: 'spec/a1.spec:344', 776: 'spec/a1.spec:310', 777: 'spec/a1.spec:310', 778: 'spec/a1.spec:314',
-    779: 'spec/a1.spec:345', 780: 'spec/a1.spec:346', 781: 'spec/a1.spec:424', 782: 'spec/a1.spec:424',
-    783: 'spec/a1.spec:424', 784: 'spec/a1.spec:332', 785: 'spec/a1.spec:427', 786: 'spec/a1.spec:428',
-    787: 'spec/a1.spec:428', 788: 'spec/a1.spec:429', 789: 'spec/a1.spec:338', 790: 'spec/a1.spec:338',
-    795: 'spec/a1.spec:420', 796: 'spec/a1.spec:431', 797: 'spec/a1.spec:432', 798: 'spec/a1.spec:433',
-    799: 'spec/a1.spec:434', 800: 'spec/a1.spec:435', 806: 'spec/a1.spec:344', 807: 'spec/a1.spec:344',
-    808: 'spec/a1.spec:344', 809: 'spec/a1.spec:344', 810: 'spec/a1.spec:344', 811: 'spec/a1.spec:332',
-    812: 'spec/a1.spec:344', 813: 'spec/a1.spec:310', 814: 'spec/a1.spec:310', 815: 'spec/a1.spec:314',
-    816: 'spec/a1.spec:345', 817: 'spec/a1.spec:346', 818: 'spec/a1.spec:446', 819: 'spec/a1.spec:446',
-    820: 'spec/a1.spec:447', 821: 'spec/a1.spec:449', 822: 'spec/a1.spec:445', 823: 'spec/a1.spec:445',
-    824: 'spec/a1.spec:332', 825: 'spec/a1.spec:449', 826: 'spec/a1.spec:450', 827: 'spec/a1.spec:450',
-    828: 'spec/a1.spec:451', 829: 'spec/a1.spec:452', 830: 'spec/a1.spec:452', 831: 'spec/a1.spec:338',
-    832: 'spec/a1.spec:338', 837: 'spec/a1.spec:442', 838: 'spec/a1.spec:454', 839: 'spec/a1.spec:455',
-    840: 'spec/a1.spec:456', 841: 'spec/a1.spec:457', 842: 'spec/a1.spec:458', 843: 'spec/a1.spec:459',
-    849: 'spec/a1.spec:327', 850: 'spec/a1.spec:327', 851: 'spec/a1.spec:326', 852: 'spec/a1.spec:327',
-    853: 'spec/a1.spec:310', 854: 'spec/a1.spec:310', 855: 'spec/a1.spec:314', 856: 'spec/a1.spec:320',
-    861: 'spec/a1.spec:382', 862: 'spec/a1.spec:385', 863: 'spec/a1.spec:386', 869: 'spec/a1.spec:327',
-    870: 'spec/a1.spec:327', 871: 'spec/a1.spec:326', 872: 'spec/a1.spec:327', 873: 'spec/a1.spec:310',
-    874: 'spec/a1.spec:310', 875: 'spec/a1.spec:394', 876: 'spec/a1.spec:394', 877: 'spec/a1.spec:394',
-    878: 'spec/a1.spec:395', 879: 'spec/a1.spec:314', 880: 'spec/a1.spec:320', 885: 'spec/a1.spec:396',
-    886: 'spec/a1.spec:399', 899: 'spec/a1.spec:486', 901: 'spec/a1.spec:467', 902: 'spec/a1.spec:467',
-    903: 'spec/a1.spec:467', 904: 'spec/a1.spec:467', 905: 'spec/a1.spec:466', 908: 'spec/a1.spec:487',
-    910: 'spec/a1.spec:487', 913: 'spec/a1.spec:488', 915: 'spec/a1.spec:472', 932: 'spec/a1.spec:405',
-    934: 'spec/a1.spec:406', 937: 'spec/a1.spec:405', 939: 'spec/a1.spec:407', 940: 'spec/a1.spec:408',
-    941: 'spec/a1.spec:408', 942: 'spec/a1.spec:407', 945: 'spec/a1.spec:410', 947: 'spec/a1.spec:411',
-    950: 'spec/a1.spec:410', 952: 'spec/a1.spec:412', 955: 'spec/a1.spec:495', 957: 'spec/a1.spec:498',
-    958: 'spec/a1.spec:497', 959: 'spec/a1.spec:499', 960: 'spec/a1.spec:499', 961: 'spec/a1.spec:496',
-    964: 'spec/a1.spec:474', 966: 'spec/a1.spec:475', 969: 'spec/a1.spec:474', 971: 'spec/a1.spec:476',
-    985: 'spec/a1.spec:406', 986: 'spec/a1.spec:407', 987: 'spec/a1.spec:408', 988: 'spec/a1.spec:408',
-    989: 'spec/a1.spec:407', 992: 'spec/a1.spec:411', 993: 'spec/a1.spec:412', 995: 'spec/a1.spec:498',
-    996: 'spec/a1.spec:497', 997: 'spec/a1.spec:499', 998: 'spec/a1.spec:499', 999: 'spec/a1.spec:496',
-    1007: 'spec/a1.spec:475', 1008: 'spec/a1.spec:476', 1030: 'spec/a1.spec:98', 1033: 'spec/a1.spec:105',
-    1036: 'spec/a1.spec:112', 1039: 'spec/a1.spec:120', 1042: 'spec/a1.spec:181', 1045: 'spec/a1.spec:209',
-    1048: 'spec/a1.spec:215', 1051: 'spec/a1.spec:239', 1054: 'spec/a1.spec:242', 1066: 'spec/a1.spec:101',
-    1067: 'spec/a1.spec:122', 1068: 'spec/a1.spec:123', 1069: 'spec/a1.spec:183',
-    1070: 'spec/a1.spec:183 (via spec/a1.spec:209)', 1071: 'spec/a1.spec:217',
-    1072: 'spec/a1.spec:217 (via spec/a1.spec:239)', 1073: 'spec/a1.spec:244', 1074: 'spec/a1.spec:245',
-    1075: 'spec/a1.spec:246', 1076: 'spec/a1.spec:247', 1077: 'spec/a1.spec:248', 1078: 'spec/a1.spec:249',
-    1095: 'spec/a1.spec:259', 1096: 'spec/a1.spec:260', 1097: 'spec/a1.spec:261', 1100: 'spec/a1.spec:128',
-    1101: 'spec/a1.spec:129', 1102: 'spec/a1.spec:130', 1103: 'spec/a1.spec:131', 1106: 'spec/a1.spec:186',
-    1107: 'spec/a1.spec:187', 1108: 'spec/a1.spec:188', 1109: 'spec/a1.spec:189', 1110: 'spec/a1.spec:190',
-    1111: 'spec/a1.spec:191', 1112: 'spec/a1.spec:194', 1115: 'spec/a1.spec:186 (via spec/a1.spec:209)',
-    1116: 'spec/a1.spec:187 (via spec/a1.spec:209)', 1117: 'spec/a1.spec:188 (via spec/a1.spec:209)',
-    1118: 'spec/a1.spec:189 (via spec/a1.spec:209)', 1119: 'spec/a1.spec:190 (via spec/a1.spec:209)',
-    1120: 'spec/a1.spec:191 (via spec/a1.spec:209)', 1121: 'spec/a1.spec:210', 1124: 'spec/a1.spec:220',
-    1125: 'spec/a1.spec:221', 1126: 'spec/a1.spec:222', 1127: 'spec/a1.spec:223', 1128: 'spec/a1.spec:224',
-    1131: 'spec/a1.spec:220 (via spec/a1.spec:239)', 1132: 'spec/a1.spec:221 (via spec/a1.spec:239)',
-    1133: 'spec/a1.spec:222 (via spec/a1.spec:239)', 1134: 'spec/a1.spec:223 (via spec/a1.spec:239)',
-    1135: 'spec/a1.spec:224 (via spec/a1.spec:239)', 1138: 'spec/a1.spec:255', 1139: 'spec/a1.spec:256',
-    1140: 'spec/a1.spec:257', 1141: 'spec/a1.spec:258', 1142: 'spec/a1.spec:262', 1143: 'spec/a1.spec:263',
-    1144: 'spec/a1.spec:266', 1145: 'spec/a1.spec:267', 1146: 'spec/a1.spec:268', 1147: 'spec/a1.spec:269',
-    1148: 'spec/a1.spec:270', 1149: 'spec/a1.spec:271', 1150: 'spec/a1.spec:272', 1151: 'spec/a1.spec:273',
-    1152: 'spec/a1.spec:274', 1153: 'spec/a1.spec:275', 1154: 'spec/a1.spec:276', 1155: 'spec/a1.spec:277',
-    1156: 'spec/a1.spec:278', 1157: 'spec/a1.spec:279', 1158: 'spec/a1.spec:280', 1159: 'spec/a1.spec:281',
-    1160: 'spec/a1.spec:282', 1161: 'spec/a1.spec:284', 1162: 'spec/a1.spec:285', 1163: 'spec/a1.spec:286',
-    1164: 'spec/a1.spec:287', 1165: 'spec/a1.spec:288', 1166: 'spec/a1.spec:289', 1167: 'spec/a1.spec:290',
-    1168: 'spec/a1.spec:291', 1169: 'spec/a1.spec:292', 1170: 'spec/a1.spec:293', 1171: 'spec/a1.spec:294',
-    1172: 'spec/a1.spec:295', 1173: 'spec/a1.spec:296', 1174: 'spec/a1.spec:297', 1175: 'spec/a1.spec:298',
-    1176: 'spec/a1.spec:299', 1186: 'spec/a1.spec:98', 1188: 'spec/a1.spec:105', 1190: 'spec/a1.spec:112',
-    1193: 'spec/a1.spec:120', 1196: 'spec/a1.spec:181', 1199: 'spec/a1.spec:209', 1202: 'spec/a1.spec:215',
-    1205: 'spec/a1.spec:239', 1209: 'spec/a1.spec:242', 1214: 'spec/a1.spec:252',
+    598: 'spec/a1.spec:310', 599: 'spec/a1.spec:310', 600: 'spec/a1.spec:402', 601: 'spec/a1.spec:402',
+    602: 'spec/a1.spec:402', 603: 'spec/a1.spec:403', 604: 'spec/a1.spec:314', 605: 'spec/a1.spec:320',
+    608: 'spec/a1.spec:407', 612: 'spec/a1.spec:427', 614: 'spec/a1.spec:352', 615: 'spec/a1.spec:352',
+    616: 'spec/a1.spec:332', 617: 'spec/a1.spec:332', 618: 'spec/a1.spec:336', 619: 'spec/a1.spec:352',
+    620: 'spec/a1.spec:310', 621: 'spec/a1.spec:310', 622: 'spec/a1.spec:314', 623: 'spec/a1.spec:353',
+    624: 'spec/a1.spec:354', 629: 'spec/a1.spec:428', 633: 'spec/a1.spec:430', 635: 'spec/a1.spec:332',
+    636: 'spec/a1.spec:432', 637: 'spec/a1.spec:332', 638: 'spec/a1.spec:332', 639: 'spec/a1.spec:336',
+    640: 'spec/a1.spec:435', 641: 'spec/a1.spec:436', 642: 'spec/a1.spec:436', 643: 'spec/a1.spec:437',
+    644: 'spec/a1.spec:342', 645: 'spec/a1.spec:342', 646: 'spec/a1.spec:347', 647: 'spec/a1.spec:352',
+    648: 'spec/a1.spec:352', 649: 'spec/a1.spec:332', 650: 'spec/a1.spec:332', 651: 'spec/a1.spec:336',
+    652: 'spec/a1.spec:352', 653: 'spec/a1.spec:310', 654: 'spec/a1.spec:310', 655: 'spec/a1.spec:314',
+    656: 'spec/a1.spec:353', 657: 'spec/a1.spec:354', 662: 'spec/a1.spec:439', 663: 'spec/a1.spec:440',
+    664: 'spec/a1.spec:441', 665: 'spec/a1.spec:442', 666: 'spec/a1.spec:443', 670: 'spec/a1.spec:449',
+    672: 'spec/a1.spec:352', 673: 'spec/a1.spec:352', 674: 'spec/a1.spec:332', 675: 'spec/a1.spec:332',
+    676: 'spec/a1.spec:336', 677: 'spec/a1.spec:352', 678: 'spec/a1.spec:310', 679: 'spec/a1.spec:310',
+    680: 'spec/a1.spec:314', 681: 'spec/a1.spec:353', 682: 'spec/a1.spec:354', 687: 'spec/a1.spec:450',
+    691: 'spec/a1.spec:452', 693: 'spec/a1.spec:454', 694: 'spec/a1.spec:454', 695: 'spec/a1.spec:454',
+    696: 'spec/a1.spec:455', 697: 'spec/a1.spec:457', 698: 'spec/a1.spec:332', 699: 'spec/a1.spec:332',
+    700: 'spec/a1.spec:336', 701: 'spec/a1.spec:457', 702: 'spec/a1.spec:458', 703: 'spec/a1.spec:458',
+    704: 'spec/a1.spec:459', 705: 'spec/a1.spec:460', 706: 'spec/a1.spec:460', 707: 'spec/a1.spec:342',
+    708: 'spec/a1.spec:342', 709: 'spec/a1.spec:347', 710: 'spec/a1.spec:352', 711: 'spec/a1.spec:352',
+    712: 'spec/a1.spec:332', 713: 'spec/a1.spec:332', 714: 'spec/a1.spec:336', 715: 'spec/a1.spec:352',
+    716: 'spec/a1.spec:310', 717: 'spec/a1.spec:310', 718: 'spec/a1.spec:314', 719: 'spec/a1.spec:353',
+    720: 'spec/a1.spec:354', 725: 'spec/a1.spec:462', 726: 'spec/a1.spec:463', 727: 'spec/a1.spec:464',
+    728: 'spec/a1.spec:465', 729: 'spec/a1.spec:466', 730: 'spec/a1.spec:467', 736: 'spec/a1.spec:364',
+    737: 'spec/a1.spec:363', 738: 'spec/a1.spec:364', 739: 'spec/a1.spec:320', 740: 'spec/a1.spec:369',
+    745: 'spec/a1.spec:364', 746: 'spec/a1.spec:369', 747: 'spec/a1.spec:370', 753: 'spec/a1.spec:379',
+    754: 'spec/a1.spec:378', 755: 'spec/a1.spec:379', 756: 'spec/a1.spec:310', 757: 'spec/a1.spec:310',
+    758: 'spec/a1.spec:314', 759: 'spec/a1.spec:320', 764: 'spec/a1.spec:380', 765: 'spec/a1.spec:383',
+    771: 'spec/a1.spec:352', 772: 'spec/a1.spec:332', 773: 'spec/a1.spec:352', 774: 'spec/a1.spec:332',
+    775: 'spec/a1.spec:332', 776: 'spec/a1.spec:336', 777: 'spec/a1.spec:352', 778: 'spec/a1.spec:310',
+    779: 'spec/a1.spec:310', 780: 'spec/a1.spec:314', 781: 'spec/a1.spec:353', 782: 'spec/a1.spec:354',
+    783: 'spec/a1.spec:432', 784: 'spec/a1.spec:332', 785: 'spec/a1.spec:332', 786: 'spec/a1.spec:336',
+    787: 'spec/a1.spec:435', 788: 'spec/a1.spec:436', 789: 'spec/a1.spec:436', 790: 'spec/a1.spec:437',
+    791: 'spec/a1.spec:342', 792: 'spec/a1.spec:342', 793: 'spec/a1.spec:347', 798: 'spec/a1.spec:428',
+    799: 'spec/a1.spec:439', 800: 'spec/a1.spec:440', 801: 'spec/a1.spec:441', 802: 'spec/a1.spec:442',
+    803: 'spec/a1.spec:443', 809: 'spec/a1.spec:352', 810: 'spec/a1.spec:332', 811: 'spec/a1.spec:352',
+    812: 'spec/a1.spec:332', 813: 'spec/a1.spec:332', 814: 'spec/a1.spec:336', 815: 'spec/a1.spec:352',
+    816: 'spec/a1.spec:310', 817: 'spec/a1.spec:310', 818: 'spec/a1.spec:314', 819: 'spec/a1.spec:353',
+    820: 'spec/a1.spec:354', 821: 'spec/a1.spec:454', 822: 'spec/a1.spec:454', 823: 'spec/a1.spec:455',
+    824: 'spec/a1.spec:457', 825: 'spec/a1.spec:332', 826: 'spec/a1.spec:332', 827: 'spec/a1.spec:336',
+    828: 'spec/a1.spec:457', 829: 'spec/a1.spec:458', 830: 'spec/a1.spec:458', 831: 'spec/a1.spec:459',
+    832: 'spec/a1.spec:460', 833: 'spec/a1.spec:460', 834: 'spec/a1.spec:342', 835: 'spec/a1.spec:342',
+    836: 'spec/a1.spec:347', 841: 'spec/a1.spec:450', 842: 'spec/a1.spec:462', 843: 'spec/a1.spec:463',
+    844: 'spec/a1.spec:464', 845: 'spec/a1.spec:465', 846: 'spec/a1.spec:466', 847: 'spec/a1.spec:467',
+    853: 'spec/a1.spec:327', 854: 'spec/a1.spec:327', 855: 'spec/a1.spec:326', 856: 'spec/a1.spec:327',
+    857: 'spec/a1.spec:310', 858: 'spec/a1.spec:310', 859: 'spec/a1.spec:314', 860: 'spec/a1.spec:320',
+    865: 'spec/a1.spec:390', 866: 'spec/a1.spec:393', 867: 'spec/a1.spec:394', 873: 'spec/a1.spec:327',
+    874: 'spec/a1.spec:327', 875: 'spec/a1.spec:326', 876: 'spec/a1.spec:327', 877: 'spec/a1.spec:310',
+    878: 'spec/a1.spec:310', 879: 'spec/a1.spec:402', 880: 'spec/a1.spec:402', 881: 'spec/a1.spec:402',
+    882: 'spec/a1.spec:403', 883: 'spec/a1.spec:314', 884: 'spec/a1.spec:320', 889: 'spec/a1.spec:404',
+    890: 'spec/a1.spec:407', 903: 'spec/a1.spec:494', 905: 'spec/a1.spec:475', 906: 'spec/a1.spec:475',
+    907: 'spec/a1.spec:475', 908: 'spec/a1.spec:475', 909: 'spec/a1.spec:474', 912: 'spec/a1.spec:495',
+    914: 'spec/a1.spec:495', 917: 'spec/a1.spec:496', 919: 'spec/a1.spec:480', 936: 'spec/a1.spec:413',
+    938: 'spec/a1.spec:414', 941: 'spec/a1.spec:413', 943: 'spec/a1.spec:415', 944: 'spec/a1.spec:416',
+    945: 'spec/a1.spec:416', 946: 'spec/a1.spec:415', 949: 'spec/a1.spec:418', 951: 'spec/a1.spec:419',
+    954: 'spec/a1.spec:418', 956: 'spec/a1.spec:420', 959: 'spec/a1.spec:503', 961: 'spec/a1.spec:506',
+    962: 'spec/a1.spec:505', 963: 'spec/a1.spec:507', 964: 'spec/a1.spec:507', 965: 'spec/a1.spec:504',
+    968: 'spec/a1.spec:482', 970: 'spec/a1.spec:483', 973: 'spec/a1.spec:482', 975: 'spec/a1.spec:484',
+    989: 'spec/a1.spec:414', 990: 'spec/a1.spec:415', 991: 'spec/a1.spec:416', 992: 'spec/a1.spec:416',
+    993: 'spec/a1.spec:415', 996: 'spec/a1.spec:419', 997: 'spec/a1.spec:420', 999: 'spec/a1.spec:506',
+    1000: 'spec/a1.spec:505', 1001: 'spec/a1.spec:507', 1002: 'spec/a1.spec:507', 1003: 'spec/a1.spec:504',
+    1011: 'spec/a1.spec:483', 1012: 'spec/a1.spec:484', 1034: 'spec/a1.spec:98', 1037: 'spec/a1.spec:105',
+    1040: 'spec/a1.spec:112', 1043: 'spec/a1.spec:120', 1046: 'spec/a1.spec:181', 1049: 'spec/a1.spec:209',
+    1052: 'spec/a1.spec:215', 1055: 'spec/a1.spec:239', 1058: 'spec/a1.spec:242', 1070: 'spec/a1.spec:101',
+    1071: 'spec/a1.spec:122', 1072: 'spec/a1.spec:123', 1073: 'spec/a1.spec:183',
+    1074: 'spec/a1.spec:183 (via spec/a1.spec:209)', 1075: 'spec/a1.spec:217',
+    1076: 'spec/a1.spec:217 (via spec/a1.spec:239)', 1077: 'spec/a1.spec:244', 1078: 'spec/a1.spec:245',
+    1079: 'spec/a1.spec:246', 1080: 'spec/a1.spec:247', 1081: 'spec/a1.spec:248', 1082: 'spec/a1.spec:249',
+    1099: 'spec/a1.spec:259', 1100: 'spec/a1.spec:260', 1101: 'spec/a1.spec:261', 1104: 'spec/a1.spec:128',
+    1105: 'spec/a1.spec:129', 1106: 'spec/a1.spec:130', 1107: 'spec/a1.spec:131', 1110: 'spec/a1.spec:186',
+    1111: 'spec/a1.spec:187', 1112: 'spec/a1.spec:188', 1113: 'spec/a1.spec:189', 1114: 'spec/a1.spec:190',
+    1115: 'spec/a1.spec:191', 1116: 'spec/a1.spec:194', 1119: 'spec/a1.spec:186 (via spec/a1.spec:209)',
+    1120: 'spec/a1.spec:187 (via spec/a1.spec:209)', 1121: 'spec/a1.spec:188 (via spec/a1.spec:209)',
+    1122: 'spec/a1.spec:189 (via spec/a1.spec:209)', 1123: 'spec/a1.spec:190 (via spec/a1.spec:209)',
+    1124: 'spec/a1.spec:191 (via spec/a1.spec:209)', 1125: 'spec/a1.spec:210', 1128: 'spec/a1.spec:220',
+    1129: 'spec/a1.spec:221', 1130: 'spec/a1.spec:222', 1131: 'spec/a1.spec:223', 1132: 'spec/a1.spec:224',
+    1135: 'spec/a1.spec:220 (via spec/a1.spec:239)', 1136: 'spec/a1.spec:221 (via spec/a1.spec:239)',
+    1137: 'spec/a1.spec:222 (via spec/a1.spec:239)', 1138: 'spec/a1.spec:223 (via spec/a1.spec:239)',
+    1139: 'spec/a1.spec:224 (via spec/a1.spec:239)', 1142: 'spec/a1.spec:255', 1143: 'spec/a1.spec:256',
+    1144: 'spec/a1.spec:257', 1145: 'spec/a1.spec:258', 1146: 'spec/a1.spec:262', 1147: 'spec/a1.spec:263',
+    1148: 'spec/a1.spec:266', 1149: 'spec/a1.spec:267', 1150: 'spec/a1.spec:268', 1151: 'spec/a1.spec:269',
+    1152: 'spec/a1.spec:270', 1153: 'spec/a1.spec:271', 1154: 'spec/a1.spec:272', 1155: 'spec/a1.spec:273',
+    1156: 'spec/a1.spec:274', 1157: 'spec/a1.spec:275', 1158: 'spec/a1.spec:276', 1159: 'spec/a1.spec:277',
+    1160: 'spec/a1.spec:278', 1161: 'spec/a1.spec:279', 1162: 'spec/a1.spec:280', 1163: 'spec/a1.spec:281',
+    1164: 'spec/a1.spec:282', 1165: 'spec/a1.spec:284', 1166: 'spec/a1.spec:285', 1167: 'spec/a1.spec:286',
+    1168: 'spec/a1.spec:287', 1169: 'spec/a1.spec:288', 1170: 'spec/a1.spec:289', 1171: 'spec/a1.spec:290',
+    1172: 'spec/a1.spec:291', 1173: 'spec/a1.spec:292', 1174: 'spec/a1.spec:293', 1175: 'spec/a1.spec:294',
+    1176: 'spec/a1.spec:295', 1177: 'spec/a1.spec:296', 1178: 'spec/a1.spec:297', 1179: 'spec/a1.spec:298',
+    1180: 'spec/a1.spec:299', 1190: 'spec/a1.spec:98', 1192: 'spec/a1.spec:105', 1194: 'spec/a1.spec:112',
+    1197: 'spec/a1.spec:120', 1200: 'spec/a1.spec:181', 1203: 'spec/a1.spec:209', 1206: 'spec/a1.spec:215',
+    1209: 'spec/a1.spec:239', 1213: 'spec/a1.spec:242', 1218: 'spec/a1.spec:252',
 })

@@ -327,6 +327,10 @@ agent a_1 {
       ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * ^e_x c_{1,1}^i * ^E_O P_c
       return ^E_O P_p
     }
+    % how long ago the instant t_0 was, s (none: 0): the age of a reading, from its origin
+    operation ago(t_0: optional[real]) -> real {
+      return (now - t_0) ?? 0
+    }
     % where the estimate of the ball's motion puts it \tau seconds ago
     operation estimated_ball(\tau: real) -> optional[P[0 <- O_c]] {
       return ^c c_1^i.^0_O P_e - ^c c_1^i.^0 V_O * \tau
@@ -338,10 +342,14 @@ agent a_1 {
       return tracked(^c c_1^i.^0_O P_e, ^c c_1^i.^0 V_O, ^c c_1^i.^0 A_O, ^0_O P_z, ^0_O P_z is not none,
           ^c c_1^i.since, period, latency, \alpha, \beta, \gamma, ^c c_1^i.coast)
     }
+    % for how long the filter will have had no measurement at the next step, s
+    operation unmeasured_for(^0_O P_z: optional[P[0 <- O_c]]) -> real {
+      return held_for(^0_O P_z is none, ^c c_1^i.since, period)
+    }
     % the predictive servos' law: aim at the ball as estimated when the encoders behind the pose
     % were read (their origin), the pose the law closes on, and feed its velocity forward
     operation predictive_increment() -> T[E_p <- E_{d'}] {
-      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * estimated_ball((now - origin(^e_x c_{1,1})) ?? 0)
+      ^E_O P_p = ^e_x c_{1,1,2}^i^{-1} * estimated_ball(ago(origin(^e_x c_{1,1})))
       ^E V_O = ^e_x c_{1,1,2}^i^{-1} * ^c c_1^i.^0 V_O
       return tracking_increment(in_workspace(desired(^E_O P_p)), ^E V_O, ^c c_1^i.\lambda_F, ^c c_1^i.^E T_{d',p},
           period, ^c c_1^i.v_max, ^c c_1^i.\omega_max, ^c c_1^i.a_max, ^c c_1^i.\varepsilon_max)
@@ -421,7 +429,7 @@ agent a_1 {
     }
     function ^{c,c}f_{1,5} {
       % the latency: how long ago the frame behind the candidates was taken
-      latency = (now - origin(^r_x c_{1,3})) ?? 0
+      latency = ago(origin(^r_x c_{1,3}))
       % where the estimate put the ball then: the candidate nearest to it, in a new value only
       ^0_O P_m = estimated_ball(latency)
       ^C F_O = select_ball_near(^r_x c_{1,3}^i, ^c c_1^i.^0_C T^{-1} * ^0_O P_m, new(^r_x c_{1,3}), ^c c_1^i.gate)
@@ -431,7 +439,7 @@ agent a_1 {
       ^c c_1^{i+1}.^0_O P_e = ^0 X_O.position
       ^c c_1^{i+1}.^0 V_O = ^0 X_O.velocity
       ^c c_1^{i+1}.^0 A_O = ^0 X_O.acceleration
-      ^c c_1^{i+1}.since = held_for(^0_O P_z is none, ^c c_1^i.since, period)
+      ^c c_1^{i+1}.since = unmeasured_for(^0_O P_z)
       ^c c_1^{i+1}.^E T_{d',p} = ^e_y c_{1,1}^{i+1}
     }
 
@@ -442,7 +450,7 @@ agent a_1 {
       ^e_y c_{1,1}^{i+1} = predictive_increment()
     }
     function ^{c,c}f_{1,6} {
-      latency = (now - origin(^r_x c_{1,4})) ?? 0
+      latency = ago(origin(^r_x c_{1,4}))
       ^0_E T_m : optional[T[0 <- E_c]] = at(^e_x c_{1,1}, origin(^r_x c_{1,4}) ?? now)   % when the frame was taken
       ^0_C T_m = ^0_E T_m * ^c c_1^i.^E_C T
       ^0_O P_m = estimated_ball(latency)
@@ -455,7 +463,7 @@ agent a_1 {
       ^c c_1^{i+1}.^0 V_O = ^0 X_O.velocity
       ^c c_1^{i+1}.^0 A_O = ^0 X_O.acceleration
       ^c c_1^{i+1}.r_O = r
-      ^c c_1^{i+1}.since = held_for(^0_O P_z is none, ^c c_1^i.since, period)
+      ^c c_1^{i+1}.since = unmeasured_for(^0_O P_z)
       ^c c_1^{i+1}.^E T_{d',p} = ^e_y c_{1,1}^{i+1}
     }
 
