@@ -64,7 +64,8 @@ class OperationChecker:
 
     def defined(self, key: str, el: Element | None) -> Defined | None:
         """The checked body of ``key`` (an operation of ``el``, or a top-level one when None); None
-        if ``key`` is bound to a library, or is in a cycle of operations calling one another."""
+        if ``key`` is bound to a library. One in a cycle of operations calling one another is
+        reported, and its calls are in error (no value)."""
         op = el.operations[key] if el is not None else self.chk.decls.operations.get(key)
         if op is None or not op.defined:
             return None
@@ -105,8 +106,6 @@ class OperationChecker:
                 what = "parameter" if loc.slot.startswith("p_") else "value"
                 self.sink.report("unused-value", loc.span, f"{what} {name} of operation {key} is never used",
                                  "remove it, or use it")
-        own = [st for st in named.statements if not st.implied]
-        value = model.substitute_locals(ir, model.named_values(own))
         if self.sink.error_count() != errors:
             return Defined(tuple(slots), None, frozenset(scope.memory_reads))
         env: dict[str, model.IR] = {}  # the body's own values (what its Refs name), as they are reached
@@ -116,7 +115,7 @@ class OperationChecker:
             if not st.implied:
                 env[st.slot] = expressed
             out.append(dataclasses.replace(st, value=expressed, type=scope.unifier.apply(st.type), implied=True))
-        return Defined(tuple(slots), value, frozenset(scope.memory_reads), tuple(out))
+        return Defined(tuple(slots), model.substitute_locals(ir, env), frozenset(scope.memory_reads), tuple(out))
 
     def _statement(self, st: syntax.Statement, scope: Scope, key: str) -> model.StatementDef | None:
         tgt = st.target
@@ -158,7 +157,6 @@ class OperationChecker:
             condition = model.Op("rt.or", (condition, test), span=span)
         # located at the body's result, as the expansion is: a branch is one expression of one line
         return model.Conditional(condition, model.Lit("None", span=value.span), value, span=value.span)
-
 
 
 class Named:

@@ -342,14 +342,19 @@ def _element_blocks(e: doc.Element, agent: doc.Agent) -> list[Block]:
     return out
 
 
+def _signature_row(o: doc.Operation) -> EqRow:
+    """An operation's signature as a formula: ``name : T_1 x ... -> R``."""
+    params = [(nt.type_tex(t) + (r" \times " if n < len(o.params) - 1 else ""), 0) for n, (_, t) in enumerate(o.params)]
+    return equation(nt.escape_name(o.name), ":", (params or [("()", 0)]) + [(r" \to " + nt.type_tex(o.result), 0)])
+
+
 def _written_blocks(operations: tuple[doc.Operation, ...]) -> list[Block]:
     """Each operation written in the spec: its signature, then its named values and its result."""
     out: list[Block] = []
     for o in operations:
         params = ", ".join(nt.symbol_tex(p) for p, _ in o.params)
-        types = [(nt.type_tex(t) + (r" \times " if n < len(o.params) - 1 else ""), 0) for n, (_, t) in enumerate(o.params)]
         head = nt.escape_name(o.name)
-        rows = [equation(head, ":", (types or [("()", 0)]) + [(r" \to " + nt.type_tex(o.result), 0)])]
+        rows = [_signature_row(o)]
         rows += [equation(nt.symbol_tex(name), "=", nt.pieces(value)) for name, value in o.values]
         assert o.value is not None
         rows.append(equation(f"{head}({params})", "=", nt.pieces(o.value)))
@@ -385,13 +390,7 @@ def _spec_blocks(spec: doc.Spec) -> list[Block]:
         out.append(Heading(1, ("Operations",)))
         out.append(Para(("The blocks of the dataflow diagrams: each operation's parameters and result, "
                          "frames included (", Math("?a"), " is a frame variable).",)))
-        rows = []
-        for o in (o for o in spec.operations if o.value is None):
-            params = [(nt.type_tex(t) + (r" \times " if n < len(o.params) - 1 else ""), 0)
-                      for n, (_, t) in enumerate(o.params)]
-            rows.append(equation(nt.escape_name(o.name), ":", (params or [("()", 0)])
-                                 + [(r" \to " + nt.type_tex(o.result), 0)]))
-        out.append(Equations(tuple(rows)))
+        out.append(Equations(tuple(_signature_row(o) for o in spec.operations if o.value is None)))
         written = tuple(o for o in spec.operations if o.value is not None)
         if written:
             out.append(Para(("Written in the spec, and expanded where they are called:",)))
