@@ -10,7 +10,7 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Mapping
 
 from easpec.compiler import __version__
 from easpec.compiler.cpp import Coverage, generate_cpp
@@ -20,12 +20,15 @@ from easpec.runtime.scheduler import Scheduler
 from .loader import SpecError, spec_files
 from .outputs import atomic_write_bytes
 
+if TYPE_CHECKING:
+    from easpec.native import NativeStep
+
 
 @dataclass(frozen=True)
 class NativeSteps:
     """The C++ steps of a spec, by (element definition, step method), and what they cover."""
 
-    steps: Mapping[tuple[str, str], Callable[..., Any]]
+    steps: Mapping[tuple[str, str], "NativeStep"]
     coverage: tuple[tuple[str, Coverage], ...]  # (agent, coverage of one element definition)
 
     def summary(self) -> dict[str, Any]:
@@ -46,7 +49,7 @@ def build_native(path: Path | str) -> NativeSteps:
     result = compile_paths(files, generate=False)
     if not result.ok:
         raise SpecError("--native: the spec does not compile\n")
-    steps: dict[tuple[str, str], Callable[..., Any]] = {}
+    steps: dict[tuple[str, str], NativeStep] = {}
     coverage: list[tuple[str, Coverage]] = []
     for spec in result.checked:
         for agent in spec.agents:
@@ -127,15 +130,10 @@ def attach(scheduler: Scheduler, native: NativeSteps) -> Attached:
         cpp = steps.get((view.instance.definition.__name__, slot))
         if cpp is None:
             return fn
-        bound = getattr(cpp, "bound", None)
-        if bound is None:  # (a plain callable: no checks)
-            def step(x, m, ctx):  # a run recording the values a step names (--record E.NAME) gets them from Python
-                return fn(x, m, ctx) if ctx.named is not None else cpp(x, m, ctx)
-            return step
         found = checks.get((view.slot, slot))
         if found is None:  # (a method a task's states share: one step, one checks list)
             holder: list = [0, None, None, None]
-            found = checks[(view.slot, slot)] = (cpp, holder, bound(fn, holder))
+            found = checks[(view.slot, slot)] = (cpp, holder, cpp.bound(fn, holder))
         return found[2]
     scheduler.wrap_steps(wrap)
     return Attached(native, checks)
