@@ -176,6 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     except MissingExtra as exc:  # every missing extra alike: a message, exit 1
         print(f"spec-run: error: {exc}", file=sys.stderr)
         return 1
+    _start_rendering_ahead(args)
     loaded = _load(p, args, chosen)
     if isinstance(loaded, int):
         return loaded
@@ -214,6 +215,18 @@ def main(argv: list[str] | None = None) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         lock.release()
+
+
+def _start_rendering_ahead(args) -> None:
+    """A run long enough to render in a render process starts its child before the spec is
+    compiled, so that it is ready when the world wants it (runtime/world/render_process.py)."""
+    from easpec.runtime.world.render_process import start_ahead
+    from easpec.runtime.world.scene import render_process_helps
+
+    from .experiment import RENDER_PROCESS_MIN_S
+
+    if args.duration >= RENDER_PROCESS_MIN_S and render_process_helps():
+        start_ahead()
 
 
 class _OutputLock:

@@ -147,3 +147,52 @@ def test_the_framebuffer_of_the_largest_image_gives_the_images_of_the_mjcf_s_own
             big.close()
     finally:
         world.close()
+
+
+@two_cores
+def test_a_world_starts_with_its_render_process_ready_and_takes_a_child_started_ahead():
+    """Starting the child is set-up: the world waits for it (its loop then renders nothing itself),
+    and a child started ahead (spec-run does, before compiling the spec) is the one it takes."""
+    from easpec.runtime.world import render_process
+
+    render_process.start_ahead()
+    spare = render_process._spare
+    assert spare is not None
+    w = World(SceneOptions(render_process=True), PAPER_WORLD)
+    try:
+        assert render_process._spare is None and w._render_process._proc is spare.proc
+        assert w._render_process.ready  # (without waiting)
+        assert w.cameras["R_1_1"]._renderer is None
+        w.device("R_1_1").read()["image"]
+        assert w.cameras["R_1_1"]._renderer is None  # rendered in the child
+    finally:
+        w.close()
+
+
+@two_cores
+def test_the_result_pipe_holds_the_frames_outstanding():
+    """With the system's 64 KiB the child would block in the middle of an image until the parent
+    collected it (the parent then waiting for the rest): the pipe is made to hold the frames that
+    may be outstanding, as far as the system allows."""
+    import fcntl
+
+    from easpec.runtime.world import render_process
+
+    w = World(SceneOptions(render_process=True), PAPER_WORLD)
+    try:
+        rp = w._render_process
+        needed = render_process._MAX_OUTSTANDING * max(c.width * c.height * 3 for c in w.cameras.values())
+        with open("/proc/sys/fs/pipe-max-size") as f:
+            allowed = int(f.read())
+        assert fcntl.fcntl(rp._res, fcntl.F_GETPIPE_SZ) >= min(needed, allowed)
+    finally:
+        w.close()
+
+
+def test_the_child_draws_in_its_own_thread_unless_the_user_says_otherwise(monkeypatch):
+    from easpec.runtime.world import render_process
+
+    monkeypatch.delenv("LP_NUM_THREADS", raising=False)
+    assert render_process._child_environment()["LP_NUM_THREADS"] == "0"
+    monkeypatch.setenv("LP_NUM_THREADS", "3")
+    assert render_process._child_environment()["LP_NUM_THREADS"] == "3"

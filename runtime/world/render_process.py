@@ -18,7 +18,9 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+import atexit
 import collections
+import fcntl
 import pickle
 import select
 import signal
@@ -97,6 +99,82 @@ def _receive(fd: int) -> bytes | None:
     return bytes(body)
 
 
+def _widen(fd: int, size: int) -> None:
+    """Let the pipe ``fd`` hold ``size`` bytes (as far as the system allows, Linux's
+    ``/proc/sys/fs/pipe-max-size``): with the default 64 KiB the child blocks in the middle of an
+    image until the parent collects it, and the parent then waits for the rest, chunk by chunk."""
+    setsize = getattr(fcntl, "F_SETPIPE_SZ", None)
+    if setsize is None or size <= 0:
+        return
+    try:
+        with open("/proc/sys/fs/pipe-max-size") as f:
+            size = min(size, int(f.read()))
+    except (OSError, ValueError):
+        size = min(size, 1 << 20)
+    try:
+        fcntl.fcntl(fd, setsize, size)
+    except OSError:  # (not allowed: the default size works, more slowly)
+        pass
+
+
+def _child_environment() -> dict[str, str]:
+    """The child's environment: the parent's, with Mesa's software rasteriser (llvmpipe) drawing in
+    the child's own thread unless the user chose otherwise (``LP_NUM_THREADS``). Its worker threads
+    would draw a 320x240 frame in about the same wall time but ~1.6x the CPU time, taken from the core
+    the simulation runs on; the pixels are the same."""
+    return {"LP_NUM_THREADS": "0", **os.environ}
+
+
+class _Child:
+    """A child process started, importing MuJoCo (most of its start-up), before its setup is sent."""
+
+    def __init__(self) -> None:
+        req_r, self.request_fd = os.pipe()
+        self.result_fd, res_w = os.pipe()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", __name__, str(req_r), str(res_w)], pass_fds=(req_r, res_w),
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, close_fds=True, env=_child_environment())
+        os.close(req_r)
+        os.close(res_w)
+
+    def close(self) -> None:
+        for fd in (self.request_fd, self.result_fd):
+            os.close(fd)
+        try:
+            self.proc.wait(timeout=2.0)  # (it sees the end of its setup pipe and exits)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+_spare: _Child | None = None
+
+
+def start_ahead() -> None:
+    """Start the next render process's child now, so that it has imported MuJoCo by the time a
+    world asks for one (a fraction of a second a run need not wait for): what a caller does first,
+    before compiling a spec, when its run will render in a render process. Unused, it ends at exit."""
+    global _spare
+    if _spare is None:
+        _spare = _Child()
+        atexit.register(_close_spare)
+
+
+def _take_spare() -> _Child | None:
+    global _spare
+    child, _spare = _spare, None
+    if child is not None and child.proc.poll() is not None:  # (it ended: start another)
+        child.close()
+        return None
+    return child
+
+
+def _close_spare() -> None:
+    child = _take_spare()
+    if child is not None:
+        child.close()
+
+
 class RenderProcess:
     """The child process rendering the cameras ``cameras`` (camera id, width, height) of ``model``.
     :meth:`submit` a frame, :meth:`collect` it later. Until the child has started (it imports
@@ -105,13 +183,10 @@ class RenderProcess:
 
     def __init__(self, model: mujoco.MjModel, cameras: list[tuple[int, int, int]]) -> None:
         self._sizes = [(h, w) for _, w, h in cameras]
-        req_r, self._req = os.pipe()
-        self._res, res_w = os.pipe()
-        self._proc: subprocess.Popen | None = subprocess.Popen(
-            [sys.executable, "-m", __name__, str(req_r), str(res_w)], pass_fds=(req_r, res_w),
-            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, close_fds=True)
-        os.close(req_r)
-        os.close(res_w)
+        child = _take_spare() or _Child()
+        self._proc: subprocess.Popen | None = child.proc
+        self._req, self._res = child.request_fd, child.result_fd
+        _widen(self._res, _MAX_OUTSTANDING * max((w * h * 3 for _, w, h in cameras), default=0))
         _send(self._req, pickle.dumps({"model": model, "cameras": cameras}, protocol=pickle.HIGHEST_PROTOCOL))
         self._ready = False
         self._next = 0
@@ -119,6 +194,13 @@ class RenderProcess:
         self._done: dict[int, np.ndarray] = {}
         #: seconds the caller spent waiting for frames it collected (the rendering it could not overlap)
         self.waited_s = 0.0
+
+    def wait_ready(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` for the child to be ready (set-up work: a run's loop then
+        renders nothing itself); whether it is. RuntimeError if it ended instead."""
+        if not self._ready and self._proc is not None:
+            select.select([self._res], [], [], timeout_s)
+        return self.ready
 
     @property
     def ready(self) -> bool:

@@ -63,6 +63,10 @@ class SceneOptions:
     render_process: bool = False
 
 
+#: how long a world waits for its render process to start (seconds) before rendering itself until it has
+RENDER_PROCESS_START_S = 5.0
+
+
 def render_process_helps() -> bool:
     """A render process overlaps rendering with the simulation only on a second core: on one
     (a process pinned to it) it only adds the cost of sending the state and the image."""
@@ -146,6 +150,10 @@ class World:
         if options.render_process and self.cameras and render_process_helps():
             self._render_process = RenderProcess(
                 model, [(c.camera_id, c.width, c.height) for c in self.cameras.values()])
+            # set-up, as loading the model is: a run's loop starts with the child rendering (were it
+            # to start before, it would render its first frames here and create a GL context for
+            # them). Started ahead (render_process.start_ahead), the child is ready or nearly.
+            self._render_process.wait_ready(RENDER_PROCESS_START_S)
 
     def _register_kinematics(self) -> None:
         """The kinematic models the spec's ``load_kinematic_model(NAME)`` may load."""
