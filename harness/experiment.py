@@ -4,11 +4,12 @@ error measured from the world's ground truth as its world file says (follower, t
 desired offset read from a spec memory field), never from the controller's own estimates."""
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, field
 from types import ModuleType
-from typing import Any, Callable, Mapping, Protocol, Sequence
+from typing import Any, Callable, Iterator, Mapping, Protocol, Sequence
 
 import numpy as np
 
@@ -291,11 +292,30 @@ def run_experiment(module: ModuleType, options: RunOptions,
                        observers)
         run = _Run(module, options, binding, world, timer, hooks, cluster)
         run.timer.start(run.scheduler, world)
-        return run.loop()
+        with _vision_on_one_thread(world.renders_in_child):
+            return run.loop()
     finally:
         if cluster is not None:
             cluster.close()
         world.close()
+
+
+@contextlib.contextmanager
+def _vision_on_one_thread(when: bool) -> Iterator[None]:
+    """OpenCV on one thread while the cameras render in a child on the other core: its workers
+    do not make a step on 320x240 images faster, and take the renderer's core (a run of both
+    cameras then waits ~0.2 s more for its frames)."""
+    if not when:
+        yield
+        return
+    import cv2
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
 
 
 @dataclass

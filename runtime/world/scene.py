@@ -389,6 +389,11 @@ class World:
         return self.data.mocap_pos[self._decoy[1]].copy()
 
     @property
+    def renders_in_child(self) -> bool:
+        """Whether the cameras are rendered in a render process (on another core)."""
+        return self._render_process is not None
+
+    @property
     def render_wait_s(self) -> float:
         """Seconds spent waiting for frames from the render process (0 without one)."""
         rp = self._render_process
