@@ -36,7 +36,9 @@ stops before the run, exit status 2. Writes to --out:
                  spec line, checks, violations, time of the first); "status": running (a
                  checkpoint), completed, task ended (a task entered a final state: the
                  run ends there; "task_ended" says which, when), interrupted or invariant
-                 violated (--strict)
+                 violated (--strict); the loop's wall time by part (time_split_s) and the
+                 render process's CPU time over it (render_process_cpu_s: near wall_s, the
+                 software renderer on the second core bounds the real-time factor)
   trace.npz      time, every [truth] quantity of the world, desired position, approach axis,
                  the running counts of fallbacks, stale and non-finite inputs and frames
                  without target, recorded buffers (record/NAME; images as image/NAME)

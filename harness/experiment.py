@@ -94,6 +94,7 @@ class _Timer:
         self.symbols: dict[str, str] = {}  # element slot -> symbol
         self._steps_from: dict[str, float] = {}  # the scheduler's step times when the loop began
         self._render_wait_from = 0.0
+        self._render_cpu_from: float | None = None
 
     def start(self, scheduler: Scheduler, world: World) -> None:
         """The split covers what follows, not building the scheduler and priming the devices."""
@@ -101,11 +102,18 @@ class _Timer:
         self.symbols = {v.slot: v.symbol for v in scheduler.elements.values()}
         self._steps_from = dict(scheduler.step_seconds or {})
         self._render_wait_from = world.render_wait_s
+        self._render_cpu_from = world.render_process_cpu_s
 
     def by_element(self, scheduler: Scheduler) -> dict[str, float]:
         """The controller's part per element (symbol): which of a spec's elements the time goes to."""
         return {self.symbols[slot]: t - self._steps_from.get(slot, 0.0)
                 for slot, t in (scheduler.step_seconds or {}).items() if t > self._steps_from.get(slot, 0.0)}
+
+    def render_cpu(self, world: World) -> float | None:
+        """The render process's CPU time over the loop (its start-up not counted): near the loop's
+        wall time, the renderer on its core is what bounds the run, not the loop."""
+        now = world.render_process_cpu_s
+        return None if now is None or self._render_cpu_from is None else round(now - self._render_cpu_from, 3)
 
     def split(self, scheduler: Scheduler, world: World) -> dict[str, float]:
         """Seconds per part: "controller" is what the elements' steps computed, "rendering"
@@ -624,6 +632,7 @@ class _Run:
         control_steps = sum(v.step for v in self.controls)
         metrics = _metrics(self.options, self.binding, self.world, trace, wall, control_steps, self.steps.counted,
                            self.timer.split(scheduler, self.world), status == "interrupted", scheduler.transitions)
+        metrics["render_process_cpu_s"] = self.timer.render_cpu(self.world)
         metrics["controller_by_element_s"] = {k: round(v, 4) for k, v in sorted(
             self.timer.by_element(scheduler).items(), key=lambda kv: -kv[1])}
         metrics["status"] = status

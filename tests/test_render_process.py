@@ -109,10 +109,13 @@ def test_a_closed_loop_gives_the_same_trace_with_and_without_it():
             _wait_ready(world)
         worlds.append(world)
         return devices
+    cpu = []
     for on in (False, True):
         result = run_experiment(module, RunOptions(behaviour="pb_eol_eih", duration_s=1.0, render_process=on,
                                                    record=("r_{1,2}.^R_x r_{1,2,2}",)), faults=started)
         traces.append(result.trace)
+        cpu.append(result.metrics["render_process_cpu_s"])
+    assert cpu[0] is None and cpu[1] > 0  # the renderer's CPU over the loop: 26 frames rendered there
     assert worlds[0]._render_process is None and worlds[1]._render_process is None  # closed after the run
     assert len(traces[1]["image/r_{1,2}.^R_x r_{1,2,2}/image"]) == 26  # t = 0, 0.04, ..., 1.0
     assert traces[0].keys() == traces[1].keys()

@@ -211,6 +211,19 @@ class RenderProcess:
                 self._ready = True
         return self._ready
 
+    def cpu_s(self) -> float | None:
+        """The CPU time (user + system, seconds) the child has used so far, from Linux's
+        ``/proc/PID/stat``; None where that cannot be read (another system, the child gone)."""
+        proc = self._proc
+        if proc is None:
+            return None
+        try:
+            with open(f"/proc/{proc.pid}/stat", "rb") as f:
+                fields = f.read().rsplit(b")", 1)[1].split()
+            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (OSError, ValueError, IndexError):
+            return None
+
     def submit(self, camera: int, state: np.ndarray) -> int:
         """Ask for a frame of camera ``camera`` (index into ``cameras``) in ``state``; a job number."""
         if len(self._pending) >= _MAX_OUTSTANDING:

@@ -394,6 +394,13 @@ class World:
         return self._render_process is not None
 
     @property
+    def render_process_cpu_s(self) -> float | None:
+        """CPU seconds its render process has used so far (None without one, or where the system
+        does not say): with :attr:`render_wait_s`, whether the renderer bounds a run."""
+        rp = self._render_process
+        return None if rp is None else rp.cpu_s()
+
+    @property
     def render_wait_s(self) -> float:
         """Seconds spent waiting for frames from the render process (0 without one)."""
         rp = self._render_process
