@@ -37,6 +37,7 @@ class Paper:
     spec: Path  # the spec file
     behaviour: str  # replayed by the step, vision and scaling sections; implemented by hand
     closed_loop_behaviours: tuple[str, ...]
+    cpp_behaviours: tuple[str, ...] = ()  # run with both targets (bench/cpp_target.py)
     handwritten: Mapping[str, Mapping[str, tuple[str, str]]] = field(default_factory=dict)
 
     @property
@@ -65,6 +66,7 @@ def load(path: Path = DATA) -> Paper:
         data = tomllib.load(f)
     return Paper(spec=ROOT / data["spec"], behaviour=data["behaviour"],
                  closed_loop_behaviours=tuple(data["closed_loop_behaviours"]),
+                 cpp_behaviours=tuple(data.get("cpp_behaviours", ())),
                  handwritten={g: {k: tuple(v) for k, v in fields.items()}
                               for g, fields in data.get("handwritten", {}).items()})
 

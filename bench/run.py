@@ -1,6 +1,7 @@
 #!/usr/bin/env python
 """Benchmarks of easpec: compiler, generated control step vs hand-written, vision, closed loop
-(with its memory and trace footprint), runtime scaling, agents in separate processes.  One command:
+(with its memory and trace footprint), runtime scaling, agents in separate processes, the C++ target
+against the Python one.  One command:
 
     python bench/run.py            # full run (several minutes), writes bench/results.json
     python bench/run.py --quick    # smoke-sized, < 60 s (what CI runs)
@@ -11,10 +12,11 @@ Comparisons (generated / hand-written, growth with the number of agents, ...) ar
 medians measured side by side in the same run, their repetitions interleaved.
 Options: --out FILE, --no-pin (closed loop on all cores), --profile DIR (pyinstrument profiles
 of the control step and of a closed-loop run, if pyinstrument is installed), --only SECTION
-(--section realtime: the real-time factor as spec-run gets it, on every core, with CPU times).
+(--section realtime: the real-time factor as spec-run gets it, on every core, with CPU times;
+--section cpp: spec-run --target python and cpp side by side, per behaviour).
 
 One module per section (compiler_times, control_step, vision_step, closed_loop + footprint,
-scaling), statistics and the table in stats; what is particular to the paper's agent is in
+scaling, realtime, processes, cpp_target), statistics and the table in stats; what is particular to the paper's agent is in
 paper.toml (read by paper.py). This file is the driver.
 """
 from __future__ import annotations
@@ -38,6 +40,7 @@ if str(HERE) not in sys.path:
 import closed_loop
 import compiler_times
 import control_step
+import cpp_target
 import numpy as np
 import paper
 import processes
@@ -47,7 +50,7 @@ import scaling
 import vision_step
 from stats import Table
 
-SECTIONS = ("compiler", "step", "vision", "closed_loop", "scaling", "realtime", "processes")
+SECTIONS = ("compiler", "step", "vision", "closed_loop", "scaling", "realtime", "processes", "cpp")
 
 
 @dataclass(frozen=True)
@@ -76,6 +79,9 @@ class Config:
     processes_reps: int = 3
     processes_realtime_s: float = 10.0
     processes_realtime_reps: int = 1
+    cpp_duration_s: float = 20.0
+    cpp_reps: int = 3
+    cpp_behaviours_max: int | None = None  # the first of paper.toml's cpp_behaviours (None: all)
 
 
 CONFIGS = {
@@ -83,14 +89,16 @@ CONFIGS = {
     "quick": Config("quick", compile_reps=3, agent_counts=(1, 10), cli_runs=2, cli_agent_counts=(),
                     record_s=0.3, step_reps=100, vision_reps=40, loop_duration_s=1.0, loop_reps=1,
                     trace_lengths_s=(0.5, 1.0), scaling_counts=(1, 10), scaling_windows=1, scaling_reps=3,
-                    processes_duration_s=2.0, processes_reps=1, processes_realtime_s=2.0),
+                    processes_duration_s=2.0, processes_reps=1, processes_realtime_s=2.0,
+                    cpp_duration_s=1.0, cpp_reps=1, cpp_behaviours_max=2),
     # the smallest configuration: what tests/test_bench_smoke.py runs, in-process
     "smoke": Config("smoke", compile_reps=2, agent_counts=(1, 2), cli_runs=1, cli_agent_counts=(),
                     record_s=0.1, step_reps=5, vision_reps=3, vision_sizes=((320, 240),),
                     loop_duration_s=0.2, loop_reps=1, loop_behaviours_max=1,
                     trace_lengths_s=(0.1, 0.2), loop_in_process=True, scaling_counts=(1, 2),
                     scaling_windows=1, scaling_reps=2, scaling_variants=("separate", "merged"),
-                    processes_duration_s=0.2, processes_reps=1, processes_realtime_reps=0),
+                    processes_duration_s=0.2, processes_reps=1, processes_realtime_reps=0,
+                    cpp_duration_s=0.3, cpp_reps=1, cpp_behaviours_max=1),
 }
 
 
@@ -154,6 +162,10 @@ def run(config: Config, out: Path | None, pin: bool = True, profile_dir: Path | 
             say(f"7 processes ({config.processes_reps} x {config.processes_duration_s:g} s, one process and "
                 "separate ones)")
             results["processes"] = processes.bench_processes(config, table)
+        if "cpp" in sections:
+            say(f"8 C++ target ({config.cpp_reps} pair(s) x {config.cpp_duration_s:g} s per behaviour, "
+                "--target python and cpp, a spec-run process each)")
+            results["cpp"] = cpp_target.bench_cpp_target(config, table)
     results["table"] = table.render()
     results["targets"] = table.targets()
     results["bench_wall_s"] = time.perf_counter() - t_start

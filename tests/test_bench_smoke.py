@@ -33,7 +33,8 @@ def test_smallest_benchmark_runs_in_process(tmp_path):
     out = tmp_path / "results.json"
     results = run.run(run.CONFIGS["smoke"], out, echo=False)
     saved = json.loads(out.read_text())
-    assert set(saved) >= {"compiler", "step", "vision", "closed_loop", "scaling", "processes", "table", "targets"}
+    assert set(saved) >= {"compiler", "step", "vision", "closed_loop", "scaling", "processes", "cpp", "table",
+                          "targets"}
     comp = results["compiler"]
     assert comp["agents_1"]["diagnostics"] == 0 and comp["agents_2"]["diagnostics"] == 0
     assert comp["a1.spec"]["parse"]["n"] == run.CONFIGS["smoke"].compile_reps
@@ -69,6 +70,12 @@ def test_smallest_benchmark_runs_in_process(tmp_path):
         assert procs["identical_traces"] == [True]
         assert procs["processes_realtime_factor"]["median"] > 0
         assert procs["processes_latency_ms"]["median"]["median"] > 0
+    cpp = results["cpp"]
+    if "skipped" not in cpp:  # a C++ toolchain here (the native extra)
+        (b,) = cpp["behaviours"]
+        one = cpp["behaviours"][b]
+        assert b == "pb_eol_eih" and one["ratio"]["n"] == 1 and one["ratio"]["median"] > 0
+        assert one["trace_difference_m"] == 0.0 and one["rms_apart_m"] == 0.0  # the targets agree bit for bit
     assert "section" in results["table"].splitlines()[0]
 
 
