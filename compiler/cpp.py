@@ -79,6 +79,8 @@ _PRIMITIVES = {"rt.compose": "ops::compose", "rt.inverse": "ops::inverse", "rt.t
 _ARITHMETIC = {"rt.add": "add", "rt.sub": "sub", "rt.mul": "mul", "rt.div": "div"}
 _COMPARISONS = {"rt.lt": "<", "rt.le": "<=", "rt.gt": ">", "rt.ge": ">=", "rt.eq": "==", "rt.ne": "!=",
                 "rt.and": "&&", "rt.or": "||"}
+#: primitives whose operands may be none as they are (an optional compares as Python's None does)
+_TAKES_OPTIONAL = frozenset({"rt.eq", "rt.ne"})
 _KINEMATIC_MODEL = "easpec.runtime.ops.kinematics:KinematicModel"
 
 
@@ -356,7 +358,26 @@ class _SpecTypes:
             return self._op(ir)
         if isinstance(ir, model.Lit):
             return _literal_type(ir.python)
+        if isinstance(ir, model.Bind):
+            return self.of(ir.value)
+        if isinstance(ir, model.Conditional):
+            return self._conditional(ir)
         return ty.REAL if isinstance(ir, model.PeriodSeconds) else ty.Unknown()
+
+    def _conditional(self, ir: model.Conditional) -> ty.Ty:
+        """The checker's rule: the branches' common type, optional when either branch is ``none``
+        or optional; an int branch and a real one give a real."""
+        branches = [self.of(b) for b in (ir.then, ir.otherwise)]
+        values = [ty.strip_optional(t) for t in branches if t != ty.NONE]
+        if not values:
+            return ty.Unknown()
+        inner = [t for t, _ in values]
+        known = [t for t in inner if not isinstance(t, ty.Unknown)]
+        base = known[0] if known else ty.Unknown()
+        if len(set(known)) > 1:
+            base = ty.REAL if set(known) <= {ty.REAL, ty.INT} else concrete(known[0]) and known[0] or known[1]
+        optional = len(values) < len(branches) or any(o for _, o in values)
+        return lift(base) if optional else base
 
     def _ref(self, ir: model.Ref) -> ty.Ty:
         w = self.w
@@ -462,7 +483,32 @@ class StepWriter:
             return self._field(ir)
         if isinstance(ir, model.ListLit) and ir.kind == "vector":
             return f"gen::vector({{{', '.join(f'static_cast<double>({self.expr(i)})' for i in ir.items)}}})"
+        if isinstance(ir, model.Conditional):
+            return self._conditional(ir)
         raise Unsupported(f"{type(ir).__name__.lower()} expressions")
+
+    def _conditional(self, ir: model.Conditional) -> str:
+        """``if c then a else b``: a lambda evaluating the branch ``c`` selects and no other (a
+        ``??`` of the other is not counted), as plain coordinates of the conditional's type."""
+        result = self.type_of(self.types.of(ir))
+        condition = self.expr(ir.condition)
+        taken = []
+        for branch in (ir.then, ir.otherwise):
+            if isinstance(branch, model.Lit) and branch.python == "None":
+                taken.append("std::nullopt")
+            else:
+                taken.append(self.plain(branch, self.expr(branch)))
+        return (f"[&]() -> {result} {{ if ({condition}) return {result}({taken[0]}); "
+                f"return {result}({taken[1]}); }}()")
+
+    def _tested(self, ir: model.IR) -> tuple[str, str | None]:
+        """An operand a None test reads: its name, and, for a value bound where the test evaluates
+        it (model.Bind, in a branch of a conditional), its declaration, which goes before the test."""
+        if not isinstance(ir, model.Bind):
+            return self.expr(ir), None
+        value = self.expr(ir.value)
+        self.carried[ir] = self.carries(ir.value)
+        return f"l_{ir.slot}", f"const auto l_{ir.slot} = {value};"
 
     def _literal(self, ir: model.Lit) -> str:
         return cpp_literal(ir.python)
@@ -508,24 +554,27 @@ class StepWriter:
                 return self._literal(ir.value)
             self.carried[ir] = self.carries(ir.default)
             return f"(fell_back({site}), {default})" if ir.counted else default
-        value = self.expr(ir.value)
+        value, declaration = self._tested(ir.value)
         d, v = self.carries(ir.default), self.carries(ir.value)
         if (d and ty.strip_optional(d)[0]) != (v and ty.strip_optional(v)[0]):  # not both typed alike: both plain
             default, value = self.plain(ir.default, default), self.plain(ir.value, value)
         else:
             self.carried[ir] = d
         counted = f"(fell_back({site}), {default})" if ir.counted else default
-        return f"({value}.has_value() ? *{value} : {counted})"
+        text = f"({value}.has_value() ? *{value} : {counted})"
+        return text if declaration is None else f"[&] {{ {declaration} return {text}; }}()"
 
     def _field(self, ir: model.Field) -> str:
-        obj = self.expr(ir.obj)
+        obj, declaration = self._tested(ir.obj) if ir.lifted else (self.expr(ir.obj), None)
         if not ir.name.isidentifier() or ir.name in CPP_WORDS:
             raise Unsupported(f"the record field {ir.name}")
         t = self.types.of(ir)
         if ir.lifted:
             inner = self._typed(ir, f"{obj}->{ir.name}", ty.strip_optional(t)[0])
             self.carried[ir] = typable(t)
-            return f"when({obj}.has_value(), [&] {{ return {inner}; }})"
+            text = f"when({obj}.has_value(), [&] {{ return {inner}; }})"
+            return text if declaration is None else f"[&] {{ {declaration} return {text}; }}()"
+        self._not_optional(ir.obj, f"the record whose field {ir.name} is read")
         return self._typed(ir, f"{obj}.{ir.name}", t)
 
     def _time(self, ir: model.Op) -> str:
@@ -565,7 +614,16 @@ class StepWriter:
                 return f"(-{value})"
             return f"frames::typed<{self.frames.typed(ty.strip_optional(c)[0])}>(-frames::raw({value}))"
         lifted = set(ir.lifted)
-        args = [f"*{self.expr(a)}" if i in lifted else self.expr(a) for i, a in enumerate(ir.args)]
+        tested: list[tuple[str, str | None]] = []  # the lifted operands, in order: (name, declaration)
+        args = []
+        for i, a in enumerate(ir.args):
+            if i in lifted:
+                tested.append(self._tested(a))
+                args.append(f"*{tested[-1][0]}")
+            else:
+                args.append(self.expr(a))
+                if f not in _TAKES_OPTIONAL and not self._takes_optional(f, i):
+                    self._not_optional(a, f"argument {i + 1} of {f.removeprefix('rt.')}")
         carried = self._carried_args(ir)
         plain = [f"frames::raw({a})" if c is not None else a for a, c in zip(args, carried)]
         inner = ty.strip_optional(self.types.of(ir))[0] if lifted else self.types.of(ir)
@@ -588,8 +646,27 @@ class StepWriter:
         self.carried[ir] = result if not lifted or result is None else lift(result)
         if not lifted:
             return text
-        ready = " && ".join(f"{self.expr(ir.args[i])}.has_value()" for i in sorted(lifted))
-        return f"when({ready}, [&] {{ return {text}; }})"
+        if all(declaration is None for _, declaration in tested):
+            ready = " && ".join(f"{name}.has_value()" for name, _ in tested)
+            return f"when({ready}, [&] {{ return {text}; }})"
+        body = f"return {text};"  # tested in order, each bound value only once those before it held
+        for name, declaration in reversed(tested):
+            body = f"{declaration + ' ' if declaration else ''}return when({name}.has_value(), [&] {{ {body} }});"
+        return f"[&] {{ {body} }}()"
+
+    def _takes_optional(self, slot: str, index: int) -> bool:
+        """Whether operation ``slot`` declares its ``index``-th parameter optional."""
+        op = self.operations.get(slot)
+        return op is not None and index < len(op.params) and isinstance(op.params[index][1], ty.OptionalT)
+
+    def _not_optional(self, ir: model.IR, what: str) -> None:
+        """Unsupported when ``ir`` may be none where a value is used as it is: a branch of a
+        conditional whose condition tested it (a call of an operation written in the spec, made
+        none by a none argument) reads it so in Python; C++ would need the test to narrow its type."""
+        t = self.types.of(ir)
+        if ty.strip_optional(t)[1] and not isinstance(ir, model.Lit):
+            raise Unsupported(f"{what} may be none where it is used: the conditional around it tests it (a call made "
+                              "none by a none argument), and C++ would need that test to narrow its type")
 
     def _carried_args(self, ir: model.Op) -> list[ty.Ty | None]:
         """The framed types of an op's arguments as it takes them (a lifted one: its value)."""

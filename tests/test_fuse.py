@@ -177,7 +177,8 @@ def test_every_expression_of_a_step_is_on_one_spec_line_and_tests_only_names_for
                     checked = [node.args[i] for i in node.lifted] if isinstance(node, model.Op) else \
                         [node.obj] if isinstance(node, model.Field) and node.lifted else \
                         [node.value] if isinstance(node, model.Coalesce) else []
-                    assert all(isinstance(c, (model.Ref, model.Lit)) for c in checked), (step.name, node)
+                    # a name, a literal, or (in a branch of a conditional) a name bound where it is tested
+                    assert all(isinstance(c, (model.Ref, model.Lit, model.Bind)) for c in checked), (step.name, node)
 
 
 # ---- for all expressions: the lowered step computes what the statements compute ----

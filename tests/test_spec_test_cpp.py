@@ -208,3 +208,64 @@ def test_where_values_part_is_said_at_full_precision():
     assert first_difference((r1,), (r2,)) == "entry [0].velocity[2]: 0.0 (Python) vs 5e-324 (C++), 1 ulp apart"
     assert first_difference(0.0, 1) == "float 0.0 (Python) vs int 1 (C++)"
     assert "0.7000000000000001" in describe_exactly(b)
+
+
+# ---- conditional expressions in C++ (compiler/cpp.py: StepWriter._conditional) ----
+CONDITIONALS = ROOT / "tests" / "specs" / "conditionals.spec"
+
+
+def test_conditional_expressions_are_computed_in_cpp_and_agree_with_python(in_root, capsys, tmp_path):
+    """``if c then a else b`` in C++: numbers, a none branch, a ``??`` of a computed value and a
+    call made none by a computed none argument inside a branch (bound where they are tested),
+    poses with their frames, a conditional in a branch. Both targets give the same memory and the
+    same ``??`` fallbacks -- a fallback of the untaken branch is not counted -- on drawn snapshots."""
+    from easpec.compiler.cli import main as spec_compile
+
+    if not native.available():
+        pytest.skip(f"the native toolchain is missing here: {native.why_unavailable()}")
+    assert spec_compile([str(CONDITIONALS), "--target", "cpp", "-o", str(tmp_path)]) == 0
+    assert "a_1 c_1: f_c_c_1 in C++\n" in capsys.readouterr().err
+    text = (tmp_path / "a_1_native.cpp").read_text()
+    assert "[&]() -> std::optional<double> { if ((m_n > 1)) return std::optional<double>(std::nullopt); " in text
+    assert "[&] { const auto l_t_2 = when(m_q.has_value(), [&] { return mul(*m_q, 2); }); return when(" in text
+    assert spec_test([str(CONDITIONALS), "--target", "cpp", "--examples", "200"]) == 0
+    out = capsys.readouterr().out
+    assert "  ok    c_1 (behaviour b): 200 steps, Python and C++ agree," in out
+    assert "1 runs in Python and C++, 0 in Python only" in out
+
+
+def test_a_call_made_none_by_a_none_argument_stays_in_python_and_says_why(tmp_path):
+    """The body of an operation written in the spec reads its parameter as a value; called with
+    one that may be none, the call is a conditional that tests it, and C++ would need that test to
+    narrow the parameter's type: the step stays in Python, with the reason."""
+    from easpec.compiler.cpp import generate_cpp
+    from easpec.compiler.driver import compile_paths
+
+    path = tmp_path / "lifted.spec"
+    path.write_text("""\
+agent a_1 {
+  control subsystem c_1 {
+    period 2 ms
+    memory ^c c_1 {
+      s : real = 1.0
+      q : optional[real] = none
+    }
+    operation twice(x: real) -> real {
+      return 2 * x + ^c c_1^i.s
+    }
+    function ^{c,c}f_{1,1} {
+      ^c c_1^{i+1}.s = twice(^c c_1^i.q) ?? 0.5
+      ^c c_1^{i+1}.q = ^c c_1^i.q
+    }
+    behaviour b { ^{c,c}f_{1,1} }
+  }
+}
+""")
+    result = compile_paths([path], generate=False)
+    assert result.ok
+    spec = result.checked[0]
+    _, (coverage,) = generate_cpp(spec, spec.agents[0], "test")
+    assert not coverage.steps
+    (method, why), = coverage.missing
+    assert method == "f_c_c_1"
+    assert "may be none where it is used" in why and "a call made none by a none argument" in why
