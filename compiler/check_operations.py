@@ -156,7 +156,18 @@ class OperationChecker:
         for test in tests[1:]:
             condition = model.Op("rt.or", (condition, test), span=span)
         # located at the body's result, as the expansion is: a branch is one expression of one line
+        value = _on_line(value, value.span)
         return model.Conditional(condition, model.Lit("None", span=value.span), value, span=value.span)
+
+
+def _on_line(ir: model.IR, span: Span) -> model.IR:
+    """``ir`` with every computation on ``span``'s line: a part of a body of several lines
+    (``d = translation_norm(p)`` before ``return 2 * d``) is computed, in a branch, on the line of
+    the body's result, and located there (generated comments, runtime errors, ``??`` counts)."""
+    if isinstance(ir, (model.Ref, model.Lit, model.PeriodSeconds)):
+        return ir
+    out = model.with_children(ir, [_on_line(c, span) for c in model.children(ir)])
+    return out if out.span.line == span.line else dataclasses.replace(out, span=span)
 
 
 class Named:
