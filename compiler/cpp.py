@@ -32,7 +32,7 @@ imports no native code.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Mapping
 
 from . import model
 from . import spec_types as ty
@@ -179,6 +179,27 @@ def cpp_literal(text: str) -> str:
     if "_" in text:  # (Python's digit separators are not C++'s)
         raise Unsupported(f"the literal {text}")
     return text
+
+
+def _not_none_when(condition: model.IR, holds: bool, temps: Mapping[str, model.IR]) -> frozenset[model.IR]:
+    """The values ``condition`` tests for none that are known not to be none when it is
+    ``holds``: when ``x is none or y is none`` is false, x and y; when ``x is not none and ...``
+    is true, x and the others (a part of it the step named: ``temps``, its value)."""
+    while isinstance(condition, model.Ref) and condition.space == "local" and condition.slot in temps:
+        condition = temps[condition.slot]
+    if isinstance(condition, model.Op):
+        f, args = condition.function, condition.args
+        if f == "rt.is_none" and not holds:
+            return frozenset(args[:1])
+        if f == "rt.not" and holds:
+            inner = args[0]
+            while isinstance(inner, model.Ref) and inner.space == "local" and inner.slot in temps:
+                inner = temps[inner.slot]
+            if isinstance(inner, model.Op) and inner.function == "rt.is_none":
+                return frozenset(inner.args[:1])
+        if f == ("rt.and" if holds else "rt.or"):
+            return _not_none_when(args[0], holds, temps) | _not_none_when(args[1], holds, temps)
+    return frozenset()
 
 
 def site_text(span: Span) -> str:
@@ -341,7 +362,7 @@ class _SpecTypes:
         t = self.memo.get(ir)
         if t is None:
             t = self.memo[ir] = self._of(ir)
-        return t
+        return ty.strip_optional(t)[0] if ir in self.w.narrowed else t
 
     def _of(self, ir: model.IR) -> ty.Ty:
         if isinstance(ir, model.Ref):
@@ -448,6 +469,9 @@ class StepWriter:
         self.writes_memory: list[str] = []
         self.uses_period = False
         self.uses_now = False
+        #: values known not to be none where the expression being written is: the operands of the
+        #: none tests of the conditional around it (a call made none by a none argument)
+        self.narrowed: frozenset[model.IR] = frozenset()
 
     def type_of(self, t: ty.Ty) -> str:
         return cpp_type(t, self.records)
@@ -468,6 +492,8 @@ class StepWriter:
 
     # ---- expressions ----
     def expr(self, ir: model.IR) -> str:
+        if ir in self.narrowed:
+            return self._narrowed(ir)
         if isinstance(ir, model.Lit):
             return self._literal(ir)
         if isinstance(ir, model.PeriodSeconds):
@@ -489,17 +515,36 @@ class StepWriter:
 
     def _conditional(self, ir: model.Conditional) -> str:
         """``if c then a else b``: a lambda evaluating the branch ``c`` selects and no other (a
-        ``??`` of the other is not counted), as plain coordinates of the conditional's type."""
+        ``??`` of the other is not counted), as plain coordinates of the conditional's type. Where
+        ``c`` tests values for none (``x is none or ...``: a call made none by a none argument), the
+        branch taken when none of them is reads them as the values they then hold."""
         result = self.type_of(self.types.of(ir))
         condition = self.expr(ir.condition)
         taken = []
-        for branch in (ir.then, ir.otherwise):
+        for branch, known in ((ir.then, _not_none_when(ir.condition, True, self.temps)),
+                              (ir.otherwise, _not_none_when(ir.condition, False, self.temps))):
             if isinstance(branch, model.Lit) and branch.python == "None":
                 taken.append("std::nullopt")
-            else:
+                continue
+            outer, self.narrowed = self.narrowed, self.narrowed | known
+            try:
                 taken.append(self.plain(branch, self.expr(branch)))
+            finally:
+                self.narrowed = outer
         return (f"[&]() -> {result} {{ if ({condition}) return {result}({taken[0]}); "
                 f"return {result}({taken[1]}); }}()")
+
+    def _narrowed(self, ir: model.IR) -> str:
+        """A value the conditional around it tested not to be none: its value (``*x``), typed as
+        the value is."""
+        outer, self.narrowed = self.narrowed, self.narrowed - {ir}
+        try:
+            text = self.expr(ir)
+        finally:
+            self.narrowed = outer
+        c = self.carries(ir)
+        self.carried[ir] = ty.strip_optional(c)[0] if c is not None else None
+        return f"(*{text})" if ty.strip_optional(self.types.memo.get(ir, ty.Unknown()))[1] else text
 
     def _tested(self, ir: model.IR) -> tuple[str, str | None]:
         """An operand a None test reads: its name, and, for a value bound where the test evaluates

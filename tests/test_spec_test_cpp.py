@@ -217,8 +217,9 @@ CONDITIONALS = ROOT / "tests" / "specs" / "conditionals.spec"
 def test_conditional_expressions_are_computed_in_cpp_and_agree_with_python(in_root, capsys, tmp_path):
     """``if c then a else b`` in C++: numbers, a none branch, a ``??`` of a computed value and a
     call made none by a computed none argument inside a branch (bound where they are tested),
-    poses with their frames, a conditional in a branch. Both targets give the same memory and the
-    same ``??`` fallbacks -- a fallback of the untaken branch is not counted -- on drawn snapshots."""
+    poses with their frames, a conditional in a branch, calls of operations written in the spec
+    made none by none arguments (one, two, a pose). Both targets give the same memory and the same
+    ``??`` fallbacks -- a fallback of the untaken branch is not counted -- on drawn snapshots."""
     from easpec.compiler.cli import main as spec_compile
 
     if not native.available():
@@ -234,10 +235,10 @@ def test_conditional_expressions_are_computed_in_cpp_and_agree_with_python(in_ro
     assert "1 runs in Python and C++, 0 in Python only" in out
 
 
-def test_a_call_made_none_by_a_none_argument_stays_in_python_and_says_why(tmp_path):
+def test_a_call_made_none_by_a_none_argument_reads_the_argument_s_value_in_its_body(tmp_path):
     """The body of an operation written in the spec reads its parameter as a value; called with
-    one that may be none, the call is a conditional that tests it, and C++ would need that test to
-    narrow the parameter's type: the step stays in Python, with the reason."""
+    one that may be none, the call is a conditional that tests it, and the branch taken when it is
+    not none reads its value (``*m_q``): C++ narrows the type as the test does."""
     from easpec.compiler.cpp import generate_cpp
     from easpec.compiler.driver import compile_paths
 
@@ -264,8 +265,8 @@ agent a_1 {
     result = compile_paths([path], generate=False)
     assert result.ok
     spec = result.checked[0]
-    _, (coverage,) = generate_cpp(spec, spec.agents[0], "test")
-    assert not coverage.steps
-    (method, why), = coverage.missing
-    assert method == "f_c_c_1"
-    assert "may be none where it is used" in why and "a call made none by a none argument" in why
+    text, (coverage,) = generate_cpp(spec, spec.agents[0], "test")
+    assert coverage.steps == ("f_c_c_1",) and not coverage.missing
+    assert "const auto l_t_1 = !m_q.has_value();" in text
+    assert ("if (l_t_1) return std::optional<double>(std::nullopt); "
+            "return std::optional<double>(add(mul(2, (*m_q)), m_s)); }();") in text

@@ -1,6 +1,7 @@
 % Conditional expressions in both targets: numbers, a none branch, a ?? of a computed value in a
 % branch (counted only when taken), a call made none by a computed none argument, poses with
-% frames in the branches, a conditional nested in a branch.
+% frames in the branches, a conditional nested in a branch; and calls of operations written here
+% that a none argument makes none (a conditional testing the arguments: the body reads them as values).
 library geometry   = easpec.runtime.ops.geometry
 library conditions = easpec.runtime.ops.conditions
 operation pose(x: real, y: real, z: real, roll: real, pitch: real, yaw: real) -> T[?a <- ?b] = geometry.pose
@@ -18,6 +19,18 @@ agent a_1 {
       ^E_G T : T[E <- G] = pose(0, 0, 0.1, 0, 0, 0)
       ^0_G T : optional[T[0 <- G]] = none
       d : real = 0
+      r : optional[real] = none
+      h : real = 0
+    }
+    operation twice(x: real) -> real {
+      return 2 * x + ^c c_1^i.s
+    }
+    operation sum(x: real, y: real) -> real {
+      return x + y
+    }
+    operation far(p: T[?a <- ?b]) -> real {
+      d = translation_norm(p)
+      return 2 * d
     }
     function ^{c,c}f_{1,1} {
       ^c c_1^{i+1}.s = if ^c c_1^i.n > 0 then ^c c_1^i.s / ^c c_1^i.n else (^c c_1^i.q ?? 2.0)
@@ -26,6 +39,8 @@ agent a_1 {
       ^c c_1^{i+1}.q = if ^c c_1^i.n > 1 then none else ^c c_1^i.s
       ^c c_1^{i+1}.^0_G T = if translation_norm(^c c_1^i.^0_E T) < 1 then ^c c_1^i.^0_E T * ^c c_1^i.^E_G T else ^c c_1^i.^0_G T
       ^c c_1^{i+1}.d = if ^c c_1^i.n > 2 then translation_norm(^c c_1^i.^0_G T) ?? ^c c_1^i.d else 1.0
+      ^c c_1^{i+1}.h = twice(^c c_1^i.q) ?? sum(^c c_1^i.q, ^c c_1^i.r) ?? far(^c c_1^i.^0_G T) ?? ^c c_1^i.h
+      ^c c_1^{i+1}.r = if ^c c_1^i.n == 2 then ^c c_1^i.h else ^c c_1^i.r
     }
     behaviour b { ^{c,c}f_{1,1} }
   }
