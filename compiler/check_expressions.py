@@ -4,6 +4,7 @@ expressions, and the rules of transition functions and behaviours, are checked i
 check_functions.py: the split of mypy's checkexpr.py from its checker.py."""
 from __future__ import annotations
 
+import dataclasses
 import difflib
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -16,6 +17,27 @@ from .symbols import malformed_reason
 
 if TYPE_CHECKING:
     from .check_functions import FunctionChecker
+
+
+def as_real(ir: model.IR, want: ty.Ty) -> model.IR:
+    """``ir`` where a real is due (``want``: the default of a real ``??``, a branch of a real
+    conditional, the value of a real buffer or memory field), its int literals -- itself, the
+    branches of a conditional, the operands of a ``??`` -- the reals they denote: the Python target
+    would otherwise compute the int (``q ?? 2`` giving 2, not 2.0), and the C++ target, whose real
+    is a double, would disagree with it in type."""
+    w = ty.strip_optional(want)[0]
+    if not (w == ty.REAL or isinstance(w, ty.Coordinate)):
+        return ir
+    if isinstance(ir, model.Lit):
+        try:
+            return model.Lit(repr(float(int(ir.python))), span=ir.span)
+        except ValueError:  # (a real, true, false, none)
+            return ir
+    if isinstance(ir, model.Conditional):
+        return model.Conditional(ir.condition, as_real(ir.then, want), as_real(ir.otherwise, want), span=ir.span)
+    if isinstance(ir, model.Coalesce):
+        return dataclasses.replace(ir, value=as_real(ir.value, want), default=as_real(ir.default, want))
+    return ir
 
 
 @dataclass
@@ -247,6 +269,7 @@ class ExpressionChecker:
         else:
             self.mismatch(bt, at, scope, e.otherwise.span, "the else branch (the then branch's type)")
             return model.Lit("None", span=e.span), ty.Unknown()
+        air, bir = as_real(air, result), as_real(bir, result)
         if ao or bo:
             result = ty.OptionalT(result)
         return model.Conditional(cir, air, bir, span=e.span), result
@@ -526,7 +549,7 @@ class ExpressionChecker:
                 return model.Coalesce(lir, rir, span=e.span), u.apply(rt)
             if not u.unify(rt, lt.inner):
                 self.mismatch(rt, lt.inner, scope, e.right.span, "the default of ??")
-            return model.Coalesce(lir, rir, span=e.span), u.apply(lt.inner)
+            return model.Coalesce(lir, as_real(rir, u.apply(lt.inner)), span=e.span), u.apply(lt.inner)
         (li, lo), (ri, ro) = ty.strip_optional(lt), ty.strip_optional(rt)
         lifted = tuple(i for i, o in ((0, lo), (1, ro)) if o)
         if isinstance(li, ty.Unknown) or isinstance(ri, ty.Unknown):

@@ -20,7 +20,7 @@ from .check_declarations import (
     first_declaration,
     plain_name,
 )
-from .check_expressions import ExpressionChecker, Local, Scope
+from .check_expressions import ExpressionChecker, Local, Scope, as_real
 from .check_invariants import InvariantChecker
 from .check_operations import Named, OperationChecker
 from .check_tasks import TaskChecker
@@ -387,6 +387,7 @@ class FunctionChecker:
                                  f"to {peer}", f"write it in a ^{{{el.letter},{peer}}}f function")
             declared = el.buffer_types[key]
             self.exprs.expect(t, declared, scope, st.value.span, f"output buffer {key}")
+            ir = as_real(ir, declared)
             slot = self.buffer_slots[key]
             written = scope.unifier.apply(t)  # the value's own type: a reader at i+1 gets it (unknown
             scope.write_types[("output", slot)] = ty.Unknown() if _unresolved(written) else written  # after an error)
@@ -451,7 +452,8 @@ class FunctionChecker:
         if not u.unify(t, declared) and not u.unify(ty.shift_current_to_previous(u.apply(t)), declared):
             self.exprs.mismatch(t, declared, scope, st.value.span, f"memory field {fk}")
         self._record_write(scope, ("memory", slot), tgt.field.span, f"{key}.{fk}")
-        return model.StatementDef("memory", slot, ir, declared, f"{tgt.sym.text}.{tgt.field.text}", st.span)
+        return model.StatementDef("memory", slot, as_real(ir, declared), declared,
+                                  f"{tgt.sym.text}.{tgt.field.text}", st.span)
 
     def written_value(self, write: tuple[str, str], shown: str, span: Span, scope: Scope) -> tuple[model.IR, ty.Ty]:
         """``shown`` (``^e_y c_{1,1}^{i+1}``) read in a function: the value a function of the same

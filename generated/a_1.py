@@ -614,7 +614,7 @@ class c_1(_agent.ElementDefinition):
         t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:352
         t_2 = ctx.origin('e_x_1')  # spec/a1.spec:352
         t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:332
-        t_4 = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:332', 0)  # spec/a1.spec:332
+        t_4 = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:332', 0.0)  # spec/a1.spec:332
         t_5 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_4)  # spec/a1.spec:336
         v_E_O_P_p = None if t_1 is None or t_5 is None else _rt.transform_point(t_1, t_5)  # spec/a1.spec:352  ^E_O P_p
         t_6 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
@@ -635,7 +635,7 @@ class c_1(_agent.ElementDefinition):
         t_1 = ctx.now  # spec/a1.spec:332
         t_2 = ctx.origin('r_x_3')  # spec/a1.spec:432
         t_3 = None if t_2 is None else t_1 - t_2  # spec/a1.spec:332
-        v_latency = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:332', 0)  # spec/a1.spec:332  latency
+        v_latency = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:332', 0.0)  # spec/a1.spec:332  latency
         v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:336  ^0_O P_m
         v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:435  ^C F_O
         t_4 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:436
@@ -647,7 +647,7 @@ class c_1(_agent.ElementDefinition):
         t_7 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:352
         t_8 = ctx.origin('e_x_1')  # spec/a1.spec:352
         t_9 = None if t_8 is None else t_1 - t_8  # spec/a1.spec:332
-        t_10 = t_9 if t_9 is not None else 0  # spec/a1.spec:332
+        t_10 = t_9 if t_9 is not None else 0.0  # spec/a1.spec:332
         t_11 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_10)  # spec/a1.spec:336
         t_12 = None if t_7 is None or t_11 is None else _rt.transform_point(t_7, t_11)  # spec/a1.spec:352
         t_13 = None if t_12 is None else op_aligned(t_12)  # spec/a1.spec:310
@@ -672,7 +672,7 @@ class c_1(_agent.ElementDefinition):
         t_1 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:352
         t_2 = ctx.origin('e_x_1')  # spec/a1.spec:352
         t_3 = None if t_2 is None else ctx.now - t_2  # spec/a1.spec:332
-        t_4 = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:332', 0)  # spec/a1.spec:332
+        t_4 = t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:332', 0.0)  # spec/a1.spec:332
         t_5 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_4)  # spec/a1.spec:336
         v_E_O_P_p = None if t_1 is None or t_5 is None else _rt.transform_point(t_1, t_5)  # spec/a1.spec:352  ^E_O P_p
         t_6 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
@@ -696,7 +696,7 @@ class c_1(_agent.ElementDefinition):
         v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:455  ^0_C T_m
         t_3 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:457
         t_4 = None if t_1 is None else t_2 - t_1  # spec/a1.spec:332
-        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:332', 0)  # spec/a1.spec:332  latency
+        v_latency = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:332', 0.0)  # spec/a1.spec:332  latency
         v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:336  ^0_O P_m
         v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_3 is None or v_s_0_O_P_m is None else _rt.transform_point(t_3, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:457  ^C F_O
         t_5 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:458
@@ -710,7 +710,7 @@ class c_1(_agent.ElementDefinition):
         t_9 = None if x.e_x_1_2 is None else _rt.inverse(x.e_x_1_2)  # spec/a1.spec:352
         t_10 = ctx.origin('e_x_1')  # spec/a1.spec:352
         t_11 = None if t_10 is None else t_2 - t_10  # spec/a1.spec:332
-        t_12 = t_11 if t_11 is not None else 0  # spec/a1.spec:332
+        t_12 = t_11 if t_11 is not None else 0.0  # spec/a1.spec:332
         t_13 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_12)  # spec/a1.spec:336
         t_14 = None if t_9 is None or t_13 is None else _rt.transform_point(t_9, t_13)  # spec/a1.spec:352
         t_15 = None if t_14 is None else op_aligned(t_14)  # spec/a1.spec:310
@@ -772,7 +772,7 @@ class c_1(_agent.ElementDefinition):
         t_2 = ctx.now  # spec/a1.spec:332
         t_3 = ctx.origin('e_x_1')  # spec/a1.spec:352
         t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:332
-        t_5 = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:332', 0)  # spec/a1.spec:332
+        t_5 = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:332', 0.0)  # spec/a1.spec:332
         t_6 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_5)  # spec/a1.spec:336
         v_E_O_P_p = None if t_1 is None or t_6 is None else _rt.transform_point(t_1, t_6)  # spec/a1.spec:352  ^E_O P_p
         t_7 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
@@ -782,7 +782,7 @@ class c_1(_agent.ElementDefinition):
         t_10 = op_tracking_increment(t_9, v_E_V_O, m.lambda_F, m.E_T_dprime_p, ctx.period, m.v_max, m.omega_max, m.a_max, m.epsilon_max)  # spec/a1.spec:354
         t_11 = ctx.origin('r_x_3')  # spec/a1.spec:432
         t_12 = None if t_11 is None else t_2 - t_11  # spec/a1.spec:332
-        v_latency = t_12 if t_12 is not None else ctx.fell_back('spec/a1.spec:332', 0)  # spec/a1.spec:332  latency
+        v_latency = t_12 if t_12 is not None else ctx.fell_back('spec/a1.spec:332', 0.0)  # spec/a1.spec:332  latency
         v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:336  ^0_O P_m
         v_C_F_O = None if x.r_x_3 is None else op_select_ball_near(x.r_x_3, None if v_s_0_O_P_m is None else _rt.transform_point(_rt.inverse(m.s_0_C_T), v_s_0_O_P_m), ctx.new('r_x_3'), m.gate)  # spec/a1.spec:435  ^C F_O
         t_13 = None if x.r_x_3 is None else x.r_x_3['K']  # spec/a1.spec:436
@@ -810,7 +810,7 @@ class c_1(_agent.ElementDefinition):
         t_2 = ctx.now  # spec/a1.spec:332
         t_3 = ctx.origin('e_x_1')  # spec/a1.spec:352
         t_4 = None if t_3 is None else t_2 - t_3  # spec/a1.spec:332
-        t_5 = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:332', 0)  # spec/a1.spec:332
+        t_5 = t_4 if t_4 is not None else ctx.fell_back('spec/a1.spec:332', 0.0)  # spec/a1.spec:332
         t_6 = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * t_5)  # spec/a1.spec:336
         v_E_O_P_p = None if t_1 is None or t_6 is None else _rt.transform_point(t_1, t_6)  # spec/a1.spec:352  ^E_O P_p
         t_7 = None if v_E_O_P_p is None else op_aligned(v_E_O_P_p)  # spec/a1.spec:310
@@ -823,7 +823,7 @@ class c_1(_agent.ElementDefinition):
         v_s_0_C_T_m = None if v_s_0_E_T_m is None else _rt.compose(v_s_0_E_T_m, m.E_C_T)  # spec/a1.spec:455  ^0_C T_m
         t_12 = None if v_s_0_C_T_m is None else _rt.inverse(v_s_0_C_T_m)  # spec/a1.spec:457
         t_13 = None if t_11 is None else t_2 - t_11  # spec/a1.spec:332
-        v_latency = t_13 if t_13 is not None else ctx.fell_back('spec/a1.spec:332', 0)  # spec/a1.spec:332  latency
+        v_latency = t_13 if t_13 is not None else ctx.fell_back('spec/a1.spec:332', 0.0)  # spec/a1.spec:332  latency
         v_s_0_O_P_m = None if m.s_0_O_P_e is None else m.s_0_O_P_e - (m.s_0_V_O * v_latency)  # spec/a1.spec:336  ^0_O P_m
         v_C_F_O = None if x.r_x_4 is None else op_select_ball_near(x.r_x_4, None if t_12 is None or v_s_0_O_P_m is None else _rt.transform_point(t_12, v_s_0_O_P_m), ctx.new('r_x_4'), m.gate)  # spec/a1.spec:457  ^C F_O
         t_14 = None if x.r_x_4 is None else x.r_x_4['K']  # spec/a1.spec:458
@@ -905,7 +905,7 @@ class c_1(_agent.ElementDefinition):
         t_1 = None if x.e_x_1 is None else _rt.inverse(x.e_x_1)  # spec/a1.spec:475
         t_2 = None if t_1 is None else _rt.compose(t_1, op_waypoint(m.trajectory, 2))  # spec/a1.spec:475
         t_3 = None if t_2 is None else op_translation_norm(t_2)  # spec/a1.spec:475
-        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:475', 1)) < 0.01  # spec/a1.spec:475
+        t_4 = (t_3 if t_3 is not None else ctx.fell_back('spec/a1.spec:475', 1.0)) < 0.01  # spec/a1.spec:475
         return ((m.k == 2) and (x.r_x_1 is not None)) and t_4  # spec/a1.spec:474
 
     @staticmethod
@@ -942,8 +942,8 @@ class c_1(_agent.ElementDefinition):
         """Invariant increment_within_bounds, on one step: inputs ``x`` and memory ``m`` at i, outputs ``y`` and memory ``n`` at i+1."""
         t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:415
         t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:416
-        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:416', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:416
-        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:415', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:415
+        t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:416', 0.0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:416
+        return ((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:415', 0.0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3  # spec/a1.spec:415
 
     @staticmethod
     def assume_waypoint_in_range(x: _rt.Record, m: _rt.Record, ctx: _agent.StepContext) -> bool:  # spec/a1.spec:418
@@ -989,8 +989,8 @@ class c_1(_agent.ElementDefinition):
         if (m.v_max >= 0) and (m.omega_max >= 0):  # spec/a1.spec:414
             t_1 = None if y.e_y_1 is None else op_translation_norm(y.e_y_1)  # spec/a1.spec:415
             t_2 = None if y.e_y_1 is None else op_rotation_norm(y.e_y_1)  # spec/a1.spec:416
-            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:416', 0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:416
-            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:415', 0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:415
+            t_3 = (t_2 if t_2 is not None else ctx.fell_back('spec/a1.spec:416', 0.0)) <= ((m.omega_max * ctx.period) + 1e-9)  # spec/a1.spec:416
+            verdict_1 = bool(((t_1 if t_1 is not None else ctx.fell_back('spec/a1.spec:415', 0.0)) <= ((m.v_max * ctx.period) + 1e-9)) and t_3)  # spec/a1.spec:415
         # invariant waypoint_in_range
         verdict_2 = None
         if (0 <= m.k) and (m.k < op_length(m.trajectory)):  # spec/a1.spec:419

@@ -151,3 +151,41 @@ def test_a_conditional_evaluates_only_the_branch_its_condition_selects(tmp_path)
     assert step(n=0, s=1.0, q=None) == ({"s": 2, "n": 0}, {site: 1})  # else: the ?? falls back
     assert step(n=0, s=1.0, q=0.5) == ({"s": 0.5, "n": 0}, {})
     assert step(n=2, s=1.0, q=None) == ({"s": 0.5, "n": 1}, {})  # then: the else's ?? not run
+
+
+_INT_WHERE_REAL_SPEC = """\
+agent a_1 {
+  control subsystem c_1 {
+    period 2 ms
+    memory ^c c_1 {
+      n : int = 0
+      s : real = 1.5
+      q : optional[real] = none
+      r : optional[real] = none
+    }
+    function ^{c,c}f_{1,1} {
+      ^c c_1^{i+1}.s = ^c c_1^i.q ?? 2
+      ^c c_1^{i+1}.q = if ^c c_1^i.n > 1 then none else 3
+      ^c c_1^{i+1}.r = 4
+      ^c c_1^{i+1}.n = if ^c c_1^i.n > 2 then 0 else ^c c_1^i.n + 1
+    }
+    behaviour b { ^{c,c}f_{1,1} }
+  }
+}
+"""
+
+
+def test_an_int_literal_where_a_real_is_due_is_the_real(tmp_path):
+    """``q ?? 2``, ``if c then none else 3`` and ``4`` written to real fields give the reals 2.0,
+    3.0, 4.0, as the C++ target's doubles do (an int there made the two targets disagree in type);
+    an int field keeps its ints."""
+    from easpec.harness.loader import load_agent_module
+    from easpec.runtime.agent import StepContext
+    from easpec.runtime.values import Record
+
+    path = tmp_path / "reals.spec"
+    path.write_text(_INT_WHERE_REAL_SPEC)
+    c_1 = load_agent_module(path).AGENT.elements[0].definition
+    _, mem = c_1.f_c_c_1(Record(), Record({"n": 0, "s": 1.5, "q": None, "r": None}), StepContext(period=0.002))
+    assert mem == {"s": 2.0, "q": 3.0, "r": 4.0, "n": 1}
+    assert [type(mem[k]) for k in ("s", "q", "r", "n")] == [float, float, float, int]

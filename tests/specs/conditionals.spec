@@ -33,12 +33,12 @@ agent a_1 {
       return 2 * d
     }
     function ^{c,c}f_{1,1} {
-      ^c c_1^{i+1}.s = if ^c c_1^i.n > 0 then ^c c_1^i.s / ^c c_1^i.n else (^c c_1^i.q ?? 2.0)
+      ^c c_1^{i+1}.s = if ^c c_1^i.n > 0 then ^c c_1^i.s / ^c c_1^i.n else (^c c_1^i.q ?? 2)
       ^c c_1^{i+1}.n = if ^c c_1^i.n > 0 then ^c c_1^i.n - 1 else ^c c_1^i.n + 3
-      ^c c_1^{i+1}.g = if ^c c_1^i.s > 0.5 then (^c c_1^i.q * 2 + 1) ?? ^c c_1^i.g else (if ^c c_1^i.n == 1 then 0.0 else -1.0)
+      ^c c_1^{i+1}.g = if ^c c_1^i.s > 0.5 then (^c c_1^i.q * 2 + 1) ?? ^c c_1^i.g else (if ^c c_1^i.n == 1 then 0 else -1)
       ^c c_1^{i+1}.q = if ^c c_1^i.n > 1 then none else ^c c_1^i.s
       ^c c_1^{i+1}.^0_G T = if translation_norm(^c c_1^i.^0_E T) < 1 then ^c c_1^i.^0_E T * ^c c_1^i.^E_G T else ^c c_1^i.^0_G T
-      ^c c_1^{i+1}.d = if ^c c_1^i.n > 2 then translation_norm(^c c_1^i.^0_G T) ?? ^c c_1^i.d else 1.0
+      ^c c_1^{i+1}.d = if ^c c_1^i.n > 2 then translation_norm(^c c_1^i.^0_G T) ?? ^c c_1^i.d else 1
       ^c c_1^{i+1}.h = twice(^c c_1^i.q) ?? sum(^c c_1^i.q, ^c c_1^i.r) ?? far(^c c_1^i.^0_G T) ?? ^c c_1^i.h
       ^c c_1^{i+1}.r = if ^c c_1^i.n == 2 then ^c c_1^i.h else ^c c_1^i.r
     }
