@@ -359,10 +359,15 @@ class _SpecTypes:
         self.memo: dict[model.IR, ty.Ty] = {}
 
     def of(self, ir: model.IR) -> ty.Ty:
+        t = self.declared(ir)
+        return ty.strip_optional(t)[0] if ir in self.w.narrowed else t
+
+    def declared(self, ir: model.IR) -> ty.Ty:
+        """``ir``'s type where nothing narrows it (a value a conditional tested: optional still)."""
         t = self.memo.get(ir)
         if t is None:
             t = self.memo[ir] = self._of(ir)
-        return ty.strip_optional(t)[0] if ir in self.w.narrowed else t
+        return t
 
     def _of(self, ir: model.IR) -> ty.Ty:
         if isinstance(ir, model.Ref):
@@ -387,16 +392,25 @@ class _SpecTypes:
 
     def _conditional(self, ir: model.Conditional) -> ty.Ty:
         """The checker's rule: the branches' common type, optional when either branch is ``none``
-        or optional; an int branch and a real one give a real."""
-        branches = [self.of(b) for b in (ir.then, ir.otherwise)]
+        or optional; an int branch and a real one give a real. Each branch is typed as it is
+        written, with the values its condition tested narrowed (StepWriter._conditional)."""
+        w = self.w
+        branches = []
+        for branch, holds in ((ir.then, True), (ir.otherwise, False)):
+            outer, w.narrowed = w.narrowed, w.narrowed | _not_none_when(ir.condition, holds, w.temps)
+            try:
+                branches.append(self.of(branch))
+            finally:
+                w.narrowed = outer
         values = [ty.strip_optional(t) for t in branches if t != ty.NONE]
         if not values:
             return ty.Unknown()
         inner = [t for t, _ in values]
         known = [t for t in inner if not isinstance(t, ty.Unknown)]
         base = known[0] if known else ty.Unknown()
-        if len(set(known)) > 1:
-            base = ty.REAL if set(known) <= {ty.REAL, ty.INT} else concrete(known[0]) and known[0] or known[1]
+        if len(set(known)) > 1:  # (an int and a real; else the one whose frames are known)
+            base = ty.REAL if set(known) <= {ty.REAL, ty.INT} else \
+                next((t for t in known if concrete(t) is not None), known[0])
         optional = len(values) < len(branches) or any(o for _, o in values)
         return lift(base) if optional else base
 
@@ -544,7 +558,7 @@ class StepWriter:
             self.narrowed = outer
         c = self.carries(ir)
         self.carried[ir] = ty.strip_optional(c)[0] if c is not None else None
-        return f"(*{text})" if ty.strip_optional(self.types.memo.get(ir, ty.Unknown()))[1] else text
+        return f"(*{text})" if ty.strip_optional(self.types.declared(ir))[1] else text
 
     def _tested(self, ir: model.IR) -> tuple[str, str | None]:
         """An operand a None test reads: its name, and, for a value bound where the test evaluates

@@ -229,6 +229,8 @@ def test_conditional_expressions_are_computed_in_cpp_and_agree_with_python(in_ro
     text = (tmp_path / "a_1_native.cpp").read_text()
     assert "[&]() -> std::optional<double> { if ((m_n > 1)) return std::optional<double>(std::nullopt); " in text
     assert "[&] { const auto l_t_2 = when(m_q.has_value(), [&] { return mul(*m_q, 2); }); return when(" in text
+    # aim(^0_O P) made none by a none argument: its body reads the point, the frames the call binds kept
+    assert "frames::typed<frames::T<F_0, F_O>>(ops::aligned(frames::raw((*m_s_0_O_P))))" in text
     assert spec_test([str(CONDITIONALS), "--target", "cpp", "--examples", "200"]) == 0
     out = capsys.readouterr().out
     assert "  ok    c_1 (behaviour b): 200 steps, Python and C++ agree," in out

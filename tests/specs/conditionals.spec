@@ -1,11 +1,13 @@
 % Conditional expressions in both targets: numbers, a none branch, a ?? of a computed value in a
 % branch (counted only when taken), a call made none by a computed none argument, poses with
 % frames in the branches, a conditional nested in a branch; and calls of operations written here
-% that a none argument makes none (a conditional testing the arguments: the body reads them as values).
+% that a none argument makes none (a conditional testing the arguments: the body reads them as values,
+% their frames bound by the call: aim).
 library geometry   = easpec.runtime.ops.geometry
 library conditions = easpec.runtime.ops.conditions
 operation pose(x: real, y: real, z: real, roll: real, pitch: real, yaw: real) -> T[?a <- ?b] = geometry.pose
 operation translation_norm(t: T[?a <- ?b]) -> real = conditions.translation_norm
+operation aligned(p: P[?a <- ?b]) -> T[?a <- ?b] = geometry.aligned
 
 agent a_1 {
   control subsystem c_1 {
@@ -21,9 +23,14 @@ agent a_1 {
       d : real = 0
       r : optional[real] = none
       h : real = 0
+      ^0_O P : optional[P[0 <- O]] = none
+      ^0_A T : T[0 <- O] = pose(0, 0, 0.5, 0, 0, 0)
     }
     operation twice(x: real) -> real {
       return 2 * x + ^c c_1^i.s
+    }
+    operation aim(p: P[?a <- ?b]) -> T[?a <- ?b] {
+      return aligned(p)
     }
     operation sum(x: real, y: real) -> real {
       return x + y
@@ -41,6 +48,8 @@ agent a_1 {
       ^c c_1^{i+1}.d = if ^c c_1^i.n > 2 then translation_norm(^c c_1^i.^0_G T) ?? ^c c_1^i.d else 1
       ^c c_1^{i+1}.h = twice(^c c_1^i.q) ?? sum(^c c_1^i.q, ^c c_1^i.r) ?? far(^c c_1^i.^0_G T) ?? ^c c_1^i.h
       ^c c_1^{i+1}.r = if ^c c_1^i.n == 2 then ^c c_1^i.h else ^c c_1^i.r
+      ^c c_1^{i+1}.^0_A T = aim(^c c_1^i.^0_O P) ?? ^c c_1^i.^0_A T
+      ^c c_1^{i+1}.^0_O P = ^c c_1^i.^0_O P
     }
     behaviour b { ^{c,c}f_{1,1} }
   }
