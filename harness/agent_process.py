@@ -49,9 +49,14 @@ class ElementHost:
     """The elements of one process: their memory, and the steps the world process asks for.
     ``handle(bytes)`` gives the reply's bytes, or None for a message it rejects (counted)."""
 
-    def __init__(self, agent: AgentDefinition, name: str, seal: wire.Seal) -> None:
+    def __init__(self, agent: AgentDefinition, name: str, seal: wire.Seal,
+                 native: Mapping[tuple[str, str], Any] | None = None) -> None:
         self.agent = agent
         self.name = name
+        #: the C++ steps (spec-agent --target cpp: harness/native.py's, by (element definition,
+        #: step method)) computed in place of the generated Python ones; a step whose values the
+        #: world records by name is the Python one (the C++ steps name none)
+        self.native: Mapping[tuple[str, str], Any] = native or {}
         self.seal = seal  # every message in and out: sealed with this process's key of the run
         self.last_sequence = -1  # the world's last message taken: one with an older number is a replay
         self.memory: dict[str, dict[str, Any]] = {}
@@ -60,6 +65,7 @@ class ElementHost:
         self.rejected = 0
         self.rejections: list[str] = []
         self.steps = 0
+        self.steps_in_cpp = 0  # of them, computed by the C++ steps (--target cpp)
         self.again = 0  # steps computed again (the world asked for a step it had asked for before)
         self.compute_s = 0.0
         self.finished = False
@@ -104,6 +110,7 @@ class ElementHost:
             if msg.kind == wire.FINISH and msg.element == self.name:
                 self.finished = True
                 return self._reply(wire.STATS, msg, {"rejected_messages": self.rejected, "steps": self.steps,
+                                                     "steps_in_cpp": self.steps_in_cpp,
                                                      "steps_computed_again": self.again,
                                                      "compute_s": round(self.compute_s, 6), "pid": os.getpid(),
                                                      "cpu_s": round(time.process_time() - self.cpu0, 3),
@@ -281,9 +288,10 @@ class ElementHost:
         self.computed[slot].add(fn_name)
         ctx = StepContext(period, FallbackCounter(), {} if named else None, now_us,
                           GivenInputTimes(times) if times else None)
+        step = None if named else self.native.get((d.__name__, fn_name))
         t0 = time.perf_counter()
         try:
-            out, mem = getattr(d, fn_name)(x, Record(self.memory[slot]), ctx)
+            out, mem = (step or getattr(d, fn_name))(x, Record(self.memory[slot]), ctx)
         except Exception as exc:
             where = spec_location(exc) or self.agent.source
             fn = d.functions[fn_name].symbol if fn_name in d.functions else "the step"
@@ -292,6 +300,7 @@ class ElementHost:
         dt = time.perf_counter() - t0
         self.compute_s += dt
         self.steps += 1
+        self.steps_in_cpp += step is not None
         self._keep(slot, instant, out, mem)
         shared = self._shared.get(slot)
         if shared is None:
@@ -421,6 +430,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--insecure-transport", action="store_true",
                    help="let tcp/ endpoints stay plain TCP (no authentication, nothing hidden; else tcp/ is "
                         "taken as tls/)")
+    p.add_argument("--target", choices=("python", "cpp"), default="python",
+                   help="cpp: compute the steps the C++ target covers in C++ (built from the spec, cached by "
+                        "content: docs/native.md), as spec-run --target cpp does; the spec must be a .spec file or "
+                        "folder (default: python)")
     p.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.parent_pid is not None and hasattr(os, "SCHED_BATCH"):
@@ -448,6 +461,7 @@ def main(argv: list[str] | None = None) -> int:
         for name, k in world.kinematics.items():  # what the spec's load_kinematic_model loads
             kinematics.register_kinematic_model(name, world.mjcf, k.root, k.joints, k.frame)
         module = load_agent_module(args.path, args.agent, prog="spec-agent")
+        native = _native_steps(args.path) if args.target == "cpp" else None
     except SpecError as exc:
         sys.stderr.write(exc.report)
         return 1
@@ -475,7 +489,7 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError) as exc:
         print(f"spec-agent: error: {exc}", file=sys.stderr)
         return 1
-    host = ElementHost(module.AGENT, args.name, seal)
+    host = ElementHost(module.AGENT, args.name, seal, native)
     prefix = f"{args.key}/{args.name}"
     lock = threading.Lock()  # Zenoh may call back from more than one thread
     done = threading.Event()
@@ -534,6 +548,23 @@ def main(argv: list[str] | None = None) -> int:
         token.undeclare()
         session.close()
     return 0
+
+
+def _native_steps(path: str) -> Mapping[tuple[str, str], Any]:
+    """spec-agent --target cpp: the spec's C++ steps (built, or loaded from the cache the world
+    process filled). ValueError naming what to install when they cannot be built."""
+    from .native import build_native
+
+    try:
+        from easpec.native import BuildError
+    except ModuleNotFoundError as exc:
+        from .extras import install_hint
+
+        raise ValueError(f"--target cpp needs {exc.name}: {install_hint('native')}") from None
+    try:
+        return build_native(path).steps
+    except BuildError as exc:
+        raise ValueError(f"--target cpp: {str(exc).rstrip()}") from None
 
 
 def _exit_on_delete(sample) -> None:

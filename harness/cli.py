@@ -404,9 +404,9 @@ def _native(args: argparse.Namespace):
     """--target cpp: the C++ steps of the spec, built now (None for the Python target; 1 when they cannot be)."""
     if args.target != "cpp":
         return None
-    if args.processes or args.debug:
-        print(f"spec-run: error: --target cpp with {'--processes' if args.processes else '--debug'}: not supported "
-              "(the C++ steps are the fused steps of one process)", file=sys.stderr)
+    if args.debug:
+        print("spec-run: error: --target cpp with --debug: not supported (debug mode checks every value of the "
+              "Python steps)", file=sys.stderr)
         return 1
     from .extras import install_hint
     from .loader import SpecError
@@ -467,7 +467,7 @@ def _process_options(p: argparse.ArgumentParser, args: argparse.Namespace):
         processes = ProcessOptions(args.path, args.agent, args.processes, tuple(args.zenoh_listen),
                                    tuple(args.zenoh_connect), args.zenoh_key, tuple(args.remote_process),
                                    args.process_timeout, args.startup_timeout, tuple(args.allow_library), tuple(kills),
-                                   args.run_secret_file, args.zenoh_config, args.insecure_transport)
+                                   args.run_secret_file, args.zenoh_config, args.insecure_transport, args.target)
     return processes
 
 

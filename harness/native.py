@@ -43,9 +43,10 @@ def build_native(path: Path | str) -> NativeSteps:
     a missing toolchain."""
     from easpec import native  # (the native extra: nanobind and Eigen's headers, and a C++ compiler)
 
-    files = spec_files(Path(path))
+    files = [f for f in spec_files(Path(path)) if f.suffix == ".spec"]
     if not files:
-        raise SpecError(f"--native: {path}: no .spec file here (the C++ target is compiled from the spec)\n")
+        raise SpecError(f"--target cpp: {path}: no .spec file here (the C++ target is compiled from the spec: "
+                        "give its .spec file or folder)\n")
     result = compile_paths(files, generate=False)
     if not result.ok:
         raise SpecError("--native: the spec does not compile\n")

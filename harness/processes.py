@@ -120,6 +120,8 @@ class ProcessOptions:
     zenoh_config: str | None = None
     #: let tcp/ endpoints stay plain TCP (no authentication, nothing hidden): said in a warning
     insecure: bool = False
+    #: the target of the steps the spawned processes compute ("cpp": spec-agent --target cpp)
+    target: str = "python"
 
 
 @dataclass(frozen=True)
@@ -746,6 +748,8 @@ class ProcessCluster:
             cmd += ["--zenoh-config", str(config)]
         if self.options.insecure:
             cmd += ["--insecure-transport"]
+        if self.options.target != "python":
+            cmd += ["--target", self.options.target]
         if self.options.agent:
             cmd += ["--agent", self.options.agent]
         if self.world is not None:

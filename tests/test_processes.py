@@ -944,3 +944,37 @@ def test_opaque_values_cross_processes_only_where_the_wire_format_carries_them()
     assert transferable(vt.OptionalType(vt.OpaqueType("easpec.runtime.values:Segments")))
     assert not transferable(vt.OpaqueType("easpec.runtime.ops.kinematics:KinematicModel"))
     assert wire.CARRIED_OPAQUE == {f"{Segments.__module__}:{Segments.__qualname__}"}
+
+
+def test_target_cpp_in_processes_computes_the_c_steps_there_and_gives_the_one_process_trace(tmp_path):
+    """spec-run --target cpp --processes: each spawned spec-agent computes its elements' C++ steps
+    (built once, by the world process, and loaded from the cache), the receptors' in Python; the
+    trace is the one-process --target cpp run's, bit for bit, and the Python run's."""
+    native = pytest.importorskip("easpec.native")
+    if not native.available():
+        pytest.skip(f"the native toolchain is missing here: {native.why_unavailable()}")
+    from easpec.harness.native import build_native
+
+    steps = build_native(ROOT / "spec" / "a1.spec")
+    a1 = str(ROOT / "spec" / "a1.spec")
+    from easpec.harness.loader import load_agent_module
+    module = load_agent_module(a1, None)
+    options = dict(duration_s=0.6, settle_s=0.1, world=PAPER_WORLD)
+    here = run_experiment(module, RunOptions("pb_eol_eih", **options, native=steps))
+    split = run_experiment(module, RunOptions("pb_eol_eih", **options, native=steps,
+                                              processes=ProcessOptions(a1, target="cpp")))
+    python = run_experiment(module, RunOptions("pb_eol_eih", **options))
+    assert not _traces_equal(here.trace, split.trace) and not _traces_equal(python.trace, split.trace)
+    (p,) = split.metrics["processes"]["processes"]
+    reported = p["reported"]
+    # c_1 and e_{1,1} every 2 ms in C++, r_{1,2} (OpenCV) every 40 ms in Python
+    assert 0 < reported["steps_in_cpp"] < reported["steps"], reported
+    assert reported["steps"] - reported["steps_in_cpp"] <= reported["steps"] // 20, reported
+
+
+def test_spec_agent_target_cpp_of_a_generated_module_says_it_needs_the_spec(capsys):
+    from easpec.harness.agent_process import main
+
+    code = main([GENERATED, *WORLD, "--name", "a_1", "--zenoh-key", "easpec/test", "--target", "cpp"])
+    err = capsys.readouterr().err
+    assert code == 1 and "no .spec file here" in err, err
