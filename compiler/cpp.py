@@ -435,6 +435,8 @@ class _SpecTypes:
             t = framed_result(f, args, self.u)
         elif f == "rt.neg" and args:
             t = args[0]
+        elif f in ("ctx.age", "ctx.origin") and args:  # (the checker's: optional of an optional input)
+            t = ty.OptionalT(ty.REAL) if isinstance(self.of(ir.args[0]), ty.OptionalT) else ty.REAL
         elif f.startswith("ctx.") and f != "ctx.new":
             t = ty.REAL
         elif f.startswith(("rt.", "ctx.")):
@@ -648,11 +650,14 @@ class StepWriter:
         self.times.setdefault(slot, False)
         if f == "ctx.new" and len(ir.args) == 1:
             return f"gen::is_new(t.{slot})"
+        optional = slot in self.inputs and isinstance(self.inputs[slot].type, ty.OptionalT)
         if f == "ctx.age" and len(ir.args) == 1:
             self.uses_now = True
-            return f"gen::age(t.now_us, t.{slot})"
+            text = f"gen::age(t.now_us, t.{slot})"
+            return text if optional else f"gen::known({text}, {string_literal(f'age({slot})')})"
         if f == "ctx.origin" and len(ir.args) == 1:
-            return f"gen::origin(t.{slot})"
+            text = f"gen::origin(t.{slot})"
+            return text if optional else f"gen::known({text}, {string_literal(f'origin({slot})')})"
         if f == "ctx.at" and len(ir.args) == 2 and not ir.lifted:
             self.times[slot] = True
             return self._typed(ir, f"gen::at(t.{slot}, {self.expr(ir.args[1])})", self.types.of(ir))

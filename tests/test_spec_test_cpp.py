@@ -272,3 +272,21 @@ agent a_1 {
     assert "const auto l_t_1 = !m_q.has_value();" in text
     assert ("if (l_t_1) return std::optional<double>(std::nullopt); "
             "return std::optional<double>(add(mul(2, (*m_q)), m_s)); }();") in text
+
+
+def test_the_times_of_an_input_that_is_not_optional_are_reals_in_cpp(in_root, capsys):
+    """``age(x)`` and ``origin(x)`` of an input that is not optional are reals (the checker's type:
+    the element runs once x holds a value), so ``now - origin(x)`` and ``at(y, origin(x))`` are C++
+    of reals (tests/specs/capture.spec did not compile: ``at`` was given an optional), and the two
+    targets agree on them."""
+    if not native.available():
+        pytest.skip(f"the native toolchain is missing here: {native.why_unavailable()}")
+    from easpec.compiler.cpp import generate_cpp
+    from easpec.compiler.driver import compile_paths
+
+    path = ROOT / "tests" / "specs" / "capture.spec"
+    spec = compile_paths([path], generate=False).checked[0]
+    text, _ = generate_cpp(spec, spec.agents[0], "test")
+    assert 'gen::known(gen::origin(t.r_x_1), "origin(r_x_1)")' in text
+    assert spec_test([str(path), "--target", "cpp", "--examples", "50", "--allow-library", "operations_for_tests"]) == 0
+    assert "  ok    c_1 (behaviour capture): 50 steps, Python and C++ agree," in capsys.readouterr().out

@@ -13,6 +13,7 @@
 #include <initializer_list>
 #include <optional>
 #include <stdexcept>
+#include <string>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -179,6 +180,13 @@ template <class V>
 std::optional<double> origin(const InputTime<V>& x) {
   if (x.origin_us < 0) return std::nullopt;
   return seconds(x.origin_us);
+}
+/// ``age(x)`` or ``origin(x)`` of an input that is not optional: a real (the checker's type), there
+/// at every step (an element runs once its inputs that are not optional hold values);
+/// std::domain_error naming it if it is not (a step given no times).
+inline double known(const std::optional<double>& t, const char* what) {
+  if (!t) throw std::domain_error(std::string(what) + ": the input has no time (it never received a value)");
+  return *t;
 }
 /// Python's int(round(t * 1e6)): half to even; ValueError for a NaN, OverflowError for an infinity.
 inline std::int64_t round_us(double t) {
