@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The tests, from a fresh clone: install with the test, video, rerun and processes extras and run the suite (about 5 minutes
+# The tests, from a fresh clone: install with the test, video, rerun and processes extras and run the suite (about 8 minutes
 # on 2 cores). Long runs are opt-in:  bash scripts/test.sh -m slow   (FUZZ_EXAMPLES=20000 for a long fuzz)
 set -euo pipefail
 cd "$(dirname "$0")/.."
