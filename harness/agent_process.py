@@ -449,6 +449,7 @@ def main(argv: list[str] | None = None) -> int:
     from easpec.runtime.world.description import WorldError, load_world
 
     from .loader import NoWorldError, SpecError, allow_libraries, load_agent_module, require_world
+    from .native import NativeUnavailable, native_for_run
 
     allow_libraries(args.allow_library)
     try:
@@ -461,7 +462,10 @@ def main(argv: list[str] | None = None) -> int:
         for name, k in world.kinematics.items():  # what the spec's load_kinematic_model loads
             kinematics.register_kinematic_model(name, world.mjcf, k.root, k.joints, k.frame)
         module = load_agent_module(args.path, args.agent, prog="spec-agent")
-        native = _native_steps(args.path) if args.target == "cpp" else None
+        native = native_for_run(args.path).steps if args.target == "cpp" else None
+    except NativeUnavailable as exc:
+        print(f"spec-agent: error: {exc}", file=sys.stderr)
+        return 1
     except SpecError as exc:
         sys.stderr.write(exc.report)
         return 1
@@ -548,23 +552,6 @@ def main(argv: list[str] | None = None) -> int:
         token.undeclare()
         session.close()
     return 0
-
-
-def _native_steps(path: str) -> Mapping[tuple[str, str], Any]:
-    """spec-agent --target cpp: the spec's C++ steps (built, or loaded from the cache the world
-    process filled). ValueError naming what to install when they cannot be built."""
-    from .native import build_native
-
-    try:
-        from easpec.native import BuildError
-    except ModuleNotFoundError as exc:
-        from .extras import install_hint
-
-        raise ValueError(f"--target cpp needs {exc.name}: {install_hint('native')}") from None
-    try:
-        return build_native(path).steps
-    except BuildError as exc:
-        raise ValueError(f"--target cpp: {str(exc).rstrip()}") from None
 
 
 def _exit_on_delete(sample) -> None:

@@ -408,20 +408,12 @@ def _native(args: argparse.Namespace):
         print("spec-run: error: --target cpp with --debug: not supported (debug mode checks every value of the "
               "Python steps)", file=sys.stderr)
         return 1
-    from .extras import install_hint
-    from .loader import SpecError
+    from .native import NativeUnavailable, native_for_run
 
     try:
-        from easpec.native import BuildError
-
-        from .native import build_native
-    except ModuleNotFoundError as exc:
-        print(f"spec-run: error: --target cpp needs {exc.name}: {install_hint('native')}", file=sys.stderr)
-        return 1
-    try:
-        native = build_native(args.path)
-    except (BuildError, SpecError) as exc:
-        print(f"spec-run: error: {str(exc).rstrip()}", file=sys.stderr)
+        native = native_for_run(args.path)
+    except NativeUnavailable as exc:
+        print(f"spec-run: error: {exc}", file=sys.stderr)
         return 1
     if not args.quiet:
         print(f"spec-run: --target cpp: in C++ {', '.join(native.summary()['steps']) or 'nothing'}", file=sys.stderr)

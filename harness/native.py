@@ -49,7 +49,7 @@ def build_native(path: Path | str) -> NativeSteps:
                         "give its .spec file or folder)\n")
     result = compile_paths(files, generate=False)
     if not result.ok:
-        raise SpecError("--native: the spec does not compile\n")
+        raise SpecError("--target cpp: the spec does not compile\n")
     steps: dict[tuple[str, str], NativeStep] = {}
     coverage: list[tuple[str, Coverage]] = []
     for spec in result.checked:
@@ -59,6 +59,25 @@ def build_native(path: Path | str) -> NativeSteps:
             source = _unit(agent.slot, text)
             steps.update(native.native_steps(native.load_generated(source, f"{agent.slot}_native")))
     return NativeSteps(steps, tuple(coverage))
+
+
+class NativeUnavailable(Exception):
+    """Why a command cannot have the C++ steps: one line (what to install, or what the spec lacks)."""
+
+
+def native_for_run(path: Path | str) -> NativeSteps:
+    """:func:`build_native` for a command (spec-run, spec-agent): NativeUnavailable with one line
+    when the native extra, the toolchain or a compiling spec is missing."""
+    from .extras import install_hint
+
+    try:
+        from easpec.native import BuildError
+    except ModuleNotFoundError as exc:
+        raise NativeUnavailable(f"--target cpp needs {exc.name}: {install_hint('native')}") from None
+    try:
+        return build_native(path)
+    except (BuildError, SpecError) as exc:
+        raise NativeUnavailable(str(exc).rstrip()) from None
 
 
 def _unit(agent: str, text: str) -> Path:
