@@ -48,7 +48,7 @@ def run(duration_s: float = 20.0, settle_s: float = 2.0, sample_period_s: float 
     import numpy as np
 
     from easpec.harness.binding import bind
-    from easpec.harness.experiment import RENDER_PROCESS_MIN_S
+    from easpec.harness.experiment import render_process_wanted
     from easpec.harness.loader import load_agent_module
     from easpec.runtime.world.scene import SceneOptions, World
 
@@ -75,7 +75,7 @@ def run(duration_s: float = 20.0, settle_s: float = 2.0, sample_period_s: float 
     # the world first: it registers the kinematic models the memory's initialisers load
     world = World(SceneOptions(command_period=dict(binding.command_periods),
                                bound_devices=frozenset({arm_device, camera_device}),
-                               render_process=duration_s >= RENDER_PROCESS_MIN_S),  # as spec-run decides
+                               render_process=render_process_wanted(duration_s)),  # as spec-run decides
                   description)
     try:
         memory = agent.initial_memory()

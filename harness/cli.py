@@ -225,9 +225,9 @@ def _start_rendering_ahead(args) -> None:
     from easpec.runtime.world.render_process import start_ahead
     from easpec.runtime.world.scene import render_process_helps
 
-    from .experiment import RENDER_PROCESS_MIN_S
+    from .experiment import render_process_wanted
 
-    if args.duration >= RENDER_PROCESS_MIN_S and render_process_helps():
+    if render_process_wanted(args.duration) and render_process_helps():
         start_ahead()
 
 

@@ -63,6 +63,13 @@ class RunOptions:
 RENDER_PROCESS_MIN_S = 5.0
 
 
+def render_process_wanted(duration_s: float, asked: bool | None = None) -> bool:
+    """Whether a run of ``duration_s`` simulated seconds asks its world for a render process: as
+    ``asked`` (RunOptions.render_process), else for runs of at least RENDER_PROCESS_MIN_S (the
+    world starts it only where a second core is free)."""
+    return duration_s >= RENDER_PROCESS_MIN_S if asked is None else asked
+
+
 @dataclass
 class RunResult:
     metrics: dict
@@ -287,8 +294,7 @@ def run_experiment(module: ModuleType, options: RunOptions,
                                image_width=options.image_width, image_height=options.image_height,
                                command_period=dict(binding.command_periods),
                                bound_devices=frozenset(e.device for e in agent.elements if e.device),
-                               render_process=(options.duration_s >= RENDER_PROCESS_MIN_S
-                                               if options.render_process is None else options.render_process)),
+                               render_process=render_process_wanted(options.duration_s, options.render_process)),
                   description)
     cluster = None
     try:
