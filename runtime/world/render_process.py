@@ -138,10 +138,14 @@ class _Child:
         os.close(res_w)
 
     def close(self) -> None:
+        """Close both pipes; the child sees their end and exits (killed after 2 s if it does not)."""
         for fd in (self.request_fd, self.result_fd):
-            os.close(fd)
+            try:
+                os.close(fd)
+            except OSError:
+                pass
         try:
-            self.proc.wait(timeout=2.0)  # (it sees the end of its setup pipe and exits)
+            self.proc.wait(timeout=2.0)
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
@@ -183,9 +187,8 @@ class RenderProcess:
 
     def __init__(self, model: mujoco.MjModel, cameras: list[tuple[int, int, int]]) -> None:
         self._sizes = [(h, w) for _, w, h in cameras]
-        child = _take_spare() or _Child()
-        self._proc: subprocess.Popen | None = child.proc
-        self._req, self._res = child.request_fd, child.result_fd
+        self._child: _Child | None = _take_spare() or _Child()
+        self._req, self._res = self._child.request_fd, self._child.result_fd
         _widen(self._res, _MAX_OUTSTANDING * max((w * h * 3 for _, w, h in cameras), default=0))
         _send(self._req, pickle.dumps({"model": model, "cameras": cameras}, protocol=pickle.HIGHEST_PROTOCOL))
         self._ready = False
@@ -269,20 +272,15 @@ class RenderProcess:
         self.close()
         raise RuntimeError(f"the render process ended unexpectedly (exit status {code}); see its messages above")
 
+    @property
+    def _proc(self) -> subprocess.Popen | None:
+        """The child process, None once closed."""
+        return None if self._child is None else self._child.proc
+
     def close(self) -> None:
-        proc, self._proc = self._proc, None
-        if proc is None:
-            return
-        for fd in (self._req, self._res):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-        try:
-            proc.wait(timeout=2.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        child, self._child = self._child, None
+        if child is not None:
+            child.close()
 
 
 def _child(req_fd: int, res_fd: int) -> int:
