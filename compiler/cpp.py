@@ -31,8 +31,9 @@ imports no native code.
 """
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Mapping
+from typing import TYPE_CHECKING, Iterator, Mapping
 
 from . import model
 from . import spec_types as ty
@@ -185,21 +186,28 @@ def _not_none_when(condition: model.IR, holds: bool, temps: Mapping[str, model.I
     """The values ``condition`` tests for none that are known not to be none when it is
     ``holds``: when ``x is none or y is none`` is false, x and y; when ``x is not none and ...``
     is true, x and the others (a part of it the step named: ``temps``, its value)."""
-    while isinstance(condition, model.Ref) and condition.space == "local" and condition.slot in temps:
-        condition = temps[condition.slot]
+    condition = _named_value(condition, temps)
     if isinstance(condition, model.Op):
         f, args = condition.function, condition.args
         if f == "rt.is_none" and not holds:
             return frozenset(args[:1])
         if f == "rt.not" and holds:
-            inner = args[0]
-            while isinstance(inner, model.Ref) and inner.space == "local" and inner.slot in temps:
-                inner = temps[inner.slot]
-            if isinstance(inner, model.Op) and inner.function == "rt.is_none":
-                return frozenset(inner.args[:1])
+            return _not_none_when(args[0], False, temps) if _is_none_test(args[0], temps) else frozenset()
         if f == ("rt.and" if holds else "rt.or"):
             return _not_none_when(args[0], holds, temps) | _not_none_when(args[1], holds, temps)
     return frozenset()
+
+
+def _is_none_test(ir: model.IR, temps: Mapping[str, model.IR]) -> bool:
+    ir = _named_value(ir, temps)
+    return isinstance(ir, model.Op) and ir.function == "rt.is_none"
+
+
+def _named_value(ir: model.IR, temps: Mapping[str, model.IR]) -> model.IR:
+    """``ir``, or the value of the step's named value it reads."""
+    while isinstance(ir, model.Ref) and ir.space == "local" and ir.slot in temps:
+        ir = temps[ir.slot]
+    return ir
 
 
 def site_text(span: Span) -> str:
@@ -394,14 +402,10 @@ class _SpecTypes:
         """The checker's rule: the branches' common type, optional when either branch is ``none``
         or optional; an int branch and a real one give a real. Each branch is typed as it is
         written, with the values its condition tested narrowed (StepWriter._conditional)."""
-        w = self.w
         branches = []
-        for branch, holds in ((ir.then, True), (ir.otherwise, False)):
-            outer, w.narrowed = w.narrowed, w.narrowed | _not_none_when(ir.condition, holds, w.temps)
-            try:
+        for branch, known in self.w.branches(ir):
+            with self.w.narrowing(self.w.narrowed | known):
                 branches.append(self.of(branch))
-            finally:
-                w.narrowed = outer
         values = [ty.strip_optional(t) for t in branches if t != ty.NONE]
         if not values:
             return ty.Unknown()
@@ -537,27 +541,34 @@ class StepWriter:
         result = self.type_of(self.types.of(ir))
         condition = self.expr(ir.condition)
         taken = []
-        for branch, known in ((ir.then, _not_none_when(ir.condition, True, self.temps)),
-                              (ir.otherwise, _not_none_when(ir.condition, False, self.temps))):
+        for branch, known in self.branches(ir):
             if isinstance(branch, model.Lit) and branch.python == "None":
                 taken.append("std::nullopt")
                 continue
-            outer, self.narrowed = self.narrowed, self.narrowed | known
-            try:
+            with self.narrowing(self.narrowed | known):
                 taken.append(self.plain(branch, self.expr(branch)))
-            finally:
-                self.narrowed = outer
         return (f"[&]() -> {result} {{ if ({condition}) return {result}({taken[0]}); "
                 f"return {result}({taken[1]}); }}()")
+
+    def branches(self, ir: model.Conditional) -> tuple[tuple[model.IR, frozenset[model.IR]], ...]:
+        """The branches of ``ir``, each with the values known not to be none where it is taken."""
+        return ((ir.then, _not_none_when(ir.condition, True, self.temps)),
+                (ir.otherwise, _not_none_when(ir.condition, False, self.temps)))
+
+    @contextlib.contextmanager
+    def narrowing(self, values: frozenset[model.IR]) -> Iterator[None]:
+        """:attr:`narrowed` is ``values`` while the expression inside is typed or written."""
+        outer, self.narrowed = self.narrowed, values
+        try:
+            yield
+        finally:
+            self.narrowed = outer
 
     def _narrowed(self, ir: model.IR) -> str:
         """A value the conditional around it tested not to be none: its value (``*x``), typed as
         the value is."""
-        outer, self.narrowed = self.narrowed, self.narrowed - {ir}
-        try:
+        with self.narrowing(self.narrowed - {ir}):
             text = self.expr(ir)
-        finally:
-            self.narrowed = outer
         c = self.carries(ir)
         self.carried[ir] = ty.strip_optional(c)[0] if c is not None else None
         return f"(*{text})" if ty.strip_optional(self.types.declared(ir))[1] else text
@@ -650,7 +661,7 @@ class StepWriter:
         self.times.setdefault(slot, False)
         if f == "ctx.new" and len(ir.args) == 1:
             return f"gen::is_new(t.{slot})"
-        optional = slot in self.inputs and isinstance(self.inputs[slot].type, ty.OptionalT)
+        optional = ty.strip_optional(self.types.of(ir))[1]  # (of an optional input: _SpecTypes._op)
         if f == "ctx.age" and len(ir.args) == 1:
             self.uses_now = True
             text = f"gen::age(t.now_us, t.{slot})"
