@@ -112,6 +112,14 @@ def test_an_outputs_origin_follows_what_its_value_depends_on():
     assert info.origins == {"c_y": ("E_x",), "c_y_2": ("c_x",)}
 
 
+def _first_element(path, text: str):
+    """``text`` written to ``path``, compiled: the path, and its agent's first element definition."""
+    from easpec.harness.loader import load_agent_module
+
+    path.write_text(text)
+    return path, load_agent_module(path).AGENT.elements[0].definition
+
+
 _CONDITIONAL_SPEC = """\
 agent a_1 {
   control subsystem c_1 {
@@ -134,13 +142,10 @@ agent a_1 {
 def test_a_conditional_evaluates_only_the_branch_its_condition_selects(tmp_path):
     """``if c then a else b`` computes a or b, never both: the untaken division by zero does not
     raise, and a ``??`` in the untaken branch is not counted as a fallback."""
-    from easpec.harness.loader import load_agent_module
     from easpec.runtime.agent import StepContext
     from easpec.runtime.values import Record
 
-    path = tmp_path / "conditional.spec"
-    path.write_text(_CONDITIONAL_SPEC)
-    c_1 = load_agent_module(path).AGENT.elements[0].definition
+    path, c_1 = _first_element(tmp_path / "conditional.spec", _CONDITIONAL_SPEC)
 
     def step(**memory):
         ctx = StepContext(period=0.002)
@@ -179,13 +184,10 @@ def test_an_int_literal_where_a_real_is_due_is_the_real(tmp_path):
     """``q ?? 2``, ``if c then none else 3`` and ``4`` written to real fields give the reals 2.0,
     3.0, 4.0, as the C++ target's doubles do (an int there made the two targets disagree in type);
     an int field keeps its ints."""
-    from easpec.harness.loader import load_agent_module
     from easpec.runtime.agent import StepContext
     from easpec.runtime.values import Record
 
-    path = tmp_path / "reals.spec"
-    path.write_text(_INT_WHERE_REAL_SPEC)
-    c_1 = load_agent_module(path).AGENT.elements[0].definition
+    _, c_1 = _first_element(tmp_path / "reals.spec", _INT_WHERE_REAL_SPEC)
     _, mem = c_1.f_c_c_1(Record(), Record({"n": 0, "s": 1.5, "q": None, "r": None}), StepContext(period=0.002))
     assert mem == {"s": 2.0, "q": 3.0, "r": 4.0, "n": 1}
     assert [type(mem[k]) for k in ("s", "q", "r", "n")] == [float, float, float, int]
