@@ -403,8 +403,8 @@ class _SpecTypes:
         or optional; an int branch and a real one give a real. Each branch is typed as it is
         written, with the values its condition tested narrowed (StepWriter._conditional)."""
         branches = []
-        for branch, known in self.w.branches(ir):
-            with self.w.narrowing(self.w.narrowed | known):
+        for branch, narrowed in self.w.branches(ir):
+            with self.w.narrowing(self.w.narrowed | narrowed):
                 branches.append(self.of(branch))
         values = [ty.strip_optional(t) for t in branches if t != ty.NONE]
         if not values:
