@@ -91,7 +91,9 @@ def test_a_receptor_of_another_colour_is_given_discs_it_can_find(tmp_path):
     run = spt.run_of(load_agent_module(tmp_path / "a1.spec").AGENT, "r_{1,1}")
     found = []
 
-    @settings(max_examples=200, deadline=None, database=None)
+    # derandomized: whether 200 random discs include a findable red one is a matter of luck (a
+    # fresh clone's CI drew none, twice in a day); a fixed draw keeps the test about the strategy
+    @settings(max_examples=200, deadline=None, database=None, derandomize=True)
     @given(run.snapshots("initial"))
     def prop(snapshot):
         found.append(spt.check_step(run, snapshot).outputs["c_y"] is not None)
